@@ -7,6 +7,8 @@ crash never leaves a half-written JSON, CSV or Parquet behind.
 
 from __future__ import annotations
 
+import contextvars
+import hashlib
 import json
 import math
 import os
@@ -20,11 +22,76 @@ import numpy as np
 from benchmark.errors import OutputExistsError
 
 
+def current_umask() -> int:
+    """The process's umask (read from /proc on Linux, so that it is never changed, even briefly)."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("Umask:"):
+                return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    mask = os.umask(0o022)  # elsewhere: the classic read-and-restore
+    os.umask(mask)
+    return mask
+
+
+def file_mode() -> int:
+    """The mode an ordinary ``open(path, "w")`` would give a new file (0o666 less the umask).
+
+    ``mkstemp`` makes its files 0600 whatever the umask; result files are
+    chmod-ed to this before they are renamed into place, so that a web server
+    running as another user can read a built site.
+    """
+    return 0o666 & ~current_umask()
+
+
+def dir_mode() -> int:
+    """The mode ``mkdir`` would give a new folder (0o777 less the umask); ``mkdtemp`` gives 0700."""
+    return 0o777 & ~current_umask()
+
+
+#: The :class:`OutputRecord` that atomic writes report to (see :func:`recording`).
+_RECORD: contextvars.ContextVar[OutputRecord | None] = contextvars.ContextVar("spbench_output_record", default=None)
+
+
+class OutputRecord:
+    """The files one command wrote below ``root``: relative path -> SHA-256 of the bytes written.
+
+    Filled by every atomic write made inside :func:`recording`; an output
+    folder's own record (``scores.json``'s ``files``) is how a later ``--force``
+    knows what it may remove: by name and by content, never by modification
+    time, so a file a person put or edited in the folder is never taken for
+    an output.
+    """
+
+    def __init__(self, root: str | Path) -> None:
+        self.root = Path(root).resolve()
+        self.files: dict[str, str] = {}
+
+    def add(self, path: str | Path, digest: str) -> None:
+        path = Path(path).resolve()
+        if self.root in path.parents:
+            self.files[path.relative_to(self.root).as_posix()] = digest
+
+
+@contextmanager
+def recording(root: str | Path) -> Iterator[OutputRecord]:
+    """Record, by name and hash, every file written atomically below ``root`` within the block."""
+    record = OutputRecord(root)
+    token = _RECORD.set(record)
+    try:
+        yield record
+    finally:
+        _RECORD.reset(token)
+
+
 @contextmanager
 def atomic_path(target: str | Path, suffix: str | None = None) -> Iterator[Path]:
     """Yield a temporary path beside ``target``; rename it onto ``target`` on success.
 
     On any exception the temporary file is removed and ``target`` is untouched.
+    The file gets the umask's mode (:func:`file_mode`) and, inside
+    :func:`recording`, is recorded with its SHA-256.
     """
     target = Path(target)
     target.parent.mkdir(parents=True, exist_ok=True)
@@ -34,12 +101,27 @@ def atomic_path(target: str | Path, suffix: str | None = None) -> Iterator[Path]
     tmp_path = Path(tmp)
     try:
         yield tmp_path
+        record = _RECORD.get()
+        digest = hashlib.sha256() if record is not None else None
         with open(tmp_path, "rb+") as fh:
+            if digest is not None:
+                for block in iter(lambda: fh.read(1 << 20), b""):
+                    digest.update(block)
             os.fsync(fh.fileno())
+        os.chmod(tmp_path, file_mode())
         os.replace(tmp_path, target)
+        if record is not None and digest is not None:
+            record.add(target, digest.hexdigest())
     except BaseException:
         tmp_path.unlink(missing_ok=True)
         raise
+
+
+def make_temp_dir(parent: str | Path, prefix: str) -> Path:
+    """A new empty folder in ``parent`` with the umask's mode (``mkdtemp`` would give 0700)."""
+    path = Path(tempfile.mkdtemp(prefix=prefix, dir=parent))
+    os.chmod(path, dir_mode())
+    return path
 
 
 def write_text_atomic(target: str | Path, text: str) -> Path:
@@ -113,8 +195,6 @@ def write_with(target: str | Path, writer: Callable[[Path], None]) -> Path:
 
 def file_sha256(path: str | Path) -> str:
     """SHA-256 (hex) of a file's bytes, read in 1 MiB blocks."""
-    import hashlib
-
     digest = hashlib.sha256()
     with open(path, "rb") as fh:
         for block in iter(lambda: fh.read(1 << 20), b""):
@@ -128,7 +208,13 @@ def read_mapping_file(path: str | Path, *, error: type, kind: str):
     path = Path(path)
     if not path.is_file():
         raise error(f"{path}: {kind} file not found")
-    text = path.read_text(encoding="utf-8")
+    try:
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise error(f"{path}: {kind} file is not UTF-8 text (byte {exc.start}: {exc.reason}); "
+                    "save it as UTF-8") from None
+    except OSError as exc:
+        raise error(f"{path}: cannot read {kind} file ({exc.strerror or exc})") from None
     try:
         if path.suffix.lower() in (".yaml", ".yml"):
             import yaml
@@ -139,18 +225,45 @@ def read_mapping_file(path: str | Path, *, error: type, kind: str):
         raise error(f"{path}: cannot parse {kind} ({exc})") from None
 
 
-def prepare_output_dir(path: str | Path, *, force: bool = False) -> Path:
+def check_writable_dir(path: str | Path, *, option: str = "--out") -> Path:
+    """Create ``path`` if needed and prove a file can be written there; one-line error otherwise.
+
+    Called before any work, so that a read-only or impossible output folder is
+    reported at once, not after minutes of scoring.
+    """
+    from benchmark.errors import InvalidInputError
+
+    path = Path(path)
+    for parent in (path, *path.parents):
+        if parent.exists() and not parent.is_dir():
+            raise InvalidInputError(f"{option} {path}: {parent} is a file, not a folder; choose another {option}")
+        if parent.exists():
+            break
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(prefix=".spbench-write-check.", dir=path)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        reason = exc.strerror or str(exc)
+        raise InvalidInputError(f"{option} {path}: cannot write there ({reason}); choose a folder you can "
+                                "write to") from None
+    return path
+
+
+def prepare_output_dir(path: str | Path, *, force: bool = False, ignore: tuple[str, ...] = ()) -> Path:
     """Create ``path``; refuse a non-empty existing directory unless ``force``.
 
-    A user's earlier results are never overwritten silently.
+    A user's earlier results are never overwritten silently.  The folder is
+    checked to be writable (:func:`check_writable_dir`) before it is returned.
+    Entries named in ``ignore`` (a run's own lock file) do not make it non-empty.
     """
     path = Path(path)
     if path.exists() and not path.is_dir():
         raise OutputExistsError(f"{path}: exists and is not a directory; choose another --out")
-    if path.is_dir() and any(path.iterdir()) and not force:
+    if path.is_dir() and any(p.name not in ignore for p in path.iterdir()) and not force:
         raise OutputExistsError(
             f"{path}: output directory exists and is not empty; pass --force to overwrite "
             "its result files, or choose another --out"
         )
-    path.mkdir(parents=True, exist_ok=True)
-    return path
+    return check_writable_dir(path)

@@ -90,10 +90,26 @@ FLUSH_BATCHES = 256
 COALESCE_SECONDS = 0.05
 #: Threads decoding images in the model process (overlapping with predict).
 DECODE_THREADS = min(4, os.cpu_count() or 1)
-#: Seconds the model may take to import and construct unless told otherwise.
+#: Seconds the model may take to import and construct unless told otherwise (``--load-timeout``).
 DEFAULT_LOAD_TIMEOUT = 900.0
+#: Seconds ``fit(train, val)`` may take unless told otherwise (``--fit-timeout``).
+DEFAULT_FIT_TIMEOUT = 3600.0
 #: Files a run writes in its output directory (``force`` removes exactly these).
 RUN_FILES = ("plan.json", "model.json", PREDICTIONS_FILE, "truth.csv", "latency.json", "run.json")
+#: The lock a run holds on its output directory for its whole lifetime (fcntl, see :func:`lock_output`).
+LOCK_FILE = ".spbench.lock"
+#: Where the model process finds its input files, under names that say nothing (see :class:`OpaqueInputs`).
+INPUTS_DIR = ".model-inputs"
+#: Arrow schema metadata key of a chunk file: the fingerprint of the plan that wrote it.
+CHUNK_PLAN_KEY = b"spbench_plan"
+#: Environment variables the model process keeps (names, or prefixes ending in "_"); every other one
+#: of the parent's (tokens, paths of the user's shell, ...) is withheld.
+CHILD_ENV_KEEP = ("PATH", "HOME", "USER", "LOGNAME", "LANG", "LANGUAGE", "TZ", "TERM", "TMPDIR", "TEMP", "TMP",
+                  "SHELL", "PWD", "VIRTUAL_ENV", "CONDA_PREFIX", "LD_LIBRARY_PATH", "PYTHONPATH", "PYTHONHASHSEED",
+                  "PYTHONUTF8", "PYTHONDONTWRITEBYTECODE", "MPLBACKEND", "MPLCONFIGDIR", "XDG_CACHE_HOME",
+                  "LC_", "OMP_", "MKL_", "OPENBLAS_", "KMP_", "CUDA_", "NVIDIA_", "CUBLAS_", "CUDNN_", "NCCL_",
+                  "TORCH_", "HF_", "TRANSFORMERS_", "TIMM_", "YOLO_", "ULTRALYTICS_", "SPBENCH_", "COVERAGE_",
+                  "COV_CORE_")
 
 
 class PluginTimeoutError(PluginError):
@@ -281,9 +297,49 @@ def _format_exc() -> str:
     return traceback.format_exc().rstrip()
 
 
-def _child_main(spec: str, model_kwargs: dict, seed: int, tasks, results) -> None:
-    """Entry point of the model process: load, then answer tasks until told to stop."""
+def _isolate_child(network: bool) -> dict:
+    """What the model process does to itself before the plugin is imported; returns what run.json records.
+
+    - its own process group, and on Linux a *child subreaper*: every process the
+      model starts, even one that double-forks or calls ``setsid``, stays its
+      descendant, so the parent can find and kill them all at the end
+      (:meth:`ModelProcess.kill_descendants`);
+    - without ``network``, on Linux, a new network namespace (only a loopback
+      device that is down: nothing can be reached), through a user namespace where
+      the process is not root.  Where the OS refuses, the reason is recorded.
+    """
+    info: dict = {"process_group": False, "subreaper": False, "network": "not isolated"}
+    with suppress(OSError):
+        os.setpgid(0, 0)
+        info["process_group"] = True
+    if not sys.platform.startswith("linux"):
+        info["network"] = "not isolated: no network namespaces on this OS"
+        return info
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL("libc.so.6", use_errno=True)
+        if libc.prctl(36, 1, 0, 0, 0) == 0:  # PR_SET_CHILD_SUBREAPER
+            info["subreaper"] = True
+        if network:
+            info["network"] = "allowed (--allow-network)"
+            return info
+        clone_newnet, clone_newuser = 0x40000000, 0x10000000
+        if libc.unshare(clone_newnet) == 0:
+            info["network"] = "none (network namespace)"
+        elif libc.unshare(clone_newuser | clone_newnet) == 0:
+            info["network"] = "none (user and network namespace)"
+        else:
+            info["network"] = f"not isolated: unshare failed ({os.strerror(ctypes.get_errno())})"
+    except OSError as exc:
+        info["network"] = f"not isolated: {exc}"
+    return info
+
+
+def _child_main(spec: str, model_kwargs: dict, seed: int, tasks, results, network: bool = False) -> None:
+    """Entry point of the model process: isolate, load, then answer tasks until told to stop."""
     _die_with_parent()
+    isolation = _isolate_child(network)
     _seed_everything(seed)
     try:
         from benchmark.plugin import check_model
@@ -301,7 +357,8 @@ def _child_main(spec: str, model_kwargs: dict, seed: int, tasks, results) -> Non
     resolution = metadata.input_resolution
     from benchmark.plugin import is_trainable
 
-    results.send(("ready", metadata.model_dump(mode="json"), _child_environment(), is_trainable(model)))
+    results.send(("ready", metadata.model_dump(mode="json"), {**_child_environment(), "isolation": isolation},
+                  is_trainable(model)))
 
     cached = None  # the image cache's copy-on-write memmap once the parent names it
     while True:
@@ -481,14 +538,78 @@ def _main_module_hidden():
             del main.__spec__
 
 
+def child_environment(environ: dict | None = None) -> dict:
+    """The parent's environment less what the model process does not need (:data:`CHILD_ENV_KEEP`)."""
+    environ = dict(os.environ if environ is None else environ)
+    names = tuple(k for k in CHILD_ENV_KEEP if not k.endswith("_"))
+    prefixes = tuple(k for k in CHILD_ENV_KEEP if k.endswith("_"))
+    return {k: v for k, v in environ.items() if k in names or k.startswith(prefixes)}
+
+
+@contextmanager
+def _parent_hidden():
+    """While the model process is started: the parent's argv and most of its environment are not passed on.
+
+    ``spawn`` hands the child ``sys.argv`` (which names ``--out``, the manifest,
+    ...) and ``os.environ``; both are swapped for the duration of ``start()``
+    (the child is exec-ed then) and restored at once.
+    """
+    saved_argv, saved_env = sys.argv, dict(os.environ)
+    kept = child_environment(saved_env)
+    try:
+        sys.argv = ["spbench-model"]
+        for key in set(saved_env) - set(kept):
+            del os.environ[key]
+        yield {"argv": "withheld", "environment_variables": f"{len(kept)} of {len(saved_env)} passed"}
+    finally:
+        sys.argv = saved_argv
+        for key, value in saved_env.items():
+            if os.environ.get(key) != value:
+                os.environ[key] = value
+
+
+def _proc_children() -> dict[int, list[int]]:
+    """Linux: parent pid -> child pids of every process (from /proc/PID/stat)."""
+    children: dict[int, list[int]] = {}
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit():
+            continue
+        try:
+            stat = Path(f"/proc/{entry}/stat").read_text()
+        except OSError:
+            continue
+        fields = stat[stat.rfind(")") + 2:].split()
+        if len(fields) > 1 and fields[1].isdigit():
+            children.setdefault(int(fields[1]), []).append(int(entry))
+    return children
+
+
+def descendants(pid: int) -> list[int]:
+    """Every living descendant of ``pid`` (Linux; empty elsewhere)."""
+    if not os.path.isdir("/proc"):
+        return []
+    tree, found, stack = _proc_children(), [], [pid]
+    while stack:
+        for child in tree.get(stack.pop(), []):
+            found.append(child)
+            stack.append(child)
+    return found
+
+
 @dataclass
 class ModelProcess:
-    """Handle on the child process running a model (see :func:`_child_main`)."""
+    """Handle on the child process running a model (see :func:`_child_main`).
+
+    The child is started without the parent's argv and with a reduced
+    environment (:func:`_parent_hidden`), isolates itself (:func:`_isolate_child`)
+    and, with everything it started, is killed at the end (:meth:`close`).
+    """
 
     spec: str
     model_kwargs: dict
     seed: int = 0
     load_timeout: float | None = DEFAULT_LOAD_TIMEOUT
+    network: bool = False
     metadata: dict = field(default_factory=dict)
     environment: dict = field(default_factory=dict)
     trainable: bool = False
@@ -501,9 +622,10 @@ class ModelProcess:
         task_recv, self._tasks = ctx.Pipe(duplex=False)
         self._results, result_send = ctx.Pipe(duplex=False)
         self._process = ctx.Process(target=_child_main, name="spbench-model",
-                                    args=(self.spec, self.model_kwargs, self.seed, task_recv, result_send),
+                                    args=(self.spec, self.model_kwargs, self.seed, task_recv, result_send,
+                                          self.network),
                                     daemon=True)
-        with _main_module_hidden():
+        with _main_module_hidden(), _parent_hidden() as hidden:
             self._process.start()
         task_recv.close()
         result_send.close()
@@ -513,6 +635,7 @@ class ModelProcess:
             self.close()
             raise PluginError(message[1])
         _, self.metadata, self.environment, self.trainable = message
+        self.environment.setdefault("isolation", {}).update(hidden)
 
     def send(self, *task) -> None:
         try:
@@ -546,13 +669,37 @@ class ModelProcess:
             raise PluginCrashError(f"the model process of {self.spec!r} died ({how}) while {doing} "
                                    "(out of memory? a crash in native code?)") from None
 
+    def kill_descendants(self) -> int:
+        """SIGKILL every process the model started (they are all its descendants: it is a subreaper)."""
+        import signal
+
+        pid, killed = self._process.pid, 0
+        if pid is None:
+            return 0
+        for _ in range(10):  # a process may fork while its siblings are killed: repeat until none is left
+            found = descendants(pid)
+            if not found:
+                break
+            for child in found:
+                with suppress(OSError):
+                    os.kill(child, signal.SIGKILL)
+                    killed += 1
+            time.sleep(0.01)
+        with suppress(OSError):  # and whatever else is in its process group
+            if os.getpgid(pid) == pid:
+                os.killpg(pid, signal.SIGKILL)
+        return killed
+
     def kill(self) -> None:
         if self._process.is_alive():
+            self.kill_descendants()
             self._process.kill()
         self._process.join(5)
 
     def close(self) -> None:
-        """Ask the child to stop; kill it if it does not within a few seconds."""
+        """Kill what the model started, ask the child to stop; kill it if it does not within a few seconds."""
+        if self._process.is_alive():
+            self.kill_descendants()
         self.send("stop")
         self._process.join(5)
         self.kill()
@@ -664,6 +811,85 @@ class RunResult:
     truth: Path | None = None
 
 
+class OpaqueInputs:
+    """Input files for the model process under names that say nothing: ``OUT/.model-inputs/q000012.png``.
+
+    Real image paths name the object (``…/aerosol_can/gs1-aerosol_can-0002.png``),
+    so the model never gets them: each file it may open is hard-linked (or,
+    across file systems, copied) to the name of the opaque id it is given.  The
+    folder is removed when the run ends.
+    """
+
+    def __init__(self, out: Path) -> None:
+        self.root = Path(out) / INPUTS_DIR
+        self.linked = self.copied = 0
+
+    def path(self, source: str, name: str) -> str:
+        suffix = "".join(Path(source).suffixes[-1:]).lower()
+        target = self.root / f"{name}{suffix}"
+        if not target.exists():
+            self.root.mkdir(parents=True, exist_ok=True)
+            try:
+                os.link(source, target)
+                self.linked += 1
+            except OSError:
+                shutil.copyfile(source, target)
+                self.copied += 1
+        return str(target)
+
+    def paths(self, sources: Sequence[str], names: Sequence[str]) -> list[str]:
+        return [self.path(s, n) for s, n in zip(sources, names)]
+
+    def info(self) -> dict:
+        return {"image_paths": "opaque links" if not self.copied else "opaque copies",
+                "files_linked": self.linked, "files_copied": self.copied}
+
+    def clear(self) -> None:
+        shutil.rmtree(self.root, ignore_errors=True)
+
+
+@contextmanager
+def lock_output(out: Path):
+    """Hold an exclusive lock on ``out`` (``OUT/.spbench.lock``, fcntl) for the block; refuse if another run has it."""
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / LOCK_FILE
+    try:
+        import fcntl
+    except ImportError:  # not POSIX: no lock, as before
+        yield
+        return
+    handle = open(path, "a+")
+    try:
+        try:
+            fcntl.flock(handle.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            handle.seek(0)
+            holder = handle.read().strip() or "another process"
+            raise OutputExistsError(f"{out}: another spbench run ({holder}) is writing to this folder; wait for "
+                                    "it to finish, or choose another --out") from None
+        handle.seek(0)
+        handle.truncate()
+        handle.write(f"pid {os.getpid()} on {platform.node()}\n")
+        handle.flush()
+        yield
+    finally:
+        handle.close()  # releases the lock
+
+
+def plan_fingerprint(plan: dict) -> str:
+    """SHA-256 of a plan (canonical JSON): what every chunk file of the run records."""
+    return hashlib.sha256(json.dumps(plan, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
+
+
+def _describe_plan(plan: dict) -> str:
+    keys = ("spec", "model_kwargs", "seed", "split_hash", "toolkit_version")
+    return ", ".join(f"{k} {_short(plan.get(k))}" for k in keys if k in plan)
+
+
+class ForeignChunkError(OutputExistsError):
+    """A chunk file in ``OUT/chunks`` was written by a run of another plan."""
+
+
 def _normalise_spec(spec: str) -> str:
     """Make a file spec absolute (the child may run elsewhere, and resume compares it)."""
     from benchmark.registry import _split_spec, is_file_spec
@@ -715,8 +941,8 @@ def chunk_files(out: Path) -> list[tuple[int, int, Path]]:
     return sorted(found)
 
 
-def _chunk_table(predictions, vocabulary):
-    """Validated predictions as an Arrow table with the predictions-table columns."""
+def _chunk_table(predictions, vocabulary, fingerprint: str | None = None):
+    """Validated predictions as an Arrow table with the predictions-table columns (and the plan's fingerprint)."""
     import pyarrow as pa
 
     columns = {"sample_id": pa.array(predictions.sample_ids.astype(str))}
@@ -728,7 +954,10 @@ def _chunk_table(predictions, vocabulary):
     if predictions.features is not None:
         feats = np.ascontiguousarray(predictions.features, dtype=np.float32)
         columns["features"] = pa.FixedSizeListArray.from_arrays(pa.array(feats.reshape(-1)), feats.shape[1])
-    return pa.table(columns)
+    table = pa.table(columns)
+    if fingerprint is not None:
+        table = table.replace_schema_metadata({CHUNK_PLAN_KEY: fingerprint.encode()})
+    return table
 
 
 class ChunkWriter:
@@ -746,8 +975,8 @@ class ChunkWriter:
     ``write_predictions``.
     """
 
-    def __init__(self, out: Path, vocabulary) -> None:
-        self.out, self.vocabulary = out, vocabulary
+    def __init__(self, out: Path, vocabulary, fingerprint: str | None = None) -> None:
+        self.out, self.vocabulary, self.fingerprint = out, vocabulary, fingerprint
         self.first: int | None = None
         self.last: int | None = None
         self._tmp = self._sink = self._writer = None
@@ -756,7 +985,7 @@ class ChunkWriter:
         """Add batches ``first..last`` (right after those already in the file) to the open file."""
         import pyarrow as pa
 
-        table = _chunk_table(predictions, self.vocabulary)
+        table = _chunk_table(predictions, self.vocabulary, self.fingerprint)
         if self._writer is not None and (first != self.last + 1 or not table.schema.equals(self._schema)):
             self.commit()
         if self._writer is None:
@@ -790,11 +1019,11 @@ class ChunkWriter:
         self.first = self.last = None
 
 
-def write_chunk(path: Path, predictions, vocabulary) -> Path:
+def write_chunk(path: Path, predictions, vocabulary, fingerprint: str | None = None) -> Path:
     """Write validated predictions as one Arrow IPC chunk file at once (temp file + rename)."""
     import pyarrow as pa
 
-    table = _chunk_table(predictions, vocabulary)
+    table = _chunk_table(predictions, vocabulary, fingerprint)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     try:
@@ -814,25 +1043,37 @@ def _read_chunk(path: Path):
         return pa.ipc.open_file(source).read_all()
 
 
-def finished_chunks(out: Path, chunks: list[tuple[int, int]], ids: Sequence[str] | None = None) -> set[int]:
+def finished_chunks(out: Path, chunks: list[tuple[int, int]], ids: Sequence[str] | None = None, *,
+                    plan: dict | None = None) -> set[int]:
     """Indices of the batches held by intact chunk files of this plan; other chunk files are removed.
 
     A file counts if its batch range lies within the plan, overlaps no earlier
     file and has the rows of those batches (with ``ids``: the plan's sample
-    ids, in order); a truncated, corrupt or foreign one is deleted so that its
-    batches are recomputed.
+    ids, in order); a truncated or corrupt one is deleted so that its batches
+    are recomputed.  With ``plan``, a readable chunk that another plan wrote
+    (its recorded fingerprint differs, or it has none) is refused with
+    :class:`ForeignChunkError` naming both plans: its predictions come from
+    another model or settings and must never be taken for this run's.
     """
     done: set[int] = set()
+    expected = plan_fingerprint(plan) if plan is not None else None
     for first, last, path in chunk_files(out):
         ok = False
         if last < len(chunks) and done.isdisjoint(range(first, last + 1)):
             a, b = chunks[first][0], chunks[last][1]
             try:
                 table = _read_chunk(path)
-                ok = table.num_rows == b - a and (
-                    ids is None or table["sample_id"].to_pylist() == [str(s) for s in ids[a:b]])
             except Exception:  # truncated or corrupt: recompute it
-                ok = False
+                table = None
+            if table is not None and expected is not None:
+                found = (table.schema.metadata or {}).get(CHUNK_PLAN_KEY, b"").decode() or None
+                if found != expected:
+                    raise ForeignChunkError(
+                        f"{path}: written by another run (plan {str(found)[:12] if found else 'unrecorded'}…) "
+                        f"than this one (plan {expected[:12]}…: {_describe_plan(plan)}); its predictions are "
+                        "not this run's. Pass --force to start over, or choose another --out")
+            ok = table is not None and table.num_rows == b - a and (
+                ids is None or table["sample_id"].to_pylist() == [str(s) for s in ids[a:b]])
         if ok:
             done.update(range(first, last + 1))
         else:
@@ -901,7 +1142,7 @@ def _prepare(out: Path, plan: dict, *, force: bool) -> bool:
         return True
     from benchmark.io import prepare_output_dir, write_json_atomic
 
-    prepare_output_dir(out, force=force)
+    prepare_output_dir(out, force=force, ignore=(LOCK_FILE, INPUTS_DIR))
     write_json_atomic(plan_path, plan)
     return False
 
@@ -971,6 +1212,8 @@ def evaluate(
     batch_size: int = 32,
     timeout: float | None = 300.0,
     load_timeout: float | None = DEFAULT_LOAD_TIMEOUT,
+    fit_timeout: float | None = DEFAULT_FIT_TIMEOUT,
+    allow_network: bool = False,
     shard: tuple[int, int] | None = None,
     force: bool = False,
     model_kwargs: dict | None = None,
@@ -988,7 +1231,15 @@ def evaluate(
 ) -> RunResult:
     """Run the model ``spec`` on ``splits`` of ``samples`` and write its predictions under ``out``.
 
-    ``timeout`` is seconds per batch (None: no limit).  ``latency_samples`` = 0
+    ``timeout`` is seconds per batch, ``load_timeout`` for importing and
+    constructing the model, ``fit_timeout`` for ``fit(train, val)`` (None: no
+    limit).  The run holds a lock on ``out`` (a second run into the same folder
+    is refused) and every chunk file records the plan's fingerprint (resume
+    refuses chunks of another plan).  The model process gets no labels: the
+    truth table is written only after the last prediction, image files reach
+    it under opaque names, and it runs without the parent's argv, with a reduced
+    environment and (on Linux, unless ``allow_network``) without network; what
+    was in force is recorded in run.json under ``isolation``.  ``latency_samples`` = 0
     skips the latency measurement.  ``image_cache`` decodes the images once into
     a cache (:mod:`benchmark.image_cache`, under ``image_cache_root`` or
     ``$SPBENCH_CACHE``) that the model process slices per batch; the predictions
@@ -996,10 +1247,6 @@ def evaluate(
     fails (finished chunks are kept; the same call resumes), InvalidPredictionsError
     when it breaks the output contract, InvalidInputError for a bad samples table.
     """
-    from tqdm import tqdm
-
-    from benchmark.io import write_json_atomic, write_table_atomic
-    from benchmark.predictions import write_predictions
     from benchmark.vocabulary import default_vocabulary
 
     started = time.perf_counter()
@@ -1015,6 +1262,29 @@ def evaluate(
     spec = _normalise_spec(spec)
     check_spec(spec)  # a typo in the spec must not leave a plan.json behind
     model_kwargs = dict(model_kwargs or {})
+    from benchmark.io import check_writable_dir
+
+    check_writable_dir(out)
+    with lock_output(out):
+        return _evaluate_locked(
+            spec, samples, out, vocab=vocab, splits=splits, batch_size=batch_size, timeout=timeout,
+            load_timeout=load_timeout, fit_timeout=fit_timeout, allow_network=allow_network, shard=shard,
+            force=force, model_kwargs=model_kwargs, seed=seed, fit=fit, latency_samples=latency_samples,
+            latency_warmup=latency_warmup, latency_threads=latency_threads, split_hash=split_hash,
+            dataset=dataset, progress=progress, image_cache=image_cache, image_cache_root=image_cache_root,
+            started=started, started_at=started_at)
+
+
+def _evaluate_locked(spec, samples, out: Path, *, vocab, splits, batch_size, timeout, load_timeout, fit_timeout,
+                     allow_network, shard, force, model_kwargs, seed, fit, latency_samples, latency_warmup,
+                     latency_threads, split_hash, dataset, progress, image_cache, image_cache_root, started,
+                     started_at) -> RunResult:
+    """:func:`evaluate` once the output folder is locked."""
+    from tqdm import tqdm
+
+    import benchmark
+    from benchmark.io import write_json_atomic, write_table_atomic
+    from benchmark.predictions import write_predictions
 
     full = work_order(samples, splits)
     start, stop = shard_bounds(len(full), shard)
@@ -1036,22 +1306,23 @@ def evaluate(
         "n_samples": len(ids),
         "sample_ids_hash": ids_hash(ids),
         "all_sample_ids_hash": ids_hash(full["sample_id"].astype(str)),
+        "toolkit_version": benchmark.__version__,
     }
     if shard is not None:
         # Lets `merge` name every missing or doubled sample.
         plan["all_sample_ids"] = full["sample_id"].astype(str).tolist()
     resumed = _prepare(out, plan, force=force)
+    fingerprint = plan_fingerprint(plan)
 
-    done = finished_chunks(out, chunks, ids)
+    done = finished_chunks(out, chunks, ids, plan=plan)
     todo = [k for k in range(len(chunks)) if k not in done]
     latency_path = out / "latency.json"
     need_latency = latency_samples > 0 and not latency_path.is_file()
 
-    has_labels = "grasp_type" in work.columns
-    truth_path = None
-    if has_labels and "object_type" in work.columns:
-        truth_path = write_table_atomic(out / "truth.csv",
-                                        work[["sample_id", "split", "object_type", "grasp_type"]])
+    # The truth table is written only after the last prediction (below): never while a model runs.
+    (out / "truth.csv").unlink(missing_ok=True)
+    inputs = OpaqueInputs(out)
+    inputs.clear()  # links of a run that was killed
 
     use_depth_col = "depth" in work.columns
     predict_time = load_time = fit_time = batch_phase = 0.0
@@ -1072,7 +1343,7 @@ def evaluate(
     proc = None
     try:
         if todo or need_latency:
-            proc = ModelProcess(spec, model_kwargs, seed=seed, load_timeout=load_timeout)
+            proc = ModelProcess(spec, model_kwargs, seed=seed, load_timeout=load_timeout, network=allow_network)
             metadata, child_env = proc.metadata, proc.environment
             # Kept for run.json even if the process is killed before run.json is written.
             write_json_atomic(out / "model.json", {"metadata": metadata, "environment": child_env})
@@ -1083,30 +1354,38 @@ def evaluate(
             if metadata.get("uses_depth") and not use_depth_col:
                 raise PluginError(f"model {name!r} declares uses_depth but the samples have no 'depth' column")
             if fit and proc.trainable:
-                fit_time = _run_fit(proc, samples, vocab, name)
+                fit_time = _run_fit(proc, samples, vocab, name, timeout=fit_timeout, inputs=inputs)
             if todo and image_cache:
                 cache_info = _attach_image_cache(proc, work, metadata.get("input_resolution"),
-                                                 root=image_cache_root, progress=progress, timeout=timeout)
+                                                 root=image_cache_root, progress=progress, timeout=timeout,
+                                                 inputs=inputs)
             phase_start = time.perf_counter()
             predict_time, load_time, batch_cpu = _run_batches(
                 proc, work, chunks, todo, out, vocab=vocab, name=name, timeout=timeout,
                 use_depth=bool(metadata.get("uses_depth")) and use_depth_col,
                 progress=progress, done_count=sum(chunks[k][1] - chunks[k][0] for k in done), tqdm=tqdm,
-                cached=bool(cache_info.get("used")), ids=ids, facing_ids=facing)
+                cached=bool(cache_info.get("used")), ids=ids, facing_ids=facing, fingerprint=fingerprint,
+                inputs=inputs)
             batch_phase = time.perf_counter() - phase_start
             if need_latency:
                 _run_latency(proc, work, latency_path, name=name, timeout=timeout, n=latency_samples,
                              warmup=latency_warmup, threads=latency_threads,
-                             use_depth=bool(metadata.get("uses_depth")) and use_depth_col, facing_ids=facing)
+                             use_depth=bool(metadata.get("uses_depth")) and use_depth_col, facing_ids=facing,
+                             inputs=inputs)
     finally:
         if proc is not None:
             proc.close()
+        inputs.clear()
 
     # Assemble the final table from the chunks, in plan order.
     predictions = read_chunks(out, len(chunks), vocab)
     if predictions.sample_ids.tolist() != ids:
         raise OutputExistsError(f"{out / CHUNK_DIR}: the chunks hold other samples than the plan; pass --force")
     predictions_path = write_predictions(out / PREDICTIONS_FILE, predictions, vocab)
+    truth_path = None
+    if "grasp_type" in work.columns and "object_type" in work.columns:
+        truth_path = write_table_atomic(out / "truth.csv",
+                                        work[["sample_id", "split", "object_type", "grasp_type"]])
 
     env_info, git_info = env_future.result()
     wall = time.perf_counter() - started
@@ -1146,6 +1425,10 @@ def evaluate(
         # CPU seconds of the batch phase: the runner's loop, the model process, inside predict (_run_batches)
         "batch_phase_cpu": batch_cpu,
         "image_cache": cache_info,
+        "isolation": {**child_env.get("isolation", {}), **inputs.info(),
+                      "truth": "written after the last prediction", "lock": LOCK_FILE,
+                      "plan_fingerprint": fingerprint, "load_timeout_s": load_timeout,
+                      "fit_timeout_s": fit_timeout, "batch_timeout_s": timeout},
         "fit_time_s": fit_time,
         "resumed": resumed,
         # counted in batches; a chunk file holds one or more consecutive batches
@@ -1171,14 +1454,16 @@ def _read_json(path: Path) -> dict:
         return {}
 
 
-def fit_data(samples, vocab, name: str) -> tuple[dict, dict]:
+def fit_data(samples, vocab, name: str, inputs: OpaqueInputs | None = None) -> tuple[dict, dict]:
     """What ``fit(train, val)`` receives (as the dicts the child turns into LabelledSamples).
 
     ``train`` is seen training data: real ids, labels, grasp and object types.
     ``val`` keeps images, focus and labels (for model selection) but not what
     could name its objects or join it to the predicted batches: its ids are
     opaque (``v000000``, ..., unlike the ``q...`` ids of the batches) and its
-    object types are withheld (empty strings).
+    object types are withheld (empty strings).  With ``inputs``, the val
+    images are given under their opaque ids' names, since their paths name the
+    objects.
     """
     def part(split: str, hide: bool) -> dict:
         rows = samples[samples["split"] == split].sort_values("sample_id", kind="stable")
@@ -1186,8 +1471,12 @@ def fit_data(samples, vocab, name: str) -> tuple[dict, dict]:
             raise PluginError(f"model {name!r} wants training (fit) but the samples carry no labels; "
                               "pass --no-fit or provide grasp_type and object_type")
         n = len(rows)
-        return {"sample_ids": [f"v{k:06d}" for k in range(n)] if hide else rows["sample_id"].astype(str).tolist(),
-                "image_paths": rows["image"].astype(str).tolist(),
+        opaque = [f"v{k:06d}" for k in range(n)]
+        paths = rows["image"].astype(str).tolist()
+        if hide and inputs is not None:
+            paths = inputs.paths(paths, opaque)
+        return {"sample_ids": opaque if hide else rows["sample_id"].astype(str).tolist(),
+                "image_paths": paths,
                 "focus": rows[["gaze_x", "gaze_y"]].to_numpy(np.float32),
                 "labels": vocab.encode(rows["grasp_type"], source="samples"),
                 "grasp_types": rows["grasp_type"].astype(str).tolist(),
@@ -1196,19 +1485,25 @@ def fit_data(samples, vocab, name: str) -> tuple[dict, dict]:
     return part("train", hide=False), part("val", hide=True)
 
 
-def _run_fit(proc: ModelProcess, samples, vocab, name: str) -> float:
-    train, val = fit_data(samples, vocab, name)
+def _run_fit(proc: ModelProcess, samples, vocab, name: str, *, timeout: float | None = DEFAULT_FIT_TIMEOUT,
+             inputs: OpaqueInputs | None = None) -> float:
+    train, val = fit_data(samples, vocab, name, inputs)
     if not train["sample_ids"]:
         raise PluginError(f"model {name!r} wants training (fit) but the samples have no train split; "
                           "pass --no-fit or use a split with training samples")
     proc.send("fit", train, val)
-    message = proc.receive(None, doing="training (fit)")
+    try:
+        message = proc.receive(timeout, doing="training (fit)")
+    except PluginTimeoutError as err:
+        raise PluginTimeoutError([*err.problems[:-1], err.problems[-1].replace("raise --timeout",
+                                                                              "raise --fit-timeout")]) from None
     if message[0] == "error":
         raise PluginCrashError([f"model {name!r} raised in fit(train, val)", f"model traceback:\n{message[2]}"])
     return float(message[1])
 
 
-def _attach_image_cache(proc, work, resolution, *, root, progress, timeout) -> dict:
+def _attach_image_cache(proc, work, resolution, *, root, progress, timeout,
+                        inputs: OpaqueInputs | None = None) -> dict:
     """Open (or build) the decoded-image cache of ``work`` and hand it to the child; what run.json records.
 
     Falls back to decoding per batch (``used: False`` with the reason) when the
@@ -1224,12 +1519,24 @@ def _attach_image_cache(proc, work, resolution, *, root, progress, timeout) -> d
         return {"used": False, "reason": f"the images differ in size and the model takes native sizes ({exc})"}
     except OSError as exc:
         return {"used": False, "reason": f"cannot write the image cache ({exc})"}
-    proc.send("cache", str(cache.array_path), cache.images.shape)
+    # The cache's index.json lists the sample ids beside the array: the model gets a hard link of the
+    # array alone (same file system), else the cache path itself (recorded as such in run.json).
+    array_path, visible = str(cache.array_path), True
+    if inputs is not None:
+        try:
+            inputs.root.mkdir(parents=True, exist_ok=True)
+            link = inputs.root / "images.npy"
+            link.unlink(missing_ok=True)
+            os.link(cache.array_path, link)
+            array_path, visible = str(link), False
+        except OSError:
+            pass
+    proc.send("cache", array_path, cache.images.shape)
     message = proc.receive(timeout, doing="opening the image cache")
     if not message[1]:
         return {"used": False, "reason": "the model process cannot open the image cache: "
                 + message[2].strip().splitlines()[-1]}
-    return cache.info()
+    return {**cache.info(), "model_sees": "the cache folder" if visible else "a private link to the array"}
 
 
 def _signature(payload: dict) -> tuple:
@@ -1314,7 +1621,8 @@ def _describe_signature(signature: tuple) -> str:
 
 def _run_batches(proc, work, chunks, todo, out, *, vocab, name, timeout, use_depth, progress, done_count,
                  tqdm, cached: bool = False, ids: list[str] | None = None,
-                 facing_ids: list[str] | None = None) -> tuple[float, float, dict]:
+                 facing_ids: list[str] | None = None, fingerprint: str | None = None,
+                 inputs: OpaqueInputs | None = None) -> tuple[float, float, dict]:
     """Have the child predict the batches ``todo``; validate them and write them as chunk files.
 
     The child gets the whole list in one ``run`` task and makes the batches
@@ -1352,9 +1660,22 @@ def _run_batches(proc, work, chunks, todo, out, *, vocab, name, timeout, use_dep
     real_of: dict[str, str] = {}  # facing -> real, built when a model first names its rows
     # (Selecting two columns of a DataFrame costs ~1 ms; stacking them 0.03 ms.)
     focus = np.column_stack([work["gaze_x"].to_numpy(np.float32), work["gaze_y"].to_numpy(np.float32)])
+    paths = None if cached else work["image"].astype(str).tolist()
+    depth = work["depth"].astype(str).tolist() if use_depth else None
+    if inputs is not None:  # the model opens files under its opaque ids' names, never the real paths
+        needed = sorted({i for k in todo for i in range(*chunks[k])})
+        if paths is not None:
+            paths = [None] * len(all_ids)
+            for i, path in zip(needed, inputs.paths([str(work["image"].iloc[i]) for i in needed],
+                                                    [facing[i] for i in needed])):
+                paths[i] = path
+        if depth is not None:
+            linked = inputs.paths([depth[i] for i in needed], [f"{facing[i]}-depth" for i in needed])
+            depth = [None] * len(all_ids)
+            for i, path in zip(needed, linked):
+                depth[i] = path
     job = {"todo": [(k, *chunks[k]) for k in todo], "ids": facing, "focus": focus,
-           "paths": None if cached else work["image"].astype(str).tolist(),
-           "depth": work["depth"].astype(str).tolist() if use_depth else None, "cached": cached}
+           "paths": paths, "depth": depth, "cached": cached}
     kept = f"finished chunks are kept in {out / CHUNK_DIR}; rerun the same command to resume"
 
     def describe(k: int) -> str:
@@ -1363,7 +1684,7 @@ def _run_batches(proc, work, chunks, todo, out, *, vocab, name, timeout, use_dep
 
     pending: list[tuple[int, dict]] = []  # received, not yet validated
     signature: list = []  # of the first batch's output
-    writer = ChunkWriter(out, vocab)
+    writer = ChunkWriter(out, vocab, fingerprint)
     in_chunk, started = 0, 0.0  # batches since the last commit, and when the first of them arrived
 
     def validate_pending() -> None:
@@ -1488,7 +1809,7 @@ def _run_batches(proc, work, chunks, todo, out, *, vocab, name, timeout, use_dep
 
 
 def _run_latency(proc, work, path: Path, *, name, timeout, n, warmup, threads, use_depth,
-                 facing_ids: Sequence[str] | None = None) -> None:
+                 facing_ids: Sequence[str] | None = None, inputs: OpaqueInputs | None = None) -> None:
     """Time batch-1 predictions in the child; write ``path`` (with the real ids of the timed samples).
 
     The model sees the opaque ids ``facing_ids`` (default :func:`model_ids` from 0), as in the batches.
@@ -1499,9 +1820,12 @@ def _run_latency(proc, work, path: Path, *, name, timeout, n, warmup, threads, u
     facing = model_ids(len(work)) if facing_ids is None else list(facing_ids)
     picks = pick_latency_samples(len(work), n)
     real_of = {facing[i]: str(work["sample_id"].iloc[i]) for i in picks}
-    rows = [(facing[i], str(work["image"].iloc[i]),
+    def opened(source: str, name: str) -> str:
+        return source if inputs is None else inputs.path(source, name)
+
+    rows = [(facing[i], opened(str(work["image"].iloc[i]), facing[i]),
              [float(work["gaze_x"].iloc[i]), float(work["gaze_y"].iloc[i])],
-             str(work["depth"].iloc[i]) if use_depth else None) for i in picks]
+             opened(str(work["depth"].iloc[i]), f"{facing[i]}-depth") if use_depth else None) for i in picks]
     proc.send("latency", rows, warmup, threads)
     limit = None if timeout is None else timeout * (len(rows) + warmup)
     message = proc.receive(limit, doing="the latency measurement")

@@ -92,7 +92,6 @@ def score(predictions, truth_path, dataset, split_name, size, vocabulary, n_bins
     """
     from benchmark.io import prepare_output_dir
     from benchmark.predictions import read_predictions
-    from benchmark.reports.scores import summary_text, write_score_outputs
     from benchmark.scoring import ScoreConfig
     from benchmark.scoring import score as run_score
     from benchmark.vocabulary import load_vocabulary
@@ -107,6 +106,24 @@ def score(predictions, truth_path, dataset, split_name, size, vocabulary, n_bins
     preds = read_predictions(predictions, vocab)
     cloud = read_predictions(cloud_path, vocab) if cloud_path else None
     out_dir = out_dir or predictions.with_name(predictions.name.split(".")[0] + "-scores")
+    created = not Path(out_dir).exists()
+    out = prepare_output_dir(out_dir, force=force)  # checked before minutes of scoring, not after
+    try:
+        _score_into(out, predictions, preds, truth, split_info, cloud, cloud_path, vocab, config, latency_path,
+                    deadline_ms, penalties, objective, latency_budget_ms, mix_seen_share, network_ms,
+                    no_figures, run_score)
+    except BaseException:
+        if created and out.is_dir() and not any(out.iterdir()):
+            out.rmdir()  # nothing was written: leave no empty folder behind
+        raise
+
+
+def _score_into(out, predictions, preds, truth, split_info, cloud, cloud_path, vocab, config, latency_path,
+                deadline_ms, penalties, objective, latency_budget_ms, mix_seen_share, network_ms, no_figures,
+                run_score) -> None:
+    from benchmark.io import recording
+    from benchmark.reports.scores import previous_outputs, remove_stale, summary_text, write_score_outputs
+
     result = run_score(preds, truth, vocab, config, source=str(predictions))
     result.summary["predictions"] = str(predictions)
     if split_info:
@@ -120,18 +137,16 @@ def score(predictions, truth_path, dataset, split_name, size, vocabulary, n_bins
                              network_ms=network_ms)
         hgn_inputs = prepare_hgn(result, cloud, latency=latency_path, options=options, source=str(cloud_path),
                                  edge_path=predictions, cloud_path=cloud_path, known_ids=truth.sample_ids)
-    import time
-
-    from benchmark.reports.scores import previous_outputs, remove_stale
-
-    out = prepare_output_dir(out_dir, force=force)
     previous = previous_outputs(out)
-    start_ns = time.time_ns() - 1_000_000  # 1 ms slack for coarse file-system clocks
-    if hgn_inputs is not None:
-        result.summary["hgn"] = run_hgn(out, result, *hgn_inputs, vocab, options=options,
-                                        config=config, make_figures=not no_figures)
-    write_score_outputs(out, result, vocab, make_figures=not no_figures, since_ns=start_ns)
-    removed = remove_stale(out, previous, result.summary.get("files", []))
+    with recording(out) as record:
+        if hgn_inputs is not None:
+            result.summary["hgn"] = run_hgn(out, result, *hgn_inputs, vocab, options=options,
+                                            config=config, make_figures=not no_figures)
+        write_score_outputs(out, result, vocab, make_figures=not no_figures, record=record)
+    removed, kept = remove_stale(out, previous, record.files)
+    for rel in kept:
+        click.echo(f"note: kept {out / rel}: an earlier run wrote it, but it has changed since, so it is not "
+                   "removed", err=True)
     click.echo(summary_text(result.summary))
     click.echo(f"wrote {out}/scores.json" + ("" if no_figures else " and figures")
                + (f"; removed {len(removed)} files of the earlier run" if removed else ""))

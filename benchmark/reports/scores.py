@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmark.io import write_json_atomic, write_table_atomic
+from benchmark.io import OutputRecord, write_json_atomic, write_table_atomic
 from benchmark.reports import figures
 from benchmark.scoring import SIDES, ScoreResult
 from benchmark.vocabulary import Vocabulary
@@ -26,42 +26,59 @@ def reliability_frame(result: ScoreResult):
     return pd.concat(parts, ignore_index=True)
 
 
-def files_written_since(out_dir: Path, since_ns: int) -> list[str]:
-    """Relative paths of the files under ``out_dir`` modified at or after ``since_ns``."""
-    return sorted(str(p.relative_to(out_dir)) for p in Path(out_dir).rglob("*")
-                  if p.is_file() and p.stat().st_mtime_ns >= since_ns)
+def previous_outputs(out_dir: Path) -> dict[str, str | None]:
+    """The files an earlier ``spbench score`` recorded in ``out_dir/scores.json``: name -> SHA-256.
 
-
-def previous_outputs(out_dir: Path) -> list[str]:
-    """The files an earlier ``spbench score`` recorded in ``out_dir/scores.json``."""
+    Records of older versions list names only (value None): such files cannot be
+    told from a person's edits, so they are never removed.
+    """
     import json
 
     try:
-        return list(json.loads((Path(out_dir) / "scores.json").read_text()).get("files", []))
+        files = json.loads((Path(out_dir) / "scores.json").read_text(encoding="utf-8")).get("files", {})
     except (OSError, ValueError, AttributeError):
-        return []
+        return {}
+    if isinstance(files, dict):
+        return {str(k): (str(v) if isinstance(v, str) else None) for k, v in files.items()}
+    if isinstance(files, list):
+        return {str(k): None for k in files}
+    return {}
 
 
-def remove_stale(out_dir: Path, previous: list[str], current: list[str]) -> list[str]:
-    """Delete files of an earlier run that this run did not write again (only
-    files that run recorded, inside ``out_dir``); return what was removed."""
+def remove_stale(out_dir: Path, previous: dict[str, str | None], current: dict[str, str]
+                 ) -> tuple[list[str], list[str]]:
+    """Delete the files of an earlier run that this run did not write again.
+
+    A file is removed only when it lies inside ``out_dir``, the earlier run
+    recorded it, and its bytes still have the SHA-256 recorded then (so a file
+    a person edited since is kept, whatever its modification time).  Returns
+    (removed, kept because changed).
+    """
+    from benchmark.io import file_sha256
+
     out_dir = Path(out_dir).resolve()
-    removed = []
+    removed, kept = [], []
     for rel in sorted(set(previous) - set(current)):
-        target = (out_dir / rel).resolve()
-        if out_dir in target.parents and target.is_file():
-            target.unlink()
-            removed.append(rel)
-    return removed
+        target = (out_dir / rel)
+        if target.is_symlink() or not target.resolve().is_relative_to(out_dir) or not target.is_file():
+            continue
+        digest = previous[rel]
+        if digest is None or file_sha256(target) != digest:
+            kept.append(rel)
+            continue
+        target.unlink()
+        removed.append(rel)
+    return removed, kept
 
 
 def write_score_outputs(out_dir: Path, result: ScoreResult, vocabulary: Vocabulary, *,
-                        make_figures: bool = True, since_ns: int | None = None) -> list[Path]:
+                        make_figures: bool = True, record: OutputRecord | None = None) -> list[Path]:
     """Write every file of a scoring run into ``out_dir`` (already prepared).
 
-    ``scores.json`` comes last and lists, under ``files``, every file written
-    since ``since_ns`` (the HGN report's too), so a later ``--force`` run can
-    remove what it does not write again.
+    ``scores.json`` comes last.  With ``record`` (the :func:`benchmark.io.recording`
+    this run writes under), it lists under ``files`` every file the run wrote
+    (the HGN report's too) with its SHA-256, so a later ``--force`` run can
+    remove exactly those it does not write again.
     """
     import pandas as pd
 
@@ -96,8 +113,9 @@ def write_score_outputs(out_dir: Path, result: ScoreResult, vocabulary: Vocabula
                     title=f"Confusion on {side} object types ({split}), accuracy {acc:.3f}")
                 written += figures.save_figure(fig, out_dir / f"confusion_{side}")
     # scores.json last: its presence marks a complete run
-    if since_ns is not None:
-        result.summary["files"] = sorted(set(files_written_since(out_dir, since_ns)) | {"scores.json"})
+    if record is not None:
+        # scores.json itself is always rewritten; it cannot hold its own hash
+        result.summary["files"] = {**dict(sorted(record.files.items())), "scores.json": None}
     written.append(write_json_atomic(out_dir / "scores.json", result.summary))
     return written
 
