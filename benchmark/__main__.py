@@ -1,4 +1,4 @@
-"""``python -m benchmark`` is the same as ``spbench``."""
+"""``python -m benchmark``: the ``spbench`` command (for environments without the console script)."""
 
 from benchmark.cli import run
 

@@ -231,6 +231,9 @@ def predictions_from_frame(frame, vocabulary: Vocabulary, *, source: str = "pred
         )
     if problems:
         raise InvalidPredictionsError(problems)
+    if len(frame) == 0:
+        raise InvalidPredictionsError(f"{source}: the table has a header but no rows; expected one row per "
+                                      "predicted sample")
     import pandas as pd
 
     probs_frame = frame[list(vocabulary.ids)]

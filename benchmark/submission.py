@@ -204,8 +204,14 @@ _StrictLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _c
 
 def read_yaml_strict(path: Path) -> object:
     """Parse a YAML file, refusing repeated keys; errors name the file and line."""
+    if path.is_symlink() or not path.is_file():
+        raise InvalidSubmissionError(f"{path}: not a regular file (a symlink or a device); a submission holds "
+                                     "plain files only")
     try:
         return yaml.load(path.read_text(encoding="utf-8"), Loader=_StrictLoader)
+    except UnicodeDecodeError as exc:
+        raise InvalidSubmissionError(f"{path}: not UTF-8 text (byte {exc.start}: {exc.reason}); save it as "
+                                     "UTF-8") from None
     except yaml.YAMLError as exc:
         raise InvalidSubmissionError(f"{path}: not valid YAML ({' '.join(str(exc).split())})") from None
 

@@ -56,7 +56,17 @@ def truth_from_frame(frame, vocabulary: Vocabulary, *, source: str = "truth") ->
     if missing:
         raise InvalidTruthError(
             f"{source}: missing columns {', '.join(missing)}; expected {', '.join(TRUTH_COLUMNS)}")
+    if len(frame) == 0:
+        raise InvalidTruthError(f"{source}: the table has a header but no rows; expected one row per sample")
     problems = []
+    for column in ("sample_id", "object_type"):
+        blank = frame[column].isna().to_numpy() | (frame[column].astype(str).str.strip() == "").to_numpy()
+        if blank.any():
+            rows = np.flatnonzero(blank)
+            problems.append(f"{source}: column {column!r} is empty or NA in {len(rows)} row(s) (first: data row "
+                            f"{rows[0] + 1}); every sample needs a {column.replace('_', ' ')}")
+    if problems:
+        raise InvalidTruthError(problems)
     ids = frame["sample_id"].astype(str).to_numpy()
     uniq, counts = np.unique(ids, return_counts=True)
     if (counts > 1).any():

@@ -79,6 +79,13 @@ def main(argv=None) -> int:
         return err.exit_code
     except click.exceptions.Exit as err:
         return err.exit_code
+    except ModuleNotFoundError as err:
+        from benchmark.errors import EXTRA_OF_MODULE, missing_extra_message
+
+        if (err.name or "").split(".")[0] not in EXTRA_OF_MODULE:
+            raise
+        click.echo(f"error: {missing_extra_message(err.name, 'this command')}", err=True)
+        return 2
     return 0
 
 

@@ -144,6 +144,13 @@ def scoring_options(command):
 @click.option("--batch-size", type=int, default=32, show_default=True, help="Samples per predict() call.")
 @click.option("--timeout", type=float, default=300.0, show_default=True,
               help="Seconds one batch may take before the model is stopped (0: no limit).")
+@click.option("--load-timeout", type=float, default=900.0, show_default=True,
+              help="Seconds the model may take to import and construct (0: no limit).")
+@click.option("--fit-timeout", type=float, default=3600.0, show_default=True,
+              help="Seconds fit(train, val) may take before the model is stopped (0: no limit).")
+@click.option("--allow-network", is_flag=True,
+              help="Let the model process reach the network (by default, on Linux, it runs in a network "
+                   "namespace with nothing to reach).")
 @click.option("--shard", help="Evaluate slice i of n (0-based), e.g. 0/4; join with `spbench merge`.")
 @click.option("--force", is_flag=True, help="Discard an earlier run in --out and start over.")
 @click.option("--no-score", is_flag=True, help="Only predict; do not score.")
@@ -163,7 +170,7 @@ def scoring_options(command):
                    "~/.cache/spbench) that the model process slices per batch; same predictions either way.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def evaluate(model, dataset, split, size, manifest, samples_path, truth, out_dir, splits, batch_size, timeout,
-             shard, force, no_score, bootstrap, calibrators, no_fit, latency_samples, latency_threads, seed,
+             load_timeout, fit_timeout, allow_network, shard, force, no_score, bootstrap, calibrators, no_fit, latency_samples, latency_threads, seed,
              options, vocabulary, no_generate, image_cache, quiet):
     """Run MODEL on the validation and test splits and score it.
 
@@ -185,7 +192,8 @@ def evaluate(model, dataset, split, size, manifest, samples_path, truth, out_dir
     frame, info = load_run_samples(dataset, split, size, manifest, samples_path, not no_generate)
     result = run_evaluate(
         model, frame, out_dir, vocabulary=vocab, splits=split_names, batch_size=batch_size,
-        timeout=timeout or None, shard=shard_tuple, force=force, model_kwargs=kwargs, seed=seed,
+        timeout=timeout or None, load_timeout=load_timeout or None, fit_timeout=fit_timeout or None,
+        allow_network=allow_network, shard=shard_tuple, force=force, model_kwargs=kwargs, seed=seed,
         fit=not no_fit, latency_samples=latency_samples, latency_threads=latency_threads,
         split_hash=info.get("split_hash"), dataset=info, progress=not quiet, image_cache=image_cache)
     resumed = f" ({result.chunks_resumed} of {result.chunks_resumed + result.chunks_computed} batches resumed)" \

@@ -462,8 +462,10 @@ def generate(out_dir: str | Path, config: GenerationConfig | None = None, *, wor
     import pandas as pd
     from tqdm import tqdm
 
+    from benchmark.errors import require_modules
     from benchmark.io import write_json_atomic, write_table_atomic
 
+    require_modules(("pybullet", "PIL"), "rendering GraspSynth")  # before a pool of workers fails on it
     config = config or GenerationConfig()
     cat = load_catalogue()
     out_dir = Path(out_dir)
