@@ -30,8 +30,8 @@ from benchmark.runner import (
     INPUTS_DIR,
     ForeignChunkError,
     PluginTimeoutError,
-    chunk_files,
     child_environment,
+    chunk_files,
     evaluate,
 )
 
@@ -272,8 +272,8 @@ def test_resume_refuses_chunks_of_another_plan(named_samples, tmp_path):
 
 @pytest.fixture()
 def scored_files(tmp_path):
-    from benchmark.predictions import validate_output, write_predictions
     from benchmark.demo import make_demo
+    from benchmark.predictions import validate_output, write_predictions
     from benchmark.vocabulary import default_vocabulary
 
     vocab = default_vocabulary()

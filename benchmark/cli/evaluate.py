@@ -170,8 +170,8 @@ def scoring_options(command):
                    "~/.cache/spbench) that the model process slices per batch; same predictions either way.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def evaluate(model, dataset, split, size, manifest, samples_path, truth, out_dir, splits, batch_size, timeout,
-             load_timeout, fit_timeout, allow_network, shard, force, no_score, bootstrap, calibrators, no_fit, latency_samples, latency_threads, seed,
-             options, vocabulary, no_generate, image_cache, quiet):
+             load_timeout, fit_timeout, allow_network, shard, force, no_score, bootstrap, calibrators, no_fit,
+             latency_samples, latency_threads, seed, options, vocabulary, no_generate, image_cache, quiet):
     """Run MODEL on the validation and test splits and score it.
 
     MODEL is a registered name (`spbench models list`), 'module:Class' or
