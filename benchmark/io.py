@@ -131,6 +131,13 @@ def write_text_atomic(target: str | Path, text: str) -> Path:
     return Path(target)
 
 
+def write_bytes_atomic(target: str | Path, data: bytes) -> Path:
+    """Write ``data`` to ``target`` atomically."""
+    with atomic_path(target) as tmp:
+        tmp.write_bytes(data)
+    return Path(target)
+
+
 def _json_default(obj):
     if isinstance(obj, np.integer):
         return int(obj)

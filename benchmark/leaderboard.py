@@ -37,6 +37,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from benchmark.stats import aggregate_seeds
+from benchmark.verify import reproduction_status
 
 #: The metric the ranking uses.
 RANK_METRIC = "semantic_projection_accuracy"
@@ -122,6 +123,10 @@ class Entry:
     latency_median_ms: float = float("nan")
     rank: int | None = None
     above_chance: bool | None = None
+    #: every seed's scores were recomputed from its predictions and the frozen split
+    rescored: bool = False
+    #: "reproduced" (the maintainer ran the plugin again and got these predictions) or "self-reported"
+    reproduction: str = "self-reported"
 
     @property
     def gap(self) -> Value:
@@ -252,7 +257,8 @@ def _entry(submission, seeds) -> Entry:
                  uses_focus_point=meta.uses_focus_point, uses_depth=meta.uses_depth,
                  latency_source=meta.latency_source, seeds=tuple(s.name for s in seeds), values=values,
                  best_calibrator=best, best_calibrator_ece_unseen=best_value,
-                 latency_median_ms=_latency_median(seeds))
+                 latency_median_ms=_latency_median(seeds), rescored=all(s.rescored for s in seeds),
+                 reproduction=reproduction_status(submission.path, seeds))
 
 
 def _ranked(entries: list[Entry], chance: float) -> tuple[Entry, ...]:
@@ -392,7 +398,8 @@ def table_records(tables: Sequence[Table]) -> list[dict]:
                    "roles": " ".join(e.roles), "parameters": e.parameters,
                    "uses_focus_point": e.uses_focus_point, "uses_depth": e.uses_depth,
                    "latency_source": e.latency_source, "latency_median_ms": _clean(e.latency_median_ms),
-                   "n_seeds": len(e.seeds), "above_chance": e.above_chance}
+                   "n_seeds": len(e.seeds), "above_chance": e.above_chance, "rescored": e.rescored,
+                   "reproduction": e.reproduction}
             for key in ("semantic_projection_accuracy", "conventional_accuracy", "gap", "ece_seen_raw",
                         "ece_unseen_raw", "ece_unseen_temperature"):
                 v = e.values.get(key)

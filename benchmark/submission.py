@@ -162,6 +162,8 @@ class SeedScores:
     records: dict = field(default_factory=dict)
     predictions_sha256: str | None = None
     predictions_included: bool = False
+    #: True when ``scores`` were recomputed here from the predictions and the frozen split
+    rescored: bool = False
 
     @property
     def split(self) -> dict:
@@ -292,6 +294,12 @@ def _scores_problems(scores: object, source: str) -> list[str]:
         if not (isinstance(entry, dict) and "estimate" in entry):
             problems.append(f"{source}: field {key!r} is missing; the run needs seen-validation and "
                             "unseen-test samples")
+            continue
+        for part in ("estimate", "low", "high"):
+            value = entry.get(part)
+            if part == "estimate" or value is not None:
+                if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 <= value <= 1:
+                    problems.append(f"{source}: field '{key}.{part}' is {value!r}; expected a number in [0, 1]")
     if not isinstance(scores.get("chance"), (int, float)):
         problems.append(f"{source}: field 'chance' is missing")
     if not scores_split_hash(scores):
@@ -300,7 +308,7 @@ def _scores_problems(scores: object, source: str) -> list[str]:
 
 
 def _seed_problems(folder: Path, name: str, record: SeedRecord, frozen: dict[str, str],
-                   vocabulary: str) -> tuple[SeedScores | None, list[str]]:
+                   vocabulary: str, *, rescore: bool = True) -> tuple[SeedScores | None, list[str]]:
     from benchmark.vocabulary import BUILTIN_VOCABULARIES, load_vocabulary
 
     seed_dir = folder / name
@@ -347,11 +355,24 @@ def _seed_problems(folder: Path, name: str, record: SeedRecord, frozen: dict[str
         problems.append(f"{where}: field 'vocabulary.grasp_types' differs from built-in vocabulary "
                         f"{vocabulary!r} (order or names); rescore with this spbench version")
 
+    from benchmark.verify import png_problem, sanitize_svg
+
     figures = []
     fig_dir = seed_dir / FIGURES_DIR
     if fig_dir.is_dir():
         figures = sorted(p.relative_to(folder).as_posix() for p in fig_dir.rglob("*")
                          if p.is_file() and p.suffix.lower() in FIGURE_SUFFIXES)
+        for rel in figures:
+            path = folder / rel
+            if path.suffix.lower() == ".png":
+                problem = png_problem(path)
+                if problem:
+                    problems.append(problem)
+            else:
+                try:
+                    sanitize_svg(path.read_bytes(), source=str(path))
+                except InvalidSubmissionError as err:
+                    problems += err.problems
     files = tuple(f for f in RUN_RECORD_FILES if (seed_dir / f).is_file())
     records = {}
     for f in files:
@@ -372,10 +393,28 @@ def _seed_problems(folder: Path, name: str, record: SeedRecord, frozen: dict[str
                             "the file changed after submitting")
     if problems:
         return None, problems
+    rescored = False
+    if rescore and frozen_key is not None:
+        if not included:
+            return None, [f"{seed_dir}: no {PREDICTIONS_FILE}; an entry on a frozen split includes its predictions "
+                          "so that the leaderboard can re-score it (`spbench submit` copies them from the run)"]
+        from benchmark.errors import SpbenchError
+        from benchmark.verify import cached_rescore, score_differences
+
+        try:
+            recomputed = cached_rescore(pred_path, record.predictions_sha256, scores, vocab["name"])
+        except SpbenchError as err:
+            return None, [f"{pred_path}: cannot be re-scored: {p}" for p in err.problems]
+        differences = score_differences(scores, recomputed)
+        if differences:
+            return None, [f"{where}: differs from re-scoring {PREDICTIONS_FILE} on frozen split {frozen_key} "
+                          f"(the file was edited, or made from other predictions): {d}" for d in differences]
+        scores = {**recomputed, **{k: scores[k] for k in ("predictions",) if k in scores}}
+        rescored = True
     return SeedScores(name=name, index=index, scores=scores, split_hash=split_hash,
                       custom_split=record.custom_split, frozen_split=frozen_key, figures=tuple(figures),
                       files=files, records=records, predictions_sha256=record.predictions_sha256,
-                      predictions_included=included), []
+                      predictions_included=included, rescored=rescored), []
 
 
 def _dataset_key(seed: SeedScores) -> tuple:
@@ -385,12 +424,24 @@ def _dataset_key(seed: SeedScores) -> tuple:
 
 
 def submission_problems(folder: str | Path, *, splits_dir: str | Path | None = None,
-                        frozen: dict[str, str] | None = None) -> tuple[Submission | None, list[str]]:
-    """Read and check one submission folder; return it (or None) and every problem found."""
+                        frozen: dict[str, str] | None = None, rescore: bool = True
+                        ) -> tuple[Submission | None, list[str]]:
+    """Read and check one submission folder; return it (or None) and every problem found.
+
+    Nothing in the folder is followed or believed: a symlink or special file
+    anywhere is a problem, and with ``rescore`` every frozen-split seed is
+    re-scored from its predictions (:mod:`benchmark.verify`).
+    """
+    from benchmark.verify import tree_problems
+
     folder = Path(folder)
     meta_path = folder / SUBMISSION_FILE
-    if not folder.is_dir():
-        return None, [f"{folder}: not a directory"]
+    if not folder.is_dir() or folder.is_symlink():
+        return None, [f"{folder}: not a directory" if not folder.is_symlink() else
+                      f"{folder}: is a symlink; a submission is a plain folder"]
+    unsafe = tree_problems(folder)
+    if unsafe:
+        return None, unsafe
     if not meta_path.is_file():
         return None, [f"{folder}: no {SUBMISSION_FILE}; make a submission with `spbench submit RUN... --name NAME`"]
     try:
@@ -413,7 +464,7 @@ def submission_problems(folder: str | Path, *, splits_dir: str | Path | None = N
         if not (folder / name).is_dir():
             problems.append(f"{meta_path}: field 'seeds.{name}' names a folder {folder / name} that does not exist")
             continue
-        seed, seed_problems = _seed_problems(folder, name, record, frozen, meta.vocabulary)
+        seed, seed_problems = _seed_problems(folder, name, record, frozen, meta.vocabulary, rescore=rescore)
         problems += seed_problems
         if seed is not None:
             seeds.append(seed)
@@ -433,9 +484,9 @@ def submission_problems(folder: str | Path, *, splits_dir: str | Path | None = N
     return Submission(path=folder, meta=meta, seeds=tuple(seeds)), []
 
 
-def load_submission(folder: str | Path, *, splits_dir: str | Path | None = None) -> Submission:
+def load_submission(folder: str | Path, *, splits_dir: str | Path | None = None, rescore: bool = True) -> Submission:
     """Read and validate one submission folder; raise InvalidSubmissionError listing every problem."""
-    submission, problems = submission_problems(folder, splits_dir=splits_dir)
+    submission, problems = submission_problems(folder, splits_dir=splits_dir, rescore=rescore)
     if problems:
         raise InvalidSubmissionError(problems)
     return submission

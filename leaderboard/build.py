@@ -136,8 +136,13 @@ def render_submission(submission, tables, *, toolkit_version: str) -> str:
                for s in submission.seeds}
     records = {s.name: list(s.files) for s in submission.seeds}
     script, script_hash = _script()
+    from benchmark.verify import reproduction_status
+
+    status = reproduction_status(submission.path, submission.seeds)
+    reproduction = ("reproduced by the maintainer (the plugin was run again on the frozen splits)"
+                    if status == "reproduced" else "self-reported (the plugin was not run again)")
     return _environment().get_template("submission.html.j2").render(
-        sub=submission, meta=submission.meta, rows=rows, mean=mean, calibrators=calibrators,
+        reproduction=reproduction, sub=submission, meta=submission.meta, rows=rows, mean=mean, calibrators=calibrators,
         placements=placements, figures=figures, records=records, toolkit_version=toolkit_version,
         script=script, script_hash=script_hash, root="../")
 
@@ -160,9 +165,10 @@ def write_site(site: Path, submissions, tables, *, toolkit_version: str) -> None
     """Write every file of the site into the (new, empty) folder ``site``."""
     import pandas as pd
 
-    from benchmark.io import write_json_atomic, write_table_atomic, write_text_atomic
+    from benchmark.io import write_bytes_atomic, write_json_atomic, write_table_atomic, write_text_atomic
     from benchmark.leaderboard import leaderboard_document, table_records
     from benchmark.submission import SCORES_FILE
+    from benchmark.verify import csv_safe_frame, sanitize_svg
 
     site.mkdir(parents=True)
     write_text_atomic(site / "static" / "style.css", (STATIC / "style.css").read_text(encoding="utf-8"))
@@ -174,12 +180,20 @@ def write_site(site: Path, submissions, tables, *, toolkit_version: str) -> None
             for rel in (*seed.figures, *(f"{seed.name}/{f}" for f in (*seed.files, SCORES_FILE))):
                 target = site / "submissions" / sub.name / rel
                 target.parent.mkdir(parents=True, exist_ok=True)
-                shutil.copyfile(sub.path / rel, target)
+                source = sub.path / rel
+                if source.is_symlink() or not source.is_file():  # validated, but never follow one
+                    raise OutputExistsError(f"{source}: not a regular file; the submission changed during the build")
+                if source.suffix.lower() == ".svg":  # scripts, handlers and external references dropped
+                    write_bytes_atomic(target, sanitize_svg(source.read_bytes(), source=str(source)))
+                elif rel.endswith(f"/{SCORES_FILE}") and seed.rescored:
+                    write_json_atomic(target, seed.scores)  # the re-scored numbers, which the pages show
+                else:
+                    shutil.copyfile(source, target)
     columns = None
     records = table_records(tables)
     frame = pd.DataFrame.from_records(records, columns=columns) if records else pd.DataFrame(
         columns=["table", "rank", "name"])
-    write_table_atomic(site / "leaderboard.csv", frame)
+    write_table_atomic(site / "leaderboard.csv", csv_safe_frame(frame))
     write_json_atomic(site / "leaderboard.json",
                       leaderboard_document(tables, submissions, toolkit_version=toolkit_version))
     write_text_atomic(site / SITE_MARKER, json.dumps({"format": SITE_FORMAT}) + "\n")

@@ -248,7 +248,7 @@ def make_run(base: Path, name: str, seed: int, size: str, strength: float, uses_
     assert main(["score", str(run / "predictions.parquet"), "--dataset", "graspsynth-v1", "--split", f"seed{seed}",
                  "--size", size, "--out", str(run / "scores"), "--bootstrap", "30", "--no-figures",
                  "--calibrators", "temperature"]) == 0
-    (run / "scores" / "reliability_unseen.png").write_bytes(b"\x89PNG fake")
+    (run / "scores" / "reliability_unseen.png").write_bytes(b"\x89PNG\r\n\x1a\n fake")
     return run
 
 

@@ -53,7 +53,7 @@ def make_run(base: Path, name: str, seed: int, *, size: str = "tiny", strength: 
     assert main(["score", str(run / "predictions.parquet"), "--dataset", "graspsynth-v1", "--split", f"seed{seed}",
                  "--size", size, "--out", str(run / "scores"), "--bootstrap", "30", "--no-figures",
                  "--calibrators", "temperature"]) == 0
-    (run / "scores" / "reliability_unseen.png").write_bytes(b"\x89PNG fake figure")
+    (run / "scores" / "reliability_unseen.png").write_bytes(b"\x89PNG\r\n\x1a\n fake figure")
     return run
 
 
@@ -169,10 +169,12 @@ def test_force_never_replaces_a_folder_that_is_not_a_submission(runs, tmp_path):
 
 
 def test_submit_small_predictions_limit(runs, tmp_path):
-    sub = make_submission(runs[:1], tmp_path, authors=["B"], licence="MIT", max_predictions_mb=0)
-    assert not (sub.path / "seed0" / "predictions.parquet").exists()
+    """A frozen-split entry must carry its predictions (it is re-scored): over the limit it is refused."""
+    with pytest.raises(InvalidSubmissionError, match="no predictions.parquet.*re-score"):
+        make_submission(runs[:1], tmp_path, authors=["B"], licence="MIT", max_predictions_mb=0)
+    sub = make_submission(runs[:1], tmp_path, authors=["B"], licence="MIT")
     assert sub.seeds[0].predictions_sha256 == file_sha256(runs[0] / "predictions.parquet")
-    assert not sub.seeds[0].predictions_included
+    assert sub.seeds[0].predictions_included and sub.seeds[0].rescored
 
 
 def test_submit_needs_authors_and_licence(runs, tmp_path):

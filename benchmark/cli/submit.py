@@ -92,9 +92,41 @@ def validate(paths):
     for p in paths:
         folders += [p] if (p / SUBMISSION_FILE).is_file() else submission_folders(p)
     subs = load_submissions(folders)
+    from benchmark.verify import reproduction_status
+
     for sub in subs:
-        click.echo(f"ok  {sub.name}  ({', '.join(s.name for s in sub.seeds)})")
+        rescored = sum(s.rescored for s in sub.seeds)
+        click.echo(f"ok  {sub.name}  ({', '.join(s.name for s in sub.seeds)}; re-scored {rescored} of "
+                   f"{len(sub.seeds)}; {reproduction_status(sub.path, sub.seeds)})")
     click.echo(f"{len(subs)} submission{'s' if len(subs) != 1 else ''} valid")
+
+
+@leaderboard.command("reproduce")
+@click.argument("names", nargs=-1, required=True)
+@click.option("--submissions", "submissions_dir", default="submissions", show_default=True,
+              type=click.Path(exists=True, file_okay=False, path_type=Path), help="Folder of submissions.")
+@click.option("--quiet", is_flag=True, help="No progress bars.")
+def reproduce(names, submissions_dir, quiet):
+    """Run the plugins of the submissions NAMES again on their frozen splits (the maintainer's check).
+
+    Each seed's run.json names the model spec, options and seed. The new
+    predictions are compared with the submitted ones (largest absolute
+    difference in probability at most 1e-5); the result is written to
+    NAME/reproduced.json, and the site marks the entry "reproduced" while its
+    predictions stay those that were checked (else "self-reported").
+    Renders GraspSynth if it is not cached; needs the plugin's extras.
+    """
+    from benchmark.verify import reproduce_submission
+
+    failed = []
+    for name in names:
+        record = reproduce_submission(Path(submissions_dir) / name, progress=not quiet, echo=click.echo)
+        click.echo(f"{name}: {'reproduced' if record['reproduced'] else 'NOT reproduced'} "
+                   f"(wrote {Path(submissions_dir) / name / 'reproduced.json'})")
+        if not record["reproduced"]:
+            failed.append(name)
+    if failed:
+        raise SystemExit(1)
 
 
 @leaderboard.command("build")

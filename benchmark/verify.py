@@ -1,0 +1,369 @@
+"""What the leaderboard checks instead of trusting: re-scoring, clean figures, safe cells, reproduction.
+
+A submission is data, never files to follow or numbers to believe:
+
+- :func:`tree_problems`: a submission folder holds plain files and folders
+  only (no symlink, device, FIFO or socket anywhere in it);
+- :func:`rescore` / :func:`score_differences`: the scores of a frozen-split
+  entry are recomputed from its ``predictions.parquet`` and the frozen split
+  (the truth hash and ``n`` too) with the options its ``scores.json``
+  records, and any difference refuses the entry; the site shows the
+  recomputed numbers;
+- :func:`png_problem`, :func:`sanitize_svg`: figures are PNG files (checked by
+  signature) or SVG passed through a sanitiser that drops scripts, event
+  attributes, foreign objects and external references;
+- :func:`csv_safe`: text cells that a spreadsheet would run as a formula
+  (``= + - @``, tab, carriage return) are written as text;
+- :func:`reproduce_submission`: the maintainer's check of an entry whose
+  plugin is available: the plugin is run again on the frozen splits and its
+  predictions are compared with the submitted ones; the result is recorded in
+  ``reproduced.json`` and the site marks the entry "reproduced" (else
+  "self-reported").
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import math
+import os
+import re
+import tempfile
+from collections.abc import Iterator
+from pathlib import Path
+from xml.etree import ElementTree
+
+import numpy as np
+
+from benchmark.errors import InvalidSubmissionError, SpbenchError
+
+#: scores.json fields that describe where and with what a file was made, not what it measures.
+RESCORE_IGNORED = ("toolkit_version", "predictions", "files")
+#: Two numbers agree when |a - b| <= ATOL + RTOL * |b| (re-scoring on another machine may differ in the
+#: last bits of an iterative fit; an edited number differs by far more).
+ATOL, RTOL = 1e-9, 1e-7
+#: Largest difference between submitted and reproduced probabilities that still counts as reproduced
+#: (predictions are stored as float32).
+REPRODUCE_ATOL = 1e-5
+REPRODUCED_FILE = "reproduced.json"
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+
+
+# ----------------------------------------------------------------------------- the folder itself
+
+
+def tree_problems(folder: Path) -> list[str]:
+    """Symlinks and special files in (or as) a submission folder: each is a problem, nothing is followed."""
+    folder = Path(folder)
+    if folder.is_symlink():
+        return [f"{folder}: is a symlink; a submission is a plain folder"]
+    problems = []
+    for root, dirs, files in os.walk(folder, followlinks=False):
+        for name in sorted(dirs + files):
+            path = Path(root) / name
+            if path.is_symlink():
+                problems.append(f"{path}: is a symlink (to {os.readlink(path)!r}); a submission holds plain "
+                                "files only: copy the file in")
+            elif not (path.is_dir() or path.is_file()):
+                problems.append(f"{path}: is not a regular file (a device, FIFO or socket)")
+    return problems
+
+
+# ----------------------------------------------------------------------------- figures
+
+
+def png_problem(path: Path) -> str | None:
+    """None if ``path`` starts with the PNG signature, else the problem."""
+    with open(path, "rb") as fh:
+        head = fh.read(len(PNG_SIGNATURE))
+    if head != PNG_SIGNATURE:
+        return f"{path}: not a PNG file (its first bytes are not the PNG signature)"
+    return None
+
+
+_SVG_NS = "http://www.w3.org/2000/svg"
+_XLINK = "{http://www.w3.org/1999/xlink}href"
+#: Elements dropped with everything inside them.
+_DROPPED = {"script", "foreignobject", "iframe", "object", "embed", "audio", "video", "handler", "listener",
+            "set", "animate", "animatemotion", "animatetransform", "discard"}
+_SAFE_DATA = re.compile(r"^data:image/(png|jpeg|gif);base64,[A-Za-z0-9+/=\s]*$")
+_URL = re.compile(r"url\(\s*(['\"]?)(?!#)[^)]*\1\s*\)", re.IGNORECASE)
+
+
+def _local(tag: str) -> str:
+    return tag.rsplit("}", 1)[-1].lower()
+
+
+def _clean_style(text: str) -> str:
+    text = re.sub(r"@import[^;]*;?", "", text, flags=re.IGNORECASE)
+    text = re.sub(r"expression\s*\(", "(", text, flags=re.IGNORECASE)
+    return _URL.sub("none", text)
+
+
+def _safe_link(value: str) -> bool:
+    value = value.strip()
+    return value.startswith("#") or bool(_SAFE_DATA.match(value))
+
+
+def sanitize_svg(data: bytes, *, source: str = "figure") -> bytes:
+    """An SVG with scripts, event attributes (``on*``), foreign objects, animations and every external
+    reference (links, ``url(...)`` to other documents, ``@import``) removed; what matplotlib draws stays.
+
+    Raises :class:`InvalidSubmissionError` for a file that is not an SVG document.  Entity declarations
+    are refused outright (no entity expansion).
+    """
+    if b"<!ENTITY" in data or b"<!entity" in data:
+        raise InvalidSubmissionError(f"{source}: SVG declares XML entities; export the figure again without them")
+    try:
+        root = ElementTree.fromstring(data)
+    except ElementTree.ParseError as exc:
+        raise InvalidSubmissionError(f"{source}: not a well-formed SVG ({exc})") from None
+    if _local(root.tag) != "svg":
+        raise InvalidSubmissionError(f"{source}: the root element is <{_local(root.tag)}>, not <svg>")
+
+    def clean(element) -> None:
+        for child in list(element):
+            if not isinstance(child.tag, str) or _local(child.tag) in _DROPPED:
+                element.remove(child)
+                continue
+            clean(child)
+        for key in list(element.attrib):
+            name = _local(key)
+            value = element.attrib[key]
+            if name.startswith("on") or (name == "href" and not _safe_link(value)):
+                del element.attrib[key]
+            elif name == "style" or "url(" in value.lower():
+                element.attrib[key] = _clean_style(value)
+        if _local(element.tag) == "style" and element.text:
+            element.text = _clean_style(element.text)
+        if _local(element.tag) == "a":  # a link is a way out of the page: keep its content, drop the link
+            for key in list(element.attrib):
+                if _local(key) in ("href", "target"):
+                    del element.attrib[key]
+
+    clean(root)
+    ElementTree.register_namespace("", _SVG_NS)
+    ElementTree.register_namespace("xlink", "http://www.w3.org/1999/xlink")
+    return ElementTree.tostring(root, encoding="utf-8", xml_declaration=True)
+
+
+# ----------------------------------------------------------------------------- CSV cells
+
+
+_FORMULA_START = ("=", "+", "-", "@", "\t", "\r")
+
+
+def csv_safe(value):
+    """A text cell that a spreadsheet would take for a formula, prefixed with ``'``; anything else unchanged."""
+    if isinstance(value, str) and value.startswith(_FORMULA_START):
+        return "'" + value
+    return value
+
+
+def csv_safe_frame(frame):
+    """A copy of ``frame`` with :func:`csv_safe` applied to its text (object) columns."""
+    import pandas as pd
+
+    frame = frame.copy()
+    for column in frame.columns:
+        if frame[column].dtype == object or pd.api.types.is_string_dtype(frame[column].dtype):
+            frame[column] = frame[column].map(csv_safe)
+    return frame
+
+
+# ----------------------------------------------------------------------------- re-scoring
+
+
+def config_of(scores: dict):
+    """The :class:`~benchmark.scoring.ScoreConfig` a scores.json was computed with (from what it records)."""
+    from benchmark.scoring import ScoreConfig
+
+    boot = scores.get("bootstrap") or {}
+    calibrators = tuple(k for k in (scores.get("calibration") or {}) if k != "raw")
+    try:
+        return ScoreConfig(n_bins=int(scores.get("n_bins", 10)), calibrators=calibrators,
+                           n_resamples=int(boot.get("n_resamples", 1000)), seed=int(boot.get("seed", 0)),
+                           bootstrap_unit=str(boot.get("unit", "object")),
+                           confidence=float(boot.get("confidence", 0.95)))
+    except (TypeError, ValueError, SpbenchError) as exc:
+        raise InvalidSubmissionError(f"scores.json: its 'bootstrap' or 'n_bins' fields are not valid ({exc})") from None
+
+
+def rescore(predictions_path: Path, scores: dict, vocabulary) -> dict:
+    """Recompute a frozen-split entry's scores.json from its predictions and the frozen split.
+
+    The truth comes from the split file (checked against the manifest), never
+    from the submission; the scoring options are those the scores.json records.
+    """
+    from benchmark.cli.score import load_truth
+    from benchmark.predictions import read_predictions
+    from benchmark.scoring import score
+
+    split = scores.get("split") or {}
+    truth, info = load_truth(None, split.get("dataset"), split.get("split"), split.get("size"), vocabulary)
+    preds = read_predictions(predictions_path, vocabulary)
+    summary = score(preds, truth, vocabulary, config_of(scores), source=str(predictions_path)).summary
+    summary["split"] = info
+    return summary
+
+
+#: Re-scored documents of this process: (predictions SHA-256, scores options and split) -> summary.
+_RESCORED: dict[tuple, dict] = {}
+
+
+def cached_rescore(predictions_path: Path, predictions_sha256: str | None, scores: dict, vocabulary: str) -> dict:
+    """:func:`rescore`, computed once per process for the same predictions bytes and scoring options
+    (``spbench submit`` validates, then the main job's build validates the same entries again)."""
+    import copy
+    import json
+
+    from benchmark.io import file_sha256
+    from benchmark.vocabulary import load_vocabulary
+
+    digest = file_sha256(predictions_path)
+    if predictions_sha256 is not None and digest != predictions_sha256:
+        raise InvalidSubmissionError(f"{predictions_path}: SHA-256 {digest[:12]}… is not the recorded "
+                                     f"{predictions_sha256[:12]}…")
+    options = {k: scores.get(k) for k in ("bootstrap", "n_bins", "split", "vocabulary")}
+    options["calibrators"] = list(scores.get("calibration") or {})
+    key = (digest, json.dumps(options, sort_keys=True, default=str), vocabulary)
+    if key not in _RESCORED:
+        _RESCORED[key] = rescore(predictions_path, scores, load_vocabulary(vocabulary))
+    return copy.deepcopy(_RESCORED[key])
+
+
+def _leaves(value, path: str = "") -> Iterator[tuple[str, object]]:
+    if isinstance(value, dict):
+        for key, item in value.items():
+            yield from _leaves(item, f"{path}.{key}" if path else str(key))
+    elif isinstance(value, list):
+        for k, item in enumerate(value):
+            yield from _leaves(item, f"{path}[{k}]")
+    else:
+        yield path, value
+
+
+def _same(a, b) -> bool:
+    if isinstance(a, bool) or isinstance(b, bool):
+        return a is b
+    if isinstance(a, (int, float)) and isinstance(b, (int, float)):
+        if not (math.isfinite(a) and math.isfinite(b)):
+            return (math.isnan(a) and math.isnan(b)) or a == b
+        return abs(a - b) <= ATOL + RTOL * abs(b)
+    return a == b
+
+
+def score_differences(submitted: dict, recomputed: dict, *, limit: int = 8) -> list[str]:
+    """Fields where a submitted scores.json differs from the recomputed one (missing and extra ones too)."""
+    from benchmark.io import to_jsonable
+
+    mine = {k: v for k, v in _leaves(to_jsonable(submitted)) if k.split(".")[0].split("[")[0] not in RESCORE_IGNORED}
+    truth = {k: v for k, v in _leaves(to_jsonable(recomputed))
+             if k.split(".")[0].split("[")[0] not in RESCORE_IGNORED}
+    lines = []
+    for key in sorted(set(mine) | set(truth)):
+        if key not in truth:
+            lines.append(f"{key}: submitted {mine[key]!r}, not produced by scoring")
+        elif key not in mine:
+            lines.append(f"{key}: missing (re-scoring gives {truth[key]!r})")
+        elif not _same(mine[key], truth[key]):
+            lines.append(f"{key}: submitted {mine[key]!r}, re-scoring gives {truth[key]!r}")
+    if len(lines) > limit:
+        lines = [*lines[:limit], f"... and {len(lines) - limit} more fields"]
+    return lines
+
+
+# ----------------------------------------------------------------------------- reproduction
+
+
+def _plugin_spec(spec: str, folder: Path) -> str:
+    """A run's model spec, with a plugin file looked up in the submission's ``plugin/`` folder."""
+    from benchmark.registry import _split_spec, is_file_spec
+
+    if not is_file_spec(spec):
+        return spec
+    left, attr = _split_spec(spec)
+    local = folder / "plugin" / Path(left).name
+    if not local.is_file():
+        raise InvalidSubmissionError(
+            f"{folder}: the run used the plugin file {left}; put it in {folder / 'plugin'}/ to reproduce it")
+    return f"{local}:{attr}"
+
+
+def reproduce_submission(folder: str | Path, *, work: str | Path | None = None, progress: bool = True,
+                         echo=print) -> dict:
+    """Run a submission's plugin again on its frozen splits and compare with the submitted predictions.
+
+    Needs each seed's ``run.json`` (spec, options, seed, batch size, splits).
+    Writes ``FOLDER/reproduced.json`` (atomically) and returns it: per seed the
+    largest absolute difference in probability and whether it is within
+    :data:`REPRODUCE_ATOL`, the predictions' SHA-256 that was checked, and where
+    and with what it ran.
+    """
+    import pandas as pd
+
+    from benchmark import __version__, datasets
+    from benchmark.io import file_sha256, write_json_atomic
+    from benchmark.runner import environment_info, evaluate
+    from benchmark.submission import PREDICTIONS_FILE, load_submission
+    from benchmark.vocabulary import load_vocabulary
+
+    folder = Path(folder)
+    submission = load_submission(folder)
+    vocab = load_vocabulary(submission.meta.vocabulary)
+    seeds: dict = {}
+    with tempfile.TemporaryDirectory(prefix="spbench-reproduce-", dir=work) as tmp:
+        for seed in submission.seeds:
+            run = seed.records.get("run.json")
+            if not run or not run.get("spec"):
+                raise InvalidSubmissionError(f"{folder / seed.name}: no run.json with the model spec; only an "
+                                             "entry made from `spbench evaluate` runs can be reproduced")
+            if not seed.predictions_included or seed.frozen_split is None:
+                raise InvalidSubmissionError(f"{folder / seed.name}: a frozen-split seed with its predictions is "
+                                             "needed to reproduce it")
+            split = seed.split
+            spec = _plugin_spec(str(run["spec"]), folder)
+            echo(f"reproducing {submission.name} {seed.name}: {spec} on {split.get('split_name')}")
+            samples = datasets.load_samples(split["dataset"], split["split"], size=split["size"])
+            out = Path(tmp) / seed.name
+            evaluate(spec, samples, out, vocabulary=vocab, splits=tuple(run.get("splits") or ("val", "test")),
+                     batch_size=int(run.get("batch_size", 32)), model_kwargs=dict(run.get("model_kwargs") or {}),
+                     seed=int((run.get("seeds") or {}).get("seed", 0)), fit=bool(run.get("fit", True)),
+                     latency_samples=0, split_hash=seed.split_hash, progress=progress)
+            mine = pd.read_parquet(folder / seed.name / PREDICTIONS_FILE)
+            again = pd.read_parquet(out / PREDICTIONS_FILE)
+            same_ids = mine["sample_id"].astype(str).tolist() == again["sample_id"].astype(str).tolist()
+            diff = float("inf")
+            if same_ids:
+                a = mine[list(vocab.ids)].to_numpy(np.float64)
+                b = again[list(vocab.ids)].to_numpy(np.float64)
+                diff = float(np.max(np.abs(a - b))) if len(a) else 0.0
+            seeds[seed.name] = {"predictions_sha256": file_sha256(folder / seed.name / PREDICTIONS_FILE),
+                                "same_sample_ids": same_ids, "max_abs_difference": diff,
+                                "reproduced": bool(same_ids and diff <= REPRODUCE_ATOL)}
+            echo(f"  max |difference| {diff:.3g}: {'reproduced' if seeds[seed.name]['reproduced'] else 'DIFFERS'}")
+    record = {"format": "spbench-reproduced/1", "name": submission.name,
+              "reproduced": all(s["reproduced"] for s in seeds.values()), "tolerance": REPRODUCE_ATOL,
+              "date": _dt.date.today().isoformat(), "toolkit_version": __version__,
+              "machine": {k: environment_info()[k] for k in ("python", "platform", "cpu")}, "seeds": seeds}
+    write_json_atomic(folder / REPRODUCED_FILE, record)  # an infinite difference (other ids) is stored as null
+    return record
+
+
+def reproduction_status(folder: Path, seeds) -> str:
+    """"reproduced" when ``reproduced.json`` says so for exactly these seeds' current predictions, else
+    "self-reported"."""
+    import json
+
+    path = Path(folder) / REPRODUCED_FILE
+    if not path.is_file() or path.is_symlink():
+        return "self-reported"
+    try:
+        record = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError):
+        return "self-reported"
+    checked = record.get("seeds") or {}
+    for seed in seeds:
+        entry = checked.get(seed.name) or {}
+        if not entry.get("reproduced") or entry.get("predictions_sha256") != seed.predictions_sha256:
+            return "self-reported"
+    return "reproduced" if seeds and record.get("reproduced") is True else "self-reported"

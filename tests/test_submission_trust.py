@@ -1,0 +1,240 @@
+"""Trust (issue 11, item 6): a submission is data, never files to follow or numbers to believe.
+
+Each hostile submission below passed `leaderboard validate` before (and was
+published by `build`); each is now refused, or cleaned where cleaning is the
+rule (SVG figures, CSV cells).
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+import yaml
+
+from benchmark.cli import main
+from benchmark.datasets import truth_table
+from benchmark.errors import InvalidSubmissionError
+from benchmark.io import file_sha256
+from benchmark.submission import load_submission, make_submission
+from benchmark.verify import csv_safe, sanitize_svg, score_differences
+from benchmark.vocabulary import load_vocabulary
+from leaderboard.build import build_site
+
+V1 = load_vocabulary("v1")
+
+HOSTILE_SVG = b"""<?xml version="1.0"?>
+<svg xmlns="http://www.w3.org/2000/svg" xmlns:xlink="http://www.w3.org/1999/xlink" width="10" height="10"
+     onload="alert(1)">
+  <script>alert(2)</script>
+  <style>@import url(https://evil.example/x.css); .a { fill: url(https://evil.example/p.svg#g) }</style>
+  <foreignObject><body xmlns="http://www.w3.org/1999/xhtml"><iframe src="https://evil.example"/></body></foreignObject>
+  <a xlink:href="javascript:alert(3)"><rect width="5" height="5" onclick="alert(4)"/></a>
+  <image xlink:href="https://evil.example/track.png" width="1" height="1"/>
+  <use xlink:href="#glyph"/>
+  <set attributeName="onmouseover" to="alert(5)"/>
+  <path id="glyph" d="M0 0L1 1" style="stroke: url(#grad); fill: url('https://evil.example/f')"/>
+</svg>
+"""
+
+
+def _run(base: Path, seed: int = 0) -> Path:
+    truth = truth_table("graspsynth-v1", f"seed{seed}", size="tiny")
+    rng = np.random.default_rng(seed)
+    labels = V1.encode(truth["grasp_type"])
+    probs = rng.dirichlet(np.ones(13), size=len(truth))
+    probs[np.arange(len(truth)), labels] += rng.random(len(truth)) * 1.5
+    probs /= probs.sum(axis=1, keepdims=True)
+    frame = pd.DataFrame(probs, columns=list(V1.ids))
+    frame.insert(0, "sample_id", truth["sample_id"].to_numpy())
+    run = base / f"toy-seed{seed}"
+    run.mkdir(parents=True)
+    frame.to_parquet(run / "predictions.parquet", index=False)
+    meta = {"name": "toy", "version": "1", "parameters": 10, "roles": ["edge"], "uses_focus_point": True,
+            "uses_depth": False, "latency_source": "measured", "vocabulary": "v1",
+            "description": "=HYPERLINK(\"https://evil.example\",\"click\")"}
+    (run / "run.json").write_text(json.dumps({"model": meta}))
+    assert main(["score", str(run / "predictions.parquet"), "--dataset", "graspsynth-v1", "--split", f"seed{seed}",
+                 "--size", "tiny", "--out", str(run / "scores"), "--bootstrap", "20", "--no-figures",
+                 "--calibrators", "temperature"]) == 0
+    return run
+
+
+@pytest.fixture(scope="module")
+def clean(tmp_path_factory) -> Path:
+    """A valid one-seed submission (predictions included), made by `spbench submit`'s library call."""
+    base = tmp_path_factory.mktemp("trust-subs")
+    sub = make_submission([_run(base / "runs")], base / "subs", authors=["A"], licence="MIT")
+    return sub.path
+
+
+@pytest.fixture()
+def entry(clean, tmp_path) -> Path:
+    """A fresh copy of the clean submission to tamper with."""
+    target = tmp_path / "subs" / clean.name
+    shutil.copytree(clean, target)
+    return target
+
+
+def _problems(folder: Path) -> str:
+    with pytest.raises(InvalidSubmissionError) as err:
+        load_submission(folder)
+    return str(err.value)
+
+
+def _edit_scores(folder: Path, change) -> None:
+    path = folder / "seed0" / "scores.json"
+    data = json.loads(path.read_text())
+    change(data)
+    path.write_text(json.dumps(data))
+
+
+def test_the_clean_submission_is_valid_and_rescored(clean):
+    sub = load_submission(clean)
+    assert [s.rescored for s in sub.seeds] == [True]
+
+
+def test_symlinked_figure_and_record_are_refused(entry, tmp_path):
+    secret = tmp_path / "private.json"
+    secret.write_text('{"password": "hunter2"}')
+    (entry / "seed0" / "figures").mkdir(exist_ok=True)
+    (entry / "seed0" / "figures" / "x.png").symlink_to("/etc/passwd")
+    (entry / "seed0" / "run.json").unlink(missing_ok=True)
+    (entry / "seed0" / "run.json").symlink_to(secret)
+    text = _problems(entry)
+    assert "x.png: is a symlink" in text and "run.json: is a symlink" in text
+    with pytest.raises(InvalidSubmissionError):
+        build_site(entry.parent, tmp_path / "site")
+    assert not (tmp_path / "site").exists()
+
+
+def test_symlinked_submission_yaml_is_not_read(entry, capsys):
+    (entry / "submission.yaml").unlink()
+    (entry / "submission.yaml").symlink_to("/etc/shadow" if Path("/etc/shadow").exists() else "/etc/passwd")
+    assert main(["leaderboard", "validate", str(entry)]) == 2
+    err = capsys.readouterr().err
+    assert "is a symlink" in err
+    assert "root:" not in err and "unknown field" not in err  # not a line of the file it points to
+
+
+def test_a_fifo_in_a_submission_is_refused(entry):
+    import os
+
+    os.mkfifo(entry / "seed0" / "pipe")
+    assert "not a regular file" in _problems(entry)
+
+
+def test_edited_scores_are_refused_by_validate_and_build(entry, tmp_path, capsys):
+    def edit(data):
+        data["semantic_projection_accuracy"]["estimate"] = 0.99
+
+    _edit_scores(entry, edit)
+    text = _problems(entry)
+    assert "semantic_projection_accuracy.estimate: submitted 0.99, re-scoring gives" in text
+    assert main(["leaderboard", "validate", str(entry)]) == 2
+    assert main(["leaderboard", "build", "--submissions", str(entry.parent), "--out", str(tmp_path / "s")]) == 2
+    assert not (tmp_path / "s").exists()
+
+
+@pytest.mark.parametrize("field, value", [("truth_hash", "0" * 64), ("n", {"val": 1, "test": 5})])
+def test_forged_truth_hash_and_counts_are_refused(entry, field, value):
+    def edit(data):
+        data[field] = value if field != "n" else {**data["n"], **value}
+
+    _edit_scores(entry, edit)
+    assert f"{field}" in _problems(entry)
+
+
+def test_estimate_as_a_string_is_refused_not_dropped(entry):
+    def edit(data):
+        data["semantic_projection_accuracy"]["estimate"] = "0.5"
+
+    _edit_scores(entry, edit)
+    assert "'semantic_projection_accuracy.estimate' is '0.5'; expected a number" in _problems(entry)
+
+
+def test_edited_predictions_are_refused(entry):
+    path = entry / "seed0" / "predictions.parquet"
+    frame = pd.read_parquet(path)
+    frame.iloc[0, 1:] = frame.iloc[0, 1:].to_numpy()[::-1]
+    frame.to_parquet(path, index=False)
+    assert "does not match 'seeds.seed0.predictions_sha256'" in _problems(entry)
+
+
+def test_predictions_and_hash_edited_together_are_refused_by_rescoring(entry):
+    """Consistent lies: new predictions with their hash recorded, old scores kept."""
+    path = entry / "seed0" / "predictions.parquet"
+    frame = pd.read_parquet(path)
+    probs = frame[list(V1.ids)].to_numpy()
+    frame[list(V1.ids)] = np.roll(probs, 1, axis=1)
+    frame.to_parquet(path, index=False)
+    meta = yaml.safe_load((entry / "submission.yaml").read_text())
+    meta["seeds"]["seed0"]["predictions_sha256"] = file_sha256(path)
+    (entry / "submission.yaml").write_text(yaml.safe_dump(meta, sort_keys=False))
+    assert "differs from re-scoring" in _problems(entry)
+
+
+def test_frozen_split_entry_without_predictions_is_refused(entry):
+    (entry / "seed0" / "predictions.parquet").unlink()
+    assert "includes its predictions so that the leaderboard can re-score it" in _problems(entry)
+
+
+def test_hostile_svg_is_sanitised_on_the_site(entry, tmp_path):
+    (entry / "seed0" / "figures").mkdir(exist_ok=True)
+    (entry / "seed0" / "figures" / "fig.svg").write_bytes(HOSTILE_SVG)
+    build_site(entry.parent, tmp_path / "site")
+    published = (tmp_path / "site" / "submissions" / entry.name / "seed0" / "figures" / "fig.svg").read_text()
+    for bad in ("<script", "onload", "onclick", "foreignObject", "iframe", "evil.example", "javascript:",
+                "@import", "<set", "alert("):
+        assert bad not in published, bad
+    assert 'href="#glyph"' in published and "url(#grad)" in published  # internal references stay
+    assert "<path" in published and "<rect" in published
+
+
+def test_sanitize_svg_refuses_entities_and_non_svg():
+    with pytest.raises(InvalidSubmissionError, match="entities"):
+        sanitize_svg(b'<!DOCTYPE svg [<!ENTITY a "aaaa">]><svg xmlns="http://www.w3.org/2000/svg">&a;</svg>')
+    with pytest.raises(InvalidSubmissionError, match="not <svg>"):
+        sanitize_svg(b"<html/>")
+    with pytest.raises(InvalidSubmissionError, match="well-formed"):
+        sanitize_svg(b"<svg")
+
+
+def test_matplotlib_svg_survives_sanitising(tmp_path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots()
+    ax.plot([0, 1], [1, 0])
+    ax.set_title("reliability")
+    fig.savefig(tmp_path / "f.svg", format="svg")
+    plt.close(fig)
+    raw = (tmp_path / "f.svg").read_bytes()
+    clean = sanitize_svg(raw)
+    assert clean.count(b"<path") == raw.count(b"<path") and clean.count(b"<use") == raw.count(b"<use")
+
+
+def test_formula_cells_are_text_in_the_csv(entry, tmp_path):
+    meta = yaml.safe_load((entry / "submission.yaml").read_text())
+    meta["version"] = "=cmd|' /C calc'!A0"
+    (entry / "submission.yaml").write_text(yaml.safe_dump(meta, sort_keys=False))
+    build_site(entry.parent, tmp_path / "site")
+    frame = pd.read_csv(tmp_path / "site" / "leaderboard.csv", dtype=str)
+    assert frame["version"].tolist() == ["'=cmd|' /C calc'!A0"]
+    assert csv_safe("-1") == "'-1" and csv_safe(-1.0) == -1.0 and csv_safe("fine") == "fine"
+
+
+def test_score_differences_by_hand():
+    a = {"x": {"estimate": 0.5, "low": 0.4}, "n": {"test": 10}, "toolkit_version": "0.0.1"}
+    assert score_differences(a, {"x": {"estimate": 0.5 + 1e-12, "low": 0.4}, "n": {"test": 10},
+                                 "toolkit_version": "9"}) == []
+    lines = score_differences(a, {"x": {"estimate": 0.6, "low": 0.4}, "n": {"test": 11}})
+    assert lines == ["n.test: submitted 10, re-scoring gives 11", "x.estimate: submitted 0.5, re-scoring gives 0.6"]
+    assert score_differences({"a": 1}, {"b": 1}) == ["a: submitted 1, not produced by scoring",
+                                                     "b: missing (re-scoring gives 1)"]
