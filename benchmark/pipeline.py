@@ -84,9 +84,9 @@ def run_pipeline(config: PipelineConfig, *, echo: Callable[[str], None] = print)
     from benchmark.cli.score import score
     from benchmark.cli.submit import leaderboard, submit
     from benchmark.data.graspsynth import ensure_generated
+    from benchmark.io import check_writable_dir
 
-    out = Path(config.out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = check_writable_dir(Path(config.out))  # a one-line error now, not a traceback after minutes
     result = PipelineResult(out=out)
     runs_dir, subs_dir = out / "runs", out / "submissions"
 

@@ -238,3 +238,64 @@ def test_score_differences_by_hand():
     assert lines == ["n.test: submitted 10, re-scoring gives 11", "x.estimate: submitted 0.5, re-scoring gives 0.6"]
     assert score_differences({"a": 1}, {"b": 1}) == ["a: submitted 1, not produced by scoring",
                                                      "b: missing (re-scoring gives 1)"]
+
+
+# ------------------------------------------------------------------------------------------ reproduction
+
+
+@pytest.fixture()
+def fake_tiny(tmp_path, monkeypatch):
+    """GraspSynth tiny's sample ids with small random images (no rendering), as `ensure_generated` returns."""
+    from PIL import Image
+
+    from benchmark import datasets
+    from benchmark.data import graspsynth
+
+    folder = tmp_path / "gs-tiny"
+    table = datasets.dataset_sample_table(size="tiny").copy()
+    table["image"] = [f"images/{o}/{s}.png" for o, s in zip(table["object_type"], table["sample_id"])]
+    rng = np.random.default_rng(0)
+    for rel in table["image"]:
+        (folder / rel).parent.mkdir(parents=True, exist_ok=True)
+        Image.fromarray(rng.integers(0, 256, size=(6, 6, 3), dtype=np.uint8)).save(folder / rel)
+    table["gaze_x"], table["gaze_y"] = 0.5, 0.5
+    table.to_parquet(folder / "metadata.parquet", index=False)
+    monkeypatch.setattr(graspsynth, "ensure_generated", lambda size, seed=0, appearance="fixed": folder)
+    return folder
+
+
+def test_reproduce_marks_an_entry_reproduced_until_its_predictions_change(fake_tiny, tmp_path, capsys):
+    from benchmark import datasets
+    from benchmark.runner import evaluate
+    from benchmark.verify import REPRODUCED_FILE, reproduction_status
+
+    plugin = Path(__file__).parent / "plugins" / "valid.py"
+    samples = datasets.load_samples("graspsynth-v1", "seed0", size="tiny")
+    run = tmp_path / "runs" / "valid-seed0"
+    evaluate(f"{plugin}:ValidModel", samples, run, latency_samples=0, progress=False,
+             split_hash=samples.attrs["split_hash"])
+    assert main(["score", str(run / "predictions.parquet"), "--dataset", "graspsynth-v1", "--split", "seed0",
+                 "--size", "tiny", "--out", str(run / "scores"), "--bootstrap", "10", "--no-figures",
+                 "--calibrators", "temperature"]) == 0
+    sub = make_submission([run], tmp_path / "subs", authors=["A"], licence="MIT")
+    assert reproduction_status(sub.path, sub.seeds) == "self-reported"
+    with pytest.raises(InvalidSubmissionError, match="plugin/"):  # a plugin file must come with the entry
+        main_reproduce(sub.path)
+    (sub.path / "plugin").mkdir()
+    shutil.copy(plugin, sub.path / "plugin" / "valid.py")
+    record = main_reproduce(sub.path)
+    assert record["reproduced"] and record["seeds"]["seed0"]["max_abs_difference"] == 0.0
+    loaded = load_submission(sub.path)
+    assert reproduction_status(sub.path, loaded.seeds) == "reproduced"
+    build_site(sub.path.parent, tmp_path / "site")
+    assert ">reproduced</span>" in (tmp_path / "site" / "index.html").read_text()
+    # other predictions than the ones that were checked are self-reported again
+    assert reproduction_status(sub.path, [type("S", (), {"name": "seed0", "predictions_sha256": "0" * 64})()]) \
+        == "self-reported"
+    assert json.loads((sub.path / REPRODUCED_FILE).read_text())["format"] == "spbench-reproduced/1"
+
+
+def main_reproduce(folder: Path) -> dict:
+    from benchmark.verify import reproduce_submission
+
+    return reproduce_submission(folder, progress=False, echo=lambda *_: None)

@@ -36,6 +36,11 @@ def generate_cmd(size, seed, appearance, out, workers, off_target_share, force, 
     config = GenerationConfig(size=size, seed=seed, appearance=appearance, off_target_share=off_target_share)
     target = out if out is not None else cache_dir(size, seed, appearance)
     start = time.perf_counter()
+    from benchmark.errors import require_modules
+    from benchmark.io import check_writable_dir
+
+    require_modules(("pybullet", "PIL"), "rendering GraspSynth")
+    check_writable_dir(Path(target))
     generate(target, config, workers=workers, progress=not no_progress, force=force)
     frame = load_metadata(target)
     click.echo(f"{len(frame)} samples, {frame['object_type'].nunique()} object types, "

@@ -181,6 +181,7 @@ def evaluate(model, dataset, split, size, manifest, samples_path, truth, out_dir
     the same command resumes. Writes OUT/predictions.parquet,
     OUT/run.json, OUT/latency.json and (unless --no-score) OUT/scores/.
     """
+    from benchmark.io import check_writable_dir
     from benchmark.runner import evaluate as run_evaluate
     from benchmark.runner import parse_shard
     from benchmark.vocabulary import load_vocabulary
@@ -188,6 +189,7 @@ def evaluate(model, dataset, split, size, manifest, samples_path, truth, out_dir
     vocab = load_vocabulary(vocabulary)
     shard_tuple = parse_shard(shard)
     kwargs = parse_options(options)
+    check_writable_dir(out_dir)  # before the samples are loaded (or rendered: minutes)
     split_names = _split_list(splits)
     frame, info = load_run_samples(dataset, split, size, manifest, samples_path, not no_generate)
     result = run_evaluate(
