@@ -9,7 +9,7 @@ split seeds.  Its folder (``submissions/<name>/``) holds::
     seed0/run.json            optional: the runner's record (versions, machine, seeds)
     seed0/model.json          optional: the model's declared metadata
     seed0/latency.json        optional: measured batch-1 latency
-    seed0/predictions.parquet optional (only when small); its SHA-256 is in submission.yaml
+    seed0/predictions.parquet required on a frozen split (re-scored); its SHA-256 is in submission.yaml
     seed1/...
 
 :func:`load_submission` reads and checks a folder and returns a
@@ -662,7 +662,7 @@ def make_submission(inputs: Sequence[str | Path], out_root: str | Path = "submis
 
     from benchmark import __version__
     from benchmark.errors import OutputExistsError
-    from benchmark.io import write_text_atomic
+    from benchmark.io import write_json_atomic, write_text_atomic
 
     if not inputs:
         raise InvalidSubmissionError("no runs given: pass one or more run folders (runs/NAME-seedN)")
@@ -734,7 +734,10 @@ def make_submission(inputs: Sequence[str | Path], out_root: str | Path = "submis
         for seed, run in seeds.items():
             seed_dir = folder / seed
             seed_dir.mkdir(parents=True)
-            shutil.copyfile(run.scores_dir / SCORES_FILE, seed_dir / SCORES_FILE)
+            # the scores as scored, less where they were made on this machine (paths of local files)
+            published = {k: v for k, v in run.scores.items() if k != "files"}
+            published["predictions"] = PREDICTIONS_FILE
+            write_json_atomic(seed_dir / SCORES_FILE, published)
             for fig in sorted(run.scores_dir.iterdir()):
                 if fig.is_file() and fig.suffix.lower() in FIGURE_SUFFIXES:
                     (seed_dir / FIGURES_DIR).mkdir(exist_ok=True)

@@ -13,16 +13,16 @@ uses_focus_point: true
 uses_depth: false
 latency_source: measured
 licence: MIT
-date: 2026-12-13
+date: 2026-12-17
 toolkit_version: 0.1.0
 vocabulary: v1
 seeds:
   seed0:
     split_hash: 0e6efdb206e6c8e149afbc856715e4a0eacf4cf9e312d146796f7afff968895e
-    predictions_sha256: 63c20dd71070265963a4e070a44f79e32ee5a28760220365955a6076717baaeb
+    predictions_sha256: 6b8f1c990aa4e164b849dd89b358f1df99a0d64f092ef550bd25280cbe34d916
   seed1:
     split_hash: b857119a4e4647352104d68845c6b3280eb0214f10e98e9c3109deabf6caa110
-    predictions_sha256: fa9becd0bf71ce1cebce0e2035dfedb21d6a94e27dc35a3172fe2b1c9fc664b7
+    predictions_sha256: 04847281bccf7556891223491d3010ae46155a440a2b3d55f252a52c7f3be7be
   seed2:
     split_hash: 2fd34e62d23b8aa3702d8c2af318a43f5be21f8b7c39fc633d5acd1b2e33ac10
-    predictions_sha256: 66d3ae36b6cd96da030e484b3cd9cba1a8b63402ecc199eb437e004fce5bbe99
+    predictions_sha256: 673122fdef775dc33a4d19de1362b9a6acc381c31350e463a811b1cba237a23b

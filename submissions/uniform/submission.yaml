@@ -13,7 +13,7 @@ uses_focus_point: false
 uses_depth: false
 latency_source: measured
 licence: MIT
-date: 2026-12-13
+date: 2026-12-17
 toolkit_version: 0.1.0
 vocabulary: v1
 seeds:
