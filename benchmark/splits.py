@@ -13,6 +13,12 @@ File layout (``format: spbench-split/1``), keys sorted, one id per line::
      "object_types": {"mug": {"grasp_type": "medium_wrap", "side": "seen"}, ...},
      "samples": {"train": {"mug": ["id", ...]}, "val": {...}, "test": {...}}}
 
+Optional keys, written only when they carry something (so splits without
+them keep their bytes and hashes): ``sample_grasp`` (sample id → grasp type,
+for the samples whose label differs from their object type's majority grasp,
+PROTOCOL v1.1 §1) and ``groups`` (object type → group, when the table had a
+``group`` column).
+
 The hash of a split is the SHA-256 of exactly these bytes, so
 ``split_hash(split)`` equals the hash of its file.
 """
@@ -50,6 +56,11 @@ PAPER_UNSEEN_SHARE = 28 / 62
 PAPER_VAL_SHARE = 0.1
 
 REQUIRED_COLUMNS = ("sample_id", "object_type", "grasp_type")
+#: Optional columns the splitter reads (PROTOCOL v1.1 §1): the physical object and the unit
+#: that must not straddle seen and unseen.
+OPTIONAL_COLUMNS = ("object_id", "group")
+#: How a user-given split may name the sides of a group (``group,split`` table).
+USER_SIDES = {"seen": "seen", "train": "seen", "unseen": "unseen", "test": "unseen"}
 
 
 def _freeze(mapping: Mapping) -> Mapping:
@@ -60,8 +71,11 @@ def _freeze(mapping: Mapping) -> Mapping:
 class Split:
     """A frozen object-aware split.
 
-    ``object_grasp`` maps every object type to its grasp type;
-    ``sample_object`` maps every sample id (of every side) to its object type.
+    ``object_grasp`` maps every object type to its majority grasp type;
+    ``sample_object`` maps every sample id (of every side) to its object type;
+    ``sample_grasp`` holds the labels of the samples that differ from their
+    type's majority (empty for one grasp per type); ``object_group`` maps object
+    types to groups (empty without a ``group`` column).
     Id tuples are sorted; equality compares the canonical serialisation.
     """
 
@@ -78,6 +92,8 @@ class Split:
     test_ids: tuple[str, ...]
     sample_object: Mapping[str, str] = field(repr=False)
     name: str = ""
+    sample_grasp: Mapping[str, str] = field(default_factory=dict, repr=False)
+    object_group: Mapping[str, str] = field(default_factory=dict, repr=False)
 
     def ids(self, side: str) -> tuple[str, ...]:
         """Sample ids of ``side`` ('train', 'val' or 'test')."""
@@ -88,6 +104,10 @@ class Split:
     @property
     def n_samples(self) -> int:
         return len(self.train_ids) + len(self.val_ids) + len(self.test_ids)
+
+    def grasp_of(self, sample_id: str) -> str:
+        """The grasp label of one sample (its own, else its object type's majority)."""
+        return self.sample_grasp.get(sample_id) or self.object_grasp[self.sample_object[sample_id]]
 
     def side_of(self) -> dict[str, str]:
         """Sample id → side."""
@@ -110,23 +130,25 @@ class Split:
 
 def check_samples(samples: pd.DataFrame, *, source: str = "samples") -> pd.DataFrame:
     """Validate a samples table for splitting; return ``sample_id, object_type,
-    grasp_type`` as strings, sorted by sample id.
+    grasp_type`` (plus ``object_id`` and ``group`` where present) as strings,
+    sorted by sample id.
 
     Raises InvalidInputError listing every problem: missing columns, empty or
-    missing values, duplicate sample ids, object types with more than one grasp
-    label (PROTOCOL §2.1: reported, never guessed).
+    missing values, duplicate sample ids, an object type in two groups.  An
+    object type may carry several grasp labels (PROTOCOL v1.1 §1).
     """
     missing = [c for c in REQUIRED_COLUMNS if c not in samples.columns]
     if missing:
         raise InvalidInputError(
             f"{source}: missing column(s) {', '.join(missing)}; a samples table needs "
-            f"{', '.join(REQUIRED_COLUMNS)}"
+            f"{', '.join(REQUIRED_COLUMNS)} (optional: {', '.join(OPTIONAL_COLUMNS)})"
         )
-    table = samples.loc[:, list(REQUIRED_COLUMNS)].copy()
+    columns = list(REQUIRED_COLUMNS) + [c for c in OPTIONAL_COLUMNS if c in samples.columns]
+    table = samples.loc[:, columns].copy()
     problems = []
     if len(table) == 0:
         raise InvalidInputError(f"{source}: no samples")
-    for col in REQUIRED_COLUMNS:
+    for col in columns:
         bad = table[col].isna() | (table[col].astype(str).str.strip() == "")
         if bad.any():
             rows = [int(i) for i in np.flatnonzero(bad.to_numpy())]
@@ -137,18 +159,39 @@ def check_samples(samples: pd.DataFrame, *, source: str = "samples") -> pd.DataF
     dup = table["sample_id"][table["sample_id"].duplicated()].unique().tolist()
     if dup:
         problems.append(f"{source}: duplicate sample ids {describe_ids(sorted(dup))}; ids must be unique")
-    labels = table.groupby("object_type")["grasp_type"].unique()
-    conflicting = labels[labels.map(len) > 1]
-    if len(conflicting):
-        details = [f"{obj!r} has {', '.join(sorted(map(str, g)))}" for obj, g in conflicting.items()]
-        shown = "; ".join(details[:5]) + (f"; and {len(details) - 5} more" if len(details) > 5 else "")
-        problems.append(
-            f"{source}: {len(details)} object type(s) carry more than one grasp label ({shown}); "
-            "every object type needs exactly one grasp type: fix the labels or rename the object types"
-        )
+    if "group" in table.columns:
+        groups = table.groupby("object_type")["group"].unique()
+        split_types = groups[groups.map(len) > 1]
+        if len(split_types):
+            details = [f"{obj!r} in {', '.join(sorted(map(str, g)))}" for obj, g in split_types.items()]
+            problems.append(f"{source}: {len(details)} object type(s) lie in more than one group "
+                            f"({'; '.join(details[:5])}); every object type belongs to one group")
     if problems:
         raise InvalidInputError(problems)
     return table.sort_values("sample_id", kind="stable").reset_index(drop=True)
+
+
+def majority_grasps(keys, grasp_types, order) -> dict[str, str]:
+    """Key (object type or group) → its majority grasp type: the most frequent label among
+    its samples, ties broken by the lowest index in ``order`` (the vocabulary's ids)."""
+    rank = {g: i for i, g in enumerate(order)}
+    counts: dict[str, dict[str, int]] = {}
+    for key, grasp in zip(keys, grasp_types, strict=True):
+        per = counts.setdefault(str(key), {})
+        per[str(grasp)] = per.get(str(grasp), 0) + 1
+    return {key: min(per, key=lambda g: (-per[g], rank.get(g, len(rank)), g))
+            for key, per in sorted(counts.items())}
+
+
+def label_noise(object_types, grasp_types, order) -> float:
+    """Share of samples whose label differs from their object type's majority grasp
+    (the ceiling label noise puts on accuracy is 1 minus it); NaN for no samples."""
+    objects = np.asarray(object_types, dtype=str)
+    grasps = np.asarray(grasp_types, dtype=str)
+    if len(objects) == 0:
+        return float("nan")
+    majority = majority_grasps(objects, grasps, order)
+    return float(np.mean([majority[o] != g for o, g in zip(objects, grasps, strict=True)]))
 
 
 def _round_half_up(x: float) -> int:
@@ -197,6 +240,86 @@ def val_count(n: int, val_share: float) -> int:
     return min(max(_round_half_up(val_share * n), 1), n - 1)
 
 
+def _check_shares(seed, unseen_share, val_share) -> int:
+    if not 0.0 < unseen_share < 1.0:
+        raise InvalidInputError(f"unseen_share must lie in (0, 1); got {unseen_share!r}")
+    if not 0.0 <= val_share < 1.0:
+        raise InvalidInputError(f"val_share must lie in [0, 1); got {val_share!r}")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise InvalidInputError(f"seed must be a non-negative integer; got {seed!r}")
+    return int(seed)
+
+
+def _unit_column(table: pd.DataFrame) -> str:
+    """The unit that is assigned to seen or unseen: the group where given, else the object type."""
+    return "group" if "group" in table.columns else "object_type"
+
+
+def _validation(table: pd.DataFrame, seen: list[str], val_share: float,
+                rng: np.random.Generator) -> tuple[list[str], list[str]]:
+    """Train and validation ids of the seen object types (PROTOCOL §2.3).
+
+    Per object type, about ``val_share`` of its samples go to validation
+    (:func:`val_count`).  With an ``object_id`` column whole physical objects
+    are taken (shuffled, until the count is reached, always leaving one for
+    training), so no object has photos on both sides; a type with a single
+    physical object stays in training.
+    """
+    train: list[str] = []
+    val: list[str] = []
+    by_object = {obj: rows for obj, rows in table.groupby("object_type", sort=True)}
+    for obj in seen:
+        rows = by_object[obj]  # sorted by sample id, because the table is
+        ids = rows["sample_id"].tolist()
+        k = val_count(len(ids), val_share)
+        if "object_id" not in table.columns:
+            order = rng.permutation(len(ids))
+            val.extend(ids[i] for i in order[:k])
+            train.extend(ids[i] for i in order[k:])
+            continue
+        physical = sorted(rows["object_id"].unique())
+        order = rng.permutation(len(physical))
+        taken: set[str] = set()
+        n_taken = 0
+        sizes = rows["object_id"].value_counts()
+        for i in order[: max(len(physical) - 1, 0)]:
+            if n_taken >= k:
+                break
+            taken.add(physical[i])
+            n_taken += int(sizes[physical[i]])
+        in_val = rows["object_id"].isin(taken).to_numpy()
+        val.extend(rows["sample_id"][in_val])
+        train.extend(rows["sample_id"][~in_val])
+    return train, val
+
+
+def _build_split(table: pd.DataFrame, vocab: Vocabulary, *, unseen_types: set[str], train, val, seed: int,
+                 params: dict, dataset: str, dataset_version: str, name: str) -> Split:
+    object_grasp = majority_grasps(table["object_type"], table["grasp_type"], vocab.ids)
+    sample_grasp = {sid: g for sid, obj, g in zip(table["sample_id"], table["object_type"],
+                                                   table["grasp_type"], strict=True) if object_grasp[obj] != g}
+    object_group = (dict(sorted(table.groupby("object_type")["group"].first().items()))
+                    if "group" in table.columns else {})
+    test = table["sample_id"][table["object_type"].isin(unseen_types)].tolist()
+    return Split(
+        dataset=str(dataset),
+        dataset_version=str(dataset_version),
+        vocabulary=vocab.name,
+        seed=seed,
+        params=_freeze(params),
+        object_grasp=_freeze(object_grasp),
+        seen_object_types=tuple(sorted(o for o in object_grasp if o not in unseen_types)),
+        unseen_object_types=tuple(sorted(unseen_types)),
+        train_ids=tuple(sorted(train)),
+        val_ids=tuple(sorted(val)),
+        test_ids=tuple(sorted(test)),
+        sample_object=_freeze(dict(zip(table["sample_id"], table["object_type"], strict=True))),
+        name=str(name),
+        sample_grasp=_freeze(dict(sorted(sample_grasp.items()))),
+        object_group=_freeze(object_group),
+    )
+
+
 def make_split(
     samples: pd.DataFrame,
     *,
@@ -209,89 +332,155 @@ def make_split(
     name: str = "",
     extra_params: Mapping[str, object] | None = None,
     source: str = "samples",
+    unit_sides: Mapping[str, str] | None = None,
 ) -> Split:
-    """Split ``samples`` (``sample_id, object_type, grasp_type``) by object type (PROTOCOL §2).
+    """Split ``samples`` (``sample_id, object_type, grasp_type``, optional ``object_id``,
+    ``group``) by object type (PROTOCOL §2).
 
-    1. Object types are grouped by grasp type (an object type with two grasp
-       labels is an InvalidInputError listing them).
-    2. Per grasp type with ≥ 2 object types, a seeded shuffle puts at least one
-       on each side; counts aim at ``unseen_share`` of all object types.
-       Single-type grasp types stay seen.
+    1. Units (groups where a ``group`` column exists, else object types) are
+       grouped by their majority grasp type (ties: lowest vocabulary index).
+    2. Per grasp type with ≥ 2 units, a seeded shuffle puts at least one on
+       each side; counts aim at ``unseen_share`` of all units.  Single-unit
+       grasp types stay seen.  ``unit_sides`` (unit → ``seen``/``unseen``, a
+       user's split) replaces this step; every unit must be in it.
     3. Seen samples go ~``val_share`` to validation per object type (stratified,
-       seeded), the rest to train; all unseen samples form the test split.
+       seeded; whole physical objects where ``object_id`` exists), the rest to
+       train; all unseen samples form the test split.
 
     The result depends only on the table's content (not its row order), the
     seed and the shares.
     """
-    if not 0.0 < unseen_share < 1.0:
-        raise InvalidInputError(f"unseen_share must lie in (0, 1); got {unseen_share!r}")
-    if not 0.0 <= val_share < 1.0:
-        raise InvalidInputError(f"val_share must lie in [0, 1); got {val_share!r}")
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise InvalidInputError(f"seed must be a non-negative integer; got {seed!r}")
-    seed = int(seed)
+    seed = _check_shares(seed, unseen_share, val_share)
     vocab = vocabulary if isinstance(vocabulary, Vocabulary) else load_vocabulary(vocabulary)
     table = check_samples(samples, source=source)
     vocab.encode(table["grasp_type"].unique(), source=source)
+    unit = _unit_column(table)
 
-    object_grasp = table.groupby("object_type")["grasp_type"].first().to_dict()
-    by_grasp: dict[str, list[str]] = {}
-    for obj in sorted(object_grasp):
-        by_grasp.setdefault(object_grasp[obj], []).append(obj)
-
-    # Two independent streams: the object-type assignment does not shift when
+    # Two independent streams: the unit assignment does not shift when
     # sample counts change, and vice versa.
     type_rng = np.random.default_rng([seed, 0])
     val_rng = np.random.default_rng([seed, 1])
 
-    counts = allocate_unseen_counts({g: len(v) for g, v in by_grasp.items()}, unseen_share, type_rng)
-    unseen: list[str] = []
-    for grasp in sorted(by_grasp):
-        types = by_grasp[grasp]
-        order = type_rng.permutation(len(types))
-        unseen.extend(types[i] for i in order[: counts[grasp]])
-    unseen_set = set(unseen)
-    seen = sorted(o for o in object_grasp if o not in unseen_set)
-
-    ids_by_object = table.groupby("object_type")["sample_id"].apply(list).to_dict()
-    train: list[str] = []
-    val: list[str] = []
-    for obj in seen:
-        ids = ids_by_object[obj]  # sorted, because the table is
-        k = val_count(len(ids), val_share)
-        order = val_rng.permutation(len(ids))
-        val.extend(ids[i] for i in order[:k])
-        train.extend(ids[i] for i in order[k:])
-    test = [i for obj in sorted(unseen_set) for i in ids_by_object[obj]]
-
-    params = {"unseen_share": float(unseen_share), "val_share": float(val_share)}
+    unit_grasp = majority_grasps(table[unit], table["grasp_type"], vocab.ids)
+    if unit_sides is None:
+        by_grasp: dict[str, list[str]] = {}
+        for u in sorted(unit_grasp):
+            by_grasp.setdefault(unit_grasp[u], []).append(u)
+        counts = allocate_unseen_counts({g: len(v) for g, v in by_grasp.items()}, unseen_share, type_rng)
+        unseen_units: set[str] = set()
+        for grasp in sorted(by_grasp):
+            units = by_grasp[grasp]
+            order = type_rng.permutation(len(units))
+            unseen_units.update(units[i] for i in order[: counts[grasp]])
+        params = {"unseen_share": float(unseen_share), "val_share": float(val_share)}
+    else:
+        unseen_units = _user_unseen_units(unit_sides, set(unit_grasp), unit=unit, source=source)
+        params = {"val_share": float(val_share), "assigned_by": "user"}
+    if unit == "group":
+        params["unit"] = "group"
+    if "object_id" in table.columns:
+        params["validation_by"] = "object_id"
+    unseen_types = set(table["object_type"][table[unit].isin(unseen_units)])
+    seen = sorted(set(table["object_type"]) - unseen_types)
+    train, val = _validation(table, seen, val_share, val_rng)
     params.update(dict(extra_params or {}))
-    return Split(
-        dataset=str(dataset),
-        dataset_version=str(dataset_version),
-        vocabulary=vocab.name,
-        seed=seed,
-        params=_freeze(params),
-        object_grasp=_freeze(dict(sorted(object_grasp.items()))),
-        seen_object_types=tuple(seen),
-        unseen_object_types=tuple(sorted(unseen_set)),
-        train_ids=tuple(sorted(train)),
-        val_ids=tuple(sorted(val)),
-        test_ids=tuple(sorted(test)),
-        sample_object=_freeze(dict(zip(table["sample_id"], table["object_type"], strict=True))),
-        name=str(name),
-    )
+    return _build_split(table, vocab, unseen_types=unseen_types, train=train, val=val, seed=seed,
+                        params=params, dataset=dataset, dataset_version=dataset_version, name=name)
+
+
+def _user_unseen_units(unit_sides: Mapping[str, str], units: set[str], *, unit: str, source: str) -> set[str]:
+    """The unseen units of a ``group,split`` table, after checking it names every unit once."""
+    sides = {str(k): str(v).strip().lower() for k, v in unit_sides.items()}
+    problems = []
+    odd = sorted(k for k, v in sides.items() if v not in USER_SIDES)
+    if odd:
+        problems.append(f"{source}: {unit}s {describe_ids(odd)} have sides other than "
+                        f"{', '.join(USER_SIDES)} (validation is taken from the seen side by the splitter)")
+    missing = sorted(units - set(sides))
+    if missing:
+        problems.append(f"{source}: the split table does not place {unit}s {describe_ids(missing)}; "
+                        "every unit needs a side")
+    unknown = sorted(set(sides) - units)
+    if unknown:
+        problems.append(f"{source}: the split table names {unit}s {describe_ids(unknown)} that the samples lack")
+    if problems:
+        raise InvalidInputError(problems)
+    unseen = {u for u, v in sides.items() if USER_SIDES[v] == "unseen"}
+    if not unseen or unseen == units:
+        raise InvalidInputError(f"{source}: a split needs seen and unseen {unit}s; this one has "
+                                f"{len(units) - len(unseen)} seen and {len(unseen)} unseen")
+    return unseen
+
+
+def split_from_column(
+    samples: pd.DataFrame,
+    column: str = "split",
+    *,
+    vocabulary: Vocabulary | str = "v1",
+    dataset: str = "custom",
+    dataset_version: str = "unversioned",
+    name: str = "",
+    extra_params: Mapping[str, object] | None = None,
+    source: str = "samples",
+) -> Split:
+    """Freeze a user's split given per sample in ``column`` (train / val / test).
+
+    Checked against the protocol (§2.4): no unit (group, else object type) has
+    samples both in test and in train or validation (test holds only unseen
+    types), no physical object (``object_id``) has photos in both train and
+    validation, and every value is train, val or test.  Raises one
+    InvalidInputError listing every problem.
+    """
+    vocab = vocabulary if isinstance(vocabulary, Vocabulary) else load_vocabulary(vocabulary)
+    if column not in samples.columns:
+        raise InvalidInputError(f"{source}: no column {column!r}; a user's split needs one value per sample "
+                                "(train, val or test)")
+    table = check_samples(samples, source=source)
+    vocab.encode(table["grasp_type"].unique(), source=source)
+    side = samples.set_index(samples["sample_id"].astype(str))[column]
+    side = table["sample_id"].map(side).astype(str).str.strip().str.lower()
+    problems = []
+    bad = ~side.isin(SIDES)
+    if bad.any():
+        problems.append(f"{source}: column {column!r} of samples {describe_ids(table['sample_id'][bad].tolist())} "
+                        f"holds {sorted(set(side[bad]))[:5]}; expected one of {', '.join(SIDES)}")
+    unit = _unit_column(table)
+    is_test = side == "test"
+    both = sorted(set(table[unit][is_test]) & set(table[unit][~is_test & ~bad]))
+    if both:
+        problems.append(f"{source}: {unit}s {describe_ids(both)} have samples in test and in train/val; "
+                        "a unit is either seen (train, val) or unseen (test only)")
+    if "object_id" in table.columns:
+        straddle = sorted(set(table["object_id"][side == "train"]) & set(table["object_id"][side == "val"]))
+        if straddle:
+            problems.append(f"{source}: physical objects {describe_ids(straddle)} have photos in train and in "
+                            "val; validation takes whole objects")
+    if not bad.any() and (not is_test.any() or is_test.all()):
+        problems.append(f"{source}: a split needs seen (train/val) and unseen (test) samples")
+    if problems:
+        raise InvalidInputError(problems)
+    params = {"assigned_by": "user", "column": str(column)}
+    if unit == "group":
+        params["unit"] = "group"
+    params.update(dict(extra_params or {}))
+    unseen_types = set(table["object_type"][is_test])
+    return _build_split(table, vocab, unseen_types=unseen_types, train=table["sample_id"][side == "train"].tolist(),
+                        val=table["sample_id"][side == "val"].tolist(), seed=0, params=params, dataset=dataset,
+                        dataset_version=dataset_version, name=name)
 
 
 def split_table(split: Split) -> pd.DataFrame:
-    """``sample_id, split, object_type, grasp_type`` for every sample of the split,
-    ordered train, val, test and by id within each."""
+    """``sample_id, split, object_type, grasp_type`` (each sample's own label) for every
+    sample of the split, plus ``group`` where the split has groups; ordered train, val,
+    test and by id within each."""
     rows = []
     for side in SIDES:
         for sid in split.ids(side):
-            obj = split.sample_object[sid]
-            rows.append((sid, side, obj, split.object_grasp[obj]))
-    return pd.DataFrame(rows, columns=["sample_id", "split", "object_type", "grasp_type"])
+            rows.append((sid, side, split.sample_object[sid], split.grasp_of(sid)))
+    frame = pd.DataFrame(rows, columns=["sample_id", "split", "object_type", "grasp_type"])
+    if split.object_group:
+        frame["group"] = frame["object_type"].map(split.object_group)
+    return frame
 
 
 def split_summary(split: Split) -> pd.DataFrame:
@@ -347,6 +536,9 @@ def split_to_dict(split: Split) -> dict:
             for obj, g in sorted(split.object_grasp.items())
         },
         "samples": samples,
+        # optional keys, absent when empty so that splits without them keep their hashes
+        **({"sample_grasp": dict(sorted(split.sample_grasp.items()))} if split.sample_grasp else {}),
+        **({"groups": dict(sorted(split.object_group.items()))} if split.object_group else {}),
     }
 
 
@@ -398,6 +590,20 @@ def split_from_dict(data: dict, *, source: str = "split") -> Split:
                     problems.append(f"{source}: sample id {sid!r} listed twice")
                 sample_object[sid] = obj
                 ids_by_side[side].append(sid)
+    sample_grasp = {str(k): str(v) for k, v in (data.get("sample_grasp") or {}).items()}
+    stray = sorted(set(sample_grasp) - set(sample_object))
+    if stray:
+        problems.append(f"{source}: sample_grasp names samples {describe_ids(stray)} that no side lists")
+    groups = {str(k): str(v) for k, v in (data.get("groups") or {}).items()}
+    if groups and set(groups) != set(objects):
+        problems.append(f"{source}: groups must name every object type once")
+    if groups:
+        sides_of_group: dict[str, set] = {}
+        for obj, g in groups.items():
+            sides_of_group.setdefault(g, set()).add(objects[obj].get("side"))
+        both = sorted(g for g, v in sides_of_group.items() if len(v) > 1)
+        if both:
+            problems.append(f"{source}: groups {describe_ids(both)} are both seen and unseen")
     if problems:
         raise InvalidInputError(problems)
     return Split(
@@ -414,6 +620,8 @@ def split_from_dict(data: dict, *, source: str = "split") -> Split:
         test_ids=tuple(sorted(ids_by_side["test"])),
         sample_object=_freeze(sample_object),
         name=str(data.get("name", "")),
+        sample_grasp=_freeze(dict(sorted(sample_grasp.items()))),
+        object_group=_freeze(dict(sorted(groups.items()))),
     )
 
 

@@ -18,11 +18,14 @@ from benchmark.splits import (
     MANIFEST_NAME,
     PAPER_UNSEEN_SHARE,
     default_splits_dir,
+    label_noise,
     load_split,
+    majority_grasps,
     make_split,
     read_manifest,
     save_split,
     split_bytes,
+    split_from_column,
     split_from_dict,
     split_hash,
     split_summary,
@@ -132,14 +135,111 @@ def test_different_seeds_differ():
     assert len(vals) == 6
 
 
-def test_two_grasp_labels_is_an_error_listing_them():
-    df = table([3, 3], 4)
-    df.loc[0, "grasp_type"] = V1.ids[1]
-    df.loc[len(df) - 1, "grasp_type"] = V1.ids[0]
+def test_per_sample_labels_majority_and_ties():
+    # Friction 1 (issue 9): an object type with several grasp labels used to be refused.
+    # obj000: tripod ×3, tip_pinch ×1 → tripod; obj001: tip_pinch ×2, tripod ×2 → tie → tripod
+    # (index 6 in v1 comes before tip_pinch, 11); obj002/obj003: tip_pinch only.
+    rows = [("a0", "obj000", "tripod"), ("a1", "obj000", "tripod"), ("a2", "obj000", "tripod"),
+            ("a3", "obj000", "tip_pinch"), ("b0", "obj001", "tip_pinch"), ("b1", "obj001", "tip_pinch"),
+            ("b2", "obj001", "tripod"), ("b3", "obj001", "tripod"),
+            ("c0", "obj002", "tip_pinch"), ("c1", "obj002", "tip_pinch"),
+            ("d0", "obj003", "tip_pinch"), ("d1", "obj003", "tip_pinch")]
+    df = pd.DataFrame(rows, columns=["sample_id", "object_type", "grasp_type"])
+    split = make_split(df, seed=0, unseen_share=0.5)
+    assert dict(split.object_grasp) == {"obj000": "tripod", "obj001": "tripod", "obj002": "tip_pinch",
+                                        "obj003": "tip_pinch"}
+    assert dict(split.sample_grasp) == {"a3": "tip_pinch", "b0": "tip_pinch", "b1": "tip_pinch"}
+    # stratified by majority: each majority grasp has one type on each side
+    for g in ("tripod", "tip_pinch"):
+        sides = {o in split.unseen_object_types for o, gg in split.object_grasp.items() if gg == g}
+        assert sides == {True, False}
+    truth = split_table(split).set_index("sample_id")["grasp_type"].to_dict()
+    assert truth == dict(zip(df["sample_id"], df["grasp_type"]))
+    again = split_from_dict(json.loads(split_bytes(split)))
+    assert again == split and dict(again.sample_grasp) == dict(split.sample_grasp)
+    assert label_noise(df["object_type"], df["grasp_type"], V1.ids) == pytest.approx(3 / 12)
+
+
+def test_label_noise_hand_worked():
+    assert label_noise(["a", "a", "a", "b"], ["tripod", "tripod", "tip_pinch", "tip_pinch"], V1.ids) == 0.25
+    assert label_noise(["a", "a"], ["tip_pinch", "tripod"], V1.ids) == 0.5  # tie: tripod is majority
+    assert majority_grasps(["a", "a"], ["tip_pinch", "tripod"], V1.ids) == {"a": "tripod"}
+    assert math.isnan(label_noise([], [], V1.ids))
+
+
+def grouped_table(n_groups=12, types_per_group=3, objects_per_type=3, photos=4, seed=0):
+    """Category (group) ⊃ object type ⊃ physical object ⊃ photo; two majority grasps,
+    and one photo in five of each type relabelled."""
+    rng = np.random.default_rng(seed)
+    rows = []
+    for g in range(n_groups):
+        grasp = ("tripod", "medium_wrap")[g % 2]
+        other = ("medium_wrap", "tripod")[g % 2]
+        for t in range(types_per_group):
+            for o in range(objects_per_type):
+                for k in range(photos):
+                    label = other if rng.random() < 0.2 else grasp
+                    rows.append((f"g{g}t{t}o{o}p{k}", f"cat{g}-t{t}", label, f"cat{g}-t{t}-o{o}", f"cat{g}"))
+    return pd.DataFrame(rows, columns=["sample_id", "object_type", "grasp_type", "object_id", "group"])
+
+
+def test_groups_never_straddle_and_validation_takes_whole_objects():
+    # Friction 3 (issue 9): sub-types of one category landed on both sides, and validation
+    # photos were drawn at random, so validation objects also appeared in training.
+    df = grouped_table()
+    for seed in range(5):
+        split = make_split(df, seed=seed, unseen_share=0.4, val_share=0.2)
+        side = split.side_of()
+        by_group = df.assign(side=df["sample_id"].map(side)).groupby("group")["side"].unique()
+        for group, sides in by_group.items():
+            assert set(sides) <= {"train", "val"} or set(sides) == {"test"}, group
+        by_object = df.assign(side=df["sample_id"].map(side)).groupby("object_id")["side"].nunique()
+        assert (by_object == 1).all()
+        assert len(split.val_ids) > 0
+        assert split.params["unit"] == "group" and split.params["validation_by"] == "object_id"
+        assert split_table(split)["group"].notna().all()
+        assert split_from_dict(json.loads(split_bytes(split))) == split
+
+
+def test_user_split_column_is_checked_and_frozen(tmp_path):
+    df = grouped_table(n_groups=4, types_per_group=2, objects_per_type=2, photos=2)
+    side = np.where(df["group"].isin(["cat0", "cat1"]), "test",
+                    np.where(df["object_id"].str.endswith("o1"), "val", "train"))
+    split = split_from_column(df.assign(split=side), "split", name="mine/user")
+    assert set(split.test_ids) == set(df["sample_id"][side == "test"])
+    assert set(split.val_ids) == set(df["sample_id"][side == "val"])
+    assert split.unseen_object_types == ("cat0-t0", "cat0-t1", "cat1-t0", "cat1-t1")
+    path, digest = save_split(split, tmp_path / "user.json")
+    assert load_split(path) == split and digest == split_hash(split)
+    bad = side.copy()
+    bad[0] = "train"  # a photo of test category cat0 in training
+    bad[df["object_id"].eq("cat2-t0-o1").to_numpy().nonzero()[0][0]] = "train"  # object on train and val
     with pytest.raises(InvalidInputError) as err:
-        make_split(df, seed=0)
+        split_from_column(df.assign(split=bad), "split")
     text = str(err.value)
-    assert "2 object type(s)" in text and "'obj000'" in text and "'obj005'" in text
+    assert "'cat0'" in text and "test and in train/val" in text and "'cat2-t0-o1'" in text
+
+
+def test_cli_make_by_group_and_from_a_user_table(tmp_path, capsys):
+    df = grouped_table(n_groups=4, types_per_group=2, objects_per_type=2, photos=2)
+    csv = tmp_path / "samples.csv"
+    df.to_csv(csv, index=False)
+    sides = tmp_path / "sides.csv"
+    pd.DataFrame({"group": ["cat0", "cat1", "cat2", "cat3"],
+                  "split": ["unseen", "seen", "seen", "test"]}).to_csv(sides, index=False)
+    out = tmp_path / "frozen" / "user.json"
+    assert main(["splits", "make", str(csv), "--split-table", str(sides), "--seed", "0", "--out", str(out)]) == 0
+    split = load_split(out)
+    assert {split.object_group[o] for o in split.unseen_object_types} == {"cat0", "cat3"}
+    assert split.params["assigned_by"] == "user"
+    col = tmp_path / "col.csv"
+    df.assign(split=np.where(df["group"] == "cat0", "test", "train")).to_csv(col, index=False)
+    assert main(["splits", "make", str(col), "--split-column", "split", "--out", str(tmp_path / "c.json")]) == 0
+    assert load_split(tmp_path / "c.json").unseen_object_types == ("cat0-t0", "cat0-t1")
+    pd.DataFrame({"group": ["cat0", "cat1"], "split": ["unseen", "seen"]}).to_csv(sides, index=False)
+    assert main(["splits", "make", str(csv), "--split-table", str(sides), "--seed", "0",
+                 "--out", str(tmp_path / "x.json")]) == 2
+    assert "does not place groups" in capsys.readouterr().err
 
 
 def test_bad_tables():
@@ -295,9 +395,9 @@ def test_cli_make_from_table_and_refuse_overwrite(tmp_path, capsys):
     err = capsys.readouterr().err
     assert err.count("error:") == 1 and "seed0.json" in err
     bad = tmp_path / "bad.csv"
-    table([2], 2).assign(grasp_type=["tripod", "tip_pinch", "tripod", "tripod"]).to_csv(bad, index=False)
+    table([2], 2).assign(grasp_type=["tripod", "bogus", "tripod", "tripod"]).to_csv(bad, index=False)
     assert main(["splits", "make", str(bad), "--seed", "0", "--out", str(tmp_path / "b.json")]) == 2
-    assert "more than one grasp label" in capsys.readouterr().err
+    assert "bogus" in capsys.readouterr().err
     assert not (tmp_path / "b.json").exists()
 
 

@@ -20,8 +20,14 @@ def splits():
               help="Built-in dataset to split instead of a SAMPLES table (graspsynth-v1).")
 @click.option("--size", default="small", show_default=True,
               help="GraspSynth size (tiny, small, full) when --dataset graspsynth-v1.")
-@click.option("--seed", "seeds", type=int, multiple=True, required=True,
+@click.option("--seed", "seeds", type=int, multiple=True,
               help="Split seed; repeat for several splits (written as OUT/seed{N}.json).")
+@click.option("--split-column", default=None,
+              help="Freeze the user's split in this column of SAMPLES (train/val/test per sample), "
+                   "checked against PROTOCOL §2.4, instead of making one.")
+@click.option("--split-table", type=click.Path(dir_okay=False, exists=True, path_type=Path), default=None,
+              help="Freeze a user's split given as a CSV of group,split (seen/unseen; train/test accepted) "
+                   "per group (per object type without a group column); validation is taken by --seed.")
 @click.option("--out", required=True, type=click.Path(path_type=Path),
               help="Output .json file (one seed) or folder (seed{N}.json per seed).")
 @click.option("--unseen-share", type=float, default=None,
@@ -36,18 +42,30 @@ def splits():
               help="Manifest to record hashes in [default: nearest MANIFEST.json above OUT, else "
                    "a new one beside it].")
 @click.option("--force", is_flag=True, help="Overwrite existing split files.")
-def make(samples, dataset, size, seeds, out, unseen_share, val_share, vocabulary, dataset_name,
-         dataset_version, manifest, force):
-    """Split SAMPLES (CSV/Parquet with sample_id, object_type, grasp_type) by object type.
+def make(samples, dataset, size, seeds, split_column, split_table, out, unseen_share, val_share, vocabulary,
+         dataset_name, dataset_version, manifest, force):
+    """Split SAMPLES (CSV/Parquet with sample_id, object_type, grasp_type; optional object_id,
+    group) by object type, or by group where a group column exists.
 
     Writes canonical split files and records their SHA-256 in the manifest.
-    Example: `spbench splits make samples.csv --seed 0 --seed 1 --out mysplits/`.
+    Example: `spbench splits make samples.csv --seed 0 --seed 1 --out mysplits/`;
+    a split of your own: `spbench splits make samples.csv --split-column split --out mine.json`.
     """
     from benchmark import splits as core
     from benchmark.errors import InvalidInputError
 
     if (samples is None) == (dataset is None):
         raise InvalidInputError("give either a SAMPLES table or --dataset, not both and not neither")
+    if split_column and split_table:
+        raise InvalidInputError("give --split-column or --split-table, not both")
+    if (split_column or split_table) and samples is None:
+        raise InvalidInputError("--split-column and --split-table freeze a split of a SAMPLES table")
+    if split_column:
+        seeds = seeds or (0,)
+        if len(seeds) != 1:
+            raise InvalidInputError("--split-column freezes one split; pass no --seed (or one)")
+    if not seeds:
+        raise InvalidInputError("pass --seed N (repeatable), or --split-column to freeze your own split")
     share = core.PAPER_UNSEEN_SHARE if unseen_share is None else unseen_share
     if dataset is not None:
         from benchmark import datasets
@@ -68,17 +86,39 @@ def make(samples, dataset, size, seeds, out, unseen_share, val_share, vocabulary
     existing = [t for t in targets if t.exists()]
     if existing and not force:
         raise OutputExistsError(f"{existing[0]}: exists; pass --force to overwrite, or choose another --out")
-    made = [
-        core.make_split(table, seed=s, unseen_share=share, val_share=val_share, vocabulary=vocabulary,
-                        dataset=ds_name, dataset_version=ds_version, name=f"{name_stem}/seed{s}",
-                        extra_params=extra, source=str(samples or dataset))
-        for s in seeds
-    ]  # all splits are made (and validated) before anything is written
+    if split_column:
+        made = [core.split_from_column(table, split_column, vocabulary=vocabulary, dataset=ds_name,
+                                       dataset_version=ds_version, name=f"{name_stem}/user", extra_params=extra,
+                                       source=str(samples))]
+    else:
+        sides = _read_sides(split_table) if split_table else None
+        made = [
+            core.make_split(table, seed=s, unseen_share=share, val_share=val_share, vocabulary=vocabulary,
+                            dataset=ds_name, dataset_version=ds_version,
+                            name=f"{name_stem}/{'user-' if sides else ''}seed{s}",
+                            extra_params=extra, source=str(split_table or samples or dataset), unit_sides=sides)
+            for s in seeds
+        ]  # all splits are made (and validated) before anything is written
     for split, target in zip(made, targets, strict=True):
         path, digest = core.save_split(split, target, manifest=manifest)
         click.echo(f"{path}  sha256 {digest}  seen {len(split.seen_object_types)} / unseen "
                    f"{len(split.unseen_object_types)} object types; train {len(split.train_ids)}, "
                    f"val {len(split.val_ids)}, test {len(split.test_ids)}")
+
+
+def _read_sides(path: Path) -> dict[str, str]:
+    """A ``group,split`` table (CSV/Parquet; the first column may also be ``object_type``) as a dict."""
+    from benchmark.errors import InvalidInputError
+    from benchmark.predictions import read_table
+
+    frame = read_table(path, kind="split table", error=InvalidInputError)
+    key = next((c for c in ("group", "object_type") if c in frame.columns), None)
+    if key is None or "split" not in frame.columns:
+        raise InvalidInputError(f"{path}: expected columns group,split (or object_type,split)")
+    dup = frame[key][frame[key].duplicated()].astype(str).tolist()
+    if dup:
+        raise InvalidInputError(f"{path}: {key}s listed twice: {', '.join(sorted(set(dup))[:5])}")
+    return dict(zip(frame[key].astype(str), frame["split"].astype(str), strict=True))
 
 
 @splits.command()
