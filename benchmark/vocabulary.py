@@ -154,13 +154,21 @@ def _builtin(name: str) -> Vocabulary:
     return Vocabulary.from_dict(json.loads(text), source=f"builtin vocabulary {name}")
 
 
-def load_vocabulary(name_or_path: str | Path = "v1") -> Vocabulary:
-    """Load a built-in vocabulary by name (``"v1"``) or a JSON/YAML file by path."""
+def load_vocabulary(name_or_path: str | Path | Vocabulary = "v1", *, base: str | Path | None = None) -> Vocabulary:
+    """Load a built-in vocabulary by name (``"v1"``) or a JSON/YAML file by path.
+
+    A relative path is looked up in the working folder, then in ``base`` (the folder
+    of the file that named it, e.g. a mapping file).  A Vocabulary is returned as is.
+    """
+    if isinstance(name_or_path, Vocabulary):
+        return name_or_path
     if isinstance(name_or_path, str) and name_or_path in BUILTIN_VOCABULARIES:
         return _builtin(name_or_path)
     from benchmark.io import read_mapping_file
 
     path = Path(name_or_path)
+    if not path.is_file() and base is not None and not path.is_absolute() and (Path(base) / path).is_file():
+        path = Path(base) / path
     if not path.is_file():
         raise InvalidVocabularyError(
             f"vocabulary {str(name_or_path)!r}: neither a built-in name "
@@ -170,6 +178,38 @@ def load_vocabulary(name_or_path: str | Path = "v1") -> Vocabulary:
     return Vocabulary.from_dict(data, source=str(path))
 
 
+
+
+def same_vocabulary(a: Vocabulary, b: Vocabulary) -> bool:
+    """Whether two vocabularies have the same classes in the same order (ids and Feix
+    numbers): compared by content, so a file path and the name inside it agree."""
+    return [(g.id, g.feix) for g in a.grasp_types] == [(g.id, g.feix) for g in b.grasp_types]
+
+
+def describe_vocabulary(vocab: Vocabulary) -> str:
+    """``'cncr5' (5 classes: power, ...)`` for messages."""
+    shown = ", ".join(vocab.ids[:6]) + (", …" if vocab.n_classes > 6 else "")
+    return f"{vocab.name!r} ({vocab.n_classes} classes: {shown})"
+
+
+def agree_vocabularies(named: dict, *, default: str | Vocabulary = "v1") -> Vocabulary:
+    """The one vocabulary of a run, from the places that may name one.
+
+    ``named`` maps where a vocabulary came from (``"--vocabulary"``, ``"mapping file
+    G"``, ``"model 'x'"``) to a Vocabulary, or None where that place names none.
+    All given ones must agree by content, else InvalidVocabularyError names the two
+    that differ; with none given, ``default`` is loaded.
+    """
+    given = [(where, v) for where, v in named.items() if v is not None]
+    if not given:
+        return load_vocabulary(default)
+    first_where, first = given[0]
+    for where, other in given[1:]:
+        if not same_vocabulary(first, other):
+            raise InvalidVocabularyError(
+                f"{first_where} uses vocabulary {describe_vocabulary(first)} but {where} uses "
+                f"{describe_vocabulary(other)}; one run has one vocabulary: make them the same (or drop one)")
+    return first
 
 
 def default_vocabulary() -> Vocabulary:

@@ -107,7 +107,9 @@ def test_manifest_bad_input_one_error_listing_rows(tmp_path, adapt_cli, capsys):
     (tmp_path / frame.loc[7, "image_path"]).unlink()
     frame.loc[[1, 5, 9, 13, 17, 2], "grasp_type"] = ["fist", "fist", "hook", "fist", "fist", "fist"]
     frame.loc[[0, 4, 8, 12, 16, 19, 11], "gaze_x"] = [1.2, -0.1, np.nan, 1.01, 2, 3, 4]
-    frame.loc[10, "grasp_type"] = "Power Sphere"  # 'pen' (row 10) now has two grasp types
+    frame.loc[10, "grasp_type"] = "Power Sphere"  # 'pen' (row 10) now has two grasp types: allowed (v1.1)
+    frame["group"] = frame["object_type"]
+    frame.loc[14, "group"] = "other"  # 'pen' (rows 3, 7, 11, 15, 19) now lies in two groups
     frame.to_csv(tmp_path / "m.csv", index=False)
     with pytest.raises(InvalidManifestError) as err:
         load_manifest(tmp_path / "m.csv", mapping=tmp_path / "map.yaml")
@@ -117,7 +119,8 @@ def test_manifest_bad_input_one_error_listing_rows(tmp_path, adapt_cli, capsys):
     assert "image files missing for rows 4, 8 (2 in total)" in text
     assert "unknown grasp names 'fist', 'hook' in rows 2, 3, 6, 10, 14 (and 1 more; 6 in total)" in text
     assert "gaze_x missing or outside [0, 1] in rows 1, 5, 9, 12, 13 (and 2 more; 7 in total)" in text
-    assert "'pen': power_sphere, writing_tripod" in text
+    assert "('pen': other, pen) in rows 3, 7, 11, 15, 19 (5 in total)" in text
+    assert "more than one grasp" not in text
     out = tmp_path / "normalised.parquet"
     assert adapt_cli(["adapt", "manifest-check", str(tmp_path / "m.csv"), "--mapping",
                       str(tmp_path / "map.yaml"), "--out", str(out)]) == 2
@@ -132,7 +135,7 @@ def test_manifest_messages_show_plain_values(tmp_path):
     frame.loc[[4, 5], "gaze_y"] = [np.nan, -2.0]
     frame.loc[6, "image_path"] = "img/none.png"
     frame.loc[1, "grasp_type"] = "fist"
-    frame.loc[7, "grasp_type"] = "Power Sphere"  # 'card' now has two grasp types
+    frame.loc[7, "grasp_type"] = "Power Sphere"  # 'card' now has two grasp types (allowed)
     frame.to_csv(tmp_path / "m.csv", index=False)
     frame.to_parquet(tmp_path / "m.parquet", index=False)
     for name in ("m.csv", "m.parquet"):
@@ -143,7 +146,7 @@ def test_manifest_messages_show_plain_values(tmp_path):
         assert "gaze_x missing or outside [0, 1] in row 3 (1 in total) (first value: 1.5)" in text
         assert "gaze_y missing or outside [0, 1] in rows 5, 6 (2 in total) (first value: missing)" in text
         assert "(first: 'img/none.png' under" in text and "unknown grasp names 'fist'" in text
-        assert "'card': lateral_pinch, power_sphere" in text
+        assert "'card'" not in text
     # mapping targets given as numpy values (a dict built in code) are shown plainly too
     from benchmark.data.adapters.manifest import grasp_mapping_from_dict, plain, show
 
@@ -179,8 +182,59 @@ def test_identity_mapping_and_other_problems(tmp_path):
     assert "empty sample_id in row 4 (1 in total)" in text
     assert "duplicate sample ids in rows 2, 3" in text
     assert "boxes outside [0, 1] or with x0 > x1 / y0 > y1 in row 3 (1 in total)" in text
-    with pytest.raises(InvalidManifestError, match="missing column"):
+    with pytest.raises(InvalidManifestError, match="gaze columns come together"):
         load_manifest(_write(tmp_path / "n.csv", frame.drop(columns=["gaze_y"])))
+    with pytest.raises(InvalidManifestError, match="missing column"):
+        load_manifest(_write(tmp_path / "n.csv", frame.drop(columns=["object_type"])))
+
+
+def test_manifest_per_sample_labels_and_units(tmp_path, adapt_cli, capsys):
+    # Friction 1 (issue 9): 'object type(s) carry more than one grasp type' stopped manifest-check.
+    frame = toy_manifest(tmp_path, n=12)
+    frame.loc[[0, 4], "grasp_type"] = "Lateral"  # two of the three balls grasped laterally
+    frame["object_id"] = [f"{o}-{i % 2}" for i, o in enumerate(frame["object_type"])]
+    frame["group"] = frame["object_type"].map({"ball": "round", "bottle": "round", "pen": "flat", "card": "flat"})
+    frame.to_csv(tmp_path / "m.csv", index=False)
+    out = load_manifest(tmp_path / "m.csv", mapping=tmp_path / "map.yaml")
+    assert out.loc[out["object_type"] == "ball", "grasp_type"].tolist() == ["lateral_pinch", "lateral_pinch",
+                                                                           "power_sphere"]
+    assert out["group"].tolist() == frame["group"].tolist() and out["object_id"].tolist() == frame["object_id"].tolist()
+    assert out.attrs["focus"] == "gaze" and "focus" not in out.columns
+    assert adapt_cli(["adapt", "manifest-check", str(tmp_path / "m.csv"), "--mapping",
+                      str(tmp_path / "map.yaml")]) == 0
+    text = capsys.readouterr().out
+    # ball: lateral_pinch ×2, power_sphere ×1 → its one power_sphere photo is off the majority: 1 of 12
+    assert "label noise: 1 of 12 samples (8.3 %) differ from their object type's majority grasp" in text
+
+
+def test_manifest_without_gaze_is_marked_focus_none(tmp_path):
+    # Friction 5 (issue 9): gaze was mandatory.
+    frame = toy_manifest(tmp_path, n=8).drop(columns=["gaze_x", "gaze_y"])
+    frame.to_csv(tmp_path / "m.csv", index=False)
+    out = load_manifest(tmp_path / "m.csv", mapping=tmp_path / "map.yaml")
+    assert out.attrs["focus"] == "none" and (out["focus"] == "none").all()
+    assert (out["gaze_x"] == 0.5).all() and (out["gaze_y"] == 0.5).all()
+
+
+def test_mapping_vocabulary_is_the_run_vocabulary(tmp_path):
+    # Friction 2 (issue 9): the mapping file's `vocabulary:` was ignored (the CLI default v1 won).
+    from benchmark.errors import InvalidVocabularyError
+
+    frame = toy_manifest(tmp_path, n=8)
+    frame["grasp_type"] = np.where(frame["object_type"].isin(["ball", "bottle"]), "Palmar Pinch", "Side")
+    frame.to_csv(tmp_path / "m.csv", index=False)
+    (tmp_path / "vocab").mkdir()
+    (tmp_path / "vocab" / "two.yaml").write_text(
+        "name: two\ngrasp_types:\n  - {id: palmar_pinch, feix: 9}\n  - {id: lateral, feix: 16}\n")
+    (tmp_path / "g.yaml").write_text("vocabulary: vocab/two.yaml\ngrasp_names:\n  Palmar Pinch: 9\n  Side: 16\n")
+    out = load_manifest(tmp_path / "m.csv", mapping=tmp_path / "g.yaml")  # relative to the mapping file
+    assert out.attrs["vocabulary"] == "two" and set(out["grasp_type"]) == {"palmar_pinch", "lateral"}
+    # the same vocabulary by path: agrees (content, not name vs path)
+    load_manifest(tmp_path / "m.csv", mapping=tmp_path / "g.yaml", vocabulary=str(tmp_path / "vocab" / "two.yaml"))
+    with pytest.raises(InvalidVocabularyError) as err:
+        load_manifest(tmp_path / "m.csv", mapping=tmp_path / "g.yaml", vocabulary="v1")
+    text = str(err.value)
+    assert "mapping file" in text and "'two'" in text and "--vocabulary" in text and "'v1'" in text
 
 
 def _write(path, frame):

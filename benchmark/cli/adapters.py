@@ -16,7 +16,9 @@ def datasets_cli():
 @click.argument("manifest", type=click.Path(exists=True, path_type=Path))
 @click.option("--mapping", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Grasp-name mapping file (YAML/JSON: dataset name → Feix number or grasp id).")
-@click.option("--vocabulary", default="v1", show_default=True, help="Vocabulary name or file.")
+@click.option("--vocabulary", default=None,
+              help="Vocabulary name or file [default: the mapping file's, else v1]; must agree with the "
+                   "mapping file's.")
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Write the normalised samples table here (.csv or .parquet).")
 @click.option("--force", is_flag=True, help="Overwrite --out if it exists.")
@@ -33,6 +35,17 @@ def manifest_check(manifest, mapping, vocabulary, out, force):
                                                 samples=("sample_id", "size"))
     for grasp, row in per_grasp.iterrows():
         click.echo(f"  {grasp:<24} {row['object_types']:>4} object types {row['samples']:>7} samples")
+    from benchmark.data.adapters.manifest import manifest_vocabulary
+    from benchmark.splits import majority_grasps
+
+    vocab, _ = manifest_vocabulary(mapping, vocabulary)
+    majority = majority_grasps(table["object_type"], table["grasp_type"], vocab.ids)
+    off = int((table["object_type"].map(majority) != table["grasp_type"]).sum())
+    click.echo(f"label noise: {off} of {len(table)} samples ({100 * off / len(table):.1f} %) differ from their "
+               f"object type's majority grasp")
+    units = [f"{table[c].nunique()} {c}s" for c in ("group", "object_id") if c in table.columns]
+    click.echo(f"focus: {'gaze' if table.attrs.get('focus') != 'none' else 'none (no gaze columns)'}"
+               + (f"; {', '.join(units)}" if units else ""))
     if out is not None:
         if out.exists() and not force:
             raise OutputExistsError(f"{out}: exists; pass --force to overwrite")

@@ -9,11 +9,16 @@ column          meaning
 ==============  ==============================================================
 image_path      image file, relative to the manifest's folder (``file_name`` is
                 accepted as an alias)
-object_type     the target object's type (one grasp type per object type)
-grasp_type      the dataset's grasp name, mapped to the vocabulary by the
-                mapping file (without one: a grasp id of the vocabulary)
-gaze_x, gaze_y  focus point, normalised to [0, 1] (x right, y down)
+object_type     the target object's type
+grasp_type      the sample's grasp label (an object type may carry several):
+                the dataset's name, mapped to the vocabulary by the mapping
+                file (without one: a grasp id of the vocabulary)
+gaze_x, gaze_y  optional focus point, normalised to [0, 1] (x right, y down);
+                without them the manifest is marked ``focus: none`` and the
+                focus is the image centre (PROTOCOL v1.1)
 sample_id       optional; default: image_path without its suffix
+object_id       optional: the physical object shown (validation takes whole objects)
+group           optional: a unit that never straddles seen and unseen (a category)
 box_x0 … box_y1 optional target box, normalised (x0, y0, x1, y1)
 ==============  ==============================================================
 
@@ -41,9 +46,14 @@ import numpy as np
 import pandas as pd
 
 from benchmark.errors import InvalidInputError, InvalidVocabularyError
-from benchmark.vocabulary import Vocabulary, load_vocabulary
+from benchmark.vocabulary import Vocabulary, agree_vocabularies, load_vocabulary
 
-REQUIRED_COLUMNS = ("image_path", "object_type", "grasp_type", "gaze_x", "gaze_y")
+REQUIRED_COLUMNS = ("image_path", "object_type", "grasp_type")
+GAZE_COLUMNS = ("gaze_x", "gaze_y")
+#: Optional columns with a meaning (PROTOCOL v1.1 §1): physical object and group.
+UNIT_COLUMNS = ("object_id", "group")
+#: The focus point a manifest without gaze gets: the image centre (documented fallback).
+NO_GAZE_FOCUS = (0.5, 0.5)
 BOX_COLUMNS = ("box_x0", "box_y0", "box_x1", "box_y1")
 FOLDER_TABLES = ("metadata.parquet", "metadata.csv", "metadata.jsonl", "manifest.parquet", "manifest.csv")
 #: Leading columns of a normalised samples table, in this order.
@@ -112,15 +122,23 @@ class GraspMapping:
         return ids, dropped
 
 
-def grasp_mapping_from_dict(data, *, source: str = "mapping", vocabulary=None) -> GraspMapping:
-    """Build a GraspMapping from the mapping file's dict form (see module docstring)."""
+def grasp_mapping_from_dict(data, *, source: str = "mapping", vocabulary=None, base=None) -> GraspMapping:
+    """Build a GraspMapping from the mapping file's dict form (see module docstring).
+
+    The file's ``vocabulary`` (a name, or a file relative to ``base``) and
+    ``vocabulary`` (e.g. ``--vocabulary``) must agree by content where both are
+    given; the one given is used, else ``v1``.
+    """
     if not isinstance(data, dict) or not isinstance(data.get("grasp_names"), dict):
         raise InvalidManifestError(
             f"{source}: expected a mapping with 'grasp_names' (dataset name → Feix number or grasp id), "
             "an optional 'vocabulary' and an optional 'drop' list"
         )
-    vocab = vocabulary if isinstance(vocabulary, Vocabulary) else load_vocabulary(
-        vocabulary or data.get("vocabulary", "v1"))
+    own = data.get("vocabulary")
+    vocab = agree_vocabularies({
+        f"mapping file {source}": None if own is None else load_vocabulary(str(own), base=base),
+        "--vocabulary": None if vocabulary is None else load_vocabulary(vocabulary),
+    })
     names: dict[str, str] = {}
     problems = []
     for name, target in data["grasp_names"].items():
@@ -162,7 +180,7 @@ def load_grasp_mapping(path: str | Path, *, vocabulary=None) -> GraspMapping:
 
     path = Path(path)
     data = read_mapping_file(path, error=InvalidManifestError, kind="grasp mapping")
-    return grasp_mapping_from_dict(data, source=str(path), vocabulary=vocabulary)
+    return grasp_mapping_from_dict(data, source=str(path), vocabulary=vocabulary, base=path.parent)
 
 
 def read_manifest_table(path: str | Path) -> tuple[pd.DataFrame, Path, str]:
@@ -209,8 +227,12 @@ def normalise_manifest(
     Rows whose grasp name the mapping drops are left out (their count is in
     ``result.attrs["n_dropped"]``).  Every other problem is collected and raised
     as one InvalidManifestError: missing columns, missing image files, unknown
-    grasp names, gazes or boxes outside [0, 1], duplicate sample ids and object
-    types carrying more than one grasp type.
+    grasp names, gazes or boxes outside [0, 1], duplicate sample ids, empty
+    object ids or groups, and object types in more than one group.  Labels
+    belong to samples: an object type may carry several grasp types.
+
+    Without gaze columns the table is marked ``attrs["focus"] = "none"``, gets
+    a ``focus`` column ``"none"`` and the image centre as its focus point.
     """
     root = Path(root)
     vocab = vocabulary if isinstance(vocabulary, Vocabulary) else load_vocabulary(vocabulary)
@@ -222,7 +244,13 @@ def normalise_manifest(
     if missing:
         raise InvalidManifestError(
             f"{source}: missing column(s) {', '.join(missing)}; a manifest needs "
-            f"{', '.join(REQUIRED_COLUMNS)} (optional: sample_id, {', '.join(BOX_COLUMNS)})")
+            f"{', '.join(REQUIRED_COLUMNS)} (optional: gaze_x, gaze_y, sample_id, object_id, group, "
+            f"{', '.join(BOX_COLUMNS)})")
+    gaze_present = [c for c in GAZE_COLUMNS if c in frame.columns]
+    if len(gaze_present) == 1:
+        raise InvalidManifestError(f"{source}: gaze columns come together (gaze_x, gaze_y); found only "
+                                   f"{gaze_present[0]}. Drop both for a dataset without gaze")
+    has_gaze = bool(gaze_present)
     boxes_present = [c for c in BOX_COLUMNS if c in frame.columns]
     problems: list[str] = []
     if boxes_present and len(boxes_present) != len(BOX_COLUMNS):
@@ -268,7 +296,7 @@ def normalise_manifest(
                             "folder")
 
     gaze = {}
-    for col in ("gaze_x", "gaze_y"):
+    for col in GAZE_COLUMNS if has_gaze else ():
         values = pd.to_numeric(frame[col], errors="coerce").to_numpy(dtype=np.float64)
         bad = ~np.isfinite(values) | (values < 0.0) | (values > 1.0)
         if bad.any():
@@ -276,6 +304,16 @@ def normalise_manifest(
                             f" (first value: {show(frame[col].iloc[int(np.flatnonzero(bad)[0])])}); gazes are "
                             "normalised image coordinates")
         gaze[col] = values
+    if not has_gaze:
+        gaze = {c: np.full(len(frame), v, dtype=np.float64) for c, v in zip(GAZE_COLUMNS, NO_GAZE_FOCUS)}
+    units = {}
+    for col in UNIT_COLUMNS:
+        if col in frame.columns:
+            values, empty = text_column(col)
+            if empty.any():
+                problems.append(f"{source}: empty {col} in {describe_rows(np.flatnonzero(empty))}; give every "
+                                f"row one, or drop the column")
+            units[col] = values
     box = {}
     if len(boxes_present) == len(BOX_COLUMNS):
         for col in BOX_COLUMNS:
@@ -298,20 +336,16 @@ def normalise_manifest(
         hint = "" if "sample_id" in frame.columns else " (several rows share an image: add a sample_id column)"
         problems.append(f"{source}: duplicate sample ids in {describe_rows(np.flatnonzero(dup))}{hint}")
 
-    known = ~unknown & ~empty_object
-    if known.any():
-        pairs = pd.DataFrame({"o": objects[known].to_numpy(), "g": grasp_ids[known]})
+    if "group" in units and not empty_object.all():
+        pairs = pd.DataFrame({"o": objects.to_numpy(), "g": units["group"].to_numpy()})[~empty_object]
         per_object = pairs.groupby("o")["g"].unique()
-        conflicting = per_object[per_object.map(len) > 1]
-        if len(conflicting):
-            rows = np.flatnonzero(objects.isin(conflicting.index).to_numpy() & known)
-            details = "; ".join(f"{show(o)}: {', '.join(sorted(str(plain(x)) for x in g))}"
-                                for o, g in list(conflicting.items())[:5])
-            problems.append(
-                f"{source}: {len(conflicting)} object type(s) carry more than one grasp type ({details}) in "
-                f"{describe_rows(rows)}; every object type needs exactly one grasp type (PROTOCOL §2): "
-                "fix the labels, rename the object types (e.g. by object part), or mix with a primary "
-                "dataset's labels")
+        straddling = per_object[per_object.map(len) > 1]
+        if len(straddling):
+            rows = np.flatnonzero(objects.isin(straddling.index).to_numpy())
+            details = "; ".join(f"{show(o)}: {', '.join(sorted(map(str, g)))}" for o, g in
+                                list(straddling.items())[:5])
+            problems.append(f"{source}: {len(straddling)} object type(s) lie in more than one group ({details}) "
+                            f"in {describe_rows(rows)}; a group holds whole object types")
     if problems:
         raise InvalidManifestError(problems)
 
@@ -325,30 +359,47 @@ def normalise_manifest(
         "gaze_x": gaze["gaze_x"],
         "gaze_y": gaze["gaze_y"],
     })
+    for col, values in units.items():
+        out[col] = values.to_numpy()
+    if not has_gaze:
+        out["focus"] = "none"
     for col, values in box.items():
         out[col] = values
-    taken = set(REQUIRED_COLUMNS) | set(BOX_COLUMNS) | {"sample_id"}
+    taken = set(REQUIRED_COLUMNS) | set(GAZE_COLUMNS) | set(BOX_COLUMNS) | {"sample_id"}
     for col in frame.columns:
         if col not in taken and col not in out.columns:
             out[col] = frame[col].to_numpy()
-    out.attrs.update({"source": source, "n_dropped": n_dropped, "vocabulary": vocab.name})
+    out.attrs.update({"source": source, "n_dropped": n_dropped, "vocabulary": vocab.name,
+                      "focus": "gaze" if has_gaze else "none"})
     return out
+
+
+def manifest_vocabulary(mapping: GraspMapping | str | Path | None = None,
+                        vocabulary: Vocabulary | str | None = None) -> tuple[Vocabulary, GraspMapping | None]:
+    """The run's one vocabulary and the loaded mapping: ``vocabulary`` (e.g. ``--vocabulary``)
+    and the mapping file's ``vocabulary`` must agree by content where both are given
+    (else InvalidVocabularyError naming both); the one given is used, else v1."""
+    if mapping is not None and not isinstance(mapping, GraspMapping):
+        mapping = load_grasp_mapping(mapping, vocabulary=vocabulary)
+    if isinstance(mapping, GraspMapping):
+        vocab = agree_vocabularies({f"mapping {mapping.source}": mapping.vocabulary,
+                                    "--vocabulary": None if vocabulary is None else load_vocabulary(vocabulary)})
+    else:
+        vocab = load_vocabulary("v1" if vocabulary is None else vocabulary)
+    return vocab, mapping
 
 
 def load_manifest(
     path: str | Path,
     *,
     mapping: GraspMapping | str | Path | None = None,
-    vocabulary: Vocabulary | str = "v1",
+    vocabulary: Vocabulary | str | None = None,
     check_images: bool = True,
 ) -> pd.DataFrame:
     """Read and validate a manifest (file or folder); return the normalised samples table
-    (columns :data:`SAMPLE_COLUMNS`, then optional boxes and pass-through columns)."""
-    vocab = vocabulary if isinstance(vocabulary, Vocabulary) else load_vocabulary(vocabulary)
-    if mapping is not None and not isinstance(mapping, GraspMapping):
-        mapping = load_grasp_mapping(mapping, vocabulary=vocab)
-    if isinstance(mapping, GraspMapping):
-        vocab = mapping.vocabulary
+    (columns :data:`SAMPLE_COLUMNS`, then optional object_id, group, focus, boxes and
+    pass-through columns).  The vocabulary is :func:`manifest_vocabulary`'s."""
+    vocab, mapping = manifest_vocabulary(mapping, vocabulary)
     frame, root, source = read_manifest_table(path)
     return normalise_manifest(frame, root=root, mapping=mapping, vocabulary=vocab, source=source,
                               check_images=check_images)
