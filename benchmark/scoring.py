@@ -91,6 +91,45 @@ def _calibrate(name: str, predictions: Predictions, truth: GroundTruth, val: np.
     return calibrator, np.asarray(calibrated, dtype=np.float64)
 
 
+def majority_class_chance(truth: GroundTruth, vocabulary: Vocabulary) -> dict:
+    """The second chance line (PROTOCOL v1.1 §2.5): always answer the train split's most
+    frequent grasp type (ties: lowest index).  ``train_share`` is its share of the train
+    split; ``accuracy`` its accuracy on the seen (val) and unseen (test) sides.  Without
+    train rows in the ground truth every number is None."""
+    train = truth.labels[truth.mask("train")]
+    if len(train) == 0:
+        return {"grasp_type": None, "train_share": None, "accuracy": {"seen": None, "unseen": None},
+                "reason": "the ground truth has no train rows"}
+    counts = np.bincount(train, minlength=vocabulary.n_classes)
+    top = int(np.argmax(counts))  # argmax takes the lowest index on ties
+    accuracy = {}
+    for split, side in SIDES.items():
+        labels = truth.labels[truth.mask(split)]
+        accuracy[side] = float(np.mean(labels == top)) if len(labels) else None
+    return {"grasp_type": vocabulary.ids[top], "train_share": float(counts[top] / len(train)),
+            "accuracy": accuracy}
+
+
+def label_noise_by_split(truth: GroundTruth, vocabulary: Vocabulary) -> dict:
+    """Per split: samples, the share whose label differs from their object type's majority
+    grasp (over all rows of the type in the ground truth; ties: lowest index) and the
+    ceiling ``1 - share`` that this puts on the accuracy of any model that sees only the
+    object (PROTOCOL v1.1 §2.5)."""
+    from benchmark.splits import majority_grasps
+
+    grasps = np.asarray(vocabulary.decode(truth.labels), dtype=object)
+    majority = majority_grasps(truth.object_type, grasps, vocabulary.ids)
+    off = np.fromiter((majority[o] != g for o, g in zip(truth.object_type, grasps, strict=True)), dtype=bool,
+                      count=len(grasps))
+    out = {}
+    for split in ("train", "val", "test"):
+        m = truth.mask(split)
+        n = int(m.sum())
+        share = float(off[m].mean()) if n else None
+        out[split] = {"n": n, "off_majority": share, "ceiling": None if share is None else 1.0 - share}
+    return out
+
+
 def _side_metrics(probs, labels, n_bins) -> dict:
     out = metrics.calibration_summary(probs, labels, n_bins)
     out["accuracy"] = metrics.accuracy(probs, labels)
@@ -101,11 +140,16 @@ def score(predictions: Predictions, truth: GroundTruth, vocabulary: Vocabulary,
           config: ScoreConfig | None = None, *, source: str = "predictions") -> ScoreResult:
     """Score one model's predictions against ground truth (PROTOCOL §1, §4, §8)."""
     config = config or ScoreConfig()
+    majority_chance = majority_class_chance(truth, vocabulary)  # before align drops the train rows
+    noise = label_noise_by_split(truth, vocabulary)
     preds, truth = align(predictions, truth, required_splits=("val", "test"), source=source)
     labels = truth.labels
     k = vocabulary.n_classes
     masks = {split: truth.mask(split) for split in SIDES}
-    clusters = truth.object_type if config.bootstrap_unit == "object" else None
+    # cluster bootstrap: object types by default, groups where the truth has them (PROTOCOL §8)
+    cluster_name = None if config.bootstrap_unit != "object" else (
+        "group" if truth.groups is not None else "object_type")
+    clusters = None if cluster_name is None else (truth.groups if cluster_name == "group" else truth.object_type)
 
     result = ScoreResult(summary={}, truth=truth, predictions=preds)
     # kept float32 as read: bin edges and θ are compared in the probabilities' own type
@@ -161,9 +205,13 @@ def score(predictions: Predictions, truth: GroundTruth, vocabulary: Vocabulary,
         "n": {"val": int(masks["val"].sum()), "test": int(masks["test"].sum()),
               "object_types": {s: per_side[sp].get("n_object_types", 0) for sp, s in SIDES.items()}},
         "chance": metrics.chance_level(k),
+        "chance_lines": {"uniform": metrics.chance_level(k), "majority_class": majority_chance},
+        "label_noise": noise,
+        "focus": truth.focus,
         **headline,
         "bootstrap": {"unit": config.bootstrap_unit,
                       "method": "cluster" if clusters is not None else "sample",
+                      "clusters": cluster_name,
                       "n_resamples": config.n_resamples, "seed": config.seed,
                       "confidence": config.confidence},
         "n_bins": config.n_bins,

@@ -2,8 +2,10 @@
 
 A ground-truth table has one row per sample: ``sample_id``, ``split``
 (``train`` / ``val`` / ``test``), ``object_type`` and ``grasp_type`` (a grasp
-id of the vocabulary).  ``val`` holds seen object types, ``test`` unseen ones
-(PROTOCOL §1).  The runner and the scorer are the only places that join
+id of the vocabulary; labels belong to samples, so an object type may carry
+several, PROTOCOL v1.1 §1).  ``val`` holds seen object types, ``test`` unseen
+ones.  Optional columns: ``group`` (the bootstrap's unit where given,
+PROTOCOL §8) and ``focus`` (``none`` for a dataset without gaze).  The runner and the scorer are the only places that join
 predictions with it.
 """
 
@@ -32,6 +34,10 @@ class GroundTruth:
     object_type: np.ndarray
     labels: np.ndarray
     hash: str
+    #: (N,) group of each sample, or None without a ``group`` column
+    groups: np.ndarray | None = None
+    #: "gaze", or "none" for a dataset without gaze (the focus was the image centre)
+    focus: str = "gaze"
 
     def __len__(self) -> int:
         return len(self.sample_ids)
@@ -72,11 +78,19 @@ def truth_from_frame(frame, vocabulary: Vocabulary, *, source: str = "truth") ->
         problems.append(f"{source}: unknown grasp types {describe_ids(unknown)}; vocabulary "
                         f"{vocabulary.name!r} expects {', '.join(vocabulary.ids)}")
     objects = frame["object_type"].astype(str).to_numpy()
-    per_object = frame.assign(_o=objects, _g=grasp).groupby("_o")["_g"].nunique()
-    ambiguous = per_object[per_object > 1].index.tolist()
-    if ambiguous:
-        problems.append(f"{source}: object types {describe_ids(ambiguous)} carry more than one grasp "
-                        "label; each object type must map to exactly one grasp type (PROTOCOL §2)")
+    groups = None
+    if "group" in frame.columns:
+        groups = frame["group"].astype(str).to_numpy()
+        empty = frame["group"].isna().to_numpy() | (np.char.strip(groups.astype(str)) == "")
+        if empty.any():
+            problems.append(f"{source}: samples {describe_ids(ids[empty])} have an empty group")
+    focus = "gaze"
+    if "focus" in frame.columns:
+        values = sorted(set(frame["focus"].astype(str).str.strip().str.lower()))
+        if values not in (["gaze"], ["none"]):
+            problems.append(f"{source}: column focus holds {values[:5]}; expected all 'gaze' or all 'none'")
+        else:
+            focus = values[0]
     if problems:
         raise InvalidTruthError(problems)
     return GroundTruth(
@@ -85,6 +99,8 @@ def truth_from_frame(frame, vocabulary: Vocabulary, *, source: str = "truth") ->
         object_type=objects,
         labels=vocabulary.encode(grasp, source=source),
         hash=truth_hash(frame.assign(split=split)),
+        groups=groups,
+        focus=focus,
     )
 
 
@@ -126,5 +142,7 @@ def align(predictions: Predictions, truth: GroundTruth, *, required_splits=("val
         object_type=truth.object_type[rows],
         labels=truth.labels[rows],
         hash=truth.hash,
+        groups=None if truth.groups is None else truth.groups[rows],
+        focus=truth.focus,
     )
     return predictions.take(order), sub_truth

@@ -51,6 +51,15 @@ def test_columns_matched_by_name(tmp_path):
     np.testing.assert_allclose(preds.probs[:, 0], frame["large_diameter"], atol=1e-7)
 
 
+def test_truth_labels_belong_to_samples():
+    # Friction 1 (issue 9): `spbench score` refused an object type with two grasp labels.
+    frame = truth_frame().assign(grasp_type=["medium_wrap", "tripod", "large_diameter", "tripod", "tripod"])
+    truth = truth_from_frame(frame.assign(group="g", focus="none"), V1)
+    assert truth.labels.tolist() == V1.encode(frame["grasp_type"]).tolist()
+    assert truth.focus == "none" and truth.groups.tolist() == ["g"] * 5
+    assert truth.hash == truth_from_frame(frame, V1).hash  # the optional columns do not enter the hash
+
+
 @pytest.mark.parametrize(
     "mutate, needle",
     [
@@ -149,8 +158,7 @@ def test_truth_hash_ignores_row_order_and_format(tmp_path):
     [
         (lambda f: f.assign(split=["val", "val", "test", "oops", "train"]), "split values"),
         (lambda f: f.assign(grasp_type=["medium_wrap"] * 4 + ["grab"]), "unknown grasp types 'grab'"),
-        (lambda f: f.assign(grasp_type=["medium_wrap", "tripod", "large_diameter", "tripod", "tripod"]),
-         "more than one grasp"),
+        (lambda f: f.assign(focus=["none", "gaze", "none", "none", "none"]), "all 'gaze' or all 'none'"),
         (lambda f: f.drop(columns=["split"]), "missing columns split"),
     ],
 )

@@ -286,3 +286,67 @@ def test_cli_measured_latency_from_run_folders(tmp_path, demo):
     cloud_only = routing[routing["threshold"] == 1.0].iloc[0]["mean_latency_ms"]
     assert edge_only == pytest.approx(10.0, rel=1e-6)
     assert cloud_only == pytest.approx(10.0 + 40.0 + 90.0, rel=1e-6)
+
+
+def _small_truth(**extra):
+    """Hand-worked case: train 6 samples (tripod ×4, tip_pinch ×2), val 4, test 4.
+
+    Type 'a' (train 3 tripod + 1 tip_pinch, val 1 tripod + 1 tip_pinch): majority tripod, 2 of 6 off.
+    Type 'b' (train 1 tripod + 1 tip_pinch, val 2 tip_pinch): 3 tip_pinch → majority tip_pinch, 1 off.
+    Type 'c' (test: tip_pinch ×3, tripod ×1): majority tip_pinch, 1 off; type 'd' test: none.
+    """
+    rows = [("t0", "train", "a", "tripod"), ("t1", "train", "a", "tripod"), ("t2", "train", "a", "tripod"),
+            ("t3", "train", "a", "tip_pinch"), ("t4", "train", "b", "tripod"), ("t5", "train", "b", "tip_pinch"),
+            ("v0", "val", "a", "tripod"), ("v1", "val", "a", "tip_pinch"), ("v2", "val", "b", "tip_pinch"),
+            ("v3", "val", "b", "tip_pinch"),
+            ("x0", "test", "c", "tip_pinch"), ("x1", "test", "c", "tip_pinch"), ("x2", "test", "c", "tripod"),
+            ("x3", "test", "c", "tip_pinch")]
+    frame = pd.DataFrame(rows, columns=["sample_id", "split", "object_type", "grasp_type"])
+    return frame.assign(**extra)
+
+
+def test_chance_lines_and_label_noise_hand_worked():
+    # Friction 6 (issue 9): uniform scored 0.274 against a printed chance of 0.200 (its accuracy
+    # is the first class's share); the train-majority line now sits beside 1/K.
+    from benchmark.reports.scores import summary_text
+
+    frame = _small_truth()
+    truth = truth_from_frame(frame, V1)
+    ids = frame["sample_id"][frame["split"] != "train"]
+    uniform = validate_output(np.full((len(ids), 13), 1 / 13), ids, n_classes=13)
+    s = score(uniform, truth, V1, ScoreConfig(n_resamples=20, calibrators=())).summary
+    majority = s["chance_lines"]["majority_class"]
+    assert s["chance_lines"]["uniform"] == pytest.approx(1 / 13)
+    assert majority["grasp_type"] == "tripod" and majority["train_share"] == pytest.approx(4 / 6)
+    assert majority["accuracy"] == {"seen": pytest.approx(1 / 4), "unseen": pytest.approx(1 / 4)}
+    # a: off = t3, v1 (2); b: off = t4 (1); c: off = x2 (1)
+    assert s["label_noise"]["train"] == {"n": 6, "off_majority": pytest.approx(2 / 6),
+                                         "ceiling": pytest.approx(4 / 6)}
+    assert s["label_noise"]["val"]["off_majority"] == pytest.approx(1 / 4)
+    assert s["label_noise"]["test"]["off_majority"] == pytest.approx(1 / 4)
+    # the uniform model answers class 0 of v1 (large_diameter, absent here): accuracy 0
+    assert s["semantic_projection_accuracy"]["estimate"] == 0.0
+    text = summary_text(s)
+    assert "chance (1/K):                 0.077" in text
+    assert "chance (train majority):      seen 0.250, unseen 0.250 (always tripod, 0.667 of train)" in text
+    assert "label noise (off majority):   train 0.333 (ceiling 0.667), val 0.250 (ceiling 0.750)" in text
+    assert s["focus"] == "gaze" and "no gaze" not in text
+
+
+def test_bootstrap_resamples_groups_where_given():
+    frame = _small_truth(group=["g1"] * 10 + ["g2"] * 4, focus="none")
+    truth = truth_from_frame(frame, V1)
+    ids = frame["sample_id"][frame["split"] != "train"]
+    probs = np.eye(13)[V1.encode(frame["grasp_type"][frame["split"] != "train"])]
+    probs[0] = np.eye(13)[0]  # v0 (type a) wrong: val accuracy a 1/2, b 2/2
+    s = score(validate_output(probs, ids, n_classes=13), truth, V1,
+              ScoreConfig(n_resamples=50, calibrators=())).summary
+    assert s["bootstrap"]["clusters"] == "group" and s["focus"] == "none"
+    # val holds one group: every resample draws it, so the interval is a point
+    acc = s["conventional_accuracy"]
+    assert acc["low"] == acc["high"] == acc["estimate"] == 0.75
+    by_type = score(validate_output(probs, ids, n_classes=13), truth_from_frame(frame.drop(columns="group"), V1),
+                    V1, ScoreConfig(n_resamples=50, calibrators=())).summary
+    assert by_type["bootstrap"]["clusters"] == "object_type"
+    # resampling the two val object types separates them: a,a gives 0.5 and b,b gives 1.0
+    assert by_type["conventional_accuracy"]["low"] < 0.75 < by_type["conventional_accuracy"]["high"]

@@ -114,13 +114,35 @@ def _interval(entry) -> str:
     return f"{_fmt(entry['estimate'])} [{_fmt(entry['low'])}, {_fmt(entry['high'])}]"
 
 
+def chance_and_noise_lines(summary: dict) -> list[str]:
+    """The train-majority chance line and the label-noise ceilings (absent in older scores)."""
+    lines = []
+    majority = (summary.get("chance_lines") or {}).get("majority_class")
+    if majority:
+        acc = majority.get("accuracy") or {}
+        if majority.get("grasp_type") is None:
+            lines.append(f"chance (train majority):      n/a ({majority.get('reason', 'no train rows')})")
+        else:
+            lines.append(f"chance (train majority):      seen {_fmt(acc.get('seen'))}, unseen "
+                         f"{_fmt(acc.get('unseen'))} (always {majority['grasp_type']}, "
+                         f"{_fmt(majority['train_share'])} of train)")
+    noise = summary.get("label_noise")
+    if noise:
+        parts = [f"{split} {_fmt(entry['off_majority'])} (ceiling {_fmt(entry['ceiling'])})"
+                 for split, entry in noise.items() if entry.get("n")]
+        lines.append("label noise (off majority):   " + ", ".join(parts))
+    return lines
+
+
 def summary_text(summary: dict) -> str:
     """A short human-readable block for the terminal."""
     boot = summary["bootstrap"]
     lines = [
         f"samples: {summary['n']['val']} seen-validation, {summary['n']['test']} unseen-test "
-        f"({summary['n']['object_types']['seen']} / {summary['n']['object_types']['unseen']} object types)",
+        f"({summary['n']['object_types']['seen']} / {summary['n']['object_types']['unseen']} object types)"
+        + ("; no gaze (focus: image centre)" if summary.get("focus") == "none" else ""),
         f"chance (1/K):                 {_fmt(summary['chance'])}",
+        *chance_and_noise_lines(summary),
         f"conventional accuracy (seen): {_interval(summary.get('conventional_accuracy'))}",
         f"SP accuracy (unseen):         {_interval(summary.get('semantic_projection_accuracy'))}",
         f"  95% intervals: {boot['method']} bootstrap, {boot['n_resamples']} resamples, seed {boot['seed']}",
