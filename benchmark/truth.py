@@ -5,8 +5,8 @@ A ground-truth table has one row per sample: ``sample_id``, ``split``
 id of the vocabulary; labels belong to samples, so an object type may carry
 several, PROTOCOL v1.1 §1).  ``val`` holds seen object types, ``test`` unseen
 ones.  Optional columns: ``group`` (the bootstrap's unit where given,
-PROTOCOL §8) and ``focus`` (``none`` for a dataset without gaze).  The runner and the scorer are the only places that join
-predictions with it.
+PROTOCOL §8) and ``focus`` (``none`` for a dataset without gaze).  The runner
+and the scorer are the only places that join predictions with it.
 """
 
 from __future__ import annotations
