@@ -28,10 +28,18 @@ from pathlib import Path
 import numpy as np
 
 from baselines.backbone import DEFAULT_ARCH, FrozenEmbedder, InputConfig, embed_files
-from baselines.common import check_fit_inputs, classifier_probs, to_float32_probs, uniform_probs
+from baselines.common import (
+    check_fit_inputs,
+    classifier_probs,
+    declared_vocabulary,
+    fit_context,
+    notice,
+    quiet,
+    to_float32_probs,
+    uniform_probs,
+)
 from benchmark.errors import PluginError
 from benchmark.plugin import Batch, GraspModel, LabelledSamples, ModelMetadata, ModelOutput
-from benchmark.vocabulary import load_vocabulary
 
 SIZE_COLUMNS = ("size_max_cm", "size_mid_cm", "size_min_cm")
 GRASP_INPUTS = ("attributes", "attributes+embedding")
@@ -142,7 +150,7 @@ class AttributeBottleneck(GraspModel):
     #: constructing the model); each instance sets its own.
     metadata = ModelMetadata(
         name=NAME, version="1.0.0", parameters=15853, roles=("cloud",), input_resolution=None,
-        uses_focus_point=True, latency_source="measured",
+        uses_focus_point=True, latency_source="measured", vocabulary="learned",
         description="frozen tf_efficientnet_lite0 -> shape/size attribute heads (attribute corpus, no grasp "
                     "labels) -> logistic regression to grasp types; parameters counts the trained heads")
 
@@ -152,10 +160,10 @@ class AttributeBottleneck(GraspModel):
                  corpus_seed: int = 0, include_benchmark_types: bool = True, grasp_input: str = "attributes",
                  C_attr: float = 0.01, alpha_size: float = 3000.0, C_grasp: float = 1.0, seed: int = 0,
                  threads: int | None = None, batch_size: int = 32, feature_cache: bool | str = True,
-                 vocabulary: str = "v1"):
+                 vocabulary: str | None = None):
         if grasp_input not in GRASP_INPUTS:
             raise PluginError(f"{self.NAME}: grasp_input {grasp_input!r}; expected one of {', '.join(GRASP_INPUTS)}")
-        self.n_classes = load_vocabulary(vocabulary).n_classes
+        self.vocabulary, self.n_classes = declared_vocabulary(vocabulary)
         self.corpus = corpus
         self.corpus_params = (int(corpus_types), int(corpus_per_type), int(corpus_resolution), int(corpus_seed),
                               bool(include_benchmark_types))
@@ -166,7 +174,7 @@ class AttributeBottleneck(GraspModel):
         self.heads = self.classifier = None
         self.metadata = ModelMetadata(
             name=self.NAME, version="1.0.0", parameters=self._n_trainable(), roles=("cloud",),
-            input_resolution=None, uses_focus_point=True, latency_source="measured", vocabulary=vocabulary,
+            input_resolution=None, uses_focus_point=True, latency_source="measured", vocabulary=self.vocabulary,
             description=f"frozen {arch} ({self.embedder.n_parameters / 1e6:.2f} M parameters) -> shape/size "
                         "attribute heads (attribute corpus, no grasp labels) -> logistic regression to grasp "
                         "types; parameters counts the trained heads")
@@ -185,7 +193,12 @@ class AttributeBottleneck(GraspModel):
     def corpus_folder(self) -> Path:
         if self.corpus is not None:
             return Path(self.corpus).expanduser()
-        return ensure_corpus(*self.corpus_params)
+        folder = corpus_dir(*self.corpus_params)
+        if not ((folder / "metadata.parquet").is_file() and (folder / "corpus.json").is_file()):
+            n_types, per_type = self.corpus_params[0], self.corpus_params[1]
+            notice(f"{self.NAME}: rendering its attribute corpus ({n_types * per_type} images, several minutes "
+                   f"on a few cores; once, cached in {folder})")
+        return ensure_corpus(*self.corpus_params, progress=not quiet())
 
     def _grasp_input(self, z: np.ndarray) -> np.ndarray:
         a = self.heads.transform(z)
@@ -198,6 +211,9 @@ class AttributeBottleneck(GraspModel):
         from sklearn.preprocessing import StandardScaler
 
         check_fit_inputs(train, model=self.NAME)
+        self.n_classes, whole = fit_context(train, self.vocabulary, self.n_classes)
+        if whole:  # no gaze: the whole image, for the corpus and the training samples alike
+            self.embedder.use_whole_image()
         frame = load_corpus(self.corpus_folder())
         zc = embed_files(self.embedder, frame["image"], frame[["gaze_x", "gaze_y"]].to_numpy(np.float32),
                          cache=self.feature_cache, progress=f"{self.NAME}: corpus embeddings")

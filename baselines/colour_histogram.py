@@ -15,12 +15,13 @@ import numpy as np
 from baselines.common import (
     check_fit_inputs,
     classifier_probs,
+    declared_vocabulary,
+    fit_context,
     focus_histograms,
     to_float32_probs,
     uniform_probs,
 )
 from benchmark.plugin import Batch, GraspModel, LabelledSamples, ModelMetadata, ModelOutput
-from benchmark.vocabulary import load_vocabulary
 
 RESOLUTION = (64, 64)
 
@@ -39,27 +40,32 @@ class ColourHistogramModel(GraspModel):
     metadata = ModelMetadata(
         name="colour-histogram", version="1.0.0", parameters=(3 * 16 + 1) * 13, roles=("edge",),
         input_resolution=RESOLUTION, uses_focus_point=True, latency_source="measured",
+        vocabulary="learned",
         description="16-bin RGB histograms of the focus window + logistic regression (the appearance shortcut)")
 
     def __init__(self, bins: int = 16, window: float = 0.25, C: float = 1.0, seed: int = 0,
-                 vocabulary: str = "v1"):
+                 vocabulary: str | None = None):
         if not 2 <= int(bins) <= 256 or not 0.0 < float(window) <= 1.0 or not float(C) > 0:
             from benchmark.errors import PluginError
 
             raise PluginError(f"colour-histogram: bins={bins} (expected 2..256), window={window} "
                               f"(expected a share in (0, 1]), C={C} (expected > 0)")
         self.bins, self.window, self.C, self.seed = int(bins), float(window), float(C), int(seed)
-        self.n_classes = load_vocabulary(vocabulary).n_classes
+        self.vocabulary, self.n_classes = declared_vocabulary(vocabulary)
+        self.whole_image = False
         self.classifier = None
         self.metadata = ModelMetadata(
             name="colour-histogram", version="1.0.0",
             parameters=(3 * self.bins + 1) * self.n_classes, roles=("edge",), input_resolution=RESOLUTION,
-            uses_focus_point=True, latency_source="measured", vocabulary=vocabulary,
+            uses_focus_point=True, latency_source="measured", vocabulary=self.vocabulary,
             description=f"{self.bins}-bin RGB histograms of the focus window + logistic regression "
                         "(the appearance shortcut)")
 
     def features(self, images, focus) -> np.ndarray:
-        """(B, 3 * bins) float64 histograms of the focus windows."""
+        """(B, 3 * bins) float64 histograms of the focus windows (of the whole image for a
+        dataset without gaze: the images are square at RESOLUTION, so share 1 at the centre)."""
+        if self.whole_image:
+            return focus_histograms(images, np.full((len(focus), 2), 0.5), bins=self.bins, share=1.0)
         return focus_histograms(images, focus, bins=self.bins, share=self.window)
 
     def fit(self, train: LabelledSamples, val: LabelledSamples) -> None:
@@ -69,6 +75,7 @@ class ColourHistogramModel(GraspModel):
         from sklearn.preprocessing import StandardScaler
 
         check_fit_inputs(train, model="colour-histogram")
+        self.n_classes, self.whole_image = fit_context(train, self.vocabulary, self.n_classes)
         xs, ys = [], []
         for batch, labels in train.batches(256):
             xs.append(self.features(batch.images, batch.focus))

@@ -6,11 +6,15 @@ the core install.
 
 from __future__ import annotations
 
+import os
+import sys
 from collections.abc import Sequence
 
 import numpy as np
 
 from benchmark.errors import InvalidInputError
+from benchmark.plugin import LEARNED_VOCABULARY
+from benchmark.vocabulary import load_vocabulary
 
 #: Grey used to pad crops that reach past the image border (0 after mean = std = 0.5 normalising).
 PAD_VALUE = 128
@@ -99,3 +103,38 @@ def check_fit_inputs(train, *, model: str) -> None:
 
     if len(train) == 0:
         raise PluginError(f"{model}: fit received no training samples; the split's train side is empty")
+
+
+def declared_vocabulary(vocabulary: str | None) -> tuple[str, int]:
+    """``(metadata vocabulary, K before fit)`` of a trainable baseline: without a ``vocabulary``
+    option it learns the run's in ``fit`` (declared ``learned``; K of v1 until then), else the
+    given one is fixed (a name or file, compared by content by the runner)."""
+    if vocabulary is None:
+        return LEARNED_VOCABULARY, load_vocabulary("v1").n_classes
+    return str(vocabulary), load_vocabulary(vocabulary).n_classes
+
+
+def fit_context(train, declared: str, n_classes: int) -> tuple[int, bool]:
+    """What ``fit`` learns from the runner (``train.extra``): the number of classes (the run's
+    vocabulary when the model declares ``learned``, else ``n_classes``) and whether the samples
+    have no gaze (``focus: none``: crop the whole image, not a window around the centre)."""
+    extra = getattr(train, "extra", None) or {}
+    if declared == LEARNED_VOCABULARY and extra.get("vocabulary"):
+        n_classes = len(extra["vocabulary"]["grasp_types"])
+    labels = np.asarray(train.labels)
+    if len(labels) and int(labels.max()) >= n_classes:
+        raise InvalidInputError(f"fit received label {int(labels.max())} but the model has {n_classes} classes; "
+                                "pass the run's vocabulary (-o vocabulary=FILE) or let the model learn it")
+    return n_classes, extra.get("focus") == "none"
+
+
+def quiet() -> bool:
+    """Whether the run asked for no progress output (``spbench evaluate --quiet`` sets
+    ``SPBENCH_QUIET=1`` for the model process)."""
+    return os.environ.get("SPBENCH_QUIET", "") not in ("", "0")
+
+
+def notice(message: str) -> None:
+    """One line on stderr before a long step the user would otherwise not see (unless quiet)."""
+    if not quiet():
+        print(message, file=sys.stderr, flush=True)

@@ -13,9 +13,15 @@ from __future__ import annotations
 import numpy as np
 
 from baselines.backbone import DEFAULT_ARCH, FrozenEmbedder, InputConfig, embed_files
-from baselines.common import check_fit_inputs, classifier_probs, to_float32_probs, uniform_probs
+from baselines.common import (
+    check_fit_inputs,
+    classifier_probs,
+    declared_vocabulary,
+    fit_context,
+    to_float32_probs,
+    uniform_probs,
+)
 from benchmark.plugin import Batch, GraspModel, LabelledSamples, ModelMetadata, ModelOutput
-from benchmark.vocabulary import load_vocabulary
 
 
 class EfficientNetProbe(GraspModel):
@@ -36,15 +42,15 @@ class EfficientNetProbe(GraspModel):
     #: constructing the model); each instance sets its own.
     metadata = ModelMetadata(
         name=NAME, version="1.0.0", parameters=(1280 + 1) * 13, roles=("edge",), input_resolution=None,
-        uses_focus_point=True, latency_source="measured",
+        uses_focus_point=True, latency_source="measured", vocabulary="learned",
         description="frozen tf_efficientnet_lite0 (3.37 M parameters, ImageNet weights from a local package) "
                     "on the crop view + logistic regression; parameters counts the trained head")
 
     def __init__(self, weights: str | None = None, arch: str = DEFAULT_ARCH, view: str = "crop",
                  crop_share: float = 0.5, image_size: int = 224, C: float = 0.5, seed: int = 0,
                  threads: int | None = None, batch_size: int = 32, feature_cache: bool | str = True,
-                 vocabulary: str = "v1"):
-        self.n_classes = load_vocabulary(vocabulary).n_classes
+                 vocabulary: str | None = None):
+        self.vocabulary, self.n_classes = declared_vocabulary(vocabulary)
         self.C, self.seed, self.feature_cache = float(C), int(seed), feature_cache
         self.embedder = FrozenEmbedder(arch, weights, InputConfig(view, float(crop_share), int(image_size)),
                                        seed=self.seed, threads=threads, batch_size=batch_size)
@@ -52,7 +58,7 @@ class EfficientNetProbe(GraspModel):
         d = self.embedder.feature_dim
         self.metadata = ModelMetadata(
             name=self.NAME, version="1.0.0", parameters=(d + 1) * self.n_classes, roles=("edge",),
-            input_resolution=None, uses_focus_point=True, latency_source="measured", vocabulary=vocabulary,
+            input_resolution=None, uses_focus_point=True, latency_source="measured", vocabulary=self.vocabulary,
             description=f"frozen {arch} ({self.embedder.n_parameters / 1e6:.2f} M parameters, "
                         f"{self.embedder.info['weights']}) on the {view} view + logistic regression; "
                         "parameters counts the trained head")
@@ -64,6 +70,9 @@ class EfficientNetProbe(GraspModel):
         from sklearn.preprocessing import StandardScaler
 
         check_fit_inputs(train, model=self.NAME)
+        self.n_classes, whole = fit_context(train, self.vocabulary, self.n_classes)
+        if whole:  # no gaze: the whole image, not a crop around the centre
+            self.embedder.use_whole_image()
         x = embed_files(self.embedder, train.image_paths, train.focus, resolution=train.input_resolution,
                         cache=self.feature_cache, progress=f"{self.NAME}: train embeddings")
         self.classifier = make_pipeline(

@@ -12,10 +12,17 @@ from __future__ import annotations
 
 import numpy as np
 
-from baselines.common import as_image_list, check_fit_inputs, focus_crop, to_float32_probs, uniform_probs
+from baselines.common import (
+    as_image_list,
+    check_fit_inputs,
+    declared_vocabulary,
+    fit_context,
+    focus_crop,
+    to_float32_probs,
+    uniform_probs,
+)
 from benchmark.errors import PluginError
 from benchmark.plugin import Batch, GraspModel, LabelledSamples, ModelMetadata, ModelOutput
-from benchmark.vocabulary import load_vocabulary
 
 
 def _build(n_classes: int, width: int):
@@ -43,19 +50,20 @@ class SmallCNN(GraspModel):
     #: constructing the model); each instance sets its own.
     metadata = ModelMetadata(
         name=NAME, version="1.0.0", parameters=61533, roles=("edge",), input_resolution=None,
-        uses_focus_point=True, latency_source="measured",
+        uses_focus_point=True, latency_source="measured", vocabulary="learned",
         description="4-block CNN (61533 parameters) trained from scratch on focus crops")
 
     def __init__(self, image_size: int = 64, crop_share: float = 0.5, width: int = 16, epochs: int = 15,
                  lr: float = 2e-3, batch_size: int = 64, weight_decay: float = 1e-4, seed: int = 0,
-                 threads: int | None = None, vocabulary: str = "v1"):
+                 threads: int | None = None, vocabulary: str | None = None):
         try:
             import torch
         except ImportError:
             raise PluginError("small-cnn needs torch; install it with `pip install -e '.[models]'`") from None
         if threads is not None:
             torch.set_num_threads(int(threads))
-        self.n_classes = load_vocabulary(vocabulary).n_classes
+        self.vocabulary, self.n_classes = declared_vocabulary(vocabulary)
+        self.whole_image = False
         self.image_size, self.crop_share = int(image_size), float(crop_share)
         self.epochs, self.lr, self.batch_size = int(epochs), float(lr), int(batch_size)
         self.weight_decay, self.seed = float(weight_decay), int(seed)
@@ -65,14 +73,16 @@ class SmallCNN(GraspModel):
         n_params = int(sum(p.numel() for p in self.net.parameters()))
         self.metadata = ModelMetadata(
             name=self.NAME, version="1.0.0", parameters=n_params, roles=("edge",), input_resolution=None,
-            uses_focus_point=True, latency_source="measured", vocabulary=vocabulary,
+            uses_focus_point=True, latency_source="measured", vocabulary=self.vocabulary,
             description=f"4-block CNN ({n_params} parameters) trained from scratch on focus crops")
 
     def _inputs(self, images, focus):
-        """(B, 3, S, S) float32 tensor of focus crops, scaled to [-1, 1]."""
+        """(B, 3, S, S) float32 tensor of focus crops (whole images without gaze), scaled to [-1, 1]."""
         from baselines.backbone import to_tensor
 
         imgs = as_image_list(images)
+        if self.whole_image:
+            return to_tensor(imgs, self.image_size)
         focus = np.asarray(focus, dtype=np.float64)
         return to_tensor([focus_crop(img, focus[i], self.crop_share) for i, img in enumerate(imgs)],
                          self.image_size)
@@ -93,6 +103,7 @@ class SmallCNN(GraspModel):
         import torch.nn.functional as F
 
         check_fit_inputs(train, model=self.NAME)
+        self.n_classes, self.whole_image = fit_context(train, self.vocabulary, self.n_classes)
         torch.manual_seed(self.seed)
         self.net = _build(self.n_classes, self.net[0].out_channels)
         x, y = self._load(train)

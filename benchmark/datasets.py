@@ -91,7 +91,20 @@ def dataset_sample_table(dataset: str = GRASPSYNTH, *, size: str = "small") -> p
         for obj in load_catalogue().object_types
         for i in range(n)
     ]
-    return pd.DataFrame(rows, columns=["sample_id", "object_type", "grasp_type"])
+    table = pd.DataFrame(rows, columns=["sample_id", "object_type", "grasp_type"])
+    check_one_grasp_per_type(table, source=f"{dataset}/{size}")
+    return table
+
+
+def check_one_grasp_per_type(table: pd.DataFrame, *, source: str) -> None:
+    """GraspSynth promises one grasp type per object type.  That is a property of this
+    dataset (checked here), not a rule of the protocol, where labels belong to samples
+    (PROTOCOL v1.1 §1)."""
+    per_type = table.groupby("object_type")["grasp_type"].nunique()
+    several = sorted(per_type[per_type > 1].index)
+    if several:
+        raise InvalidInputError(f"{source}: object types {describe_ids(several)} carry more than one grasp "
+                                "type, but this dataset promises one per type; the catalogue is broken")
 
 
 _SEED_NAME = re.compile(r"^seed(\d+)$")
@@ -238,34 +251,48 @@ def load_samples(
 
 def load_samples_from_manifest(
     manifest_path: str | Path,
-    split_path_or_seed: str | Path | int | Split,
+    split_path_or_seed: str | Path | int | Split | None = 0,
     *,
     mapping=None,
-    vocabulary: str = "v1",
+    vocabulary=None,
     unseen_share: float | None = None,
     val_share: float = 0.1,
     check_images: bool = True,
-) -> pd.DataFrame:
+    split_column: str | None = None,
+    return_split: bool = False,
+) -> pd.DataFrame | tuple[pd.DataFrame, Split]:
     """Samples of a real dataset (a manifest, see docs/real-data.md) joined with a split.
 
     ``split_path_or_seed`` is a frozen split file (verified against its
     manifest) or an integer seed: then the split is made in memory from the
     manifest itself (freeze it with ``spbench splits make`` to share it).
+    With ``split_column`` the manifest's own column (train/val/test per
+    sample) is the split, checked like a frozen one (:func:`benchmark.splits.split_from_column`);
+    its hash is the hash ``spbench splits make --split-column`` would freeze.
+    ``vocabulary`` must agree with the mapping file's (None: the mapping's, else v1).
+    ``return_split``: return ``(samples, split)``.
     """
-    from benchmark.data.adapters.manifest import load_manifest
-    from benchmark.splits import PAPER_UNSEEN_SHARE
+    from benchmark.data.adapters.manifest import load_manifest, manifest_vocabulary
+    from benchmark.splits import PAPER_UNSEEN_SHARE, split_from_column
 
-    samples = load_manifest(manifest_path, mapping=mapping, vocabulary=vocabulary, check_images=check_images)
-    if isinstance(split_path_or_seed, Split):
+    vocab, mapping = manifest_vocabulary(mapping, vocabulary)
+    samples = load_manifest(manifest_path, mapping=mapping, vocabulary=vocab, check_images=check_images)
+    stem = Path(manifest_path).stem
+    if split_column is not None:
+        split = split_from_column(samples, split_column, vocabulary=vocab, dataset=stem, dataset_version="manifest",
+                                  name=f"{stem}/user", source=str(manifest_path))
+    elif isinstance(split_path_or_seed, Split):
         split = split_path_or_seed
     elif isinstance(split_path_or_seed, int) or (isinstance(split_path_or_seed, str)
                                                  and split_path_or_seed.isdigit()):
         split = make_split(samples, seed=int(split_path_or_seed),
                            unseen_share=PAPER_UNSEEN_SHARE if unseen_share is None else unseen_share,
-                           val_share=val_share, vocabulary=samples.attrs.get("vocabulary", vocabulary),
-                           dataset=Path(manifest_path).stem, dataset_version="manifest",
-                           name=f"{Path(manifest_path).stem}/seed{int(split_path_or_seed)}",
-                           source=str(manifest_path))
+                           val_share=val_share, vocabulary=vocab, dataset=stem, dataset_version="manifest",
+                           name=f"{stem}/seed{int(split_path_or_seed)}", source=str(manifest_path))
     else:
         split = load_split(split_path_or_seed)
-    return _join(samples, split, source=str(manifest_path))
+    if split.vocabulary != vocab.name:
+        raise SplitMismatchError(f"split {split.name or split_path_or_seed!s} is for vocabulary "
+                                 f"{split.vocabulary!r}; this run uses {vocab.name!r}")
+    joined = _join(samples, split, source=str(manifest_path))
+    return (joined, split) if return_split else joined

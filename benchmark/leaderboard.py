@@ -122,6 +122,8 @@ class Entry:
     latency_median_ms: float = float("nan")
     rank: int | None = None
     above_chance: bool | None = None
+    #: scored on a dataset without gaze (scores.json ``focus: none``): the focus was the image centre
+    no_gaze: bool = False
 
     @property
     def gap(self) -> Value:
@@ -252,7 +254,8 @@ def _entry(submission, seeds) -> Entry:
                  uses_focus_point=meta.uses_focus_point, uses_depth=meta.uses_depth,
                  latency_source=meta.latency_source, seeds=tuple(s.name for s in seeds), values=values,
                  best_calibrator=best, best_calibrator_ece_unseen=best_value,
-                 latency_median_ms=_latency_median(seeds))
+                 latency_median_ms=_latency_median(seeds),
+                 no_gaze=any(s.scores.get("focus") == "none" for s in seeds))
 
 
 def _ranked(entries: list[Entry], chance: float) -> tuple[Entry, ...]:
@@ -392,6 +395,7 @@ def table_records(tables: Sequence[Table]) -> list[dict]:
                    "roles": " ".join(e.roles), "parameters": e.parameters,
                    "uses_focus_point": e.uses_focus_point, "uses_depth": e.uses_depth,
                    "latency_source": e.latency_source, "latency_median_ms": _clean(e.latency_median_ms),
+                   "focus": "no gaze" if e.no_gaze else "gaze",
                    "n_seeds": len(e.seeds), "above_chance": e.above_chance}
             for key in ("semantic_projection_accuracy", "conventional_accuracy", "gap", "ece_seen_raw",
                         "ece_unseen_raw", "ece_unseen_temperature"):

@@ -32,6 +32,10 @@ Role = Literal["edge", "cloud"]
 #: Name of the latency source meaning "measured by the runner on this machine".
 MEASURED = "measured"
 
+#: ``ModelMetadata.vocabulary`` of a model that learns the run's vocabulary in ``fit``
+#: (from ``train.extra["vocabulary"]`` and the labels it receives).
+LEARNED_VOCABULARY = "learned"
+
 _NAME_PATTERN = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.\-]*$")
 
 
@@ -64,7 +68,8 @@ class ModelMetadata(BaseModel):
     uses_depth: bool = Field(default=False, description="whether predict() needs Batch.depth")
     latency_source: str = Field(default=MEASURED,
                                 description="'measured', or the name of a declared device profile")
-    vocabulary: str = Field(default="v1", description="grasp vocabulary of the probability columns")
+    vocabulary: str = Field(default="v1", description="grasp vocabulary of the probability columns (a name or "
+                            "file), or 'learned': the model learns the run's vocabulary in fit()")
     description: str = Field(default="", description="one line for listings")
 
     @field_validator("name")
@@ -213,6 +218,36 @@ class GraspModel:
 
     def fit(self, train: LabelledSamples, val: LabelledSamples) -> None:
         """Train on ``train``; ``val`` is for model selection only.  Default: no training."""
+
+
+def vocabulary_problem(declared: str | None, vocabulary, *, model: str, fits: bool) -> str | None:
+    """Why a model's declared vocabulary cannot serve a run over ``vocabulary``, or None.
+
+    Names and files are compared by content (ids and Feix numbers in order), never
+    a path against a name.  ``learned`` is fine when ``fit`` is called (``fits``).
+    """
+    from benchmark.errors import InvalidVocabularyError
+    from benchmark.vocabulary import describe_vocabulary, load_vocabulary, same_vocabulary
+
+    declared = declared or "v1"
+    if declared == LEARNED_VOCABULARY:
+        if fits:
+            return None
+        return (f"model {model!r} learns its vocabulary in fit(), but this run does not call fit (--no-fit, or the "
+                "model is not trainable); drop --no-fit")
+    try:
+        own = load_vocabulary(declared)
+    except InvalidVocabularyError:
+        own = None
+    if own is not None and same_vocabulary(own, vocabulary):
+        return None
+    if own is None and declared == vocabulary.name:
+        return None  # a file the model names but this folder lacks: trust the same name
+    shown = describe_vocabulary(own) if own is not None else repr(declared)
+    return (f"model {model!r} has a fixed output over vocabulary {shown}; this run uses "
+            f"{describe_vocabulary(vocabulary)}. Map the dataset onto the model's vocabulary (a mapping file with "
+            f"'vocabulary: {declared}'), or use a model that learns the run's vocabulary in fit (the bundled "
+            "trainable baselines do; see docs/real-data.md), or give the model a head for this vocabulary")
 
 
 def is_trainable(model: Any) -> bool:

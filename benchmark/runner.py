@@ -436,7 +436,7 @@ def _labelled(data: dict, resolution):
         sample_ids=tuple(data["sample_ids"]), image_paths=tuple(data["image_paths"]),
         focus=np.asarray(data["focus"], np.float32), labels=np.asarray(data["labels"], np.int64),
         grasp_types=tuple(data["grasp_types"]), object_types=tuple(data["object_types"]),
-        input_resolution=resolution)
+        input_resolution=resolution, extra=dict(data.get("extra") or {}))
 
 
 def _child_environment() -> dict:
@@ -1077,9 +1077,11 @@ def evaluate(
             # Kept for run.json even if the process is killed before run.json is written.
             write_json_atomic(out / "model.json", {"metadata": metadata, "environment": child_env})
             name = metadata.get("name", spec)
-            if metadata.get("vocabulary", vocab.name) != vocab.name:
-                raise PluginError(f"model {name!r} predicts vocabulary {metadata['vocabulary']!r}; this run "
-                                  f"uses {vocab.name!r}. Pass --vocabulary or fix the model's metadata")
+            from benchmark.plugin import vocabulary_problem
+
+            problem = vocabulary_problem(metadata.get("vocabulary"), vocab, model=name, fits=fit and proc.trainable)
+            if problem:
+                raise PluginError(problem)
             if metadata.get("uses_depth") and not use_depth_col:
                 raise PluginError(f"model {name!r} declares uses_depth but the samples have no 'depth' column")
             if fit and proc.trainable:
@@ -1121,6 +1123,7 @@ def evaluate(
         "model_kwargs": model_kwargs,
         "vocabulary": vocab.name,
         "dataset": dataset or {},
+        "focus": focus_of(work),
         "split_hash": split_hash,
         "splits": list(splits),
         "n_samples": len(ids),
@@ -1191,9 +1194,17 @@ def fit_data(samples, vocab, name: str) -> tuple[dict, dict]:
                 "focus": rows[["gaze_x", "gaze_y"]].to_numpy(np.float32),
                 "labels": vocab.encode(rows["grasp_type"], source="samples"),
                 "grasp_types": rows["grasp_type"].astype(str).tolist(),
-                "object_types": [""] * n if hide else rows["object_type"].astype(str).tolist()}
+                "object_types": [""] * n if hide else rows["object_type"].astype(str).tolist(),
+                "extra": {"vocabulary": vocab.to_dict(), "focus": focus_of(samples)}}
 
     return part("train", hide=False), part("val", hide=True)
+
+
+def focus_of(samples) -> str:
+    """``"none"`` for samples without gaze (a ``focus`` column of ``none``), else ``"gaze"``."""
+    if "focus" in samples.columns and (samples["focus"].astype(str) == "none").all():
+        return "none"
+    return "gaze"
 
 
 def _run_fit(proc: ModelProcess, samples, vocab, name: str) -> float:

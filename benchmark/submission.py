@@ -647,7 +647,8 @@ def make_submission(inputs: Sequence[str | Path], out_root: str | Path = "submis
            **{k: model[k] for k in ("roles", "parameters", "uses_focus_point", "uses_depth", "latency_source")
               if k in model},
            "licence": licence, "date": date or _dt.date.today(), "toolkit_version": __version__,
-           "vocabulary": model.get("vocabulary") or runs[0].scores["vocabulary"]["name"],
+           # the scores' vocabulary: a model may declare 'learned' or name its vocabulary by a file
+           "vocabulary": runs[0].scores["vocabulary"]["name"],
            "seeds": seed_records}
     raw = {k: v for k, v in raw.items() if v is not None}
     meta, problems = meta_problems(raw, source="submission metadata")

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+from contextlib import contextmanager
 from pathlib import Path
 
 import click
@@ -50,11 +52,19 @@ def read_samples_table(path: Path):
     return frame
 
 
-def load_run_samples(dataset, split, size, manifest, samples_path, generate):
-    """The samples table and a description of where it came from (recorded in run.json)."""
+def load_run_samples(dataset, split, size, manifest, samples_path, generate, *, mapping=None, vocabulary=None,
+                     split_column=None):
+    """The samples table and a description of where it came from (recorded in run.json).
+
+    For a manifest, ``info["split_object"]`` holds the Split (written beside the
+    run so that the scores carry its hash) and ``info["vocabulary_object"]`` the
+    run's one vocabulary (``vocabulary`` and the mapping file's must agree).
+    """
     given = [n for n, v in (("--manifest", manifest), ("--samples", samples_path)) if v]
     if len(given) > 1 or (given and dataset):
         raise InvalidInputError("pass one of --dataset, --manifest or --samples")
+    if (mapping or split_column) and not manifest:
+        raise InvalidInputError("--mapping and --split-column go with --manifest")
     if samples_path:
         frame = read_samples_table(samples_path)
         return frame, {"samples": str(samples_path)}
@@ -64,15 +74,57 @@ def load_run_samples(dataset, split, size, manifest, samples_path, generate):
         raise InvalidInputError("--dataset/--manifest need benchmark.datasets, which is not available; "
                                 "pass --samples TABLE") from None
     if manifest:
-        split_arg = split[4:] if split.startswith("seed") and split[4:].isdigit() else split
-        frame = datasets.load_samples_from_manifest(manifest, split_arg)
-        info = {"manifest": str(manifest), "split": split}
-    else:
-        dataset = dataset or "graspsynth-v1"
-        frame = datasets.load_samples(dataset, split, size, generate=generate)
-        info = {"dataset": dataset, "split": split, "size": size}
+        from benchmark.data.adapters.manifest import manifest_vocabulary
+        from benchmark.splits import load_split, resolve_split_path
+
+        vocab, grasp_mapping = manifest_vocabulary(mapping, vocabulary)
+        if split_column:
+            split_obj = None
+        elif split.startswith("seed") and split[4:].isdigit():
+            split_obj = int(split[4:])
+        elif split.isdigit():
+            split_obj = int(split)
+        else:
+            split_obj = load_split(resolve_split_path(split))
+        frame, split_obj = datasets.load_samples_from_manifest(
+            manifest, split_obj, mapping=grasp_mapping, vocabulary=vocab, split_column=split_column,
+            return_split=True)
+        info = {"manifest": str(manifest), "split": f"column {split_column}" if split_column else split,
+                "split_name": frame.attrs.get("split_name"), "mapping": str(mapping) if mapping else None,
+                "focus": "none" if "focus" in frame.columns and (frame["focus"] == "none").all() else "gaze"}
+        info["split_hash"] = frame.attrs.get("split_hash")
+        return frame, {**info, "vocabulary_object": vocab, "split_object": split_obj}
+    dataset = dataset or "graspsynth-v1"
+    frame = datasets.load_samples(dataset, split, size, generate=generate)
+    info = {"dataset": dataset, "split": split, "size": size}
     info["split_hash"] = frame.attrs.get("split_hash")
     return frame, info
+
+
+def write_run_truth(run_dir: Path, frame, split) -> tuple[Path, Path]:
+    """For a manifest run: the split (canonical, with its own hash manifest) and the ground
+    truth of every split, train included (the train-majority chance line needs it), with the
+    optional ``group`` and ``focus`` columns, under ``run_dir/split/``.  Returns both paths."""
+    from benchmark.io import write_table_atomic
+    from benchmark.splits import MANIFEST_NAME, save_split
+
+    folder = Path(run_dir) / "split"
+    folder.mkdir(parents=True, exist_ok=True)
+    split_path, _ = save_split(split, folder / "split.json", manifest=folder / MANIFEST_NAME)
+    columns = [c for c in ("sample_id", "split", "object_type", "grasp_type", "group", "focus") if c in frame.columns]
+    truth_path = write_table_atomic(folder / "truth.csv", frame[columns])
+    return split_path, truth_path
+
+
+def run_vocabulary_argument(run_dir: Path, vocab) -> str:
+    """What `spbench score --vocabulary` gets: a built-in name, else the vocabulary written
+    into the run folder (so a vocabulary named by a mapping file travels with the run)."""
+    from benchmark.io import write_json_atomic
+    from benchmark.vocabulary import BUILTIN_VOCABULARIES, load_vocabulary, same_vocabulary
+
+    if vocab.name in BUILTIN_VOCABULARIES and same_vocabulary(vocab, load_vocabulary(vocab.name)):
+        return vocab.name
+    return str(write_json_atomic(Path(run_dir) / "vocabulary.json", vocab.to_dict()))
 
 
 def scoring_args(predictions: Path, truth_args: list[str], *, out: Path, vocabulary: str, bootstrap: int,
@@ -85,11 +137,12 @@ def scoring_args(predictions: Path, truth_args: list[str], *, out: Path, vocabul
 
 
 def run_scoring(run_dir: Path, *, truth: Path | None, dataset_info: dict, vocabulary: str, force: bool,
-                bootstrap: int = 1000, calibrators: str | None = None) -> None:
+                bootstrap: int = 1000, calibrators: str | None = None, split: Path | None = None) -> None:
     """Score a finished run into ``run_dir/scores`` with `spbench score`, or say why not.
 
     ``bootstrap``: resamples of the 95 % intervals (score's ``--bootstrap``);
-    ``calibrators``: score's ``--calibrators`` (None: its default).
+    ``calibrators``: score's ``--calibrators`` (None: its default);
+    ``split``: the frozen split the truth was cut from (score checks it and records its hash).
     """
     predictions = run_dir / "predictions.parquet"
     truth_path = truth or (run_dir / "truth.csv")
@@ -102,7 +155,7 @@ def run_scoring(run_dir: Path, *, truth: Path | None, dataset_info: dict, vocabu
         truth_args = ["--dataset", dataset_info["dataset"], "--split", str(dataset_info["split"]),
                       "--size", str(dataset_info["size"])]
     elif truth_path.is_file():
-        truth_args = ["--truth", str(truth_path)]
+        truth_args = ["--truth", str(truth_path)] + (["--split", str(split)] if split else [])
     else:
         click.echo("no ground truth for this run (the samples carry no labels); scoring skipped. "
                    "Run `spbench score PREDICTIONS --truth FILE` later")
@@ -132,6 +185,11 @@ def scoring_options(command):
 @click.option("--size", default="small", show_default=True, help="Size of the built-in dataset.")
 @click.option("--manifest", type=click.Path(dir_okay=False, path_type=Path),
               help="Real data: a dataset manifest (see docs/real-data.md).")
+@click.option("--mapping", type=click.Path(dir_okay=False, exists=True, path_type=Path),
+              help="With --manifest: the grasp-name mapping file (its vocabulary must agree with --vocabulary).")
+@click.option("--split-column",
+              help="With --manifest: the manifest's own split (train/val/test per sample), checked and hashed "
+                   "like a frozen split (the hash `spbench splits make --split-column` freezes).")
 @click.option("--samples", "samples_path", type=click.Path(dir_okay=False, path_type=Path),
               help="A samples table (CSV/Parquet: sample_id, split, image, gaze_x, gaze_y[, object_type, "
                    "grasp_type]).")
@@ -156,15 +214,18 @@ def scoring_options(command):
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of python/numpy/torch in the model.")
 @click.option("--option", "-o", "options", multiple=True, metavar="KEY=VALUE",
               help="Constructor argument for the model (repeatable).")
-@click.option("--vocabulary", default="v1", show_default=True, help="Grasp vocabulary (name or file).")
+@click.option("--vocabulary", default=None,
+              help="Grasp vocabulary (name or file) [default: the mapping file's, else v1]. Models that learn "
+                   "their vocabulary in fit take it; a fixed-output model must declare the same one.")
 @click.option("--no-generate", is_flag=True, help="Fail instead of rendering a missing built-in dataset.")
 @click.option("--image-cache/--no-image-cache", default=True, show_default=True,
               help="Decode the images once into a cache ($SPBENCH_CACHE/image-cache, default "
                    "~/.cache/spbench) that the model process slices per batch; same predictions either way.")
-@click.option("--quiet", is_flag=True, help="No progress bar.")
-def evaluate(model, dataset, split, size, manifest, samples_path, truth, out_dir, splits, batch_size, timeout,
-             shard, force, no_score, bootstrap, calibrators, no_fit, latency_samples, latency_threads, seed,
-             options, vocabulary, no_generate, image_cache, quiet):
+@click.option("--quiet", is_flag=True,
+              help="No progress bars, here or in the model process (sets SPBENCH_QUIET=1 and TQDM_DISABLE=1 there).")
+def evaluate(model, dataset, split, size, manifest, mapping, split_column, samples_path, truth, out_dir, splits,
+             batch_size, timeout, shard, force, no_score, bootstrap, calibrators, no_fit, latency_samples,
+             latency_threads, seed, options, vocabulary, no_generate, image_cache, quiet):
     """Run MODEL on the validation and test splits and score it.
 
     MODEL is a registered name (`spbench models list`), 'module:Class' or
@@ -178,16 +239,19 @@ def evaluate(model, dataset, split, size, manifest, samples_path, truth, out_dir
     from benchmark.runner import parse_shard
     from benchmark.vocabulary import load_vocabulary
 
-    vocab = load_vocabulary(vocabulary)
     shard_tuple = parse_shard(shard)
     kwargs = parse_options(options)
     split_names = _split_list(splits)
-    frame, info = load_run_samples(dataset, split, size, manifest, samples_path, not no_generate)
-    result = run_evaluate(
-        model, frame, out_dir, vocabulary=vocab, splits=split_names, batch_size=batch_size,
-        timeout=timeout or None, shard=shard_tuple, force=force, model_kwargs=kwargs, seed=seed,
-        fit=not no_fit, latency_samples=latency_samples, latency_threads=latency_threads,
-        split_hash=info.get("split_hash"), dataset=info, progress=not quiet, image_cache=image_cache)
+    frame, info = load_run_samples(dataset, split, size, manifest, samples_path, not no_generate, mapping=mapping,
+                                   vocabulary=vocabulary, split_column=split_column)
+    vocab = info.pop("vocabulary_object", None) or load_vocabulary(vocabulary or "v1")
+    split_obj = info.pop("split_object", None)
+    with quiet_model_process(quiet):
+        result = run_evaluate(
+            model, frame, out_dir, vocabulary=vocab, splits=split_names, batch_size=batch_size,
+            timeout=timeout or None, shard=shard_tuple, force=force, model_kwargs=kwargs, seed=seed,
+            fit=not no_fit, latency_samples=latency_samples, latency_threads=latency_threads,
+            split_hash=info.get("split_hash"), dataset=info, progress=not quiet, image_cache=image_cache)
     resumed = f" ({result.chunks_resumed} of {result.chunks_resumed + result.chunks_computed} batches resumed)" \
         if result.chunks_resumed else ""
     click.echo(f"wrote {result.predictions} ({result.n_samples} samples){resumed} and {result.run_json}")
@@ -196,8 +260,30 @@ def evaluate(model, dataset, split, size, manifest, samples_path, truth, out_dir
     if shard_tuple is not None:
         click.echo("shard run: score after `spbench merge` joins all shards")
         return
-    run_scoring(Path(out_dir), truth=truth, dataset_info=info, vocabulary=vocabulary, force=True,
-                bootstrap=bootstrap, calibrators=calibrators)
+    split_path = None
+    if manifest and truth is None and split_obj is not None:
+        split_path, truth = write_run_truth(Path(out_dir), frame, split_obj)
+    run_scoring(Path(out_dir), truth=truth, dataset_info=info, vocabulary=run_vocabulary_argument(out_dir, vocab),
+                force=True, bootstrap=bootstrap, calibrators=calibrators, split=split_path)
+
+
+@contextmanager
+def quiet_model_process(quiet: bool):
+    """With ``quiet``: ``SPBENCH_QUIET=1`` and ``TQDM_DISABLE=1`` in the environment the model
+    process inherits (its own and its libraries' progress bars stay silent); restored after."""
+    if not quiet:
+        yield
+        return
+    saved = {k: os.environ.get(k) for k in ("SPBENCH_QUIET", "TQDM_DISABLE")}
+    os.environ.update({"SPBENCH_QUIET": "1", "TQDM_DISABLE": "1"})
+    try:
+        yield
+    finally:
+        for key, value in saved.items():
+            if value is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = value
 
 
 @click.command("merge")

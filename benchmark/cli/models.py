@@ -79,14 +79,16 @@ def check_plugin(spec: str, *, n: int = 4, options: dict | None = None, seed: in
 
     Returns a summary dict; raises PluginError / InvalidPredictionsError on failure.
     """
-    from benchmark.plugin import Batch, check_model
+    from benchmark.plugin import LEARNED_VOCABULARY, Batch, check_model
     from benchmark.registry import load_model
     from benchmark.runner import _DictOutput, _to_numpy, _validate_batch
     from benchmark.vocabulary import default_vocabulary, load_vocabulary
 
     model = load_model(spec, **(options or {}))
     metadata = check_model(model, source=f"model {spec!r}")
-    vocab = vocabulary or (load_vocabulary(metadata.vocabulary) if metadata.vocabulary else default_vocabulary())
+    # a model that learns its vocabulary in fit answers v1's K until then
+    declared = metadata.vocabulary if metadata.vocabulary != LEARNED_VOCABULARY else None
+    vocab = vocabulary or (load_vocabulary(declared) if declared else default_vocabulary())
     rng = np.random.default_rng(seed)
     batch = synthetic_batch(n, metadata.input_resolution, rng)
     if not metadata.uses_depth:

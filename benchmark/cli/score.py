@@ -15,12 +15,18 @@ def _split_list(value: str) -> tuple[str, ...]:
     return tuple(v.strip() for v in value.split(",") if v.strip())
 
 
-def load_truth(truth_path, dataset, split, size, vocabulary):
-    """Ground truth from a file, or from a dataset plus a frozen split; returns (truth, split_info)."""
+def load_truth(truth_path, dataset, split, size, vocabulary, *, truth_split: bool = False):
+    """Ground truth from a file, or from a dataset plus a frozen split; returns (truth, split_info).
+
+    ``truth_split``: with a truth file, ``split`` is the frozen split file it was cut
+    from; it is verified, compared with the truth row by row, and its hash recorded.
+    """
     from benchmark.truth import read_truth, truth_from_frame
 
     if truth_path and dataset:
         raise InvalidInputError("pass either --truth FILE or --dataset NAME --split SPLIT, not both")
+    if truth_path and truth_split:
+        return _truth_with_split(truth_path, split, vocabulary)
     if truth_path:
         return read_truth(truth_path, vocabulary), None
     if not dataset:
@@ -38,13 +44,36 @@ def load_truth(truth_path, dataset, split, size, vocabulary):
     return truth_from_frame(frame, vocabulary, source=f"{dataset}/{size}/{split}"), info
 
 
+def _truth_with_split(truth_path, split, vocabulary):
+    from benchmark.errors import SplitMismatchError
+    from benchmark.predictions import read_table
+    from benchmark.splits import load_split, resolve_split_path, split_hash, split_table
+    from benchmark.truth import truth_from_frame
+
+    path = resolve_split_path(split)
+    loaded = load_split(path)
+    frame = read_table(truth_path, kind="ground-truth", error=InvalidInputError)
+    truth = truth_from_frame(frame, vocabulary, source=str(truth_path))
+    expected = split_table(loaded).set_index("sample_id")
+    got = frame.assign(sample_id=frame["sample_id"].astype(str)).set_index("sample_id")
+    cols = ["split", "object_type", "grasp_type"]
+    if set(got.index) != set(expected.index) or not (
+            got.loc[expected.index, cols].astype(str).to_numpy() == expected[cols].astype(str).to_numpy()).all():
+        raise SplitMismatchError(f"{truth_path}: the ground truth is not the one of split {path} (other samples, "
+                                 "sides or labels); score it without --split or against the right split")
+    info = {"split": str(path), "split_name": loaded.name, "split_hash": split_hash(loaded),
+            "dataset": loaded.dataset, "dataset_version": loaded.dataset_version}
+    return truth, info
+
+
 @click.command("score")
 @click.argument("predictions", type=click.Path(dir_okay=False, path_type=Path))
 @click.option("--truth", "truth_path", type=click.Path(dir_okay=False, path_type=Path),
               help="Ground-truth table (CSV/Parquet: sample_id, split, object_type, grasp_type).")
 @click.option("--dataset", help="Dataset name instead of --truth, e.g. graspsynth-v1.")
 @click.option("--split", "split_name", default="seed0", show_default=True,
-              help="Frozen split of --dataset (a name such as seed0, or a split file).")
+              help="Frozen split of --dataset (a name such as seed0, or a split file); with --truth, the frozen "
+                   "split file the truth was cut from (checked against it; the scores carry its hash).")
 @click.option("--size", default="small", show_default=True, help="Dataset size of --dataset.")
 @click.option("--vocabulary", default="v1", show_default=True,
               help="Grasp vocabulary: a built-in name or a JSON/YAML file.")
@@ -103,7 +132,8 @@ def score(predictions, truth_path, dataset, split_name, size, vocabulary, n_bins
     if latency_path and not cloud_path:
         raise InvalidInputError("--latency needs --cloud CLOUD_PREDICTIONS")
     # validate every input before anything is written
-    truth, split_info = load_truth(truth_path, dataset, split_name, size, vocab)
+    given = click.get_current_context().get_parameter_source("split_name") != click.core.ParameterSource.DEFAULT
+    truth, split_info = load_truth(truth_path, dataset, split_name, size, vocab, truth_split=given)
     preds = read_predictions(predictions, vocab)
     cloud = read_predictions(cloud_path, vocab) if cloud_path else None
     out_dir = out_dir or predictions.with_name(predictions.name.split(".")[0] + "-scores")
