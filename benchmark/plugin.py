@@ -246,8 +246,9 @@ def vocabulary_problem(declared: str | None, vocabulary, *, model: str, fits: bo
     shown = describe_vocabulary(own) if own is not None else repr(declared)
     return (f"model {model!r} has a fixed output over vocabulary {shown}; this run uses "
             f"{describe_vocabulary(vocabulary)}. Map the dataset onto the model's vocabulary (a mapping file with "
-            f"'vocabulary: {declared}'), or use a model that learns the run's vocabulary in fit (the bundled "
-            "trainable baselines do; see docs/real-data.md), or give the model a head for this vocabulary")
+            f"'vocabulary: {declared}'); or, if the model takes a vocabulary option (uniform does), pass "
+            "-o vocabulary=<the run's vocabulary file>; or use a model that learns the run's vocabulary in fit "
+            "(the bundled trainable baselines do; see docs/real-data.md)")
 
 
 def is_trainable(model: Any) -> bool:

@@ -128,16 +128,17 @@ def run_vocabulary_argument(run_dir: Path, vocab) -> str:
 
 
 def scoring_args(predictions: Path, truth_args: list[str], *, out: Path, vocabulary: str, bootstrap: int,
-                 calibrators: str | None, force: bool) -> list[str]:
+                 calibrators: str | None, force: bool, figures: bool = True) -> list[str]:
     """The `spbench score` arguments of a run (``calibrators`` None: score's default)."""
     args = [str(predictions), *truth_args, "--vocabulary", vocabulary, "--bootstrap", str(bootstrap)]
     if calibrators is not None:
         args += ["--calibrators", calibrators]
-    return args + ["--out", str(out)] + (["--force"] if force else [])
+    return args + ["--out", str(out)] + (["--force"] if force else []) + ([] if figures else ["--no-figures"])
 
 
 def run_scoring(run_dir: Path, *, truth: Path | None, dataset_info: dict, vocabulary: str, force: bool,
-                bootstrap: int = 1000, calibrators: str | None = None, split: Path | None = None) -> None:
+                bootstrap: int = 1000, calibrators: str | None = None, split: Path | None = None,
+                figures: bool = True) -> None:
     """Score a finished run into ``run_dir/scores`` with `spbench score`, or say why not.
 
     ``bootstrap``: resamples of the 95 % intervals (score's ``--bootstrap``);
@@ -162,7 +163,7 @@ def run_scoring(run_dir: Path, *, truth: Path | None, dataset_info: dict, vocabu
         return
     args = scoring_args(predictions, truth_args, out=run_dir / "scores", vocabulary=vocabulary,
                         bootstrap=bootstrap, calibrators=calibrators,
-                        force=force or (run_dir / "scores").exists())
+                        force=force or (run_dir / "scores").exists(), figures=figures)
     score_command.main(args=args, prog_name="spbench score", standalone_mode=False)
 
 
@@ -221,11 +222,12 @@ def scoring_options(command):
 @click.option("--image-cache/--no-image-cache", default=True, show_default=True,
               help="Decode the images once into a cache ($SPBENCH_CACHE/image-cache, default "
                    "~/.cache/spbench) that the model process slices per batch; same predictions either way.")
+@click.option("--no-figures", is_flag=True, help="Score without the PNG/SVG figures (passed to `spbench score`).")
 @click.option("--quiet", is_flag=True,
               help="No progress bars, here or in the model process (sets SPBENCH_QUIET=1 and TQDM_DISABLE=1 there).")
 def evaluate(model, dataset, split, size, manifest, mapping, split_column, samples_path, truth, out_dir, splits,
              batch_size, timeout, shard, force, no_score, bootstrap, calibrators, no_fit, latency_samples,
-             latency_threads, seed, options, vocabulary, no_generate, image_cache, quiet):
+             latency_threads, seed, options, vocabulary, no_generate, image_cache, no_figures, quiet):
     """Run MODEL on the validation and test splits and score it.
 
     MODEL is a registered name (`spbench models list`), 'module:Class' or
@@ -264,7 +266,7 @@ def evaluate(model, dataset, split, size, manifest, mapping, split_column, sampl
     if manifest and truth is None and split_obj is not None:
         split_path, truth = write_run_truth(Path(out_dir), frame, split_obj)
     run_scoring(Path(out_dir), truth=truth, dataset_info=info, vocabulary=run_vocabulary_argument(out_dir, vocab),
-                force=True, bootstrap=bootstrap, calibrators=calibrators, split=split_path)
+                force=True, bootstrap=bootstrap, calibrators=calibrators, split=split_path, figures=not no_figures)
 
 
 @contextmanager

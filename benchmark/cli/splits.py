@@ -34,16 +34,21 @@ def splits():
               help="Share of object types made unseen [default: 28/62, as in the paper].")
 @click.option("--val-share", type=float, default=0.1, show_default=True,
               help="Share of each seen object type's samples used for validation.")
-@click.option("--vocabulary", default="v1", show_default=True, help="Vocabulary name or file.")
+@click.option("--mapping", type=click.Path(dir_okay=False, exists=True, path_type=Path), default=None,
+              help="SAMPLES is a dataset manifest (docs/real-data.md): read it through this grasp-name mapping "
+                   "(a manifest without sample_id is read as one even without --mapping).")
+@click.option("--vocabulary", default=None,
+              help="Vocabulary name or file [default: the mapping file's, else v1].")
 @click.option("--dataset-name", default=None, help="Dataset name recorded in the split (tables only).")
-@click.option("--dataset-version", default="unversioned", show_default=True,
-              help="Dataset or generator version recorded in the split (tables only).")
+@click.option("--dataset-version", default=None,
+              help="Dataset or generator version recorded in the split (tables only) [default: 'manifest' for "
+                   "a manifest, as `evaluate --manifest` records it, else 'unversioned'].")
 @click.option("--manifest", type=click.Path(dir_okay=False, path_type=Path), default=None,
               help="Manifest to record hashes in [default: nearest MANIFEST.json above OUT, else "
                    "a new one beside it].")
 @click.option("--force", is_flag=True, help="Overwrite existing split files.")
-def make(samples, dataset, size, seeds, split_column, split_table, out, unseen_share, val_share, vocabulary,
-         dataset_name, dataset_version, manifest, force):
+def make(samples, dataset, size, seeds, split_column, split_table, out, unseen_share, val_share, mapping,
+         vocabulary, dataset_name, dataset_version, manifest, force):
     """Split SAMPLES (CSV/Parquet with sample_id, object_type, grasp_type; optional object_id,
     group) by object type, or by group where a group column exists.
 
@@ -78,8 +83,18 @@ def make(samples, dataset, size, seeds, split_column, split_table, out, unseen_s
         from benchmark.predictions import read_table
 
         table = read_table(samples, kind="samples", error=InvalidInputError)
+        is_manifest = mapping is not None or ("sample_id" not in table.columns and (
+            {"image_path", "file_name"} & set(table.columns)))
+        if is_manifest:  # the same table, split and names as `evaluate --manifest` makes
+            from benchmark.data.adapters.manifest import load_manifest, manifest_vocabulary
+
+            vocab, grasp_mapping = manifest_vocabulary(mapping, vocabulary)
+            table = load_manifest(samples, mapping=grasp_mapping, vocabulary=vocab)
+            vocabulary = vocab
         name_stem = dataset_name or samples.stem
-        ds_name, ds_version, extra = dataset_name or samples.stem, dataset_version, {}
+        ds_name, extra = dataset_name or samples.stem, {}
+        ds_version = dataset_version or ("manifest" if is_manifest else "unversioned")
+    vocabulary = vocabulary or "v1"
 
     single_file = len(seeds) == 1 and out.suffix.lower() == ".json"
     targets = [out] if single_file else [out / f"seed{s}.json" for s in seeds]

@@ -1,0 +1,22 @@
+"""A test plugin that shows a progress bar in fit (a third-party library's tqdm, as models use)."""
+
+import numpy as np
+from tqdm import tqdm
+
+from benchmark.plugin import Batch, GraspModel, LabelledSamples, ModelMetadata, ModelOutput
+
+
+class ChattyModel(GraspModel):
+    """Learns the run's vocabulary in fit (K from ``train.extra``); a tqdm bar while fitting."""
+
+    metadata = ModelMetadata(name="test-chatty", version="1.0", parameters=0, roles=("edge",),
+                             input_resolution=(8, 8), uses_focus_point=False, vocabulary="learned")
+
+    def fit(self, train: LabelledSamples, val: LabelledSamples) -> None:
+        self.n_classes = len(train.extra["vocabulary"]["grasp_types"])
+        self.seen_focus = train.extra["focus"]
+        for _ in tqdm(range(3), desc="chatty-fit-bar", mininterval=0):
+            pass
+
+    def predict(self, batch: Batch) -> ModelOutput:
+        return ModelOutput(probs=np.full((len(batch), self.n_classes), 1.0 / self.n_classes))
