@@ -177,6 +177,9 @@ def test_cli_cloud_adds_routing_outputs(files, tmp_path, demo):
     assert "hgn" in summary
     for name in ["routing.csv", "uui.csv", "pareto.csv", "mix.json", "report.md"]:
         assert (out / name).is_file(), name
+    md = (out / "report.md").read_text()
+    assert md.startswith("# HGN") and "## The data" in md and "- chance (1/K): 0.077" in md
+    assert "label noise (off majority)" in md and "no gaze" not in md
     routing = pd.read_csv(out / "routing.csv")
     # θ = 0 keeps every sample with positive confidence: edge-only latency of the declared profile
     first = routing[(routing["threshold"] == 0.0)].iloc[0]

@@ -437,6 +437,21 @@ def _fig_penalty_heatmap(sens, out):
 # ---------------------------------------------------------------------------------------------
 # report.md
 # ---------------------------------------------------------------------------------------------
+def _context_md(summary: Mapping | None) -> str:
+    """The data's own limits, stated before the routing numbers: the two chance lines, the
+    label-noise ceiling per split, and whether the data had gaze."""
+    if not summary:
+        return ""
+    from benchmark.reports.scores import chance_and_noise_lines
+
+    lines = ["## The data", "", f"- chance (1/K): {summary.get('chance', float('nan')):.3f}"]
+    lines += [f"- {line.split(':', 1)[0].strip()}: {line.split(':', 1)[1].strip()}"
+              for line in chance_and_noise_lines(dict(summary))]
+    if summary.get("focus") == "none":
+        lines.append("- **no gaze**: the dataset has no gaze; the focus point was the image centre")
+    return "\n".join(lines) + "\n\n"
+
+
 def _report_md(res: dict, figures: list[str]) -> str:
     s = res["summary"]
     iv = stats.Interval
@@ -558,9 +573,12 @@ def write_hgn_report(
     cloud_pred=None, latency: LatencyModel, vocabulary, deadline_ms: float | None = 150.0,
     latency_budget_ms: float | None = None, penalties=DEFAULT_PENALTIES, objective: str = "min_uui",
     n_resamples: int = 1000, seed: int = 0, bootstrap_unit: str = "object", mix_seen_share: float = 0.8,
-    force: bool = False, figures: bool = True,
+    force: bool = False, figures: bool = True, context: Mapping | None = None,
 ) -> dict:
     """Compute the HGN analysis and write its tables, figures and report.md into ``out_dir``.
+
+    ``context``: the edge model's score summary; its chance lines, label-noise
+    ceilings and focus ("no gaze") are stated at the top of report.md.
 
     ``split``: 'val' / 'test' per row; ``edge_probs``: calibrator name →
     (N, K) probabilities for the same rows; ``cloud_probs`` (N, K) or
@@ -601,7 +619,8 @@ def write_hgn_report(
         figs += _fig_uui(sweeps, cals, "mix", out, "fig22_uui_mix")
         figs += _fig_pareto(res["pareto"], "mix", "no_deadline", s["latency_budget_ms"], out)
         figs += _fig_penalty_heatmap(res["penalty_sensitivity"], out)
-    write_text_atomic(out / "report.md", _report_md(res, figs))
+    title, rest = _report_md(res, figs).split("\n", 1)
+    write_text_atomic(out / "report.md", f"{title}\n\n{_context_md(context)}{rest.lstrip()}")
     files = ["routing.csv", "table4.csv", "uui.csv", "pareto.csv", "penalty_sensitivity.csv", "mix.json",
              "report.md", *figs]
     summary = dict(s)

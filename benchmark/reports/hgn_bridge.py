@@ -162,4 +162,5 @@ def run_hgn(out_dir: Path, result: ScoreResult, cloud: Predictions, latency, voc
         bootstrap_unit=config.bootstrap_unit,
         figures=make_figures,
         force=True,
+        context=result.summary,
     )
