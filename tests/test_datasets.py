@@ -149,6 +149,17 @@ def test_load_samples_missing_samples_is_a_mismatch(tmp_path, monkeypatch):
         datasets.load_samples("graspsynth-v1", "seed0", size="tiny", generate=False)
 
 
+def test_graspsynth_promises_one_grasp_per_type_as_a_dataset_property(monkeypatch):
+    # PROTOCOL v1.1: labels belong to samples; GraspSynth's one grasp per type is checked here.
+    for size in datasets.GRASPSYNTH_SIZES:
+        table = datasets.dataset_sample_table(size=size)
+        assert (table.groupby("object_type")["grasp_type"].nunique() == 1).all()
+    broken = pd.DataFrame({"object_type": ["mug", "mug", "pen"], "grasp_type": ["medium_wrap", "tripod", "tripod"]})
+    with pytest.raises(InvalidInputError, match=r"'mug' \(1 in total\) carry more than one grasp type"):
+        datasets.check_one_grasp_per_type(broken, source="graspsynth-v1/tiny")
+    datasets.check_one_grasp_per_type(broken.iloc[1:], source="ok")
+
+
 def test_load_samples_from_manifest(tmp_path):
     rows = []
     for j, g in enumerate(["tripod", "tripod", "tip_pinch", "tip_pinch", "power_sphere"]):
