@@ -51,8 +51,9 @@ def make_photo_folder(root: Path) -> Path:
     """``root/photos/*.jpg``, ``root/labels.csv`` (no gaze), ``root/grasps.yaml``, ``root/cncr3.yaml``.
 
     8 categories × 2 object types × 2 physical objects × 3 photos = 96 photos; in
-    every object type the last photo of its second object carries another grasp
-    than the type's majority (1 in 6 off).  The split column puts three whole
+    every object type one photo (the last of object ``t``, so of the first object
+    of type ``a`` and the second of type ``b``) carries another grasp than the
+    type's majority: 1 in 6 off, in train, val and test alike.  The split column puts three whole
     categories in test, the second object of each seen type in val.
     """
     rng = np.random.default_rng(0)
@@ -69,7 +70,7 @@ def make_photo_folder(root: Path) -> Path:
                     x, y = int(rng.integers(2, 40)), int(rng.integers(2, 24))  # off-centre
                     ImageDraw.Draw(image).ellipse((x, y, x + 20 + 2 * t, y + 20), fill=colour)
                     image.save(root / name, quality=90)
-                    label = OTHER[grasp] if (o == 1 and k == 2) else grasp
+                    label = OTHER[grasp] if (o == t and k == 2) else grasp
                     side = "test" if category in UNSEEN else ("val" if o == 1 else "train")
                     rows.append({"file_name": name, "object_type": object_type, "grasp_type": label,
                                  "object_id": object_id, "group": category, "split": side})
@@ -126,15 +127,19 @@ def test_scores_carry_user_split_hash_noise_ceiling_and_both_chance_lines(run, p
         expected = off[labels["split"] == split].mean()
         assert scores["label_noise"][split]["off_majority"] == pytest.approx(expected)
         assert scores["label_noise"][split]["ceiling"] == pytest.approx(1 - expected)
-    # train: 10 types × 3 photos; 5 types are Power, so power is the train majority
+    # independent: the train split's most frequent label (ties: vocabulary order power, palmar, lateral)
     train = labels[labels["split"] == "train"]
-    top = train["grasp_type"].value_counts()
+    order = ["Power", "Palmar Pinch", "Lateral"]
+    counts = train["grasp_type"].value_counts()
+    top = max(order, key=lambda g: (counts.get(g, 0), -order.index(g)))
     assert scores["chance_lines"]["uniform"] == pytest.approx(1 / 3)
     majority_class = scores["chance_lines"]["majority_class"]
-    assert majority_class["grasp_type"] == "power" and majority_class["train_share"] == pytest.approx(
-        top["Power"] / len(train))
+    assert majority_class["grasp_type"] == {"Power": "power", "Palmar Pinch": "palmar_pinch",
+                                            "Lateral": "lateral"}[top]
+    assert majority_class["train_share"] == pytest.approx(counts[top] / len(train))
     test = labels[labels["split"] == "test"]
-    assert majority_class["accuracy"]["unseen"] == pytest.approx((test["grasp_type"] == "Power").mean())
+    assert majority_class["accuracy"]["unseen"] == pytest.approx((test["grasp_type"] == top).mean())
+    assert scores["label_noise"]["train"]["off_majority"] > 0  # the fixture's noise reaches training
     assert scores["bootstrap"]["clusters"] == "group"
     run_json = json.loads((run["out"] / "run.json").read_text())
     assert run_json["focus"] == "none" and run_json["model"]["vocabulary"] == "learned"
