@@ -132,7 +132,9 @@ def score(predictions, truth_path, dataset, split_name, size, vocabulary, n_bins
     if latency_path and not cloud_path:
         raise InvalidInputError("--latency needs --cloud CLOUD_PREDICTIONS")
     # validate every input before anything is written
-    given = click.get_current_context().get_parameter_source("split_name") != click.core.ParameterSource.DEFAULT
+    # --split given with --truth (on the command line, or a non-default value from ctx.invoke)
+    source = click.get_current_context().get_parameter_source("split_name")
+    given = source == click.core.ParameterSource.COMMANDLINE or split_name != "seed0"
     truth, split_info = load_truth(truth_path, dataset, split_name, size, vocab, truth_split=given)
     preds = read_predictions(predictions, vocab)
     cloud = read_predictions(cloud_path, vocab) if cloud_path else None
