@@ -223,3 +223,23 @@ def test_bundled_crops_use_the_whole_image_without_gaze():
     model.whole_image = True
     # white is the top bin of each channel: 64 of 4096 pixels
     assert model.features(image[None], focus)[0, 15] == pytest.approx(64 / 4096)
+
+
+def test_a_minutes_long_hidden_step_says_so_first(tmp_path, monkeypatch, capsys):
+    # Friction 6: the attribute model rendered its corpus (minutes) without a word.
+    import baselines.attribute_bottleneck as ab
+
+    calls = []
+    monkeypatch.setattr(ab, "corpus_dir", lambda *params: tmp_path / "not-rendered-yet")
+    monkeypatch.setattr(ab, "ensure_corpus", lambda *params, progress=True: calls.append(progress) or tmp_path)
+
+    class Stub:
+        NAME, corpus, corpus_params = ab.AttributeBottleneck.NAME, None, (150, 8, 128, 0, True)
+
+    monkeypatch.delenv("SPBENCH_QUIET", raising=False)
+    assert ab.AttributeBottleneck.corpus_folder(Stub()) == tmp_path
+    err = capsys.readouterr().err
+    assert "attribute-bottleneck: rendering its attribute corpus (1200 images, several minutes" in err
+    monkeypatch.setenv("SPBENCH_QUIET", "1")
+    ab.AttributeBottleneck.corpus_folder(Stub())
+    assert capsys.readouterr().err == "" and calls == [True, False]
