@@ -106,3 +106,24 @@ def test_bad_inputs():
                     vocabulary=VOCAB)
     with pytest.raises(InvalidInputError, match="LatencyModel"):
         compute_hgn(**d, latency={"edge": 1}, vocabulary=VOCAB)
+
+
+def test_groups_are_the_bootstrap_unit_where_given():
+    d = _data()
+    res = compute_hgn(**d, latency=LAT, vocabulary=VOCAB, n_resamples=50)
+    same = compute_hgn(**d, latency=LAT, vocabulary=VOCAB, n_resamples=50, groups=d["object_type"])
+    key = ("calibrators", "temperature", "test", "no_deadline", "selected", "uui_interval")
+
+    def get(r):
+        node = r["summary"]
+        for k in key:
+            node = node[k]
+        return node
+
+    assert get(same) == get(res)  # each object type its own group: the same draws
+    # one group for all of test: every resample draws all of it, the interval is a point
+    one = compute_hgn(**d, latency=LAT, vocabulary=VOCAB, n_resamples=50,
+                      groups=np.where(d["split"] == "test", "all-unseen", d["object_type"]))
+    iv = get(one)
+    assert iv["low"] == pytest.approx(iv["high"]) and iv["low"] == pytest.approx(iv["estimate"])
+    assert get(res)["low"] < get(res)["high"]

@@ -119,7 +119,7 @@ def compute_hgn(
     cloud_pred=None, latency: LatencyModel, vocabulary, deadline_ms: float | None = 150.0,
     latency_budget_ms: float | None = None, penalties=DEFAULT_PENALTIES, objective: str = "min_uui",
     n_resamples: int = 1000, seed: int = 0, bootstrap_unit: str = "object", mix_seen_share: float = 0.8,
-    n_bins: int = 10,
+    n_bins: int = 10, groups=None,
 ) -> dict:
     """Everything the report shows, as tables and a JSON-ready summary (no I/O)."""
     if not isinstance(latency, LatencyModel):
@@ -169,7 +169,9 @@ def compute_hgn(
     table4 = pd.concat(table4, ignore_index=True)
 
     # Bootstrap plans: one per reported data set, shared by every metric.
-    plans = {data: stats.make_plan(idx.size, clusters=obj[idx] if bootstrap_unit == "object" else None,
+    # cluster bootstrap: object types, or groups where given (PROTOCOL §8)
+    units = obj if groups is None else np.asarray(groups).astype(str)
+    plans = {data: stats.make_plan(idx.size, clusters=units[idx] if bootstrap_unit == "object" else None,
                                    n_resamples=n_resamples, seed=seed) for data, idx in subsets.items()}
     method = plans["test"].method
 
@@ -573,12 +575,14 @@ def write_hgn_report(
     cloud_pred=None, latency: LatencyModel, vocabulary, deadline_ms: float | None = 150.0,
     latency_budget_ms: float | None = None, penalties=DEFAULT_PENALTIES, objective: str = "min_uui",
     n_resamples: int = 1000, seed: int = 0, bootstrap_unit: str = "object", mix_seen_share: float = 0.8,
-    force: bool = False, figures: bool = True, context: Mapping | None = None,
+    force: bool = False, figures: bool = True, context: Mapping | None = None, groups=None,
 ) -> dict:
     """Compute the HGN analysis and write its tables, figures and report.md into ``out_dir``.
 
     ``context``: the edge model's score summary; its chance lines, label-noise
     ceilings and focus ("no gaze") are stated at the top of report.md.
+    ``groups``: (N,) group of each row; the cluster bootstrap then resamples
+    groups instead of object types (PROTOCOL §8).
 
     ``split``: 'val' / 'test' per row; ``edge_probs``: calibrator name →
     (N, K) probabilities for the same rows; ``cloud_probs`` (N, K) or
@@ -590,7 +594,7 @@ def write_hgn_report(
                       edge_probs=edge_probs, cloud_probs=cloud_probs, cloud_pred=cloud_pred, latency=latency,
                       vocabulary=vocabulary, deadline_ms=deadline_ms, latency_budget_ms=latency_budget_ms,
                       penalties=penalties, objective=objective, n_resamples=n_resamples, seed=seed,
-                      bootstrap_unit=bootstrap_unit, mix_seen_share=mix_seen_share)
+                      bootstrap_unit=bootstrap_unit, mix_seen_share=mix_seen_share, groups=groups)
     out = Path(out_dir)
     if force or not out.exists():
         prepare_output_dir(out, force=force)

@@ -163,4 +163,5 @@ def run_hgn(out_dir: Path, result: ScoreResult, cloud: Predictions, latency, voc
         figures=make_figures,
         force=True,
         context=result.summary,
+        groups=truth.groups,
     )
