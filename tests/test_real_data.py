@@ -192,9 +192,12 @@ def test_fixed_vocabulary_models_are_refused_with_what_to_do(photos, tmp_path, c
 
 def test_quiet_silences_the_model_process(photos, tmp_path, capfd):
     # Friction 6: `--quiet` did not silence the progress bars of the model process.
-    root = photos.parent
-    common = ["--manifest", str(photos), "--mapping", str(root / "grasps.yaml"), "--split-column", "split",
-              "--no-score", "--latency-samples", "0"]
+    labels = pd.read_csv(photos)
+    table = pd.DataFrame({"sample_id": labels["file_name"], "split": labels["split"],
+                          "image": [str(photos.parent / f) for f in labels["file_name"]], "gaze_x": 0.5,
+                          "gaze_y": 0.5, "object_type": labels["object_type"], "grasp_type": "tripod"})
+    table.to_csv(tmp_path / "samples.csv", index=False)
+    common = ["--samples", str(tmp_path / "samples.csv"), "--no-score", "--latency-samples", "0"]
     assert main(["evaluate", CHATTY, *common, "--out", str(tmp_path / "loud")]) == 0
     assert "chatty-fit-bar" in capfd.readouterr().err
     assert main(["evaluate", CHATTY, *common, "--quiet", "--out", str(tmp_path / "quiet")]) == 0

@@ -7,16 +7,14 @@ from benchmark.plugin import Batch, GraspModel, LabelledSamples, ModelMetadata, 
 
 
 class ChattyModel(GraspModel):
-    """Learns the run's vocabulary in fit (K from ``train.extra``); a tqdm bar while fitting."""
+    """Vocabulary v1, uniform answers; a tqdm bar (no explicit ``disable``) while fitting."""
 
     metadata = ModelMetadata(name="test-chatty", version="1.0", parameters=0, roles=("edge",),
-                             input_resolution=(8, 8), uses_focus_point=False, vocabulary="learned")
+                             input_resolution=(8, 8), uses_focus_point=False)
 
     def fit(self, train: LabelledSamples, val: LabelledSamples) -> None:
-        self.n_classes = len(train.extra["vocabulary"]["grasp_types"])
-        self.seen_focus = train.extra["focus"]
         for _ in tqdm(range(3), desc="chatty-fit-bar", mininterval=0):
             pass
 
     def predict(self, batch: Batch) -> ModelOutput:
-        return ModelOutput(probs=np.full((len(batch), self.n_classes), 1.0 / self.n_classes))
+        return ModelOutput(probs=np.full((len(batch), 13), 1.0 / 13))
