@@ -232,20 +232,23 @@ def read_mapping_file(path: str | Path, *, error: type, kind: str):
         raise error(f"{path}: cannot parse {kind} ({exc})") from None
 
 
-def check_writable_dir(path: str | Path, *, option: str = "--out") -> Path:
-    """Create ``path`` if needed and prove a file can be written there; one-line error otherwise.
+def check_writable_dir(path: str | Path, *, option: str = "--out", keep: bool = True) -> Path:
+    """Prove a file can be written in folder ``path`` (created if needed); one-line error otherwise.
 
     Called before any work, so that a read-only or impossible output folder is
-    reported at once, not after minutes of scoring.
+    reported at once, not after minutes of scoring.  With ``keep=False`` the
+    folders it had to create are removed again (the check leaves no trace).
     """
     from benchmark.errors import InvalidInputError
 
     path = Path(path)
+    missing = []
     for parent in (path, *path.parents):
         if parent.exists() and not parent.is_dir():
             raise InvalidInputError(f"{option} {path}: {parent} is a file, not a folder; choose another {option}")
         if parent.exists():
             break
+        missing.append(parent)
     try:
         path.mkdir(parents=True, exist_ok=True)
         fd, probe = tempfile.mkstemp(prefix=".spbench-write-check.", dir=path)
@@ -255,6 +258,13 @@ def check_writable_dir(path: str | Path, *, option: str = "--out") -> Path:
         reason = exc.strerror or str(exc)
         raise InvalidInputError(f"{option} {path}: cannot write there ({reason}); choose a folder you can "
                                 "write to") from None
+    finally:
+        if not keep:
+            for folder in missing:  # deepest first
+                try:
+                    folder.rmdir()
+                except OSError:
+                    break
     return path
 
 

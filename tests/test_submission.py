@@ -141,7 +141,10 @@ def test_round_trip_from_runs(runs, submission):
         scores = json.loads((run / "scores" / "scores.json").read_text())
         assert meta["seeds"][seed]["split_hash"] == scores["split"]["split_hash"]
         assert frozen[scores["split"]["split_hash"]] == f"graspsynth-v1/tiny/{seed}"
-        assert (folder / seed / "scores.json").read_bytes() == (run / "scores" / "scores.json").read_bytes()
+        published = json.loads((folder / seed / "scores.json").read_text())
+        assert published["predictions"] == "predictions.parquet" and "files" not in published  # no local paths
+        assert {k: v for k, v in published.items() if k != "predictions"} == {
+            k: v for k, v in scores.items() if k not in ("predictions", "files")}
         assert meta["seeds"][seed]["predictions_sha256"] == file_sha256(run / "predictions.parquet")
         for f in ("run.json", "model.json", "latency.json", "predictions.parquet", "figures/reliability_unseen.png"):
             assert (folder / seed / f).is_file(), f

@@ -119,7 +119,7 @@ def compute_hgn(
     cloud_pred=None, latency: LatencyModel, vocabulary, deadline_ms: float | None = 150.0,
     latency_budget_ms: float | None = None, penalties=DEFAULT_PENALTIES, objective: str = "min_uui",
     n_resamples: int = 1000, seed: int = 0, bootstrap_unit: str = "object", mix_seen_share: float = 0.8,
-    n_bins: int = 10,
+    n_bins: int = 10, groups=None,
 ) -> dict:
     """Everything the report shows, as tables and a JSON-ready summary (no I/O)."""
     if not isinstance(latency, LatencyModel):
@@ -169,7 +169,9 @@ def compute_hgn(
     table4 = pd.concat(table4, ignore_index=True)
 
     # Bootstrap plans: one per reported data set, shared by every metric.
-    plans = {data: stats.make_plan(idx.size, clusters=obj[idx] if bootstrap_unit == "object" else None,
+    # cluster bootstrap: object types, or groups where given (PROTOCOL §8)
+    units = obj if groups is None else np.asarray(groups).astype(str)
+    plans = {data: stats.make_plan(idx.size, clusters=units[idx] if bootstrap_unit == "object" else None,
                                    n_resamples=n_resamples, seed=seed) for data, idx in subsets.items()}
     method = plans["test"].method
 
@@ -437,6 +439,21 @@ def _fig_penalty_heatmap(sens, out):
 # ---------------------------------------------------------------------------------------------
 # report.md
 # ---------------------------------------------------------------------------------------------
+def _context_md(summary: Mapping | None) -> str:
+    """The data's own limits, stated before the routing numbers: the two chance lines, the
+    label-noise ceiling per split, and whether the data had gaze."""
+    if not summary:
+        return ""
+    from benchmark.reports.scores import chance_and_noise_lines
+
+    lines = ["## The data", "", f"- chance (1/K): {summary.get('chance', float('nan')):.3f}"]
+    lines += [f"- {line.split(':', 1)[0].strip()}: {line.split(':', 1)[1].strip()}"
+              for line in chance_and_noise_lines(dict(summary))]
+    if summary.get("focus") == "none":
+        lines.append("- **no gaze**: the dataset has no gaze; the focus point was the image centre")
+    return "\n".join(lines) + "\n\n"
+
+
 def _report_md(res: dict, figures: list[str]) -> str:
     s = res["summary"]
     iv = stats.Interval
@@ -558,9 +575,14 @@ def write_hgn_report(
     cloud_pred=None, latency: LatencyModel, vocabulary, deadline_ms: float | None = 150.0,
     latency_budget_ms: float | None = None, penalties=DEFAULT_PENALTIES, objective: str = "min_uui",
     n_resamples: int = 1000, seed: int = 0, bootstrap_unit: str = "object", mix_seen_share: float = 0.8,
-    force: bool = False, figures: bool = True,
+    force: bool = False, figures: bool = True, context: Mapping | None = None, groups=None,
 ) -> dict:
     """Compute the HGN analysis and write its tables, figures and report.md into ``out_dir``.
+
+    ``context``: the edge model's score summary; its chance lines, label-noise
+    ceilings and focus ("no gaze") are stated at the top of report.md.
+    ``groups``: (N,) group of each row; the cluster bootstrap then resamples
+    groups instead of object types (PROTOCOL §8).
 
     ``split``: 'val' / 'test' per row; ``edge_probs``: calibrator name →
     (N, K) probabilities for the same rows; ``cloud_probs`` (N, K) or
@@ -572,7 +594,7 @@ def write_hgn_report(
                       edge_probs=edge_probs, cloud_probs=cloud_probs, cloud_pred=cloud_pred, latency=latency,
                       vocabulary=vocabulary, deadline_ms=deadline_ms, latency_budget_ms=latency_budget_ms,
                       penalties=penalties, objective=objective, n_resamples=n_resamples, seed=seed,
-                      bootstrap_unit=bootstrap_unit, mix_seen_share=mix_seen_share)
+                      bootstrap_unit=bootstrap_unit, mix_seen_share=mix_seen_share, groups=groups)
     out = Path(out_dir)
     if force or not out.exists():
         prepare_output_dir(out, force=force)
@@ -601,7 +623,8 @@ def write_hgn_report(
         figs += _fig_uui(sweeps, cals, "mix", out, "fig22_uui_mix")
         figs += _fig_pareto(res["pareto"], "mix", "no_deadline", s["latency_budget_ms"], out)
         figs += _fig_penalty_heatmap(res["penalty_sensitivity"], out)
-    write_text_atomic(out / "report.md", _report_md(res, figs))
+    title, rest = _report_md(res, figs).split("\n", 1)
+    write_text_atomic(out / "report.md", f"{title}\n\n{_context_md(context)}{rest.lstrip()}")
     files = ["routing.csv", "table4.csv", "uui.csv", "pareto.csv", "penalty_sensitivity.csv", "mix.json",
              "report.md", *figs]
     summary = dict(s)
