@@ -13,6 +13,13 @@ Rules (PROTOCOL §2, §8):
   interval).  Averaging the bounds ignores that seeds are independent, so it
   is wider than an interval of the mean would be: a conservative choice that
   shows more ties, never fewer.
+- **Paired ranks** (PROTOCOL §8, v1.1).  Where every entry of a table has
+  published predictions on frozen splits, entry A ranks above B only when the
+  paired bootstrap interval of A − B (same resampled object types for both,
+  per split seed, then averaged over the seeds; :mod:`benchmark.paired`) lies
+  above 0: rank = 1 + the number of entries that beat it so
+  (:func:`paired_ranks`); each entry also shows its paired difference to the
+  table's leader.  Otherwise the table falls back to the rule below, labelled.
 - **Ties, not a strict order.**  On semantic-projection accuracy, an entry's
   rank is 1 + the number of entries whose interval lies entirely above its
   own (``low_j > high_i``).  Entries whose intervals overlap are not
@@ -44,10 +51,14 @@ RANK_METRIC = "semantic_projection_accuracy"
 
 #: One sentence describing the ranking rule (shown on the site and in leaderboard.json).
 RANKING_RULE = (
-    "Rank = 1 + the number of entries whose 95 % interval of semantic-projection accuracy lies entirely "
-    "above this entry's interval; entries with overlapping intervals share a rank. Main tables use the "
-    "mean of the per-seed interval bounds (conservative); per-seed tables use the seed's bootstrap interval."
+    "Rank = 1 + the number of entries that are better with confidence: A is above B only when the paired "
+    "bootstrap 95 % interval of A − B in semantic-projection accuracy (the same resampled object types for "
+    "both, per split seed, then averaged over the seeds) lies above 0; entries not separated so share a rank. "
+    "A table whose entries lack published predictions falls back to disjoint unpaired intervals (labelled)."
 )
+#: How a table was ranked (shown with the table).
+RANK_PAIRED = "paired bootstrap"
+RANK_INTERVALS = "disjoint intervals (no published predictions)"
 
 
 @dataclass(frozen=True)
@@ -129,6 +140,10 @@ class Entry:
     reproduction: str = "self-reported"
     #: scored on a dataset without gaze (scores.json ``focus: none``): the focus was the image centre
     no_gaze: bool = False
+    #: paired bootstrap difference of SP accuracy to the table's leader (None without paired ranks)
+    leader_difference: Value | None = None
+    #: where the latency was measured: CPU (or GPU) model and threads, from latency.json
+    latency_hardware: str = ""
 
     @property
     def gap(self) -> Value:
@@ -153,6 +168,7 @@ class Table:
     custom: bool
     chance: float
     entries: tuple[Entry, ...]
+    rank_rule: str = RANK_INTERVALS
 
 
 # ------------------------------------------------------------------ ranking
@@ -177,6 +193,39 @@ def rank_with_ties(lows: Sequence[float], highs: Sequence[float], *,
     beats &= ok[:, None] & ok[None, :]
     counts = beats.sum(axis=0)
     return [int(1 + c) if good else None for c, good in zip(counts, ok)]
+
+
+def paired_ranks(replicates, *, confidence: float = 0.95) -> tuple[list[int], np.ndarray]:
+    """Ranks from paired replicates ``(R, E)``: entry a beats b iff the interval of a − b lies above 0.
+
+    Returns the ranks (1 + number of entries that beat it) and the boolean
+    ``beats[a, b]`` matrix.  The interval is the percentile interval of the
+    replicate differences (the method of :func:`benchmark.stats.percentile_interval`).
+    """
+    reps = np.asarray(replicates, dtype=np.float64)
+    if reps.ndim != 2:
+        raise ValueError(f"replicates must be (resamples, entries); got shape {reps.shape}")
+    n = reps.shape[1]
+    alpha = (1.0 - confidence) / 2.0
+    beats = np.zeros((n, n), dtype=bool)
+    for a in range(n):  # one row at a time: (R, E) memory whatever the number of entries
+        diff = reps[:, [a]] - reps
+        low = np.nanquantile(diff, alpha, axis=0)
+        beats[a] = low > 0
+    beats[np.arange(n), np.arange(n)] = False
+    return [int(1 + c) for c in beats.sum(axis=0)], beats
+
+
+def leader_differences(replicates, estimates, *, confidence: float = 0.95) -> list[Value]:
+    """Per entry, the paired interval of (entry − leader); the leader has the highest estimate."""
+    reps = np.asarray(replicates, dtype=np.float64)
+    est = np.asarray(estimates, dtype=np.float64)
+    leader = int(np.nanargmax(est))
+    alpha = (1.0 - confidence) / 2.0
+    diff = reps - reps[:, [leader]]
+    lows, highs = np.nanquantile(diff, alpha, axis=0), np.nanquantile(diff, 1 - alpha, axis=0)
+    return [Value(estimate=float(est[e] - est[leader]), low=float(lows[e]), high=float(highs[e]))
+            for e in range(len(est))]
 
 
 # ------------------------------------------------------------------ values
@@ -245,6 +294,17 @@ def best_calibrator(values: dict[str, Value]) -> tuple[str | None, Value | None]
     return name, value
 
 
+def _latency_hardware(seeds) -> str:
+    """"CPU model, N thread(s)" from the seeds' latency.json (the first that names it), else ""."""
+    for seed in seeds:
+        record = seed.records.get("latency.json") or {}
+        device = record.get("device") or _get(record, ("cpu", "model"))
+        if device:
+            threads = record.get("threads") or _get(record, ("thread_pinning", "threads"))
+            return f"{device}, {threads} thread{'s' if threads != 1 else ''}" if threads else str(device)
+    return ""
+
+
 def _latency_median(seeds) -> float:
     values = [_num(_get(s.records.get("latency.json") or {}, ("median_ms",))) for s in seeds]
     values = [v for v in values if math.isfinite(v)]
@@ -259,18 +319,24 @@ def _entry(submission, seeds) -> Entry:
                  uses_focus_point=meta.uses_focus_point, uses_depth=meta.uses_depth,
                  latency_source=meta.latency_source, seeds=tuple(s.name for s in seeds), values=values,
                  best_calibrator=best, best_calibrator_ece_unseen=best_value,
-                 latency_median_ms=_latency_median(seeds), rescored=all(s.rescored for s in seeds),
+                 latency_median_ms=_latency_median(seeds), latency_hardware=_latency_hardware(seeds),
+                 rescored=all(s.rescored for s in seeds),
                  reproduction=reproduction_status(submission.path, seeds),
                  no_gaze=any(s.scores.get("focus") == "none" for s in seeds))
 
 
-def _ranked(entries: list[Entry], chance: float) -> tuple[Entry, ...]:
+def _ranked(entries: list[Entry], chance: float, replicates=None) -> tuple[Entry, ...]:
     sp = [e.values[RANK_METRIC] for e in entries]
-    ranks = rank_with_ties([v.low for v in sp], [v.high for v in sp])
+    if replicates is not None:
+        ranks, _ = paired_ranks(replicates)
+        leaders = leader_differences(replicates, [v.estimate for v in sp])
+    else:
+        ranks = rank_with_ties([v.low for v in sp], [v.high for v in sp])
+        leaders = [None] * len(entries)
     out = []
-    for entry, value, rank in zip(entries, sp, ranks):
+    for entry, value, rank, lead in zip(entries, sp, ranks, leaders):
         above = None if not value.has_interval else bool(value.low > chance)
-        out.append(replace(entry, rank=rank, above_chance=above))
+        out.append(replace(entry, rank=rank, above_chance=above, leader_difference=lead))
 
     def order(e: Entry):
         est = e.values[RANK_METRIC].estimate
@@ -306,12 +372,15 @@ def _title(context, seeds, hashes, custom, kind) -> str:
     return f"{where} · {what}{vocab_part}"
 
 
-def build_tables(submissions) -> list[Table]:
+def build_tables(submissions, *, paired=None) -> list[Table]:
     """Main tables (one per identical set of splits) then per-seed tables (one per split hash).
 
     ``submissions`` are :class:`benchmark.submission.Submission` objects (or
     anything with ``.meta`` and ``.seeds``).  A per-seed table that would
-    repeat a one-seed main table exactly is left out.
+    repeat a one-seed main table exactly is left out.  ``paired``: a function
+    of a table's ``[(submission, seeds), ...]`` returning its ``(R, E)``
+    paired SP replicates or None (:func:`benchmark.paired.sp_replicates`);
+    without it, or where it returns None, ranks use disjoint intervals.
     """
     main_groups: dict[tuple, list] = {}
     seed_groups: dict[tuple, list] = {}
@@ -330,7 +399,8 @@ def build_tables(submissions) -> list[Table]:
         seeds = members[0][1]
         chance = _num(seeds[0].scores.get("chance"))
         custom = any(s.custom_split for s in seeds)
-        entries = _ranked([_entry(sub, ss) for sub, ss in members], chance)
+        replicates = paired(members) if paired is not None else None
+        entries = _ranked([_entry(sub, ss) for sub, ss in members], chance, replicates)
         seed_names = tuple(s.name for s in seeds)
         table_id = _slug(kind, context[0] or "custom", context[1], context[3], *seed_names,
                          hashes[0][:8] if custom or kind == "seed" else None)
@@ -338,7 +408,7 @@ def build_tables(submissions) -> list[Table]:
                      dataset=context[0], size=context[1], dataset_version=context[2], vocabulary=context[3],
                      n_classes=len(context[4]), seeds=seed_names, split_hashes=tuple(hashes),
                      frozen_splits=tuple(s.frozen_split for s in seeds), custom=custom, chance=chance,
-                     entries=entries)
+                     entries=entries, rank_rule=RANK_PAIRED if replicates is not None else RANK_INTERVALS)
 
     def order(item):
         (context, hashes), members = item
@@ -412,6 +482,11 @@ def table_records(tables: Sequence[Table]) -> list[dict]:
                 if key in ("semantic_projection_accuracy", "conventional_accuracy"):
                     row[f"{key}_low"] = _clean(v.low) if v else None
                     row[f"{key}_high"] = _clean(v.high) if v else None
+            lead = e.leader_difference
+            row["rank_rule"] = t.rank_rule
+            row["difference_to_leader"] = _clean(lead.estimate) if lead else None
+            row["difference_to_leader_low"] = _clean(lead.low) if lead else None
+            row["difference_to_leader_high"] = _clean(lead.high) if lead else None
             row["best_calibrator"] = e.best_calibrator
             row["best_calibrator_ece_unseen"] = (_clean(e.best_calibrator_ece_unseen.estimate)
                                                  if e.best_calibrator_ece_unseen else None)
@@ -429,6 +504,8 @@ def leaderboard_document(tables: Sequence[Table], submissions, *, toolkit_versio
                 "best_calibrator": e.best_calibrator,
                 "best_calibrator_ece_unseen": e.best_calibrator_ece_unseen.to_dict()
                 if e.best_calibrator_ece_unseen else None,
+                "difference_to_leader": e.leader_difference.to_dict() if e.leader_difference else None,
+                "rescored": e.rescored, "reproduction": e.reproduction, "no_gaze": e.no_gaze,
                 "values": {k: v.to_dict() for k, v in e.values.items()}}
 
     return {
@@ -440,6 +517,6 @@ def leaderboard_document(tables: Sequence[Table], submissions, *, toolkit_versio
                     "dataset_version": t.dataset_version, "vocabulary": t.vocabulary, "n_classes": t.n_classes,
                     "seeds": list(t.seeds), "split_hashes": list(t.split_hashes),
                     "frozen_splits": list(t.frozen_splits), "custom_split": t.custom, "chance": t.chance,
-                    "entries": [entry_dict(e) for e in t.entries]} for t in tables],
+                    "rank_rule": t.rank_rule, "entries": [entry_dict(e) for e in t.entries]} for t in tables],
         "submissions": {s.name: s.meta.model_dump(mode="json") for s in submissions},
     }

@@ -64,6 +64,11 @@ def num(x, digits: int = 3) -> str:
     return f"{x:.{digits}f}" if _finite(x) else "n/a"
 
 
+def pp(x, digits: int = 1) -> str:
+    """A difference of fractions in signed percentage points (``-0.031`` → ``"−3.1"``)."""
+    return f"{100 * x:+.{digits}f}".replace("-", "−") if _finite(x) else "n/a"
+
+
 def sort_value(x) -> str:
     """The ``data-value`` of a sortable cell: the number, or empty when undefined (sorts last)."""
     return repr(float(x)) if _finite(x) else ""
@@ -98,7 +103,7 @@ def _environment():
 
     env = Environment(loader=FileSystemLoader(str(TEMPLATES)), autoescape=True, undefined=StrictUndefined,
                       trim_blocks=True, lstrip_blocks=True, keep_trailing_newline=True)
-    env.filters.update(pct=pct, num=num, sort_value=sort_value, params=params, interval=interval, std=std,
+    env.filters.update(pct=pct, pp=pp, num=num, sort_value=sort_value, params=params, interval=interval, std=std,
                        urlpart=lambda s: quote(str(s), safe=""))
     return env
 
@@ -214,7 +219,9 @@ def build_site(submissions_dir: str | Path, out: str | Path, *, force: bool = Fa
     out = Path(out)
     _check_out(out, force)
     submissions = load_submissions(submissions_dir, splits_dir=splits_dir)
-    tables = build_tables(submissions)
+    from benchmark.paired import sp_replicates
+
+    tables = build_tables(submissions, paired=sp_replicates)
     out.parent.mkdir(parents=True, exist_ok=True)
     work = Path(tempfile.mkdtemp(prefix=f".{out.name}.build-", dir=out.parent))
     try:

@@ -283,7 +283,7 @@ def test_build_site(submissions, tmp_path):
     assert frame.groupby("table")["size"].nunique().max() == 1
     doc = json.loads((out / "leaderboard.json").read_text())
     assert doc["format"] == "spbench-leaderboard/1" and len(doc["tables"]) == 2
-    assert "lies entirely above" in doc["ranking_rule"]
+    assert "paired bootstrap" in doc["ranking_rule"]
     tiny = next(t for t in doc["tables"] if t["size"] == "tiny")
     assert [e["name"] for e in tiny["entries"]] == ["strong", "weak"]
     assert tiny["entries"][1]["uses_depth"] is True

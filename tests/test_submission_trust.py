@@ -288,7 +288,7 @@ def test_reproduce_marks_an_entry_reproduced_until_its_predictions_change(fake_t
     loaded = load_submission(sub.path)
     assert reproduction_status(sub.path, loaded.seeds) == "reproduced"
     build_site(sub.path.parent, tmp_path / "site")
-    assert ">reproduced</span>" in (tmp_path / "site" / "index.html").read_text()
+    assert "✓ reproduced</span>" in (tmp_path / "site" / "index.html").read_text()
     # other predictions than the ones that were checked are self-reported again
     assert reproduction_status(sub.path, [type("S", (), {"name": "seed0", "predictions_sha256": "0" * 64})()]) \
         == "self-reported"
