@@ -85,7 +85,7 @@ def test_replicates_equal_a_plain_loop_over_the_same_draws(subs):
     test = truth[truth["split"] == "test"].sort_values("sample_id")
     plan = stats.make_plan(len(test), clusters=test["object_type"].to_numpy(), n_resamples=200, seed=3)
     labels = V1.encode(test["grasp_type"])
-    for e, (sub, seeds) in enumerate(members):
+    for e, (sub, _seeds) in enumerate(members):
         preds = pd.read_parquet(sub.path / "seed0" / "predictions.parquet").set_index("sample_id")
         correct = (preds.loc[test["sample_id"], list(V1.ids)].to_numpy().argmax(axis=1) == labels).astype(float)
         for r, idx in enumerate(plan.indices()[:20]):
