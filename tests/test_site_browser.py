@@ -1,0 +1,103 @@
+"""The leaderboard site in a real browser (Debian's chromium, driven by Playwright; no browser download).
+
+Index and a model page at 1400 px and 400 px: no console or CSP errors, the
+score columns visible on a narrow screen, sorting by click and by keyboard.
+Screenshots go to the test's temporary folder. Skipped, with the reason, where
+chromium or playwright is absent (`.ci/run` installs both).
+"""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import pytest
+
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+playwright = pytest.importorskip("playwright.sync_api", reason="playwright is not installed (pip install playwright)")
+pytestmark = pytest.mark.skipif(CHROMIUM is None, reason="no chromium on this machine (apt-get install chromium)")
+
+FLAGS = ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run", "--disable-background-networking",
+         "--disable-component-update", "--disable-sync"]
+
+
+@pytest.fixture(scope="module")
+def site(tmp_path_factory) -> Path:
+    from leaderboard.build import build_site
+    from tests.test_paired import _run  # three entries on GraspSynth tiny with published predictions
+
+    from benchmark.submission import make_submission
+
+    base = tmp_path_factory.mktemp("browser")
+    for name, flip in (("perfect", 0), ("almost", 7), ("worse", 2)):
+        make_submission([_run(base / "runs", name, flip)], base / "subs", authors=["A"], licence="MIT")
+    build_site(base / "subs", base / "site")
+    return base / "site"
+
+
+@pytest.fixture(scope="module")
+def browser():
+    with playwright.sync_playwright() as p:
+        chrome = p.chromium.launch(executable_path=CHROMIUM, headless=True, args=FLAGS)
+        yield chrome
+        chrome.close()
+
+
+def _open(browser, url: str, width: int):
+    page = browser.new_page(viewport={"width": width, "height": 900})
+    problems: list[str] = []
+    page.on("console", lambda m: problems.append(f"console {m.type}: {m.text}") if m.type in ("error", "warning")
+            else None)
+    page.on("pageerror", lambda e: problems.append(f"page error: {e}"))
+    page.goto(url)
+    page.wait_for_load_state("load")
+    return page, problems
+
+
+def _column(page, table_id: str, col: int) -> list[str]:
+    return page.eval_on_selector_all(f"#{table_id} tbody tr", f"rows => rows.map(r => r.cells[{col}].textContent.trim())")
+
+
+@pytest.mark.parametrize("width", [1400, 400])
+def test_index_renders_without_errors_and_keeps_scores_visible(site, browser, tmp_path, width):
+    page, problems = _open(browser, (site / "index.html").as_uri(), width)
+    page.screenshot(path=str(tmp_path / f"index-{width}.png"), full_page=True)
+    assert problems == []
+    table = page.locator("table.board").first
+    assert table.is_visible()
+    header = page.locator("table.board thead th").filter(has_text="SP accuracy").first
+    box = header.bounding_box()
+    assert box is not None and box["x"] + box["width"] / 2 < width  # the SP column is on screen
+    if width == 400:
+        assert not page.locator("table.board thead th.col-extra").first.is_visible()
+    page.close()
+
+
+def test_sorting_by_click_and_keyboard(site, browser):
+    page, problems = _open(browser, (site / "index.html").as_uri(), 1400)
+    table_id = page.eval_on_selector("table.board", "t => t.id")
+    names = lambda: [n.split()[0] for n in _column(page, table_id, 1)]  # noqa: E731
+    assert names() == ["perfect", "almost", "worse"]  # ranked
+    sp = page.locator(f"#{table_id} thead th").filter(has_text="SP accuracy")
+    sp.click()  # data-first="desc": best first
+    assert names() == ["perfect", "almost", "worse"]
+    sp.click()
+    assert names() == ["worse", "almost", "perfect"]
+    assert sp.get_attribute("aria-sort") == "ascending"
+    model = page.locator(f"#{table_id} thead th").filter(has_text="Model")
+    model.focus()
+    page.keyboard.press("Enter")
+    assert names() == sorted(names()) and model.get_attribute("aria-sort") == "ascending"
+    assert problems == []
+    page.close()
+
+
+@pytest.mark.parametrize("width", [1400, 400])
+def test_model_page_renders_without_errors_or_sideways_scroll(site, browser, tmp_path, width):
+    page, problems = _open(browser, (site / "submissions" / "almost.html").as_uri(), width)
+    page.screenshot(path=str(tmp_path / f"model-{width}.png"), full_page=True)
+    assert problems == []
+    assert "almost" in page.locator("h1").inner_text()
+    overflow = page.evaluate("() => document.documentElement.scrollWidth - document.documentElement.clientWidth")
+    assert overflow <= 1
+    page.close()
