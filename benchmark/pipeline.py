@@ -150,6 +150,21 @@ def run_pipeline(config: PipelineConfig, *, echo: Callable[[str], None] = print)
         _invoke(submit, [*runs, "--out", subs_dir, "--name", model, "--author", "spbench baselines", "--licence", "MIT",
                          "--description", f"Bundled baseline {model} (spbench main job)", "--force"])
 
+    from benchmark.errors import InvalidSubmissionError
+    from benchmark.pairs import candidate_pairs, compute_pairs, load_pairs
+    from benchmark.submission import load_submissions
+
+    published = load_submissions(subs_dir)
+    try:
+        fresh = len(load_pairs(subs_dir, published)) == len(candidate_pairs(published)) and not config.force
+    except InvalidSubmissionError:  # computed from other predictions: recompute
+        fresh = False
+    if fresh:
+        echo("      HGN pairs: kept")
+    else:
+        echo("      HGN pairs (every edge × cloud entry, from their predictions)")
+        compute_pairs(published, subs_dir, echo=lambda line: echo(f"      {line}"))
+
     echo("[5/5] leaderboard")
     site = out / "site"
     _invoke(leaderboard, ["build", "--submissions", subs_dir, "--out", site, "--force"])

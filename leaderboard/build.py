@@ -47,6 +47,7 @@ class BuildResult:
     out: Path
     n_submissions: int
     n_tables: int
+    n_pairs: int = 0
 
 
 # ------------------------------------------------------------------ formatting (template filters)
@@ -117,7 +118,22 @@ def _script() -> tuple[str, str]:
 
 # ------------------------------------------------------------------ rendering (pure: strings out)
 
-def render_index(tables, submissions, *, toolkit_version: str) -> str:
+def _pair_frame(pairs):
+    """hgn_pairs.csv: one row per (pair, calibrator), intervals as _low/_high columns, fractions."""
+    import pandas as pd
+
+    records = []
+    for row in pairs:
+        flat = {k: v for k, v in row.items() if not isinstance(v, (dict, tuple))}
+        flat["split_hashes"] = " ".join(row["split_hashes"])
+        for key in ("selected_accuracy", "oracle_accuracy", "uui_selected", "mix_accuracy"):
+            for part, suffix in (("estimate", ""), ("low", "_low"), ("high", "_high")):
+                flat[f"{key}{suffix}"] = row[key][part]
+        records.append(flat)
+    return pd.DataFrame.from_records(records) if records else pd.DataFrame(columns=["pair", "calibrator"])
+
+
+def render_index(tables, submissions, *, toolkit_version: str, pairs=()) -> str:
     """The HTML of index.html."""
     from benchmark.leaderboard import RANKING_RULE
 
@@ -126,6 +142,7 @@ def render_index(tables, submissions, *, toolkit_version: str) -> str:
     per_seed = [t for t in tables if t.kind == "seed"]
     return _environment().get_template("index.html.j2").render(
         main_tables=main, seed_tables=per_seed, n_submissions=len(submissions), ranking_rule=RANKING_RULE,
+        pairs=list(pairs),
         toolkit_version=toolkit_version, script=script, script_hash=script_hash, root="")
 
 
@@ -166,7 +183,7 @@ def _check_out(out: Path, force: bool) -> None:
                                     "to replace it even with --force. Choose another --out")
 
 
-def write_site(site: Path, submissions, tables, *, toolkit_version: str) -> None:
+def write_site(site: Path, submissions, tables, *, toolkit_version: str, pairs=()) -> None:
     """Write every file of the site into the (new, empty) folder ``site``."""
     import pandas as pd
 
@@ -177,7 +194,9 @@ def write_site(site: Path, submissions, tables, *, toolkit_version: str) -> None
 
     site.mkdir(parents=True)
     write_text_atomic(site / "static" / "style.css", (STATIC / "style.css").read_text(encoding="utf-8"))
-    write_text_atomic(site / "index.html", render_index(tables, submissions, toolkit_version=toolkit_version))
+    write_text_atomic(site / "index.html", render_index(tables, submissions, toolkit_version=toolkit_version,
+                                                        pairs=pairs))
+    write_table_atomic(site / "hgn_pairs.csv", csv_safe_frame(_pair_frame(pairs)))
     for sub in submissions:
         page = site / "submissions" / f"{sub.name}.html"
         write_text_atomic(page, render_submission(sub, tables, toolkit_version=toolkit_version))
@@ -220,14 +239,17 @@ def build_site(submissions_dir: str | Path, out: str | Path, *, force: bool = Fa
     _check_out(out, force)
     submissions = load_submissions(submissions_dir, splits_dir=splits_dir)
     from benchmark.paired import sp_replicates
+    from benchmark.pairs import load_pairs, pair_rows
 
     tables = build_tables(submissions, paired=sp_replicates)
+    pairs = pair_rows(load_pairs(submissions_dir, submissions))
     out.parent.mkdir(parents=True, exist_ok=True)
     work = Path(tempfile.mkdtemp(prefix=f".{out.name}.build-", dir=out.parent))
     try:
         site = work / "site"
-        write_site(site, submissions, tables, toolkit_version=__version__)
+        write_site(site, submissions, tables, toolkit_version=__version__, pairs=pairs)
         swap_directory(site, out)
     finally:
         shutil.rmtree(work, ignore_errors=True)
-    return BuildResult(out=out, n_submissions=len(submissions), n_tables=len(tables))
+    return BuildResult(out=out, n_submissions=len(submissions), n_tables=len(tables),
+                       n_pairs=len({r["pair"] for r in pairs}))

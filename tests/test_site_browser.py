@@ -23,10 +23,9 @@ FLAGS = ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run", "-
 
 @pytest.fixture(scope="module")
 def site(tmp_path_factory) -> Path:
+    from benchmark.submission import make_submission
     from leaderboard.build import build_site
     from tests.test_paired import _run  # three entries on GraspSynth tiny with published predictions
-
-    from benchmark.submission import make_submission
 
     base = tmp_path_factory.mktemp("browser")
     for name, flip in (("perfect", 0), ("almost", 7), ("worse", 2)):
@@ -55,7 +54,8 @@ def _open(browser, url: str, width: int):
 
 
 def _column(page, table_id: str, col: int) -> list[str]:
-    return page.eval_on_selector_all(f"#{table_id} tbody tr", f"rows => rows.map(r => r.cells[{col}].textContent.trim())")
+    script = f"rows => rows.map(r => r.cells[{col}].textContent.trim())"
+    return page.eval_on_selector_all(f"#{table_id} tbody tr", script)
 
 
 @pytest.mark.parametrize("width", [1400, 400])

@@ -101,6 +101,26 @@ def validate(paths):
     click.echo(f"{len(subs)} submission{'s' if len(subs) != 1 else ''} valid")
 
 
+@leaderboard.command("pairs")
+@click.option("--submissions", "submissions_dir", default="submissions", show_default=True,
+              type=click.Path(exists=True, file_okay=False, path_type=Path), help="Folder of submissions.")
+@click.option("--latency", default="paper", show_default=True,
+              help="Latency profile of the routing analysis (a built-in name or a profile YAML).")
+def pairs(submissions_dir, latency):
+    """Compute the HGN pairs: every edge entry × every cloud entry on the same frozen splits.
+
+    From the entries' published predictions and the frozen splits (no model is
+    run); writes SUBMISSIONS/.hgn-pairs/EDGE+CLOUD/pair.json, which the site
+    build turns into the HGN table. A pair whose entries' predictions change
+    later is refused by the build until it is recomputed.
+    """
+    from benchmark.pairs import compute_pairs
+    from benchmark.submission import load_submissions
+
+    written = compute_pairs(load_submissions(submissions_dir), submissions_dir, latency=latency, echo=click.echo)
+    click.echo(f"wrote {len(written)} pair{'s' if len(written) != 1 else ''} under {submissions_dir}/.hgn-pairs")
+
+
 @leaderboard.command("reproduce")
 @click.argument("names", nargs=-1, required=True)
 @click.option("--submissions", "submissions_dir", default="submissions", show_default=True,
@@ -144,5 +164,7 @@ def build(submissions_dir, out_dir, force):
     from leaderboard.build import build_site
 
     result = build_site(submissions_dir, out_dir, force=force)
-    click.echo(f"wrote {result.out / 'index.html'}: {result.n_submissions} submissions, {result.n_tables} tables "
-               f"(also leaderboard.csv, leaderboard.json)")
+    subs = f"{result.n_submissions} submission{'s' if result.n_submissions != 1 else ''}"
+    tables = f"{result.n_tables} table{'s' if result.n_tables != 1 else ''}"
+    click.echo(f"wrote {result.out / 'index.html'}: {subs}, {tables}, {result.n_pairs} HGN "
+               f"pair{'s' if result.n_pairs != 1 else ''} (also leaderboard.csv, hgn_pairs.csv, leaderboard.json)")

@@ -1,0 +1,221 @@
+"""HGN pairs on the leaderboard: every edge entry × every cloud entry on the same frozen splits.
+
+A pair is an (edge, cloud, calibrator) routing system (PROTOCOL §5–7). Its
+numbers are computed from the two entries' *published* predictions and the
+frozen split, so anyone can recompute them: ``spbench leaderboard pairs``
+writes ``SUBMISSIONS/.hgn-pairs/<edge>+<cloud>/pair.json`` (the main job does
+it too), recording the SHA-256 of every predictions file it used; the site
+build refuses a pair whose entries' predictions have changed since.
+
+Per seed and calibrator it keeps the headline of the HGN analysis
+(:func:`benchmark.reports.hgn.compute_hgn`) on the unseen test split and the
+80/20 mix, without the hard deadline (as the paper reports; the deadline
+variant is in each entry's own report): selected θ (chosen on seen
+validation) and oracle θ with their accuracy, accuracy at the latency budget,
+mean and p95 latency, speed-up over cloud-only, UUI (minimum over θ and at the
+selected θ) and the mix accuracy at the selected θ, each with its interval.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from benchmark.errors import InvalidSubmissionError
+
+PAIRS_DIR = ".hgn-pairs"
+PAIR_FILE = "pair.json"
+PAIR_FORMAT = "spbench-hgn-pair/1"
+#: The latency profile of the leaderboard's pairs: the paper's declared devices (comparable across entries;
+#: measured latencies come from different machines).
+DEFAULT_LATENCY = "paper"
+
+
+@dataclass(frozen=True)
+class Pair:
+    """A loaded, checked pair: names, per-seed headlines (calibrator -> metrics) and where it lives."""
+
+    edge: str
+    cloud: str
+    seeds: dict
+    latency: dict
+    path: Path
+    split_hashes: tuple[str, ...] = field(default_factory=tuple)
+
+    @property
+    def name(self) -> str:
+        return f"{self.edge}+{self.cloud}"
+
+
+def candidate_pairs(submissions) -> list[tuple]:
+    """(edge, cloud) submissions with the same frozen split hashes and published predictions."""
+    def ok(sub):
+        return sub.seeds and all(s.predictions_included and s.frozen_split for s in sub.seeds)
+
+    def hashes(sub):
+        return tuple(s.split_hash for s in sorted(sub.seeds, key=lambda s: s.index))
+
+    edges = [s for s in submissions if "edge" in s.meta.roles and ok(s)]
+    clouds = [s for s in submissions if "cloud" in s.meta.roles and ok(s)]
+    return [(e, c) for e in edges for c in clouds if e.name != c.name and hashes(e) == hashes(c)]
+
+
+def _interval(item: dict, key: str) -> dict | None:
+    value = item.get(key)
+    return {k: value.get(k) for k in ("estimate", "low", "high")} if isinstance(value, dict) else None
+
+
+def headline(summary: dict) -> dict:
+    """calibrator -> the pair's leaderboard numbers, from one seed's HGN summary."""
+    out = {}
+    pareto = (summary.get("pareto") or {}).get("test/no_deadline") or {}
+    best = pareto.get("best_under_budget") or {}
+    for cal, by_data in (summary.get("calibrators") or {}).items():
+        test = (by_data.get("test") or {}).get("no_deadline") or {}
+        mix = (by_data.get("mix") or {}).get("no_deadline") or {}
+        sel, ora = test.get("selected") or {}, test.get("oracle") or {}
+        curve = test.get("uui_curve") or {}
+        out[cal] = {
+            "selected_threshold": sel.get("threshold"), "oracle_threshold": ora.get("threshold"),
+            "selected_accuracy": _interval(sel, "accuracy_interval"),
+            "oracle_accuracy": _interval(ora, "accuracy_interval"),
+            "mean_latency_ms": sel.get("mean_latency_ms"), "p95_latency_ms": sel.get("p95_latency_ms"),
+            "speedup_vs_cloud": sel.get("speedup_vs_cloud"), "offload_rate": sel.get("offload_rate"),
+            "uui_min": curve.get("minimum"), "uui_selected": _interval(sel, "uui_interval"),
+            "mix_accuracy": _interval(mix.get("selected") or {}, "accuracy_interval"),
+            "accuracy_at_budget": best.get("accuracy") if cal == best.get("calibrator") else None,
+        }
+    out["_pair"] = {"latency_budget_ms": pareto.get("latency_budget_ms"),
+                    "best_under_budget": best, "edge_only": pareto.get("edge_only"),
+                    "cloud_only": pareto.get("cloud_only")}
+    return out
+
+
+def compute_seed(edge_sub, edge_seed, cloud_sub, cloud_seed, *, latency: str = DEFAULT_LATENCY) -> dict:
+    """The HGN headline of one seed of a pair, from the two predictions files and the frozen split."""
+    from benchmark.cli.score import load_truth
+    from benchmark.predictions import read_predictions
+    from benchmark.reports.hgn import compute_hgn
+    from benchmark.reports.hgn_bridge import HgnOptions, prepare_hgn
+    from benchmark.scoring import score
+    from benchmark.submission import PREDICTIONS_FILE
+    from benchmark.verify import config_of
+    from benchmark.vocabulary import load_vocabulary
+
+    vocab = load_vocabulary(edge_seed.scores["vocabulary"]["name"])
+    split = edge_seed.split
+    truth, _ = load_truth(None, split["dataset"], split["split"], split["size"], vocab)
+    edge = read_predictions(edge_sub.path / edge_seed.name / PREDICTIONS_FILE, vocab)
+    cloud = read_predictions(cloud_sub.path / cloud_seed.name / PREDICTIONS_FILE, vocab)
+    config = config_of(edge_seed.scores)
+    result = score(edge, truth, vocab, config)
+    options = HgnOptions()
+    cloud, model = prepare_hgn(result, cloud, latency=latency, options=options, source=cloud_sub.name,
+                               known_ids=truth.sample_ids)
+    t = result.truth
+    res = compute_hgn(sample_ids=t.sample_ids, split=t.split, object_type=t.object_type, labels=t.labels,
+                      edge_probs=result.probs, cloud_probs=cloud.probs.astype(np.float64), latency=model,
+                      vocabulary=vocab, deadline_ms=options.deadline_ms, penalties=options.penalties,
+                      objective=options.objective, mix_seen_share=options.mix_seen_share,
+                      n_resamples=config.n_resamples, seed=config.seed, bootstrap_unit=config.bootstrap_unit)
+    return {"headline": headline(res["summary"]), "latency": res["summary"]["latency"]}
+
+
+def compute_pairs(submissions, root: str | Path, *, latency: str = DEFAULT_LATENCY, echo=print) -> list[Path]:
+    """Compute every candidate pair of ``submissions`` into ``root/.hgn-pairs`` (replacing what is there)."""
+    from benchmark.io import write_json_atomic
+
+    root = Path(root) / PAIRS_DIR
+    written = []
+    for edge, cloud in candidate_pairs(submissions):
+        seeds, hashes = {}, {"edge": {}, "cloud": {}}
+        latency_info = {}
+        cloud_seeds = {s.name: s for s in cloud.seeds}
+        for seed in sorted(edge.seeds, key=lambda s: s.index):
+            echo(f"HGN pair {edge.name} + {cloud.name}: {seed.name}")
+            other = cloud_seeds[seed.name]
+            out = compute_seed(edge, seed, cloud, other, latency=latency)
+            seeds[seed.name] = {"split_hash": seed.split_hash, **out["headline"]}
+            latency_info = out["latency"]
+            hashes["edge"][seed.name] = seed.predictions_sha256
+            hashes["cloud"][seed.name] = other.predictions_sha256
+        target = root / f"{edge.name}+{cloud.name}" / PAIR_FILE
+        write_json_atomic(target, {"format": PAIR_FORMAT, "edge": edge.name, "cloud": cloud.name,
+                                   "latency_profile": latency, "latency": latency_info,
+                                   "predictions_sha256": hashes, "seeds": seeds})
+        written.append(target)
+    return written
+
+
+def load_pairs(root: str | Path, submissions) -> list[Pair]:
+    """The pairs under ``root/.hgn-pairs`` whose entries are among ``submissions`` with unchanged predictions.
+
+    A pair made from other predictions than the entries now hold, or naming an
+    entry that is not there, is an error (recompute with ``spbench leaderboard pairs``).
+    """
+    folder = Path(root) / PAIRS_DIR
+    if not folder.is_dir():
+        return []
+    by_name = {s.name: s for s in submissions}
+    pairs, problems = [], []
+    for path in sorted(folder.glob(f"*/{PAIR_FILE}")):
+        if path.is_symlink():
+            problems.append(f"{path}: is a symlink; pair files are plain files")
+            continue
+        try:
+            data = json.loads(path.read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError, ValueError) as exc:
+            problems.append(f"{path}: not valid JSON ({exc})")
+            continue
+        if not isinstance(data, dict) or data.get("format") != PAIR_FORMAT:
+            problems.append(f"{path}: not a {PAIR_FORMAT} file")
+            continue
+        stale = []
+        for role in ("edge", "cloud"):
+            sub = by_name.get(data.get(role))
+            if sub is None:
+                stale.append(f"{role} entry {data.get(role)!r} is not a submission here")
+                continue
+            now = {s.name: s.predictions_sha256 for s in sub.seeds}
+            if now != (data.get("predictions_sha256") or {}).get(role):
+                stale.append(f"the {role} entry {sub.name!r} has other predictions than the pair was computed from")
+        if stale:
+            problems += [f"{path}: {s}; recompute with `spbench leaderboard pairs`" for s in stale]
+            continue
+        seeds = data.get("seeds") or {}
+        pairs.append(Pair(edge=data["edge"], cloud=data["cloud"], seeds=seeds, latency=data.get("latency") or {},
+                          path=path.parent,
+                          split_hashes=tuple(seeds[k].get("split_hash") for k in sorted(seeds))))
+    if problems:
+        raise InvalidSubmissionError(problems)
+    return pairs
+
+
+def _mean(values) -> float:
+    vals = [float(v) for v in values if isinstance(v, (int, float)) and np.isfinite(v)]
+    return float(np.mean(vals)) if len(vals) == len(list(values)) and vals else float("nan")
+
+
+def pair_rows(pairs: list[Pair]) -> list[dict]:
+    """One row per (pair, calibrator): every metric as the mean over the pair's seeds (intervals: mean bounds)."""
+    rows = []
+    for pair in pairs:
+        seeds = list(pair.seeds.values())
+        if not seeds:
+            continue
+        calibrators = [c for c in seeds[0] if not c.startswith("_") and c != "split_hash"]
+        for cal in calibrators:
+            items = [s[cal] for s in seeds]
+            row = {"pair": pair.name, "edge": pair.edge, "cloud": pair.cloud, "calibrator": cal,
+                   "n_seeds": len(items), "split_hashes": pair.split_hashes}
+            for key in ("selected_threshold", "oracle_threshold", "mean_latency_ms", "p95_latency_ms",
+                        "speedup_vs_cloud", "offload_rate", "uui_min"):
+                row[key] = _mean([i.get(key) for i in items])
+            for key in ("selected_accuracy", "oracle_accuracy", "uui_selected", "mix_accuracy"):
+                parts = [i.get(key) or {} for i in items]
+                row[key] = {k: _mean([p.get(k) for p in parts]) for k in ("estimate", "low", "high")}
+            rows.append(row)
+    return rows

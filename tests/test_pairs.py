@@ -1,0 +1,111 @@
+"""HGN pairs on the leaderboard: computed from published predictions, equal to `spbench score --cloud`."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+import yaml
+
+from benchmark.cli import main
+from benchmark.datasets import truth_table
+from benchmark.errors import InvalidSubmissionError
+from benchmark.io import file_sha256
+from benchmark.pairs import PAIRS_DIR, candidate_pairs, compute_pairs, load_pairs, pair_rows
+from benchmark.submission import load_submissions, make_submission
+from benchmark.vocabulary import load_vocabulary
+
+V1 = load_vocabulary("v1")
+
+
+def _run(base: Path, name: str, role: str, strength: float) -> Path:
+    truth = truth_table("graspsynth-v1", "seed0", size="tiny")
+    rng = np.random.default_rng(int(strength * 10))
+    labels = V1.encode(truth["grasp_type"])
+    probs = rng.dirichlet(np.ones(13), size=len(truth))
+    probs[np.arange(len(truth)), labels] += rng.random(len(truth)) * strength
+    probs /= probs.sum(axis=1, keepdims=True)
+    frame = pd.DataFrame(probs, columns=list(V1.ids))
+    frame.insert(0, "sample_id", truth["sample_id"].to_numpy())
+    run = base / f"{name}-seed0"
+    run.mkdir(parents=True)
+    frame.to_parquet(run / "predictions.parquet", index=False)
+    meta = {"name": name, "version": "1", "parameters": 1, "roles": [role], "uses_focus_point": True,
+            "uses_depth": False, "latency_source": "measured", "vocabulary": "v1"}
+    (run / "run.json").write_text(json.dumps({"model": meta}))
+    assert main(["score", str(run / "predictions.parquet"), "--dataset", "graspsynth-v1", "--split", "seed0",
+                 "--size", "tiny", "--out", str(run / "scores"), "--bootstrap", "40", "--no-figures",
+                 "--calibrators", "temperature"]) == 0
+    return run
+
+
+@pytest.fixture(scope="module")
+def subs(tmp_path_factory) -> Path:
+    base = tmp_path_factory.mktemp("pairs")
+    for name, role, strength in (("edgy", "edge", 0.8), ("cloudy", "cloud", 2.5)):
+        make_submission([_run(base / "runs", name, role, strength)], base / "subs", authors=["A"], licence="MIT")
+    return base / "subs"
+
+
+def test_pairs_equal_the_hgn_analysis_of_score_cloud(subs, tmp_path):
+    loaded = load_submissions(subs)
+    assert [(e.name, c.name) for e, c in candidate_pairs(loaded)] == [("edgy", "cloudy")]
+    compute_pairs(loaded, subs, echo=lambda *_: None)
+    rows = {r["calibrator"]: r for r in pair_rows(load_pairs(subs, loaded))}
+    assert set(rows) == {"raw", "temperature"}
+    # the same analysis through the command a user runs
+    out = tmp_path / "hgn"
+    cloud = subs / "cloudy" / "seed0" / "predictions.parquet"
+    assert main(["score", str(subs / "edgy" / "seed0" / "predictions.parquet"), "--dataset", "graspsynth-v1",
+                 "--split", "seed0", "--size", "tiny", "--cloud", str(cloud),
+                 "--latency", "paper", "--bootstrap", "40", "--calibrators", "temperature", "--no-figures",
+                 "--out", str(out)]) == 0
+    hgn = json.loads((out / "scores.json").read_text())["hgn"]
+    for cal in ("raw", "temperature"):
+        sel = hgn["calibrators"][cal]["test"]["no_deadline"]["selected"]
+        assert rows[cal]["selected_accuracy"]["estimate"] == pytest.approx(sel["accuracy"])
+        assert rows[cal]["selected_threshold"] == pytest.approx(sel["threshold"])
+        assert rows[cal]["mean_latency_ms"] == pytest.approx(sel["mean_latency_ms"])
+        assert rows[cal]["uui_selected"]["low"] == pytest.approx(sel["uui_interval"]["low"])
+        curve = hgn["calibrators"][cal]["test"]["no_deadline"]["uui_curve"]
+        assert rows[cal]["uui_min"] == pytest.approx(curve["minimum"])
+
+
+def test_a_pair_of_changed_predictions_is_refused_until_recomputed(subs, tmp_path):
+    import shutil
+
+    copy = tmp_path / "subs"
+    shutil.copytree(subs, copy)
+    loaded = load_submissions(copy)
+    compute_pairs(loaded, copy, echo=lambda *_: None)
+    path = copy / "cloudy" / "seed0" / "predictions.parquet"
+    frame = pd.read_parquet(path)
+    frame[list(V1.ids)] = np.roll(frame[list(V1.ids)].to_numpy(), 1, axis=1)
+    frame.to_parquet(path, index=False)
+    meta = yaml.safe_load((copy / "cloudy" / "submission.yaml").read_text())
+    meta["seeds"]["seed0"]["predictions_sha256"] = file_sha256(path)
+    (copy / "cloudy" / "submission.yaml").write_text(yaml.safe_dump(meta, sort_keys=False))
+    # (its scores.json no longer matches either; the pair check does not depend on that)
+    from benchmark.submission import submission_problems
+
+    cloudy, _ = submission_problems(copy / "cloudy", rescore=False)
+    edgy, _ = submission_problems(copy / "edgy", rescore=False)
+    with pytest.raises(InvalidSubmissionError, match="other predictions than the pair was computed from"):
+        load_pairs(copy, [edgy, cloudy])
+    assert (copy / PAIRS_DIR / "edgy+cloudy" / "pair.json").is_file()
+
+
+def test_site_shows_the_hgn_table(subs, tmp_path):
+    from leaderboard.build import build_site
+
+    loaded = load_submissions(subs)
+    compute_pairs(loaded, subs, echo=lambda *_: None)
+    result = build_site(subs, tmp_path / "site")
+    assert result.n_pairs == 1
+    html = (tmp_path / "site" / "index.html").read_text()
+    assert 'id="hgn-pairs"' in html and "edgy</a> + <a" in html
+    frame = pd.read_csv(tmp_path / "site" / "hgn_pairs.csv")
+    assert set(frame["calibrator"]) == {"raw", "temperature"} and set(frame["pair"]) == {"edgy+cloudy"}
