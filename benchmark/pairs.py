@@ -219,3 +219,19 @@ def pair_rows(pairs: list[Pair]) -> list[dict]:
                 row[key] = {k: _mean([p.get(k) for p in parts]) for k in ("estimate", "low", "high")}
             rows.append(row)
     return rows
+
+
+def pair_ends(pairs: list[Pair]) -> dict:
+    """pair name -> {"edge_only": (ms, accuracy), "cloud_only": (ms, accuracy)}: means over the pair's seeds."""
+    out = {}
+    for pair in pairs:
+        info = [s.get("_pair") or {} for s in pair.seeds.values()]
+        ends = {}
+        for end in ("edge_only", "cloud_only"):
+            points = [i.get(end) or {} for i in info]
+            ms = _mean([p.get("mean_latency_ms") for p in points])
+            acc = _mean([p.get("accuracy") for p in points])
+            if np.isfinite(ms) and np.isfinite(acc):
+                ends[end] = (ms, acc)
+        out[pair.name] = ends
+    return out

@@ -133,7 +133,7 @@ def _pair_frame(pairs):
     return pd.DataFrame.from_records(records) if records else pd.DataFrame(columns=["pair", "calibrator"])
 
 
-def render_index(tables, submissions, *, toolkit_version: str, pairs=()) -> str:
+def render_index(tables, submissions, *, toolkit_version: str, pairs=(), figures=None) -> str:
     """The HTML of index.html."""
     from benchmark.leaderboard import RANKING_RULE
 
@@ -142,7 +142,7 @@ def render_index(tables, submissions, *, toolkit_version: str, pairs=()) -> str:
     per_seed = [t for t in tables if t.kind == "seed"]
     return _environment().get_template("index.html.j2").render(
         main_tables=main, seed_tables=per_seed, n_submissions=len(submissions), ranking_rule=RANKING_RULE,
-        pairs=list(pairs),
+        pairs=list(pairs), figures=figures or {},
         toolkit_version=toolkit_version, script=script, script_hash=script_hash, root="")
 
 
@@ -183,7 +183,39 @@ def _check_out(out: Path, force: bool) -> None:
                                     "to replace it even with --force. Choose another --out")
 
 
-def write_site(site: Path, submissions, tables, *, toolkit_version: str, pairs=()) -> None:
+def _majority_rate(table, submissions) -> float | None:
+    """Mean over the table's seeds of the train-majority class's accuracy on unseen types, if recorded."""
+    values = []
+    for sub in submissions:
+        for seed in sub.seeds:
+            if seed.split_hash in table.split_hashes:
+                rate = ((seed.scores.get("chance_lines") or {}).get("majority_class") or {}).get("accuracy") or {}
+                if isinstance(rate.get("unseen"), (int, float)):
+                    values.append(float(rate["unseen"]))
+        if values:
+            break
+    return sum(values) / len(values) if values else None
+
+
+def write_figures(site: Path, submissions, tables, pairs, ends) -> dict:
+    """The overview SVGs: table id -> file name of its SP-vs-conventional plot, "hgn" -> the HGN plane."""
+    from benchmark.io import write_text_atomic
+    from leaderboard import plots
+
+    names = {}
+    for table in tables:
+        if table.kind != "main" or not table.entries:
+            continue
+        name = f"figures/{table.id}-sp-vs-conventional.svg"
+        write_text_atomic(site / name, plots.sp_vs_conventional(table, majority=_majority_rate(table, submissions)))
+        names[table.id] = name
+    if pairs:
+        write_text_atomic(site / "figures" / "hgn-accuracy-latency.svg", plots.accuracy_latency(list(pairs), ends))
+        names["hgn"] = "figures/hgn-accuracy-latency.svg"
+    return names
+
+
+def write_site(site: Path, submissions, tables, *, toolkit_version: str, pairs=(), ends=None) -> None:
     """Write every file of the site into the (new, empty) folder ``site``."""
     import pandas as pd
 
@@ -194,8 +226,9 @@ def write_site(site: Path, submissions, tables, *, toolkit_version: str, pairs=(
 
     site.mkdir(parents=True)
     write_text_atomic(site / "static" / "style.css", (STATIC / "style.css").read_text(encoding="utf-8"))
+    figures = write_figures(site, submissions, tables, pairs, ends or {})
     write_text_atomic(site / "index.html", render_index(tables, submissions, toolkit_version=toolkit_version,
-                                                        pairs=pairs))
+                                                        pairs=pairs, figures=figures))
     write_table_atomic(site / "hgn_pairs.csv", csv_safe_frame(_pair_frame(pairs)))
     for sub in submissions:
         page = site / "submissions" / f"{sub.name}.html"
@@ -239,15 +272,17 @@ def build_site(submissions_dir: str | Path, out: str | Path, *, force: bool = Fa
     _check_out(out, force)
     submissions = load_submissions(submissions_dir, splits_dir=splits_dir)
     from benchmark.paired import sp_replicates
-    from benchmark.pairs import load_pairs, pair_rows
+    from benchmark.pairs import load_pairs, pair_ends, pair_rows
 
     tables = build_tables(submissions, paired=sp_replicates)
-    pairs = pair_rows(load_pairs(submissions_dir, submissions))
+    loaded_pairs = load_pairs(submissions_dir, submissions)
+    pairs = pair_rows(loaded_pairs)
+    ends = pair_ends(loaded_pairs)
     out.parent.mkdir(parents=True, exist_ok=True)
     work = Path(tempfile.mkdtemp(prefix=f".{out.name}.build-", dir=out.parent))
     try:
         site = work / "site"
-        write_site(site, submissions, tables, toolkit_version=__version__, pairs=pairs)
+        write_site(site, submissions, tables, toolkit_version=__version__, pairs=pairs, ends=ends)
         swap_directory(site, out)
     finally:
         shutil.rmtree(work, ignore_errors=True)

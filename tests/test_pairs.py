@@ -109,3 +109,19 @@ def test_site_shows_the_hgn_table(subs, tmp_path):
     assert 'id="hgn-pairs"' in html and "edgy</a> + <a" in html
     frame = pd.read_csv(tmp_path / "site" / "hgn_pairs.csv")
     assert set(frame["calibrator"]) == {"raw", "temperature"} and set(frame["pair"]) == {"edgy+cloudy"}
+
+
+def test_overview_plots_are_clean_svg_with_alt_text(subs, tmp_path):
+    from leaderboard.build import build_site
+
+    compute_pairs(load_submissions(subs), subs, echo=lambda *_: None)
+    build_site(subs, tmp_path / "site")
+    html = (tmp_path / "site" / "index.html").read_text()
+    figures = sorted((tmp_path / "site" / "figures").glob("*.svg"))
+    assert [f.name for f in figures] == ["hgn-accuracy-latency.svg",
+                                         "main-graspsynth-v1-tiny-v1-seed0-sp-vs-conventional.svg"]
+    for figure in figures:
+        text = figure.read_text()
+        assert text.lstrip().startswith("<?xml") and "<svg" in text and "<script" not in text
+        assert f'src="figures/{figure.name}"' in html
+    assert html.count('alt="') >= 2 and html.count("<figcaption>") >= 2
