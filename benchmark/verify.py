@@ -189,6 +189,11 @@ def config_of(scores: dict):
 
 
 def rescore(predictions_path: Path, scores: dict, vocabulary) -> dict:
+    """See :func:`rescore_result`; the summary only."""
+    return rescore_result(predictions_path, scores, vocabulary).summary
+
+
+def rescore_result(predictions_path: Path, scores: dict, vocabulary):
     """Recompute a frozen-split entry's scores.json from its predictions and the frozen split.
 
     The truth comes from the split file (checked against the manifest), never
@@ -201,13 +206,22 @@ def rescore(predictions_path: Path, scores: dict, vocabulary) -> dict:
     split = scores.get("split") or {}
     truth, info = load_truth(None, split.get("dataset"), split.get("split"), split.get("size"), vocabulary)
     preds = read_predictions(predictions_path, vocabulary)
-    summary = score(preds, truth, vocabulary, config_of(scores), source=str(predictions_path)).summary
-    summary["split"] = info
-    return summary
+    result = score(preds, truth, vocabulary, config_of(scores), source=str(predictions_path))
+    result.summary["split"] = info
+    return result
 
 
-#: Re-scored documents of this process: (predictions SHA-256, scores options and split) -> summary.
-_RESCORED: dict[tuple, dict] = {}
+#: Re-scored results of this process: (predictions SHA-256, scores options and split) -> ScoreResult.
+_RESCORED: dict[tuple, object] = {}
+
+
+def rescored_result(predictions_sha256: str):
+    """The :class:`~benchmark.scoring.ScoreResult` this process re-scored from predictions with that SHA-256
+    (the site draws its figures from it), or None."""
+    for key, result in _RESCORED.items():
+        if key[0] == predictions_sha256:
+            return result
+    return None
 
 
 def cached_rescore(predictions_path: Path, predictions_sha256: str | None, scores: dict, vocabulary: str) -> dict:
@@ -227,8 +241,8 @@ def cached_rescore(predictions_path: Path, predictions_sha256: str | None, score
     options["calibrators"] = list(scores.get("calibration") or {})
     key = (digest, json.dumps(options, sort_keys=True, default=str), vocabulary)
     if key not in _RESCORED:
-        _RESCORED[key] = rescore(predictions_path, scores, load_vocabulary(vocabulary))
-    return copy.deepcopy(_RESCORED[key])
+        _RESCORED[key] = rescore_result(predictions_path, scores, load_vocabulary(vocabulary))
+    return copy.deepcopy(_RESCORED[key].summary)
 
 
 def _leaves(value, path: str = "") -> Iterator[tuple[str, object]]:

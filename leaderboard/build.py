@@ -146,7 +146,7 @@ def render_index(tables, submissions, *, toolkit_version: str, pairs=(), figures
         toolkit_version=toolkit_version, script=script, script_hash=script_hash, root="")
 
 
-def render_submission(submission, tables, *, toolkit_version: str) -> str:
+def render_submission(submission, tables, *, toolkit_version: str, generated=None) -> str:
     """The HTML of one submission's page."""
     from benchmark.leaderboard import mean_values, seed_table
 
@@ -164,7 +164,8 @@ def render_submission(submission, tables, *, toolkit_version: str) -> str:
     reproduction = ("reproduced by the maintainer (the plugin was run again on the frozen splits)"
                     if status == "reproduced" else "self-reported (the plugin was not run again)")
     return _environment().get_template("submission.html.j2").render(
-        reproduction=reproduction, sub=submission, meta=submission.meta, rows=rows, mean=mean, calibrators=calibrators,
+        reproduction=reproduction, generated=generated or {}, sub=submission, meta=submission.meta, rows=rows,
+        mean=mean, calibrators=calibrators,
         placements=placements, figures=figures, records=records, toolkit_version=toolkit_version,
         script=script, script_hash=script_hash, root="../")
 
@@ -215,6 +216,61 @@ def write_figures(site: Path, submissions, tables, pairs, ends) -> dict:
     return names
 
 
+def write_model_figures(site: Path, submission) -> dict:
+    """Per re-scored seed: reliability diagrams (seen, unseen; raw and the best calibrator) and the unseen
+    confusion matrix, drawn from the re-scored result. seed name -> [(file, caption, alt)]."""
+    from benchmark.io import write_text_atomic
+    from benchmark.reports import figures as fig_module
+    from benchmark.verify import rescored_result
+    from benchmark.vocabulary import load_vocabulary
+
+    out: dict = {}
+    for seed in submission.seeds:
+        result = rescored_result(seed.predictions_sha256) if seed.rescored else None
+        if result is None:
+            continue
+        vocab = load_vocabulary(seed.scores["vocabulary"]["name"])
+        calibration = result.summary["calibration"]
+        options = [(calibration[c]["sides"]["unseen"]["expected_calibration_error"], c) for c in calibration
+                   if c != "raw" and calibration[c].get("available")]
+        best = min(options)[1] if options else None
+        shown = ["raw"] + ([best] if best else [])
+        items = []
+        sides = (("test", "unseen", "unseen types (test)"), ("val", "seen", "seen types (validation)"))
+        for split, side, words in sides:
+            tables = {c: (result.reliability[(c, split)], calibration[c]["sides"][side]["expected_calibration_error"])
+                      for c in shown if (c, split) in result.reliability}
+            if not tables:
+                continue
+            name = f"{seed.name}/generated/reliability_{side}.svg"
+            fig = fig_module.reliability_grid(tables, side=side)
+            write_text_atomic(site / "submissions" / submission.name / name, _figure_svg(fig))
+            items.append((name, f"Reliability on {words}: {' and '.join(shown)} (ECE in each title)",
+                          f"Reliability diagrams of {submission.name} on {words}: accuracy per confidence bin "
+                          f"against the diagonal, for {', '.join(shown)}"))
+        if "test" in result.confusion:
+            name = f"{seed.name}/generated/confusion_unseen.svg"
+            acc = result.summary["semantic_projection_accuracy"]["estimate"]
+            fig = fig_module.confusion_figure(result.confusion["test"], vocab.ids,
+                                              title=f"Unseen types (test), accuracy {100 * acc:.1f} %")
+            write_text_atomic(site / "submissions" / submission.name / name, _figure_svg(fig))
+            items.append((name, "Confusion matrix on unseen types (rows: true grasp type, row-normalised, counts)",
+                          f"Confusion matrix of {submission.name} on unseen object types"))
+        out[seed.name] = items
+    return out
+
+
+def _figure_svg(fig) -> str:
+    import io
+
+    from benchmark.reports.figures import _pyplot
+
+    buffer = io.StringIO()
+    fig.savefig(buffer, format="svg")
+    _pyplot().close(fig)
+    return buffer.getvalue()
+
+
 def write_site(site: Path, submissions, tables, *, toolkit_version: str, pairs=(), ends=None) -> None:
     """Write every file of the site into the (new, empty) folder ``site``."""
     import pandas as pd
@@ -232,7 +288,8 @@ def write_site(site: Path, submissions, tables, *, toolkit_version: str, pairs=(
     write_table_atomic(site / "hgn_pairs.csv", csv_safe_frame(_pair_frame(pairs)))
     for sub in submissions:
         page = site / "submissions" / f"{sub.name}.html"
-        write_text_atomic(page, render_submission(sub, tables, toolkit_version=toolkit_version))
+        generated = write_model_figures(site, sub)
+        write_text_atomic(page, render_submission(sub, tables, toolkit_version=toolkit_version, generated=generated))
         for seed in sub.seeds:
             for rel in (*seed.figures, *(f"{seed.name}/{f}" for f in (*seed.files, SCORES_FILE))):
                 target = site / "submissions" / sub.name / rel
