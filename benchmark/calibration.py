@@ -186,23 +186,34 @@ def _log_probs(probs: np.ndarray) -> np.ndarray:
     return np.log(np.maximum(probs, PROB_FLOOR))
 
 
-def _nll_rows(z: np.ndarray, labels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Per-row NLL (nats) of ``softmax(z)`` at ``labels``, and ``softmax(z)``.
+def _nll_rows(z: np.ndarray, labels: np.ndarray, *, with_probs: bool = True):
+    """Per-row NLL (nats) of ``softmax(z)`` at ``labels``, and ``softmax(z)``
+    (``None`` when ``with_probs`` is False).
 
     The NLL is ``(z_max − z_y) + log1p(Σ_{k ≠ argmax} exp(z_k − z_max))``,
     so a very confident correct row gets a tiny positive loss instead of
     rounding to 0: the temperature search then sees the NLL keep falling
-    rather than a flat zero.
+    rather than a flat zero.  Entries are read and written through flat
+    indices (``row · K + column``): the same values as ``z[rows, cols]``
+    without numpy's slower two-array fancy indexing.
     """
-    rows = np.arange(z.shape[0])
-    top = z.argmax(axis=1)
-    m = z[rows, top]
-    e = np.exp(z - m[:, None])
-    e[rows, top] = 0.0
+    z = np.ascontiguousarray(z)
+    n, k = z.shape
+    flat = z.reshape(-1)
+    base = np.arange(n, dtype=np.intp) * k
+    at_top = base + z.argmax(axis=1)
+    m = flat[at_top]
+    e = z - m[:, None]
+    np.exp(e, out=e)
+    e_flat = e.reshape(-1)
+    e_flat[at_top] = 0.0
     rest = e.sum(axis=1)
-    nll = (m - z[rows, labels]) + np.log1p(rest)
-    e[rows, top] = 1.0
-    return nll, e / (1.0 + rest)[:, None]
+    nll = (m - flat[base + labels]) + np.log1p(rest)
+    if not with_probs:
+        return nll, None
+    e_flat[at_top] = 1.0
+    e /= (1.0 + rest)[:, None]
+    return nll, e
 
 
 def _softmax_rows(z: np.ndarray) -> np.ndarray:
@@ -327,6 +338,18 @@ class Calibrator:
 # --------------------------------------------------------------------------- temperature scaling
 
 
+#: Above this many fitting rows the temperature is found by safeguarded Newton
+#: steps on the NLL as a function of ``1/T`` (about ten passes over the data)
+#: instead of the 61-point grid and Brent search (about 80 passes); both find
+#: the same minimum of a convex function (agreement to ~1e-10 is tested).  At
+#: or below it the search is unchanged, so small fitting sets get the same
+#: temperature bit for bit.
+TS_NEWTON_MIN_ROWS = 20_000
+
+#: Rows per block in the large-N loops (8192 × 13 float64 = 0.8 MB: stays in cache).
+_ROW_BLOCK = 8192
+
+
 def _fit_temperature(logp: np.ndarray, labels: np.ndarray, t_min: float, t_max: float,
                      n_grid: int = 61) -> tuple[float, float]:
     """Temperature minimising the mean NLL of ``softmax(logp / T)``, and that NLL.
@@ -335,10 +358,14 @@ def _fit_temperature(logp: np.ndarray, labels: np.ndarray, t_min: float, t_max: 
     brackets the minimum between the neighbours of the best grid point, and a
     bounded Brent search inside that bracket converges to ``xatol = 1e-12`` in
     ``log T``.  The grid value is kept if Brent ever returned something worse.
+    Above :data:`TS_NEWTON_MIN_ROWS` rows, :func:`_fit_temperature_newton`.
     """
     def nll(log_t: float) -> float:
-        return float(np.mean(_nll_rows(logp * math.exp(-log_t), labels)[0]))
+        return float(np.mean(_nll_rows(logp * math.exp(-log_t), labels, with_probs=False)[0]))
 
+    if logp.shape[0] > TS_NEWTON_MIN_ROWS:
+        t = _fit_temperature_newton(logp, labels, t_min, t_max)
+        return t, nll(math.log(t))
     grid = np.linspace(math.log(t_min), math.log(t_max), n_grid)
     values = np.array([nll(g) for g in grid])
     best = int(np.argmin(values))
@@ -349,6 +376,63 @@ def _fit_temperature(logp: np.ndarray, labels: np.ndarray, t_min: float, t_max: 
         else (float(grid[best]), float(values[best]))
     # exp(log t_max) may round just above t_max.
     return min(max(math.exp(log_t), t_min), t_max), value
+
+
+def _fit_temperature_newton(logp: np.ndarray, labels: np.ndarray, t_min: float, t_max: float,
+                            max_iter: int = 100) -> float:
+    """The NLL-minimising temperature by Newton steps in ``u = 1/T``.
+
+    ``f(u) = mean(logsumexp(u·x) − u·x_y)`` is convex with ``f'(u) = mean(E_q[x] − x_y)``
+    and ``f''(u) = mean(Var_q[x])`` (``q = softmax(u·x)``), so one pass over
+    the rows gives both.  A bracket on the sign of ``f'`` guards every step;
+    a step that leaves it is replaced by the bracket's geometric midpoint.
+    Stops when a step moves ``u`` by less than 1e-11 relative.
+    """
+    logp = np.ascontiguousarray(logp)
+    n, k = logp.shape
+    x_y = logp.reshape(-1)[np.arange(n, dtype=np.intp) * k + labels]
+    top = logp.max(axis=1)  # u > 0: max(u·x) = u·max(x) exactly (rounding is monotone)
+    mean_x, var = np.empty(n), np.empty(n)
+
+    def derivatives(u: float) -> tuple[float, float]:
+        # Blocks of rows that stay in cache: the arithmetic is per row, so
+        # the result does not depend on the block size.
+        for s in range(0, n, _ROW_BLOCK):
+            x = logp[s:s + _ROW_BLOCK]
+            e = x * u
+            e -= (top[s:s + _ROW_BLOCK] * u)[:, None]
+            np.exp(e, out=e)  # unnormalised q
+            s0 = e.sum(axis=1)
+            e *= x
+            m = e.sum(axis=1) / s0
+            e *= x
+            mean_x[s:s + _ROW_BLOCK] = m
+            var[s:s + _ROW_BLOCK] = e.sum(axis=1) / s0 - m * m
+        return float(np.mean(mean_x - x_y)), float(np.mean(np.maximum(var, 0.0)))
+
+    lo, hi = 1.0 / t_max, 1.0 / t_min
+    if derivatives(lo)[0] >= 0.0:
+        return t_max  # the NLL rises from the smallest u on: the optimum is the largest T
+    if derivatives(hi)[0] <= 0.0:
+        return t_min
+    u = min(max(1.0, lo), hi)
+    for _ in range(max_iter):
+        grad, curv = derivatives(u)
+        if grad > 0.0:
+            hi = u
+        else:
+            lo = u
+        step = -grad / curv if curv > 0.0 else math.inf
+        new = u + step
+        if not lo < new < hi:
+            new = math.sqrt(lo * hi)
+        # 1e-11 relative: far below what the NLL can resolve (and below the
+        # grid-and-Brent search's own ~1e-8 relative tolerance in log T)
+        done = abs(new - u) <= 1e-11 * u
+        u = new
+        if done:
+            break
+    return min(max(1.0 / u, t_min), t_max)
 
 
 class TemperatureScaling(Calibrator):
@@ -420,6 +504,45 @@ DEFAULT_LAMBDAS = (1e-2, 1e-1, 1.0, 1e1, 1e2, 1e3, 1e4, 1e5)
 DEFAULT_MUS = (1e-2, 1.0, 1e2)
 
 
+#: Fitting sets above this many rows: the (λ, μ) search runs on a stratified
+#: subsample of about this size (the same 5-fold CV as below it), and the map is
+#: then refitted on all rows at the selected values, warm-started from the
+#: subsample's fit and preconditioned with its Hessian.  At or below it, nothing
+#: changes.  See docs/performance.md ("Dirichlet calibration at large N").
+CV_MAX_SAMPLES = 5000
+#: ... and each fit of that search is preconditioned with the Hessian of about
+#: this many of its rows (an estimate of the same matrix: same minimum, ~4x
+#: cheaper preconditioner).
+CV_HESSIAN_ROWS = 1024
+
+_EXECUTOR = None
+
+
+def _executor():
+    """A small shared thread pool for the blocked large-N loops (numpy releases the GIL)."""
+    global _EXECUTOR
+    if _EXECUTOR is None:
+        import os
+        from concurrent.futures import ThreadPoolExecutor
+
+        workers = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+        _EXECUTOR = ThreadPoolExecutor(max_workers=max(1, min(workers, 4)), thread_name_prefix="spbench-cal")
+    return _EXECUTOR
+
+
+def _stratified_subsample(labels: np.ndarray, size: int, rng: np.random.Generator) -> np.ndarray:
+    """Sorted row indices of a random subsample of about ``size`` rows with every
+    class represented in proportion (``ceil``, so each present class keeps at
+    least one row)."""
+    n = labels.shape[0]
+    order = np.lexsort((rng.permutation(n), labels))  # random order within each class
+    counts = np.bincount(labels)
+    take = np.ceil(counts * (size / n)).astype(np.int64)
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    picked = np.concatenate([order[s:s + t] for s, t in zip(starts, take) if t > 0])
+    return np.sort(picked)
+
+
 class _DirichletProblem:
     """ODIR-regularised multinomial regression ``softmax(W x + b)`` on
     log-probabilities ``x`` (N, K) with labels in ``[0, K)``: one smooth convex
@@ -434,13 +557,22 @@ class _DirichletProblem:
     ~1000-2000 iterations instead of ~40 on a 13-class set.
     """
 
-    def __init__(self, x: np.ndarray, labels: np.ndarray, k: int):
+    def __init__(self, x: np.ndarray, labels: np.ndarray, k: int, *, blocked: bool = False,
+                 hessian_rows: int | None = None):
         n = x.shape[0]
         self.k = k
+        # hessian_rows: precondition with the Hessian of an evenly strided subset
+        # of about this many rows (an estimate of the same mean; large-N search only)
+        self.hessian_step = 1 if hessian_rows is None else max(1, -(-n // hessian_rows))
         self.design = np.hstack([x, np.ones((n, 1))])
         self.labels = labels
-        self.onehot = np.zeros((n, k))
-        self.onehot[np.arange(n), labels] = 1.0
+        # blocked: the objective runs over blocks of rows on a few threads
+        # (large fitting sets; sums in a fixed block order, so the result does
+        # not depend on the thread count), without an (N, K) one-hot matrix.
+        self.blocked = blocked
+        if not blocked:
+            self.onehot = np.zeros((n, k))
+            self.onehot[np.arange(n), labels] = 1.0
         kind = np.ones((k, k + 1))  # 1 = off-diagonal weight
         kind[np.arange(k), np.arange(k)] = 0.0  # diagonal: not penalised
         kind[:, k] = 2.0  # bias
@@ -457,8 +589,23 @@ class _DirichletProblem:
         k = self.k
         return np.select([self.kind == 1.0, self.kind == 2.0], [2.0 * lam / (k * (k - 1)), 2.0 * mu / k], 0.0)
 
+    def _block_sums(self, theta: np.ndarray, start: int) -> tuple[float, np.ndarray]:
+        """Summed NLL and gradient of the rows ``start : start + _ROW_BLOCK``."""
+        design = self.design[start:start + _ROW_BLOCK]
+        labels = self.labels[start:start + _ROW_BLOCK]
+        z = design @ theta.reshape(self.k, self.k + 1).T
+        nll, q = _nll_rows(z, labels)
+        q.reshape(-1)[np.arange(q.shape[0], dtype=np.intp) * self.k + labels] -= 1.0
+        return float(nll.sum()), q.T @ design
+
     def objective(self, theta: np.ndarray, penalty: np.ndarray) -> tuple[float, np.ndarray]:
         """Mean NLL (nats) + ODIR and its analytic gradient in ``theta``."""
+        if self.blocked:
+            n = self.design.shape[0]
+            parts = list(_executor().map(lambda s: self._block_sums(theta, s), range(0, n, _ROW_BLOCK)))
+            loss = math.fsum(part[0] for part in parts) / n
+            grad = np.sum([part[1] for part in parts], axis=0).ravel() / n
+            return loss + 0.5 * float(theta @ (penalty * theta)), grad + penalty * theta
         z = self.design @ theta.reshape(self.k, self.k + 1).T
         nll, q = _nll_rows(z, self.labels)
         loss = float(np.mean(nll))
@@ -470,21 +617,27 @@ class _DirichletProblem:
         """Exact Hessian of the mean NLL in ``theta``, accumulated over blocks of
         4096 rows: ``Σ_n (diag q_n − q_n q_nᵀ) ⊗ x̃_n x̃_nᵀ / N``."""
         k, c = self.k, self.k + 1
-        z = self.design @ theta.reshape(k, c).T
+        design = self.design if self.hessian_step == 1 else self.design[::self.hessian_step]
+        z = design @ theta.reshape(k, c).T
         h = np.zeros((k * k, c * c))
         for s in range(0, z.shape[0], 4096):
             q = _softmax_rows(z[s:s + 4096])
-            xb = self.design[s:s + 4096]
+            xb = design[s:s + 4096]
             a = (q[:, :, None] * np.eye(k)[None] - q[:, :, None] * q[:, None, :]).reshape(-1, k * k)
             h += a.T @ (xb[:, :, None] * xb[:, None, :]).reshape(-1, c * c)
         return (h / z.shape[0]).reshape(k, k, c, c).transpose(0, 2, 1, 3).reshape(k * c, k * c)
 
     def fit(self, lam: float, mu: float, theta0: np.ndarray | None = None, *, tight: bool = True,
-            max_iter: int = 2000) -> tuple[np.ndarray, bool]:
-        """Minimise from ``theta0`` (default: the identity map); returns (theta, converged)."""
+            max_iter: int = 2000, hessian: np.ndarray | None = None) -> tuple[np.ndarray, bool]:
+        """Minimise from ``theta0`` (default: the identity map); returns (theta, converged).
+
+        ``hessian``: the data Hessian to precondition with (default: the exact
+        one at the start point); any positive semi-definite estimate gives the
+        same minimum, only the number of iterations depends on it.
+        """
         penalty = self._penalty(lam, mu)
         start = self.theta_identity if theta0 is None else theta0
-        prec = self._data_hessian(start) + np.diag(penalty)
+        prec = (self._data_hessian(start) if hessian is None else hessian) + np.diag(penalty)
         # The softmax shift is a null direction when μ = 0: a tiny ridge keeps P positive definite.
         prec[np.diag_indices_from(prec)] += 1e-8 * max(float(np.mean(np.diag(prec))), 1e-12)
         chol = cholesky(prec, lower=True)
@@ -500,7 +653,8 @@ class _DirichletProblem:
 
 
 def _fit_dirichlet_present(x: np.ndarray, labels: np.ndarray, k: int, lam: float, mu: float, *,
-                           tight: bool, max_iter: int, warm: dict | None = None):
+                           tight: bool, max_iter: int, warm: dict | None = None,
+                           hessian_rows: int | None = None):
     """Fit Dirichlet calibration on the classes present in ``labels``.
 
     Returns full-size ``(W, b, absent, converged)``: the present block of W is
@@ -521,13 +675,39 @@ def _fit_dirichlet_present(x: np.ndarray, labels: np.ndarray, k: int, lam: float
     else:
         relabel = np.full(k, -1)
         relabel[present] = np.arange(present.size)
-        problem = _DirichletProblem(x[:, present], relabel[labels], present.size)
+        problem = _DirichletProblem(x[:, present], relabel[labels], present.size,
+                                    hessian_rows=hessian_rows)
         if warm is not None:
             warm["problem"] = problem
     theta, converged = problem.fit(lam, mu, None if warm is None else warm.get("theta"),
                                    tight=tight, max_iter=max_iter)
     if warm is not None:
         warm["theta"] = theta
+    w_sub, b_sub = problem.split(theta)
+    w[np.ix_(present, present)] = w_sub
+    b[present] = b_sub
+    return w, b, absent, converged
+
+
+def _fit_dirichlet_large(x: np.ndarray, labels: np.ndarray, k: int, lam: float, mu: float,
+                         sub: np.ndarray, *, max_iter: int):
+    """:func:`_fit_dirichlet_present` on all rows of a large fitting set, started
+    from the fit on the subsample ``sub`` (which holds every present class) and
+    preconditioned with the subsample's Hessian there: the same convex
+    objective and tolerances, in a few passes over the rows instead of ~100."""
+    counts = np.bincount(labels, minlength=k)
+    present = np.flatnonzero(counts > 0)
+    absent = np.flatnonzero(counts == 0)
+    w, b = np.eye(k), np.zeros(k)
+    if present.size < 2:
+        return w, b, absent, True
+    relabel = np.full(k, -1)
+    relabel[present] = np.arange(present.size)
+    small = _DirichletProblem(x[np.ix_(sub, present)], relabel[labels[sub]], present.size)
+    theta0, _ = small.fit(lam, mu, tight=False, max_iter=max_iter)
+    hessian = small._data_hessian(theta0)
+    problem = _DirichletProblem(x[:, present], relabel[labels], present.size, blocked=True)
+    theta, converged = problem.fit(lam, mu, theta0, tight=True, max_iter=max_iter, hessian=hessian)
     w_sub, b_sub = problem.split(theta)
     w[np.ix_(present, present)] = w_sub
     b[present] = b_sub
@@ -585,7 +765,9 @@ class DirichletCalibration(Calibrator):
 
     Fitted attributes: ``weights_`` (K, K), ``bias_`` (K,), ``lambda_``,
     ``mu_``, ``cv_results_`` (list of ``{"lambda", "mu", "nll"}``; empty when
-    no CV ran), ``absent_classes_``, ``converged_``, ``n_classes_``.
+    no CV ran), ``cv_samples_`` (rows the CV ran on: all of them up to
+    :data:`CV_MAX_SAMPLES`, a stratified subsample above; 0 without CV; not
+    saved), ``absent_classes_``, ``converged_``, ``n_classes_``.
     """
 
     name = "dirichlet"
@@ -618,6 +800,7 @@ class DirichletCalibration(Calibrator):
         self.cv_results_: list[dict] = []
         self.absent_classes_: list[int] = []
         self.converged_: bool | None = None
+        self.cv_samples_: int | None = None
         self.n_classes_ = None
 
     def get_params(self) -> dict:
@@ -631,7 +814,8 @@ class DirichletCalibration(Calibrator):
         # Strongest regularisation first: warm starts then move away from identity.
         return [(lam, mu) for lam in lams for mu in mus]
 
-    def _select(self, p: np.ndarray, x: np.ndarray, y: np.ndarray, k: int) -> tuple[float, float]:
+    def _select(self, p: np.ndarray, x: np.ndarray, y: np.ndarray, k: int, *,
+                hessian_rows: int | None = None) -> tuple[float, float]:
         grid = self._grid()
         self.cv_results_ = []
         if len(grid) == 1:
@@ -648,7 +832,8 @@ class DirichletCalibration(Calibrator):
             warm: dict = {}
             for g, (lam, mu) in enumerate(grid):
                 w, b, absent, _ = _fit_dirichlet_present(x[train], y[train], k, lam, mu, tight=False,
-                                                         max_iter=self.max_iter, warm=warm)
+                                                         max_iter=self.max_iter, warm=warm,
+                                                         hessian_rows=hessian_rows)
                 q = _dirichlet_apply(p[test], w, b, absent)
                 held_out[g] -= np.log(np.maximum(q[np.arange(q.shape[0]), y[test]], PROB_FLOOR)).sum()
         held_out /= n
@@ -666,9 +851,17 @@ class DirichletCalibration(Calibrator):
         # The matrices are small (K ≈ 13): multi-threaded BLAS only adds
         # contention here (measured 10-30x slower on 2 shared cores).
         with threadpool_limits(limits=1, user_api="blas"):
-            lam, mu = self._select(p, x, y, k)
-            w, b, absent, converged = _fit_dirichlet_present(x, y, k, lam, mu, tight=True,
-                                                             max_iter=self.max_iter)
+            if p.shape[0] > CV_MAX_SAMPLES:
+                # Large fitting set: search (λ, μ) on a stratified subsample, refit on all rows.
+                sub = _stratified_subsample(y, CV_MAX_SAMPLES, np.random.default_rng(self.seed))
+                lam, mu = self._select(p[sub], x[sub], y[sub], k, hessian_rows=CV_HESSIAN_ROWS)
+                w, b, absent, converged = _fit_dirichlet_large(x, y, k, lam, mu, sub, max_iter=self.max_iter)
+                self.cv_samples_ = int(sub.size)
+            else:
+                lam, mu = self._select(p, x, y, k)
+                w, b, absent, converged = _fit_dirichlet_present(x, y, k, lam, mu, tight=True,
+                                                                 max_iter=self.max_iter)
+                self.cv_samples_ = p.shape[0] if self.cv_results_ else 0
         self.weights_, self.bias_ = w, b
         self.lambda_, self.mu_ = float(lam), float(mu)
         self.absent_classes_ = absent.tolist()
