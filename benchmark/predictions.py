@@ -121,6 +121,17 @@ def probability_problems(
     return problems
 
 
+def duplicate_values(values) -> np.ndarray:
+    """The values that occur more than once, sorted and each listed once (what
+    ``np.unique(values, return_counts=True)`` finds with a count above 1), by
+    one hash pass instead of sorting all N strings."""
+    import pandas as pd
+
+    values = np.asarray(values)
+    repeated = pd.Series(values, copy=False).duplicated(keep=False).to_numpy()
+    return np.unique(values[repeated]) if repeated.any() else values[:0]
+
+
 def id_problems(sample_ids, *, source: str = "predictions") -> list[str]:
     """Problems with the sample ids themselves: empty, missing or duplicated."""
     ids = np.asarray(sample_ids).astype(str)
@@ -130,8 +141,7 @@ def id_problems(sample_ids, *, source: str = "predictions") -> list[str]:
     empty = (ids == "") | (ids == "nan") | (ids == "None")
     if empty.any():
         problems.append(f"{source}: {int(empty.sum())} rows have an empty sample_id")
-    uniq, counts = np.unique(ids, return_counts=True)
-    dup = uniq[counts > 1]
+    dup = duplicate_values(ids)
     if len(dup):
         problems.append(f"{source}: duplicate sample ids {describe_ids(dup)}; expected each sample once")
     return problems

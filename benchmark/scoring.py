@@ -105,7 +105,9 @@ def score(predictions: Predictions, truth: GroundTruth, vocabulary: Vocabulary,
     labels = truth.labels
     k = vocabulary.n_classes
     masks = {split: truth.mask(split) for split in SIDES}
-    clusters = truth.object_type if config.bootstrap_unit == "object" else None
+    # object types as integer codes in sorted order, once (sorting 10^6 strings per use was slow)
+    object_codes = stats.cluster_codes(truth.object_type)
+    clusters = object_codes if config.bootstrap_unit == "object" else None
 
     result = ScoreResult(summary={}, truth=truth, predictions=preds)
     # kept float32 as read: bin edges and θ are compared in the probabilities' own type
@@ -138,7 +140,7 @@ def score(predictions: Predictions, truth: GroundTruth, vocabulary: Vocabulary,
         result.confusion[split] = metrics.confusion_matrix(labels[m], pred, k)
         per_side[split] = {
             "n": n,
-            "n_object_types": int(len(np.unique(truth.object_type[m]))),
+            "n_object_types": int(len(np.unique(object_codes[m]))),
             "per_class_recall": dict(zip(vocabulary.ids, metrics.per_class_recall(labels[m], pred, k))),
         }
         for name, probs in result.probs.items():

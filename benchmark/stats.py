@@ -38,6 +38,7 @@ __all__ = [
     "Interval",
     "BootstrapPlan",
     "make_plan",
+    "cluster_codes",
     "bootstrap_indices",
     "bootstrap_interval",
     "bootstrap_mean",
@@ -127,8 +128,11 @@ class BootstrapPlan:
             )
         if values.ndim == 1:
             return np.bincount(self.cluster_of, weights=values, minlength=self.n_clusters)
-        out = np.zeros((self.n_clusters, values.shape[1]), dtype=np.float64)
-        np.add.at(out, self.cluster_of, values)
+        # One bincount per column: each cell adds its rows in row order, as
+        # np.add.at does (same sums bit for bit), at a fraction of the cost.
+        out = np.empty((self.n_clusters, values.shape[1]), dtype=np.float64)
+        for j in range(values.shape[1]):
+            out[:, j] = np.bincount(self.cluster_of, weights=values[:, j], minlength=self.n_clusters)
         return out
 
     def weight_blocks(self):
@@ -145,7 +149,10 @@ class BootstrapPlan:
 
     def resample_sums(self, values: np.ndarray) -> np.ndarray:
         """Sum of ``values`` in every resample: ``(R,)`` for (N,) values, ``(R, M)`` for (N, M)."""
-        sums = self.cluster_sums(values)
+        return self.resample_cluster_sums(self.cluster_sums(values))
+
+    def resample_cluster_sums(self, sums: np.ndarray) -> np.ndarray:
+        """Resample totals from per-cluster sums ``(C,)`` or ``(C, M)`` (from :meth:`cluster_sums`)."""
         out = np.empty((self.n_resamples,) + sums.shape[1:], dtype=np.float64)
         if self.method == "sample":
             # Every sample is its own cluster: gathering by the drawn indices is cheaper
@@ -189,6 +196,24 @@ def _check_n_resamples(n_resamples: int) -> None:
         raise InvalidInputError(f"bootstrap: n_resamples must be at least 1, got {n_resamples}")
 
 
+def cluster_codes(labels) -> np.ndarray:
+    """int64 code per sample: the rank of its label among the sorted distinct
+    labels (``np.unique(labels, return_inverse=True)[1]``).  String labels are
+    hashed (``pandas.factorize``) rather than sorted, N log N string
+    comparisons being the slow part at 10^6 samples; the codes are the same."""
+    labels = np.asarray(labels)
+    if labels.dtype.kind in "UO" and labels.size:
+        import pandas as pd
+
+        codes, uniques = pd.factorize(labels)
+        if (codes >= 0).all() and all(type(u) is str for u in uniques):
+            rank = np.empty(len(uniques), dtype=np.int64)
+            rank[np.argsort(np.asarray(uniques, dtype=str), kind="stable")] = np.arange(len(uniques))
+            return rank[codes]
+    _, inverse = np.unique(labels, return_inverse=True)
+    return inverse.astype(np.int64).ravel()
+
+
 def make_plan(
     n_samples: int,
     *,
@@ -216,8 +241,7 @@ def make_plan(
                 f"bootstrap: clusters has shape {labels.shape}; expected one object type per sample "
                 f"({n_samples},)"
             )
-        _, cluster_of = np.unique(labels, return_inverse=True)
-        cluster_of = cluster_of.astype(np.int64).ravel()
+        cluster_of = cluster_codes(labels)
         method = "cluster"
     n_c = int(cluster_of.max()) + 1
     dtype = np.int32 if n_c < 2**31 else np.int64
@@ -376,13 +400,20 @@ def bootstrap_ece(
             reps[start : start + rows] = np.abs(sums).sum(axis=1) / conf.size
         est = float(np.abs(np.bincount(bins, weights=diff, minlength=n_bins)).sum() / conf.size)
         return percentile_interval(est, reps, confidence=level, method=plan.method)
-    onehot = np.zeros((conf.size, n_bins), dtype=np.float64)
-    onehot[np.arange(conf.size), bins] = 1.0
-    gap = onehot * (corr - conf)[:, None]  # per-sample signed contribution to its bin
-    values = np.concatenate([gap, np.ones((conf.size, 1))], axis=1)
-    sums = plan.resample_sums(values)
+    # Per-cluster, per-bin sums of the signed gaps (correct − confidence), and
+    # per-cluster counts, in one (C, n_bins + 1) matrix.  Each cell adds its
+    # samples in sample order, so the sums equal those of the (N, n_bins)
+    # one-hot formulation bit for bit without building it.
+    diff = corr - conf
+    n_c = plan.n_clusters
+    cluster_bin = plan.cluster_of * n_bins + bins
+    sums = np.empty((n_c, n_bins + 1), dtype=np.float64)
+    sums[:, :n_bins] = np.bincount(cluster_bin, weights=diff, minlength=n_c * n_bins).reshape(n_c, n_bins)
+    sums[:, n_bins] = np.bincount(plan.cluster_of, minlength=n_c)
+    sums = plan.resample_cluster_sums(sums)
     reps = _safe_div(np.abs(sums[:, :n_bins]).sum(axis=1), sums[:, n_bins])
-    est = float(np.abs(gap.sum(axis=0)).sum() / conf.size) if conf.size else float("nan")
+    est = float(np.abs(np.bincount(bins, weights=diff, minlength=n_bins)).sum() / conf.size) \
+        if conf.size else float("nan")
     return percentile_interval(est, reps, confidence=level, method=plan.method)
 
 

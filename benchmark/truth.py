@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from benchmark.errors import InvalidPredictionsError, InvalidTruthError, describe_ids
-from benchmark.predictions import Predictions, read_table
+from benchmark.predictions import Predictions, duplicate_values, read_table
 from benchmark.vocabulary import Vocabulary
 
 TRUTH_COLUMNS = ("sample_id", "split", "object_type", "grasp_type")
@@ -42,12 +42,14 @@ class GroundTruth:
 
 
 def truth_hash(frame) -> str:
-    """SHA-256 of the truth table's content, independent of row order and file format."""
+    """SHA-256 of the truth table's content, independent of row order and file format.
+
+    The digest covers the rows as ``"\t"``-joined strings, one ``"\n"``-ended
+    line each, in sorted order (sample_id, split, object_type, grasp_type).
+    """
     rows = sorted(zip(*(frame[c].astype(str).tolist() for c in TRUTH_COLUMNS)))
-    digest = hashlib.sha256()
-    for row in rows:
-        digest.update(("\t".join(row) + "\n").encode())
-    return digest.hexdigest()
+    # one update with the whole text = the same digest as one update per line
+    return hashlib.sha256(("\n".join(map("\t".join, rows)) + "\n").encode()).hexdigest()
 
 
 def truth_from_frame(frame, vocabulary: Vocabulary, *, source: str = "truth") -> GroundTruth:
@@ -58,9 +60,9 @@ def truth_from_frame(frame, vocabulary: Vocabulary, *, source: str = "truth") ->
             f"{source}: missing columns {', '.join(missing)}; expected {', '.join(TRUTH_COLUMNS)}")
     problems = []
     ids = frame["sample_id"].astype(str).to_numpy()
-    uniq, counts = np.unique(ids, return_counts=True)
-    if (counts > 1).any():
-        problems.append(f"{source}: duplicate sample ids {describe_ids(uniq[counts > 1])}")
+    duplicates = duplicate_values(ids)
+    if len(duplicates):
+        problems.append(f"{source}: duplicate sample ids {describe_ids(duplicates)}")
     split = frame["split"].astype(str).str.strip().str.lower().to_numpy()
     bad_split = ~np.isin(split, SPLITS)
     if bad_split.any():
@@ -103,12 +105,17 @@ def align(predictions: Predictions, truth: GroundTruth, *, required_splits=("val
     an error, so a file scored against the wrong split is caught).  Returns
     both restricted to the rows of ``required_splits``, in truth order.
     """
+    import pandas as pd
+
     pred_ids = predictions.sample_ids
-    truth_pos = {sid: i for i, sid in enumerate(truth.sample_ids)}
-    extra = [sid for sid in pred_ids if sid not in truth_pos]
+    # Index lookups (hash tables) instead of Python dicts: ids are unique on both sides.
+    truth_index = pd.Index(truth.sample_ids)
+    pred_index = pd.Index(pred_ids)
+    extra = pred_ids[truth_index.get_indexer(pred_ids) < 0].tolist()
     needed = np.isin(truth.split, required_splits)
-    pred_pos = {sid: i for i, sid in enumerate(pred_ids)}
-    missing = [sid for sid in truth.sample_ids[needed] if sid not in pred_pos]
+    rows = np.flatnonzero(needed)
+    order = pred_index.get_indexer(truth.sample_ids[rows])
+    missing = truth.sample_ids[rows][order < 0].tolist()
     problems = []
     if missing:
         problems.append(f"{source}: missing predictions for samples {describe_ids(missing)} of splits "
@@ -118,8 +125,7 @@ def align(predictions: Predictions, truth: GroundTruth, *, required_splits=("val
                         "(wrong split or dataset?)")
     if problems:
         raise InvalidPredictionsError(problems)
-    rows = np.flatnonzero(needed)
-    order = np.fromiter((pred_pos[s] for s in truth.sample_ids[rows]), dtype=np.int64, count=len(rows))
+    order = order.astype(np.int64)
     sub_truth = GroundTruth(
         sample_ids=truth.sample_ids[rows],
         split=truth.split[rows],

@@ -226,3 +226,72 @@ def test_interval_contains_only_achievable_values(cluster_list, seed):
     iv = bootstrap_mean(x, clusters=clusters, n_resamples=50, seed=seed)
     assert 0.0 <= iv.low <= iv.high <= 1.0
     assert iv.n_valid == 50
+
+
+# --------------------------------------------------------------------------- the pre-issue-14 implementation
+# Kept verbatim as a reference: the per-cluster sums are now built with bincount
+# instead of np.add.at / a one-hot (N, n_bins) matrix, which must not change a bit.
+
+
+def _reference_plan(n_samples, clusters, n_resamples, seed):
+    rng = np.random.default_rng(seed)
+    _, cluster_of = np.unique(np.asarray(clusters), return_inverse=True)
+    cluster_of = cluster_of.astype(np.int64).ravel()
+    n_c = int(cluster_of.max()) + 1
+    draws = rng.integers(0, n_c, size=(int(n_resamples), n_c), dtype=np.int32)
+    return cluster_of, draws
+
+
+def _reference_resample_sums(cluster_of, draws, values):
+    n_c = draws.shape[1]
+    out_c = np.zeros((n_c, values.shape[1]), dtype=np.float64)
+    np.add.at(out_c, cluster_of, values)
+    out = np.empty((draws.shape[0], values.shape[1]))
+    step = max(1, 4_000_000 // n_c)
+    for start in range(0, draws.shape[0], step):
+        block = draws[start : start + step]
+        rows = block.shape[0]
+        flat = (np.arange(rows, dtype=np.int64)[:, None] * n_c + block).ravel()
+        w = np.bincount(flat, minlength=rows * n_c).reshape(rows, n_c).astype(np.float64)
+        out[start : start + rows] = w @ out_c
+    return out
+
+
+def _reference_ece_replicates(conf, correct, clusters, n_bins, n_resamples, seed):
+    from benchmark.metrics import bin_index
+
+    cluster_of, draws = _reference_plan(len(conf), clusters, n_resamples, seed)
+    bins = bin_index(conf, n_bins)
+    conf64, corr = conf.astype(np.float64), correct.astype(np.float64)
+    onehot = np.zeros((conf.size, n_bins))
+    onehot[np.arange(conf.size), bins] = 1.0
+    gap = onehot * (corr - conf64)[:, None]
+    sums = _reference_resample_sums(cluster_of, draws, np.concatenate([gap, np.ones((conf.size, 1))], axis=1))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        reps = np.abs(sums[:, :n_bins]).sum(axis=1) / sums[:, n_bins]
+    return float(np.abs(gap.sum(axis=0)).sum() / conf.size), reps
+
+
+@pytest.mark.parametrize("n, n_clusters, dtype, seed", [
+    (50, 3, np.float64, 0), (2000, 62, np.float32, 1), (30000, 400, np.float32, 2), (777, 5, np.float64, 3)])
+def test_cluster_intervals_equal_the_previous_implementation_bit_for_bit(n, n_clusters, dtype, seed):
+    rng = np.random.default_rng(seed)
+    names = np.array([f"type-{i:03d}" for i in range(n_clusters)], dtype=object)
+    clusters = names[rng.integers(0, n_clusters, n)]
+    conf = rng.random(n).astype(dtype)
+    conf[::11] = (rng.integers(0, 11, conf[::11].size) / 10).astype(dtype)  # exact bin edges
+    correct = (rng.random(n) < conf).astype(np.float64)
+    plan = make_plan(n, clusters=clusters, n_resamples=300, seed=seed)
+    ref_cluster_of, ref_draws = _reference_plan(n, clusters, 300, seed)
+    assert np.array_equal(plan.cluster_of, ref_cluster_of) and np.array_equal(plan.draws, ref_draws)
+
+    est, reps = _reference_ece_replicates(conf, correct, clusters, 10, 300, seed)
+    got = bootstrap_ece(conf, correct, plan=plan)
+    alpha = (1 - 0.95) / 2  # as percentile_interval computes it (not quite 0.025)
+    low, high = np.quantile(reps[np.isfinite(reps)], [alpha, 1 - alpha])
+    assert (got.estimate, got.low, got.high) == (est, low, high)
+
+    sums = _reference_resample_sums(ref_cluster_of, ref_draws, np.stack([correct, np.ones(n)], axis=1))
+    low, high = np.quantile(sums[:, 0] / sums[:, 1], [alpha, 1 - alpha])
+    acc = bootstrap_mean(correct, plan=plan)
+    assert (acc.estimate, acc.low, acc.high) == (float(correct.mean()), low, high)
