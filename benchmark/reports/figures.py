@@ -19,7 +19,8 @@ CALIBRATOR_TITLES = {
 }
 
 
-def _pyplot():
+def pyplot():
+    """matplotlib.pyplot with the Agg backend (imported on first use)."""
     import matplotlib
 
     matplotlib.use("Agg", force=True)
@@ -29,20 +30,24 @@ def _pyplot():
 
 
 def save_figure(fig, stem: str | Path, formats=("png", "svg")) -> list[Path]:
-    """Save ``fig`` as ``stem.png`` and ``stem.svg`` atomically, then close it."""
-    plt = _pyplot()
+    """Save ``fig`` as ``stem.png`` and ``stem.svg`` atomically, then close it.
+
+    The figures here are laid out with ``tight_layout`` when built, so they are
+    saved at their own size: ``bbox_inches="tight"`` would draw every figure
+    once more per format just to measure it (a third of the figures' time).
+    """
+    plt = pyplot()
     paths = []
     for fmt in formats:
         target = Path(f"{stem}.{fmt}")
-        paths.append(write_with(target, lambda tmp, fmt=fmt: fig.savefig(tmp, format=fmt, dpi=150,
-                                                                         bbox_inches="tight")))
+        paths.append(write_with(target, lambda tmp, fmt=fmt: fig.savefig(tmp, format=fmt, dpi=150)))
     plt.close(fig)
     return paths
 
 
 def reliability_diagram(table: Reliability, *, title: str, ece: float, ax=None):
     """Bars of accuracy per confidence bin against the diagonal, with bin counts."""
-    plt = _pyplot()
+    plt = pyplot()
     fig = None
     if ax is None:
         fig, ax = plt.subplots(figsize=(4.2, 4.2))
@@ -70,7 +75,7 @@ def reliability_diagram(table: Reliability, *, title: str, ece: float, ax=None):
 
 def reliability_grid(tables: dict[str, tuple[Reliability, float]], *, side: str):
     """One panel per calibrator ('raw' first), as the paper's Fig. 16."""
-    plt = _pyplot()
+    plt = pyplot()
     n = len(tables)
     fig, axes = plt.subplots(1, n, figsize=(4.0 * n, 4.3), squeeze=False)
     for ax, (name, (table, ece)) in zip(axes[0], tables.items()):
@@ -81,7 +86,7 @@ def reliability_grid(tables: dict[str, tuple[Reliability, float]], *, side: str)
 
 def confusion_figure(matrix: np.ndarray, names, *, title: str):
     """Row-normalised confusion matrix (true class rows, predicted columns) with counts."""
-    plt = _pyplot()
+    plt = pyplot()
     k = len(names)
     support = matrix.sum(axis=1, keepdims=True)
     with np.errstate(invalid="ignore", divide="ignore"):

@@ -55,6 +55,44 @@ def remove_stale(out_dir: Path, previous: list[str], current: list[str]) -> list
     return removed
 
 
+def _figure_jobs(result: ScoreResult, vocabulary: Vocabulary) -> list[tuple]:
+    """The figures of a scoring run as (kind, stem, arguments) with small inputs only."""
+    calibration = result.summary["calibration"]
+    jobs = []
+    for split, side in SIDES.items():
+        tables = {}
+        for name in result.probs:
+            if (name, split) in result.reliability:
+                ece = calibration[name]["sides"][side]["expected_calibration_error"]
+                tables[name] = (result.reliability[(name, split)], ece)
+        if tables:
+            jobs.append(("reliability", f"reliability_{side}", (tables, f"{side} types")))
+        if split in result.confusion:
+            key = "conventional_accuracy" if split == "val" else "semantic_projection_accuracy"
+            acc = result.summary[key]["estimate"]
+            jobs.append(("confusion", f"confusion_{side}",
+                         (result.confusion[split], vocabulary.ids,
+                          f"Confusion on {side} object types ({split}), accuracy {acc:.3f}")))
+    return jobs
+
+
+def _draw(job: tuple, out_dir: Path) -> list[Path]:
+    kind, stem, args = job
+    if kind == "reliability":
+        tables, side = args
+        fig = figures.reliability_grid(tables, side=side)
+    else:
+        matrix, names, title = args
+        fig = figures.confusion_figure(matrix, names, title=title)
+    return figures.save_figure(fig, out_dir / stem)
+
+
+def write_figures(out_dir: Path, jobs: list[tuple]) -> list[Path]:
+    """Draw and save the figures, one after the other.  (Forked workers were
+    tried: on the shared 2-core machine they were 10-40 % slower than this.)"""
+    return [path for job in jobs for path in _draw(job, out_dir)]
+
+
 def write_score_outputs(out_dir: Path, result: ScoreResult, vocabulary: Vocabulary, *,
                         make_figures: bool = True, since_ns: int | None = None) -> list[Path]:
     """Write every file of a scoring run into ``out_dir`` (already prepared).
@@ -78,23 +116,7 @@ def write_score_outputs(out_dir: Path, result: ScoreResult, vocabulary: Vocabula
             fitted.save(target)
             written.append(target)
     if make_figures:
-        calibration = result.summary["calibration"]
-        for split, side in SIDES.items():
-            tables = {}
-            for name in result.probs:
-                if (name, split) in result.reliability:
-                    ece = calibration[name]["sides"][side]["expected_calibration_error"]
-                    tables[name] = (result.reliability[(name, split)], ece)
-            if tables:
-                fig = figures.reliability_grid(tables, side=f"{side} types")
-                written += figures.save_figure(fig, out_dir / f"reliability_{side}")
-            if split in result.confusion:
-                key = "conventional_accuracy" if split == "val" else "semantic_projection_accuracy"
-                acc = result.summary[key]["estimate"]
-                fig = figures.confusion_figure(
-                    result.confusion[split], vocabulary.ids,
-                    title=f"Confusion on {side} object types ({split}), accuracy {acc:.3f}")
-                written += figures.save_figure(fig, out_dir / f"confusion_{side}")
+        written += write_figures(out_dir, _figure_jobs(result, vocabulary))
     # scores.json last: its presence marks a complete run
     if since_ns is not None:
         result.summary["files"] = sorted(set(files_written_since(out_dir, since_ns)) | {"scores.json"})
