@@ -18,6 +18,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from benchmark.errors import InvalidInputError
+from benchmark.parallel import map_blocks
+
+#: Rows per task of the blocked per-row loops: large enough to amortise a task,
+#: small enough that a block's temporaries stay in cache.
+ROW_BLOCK = 16384
 
 #: Probabilities are clipped to this before taking logs in the NLL.
 NLL_EPSILON = 1e-12
@@ -79,6 +84,30 @@ def predict_with_confidence(probs) -> tuple[np.ndarray, np.ndarray]:
     return pred, conf
 
 
+def confidence_and_correct(probs, labels) -> tuple[np.ndarray, np.ndarray]:
+    """(S(x), argmax == label) per row, without an argmax where the row maximum is unique.
+
+    ``np.argmax`` along a short last axis pays a per-row call; here the block
+    is transposed once so that the maximum over K columns is K−1 contiguous
+    ``np.maximum`` passes.  Where every row's maximum is unique, the argmax is
+    the label exactly when the label's probability equals the maximum; a
+    block with any tie at the maximum (or a NaN) takes ``np.argmax`` instead,
+    so the result is always that of :func:`predict_with_confidence`.
+    """
+    probs = np.asarray(probs)
+    labels = np.asarray(labels)
+    n, k = probs.shape
+    columns = np.ascontiguousarray(probs.T)  # (K, n)
+    conf = columns[0].copy()
+    for j in range(1, k):
+        np.maximum(conf, columns[j], out=conf)
+    if np.count_nonzero(columns == conf) != n:  # a tie at some row's maximum, or a NaN
+        pred, conf = predict_with_confidence(probs)
+        return conf, pred == labels
+    at_label = np.take(columns.reshape(-1), labels * n + np.arange(n, dtype=labels.dtype))
+    return conf, at_label == conf
+
+
 def accuracy(probs, labels) -> float:
     """Share of rows whose argmax equals the label."""
     probs, labels = _check(probs, labels)
@@ -106,23 +135,25 @@ def per_class_recall(labels, predicted, n_classes: int) -> np.ndarray:
 def bin_index(conf, n_bins: int) -> np.ndarray:
     """0-based bin of each confidence for bins ((b−1)/B, b/B]; 0 goes to the first bin.
 
-    ``ceil(c·B)`` is only a first guess (0.3·10 rounds to 3.0000000000000004);
-    it is corrected by comparing against the exact edges b/B in the
-    confidence's own dtype.
+    The bin is the number of interior edges b/B (exactly rounded in float64,
+    then cast to the confidence's own dtype) that lie strictly below the
+    confidence: one ``searchsorted`` against the exact edges, so 0.3 lies in
+    (0.2, 0.3] although 0.3·10 rounds to 3.0000000000000004.  Values above 1
+    go to the last bin; NaN to the first.
     """
     if not (isinstance(n_bins, (int, np.integer)) and n_bins >= 1):
         raise InvalidInputError(f"n_bins must be a positive integer; got {n_bins!r}")
     conf = np.asarray(conf)
     if not np.issubdtype(conf.dtype, np.floating):
         conf = conf.astype(np.float64)
-    dtype = conf.dtype
-    guess = np.ceil(conf * dtype.type(n_bins)).astype(np.int64)
-    np.clip(guess, 1, n_bins, out=guess)
     # edges[b] = b / B, exactly rounded in float64, then cast to the input dtype
-    edges = (np.arange(n_bins + 1, dtype=np.float64) / n_bins).astype(dtype)
-    guess -= (conf <= edges[guess - 1]) & (guess > 1)
-    guess += (conf > edges[guess]) & (guess < n_bins)
-    return guess - 1
+    interior = (np.arange(1, n_bins, dtype=np.float64) / n_bins).astype(conf.dtype)
+    bins = np.searchsorted(interior, conf, side="left")
+    if n_bins > 1:
+        nan = np.isnan(conf)
+        if nan.any():
+            bins[nan] = 0
+    return bins
 
 
 @dataclass(frozen=True)
@@ -162,12 +193,29 @@ class Reliability:
         })
 
 
+def _binned(probs: np.ndarray, labels: np.ndarray, n_bins: int):
+    """Per row: confidence (input dtype), correct (bool) and 0-based bin,
+    computed over blocks of rows on a few threads (each row's values are the
+    same as from one pass over the whole matrix)."""
+    n = probs.shape[0]
+    conf = np.empty(n, dtype=probs.dtype)
+    correct = np.empty(n, dtype=bool)
+    bins = np.empty(n, dtype=np.intp)
+
+    def work(start: int, stop: int) -> None:
+        c, ok = confidence_and_correct(probs[start:stop], labels[start:stop])
+        conf[start:stop] = c
+        correct[start:stop] = ok
+        bins[start:stop] = bin_index(c, n_bins)
+
+    map_blocks(work, n, ROW_BLOCK)
+    return conf, correct, bins
+
+
 def reliability(probs, labels, n_bins: int = 10) -> Reliability:
     """Bin rows by confidence and return per-bin count, mean confidence and accuracy."""
     probs, labels = _check(probs, labels)
-    pred, conf = predict_with_confidence(probs)
-    correct = pred == labels
-    bins = bin_index(conf, n_bins)
+    conf, correct, bins = _binned(probs, labels, n_bins)
     count = np.bincount(bins, minlength=n_bins)
     conf_sum = np.bincount(bins, weights=conf.astype(np.float64), minlength=n_bins)
     correct_sum = np.bincount(bins, weights=correct, minlength=n_bins)
@@ -179,14 +227,28 @@ def reliability(probs, labels, n_bins: int = 10) -> Reliability:
 
 
 def expected_calibration_error(probs, labels, n_bins: int = 10) -> float:
-    """ECE = Σ_b |B_b|/n · |acc(B_b) − conf(B_b)| (Eq. 2–4), bins ((b−1)/B, b/B]."""
+    """ECE = Σ_b |B_b|/n · |acc(B_b) − conf(B_b)| (Eq. 2–4), bins ((b−1)/B, b/B].
+
+    The per-row work (confidence, correct, bin, correct − confidence; see
+    :func:`confidence_and_correct`) runs over blocks of rows on a few threads;
+    the per-bin sums are one ``bincount`` over all rows in row order, so the
+    value does not depend on the blocking.
+    """
     probs, labels = _check(probs, labels)
-    pred, conf = predict_with_confidence(probs)
-    bins = bin_index(conf, n_bins)
-    correct = (pred == labels).astype(np.float64)
+    n = probs.shape[0]
+    bins = np.empty(n, dtype=np.intp)
+    diff = np.empty(n, dtype=np.float64)
+
+    def work(start: int, stop: int) -> None:
+        conf, correct = confidence_and_correct(probs[start:stop], labels[start:stop])
+        bins[start:stop] = bin_index(conf, n_bins)
+        # correct − conf in float64 in one pass (both operands cast exactly)
+        np.subtract(correct, conf, dtype=np.float64, out=diff[start:stop])
+
+    map_blocks(work, n, ROW_BLOCK)
     # Σ_b |Σ_{i∈b} (correct_i − conf_i)| / n  ==  Σ_b |B_b|/n · |acc − conf|
-    diff = np.bincount(bins, weights=correct - conf.astype(np.float64), minlength=n_bins)
-    return float(np.abs(diff).sum() / len(labels))
+    sums = np.bincount(bins, weights=diff, minlength=n_bins)
+    return float(np.abs(sums).sum() / n)
 
 
 def maximum_calibration_error(probs, labels, n_bins: int = 10) -> float:

@@ -146,8 +146,8 @@ def score(predictions: Predictions, truth: GroundTruth, vocabulary: Vocabulary,
         for name, probs in result.probs.items():
             side_probs = probs[m]
             entry = _side_metrics(side_probs, labels[m], config.n_bins)
-            conf = metrics.confidence(side_probs)
-            ok = (metrics.predict(side_probs) == labels[m]).astype(np.float64)
+            conf, ok = metrics.confidence_and_correct(side_probs, labels[m])
+            ok = ok.astype(np.float64)
             entry["expected_calibration_error_interval"] = stats.bootstrap_ece(
                 conf, ok, n_bins=config.n_bins, plan=plan, level=config.confidence).to_dict()
             entry["fitted_on_this_split"] = name != "raw" and split == "val"

@@ -503,3 +503,114 @@ def test_dac_fit_transform_scores_fitting_rows_leave_one_out():
     # and differ from transform(), where each row is its own nearest neighbour
     assert np.abs(loo - dac.transform(probs, features=feats)).max() > 1e-3
     np.testing.assert_allclose(loo.sum(axis=1), 1.0, atol=1e-9)
+
+
+# --------------------------------------------------------------------------- large fitting sets (issue 14)
+# Above a size threshold the searches take cheaper routes; below it nothing
+# changes.  The thresholds are lowered here so the large-N paths run on small data.
+
+
+def test_nll_rows_flat_indexing_matches_two_array_indexing():
+    rng = np.random.default_rng(0)
+    z = rng.normal(size=(500, 7)) * 5
+    z[::4, 3] = z[::4, 1]  # ties at the maximum
+    y = rng.integers(0, 7, 500)
+    nll, q = cal._nll_rows(z, y)
+    rows = np.arange(500)
+    top = z.argmax(axis=1)
+    m = z[rows, top]
+    e = np.exp(z - m[:, None])
+    e[rows, top] = 0.0
+    rest = e.sum(axis=1)
+    e[rows, top] = 1.0
+    assert np.array_equal(nll, (m - z[rows, y]) + np.log1p(rest))
+    assert np.array_equal(q, e / (1.0 + rest)[:, None])
+    assert np.array_equal(cal._nll_rows(np.asfortranarray(z), y, with_probs=False)[0], nll)
+
+
+@pytest.mark.parametrize("t0, scale", [(2.5, 1.5), (0.3, 2.0), (6.0, 0.5)])
+def test_ts_newton_search_finds_the_grid_and_brent_optimum(monkeypatch, t0, scale):
+    rng = np.random.default_rng(int(t0 * 10))
+    probs, labels = make_tempered(rng, 4000, 6, t0, scale)
+    exact = TemperatureScaling().fit(probs, labels)
+    monkeypatch.setattr(cal, "TS_NEWTON_MIN_ROWS", 1000)
+    newton = TemperatureScaling().fit(probs, labels)
+    # Brent stops at ~1e-8 relative in log T; Newton at 1e-11 in 1/T
+    assert abs(newton.temperature_ - exact.temperature_) < 1e-6 * exact.temperature_
+    assert newton.nll_ <= exact.nll_ + 1e-12
+    # and it is the minimum: a fine grid around it finds nothing lower
+    logp = np.log(probs)
+    grid = newton.temperature_ * (1 + np.linspace(-1e-3, 1e-3, 41))
+    values = [np.mean(cal._nll_rows(logp / t, labels)[0]) for t in grid]
+    assert min(values) >= newton.nll_ - 1e-12
+
+
+def test_ts_newton_search_stops_at_the_bounds(monkeypatch):
+    monkeypatch.setattr(cal, "TS_NEWTON_MIN_ROWS", 10)
+    rng = np.random.default_rng(3)
+    probs = softmax(rng.normal(size=(200, 4)) * 3)
+    labels = probs.argmax(axis=1)  # always right: the NLL falls as T -> 0
+    assert TemperatureScaling().fit(probs, labels).temperature_ == 1e-2
+    uniform = np.full((300, 3), 1 / 3)
+    uniform[:, 0] += 1e-3
+    uniform /= uniform.sum(axis=1, keepdims=True)
+    labels = rng.integers(1, 3, 300)  # the top class is never right: NLL falls as T grows
+    assert TemperatureScaling(t_max=50.0).fit(uniform, labels).temperature_ == 50.0
+
+
+def test_stratified_subsample_keeps_every_class_in_proportion():
+    rng = np.random.default_rng(4)
+    labels = np.concatenate([np.zeros(9000, int), np.ones(990, int), np.full(10, 2)])
+    sub = cal._stratified_subsample(labels, 1000, np.random.default_rng(0))
+    counts = np.bincount(labels[sub], minlength=3)
+    assert counts.tolist() == [900, 99, 1]
+    assert np.all(np.diff(sub) > 0)
+    again = cal._stratified_subsample(labels, 1000, np.random.default_rng(0))
+    assert np.array_equal(sub, again)
+    del rng
+
+
+def test_blocked_dirichlet_objective_equals_the_plain_one(monkeypatch):
+    monkeypatch.setattr(cal, "_ROW_BLOCK", 128)
+    rng = np.random.default_rng(9)
+    probs, labels = make_class_biased(rng, 1000, k=5)
+    plain = cal._DirichletProblem(np.log(probs), labels, 5)
+    blocked = cal._DirichletProblem(np.log(probs), labels, 5, blocked=True)
+    penalty = plain._penalty(10.0, 1.0)
+    theta = plain.theta_identity + 0.05 * rng.normal(size=plain.theta_identity.size)
+    (la, ga), (lb, gb) = plain.objective(theta, penalty), blocked.objective(theta, penalty)
+    assert abs(la - lb) < 1e-13 and np.abs(ga - gb).max() < 1e-13
+
+
+def test_dc_large_fitting_set_searches_a_subsample_and_refits_on_all_rows(monkeypatch):
+    rng = np.random.default_rng(12)
+    probs, labels = make_class_biased(rng, 6000)
+    fit, test = slice(0, 4000), slice(4000, None)
+    full = DirichletCalibration().fit(probs[fit], labels[fit])  # CV on all 4000 rows (unchanged path)
+    monkeypatch.setattr(cal, "CV_MAX_SAMPLES", 1000)
+    monkeypatch.setattr(cal, "_ROW_BLOCK", 512)
+    large = DirichletCalibration().fit(probs[fit], labels[fit])
+    assert 1000 <= large.cv_samples_ <= 1000 + large.n_classes_ and full.cv_samples_ == 4000
+    assert large.lambda_ in large.lambdas and large.mu_ in large.mus and large.converged_
+    # the refit is the full-data optimum at the selected (λ, μ): same as the plain fit from the identity
+    x = np.log(probs[fit])
+    w, b, _, _ = cal._fit_dirichlet_present(x, labels[fit], large.n_classes_, large.lambda_, large.mu_,
+                                            tight=True, max_iter=2000)
+    reference = cal._dirichlet_apply(probs[test], w, b, np.array([], dtype=np.int64))
+    assert np.abs(large.transform(probs[test]) - reference).max() < 1e-6
+    # and the subsample's choice costs (almost) nothing on held-out data
+    nll = {name: negative_log_likelihood(c.transform(probs[test]), labels[test])
+           for name, c in (("full", full), ("large", large))}
+    assert nll["large"] < nll["full"] + 0.01
+    assert nll["large"] < negative_log_likelihood(probs[test], labels[test]) - 0.2
+
+
+def test_dc_large_path_with_an_absent_class(monkeypatch):
+    monkeypatch.setattr(cal, "CV_MAX_SAMPLES", 500)
+    rng = np.random.default_rng(13)
+    probs, labels = make_class_biased(rng, 3000, k=6)
+    keep = labels != 2
+    dc = DirichletCalibration().fit(probs[keep], labels[keep])
+    assert dc.absent_classes_ == [2]
+    out = dc.transform(probs)
+    assert np.allclose(out.sum(axis=1), 1.0) and np.array_equal(out[:, 2], probs[:, 2])

@@ -174,3 +174,47 @@ class TestOtherMetrics:
     def test_bad_labels(self, labels):
         with pytest.raises(InvalidInputError):
             metrics.accuracy(np.full((2, 3), 1 / 3), labels)
+
+
+class TestLargeN:
+    """The blocked, threaded per-row loops (issue 14) give the one-pass values exactly."""
+
+    @pytest.mark.parametrize("dtype", [np.float32, np.float64])
+    def test_confidence_and_correct_equals_argmax(self, rng, dtype):
+        probs, labels = random_case(rng, 3000, 6)
+        probs = probs.astype(dtype)
+        probs[::50] = 1 / 6  # ties everywhere in the row
+        probs[7, [1, 4]] = probs[7].max() + 0.1  # a tie at the maximum between two classes
+        conf, correct = metrics.confidence_and_correct(probs, labels)
+        pred = probs.argmax(axis=1)
+        assert np.array_equal(conf, probs[np.arange(3000), pred]) and conf.dtype == dtype
+        assert np.array_equal(correct, pred == labels)
+        clean = probs[60:100]  # no ties: the fast path
+        c2, ok2 = metrics.confidence_and_correct(clean, labels[60:100])
+        assert np.array_equal(ok2, clean.argmax(axis=1) == labels[60:100])
+        nan = probs[:30].copy()
+        nan[3, 2] = np.nan
+        _, ok3 = metrics.confidence_and_correct(nan, labels[:30])
+        assert np.array_equal(ok3, nan.argmax(axis=1) == labels[:30])
+
+    def test_ece_and_reliability_do_not_depend_on_blocks_or_threads(self, rng, monkeypatch):
+        from benchmark import parallel
+
+        probs, labels = random_case(rng, 5000, 13)
+        probs = probs.astype(np.float32)
+        probs[::9] = np.float32(1 / 13)
+        one = (metrics.expected_calibration_error(probs, labels), metrics.reliability(probs, labels))
+        monkeypatch.setattr(metrics, "ROW_BLOCK", 333)
+        for threads in (1, 3):
+            monkeypatch.setattr(parallel, "n_threads", lambda threads=threads: threads)
+            ece, table = metrics.expected_calibration_error(probs, labels), metrics.reliability(probs, labels)
+            assert ece == one[0]
+            assert np.array_equal(table.mean_confidence, one[1].mean_confidence, equal_nan=True)
+            assert np.array_equal(table.accuracy, one[1].accuracy, equal_nan=True)
+        # and against the plain per-bin loop of the definition
+        conf = probs.max(axis=1).astype(np.float64)
+        ok = probs.argmax(axis=1) == labels
+        bins = [reference_bin(c, 10, np.float32) - 1 for c in probs.max(axis=1)]
+        bins = np.array(bins)
+        ref = sum(abs(ok[bins == b].sum() - conf[bins == b].sum()) for b in range(10)) / len(labels)
+        assert one[0] == pytest.approx(ref, abs=1e-12)

@@ -1,0 +1,56 @@
+"""Row-block parallelism for the large-N loops of the metrics and calibrators.
+
+numpy releases the GIL inside its kernels (argmax, take, searchsorted,
+ufuncs), so per-row work over blocks of rows runs on a few threads at once.
+Callers only ever combine the blocks' results in block order (or write them
+into disjoint slices of one output array), so a result never depends on the
+number of threads.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Iterable
+from concurrent.futures import ThreadPoolExecutor
+
+#: At most this many worker threads (the scoring machine has 2 cores).
+MAX_THREADS = 4
+
+_POOL: ThreadPoolExecutor | None = None
+
+
+def n_threads() -> int:
+    """Threads the row-block loops use: the CPUs this process may run on, capped."""
+    cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    return max(1, min(cpus, MAX_THREADS))
+
+
+def _pool() -> ThreadPoolExecutor:
+    global _POOL
+    if _POOL is None:
+        _POOL = ThreadPoolExecutor(max_workers=n_threads(), thread_name_prefix="spbench-rows")
+    return _POOL
+
+
+def map_blocks(fn: Callable[[int, int], object], n_rows: int, block: int) -> list:
+    """``[fn(start, stop) for each block of rows]`` in block order, on the thread
+    pool when there is more than one block and more than one thread."""
+    bounds = [(s, min(s + block, n_rows)) for s in range(0, n_rows, block)]
+    if len(bounds) < 2 or n_threads() < 2:
+        return [fn(s, e) for s, e in bounds]
+    return list(_pool().map(lambda b: fn(*b), bounds))
+
+
+def split_rows(n_rows: int, min_rows: int) -> int:
+    """Block size that gives each thread about one contiguous share of the rows
+    (at least ``min_rows`` per block, so small inputs stay in one block)."""
+    threads = n_threads()
+    return max(min_rows, -(-n_rows // threads))
+
+
+def run_all(tasks: Iterable[Callable[[], object]]) -> list:
+    """Run independent no-argument callables on the pool; results in order."""
+    tasks = list(tasks)
+    if len(tasks) < 2 or n_threads() < 2:
+        return [t() for t in tasks]
+    return [f.result() for f in [_pool().submit(t) for t in tasks]]
