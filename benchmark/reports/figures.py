@@ -33,10 +33,12 @@ def save_figure(fig, stem: str | Path, formats=("png", "svg")) -> list[Path]:
     """Save ``fig`` as ``stem.png`` and ``stem.svg`` atomically, then close it.
 
     The figures here are laid out with ``tight_layout`` when built, so they are
-    saved at their own size: ``bbox_inches="tight"`` would draw every figure
-    once more per format just to measure it (a third of the figures' time).
+    saved at their own size with that layout frozen: ``bbox_inches="tight"``,
+    or a layout engine left on the figure, makes ``savefig`` draw every figure
+    twice per format (measured: half of the figures' time).
     """
     plt = pyplot()
+    fig.set_layout_engine(None)  # positions stay as tight_layout left them
     paths = []
     for fmt in formats:
         target = Path(f"{stem}.{fmt}")
