@@ -91,10 +91,18 @@ def _calibrate(name: str, predictions: Predictions, truth: GroundTruth, val: np.
     return calibrator, np.asarray(calibrated, dtype=np.float64)
 
 
-def _side_metrics(probs, labels, n_bins) -> dict:
-    out = metrics.calibration_summary(probs, labels, n_bins)
+def _side_metrics(probs, labels, n_bins) -> tuple[dict, metrics.Reliability]:
+    """The ``calibration_summary`` numbers plus accuracy, and the reliability
+    table (computed once: the MCE is its largest gap)."""
+    table = metrics.reliability(probs, labels, n_bins)
+    out = {
+        "expected_calibration_error": metrics.expected_calibration_error(probs, labels, n_bins),
+        "maximum_calibration_error": float(np.nanmax(table.gap)),
+        "brier_score": metrics.brier_score(probs, labels),
+        "negative_log_likelihood": metrics.negative_log_likelihood(probs, labels),
+    }
     out["accuracy"] = metrics.accuracy(probs, labels)
-    return out
+    return out, table
 
 
 def score(predictions: Predictions, truth: GroundTruth, vocabulary: Vocabulary,
@@ -145,14 +153,14 @@ def score(predictions: Predictions, truth: GroundTruth, vocabulary: Vocabulary,
         }
         for name, probs in result.probs.items():
             side_probs = probs[m]
-            entry = _side_metrics(side_probs, labels[m], config.n_bins)
+            entry, table = _side_metrics(side_probs, labels[m], config.n_bins)
             conf, ok = metrics.confidence_and_correct(side_probs, labels[m])
             ok = ok.astype(np.float64)
             entry["expected_calibration_error_interval"] = stats.bootstrap_ece(
                 conf, ok, n_bins=config.n_bins, plan=plan, level=config.confidence).to_dict()
             entry["fitted_on_this_split"] = name != "raw" and split == "val"
             calibration.setdefault(name, {"available": True}).setdefault("sides", {})[side] = entry
-            result.reliability[(name, split)] = metrics.reliability(side_probs, labels[m], config.n_bins)
+            result.reliability[(name, split)] = table
 
     calibration.setdefault("raw", {}).update({"available": True})
     result.summary = {
