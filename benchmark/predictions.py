@@ -128,8 +128,10 @@ def duplicate_values(values) -> np.ndarray:
     import pandas as pd
 
     values = np.asarray(values)
+    if len(pd.unique(values)) == len(values):  # the usual case: all distinct
+        return values[:0]
     repeated = pd.Series(values, copy=False).duplicated(keep=False).to_numpy()
-    return np.unique(values[repeated]) if repeated.any() else values[:0]
+    return np.unique(values[repeated])
 
 
 def id_problems(sample_ids, *, source: str = "predictions") -> list[str]:

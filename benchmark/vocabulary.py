@@ -96,7 +96,18 @@ class Vocabulary:
 
     def encode(self, grasp_ids, *, source: str = "input") -> np.ndarray:
         """Map grasp ids to integer labels (N,) int64, reporting every unknown name."""
+        import pandas as pd
+
         lookup = {g: i for i, g in enumerate(self.ids)}
+        arr = np.asarray(grasp_ids)
+        if arr.ndim == 1 and arr.dtype.kind in "UO":
+            # Strings (the usual case): hash them once, look up each distinct name.
+            codes, names = pd.factorize(arr)
+            if (codes >= 0).all() and all(isinstance(g, str) for g in names):
+                unknown = sorted(g for g in names if g not in lookup)
+                if not unknown:
+                    table = np.array([lookup[g] for g in names], dtype=np.int64)
+                    return table[codes] if len(codes) else np.zeros(0, dtype=np.int64)
         values = [str(g) for g in grasp_ids]
         unknown = sorted({g for g in values if g not in lookup})
         if unknown:
