@@ -44,6 +44,7 @@ from threadpoolctl import threadpool_limits
 
 from benchmark.errors import InvalidInputError, describe_ids
 from benchmark.io import write_json_atomic
+from benchmark.parallel import map_blocks
 
 __all__ = [
     "CALIBRATORS",
@@ -214,6 +215,28 @@ def _nll_rows(z: np.ndarray, labels: np.ndarray, *, with_probs: bool = True):
     e_flat[at_top] = 1.0
     e /= (1.0 + rest)[:, None]
     return nll, e
+
+
+#: Rows per block of the calibrators' row-wise transforms: inputs up to this
+#: size are transformed in one piece, exactly as before; larger ones block by
+#: block into one output (bounded temporaries at 10^6 rows, and in parallel).
+TRANSFORM_BLOCK = 65536
+
+
+def _by_row_blocks(fn, p: np.ndarray) -> np.ndarray:
+    """``fn(p)`` for a row-wise ``fn`` returning (rows, K) float64, computed over
+    blocks of :data:`TRANSFORM_BLOCK` rows into one preallocated array."""
+    n = p.shape[0]
+    if n <= TRANSFORM_BLOCK:
+        return fn(p)
+    out = np.empty(p.shape, dtype=np.float64)
+
+    def work(start: int, stop: int) -> None:
+        out[start:stop] = fn(p[start:stop])
+
+    with threadpool_limits(limits=1, user_api="blas"):  # (rows, K) @ (K, K): threads only contend
+        map_blocks(work, n, TRANSFORM_BLOCK)
+    return out
 
 
 def _softmax_rows(z: np.ndarray) -> np.ndarray:
@@ -479,7 +502,7 @@ class TemperatureScaling(Calibrator):
         """Calibrated float64 ``(N, K)`` probabilities ``softmax(log p / T)``."""
         self._require_fitted()
         p = check_probs(probs, n_classes=self.n_classes_)
-        return _softmax_rows(_log_probs(p) / self.temperature_)
+        return _by_row_blocks(lambda block: _softmax_rows(_log_probs(block) / self.temperature_), p)
 
     def _state(self) -> dict:
         return {"temperature": self.temperature_, "nll": self.nll_, "at_bound": self.at_bound_,
@@ -514,21 +537,6 @@ CV_MAX_SAMPLES = 5000
 #: this many of its rows (an estimate of the same matrix: same minimum, ~4x
 #: cheaper preconditioner).
 CV_HESSIAN_ROWS = 1024
-
-_EXECUTOR = None
-
-
-def _executor():
-    """A small shared thread pool for the blocked large-N loops (numpy releases the GIL)."""
-    global _EXECUTOR
-    if _EXECUTOR is None:
-        import os
-        from concurrent.futures import ThreadPoolExecutor
-
-        workers = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
-        _EXECUTOR = ThreadPoolExecutor(max_workers=max(1, min(workers, 4)), thread_name_prefix="spbench-cal")
-    return _EXECUTOR
-
 
 def _stratified_subsample(labels: np.ndarray, size: int, rng: np.random.Generator) -> np.ndarray:
     """Sorted row indices of a random subsample of about ``size`` rows with every
@@ -589,10 +597,10 @@ class _DirichletProblem:
         k = self.k
         return np.select([self.kind == 1.0, self.kind == 2.0], [2.0 * lam / (k * (k - 1)), 2.0 * mu / k], 0.0)
 
-    def _block_sums(self, theta: np.ndarray, start: int) -> tuple[float, np.ndarray]:
-        """Summed NLL and gradient of the rows ``start : start + _ROW_BLOCK``."""
-        design = self.design[start:start + _ROW_BLOCK]
-        labels = self.labels[start:start + _ROW_BLOCK]
+    def _block_sums(self, theta: np.ndarray, start: int, stop: int) -> tuple[float, np.ndarray]:
+        """Summed NLL and gradient of the rows ``start:stop``."""
+        design = self.design[start:stop]
+        labels = self.labels[start:stop]
         z = design @ theta.reshape(self.k, self.k + 1).T
         nll, q = _nll_rows(z, labels)
         q.reshape(-1)[np.arange(q.shape[0], dtype=np.intp) * self.k + labels] -= 1.0
@@ -602,7 +610,7 @@ class _DirichletProblem:
         """Mean NLL (nats) + ODIR and its analytic gradient in ``theta``."""
         if self.blocked:
             n = self.design.shape[0]
-            parts = list(_executor().map(lambda s: self._block_sums(theta, s), range(0, n, _ROW_BLOCK)))
+            parts = map_blocks(lambda start, stop: self._block_sums(theta, start, stop), n, _ROW_BLOCK)
             loss = math.fsum(part[0] for part in parts) / n
             grad = np.sum([part[1] for part in parts], axis=0).ravel() / n
             return loss + 0.5 * float(theta @ (penalty * theta)), grad + penalty * theta
@@ -874,7 +882,8 @@ class DirichletCalibration(Calibrator):
         (absent classes: see the class docstring)."""
         self._require_fitted()
         p = check_probs(probs, n_classes=self.n_classes_)
-        return _dirichlet_apply(p, self.weights_, self.bias_, np.asarray(self.absent_classes_, dtype=np.int64))
+        absent = np.asarray(self.absent_classes_, dtype=np.int64)
+        return _by_row_blocks(lambda block: _dirichlet_apply(block, self.weights_, self.bias_, absent), p)
 
     def _state(self) -> dict:
         return {"weights": _float_list(self.weights_), "bias": _float_list(self.bias_),

@@ -84,7 +84,8 @@ def _calibrate(name: str, predictions: Predictions, truth: GroundTruth, val: np.
         # (density-aware calibration scores them leave-one-out)
         on_val = calibrator.fit_transform(predictions.probs[val], truth.labels[val],
                                           features=None if feats is None else feats[val])
-        calibrated = np.array(calibrator.transform(predictions.probs, features=feats), dtype=np.float64)
+        # a fresh array from transform: written in place, not copied (10^6 x K float64 = 104 MB)
+        calibrated = np.asarray(calibrator.transform(predictions.probs, features=feats), dtype=np.float64)
         calibrated[val] = on_val
     except SpbenchError as err:
         return None, str(err)

@@ -43,7 +43,6 @@ sys.path.insert(0, str(ROOT))
 from benchmark import metrics, stats  # noqa: E402
 from benchmark.vocabulary import load_vocabulary  # noqa: E402
 
-
 # --------------------------------------------------------------------------- data
 
 

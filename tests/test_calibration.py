@@ -614,3 +614,14 @@ def test_dc_large_path_with_an_absent_class(monkeypatch):
     assert dc.absent_classes_ == [2]
     out = dc.transform(probs)
     assert np.allclose(out.sum(axis=1), 1.0) and np.array_equal(out[:, 2], probs[:, 2])
+
+
+def test_transforms_by_row_blocks_equal_one_piece(monkeypatch):
+    rng = np.random.default_rng(14)
+    probs, labels = make_class_biased(rng, 1500, k=5)
+    ts = TemperatureScaling().fit(probs, labels)
+    dc = DirichletCalibration(reg_lambda=1.0, reg_mu=1.0).fit(probs, labels)
+    whole = ts.transform(probs), dc.transform(probs)
+    monkeypatch.setattr(cal, "TRANSFORM_BLOCK", 100)
+    assert np.array_equal(ts.transform(probs), whole[0])  # element-wise and row-wise: bit for bit
+    assert np.abs(dc.transform(probs) - whole[1]).max() < 1e-14  # a matrix product per block
