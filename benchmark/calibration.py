@@ -82,17 +82,21 @@ class NotFittedError(InvalidInputError):
 # --------------------------------------------------------------------------- validation
 
 
-def check_probs(probs, *, name: str = "probs", n_classes: int | None = None) -> np.ndarray:
+def check_probs(probs, *, name: str = "probs", n_classes: int | None = None,
+                keep_dtype: bool = False) -> np.ndarray:
     """Return ``probs`` as a float64 ``(N, K)`` array after the PROTOCOL §3 checks.
 
     Rejects a wrong shape, NaN/Inf, negative values and rows not summing to
     1 ± 1e-4; nothing is renormalised.  ``n_classes`` (if given) is the K the
-    calibrator was fitted with.
+    calibrator was fitted with.  ``keep_dtype``: return a floating input as it
+    is (checked in float64 block by block) instead of a float64 copy; the
+    transforms convert block by block (10^6 float32 rows: 104 MB less).
     """
     arr = np.asarray(probs)
     if arr.dtype == object or not (np.issubdtype(arr.dtype, np.number) or arr.dtype == bool):
         raise InvalidInputError(f"{name}: expected a numeric (N, K) array, found dtype {arr.dtype}")
-    arr = arr.astype(np.float64, copy=False)
+    if not (keep_dtype and np.issubdtype(arr.dtype, np.floating)):
+        arr = arr.astype(np.float64, copy=False)
     if arr.ndim != 2:
         raise InvalidInputError(
             f"{name}: expected a 2-D (N, K) array of probabilities, found shape {arr.shape}")
@@ -105,17 +109,22 @@ def check_probs(probs, *, name: str = "probs", n_classes: int | None = None) -> 
         raise InvalidInputError(
             f"{name}: the calibrator was fitted with {n_classes} classes, found {k} columns; "
             "use predictions over the same vocabulary")
-    bad = ~np.isfinite(arr).all(axis=1)
+    nonfinite, negative, sums = np.empty(n, dtype=bool), np.empty(n, dtype=bool), np.empty(n)
+    for s in range(0, n, TRANSFORM_BLOCK):  # row-wise, in float64, without a float64 copy of it all
+        block = arr[s:s + TRANSFORM_BLOCK].astype(np.float64, copy=False)
+        nonfinite[s:s + TRANSFORM_BLOCK] = ~np.isfinite(block).all(axis=1)
+        negative[s:s + TRANSFORM_BLOCK] = (block < 0).any(axis=1)
+        sums[s:s + TRANSFORM_BLOCK] = block.sum(axis=1)
+    bad = nonfinite
     if bad.any():
         raise InvalidInputError(
             f"{name}: rows {describe_ids(np.flatnonzero(bad))} contain NaN or Inf; "
             "expected finite probabilities")
-    bad = (arr < 0).any(axis=1)
+    bad = negative
     if bad.any():
         raise InvalidInputError(
             f"{name}: rows {describe_ids(np.flatnonzero(bad))} contain negative values; "
             "expected probabilities >= 0")
-    sums = arr.sum(axis=1)
     bad = np.abs(sums - 1.0) > ROW_SUM_TOLERANCE
     if bad.any():
         first = int(np.flatnonzero(bad)[0])
@@ -221,6 +230,10 @@ def _nll_rows(z: np.ndarray, labels: np.ndarray, *, with_probs: bool = True):
 #: size are transformed in one piece, exactly as before; larger ones block by
 #: block into one output (bounded temporaries at 10^6 rows, and in parallel).
 TRANSFORM_BLOCK = 65536
+
+
+def _f64(block: np.ndarray) -> np.ndarray:
+    return block.astype(np.float64, copy=False)
 
 
 def _by_row_blocks(fn, p: np.ndarray) -> np.ndarray:
@@ -501,8 +514,8 @@ class TemperatureScaling(Calibrator):
     def transform(self, probs, features=None) -> np.ndarray:
         """Calibrated float64 ``(N, K)`` probabilities ``softmax(log p / T)``."""
         self._require_fitted()
-        p = check_probs(probs, n_classes=self.n_classes_)
-        return _by_row_blocks(lambda block: _softmax_rows(_log_probs(block) / self.temperature_), p)
+        p = check_probs(probs, n_classes=self.n_classes_, keep_dtype=True)
+        return _by_row_blocks(lambda block: _softmax_rows(_log_probs(_f64(block)) / self.temperature_), p)
 
     def _state(self) -> dict:
         return {"temperature": self.temperature_, "nll": self.nll_, "at_bound": self.at_bound_,
@@ -881,9 +894,9 @@ class DirichletCalibration(Calibrator):
         """Calibrated float64 ``(N, K)`` probabilities ``softmax(W log p + b)``
         (absent classes: see the class docstring)."""
         self._require_fitted()
-        p = check_probs(probs, n_classes=self.n_classes_)
+        p = check_probs(probs, n_classes=self.n_classes_, keep_dtype=True)
         absent = np.asarray(self.absent_classes_, dtype=np.int64)
-        return _by_row_blocks(lambda block: _dirichlet_apply(block, self.weights_, self.bias_, absent), p)
+        return _by_row_blocks(lambda block: _dirichlet_apply(_f64(block), self.weights_, self.bias_, absent), p)
 
     def _state(self) -> dict:
         return {"weights": _float_list(self.weights_), "bias": _float_list(self.bias_),

@@ -190,7 +190,7 @@ def validate_output(
         raise InvalidPredictionsError(problems)
     return Predictions(
         sample_ids=ids,
-        probs=np.asarray(probs, dtype=np.float32),
+        probs=np.ascontiguousarray(probs, dtype=np.float32),  # row-major: row-wise work reads rows
         latency_ms=lat,
         features=None if feats is None else feats.astype(np.float32),
     )

@@ -41,15 +41,29 @@ class GroundTruth:
         return self.split == split
 
 
-def truth_hash(frame) -> str:
+def truth_hash(frame, *, unique_ids: bool | None = None) -> str:
     """SHA-256 of the truth table's content, independent of row order and file format.
 
     The digest covers the rows as ``"\t"``-joined strings, one ``"\n"``-ended
     line each, in sorted order (sample_id, split, object_type, grasp_type).
+    With unique sample ids (``unique_ids``; checked when None) the order is
+    that of the ids alone, and the text is hashed in chunks of rows rather than
+    built for all rows at once (10^6 rows: ~0.4 GB less at peak).
     """
-    rows = sorted(zip(*(frame[c].astype(str).tolist() for c in TRUTH_COLUMNS)))
-    # one update with the whole text = the same digest as one update per line
-    return hashlib.sha256(("\n".join(map("\t".join, rows)) + "\n").encode()).hexdigest()
+    columns = [frame[c].astype(str) for c in TRUTH_COLUMNS]
+    if unique_ids is None:
+        unique_ids = bool(columns[0].is_unique)
+    if not unique_ids:
+        rows = sorted(zip(*(col.tolist() for col in columns)))
+        return hashlib.sha256(("\n".join(map("\t".join, rows)) + "\n").encode()).hexdigest()
+    # Sorting strings by code point (Python's order) = by UTF-8 bytes (pyarrow's).
+    order = np.asarray(columns[0].argsort(), dtype=np.int64)
+    digest = hashlib.sha256()
+    for start in range(0, len(order), 65536):
+        take = order[start:start + 65536]
+        parts = [col.iloc[take].tolist() for col in columns]
+        digest.update(("\n".join(map("\t".join, zip(*parts))) + "\n").encode())
+    return digest.hexdigest()
 
 
 def truth_from_frame(frame, vocabulary: Vocabulary, *, source: str = "truth") -> GroundTruth:
@@ -86,7 +100,7 @@ def truth_from_frame(frame, vocabulary: Vocabulary, *, source: str = "truth") ->
         split=split,
         object_type=objects,
         labels=vocabulary.encode(grasp, source=source),
-        hash=truth_hash(frame.assign(split=split)),
+        hash=truth_hash(frame.assign(split=split), unique_ids=True),  # duplicates were rejected above
     )
 
 
@@ -126,11 +140,18 @@ def align(predictions: Predictions, truth: GroundTruth, *, required_splits=("val
     if problems:
         raise InvalidPredictionsError(problems)
     order = order.astype(np.int64)
-    sub_truth = GroundTruth(
-        sample_ids=truth.sample_ids[rows],
-        split=truth.split[rows],
-        object_type=truth.object_type[rows],
-        labels=truth.labels[rows],
-        hash=truth.hash,
-    )
+    if rows.size == len(truth):
+        sub_truth = truth  # every row is needed, in truth order: no copies
+    else:
+        sub_truth = GroundTruth(
+            sample_ids=truth.sample_ids[rows],
+            split=truth.split[rows],
+            object_type=truth.object_type[rows],
+            labels=truth.labels[rows],
+            hash=truth.hash,
+        )
+    if (order.size == len(predictions) and predictions.probs.flags.c_contiguous
+            and np.array_equal(order, np.arange(order.size))):
+        # already in truth order and row-major (what take() returns): share, do not copy
+        return predictions, sub_truth
     return predictions.take(order), sub_truth

@@ -176,3 +176,42 @@ def test_vocabulary_file(tmp_path):
 def test_v1_vocabulary():
     assert V1.n_classes == 13
     assert [g.feix for g in V1.grasp_types] == [1, 2, 3, 11, 12, 13, 14, 16, 17, 20, 22, 24, 25]
+
+
+def test_truth_hash_equals_the_plain_definition_with_awkward_strings():
+    """Sorted "\\t"-joined rows, one "\\n"-ended line each: the hash of the
+    definition, also when ids are unique (sorted by id alone, hashed in chunks)."""
+    import hashlib
+
+    from benchmark.truth import TRUTH_COLUMNS, truth_hash
+
+    rng = np.random.default_rng(0)
+    words = ["a", "ab", "B", "é", "ä", "10", "9", "a b", "Ω", "😀", "", "\uffff", "\U0001F600x"]
+    for trial in range(60):
+        n = int(rng.integers(1, 120))
+        ids = [f"{w}{i}" for i, w in enumerate(rng.choice(words, n))]
+        rng.shuffle(ids)
+        frame = pd.DataFrame({"sample_id": ids, "split": rng.choice(["val", "test"], n),
+                              "object_type": rng.choice(words, n) if trial % 3 else rng.integers(0, 9, n),
+                              "grasp_type": rng.choice(words, n)})
+        rows = sorted(zip(*(frame[c].astype(str).tolist() for c in TRUTH_COLUMNS)))
+        digest = hashlib.sha256()
+        for row in rows:
+            digest.update(("\t".join(row) + "\n").encode())
+        assert truth_hash(frame) == digest.hexdigest()
+        if len(set(ids)) == n:
+            assert truth_hash(frame, unique_ids=True) == digest.hexdigest()
+
+
+def test_align_shares_arrays_when_already_in_truth_order():
+    vocab = load_vocabulary("v1")
+    frame = pd.DataFrame({"sample_id": ["a", "b", "c"], "split": ["val", "test", "val"],
+                          "object_type": ["x", "y", "x"], "grasp_type": [vocab.ids[0], vocab.ids[1], vocab.ids[0]]})
+    truth = truth_from_frame(frame, vocab)
+    probs = np.full((3, vocab.n_classes), 1 / vocab.n_classes)
+    preds = validate_output(probs, ["a", "b", "c"], n_classes=vocab.n_classes)
+    same_preds, same_truth = align(preds, truth)
+    assert same_preds is preds and same_truth is truth
+    shuffled = validate_output(probs, ["c", "a", "b"], n_classes=vocab.n_classes)
+    moved, _ = align(shuffled, truth)
+    assert moved.sample_ids.tolist() == ["a", "b", "c"]
