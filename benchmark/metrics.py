@@ -87,8 +87,8 @@ def predict_with_confidence(probs) -> tuple[np.ndarray, np.ndarray]:
 def confidence_and_correct(probs, labels) -> tuple[np.ndarray, np.ndarray]:
     """(S(x), argmax == label) per row, without an argmax where the row maximum is unique.
 
-    ``np.argmax`` along a short last axis pays a per-row call; here the block
-    is transposed once so that the maximum over K columns is K−1 contiguous
+    ``np.argmax`` along a short last axis pays a per-row call; here a float32
+    block is transposed once so that the maximum over K columns is K−1 contiguous
     ``np.maximum`` passes.  Where every row's maximum is unique, the argmax is
     the label exactly when the label's probability equals the maximum; a
     block with any tie at the maximum (or a NaN) takes ``np.argmax`` instead,
@@ -97,6 +97,10 @@ def confidence_and_correct(probs, labels) -> tuple[np.ndarray, np.ndarray]:
     probs = np.asarray(probs)
     labels = np.asarray(labels)
     n, k = probs.shape
+    if probs.dtype.itemsize > 4:
+        # float64: the transposed copy costs as much as the argmax it saves (measured)
+        pred, conf = predict_with_confidence(probs)
+        return conf, pred == labels
     columns = np.ascontiguousarray(probs.T)  # (K, n)
     conf = columns[0].copy()
     for j in range(1, k):

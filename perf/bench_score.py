@@ -90,6 +90,7 @@ def load_module(tree: Path, name: str):
     other benchmark modules resolve to the current package)."""
     spec = importlib.util.spec_from_file_location(f"baseline_{name}", tree / "benchmark" / f"{name}.py")
     module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # dataclasses look their module up
     spec.loader.exec_module(module)
     return module
 
