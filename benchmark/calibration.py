@@ -727,7 +727,8 @@ def _fit_dirichlet_large(x: np.ndarray, labels: np.ndarray, k: int, lam: float, 
     small = _DirichletProblem(x[np.ix_(sub, present)], relabel[labels[sub]], present.size)
     theta0, _ = small.fit(lam, mu, tight=False, max_iter=max_iter)
     hessian = small._data_hessian(theta0)
-    problem = _DirichletProblem(x[:, present], relabel[labels], present.size, blocked=True)
+    x_present = x if present.size == k else x[:, present]  # no copy when every class is present
+    problem = _DirichletProblem(x_present, relabel[labels], present.size, blocked=True)
     theta, converged = problem.fit(lam, mu, theta0, tight=True, max_iter=max_iter, hessian=hessian)
     w_sub, b_sub = problem.split(theta)
     w[np.ix_(present, present)] = w_sub

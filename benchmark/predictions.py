@@ -100,7 +100,8 @@ def probability_problems(
     inf_rows = np.isinf(values).any(axis=1)
     finite = ~(nan_rows | inf_rows)
     neg_rows = finite & (values < 0).any(axis=1)
-    sums = np.where(finite[:, None], values, 0.0).sum(axis=1)
+    # all rows finite (the usual case): the same sums without a masked copy of the matrix
+    sums = (values if finite.all() else np.where(finite[:, None], values, 0.0)).sum(axis=1)
     bad_sum = finite & ~neg_rows & (np.abs(sums - 1.0) > tolerance)
     checks = [
         (nan_rows, "contain NaN"),
@@ -202,6 +203,18 @@ def features_sidecar(path: str | Path) -> Path:
     return path.with_name(path.name.split(".")[0] + ".features.npy")
 
 
+def release_table_memory() -> None:
+    """Hand the memory of dropped tables back to the system.
+
+    pandas' Arrow-backed columns live in pyarrow's memory pool, which keeps
+    freed blocks for reuse: after a 10^6-row table is read and dropped that is
+    0.1-0.15 GB the scorer's peak would carry on top of everything after it.
+    """
+    import pyarrow as pa
+
+    pa.default_memory_pool().release_unused()
+
+
 def read_table(path: str | Path, *, kind: str, error=InvalidPredictionsError):
     """Read a CSV or Parquet file into a DataFrame, with a clear error if unreadable."""
     import pandas as pd
@@ -287,7 +300,11 @@ def read_predictions(path: str | Path, vocabulary: Vocabulary) -> Predictions:
             features = np.load(sidecar, allow_pickle=False)
         except Exception as exc:
             raise InvalidPredictionsError(f"{sidecar}: cannot read features ({exc})") from None
-    return predictions_from_frame(frame, vocabulary, source=str(path), features=features)
+    try:
+        return predictions_from_frame(frame, vocabulary, source=str(path), features=features)
+    finally:
+        del frame
+        release_table_memory()
 
 
 def predictions_to_frame(predictions: Predictions, vocabulary: Vocabulary, *, with_features: bool = True):

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from benchmark.errors import InvalidPredictionsError, InvalidTruthError, describe_ids
-from benchmark.predictions import Predictions, duplicate_values, read_table
+from benchmark.predictions import Predictions, duplicate_values, read_table, release_table_memory
 from benchmark.vocabulary import Vocabulary
 
 TRUTH_COLUMNS = ("sample_id", "split", "object_type", "grasp_type")
@@ -107,7 +107,11 @@ def truth_from_frame(frame, vocabulary: Vocabulary, *, source: str = "truth") ->
 def read_truth(path: str | Path, vocabulary: Vocabulary) -> GroundTruth:
     """Read and validate a ground-truth file (CSV or Parquet)."""
     frame = read_table(path, kind="ground-truth", error=InvalidTruthError)
-    return truth_from_frame(frame, vocabulary, source=str(path))
+    try:
+        return truth_from_frame(frame, vocabulary, source=str(path))
+    finally:
+        del frame
+        release_table_memory()  # the table's Arrow buffers, kept by pyarrow's pool otherwise
 
 
 def align(predictions: Predictions, truth: GroundTruth, *, required_splits=("val", "test"),
