@@ -100,7 +100,8 @@ def probability_problems(
     inf_rows = np.isinf(values).any(axis=1)
     finite = ~(nan_rows | inf_rows)
     neg_rows = finite & (values < 0).any(axis=1)
-    sums = np.where(finite[:, None], values, 0.0).sum(axis=1)
+    # all rows finite (the usual case): the same sums without a masked copy of the matrix
+    sums = (values if finite.all() else np.where(finite[:, None], values, 0.0)).sum(axis=1)
     bad_sum = finite & ~neg_rows & (np.abs(sums - 1.0) > tolerance)
     checks = [
         (nan_rows, "contain NaN"),
@@ -121,6 +122,19 @@ def probability_problems(
     return problems
 
 
+def duplicate_values(values) -> np.ndarray:
+    """The values that occur more than once, sorted and each listed once (what
+    ``np.unique(values, return_counts=True)`` finds with a count above 1), by
+    one hash pass instead of sorting all N strings."""
+    import pandas as pd
+
+    values = np.asarray(values)
+    if len(pd.unique(values)) == len(values):  # the usual case: all distinct
+        return values[:0]
+    repeated = pd.Series(values, copy=False).duplicated(keep=False).to_numpy()
+    return np.unique(values[repeated])
+
+
 def id_problems(sample_ids, *, source: str = "predictions") -> list[str]:
     """Problems with the sample ids themselves: empty, missing or duplicated."""
     ids = np.asarray(sample_ids).astype(str)
@@ -130,8 +144,7 @@ def id_problems(sample_ids, *, source: str = "predictions") -> list[str]:
     empty = (ids == "") | (ids == "nan") | (ids == "None")
     if empty.any():
         problems.append(f"{source}: {int(empty.sum())} rows have an empty sample_id")
-    uniq, counts = np.unique(ids, return_counts=True)
-    dup = uniq[counts > 1]
+    dup = duplicate_values(ids)
     if len(dup):
         problems.append(f"{source}: duplicate sample ids {describe_ids(dup)}; expected each sample once")
     return problems
@@ -178,7 +191,7 @@ def validate_output(
         raise InvalidPredictionsError(problems)
     return Predictions(
         sample_ids=ids,
-        probs=np.asarray(probs, dtype=np.float32),
+        probs=np.ascontiguousarray(probs, dtype=np.float32),  # row-major: row-wise work reads rows
         latency_ms=lat,
         features=None if feats is None else feats.astype(np.float32),
     )
@@ -188,6 +201,18 @@ def features_sidecar(path: str | Path) -> Path:
     """Where the optional features ``.npy`` of a predictions file lives."""
     path = Path(path)
     return path.with_name(path.name.split(".")[0] + ".features.npy")
+
+
+def release_table_memory() -> None:
+    """Hand the memory of dropped tables back to the system.
+
+    pandas' Arrow-backed columns live in pyarrow's memory pool, which keeps
+    freed blocks for reuse: after a 10^6-row table is read and dropped that is
+    0.1-0.15 GB the scorer's peak would carry on top of everything after it.
+    """
+    import pyarrow as pa
+
+    pa.default_memory_pool().release_unused()
 
 
 def read_table(path: str | Path, *, kind: str, error=InvalidPredictionsError):
@@ -278,7 +303,11 @@ def read_predictions(path: str | Path, vocabulary: Vocabulary) -> Predictions:
             features = np.load(sidecar, allow_pickle=False)
         except Exception as exc:
             raise InvalidPredictionsError(f"{sidecar}: cannot read features ({exc})") from None
-    return predictions_from_frame(frame, vocabulary, source=str(path), features=features)
+    try:
+        return predictions_from_frame(frame, vocabulary, source=str(path), features=features)
+    finally:
+        del frame
+        release_table_memory()
 
 
 def predictions_to_frame(predictions: Predictions, vocabulary: Vocabulary, *, with_features: bool = True):

@@ -84,7 +84,8 @@ def _calibrate(name: str, predictions: Predictions, truth: GroundTruth, val: np.
         # (density-aware calibration scores them leave-one-out)
         on_val = calibrator.fit_transform(predictions.probs[val], truth.labels[val],
                                           features=None if feats is None else feats[val])
-        calibrated = np.array(calibrator.transform(predictions.probs, features=feats), dtype=np.float64)
+        # a fresh array from transform: written in place, not copied (10^6 x K float64 = 104 MB)
+        calibrated = np.asarray(calibrator.transform(predictions.probs, features=feats), dtype=np.float64)
         calibrated[val] = on_val
     except SpbenchError as err:
         return None, str(err)
@@ -130,10 +131,18 @@ def label_noise_by_split(truth: GroundTruth, vocabulary: Vocabulary) -> dict:
     return out
 
 
-def _side_metrics(probs, labels, n_bins) -> dict:
-    out = metrics.calibration_summary(probs, labels, n_bins)
+def _side_metrics(probs, labels, n_bins) -> tuple[dict, metrics.Reliability]:
+    """The ``calibration_summary`` numbers plus accuracy, and the reliability
+    table (computed once: the MCE is its largest gap)."""
+    table = metrics.reliability(probs, labels, n_bins)
+    out = {
+        "expected_calibration_error": metrics.expected_calibration_error(probs, labels, n_bins),
+        "maximum_calibration_error": float(np.nanmax(table.gap)),
+        "brier_score": metrics.brier_score(probs, labels),
+        "negative_log_likelihood": metrics.negative_log_likelihood(probs, labels),
+    }
     out["accuracy"] = metrics.accuracy(probs, labels)
-    return out
+    return out, table
 
 
 def score(predictions: Predictions, truth: GroundTruth, vocabulary: Vocabulary,
@@ -146,10 +155,13 @@ def score(predictions: Predictions, truth: GroundTruth, vocabulary: Vocabulary,
     labels = truth.labels
     k = vocabulary.n_classes
     masks = {split: truth.mask(split) for split in SIDES}
-    # cluster bootstrap: object types by default, groups where the truth has them (PROTOCOL §8)
+    # cluster bootstrap: object types by default, groups where the truth has them (PROTOCOL §8);
+    # coded as integers once (sorting 10^6 strings per use was slow)
     cluster_name = None if config.bootstrap_unit != "object" else (
         "group" if truth.groups is not None else "object_type")
-    clusters = None if cluster_name is None else (truth.groups if cluster_name == "group" else truth.object_type)
+    object_codes = stats.cluster_codes(truth.object_type)
+    clusters = None if cluster_name is None else (
+        stats.cluster_codes(truth.groups) if cluster_name == "group" else object_codes)
 
     result = ScoreResult(summary={}, truth=truth, predictions=preds)
     # kept float32 as read: bin edges and θ are compared in the probabilities' own type
@@ -182,19 +194,19 @@ def score(predictions: Predictions, truth: GroundTruth, vocabulary: Vocabulary,
         result.confusion[split] = metrics.confusion_matrix(labels[m], pred, k)
         per_side[split] = {
             "n": n,
-            "n_object_types": int(len(np.unique(truth.object_type[m]))),
+            "n_object_types": int(len(np.unique(object_codes[m]))),
             "per_class_recall": dict(zip(vocabulary.ids, metrics.per_class_recall(labels[m], pred, k))),
         }
         for name, probs in result.probs.items():
             side_probs = probs[m]
-            entry = _side_metrics(side_probs, labels[m], config.n_bins)
-            conf = metrics.confidence(side_probs)
-            ok = (metrics.predict(side_probs) == labels[m]).astype(np.float64)
+            entry, table = _side_metrics(side_probs, labels[m], config.n_bins)
+            conf, ok = metrics.confidence_and_correct(side_probs, labels[m])
+            ok = ok.astype(np.float64)
             entry["expected_calibration_error_interval"] = stats.bootstrap_ece(
                 conf, ok, n_bins=config.n_bins, plan=plan, level=config.confidence).to_dict()
             entry["fitted_on_this_split"] = name != "raw" and split == "val"
             calibration.setdefault(name, {"available": True}).setdefault("sides", {})[side] = entry
-            result.reliability[(name, split)] = metrics.reliability(side_probs, labels[m], config.n_bins)
+            result.reliability[(name, split)] = table
 
     calibration.setdefault("raw", {}).update({"available": True})
     result.summary = {

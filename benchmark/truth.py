@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from benchmark.errors import InvalidPredictionsError, InvalidTruthError, describe_ids
-from benchmark.predictions import Predictions, read_table
+from benchmark.predictions import Predictions, duplicate_values, read_table, release_table_memory
 from benchmark.vocabulary import Vocabulary
 
 TRUTH_COLUMNS = ("sample_id", "split", "object_type", "grasp_type")
@@ -47,12 +47,28 @@ class GroundTruth:
         return self.split == split
 
 
-def truth_hash(frame) -> str:
-    """SHA-256 of the truth table's content, independent of row order and file format."""
-    rows = sorted(zip(*(frame[c].astype(str).tolist() for c in TRUTH_COLUMNS)))
+def truth_hash(frame, *, unique_ids: bool | None = None) -> str:
+    """SHA-256 of the truth table's content, independent of row order and file format.
+
+    The digest covers the rows as ``"\t"``-joined strings, one ``"\n"``-ended
+    line each, in sorted order (sample_id, split, object_type, grasp_type).
+    With unique sample ids (``unique_ids``; checked when None) the order is
+    that of the ids alone, and the text is hashed in chunks of rows rather than
+    built for all rows at once (10^6 rows: ~0.4 GB less at peak).
+    """
+    columns = [frame[c].astype(str) for c in TRUTH_COLUMNS]
+    if unique_ids is None:
+        unique_ids = bool(columns[0].is_unique)
+    if not unique_ids:
+        rows = sorted(zip(*(col.tolist() for col in columns)))
+        return hashlib.sha256(("\n".join(map("\t".join, rows)) + "\n").encode()).hexdigest()
+    # Sorting strings by code point (Python's order) = by UTF-8 bytes (pyarrow's).
+    order = np.asarray(columns[0].argsort(), dtype=np.int64)
     digest = hashlib.sha256()
-    for row in rows:
-        digest.update(("\t".join(row) + "\n").encode())
+    for start in range(0, len(order), 65536):
+        take = order[start:start + 65536]
+        parts = [col.iloc[take].tolist() for col in columns]
+        digest.update(("\n".join(map("\t".join, zip(*parts))) + "\n").encode())
     return digest.hexdigest()
 
 
@@ -74,9 +90,9 @@ def truth_from_frame(frame, vocabulary: Vocabulary, *, source: str = "truth") ->
     if problems:
         raise InvalidTruthError(problems)
     ids = frame["sample_id"].astype(str).to_numpy()
-    uniq, counts = np.unique(ids, return_counts=True)
-    if (counts > 1).any():
-        problems.append(f"{source}: duplicate sample ids {describe_ids(uniq[counts > 1])}")
+    duplicates = duplicate_values(ids)
+    if len(duplicates):
+        problems.append(f"{source}: duplicate sample ids {describe_ids(duplicates)}")
     split = frame["split"].astype(str).str.strip().str.lower().to_numpy()
     bad_split = ~np.isin(split, SPLITS)
     if bad_split.any():
@@ -108,7 +124,7 @@ def truth_from_frame(frame, vocabulary: Vocabulary, *, source: str = "truth") ->
         split=split,
         object_type=objects,
         labels=vocabulary.encode(grasp, source=source),
-        hash=truth_hash(frame.assign(split=split)),
+        hash=truth_hash(frame.assign(split=split), unique_ids=True),  # duplicates were rejected above
         groups=groups,
         focus=focus,
     )
@@ -117,7 +133,11 @@ def truth_from_frame(frame, vocabulary: Vocabulary, *, source: str = "truth") ->
 def read_truth(path: str | Path, vocabulary: Vocabulary) -> GroundTruth:
     """Read and validate a ground-truth file (CSV or Parquet)."""
     frame = read_table(path, kind="ground-truth", error=InvalidTruthError)
-    return truth_from_frame(frame, vocabulary, source=str(path))
+    try:
+        return truth_from_frame(frame, vocabulary, source=str(path))
+    finally:
+        del frame
+        release_table_memory()  # the table's Arrow buffers, kept by pyarrow's pool otherwise
 
 
 def align(predictions: Predictions, truth: GroundTruth, *, required_splits=("val", "test"),
@@ -129,12 +149,17 @@ def align(predictions: Predictions, truth: GroundTruth, *, required_splits=("val
     an error, so a file scored against the wrong split is caught).  Returns
     both restricted to the rows of ``required_splits``, in truth order.
     """
+    import pandas as pd
+
     pred_ids = predictions.sample_ids
-    truth_pos = {sid: i for i, sid in enumerate(truth.sample_ids)}
-    extra = [sid for sid in pred_ids if sid not in truth_pos]
+    # Index lookups (hash tables) instead of Python dicts: ids are unique on both sides.
+    truth_index = pd.Index(truth.sample_ids)
+    pred_index = pd.Index(pred_ids)
+    extra = pred_ids[truth_index.get_indexer(pred_ids) < 0].tolist()
     needed = np.isin(truth.split, required_splits)
-    pred_pos = {sid: i for i, sid in enumerate(pred_ids)}
-    missing = [sid for sid in truth.sample_ids[needed] if sid not in pred_pos]
+    rows = np.flatnonzero(needed)
+    order = pred_index.get_indexer(truth.sample_ids[rows])
+    missing = truth.sample_ids[rows][order < 0].tolist()
     problems = []
     if missing:
         problems.append(f"{source}: missing predictions for samples {describe_ids(missing)} of splits "
@@ -144,15 +169,21 @@ def align(predictions: Predictions, truth: GroundTruth, *, required_splits=("val
                         "(wrong split or dataset?)")
     if problems:
         raise InvalidPredictionsError(problems)
-    rows = np.flatnonzero(needed)
-    order = np.fromiter((pred_pos[s] for s in truth.sample_ids[rows]), dtype=np.int64, count=len(rows))
-    sub_truth = GroundTruth(
-        sample_ids=truth.sample_ids[rows],
-        split=truth.split[rows],
-        object_type=truth.object_type[rows],
-        labels=truth.labels[rows],
-        hash=truth.hash,
-        groups=None if truth.groups is None else truth.groups[rows],
-        focus=truth.focus,
-    )
+    order = order.astype(np.int64)
+    if rows.size == len(truth):
+        sub_truth = truth  # every row is needed, in truth order: no copies
+    else:
+        sub_truth = GroundTruth(
+            sample_ids=truth.sample_ids[rows],
+            split=truth.split[rows],
+            object_type=truth.object_type[rows],
+            labels=truth.labels[rows],
+            hash=truth.hash,
+            groups=None if truth.groups is None else truth.groups[rows],
+            focus=truth.focus,
+        )
+    if (order.size == len(predictions) and predictions.probs.flags.c_contiguous
+            and np.array_equal(order, np.arange(order.size))):
+        # already in truth order and row-major (what take() returns): share, do not copy
+        return predictions, sub_truth
     return predictions.take(order), sub_truth

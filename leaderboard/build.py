@@ -263,7 +263,7 @@ def write_model_figures(site: Path, submission) -> dict:
 def _figure_svg(fig) -> str:
     import io
 
-    from benchmark.reports.figures import _pyplot
+    from benchmark.reports.figures import pyplot as _pyplot
 
     buffer = io.StringIO()
     fig.savefig(buffer, format="svg")

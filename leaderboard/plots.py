@@ -16,7 +16,7 @@ from __future__ import annotations
 import io
 import math
 
-from benchmark.reports.figures import _pyplot
+from benchmark.reports.figures import pyplot as _pyplot
 
 PALETTE = ("#1f5fbf", "#c2410c", "#15803d", "#7e22ce", "#b91c1c", "#0e7490", "#a16207", "#4d7c0f")
 

@@ -19,7 +19,8 @@ CALIBRATOR_TITLES = {
 }
 
 
-def _pyplot():
+def pyplot():
+    """matplotlib.pyplot with the Agg backend (imported on first use)."""
     import matplotlib
 
     matplotlib.use("Agg", force=True)
@@ -29,20 +30,26 @@ def _pyplot():
 
 
 def save_figure(fig, stem: str | Path, formats=("png", "svg")) -> list[Path]:
-    """Save ``fig`` as ``stem.png`` and ``stem.svg`` atomically, then close it."""
-    plt = _pyplot()
+    """Save ``fig`` as ``stem.png`` and ``stem.svg`` atomically, then close it.
+
+    The figures here are laid out with ``tight_layout`` when built, so they are
+    saved at their own size with that layout frozen: ``bbox_inches="tight"``,
+    or a layout engine left on the figure, makes ``savefig`` draw every figure
+    twice per format (measured: half of the figures' time).
+    """
+    plt = pyplot()
+    fig.set_layout_engine(None)  # positions stay as tight_layout left them
     paths = []
     for fmt in formats:
         target = Path(f"{stem}.{fmt}")
-        paths.append(write_with(target, lambda tmp, fmt=fmt: fig.savefig(tmp, format=fmt, dpi=150,
-                                                                         bbox_inches="tight")))
+        paths.append(write_with(target, lambda tmp, fmt=fmt: fig.savefig(tmp, format=fmt, dpi=150)))
     plt.close(fig)
     return paths
 
 
 def reliability_diagram(table: Reliability, *, title: str, ece: float, ax=None):
     """Bars of accuracy per confidence bin against the diagonal, with bin counts."""
-    plt = _pyplot()
+    plt = pyplot()
     fig = None
     if ax is None:
         fig, ax = plt.subplots(figsize=(4.2, 4.2))
@@ -70,7 +77,7 @@ def reliability_diagram(table: Reliability, *, title: str, ece: float, ax=None):
 
 def reliability_grid(tables: dict[str, tuple[Reliability, float]], *, side: str):
     """One panel per calibrator ('raw' first), as the paper's Fig. 16."""
-    plt = _pyplot()
+    plt = pyplot()
     n = len(tables)
     fig, axes = plt.subplots(1, n, figsize=(4.0 * n, 4.3), squeeze=False)
     for ax, (name, (table, ece)) in zip(axes[0], tables.items()):
@@ -81,7 +88,7 @@ def reliability_grid(tables: dict[str, tuple[Reliability, float]], *, side: str)
 
 def confusion_figure(matrix: np.ndarray, names, *, title: str):
     """Row-normalised confusion matrix (true class rows, predicted columns) with counts."""
-    plt = _pyplot()
+    plt = pyplot()
     k = len(names)
     support = matrix.sum(axis=1, keepdims=True)
     with np.errstate(invalid="ignore", divide="ignore"):
