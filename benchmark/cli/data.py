@@ -27,7 +27,10 @@ def data():
               help="Share of samples whose gaze falls off the target.")
 @click.option("--force", is_flag=True, help="Regenerate a directory made with other settings.")
 @click.option("--no-progress", is_flag=True, help="Hide the progress bar.")
-def generate_cmd(size, seed, appearance, out, workers, off_target_share, force, no_progress):
+@click.option("--executor", default="local", show_default=True,
+              help="local (a process pool of --workers), or ray[:ADDRESS]: every chunk a Ray task writing into "
+                   "--out, which all workers must see (docs/scaling.md). Same files either way.")
+def generate_cmd(size, seed, appearance, out, workers, off_target_share, force, no_progress, executor):
     """Render GraspSynth images and write DIR/metadata.parquet (resumable)."""
     import time
 
@@ -41,7 +44,13 @@ def generate_cmd(size, seed, appearance, out, workers, off_target_share, force, 
 
     require_modules(("pybullet", "PIL"), "rendering GraspSynth")
     check_writable_dir(Path(target))
-    generate(target, config, workers=workers, progress=not no_progress, force=force)
+    from benchmark.executors import generate_on_ray, parse_executor
+
+    spec = parse_executor(executor)
+    if spec.is_local:
+        generate(target, config, workers=workers, progress=not no_progress, force=force)
+    else:
+        generate_on_ray(spec, target, config, progress=not no_progress, force=force)
     frame = load_metadata(target)
     click.echo(f"{len(frame)} samples, {frame['object_type'].nunique()} object types, "
                f"{frame['grasp_type'].nunique()} grasp types in {target} ({time.perf_counter() - start:.1f} s)")

@@ -178,6 +178,23 @@ def scoring_options(command):
         help="Bootstrap resamples for the 95% intervals of the scores (passed to `spbench score`).")(command)
 
 
+def executor_options(command):
+    """``--executor``, ``--shards``, ``--cpus-per-shard``, ``--gpus-per-shard`` (benchmark.executors)."""
+    for option in reversed([
+        click.option("--executor", default="local", show_default=True,
+                     help="local, or ray[:ADDRESS]: --shards tasks on a Ray cluster, each running this command "
+                          "with --shard i/n into OUT/shards/i, then merged into OUT (docs/scaling.md)."),
+        click.option("--shards", type=click.IntRange(min=1), default=2, show_default=True,
+                     help="With --executor ray: shards (tasks) to cut the work into."),
+        click.option("--cpus-per-shard", type=float, default=1.0, show_default=True,
+                     help="With --executor ray: CPUs each shard task declares."),
+        click.option("--gpus-per-shard", type=float, default=0.0, show_default=True,
+                     help="With --executor ray: GPUs each shard task declares (Ray sets CUDA_VISIBLE_DEVICES)."),
+    ]):
+        command = option(command)
+    return command
+
+
 @click.command("evaluate")
 @click.argument("model")
 @click.option("--dataset", help="Built-in dataset (default graspsynth-v1 unless --manifest/--samples).")
@@ -232,10 +249,11 @@ def scoring_options(command):
 @click.option("--no-figures", is_flag=True, help="Score without the PNG/SVG figures (passed to `spbench score`).")
 @click.option("--quiet", is_flag=True,
               help="No progress bars, here or in the model process (sets SPBENCH_QUIET=1 and TQDM_DISABLE=1 there).")
+@executor_options
 def evaluate(model, dataset, split, size, manifest, mapping, split_column, samples_path, truth, out_dir, splits,
              batch_size, timeout, load_timeout, fit_timeout, allow_network, shard, force, no_score, bootstrap,
              calibrators, no_fit, latency_samples, latency_threads, seed, options, vocabulary, no_generate,
-             image_cache, no_figures, quiet):
+             image_cache, no_figures, quiet, executor, shards, cpus_per_shard, gpus_per_shard):
     """Run MODEL on the validation and test splits and score it.
 
     MODEL is a registered name (`spbench models list`), 'module:Class' or
@@ -256,6 +274,11 @@ def evaluate(model, dataset, split, size, manifest, mapping, split_column, sampl
     split_names = _split_list(splits)
     frame, info = load_run_samples(dataset, split, size, manifest, samples_path, not no_generate, mapping=mapping,
                                    vocabulary=vocabulary, split_column=split_column)
+    if executor != "local":  # the data is ready (rendered here once); every shard is a Ray task (docs/scaling.md)
+        _evaluate_on_executor(executor, shard_tuple, shards, cpus_per_shard, gpus_per_shard, force)
+        if not no_score:
+            _score_merged(Path(out_dir), truth, vocabulary or "v1", bootstrap, calibrators, no_figures)
+        return
     vocab = info.pop("vocabulary_object", None) or load_vocabulary(vocabulary or "v1")
     split_obj = info.pop("split_object", None)
     with quiet_model_process(quiet):
@@ -278,6 +301,29 @@ def evaluate(model, dataset, split, size, manifest, mapping, split_column, sampl
         split_path, truth = write_run_truth(Path(out_dir), frame, split_obj)
     run_scoring(Path(out_dir), truth=truth, dataset_info=info, vocabulary=run_vocabulary_argument(out_dir, vocab),
                 force=True, bootstrap=bootstrap, calibrators=calibrators, split=split_path, figures=not no_figures)
+
+
+def _evaluate_on_executor(executor, shard_tuple, shards, cpus_per_shard, gpus_per_shard, force) -> None:
+    from benchmark.executors import command_args, evaluate_on_ray, parse_executor
+
+    spec = parse_executor(executor)
+    if shard_tuple is not None:
+        raise InvalidInputError("--shard i/n runs one shard here; with --executor ray use --shards N instead")
+    ctx = click.get_current_context()
+    args = ["evaluate", *command_args(ctx, drop=("out_dir", "shard", "no_score", "force", "executor", "shards",
+                                                  "cpus_per_shard", "gpus_per_shard", "bootstrap", "calibrators",
+                                                  "no_figures", "truth"))]
+    evaluate_on_ray(spec, args, ctx.params["out_dir"], shards=shards, cpus_per_shard=cpus_per_shard,
+                    gpus_per_shard=gpus_per_shard, force=force, echo=click.echo)
+    click.echo(f"merged {shards} shards into {Path(ctx.params['out_dir']) / 'predictions.parquet'}")
+
+
+def _score_merged(out_dir: Path, truth, vocabulary, bootstrap, calibrators, no_figures) -> None:
+    import json
+
+    run = json.loads((out_dir / "run.json").read_text())
+    run_scoring(out_dir, truth=truth, dataset_info=run.get("dataset") or {}, vocabulary=vocabulary, force=True,
+                bootstrap=bootstrap, calibrators=calibrators, figures=not no_figures)
 
 
 @contextmanager

@@ -451,8 +451,13 @@ def default_workers() -> int:
 
 
 def generate(out_dir: str | Path, config: GenerationConfig | None = None, *, workers: int | None = None,
-             progress: bool = True, force: bool = False) -> Path:
+             progress: bool = True, force: bool = False, executor=None) -> Path:
     """Generate (or finish generating) a GraspSynth directory; return its path.
+
+    ``executor``: None renders the chunks in a local process pool of ``workers``;
+    else an object whose ``map_unordered(fn, jobs)`` yields ``(position, fn(job))``
+    as jobs finish (:class:`benchmark.executors.RayChunkMap`).  The files are the
+    same either way.
 
     Resumable: chunks whose partial metadata and image hashes check out are
     skipped.  ``metadata.parquet`` is written atomically once every chunk is
@@ -506,7 +511,11 @@ def generate(out_dir: str | Path, config: GenerationConfig | None = None, *, wor
     bar = tqdm(total=len(items), initial=len(items) - sum(len(chunks[k]) for k in todo), unit="img",
                desc=f"graspsynth {config.size}", disable=not progress)
     try:
-        if workers == 1 or len(jobs) <= 1:
+        if executor is not None:
+            for position, rows in executor.map_unordered(_chunk_job, jobs):
+                write_table_atomic(part_paths[todo[position]], pd.DataFrame(rows))
+                bar.update(len(rows))
+        elif workers == 1 or len(jobs) <= 1:
             results = map(_chunk_job, jobs)
             for k, rows in zip(todo, results):
                 write_table_atomic(part_paths[k], pd.DataFrame(rows))
