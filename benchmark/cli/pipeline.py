@@ -27,7 +27,10 @@ def _csv(value: str) -> tuple[str, ...]:
               help="Bootstrap resamples of the HGN intervals.")
 @click.option("--batch-size", type=int, default=32, show_default=True, help="Samples per predict() call.")
 @click.option("--force", is_flag=True, help="Redo every step instead of keeping finished ones.")
-def pipeline(out, size, seeds, models, edge, cloud, latency, n_resamples, batch_size, force):
+@click.option("--executor", default="local", show_default=True,
+              help="local, or ray[:ADDRESS]: data, each model × seed run and each HGN scoring as Ray tasks "
+                   "(in that order of dependency); submissions and the site are built here (docs/scaling.md).")
+def pipeline(out, size, seeds, models, edge, cloud, latency, n_resamples, batch_size, force, executor):
     """Run the main job on the embedded GraspSynth dataset.
 
     Renders (or reuses) the dataset, evaluates each baseline on every split
@@ -45,7 +48,7 @@ def pipeline(out, size, seeds, models, edge, cloud, latency, n_resamples, batch_
         raise InvalidInputError(f"--seeds {seeds!r}: expected integers such as 0,1,2") from None
     config = PipelineConfig(out=out, size=size, seeds=seed_list, models=_csv(models), edge=edge,
                             cloud=cloud, latency=latency, n_resamples=n_resamples, batch_size=batch_size,
-                            force=force)
+                            force=force, executor=executor)
     result = run_pipeline(config, echo=click.echo)
     click.echo("")
     for line in summary_lines(result):
