@@ -22,9 +22,9 @@ def test_predictions_example_is_valid():
 
 def test_ci_runs_the_readme_test_command():
     ci = (README.parent / ".ci" / "run").read_text()
-    readme_cmd = "python -m pip install -e '.[dev,data,models]' && python -m pytest"
+    readme_cmd = "python -m pip install -e '.[dev,data,models,ray]' && python -m pytest"
     assert readme_cmd in README.read_text()
-    assert "-e '.[dev,data,models]'" in ci and "python -m pytest" in ci
+    assert "-e '.[dev,data,models,ray]'" in ci and "python -m pytest" in ci
 
 
 def test_split_files_ship_with_the_wheel():
