@@ -31,6 +31,7 @@ COMMANDS: dict[str, str] = {
     "submit": "benchmark.cli.submit:submit",
     "leaderboard": "benchmark.cli.submit:leaderboard",
     "pipeline": "benchmark.cli.pipeline:pipeline",
+    "slurm-script": "benchmark.cli.slurm:slurm_script",
 }
 
 
