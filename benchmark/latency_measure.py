@@ -50,6 +50,7 @@ class LatencyResult:
     sample_ids: tuple[str, ...]
     warmup: int
     threads: int
+    timer: str = "perf_counter_ns"
 
     @property
     def median_ms(self) -> float:
@@ -73,6 +74,7 @@ class LatencyResult:
             "n_samples": len(self.raw_ms),
             "warmup": self.warmup,
             "threads": self.threads,
+            "timer": self.timer,
             "median_ms": self.median_ms,
             "p95_ms": self.p95_ms,
             "mean_ms": self.mean_ms,
@@ -123,25 +125,33 @@ def pinned_threads(threads: int):
                 os.environ[key] = value
 
 
-def time_calls(call: Callable[[object], object], inputs: Sequence[object], *, warmup: int) -> np.ndarray:
+def time_calls(call: Callable[[object], object], inputs: Sequence[object], *, warmup: int,
+               synchronize: Callable[[], None] | None = None) -> np.ndarray:
     """Run ``call`` on ``inputs[i % len]`` ``warmup`` times untimed, then once per input timed.
 
+    ``synchronize`` (a GPU's ``torch.cuda.synchronize``) is called before the clock
+    starts and before it stops, so a call's queued device work counts in its time.
     Returns (len(inputs),) float64 milliseconds.
     """
+    sync = synchronize or (lambda: None)
     for i in range(warmup):
         call(inputs[i % len(inputs)])
     raw = np.empty(len(inputs), dtype=np.float64)
     for i, item in enumerate(inputs):
+        sync()
         start = time.perf_counter_ns()
         call(item)
+        sync()
         raw[i] = (time.perf_counter_ns() - start) / 1e6
     return raw
 
 
 def measure_latency(model, batches: Sequence, *, warmup: int = DEFAULT_WARMUP,
-                    threads: int = DEFAULT_THREADS) -> tuple[LatencyResult, dict]:
+                    threads: int = DEFAULT_THREADS,
+                    synchronize: Callable[[], None] | None = None) -> tuple[LatencyResult, dict]:
     """Time ``model.predict`` on each single-sample :class:`~benchmark.plugin.Batch` in ``batches``.
 
+    ``synchronize``: see :func:`time_calls` (None on the CPU).
     Returns the result and a description of the thread pinning applied.
     """
     if any(len(b) != 1 for b in batches):
@@ -149,9 +159,10 @@ def measure_latency(model, batches: Sequence, *, warmup: int = DEFAULT_WARMUP,
     if threads < 1:
         raise ValueError(f"threads must be >= 1; got {threads}")
     with pinned_threads(threads) as applied:
-        raw = time_calls(model.predict, list(batches), warmup=warmup if batches else 0)
+        raw = time_calls(model.predict, list(batches), warmup=warmup if batches else 0, synchronize=synchronize)
     ids = tuple(b.sample_ids[0] for b in batches)
-    return LatencyResult(raw_ms=raw, sample_ids=ids, warmup=warmup, threads=threads), applied
+    timer = "perf_counter_ns" if synchronize is None else "perf_counter_ns, device synchronised before and after"
+    return LatencyResult(raw_ms=raw, sample_ids=ids, warmup=warmup, threads=threads, timer=timer), applied
 
 
 def pick_latency_samples(n_available: int, n: int) -> np.ndarray:

@@ -70,6 +70,9 @@ class ModelMetadata(BaseModel):
                                 description="'measured', or the name of a declared device profile")
     vocabulary: str = Field(default="v1", description="grasp vocabulary of the probability columns (a name or "
                             "file), or 'learned': the model learns the run's vocabulary in fit()")
+    device: Literal["cpu", "cuda", "auto"] = Field(
+        default="cpu", description="where predict() runs: cpu; cuda or auto (a GPU where one is visible, else "
+        "the CPU); passed to a constructor taking `device`, and named in latency.json (benchmark.devices)")
     description: str = Field(default="", description="one line for listings")
 
     @field_validator("name")

@@ -342,10 +342,13 @@ def _child_main(spec: str, model_kwargs: dict, seed: int, tasks, results, networ
     isolation = _isolate_child(network)
     _seed_everything(seed)
     try:
+        from benchmark.devices import constructor_kwargs, declared_preference, resolve_device
         from benchmark.plugin import check_model
-        from benchmark.registry import load_model
+        from benchmark.registry import load_model, load_object
 
-        model = load_model(spec, **model_kwargs)
+        target = load_object(spec)
+        device = resolve_device(declared_preference(target))  # cpu unless the model asks for cuda/auto
+        model = load_model(spec, **constructor_kwargs(target, model_kwargs, device))
         metadata = check_model(model, source=f"model {spec!r}")
         _seed_everything(seed)  # the model may have imported torch
     except SpbenchError as err:
@@ -357,7 +360,8 @@ def _child_main(spec: str, model_kwargs: dict, seed: int, tasks, results, networ
     resolution = metadata.input_resolution
     from benchmark.plugin import is_trainable
 
-    results.send(("ready", metadata.model_dump(mode="json"), {**_child_environment(), "isolation": isolation},
+    results.send(("ready", metadata.model_dump(mode="json"),
+                  {**_child_environment(), "device": device, "isolation": isolation},
                   is_trainable(model)))
 
     cached = None  # the image cache's copy-on-write memmap once the parent names it
@@ -400,8 +404,11 @@ def _child_main(spec: str, model_kwargs: dict, seed: int, tasks, results, networ
                                  sample_ids=(i,),
                                  depth=None if d is None else load_depths([d]))
                            for i, p, f, d in rows]
-                result, applied = measure_latency(model, batches, warmup=warmup, threads=threads)
-                results.send(("latency_done", result.to_dict(), applied))
+                from benchmark.devices import synchronizer
+
+                result, applied = measure_latency(model, batches, warmup=warmup, threads=threads,
+                                                  synchronize=synchronizer(device))
+                results.send(("latency_done", {**result.to_dict(), "device": device}, applied))
             except BaseException:
                 results.send(("error", -2, _format_exc()))
 
