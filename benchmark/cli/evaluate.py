@@ -270,6 +270,11 @@ def evaluate(model, dataset, split, size, manifest, mapping, split_column, sampl
 
     shard_tuple = parse_shard(shard)
     kwargs = parse_options(options)
+    if executor != "local":  # a typo is reported before the samples are loaded
+        from benchmark.executors import import_ray, parse_executor
+
+        parse_executor(executor)
+        import_ray()
     check_writable_dir(out_dir, keep=False)  # before the samples are loaded (or rendered: minutes)
     split_names = _split_list(splits)
     frame, info = load_run_samples(dataset, split, size, manifest, samples_path, not no_generate, mapping=mapping,
