@@ -132,6 +132,10 @@ def _as_completed(ray, refs: Sequence) -> Iterator[tuple[int, object]]:
                 if isinstance(cause, PluginError):
                     raise PluginError(cause.problems) from None
                 raise
+            except ray.exceptions.RayError as err:  # the worker or node died once more than retried
+                raise PluginError(f"task {position[ref]} of {len(refs)} failed on the Ray cluster after "
+                                  f"{MAX_RETRIES} retries: {type(err).__name__}: {str(err).strip()[:300]}; "
+                                  "rerun the same command to resume from the finished files") from None
 
 
 # --------------------------------------------------------------------------- generation

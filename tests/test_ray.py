@@ -21,7 +21,15 @@ from benchmark.cli import main
 from benchmark.errors import InvalidInputError
 from benchmark.executors import ExecutorSpec, command_args, import_ray, parse_executor
 
-HAVE_RAY = importlib.util.find_spec("ray") is not None
+
+def _importable(name: str) -> bool:
+    try:
+        return importlib.util.find_spec(name) is not None
+    except (ImportError, ValueError):  # a broken or blocked install counts as absent
+        return False
+
+
+HAVE_RAY = _importable("ray")
 needs_ray = pytest.mark.skipif(not HAVE_RAY, reason="Ray is not installed (the extra: pip install 'spbench[ray]')")
 HAVE_RENDERER = all(importlib.util.find_spec(m) is not None for m in ("pybullet", "PIL"))
 needs_renderer = pytest.mark.skipif(not HAVE_RENDERER, reason="rendering GraspSynth needs the data extra")
