@@ -217,6 +217,16 @@ def command_args(ctx, drop: Iterable[str]) -> list[str]:
     return args
 
 
+def resource_note(available: dict, *, cpus: float, gpus: float) -> str | None:
+    """A warning when no node of the cluster has what one shard declares (Ray then waits, e.g. for an
+    autoscaler to add a GPU node, instead of failing)."""
+    for name, need in (("CPU", cpus), ("GPU", gpus)):
+        if need and available.get(name, 0) < need:
+            return (f"note: each shard asks for {need:g} {name}(s) but the Ray cluster has "
+                    f"{available.get(name, 0):g} now; the shards wait until it has them")
+    return None
+
+
 def evaluate_on_ray(spec: ExecutorSpec, args: Sequence[str], out: Path, *, shards: int,
                     cpus_per_shard: float = 1, gpus_per_shard: float = 0, force: bool = False,
                     echo: Callable[[str], None] = print) -> list[Path]:
@@ -236,6 +246,9 @@ def evaluate_on_ray(spec: ExecutorSpec, args: Sequence[str], out: Path, *, shard
         shutil.rmtree(root)
     dirs = [root / str(i) for i in range(shards)]
     with ray_session(spec) as ray:
+        note = resource_note(ray.cluster_resources(), cpus=cpus_per_shard, gpus=gpus_per_shard)
+        if note:
+            echo(note)
         task = ray.remote(run_command).options(**_options(num_cpus=cpus_per_shard, num_gpus=gpus_per_shard or None))
         refs = [task.remote([*args, "--shard", f"{i}/{shards}", "--out", str(d), "--no-score"], os.getcwd())
                 for i, d in enumerate(dirs)]

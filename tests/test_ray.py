@@ -59,6 +59,15 @@ def test_missing_extra_on_the_command_line(monkeypatch, tmp_path, capsys):
     assert "spbench[ray]" in err and "Traceback" not in err
 
 
+def test_resource_note_when_a_shard_cannot_be_placed():
+    from benchmark.executors import resource_note
+
+    assert resource_note({"CPU": 2.0}, cpus=1, gpus=0) is None
+    assert resource_note({"CPU": 16.0, "GPU": 8.0}, cpus=4, gpus=1) is None
+    assert "1 GPU(s) but the Ray cluster has 0" in resource_note({"CPU": 2.0}, cpus=1, gpus=1)
+    assert "4 CPU(s)" in resource_note({"CPU": 2.0}, cpus=4, gpus=0)
+
+
 def test_command_args_reproduce_the_command():
     import click
 
