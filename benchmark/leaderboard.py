@@ -298,7 +298,10 @@ def _latency_hardware(seeds) -> str:
     """"CPU model, N thread(s)" from the seeds' latency.json (the first that names it), else ""."""
     for seed in seeds:
         record = seed.records.get("latency.json") or {}
-        device = record.get("device") or _get(record, ("cpu", "model"))
+        device = record.get("device")
+        if isinstance(device, dict):  # {"type": "cuda", "name": "NVIDIA H100 …"} or {"type": "cpu", "name": …}
+            device = device.get("name") or device.get("device")
+        device = device or _get(record, ("cpu", "model"))
         if device:
             threads = record.get("threads") or _get(record, ("thread_pinning", "threads"))
             return f"{device}, {threads} thread{'s' if threads != 1 else ''}" if threads else str(device)

@@ -358,3 +358,16 @@ def test_committed_baseline_submissions_are_valid_and_build(tmp_path):
     assert main(["leaderboard", "build", "--submissions", str(root), "--out", str(tmp_path / "site")]) == 0
     html = (tmp_path / "site" / "index.html").read_text()
     assert "attribute-bottleneck" in html and "efficientnet-lite0-probe" in html
+
+
+def test_latency_hardware_names_the_device_or_the_cpu():
+    from benchmark.leaderboard import _latency_hardware
+
+    class Seed:
+        def __init__(self, record):
+            self.records = {"latency.json": record}
+
+    gpu = {"device": {"type": "cuda", "device": "cuda:0", "name": "NVIDIA H100 80GB HBM3"}, "threads": 1}
+    assert _latency_hardware([Seed(gpu)]) == "NVIDIA H100 80GB HBM3, 1 thread"
+    assert _latency_hardware([Seed({"cpu": {"model": "AMD EPYC"}, "threads": 4})]) == "AMD EPYC, 4 threads"
+    assert _latency_hardware([Seed({})]) == ""

@@ -402,3 +402,12 @@ def test_missing_data_extra_names_the_install_command(tmp_path):
     assert result.returncode == 2, result.stderr
     assert "pip install 'spbench[data]'" in result.stderr
     assert "Traceback" not in result.stderr
+
+
+def test_non_utf8_submission_yaml_is_a_clear_error(tmp_path, capsys):
+    folder = tmp_path / "subs" / "entry"
+    folder.mkdir(parents=True)
+    (folder / "submission.yaml").write_bytes(b"name: entr\xe9\n")
+    assert main(["leaderboard", "validate", str(folder)]) == 2
+    err = capsys.readouterr().err
+    assert "not UTF-8" in err and "Traceback" not in err
