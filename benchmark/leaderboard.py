@@ -37,6 +37,7 @@ Accuracies and ECE are fractions here; the site shows them in percent.
 
 from __future__ import annotations
 
+import datetime as _dt
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
@@ -144,6 +145,8 @@ class Entry:
     leader_difference: Value | None = None
     #: where the latency was measured: CPU (or GPU) model and threads, from latency.json
     latency_hardware: str = ""
+    #: a baseline bundled with spbench (authors "spbench baselines"), else a submitted entry
+    bundled: bool = False
 
     @property
     def gap(self) -> Value:
@@ -323,7 +326,7 @@ def _entry(submission, seeds) -> Entry:
                  latency_source=meta.latency_source, seeds=tuple(s.name for s in seeds), values=values,
                  best_calibrator=best, best_calibrator_ece_unseen=best_value,
                  latency_median_ms=_latency_median(seeds), latency_hardware=_latency_hardware(seeds),
-                 rescored=all(s.rescored for s in seeds),
+                 rescored=all(s.rescored for s in seeds), bundled="spbench baselines" in meta.authors,
                  reproduction=reproduction_status(submission.path, seeds),
                  no_gaze=any(s.scores.get("focus") == "none" for s in seeds))
 
@@ -514,6 +517,7 @@ def leaderboard_document(tables: Sequence[Table], submissions, *, toolkit_versio
     return {
         "format": "spbench-leaderboard/1",
         "toolkit_version": toolkit_version,
+        "built_on": _dt.date.today().isoformat(),
         "ranking_rule": RANKING_RULE,
         "rank_metric": RANK_METRIC,
         "tables": [{"id": t.id, "kind": t.kind, "title": t.title, "dataset": t.dataset, "size": t.size,

@@ -100,12 +100,16 @@ def std(value, digits: int = 1) -> str:
 
 
 def _environment():
+    import datetime as dt
+
     from jinja2 import Environment, FileSystemLoader, StrictUndefined
 
     env = Environment(loader=FileSystemLoader(str(TEMPLATES)), autoescape=True, undefined=StrictUndefined,
                       trim_blocks=True, lstrip_blocks=True, keep_trailing_newline=True)
     env.filters.update(pct=pct, pp=pp, num=num, sort_value=sort_value, params=params, interval=interval, std=std,
                        urlpart=lambda s: quote(str(s), safe=""))
+    env.globals["built_on"] = dt.date.today().isoformat()
+    env.globals["site_format"] = SITE_FORMAT
     return env
 
 

@@ -101,3 +101,27 @@ def test_model_page_renders_without_errors_or_sideways_scroll(site, browser, tmp
     overflow = page.evaluate("() => document.documentElement.scrollWidth - document.documentElement.clientWidth")
     assert overflow <= 1
     page.close()
+
+
+def test_filters_narrow_every_table_and_work_by_keyboard(site, browser):
+    page, problems = _open(browser, (site / "index.html").as_uri(), 1400)
+    assert page.locator("#filters").is_visible()  # shown by the script (hidden without it)
+    rows = page.locator("table.board tbody tr[data-role]")
+    total = rows.count()
+    assert total >= 3
+
+    def visible() -> int:
+        return sum(rows.nth(i).is_visible() for i in range(total))
+
+    page.select_option("select[data-filter=role]", "cloud")  # the fixture has edge entries only
+    assert visible() == 0 and "0 of" in page.locator(".filter-count").inner_text()
+    page.select_option("select[data-filter=role]", "edge")
+    assert visible() == total
+    source = page.locator("select[data-filter=source]")
+    source.focus()
+    page.keyboard.press("ArrowDown")  # all -> bundled baselines (none in the fixture)
+    page.keyboard.press("Enter")
+    assert source.input_value() == "bundled" and visible() == 0
+    page.select_option("select[data-filter=source]", "")
+    assert visible() == total and problems == []
+    page.close()

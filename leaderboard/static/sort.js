@@ -35,4 +35,29 @@
       });
     });
   });
+  // Filters: rows carry data-role / data-focus / data-depth / data-source; a select narrows every table.
+  var form = document.getElementById("filters");
+  if (form) {
+    form.hidden = false;
+    var selects = form.querySelectorAll("select[data-filter]");
+    var count = form.querySelector(".filter-count");
+    function apply() {
+      var shown = 0, total = 0;
+      document.querySelectorAll("table.board tbody tr[data-role]").forEach(function (row) {
+        var ok = true;
+        Array.prototype.forEach.call(selects, function (sel) {
+          var want = sel.value, key = sel.getAttribute("data-filter");
+          if (!want) { return; }
+          var have = row.getAttribute("data-" + key) || "";
+          if (key === "role" ? have.split(" ").indexOf(want) < 0 : have !== want) { ok = false; }
+        });
+        row.hidden = !ok;
+        total += 1;
+        if (ok) { shown += 1; }
+      });
+      if (count) { count.textContent = shown === total ? "" : shown + " of " + total + " rows shown"; }
+    }
+    Array.prototype.forEach.call(selects, function (sel) { sel.addEventListener("change", apply); });
+    form.addEventListener("submit", function (e) { e.preventDefault(); });
+  }
 })();
