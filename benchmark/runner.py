@@ -1473,7 +1473,8 @@ def fit_data(samples, vocab, name: str, inputs: OpaqueInputs | None = None) -> t
     opaque (``v000000``, ..., unlike the ``q...`` ids of the batches) and its
     object types are withheld (empty strings).  With ``inputs``, the val
     images are given under their opaque ids' names, since their paths name the
-    objects.
+    objects.  Where the samples have an ``objects`` column (GraspSynth), ``train``'s
+    extra also holds ``yolo_labels`` (:func:`train_yolo_labels`; never for ``val``).
     """
     def part(split: str, hide: bool) -> dict:
         rows = samples[samples["split"] == split].sort_values("sample_id", kind="stable")
@@ -1485,15 +1486,29 @@ def fit_data(samples, vocab, name: str, inputs: OpaqueInputs | None = None) -> t
         paths = rows["image"].astype(str).tolist()
         if hide and inputs is not None:
             paths = inputs.paths(paths, opaque)
-        return {"sample_ids": opaque if hide else rows["sample_id"].astype(str).tolist(),
+        data = {"sample_ids": opaque if hide else rows["sample_id"].astype(str).tolist(),
                 "image_paths": paths,
                 "focus": rows[["gaze_x", "gaze_y"]].to_numpy(np.float32),
                 "labels": vocab.encode(rows["grasp_type"], source="samples"),
                 "grasp_types": rows["grasp_type"].astype(str).tolist(),
                 "object_types": [""] * n if hide else rows["object_type"].astype(str).tolist(),
                 "extra": {"vocabulary": vocab.to_dict(), "focus": focus_of(samples)}}
+        if not hide and "objects" in rows.columns:  # detectors (grasp-yolo) train on boxes
+            data["extra"]["yolo_labels"] = train_yolo_labels(rows, vocab)
+        return data
 
     return part("train", hide=False), part("val", hide=True)
+
+
+def train_yolo_labels(rows, vocab) -> list[list[str]]:
+    """Per training row, the YOLO label lines ``"k cx cy w h"`` (normalised; k = the vocabulary
+    index of the object's grasp type) of its objects of seen types (those of ``rows``), from the
+    ``objects`` column: boxes of other types are dropped, so no unseen type's label reaches fit."""
+    from benchmark.data.export import yolo_lines
+
+    seen = set(rows["object_type"].astype(str))
+    class_of = {g: k for k, g in enumerate(vocab.ids)}
+    return [yolo_lines(o, class_of, allowed_types=seen) if isinstance(o, str) else [] for o in rows["objects"]]
 
 
 def focus_of(samples) -> str:
