@@ -58,7 +58,10 @@ PAD_VALUE = 114
 DEFAULT_CONFIG = "yolov8n.yaml"
 #: ``-o budget=...``: ``cpu`` trains in minutes on 2 cores; ``paper`` is §6.1's budget (400 epochs,
 #: batch 64, images at their native resolution), for a GPU.
-BUDGETS = {"cpu": {"epochs": 6, "batch": 16, "imgsz": 64}, "paper": {"epochs": 400, "batch": 64, "imgsz": None}}
+#: ``mosaic`` (ultralytics' 4-image mosaic, closed for the last 10 epochs) only pays off over long runs;
+#: ``warmup_epochs`` is shortened so that a short run is not mostly warm-up.
+BUDGETS = {"cpu": {"epochs": 6, "batch": 16, "imgsz": 64, "mosaic": 0.0, "warmup_epochs": 1.0},
+           "paper": {"epochs": 400, "batch": 64, "imgsz": None, "mosaic": 1.0, "warmup_epochs": 3.0}}
 #: Bumped when training or prediction changes, so cached checkpoints of an older recipe are not reused.
 RECIPE_VERSION = "1"
 
@@ -204,7 +207,7 @@ class GraspYolo(GraspModel):
 
     def __init__(self, config: str = DEFAULT_CONFIG, weights: str | None = None, budget: str = "cpu",
                  epochs: int | None = None, batch: int | None = None, imgsz: int | None = None,
-                 lr0: float = 1e-3, conf: float = 0.05, iou: float = 0.7, max_det: int = 100, seed: int = 0,
+                 lr0: float = 1e-3, conf: float = 0.01, iou: float = 0.7, max_det: int = 100, seed: int = 0,
                  device: str = "cpu", threads: int | None = None, cache: bool = True,
                  vocabulary: str | None = None):
         _ultralytics()
@@ -367,8 +370,8 @@ class GraspYolo(GraspModel):
     # ---------------------------------------------------------------- training
     def _options(self) -> dict:
         return {"config": self.config, "weights": _file_stamp(self.weights) if self.weights else None,
-                "budget": self.budget, "epochs": self.epochs, "batch": self.batch, "imgsz": self.imgsz,
-                "lr0": self.lr0, "seed": self.seed}
+                "budget": self.budget, **BUDGETS[self.budget], "epochs": self.epochs, "batch": self.batch,
+                "imgsz": self.imgsz, "lr0": self.lr0, "seed": self.seed}
 
     def _key(self, train: LabelledSamples, labels: list) -> str:
         import ultralytics
@@ -511,7 +514,8 @@ class GraspYolo(GraspModel):
                 yolo.train(data=str(data_yaml), epochs=self.epochs, batch=self.batch, imgsz=size,
                            device=self.device.split(":", 1)[1] if cuda else "cpu", workers=4 if cuda else 0,
                            seed=self.seed, deterministic=True, amp=cuda, plots=False, val=False,
-                           optimizer="Adam", lr0=self.lr0, cos_lr=True, close_mosaic=0 if self.epochs < 20 else 10,
+                           optimizer="Adam", lr0=self.lr0, cos_lr=True, mosaic=BUDGETS[self.budget]["mosaic"],
+                           close_mosaic=10, warmup_epochs=BUDGETS[self.budget]["warmup_epochs"],
                            project=str(work), name="train", exist_ok=True, verbose=False, save_period=-1)
         finally:
             bar.close()
