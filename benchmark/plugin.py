@@ -160,6 +160,11 @@ class ModelOutput:
     ``sample_ids``: optional ids of the rows, for a model that reorders them;
     they must be exactly the batch's (opaque) ids, in any order (the runner puts
     rows back in batch order and maps the ids back to the real ones).
+    ``flags``: optional dict of flag name -> (N,) booleans, what the model says
+    about its own answers (``{"no_box": mask}``: the detector found no box and
+    fell back); written as ``flag_<name>`` columns of the predictions table and
+    counted in ``run.json``, never scored.  Names: lower-case letters, digits
+    and ``_``; every batch of a run returns the same names.
     Arrays may be numpy arrays, lists or torch tensors.
     """
 
@@ -167,6 +172,7 @@ class ModelOutput:
     features: Any = None
     latency_ms: Any = None
     sample_ids: Any = None
+    flags: Any = None
 
 
 @dataclass(frozen=True)

@@ -12,6 +12,10 @@ features      optional (Parquet only): a list column of floats, same
               length on every row; or an ``.npy`` file beside the
               table named ``<stem>.features.npy`` with the table's
               row order
+flag_<name>   optional, any number: a per-sample true/false the model
+              raises about its own answer (``flag_no_box``: the
+              detector found no box; ``flag_unparsed``: the answer
+              named no grasp type).  Never scored; counted in reports
 ============  =====================================================
 
 Probabilities must be finite, non-negative and sum to 1 within 1e-4 per
@@ -22,6 +26,8 @@ arrays returned here.
 
 from __future__ import annotations
 
+import re
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -36,19 +42,25 @@ SUM_TOLERANCE = 1e-4
 #: Optional columns a predictions table may carry besides the probabilities.
 OPTIONAL_COLUMNS = ("latency_ms", "features")
 
+#: Prefix of the optional per-sample flag columns (``flag_no_box``).
+FLAG_PREFIX = "flag_"
+_FLAG_NAME = re.compile(r"^[a-z][a-z0-9_]{0,39}$")
+
 
 @dataclass(frozen=True)
 class Predictions:
     """Validated model output for N samples.
 
     ``probs`` is (N, K) float32 in vocabulary order; ``latency_ms`` (N,)
-    float64 or None; ``features`` (N, D) float32 or None.
+    float64 or None; ``features`` (N, D) float32 or None; ``flags`` maps a
+    flag name (``no_box``) to an (N,) bool array, or is None.
     """
 
     sample_ids: np.ndarray
     probs: np.ndarray
     latency_ms: np.ndarray | None = None
     features: np.ndarray | None = None
+    flags: Mapping[str, np.ndarray] | None = None
 
     def __len__(self) -> int:
         return len(self.sample_ids)
@@ -70,7 +82,51 @@ class Predictions:
             probs=self.probs[index],
             latency_ms=None if self.latency_ms is None else self.latency_ms[index],
             features=None if self.features is None else self.features[index],
+            flags=None if self.flags is None else {k: v[index] for k, v in self.flags.items()},
         )
+
+    def flag_counts(self) -> dict[str, int]:
+        """How many samples raise each flag ({} when the model raises none)."""
+        return {name: int(values.sum()) for name, values in sorted((self.flags or {}).items())}
+
+
+def concat_flags(parts) -> dict[str, np.ndarray] | None:
+    """The flags of consecutive :class:`Predictions` (or payload dicts) joined row-wise."""
+    values = [p.get("flags") if isinstance(p, dict) else p.flags for p in parts]
+    if not values or values[0] is None:
+        return None
+    return {name: np.concatenate([np.asarray(v[name]) for v in values]) for name in values[0]}
+
+
+def flag_problems(flags, n: int, ids: np.ndarray, *, source: str) -> tuple[list[str], dict | None]:
+    """Check ``flags`` (name -> (n,) booleans or 0/1) and return (problems, flags as bool arrays)."""
+    if flags is None:
+        return [], None
+    if not isinstance(flags, Mapping):
+        return [f"{source}: flags is a {type(flags).__name__}; expected a dict of flag name -> (N,) booleans"], None
+    problems, clean = [], {}
+    for name, values in flags.items():
+        if not isinstance(name, str) or not _FLAG_NAME.match(name):
+            problems.append(f"{source}: flag name {name!r} is not allowed; expected lower-case letters, digits "
+                            "and '_', starting with a letter (at most 40)")
+            continue
+        arr = np.asarray(values)
+        if arr.shape != (n,):
+            problems.append(f"{source}: flag {name!r} has shape {arr.shape}; expected ({n},), one per sample")
+            continue
+        if arr.dtype == np.bool_:
+            clean[name] = arr.copy()
+            continue
+        if not np.issubdtype(arr.dtype, np.number):
+            problems.append(f"{source}: flag {name!r} holds values of type {arr.dtype}; expected booleans")
+            continue
+        bad = ~np.isin(arr, (0, 1))
+        if bad.any():
+            problems.append(f"{source}: flag {name!r} of samples {describe_ids(ids[bad])} is not true/false "
+                            "(0/1)")
+            continue
+        clean[name] = arr.astype(bool)
+    return problems, dict(sorted(clean.items()))
 
 
 def probability_problems(
@@ -157,6 +213,7 @@ def validate_output(
     n_classes: int,
     features=None,
     latency_ms=None,
+    flags=None,
     source: str = "predictions",
 ) -> Predictions:
     """Validate raw model output and return it as :class:`Predictions`.
@@ -187,6 +244,8 @@ def validate_output(
             if bad.any():
                 problems.append(f"{source}: latency_ms of samples {describe_ids(ids[bad])} is negative "
                                 "or not finite; expected milliseconds >= 0")
+    flag_issues, clean_flags = flag_problems(flags, n, ids, source=source)
+    problems += flag_issues
     if problems:
         raise InvalidPredictionsError(problems)
     return Predictions(
@@ -194,6 +253,7 @@ def validate_output(
         probs=np.ascontiguousarray(probs, dtype=np.float32),  # row-major: row-wise work reads rows
         latency_ms=lat,
         features=None if feats is None else feats.astype(np.float32),
+        flags=clean_flags,
     )
 
 
@@ -247,12 +307,13 @@ def predictions_from_frame(frame, vocabulary: Vocabulary, *, source: str = "pred
             f"type of vocabulary {vocabulary.name!r}: {', '.join(vocabulary.ids)}"
         )
     allowed = {"sample_id", *vocabulary.ids, *OPTIONAL_COLUMNS}
-    unknown = [c for c in columns if c not in allowed]
+    flag_columns = [c for c in columns if c.startswith(FLAG_PREFIX) and c not in allowed]
+    unknown = [c for c in columns if c not in allowed and c not in flag_columns]
     if unknown:
         problems.append(
             f"{source}: unknown columns {', '.join(map(repr, unknown))} (unknown grasp names or typos); "
             f"expected sample_id, the grasp ids of vocabulary {vocabulary.name!r}, and optionally "
-            + ", ".join(OPTIONAL_COLUMNS)
+            + ", ".join(OPTIONAL_COLUMNS) + f" and {FLAG_PREFIX}<name> columns"
         )
     if problems:
         raise InvalidPredictionsError(problems)
@@ -282,14 +343,35 @@ def predictions_from_frame(frame, vocabulary: Vocabulary, *, source: str = "pred
             raise InvalidPredictionsError(
                 f"{source}: the 'features' column must hold one fixed-length float list per row") from None
     latency = frame["latency_ms"].to_numpy(dtype=np.float64) if "latency_ms" in columns else None
+    flags = None
+    if flag_columns:
+        flags = {}
+        for column in flag_columns:
+            values = frame[column]
+            if values.isna().any():
+                raise InvalidPredictionsError(f"{source}: column {column!r} has empty cells at samples "
+                                              f"{describe_ids(ids[values.isna().to_numpy()])}; expected "
+                                              "true/false on every row")
+            flags[column[len(FLAG_PREFIX):]] = _as_flag_values(values)
     return validate_output(
         probs_frame.to_numpy(dtype=np.float64),
         frame["sample_id"].astype(str).to_numpy(),
         n_classes=vocabulary.n_classes,
         features=features,
         latency_ms=latency,
+        flags=flags,
         source=source,
     )
+
+
+def _as_flag_values(values) -> np.ndarray:
+    """A flag column as numbers or booleans (CSV cells 'True'/'False' read as text are mapped)."""
+    import pandas as pd
+
+    if pd.api.types.is_bool_dtype(values) or pd.api.types.is_numeric_dtype(values):
+        return values.to_numpy()
+    words = {"true": 1, "false": 0, "1": 1, "0": 0}
+    return np.array([words.get(str(v).strip().lower(), -1) for v in values])
 
 
 def read_predictions(path: str | Path, vocabulary: Vocabulary) -> Predictions:
@@ -321,6 +403,8 @@ def predictions_to_frame(predictions: Predictions, vocabulary: Vocabulary, *, wi
         frame["latency_ms"] = predictions.latency_ms
     if with_features and predictions.features is not None:
         frame["features"] = list(predictions.features.astype(np.float32))
+    for name, values in sorted((predictions.flags or {}).items()):
+        frame[FLAG_PREFIX + name] = np.asarray(values, dtype=bool)
     return frame
 
 

@@ -69,6 +69,7 @@ from benchmark.errors import (
     describe_ids,
 )
 from benchmark.image_cache import decode_image
+from benchmark.predictions import FLAG_PREFIX
 
 #: Canonical order of splits in the work list.
 SPLIT_ORDER = ("val", "test", "train")
@@ -260,9 +261,12 @@ def load_depths(paths: Sequence[str]):
 
 
 def _to_numpy(value):
-    """numpy view of an array-like (torch tensors included, without importing torch)."""
+    """numpy view of an array-like (torch tensors included, without importing torch); a dict (the
+    flags) maps each value."""
     if value is None:
         return None
+    if isinstance(value, dict):
+        return {k: _to_numpy(v) for k, v in value.items()}
     if hasattr(value, "detach"):
         value = value.detach().cpu().numpy()
     return np.asarray(value)
@@ -472,7 +476,7 @@ def _child_run(model, job: dict, resolution, cached, results) -> None:
                     raise TypeError(f"predict returned a {type(output).__name__}; expected "
                                     "ModelOutput(probs=..., features=None, latency_ms=None)")
                 payload = {key: _to_numpy(getattr(output, key, None))
-                           for key in ("probs", "features", "latency_ms", "sample_ids")}
+                           for key in ("probs", "features", "latency_ms", "sample_ids", "flags")}
             except BaseException:
                 results.send(("error", k, _format_exc()))
                 return
@@ -491,6 +495,7 @@ class _DictOutput:
     features: object = None
     latency_ms: object = None
     sample_ids: object = None
+    flags: object = None
 
 
 def _labelled(data: dict, resolution):
@@ -961,6 +966,8 @@ def _chunk_table(predictions, vocabulary, fingerprint: str | None = None):
     if predictions.features is not None:
         feats = np.ascontiguousarray(predictions.features, dtype=np.float32)
         columns["features"] = pa.FixedSizeListArray.from_arrays(pa.array(feats.reshape(-1)), feats.shape[1])
+    for flag, values in sorted((predictions.flags or {}).items()):
+        columns[FLAG_PREFIX + flag] = pa.array(np.asarray(values, dtype=bool))
     table = pa.table(columns)
     if fingerprint is not None:
         table = table.replace_schema_metadata({CHUNK_PLAN_KEY: fingerprint.encode()})
@@ -1118,8 +1125,11 @@ def read_chunks(out: Path, n_chunks: int, vocabulary):
         column = table["features"].combine_chunks()
         features = column.flatten().to_numpy().reshape(len(column), column.type.list_size)
     latency = table["latency_ms"].to_numpy() if "latency_ms" in table.column_names else None
+    flags = {c[len(FLAG_PREFIX):]: table[c].to_numpy(zero_copy_only=False)
+             for c in table.column_names if c.startswith(FLAG_PREFIX)} or None
     return validate_output(probs, np.asarray(table["sample_id"].to_pylist(), dtype=str),
-                           n_classes=vocabulary.n_classes, features=features, latency_ms=latency, source=source)
+                           n_classes=vocabulary.n_classes, features=features, latency_ms=latency, flags=flags,
+                           source=source)
 
 
 def _prepare(out: Path, plan: dict, *, force: bool) -> bool:
@@ -1170,6 +1180,7 @@ def _validate_batch(payload: dict, ids: tuple[str, ...], *, n_classes: int, sour
     from benchmark.predictions import validate_output
 
     probs, features, latency = payload["probs"], payload["features"], payload["latency_ms"]
+    flags = payload.get("flags")
     returned = payload.get("sample_ids")
     if returned is not None:
         returned = np.asarray(returned).astype(str)
@@ -1188,12 +1199,14 @@ def _validate_batch(payload: dict, ids: tuple[str, ...], *, n_classes: int, sour
             probs = np.asarray(probs)[index] if np.ndim(probs) == 2 and len(probs) == len(ids) else probs
             features = None if features is None else np.asarray(features)[index]
             latency = None if latency is None else np.asarray(latency)[index]
+            if isinstance(flags, dict):
+                flags = {k: (np.asarray(v)[index] if np.shape(v) == (len(ids),) else v) for k, v in flags.items()}
             returned = returned[index]
         if problems:
             # Duplicates are reported by validate_output; the rest here.
             try:
                 validate_output(probs, returned, n_classes=n_classes, features=features,
-                                latency_ms=latency, source=source)
+                                latency_ms=latency, flags=flags, source=source)
             except InvalidPredictionsError as err:
                 problems = [*problems, *err.problems]
             raise InvalidPredictionsError(problems)
@@ -1206,7 +1219,7 @@ def _validate_batch(payload: dict, ids: tuple[str, ...], *, n_classes: int, sour
                 f"{source}: {rows} probability rows for the {len(ids)} samples {describe_ids(ids)}; "
                 "expected one row per sample, in batch order")
     return validate_output(probs, ids_for_check, n_classes=n_classes, features=features,
-                           latency_ms=latency, source=source)
+                           latency_ms=latency, flags=flags, source=source)
 
 
 def evaluate(
@@ -1440,6 +1453,8 @@ def _evaluate_locked(spec, samples, out: Path, *, vocab, splits, batch_size, tim
                       "plan_fingerprint": fingerprint, "load_timeout_s": load_timeout,
                       "fit_timeout_s": fit_timeout, "batch_timeout_s": timeout},
         "fit_time_s": fit_time,
+        # how many samples raised each of the model's own flags (ModelOutput.flags), e.g. {"no_box": 3}
+        "flags": predictions.flag_counts(),
         "resumed": resumed,
         # counted in batches; a chunk file holds one or more consecutive batches
         "chunks": len(chunks),
@@ -1558,9 +1573,11 @@ def _attach_image_cache(proc, work, resolution, *, root, progress, timeout,
 
 
 def _signature(payload: dict) -> tuple:
-    """(feature dimension or None, whether latency_ms is given): must stay the same over a run's batches."""
-    features = payload["features"]
-    return (None if features is None else tuple(np.shape(features)[1:]), payload["latency_ms"] is not None)
+    """(feature dimension or None, whether latency_ms is given, flag names): must stay the same over a run's
+    batches."""
+    features, flags = payload["features"], payload.get("flags")
+    return (None if features is None else tuple(np.shape(features)[1:]), payload["latency_ms"] is not None,
+            tuple(sorted(flags)) if isinstance(flags, dict) else ())
 
 
 def _is_plain(payload: dict, rows: int, n_classes: int, signature: tuple) -> bool:
@@ -1569,11 +1586,12 @@ def _is_plain(payload: dict, rows: int, n_classes: int, signature: tuple) -> boo
     return (payload.get("sample_ids") is None and isinstance(probs, np.ndarray)
             and probs.shape == (rows, n_classes)
             and (features is None or (features.ndim == 2 and len(features) == rows))
-            and (latency is None or np.shape(latency) == (rows,)) and _signature(payload) == signature)
+            and (latency is None or np.shape(latency) == (rows,)) and _signature(payload) == signature
+            and all(isinstance(v, np.ndarray) and v.shape == (rows,) for v in (payload.get("flags") or {}).values()))
 
 
 def _concat_predictions(parts: list):
-    from benchmark.predictions import Predictions
+    from benchmark.predictions import Predictions, concat_flags
 
     if len(parts) == 1:
         return parts[0]
@@ -1583,7 +1601,7 @@ def _concat_predictions(parts: list):
         return None if values[0] is None else np.concatenate(values)
 
     return Predictions(sample_ids=cat("sample_ids"), probs=cat("probs"), latency_ms=cat("latency_ms"),
-                       features=cat("features"))
+                       features=cat("features"), flags=concat_flags(parts))
 
 
 def validate_block(block: list[tuple[int, dict]], chunks: list[tuple[int, int]], all_ids: Sequence[str], *,
@@ -1599,7 +1617,7 @@ def validate_block(block: list[tuple[int, dict]], chunks: list[tuple[int, int]],
     ``signature`` (see :func:`_signature`) is what every batch must match.
     """
     from benchmark.errors import InvalidPredictionsError
-    from benchmark.predictions import validate_output
+    from benchmark.predictions import concat_flags, validate_output
 
     start, stop = chunks[block[0][0]][0], chunks[block[-1][0]][1]
     if all(_is_plain(p, chunks[k][1] - chunks[k][0], n_classes, signature) for k, p in block):
@@ -1608,7 +1626,8 @@ def validate_block(block: list[tuple[int, dict]], chunks: list[tuple[int, int]],
 
         try:
             preds = validate_output(cat("probs"), all_ids[start:stop], n_classes=n_classes,
-                                    features=cat("features"), latency_ms=cat("latency_ms"), source="block")
+                                    features=cat("features"), latency_ms=cat("latency_ms"),
+                                    flags=concat_flags([p for _, p in block]), source="block")
             return preds, len(block), None
         except InvalidPredictionsError:
             pass  # find the batch, below
@@ -1620,7 +1639,7 @@ def validate_block(block: list[tuple[int, dict]], chunks: list[tuple[int, int]],
             preds = _validate_batch(payload, tuple(str(s) for s in all_ids[a:b]), n_classes=n_classes,
                                     source=source)
             found = (None if preds.features is None else preds.features.shape[1:],
-                     preds.latency_ms is not None)
+                     preds.latency_ms is not None, tuple(sorted(preds.flags or {})))
             if found != signature:
                 raise InvalidPredictionsError(
                     f"{source}: returns {_describe_signature(found)}, the run's first batch returned "
@@ -1632,9 +1651,10 @@ def validate_block(block: list[tuple[int, dict]], chunks: list[tuple[int, int]],
 
 
 def _describe_signature(signature: tuple) -> str:
-    features, latency = signature
+    features, latency, flags = signature
     shape = "features of shape (N, " + ", ".join(map(str, features)) + ")" if features else "no features"
-    return f"{shape} and {'latency_ms' if latency else 'no latency_ms'}"
+    flagged = ("flags " + ", ".join(flags)) if flags else "no flags"
+    return f"{shape}, {'latency_ms' if latency else 'no latency_ms'} and {flagged}"
 
 
 def _run_batches(proc, work, chunks, todo, out, *, vocab, name, timeout, use_depth, progress, done_count,
@@ -1860,6 +1880,14 @@ def _run_latency(proc, work, path: Path, *, name, timeout, n, warmup, threads, u
 # --------------------------------------------------------------------------- merging shards
 
 
+def _merged_flags(parts) -> dict | None:
+    """The shards' flags joined in shard order; None unless every shard carries the same flag names."""
+    names = {tuple(sorted(p.flags)) if p.flags else () for p in parts}
+    if len(names) != 1 or names == {()}:
+        return None
+    return {k: np.concatenate([p.flags[k] for p in parts]) for k in next(iter(names))}
+
+
 def merge_shards(shard_dirs: Sequence[str | Path], out: str | Path, *, vocabulary=None,
                  force: bool = False) -> Path:
     """Join the predictions of shard runs into ``out/predictions.parquet``.
@@ -1939,6 +1967,7 @@ def merge_shards(shard_dirs: Sequence[str | Path], out: str | Path, *, vocabular
         if all(p.latency_ms is not None for p in parts) else None,
         features=np.concatenate([p.features for p in parts])[index]
         if all(p.features is not None for p in parts) else None,
+        flags={k: v[index] for k, v in flags.items()} if (flags := _merged_flags(parts)) else None,
     )
     out = prepare_output_dir(out, force=force)
     path = write_predictions(out / PREDICTIONS_FILE, merged, vocab)

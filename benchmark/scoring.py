@@ -230,6 +230,12 @@ def score(predictions: Predictions, truth: GroundTruth, vocabulary: Vocabulary,
         "calibration": {name: calibration[name] for name in ["raw", *config.calibrators]},
         "per_class_recall": {SIDES[s]: per_side[s].get("per_class_recall", {}) for s in SIDES},
     }
+    if preds.flags:  # the model's own per-sample flags (ModelOutput.flags), counted per side; never scored
+        result.summary["model_flags"] = {
+            name: {SIDES[s]: {"count": int(values[masks[s]].sum()),
+                              "share": float(values[masks[s]].mean()) if masks[s].any() else None}
+                   for s in SIDES}
+            for name, values in sorted(preds.flags.items())}
     return result
 
 

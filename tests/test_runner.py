@@ -434,7 +434,7 @@ def test_validate_block_equals_batch_by_batch_validation():
     lat = rng.uniform(1, 5, size=10)
     block = [(k, _payload(probs[a:b], features=feats[a:b], latency_ms=lat[a:b]))
              for k, (a, b) in enumerate(chunks)]
-    sig = ((4,), True)
+    sig = ((4,), True, ())
     preds, n_valid, error = validate_block(block, chunks, ids, n_classes=K, signature=sig, describe=_describe)
     assert error is None and n_valid == 4
     one_by_one = [_validate_batch(p, tuple(ids[a:b]), n_classes=K, source="x")
@@ -463,7 +463,7 @@ def test_validate_block_names_the_first_bad_batch_and_keeps_those_before(bad, pa
     block = [(k, _payload(probs[a:b])) for k, (a, b) in enumerate(chunks)]
     block[2] = (2, _payload(bad(probs[6:9])))
     block[3] = (3, _payload(probs[9:10] * 2.0))  # also bad, but later: the first one is reported
-    preds, n_valid, error = validate_block(block, chunks, ids, n_classes=K, signature=(None, False),
+    preds, n_valid, error = validate_block(block, chunks, ids, n_classes=K, signature=(None, False, ()),
                                            describe=lambda k: f"model m, batch {k} of 4 (samples "
                                            + ", ".join(repr(s) for s in ids[chunks[k][0]:chunks[k][1]]) + ")")
     assert n_valid == 2 and preds.sample_ids.tolist() == ids[:6].tolist()
@@ -479,14 +479,14 @@ def test_validate_block_requires_the_same_outputs_in_every_batch():
     probs = np.full((6, K), 1.0 / K)
     block = [(0, _payload(probs[:3], features=np.ones((3, 4)))),
              (1, _payload(probs[3:], features=np.ones((3, 5))))]
-    preds, n_valid, error = validate_block(block, chunks, ids, n_classes=K, signature=((4,), False),
+    preds, n_valid, error = validate_block(block, chunks, ids, n_classes=K, signature=((4,), False, ()),
                                            describe=_describe)
     assert n_valid == 1 and "batch 1 of 4: returns features of shape (N, 5)" in str(error)
     assert "first batch returned features of shape (N, 4)" in str(error)
     block[1] = (1, _payload(probs[3:], features=np.ones((3, 4)), latency_ms=np.ones(3)))
-    _, n_valid, error = validate_block(block, chunks, ids, n_classes=K, signature=((4,), False),
+    _, n_valid, error = validate_block(block, chunks, ids, n_classes=K, signature=((4,), False, ()),
                                        describe=_describe)
-    assert n_valid == 1 and "and latency_ms" in str(error)
+    assert n_valid == 1 and ", latency_ms and no flags" in str(error)
 
 
 def test_chunk_files_of_several_batches_resume_and_read_back(tmp_path):

@@ -74,3 +74,23 @@ class TrainableModel(GraspModel):
 
     def predict(self, batch: Batch) -> ModelOutput:
         return ModelOutput(probs=np.tile(self.prior, (len(batch), 1)))
+
+
+class FlaggingModel(ValidModel):
+    """ValidModel that flags the samples whose focus point lies left of centre (``left``) and, with
+    ``unstable=True``, names another flag on every batch after the first (a contract violation)."""
+
+    metadata = ModelMetadata(name="test-flagging", version="1.0", parameters=6 * K, roles=("edge",),
+                             input_resolution=(8, 8), description="colour softmax that flags its answers")
+
+    def __init__(self, unstable: bool = False):
+        super().__init__()
+        self.unstable = unstable
+        self.calls = 0
+
+    def predict(self, batch: Batch) -> ModelOutput:
+        out = super().predict(batch)
+        self.calls += 1
+        name = "other" if self.unstable and self.calls > 1 else "left"
+        return ModelOutput(probs=out.probs, features=out.features,
+                           flags={name: np.asarray(batch.focus)[:, 0] < 0.5})
