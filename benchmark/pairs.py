@@ -96,6 +96,13 @@ def headline(summary: dict) -> dict:
 
 def compute_seed(edge_sub, edge_seed, cloud_sub, cloud_seed, *, latency: str = DEFAULT_LATENCY) -> dict:
     """The HGN headline of one seed of a pair, from the two predictions files and the frozen split."""
+    res, _ = analyse_seed(edge_sub, edge_seed, cloud_sub, cloud_seed, latency=latency)
+    return {"headline": headline(res["summary"]), "latency": res["summary"]["latency"]}
+
+
+def analyse_seed(edge_sub, edge_seed, cloud_sub, cloud_seed, *, latency: str = DEFAULT_LATENCY):
+    """The whole HGN analysis of one seed of a pair (:func:`~benchmark.reports.hgn.compute_hgn`'s result)
+    and the calibrators it covers."""
     from benchmark.cli.score import load_truth
     from benchmark.predictions import read_predictions
     from benchmark.reports.hgn import compute_hgn
@@ -121,7 +128,20 @@ def compute_seed(edge_sub, edge_seed, cloud_sub, cloud_seed, *, latency: str = D
                       vocabulary=vocab, deadline_ms=options.deadline_ms, penalties=options.penalties,
                       objective=options.objective, mix_seen_share=options.mix_seen_share,
                       n_resamples=config.n_resamples, seed=config.seed, bootstrap_unit=config.bootstrap_unit)
-    return {"headline": headline(res["summary"]), "latency": res["summary"]["latency"]}
+    return res, list(result.probs)
+
+
+def pair_figures(pair: Pair, submissions) -> list[tuple[str, object]]:
+    """The paper's Figs. 17-22 of ``pair`` on its first seed, recomputed from the published predictions:
+    (stem, matplotlib Figure) pairs (:func:`benchmark.reports.hgn.hgn_figures`)."""
+    from benchmark.reports.hgn import hgn_figures
+
+    by_name = {s.name: s for s in submissions}
+    edge, cloud = by_name[pair.edge], by_name[pair.cloud]
+    seed = min(edge.seeds, key=lambda s: s.index)
+    other = {s.name: s for s in cloud.seeds}[seed.name]
+    res, cals = analyse_seed(edge, seed, cloud, other, latency=pair.latency.get("name") or DEFAULT_LATENCY)
+    return hgn_figures(res, cals)
 
 
 def compute_pairs(submissions, root: str | Path, *, latency: str = DEFAULT_LATENCY, echo=print) -> list[Path]:

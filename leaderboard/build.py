@@ -264,6 +264,45 @@ def write_model_figures(site: Path, submission) -> dict:
     return out
 
 
+def pair_seed_rows(pair) -> list[dict]:
+    """One row per (seed, calibrator) of a loaded pair, in the shape of :func:`benchmark.pairs.pair_rows`."""
+    rows = []
+    for seed_name in sorted(pair.seeds, key=lambda n: (len(n), n)):
+        values = pair.seeds[seed_name]
+        for cal in [c for c in values if not c.startswith("_") and c != "split_hash"]:
+            rows.append({"seed": seed_name, "calibrator": cal, **values[cal]})
+    return rows
+
+
+def write_pair_pages(site: Path, loaded_pairs, submissions, *, toolkit_version: str) -> list[str]:
+    """pairs/<edge>+<cloud>.html per pair, with the paper's Figs. 17-22 recomputed (first seed) as SVG."""
+    from benchmark.io import write_text_atomic
+    from benchmark.pairs import pair_figures
+    from benchmark.reports.hgn import FIGURE_TEXT
+
+    script, script_hash = _script()
+    written = []
+    for pair in loaded_pairs:
+        folder = site / "pairs" / pair.name
+        items = []
+        for stem, fig in pair_figures(pair, submissions):
+            caption, alt = FIGURE_TEXT.get(stem.split("_", 1)[0], (stem, stem))
+            if stem.endswith("_mix") and stem.startswith("fig18"):
+                caption, alt = (caption.replace("as θ moves", "as θ moves, on the 80/20 mix"),
+                                alt + " (80/20 mix)")
+            write_text_atomic(folder / f"{stem}.svg", _figure_svg(fig))
+            items.append({"href": f"{quote(pair.name, safe='')}/{stem}.svg", "caption": caption, "alt": alt,
+                          "wide": stem.startswith(("fig17", "fig19", "fig21"))})  # multi-panel: full width
+        seeds = pair_seed_rows(pair)
+        html = _environment().get_template("pair.html.j2").render(
+            pair=pair, latency=pair.latency, seeds=seeds, figures=items,
+            figure_seed=min(pair.seeds, key=lambda n: (len(n), n)) if pair.seeds else "",
+            toolkit_version=toolkit_version, script=script, script_hash=script_hash, root="../")
+        write_text_atomic(site / "pairs" / f"{pair.name}.html", html)
+        written.append(f"pairs/{pair.name}.html")
+    return written
+
+
 def _figure_svg(fig) -> str:
     import io
 
@@ -275,7 +314,8 @@ def _figure_svg(fig) -> str:
     return buffer.getvalue()
 
 
-def write_site(site: Path, submissions, tables, *, toolkit_version: str, pairs=(), ends=None) -> None:
+def write_site(site: Path, submissions, tables, *, toolkit_version: str, pairs=(), ends=None,
+               loaded_pairs=()) -> None:
     """Write every file of the site into the (new, empty) folder ``site``."""
     import pandas as pd
 
@@ -290,6 +330,7 @@ def write_site(site: Path, submissions, tables, *, toolkit_version: str, pairs=(
     write_text_atomic(site / "index.html", render_index(tables, submissions, toolkit_version=toolkit_version,
                                                         pairs=pairs, figures=figures))
     write_table_atomic(site / "hgn_pairs.csv", csv_safe_frame(_pair_frame(pairs)))
+    write_pair_pages(site, loaded_pairs, submissions, toolkit_version=toolkit_version)
     for sub in submissions:
         page = site / "submissions" / f"{sub.name}.html"
         generated = write_model_figures(site, sub)
@@ -343,7 +384,8 @@ def build_site(submissions_dir: str | Path, out: str | Path, *, force: bool = Fa
     work = Path(tempfile.mkdtemp(prefix=f".{out.name}.build-", dir=out.parent))
     try:
         site = work / "site"
-        write_site(site, submissions, tables, toolkit_version=__version__, pairs=pairs, ends=ends)
+        write_site(site, submissions, tables, toolkit_version=__version__, pairs=pairs, ends=ends,
+                   loaded_pairs=loaded_pairs)
         swap_directory(site, out)
     finally:
         shutil.rmtree(work, ignore_errors=True)

@@ -127,3 +127,67 @@ def test_groups_are_the_bootstrap_unit_where_given():
     iv = get(one)
     assert iv["low"] == pytest.approx(iv["high"]) and iv["low"] == pytest.approx(iv["estimate"])
     assert get(res)["low"] < get(res)["high"]
+
+
+def test_figures_are_legible_and_keep_their_own_colours():
+    """The defects the site showed: overprinted UUI minima, fig17's title on a panel title, nested
+    parentheses in titles, the edge-only marker in a calibrator's colour."""
+    import matplotlib.colors as mcolors
+
+    from benchmark.reports.hgn import FIGURE_TEXT, hgn_figures
+
+    d = _data(2)
+    res = compute_hgn(**d, latency=LAT, vocabulary=VOCAB, n_resamples=20)
+    figures = dict(hgn_figures(res, d["edge_probs"]))
+    assert list(figures) == ["fig17_routing_metrics_test", "fig18_pareto_test", "fig19_scenarios_test",
+                             "fig20_uui_test", "fig21_scenarios_mix", "fig22_uui_mix", "fig18_pareto_mix"]
+    assert {stem.split("_")[0] for stem in figures} <= set(FIGURE_TEXT)
+    for stem, fig in figures.items():
+        titles = [ax.get_title() for ax in fig.axes] + ([fig._suptitle.get_text()] if fig._suptitle else [])
+        assert not any(t.count("(") > 1 for t in titles), (stem, titles)
+    # UUI minima: in the legend (one per calibrator), no free text that could overprint
+    for stem in ("fig20_uui_test", "fig22_uui_mix"):
+        ax = figures[stem].axes[0]
+        assert not ax.texts
+        labels = [t.get_text() for t in ax.get_legend().get_texts()]
+        for cal in d["edge_probs"]:
+            curve = res["summary"]["calibrators"][cal]["test" if stem.endswith("test") else "mix"]["no_deadline"]
+            minimum = curve["uui_curve"]["minimum"]
+            assert any(f"min {minimum:.2f}" in label for label in labels), (cal, labels)
+    # fig17: the figure title lies wholly above every panel title
+    fig = figures["fig17_routing_metrics_test"]
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    top = fig._suptitle.get_window_extent(renderer)
+    for ax in fig.axes:
+        assert top.y0 >= ax.title.get_window_extent(renderer).y1 - 0.5
+    # fig18: edge-only / cloud-only markers are not drawn in any calibrator line's colour
+    ax = figures["fig18_pareto_test"].axes[0]
+    line_colours = {mcolors.to_hex(line.get_color()) for line in ax.get_lines()}
+    for collection in ax.collections:
+        for face in collection.get_facecolors():
+            if face[3] > 0 and mcolors.to_hex(face) not in ("#000000", "#ffffff"):
+                assert mcolors.to_hex(face) not in line_colours
+    import matplotlib.pyplot as plt
+
+    for fig in figures.values():
+        plt.close(fig)
+
+
+def test_report_uses_percent_and_one_edge_reference(tmp_path):
+    import re
+
+    d = _data(3)
+    out = tmp_path / "hgn"
+    summary = write_hgn_report(out, **d, latency=LAT, vocabulary=VOCAB, n_resamples=20, figures=False,
+                               latency_budget_ms=100.0)
+    md = (out / "report.md").read_text()
+    edge_rows = [line for line in md.splitlines() if line.startswith("| raw") or line.startswith("| temperature")]
+    assert edge_rows and all(cell.strip().endswith("]") and "%" in cell
+                             for row in edge_rows[:2] for cell in row.strip("|").split("|")[1:])
+    assert "temperature (TS)" in md and "raw, no calibration" in md
+    best = re.search(r"HGN with (.+?), θ = ([0-9.]+), accuracy ([0-9.]+) % \(([+-][0-9.]+) points over its", md)
+    assert best, md
+    cal = {"temperature (TS)": "temperature", "raw, no calibration": "raw"}[best.group(1)]
+    own = summary["calibrators"][cal]["test"]["no_deadline"]["selected"]["edge_only_accuracy"]
+    assert float(best.group(4)) == pytest.approx(float(best.group(3)) - 100 * own, abs=0.11)

@@ -125,3 +125,41 @@ def test_filters_narrow_every_table_and_work_by_keyboard(site, browser):
     page.select_option("select[data-filter=source]", "")
     assert visible() == total and problems == []
     page.close()
+
+
+@pytest.fixture(scope="module")
+def pair_site(tmp_path_factory) -> Path:
+    from benchmark.pairs import compute_pairs
+    from benchmark.submission import load_submissions, make_submission
+    from leaderboard.build import build_site
+    from tests.test_pairs import _run  # an edge and a cloud entry on GraspSynth tiny
+
+    base = tmp_path_factory.mktemp("browser-pairs")
+    for name, role, strength in (("edgy", "edge", 0.8), ("cloudy", "cloud", 2.5)):
+        make_submission([_run(base / "runs", name, role, strength)], base / "subs", authors=["A"], licence="MIT")
+    compute_pairs(load_submissions(base / "subs"), base / "subs", echo=lambda *_: None)
+    build_site(base / "subs", base / "site")
+    return base / "site"
+
+
+@pytest.mark.parametrize("width", [1400, 400])
+def test_pair_page_shows_its_numbers_and_the_papers_figures(pair_site, browser, tmp_path, width):
+    page, problems = _open(browser, (pair_site / "index.html").as_uri(), width)
+    page.locator("#hgn-pairs a.pair-link").first.click()  # from the HGN table to the pair's page
+    page.wait_for_load_state("load")
+    page.screenshot(path=str(tmp_path / f"pair-{width}.png"), full_page=True)
+    assert "edgy" in page.locator("h1").inner_text() and "cloudy" in page.locator("h1").inner_text()
+    rows = page.locator("#pair-seeds tbody tr")
+    assert rows.count() == 2  # seed0 x (raw, temperature)
+    figures = page.locator("figure img")
+    assert figures.count() == 7
+    for i in range(figures.count()):
+        img = figures.nth(i)
+        img.scroll_into_view_if_needed()
+        assert img.evaluate("i => i.complete && i.naturalWidth > 0"), img.get_attribute("src")
+        assert img.get_attribute("alt")
+    assert page.locator("figcaption").first.inner_text().startswith("Fig. 17")
+    overflow = page.evaluate("() => document.documentElement.scrollWidth - document.documentElement.clientWidth")
+    assert overflow <= 1
+    assert problems == []
+    page.close()

@@ -11,11 +11,13 @@ import numpy as np
 from benchmark.io import write_with
 from benchmark.metrics import Reliability
 
+#: Titles of the calibrators in figures and reports (one spelling everywhere): the CLI's name
+#: (``--calibrators``) first, then the paper's abbreviation, which the reports otherwise never define.
 CALIBRATOR_TITLES = {
-    "raw": "Uncalibrated",
-    "temperature": "Temperature scaling",
-    "dirichlet": "Dirichlet calibration",
-    "density_aware": "Density-aware calibration",
+    "raw": "raw, no calibration",
+    "temperature": "temperature (TS)",
+    "dirichlet": "dirichlet (DC)",
+    "density_aware": "density_aware (DAC)",
 }
 
 

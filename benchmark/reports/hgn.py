@@ -36,6 +36,7 @@ from benchmark.errors import InvalidInputError
 from benchmark.io import prepare_output_dir, write_json_atomic, write_table_atomic, write_text_atomic
 from benchmark.latency import LatencyModel, effective_latency
 from benchmark.mix import real_world_mix
+from benchmark.reports.figures import CALIBRATOR_TITLES
 from benchmark.routing import (
     DEFAULT_THRESHOLDS,
     best_under_budget,
@@ -50,14 +51,8 @@ from benchmark.uui import DEFAULT_PENALTIES, SCENARIOS, penalty_sensitivity, sum
 
 __all__ = ["write_hgn_report", "compute_hgn"]
 
-CALIBRATOR_TITLES = {
-    "raw": "No calibration",
-    "temperature": "TS",
-    "dirichlet": "DC",
-    "density_aware": "DAC",
-}
-DATA_TITLES = {"test": "unseen test (semantic projection)", "val": "seen validation",
-               "mix": "real-world mix"}
+DATA_TITLES = {"test": "unseen types, test split", "val": "seen types, validation split",
+               "mix": "real-world mix, 80 % seen / 20 % unseen"}
 _SCENARIO_LABELS = ("S1 right", "S2 late", "S3 incorrect", "S4 late + incorrect", "S5 late + wrong override")
 
 
@@ -323,7 +318,41 @@ def _save(fig, out: Path, stem: str) -> list[str]:
     return names
 
 
-def _fig_routing_metrics(sweeps, cals, data, out):
+#: What each figure of :func:`hgn_figures` shows: stem prefix -> (caption, alt text); the paper's numbering.
+FIGURE_TEXT = {
+    "fig17": ("Fig. 17: routing precision, recall, F1, specificity and routing accuracy against θ",
+              "Five panels of routing metrics against the edge-confidence threshold, one line per calibrator"),
+    "fig18": ("Fig. 18: accuracy against mean latency as θ moves; the Pareto front and the latency budget",
+              "Accuracy against mean latency for every threshold and calibrator, with the Pareto front, the "
+              "edge-only and cloud-only points and the budget line"),
+    "fig19": ("Fig. 19: the five UUI scenarios (S1-S5) against θ on unseen types",
+              "Stacked shares of the five outcome scenarios against the threshold, one panel per calibrator"),
+    "fig20": ("Fig. 20: the User Upsetness Index against θ on unseen types, minimum marked",
+              "UUI against the threshold, one line per calibrator, each minimum marked"),
+    "fig21": ("Fig. 21: the five UUI scenarios against θ on the 80/20 real-world mix",
+              "Stacked shares of the five outcome scenarios on the mix, one panel per calibrator"),
+    "fig22": ("Fig. 22: the User Upsetness Index against θ on the 80/20 real-world mix",
+              "UUI against the threshold on the mix, one line per calibrator, each minimum marked"),
+}
+
+
+def hgn_figures(res: dict, calibrators) -> list[tuple[str, object]]:
+    """The paper's Figs. 17-22 (and the mix Pareto plot) of a :func:`compute_hgn` result, as
+    (stem, matplotlib Figure) pairs; the caller saves and closes them."""
+    cals = list(calibrators)
+    sweeps, budget = res["sweeps"], res["summary"]["latency_budget_ms"]
+    return [
+        _fig_routing_metrics(sweeps, cals, "test"),
+        _fig_pareto(res["pareto"], "test", "no_deadline", budget),
+        _fig_stack(sweeps, cals, "test", "fig19_scenarios_test"),
+        _fig_uui(sweeps, cals, "test", "fig20_uui_test"),
+        _fig_stack(sweeps, cals, "mix", "fig21_scenarios_mix"),
+        _fig_uui(sweeps, cals, "mix", "fig22_uui_mix"),
+        _fig_pareto(res["pareto"], "mix", "no_deadline", budget),
+    ]
+
+
+def _fig_routing_metrics(sweeps, cals, data):
     plt = _plt()
     metrics = (("precision", "Precision"), ("recall", "Recall"), ("f1", "F1 score"),
                ("specificity", "Specificity"), ("routing_accuracy", "Routing accuracy"))
@@ -338,38 +367,39 @@ def _fig_routing_metrics(sweeps, cals, data, out):
         ax.set_title(label)
         ax.grid(alpha=0.3)
     axes[0].legend(fontsize=7)
-    fig.suptitle(f"HGN routing metrics vs threshold ({DATA_TITLES[data]})")
-    return _save(fig, out, f"fig17_routing_metrics_{data}")
+    fig.suptitle(f"HGN routing metrics against threshold θ: {DATA_TITLES[data]}", y=1.0)
+    fig.tight_layout(rect=(0, 0, 1, 0.93))  # the suptitle sits above the panel titles, never on them
+    return f"fig17_routing_metrics_{data}", fig
 
 
-def _fig_pareto(pareto, data, var, budget, out):
+def _fig_pareto(pareto, data, var, budget):
     plt = _plt()
     pts = pareto[(pareto["data"] == data) & (pareto["variant"] == var)]
     fig, ax = plt.subplots(figsize=(6.4, 4.6))
     for cal, grp in pts.groupby("calibrator", sort=False):
         g = grp.sort_values("threshold")
-        ax.plot(g["mean_latency_ms"], 100 * g["accuracy"], ".-", ms=3, lw=0.8, label=f"HGN ({_title(cal)})")
+        ax.plot(g["mean_latency_ms"], 100 * g["accuracy"], ".-", ms=3, lw=0.8, label=f"HGN with {_title(cal)}")
     front = pts[pts["on_front"]].sort_values("mean_latency_ms")
     ax.step(front["mean_latency_ms"], 100 * front["accuracy"], where="post", color="black", lw=1.5,
             label="Pareto front")
     e = pts[pts["is_edge_only"]]
     c = pts[pts["is_cloud_only"]]
     if len(e):
-        ax.scatter(e["mean_latency_ms"].iloc[:1], 100 * e["accuracy"].iloc[:1], marker="s", s=60, color="tab:green",
-                   zorder=5, label="edge only")
+        ax.scatter(e["mean_latency_ms"].iloc[:1], 100 * e["accuracy"].iloc[:1], marker="s", s=60, color="white",
+                   edgecolors="black", linewidths=1.5, zorder=5, label="edge only")
     if len(c):
-        ax.scatter(c["mean_latency_ms"].iloc[:1], 100 * c["accuracy"].iloc[:1], marker="^", s=70, color="tab:red",
+        ax.scatter(c["mean_latency_ms"].iloc[:1], 100 * c["accuracy"].iloc[:1], marker="^", s=70, color="black",
                    zorder=5, label="cloud only")
     ax.axvline(budget, color="grey", ls="--", lw=1, label=f"{budget:g} ms budget")
     ax.set_xlabel("mean latency (ms)")
     ax.set_ylabel("HGN accuracy (%)")
-    ax.set_title(f"Accuracy vs latency ({DATA_TITLES[data]})")
+    ax.set_title(f"Accuracy against latency: {DATA_TITLES[data]}")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7)
-    return _save(fig, out, f"fig18_pareto_{data}")
+    return f"fig18_pareto_{data}", fig
 
 
-def _fig_stack(sweeps, cals, data, out, stem):
+def _fig_stack(sweeps, cals, data, stem):
     plt = _plt()
     ncol = min(2, len(cals))
     nrow = int(np.ceil(len(cals) / ncol))
@@ -381,34 +411,34 @@ def _fig_stack(sweeps, cals, data, out, stem):
         ax.set_ylabel("share of samples (%)")
         ax.set_xlim(0, 1)
         ax.set_ylim(0, 100)
-        ax.set_title(f"HGN ({_title(cal)})")
+        ax.set_title(f"HGN with {_title(cal)}")
     for ax in axes.ravel()[len(cals):]:
         ax.axis("off")
     axes.ravel()[0].legend(fontsize=7, loc="lower left")
-    fig.suptitle(f"UUI scenarios vs threshold ({DATA_TITLES[data]})")
+    fig.suptitle(f"UUI scenarios against threshold θ: {DATA_TITLES[data]}")
     fig.tight_layout()
-    return _save(fig, out, stem)
+    return stem, fig
 
 
-def _fig_uui(sweeps, cals, data, out, stem):
+def _fig_uui(sweeps, cals, data, stem):
     plt = _plt()
     fig, ax = plt.subplots(figsize=(6.4, 4.4))
     for cal in cals:
         df = sweeps[(cal, data, "no_deadline")]
-        line, = ax.plot(df["threshold"], df["uui"], label=f"HGN ({_title(cal)})")
         s = summarize_uui(df["threshold"], df["uui"])
-        ax.scatter([s.argmin_threshold], [s.minimum], color=line.get_color(), zorder=5)
-        ax.annotate(f"{s.minimum:.2f} @ {s.argmin_threshold:.2f}", (s.argmin_threshold, s.minimum),
-                    textcoords="offset points", xytext=(4, -10), fontsize=7, color=line.get_color())
+        # the minimum goes in the legend: labels beside close minima overprinted each other
+        line, = ax.plot(df["threshold"], df["uui"],
+                        label=f"HGN with {_title(cal)}: min {s.minimum:.2f} at θ = {s.argmin_threshold:.2f}")
+        ax.scatter([s.argmin_threshold], [s.minimum], color=line.get_color(), edgecolors="black", zorder=5)
     ax.set_xlabel("threshold θ (edge confidence)")
     ax.set_ylabel("UUI (mean penalty per grasp)")
-    ax.set_title(f"User Upsetness Index vs threshold ({DATA_TITLES[data]})")
+    ax.set_title(f"User Upsetness Index against θ: {DATA_TITLES[data]}")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7)
-    return _save(fig, out, stem)
+    return stem, fig
 
 
-def _fig_penalty_heatmap(sens, out):
+def _fig_penalty_heatmap(sens):
     plt = _plt()
     cals = list(dict.fromkeys(sens["calibrator"]))
     lates = sorted(sens["late_penalty"].unique())
@@ -433,7 +463,7 @@ def _fig_penalty_heatmap(sens, out):
             ax.set_ylabel("late penalty (UUI points)")
         ax.set_title(f"arg-min θ, {_title(cal)}", fontsize=9)
     fig.colorbar(im, ax=axes.ravel().tolist(), label="arg-min threshold θ")
-    return _save(fig, out, "penalty_sensitivity")
+    return "penalty_sensitivity", fig
 
 
 # ---------------------------------------------------------------------------------------------
@@ -446,7 +476,7 @@ def _context_md(summary: Mapping | None) -> str:
         return ""
     from benchmark.reports.scores import chance_and_noise_lines
 
-    lines = ["## The data", "", f"- chance (1/K): {summary.get('chance', float('nan')):.3f}"]
+    lines = ["## The data", "", f"- chance (1/K): {_fmt(summary.get('chance', float('nan')), pct=True)}"]
     lines += [f"- {line.split(':', 1)[0].strip()}: {line.split(':', 1)[1].strip()}"
               for line in chance_and_noise_lines(dict(summary))]
     if summary.get("focus") == "none":
@@ -490,8 +520,9 @@ def _report_md(res: dict, figures: list[str]) -> str:
     for cal, e in s["edge"].items():
         lines.append(
             f"| {_title(cal)} | {_iv(iv(**e['seen']['accuracy']), pct=True)} | "
-            f"{_iv(iv(**e['unseen']['accuracy']), pct=True)} | {_iv(iv(**e['seen']['expected_calibration_error']))} | "
-            f"{_iv(iv(**e['unseen']['expected_calibration_error']))} |")
+            f"{_iv(iv(**e['unseen']['accuracy']), pct=True)} | "
+            f"{_iv(iv(**e['seen']['expected_calibration_error']), pct=True)} | "
+            f"{_iv(iv(**e['unseen']['expected_calibration_error']), pct=True)} |")
     ca = s["cloud_accuracy"]
     lines += ["", f"Cloud model accuracy: seen {_iv(iv(**ca['seen']), pct=True)}, unseen "
               f"{_iv(iv(**ca['unseen']), pct=True)}, real-world mix {_iv(iv(**ca['mix']), pct=True)}.", ""]
@@ -515,12 +546,19 @@ def _report_md(res: dict, figures: list[str]) -> str:
                   f"{_fmt(pz['cloud_only']['accuracy'], pct=True)}, {pz['cloud_only']['mean_latency_ms']:.1f} ms.", ""]
         best = pz["best_under_budget"]
         if best:
+            # one edge reference in the whole report: the calibrator's own edge-only accuracy (θ = 0), as in
+            # the table below (the Pareto file compares against the uncalibrated edge model instead)
+            own = (s["calibrators"].get(best["calibrator"], {}).get(data, {}).get("no_deadline", {})
+                   .get("selected", {}).get("edge_only_accuracy"))
+            gain = best["accuracy"] - own if own is not None else best["accuracy_gain_vs_edge"]
             lines += [f"Best point within a mean latency of {pz['latency_budget_ms']:g} ms: HGN "
-                      f"({_title(best['calibrator'])}) θ = {best['threshold']:.2f}, accuracy "
-                      f"{_fmt(best['accuracy'], pct=True)} ({100 * best['accuracy_gain_vs_edge']:+.1f} points over "
-                      f"edge only), {best['mean_latency_ms']:.1f} ms ({best['speedup_vs_cloud']:.1f}× faster than "
+                      f"with {_title(best['calibrator'])}, θ = {best['threshold']:.2f}, accuracy "
+                      f"{_fmt(best['accuracy'], pct=True)} ({100 * gain:+.1f} points over its edge-only "
+                      f"accuracy), {best['mean_latency_ms']:.1f} ms ({best['speedup_vs_cloud']:.1f}× faster than "
                       "cloud only) — an oracle choice on this data.", ""]
-        lines += ["| calibrator | θ | choice | HGN accuracy | gain vs edge | mean latency | speedup vs cloud | UUI | "
+        lines += ["Gains are percentage points against the same calibrator's edge-only accuracy (θ = 0: every "
+                  "sample kept at the edge).", "",
+                  "| calibrator | θ | choice | HGN accuracy | gain vs edge | mean latency | speedup vs cloud | UUI | "
                   "UUI drop vs edge | share of possible improvement |", "|---|---|---|---|---|---|---|---|---|---|"]
         for cal, per in s["calibrators"].items():
             e = per[data]["no_deadline"]
@@ -549,7 +587,7 @@ def _report_md(res: dict, figures: list[str]) -> str:
             if "accuracy" not in it:
                 continue
             lines.append(
-                f"- HGN ({_title(cal)}), selected θ = {it['threshold']:.2f}: accuracy "
+                f"- HGN with {_title(cal)}, selected θ = {it['threshold']:.2f}: accuracy "
                 f"{_fmt(it['accuracy'], pct=True)} ({100 * it['accuracy_gain_vs_edge']:+.1f} points over edge only), "
                 f"mean latency {it['mean_latency_ms']:.1f} ms ({_fmt(it['speedup_vs_cloud'], 2)}× faster than cloud "
                 f"only); UUI {curve['edge_only']:.2f} (edge only) → {it['uui']:.2f}; the oracle minimum is "
@@ -560,7 +598,7 @@ def _report_md(res: dict, figures: list[str]) -> str:
             for cal, per in s["calibrators"].items():
                 it = per[data]["deadline"]["selected"]
                 if "accuracy" in it:
-                    lines.append(f"- HGN ({_title(cal)}), selected θ = {it['threshold']:.2f}: accuracy "
+                    lines.append(f"- HGN with {_title(cal)}, selected θ = {it['threshold']:.2f}: accuracy "
                                  f"{_fmt(it['accuracy'], pct=True)}, UUI {it['uui']:.2f}, deadline misses "
                                  f"{_fmt(it['deadline_miss_rate'], pct=True)}, mean latency "
                                  f"{it['mean_latency_ms']:.1f} ms.")
@@ -613,16 +651,8 @@ def write_hgn_report(
                                          "pareto": s["pareto"].get("mix/no_deadline")})
     figs: list[str] = []
     if figures:
-        cals = list(edge_probs)
-        sweeps = res["sweeps"]
-        figs += _fig_routing_metrics(sweeps, cals, "test", out)
-        figs += _fig_pareto(res["pareto"], "test", "no_deadline", s["latency_budget_ms"], out)
-        figs += _fig_stack(sweeps, cals, "test", out, "fig19_scenarios_test")
-        figs += _fig_uui(sweeps, cals, "test", out, "fig20_uui_test")
-        figs += _fig_stack(sweeps, cals, "mix", out, "fig21_scenarios_mix")
-        figs += _fig_uui(sweeps, cals, "mix", out, "fig22_uui_mix")
-        figs += _fig_pareto(res["pareto"], "mix", "no_deadline", s["latency_budget_ms"], out)
-        figs += _fig_penalty_heatmap(res["penalty_sensitivity"], out)
+        for stem, fig in [*hgn_figures(res, edge_probs), _fig_penalty_heatmap(res["penalty_sensitivity"])]:
+            figs += _save(fig, out, stem)
     title, rest = _report_md(res, figs).split("\n", 1)
     write_text_atomic(out / "report.md", f"{title}\n\n{_context_md(context)}{rest.lstrip()}")
     files = ["routing.csv", "table4.csv", "uui.csv", "pareto.csv", "penalty_sensitivity.csv", "mix.json",
