@@ -322,6 +322,11 @@ class GraspYolo(GraspModel):
     def predict_arrays(self, images, focus, net=None) -> tuple[np.ndarray, np.ndarray]:
         """(N, K) float32 probabilities and the (N,) bool ``no_box`` mask for RGB ``images`` and
         normalised ``focus`` (x, y); ``net`` defaults to the model's detector."""
+        probs, no_box, _ = self._detect(images, focus, net)
+        return probs, no_box
+
+    def _detect(self, images, focus, net=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`predict_arrays` plus the selected boxes' raw (N, K) float32 class scores (0 without a box)."""
         import torch
         from ultralytics.utils.nms import non_max_suppression
 
@@ -331,8 +336,9 @@ class GraspYolo(GraspModel):
         n = len(imgs)
         probs = np.tile(self.prior, (n, 1))
         no_box = np.ones(n, dtype=bool)
+        raw_scores = np.zeros((n, self.n_classes), dtype=np.float32)
         if n == 0:
-            return to_float32_probs(probs.reshape(0, self.n_classes)), no_box
+            return to_float32_probs(probs.reshape(0, self.n_classes)), no_box, raw_scores
         size = self._size(imgs[0].shape)
         boxed = [letterbox(img, size) for img in imgs]
         x = torch.from_numpy(np.stack([b[0] for b in boxed])).permute(0, 3, 1, 2).float().div_(255.0)
@@ -357,15 +363,19 @@ class GraspYolo(GraspModel):
             scores = y[i, 4:4 + self.n_classes, idx.view(-1).long()[k]].cpu().numpy()
             p = normalised_scores(scores)
             if p is not None:
-                probs[i], no_box[i] = p, False
-        return to_float32_probs(probs), no_box
+                probs[i], no_box[i], raw_scores[i] = p, False, scores
+        return to_float32_probs(probs), no_box, raw_scores
 
     def predict(self, batch: Batch) -> ModelOutput:
-        if not self.fitted:
+        """Probabilities, the ``no_box`` flag (the prior was answered) and, as features, the selected
+        box's raw per-class scores (zeros without a box)."""
+        if not self.fitted:  # no detector trained or loaded: chance, and no box was looked for
             n = len(batch)
-            return _output(uniform_probs(n, self.n_classes), np.ones(n, dtype=bool))
-        probs, no_box = self.predict_arrays(batch.images, batch.focus)
-        return _output(probs, no_box)
+            return ModelOutput(probs=uniform_probs(n, self.n_classes),
+                               features=np.zeros((n, self.n_classes), np.float32),
+                               flags={"no_box": np.ones(n, dtype=bool)})
+        probs, no_box, raw_scores = self._detect(batch.images, batch.focus)
+        return ModelOutput(probs=probs, features=raw_scores, flags={"no_box": no_box})
 
     # ---------------------------------------------------------------- training
     def _options(self) -> dict:
@@ -554,14 +564,6 @@ class GraspYoloPlus(GraspYolo):
     DESCRIPTION = ("Grasp-YOLO+: YOLOv8n detector on images with the green focus star drawn in; the gaze "
                    "selects the box")
     metadata = GraspYolo.metadata.model_copy(update={"name": NAME, "description": DESCRIPTION})
-
-
-def _output(probs: np.ndarray, no_box: np.ndarray) -> ModelOutput:
-    """``ModelOutput`` with the ``no_box`` flag (``ModelOutput.flags``, written by the runner as
-    the ``flag_no_box`` column); probabilities only where this toolkit's ModelOutput has no flags."""
-    if "flags" in getattr(ModelOutput, "__dataclass_fields__", {}):
-        return ModelOutput(probs=probs, flags={"no_box": np.asarray(no_box, dtype=bool)})
-    return ModelOutput(probs=probs)
 
 
 __all__ = ["GraspYolo", "GraspYoloPlus", "class_prior", "letterbox", "normalised_scores", "select_target"]

@@ -161,7 +161,7 @@ def trained(tiny, network_attempts, tmp_path_factory):
     from baselines.grasp_yolo import GraspYoloPlus
 
     train, val, _ = tiny
-    model = GraspYoloPlus(epochs=1, batch=16, imgsz=64, conf=0.0005)
+    model = GraspYoloPlus(epochs=1, batch=16, imgsz=64, conf=0.0005)  # a 1-epoch detector is unsure
     model.fit(train, val)
     return model
 
@@ -175,10 +175,16 @@ def test_trains_one_epoch_and_predicts_valid_outputs(trained, tiny):
     probs = np.asarray(out.probs)
     assert probs.shape == (len(test), 13) and probs.dtype == np.float32
     assert np.all(probs >= 0) and np.allclose(probs.sum(1), 1.0, atol=1e-6)
-    _, no_box = trained.predict_arrays(images, focus)
+    expected, no_box = trained.predict_arrays(images, focus)
+    np.testing.assert_array_equal(probs, expected)
     assert no_box.dtype == bool and no_box.shape == (len(test),)
-    if hasattr(out, "flags"):
-        np.testing.assert_array_equal(out.flags["no_box"], no_box)
+    assert set(out.flags) == {"no_box"}
+    np.testing.assert_array_equal(out.flags["no_box"], no_box)
+    features = np.asarray(out.features)
+    assert features.shape == (len(test), 13) and np.all(features[no_box] == 0)
+    # the features are the selected box's raw scores: normalised, they are the probabilities
+    boxed = ~no_box
+    np.testing.assert_allclose(features[boxed] / features[boxed].sum(1, keepdims=True), probs[boxed], atol=1e-6)
     assert trained.metadata.name == "grasp-yolo-plus" and trained.metadata.parameters > 10**6
     assert trained.checkpoint.is_file() and trained.checkpoint.with_suffix(".csv").is_file()
     history = json.loads(trained.checkpoint.with_suffix(".json").read_text())["history"]
