@@ -381,7 +381,9 @@ class GraspYolo(GraspModel):
     def _options(self) -> dict:
         return {"config": self.config, "weights": _file_stamp(self.weights) if self.weights else None,
                 "budget": self.budget, **BUDGETS[self.budget], "epochs": self.epochs, "batch": self.batch,
-                "imgsz": self.imgsz, "lr0": self.lr0, "seed": self.seed}
+                "imgsz": self.imgsz, "lr0": self.lr0, "seed": self.seed,
+                # prediction settings pick the best validation epoch, so they shape the checkpoint too
+                "conf": self.conf, "iou": self.iou, "max_det": self.max_det}
 
     def _key(self, train: LabelledSamples, labels: list) -> str:
         import ultralytics
