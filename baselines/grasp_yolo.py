@@ -431,7 +431,7 @@ class GraspYolo(GraspModel):
                 import tempfile
 
                 work = Path(stack.enter_context(tempfile.TemporaryDirectory(prefix="spbench-yolo-")))
-            else:
+            elif not (work / "progress.json").is_file():  # nothing to resume: start clean
                 shutil.rmtree(work, ignore_errors=True)
                 work.mkdir(parents=True, exist_ok=True)
             size = self._train(train, val, labels, work)
@@ -478,64 +478,95 @@ class GraspYolo(GraspModel):
         return data / "data.yaml"
 
     def _train(self, train: LabelledSamples, val: LabelledSamples, labels: list, work: Path) -> int:
-        """Run ultralytics' trainer; returns the detector input side used."""
+        """Run ultralytics' trainer in ``work``; returns the detector input side used.
+
+        After every epoch the validation history and the best epoch's weights are written to
+        ``work`` (``progress.json``, ``best_state.pt``) next to ultralytics' ``last.pt``, so a
+        killed run resumes from its last finished epoch (``resume=True``; the continued run is
+        not bit-identical to an uninterrupted one: the data order's random state restarts).
+        """
         import torch
         from PIL import Image
         from tqdm import tqdm
         from ultralytics import YOLO
 
-        data_yaml = self._write_dataset(train, labels, work)
+        from benchmark.io import atomic_path, write_json_atomic
+
         with Image.open(train.image_paths[0]) as first:
             size = self._size((first.height, first.width))
-        torch.manual_seed(self.seed)
-        yolo = YOLO(self.weights, task="detect") if self.weights else YOLO(self.config)
+        progress_path, best_path = work / "progress.json", work / "best_state.pt"
+        last = work / "train" / "weights" / "last.pt"
+        progress = json.loads(progress_path.read_text()) if progress_path.is_file() else {"history": []}
+        history: list[dict] = progress["history"]
+        best = {"acc": max([r.get("val_accuracy", -1.0) for r in history], default=-1.0),
+                "state": torch.load(best_path, weights_only=True) if best_path.is_file() else None}
+        resume = 0 < len(history) < self.epochs and last.is_file()
+        finished = len(history) >= self.epochs and last.is_file()
+        if resume or finished:
+            notice(f"{self.NAME}: resuming training in {work} after epoch {len(history)} of {self.epochs}")
+        else:
+            history.clear()
+            data_yaml = self._write_dataset(train, labels, work)
         val_images = None
         if len(val):
             from benchmark.runner import load_images
 
             val_images = (load_images(val.image_paths, None), np.asarray(val.focus), np.asarray(val.labels))
-        bar = tqdm(total=self.epochs, desc=f"{self.NAME} fit", unit="epoch", disable=quiet(), leave=False)
-        best = {"acc": -1.0, "state": None}
-        history: list[dict] = []
+        bar = tqdm(total=self.epochs, initial=len(history), desc=f"{self.NAME} fit", unit="epoch", disable=quiet(),
+                   leave=False)
 
         def on_fit_epoch_end(trainer):
-            if int(trainer.epoch) + 1 > self.epochs or (history and history[-1]["epoch"] == int(trainer.epoch) + 1):
+            epoch = int(trainer.epoch) + 1
+            if epoch > self.epochs or (history and history[-1]["epoch"] >= epoch):
                 return  # the trainer's final evaluation calls this once more
             tloss = trainer.tloss
             if isinstance(tloss, dict):  # ultralytics >= 8.4: mean losses by name
                 losses = {str(k).split("/")[-1]: float(v) for k, v in tloss.items()}
             else:
                 losses = dict(zip(("box_loss", "cls_loss", "dfl_loss"), map(float, tloss if tloss is not None else [])))
-            row = {"epoch": int(trainer.epoch) + 1, **losses}
+            row = {"epoch": epoch, **losses}
             if val_images is not None:
                 net = trainer.ema.ema if trainer.ema is not None else trainer.model
                 probs, no_box = self.predict_arrays(val_images[0], val_images[1], net=net)
                 row["val_accuracy"] = float(np.mean(probs.argmax(1) == val_images[2]))
                 row["val_no_box_share"] = float(no_box.mean())
-                if row["val_accuracy"] > best["acc"]:  # strict: the earliest best epoch wins ties
-                    best["acc"] = row["val_accuracy"]
-                    best["state"] = {k: v.detach().float().cpu().clone() for k, v in net.state_dict().items()}
+            if row.get("val_accuracy", float(epoch)) > best["acc"]:  # strict: the earliest best epoch wins ties
+                best["acc"] = row.get("val_accuracy", float(epoch))
+                best["state"] = {k: v.detach().float().cpu().clone() for k, v in net.state_dict().items()} \
+                    if val_images is not None else None
+                if best["state"] is not None:
+                    with atomic_path(best_path, suffix=".pt") as tmp:
+                        torch.save(best["state"], tmp)
             history.append(row)
+            write_json_atomic(progress_path, {"history": history})
             bar.update(1)
             bar.set_postfix({k: f"{v:.3f}" for k, v in row.items() if k != "epoch"})
 
-        yolo.add_callback("on_fit_epoch_end", on_fit_epoch_end)
         cuda = self.device.startswith("cuda")
         try:
-            with _offline_trainer(amp_ok=cuda):
-                yolo.train(data=str(data_yaml), epochs=self.epochs, batch=self.batch, imgsz=size,
-                           device=self.device.split(":", 1)[1] if cuda else "cpu", workers=4 if cuda else 0,
-                           seed=self.seed, deterministic=True, amp=cuda, plots=False, val=False,
-                           optimizer="Adam", lr0=self.lr0, cos_lr=True, mosaic=BUDGETS[self.budget]["mosaic"],
-                           close_mosaic=10, warmup_epochs=BUDGETS[self.budget]["warmup_epochs"],
-                           project=str(work), name="train", exist_ok=True, verbose=False, save_period=-1)
+            if not finished:
+                torch.manual_seed(self.seed)
+                if resume:
+                    yolo = YOLO(str(last), task="detect")
+                else:
+                    yolo = YOLO(self.weights, task="detect") if self.weights else YOLO(self.config)
+                yolo.add_callback("on_fit_epoch_end", on_fit_epoch_end)
+                args = {} if resume else dict(
+                    data=str(data_yaml), epochs=self.epochs, batch=self.batch, imgsz=size, seed=self.seed,
+                    deterministic=True, amp=cuda, plots=False, val=False, optimizer="Adam", lr0=self.lr0, cos_lr=True,
+                    mosaic=BUDGETS[self.budget]["mosaic"], close_mosaic=10,
+                    warmup_epochs=BUDGETS[self.budget]["warmup_epochs"], project=str(work), name="train",
+                    exist_ok=True, save_period=-1)
+                with _offline_trainer(amp_ok=cuda):
+                    yolo.train(resume=resume, device=self.device.split(":", 1)[1] if cuda else "cpu",
+                               workers=4 if cuda else 0, verbose=False, **args)
+                last = Path(yolo.trainer.last)
         finally:
             bar.close()
-        last = Path(yolo.trainer.last)
         self.yolo = YOLO(str(last), task="detect")
         if best["state"] is not None:
             self.yolo.model.float().load_state_dict(best["state"])
-        self.history_ = history
+        self.history_ = list(history)
         self.prior = class_prior(train.labels, self.n_classes)
         return size
 

@@ -285,3 +285,31 @@ def test_fit_without_boxes_is_a_clear_error(tiny):
     bare = replace(train, extra={k: v for k, v in train.extra.items() if k != "yolo_labels"})
     with pytest.raises(PluginError, match="no boxes"):
         GraspYolo(imgsz=64).fit(bare, val)
+
+
+def test_a_killed_training_resumes_from_its_last_epoch(tiny, monkeypatch, network_attempts, capfd):
+    import benchmark.io
+    from baselines.grasp_yolo import GraspYolo
+
+    train, val, test = tiny
+    real = benchmark.io.write_json_atomic
+
+    def killed_after_epoch_one(path, data, **kwargs):
+        real(path, data, **kwargs)
+        if str(path).endswith("progress.json"):
+            raise KeyboardInterrupt("killed")  # as the runner's timeout would, right after epoch 1
+
+    monkeypatch.setattr(benchmark.io, "write_json_atomic", killed_after_epoch_one)
+    with pytest.raises(KeyboardInterrupt):
+        GraspYolo(epochs=2, imgsz=64, seed=5).fit(train, val)
+    monkeypatch.setattr(benchmark.io, "write_json_atomic", real)
+    monkeypatch.delenv("SPBENCH_QUIET", raising=False)
+    capfd.readouterr()
+    resumed = GraspYolo(epochs=2, imgsz=64, seed=5)
+    resumed.fit(train, val)
+    err = capfd.readouterr().err
+    assert "resuming training" in err and "after epoch 1 of 2" in err
+    assert [row["epoch"] for row in resumed.history_] == [1, 2]
+    assert resumed.checkpoint.is_file() and not resumed.checkpoint.with_suffix(".work").exists()
+    probs, _ = resumed.predict_arrays(*_images(test))
+    assert np.allclose(probs.sum(1), 1.0, atol=1e-6)
