@@ -587,6 +587,7 @@ class GraspYolo(GraspModel):
             from benchmark.io import write_table_atomic
 
             write_table_atomic(ckpt.with_suffix(".csv"), pd.DataFrame(self.history_))
+            _plot_history(self.history_, ckpt.with_suffix(".png"), title=f"{self.NAME} training")
 
 
 class GraspYoloPlus(GraspYolo):
@@ -597,6 +598,36 @@ class GraspYoloPlus(GraspYolo):
     DESCRIPTION = ("Grasp-YOLO+: YOLOv8n detector on images with the green focus star drawn in; the gaze "
                    "selects the box")
     metadata = GraspYolo.metadata.model_copy(update={"name": NAME, "description": DESCRIPTION})
+
+
+def _plot_history(history: list[dict], target: Path, *, title: str) -> None:
+    """The training curve as a PNG: losses per epoch (left axis) and validation accuracy (right)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from benchmark.io import write_with
+
+    epochs = [row["epoch"] for row in history]
+    fig, ax = plt.subplots(figsize=(5, 3.2), dpi=100)
+    for key in ("box_loss", "cls_loss", "dfl_loss"):
+        if all(key in row for row in history):
+            ax.plot(epochs, [row[key] for row in history], label=key.replace("_", " "))
+    ax.set_xlabel("epoch")
+    ax.set_ylabel("training loss")
+    if all("val_accuracy" in row for row in history):
+        acc = ax.twinx()
+        acc.plot(epochs, [row["val_accuracy"] for row in history], color="black", marker="o",
+                 label="validation accuracy")
+        acc.set_ylabel("validation grasp accuracy")
+        acc.set_ylim(0, 1)
+        acc.legend(loc="upper right", fontsize=8)
+    ax.legend(loc="upper left", fontsize=8)
+    ax.set_title(title)
+    fig.tight_layout()
+    write_with(target, lambda tmp: fig.savefig(tmp, format="png"))
+    plt.close(fig)
 
 
 __all__ = ["GraspYolo", "GraspYoloPlus", "class_prior", "letterbox", "normalised_scores", "select_target"]

@@ -187,6 +187,7 @@ def test_trains_one_epoch_and_predicts_valid_outputs(trained, tiny):
     np.testing.assert_allclose(features[boxed] / features[boxed].sum(1, keepdims=True), probs[boxed], atol=1e-6)
     assert trained.metadata.name == "grasp-yolo-plus" and trained.metadata.parameters > 10**6
     assert trained.checkpoint.is_file() and trained.checkpoint.with_suffix(".csv").is_file()
+    assert trained.checkpoint.with_suffix(".png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     history = json.loads(trained.checkpoint.with_suffix(".json").read_text())["history"]
     assert [row["epoch"] for row in history] == [1] and 0 <= history[0]["val_accuracy"] <= 1
 
