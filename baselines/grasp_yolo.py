@@ -242,8 +242,13 @@ class GraspYolo(GraspModel):
                                         "ultralytics .pt (nothing is downloaded)")
             self.yolo = self._load_yolo(self.weights)
             names = tuple(self.net.names[k] for k in sorted(self.net.names))
-            # A checkpoint trained for the grasp types predicts as it is (spbench evaluate --no-fit).
-            if self.class_names is None or names == tuple(self.class_names):
+            # A checkpoint trained for the grasp types predicts as it is (spbench evaluate --no-fit);
+            # one for v1's grasp types declares v1, so that the runner accepts it without fit.
+            from benchmark.vocabulary import load_vocabulary
+
+            if self.class_names is None and names == load_vocabulary("v1").ids:
+                self.vocabulary, self.class_names = "v1", names
+            if self.class_names is not None and names == tuple(self.class_names):
                 self._adopt(Path(self.weights), names)
         else:
             from ultralytics import YOLO

@@ -203,6 +203,7 @@ def test_saved_checkpoint_reloads_to_identical_predictions(trained, tiny):
     images, focus = _images(test)
     reloaded = GraspYoloPlus(weights=str(trained.checkpoint), conf=0.0005)
     assert reloaded.fitted and reloaded.class_names == trained.class_names
+    assert reloaded.metadata.vocabulary == "v1"  # the runner takes it without fit (--no-fit)
     np.testing.assert_array_equal(reloaded.prior, trained.prior)
     for a, b in zip(trained.predict_arrays(images, focus), reloaded.predict_arrays(images, focus)):
         np.testing.assert_array_equal(a, b)
@@ -314,3 +315,19 @@ def test_a_killed_training_resumes_from_its_last_epoch(tiny, monkeypatch, networ
     assert resumed.checkpoint.is_file() and not resumed.checkpoint.with_suffix(".work").exists()
     probs, _ = resumed.predict_arrays(*_images(test))
     assert np.allclose(probs.sum(1), 1.0, atol=1e-6)
+
+
+@pytest.mark.slow
+def test_train_once_then_evaluate_with_no_fit_in_the_runner(trained, tmp_path):
+    """The documented route: a cached checkpoint evaluated by the runner without training."""
+    from benchmark.cli import main
+
+    out = tmp_path / "run"
+    code = main(["evaluate", "grasp-yolo-plus", "--dataset", "graspsynth-v1", "--split", "seed0", "--size", "tiny",
+                 "--out", str(out), "--quiet", "--no-fit", "--latency-samples", "2",
+                 "-o", f"weights={trained.checkpoint}", "-o", "conf=0.0005"])
+    assert code == 0
+    run = json.loads((out / "run.json").read_text())
+    assert run["fit_time_s"] == 0 and set(run["flags"]) == {"no_box"}
+    predictions = pd.read_parquet(out / "predictions.parquet")
+    assert predictions["flag_no_box"].dtype == bool
