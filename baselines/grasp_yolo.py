@@ -222,6 +222,7 @@ class GraspYolo(GraspModel):
         self.epochs = int(epochs if epochs is not None else plan["epochs"])
         self.batch = int(batch if batch is not None else plan["batch"])
         self.imgsz = None if imgsz is None and plan["imgsz"] is None else int(imgsz or plan["imgsz"])
+        self.imgsz_given = imgsz is not None
         self.lr0, self.conf, self.iou, self.max_det = float(lr0), float(conf), float(iou), int(max_det)
         self.seed, self.cache = int(seed), bool(cache) and str(cache).lower() not in ("0", "false", "no")
         self.device = _resolve_device(str(device))
@@ -298,13 +299,18 @@ class GraspYolo(GraspModel):
 
     def _adopt(self, path: Path, names: tuple[str, ...]) -> None:
         """Predict with the checkpoint at ``path`` (class names ``names``); read its sidecar JSON
-        (class prior, training history) when there is one."""
+        (class prior, training history, input size) when there is one.  Unless ``-o imgsz=`` was
+        given, the detector sees images at the size it was trained at (the sidecar's, else the
+        ultralytics checkpoint's ``train_args``)."""
         self.class_names, self.n_classes, self.checkpoint = names, len(names), path
         side = path.with_suffix(".json")
         info = json.loads(side.read_text()) if side.is_file() else {}
         prior = info.get("prior")
         self.prior = np.asarray(prior, dtype=np.float64) if prior else np.full(len(names), 1.0 / len(names))
         self.history_ = info.get("history", [])
+        trained_at = info.get("imgsz") or (getattr(self.yolo, "ckpt", None) or {}).get("train_args", {}).get("imgsz")
+        if not self.imgsz_given and isinstance(trained_at, int):
+            self.imgsz = trained_at
         self.fitted = True
 
     # ---------------------------------------------------------------- inputs

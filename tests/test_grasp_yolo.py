@@ -204,6 +204,8 @@ def test_saved_checkpoint_reloads_to_identical_predictions(trained, tiny):
     reloaded = GraspYoloPlus(weights=str(trained.checkpoint), conf=0.0005)
     assert reloaded.fitted and reloaded.class_names == trained.class_names
     assert reloaded.metadata.vocabulary == "v1"  # the runner takes it without fit (--no-fit)
+    assert GraspYoloPlus(weights=str(trained.checkpoint), budget="paper").imgsz == 64  # the trained size
+    assert GraspYoloPlus(weights=str(trained.checkpoint), imgsz=96).imgsz == 96
     np.testing.assert_array_equal(reloaded.prior, trained.prior)
     for a, b in zip(trained.predict_arrays(images, focus), reloaded.predict_arrays(images, focus)):
         np.testing.assert_array_equal(a, b)
