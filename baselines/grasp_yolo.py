@@ -339,7 +339,11 @@ class GraspYolo(GraspModel):
     def _detect(self, images, focus, net=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """:meth:`predict_arrays` plus the selected boxes' raw (N, K) float32 class scores (0 without a box)."""
         import torch
-        from ultralytics.utils.nms import non_max_suppression
+
+        try:
+            from ultralytics.utils.nms import non_max_suppression
+        except ImportError:  # older ultralytics releases kept it in ops
+            from ultralytics.utils.ops import non_max_suppression
 
         net = self.net if net is None else net
         imgs = self._view(images, focus)
