@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from baselines.backbone import DEFAULT_ARCH, FrozenEmbedder, InputConfig, embed_files
+from baselines.backbone import DEFAULT_ARCH, PACKAGE, FrozenEmbedder, InputConfig, embed_files, pretraining_of
 from baselines.common import (
     check_fit_inputs,
     classifier_probs,
@@ -150,7 +150,8 @@ class AttributeBottleneck(GraspModel):
     #: constructing the model); each instance sets its own.
     metadata = ModelMetadata(
         name=NAME, version="1.0.0", parameters=15853, roles=("cloud",), input_resolution=None,
-        uses_focus_point=True, latency_source="measured", vocabulary="learned",
+        total_parameters=3_371_008 + 15853, backbone="timm tf_efficientnet_lite0 (frozen)",
+        pretraining=f"ImageNet-1k ({PACKAGE})", uses_focus_point=True, latency_source="measured", vocabulary="learned",
         description="frozen tf_efficientnet_lite0 -> shape/size attribute heads (attribute corpus, no grasp "
                     "labels) -> logistic regression to grasp types; parameters counts the trained heads")
 
@@ -174,6 +175,8 @@ class AttributeBottleneck(GraspModel):
         self.heads = self.classifier = None
         self.metadata = ModelMetadata(
             name=self.NAME, version="1.0.0", parameters=self._n_trainable(), roles=("cloud",),
+            total_parameters=self.embedder.n_parameters + self._n_trainable(),
+            backbone=f"timm {arch} (frozen)", pretraining=pretraining_of(self.embedder.info),
             input_resolution=None, uses_focus_point=True, latency_source="measured", vocabulary=self.vocabulary,
             description=f"frozen {arch} ({self.embedder.n_parameters / 1e6:.2f} M parameters) -> shape/size "
                         "attribute heads (attribute corpus, no grasp labels) -> logistic regression to grasp "

@@ -68,6 +68,16 @@ def package_weights_path() -> Path:
     return path
 
 
+def pretraining_of(info: Mapping) -> str:
+    """What the backbone's weights were trained on, for ``ModelMetadata.pretraining``."""
+    weights = str(info.get("weights"))
+    if weights.startswith("package:"):
+        return f"ImageNet-1k ({PACKAGE})"
+    if weights == "random":
+        return "none"
+    return f"local checkpoint {Path(weights).name}"
+
+
 def map_state_dict_in_order(source: Mapping, target: Mapping, *, source_name: str = "weights") -> dict:
     """``source``'s tensors renamed to ``target``'s keys, pairing the i-th key of each.
 

@@ -38,7 +38,8 @@ class ColourHistogramModel(GraspModel):
     #: Metadata of the default configuration (``spbench models list --details`` reads it without
     #: constructing the model); each instance sets its own.
     metadata = ModelMetadata(
-        name="colour-histogram", version="1.0.0", parameters=(3 * 16 + 1) * 13, roles=("edge",),
+        name="colour-histogram", version="1.0.0", parameters=(3 * 16 + 1) * 13,
+        backbone="colour histograms of the focus crop (no network)", pretraining="none", roles=("edge",),
         input_resolution=RESOLUTION, uses_focus_point=True, latency_source="measured",
         vocabulary="learned",
         description="16-bin RGB histograms of the focus window + logistic regression (the appearance shortcut)")
@@ -56,7 +57,9 @@ class ColourHistogramModel(GraspModel):
         self.classifier = None
         self.metadata = ModelMetadata(
             name="colour-histogram", version="1.0.0",
-            parameters=(3 * self.bins + 1) * self.n_classes, roles=("edge",), input_resolution=RESOLUTION,
+            parameters=(3 * self.bins + 1) * self.n_classes,
+            backbone="colour histograms of the focus crop (no network)", pretraining="none",
+            roles=("edge",), input_resolution=RESOLUTION,
             uses_focus_point=True, latency_source="measured", vocabulary=self.vocabulary,
             description=f"{self.bins}-bin RGB histograms of the focus window + logistic regression "
                         "(the appearance shortcut)")

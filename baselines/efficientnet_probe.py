@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from baselines.backbone import DEFAULT_ARCH, FrozenEmbedder, InputConfig, embed_files
+from baselines.backbone import DEFAULT_ARCH, PACKAGE, FrozenEmbedder, InputConfig, embed_files, pretraining_of
 from baselines.common import (
     check_fit_inputs,
     classifier_probs,
@@ -42,6 +42,8 @@ class EfficientNetProbe(GraspModel):
     #: constructing the model); each instance sets its own.
     metadata = ModelMetadata(
         name=NAME, version="1.0.0", parameters=(1280 + 1) * 13, roles=("edge",), input_resolution=None,
+        total_parameters=3_371_008 + (1280 + 1) * 13, backbone="timm tf_efficientnet_lite0 (frozen)",
+        pretraining=f"ImageNet-1k ({PACKAGE})",
         uses_focus_point=True, latency_source="measured", vocabulary="learned",
         description="frozen tf_efficientnet_lite0 (3.37 M parameters, ImageNet weights from a local package) "
                     "on the crop view + logistic regression; parameters counts the trained head")
@@ -58,6 +60,8 @@ class EfficientNetProbe(GraspModel):
         d = self.embedder.feature_dim
         self.metadata = ModelMetadata(
             name=self.NAME, version="1.0.0", parameters=(d + 1) * self.n_classes, roles=("edge",),
+            total_parameters=self.embedder.n_parameters + (d + 1) * self.n_classes,
+            backbone=f"timm {arch} (frozen)", pretraining=pretraining_of(self.embedder.info),
             input_resolution=None, uses_focus_point=True, latency_source="measured", vocabulary=self.vocabulary,
             description=f"frozen {arch} ({self.embedder.n_parameters / 1e6:.2f} M parameters, "
                         f"{self.embedder.info['weights']}) on the {view} view + logistic regression; "

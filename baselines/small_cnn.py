@@ -49,7 +49,8 @@ class SmallCNN(GraspModel):
     #: Metadata of the default configuration (``spbench models list --details`` reads it without
     #: constructing the model); each instance sets its own.
     metadata = ModelMetadata(
-        name=NAME, version="1.0.0", parameters=61533, roles=("edge",), input_resolution=None,
+        name=NAME, version="1.0.0", parameters=61533,
+        backbone="4-block CNN", pretraining="none", roles=("edge",), input_resolution=None,
         uses_focus_point=True, latency_source="measured", vocabulary="learned",
         description="4-block CNN (61533 parameters) trained from scratch on focus crops")
 
@@ -72,7 +73,8 @@ class SmallCNN(GraspModel):
         self.fitted = False
         n_params = int(sum(p.numel() for p in self.net.parameters()))
         self.metadata = ModelMetadata(
-            name=self.NAME, version="1.0.0", parameters=n_params, roles=("edge",), input_resolution=None,
+            name=self.NAME, version="1.0.0", parameters=n_params,
+            backbone="4-block CNN", pretraining="none", roles=("edge",), input_resolution=None,
             uses_focus_point=True, latency_source="measured", vocabulary=self.vocabulary,
             description=f"4-block CNN ({n_params} parameters) trained from scratch on focus crops")
 

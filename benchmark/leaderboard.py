@@ -137,6 +137,11 @@ class Entry:
     above_chance: bool | None = None
     #: every seed's scores were recomputed from its predictions and the frozen split
     rescored: bool = False
+    #: all parameters (frozen backbone included); None when the submission does not say (then = parameters)
+    total_parameters: int | None = None
+    backbone: str | None = None
+    #: what the backbone was pretrained on ('none': trained from scratch); None when not declared
+    pretraining: str | None = None
     #: "reproduced" (the maintainer ran the plugin again and got these predictions) or "self-reported"
     reproduction: str = "self-reported"
     #: scored on a dataset without gaze (scores.json ``focus: none``): the focus was the image centre
@@ -317,6 +322,13 @@ def _latency_median(seeds) -> float:
     return float(np.mean(values)) if values else float("nan")
 
 
+def pretraining_kind(pretraining: str | None) -> str:
+    """'scratch', 'pretrained' or 'unknown' (the site's filter): 'none' declares training from scratch."""
+    if pretraining is None or not pretraining.strip():
+        return "unknown"
+    return "scratch" if pretraining.strip().lower() in ("none", "scratch", "from scratch") else "pretrained"
+
+
 def _entry(submission, seeds) -> Entry:
     meta = submission.meta
     values = mean_values([seed_values(s.scores) for s in seeds])
@@ -328,6 +340,7 @@ def _entry(submission, seeds) -> Entry:
                  latency_median_ms=_latency_median(seeds), latency_hardware=_latency_hardware(seeds),
                  rescored=all(s.rescored for s in seeds), bundled="spbench baselines" in meta.authors,
                  reproduction=reproduction_status(submission.path, seeds),
+                 total_parameters=meta.total_parameters, backbone=meta.backbone, pretraining=meta.pretraining,
                  no_gaze=any(s.scores.get("focus") == "none" for s in seeds))
 
 
@@ -475,6 +488,7 @@ def table_records(tables: Sequence[Table]) -> list[dict]:
                    "seeds": " ".join(t.seeds), "split_hashes": " ".join(t.split_hashes), "custom_split": t.custom,
                    "chance": t.chance, "rank": e.rank, "name": e.name, "version": e.version,
                    "roles": " ".join(e.roles), "parameters": e.parameters,
+                   "total_parameters": e.total_parameters, "backbone": e.backbone, "pretraining": e.pretraining,
                    "uses_focus_point": e.uses_focus_point, "uses_depth": e.uses_depth,
                    "latency_source": e.latency_source, "latency_median_ms": _clean(e.latency_median_ms),
                    "focus": "no gaze" if e.no_gaze else "gaze",
@@ -504,7 +518,9 @@ def leaderboard_document(tables: Sequence[Table], submissions, *, toolkit_versio
     """The content of leaderboard.json: every table with its entries, and every submission's metadata."""
     def entry_dict(e: Entry) -> dict:
         return {"rank": e.rank, "name": e.name, "version": e.version, "roles": list(e.roles),
-                "parameters": e.parameters, "uses_focus_point": e.uses_focus_point, "uses_depth": e.uses_depth,
+                "parameters": e.parameters, "total_parameters": e.total_parameters, "backbone": e.backbone,
+                "pretraining": e.pretraining,
+                "uses_focus_point": e.uses_focus_point, "uses_depth": e.uses_depth,
                 "latency_source": e.latency_source, "latency_median_ms": e.latency_median_ms,
                 "seeds": list(e.seeds), "above_chance": e.above_chance,
                 "best_calibrator": e.best_calibrator,

@@ -61,6 +61,11 @@ class ModelMetadata(BaseModel):
     name: str = Field(description="short unique name, e.g. 'grasp-clip'")
     version: str = Field(default="0.1.0", description="the model's own version")
     parameters: int = Field(ge=0, description="number of trainable parameters")
+    total_parameters: int | None = Field(
+        default=None, ge=0, description="all parameters, frozen backbone included (None: the same as parameters)")
+    backbone: str | None = Field(default=None, description="the feature extractor, e.g. 'timm tf_efficientnet_lite0'")
+    pretraining: str | None = Field(
+        default=None, description="data the backbone was pretrained on, e.g. 'ImageNet-1k'; 'none' = from scratch")
     roles: tuple[Role, ...] = Field(description="roles it can play in HGN: edge, cloud or both")
     input_resolution: tuple[int, int] | None = Field(
         default=None, description="(height, width) in pixels the runner resizes images to; None = native")

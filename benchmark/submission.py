@@ -96,6 +96,11 @@ class SubmissionMeta(BaseModel):
     description: str = Field(default="", description="one or two sentences")
     roles: tuple[Literal["edge", "cloud"], ...] = Field(min_length=1, description="HGN roles")
     parameters: StrictInt = Field(ge=0, description="number of trainable parameters")
+    total_parameters: StrictInt | None = Field(
+        default=None, ge=0, description="all parameters, frozen backbone included (absent: the same as parameters)")
+    backbone: str | None = Field(default=None, description="the feature extractor, e.g. 'timm tf_efficientnet_lite0'")
+    pretraining: str | None = Field(
+        default=None, description="data the backbone was pretrained on, e.g. 'ImageNet-1k'; 'none' = from scratch")
     uses_focus_point: StrictBool = Field(description="whether the model reads the gaze point")
     uses_depth: StrictBool = Field(description="whether the model reads depth (not part of the protocol's input)")
     latency_source: str = Field(min_length=1, description="'measured' or a declared device profile name")
@@ -532,8 +537,8 @@ def load_submissions(paths: list[str | Path] | str | Path, *,
 # ------------------------------------------------------------------ making a submission (I/O shell)
 
 #: ModelMetadata fields copied into submission.yaml.
-_MODEL_FIELDS = ("name", "version", "parameters", "roles", "uses_focus_point", "uses_depth", "latency_source",
-                 "description", "vocabulary")
+_MODEL_FIELDS = ("name", "version", "parameters", "total_parameters", "backbone", "pretraining", "roles",
+                 "uses_focus_point", "uses_depth", "latency_source", "description", "vocabulary")
 #: Predictions larger than this (MiB) are not copied; their SHA-256 is still recorded.
 DEFAULT_MAX_PREDICTIONS_MB = 5.0
 
@@ -701,8 +706,8 @@ def make_submission(inputs: Sequence[str | Path], out_root: str | Path = "submis
     raw = {"format": SUBMISSION_FORMAT, **{k: model[k] for k in ("name", "version") if k in model},
            "authors": list(authors), "url": url, "paper": paper,
            "description": description if description is not None else model.get("description", ""),
-           **{k: model[k] for k in ("roles", "parameters", "uses_focus_point", "uses_depth", "latency_source")
-              if k in model},
+           **{k: model[k] for k in ("roles", "parameters", "total_parameters", "backbone", "pretraining",
+                                    "uses_focus_point", "uses_depth", "latency_source") if k in model},
            "licence": licence, "date": date or _dt.date.today(), "toolkit_version": __version__,
            # the scores' vocabulary: a model may declare 'learned' or name its vocabulary by a file
            "vocabulary": runs[0].scores["vocabulary"]["name"],

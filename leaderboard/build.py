@@ -106,6 +106,9 @@ def _environment():
 
     env = Environment(loader=FileSystemLoader(str(TEMPLATES)), autoescape=True, undefined=StrictUndefined,
                       trim_blocks=True, lstrip_blocks=True, keep_trailing_newline=True)
+    from benchmark.leaderboard import pretraining_kind
+
+    env.filters.update(pretraining_kind=pretraining_kind)
     env.filters.update(pct=pct, pp=pp, num=num, sort_value=sort_value, params=params, interval=interval, std=std,
                        urlpart=lambda s: quote(str(s), safe=""))
     env.globals["built_on"] = dt.date.today().isoformat()
@@ -150,6 +153,16 @@ def render_index(tables, submissions, *, toolkit_version: str, pairs=(), figures
         toolkit_version=toolkit_version, script=script, script_hash=script_hash, root="")
 
 
+def bundled_source(meta) -> dict | None:
+    """Where a bundled baseline's code lives ({"module": "baselines/uniform.py"}), or None for other entries."""
+    from baselines import REGISTRY
+
+    target = REGISTRY.get(meta.name)
+    if target is None or "spbench baselines" not in meta.authors:
+        return None
+    return {"module": target.split(":", 1)[0].replace(".", "/") + ".py"}
+
+
 def render_submission(submission, tables, *, toolkit_version: str, generated=None) -> str:
     """The HTML of one submission's page."""
     from benchmark.leaderboard import mean_values, seed_table
@@ -168,7 +181,8 @@ def render_submission(submission, tables, *, toolkit_version: str, generated=Non
     reproduction = ("reproduced by the maintainer (the plugin was run again on the frozen splits)"
                     if status == "reproduced" else "self-reported (the plugin was not run again)")
     return _environment().get_template("submission.html.j2").render(
-        reproduction=reproduction, generated=generated or {}, sub=submission, meta=submission.meta, rows=rows,
+        bundled_source=bundled_source(submission.meta), reproduction=reproduction, generated=generated or {},
+        sub=submission, meta=submission.meta, rows=rows,
         mean=mean, calibrators=calibrators,
         placements=placements, figures=figures, records=records, toolkit_version=toolkit_version,
         script=script, script_hash=script_hash, root="../")

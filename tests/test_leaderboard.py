@@ -358,6 +358,38 @@ def test_committed_baseline_submissions_are_valid_and_build(tmp_path):
     assert main(["leaderboard", "build", "--submissions", str(root), "--out", str(tmp_path / "site")]) == 0
     html = (tmp_path / "site" / "index.html").read_text()
     assert "attribute-bottleneck" in html and "efficientnet-lite0-probe" in html
+    # honest metadata: trainable and total parameters, pretraining for the filter, the source of a baseline
+    import yaml
+
+    probe = yaml.safe_load((root / "efficientnet-lite0-probe" / "submission.yaml").read_text())
+    assert probe["total_parameters"] > 100 * probe["parameters"]  # a frozen backbone under a small head
+    assert f'title="{probe["parameters"]} trainable of {probe["total_parameters"]}' in html
+    assert 'data-pretraining="pretrained"' in html and 'data-pretraining="scratch"' in html
+    page = (tmp_path / "site" / "submissions" / "efficientnet-lite0-probe.html").read_text()
+    assert "ImageNet-1k" in page and "<code>baselines/efficientnet_probe.py</code>" in page
+    assert (root.parent / "baselines" / "efficientnet_probe.py").is_file()
+    assert "trained from scratch" in (tmp_path / "site" / "submissions" / "uniform.html").read_text()
+
+
+def test_committed_metadata_matches_the_bundled_models():
+    """submission.yaml's parameter counts, backbone and pretraining are what the plugins declare."""
+    from pathlib import Path
+
+    import yaml
+
+    pytest.importorskip("torch")
+    from benchmark.registry import load_model
+
+    root = Path(__file__).resolve().parents[1] / "submissions"
+    for name in ("uniform", "colour-histogram", "efficientnet-lite0-probe", "attribute-bottleneck"):
+        meta = yaml.safe_load((root / name / "submission.yaml").read_text())
+        model = load_model(name).metadata if name in ("uniform", "colour-histogram", "efficientnet-lite0-probe") \
+            else None
+        if model is None:
+            continue  # attribute-bottleneck renders its corpus when built: checked by its own tests
+        assert (meta["parameters"], meta.get("total_parameters", meta["parameters"])) == (
+            model.parameters, model.total_parameters if model.total_parameters is not None else model.parameters)
+        assert meta.get("backbone") == model.backbone and meta["pretraining"] == model.pretraining
 
 
 def test_latency_hardware_names_the_device_or_the_cpu():

@@ -9,6 +9,9 @@ description: Bundled baseline colour-histogram (spbench main job)
 roles:
 - edge
 parameters: 637
+total_parameters: 637
+backbone: colour histograms of the focus crop (no network)
+pretraining: none
 uses_focus_point: true
 uses_depth: false
 latency_source: measured

@@ -9,6 +9,8 @@ description: Bundled baseline uniform (spbench main job)
 roles:
 - edge
 parameters: 0
+total_parameters: 0
+pretraining: none
 uses_focus_point: false
 uses_depth: false
 latency_source: measured
