@@ -216,9 +216,11 @@ def paired_ranks(replicates, *, confidence: float = 0.95) -> tuple[list[int], np
     n = reps.shape[1]
     alpha = (1.0 - confidence) / 2.0
     beats = np.zeros((n, n), dtype=bool)
+    # np.quantile equals np.nanquantile (both 'linear') when nothing is NaN, and is ~20x faster
+    quantile = np.quantile if np.isfinite(reps).all() else np.nanquantile
     for a in range(n):  # one row at a time: (R, E) memory whatever the number of entries
         diff = reps[:, [a]] - reps
-        low = np.nanquantile(diff, alpha, axis=0)
+        low = quantile(diff, alpha, axis=0)
         beats[a] = low > 0
     beats[np.arange(n), np.arange(n)] = False
     return [int(1 + c) for c in beats.sum(axis=0)], beats

@@ -45,8 +45,12 @@ def _test_truth(seed):
 def _correct(submission, seed, ids, labels, vocab) -> np.ndarray:
     from benchmark.predictions import read_predictions
     from benchmark.submission import PREDICTIONS_FILE
+    from benchmark.verify import rescored_result
 
-    preds = read_predictions(submission.path / seed.name / PREDICTIONS_FILE, vocab)
+    result = rescored_result(seed.predictions_sha256) if seed.predictions_sha256 else None
+    # the predictions this process re-scored from the same bytes (validation re-scores every entry first)
+    preds = (result.predictions if result is not None
+             else read_predictions(submission.path / seed.name / PREDICTIONS_FILE, vocab))
     position = {sid: i for i, sid in enumerate(preds.sample_ids.tolist())}
     rows = np.fromiter((position[s] for s in ids), dtype=np.int64, count=len(ids))
     return (metrics.predict(preds.probs[rows]) == labels).astype(np.float64)

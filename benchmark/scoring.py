@@ -111,11 +111,28 @@ def majority_class_chance(truth: GroundTruth, vocabulary: Vocabulary) -> dict:
             "accuracy": accuracy}
 
 
+#: label_noise_by_split per (truth hash, vocabulary): a function of the truth alone, asked once per entry when
+#: a leaderboard build re-scores many entries on one split.
+_NOISE: dict[tuple, dict] = {}
+
+
 def label_noise_by_split(truth: GroundTruth, vocabulary: Vocabulary) -> dict:
     """Per split: samples, the share whose label differs from their object type's majority
     grasp (over all rows of the type in the ground truth; ties: lowest index) and the
     ceiling ``1 - share`` that this puts on the accuracy of any model that sees only the
     object (PROTOCOL v1.1 §2.5)."""
+    import copy
+
+    key = (truth.hash, tuple(vocabulary.ids), len(truth.labels))
+    if truth.hash and key in _NOISE:
+        return copy.deepcopy(_NOISE[key])
+    result = _label_noise(truth, vocabulary)
+    if truth.hash:
+        _NOISE[key] = copy.deepcopy(result)
+    return result
+
+
+def _label_noise(truth: GroundTruth, vocabulary: Vocabulary) -> dict:
     from benchmark.splits import majority_grasps
 
     grasps = np.asarray(vocabulary.decode(truth.labels), dtype=object)

@@ -193,6 +193,10 @@ def rescore(predictions_path: Path, scores: dict, vocabulary) -> dict:
     return rescore_result(predictions_path, scores, vocabulary).summary
 
 
+#: Frozen-split truths read by this process: (dataset, split, size, vocabulary) -> (GroundTruth, split info).
+_TRUTHS: dict[tuple, tuple] = {}
+
+
 def rescore_result(predictions_path: Path, scores: dict, vocabulary):
     """Recompute a frozen-split entry's scores.json from its predictions and the frozen split.
 
@@ -204,7 +208,11 @@ def rescore_result(predictions_path: Path, scores: dict, vocabulary):
     from benchmark.scoring import score
 
     split = scores.get("split") or {}
-    truth, info = load_truth(None, split.get("dataset"), split.get("split"), split.get("size"), vocabulary)
+    key = (split.get("dataset"), split.get("split"), split.get("size"), vocabulary.name, tuple(vocabulary.ids))
+    if key not in _TRUTHS:  # read and verified once per process: a build re-scores many entries on one split
+        _TRUTHS[key] = load_truth(None, split.get("dataset"), split.get("split"), split.get("size"), vocabulary)
+    truth, info = _TRUTHS[key]
+    info = dict(info) if info is not None else info
     preds = read_predictions(predictions_path, vocabulary)
     result = score(preds, truth, vocabulary, config_of(scores), source=str(predictions_path))
     result.summary["split"] = info

@@ -22,6 +22,7 @@ their stylesheet and their images: no external resources at all.
 from __future__ import annotations
 
 import base64
+import functools
 import hashlib
 import json
 import math
@@ -99,7 +100,10 @@ def std(value, digits: int = 1) -> str:
     return f"± {100 * value.std:.{digits}f}"
 
 
+@functools.lru_cache(maxsize=1)
 def _environment():
+    """The Jinja environment, made once per process: it caches compiled templates (compiling them again for
+    every page was most of a 100-entry build)."""
     import datetime as dt
 
     from jinja2 import Environment, FileSystemLoader, StrictUndefined
@@ -238,9 +242,9 @@ def write_model_figures(site: Path, submission) -> dict:
     """Per re-scored seed: reliability diagrams (seen, unseen; raw and the best calibrator) and the unseen
     confusion matrix, drawn from the re-scored result. seed name -> [(file, caption, alt)]."""
     from benchmark.io import write_text_atomic
-    from benchmark.reports import figures as fig_module
     from benchmark.verify import rescored_result
     from benchmark.vocabulary import load_vocabulary
+    from leaderboard import plots
 
     out: dict = {}
     for seed in submission.seeds:
@@ -261,17 +265,16 @@ def write_model_figures(site: Path, submission) -> dict:
             if not tables:
                 continue
             name = f"{seed.name}/generated/reliability_{side}.svg"
-            fig = fig_module.reliability_grid(tables, side=side)
-            write_text_atomic(site / "submissions" / submission.name / name, _figure_svg(fig))
+            write_text_atomic(site / "submissions" / submission.name / name, plots.reliability_svg(tables, side=side))
             items.append((name, f"Reliability on {words}: {' and '.join(shown)} (ECE in each title)",
                           f"Reliability diagrams of {submission.name} on {words}: accuracy per confidence bin "
                           f"against the diagonal, for {', '.join(shown)}"))
         if "test" in result.confusion:
             name = f"{seed.name}/generated/confusion_unseen.svg"
             acc = result.summary["semantic_projection_accuracy"]["estimate"]
-            fig = fig_module.confusion_figure(result.confusion["test"], vocab.ids,
-                                              title=f"Unseen types (test), accuracy {100 * acc:.1f} %")
-            write_text_atomic(site / "submissions" / submission.name / name, _figure_svg(fig))
+            svg = plots.confusion_svg(result.confusion["test"], vocab.ids,
+                                      title=f"Unseen types (test), accuracy {100 * acc:.1f} %")
+            write_text_atomic(site / "submissions" / submission.name / name, svg)
             items.append((name, "Confusion matrix on unseen types (rows: true grasp type, row-normalised, counts)",
                           f"Confusion matrix of {submission.name} on unseen object types"))
         out[seed.name] = items

@@ -178,7 +178,7 @@ def test_cli_cloud_adds_routing_outputs(files, tmp_path, demo):
     for name in ["routing.csv", "uui.csv", "pareto.csv", "mix.json", "report.md"]:
         assert (out / name).is_file(), name
     md = (out / "report.md").read_text()
-    assert md.startswith("# HGN") and "## The data" in md and "- chance (1/K): 0.077" in md
+    assert md.startswith("# HGN") and "## The data" in md and "- chance (1/K): 7.7 %" in md
     assert "label noise (off majority)" in md and "no gaze" not in md
     routing = pd.read_csv(out / "routing.csv")
     # θ = 0 keeps every sample with positive confidence: edge-only latency of the declared profile
@@ -334,6 +334,12 @@ def test_chance_lines_and_label_noise_hand_worked():
     assert "chance (train majority):      seen 0.250, unseen 0.250 (always tripod, 0.667 of train)" in text
     assert "label noise (off majority):   train 0.333 (ceiling 0.667), val 0.250 (ceiling 0.750)" in text
     assert s["focus"] == "gaze" and "no gaze" not in text
+    from benchmark.reports.scores import chance_and_noise_lines
+
+    assert chance_and_noise_lines(s, percent=True) == [  # report.md's unit
+        "chance (train majority):      seen 25.0 %, unseen 25.0 % (always tripod, 66.7 % of train)",
+        "label noise (off majority):   train 33.3 % (ceiling 66.7 %), val 25.0 % (ceiling 75.0 %), "
+        "test 25.0 % (ceiling 75.0 %)"]
 
 
 def test_bootstrap_resamples_groups_where_given():

@@ -478,7 +478,7 @@ def _context_md(summary: Mapping | None) -> str:
 
     lines = ["## The data", "", f"- chance (1/K): {_fmt(summary.get('chance', float('nan')), pct=True)}"]
     lines += [f"- {line.split(':', 1)[0].strip()}: {line.split(':', 1)[1].strip()}"
-              for line in chance_and_noise_lines(dict(summary))]
+              for line in chance_and_noise_lines(dict(summary), percent=True)]
     if summary.get("focus") == "none":
         lines.append("- **no gaze**: the dataset has no gaze; the focus point was the image centre")
     return "\n".join(lines) + "\n\n"

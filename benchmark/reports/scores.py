@@ -154,8 +154,14 @@ def _interval(entry) -> str:
     return f"{_fmt(entry['estimate'])} [{_fmt(entry['low'])}, {_fmt(entry['high'])}]"
 
 
-def chance_and_noise_lines(summary: dict) -> list[str]:
-    """The train-majority chance line and the label-noise ceilings (absent in older scores)."""
+def chance_and_noise_lines(summary: dict, *, percent: bool = False) -> list[str]:
+    """The train-majority chance line and the label-noise ceilings (absent in older scores); fractions as the
+    terminal prints them, or ``percent`` as report.md and the site do."""
+    def _fmt(value, digits=3):
+        if value is None or (isinstance(value, float) and not np.isfinite(value)):
+            return "n/a"
+        return f"{100 * value:.1f} %" if percent else f"{value:.{digits}f}"
+
     lines = []
     majority = (summary.get("chance_lines") or {}).get("majority_class")
     if majority:

@@ -1,0 +1,150 @@
+"""Leaderboard build time against the number of entries (issue 10).
+
+    python perf/bench_build.py                          # 10 and 100 entries
+    python perf/bench_build.py --entries 10 100 1000    # also 1000 (setup scores every entry: ~1 s each)
+    python perf/bench_build.py --calibrators temperature,dirichlet --bootstrap 1000   # the defaults' cost
+
+Each entry is one seed on GraspSynth ``small`` seed0 (1 256 val + test rows,
+published predictions, the frozen split): synthetic probabilities that differ
+per entry, scored once by ``benchmark.scoring.score`` when the entries are
+made (setup, not timed), then ``spbench leaderboard build`` in a fresh process
+re-scores every entry from its predictions, draws its figures and renders the
+pages.  Printed per size: wall time of the whole build, time per entry, and
+the share of the build spent re-scoring (measured in the same process with a
+profile hook: ``benchmark.verify.rescore_result`` and the model figures), so
+the growth can be read as linear or not.  Timings are of this machine, in one
+run, side by side.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+
+def make_entries(root: Path, n: int, *, calibrators: tuple[str, ...], bootstrap: int) -> Path:
+    """``n`` one-seed submissions under ``root/subs`` (setup; not timed)."""
+    import pandas as pd
+
+    from benchmark.cli.score import load_truth
+    from benchmark.datasets import truth_table
+    from benchmark.io import write_json_atomic
+    from benchmark.predictions import read_predictions
+    from benchmark.scoring import ScoreConfig, score
+    from benchmark.submission import make_submission
+    from benchmark.vocabulary import load_vocabulary
+
+    vocab = load_vocabulary("v1")
+    frame = truth_table("graspsynth-v1", "seed0", size="small")
+    truth_rows = frame[frame["split"].isin(["val", "test"])]
+    labels = vocab.encode(truth_rows["grasp_type"])
+    truth, split_info = load_truth(None, "graspsynth-v1", "seed0", "small", vocab)  # what `spbench score` reads
+    config = ScoreConfig(calibrators=calibrators, n_resamples=bootstrap)
+    subs = root / "subs"
+    for i in range(n):
+        rng = np.random.default_rng(i)
+        probs = rng.dirichlet(np.ones(vocab.n_classes), size=len(truth_rows))
+        probs[np.arange(len(labels)), labels] += rng.uniform(0, 3) * rng.random(len(labels))
+        probs /= probs.sum(axis=1, keepdims=True)
+        run = root / "runs" / f"entry{i:04d}-seed0"
+        (run / "scores").mkdir(parents=True)
+        table = pd.DataFrame(probs.astype(np.float32), columns=list(vocab.ids))
+        table.insert(0, "sample_id", truth_rows["sample_id"].to_numpy())
+        table.to_parquet(run / "predictions.parquet", index=False)
+        meta = {"name": f"entry{i:04d}", "version": "1", "parameters": 1000 + i,
+                "roles": ["cloud" if i % 5 == 0 else "edge"], "uses_focus_point": True, "uses_depth": False,
+                "latency_source": "measured", "vocabulary": "v1"}
+        (run / "run.json").write_text(json.dumps({"model": meta}))
+        result = score(read_predictions(run / "predictions.parquet", vocab), truth, vocab, config)
+        result.summary["split"] = split_info
+        write_json_atomic(run / "scores" / "scores.json", result.summary)
+        make_submission([run], subs, authors=["perf"], licence="MIT")
+        if (i + 1) % 25 == 0:
+            print(f"  made {i + 1}/{n} entries", file=sys.stderr)
+    return subs
+
+
+PROFILED_BUILD = r"""
+import sys, time, json
+sys.path.insert(0, {root!r})
+import benchmark.verify as verify
+import leaderboard.build as build
+spent = {{"rescore": 0.0, "model_figures": 0.0, "pair_pages": 0.0}}
+def timed(module, name, key):
+    original = getattr(module, name)
+    def wrapper(*args, **kwargs):
+        start = time.perf_counter()
+        try:
+            return original(*args, **kwargs)
+        finally:
+            spent[key] += time.perf_counter() - start
+    setattr(module, name, wrapper)
+timed(verify, "rescore_result", "rescore")
+timed(build, "write_model_figures", "model_figures")
+timed(build, "write_pair_pages", "pair_pages")
+start = time.perf_counter()
+result = build.build_site({subs!r}, {out!r})
+spent["total"] = time.perf_counter() - start
+spent["pairs"] = result.n_pairs
+print(json.dumps(spent))
+"""
+
+
+def build_once(subs: Path, out: Path) -> dict:
+    """Build the site in a fresh process; its phase times (seconds) and the wall time of the process."""
+    code = PROFILED_BUILD.format(root=str(ROOT), subs=str(subs), out=str(out))
+    start = time.perf_counter()
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False,
+                          env={**os.environ, "TQDM_DISABLE": "1"})
+    wall = time.perf_counter() - start
+    if done.returncode != 0:
+        raise SystemExit(done.stderr[-3000:])
+    phases = json.loads(done.stdout.strip().splitlines()[-1])
+    phases["process_wall"] = wall
+    return phases
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--entries", type=int, nargs="+", default=[10, 100])
+    parser.add_argument("--calibrators", default="temperature",
+                        help="calibrators each entry was scored with (re-scoring repeats them)")
+    parser.add_argument("--bootstrap", type=int, default=200, help="bootstrap resamples of each entry's scores")
+    args = parser.parse_args()
+    calibrators = tuple(c for c in args.calibrators.split(",") if c)
+    rows = []
+    with tempfile.TemporaryDirectory(prefix="spbench-bench-build-") as tmp:
+        for n in args.entries:
+            root = Path(tmp) / f"n{n}"
+            t0 = time.perf_counter()
+            subs = make_entries(root, n, calibrators=calibrators, bootstrap=args.bootstrap)
+            setup = time.perf_counter() - t0
+            phases = build_once(subs, root / "site")
+            rows.append((n, setup, phases))
+            print(f"n={n}: setup {setup:.1f} s, build {phases['total']:.1f} s", file=sys.stderr)
+    print(f"\nleaderboard build, GraspSynth small seed0 entries (calibrators: {','.join(calibrators) or 'none'}, "
+          f"{args.bootstrap} resamples), {os.cpu_count()} CPUs\n")
+    print("| entries | HGN pairs | build s | per entry s | re-scoring s | model figures s | pair pages s | rest s |")
+    print("|---|---|---|---|---|---|---|---|")
+    for n, _, p in rows:
+        rest = p["total"] - p["rescore"] - p["model_figures"] - p["pair_pages"]
+        print(f"| {n} | {p['pairs']} | {p['total']:.1f} | {p['total'] / n:.3f} | {p['rescore']:.1f} | "
+              f"{p['model_figures']:.1f} | {p['pair_pages']:.1f} | {rest:.1f} |")
+    if len(rows) > 1:
+        (n0, _, a), (n1, _, b) = rows[0], rows[-1]
+        print(f"\ngrowth {n0} -> {n1} entries: x{b['total'] / a['total']:.1f} build time for x{n1 / n0:.0f} entries")
+
+
+if __name__ == "__main__":
+    main()
