@@ -22,6 +22,7 @@ their stylesheet and their images: no external resources at all.
 from __future__ import annotations
 
 import base64
+import functools
 import hashlib
 import json
 import math
@@ -99,13 +100,19 @@ def std(value, digits: int = 1) -> str:
     return f"± {100 * value.std:.{digits}f}"
 
 
+@functools.lru_cache(maxsize=1)
 def _environment():
+    """The Jinja environment, made once per process: it caches compiled templates (compiling them again for
+    every page was most of a 100-entry build)."""
     import datetime as dt
 
     from jinja2 import Environment, FileSystemLoader, StrictUndefined
 
     env = Environment(loader=FileSystemLoader(str(TEMPLATES)), autoescape=True, undefined=StrictUndefined,
                       trim_blocks=True, lstrip_blocks=True, keep_trailing_newline=True)
+    from benchmark.leaderboard import pretraining_kind
+
+    env.filters.update(pretraining_kind=pretraining_kind)
     env.filters.update(pct=pct, pp=pp, num=num, sort_value=sort_value, params=params, interval=interval, std=std,
                        urlpart=lambda s: quote(str(s), safe=""))
     env.globals["built_on"] = dt.date.today().isoformat()
@@ -150,6 +157,16 @@ def render_index(tables, submissions, *, toolkit_version: str, pairs=(), figures
         toolkit_version=toolkit_version, script=script, script_hash=script_hash, root="")
 
 
+def bundled_source(meta) -> dict | None:
+    """Where a bundled baseline's code lives ({"module": "baselines/uniform.py"}), or None for other entries."""
+    from baselines import REGISTRY
+
+    target = REGISTRY.get(meta.name)
+    if target is None or "spbench baselines" not in meta.authors:
+        return None
+    return {"module": target.split(":", 1)[0].replace(".", "/") + ".py"}
+
+
 def render_submission(submission, tables, *, toolkit_version: str, generated=None) -> str:
     """The HTML of one submission's page."""
     from benchmark.leaderboard import mean_values, seed_table
@@ -168,7 +185,8 @@ def render_submission(submission, tables, *, toolkit_version: str, generated=Non
     reproduction = ("reproduced by the maintainer (the plugin was run again on the frozen splits)"
                     if status == "reproduced" else "self-reported (the plugin was not run again)")
     return _environment().get_template("submission.html.j2").render(
-        reproduction=reproduction, generated=generated or {}, sub=submission, meta=submission.meta, rows=rows,
+        bundled_source=bundled_source(submission.meta), reproduction=reproduction, generated=generated or {},
+        sub=submission, meta=submission.meta, rows=rows,
         mean=mean, calibrators=calibrators,
         placements=placements, figures=figures, records=records, toolkit_version=toolkit_version,
         script=script, script_hash=script_hash, root="../")
@@ -224,9 +242,9 @@ def write_model_figures(site: Path, submission) -> dict:
     """Per re-scored seed: reliability diagrams (seen, unseen; raw and the best calibrator) and the unseen
     confusion matrix, drawn from the re-scored result. seed name -> [(file, caption, alt)]."""
     from benchmark.io import write_text_atomic
-    from benchmark.reports import figures as fig_module
     from benchmark.verify import rescored_result
     from benchmark.vocabulary import load_vocabulary
+    from leaderboard import plots
 
     out: dict = {}
     for seed in submission.seeds:
@@ -247,17 +265,16 @@ def write_model_figures(site: Path, submission) -> dict:
             if not tables:
                 continue
             name = f"{seed.name}/generated/reliability_{side}.svg"
-            fig = fig_module.reliability_grid(tables, side=side)
-            write_text_atomic(site / "submissions" / submission.name / name, _figure_svg(fig))
+            write_text_atomic(site / "submissions" / submission.name / name, plots.reliability_svg(tables, side=side))
             items.append((name, f"Reliability on {words}: {' and '.join(shown)} (ECE in each title)",
                           f"Reliability diagrams of {submission.name} on {words}: accuracy per confidence bin "
                           f"against the diagonal, for {', '.join(shown)}"))
         if "test" in result.confusion:
             name = f"{seed.name}/generated/confusion_unseen.svg"
             acc = result.summary["semantic_projection_accuracy"]["estimate"]
-            fig = fig_module.confusion_figure(result.confusion["test"], vocab.ids,
-                                              title=f"Unseen types (test), accuracy {100 * acc:.1f} %")
-            write_text_atomic(site / "submissions" / submission.name / name, _figure_svg(fig))
+            svg = plots.confusion_svg(result.confusion["test"], vocab.ids,
+                                      title=f"Unseen types (test), accuracy {100 * acc:.1f} %")
+            write_text_atomic(site / "submissions" / submission.name / name, svg)
             items.append((name, "Confusion matrix on unseen types (rows: true grasp type, row-normalised, counts)",
                           f"Confusion matrix of {submission.name} on unseen object types"))
         out[seed.name] = items
