@@ -173,6 +173,16 @@ def _offline_trainer(amp_ok: bool):
         data_utils.check_font, trainer_mod.check_amp = saved
 
 
+def _trained_from_scratch(path: Path) -> bool:
+    """Whether ``path`` is a checkpoint this plugin trained without starting weights (sidecar JSON)."""
+    side = path.with_suffix(".json")
+    try:
+        info = json.loads(side.read_text())
+    except (OSError, ValueError):
+        return False
+    return info.get("model", "").startswith("grasp-yolo") and info.get("options", {}).get("weights") is None
+
+
 def _resolve_device(device: str) -> str:
     import torch
 
@@ -201,9 +211,9 @@ class GraspYolo(GraspModel):
     FOCUS_STAR = False
     DESCRIPTION = "YOLOv8n detector, grasp types as classes; the gaze selects the box (Grasp-YOLO, §5.1.2)"
     metadata = ModelMetadata(
-        name=NAME, version="1.0.0", parameters=3013383, roles=("edge",), input_resolution=None,
-        uses_focus_point=True, latency_source="measured", vocabulary="learned", device="auto",
-        description=DESCRIPTION)
+        name=NAME, version="1.0.0", parameters=3013367, total_parameters=3013383, backbone="ultralytics yolov8n",
+        pretraining="none", roles=("edge",), input_resolution=None, uses_focus_point=True,
+        latency_source="measured", vocabulary="learned", device="auto", description=DESCRIPTION)
 
     def __init__(self, config: str = DEFAULT_CONFIG, weights: str | None = None, budget: str = "cpu",
                  epochs: int | None = None, batch: int | None = None, imgsz: int | None = None,
@@ -227,6 +237,8 @@ class GraspYolo(GraspModel):
         self.seed, self.cache = int(seed), bool(cache) and str(cache).lower() not in ("0", "false", "no")
         self.device = _resolve_device(str(device))
         self.config, self.weights = str(config), None if weights in (None, "") else str(weights)
+        # a checkpoint this plugin trained from scratch (its sidecar says so) keeps pretraining "none"
+        self.weights_trained_here = self.weights is not None and _trained_from_scratch(Path(self.weights))
         self.vocabulary, self.n_classes = declared_vocabulary(vocabulary)
         self.class_names: tuple[str, ...] | None = None
         if vocabulary is not None:
@@ -284,11 +296,18 @@ class GraspYolo(GraspModel):
         return self.yolo.model
 
     def _set_metadata(self) -> None:
-        n_params = int(sum(p.numel() for p in self.net.parameters()))
+        """Metadata of this instance: trainable = all parameters but the DFL convolution's fixed
+        weights (ultralytics freezes them); pretraining ``none`` unless a foreign checkpoint was given."""
+        total = int(sum(p.numel() for p in self.net.parameters()))
+        frozen = int(sum(p.numel() for name, p in self.net.named_parameters() if ".dfl" in name))
+        arch = Path(self.config).stem if self.weights is None else Path(self.weights).name
+        own = self.weights is None or self.weights_trained_here
         self.metadata = ModelMetadata(
-            name=self.NAME, version="1.0.0", parameters=n_params, roles=("edge",), input_resolution=None,
-            uses_focus_point=True, latency_source="measured", vocabulary=self.vocabulary, device="auto",
-            description=self.DESCRIPTION)
+            name=self.NAME, version="1.0.0", parameters=total - frozen, total_parameters=total,
+            backbone=f"ultralytics {arch}" if self.weights is None else f"ultralytics YOLO ({arch})",
+            pretraining="none" if own else f"unknown (local weights {arch})", roles=("edge",),
+            input_resolution=None, uses_focus_point=True, latency_source="measured", vocabulary=self.vocabulary,
+            device="auto", description=self.DESCRIPTION)
 
     def _load_yolo(self, path: str | Path):
         from ultralytics import YOLO

@@ -185,7 +185,9 @@ def test_trains_one_epoch_and_predicts_valid_outputs(trained, tiny):
     # the features are the selected box's raw scores: normalised, they are the probabilities
     boxed = ~no_box
     np.testing.assert_allclose(features[boxed] / features[boxed].sum(1, keepdims=True), probs[boxed], atol=1e-6)
-    assert trained.metadata.name == "grasp-yolo-plus" and trained.metadata.parameters > 10**6
+    meta = trained.metadata
+    assert meta.name == "grasp-yolo-plus" and meta.pretraining == "none" and meta.backbone == "ultralytics yolov8n"
+    assert meta.total_parameters == sum(p.numel() for p in trained.net.parameters()) == meta.parameters + 16  # DFL
     assert trained.checkpoint.is_file() and trained.checkpoint.with_suffix(".csv").is_file()
     assert trained.checkpoint.with_suffix(".png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     history = json.loads(trained.checkpoint.with_suffix(".json").read_text())["history"]
@@ -204,6 +206,7 @@ def test_saved_checkpoint_reloads_to_identical_predictions(trained, tiny):
     reloaded = GraspYoloPlus(weights=str(trained.checkpoint), conf=0.0005)
     assert reloaded.fitted and reloaded.class_names == trained.class_names
     assert reloaded.metadata.vocabulary == "v1"  # the runner takes it without fit (--no-fit)
+    assert reloaded.metadata.pretraining == "none"  # its sidecar says it was trained here from scratch
     assert GraspYoloPlus(weights=str(trained.checkpoint), budget="paper").imgsz == 64  # the trained size
     assert GraspYoloPlus(weights=str(trained.checkpoint), imgsz=96).imgsz == 96
     np.testing.assert_array_equal(reloaded.prior, trained.prior)
@@ -267,6 +270,7 @@ def test_weights_from_a_saved_random_checkpoint_take_the_real_path(tmp_path, tin
     yolo.save(str(path))
     model = GraspYolo(weights=str(path), conf=0.0)
     assert model.fitted and model.class_names == default_vocabulary().ids
+    assert model.metadata.pretraining == "unknown (local weights random.pt)"  # not known to be from scratch
     saved = torch.load(path, weights_only=False)["model"].float().state_dict()
     loaded = model.net.state_dict()
     assert saved.keys() == loaded.keys()
