@@ -1,21 +1,80 @@
 """spbench: the open benchmark for semantic projection in prosthetic grasp estimation.
 
-The importable core.  Submodules (import what you need; ``import benchmark``
-itself is cheap and never imports torch):
+The library API (``import benchmark as sp``; :mod:`benchmark.api`):
+``sp.score_files``, ``sp.evaluate``, ``sp.analyse_hgn``, ``sp.build_leaderboard``,
+their configs (``sp.ScoreConfig``, ``sp.RunConfig``, ``sp.HgnConfig``,
+``sp.LeaderboardConfig``: every default in :mod:`benchmark.config`) and results.
+``import benchmark`` itself stays cheap and never imports torch: the API names
+are loaded on first use.
+
+Submodules, in the order the data flows:
 
 - ``benchmark.vocabulary``   grasp vocabularies (``load_vocabulary("v1")``)
-- ``benchmark.predictions``  the predictions table: read and validate (PROTOCOL §3)
-- ``benchmark.truth``        the ground-truth table
-- ``benchmark.metrics``      accuracy, confusion, ECE/MCE/Brier/NLL, reliability
-- ``benchmark.calibration``  TemperatureScaling, DirichletCalibration, DensityAwareCalibration
-- ``benchmark.routing``      HGN routing sweep, UUI, latency model, Pareto front
-- ``benchmark.stats``        cluster bootstrap confidence intervals
-- ``benchmark.data``         the GraspSynth dataset, splitter, adapters
-- ``benchmark.plugin``       the model plugin interface and registry
-- ``benchmark.cli``          the ``spbench`` command
+- ``benchmark.datasets``, ``benchmark.data``  GraspSynth and real-data adapters
+- ``benchmark.splits``       frozen splits
+- ``benchmark.plugin``, ``benchmark.registry``, ``benchmark.runner``  model plugins and running them
+- ``benchmark.predictions``, ``benchmark.truth``  the predictions and ground-truth tables (PROTOCOL §3)
+- ``benchmark.validation``   the probability and label checks every module uses
+- ``benchmark.metrics``, ``benchmark.calibration``, ``benchmark.stats``  the numbers of PROTOCOL §4, §8
+- ``benchmark.scoring``      one model's scores (scores.json)
+- ``benchmark.routing``, ``benchmark.uui``, ``benchmark.thresholds``, ``benchmark.latency``,
+  ``benchmark.mix``, ``benchmark.reports.hgn``  the HGN routing analysis (PROTOCOL §5-§7)
+- ``benchmark.submission``, ``benchmark.leaderboard``  submissions and ranking (``leaderboard/`` renders the site)
+- ``benchmark.cli``          the ``spbench`` command, a thin shell over :mod:`benchmark.api`
 """
 
+from __future__ import annotations
+
+import importlib
+from typing import TYPE_CHECKING, Any
+
+#: The one version source: pyproject.toml reads it (``[tool.hatch.version]``).
 __version__ = "0.1.0"
 
 #: Version of the scores.json schema written by ``spbench score``.
 SCORES_SCHEMA_VERSION = 1
+
+#: The names of :mod:`benchmark.api` re-exported here (loaded on first use).
+_API = (
+    "HgnConfig",
+    "HgnResult",
+    "LeaderboardConfig",
+    "Run",
+    "RunConfig",
+    "ScoreConfig",
+    "ScoreResult",
+    "analyse_hgn",
+    "build_leaderboard",
+    "evaluate",
+    "score_files",
+    "score_run",
+)
+
+__all__ = ["SCORES_SCHEMA_VERSION", "__version__", *_API]
+
+if TYPE_CHECKING:
+    from benchmark.api import (
+        HgnConfig,
+        HgnResult,
+        LeaderboardConfig,
+        Run,
+        RunConfig,
+        ScoreConfig,
+        ScoreResult,
+        analyse_hgn,
+        build_leaderboard,
+        evaluate,
+        score_files,
+        score_run,
+    )
+
+
+def __getattr__(name: str) -> Any:
+    # PEP 562: `import benchmark` stays light (no pandas, matplotlib or the runner) until an API name is used
+    if name in _API:
+        return getattr(importlib.import_module("benchmark.api"), name)
+    raise AttributeError(f"module 'benchmark' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted([*globals(), *_API])

@@ -96,12 +96,12 @@ def headline(summary: dict) -> dict:
 
 def compute_seed(edge_sub, edge_seed, cloud_sub, cloud_seed, *, latency: str = DEFAULT_LATENCY) -> dict:
     """The HGN headline of one seed of a pair, from the two predictions files and the frozen split."""
-    from benchmark.cli.score import load_truth
+    from benchmark.config import HgnConfig
     from benchmark.predictions import read_predictions
-    from benchmark.reports.hgn import compute_hgn
-    from benchmark.reports.hgn_bridge import HgnOptions, prepare_hgn
+    from benchmark.reports.hgn_bridge import prepare_hgn, run_hgn
     from benchmark.scoring import score
     from benchmark.submission import PREDICTIONS_FILE
+    from benchmark.truth import load_truth
     from benchmark.verify import config_of
     from benchmark.vocabulary import load_vocabulary
 
@@ -112,16 +112,11 @@ def compute_seed(edge_sub, edge_seed, cloud_sub, cloud_seed, *, latency: str = D
     cloud = read_predictions(cloud_sub.path / cloud_seed.name / PREDICTIONS_FILE, vocab)
     config = config_of(edge_seed.scores)
     result = score(edge, truth, vocab, config)
-    options = HgnOptions()
-    cloud, model = prepare_hgn(result, cloud, latency=latency, options=options, source=cloud_sub.name,
+    hgn = HgnConfig(n_resamples=config.n_resamples, seed=config.seed, bootstrap_unit=config.bootstrap_unit)
+    cloud, model = prepare_hgn(result, cloud, latency=latency, config=hgn, source=cloud_sub.name,
                                known_ids=truth.sample_ids)
-    t = result.truth
-    res = compute_hgn(sample_ids=t.sample_ids, split=t.split, object_type=t.object_type, labels=t.labels,
-                      edge_probs=result.probs, cloud_probs=cloud.probs.astype(np.float64), latency=model,
-                      vocabulary=vocab, deadline_ms=options.deadline_ms, penalties=options.penalties,
-                      objective=options.objective, mix_seen_share=options.mix_seen_share,
-                      n_resamples=config.n_resamples, seed=config.seed, bootstrap_unit=config.bootstrap_unit)
-    return {"headline": headline(res["summary"]), "latency": res["summary"]["latency"]}
+    res = run_hgn(None, result, cloud, model, vocab, config=hgn)
+    return {"headline": headline(res.summary), "latency": res.summary["latency"]}
 
 
 def compute_pairs(submissions, root: str | Path, *, latency: str = DEFAULT_LATENCY, echo=print) -> list[Path]:

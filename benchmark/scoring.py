@@ -11,41 +11,23 @@ Brier and NLL before and after calibration on each side separately.  The CLI
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from benchmark import SCORES_SCHEMA_VERSION, __version__, metrics, stats
+from benchmark.config import DEFAULT_CALIBRATORS, ScoreConfig  # noqa: F401 (re-exported: their old home)
 from benchmark.errors import InvalidInputError, SpbenchError
 from benchmark.predictions import Predictions
 from benchmark.truth import GroundTruth, align
 from benchmark.vocabulary import Vocabulary
 
-#: Calibrators applied by default, by their ``benchmark.calibration.CALIBRATORS`` names.
-DEFAULT_CALIBRATORS = ("temperature", "dirichlet", "density_aware")
+if TYPE_CHECKING:  # annotation only: the HGN report sits downstream of scoring
+    from benchmark.reports.hgn import HgnResult
 
 #: Sides of the protocol: seen validation (conventional) and unseen test (semantic projection).
 SIDES = {"val": "seen", "test": "unseen"}
-
-
-@dataclass(frozen=True)
-class ScoreConfig:
-    """Options of one scoring run (all recorded in scores.json)."""
-
-    n_bins: int = 10
-    calibrators: tuple[str, ...] = DEFAULT_CALIBRATORS
-    n_resamples: int = 1000
-    seed: int = 0
-    bootstrap_unit: str = "object"  # "object" (cluster bootstrap, PROTOCOL §8) or "sample"
-    confidence: float = 0.95
-
-    def __post_init__(self) -> None:
-        if self.bootstrap_unit not in ("object", "sample"):
-            raise InvalidInputError(
-                f"bootstrap unit {self.bootstrap_unit!r}: expected 'object' (resample object types) or 'sample'")
-        if self.n_bins < 1:
-            raise InvalidInputError(f"--bins must be at least 1; got {self.n_bins}")
-        if self.n_resamples < 1:
-            raise InvalidInputError(f"--bootstrap must be at least 1; got {self.n_resamples}")
 
 
 @dataclass
@@ -63,6 +45,15 @@ class ScoreResult:
     confusion: dict[str, np.ndarray] = field(default_factory=dict)
     #: calibrator name -> fitted calibrator object (for saving)
     fitted: dict[str, object] = field(default_factory=dict)
+    #: the vocabulary scored against
+    vocabulary: Vocabulary | None = None
+    #: the HGN routing analysis, where a cloud model was given (benchmark.api.score_files)
+    hgn: HgnResult | None = None
+    #: where the outputs were written (None: nothing was), and the files of an earlier run there
+    #: that were removed as stale or kept because they changed since
+    out: Path | None = None
+    removed: tuple[str, ...] = ()
+    kept: tuple[str, ...] = ()
 
 
 def _calibrate(name: str, predictions: Predictions, truth: GroundTruth, val: np.ndarray):
@@ -163,7 +154,7 @@ def score(predictions: Predictions, truth: GroundTruth, vocabulary: Vocabulary,
     clusters = None if cluster_name is None else (
         stats.cluster_codes(truth.groups) if cluster_name == "group" else object_codes)
 
-    result = ScoreResult(summary={}, truth=truth, predictions=preds)
+    result = ScoreResult(summary={}, truth=truth, predictions=preds, vocabulary=vocabulary)
     # kept float32 as read: bin edges and θ are compared in the probabilities' own type
     result.probs["raw"] = preds.probs
     calibration: dict[str, dict] = {}

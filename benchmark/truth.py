@@ -17,8 +17,15 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmark.errors import InvalidPredictionsError, InvalidTruthError, describe_ids
+from benchmark.errors import (
+    InvalidInputError,
+    InvalidPredictionsError,
+    InvalidTruthError,
+    SplitMismatchError,
+    describe_ids,
+)
 from benchmark.predictions import Predictions, duplicate_values, read_table, release_table_memory
+from benchmark.splits import load_split, resolve_split_path, split_hash, split_table
 from benchmark.vocabulary import Vocabulary
 
 TRUTH_COLUMNS = ("sample_id", "split", "object_type", "grasp_type")
@@ -187,3 +194,47 @@ def align(predictions: Predictions, truth: GroundTruth, *, required_splits=("val
         # already in truth order and row-major (what take() returns): share, do not copy
         return predictions, sub_truth
     return predictions.take(order), sub_truth
+
+
+def load_truth(truth_path, dataset, split, size, vocabulary, *, truth_split: bool = False):
+    """Ground truth from a file, or from a dataset plus a frozen split; returns (truth, split_info).
+
+    ``truth_split``: with a truth file, ``split`` is the frozen split file it was cut
+    from; it is verified, compared with the truth row by row, and its hash recorded.
+    """
+    if truth_path and dataset:
+        raise InvalidInputError("pass either --truth FILE or --dataset NAME --split SPLIT, not both")
+    if truth_path and truth_split:
+        return _truth_with_split(truth_path, split, vocabulary)
+    if truth_path:
+        return read_truth(truth_path, vocabulary), None
+    if not dataset:
+        raise InvalidInputError(
+            "no ground truth: pass --truth FILE (columns sample_id, split, object_type, grasp_type) "
+            "or --dataset graspsynth-v1 --split seed0")
+    try:  # local: the dataset glue (and its renderer) is optional in a minimal install
+        from benchmark import datasets
+    except ImportError:
+        raise InvalidInputError("--dataset needs benchmark.datasets, which is not available") from None
+    frame = datasets.truth_table(dataset, split, size=size)
+    info = {"dataset": dataset, "split": split, "size": size,
+            "split_name": frame.attrs.get("split_name"), "split_hash": frame.attrs.get("split_hash"),
+            "dataset_version": frame.attrs.get("dataset_version")}
+    return truth_from_frame(frame, vocabulary, source=f"{dataset}/{size}/{split}"), info
+
+
+def _truth_with_split(truth_path, split, vocabulary):
+    path = resolve_split_path(split)
+    loaded = load_split(path)
+    frame = read_table(truth_path, kind="ground-truth", error=InvalidInputError)
+    truth = truth_from_frame(frame, vocabulary, source=str(truth_path))
+    expected = split_table(loaded).set_index("sample_id")
+    got = frame.assign(sample_id=frame["sample_id"].astype(str)).set_index("sample_id")
+    cols = ["split", "object_type", "grasp_type"]
+    if set(got.index) != set(expected.index) or not (
+            got.loc[expected.index, cols].astype(str).to_numpy() == expected[cols].astype(str).to_numpy()).all():
+        raise SplitMismatchError(f"{truth_path}: the ground truth is not the one of split {path} (other samples, "
+                                 "sides or labels); score it without --split or against the right split")
+    info = {"split": str(path), "split_name": loaded.name, "split_hash": split_hash(loaded),
+            "dataset": loaded.dataset, "dataset_version": loaded.dataset_version}
+    return truth, info

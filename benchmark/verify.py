@@ -199,9 +199,9 @@ def rescore_result(predictions_path: Path, scores: dict, vocabulary):
     The truth comes from the split file (checked against the manifest), never
     from the submission; the scoring options are those the scores.json records.
     """
-    from benchmark.cli.score import load_truth
     from benchmark.predictions import read_predictions
     from benchmark.scoring import score
+    from benchmark.truth import load_truth
 
     split = scores.get("split") or {}
     truth, info = load_truth(None, split.get("dataset"), split.get("split"), split.get("size"), vocabulary)

@@ -6,6 +6,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from benchmark.config import HgnConfig
 from benchmark.errors import InvalidInputError, OutputExistsError
 from benchmark.latency import LatencyModel
 from benchmark.reports.hgn import compute_hgn, write_hgn_report
@@ -37,16 +38,16 @@ LAT = LatencyModel.constant(20.0, 50.0, 100.0, name="test profile")
 
 def test_compute_matches_direct_sweeps_and_selection():
     d = _data()
-    res = compute_hgn(**d, latency=LAT, vocabulary=VOCAB, deadline_ms=150.0, n_resamples=50)
+    res = compute_hgn(**d, latency=LAT, vocabulary=VOCAB, config=HgnConfig(deadline_ms=150.0, n_resamples=50))
     test = d["split"] == "test"
     direct = sweep(d["edge_probs"]["temperature"][test], d["cloud_pred"][test], d["labels"][test],
                    edge_latency_ms=20, network_ms=50, cloud_latency_ms=100)
-    got = res["routing"].query("calibrator == 'temperature' and data == 'test' and variant == 'no_deadline'")
+    got = res.routing.query("calibrator == 'temperature' and data == 'test' and variant == 'no_deadline'")
     pd.testing.assert_frame_equal(got[direct.columns].reset_index(drop=True), direct, check_dtype=False)
     # selected θ is the validation arg-min; oracle the test arg-min
     val = sweep(d["edge_probs"]["temperature"][~test], d["cloud_pred"][~test], d["labels"][~test],
                 edge_latency_ms=20, network_ms=50, cloud_latency_ms=100)
-    s = res["summary"]["calibrators"]["temperature"]["test"]["no_deadline"]
+    s = res.summary["calibrators"]["temperature"]["test"]["no_deadline"]
     assert s["selected"]["threshold"] == val.threshold.iloc[int(np.argmin(val.uui.to_numpy()))]
     assert s["oracle"]["threshold"] == direct.threshold.iloc[int(np.argmin(direct.uui.to_numpy()))]
     assert s["oracle"]["uui"] == pytest.approx(direct.uui.min())
@@ -54,19 +55,19 @@ def test_compute_matches_direct_sweeps_and_selection():
     iv = s["selected"]["uui_interval"]
     assert iv["method"] == "cluster" and iv["low"] <= iv["estimate"] <= iv["high"]
     # with this profile every offload (170 ms) misses a 150 ms deadline: HGN = edge only
-    dl = res["routing"].query("calibrator == 'raw' and data == 'test' and variant == 'deadline'")
+    dl = res.routing.query("calibrator == 'raw' and data == 'test' and variant == 'deadline'")
     edge_acc = np.mean(d["edge_probs"]["raw"][test].argmax(1) == d["labels"][test])
     assert np.allclose(dl.accuracy, edge_acc)
-    mix = res["summary"]["mix"]
+    mix = res.summary["mix"]
     assert mix["n_seen_validation"] == 120 and mix["n_unseen_test"] == 30
-    ece = res["summary"]["edge"]["raw"]
+    ece = res.summary["edge"]["raw"]
     assert set(ece) == {"seen", "unseen", "mix"}
 
 
 def test_write_report_files_and_json(tmp_path):
     d = _data(1)
     out = tmp_path / "hgn"
-    summary = write_hgn_report(out, **d, latency=LAT, vocabulary=VOCAB, n_resamples=30)
+    summary = write_hgn_report(out, **d, latency=LAT, vocabulary=VOCAB, config=HgnConfig(n_resamples=30)).summary
     for name in ("routing.csv", "uui.csv", "pareto.csv", "mix.json", "penalty_sensitivity.csv", "table4.csv",
                  "report.md", "fig17_routing_metrics_test.png", "fig18_pareto_test.svg",
                  "fig19_scenarios_test.png", "fig20_uui_test.png", "fig21_scenarios_mix.png",
@@ -81,14 +82,15 @@ def test_write_report_files_and_json(tmp_path):
     assert "selected" in md and "oracle" in md and "ECE unseen" in md and "object type" in md
     json.dumps(__import__("benchmark.io", fromlist=["to_jsonable"]).to_jsonable(summary), allow_nan=False)
     with pytest.raises(OutputExistsError):
-        write_hgn_report(out, **d, latency=LAT, vocabulary=VOCAB, n_resamples=10, figures=False)
-    write_hgn_report(out, **d, latency=LAT, vocabulary=VOCAB, n_resamples=10, figures=False, force=True)
+        write_hgn_report(out, **d, latency=LAT, vocabulary=VOCAB, config=HgnConfig(n_resamples=10), figures=False)
+    write_hgn_report(out, **d, latency=LAT, vocabulary=VOCAB, config=HgnConfig(n_resamples=10), figures=False,
+                     force=True)
 
 
 def test_sample_level_bootstrap_is_labelled():
     d = _data(2)
-    res = compute_hgn(**d, latency=LAT, vocabulary=VOCAB, n_resamples=20, bootstrap_unit="sample")
-    assert res["summary"]["bootstrap"]["method"] == "sample"
+    res = compute_hgn(**d, latency=LAT, vocabulary=VOCAB, config=HgnConfig(n_resamples=20, bootstrap_unit="sample"))
+    assert res.summary["bootstrap"]["method"] == "sample"
 
 
 def test_bad_inputs():
@@ -110,19 +112,20 @@ def test_bad_inputs():
 
 def test_groups_are_the_bootstrap_unit_where_given():
     d = _data()
-    res = compute_hgn(**d, latency=LAT, vocabulary=VOCAB, n_resamples=50)
-    same = compute_hgn(**d, latency=LAT, vocabulary=VOCAB, n_resamples=50, groups=d["object_type"])
+    res = compute_hgn(**d, latency=LAT, vocabulary=VOCAB, config=HgnConfig(n_resamples=50))
+    same = compute_hgn(**d, latency=LAT, vocabulary=VOCAB, config=HgnConfig(n_resamples=50),
+                       groups=d["object_type"])
     key = ("calibrators", "temperature", "test", "no_deadline", "selected", "uui_interval")
 
     def get(r):
-        node = r["summary"]
+        node = r.summary
         for k in key:
             node = node[k]
         return node
 
     assert get(same) == get(res)  # each object type its own group: the same draws
     # one group for all of test: every resample draws all of it, the interval is a point
-    one = compute_hgn(**d, latency=LAT, vocabulary=VOCAB, n_resamples=50,
+    one = compute_hgn(**d, latency=LAT, vocabulary=VOCAB, config=HgnConfig(n_resamples=50),
                       groups=np.where(d["split"] == "test", "all-unseen", d["object_type"]))
     iv = get(one)
     assert iv["low"] == pytest.approx(iv["high"]) and iv["low"] == pytest.approx(iv["estimate"])

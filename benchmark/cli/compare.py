@@ -31,11 +31,11 @@ def compare(predictions_a, predictions_b, truth_path, dataset, split_name, size,
     A − B computed on the same resamples; an interval that excludes 0 is a
     difference the split supports.
     """
-    from benchmark.cli.score import load_truth
     from benchmark.compare import compare as run_compare
     from benchmark.errors import OutputExistsError
     from benchmark.io import write_json_atomic
     from benchmark.predictions import read_predictions
+    from benchmark.truth import load_truth
     from benchmark.vocabulary import load_vocabulary
 
     vocab = load_vocabulary(vocabulary)

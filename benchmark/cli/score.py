@@ -6,64 +6,21 @@ from pathlib import Path
 
 import click
 
-from benchmark.errors import InvalidInputError
+from benchmark.api import score_files
+from benchmark.config import DEFAULT_CALIBRATORS, HgnConfig, ScoreConfig
+from benchmark.reports.hgn_bridge import parse_penalties
+from benchmark.reports.scores import summary_text
+from benchmark.scoring import ScoreResult
+from benchmark.truth import load_truth  # noqa: F401 (its old home: re-exported)
 
 
-def _split_list(value: str) -> tuple[str, ...]:
+def parse_calibrators(value: str | None) -> tuple[str, ...]:
+    """``--calibrators``: comma-separated names, ``none`` for none, None for the default set."""
+    if value is None:
+        return DEFAULT_CALIBRATORS
     if value.strip().lower() in ("", "none"):
         return ()
     return tuple(v.strip() for v in value.split(",") if v.strip())
-
-
-def load_truth(truth_path, dataset, split, size, vocabulary, *, truth_split: bool = False):
-    """Ground truth from a file, or from a dataset plus a frozen split; returns (truth, split_info).
-
-    ``truth_split``: with a truth file, ``split`` is the frozen split file it was cut
-    from; it is verified, compared with the truth row by row, and its hash recorded.
-    """
-    from benchmark.truth import read_truth, truth_from_frame
-
-    if truth_path and dataset:
-        raise InvalidInputError("pass either --truth FILE or --dataset NAME --split SPLIT, not both")
-    if truth_path and truth_split:
-        return _truth_with_split(truth_path, split, vocabulary)
-    if truth_path:
-        return read_truth(truth_path, vocabulary), None
-    if not dataset:
-        raise InvalidInputError(
-            "no ground truth: pass --truth FILE (columns sample_id, split, object_type, grasp_type) "
-            "or --dataset graspsynth-v1 --split seed0")
-    try:
-        from benchmark import datasets
-    except ImportError:  # the dataset glue is optional in a minimal install
-        raise InvalidInputError("--dataset needs benchmark.datasets, which is not available") from None
-    frame = datasets.truth_table(dataset, split, size=size)
-    info = {"dataset": dataset, "split": split, "size": size,
-            "split_name": frame.attrs.get("split_name"), "split_hash": frame.attrs.get("split_hash"),
-            "dataset_version": frame.attrs.get("dataset_version")}
-    return truth_from_frame(frame, vocabulary, source=f"{dataset}/{size}/{split}"), info
-
-
-def _truth_with_split(truth_path, split, vocabulary):
-    from benchmark.errors import SplitMismatchError
-    from benchmark.predictions import read_table
-    from benchmark.splits import load_split, resolve_split_path, split_hash, split_table
-    from benchmark.truth import truth_from_frame
-
-    path = resolve_split_path(split)
-    loaded = load_split(path)
-    frame = read_table(truth_path, kind="ground-truth", error=InvalidInputError)
-    truth = truth_from_frame(frame, vocabulary, source=str(truth_path))
-    expected = split_table(loaded).set_index("sample_id")
-    got = frame.assign(sample_id=frame["sample_id"].astype(str)).set_index("sample_id")
-    cols = ["split", "object_type", "grasp_type"]
-    if set(got.index) != set(expected.index) or not (
-            got.loc[expected.index, cols].astype(str).to_numpy() == expected[cols].astype(str).to_numpy()).all():
-        raise SplitMismatchError(f"{truth_path}: the ground truth is not the one of split {path} (other samples, "
-                                 "sides or labels); score it without --split or against the right split")
-    info = {"split": str(path), "split_name": loaded.name, "split_hash": split_hash(loaded),
-            "dataset": loaded.dataset, "dataset_version": loaded.dataset_version}
-    return truth, info
 
 
 @click.command("score")
@@ -119,66 +76,30 @@ def score(predictions, truth_path, dataset, split_name, size, vocabulary, n_bins
     the seen and unseen sides), reliability.csv, confusion tables, fitted
     calibrators and figures (PNG and SVG).
     """
-    from benchmark.io import prepare_output_dir
-    from benchmark.predictions import read_predictions
-    from benchmark.scoring import ScoreConfig
-    from benchmark.scoring import score as run_score
-    from benchmark.vocabulary import load_vocabulary
-
-    vocab = load_vocabulary(vocabulary)
-    config = ScoreConfig(n_bins=n_bins, calibrators=_split_list(calibrators), n_resamples=n_resamples,
-                         seed=seed, bootstrap_unit=bootstrap_unit)
-    if latency_path and not cloud_path:
-        raise InvalidInputError("--latency needs --cloud CLOUD_PREDICTIONS")
-    # validate every input before anything is written
+    calibrator_names = parse_calibrators(calibrators)
+    config = ScoreConfig(n_bins=n_bins, calibrators=calibrator_names, n_resamples=n_resamples, seed=seed,
+                         bootstrap_unit=bootstrap_unit)
+    hgn = None
+    if cloud_path is not None:
+        hgn = HgnConfig(deadline_ms=deadline_ms, penalties=parse_penalties(penalties), objective=objective,
+                        latency_budget_ms=latency_budget_ms, mix_seen_share=mix_seen_share, network_ms=network_ms,
+                        n_resamples=n_resamples, seed=seed, bootstrap_unit=bootstrap_unit)
     # --split given with --truth (on the command line, or a non-default value from ctx.invoke)
     source = click.get_current_context().get_parameter_source("split_name")
     given = source == click.core.ParameterSource.COMMANDLINE or split_name != "seed0"
-    truth, split_info = load_truth(truth_path, dataset, split_name, size, vocab, truth_split=given)
-    preds = read_predictions(predictions, vocab)
-    cloud = read_predictions(cloud_path, vocab) if cloud_path else None
     out_dir = out_dir or predictions.with_name(predictions.name.split(".")[0] + "-scores")
-    created = not Path(out_dir).exists()
-    out = prepare_output_dir(out_dir, force=force)  # checked before minutes of scoring, not after
-    try:
-        _score_into(out, predictions, preds, truth, split_info, cloud, cloud_path, vocab, config, latency_path,
-                    deadline_ms, penalties, objective, latency_budget_ms, mix_seen_share, network_ms,
-                    no_figures, run_score)
-    except BaseException:
-        if created and out.is_dir() and not any(out.iterdir()):
-            out.rmdir()  # nothing was written: leave no empty folder behind
-        raise
+    result = score_files(predictions, truth=truth_path, dataset=dataset, split=split_name if given else None,
+                         size=size, vocabulary=vocabulary, config=config, cloud=cloud_path, latency=latency_path,
+                         hgn=hgn, out=out_dir, force=force, figures=not no_figures)
+    echo_score_result(result, figures=not no_figures)
 
 
-def _score_into(out, predictions, preds, truth, split_info, cloud, cloud_path, vocab, config, latency_path,
-                deadline_ms, penalties, objective, latency_budget_ms, mix_seen_share, network_ms, no_figures,
-                run_score) -> None:
-    from benchmark.io import recording
-    from benchmark.reports.scores import previous_outputs, remove_stale, summary_text, write_score_outputs
-
-    result = run_score(preds, truth, vocab, config, source=str(predictions))
-    result.summary["predictions"] = str(predictions)
-    if split_info:
-        result.summary["split"] = split_info
-    hgn_inputs = None
-    if cloud is not None:
-        from benchmark.reports.hgn_bridge import HgnOptions, parse_penalties, prepare_hgn, run_hgn
-
-        options = HgnOptions(deadline_ms=deadline_ms, penalties=parse_penalties(penalties), objective=objective,
-                             latency_budget_ms=latency_budget_ms, mix_seen_share=mix_seen_share,
-                             network_ms=network_ms)
-        hgn_inputs = prepare_hgn(result, cloud, latency=latency_path, options=options, source=str(cloud_path),
-                                 edge_path=predictions, cloud_path=cloud_path, known_ids=truth.sample_ids)
-    previous = previous_outputs(out)
-    with recording(out) as record:
-        if hgn_inputs is not None:
-            result.summary["hgn"] = run_hgn(out, result, *hgn_inputs, vocab, options=options,
-                                            config=config, make_figures=not no_figures)
-        write_score_outputs(out, result, vocab, make_figures=not no_figures, record=record)
-    removed, kept = remove_stale(out, previous, record.files)
-    for rel in kept:
+def echo_score_result(result: ScoreResult, *, figures: bool = True) -> None:
+    """What ``spbench score`` prints: notes on kept files, the summary, where it wrote."""
+    out = result.out
+    for rel in result.kept:
         click.echo(f"note: kept {out / rel}: an earlier run wrote it, but it has changed since, so it is not "
                    "removed", err=True)
     click.echo(summary_text(result.summary))
-    click.echo(f"wrote {out}/scores.json" + ("" if no_figures else " and figures")
-               + (f"; removed {len(removed)} files of the earlier run" if removed else ""))
+    click.echo(f"wrote {out}/scores.json" + ("" if not figures else " and figures")
+               + (f"; removed {len(result.removed)} files of the earlier run" if result.removed else ""))

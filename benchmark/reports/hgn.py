@@ -26,12 +26,14 @@ rule (a cloud answer later than D is ignored).  Both are computed:
 from __future__ import annotations
 
 from collections.abc import Mapping
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
 from benchmark import stats
+from benchmark.config import HgnConfig
 from benchmark.errors import InvalidInputError
 from benchmark.io import prepare_output_dir, write_json_atomic, write_table_atomic, write_text_atomic
 from benchmark.latency import LatencyModel, effective_latency
@@ -46,7 +48,7 @@ from benchmark.routing import (
     sweep,
 )
 from benchmark.thresholds import row_at, selected_and_oracle
-from benchmark.uui import DEFAULT_PENALTIES, SCENARIOS, penalty_sensitivity, summarize_uui
+from benchmark.uui import SCENARIOS, penalty_sensitivity, summarize_uui
 
 __all__ = ["write_hgn_report", "compute_hgn"]
 
@@ -114,28 +116,53 @@ def _validate(sample_ids, split, object_type, labels, edge_probs, cloud_probs, c
     return s, inp.cloud_pred, inp.labels
 
 
+@dataclass(frozen=True)
+class HgnResult:
+    """The HGN analysis: its tables (DataFrames), the sweeps behind them and the JSON-ready summary.
+
+    ``sweeps``: (calibrator, data, variant) -> one θ sweep; ``variants``:
+    variant -> deadline in ms (None: no deadline); ``summary``: what
+    ``scores.json`` holds under ``"hgn"``; ``files``: what
+    :func:`write_hgn_report` wrote (relative to ``out``; empty when nothing was).
+    """
+
+    sweeps: dict[tuple[str, str, str], pd.DataFrame]
+    routing: pd.DataFrame
+    table4: pd.DataFrame
+    uui: pd.DataFrame
+    pareto: pd.DataFrame
+    penalty_sensitivity: pd.DataFrame
+    summary: dict
+    variants: dict[str, float | None]
+    out: Path | None = None
+    files: tuple[str, ...] = ()
+
+
 def compute_hgn(
     *, sample_ids, split, object_type, labels, edge_probs: Mapping[str, np.ndarray], cloud_probs=None,
-    cloud_pred=None, latency: LatencyModel, vocabulary, deadline_ms: float | None = 150.0,
-    latency_budget_ms: float | None = None, penalties=DEFAULT_PENALTIES, objective: str = "min_uui",
-    n_resamples: int = 1000, seed: int = 0, bootstrap_unit: str = "object", mix_seen_share: float = 0.8,
-    n_bins: int = 10, groups=None,
-) -> dict:
-    """Everything the report shows, as tables and a JSON-ready summary (no I/O)."""
+    cloud_pred=None, latency: LatencyModel, vocabulary, config: HgnConfig = HgnConfig(), groups=None,
+) -> HgnResult:
+    """Everything the report shows, as tables and a JSON-ready summary (no I/O).
+
+    ``split``: 'val' / 'test' per row; ``edge_probs``: calibrator name -> (N, K)
+    probabilities of the same rows; ``cloud_probs`` (N, K) or ``cloud_pred``
+    (N,); ``latency``: a :class:`~benchmark.latency.LatencyModel`; ``groups``:
+    (N,) group per row, resampled by the cluster bootstrap instead of object
+    types (PROTOCOL §8); ``config``: every other option (:class:`HgnConfig`).
+    """
     if not isinstance(latency, LatencyModel):
         raise InvalidInputError("hgn report: latency must be a benchmark.latency.LatencyModel "
                                 "(load_profile(path) or LatencyModel.measured(...))")
-    if bootstrap_unit not in ("object", "sample"):
-        raise InvalidInputError(f"hgn report: bootstrap_unit must be 'object' or 'sample', found {bootstrap_unit!r}")
+    deadline_ms, penalties, objective = config.deadline_ms, config.penalties, config.objective
+    n_resamples, seed, bootstrap_unit = config.n_resamples, config.seed, config.bootstrap_unit
     split_arr, cloud, y = _validate(sample_ids, split, object_type, labels, edge_probs, cloud_probs,
                                     cloud_pred, vocabulary)
     obj = np.asarray(object_type).astype(str)
     n = y.size
-    budget = float(latency_budget_ms if latency_budget_ms is not None else
-                   (deadline_ms if deadline_ms is not None else 150.0))
+    budget = config.budget_ms
     # Latencies drawn once for every row and reused for every calibrator, data set and θ.
     le, ln, lc = latency.per_sample(n, seed=seed)
-    mix = real_world_mix(split_arr, seen_share=mix_seen_share, seed=seed, object_type=obj)
+    mix = real_world_mix(split_arr, seen_share=config.mix_seen_share, seed=seed, object_type=obj)
     subsets = {"test": np.flatnonzero(split_arr == "test"), "val": np.flatnonzero(split_arr == "val"),
                "mix": mix.indices}
     variants = {"no_deadline": None}
@@ -226,19 +253,18 @@ def compute_hgn(
                         own_edge = rep.loc[rep["threshold"].idxmin()]
                         item["edge_only_accuracy"] = float(own_edge["accuracy"])
                         item["accuracy_gain_vs_edge"] = item["accuracy"] - float(own_edge["accuracy"])
-                        if var == "no_deadline" or d is not None:
-                            o = route(probs[idx], cloud[idx], y[idx], choice.threshold, edge_latency_ms=le[idx],
-                                      network_ms=ln[idx], cloud_latency_ms=lc[idx], deadline_ms=d,
-                                      penalties=penalties)
-                            edge_correct = (np.argmax(probs[idx], axis=1) == y[idx]).astype(float)
-                            edge_pen = np.where(edge_correct > 0, penalties[0], penalties[2]).astype(float)
-                            item["accuracy_interval"] = stats.bootstrap_mean(
-                                o.correct.astype(float), plan=plan).to_dict()
-                            item["uui_interval"] = stats.bootstrap_mean(o.penalty, plan=plan).to_dict()
-                            item["accuracy_gain_interval"] = stats.paired_bootstrap_difference(
-                                "mean", o.correct.astype(float), edge_correct, plan=plan).to_dict()
-                            item["uui_drop_interval"] = stats.paired_bootstrap_difference(
-                                "mean", edge_pen, o.penalty, plan=plan).to_dict()
+                        o = route(probs[idx], cloud[idx], y[idx], choice.threshold, edge_latency_ms=le[idx],
+                                  network_ms=ln[idx], cloud_latency_ms=lc[idx], deadline_ms=d,
+                                  penalties=penalties)
+                        edge_correct = (np.argmax(probs[idx], axis=1) == y[idx]).astype(float)
+                        edge_pen = np.where(edge_correct > 0, penalties[0], penalties[2]).astype(float)
+                        item["accuracy_interval"] = stats.bootstrap_mean(
+                            o.correct.astype(float), plan=plan).to_dict()
+                        item["uui_interval"] = stats.bootstrap_mean(o.penalty, plan=plan).to_dict()
+                        item["accuracy_gain_interval"] = stats.paired_bootstrap_difference(
+                            "mean", o.correct.astype(float), edge_correct, plan=plan).to_dict()
+                        item["uui_drop_interval"] = stats.paired_bootstrap_difference(
+                            "mean", edge_pen, o.penalty, plan=plan).to_dict()
                     entry[choice.label] = item
                 summary_cal.setdefault(cal, {}).setdefault(data, {})[var] = entry
                 uui_rows.append({
@@ -267,7 +293,7 @@ def compute_hgn(
             correct = (np.argmax(probs[idx], axis=1) == y[idx]).astype(float)
             entry[side] = {
                 "accuracy": stats.bootstrap_mean(correct, plan=plans[data]).to_dict(),
-                "expected_calibration_error": stats.bootstrap_ece(conf, correct, n_bins=n_bins,
+                "expected_calibration_error": stats.bootstrap_ece(conf, correct, n_bins=config.n_bins,
                                                                   plan=plans[data]).to_dict(),
             }
         edge[cal] = entry
@@ -294,8 +320,8 @@ def compute_hgn(
         "variants": {"no_deadline": "no hard deadline (as the paper reports)",
                      "deadline": f"hard deadline {deadline_ms} ms: later cloud answers ignored (PROTOCOL §5)"},
     }
-    return {"sweeps": sweeps, "routing": routing, "table4": table4, "uui": uui_table, "pareto": pareto,
-            "penalty_sensitivity": sens, "summary": summary, "variants": variants}
+    return HgnResult(sweeps=sweeps, routing=routing, table4=table4, uui=uui_table, pareto=pareto,
+                     penalty_sensitivity=sens, summary=summary, variants=variants)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -454,8 +480,8 @@ def _context_md(summary: Mapping | None) -> str:
     return "\n".join(lines) + "\n\n"
 
 
-def _report_md(res: dict, figures: list[str]) -> str:
-    s = res["summary"]
+def _report_md(res: HgnResult, figures: list[str]) -> str:
+    s = res.summary
     iv = stats.Interval
     b = s["bootstrap"]
     lines = ["# HGN: edge/cloud routing and user upsetness", ""]
@@ -555,7 +581,7 @@ def _report_md(res: dict, figures: list[str]) -> str:
                 f"only); UUI {curve['edge_only']:.2f} (edge only) → {it['uui']:.2f}; the oracle minimum is "
                 f"{curve['minimum']:.2f} at θ = {curve['argmin_threshold']:.2f} (grid range "
                 f"{curve['minimum']:.2f}–{curve['maximum']:.2f}).")
-        if "deadline" in res["variants"]:
+        if "deadline" in res.variants:
             lines += ["", f"With a hard {s['deadline_ms']:g} ms deadline (late cloud answers ignored):", ""]
             for cal, per in s["calibrators"].items():
                 it = per[data]["deadline"]["selected"]
@@ -572,40 +598,37 @@ def _report_md(res: dict, figures: list[str]) -> str:
 
 def write_hgn_report(
     out_dir, *, sample_ids, split, object_type, labels, edge_probs: Mapping[str, np.ndarray], cloud_probs=None,
-    cloud_pred=None, latency: LatencyModel, vocabulary, deadline_ms: float | None = 150.0,
-    latency_budget_ms: float | None = None, penalties=DEFAULT_PENALTIES, objective: str = "min_uui",
-    n_resamples: int = 1000, seed: int = 0, bootstrap_unit: str = "object", mix_seen_share: float = 0.8,
-    force: bool = False, figures: bool = True, context: Mapping | None = None, groups=None,
-) -> dict:
-    """Compute the HGN analysis and write its tables, figures and report.md into ``out_dir``.
+    cloud_pred=None, latency: LatencyModel, vocabulary, config: HgnConfig = HgnConfig(), groups=None,
+    force: bool = False, figures: bool = True, context: Mapping | None = None,
+) -> HgnResult:
+    """Compute the HGN analysis (:func:`compute_hgn`, same arguments) and write its tables,
+    figures and report.md into ``out_dir``.
 
     ``context``: the edge model's score summary; its chance lines, label-noise
     ceilings and focus ("no gaze") are stated at the top of report.md.
-    ``groups``: (N,) group of each row; the cluster bootstrap then resamples
-    groups instead of object types (PROTOCOL §8).
-
-    ``split``: 'val' / 'test' per row; ``edge_probs``: calibrator name →
-    (N, K) probabilities for the same rows; ``cloud_probs`` (N, K) or
-    ``cloud_pred`` (N,); ``latency``: a :class:`~benchmark.latency.LatencyModel`
-    (from a profile YAML or measured ``latency_ms`` columns).  Returns the
-    JSON-ready summary (for ``scores.json`` under ``"hgn"``).
+    Returns the result; its ``summary`` (with ``"files"``) is what
+    ``scores.json`` holds under ``"hgn"``.
     """
     res = compute_hgn(sample_ids=sample_ids, split=split, object_type=object_type, labels=labels,
                       edge_probs=edge_probs, cloud_probs=cloud_probs, cloud_pred=cloud_pred, latency=latency,
-                      vocabulary=vocabulary, deadline_ms=deadline_ms, latency_budget_ms=latency_budget_ms,
-                      penalties=penalties, objective=objective, n_resamples=n_resamples, seed=seed,
-                      bootstrap_unit=bootstrap_unit, mix_seen_share=mix_seen_share, groups=groups)
+                      vocabulary=vocabulary, config=config, groups=groups)
+    return write_hgn_outputs(out_dir, res, list(edge_probs), force=force, figures=figures, context=context)
+
+
+def write_hgn_outputs(out_dir, res: HgnResult, calibrators: list[str], *, force: bool = False,
+                      figures: bool = True, context: Mapping | None = None) -> HgnResult:
+    """Write a computed analysis into ``out_dir`` (tables, mix.json, figures, report.md)."""
     out = Path(out_dir)
     if force or not out.exists():
         prepare_output_dir(out, force=force)
     elif (out / "routing.csv").exists():
         prepare_output_dir(out, force=False)  # raises: earlier HGN results are never overwritten silently
-    write_table_atomic(out / "routing.csv", res["routing"])
-    write_table_atomic(out / "table4.csv", res["table4"])
-    write_table_atomic(out / "uui.csv", res["uui"])
-    write_table_atomic(out / "pareto.csv", res["pareto"])
-    write_table_atomic(out / "penalty_sensitivity.csv", res["penalty_sensitivity"])
-    s = res["summary"]
+    write_table_atomic(out / "routing.csv", res.routing)
+    write_table_atomic(out / "table4.csv", res.table4)
+    write_table_atomic(out / "uui.csv", res.uui)
+    write_table_atomic(out / "pareto.csv", res.pareto)
+    write_table_atomic(out / "penalty_sensitivity.csv", res.penalty_sensitivity)
+    s = res.summary
     write_json_atomic(out / "mix.json", {"composition": s["mix"],
                                          "calibrators": {c: v["mix"] for c, v in s["calibrators"].items()},
                                          "edge": {c: v["mix"] for c, v in s["edge"].items()},
@@ -613,20 +636,20 @@ def write_hgn_report(
                                          "pareto": s["pareto"].get("mix/no_deadline")})
     figs: list[str] = []
     if figures:
-        cals = list(edge_probs)
-        sweeps = res["sweeps"]
+        cals = calibrators
+        sweeps = res.sweeps
         figs += _fig_routing_metrics(sweeps, cals, "test", out)
-        figs += _fig_pareto(res["pareto"], "test", "no_deadline", s["latency_budget_ms"], out)
+        figs += _fig_pareto(res.pareto, "test", "no_deadline", s["latency_budget_ms"], out)
         figs += _fig_stack(sweeps, cals, "test", out, "fig19_scenarios_test")
         figs += _fig_uui(sweeps, cals, "test", out, "fig20_uui_test")
         figs += _fig_stack(sweeps, cals, "mix", out, "fig21_scenarios_mix")
         figs += _fig_uui(sweeps, cals, "mix", out, "fig22_uui_mix")
-        figs += _fig_pareto(res["pareto"], "mix", "no_deadline", s["latency_budget_ms"], out)
-        figs += _fig_penalty_heatmap(res["penalty_sensitivity"], out)
+        figs += _fig_pareto(res.pareto, "mix", "no_deadline", s["latency_budget_ms"], out)
+        figs += _fig_penalty_heatmap(res.penalty_sensitivity, out)
     title, rest = _report_md(res, figs).split("\n", 1)
     write_text_atomic(out / "report.md", f"{title}\n\n{_context_md(context)}{rest.lstrip()}")
     files = ["routing.csv", "table4.csv", "uui.csv", "pareto.csv", "penalty_sensitivity.csv", "mix.json",
              "report.md", *figs]
     summary = dict(s)
     summary["files"] = files
-    return summary
+    return replace(res, summary=summary, out=out, files=tuple(files))

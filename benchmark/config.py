@@ -1,0 +1,139 @@
+"""The typed, frozen options of the library's four jobs, with their defaults in one place.
+
+``ScoreConfig`` (scoring one predictions table), ``HgnConfig`` (the HGN
+routing / UUI analysis), ``RunConfig`` (running a model plugin) and
+``LeaderboardConfig`` (building the site).  The CLI's option defaults, the
+pipeline and :mod:`benchmark.api` all read them from here; each validates
+itself on construction, so a bad value fails before any work starts.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import ClassVar
+
+from benchmark.errors import InvalidInputError
+from benchmark.thresholds import OBJECTIVES
+from benchmark.uui import DEFAULT_PENALTIES, check_penalties
+
+__all__ = ["BOOTSTRAP_UNITS", "DEFAULT_CALIBRATORS", "HgnConfig", "LeaderboardConfig", "RunConfig", "ScoreConfig"]
+
+#: Calibrators applied by default, by their ``benchmark.calibration.CALIBRATORS`` names.
+DEFAULT_CALIBRATORS: tuple[str, ...] = ("temperature", "dirichlet", "density_aware")
+
+#: What the bootstrap resamples: object types (cluster bootstrap, PROTOCOL §8) or single samples.
+BOOTSTRAP_UNITS: tuple[str, ...] = ("object", "sample")
+
+
+def _check_bootstrap(n_resamples: int, bootstrap_unit: str) -> None:
+    if bootstrap_unit not in BOOTSTRAP_UNITS:
+        raise InvalidInputError(
+            f"bootstrap unit {bootstrap_unit!r}: expected 'object' (resample object types) or 'sample'")
+    if n_resamples < 1:
+        raise InvalidInputError(f"--bootstrap must be at least 1; got {n_resamples}")
+
+
+@dataclass(frozen=True)
+class ScoreConfig:
+    """Options of one scoring run (all recorded in scores.json)."""
+
+    n_bins: int = 10
+    calibrators: tuple[str, ...] = DEFAULT_CALIBRATORS
+    n_resamples: int = 1000
+    seed: int = 0
+    bootstrap_unit: str = "object"  # "object" (cluster bootstrap, PROTOCOL §8) or "sample"
+    confidence: float = 0.95
+
+    def __post_init__(self) -> None:
+        _check_bootstrap(self.n_resamples, self.bootstrap_unit)
+        if self.n_bins < 1:
+            raise InvalidInputError(f"--bins must be at least 1; got {self.n_bins}")
+
+
+@dataclass(frozen=True)
+class HgnConfig:
+    """Options of the HGN routing / UUI analysis (PROTOCOL §5-§7), in milliseconds where timed.
+
+    ``deadline_ms``: pre-shaping deadline (None: only the no-deadline variant);
+    ``penalties``: UUI penalties of S1..S5; ``objective``: how the selected θ
+    is chosen on validation data; ``latency_budget_ms``: the budget of
+    ``max_accuracy`` and of the Pareto summary (None: the deadline, else
+    :attr:`FALLBACK_BUDGET_MS`); ``mix_seen_share``: share of seen samples in
+    the real-world mix; ``network_ms``: round trip added to measured latencies;
+    ``n_resamples`` / ``seed`` / ``bootstrap_unit``: the intervals;
+    ``n_bins``: ECE bins of the edge-only calibration error.
+    """
+
+    deadline_ms: float | None = 150.0
+    penalties: tuple[float, ...] = DEFAULT_PENALTIES
+    objective: str = "min_uui"
+    latency_budget_ms: float | None = None
+    mix_seen_share: float = 0.8
+    network_ms: float = 50.0
+    n_resamples: int = 1000
+    seed: int = 0
+    bootstrap_unit: str = "object"
+    n_bins: int = 10
+
+    #: Latency budget when neither ``latency_budget_ms`` nor ``deadline_ms`` is given.
+    FALLBACK_BUDGET_MS: ClassVar[float] = 150.0
+
+    def __post_init__(self) -> None:
+        check_penalties(self.penalties)
+        object.__setattr__(self, "penalties", tuple(float(p) for p in self.penalties))
+        if self.objective not in OBJECTIVES:
+            raise InvalidInputError(f"--objective {self.objective!r}: expected one of {', '.join(OBJECTIVES)}")
+        for name, value in (("--deadline", self.deadline_ms), ("--latency-budget", self.latency_budget_ms),
+                            ("--network-ms", self.network_ms)):
+            if value is not None and not (math.isfinite(value) and value >= 0):
+                raise InvalidInputError(f"{name} must be a non-negative number of milliseconds; got {value}")
+        if not 0.0 < self.mix_seen_share < 1.0:
+            raise InvalidInputError(f"--mix-seen-share must lie in (0, 1); got {self.mix_seen_share}")
+        _check_bootstrap(self.n_resamples, self.bootstrap_unit)
+        if self.n_bins < 1:
+            raise InvalidInputError(f"--bins must be at least 1; got {self.n_bins}")
+
+    @property
+    def budget_ms(self) -> float:
+        """The latency budget in force: ``latency_budget_ms``, else the deadline, else 150 ms."""
+        if self.latency_budget_ms is not None:
+            return float(self.latency_budget_ms)
+        return float(self.deadline_ms if self.deadline_ms is not None else self.FALLBACK_BUDGET_MS)
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """How a model plugin is run (``spbench evaluate``); timeouts in seconds, None for no limit."""
+
+    splits: tuple[str, ...] = ("val", "test")
+    batch_size: int = 32
+    timeout: float | None = 300.0
+    load_timeout: float | None = 900.0
+    fit_timeout: float | None = 3600.0
+    allow_network: bool = False
+    seed: int = 0
+    fit: bool = True
+    latency_samples: int = 50
+    latency_threads: int = 1
+    image_cache: bool = True
+    #: progress bars here and in the model process (False also silences the model's libraries)
+    progress: bool = True
+
+    def __post_init__(self) -> None:
+        unknown = [s for s in self.splits if s not in ("train", "val", "test")]
+        if not self.splits or unknown:
+            raise InvalidInputError(f"splits {self.splits!r}: expected a non-empty subset of val, test, train")
+        if self.batch_size < 1:
+            raise InvalidInputError(f"--batch-size must be at least 1; got {self.batch_size}")
+        if self.latency_samples < 0:
+            raise InvalidInputError(f"--latency-samples must be 0 or more; got {self.latency_samples}")
+
+
+@dataclass(frozen=True)
+class LeaderboardConfig:
+    """How the static site is built: replace an earlier site (``force``), where the frozen splits are."""
+
+    force: bool = False
+    splits_dir: Path | None = None
