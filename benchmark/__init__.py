@@ -34,8 +34,10 @@ __version__ = "0.1.0"
 #: Version of the scores.json schema written by ``spbench score``.
 SCORES_SCHEMA_VERSION = 1
 
-#: The names of :mod:`benchmark.api` re-exported here (loaded on first use).
-_API = (
+__all__ = [
+    "SCORES_SCHEMA_VERSION",
+    "__version__",
+    # benchmark.api, loaded on first use
     "HgnConfig",
     "HgnResult",
     "LeaderboardConfig",
@@ -48,9 +50,10 @@ _API = (
     "evaluate",
     "score_files",
     "score_run",
-)
+]
 
-__all__ = ["SCORES_SCHEMA_VERSION", "__version__", *_API]
+#: The names of :mod:`benchmark.api` re-exported here.
+_API = frozenset(__all__) - {"SCORES_SCHEMA_VERSION", "__version__"}
 
 if TYPE_CHECKING:
     from benchmark.api import (

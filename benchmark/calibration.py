@@ -42,9 +42,10 @@ from scipy.linalg import cholesky, solve_triangular
 from scipy.optimize import minimize, minimize_scalar
 from threadpoolctl import threadpool_limits
 
-from benchmark.errors import InvalidInputError, describe_ids
+from benchmark.errors import InvalidInputError
 from benchmark.io import write_json_atomic
 from benchmark.parallel import map_blocks
+from benchmark.validation import ROW_SUM_TOLERANCE, check_features, check_labels, check_probs  # noqa: F401 (re-exported)
 
 __all__ = [
     "CALIBRATORS",
@@ -67,8 +68,6 @@ CALIBRATOR_SCHEMA = "spbench.calibrator/1"
 
 #: Probabilities are clipped to this before ``log`` so that p = 0 stays finite.
 PROB_FLOOR = 1e-12
-#: Tolerance on row sums (PROTOCOL §3).
-ROW_SUM_TOLERANCE = 1e-4
 
 
 class CalibrationNeedsFeaturesError(InvalidInputError):
@@ -77,115 +76,6 @@ class CalibrationNeedsFeaturesError(InvalidInputError):
 
 class NotFittedError(InvalidInputError):
     """``transform`` (or ``save``) was called on a calibrator that was not fitted."""
-
-
-# --------------------------------------------------------------------------- validation
-
-
-def check_probs(probs, *, name: str = "probs", n_classes: int | None = None,
-                keep_dtype: bool = False) -> np.ndarray:
-    """Return ``probs`` as a float64 ``(N, K)`` array after the PROTOCOL §3 checks.
-
-    Rejects a wrong shape, NaN/Inf, negative values and rows not summing to
-    1 ± 1e-4; nothing is renormalised.  ``n_classes`` (if given) is the K the
-    calibrator was fitted with.  ``keep_dtype``: return a floating input as it
-    is (checked in float64 block by block) instead of a float64 copy; the
-    transforms convert block by block (10^6 float32 rows: 104 MB less).
-    """
-    arr = np.asarray(probs)
-    if arr.dtype == object or not (np.issubdtype(arr.dtype, np.number) or arr.dtype == bool):
-        raise InvalidInputError(f"{name}: expected a numeric (N, K) array, found dtype {arr.dtype}")
-    if not (keep_dtype and np.issubdtype(arr.dtype, np.floating)):
-        arr = arr.astype(np.float64, copy=False)
-    if arr.ndim != 2:
-        raise InvalidInputError(
-            f"{name}: expected a 2-D (N, K) array of probabilities, found shape {arr.shape}")
-    n, k = arr.shape
-    if n == 0:
-        raise InvalidInputError(f"{name}: expected at least one sample, found 0 rows")
-    if k < 2:
-        raise InvalidInputError(f"{name}: expected at least 2 classes (columns), found {k}")
-    if n_classes is not None and k != n_classes:
-        raise InvalidInputError(
-            f"{name}: the calibrator was fitted with {n_classes} classes, found {k} columns; "
-            "use predictions over the same vocabulary")
-    nonfinite, negative, sums = np.empty(n, dtype=bool), np.empty(n, dtype=bool), np.empty(n)
-    for s in range(0, n, TRANSFORM_BLOCK):  # row-wise, in float64, without a float64 copy of it all
-        block = arr[s:s + TRANSFORM_BLOCK].astype(np.float64, copy=False)
-        nonfinite[s:s + TRANSFORM_BLOCK] = ~np.isfinite(block).all(axis=1)
-        negative[s:s + TRANSFORM_BLOCK] = (block < 0).any(axis=1)
-        sums[s:s + TRANSFORM_BLOCK] = block.sum(axis=1)
-    bad = nonfinite
-    if bad.any():
-        raise InvalidInputError(
-            f"{name}: rows {describe_ids(np.flatnonzero(bad))} contain NaN or Inf; "
-            "expected finite probabilities")
-    bad = negative
-    if bad.any():
-        raise InvalidInputError(
-            f"{name}: rows {describe_ids(np.flatnonzero(bad))} contain negative values; "
-            "expected probabilities >= 0")
-    bad = np.abs(sums - 1.0) > ROW_SUM_TOLERANCE
-    if bad.any():
-        first = int(np.flatnonzero(bad)[0])
-        raise InvalidInputError(
-            f"{name}: rows {describe_ids(np.flatnonzero(bad))} do not sum to 1 ± {ROW_SUM_TOLERANCE:g} "
-            f"(row {first} sums to {sums[first]:.6g}); pass probabilities (a softmax), not logits")
-    return arr
-
-
-def check_labels(labels, n_samples: int, n_classes: int, *, name: str = "labels") -> np.ndarray:
-    """Return ``labels`` as an int64 ``(N,)`` array of class indices in ``[0, K)``."""
-    arr = np.asarray(labels)
-    if arr.ndim != 1:
-        raise InvalidInputError(f"{name}: expected a 1-D array of class indices, found shape {arr.shape}")
-    if arr.shape[0] != n_samples:
-        raise InvalidInputError(
-            f"{name}: expected {n_samples} labels (one per row of probs), found {arr.shape[0]}")
-    if arr.dtype == bool or not np.issubdtype(arr.dtype, np.number):
-        raise InvalidInputError(
-            f"{name}: expected integer class indices, found dtype {arr.dtype}; "
-            "encode grasp names with Vocabulary.encode first")
-    if not np.issubdtype(arr.dtype, np.integer):
-        bad = np.flatnonzero(~np.isfinite(arr) | (arr != np.round(np.nan_to_num(arr))))
-        if bad.size:
-            raise InvalidInputError(
-                f"{name}: rows {describe_ids(bad)} are not whole numbers; expected class indices")
-    arr = arr.astype(np.int64)
-    bad = (arr < 0) | (arr >= n_classes)
-    if bad.any():
-        raise InvalidInputError(
-            f"{name}: rows {describe_ids(np.flatnonzero(bad))} hold class indices outside "
-            f"[0, {n_classes}) (first: {int(arr[bad][0])})")
-    return arr
-
-
-def check_features(features, n_samples: int, *, n_dims: int | None = None,
-                   name: str = "features") -> np.ndarray:
-    """Return ``features`` as a float64 ``(N, D)`` array (one row per sample, finite)."""
-    arr = np.asarray(features)
-    if arr.dtype == object or not np.issubdtype(arr.dtype, np.number):
-        raise InvalidInputError(f"{name}: expected a numeric (N, D) array, found dtype {arr.dtype}")
-    arr = arr.astype(np.float64, copy=False)
-    if arr.ndim != 2:
-        raise InvalidInputError(
-            f"{name}: expected a 2-D (N, D) array (one feature vector per sample), found shape "
-            f"{arr.shape}" + ("; reshape a single feature with features.reshape(-1, 1)"
-                              if arr.ndim == 1 else ""))
-    if arr.shape[0] != n_samples:
-        raise InvalidInputError(
-            f"{name}: expected {n_samples} rows (one per row of probs), found {arr.shape[0]}")
-    if arr.shape[1] == 0:
-        raise InvalidInputError(f"{name}: expected at least one feature dimension, found 0")
-    if n_dims is not None and arr.shape[1] != n_dims:
-        raise InvalidInputError(
-            f"{name}: the calibrator was fitted on {n_dims}-dimensional features, found "
-            f"{arr.shape[1]}; use features from the same model")
-    bad = ~np.isfinite(arr).all(axis=1)
-    if bad.any():
-        raise InvalidInputError(
-            f"{name}: rows {describe_ids(np.flatnonzero(bad))} contain NaN or Inf; expected finite values")
-    return arr
 
 
 # --------------------------------------------------------------------------- numerics

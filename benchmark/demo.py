@@ -12,10 +12,13 @@ cloud model is slower and more accurate on unseen types.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
-from benchmark.vocabulary import Vocabulary
+from benchmark.io import prepare_output_dir, write_table_atomic, write_text_atomic
+from benchmark.predictions import validate_output, write_predictions
+from benchmark.vocabulary import Vocabulary, load_vocabulary
 
 
 @dataclass(frozen=True)
@@ -81,3 +84,53 @@ def make_demo(vocabulary: Vocabulary, *, seed: int = 0, types_per_grasp: int = 5
     latency = rng.gamma(shape=16.0, scale=12.0 / 16.0, size=len(ids))  # ~12 ms edge compute
     return DemoData(truth, edge.astype(np.float32), cloud.astype(np.float32),
                     features.astype(np.float32), latency)
+
+
+#: Declared latency profile of the demo, written beside its inputs.
+PROFILE = """\
+# Declared latency profile of the demo (milliseconds), in the paper's setting:
+# edge model on a Jetson Orin NX 16GB, cloud model on an A100 behind a 50 ms round trip.
+name: demo (declared)
+source: declared
+deadline_ms: 150
+edge:
+  device: Jetson Orin NX 16GB (declared)
+  latency_ms: {mean: 12.0, std: 3.0}
+network:
+  description: 50 ms round trip
+  latency_ms: {mean: 50.0, std: 10.0}
+cloud:
+  device: NVIDIA A100 (declared)
+  latency_ms: {mean: 60.0, std: 15.0}
+"""
+
+
+@dataclass(frozen=True)
+class DemoInputs:
+    """The files :func:`write_demo_inputs` wrote (all under ``folder``)."""
+
+    folder: Path
+    truth: Path
+    edge: Path
+    cloud: Path
+    profile: Path
+
+
+def write_demo_inputs(out: str | Path, *, seed: int = 0, force: bool = False,
+                      vocabulary: Vocabulary | None = None) -> DemoInputs:
+    """Write the demo's truth.csv, edge_predictions.parquet (with features and latencies),
+    cloud_predictions.csv and profile.yaml under ``out/inputs``; ``out`` must be new or
+    empty unless ``force``."""
+    vocab = vocabulary or load_vocabulary("v1")
+    root = prepare_output_dir(out, force=force)
+    data = make_demo(vocab, seed=seed)
+    inputs = root / "inputs"
+    truth_path = write_table_atomic(inputs / "truth.csv", data.truth)
+    ids = data.truth["sample_id"].to_numpy()
+    edge = validate_output(data.edge_probs, ids, n_classes=vocab.n_classes, features=data.edge_features,
+                           latency_ms=data.edge_latency_ms, source="demo edge model")
+    cloud = validate_output(data.cloud_probs, ids, n_classes=vocab.n_classes, source="demo cloud model")
+    edge_path = write_predictions(inputs / "edge_predictions.parquet", edge, vocab)
+    cloud_path = write_predictions(inputs / "cloud_predictions.csv", cloud, vocab)
+    profile = write_text_atomic(inputs / "profile.yaml", PROFILE)
+    return DemoInputs(inputs, truth_path, edge_path, cloud_path, profile)

@@ -19,6 +19,7 @@ import numpy as np
 
 from benchmark.errors import InvalidInputError
 from benchmark.parallel import map_blocks
+from benchmark.validation import check_metric_inputs as _check
 
 #: Rows per task of the blocked per-row loops: large enough to amortise a task,
 #: small enough that a block's temporaries stay in cache.
@@ -26,29 +27,6 @@ ROW_BLOCK = 16384
 
 #: Probabilities are clipped to this before taking logs in the NLL.
 NLL_EPSILON = 1e-12
-
-
-def _check(probs, labels) -> tuple[np.ndarray, np.ndarray]:
-    probs = np.asarray(probs)
-    labels = np.asarray(labels)
-    if probs.ndim != 2:
-        raise InvalidInputError(f"probs must be a 2-D (N, K) array; got shape {probs.shape}")
-    if labels.shape != (probs.shape[0],):
-        raise InvalidInputError(f"labels must have shape ({probs.shape[0]},); got {labels.shape}")
-    if probs.shape[0] == 0:
-        raise InvalidInputError("probs is empty; metrics need at least one sample")
-    if not np.issubdtype(probs.dtype, np.floating):
-        probs = probs.astype(np.float64)
-    if not np.issubdtype(labels.dtype, np.integer):
-        if np.issubdtype(labels.dtype, np.floating) and np.all(labels == np.round(labels)):
-            labels = labels.astype(np.int64)
-        else:
-            raise InvalidInputError(f"labels must be integer class indices; got dtype {labels.dtype}")
-    if labels.min() < 0 or labels.max() >= probs.shape[1]:
-        raise InvalidInputError(
-            f"labels must lie in 0..{probs.shape[1] - 1} (K = {probs.shape[1]}); found "
-            f"{int(labels.min())}..{int(labels.max())}")
-    return probs, labels
 
 
 def chance_level(n_classes: int) -> float:

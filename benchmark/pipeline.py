@@ -7,10 +7,14 @@ one submission per model and builds the static leaderboard.  Every step
 writes into ``out`` and is skipped when its result already exists, so an
 interrupted job continues where it stopped; ``force`` redoes everything.
 
-This module is an orchestration shell: it calls the same commands a user
-would (``spbench evaluate``, ``spbench score``, ``spbench submit``,
-``spbench leaderboard build``) so that the main job exercises exactly the
-public paths.
+This module is an orchestration shell over the library API
+(:func:`benchmark.api.evaluate`, :func:`~benchmark.api.score_files`,
+:func:`benchmark.submission.make_submission`,
+:func:`~benchmark.api.build_leaderboard`): the same functions the commands
+``spbench evaluate``, ``score``, ``submit`` and ``leaderboard build`` call.
+Only the Ray executor still hands argument lists to worker processes (each
+runs ``python -m benchmark evaluate|score``), since a task runs in another
+process on another machine.
 """
 
 from __future__ import annotations
@@ -22,7 +26,16 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from benchmark.errors import InvalidInputError
+import numpy as np
+
+from benchmark.api import build_leaderboard, evaluate, score_files
+from benchmark.config import HgnConfig, LeaderboardConfig, RunConfig, ScoreConfig
+from benchmark.data.graspsynth import ensure_generated
+from benchmark.errors import InvalidInputError, InvalidSubmissionError
+from benchmark.executors import parse_executor, run_pipeline_tasks
+from benchmark.io import check_writable_dir, write_json_atomic
+from benchmark.pairs import candidate_pairs, compute_pairs, load_pairs
+from benchmark.submission import load_submissions, make_submission
 
 #: The default baselines, in leaderboard order, and what each one needs installed.
 DEFAULT_MODELS = ("uniform", "colour-histogram", "efficientnet-lite0-probe", "attribute-bottleneck")
@@ -69,14 +82,29 @@ class PipelineResult:
     timings_s: dict[str, float] = field(default_factory=dict)
 
 
+#: Model metadata ``spbench submit`` may override; the pipeline overrides none (the runs carry it).
+_SUBMIT_OVERRIDES = ("version", "parameters", "roles", "uses_focus_point", "uses_depth", "latency_source")
+
+
 def missing_requirements(model: str) -> list[str]:
     """Python packages ``model`` needs that are not importable here."""
     return [m for m in REQUIREMENTS.get(model, ()) if importlib.util.find_spec(m) is None]
 
 
-def _invoke(command, args: list[str]) -> None:
-    """Run a click command like the CLI does, letting SpbenchError propagate."""
-    command.main(args=[str(a) for a in args], prog_name=f"spbench {command.name}", standalone_mode=False)
+def _evaluate(config: PipelineConfig, model: str, seed: int, run: Path) -> None:
+    """One model × seed run, scored: what ``_evaluate_args`` asks of ``spbench evaluate``."""
+    evaluate(model, out=run, dataset="graspsynth-v1", split=f"seed{seed}", size=config.size,
+             config=RunConfig(batch_size=config.batch_size, progress=False), force=True, score=ScoreConfig())
+
+
+def _hgn(config: PipelineConfig, runs_dir: Path, seed: int, target: Path) -> None:
+    """The HGN scoring of one seed: what ``_hgn_args`` asks of ``spbench score``."""
+    edge_run = runs_dir / f"{config.edge}-seed{seed}"
+    cloud_run = runs_dir / f"{config.cloud}-seed{seed}"
+    scoring = ScoreConfig(n_resamples=config.n_resamples)
+    score_files(edge_run / "predictions.parquet", dataset="graspsynth-v1", split=f"seed{seed}", size=config.size,
+                config=scoring, cloud=cloud_run / "predictions.parquet", latency=config.latency,
+                hgn=HgnConfig(n_resamples=config.n_resamples), out=target, force=True)
 
 
 def _evaluate_args(config: PipelineConfig, model: str, seed: int, run: Path) -> list:
@@ -94,12 +122,6 @@ def _hgn_args(config: PipelineConfig, runs_dir: Path, seed: int, target: Path) -
 
 def run_pipeline(config: PipelineConfig, *, echo: Callable[[str], None] = print) -> PipelineResult:
     """Run the main job; see the module docstring."""
-    from benchmark.cli.evaluate import evaluate
-    from benchmark.cli.score import score
-    from benchmark.data.graspsynth import ensure_generated
-    from benchmark.executors import parse_executor
-    from benchmark.io import check_writable_dir
-
     executor = parse_executor(config.executor)
     out = check_writable_dir(Path(config.out))  # a one-line error now, not a traceback after minutes
     result = PipelineResult(out=out)
@@ -137,7 +159,7 @@ def run_pipeline(config: PipelineConfig, *, echo: Callable[[str], None] = print)
                 echo(f"      {run.name}: done earlier, kept")
                 continue
             echo(f"      {run.name}")
-            _invoke(evaluate, _evaluate_args(config, model, seed, run))
+            _evaluate(config, model, seed, run)
         result.timings_s[f"evaluate {model}"] = time.perf_counter() - t0
 
     t0 = time.perf_counter()
@@ -150,7 +172,8 @@ def run_pipeline(config: PipelineConfig, *, echo: Callable[[str], None] = print)
             if (target / "scores.json").is_file() and not config.force:
                 echo(f"      {target}: done earlier, kept")
                 continue
-            _invoke(score, _hgn_args(config, runs_dir, seed, target))
+            echo(f"      {target}")
+            _hgn(config, runs_dir, seed, target)
     else:
         echo(f"[3/5] HGN routing skipped: it needs runs of both {config.edge} and {config.cloud}")
     result.timings_s["hgn"] = time.perf_counter() - t0
@@ -160,8 +183,6 @@ def run_pipeline(config: PipelineConfig, *, echo: Callable[[str], None] = print)
 def _run_on_executor(config: PipelineConfig, executor, result: PipelineResult, echo) -> None:
     """Steps 1-3 as one Ray task graph (benchmark.executors): data, then every model × seed run,
     then every HGN scoring once its two runs are done.  Finished steps are kept, as locally."""
-    from benchmark.executors import run_pipeline_tasks
-
     runs_dir = result.out / "runs"
     models = []
     for model in config.models:  # checked on the driver: workers are assumed to have the same packages
@@ -195,20 +216,15 @@ def _run_on_executor(config: PipelineConfig, executor, result: PipelineResult, e
 
 def _submit_and_build(config: PipelineConfig, result: PipelineResult, start: float, echo) -> PipelineResult:
     """Steps 4 and 5 (here, after every run is scored): one submission per model, the site."""
-    from benchmark.cli.submit import leaderboard, submit
-
     out, subs_dir = result.out, result.out / "submissions"
     echo("[4/5] submissions")
     for model, runs in result.runs.items():
         if (subs_dir / model / "submission.yaml").is_file() and not config.force:
             echo(f"      {model}: kept")
             continue
-        _invoke(submit, [*runs, "--out", subs_dir, "--name", model, "--author", "spbench baselines", "--licence", "MIT",
-                         "--description", f"Bundled baseline {model} (spbench main job)", "--force"])
-
-    from benchmark.errors import InvalidSubmissionError
-    from benchmark.pairs import candidate_pairs, compute_pairs, load_pairs
-    from benchmark.submission import load_submissions
+        make_submission(runs, subs_dir, authors=("spbench baselines",), licence="MIT", url=None, paper=None,
+                        description=f"Bundled baseline {model} (spbench main job)", name=model,
+                        overrides=dict.fromkeys(_SUBMIT_OVERRIDES), force=True)
 
     published = load_submissions(subs_dir)
     try:
@@ -223,11 +239,9 @@ def _submit_and_build(config: PipelineConfig, result: PipelineResult, start: flo
 
     echo("[5/5] leaderboard")
     site = out / "site"
-    _invoke(leaderboard, ["build", "--submissions", subs_dir, "--out", site, "--force"])
+    build_leaderboard(subs_dir, site, LeaderboardConfig(force=True))
     result.site = site
     result.timings_s["total"] = time.perf_counter() - start
-
-    from benchmark.io import write_json_atomic
 
     write_json_atomic(out / "pipeline.json", {
         "config": {k: (list(v) if isinstance(v, tuple) else str(v) if isinstance(v, Path) else v)
@@ -243,8 +257,6 @@ def _submit_and_build(config: PipelineConfig, result: PipelineResult, start: flo
 
 def summary_lines(result: PipelineResult) -> list[str]:
     """Mean SP and conventional accuracy per model over the seeds, and the HGN headline."""
-    import numpy as np
-
     lines = [f"{'model':<28}{'conventional (seen)':>22}{'SP (unseen)':>18}   seeds"]
     for model, runs in result.runs.items():
         conv, sp = [], []

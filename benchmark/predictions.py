@@ -28,10 +28,11 @@ from pathlib import Path
 import numpy as np
 
 from benchmark.errors import InvalidPredictionsError, describe_ids
+from benchmark.validation import ROW_SUM_TOLERANCE, probability_problems  # noqa: F401 (re-exported)
 from benchmark.vocabulary import Vocabulary
 
 #: Row-sum tolerance of PROTOCOL §3.
-SUM_TOLERANCE = 1e-4
+SUM_TOLERANCE = ROW_SUM_TOLERANCE  # one tolerance: benchmark.validation
 
 #: Optional columns a predictions table may carry besides the probabilities.
 OPTIONAL_COLUMNS = ("latency_ms", "features")
@@ -71,55 +72,6 @@ class Predictions:
             latency_ms=None if self.latency_ms is None else self.latency_ms[index],
             features=None if self.features is None else self.features[index],
         )
-
-
-def probability_problems(
-    probs: np.ndarray,
-    sample_ids,
-    *,
-    n_classes: int,
-    source: str = "predictions",
-    tolerance: float = SUM_TOLERANCE,
-) -> list[str]:
-    """Return one message per kind of problem in a probability matrix (empty if valid).
-
-    Checks shape (N, K), NaN, Inf, negative values and row sums 1 ± tolerance.
-    Each message names the first offending sample ids and how many there are.
-    """
-    sample_ids = np.asarray(sample_ids).astype(str)
-    probs = np.asarray(probs)
-    if probs.ndim != 2 or probs.shape[1] != n_classes:
-        return [f"{source}: probabilities have shape {probs.shape}; expected (N, {n_classes})"]
-    if probs.shape[0] != len(sample_ids):
-        return [f"{source}: {probs.shape[0]} probability rows for {len(sample_ids)} sample ids"]
-    if not np.issubdtype(probs.dtype, np.number):
-        return [f"{source}: probabilities are of type {probs.dtype}; expected numbers"]
-    values = probs.astype(np.float64, copy=False)
-    problems = []
-    nan_rows = np.isnan(values).any(axis=1)
-    inf_rows = np.isinf(values).any(axis=1)
-    finite = ~(nan_rows | inf_rows)
-    neg_rows = finite & (values < 0).any(axis=1)
-    # all rows finite (the usual case): the same sums without a masked copy of the matrix
-    sums = (values if finite.all() else np.where(finite[:, None], values, 0.0)).sum(axis=1)
-    bad_sum = finite & ~neg_rows & (np.abs(sums - 1.0) > tolerance)
-    checks = [
-        (nan_rows, "contain NaN"),
-        (inf_rows, "contain Inf"),
-        (neg_rows, "contain negative probabilities"),
-    ]
-    for mask, what in checks:
-        if mask.any():
-            problems.append(f"{source}: rows of samples {describe_ids(sample_ids[mask])} {what}; "
-                            "expected finite probabilities in [0, 1]")
-    if bad_sum.any():
-        worst = sums[bad_sum][np.argmax(np.abs(sums[bad_sum] - 1.0))]
-        problems.append(
-            f"{source}: rows of samples {describe_ids(sample_ids[bad_sum])} do not sum to 1 "
-            f"(tolerance {tolerance:g}; worst sum {worst:.6g}); apply a softmax in the model — "
-            "spbench does not renormalise"
-        )
-    return problems
 
 
 def duplicate_values(values) -> np.ndarray:

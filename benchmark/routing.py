@@ -31,6 +31,7 @@ import pandas as pd
 from benchmark.errors import InvalidInputError, InvalidPredictionsError, SplitMismatchError, describe_ids
 from benchmark.latency import LatencyModel, as_latency_array, effective_latency
 from benchmark.uui import DEFAULT_PENALTIES, SCENARIOS, assign_scenarios, check_penalties
+from benchmark.validation import class_predictions as _as_predictions
 
 __all__ = [
     "DEFAULT_THRESHOLDS",
@@ -84,34 +85,6 @@ class RoutingInputs:
     @property
     def n(self) -> int:
         return int(self.labels.size)
-
-
-def _as_predictions(values, n_classes: int, name: str, n: int) -> np.ndarray:
-    arr = np.asarray(values)
-    if arr.ndim == 2:
-        if arr.shape != (n, n_classes):
-            raise InvalidPredictionsError(
-                f"{name}: expected probabilities of shape ({n}, {n_classes}), found {arr.shape}"
-            )
-        if not np.all(np.isfinite(arr)):
-            raise InvalidPredictionsError(f"{name}: probabilities contain NaN or Inf")
-        return np.argmax(arr, axis=1).astype(np.int64)  # lowest index on ties (PROTOCOL §3)
-    if arr.shape != (n,):
-        raise InvalidInputError(
-            f"{name}: expected {n} predictions (one per sample, same order as the edge rows), "
-            f"found shape {arr.shape}"
-        )
-    if arr.size and not np.issubdtype(arr.dtype, np.integer):
-        if not np.all(np.isfinite(arr.astype(float))) or np.any(arr.astype(float) != np.round(arr.astype(float))):
-            raise InvalidInputError(f"{name}: class indices must be integers")
-    arr = arr.astype(np.int64)
-    bad = np.flatnonzero((arr < 0) | (arr >= n_classes))
-    if bad.size:
-        raise InvalidInputError(
-            f"{name}: class indices outside the vocabulary (0..{n_classes - 1}) at rows "
-            f"{bad[:5].tolist()} ({bad.size} in total), values {arr[bad[:5]].tolist()}"
-        )
-    return arr
 
 
 def check_routing_inputs(edge_probs, cloud_pred, labels) -> RoutingInputs:

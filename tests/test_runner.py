@@ -777,16 +777,15 @@ def test_cli_wrong_spec_leaves_the_out_folder_free(samples, tmp_path, capsys):
 # ----------------------------------------------------------------------------- scoring options
 
 
-def test_scoring_args_pass_bootstrap_and_calibrators(tmp_path):
-    from benchmark.cli.evaluate import scoring_args
+def test_run_score_config_passes_bootstrap_and_calibrators():
+    from benchmark.cli.evaluate import run_score_config
+    from benchmark.config import DEFAULT_CALIBRATORS
 
-    args = scoring_args(tmp_path / "p.parquet", ["--truth", "t.csv"], out=tmp_path / "s", vocabulary="v1",
-                        bootstrap=7, calibrators="temperature", force=True)
-    assert args[args.index("--bootstrap") + 1] == "7"
-    assert args[args.index("--calibrators") + 1] == "temperature" and args[-1] == "--force"
-    default = scoring_args(tmp_path / "p.parquet", [], out=tmp_path / "s", vocabulary="v1", bootstrap=1000,
-                           calibrators=None, force=False)
-    assert "--calibrators" not in default and "--force" not in default
+    config = run_score_config(7, "temperature")
+    assert config.n_resamples == 7 and config.calibrators == ("temperature",)
+    default = run_score_config(1000, None)
+    assert default.calibrators == DEFAULT_CALIBRATORS == ("temperature", "dirichlet", "density_aware")
+    assert run_score_config(5, "none").calibrators == ()
 
 
 def test_evaluate_cli_scores_with_the_given_bootstrap_and_calibrators(samples, tmp_path):

@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
-import os
-from contextlib import contextmanager
 from pathlib import Path
 
 import click
 
+from benchmark.api import quiet_model_process, score_run  # noqa: F401 (quiet_model_process: its old home)
+from benchmark.cli.score import echo_score_result, parse_calibrators
+from benchmark.config import RunConfig, ScoreConfig
 from benchmark.errors import InvalidInputError
 
 
@@ -127,44 +128,28 @@ def run_vocabulary_argument(run_dir: Path, vocab) -> str:
     return str(write_json_atomic(Path(run_dir) / "vocabulary.json", vocab.to_dict()))
 
 
-def scoring_args(predictions: Path, truth_args: list[str], *, out: Path, vocabulary: str, bootstrap: int,
-                 calibrators: str | None, force: bool, figures: bool = True) -> list[str]:
-    """The `spbench score` arguments of a run (``calibrators`` None: score's default)."""
-    args = [str(predictions), *truth_args, "--vocabulary", vocabulary, "--bootstrap", str(bootstrap)]
-    if calibrators is not None:
-        args += ["--calibrators", calibrators]
-    return args + ["--out", str(out)] + (["--force"] if force else []) + ([] if figures else ["--no-figures"])
+def run_score_config(bootstrap: int = 1000, calibrators: str | None = None) -> ScoreConfig:
+    """The scoring options of a run: ``--bootstrap`` and ``--calibrators`` (None: the default set)."""
+    return ScoreConfig(n_resamples=bootstrap, calibrators=parse_calibrators(calibrators))
 
 
-def run_scoring(run_dir: Path, *, truth: Path | None, dataset_info: dict, vocabulary: str, force: bool,
+def run_scoring(run_dir: Path, *, truth: Path | None, dataset_info: dict, vocabulary: str, force: bool = True,
                 bootstrap: int = 1000, calibrators: str | None = None, split: Path | None = None,
                 figures: bool = True) -> None:
-    """Score a finished run into ``run_dir/scores`` with `spbench score`, or say why not.
+    """Score a finished run into ``run_dir/scores`` (:func:`benchmark.api.score_run`), or say why not.
 
     ``bootstrap``: resamples of the 95 % intervals (score's ``--bootstrap``);
     ``calibrators``: score's ``--calibrators`` (None: its default);
-    ``split``: the frozen split the truth was cut from (score checks it and records its hash).
+    ``split``: the frozen split the truth was cut from (checked, its hash recorded).
+    Earlier scores in ``run_dir/scores`` are always replaced (``force`` is kept for callers).
     """
-    predictions = run_dir / "predictions.parquet"
-    truth_path = truth or (run_dir / "truth.csv")
-    try:
-        from benchmark.cli.score import score as score_command
-    except ImportError:
-        click.echo("scoring is not available in this installation; skipped (run `spbench score` later)")
-        return
-    if truth is None and dataset_info.get("dataset"):
-        truth_args = ["--dataset", dataset_info["dataset"], "--split", str(dataset_info["split"]),
-                      "--size", str(dataset_info["size"])]
-    elif truth_path.is_file():
-        truth_args = ["--truth", str(truth_path)] + (["--split", str(split)] if split else [])
-    else:
+    result = score_run(run_dir, truth=truth, source=dataset_info, vocabulary=vocabulary,
+                       config=run_score_config(bootstrap, calibrators), split=split, figures=figures)
+    if result is None:
         click.echo("no ground truth for this run (the samples carry no labels); scoring skipped. "
                    "Run `spbench score PREDICTIONS --truth FILE` later")
         return
-    args = scoring_args(predictions, truth_args, out=run_dir / "scores", vocabulary=vocabulary,
-                        bootstrap=bootstrap, calibrators=calibrators,
-                        force=force or (run_dir / "scores").exists(), figures=figures)
-    score_command.main(args=args, prog_name="spbench score", standalone_mode=False)
+    echo_score_result(result, figures=figures)
 
 
 def scoring_options(command):
@@ -263,8 +248,8 @@ def evaluate(model, dataset, split, size, manifest, mapping, split_column, sampl
     the same command resumes. Writes OUT/predictions.parquet,
     OUT/run.json, OUT/latency.json and (unless --no-score) OUT/scores/.
     """
+    from benchmark.api import evaluate as api_evaluate
     from benchmark.io import check_writable_dir
-    from benchmark.runner import evaluate as run_evaluate
     from benchmark.runner import parse_shard
     from benchmark.vocabulary import load_vocabulary
 
@@ -286,13 +271,13 @@ def evaluate(model, dataset, split, size, manifest, mapping, split_column, sampl
         return
     vocab = info.pop("vocabulary_object", None) or load_vocabulary(vocabulary or "v1")
     split_obj = info.pop("split_object", None)
-    with quiet_model_process(quiet):
-        result = run_evaluate(
-            model, frame, out_dir, vocabulary=vocab, splits=split_names, batch_size=batch_size,
-            timeout=timeout or None, load_timeout=load_timeout or None, fit_timeout=fit_timeout or None,
-            allow_network=allow_network, shard=shard_tuple, force=force, model_kwargs=kwargs, seed=seed,
-            fit=not no_fit, latency_samples=latency_samples, latency_threads=latency_threads,
-            split_hash=info.get("split_hash"), dataset=info, progress=not quiet, image_cache=image_cache)
+    config = RunConfig(splits=split_names, batch_size=batch_size, timeout=timeout or None,
+                       load_timeout=load_timeout or None, fit_timeout=fit_timeout or None,
+                       allow_network=allow_network, seed=seed, fit=not no_fit, latency_samples=latency_samples,
+                       latency_threads=latency_threads, image_cache=image_cache, progress=not quiet)
+    # scored below, not by api.evaluate: a manifest run writes its truth and split first
+    result = api_evaluate(model, frame, out=out_dir, source=info, config=config, options=kwargs, vocabulary=vocab,
+                          shard=shard_tuple, force=force, score=None).run
     resumed = f" ({result.chunks_resumed} of {result.chunks_resumed + result.chunks_computed} batches resumed)" \
         if result.chunks_resumed else ""
     click.echo(f"wrote {result.predictions} ({result.n_samples} samples){resumed} and {result.run_json}")
@@ -329,25 +314,6 @@ def _score_merged(out_dir: Path, truth, vocabulary, bootstrap, calibrators, no_f
     run = json.loads((out_dir / "run.json").read_text())
     run_scoring(out_dir, truth=truth, dataset_info=run.get("dataset") or {}, vocabulary=vocabulary, force=True,
                 bootstrap=bootstrap, calibrators=calibrators, figures=not no_figures)
-
-
-@contextmanager
-def quiet_model_process(quiet: bool):
-    """With ``quiet``: ``SPBENCH_QUIET=1`` and ``TQDM_DISABLE=1`` in the environment the model
-    process inherits (its own and its libraries' progress bars stay silent); restored after."""
-    if not quiet:
-        yield
-        return
-    saved = {k: os.environ.get(k) for k in ("SPBENCH_QUIET", "TQDM_DISABLE")}
-    os.environ.update({"SPBENCH_QUIET": "1", "TQDM_DISABLE": "1"})
-    try:
-        yield
-    finally:
-        for key, value in saved.items():
-            if value is None:
-                os.environ.pop(key, None)
-            else:
-                os.environ[key] = value
 
 
 @click.command("merge")
