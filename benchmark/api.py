@@ -305,7 +305,7 @@ def analyse_hgn(edge: ScoreResult, cloud: Predictions | PathLike, latency: PathL
     edge_file = edge.summary.get("predictions")
     inputs = _hgn_inputs(edge, cloud, latency, config, source=str(cloud_path or "cloud predictions"),
                          edge_path=Path(edge_file) if edge_file else None, cloud_path=cloud_path,
-                         known_ids=edge.truth.sample_ids)
+                         known_ids=edge.truth.sample_ids if edge.truth_ids is None else edge.truth_ids)
     if out is None:
         return run_hgn(None, edge, *inputs, vocab, config=config)
     return run_hgn(Path(out), edge, *inputs, vocab, config=config, make_figures=figures, force=force)

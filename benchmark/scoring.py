@@ -47,6 +47,8 @@ class ScoreResult:
     fitted: dict[str, object] = field(default_factory=dict)
     #: the vocabulary scored against
     vocabulary: Vocabulary | None = None
+    #: sample ids of the whole ground-truth table (train included), before alignment
+    truth_ids: np.ndarray | None = None
     #: the HGN routing analysis, where a cloud model was given (benchmark.api.score_files)
     hgn: HgnResult | None = None
     #: where the outputs were written (None: nothing was), and the files of an earlier run there
@@ -142,6 +144,7 @@ def score(predictions: Predictions, truth: GroundTruth, vocabulary: Vocabulary,
     config = config or ScoreConfig()
     majority_chance = majority_class_chance(truth, vocabulary)  # before align drops the train rows
     noise = label_noise_by_split(truth, vocabulary)
+    truth_ids = truth.sample_ids
     preds, truth = align(predictions, truth, required_splits=("val", "test"), source=source)
     labels = truth.labels
     k = vocabulary.n_classes
@@ -154,7 +157,7 @@ def score(predictions: Predictions, truth: GroundTruth, vocabulary: Vocabulary,
     clusters = None if cluster_name is None else (
         stats.cluster_codes(truth.groups) if cluster_name == "group" else object_codes)
 
-    result = ScoreResult(summary={}, truth=truth, predictions=preds, vocabulary=vocabulary)
+    result = ScoreResult(summary={}, truth=truth, predictions=preds, vocabulary=vocabulary, truth_ids=truth_ids)
     # kept float32 as read: bin edges and θ are compared in the probabilities' own type
     result.probs["raw"] = preds.probs
     calibration: dict[str, dict] = {}
