@@ -71,6 +71,26 @@ class TestBins:
         ref = [reference_bin(c, n_bins, np.float64) for c in conf]
         assert ours.tolist() == ref
 
+    def test_hand_worked_at_100_bins(self):
+        # bins ((b-1)/100, b/100]: an edge belongs to the bin below it, its next float above to the next bin.
+        # 0.07 * 100 = 7.000000000000001 and nextafter(0.57, 1) * 100 = 57.0 in float64: c * B, rounded either
+        # way, misplaces them
+        up = np.nextafter
+        conf = np.array([0.07, up(0.07, 1), up(0.07, 0), 0.57, up(0.57, 1), 0.0, 1.0, 0.005, 0.5, up(0.5, 1)])
+        assert metrics.bin_index(conf, 100).tolist() == [6, 7, 6, 56, 57, 0, 99, 0, 49, 50]
+        assert metrics.bin_index(conf.astype(np.float32), 100).tolist()[:1] == [6]
+
+    @pytest.mark.parametrize("dtype", [np.float64, np.float32])
+    @pytest.mark.parametrize("n_bins", [30, 100])
+    def test_every_edge_and_its_neighbours_match_the_rational_reference(self, dtype, n_bins):
+        edges = (np.arange(n_bins + 1) / n_bins).astype(dtype)
+        conf = np.concatenate([edges, np.nextafter(edges, dtype(2)), np.nextafter(edges, dtype(-1))])
+        conf = conf[(conf >= 0) & (conf <= 1)]
+        ours = metrics.bin_index(conf, n_bins) + 1
+        assert ours.tolist() == [reference_bin(c, n_bins, dtype) for c in conf]
+        # and every edge k/B itself (k >= 1) lies in bin k, 1-based
+        assert (metrics.bin_index(edges[1:], n_bins) + 1).tolist() == list(range(1, n_bins + 1))
+
     def test_rejects_bad_bin_count(self):
         with pytest.raises(InvalidInputError):
             metrics.bin_index(np.array([0.5]), 0)
