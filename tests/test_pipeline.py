@@ -24,9 +24,19 @@ def test_pipeline_tiny_end_to_end_and_resume(tmp_path, capsys):
     assert {"uniform", "colour-histogram"} <= set(board.astype(str).stack())
     record = json.loads((out / "pipeline.json").read_text())
     assert record["config"]["size"] == "tiny" and record["skipped"] == {}
-    # a second run keeps finished steps
+    # a second run keeps finished steps: nothing under runs/, hgn/ or submissions/ is rewritten
+    before = _snapshot(out, ("runs", "hgn", "submissions"))
     assert main(args) == 0
     assert "done earlier, kept" in capsys.readouterr().out
+    after = _snapshot(out, ("runs", "hgn", "submissions"))
+    assert after == before, sorted(set(after.items()) ^ set(before.items()))[:5]
+
+
+def _snapshot(root, folders) -> dict:
+    """relative path -> (inode, mtime in ns, size) of every file under ``folders`` of ``root``."""
+    files = [p for folder in folders for p in (root / folder).rglob("*") if p.is_file()]
+    assert files
+    return {str(p.relative_to(root)): (p.stat().st_ino, p.stat().st_mtime_ns, p.stat().st_size) for p in files}
 
 
 def test_pipeline_bad_seeds(capsys):
