@@ -22,7 +22,9 @@ from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
+import numpy as np
 import pandas as pd
 
 from benchmark.config import HgnConfig, LeaderboardConfig, RunConfig, ScoreConfig
@@ -55,8 +57,8 @@ __all__ = [
     "score_run",
 ]
 
-PathLike = str | os.PathLike[str]
-VocabularyLike = str | os.PathLike[str] | Vocabulary
+PathLike = str | Path
+VocabularyLike = str | Path | Vocabulary
 
 #: The dataset ``evaluate`` uses when given neither samples nor a dataset.
 DEFAULT_DATASET = "graspsynth-v1"
@@ -126,7 +128,7 @@ def score_files(
         raise
 
 
-def _score(predictions: PathLike, preds: Predictions, truth: GroundTruth, split_info: dict | None,
+def _score(predictions: PathLike, preds: Predictions, truth: GroundTruth, split_info: dict[str, Any] | None,
            cloud: PathLike | None, cloud_preds: Predictions | None, vocab: Vocabulary, config: ScoreConfig,
            latency: PathLike | LatencyModel | None, hgn: HgnConfig | None, out: Path | None,
            figures: bool) -> ScoreResult:
@@ -157,14 +159,15 @@ def _score(predictions: PathLike, preds: Predictions, truth: GroundTruth, split_
 
 def _hgn_inputs(result: ScoreResult, cloud: Predictions, latency: PathLike | LatencyModel | None,
                 config: HgnConfig, *, source: str, edge_path: Path | None = None, cloud_path: Path | None = None,
-                known_ids=None) -> tuple[Predictions, LatencyModel]:
+                known_ids: np.ndarray | None = None) -> tuple[Predictions, LatencyModel]:
     if isinstance(latency, LatencyModel):
         return align_cloud(cloud, result.truth.sample_ids, source=source, known_ids=known_ids), latency
-    return prepare_hgn(result, cloud, latency=None if latency is None else str(latency), config=config,
-                       source=source, edge_path=edge_path, cloud_path=cloud_path, known_ids=known_ids)
+    aligned, model = prepare_hgn(result, cloud, latency=None if latency is None else str(latency), config=config,
+                                 source=source, edge_path=edge_path, cloud_path=cloud_path, known_ids=known_ids)
+    return aligned, model
 
 
-def score_run(run_dir: PathLike, *, truth: PathLike | None = None, source: Mapping | None = None,
+def score_run(run_dir: PathLike, *, truth: PathLike | None = None, source: Mapping[str, Any] | None = None,
               vocabulary: VocabularyLike = "v1", config: ScoreConfig = ScoreConfig(), split: PathLike | None = None,
               figures: bool = True) -> ScoreResult | None:
     """Score a finished run folder into ``run_dir/scores`` (replacing earlier scores).
@@ -197,7 +200,7 @@ class Run:
     run: RunResult
     scores: ScoreResult | None
     #: where the samples came from (recorded in run.json under ``dataset``)
-    source: Mapping
+    source: Mapping[str, Any]
 
 
 @contextmanager
@@ -220,7 +223,7 @@ def quiet_model_process(quiet: bool) -> Iterator[None]:
 
 
 def load_dataset_samples(dataset: str = DEFAULT_DATASET, split: str = DEFAULT_SPLIT, size: str = "small", *,
-                         generate: bool = True) -> tuple[pd.DataFrame, dict]:
+                         generate: bool = True) -> tuple[pd.DataFrame, dict[str, Any]]:
     """The samples table of a built-in dataset's frozen split and its provenance record."""
     try:  # local: the dataset glue (and its renderer) is optional in a minimal install
         from benchmark import datasets
@@ -239,9 +242,9 @@ def evaluate(
     dataset: str | None = None,
     split: str = DEFAULT_SPLIT,
     size: str = "small",
-    source: Mapping | None = None,
+    source: Mapping[str, Any] | None = None,
     config: RunConfig = RunConfig(),
-    options: Mapping | None = None,
+    options: Mapping[str, Any] | None = None,
     vocabulary: VocabularyLike = "v1",
     shard: tuple[int, int] | None = None,
     force: bool = False,

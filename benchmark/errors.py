@@ -7,7 +7,7 @@ sample or field, what was expected, what was found and how to fix it.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 
 
 class SpbenchError(Exception):
@@ -57,7 +57,7 @@ class OutputExistsError(SpbenchError):
     """An output file or directory exists and ``force`` was not given."""
 
 
-def describe_ids(ids: Sequence[object], limit: int = 5) -> str:
+def describe_ids(ids: Iterable[object], limit: int = 5) -> str:
     """Return ``"'a', 'b', 'c' (and 7 more; 10 in total)"`` for error messages."""
     ids = list(ids)
     shown = ", ".join(repr(str(i)) for i in ids[:limit])

@@ -14,12 +14,17 @@ b/B compared in the confidence's own floating-point type, never a
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from benchmark.errors import InvalidInputError
 from benchmark.parallel import map_blocks
 from benchmark.validation import check_metric_inputs as _check
+
+if TYPE_CHECKING:  # annotation only: pandas is imported by to_frame when used
+    import pandas as pd
 
 #: Rows per task of the blocked per-row loops: large enough to amortise a task,
 #: small enough that a block's temporaries stay in cache.
@@ -36,17 +41,17 @@ def chance_level(n_classes: int) -> float:
     return 1.0 / n_classes
 
 
-def predict(probs) -> np.ndarray:
+def predict(probs: ArrayLike) -> np.ndarray:
     """Argmax per row, lowest index on ties."""
-    return np.argmax(np.asarray(probs), axis=1)
+    return np.asarray(np.argmax(np.asarray(probs), axis=1))
 
 
-def confidence(probs) -> np.ndarray:
+def confidence(probs: ArrayLike) -> np.ndarray:
     """S(x) = max_c p(c | x) per row (Eq. 1), in the input's float type."""
-    return np.max(np.asarray(probs), axis=1)
+    return np.asarray(np.max(np.asarray(probs), axis=1))
 
 
-def predict_with_confidence(probs) -> tuple[np.ndarray, np.ndarray]:
+def predict_with_confidence(probs: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
     """(argmax, max) per row in one pass over the matrix plus a gather of N values.
 
     ``np.max`` along a short last axis is slower than gathering the argmax
@@ -62,7 +67,7 @@ def predict_with_confidence(probs) -> tuple[np.ndarray, np.ndarray]:
     return pred, conf
 
 
-def confidence_and_correct(probs, labels) -> tuple[np.ndarray, np.ndarray]:
+def confidence_and_correct(probs: ArrayLike, labels: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
     """(S(x), argmax == label) per row, without an argmax where the row maximum is unique.
 
     ``np.argmax`` along a short last axis pays a per-row call; here a float32
@@ -90,13 +95,13 @@ def confidence_and_correct(probs, labels) -> tuple[np.ndarray, np.ndarray]:
     return conf, at_label == conf
 
 
-def accuracy(probs, labels) -> float:
+def accuracy(probs: ArrayLike, labels: ArrayLike) -> float:
     """Share of rows whose argmax equals the label."""
     probs, labels = _check(probs, labels)
     return float(np.mean(predict(probs) == labels))
 
 
-def confusion_matrix(labels, predicted, n_classes: int) -> np.ndarray:
+def confusion_matrix(labels: ArrayLike, predicted: ArrayLike, n_classes: int) -> np.ndarray:
     """(K, K) int64 counts; rows are true classes, columns predicted classes."""
     labels = np.asarray(labels, dtype=np.int64)
     predicted = np.asarray(predicted, dtype=np.int64)
@@ -106,7 +111,7 @@ def confusion_matrix(labels, predicted, n_classes: int) -> np.ndarray:
     return np.bincount(flat, minlength=n_classes * n_classes).reshape(n_classes, n_classes)
 
 
-def per_class_recall(labels, predicted, n_classes: int) -> np.ndarray:
+def per_class_recall(labels: ArrayLike, predicted: ArrayLike, n_classes: int) -> np.ndarray:
     """(K,) recall per true class; NaN for a class absent from ``labels``."""
     cm = confusion_matrix(labels, predicted, n_classes).astype(np.float64)
     support = cm.sum(axis=1)
@@ -114,7 +119,7 @@ def per_class_recall(labels, predicted, n_classes: int) -> np.ndarray:
         return np.where(support > 0, np.diag(cm) / support, np.nan)
 
 
-def bin_index(conf, n_bins: int) -> np.ndarray:
+def bin_index(conf: ArrayLike, n_bins: int) -> np.ndarray:
     """0-based bin of each confidence for bins ((b−1)/B, b/B]; 0 goes to the first bin.
 
     The bin is the number of interior edges b/B (exactly rounded in float64,
@@ -158,9 +163,9 @@ class Reliability:
     @property
     def gap(self) -> np.ndarray:
         """|acc(B_b) − conf(B_b)| per bin (NaN when empty)."""
-        return np.abs(self.accuracy - self.mean_confidence)
+        return np.asarray(np.abs(self.accuracy - self.mean_confidence))
 
-    def to_frame(self):
+    def to_frame(self) -> pd.DataFrame:
         """A pandas DataFrame with one row per bin (1-based ``bin``)."""
         import pandas as pd
 
@@ -175,7 +180,7 @@ class Reliability:
         })
 
 
-def _binned(probs: np.ndarray, labels: np.ndarray, n_bins: int):
+def _binned(probs: np.ndarray, labels: np.ndarray, n_bins: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Per row: confidence (input dtype), correct (bool) and 0-based bin,
     computed over blocks of rows on a few threads (each row's values are the
     same as from one pass over the whole matrix)."""
@@ -194,7 +199,7 @@ def _binned(probs: np.ndarray, labels: np.ndarray, n_bins: int):
     return conf, correct, bins
 
 
-def reliability(probs, labels, n_bins: int = 10) -> Reliability:
+def reliability(probs: ArrayLike, labels: ArrayLike, n_bins: int = 10) -> Reliability:
     """Bin rows by confidence and return per-bin count, mean confidence and accuracy."""
     probs, labels = _check(probs, labels)
     conf, correct, bins = _binned(probs, labels, n_bins)
@@ -208,7 +213,7 @@ def reliability(probs, labels, n_bins: int = 10) -> Reliability:
     return Reliability(edges[:-1], edges[1:], count, mean_conf, acc)
 
 
-def expected_calibration_error(probs, labels, n_bins: int = 10) -> float:
+def expected_calibration_error(probs: ArrayLike, labels: ArrayLike, n_bins: int = 10) -> float:
     """ECE = Σ_b |B_b|/n · |acc(B_b) − conf(B_b)| (Eq. 2–4), bins ((b−1)/B, b/B].
 
     The per-row work (confidence, correct, bin, correct − confidence; see
@@ -233,13 +238,13 @@ def expected_calibration_error(probs, labels, n_bins: int = 10) -> float:
     return float(np.abs(sums).sum() / n)
 
 
-def maximum_calibration_error(probs, labels, n_bins: int = 10) -> float:
+def maximum_calibration_error(probs: ArrayLike, labels: ArrayLike, n_bins: int = 10) -> float:
     """MCE = max over non-empty bins of |acc(B_b) − conf(B_b)|."""
     table = reliability(probs, labels, n_bins)
     return float(np.nanmax(table.gap))
 
 
-def brier_score(probs, labels) -> float:
+def brier_score(probs: ArrayLike, labels: ArrayLike) -> float:
     """Multi-class Brier score: mean over rows of Σ_k (p_k − 1[y = k])², in [0, 2]."""
     probs, labels = _check(probs, labels)
     p = probs.astype(np.float64, copy=False)
@@ -248,14 +253,14 @@ def brier_score(probs, labels) -> float:
     return float(np.mean(sq - 2.0 * p_true + 1.0))
 
 
-def negative_log_likelihood(probs, labels) -> float:
+def negative_log_likelihood(probs: ArrayLike, labels: ArrayLike) -> float:
     """Mean −log p(y | x) in nats, probabilities clipped below at ``NLL_EPSILON``."""
     probs, labels = _check(probs, labels)
     p_true = probs[np.arange(len(labels)), labels].astype(np.float64)
     return float(-np.mean(np.log(np.clip(p_true, NLL_EPSILON, None))))
 
 
-def calibration_summary(probs, labels, n_bins: int = 10) -> dict[str, float]:
+def calibration_summary(probs: ArrayLike, labels: ArrayLike, n_bins: int = 10) -> dict[str, float]:
     """ECE, MCE, Brier and NLL of one set of probabilities, as a dict."""
     return {
         "expected_calibration_error": expected_calibration_error(probs, labels, n_bins),

@@ -22,7 +22,7 @@ from __future__ import annotations
 import importlib.util
 import json
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -193,7 +193,8 @@ def _run_on_executor(config: PipelineConfig, executor, result: PipelineResult, e
             echo(f"      skipping {model}: {result.skipped[model]}")
         else:
             models.append(model)
-    evaluations, scorings = {}, {}
+    evaluations: dict[str, list[str]] = {}
+    scorings: dict[str, tuple[list[str], Sequence[str]]] = {}
     for model in models:
         for seed in config.seeds:
             run = runs_dir / f"{model}-seed{seed}"

@@ -27,10 +27,12 @@ number kept is recorded.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from benchmark.errors import InvalidInputError
 
@@ -75,7 +77,7 @@ class Interval:
         """``high - low`` (NaN when undefined)."""
         return float(self.high - self.low)
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         """JSON-ready form (NaN stays NaN here; benchmark.io turns it into null)."""
         return {
             "estimate": float(self.estimate),
@@ -135,7 +137,7 @@ class BootstrapPlan:
             out[:, j] = np.bincount(self.cluster_of, weights=values[:, j], minlength=self.n_clusters)
         return out
 
-    def weight_blocks(self):
+    def weight_blocks(self) -> Iterator[tuple[int, np.ndarray]]:
         """Yield ``(start, W)`` with ``W[r, c]`` = times cluster ``c`` was drawn in
         resample ``start + r`` (float64), in memory-bounded blocks."""
         n_c = self.n_clusters
@@ -196,7 +198,7 @@ def _check_n_resamples(n_resamples: int) -> None:
         raise InvalidInputError(f"bootstrap: n_resamples must be at least 1, got {n_resamples}")
 
 
-def cluster_codes(labels) -> np.ndarray:
+def cluster_codes(labels: ArrayLike) -> np.ndarray:
     """int64 code per sample: the rank of its label among the sorted distinct
     labels (``np.unique(labels, return_inverse=True)[1]``).  String labels are
     hashed (``pandas.factorize``) rather than sorted, N log N string
@@ -209,7 +211,7 @@ def cluster_codes(labels) -> np.ndarray:
         if (codes >= 0).all() and all(type(u) is str for u in uniques):
             rank = np.empty(len(uniques), dtype=np.int64)
             rank[np.argsort(np.asarray(uniques, dtype=str), kind="stable")] = np.arange(len(uniques))
-            return rank[codes]
+            return np.asarray(rank[codes])
     _, inverse = np.unique(labels, return_inverse=True)
     return inverse.astype(np.int64).ravel()
 
@@ -217,7 +219,7 @@ def cluster_codes(labels) -> np.ndarray:
 def make_plan(
     n_samples: int,
     *,
-    clusters: Sequence | np.ndarray | None = None,
+    clusters: ArrayLike | None = None,
     n_resamples: int = 1000,
     seed: int = 0,
 ) -> BootstrapPlan:
@@ -252,7 +254,7 @@ def make_plan(
 def bootstrap_indices(
     n_samples: int,
     *,
-    clusters: Sequence | np.ndarray | None = None,
+    clusters: ArrayLike | None = None,
     n_resamples: int = 1000,
     seed: int = 0,
 ) -> list[np.ndarray] | np.ndarray:
@@ -285,7 +287,8 @@ def percentile_interval(
     )
 
 
-def _resolve_plan(n, clusters, n_resamples, seed, plan) -> BootstrapPlan:
+def _resolve_plan(n: int, clusters: ArrayLike | None, n_resamples: int, seed: int,
+                  plan: BootstrapPlan | None) -> BootstrapPlan:
     if plan is not None:
         if plan.n_samples != n:
             raise InvalidInputError(
@@ -295,7 +298,7 @@ def _resolve_plan(n, clusters, n_resamples, seed, plan) -> BootstrapPlan:
     return make_plan(n, clusters=clusters, n_resamples=n_resamples, seed=seed)
 
 
-def _safe_div(num, den):
+def _safe_div(num: ArrayLike, den: ArrayLike) -> np.ndarray:
     num = np.asarray(num, dtype=np.float64)
     den = np.asarray(den, dtype=np.float64)
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -303,10 +306,10 @@ def _safe_div(num, den):
 
 
 def bootstrap_ratio(
-    numerator,
-    denominator,
+    numerator: ArrayLike,
+    denominator: ArrayLike,
     *,
-    clusters=None,
+    clusters: ArrayLike | None = None,
     n_resamples: int = 1000,
     seed: int = 0,
     confidence: float = 0.95,
@@ -333,9 +336,9 @@ def bootstrap_ratio(
 
 
 def bootstrap_mean(
-    values,
+    values: ArrayLike,
     *,
-    clusters=None,
+    clusters: ArrayLike | None = None,
     n_resamples: int = 1000,
     seed: int = 0,
     confidence: float = 0.95,
@@ -360,11 +363,11 @@ def _ece_bins(confidence: np.ndarray, n_bins: int) -> np.ndarray:
 
 
 def bootstrap_ece(
-    confidence,
-    correct,
+    confidence: ArrayLike,
+    correct: ArrayLike,
     *,
     n_bins: int = 10,
-    clusters=None,
+    clusters: ArrayLike | None = None,
     n_resamples: int = 1000,
     seed: int = 0,
     level: float = 0.95,
@@ -417,7 +420,7 @@ def bootstrap_ece(
     return percentile_interval(est, reps, confidence=level, method=plan.method)
 
 
-def _loop_replicates(statistic: Callable, arrays: Sequence[np.ndarray], plan: BootstrapPlan) -> np.ndarray:
+def _loop_replicates(statistic: Callable[..., Any], arrays: Sequence[np.ndarray], plan: BootstrapPlan) -> np.ndarray:
     reps = np.empty(plan.n_resamples, dtype=np.float64)
     for r, idx in enumerate(plan.indices()):
         reps[r] = float(statistic(*(a[idx] for a in arrays)))
@@ -425,9 +428,9 @@ def _loop_replicates(statistic: Callable, arrays: Sequence[np.ndarray], plan: Bo
 
 
 def bootstrap_interval(
-    statistic: Callable | str,
-    *arrays,
-    clusters=None,
+    statistic: Callable[..., Any] | str,
+    *arrays: ArrayLike,
+    clusters: ArrayLike | None = None,
     n_resamples: int = 1000,
     seed: int = 0,
     confidence: float = 0.95,
@@ -441,30 +444,30 @@ def bootstrap_interval(
     """
     if not arrays:
         raise InvalidInputError("bootstrap_interval: pass at least one array")
-    arrays = [np.asarray(a) for a in arrays]
-    n = arrays[0].shape[0]
-    bad = [a.shape[0] for a in arrays if a.shape[0] != n]
+    data = [np.asarray(a) for a in arrays]
+    n = data[0].shape[0]
+    bad = [a.shape[0] for a in data if a.shape[0] != n]
     if bad:
         raise InvalidInputError(f"bootstrap_interval: arrays have different lengths ({n} and {bad[0]})")
-    if statistic == "mean" or (statistic is np.mean and len(arrays) == 1):
-        if len(arrays) != 1:
+    if statistic == "mean" or (statistic is np.mean and len(data) == 1):
+        if len(data) != 1:
             raise InvalidInputError("bootstrap_interval: 'mean' takes exactly one array")
-        return bootstrap_mean(arrays[0], clusters=clusters, n_resamples=n_resamples, seed=seed,
+        return bootstrap_mean(data[0], clusters=clusters, n_resamples=n_resamples, seed=seed,
                               confidence=confidence, plan=plan)
     if not callable(statistic):
         raise InvalidInputError(f"bootstrap_interval: unknown statistic {statistic!r}; pass a callable or 'mean'")
     plan = _resolve_plan(n, clusters, n_resamples, seed, plan)
-    est = float(statistic(*arrays))
-    reps = _loop_replicates(statistic, arrays, plan)
+    est = float(statistic(*data))
+    reps = _loop_replicates(statistic, data, plan)
     return percentile_interval(est, reps, confidence=confidence, method=plan.method)
 
 
 def paired_bootstrap_difference(
-    statistic: Callable | str,
-    arrays_a: Sequence | np.ndarray,
-    arrays_b: Sequence | np.ndarray,
+    statistic: Callable[..., Any] | str,
+    arrays_a: Sequence[Any] | np.ndarray,
+    arrays_b: Sequence[Any] | np.ndarray,
     *,
-    clusters=None,
+    clusters: ArrayLike | None = None,
     n_resamples: int = 1000,
     seed: int = 0,
     confidence: float = 0.95,
@@ -504,7 +507,7 @@ def paired_bootstrap_difference(
     return percentile_interval(est, reps, confidence=confidence, method=plan.method)
 
 
-def aggregate_seeds(values) -> tuple[float, float]:
+def aggregate_seeds(values: ArrayLike) -> tuple[float, float]:
     """Mean and sample standard deviation (ddof=1) over frozen split seeds.
 
     NaN values (a seed where the metric is undefined) are left out; the std of

@@ -12,6 +12,7 @@ on the first problem and return the array in canonical dtype;
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from benchmark.errors import InvalidInputError, InvalidPredictionsError, describe_ids
 
@@ -31,7 +32,7 @@ ROW_SUM_TOLERANCE = 1e-4
 CHECK_BLOCK = 65536
 
 
-def check_probs(probs, *, name: str = "probs", n_classes: int | None = None,
+def check_probs(probs: ArrayLike, *, name: str = "probs", n_classes: int | None = None,
                 keep_dtype: bool = False) -> np.ndarray:
     """Return ``probs`` as a float64 ``(N, K)`` array after the PROTOCOL §3 checks.
 
@@ -83,7 +84,7 @@ def check_probs(probs, *, name: str = "probs", n_classes: int | None = None,
     return arr
 
 
-def check_labels(labels, n_samples: int, n_classes: int, *, name: str = "labels") -> np.ndarray:
+def check_labels(labels: ArrayLike, n_samples: int, n_classes: int, *, name: str = "labels") -> np.ndarray:
     """Return ``labels`` as an int64 ``(N,)`` array of class indices in ``[0, K)``."""
     arr = np.asarray(labels)
     if arr.ndim != 1:
@@ -101,15 +102,15 @@ def check_labels(labels, n_samples: int, n_classes: int, *, name: str = "labels"
             raise InvalidInputError(
                 f"{name}: rows {describe_ids(bad)} are not whole numbers; expected class indices")
     arr = arr.astype(np.int64)
-    bad = (arr < 0) | (arr >= n_classes)
-    if bad.any():
+    out_of_range = (arr < 0) | (arr >= n_classes)
+    if out_of_range.any():
         raise InvalidInputError(
-            f"{name}: rows {describe_ids(np.flatnonzero(bad))} hold class indices outside "
-            f"[0, {n_classes}) (first: {int(arr[bad][0])})")
+            f"{name}: rows {describe_ids(np.flatnonzero(out_of_range))} hold class indices outside "
+            f"[0, {n_classes}) (first: {int(arr[out_of_range][0])})")
     return arr
 
 
-def check_features(features, n_samples: int, *, n_dims: int | None = None,
+def check_features(features: ArrayLike, n_samples: int, *, n_dims: int | None = None,
                    name: str = "features") -> np.ndarray:
     """Return ``features`` as a float64 ``(N, D)`` array (one row per sample, finite)."""
     arr = np.asarray(features)
@@ -137,7 +138,7 @@ def check_features(features, n_samples: int, *, n_dims: int | None = None,
     return arr
 
 
-def check_metric_inputs(probs, labels) -> tuple[np.ndarray, np.ndarray]:
+def check_metric_inputs(probs: ArrayLike, labels: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
     """``probs`` (N, K) floating (as given, else float64) and ``labels`` (N,) int64 in [0, K) for the metrics.
 
     Shape and label-range checks only: the metrics accept any scores, so the
@@ -167,7 +168,7 @@ def check_metric_inputs(probs, labels) -> tuple[np.ndarray, np.ndarray]:
 
 def probability_problems(
     probs: np.ndarray,
-    sample_ids,
+    sample_ids: ArrayLike,
     *,
     n_classes: int,
     source: str = "predictions",
@@ -190,7 +191,7 @@ def probability_problems(
     problems = []
     nan_rows = np.isnan(values).any(axis=1)
     inf_rows = np.isinf(values).any(axis=1)
-    finite = ~(nan_rows | inf_rows)
+    finite = np.asarray(~(nan_rows | inf_rows))
     neg_rows = finite & (values < 0).any(axis=1)
     # all rows finite (the usual case): the same sums without a masked copy of the matrix
     sums = (values if finite.all() else np.where(finite[:, None], values, 0.0)).sum(axis=1)
@@ -214,7 +215,7 @@ def probability_problems(
     return problems
 
 
-def class_predictions(values, n_classes: int, name: str, n: int) -> np.ndarray:
+def class_predictions(values: ArrayLike, n_classes: int, name: str, n: int) -> np.ndarray:
     """(N,) int64 class indices from (N, K) probabilities (argmax, lowest index on ties) or (N,) indices."""
     arr = np.asarray(values)
     if arr.ndim == 2:
@@ -224,7 +225,7 @@ def class_predictions(values, n_classes: int, name: str, n: int) -> np.ndarray:
             )
         if not np.all(np.isfinite(arr)):
             raise InvalidPredictionsError(f"{name}: probabilities contain NaN or Inf")
-        return np.argmax(arr, axis=1).astype(np.int64)  # lowest index on ties (PROTOCOL §3)
+        return np.asarray(np.argmax(arr, axis=1), dtype=np.int64)  # lowest index on ties (PROTOCOL §3)
     if arr.shape != (n,):
         raise InvalidInputError(
             f"{name}: expected {n} predictions (one per sample, same order as the edge rows), "

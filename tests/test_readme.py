@@ -31,6 +31,8 @@ def test_ci_runs_the_readme_test_command():
     readme_cmd = "python -m pip install -e '.[dev,data,models,ray]' && python -m pytest"
     assert readme_cmd in README.read_text()
     assert "-e '.[dev,data,models,ray]'" in ci and "python -m pytest" in ci
+    # lint and type check come first (a failure stops the script: set -e)
+    assert ci.index("ruff check") < ci.index("python -m mypy") < ci.index("python -m pytest")
 
 
 def test_split_files_ship_with_the_wheel(tmp_path):

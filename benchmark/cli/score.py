@@ -96,7 +96,7 @@ def score(predictions, truth_path, dataset, split_name, size, vocabulary, n_bins
 
 def echo_score_result(result: ScoreResult, *, figures: bool = True) -> None:
     """What ``spbench score`` prints: notes on kept files, the summary, where it wrote."""
-    out = result.out
+    out = result.out or Path(".")
     for rel in result.kept:
         click.echo(f"note: kept {out / rel}: an earlier run wrote it, but it has changed since, so it is not "
                    "removed", err=True)

@@ -165,7 +165,7 @@ def compute_hgn(
     mix = real_world_mix(split_arr, seen_share=config.mix_seen_share, seed=seed, object_type=obj)
     subsets = {"test": np.flatnonzero(split_arr == "test"), "val": np.flatnonzero(split_arr == "val"),
                "mix": mix.indices}
-    variants = {"no_deadline": None}
+    variants: dict[str, float | None] = {"no_deadline": None}
     if deadline_ms is not None:
         variants["deadline"] = float(deadline_ms)
 
