@@ -1,5 +1,6 @@
 """The README's examples must stay true."""
 
+import json
 import os
 import re
 import subprocess
@@ -58,3 +59,16 @@ def test_split_files_ship_with_the_wheel(tmp_path):
                          check=True).stdout.split()
     assert out[0] == str((tmp_path / "site" / "benchmark" / "_frozen_splits").resolve())
     assert len(out[1]) == 64  # the SHA-256 the manifest holds for it
+
+
+def test_python_api_example_runs(tmp_path, monkeypatch, capsys):
+    """The first python block of the README's "Python API" section, run as written (in a fresh folder)."""
+    section = README.read_text().split("## Python API", 1)[1]
+    block = re.search(r"```python\n(.*?)```", section, re.S).group(1)
+    monkeypatch.chdir(tmp_path)
+    exec(compile(block, "README.md (Python API)", "exec"), {})
+    sp_accuracy, threshold = capsys.readouterr().out.split()
+    assert 0.0 <= float(sp_accuracy) <= 1.0 and 0.0 <= float(threshold) <= 1.0
+    written = json.loads((tmp_path / "spbench-demo" / "scores" / "scores.json").read_text())
+    assert written["semantic_projection_accuracy"]["estimate"] == float(sp_accuracy)
+    assert "hgn" in written and (tmp_path / "spbench-demo" / "scores" / "routing.csv").is_file()
