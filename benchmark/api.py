@@ -181,13 +181,13 @@ def score_run(run_dir: PathLike, *, truth: PathLike | None = None, source: Mappi
     predictions = run / "predictions.parquet"
     info = dict(source or {})
     truth_path = Path(truth) if truth is not None else run / "truth.csv"
-    common = dict(vocabulary=vocabulary, config=config, out=run / "scores", force=True, figures=figures)
+    out = run / "scores"
     if truth is None and info.get("dataset"):
         return score_files(predictions, dataset=info["dataset"], split=str(info["split"]), size=str(info["size"]),
-                           **common)  # type: ignore[arg-type]
+                           vocabulary=vocabulary, config=config, out=out, force=True, figures=figures)
     if truth_path.is_file():
         return score_files(predictions, truth=truth_path, split=None if split is None else str(split),
-                           **common)  # type: ignore[arg-type]
+                           vocabulary=vocabulary, config=config, out=out, force=True, figures=figures)
     return None
 
 

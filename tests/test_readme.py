@@ -33,7 +33,7 @@ def test_ci_runs_the_readme_test_command():
     assert readme_cmd in README.read_text()
     assert "-e '.[dev,data,models,ray]'" in ci and "python -m pytest" in ci
     # lint and type check come first (a failure stops the script: set -e)
-    assert ci.index("ruff check") < ci.index("python -m mypy") < ci.index("python -m pytest")
+    assert ci.index("\npython -m ruff check") < ci.index("\npython -m mypy") < ci.index("\npython -m pytest\n")
 
 
 def test_split_files_ship_with_the_wheel(tmp_path):

@@ -285,7 +285,7 @@ def scored_files(tmp_path):
 
 
 def test_force_never_removes_a_file_written_during_scoring(scored_files, tmp_path, monkeypatch):
-    import benchmark.reports.scores as scores_module
+    import benchmark.api as scores_module  # where score_files looks up write_score_outputs
 
     truth_path, pred_path = scored_files
     out = tmp_path / "scores"

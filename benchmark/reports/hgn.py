@@ -1,9 +1,11 @@
 """HGN report: routing, latency, Pareto front, UUI, real-world mix (paper §6.4–6.7).
 
-:func:`write_hgn_report` is the one entry point (``spbench score --cloud
-CLOUD --latency PROFILE`` calls it).  It computes everything with the pure
-functions of benchmark.routing / uui / thresholds / mix / stats and writes,
-atomically:
+:func:`compute_hgn` computes the analysis (an :class:`HgnResult`; options in
+:class:`benchmark.config.HgnConfig`) with the pure functions of
+benchmark.routing / uui / thresholds / mix / stats; :func:`write_hgn_outputs`
+writes it and :func:`write_hgn_report` does both (``benchmark.api.score_files``
+with a cloud model, i.e. ``spbench score --cloud CLOUD --latency PROFILE``,
+and ``benchmark.api.analyse_hgn`` call them).  Written atomically:
 
 * ``routing.csv``   every sweep: calibrator × data (unseen test, seen
   validation, real-world mix) × deadline variant × θ;
