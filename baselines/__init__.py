@@ -10,6 +10,7 @@ imported only when a model is loaded, so this package imports no torch.
 | ``efficientnet-lite0-probe`` | edge | torch, timm, local weights |
 | ``attribute-bottleneck`` | cloud | torch, timm, local weights, pybullet (attribute corpus) |
 | ``small-cnn`` | edge | torch |
+| ``grasp-llava``, ``grasp-llava-plus`` | cloud | torch, transformers, a local LLaVA (``-o model=DIR``), peft |
 
 See ``docs/baselines.md`` for what each one is and what it scores.
 """
@@ -20,6 +21,8 @@ REGISTRY = {
     "efficientnet-lite0-probe": "baselines.efficientnet_probe:EfficientNetProbe",
     "attribute-bottleneck": "baselines.attribute_bottleneck:AttributeBottleneck",
     "small-cnn": "baselines.small_cnn:SmallCNN",
+    "grasp-llava": "baselines.llava.model:GraspLLaVA",
+    "grasp-llava-plus": "baselines.llava.model:GraspLLaVAPlus",
 }
 
 __all__ = ["REGISTRY"]

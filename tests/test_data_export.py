@@ -103,6 +103,8 @@ def test_llava_conversations(src, tmp_path):
     assert display[row["grasp_type"]] in answer and "cm" in answer and row["shape_family"] in answer
     assert (out / rec["image"]).is_file()
     assert INFERENCE_QUESTION in (out / "inference_prompt.txt").read_text()
+    assert json.loads((out / "export.json").read_text()) == {"format": "llava", "focus": True,
+                                                             "n_samples": len(frame)}
 
 
 def test_unknown_sample_ids(src, tmp_path):

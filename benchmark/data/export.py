@@ -166,8 +166,9 @@ def llava_conversations(frame, *, image_column: str = "image", vocabulary: str =
 
 def export_llava(src_dir: str | Path, out: str | Path, *, sample_ids=None, focus: bool = True,
                  force: bool = False) -> Path:
-    """Write ``out/conversations.json`` (training, Fig. 7), ``out/inference_prompt.txt`` (Fig. 8)
-    and the images (with the focus star drawn in unless ``focus=False``) under ``out/images``."""
+    """Write ``out/conversations.json`` (training, Fig. 7), ``out/inference_prompt.txt`` (Fig. 8),
+    the images (with the focus star drawn in unless ``focus=False``) under ``out/images`` and
+    ``out/export.json`` (format, focus, number of conversations)."""
     src_dir, out = Path(src_dir), prepare_output_dir(out, force=force)
     frame = _select(_load(src_dir), sample_ids).copy()
     rels = []
@@ -178,6 +179,7 @@ def export_llava(src_dir: str | Path, out: str | Path, *, sample_ids=None, focus
     frame["image"] = rels
     write_json_atomic(out / "conversations.json", llava_conversations(frame))
     write_text_atomic(out / "inference_prompt.txt", f"<image>\n{INFERENCE_QUESTION}\n")
+    write_json_atomic(out / "export.json", {"format": "llava", "focus": bool(focus), "n_samples": len(frame)})
     return out
 
 
