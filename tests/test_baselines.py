@@ -17,6 +17,9 @@ from benchmark.plugin import Batch, LabelledSamples, check_model
 
 K = 13
 TORCH_MODELS = {"efficientnet-lite0-probe", "attribute-bottleneck", "small-cnn"}
+#: Need a local model directory; here the tiny random LLaVA (tests/test_grasp_llava.py covers them).
+LLAVA_MODELS = {"grasp-llava", "grasp-llava-plus"}
+LLAVA_TINY = {"model": "tiny", "threads": 1}
 COLOURS = np.array([[220, 30, 30], [30, 200, 40], [40, 60, 230], [230, 220, 30]], dtype=np.uint8)
 
 
@@ -108,6 +111,9 @@ def test_every_registry_entry_loads_and_passes_the_plugin_check(name, request):
         pytest.importorskip("timm")
         if name != "small-cnn":
             options = {"weights": str(request.getfixturevalue("random_weights")), **SMALL}
+    if name in LLAVA_MODELS:
+        pytest.importorskip("transformers")
+        options = LLAVA_TINY
     assert name in {e.name for e in list_models()}
     summary = check_plugin(name, options=options)
     assert summary["metadata"]["name"] == name
@@ -464,8 +470,12 @@ def test_class_metadata_matches_a_default_instance(name, request):
         pytest.importorskip("timm")
         if name != "small-cnn":
             options = {"weights": str(request.getfixturevalue("random_weights"))}  # same shapes as the package's
+    fields = ("name", "version", "parameters", "roles", "input_resolution", "uses_focus_point")
+    if name in LLAVA_MODELS:  # the class describes llava-1.5-7b; only a tiny random one can be built here
+        pytest.importorskip("transformers")
+        options, fields = LLAVA_TINY, tuple(f for f in fields if f != "parameters")
     cls_meta, inst_meta = load_object(name).metadata, load_model(name, **options).metadata
-    for field in ("name", "version", "parameters", "roles", "input_resolution", "uses_focus_point"):
+    for field in fields:
         assert getattr(cls_meta, field) == getattr(inst_meta, field), field
 
 
