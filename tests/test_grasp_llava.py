@@ -164,8 +164,8 @@ def test_unparsed_answers_keep_logit_probs_and_are_flagged(plus, monkeypatch):
     tripod = V1.index("tripod")
     assert said["flags"]["answer_differs"].tolist() == [False, bool(said["probs"][1].argmax() != tripod), False]
     out = plus.predict(batch)
-    if hasattr(out, "flags"):  # benchmark.plugin with ModelOutput.flags
-        np.testing.assert_array_equal(out.flags["unparsed"], [True, False, True])
+    np.testing.assert_array_equal(out.flags["unparsed"], [True, False, True])
+    assert set(out.flags) == {"unparsed", "answer_differs"}
 
 
 def test_plus_draws_the_star_and_both_pad_to_a_square(plus, tiny_dir):
@@ -217,6 +217,9 @@ def test_registry_check_and_evaluate_on_tiny_dataset(tiny_dir, tmp_path, offline
     frame = pd.read_parquet(preds) if preds.suffix == ".parquet" else pd.read_csv(preds)
     probs = frame[list(default_vocabulary().ids)].to_numpy()
     assert len(frame) > 10 and np.isfinite(probs).all()
+    assert frame["flag_unparsed"].dtype == bool and "flag_answer_differs" in frame.columns
+    counts = json.loads((out / "run.json").read_text())["flags"]
+    assert counts["unparsed"] == int(frame["flag_unparsed"].sum())
     np.testing.assert_allclose(probs.sum(axis=1), 1.0, atol=1e-4)
     scores = json.loads((out / "scores" / "scores.json").read_text())
     assert 0.0 <= scores["semantic_projection_accuracy"]["estimate"] <= 1.0

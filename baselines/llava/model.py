@@ -315,8 +315,8 @@ class GraspLLaVA(GraspModel):
 
     def predict(self, batch: Batch) -> ModelOutput:
         said = self.answer(batch)
-        return model_output(to_float32_probs(said["probs"]), said["features"] if self.want_features else None,
-                            said["flags"])
+        return ModelOutput(probs=to_float32_probs(said["probs"]),
+                           features=said["features"] if self.want_features else None, flags=said["flags"])
 
 
 class GraspLLaVAPlus(GraspLLaVA):
@@ -327,11 +327,3 @@ class GraspLLaVAPlus(GraspLLaVA):
     metadata = GraspLLaVA.metadata.model_copy(update={
         "name": NAME, "uses_focus_point": True,
         "description": GraspLLaVA.metadata.description + "; the green focus star drawn at the gaze"})
-
-
-def model_output(probs, features, flags: dict) -> ModelOutput:
-    """``ModelOutput`` with per-sample flags where benchmark.plugin has them (``flag_<name>`` columns)."""
-    if "flags" in getattr(ModelOutput, "__dataclass_fields__", {}):
-        return ModelOutput(probs=probs, features=features, flags=flags)
-    return ModelOutput(probs=probs, features=features)  # before ModelOutput.flags lands: flags dropped
-
