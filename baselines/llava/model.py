@@ -46,9 +46,8 @@ from benchmark.vocabulary import load_vocabulary
 #: default configuration's metadata; an instance counts the model it loaded.
 LLAVA_1_5_7B_PARAMETERS = 7_060_000_000
 DTYPES = ("auto", "float32", "bfloat16", "float16")
-HUB_HINT = ("download a LLaVA checkpoint on a machine with network, e.g. `huggingface-cli download "
-            "llava-hf/llava-1.5-7b-hf --local-dir DIR` (about 14 GB; a GPU with 16 GB or more), then pass "
-            "-o model=DIR")
+HUB_HINT = ("download a LLaVA checkpoint on a machine with network, e.g. `hf download llava-hf/llava-1.5-7b-hf "
+            "--local-dir DIR` (about 14 GB; a GPU with 24 GB or more), then pass -o model=DIR")
 
 
 def _require_transformers():
@@ -133,7 +132,7 @@ class GraspLLaVA(GraspModel):
 
     def __init__(self, model: str | None = None, adapter: str | None = None, vocabulary: str | None = None,
                  question: str = INFERENCE_QUESTION, max_new_tokens: int = 8, dtype: str = "auto",
-                 device: str = "cpu", batch_size: int = 4, pad_square: bool = True, features: bool = True,
+                 device: str = "cpu", batch_size: int = 2, pad_square: bool = True, features: bool = True,
                  threads: int | None = None):
         if dtype not in DTYPES:
             raise PluginError(f"{self.NAME}: dtype {dtype!r}; expected one of {', '.join(DTYPES)}")
