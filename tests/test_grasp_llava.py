@@ -50,7 +50,9 @@ def test_answers_map_onto_the_vocabulary(text, expected):
     ("banana", "none"),
     ("", "none"),
     ("It is about 5.0 cm long", "none"),       # numbers in a sentence are not Feix numbers
-    ("Feix 4", "none"),                         # a Feix grasp outside v1
+    ("Feix 4", "outside"),                      # a Feix grasp outside v1
+    ("Palmar pinch", "outside"),                # Feix 9: not 'pinch' (= tip pinch)
+    ("a tripod variation", "outside"),          # Feix 21: not 'tripod'
     ("tripod or tip pinch", "ambiguous"),
     ("feix 14 or feix 24", "ambiguous"),
 ])
@@ -184,6 +186,21 @@ def test_plus_draws_the_star_and_both_pad_to_a_square(plus, tiny_dir):
         p.numel() for p in plus.net.parameters())
 
 
+def test_the_run_vocabulary_sets_the_classes(tiny_dir, tmp_path):
+    from baselines.llava.model import GraspLLaVA
+
+    path = tmp_path / "three.json"
+    path.write_text(json.dumps({"name": "three", "grasp_types": [
+        {"id": "power", "display_name": "Power sphere", "feix": 11},
+        {"id": "pinch", "display_name": "Tip pinch", "feix": 24},
+        {"id": "pen", "display_name": "Writing tripod", "feix": 20}]}))
+    model = GraspLLaVA(model=str(tiny_dir), vocabulary=str(path))
+    said = model.answer(_batch(2))
+    assert said["probs"].shape == (2, 3) and model.metadata.vocabulary == str(path)
+    assert len(model.name_tokens) == 3
+    assert parse_answer("pen grip", model.vocab).index == 2 and parse_answer("key pinch", model.vocab).index is None
+
+
 def test_missing_or_remote_model_is_a_one_line_error(tmp_path, offline):
     from baselines.llava.model import GraspLLaVA
 
@@ -257,6 +274,16 @@ def _config(export, tiny_dir, out, **kw):
                           warmup_ratio=0.0, save_every=1, **kw)
 
 
+def test_finetune_command_errors_are_one_line(tiny_dir, export, tmp_path, capsys):
+    from baselines.llava.finetune import main
+
+    assert main(["--data", str(tmp_path / "nowhere"), "--model", str(tiny_dir), "--out", str(tmp_path / "a")]) == 1
+    assert main(["--data", str(export), "--model", str(tiny_dir), "--out", str(tmp_path / "a"),
+                 "--batch-size", "3", "--micro-batch-size", "2"]) == 1
+    errors = capsys.readouterr().err.strip().splitlines()
+    assert len(errors) == 2 and "spbench data export llava" in errors[0] and "multiple of" in errors[1]
+
+
 def test_labels_mask_the_prompt_and_padding(tiny_dir, export):
     from transformers import AutoProcessor
 
@@ -274,7 +301,8 @@ def test_labels_mask_the_prompt_and_padding(tiny_dir, export):
     assert (batch["labels"][batch["input_ids"] == image_id] == IGNORE).all()
 
 
-def test_one_lora_step_changes_only_adapter_weights_and_reloads(tiny_dir, export, tmp_path, offline):
+@pytest.mark.parametrize("checkpointing", [False, True])
+def test_one_lora_step_changes_only_adapter_weights_and_reloads(tiny_dir, export, tmp_path, offline, checkpointing):
     import torch
     from peft import PeftModel
     from safetensors.torch import load_file
@@ -285,7 +313,8 @@ def test_one_lora_step_changes_only_adapter_weights_and_reloads(tiny_dir, export
 
     base = LlavaForConditionalGeneration.from_pretrained(tiny_dir, local_files_only=True)
     before = {k: v.clone() for k, v in base.state_dict().items()}
-    out = finetune(_config(export, tiny_dir, tmp_path / "adapter", max_steps=1), progress=False)
+    out = finetune(_config(export, tiny_dir, tmp_path / "adapter", max_steps=1,
+                           gradient_checkpointing=checkpointing), progress=False)
     saved = load_file(str(out / "adapter_model.safetensors"))
     assert saved and all("lora_" in k or "multi_modal_projector" in k for k in saved)
     assert not any("vision_tower" in k for k in saved)  # the CLIP tower stays frozen

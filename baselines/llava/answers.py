@@ -11,8 +11,9 @@ Feix number (:data:`SYNONYMS`), or its Feix number (``Feix 24``, ``#24``,
 ``grasp 24``, or an answer that is only the number).  Longer phrases win over
 their parts (``lateral tripod`` is not ``tripod``); when the answer says
 ``grasp type is X`` (the training answers end that way) only the text after the
-last such phrase counts.  An answer naming no class, or two different ones, is
-unparsed (None).
+last such phrase counts.  An answer naming no class, two different ones, or a
+Feix grasp the vocabulary lacks (``palmar pinch`` is not ``pinch``) is unparsed
+(None).
 """
 
 from __future__ import annotations
@@ -67,28 +68,44 @@ class Answer:
     """A parsed answer: the class index (None when unparsed) and how it was found."""
 
     index: int | None
-    how: str  # "name", "feix", "none" or "ambiguous"
+    how: str  # "name", "feix", "none", "ambiguous" or "outside"
 
     @property
     def parsed(self) -> bool:
         return self.index is not None
 
 
-def phrases(vocabulary) -> dict[str, int]:
-    """Normalised phrase -> class index for a vocabulary (ids, display names, Feix names, synonyms).
+#: Class index of a phrase naming a Feix grasp that the vocabulary lacks.
+OUTSIDE = -1
 
-    A phrase that two classes claim (possible in a custom vocabulary) is dropped: it names neither.
+
+def phrases(vocabulary) -> dict[str, int]:
+    """Normalised phrase -> class index (ids, display names, Feix names, synonyms), or :data:`OUTSIDE`.
+
+    Names of Feix grasps the vocabulary lacks map to OUTSIDE (multi-word ones and ``quadpod``
+    only: single words such as ``ring`` or ``stick`` are too common), so that ``key pinch`` is
+    not read as ``pinch`` when lateral pinch is missing.  A phrase that two classes claim
+    (possible in a custom vocabulary) is dropped: it names neither.
     """
     claims: dict[str, set[int]] = {}
     for k, g in enumerate(vocabulary.grasp_types):
         for p in (g.id, g.display_name, FEIX_NAMES.get(g.feix, ""), *SYNONYMS.get(g.feix, ())):
             if normalise(p):
                 claims.setdefault(normalise(p), set()).add(k)
+    own = {g.feix for g in vocabulary.grasp_types}
+    for feix, name in FEIX_NAMES.items():
+        if feix in own:
+            continue
+        for p in (name, *SYNONYMS.get(feix, ())):
+            p = normalise(p)
+            if p not in claims and (" " in p or p == "quadpod"):
+                claims[p] = {OUTSIDE}
     return {p: next(iter(ks)) for p, ks in claims.items() if len(ks) == 1}
 
 
 def parse_answer(text: str, vocabulary) -> Answer:
-    """The class an answer names (see the module docstring), or ``Answer(None, ...)``."""
+    """The class an answer names (see the module docstring), or ``Answer(None, how)`` with how
+    ``none`` (no grasp named), ``ambiguous`` (two) or ``outside`` (a Feix grasp the vocabulary lacks)."""
     words = normalise(text)
     tails = list(_TAIL.finditer(words))
     if tails:
@@ -102,6 +119,8 @@ def parse_answer(text: str, vocabulary) -> Answer:
                 taken[m.start():m.end()] = [True] * (m.end() - m.start())
                 found.append((m.start(), table[phrase]))
     classes = {k for _, k in found}
+    if classes == {OUTSIDE}:
+        return Answer(None, "outside")
     if len(classes) == 1:
         return Answer(classes.pop(), "name")
     if len(classes) > 1:
@@ -113,7 +132,9 @@ def parse_answer(text: str, vocabulary) -> Answer:
     hits = {feix_to_class[n] for n in numbers if n in feix_to_class}
     if len(hits) == 1:
         return Answer(hits.pop(), "feix")
-    return Answer(None, "ambiguous" if len(hits) > 1 else "none")
+    if len(hits) > 1:
+        return Answer(None, "ambiguous")
+    return Answer(None, "outside" if any(1 <= n <= 33 for n in numbers) else "none")
 
 
 def class_probs(log_likelihood: np.ndarray) -> np.ndarray:

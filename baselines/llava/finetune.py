@@ -248,7 +248,11 @@ def finetune(config: FinetuneConfig, *, progress: bool = True) -> Path:
     net = LlavaForConditionalGeneration.from_pretrained(model_dir, local_files_only=True, dtype=dtype)
     net.requires_grad_(False)
     if config.gradient_checkpointing:
-        net.gradient_checkpointing_enable()
+        kwargs = {"use_reentrant": False}
+        if hasattr(net, "activation_checkpointing_enable"):  # transformers >= 5.x's name
+            net.activation_checkpointing_enable(activation_checkpointing_kwargs=kwargs)
+        else:
+            net.gradient_checkpointing_enable(gradient_checkpointing_kwargs=kwargs)
         net.enable_input_require_grads()
     torch.manual_seed(config.seed)  # LoRA A's random initialisation (a resume overwrites it with the checkpoint)
     peft_model = add_lora(net, config).to(device)
@@ -287,7 +291,7 @@ def finetune(config: FinetuneConfig, *, progress: bool = True) -> Path:
             batch = {k: v.to(device) for k, v in batch.items()}
             batch["pixel_values"] = batch["pixel_values"].to(dtype)
             with torch.autocast(device_type=device.type, dtype=dtype, enabled=device.type == "cuda"):
-                loss = peft_model(**batch).loss * (len(part) / len(chosen))
+                loss = peft_model(**batch, use_cache=False).loss * (len(part) / len(chosen))
             (scaler.scale(loss) if scaler is not None else loss).backward()
             loss_sum += float(loss.detach())
         if scaler is not None:
