@@ -351,3 +351,21 @@ def test_resumed_run_ends_with_the_same_adapter(tiny_dir, export, tmp_path):
     finetune(_config(export, tiny_dir, tmp_path / "c", max_steps=1), progress=False)
     with pytest.raises(InvalidInputError, match="another run"):
         finetune(_config(export, tiny_dir, tmp_path / "c", seed=5), progress=False)
+
+
+def test_trainable_parameter_count_matches_peft_and_the_7b_config(tiny_dir, export, tmp_path):
+    from transformers import LlavaForConditionalGeneration
+
+    from baselines.llava.finetune import add_lora, trainable_parameters
+
+    net = LlavaForConditionalGeneration.from_pretrained(tiny_dir, local_files_only=True)
+    net.requires_grad_(False)
+    peft_model = add_lora(net, _config(export, tiny_dir, tmp_path / "x"))
+    counted = sum(p.numel() for p in peft_model.parameters() if p.requires_grad)
+    config = json.loads((tiny_dir / "config.json").read_text())
+    assert trainable_parameters(config, r=4)["total"] == counted
+    # llava-1.5-7b (Vicuna-7B: 4096 hidden, 11008 MLP, 32 layers; CLIP ViT-L/14: 1024) at r = 128, by hand:
+    # 32 x 128 x (4 x 8192 + 3 x 15104) LoRA + (1024 x 4096 + 4096 + 4096 x 4096 + 4096) projector
+    big = {"text_config": {"hidden_size": 4096, "intermediate_size": 11008, "num_hidden_layers": 32,
+                           "num_attention_heads": 32}, "vision_config": {"hidden_size": 1024}}
+    assert trainable_parameters(big) == {"lora": 319_815_680, "projector": 20_979_712, "total": 340_795_392}

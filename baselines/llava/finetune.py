@@ -169,6 +169,26 @@ def add_lora(net, config: FinetuneConfig):
     return get_peft_model(net, lora)
 
 
+def trainable_parameters(model_config: dict, r: int = 128) -> dict:
+    """Trainable parameters of the recipe from a LLaVA ``config.json`` dict (no weights needed).
+
+    LoRA adds r x (in + out) per adapted linear layer: q, k, v, o, gate, up and down of every
+    language-model layer (k and v project to the key/value heads); the projector (two linear
+    layers with biases, vision hidden -> text hidden -> text hidden) is trained in full.
+    """
+    text, vision = model_config["text_config"], model_config["vision_config"]
+    h, inter, layers = int(text["hidden_size"]), int(text["intermediate_size"]), int(text["num_hidden_layers"])
+    heads = int(text["num_attention_heads"])
+    head_dim = int(text.get("head_dim") or h // heads)
+    kv = int(text.get("num_key_value_heads") or heads) * head_dim
+    q_out = heads * head_dim
+    shapes = [(h, q_out), (h, kv), (h, kv), (q_out, h), (h, inter), (h, inter), (inter, h)]
+    lora = layers * sum(r * (a + b) for a, b in shapes)
+    v = int(vision["hidden_size"])
+    projector = v * h + h + h * h + h
+    return {"lora": lora, "projector": projector, "total": lora + projector}
+
+
 def parameter_groups(peft_model, config: FinetuneConfig) -> list[dict]:
     """LoRA matrices at ``learning_rate``, the projector's trainable copy at ``projector_learning_rate``."""
     lora, projector = [], []
