@@ -153,8 +153,9 @@ class GraspLLaVA(GraspModel):
         self.model_dir = model_dir
         try:
             self.processor = transformers.AutoProcessor.from_pretrained(model_dir, local_files_only=True)
-            net = transformers.LlavaForConditionalGeneration.from_pretrained(
-                model_dir, local_files_only=True, dtype=self.dtype)
+            net = transformers.LlavaForConditionalGeneration.from_pretrained(  # straight onto the GPU there
+                model_dir, local_files_only=True, dtype=self.dtype,
+                device_map=str(self.device) if self.device.type == "cuda" else None)
         except (OSError, ValueError, KeyError) as exc:
             first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
             raise PluginError(f"{self.NAME}: cannot load a LLaVA model and processor from {model_dir} ({first}); "
