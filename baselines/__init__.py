@@ -11,6 +11,7 @@ imported only when a model is loaded, so this package imports no torch.
 | ``attribute-bottleneck`` | cloud | torch, timm, local weights, pybullet (attribute corpus) |
 | ``small-cnn`` | edge | torch |
 | ``grasp-yolo``, ``grasp-yolo-plus`` | edge | torch, ultralytics |
+| ``grasp-llava``, ``grasp-llava-plus`` | cloud | torch, transformers, a local LLaVA (``-o model=DIR``), peft |
 
 See ``docs/baselines.md`` for what each one is and what it scores.
 """
@@ -23,6 +24,8 @@ REGISTRY = {
     "small-cnn": "baselines.small_cnn:SmallCNN",
     "grasp-yolo": "baselines.grasp_yolo:GraspYolo",
     "grasp-yolo-plus": "baselines.grasp_yolo:GraspYoloPlus",
+    "grasp-llava": "baselines.llava.model:GraspLLaVA",
+    "grasp-llava-plus": "baselines.llava.model:GraspLLaVAPlus",
 }
 
 __all__ = ["REGISTRY"]

@@ -1,11 +1,18 @@
 """The README's examples must stay true."""
 
+import json
+import os
 import re
+import subprocess
+import sys
+import zipfile
 from io import StringIO
 from pathlib import Path
 
 import pandas as pd
+import pytest
 
+import benchmark
 from benchmark.predictions import predictions_from_frame
 from benchmark.vocabulary import load_vocabulary
 
@@ -25,8 +32,43 @@ def test_ci_runs_the_readme_test_command():
     readme_cmd = "python -m pip install -e '.[dev,data,models,ray]' && python -m pytest"
     assert readme_cmd in README.read_text()
     assert "-e '.[dev,data,models,ray]'" in ci and "python -m pytest" in ci
+    # lint and type check come first (a failure stops the script: set -e)
+    assert ci.index("\npython -m ruff check") < ci.index("\npython -m mypy") < ci.index("\npython -m pytest\n")
 
 
-def test_split_files_ship_with_the_wheel():
-    text = (README.parent / "pyproject.toml").read_text()
-    assert '"splits" = "benchmark/_frozen_splits"' in text
+def test_split_files_ship_with_the_wheel(tmp_path):
+    """Build the wheel, unpack it outside the checkout: the frozen splits are inside the package, found
+    by the installed code and verified against their manifest; the version is benchmark.__version__."""
+    pytest.importorskip("hatchling", reason="building the wheel needs hatchling (the dev extra installs it)")
+    root = README.parent
+    subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q", str(root),
+                    "-w", str(tmp_path / "dist")], check=True, capture_output=True)
+    (wheel,) = (tmp_path / "dist").glob("spbench-*.whl")
+    with zipfile.ZipFile(wheel) as archive:
+        names = set(archive.namelist())
+        archive.extractall(tmp_path / "site")
+    splits = [p.relative_to(root / "splits").as_posix() for p in (root / "splits").rglob("*") if p.is_file()]
+    assert splits and {f"benchmark/_frozen_splits/{p}" for p in splits} <= names
+    metadata = next(n for n in names if n.endswith(".dist-info/METADATA"))
+    assert f"Version: {benchmark.__version__}\n" in (tmp_path / "site" / metadata).read_text()
+    code = ("import benchmark.splits as s; d = s.default_splits_dir(); "
+            "print(d); print(s.verify_split_file(s.resolve_split_path('graspsynth-v1/tiny/seed0')))")
+    env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "SPBENCH_SPLITS_DIR")}
+    env["PYTHONPATH"] = str(tmp_path / "site")
+    out = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True,
+                         check=True).stdout.split()
+    assert out[0] == str((tmp_path / "site" / "benchmark" / "_frozen_splits").resolve())
+    assert len(out[1]) == 64  # the SHA-256 the manifest holds for it
+
+
+def test_python_api_example_runs(tmp_path, monkeypatch, capsys):
+    """The first python block of the README's "Python API" section, run as written (in a fresh folder)."""
+    section = README.read_text().split("## Python API", 1)[1]
+    block = re.search(r"```python\n(.*?)```", section, re.S).group(1)
+    monkeypatch.chdir(tmp_path)
+    exec(compile(block, "README.md (Python API)", "exec"), {})
+    sp_accuracy, threshold = capsys.readouterr().out.split()
+    assert 0.0 <= float(sp_accuracy) <= 1.0 and 0.0 <= float(threshold) <= 1.0
+    written = json.loads((tmp_path / "spbench-demo" / "scores" / "scores.json").read_text())
+    assert written["semantic_projection_accuracy"]["estimate"] == float(sp_accuracy)
+    assert "hgn" in written and (tmp_path / "spbench-demo" / "scores" / "routing.csv").is_file()
