@@ -10,6 +10,9 @@ imported only when a model is loaded, so this package imports no torch.
 | ``efficientnet-lite0-probe`` | edge | torch, timm, local weights |
 | ``attribute-bottleneck`` | cloud | torch, timm, local weights, pybullet (attribute corpus) |
 | ``small-cnn`` | edge | torch |
+| ``grasp-vit``, ``grasp-vit-plus`` | edge | torch, timm |
+| ``grasp-clip``, ``grasp-clip-plus`` | edge | torch, open_clip_torch |
+| ``grasp-effnet``, ``grasp-effnet-plus`` | edge | torch, timm, local weights |
 
 See ``docs/baselines.md`` for what each one is and what it scores.
 """
@@ -20,6 +23,12 @@ REGISTRY = {
     "efficientnet-lite0-probe": "baselines.efficientnet_probe:EfficientNetProbe",
     "attribute-bottleneck": "baselines.attribute_bottleneck:AttributeBottleneck",
     "small-cnn": "baselines.small_cnn:SmallCNN",
+    "grasp-vit": "baselines.paper_models:GraspViT",
+    "grasp-vit-plus": "baselines.paper_models:GraspViTPlus",
+    "grasp-clip": "baselines.paper_models:GraspCLIP",
+    "grasp-clip-plus": "baselines.paper_models:GraspCLIPPlus",
+    "grasp-effnet": "baselines.paper_models:GraspEffNet",
+    "grasp-effnet-plus": "baselines.paper_models:GraspEffNetPlus",
 }
 
 __all__ = ["REGISTRY"]
