@@ -92,7 +92,7 @@ def augment(x: torch.Tensor, recipe: Recipe, gen: torch.Generator) -> torch.Tens
     """
     n = x.shape[0]
     scale = recipe.crop_min + (1.0 - recipe.crop_min) * torch.rand(n, generator=gen)
-    shift = (1.0 - scale) * (2.0 * torch.rand(n, 2, generator=gen) - 1.0)  # window stays inside the image
+    shift = (1.0 - scale)[:, None] * (2.0 * torch.rand(n, 2, generator=gen) - 1.0)  # window stays inside the image
     flip = (torch.rand(n, generator=gen) < 0.5) if recipe.flip else torch.zeros(n, dtype=torch.bool)
     hue = (2.0 * torch.rand(n, generator=gen) - 1.0) * recipe.hue * 2.0 * math.pi
     sign = torch.where(flip, -1.0, 1.0)
