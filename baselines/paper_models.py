@@ -347,6 +347,8 @@ class GraspViT(PaperModel):
                     "192->256->K; whole image, no focus point; 64 px")
 
     def __init__(self, arch: str | None = None, depth: int | None = None, width: int | None = None, **options):
+        if arch is not None and arch != self.DEFAULTS.get(options.get("budget", "cpu"), {}).get("arch"):
+            depth, width = depth or 0, width or 0  # another architecture: its own depth and width (0 = as built)
         super().__init__(arch=arch, depth=depth, width=width, **options)
 
     def build_backbone(self, load_weights: bool):
@@ -355,9 +357,9 @@ class GraspViT(PaperModel):
         o = self.options
         arch = str(o["arch"])
         kwargs = {"img_size": self.image_size, "num_classes": 0}
-        if o.get("depth") is not None:
+        if o.get("depth"):
             kwargs["depth"] = int(o["depth"])
-        if o.get("width") is not None:
+        if o.get("width"):
             kwargs["embed_dim"] = int(o["width"])
             kwargs["num_heads"] = max(1, int(o["width"]) // 64)
         weights = o.get("weights") if load_weights else None
@@ -438,6 +440,8 @@ class GraspCLIP(PaperModel):
 
     def __init__(self, model: str | None = None, model_config: str | None = None, vision_layers: int | None = None,
                  vision_width: int | None = None, **options):
+        if model is not None and model != self.DEFAULTS.get(options.get("budget", "cpu"), {}).get("model"):
+            vision_layers, vision_width = vision_layers or 0, vision_width or 0  # another config: as it is (0)
         super().__init__(model=model, model_config=model_config, vision_layers=vision_layers,
                          vision_width=vision_width, **options)
 
@@ -461,12 +465,13 @@ class GraspCLIP(PaperModel):
         weights = o.get("weights") if load_weights else None
         kwargs = {}
         vision = dict(base["vision_cfg"])
-        if o.get("vision_layers") is not None:
+        if o.get("vision_layers"):
             vision["layers"] = int(o["vision_layers"])
-        if o.get("vision_width") is not None:
+        if o.get("vision_width"):
             vision["width"] = int(o["vision_width"])
             vision["head_width"] = min(64, int(o["vision_width"]))
         if vision != base["vision_cfg"]:
+            vision["image_size"] = self.image_size  # an explicit vision_cfg replaces what force_image_size set
             kwargs["vision_cfg"] = vision
         if weights is None:  # the text tower is discarded: build it as small as possible
             kwargs["text_cfg"] = {**base.get("text_cfg", {}), "layers": 1, "width": 64, "heads": 1,

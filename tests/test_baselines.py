@@ -16,7 +16,10 @@ from benchmark.errors import PluginError
 from benchmark.plugin import Batch, LabelledSamples, check_model
 
 K = 13
-TORCH_MODELS = {"efficientnet-lite0-probe", "attribute-bottleneck", "small-cnn"}
+PAPER_MODELS = {"grasp-vit", "grasp-vit-plus", "grasp-clip", "grasp-clip-plus", "grasp-effnet", "grasp-effnet-plus"}
+TORCH_MODELS = {"efficientnet-lite0-probe", "attribute-bottleneck", "small-cnn"} | PAPER_MODELS
+#: Models on the EfficientNet-Lite0 backbone: the tests give them a random timm state dict, not the package's.
+LITE0_MODELS = {"efficientnet-lite0-probe", "attribute-bottleneck", "grasp-effnet", "grasp-effnet-plus"}
 COLOURS = np.array([[220, 30, 30], [30, 200, 40], [40, 60, 230], [230, 220, 30]], dtype=np.uint8)
 
 
@@ -106,7 +109,7 @@ def test_every_registry_entry_loads_and_passes_the_plugin_check(name, request):
     if name in TORCH_MODELS:
         pytest.importorskip("torch")
         pytest.importorskip("timm")
-        if name != "small-cnn":
+        if name in LITE0_MODELS:
             options = {"weights": str(request.getfixturevalue("random_weights")), **SMALL}
     assert name in {e.name for e in list_models()}
     summary = check_plugin(name, options=options)
@@ -462,7 +465,7 @@ def test_class_metadata_matches_a_default_instance(name, request):
     if name in TORCH_MODELS:
         pytest.importorskip("torch")
         pytest.importorskip("timm")
-        if name != "small-cnn":
+        if name in LITE0_MODELS:
             options = {"weights": str(request.getfixturevalue("random_weights"))}  # same shapes as the package's
     cls_meta, inst_meta = load_object(name).metadata, load_model(name, **options).metadata
     for field in ("name", "version", "parameters", "roles", "input_resolution", "uses_focus_point"):
