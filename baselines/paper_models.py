@@ -336,7 +336,7 @@ class GraspViT(PaperModel):
 
     NAME, DISPLAY, STAR, LIBRARY = "grasp-vit", "Grasp-ViT", False, "timm"
     ARCH_OPTIONS = ("arch", "depth", "width")
-    DEFAULTS = {"cpu": {"image_size": 64, "epochs": 4, "batch_size": 64, "lr": 1e-3, "arch": "vit_tiny_patch16_224",
+    DEFAULTS = {"cpu": {"image_size": 64, "epochs": 20, "batch_size": 64, "lr": 1e-3, "arch": "vit_tiny_patch16_224",
                         "depth": 4},
                 "paper": {"image_size": 224, "epochs": 400, "batch_size": 64, "lr": 1e-4,
                           "arch": "vit_base_patch16_224"}}
@@ -429,14 +429,14 @@ class GraspCLIP(PaperModel):
 
     NAME, DISPLAY, STAR, LIBRARY = "grasp-clip", "Grasp-CLIP", False, "open_clip"
     ARCH_OPTIONS = ("model", "model_config", "vision_layers", "vision_width")
-    DEFAULTS = {"cpu": {"image_size": 64, "epochs": 4, "batch_size": 64, "lr": 1e-3, "model": "ViT-S-16",
+    DEFAULTS = {"cpu": {"image_size": 64, "epochs": 20, "batch_size": 64, "lr": 1e-3, "model": "ViT-S-16",
                         "vision_layers": 4, "vision_width": 192},
                 "paper": {"image_size": 224, "epochs": 400, "batch_size": 64, "lr": 1e-5, "model": "ViT-L-14"}}
     metadata = ModelMetadata(
         name=NAME, version="1.0.0", parameters=2_141_325, roles=("edge",), uses_focus_point=False,
         latency_source="measured", vocabulary="learned", device="auto",
-        description="Grasp-CLIP: open_clip ViT-S-16 vision tower, 4 layers x 192 (random init unless -o weights=PATH) + paper head "
-                    "384->256->K; whole image, no focus point; 64 px")
+        description="Grasp-CLIP: open_clip ViT-S-16 vision tower, 4 layers x 192 (random init unless "
+                    "-o weights=PATH) + paper head 384->256->K; whole image, no focus point; 64 px")
 
     def __init__(self, model: str | None = None, model_config: str | None = None, vision_layers: int | None = None,
                  vision_width: int | None = None, **options):
@@ -500,8 +500,8 @@ class GraspCLIPPlus(GraspCLIP):
     metadata = ModelMetadata(
         name=NAME, version="1.0.0", parameters=GraspCLIP.metadata.parameters, roles=("edge",), uses_focus_point=True,
         latency_source="measured", vocabulary="learned", device="auto",
-        description="Grasp-CLIP+: open_clip ViT-S-16 vision tower, 4 layers x 192 (random init unless -o weights=PATH) + paper "
-                    "head 384->256->K; whole image with the green focus star; 64 px")
+        description="Grasp-CLIP+: open_clip ViT-S-16 vision tower, 4 layers x 192 (random init unless "
+                    "-o weights=PATH) + paper head 384->256->K; whole image with the green focus star; 64 px")
 
 
 # --------------------------------------------------------------------------- Grasp-EffNet
@@ -516,7 +516,7 @@ class GraspEffNet(PaperModel):
 
     NAME, DISPLAY, STAR, LIBRARY = "grasp-effnet", "Grasp-EffNet", False, "timm"
     ARCH_OPTIONS = ("arch",)
-    DEFAULTS = {"cpu": {"image_size": 64, "epochs": 2, "batch_size": 64, "lr": 1e-3, "arch": "tf_efficientnet_lite0"},
+    DEFAULTS = {"cpu": {"image_size": 64, "epochs": 6, "batch_size": 64, "lr": 1e-3, "arch": "tf_efficientnet_lite0"},
                 "paper": {"image_size": 224, "epochs": 400, "batch_size": 64, "lr": 1e-4,
                           "arch": "tf_efficientnet_lite0"}}
     metadata = ModelMetadata(
