@@ -433,7 +433,7 @@ class GraspCLIP(PaperModel):
                         "vision_layers": 4, "vision_width": 192},
                 "paper": {"image_size": 224, "epochs": 400, "batch_size": 64, "lr": 1e-5, "model": "ViT-L-14"}}
     metadata = ModelMetadata(
-        name=NAME, version="1.0.0", parameters=2_141_325, roles=("edge",), uses_focus_point=False,
+        name=NAME, version="1.0.0", parameters=2_106_765, roles=("edge",), uses_focus_point=False,
         latency_source="measured", vocabulary="learned", device="auto",
         description="Grasp-CLIP: open_clip ViT-S-16 vision tower, 4 layers x 192 (random init unless "
                     "-o weights=PATH) + paper head 384->256->K; whole image, no focus point; 64 px")
