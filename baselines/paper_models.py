@@ -241,7 +241,7 @@ class PaperModel(GraspModel):
         else:
             key = checkpoints.run_key(self.NAME, self.VERSION, self.options, self.seed, train, val,
                                       extra={"n_classes": self.n_classes, "grasp_types": grasp_types,
-                                             "star": self.use_star})
+                                             "star": self.use_star, "weights_sha256": self._weights_digest()})
             root = None if self.cache is True or str(self.cache).lower() == "true" else self.cache
             folder, temporary = checkpoints.entry_dir(self.NAME, key, root), False
         try:
@@ -265,6 +265,15 @@ class PaperModel(GraspModel):
         finally:
             if temporary:
                 shutil.rmtree(folder, ignore_errors=True)
+
+    def _weights_digest(self) -> str | None:
+        """SHA-256 of a ``weights`` file (a replaced file at the same path is another training run)."""
+        weights = self.options.get("weights")
+        if weights is None or not Path(str(weights)).expanduser().is_file():
+            return None
+        from benchmark.io import file_sha256
+
+        return file_sha256(Path(str(weights)).expanduser())
 
     def _train(self, train, val, folder: Path, grasp_types: list) -> None:
         torch = _require_torch()
