@@ -2,7 +2,8 @@
 
 A training run is identified by what determines its weights: the model's
 name and version, its options (those that change training; not ``threads``,
-``device`` or where files go), the seed, and the data ``fit`` receives --
+``device`` or where files go), the seed, the SHA-256 of a weights file (passed
+by the model in ``extra``), and the data ``fit`` receives --
 the SHA-256 of every train and validation image file's *bytes* with its
 gaze and label, in order.  Paths and sample ids are not part of the key
 (the runner hands validation images under opaque per-run names), so the same
