@@ -11,6 +11,9 @@ imported only when a model is loaded, so this package imports no torch.
 | ``attribute-bottleneck`` | cloud | torch, timm, local weights, pybullet (attribute corpus) |
 | ``small-cnn`` | edge | torch |
 | ``grasp-yolo``, ``grasp-yolo-plus`` | edge | torch, ultralytics |
+| ``grasp-vit``, ``grasp-vit-plus`` | edge | torch, timm |
+| ``grasp-clip``, ``grasp-clip-plus`` | edge | torch, open_clip_torch |
+| ``grasp-effnet``, ``grasp-effnet-plus`` | edge | torch, timm, local weights |
 | ``grasp-llava``, ``grasp-llava-plus`` | cloud | torch, transformers, a local LLaVA (``-o model=DIR``), peft |
 
 See ``docs/baselines.md`` for what each one is and what it scores.
@@ -24,6 +27,12 @@ REGISTRY = {
     "small-cnn": "baselines.small_cnn:SmallCNN",
     "grasp-yolo": "baselines.grasp_yolo:GraspYolo",
     "grasp-yolo-plus": "baselines.grasp_yolo:GraspYoloPlus",
+    "grasp-vit": "baselines.paper_models:GraspViT",
+    "grasp-vit-plus": "baselines.paper_models:GraspViTPlus",
+    "grasp-clip": "baselines.paper_models:GraspCLIP",
+    "grasp-clip-plus": "baselines.paper_models:GraspCLIPPlus",
+    "grasp-effnet": "baselines.paper_models:GraspEffNet",
+    "grasp-effnet-plus": "baselines.paper_models:GraspEffNetPlus",
     "grasp-llava": "baselines.llava.model:GraspLLaVA",
     "grasp-llava-plus": "baselines.llava.model:GraspLLaVAPlus",
 }

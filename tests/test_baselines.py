@@ -16,7 +16,10 @@ from benchmark.errors import PluginError
 from benchmark.plugin import Batch, LabelledSamples, check_model
 
 K = 13
-TORCH_MODELS = {"efficientnet-lite0-probe", "attribute-bottleneck", "small-cnn"}
+PAPER_MODELS = {"grasp-vit", "grasp-vit-plus", "grasp-clip", "grasp-clip-plus", "grasp-effnet", "grasp-effnet-plus"}
+TORCH_MODELS = {"efficientnet-lite0-probe", "attribute-bottleneck", "small-cnn"} | PAPER_MODELS
+#: Models on the EfficientNet-Lite0 backbone: the tests give them a random timm state dict, not the package's.
+LITE0_MODELS = {"efficientnet-lite0-probe", "attribute-bottleneck", "grasp-effnet", "grasp-effnet-plus"}
 #: Need a local model directory; here the tiny random LLaVA (tests/test_grasp_llava.py covers them).
 LLAVA_MODELS = {"grasp-llava", "grasp-llava-plus"}
 LLAVA_TINY = {"model": "tiny", "threads": 1}
@@ -109,7 +112,7 @@ def test_every_registry_entry_loads_and_passes_the_plugin_check(name, request):
     if name in TORCH_MODELS:
         pytest.importorskip("torch")
         pytest.importorskip("timm")
-        if name != "small-cnn":
+        if name in LITE0_MODELS:
             options = {"weights": str(request.getfixturevalue("random_weights")), **SMALL}
     if name in LLAVA_MODELS:
         pytest.importorskip("transformers")
@@ -468,7 +471,7 @@ def test_class_metadata_matches_a_default_instance(name, request):
     if name in TORCH_MODELS:
         pytest.importorskip("torch")
         pytest.importorskip("timm")
-        if name != "small-cnn":
+        if name in LITE0_MODELS:
             options = {"weights": str(request.getfixturevalue("random_weights"))}  # same shapes as the package's
     fields = ("name", "version", "parameters", "roles", "input_resolution", "uses_focus_point")
     if name in LLAVA_MODELS:  # the class describes llava-1.5-7b; only a tiny random one can be built here

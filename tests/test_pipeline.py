@@ -42,3 +42,31 @@ def _snapshot(root, folders) -> dict:
 def test_pipeline_bad_seeds(capsys):
     assert main(["pipeline", "--seeds", "a,b"]) == 2
     assert "--seeds" in capsys.readouterr().err
+
+
+def test_suite_picks_the_models_and_the_pair(monkeypatch, tmp_path):
+    """--suite paper runs the paper's models with grasp-effnet-plus + attribute-bottleneck as the HGN pair;
+    explicit --models / --edge still win; the default suite is the main job's."""
+    import benchmark.pipeline as pipeline_module
+    from baselines import REGISTRY
+    from benchmark.cli import main
+
+    seen = []
+
+    def fake_run(config, echo=print):
+        seen.append(config)
+        return pipeline_module.PipelineResult(out=config.out)
+
+    monkeypatch.setattr(pipeline_module, "run_pipeline", fake_run)
+    assert main(["pipeline", "--out", str(tmp_path / "a"), "--suite", "paper"]) == 0
+    assert main(["pipeline", "--out", str(tmp_path / "b"), "--suite", "paper", "--models", "uniform",
+                 "--edge", "uniform"]) == 0
+    assert main(["pipeline", "--out", str(tmp_path / "c")]) == 0
+    paper, custom, default = seen
+    assert paper.models == pipeline_module.PAPER_MODELS and (paper.edge, paper.cloud) == (
+        "grasp-effnet-plus", "attribute-bottleneck")
+    assert all(m in REGISTRY for m in paper.models)  # every suite model is a bundled plugin
+    assert {m.removesuffix("-plus") for m in paper.models if m.startswith("grasp-")} == {
+        "grasp-yolo", "grasp-vit", "grasp-clip", "grasp-effnet"}
+    assert custom.models == ("uniform",) and custom.edge == "uniform"
+    assert default.models == pipeline_module.DEFAULT_MODELS and default.edge == "efficientnet-lite0-probe"
