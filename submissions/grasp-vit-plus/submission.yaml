@@ -1,0 +1,28 @@
+# spbench leaderboard submission (see submissions/README.md).
+# Unknown fields are errors; check with `spbench leaderboard validate`.
+format: spbench-submission/1
+name: grasp-vit-plus
+version: 1.0.0
+authors:
+- spbench baselines
+description: Bundled baseline grasp-vit-plus (spbench pipeline --suite paper)
+roles:
+- edge
+parameters: 1983693
+uses_focus_point: true
+uses_depth: false
+latency_source: measured
+licence: MIT
+date: 2026-12-17
+toolkit_version: 0.1.0
+vocabulary: v1
+seeds:
+  seed0:
+    split_hash: 0e6efdb206e6c8e149afbc856715e4a0eacf4cf9e312d146796f7afff968895e
+    predictions_sha256: fc56a3d272eb72d956f9ba1eb644233d300fb2713e6d862c2a09163f15eb0419
+  seed1:
+    split_hash: b857119a4e4647352104d68845c6b3280eb0214f10e98e9c3109deabf6caa110
+    predictions_sha256: e61f43d174fdb44682a1d4211cf70e3738a25b74614a9feb93712c701d31f8ad
+  seed2:
+    split_hash: 2fd34e62d23b8aa3702d8c2af318a43f5be21f8b7c39fc633d5acd1b2e33ac10
+    predictions_sha256: 9d04ddd10cc161e72288235f4520388803c74db236cc5cb077466199fcde65ea

@@ -1,0 +1,31 @@
+# spbench leaderboard submission (see submissions/README.md).
+# Unknown fields are errors; check with `spbench leaderboard validate`.
+format: spbench-submission/1
+name: grasp-yolo-plus
+version: 1.0.0
+authors:
+- spbench baselines
+description: Bundled baseline grasp-yolo-plus (spbench pipeline --suite paper)
+roles:
+- edge
+parameters: 3013367
+total_parameters: 3013383
+backbone: ultralytics yolov8n
+pretraining: none
+uses_focus_point: true
+uses_depth: false
+latency_source: measured
+licence: MIT
+date: 2026-12-17
+toolkit_version: 0.1.0
+vocabulary: v1
+seeds:
+  seed0:
+    split_hash: 0e6efdb206e6c8e149afbc856715e4a0eacf4cf9e312d146796f7afff968895e
+    predictions_sha256: 777ce94662fe8518129da92c15ad13205c4ed6b7f0cc5568678ae0fb40ad24bd
+  seed1:
+    split_hash: b857119a4e4647352104d68845c6b3280eb0214f10e98e9c3109deabf6caa110
+    predictions_sha256: 797d78ad097e3353793863bbe48cff926a2a5caf54073a29302155d2e0ca3c37
+  seed2:
+    split_hash: 2fd34e62d23b8aa3702d8c2af318a43f5be21f8b7c39fc633d5acd1b2e33ac10
+    predictions_sha256: 35cf31e9e523cad3c9938d123019c92106cdb148d9a67d9d056dd8a3a9360509
