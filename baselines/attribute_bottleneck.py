@@ -50,13 +50,23 @@ def corpus_dir(n_types: int, per_type: int, resolution: int, seed: int, include_
     from benchmark.data.attributes import CORPUS_VERSION
     from benchmark.data.graspsynth import cache_root
 
-    return cache_root() / "attributes" / (f"{CORPUS_VERSION}-n{n_types}-p{per_type}-r{resolution}-s{seed}"
-                                          f"-b{int(bool(include_benchmark_types))}")
+    return (
+        cache_root()
+        / "attributes"
+        / (f"{CORPUS_VERSION}-n{n_types}-p{per_type}-r{resolution}-s{seed}-b{int(bool(include_benchmark_types))}")
+    )
 
 
-def ensure_corpus(n_types: int = 150, per_type: int = 8, resolution: int = 128, seed: int = 0,
-                  include_benchmark_types: bool = True, *, workers: int | None = None,
-                  progress: bool = True) -> Path:
+def ensure_corpus(
+    n_types: int = 150,
+    per_type: int = 8,
+    resolution: int = 128,
+    seed: int = 0,
+    include_benchmark_types: bool = True,
+    *,
+    workers: int | None = None,
+    progress: bool = True,
+) -> Path:
     """The cached corpus folder, rendered first if missing (deterministic in its parameters)."""
     from benchmark.data.attributes import generate_attribute_corpus
 
@@ -65,9 +75,17 @@ def ensure_corpus(n_types: int = 150, per_type: int = 8, resolution: int = 128, 
         return out
     if workers is None and multiprocessing.current_process().daemon:
         workers = 1  # the runner's model process is daemonic and may not start a pool
-    return generate_attribute_corpus(out, n_types=n_types, per_type=per_type, resolution=resolution, seed=seed,
-                                     include_benchmark_types=include_benchmark_types, workers=workers,
-                                     progress=progress, force=out.exists())
+    return generate_attribute_corpus(
+        out,
+        n_types=n_types,
+        per_type=per_type,
+        resolution=resolution,
+        seed=seed,
+        include_benchmark_types=include_benchmark_types,
+        workers=workers,
+        progress=progress,
+        force=out.exists(),
+    )
 
 
 def load_corpus(folder: str | Path):
@@ -77,16 +95,21 @@ def load_corpus(folder: str | Path):
     folder = Path(folder)
     path = folder / "metadata.parquet"
     if not path.is_file():
-        raise PluginError(f"{path}: no attribute corpus here; render one with `spbench data attributes --out "
-                          f"{folder}` or leave corpus unset to use the cached default")
+        raise PluginError(
+            f"{path}: no attribute corpus here; render one with `spbench data attributes --out "
+            f"{folder}` or leave corpus unset to use the cached default"
+        )
     frame = pd.read_parquet(path)
-    missing = [c for c in ("image", "gaze_x", "gaze_y", "shape_family", "has_handle", *SIZE_COLUMNS)
-               if c not in frame.columns]
+    missing = [
+        c for c in ("image", "gaze_x", "gaze_y", "shape_family", "has_handle", *SIZE_COLUMNS) if c not in frame.columns
+    ]
     if missing:
         raise PluginError(f"{path}: attribute corpus lacks columns {missing}")
     if any("grasp" in c for c in frame.columns):
-        raise PluginError(f"{path}: an attribute corpus must not carry grasp labels (columns "
-                          f"{[c for c in frame.columns if 'grasp' in c]})")
+        raise PluginError(
+            f"{path}: an attribute corpus must not carry grasp labels (columns "
+            f"{[c for c in frame.columns if 'grasp' in c]})"
+        )
     frame = frame.copy()
     frame["image"] = [str(folder / p) for p in frame["image"]]
     return frame
@@ -112,8 +135,13 @@ class AttributeHeads:
         x = self.scaler.transform(z)
         self.family = LogisticRegression(C=self.C, max_iter=2000, random_state=self.seed).fit(x, np.asarray(families))
         handle = np.asarray(has_handle, dtype=np.int64)
-        self.handle = (LogisticRegression(C=self.C, max_iter=2000, random_state=self.seed).fit(x, handle)
-                       if len(np.unique(handle)) > 1 else float(handle[0]) if len(handle) else 0.0)
+        self.handle = (
+            LogisticRegression(C=self.C, max_iter=2000, random_state=self.seed).fit(x, handle)
+            if len(np.unique(handle)) > 1
+            else float(handle[0])
+            if len(handle)
+            else 0.0
+        )
         self.size = Ridge(alpha=self.alpha).fit(x, np.log(np.asarray(sizes_cm, dtype=np.float64)))
         self.families_ = tuple(str(f) for f in self.family.classes_)
         return self
@@ -121,8 +149,11 @@ class AttributeHeads:
     def predict_attributes(self, z: np.ndarray) -> dict:
         """Family probabilities (N, F), handle probability (N,), log extents (N, 3)."""
         x = self.scaler.transform(z)
-        handle = (self.handle.predict_proba(x)[:, 1] if hasattr(self.handle, "predict_proba")
-                  else np.full(len(x), self.handle))
+        handle = (
+            self.handle.predict_proba(x)[:, 1]
+            if hasattr(self.handle, "predict_proba")
+            else np.full(len(x), self.handle)
+        )
         return {"family": self.family.predict_proba(x), "handle": handle, "log_size": self.size.predict(x)}
 
     def transform(self, z: np.ndarray) -> np.ndarray:
@@ -149,38 +180,82 @@ class AttributeBottleneck(GraspModel):
     #: Metadata of the default configuration (``spbench models list --details`` reads it without
     #: constructing the model); each instance sets its own.
     metadata = ModelMetadata(
-        name=NAME, version="1.0.0", parameters=15853, roles=("cloud",), input_resolution=None,
-        total_parameters=3_371_008 + 15853, backbone="timm tf_efficientnet_lite0 (frozen)",
-        pretraining=f"ImageNet-1k ({PACKAGE})", uses_focus_point=True, latency_source="measured", vocabulary="learned",
+        name=NAME,
+        version="1.0.0",
+        parameters=15853,
+        roles=("cloud",),
+        input_resolution=None,
+        total_parameters=3_371_008 + 15853,
+        backbone="timm tf_efficientnet_lite0 (frozen)",
+        pretraining=f"ImageNet-1k ({PACKAGE})",
+        uses_focus_point=True,
+        latency_source="measured",
+        vocabulary="learned",
         description="frozen tf_efficientnet_lite0 -> shape/size attribute heads (attribute corpus, no grasp "
-                    "labels) -> logistic regression to grasp types; parameters counts the trained heads")
+        "labels) -> logistic regression to grasp types; parameters counts the trained heads",
+    )
 
-    def __init__(self, weights: str | None = None, arch: str = DEFAULT_ARCH, view: str = "crop",
-                 crop_share: float = 0.5, image_size: int = 224, corpus: str | None = None,
-                 corpus_types: int = 150, corpus_per_type: int = 8, corpus_resolution: int = 128,
-                 corpus_seed: int = 0, include_benchmark_types: bool = True, grasp_input: str = "attributes",
-                 C_attr: float = 0.01, alpha_size: float = 3000.0, C_grasp: float = 1.0, seed: int = 0,
-                 threads: int | None = None, batch_size: int = 32, feature_cache: bool | str = True,
-                 vocabulary: str | None = None):
+    def __init__(
+        self,
+        weights: str | None = None,
+        arch: str = DEFAULT_ARCH,
+        view: str = "crop",
+        crop_share: float = 0.5,
+        image_size: int = 224,
+        corpus: str | None = None,
+        corpus_types: int = 150,
+        corpus_per_type: int = 8,
+        corpus_resolution: int = 128,
+        corpus_seed: int = 0,
+        include_benchmark_types: bool = True,
+        grasp_input: str = "attributes",
+        C_attr: float = 0.01,
+        alpha_size: float = 3000.0,
+        C_grasp: float = 1.0,
+        seed: int = 0,
+        threads: int | None = None,
+        batch_size: int = 32,
+        feature_cache: bool | str = True,
+        vocabulary: str | None = None,
+    ):
         if grasp_input not in GRASP_INPUTS:
             raise PluginError(f"{self.NAME}: grasp_input {grasp_input!r}; expected one of {', '.join(GRASP_INPUTS)}")
         self.vocabulary, self.n_classes = declared_vocabulary(vocabulary)
         self.corpus = corpus
-        self.corpus_params = (int(corpus_types), int(corpus_per_type), int(corpus_resolution), int(corpus_seed),
-                              bool(include_benchmark_types))
+        self.corpus_params = (
+            int(corpus_types),
+            int(corpus_per_type),
+            int(corpus_resolution),
+            int(corpus_seed),
+            bool(include_benchmark_types),
+        )
         self.grasp_input, self.seed, self.feature_cache = grasp_input, int(seed), feature_cache
         self.C_attr, self.alpha_size, self.C_grasp = float(C_attr), float(alpha_size), float(C_grasp)
-        self.embedder = FrozenEmbedder(arch, weights, InputConfig(view, float(crop_share), int(image_size)),
-                                       seed=self.seed, threads=threads, batch_size=batch_size)
+        self.embedder = FrozenEmbedder(
+            arch,
+            weights,
+            InputConfig(view, float(crop_share), int(image_size)),
+            seed=self.seed,
+            threads=threads,
+            batch_size=batch_size,
+        )
         self.heads = self.classifier = None
         self.metadata = ModelMetadata(
-            name=self.NAME, version="1.0.0", parameters=self._n_trainable(), roles=("cloud",),
+            name=self.NAME,
+            version="1.0.0",
+            parameters=self._n_trainable(),
+            roles=("cloud",),
             total_parameters=self.embedder.n_parameters + self._n_trainable(),
-            backbone=f"timm {arch} (frozen)", pretraining=pretraining_of(self.embedder.info),
-            input_resolution=None, uses_focus_point=True, latency_source="measured", vocabulary=self.vocabulary,
+            backbone=f"timm {arch} (frozen)",
+            pretraining=pretraining_of(self.embedder.info),
+            input_resolution=None,
+            uses_focus_point=True,
+            latency_source="measured",
+            vocabulary=self.vocabulary,
             description=f"frozen {arch} ({self.embedder.n_parameters / 1e6:.2f} M parameters) -> shape/size "
-                        "attribute heads (attribute corpus, no grasp labels) -> logistic regression to grasp "
-                        "types; parameters counts the trained heads")
+            "attribute heads (attribute corpus, no grasp labels) -> logistic regression to grasp "
+            "types; parameters counts the trained heads",
+        )
 
     def _n_trainable(self) -> int:
         from benchmark.data.attributes import corpus_types
@@ -199,8 +274,10 @@ class AttributeBottleneck(GraspModel):
         folder = corpus_dir(*self.corpus_params)
         if not ((folder / "metadata.parquet").is_file() and (folder / "corpus.json").is_file()):
             n_types, per_type = self.corpus_params[0], self.corpus_params[1]
-            notice(f"{self.NAME}: rendering its attribute corpus ({n_types * per_type} images, several minutes "
-                   f"on a few cores; once, cached in {folder})")
+            notice(
+                f"{self.NAME}: rendering its attribute corpus ({n_types * per_type} images, several minutes "
+                f"on a few cores; once, cached in {folder})"
+            )
         return ensure_corpus(*self.corpus_params, progress=not quiet())
 
     def _grasp_input(self, z: np.ndarray) -> np.ndarray:
@@ -218,13 +295,27 @@ class AttributeBottleneck(GraspModel):
         if whole:  # no gaze: the whole image, for the corpus and the training samples alike
             self.embedder.use_whole_image()
         frame = load_corpus(self.corpus_folder())
-        zc = embed_files(self.embedder, frame["image"], frame[["gaze_x", "gaze_y"]].to_numpy(np.float32),
-                         cache=self.feature_cache, progress=f"{self.NAME}: corpus embeddings")
+        zc = embed_files(
+            self.embedder,
+            frame["image"],
+            frame[["gaze_x", "gaze_y"]].to_numpy(np.float32),
+            cache=self.feature_cache,
+            progress=f"{self.NAME}: corpus embeddings",
+        )
         self.heads = AttributeHeads(self.C_attr, self.alpha_size, self.seed).fit(
-            zc, frame["shape_family"].astype(str), frame["has_handle"].astype(bool),
-            frame[list(SIZE_COLUMNS)].to_numpy(np.float64))
-        z = embed_files(self.embedder, train.image_paths, train.focus, resolution=train.input_resolution,
-                        cache=self.feature_cache, progress=f"{self.NAME}: train embeddings")
+            zc,
+            frame["shape_family"].astype(str),
+            frame["has_handle"].astype(bool),
+            frame[list(SIZE_COLUMNS)].to_numpy(np.float64),
+        )
+        z = embed_files(
+            self.embedder,
+            train.image_paths,
+            train.focus,
+            resolution=train.input_resolution,
+            cache=self.feature_cache,
+            progress=f"{self.NAME}: train embeddings",
+        )
         self.classifier = make_pipeline(
             StandardScaler(), LogisticRegression(C=self.C_grasp, max_iter=3000, random_state=self.seed)
         ).fit(self._grasp_input(z), np.asarray(train.labels))

@@ -62,8 +62,15 @@ def data_digest(samples) -> str:
 def run_key(model: str, version: str, options: dict, seed: int, train, val, extra: dict | None = None) -> str:
     """The cache key (24 hex digits) of one training run; see the module docstring."""
     kept = {k: v for k, v in sorted(options.items()) if k not in NON_TRAINING_OPTIONS}
-    record = {"model": model, "version": version, "options": kept, "seed": int(seed),
-              "train": data_digest(train), "val": data_digest(val), "extra": extra or {}}
+    record = {
+        "model": model,
+        "version": version,
+        "options": kept,
+        "seed": int(seed),
+        "train": data_digest(train),
+        "val": data_digest(val),
+        "extra": extra or {},
+    }
     text = json.dumps(record, sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:24]
 

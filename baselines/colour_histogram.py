@@ -38,31 +38,47 @@ class ColourHistogramModel(GraspModel):
     #: Metadata of the default configuration (``spbench models list --details`` reads it without
     #: constructing the model); each instance sets its own.
     metadata = ModelMetadata(
-        name="colour-histogram", version="1.0.0", parameters=(3 * 16 + 1) * 13,
-        backbone="colour histograms of the focus crop (no network)", pretraining="none", roles=("edge",),
-        input_resolution=RESOLUTION, uses_focus_point=True, latency_source="measured",
+        name="colour-histogram",
+        version="1.0.0",
+        parameters=(3 * 16 + 1) * 13,
+        backbone="colour histograms of the focus crop (no network)",
+        pretraining="none",
+        roles=("edge",),
+        input_resolution=RESOLUTION,
+        uses_focus_point=True,
+        latency_source="measured",
         vocabulary="learned",
-        description="16-bin RGB histograms of the focus window + logistic regression (the appearance shortcut)")
+        description="16-bin RGB histograms of the focus window + logistic regression (the appearance shortcut)",
+    )
 
-    def __init__(self, bins: int = 16, window: float = 0.25, C: float = 1.0, seed: int = 0,
-                 vocabulary: str | None = None):
+    def __init__(
+        self, bins: int = 16, window: float = 0.25, C: float = 1.0, seed: int = 0, vocabulary: str | None = None
+    ):
         if not 2 <= int(bins) <= 256 or not 0.0 < float(window) <= 1.0 or not float(C) > 0:
             from benchmark.errors import PluginError
 
-            raise PluginError(f"colour-histogram: bins={bins} (expected 2..256), window={window} "
-                              f"(expected a share in (0, 1]), C={C} (expected > 0)")
+            raise PluginError(
+                f"colour-histogram: bins={bins} (expected 2..256), window={window} "
+                f"(expected a share in (0, 1]), C={C} (expected > 0)"
+            )
         self.bins, self.window, self.C, self.seed = int(bins), float(window), float(C), int(seed)
         self.vocabulary, self.n_classes = declared_vocabulary(vocabulary)
         self.whole_image = False
         self.classifier = None
         self.metadata = ModelMetadata(
-            name="colour-histogram", version="1.0.0",
+            name="colour-histogram",
+            version="1.0.0",
             parameters=(3 * self.bins + 1) * self.n_classes,
-            backbone="colour histograms of the focus crop (no network)", pretraining="none",
-            roles=("edge",), input_resolution=RESOLUTION,
-            uses_focus_point=True, latency_source="measured", vocabulary=self.vocabulary,
+            backbone="colour histograms of the focus crop (no network)",
+            pretraining="none",
+            roles=("edge",),
+            input_resolution=RESOLUTION,
+            uses_focus_point=True,
+            latency_source="measured",
+            vocabulary=self.vocabulary,
             description=f"{self.bins}-bin RGB histograms of the focus window + logistic regression "
-                        "(the appearance shortcut)")
+            "(the appearance shortcut)",
+        )
 
     def features(self, images, focus) -> np.ndarray:
         """(B, 3 * bins) float64 histograms of the focus windows (of the whole image for a
@@ -85,7 +101,8 @@ class ColourHistogramModel(GraspModel):
             ys.append(labels)
         x, y = np.concatenate(xs), np.concatenate(ys)
         self.classifier = make_pipeline(
-            StandardScaler(), LogisticRegression(C=self.C, max_iter=3000, random_state=self.seed)).fit(x, y)
+            StandardScaler(), LogisticRegression(C=self.C, max_iter=3000, random_state=self.seed)
+        ).fit(x, y)
         self.n_train_ = len(y)
 
     def predict(self, batch: Batch) -> ModelOutput:

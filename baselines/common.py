@@ -50,7 +50,7 @@ def focus_crop(image: np.ndarray, gaze_xy: Sequence[float], share: float, pad_va
     r0, c0 = max(0, top), max(0, left)
     r1, c1 = min(h, top + side), min(w, left + side)
     if r0 < r1 and c0 < c1:
-        out[r0 - top:r1 - top, c0 - left:c1 - left] = image[r0:r1, c0:c1]
+        out[r0 - top : r1 - top, c0 - left : c1 - left] = image[r0:r1, c0:c1]
     return out
 
 
@@ -67,7 +67,7 @@ def focus_histograms(images, focus: np.ndarray, *, bins: int = 16, share: float 
     for i, img in enumerate(imgs):
         h, w = img.shape[:2]
         top, left, side = focus_window((h, w), focus[i], share)
-        crop = img[max(0, top):min(h, top + side), max(0, left):min(w, left + side)].reshape(-1, 3)
+        crop = img[max(0, top) : min(h, top + side), max(0, left) : min(w, left + side)].reshape(-1, 3)
         if len(crop) == 0:  # gaze outside the image: an empty window, no colour information
             continue
         codes = (crop.astype(np.int64) * bins) // 256 + offsets
@@ -123,8 +123,10 @@ def fit_context(train, declared: str, n_classes: int) -> tuple[int, bool]:
         n_classes = len(extra["vocabulary"]["grasp_types"])
     labels = np.asarray(train.labels)
     if len(labels) and int(labels.max()) >= n_classes:
-        raise InvalidInputError(f"fit received label {int(labels.max())} but the model has {n_classes} classes; "
-                                "pass the run's vocabulary (-o vocabulary=FILE) or let the model learn it")
+        raise InvalidInputError(
+            f"fit received label {int(labels.max())} but the model has {n_classes} classes; "
+            "pass the run's vocabulary (-o vocabulary=FILE) or let the model learn it"
+        )
     return n_classes, extra.get("focus") == "none"
 
 

@@ -41,31 +41,63 @@ class EfficientNetProbe(GraspModel):
     #: Metadata of the default configuration (``spbench models list --details`` reads it without
     #: constructing the model); each instance sets its own.
     metadata = ModelMetadata(
-        name=NAME, version="1.0.0", parameters=(1280 + 1) * 13, roles=("edge",), input_resolution=None,
-        total_parameters=3_371_008 + (1280 + 1) * 13, backbone="timm tf_efficientnet_lite0 (frozen)",
+        name=NAME,
+        version="1.0.0",
+        parameters=(1280 + 1) * 13,
+        roles=("edge",),
+        input_resolution=None,
+        total_parameters=3_371_008 + (1280 + 1) * 13,
+        backbone="timm tf_efficientnet_lite0 (frozen)",
         pretraining=f"ImageNet-1k ({PACKAGE})",
-        uses_focus_point=True, latency_source="measured", vocabulary="learned",
+        uses_focus_point=True,
+        latency_source="measured",
+        vocabulary="learned",
         description="frozen tf_efficientnet_lite0 (3.37 M parameters, ImageNet weights from a local package) "
-                    "on the crop view + logistic regression; parameters counts the trained head")
+        "on the crop view + logistic regression; parameters counts the trained head",
+    )
 
-    def __init__(self, weights: str | None = None, arch: str = DEFAULT_ARCH, view: str = "crop",
-                 crop_share: float = 0.5, image_size: int = 224, C: float = 0.5, seed: int = 0,
-                 threads: int | None = None, batch_size: int = 32, feature_cache: bool | str = True,
-                 vocabulary: str | None = None):
+    def __init__(
+        self,
+        weights: str | None = None,
+        arch: str = DEFAULT_ARCH,
+        view: str = "crop",
+        crop_share: float = 0.5,
+        image_size: int = 224,
+        C: float = 0.5,
+        seed: int = 0,
+        threads: int | None = None,
+        batch_size: int = 32,
+        feature_cache: bool | str = True,
+        vocabulary: str | None = None,
+    ):
         self.vocabulary, self.n_classes = declared_vocabulary(vocabulary)
         self.C, self.seed, self.feature_cache = float(C), int(seed), feature_cache
-        self.embedder = FrozenEmbedder(arch, weights, InputConfig(view, float(crop_share), int(image_size)),
-                                       seed=self.seed, threads=threads, batch_size=batch_size)
+        self.embedder = FrozenEmbedder(
+            arch,
+            weights,
+            InputConfig(view, float(crop_share), int(image_size)),
+            seed=self.seed,
+            threads=threads,
+            batch_size=batch_size,
+        )
         self.classifier = None
         d = self.embedder.feature_dim
         self.metadata = ModelMetadata(
-            name=self.NAME, version="1.0.0", parameters=(d + 1) * self.n_classes, roles=("edge",),
+            name=self.NAME,
+            version="1.0.0",
+            parameters=(d + 1) * self.n_classes,
+            roles=("edge",),
             total_parameters=self.embedder.n_parameters + (d + 1) * self.n_classes,
-            backbone=f"timm {arch} (frozen)", pretraining=pretraining_of(self.embedder.info),
-            input_resolution=None, uses_focus_point=True, latency_source="measured", vocabulary=self.vocabulary,
+            backbone=f"timm {arch} (frozen)",
+            pretraining=pretraining_of(self.embedder.info),
+            input_resolution=None,
+            uses_focus_point=True,
+            latency_source="measured",
+            vocabulary=self.vocabulary,
             description=f"frozen {arch} ({self.embedder.n_parameters / 1e6:.2f} M parameters, "
-                        f"{self.embedder.info['weights']}) on the {view} view + logistic regression; "
-                        "parameters counts the trained head")
+            f"{self.embedder.info['weights']}) on the {view} view + logistic regression; "
+            "parameters counts the trained head",
+        )
 
     def fit(self, train: LabelledSamples, val: LabelledSamples) -> None:
         """Train the logistic regression on ``train``'s embeddings (``val`` is not used)."""
@@ -77,8 +109,14 @@ class EfficientNetProbe(GraspModel):
         self.n_classes, whole = fit_context(train, self.vocabulary, self.n_classes)
         if whole:  # no gaze: the whole image, not a crop around the centre
             self.embedder.use_whole_image()
-        x = embed_files(self.embedder, train.image_paths, train.focus, resolution=train.input_resolution,
-                        cache=self.feature_cache, progress=f"{self.NAME}: train embeddings")
+        x = embed_files(
+            self.embedder,
+            train.image_paths,
+            train.focus,
+            resolution=train.input_resolution,
+            cache=self.feature_cache,
+            progress=f"{self.NAME}: train embeddings",
+        )
         self.classifier = make_pipeline(
             StandardScaler(), LogisticRegression(C=self.C, max_iter=2000, random_state=self.seed)
         ).fit(x, np.asarray(train.labels))
@@ -88,5 +126,4 @@ class EfficientNetProbe(GraspModel):
         z = self.embedder.embed(batch.images, batch.focus)
         if self.classifier is None:
             return ModelOutput(probs=uniform_probs(len(batch), self.n_classes), features=z)
-        return ModelOutput(probs=to_float32_probs(classifier_probs(self.classifier, z, self.n_classes)),
-                           features=z)
+        return ModelOutput(probs=to_float32_probs(classifier_probs(self.classifier, z, self.n_classes)), features=z)

@@ -60,8 +60,10 @@ DEFAULT_CONFIG = "yolov8n.yaml"
 #: batch 64, images at their native resolution), for a GPU.
 #: ``mosaic`` (ultralytics' 4-image mosaic, closed for the last 10 epochs) only pays off over long runs;
 #: ``warmup_epochs`` is shortened so that a short run is not mostly warm-up.
-BUDGETS = {"cpu": {"epochs": 6, "batch": 16, "imgsz": 64, "mosaic": 0.0, "warmup_epochs": 1.0},
-           "paper": {"epochs": 400, "batch": 64, "imgsz": None, "mosaic": 1.0, "warmup_epochs": 3.0}}
+BUDGETS = {
+    "cpu": {"epochs": 6, "batch": 16, "imgsz": 64, "mosaic": 0.0, "warmup_epochs": 1.0},
+    "paper": {"epochs": 400, "batch": 64, "imgsz": None, "mosaic": 1.0, "warmup_epochs": 3.0},
+}
 #: Bumped when training or prediction changes, so cached checkpoints of an older recipe are not reused.
 RECIPE_VERSION = "1"
 
@@ -116,7 +118,7 @@ def letterbox(image: np.ndarray, size: int) -> tuple[np.ndarray, float, tuple[in
     resized = image if (nw, nh) == (w, h) else cv2.resize(image, (nw, nh), interpolation=cv2.INTER_LINEAR)
     left, top = (size - nw) // 2, (size - nh) // 2
     out = np.full((size, size, 3), PAD_VALUE, dtype=np.uint8)
-    out[top:top + nh, left:left + nw] = resized
+    out[top : top + nh, left : left + nw] = resized
     return out, scale, (left, top)
 
 
@@ -149,8 +151,11 @@ def _ultralytics():
         from ultralytics import settings
     except ImportError:
         raise PluginError("grasp-yolo needs ultralytics; install it with `pip install ultralytics`") from None
-    off = {k: False for k in ("sync", "hub", "raytune", "tensorboard", "wandb", "mlflow", "comet", "clearml",
-                              "dvc", "neptune") if k in settings}
+    off = {
+        k: False
+        for k in ("sync", "hub", "raytune", "tensorboard", "wandb", "mlflow", "comet", "clearml", "dvc", "neptune")
+        if k in settings
+    }
     if any(settings.get(k) for k in off):
         settings.update(off)
     return ultralytics
@@ -211,15 +216,39 @@ class GraspYolo(GraspModel):
     FOCUS_STAR = False
     DESCRIPTION = "YOLOv8n detector, grasp types as classes; the gaze selects the box (Grasp-YOLO, §5.1.2)"
     metadata = ModelMetadata(
-        name=NAME, version="1.0.0", parameters=3013367, total_parameters=3013383, backbone="ultralytics yolov8n",
-        pretraining="none", roles=("edge",), input_resolution=None, uses_focus_point=True,
-        latency_source="measured", vocabulary="learned", device="auto", description=DESCRIPTION)
+        name=NAME,
+        version="1.0.0",
+        parameters=3013367,
+        total_parameters=3013383,
+        backbone="ultralytics yolov8n",
+        pretraining="none",
+        roles=("edge",),
+        input_resolution=None,
+        uses_focus_point=True,
+        latency_source="measured",
+        vocabulary="learned",
+        device="auto",
+        description=DESCRIPTION,
+    )
 
-    def __init__(self, config: str = DEFAULT_CONFIG, weights: str | None = None, budget: str = "cpu",
-                 epochs: int | None = None, batch: int | None = None, imgsz: int | None = None,
-                 lr0: float = 1e-3, conf: float = 0.01, iou: float = 0.7, max_det: int = 100, seed: int = 0,
-                 device: str = "cpu", threads: int | None = None, cache: bool = True,
-                 vocabulary: str | None = None):
+    def __init__(
+        self,
+        config: str = DEFAULT_CONFIG,
+        weights: str | None = None,
+        budget: str = "cpu",
+        epochs: int | None = None,
+        batch: int | None = None,
+        imgsz: int | None = None,
+        lr0: float = 1e-3,
+        conf: float = 0.01,
+        iou: float = 0.7,
+        max_det: int = 100,
+        seed: int = 0,
+        device: str = "cpu",
+        threads: int | None = None,
+        cache: bool = True,
+        vocabulary: str | None = None,
+    ):
         _ultralytics()
         import torch
 
@@ -251,8 +280,10 @@ class GraspYolo(GraspModel):
         self.history_: list[dict] = []
         if self.weights is not None:
             if not Path(self.weights).is_file():
-                raise InvalidInputError(f"{self.name}: weights {self.weights} is not a file; pass a local "
-                                        "ultralytics .pt (nothing is downloaded)")
+                raise InvalidInputError(
+                    f"{self.name}: weights {self.weights} is not a file; pass a local "
+                    "ultralytics .pt (nothing is downloaded)"
+                )
             self.yolo = self._load_yolo(self.weights)
             names = tuple(self.net.names[k] for k in sorted(self.net.names))
             # A checkpoint trained for the grasp types predicts as it is (spbench evaluate --no-fit);
@@ -266,8 +297,9 @@ class GraspYolo(GraspModel):
         else:
             from ultralytics import YOLO
 
-            notice(f"{self.NAME}: no weights given (-o weights=PATH.pt); building {self.config} from random "
-                   "initialisation")
+            notice(
+                f"{self.NAME}: no weights given (-o weights=PATH.pt); building {self.config} from random initialisation"
+            )
             self.yolo = self._build(YOLO)
         self._set_metadata()
 
@@ -303,11 +335,20 @@ class GraspYolo(GraspModel):
         arch = Path(self.config).stem if self.weights is None else Path(self.weights).name
         own = self.weights is None or self.weights_trained_here
         self.metadata = ModelMetadata(
-            name=self.NAME, version="1.0.0", parameters=total - frozen, total_parameters=total,
+            name=self.NAME,
+            version="1.0.0",
+            parameters=total - frozen,
+            total_parameters=total,
             backbone=f"ultralytics {arch}" if self.weights is None else f"ultralytics YOLO ({arch})",
-            pretraining="none" if own else f"unknown (local weights {arch})", roles=("edge",),
-            input_resolution=None, uses_focus_point=True, latency_source="measured", vocabulary=self.vocabulary,
-            device="auto", description=self.DESCRIPTION)
+            pretraining="none" if own else f"unknown (local weights {arch})",
+            roles=("edge",),
+            input_resolution=None,
+            uses_focus_point=True,
+            latency_source="measured",
+            vocabulary=self.vocabulary,
+            device="auto",
+            description=self.DESCRIPTION,
+        )
 
     def _load_yolo(self, path: str | Path):
         from ultralytics import YOLO
@@ -383,8 +424,15 @@ class GraspYolo(GraspModel):
             with torch.inference_mode():
                 raw = net(x.to(device, dtype=next(net.parameters()).dtype))
                 y = (raw[0] if isinstance(raw, (tuple, list)) else raw).float()
-                kept, idxs = non_max_suppression(y, conf_thres=self.conf, iou_thres=self.iou, nc=self.n_classes,
-                                                 max_det=self.max_det, agnostic=True, return_idxs=True)
+                kept, idxs = non_max_suppression(
+                    y,
+                    conf_thres=self.conf,
+                    iou_thres=self.iou,
+                    nc=self.n_classes,
+                    max_det=self.max_det,
+                    agnostic=True,
+                    return_idxs=True,
+                )
         finally:
             net.train(was_training)
         for i, (det, idx) in enumerate(zip(kept, idxs)):
@@ -394,7 +442,7 @@ class GraspYolo(GraspModel):
             _, scale, (left, top) = boxed[i]
             point = (focus[i, 0] * w * scale + left, focus[i, 1] * h * scale + top)
             k = select_target(det[:, :4].cpu().numpy(), point)
-            scores = y[i, 4:4 + self.n_classes, idx.view(-1).long()[k]].cpu().numpy()
+            scores = y[i, 4 : 4 + self.n_classes, idx.view(-1).long()[k]].cpu().numpy()
             p = normalised_scores(scores)
             if p is not None:
                 probs[i], no_box[i], raw_scores[i] = p, False, scores
@@ -405,29 +453,52 @@ class GraspYolo(GraspModel):
         box's raw per-class scores (zeros without a box)."""
         if not self.fitted:  # no detector trained or loaded: chance, and no box was looked for
             n = len(batch)
-            return ModelOutput(probs=uniform_probs(n, self.n_classes),
-                               features=np.zeros((n, self.n_classes), np.float32),
-                               flags={"no_box": np.ones(n, dtype=bool)})
+            return ModelOutput(
+                probs=uniform_probs(n, self.n_classes),
+                features=np.zeros((n, self.n_classes), np.float32),
+                flags={"no_box": np.ones(n, dtype=bool)},
+            )
         probs, no_box, raw_scores = self._detect(batch.images, batch.focus)
         return ModelOutput(probs=probs, features=raw_scores, flags={"no_box": no_box})
 
     # ---------------------------------------------------------------- training
     def _options(self) -> dict:
-        return {"config": self.config, "weights": _file_stamp(self.weights) if self.weights else None,
-                "budget": self.budget, **BUDGETS[self.budget], "epochs": self.epochs, "batch": self.batch,
-                "imgsz": self.imgsz, "lr0": self.lr0, "seed": self.seed,
-                # prediction settings pick the best validation epoch, so they shape the checkpoint too
-                "conf": self.conf, "iou": self.iou, "max_det": self.max_det}
+        return {
+            "config": self.config,
+            "weights": _file_stamp(self.weights) if self.weights else None,
+            "budget": self.budget,
+            **BUDGETS[self.budget],
+            "epochs": self.epochs,
+            "batch": self.batch,
+            "imgsz": self.imgsz,
+            "lr0": self.lr0,
+            "seed": self.seed,
+            # prediction settings pick the best validation epoch, so they shape the checkpoint too
+            "conf": self.conf,
+            "iou": self.iou,
+            "max_det": self.max_det,
+        }
 
     def _key(self, train: LabelledSamples, labels: list) -> str:
         import ultralytics
 
-        return checkpoint_key({
-            "model": self.NAME, "version": self.metadata.version, "recipe": RECIPE_VERSION,
-            "ultralytics": ultralytics.__version__, "options": self._options(), "classes": self.class_names,
-            "train": {"ids": list(train.sample_ids), "labels": np.asarray(train.labels).tolist(),
-                      "focus": np.round(np.asarray(train.focus, dtype=np.float64), 6).tolist(),
-                      "images": [_file_stamp(p) for p in train.image_paths], "boxes": labels}})
+        return checkpoint_key(
+            {
+                "model": self.NAME,
+                "version": self.metadata.version,
+                "recipe": RECIPE_VERSION,
+                "ultralytics": ultralytics.__version__,
+                "options": self._options(),
+                "classes": self.class_names,
+                "train": {
+                    "ids": list(train.sample_ids),
+                    "labels": np.asarray(train.labels).tolist(),
+                    "focus": np.round(np.asarray(train.focus, dtype=np.float64), 6).tolist(),
+                    "images": [_file_stamp(p) for p in train.image_paths],
+                    "boxes": labels,
+                },
+            }
+        )
 
     def fit(self, train: LabelledSamples, val: LabelledSamples) -> None:
         """Train the detector on ``train``'s images and seen-type boxes (``train.extra["yolo_labels"]``),
@@ -437,9 +508,11 @@ class GraspYolo(GraspModel):
         extra = train.extra or {}
         labels = extra.get("yolo_labels")
         if labels is None:
-            raise PluginError(f"{self.NAME}: fit got no boxes (train.extra['yolo_labels']); a detector trains on "
-                              "per-object boxes, which the runner takes from the samples' 'objects' column "
-                              "(GraspSynth has it); use a classifier baseline for data without boxes")
+            raise PluginError(
+                f"{self.NAME}: fit got no boxes (train.extra['yolo_labels']); a detector trains on "
+                "per-object boxes, which the runner takes from the samples' 'objects' column "
+                "(GraspSynth has it); use a classifier baseline for data without boxes"
+            )
         if len(labels) != len(train):
             raise PluginError(f"{self.NAME}: {len(labels)} box lists for {len(train)} training samples")
         self.n_classes, _ = fit_context(train, self.vocabulary, self.n_classes)
@@ -498,7 +571,7 @@ class GraspYolo(GraspModel):
             dst = data / "images" / "train" / f"{stem}.png"
             if self.FOCUS_STAR:
                 rgb = np.asarray(Image.open(path).convert("RGB"))
-                Image.fromarray(self._view([rgb], train.focus[i:i + 1])[0]).save(dst)
+                Image.fromarray(self._view([rgb], train.focus[i : i + 1])[0]).save(dst)
             else:
                 shutil.copyfile(path, dst)
             lines = list(labels[i])
@@ -506,8 +579,13 @@ class GraspYolo(GraspModel):
             if i < 8:
                 shutil.copyfile(dst, data / "images" / "val" / f"{stem}.png")
                 shutil.copyfile(data / "labels" / "train" / f"{stem}.txt", data / "labels" / "val" / f"{stem}.txt")
-        spec = {"path": str(data.resolve()), "train": "images/train", "val": "images/val",
-                "nc": self.n_classes, "names": dict(enumerate(self.class_names))}
+        spec = {
+            "path": str(data.resolve()),
+            "train": "images/train",
+            "val": "images/val",
+            "nc": self.n_classes,
+            "names": dict(enumerate(self.class_names)),
+        }
         write_text_atomic(data / "data.yaml", yaml.safe_dump(spec, sort_keys=False))
         return data / "data.yaml"
 
@@ -532,8 +610,10 @@ class GraspYolo(GraspModel):
         last = work / "train" / "weights" / "last.pt"
         progress = json.loads(progress_path.read_text()) if progress_path.is_file() else {"history": []}
         history: list[dict] = progress["history"]
-        best = {"acc": max([r.get("val_accuracy", -1.0) for r in history], default=-1.0),
-                "state": torch.load(best_path, weights_only=True) if best_path.is_file() else None}
+        best = {
+            "acc": max([r.get("val_accuracy", -1.0) for r in history], default=-1.0),
+            "state": torch.load(best_path, weights_only=True) if best_path.is_file() else None,
+        }
         resume = 0 < len(history) < self.epochs and last.is_file()
         finished = len(history) >= self.epochs and last.is_file()
         if resume or finished:
@@ -546,8 +626,9 @@ class GraspYolo(GraspModel):
             from benchmark.runner import load_images
 
             val_images = (load_images(val.image_paths, None), np.asarray(val.focus), np.asarray(val.labels))
-        bar = tqdm(total=self.epochs, initial=len(history), desc=f"{self.NAME} fit", unit="epoch", disable=quiet(),
-                   leave=False)
+        bar = tqdm(
+            total=self.epochs, initial=len(history), desc=f"{self.NAME} fit", unit="epoch", disable=quiet(), leave=False
+        )
 
         def on_fit_epoch_end(trainer):
             epoch = int(trainer.epoch) + 1
@@ -566,8 +647,11 @@ class GraspYolo(GraspModel):
                 row["val_no_box_share"] = float(no_box.mean())
             if row.get("val_accuracy", float(epoch)) > best["acc"]:  # strict: the earliest best epoch wins ties
                 best["acc"] = row.get("val_accuracy", float(epoch))
-                best["state"] = {k: v.detach().float().cpu().clone() for k, v in net.state_dict().items()} \
-                    if val_images is not None else None
+                best["state"] = (
+                    {k: v.detach().float().cpu().clone() for k, v in net.state_dict().items()}
+                    if val_images is not None
+                    else None
+                )
                 if best["state"] is not None:
                     with atomic_path(best_path, suffix=".pt") as tmp:
                         torch.save(best["state"], tmp)
@@ -585,15 +669,39 @@ class GraspYolo(GraspModel):
                 else:
                     yolo = YOLO(self.weights, task="detect") if self.weights else YOLO(self.config)
                 yolo.add_callback("on_fit_epoch_end", on_fit_epoch_end)
-                args = {} if resume else dict(
-                    data=str(data_yaml), epochs=self.epochs, batch=self.batch, imgsz=size, seed=self.seed,
-                    deterministic=True, amp=cuda, plots=False, val=False, optimizer="Adam", lr0=self.lr0, cos_lr=True,
-                    mosaic=BUDGETS[self.budget]["mosaic"], close_mosaic=10,
-                    warmup_epochs=BUDGETS[self.budget]["warmup_epochs"], project=str(work), name="train",
-                    exist_ok=True, save_period=-1)
+                args = (
+                    {}
+                    if resume
+                    else dict(
+                        data=str(data_yaml),
+                        epochs=self.epochs,
+                        batch=self.batch,
+                        imgsz=size,
+                        seed=self.seed,
+                        deterministic=True,
+                        amp=cuda,
+                        plots=False,
+                        val=False,
+                        optimizer="Adam",
+                        lr0=self.lr0,
+                        cos_lr=True,
+                        mosaic=BUDGETS[self.budget]["mosaic"],
+                        close_mosaic=10,
+                        warmup_epochs=BUDGETS[self.budget]["warmup_epochs"],
+                        project=str(work),
+                        name="train",
+                        exist_ok=True,
+                        save_period=-1,
+                    )
+                )
                 with _offline_trainer(amp_ok=cuda):
-                    yolo.train(resume=resume, device=self.device.split(":", 1)[1] if cuda else "cpu",
-                               workers=4 if cuda else 0, verbose=False, **args)
+                    yolo.train(
+                        resume=resume,
+                        device=self.device.split(":", 1)[1] if cuda else "cpu",
+                        workers=4 if cuda else 0,
+                        verbose=False,
+                        **args,
+                    )
                 last = Path(yolo.trainer.last)
         finally:
             bar.close()
@@ -612,9 +720,18 @@ class GraspYolo(GraspModel):
         ckpt.parent.mkdir(parents=True, exist_ok=True)
         with atomic_path(ckpt, suffix=".pt") as tmp:
             self.yolo.save(str(tmp))
-        write_json_atomic(ckpt.with_suffix(".json"), {
-            "model": self.NAME, "classes": list(self.class_names), "prior": self.prior.tolist(),
-            "imgsz": size, "options": self._options(), "n_train": len(train), "history": self.history_})
+        write_json_atomic(
+            ckpt.with_suffix(".json"),
+            {
+                "model": self.NAME,
+                "classes": list(self.class_names),
+                "prior": self.prior.tolist(),
+                "imgsz": size,
+                "options": self._options(),
+                "n_train": len(train),
+                "history": self.history_,
+            },
+        )
         if self.history_:
             import pandas as pd
 
@@ -629,8 +746,7 @@ class GraspYoloPlus(GraspYolo):
 
     NAME = "grasp-yolo-plus"
     FOCUS_STAR = True
-    DESCRIPTION = ("Grasp-YOLO+: YOLOv8n detector on images with the green focus star drawn in; the gaze "
-                   "selects the box")
+    DESCRIPTION = "Grasp-YOLO+: YOLOv8n detector on images with the green focus star drawn in; the gaze selects the box"
     metadata = GraspYolo.metadata.model_copy(update={"name": NAME, "description": DESCRIPTION})
 
 
@@ -652,8 +768,9 @@ def _plot_history(history: list[dict], target: Path, *, title: str) -> None:
     ax.set_ylabel("training loss")
     if all("val_accuracy" in row for row in history):
         acc = ax.twinx()
-        acc.plot(epochs, [row["val_accuracy"] for row in history], color="black", marker="o",
-                 label="validation accuracy")
+        acc.plot(
+            epochs, [row["val_accuracy"] for row in history], color="black", marker="o", label="validation accuracy"
+        )
         acc.set_ylabel("validation grasp accuracy")
         acc.set_ylim(0, 1)
         acc.legend(loc="upper right", fontsize=8)

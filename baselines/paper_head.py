@@ -23,9 +23,13 @@ class PaperHead(nn.Module):
         super().__init__()
         if not 0.0 <= float(dropout) < 1.0:
             raise ValueError(f"dropout {dropout}; expected 0 <= dropout < 1")
-        self.net = nn.Sequential(nn.Dropout(float(dropout)), nn.Linear(int(in_features), int(hidden)),
-                                 nn.ReLU(inplace=True), nn.Dropout(float(dropout)),
-                                 nn.Linear(int(hidden), int(n_classes)))
+        self.net = nn.Sequential(
+            nn.Dropout(float(dropout)),
+            nn.Linear(int(in_features), int(hidden)),
+            nn.ReLU(inplace=True),
+            nn.Dropout(float(dropout)),
+            nn.Linear(int(hidden), int(n_classes)),
+        )
 
     def forward(self, z):
         return self.net(z)

@@ -60,8 +60,10 @@ def local_file(weights, *, what: str) -> Path:
     """``weights`` as an existing local file, or a PluginError saying nothing is ever downloaded."""
     path = Path(str(weights)).expanduser()
     if not path.is_file():
-        raise PluginError(f"{what}: weights={weights!r} is not a local file; spbench never downloads weights at run "
-                          "time: download the checkpoint yourself and pass its path (-o weights=PATH)")
+        raise PluginError(
+            f"{what}: weights={weights!r} is not a local file; spbench never downloads weights at run "
+            "time: download the checkpoint yourself and pass its path (-o weights=PATH)"
+        )
     return path
 
 
@@ -76,8 +78,10 @@ def read_checkpoint(path) -> dict:
     except Exception as exc:  # noqa: BLE001 (any reader failure becomes one clear message)
         raise PluginError(f"{path}: cannot read a checkpoint ({type(exc).__name__}: {exc})") from None
     if not isinstance(ckpt, dict) or ckpt.get("format") != CHECKPOINT_FORMAT:
-        raise PluginError(f"{path}: not a paper-baseline checkpoint (format {CHECKPOINT_FORMAT!r}); "
-                          "for backbone weights use -o weights=PATH instead")
+        raise PluginError(
+            f"{path}: not a paper-baseline checkpoint (format {CHECKPOINT_FORMAT!r}); "
+            "for backbone weights use -o weights=PATH instead"
+        )
     return ckpt
 
 
@@ -101,30 +105,62 @@ class PaperModel(GraspModel):
     #: Architecture options (they decide the network's shape; a checkpoint records them).
     ARCH_OPTIONS: tuple = ()
 
-    def __init__(self, *, budget: str = "cpu", weights: str | None = None, image_size: int | None = None,
-                 epochs: int | None = None, batch_size: int | None = None, lr: float | None = None,
-                 dropout: float | None = None, label_smoothing: float | None = None, hue: float | None = None,
-                 crop_min: float | None = None, weight_decay: float | None = None, seed: int = 0,
-                 threads: int | None = None, device: str = "cpu", amp: bool = True, cache=True,
-                 checkpoint: str | None = None, save: str | None = None, vocabulary: str | None = None,
-                 **arch):
+    def __init__(
+        self,
+        *,
+        budget: str = "cpu",
+        weights: str | None = None,
+        image_size: int | None = None,
+        epochs: int | None = None,
+        batch_size: int | None = None,
+        lr: float | None = None,
+        dropout: float | None = None,
+        label_smoothing: float | None = None,
+        hue: float | None = None,
+        crop_min: float | None = None,
+        weight_decay: float | None = None,
+        seed: int = 0,
+        threads: int | None = None,
+        device: str = "cpu",
+        amp: bool = True,
+        cache=True,
+        checkpoint: str | None = None,
+        save: str | None = None,
+        vocabulary: str | None = None,
+        **arch,
+    ):
         torch = _require_torch()
         if budget not in BUDGETS:
             raise PluginError(f"{self.NAME}: budget={budget!r}; expected one of {', '.join(BUDGETS)}")
         if threads is not None:
             torch.set_num_threads(int(threads))
         self.vocabulary, self.n_classes = declared_vocabulary(vocabulary)
-        given = {"image_size": image_size, "epochs": epochs, "batch_size": batch_size, "lr": lr, "dropout": dropout,
-                 "label_smoothing": label_smoothing, "hue": hue, "crop_min": crop_min, "weight_decay": weight_decay,
-                 **arch}
+        given = {
+            "image_size": image_size,
+            "epochs": epochs,
+            "batch_size": batch_size,
+            "lr": lr,
+            "dropout": dropout,
+            "label_smoothing": label_smoothing,
+            "hue": hue,
+            "crop_min": crop_min,
+            "weight_decay": weight_decay,
+            **arch,
+        }
         self.checkpoint_data = read_checkpoint(checkpoint) if checkpoint is not None else None
         if self.checkpoint_data is not None:
             self._adopt_checkpoint_options(given, checkpoint)
         resolved = {**RECIPE_DEFAULTS, **self.DEFAULTS[budget]}
         self.options = {k: (v if v is not None else resolved.get(k)) for k, v in given.items()}
         self.options.update({k: v for k, v in resolved.items() if k not in self.options})
-        self.options.update({"budget": budget, "weights": None if weights is None else str(weights),
-                             "seed": int(seed), "star": self.STAR})
+        self.options.update(
+            {
+                "budget": budget,
+                "weights": None if weights is None else str(weights),
+                "seed": int(seed),
+                "star": self.STAR,
+            }
+        )
         self.seed, self.device, self.amp = int(seed), str(device), bool(amp)
         self.cache, self.save, self.checkpoint_path = cache, save, checkpoint
         self._announce = True  # the random-init notice: once, at construction
@@ -150,13 +186,17 @@ class PaperModel(GraspModel):
     def _adopt_checkpoint_options(self, given: dict, path) -> None:
         ckpt = self.checkpoint_data
         if ckpt.get("model") != self.NAME:
-            raise PluginError(f"{path}: a checkpoint of {ckpt.get('model')!r}, not {self.NAME!r}; "
-                              f"evaluate it with `spbench evaluate {ckpt.get('model')} -o checkpoint={path}`")
+            raise PluginError(
+                f"{path}: a checkpoint of {ckpt.get('model')!r}, not {self.NAME!r}; "
+                f"evaluate it with `spbench evaluate {ckpt.get('model')} -o checkpoint={path}`"
+            )
         for key in ("image_size", *self.ARCH_OPTIONS):
             stored = ckpt["options"].get(key)
             if given.get(key) is not None and given[key] != stored:
-                raise PluginError(f"{path}: trained with {key}={stored!r}, but {key}={given[key]!r} was given; "
-                                  f"drop -o {key}=... (the checkpoint decides it)")
+                raise PluginError(
+                    f"{path}: trained with {key}={stored!r}, but {key}={given[key]!r} was given; "
+                    f"drop -o {key}=... (the checkpoint decides it)"
+                )
             given[key] = stored
 
     def _build_net(self, n_classes: int, *, load_weights: bool):
@@ -172,11 +212,19 @@ class PaperModel(GraspModel):
         info = self.backbone_info
         view = "whole image with the green focus star" if self.STAR else "whole image, no focus point"
         return ModelMetadata(
-            name=self.NAME, version=self.VERSION, parameters=trainable, roles=("edge",), input_resolution=None,
-            uses_focus_point=self.STAR, latency_source="measured", vocabulary=self.vocabulary, device="auto",
+            name=self.NAME,
+            version=self.VERSION,
+            parameters=trainable,
+            roles=("edge",),
+            input_resolution=None,
+            uses_focus_point=self.STAR,
+            latency_source="measured",
+            vocabulary=self.vocabulary,
+            device="auto",
             description=f"{self.DISPLAY}: {self.LIBRARY} {info['backbone']} ({info['pretraining']}) + paper head "
-                        f"{self.feature_dim}->256->K; {view}; {self.image_size} px; {total} parameters, "
-                        f"{trainable} trainable")
+            f"{self.feature_dim}->256->K; {view}; {self.image_size} px; {total} parameters, "
+            f"{trainable} trainable",
+        )
 
     # ----------------------------------------------------------------- inputs
 
@@ -187,8 +235,10 @@ class PaperModel(GraspModel):
         from benchmark.data.focus import draw_focus
 
         focus = np.asarray(focus, dtype=np.float64)
-        return [draw_focus(np.ascontiguousarray(img, dtype=np.uint8), (focus[i, 0], focus[i, 1]))
-                for i, img in enumerate(imgs)]
+        return [
+            draw_focus(np.ascontiguousarray(img, dtype=np.uint8), (focus[i, 0], focus[i, 1]))
+            for i, img in enumerate(imgs)
+        ]
 
     def _uint8(self, images, focus):
         from baselines.training import stack_uint8
@@ -216,9 +266,15 @@ class PaperModel(GraspModel):
         from baselines.training import Recipe
 
         o = self.options
-        return Recipe(epochs=int(o["epochs"]), batch_size=int(o["batch_size"]), lr=float(o["lr"]),
-                      weight_decay=float(o["weight_decay"]), label_smoothing=float(o["label_smoothing"]),
-                      crop_min=float(o["crop_min"]), hue=float(o["hue"]))
+        return Recipe(
+            epochs=int(o["epochs"]),
+            batch_size=int(o["batch_size"]),
+            lr=float(o["lr"]),
+            weight_decay=float(o["weight_decay"]),
+            label_smoothing=float(o["label_smoothing"]),
+            crop_min=float(o["crop_min"]),
+            hue=float(o["hue"]),
+        )
 
     # ----------------------------------------------------------------- fit
 
@@ -239,9 +295,20 @@ class PaperModel(GraspModel):
         if self.cache is False or str(self.cache).lower() in ("false", "0", "no"):
             folder, temporary = Path(tempfile.mkdtemp(prefix=f"{self.NAME}-train-")), True
         else:
-            key = checkpoints.run_key(self.NAME, self.VERSION, self.options, self.seed, train, val,
-                                      extra={"n_classes": self.n_classes, "grasp_types": grasp_types,
-                                             "star": self.use_star, "weights_sha256": self._weights_digest()})
+            key = checkpoints.run_key(
+                self.NAME,
+                self.VERSION,
+                self.options,
+                self.seed,
+                train,
+                val,
+                extra={
+                    "n_classes": self.n_classes,
+                    "grasp_types": grasp_types,
+                    "star": self.use_star,
+                    "weights_sha256": self._weights_digest(),
+                },
+            )
             root = None if self.cache is True or str(self.cache).lower() == "true" else self.cache
             folder, temporary = checkpoints.entry_dir(self.NAME, key, root), False
         try:
@@ -260,8 +327,10 @@ class PaperModel(GraspModel):
 
                     with atomic_path(Path(str(self.save)).expanduser()) as tmp:
                         shutil.copyfile(model_file, tmp)
-                    notice(f"{self.NAME}: trained model written to {self.save} (evaluate it with "
-                           f"-o checkpoint={self.save})")
+                    notice(
+                        f"{self.NAME}: trained model written to {self.save} (evaluate it with "
+                        f"-o checkpoint={self.save})"
+                    )
         finally:
             if temporary:
                 shutil.rmtree(folder, ignore_errors=True)
@@ -281,13 +350,34 @@ class PaperModel(GraspModel):
 
         x, y = self._load(train)
         xv, yv = self._load(val) if len(val) else (None, None)
-        result = train_classifier(self.net, x, y, xv, yv, recipe=self._recipe(), seed=self.seed,
-                                  prepare=self._prepare, folder=folder, device=self.device, amp=self.amp,
-                                  desc=f"{self.NAME}: training", after_epoch=getattr(self, "_after_epoch", None))
+        result = train_classifier(
+            self.net,
+            x,
+            y,
+            xv,
+            yv,
+            recipe=self._recipe(),
+            seed=self.seed,
+            prepare=self._prepare,
+            folder=folder,
+            device=self.device,
+            amp=self.amp,
+            desc=f"{self.NAME}: training",
+            after_epoch=getattr(self, "_after_epoch", None),
+        )
         self.history_, self.best_epoch_, self.resumed_from_ = result.history, result.best_epoch, result.resumed_from
-        ckpt = {"format": CHECKPOINT_FORMAT, "model": self.NAME, "version": self.VERSION, "options": self.options,
-                "n_classes": self.n_classes, "grasp_types": grasp_types, "star": self.use_star,
-                "state_dict": result.state_dict, "history": result.history, "best_epoch": result.best_epoch}
+        ckpt = {
+            "format": CHECKPOINT_FORMAT,
+            "model": self.NAME,
+            "version": self.VERSION,
+            "options": self.options,
+            "n_classes": self.n_classes,
+            "grasp_types": grasp_types,
+            "star": self.use_star,
+            "state_dict": result.state_dict,
+            "history": result.history,
+            "best_epoch": result.best_epoch,
+        }
         import io
 
         from benchmark.io import write_bytes_atomic, write_json_atomic
@@ -302,8 +392,10 @@ class PaperModel(GraspModel):
         if ckpt.get("model") != self.NAME:
             raise PluginError(f"{source}: a checkpoint of {ckpt.get('model')!r}, not {self.NAME!r}")
         if grasp_types and ckpt.get("grasp_types") and list(ckpt["grasp_types"]) != grasp_types:
-            raise PluginError(f"{source}: trained on the vocabulary {ckpt['grasp_types']}, but this run's is "
-                              f"{grasp_types}; evaluate it on data with the same vocabulary")
+            raise PluginError(
+                f"{source}: trained on the vocabulary {ckpt['grasp_types']}, but this run's is "
+                f"{grasp_types}; evaluate it on data with the same vocabulary"
+            )
         if int(ckpt["n_classes"]) != self.n_classes:
             raise PluginError(f"{source}: {ckpt['n_classes']} classes, but this run has {self.n_classes}")
         self.use_star = bool(ckpt.get("star", self.STAR)) if self.STAR else False
@@ -345,15 +437,29 @@ class GraspViT(PaperModel):
 
     NAME, DISPLAY, STAR, LIBRARY = "grasp-vit", "Grasp-ViT", False, "timm"
     ARCH_OPTIONS = ("arch", "depth", "width")
-    DEFAULTS = {"cpu": {"image_size": 64, "epochs": 20, "batch_size": 64, "lr": 1e-3, "arch": "vit_tiny_patch16_224",
-                        "depth": 4},
-                "paper": {"image_size": 224, "epochs": 400, "batch_size": 64, "lr": 1e-4,
-                          "arch": "vit_base_patch16_224"}}
+    DEFAULTS = {
+        "cpu": {
+            "image_size": 64,
+            "epochs": 20,
+            "batch_size": 64,
+            "lr": 1e-3,
+            "arch": "vit_tiny_patch16_224",
+            "depth": 4,
+        },
+        "paper": {"image_size": 224, "epochs": 400, "batch_size": 64, "lr": 1e-4, "arch": "vit_base_patch16_224"},
+    }
     metadata = ModelMetadata(
-        name=NAME, version="1.0.0", parameters=1_983_693, roles=("edge",), uses_focus_point=False,
-        latency_source="measured", vocabulary="learned", device="auto",
+        name=NAME,
+        version="1.0.0",
+        parameters=1_983_693,
+        roles=("edge",),
+        uses_focus_point=False,
+        latency_source="measured",
+        vocabulary="learned",
+        device="auto",
         description="Grasp-ViT: timm vit_tiny_patch16_224, depth 4 (random init unless -o weights=PATH) + paper head "
-                    "192->256->K; whole image, no focus point; 64 px")
+        "192->256->K; whole image, no focus point; 64 px",
+    )
 
     def __init__(self, arch: str | None = None, depth: int | None = None, width: int | None = None, **options):
         if arch is not None and arch != self.DEFAULTS.get(options.get("budget", "cpu"), {}).get("arch"):
@@ -378,15 +484,15 @@ class GraspViT(PaperModel):
             else:
                 path = local_file(weights, what=self.NAME)
                 self._check_timm_keys(arch, kwargs, path)
-                model = timm.create_model(arch, pretrained=True, pretrained_cfg_overlay={"file": str(path)},
-                                          **kwargs)
+                model = timm.create_model(arch, pretrained=True, pretrained_cfg_overlay={"file": str(path)}, **kwargs)
         except PluginError:
             raise
         except Exception as exc:  # noqa: BLE001 (timm raises many types)
             raise PluginError(f"{self.NAME}: timm cannot build {arch!r} ({type(exc).__name__}: {exc})") from None
         if load_weights and weights is None and self._announce:
-            notice(f"{self.NAME}: no -o weights=PATH (a timm {arch} checkpoint) given; starting from random "
-                   "initialisation")
+            notice(
+                f"{self.NAME}: no -o weights=PATH (a timm {arch} checkpoint) given; starting from random initialisation"
+            )
         cfg = getattr(model, "pretrained_cfg", {}) or {}
         info = {"backbone": arch, "pretraining": f"weights {weights}" if weights else "random init"}
         return model, int(model.num_features), cfg.get("mean", (0.5,) * 3), cfg.get("std", (0.5,) * 3), info
@@ -405,9 +511,11 @@ class GraspViT(PaperModel):
         if extra or missing:
             from benchmark.errors import describe_ids
 
-            raise PluginError(f"{path}: not a timm state dict of {arch!r} with these options (missing "
-                              f"{describe_ids(sorted(missing))}; unexpected {describe_ids(sorted(extra))}); save one "
-                              f"with torch.save(timm.create_model({arch!r}).state_dict(), PATH)")
+            raise PluginError(
+                f"{path}: not a timm state dict of {arch!r} with these options (missing "
+                f"{describe_ids(sorted(missing))}; unexpected {describe_ids(sorted(extra))}); save one "
+                f"with torch.save(timm.create_model({arch!r}).state_dict(), PATH)"
+            )
 
 
 class GraspViTPlus(GraspViT):
@@ -415,10 +523,17 @@ class GraspViTPlus(GraspViT):
 
     NAME, DISPLAY, STAR = "grasp-vit-plus", "Grasp-ViT+", True
     metadata = ModelMetadata(
-        name=NAME, version="1.0.0", parameters=GraspViT.metadata.parameters, roles=("edge",), uses_focus_point=True,
-        latency_source="measured", vocabulary="learned", device="auto",
+        name=NAME,
+        version="1.0.0",
+        parameters=GraspViT.metadata.parameters,
+        roles=("edge",),
+        uses_focus_point=True,
+        latency_source="measured",
+        vocabulary="learned",
+        device="auto",
         description="Grasp-ViT+: timm vit_tiny_patch16_224, depth 4 (random init unless -o weights=PATH) + paper head "
-                    "192->256->K; whole image with the green focus star; 64 px")
+        "192->256->K; whole image with the green focus star; 64 px",
+    )
 
 
 # --------------------------------------------------------------------------- Grasp-CLIP
@@ -438,21 +553,44 @@ class GraspCLIP(PaperModel):
 
     NAME, DISPLAY, STAR, LIBRARY = "grasp-clip", "Grasp-CLIP", False, "open_clip"
     ARCH_OPTIONS = ("model", "model_config", "vision_layers", "vision_width")
-    DEFAULTS = {"cpu": {"image_size": 64, "epochs": 20, "batch_size": 64, "lr": 1e-3, "model": "ViT-S-16",
-                        "vision_layers": 4, "vision_width": 192},
-                "paper": {"image_size": 224, "epochs": 400, "batch_size": 64, "lr": 1e-5, "model": "ViT-L-14"}}
+    DEFAULTS = {
+        "cpu": {
+            "image_size": 64,
+            "epochs": 20,
+            "batch_size": 64,
+            "lr": 1e-3,
+            "model": "ViT-S-16",
+            "vision_layers": 4,
+            "vision_width": 192,
+        },
+        "paper": {"image_size": 224, "epochs": 400, "batch_size": 64, "lr": 1e-5, "model": "ViT-L-14"},
+    }
     metadata = ModelMetadata(
-        name=NAME, version="1.0.0", parameters=2_106_765, roles=("edge",), uses_focus_point=False,
-        latency_source="measured", vocabulary="learned", device="auto",
+        name=NAME,
+        version="1.0.0",
+        parameters=2_106_765,
+        roles=("edge",),
+        uses_focus_point=False,
+        latency_source="measured",
+        vocabulary="learned",
+        device="auto",
         description="Grasp-CLIP: open_clip ViT-S-16 vision tower, 4 layers x 192 (random init unless "
-                    "-o weights=PATH) + paper head 384->256->K; whole image, no focus point; 64 px")
+        "-o weights=PATH) + paper head 384->256->K; whole image, no focus point; 64 px",
+    )
 
-    def __init__(self, model: str | None = None, model_config: str | None = None, vision_layers: int | None = None,
-                 vision_width: int | None = None, **options):
+    def __init__(
+        self,
+        model: str | None = None,
+        model_config: str | None = None,
+        vision_layers: int | None = None,
+        vision_width: int | None = None,
+        **options,
+    ):
         if model is not None and model != self.DEFAULTS.get(options.get("budget", "cpu"), {}).get("model"):
             vision_layers, vision_width = vision_layers or 0, vision_width or 0  # another config: as it is (0)
-        super().__init__(model=model, model_config=model_config, vision_layers=vision_layers,
-                         vision_width=vision_width, **options)
+        super().__init__(
+            model=model, model_config=model_config, vision_layers=vision_layers, vision_width=vision_width, **options
+        )
 
     def build_backbone(self, load_weights: bool):
         import open_clip
@@ -460,8 +598,10 @@ class GraspCLIP(PaperModel):
         o = self.options
         name = str(o["model"])
         if ":" in name:
-            raise PluginError(f"{self.NAME}: model={name!r} names a hub or directory schema; spbench never downloads "
-                              "models: pass a config name (open_clip.list_models()) and -o weights=PATH")
+            raise PluginError(
+                f"{self.NAME}: model={name!r} names a hub or directory schema; spbench never downloads "
+                "models: pass a config name (open_clip.list_models()) and -o weights=PATH"
+            )
         if o.get("model_config"):
             config_path = Path(str(o["model_config"])).expanduser()
             if not config_path.is_file():
@@ -469,8 +609,10 @@ class GraspCLIP(PaperModel):
             open_clip.add_model_config(config_path)
         base = open_clip.get_model_config(name)
         if base is None:
-            raise PluginError(f"{self.NAME}: open_clip has no model config {name!r}; see open_clip.list_models() "
-                              "or pass -o model_config=FILE.json")
+            raise PluginError(
+                f"{self.NAME}: open_clip has no model config {name!r}; see open_clip.list_models() "
+                "or pass -o model_config=FILE.json"
+            )
         weights = o.get("weights") if load_weights else None
         kwargs = {}
         vision = dict(base["vision_cfg"])
@@ -483,18 +625,33 @@ class GraspCLIP(PaperModel):
             vision["image_size"] = self.image_size  # an explicit vision_cfg replaces what force_image_size set
             kwargs["vision_cfg"] = vision
         if weights is None:  # the text tower is discarded: build it as small as possible
-            kwargs["text_cfg"] = {**base.get("text_cfg", {}), "layers": 1, "width": 64, "heads": 1,
-                                  "vocab_size": 16, "context_length": 4}
+            kwargs["text_cfg"] = {
+                **base.get("text_cfg", {}),
+                "layers": 1,
+                "width": 64,
+                "heads": 1,
+                "vocab_size": 16,
+                "context_length": 4,
+            }
         pretrained = None if weights is None else str(local_file(weights, what=self.NAME))
         try:
-            clip = open_clip.create_model(name, pretrained=pretrained, force_image_size=self.image_size,
-                                          require_pretrained=pretrained is not None, **kwargs)
+            clip = open_clip.create_model(
+                name,
+                pretrained=pretrained,
+                force_image_size=self.image_size,
+                require_pretrained=pretrained is not None,
+                **kwargs,
+            )
         except Exception as exc:  # noqa: BLE001 (open_clip raises many types)
-            raise PluginError(f"{self.NAME}: open_clip cannot build {name!r} from {pretrained or 'random init'} "
-                              f"({type(exc).__name__}: {exc})") from None
+            raise PluginError(
+                f"{self.NAME}: open_clip cannot build {name!r} from {pretrained or 'random init'} "
+                f"({type(exc).__name__}: {exc})"
+            ) from None
         if load_weights and weights is None and self._announce:
-            notice(f"{self.NAME}: no -o weights=PATH (a local open_clip {name} checkpoint) given; starting from "
-                   "random initialisation")
+            notice(
+                f"{self.NAME}: no -o weights=PATH (a local open_clip {name} checkpoint) given; starting from "
+                "random initialisation"
+            )
         visual = clip.visual
         mean = getattr(visual, "image_mean", None) or open_clip.OPENAI_DATASET_MEAN
         std = getattr(visual, "image_std", None) or open_clip.OPENAI_DATASET_STD
@@ -507,10 +664,17 @@ class GraspCLIPPlus(GraspCLIP):
 
     NAME, DISPLAY, STAR = "grasp-clip-plus", "Grasp-CLIP+", True
     metadata = ModelMetadata(
-        name=NAME, version="1.0.0", parameters=GraspCLIP.metadata.parameters, roles=("edge",), uses_focus_point=True,
-        latency_source="measured", vocabulary="learned", device="auto",
+        name=NAME,
+        version="1.0.0",
+        parameters=GraspCLIP.metadata.parameters,
+        roles=("edge",),
+        uses_focus_point=True,
+        latency_source="measured",
+        vocabulary="learned",
+        device="auto",
         description="Grasp-CLIP+: open_clip ViT-S-16 vision tower, 4 layers x 192 (random init unless "
-                    "-o weights=PATH) + paper head 384->256->K; whole image with the green focus star; 64 px")
+        "-o weights=PATH) + paper head 384->256->K; whole image with the green focus star; 64 px",
+    )
 
 
 # --------------------------------------------------------------------------- Grasp-EffNet
@@ -525,14 +689,22 @@ class GraspEffNet(PaperModel):
 
     NAME, DISPLAY, STAR, LIBRARY = "grasp-effnet", "Grasp-EffNet", False, "timm"
     ARCH_OPTIONS = ("arch",)
-    DEFAULTS = {"cpu": {"image_size": 64, "epochs": 6, "batch_size": 64, "lr": 1e-3, "arch": "tf_efficientnet_lite0"},
-                "paper": {"image_size": 224, "epochs": 400, "batch_size": 64, "lr": 1e-4,
-                          "arch": "tf_efficientnet_lite0"}}
+    DEFAULTS = {
+        "cpu": {"image_size": 64, "epochs": 6, "batch_size": 64, "lr": 1e-3, "arch": "tf_efficientnet_lite0"},
+        "paper": {"image_size": 224, "epochs": 400, "batch_size": 64, "lr": 1e-4, "arch": "tf_efficientnet_lite0"},
+    }
     metadata = ModelMetadata(
-        name=NAME, version="1.0.0", parameters=3_702_285, roles=("edge",), uses_focus_point=False,
-        latency_source="measured", vocabulary="learned", device="auto",
+        name=NAME,
+        version="1.0.0",
+        parameters=3_702_285,
+        roles=("edge",),
+        uses_focus_point=False,
+        latency_source="measured",
+        vocabulary="learned",
+        device="auto",
         description="Grasp-EffNet: timm tf_efficientnet_lite0 (ImageNet weights from a local package) + paper head "
-                    "1280->256->K, fine-tuned end to end; whole image, no focus point; 64 px")
+        "1280->256->K, fine-tuned end to end; whole image, no focus point; 64 px",
+    )
 
     def __init__(self, arch: str | None = None, **options):
         super().__init__(arch=arch, **options)
@@ -558,7 +730,14 @@ class GraspEffNetPlus(GraspEffNet):
 
     NAME, DISPLAY, STAR = "grasp-effnet-plus", "Grasp-EffNet+", True
     metadata = ModelMetadata(
-        name=NAME, version="1.0.0", parameters=GraspEffNet.metadata.parameters, roles=("edge",),
-        uses_focus_point=True, latency_source="measured", vocabulary="learned", device="auto",
+        name=NAME,
+        version="1.0.0",
+        parameters=GraspEffNet.metadata.parameters,
+        roles=("edge",),
+        uses_focus_point=True,
+        latency_source="measured",
+        vocabulary="learned",
+        device="auto",
         description="Grasp-EffNet+: timm tf_efficientnet_lite0 (ImageNet weights from a local package) + paper "
-                    "head 1280->256->K, fine-tuned end to end; whole image with the green focus star; 64 px")
+        "head 1280->256->K, fine-tuned end to end; whole image with the green focus star; 64 px",
+    )

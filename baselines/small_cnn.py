@@ -29,12 +29,24 @@ def _build(n_classes: int, width: int):
     from torch import nn
 
     def block(c_in, c_out):
-        return [nn.Conv2d(c_in, c_out, 3, padding=1, bias=False), nn.BatchNorm2d(c_out), nn.ReLU(inplace=True),
-                nn.MaxPool2d(2)]
+        return [
+            nn.Conv2d(c_in, c_out, 3, padding=1, bias=False),
+            nn.BatchNorm2d(c_out),
+            nn.ReLU(inplace=True),
+            nn.MaxPool2d(2),
+        ]
 
     w = int(width)
-    return nn.Sequential(*block(3, w), *block(w, 2 * w), *block(2 * w, 4 * w), *block(4 * w, 4 * w),
-                         nn.AdaptiveAvgPool2d(1), nn.Flatten(), nn.Dropout(0.2), nn.Linear(4 * w, n_classes))
+    return nn.Sequential(
+        *block(3, w),
+        *block(w, 2 * w),
+        *block(2 * w, 4 * w),
+        *block(4 * w, 4 * w),
+        nn.AdaptiveAvgPool2d(1),
+        nn.Flatten(),
+        nn.Dropout(0.2),
+        nn.Linear(4 * w, n_classes),
+    )
 
 
 class SmallCNN(GraspModel):
@@ -49,14 +61,32 @@ class SmallCNN(GraspModel):
     #: Metadata of the default configuration (``spbench models list --details`` reads it without
     #: constructing the model); each instance sets its own.
     metadata = ModelMetadata(
-        name=NAME, version="1.0.0", parameters=61533,
-        backbone="4-block CNN", pretraining="none", roles=("edge",), input_resolution=None,
-        uses_focus_point=True, latency_source="measured", vocabulary="learned",
-        description="4-block CNN (61533 parameters) trained from scratch on focus crops")
+        name=NAME,
+        version="1.0.0",
+        parameters=61533,
+        backbone="4-block CNN",
+        pretraining="none",
+        roles=("edge",),
+        input_resolution=None,
+        uses_focus_point=True,
+        latency_source="measured",
+        vocabulary="learned",
+        description="4-block CNN (61533 parameters) trained from scratch on focus crops",
+    )
 
-    def __init__(self, image_size: int = 64, crop_share: float = 0.5, width: int = 16, epochs: int = 15,
-                 lr: float = 2e-3, batch_size: int = 64, weight_decay: float = 1e-4, seed: int = 0,
-                 threads: int | None = None, vocabulary: str | None = None):
+    def __init__(
+        self,
+        image_size: int = 64,
+        crop_share: float = 0.5,
+        width: int = 16,
+        epochs: int = 15,
+        lr: float = 2e-3,
+        batch_size: int = 64,
+        weight_decay: float = 1e-4,
+        seed: int = 0,
+        threads: int | None = None,
+        vocabulary: str | None = None,
+    ):
         try:
             import torch
         except ImportError:
@@ -73,10 +103,18 @@ class SmallCNN(GraspModel):
         self.fitted = False
         n_params = int(sum(p.numel() for p in self.net.parameters()))
         self.metadata = ModelMetadata(
-            name=self.NAME, version="1.0.0", parameters=n_params,
-            backbone="4-block CNN", pretraining="none", roles=("edge",), input_resolution=None,
-            uses_focus_point=True, latency_source="measured", vocabulary=self.vocabulary,
-            description=f"4-block CNN ({n_params} parameters) trained from scratch on focus crops")
+            name=self.NAME,
+            version="1.0.0",
+            parameters=n_params,
+            backbone="4-block CNN",
+            pretraining="none",
+            roles=("edge",),
+            input_resolution=None,
+            uses_focus_point=True,
+            latency_source="measured",
+            vocabulary=self.vocabulary,
+            description=f"4-block CNN ({n_params} parameters) trained from scratch on focus crops",
+        )
 
     def _inputs(self, images, focus):
         """(B, 3, S, S) float32 tensor of focus crops (whole images without gaze), scaled to [-1, 1]."""
@@ -86,8 +124,7 @@ class SmallCNN(GraspModel):
         if self.whole_image:
             return to_tensor(imgs, self.image_size)
         focus = np.asarray(focus, dtype=np.float64)
-        return to_tensor([focus_crop(img, focus[i], self.crop_share) for i, img in enumerate(imgs)],
-                         self.image_size)
+        return to_tensor([focus_crop(img, focus[i], self.crop_share) for i, img in enumerate(imgs)], self.image_size)
 
     def _load(self, samples: LabelledSamples):
         import torch
@@ -120,7 +157,7 @@ class SmallCNN(GraspModel):
             self.net.train()
             order = torch.randperm(len(x), generator=gen)
             for start in range(0, len(x), self.batch_size):
-                idx = order[start:start + self.batch_size]
+                idx = order[start : start + self.batch_size]
                 xb = x[idx]
                 flip = torch.rand(len(idx), generator=gen) < 0.5
                 xb = torch.where(flip[:, None, None, None], xb.flip(-1), xb)
@@ -143,7 +180,7 @@ class SmallCNN(GraspModel):
 
         self.net.eval()
         with torch.inference_mode():
-            pred = torch.cat([self.net(x[s:s + 256]).argmax(1) for s in range(0, len(x), 256)])
+            pred = torch.cat([self.net(x[s : s + 256]).argmax(1) for s in range(0, len(x), 256)])
         return float((pred == y).double().mean())
 
     def predict(self, batch: Batch) -> ModelOutput:

@@ -131,10 +131,10 @@ def _accuracy(model, x_val, y_val, prepare, batch_size, device, amp) -> float:
     correct = 0
     with torch.inference_mode():
         for s in range(0, len(x_val), batch_size):
-            xb = prepare(x_val[s:s + batch_size].to(device).float().div_(255.0))
+            xb = prepare(x_val[s : s + batch_size].to(device).float().div_(255.0))
             with autocast(device, amp):
                 pred = model(xb).argmax(1)
-            correct += int((pred.cpu() == y_val[s:s + batch_size]).sum())
+            correct += int((pred.cpu() == y_val[s : s + batch_size]).sum())
     return correct / max(1, len(x_val))
 
 
@@ -146,10 +146,22 @@ def autocast(device: str, amp: bool):
     return torch.autocast(device_type="cpu", enabled=False)
 
 
-def train_classifier(model: torch.nn.Module, x_train: torch.Tensor, y_train: torch.Tensor,
-                     x_val: torch.Tensor | None, y_val: torch.Tensor | None, *, recipe: Recipe, seed: int,
-                     prepare: Callable, folder: Path, device: str = "cpu", amp: bool = True,
-                     desc: str = "training", after_epoch: Callable[[int], None] | None = None) -> TrainResult:
+def train_classifier(
+    model: torch.nn.Module,
+    x_train: torch.Tensor,
+    y_train: torch.Tensor,
+    x_val: torch.Tensor | None,
+    y_val: torch.Tensor | None,
+    *,
+    recipe: Recipe,
+    seed: int,
+    prepare: Callable,
+    folder: Path,
+    device: str = "cpu",
+    amp: bool = True,
+    desc: str = "training",
+    after_epoch: Callable[[int], None] | None = None,
+) -> TrainResult:
     """Train ``model`` (logits out) on uint8 (N, 3, S, S) images with the recipe; resumable in ``folder``.
 
     ``prepare`` maps an augmented [0, 1] batch to the network's input (normalisation).
@@ -165,8 +177,9 @@ def train_classifier(model: torch.nn.Module, x_train: torch.Tensor, y_train: tor
     params = [p for p in model.parameters() if p.requires_grad]
     opt = torch.optim.Adam(params, lr=recipe.lr, weight_decay=recipe.weight_decay)
     sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=recipe.epochs * steps_per_epoch)
-    scaler = torch.amp.GradScaler("cuda", enabled=amp and str(device).startswith("cuda")
-                                  and not torch.cuda.is_bf16_supported())
+    scaler = torch.amp.GradScaler(
+        "cuda", enabled=amp and str(device).startswith("cuda") and not torch.cuda.is_bf16_supported()
+    )
     torch.manual_seed(seed)
     gen = torch.Generator().manual_seed(seed)
     history: list[dict] = []
@@ -192,7 +205,7 @@ def train_classifier(model: torch.nn.Module, x_train: torch.Tensor, y_train: tor
         order = torch.randperm(len(x_train), generator=gen)
         total, seen = 0.0, 0
         for s in range(0, len(x_train), recipe.batch_size):
-            idx = order[s:s + recipe.batch_size]
+            idx = order[s : s + recipe.batch_size]
             xb = augment(x_train[idx].to(device).float().div_(255.0), recipe, gen)
             yb = y_train[idx].to(device)
             with autocast(device, amp):
@@ -206,19 +219,36 @@ def train_classifier(model: torch.nn.Module, x_train: torch.Tensor, y_train: tor
             seen += len(idx)
         has_val = x_val is not None and len(x_val) > 0
         acc = _accuracy(model, x_val, y_val, prepare, recipe.batch_size, device, amp) if has_val else float("nan")
-        row = {"epoch": epoch + 1, "train_loss": total / max(1, seen), "val_accuracy": acc,
-               "lr": float(opt.param_groups[0]["lr"]), "seconds": time.perf_counter() - t0,
-               "cpu_seconds": time.process_time() - c0}
+        row = {
+            "epoch": epoch + 1,
+            "train_loss": total / max(1, seen),
+            "val_accuracy": acc,
+            "lr": float(opt.param_groups[0]["lr"]),
+            "seconds": time.perf_counter() - t0,
+            "cpu_seconds": time.process_time() - c0,
+        }
         history.append(row)
         score = acc if has_val else float(epoch)
         if score > best_acc:  # strict: the earliest best epoch wins ties
             best_acc, best_epoch, best_state = score, epoch + 1, _to_cpu(model.state_dict())
-        _save_state(state_path, {
-            "recipe": recipe.to_dict(), "seed": seed, "epoch": epoch + 1, "model": model.state_dict(),
-            "optimizer": opt.state_dict(), "scheduler": sched.state_dict(), "generator": gen.get_state(),
-            "torch_rng": torch.get_rng_state(),
-            "cuda_rng": torch.cuda.get_rng_state_all() if torch.cuda.is_available() else None,
-            "history": history, "best_acc": best_acc, "best_epoch": best_epoch, "best_state": best_state})
+        _save_state(
+            state_path,
+            {
+                "recipe": recipe.to_dict(),
+                "seed": seed,
+                "epoch": epoch + 1,
+                "model": model.state_dict(),
+                "optimizer": opt.state_dict(),
+                "scheduler": sched.state_dict(),
+                "generator": gen.get_state(),
+                "torch_rng": torch.get_rng_state(),
+                "cuda_rng": torch.cuda.get_rng_state_all() if torch.cuda.is_available() else None,
+                "history": history,
+                "best_acc": best_acc,
+                "best_epoch": best_epoch,
+                "best_state": best_state,
+            },
+        )
         write_curve(folder, history)
         bar.set_postfix(loss=f"{row['train_loss']:.3f}", val_acc=f"{acc:.3f}")
         bar.update(1)

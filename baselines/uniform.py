@@ -24,9 +24,15 @@ class UniformModel(GraspModel):
     """Probability 1/K for each of the vocabulary's K grasp types; no training, no features."""
 
     metadata = ModelMetadata(
-        name="uniform", version="1.0.0", parameters=0, total_parameters=0,
-        pretraining="none", roles=("edge",), input_resolution=(16, 16),
-        uses_focus_point=False, latency_source="measured",
+        name="uniform",
+        version="1.0.0",
+        parameters=0,
+        total_parameters=0,
+        pretraining="none",
+        roles=("edge",),
+        input_resolution=(16, 16),
+        uses_focus_point=False,
+        latency_source="measured",
         description="chance reference: probability 1/K for every grasp type (ties go to the first class)",
     )
 

@@ -34,8 +34,12 @@ def _get(summary: dict, path) -> float:
 
 def _group_key(summary: dict) -> tuple:
     split = summary.get("split") or {}
-    return (split.get("dataset"), split.get("size"), split.get("dataset_version"),
-            summary.get("vocabulary", {}).get("name"))
+    return (
+        split.get("dataset"),
+        split.get("size"),
+        split.get("dataset_version"),
+        summary.get("vocabulary", {}).get("name"),
+    )
 
 
 def aggregate_scores(summaries: list[dict], names: list[str]) -> tuple[list[dict], dict]:
@@ -48,19 +52,27 @@ def aggregate_scores(summaries: list[dict], names: list[str]) -> tuple[list[dict
     if len(keys) > 1:
         raise SplitMismatchError(
             "cannot aggregate scores of different datasets, sizes or vocabularies: "
-            + "; ".join(f"{n}: dataset={k[0]} size={k[1]} version={k[2]} vocabulary={k[3]}"
-                        for n, k in zip(names, map(_group_key, summaries))))
+            + "; ".join(
+                f"{n}: dataset={k[0]} size={k[1]} version={k[2]} vocabulary={k[3]}"
+                for n, k in zip(names, map(_group_key, summaries))
+            )
+        )
     hashes = [(s.get("split") or {}).get("split_hash") or s.get("truth_hash") for s in summaries]
     seen: dict[str, str] = {}
     for name, h in zip(names, hashes):
         if h in seen:
-            raise SplitMismatchError(f"{name} and {seen[h]} were scored on the same split (hash {h[:12]}…); "
-                                     "aggregate one score per split seed")
+            raise SplitMismatchError(
+                f"{name} and {seen[h]} were scored on the same split (hash {h[:12]}…); "
+                "aggregate one score per split seed"
+            )
         seen[h] = name
     rows = []
     for name, s, h in zip(names, summaries, hashes):
-        row = {"score": name, "split": (s.get("split") or {}).get("split_name") or (s.get("split") or {}).get("split"),
-               "split_hash": h}
+        row = {
+            "score": name,
+            "split": (s.get("split") or {}).get("split_name") or (s.get("split") or {}).get("split"),
+            "split_hash": h,
+        }
         row.update({col: _get(s, path) for col, path in HEADLINE})
         rows.append(row)
     summary = {}

@@ -110,28 +110,52 @@ def score_files(
     vocab = _vocabulary(vocabulary)
     if latency is not None and cloud is None:
         raise InvalidInputError("--latency needs --cloud CLOUD_PREDICTIONS")
-    truth_table, split_info = load_truth(truth, dataset, split if split is not None else DEFAULT_SPLIT, size, vocab,
-                                         truth_split=split is not None)
+    truth_table, split_info = load_truth(
+        truth, dataset, split if split is not None else DEFAULT_SPLIT, size, vocab, truth_split=split is not None
+    )
     preds = read_predictions(predictions, vocab)
     cloud_preds = read_predictions(cloud, vocab) if cloud is not None else None
     if out is None:
-        return _score(predictions, preds, truth_table, split_info, cloud, cloud_preds, vocab, config, latency, hgn,
-                      None, figures)
+        return _score(
+            predictions, preds, truth_table, split_info, cloud, cloud_preds, vocab, config, latency, hgn, None, figures
+        )
     created = not Path(out).exists()
     out_dir = prepare_output_dir(out, force=force)  # checked before minutes of scoring, not after
     try:
-        return _score(predictions, preds, truth_table, split_info, cloud, cloud_preds, vocab, config, latency, hgn,
-                      out_dir, figures)
+        return _score(
+            predictions,
+            preds,
+            truth_table,
+            split_info,
+            cloud,
+            cloud_preds,
+            vocab,
+            config,
+            latency,
+            hgn,
+            out_dir,
+            figures,
+        )
     except BaseException:
         if created and out_dir.is_dir() and not any(out_dir.iterdir()):
             out_dir.rmdir()  # nothing was written: leave no empty folder behind
         raise
 
 
-def _score(predictions: PathLike, preds: Predictions, truth: GroundTruth, split_info: dict[str, Any] | None,
-           cloud: PathLike | None, cloud_preds: Predictions | None, vocab: Vocabulary, config: ScoreConfig,
-           latency: PathLike | LatencyModel | None, hgn: HgnConfig | None, out: Path | None,
-           figures: bool) -> ScoreResult:
+def _score(
+    predictions: PathLike,
+    preds: Predictions,
+    truth: GroundTruth,
+    split_info: dict[str, Any] | None,
+    cloud: PathLike | None,
+    cloud_preds: Predictions | None,
+    vocab: Vocabulary,
+    config: ScoreConfig,
+    latency: PathLike | LatencyModel | None,
+    hgn: HgnConfig | None,
+    out: Path | None,
+    figures: bool,
+) -> ScoreResult:
     result = score(preds, truth, vocab, config, source=str(predictions))
     result.summary["predictions"] = str(predictions)
     if split_info:
@@ -139,8 +163,16 @@ def _score(predictions: PathLike, preds: Predictions, truth: GroundTruth, split_
     hgn_config = _hgn_config(hgn, config)
     hgn_inputs = None
     if cloud_preds is not None:
-        hgn_inputs = _hgn_inputs(result, cloud_preds, latency, hgn_config, source=str(cloud),
-                                 edge_path=Path(predictions), cloud_path=Path(str(cloud)), known_ids=truth.sample_ids)
+        hgn_inputs = _hgn_inputs(
+            result,
+            cloud_preds,
+            latency,
+            hgn_config,
+            source=str(cloud),
+            edge_path=Path(predictions),
+            cloud_path=Path(str(cloud)),
+            known_ids=truth.sample_ids,
+        )
     if out is None:
         if hgn_inputs is not None:
             result.hgn = run_hgn(None, result, *hgn_inputs, vocab, config=hgn_config)
@@ -157,19 +189,42 @@ def _score(predictions: PathLike, preds: Predictions, truth: GroundTruth, split_
     return result
 
 
-def _hgn_inputs(result: ScoreResult, cloud: Predictions, latency: PathLike | LatencyModel | None,
-                config: HgnConfig, *, source: str, edge_path: Path | None = None, cloud_path: Path | None = None,
-                known_ids: np.ndarray | None = None) -> tuple[Predictions, LatencyModel]:
+def _hgn_inputs(
+    result: ScoreResult,
+    cloud: Predictions,
+    latency: PathLike | LatencyModel | None,
+    config: HgnConfig,
+    *,
+    source: str,
+    edge_path: Path | None = None,
+    cloud_path: Path | None = None,
+    known_ids: np.ndarray | None = None,
+) -> tuple[Predictions, LatencyModel]:
     if isinstance(latency, LatencyModel):
         return align_cloud(cloud, result.truth.sample_ids, source=source, known_ids=known_ids), latency
-    aligned, model = prepare_hgn(result, cloud, latency=None if latency is None else str(latency), config=config,
-                                 source=source, edge_path=edge_path, cloud_path=cloud_path, known_ids=known_ids)
+    aligned, model = prepare_hgn(
+        result,
+        cloud,
+        latency=None if latency is None else str(latency),
+        config=config,
+        source=source,
+        edge_path=edge_path,
+        cloud_path=cloud_path,
+        known_ids=known_ids,
+    )
     return aligned, model
 
 
-def score_run(run_dir: PathLike, *, truth: PathLike | None = None, source: Mapping[str, Any] | None = None,
-              vocabulary: VocabularyLike = "v1", config: ScoreConfig = ScoreConfig(), split: PathLike | None = None,
-              figures: bool = True) -> ScoreResult | None:
+def score_run(
+    run_dir: PathLike,
+    *,
+    truth: PathLike | None = None,
+    source: Mapping[str, Any] | None = None,
+    vocabulary: VocabularyLike = "v1",
+    config: ScoreConfig = ScoreConfig(),
+    split: PathLike | None = None,
+    figures: bool = True,
+) -> ScoreResult | None:
     """Score a finished run folder into ``run_dir/scores`` (replacing earlier scores).
 
     Ground truth: ``truth``, else the dataset and split named in ``source``
@@ -183,11 +238,28 @@ def score_run(run_dir: PathLike, *, truth: PathLike | None = None, source: Mappi
     truth_path = Path(truth) if truth is not None else run / "truth.csv"
     out = run / "scores"
     if truth is None and info.get("dataset"):
-        return score_files(predictions, dataset=info["dataset"], split=str(info["split"]), size=str(info["size"]),
-                           vocabulary=vocabulary, config=config, out=out, force=True, figures=figures)
+        return score_files(
+            predictions,
+            dataset=info["dataset"],
+            split=str(info["split"]),
+            size=str(info["size"]),
+            vocabulary=vocabulary,
+            config=config,
+            out=out,
+            force=True,
+            figures=figures,
+        )
     if truth_path.is_file():
-        return score_files(predictions, truth=truth_path, split=None if split is None else str(split),
-                           vocabulary=vocabulary, config=config, out=out, force=True, figures=figures)
+        return score_files(
+            predictions,
+            truth=truth_path,
+            split=None if split is None else str(split),
+            vocabulary=vocabulary,
+            config=config,
+            out=out,
+            force=True,
+            figures=figures,
+        )
     return None
 
 
@@ -222,14 +294,16 @@ def quiet_model_process(quiet: bool) -> Iterator[None]:
                 os.environ[key] = value
 
 
-def load_dataset_samples(dataset: str = DEFAULT_DATASET, split: str = DEFAULT_SPLIT, size: str = "small", *,
-                         generate: bool = True) -> tuple[pd.DataFrame, dict[str, Any]]:
+def load_dataset_samples(
+    dataset: str = DEFAULT_DATASET, split: str = DEFAULT_SPLIT, size: str = "small", *, generate: bool = True
+) -> tuple[pd.DataFrame, dict[str, Any]]:
     """The samples table of a built-in dataset's frozen split and its provenance record."""
     try:  # local: the dataset glue (and its renderer) is optional in a minimal install
         from benchmark import datasets
     except ImportError:
-        raise InvalidInputError("--dataset/--manifest need benchmark.datasets, which is not available; "
-                                "pass --samples TABLE") from None
+        raise InvalidInputError(
+            "--dataset/--manifest need benchmark.datasets, which is not available; pass --samples TABLE"
+        ) from None
     frame = datasets.load_samples(dataset, split, size, generate=generate)
     return frame, {"dataset": dataset, "split": split, "size": size, "split_hash": frame.attrs.get("split_hash")}
 
@@ -272,12 +346,28 @@ def evaluate(
         info = dict(source or {})
     with quiet_model_process(not config.progress):
         result = run_model(
-            model, samples, out, vocabulary=vocab, splits=config.splits, batch_size=config.batch_size,
-            timeout=config.timeout, load_timeout=config.load_timeout, fit_timeout=config.fit_timeout,
-            allow_network=config.allow_network, shard=shard, force=force, model_kwargs=dict(options or {}),
-            seed=config.seed, fit=config.fit, latency_samples=config.latency_samples,
-            latency_threads=config.latency_threads, split_hash=info.get("split_hash"), dataset=info,
-            progress=config.progress, image_cache=config.image_cache)
+            model,
+            samples,
+            out,
+            vocabulary=vocab,
+            splits=config.splits,
+            batch_size=config.batch_size,
+            timeout=config.timeout,
+            load_timeout=config.load_timeout,
+            fit_timeout=config.fit_timeout,
+            allow_network=config.allow_network,
+            shard=shard,
+            force=force,
+            model_kwargs=dict(options or {}),
+            seed=config.seed,
+            fit=config.fit,
+            latency_samples=config.latency_samples,
+            latency_threads=config.latency_threads,
+            split_hash=info.get("split_hash"),
+            dataset=info,
+            progress=config.progress,
+            image_cache=config.image_cache,
+        )
     scores = None
     if score is not None and shard is None:
         scores = score_run(out, truth=truth, source=info, vocabulary=vocab, config=score, figures=figures)
@@ -285,9 +375,16 @@ def evaluate(
 
 
 # ------------------------------------------------------------------------------------------------ HGN
-def analyse_hgn(edge: ScoreResult, cloud: Predictions | PathLike, latency: PathLike | LatencyModel | None = None,
-                config: HgnConfig = HgnConfig(), *, out: PathLike | None = None, force: bool = False,
-                figures: bool = True) -> HgnResult:
+def analyse_hgn(
+    edge: ScoreResult,
+    cloud: Predictions | PathLike,
+    latency: PathLike | LatencyModel | None = None,
+    config: HgnConfig = HgnConfig(),
+    *,
+    out: PathLike | None = None,
+    force: bool = False,
+    figures: bool = True,
+) -> HgnResult:
     """The HGN routing / UUI analysis (PROTOCOL §5-§7) of a scored edge model and a cloud model.
 
     ``edge``: a :func:`score_files` result (its calibrated probabilities are
@@ -306,17 +403,25 @@ def analyse_hgn(edge: ScoreResult, cloud: Predictions | PathLike, latency: PathL
         cloud_path = Path(cloud)
         cloud = read_predictions(cloud_path, vocab)
     edge_file = edge.summary.get("predictions")
-    inputs = _hgn_inputs(edge, cloud, latency, config, source=str(cloud_path or "cloud predictions"),
-                         edge_path=Path(edge_file) if edge_file else None, cloud_path=cloud_path,
-                         known_ids=edge.truth.sample_ids if edge.truth_ids is None else edge.truth_ids)
+    inputs = _hgn_inputs(
+        edge,
+        cloud,
+        latency,
+        config,
+        source=str(cloud_path or "cloud predictions"),
+        edge_path=Path(edge_file) if edge_file else None,
+        cloud_path=cloud_path,
+        known_ids=edge.truth.sample_ids if edge.truth_ids is None else edge.truth_ids,
+    )
     if out is None:
         return run_hgn(None, edge, *inputs, vocab, config=config)
     return run_hgn(Path(out), edge, *inputs, vocab, config=config, make_figures=figures, force=force)
 
 
 # ---------------------------------------------------------------------------------------- leaderboard
-def build_leaderboard(submissions: PathLike, out: PathLike, config: LeaderboardConfig = LeaderboardConfig()
-                      ) -> BuildResult:
+def build_leaderboard(
+    submissions: PathLike, out: PathLike, config: LeaderboardConfig = LeaderboardConfig()
+) -> BuildResult:
     """Validate the submissions under ``submissions`` and build the static site into ``out``.
 
     Refuses a non-empty ``out`` unless ``config.force`` (which replaces only

@@ -165,8 +165,7 @@ def _pack_float32(arr: np.ndarray) -> dict:
     """A matrix as little-endian float32 bytes in base64: ~4x smaller JSON than
     decimal lists, and exact for values from :func:`_as_float32_values`."""
     data = np.ascontiguousarray(arr, dtype="<f4")
-    return {"dtype": "float32", "shape": list(data.shape),
-            "base64": base64.b64encode(data.tobytes()).decode("ascii")}
+    return {"dtype": "float32", "shape": list(data.shape), "base64": base64.b64encode(data.tobytes()).decode("ascii")}
 
 
 def _unpack_float32(obj: dict) -> np.ndarray:
@@ -234,8 +233,7 @@ class Calibrator:
         """Rebuild a calibrator written by :meth:`to_dict` (must be of this class)."""
         cal = calibrator_from_dict(data, source=source)
         if not isinstance(cal, cls):
-            raise InvalidInputError(
-                f"{source}: holds a {type(cal).__name__} ('{cal.name}'), expected {cls.__name__}")
+            raise InvalidInputError(f"{source}: holds a {type(cal).__name__} ('{cal.name}'), expected {cls.__name__}")
         return cal
 
     def save(self, path: str | Path) -> Path:
@@ -254,7 +252,8 @@ class Calibrator:
         if not self.is_fitted:
             raise NotFittedError(
                 f"{type(self).__name__}: cannot {action} before fit; call "
-                f"fit(probs_val, labels_val{', features_val' if self.needs_features else ''}) first")
+                f"fit(probs_val, labels_val{', features_val' if self.needs_features else ''}) first"
+            )
 
     def __repr__(self) -> str:
         args = ", ".join(f"{k}={v!r}" for k, v in self.get_params().items())
@@ -276,8 +275,9 @@ TS_NEWTON_MIN_ROWS = 20_000
 _ROW_BLOCK = 8192
 
 
-def _fit_temperature(logp: np.ndarray, labels: np.ndarray, t_min: float, t_max: float,
-                     n_grid: int = 61) -> tuple[float, float]:
+def _fit_temperature(
+    logp: np.ndarray, labels: np.ndarray, t_min: float, t_max: float, n_grid: int = 61
+) -> tuple[float, float]:
     """Temperature minimising the mean NLL of ``softmax(logp / T)``, and that NLL.
 
     The NLL is convex in ``1/T``, hence unimodal in ``log T``: a log-spaced grid
@@ -286,6 +286,7 @@ def _fit_temperature(logp: np.ndarray, labels: np.ndarray, t_min: float, t_max: 
     ``log T``.  The grid value is kept if Brent ever returned something worse.
     Above :data:`TS_NEWTON_MIN_ROWS` rows, :func:`_fit_temperature_newton`.
     """
+
     def nll(log_t: float) -> float:
         return float(np.mean(_nll_rows(logp * math.exp(-log_t), labels, with_probs=False)[0]))
 
@@ -296,16 +297,19 @@ def _fit_temperature(logp: np.ndarray, labels: np.ndarray, t_min: float, t_max: 
     values = np.array([nll(g) for g in grid])
     best = int(np.argmin(values))
     lo, hi = grid[max(best - 1, 0)], grid[min(best + 1, n_grid - 1)]
-    res = minimize_scalar(nll, bounds=(lo, hi), method="bounded",
-                          options={"xatol": 1e-12, "maxiter": 500})
-    log_t, value = (float(res.x), float(res.fun)) if res.success and res.fun <= values[best] \
+    res = minimize_scalar(nll, bounds=(lo, hi), method="bounded", options={"xatol": 1e-12, "maxiter": 500})
+    log_t, value = (
+        (float(res.x), float(res.fun))
+        if res.success and res.fun <= values[best]
         else (float(grid[best]), float(values[best]))
+    )
     # exp(log t_max) may round just above t_max.
     return min(max(math.exp(log_t), t_min), t_max), value
 
 
-def _fit_temperature_newton(logp: np.ndarray, labels: np.ndarray, t_min: float, t_max: float,
-                            max_iter: int = 100) -> float:
+def _fit_temperature_newton(
+    logp: np.ndarray, labels: np.ndarray, t_min: float, t_max: float, max_iter: int = 100
+) -> float:
     """The NLL-minimising temperature by Newton steps in ``u = 1/T``.
 
     ``f(u) = mean(logsumexp(u·x) − u·x_y)`` is convex with ``f'(u) = mean(E_q[x] − x_y)``
@@ -324,16 +328,16 @@ def _fit_temperature_newton(logp: np.ndarray, labels: np.ndarray, t_min: float, 
         # Blocks of rows that stay in cache: the arithmetic is per row, so
         # the result does not depend on the block size.
         for s in range(0, n, _ROW_BLOCK):
-            x = logp[s:s + _ROW_BLOCK]
+            x = logp[s : s + _ROW_BLOCK]
             e = x * u
-            e -= (top[s:s + _ROW_BLOCK] * u)[:, None]
+            e -= (top[s : s + _ROW_BLOCK] * u)[:, None]
             np.exp(e, out=e)  # unnormalised q
             s0 = e.sum(axis=1)
             e *= x
             m = e.sum(axis=1) / s0
             e *= x
-            mean_x[s:s + _ROW_BLOCK] = m
-            var[s:s + _ROW_BLOCK] = e.sum(axis=1) / s0 - m * m
+            mean_x[s : s + _ROW_BLOCK] = m
+            var[s : s + _ROW_BLOCK] = e.sum(axis=1) / s0 - m * m
         return float(np.mean(mean_x - x_y)), float(np.mean(np.maximum(var, 0.0)))
 
     lo, hi = 1.0 / t_max, 1.0 / t_min
@@ -379,7 +383,8 @@ class TemperatureScaling(Calibrator):
     def __init__(self, t_min: float = 1e-2, t_max: float = 1e2):
         if not (0 < t_min < t_max) or not math.isfinite(t_max):
             raise InvalidInputError(
-                f"TemperatureScaling: expected 0 < t_min < t_max < inf, found t_min={t_min}, t_max={t_max}")
+                f"TemperatureScaling: expected 0 < t_min < t_max < inf, found t_min={t_min}, t_max={t_max}"
+            )
         self.t_min = float(t_min)
         self.t_max = float(t_max)
         self.temperature_: float | None = None
@@ -408,8 +413,12 @@ class TemperatureScaling(Calibrator):
         return _by_row_blocks(lambda block: _softmax_rows(_log_probs(_f64(block)) / self.temperature_), p)
 
     def _state(self) -> dict:
-        return {"temperature": self.temperature_, "nll": self.nll_, "at_bound": self.at_bound_,
-                "n_classes": self.n_classes_}
+        return {
+            "temperature": self.temperature_,
+            "nll": self.nll_,
+            "at_bound": self.at_bound_,
+            "n_classes": self.n_classes_,
+        }
 
     def _load_state(self, state: dict) -> None:
         self.temperature_ = float(state["temperature"])
@@ -441,6 +450,7 @@ CV_MAX_SAMPLES = 5000
 #: cheaper preconditioner).
 CV_HESSIAN_ROWS = 1024
 
+
 def _stratified_subsample(labels: np.ndarray, size: int, rng: np.random.Generator) -> np.ndarray:
     """Sorted row indices of a random subsample of about ``size`` rows with every
     class represented in proportion (``ceil``, so each present class keeps at
@@ -450,7 +460,7 @@ def _stratified_subsample(labels: np.ndarray, size: int, rng: np.random.Generato
     counts = np.bincount(labels)
     take = np.ceil(counts * (size / n)).astype(np.int64)
     starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
-    picked = np.concatenate([order[s:s + t] for s, t in zip(starts, take) if t > 0])
+    picked = np.concatenate([order[s : s + t] for s, t in zip(starts, take) if t > 0])
     return np.sort(picked)
 
 
@@ -468,8 +478,9 @@ class _DirichletProblem:
     ~1000-2000 iterations instead of ~40 on a 13-class set.
     """
 
-    def __init__(self, x: np.ndarray, labels: np.ndarray, k: int, *, blocked: bool = False,
-                 hessian_rows: int | None = None):
+    def __init__(
+        self, x: np.ndarray, labels: np.ndarray, k: int, *, blocked: bool = False, hessian_rows: int | None = None
+    ):
         n = x.shape[0]
         self.k = k
         # hessian_rows: precondition with the Hessian of an evenly strided subset
@@ -528,18 +539,26 @@ class _DirichletProblem:
         """Exact Hessian of the mean NLL in ``theta``, accumulated over blocks of
         4096 rows: ``Σ_n (diag q_n − q_n q_nᵀ) ⊗ x̃_n x̃_nᵀ / N``."""
         k, c = self.k, self.k + 1
-        design = self.design if self.hessian_step == 1 else self.design[::self.hessian_step]
+        design = self.design if self.hessian_step == 1 else self.design[:: self.hessian_step]
         z = design @ theta.reshape(k, c).T
         h = np.zeros((k * k, c * c))
         for s in range(0, z.shape[0], 4096):
-            q = _softmax_rows(z[s:s + 4096])
-            xb = design[s:s + 4096]
+            q = _softmax_rows(z[s : s + 4096])
+            xb = design[s : s + 4096]
             a = (q[:, :, None] * np.eye(k)[None] - q[:, :, None] * q[:, None, :]).reshape(-1, k * k)
             h += a.T @ (xb[:, :, None] * xb[:, None, :]).reshape(-1, c * c)
         return (h / z.shape[0]).reshape(k, k, c, c).transpose(0, 2, 1, 3).reshape(k * c, k * c)
 
-    def fit(self, lam: float, mu: float, theta0: np.ndarray | None = None, *, tight: bool = True,
-            max_iter: int = 2000, hessian: np.ndarray | None = None) -> tuple[np.ndarray, bool]:
+    def fit(
+        self,
+        lam: float,
+        mu: float,
+        theta0: np.ndarray | None = None,
+        *,
+        tight: bool = True,
+        max_iter: int = 2000,
+        hessian: np.ndarray | None = None,
+    ) -> tuple[np.ndarray, bool]:
         """Minimise from ``theta0`` (default: the identity map); returns (theta, converged).
 
         ``hessian``: the data Hessian to precondition with (default: the exact
@@ -558,14 +577,28 @@ class _DirichletProblem:
             return loss, solve_triangular(chol, grad, lower=True)
 
         ftol, gtol = (1e-15, 1e-10) if tight else (1e-11, 1e-7)
-        res = minimize(fun, chol.T @ start, jac=True, method="L-BFGS-B",
-                       options={"maxiter": max_iter, "maxfun": 2 * max_iter, "ftol": ftol, "gtol": gtol})
+        res = minimize(
+            fun,
+            chol.T @ start,
+            jac=True,
+            method="L-BFGS-B",
+            options={"maxiter": max_iter, "maxfun": 2 * max_iter, "ftol": ftol, "gtol": gtol},
+        )
         return solve_triangular(chol.T, res.x, lower=False), bool(res.success)
 
 
-def _fit_dirichlet_present(x: np.ndarray, labels: np.ndarray, k: int, lam: float, mu: float, *,
-                           tight: bool, max_iter: int, warm: dict | None = None,
-                           hessian_rows: int | None = None):
+def _fit_dirichlet_present(
+    x: np.ndarray,
+    labels: np.ndarray,
+    k: int,
+    lam: float,
+    mu: float,
+    *,
+    tight: bool,
+    max_iter: int,
+    warm: dict | None = None,
+    hessian_rows: int | None = None,
+):
     """Fit Dirichlet calibration on the classes present in ``labels``.
 
     Returns full-size ``(W, b, absent, converged)``: the present block of W is
@@ -586,12 +619,10 @@ def _fit_dirichlet_present(x: np.ndarray, labels: np.ndarray, k: int, lam: float
     else:
         relabel = np.full(k, -1)
         relabel[present] = np.arange(present.size)
-        problem = _DirichletProblem(x[:, present], relabel[labels], present.size,
-                                    hessian_rows=hessian_rows)
+        problem = _DirichletProblem(x[:, present], relabel[labels], present.size, hessian_rows=hessian_rows)
         if warm is not None:
             warm["problem"] = problem
-    theta, converged = problem.fit(lam, mu, None if warm is None else warm.get("theta"),
-                                   tight=tight, max_iter=max_iter)
+    theta, converged = problem.fit(lam, mu, None if warm is None else warm.get("theta"), tight=tight, max_iter=max_iter)
     if warm is not None:
         warm["theta"] = theta
     w_sub, b_sub = problem.split(theta)
@@ -600,8 +631,9 @@ def _fit_dirichlet_present(x: np.ndarray, labels: np.ndarray, k: int, lam: float
     return w, b, absent, converged
 
 
-def _fit_dirichlet_large(x: np.ndarray, labels: np.ndarray, k: int, lam: float, mu: float,
-                         sub: np.ndarray, *, max_iter: int):
+def _fit_dirichlet_large(
+    x: np.ndarray, labels: np.ndarray, k: int, lam: float, mu: float, sub: np.ndarray, *, max_iter: int
+):
     """:func:`_fit_dirichlet_present` on all rows of a large fitting set, started
     from the fit on the subsample ``sub`` (which holds every present class) and
     preconditioned with the subsample's Hessian there: the same convex
@@ -685,17 +717,25 @@ class DirichletCalibration(Calibrator):
     name = "dirichlet"
     needs_features = False
 
-    def __init__(self, reg_lambda: float | None = None, reg_mu: float | None = None, *,
-                 lambdas: Sequence[float] = DEFAULT_LAMBDAS, mus: Sequence[float] = DEFAULT_MUS,
-                 n_folds: int = 5, seed: int = 0, max_iter: int = 2000):
+    def __init__(
+        self,
+        reg_lambda: float | None = None,
+        reg_mu: float | None = None,
+        *,
+        lambdas: Sequence[float] = DEFAULT_LAMBDAS,
+        mus: Sequence[float] = DEFAULT_MUS,
+        n_folds: int = 5,
+        seed: int = 0,
+        max_iter: int = 2000,
+    ):
         for label, value in (("reg_lambda", reg_lambda), ("reg_mu", reg_mu)):
             if value is not None and not (value >= 0 and math.isfinite(value)):
-                raise InvalidInputError(f"DirichletCalibration: {label} must be a finite number >= 0, "
-                                        f"found {value}")
+                raise InvalidInputError(f"DirichletCalibration: {label} must be a finite number >= 0, found {value}")
         for label, grid in (("lambdas", lambdas), ("mus", mus)):
             if len(grid) == 0 or any(not (g >= 0 and math.isfinite(g)) for g in grid):
-                raise InvalidInputError(f"DirichletCalibration: {label} must be a non-empty list of "
-                                        f"finite numbers >= 0, found {list(grid)}")
+                raise InvalidInputError(
+                    f"DirichletCalibration: {label} must be a non-empty list of finite numbers >= 0, found {list(grid)}"
+                )
         if int(n_folds) < 2:
             raise InvalidInputError(f"DirichletCalibration: n_folds must be >= 2, found {n_folds}")
         self.reg_lambda = None if reg_lambda is None else float(reg_lambda)
@@ -716,9 +756,15 @@ class DirichletCalibration(Calibrator):
         self.n_classes_ = None
 
     def get_params(self) -> dict:
-        return {"reg_lambda": self.reg_lambda, "reg_mu": self.reg_mu, "lambdas": list(self.lambdas),
-                "mus": list(self.mus), "n_folds": self.n_folds, "seed": self.seed,
-                "max_iter": self.max_iter}
+        return {
+            "reg_lambda": self.reg_lambda,
+            "reg_mu": self.reg_mu,
+            "lambdas": list(self.lambdas),
+            "mus": list(self.mus),
+            "n_folds": self.n_folds,
+            "seed": self.seed,
+            "max_iter": self.max_iter,
+        }
 
     def _grid(self) -> list[tuple[float, float]]:
         lams = [self.reg_lambda] if self.reg_lambda is not None else sorted(set(self.lambdas), reverse=True)
@@ -726,8 +772,9 @@ class DirichletCalibration(Calibrator):
         # Strongest regularisation first: warm starts then move away from identity.
         return [(lam, mu) for lam in lams for mu in mus]
 
-    def _select(self, p: np.ndarray, x: np.ndarray, y: np.ndarray, k: int, *,
-                hessian_rows: int | None = None) -> tuple[float, float]:
+    def _select(
+        self, p: np.ndarray, x: np.ndarray, y: np.ndarray, k: int, *, hessian_rows: int | None = None
+    ) -> tuple[float, float]:
         grid = self._grid()
         self.cv_results_ = []
         if len(grid) == 1:
@@ -743,14 +790,21 @@ class DirichletCalibration(Calibrator):
             train, test = folds != f, folds == f
             warm: dict = {}
             for g, (lam, mu) in enumerate(grid):
-                w, b, absent, _ = _fit_dirichlet_present(x[train], y[train], k, lam, mu, tight=False,
-                                                         max_iter=self.max_iter, warm=warm,
-                                                         hessian_rows=hessian_rows)
+                w, b, absent, _ = _fit_dirichlet_present(
+                    x[train],
+                    y[train],
+                    k,
+                    lam,
+                    mu,
+                    tight=False,
+                    max_iter=self.max_iter,
+                    warm=warm,
+                    hessian_rows=hessian_rows,
+                )
                 q = _dirichlet_apply(p[test], w, b, absent)
                 held_out[g] -= np.log(np.maximum(q[np.arange(q.shape[0]), y[test]], PROB_FLOOR)).sum()
         held_out /= n
-        self.cv_results_ = [{"lambda": lam, "mu": mu, "nll": float(v)}
-                            for (lam, mu), v in zip(grid, held_out)]
+        self.cv_results_ = [{"lambda": lam, "mu": mu, "nll": float(v)} for (lam, mu), v in zip(grid, held_out)]
         best = int(np.argmin(held_out))  # first minimum = strongest regularisation on ties
         return grid[best]
 
@@ -771,8 +825,7 @@ class DirichletCalibration(Calibrator):
                 self.cv_samples_ = int(sub.size)
             else:
                 lam, mu = self._select(p, x, y, k)
-                w, b, absent, converged = _fit_dirichlet_present(x, y, k, lam, mu, tight=True,
-                                                                 max_iter=self.max_iter)
+                w, b, absent, converged = _fit_dirichlet_present(x, y, k, lam, mu, tight=True, max_iter=self.max_iter)
                 self.cv_samples_ = p.shape[0] if self.cv_results_ else 0
         self.weights_, self.bias_ = w, b
         self.lambda_, self.mu_ = float(lam), float(mu)
@@ -790,18 +843,23 @@ class DirichletCalibration(Calibrator):
         return _by_row_blocks(lambda block: _dirichlet_apply(_f64(block), self.weights_, self.bias_, absent), p)
 
     def _state(self) -> dict:
-        return {"weights": _float_list(self.weights_), "bias": _float_list(self.bias_),
-                "lambda": self.lambda_, "mu": self.mu_, "cv_results": self.cv_results_,
-                "absent_classes": self.absent_classes_, "converged": self.converged_,
-                "n_classes": self.n_classes_}
+        return {
+            "weights": _float_list(self.weights_),
+            "bias": _float_list(self.bias_),
+            "lambda": self.lambda_,
+            "mu": self.mu_,
+            "cv_results": self.cv_results_,
+            "absent_classes": self.absent_classes_,
+            "converged": self.converged_,
+            "n_classes": self.n_classes_,
+        }
 
     def _load_state(self, state: dict) -> None:
         k = int(state["n_classes"])
         w = np.asarray(state["weights"], dtype=np.float64)
         b = np.asarray(state["bias"], dtype=np.float64)
         if w.shape != (k, k) or b.shape != (k,) or not (np.isfinite(w).all() and np.isfinite(b).all()):
-            raise ValueError(f"expected finite weights ({k}, {k}) and bias ({k},), "
-                             f"found {w.shape} and {b.shape}")
+            raise ValueError(f"expected finite weights ({k}, {k}) and bias ({k},), found {w.shape} and {b.shape}")
         absent = [int(c) for c in state.get("absent_classes") or []]
         if any(not 0 <= c < k for c in absent):
             raise ValueError(f"absent_classes must lie in [0, {k}), found {absent}")
@@ -882,19 +940,27 @@ class DensityAwareCalibration(Calibrator):
     name = "density_aware"
     needs_features = True
 
-    def __init__(self, base: str | Calibrator | None = "temperature", n_neighbors: int = 50, *,
-                 use_logits: bool = True, t_floor: float = 1e-2, max_iter: int = 1000):
+    def __init__(
+        self,
+        base: str | Calibrator | None = "temperature",
+        n_neighbors: int = 50,
+        *,
+        use_logits: bool = True,
+        t_floor: float = 1e-2,
+        max_iter: int = 1000,
+    ):
         if isinstance(base, str):
             if base not in CALIBRATORS or CALIBRATORS[base].needs_features:
                 choices = sorted(n for n, c in CALIBRATORS.items() if not c.needs_features)
                 raise InvalidInputError(
-                    f"DensityAwareCalibration: unknown base calibrator {base!r}; expected one of {choices} "
-                    "or None")
+                    f"DensityAwareCalibration: unknown base calibrator {base!r}; expected one of {choices} or None"
+                )
             base = CALIBRATORS[base]()
         elif base is not None and (not isinstance(base, Calibrator) or base.needs_features):
             raise InvalidInputError(
                 "DensityAwareCalibration: base must be 'temperature', 'dirichlet', None or a "
-                f"calibrator that needs no features, found {base!r}")
+                f"calibrator that needs no features, found {base!r}"
+            )
         if int(n_neighbors) < 1:
             raise InvalidInputError(f"DensityAwareCalibration: n_neighbors must be >= 1, found {n_neighbors}")
         if not (t_floor > 0 and math.isfinite(t_floor)):
@@ -918,15 +984,21 @@ class DensityAwareCalibration(Calibrator):
         base = None
         if self.base is not None:
             base = {"calibrator": self.base.name, "params": self.base.get_params()}
-        return {"base": base, "n_neighbors": self.n_neighbors, "use_logits": self.use_logits,
-                "t_floor": self.t_floor, "max_iter": self.max_iter}
+        return {
+            "base": base,
+            "n_neighbors": self.n_neighbors,
+            "use_logits": self.use_logits,
+            "t_floor": self.t_floor,
+            "max_iter": self.max_iter,
+        }
 
     def _needs(self, features, action: str):
         if features is None:
             raise CalibrationNeedsFeaturesError(
                 f"density_aware calibration needs features: {action} was called without them. "
                 "The model must return `features` (a Parquet list column or an .npy beside the "
-                "predictions, in row order); otherwise density_aware is reported as n/a")
+                "predictions, in row order); otherwise density_aware is reported as n/a"
+            )
 
     @staticmethod
     def _centred(logp: np.ndarray) -> np.ndarray:
@@ -950,7 +1022,8 @@ class DensityAwareCalibration(Calibrator):
         if n < 2:
             raise InvalidInputError(
                 f"density_aware calibration needs at least 2 fitting samples (k-nearest neighbours "
-                f"leave each sample out), found {n}")
+                f"leave each sample out), found {n}"
+            )
         with threadpool_limits(limits=1, user_api="blas"):  # small matrices: see DirichletCalibration.fit
             self._fit(p, y, f)
         return self
@@ -968,9 +1041,15 @@ class DensityAwareCalibration(Calibrator):
         t0, _ = _fit_temperature(logp, y, 1e-2, 1e2)
         theta0 = np.concatenate([[t0], np.zeros(scores.shape[1])])
         bounds = [(-100.0, 100.0)] + [(0.0, 1e4)] * scores.shape[1]
-        res = minimize(_dac_objective, theta0, jac=True, method="L-BFGS-B",
-                       args=(logp, y, scores, self.t_floor), bounds=bounds,
-                       options={"maxiter": self.max_iter, "ftol": 1e-15, "gtol": 1e-10})
+        res = minimize(
+            _dac_objective,
+            theta0,
+            jac=True,
+            method="L-BFGS-B",
+            args=(logp, y, scores, self.t_floor),
+            bounds=bounds,
+            options={"maxiter": self.max_iter, "ftol": 1e-15, "gtol": 1e-10},
+        )
         theta = res.x
         start_loss = _dac_objective(theta0, logp, y, scores, self.t_floor)[0]
         if not float(res.fun) <= start_loss:  # never worse than the TS start
@@ -1020,12 +1099,17 @@ class DensityAwareCalibration(Calibrator):
         return scaled if self.base_ is None else self.base_.transform(scaled)
 
     def _state(self) -> dict:
-        return {"intercept": self.intercept_, "weights": _float_list(self.weights_),
-                "n_neighbors": self.n_neighbors_, "n_features": self.n_features_,
-                "n_classes": self.n_classes_, "nll": self.nll_,
-                "reference_features": _pack_float32(self._ref_features),
-                "reference_logits": _pack_float32(self._ref_logits) if self.use_logits else None,
-                "base": None if self.base_ is None else self.base_.to_dict()}
+        return {
+            "intercept": self.intercept_,
+            "weights": _float_list(self.weights_),
+            "n_neighbors": self.n_neighbors_,
+            "n_features": self.n_features_,
+            "n_classes": self.n_classes_,
+            "nll": self.nll_,
+            "reference_features": _pack_float32(self._ref_features),
+            "reference_logits": _pack_float32(self._ref_logits) if self.use_logits else None,
+            "base": None if self.base_ is None else self.base_.to_dict(),
+        }
 
     def _load_state(self, state: dict) -> None:
         self.intercept_ = float(state["intercept"])
@@ -1068,14 +1152,14 @@ def calibrator_from_dict(data: dict, *, source: str = "calibrator dict") -> Cali
         raise InvalidInputError(f"{source}: unknown schema {schema!r}; expected {CALIBRATOR_SCHEMA!r}")
     name = data.get("calibrator")
     if name not in CALIBRATORS:
-        raise InvalidInputError(
-            f"{source}: unknown calibrator {name!r}; expected one of {sorted(CALIBRATORS)}")
+        raise InvalidInputError(f"{source}: unknown calibrator {name!r}; expected one of {sorted(CALIBRATORS)}")
     params = dict(data.get("params") or {})
     try:
         if name == "density_aware" and params.get("base") is not None:
             base = params["base"]
-            params["base"] = calibrator_from_dict({"calibrator": base.get("calibrator"),
-                                                   "params": base.get("params")}, source=source)
+            params["base"] = calibrator_from_dict(
+                {"calibrator": base.get("calibrator"), "params": base.get("params")}, source=source
+            )
         cal = CALIBRATORS[name](**params)
         if data.get("state") is not None:
             cal._load_state(data["state"])
@@ -1083,8 +1167,8 @@ def calibrator_from_dict(data: dict, *, source: str = "calibrator dict") -> Cali
         raise
     except (TypeError, KeyError, ValueError, AttributeError) as exc:
         raise InvalidInputError(
-            f"{source}: malformed {name} calibrator ({type(exc).__name__}: {exc}); "
-            "re-create it with Calibrator.save") from None
+            f"{source}: malformed {name} calibrator ({type(exc).__name__}: {exc}); re-create it with Calibrator.save"
+        ) from None
     return cal
 
 

@@ -17,8 +17,16 @@ from benchmark.truth import GroundTruth, align
 SIDES = {"val": "conventional_accuracy", "test": "semantic_projection_accuracy"}
 
 
-def compare(a: Predictions, b: Predictions, truth: GroundTruth, *, n_resamples: int = 1000, seed: int = 0,
-            bootstrap_unit: str = "object", names=("A", "B")) -> dict:
+def compare(
+    a: Predictions,
+    b: Predictions,
+    truth: GroundTruth,
+    *,
+    n_resamples: int = 1000,
+    seed: int = 0,
+    bootstrap_unit: str = "object",
+    names=("A", "B"),
+) -> dict:
     """Accuracy of A and B and the paired interval of A − B on the seen and unseen sides."""
     pa, ta = align(a, truth, source=names[0])
     pb, tb = align(b, truth, source=names[1])

@@ -30,7 +30,8 @@ BOOTSTRAP_UNITS: tuple[str, ...] = ("object", "sample")
 def _check_bootstrap(n_resamples: int, bootstrap_unit: str) -> None:
     if bootstrap_unit not in BOOTSTRAP_UNITS:
         raise InvalidInputError(
-            f"bootstrap unit {bootstrap_unit!r}: expected 'object' (resample object types) or 'sample'")
+            f"bootstrap unit {bootstrap_unit!r}: expected 'object' (resample object types) or 'sample'"
+        )
     if n_resamples < 1:
         raise InvalidInputError(f"--bootstrap must be at least 1; got {n_resamples}")
 
@@ -85,8 +86,11 @@ class HgnConfig:
         object.__setattr__(self, "penalties", tuple(float(p) for p in self.penalties))
         if self.objective not in OBJECTIVES:
             raise InvalidInputError(f"--objective {self.objective!r}: expected one of {', '.join(OBJECTIVES)}")
-        for name, value in (("--deadline", self.deadline_ms), ("--latency-budget", self.latency_budget_ms),
-                            ("--network-ms", self.network_ms)):
+        for name, value in (
+            ("--deadline", self.deadline_ms),
+            ("--latency-budget", self.latency_budget_ms),
+            ("--network-ms", self.network_ms),
+        ):
             if value is not None and not (math.isfinite(value) and value >= 0):
                 raise InvalidInputError(f"{name} must be a non-negative number of milliseconds; got {value}")
         if not 0.0 < self.mix_seen_share < 1.0:

@@ -103,8 +103,10 @@ def check_one_grasp_per_type(table: pd.DataFrame, *, source: str) -> None:
     per_type = table.groupby("object_type")["grasp_type"].nunique()
     several = sorted(per_type[per_type > 1].index)
     if several:
-        raise InvalidInputError(f"{source}: object types {describe_ids(several)} carry more than one grasp "
-                                "type, but this dataset promises one per type; the catalogue is broken")
+        raise InvalidInputError(
+            f"{source}: object types {describe_ids(several)} carry more than one grasp "
+            "type, but this dataset promises one per type; the catalogue is broken"
+        )
 
 
 _SEED_NAME = re.compile(r"^seed(\d+)$")
@@ -125,13 +127,13 @@ def resolve_split(dataset: str, split: str | Path | Split, *, size: str = "small
         where = str(resolve_split_path(split))
         loaded = load_split(where)
     if loaded.dataset != dataset:
-        raise SplitMismatchError(
-            f"split {loaded.name or split!s} is for dataset {loaded.dataset!r}, not {dataset!r}")
+        raise SplitMismatchError(f"split {loaded.name or split!s} is for dataset {loaded.dataset!r}, not {dataset!r}")
     split_size = loaded.params.get("size")
     if split_size is not None and split_size != size:
         raise SplitMismatchError(
             f"split {loaded.name or split!s} is for GraspSynth size {split_size!r}, not {size!r}; pass "
-            f"--size {split_size} or a split of size {size}")
+            f"--size {split_size} or a split of size {size}"
+        )
     if dataset == GRASPSYNTH:
         from benchmark.data import graspsynth
 
@@ -143,12 +145,14 @@ def resolve_split(dataset: str, split: str | Path | Split, *, size: str = "small
                 f"but this spbench generates version {current!r}; samples and labels may differ. Re-freeze "
                 f"the splits with `spbench splits make --dataset {dataset} --size {shown_size} --seed 0 "
                 f"--seed 1 --seed 2 --out splits/{dataset}/{shown_size} --force` (then commit splits/ and "
-                "splits/MANIFEST.json), or use the spbench version that froze them")
+                "splits/MANIFEST.json), or use the spbench version that froze them"
+            )
     return loaded
 
 
-def assign_split(samples: pd.DataFrame, split: Split, *, source: str, complete: bool = True,
-                 check_version: bool = False) -> pd.DataFrame:
+def assign_split(
+    samples: pd.DataFrame, split: Split, *, source: str, complete: bool = True, check_version: bool = False
+) -> pd.DataFrame:
     """``samples`` with a ``split`` column (train/val/test) taken from a frozen split.
 
     Every sample must be in the split with the object and grasp type the split
@@ -164,18 +168,22 @@ def assign_split(samples: pd.DataFrame, split: Split, *, source: str, complete: 
     label = split.name or "(unnamed)"
     problems = []
     if ids - expected:
-        problems.append(f"{source}: samples {describe_ids(sorted(ids - expected))} are not in split "
-                        f"{label}; wrong split, size or dataset version?")
+        problems.append(
+            f"{source}: samples {describe_ids(sorted(ids - expected))} are not in split "
+            f"{label}; wrong split, size or dataset version?"
+        )
     if complete and expected - ids:
-        problems.append(f"{source}: split {label} lists samples "
-                        f"{describe_ids(sorted(expected - ids))} that the dataset lacks")
+        problems.append(
+            f"{source}: split {label} lists samples {describe_ids(sorted(expected - ids))} that the dataset lacks"
+        )
     if check_version and "generator_version" in samples.columns:
         versions = sorted({str(v) for v in samples["generator_version"].unique()})
         if versions != [split.dataset_version]:
             problems.append(
                 f"{source}: generated with GraspSynth {', '.join(versions)}, but split {label} is for "
                 f"{split.dataset_version!r}; regenerate the data (`spbench data generate ... --force`) or use "
-                "a split frozen for that version")
+                "a split frozen for that version"
+            )
     if problems:
         raise SplitMismatchError(problems)
     sides = truth.set_index("sample_id")
@@ -183,22 +191,29 @@ def assign_split(samples: pd.DataFrame, split: Split, *, source: str, complete: 
     out = samples.copy()
     out["split"] = keys.map(sides["split"]).to_numpy()
     clash = (out["object_type"].astype(str).to_numpy() != keys.map(sides["object_type"]).to_numpy()) | (
-        out["grasp_type"].astype(str).to_numpy() != keys.map(sides["grasp_type"]).to_numpy())
+        out["grasp_type"].astype(str).to_numpy() != keys.map(sides["grasp_type"]).to_numpy()
+    )
     if clash.any():
         raise SplitMismatchError(
             f"{source}: samples {describe_ids(out.loc[clash, 'sample_id'].tolist())} have other object or "
-            f"grasp types than split {label} records")
+            f"grasp types than split {label} records"
+        )
     return out
 
 
 def _attach(frame: pd.DataFrame, split: Split) -> pd.DataFrame:
-    frame.attrs.update({"split_hash": split_hash(split), "split_name": split.name,
-                        "dataset": split.dataset, "dataset_version": split.dataset_version})
+    frame.attrs.update(
+        {
+            "split_hash": split_hash(split),
+            "split_name": split.name,
+            "dataset": split.dataset,
+            "dataset_version": split.dataset_version,
+        }
+    )
     return frame
 
 
-def truth_table(dataset: str = GRASPSYNTH, split: str | Path | Split = "seed0", size: str = "small"
-                ) -> pd.DataFrame:
+def truth_table(dataset: str = GRASPSYNTH, split: str | Path | Split = "seed0", size: str = "small") -> pd.DataFrame:
     """Ground truth ``sample_id, split, object_type, grasp_type`` of a dataset and split
     (what ``spbench score --dataset D --split S`` scores against); needs no images."""
     loaded = resolve_split(dataset, split, size=size)
@@ -242,7 +257,8 @@ def load_samples(
         if not (folder / "metadata.parquet").is_file():
             raise InvalidInputError(
                 f"{folder}: GraspSynth {size} (seed {seed}) is not generated; run `spbench data generate "
-                f"--size {size} --seed {seed}` or pass generate=True")
+                f"--size {size} --seed {seed}` or pass generate=True"
+            )
     meta = graspsynth.load_metadata(folder)
     meta = meta.copy()
     meta["image"] = [str((folder / p).resolve()) if not Path(p).is_absolute() else str(p) for p in meta["image"]]
@@ -279,20 +295,35 @@ def load_samples_from_manifest(
     samples = load_manifest(manifest_path, mapping=mapping, vocabulary=vocab, check_images=check_images)
     stem = Path(manifest_path).stem
     if split_column is not None:
-        split = split_from_column(samples, split_column, vocabulary=vocab, dataset=stem, dataset_version="manifest",
-                                  name=f"{stem}/user", source=str(manifest_path))
+        split = split_from_column(
+            samples,
+            split_column,
+            vocabulary=vocab,
+            dataset=stem,
+            dataset_version="manifest",
+            name=f"{stem}/user",
+            source=str(manifest_path),
+        )
     elif isinstance(split_path_or_seed, Split):
         split = split_path_or_seed
-    elif isinstance(split_path_or_seed, int) or (isinstance(split_path_or_seed, str)
-                                                 and split_path_or_seed.isdigit()):
-        split = make_split(samples, seed=int(split_path_or_seed),
-                           unseen_share=PAPER_UNSEEN_SHARE if unseen_share is None else unseen_share,
-                           val_share=val_share, vocabulary=vocab, dataset=stem, dataset_version="manifest",
-                           name=f"{stem}/seed{int(split_path_or_seed)}", source=str(manifest_path))
+    elif isinstance(split_path_or_seed, int) or (isinstance(split_path_or_seed, str) and split_path_or_seed.isdigit()):
+        split = make_split(
+            samples,
+            seed=int(split_path_or_seed),
+            unseen_share=PAPER_UNSEEN_SHARE if unseen_share is None else unseen_share,
+            val_share=val_share,
+            vocabulary=vocab,
+            dataset=stem,
+            dataset_version="manifest",
+            name=f"{stem}/seed{int(split_path_or_seed)}",
+            source=str(manifest_path),
+        )
     else:
         split = load_split(split_path_or_seed)
     if split.vocabulary != vocab.name:
-        raise SplitMismatchError(f"split {split.name or split_path_or_seed!s} is for vocabulary "
-                                 f"{split.vocabulary!r}; this run uses {vocab.name!r}")
+        raise SplitMismatchError(
+            f"split {split.name or split_path_or_seed!s} is for vocabulary "
+            f"{split.vocabulary!r}; this run uses {vocab.name!r}"
+        )
     joined = _join(samples, split, source=str(manifest_path))
     return (joined, split) if return_split else joined

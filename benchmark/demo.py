@@ -46,8 +46,14 @@ def _model_probs(rng, labels, skill, temperature, k):
     return _softmax(logits / temperature)
 
 
-def make_demo(vocabulary: Vocabulary, *, seed: int = 0, types_per_grasp: int = 5,
-              samples_per_type: int = 40, feature_dim: int = 16) -> DemoData:
+def make_demo(
+    vocabulary: Vocabulary,
+    *,
+    seed: int = 0,
+    types_per_grasp: int = 5,
+    samples_per_type: int = 40,
+    feature_dim: int = 16,
+) -> DemoData:
     """Generate the demo tables; deterministic in ``seed``."""
     import pandas as pd
 
@@ -82,8 +88,7 @@ def make_demo(vocabulary: Vocabulary, *, seed: int = 0, types_per_grasp: int = 5
     cloud_skill = np.where(unseen, rng.normal(3.2, 1.0, len(ids)), rng.normal(3.6, 1.0, len(ids)))
     cloud = _model_probs(rng, labels, cloud_skill, temperature=1.0, k=k)
     latency = rng.gamma(shape=16.0, scale=12.0 / 16.0, size=len(ids))  # ~12 ms edge compute
-    return DemoData(truth, edge.astype(np.float32), cloud.astype(np.float32),
-                    features.astype(np.float32), latency)
+    return DemoData(truth, edge.astype(np.float32), cloud.astype(np.float32), features.astype(np.float32), latency)
 
 
 #: Declared latency profile of the demo, written beside its inputs.
@@ -116,8 +121,9 @@ class DemoInputs:
     profile: Path
 
 
-def write_demo_inputs(out: str | Path, *, seed: int = 0, force: bool = False,
-                      vocabulary: Vocabulary | None = None) -> DemoInputs:
+def write_demo_inputs(
+    out: str | Path, *, seed: int = 0, force: bool = False, vocabulary: Vocabulary | None = None
+) -> DemoInputs:
     """Write the demo's truth.csv, edge_predictions.parquet (with features and latencies),
     cloud_predictions.csv and profile.yaml under ``out/inputs``; ``out`` must be new or
     empty unless ``force``."""
@@ -127,8 +133,14 @@ def write_demo_inputs(out: str | Path, *, seed: int = 0, force: bool = False,
     inputs = root / "inputs"
     truth_path = write_table_atomic(inputs / "truth.csv", data.truth)
     ids = data.truth["sample_id"].to_numpy()
-    edge = validate_output(data.edge_probs, ids, n_classes=vocab.n_classes, features=data.edge_features,
-                           latency_ms=data.edge_latency_ms, source="demo edge model")
+    edge = validate_output(
+        data.edge_probs,
+        ids,
+        n_classes=vocab.n_classes,
+        features=data.edge_features,
+        latency_ms=data.edge_latency_ms,
+        source="demo edge model",
+    )
     cloud = validate_output(data.cloud_probs, ids, n_classes=vocab.n_classes, source="demo cloud model")
     edge_path = write_predictions(inputs / "edge_predictions.parquet", edge, vocab)
     cloud_path = write_predictions(inputs / "cloud_predictions.csv", cloud, vocab)

@@ -56,11 +56,20 @@ def resolve_device(preference: str = "cpu", *, torch_module=None) -> dict:
         available = False
     if available:
         index = int(torch.cuda.current_device())
-        return {"requested": preference, "type": "cuda", "device": f"cuda:{index}",
-                "name": str(torch.cuda.get_device_name(index))}
+        return {
+            "requested": preference,
+            "type": "cuda",
+            "device": f"cuda:{index}",
+            "name": str(torch.cuda.get_device_name(index)),
+        }
     why = "torch is not installed" if torch is None else "torch.cuda.is_available() is False"
-    return {"requested": preference, "type": "cpu", "device": "cpu", "name": cpu_name(),
-            "note": f"no CUDA device here ({why}); ran on the CPU"}
+    return {
+        "requested": preference,
+        "type": "cpu",
+        "device": "cpu",
+        "name": cpu_name(),
+        "note": f"no CUDA device here ({why}); ran on the CPU",
+    }
 
 
 def declared_preference(obj) -> str:

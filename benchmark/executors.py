@@ -105,8 +105,7 @@ def ray_session(spec: ExecutorSpec):
     if ray.is_initialized():
         yield ray
         return
-    ray.init(address=spec.address, include_dashboard=False, log_to_driver=False,
-             runtime_env={"env_vars": worker_env()})
+    ray.init(address=spec.address, include_dashboard=False, log_to_driver=False, runtime_env={"env_vars": worker_env()})
     try:
         yield ray
     finally:
@@ -114,8 +113,12 @@ def ray_session(spec: ExecutorSpec):
 
 
 def _options(**resources) -> dict:
-    return {"max_retries": MAX_RETRIES, "retry_exceptions": False, "runtime_env": {"env_vars": worker_env()},
-            **{k: v for k, v in resources.items() if v is not None}}
+    return {
+        "max_retries": MAX_RETRIES,
+        "retry_exceptions": False,
+        "runtime_env": {"env_vars": worker_env()},
+        **{k: v for k, v in resources.items() if v is not None},
+    }
 
 
 def _as_completed(ray, refs: Sequence) -> Iterator[tuple[int, object]]:
@@ -133,9 +136,11 @@ def _as_completed(ray, refs: Sequence) -> Iterator[tuple[int, object]]:
                     raise PluginError(cause.problems) from None
                 raise
             except ray.exceptions.RayError as err:  # the worker or node died once more than retried
-                raise PluginError(f"task {position[ref]} of {len(refs)} failed on the Ray cluster after "
-                                  f"{MAX_RETRIES} retries: {type(err).__name__}: {str(err).strip()[:300]}; "
-                                  "rerun the same command to resume from the finished files") from None
+                raise PluginError(
+                    f"task {position[ref]} of {len(refs)} failed on the Ray cluster after "
+                    f"{MAX_RETRIES} retries: {type(err).__name__}: {str(err).strip()[:300]}; "
+                    "rerun the same command to resume from the finished files"
+                ) from None
 
 
 # --------------------------------------------------------------------------- generation
@@ -180,13 +185,18 @@ def run_command(args: Sequence[str], cwd: str, *_after) -> str:
     The body of every evaluation and pipeline task.  ``_after`` are the results of
     the tasks this one waits for (Ray passes them once they are done).
     """
-    proc = subprocess.run([sys.executable, "-m", "benchmark", *args], cwd=cwd, stdin=subprocess.DEVNULL,
-                          stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                          preexec_fn=_die_with_parent)
+    proc = subprocess.run(
+        [sys.executable, "-m", "benchmark", *args],
+        cwd=cwd,
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        preexec_fn=_die_with_parent,
+    )
     if proc.returncode != 0:
         tail = "\n".join(proc.stdout.strip().splitlines()[-15:])
-        raise PluginError(f"`spbench {' '.join(args[:2])} …` failed on a Ray worker (exit {proc.returncode}):\n"
-                          f"{tail}")
+        raise PluginError(f"`spbench {' '.join(args[:2])} …` failed on a Ray worker (exit {proc.returncode}):\n{tail}")
     return proc.stdout
 
 
@@ -222,14 +232,24 @@ def resource_note(available: dict, *, cpus: float, gpus: float) -> str | None:
     autoscaler to add a GPU node, instead of failing)."""
     for name, need in (("CPU", cpus), ("GPU", gpus)):
         if need and available.get(name, 0) < need:
-            return (f"note: each shard asks for {need:g} {name}(s) but the Ray cluster has "
-                    f"{available.get(name, 0):g} now; the shards wait until it has them")
+            return (
+                f"note: each shard asks for {need:g} {name}(s) but the Ray cluster has "
+                f"{available.get(name, 0):g} now; the shards wait until it has them"
+            )
     return None
 
 
-def evaluate_on_ray(spec: ExecutorSpec, args: Sequence[str], out: Path, *, shards: int,
-                    cpus_per_shard: float = 1, gpus_per_shard: float = 0, force: bool = False,
-                    echo: Callable[[str], None] = print) -> list[Path]:
+def evaluate_on_ray(
+    spec: ExecutorSpec,
+    args: Sequence[str],
+    out: Path,
+    *,
+    shards: int,
+    cpus_per_shard: float = 1,
+    gpus_per_shard: float = 0,
+    force: bool = False,
+    echo: Callable[[str], None] = print,
+) -> list[Path]:
     """Evaluate ``shards`` shards of ``spbench evaluate ARGS`` as Ray tasks into ``out/shards/i``,
     then merge them into ``out`` (``predictions.parquet``, ``truth.csv``, ``latency.json``, ``run.json``).
 
@@ -250,8 +270,10 @@ def evaluate_on_ray(spec: ExecutorSpec, args: Sequence[str], out: Path, *, shard
         if note:
             echo(note)
         task = ray.remote(run_command).options(**_options(num_cpus=cpus_per_shard, num_gpus=gpus_per_shard or None))
-        refs = [task.remote([*args, "--shard", f"{i}/{shards}", "--out", str(d), "--no-score"], os.getcwd())
-                for i, d in enumerate(dirs)]
+        refs = [
+            task.remote([*args, "--shard", f"{i}/{shards}", "--out", str(d), "--no-score"], os.getcwd())
+            for i, d in enumerate(dirs)
+        ]
         for k, _ in _as_completed(ray, refs):
             echo(f"shard {k}/{shards} finished: {dirs[k]}")
     merge_shards(dirs, out, force=True)  # out holds the shards: the merged files are derived, rewritten
@@ -267,20 +289,28 @@ def _ensure_data(size: str, seed: int) -> str:
     return str(ensure_generated(size, seed=seed, progress=False))
 
 
-def run_pipeline_tasks(spec: ExecutorSpec, *, data: tuple[str, int], evaluations: dict[str, list[str]],
-                       scorings: dict[str, tuple[list[str], Sequence[str]]],
-                       echo: Callable[[str], None] = print) -> str:
+def run_pipeline_tasks(
+    spec: ExecutorSpec,
+    *,
+    data: tuple[str, int],
+    evaluations: dict[str, list[str]],
+    scorings: dict[str, tuple[list[str], Sequence[str]]],
+    echo: Callable[[str], None] = print,
+) -> str:
     """The pipeline's task graph: data → ``evaluations`` (name -> evaluate args) → ``scorings``
     (name -> (score args, names of the evaluations it needs)).  Returns the data folder."""
     cwd = os.getcwd()
     with ray_session(spec) as ray:
         data_ref = ray.remote(_ensure_data).options(**_options(num_cpus=1)).remote(*data)
         command = ray.remote(run_command)
-        refs = {name: command.options(**_options(num_cpus=1)).remote(["evaluate", *args], cwd, data_ref)
-                for name, args in evaluations.items()}
-        score_refs = {name: command.options(**_options(num_cpus=1)).remote(["score", *args], cwd,
-                                                                            *[refs[n] for n in needs])
-                      for name, (args, needs) in scorings.items()}
+        refs = {
+            name: command.options(**_options(num_cpus=1)).remote(["evaluate", *args], cwd, data_ref)
+            for name, args in evaluations.items()
+        }
+        score_refs = {
+            name: command.options(**_options(num_cpus=1)).remote(["score", *args], cwd, *[refs[n] for n in needs])
+            for name, (args, needs) in scorings.items()
+        }
         names = [*refs, *score_refs]
         for k, _ in _as_completed(ray, [*refs.values(), *score_refs.values()]):
             echo(f"      {names[k]}: done")

@@ -86,8 +86,9 @@ def file_fingerprints(paths: Sequence[str]) -> np.ndarray:
         try:
             st = os.stat(path)
         except OSError as exc:
-            raise InvalidInputError(f"image {path} cannot be read ({exc.strerror or exc}); check the samples "
-                                    "table's image paths") from None
+            raise InvalidInputError(
+                f"image {path} cannot be read ({exc.strerror or exc}); check the samples table's image paths"
+            ) from None
         out[i] = st.st_size, st.st_mtime_ns
     return out
 
@@ -113,8 +114,14 @@ class ImageCache:
 
     def info(self) -> dict:
         """What run.json records about the cache."""
-        return {"used": True, "folder": str(self.folder), "file": self.array_path.name,
-                "shape": list(self.images.shape), "built": self.built, "build_s": self.build_s}
+        return {
+            "used": True,
+            "folder": str(self.folder),
+            "file": self.array_path.name,
+            "shape": list(self.images.shape),
+            "built": self.built,
+            "build_s": self.build_s,
+        }
 
 
 def stale_reasons(index: dict, paths: Sequence[str], resolution, fingerprints: np.ndarray) -> list[str]:
@@ -137,8 +144,13 @@ def stale_reasons(index: dict, paths: Sequence[str], resolution, fingerprints: n
     return reasons
 
 
-def open_cache(paths: Sequence[str], resolution: tuple[int, int] | None, *, root: str | Path | None = None,
-               fingerprints: np.ndarray | None = None) -> ImageCache | None:
+def open_cache(
+    paths: Sequence[str],
+    resolution: tuple[int, int] | None,
+    *,
+    root: str | Path | None = None,
+    fingerprints: np.ndarray | None = None,
+) -> ImageCache | None:
     """The fresh cache of ``paths`` at ``resolution``, memory-mapped read-only; None if absent or stale."""
     folder = Path(root or cache_root()) / cache_key(paths, resolution)
     try:
@@ -156,13 +168,21 @@ def open_cache(paths: Sequence[str], resolution: tuple[int, int] | None, *, root
         return None
     if images.dtype != np.uint8 or images.ndim != 4 or images.shape[0] != len(paths) or images.shape[3] != 3:
         return None
-    return ImageCache(folder=folder, array_path=array_path, images=images, paths=tuple(map(str, paths)),
-                      resolution=resolution)
+    return ImageCache(
+        folder=folder, array_path=array_path, images=images, paths=tuple(map(str, paths)), resolution=resolution
+    )
 
 
-def build_cache(paths: Sequence[str], resolution: tuple[int, int] | None, *, sample_ids: Sequence[str] | None = None,
-                root: str | Path | None = None, threads: int | None = None, progress: bool = True,
-                fingerprints: np.ndarray | None = None) -> ImageCache:
+def build_cache(
+    paths: Sequence[str],
+    resolution: tuple[int, int] | None,
+    *,
+    sample_ids: Sequence[str] | None = None,
+    root: str | Path | None = None,
+    threads: int | None = None,
+    progress: bool = True,
+    fingerprints: np.ndarray | None = None,
+) -> ImageCache:
     """Decode every image of ``paths`` into a new cache (replacing a stale one) and open it.
 
     Raises :class:`ImageCacheUnavailable` when ``resolution`` is None and the
@@ -191,8 +211,9 @@ def build_cache(paths: Sequence[str], resolution: tuple[int, int] | None, *, sam
         try:
             return decode_image(paths[i], resolution)
         except Exception as exc:
-            raise InvalidInputError(f"cannot read the image of sample {ids[i]!r} ({paths[i]}): "
-                                    f"{type(exc).__name__}: {exc}") from None
+            raise InvalidInputError(
+                f"cannot read the image of sample {ids[i]!r} ({paths[i]}): {type(exc).__name__}: {exc}"
+            ) from None
 
     first = decode(0)
     shape = (len(paths), *first.shape)
@@ -210,9 +231,12 @@ def build_cache(paths: Sequence[str], resolution: tuple[int, int] | None, *, sam
                 raise ImageCacheUnavailable(f"{paths[i]} is {image.shape}, {paths[0]} is {first.shape}")
             array[i] = image
 
-        with ThreadPoolExecutor(max_workers=threads or BUILD_THREADS, thread_name_prefix="spbench-cache") as pool, \
-                tqdm(total=len(paths), initial=1, unit="image", desc="image cache", disable=not progress,
-                     leave=False) as bar:
+        with (
+            ThreadPoolExecutor(max_workers=threads or BUILD_THREADS, thread_name_prefix="spbench-cache") as pool,
+            tqdm(
+                total=len(paths), initial=1, unit="image", desc="image cache", disable=not progress, leave=False
+            ) as bar,
+        ):
             # Blocks of futures, not one per image up front: bounded memory for large datasets.
             for lo in range(1, len(paths), 4096):
                 for _ in pool.map(fill, range(lo, min(lo + 4096, len(paths)))):
@@ -229,31 +253,55 @@ def build_cache(paths: Sequence[str], resolution: tuple[int, int] | None, *, sam
         old = json.loads((folder / INDEX_FILE).read_text()).get("array")
     except (OSError, ValueError):
         pass
-    write_json_atomic(folder / INDEX_FILE, {
-        "version": CACHE_VERSION,
-        "resolution": _resolution_text(resolution),
-        "shape": list(shape),
-        "array": name,
-        "n_images": len(paths),
-        "sample_ids": ids,
-        "paths": [os.path.abspath(p) for p in paths],
-        "sizes": fingerprints[:, 0].tolist(),
-        "mtimes_ns": fingerprints[:, 1].tolist(),
-    })
+    write_json_atomic(
+        folder / INDEX_FILE,
+        {
+            "version": CACHE_VERSION,
+            "resolution": _resolution_text(resolution),
+            "shape": list(shape),
+            "array": name,
+            "n_images": len(paths),
+            "sample_ids": ids,
+            "paths": [os.path.abspath(p) for p in paths],
+            "sizes": fingerprints[:, 0].tolist(),
+            "mtimes_ns": fingerprints[:, 1].tolist(),
+        },
+    )
     if old and old != name:
         # A stale array; a process still mapping it keeps its pages (unlink, not truncate).
         (folder / os.path.basename(old)).unlink(missing_ok=True)
     images = np.load(folder / name, mmap_mode="r", allow_pickle=False)
-    return ImageCache(folder=folder, array_path=folder / name, images=images, paths=tuple(paths),
-                      resolution=resolution, built=True, build_s=time.perf_counter() - start)
+    return ImageCache(
+        folder=folder,
+        array_path=folder / name,
+        images=images,
+        paths=tuple(paths),
+        resolution=resolution,
+        built=True,
+        build_s=time.perf_counter() - start,
+    )
 
 
-def ensure_cache(paths: Sequence[str], resolution: tuple[int, int] | None, *, sample_ids=None,
-                 root: str | Path | None = None, threads: int | None = None, progress: bool = True) -> ImageCache:
+def ensure_cache(
+    paths: Sequence[str],
+    resolution: tuple[int, int] | None,
+    *,
+    sample_ids=None,
+    root: str | Path | None = None,
+    threads: int | None = None,
+    progress: bool = True,
+) -> ImageCache:
     """The fresh cache of ``paths`` at ``resolution``: opened if there is one, built otherwise."""
     fingerprints = file_fingerprints(paths)
     cache = open_cache(paths, resolution, root=root, fingerprints=fingerprints)
     if cache is not None:
         return cache
-    return build_cache(paths, resolution, sample_ids=sample_ids, root=root, threads=threads, progress=progress,
-                       fingerprints=fingerprints)
+    return build_cache(
+        paths,
+        resolution,
+        sample_ids=sample_ids,
+        root=root,
+        threads=threads,
+        progress=progress,
+        fingerprints=fingerprints,
+    )

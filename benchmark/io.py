@@ -95,8 +95,7 @@ def atomic_path(target: str | Path, suffix: str | None = None) -> Iterator[Path]
     """
     target = Path(target)
     target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=suffix or target.suffix + ".tmp",
-                               dir=target.parent)
+    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=suffix or target.suffix + ".tmp", dir=target.parent)
     os.close(fd)
     tmp_path = Path(tmp)
     try:
@@ -218,8 +217,9 @@ def read_mapping_file(path: str | Path, *, error: type, kind: str):
     try:
         text = path.read_text(encoding="utf-8")
     except UnicodeDecodeError as exc:
-        raise error(f"{path}: {kind} file is not UTF-8 text (byte {exc.start}: {exc.reason}); "
-                    "save it as UTF-8") from None
+        raise error(
+            f"{path}: {kind} file is not UTF-8 text (byte {exc.start}: {exc.reason}); save it as UTF-8"
+        ) from None
     except OSError as exc:
         raise error(f"{path}: cannot read {kind} file ({exc.strerror or exc})") from None
     try:
@@ -256,8 +256,9 @@ def check_writable_dir(path: str | Path, *, option: str = "--out", keep: bool = 
         os.unlink(probe)
     except OSError as exc:
         reason = exc.strerror or str(exc)
-        raise InvalidInputError(f"{option} {path}: cannot write there ({reason}); choose a folder you can "
-                                "write to") from None
+        raise InvalidInputError(
+            f"{option} {path}: cannot write there ({reason}); choose a folder you can write to"
+        ) from None
     finally:
         if not keep:
             for folder in missing:  # deepest first

@@ -58,9 +58,7 @@ def as_latency_array(value, n: int, *, name: str) -> np.ndarray:
     if arr.ndim == 0:
         arr = np.full(n, float(arr))
     if arr.shape != (n,):
-        raise InvalidInputError(
-            f"{name}: expected a scalar or one latency per sample ({n},), found shape {arr.shape}"
-        )
+        raise InvalidInputError(f"{name}: expected a scalar or one latency per sample ({n},), found shape {arr.shape}")
     bad = np.flatnonzero(~np.isfinite(arr) | (arr < 0))
     if bad.size:
         raise InvalidInputError(
@@ -119,8 +117,7 @@ class LatencyComponent:
 
     @classmethod
     def measured(cls, samples, *, description: str = "") -> LatencyComponent:
-        return cls("samples", samples=np.asarray(samples, dtype=np.float64), source="measured",
-                   description=description)
+        return cls("samples", samples=np.asarray(samples, dtype=np.float64), source="measured", description=description)
 
     @classmethod
     def from_spec(cls, spec, *, source: str = "declared", description: str = "") -> LatencyComponent:
@@ -147,8 +144,7 @@ class LatencyComponent:
                 std = float(spec.get("std", 0.0))
                 if std == 0.0:
                     return cls.scalar(spec["mean"], source=source, description=description)
-                return cls("lognormal", mean_ms=float(spec["mean"]), std_ms=std, source=source,
-                           description=description)
+                return cls("lognormal", mean_ms=float(spec["mean"]), std_ms=std, source=source, description=description)
         raise InvalidInputError(
             f"{description}: latency_ms must be a number, a list, {{mean, std}} or {{percentiles: {{q: ms}}}}; "
             f"found {spec!r}"
@@ -224,20 +220,37 @@ class LatencyModel:
     @classmethod
     def constant(cls, edge_ms: float, network_ms: float, cloud_ms: float, **kw) -> LatencyModel:
         """Scalars for every component (declared)."""
-        return cls(LatencyComponent.scalar(edge_ms, description="edge"),
-                   LatencyComponent.scalar(network_ms, description="network"),
-                   LatencyComponent.scalar(cloud_ms, description="cloud"), **kw)
+        return cls(
+            LatencyComponent.scalar(edge_ms, description="edge"),
+            LatencyComponent.scalar(network_ms, description="network"),
+            LatencyComponent.scalar(cloud_ms, description="cloud"),
+            **kw,
+        )
 
     @classmethod
-    def measured(cls, edge_latency_ms, cloud_latency_ms, network_ms=0.0, *, name: str = "measured",
-                 deadline_ms: float | None = None) -> LatencyModel:
+    def measured(
+        cls,
+        edge_latency_ms,
+        cloud_latency_ms,
+        network_ms=0.0,
+        *,
+        name: str = "measured",
+        deadline_ms: float | None = None,
+    ) -> LatencyModel:
         """From per-sample ``latency_ms`` columns of the edge and cloud predictions.
         ``network_ms`` is a scalar (declared) or per-sample array (measured)."""
-        net = (LatencyComponent.scalar(network_ms, description="network")
-               if np.ndim(network_ms) == 0 else LatencyComponent.measured(network_ms, description="network"))
-        return cls(LatencyComponent.measured(edge_latency_ms, description="edge latency_ms"), net,
-                   LatencyComponent.measured(cloud_latency_ms, description="cloud latency_ms"),
-                   name=name, deadline_ms=deadline_ms)
+        net = (
+            LatencyComponent.scalar(network_ms, description="network")
+            if np.ndim(network_ms) == 0
+            else LatencyComponent.measured(network_ms, description="network")
+        )
+        return cls(
+            LatencyComponent.measured(edge_latency_ms, description="edge latency_ms"),
+            net,
+            LatencyComponent.measured(cloud_latency_ms, description="cloud latency_ms"),
+            name=name,
+            deadline_ms=deadline_ms,
+        )
 
     def per_sample(self, n: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(edge_ms, network_ms, cloud_ms)``, each (n,) float64, drawn once with ``seed``."""
@@ -291,9 +304,7 @@ def profile_from_dict(data: Mapping, *, source_name: str = "profile") -> Latency
     allowed = {"name", "description", "source", "deadline_ms", "edge", "network", "cloud", "notes"}
     unknown = set(data) - allowed
     if unknown:
-        raise InvalidInputError(
-            f"{source_name}: unknown keys {sorted(unknown)}; allowed are {sorted(allowed)}"
-        )
+        raise InvalidInputError(f"{source_name}: unknown keys {sorted(unknown)}; allowed are {sorted(allowed)}")
     source = str(data.get("source", "declared"))
     if source not in ("declared", "measured"):
         raise InvalidInputError(f"{source_name}: source must be 'declared' or 'measured', found {source!r}")
@@ -320,10 +331,14 @@ def profile_from_dict(data: Mapping, *, source_name: str = "profile") -> Latency
         if not np.isfinite(deadline) or deadline < 0:
             raise InvalidInputError(f"{source_name}: deadline_ms must be a non-negative number, found {deadline}")
     return LatencyModel(
-        edge=comps["edge"], network=comps["network"], cloud=comps["cloud"],
-        name=str(data.get("name", source_name)), deadline_ms=deadline,
+        edge=comps["edge"],
+        network=comps["network"],
+        cloud=comps["cloud"],
+        name=str(data.get("name", source_name)),
+        deadline_ms=deadline,
         notes=str(data.get("notes", data.get("description", ""))).strip(),
-        edge_device=devices["edge"], cloud_device=devices["cloud"],
+        edge_device=devices["edge"],
+        cloud_device=devices["cloud"],
     )
 
 
@@ -349,7 +364,8 @@ def load_profile(path: str | Path) -> LatencyModel:
     if not path.is_file():
         raise InvalidInputError(
             f"{path}: latency profile not found; pass a YAML file or a built-in profile name "
-            f"({', '.join(BUILTIN_PROFILES)})")
+            f"({', '.join(BUILTIN_PROFILES)})"
+        )
     try:
         data = yaml.safe_load(path.read_text(encoding="utf-8"))
     except yaml.YAMLError as exc:

@@ -125,8 +125,13 @@ def pinned_threads(threads: int):
                 os.environ[key] = value
 
 
-def time_calls(call: Callable[[object], object], inputs: Sequence[object], *, warmup: int,
-               synchronize: Callable[[], None] | None = None) -> np.ndarray:
+def time_calls(
+    call: Callable[[object], object],
+    inputs: Sequence[object],
+    *,
+    warmup: int,
+    synchronize: Callable[[], None] | None = None,
+) -> np.ndarray:
     """Run ``call`` on ``inputs[i % len]`` ``warmup`` times untimed, then once per input timed.
 
     ``synchronize`` (a GPU's ``torch.cuda.synchronize``) is called before the clock
@@ -146,9 +151,14 @@ def time_calls(call: Callable[[object], object], inputs: Sequence[object], *, wa
     return raw
 
 
-def measure_latency(model, batches: Sequence, *, warmup: int = DEFAULT_WARMUP,
-                    threads: int = DEFAULT_THREADS,
-                    synchronize: Callable[[], None] | None = None) -> tuple[LatencyResult, dict]:
+def measure_latency(
+    model,
+    batches: Sequence,
+    *,
+    warmup: int = DEFAULT_WARMUP,
+    threads: int = DEFAULT_THREADS,
+    synchronize: Callable[[], None] | None = None,
+) -> tuple[LatencyResult, dict]:
     """Time ``model.predict`` on each single-sample :class:`~benchmark.plugin.Batch` in ``batches``.
 
     ``synchronize``: see :func:`time_calls` (None on the CPU).

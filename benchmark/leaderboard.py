@@ -74,23 +74,51 @@ class MetricSpec:
 
 
 METRICS: tuple[MetricSpec, ...] = (
-    MetricSpec("semantic_projection_accuracy", "SP accuracy (unseen)",
-               ("semantic_projection_accuracy", "estimate"), ("semantic_projection_accuracy",), True),
-    MetricSpec("conventional_accuracy", "conventional accuracy (seen)",
-               ("conventional_accuracy", "estimate"), ("conventional_accuracy",), True),
-    MetricSpec("ece_seen_raw", "ECE seen (raw)",
-               ("calibration", "raw", "sides", "seen", "expected_calibration_error"),
-               ("calibration", "raw", "sides", "seen", "expected_calibration_error_interval"), False),
-    MetricSpec("ece_unseen_raw", "ECE unseen (raw)",
-               ("calibration", "raw", "sides", "unseen", "expected_calibration_error"),
-               ("calibration", "raw", "sides", "unseen", "expected_calibration_error_interval"), False),
-    MetricSpec("ece_unseen_temperature", "ECE unseen (temperature)",
-               ("calibration", "temperature", "sides", "unseen", "expected_calibration_error"),
-               ("calibration", "temperature", "sides", "unseen", "expected_calibration_error_interval"), False),
-    MetricSpec("nll_unseen_raw", "NLL unseen (raw)",
-               ("calibration", "raw", "sides", "unseen", "negative_log_likelihood"), None, False),
-    MetricSpec("brier_unseen_raw", "Brier unseen (raw)",
-               ("calibration", "raw", "sides", "unseen", "brier_score"), None, False),
+    MetricSpec(
+        "semantic_projection_accuracy",
+        "SP accuracy (unseen)",
+        ("semantic_projection_accuracy", "estimate"),
+        ("semantic_projection_accuracy",),
+        True,
+    ),
+    MetricSpec(
+        "conventional_accuracy",
+        "conventional accuracy (seen)",
+        ("conventional_accuracy", "estimate"),
+        ("conventional_accuracy",),
+        True,
+    ),
+    MetricSpec(
+        "ece_seen_raw",
+        "ECE seen (raw)",
+        ("calibration", "raw", "sides", "seen", "expected_calibration_error"),
+        ("calibration", "raw", "sides", "seen", "expected_calibration_error_interval"),
+        False,
+    ),
+    MetricSpec(
+        "ece_unseen_raw",
+        "ECE unseen (raw)",
+        ("calibration", "raw", "sides", "unseen", "expected_calibration_error"),
+        ("calibration", "raw", "sides", "unseen", "expected_calibration_error_interval"),
+        False,
+    ),
+    MetricSpec(
+        "ece_unseen_temperature",
+        "ECE unseen (temperature)",
+        ("calibration", "temperature", "sides", "unseen", "expected_calibration_error"),
+        ("calibration", "temperature", "sides", "unseen", "expected_calibration_error_interval"),
+        False,
+    ),
+    MetricSpec(
+        "nll_unseen_raw",
+        "NLL unseen (raw)",
+        ("calibration", "raw", "sides", "unseen", "negative_log_likelihood"),
+        None,
+        False,
+    ),
+    MetricSpec(
+        "brier_unseen_raw", "Brier unseen (raw)", ("calibration", "raw", "sides", "unseen", "brier_score"), None, False
+    ),
 )
 METRIC_BY_KEY = {m.key: m for m in METRICS}
 
@@ -111,8 +139,7 @@ class Value:
         return math.isfinite(self.low) and math.isfinite(self.high)
 
     def to_dict(self) -> dict:
-        return {"estimate": self.estimate, "std": self.std, "low": self.low, "high": self.high,
-                "n_seeds": self.n_seeds}
+        return {"estimate": self.estimate, "std": self.std, "low": self.low, "high": self.high, "n_seeds": self.n_seeds}
 
 
 @dataclass(frozen=True)
@@ -181,8 +208,8 @@ class Table:
 
 # ------------------------------------------------------------------ ranking
 
-def rank_with_ties(lows: Sequence[float], highs: Sequence[float], *,
-                   higher_is_better: bool = True) -> list[int | None]:
+
+def rank_with_ties(lows: Sequence[float], highs: Sequence[float], *, higher_is_better: bool = True) -> list[int | None]:
     """Rank = 1 + the number of entries whose interval lies entirely on the better side.
 
     For higher-is-better metrics entry j beats entry i iff ``low_j > high_i``
@@ -234,11 +261,13 @@ def leader_differences(replicates, estimates, *, confidence: float = 0.95) -> li
     alpha = (1.0 - confidence) / 2.0
     diff = reps - reps[:, [leader]]
     lows, highs = np.nanquantile(diff, alpha, axis=0), np.nanquantile(diff, 1 - alpha, axis=0)
-    return [Value(estimate=float(est[e] - est[leader]), low=float(lows[e]), high=float(highs[e]))
-            for e in range(len(est))]
+    return [
+        Value(estimate=float(est[e] - est[leader]), low=float(lows[e]), high=float(highs[e])) for e in range(len(est))
+    ]
 
 
 # ------------------------------------------------------------------ values
+
 
 def _get(node, path) -> object:
     for key in path:
@@ -270,8 +299,7 @@ def seed_values(scores: dict) -> dict[str, Value]:
             continue
         ece = _num(_get(entry, ("sides", "unseen", "expected_calibration_error")))
         interval = _get(entry, ("sides", "unseen", "expected_calibration_error_interval")) or {}
-        out[f"calibrator:{name}"] = Value(estimate=ece, low=_num(interval.get("low")),
-                                          high=_num(interval.get("high")))
+        out[f"calibrator:{name}"] = Value(estimate=ece, low=_num(interval.get("low")), high=_num(interval.get("high")))
     return out
 
 
@@ -287,17 +315,23 @@ def mean_values(per_seed: Sequence[dict[str, Value]]) -> dict[str, Value]:
         lows = np.array([v[key].low for v in per_seed], dtype=np.float64)
         highs = np.array([v[key].high for v in per_seed], dtype=np.float64)
         bounded = bool(np.isfinite(lows).all() and np.isfinite(highs).all())
-        out[key] = Value(estimate=mean, std=std,
-                         low=float(lows.mean()) if bounded else float("nan"),
-                         high=float(highs.mean()) if bounded else float("nan"),
-                         n_seeds=int(np.isfinite(est).sum()))
+        out[key] = Value(
+            estimate=mean,
+            std=std,
+            low=float(lows.mean()) if bounded else float("nan"),
+            high=float(highs.mean()) if bounded else float("nan"),
+            n_seeds=int(np.isfinite(est).sum()),
+        )
     return out
 
 
 def best_calibrator(values: dict[str, Value]) -> tuple[str | None, Value | None]:
     """The calibrator (not raw) with the lowest unseen ECE; (None, None) when there is none."""
-    options = [(v.estimate, k.split(":", 1)[1], v) for k, v in values.items()
-               if k.startswith("calibrator:") and math.isfinite(v.estimate)]
+    options = [
+        (v.estimate, k.split(":", 1)[1], v)
+        for k, v in values.items()
+        if k.startswith("calibrator:") and math.isfinite(v.estimate)
+    ]
     if not options:
         return None, None
     _, name, value = min(options, key=lambda t: (t[0], t[1]))
@@ -305,7 +339,7 @@ def best_calibrator(values: dict[str, Value]) -> tuple[str | None, Value | None]
 
 
 def _latency_hardware(seeds) -> str:
-    """"CPU model, N thread(s)" from the seeds' latency.json (the first that names it), else ""."""
+    """ "CPU model, N thread(s)" from the seeds' latency.json (the first that names it), else ""."""
     for seed in seeds:
         record = seed.records.get("latency.json") or {}
         device = record.get("device")
@@ -335,15 +369,28 @@ def _entry(submission, seeds) -> Entry:
     meta = submission.meta
     values = mean_values([seed_values(s.scores) for s in seeds])
     best, best_value = best_calibrator(values)
-    return Entry(name=meta.name, version=meta.version, roles=tuple(meta.roles), parameters=meta.parameters,
-                 uses_focus_point=meta.uses_focus_point, uses_depth=meta.uses_depth,
-                 latency_source=meta.latency_source, seeds=tuple(s.name for s in seeds), values=values,
-                 best_calibrator=best, best_calibrator_ece_unseen=best_value,
-                 latency_median_ms=_latency_median(seeds), latency_hardware=_latency_hardware(seeds),
-                 rescored=all(s.rescored for s in seeds), bundled="spbench baselines" in meta.authors,
-                 reproduction=reproduction_status(submission.path, seeds),
-                 total_parameters=meta.total_parameters, backbone=meta.backbone, pretraining=meta.pretraining,
-                 no_gaze=any(s.scores.get("focus") == "none" for s in seeds))
+    return Entry(
+        name=meta.name,
+        version=meta.version,
+        roles=tuple(meta.roles),
+        parameters=meta.parameters,
+        uses_focus_point=meta.uses_focus_point,
+        uses_depth=meta.uses_depth,
+        latency_source=meta.latency_source,
+        seeds=tuple(s.name for s in seeds),
+        values=values,
+        best_calibrator=best,
+        best_calibrator_ece_unseen=best_value,
+        latency_median_ms=_latency_median(seeds),
+        latency_hardware=_latency_hardware(seeds),
+        rescored=all(s.rescored for s in seeds),
+        bundled="spbench baselines" in meta.authors,
+        reproduction=reproduction_status(submission.path, seeds),
+        total_parameters=meta.total_parameters,
+        backbone=meta.backbone,
+        pretraining=meta.pretraining,
+        no_gaze=any(s.scores.get("focus") == "none" for s in seeds),
+    )
 
 
 def _ranked(entries: list[Entry], chance: float, replicates=None) -> tuple[Entry, ...]:
@@ -368,6 +415,7 @@ def _ranked(entries: list[Entry], chance: float, replicates=None) -> tuple[Entry
 
 # ------------------------------------------------------------------ tables
 
+
 def _slug(*parts) -> str:
     text = "-".join(str(p) for p in parts if p not in (None, ""))
     return "".join(c if c.isalnum() or c in "-_." else "-" for c in text).strip("-").lower()
@@ -376,8 +424,13 @@ def _slug(*parts) -> str:
 def _context(seed) -> tuple:
     split = seed.split
     vocab = seed.scores["vocabulary"]
-    return (split.get("dataset"), split.get("size"), split.get("dataset_version"), vocab["name"],
-            tuple(vocab["grasp_types"]))
+    return (
+        split.get("dataset"),
+        split.get("size"),
+        split.get("dataset_version"),
+        vocab["name"],
+        tuple(vocab["grasp_types"]),
+    )
 
 
 def _title(context, seeds, hashes, custom, kind) -> str:
@@ -423,13 +476,31 @@ def build_tables(submissions, *, paired=None) -> list[Table]:
         replicates = paired(members) if paired is not None else None
         entries = _ranked([_entry(sub, ss) for sub, ss in members], chance, replicates)
         seed_names = tuple(s.name for s in seeds)
-        table_id = _slug(kind, context[0] or "custom", context[1], context[3], *seed_names,
-                         hashes[0][:8] if custom or kind == "seed" else None)
-        return Table(id=table_id, kind=kind, title=_title(context, seed_names, hashes, custom, kind),
-                     dataset=context[0], size=context[1], dataset_version=context[2], vocabulary=context[3],
-                     n_classes=len(context[4]), seeds=seed_names, split_hashes=tuple(hashes),
-                     frozen_splits=tuple(s.frozen_split for s in seeds), custom=custom, chance=chance,
-                     entries=entries, rank_rule=RANK_PAIRED if replicates is not None else RANK_INTERVALS)
+        table_id = _slug(
+            kind,
+            context[0] or "custom",
+            context[1],
+            context[3],
+            *seed_names,
+            hashes[0][:8] if custom or kind == "seed" else None,
+        )
+        return Table(
+            id=table_id,
+            kind=kind,
+            title=_title(context, seed_names, hashes, custom, kind),
+            dataset=context[0],
+            size=context[1],
+            dataset_version=context[2],
+            vocabulary=context[3],
+            n_classes=len(context[4]),
+            seeds=seed_names,
+            split_hashes=tuple(hashes),
+            frozen_splits=tuple(s.frozen_split for s in seeds),
+            custom=custom,
+            chance=chance,
+            entries=entries,
+            rank_rule=RANK_PAIRED if replicates is not None else RANK_INTERVALS,
+        )
 
     def order(item):
         (context, hashes), members = item
@@ -464,15 +535,24 @@ def seed_table(submission) -> list[dict]:
     rows = []
     for seed in sorted(submission.seeds, key=lambda s: s.index):
         split = seed.split
-        rows.append({"seed": seed.name, "split": seed.frozen_split or "custom", "split_hash": seed.split_hash,
-                     "dataset": split.get("dataset"), "size": split.get("size"),
-                     "n": seed.scores.get("n", {}), "bootstrap": seed.scores.get("bootstrap", {}),
-                     "toolkit_version": seed.scores.get("toolkit_version"),
-                     "values": seed_values(seed.scores)})
+        rows.append(
+            {
+                "seed": seed.name,
+                "split": seed.frozen_split or "custom",
+                "split_hash": seed.split_hash,
+                "dataset": split.get("dataset"),
+                "size": split.get("size"),
+                "n": seed.scores.get("n", {}),
+                "bootstrap": seed.scores.get("bootstrap", {}),
+                "toolkit_version": seed.scores.get("toolkit_version"),
+                "values": seed_values(seed.scores),
+            }
+        )
     return rows
 
 
 # ------------------------------------------------------------------ flat exports
+
 
 def _clean(x):
     if isinstance(x, float) and not math.isfinite(x):
@@ -485,19 +565,43 @@ def table_records(tables: Sequence[Table]) -> list[dict]:
     rows = []
     for t in tables:
         for e in t.entries:
-            row = {"table": t.id, "kind": t.kind, "dataset": t.dataset, "size": t.size,
-                   "dataset_version": t.dataset_version, "vocabulary": t.vocabulary,
-                   "seeds": " ".join(t.seeds), "split_hashes": " ".join(t.split_hashes), "custom_split": t.custom,
-                   "chance": t.chance, "rank": e.rank, "name": e.name, "version": e.version,
-                   "roles": " ".join(e.roles), "parameters": e.parameters,
-                   "total_parameters": e.total_parameters, "backbone": e.backbone, "pretraining": e.pretraining,
-                   "uses_focus_point": e.uses_focus_point, "uses_depth": e.uses_depth,
-                   "latency_source": e.latency_source, "latency_median_ms": _clean(e.latency_median_ms),
-                   "focus": "no gaze" if e.no_gaze else "gaze",
-                   "n_seeds": len(e.seeds), "above_chance": e.above_chance, "rescored": e.rescored,
-                   "reproduction": e.reproduction}
-            for key in ("semantic_projection_accuracy", "conventional_accuracy", "gap", "ece_seen_raw",
-                        "ece_unseen_raw", "ece_unseen_temperature"):
+            row = {
+                "table": t.id,
+                "kind": t.kind,
+                "dataset": t.dataset,
+                "size": t.size,
+                "dataset_version": t.dataset_version,
+                "vocabulary": t.vocabulary,
+                "seeds": " ".join(t.seeds),
+                "split_hashes": " ".join(t.split_hashes),
+                "custom_split": t.custom,
+                "chance": t.chance,
+                "rank": e.rank,
+                "name": e.name,
+                "version": e.version,
+                "roles": " ".join(e.roles),
+                "parameters": e.parameters,
+                "total_parameters": e.total_parameters,
+                "backbone": e.backbone,
+                "pretraining": e.pretraining,
+                "uses_focus_point": e.uses_focus_point,
+                "uses_depth": e.uses_depth,
+                "latency_source": e.latency_source,
+                "latency_median_ms": _clean(e.latency_median_ms),
+                "focus": "no gaze" if e.no_gaze else "gaze",
+                "n_seeds": len(e.seeds),
+                "above_chance": e.above_chance,
+                "rescored": e.rescored,
+                "reproduction": e.reproduction,
+            }
+            for key in (
+                "semantic_projection_accuracy",
+                "conventional_accuracy",
+                "gap",
+                "ece_seen_raw",
+                "ece_unseen_raw",
+                "ece_unseen_temperature",
+            ):
                 v = e.values.get(key)
                 row[key] = _clean(v.estimate) if v else None
                 row[f"{key}_std"] = _clean(v.std) if v else None
@@ -510,27 +614,42 @@ def table_records(tables: Sequence[Table]) -> list[dict]:
             row["difference_to_leader_low"] = _clean(lead.low) if lead else None
             row["difference_to_leader_high"] = _clean(lead.high) if lead else None
             row["best_calibrator"] = e.best_calibrator
-            row["best_calibrator_ece_unseen"] = (_clean(e.best_calibrator_ece_unseen.estimate)
-                                                 if e.best_calibrator_ece_unseen else None)
+            row["best_calibrator_ece_unseen"] = (
+                _clean(e.best_calibrator_ece_unseen.estimate) if e.best_calibrator_ece_unseen else None
+            )
             rows.append(row)
     return rows
 
 
 def leaderboard_document(tables: Sequence[Table], submissions, *, toolkit_version: str) -> dict:
     """The content of leaderboard.json: every table with its entries, and every submission's metadata."""
+
     def entry_dict(e: Entry) -> dict:
-        return {"rank": e.rank, "name": e.name, "version": e.version, "roles": list(e.roles),
-                "parameters": e.parameters, "total_parameters": e.total_parameters, "backbone": e.backbone,
-                "pretraining": e.pretraining,
-                "uses_focus_point": e.uses_focus_point, "uses_depth": e.uses_depth,
-                "latency_source": e.latency_source, "latency_median_ms": e.latency_median_ms,
-                "seeds": list(e.seeds), "above_chance": e.above_chance,
-                "best_calibrator": e.best_calibrator,
-                "best_calibrator_ece_unseen": e.best_calibrator_ece_unseen.to_dict()
-                if e.best_calibrator_ece_unseen else None,
-                "difference_to_leader": e.leader_difference.to_dict() if e.leader_difference else None,
-                "rescored": e.rescored, "reproduction": e.reproduction, "no_gaze": e.no_gaze,
-                "values": {k: v.to_dict() for k, v in e.values.items()}}
+        return {
+            "rank": e.rank,
+            "name": e.name,
+            "version": e.version,
+            "roles": list(e.roles),
+            "parameters": e.parameters,
+            "total_parameters": e.total_parameters,
+            "backbone": e.backbone,
+            "pretraining": e.pretraining,
+            "uses_focus_point": e.uses_focus_point,
+            "uses_depth": e.uses_depth,
+            "latency_source": e.latency_source,
+            "latency_median_ms": e.latency_median_ms,
+            "seeds": list(e.seeds),
+            "above_chance": e.above_chance,
+            "best_calibrator": e.best_calibrator,
+            "best_calibrator_ece_unseen": e.best_calibrator_ece_unseen.to_dict()
+            if e.best_calibrator_ece_unseen
+            else None,
+            "difference_to_leader": e.leader_difference.to_dict() if e.leader_difference else None,
+            "rescored": e.rescored,
+            "reproduction": e.reproduction,
+            "no_gaze": e.no_gaze,
+            "values": {k: v.to_dict() for k, v in e.values.items()},
+        }
 
     return {
         "format": "spbench-leaderboard/1",
@@ -538,10 +657,25 @@ def leaderboard_document(tables: Sequence[Table], submissions, *, toolkit_versio
         "built_on": _dt.date.today().isoformat(),
         "ranking_rule": RANKING_RULE,
         "rank_metric": RANK_METRIC,
-        "tables": [{"id": t.id, "kind": t.kind, "title": t.title, "dataset": t.dataset, "size": t.size,
-                    "dataset_version": t.dataset_version, "vocabulary": t.vocabulary, "n_classes": t.n_classes,
-                    "seeds": list(t.seeds), "split_hashes": list(t.split_hashes),
-                    "frozen_splits": list(t.frozen_splits), "custom_split": t.custom, "chance": t.chance,
-                    "rank_rule": t.rank_rule, "entries": [entry_dict(e) for e in t.entries]} for t in tables],
+        "tables": [
+            {
+                "id": t.id,
+                "kind": t.kind,
+                "title": t.title,
+                "dataset": t.dataset,
+                "size": t.size,
+                "dataset_version": t.dataset_version,
+                "vocabulary": t.vocabulary,
+                "n_classes": t.n_classes,
+                "seeds": list(t.seeds),
+                "split_hashes": list(t.split_hashes),
+                "frozen_splits": list(t.frozen_splits),
+                "custom_split": t.custom,
+                "chance": t.chance,
+                "rank_rule": t.rank_rule,
+                "entries": [entry_dict(e) for e in t.entries],
+            }
+            for t in tables
+        ],
         "submissions": {s.name: s.meta.model_dump(mode="json") for s in submissions},
     }

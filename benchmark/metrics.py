@@ -169,15 +169,17 @@ class Reliability:
         """A pandas DataFrame with one row per bin (1-based ``bin``)."""
         import pandas as pd
 
-        return pd.DataFrame({
-            "bin": np.arange(1, self.n_bins + 1),
-            "lower": self.lower,
-            "upper": self.upper,
-            "count": self.count,
-            "mean_confidence": self.mean_confidence,
-            "accuracy": self.accuracy,
-            "gap": self.gap,
-        })
+        return pd.DataFrame(
+            {
+                "bin": np.arange(1, self.n_bins + 1),
+                "lower": self.lower,
+                "upper": self.upper,
+                "count": self.count,
+                "mean_confidence": self.mean_confidence,
+                "accuracy": self.accuracy,
+                "gap": self.gap,
+            }
+        )
 
 
 def _binned(probs: np.ndarray, labels: np.ndarray, n_bins: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

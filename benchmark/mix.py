@@ -54,8 +54,9 @@ class MixComposition:
         }
 
 
-def real_world_mix(split, *, seen_share: float = 0.8, seed: int = 0, object_type=None,
-                   validation: str = "val", test: str = "test") -> MixComposition:
+def real_world_mix(
+    split, *, seen_share: float = 0.8, seed: int = 0, object_type=None, validation: str = "val", test: str = "test"
+) -> MixComposition:
     """Build the mix from a per-row ``split`` array (``"val"`` / ``"test"``; other
     values are ignored).  ``seen_share`` is the share of seen-validation samples
     in the mix (0.8 for 80 / 20): all of them are used and
@@ -67,12 +68,15 @@ def real_world_mix(split, *, seen_share: float = 0.8, seed: int = 0, object_type
     test_idx = np.flatnonzero(s == test)
     if val_idx.size == 0:
         raise InvalidInputError(
-            f"real-world mix: no rows with split {validation!r}; the mix needs seen validation samples")
+            f"real-world mix: no rows with split {validation!r}; the mix needs seen validation samples"
+        )
     want = int(round(val_idx.size * (1.0 - seen_share) / seen_share))
     note = ""
     if want > test_idx.size:
-        note = (f"only {test_idx.size} unseen-test samples for the {want} that a {seen_share:.0%} seen share "
-                "needs: all were used")
+        note = (
+            f"only {test_idx.size} unseen-test samples for the {want} that a {seen_share:.0%} seen share "
+            "needs: all were used"
+        )
         want = test_idx.size
     rng = np.random.default_rng(seed)
     drawn = np.sort(rng.choice(test_idx, size=want, replace=False)) if want else np.array([], dtype=np.int64)
@@ -85,8 +89,14 @@ def real_world_mix(split, *, seen_share: float = 0.8, seed: int = 0, object_type
         n_seen_types = int(np.unique(ot[val_idx]).size)
         n_unseen_types = int(np.unique(ot[drawn]).size)
     return MixComposition(
-        indices=idx, n_seen_validation=int(val_idx.size), n_unseen_test=int(drawn.size),
-        n_unseen_available=int(test_idx.size), requested_seen_share=float(seen_share),
-        achieved_seen_share=float(val_idx.size / idx.size), seed=int(seed),
-        n_seen_object_types=n_seen_types, n_unseen_object_types=n_unseen_types, note=note,
+        indices=idx,
+        n_seen_validation=int(val_idx.size),
+        n_unseen_test=int(drawn.size),
+        n_unseen_available=int(test_idx.size),
+        requested_seen_share=float(seen_share),
+        achieved_seen_share=float(val_idx.size / idx.size),
+        seed=int(seed),
+        n_seen_object_types=n_seen_types,
+        n_unseen_object_types=n_unseen_types,
+        note=note,
     )

@@ -37,8 +37,12 @@ def _test_truth(seed):
         test = frame[frame["split"] == "test"].sort_values("sample_id", kind="stable")
         vocab = load_vocabulary(seed.scores["vocabulary"]["name"])
         unit = "group" if "group" in test.columns else "object_type"
-        _TRUTH[seed.split_hash] = (test["sample_id"].astype(str).to_numpy(), vocab.encode(test["grasp_type"]),
-                                   test[unit].astype(str).to_numpy(), vocab)
+        _TRUTH[seed.split_hash] = (
+            test["sample_id"].astype(str).to_numpy(),
+            vocab.encode(test["grasp_type"]),
+            test[unit].astype(str).to_numpy(),
+            vocab,
+        )
     return _TRUTH[seed.split_hash]
 
 
@@ -49,15 +53,17 @@ def _correct(submission, seed, ids, labels, vocab) -> np.ndarray:
 
     result = rescored_result(seed.predictions_sha256) if seed.predictions_sha256 else None
     # the predictions this process re-scored from the same bytes (validation re-scores every entry first)
-    preds = (result.predictions if result is not None
-             else read_predictions(submission.path / seed.name / PREDICTIONS_FILE, vocab))
+    preds = (
+        result.predictions
+        if result is not None
+        else read_predictions(submission.path / seed.name / PREDICTIONS_FILE, vocab)
+    )
     position = {sid: i for i, sid in enumerate(preds.sample_ids.tolist())}
     rows = np.fromiter((position[s] for s in ids), dtype=np.int64, count=len(ids))
     return (metrics.predict(preds.probs[rows]) == labels).astype(np.float64)
 
 
-def sp_replicates(members: Sequence[tuple], *, n_resamples: int = N_RESAMPLES, seed: int = SEED
-                  ) -> np.ndarray | None:
+def sp_replicates(members: Sequence[tuple], *, n_resamples: int = N_RESAMPLES, seed: int = SEED) -> np.ndarray | None:
     """``(R, E)`` SP-accuracy replicates, mean over the seeds, for the E ``(submission, seeds)`` members.
 
     None when any member lacks predictions or a frozen split (then no paired

@@ -52,6 +52,7 @@ class Pair:
 
 def candidate_pairs(submissions) -> list[tuple]:
     """(edge, cloud) submissions with the same frozen split hashes and published predictions."""
+
     def ok(sub):
         return sub.seeds and all(s.predictions_included and s.frozen_split for s in sub.seeds)
 
@@ -79,18 +80,25 @@ def headline(summary: dict) -> dict:
         sel, ora = test.get("selected") or {}, test.get("oracle") or {}
         curve = test.get("uui_curve") or {}
         out[cal] = {
-            "selected_threshold": sel.get("threshold"), "oracle_threshold": ora.get("threshold"),
+            "selected_threshold": sel.get("threshold"),
+            "oracle_threshold": ora.get("threshold"),
             "selected_accuracy": _interval(sel, "accuracy_interval"),
             "oracle_accuracy": _interval(ora, "accuracy_interval"),
-            "mean_latency_ms": sel.get("mean_latency_ms"), "p95_latency_ms": sel.get("p95_latency_ms"),
-            "speedup_vs_cloud": sel.get("speedup_vs_cloud"), "offload_rate": sel.get("offload_rate"),
-            "uui_min": curve.get("minimum"), "uui_selected": _interval(sel, "uui_interval"),
+            "mean_latency_ms": sel.get("mean_latency_ms"),
+            "p95_latency_ms": sel.get("p95_latency_ms"),
+            "speedup_vs_cloud": sel.get("speedup_vs_cloud"),
+            "offload_rate": sel.get("offload_rate"),
+            "uui_min": curve.get("minimum"),
+            "uui_selected": _interval(sel, "uui_interval"),
             "mix_accuracy": _interval(mix.get("selected") or {}, "accuracy_interval"),
             "accuracy_at_budget": best.get("accuracy") if cal == best.get("calibrator") else None,
         }
-    out["_pair"] = {"latency_budget_ms": pareto.get("latency_budget_ms"),
-                    "best_under_budget": best, "edge_only": pareto.get("edge_only"),
-                    "cloud_only": pareto.get("cloud_only")}
+    out["_pair"] = {
+        "latency_budget_ms": pareto.get("latency_budget_ms"),
+        "best_under_budget": best,
+        "edge_only": pareto.get("edge_only"),
+        "cloud_only": pareto.get("cloud_only"),
+    }
     return out
 
 
@@ -120,8 +128,9 @@ def analyse_seed(edge_sub, edge_seed, cloud_sub, cloud_seed, *, latency: str = D
     config = config_of(edge_seed.scores)
     result = score(edge, truth, vocab, config)
     hgn = HgnConfig(n_resamples=config.n_resamples, seed=config.seed, bootstrap_unit=config.bootstrap_unit)
-    cloud, model = prepare_hgn(result, cloud, latency=latency, config=hgn, source=cloud_sub.name,
-                               known_ids=truth.sample_ids)
+    cloud, model = prepare_hgn(
+        result, cloud, latency=latency, config=hgn, source=cloud_sub.name, known_ids=truth.sample_ids
+    )
     return run_hgn(None, result, cloud, model, vocab, config=hgn), list(result.probs)
 
 
@@ -157,9 +166,18 @@ def compute_pairs(submissions, root: str | Path, *, latency: str = DEFAULT_LATEN
             hashes["edge"][seed.name] = seed.predictions_sha256
             hashes["cloud"][seed.name] = other.predictions_sha256
         target = root / f"{edge.name}+{cloud.name}" / PAIR_FILE
-        write_json_atomic(target, {"format": PAIR_FORMAT, "edge": edge.name, "cloud": cloud.name,
-                                   "latency_profile": latency, "latency": latency_info,
-                                   "predictions_sha256": hashes, "seeds": seeds})
+        write_json_atomic(
+            target,
+            {
+                "format": PAIR_FORMAT,
+                "edge": edge.name,
+                "cloud": cloud.name,
+                "latency_profile": latency,
+                "latency": latency_info,
+                "predictions_sha256": hashes,
+                "seeds": seeds,
+            },
+        )
         written.append(target)
     return written
 
@@ -200,9 +218,16 @@ def load_pairs(root: str | Path, submissions) -> list[Pair]:
             problems += [f"{path}: {s}; recompute with `spbench leaderboard pairs`" for s in stale]
             continue
         seeds = data.get("seeds") or {}
-        pairs.append(Pair(edge=data["edge"], cloud=data["cloud"], seeds=seeds, latency=data.get("latency") or {},
-                          path=path.parent,
-                          split_hashes=tuple(seeds[k].get("split_hash") for k in sorted(seeds))))
+        pairs.append(
+            Pair(
+                edge=data["edge"],
+                cloud=data["cloud"],
+                seeds=seeds,
+                latency=data.get("latency") or {},
+                path=path.parent,
+                split_hashes=tuple(seeds[k].get("split_hash") for k in sorted(seeds)),
+            )
+        )
     if problems:
         raise InvalidSubmissionError(problems)
     return pairs
@@ -223,10 +248,23 @@ def pair_rows(pairs: list[Pair]) -> list[dict]:
         calibrators = [c for c in seeds[0] if not c.startswith("_") and c != "split_hash"]
         for cal in calibrators:
             items = [s[cal] for s in seeds]
-            row = {"pair": pair.name, "edge": pair.edge, "cloud": pair.cloud, "calibrator": cal,
-                   "n_seeds": len(items), "split_hashes": pair.split_hashes}
-            for key in ("selected_threshold", "oracle_threshold", "mean_latency_ms", "p95_latency_ms",
-                        "speedup_vs_cloud", "offload_rate", "uui_min"):
+            row = {
+                "pair": pair.name,
+                "edge": pair.edge,
+                "cloud": pair.cloud,
+                "calibrator": cal,
+                "n_seeds": len(items),
+                "split_hashes": pair.split_hashes,
+            }
+            for key in (
+                "selected_threshold",
+                "oracle_threshold",
+                "mean_latency_ms",
+                "p95_latency_ms",
+                "speedup_vs_cloud",
+                "offload_rate",
+                "uui_min",
+            ):
                 row[key] = _mean([i.get(key) for i in items])
             for key in ("selected_accuracy", "oracle_accuracy", "uui_selected", "mix_accuracy"):
                 parts = [i.get(key) or {} for i in items]

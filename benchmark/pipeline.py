@@ -42,8 +42,17 @@ DEFAULT_MODELS = ("uniform", "colour-histogram", "efficientnet-lite0-probe", "at
 #: The paper's edge models (§4, Fig. 12: each plain and with the drawn focus star, "-plus"), trained from
 #: scratch here but grasp-effnet; attribute-bottleneck stays the cloud stand-in (a randomly initialised
 #: Grasp-LLaVA cannot answer: see docs/baselines.md).  Trains for ~30 minutes on 2 cores: not in the default.
-PAPER_MODELS = ("grasp-yolo", "grasp-yolo-plus", "grasp-vit", "grasp-vit-plus", "grasp-clip", "grasp-clip-plus",
-                "grasp-effnet", "grasp-effnet-plus", "attribute-bottleneck")
+PAPER_MODELS = (
+    "grasp-yolo",
+    "grasp-yolo-plus",
+    "grasp-vit",
+    "grasp-vit-plus",
+    "grasp-clip",
+    "grasp-clip-plus",
+    "grasp-effnet",
+    "grasp-effnet-plus",
+    "attribute-bottleneck",
+)
 #: ``--suite`` name -> (models, HGN edge, HGN cloud).
 SUITES = {
     "default": (DEFAULT_MODELS, "efficientnet-lite0-probe", "attribute-bottleneck"),
@@ -54,10 +63,14 @@ REQUIREMENTS = {
     "efficientnet-lite0-probe": _EFFNET,
     "attribute-bottleneck": (*_EFFNET, "pybullet"),
     "small-cnn": ("torch",),
-    "grasp-yolo": ("torch", "ultralytics"), "grasp-yolo-plus": ("torch", "ultralytics"),
-    "grasp-vit": ("torch", "timm"), "grasp-vit-plus": ("torch", "timm"),
-    "grasp-clip": ("torch", "open_clip"), "grasp-clip-plus": ("torch", "open_clip"),
-    "grasp-effnet": _EFFNET, "grasp-effnet-plus": _EFFNET,
+    "grasp-yolo": ("torch", "ultralytics"),
+    "grasp-yolo-plus": ("torch", "ultralytics"),
+    "grasp-vit": ("torch", "timm"),
+    "grasp-vit-plus": ("torch", "timm"),
+    "grasp-clip": ("torch", "open_clip"),
+    "grasp-clip-plus": ("torch", "open_clip"),
+    "grasp-effnet": _EFFNET,
+    "grasp-effnet-plus": _EFFNET,
 }
 
 
@@ -108,8 +121,16 @@ def missing_requirements(model: str) -> list[str]:
 
 def _evaluate(config: PipelineConfig, model: str, seed: int, run: Path) -> None:
     """One model × seed run, scored: what ``_evaluate_args`` asks of ``spbench evaluate``."""
-    evaluate(model, out=run, dataset="graspsynth-v1", split=f"seed{seed}", size=config.size,
-             config=RunConfig(batch_size=config.batch_size, progress=False), force=True, score=ScoreConfig())
+    evaluate(
+        model,
+        out=run,
+        dataset="graspsynth-v1",
+        split=f"seed{seed}",
+        size=config.size,
+        config=RunConfig(batch_size=config.batch_size, progress=False),
+        force=True,
+        score=ScoreConfig(),
+    )
 
 
 def _hgn(config: PipelineConfig, runs_dir: Path, seed: int, target: Path) -> None:
@@ -117,22 +138,59 @@ def _hgn(config: PipelineConfig, runs_dir: Path, seed: int, target: Path) -> Non
     edge_run = runs_dir / f"{config.edge}-seed{seed}"
     cloud_run = runs_dir / f"{config.cloud}-seed{seed}"
     scoring = ScoreConfig(n_resamples=config.n_resamples)
-    score_files(edge_run / "predictions.parquet", dataset="graspsynth-v1", split=f"seed{seed}", size=config.size,
-                config=scoring, cloud=cloud_run / "predictions.parquet", latency=config.latency,
-                hgn=HgnConfig(n_resamples=config.n_resamples), out=target, force=True)
+    score_files(
+        edge_run / "predictions.parquet",
+        dataset="graspsynth-v1",
+        split=f"seed{seed}",
+        size=config.size,
+        config=scoring,
+        cloud=cloud_run / "predictions.parquet",
+        latency=config.latency,
+        hgn=HgnConfig(n_resamples=config.n_resamples),
+        out=target,
+        force=True,
+    )
 
 
 def _evaluate_args(config: PipelineConfig, model: str, seed: int, run: Path) -> list:
-    return [model, "--dataset", "graspsynth-v1", "--split", f"seed{seed}", "--size", config.size, "--out", run,
-            "--batch-size", config.batch_size, "--force", "--quiet"]
+    return [
+        model,
+        "--dataset",
+        "graspsynth-v1",
+        "--split",
+        f"seed{seed}",
+        "--size",
+        config.size,
+        "--out",
+        run,
+        "--batch-size",
+        config.batch_size,
+        "--force",
+        "--quiet",
+    ]
 
 
 def _hgn_args(config: PipelineConfig, runs_dir: Path, seed: int, target: Path) -> list:
     edge_run = runs_dir / f"{config.edge}-seed{seed}"
     cloud_run = runs_dir / f"{config.cloud}-seed{seed}"
-    return [edge_run / "predictions.parquet", "--dataset", "graspsynth-v1", "--split", f"seed{seed}",
-            "--size", config.size, "--cloud", cloud_run / "predictions.parquet", "--latency", config.latency,
-            "--bootstrap", config.n_resamples, "--out", target, "--force"]
+    return [
+        edge_run / "predictions.parquet",
+        "--dataset",
+        "graspsynth-v1",
+        "--split",
+        f"seed{seed}",
+        "--size",
+        config.size,
+        "--cloud",
+        cloud_run / "predictions.parquet",
+        "--latency",
+        config.latency,
+        "--bootstrap",
+        config.n_resamples,
+        "--out",
+        target,
+        "--force",
+    ]
 
 
 def run_pipeline(config: PipelineConfig, *, echo: Callable[[str], None] = print) -> PipelineResult:
@@ -157,8 +215,7 @@ def run_pipeline(config: PipelineConfig, *, echo: Callable[[str], None] = print)
     for model in config.models:
         missing = missing_requirements(model)
         if missing:
-            reason = (f"needs {', '.join(missing)}: install the models extra "
-                      "(python -m pip install -e '.[models,data]')")
+            reason = f"needs {', '.join(missing)}: install the models extra (python -m pip install -e '.[models,data]')"
             result.skipped[model] = reason
             echo(f"      skipping {model}: {reason}")
         else:
@@ -203,8 +260,9 @@ def _run_on_executor(config: PipelineConfig, executor, result: PipelineResult, e
     for model in config.models:  # checked on the driver: workers are assumed to have the same packages
         missing = missing_requirements(model)
         if missing:
-            result.skipped[model] = (f"needs {', '.join(missing)}: install the models extra "
-                                     "(python -m pip install -e '.[models,data]')")
+            result.skipped[model] = (
+                f"needs {', '.join(missing)}: install the models extra (python -m pip install -e '.[models,data]')"
+            )
             echo(f"      skipping {model}: {result.skipped[model]}")
         else:
             models.append(model)
@@ -223,10 +281,13 @@ def _run_on_executor(config: PipelineConfig, executor, result: PipelineResult, e
             if not (target / "scores.json").is_file() or config.force:
                 needs = [n for n in (f"{config.edge}-seed{seed}", f"{config.cloud}-seed{seed}") if n in evaluations]
                 scorings[f"hgn seed{seed}"] = ([str(a) for a in _hgn_args(config, runs_dir, seed, target)], needs)
-    echo(f"[1-3/5] on Ray ({executor}): data {config.size}, {len(evaluations)} runs, {len(scorings)} HGN "
-         f"scorings ({sum(len(r) for r in result.runs.values()) - len(evaluations)} runs done earlier, kept)")
-    data_dir = run_pipeline_tasks(executor, data=(config.size, config.data_seed), evaluations=evaluations,
-                                  scorings=scorings, echo=echo)
+    echo(
+        f"[1-3/5] on Ray ({executor}): data {config.size}, {len(evaluations)} runs, {len(scorings)} HGN "
+        f"scorings ({sum(len(r) for r in result.runs.values()) - len(evaluations)} runs done earlier, kept)"
+    )
+    data_dir = run_pipeline_tasks(
+        executor, data=(config.size, config.data_seed), evaluations=evaluations, scorings=scorings, echo=echo
+    )
     echo(f"      data: {data_dir}")
 
 
@@ -238,9 +299,18 @@ def _submit_and_build(config: PipelineConfig, result: PipelineResult, start: flo
         if (subs_dir / model / "submission.yaml").is_file() and not config.force:
             echo(f"      {model}: kept")
             continue
-        make_submission(runs, subs_dir, authors=("spbench baselines",), licence="MIT", url=None, paper=None,
-                        description=f"Bundled baseline {model} (spbench main job)", name=model,
-                        overrides=dict.fromkeys(_SUBMIT_OVERRIDES), force=True)
+        make_submission(
+            runs,
+            subs_dir,
+            authors=("spbench baselines",),
+            licence="MIT",
+            url=None,
+            paper=None,
+            description=f"Bundled baseline {model} (spbench main job)",
+            name=model,
+            overrides=dict.fromkeys(_SUBMIT_OVERRIDES),
+            force=True,
+        )
 
     published = load_submissions(subs_dir)
     try:
@@ -259,15 +329,20 @@ def _submit_and_build(config: PipelineConfig, result: PipelineResult, start: flo
     result.site = site
     result.timings_s["total"] = time.perf_counter() - start
 
-    write_json_atomic(out / "pipeline.json", {
-        "config": {k: (list(v) if isinstance(v, tuple) else str(v) if isinstance(v, Path) else v)
-                   for k, v in config.__dict__.items()},
-        "runs": {m: [str(p) for p in r] for m, r in result.runs.items()},
-        "hgn": [str(p) for p in result.hgn],
-        "site": str(site),
-        "skipped": result.skipped,
-        "timings_s": result.timings_s,
-    })
+    write_json_atomic(
+        out / "pipeline.json",
+        {
+            "config": {
+                k: (list(v) if isinstance(v, tuple) else str(v) if isinstance(v, Path) else v)
+                for k, v in config.__dict__.items()
+            },
+            "runs": {m: [str(p) for p in r] for m, r in result.runs.items()},
+            "hgn": [str(p) for p in result.hgn],
+            "site": str(site),
+            "skipped": result.skipped,
+            "timings_s": result.timings_s,
+        },
+    )
     return result
 
 

@@ -62,22 +62,29 @@ class ModelMetadata(BaseModel):
     version: str = Field(default="0.1.0", description="the model's own version")
     parameters: int = Field(ge=0, description="number of trainable parameters")
     total_parameters: int | None = Field(
-        default=None, ge=0, description="all parameters, frozen backbone included (None: the same as parameters)")
+        default=None, ge=0, description="all parameters, frozen backbone included (None: the same as parameters)"
+    )
     backbone: str | None = Field(default=None, description="the feature extractor, e.g. 'timm tf_efficientnet_lite0'")
     pretraining: str | None = Field(
-        default=None, description="data the backbone was pretrained on, e.g. 'ImageNet-1k'; 'none' = from scratch")
+        default=None, description="data the backbone was pretrained on, e.g. 'ImageNet-1k'; 'none' = from scratch"
+    )
     roles: tuple[Role, ...] = Field(description="roles it can play in HGN: edge, cloud or both")
     input_resolution: tuple[int, int] | None = Field(
-        default=None, description="(height, width) in pixels the runner resizes images to; None = native")
+        default=None, description="(height, width) in pixels the runner resizes images to; None = native"
+    )
     uses_focus_point: bool = Field(default=True, description="whether predict() reads Batch.focus")
     uses_depth: bool = Field(default=False, description="whether predict() needs Batch.depth")
-    latency_source: str = Field(default=MEASURED,
-                                description="'measured', or the name of a declared device profile")
-    vocabulary: str = Field(default="v1", description="grasp vocabulary of the probability columns (a name or "
-                            "file), or 'learned': the model learns the run's vocabulary in fit()")
+    latency_source: str = Field(default=MEASURED, description="'measured', or the name of a declared device profile")
+    vocabulary: str = Field(
+        default="v1",
+        description="grasp vocabulary of the probability columns (a name or "
+        "file), or 'learned': the model learns the run's vocabulary in fit()",
+    )
     device: Literal["cpu", "cuda", "auto"] = Field(
-        default="cpu", description="where predict() runs: cpu; cuda or auto (a GPU where one is visible, else "
-        "the CPU); passed to a constructor taking `device`, and named in latency.json (benchmark.devices)")
+        default="cpu",
+        description="where predict() runs: cpu; cuda or auto (a GPU where one is visible, else "
+        "the CPU); passed to a constructor taking `device`, and named in latency.json (benchmark.devices)",
+    )
     description: str = Field(default="", description="one line for listings")
 
     @field_validator("name")
@@ -148,8 +155,10 @@ class Batch:
     def __post_init__(self) -> None:
         n = len(self.sample_ids)
         if len(self.images) != n or np.shape(self.focus) != (n, 2):
-            raise ValueError(f"Batch of {n} sample ids has {len(self.images)} images and focus of shape "
-                             f"{np.shape(self.focus)}; expected {n} images and ({n}, 2)")
+            raise ValueError(
+                f"Batch of {n} sample ids has {len(self.images)} images and focus of shape "
+                f"{np.shape(self.focus)}; expected {n} images and ({n}, 2)"
+            )
 
     def __len__(self) -> int:
         return len(self.sample_ids)
@@ -213,8 +222,10 @@ class LabelledSamples:
         for start in range(0, len(self), batch_size):
             stop = min(start + batch_size, len(self))
             images = load_images(self.image_paths[start:stop], self.input_resolution)
-            yield (Batch(images=images, focus=self.focus[start:stop],
-                         sample_ids=self.sample_ids[start:stop]), self.labels[start:stop])
+            yield (
+                Batch(images=images, focus=self.focus[start:stop], sample_ids=self.sample_ids[start:stop]),
+                self.labels[start:stop],
+            )
 
 
 class GraspModel:
@@ -247,8 +258,10 @@ def vocabulary_problem(declared: str | None, vocabulary, *, model: str, fits: bo
     if declared == LEARNED_VOCABULARY:
         if fits:
             return None
-        return (f"model {model!r} learns its vocabulary in fit(), but this run does not call fit (--no-fit, or the "
-                "model is not trainable); drop --no-fit")
+        return (
+            f"model {model!r} learns its vocabulary in fit(), but this run does not call fit (--no-fit, or the "
+            "model is not trainable); drop --no-fit"
+        )
     try:
         own = load_vocabulary(declared)
     except InvalidVocabularyError:
@@ -258,11 +271,13 @@ def vocabulary_problem(declared: str | None, vocabulary, *, model: str, fits: bo
     if own is None and declared == vocabulary.name:
         return None  # a file the model names but this folder lacks: trust the same name
     shown = describe_vocabulary(own) if own is not None else repr(declared)
-    return (f"model {model!r} has a fixed output over vocabulary {shown}; this run uses "
-            f"{describe_vocabulary(vocabulary)}. Map the dataset onto the model's vocabulary (a mapping file with "
-            f"'vocabulary: {declared}'); or, if the model takes a vocabulary option (uniform does), pass "
-            "-o vocabulary=<the run's vocabulary file>; or use a model that learns the run's vocabulary in fit "
-            "(the bundled trainable baselines do; see docs/real-data.md)")
+    return (
+        f"model {model!r} has a fixed output over vocabulary {shown}; this run uses "
+        f"{describe_vocabulary(vocabulary)}. Map the dataset onto the model's vocabulary (a mapping file with "
+        f"'vocabulary: {declared}'); or, if the model takes a vocabulary option (uniform does), pass "
+        "-o vocabulary=<the run's vocabulary file>; or use a model that learns the run's vocabulary in fit "
+        "(the bundled trainable baselines do; see docs/real-data.md)"
+    )
 
 
 def is_trainable(model: Any) -> bool:
@@ -285,8 +300,10 @@ def check_model(obj: Any, *, source: str = "model") -> ModelMetadata:
         problems += meta_problems
     predict = getattr(obj, "predict", None)
     if not callable(predict):
-        problems.append(f"{source}: {type(obj).__name__} has no callable predict(batch); "
-                        "implement predict(self, batch) -> ModelOutput")
+        problems.append(
+            f"{source}: {type(obj).__name__} has no callable predict(batch); "
+            "implement predict(self, batch) -> ModelOutput"
+        )
     elif getattr(type(obj), "predict", None) is GraspModel.predict:
         problems.append(f"{source}: {type(obj).__name__} does not override GraspModel.predict")
     fit = getattr(obj, "fit", None)

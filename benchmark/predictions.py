@@ -110,8 +110,10 @@ def flag_problems(flags, n: int, ids: np.ndarray, *, source: str) -> tuple[list[
     problems, clean = [], {}
     for name, values in flags.items():
         if not isinstance(name, str) or not _FLAG_NAME.match(name):
-            problems.append(f"{source}: flag name {name!r} is not allowed; expected lower-case letters, digits "
-                            "and '_', starting with a letter (at most 40)")
+            problems.append(
+                f"{source}: flag name {name!r} is not allowed; expected lower-case letters, digits "
+                "and '_', starting with a letter (at most 40)"
+            )
             continue
         arr = np.asarray(values)
         if arr.shape != (n,):
@@ -125,8 +127,7 @@ def flag_problems(flags, n: int, ids: np.ndarray, *, source: str) -> tuple[list[
             continue
         bad = ~np.isin(arr, (0, 1))
         if bad.any():
-            problems.append(f"{source}: flag {name!r} of samples {describe_ids(ids[bad])} is not true/false "
-                            "(0/1)")
+            problems.append(f"{source}: flag {name!r} of samples {describe_ids(ids[bad])} is not true/false (0/1)")
             continue
         clean[name] = arr.astype(bool)
     return problems, dict(sorted(clean.items()))
@@ -183,8 +184,9 @@ def validate_output(
     if features is not None:
         feats = np.asarray(features)
         if feats.ndim != 2 or feats.shape[0] != n:
-            problems.append(f"{source}: features have shape {feats.shape}; expected ({n}, D), one "
-                            "fixed-length vector per sample")
+            problems.append(
+                f"{source}: features have shape {feats.shape}; expected ({n}, D), one fixed-length vector per sample"
+            )
         elif not np.isfinite(feats.astype(np.float64)).all():
             bad = ~np.isfinite(feats.astype(np.float64)).all(axis=1)
             problems.append(f"{source}: features of samples {describe_ids(ids[bad])} are not finite")
@@ -196,8 +198,10 @@ def validate_output(
         else:
             bad = ~np.isfinite(lat) | (lat < 0)
             if bad.any():
-                problems.append(f"{source}: latency_ms of samples {describe_ids(ids[bad])} is negative "
-                                "or not finite; expected milliseconds >= 0")
+                problems.append(
+                    f"{source}: latency_ms of samples {describe_ids(ids[bad])} is negative "
+                    "or not finite; expected milliseconds >= 0"
+                )
     flag_issues, clean_flags = flag_problems(flags, n, ids, source=source)
     problems += flag_issues
     if problems:
@@ -247,8 +251,7 @@ def read_table(path: str | Path, *, kind: str, error=InvalidPredictionsError):
     raise error(f"{path}: unsupported {kind} format {suffix!r}; expected .csv or .parquet")
 
 
-def predictions_from_frame(frame, vocabulary: Vocabulary, *, source: str = "predictions",
-                           features=None) -> Predictions:
+def predictions_from_frame(frame, vocabulary: Vocabulary, *, source: str = "predictions", features=None) -> Predictions:
     """Validate a predictions DataFrame (columns as in the module docstring)."""
     columns = [str(c) for c in frame.columns]
     problems = []
@@ -267,13 +270,15 @@ def predictions_from_frame(frame, vocabulary: Vocabulary, *, source: str = "pred
         problems.append(
             f"{source}: unknown columns {', '.join(map(repr, unknown))} (unknown grasp names or typos); "
             f"expected sample_id, the grasp ids of vocabulary {vocabulary.name!r}, and optionally "
-            + ", ".join(OPTIONAL_COLUMNS) + f" and {FLAG_PREFIX}<name> columns"
+            + ", ".join(OPTIONAL_COLUMNS)
+            + f" and {FLAG_PREFIX}<name> columns"
         )
     if problems:
         raise InvalidPredictionsError(problems)
     if len(frame) == 0:
-        raise InvalidPredictionsError(f"{source}: the table has a header but no rows; expected one row per "
-                                      "predicted sample")
+        raise InvalidPredictionsError(
+            f"{source}: the table has a header but no rows; expected one row per predicted sample"
+        )
     import pandas as pd
 
     probs_frame = frame[list(vocabulary.ids)]
@@ -284,8 +289,10 @@ def predictions_from_frame(frame, vocabulary: Vocabulary, *, source: str = "pred
         if pd.api.types.is_numeric_dtype(values) and not pd.api.types.is_bool_dtype(values):
             continue
         bad = pd.to_numeric(values, errors="coerce").isna() & values.notna()
-        problems.append(f"{source}: column {column!r} holds non-numeric values at samples "
-                        f"{describe_ids(ids[bad.to_numpy()])}; expected numbers")
+        problems.append(
+            f"{source}: column {column!r} holds non-numeric values at samples "
+            f"{describe_ids(ids[bad.to_numpy()])}; expected numbers"
+        )
     if problems:
         raise InvalidPredictionsError(problems)
     if "features" in columns:
@@ -295,7 +302,8 @@ def predictions_from_frame(frame, vocabulary: Vocabulary, *, source: str = "pred
             features = np.stack([np.asarray(v, dtype=np.float64) for v in frame["features"]])
         except ValueError:
             raise InvalidPredictionsError(
-                f"{source}: the 'features' column must hold one fixed-length float list per row") from None
+                f"{source}: the 'features' column must hold one fixed-length float list per row"
+            ) from None
     latency = frame["latency_ms"].to_numpy(dtype=np.float64) if "latency_ms" in columns else None
     flags = None
     if flag_columns:
@@ -303,10 +311,12 @@ def predictions_from_frame(frame, vocabulary: Vocabulary, *, source: str = "pred
         for column in flag_columns:
             values = frame[column]
             if values.isna().any():
-                raise InvalidPredictionsError(f"{source}: column {column!r} has empty cells at samples "
-                                              f"{describe_ids(ids[values.isna().to_numpy()])}; expected "
-                                              "true/false on every row")
-            flags[column[len(FLAG_PREFIX):]] = _as_flag_values(values)
+                raise InvalidPredictionsError(
+                    f"{source}: column {column!r} has empty cells at samples "
+                    f"{describe_ids(ids[values.isna().to_numpy()])}; expected "
+                    "true/false on every row"
+                )
+            flags[column[len(FLAG_PREFIX) :]] = _as_flag_values(values)
     return validate_output(
         probs_frame.to_numpy(dtype=np.float64),
         frame["sample_id"].astype(str).to_numpy(),

@@ -51,8 +51,10 @@ def register_builtin(name: str, target: str) -> None:
         raise PluginError(f"register_builtin({name!r}, {target!r}): target must be 'module:Attr'")
     existing = _REGISTERED.get(name)
     if existing is not None and existing != target:
-        raise PluginError(f"model name {name!r} is already registered as {existing!r}; "
-                          f"cannot register it again as {target!r}. Choose another name.")
+        raise PluginError(
+            f"model name {name!r} is already registered as {existing!r}; "
+            f"cannot register it again as {target!r}. Choose another name."
+        )
     _REGISTERED[name] = target
 
 
@@ -90,8 +92,10 @@ def list_models() -> list[ModelEntry]:
         if seen is None:
             by_name[entry.name] = entry
         elif seen.target != entry.target:
-            problems.append(f"model name {entry.name!r} is claimed twice: {seen.target!r} ({seen.source}) "
-                            f"and {entry.target!r} ({entry.source}); uninstall or rename one of them")
+            problems.append(
+                f"model name {entry.name!r} is claimed twice: {seen.target!r} ({seen.source}) "
+                f"and {entry.target!r} ({entry.source}); uninstall or rename one of them"
+            )
     if problems:
         raise PluginError(problems)
     return sorted(by_name.values(), key=lambda e: e.name)
@@ -103,8 +107,10 @@ def _split_spec(spec: str) -> tuple[str, str] | None:
         return None
     left, attr = spec.rsplit(":", 1)
     if not left or not attr.isidentifier():
-        raise PluginError(f"model spec {spec!r}: expected 'module:Class', 'path/to/file.py:Class' "
-                          "or a registered name (see `spbench models list`)")
+        raise PluginError(
+            f"model spec {spec!r}: expected 'module:Class', 'path/to/file.py:Class' "
+            "or a registered name (see `spbench models list`)"
+        )
     return left, attr
 
 
@@ -125,8 +131,12 @@ def _import_file(path: Path, spec: str):
     resolved = path.resolve()
     # A stable, unique module name: the same file is imported once per process, and
     # pickled objects from it can be found again under that name.
-    name = "spbench_plugin_" + hashlib.sha1(str(resolved).encode()).hexdigest()[:12] + "_" + \
-        "".join(c if c.isalnum() else "_" for c in resolved.stem)
+    name = (
+        "spbench_plugin_"
+        + hashlib.sha1(str(resolved).encode()).hexdigest()[:12]
+        + "_"
+        + "".join(c if c.isalnum() else "_" for c in resolved.stem)
+    )
     if name in sys.modules:
         return sys.modules[name]
     module_spec = importlib.util.spec_from_file_location(name, resolved)
@@ -147,8 +157,10 @@ def _import_module(module_name: str, spec: str):
         return importlib.import_module(module_name)
     except ModuleNotFoundError as exc:
         if exc.name and module_name.startswith(exc.name):
-            raise PluginError(f"model spec {spec!r}: no module named {module_name!r}; is the plugin "
-                              "installed (pip install -e .) or on PYTHONPATH?") from None
+            raise PluginError(
+                f"model spec {spec!r}: no module named {module_name!r}; is the plugin "
+                "installed (pip install -e .) or on PYTHONPATH?"
+            ) from None
         raise PluginError(_short_traceback(module_name, exc)) from None
     except Exception as exc:
         raise PluginError(_short_traceback(module_name, exc)) from None
@@ -161,8 +173,10 @@ def resolve_target(spec: str) -> str:
     entries = {e.name: e for e in list_models()}
     if spec not in entries:
         known = ", ".join(entries) or "none"
-        raise PluginError(f"unknown model {spec!r}; registered models: {known}. Pass 'module:Class' or "
-                          "'path/to/file.py:Class' for a model that is not registered")
+        raise PluginError(
+            f"unknown model {spec!r}; registered models: {known}. Pass 'module:Class' or "
+            "'path/to/file.py:Class' for a model that is not registered"
+        )
     return entries[spec].target
 
 
@@ -172,9 +186,11 @@ def load_object(spec: str) -> Any:
     left, attr = _split_spec(target)
     module = _import_file(Path(left), spec) if is_file_spec(target) else _import_module(left, spec)
     if not hasattr(module, attr):
-        candidates = [n for n, v in vars(module).items()
-                      if inspect.isclass(v) and callable(getattr(v, "predict", None))
-                      and v.__module__ == module.__name__]
+        candidates = [
+            n
+            for n, v in vars(module).items()
+            if inspect.isclass(v) and callable(getattr(v, "predict", None)) and v.__module__ == module.__name__
+        ]
         hint = f"; classes with predict() there: {', '.join(candidates)}" if candidates else ""
         raise PluginError(f"model spec {spec!r}: {left} has no attribute {attr!r}{hint}")
     return getattr(module, attr)
@@ -193,12 +209,12 @@ def load_model(spec: str, **kwargs) -> Any:
             raise PluginError([f"model spec {spec!r}: {p}" for p in err.problems]) from None
         except Exception as exc:
             frames = "".join(traceback.format_exception(type(exc), exc, exc.__traceback__)[-6:]).rstrip()
-            raise PluginError(f"model spec {spec!r}: constructing it failed with {type(exc).__name__}: "
-                              f"{exc}\n{frames}") from None
+            raise PluginError(
+                f"model spec {spec!r}: constructing it failed with {type(exc).__name__}: {exc}\n{frames}"
+            ) from None
     else:
         if kwargs:
-            raise PluginError(f"model spec {spec!r} names an instance; it takes no options "
-                              f"(got {', '.join(kwargs)})")
+            raise PluginError(f"model spec {spec!r} names an instance; it takes no options (got {', '.join(kwargs)})")
         model = obj
     check_model(model, source=f"model {spec!r}")
     return model

@@ -52,13 +52,40 @@ __all__ = [
 DEFAULT_THRESHOLDS = np.round(np.linspace(0.0, 1.0, 101), 2)
 
 SWEEP_COLUMNS = (
-    "threshold", "tp", "fp", "fn", "tn", "precision", "recall", "f1", "specificity",
-    "routing_accuracy", "accuracy", "offload_rate", "mean_latency_ms", "p95_latency_ms",
-    "deadline_miss_rate", "uui", "s1", "s2", "s3", "s4", "s5",
+    "threshold",
+    "tp",
+    "fp",
+    "fn",
+    "tn",
+    "precision",
+    "recall",
+    "f1",
+    "specificity",
+    "routing_accuracy",
+    "accuracy",
+    "offload_rate",
+    "mean_latency_ms",
+    "p95_latency_ms",
+    "deadline_miss_rate",
+    "uui",
+    "s1",
+    "s2",
+    "s3",
+    "s4",
+    "s5",
 )
 
-TABLE4_COLUMNS = ("precision", "recall", "f1", "specificity", "routing_accuracy", "accuracy",
-                  "offload_rate", "mean_latency_ms", "uui")
+TABLE4_COLUMNS = (
+    "precision",
+    "recall",
+    "f1",
+    "specificity",
+    "routing_accuracy",
+    "accuracy",
+    "offload_rate",
+    "mean_latency_ms",
+    "uui",
+)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -199,9 +226,18 @@ class RoutingOutcome:
 
 
 def route(
-    edge_probs, cloud_pred, labels, threshold: float, *,
-    edge_latency_ms=0.0, cloud_latency_ms=0.0, network_ms=0.0, deadline_ms=None,
-    penalties=DEFAULT_PENALTIES, latency: LatencyModel | None = None, latency_seed: int = 0,
+    edge_probs,
+    cloud_pred,
+    labels,
+    threshold: float,
+    *,
+    edge_latency_ms=0.0,
+    cloud_latency_ms=0.0,
+    network_ms=0.0,
+    deadline_ms=None,
+    penalties=DEFAULT_PENALTIES,
+    latency: LatencyModel | None = None,
+    latency_seed: int = 0,
 ) -> RoutingOutcome:
     """Route every sample at one threshold (the plain, per-sample definition)."""
     inp = check_routing_inputs(edge_probs, cloud_pred, labels)
@@ -217,9 +253,15 @@ def route(
     e_ok = inp.edge_pred == inp.labels
     c_ok = inp.cloud_pred == inp.labels
     return RoutingOutcome(
-        threshold=float(thr), offloaded=offloaded, late=late, final_pred=final,
-        correct=final == inp.labels, latency_ms=np.where(offloaded, off_ms, kept_ms),
-        scenario=scen, penalty=pen[scen - 1], ideal_edge=e_ok | ~c_ok,
+        threshold=float(thr),
+        offloaded=offloaded,
+        late=late,
+        final_pred=final,
+        correct=final == inp.labels,
+        latency_ms=np.where(offloaded, off_ms, kept_ms),
+        scenario=scen,
+        penalty=pen[scen - 1],
+        ideal_edge=e_ok | ~c_ok,
     )
 
 
@@ -241,19 +283,26 @@ def _metrics_frame(thr, tp, fp, fn, tn, correct, lat_sum, p95, late, scen_counts
         f1 = np.where(precision + recall > 0, 2 * precision * recall / (precision + recall), 0.0)
     f1 = np.where(np.isnan(precision) | np.isnan(recall), np.nan, f1)
     shares = scen_counts / n
-    frame = pd.DataFrame({
-        "threshold": thr,
-        "tp": tp.astype(np.int64), "fp": fp.astype(np.int64), "fn": fn.astype(np.int64), "tn": tn.astype(np.int64),
-        "precision": precision, "recall": recall, "f1": f1,
-        "specificity": _ratio(tn, tn + fp),
-        "routing_accuracy": (tp + tn) / n,
-        "accuracy": correct / n,
-        "offload_rate": (fn + tn) / n,
-        "mean_latency_ms": lat_sum / n,
-        "p95_latency_ms": p95,
-        "deadline_miss_rate": late / n,
-        "uui": shares @ pen,
-    })
+    frame = pd.DataFrame(
+        {
+            "threshold": thr,
+            "tp": tp.astype(np.int64),
+            "fp": fp.astype(np.int64),
+            "fn": fn.astype(np.int64),
+            "tn": tn.astype(np.int64),
+            "precision": precision,
+            "recall": recall,
+            "f1": f1,
+            "specificity": _ratio(tn, tn + fp),
+            "routing_accuracy": (tp + tn) / n,
+            "accuracy": correct / n,
+            "offload_rate": (fn + tn) / n,
+            "mean_latency_ms": lat_sum / n,
+            "p95_latency_ms": p95,
+            "deadline_miss_rate": late / n,
+            "uui": shares @ pen,
+        }
+    )
     for j, s in enumerate(SCENARIOS):
         frame[s] = shares[:, j]
     return frame
@@ -363,8 +412,10 @@ def sweep(
     # Scenario counts: S(kept) everywhere, then per position move offloaded samples from
     # their kept scenario to their offloaded one (one 2-D bincount).
     base = np.bincount(scen_kept - 1, minlength=5).astype(np.float64)
-    moved = (np.bincount(pos * 5 + (scen_off - 1), minlength=(g + 1) * 5)
-             - np.bincount(pos * 5 + (scen_kept - 1), minlength=(g + 1) * 5)).reshape(g + 1, 5)[:g]
+    moved = (
+        np.bincount(pos * 5 + (scen_off - 1), minlength=(g + 1) * 5)
+        - np.bincount(pos * 5 + (scen_kept - 1), minlength=(g + 1) * 5)
+    ).reshape(g + 1, 5)[:g]
     scen_counts = base + np.cumsum(moved, axis=0)
 
     # Table 3: ideal C among the offloaded samples gives TN; the rest follow.
@@ -379,7 +430,18 @@ def sweep(
     else:
         p95_sorted = np.full(g, np.nan)
     frame = _metrics_frame(
-        t_sorted, tp, fp, fn, tn, correct, lat_sum, p95_sorted, late, scen_counts, n, pen,
+        t_sorted,
+        tp,
+        fp,
+        fn,
+        tn,
+        correct,
+        lat_sum,
+        p95_sorted,
+        late,
+        scen_counts,
+        n,
+        pen,
     )
     # back to the caller's threshold order
     inv = np.empty_like(order)
@@ -403,12 +465,22 @@ def sweep_loop(edge_probs, cloud_pred, labels, thresholds=None, **kw) -> pd.Data
         fn = np.sum(o.offloaded & o.ideal_edge)
         tn = np.sum(o.offloaded & ~o.ideal_edge)
         counts = np.array([np.sum(o.scenario == s) for s in range(1, 6)], dtype=float)
-        rows.append((t, tp, fp, fn, tn, o.correct.sum(), o.latency_ms.sum(),
-                     float(np.quantile(o.latency_ms, 0.95)), o.late.sum(), counts))
+        rows.append(
+            (
+                t,
+                tp,
+                fp,
+                fn,
+                tn,
+                o.correct.sum(),
+                o.latency_ms.sum(),
+                float(np.quantile(o.latency_ms, 0.95)),
+                o.late.sum(),
+                counts,
+            )
+        )
     cols = list(zip(*rows))
-    return _metrics_frame(
-        np.array(cols[0]), *(np.array(c, dtype=float) for c in cols[1:9]), np.array(cols[9]), n, pen
-    )
+    return _metrics_frame(np.array(cols[0]), *(np.array(c, dtype=float) for c in cols[1:9]), np.array(cols[9]), n, pen)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -432,7 +504,10 @@ def summarize_sweeps(sweeps: Mapping[str, pd.DataFrame]) -> pd.DataFrame:
 
 
 def pareto_front(
-    sweeps: Mapping[str, pd.DataFrame], *, edge_only: Mapping | None = None, cloud_only: Mapping | None = None,
+    sweeps: Mapping[str, pd.DataFrame],
+    *,
+    edge_only: Mapping | None = None,
+    cloud_only: Mapping | None = None,
 ) -> pd.DataFrame:
     """All (calibrator, θ) points with ``on_front`` marking the accuracy–latency
     Pareto front (no other point has lower-or-equal mean latency and
@@ -473,8 +548,11 @@ def pareto_front(
     pts["on_front"] = on
     pts["speedup_vs_cloud"] = _ratio(np.full(lat.size, cloud_only["mean_latency_ms"]), lat)
     pts["accuracy_gain_vs_edge"] = acc - float(edge_only["accuracy"])
-    pts["is_edge_only"] = np.isclose(lat, edge_only["mean_latency_ms"]) & np.isclose(acc, edge_only["accuracy"]) & \
-        (pts["offload_rate"].to_numpy() == 0)
+    pts["is_edge_only"] = (
+        np.isclose(lat, edge_only["mean_latency_ms"])
+        & np.isclose(acc, edge_only["accuracy"])
+        & (pts["offload_rate"].to_numpy() == 0)
+    )
     pts["is_cloud_only"] = pts["offload_rate"].to_numpy() == 1
     return pts
 

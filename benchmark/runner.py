@@ -105,12 +105,51 @@ INPUTS_DIR = ".model-inputs"
 CHUNK_PLAN_KEY = b"spbench_plan"
 #: Environment variables the model process keeps (names, or prefixes ending in "_"); every other one
 #: of the parent's (tokens, paths of the user's shell, ...) is withheld.
-CHILD_ENV_KEEP = ("PATH", "HOME", "USER", "LOGNAME", "LANG", "LANGUAGE", "TZ", "TERM", "TMPDIR", "TEMP", "TMP",
-                  "SHELL", "PWD", "VIRTUAL_ENV", "CONDA_PREFIX", "LD_LIBRARY_PATH", "PYTHONPATH", "PYTHONHASHSEED",
-                  "PYTHONUTF8", "PYTHONDONTWRITEBYTECODE", "MPLBACKEND", "MPLCONFIGDIR", "XDG_CACHE_HOME",
-                  "LC_", "OMP_", "MKL_", "OPENBLAS_", "KMP_", "CUDA_", "NVIDIA_", "CUBLAS_", "CUDNN_", "NCCL_",
-                  "TORCH_", "HF_", "TRANSFORMERS_", "TIMM_", "YOLO_", "ULTRALYTICS_", "SPBENCH_", "TQDM_", "COVERAGE_",
-                  "COV_CORE_")
+CHILD_ENV_KEEP = (
+    "PATH",
+    "HOME",
+    "USER",
+    "LOGNAME",
+    "LANG",
+    "LANGUAGE",
+    "TZ",
+    "TERM",
+    "TMPDIR",
+    "TEMP",
+    "TMP",
+    "SHELL",
+    "PWD",
+    "VIRTUAL_ENV",
+    "CONDA_PREFIX",
+    "LD_LIBRARY_PATH",
+    "PYTHONPATH",
+    "PYTHONHASHSEED",
+    "PYTHONUTF8",
+    "PYTHONDONTWRITEBYTECODE",
+    "MPLBACKEND",
+    "MPLCONFIGDIR",
+    "XDG_CACHE_HOME",
+    "LC_",
+    "OMP_",
+    "MKL_",
+    "OPENBLAS_",
+    "KMP_",
+    "CUDA_",
+    "NVIDIA_",
+    "CUBLAS_",
+    "CUDNN_",
+    "NCCL_",
+    "TORCH_",
+    "HF_",
+    "TRANSFORMERS_",
+    "TIMM_",
+    "YOLO_",
+    "ULTRALYTICS_",
+    "SPBENCH_",
+    "TQDM_",
+    "COVERAGE_",
+    "COV_CORE_",
+)
 
 
 class PluginTimeoutError(PluginError):
@@ -190,8 +229,7 @@ def work_order(samples, splits: Sequence[str]):
     return pd.concat(parts, ignore_index=True) if parts else samples.iloc[:0]
 
 
-def samples_problems(samples, splits: Sequence[str], *, source: str = "samples",
-                     check_files: bool = True) -> list[str]:
+def samples_problems(samples, splits: Sequence[str], *, source: str = "samples", check_files: bool = True) -> list[str]:
     """Problems with a samples table for evaluating ``splits`` (empty if fine)."""
     missing = [c for c in SAMPLE_COLUMNS if c not in samples.columns]
     if missing:
@@ -207,21 +245,26 @@ def samples_problems(samples, splits: Sequence[str], *, source: str = "samples",
     present = set(samples["split"].astype(str))
     absent = [s for s in splits if s not in present]
     if absent:
-        problems.append(f"{source}: no samples in split(s) {', '.join(absent)}; present: "
-                        f"{', '.join(sorted(present)) or 'none'}")
+        problems.append(
+            f"{source}: no samples in split(s) {', '.join(absent)}; present: {', '.join(sorted(present)) or 'none'}"
+        )
     rows = samples[samples["split"].isin(list(splits))]
     gaze = rows[["gaze_x", "gaze_y"]].to_numpy(dtype=np.float64)
     bad = ~np.isfinite(gaze).all(axis=1) | (gaze < 0).any(axis=1) | (gaze > 1).any(axis=1)
     if bad.any():
-        problems.append(f"{source}: gaze of samples {describe_ids(rows['sample_id'][bad].astype(str))} is "
-                        "outside [0, 1]; expected normalised (x, y)")
+        problems.append(
+            f"{source}: gaze of samples {describe_ids(rows['sample_id'][bad].astype(str))} is "
+            "outside [0, 1]; expected normalised (x, y)"
+        )
     if check_files:
         paths = rows["image"].astype(str).to_numpy()
         exists = np.fromiter((os.path.isfile(p) for p in paths), dtype=bool, count=len(paths))
         if not exists.all():
-            problems.append(f"{source}: image files of samples "
-                            f"{describe_ids(rows['sample_id'][~exists].astype(str))} not found "
-                            f"(first: {paths[~exists][0]})")
+            problems.append(
+                f"{source}: image files of samples "
+                f"{describe_ids(rows['sample_id'][~exists].astype(str))} not found "
+                f"(first: {paths[~exists][0]})"
+            )
     return problems
 
 
@@ -364,9 +407,14 @@ def _child_main(spec: str, model_kwargs: dict, seed: int, tasks, results, networ
     resolution = metadata.input_resolution
     from benchmark.plugin import is_trainable
 
-    results.send(("ready", metadata.model_dump(mode="json"),
-                  {**_child_environment(), "device": device, "isolation": isolation},
-                  is_trainable(model)))
+    results.send(
+        (
+            "ready",
+            metadata.model_dump(mode="json"),
+            {**_child_environment(), "device": device, "isolation": isolation},
+            is_trainable(model),
+        )
+    )
 
     cached = None  # the image cache's copy-on-write memmap once the parent names it
     while True:
@@ -404,14 +452,20 @@ def _child_main(spec: str, model_kwargs: dict, seed: int, tasks, results, networ
                 from benchmark.latency_measure import measure_latency
                 from benchmark.plugin import Batch
 
-                batches = [Batch(images=load_images([p], resolution), focus=np.asarray([f], np.float32),
-                                 sample_ids=(i,),
-                                 depth=None if d is None else load_depths([d]))
-                           for i, p, f, d in rows]
+                batches = [
+                    Batch(
+                        images=load_images([p], resolution),
+                        focus=np.asarray([f], np.float32),
+                        sample_ids=(i,),
+                        depth=None if d is None else load_depths([d]),
+                    )
+                    for i, p, f, d in rows
+                ]
                 from benchmark.devices import synchronizer
 
-                result, applied = measure_latency(model, batches, warmup=warmup, threads=threads,
-                                                  synchronize=synchronizer(device))
+                result, applied = measure_latency(
+                    model, batches, warmup=warmup, threads=threads, synchronize=synchronizer(device)
+                )
                 results.send(("latency_done", {**result.to_dict(), "device": device}, applied))
             except BaseException:
                 results.send(("error", -2, _format_exc()))
@@ -440,8 +494,9 @@ def _child_run(model, job: dict, resolution, cached, results) -> None:
             images = cached[a:b]
         else:
             images = load_images(paths[a:b], resolution, pool=decoders)
-        return Batch(images=images, focus=focus[a:b], sample_ids=tuple(ids[a:b]), depth=depth), \
-            time.perf_counter() - start
+        return Batch(
+            images=images, focus=focus[a:b], sample_ids=tuple(ids[a:b]), depth=depth
+        ), time.perf_counter() - start
 
     todo = job["todo"]
     cpu_start = time.process_time()
@@ -473,16 +528,30 @@ def _child_run(model, job: dict, resolution, cached, results) -> None:
                 if isinstance(output, dict):
                     output = _DictOutput(**output)
                 if not hasattr(output, "probs"):
-                    raise TypeError(f"predict returned a {type(output).__name__}; expected "
-                                    "ModelOutput(probs=..., features=None, latency_ms=None)")
-                payload = {key: _to_numpy(getattr(output, key, None))
-                           for key in ("probs", "features", "latency_ms", "sample_ids", "flags")}
+                    raise TypeError(
+                        f"predict returned a {type(output).__name__}; expected "
+                        "ModelOutput(probs=..., features=None, latency_ms=None)"
+                    )
+                payload = {
+                    key: _to_numpy(getattr(output, key, None))
+                    for key in ("probs", "features", "latency_ms", "sample_ids", "flags")
+                }
             except BaseException:
                 results.send(("error", k, _format_exc()))
                 return
             del batch, output  # the model's arrays are not kept alive across batches
-            results.send(("result", k, payload, predict_s, load_s, predict_cpu,
-                          time.process_time() - cpu_start, time.perf_counter()))
+            results.send(
+                (
+                    "result",
+                    k,
+                    payload,
+                    predict_s,
+                    load_s,
+                    predict_cpu,
+                    time.process_time() - cpu_start,
+                    time.perf_counter(),
+                )
+            )
     finally:
         for pool in (loader, decoders):
             if pool is not None:
@@ -502,10 +571,15 @@ def _labelled(data: dict, resolution):
     from benchmark.plugin import LabelledSamples
 
     return LabelledSamples(
-        sample_ids=tuple(data["sample_ids"]), image_paths=tuple(data["image_paths"]),
-        focus=np.asarray(data["focus"], np.float32), labels=np.asarray(data["labels"], np.int64),
-        grasp_types=tuple(data["grasp_types"]), object_types=tuple(data["object_types"]),
-        input_resolution=resolution, extra=dict(data.get("extra") or {}))
+        sample_ids=tuple(data["sample_ids"]),
+        image_paths=tuple(data["image_paths"]),
+        focus=np.asarray(data["focus"], np.float32),
+        labels=np.asarray(data["labels"], np.int64),
+        grasp_types=tuple(data["grasp_types"]),
+        object_types=tuple(data["object_types"]),
+        input_resolution=resolution,
+        extra=dict(data.get("extra") or {}),
+    )
 
 
 def _child_environment() -> dict:
@@ -590,7 +664,7 @@ def _proc_children() -> dict[int, list[int]]:
             stat = Path(f"/proc/{entry}/stat").read_text()
         except OSError:
             continue
-        fields = stat[stat.rfind(")") + 2:].split()
+        fields = stat[stat.rfind(")") + 2 :].split()
         if len(fields) > 1 and fields[1].isdigit():
             children.setdefault(int(fields[1]), []).append(int(entry))
     return children
@@ -633,10 +707,12 @@ class ModelProcess:
         ctx = mp.get_context("spawn")
         task_recv, self._tasks = ctx.Pipe(duplex=False)
         self._results, result_send = ctx.Pipe(duplex=False)
-        self._process = ctx.Process(target=_child_main, name="spbench-model",
-                                    args=(self.spec, self.model_kwargs, self.seed, task_recv, result_send,
-                                          self.network),
-                                    daemon=True)
+        self._process = ctx.Process(
+            target=_child_main,
+            name="spbench-model",
+            args=(self.spec, self.model_kwargs, self.seed, task_recv, result_send, self.network),
+            daemon=True,
+        )
         with _main_module_hidden(), _parent_hidden() as hidden:
             self._process.start()
         task_recv.close()
@@ -665,8 +741,10 @@ class ModelProcess:
     def timed_out(self, timeout: float | None, *, doing: str) -> PluginTimeoutError:
         """Stop the child and describe why: it did not answer within ``timeout`` seconds."""
         self.kill()
-        return PluginTimeoutError(f"model {self.spec!r} did not finish {doing} within {timeout:g} s; "
-                                  "it was stopped (raise --timeout if it is just slow)")
+        return PluginTimeoutError(
+            f"model {self.spec!r} did not finish {doing} within {timeout:g} s; "
+            "it was stopped (raise --timeout if it is just slow)"
+        )
 
     def receive(self, timeout: float | None, *, doing: str):
         """The next message from the child; PluginTimeoutError / PluginCrashError otherwise."""
@@ -678,8 +756,10 @@ class ModelProcess:
             self._process.join(5)
             code = self._process.exitcode
             how = f"exit code {code}" if code is None or code >= 0 else f"signal {-code}"
-            raise PluginCrashError(f"the model process of {self.spec!r} died ({how}) while {doing} "
-                                   "(out of memory? a crash in native code?)") from None
+            raise PluginCrashError(
+                f"the model process of {self.spec!r} died ({how}) while {doing} "
+                "(out of memory? a crash in native code?)"
+            ) from None
 
     def kill_descendants(self) -> int:
         """SIGKILL every process the model started (they are all its descendants: it is a subreaper)."""
@@ -737,8 +817,19 @@ def _widen_pipe(fd: int) -> int:
 def _package_versions() -> dict:
     from importlib import metadata
 
-    names = ("numpy", "scipy", "pandas", "pyarrow", "scikit-learn", "pydantic", "pillow", "torch",
-             "torchvision", "timm", "spbench")
+    names = (
+        "numpy",
+        "scipy",
+        "pandas",
+        "pyarrow",
+        "scikit-learn",
+        "pydantic",
+        "pillow",
+        "torch",
+        "torchvision",
+        "timm",
+        "spbench",
+    )
     versions = {}
     for name in names:
         try:
@@ -761,8 +852,7 @@ def _cpu_info() -> dict:
         usable = len(os.sched_getaffinity(0))
     except AttributeError:
         usable = os.cpu_count()
-    return {"model": model, "logical_cores": os.cpu_count(), "usable_cores": usable,
-            "machine": platform.machine()}
+    return {"model": model, "logical_cores": os.cpu_count(), "usable_cores": usable, "machine": platform.machine()}
 
 
 def _gpu_info() -> list[str]:
@@ -782,12 +872,18 @@ def git_commit(path: str | Path) -> dict | None:
     if shutil.which("git") is None or not where.exists():
         return None
     try:
-        sha = subprocess.run(["git", "-C", str(where), "rev-parse", "HEAD"], check=False, capture_output=True,
-                             text=True, timeout=10)
+        sha = subprocess.run(
+            ["git", "-C", str(where), "rev-parse", "HEAD"], check=False, capture_output=True, text=True, timeout=10
+        )
         if sha.returncode != 0:
             return None
-        status = subprocess.run(["git", "-C", str(where), "status", "--porcelain", "--untracked-files=no"], check=False,
-                                capture_output=True, text=True, timeout=20)
+        status = subprocess.run(
+            ["git", "-C", str(where), "status", "--porcelain", "--untracked-files=no"],
+            check=False,
+            capture_output=True,
+            text=True,
+            timeout=20,
+        )
         return {"commit": sha.stdout.strip(), "dirty": bool(status.stdout.strip())}
     except (OSError, subprocess.SubprocessError):
         return None
@@ -853,8 +949,11 @@ class OpaqueInputs:
         return [self.path(s, n) for s, n in zip(sources, names)]
 
     def info(self) -> dict:
-        return {"image_paths": "opaque links" if not self.copied else "opaque copies",
-                "files_linked": self.linked, "files_copied": self.copied}
+        return {
+            "image_paths": "opaque links" if not self.copied else "opaque copies",
+            "files_linked": self.linked,
+            "files_copied": self.copied,
+        }
 
     def clear(self) -> None:
         shutil.rmtree(self.root, ignore_errors=True)
@@ -877,8 +976,10 @@ def lock_output(out: Path):
         except OSError:
             handle.seek(0)
             holder = handle.read().strip() or "another process"
-            raise OutputExistsError(f"{out}: another spbench run ({holder}) is writing to this folder; wait for "
-                                    "it to finish, or choose another --out") from None
+            raise OutputExistsError(
+                f"{out}: another spbench run ({holder}) is writing to this folder; wait for "
+                "it to finish, or choose another --out"
+            ) from None
         handle.seek(0)
         handle.truncate()
         handle.write(f"pid {os.getpid()} on {platform.node()}\n")
@@ -1057,8 +1158,9 @@ def _read_chunk(path: Path):
         return pa.ipc.open_file(source).read_all()
 
 
-def finished_chunks(out: Path, chunks: list[tuple[int, int]], ids: Sequence[str] | None = None, *,
-                    plan: dict | None = None) -> set[int]:
+def finished_chunks(
+    out: Path, chunks: list[tuple[int, int]], ids: Sequence[str] | None = None, *, plan: dict | None = None
+) -> set[int]:
     """Indices of the batches held by intact chunk files of this plan; other chunk files are removed.
 
     A file counts if its batch range lies within the plan, overlaps no earlier
@@ -1085,9 +1187,13 @@ def finished_chunks(out: Path, chunks: list[tuple[int, int]], ids: Sequence[str]
                     raise ForeignChunkError(
                         f"{path}: written by another run (plan {str(found)[:12] if found else 'unrecorded'}…) "
                         f"than this one (plan {expected[:12]}…: {_describe_plan(plan)}); its predictions are "
-                        "not this run's. Pass --force to start over, or choose another --out")
-            ok = table is not None and table.num_rows == b - a and (
-                ids is None or table["sample_id"].to_pylist() == [str(s) for s in ids[a:b]])
+                        "not this run's. Pass --force to start over, or choose another --out"
+                    )
+            ok = (
+                table is not None
+                and table.num_rows == b - a
+                and (ids is None or table["sample_id"].to_pylist() == [str(s) for s in ids[a:b]])
+            )
         if ok:
             done.update(range(first, last + 1))
         else:
@@ -1106,12 +1212,13 @@ def read_chunks(out: Path, n_chunks: int, vocabulary):
     files = [(first, last, path) for first, last, path in chunk_files(out) if first < n_chunks]
     covered = [k for first, last, _ in files for k in range(first, last + 1)]
     if covered != list(range(n_chunks)):
-        raise InvalidPredictionsError(f"{source}: the chunk files do not hold batches 0..{n_chunks - 1} "
-                                      "exactly once; rerun the same command to recompute, or pass --force")
+        raise InvalidPredictionsError(
+            f"{source}: the chunk files do not hold batches 0..{n_chunks - 1} "
+            "exactly once; rerun the same command to recompute, or pass --force"
+        )
     tables = [_read_chunk(path) for _, _, path in files]
     if not tables:
-        return Predictions(sample_ids=np.zeros(0, dtype=str),
-                           probs=np.zeros((0, vocabulary.n_classes), np.float32))
+        return Predictions(sample_ids=np.zeros(0, dtype=str), probs=np.zeros((0, vocabulary.n_classes), np.float32))
     try:
         table = pa.concat_tables(tables)
     except pa.ArrowInvalid as exc:
@@ -1125,11 +1232,20 @@ def read_chunks(out: Path, n_chunks: int, vocabulary):
         column = table["features"].combine_chunks()
         features = column.flatten().to_numpy().reshape(len(column), column.type.list_size)
     latency = table["latency_ms"].to_numpy() if "latency_ms" in table.column_names else None
-    flags = {c[len(FLAG_PREFIX):]: table[c].to_numpy(zero_copy_only=False)
-             for c in table.column_names if c.startswith(FLAG_PREFIX)} or None
-    return validate_output(probs, np.asarray(table["sample_id"].to_pylist(), dtype=str),
-                           n_classes=vocabulary.n_classes, features=features, latency_ms=latency, flags=flags,
-                           source=source)
+    flags = {
+        c[len(FLAG_PREFIX) :]: table[c].to_numpy(zero_copy_only=False)
+        for c in table.column_names
+        if c.startswith(FLAG_PREFIX)
+    } or None
+    return validate_output(
+        probs,
+        np.asarray(table["sample_id"].to_pylist(), dtype=str),
+        n_classes=vocabulary.n_classes,
+        features=features,
+        latency_ms=latency,
+        flags=flags,
+        source=source,
+    )
 
 
 def _prepare(out: Path, plan: dict, *, force: bool) -> bool:
@@ -1152,7 +1268,8 @@ def _prepare(out: Path, plan: dict, *, force: bool) -> bool:
             details = "; ".join(f"{k}: was {_short(old.get(k))}, now {_short(plan.get(k))}" for k in differ[:4])
             raise OutputExistsError(
                 f"{out}: holds an unfinished or finished run with different settings ({details}); rerun with "
-                "the same settings to resume, pass --force to start over, or choose another --out")
+                "the same settings to resume, pass --force to start over, or choose another --out"
+            )
         # Temporary files of a chunk that was being written when the process died.
         for tmp in (out / CHUNK_DIR).glob(".chunk-*"):
             tmp.unlink(missing_ok=True)
@@ -1189,8 +1306,9 @@ def _validate_batch(payload: dict, ids: tuple[str, ...], *, n_classes: int, sour
         extra = sorted(set(returned) - expected)
         problems = []
         if missing:
-            problems.append(f"{source}: no output for samples {describe_ids(missing)}; expected one row "
-                            "per sample of the batch")
+            problems.append(
+                f"{source}: no output for samples {describe_ids(missing)}; expected one row per sample of the batch"
+            )
         if extra:
             problems.append(f"{source}: output for samples not in the batch {describe_ids(extra)}")
         if not problems and len(returned) == len(ids):
@@ -1205,8 +1323,15 @@ def _validate_batch(payload: dict, ids: tuple[str, ...], *, n_classes: int, sour
         if problems:
             # Duplicates are reported by validate_output; the rest here.
             try:
-                validate_output(probs, returned, n_classes=n_classes, features=features,
-                                latency_ms=latency, flags=flags, source=source)
+                validate_output(
+                    probs,
+                    returned,
+                    n_classes=n_classes,
+                    features=features,
+                    latency_ms=latency,
+                    flags=flags,
+                    source=source,
+                )
             except InvalidPredictionsError as err:
                 problems = [*problems, *err.problems]
             raise InvalidPredictionsError(problems)
@@ -1217,9 +1342,11 @@ def _validate_batch(payload: dict, ids: tuple[str, ...], *, n_classes: int, sour
         if np.ndim(probs) == 2 and rows != len(ids):
             raise InvalidPredictionsError(
                 f"{source}: {rows} probability rows for the {len(ids)} samples {describe_ids(ids)}; "
-                "expected one row per sample, in batch order")
-    return validate_output(probs, ids_for_check, n_classes=n_classes, features=features,
-                           latency_ms=latency, flags=flags, source=source)
+                "expected one row per sample, in batch order"
+            )
+    return validate_output(
+        probs, ids_for_check, n_classes=n_classes, features=features, latency_ms=latency, flags=flags, source=source
+    )
 
 
 def evaluate(
@@ -1287,18 +1414,62 @@ def evaluate(
     check_writable_dir(out)
     with lock_output(out):
         return _evaluate_locked(
-            spec, samples, out, vocab=vocab, splits=splits, batch_size=batch_size, timeout=timeout,
-            load_timeout=load_timeout, fit_timeout=fit_timeout, allow_network=allow_network, shard=shard,
-            force=force, model_kwargs=model_kwargs, seed=seed, fit=fit, latency_samples=latency_samples,
-            latency_warmup=latency_warmup, latency_threads=latency_threads, split_hash=split_hash,
-            dataset=dataset, progress=progress, image_cache=image_cache, image_cache_root=image_cache_root,
-            started=started, started_at=started_at)
+            spec,
+            samples,
+            out,
+            vocab=vocab,
+            splits=splits,
+            batch_size=batch_size,
+            timeout=timeout,
+            load_timeout=load_timeout,
+            fit_timeout=fit_timeout,
+            allow_network=allow_network,
+            shard=shard,
+            force=force,
+            model_kwargs=model_kwargs,
+            seed=seed,
+            fit=fit,
+            latency_samples=latency_samples,
+            latency_warmup=latency_warmup,
+            latency_threads=latency_threads,
+            split_hash=split_hash,
+            dataset=dataset,
+            progress=progress,
+            image_cache=image_cache,
+            image_cache_root=image_cache_root,
+            started=started,
+            started_at=started_at,
+        )
 
 
-def _evaluate_locked(spec, samples, out: Path, *, vocab, splits, batch_size, timeout, load_timeout, fit_timeout,
-                     allow_network, shard, force, model_kwargs, seed, fit, latency_samples, latency_warmup,
-                     latency_threads, split_hash, dataset, progress, image_cache, image_cache_root, started,
-                     started_at) -> RunResult:
+def _evaluate_locked(
+    spec,
+    samples,
+    out: Path,
+    *,
+    vocab,
+    splits,
+    batch_size,
+    timeout,
+    load_timeout,
+    fit_timeout,
+    allow_network,
+    shard,
+    force,
+    model_kwargs,
+    seed,
+    fit,
+    latency_samples,
+    latency_warmup,
+    latency_threads,
+    split_hash,
+    dataset,
+    progress,
+    image_cache,
+    image_cache_root,
+    started,
+    started_at,
+) -> RunResult:
     """:func:`evaluate` once the output folder is locked."""
     from tqdm import tqdm
 
@@ -1352,10 +1523,16 @@ def _evaluate_locked(spec, samples, out: Path, *, vocab, splits, batch_size, tim
 
     background = ThreadPoolExecutor(max_workers=1, thread_name_prefix="spbench-env")
     spec_path = spec.rsplit(":", 1)[0]
-    env_future = background.submit(lambda: (environment_info(), {
-        "toolkit": git_commit(Path(__file__).parent),
-        "plugin": git_commit(spec_path) if Path(spec_path).exists() else None,
-        "cwd": git_commit(Path.cwd())}))
+    env_future = background.submit(
+        lambda: (
+            environment_info(),
+            {
+                "toolkit": git_commit(Path(__file__).parent),
+                "plugin": git_commit(spec_path) if Path(spec_path).exists() else None,
+                "cwd": git_commit(Path.cwd()),
+            },
+        )
+    )
     background.shutdown(wait=False)
     cache_info: dict = {"used": False, "reason": "disabled" if not image_cache else "no batches to compute"}
     metadata: dict = {}
@@ -1378,22 +1555,50 @@ def _evaluate_locked(spec, samples, out: Path, *, vocab, splits, batch_size, tim
             if fit and proc.trainable:
                 fit_time = _run_fit(proc, samples, vocab, name, timeout=fit_timeout, inputs=inputs)
             if todo and image_cache:
-                cache_info = _attach_image_cache(proc, work, metadata.get("input_resolution"),
-                                                 root=image_cache_root, progress=progress, timeout=timeout,
-                                                 inputs=inputs)
+                cache_info = _attach_image_cache(
+                    proc,
+                    work,
+                    metadata.get("input_resolution"),
+                    root=image_cache_root,
+                    progress=progress,
+                    timeout=timeout,
+                    inputs=inputs,
+                )
             phase_start = time.perf_counter()
             predict_time, load_time, batch_cpu = _run_batches(
-                proc, work, chunks, todo, out, vocab=vocab, name=name, timeout=timeout,
+                proc,
+                work,
+                chunks,
+                todo,
+                out,
+                vocab=vocab,
+                name=name,
+                timeout=timeout,
                 use_depth=bool(metadata.get("uses_depth")) and use_depth_col,
-                progress=progress, done_count=sum(chunks[k][1] - chunks[k][0] for k in done), tqdm=tqdm,
-                cached=bool(cache_info.get("used")), ids=ids, facing_ids=facing, fingerprint=fingerprint,
-                inputs=inputs)
+                progress=progress,
+                done_count=sum(chunks[k][1] - chunks[k][0] for k in done),
+                tqdm=tqdm,
+                cached=bool(cache_info.get("used")),
+                ids=ids,
+                facing_ids=facing,
+                fingerprint=fingerprint,
+                inputs=inputs,
+            )
             batch_phase = time.perf_counter() - phase_start
             if need_latency:
-                _run_latency(proc, work, latency_path, name=name, timeout=timeout, n=latency_samples,
-                             warmup=latency_warmup, threads=latency_threads,
-                             use_depth=bool(metadata.get("uses_depth")) and use_depth_col, facing_ids=facing,
-                             inputs=inputs)
+                _run_latency(
+                    proc,
+                    work,
+                    latency_path,
+                    name=name,
+                    timeout=timeout,
+                    n=latency_samples,
+                    warmup=latency_warmup,
+                    threads=latency_threads,
+                    use_depth=bool(metadata.get("uses_depth")) and use_depth_col,
+                    facing_ids=facing,
+                    inputs=inputs,
+                )
     finally:
         if proc is not None:
             proc.close()
@@ -1406,8 +1611,7 @@ def _evaluate_locked(spec, samples, out: Path, *, vocab, splits, batch_size, tim
     predictions_path = write_predictions(out / PREDICTIONS_FILE, predictions, vocab)
     truth_path = None
     if "grasp_type" in work.columns and "object_type" in work.columns:
-        truth_path = write_table_atomic(out / "truth.csv",
-                                        work[["sample_id", "split", "object_type", "grasp_type"]])
+        truth_path = write_table_atomic(out / "truth.csv", work[["sample_id", "split", "object_type", "grasp_type"]])
 
     env_info, git_info = env_future.result()
     wall = time.perf_counter() - started
@@ -1430,12 +1634,20 @@ def _evaluate_locked(spec, samples, out: Path, *, vocab, splits, batch_size, tim
         "shard": {"index": shard[0], "count": shard[1], "start": start, "stop": stop} if shard else None,
         "batch_size": batch_size,
         "timeout_s": timeout,
-        "seeds": {"seed": seed, "python_random": seed, "numpy_global": seed % 2**32,
-                  "torch": seed if child_env.get("torch") else None},
+        "seeds": {
+            "seed": seed,
+            "python_random": seed,
+            "numpy_global": seed % 2**32,
+            "torch": seed if child_env.get("torch") else None,
+        },
         "fit": fit,
-        "latency": {"file": "latency.json" if latency_path.is_file() else None,
-                    "source": metadata.get("latency_source", "measured"),
-                    "samples": latency_samples, "warmup": latency_warmup, "threads": latency_threads},
+        "latency": {
+            "file": "latency.json" if latency_path.is_file() else None,
+            "source": metadata.get("latency_source", "measured"),
+            "samples": latency_samples,
+            "warmup": latency_warmup,
+            "threads": latency_threads,
+        },
         "started_at": old_run.get("started_at", started_at) if resumed else started_at,
         "finished_at": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
         "wall_time_s": wall,
@@ -1448,10 +1660,16 @@ def _evaluate_locked(spec, samples, out: Path, *, vocab, splits, batch_size, tim
         # CPU seconds of the batch phase: the runner's loop, the model process, inside predict (_run_batches)
         "batch_phase_cpu": batch_cpu,
         "image_cache": cache_info,
-        "isolation": {**child_env.get("isolation", {}), **inputs.info(),
-                      "truth": "written after the last prediction", "lock": LOCK_FILE,
-                      "plan_fingerprint": fingerprint, "load_timeout_s": load_timeout,
-                      "fit_timeout_s": fit_timeout, "batch_timeout_s": timeout},
+        "isolation": {
+            **child_env.get("isolation", {}),
+            **inputs.info(),
+            "truth": "written after the last prediction",
+            "lock": LOCK_FILE,
+            "plan_fingerprint": fingerprint,
+            "load_timeout_s": load_timeout,
+            "fit_timeout_s": fit_timeout,
+            "batch_timeout_s": timeout,
+        },
         "fit_time_s": fit_time,
         # how many samples raised each of the model's own flags (ModelOutput.flags), e.g. {"no_box": 3}
         "flags": predictions.flag_counts(),
@@ -1466,10 +1684,18 @@ def _evaluate_locked(spec, samples, out: Path, *, vocab, splits, batch_size, tim
         "files": {"predictions": PREDICTIONS_FILE, "truth": "truth.csv" if truth_path else None},
     }
     run_path = write_json_atomic(out / "run.json", run)
-    return RunResult(out=out, predictions=predictions_path, run_json=run_path, n_samples=len(ids),
-                     chunks_resumed=len(done), chunks_computed=len(todo), wall_time_s=wall,
-                     predict_time_s=predict_time, latency=latency_path if latency_path.is_file() else None,
-                     truth=truth_path)
+    return RunResult(
+        out=out,
+        predictions=predictions_path,
+        run_json=run_path,
+        n_samples=len(ids),
+        chunks_resumed=len(done),
+        chunks_computed=len(todo),
+        wall_time_s=wall,
+        predict_time_s=predict_time,
+        latency=latency_path if latency_path.is_file() else None,
+        truth=truth_path,
+    )
 
 
 def _read_json(path: Path) -> dict:
@@ -1491,23 +1717,28 @@ def fit_data(samples, vocab, name: str, inputs: OpaqueInputs | None = None) -> t
     objects.  Where the samples have an ``objects`` column (GraspSynth), ``train``'s
     extra also holds ``yolo_labels`` (:func:`train_yolo_labels`; never for ``val``).
     """
+
     def part(split: str, hide: bool) -> dict:
         rows = samples[samples["split"] == split].sort_values("sample_id", kind="stable")
         if "grasp_type" not in rows.columns or "object_type" not in rows.columns:
-            raise PluginError(f"model {name!r} wants training (fit) but the samples carry no labels; "
-                              "pass --no-fit or provide grasp_type and object_type")
+            raise PluginError(
+                f"model {name!r} wants training (fit) but the samples carry no labels; "
+                "pass --no-fit or provide grasp_type and object_type"
+            )
         n = len(rows)
         opaque = [f"v{k:06d}" for k in range(n)]
         paths = rows["image"].astype(str).tolist()
         if hide and inputs is not None:
             paths = inputs.paths(paths, opaque)
-        data = {"sample_ids": opaque if hide else rows["sample_id"].astype(str).tolist(),
-                "image_paths": paths,
-                "focus": rows[["gaze_x", "gaze_y"]].to_numpy(np.float32),
-                "labels": vocab.encode(rows["grasp_type"], source="samples"),
-                "grasp_types": rows["grasp_type"].astype(str).tolist(),
-                "object_types": [""] * n if hide else rows["object_type"].astype(str).tolist(),
-                "extra": {"vocabulary": vocab.to_dict(), "focus": focus_of(samples)}}
+        data = {
+            "sample_ids": opaque if hide else rows["sample_id"].astype(str).tolist(),
+            "image_paths": paths,
+            "focus": rows[["gaze_x", "gaze_y"]].to_numpy(np.float32),
+            "labels": vocab.encode(rows["grasp_type"], source="samples"),
+            "grasp_types": rows["grasp_type"].astype(str).tolist(),
+            "object_types": [""] * n if hide else rows["object_type"].astype(str).tolist(),
+            "extra": {"vocabulary": vocab.to_dict(), "focus": focus_of(samples)},
+        }
         if not hide and "objects" in rows.columns:  # detectors (grasp-yolo) train on boxes
             data["extra"]["yolo_labels"] = train_yolo_labels(rows, vocab)
         return data
@@ -1533,25 +1764,34 @@ def focus_of(samples) -> str:
     return "gaze"
 
 
-def _run_fit(proc: ModelProcess, samples, vocab, name: str, *, timeout: float | None = DEFAULT_FIT_TIMEOUT,
-             inputs: OpaqueInputs | None = None) -> float:
+def _run_fit(
+    proc: ModelProcess,
+    samples,
+    vocab,
+    name: str,
+    *,
+    timeout: float | None = DEFAULT_FIT_TIMEOUT,
+    inputs: OpaqueInputs | None = None,
+) -> float:
     train, val = fit_data(samples, vocab, name, inputs)
     if not train["sample_ids"]:
-        raise PluginError(f"model {name!r} wants training (fit) but the samples have no train split; "
-                          "pass --no-fit or use a split with training samples")
+        raise PluginError(
+            f"model {name!r} wants training (fit) but the samples have no train split; "
+            "pass --no-fit or use a split with training samples"
+        )
     proc.send("fit", train, val)
     try:
         message = proc.receive(timeout, doing="training (fit)")
     except PluginTimeoutError as err:
-        raise PluginTimeoutError([*err.problems[:-1], err.problems[-1].replace("raise --timeout",
-                                                                              "raise --fit-timeout")]) from None
+        raise PluginTimeoutError(
+            [*err.problems[:-1], err.problems[-1].replace("raise --timeout", "raise --fit-timeout")]
+        ) from None
     if message[0] == "error":
         raise PluginCrashError([f"model {name!r} raised in fit(train, val)", f"model traceback:\n{message[2]}"])
     return float(message[1])
 
 
-def _attach_image_cache(proc, work, resolution, *, root, progress, timeout,
-                        inputs: OpaqueInputs | None = None) -> dict:
+def _attach_image_cache(proc, work, resolution, *, root, progress, timeout, inputs: OpaqueInputs | None = None) -> dict:
     """Open (or build) the decoded-image cache of ``work`` and hand it to the child; what run.json records.
 
     Falls back to decoding per batch (``used: False`` with the reason) when the
@@ -1561,8 +1801,13 @@ def _attach_image_cache(proc, work, resolution, *, root, progress, timeout,
 
     resolution = None if resolution is None else (int(resolution[0]), int(resolution[1]))
     try:
-        cache = ensure_cache(work["image"].astype(str).tolist(), resolution,
-                             sample_ids=work["sample_id"].astype(str).tolist(), root=root, progress=progress)
+        cache = ensure_cache(
+            work["image"].astype(str).tolist(),
+            resolution,
+            sample_ids=work["sample_id"].astype(str).tolist(),
+            root=root,
+            progress=progress,
+        )
     except ImageCacheUnavailable as exc:
         return {"used": False, "reason": f"the images differ in size and the model takes native sizes ({exc})"}
     except OSError as exc:
@@ -1582,8 +1827,10 @@ def _attach_image_cache(proc, work, resolution, *, root, progress, timeout,
     proc.send("cache", array_path, cache.images.shape)
     message = proc.receive(timeout, doing="opening the image cache")
     if not message[1]:
-        return {"used": False, "reason": "the model process cannot open the image cache: "
-                + message[2].strip().splitlines()[-1]}
+        return {
+            "used": False,
+            "reason": "the model process cannot open the image cache: " + message[2].strip().splitlines()[-1],
+        }
     return {**cache.info(), "model_sees": "the cache folder" if visible else "a private link to the array"}
 
 
@@ -1591,18 +1838,25 @@ def _signature(payload: dict) -> tuple:
     """(feature dimension or None, whether latency_ms is given, flag names): must stay the same over a run's
     batches."""
     features, flags = payload["features"], payload.get("flags")
-    return (None if features is None else tuple(np.shape(features)[1:]), payload["latency_ms"] is not None,
-            tuple(sorted(flags)) if isinstance(flags, dict) else ())
+    return (
+        None if features is None else tuple(np.shape(features)[1:]),
+        payload["latency_ms"] is not None,
+        tuple(sorted(flags)) if isinstance(flags, dict) else (),
+    )
 
 
 def _is_plain(payload: dict, rows: int, n_classes: int, signature: tuple) -> bool:
     """True if a batch's output has the shapes of a valid one, so it can be checked together with others."""
     probs, features, latency = payload["probs"], payload["features"], payload["latency_ms"]
-    return (payload.get("sample_ids") is None and isinstance(probs, np.ndarray)
-            and probs.shape == (rows, n_classes)
-            and (features is None or (features.ndim == 2 and len(features) == rows))
-            and (latency is None or np.shape(latency) == (rows,)) and _signature(payload) == signature
-            and all(isinstance(v, np.ndarray) and v.shape == (rows,) for v in (payload.get("flags") or {}).values()))
+    return (
+        payload.get("sample_ids") is None
+        and isinstance(probs, np.ndarray)
+        and probs.shape == (rows, n_classes)
+        and (features is None or (features.ndim == 2 and len(features) == rows))
+        and (latency is None or np.shape(latency) == (rows,))
+        and _signature(payload) == signature
+        and all(isinstance(v, np.ndarray) and v.shape == (rows,) for v in (payload.get("flags") or {}).values())
+    )
 
 
 def _concat_predictions(parts: list):
@@ -1615,12 +1869,24 @@ def _concat_predictions(parts: list):
         values = [getattr(p, name) for p in parts]
         return None if values[0] is None else np.concatenate(values)
 
-    return Predictions(sample_ids=cat("sample_ids"), probs=cat("probs"), latency_ms=cat("latency_ms"),
-                       features=cat("features"), flags=concat_flags(parts))
+    return Predictions(
+        sample_ids=cat("sample_ids"),
+        probs=cat("probs"),
+        latency_ms=cat("latency_ms"),
+        features=cat("features"),
+        flags=concat_flags(parts),
+    )
 
 
-def validate_block(block: list[tuple[int, dict]], chunks: list[tuple[int, int]], all_ids: Sequence[str], *,
-                   n_classes: int, signature: tuple, describe) -> tuple[object | None, int, Exception | None]:
+def validate_block(
+    block: list[tuple[int, dict]],
+    chunks: list[tuple[int, int]],
+    all_ids: Sequence[str],
+    *,
+    n_classes: int,
+    signature: tuple,
+    describe,
+) -> tuple[object | None, int, Exception | None]:
     """Validate the outputs of consecutive batches ``block`` = [(batch index, payload), ...] at once.
 
     Returns (predictions of the leading valid batches or None, how many batches
@@ -1636,13 +1902,20 @@ def validate_block(block: list[tuple[int, dict]], chunks: list[tuple[int, int]],
 
     start, stop = chunks[block[0][0]][0], chunks[block[-1][0]][1]
     if all(_is_plain(p, chunks[k][1] - chunks[k][0], n_classes, signature) for k, p in block):
+
         def cat(name):
             return None if block[0][1][name] is None else np.concatenate([p[name] for _, p in block])
 
         try:
-            preds = validate_output(cat("probs"), all_ids[start:stop], n_classes=n_classes,
-                                    features=cat("features"), latency_ms=cat("latency_ms"),
-                                    flags=concat_flags([p for _, p in block]), source="block")
+            preds = validate_output(
+                cat("probs"),
+                all_ids[start:stop],
+                n_classes=n_classes,
+                features=cat("features"),
+                latency_ms=cat("latency_ms"),
+                flags=concat_flags([p for _, p in block]),
+                source="block",
+            )
             return preds, len(block), None
         except InvalidPredictionsError:
             pass  # find the batch, below
@@ -1651,14 +1924,17 @@ def validate_block(block: list[tuple[int, dict]], chunks: list[tuple[int, int]],
         a, b = chunks[k]
         source = describe(k)
         try:
-            preds = _validate_batch(payload, tuple(str(s) for s in all_ids[a:b]), n_classes=n_classes,
-                                    source=source)
-            found = (None if preds.features is None else preds.features.shape[1:],
-                     preds.latency_ms is not None, tuple(sorted(preds.flags or {})))
+            preds = _validate_batch(payload, tuple(str(s) for s in all_ids[a:b]), n_classes=n_classes, source=source)
+            found = (
+                None if preds.features is None else preds.features.shape[1:],
+                preds.latency_ms is not None,
+                tuple(sorted(preds.flags or {})),
+            )
             if found != signature:
                 raise InvalidPredictionsError(
                     f"{source}: returns {_describe_signature(found)}, the run's first batch returned "
-                    f"{_describe_signature(signature)}; return the same outputs for every batch")
+                    f"{_describe_signature(signature)}; return the same outputs for every batch"
+                )
         except InvalidPredictionsError as err:
             return (_concat_predictions(parts) if parts else None), len(parts), err
         parts.append(preds)
@@ -1672,10 +1948,26 @@ def _describe_signature(signature: tuple) -> str:
     return f"{shape}, {'latency_ms' if latency else 'no latency_ms'} and {flagged}"
 
 
-def _run_batches(proc, work, chunks, todo, out, *, vocab, name, timeout, use_depth, progress, done_count,
-                 tqdm, cached: bool = False, ids: list[str] | None = None,
-                 facing_ids: list[str] | None = None, fingerprint: str | None = None,
-                 inputs: OpaqueInputs | None = None) -> tuple[float, float, dict]:
+def _run_batches(
+    proc,
+    work,
+    chunks,
+    todo,
+    out,
+    *,
+    vocab,
+    name,
+    timeout,
+    use_depth,
+    progress,
+    done_count,
+    tqdm,
+    cached: bool = False,
+    ids: list[str] | None = None,
+    facing_ids: list[str] | None = None,
+    fingerprint: str | None = None,
+    inputs: OpaqueInputs | None = None,
+) -> tuple[float, float, dict]:
     """Have the child predict the batches ``todo``; validate them and write them as chunk files.
 
     The child gets the whole list in one ``run`` task and makes the batches
@@ -1719,16 +2011,23 @@ def _run_batches(proc, work, chunks, todo, out, *, vocab, name, timeout, use_dep
         needed = sorted({i for k in todo for i in range(*chunks[k])})
         if paths is not None:
             paths = [None] * len(all_ids)
-            for i, path in zip(needed, inputs.paths([str(work["image"].iloc[i]) for i in needed],
-                                                    [facing[i] for i in needed])):
+            for i, path in zip(
+                needed, inputs.paths([str(work["image"].iloc[i]) for i in needed], [facing[i] for i in needed])
+            ):
                 paths[i] = path
         if depth is not None:
             linked = inputs.paths([depth[i] for i in needed], [f"{facing[i]}-depth" for i in needed])
             depth = [None] * len(all_ids)
             for i, path in zip(needed, linked):
                 depth[i] = path
-    job = {"todo": [(k, *chunks[k]) for k in todo], "ids": facing, "focus": focus,
-           "paths": paths, "depth": depth, "cached": cached}
+    job = {
+        "todo": [(k, *chunks[k]) for k in todo],
+        "ids": facing,
+        "focus": focus,
+        "paths": paths,
+        "depth": depth,
+        "cached": cached,
+    }
     kept = f"finished chunks are kept in {out / CHUNK_DIR}; rerun the same command to resume"
 
     def describe(k: int) -> str:
@@ -1744,8 +2043,9 @@ def _run_batches(proc, work, chunks, todo, out, *, vocab, name, timeout, use_dep
         """Validate the pending batches, append them to the open chunk file; on an error commit the rest."""
         if not pending:
             return
-        preds, n_valid, error = validate_block(pending, chunks, all_ids, n_classes=vocab.n_classes,
-                                               signature=signature[0], describe=describe)
+        preds, n_valid, error = validate_block(
+            pending, chunks, all_ids, n_classes=vocab.n_classes, signature=signature[0], describe=describe
+        )
         if n_valid:
             writer.append(pending[0][0], pending[n_valid - 1][0], preds)
         pending.clear()
@@ -1791,8 +2091,9 @@ def _run_batches(proc, work, chunks, todo, out, *, vocab, name, timeout, use_dep
     predict_time = load_time = 0.0
     cpu_start = time.thread_time()
     cpu = {"parent_s": 0.0, "model_process_s": 0.0, "model_predict_s": 0.0}
-    bar = tqdm(total=len(work), initial=done_count, unit="sample", desc=f"evaluate {name}",
-               disable=not progress, leave=False)
+    bar = tqdm(
+        total=len(work), initial=done_count, unit="sample", desc=f"evaluate {name}", disable=not progress, leave=False
+    )
     if todo:
         (out / CHUNK_DIR).mkdir(parents=True, exist_ok=True)
         proc.send("run", job)
@@ -1815,8 +2116,9 @@ def _run_batches(proc, work, chunks, todo, out, *, vocab, name, timeout, use_dep
                 if message[0] == "input_error":
                     raise InvalidInputError([f"cannot read the images of {where}", message[2], kept])
                 last_line = message[2].strip().splitlines()[-1]
-                raise PluginCrashError([f"model {name!r} raised {last_line} on {where}",
-                                        f"model traceback:\n{message[2]}", kept])
+                raise PluginCrashError(
+                    [f"model {name!r} raised {last_line} on {where}", f"model traceback:\n{message[2]}", kept]
+                )
             _, index, payload, predict_s, load_s, predict_cpu, child_cpu, sent_at = message
             assert index == k, (index, k)
             if payload.get("sample_ids") is not None:  # the model named its rows: with the ids it saw
@@ -1861,8 +2163,20 @@ def _run_batches(proc, work, chunks, todo, out, *, vocab, name, timeout, use_dep
     return predict_time, load_time, cpu
 
 
-def _run_latency(proc, work, path: Path, *, name, timeout, n, warmup, threads, use_depth,
-                 facing_ids: Sequence[str] | None = None, inputs: OpaqueInputs | None = None) -> None:
+def _run_latency(
+    proc,
+    work,
+    path: Path,
+    *,
+    name,
+    timeout,
+    n,
+    warmup,
+    threads,
+    use_depth,
+    facing_ids: Sequence[str] | None = None,
+    inputs: OpaqueInputs | None = None,
+) -> None:
     """Time batch-1 predictions in the child; write ``path`` (with the real ids of the timed samples).
 
     The model sees the opaque ids ``facing_ids`` (default :func:`model_ids` from 0), as in the batches.
@@ -1873,23 +2187,39 @@ def _run_latency(proc, work, path: Path, *, name, timeout, n, warmup, threads, u
     facing = model_ids(len(work)) if facing_ids is None else list(facing_ids)
     picks = pick_latency_samples(len(work), n)
     real_of = {facing[i]: str(work["sample_id"].iloc[i]) for i in picks}
+
     def opened(source: str, name: str) -> str:
         return source if inputs is None else inputs.path(source, name)
 
-    rows = [(facing[i], opened(str(work["image"].iloc[i]), facing[i]),
-             [float(work["gaze_x"].iloc[i]), float(work["gaze_y"].iloc[i])],
-             opened(str(work["depth"].iloc[i]), f"{facing[i]}-depth") if use_depth else None) for i in picks]
+    rows = [
+        (
+            facing[i],
+            opened(str(work["image"].iloc[i]), facing[i]),
+            [float(work["gaze_x"].iloc[i]), float(work["gaze_y"].iloc[i])],
+            opened(str(work["depth"].iloc[i]), f"{facing[i]}-depth") if use_depth else None,
+        )
+        for i in picks
+    ]
     proc.send("latency", rows, warmup, threads)
     limit = None if timeout is None else timeout * (len(rows) + warmup)
     message = proc.receive(limit, doing="the latency measurement")
     if message[0] == "error":
-        raise PluginCrashError([f"model {name!r} raised during the latency measurement (batch size 1)",
-                                f"model traceback:\n{message[2]}"])
+        raise PluginCrashError(
+            [f"model {name!r} raised during the latency measurement (batch size 1)", f"model traceback:\n{message[2]}"]
+        )
     _, result, applied = message
     if "sample_ids" in result:
         result = {**result, "sample_ids": [real_of.get(str(s), str(s)) for s in result["sample_ids"]]}
-    write_json_atomic(path, {**result, "model": name, "thread_pinning": applied,
-                             "cpu": _cpu_info(), "note": "batch-1 predict() time on this machine"})
+    write_json_atomic(
+        path,
+        {
+            **result,
+            "model": name,
+            "thread_pinning": applied,
+            "cpu": _cpu_info(),
+            "note": "batch-1 predict() time on this machine",
+        },
+    )
 
 
 # --------------------------------------------------------------------------- merging shards
@@ -1903,8 +2233,7 @@ def _merged_flags(parts) -> dict | None:
     return {k: np.concatenate([p.flags[k] for p in parts]) for k in next(iter(names))}
 
 
-def merge_shards(shard_dirs: Sequence[str | Path], out: str | Path, *, vocabulary=None,
-                 force: bool = False) -> Path:
+def merge_shards(shard_dirs: Sequence[str | Path], out: str | Path, *, vocabulary=None, force: bool = False) -> Path:
     """Join the predictions of shard runs into ``out/predictions.parquet``.
 
     Checks that the shards come from one plan (same model, split hash, samples),
@@ -1927,18 +2256,30 @@ def merge_shards(shard_dirs: Sequence[str | Path], out: str | Path, *, vocabular
         elif plan.get("shard") is None:
             problems.append(f"{d}: not a shard run (evaluated without --shard)")
         elif not (d / PREDICTIONS_FILE).is_file() or not run:
-            problems.append(f"{d}: shard {plan['shard'][0]}/{plan['shard'][1]} is unfinished; rerun its "
-                            "evaluate command to resume it")
+            problems.append(
+                f"{d}: shard {plan['shard'][0]}/{plan['shard'][1]} is unfinished; rerun its "
+                "evaluate command to resume it"
+            )
         plans.append(plan)
         runs.append(run)
     if problems:
         raise InvalidInputError(problems)
-    for key in ("spec", "model_kwargs", "vocabulary", "splits", "split_hash", "all_sample_ids_hash", "seed",
-                "batch_size"):
+    for key in (
+        "spec",
+        "model_kwargs",
+        "vocabulary",
+        "splits",
+        "split_hash",
+        "all_sample_ids_hash",
+        "seed",
+        "batch_size",
+    ):
         values = {json.dumps(p.get(key), sort_keys=True) for p in plans}
         if len(values) > 1:
-            problems.append(f"merge: shards disagree on {key!r}: " + ", ".join(
-                f"{d} has {_short(p.get(key))}" for d, p in zip(dirs, plans)))
+            problems.append(
+                f"merge: shards disagree on {key!r}: "
+                + ", ".join(f"{d} has {_short(p.get(key))}" for d, p in zip(dirs, plans))
+            )
     counts = {p["shard"][1] for p in plans}
     if len(counts) > 1:
         problems.append(f"merge: shards were cut into different counts {sorted(counts)}")
@@ -1979,9 +2320,11 @@ def merge_shards(shard_dirs: Sequence[str | Path], out: str | Path, *, vocabular
         sample_ids=ids[index],
         probs=np.concatenate([p.probs for p in parts])[index],
         latency_ms=np.concatenate([p.latency_ms for p in parts])[index]
-        if all(p.latency_ms is not None for p in parts) else None,
+        if all(p.latency_ms is not None for p in parts)
+        else None,
         features=np.concatenate([p.features for p in parts])[index]
-        if all(p.features is not None for p in parts) else None,
+        if all(p.features is not None for p in parts)
+        else None,
         flags={k: v[index] for k, v in flags.items()} if (flags := _merged_flags(parts)) else None,
     )
     out = prepare_output_dir(out, force=force)
@@ -1998,15 +2341,20 @@ def merge_shards(shard_dirs: Sequence[str | Path], out: str | Path, *, vocabular
     if (first / "latency.json").is_file():
         shutil.copyfile(first / "latency.json", out / "latency.json")
     run = dict(runs[order[0]])
-    run.update({
-        "shard": None,
-        "n_samples": len(expected),
-        "merged_from": [{"dir": str(dirs[i]), "shard": plans[i]["shard"], "wall_time_s":
-                         runs[i].get("total_wall_time_s")} for i in order],
-        "wall_time_s": float(sum(r.get("total_wall_time_s") or 0.0 for r in runs)),
-        "predict_time_s": float(sum(r.get("predict_time_s") or 0.0 for r in runs)),
-        "n_samples_per_split": {s: int(sum((r.get("n_samples_per_split") or {}).get(s, 0) for r in runs))
-                                for s in plans[0]["splits"]},
-    })
+    run.update(
+        {
+            "shard": None,
+            "n_samples": len(expected),
+            "merged_from": [
+                {"dir": str(dirs[i]), "shard": plans[i]["shard"], "wall_time_s": runs[i].get("total_wall_time_s")}
+                for i in order
+            ],
+            "wall_time_s": float(sum(r.get("total_wall_time_s") or 0.0 for r in runs)),
+            "predict_time_s": float(sum(r.get("predict_time_s") or 0.0 for r in runs)),
+            "n_samples_per_split": {
+                s: int(sum((r.get("n_samples_per_split") or {}).get(s, 0) for r in runs)) for s in plans[0]["splits"]
+            },
+        }
+    )
     write_json_atomic(out / "run.json", run)
     return path

@@ -63,8 +63,7 @@ def _calibrate(name: str, predictions: Predictions, truth: GroundTruth, val: np.
     from benchmark.calibration import CALIBRATORS
 
     if name not in CALIBRATORS:
-        raise InvalidInputError(
-            f"unknown calibrator {name!r}; available: {', '.join(CALIBRATORS)}")
+        raise InvalidInputError(f"unknown calibrator {name!r}; available: {', '.join(CALIBRATORS)}")
     cls = CALIBRATORS[name]
     if getattr(cls, "needs_features", False) and predictions.features is None:
         return None, "needs features: the predictions carry no 'features' (PROTOCOL §4)"
@@ -75,8 +74,9 @@ def _calibrate(name: str, predictions: Predictions, truth: GroundTruth, val: np.
     try:
         # fit_transform: the fitting rows get the outputs the fit itself saw
         # (density-aware calibration scores them leave-one-out)
-        on_val = calibrator.fit_transform(predictions.probs[val], truth.labels[val],
-                                          features=None if feats is None else feats[val])
+        on_val = calibrator.fit_transform(
+            predictions.probs[val], truth.labels[val], features=None if feats is None else feats[val]
+        )
         # a fresh array from transform: written in place, not copied (10^6 x K float64 = 104 MB)
         calibrated = np.asarray(calibrator.transform(predictions.probs, features=feats), dtype=np.float64)
         calibrated[val] = on_val
@@ -92,16 +92,19 @@ def majority_class_chance(truth: GroundTruth, vocabulary: Vocabulary) -> dict:
     train rows in the ground truth every number is None."""
     train = truth.labels[truth.mask("train")]
     if len(train) == 0:
-        return {"grasp_type": None, "train_share": None, "accuracy": {"seen": None, "unseen": None},
-                "reason": "the ground truth has no train rows"}
+        return {
+            "grasp_type": None,
+            "train_share": None,
+            "accuracy": {"seen": None, "unseen": None},
+            "reason": "the ground truth has no train rows",
+        }
     counts = np.bincount(train, minlength=vocabulary.n_classes)
     top = int(np.argmax(counts))  # argmax takes the lowest index on ties
     accuracy = {}
     for split, side in SIDES.items():
         labels = truth.labels[truth.mask(split)]
         accuracy[side] = float(np.mean(labels == top)) if len(labels) else None
-    return {"grasp_type": vocabulary.ids[top], "train_share": float(counts[top] / len(train)),
-            "accuracy": accuracy}
+    return {"grasp_type": vocabulary.ids[top], "train_share": float(counts[top] / len(train)), "accuracy": accuracy}
 
 
 #: label_noise_by_split per (truth hash, vocabulary): a function of the truth alone, asked once per entry when
@@ -130,8 +133,9 @@ def _label_noise(truth: GroundTruth, vocabulary: Vocabulary) -> dict:
 
     grasps = np.asarray(vocabulary.decode(truth.labels), dtype=object)
     majority = majority_grasps(truth.object_type, grasps, vocabulary.ids)
-    off = np.fromiter((majority[o] != g for o, g in zip(truth.object_type, grasps, strict=True)), dtype=bool,
-                      count=len(grasps))
+    off = np.fromiter(
+        (majority[o] != g for o, g in zip(truth.object_type, grasps, strict=True)), dtype=bool, count=len(grasps)
+    )
     out = {}
     for split in ("train", "val", "test"):
         m = truth.mask(split)
@@ -155,8 +159,14 @@ def _side_metrics(probs, labels, n_bins) -> tuple[dict, metrics.Reliability]:
     return out, table
 
 
-def score(predictions: Predictions, truth: GroundTruth, vocabulary: Vocabulary,
-          config: ScoreConfig | None = None, *, source: str = "predictions") -> ScoreResult:
+def score(
+    predictions: Predictions,
+    truth: GroundTruth,
+    vocabulary: Vocabulary,
+    config: ScoreConfig | None = None,
+    *,
+    source: str = "predictions",
+) -> ScoreResult:
     """Score one model's predictions against ground truth (PROTOCOL §1, §4, §8)."""
     config = config or ScoreConfig()
     majority_chance = majority_class_chance(truth, vocabulary)  # before align drops the train rows
@@ -168,11 +178,15 @@ def score(predictions: Predictions, truth: GroundTruth, vocabulary: Vocabulary,
     masks = {split: truth.mask(split) for split in SIDES}
     # cluster bootstrap: object types by default, groups where the truth has them (PROTOCOL §8);
     # coded as integers once (sorting 10^6 strings per use was slow)
-    cluster_name = None if config.bootstrap_unit != "object" else (
-        "group" if truth.groups is not None else "object_type")
+    cluster_name = (
+        None if config.bootstrap_unit != "object" else ("group" if truth.groups is not None else "object_type")
+    )
     object_codes = stats.cluster_codes(truth.object_type)
-    clusters = None if cluster_name is None else (
-        stats.cluster_codes(truth.groups) if cluster_name == "group" else object_codes)
+    clusters = (
+        None
+        if cluster_name is None
+        else (stats.cluster_codes(truth.groups) if cluster_name == "group" else object_codes)
+    )
 
     result = ScoreResult(summary={}, truth=truth, predictions=preds, vocabulary=vocabulary, truth_ids=truth_ids)
     # kept float32 as read: bin edges and θ are compared in the probabilities' own type
@@ -195,8 +209,9 @@ def score(predictions: Predictions, truth: GroundTruth, vocabulary: Vocabulary,
         if n == 0:
             per_side[split] = {"n": 0}
             continue
-        plan = stats.make_plan(n, clusters=None if clusters is None else clusters[m],
-                               n_resamples=config.n_resamples, seed=config.seed)
+        plan = stats.make_plan(
+            n, clusters=None if clusters is None else clusters[m], n_resamples=config.n_resamples, seed=config.seed
+        )
         raw = result.probs["raw"][m]
         correct = (metrics.predict(raw) == labels[m]).astype(np.float64)
         acc = stats.bootstrap_mean(correct, plan=plan, confidence=config.confidence)
@@ -214,7 +229,8 @@ def score(predictions: Predictions, truth: GroundTruth, vocabulary: Vocabulary,
             conf, ok = metrics.confidence_and_correct(side_probs, labels[m])
             ok = ok.astype(np.float64)
             entry["expected_calibration_error_interval"] = stats.bootstrap_ece(
-                conf, ok, n_bins=config.n_bins, plan=plan, level=config.confidence).to_dict()
+                conf, ok, n_bins=config.n_bins, plan=plan, level=config.confidence
+            ).to_dict()
             entry["fitted_on_this_split"] = name != "raw" and split == "val"
             calibration.setdefault(name, {"available": True}).setdefault("sides", {})[side] = entry
             result.reliability[(name, split)] = table
@@ -225,36 +241,46 @@ def score(predictions: Predictions, truth: GroundTruth, vocabulary: Vocabulary,
         "toolkit_version": __version__,
         "vocabulary": {"name": vocabulary.name, "grasp_types": list(vocabulary.ids)},
         "truth_hash": truth.hash,
-        "n": {"val": int(masks["val"].sum()), "test": int(masks["test"].sum()),
-              "object_types": {s: per_side[sp].get("n_object_types", 0) for sp, s in SIDES.items()}},
+        "n": {
+            "val": int(masks["val"].sum()),
+            "test": int(masks["test"].sum()),
+            "object_types": {s: per_side[sp].get("n_object_types", 0) for sp, s in SIDES.items()},
+        },
         "chance": metrics.chance_level(k),
         "chance_lines": {"uniform": metrics.chance_level(k), "majority_class": majority_chance},
         "label_noise": noise,
         "focus": truth.focus,
         **headline,
-        "bootstrap": {"unit": config.bootstrap_unit,
-                      "method": "cluster" if clusters is not None else "sample",
-                      "clusters": cluster_name,
-                      "n_resamples": config.n_resamples, "seed": config.seed,
-                      "confidence": config.confidence},
+        "bootstrap": {
+            "unit": config.bootstrap_unit,
+            "method": "cluster" if clusters is not None else "sample",
+            "clusters": cluster_name,
+            "n_resamples": config.n_resamples,
+            "seed": config.seed,
+            "confidence": config.confidence,
+        },
         "n_bins": config.n_bins,
         "calibration": {name: calibration[name] for name in ["raw", *config.calibrators]},
         "per_class_recall": {SIDES[s]: per_side[s].get("per_class_recall", {}) for s in SIDES},
     }
     if preds.flags:  # the model's own per-sample flags (ModelOutput.flags), counted per side; never scored
         result.summary["model_flags"] = {
-            name: {SIDES[s]: {"count": int(values[masks[s]].sum()),
-                              "share": float(values[masks[s]].mean()) if masks[s].any() else None}
-                   for s in SIDES}
-            for name, values in sorted(preds.flags.items())}
+            name: {
+                SIDES[s]: {
+                    "count": int(values[masks[s]].sum()),
+                    "share": float(values[masks[s]].mean()) if masks[s].any() else None,
+                }
+                for s in SIDES
+            }
+            for name, values in sorted(preds.flags.items())
+        }
     return result
 
 
 def _params(fitted) -> dict:
     """The fitted parameters worth showing in scores.json (small ones only)."""
     out = {}
-    for attr in ("temperature_", "lambda_", "mu_", "n_neighbors_", "intercept_", "weights_",
-                 "absent_classes_"):
+    for attr in ("temperature_", "lambda_", "mu_", "n_neighbors_", "intercept_", "weights_", "absent_classes_"):
         value = getattr(fitted, attr, None)
         if value is None or (attr == "weights_" and np.size(value) > 16):
             continue  # Dirichlet's K×K matrix lives in calibrators/dirichlet.json

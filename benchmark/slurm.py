@@ -45,14 +45,20 @@ class SlurmJob:
             raise InvalidInputError("slurm-script: name the MODEL to evaluate")
         for flag in ("--out", "--shard", "--executor"):
             if any(a == flag or a.startswith(flag + "=") for a in self.evaluate_args):
-                raise InvalidInputError(f"slurm-script: {flag} is set by the scripts; leave it out of the "
-                                        "evaluate options")
+                raise InvalidInputError(
+                    f"slurm-script: {flag} is set by the scripts; leave it out of the evaluate options"
+                )
 
 
 def _header(job: SlurmJob, name: str, log: str, *, cpus: int, gpus: int, extra: Sequence[str] = ()) -> list[str]:
-    lines = ["#!/usr/bin/env bash", f"#SBATCH --job-name={job.job_name}-{name}",
-             f"#SBATCH --output={job.out / 'slurm' / 'logs' / log}", f"#SBATCH --time={job.time}",
-             f"#SBATCH --cpus-per-task={cpus}", *extra]
+    lines = [
+        "#!/usr/bin/env bash",
+        f"#SBATCH --job-name={job.job_name}-{name}",
+        f"#SBATCH --output={job.out / 'slurm' / 'logs' / log}",
+        f"#SBATCH --time={job.time}",
+        f"#SBATCH --cpus-per-task={cpus}",
+        *extra,
+    ]
     if gpus:
         lines.append(f"#SBATCH --gpus-per-task={gpus}")
     if job.partition:
@@ -70,8 +76,14 @@ def slurm_scripts(job: SlurmJob) -> dict[str, str]:
     """File name -> text of ``evaluate.sbatch`` (the array), ``merge.sbatch`` and ``submit.sh``."""
     args = " ".join(shlex.quote(a) for a in job.evaluate_args)
     out = shlex.quote(str(job.out))
-    evaluate = _header(job, "evaluate", "evaluate-%A_%a.out", cpus=job.cpus_per_shard, gpus=job.gpus_per_shard,
-                       extra=[f"#SBATCH --array=0-{job.shards - 1}", "#SBATCH --requeue"]) + [
+    evaluate = _header(
+        job,
+        "evaluate",
+        "evaluate-%A_%a.out",
+        cpus=job.cpus_per_shard,
+        gpus=job.gpus_per_shard,
+        extra=[f"#SBATCH --array=0-{job.shards - 1}", "#SBATCH --requeue"],
+    ) + [
         f"N={job.shards}",
         "# shard i of N; a requeued task resumes from OUT/shards/i/chunks",
         f'{job.spbench} evaluate {args} --shard "${{SLURM_ARRAY_TASK_ID}}/${{N}}" '
@@ -93,8 +105,10 @@ def slurm_scripts(job: SlurmJob) -> dict[str, str]:
         'merge=$(sbatch --parsable --dependency=afterok:"${array%%;*}" "$here/merge.sbatch")',
         'echo "evaluation array ${array}, merge ${merge} (after the array succeeds)"',
     ]
-    return {name: "\n".join(lines) + "\n" for name, lines in
-            (("evaluate.sbatch", evaluate), ("merge.sbatch", merge), ("submit.sh", submit))}
+    return {
+        name: "\n".join(lines) + "\n"
+        for name, lines in (("evaluate.sbatch", evaluate), ("merge.sbatch", merge), ("submit.sh", submit))
+    }
 
 
 def write_slurm_scripts(job: SlurmJob, folder: Path | None = None) -> list[Path]:

@@ -164,8 +164,10 @@ def check_samples(samples: pd.DataFrame, *, source: str = "samples") -> pd.DataF
         split_types = groups[groups.map(len) > 1]
         if len(split_types):
             details = [f"{obj!r} in {', '.join(sorted(map(str, g)))}" for obj, g in split_types.items()]
-            problems.append(f"{source}: {len(details)} object type(s) lie in more than one group "
-                            f"({'; '.join(details[:5])}); every object type belongs to one group")
+            problems.append(
+                f"{source}: {len(details)} object type(s) lie in more than one group "
+                f"({'; '.join(details[:5])}); every object type belongs to one group"
+            )
     if problems:
         raise InvalidInputError(problems)
     return table.sort_values("sample_id", kind="stable").reset_index(drop=True)
@@ -179,8 +181,7 @@ def majority_grasps(keys, grasp_types, order) -> dict[str, str]:
     for key, grasp in zip(keys, grasp_types, strict=True):
         per = counts.setdefault(str(key), {})
         per[str(grasp)] = per.get(str(grasp), 0) + 1
-    return {key: min(per, key=lambda g: (-per[g], rank.get(g, len(rank)), g))
-            for key, per in sorted(counts.items())}
+    return {key: min(per, key=lambda g: (-per[g], rank.get(g, len(rank)), g)) for key, per in sorted(counts.items())}
 
 
 def label_noise(object_types, grasp_types, order) -> float:
@@ -198,9 +199,7 @@ def _round_half_up(x: float) -> int:
     return int(math.floor(x + 0.5))
 
 
-def allocate_unseen_counts(
-    n_types: Mapping[str, int], unseen_share: float, rng: np.random.Generator
-) -> dict[str, int]:
+def allocate_unseen_counts(n_types: Mapping[str, int], unseen_share: float, rng: np.random.Generator) -> dict[str, int]:
     """Number of unseen object types per grasp type.
 
     Grasp types with one object type get 0; the others get between 1 and
@@ -255,8 +254,9 @@ def _unit_column(table: pd.DataFrame) -> str:
     return "group" if "group" in table.columns else "object_type"
 
 
-def _validation(table: pd.DataFrame, seen: list[str], val_share: float,
-                rng: np.random.Generator) -> tuple[list[str], list[str]]:
+def _validation(
+    table: pd.DataFrame, seen: list[str], val_share: float, rng: np.random.Generator
+) -> tuple[list[str], list[str]]:
     """Train and validation ids of the seen object types (PROTOCOL §2.3).
 
     Per object type, about ``val_share`` of its samples go to validation
@@ -293,13 +293,28 @@ def _validation(table: pd.DataFrame, seen: list[str], val_share: float,
     return train, val
 
 
-def _build_split(table: pd.DataFrame, vocab: Vocabulary, *, unseen_types: set[str], train, val, seed: int,
-                 params: dict, dataset: str, dataset_version: str, name: str) -> Split:
+def _build_split(
+    table: pd.DataFrame,
+    vocab: Vocabulary,
+    *,
+    unseen_types: set[str],
+    train,
+    val,
+    seed: int,
+    params: dict,
+    dataset: str,
+    dataset_version: str,
+    name: str,
+) -> Split:
     object_grasp = majority_grasps(table["object_type"], table["grasp_type"], vocab.ids)
-    sample_grasp = {sid: g for sid, obj, g in zip(table["sample_id"], table["object_type"],
-                                                   table["grasp_type"], strict=True) if object_grasp[obj] != g}
-    object_group = (dict(sorted(table.groupby("object_type")["group"].first().items()))
-                    if "group" in table.columns else {})
+    sample_grasp = {
+        sid: g
+        for sid, obj, g in zip(table["sample_id"], table["object_type"], table["grasp_type"], strict=True)
+        if object_grasp[obj] != g
+    }
+    object_group = (
+        dict(sorted(table.groupby("object_type")["group"].first().items())) if "group" in table.columns else {}
+    )
     test = table["sample_id"][table["object_type"].isin(unseen_types)].tolist()
     return Split(
         dataset=str(dataset),
@@ -384,8 +399,18 @@ def make_split(
     seen = sorted(set(table["object_type"]) - unseen_types)
     train, val = _validation(table, seen, val_share, val_rng)
     params.update(dict(extra_params or {}))
-    return _build_split(table, vocab, unseen_types=unseen_types, train=train, val=val, seed=seed,
-                        params=params, dataset=dataset, dataset_version=dataset_version, name=name)
+    return _build_split(
+        table,
+        vocab,
+        unseen_types=unseen_types,
+        train=train,
+        val=val,
+        seed=seed,
+        params=params,
+        dataset=dataset,
+        dataset_version=dataset_version,
+        name=name,
+    )
 
 
 def _user_unseen_units(unit_sides: Mapping[str, str], units: set[str], *, unit: str, source: str) -> set[str]:
@@ -394,12 +419,15 @@ def _user_unseen_units(unit_sides: Mapping[str, str], units: set[str], *, unit: 
     problems = []
     odd = sorted(k for k, v in sides.items() if v not in USER_SIDES)
     if odd:
-        problems.append(f"{source}: {unit}s {describe_ids(odd)} have sides other than "
-                        f"{', '.join(USER_SIDES)} (validation is taken from the seen side by the splitter)")
+        problems.append(
+            f"{source}: {unit}s {describe_ids(odd)} have sides other than "
+            f"{', '.join(USER_SIDES)} (validation is taken from the seen side by the splitter)"
+        )
     missing = sorted(units - set(sides))
     if missing:
-        problems.append(f"{source}: the split table does not place {unit}s {describe_ids(missing)}; "
-                        "every unit needs a side")
+        problems.append(
+            f"{source}: the split table does not place {unit}s {describe_ids(missing)}; every unit needs a side"
+        )
     unknown = sorted(set(sides) - units)
     if unknown:
         problems.append(f"{source}: the split table names {unit}s {describe_ids(unknown)} that the samples lack")
@@ -407,8 +435,10 @@ def _user_unseen_units(unit_sides: Mapping[str, str], units: set[str], *, unit: 
         raise InvalidInputError(problems)
     unseen = {u for u, v in sides.items() if USER_SIDES[v] == "unseen"}
     if not unseen or unseen == units:
-        raise InvalidInputError(f"{source}: a split needs seen and unseen {unit}s; this one has "
-                                f"{len(units) - len(unseen)} seen and {len(unseen)} unseen")
+        raise InvalidInputError(
+            f"{source}: a split needs seen and unseen {unit}s; this one has "
+            f"{len(units) - len(unseen)} seen and {len(unseen)} unseen"
+        )
     return unseen
 
 
@@ -433,8 +463,9 @@ def split_from_column(
     """
     vocab = vocabulary if isinstance(vocabulary, Vocabulary) else load_vocabulary(vocabulary)
     if column not in samples.columns:
-        raise InvalidInputError(f"{source}: no column {column!r}; a user's split needs one value per sample "
-                                "(train, val or test)")
+        raise InvalidInputError(
+            f"{source}: no column {column!r}; a user's split needs one value per sample (train, val or test)"
+        )
     table = check_samples(samples, source=source)
     vocab.encode(table["grasp_type"].unique(), source=source)
     side = samples.set_index(samples["sample_id"].astype(str))[column]
@@ -442,19 +473,25 @@ def split_from_column(
     problems = []
     bad = ~side.isin(SIDES)
     if bad.any():
-        problems.append(f"{source}: column {column!r} of samples {describe_ids(table['sample_id'][bad].tolist())} "
-                        f"holds {sorted(set(side[bad]))[:5]}; expected one of {', '.join(SIDES)}")
+        problems.append(
+            f"{source}: column {column!r} of samples {describe_ids(table['sample_id'][bad].tolist())} "
+            f"holds {sorted(set(side[bad]))[:5]}; expected one of {', '.join(SIDES)}"
+        )
     unit = _unit_column(table)
     is_test = side == "test"
     both = sorted(set(table[unit][is_test]) & set(table[unit][~is_test & ~bad]))
     if both:
-        problems.append(f"{source}: {unit}s {describe_ids(both)} have samples in test and in train/val; "
-                        "a unit is either seen (train, val) or unseen (test only)")
+        problems.append(
+            f"{source}: {unit}s {describe_ids(both)} have samples in test and in train/val; "
+            "a unit is either seen (train, val) or unseen (test only)"
+        )
     if "object_id" in table.columns:
         straddle = sorted(set(table["object_id"][side == "train"]) & set(table["object_id"][side == "val"]))
         if straddle:
-            problems.append(f"{source}: physical objects {describe_ids(straddle)} have photos in train and in "
-                            "val; validation takes whole objects")
+            problems.append(
+                f"{source}: physical objects {describe_ids(straddle)} have photos in train and in "
+                "val; validation takes whole objects"
+            )
     if not bad.any() and (not is_test.any() or is_test.all()):
         problems.append(f"{source}: a split needs seen (train/val) and unseen (test) samples")
     if problems:
@@ -464,9 +501,18 @@ def split_from_column(
         params["unit"] = "group"
     params.update(dict(extra_params or {}))
     unseen_types = set(table["object_type"][is_test])
-    return _build_split(table, vocab, unseen_types=unseen_types, train=table["sample_id"][side == "train"].tolist(),
-                        val=table["sample_id"][side == "val"].tolist(), seed=0, params=params, dataset=dataset,
-                        dataset_version=dataset_version, name=name)
+    return _build_split(
+        table,
+        vocab,
+        unseen_types=unseen_types,
+        train=table["sample_id"][side == "train"].tolist(),
+        val=table["sample_id"][side == "val"].tolist(),
+        seed=0,
+        params=params,
+        dataset=dataset,
+        dataset_version=dataset_version,
+        name=name,
+    )
 
 
 def split_table(split: Split) -> pd.DataFrame:
@@ -498,14 +544,16 @@ def split_summary(split: Split) -> pd.DataFrame:
     for g in grasps:
         objs = [o for o, gg in split.object_grasp.items() if gg == g]
         sub = table[table["grasp_type"] == g]
-        rows.append({
-            "grasp_type": g,
-            "seen_types": sum(o in seen for o in objs),
-            "unseen_types": sum(o not in seen for o in objs),
-            "train": int((sub["split"] == "train").sum()),
-            "val": int((sub["split"] == "val").sum()),
-            "test": int((sub["split"] == "test").sum()),
-        })
+        rows.append(
+            {
+                "grasp_type": g,
+                "seen_types": sum(o in seen for o in objs),
+                "unseen_types": sum(o not in seen for o in objs),
+                "train": int((sub["split"] == "train").sum()),
+                "val": int((sub["split"] == "val").sum()),
+                "test": int((sub["split"] == "test").sum()),
+            }
+        )
     frame = pd.DataFrame(rows, columns=["grasp_type", "seen_types", "unseen_types", "train", "val", "test"])
     total = {"grasp_type": "total", **{c: int(frame[c].sum()) for c in frame.columns[1:]}}
     return pd.concat([frame, pd.DataFrame([total])], ignore_index=True)
@@ -545,8 +593,9 @@ def split_to_dict(split: Split) -> dict:
 def split_bytes(split: Split) -> bytes:
     """Canonical serialisation: sorted keys, indent 1, fixed separators, UTF-8,
     trailing newline.  Byte-stable, so its SHA-256 is the split's hash."""
-    text = json.dumps(split_to_dict(split), sort_keys=True, indent=1, separators=(",", ": "),
-                      ensure_ascii=False, allow_nan=False)
+    text = json.dumps(
+        split_to_dict(split), sort_keys=True, indent=1, separators=(",", ": "), ensure_ascii=False, allow_nan=False
+    )
     return (text + "\n").encode("utf-8")
 
 
@@ -559,9 +608,7 @@ def split_from_dict(data: dict, *, source: str = "split") -> Split:
     """Rebuild a Split from its JSON form, checking its internal consistency."""
     problems = []
     if not isinstance(data, dict) or data.get("format") != SPLIT_FORMAT:
-        raise InvalidInputError(
-            f"{source}: not a split file (expected \"format\": {SPLIT_FORMAT!r})"
-        )
+        raise InvalidInputError(f'{source}: not a split file (expected "format": {SPLIT_FORMAT!r})')
     for key in ("dataset", "dataset_version", "vocabulary", "seed", "params", "object_types", "samples"):
         if key not in data:
             problems.append(f"{source}: missing key {key!r}")
@@ -660,12 +707,9 @@ def read_manifest(manifest_path: str | Path) -> dict[str, str]:
         data = json.loads(manifest_path.read_text(encoding="utf-8"))
     except (OSError, json.JSONDecodeError) as exc:
         raise SplitMismatchError(f"{manifest_path}: cannot read split manifest ({exc})") from None
-    if not isinstance(data, dict) or data.get("format") != MANIFEST_FORMAT or not isinstance(
-        data.get("files"), dict
-    ):
+    if not isinstance(data, dict) or data.get("format") != MANIFEST_FORMAT or not isinstance(data.get("files"), dict):
         raise SplitMismatchError(
-            f"{manifest_path}: not a split manifest (expected \"format\": {MANIFEST_FORMAT!r} and a "
-            "\"files\" mapping)"
+            f'{manifest_path}: not a split manifest (expected "format": {MANIFEST_FORMAT!r} and a "files" mapping)'
         )
     return {str(k): str(v) for k, v in data["files"].items()}
 

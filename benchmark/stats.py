@@ -240,8 +240,7 @@ def make_plan(
         labels = np.asarray(clusters)
         if labels.shape != (n_samples,):
             raise InvalidInputError(
-                f"bootstrap: clusters has shape {labels.shape}; expected one object type per sample "
-                f"({n_samples},)"
+                f"bootstrap: clusters has shape {labels.shape}; expected one object type per sample ({n_samples},)"
             )
         cluster_of = cluster_codes(labels)
         method = "cluster"
@@ -263,9 +262,7 @@ def bootstrap_indices(
     return make_plan(n_samples, clusters=clusters, n_resamples=n_resamples, seed=seed).indices()
 
 
-def percentile_interval(
-    estimate: float, replicates: np.ndarray, *, confidence: float, method: str
-) -> Interval:
+def percentile_interval(estimate: float, replicates: np.ndarray, *, confidence: float, method: str) -> Interval:
     """Percentile interval of bootstrap ``replicates`` (NaN replicates ignored)."""
     if not 0.0 < confidence < 1.0:
         raise InvalidInputError(f"bootstrap: confidence must lie in (0, 1), got {confidence}")
@@ -287,13 +284,12 @@ def percentile_interval(
     )
 
 
-def _resolve_plan(n: int, clusters: ArrayLike | None, n_resamples: int, seed: int,
-                  plan: BootstrapPlan | None) -> BootstrapPlan:
+def _resolve_plan(
+    n: int, clusters: ArrayLike | None, n_resamples: int, seed: int, plan: BootstrapPlan | None
+) -> BootstrapPlan:
     if plan is not None:
         if plan.n_samples != n:
-            raise InvalidInputError(
-                f"bootstrap: the plan was drawn for {plan.n_samples} samples, the data has {n}"
-            )
+            raise InvalidInputError(f"bootstrap: the plan was drawn for {plan.n_samples} samples, the data has {n}")
         return plan
     return make_plan(n, clusters=clusters, n_resamples=n_resamples, seed=seed)
 
@@ -349,8 +345,13 @@ def bootstrap_mean(
     v = np.asarray(values, dtype=np.float64)
     ok = np.isfinite(v)
     return bootstrap_ratio(
-        np.where(ok, v, 0.0), ok.astype(np.float64), clusters=clusters, n_resamples=n_resamples,
-        seed=seed, confidence=confidence, plan=plan,
+        np.where(ok, v, 0.0),
+        ok.astype(np.float64),
+        clusters=clusters,
+        n_resamples=n_resamples,
+        seed=seed,
+        confidence=confidence,
+        plan=plan,
     )
 
 
@@ -415,8 +416,11 @@ def bootstrap_ece(
     sums[:, n_bins] = np.bincount(plan.cluster_of, minlength=n_c)
     sums = plan.resample_cluster_sums(sums)
     reps = _safe_div(np.abs(sums[:, :n_bins]).sum(axis=1), sums[:, n_bins])
-    est = float(np.abs(np.bincount(bins, weights=diff, minlength=n_bins)).sum() / conf.size) \
-        if conf.size else float("nan")
+    est = (
+        float(np.abs(np.bincount(bins, weights=diff, minlength=n_bins)).sum() / conf.size)
+        if conf.size
+        else float("nan")
+    )
     return percentile_interval(est, reps, confidence=level, method=plan.method)
 
 
@@ -452,8 +456,9 @@ def bootstrap_interval(
     if statistic == "mean" or (statistic is np.mean and len(data) == 1):
         if len(data) != 1:
             raise InvalidInputError("bootstrap_interval: 'mean' takes exactly one array")
-        return bootstrap_mean(data[0], clusters=clusters, n_resamples=n_resamples, seed=seed,
-                              confidence=confidence, plan=plan)
+        return bootstrap_mean(
+            data[0], clusters=clusters, n_resamples=n_resamples, seed=seed, confidence=confidence, plan=plan
+        )
     if not callable(statistic):
         raise InvalidInputError(f"bootstrap_interval: unknown statistic {statistic!r}; pass a callable or 'mean'")
     plan = _resolve_plan(n, clusters, n_resamples, seed, plan)

@@ -64,9 +64,11 @@ class SeedRecord(BaseModel):
 
     split_hash: str = Field(description="SHA-256 of the split the seed was scored on (scores.json's)")
     custom_split: StrictBool = Field(
-        default=False, description="true: the split is not a frozen split of splits/MANIFEST.json")
+        default=False, description="true: the split is not a frozen split of splits/MANIFEST.json"
+    )
     predictions_sha256: str | None = Field(
-        default=None, description="SHA-256 of the run's predictions.parquet (included or not)")
+        default=None, description="SHA-256 of the run's predictions.parquet (included or not)"
+    )
 
     @field_validator("split_hash", "predictions_sha256")
     @classmethod
@@ -97,10 +99,12 @@ class SubmissionMeta(BaseModel):
     roles: tuple[Literal["edge", "cloud"], ...] = Field(min_length=1, description="HGN roles")
     parameters: StrictInt = Field(ge=0, description="number of trainable parameters")
     total_parameters: StrictInt | None = Field(
-        default=None, ge=0, description="all parameters, frozen backbone included (absent: the same as parameters)")
+        default=None, ge=0, description="all parameters, frozen backbone included (absent: the same as parameters)"
+    )
     backbone: str | None = Field(default=None, description="the feature extractor, e.g. 'timm tf_efficientnet_lite0'")
     pretraining: str | None = Field(
-        default=None, description="data the backbone was pretrained on, e.g. 'ImageNet-1k'; 'none' = from scratch")
+        default=None, description="data the backbone was pretrained on, e.g. 'ImageNet-1k'; 'none' = from scratch"
+    )
     uses_focus_point: StrictBool = Field(description="whether the model reads the gaze point")
     uses_depth: StrictBool = Field(description="whether the model reads depth (not part of the protocol's input)")
     latency_source: str = Field(min_length=1, description="'measured' or a declared device profile name")
@@ -191,6 +195,7 @@ class Submission:
 
 # ------------------------------------------------------------------ YAML
 
+
 class _StrictLoader(yaml.SafeLoader):
     """A safe YAML loader that rejects repeated keys (YAML would keep the last silently)."""
 
@@ -200,8 +205,7 @@ def _construct_mapping(loader, node, deep=False):
     for key_node, _ in node.value:
         key = loader.construct_object(key_node, deep=deep)
         if key in keys:
-            raise yaml.constructor.ConstructorError(
-                None, None, f"repeated key {key!r}", key_node.start_mark)
+            raise yaml.constructor.ConstructorError(None, None, f"repeated key {key!r}", key_node.start_mark)
         keys.add(key)
     return yaml.SafeLoader.construct_mapping(loader, node, deep=deep)
 
@@ -212,13 +216,15 @@ _StrictLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _c
 def read_yaml_strict(path: Path) -> object:
     """Parse a YAML file, refusing repeated keys; errors name the file and line."""
     if path.is_symlink() or not path.is_file():
-        raise InvalidSubmissionError(f"{path}: not a regular file (a symlink or a device); a submission holds "
-                                     "plain files only")
+        raise InvalidSubmissionError(
+            f"{path}: not a regular file (a symlink or a device); a submission holds plain files only"
+        )
     try:
         return yaml.load(path.read_text(encoding="utf-8"), Loader=_StrictLoader)
     except UnicodeDecodeError as exc:
-        raise InvalidSubmissionError(f"{path}: not UTF-8 text (byte {exc.start}: {exc.reason}); save it as "
-                                     "UTF-8") from None
+        raise InvalidSubmissionError(
+            f"{path}: not UTF-8 text (byte {exc.start}: {exc.reason}); save it as UTF-8"
+        ) from None
     except yaml.YAMLError as exc:
         raise InvalidSubmissionError(f"{path}: not valid YAML ({' '.join(str(exc).split())})") from None
 
@@ -230,18 +236,20 @@ def meta_to_yaml(meta: SubmissionMeta) -> str:
     data["authors"] = list(meta.authors)
     data["date"] = meta.date  # YAML writes a date unquoted (YYYY-MM-DD)
     # leave out defaults: no custom_split: false, no predictions_sha256: null
-    data["seeds"] = {k: {kk: vv for kk, vv in v.items() if vv not in (None, False)}
-                     for k, v in data["seeds"].items()}
-    header = ("# spbench leaderboard submission (see submissions/README.md).\n"
-              "# Unknown fields are errors; check with `spbench leaderboard validate`.\n")
+    data["seeds"] = {k: {kk: vv for kk, vv in v.items() if vv not in (None, False)} for k, v in data["seeds"].items()}
+    header = (
+        "# spbench leaderboard submission (see submissions/README.md).\n"
+        "# Unknown fields are errors; check with `spbench leaderboard validate`.\n"
+    )
     return header + yaml.safe_dump(data, sort_keys=False, allow_unicode=True, width=100)
 
 
 def meta_problems(raw: object, *, source: str) -> tuple[SubmissionMeta | None, list[str]]:
     """Validate ``raw`` as :class:`SubmissionMeta`; return it and one message per bad field."""
     if not isinstance(raw, dict):
-        return None, [(f"{source}: expected a mapping of fields (name, version, authors, ...); "
-                      f"found {type(raw).__name__}")]
+        return None, [
+            (f"{source}: expected a mapping of fields (name, version, authors, ...); found {type(raw).__name__}")
+        ]
     try:
         return SubmissionMeta(**raw), []
     except ValidationError as err:
@@ -254,8 +262,10 @@ def meta_problems(raw: object, *, source: str) -> tuple[SubmissionMeta | None, l
             elif e["type"] == "missing":
                 msg = "required field is missing"
             elif e["type"] == "literal_error" and e["loc"] == ("format",):
-                msg = (f"unsupported format {e.get('input')!r}; this toolkit reads {SUBMISSION_FORMAT!r} "
-                       "(upgrade spbench, or rewrite the file with `spbench submit`)")
+                msg = (
+                    f"unsupported format {e.get('input')!r}; this toolkit reads {SUBMISSION_FORMAT!r} "
+                    "(upgrade spbench, or rewrite the file with `spbench submit`)"
+                )
             else:
                 msg = e["msg"]
             problems.append(f"{source}: field {where!r}: {msg}")
@@ -263,6 +273,7 @@ def meta_problems(raw: object, *, source: str) -> tuple[SubmissionMeta | None, l
 
 
 # ------------------------------------------------------------------ loading
+
 
 def frozen_split_hashes(splits_dir: str | Path | None = None) -> dict[str, str]:
     """SHA-256 → manifest key ("graspsynth-v1/small/seed0") of every frozen split."""
@@ -287,8 +298,10 @@ def _scores_problems(scores: object, source: str) -> list[str]:
     problems = []
     version = scores.get("schema_version")
     if version not in SUPPORTED_SCORES_SCHEMAS:
-        problems.append(f"{source}: field 'schema_version' is {version!r}; this toolkit reads "
-                        f"{', '.join(map(str, SUPPORTED_SCORES_SCHEMAS))}. Rescore with this spbench version")
+        problems.append(
+            f"{source}: field 'schema_version' is {version!r}; this toolkit reads "
+            f"{', '.join(map(str, SUPPORTED_SCORES_SCHEMAS))}. Rescore with this spbench version"
+        )
     if not scores.get("toolkit_version"):
         problems.append(f"{source}: field 'toolkit_version' is missing; rescore with `spbench score`")
     vocab = scores.get("vocabulary")
@@ -297,8 +310,9 @@ def _scores_problems(scores: object, source: str) -> list[str]:
     for key in ("semantic_projection_accuracy", "conventional_accuracy"):
         entry = scores.get(key)
         if not (isinstance(entry, dict) and "estimate" in entry):
-            problems.append(f"{source}: field {key!r} is missing; the run needs seen-validation and "
-                            "unseen-test samples")
+            problems.append(
+                f"{source}: field {key!r} is missing; the run needs seen-validation and unseen-test samples"
+            )
             continue
         for part in ("estimate", "low", "high"):
             value = entry.get(part)
@@ -312,8 +326,9 @@ def _scores_problems(scores: object, source: str) -> list[str]:
     return problems
 
 
-def _seed_problems(folder: Path, name: str, record: SeedRecord, frozen: dict[str, str],
-                   vocabulary: str, *, rescore: bool = True) -> tuple[SeedScores | None, list[str]]:
+def _seed_problems(
+    folder: Path, name: str, record: SeedRecord, frozen: dict[str, str], vocabulary: str, *, rescore: bool = True
+) -> tuple[SeedScores | None, list[str]]:
     from benchmark.vocabulary import BUILTIN_VOCABULARIES, load_vocabulary
 
     seed_dir = folder / name
@@ -333,40 +348,55 @@ def _seed_problems(folder: Path, name: str, record: SeedRecord, frozen: dict[str
     split = scores.get("split") or {}
     index = int(_SEED_PATTERN.match(name).group(1))
     if record.split_hash != split_hash:
-        problems.append(f"{folder / SUBMISSION_FILE}: field 'seeds.{name}.split_hash' is {record.split_hash[:12]}… "
-                        f"but {where} was scored on {split_hash[:12]}…; rewrite it with `spbench submit`")
+        problems.append(
+            f"{folder / SUBMISSION_FILE}: field 'seeds.{name}.split_hash' is {record.split_hash[:12]}… "
+            f"but {where} was scored on {split_hash[:12]}…; rewrite it with `spbench submit`"
+        )
     frozen_key = frozen.get(split_hash)
     if frozen_key is None and not record.custom_split:
         problems.append(
             f"{where}: split {split_hash[:12]}… is not a frozen split of splits/MANIFEST.json; score on a "
             f"frozen split (--dataset … --split seed{index}) or mark it 'custom_split: true' under "
-            f"'seeds.{name}' in {SUBMISSION_FILE}")
+            f"'seeds.{name}' in {SUBMISSION_FILE}"
+        )
     if frozen_key is not None and record.custom_split:
-        problems.append(f"{folder / SUBMISSION_FILE}: field 'seeds.{name}.custom_split' is true but {where} "
-                        f"was scored on the frozen split {frozen_key}; remove 'custom_split'")
+        problems.append(
+            f"{folder / SUBMISSION_FILE}: field 'seeds.{name}.custom_split' is true but {where} "
+            f"was scored on the frozen split {frozen_key}; remove 'custom_split'"
+        )
     if frozen_key is not None:
         seed_of_key = frozen_key.rsplit("/", 1)[-1]
         if seed_of_key != name:
-            problems.append(f"{where}: scored on frozen split {frozen_key} but lies in folder {name!r}; "
-                            f"move it to {seed_of_key}/")
+            problems.append(
+                f"{where}: scored on frozen split {frozen_key} but lies in folder {name!r}; move it to {seed_of_key}/"
+            )
         if split.get("split_hash") is None:
-            problems.append(f"{where}: the truth table matches frozen split {frozen_key} but 'split' is not "
-                            "recorded; rescore with --dataset … --split …")
+            problems.append(
+                f"{where}: the truth table matches frozen split {frozen_key} but 'split' is not "
+                "recorded; rescore with --dataset … --split …"
+            )
     vocab = scores["vocabulary"]
     if vocab["name"] != vocabulary:
-        problems.append(f"{where}: field 'vocabulary.name' is {vocab['name']!r}; {SUBMISSION_FILE} declares "
-                        f"vocabulary {vocabulary!r}")
+        problems.append(
+            f"{where}: field 'vocabulary.name' is {vocab['name']!r}; {SUBMISSION_FILE} declares "
+            f"vocabulary {vocabulary!r}"
+        )
     elif vocabulary in BUILTIN_VOCABULARIES and tuple(vocab["grasp_types"]) != load_vocabulary(vocabulary).ids:
-        problems.append(f"{where}: field 'vocabulary.grasp_types' differs from built-in vocabulary "
-                        f"{vocabulary!r} (order or names); rescore with this spbench version")
+        problems.append(
+            f"{where}: field 'vocabulary.grasp_types' differs from built-in vocabulary "
+            f"{vocabulary!r} (order or names); rescore with this spbench version"
+        )
 
     from benchmark.verify import png_problem, sanitize_svg
 
     figures = []
     fig_dir = seed_dir / FIGURES_DIR
     if fig_dir.is_dir():
-        figures = sorted(p.relative_to(folder).as_posix() for p in fig_dir.rglob("*")
-                         if p.is_file() and p.suffix.lower() in FIGURE_SUFFIXES)
+        figures = sorted(
+            p.relative_to(folder).as_posix()
+            for p in fig_dir.rglob("*")
+            if p.is_file() and p.suffix.lower() in FIGURE_SUFFIXES
+        )
         for rel in figures:
             path = folder / rel
             if path.suffix.lower() == ".png":
@@ -390,19 +420,25 @@ def _seed_problems(folder: Path, name: str, record: SeedRecord, frozen: dict[str
     if included:
         digest = file_sha256(pred_path)
         if record.predictions_sha256 is None:
-            problems.append(f"{folder / SUBMISSION_FILE}: field 'seeds.{name}.predictions_sha256' is missing "
-                            f"but {pred_path} is included; record its SHA-256 {digest}")
+            problems.append(
+                f"{folder / SUBMISSION_FILE}: field 'seeds.{name}.predictions_sha256' is missing "
+                f"but {pred_path} is included; record its SHA-256 {digest}"
+            )
         elif digest != record.predictions_sha256:
-            problems.append(f"{pred_path}: SHA-256 {digest[:12]}… does not match "
-                            f"'seeds.{name}.predictions_sha256' {record.predictions_sha256[:12]}…; "
-                            "the file changed after submitting")
+            problems.append(
+                f"{pred_path}: SHA-256 {digest[:12]}… does not match "
+                f"'seeds.{name}.predictions_sha256' {record.predictions_sha256[:12]}…; "
+                "the file changed after submitting"
+            )
     if problems:
         return None, problems
     rescored = False
     if rescore and frozen_key is not None:
         if not included:
-            return None, [f"{seed_dir}: no {PREDICTIONS_FILE}; an entry on a frozen split includes its predictions "
-                          "so that the leaderboard can re-score it (`spbench submit` copies them from the run)"]
+            return None, [
+                f"{seed_dir}: no {PREDICTIONS_FILE}; an entry on a frozen split includes its predictions "
+                "so that the leaderboard can re-score it (`spbench submit` copies them from the run)"
+            ]
         from benchmark.errors import SpbenchError
         from benchmark.verify import cached_rescore, score_differences
 
@@ -412,25 +448,47 @@ def _seed_problems(folder: Path, name: str, record: SeedRecord, frozen: dict[str
             return None, [f"{pred_path}: cannot be re-scored: {p}" for p in err.problems]
         differences = score_differences(scores, recomputed)
         if differences:
-            return None, [f"{where}: differs from re-scoring {PREDICTIONS_FILE} on frozen split {frozen_key} "
-                          f"(the file was edited, or made from other predictions): {d}" for d in differences]
+            return None, [
+                f"{where}: differs from re-scoring {PREDICTIONS_FILE} on frozen split {frozen_key} "
+                f"(the file was edited, or made from other predictions): {d}"
+                for d in differences
+            ]
         scores = {**recomputed, **{k: scores[k] for k in ("predictions",) if k in scores}}
         rescored = True
-    return SeedScores(name=name, index=index, scores=scores, split_hash=split_hash,
-                      custom_split=record.custom_split, frozen_split=frozen_key, figures=tuple(figures),
-                      files=files, records=records, predictions_sha256=record.predictions_sha256,
-                      predictions_included=included, rescored=rescored), []
+    return SeedScores(
+        name=name,
+        index=index,
+        scores=scores,
+        split_hash=split_hash,
+        custom_split=record.custom_split,
+        frozen_split=frozen_key,
+        figures=tuple(figures),
+        files=files,
+        records=records,
+        predictions_sha256=record.predictions_sha256,
+        predictions_included=included,
+        rescored=rescored,
+    ), []
 
 
 def _dataset_key(seed: SeedScores) -> tuple:
     split = seed.split
-    return (split.get("dataset"), split.get("size"), split.get("dataset_version"),
-            seed.scores["vocabulary"]["name"], tuple(seed.scores["vocabulary"]["grasp_types"]))
+    return (
+        split.get("dataset"),
+        split.get("size"),
+        split.get("dataset_version"),
+        seed.scores["vocabulary"]["name"],
+        tuple(seed.scores["vocabulary"]["grasp_types"]),
+    )
 
 
-def submission_problems(folder: str | Path, *, splits_dir: str | Path | None = None,
-                        frozen: dict[str, str] | None = None, rescore: bool = True
-                        ) -> tuple[Submission | None, list[str]]:
+def submission_problems(
+    folder: str | Path,
+    *,
+    splits_dir: str | Path | None = None,
+    frozen: dict[str, str] | None = None,
+    rescore: bool = True,
+) -> tuple[Submission | None, list[str]]:
     """Read and check one submission folder; return it (or None) and every problem found.
 
     Nothing in the folder is followed or believed: a symlink or special file
@@ -442,8 +500,11 @@ def submission_problems(folder: str | Path, *, splits_dir: str | Path | None = N
     folder = Path(folder)
     meta_path = folder / SUBMISSION_FILE
     if not folder.is_dir() or folder.is_symlink():
-        return None, [f"{folder}: not a directory" if not folder.is_symlink() else
-                      f"{folder}: is a symlink; a submission is a plain folder"]
+        return None, [
+            f"{folder}: not a directory"
+            if not folder.is_symlink()
+            else f"{folder}: is a symlink; a submission is a plain folder"
+        ]
     unsafe = tree_problems(folder)
     if unsafe:
         return None, unsafe
@@ -457,8 +518,9 @@ def submission_problems(folder: str | Path, *, splits_dir: str | Path | None = N
     if meta is None:
         return None, problems
     if folder.name != meta.name:
-        problems.append(f"{meta_path}: field 'name' is {meta.name!r} but the folder is {folder.name!r}; "
-                        "rename one of them")
+        problems.append(
+            f"{meta_path}: field 'name' is {meta.name!r} but the folder is {folder.name!r}; rename one of them"
+        )
     on_disk = sorted(p.name for p in folder.iterdir() if p.is_dir() and _SEED_PATTERN.match(p.name))
     for name in on_disk:
         if name not in meta.seeds:
@@ -476,14 +538,18 @@ def submission_problems(folder: str | Path, *, splits_dir: str | Path | None = N
     by_hash: dict[str, str] = {}
     for seed in seeds:
         if seed.split_hash in by_hash:
-            problems.append(f"{folder}: {seed.name} and {by_hash[seed.split_hash]} were scored on the same split "
-                            f"({seed.split_hash[:12]}…); a submission holds one score per split seed")
+            problems.append(
+                f"{folder}: {seed.name} and {by_hash[seed.split_hash]} were scored on the same split "
+                f"({seed.split_hash[:12]}…); a submission holds one score per split seed"
+            )
         by_hash.setdefault(seed.split_hash, seed.name)
     keys = {_dataset_key(s) for s in seeds}
     if len(keys) > 1:
-        problems.append(f"{folder}: seeds come from different datasets, sizes, dataset versions or vocabularies ("
-                        + "; ".join(f"{s.name}: {'/'.join(str(k) for k in _dataset_key(s)[:4])}" for s in seeds)
-                        + "); make one submission per dataset and size")
+        problems.append(
+            f"{folder}: seeds come from different datasets, sizes, dataset versions or vocabularies ("
+            + "; ".join(f"{s.name}: {'/'.join(str(k) for k in _dataset_key(s)[:4])}" for s in seeds)
+            + "); make one submission per dataset and size"
+        )
     if problems:
         return None, problems
     return Submission(path=folder, meta=meta, seeds=tuple(seeds)), []
@@ -505,8 +571,7 @@ def submission_folders(root: str | Path) -> list[Path]:
     return sorted(p for p in root.iterdir() if p.is_dir() and not p.name.startswith((".", "_")))
 
 
-def load_submissions(paths: list[str | Path] | str | Path, *,
-                     splits_dir: str | Path | None = None) -> list[Submission]:
+def load_submissions(paths: list[str | Path] | str | Path, *, splits_dir: str | Path | None = None) -> list[Submission]:
     """Load a folder of submissions (or a list of submission folders) and validate all of them.
 
     Every problem of every submission is reported in one InvalidSubmissionError;
@@ -537,8 +602,20 @@ def load_submissions(paths: list[str | Path] | str | Path, *,
 # ------------------------------------------------------------------ making a submission (I/O shell)
 
 #: ModelMetadata fields copied into submission.yaml.
-_MODEL_FIELDS = ("name", "version", "parameters", "total_parameters", "backbone", "pretraining", "roles",
-                 "uses_focus_point", "uses_depth", "latency_source", "description", "vocabulary")
+_MODEL_FIELDS = (
+    "name",
+    "version",
+    "parameters",
+    "total_parameters",
+    "backbone",
+    "pretraining",
+    "roles",
+    "uses_focus_point",
+    "uses_depth",
+    "latency_source",
+    "description",
+    "vocabulary",
+)
 #: Predictions larger than this (MiB) are not copied; their SHA-256 is still recorded.
 DEFAULT_MAX_PREDICTIONS_MB = 5.0
 
@@ -576,7 +653,8 @@ def read_run_input(path: str | Path) -> RunInput:
     else:
         raise InvalidSubmissionError(
             f"{path}: neither a run folder (with scores/{SCORES_FILE}) nor a scores folder (with {SCORES_FILE}); "
-            "score the run first (`spbench evaluate` or `spbench score`)")
+            "score the run first (`spbench evaluate` or `spbench score`)"
+        )
     scores = _read_json_file(scores_dir / SCORES_FILE)
     problems = _scores_problems(scores, str(scores_dir / SCORES_FILE))
     if problems:
@@ -603,7 +681,8 @@ def seed_name_of(run: RunInput, frozen: dict[str, str]) -> str:
             return f"seed{int(match.group(1))}"
     raise InvalidSubmissionError(
         f"{run.source}: cannot tell which split seed it was scored on (no frozen split, no '…seedN' folder "
-        "name); name the run folder NAME-seedN")
+        "name); name the run folder NAME-seedN"
+    )
 
 
 def _merged_model(runs: Sequence[RunInput]) -> dict:
@@ -617,7 +696,8 @@ def _merged_model(runs: Sequence[RunInput]) -> dict:
             if key in merged and merged[key] != value:
                 raise InvalidSubmissionError(
                     f"{run.source}: model field {key!r} is {value!r} but an earlier run says {merged[key]!r}; "
-                    "a submission holds runs of one model")
+                    "a submission holds runs of one model"
+                )
             merged[key] = value
     return merged
 
@@ -648,12 +728,23 @@ def swap_directory(new: Path, target: Path) -> None:
         shutil.rmtree(old, ignore_errors=True)
 
 
-def make_submission(inputs: Sequence[str | Path], out_root: str | Path = "submissions", *,
-                    authors: Sequence[str], licence: str | None, url: str | None = None,
-                    paper: str | None = None, description: str | None = None, name: str | None = None,
-                    overrides: dict | None = None, date: _dt.date | None = None, custom_split: bool = False,
-                    max_predictions_mb: float = DEFAULT_MAX_PREDICTIONS_MB, force: bool = False,
-                    splits_dir: str | Path | None = None) -> Submission:
+def make_submission(
+    inputs: Sequence[str | Path],
+    out_root: str | Path = "submissions",
+    *,
+    authors: Sequence[str],
+    licence: str | None,
+    url: str | None = None,
+    paper: str | None = None,
+    description: str | None = None,
+    name: str | None = None,
+    overrides: dict | None = None,
+    date: _dt.date | None = None,
+    custom_split: bool = False,
+    max_predictions_mb: float = DEFAULT_MAX_PREDICTIONS_MB,
+    force: bool = False,
+    splits_dir: str | Path | None = None,
+) -> Submission:
     """Make ``out_root/<name>/`` from run or scores folders; return the validated submission.
 
     The model's declared metadata (run.json / model.json) fills submission.yaml;
@@ -680,8 +771,10 @@ def make_submission(inputs: Sequence[str | Path], out_root: str | Path = "submis
             continue
         value = sorted(value) if key == "roles" else value
         if key in model and model[key] != value:
-            problems.append(f"--{key.replace('_', '-')} {value!r} contradicts the run's model metadata "
-                            f"{model[key]!r}; leave the option out")
+            problems.append(
+                f"--{key.replace('_', '-')} {value!r} contradicts the run's model metadata "
+                f"{model[key]!r}; leave the option out"
+            )
         model[key] = value
     if name:
         model["name"] = name
@@ -703,24 +796,52 @@ def make_submission(inputs: Sequence[str | Path], out_root: str | Path = "submis
         if pred is not None and pred.is_file():
             record["predictions_sha256"] = file_sha256(pred)
         seed_records[seed] = record
-    raw = {"format": SUBMISSION_FORMAT, **{k: model[k] for k in ("name", "version") if k in model},
-           "authors": list(authors), "url": url, "paper": paper,
-           "description": description if description is not None else model.get("description", ""),
-           **{k: model[k] for k in ("roles", "parameters", "total_parameters", "backbone", "pretraining",
-                                    "uses_focus_point", "uses_depth", "latency_source") if k in model},
-           "licence": licence, "date": date or _dt.date.today(), "toolkit_version": __version__,
-           # the scores' vocabulary: a model may declare 'learned' or name its vocabulary by a file
-           "vocabulary": runs[0].scores["vocabulary"]["name"],
-           "seeds": seed_records}
+    raw = {
+        "format": SUBMISSION_FORMAT,
+        **{k: model[k] for k in ("name", "version") if k in model},
+        "authors": list(authors),
+        "url": url,
+        "paper": paper,
+        "description": description if description is not None else model.get("description", ""),
+        **{
+            k: model[k]
+            for k in (
+                "roles",
+                "parameters",
+                "total_parameters",
+                "backbone",
+                "pretraining",
+                "uses_focus_point",
+                "uses_depth",
+                "latency_source",
+            )
+            if k in model
+        },
+        "licence": licence,
+        "date": date or _dt.date.today(),
+        "toolkit_version": __version__,
+        # the scores' vocabulary: a model may declare 'learned' or name its vocabulary by a file
+        "vocabulary": runs[0].scores["vocabulary"]["name"],
+        "seeds": seed_records,
+    }
     raw = {k: v for k, v in raw.items() if v is not None}
     meta, problems = meta_problems(raw, source="submission metadata")
     if meta is None:
-        hints = {"authors": "--author", "licence": "--licence", "name": "--name", "parameters": "--parameters",
-                 "roles": "--role", "uses_focus_point": "--uses-focus-point/--no-focus-point",
-                 "uses_depth": "--uses-depth/--no-depth", "latency_source": "--latency-source",
-                 "version": "--model-version", "url": "--url"}
-        raise InvalidSubmissionError([p + next((f" (pass {opt})" for f, opt in hints.items() if f"'{f}'" in p), "")
-                                      for p in problems])
+        hints = {
+            "authors": "--author",
+            "licence": "--licence",
+            "name": "--name",
+            "parameters": "--parameters",
+            "roles": "--role",
+            "uses_focus_point": "--uses-focus-point/--no-focus-point",
+            "uses_depth": "--uses-depth/--no-depth",
+            "latency_source": "--latency-source",
+            "version": "--model-version",
+            "url": "--url",
+        }
+        raise InvalidSubmissionError(
+            [p + next((f" (pass {opt})" for f, opt in hints.items() if f"'{f}'" in p), "") for p in problems]
+        )
 
     out_root = Path(out_root)
     target = out_root / meta.name
@@ -731,8 +852,10 @@ def make_submission(inputs: Sequence[str | Path], out_root: str | Path = "submis
             if not force:
                 raise OutputExistsError(f"{target}: submission exists; pass --force to replace it")
             if not (target / SUBMISSION_FILE).is_file():
-                raise OutputExistsError(f"{target}: not empty and not a submission (no {SUBMISSION_FILE}); "
-                                        "refusing to replace it even with --force")
+                raise OutputExistsError(
+                    f"{target}: not empty and not a submission (no {SUBMISSION_FILE}); "
+                    "refusing to replace it even with --force"
+                )
     out_root.mkdir(parents=True, exist_ok=True)
     work = Path(tempfile.mkdtemp(prefix=f".{meta.name}.new-", dir=out_root))
     try:

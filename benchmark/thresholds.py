@@ -54,8 +54,9 @@ def _check_objective(objective: str, latency_budget_ms) -> None:
             )
 
 
-def choose_threshold(sweep: pd.DataFrame, *, objective: str = "min_uui",
-                     latency_budget_ms: float | None = None) -> float:
+def choose_threshold(
+    sweep: pd.DataFrame, *, objective: str = "min_uui", latency_budget_ms: float | None = None
+) -> float:
     """The θ of ``sweep`` that best meets ``objective`` (NaN if none is feasible)."""
     _check_objective(objective, latency_budget_ms)
     df = sweep.sort_values("threshold", kind="stable")
@@ -82,13 +83,19 @@ def row_at(sweep: pd.DataFrame, threshold: float) -> pd.Series | None:
     return sweep.iloc[i]
 
 
-def selected_and_oracle(validation_sweep: pd.DataFrame, reported_sweep: pd.DataFrame, *,
-                        objective: str = "min_uui", latency_budget_ms: float | None = None,
-                        ) -> tuple[ThresholdChoice, ThresholdChoice]:
+def selected_and_oracle(
+    validation_sweep: pd.DataFrame,
+    reported_sweep: pd.DataFrame,
+    *,
+    objective: str = "min_uui",
+    latency_budget_ms: float | None = None,
+) -> tuple[ThresholdChoice, ThresholdChoice]:
     """``(selected, oracle)``: θ chosen on validation and on the reported data.
     Look the metrics up with :func:`row_at` on the reported sweep (both sweeps
     should share one grid)."""
     sel = choose_threshold(validation_sweep, objective=objective, latency_budget_ms=latency_budget_ms)
     ora = choose_threshold(reported_sweep, objective=objective, latency_budget_ms=latency_budget_ms)
-    return (ThresholdChoice("selected", objective, sel, "validation", latency_budget_ms),
-            ThresholdChoice("oracle", objective, ora, "reported data", latency_budget_ms))
+    return (
+        ThresholdChoice("selected", objective, sel, "validation", latency_budget_ms),
+        ThresholdChoice("oracle", objective, ora, "reported data", latency_budget_ms),
+    )

@@ -73,7 +73,7 @@ def truth_hash(frame, *, unique_ids: bool | None = None) -> str:
     order = np.asarray(columns[0].argsort(), dtype=np.int64)
     digest = hashlib.sha256()
     for start in range(0, len(order), 65536):
-        take = order[start:start + 65536]
+        take = order[start : start + 65536]
         parts = [col.iloc[take].tolist() for col in columns]
         digest.update(("\n".join(map("\t".join, zip(*parts))) + "\n").encode())
     return digest.hexdigest()
@@ -83,8 +83,7 @@ def truth_from_frame(frame, vocabulary: Vocabulary, *, source: str = "truth") ->
     """Validate a ground-truth DataFrame and encode its grasp labels."""
     missing = [c for c in TRUTH_COLUMNS if c not in frame.columns]
     if missing:
-        raise InvalidTruthError(
-            f"{source}: missing columns {', '.join(missing)}; expected {', '.join(TRUTH_COLUMNS)}")
+        raise InvalidTruthError(f"{source}: missing columns {', '.join(missing)}; expected {', '.join(TRUTH_COLUMNS)}")
     if len(frame) == 0:
         raise InvalidTruthError(f"{source}: the table has a header but no rows; expected one row per sample")
     problems = []
@@ -92,8 +91,10 @@ def truth_from_frame(frame, vocabulary: Vocabulary, *, source: str = "truth") ->
         blank = frame[column].isna().to_numpy() | (frame[column].astype(str).str.strip() == "").to_numpy()
         if blank.any():
             rows = np.flatnonzero(blank)
-            problems.append(f"{source}: column {column!r} is empty or NA in {len(rows)} row(s) (first: data row "
-                            f"{rows[0] + 1}); every sample needs a {column.replace('_', ' ')}")
+            problems.append(
+                f"{source}: column {column!r} is empty or NA in {len(rows)} row(s) (first: data row "
+                f"{rows[0] + 1}); every sample needs a {column.replace('_', ' ')}"
+            )
     if problems:
         raise InvalidTruthError(problems)
     ids = frame["sample_id"].astype(str).to_numpy()
@@ -103,13 +104,17 @@ def truth_from_frame(frame, vocabulary: Vocabulary, *, source: str = "truth") ->
     split = frame["split"].astype(str).str.strip().str.lower().to_numpy()
     bad_split = ~np.isin(split, SPLITS)
     if bad_split.any():
-        problems.append(f"{source}: samples {describe_ids(ids[bad_split])} have split values "
-                        f"{sorted(set(split[bad_split]))[:5]}; expected one of {', '.join(SPLITS)}")
+        problems.append(
+            f"{source}: samples {describe_ids(ids[bad_split])} have split values "
+            f"{sorted(set(split[bad_split]))[:5]}; expected one of {', '.join(SPLITS)}"
+        )
     grasp = frame["grasp_type"].astype(str).to_numpy()
     unknown = sorted(set(grasp) - set(vocabulary.ids))
     if unknown:
-        problems.append(f"{source}: unknown grasp types {describe_ids(unknown)}; vocabulary "
-                        f"{vocabulary.name!r} expects {', '.join(vocabulary.ids)}")
+        problems.append(
+            f"{source}: unknown grasp types {describe_ids(unknown)}; vocabulary "
+            f"{vocabulary.name!r} expects {', '.join(vocabulary.ids)}"
+        )
     objects = frame["object_type"].astype(str).to_numpy()
     groups = None
     if "group" in frame.columns:
@@ -147,8 +152,9 @@ def read_truth(path: str | Path, vocabulary: Vocabulary) -> GroundTruth:
         release_table_memory()  # the table's Arrow buffers, kept by pyarrow's pool otherwise
 
 
-def align(predictions: Predictions, truth: GroundTruth, *, required_splits=("val", "test"),
-          source: str = "predictions") -> tuple[Predictions, GroundTruth]:
+def align(
+    predictions: Predictions, truth: GroundTruth, *, required_splits=("val", "test"), source: str = "predictions"
+) -> tuple[Predictions, GroundTruth]:
     """Join predictions to truth by sample id.
 
     Every truth sample of ``required_splits`` must have exactly one prediction,
@@ -169,11 +175,14 @@ def align(predictions: Predictions, truth: GroundTruth, *, required_splits=("val
     missing = truth.sample_ids[rows][order < 0].tolist()
     problems = []
     if missing:
-        problems.append(f"{source}: missing predictions for samples {describe_ids(missing)} of splits "
-                        f"{', '.join(required_splits)}; expected one row per sample")
+        problems.append(
+            f"{source}: missing predictions for samples {describe_ids(missing)} of splits "
+            f"{', '.join(required_splits)}; expected one row per sample"
+        )
     if extra:
-        problems.append(f"{source}: samples {describe_ids(extra)} are not in the ground truth "
-                        "(wrong split or dataset?)")
+        problems.append(
+            f"{source}: samples {describe_ids(extra)} are not in the ground truth (wrong split or dataset?)"
+        )
     if problems:
         raise InvalidPredictionsError(problems)
     order = order.astype(np.int64)
@@ -189,8 +198,11 @@ def align(predictions: Predictions, truth: GroundTruth, *, required_splits=("val
             groups=None if truth.groups is None else truth.groups[rows],
             focus=truth.focus,
         )
-    if (order.size == len(predictions) and predictions.probs.flags.c_contiguous
-            and np.array_equal(order, np.arange(order.size))):
+    if (
+        order.size == len(predictions)
+        and predictions.probs.flags.c_contiguous
+        and np.array_equal(order, np.arange(order.size))
+    ):
         # already in truth order and row-major (what take() returns): share, do not copy
         return predictions, sub_truth
     return predictions.take(order), sub_truth
@@ -211,15 +223,21 @@ def load_truth(truth_path, dataset, split, size, vocabulary, *, truth_split: boo
     if not dataset:
         raise InvalidInputError(
             "no ground truth: pass --truth FILE (columns sample_id, split, object_type, grasp_type) "
-            "or --dataset graspsynth-v1 --split seed0")
+            "or --dataset graspsynth-v1 --split seed0"
+        )
     try:  # local: the dataset glue (and its renderer) is optional in a minimal install
         from benchmark import datasets
     except ImportError:
         raise InvalidInputError("--dataset needs benchmark.datasets, which is not available") from None
     frame = datasets.truth_table(dataset, split, size=size)
-    info = {"dataset": dataset, "split": split, "size": size,
-            "split_name": frame.attrs.get("split_name"), "split_hash": frame.attrs.get("split_hash"),
-            "dataset_version": frame.attrs.get("dataset_version")}
+    info = {
+        "dataset": dataset,
+        "split": split,
+        "size": size,
+        "split_name": frame.attrs.get("split_name"),
+        "split_hash": frame.attrs.get("split_hash"),
+        "dataset_version": frame.attrs.get("dataset_version"),
+    }
     return truth_from_frame(frame, vocabulary, source=f"{dataset}/{size}/{split}"), info
 
 
@@ -231,10 +249,19 @@ def _truth_with_split(truth_path, split, vocabulary):
     expected = split_table(loaded).set_index("sample_id")
     got = frame.assign(sample_id=frame["sample_id"].astype(str)).set_index("sample_id")
     cols = ["split", "object_type", "grasp_type"]
-    if set(got.index) != set(expected.index) or not (
-            got.loc[expected.index, cols].astype(str).to_numpy() == expected[cols].astype(str).to_numpy()).all():
-        raise SplitMismatchError(f"{truth_path}: the ground truth is not the one of split {path} (other samples, "
-                                 "sides or labels); score it without --split or against the right split")
-    info = {"split": str(path), "split_name": loaded.name, "split_hash": split_hash(loaded),
-            "dataset": loaded.dataset, "dataset_version": loaded.dataset_version}
+    if (
+        set(got.index) != set(expected.index)
+        or not (got.loc[expected.index, cols].astype(str).to_numpy() == expected[cols].astype(str).to_numpy()).all()
+    ):
+        raise SplitMismatchError(
+            f"{truth_path}: the ground truth is not the one of split {path} (other samples, "
+            "sides or labels); score it without --split or against the right split"
+        )
+    info = {
+        "split": str(path),
+        "split_name": loaded.name,
+        "split_hash": split_hash(loaded),
+        "dataset": loaded.dataset,
+        "dataset_version": loaded.dataset_version,
+    }
     return truth, info

@@ -159,16 +159,18 @@ def penalty_sensitivity(
         values = np.array([mins[n].minimum for n in mins])
         ranks = pd.Series(values).rank(method="min").to_numpy()
         for (name, s), rank in zip(mins.items(), ranks):
-            rows.append({
-                "late_penalty": lt,
-                "incorrect_penalty": inc,
-                "override_penalty": override,
-                "penalties": " ".join(f"{x:g}" for x in pen[:, p]),
-                "calibrator": name,
-                "uui_min": s.minimum,
-                "argmin_threshold": s.argmin_threshold,
-                "edge_only_uui": s.edge_only,
-                "rank": int(rank) if np.isfinite(rank) else -1,
-                "is_default": bool(np.isclose(lt, 1.0) and np.isclose(inc, 5.0) and np.isclose(override, 1.0)),
-            })
+            rows.append(
+                {
+                    "late_penalty": lt,
+                    "incorrect_penalty": inc,
+                    "override_penalty": override,
+                    "penalties": " ".join(f"{x:g}" for x in pen[:, p]),
+                    "calibrator": name,
+                    "uui_min": s.minimum,
+                    "argmin_threshold": s.argmin_threshold,
+                    "edge_only_uui": s.edge_only,
+                    "rank": int(rank) if np.isfinite(rank) else -1,
+                    "is_default": bool(np.isclose(lt, 1.0) and np.isclose(inc, 5.0) and np.isclose(override, 1.0)),
+                }
+            )
     return pd.DataFrame(rows)

@@ -32,8 +32,9 @@ ROW_SUM_TOLERANCE = 1e-4
 CHECK_BLOCK = 65536
 
 
-def check_probs(probs: ArrayLike, *, name: str = "probs", n_classes: int | None = None,
-                keep_dtype: bool = False) -> np.ndarray:
+def check_probs(
+    probs: ArrayLike, *, name: str = "probs", n_classes: int | None = None, keep_dtype: bool = False
+) -> np.ndarray:
     """Return ``probs`` as a float64 ``(N, K)`` array after the PROTOCOL §3 checks.
 
     Rejects a wrong shape, NaN/Inf, negative values and rows not summing to
@@ -48,8 +49,7 @@ def check_probs(probs: ArrayLike, *, name: str = "probs", n_classes: int | None 
     if not (keep_dtype and np.issubdtype(arr.dtype, np.floating)):
         arr = arr.astype(np.float64, copy=False)
     if arr.ndim != 2:
-        raise InvalidInputError(
-            f"{name}: expected a 2-D (N, K) array of probabilities, found shape {arr.shape}")
+        raise InvalidInputError(f"{name}: expected a 2-D (N, K) array of probabilities, found shape {arr.shape}")
     n, k = arr.shape
     if n == 0:
         raise InvalidInputError(f"{name}: expected at least one sample, found 0 rows")
@@ -58,29 +58,31 @@ def check_probs(probs: ArrayLike, *, name: str = "probs", n_classes: int | None 
     if n_classes is not None and k != n_classes:
         raise InvalidInputError(
             f"{name}: the calibrator was fitted with {n_classes} classes, found {k} columns; "
-            "use predictions over the same vocabulary")
+            "use predictions over the same vocabulary"
+        )
     nonfinite, negative, sums = np.empty(n, dtype=bool), np.empty(n, dtype=bool), np.empty(n)
     for s in range(0, n, CHECK_BLOCK):  # row-wise, in float64, without a float64 copy of it all
-        block = arr[s:s + CHECK_BLOCK].astype(np.float64, copy=False)
-        nonfinite[s:s + CHECK_BLOCK] = ~np.isfinite(block).all(axis=1)
-        negative[s:s + CHECK_BLOCK] = (block < 0).any(axis=1)
-        sums[s:s + CHECK_BLOCK] = block.sum(axis=1)
+        block = arr[s : s + CHECK_BLOCK].astype(np.float64, copy=False)
+        nonfinite[s : s + CHECK_BLOCK] = ~np.isfinite(block).all(axis=1)
+        negative[s : s + CHECK_BLOCK] = (block < 0).any(axis=1)
+        sums[s : s + CHECK_BLOCK] = block.sum(axis=1)
     bad = nonfinite
     if bad.any():
         raise InvalidInputError(
-            f"{name}: rows {describe_ids(np.flatnonzero(bad))} contain NaN or Inf; "
-            "expected finite probabilities")
+            f"{name}: rows {describe_ids(np.flatnonzero(bad))} contain NaN or Inf; expected finite probabilities"
+        )
     bad = negative
     if bad.any():
         raise InvalidInputError(
-            f"{name}: rows {describe_ids(np.flatnonzero(bad))} contain negative values; "
-            "expected probabilities >= 0")
+            f"{name}: rows {describe_ids(np.flatnonzero(bad))} contain negative values; expected probabilities >= 0"
+        )
     bad = np.abs(sums - 1.0) > ROW_SUM_TOLERANCE
     if bad.any():
         first = int(np.flatnonzero(bad)[0])
         raise InvalidInputError(
             f"{name}: rows {describe_ids(np.flatnonzero(bad))} do not sum to 1 ± {ROW_SUM_TOLERANCE:g} "
-            f"(row {first} sums to {sums[first]:.6g}); pass probabilities (a softmax), not logits")
+            f"(row {first} sums to {sums[first]:.6g}); pass probabilities (a softmax), not logits"
+        )
     return arr
 
 
@@ -90,28 +92,29 @@ def check_labels(labels: ArrayLike, n_samples: int, n_classes: int, *, name: str
     if arr.ndim != 1:
         raise InvalidInputError(f"{name}: expected a 1-D array of class indices, found shape {arr.shape}")
     if arr.shape[0] != n_samples:
-        raise InvalidInputError(
-            f"{name}: expected {n_samples} labels (one per row of probs), found {arr.shape[0]}")
+        raise InvalidInputError(f"{name}: expected {n_samples} labels (one per row of probs), found {arr.shape[0]}")
     if arr.dtype == bool or not np.issubdtype(arr.dtype, np.number):
         raise InvalidInputError(
             f"{name}: expected integer class indices, found dtype {arr.dtype}; "
-            "encode grasp names with Vocabulary.encode first")
+            "encode grasp names with Vocabulary.encode first"
+        )
     if not np.issubdtype(arr.dtype, np.integer):
         bad = np.flatnonzero(~np.isfinite(arr) | (arr != np.round(np.nan_to_num(arr))))
         if bad.size:
-            raise InvalidInputError(
-                f"{name}: rows {describe_ids(bad)} are not whole numbers; expected class indices")
+            raise InvalidInputError(f"{name}: rows {describe_ids(bad)} are not whole numbers; expected class indices")
     arr = arr.astype(np.int64)
     out_of_range = (arr < 0) | (arr >= n_classes)
     if out_of_range.any():
         raise InvalidInputError(
             f"{name}: rows {describe_ids(np.flatnonzero(out_of_range))} hold class indices outside "
-            f"[0, {n_classes}) (first: {int(arr[out_of_range][0])})")
+            f"[0, {n_classes}) (first: {int(arr[out_of_range][0])})"
+        )
     return arr
 
 
-def check_features(features: ArrayLike, n_samples: int, *, n_dims: int | None = None,
-                   name: str = "features") -> np.ndarray:
+def check_features(
+    features: ArrayLike, n_samples: int, *, n_dims: int | None = None, name: str = "features"
+) -> np.ndarray:
     """Return ``features`` as a float64 ``(N, D)`` array (one row per sample, finite)."""
     arr = np.asarray(features)
     if arr.dtype == object or not np.issubdtype(arr.dtype, np.number):
@@ -120,21 +123,22 @@ def check_features(features: ArrayLike, n_samples: int, *, n_dims: int | None = 
     if arr.ndim != 2:
         raise InvalidInputError(
             f"{name}: expected a 2-D (N, D) array (one feature vector per sample), found shape "
-            f"{arr.shape}" + ("; reshape a single feature with features.reshape(-1, 1)"
-                              if arr.ndim == 1 else ""))
+            f"{arr.shape}" + ("; reshape a single feature with features.reshape(-1, 1)" if arr.ndim == 1 else "")
+        )
     if arr.shape[0] != n_samples:
-        raise InvalidInputError(
-            f"{name}: expected {n_samples} rows (one per row of probs), found {arr.shape[0]}")
+        raise InvalidInputError(f"{name}: expected {n_samples} rows (one per row of probs), found {arr.shape[0]}")
     if arr.shape[1] == 0:
         raise InvalidInputError(f"{name}: expected at least one feature dimension, found 0")
     if n_dims is not None and arr.shape[1] != n_dims:
         raise InvalidInputError(
             f"{name}: the calibrator was fitted on {n_dims}-dimensional features, found "
-            f"{arr.shape[1]}; use features from the same model")
+            f"{arr.shape[1]}; use features from the same model"
+        )
     bad = ~np.isfinite(arr).all(axis=1)
     if bad.any():
         raise InvalidInputError(
-            f"{name}: rows {describe_ids(np.flatnonzero(bad))} contain NaN or Inf; expected finite values")
+            f"{name}: rows {describe_ids(np.flatnonzero(bad))} contain NaN or Inf; expected finite values"
+        )
     return arr
 
 
@@ -162,7 +166,8 @@ def check_metric_inputs(probs: ArrayLike, labels: ArrayLike) -> tuple[np.ndarray
     if labels.min() < 0 or labels.max() >= probs.shape[1]:
         raise InvalidInputError(
             f"labels must lie in 0..{probs.shape[1] - 1} (K = {probs.shape[1]}); found "
-            f"{int(labels.min())}..{int(labels.max())}")
+            f"{int(labels.min())}..{int(labels.max())}"
+        )
     return probs, labels
 
 
@@ -203,8 +208,10 @@ def probability_problems(
     ]
     for mask, what in checks:
         if mask.any():
-            problems.append(f"{source}: rows of samples {describe_ids(sample_ids[mask])} {what}; "
-                            "expected finite probabilities in [0, 1]")
+            problems.append(
+                f"{source}: rows of samples {describe_ids(sample_ids[mask])} {what}; "
+                "expected finite probabilities in [0, 1]"
+            )
     if bad_sum.any():
         worst = sums[bad_sum][np.argmax(np.abs(sums[bad_sum] - 1.0))]
         problems.append(
@@ -228,8 +235,7 @@ def class_predictions(values: ArrayLike, n_classes: int, name: str, n: int) -> n
         return np.asarray(np.argmax(arr, axis=1), dtype=np.int64)  # lowest index on ties (PROTOCOL §3)
     if arr.shape != (n,):
         raise InvalidInputError(
-            f"{name}: expected {n} predictions (one per sample, same order as the edge rows), "
-            f"found shape {arr.shape}"
+            f"{name}: expected {n} predictions (one per sample, same order as the edge rows), found shape {arr.shape}"
         )
     if arr.size and not np.issubdtype(arr.dtype, np.integer):
         if not np.all(np.isfinite(arr.astype(float))) or np.any(arr.astype(float) != np.round(arr.astype(float))):

@@ -61,8 +61,10 @@ def tree_problems(folder: Path) -> list[str]:
         for name in sorted(dirs + files):
             path = Path(root) / name
             if path.is_symlink():
-                problems.append(f"{path}: is a symlink (to {os.readlink(path)!r}); a submission holds plain "
-                                "files only: copy the file in")
+                problems.append(
+                    f"{path}: is a symlink (to {os.readlink(path)!r}); a submission holds plain "
+                    "files only: copy the file in"
+                )
             elif not (path.is_dir() or path.is_file()):
                 problems.append(f"{path}: is not a regular file (a device, FIFO or socket)")
     return problems
@@ -83,8 +85,22 @@ def png_problem(path: Path) -> str | None:
 _SVG_NS = "http://www.w3.org/2000/svg"
 _XLINK = "{http://www.w3.org/1999/xlink}href"
 #: Elements dropped with everything inside them.
-_DROPPED = {"script", "foreignobject", "iframe", "object", "embed", "audio", "video", "handler", "listener",
-            "set", "animate", "animatemotion", "animatetransform", "discard"}
+_DROPPED = {
+    "script",
+    "foreignobject",
+    "iframe",
+    "object",
+    "embed",
+    "audio",
+    "video",
+    "handler",
+    "listener",
+    "set",
+    "animate",
+    "animatemotion",
+    "animatetransform",
+    "discard",
+}
 _SAFE_DATA = re.compile(r"^data:image/(png|jpeg|gif);base64,[A-Za-z0-9+/=\s]*$")
 _URL = re.compile(r"url\(\s*(['\"]?)(?!#)[^)]*\1\s*\)", re.IGNORECASE)
 
@@ -180,10 +196,14 @@ def config_of(scores: dict):
     boot = scores.get("bootstrap") or {}
     calibrators = tuple(k for k in (scores.get("calibration") or {}) if k != "raw")
     try:
-        return ScoreConfig(n_bins=int(scores.get("n_bins", 10)), calibrators=calibrators,
-                           n_resamples=int(boot.get("n_resamples", 1000)), seed=int(boot.get("seed", 0)),
-                           bootstrap_unit=str(boot.get("unit", "object")),
-                           confidence=float(boot.get("confidence", 0.95)))
+        return ScoreConfig(
+            n_bins=int(scores.get("n_bins", 10)),
+            calibrators=calibrators,
+            n_resamples=int(boot.get("n_resamples", 1000)),
+            seed=int(boot.get("seed", 0)),
+            bootstrap_unit=str(boot.get("unit", "object")),
+            confidence=float(boot.get("confidence", 0.95)),
+        )
     except (TypeError, ValueError, SpbenchError) as exc:
         raise InvalidSubmissionError(f"scores.json: its 'bootstrap' or 'n_bins' fields are not valid ({exc})") from None
 
@@ -243,8 +263,9 @@ def cached_rescore(predictions_path: Path, predictions_sha256: str | None, score
 
     digest = file_sha256(predictions_path)
     if predictions_sha256 is not None and digest != predictions_sha256:
-        raise InvalidSubmissionError(f"{predictions_path}: SHA-256 {digest[:12]}… is not the recorded "
-                                     f"{predictions_sha256[:12]}…")
+        raise InvalidSubmissionError(
+            f"{predictions_path}: SHA-256 {digest[:12]}… is not the recorded {predictions_sha256[:12]}…"
+        )
     options = {k: scores.get(k) for k in ("bootstrap", "n_bins", "split", "vocabulary")}
     options["calibrators"] = list(scores.get("calibration") or {})
     key = (digest, json.dumps(options, sort_keys=True, default=str), vocabulary)
@@ -279,8 +300,7 @@ def score_differences(submitted: dict, recomputed: dict, *, limit: int = 8) -> l
     from benchmark.io import to_jsonable
 
     mine = {k: v for k, v in _leaves(to_jsonable(submitted)) if k.split(".")[0].split("[")[0] not in RESCORE_IGNORED}
-    truth = {k: v for k, v in _leaves(to_jsonable(recomputed))
-             if k.split(".")[0].split("[")[0] not in RESCORE_IGNORED}
+    truth = {k: v for k, v in _leaves(to_jsonable(recomputed)) if k.split(".")[0].split("[")[0] not in RESCORE_IGNORED}
     lines = []
     for key in sorted(set(mine) | set(truth)):
         if key not in truth:
@@ -307,12 +327,14 @@ def _plugin_spec(spec: str, folder: Path) -> str:
     local = folder / "plugin" / Path(left).name
     if not local.is_file():
         raise InvalidSubmissionError(
-            f"{folder}: the run used the plugin file {left}; put it in {folder / 'plugin'}/ to reproduce it")
+            f"{folder}: the run used the plugin file {left}; put it in {folder / 'plugin'}/ to reproduce it"
+        )
     return f"{local}:{attr}"
 
 
-def reproduce_submission(folder: str | Path, *, work: str | Path | None = None, progress: bool = True,
-                         echo=print) -> dict:
+def reproduce_submission(
+    folder: str | Path, *, work: str | Path | None = None, progress: bool = True, echo=print
+) -> dict:
     """Run a submission's plugin again on its frozen splits and compare with the submitted predictions.
 
     Needs each seed's ``run.json`` (spec, options, seed, batch size, splits).
@@ -337,20 +359,33 @@ def reproduce_submission(folder: str | Path, *, work: str | Path | None = None, 
         for seed in submission.seeds:
             run = seed.records.get("run.json")
             if not run or not run.get("spec"):
-                raise InvalidSubmissionError(f"{folder / seed.name}: no run.json with the model spec; only an "
-                                             "entry made from `spbench evaluate` runs can be reproduced")
+                raise InvalidSubmissionError(
+                    f"{folder / seed.name}: no run.json with the model spec; only an "
+                    "entry made from `spbench evaluate` runs can be reproduced"
+                )
             if not seed.predictions_included or seed.frozen_split is None:
-                raise InvalidSubmissionError(f"{folder / seed.name}: a frozen-split seed with its predictions is "
-                                             "needed to reproduce it")
+                raise InvalidSubmissionError(
+                    f"{folder / seed.name}: a frozen-split seed with its predictions is needed to reproduce it"
+                )
             split = seed.split
             spec = _plugin_spec(str(run["spec"]), folder)
             echo(f"reproducing {submission.name} {seed.name}: {spec} on {split.get('split_name')}")
             samples = datasets.load_samples(split["dataset"], split["split"], size=split["size"])
             out = Path(tmp) / seed.name
-            evaluate(spec, samples, out, vocabulary=vocab, splits=tuple(run.get("splits") or ("val", "test")),
-                     batch_size=int(run.get("batch_size", 32)), model_kwargs=dict(run.get("model_kwargs") or {}),
-                     seed=int((run.get("seeds") or {}).get("seed", 0)), fit=bool(run.get("fit", True)),
-                     latency_samples=0, split_hash=seed.split_hash, progress=progress)
+            evaluate(
+                spec,
+                samples,
+                out,
+                vocabulary=vocab,
+                splits=tuple(run.get("splits") or ("val", "test")),
+                batch_size=int(run.get("batch_size", 32)),
+                model_kwargs=dict(run.get("model_kwargs") or {}),
+                seed=int((run.get("seeds") or {}).get("seed", 0)),
+                fit=bool(run.get("fit", True)),
+                latency_samples=0,
+                split_hash=seed.split_hash,
+                progress=progress,
+            )
             mine = pd.read_parquet(folder / seed.name / PREDICTIONS_FILE)
             again = pd.read_parquet(out / PREDICTIONS_FILE)
             same_ids = mine["sample_id"].astype(str).tolist() == again["sample_id"].astype(str).tolist()
@@ -359,20 +394,29 @@ def reproduce_submission(folder: str | Path, *, work: str | Path | None = None, 
                 a = mine[list(vocab.ids)].to_numpy(np.float64)
                 b = again[list(vocab.ids)].to_numpy(np.float64)
                 diff = float(np.max(np.abs(a - b))) if len(a) else 0.0
-            seeds[seed.name] = {"predictions_sha256": file_sha256(folder / seed.name / PREDICTIONS_FILE),
-                                "same_sample_ids": same_ids, "max_abs_difference": diff,
-                                "reproduced": bool(same_ids and diff <= REPRODUCE_ATOL)}
+            seeds[seed.name] = {
+                "predictions_sha256": file_sha256(folder / seed.name / PREDICTIONS_FILE),
+                "same_sample_ids": same_ids,
+                "max_abs_difference": diff,
+                "reproduced": bool(same_ids and diff <= REPRODUCE_ATOL),
+            }
             echo(f"  max |difference| {diff:.3g}: {'reproduced' if seeds[seed.name]['reproduced'] else 'DIFFERS'}")
-    record = {"format": "spbench-reproduced/1", "name": submission.name,
-              "reproduced": all(s["reproduced"] for s in seeds.values()), "tolerance": REPRODUCE_ATOL,
-              "date": _dt.date.today().isoformat(), "toolkit_version": __version__,
-              "machine": {k: environment_info()[k] for k in ("python", "platform", "cpu")}, "seeds": seeds}
+    record = {
+        "format": "spbench-reproduced/1",
+        "name": submission.name,
+        "reproduced": all(s["reproduced"] for s in seeds.values()),
+        "tolerance": REPRODUCE_ATOL,
+        "date": _dt.date.today().isoformat(),
+        "toolkit_version": __version__,
+        "machine": {k: environment_info()[k] for k in ("python", "platform", "cpu")},
+        "seeds": seeds,
+    }
     write_json_atomic(folder / REPRODUCED_FILE, record)  # an infinite difference (other ids) is stored as null
     return record
 
 
 def reproduction_status(folder: Path, seeds) -> str:
-    """"reproduced" when ``reproduced.json`` says so for exactly these seeds' current predictions, else
+    """ "reproduced" when ``reproduced.json`` says so for exactly these seeds' current predictions, else
     "self-reported"."""
     import json
 

@@ -58,8 +58,7 @@ class Vocabulary:
                 )
             if not (isinstance(g.feix, int) and 1 <= g.feix <= 33):
                 problems.append(
-                    f"vocabulary {self.name!r}: grasp {g.id!r} has Feix number {g.feix!r}; "
-                    "expected an integer in 1..33"
+                    f"vocabulary {self.name!r}: grasp {g.id!r} has Feix number {g.feix!r}; expected an integer in 1..33"
                 )
         dup_ids = sorted({i for i in ids if ids.count(i) > 1})
         if dup_ids:
@@ -134,9 +133,7 @@ class Vocabulary:
         return {
             "name": self.name,
             "description": self.description,
-            "grasp_types": [
-                {"id": g.id, "display_name": g.display_name, "feix": g.feix} for g in self.grasp_types
-            ],
+            "grasp_types": [{"id": g.id, "display_name": g.display_name, "feix": g.feix} for g in self.grasp_types],
         }
 
     @classmethod
@@ -144,8 +141,7 @@ class Vocabulary:
         """Build a vocabulary from its dict form, with messages naming ``source``."""
         if not isinstance(data, dict) or "grasp_types" not in data or "name" not in data:
             raise InvalidVocabularyError(
-                f"{source}: expected a mapping with 'name' and 'grasp_types' "
-                "(a list of {id, display_name, feix})"
+                f"{source}: expected a mapping with 'name' and 'grasp_types' (a list of {{id, display_name, feix}})"
             )
         items = []
         for n, g in enumerate(data["grasp_types"]):
@@ -189,8 +185,6 @@ def load_vocabulary(name_or_path: str | Path | Vocabulary = "v1", *, base: str |
     return Vocabulary.from_dict(data, source=str(path))
 
 
-
-
 def same_vocabulary(a: Vocabulary, b: Vocabulary) -> bool:
     """Whether two vocabularies have the same classes in the same order (ids and Feix
     numbers): compared by content, so a file path and the name inside it agree."""
@@ -219,7 +213,8 @@ def agree_vocabularies(named: dict, *, default: str | Vocabulary = "v1") -> Voca
         if not same_vocabulary(first, other):
             raise InvalidVocabularyError(
                 f"{first_where} uses vocabulary {describe_vocabulary(first)} but {where} uses "
-                f"{describe_vocabulary(other)}; one run has one vocabulary: make them the same (or drop one)")
+                f"{describe_vocabulary(other)}; one run has one vocabulary: make them the same (or drop one)"
+            )
     return first
 
 

@@ -53,6 +53,7 @@ class BuildResult:
 
 # ------------------------------------------------------------------ formatting (template filters)
 
+
 def _finite(x) -> bool:
     return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
 
@@ -108,13 +109,27 @@ def _environment():
 
     from jinja2 import Environment, FileSystemLoader, StrictUndefined
 
-    env = Environment(loader=FileSystemLoader(str(TEMPLATES)), autoescape=True, undefined=StrictUndefined,
-                      trim_blocks=True, lstrip_blocks=True, keep_trailing_newline=True)
+    env = Environment(
+        loader=FileSystemLoader(str(TEMPLATES)),
+        autoescape=True,
+        undefined=StrictUndefined,
+        trim_blocks=True,
+        lstrip_blocks=True,
+        keep_trailing_newline=True,
+    )
     from benchmark.leaderboard import pretraining_kind
 
     env.filters.update(pretraining_kind=pretraining_kind)
-    env.filters.update(pct=pct, pp=pp, num=num, sort_value=sort_value, params=params, interval=interval, std=std,
-                       urlpart=lambda s: quote(str(s), safe=""))
+    env.filters.update(
+        pct=pct,
+        pp=pp,
+        num=num,
+        sort_value=sort_value,
+        params=params,
+        interval=interval,
+        std=std,
+        urlpart=lambda s: quote(str(s), safe=""),
+    )
     env.globals["built_on"] = dt.date.today().isoformat()
     env.globals["site_format"] = SITE_FORMAT
     return env
@@ -128,6 +143,7 @@ def _script() -> tuple[str, str]:
 
 
 # ------------------------------------------------------------------ rendering (pure: strings out)
+
 
 def _pair_frame(pairs):
     """hgn_pairs.csv: one row per (pair, calibrator), intervals as _low/_high columns, fractions."""
@@ -151,10 +167,22 @@ def render_index(tables, submissions, *, toolkit_version: str, pairs=(), figures
     script, script_hash = _script()
     main = [t for t in tables if t.kind == "main"]
     per_seed = [t for t in tables if t.kind == "seed"]
-    return _environment().get_template("index.html.j2").render(
-        main_tables=main, seed_tables=per_seed, n_submissions=len(submissions), ranking_rule=RANKING_RULE,
-        pairs=list(pairs), figures=figures or {},
-        toolkit_version=toolkit_version, script=script, script_hash=script_hash, root="")
+    return (
+        _environment()
+        .get_template("index.html.j2")
+        .render(
+            main_tables=main,
+            seed_tables=per_seed,
+            n_submissions=len(submissions),
+            ranking_rule=RANKING_RULE,
+            pairs=list(pairs),
+            figures=figures or {},
+            toolkit_version=toolkit_version,
+            script=script,
+            script_hash=script_hash,
+            root="",
+        )
+    )
 
 
 def bundled_source(meta) -> dict | None:
@@ -175,35 +203,59 @@ def render_submission(submission, tables, *, toolkit_version: str, generated=Non
     mean = mean_values([r["values"] for r in rows])
     calibrators = sorted({k.split(":", 1)[1] for r in rows for k in r["values"] if k.startswith("calibrator:")})
     placements = [(t, e) for t in tables for e in t.entries if e.name == submission.name]
-    figures = {s.name: {"png": [f for f in s.figures if f.lower().endswith(".png")], "all": list(s.figures)}
-               for s in submission.seeds}
+    figures = {
+        s.name: {"png": [f for f in s.figures if f.lower().endswith(".png")], "all": list(s.figures)}
+        for s in submission.seeds
+    }
     records = {s.name: list(s.files) for s in submission.seeds}
     script, script_hash = _script()
     from benchmark.verify import reproduction_status
 
     status = reproduction_status(submission.path, submission.seeds)
-    reproduction = ("reproduced by the maintainer (the plugin was run again on the frozen splits)"
-                    if status == "reproduced" else "self-reported (the plugin was not run again)")
-    return _environment().get_template("submission.html.j2").render(
-        bundled_source=bundled_source(submission.meta), reproduction=reproduction, generated=generated or {},
-        sub=submission, meta=submission.meta, rows=rows,
-        mean=mean, calibrators=calibrators,
-        placements=placements, figures=figures, records=records, toolkit_version=toolkit_version,
-        script=script, script_hash=script_hash, root="../")
+    reproduction = (
+        "reproduced by the maintainer (the plugin was run again on the frozen splits)"
+        if status == "reproduced"
+        else "self-reported (the plugin was not run again)"
+    )
+    return (
+        _environment()
+        .get_template("submission.html.j2")
+        .render(
+            bundled_source=bundled_source(submission.meta),
+            reproduction=reproduction,
+            generated=generated or {},
+            sub=submission,
+            meta=submission.meta,
+            rows=rows,
+            mean=mean,
+            calibrators=calibrators,
+            placements=placements,
+            figures=figures,
+            records=records,
+            toolkit_version=toolkit_version,
+            script=script,
+            script_hash=script_hash,
+            root="../",
+        )
+    )
 
 
 # ------------------------------------------------------------------ the I/O shell
+
 
 def _check_out(out: Path, force: bool) -> None:
     if out.exists() and not out.is_dir():
         raise OutputExistsError(f"{out}: exists and is not a directory; choose another --out")
     if out.is_dir() and any(out.iterdir()):
         if not force:
-            raise OutputExistsError(f"{out}: exists and is not empty; pass --force to replace an earlier site, "
-                                    "or choose another --out")
+            raise OutputExistsError(
+                f"{out}: exists and is not empty; pass --force to replace an earlier site, or choose another --out"
+            )
         if not (out / SITE_MARKER).is_file():
-            raise OutputExistsError(f"{out}: not empty and not a leaderboard site (no {SITE_MARKER}); refusing "
-                                    "to replace it even with --force. Choose another --out")
+            raise OutputExistsError(
+                f"{out}: not empty and not a leaderboard site (no {SITE_MARKER}); refusing "
+                "to replace it even with --force. Choose another --out"
+            )
 
 
 def _majority_rate(table, submissions) -> float | None:
@@ -253,30 +305,47 @@ def write_model_figures(site: Path, submission) -> dict:
             continue
         vocab = load_vocabulary(seed.scores["vocabulary"]["name"])
         calibration = result.summary["calibration"]
-        options = [(calibration[c]["sides"]["unseen"]["expected_calibration_error"], c) for c in calibration
-                   if c != "raw" and calibration[c].get("available")]
+        options = [
+            (calibration[c]["sides"]["unseen"]["expected_calibration_error"], c)
+            for c in calibration
+            if c != "raw" and calibration[c].get("available")
+        ]
         best = min(options)[1] if options else None
         shown = ["raw"] + ([best] if best else [])
         items = []
         sides = (("test", "unseen", "unseen types (test)"), ("val", "seen", "seen types (validation)"))
         for split, side, words in sides:
-            tables = {c: (result.reliability[(c, split)], calibration[c]["sides"][side]["expected_calibration_error"])
-                      for c in shown if (c, split) in result.reliability}
+            tables = {
+                c: (result.reliability[(c, split)], calibration[c]["sides"][side]["expected_calibration_error"])
+                for c in shown
+                if (c, split) in result.reliability
+            }
             if not tables:
                 continue
             name = f"{seed.name}/generated/reliability_{side}.svg"
             write_text_atomic(site / "submissions" / submission.name / name, plots.reliability_svg(tables, side=side))
-            items.append((name, f"Reliability on {words}: {' and '.join(shown)} (ECE in each title)",
-                          f"Reliability diagrams of {submission.name} on {words}: accuracy per confidence bin "
-                          f"against the diagonal, for {', '.join(shown)}"))
+            items.append(
+                (
+                    name,
+                    f"Reliability on {words}: {' and '.join(shown)} (ECE in each title)",
+                    f"Reliability diagrams of {submission.name} on {words}: accuracy per confidence bin "
+                    f"against the diagonal, for {', '.join(shown)}",
+                )
+            )
         if "test" in result.confusion:
             name = f"{seed.name}/generated/confusion_unseen.svg"
             acc = result.summary["semantic_projection_accuracy"]["estimate"]
-            svg = plots.confusion_svg(result.confusion["test"], vocab.ids,
-                                      title=f"Unseen types (test), accuracy {100 * acc:.1f} %")
+            svg = plots.confusion_svg(
+                result.confusion["test"], vocab.ids, title=f"Unseen types (test), accuracy {100 * acc:.1f} %"
+            )
             write_text_atomic(site / "submissions" / submission.name / name, svg)
-            items.append((name, "Confusion matrix on unseen types (rows: true grasp type, row-normalised, counts)",
-                          f"Confusion matrix of {submission.name} on unseen object types"))
+            items.append(
+                (
+                    name,
+                    "Confusion matrix on unseen types (rows: true grasp type, row-normalised, counts)",
+                    f"Confusion matrix of {submission.name} on unseen object types",
+                )
+            )
         out[seed.name] = items
     return out
 
@@ -305,16 +374,32 @@ def write_pair_pages(site: Path, loaded_pairs, submissions, *, toolkit_version: 
         for stem, fig in pair_figures(pair, submissions):
             caption, alt = FIGURE_TEXT.get(stem.split("_", 1)[0], (stem, stem))
             if stem.endswith("_mix") and stem.startswith("fig18"):
-                caption, alt = (caption.replace("as θ moves", "as θ moves, on the 80/20 mix"),
-                                alt + " (80/20 mix)")
+                caption, alt = (caption.replace("as θ moves", "as θ moves, on the 80/20 mix"), alt + " (80/20 mix)")
             write_text_atomic(folder / f"{stem}.svg", _figure_svg(fig))
-            items.append({"href": f"{quote(pair.name, safe='')}/{stem}.svg", "caption": caption, "alt": alt,
-                          "wide": stem.startswith(("fig17", "fig19", "fig21"))})  # multi-panel: full width
+            items.append(
+                {
+                    "href": f"{quote(pair.name, safe='')}/{stem}.svg",
+                    "caption": caption,
+                    "alt": alt,
+                    "wide": stem.startswith(("fig17", "fig19", "fig21")),
+                }
+            )  # multi-panel: full width
         seeds = pair_seed_rows(pair)
-        html = _environment().get_template("pair.html.j2").render(
-            pair=pair, latency=pair.latency, seeds=seeds, figures=items,
-            figure_seed=min(pair.seeds, key=lambda n: (len(n), n)) if pair.seeds else "",
-            toolkit_version=toolkit_version, script=script, script_hash=script_hash, root="../")
+        html = (
+            _environment()
+            .get_template("pair.html.j2")
+            .render(
+                pair=pair,
+                latency=pair.latency,
+                seeds=seeds,
+                figures=items,
+                figure_seed=min(pair.seeds, key=lambda n: (len(n), n)) if pair.seeds else "",
+                toolkit_version=toolkit_version,
+                script=script,
+                script_hash=script_hash,
+                root="../",
+            )
+        )
         write_text_atomic(site / "pairs" / f"{pair.name}.html", html)
         written.append(f"pairs/{pair.name}.html")
     return written
@@ -331,8 +416,7 @@ def _figure_svg(fig) -> str:
     return buffer.getvalue()
 
 
-def write_site(site: Path, submissions, tables, *, toolkit_version: str, pairs=(), ends=None,
-               loaded_pairs=()) -> None:
+def write_site(site: Path, submissions, tables, *, toolkit_version: str, pairs=(), ends=None, loaded_pairs=()) -> None:
     """Write every file of the site into the (new, empty) folder ``site``."""
     import pandas as pd
 
@@ -344,8 +428,10 @@ def write_site(site: Path, submissions, tables, *, toolkit_version: str, pairs=(
     site.mkdir(parents=True)
     write_text_atomic(site / "static" / "style.css", (STATIC / "style.css").read_text(encoding="utf-8"))
     figures = write_figures(site, submissions, tables, pairs, ends or {})
-    write_text_atomic(site / "index.html", render_index(tables, submissions, toolkit_version=toolkit_version,
-                                                        pairs=pairs, figures=figures))
+    write_text_atomic(
+        site / "index.html",
+        render_index(tables, submissions, toolkit_version=toolkit_version, pairs=pairs, figures=figures),
+    )
     write_table_atomic(site / "hgn_pairs.csv", csv_safe_frame(_pair_frame(pairs)))
     write_pair_pages(site, loaded_pairs, submissions, toolkit_version=toolkit_version)
     for sub in submissions:
@@ -367,16 +453,21 @@ def write_site(site: Path, submissions, tables, *, toolkit_version: str, pairs=(
                     shutil.copyfile(source, target)
     columns = None
     records = table_records(tables)
-    frame = pd.DataFrame.from_records(records, columns=columns) if records else pd.DataFrame(
-        columns=["table", "rank", "name"])
+    frame = (
+        pd.DataFrame.from_records(records, columns=columns)
+        if records
+        else pd.DataFrame(columns=["table", "rank", "name"])
+    )
     write_table_atomic(site / "leaderboard.csv", csv_safe_frame(frame))
-    write_json_atomic(site / "leaderboard.json",
-                      leaderboard_document(tables, submissions, toolkit_version=toolkit_version))
+    write_json_atomic(
+        site / "leaderboard.json", leaderboard_document(tables, submissions, toolkit_version=toolkit_version)
+    )
     write_text_atomic(site / SITE_MARKER, json.dumps({"format": SITE_FORMAT}) + "\n")
 
 
-def build_site(submissions_dir: str | Path, out: str | Path, *, force: bool = False,
-               splits_dir: str | Path | None = None) -> BuildResult:
+def build_site(
+    submissions_dir: str | Path, out: str | Path, *, force: bool = False, splits_dir: str | Path | None = None
+) -> BuildResult:
     """Validate the submissions under ``submissions_dir`` and build the site into ``out``.
 
     Refuses a non-empty ``out`` without ``force``, and with ``force`` replaces
@@ -401,10 +492,12 @@ def build_site(submissions_dir: str | Path, out: str | Path, *, force: bool = Fa
     work = Path(tempfile.mkdtemp(prefix=f".{out.name}.build-", dir=out.parent))
     try:
         site = work / "site"
-        write_site(site, submissions, tables, toolkit_version=__version__, pairs=pairs, ends=ends,
-                   loaded_pairs=loaded_pairs)
+        write_site(
+            site, submissions, tables, toolkit_version=__version__, pairs=pairs, ends=ends, loaded_pairs=loaded_pairs
+        )
         swap_directory(site, out)
     finally:
         shutil.rmtree(work, ignore_errors=True)
-    return BuildResult(out=out, n_submissions=len(submissions), n_tables=len(tables),
-                       n_pairs=len({r["pair"] for r in pairs}))
+    return BuildResult(
+        out=out, n_submissions=len(submissions), n_tables=len(tables), n_pairs=len({r["pair"] for r in pairs})
+    )

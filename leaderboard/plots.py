@@ -56,8 +56,18 @@ def sp_vs_conventional(table, *, majority: float | None = None) -> str:
         colour = PALETTE[k % len(PALETTE)]
         yerr = [[100 * (sp.estimate - sp.low)], [100 * (sp.high - sp.estimate)]] if sp.has_interval else None
         xerr = [[100 * (conv.estimate - conv.low)], [100 * (conv.high - conv.estimate)]] if conv.has_interval else None
-        ax.errorbar(100 * conv.estimate, 100 * sp.estimate, xerr=xerr, yerr=yerr, fmt="o", color=colour,
-                    ms=6, capsize=3, lw=1.2, label=e.name)
+        ax.errorbar(
+            100 * conv.estimate,
+            100 * sp.estimate,
+            xerr=xerr,
+            yerr=yerr,
+            fmt="o",
+            color=colour,
+            ms=6,
+            capsize=3,
+            lw=1.2,
+            label=e.name,
+        )
     if others:
         xs, ys = zip(*others)
         ax.scatter(xs, ys, s=12, color="#9ca3af", zorder=1, label=f"{len(others)} more entries (see the table)")
@@ -90,8 +100,14 @@ def accuracy_latency(pair_rows: list[dict], ends: dict) -> str:
             ys.append(100 * end["edge_only"][1])
         for r in sorted(rows, key=lambda r: r["mean_latency_ms"]):
             if _finite(r["mean_latency_ms"]) and _finite(r["selected_accuracy"]["estimate"]):
-                ax.scatter(r["mean_latency_ms"], 100 * r["selected_accuracy"]["estimate"], color=colour,
-                           marker=markers.get(r["calibrator"], "o"), s=36, zorder=3)
+                ax.scatter(
+                    r["mean_latency_ms"],
+                    100 * r["selected_accuracy"]["estimate"],
+                    color=colour,
+                    marker=markers.get(r["calibrator"], "o"),
+                    s=36,
+                    zorder=3,
+                )
         if end.get("cloud_only"):
             xs.append(end["cloud_only"][0])
             ys.append(100 * end["cloud_only"][1])
@@ -121,6 +137,7 @@ def accuracy_latency(pair_rows: list[dict], ends: dict) -> str:
 # ------------------------------------------------------------------ model-page figures, drawn as SVG text
 # (matplotlib took ~1 s per figure: 3 figures per seed made it most of a build's time; these take ~1 ms)
 
+
 def _esc(text) -> str:
     from html import escape
 
@@ -128,10 +145,13 @@ def _esc(text) -> str:
 
 
 def _svg_doc(width: float, height: float, body: list[str], label: str) -> str:
-    return (f'<svg xmlns="http://www.w3.org/2000/svg" width="{width:.0f}" height="{height:.0f}" '
-            f'viewBox="0 0 {width:.0f} {height:.0f}" role="img" aria-label="{_esc(label)}" '
-            'font-family="DejaVu Sans, Arial, sans-serif">\n<rect width="100%" height="100%" fill="#ffffff"/>\n'
-            + "\n".join(body) + "\n</svg>\n")
+    return (
+        f'<svg xmlns="http://www.w3.org/2000/svg" width="{width:.0f}" height="{height:.0f}" '
+        f'viewBox="0 0 {width:.0f} {height:.0f}" role="img" aria-label="{_esc(label)}" '
+        'font-family="DejaVu Sans, Arial, sans-serif">\n<rect width="100%" height="100%" fill="#ffffff"/>\n'
+        + "\n".join(body)
+        + "\n</svg>\n"
+    )
 
 
 def reliability_svg(tables: dict, *, side: str) -> str:
@@ -143,9 +163,11 @@ def reliability_svg(tables: dict, *, side: str) -> str:
     size, left, top, gap = 260.0, 52.0, 44.0, 76.0
     width = left + len(tables) * (size + gap) + 10
     height = top + size + 58
-    body = ['<defs><pattern id="hatch" width="5" height="5" patternUnits="userSpaceOnUse" '
-            'patternTransform="rotate(45)"><line x1="0" y1="0" x2="0" y2="5" stroke="#dd8452" stroke-width="2"/>'
-            '</pattern></defs>']
+    body = [
+        '<defs><pattern id="hatch" width="5" height="5" patternUnits="userSpaceOnUse" '
+        'patternTransform="rotate(45)"><line x1="0" y1="0" x2="0" y2="5" stroke="#dd8452" stroke-width="2"/>'
+        "</pattern></defs>"
+    ]
     for k, (name, (table, ece)) in enumerate(tables.items()):
         x0 = left + k * (size + gap)
 
@@ -157,48 +179,65 @@ def reliability_svg(tables: dict, *, side: str) -> str:
 
         title = f"{CALIBRATOR_TITLES.get(name, name)} ({side})"
         ece_text = f"{100 * ece:.1f} %" if _finite(ece) else "n/a"
-        body.append(f'<text x="{x0 + size / 2:.1f}" y="{top - 24:.1f}" font-size="12" text-anchor="middle">'
-                    f'{_esc(title)}</text>')
-        body.append(f'<text x="{x0 + size / 2:.1f}" y="{top - 9:.1f}" font-size="11" text-anchor="middle" '
-                    f'fill="#444">ECE = {ece_text}</text>')
+        body.append(
+            f'<text x="{x0 + size / 2:.1f}" y="{top - 24:.1f}" font-size="12" text-anchor="middle">{_esc(title)}</text>'
+        )
+        body.append(
+            f'<text x="{x0 + size / 2:.1f}" y="{top - 9:.1f}" font-size="11" text-anchor="middle" '
+            f'fill="#444">ECE = {ece_text}</text>'
+        )
         for t in (0, 0.25, 0.5, 0.75, 1):
-            body.append(f'<line x1="{x0:.1f}" x2="{x0 + size:.1f}" y1="{y(t):.1f}" y2="{y(t):.1f}" '
-                        'stroke="#e5e7eb"/>')
+            body.append(f'<line x1="{x0:.1f}" x2="{x0 + size:.1f}" y1="{y(t):.1f}" y2="{y(t):.1f}" stroke="#e5e7eb"/>')
             body.append(f'<text x="{x0 - 5:.1f}" y="{y(t) + 4:.1f}" font-size="10" text-anchor="end">{t:g}</text>')
-            body.append(f'<text x="{x(t):.1f}" y="{top + size + 15:.1f}" font-size="10" '
-                        f'text-anchor="middle">{t:g}</text>')
-        for lo, hi, n, conf, acc in zip(table.lower, table.upper, table.count, table.mean_confidence,
-                                        table.accuracy):
+            body.append(
+                f'<text x="{x(t):.1f}" y="{top + size + 15:.1f}" font-size="10" text-anchor="middle">{t:g}</text>'
+            )
+        for lo, hi, n, conf, acc in zip(table.lower, table.upper, table.count, table.mean_confidence, table.accuracy):
             if not n:
                 continue
             bx, bw = x(lo) + 1, max(x(hi) - x(lo) - 2, 1)
-            body.append(f'<rect x="{bx:.1f}" y="{y(acc):.1f}" width="{bw:.1f}" height="{size * acc:.1f}" '
-                        f'fill="#4c72b0" stroke="#1f2937" stroke-width="0.6"><title>bin ({lo:.2f}, {hi:.2f}]: '
-                        f'{int(n)} samples, accuracy {100 * acc:.1f} %, mean confidence {100 * conf:.1f} %'
-                        '</title></rect>')
+            body.append(
+                f'<rect x="{bx:.1f}" y="{y(acc):.1f}" width="{bw:.1f}" height="{size * acc:.1f}" '
+                f'fill="#4c72b0" stroke="#1f2937" stroke-width="0.6"><title>bin ({lo:.2f}, {hi:.2f}]: '
+                f"{int(n)} samples, accuracy {100 * acc:.1f} %, mean confidence {100 * conf:.1f} %"
+                "</title></rect>"
+            )
             low, high = sorted((float(acc), float(conf)))
             if high - low > 1e-9:
-                body.append(f'<rect x="{bx:.1f}" y="{y(high):.1f}" width="{bw:.1f}" '
-                            f'height="{size * (high - low):.1f}" fill="url(#hatch)" fill-opacity="0.8" '
-                            'stroke="#dd8452" stroke-width="0.6"/>')
-            body.append(f'<text x="{bx + bw / 2:.1f}" y="{max(y(max(acc, conf)) - 3, top + 8):.1f}" font-size="8" '
-                        f'text-anchor="middle" fill="#374151">{int(n)}</text>')
-        body.append(f'<line x1="{x(0):.1f}" y1="{y(0):.1f}" x2="{x(1):.1f}" y2="{y(1):.1f}" stroke="#111" '
-                    'stroke-dasharray="5 3"/>')
-        body.append(f'<rect x="{x0:.1f}" y="{top:.1f}" width="{size:.1f}" height="{size:.1f}" fill="none" '
-                    'stroke="#111"/>')
-        body.append(f'<text x="{x0 + size / 2:.1f}" y="{top + size + 32:.1f}" font-size="11" '
-                    'text-anchor="middle">confidence S(x) (max probability)</text>')
-        body.append(f'<text transform="translate({x0 - 36:.1f} {top + size / 2:.1f}) rotate(-90)" font-size="11" '
-                    'text-anchor="middle">accuracy (fraction correct)</text>')
+                body.append(
+                    f'<rect x="{bx:.1f}" y="{y(high):.1f}" width="{bw:.1f}" '
+                    f'height="{size * (high - low):.1f}" fill="url(#hatch)" fill-opacity="0.8" '
+                    'stroke="#dd8452" stroke-width="0.6"/>'
+                )
+            body.append(
+                f'<text x="{bx + bw / 2:.1f}" y="{max(y(max(acc, conf)) - 3, top + 8):.1f}" font-size="8" '
+                f'text-anchor="middle" fill="#374151">{int(n)}</text>'
+            )
+        body.append(
+            f'<line x1="{x(0):.1f}" y1="{y(0):.1f}" x2="{x(1):.1f}" y2="{y(1):.1f}" stroke="#111" '
+            'stroke-dasharray="5 3"/>'
+        )
+        body.append(
+            f'<rect x="{x0:.1f}" y="{top:.1f}" width="{size:.1f}" height="{size:.1f}" fill="none" stroke="#111"/>'
+        )
+        body.append(
+            f'<text x="{x0 + size / 2:.1f}" y="{top + size + 32:.1f}" font-size="11" '
+            'text-anchor="middle">confidence S(x) (max probability)</text>'
+        )
+        body.append(
+            f'<text transform="translate({x0 - 36:.1f} {top + size / 2:.1f}) rotate(-90)" font-size="11" '
+            'text-anchor="middle">accuracy (fraction correct)</text>'
+        )
     ly = top + size + 48
-    body.append(f'<rect x="{left:.1f}" y="{ly - 9:.1f}" width="12" height="9" fill="#4c72b0"/>'
-                f'<text x="{left + 16:.1f}" y="{ly:.1f}" font-size="10">accuracy per bin (count above)</text>'
-                f'<rect x="{left + 190:.1f}" y="{ly - 9:.1f}" width="12" height="9" fill="url(#hatch)" '
-                f'stroke="#dd8452"/><text x="{left + 206:.1f}" y="{ly:.1f}" font-size="10">gap to confidence'
-                f'</text><line x1="{left + 320:.1f}" x2="{left + 340:.1f}" y1="{ly - 4:.1f}" y2="{ly - 4:.1f}" '
-                f'stroke="#111" stroke-dasharray="5 3"/><text x="{left + 344:.1f}" y="{ly:.1f}" font-size="10">'
-                'perfect calibration</text>')
+    body.append(
+        f'<rect x="{left:.1f}" y="{ly - 9:.1f}" width="12" height="9" fill="#4c72b0"/>'
+        f'<text x="{left + 16:.1f}" y="{ly:.1f}" font-size="10">accuracy per bin (count above)</text>'
+        f'<rect x="{left + 190:.1f}" y="{ly - 9:.1f}" width="12" height="9" fill="url(#hatch)" '
+        f'stroke="#dd8452"/><text x="{left + 206:.1f}" y="{ly:.1f}" font-size="10">gap to confidence'
+        f'</text><line x1="{left + 320:.1f}" x2="{left + 340:.1f}" y1="{ly - 4:.1f}" y2="{ly - 4:.1f}" '
+        f'stroke="#111" stroke-dasharray="5 3"/><text x="{left + 344:.1f}" y="{ly:.1f}" font-size="10">'
+        "perfect calibration</text>"
+    )
     return _svg_doc(width, height + 6, body, f"Reliability diagrams on {side} types")
 
 
@@ -225,20 +264,32 @@ def confusion_svg(matrix, names, *, title: str) -> str:
         for j in range(k):
             share = matrix[i, j] / support[i] if support[i] else float("nan")
             x, y = left + j * cell, top + i * cell
-            body.append(f'<rect x="{x:.1f}" y="{y:.1f}" width="{cell:.1f}" height="{cell:.1f}" '
-                        f'fill="{_blue(share)}" stroke="#ffffff"><title>true {_esc(names[i])}, predicted '
-                        f'{_esc(names[j])}: {int(matrix[i, j])} of {int(support[i])}</title></rect>')
+            body.append(
+                f'<rect x="{x:.1f}" y="{y:.1f}" width="{cell:.1f}" height="{cell:.1f}" '
+                f'fill="{_blue(share)}" stroke="#ffffff"><title>true {_esc(names[i])}, predicted '
+                f"{_esc(names[j])}: {int(matrix[i, j])} of {int(support[i])}</title></rect>"
+            )
             if matrix[i, j]:
                 colour = "#ffffff" if share > 0.6 else "#111111"
-                body.append(f'<text x="{x + cell / 2:.1f}" y="{y + cell / 2 + 3.5:.1f}" font-size="9" '
-                            f'text-anchor="middle" fill="{colour}">{int(matrix[i, j])}</text>')
-        body.append(f'<text x="{left - 6:.1f}" y="{top + i * cell + cell / 2 + 4:.1f}" font-size="10" '
-                    f'text-anchor="end">{_esc(names[i])}</text>')
+                body.append(
+                    f'<text x="{x + cell / 2:.1f}" y="{y + cell / 2 + 3.5:.1f}" font-size="9" '
+                    f'text-anchor="middle" fill="{colour}">{int(matrix[i, j])}</text>'
+                )
+        body.append(
+            f'<text x="{left - 6:.1f}" y="{top + i * cell + cell / 2 + 4:.1f}" font-size="10" '
+            f'text-anchor="end">{_esc(names[i])}</text>'
+        )
         cx = left + i * cell + cell / 2
-        body.append(f'<text transform="translate({cx + 3:.1f} {top + size + 8:.1f}) rotate(-60)" font-size="10" '
-                    f'text-anchor="end">{_esc(names[i])}</text>')
-    body.append(f'<text x="{left + size / 2:.1f}" y="{height - 6:.1f}" font-size="11" text-anchor="middle">'
-                'predicted grasp type (cells: counts; colour: share of the true class)</text>')
-    body.append(f'<text transform="translate(14 {top + size / 2:.1f}) rotate(-90)" font-size="11" '
-                'text-anchor="middle">true grasp type</text>')
+        body.append(
+            f'<text transform="translate({cx + 3:.1f} {top + size + 8:.1f}) rotate(-60)" font-size="10" '
+            f'text-anchor="end">{_esc(names[i])}</text>'
+        )
+    body.append(
+        f'<text x="{left + size / 2:.1f}" y="{height - 6:.1f}" font-size="11" text-anchor="middle">'
+        "predicted grasp type (cells: counts; colour: share of the true class)</text>"
+    )
+    body.append(
+        f'<text transform="translate(14 {top + size / 2:.1f}) rotate(-90)" font-size="11" '
+        'text-anchor="middle">true grasp type</text>'
+    )
     return _svg_doc(width, height, body, title)

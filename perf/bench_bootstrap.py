@@ -46,8 +46,10 @@ def main() -> None:
         assert np.isclose(lo, acc.low) and np.isclose(hi, acc.high)
     print(f"N = {n:,}, {r} resamples, {args.clusters} clusters (loop intervals identical)")
     for unit in ("cluster", "sample"):
-        print(f"{unit:7s}: plan + accuracy + UUI + ECE + paired difference {timings[unit]:6.2f} s; "
-              f"plain loop (accuracy only, index building included) {timings[unit + '_loop']:6.2f} s")
+        print(
+            f"{unit:7s}: plan + accuracy + UUI + ECE + paired difference {timings[unit]:6.2f} s; "
+            f"plain loop (accuracy only, index building included) {timings[unit + '_loop']:6.2f} s"
+        )
 
 
 if __name__ == "__main__":

@@ -62,9 +62,16 @@ def make_entries(root: Path, n: int, *, calibrators: tuple[str, ...], bootstrap:
         table = pd.DataFrame(probs.astype(np.float32), columns=list(vocab.ids))
         table.insert(0, "sample_id", truth_rows["sample_id"].to_numpy())
         table.to_parquet(run / "predictions.parquet", index=False)
-        meta = {"name": f"entry{i:04d}", "version": "1", "parameters": 1000 + i,
-                "roles": ["cloud" if i % 5 == 0 else "edge"], "uses_focus_point": True, "uses_depth": False,
-                "latency_source": "measured", "vocabulary": "v1"}
+        meta = {
+            "name": f"entry{i:04d}",
+            "version": "1",
+            "parameters": 1000 + i,
+            "roles": ["cloud" if i % 5 == 0 else "edge"],
+            "uses_focus_point": True,
+            "uses_depth": False,
+            "latency_source": "measured",
+            "vocabulary": "v1",
+        }
         (run / "run.json").write_text(json.dumps({"model": meta}))
         result = score(read_predictions(run / "predictions.parquet", vocab), truth, vocab, config)
         result.summary["split"] = split_info
@@ -105,8 +112,13 @@ def build_once(subs: Path, out: Path) -> dict:
     """Build the site in a fresh process; its phase times (seconds) and the wall time of the process."""
     code = PROFILED_BUILD.format(root=str(ROOT), subs=str(subs), out=str(out))
     start = time.perf_counter()
-    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False,
-                          env={**os.environ, "TQDM_DISABLE": "1"})
+    done = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        check=False,
+        env={**os.environ, "TQDM_DISABLE": "1"},
+    )
     wall = time.perf_counter() - start
     if done.returncode != 0:
         raise SystemExit(done.stderr[-3000:])
@@ -118,8 +130,9 @@ def build_once(subs: Path, out: Path) -> dict:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--entries", type=int, nargs="+", default=[10, 100])
-    parser.add_argument("--calibrators", default="temperature",
-                        help="calibrators each entry was scored with (re-scoring repeats them)")
+    parser.add_argument(
+        "--calibrators", default="temperature", help="calibrators each entry was scored with (re-scoring repeats them)"
+    )
     parser.add_argument("--bootstrap", type=int, default=200, help="bootstrap resamples of each entry's scores")
     args = parser.parse_args()
     calibrators = tuple(c for c in args.calibrators.split(",") if c)
@@ -133,14 +146,18 @@ def main() -> None:
             phases = build_once(subs, root / "site")
             rows.append((n, setup, phases))
             print(f"n={n}: setup {setup:.1f} s, build {phases['total']:.1f} s", file=sys.stderr)
-    print(f"\nleaderboard build, GraspSynth small seed0 entries (calibrators: {','.join(calibrators) or 'none'}, "
-          f"{args.bootstrap} resamples), {os.cpu_count()} CPUs\n")
+    print(
+        f"\nleaderboard build, GraspSynth small seed0 entries (calibrators: {','.join(calibrators) or 'none'}, "
+        f"{args.bootstrap} resamples), {os.cpu_count()} CPUs\n"
+    )
     print("| entries | HGN pairs | build s | per entry s | re-scoring s | model figures s | pair pages s | rest s |")
     print("|---|---|---|---|---|---|---|---|")
     for n, _, p in rows:
         rest = p["total"] - p["rescore"] - p["model_figures"] - p["pair_pages"]
-        print(f"| {n} | {p['pairs']} | {p['total']:.1f} | {p['total'] / n:.3f} | {p['rescore']:.1f} | "
-              f"{p['model_figures']:.1f} | {p['pair_pages']:.1f} | {rest:.1f} |")
+        print(
+            f"| {n} | {p['pairs']} | {p['total']:.1f} | {p['total'] / n:.3f} | {p['rescore']:.1f} | "
+            f"{p['model_figures']:.1f} | {p['pair_pages']:.1f} | {rest:.1f} |"
+        )
     if len(rows) > 1:
         (n0, _, a), (n1, _, b) = rows[0], rows[-1]
         print(f"\ngrowth {n0} -> {n1} entries: x{b['total'] / a['total']:.1f} build time for x{n1 / n0:.0f} entries")

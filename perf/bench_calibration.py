@@ -43,9 +43,14 @@ def best_of(fn, repeats):
 def raw_lbfgs(problem, lam, mu, max_iter=20000):
     """Plain L-BFGS on θ (no preconditioning), same objective and tolerances."""
     penalty = problem._penalty(lam, mu)
-    res = minimize(problem.objective, problem.theta_identity, jac=True, method="L-BFGS-B",
-                   args=(penalty,), options={"maxiter": max_iter, "maxfun": 2 * max_iter,
-                                             "ftol": 1e-15, "gtol": 1e-10})
+    res = minimize(
+        problem.objective,
+        problem.theta_identity,
+        jac=True,
+        method="L-BFGS-B",
+        args=(penalty,),
+        options={"maxiter": max_iter, "maxfun": 2 * max_iter, "ftol": 1e-15, "gtol": 1e-10},
+    )
     return res.nit, res.fun
 
 
@@ -59,9 +64,11 @@ def main():
     probs, labels, feats = make(rng, args.n, args.k)
     print(f"N = {args.n}, K = {args.k}, features D = 64; best of {args.repeats}")
 
-    for name, make_cal in [("temperature", cal.TemperatureScaling), ("dirichlet (CV 8x3 grid, 5 folds)",
-                                                                     cal.DirichletCalibration),
-                           ("density_aware (k=50, TS base)", cal.DensityAwareCalibration)]:
+    for name, make_cal in [
+        ("temperature", cal.TemperatureScaling),
+        ("dirichlet (CV 8x3 grid, 5 folds)", cal.DirichletCalibration),
+        ("density_aware (k=50, TS base)", cal.DensityAwareCalibration),
+    ]:
         t_fit, c = best_of(lambda m=make_cal: m().fit(probs, labels, feats), args.repeats)
         t_tr, _ = best_of(lambda c=c: c.transform(probs, feats), args.repeats)
         print(f"  {name:36s} fit {t_fit * 1e3:9.1f} ms   transform {t_tr * 1e3:7.2f} ms")
@@ -74,8 +81,10 @@ def main():
             t_pre, (theta, _) = best_of(lambda lam=lam, mu=mu: problem.fit(lam, mu), args.repeats)
             f_pre = problem.objective(theta, problem._penalty(lam, mu))[0]
             t_raw, (nit_raw, f_raw) = best_of(lambda lam=lam, mu=mu: raw_lbfgs(problem, lam, mu), 1)
-            print(f"  λ={lam:<7g} μ={mu:<5g} preconditioned {t_pre * 1e3:8.1f} ms (loss {f_pre:.12f})   "
-                  f"raw {t_raw * 1e3:8.1f} ms, {nit_raw} it (loss {f_raw:.12f})   ratio {t_raw / t_pre:6.1f}x")
+            print(
+                f"  λ={lam:<7g} μ={mu:<5g} preconditioned {t_pre * 1e3:8.1f} ms (loss {f_pre:.12f})   "
+                f"raw {t_raw * 1e3:8.1f} ms, {nit_raw} it (loss {f_raw:.12f})   ratio {t_raw / t_pre:6.1f}x"
+            )
     t_one, _ = best_of(lambda: cal.DirichletCalibration().fit(probs, labels), args.repeats)
 
     def default_threads():
@@ -88,8 +97,10 @@ def main():
             cal.threadpool_limits = orig
 
     t_many, _ = best_of(default_threads, args.repeats)
-    print(f"DC fit with CV: 1 BLAS thread {t_one * 1e3:.1f} ms, default threads {t_many * 1e3:.1f} ms, "
-          f"ratio {t_many / t_one:.1f}x")
+    print(
+        f"DC fit with CV: 1 BLAS thread {t_one * 1e3:.1f} ms, default threads {t_many * 1e3:.1f} ms, "
+        f"ratio {t_many / t_one:.1f}x"
+    )
 
 
 if __name__ == "__main__":

@@ -46,8 +46,11 @@ def competitors():
         from torchmetrics.functional.classification import multiclass_calibration_error
 
         def tm(p, y, n_bins=10):
-            return float(multiclass_calibration_error(torch.from_numpy(p), torch.from_numpy(y),
-                                                      num_classes=p.shape[1], n_bins=n_bins, norm="l1"))
+            return float(
+                multiclass_calibration_error(
+                    torch.from_numpy(p), torch.from_numpy(y), num_classes=p.shape[1], n_bins=n_bins, norm="l1"
+                )
+            )
 
         torch.set_num_threads(1)
         out["torchmetrics"] = tm

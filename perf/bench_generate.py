@@ -41,20 +41,42 @@ def _grid_split_renderer(pieces: int = 4):
     class SplitGrid(R.Renderer):
         def _environment(self, scene):
             tx, ty = R.TABLE_SIZE
-            top = R.PartShape("box", (tx, ty, R.TABLE_THICKNESS), (0.0, 0.0, -R.TABLE_THICKNESS / 2),
-                              (0, 0, 0, 1), scene.table_rgba, 0.1)
+            top = R.PartShape(
+                "box",
+                (tx, ty, R.TABLE_THICKNESS),
+                (0.0, 0.0, -R.TABLE_THICKNESS / 2),
+                (0, 0, 0, 1),
+                scene.table_rgba,
+                0.1,
+            )
             floor = R.PartShape("box", (8.0, 8.0, 0.02), (0.0, 0.0, -0.75), (0, 0, 0, 1), scene.floor_rgba, 0.0)
             t, f = self._body((top,)), self._body((floor,))
             g, w, h, n = R.GRID_SPACING, R.GRID_LINE_WIDTH, 0.0004, pieces
             lines = []
             for x in np.arange(-tx / 2 + g, tx / 2 - 1e-9, g):
                 for k in range(n):
-                    lines.append(R.PartShape("box", (w, ty / n, h), (float(x), -ty / 2 + (k + 0.5) * ty / n, h / 2),
-                                             (0, 0, 0, 1), scene.grid_rgba, 0.0))
+                    lines.append(
+                        R.PartShape(
+                            "box",
+                            (w, ty / n, h),
+                            (float(x), -ty / 2 + (k + 0.5) * ty / n, h / 2),
+                            (0, 0, 0, 1),
+                            scene.grid_rgba,
+                            0.0,
+                        )
+                    )
             for y in np.arange(-ty / 2 + g, ty / 2 - 1e-9, g):
                 for k in range(n):
-                    lines.append(R.PartShape("box", (tx / n, w, h), (-tx / 2 + (k + 0.5) * tx / n, float(y), h / 2),
-                                             (0, 0, 0, 1), scene.grid_rgba, 0.0))
+                    lines.append(
+                        R.PartShape(
+                            "box",
+                            (tx / n, w, h),
+                            (-tx / 2 + (k + 0.5) * tx / n, float(y), h / 2),
+                            (0, 0, 0, 1),
+                            scene.grid_rgba,
+                            0.0,
+                        )
+                    )
             return t, f, self._body(tuple(lines)), len(lines) - 1
 
     return SplitGrid()
@@ -72,11 +94,15 @@ def time_variants(config, n_scenes: int = 40) -> None:
 
     cat = load_catalogue()
     types = [cat.object_types[k % len(cat)] for k in range(n_scenes)]
-    scenes = [sample_scene(cat, o, config, sample_rng(config, o.name, k // len(cat))).scene
-              for k, o in enumerate(types)]
-    variants = {"empty world": (Renderer(reuse=False), False), "reused world": (Renderer(), False),
-                "split grid (proposal)": (_grid_split_renderer(), False),
-                "no shadows (info)": (Renderer(), True)}
+    scenes = [
+        sample_scene(cat, o, config, sample_rng(config, o.name, k // len(cat))).scene for k, o in enumerate(types)
+    ]
+    variants = {
+        "empty world": (Renderer(reuse=False), False),
+        "reused world": (Renderer(), False),
+        "split grid (proposal)": (_grid_split_renderer(), False),
+        "no shadows (info)": (Renderer(), True),
+    }
     times = {k: [] for k in variants}
     differ = {k: 0 for k in variants}
     for scene in scenes:
@@ -91,12 +117,13 @@ def time_variants(config, n_scenes: int = 40) -> None:
             else:
                 differ[name] += int((ref.rgb != out.rgb).any(axis=-1).sum() + (ref.instance != out.instance).sum())
     base = statistics.median(times["empty world"])
-    print(f"renderer variants, {n_scenes} scenes at {config.image_size} px, median ms per render "
-          f"(load average {os.getloadavg()[0]:.1f}):")
+    print(
+        f"renderer variants, {n_scenes} scenes at {config.image_size} px, median ms per render "
+        f"(load average {os.getloadavg()[0]:.1f}):"
+    )
     for name in variants:
         med = statistics.median(times[name])
-        print(f"  {name:24s} {med * 1000:6.1f} ms  x{med / base:.2f}  differing pixels vs empty world: "
-              f"{differ[name]}")
+        print(f"  {name:24s} {med * 1000:6.1f} ms  x{med / base:.2f}  differing pixels vs empty world: {differ[name]}")
     _ = np
 
 
@@ -146,11 +173,15 @@ def main() -> None:
     total = time.perf_counter() - t0
     loads = sampler.stop()
     n = len(load_metadata(out))
-    print(f"size={args.size} appearance={args.appearance} images={n} resolution={config.image_size} "
-          f"workers={workers} cpus={os.cpu_count()}")
-    print(f"total {total:.1f} s, {n / total:.1f} images/s, {total / n * 1000 * workers:.1f} ms per image per "
-          f"worker; load average during the run: mean {statistics.mean(loads):.1f}, "
-          f"min {min(loads):.1f}, max {max(loads):.1f} ({len(loads)} samples)")
+    print(
+        f"size={args.size} appearance={args.appearance} images={n} resolution={config.image_size} "
+        f"workers={workers} cpus={os.cpu_count()}"
+    )
+    print(
+        f"total {total:.1f} s, {n / total:.1f} images/s, {total / n * 1000 * workers:.1f} ms per image per "
+        f"worker; load average during the run: mean {statistics.mean(loads):.1f}, "
+        f"min {min(loads):.1f}, max {max(loads):.1f} ({len(loads)} samples)"
+    )
     print(f"output: {out}")
     if not (args.keep or args.out):
         shutil.rmtree(out.parent, ignore_errors=True)

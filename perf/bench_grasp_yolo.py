@@ -46,8 +46,10 @@ def main() -> None:
     test = samples[samples["split"] == "test"].head(max(args.samples + args.warmup, args.batch * 4))
     images = load_images(test["image"].tolist(), None)
     focus = test[["gaze_x", "gaze_y"]].to_numpy(np.float32)
-    print(f"load average (1 min) {os.getloadavg()[0]:.2f}; {len(test)} images {images[0].shape}; "
-          f"torch {torch.__version__}")
+    print(
+        f"load average (1 min) {os.getloadavg()[0]:.2f}; {len(test)} images {images[0].shape}; "
+        f"torch {torch.__version__}"
+    )
     for cls in (GraspYolo, GraspYoloPlus):
         if args.weights:
             model = cls(weights=args.weights)
@@ -58,8 +60,9 @@ def main() -> None:
         trainable = total - sum(p.numel() for n, p in model.net.named_parameters() if ".dfl" in n)
 
         def call(lo, hi, model=model):
-            return model.predict(Batch(images=images[lo:hi], focus=focus[lo:hi],
-                                       sample_ids=tuple(f"q{i}" for i in range(lo, hi))))
+            return model.predict(
+                Batch(images=images[lo:hi], focus=focus[lo:hi], sample_ids=tuple(f"q{i}" for i in range(lo, hi)))
+            )
 
         torch.set_num_threads(1)
         for i in range(args.warmup):
@@ -77,9 +80,11 @@ def main() -> None:
             call(lo, lo + args.batch)
             per_sample.append((time.perf_counter() - start) * 1e3 / args.batch)
         no_box = float(np.mean(out.flags["no_box"]))
-        print(f"{model.NAME:16s} params total {total:,} trainable {trainable:,} | batch 1, 1 thread: median "
-              f"{np.median(times):6.1f} ms p90 {np.percentile(times, 90):6.1f} ms | batch {args.batch}, "
-              f"{args.threads} threads: {np.median(per_sample):5.1f} ms/sample | no_box (last call) {no_box:.0%}")
+        print(
+            f"{model.NAME:16s} params total {total:,} trainable {trainable:,} | batch 1, 1 thread: median "
+            f"{np.median(times):6.1f} ms p90 {np.percentile(times, 90):6.1f} ms | batch {args.batch}, "
+            f"{args.threads} threads: {np.median(per_sample):5.1f} ms/sample | no_box (last call) {no_box:.0%}"
+        )
 
 
 if __name__ == "__main__":

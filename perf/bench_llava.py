@@ -50,8 +50,11 @@ def main() -> None:
     rng = np.random.default_rng(0)
 
     def batch(n):
-        return Batch(images=rng.integers(0, 256, (n, args.size, args.size, 3), dtype=np.uint8),
-                     focus=rng.uniform(0.2, 0.8, (n, 2)).astype(np.float32), sample_ids=tuple(map(str, range(n))))
+        return Batch(
+            images=rng.integers(0, 256, (n, args.size, args.size, 3), dtype=np.uint8),
+            focus=rng.uniform(0.2, 0.8, (n, 2)).astype(np.float32),
+            sample_ids=tuple(map(str, range(n))),
+        )
 
     def timed(fn, *a):
         sync()
@@ -75,18 +78,30 @@ def main() -> None:
     _, batched = timed(model.predict, big)
     gen_b, score_b = parts(big)
     config = json.loads((Path(model.model_dir) / "config.json").read_text())
-    print(json.dumps({
-        "model": str(model.model_dir), "device": str(model.device), "dtype": str(model.dtype).replace("torch.", ""),
-        "threads": args.threads, "image_size": args.size, "classes": model.vocab.n_classes,
-        "parameters": model.metadata.parameters, "trainable_lora_recipe": trainable_parameters(config),
-        "latency_ms": {
-            "batch1_predict_median": round(statistics.median(single), 2),
-            "batch1_generate_median": round(statistics.median(g for g, _ in single_parts), 2),
-            "batch1_score_median": round(statistics.median(s for _, s in single_parts), 2),
-            f"batch{args.batch}_predict_per_sample": round(batched / args.batch, 2),
-            f"batch{args.batch}_generate_per_sample": round(gen_b / args.batch, 2),
-            f"batch{args.batch}_score_per_sample": round(score_b / args.batch, 2)},
-        "load_average_1min": os.getloadavg()[0]}, indent=2))
+    print(
+        json.dumps(
+            {
+                "model": str(model.model_dir),
+                "device": str(model.device),
+                "dtype": str(model.dtype).replace("torch.", ""),
+                "threads": args.threads,
+                "image_size": args.size,
+                "classes": model.vocab.n_classes,
+                "parameters": model.metadata.parameters,
+                "trainable_lora_recipe": trainable_parameters(config),
+                "latency_ms": {
+                    "batch1_predict_median": round(statistics.median(single), 2),
+                    "batch1_generate_median": round(statistics.median(g for g, _ in single_parts), 2),
+                    "batch1_score_median": round(statistics.median(s for _, s in single_parts), 2),
+                    f"batch{args.batch}_predict_per_sample": round(batched / args.batch, 2),
+                    f"batch{args.batch}_generate_per_sample": round(gen_b / args.batch, 2),
+                    f"batch{args.batch}_score_per_sample": round(score_b / args.batch, 2),
+                },
+                "load_average_1min": os.getloadavg()[0],
+            },
+            indent=2,
+        )
+    )
 
 
 if __name__ == "__main__":

@@ -49,21 +49,47 @@ def main(argv=None) -> int:
     for seed in args.seeds.split(","):
         for model in args.models.split(","):
             out = Path(args.out) / f"{model}-seed{seed}"
-            cmd = [sys.executable, "-m", "benchmark", "evaluate", model, "--dataset", "graspsynth-v1", "--split",
-                   f"seed{seed}", "--size", args.size, "--out", str(out), "--force", "--quiet"]
+            cmd = [
+                sys.executable,
+                "-m",
+                "benchmark",
+                "evaluate",
+                model,
+                "--dataset",
+                "graspsynth-v1",
+                "--split",
+                f"seed{seed}",
+                "--size",
+                args.size,
+                "--out",
+                str(out),
+                "--force",
+                "--quiet",
+            ]
             for opt in args.option:
                 cmd += ["-o", opt]
             before_cpu, before = _children_cpu(), time.perf_counter()
             done = subprocess.run(cmd, env=env, capture_output=True, text=True)
             wall, cpu = time.perf_counter() - before, _children_cpu() - before_cpu
-            row = {"model": model, "split": f"seed{seed}", "rc": done.returncode, "command_wall_s": round(wall, 1),
-                   "command_cpu_s": round(cpu, 1), "load_avg_1min": os.getloadavg()[0]}
+            row = {
+                "model": model,
+                "split": f"seed{seed}",
+                "rc": done.returncode,
+                "command_wall_s": round(wall, 1),
+                "command_cpu_s": round(cpu, 1),
+                "load_avg_1min": os.getloadavg()[0],
+            }
             if done.returncode == 0:
                 run = json.loads((out / "run.json").read_text())
                 scores = json.loads((out / "scores" / "scores.json").read_text())
-                row.update({"fit_s": round(run["fit_time_s"], 1), "predict_s": round(run["predict_time_s"], 1),
-                            "conventional": scores["conventional_accuracy"]["estimate"],
-                            "sp": scores["semantic_projection_accuracy"]["estimate"]})
+                row.update(
+                    {
+                        "fit_s": round(run["fit_time_s"], 1),
+                        "predict_s": round(run["predict_time_s"], 1),
+                        "conventional": scores["conventional_accuracy"]["estimate"],
+                        "sp": scores["semantic_projection_accuracy"]["estimate"],
+                    }
+                )
                 curves = sorted((cache / model).glob("*/curve.csv"), key=lambda p: p.stat().st_mtime)
                 if curves:
                     with open(curves[-1]) as fh:

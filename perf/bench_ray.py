@@ -70,8 +70,9 @@ def run_variant(kind: str, workers: int, config, out: Path) -> dict:
             from benchmark.executors import RayChunkMap, worker_env
 
             t0 = time.perf_counter()
-            ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False,
-                     runtime_env={"env_vars": worker_env()})
+            ray.init(
+                num_cpus=workers, include_dashboard=False, log_to_driver=False, runtime_env={"env_vars": worker_env()}
+            )
             init_s = time.perf_counter() - t0
             try:
                 start = time.perf_counter()
@@ -80,9 +81,16 @@ def run_variant(kind: str, workers: int, config, out: Path) -> dict:
             finally:
                 ray.shutdown()
     n = len(load_metadata(out))
-    return {"variant": f"{kind} {workers}", "images": n, "wall_s": wall, "images_per_s": n / wall,
-            "ray_init_s": init_s, "load_mean": statistics.mean(load.samples), "load_max": max(load.samples),
-            "hash": tree_hash(out)}
+    return {
+        "variant": f"{kind} {workers}",
+        "images": n,
+        "wall_s": wall,
+        "images_per_s": n / wall,
+        "ray_init_s": init_s,
+        "load_mean": statistics.mean(load.samples),
+        "load_max": max(load.samples),
+        "hash": tree_hash(out),
+    }
 
 
 def main() -> None:
@@ -106,18 +114,25 @@ def main() -> None:
             finally:
                 shutil.rmtree(out, ignore_errors=True)
             rows.append(row)
-            print(f"  [{repeat}] {row['variant']:<8} {row['images']} images in {row['wall_s']:7.1f} s = "
-                  f"{row['images_per_s']:6.1f} img/s   (ray.init {row['ray_init_s']:4.1f} s, load mean "
-                  f"{row['load_mean']:.1f} max {row['load_max']:.1f})", flush=True)
+            print(
+                f"  [{repeat}] {row['variant']:<8} {row['images']} images in {row['wall_s']:7.1f} s = "
+                f"{row['images_per_s']:6.1f} img/s   (ray.init {row['ray_init_s']:4.1f} s, load mean "
+                f"{row['load_mean']:.1f} max {row['load_max']:.1f})",
+                flush=True,
+            )
     print(f"\n{'variant':<10}{'img/s (median)':>16}{'wall s':>10}{'vs local 1':>12}")
-    base = statistics.median(r["images_per_s"] for r in rows if r["variant"] == "local 1") \
-        if any(r["variant"] == "local 1" for r in rows) else None
+    base = (
+        statistics.median(r["images_per_s"] for r in rows if r["variant"] == "local 1")
+        if any(r["variant"] == "local 1" for r in rows)
+        else None
+    )
     for kind, workers in variants:
         mine = [r for r in rows if r["variant"] == f"{kind} {workers}"]
         ips = statistics.median(r["images_per_s"] for r in mine)
         rel = f"{ips / base:.2f}x" if base else "n/a"
-        print(f"{kind + ' ' + str(workers):<10}{ips:>16.1f}{statistics.median(r['wall_s'] for r in mine):>10.1f}"
-              f"{rel:>12}")
+        print(
+            f"{kind + ' ' + str(workers):<10}{ips:>16.1f}{statistics.median(r['wall_s'] for r in mine):>10.1f}{rel:>12}"
+        )
     hashes = {r["hash"] for r in rows}
     print(f"\nfiles byte-identical across all variants: {len(hashes) == 1}")
 

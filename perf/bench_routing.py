@@ -41,8 +41,20 @@ def plain_loop(probs, cloud, labels, le, ln, lc, deadline, thresholds):
         correct = np.where(off & ~late, c_ok, e_ok)
         lat = np.where(off, off_ms, kept_ms)
         scen = assign_scenarios(inp.edge_pred, inp.cloud_pred, inp.labels, off, late)
-        rows.append((t, tp, fp, fn, tn, correct.mean(), lat.mean(), np.quantile(lat, 0.95), late.mean(),
-                     np.bincount(scen, minlength=6)[1:] / n))
+        rows.append(
+            (
+                t,
+                tp,
+                fp,
+                fn,
+                tn,
+                correct.mean(),
+                lat.mean(),
+                np.quantile(lat, 0.95),
+                late.mean(),
+                np.bincount(scen, minlength=6)[1:] / n,
+            )
+        )
     return rows
 
 
@@ -62,22 +74,25 @@ def main() -> None:
     thr = DEFAULT_THRESHOLDS
 
     t0 = time.perf_counter()
-    fast = sweep(probs, cloud, labels, thr, edge_latency_ms=le, network_ms=ln, cloud_latency_ms=lc,
-                 deadline_ms=150.0)
+    fast = sweep(probs, cloud, labels, thr, edge_latency_ms=le, network_ms=ln, cloud_latency_ms=lc, deadline_ms=150.0)
     t_fast = time.perf_counter() - t0
     t0 = time.perf_counter()
-    sweep(probs, cloud, labels, thr, edge_latency_ms=le, network_ms=ln, cloud_latency_ms=lc,
-                       deadline_ms=150.0, p95=False)
+    sweep(
+        probs, cloud, labels, thr, edge_latency_ms=le, network_ms=ln, cloud_latency_ms=lc, deadline_ms=150.0, p95=False
+    )
     t_fast_nop95 = time.perf_counter() - t0
     t0 = time.perf_counter()
     slow = plain_loop(probs, cloud, labels, le, ln, lc, 150.0, thr)
     t_slow = time.perf_counter() - t0
     t0 = time.perf_counter()
-    ref = sweep_loop(probs, cloud, labels, thr, edge_latency_ms=le, network_ms=ln, cloud_latency_ms=lc,
-                     deadline_ms=150.0)
+    ref = sweep_loop(
+        probs, cloud, labels, thr, edge_latency_ms=le, network_ms=ln, cloud_latency_ms=lc, deadline_ms=150.0
+    )
     t_ref = time.perf_counter() - t0
-    assert np.allclose(ref.drop(columns=["precision", "recall", "f1", "specificity"]).to_numpy(dtype=float),
-                       fast.drop(columns=["precision", "recall", "f1", "specificity"]).to_numpy(dtype=float))
+    assert np.allclose(
+        ref.drop(columns=["precision", "recall", "f1", "specificity"]).to_numpy(dtype=float),
+        fast.drop(columns=["precision", "recall", "f1", "specificity"]).to_numpy(dtype=float),
+    )
 
     # same numbers
     for j, r in enumerate(slow):
@@ -89,10 +104,11 @@ def main() -> None:
     print(f"N = {n:,}, K = {k}, {thr.size} thresholds (results identical)")
     print(f"vectorised sweep (with p95):    {t_fast:7.3f} s")
     print(f"vectorised sweep (without p95): {t_fast_nop95:7.3f} s")
-    print(f"lean per-threshold loop (arrays precomputed once):       {t_slow:7.3f} s "
-          f"-> {t_slow / t_fast:.1f}x with p95, {t_slow / t_fast_nop95:.1f}x without")
-    print(f"routing.sweep_loop (route() per threshold, revalidating): {t_ref:7.3f} s "
-          f"-> {t_ref / t_fast:.1f}x with p95")
+    print(
+        f"lean per-threshold loop (arrays precomputed once):       {t_slow:7.3f} s "
+        f"-> {t_slow / t_fast:.1f}x with p95, {t_slow / t_fast_nop95:.1f}x without"
+    )
+    print(f"routing.sweep_loop (route() per threshold, revalidating): {t_ref:7.3f} s -> {t_ref / t_fast:.1f}x with p95")
 
 
 if __name__ == "__main__":

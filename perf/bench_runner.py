@@ -84,8 +84,15 @@ def make_samples(root: Path, n: int, size: int):
     for i in range(n):
         path = root / f"img{i:05d}.png"
         Image.fromarray(rng.integers(0, 256, size=(size, size, 3), dtype=np.uint8)).save(path)
-        rows.append({"sample_id": f"s{i:05d}", "split": "val" if i % 2 else "test", "image": str(path),
-                     "gaze_x": 0.5, "gaze_y": 0.5})
+        rows.append(
+            {
+                "sample_id": f"s{i:05d}",
+                "split": "val" if i % 2 else "test",
+                "image": str(path),
+                "gaze_x": 0.5,
+                "gaze_y": 0.5,
+            }
+        )
     return pd.DataFrame(rows)
 
 
@@ -99,8 +106,10 @@ def cached_batches(samples, batch_size: int, resolution, cache_root: Path) -> li
     assert not cache.built, "the cache should be warm here"
     ids = order["sample_id"].to_numpy()
     focus = order[["gaze_x", "gaze_y"]].to_numpy(np.float32)
-    return [Batch(images=np.array(cache.images[a:b]), focus=focus[a:b], sample_ids=tuple(ids[a:b]))
-            for a, b in chunk_bounds(len(order), batch_size)]
+    return [
+        Batch(images=np.array(cache.images[a:b]), focus=focus[a:b], sample_ids=tuple(ids[a:b]))
+        for a, b in chunk_bounds(len(order), batch_size)
+    ]
 
 
 def in_process_predict_s(model, batches) -> tuple[float, float]:
@@ -119,8 +128,16 @@ def run_once(cls, samples, out: Path, batch_size: int, cache_root: Path, image_c
     from benchmark.runner import evaluate
 
     start = time.perf_counter()
-    result = evaluate(f"{Path(__file__).resolve()}:{cls.__name__}", samples, out, batch_size=batch_size,
-                      latency_samples=0, progress=False, image_cache=image_cache, image_cache_root=cache_root)
+    result = evaluate(
+        f"{Path(__file__).resolve()}:{cls.__name__}",
+        samples,
+        out,
+        batch_size=batch_size,
+        latency_samples=0,
+        progress=False,
+        image_cache=image_cache,
+        image_cache_root=cache_root,
+    )
     run = json.loads(result.run_json.read_text())
     run["call_s"] = time.perf_counter() - start
     return run
@@ -145,18 +162,24 @@ def main() -> int:
         cache_root = root / "cache"
         samples = make_samples(root, args.samples, args.size)
         n_batches = -(-args.samples // args.batch_size)
-        print(f"{args.samples} samples, {args.size}x{args.size} PNG, batch {args.batch_size}, {n_batches} batches, "
-              f"{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f}")
+        print(
+            f"{args.samples} samples, {args.size}x{args.size} PNG, batch {args.batch_size}, {n_batches} batches, "
+            f"{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f}"
+        )
 
         cold = run_once(TrivialModel, samples, root / "cold", args.batch_size, cache_root)
         plain = run_once(TrivialModel, samples, root / "plain", args.batch_size, cache_root, image_cache=False)
         info = cold["image_cache"]
-        print(f"\ncold image cache (first runner call; decoding {args.samples} PNGs on a thread pool): "
-              f"build {info['build_s'] * 1e3:.0f} ms, whole call {cold['call_s'] * 1e3:.0f} ms "
-              f"(built: {info['built']}, {np.prod(info['shape']) / 2**20:.1f} MiB)")
-        print(f"without the cache (--no-image-cache, decoding in the model process): batch phase "
-              f"{plain['batch_phase_s'] * 1e3:.0f} ms, child predict {plain['predict_time_s'] * 1e3:.0f} ms, "
-              f"decoding {plain['image_load_time_s'] * 1e3:.0f} ms, whole call {plain['call_s'] * 1e3:.0f} ms")
+        print(
+            f"\ncold image cache (first runner call; decoding {args.samples} PNGs on a thread pool): "
+            f"build {info['build_s'] * 1e3:.0f} ms, whole call {cold['call_s'] * 1e3:.0f} ms "
+            f"(built: {info['built']}, {np.prod(info['shape']) / 2**20:.1f} MiB)"
+        )
+        print(
+            f"without the cache (--no-image-cache, decoding in the model process): batch phase "
+            f"{plain['batch_phase_s'] * 1e3:.0f} ms, child predict {plain['predict_time_s'] * 1e3:.0f} ms, "
+            f"decoding {plain['image_load_time_s'] * 1e3:.0f} ms, whole call {plain['call_s'] * 1e3:.0f} ms"
+        )
 
         for cls in (TrivialModel, NullModel):
             model = cls()
@@ -168,39 +191,63 @@ def main() -> int:
                 run = run_once(cls, samples, root / f"{cls.__name__}-{r}", args.batch_size, cache_root)
                 assert run["image_cache"]["used"] and not run["image_cache"]["built"]
                 cpu = run["batch_phase_cpu"]
-                rows.append({"load": load, "direct": direct, "direct_cpu": direct_cpu,
-                             "child": run["predict_time_s"], "phase": run["batch_phase_s"], "call": run["call_s"],
-                             "slice": run["image_load_time_s"], "parent_cpu": cpu["parent_s"],
-                             "child_cpu": cpu["model_process_s"], "child_predict_cpu": cpu["model_predict_s"]})
+                rows.append(
+                    {
+                        "load": load,
+                        "direct": direct,
+                        "direct_cpu": direct_cpu,
+                        "child": run["predict_time_s"],
+                        "phase": run["batch_phase_s"],
+                        "call": run["call_s"],
+                        "slice": run["image_load_time_s"],
+                        "parent_cpu": cpu["parent_s"],
+                        "child_cpu": cpu["model_process_s"],
+                        "child_predict_cpu": cpu["model_predict_s"],
+                    }
+                )
             col = {k: np.array([row[k] for row in rows]) for k in rows[0]}
             name = cls.metadata.name
-            print(f"\n{name}: median [min-max] of {args.repeats} repeats, image cache warm; load average "
-                  f"(1 min) before each: {', '.join(f'{x:.2f}' for x in col['load'])}")
-            print(f"  in-process predict (model's own)   {_stat(col['direct'], 1e3)} ms  "
-                  f"({np.median(col['direct']) / n_batches * 1e3:.3f} ms per batch; CPU "
-                  f"{np.median(col['direct_cpu']) / n_batches * 1e3:.3f} ms per batch)")
+            print(
+                f"\n{name}: median [min-max] of {args.repeats} repeats, image cache warm; load average "
+                f"(1 min) before each: {', '.join(f'{x:.2f}' for x in col['load'])}"
+            )
+            print(
+                f"  in-process predict (model's own)   {_stat(col['direct'], 1e3)} ms  "
+                f"({np.median(col['direct']) / n_batches * 1e3:.3f} ms per batch; CPU "
+                f"{np.median(col['direct_cpu']) / n_batches * 1e3:.3f} ms per batch)"
+            )
             print(f"  child's predict timing             {_stat(col['child'], 1e3)} ms")
             print(f"  batch preparation in the child     {_stat(col['slice'], 1e3)} ms  (views of the cache)")
-            print(f"  runner batch phase                 {_stat(col['phase'], 1e3)} ms  "
-                  f"(runner cost {np.median(col['phase'] - col['direct']) / n_batches * 1e3:.3f} ms per batch)")
+            print(
+                f"  runner batch phase                 {_stat(col['phase'], 1e3)} ms  "
+                f"(runner cost {np.median(col['phase'] - col['direct']) / n_batches * 1e3:.3f} ms per batch)"
+            )
             print(f"  runner whole call                  {_stat(col['call'], 1e3)} ms")
             own = col["parent_cpu"] + col["child_cpu"] - col["child_predict_cpu"]
             per = {k: col[k] / n_batches for k in ("parent_cpu", "child_cpu", "child_predict_cpu")}
-            print(f"  CPU per batch, batch phase: runner process {_stat(per['parent_cpu'], 1e3, '.3f')} ms; "
-                  f"model process {_stat(per['child_cpu'], 1e3, '.3f')} ms, of which in predict "
-                  f"{_stat(per['child_predict_cpu'], 1e3, '.3f')} ms")
-            print(f"  runner's own CPU per batch         {_stat(own / n_batches, 1e3, '8.3f')} ms  "
-                  "(runner process + model process outside predict)")
+            print(
+                f"  CPU per batch, batch phase: runner process {_stat(per['parent_cpu'], 1e3, '.3f')} ms; "
+                f"model process {_stat(per['child_cpu'], 1e3, '.3f')} ms, of which in predict "
+                f"{_stat(per['child_predict_cpu'], 1e3, '.3f')} ms"
+            )
+            print(
+                f"  runner's own CPU per batch         {_stat(own / n_batches, 1e3, '8.3f')} ms  "
+                "(runner process + model process outside predict)"
+            )
             if name != "null":
                 wall = (col["phase"] - col["direct"]) / col["direct"]
-                print(f"  overhead, batch phase (wall)       {_stat(wall, 100)} %"
-                      f"  (over the child's own predict time: "
-                      f"{_stat((col['phase'] - col['child']) / col['child'], 100, '.1f')} %)")
+                print(
+                    f"  overhead, batch phase (wall)       {_stat(wall, 100)} %"
+                    f"  (over the child's own predict time: "
+                    f"{_stat((col['phase'] - col['child']) / col['child'], 100, '.1f')} %)"
+                )
                 total_cpu = col["parent_cpu"] + col["child_cpu"]
-                print(f"  overhead, batch phase (CPU)        "
-                      f"{_stat((total_cpu - col['direct_cpu']) / col['direct_cpu'], 100)} %  "
-                      f"(runner's own CPU over the child's predict CPU: "
-                      f"{_stat(own / col['child_predict_cpu'], 100, '.1f')} %)")
+                print(
+                    f"  overhead, batch phase (CPU)        "
+                    f"{_stat((total_cpu - col['direct_cpu']) / col['direct_cpu'], 100)} %  "
+                    f"(runner's own CPU over the child's predict CPU: "
+                    f"{_stat(own / col['child_predict_cpu'], 100, '.1f')} %)"
+                )
                 call = (col["call"] - col["direct"]) / col["direct"]
                 print(f"  overhead, whole call (wall)        {_stat(call, 100)} %")
             print(f"  throughput, batch phase            {_stat(args.samples / col['phase'], 1, '8.0f')} samples/s")

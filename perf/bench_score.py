@@ -65,8 +65,14 @@ def make_data(n: int, folder: Path, *, n_types: int = 400, seed: int = 0) -> tup
     p = np.exp(logits - logits.max(axis=1, keepdims=True))
     p = (p / p.sum(axis=1, keepdims=True)).astype(np.float32)
     ids = np.char.add("s", np.arange(n).astype(str))
-    pd.DataFrame({"sample_id": ids, "split": split, "object_type": np.char.add("obj", obj.astype(str)),
-                  "grasp_type": np.array(vocab.ids)[labels]}).to_csv(truth, index=False)
+    pd.DataFrame(
+        {
+            "sample_id": ids,
+            "split": split,
+            "object_type": np.char.add("obj", obj.astype(str)),
+            "grasp_type": np.array(vocab.ids)[labels],
+        }
+    ).to_csv(truth, index=False)
     frame = pd.DataFrame({"sample_id": ids})
     for j, g in enumerate(vocab.ids):
         frame[g] = p[:, j]
@@ -79,8 +85,9 @@ def baseline_tree(ref: str, folder: Path) -> Path:
     target = folder / f"baseline-{ref}"
     if not (target / "benchmark").is_dir():
         target.mkdir(parents=True, exist_ok=True)
-        archive = subprocess.run(["git", "-C", str(ROOT), "archive", ref, "benchmark"], check=True,
-                                 capture_output=True).stdout
+        archive = subprocess.run(
+            ["git", "-C", str(ROOT), "archive", ref, "benchmark"], check=True, capture_output=True
+        ).stdout
         subprocess.run(["tar", "-x", "-C", str(target)], input=archive, check=True)
     return target
 
@@ -101,8 +108,7 @@ def load_module(tree: Path, name: str):
 def run_score(tree: Path, truth: Path, pred: Path, out: Path) -> tuple[float, float, str]:
     """(wall s, peak RSS MB, stdout tail) of one ``python -m benchmark score`` process."""
     env = dict(os.environ, PYTHONPATH=str(tree))
-    cmd = [sys.executable, "-m", "benchmark", "score", str(pred), "--truth", str(truth), "--out", str(out),
-           "--force"]
+    cmd = [sys.executable, "-m", "benchmark", "score", str(pred), "--truth", str(truth), "--out", str(out), "--force"]
     start = time.perf_counter()
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, cwd=str(out.parent))
     output = proc.stdout.read().decode()
@@ -129,14 +135,16 @@ def bench_scoring(sizes, folder: Path, baseline: Path | None, baseline_sizes, re
                 peaks[name].append(peak)
         same = None
         if len(trees) == 2:
-            same = (folder / f"out-current-{n}" / "scores.json").read_text() == \
-                   (folder / f"out-baseline-{n}" / "scores.json").read_text()
+            same = (folder / f"out-current-{n}" / "scores.json").read_text() == (
+                folder / f"out-baseline-{n}" / "scores.json"
+            ).read_text()
         rows.append((n, times, peaks, same))
         for name in times:
-            print(f"  N = {n:>9,}  {name:<8}  wall {np.median(times[name]):7.2f} s "
-                  f"[{min(times[name]):.2f}-{max(times[name]):.2f}]  peak RSS {max(peaks[name]):7.0f} MB"
-                  + ("" if same is None or name != "baseline" else
-                     f"   scores.json {'identical' if same else 'DIFFERS'}"))
+            print(
+                f"  N = {n:>9,}  {name:<8}  wall {np.median(times[name]):7.2f} s "
+                f"[{min(times[name]):.2f}-{max(times[name]):.2f}]  peak RSS {max(peaks[name]):7.0f} MB"
+                + ("" if same is None or name != "baseline" else f"   scores.json {'identical' if same else 'DIFFERS'}")
+            )
         print(f"      load average {os.getloadavg()[0]:.2f}")
     current = [np.median(t["current"]) for _, t, _, _ in rows]
     for (n, *_), (m, *_), a, b in zip(rows, rows[1:], current, current[1:]):
@@ -186,8 +194,12 @@ def ece_competitors(baseline: Path | None) -> dict:
         def torchmetrics(threads):
             def run(p, y):
                 torch.set_num_threads(threads)
-                return float(multiclass_calibration_error(torch.from_numpy(p), torch.from_numpy(y),
-                                                          num_classes=p.shape[1], n_bins=10, norm="l1"))
+                return float(
+                    multiclass_calibration_error(
+                        torch.from_numpy(p), torch.from_numpy(y), num_classes=p.shape[1], n_bins=10, norm="l1"
+                    )
+                )
+
             return run
 
         out["torchmetrics (1 thread)"] = torchmetrics(1)
@@ -225,16 +237,20 @@ def bench_ece(n: int, repeats: int, baseline: Path | None) -> None:
         print(f"  {np.dtype(dtype).name} input ({probs.nbytes / 1e6:.0f} MB), load average {os.getloadavg()[0]:.2f}")
         for name in impls:
             t = np.median(times[name])
-            print(f"    {name:<26} {t * 1e3:8.1f} ms [{min(times[name]) * 1e3:6.1f}]  "
-                  f"{t / ours:5.2f}x ours   ECE {values[name]:.7f}")
+            print(
+                f"    {name:<26} {t * 1e3:8.1f} ms [{min(times[name]) * 1e3:6.1f}]  "
+                f"{t / ours:5.2f}x ours   ECE {values[name]:.7f}"
+            )
 
 
 # --------------------------------------------------------------------------- 3. bootstrap
 
 
 def bench_bootstrap(n: int, repeats: int, baseline: Path | None) -> None:
-    print(f"\n3. cluster bootstrap, N = {n:,}, 400 object types (strings), 1000 resamples: "
-          "plan + accuracy + ECE intervals")
+    print(
+        f"\n3. cluster bootstrap, N = {n:,}, 400 object types (strings), 1000 resamples: "
+        "plan + accuracy + ECE intervals"
+    )
     rng = np.random.default_rng(1)
     names = np.array([f"obj{i}" for i in range(400)], dtype=object)
     clusters = names[rng.integers(0, 400, n)]
@@ -255,9 +271,11 @@ def bench_bootstrap(n: int, repeats: int, baseline: Path | None) -> None:
             results[name] = (acc.low, acc.high, ece.low, ece.high)
     same = len(set(results.values())) == 1
     for name in impls:
-        print(f"  {name:<20} {np.median(times[name]):6.2f} s [{min(times[name]):.2f}]   "
-              f"accuracy [{results[name][0]:.5f}, {results[name][1]:.5f}]  "
-              f"ECE [{results[name][2]:.5f}, {results[name][3]:.5f}]")
+        print(
+            f"  {name:<20} {np.median(times[name]):6.2f} s [{min(times[name]):.2f}]   "
+            f"accuracy [{results[name][0]:.5f}, {results[name][1]:.5f}]  "
+            f"ECE [{results[name][2]:.5f}, {results[name][3]:.5f}]"
+        )
     if len(impls) > 1:
         print(f"  intervals {'identical' if same else 'DIFFER'} (load average {os.getloadavg()[0]:.2f})")
 
@@ -268,19 +286,29 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=1, help="scoring runs per size and implementation")
     ap.add_argument("--ece-repeats", type=int, default=7)
     ap.add_argument("--baseline", help="git ref whose benchmark package runs side by side (e.g. b28e76c)")
-    ap.add_argument("--baseline-sizes", default="10000,100000",
-                    help="sizes at which the baseline also scores (it took 240 s at 10^6)")
+    ap.add_argument(
+        "--baseline-sizes",
+        default="10000,100000",
+        help="sizes at which the baseline also scores (it took 240 s at 10^6)",
+    )
     ap.add_argument("--data", type=Path, help="folder for the generated inputs (default: a temp dir)")
     ap.add_argument("--only", choices=["score", "ece", "bootstrap"])
     args = ap.parse_args()
     folder = args.data or Path(tempfile.mkdtemp(prefix="spbench-bench-score-"))
     folder.mkdir(parents=True, exist_ok=True)
     baseline = baseline_tree(args.baseline, folder) if args.baseline else None
-    print(f"{os.cpu_count()} CPUs (affinity {len(os.sched_getaffinity(0))}), load average "
-          f"{os.getloadavg()[0]:.2f}; data in {folder}")
+    print(
+        f"{os.cpu_count()} CPUs (affinity {len(os.sched_getaffinity(0))}), load average "
+        f"{os.getloadavg()[0]:.2f}; data in {folder}"
+    )
     if args.only in (None, "score"):
-        bench_scoring([int(s) for s in args.sizes.split(",")], folder, baseline,
-                      {int(s) for s in args.baseline_sizes.split(",") if s}, args.repeats)
+        bench_scoring(
+            [int(s) for s in args.sizes.split(",")],
+            folder,
+            baseline,
+            {int(s) for s in args.baseline_sizes.split(",") if s},
+            args.repeats,
+        )
     if args.only in (None, "ece"):
         bench_ece(1_000_000, args.ece_repeats, baseline)
     if args.only in (None, "bootstrap"):

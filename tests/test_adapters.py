@@ -60,8 +60,16 @@ def toy_manifest(tmp_path, n=12):
     rows = []
     for i in range(n):
         obj = objects[i % 4]
-        rows.append({"image_path": f"img/{obj}/{i:03d}.png", "object_type": obj, "grasp_type": grasps[obj],
-                     "gaze_x": (i + 0.5) / n, "gaze_y": 1 - (i + 0.5) / n, "subject": f"p{i % 3}"})
+        rows.append(
+            {
+                "image_path": f"img/{obj}/{i:03d}.png",
+                "object_type": obj,
+                "grasp_type": grasps[obj],
+                "gaze_x": (i + 0.5) / n,
+                "gaze_y": 1 - (i + 0.5) / n,
+                "subject": f"p{i % 3}",
+            }
+        )
     frame = pd.DataFrame(rows)
     write_images(tmp_path, frame["image_path"])
     (tmp_path / "map.yaml").write_text(MAPPING_YAML)
@@ -74,8 +82,14 @@ def toy_manifest(tmp_path, n=12):
 @pytest.mark.parametrize("fmt", ["csv", "parquet", "folder"])
 def test_manifest_round_trip(tmp_path, fmt):
     frame = toy_manifest(tmp_path)
-    frame.loc[len(frame)] = {"image_path": "img/x.png", "object_type": "hand", "grasp_type": "rest",
-                             "gaze_x": 0.5, "gaze_y": 0.5, "subject": "p0"}  # dropped; image need not exist
+    frame.loc[len(frame)] = {
+        "image_path": "img/x.png",
+        "object_type": "hand",
+        "grasp_type": "rest",
+        "gaze_x": 0.5,
+        "gaze_y": 0.5,
+        "subject": "p0",
+    }  # dropped; image need not exist
     if fmt == "csv":
         target = tmp_path / "m.csv"
         frame.to_csv(target, index=False)
@@ -89,8 +103,16 @@ def test_manifest_round_trip(tmp_path, fmt):
     assert out.attrs["n_dropped"] == 1 and len(out) == 12
     expected = {"ball": "power_sphere", "bottle": "large_diameter", "pen": "writing_tripod", "card": "lateral_pinch"}
     assert (out["grasp_type"] == out["object_type"].map(expected)).all()
-    assert list(out.columns[:8]) == ["sample_id", "image", "image_path", "object_type", "grasp_type",
-                                     "source_grasp", "gaze_x", "gaze_y"]
+    assert list(out.columns[:8]) == [
+        "sample_id",
+        "image",
+        "image_path",
+        "object_type",
+        "grasp_type",
+        "source_grasp",
+        "gaze_x",
+        "gaze_y",
+    ]
     assert out["sample_id"].tolist() == [p[:-4] for p in frame["image_path"][:12]]
     np.testing.assert_allclose(out["gaze_x"], frame["gaze_x"][:12])
     assert out["subject"].tolist() == frame["subject"][:12].tolist()  # pass-through column
@@ -122,8 +144,20 @@ def test_manifest_bad_input_one_error_listing_rows(tmp_path, adapt_cli, capsys):
     assert "('pen': other, pen) in rows 3, 7, 11, 15, 19 (5 in total)" in text
     assert "more than one grasp" not in text
     out = tmp_path / "normalised.parquet"
-    assert adapt_cli(["adapt", "manifest-check", str(tmp_path / "m.csv"), "--mapping",
-                      str(tmp_path / "map.yaml"), "--out", str(out)]) == 2
+    assert (
+        adapt_cli(
+            [
+                "adapt",
+                "manifest-check",
+                str(tmp_path / "m.csv"),
+                "--mapping",
+                str(tmp_path / "map.yaml"),
+                "--out",
+                str(out),
+            ]
+        )
+        == 2
+    )
     assert capsys.readouterr().err.count("error:") == 4
     assert not out.exists() and not list(tmp_path.glob(".normalised*"))
 
@@ -162,12 +196,36 @@ def test_manifest_messages_show_plain_values(tmp_path):
 def test_manifest_check_cli_writes_table(tmp_path, adapt_cli, capsys):
     toy_manifest(tmp_path).to_csv(tmp_path / "m.csv", index=False)
     out = tmp_path / "n.parquet"
-    assert adapt_cli(["adapt", "manifest-check", str(tmp_path / "m.csv"), "--mapping",
-                      str(tmp_path / "map.yaml"), "--out", str(out)]) == 0
+    assert (
+        adapt_cli(
+            [
+                "adapt",
+                "manifest-check",
+                str(tmp_path / "m.csv"),
+                "--mapping",
+                str(tmp_path / "map.yaml"),
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     assert "12 samples, 4 object types" in capsys.readouterr().out
     assert pd.read_parquet(out)["grasp_type"].nunique() == 4
-    assert adapt_cli(["adapt", "manifest-check", str(tmp_path / "m.csv"), "--mapping",
-                      str(tmp_path / "map.yaml"), "--out", str(out)]) == 2
+    assert (
+        adapt_cli(
+            [
+                "adapt",
+                "manifest-check",
+                str(tmp_path / "m.csv"),
+                "--mapping",
+                str(tmp_path / "map.yaml"),
+                "--out",
+                str(out),
+            ]
+        )
+        == 2
+    )
 
 
 def test_identity_mapping_and_other_problems(tmp_path):
@@ -196,12 +254,14 @@ def test_manifest_per_sample_labels_and_units(tmp_path, adapt_cli, capsys):
     frame["group"] = frame["object_type"].map({"ball": "round", "bottle": "round", "pen": "flat", "card": "flat"})
     frame.to_csv(tmp_path / "m.csv", index=False)
     out = load_manifest(tmp_path / "m.csv", mapping=tmp_path / "map.yaml")
-    assert out.loc[out["object_type"] == "ball", "grasp_type"].tolist() == ["lateral_pinch", "lateral_pinch",
-                                                                           "power_sphere"]
+    assert out.loc[out["object_type"] == "ball", "grasp_type"].tolist() == [
+        "lateral_pinch",
+        "lateral_pinch",
+        "power_sphere",
+    ]
     assert out["group"].tolist() == frame["group"].tolist() and out["object_id"].tolist() == frame["object_id"].tolist()
     assert out.attrs["focus"] == "gaze" and "focus" not in out.columns
-    assert adapt_cli(["adapt", "manifest-check", str(tmp_path / "m.csv"), "--mapping",
-                      str(tmp_path / "map.yaml")]) == 0
+    assert adapt_cli(["adapt", "manifest-check", str(tmp_path / "m.csv"), "--mapping", str(tmp_path / "map.yaml")]) == 0
     text = capsys.readouterr().out
     # ball: lateral_pinch ×2, power_sphere ×1 → its one power_sphere photo is off the majority: 1 of 12
     assert "label noise: 1 of 12 samples (8.3 %) differ from their object type's majority grasp" in text
@@ -225,7 +285,8 @@ def test_mapping_vocabulary_is_the_run_vocabulary(tmp_path):
     frame.to_csv(tmp_path / "m.csv", index=False)
     (tmp_path / "vocab").mkdir()
     (tmp_path / "vocab" / "two.yaml").write_text(
-        "name: two\ngrasp_types:\n  - {id: palmar_pinch, feix: 9}\n  - {id: lateral, feix: 16}\n")
+        "name: two\ngrasp_types:\n  - {id: palmar_pinch, feix: 9}\n  - {id: lateral, feix: 16}\n"
+    )
     (tmp_path / "g.yaml").write_text("vocabulary: vocab/two.yaml\ngrasp_names:\n  Palmar Pinch: 9\n  Side: 16\n")
     out = load_manifest(tmp_path / "m.csv", mapping=tmp_path / "g.yaml")  # relative to the mapping file
     assert out.attrs["vocabulary"] == "two" and set(out["grasp_type"]) == {"palmar_pinch", "lateral"}
@@ -281,12 +342,17 @@ def write_mds1(root, *, with_unmapped=False, video=False):
             grasp = np.where(grasp == 6, 7, grasp)  # code 7 = prismatic pinch (Feix 9): not in v1
         gaze = np.column_stack([0.1 + 0.8 * ts / DURATION, 0.9 - 0.8 * ts / DURATION])
         invalid = ((ts > 1.0) & (ts < 1.25)).astype(np.uint8)  # a blink inside grasp block 2
-        savemat(root / f"{subject}.mat", {
-            "ts": ts.reshape(-1, 1), "grasp": grasp.reshape(-1, 1).astype(np.int16),
-            "object": np.array([object_for(c) for c in grasp]).reshape(-1, 1).astype(np.int16),
-            "gazepoint": gaze, "gazepoint_invalid": invalid.reshape(-1, 1),
-            "emg": np.zeros((len(ts), 2)),
-        })
+        savemat(
+            root / f"{subject}.mat",
+            {
+                "ts": ts.reshape(-1, 1),
+                "grasp": grasp.reshape(-1, 1).astype(np.int16),
+                "object": np.array([object_for(c) for c in grasp]).reshape(-1, 1).astype(np.int16),
+                "gazepoint": gaze,
+                "gazepoint_invalid": invalid.reshape(-1, 1),
+                "emg": np.zeros((len(ts), 2)),
+            },
+        )
         n = int(DURATION * FPS)
         if video:
             import imageio.v3 as iio
@@ -319,8 +385,16 @@ def test_mds1_convert_round_trip(tmp_path):
     root = tmp_path / "mds1"
     write_mds1(root)
     (tmp_path / "labels.yaml").write_text(LABELS_YAML)
-    manifest = convert_mds1(root, tmp_path / "out", n_frames=60, seed=3, labels=tmp_path / "labels.yaml",
-                            fps=FPS, progress=False, image_format="png")  # lossless: pixels identify frames
+    manifest = convert_mds1(
+        root,
+        tmp_path / "out",
+        n_frames=60,
+        seed=3,
+        labels=tmp_path / "labels.yaml",
+        fps=FPS,
+        progress=False,
+        image_format="png",
+    )  # lossless: pixels identify frames
     table = load_manifest(manifest)
     report = json.loads((tmp_path / "out" / "conversion.json").read_text())
     assert report["labels_confirmed"] is True and report["n_samples"] == len(table) == 60
@@ -329,8 +403,14 @@ def test_mds1_convert_round_trip(tmp_path):
     t = np.arange(n) / FPS
     expected_candidates = sum(int(((grasp_at(t, s) != 0) & ~((t > 1.0) & (t < 1.25))).sum()) for s in (0, 1))
     assert report["candidates"] == expected_candidates
-    codes_to_grasp = {1: "medium_wrap", 2: "lateral_pinch", 4: "tripod", 5: "power_sphere",
-                      6: "precision_disk", 8: "index_finger_extension"}
+    codes_to_grasp = {
+        1: "medium_wrap",
+        2: "lateral_pinch",
+        4: "tripod",
+        5: "power_sphere",
+        6: "precision_disk",
+        8: "index_finger_extension",
+    }
     names = {1: "ball", 2: "cube", 3: "bottle", 4: "key", 5: "knife", 6: "lid"}
     for row in table.itertuples():
         s = 0 if row.subject == "S010" else 1
@@ -345,11 +425,13 @@ def test_mds1_convert_round_trip(tmp_path):
         assert tuple(pixel) == (row.frame, 7, 9)  # the right frame was extracted
     assert table["sample_id"].is_unique
     # determinism: same seed, same frames; different seed, different frames
-    again = convert_mds1(root, tmp_path / "out2", n_frames=60, seed=3, labels=tmp_path / "labels.yaml",
-                         fps=FPS, progress=False)
+    again = convert_mds1(
+        root, tmp_path / "out2", n_frames=60, seed=3, labels=tmp_path / "labels.yaml", fps=FPS, progress=False
+    )
     assert pd.read_csv(again).drop(columns="image_path").equals(pd.read_csv(manifest).drop(columns="image_path"))
-    other = convert_mds1(root, tmp_path / "out3", n_frames=60, seed=4, labels=tmp_path / "labels.yaml",
-                         fps=FPS, progress=False)
+    other = convert_mds1(
+        root, tmp_path / "out3", n_frames=60, seed=4, labels=tmp_path / "labels.yaml", fps=FPS, progress=False
+    )
     assert set(pd.read_csv(other)["sample_id"]) != set(pd.read_csv(manifest)["sample_id"])
     with pytest.raises(OutputExistsError):
         convert_mds1(root, tmp_path / "out", n_frames=5, labels=tmp_path / "labels.yaml", progress=False)
@@ -360,8 +442,19 @@ def test_mds1_unmapped_codes_and_nothing_half_written(tmp_path, adapt_cli, capsy
     write_mds1(root, with_unmapped=True)
     (tmp_path / "labels.yaml").write_text(LABELS_YAML)
     out = tmp_path / "out"
-    args = ["adapt", "mds1-convert", str(root), "--out", str(out), "--labels", str(tmp_path / "labels.yaml"),
-            "--n-frames", "500", "--fps", "25"]
+    args = [
+        "adapt",
+        "mds1-convert",
+        str(root),
+        "--out",
+        str(out),
+        "--labels",
+        str(tmp_path / "labels.yaml"),
+        "--n-frames",
+        "500",
+        "--fps",
+        "25",
+    ]
     assert adapt_cli(args) == 2
     assert "7 (prismatic pinch)" in capsys.readouterr().err
     assert not out.exists() and not [p for p in tmp_path.iterdir() if p.name.startswith(".out")]
@@ -393,8 +486,16 @@ def test_mds1_pure_parts_and_bad_files(tmp_path):
     savemat(tmp_path / "bad.mat", {"ts": np.arange(5.0).reshape(-1, 1), "grasp": np.zeros((4, 1))})
     with pytest.raises(InvalidMds1Error, match="missing field"):
         read_subject(tmp_path / "bad.mat")
-    savemat(tmp_path / "bad2.mat", {"ts": np.arange(5.0), "grasp": np.zeros(4), "object": np.zeros(5),
-                                    "gazepoint": np.zeros((5, 3)), "gazepoint_invalid": np.zeros(5)})
+    savemat(
+        tmp_path / "bad2.mat",
+        {
+            "ts": np.arange(5.0),
+            "grasp": np.zeros(4),
+            "object": np.zeros(5),
+            "gazepoint": np.zeros((5, 3)),
+            "gazepoint_invalid": np.zeros(5),
+        },
+    )
     with pytest.raises(InvalidMds1Error) as err:
         read_subject(tmp_path / "bad2.mat")
     assert "grasp has 4 rows" in str(err.value) and "shape (5, 3)" in str(err.value)
@@ -410,8 +511,9 @@ def test_mds1_video_route(tmp_path):
     root = tmp_path / "v"
     write_mds1(root, video=True)
     (tmp_path / "labels.yaml").write_text(LABELS_YAML)
-    manifest = convert_mds1(root, tmp_path / "out", n_frames=20, labels=tmp_path / "labels.yaml",
-                            progress=False, drop_unmapped=True)
+    manifest = convert_mds1(
+        root, tmp_path / "out", n_frames=20, labels=tmp_path / "labels.yaml", progress=False, drop_unmapped=True
+    )
     table = load_manifest(manifest)
     for row in table.itertuples():  # lossy codec: red channel ≈ 2 × frame number
         assert abs(int(np.asarray(Image.open(row.image))[8, 8, 0]) - 2 * row.frame) <= 6
@@ -426,8 +528,13 @@ def test_mix_primary_rule_round_trip(tmp_path, adapt_cli, capsys):
     rows_b = [("cup", "lateral_tripod"), ("ball", "precision_sphere"), ("key", "lateral_pinch")]
     for folder, rows in ((a_dir, rows_a), (b_dir, rows_b)):
         folder.mkdir()
-        frame = pd.DataFrame([{"image_path": f"i/{o}{k}.png", "object_type": o, "grasp_type": g,
-                               "gaze_x": 0.5, "gaze_y": 0.5} for o, g in rows for k in range(3)])
+        frame = pd.DataFrame(
+            [
+                {"image_path": f"i/{o}{k}.png", "object_type": o, "grasp_type": g, "gaze_x": 0.5, "gaze_y": 0.5}
+                for o, g in rows
+                for k in range(3)
+            ]
+        )
         write_images(folder, frame["image_path"])
         frame.to_csv(folder / "manifest.csv", index=False)
     (tmp_path / "aliases.yaml").write_text("cup: mug\n")
@@ -435,7 +542,9 @@ def test_mix_primary_rule_round_trip(tmp_path, adapt_cli, capsys):
     b = load_manifest(b_dir / "manifest.csv")
     mixed, report = mix_samples(a, b, aliases={"cup": "mug"}, names=("handsv2", "mds1"))
     assert {r["object_type"]: (r["from"], r["to"]) for r in report["relabelled"]} == {
-        "ball": ("precision_sphere", "power_sphere"), "mug": ("lateral_tripod", "medium_wrap")}
+        "ball": ("precision_sphere", "power_sphere"),
+        "mug": ("lateral_tripod", "medium_wrap"),
+    }
     assert report["common"] == ["ball", "mug"] and report["object_types"]["total"] == 4
     b_rows = mixed[mixed["source"] == "mds1"]
     assert (b_rows.loc[b_rows["object_type"] == "key", "grasp_type"] == "lateral_pinch").all()
@@ -443,8 +552,21 @@ def test_mix_primary_rule_round_trip(tmp_path, adapt_cli, capsys):
     with pytest.raises(InvalidManifestError, match="2 common object type"):
         mix_samples(a, b, rule="strict", aliases={"cup": "mug"})
     out = tmp_path / "mixed" / "mix.csv"
-    assert adapt_cli(["adapt", "mix", str(a_dir / "manifest.csv"), str(b_dir / "manifest.csv"), "--out",
-                      str(out), "--aliases", str(tmp_path / "aliases.yaml")]) == 0
+    assert (
+        adapt_cli(
+            [
+                "adapt",
+                "mix",
+                str(a_dir / "manifest.csv"),
+                str(b_dir / "manifest.csv"),
+                "--out",
+                str(out),
+                "--aliases",
+                str(tmp_path / "aliases.yaml"),
+            ]
+        )
+        == 0
+    )
     assert "2 relabelled" in capsys.readouterr().out
     loaded = load_manifest(out)
     assert len(loaded) == 18 and loaded["sample_id"].str.startswith(("handsv2:", "mds1:")).all()

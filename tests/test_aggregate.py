@@ -31,9 +31,28 @@ def seed_scores(tmp_path_factory):
         path = base / f"p{seed}.csv"
         frame.to_csv(path, index=False)
         out = base / f"s{seed}"
-        assert main(["score", str(path), "--dataset", "graspsynth-v1", "--split", f"seed{seed}", "--size",
-                     "tiny", "--out", str(out), "--bootstrap", "10", "--no-figures", "--calibrators",
-                     "temperature"]) == 0
+        assert (
+            main(
+                [
+                    "score",
+                    str(path),
+                    "--dataset",
+                    "graspsynth-v1",
+                    "--split",
+                    f"seed{seed}",
+                    "--size",
+                    "tiny",
+                    "--out",
+                    str(out),
+                    "--bootstrap",
+                    "10",
+                    "--no-figures",
+                    "--calibrators",
+                    "temperature",
+                ]
+            )
+            == 0
+        )
         outs.append(out)
     return outs
 

@@ -33,10 +33,12 @@ def inputs(tmp_path_factory):
     ids = data.truth["sample_id"].to_numpy()
     truth = folder / "truth.csv"
     data.truth.to_csv(truth, index=False)
-    edge = write_predictions(folder / "edge.parquet", validate_output(
-        data.edge_probs, ids, n_classes=V1.n_classes, features=data.edge_features), V1)
-    cloud = write_predictions(folder / "cloud.csv", validate_output(data.cloud_probs, ids, n_classes=V1.n_classes),
-                              V1)
+    edge = write_predictions(
+        folder / "edge.parquet",
+        validate_output(data.edge_probs, ids, n_classes=V1.n_classes, features=data.edge_features),
+        V1,
+    )
+    cloud = write_predictions(folder / "cloud.csv", validate_output(data.cloud_probs, ids, n_classes=V1.n_classes), V1)
     profile = folder / "profile.yaml"
     profile.write_text(PROFILE)
     return {"truth": truth, "edge": edge, "cloud": cloud, "profile": profile, "folder": folder}
@@ -63,26 +65,54 @@ def test_exports_are_the_documented_api():
 
 
 def test_import_benchmark_stays_light():
-    code = "import sys, benchmark; print(sorted(m for m in ('pandas', 'matplotlib', 'torch', 'benchmark.api') " \
-           "if m in sys.modules))"
+    code = (
+        "import sys, benchmark; print(sorted(m for m in ('pandas', 'matplotlib', 'torch', 'benchmark.api') "
+        "if m in sys.modules))"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"
 
 
 def test_score_files_without_out_writes_nothing_and_matches_the_command(inputs, tmp_path):
     before = sorted(p.name for p in inputs["folder"].iterdir())
-    result = sp.score_files(inputs["edge"], truth=inputs["truth"], config=CONFIG, cloud=inputs["cloud"],
-                            latency=inputs["profile"], hgn=sp.HgnConfig(n_resamples=25))
+    result = sp.score_files(
+        inputs["edge"],
+        truth=inputs["truth"],
+        config=CONFIG,
+        cloud=inputs["cloud"],
+        latency=inputs["profile"],
+        hgn=sp.HgnConfig(n_resamples=25),
+    )
     assert sorted(p.name for p in inputs["folder"].iterdir()) == before  # nothing written beside the inputs
     assert result.out is None and result.hgn is not None and result.hgn.files == ()
     out = tmp_path / "cli"
-    assert main(["score", str(inputs["edge"]), "--truth", str(inputs["truth"]), "--calibrators", "temperature",
-                 "--bootstrap", "25", "--cloud", str(inputs["cloud"]), "--latency", str(inputs["profile"]),
-                 "--out", str(out), "--no-figures"]) == 0
+    assert (
+        main(
+            [
+                "score",
+                str(inputs["edge"]),
+                "--truth",
+                str(inputs["truth"]),
+                "--calibrators",
+                "temperature",
+                "--bootstrap",
+                "25",
+                "--cloud",
+                str(inputs["cloud"]),
+                "--latency",
+                str(inputs["profile"]),
+                "--out",
+                str(out),
+                "--no-figures",
+            ]
+        )
+        == 0
+    )
     written = json.loads((out / "scores.json").read_text())
     assert _without_files(result.summary) == _without_files(written)
     assert written["semantic_projection_accuracy"]["estimate"] == pytest.approx(
-        float((result.probs["raw"].argmax(1) == result.truth.labels)[result.truth.split == "test"].mean()))
+        float((result.probs["raw"].argmax(1) == result.truth.labels)[result.truth.split == "test"].mean())
+    )
 
 
 def test_score_files_with_out_writes_the_outputs(inputs, tmp_path):
@@ -100,8 +130,9 @@ def test_score_files_with_out_writes_the_outputs(inputs, tmp_path):
 
 def test_analyse_hgn_is_the_analysis_score_files_runs(inputs, tmp_path):
     hgn = sp.HgnConfig(n_resamples=25, deadline_ms=120.0, penalties=(0, 1, 4, 5, 6))
-    joint = sp.score_files(inputs["edge"], truth=inputs["truth"], config=CONFIG, cloud=inputs["cloud"],
-                           latency=inputs["profile"], hgn=hgn)
+    joint = sp.score_files(
+        inputs["edge"], truth=inputs["truth"], config=CONFIG, cloud=inputs["cloud"], latency=inputs["profile"], hgn=hgn
+    )
     edge = sp.score_files(inputs["edge"], truth=inputs["truth"], config=CONFIG)
     alone = sp.analyse_hgn(edge, inputs["cloud"], inputs["profile"], hgn)
     assert _without_files(alone.summary) == _without_files(joint.hgn.summary)

@@ -35,7 +35,7 @@ def _scene(rng, colour, size=32, gaze=None):
     gx, gy = gaze if gaze is not None else rng.uniform(0.3, 0.7, size=2)
     cx, cy = int(gx * size), int(gy * size)
     half = max(2, size // 8)
-    img[max(0, cy - half):cy + half, max(0, cx - half):cx + half] = colour
+    img[max(0, cy - half) : cy + half, max(0, cx - half) : cx + half] = colour
     return img, (float(gx), float(gy))
 
 
@@ -55,17 +55,23 @@ def _samples(tmp_path, rng, n_per_class, *, tag, size=32, classes=(0, 1, 2, 3), 
             paths.append(str(path))
             focus.append(gaze)
             labels.append(c)
-    return LabelledSamples(sample_ids=tuple(ids), image_paths=tuple(paths),
-                           focus=np.asarray(focus, np.float32), labels=np.asarray(labels, np.int64),
-                           grasp_types=tuple(f"g{c}" for c in labels),
-                           object_types=tuple(f"o{c}" for c in labels), input_resolution=resolution)
+    return LabelledSamples(
+        sample_ids=tuple(ids),
+        image_paths=tuple(paths),
+        focus=np.asarray(focus, np.float32),
+        labels=np.asarray(labels, np.int64),
+        grasp_types=tuple(f"g{c}" for c in labels),
+        object_types=tuple(f"o{c}" for c in labels),
+        input_resolution=resolution,
+    )
 
 
 def _batch(samples: LabelledSamples, resolution=None) -> Batch:
     from benchmark.runner import load_images
 
-    return Batch(images=load_images(samples.image_paths, resolution), focus=samples.focus,
-                 sample_ids=samples.sample_ids)
+    return Batch(
+        images=load_images(samples.image_paths, resolution), focus=samples.focus, sample_ids=samples.sample_ids
+    )
 
 
 def _assert_valid_probs(probs, n):
@@ -128,8 +134,9 @@ def test_uniform_is_exactly_chance():
 
     model = UniformModel()
     check_model(model)
-    batch = Batch(images=np.zeros((5, 16, 16, 3), np.uint8), focus=np.full((5, 2), 0.5, np.float32),
-                  sample_ids=tuple("abcde"))
+    batch = Batch(
+        images=np.zeros((5, 16, 16, 3), np.uint8), focus=np.full((5, 2), 0.5, np.float32), sample_ids=tuple("abcde")
+    )
     probs = np.asarray(model.predict(batch).probs)
     _assert_valid_probs(probs, 5)
     assert (probs == np.float32(1 / K)).all()
@@ -156,7 +163,7 @@ def test_focus_histograms_match_a_plain_loop(rng):
     got = focus_histograms(images, focus, bins=8, share=0.4)
     for i in range(6):
         top, left, side = focus_window((20, 24), focus[i], 0.4)
-        win = images[i, max(0, top):top + side, max(0, left):left + side]
+        win = images[i, max(0, top) : top + side, max(0, left) : left + side]
         expected = np.concatenate([np.histogram(win[..., c], bins=8, range=(0, 256))[0] for c in range(3)])
         np.testing.assert_allclose(got[i], expected / (win.shape[0] * win.shape[1]))
         np.testing.assert_allclose(got[i].reshape(3, 8).sum(axis=1), 1.0)
@@ -297,8 +304,7 @@ def test_probe_fits_predicts_features_and_is_deterministic(random_weights, tmp_p
     for other in outs[1:]:
         np.testing.assert_allclose(np.asarray(other.probs), probs, atol=1e-6)
     # the embedding is exactly what the backbone computes for a batch of one, too
-    single = model.predict(Batch(images=_batch(test).images[:1], focus=test.focus[:1],
-                                 sample_ids=test.sample_ids[:1]))
+    single = model.predict(Batch(images=_batch(test).images[:1], focus=test.focus[:1], sample_ids=test.sample_ids[:1]))
     np.testing.assert_allclose(np.asarray(single.features)[0], np.asarray(outs[2].features)[0], atol=1e-4)
 
 
@@ -333,9 +339,19 @@ def _fake_corpus(tmp_path, rng, *, grasp_column=False):
             rel = f"images/{fam}-{i}.png"
             Image.fromarray(img).save(folder / rel)
             size = 2.0 + 3.0 * f
-            rows.append({"sample_id": f"aux-{fam}-{i}", "image": rel, "gaze_x": gx, "gaze_y": gy,
-                         "shape_family": fam, "has_handle": f == 3, "size_max_cm": size * 2,
-                         "size_mid_cm": size, "size_min_cm": size / 2})
+            rows.append(
+                {
+                    "sample_id": f"aux-{fam}-{i}",
+                    "image": rel,
+                    "gaze_x": gx,
+                    "gaze_y": gy,
+                    "shape_family": fam,
+                    "has_handle": f == 3,
+                    "size_max_cm": size * 2,
+                    "size_mid_cm": size,
+                    "size_min_cm": size / 2,
+                }
+            )
     frame = pd.DataFrame(rows)
     if grasp_column:
         frame["grasp_type"] = "tripod"
@@ -409,16 +425,30 @@ def test_colour_histogram_evaluates_on_graspsynth_tiny(tmp_path):
     from benchmark.cli import main
 
     out = tmp_path / "run"
-    code = main(["evaluate", "colour-histogram", "--dataset", "graspsynth-v1", "--split", "seed0", "--size",
-                 "tiny", "--out", str(out), "--quiet", "--latency-samples", "5"])
+    code = main(
+        [
+            "evaluate",
+            "colour-histogram",
+            "--dataset",
+            "graspsynth-v1",
+            "--split",
+            "seed0",
+            "--size",
+            "tiny",
+            "--out",
+            str(out),
+            "--quiet",
+            "--latency-samples",
+            "5",
+        ]
+    )
     assert code == 0
     scores = json.loads((out / "scores" / "scores.json").read_text())
     assert 0.0 <= scores["conventional_accuracy"]["estimate"] <= 1.0
     assert scores["split"]["split"] == "seed0"
 
 
-def test_attribute_bottleneck_renders_a_tiny_real_corpus_into_the_cache(random_weights, tmp_path, rng,
-                                                                         monkeypatch):
+def test_attribute_bottleneck_renders_a_tiny_real_corpus_into_the_cache(random_weights, tmp_path, rng, monkeypatch):
     pytest.importorskip("torch")
     pytest.importorskip("timm")
     pytest.importorskip("pybullet")
@@ -494,10 +524,38 @@ def test_attribute_bottleneck_renders_its_corpus_inside_the_runner(tmp_path, mon
 
     monkeypatch.setenv("SPBENCH_CACHE", str(tmp_path / "cache"))
     out = tmp_path / "run"
-    opts = ["-o", "weights=random", "-o", "image_size=32", "-o", "corpus_types=9", "-o", "corpus_per_type=1",
-            "-o", "corpus_resolution=32", "-o", "include_benchmark_types=false"]
-    code = main(["evaluate", "attribute-bottleneck", "--dataset", "graspsynth-v1", "--split", "seed0", "--size",
-                 "tiny", "--out", str(out), "--quiet", "--latency-samples", "3", *opts])
+    opts = [
+        "-o",
+        "weights=random",
+        "-o",
+        "image_size=32",
+        "-o",
+        "corpus_types=9",
+        "-o",
+        "corpus_per_type=1",
+        "-o",
+        "corpus_resolution=32",
+        "-o",
+        "include_benchmark_types=false",
+    ]
+    code = main(
+        [
+            "evaluate",
+            "attribute-bottleneck",
+            "--dataset",
+            "graspsynth-v1",
+            "--split",
+            "seed0",
+            "--size",
+            "tiny",
+            "--out",
+            str(out),
+            "--quiet",
+            "--latency-samples",
+            "3",
+            *opts,
+        ]
+    )
     assert code == 0
     assert list((tmp_path / "cache" / "attributes").glob("*-n9-p1-r32-s0-b0/metadata.parquet"))
     assert json.loads((out / "run.json").read_text())["fit_time_s"] > 0

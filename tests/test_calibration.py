@@ -66,8 +66,11 @@ def make_density_set(rng, n, k=5, d=8, frac_sparse=0.3):
 
 
 def test_registry_and_feature_flags():
-    assert CALIBRATORS == {"temperature": TemperatureScaling, "dirichlet": DirichletCalibration,
-                           "density_aware": DensityAwareCalibration}
+    assert CALIBRATORS == {
+        "temperature": TemperatureScaling,
+        "dirichlet": DirichletCalibration,
+        "density_aware": DensityAwareCalibration,
+    }
     assert [c.needs_features for c in CALIBRATORS.values()] == [False, False, True]
     for name, cls in CALIBRATORS.items():
         assert cls.name == name
@@ -192,8 +195,9 @@ def test_dc_gradient_matches_finite_differences():
     problem = cal._DirichletProblem(np.log(probs), labels, 4)
     penalty = problem._penalty(0.3, 0.2)
     theta = problem.theta_identity + 0.1 * rng.normal(size=problem.theta_identity.size)
-    err = check_grad(lambda t: problem.objective(t, penalty)[0], lambda t: problem.objective(t, penalty)[1],
-                     theta, epsilon=1e-6)
+    err = check_grad(
+        lambda t: problem.objective(t, penalty)[0], lambda t: problem.objective(t, penalty)[1], theta, epsilon=1e-6
+    )
     assert err < 1e-5
 
 
@@ -293,8 +297,12 @@ def test_dac_gradient_matches_finite_differences():
     logp = np.log(probs)
     scores = rng.random((100, 2))
     theta = np.array([1.3, 0.4, 0.7])
-    err = check_grad(lambda t: cal._dac_objective(t, logp, labels, scores, 1e-2)[0],
-                     lambda t: cal._dac_objective(t, logp, labels, scores, 1e-2)[1], theta, epsilon=1e-7)
+    err = check_grad(
+        lambda t: cal._dac_objective(t, logp, labels, scores, 1e-2)[0],
+        lambda t: cal._dac_objective(t, logp, labels, scores, 1e-2)[1],
+        theta,
+        epsilon=1e-7,
+    )
     assert err < 1e-5
 
 
@@ -318,8 +326,9 @@ def test_dac_base_options():
         DensityAwareCalibration(base=DensityAwareCalibration())
     rng = np.random.default_rng(13)
     probs, labels, feats, _ = make_density_set(rng, 300)
-    dac = DensityAwareCalibration(base=DirichletCalibration(lambdas=(1e3,), mus=(1.0,)),
-                                  n_neighbors=10).fit(probs, labels, feats)
+    dac = DensityAwareCalibration(base=DirichletCalibration(lambdas=(1e3,), mus=(1.0,)), n_neighbors=10).fit(
+        probs, labels, feats
+    )
     assert isinstance(dac.base_, DirichletCalibration) and dac.base_ is not dac.base
     assert not dac.base.is_fitted  # the prototype stays unfitted
     assert np.allclose(dac.transform(probs, feats).sum(axis=1), 1.0)
@@ -332,10 +341,13 @@ def _fitted_all():
     rng = np.random.default_rng(21)
     probs, labels, feats, _ = make_density_set(rng, 300)
     labels = np.where(labels == 4, 0, labels)  # class 4 absent: exercise that state too
-    cals = [TemperatureScaling(), DirichletCalibration(lambdas=(1.0, 1e3), mus=(1.0,), n_folds=3),
-            DensityAwareCalibration(n_neighbors=10),
-            DensityAwareCalibration(base="dirichlet", n_neighbors=10, use_logits=False),
-            DensityAwareCalibration(base=None, n_neighbors=10)]
+    cals = [
+        TemperatureScaling(),
+        DirichletCalibration(lambdas=(1.0, 1e3), mus=(1.0,), n_folds=3),
+        DensityAwareCalibration(n_neighbors=10),
+        DensityAwareCalibration(base="dirichlet", n_neighbors=10, use_logits=False),
+        DensityAwareCalibration(base=None, n_neighbors=10),
+    ]
     return [c.fit(probs, labels, feats if c.needs_features else None) for c in cals]
 
 
@@ -379,8 +391,9 @@ def test_load_errors_name_the_file(tmp_path):
     with pytest.raises(InvalidInputError, match="unknown calibrator 'isotonic'"):
         load_calibrator(other)
     broken = tmp_path / "broken.json"
-    broken.write_text(json.dumps({"calibrator": "temperature", "params": {}, "state": {"temperature": -1,
-                                                                                       "n_classes": 3}}))
+    broken.write_text(
+        json.dumps({"calibrator": "temperature", "params": {}, "state": {"temperature": -1, "n_classes": 3}})
+    )
     with pytest.raises(InvalidInputError, match="broken.json: malformed temperature"):
         load_calibrator(broken)
     with pytest.raises(InvalidInputError, match="expected DirichletCalibration"):
@@ -397,16 +410,19 @@ def test_load_errors_name_the_file(tmp_path):
 GOOD = np.array([[0.5, 0.5, 0.0], [0.2, 0.3, 0.5]])
 
 
-@pytest.mark.parametrize("probs, match", [
-    (np.array([[0.5, np.nan, 0.5], [0.2, 0.3, 0.5]]), "NaN or Inf"),
-    (np.array([[0.5, np.inf, 0.5], [0.2, 0.3, 0.5]]), "NaN or Inf"),
-    (np.array([[1.2, -0.2, 0.0], [0.2, 0.3, 0.5]]), "negative"),
-    (np.array([[0.5, 0.5, 0.1], [0.2, 0.3, 0.5]]), r"do not sum to 1.*row 0 sums to 1\.1"),
-    (np.array([0.2, 0.3, 0.5]), "2-D"),
-    (np.ones((2, 1)), "at least 2 classes"),
-    (np.zeros((0, 3)), "at least one sample"),
-    (np.array([["a", "b"]]), "numeric"),
-])
+@pytest.mark.parametrize(
+    "probs, match",
+    [
+        (np.array([[0.5, np.nan, 0.5], [0.2, 0.3, 0.5]]), "NaN or Inf"),
+        (np.array([[0.5, np.inf, 0.5], [0.2, 0.3, 0.5]]), "NaN or Inf"),
+        (np.array([[1.2, -0.2, 0.0], [0.2, 0.3, 0.5]]), "negative"),
+        (np.array([[0.5, 0.5, 0.1], [0.2, 0.3, 0.5]]), r"do not sum to 1.*row 0 sums to 1\.1"),
+        (np.array([0.2, 0.3, 0.5]), "2-D"),
+        (np.ones((2, 1)), "at least 2 classes"),
+        (np.zeros((0, 3)), "at least one sample"),
+        (np.array([["a", "b"]]), "numeric"),
+    ],
+)
 def test_invalid_probs_rejected(probs, match):
     with pytest.raises(InvalidInputError, match=match):
         TemperatureScaling().fit(probs, np.zeros(len(probs), dtype=int))
@@ -419,14 +435,17 @@ def test_row_sum_tolerance_is_1e4():
         TemperatureScaling().fit(GOOD + np.array([[0, 0, 0], [0, 0, 3e-4]]), [0, 2])
 
 
-@pytest.mark.parametrize("labels, match", [
-    ([0, 3], r"outside \[0, 3\)"),
-    ([0, -1], "outside"),
-    ([0], "expected 2 labels"),
-    ([[0, 1]], "1-D"),
-    ([0.0, 1.5], "not whole numbers"),
-    (["a", "b"], "integer class indices"),
-])
+@pytest.mark.parametrize(
+    "labels, match",
+    [
+        ([0, 3], r"outside \[0, 3\)"),
+        ([0, -1], "outside"),
+        ([0], "expected 2 labels"),
+        ([[0, 1]], "1-D"),
+        ([0.0, 1.5], "not whole numbers"),
+        (["a", "b"], "integer class indices"),
+    ],
+)
 def test_invalid_labels_rejected(labels, match):
     with pytest.raises(InvalidInputError, match=match):
         DirichletCalibration().fit(GOOD, labels)
@@ -594,13 +613,16 @@ def test_dc_large_fitting_set_searches_a_subsample_and_refits_on_all_rows(monkey
     assert large.lambda_ in large.lambdas and large.mu_ in large.mus and large.converged_
     # the refit is the full-data optimum at the selected (λ, μ): same as the plain fit from the identity
     x = np.log(probs[fit])
-    w, b, _, _ = cal._fit_dirichlet_present(x, labels[fit], large.n_classes_, large.lambda_, large.mu_,
-                                            tight=True, max_iter=2000)
+    w, b, _, _ = cal._fit_dirichlet_present(
+        x, labels[fit], large.n_classes_, large.lambda_, large.mu_, tight=True, max_iter=2000
+    )
     reference = cal._dirichlet_apply(probs[test], w, b, np.array([], dtype=np.int64))
     assert np.abs(large.transform(probs[test]) - reference).max() < 1e-6
     # and the subsample's choice costs (almost) nothing on held-out data
-    nll = {name: negative_log_likelihood(c.transform(probs[test]), labels[test])
-           for name, c in (("full", full), ("large", large))}
+    nll = {
+        name: negative_log_likelihood(c.transform(probs[test]), labels[test])
+        for name, c in (("full", full), ("large", large))
+    }
     assert nll["large"] < nll["full"] + 0.01
     assert nll["large"] < negative_log_likelihood(probs[test], labels[test]) - 0.2
 

@@ -45,16 +45,31 @@ def src(tmp_path_factory, split):
         other = unseen[k % len(unseen)] if r.object_type in split.seen_object_types else seen[k % len(seen)]
         objects = [
             {"object_type": r.object_type, "role": "target", "grasp_type": r.grasp_type, "box": _box(k)},
-            {"object_type": other, "role": "distractor", "grasp_type": split.object_grasp[other],
-             "box": [0.6, 0.6, 0.9, 0.9]},
+            {
+                "object_type": other,
+                "role": "distractor",
+                "grasp_type": split.object_grasp[other],
+                "box": [0.6, 0.6, 0.9, 0.9],
+            },
         ]
         rel = f"images/{r.object_type}/{r.sample_id}.png"
         (root / rel).parent.mkdir(parents=True, exist_ok=True)
         Image.new("RGB", (8, 8), (k % 256, 40, 90)).save(root / rel)
-        rows.append({"sample_id": r.sample_id, "object_type": r.object_type, "grasp_type": r.grasp_type,
-                     "image": rel, "gaze_x": 0.5, "gaze_y": 0.4, "objects": json.dumps(objects),
-                     "shape_family": "cylinder", "size_max_cm": 10.0, "size_min_cm": 3.0,
-                     "generator_version": graspsynth.GENERATOR_VERSION})
+        rows.append(
+            {
+                "sample_id": r.sample_id,
+                "object_type": r.object_type,
+                "grasp_type": r.grasp_type,
+                "image": rel,
+                "gaze_x": 0.5,
+                "gaze_y": 0.4,
+                "objects": json.dumps(objects),
+                "shape_family": "cylinder",
+                "size_max_cm": 10.0,
+                "size_min_cm": 3.0,
+                "generator_version": graspsynth.GENERATOR_VERSION,
+            }
+        )
     pd.DataFrame(rows).to_parquet(root / "metadata.parquet", index=False)
     (root / "dataset.json").write_text(json.dumps({"size": "tiny"}))
     return root
@@ -89,8 +104,26 @@ def test_yolo_train_val_and_object_classes(src, split, tmp_path, capsys):
     from benchmark.data.catalogue import load_catalogue
 
     out = tmp_path / "yv"
-    assert main(["data", "export", "yolo", "--dir", str(src), "--out", str(out), "--splits", "val,train",
-                 "--classes", "object_type", "--split", "seed0"]) == 0
+    assert (
+        main(
+            [
+                "data",
+                "export",
+                "yolo",
+                "--dir",
+                str(src),
+                "--out",
+                str(out),
+                "--splits",
+                "val,train",
+                "--classes",
+                "object_type",
+                "--split",
+                "seed0",
+            ]
+        )
+        == 0
+    )
     assert f"sides train {len(split.train_ids)}, val {len(split.val_ids)}" in capsys.readouterr().out
     data = yaml.safe_load((out / "data.yaml").read_text())
     assert data["val"] == "images/val" and data["train"] == "images/train"
@@ -112,8 +145,10 @@ def test_yolo_test_is_explicit_warned_and_alone(src, split, tmp_path, capsys):
     labels = _yolo_label_classes(out, "test")
     assert set(labels) == set(split.test_ids)
     assert all(len(c) == 2 for c in labels.values())  # evaluation labels keep every box
-    assert main(["data", "export", "yolo", "--dir", str(src), "--out", str(tmp_path / "yt2"),
-                 "--splits", "train,test"]) == 2
+    assert (
+        main(["data", "export", "yolo", "--dir", str(src), "--out", str(tmp_path / "yt2"), "--splits", "train,test"])
+        == 2
+    )
     assert "its own --out" in capsys.readouterr().err and not (tmp_path / "yt2").exists()
 
 
@@ -129,8 +164,23 @@ def test_llava_default_train_only_and_per_side_folders(src, split, tmp_path, cap
         assert f"a {obj.replace('_', ' ')}," in c["conversations"][1]["value"]
 
     out2 = tmp_path / "l2"
-    assert main(["data", "export", "llava", "--dir", str(src), "--out", str(out2), "--no-focus",
-                 "--splits", "train,val,test"]) == 0
+    assert (
+        main(
+            [
+                "data",
+                "export",
+                "llava",
+                "--dir",
+                str(src),
+                "--out",
+                str(out2),
+                "--no-focus",
+                "--splits",
+                "train,val,test",
+            ]
+        )
+        == 0
+    )
     captured = capsys.readouterr()
     assert "warning:" in captured.err
     for side in ("train", "val", "test"):
@@ -149,8 +199,7 @@ def test_imagefolder_whole_with_split_column(src, split, tmp_path, capsys):
     assert "split" not in head
 
     out2 = tmp_path / "if2"
-    assert main(["data", "export", "imagefolder", "--dir", str(src), "--out", str(out2), "--split",
-                 "seed0"]) == 0
+    assert main(["data", "export", "imagefolder", "--dir", str(src), "--out", str(out2), "--split", "seed0"]) == 0
     captured = capsys.readouterr()
     assert "warning:" in captured.err  # the whole export holds the test side
     meta = pd.read_csv(out2 / "metadata.csv")
@@ -165,8 +214,12 @@ def test_imagefolder_whole_with_split_column(src, split, tmp_path, capsys):
 def test_hf_with_split_column(src, split, tmp_path, capsys):
     hf = pytest.importorskip("datasets")
     out = tmp_path / "hf"
-    assert main(["data", "export", "hf", "--dir", str(src), "--out", str(out), "--split", "seed0",
-                 "--splits", "train,val"]) == 0
+    assert (
+        main(
+            ["data", "export", "hf", "--dir", str(src), "--out", str(out), "--split", "seed0", "--splits", "train,val"]
+        )
+        == 0
+    )
     assert "warning" not in capsys.readouterr().err
     side_of = split.side_of()
     expected = sorted(split.train_ids + split.val_ids)
@@ -180,19 +233,33 @@ def test_hf_with_split_column(src, split, tmp_path, capsys):
 
 
 def test_bad_split_options(src, tmp_path, capsys):
-    assert main(["data", "export", "yolo", "--dir", str(src), "--out", str(tmp_path / "a"),
-                 "--splits", "train,holdout"]) == 2
+    assert (
+        main(["data", "export", "yolo", "--dir", str(src), "--out", str(tmp_path / "a"), "--splits", "train,holdout"])
+        == 2
+    )
     assert "--splits 'train,holdout'" in capsys.readouterr().err
-    assert main(["data", "export", "hf", "--dir", str(src), "--out", str(tmp_path / "b"),
-                 "--splits", "train"]) == 2
+    assert main(["data", "export", "hf", "--dir", str(src), "--out", str(tmp_path / "b"), "--splits", "train"]) == 2
     assert "--splits needs --split" in capsys.readouterr().err
     # the directory is tiny: an explicit other --size is refused, not silently mixed
-    assert main(["data", "export", "yolo", "--dir", str(src), "--out", str(tmp_path / "c"),
-                 "--size", "small"]) == 2
+    assert main(["data", "export", "yolo", "--dir", str(src), "--out", str(tmp_path / "c"), "--size", "small"]) == 2
     assert "holds GraspSynth size 'tiny'" in capsys.readouterr().err
     # a split file of another size does not fit the directory's samples
-    assert main(["data", "export", "yolo", "--dir", str(src), "--out", str(tmp_path / "d"),
-                 "--split", "graspsynth-v1/small/seed0"]) == 2
+    assert (
+        main(
+            [
+                "data",
+                "export",
+                "yolo",
+                "--dir",
+                str(src),
+                "--out",
+                str(tmp_path / "d"),
+                "--split",
+                "graspsynth-v1/small/seed0",
+            ]
+        )
+        == 2
+    )
     assert "size 'small'" in capsys.readouterr().err
     assert not any((tmp_path / n).exists() for n in "abcd")
 

@@ -36,8 +36,9 @@ def test_new_writes_a_plugin_that_passes_check(tmp_path, monkeypatch, capsys):
 
 def test_docs_show_the_template_verbatim():
     text = DOCS.read_text()
-    block = re.search(r"<!-- example-plugin:start -->\n```python\n(.*?)```\n<!-- example-plugin:end -->",
-                      text, re.DOTALL)
+    block = re.search(
+        r"<!-- example-plugin:start -->\n```python\n(.*?)```\n<!-- example-plugin:end -->", text, re.DOTALL
+    )
     assert block is not None
     assert block.group(1) == render_template("my-model", "my_model.py")
     assert len(block.group(1).splitlines()) <= 40
@@ -49,15 +50,18 @@ def test_class_name():
     assert class_name("3d-net") == "Model3dNet"
 
 
-@pytest.mark.parametrize("cls, message", [
-    ("NaNModel", "'synthetic-1' (1 in total) contain NaN"),
-    ("WrongShapeModel", "expected (N, 13)"),
-    ("BadSumModel", "do not sum to 1"),
-    ("MissingSamplesModel", "no output for samples 'synthetic-3'"),
-    ("RaisesOnThirdBatch", "exploded on purpose"),
-    ("NoPredict", "no callable predict"),
-    ("BadMetadata", "'paramters': unknown field"),
-])
+@pytest.mark.parametrize(
+    "cls, message",
+    [
+        ("NaNModel", "'synthetic-1' (1 in total) contain NaN"),
+        ("WrongShapeModel", "expected (N, 13)"),
+        ("BadSumModel", "do not sum to 1"),
+        ("MissingSamplesModel", "no output for samples 'synthetic-3'"),
+        ("RaisesOnThirdBatch", "exploded on purpose"),
+        ("NoPredict", "no callable predict"),
+        ("BadMetadata", "'paramters': unknown field"),
+    ],
+)
 def test_check_rejects_broken_plugins(cls, message, capsys):
     assert main(["models", "check", f"{PLUGINS / 'broken.py'}:{cls}"]) == 2
     err = capsys.readouterr().err

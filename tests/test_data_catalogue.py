@@ -56,8 +56,20 @@ def test_dims_positive_and_parts_positive(cat):
 
 
 def test_reasoning_names_size_and_shape(cat):
-    shape_words = {"cylinder", "sphere", "disk", "rod", "plate", "cube", "block", "box", "blade",
-                   "handle", "piece", "cap"}
+    shape_words = {
+        "cylinder",
+        "sphere",
+        "disk",
+        "rod",
+        "plate",
+        "cube",
+        "block",
+        "box",
+        "blade",
+        "handle",
+        "piece",
+        "cap",
+    }
     for o in cat.object_types:
         assert re.search(r"\d+(\.\d+)?\s*cm", o.reasoning), o.name
         words = set(re.findall(r"[a-z]+", o.reasoning.lower()))
@@ -77,10 +89,16 @@ def test_size_attributes_follow_geometry(cat):
     assert attrs["size_max_cm"] == pytest.approx(12.0)
     assert attrs["size_min_cm"] == pytest.approx(6.5)
     # every sphere type: power spheres are strictly larger than precision spheres
-    power = [size_attributes(cat.get(n), {"diameter": lo})["size_min_cm"]
-             for n in cat.by_grasp()["power_sphere"] for _, lo, _ in cat.get(n).dims]
-    precision = [size_attributes(cat.get(n), {"diameter": hi})["size_max_cm"]
-                 for n in cat.by_grasp()["precision_sphere"] for _, _, hi in cat.get(n).dims]
+    power = [
+        size_attributes(cat.get(n), {"diameter": lo})["size_min_cm"]
+        for n in cat.by_grasp()["power_sphere"]
+        for _, lo, _ in cat.get(n).dims
+    ]
+    precision = [
+        size_attributes(cat.get(n), {"diameter": hi})["size_max_cm"]
+        for n in cat.by_grasp()["precision_sphere"]
+        for _, _, hi in cat.get(n).dims
+    ]
     assert min(power) > max(precision)
 
 

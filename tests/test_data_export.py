@@ -77,14 +77,18 @@ def test_yolo_round_trip(src, tmp_path):
 
 
 def test_yolo_drops_boxes_of_types_not_allowed():
-    objs = json.dumps([
-        {"object_type": "mug", "grasp_type": "lateral_tripod", "box": [0.1, 0.2, 0.3, 0.6]},
-        {"object_type": "coin", "grasp_type": "tip_pinch", "box": [0.5, 0.5, 0.6, 0.7]},
-        {"object_type": "pen", "grasp_type": "writing_tripod", "box": None},
-    ])
+    objs = json.dumps(
+        [
+            {"object_type": "mug", "grasp_type": "lateral_tripod", "box": [0.1, 0.2, 0.3, 0.6]},
+            {"object_type": "coin", "grasp_type": "tip_pinch", "box": [0.5, 0.5, 0.6, 0.7]},
+            {"object_type": "pen", "grasp_type": "writing_tripod", "box": None},
+        ]
+    )
     classes = {"lateral_tripod": 0, "tip_pinch": 1, "writing_tripod": 2}
-    assert yolo_lines(objs, classes) == ["0 0.200000 0.400000 0.200000 0.400000",
-                                         "1 0.550000 0.600000 0.100000 0.200000"]
+    assert yolo_lines(objs, classes) == [
+        "0 0.200000 0.400000 0.200000 0.400000",
+        "1 0.550000 0.600000 0.100000 0.200000",
+    ]
     assert yolo_lines(objs, classes, allowed_types={"mug"}) == ["0 0.200000 0.400000 0.200000 0.400000"]
 
 
@@ -103,8 +107,7 @@ def test_llava_conversations(src, tmp_path):
     assert display[row["grasp_type"]] in answer and "cm" in answer and row["shape_family"] in answer
     assert (out / rec["image"]).is_file()
     assert INFERENCE_QUESTION in (out / "inference_prompt.txt").read_text()
-    assert json.loads((out / "export.json").read_text()) == {"format": "llava", "focus": True,
-                                                             "n_samples": len(frame)}
+    assert json.loads((out / "export.json").read_text()) == {"format": "llava", "focus": True, "n_samples": len(frame)}
 
 
 def test_unknown_sample_ids(src, tmp_path):

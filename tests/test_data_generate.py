@@ -47,9 +47,24 @@ def _hashes(directory, frame):
 def test_contract_columns_and_ids(tiny, tiny_frame):
     cat = load_catalogue()
     f = tiny_frame
-    for col in ("sample_id", "image", "object_type", "grasp_type", "gaze_x", "gaze_y", "depth", "mask",
-                "box_x0", "box_y0", "box_x1", "box_y1", "objects", "shape_family", "size_max_cm",
-                "off_target_gaze"):
+    for col in (
+        "sample_id",
+        "image",
+        "object_type",
+        "grasp_type",
+        "gaze_x",
+        "gaze_y",
+        "depth",
+        "mask",
+        "box_x0",
+        "box_y0",
+        "box_x1",
+        "box_y1",
+        "objects",
+        "shape_family",
+        "size_max_cm",
+        "off_target_gaze",
+    ):
         assert col in f.columns, col
     assert len(f) == 3 * len(cat)
     expected = [f"gs1-{o.name}-{i:04d}" for o in cat.object_types for i in range(3)]
@@ -188,8 +203,12 @@ def test_cache_dir_and_ensure_generated(tmp_path, monkeypatch):
 
 def test_cli_generate_contract(tmp_path, capsys):
     out = tmp_path / "cli"
-    assert main(["data", "generate", "--size", "tiny", "--seed", "0", "--out", str(out), "--workers", "1",
-                 "--no-progress"]) == 0
+    assert (
+        main(
+            ["data", "generate", "--size", "tiny", "--seed", "0", "--out", str(out), "--workers", "1", "--no-progress"]
+        )
+        == 0
+    )
     f = pd.read_parquet(out / "metadata.parquet")
     assert {"sample_id", "image", "object_type", "grasp_type", "gaze_x", "gaze_y"} <= set(f.columns)
     assert main(["data", "show", "--dir", str(out)]) == 0
@@ -210,8 +229,15 @@ def test_attribute_corpus_has_no_grasp_labels(tmp_path):
     assert len(types) == 40 + len(cat) and len(set(types.names)) == len(types.names)
     assert all(o.grasp_type == "" for o in types.object_types)
     assert auxiliary_types(10, seed=0) == auxiliary_types(10, seed=0)
-    out = generate_attribute_corpus(tmp_path / "attr", n_types=9, per_type=1, resolution=32,
-                                    include_benchmark_types=False, workers=1, progress=False)
+    out = generate_attribute_corpus(
+        tmp_path / "attr",
+        n_types=9,
+        per_type=1,
+        resolution=32,
+        include_benchmark_types=False,
+        workers=1,
+        progress=False,
+    )
     f = pd.read_parquet(out / "metadata.parquet")
     assert len(f) == 9 and "grasp_type" not in f.columns
     assert "grasp" not in " ".join(f["objects"]) and f["size_max_cm"].gt(0).all()

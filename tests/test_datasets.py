@@ -24,8 +24,7 @@ def test_sample_table_matches_catalogue_and_sizes():
         table = datasets.dataset_sample_table("graspsynth-v1", size=size)
         n = graspsynth.SIZES[size].per_type
         assert len(table) == n * len(cat) and table["sample_id"].is_unique
-        assert set(table["sample_id"]) == {graspsynth.sample_id(o.name, i) for o in cat.object_types
-                                           for i in range(n)}
+        assert set(table["sample_id"]) == {graspsynth.sample_id(o.name, i) for o in cat.object_types for i in range(n)}
         grasp = {o.name: o.grasp_type for o in cat.object_types}
         assert (table["grasp_type"] == table["object_type"].map(grasp)).all()
 
@@ -35,8 +34,11 @@ def test_truth_table_from_frozen_split():
     split = load_split("graspsynth-v1/tiny/seed1")
     assert list(truth.columns) == ["sample_id", "split", "object_type", "grasp_type"]
     digest = read_manifest(default_splits_dir() / "MANIFEST.json")["graspsynth-v1/tiny/seed1.json"]
-    assert truth.attrs["split_hash"] == digest == hashlib.sha256(
-        (default_splits_dir() / "graspsynth-v1/tiny/seed1.json").read_bytes()).hexdigest()
+    assert (
+        truth.attrs["split_hash"]
+        == digest
+        == hashlib.sha256((default_splits_dir() / "graspsynth-v1/tiny/seed1.json").read_bytes()).hexdigest()
+    )
     assert set(truth.loc[truth["split"] == "test", "object_type"]) == set(split.unseen_object_types)
     assert set(truth.loc[truth["split"] != "test", "object_type"]) == set(split.seen_object_types)
     # it is a valid ground-truth table for the scoring core
@@ -46,8 +48,7 @@ def test_truth_table_from_frozen_split():
 
 def test_wrong_size_or_dataset_is_an_error():
     with pytest.raises(SplitMismatchError, match="size 'small'"):
-        datasets.truth_table("graspsynth-v1", default_splits_dir() / "graspsynth-v1/small/seed0.json",
-                             size="tiny")
+        datasets.truth_table("graspsynth-v1", default_splits_dir() / "graspsynth-v1/small/seed0.json", size="tiny")
     with pytest.raises(InvalidInputError, match="unknown dataset"):
         datasets.truth_table("handsv2", "seed0")
     with pytest.raises(InvalidInputError, match="unknown GraspSynth size"):
@@ -61,8 +62,14 @@ def test_split_of_another_generator_version_is_an_error(tmp_path, monkeypatch):
     from benchmark.data import graspsynth
 
     table = datasets.dataset_sample_table(size="tiny")
-    old = make_split(table, seed=0, dataset="graspsynth-v1", dataset_version="graspsynth-0.9",
-                     name="graspsynth-v1/tiny/seed0", extra_params={"size": "tiny"})
+    old = make_split(
+        table,
+        seed=0,
+        dataset="graspsynth-v1",
+        dataset_version="graspsynth-0.9",
+        name="graspsynth-v1/tiny/seed0",
+        extra_params={"size": "tiny"},
+    )
     path, _ = save_split(old, tmp_path / "splits" / "seed0.json")
     with pytest.raises(SplitMismatchError) as err:
         datasets.truth_table("graspsynth-v1", path, size="tiny")
@@ -71,8 +78,14 @@ def test_split_of_another_generator_version_is_an_error(tmp_path, monkeypatch):
     assert str(path) in text and "'graspsynth-0.9'" in text and repr(current) in text
     assert "spbench splits make --dataset graspsynth-v1 --size tiny" in text
     # the same split under the current version loads
-    same = make_split(table, seed=0, dataset="graspsynth-v1", dataset_version=current,
-                      name="graspsynth-v1/tiny/seed0", extra_params={"size": "tiny"})
+    same = make_split(
+        table,
+        seed=0,
+        dataset="graspsynth-v1",
+        dataset_version=current,
+        name="graspsynth-v1/tiny/seed0",
+        extra_params={"size": "tiny"},
+    )
     path2, _ = save_split(same, tmp_path / "splits" / "seed0b.json")
     assert len(datasets.truth_table("graspsynth-v1", path2, size="tiny")) == len(table)
     # a frozen split by name, after a (simulated) generator bump: the error names the repository file
@@ -125,8 +138,7 @@ def test_load_samples_joins_split(tmp_path, monkeypatch):
     folder = fake_generated(tmp_path)
     monkeypatch.setattr(graspsynth, "ensure_generated", lambda size, seed=0, appearance="fixed": folder)
     samples = datasets.load_samples("graspsynth-v1", "seed0", size="tiny")
-    assert list(samples.columns[:7]) == ["sample_id", "split", "image", "gaze_x", "gaze_y", "object_type",
-                                         "grasp_type"]
+    assert list(samples.columns[:7]) == ["sample_id", "split", "image", "gaze_x", "gaze_y", "object_type", "grasp_type"]
     assert "depth" in samples.columns
     truth = datasets.truth_table("graspsynth-v1", "seed0", size="tiny")
     merged = samples.merge(truth, on="sample_id", suffixes=("", "_t"))
@@ -175,8 +187,9 @@ def test_load_samples_from_manifest(tmp_path):
     # a frozen split of the same manifest gives the same table and hash
     from benchmark.data.adapters.manifest import load_manifest
 
-    split = make_split(load_manifest(tmp_path / "m.csv"), seed=0, dataset="m", dataset_version="manifest",
-                       name="m/seed0")
+    split = make_split(
+        load_manifest(tmp_path / "m.csv"), seed=0, dataset="m", dataset_version="manifest", name="m/seed0"
+    )
     path, digest = save_split(split, tmp_path / "splits" / "seed0.json")
     frozen = datasets.load_samples_from_manifest(tmp_path / "m.csv", path)
     assert frozen.attrs["split_hash"] == digest == samples.attrs["split_hash"]

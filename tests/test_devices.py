@@ -16,9 +16,12 @@ from benchmark.plugin import Batch, ModelMetadata
 
 def fake_torch(available: bool, log: list | None = None):
     log = [] if log is None else log
-    cuda = SimpleNamespace(is_available=lambda: available, current_device=lambda: 0,
-                           get_device_name=lambda i: "NVIDIA H100 80GB HBM3",
-                           synchronize=lambda device=None: log.append(("sync", device)))
+    cuda = SimpleNamespace(
+        is_available=lambda: available,
+        current_device=lambda: 0,
+        get_device_name=lambda i: "NVIDIA H100 80GB HBM3",
+        synchronize=lambda device=None: log.append(("sync", device)),
+    )
     return SimpleNamespace(cuda=cuda)
 
 
@@ -80,8 +83,15 @@ def test_synchronised_timing_waits_for_the_device_around_every_timed_call():
     sync = synchronizer(resolve_device("cuda", torch_module=fake_torch(True, log)), torch_module=fake_torch(True, log))
     raw = time_calls(lambda item: log.append(("call", item)), ["a", "b"], warmup=1, synchronize=sync)
     assert len(raw) == 2 and np.all(raw >= 0)
-    assert log == [("call", "a"), ("sync", "cuda:0"), ("call", "a"), ("sync", "cuda:0"),
-                   ("sync", "cuda:0"), ("call", "b"), ("sync", "cuda:0")]
+    assert log == [
+        ("call", "a"),
+        ("sync", "cuda:0"),
+        ("call", "a"),
+        ("sync", "cuda:0"),
+        ("sync", "cuda:0"),
+        ("call", "b"),
+        ("sync", "cuda:0"),
+    ]
 
 
 def test_measure_latency_names_its_timer():
@@ -89,15 +99,17 @@ def test_measure_latency_names_its_timer():
         def predict(self, batch):
             return None
 
-    batches = [Batch(images=np.zeros((1, 4, 4, 3), np.uint8), focus=np.zeros((1, 2), np.float32),
-                     sample_ids=(f"q{i}",)) for i in range(3)]
+    batches = [
+        Batch(images=np.zeros((1, 4, 4, 3), np.uint8), focus=np.zeros((1, 2), np.float32), sample_ids=(f"q{i}",))
+        for i in range(3)
+    ]
     plain, _ = measure_latency(Model(), batches, warmup=1)
     assert plain.to_dict()["timer"] == "perf_counter_ns"
     synced, _ = measure_latency(Model(), batches, warmup=1, synchronize=lambda: None)
     assert "synchronised" in synced.to_dict()["timer"]
 
 
-PLUGIN = '''
+PLUGIN = """
 import numpy as np
 from benchmark.plugin import GraspModel, ModelMetadata, ModelOutput
 
@@ -112,7 +124,7 @@ class AutoModel(GraspModel):
 
     def predict(self, batch):
         return ModelOutput(probs=np.full((len(batch), 13), 1 / 13))
-'''
+"""
 
 
 def test_the_runner_resolves_passes_and_records_the_device(tmp_path):
@@ -125,8 +137,23 @@ def test_the_runner_resolves_passes_and_records_the_device(tmp_path):
     plugin = tmp_path / "auto_model.py"
     plugin.write_text(PLUGIN)
     out = tmp_path / "run"
-    assert main(["evaluate", f"{plugin}:AutoModel", "--size", "tiny", "--out", str(out), "--no-score",
-                 "--quiet", "--latency-samples", "2"]) == 0
+    assert (
+        main(
+            [
+                "evaluate",
+                f"{plugin}:AutoModel",
+                "--size",
+                "tiny",
+                "--out",
+                str(out),
+                "--no-score",
+                "--quiet",
+                "--latency-samples",
+                "2",
+            ]
+        )
+        == 0
+    )
     latency = json.loads((out / "latency.json").read_text())
     run = json.loads((out / "run.json").read_text())
     here = resolve_device("auto")  # what this machine has

@@ -36,8 +36,12 @@ def test_flags_are_checked_and_kept_as_booleans():
     assert preds.take(np.array([2, 0])).flags["no_box"].tolist() == [True, True]
     assert validate_output(_probs(3), ids, n_classes=K).flags is None
     with pytest.raises(InvalidPredictionsError) as err:
-        validate_output(_probs(3), ids, n_classes=K,
-                        flags={"Bad-Name": [0, 0, 0], "short": [0, 1], "two": [0, 2, 1], "text": ["x", "y", "z"]})
+        validate_output(
+            _probs(3),
+            ids,
+            n_classes=K,
+            flags={"Bad-Name": [0, 0, 0], "short": [0, 1], "two": [0, 2, 1], "text": ["x", "y", "z"]},
+        )
     text = str(err.value)
     assert "flag name 'Bad-Name' is not allowed" in text
     assert "flag 'short' has shape (2,); expected (3,)" in text
@@ -50,8 +54,11 @@ def test_flags_are_checked_and_kept_as_booleans():
 @pytest.mark.parametrize("suffix", [".parquet", ".csv"])
 def test_flag_columns_round_trip_through_the_table(tmp_path, suffix):
     vocab = default_vocabulary()
-    preds = Predictions(sample_ids=np.array(["a", "b", "c"]), probs=_probs(3).astype(np.float32),
-                        flags={"no_box": np.array([True, False, True])})
+    preds = Predictions(
+        sample_ids=np.array(["a", "b", "c"]),
+        probs=_probs(3).astype(np.float32),
+        flags={"no_box": np.array([True, False, True])},
+    )
     path = write_predictions(tmp_path / f"p{suffix}", preds, vocab)
     frame = pd.read_parquet(path) if suffix == ".parquet" else pd.read_csv(path)
     assert frame["flag_no_box"].tolist() == [True, False, True]
@@ -87,16 +94,25 @@ def samples(tmp_path_factory) -> pd.DataFrame:
     for i in range(12):
         path = root / f"img{i:02d}.png"
         Image.fromarray(rng.integers(0, 256, size=(10, 12, 3), dtype=np.uint8)).save(path)
-        rows.append({"sample_id": f"s{i:02d}", "split": "val" if i < 5 else "test", "image": str(path),
-                     "gaze_x": float(rng.uniform()), "gaze_y": float(rng.uniform()),
-                     "object_type": f"obj{i % 4}", "grasp_type": vocab.ids[i % 3]})
+        rows.append(
+            {
+                "sample_id": f"s{i:02d}",
+                "split": "val" if i < 5 else "test",
+                "image": str(path),
+                "gaze_x": float(rng.uniform()),
+                "gaze_y": float(rng.uniform()),
+                "object_type": f"obj{i % 4}",
+                "grasp_type": vocab.ids[i % 3],
+            }
+        )
     return pd.DataFrame(rows)
 
 
 def test_runner_writes_flag_columns_counts_them_and_scoring_reports_them(samples, tmp_path, monkeypatch):
     monkeypatch.setenv("SPBENCH_CACHE", str(tmp_path / "cache"))
-    result = evaluate(FLAGGING, samples, tmp_path / "run", batch_size=5, latency_samples=0,
-                      split_hash="abc", progress=False)
+    result = evaluate(
+        FLAGGING, samples, tmp_path / "run", batch_size=5, latency_samples=0, split_hash="abc", progress=False
+    )
     table = pd.read_parquet(result.predictions).set_index("sample_id")
     expected = samples.set_index("sample_id")["gaze_x"] < 0.5  # computed here, not by the runner
     assert table["flag_left"].dtype == bool
@@ -111,11 +127,21 @@ def test_runner_writes_flag_columns_counts_them_and_scoring_reports_them(samples
     scored = score(read_predictions(result.predictions, vocab), read_truth(result.truth, vocab), vocab).summary
     val = samples["split"] == "val"
     assert scored["model_flags"]["left"]["seen"]["count"] == int((samples.gaze_x[val] < 0.5).sum())
-    assert scored["model_flags"]["left"]["unseen"]["share"] == pytest.approx(
-        float((samples.gaze_x[~val] < 0.5).mean()))
+    assert scored["model_flags"]["left"]["unseen"]["share"] == pytest.approx(float((samples.gaze_x[~val] < 0.5).mean()))
 
-    shards = [evaluate(FLAGGING, samples, tmp_path / f"shard{i}", batch_size=5, shard=(i, 2),
-                       latency_samples=0, split_hash="abc", progress=False).out for i in range(2)]
+    shards = [
+        evaluate(
+            FLAGGING,
+            samples,
+            tmp_path / f"shard{i}",
+            batch_size=5,
+            shard=(i, 2),
+            latency_samples=0,
+            split_hash="abc",
+            progress=False,
+        ).out
+        for i in range(2)
+    ]
     merged = pd.read_parquet(merge_shards(shards, tmp_path / "merged"))
     pd.testing.assert_frame_equal(merged, pd.read_parquet(result.predictions))
 
@@ -123,5 +149,13 @@ def test_runner_writes_flag_columns_counts_them_and_scoring_reports_them(samples
 def test_a_model_that_changes_its_flag_names_is_stopped(samples, tmp_path, monkeypatch):
     monkeypatch.setenv("SPBENCH_CACHE", str(tmp_path / "cache"))
     with pytest.raises(InvalidPredictionsError, match="flags other.*first batch returned.*flags left"):
-        evaluate(f"{FLAGGING}", samples, tmp_path / "run", batch_size=5, latency_samples=0,
-                 model_kwargs={"unstable": True}, split_hash="abc", progress=False)
+        evaluate(
+            f"{FLAGGING}",
+            samples,
+            tmp_path / "run",
+            batch_size=5,
+            latency_samples=0,
+            model_kwargs={"unstable": True},
+            split_hash="abc",
+            progress=False,
+        )

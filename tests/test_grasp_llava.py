@@ -24,38 +24,44 @@ V1 = default_vocabulary()
 # --------------------------------------------------------------------------- answer parsing (no torch)
 
 
-@pytest.mark.parametrize("text, expected", [
-    ("Tripod", "tripod"),
-    ("TIP PINCH.", "tip_pinch"),
-    ("tip_pinch", "tip_pinch"),
-    ("  Power-sphere!  ", "power_sphere"),
-    ("The lateral tripod grasp would suit it.", "lateral_tripod"),  # not 'tripod': the longer phrase wins
-    ("Lateral pinch", "lateral_pinch"),
-    ("key pinch", "lateral_pinch"),            # synonym of Feix 16 (not 'pinch' = tip pinch)
-    ("a pincer grasp", "tip_pinch"),           # synonym of Feix 24
-    ("Pen grip", "writing_tripod"),            # synonym of Feix 20
-    ("Lateral", "lateral_pinch"),              # the Feix taxonomy's own name of 16
-    ("Feix 24", "tip_pinch"),
-    ("feix no. 22", "parallel_extension"),
-    ("#20", "writing_tripod"),
-    ("11", "power_sphere"),
-    ("The object is a mug, 9.5 cm tall. The suitable grasp type is Medium wrap.", "medium_wrap"),
-])
+@pytest.mark.parametrize(
+    "text, expected",
+    [
+        ("Tripod", "tripod"),
+        ("TIP PINCH.", "tip_pinch"),
+        ("tip_pinch", "tip_pinch"),
+        ("  Power-sphere!  ", "power_sphere"),
+        ("The lateral tripod grasp would suit it.", "lateral_tripod"),  # not 'tripod': the longer phrase wins
+        ("Lateral pinch", "lateral_pinch"),
+        ("key pinch", "lateral_pinch"),  # synonym of Feix 16 (not 'pinch' = tip pinch)
+        ("a pincer grasp", "tip_pinch"),  # synonym of Feix 24
+        ("Pen grip", "writing_tripod"),  # synonym of Feix 20
+        ("Lateral", "lateral_pinch"),  # the Feix taxonomy's own name of 16
+        ("Feix 24", "tip_pinch"),
+        ("feix no. 22", "parallel_extension"),
+        ("#20", "writing_tripod"),
+        ("11", "power_sphere"),
+        ("The object is a mug, 9.5 cm tall. The suitable grasp type is Medium wrap.", "medium_wrap"),
+    ],
+)
 def test_answers_map_onto_the_vocabulary(text, expected):
     answer = parse_answer(text, V1)
     assert answer.parsed and V1.ids[answer.index] == expected, (text, answer)
 
 
-@pytest.mark.parametrize("text, how", [
-    ("banana", "none"),
-    ("", "none"),
-    ("It is about 5.0 cm long", "none"),       # numbers in a sentence are not Feix numbers
-    ("Feix 4", "outside"),                      # a Feix grasp outside v1
-    ("Palmar pinch", "outside"),                # Feix 9: not 'pinch' (= tip pinch)
-    ("a tripod variation", "outside"),          # Feix 21: not 'tripod'
-    ("tripod or tip pinch", "ambiguous"),
-    ("feix 14 or feix 24", "ambiguous"),
-])
+@pytest.mark.parametrize(
+    "text, how",
+    [
+        ("banana", "none"),
+        ("", "none"),
+        ("It is about 5.0 cm long", "none"),  # numbers in a sentence are not Feix numbers
+        ("Feix 4", "outside"),  # a Feix grasp outside v1
+        ("Palmar pinch", "outside"),  # Feix 9: not 'pinch' (= tip pinch)
+        ("a tripod variation", "outside"),  # Feix 21: not 'tripod'
+        ("tripod or tip pinch", "ambiguous"),
+        ("feix 14 or feix 24", "ambiguous"),
+    ],
+)
 def test_unparseable_answers_are_none(text, how):
     answer = parse_answer(text, V1)
     assert answer.index is None and answer.how == how and not answer.parsed
@@ -70,8 +76,9 @@ def test_a_phrase_two_classes_claim_names_neither():
 
 
 def test_class_probs_hand_worked():
-    probs = class_probs(np.array([[np.log(0.5), np.log(0.25), np.log(0.25)], [0.0, np.log(2.0), -np.inf],
-                                  [-1000.0, -1001.0, -1000.0]]))
+    probs = class_probs(
+        np.array([[np.log(0.5), np.log(0.25), np.log(0.25)], [0.0, np.log(2.0), -np.inf], [-1000.0, -1001.0, -1000.0]])
+    )
     np.testing.assert_allclose(probs[0], [0.5, 0.25, 0.25])
     np.testing.assert_allclose(probs[1], [1 / 3, 2 / 3, 0.0])
     e = np.exp([0.0, -1.0, 0.0])
@@ -118,8 +125,11 @@ def plus(tiny_dir):
 
 def _batch(n=3, h=24, w=30, seed=0):
     rng = np.random.default_rng(seed)
-    return Batch(images=rng.integers(0, 256, (n, h, w, 3), dtype=np.uint8),
-                 focus=rng.uniform(0.2, 0.8, (n, 2)).astype(np.float32), sample_ids=tuple(f"q{i}" for i in range(n)))
+    return Batch(
+        images=rng.integers(0, 256, (n, h, w, 3), dtype=np.uint8),
+        focus=rng.uniform(0.2, 0.8, (n, 2)).astype(np.float32),
+        sample_ids=tuple(f"q{i}" for i in range(n)),
+    )
 
 
 def test_name_log_likelihoods_match_a_full_forward_pass(plus):
@@ -133,8 +143,11 @@ def test_name_log_likelihoods_match_a_full_forward_pass(plus):
     for k, tokens in enumerate(plus.name_tokens):
         ids = torch.cat([inputs["input_ids"], torch.tensor([tokens] * 2)], dim=1)
         with torch.no_grad():
-            logp = plus.net(input_ids=ids, attention_mask=torch.ones_like(ids),
-                            pixel_values=inputs["pixel_values"]).logits.double().log_softmax(-1)
+            logp = (
+                plus.net(input_ids=ids, attention_mask=torch.ones_like(ids), pixel_values=inputs["pixel_values"])
+                .logits.double()
+                .log_softmax(-1)
+            )
         expected = sum(logp[:, n_prompt - 1 + i, t] for i, t in enumerate(tokens)).numpy()
         np.testing.assert_allclose(said["loglik"][:, k], expected, rtol=1e-4, atol=1e-4)
     np.testing.assert_allclose(said["probs"], class_probs(said["loglik"]))
@@ -149,8 +162,10 @@ def test_output_is_valid_and_batch_independent(plus):
     assert probs.shape == (3, 13) and probs.dtype == np.float32 and (probs >= 0).all()
     np.testing.assert_allclose(probs.sum(axis=1), 1.0, atol=1e-6)
     assert np.asarray(out.features).shape == (3, 32)
-    singles = [Batch(images=batch.images[i:i + 1], focus=batch.focus[i:i + 1], sample_ids=batch.sample_ids[i:i + 1])
-               for i in range(3)]
+    singles = [
+        Batch(images=batch.images[i : i + 1], focus=batch.focus[i : i + 1], sample_ids=batch.sample_ids[i : i + 1])
+        for i in range(3)
+    ]
     one = np.concatenate([np.asarray(plus.predict(b).probs) for b in singles])
     np.testing.assert_allclose(one, probs, atol=1e-5)
 
@@ -178,22 +193,31 @@ def test_plus_draws_the_star_and_both_pad_to_a_square(plus, tiny_dir):
     batch = _batch(1, h=20, w=40)
     seen_plain, seen_plus = plain.images(batch)[0], plus.images(batch)[0]
     assert seen_plain.shape == seen_plus.shape == (40, 40, 3)
-    np.testing.assert_array_equal(seen_plain[10:30], batch.images[0])          # centred, untouched
+    np.testing.assert_array_equal(seen_plain[10:30], batch.images[0])  # centred, untouched
     np.testing.assert_array_equal(seen_plus[10:30], draw_focus(batch.images[0], tuple(batch.focus[0])))
     assert (seen_plain[:10] == np.array(plain.fill, np.uint8)).all()
     assert not plain.metadata.uses_focus_point and plus.metadata.uses_focus_point
     assert plus.metadata.roles == ("cloud",) and plus.metadata.parameters == sum(
-        p.numel() for p in plus.net.parameters())
+        p.numel() for p in plus.net.parameters()
+    )
 
 
 def test_the_run_vocabulary_sets_the_classes(tiny_dir, tmp_path):
     from baselines.llava.model import GraspLLaVA
 
     path = tmp_path / "three.json"
-    path.write_text(json.dumps({"name": "three", "grasp_types": [
-        {"id": "power", "display_name": "Power sphere", "feix": 11},
-        {"id": "pinch", "display_name": "Tip pinch", "feix": 24},
-        {"id": "pen", "display_name": "Writing tripod", "feix": 20}]}))
+    path.write_text(
+        json.dumps(
+            {
+                "name": "three",
+                "grasp_types": [
+                    {"id": "power", "display_name": "Power sphere", "feix": 11},
+                    {"id": "pinch", "display_name": "Tip pinch", "feix": 24},
+                    {"id": "pen", "display_name": "Writing tripod", "feix": 20},
+                ],
+            }
+        )
+    )
     model = GraspLLaVA(model=str(tiny_dir), vocabulary=str(path))
     said = model.answer(_batch(2))
     assert said["probs"].shape == (2, 3) and model.metadata.vocabulary == str(path)
@@ -204,9 +228,11 @@ def test_the_run_vocabulary_sets_the_classes(tiny_dir, tmp_path):
 def test_missing_or_remote_model_is_a_one_line_error(tmp_path, offline):
     from baselines.llava.model import GraspLLaVA
 
-    for model, match in ((None, "needs a local LLaVA model directory"),
-                         ("llava-hf/llava-1.5-7b-hf", "not a local directory and nothing is fetched"),
-                         (str(tmp_path), "has no config.json")):
+    for model, match in (
+        (None, "needs a local LLaVA model directory"),
+        ("llava-hf/llava-1.5-7b-hf", "not a local directory and nothing is fetched"),
+        (str(tmp_path), "has no config.json"),
+    ):
         with pytest.raises(PluginError, match=match) as err:
             GraspLLaVA(model=model)
         assert "\n" not in str(err.value)
@@ -226,9 +252,32 @@ def test_registry_check_and_evaluate_on_tiny_dataset(tiny_dir, tmp_path, offline
     summary = check_plugin("grasp-llava", options={"model": str(tiny_dir)})
     assert summary["batch_independent"] and summary["features"] == 32 and not summary["trainable"]
     out = tmp_path / "run"
-    code = main(["evaluate", "grasp-llava-plus", "--dataset", "graspsynth-v1", "--split", "seed0", "--size", "tiny",
-                 "--out", str(out), "--quiet", "--latency-samples", "2", "--bootstrap", "10", "--no-figures",
-                 "--calibrators", "temperature", "-o", f"model={tiny_dir}", "-o", "threads=1"])
+    code = main(
+        [
+            "evaluate",
+            "grasp-llava-plus",
+            "--dataset",
+            "graspsynth-v1",
+            "--split",
+            "seed0",
+            "--size",
+            "tiny",
+            "--out",
+            str(out),
+            "--quiet",
+            "--latency-samples",
+            "2",
+            "--bootstrap",
+            "10",
+            "--no-figures",
+            "--calibrators",
+            "temperature",
+            "-o",
+            f"model={tiny_dir}",
+            "-o",
+            "threads=1",
+        ]
+    )
     assert code == 0
     preds = next(p for p in out.rglob("predictions.*") if p.suffix in (".csv", ".parquet"))
     frame = pd.read_parquet(preds) if preds.suffix == ".parquet" else pd.read_csv(preds)
@@ -258,9 +307,16 @@ def export(tmp_path):
     records = []
     for i, name in enumerate(["Tripod", "Tip pinch", "Medium wrap", "Power sphere", "Lateral pinch", "Tripod"]):
         Image.fromarray(rng.integers(0, 256, (24, 30, 3), dtype=np.uint8)).save(root / "images" / f"s{i}.png")
-        records.append({"id": f"s{i}", "image": f"images/s{i}.png", "conversations": [
-            {"from": "human", "value": f"<image>\n{TRAIN_QUESTION}"},
-            {"from": "gpt", "value": f"The object is small. The suitable grasp type is {name}."}]})
+        records.append(
+            {
+                "id": f"s{i}",
+                "image": f"images/s{i}.png",
+                "conversations": [
+                    {"from": "human", "value": f"<image>\n{TRAIN_QUESTION}"},
+                    {"from": "gpt", "value": f"The object is small. The suitable grasp type is {name}."},
+                ],
+            }
+        )
     (root / "conversations.json").write_text(json.dumps(records))
     (root / "export.json").write_text(json.dumps({"format": "llava", "focus": True, "n_samples": 6}))
     return root
@@ -269,17 +325,43 @@ def export(tmp_path):
 def _config(export, tiny_dir, out, **kw):
     from baselines.llava.finetune import FinetuneConfig
 
-    return FinetuneConfig(data=str(export), model=str(tiny_dir), out=str(out), lora_r=4, lora_alpha=8,
-                          batch_size=2, micro_batch_size=1, learning_rate=5e-2, projector_learning_rate=5e-2,
-                          warmup_ratio=0.0, save_every=1, **kw)
+    return FinetuneConfig(
+        data=str(export),
+        model=str(tiny_dir),
+        out=str(out),
+        lora_r=4,
+        lora_alpha=8,
+        batch_size=2,
+        micro_batch_size=1,
+        learning_rate=5e-2,
+        projector_learning_rate=5e-2,
+        warmup_ratio=0.0,
+        save_every=1,
+        **kw,
+    )
 
 
 def test_finetune_command_errors_are_one_line(tiny_dir, export, tmp_path, capsys):
     from baselines.llava.finetune import main
 
     assert main(["--data", str(tmp_path / "nowhere"), "--model", str(tiny_dir), "--out", str(tmp_path / "a")]) == 1
-    assert main(["--data", str(export), "--model", str(tiny_dir), "--out", str(tmp_path / "a"),
-                 "--batch-size", "3", "--micro-batch-size", "2"]) == 1
+    assert (
+        main(
+            [
+                "--data",
+                str(export),
+                "--model",
+                str(tiny_dir),
+                "--out",
+                str(tmp_path / "a"),
+                "--batch-size",
+                "3",
+                "--micro-batch-size",
+                "2",
+            ]
+        )
+        == 1
+    )
     errors = capsys.readouterr().err.strip().splitlines()
     assert len(errors) == 2 and "spbench data export llava" in errors[0] and "multiple of" in errors[1]
 
@@ -313,13 +395,16 @@ def test_one_lora_step_changes_only_adapter_weights_and_reloads(tiny_dir, export
 
     base = LlavaForConditionalGeneration.from_pretrained(tiny_dir, local_files_only=True)
     before = {k: v.clone() for k, v in base.state_dict().items()}
-    out = finetune(_config(export, tiny_dir, tmp_path / "adapter", max_steps=1,
-                           gradient_checkpointing=checkpointing), progress=False)
+    out = finetune(
+        _config(export, tiny_dir, tmp_path / "adapter", max_steps=1, gradient_checkpointing=checkpointing),
+        progress=False,
+    )
     saved = load_file(str(out / "adapter_model.safetensors"))
     assert saved and all("lora_" in k or "multi_modal_projector" in k for k in saved)
     assert not any("vision_tower" in k for k in saved)  # the CLIP tower stays frozen
-    reloaded = PeftModel.from_pretrained(LlavaForConditionalGeneration.from_pretrained(
-        tiny_dir, local_files_only=True), str(out), local_files_only=True)
+    reloaded = PeftModel.from_pretrained(
+        LlavaForConditionalGeneration.from_pretrained(tiny_dir, local_files_only=True), str(out), local_files_only=True
+    )
     changed = {n for n, p in reloaded.named_parameters() if "lora_B" in n and p.abs().sum() > 0}
     assert changed and all("language_model" in n for n in changed)  # LoRA B starts at 0: the step moved it
     merged = reloaded.merge_and_unload().state_dict()
@@ -366,6 +451,13 @@ def test_trainable_parameter_count_matches_peft_and_the_7b_config(tiny_dir, expo
     assert trainable_parameters(config, r=4)["total"] == counted
     # llava-1.5-7b (Vicuna-7B: 4096 hidden, 11008 MLP, 32 layers; CLIP ViT-L/14: 1024) at r = 128, by hand:
     # 32 x 128 x (4 x 8192 + 3 x 15104) LoRA + (1024 x 4096 + 4096 + 4096 x 4096 + 4096) projector
-    big = {"text_config": {"hidden_size": 4096, "intermediate_size": 11008, "num_hidden_layers": 32,
-                           "num_attention_heads": 32}, "vision_config": {"hidden_size": 1024}}
+    big = {
+        "text_config": {
+            "hidden_size": 4096,
+            "intermediate_size": 11008,
+            "num_hidden_layers": 32,
+            "num_attention_heads": 32,
+        },
+        "vision_config": {"hidden_size": 1024},
+    }
     assert trainable_parameters(big) == {"lora": 319_815_680, "projector": 20_979_712, "total": 340_795_392}

@@ -93,12 +93,18 @@ def test_runner_gives_seen_type_boxes_to_train_only():
     apple = {"object_type": "apple", "grasp_type": "power_sphere", "box": [0.1, 0.2, 0.3, 0.6]}
     pen = {"object_type": "pen", "grasp_type": "writing_tripod", "box": [0.5, 0.5, 0.7, 0.9]}  # unseen type
     hidden = {"object_type": "apple", "grasp_type": "power_sphere", "box": None}
-    rows = pd.DataFrame({
-        "sample_id": ["a1", "a2", "v1", "p1"], "split": ["train", "train", "val", "test"],
-        "image": ["a1.png", "a2.png", "v1.png", "p1.png"], "gaze_x": 0.5, "gaze_y": 0.5,
-        "object_type": ["apple", "apple", "apple", "pen"],
-        "grasp_type": ["power_sphere", "power_sphere", "power_sphere", "writing_tripod"],
-        "objects": [json.dumps([apple, pen]), json.dumps([hidden]), json.dumps([apple]), json.dumps([pen])]})
+    rows = pd.DataFrame(
+        {
+            "sample_id": ["a1", "a2", "v1", "p1"],
+            "split": ["train", "train", "val", "test"],
+            "image": ["a1.png", "a2.png", "v1.png", "p1.png"],
+            "gaze_x": 0.5,
+            "gaze_y": 0.5,
+            "object_type": ["apple", "apple", "apple", "pen"],
+            "grasp_type": ["power_sphere", "power_sphere", "power_sphere", "writing_tripod"],
+            "objects": [json.dumps([apple, pen]), json.dumps([hidden]), json.dumps([apple]), json.dumps([pen])],
+        }
+    )
     train, val = fit_data(rows, vocab, "grasp-yolo")
     k = vocab.ids.index("power_sphere")
     assert train["extra"]["yolo_labels"] == [[f"{k} 0.200000 0.400000 0.200000 0.400000"], []]
@@ -108,6 +114,7 @@ def test_runner_gives_seen_type_boxes_to_train_only():
 
 
 # --------------------------------------------------------------------------- training on tiny
+
 
 @pytest.fixture(scope="module")
 def offline_ultralytics():
@@ -145,6 +152,7 @@ def network_attempts(offline_ultralytics):
     """Every socket connection or name lookup tried while the module's models are built and trained."""
     attempts = []
     with pytest.MonkeyPatch.context() as mp:
+
         def refuse(*args, **kwargs):
             attempts.append(args)
             raise OSError("network blocked by test_grasp_yolo")
@@ -329,9 +337,28 @@ def test_train_once_then_evaluate_with_no_fit_in_the_runner(trained, tmp_path):
     from benchmark.cli import main
 
     out = tmp_path / "run"
-    code = main(["evaluate", "grasp-yolo-plus", "--dataset", "graspsynth-v1", "--split", "seed0", "--size", "tiny",
-                 "--out", str(out), "--quiet", "--no-fit", "--latency-samples", "2",
-                 "-o", f"weights={trained.checkpoint}", "-o", "conf=0.0005"])
+    code = main(
+        [
+            "evaluate",
+            "grasp-yolo-plus",
+            "--dataset",
+            "graspsynth-v1",
+            "--split",
+            "seed0",
+            "--size",
+            "tiny",
+            "--out",
+            str(out),
+            "--quiet",
+            "--no-fit",
+            "--latency-samples",
+            "2",
+            "-o",
+            f"weights={trained.checkpoint}",
+            "-o",
+            "conf=0.0005",
+        ]
+    )
     assert code == 0
     run = json.loads((out / "run.json").read_text())
     assert run["fit_time_s"] == 0 and set(run["flags"]) == {"no_box"}

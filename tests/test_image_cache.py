@@ -57,8 +57,7 @@ def _touch_changed(path: str, seed: int) -> None:
 def test_build_then_open_gives_the_decoded_pixels(tmp_path):
     paths = _write_images(tmp_path, 7)
     root = tmp_path / "cache"
-    cold = ensure_cache(paths, (8, 6), sample_ids=[f"s{i}" for i in range(7)], root=root, threads=3,
-                        progress=False)
+    cold = ensure_cache(paths, (8, 6), sample_ids=[f"s{i}" for i in range(7)], root=root, threads=3, progress=False)
     assert cold.built and cold.build_s > 0
     expected = np.stack([_pil_reference(p, (8, 6)) for p in paths])
     np.testing.assert_array_equal(cold.images, expected)
@@ -100,8 +99,9 @@ def test_stale_reasons_by_hand():
     assert stale_reasons(index, paths, (8, 8), prints) == []
     assert stale_reasons(index, paths, None, prints) == ["resolution 8x8 != native"]
     assert stale_reasons(index, paths[::-1], (8, 8), prints) == ["other image paths"]
-    assert stale_reasons(index, paths, (8, 8), np.array([[10, 100], [20, 201]])) == \
-        ["1 image file(s) changed since the build, first /b.png"]
+    assert stale_reasons(index, paths, (8, 8), np.array([[10, 100], [20, 201]])) == [
+        "1 image file(s) changed since the build, first /b.png"
+    ]
     assert stale_reasons({**index, "version": 0}, paths, (8, 8), prints)[0].startswith("format version")
     assert cache_key(paths, (8, 8)) != cache_key(paths[::-1], (8, 8)) != cache_key(paths, (8, 9))
     assert cache_key(paths, (8, 8)) == cache_key(list(paths), (8, 8)) and len(cache_key(paths, None)) == 24
@@ -152,8 +152,15 @@ def test_mixed_native_sizes_and_missing_files(tmp_path):
 def _samples(root: Path) -> pd.DataFrame:
     paths = _write_images(root, 9, seed=4)
     rng = np.random.default_rng(1)
-    return pd.DataFrame({"sample_id": [f"s{i}" for i in range(9)], "split": ["val"] * 4 + ["test"] * 5,
-                         "image": paths, "gaze_x": rng.uniform(size=9), "gaze_y": rng.uniform(size=9)})
+    return pd.DataFrame(
+        {
+            "sample_id": [f"s{i}" for i in range(9)],
+            "split": ["val"] * 4 + ["test"] * 5,
+            "image": paths,
+            "gaze_x": rng.uniform(size=9),
+            "gaze_y": rng.uniform(size=9),
+        }
+    )
 
 
 def test_runner_predictions_are_identical_with_and_without_the_cache(tmp_path):
@@ -164,8 +171,16 @@ def test_runner_predictions_are_identical_with_and_without_the_cache(tmp_path):
     root = tmp_path / "cache"
 
     def run(name: str, cache: bool):
-        result = evaluate(VALID, samples, tmp_path / name, batch_size=4, latency_samples=0, progress=False,
-                          image_cache=cache, image_cache_root=root)
+        result = evaluate(
+            VALID,
+            samples,
+            tmp_path / name,
+            batch_size=4,
+            latency_samples=0,
+            progress=False,
+            image_cache=cache,
+            image_cache_root=root,
+        )
         return pd.read_parquet(result.predictions), json.loads(result.run_json.read_text())["image_cache"]
 
     cached, info = run("cached", True)

@@ -61,8 +61,9 @@ def test_spec_errors():
 
 
 def test_effective_latency_deadline():
-    kept, off, late = effective_latency(np.array([10.0, 10, 200]), np.array([50.0, 50, 50]),
-                                        np.array([80.0, 100, 10]), 150)
+    kept, off, late = effective_latency(
+        np.array([10.0, 10, 200]), np.array([50.0, 50, 50]), np.array([80.0, 100, 10]), 150
+    )
     assert kept.tolist() == [10, 10, 200]
     assert late.tolist() == [False, True, True]
     assert off.tolist() == [140, 150, 200]  # a late answer is waited for until D (or the edge's own time)
@@ -82,12 +83,15 @@ def test_measured_model_and_per_sample():
 
 
 def test_profile_from_dict_and_errors():
-    prof = profile_from_dict({
-        "name": "t", "deadline_ms": 150,
-        "edge": {"device": "Jetson", "latency_ms": {"mean": 20, "std": 2}},
-        "network": {"latency_ms": 50},
-        "cloud": {"device": "A100", "latency_ms": 180},
-    })
+    prof = profile_from_dict(
+        {
+            "name": "t",
+            "deadline_ms": 150,
+            "edge": {"device": "Jetson", "latency_ms": {"mean": 20, "std": 2}},
+            "network": {"latency_ms": 50},
+            "cloud": {"device": "A100", "latency_ms": 180},
+        }
+    )
     assert prof.deadline_ms == 150 and prof.edge.kind == "lognormal" and prof.network.kind == "scalar"
     assert prof.describe()["mean_offloaded_ms"] == pytest.approx(250)
     assert prof.edge_device == "Jetson"

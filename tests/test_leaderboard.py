@@ -36,6 +36,7 @@ CHANCE = 1 / 13
 
 # ------------------------------------------------------------------ ranking with ties
 
+
 def test_rank_hand_worked():
     # A [.80,.90]  B [.85,.95]  C [.60,.70]  D [.65,.84]  E no interval
     # beaten by: A none, B none, C by A and B (lows .80,.85 > .70), D by B only (.85 > .84; A's .80 is not)
@@ -70,8 +71,8 @@ def _loop_ranks(lows, highs):
 
 
 intervals = st.lists(
-    st.tuples(st.floats(0, 1), st.floats(0, 0.3)).map(lambda t: (t[0], min(1.0, t[0] + t[1]))), min_size=1,
-    max_size=12)
+    st.tuples(st.floats(0, 1), st.floats(0, 0.3)).map(lambda t: (t[0], min(1.0, t[0] + t[1]))), min_size=1, max_size=12
+)
 
 
 @settings(max_examples=150, deadline=None)
@@ -94,35 +95,79 @@ def test_rank_properties(pairs):
 
 # ------------------------------------------------------------------ synthetic submissions (pure)
 
-def fake_scores(sp, sp_low, sp_high, *, size="small", seed=0, digest=None, conv=0.9, ece_unseen=0.2,
-                calibrated=0.1, vocab=None):
+
+def fake_scores(
+    sp, sp_low, sp_high, *, size="small", seed=0, digest=None, conv=0.9, ece_unseen=0.2, calibrated=0.1, vocab=None
+):
     digest = digest or hashlib.sha256(f"{size}{seed}".encode()).hexdigest()
     vocab = vocab or {"name": "v1", "grasp_types": list(V1.ids)}
     side = {"expected_calibration_error": 0.05}
     return {
-        "schema_version": 1, "toolkit_version": "0.1.0", "vocabulary": vocab, "chance": CHANCE,
-        "split": {"dataset": "graspsynth-v1", "size": size, "split": f"seed{seed}", "split_hash": digest,
-                  "dataset_version": "graspsynth-1.0"},
+        "schema_version": 1,
+        "toolkit_version": "0.1.0",
+        "vocabulary": vocab,
+        "chance": CHANCE,
+        "split": {
+            "dataset": "graspsynth-v1",
+            "size": size,
+            "split": f"seed{seed}",
+            "split_hash": digest,
+            "dataset_version": "graspsynth-1.0",
+        },
         "semantic_projection_accuracy": {"estimate": sp, "low": sp_low, "high": sp_high},
         "conventional_accuracy": {"estimate": conv, "low": conv - 0.05, "high": conv + 0.05},
         "calibration": {
-            "raw": {"available": True, "sides": {"seen": side, "unseen": {
-                "expected_calibration_error": ece_unseen, "negative_log_likelihood": 2.0, "brier_score": 0.8}}},
-            "temperature": {"available": True, "sides": {"seen": side, "unseen": {
-                "expected_calibration_error": calibrated}}},
+            "raw": {
+                "available": True,
+                "sides": {
+                    "seen": side,
+                    "unseen": {
+                        "expected_calibration_error": ece_unseen,
+                        "negative_log_likelihood": 2.0,
+                        "brier_score": 0.8,
+                    },
+                },
+            },
+            "temperature": {
+                "available": True,
+                "sides": {"seen": side, "unseen": {"expected_calibration_error": calibrated}},
+            },
             "density_aware": {"available": False, "reason": "needs features"},
         },
     }
 
 
 def fake_submission(name, seeds, *, uses_depth=False):
-    meta = SubmissionMeta(format="spbench-submission/1", name=name, version="1", authors=("A",), roles=("edge",),
-                          parameters=10, uses_focus_point=True, uses_depth=uses_depth, latency_source="measured",
-                          licence="MIT", date=dt.date(2025, 1, 1), toolkit_version="0.1.0",
-                          seeds={f"seed{i}": {"split_hash": s["split"]["split_hash"]} for i, s in seeds})
-    return Submission(path=Path(name), meta=meta, seeds=tuple(
-        SeedScores(name=f"seed{i}", index=i, scores=s, split_hash=s["split"]["split_hash"], custom_split=False,
-                   frozen_split=f"graspsynth-v1/{s['split']['size']}/seed{i}") for i, s in seeds))
+    meta = SubmissionMeta(
+        format="spbench-submission/1",
+        name=name,
+        version="1",
+        authors=("A",),
+        roles=("edge",),
+        parameters=10,
+        uses_focus_point=True,
+        uses_depth=uses_depth,
+        latency_source="measured",
+        licence="MIT",
+        date=dt.date(2025, 1, 1),
+        toolkit_version="0.1.0",
+        seeds={f"seed{i}": {"split_hash": s["split"]["split_hash"]} for i, s in seeds},
+    )
+    return Submission(
+        path=Path(name),
+        meta=meta,
+        seeds=tuple(
+            SeedScores(
+                name=f"seed{i}",
+                index=i,
+                scores=s,
+                split_hash=s["split"]["split_hash"],
+                custom_split=False,
+                frozen_split=f"graspsynth-v1/{s['split']['size']}/seed{i}",
+            )
+            for i, s in seeds
+        ),
+    )
 
 
 def test_seed_values_and_mean_over_seeds():
@@ -169,26 +214,31 @@ def test_different_sizes_and_seed_sets_never_share_a_table():
         assert len(sizes) == 1 and sizes == {t.size}
         assert len(set(t.split_hashes)) == len(t.split_hashes)
     assert sorted(len(t.split_hashes) for t in mains) == [1, 1, 3]
-    assert {tuple(e.name for e in t.entries) for t in mains} == {("tiny-model",), ("small-model",),
-                                                                ("three-seeds",)}
+    assert {tuple(e.name for e in t.entries) for t in mains} == {("tiny-model",), ("small-model",), ("three-seeds",)}
     # the small seed0 table compares small-model with three-seeds' seed0, on one split hash
     seed_tables = [t for t in tables if t.kind == "seed"]
     assert [(t.seeds, t.size, sorted(e.name for e in t.entries)) for t in seed_tables] == [
-        (("seed0",), "small", ["small-model", "three-seeds"]), (("seed1",), "small", ["three-seeds"]),
-        (("seed2",), "small", ["three-seeds"])]
+        (("seed0",), "small", ["small-model", "three-seeds"]),
+        (("seed1",), "small", ["three-seeds"]),
+        (("seed2",), "small", ["three-seeds"]),
+    ]
     assert len({t.id for t in tables}) == len(tables)
 
 
 def test_vocabularies_are_not_mixed():
     other = {"name": "v1", "grasp_types": list(V1.ids)[::-1]}
-    subs = [fake_submission("x", [(0, fake_scores(0.5, 0.4, 0.6))]),
-            fake_submission("y", [(0, fake_scores(0.5, 0.4, 0.6, vocab=other))])]
+    subs = [
+        fake_submission("x", [(0, fake_scores(0.5, 0.4, 0.6))]),
+        fake_submission("y", [(0, fake_scores(0.5, 0.4, 0.6, vocab=other))]),
+    ]
     assert len([t for t in build_tables(subs) if t.kind == "main"]) == 2
 
 
 def test_records_are_flat():
-    subs = [fake_submission("a", [(0, fake_scores(0.6, 0.5, 0.7))]),
-            fake_submission("b", [(0, fake_scores(0.4, 0.3, 0.45))])]
+    subs = [
+        fake_submission("a", [(0, fake_scores(0.6, 0.5, 0.7))]),
+        fake_submission("b", [(0, fake_scores(0.4, 0.3, 0.45))]),
+    ]
     rows = table_records(build_tables(subs))
     assert [(r["name"], r["rank"]) for r in rows] == [("a", 1), ("b", 2)]
     assert rows[0]["semantic_projection_accuracy_low"] == 0.5 and rows[0]["chance"] == pytest.approx(CHANCE)
@@ -196,12 +246,25 @@ def test_records_are_flat():
 
 # ------------------------------------------------------------------ HTML
 
+
 def malicious_entry(name):
     v = Value(0.5, low=0.4, high=0.6)
-    return Entry(name=name, version="<i>1</i>", roles=("edge",), parameters=1, uses_focus_point=True, uses_depth=True,
-                 latency_source="<img src=x onerror=alert(2)>", seeds=("seed0",),
-                 values={k: v for k in ("semantic_projection_accuracy", "conventional_accuracy", "gap",
-                                        "ece_seen_raw", "ece_unseen_raw")}, rank=1, above_chance=True)
+    return Entry(
+        name=name,
+        version="<i>1</i>",
+        roles=("edge",),
+        parameters=1,
+        uses_focus_point=True,
+        uses_depth=True,
+        latency_source="<img src=x onerror=alert(2)>",
+        seeds=("seed0",),
+        values={
+            k: v
+            for k in ("semantic_projection_accuracy", "conventional_accuracy", "gap", "ece_seen_raw", "ece_unseen_raw")
+        },
+        rank=1,
+        above_chance=True,
+    )
 
 
 def test_html_escapes_a_malicious_model_name():
@@ -229,6 +292,7 @@ def test_csp_allows_only_the_inline_script():
 
 # ------------------------------------------------------------------ building the site from real folders
 
+
 def make_run(base: Path, name: str, seed: int, size: str, strength: float, uses_depth=False) -> Path:
     truth = truth_table("graspsynth-v1", f"seed{seed}", size=size)
     rng = np.random.default_rng(seed + int(10 * strength))
@@ -241,13 +305,40 @@ def make_run(base: Path, name: str, seed: int, size: str, strength: float, uses_
     run = base / f"{name}-seed{seed}"
     run.mkdir(parents=True)
     frame.to_parquet(run / "predictions.parquet", index=False)
-    meta = {"name": name, "version": "1", "parameters": 100, "roles": ["edge"], "uses_focus_point": True,
-            "uses_depth": uses_depth, "latency_source": "measured", "vocabulary": "v1",
-            "description": "<b>bold</b> & <script>alert('x')</script>"}
+    meta = {
+        "name": name,
+        "version": "1",
+        "parameters": 100,
+        "roles": ["edge"],
+        "uses_focus_point": True,
+        "uses_depth": uses_depth,
+        "latency_source": "measured",
+        "vocabulary": "v1",
+        "description": "<b>bold</b> & <script>alert('x')</script>",
+    }
     (run / "run.json").write_text(json.dumps({"model": meta}))
-    assert main(["score", str(run / "predictions.parquet"), "--dataset", "graspsynth-v1", "--split", f"seed{seed}",
-                 "--size", size, "--out", str(run / "scores"), "--bootstrap", "30", "--no-figures",
-                 "--calibrators", "temperature"]) == 0
+    assert (
+        main(
+            [
+                "score",
+                str(run / "predictions.parquet"),
+                "--dataset",
+                "graspsynth-v1",
+                "--split",
+                f"seed{seed}",
+                "--size",
+                size,
+                "--out",
+                str(run / "scores"),
+                "--bootstrap",
+                "30",
+                "--no-figures",
+                "--calibrators",
+                "temperature",
+            ]
+        )
+        == 0
+    )
     (run / "scores" / "reliability_unseen.png").write_bytes(b"\x89PNG\r\n\x1a\n fake")
     return run
 
@@ -256,11 +347,19 @@ def make_run(base: Path, name: str, seed: int, size: str, strength: float, uses_
 def submissions(tmp_path_factory):
     base = tmp_path_factory.mktemp("lb")
     subs = base / "submissions"
-    for name, strength, size, depth in (("strong", 3.0, "tiny", False), ("weak", 0.3, "tiny", True),
-                                        ("small-one", 2.0, "small", False)):
+    for name, strength, size, depth in (
+        ("strong", 3.0, "tiny", False),
+        ("weak", 0.3, "tiny", True),
+        ("small-one", 2.0, "small", False),
+    ):
         run = make_run(base / "runs", name, 0, size, strength, depth)
-        make_submission([run], subs, authors=["Eve <script>alert(3)</script>"], licence="MIT",
-                        paper="<a href='javascript:alert(4)'>paper</a>")
+        make_submission(
+            [run],
+            subs,
+            authors=["Eve <script>alert(3)</script>"],
+            licence="MIT",
+            paper="<a href='javascript:alert(4)'>paper</a>",
+        )
     return subs
 
 
@@ -383,12 +482,15 @@ def test_committed_metadata_matches_the_bundled_models():
     root = Path(__file__).resolve().parents[1] / "submissions"
     for name in ("uniform", "colour-histogram", "efficientnet-lite0-probe", "attribute-bottleneck"):
         meta = yaml.safe_load((root / name / "submission.yaml").read_text())
-        model = load_model(name).metadata if name in ("uniform", "colour-histogram", "efficientnet-lite0-probe") \
-            else None
+        model = (
+            load_model(name).metadata if name in ("uniform", "colour-histogram", "efficientnet-lite0-probe") else None
+        )
         if model is None:
             continue  # attribute-bottleneck renders its corpus when built: checked by its own tests
         assert (meta["parameters"], meta.get("total_parameters", meta["parameters"])) == (
-            model.parameters, model.total_parameters if model.total_parameters is not None else model.parameters)
+            model.parameters,
+            model.total_parameters if model.total_parameters is not None else model.parameters,
+        )
         assert meta.get("backbone") == model.backbone and meta["pretraining"] == model.pretraining
 
 

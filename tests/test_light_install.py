@@ -7,8 +7,18 @@ import subprocess
 import sys
 import textwrap
 
-BLOCKED = ["torch", "torchvision", "timm", "open_clip", "ultralytics", "transformers", "datasets",
-           "pybullet", "netcal", "torchmetrics"]
+BLOCKED = [
+    "torch",
+    "torchvision",
+    "timm",
+    "open_clip",
+    "ultralytics",
+    "transformers",
+    "datasets",
+    "pybullet",
+    "netcal",
+    "torchmetrics",
+]
 
 
 def test_scoring_demo_runs_without_model_packages(tmp_path):

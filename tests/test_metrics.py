@@ -109,7 +109,8 @@ class TestECE:
     def test_matches_plain_loop(self, rng, n, k, n_bins):
         probs, labels = random_case(rng, n, k)
         assert metrics.expected_calibration_error(probs, labels, n_bins) == pytest.approx(
-            reference_ece(probs, labels, n_bins), abs=1e-12)
+            reference_ece(probs, labels, n_bins), abs=1e-12
+        )
 
     def test_edge_cases_match_plain_loop(self):
         # confidence exactly on edges, exactly 1, and ties between classes
@@ -119,7 +120,8 @@ class TestECE:
         labels = np.array([0, 1, 0, 0, 0, 2])
         assert metrics.predict(probs)[4] == 0
         assert metrics.expected_calibration_error(probs, labels) == pytest.approx(
-            reference_ece(probs, labels, 10), abs=1e-12)
+            reference_ece(probs, labels, 10), abs=1e-12
+        )
 
     def test_single_class(self):
         probs = np.ones((5, 1))
@@ -131,7 +133,8 @@ class TestECE:
         probs, labels = random_case(rng, 400, 13)
         p32 = probs.astype(np.float32)
         assert metrics.expected_calibration_error(p32, labels) == pytest.approx(
-            reference_ece(p32, labels, 10), abs=1e-7)
+            reference_ece(p32, labels, 10), abs=1e-7
+        )
 
     @settings(max_examples=25, deadline=None)
     @given(st.integers(min_value=0, max_value=2**31))
@@ -147,7 +150,8 @@ class TestECE:
         probs = one_hot_rows(np.full(1000, 0.95), k=5)
         labels = np.where(rng.random(1000) < 0.5, 0, 1)
         assert metrics.expected_calibration_error(probs, labels) == pytest.approx(
-            0.95 - np.mean(labels == 0), abs=1e-12)
+            0.95 - np.mean(labels == 0), abs=1e-12
+        )
 
 
 class TestOtherMetrics:
@@ -156,7 +160,8 @@ class TestOtherMetrics:
         pred = probs.argmax(axis=1)
         assert metrics.accuracy(probs, labels) == pytest.approx(np.mean(pred == labels))
         np.testing.assert_array_equal(
-            metrics.confusion_matrix(labels, pred, 6), sk_confusion(labels, pred, labels=range(6)))
+            metrics.confusion_matrix(labels, pred, 6), sk_confusion(labels, pred, labels=range(6))
+        )
 
     def test_per_class_recall_nan_for_absent_class(self):
         labels = np.array([0, 0, 1, 1])
@@ -168,7 +173,8 @@ class TestOtherMetrics:
     def test_nll_matches_sklearn(self, rng):
         probs, labels = random_case(rng, 200, 4, concentration=2.0)
         assert metrics.negative_log_likelihood(probs, labels) == pytest.approx(
-            log_loss(labels, probs, labels=range(4)), rel=1e-9)
+            log_loss(labels, probs, labels=range(4)), rel=1e-9
+        )
 
     def test_brier_hand_worked_and_loop(self, rng):
         probs = np.array([[1.0, 0.0], [0.5, 0.5]])

@@ -60,12 +60,39 @@ def _run(base: Path, name: str, flip: int, size: str = "tiny") -> Path:
     run = base / f"{name}-seed0"
     run.mkdir(parents=True)
     frame.to_parquet(run / "predictions.parquet", index=False)
-    meta = {"name": name, "version": "1", "parameters": 1, "roles": ["edge"], "uses_focus_point": True,
-            "uses_depth": False, "latency_source": "measured", "vocabulary": "v1"}
+    meta = {
+        "name": name,
+        "version": "1",
+        "parameters": 1,
+        "roles": ["edge"],
+        "uses_focus_point": True,
+        "uses_depth": False,
+        "latency_source": "measured",
+        "vocabulary": "v1",
+    }
     (run / "run.json").write_text(json.dumps({"model": meta}))
-    assert main(["score", str(run / "predictions.parquet"), "--dataset", "graspsynth-v1", "--split", "seed0",
-                 "--size", size, "--out", str(run / "scores"), "--bootstrap", "50", "--no-figures",
-                 "--calibrators", "temperature"]) == 0
+    assert (
+        main(
+            [
+                "score",
+                str(run / "predictions.parquet"),
+                "--dataset",
+                "graspsynth-v1",
+                "--split",
+                "seed0",
+                "--size",
+                size,
+                "--out",
+                str(run / "scores"),
+                "--bootstrap",
+                "50",
+                "--no-figures",
+                "--calibrators",
+                "temperature",
+            ]
+        )
+        == 0
+    )
     return run
 
 

@@ -33,12 +33,39 @@ def _run(base: Path, name: str, role: str, strength: float) -> Path:
     run = base / f"{name}-seed0"
     run.mkdir(parents=True)
     frame.to_parquet(run / "predictions.parquet", index=False)
-    meta = {"name": name, "version": "1", "parameters": 1, "roles": [role], "uses_focus_point": True,
-            "uses_depth": False, "latency_source": "measured", "vocabulary": "v1"}
+    meta = {
+        "name": name,
+        "version": "1",
+        "parameters": 1,
+        "roles": [role],
+        "uses_focus_point": True,
+        "uses_depth": False,
+        "latency_source": "measured",
+        "vocabulary": "v1",
+    }
     (run / "run.json").write_text(json.dumps({"model": meta}))
-    assert main(["score", str(run / "predictions.parquet"), "--dataset", "graspsynth-v1", "--split", "seed0",
-                 "--size", "tiny", "--out", str(run / "scores"), "--bootstrap", "40", "--no-figures",
-                 "--calibrators", "temperature"]) == 0
+    assert (
+        main(
+            [
+                "score",
+                str(run / "predictions.parquet"),
+                "--dataset",
+                "graspsynth-v1",
+                "--split",
+                "seed0",
+                "--size",
+                "tiny",
+                "--out",
+                str(run / "scores"),
+                "--bootstrap",
+                "40",
+                "--no-figures",
+                "--calibrators",
+                "temperature",
+            ]
+        )
+        == 0
+    )
     return run
 
 
@@ -59,10 +86,32 @@ def test_pairs_equal_the_hgn_analysis_of_score_cloud(subs, tmp_path):
     # the same analysis through the command a user runs
     out = tmp_path / "hgn"
     cloud = subs / "cloudy" / "seed0" / "predictions.parquet"
-    assert main(["score", str(subs / "edgy" / "seed0" / "predictions.parquet"), "--dataset", "graspsynth-v1",
-                 "--split", "seed0", "--size", "tiny", "--cloud", str(cloud),
-                 "--latency", "paper", "--bootstrap", "40", "--calibrators", "temperature", "--no-figures",
-                 "--out", str(out)]) == 0
+    assert (
+        main(
+            [
+                "score",
+                str(subs / "edgy" / "seed0" / "predictions.parquet"),
+                "--dataset",
+                "graspsynth-v1",
+                "--split",
+                "seed0",
+                "--size",
+                "tiny",
+                "--cloud",
+                str(cloud),
+                "--latency",
+                "paper",
+                "--bootstrap",
+                "40",
+                "--calibrators",
+                "temperature",
+                "--no-figures",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     hgn = json.loads((out / "scores.json").read_text())["hgn"]
     for cal in ("raw", "temperature"):
         sel = hgn["calibrators"][cal]["test"]["no_deadline"]["selected"]
@@ -118,8 +167,10 @@ def test_overview_plots_are_clean_svg_with_alt_text(subs, tmp_path):
     build_site(subs, tmp_path / "site")
     html = (tmp_path / "site" / "index.html").read_text()
     figures = sorted((tmp_path / "site" / "figures").glob("*.svg"))
-    assert [f.name for f in figures] == ["hgn-accuracy-latency.svg",
-                                         "main-graspsynth-v1-tiny-v1-seed0-sp-vs-conventional.svg"]
+    assert [f.name for f in figures] == [
+        "hgn-accuracy-latency.svg",
+        "main-graspsynth-v1-tiny-v1-seed0-sp-vs-conventional.svg",
+    ]
     for figure in figures:
         text = figure.read_text()
         assert text.lstrip().startswith("<?xml") and "<svg" in text and "<script" not in text

@@ -60,16 +60,22 @@ def _samples(tmp_path, rng, n_per_class, *, tag, size=32, extra=None) -> Labelle
             img = rng.integers(90, 140, size=(size, size, 3), dtype=np.uint8)
             gx, gy = rng.uniform(0.3, 0.7, size=2)
             cx, cy = int(gx * size), int(gy * size)
-            img[max(0, cy - 4):cy + 4, max(0, cx - 4):cx + 4] = colour
+            img[max(0, cy - 4) : cy + 4, max(0, cx - 4) : cx + 4] = colour
             path = folder / f"{tag}-{c}-{i}.png"
             Image.fromarray(img).save(path)
             ids.append(path.stem)
             paths.append(str(path))
             focus.append((gx, gy))
             labels.append(c)
-    return LabelledSamples(sample_ids=tuple(ids), image_paths=tuple(paths), focus=np.asarray(focus, np.float32),
-                           labels=np.asarray(labels, np.int64), grasp_types=tuple(f"g{c}" for c in labels),
-                           object_types=tuple(f"o{c}" for c in labels), extra=extra or {})
+    return LabelledSamples(
+        sample_ids=tuple(ids),
+        image_paths=tuple(paths),
+        focus=np.asarray(focus, np.float32),
+        labels=np.asarray(labels, np.int64),
+        grasp_types=tuple(f"g{c}" for c in labels),
+        object_types=tuple(f"o{c}" for c in labels),
+        extra=extra or {},
+    )
 
 
 def _batch(samples: LabelledSamples) -> Batch:
@@ -116,8 +122,7 @@ def test_head_is_d_256_k_with_relu_and_dropout():
 def test_hue_rotation_keeps_grey_and_turns_red_into_green():
     m = training.hue_matrices(torch.tensor([0.0, 2 * math.pi / 3, 1.234]))
     torch.testing.assert_close(m[0], torch.eye(3))
-    torch.testing.assert_close(m[1] @ torch.tensor([1.0, 0.0, 0.0]), torch.tensor([0.0, 1.0, 0.0]),
-                               atol=1e-6, rtol=0)
+    torch.testing.assert_close(m[1] @ torch.tensor([1.0, 0.0, 0.0]), torch.tensor([0.0, 1.0, 0.0]), atol=1e-6, rtol=0)
     torch.testing.assert_close(m[2] @ torch.tensor([0.4, 0.4, 0.4]), torch.tensor([0.4, 0.4, 0.4]))
 
 
@@ -169,8 +174,7 @@ def test_plus_variant_draws_the_star_and_plain_does_not(data):
     plain = load_model("grasp-vit", **TINY_VIT)
     plus = load_model("grasp-vit-plus", **TINY_VIT)
     batch = _batch(val)
-    assert torch.equal(plain._uint8(batch.images, batch.focus),
-                       training.stack_uint8(list(batch.images), 32))
+    assert torch.equal(plain._uint8(batch.images, batch.focus), training.stack_uint8(list(batch.images), 32))
     starred = plus._uint8(batch.images, batch.focus)
     assert not torch.equal(starred, plain._uint8(batch.images, batch.focus))
     green = (starred[:, 1].int() - starred[:, 0].int() > 60) & (starred[:, 1].int() - starred[:, 2].int() > 60)
@@ -239,8 +243,9 @@ def test_other_training_images_miss_the_cache(data, tmp_path, monkeypatch):
         target = tmp_path / f"v{len(moved):06d}.png"
         shutil.copyfile(p, target)
         moved.append(str(target))
-    renamed = LabelledSamples(**{**val.__dict__, "image_paths": tuple(moved),
-                                 "sample_ids": tuple(f"v{i:06d}" for i in range(len(moved)))})
+    renamed = LabelledSamples(
+        **{**val.__dict__, "image_paths": tuple(moved), "sample_ids": tuple(f"v{i:06d}" for i in range(len(moved)))}
+    )
     assert run_key("m", "1", {"a": 1}, 0, train, renamed) == key
     from PIL import Image
 
@@ -299,8 +304,9 @@ def test_an_interrupted_training_resumes_to_the_uninterrupted_result(data, tmp_p
 
 def test_vit_loads_a_saved_timm_checkpoint_through_timm(tmp_path):
     torch.manual_seed(9)
-    source = timm.create_model("vit_tiny_patch16_224", pretrained=False, img_size=32, depth=1, embed_dim=64,
-                               num_heads=1)  # with its 1000-class head, as a real checkpoint has
+    source = timm.create_model(
+        "vit_tiny_patch16_224", pretrained=False, img_size=32, depth=1, embed_dim=64, num_heads=1
+    )  # with its 1000-class head, as a real checkpoint has
     path = tmp_path / "vit.pt"
     torch.save(source.state_dict(), path)
     model = load_model("grasp-vit", weights=str(path), **TINY_VIT)
@@ -317,9 +323,11 @@ def test_vit_loads_a_saved_timm_checkpoint_through_timm(tmp_path):
 
 def test_clip_loads_a_saved_open_clip_checkpoint_through_open_clip(tmp_path):
     open_clip = pytest.importorskip("open_clip")
-    config = {"embed_dim": 32,
-              "vision_cfg": {"image_size": 32, "layers": 1, "width": 64, "head_width": 64, "patch_size": 16},
-              "text_cfg": {"context_length": 8, "vocab_size": 50, "width": 32, "heads": 1, "layers": 1}}
+    config = {
+        "embed_dim": 32,
+        "vision_cfg": {"image_size": 32, "layers": 1, "width": 64, "head_width": 64, "patch_size": 16},
+        "text_cfg": {"context_length": 8, "vocab_size": 50, "width": 32, "heads": 1, "layers": 1},
+    }
     config_file = tmp_path / "spbench-tiny-clip.json"
     config_file.write_text(json.dumps(config))
     open_clip.add_model_config(config_file)
@@ -327,8 +335,14 @@ def test_clip_loads_a_saved_open_clip_checkpoint_through_open_clip(tmp_path):
     source = open_clip.create_model("spbench-tiny-clip", pretrained=None)
     path = tmp_path / "clip.pt"
     torch.save(source.state_dict(), path)
-    model = load_model("grasp-clip", model="spbench-tiny-clip", model_config=str(config_file), weights=str(path),
-                       image_size=32, epochs=1)
+    model = load_model(
+        "grasp-clip",
+        model="spbench-tiny-clip",
+        model_config=str(config_file),
+        weights=str(path),
+        image_size=32,
+        epochs=1,
+    )
     loaded = model.net.backbone.state_dict()
     for k, v in source.visual.state_dict().items():
         assert torch.equal(loaded[k], v), k
@@ -369,8 +383,10 @@ def test_nothing_reaches_the_network(data, monkeypatch, lite0_weights):
 def test_random_init_says_what_is_missing(capsys):
     load_model("grasp-vit", **TINY_VIT)
     err = capsys.readouterr().err.strip().splitlines()
-    assert err == ["grasp-vit: no -o weights=PATH (a timm vit_tiny_patch16_224 checkpoint) given; starting from "
-                   "random initialisation"]
+    assert err == [
+        "grasp-vit: no -o weights=PATH (a timm vit_tiny_patch16_224 checkpoint) given; starting from "
+        "random initialisation"
+    ]
 
 
 @pytest.mark.slow
@@ -380,8 +396,24 @@ def test_grasp_vit_plus_evaluates_on_graspsynth_tiny(tmp_path, monkeypatch):
     monkeypatch.setenv("SPBENCH_CACHE", str(tmp_path / "cache"))
     out = tmp_path / "run"
     opts = [f"{k}={v}" for k, v in TINY_VIT.items()]
-    code = main(["evaluate", "grasp-vit-plus", "--dataset", "graspsynth-v1", "--split", "seed0", "--size", "tiny",
-                 "--out", str(out), "--quiet", "--latency-samples", "3", *sum([["-o", o] for o in opts], [])])
+    code = main(
+        [
+            "evaluate",
+            "grasp-vit-plus",
+            "--dataset",
+            "graspsynth-v1",
+            "--split",
+            "seed0",
+            "--size",
+            "tiny",
+            "--out",
+            str(out),
+            "--quiet",
+            "--latency-samples",
+            "3",
+            *sum([["-o", o] for o in opts], []),
+        ]
+    )
     assert code == 0
     assert json.loads((out / "run.json").read_text())["fit_time_s"] > 0
     assert list((tmp_path / "cache" / "paper-models" / "grasp-vit-plus").glob("*/model.pt"))

@@ -9,8 +9,23 @@ from benchmark.cli import main
 
 def test_pipeline_tiny_end_to_end_and_resume(tmp_path, capsys):
     out = tmp_path / "job"
-    args = ["pipeline", "--out", str(out), "--size", "tiny", "--seeds", "0", "--models",
-            "uniform,colour-histogram", "--edge", "colour-histogram", "--cloud", "uniform", "--bootstrap", "20"]
+    args = [
+        "pipeline",
+        "--out",
+        str(out),
+        "--size",
+        "tiny",
+        "--seeds",
+        "0",
+        "--models",
+        "uniform,colour-histogram",
+        "--edge",
+        "colour-histogram",
+        "--cloud",
+        "uniform",
+        "--bootstrap",
+        "20",
+    ]
     assert main(args) == 0
     text = capsys.readouterr().out
     assert "colour-histogram" in text and "leaderboard:" in text
@@ -59,14 +74,22 @@ def test_suite_picks_the_models_and_the_pair(monkeypatch, tmp_path):
 
     monkeypatch.setattr(pipeline_module, "run_pipeline", fake_run)
     assert main(["pipeline", "--out", str(tmp_path / "a"), "--suite", "paper"]) == 0
-    assert main(["pipeline", "--out", str(tmp_path / "b"), "--suite", "paper", "--models", "uniform",
-                 "--edge", "uniform"]) == 0
+    assert (
+        main(["pipeline", "--out", str(tmp_path / "b"), "--suite", "paper", "--models", "uniform", "--edge", "uniform"])
+        == 0
+    )
     assert main(["pipeline", "--out", str(tmp_path / "c")]) == 0
     paper, custom, default = seen
     assert paper.models == pipeline_module.PAPER_MODELS and (paper.edge, paper.cloud) == (
-        "grasp-effnet-plus", "attribute-bottleneck")
+        "grasp-effnet-plus",
+        "attribute-bottleneck",
+    )
     assert all(m in REGISTRY for m in paper.models)  # every suite model is a bundled plugin
     assert {m.removesuffix("-plus") for m in paper.models if m.startswith("grasp-")} == {
-        "grasp-yolo", "grasp-vit", "grasp-clip", "grasp-effnet"}
+        "grasp-yolo",
+        "grasp-vit",
+        "grasp-clip",
+        "grasp-effnet",
+    }
     assert custom.models == ("uniform",) and custom.edge == "uniform"
     assert default.models == pipeline_module.DEFAULT_MODELS and default.edge == "efficientnet-lite0-probe"

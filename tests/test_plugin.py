@@ -19,24 +19,31 @@ from benchmark.plugin import (
 
 
 def test_metadata_defaults_and_normalisation():
-    meta = ModelMetadata(name="grasp-clip+x".replace("+", "_"), parameters=151_000_000,
-                         roles=("edge", "cloud"), input_resolution=(224, 224))
+    meta = ModelMetadata(
+        name="grasp-clip+x".replace("+", "_"),
+        parameters=151_000_000,
+        roles=("edge", "cloud"),
+        input_resolution=(224, 224),
+    )
     assert meta.roles == ("cloud", "edge")  # sorted
     assert meta.latency_source == "measured" and meta.uses_focus_point and not meta.uses_depth
     assert meta.model_dump(mode="json")["input_resolution"] == [224, 224]
     assert ModelMetadata(**meta.model_dump()) == meta
 
 
-@pytest.mark.parametrize("change, field", [
-    ({"paramters": 3}, "paramters"),          # typo: extra fields are forbidden
-    ({"roles": ()}, "roles"),
-    ({"roles": ("edge", "edge")}, "roles"),
-    ({"roles": ("fog",)}, "roles"),
-    ({"parameters": -1}, "parameters"),
-    ({"name": "bad name!"}, "name"),
-    ({"input_resolution": (0, 224)}, "input_resolution"),
-    ({"latency_source": "  "}, "latency_source"),
-])
+@pytest.mark.parametrize(
+    "change, field",
+    [
+        ({"paramters": 3}, "paramters"),  # typo: extra fields are forbidden
+        ({"roles": ()}, "roles"),
+        ({"roles": ("edge", "edge")}, "roles"),
+        ({"roles": ("fog",)}, "roles"),
+        ({"parameters": -1}, "parameters"),
+        ({"name": "bad name!"}, "name"),
+        ({"input_resolution": (0, 224)}, "input_resolution"),
+        ({"latency_source": "  "}, "latency_source"),
+    ],
+)
 def test_metadata_rejects(change, field):
     raw = {"name": "m", "parameters": 1, "roles": ("edge",), **change}
     with pytest.raises(ValidationError) as info:

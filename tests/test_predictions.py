@@ -36,8 +36,9 @@ def test_round_trip(tmp_path, suffix):
     assert preds.probs.dtype == np.float32 and preds.probs.shape == (4, 13)
     np.testing.assert_allclose(preds.probs, frame[list(V1.ids)].to_numpy(), atol=1e-7)
     assert preds.latency_ms.tolist() == [1.0, 2.0, 3.0, 4.0]
-    preds2 = validate_output(preds.probs, preds.sample_ids, n_classes=13,
-                             features=np.ones((4, 3)), latency_ms=preds.latency_ms)
+    preds2 = validate_output(
+        preds.probs, preds.sample_ids, n_classes=13, features=np.ones((4, 3)), latency_ms=preds.latency_ms
+    )
     out = write_predictions(tmp_path / f"q{suffix}", preds2, V1)
     again = read_predictions(out, V1)
     np.testing.assert_array_equal(again.features, np.ones((4, 3), dtype=np.float32))
@@ -116,12 +117,14 @@ def test_wrong_shape():
 
 
 def truth_frame():
-    return pd.DataFrame({
-        "sample_id": ["s0", "s1", "s2", "s3", "t0"],
-        "split": ["val", "val", "test", "test", "train"],
-        "object_type": ["mug", "mug", "can", "pen", "mug"],
-        "grasp_type": ["medium_wrap", "medium_wrap", "large_diameter", "writing_tripod", "medium_wrap"],
-    })
+    return pd.DataFrame(
+        {
+            "sample_id": ["s0", "s1", "s2", "s3", "t0"],
+            "split": ["val", "val", "test", "test", "train"],
+            "object_type": ["mug", "mug", "can", "pen", "mug"],
+            "grasp_type": ["medium_wrap", "medium_wrap", "large_diameter", "writing_tripod", "medium_wrap"],
+        }
+    )
 
 
 def test_truth_and_align():
@@ -130,8 +133,7 @@ def test_truth_and_align():
     p, t = align(preds, truth)
     assert t.sample_ids.tolist() == ["s0", "s1", "s2", "s3"]
     assert p.sample_ids.tolist() == t.sample_ids.tolist()
-    assert t.labels.tolist() == [V1.index("medium_wrap")] * 2 + [V1.index("large_diameter"),
-                                                                   V1.index("writing_tripod")]
+    assert t.labels.tolist() == [V1.index("medium_wrap")] * 2 + [V1.index("large_diameter"), V1.index("writing_tripod")]
 
 
 def test_align_missing_and_extra():
@@ -169,8 +171,10 @@ def test_bad_truth(mutate, needle):
 
 def test_vocabulary_file(tmp_path):
     path = tmp_path / "v5.yaml"
-    path.write_text("name: five\ngrasp_types:\n" + "".join(
-        f"  - {{id: g{i}, display_name: G{i}, feix: {i + 1}}}\n" for i in range(5)))
+    path.write_text(
+        "name: five\ngrasp_types:\n"
+        + "".join(f"  - {{id: g{i}, display_name: G{i}, feix: {i + 1}}}\n" for i in range(5))
+    )
     vocab = load_vocabulary(path)
     assert vocab.n_classes == 5 and vocab.chance == 0.2
     assert vocab.encode(["g0", "g4"]).tolist() == [0, 4]
@@ -194,14 +198,19 @@ def test_truth_hash_equals_the_plain_definition_with_awkward_strings():
     from benchmark.truth import TRUTH_COLUMNS, truth_hash
 
     rng = np.random.default_rng(0)
-    words = ["a", "ab", "B", "é", "ä", "10", "9", "a b", "Ω", "😀", "", "\uffff", "\U0001F600x"]
+    words = ["a", "ab", "B", "é", "ä", "10", "9", "a b", "Ω", "😀", "", "\uffff", "\U0001f600x"]
     for trial in range(60):
         n = int(rng.integers(1, 120))
         ids = [f"{w}{i}" for i, w in enumerate(rng.choice(words, n))]
         rng.shuffle(ids)
-        frame = pd.DataFrame({"sample_id": ids, "split": rng.choice(["val", "test"], n),
-                              "object_type": rng.choice(words, n) if trial % 3 else rng.integers(0, 9, n),
-                              "grasp_type": rng.choice(words, n)})
+        frame = pd.DataFrame(
+            {
+                "sample_id": ids,
+                "split": rng.choice(["val", "test"], n),
+                "object_type": rng.choice(words, n) if trial % 3 else rng.integers(0, 9, n),
+                "grasp_type": rng.choice(words, n),
+            }
+        )
         rows = sorted(zip(*(frame[c].astype(str).tolist() for c in TRUTH_COLUMNS)))
         digest = hashlib.sha256()
         for row in rows:
@@ -213,8 +222,14 @@ def test_truth_hash_equals_the_plain_definition_with_awkward_strings():
 
 def test_align_shares_arrays_when_already_in_truth_order():
     vocab = load_vocabulary("v1")
-    frame = pd.DataFrame({"sample_id": ["a", "b", "c"], "split": ["val", "test", "val"],
-                          "object_type": ["x", "y", "x"], "grasp_type": [vocab.ids[0], vocab.ids[1], vocab.ids[0]]})
+    frame = pd.DataFrame(
+        {
+            "sample_id": ["a", "b", "c"],
+            "split": ["val", "test", "val"],
+            "object_type": ["x", "y", "x"],
+            "grasp_type": [vocab.ids[0], vocab.ids[1], vocab.ids[0]],
+        }
+    )
     truth = truth_from_frame(frame, vocab)
     probs = np.full((3, vocab.n_classes), 1 / vocab.n_classes)
     preds = validate_output(probs, ["a", "b", "c"], n_classes=vocab.n_classes)

@@ -85,10 +85,20 @@ def test_command_args_reproduce_the_command():
 
     from click.testing import CliRunner
 
-    res = CliRunner().invoke(cmd, ["m.py:M", "--size", "tiny", "--quiet", "--no-image-cache", "-o", "a=1",
-                                   "-o", "b=2", "--out", "x"])
-    assert json.loads(res.output) == ["m.py:M", "--size", "tiny", "--quiet", "--no-image-cache",
-                                      "-o", "a=1", "-o", "b=2"]
+    res = CliRunner().invoke(
+        cmd, ["m.py:M", "--size", "tiny", "--quiet", "--no-image-cache", "-o", "a=1", "-o", "b=2", "--out", "x"]
+    )
+    assert json.loads(res.output) == [
+        "m.py:M",
+        "--size",
+        "tiny",
+        "--quiet",
+        "--no-image-cache",
+        "-o",
+        "a=1",
+        "-o",
+        "b=2",
+    ]
 
 
 # --------------------------------------------------------------------------- on a Ray cluster
@@ -107,8 +117,11 @@ def ray_cluster():
 
 def _tree(root: Path) -> dict[str, str]:
     """Relative path -> sha256 of every file under ``root``."""
-    return {str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest()
-            for p in sorted(root.rglob("*")) if p.is_file()}
+    return {
+        str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest()
+        for p in sorted(root.rglob("*"))
+        if p.is_file()
+    }
 
 
 @needs_ray
@@ -144,8 +157,26 @@ def test_generation_on_ray_is_byte_identical(ray_cluster, tmp_path):
 
 
 def _evaluate(out: Path, *extra) -> None:
-    assert main(["evaluate", PLUGIN, "--size", "tiny", "--out", str(out), "--no-score", "--quiet",
-                 "--latency-samples", "2", "--batch-size", "4", *extra]) == 0
+    assert (
+        main(
+            [
+                "evaluate",
+                PLUGIN,
+                "--size",
+                "tiny",
+                "--out",
+                str(out),
+                "--no-score",
+                "--quiet",
+                "--latency-samples",
+                "2",
+                "--batch-size",
+                "4",
+                *extra,
+            ]
+        )
+        == 0
+    )
 
 
 @pytest.fixture(scope="module")
@@ -199,8 +230,19 @@ def test_killed_worker_is_retried_and_the_result_is_identical(ray_cluster, local
 
     out = tmp_path / "ray"
     shard0 = out / "shards" / "0"
-    args = ["evaluate", PLUGIN, "--size", "tiny", "--quiet", "--latency-samples", "2", "--batch-size", "4",
-            "-o", "delay=0.4"]  # about 15 batches of 0.4 s per shard: time to kill it half-way
+    args = [
+        "evaluate",
+        PLUGIN,
+        "--size",
+        "tiny",
+        "--quiet",
+        "--latency-samples",
+        "2",
+        "--batch-size",
+        "4",
+        "-o",
+        "delay=0.4",
+    ]  # about 15 batches of 0.4 s per shard: time to kill it half-way
     # the delay is a constructor option: the local run of the same plan is made here too
     reference = tmp_path / "local"
     _evaluate(reference, "-o", "delay=0.4")
@@ -233,8 +275,25 @@ def test_killed_worker_is_retried_and_the_result_is_identical(ray_cluster, local
 @needs_renderer
 def test_pipeline_on_ray_finishes_tiny(ray_cluster, tmp_path, capsys):
     out = tmp_path / "job"
-    args = ["pipeline", "--out", str(out), "--size", "tiny", "--seeds", "0", "--models", "uniform,colour-histogram",
-            "--edge", "colour-histogram", "--cloud", "uniform", "--bootstrap", "20", "--executor", "ray"]
+    args = [
+        "pipeline",
+        "--out",
+        str(out),
+        "--size",
+        "tiny",
+        "--seeds",
+        "0",
+        "--models",
+        "uniform,colour-histogram",
+        "--edge",
+        "colour-histogram",
+        "--cloud",
+        "uniform",
+        "--bootstrap",
+        "20",
+        "--executor",
+        "ray",
+    ]
     assert main(args) == 0
     assert "leaderboard:" in capsys.readouterr().out
     for run in ("uniform-seed0", "colour-histogram-seed0"):

@@ -41,8 +41,22 @@ def test_split_files_ship_with_the_wheel(tmp_path):
     by the installed code and verified against their manifest; the version is benchmark.__version__."""
     pytest.importorskip("hatchling", reason="building the wheel needs hatchling (the dev extra installs it)")
     root = README.parent
-    subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q", str(root),
-                    "-w", str(tmp_path / "dist")], check=True, capture_output=True)
+    subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "pip",
+            "wheel",
+            "--no-deps",
+            "--no-build-isolation",
+            "-q",
+            str(root),
+            "-w",
+            str(tmp_path / "dist"),
+        ],
+        check=True,
+        capture_output=True,
+    )
     (wheel,) = (tmp_path / "dist").glob("spbench-*.whl")
     with zipfile.ZipFile(wheel) as archive:
         names = set(archive.namelist())
@@ -51,12 +65,15 @@ def test_split_files_ship_with_the_wheel(tmp_path):
     assert splits and {f"benchmark/_frozen_splits/{p}" for p in splits} <= names
     metadata = next(n for n in names if n.endswith(".dist-info/METADATA"))
     assert f"Version: {benchmark.__version__}\n" in (tmp_path / "site" / metadata).read_text()
-    code = ("import benchmark.splits as s; d = s.default_splits_dir(); "
-            "print(d); print(s.verify_split_file(s.resolve_split_path('graspsynth-v1/tiny/seed0')))")
+    code = (
+        "import benchmark.splits as s; d = s.default_splits_dir(); "
+        "print(d); print(s.verify_split_file(s.resolve_split_path('graspsynth-v1/tiny/seed0')))"
+    )
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "SPBENCH_SPLITS_DIR")}
     env["PYTHONPATH"] = str(tmp_path / "site")
-    out = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True,
-                         check=True).stdout.split()
+    out = subprocess.run(
+        [sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True, check=True
+    ).stdout.split()
     assert out[0] == str((tmp_path / "site" / "benchmark" / "_frozen_splits").resolve())
     assert len(out[1]) == 64  # the SHA-256 the manifest holds for it
 

@@ -27,9 +27,14 @@ CHATTY = f"{HERE / 'plugins' / 'chatty.py'}:ChattyModel"
 
 #: category → (majority grasp, colour); two object types per category, two physical objects each
 CATEGORIES = {
-    "mug": ("Power", (200, 40, 40)), "bottle": ("Power", (40, 160, 40)), "can": ("Power", (200, 200, 40)),
-    "pen": ("Palmar Pinch", (40, 40, 200)), "coin": ("Palmar Pinch", (200, 120, 40)),
-    "key": ("Lateral", (120, 40, 160)), "card": ("Lateral", (40, 180, 180)), "spoon": ("Lateral", (90, 90, 90)),
+    "mug": ("Power", (200, 40, 40)),
+    "bottle": ("Power", (40, 160, 40)),
+    "can": ("Power", (200, 200, 40)),
+    "pen": ("Palmar Pinch", (40, 40, 200)),
+    "coin": ("Palmar Pinch", (200, 120, 40)),
+    "key": ("Lateral", (120, 40, 160)),
+    "card": ("Lateral", (40, 180, 180)),
+    "spoon": ("Lateral", (90, 90, 90)),
 }
 UNSEEN = ("can", "coin", "card")
 OTHER = {"Power": "Lateral", "Palmar Pinch": "Power", "Lateral": "Palmar Pinch"}
@@ -72,8 +77,16 @@ def make_photo_folder(root: Path) -> Path:
                     image.save(root / name, quality=90)
                     label = OTHER[grasp] if (o == t and k == 2) else grasp
                     side = "test" if category in UNSEEN else ("val" if o == 1 else "train")
-                    rows.append({"file_name": name, "object_type": object_type, "grasp_type": label,
-                                 "object_id": object_id, "group": category, "split": side})
+                    rows.append(
+                        {
+                            "file_name": name,
+                            "object_type": object_type,
+                            "grasp_type": label,
+                            "object_id": object_id,
+                            "group": category,
+                            "split": side,
+                        }
+                    )
     pd.DataFrame(rows).to_csv(root / "labels.csv", index=False)
     (root / "cncr3.yaml").write_text(VOCABULARY)
     (root / "grasps.yaml").write_text(MAPPING)
@@ -102,13 +115,47 @@ def run(photos, tmp_path_factory):
     """The documented route: freeze the user split, evaluate a trainable bundled baseline on it."""
     root = photos.parent
     frozen = root / "mysplits" / "user.json"
-    assert main(["splits", "make", str(photos), "--mapping", str(root / "grasps.yaml"), "--split-column", "split",
-                 "--out", str(frozen)]) == 0
+    assert (
+        main(
+            [
+                "splits",
+                "make",
+                str(photos),
+                "--mapping",
+                str(root / "grasps.yaml"),
+                "--split-column",
+                "split",
+                "--out",
+                str(frozen),
+            ]
+        )
+        == 0
+    )
     out = tmp_path_factory.mktemp("runs") / "colour-histogram-seed0"  # submit reads the seed from the name
-    code = main(["evaluate", "colour-histogram", "--manifest", str(photos), "--mapping", str(root / "grasps.yaml"),
-                 "--vocabulary", str(root / "cncr3.yaml"), "--split-column", "split", "--out", str(out),
-                 "--bootstrap", "50", "--calibrators", "temperature", "--latency-samples", "3", "--no-figures",
-                 "--quiet"])
+    code = main(
+        [
+            "evaluate",
+            "colour-histogram",
+            "--manifest",
+            str(photos),
+            "--mapping",
+            str(root / "grasps.yaml"),
+            "--vocabulary",
+            str(root / "cncr3.yaml"),
+            "--split-column",
+            "split",
+            "--out",
+            str(out),
+            "--bootstrap",
+            "50",
+            "--calibrators",
+            "temperature",
+            "--latency-samples",
+            "3",
+            "--no-figures",
+            "--quiet",
+        ]
+    )
     assert code == 0
     return {"frozen": frozen, "out": out, "root": root}
 
@@ -134,8 +181,7 @@ def test_scores_carry_user_split_hash_noise_ceiling_and_both_chance_lines(run, p
     top = max(order, key=lambda g: (counts.get(g, 0), -order.index(g)))
     assert scores["chance_lines"]["uniform"] == pytest.approx(1 / 3)
     majority_class = scores["chance_lines"]["majority_class"]
-    assert majority_class["grasp_type"] == {"Power": "power", "Palmar Pinch": "palmar_pinch",
-                                            "Lateral": "lateral"}[top]
+    assert majority_class["grasp_type"] == {"Power": "power", "Palmar Pinch": "palmar_pinch", "Lateral": "lateral"}[top]
     assert majority_class["train_share"] == pytest.approx(counts[top] / len(train))
     test = labels[labels["split"] == "test"]
     assert majority_class["accuracy"]["unseen"] == pytest.approx((test["grasp_type"] == top).mean())
@@ -147,8 +193,24 @@ def test_scores_carry_user_split_hash_noise_ceiling_and_both_chance_lines(run, p
 
 def test_submission_and_leaderboard_say_no_gaze(run, capsys):
     subs = run["root"] / "subs"
-    assert main(["submit", str(run["out"]), "--out", str(subs), "--name", "my-colour-histogram",
-                 "--author", "A. Tester", "--licence", "MIT", "--custom-split"]) == 0
+    assert (
+        main(
+            [
+                "submit",
+                str(run["out"]),
+                "--out",
+                str(subs),
+                "--name",
+                "my-colour-histogram",
+                "--author",
+                "A. Tester",
+                "--licence",
+                "MIT",
+                "--custom-split",
+            ]
+        )
+        == 0
+    )
     assert main(["leaderboard", "validate", str(subs)]) == 0
     site = run["root"] / "site"
     assert main(["leaderboard", "build", "--submissions", str(subs), "--out", str(site)]) == 0
@@ -161,8 +223,22 @@ def test_vocabularies_that_disagree_stop_the_run_naming_both(photos, tmp_path, c
     # Friction 2: the mapping file's `vocabulary:` was ignored; `evaluate --manifest` ignored
     # --vocabulary and had no --mapping.
     root = photos.parent
-    code = main(["evaluate", "colour-histogram", "--manifest", str(photos), "--mapping", str(root / "grasps.yaml"),
-                 "--vocabulary", "v1", "--split-column", "split", "--out", str(tmp_path / "r")])
+    code = main(
+        [
+            "evaluate",
+            "colour-histogram",
+            "--manifest",
+            str(photos),
+            "--mapping",
+            str(root / "grasps.yaml"),
+            "--vocabulary",
+            "v1",
+            "--split-column",
+            "split",
+            "--out",
+            str(tmp_path / "r"),
+        ]
+    )
     assert code == 2
     err = capsys.readouterr().err
     assert "grasps.yaml" in err and "'cncr3'" in err and "--vocabulary" in err and "'v1'" in err
@@ -173,8 +249,18 @@ def test_fixed_vocabulary_models_are_refused_with_what_to_do(photos, tmp_path, c
     # Friction 4: `--vocabulary cncr5.yaml` alone refused uniform although it was passed, and
     # `-o vocabulary=cncr5.yaml` compared a path with a name.
     root = photos.parent
-    common = ["--manifest", str(photos), "--mapping", str(root / "grasps.yaml"), "--split-column", "split",
-              "--no-score", "--latency-samples", "0", "--quiet"]
+    common = [
+        "--manifest",
+        str(photos),
+        "--mapping",
+        str(root / "grasps.yaml"),
+        "--split-column",
+        "split",
+        "--no-score",
+        "--latency-samples",
+        "0",
+        "--quiet",
+    ]
     assert main(["evaluate", "uniform", *common, "--out", str(tmp_path / "a")]) == 2
     err = capsys.readouterr().err
     assert "fixed output over vocabulary 'v1' (13 classes" in err and "'cncr3' (3 classes" in err
@@ -193,9 +279,17 @@ def test_fixed_vocabulary_models_are_refused_with_what_to_do(photos, tmp_path, c
 def test_quiet_silences_the_model_process(photos, tmp_path, capfd):
     # Friction 6: `--quiet` did not silence the progress bars of the model process.
     labels = pd.read_csv(photos)
-    table = pd.DataFrame({"sample_id": labels["file_name"], "split": labels["split"],
-                          "image": [str(photos.parent / f) for f in labels["file_name"]], "gaze_x": 0.5,
-                          "gaze_y": 0.5, "object_type": labels["object_type"], "grasp_type": "tripod"})
+    table = pd.DataFrame(
+        {
+            "sample_id": labels["file_name"],
+            "split": labels["split"],
+            "image": [str(photos.parent / f) for f in labels["file_name"]],
+            "gaze_x": 0.5,
+            "gaze_y": 0.5,
+            "object_type": labels["object_type"],
+            "grasp_type": "tripod",
+        }
+    )
     table.to_csv(tmp_path / "samples.csv", index=False)
     common = ["--samples", str(tmp_path / "samples.csv"), "--no-score", "--latency-samples", "0"]
     assert main(["evaluate", CHATTY, *common, "--out", str(tmp_path / "loud")]) == 0
@@ -216,9 +310,15 @@ def test_bundled_crops_use_the_whole_image_without_gaze():
     focus = np.full((1, 2), 0.5, dtype=np.float32)
     model = ColourHistogramModel()
     assert model.features(image[None], focus)[0, 15] == 0.0  # no white in the centre window
-    train = LabelledSamples(sample_ids=("a",), image_paths=("unused",), focus=focus, labels=np.array([0]),
-                            grasp_types=("power",), object_types=("mug",),
-                            extra={"focus": "none", "vocabulary": {"grasp_types": [{}, {}, {}]}})
+    train = LabelledSamples(
+        sample_ids=("a",),
+        image_paths=("unused",),
+        focus=focus,
+        labels=np.array([0]),
+        grasp_types=("power",),
+        object_types=("mug",),
+        extra={"focus": "none", "vocabulary": {"grasp_types": [{}, {}, {}]}},
+    )
     from baselines.common import fit_context
 
     n_classes, whole = fit_context(train, model.vocabulary, model.n_classes)

@@ -14,7 +14,7 @@ from benchmark.errors import PluginError
 
 PLUGINS = Path(__file__).parent / "plugins"
 
-MODULE = textwrap.dedent('''
+MODULE = textwrap.dedent("""
     import numpy as np
     from benchmark.plugin import GraspModel, ModelMetadata, ModelOutput
 
@@ -32,7 +32,7 @@ MODULE = textwrap.dedent('''
 
     INSTANCE = FakeModel(3.0)
     NOT_A_MODEL = object()
-''')
+""")
 
 
 @pytest.fixture

@@ -29,8 +29,14 @@ def _data(seed=0, n_val=120, n_test=180):
     soft = np.exp(logits / 2) / np.exp(logits / 2).sum(axis=1, keepdims=True)
     cloud = np.where(rng.random(split.size) < 0.6, y, rng.integers(0, K, split.size))
     ids = np.array([f"s{i:04d}" for i in range(split.size)])
-    return dict(sample_ids=ids, split=split, object_type=obj, labels=y,
-                edge_probs={"raw": raw, "temperature": soft}, cloud_pred=cloud)
+    return dict(
+        sample_ids=ids,
+        split=split,
+        object_type=obj,
+        labels=y,
+        edge_probs={"raw": raw, "temperature": soft},
+        cloud_pred=cloud,
+    )
 
 
 LAT = LatencyModel.constant(20.0, 50.0, 100.0, name="test profile")
@@ -40,13 +46,25 @@ def test_compute_matches_direct_sweeps_and_selection():
     d = _data()
     res = compute_hgn(**d, latency=LAT, vocabulary=VOCAB, config=HgnConfig(deadline_ms=150.0, n_resamples=50))
     test = d["split"] == "test"
-    direct = sweep(d["edge_probs"]["temperature"][test], d["cloud_pred"][test], d["labels"][test],
-                   edge_latency_ms=20, network_ms=50, cloud_latency_ms=100)
+    direct = sweep(
+        d["edge_probs"]["temperature"][test],
+        d["cloud_pred"][test],
+        d["labels"][test],
+        edge_latency_ms=20,
+        network_ms=50,
+        cloud_latency_ms=100,
+    )
     got = res.routing.query("calibrator == 'temperature' and data == 'test' and variant == 'no_deadline'")
     pd.testing.assert_frame_equal(got[direct.columns].reset_index(drop=True), direct, check_dtype=False)
     # selected θ is the validation arg-min; oracle the test arg-min
-    val = sweep(d["edge_probs"]["temperature"][~test], d["cloud_pred"][~test], d["labels"][~test],
-                edge_latency_ms=20, network_ms=50, cloud_latency_ms=100)
+    val = sweep(
+        d["edge_probs"]["temperature"][~test],
+        d["cloud_pred"][~test],
+        d["labels"][~test],
+        edge_latency_ms=20,
+        network_ms=50,
+        cloud_latency_ms=100,
+    )
     s = res.summary["calibrators"]["temperature"]["test"]["no_deadline"]
     assert s["selected"]["threshold"] == val.threshold.iloc[int(np.argmin(val.uui.to_numpy()))]
     assert s["oracle"]["threshold"] == direct.threshold.iloc[int(np.argmin(direct.uui.to_numpy()))]
@@ -68,10 +86,22 @@ def test_write_report_files_and_json(tmp_path):
     d = _data(1)
     out = tmp_path / "hgn"
     summary = write_hgn_report(out, **d, latency=LAT, vocabulary=VOCAB, config=HgnConfig(n_resamples=30)).summary
-    for name in ("routing.csv", "uui.csv", "pareto.csv", "mix.json", "penalty_sensitivity.csv", "table4.csv",
-                 "report.md", "fig17_routing_metrics_test.png", "fig18_pareto_test.svg",
-                 "fig19_scenarios_test.png", "fig20_uui_test.png", "fig21_scenarios_mix.png",
-                 "fig22_uui_mix.svg", "penalty_sensitivity.png"):
+    for name in (
+        "routing.csv",
+        "uui.csv",
+        "pareto.csv",
+        "mix.json",
+        "penalty_sensitivity.csv",
+        "table4.csv",
+        "report.md",
+        "fig17_routing_metrics_test.png",
+        "fig18_pareto_test.svg",
+        "fig19_scenarios_test.png",
+        "fig20_uui_test.png",
+        "fig21_scenarios_mix.png",
+        "fig22_uui_mix.svg",
+        "penalty_sensitivity.png",
+    ):
         assert (out / name).is_file(), name
     routing = pd.read_csv(out / "routing.csv")
     assert len(routing) == 2 * 3 * 2 * 101
@@ -83,8 +113,9 @@ def test_write_report_files_and_json(tmp_path):
     json.dumps(__import__("benchmark.io", fromlist=["to_jsonable"]).to_jsonable(summary), allow_nan=False)
     with pytest.raises(OutputExistsError):
         write_hgn_report(out, **d, latency=LAT, vocabulary=VOCAB, config=HgnConfig(n_resamples=10), figures=False)
-    write_hgn_report(out, **d, latency=LAT, vocabulary=VOCAB, config=HgnConfig(n_resamples=10), figures=False,
-                     force=True)
+    write_hgn_report(
+        out, **d, latency=LAT, vocabulary=VOCAB, config=HgnConfig(n_resamples=10), figures=False, force=True
+    )
 
 
 def test_sample_level_bootstrap_is_labelled():
@@ -104,8 +135,7 @@ def test_bad_inputs():
     with pytest.raises(InvalidInputError, match="outside the vocabulary"):
         compute_hgn(**{**d, "labels": bad}, latency=LAT, vocabulary=VOCAB)
     with pytest.raises(InvalidInputError, match="split values"):
-        compute_hgn(**{**d, "split": np.where(d["split"] == "val", "valid", "test")}, latency=LAT,
-                    vocabulary=VOCAB)
+        compute_hgn(**{**d, "split": np.where(d["split"] == "val", "valid", "test")}, latency=LAT, vocabulary=VOCAB)
     with pytest.raises(InvalidInputError, match="LatencyModel"):
         compute_hgn(**d, latency={"edge": 1}, vocabulary=VOCAB)
 
@@ -113,8 +143,7 @@ def test_bad_inputs():
 def test_groups_are_the_bootstrap_unit_where_given():
     d = _data()
     res = compute_hgn(**d, latency=LAT, vocabulary=VOCAB, config=HgnConfig(n_resamples=50))
-    same = compute_hgn(**d, latency=LAT, vocabulary=VOCAB, config=HgnConfig(n_resamples=50),
-                       groups=d["object_type"])
+    same = compute_hgn(**d, latency=LAT, vocabulary=VOCAB, config=HgnConfig(n_resamples=50), groups=d["object_type"])
     key = ("calibrators", "temperature", "test", "no_deadline", "selected", "uui_interval")
 
     def get(r):
@@ -125,8 +154,13 @@ def test_groups_are_the_bootstrap_unit_where_given():
 
     assert get(same) == get(res)  # each object type its own group: the same draws
     # one group for all of test: every resample draws all of it, the interval is a point
-    one = compute_hgn(**d, latency=LAT, vocabulary=VOCAB, config=HgnConfig(n_resamples=50),
-                      groups=np.where(d["split"] == "test", "all-unseen", d["object_type"]))
+    one = compute_hgn(
+        **d,
+        latency=LAT,
+        vocabulary=VOCAB,
+        config=HgnConfig(n_resamples=50),
+        groups=np.where(d["split"] == "test", "all-unseen", d["object_type"]),
+    )
     iv = get(one)
     assert iv["low"] == pytest.approx(iv["high"]) and iv["low"] == pytest.approx(iv["estimate"])
     assert get(res)["low"] < get(res)["high"]
@@ -142,8 +176,15 @@ def test_figures_are_legible_and_keep_their_own_colours():
     d = _data(2)
     res = compute_hgn(**d, latency=LAT, vocabulary=VOCAB, config=HgnConfig(n_resamples=20))
     figures = dict(hgn_figures(res, d["edge_probs"]))
-    assert list(figures) == ["fig17_routing_metrics_test", "fig18_pareto_test", "fig19_scenarios_test",
-                             "fig20_uui_test", "fig21_scenarios_mix", "fig22_uui_mix", "fig18_pareto_mix"]
+    assert list(figures) == [
+        "fig17_routing_metrics_test",
+        "fig18_pareto_test",
+        "fig19_scenarios_test",
+        "fig20_uui_test",
+        "fig21_scenarios_mix",
+        "fig22_uui_mix",
+        "fig18_pareto_mix",
+    ]
     assert {stem.split("_")[0] for stem in figures} <= set(FIGURE_TEXT)
     for stem, fig in figures.items():
         titles = [ax.get_title() for ax in fig.axes] + ([fig._suptitle.get_text()] if fig._suptitle else [])
@@ -182,12 +223,19 @@ def test_report_uses_percent_and_one_edge_reference(tmp_path):
 
     d = _data(3)
     out = tmp_path / "hgn"
-    summary = write_hgn_report(out, **d, latency=LAT, vocabulary=VOCAB, figures=False,
-                               config=HgnConfig(n_resamples=20, latency_budget_ms=100.0)).summary
+    summary = write_hgn_report(
+        out,
+        **d,
+        latency=LAT,
+        vocabulary=VOCAB,
+        figures=False,
+        config=HgnConfig(n_resamples=20, latency_budget_ms=100.0),
+    ).summary
     md = (out / "report.md").read_text()
     edge_rows = [line for line in md.splitlines() if line.startswith("| raw") or line.startswith("| temperature")]
-    assert edge_rows and all(cell.strip().endswith("]") and "%" in cell
-                             for row in edge_rows[:2] for cell in row.strip("|").split("|")[1:])
+    assert edge_rows and all(
+        cell.strip().endswith("]") and "%" in cell for row in edge_rows[:2] for cell in row.strip("|").split("|")[1:]
+    )
     assert "temperature (TS)" in md and "raw, no calibration" in md
     best = re.search(r"HGN with (.+?), θ = ([0-9.]+), accuracy ([0-9.]+) % \(([+-][0-9.]+) points over its", md)
     assert best, md

@@ -79,8 +79,7 @@ def test_hand_worked_second_case_s3_by_offload_and_kept_both_wrong():
 
 
 def test_threshold_below_every_confidence_is_edge_only_and_one_is_cloud_only():
-    df = sweep(EDGE_PROBS, CLOUD, LABELS, [0.0, 0.1, 1.0], edge_latency_ms=10, network_ms=50,
-               cloud_latency_ms=100)
+    df = sweep(EDGE_PROBS, CLOUD, LABELS, [0.0, 0.1, 1.0], edge_latency_ms=10, network_ms=50, cloud_latency_ms=100)
     for i in (0, 1):
         r = df.iloc[i]
         assert r.accuracy == pytest.approx(np.mean(EDGE == LABELS))
@@ -118,20 +117,23 @@ def test_deadline_rule():
     # Row 3's cloud answer (10 + 50 + 120 = 180 ms) misses a 150 ms deadline: its
     # edge prediction (wrong) stands, so S2 becomes S3; it costs 150 ms.
     cloud_ms = np.array([80, 80, 80, 120, 80, 80], dtype=float)
-    r = sweep(EDGE_PROBS, CLOUD, LABELS, [0.5], edge_latency_ms=10, network_ms=50,
-              cloud_latency_ms=cloud_ms, deadline_ms=150).iloc[0]
+    r = sweep(
+        EDGE_PROBS, CLOUD, LABELS, [0.5], edge_latency_ms=10, network_ms=50, cloud_latency_ms=cloud_ms, deadline_ms=150
+    ).iloc[0]
     assert (r.tp, r.fp, r.fn, r.tn) == (1, 1, 3, 1)  # the decision is unchanged
     assert r.deadline_miss_rate == pytest.approx(1 / 6)
     assert r.accuracy == pytest.approx(2 / 6)
     assert r.s2 == 0 and r.s3 == pytest.approx(2 / 6)
     assert r.mean_latency_ms == pytest.approx((10 + 10 + 140 + 150 + 140 + 140) / 6)
-    o = route(EDGE_PROBS, CLOUD, LABELS, 0.5, edge_latency_ms=10, network_ms=50,
-              cloud_latency_ms=cloud_ms, deadline_ms=150)
+    o = route(
+        EDGE_PROBS, CLOUD, LABELS, 0.5, edge_latency_ms=10, network_ms=50, cloud_latency_ms=cloud_ms, deadline_ms=150
+    )
     assert o.late.tolist() == [False, False, False, True, False, False]
     assert o.final_pred.tolist() == [0, 1, 0, 1, 2, 1]
     # Every cloud answer late: HGN equals edge-only in accuracy and UUI.
-    late_all = sweep(EDGE_PROBS, CLOUD, LABELS, [1.0], edge_latency_ms=10, network_ms=50,
-                     cloud_latency_ms=200, deadline_ms=150).iloc[0]
+    late_all = sweep(
+        EDGE_PROBS, CLOUD, LABELS, [1.0], edge_latency_ms=10, network_ms=50, cloud_latency_ms=200, deadline_ms=150
+    ).iloc[0]
     assert late_all.accuracy == pytest.approx(np.mean(EDGE == LABELS))
     assert late_all.uui == pytest.approx(2.5)
     assert late_all.deadline_miss_rate == 1.0
@@ -159,8 +161,12 @@ def test_vectorised_sweep_equals_plain_loop(seed):
     # grid plus thresholds equal to observed confidences, unsorted, with duplicates
     thr = np.concatenate([DEFAULT_THRESHOLDS, rng.choice(conf, 15), [0.5, 0.5]])
     rng.shuffle(thr)
-    kw = dict(edge_latency_ms=rng.gamma(2, 10, 500), network_ms=rng.uniform(30, 70, 500),
-              cloud_latency_ms=rng.gamma(4, 30, 500), deadline_ms=[None, 180.0, 120.0][seed])
+    kw = dict(
+        edge_latency_ms=rng.gamma(2, 10, 500),
+        network_ms=rng.uniform(30, 70, 500),
+        cloud_latency_ms=rng.gamma(4, 30, 500),
+        deadline_ms=[None, 180.0, 120.0][seed],
+    )
     fast = sweep(p, c, y, thr, **kw)
     slow = sweep_loop(p, c, y, thr, **kw)
     pd.testing.assert_frame_equal(fast, slow, check_dtype=False, rtol=1e-9, atol=1e-9)
@@ -176,8 +182,9 @@ def test_property_shares_sum_to_one_and_limits(n, k, seed):
     shares = df[["s1", "s2", "s3", "s4", "s5"]].sum(axis=1)
     assert np.allclose(shares, 1.0)
     assert np.all(df.tp + df.fp + df.fn + df.tn == n)
-    below = sweep(p, c, y, [max(0.0, p.max(axis=1).min() - 1e-9)], edge_latency_ms=le, network_ms=50,
-                  cloud_latency_ms=100).iloc[0]
+    below = sweep(
+        p, c, y, [max(0.0, p.max(axis=1).min() - 1e-9)], edge_latency_ms=le, network_ms=50, cloud_latency_ms=100
+    ).iloc[0]
     e_pred = p.argmax(axis=1)
     assert below.accuracy == pytest.approx(np.mean(e_pred == y))
     assert below.mean_latency_ms == pytest.approx(le.mean())
@@ -242,14 +249,17 @@ def test_align_by_sample_id():
 def _toy_sweep(lat, acc, thr=None):
     thr = np.linspace(0, 1, len(lat)) if thr is None else thr
     off = np.linspace(0, 1, len(lat))
-    return pd.DataFrame({"threshold": thr, "mean_latency_ms": lat, "accuracy": acc,
-                         "uui": np.zeros(len(lat)), "offload_rate": off})
+    return pd.DataFrame(
+        {"threshold": thr, "mean_latency_ms": lat, "accuracy": acc, "uui": np.zeros(len(lat)), "offload_rate": off}
+    )
 
 
 def test_pareto_front_matches_brute_force():
     rng = np.random.default_rng(3)
-    sweeps = {name: _toy_sweep(np.sort(rng.integers(10, 200, 20)).astype(float),
-                               np.round(rng.random(20), 1)) for name in ("raw", "temperature")}
+    sweeps = {
+        name: _toy_sweep(np.sort(rng.integers(10, 200, 20)).astype(float), np.round(rng.random(20), 1))
+        for name in ("raw", "temperature")
+    }
     pts = pareto_front(sweeps)
     lat, acc = pts.mean_latency_ms.to_numpy(), pts.accuracy.to_numpy()
     brute = []

@@ -70,9 +70,17 @@ def samples(tmp_path_factory) -> pd.DataFrame:
         path = root / f"img{i:02d}.png"
         Image.fromarray(rng.integers(0, 256, size=(10, 12, 3), dtype=np.uint8)).save(path)
         split = "train" if i < 3 else "val" if i < 7 else "test"
-        rows.append({"sample_id": f"s{i:02d}", "split": split, "image": str(path),
-                     "gaze_x": float(rng.uniform()), "gaze_y": float(rng.uniform()),
-                     "object_type": f"obj{i % 5}", "grasp_type": vocab.ids[i % 4]})
+        rows.append(
+            {
+                "sample_id": f"s{i:02d}",
+                "split": split,
+                "image": str(path),
+                "gaze_x": float(rng.uniform()),
+                "gaze_y": float(rng.uniform()),
+                "object_type": f"obj{i % 5}",
+                "grasp_type": vocab.ids[i % 4],
+            }
+        )
     frame = pd.DataFrame(rows)
     frame.to_csv(root / "samples.csv", index=False)
     return frame
@@ -82,8 +90,9 @@ def samples(tmp_path_factory) -> pd.DataFrame:
 def reference(samples, tmp_path_factory):
     """One uninterrupted, unsharded run of the valid plugin (batch 3), shared by several tests."""
     out = tmp_path_factory.mktemp("ref") / "run"
-    result = evaluate(VALID, samples, out, batch_size=3, latency_samples=4, latency_warmup=2,
-                      split_hash="abc123", progress=False)
+    result = evaluate(
+        VALID, samples, out, batch_size=3, latency_samples=4, latency_warmup=2, split_hash="abc123", progress=False
+    )
     return result
 
 
@@ -96,9 +105,16 @@ def expected_valid_probs(samples: pd.DataFrame) -> tuple[list[str], np.ndarray]:
         sys.path.pop(0)
     model = valid.ValidModel()
     order = work_order(samples, ("val", "test"))
-    probs = [model.predict(Batch(images=load_images([row.image], (8, 8)),
-                                 focus=np.array([[row.gaze_x, row.gaze_y]], np.float32),
-                                 sample_ids=(row.sample_id,))).probs[0] for row in order.itertuples()]
+    probs = [
+        model.predict(
+            Batch(
+                images=load_images([row.image], (8, 8)),
+                focus=np.array([[row.gaze_x, row.gaze_y]], np.float32),
+                sample_ids=(row.sample_id,),
+            )
+        ).probs[0]
+        for row in order.itertuples()
+    ]
     return order["sample_id"].tolist(), np.asarray(probs)
 
 
@@ -204,8 +220,10 @@ def test_measure_latency_times_each_call():
             Sleepy.calls += 1
             time.sleep(0.002 * int(batch.sample_ids[0]))
 
-    batches = [Batch(images=np.zeros((1, 2, 2, 3), np.uint8), focus=np.zeros((1, 2), np.float32),
-                     sample_ids=(str(k),)) for k in (1, 5, 10)]
+    batches = [
+        Batch(images=np.zeros((1, 2, 2, 3), np.uint8), focus=np.zeros((1, 2), np.float32), sample_ids=(str(k),))
+        for k in (1, 5, 10)
+    ]
     result, applied = measure_latency(Sleepy(), batches, warmup=3, threads=1)
     assert Sleepy.calls == 6
     assert result.sample_ids == ("1", "5", "10")
@@ -213,8 +231,10 @@ def test_measure_latency_times_each_call():
     assert np.all(np.diff(result.raw_ms) > 0)
     assert applied["env"]["OMP_NUM_THREADS"] == "1"
     with pytest.raises(ValueError, match="batch size 1"):
-        measure_latency(Sleepy(), [Batch(images=np.zeros((2, 2, 2, 3), np.uint8),
-                                         focus=np.zeros((2, 2), np.float32), sample_ids=("a", "b"))])
+        measure_latency(
+            Sleepy(),
+            [Batch(images=np.zeros((2, 2, 2, 3), np.uint8), focus=np.zeros((2, 2), np.float32), sample_ids=("a", "b"))],
+        )
 
 
 def test_pinned_threads_restores_settings(monkeypatch):
@@ -261,27 +281,46 @@ def test_valid_run_matches_in_process_predictions(samples, reference):
 
 def test_rerun_resumes_and_other_settings_need_force(samples, reference, tmp_path):
     (reference.out / "run.json").unlink()  # as if killed after the last chunk
-    again = evaluate(VALID, samples, reference.out, batch_size=3, latency_samples=4, latency_warmup=2,
-                     split_hash="abc123", progress=False)
+    again = evaluate(
+        VALID,
+        samples,
+        reference.out,
+        batch_size=3,
+        latency_samples=4,
+        latency_warmup=2,
+        split_hash="abc123",
+        progress=False,
+    )
     assert again.chunks_resumed == 4 and again.chunks_computed == 0
     rerun = json.loads(again.run_json.read_text())
     assert rerun["model"]["name"] == "test-valid" and rerun["resumed"]
     with pytest.raises(OutputExistsError, match="batch_size: was 3, now 5"):
-        evaluate(VALID, samples, reference.out, batch_size=5, latency_samples=4, latency_warmup=2,
-                 split_hash="abc123", progress=False)
+        evaluate(
+            VALID,
+            samples,
+            reference.out,
+            batch_size=5,
+            latency_samples=4,
+            latency_warmup=2,
+            split_hash="abc123",
+            progress=False,
+        )
     (tmp_path / "other").mkdir()
     (tmp_path / "other" / "notes.txt").write_text("mine")
     with pytest.raises(OutputExistsError, match="not empty"):
         evaluate(VALID, samples, tmp_path / "other", progress=False)
 
 
-@pytest.mark.parametrize("cls, pattern", [
-    ("NaNModel", r"'s0[3-9]'.*contain NaN"),
-    ("WrongShapeModel", r"shape \(3, 12\); expected \(N, 13\)"),
-    ("BadSumModel", r"samples 's03', 's04', 's05'.*do not sum to 1"),
-    ("MissingSamplesModel", r"no output for samples 's05'"),
-    ("DroppedRowModel", r"2 probability rows for the 3 samples 's03', 's04', 's05'"),
-])
+@pytest.mark.parametrize(
+    "cls, pattern",
+    [
+        ("NaNModel", r"'s0[3-9]'.*contain NaN"),
+        ("WrongShapeModel", r"shape \(3, 12\); expected \(N, 13\)"),
+        ("BadSumModel", r"samples 's03', 's04', 's05'.*do not sum to 1"),
+        ("MissingSamplesModel", r"no output for samples 's05'"),
+        ("DroppedRowModel", r"2 probability rows for the 3 samples 's03', 's04', 's05'"),
+    ],
+)
 def test_contract_violations_name_the_samples(samples, tmp_path, cls, pattern):
     with pytest.raises(InvalidPredictionsError, match=pattern) as info:
         evaluate(f"{BROKEN}:{cls}", samples, tmp_path / "run", batch_size=3, latency_samples=0, progress=False)
@@ -291,8 +330,9 @@ def test_contract_violations_name_the_samples(samples, tmp_path, cls, pattern):
 
 def test_exception_on_third_batch_keeps_two_chunks(samples, tmp_path):
     with pytest.raises(PluginCrashError) as info:
-        evaluate(f"{BROKEN}:RaisesOnThirdBatch", samples, tmp_path / "run", batch_size=3, latency_samples=0,
-                 progress=False)
+        evaluate(
+            f"{BROKEN}:RaisesOnThirdBatch", samples, tmp_path / "run", batch_size=3, latency_samples=0, progress=False
+        )
     text = str(info.value)
     assert "raised ValueError: exploded on purpose in the third batch on batch 2 of 4" in text
     assert "'s09', 's10', 's11'" in text  # the failing batch's samples
@@ -304,8 +344,15 @@ def test_exception_on_third_batch_keeps_two_chunks(samples, tmp_path):
 def test_hanging_model_times_out_and_keeps_chunks(samples, tmp_path):
     start = time.perf_counter()
     with pytest.raises(PluginTimeoutError, match=r"did not finish batch 2 of 4 .*within 1.5 s"):
-        evaluate(f"{BROKEN}:HangsOnThirdBatch", samples, tmp_path / "run", batch_size=3, timeout=1.5,
-                 latency_samples=0, progress=False)
+        evaluate(
+            f"{BROKEN}:HangsOnThirdBatch",
+            samples,
+            tmp_path / "run",
+            batch_size=3,
+            timeout=1.5,
+            latency_samples=0,
+            progress=False,
+        )
     assert time.perf_counter() - start < 30
     assert batches_written(tmp_path / "run") == [0, 1]
     assert not multiprocessing.active_children()
@@ -313,14 +360,19 @@ def test_hanging_model_times_out_and_keeps_chunks(samples, tmp_path):
 
 def test_dying_model_process_is_reported(samples, tmp_path):
     with pytest.raises(PluginCrashError, match=r"died \(exit code 3\) while batch 1 of 4"):
-        evaluate(f"{BROKEN}:ExitsHard", samples, tmp_path / "run", batch_size=3, latency_samples=0,
-                 progress=False)
+        evaluate(f"{BROKEN}:ExitsHard", samples, tmp_path / "run", batch_size=3, latency_samples=0, progress=False)
     assert batches_written(tmp_path / "run") == [0]
 
 
 def test_fit_is_called_with_the_train_split(samples, tmp_path):
-    result = evaluate(f"{PLUGINS / 'valid.py'}:TrainableModel", samples, tmp_path / "run", batch_size=4,
-                      latency_samples=0, progress=False)
+    result = evaluate(
+        f"{PLUGINS / 'valid.py'}:TrainableModel",
+        samples,
+        tmp_path / "run",
+        batch_size=4,
+        latency_samples=0,
+        progress=False,
+    )
     preds = read_predictions(result.predictions, default_vocabulary())
     train = default_vocabulary().encode(samples.loc[samples.split == "train", "grasp_type"])
     prior = (np.bincount(train, minlength=K) + 1.0) / (len(train) + K)
@@ -332,9 +384,27 @@ def test_sigkill_then_resume_gives_the_same_table(samples, tmp_path):
     csv = tmp_path / "samples.csv"
     samples.to_csv(csv, index=False)
     out, log = tmp_path / "run", tmp_path / "calls.log"
-    command = [sys.executable, "-m", "benchmark", "evaluate", f"{BROKEN}:CountsCalls", "--samples", str(csv),
-               "--out", str(out), "--batch-size", "1", "--no-score", "--latency-samples", "0", "--quiet",
-               "-o", "delay=0.15", "-o", f"log={log}"]
+    command = [
+        sys.executable,
+        "-m",
+        "benchmark",
+        "evaluate",
+        f"{BROKEN}:CountsCalls",
+        "--samples",
+        str(csv),
+        "--out",
+        str(out),
+        "--batch-size",
+        "1",
+        "--no-score",
+        "--latency-samples",
+        "0",
+        "--quiet",
+        "-o",
+        "delay=0.15",
+        "-o",
+        f"log={log}",
+    ]
     env = {**os.environ, "PYTHONPATH": str(Path(__file__).parents[1])}
     proc = subprocess.Popen(command, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     deadline = time.time() + 60
@@ -356,23 +426,32 @@ def test_sigkill_then_resume_gives_the_same_table(samples, tmp_path):
     calls = log.read_text().split()
     assert len(calls) - 10 <= 2  # only batches in flight at the kill are computed twice
 
-    uninterrupted = evaluate(f"{BROKEN}:CountsCalls", samples, tmp_path / "plain", batch_size=1,
-                             latency_samples=0, progress=False)
-    pd.testing.assert_frame_equal(pd.read_parquet(out / "predictions.parquet"),
-                                  pd.read_parquet(uninterrupted.predictions))
+    uninterrupted = evaluate(
+        f"{BROKEN}:CountsCalls", samples, tmp_path / "plain", batch_size=1, latency_samples=0, progress=False
+    )
+    pd.testing.assert_frame_equal(
+        pd.read_parquet(out / "predictions.parquet"), pd.read_parquet(uninterrupted.predictions)
+    )
 
 
 def test_sharded_runs_merge_to_the_unsharded_table(samples, reference, tmp_path):
     dirs = []
     for i in range(3):
-        result = evaluate(VALID, samples, tmp_path / f"shard{i}", batch_size=3, shard=(i, 3),
-                          latency_samples=0, split_hash="abc123", progress=False)
+        result = evaluate(
+            VALID,
+            samples,
+            tmp_path / f"shard{i}",
+            batch_size=3,
+            shard=(i, 3),
+            latency_samples=0,
+            split_hash="abc123",
+            progress=False,
+        )
         assert result.n_samples in (3, 4)
         dirs.append(result.out)
     merged = merge_shards(dirs[::-1], tmp_path / "merged")
     pd.testing.assert_frame_equal(pd.read_parquet(merged), pd.read_parquet(reference.predictions))
-    pd.testing.assert_frame_equal(pd.read_csv(tmp_path / "merged" / "truth.csv"),
-                                  pd.read_csv(reference.truth))
+    pd.testing.assert_frame_equal(pd.read_csv(tmp_path / "merged" / "truth.csv"), pd.read_csv(reference.truth))
     run = json.loads((tmp_path / "merged" / "run.json").read_text())
     assert [m["shard"] for m in run["merged_from"]] == [[0, 3], [1, 3], [2, 3]]
 
@@ -399,8 +478,13 @@ def test_damaged_chunks_are_recomputed(tmp_path):
     rng = np.random.default_rng(0)
     probs = rng.dirichlet(np.ones(K), size=5)
     for k, (a, b) in enumerate(chunks):
-        preds = validate_output(probs[a:b], [f"x{i}" for i in range(a, b)], n_classes=K,
-                                features=probs[a:b, :3], latency_ms=np.arange(a, b, dtype=float))
+        preds = validate_output(
+            probs[a:b],
+            [f"x{i}" for i in range(a, b)],
+            n_classes=K,
+            features=probs[a:b, :3],
+            latency_ms=np.arange(a, b, dtype=float),
+        )
         write_chunk(_chunk_path(tmp_path, k), preds, vocab)
     table = read_chunks(tmp_path, 3, vocab)
     assert table.sample_ids.tolist() == [f"x{i}" for i in range(5)]
@@ -432,30 +516,36 @@ def test_validate_block_equals_batch_by_batch_validation():
     probs = rng.dirichlet(np.ones(K), size=10)
     feats = rng.normal(size=(10, 4))
     lat = rng.uniform(1, 5, size=10)
-    block = [(k, _payload(probs[a:b], features=feats[a:b], latency_ms=lat[a:b]))
-             for k, (a, b) in enumerate(chunks)]
+    block = [(k, _payload(probs[a:b], features=feats[a:b], latency_ms=lat[a:b])) for k, (a, b) in enumerate(chunks)]
     sig = ((4,), True, ())
     preds, n_valid, error = validate_block(block, chunks, ids, n_classes=K, signature=sig, describe=_describe)
     assert error is None and n_valid == 4
-    one_by_one = [_validate_batch(p, tuple(ids[a:b]), n_classes=K, source="x")
-                  for (_, p), (a, b) in zip(block, chunks, strict=True)]
+    one_by_one = [
+        _validate_batch(p, tuple(ids[a:b]), n_classes=K, source="x")
+        for (_, p), (a, b) in zip(block, chunks, strict=True)
+    ]
     assert preds.sample_ids.tolist() == ids.tolist()
     np.testing.assert_array_equal(preds.probs, np.concatenate([p.probs for p in one_by_one]))
     np.testing.assert_array_equal(preds.features, np.concatenate([p.features for p in one_by_one]))
     np.testing.assert_array_equal(preds.latency_ms, np.concatenate([p.latency_ms for p in one_by_one]))
     # A batch naming its rows in another order goes the batch-by-batch way and is put back in order.
-    block[1] = (1, _payload(probs[3:6][::-1], features=feats[3:6][::-1], latency_ms=lat[3:6][::-1],
-                            sample_ids=ids[3:6][::-1]))
+    block[1] = (
+        1,
+        _payload(probs[3:6][::-1], features=feats[3:6][::-1], latency_ms=lat[3:6][::-1], sample_ids=ids[3:6][::-1]),
+    )
     again, n_valid, error = validate_block(block, chunks, ids, n_classes=K, signature=sig, describe=_describe)
     assert error is None and n_valid == 4
     np.testing.assert_array_equal(again.probs, preds.probs)
 
 
-@pytest.mark.parametrize("bad, pattern", [
-    (lambda p: np.where(np.arange(len(p))[:, None] == 1, np.nan, p), r"batch 2 of 4 .*'x7'.*NaN"),
-    (lambda p: p * 0.9, r"batch 2 of 4 .*'x6', 'x7', 'x8'.*do not sum to 1"),
-    (lambda p: p[:, :-1], r"batch 2 of 4 .*shape \(3, 12\)"),
-])
+@pytest.mark.parametrize(
+    "bad, pattern",
+    [
+        (lambda p: np.where(np.arange(len(p))[:, None] == 1, np.nan, p), r"batch 2 of 4 .*'x7'.*NaN"),
+        (lambda p: p * 0.9, r"batch 2 of 4 .*'x6', 'x7', 'x8'.*do not sum to 1"),
+        (lambda p: p[:, :-1], r"batch 2 of 4 .*shape \(3, 12\)"),
+    ],
+)
 def test_validate_block_names_the_first_bad_batch_and_keeps_those_before(bad, pattern):
     chunks = chunk_bounds(10, 3)
     ids = np.array([f"x{i}" for i in range(10)])
@@ -463,9 +553,16 @@ def test_validate_block_names_the_first_bad_batch_and_keeps_those_before(bad, pa
     block = [(k, _payload(probs[a:b])) for k, (a, b) in enumerate(chunks)]
     block[2] = (2, _payload(bad(probs[6:9])))
     block[3] = (3, _payload(probs[9:10] * 2.0))  # also bad, but later: the first one is reported
-    preds, n_valid, error = validate_block(block, chunks, ids, n_classes=K, signature=(None, False, ()),
-                                           describe=lambda k: f"model m, batch {k} of 4 (samples "
-                                           + ", ".join(repr(s) for s in ids[chunks[k][0]:chunks[k][1]]) + ")")
+    preds, n_valid, error = validate_block(
+        block,
+        chunks,
+        ids,
+        n_classes=K,
+        signature=(None, False, ()),
+        describe=lambda k: (
+            f"model m, batch {k} of 4 (samples " + ", ".join(repr(s) for s in ids[chunks[k][0] : chunks[k][1]]) + ")"
+        ),
+    )
     assert n_valid == 2 and preds.sample_ids.tolist() == ids[:6].tolist()
     assert isinstance(error, InvalidPredictionsError)
     import re
@@ -477,15 +574,14 @@ def test_validate_block_requires_the_same_outputs_in_every_batch():
     chunks = chunk_bounds(6, 3)
     ids = np.array([f"x{i}" for i in range(6)])
     probs = np.full((6, K), 1.0 / K)
-    block = [(0, _payload(probs[:3], features=np.ones((3, 4)))),
-             (1, _payload(probs[3:], features=np.ones((3, 5))))]
-    preds, n_valid, error = validate_block(block, chunks, ids, n_classes=K, signature=((4,), False, ()),
-                                           describe=_describe)
+    block = [(0, _payload(probs[:3], features=np.ones((3, 4)))), (1, _payload(probs[3:], features=np.ones((3, 5))))]
+    preds, n_valid, error = validate_block(
+        block, chunks, ids, n_classes=K, signature=((4,), False, ()), describe=_describe
+    )
     assert n_valid == 1 and "batch 1 of 4: returns features of shape (N, 5)" in str(error)
     assert "first batch returned features of shape (N, 4)" in str(error)
     block[1] = (1, _payload(probs[3:], features=np.ones((3, 4)), latency_ms=np.ones(3)))
-    _, n_valid, error = validate_block(block, chunks, ids, n_classes=K, signature=((4,), False, ()),
-                                       describe=_describe)
+    _, n_valid, error = validate_block(block, chunks, ids, n_classes=K, signature=((4,), False, ()), describe=_describe)
     assert n_valid == 1 and ", latency_ms and no flags" in str(error)
 
 
@@ -550,8 +646,9 @@ def test_invalid_batch_after_valid_ones_keeps_those_before(samples, tmp_path):
     plugin = tmp_path / "nan_later.py"
     plugin.write_text(BAD_LATER)
     with pytest.raises(InvalidPredictionsError, match=r"batch 3 of 5 \(samples 's09', 's10'.*'s10'.*NaN"):
-        evaluate(f"{plugin}:NaNOnFourthBatch", samples, tmp_path / "run", batch_size=2, latency_samples=0,
-                 progress=False)
+        evaluate(
+            f"{plugin}:NaNOnFourthBatch", samples, tmp_path / "run", batch_size=2, latency_samples=0, progress=False
+        )
     assert batches_written(tmp_path / "run") == [0, 1, 2]
     assert not multiprocessing.active_children()
 
@@ -586,8 +683,15 @@ def test_depth_maps_reach_a_depth_model(samples, tmp_path, image_cache):
         np.save(tmp_path / f"{row.sample_id}.npy", np.full((6, 7), value, np.float32))
         depth_of[row.sample_id] = value
     frame["depth"] = [str(tmp_path / f"{s}.npy") for s in frame.sample_id]
-    result = evaluate(f"{plugin}:DepthMean", frame, tmp_path / "run", batch_size=3, latency_samples=0,
-                      progress=False, image_cache=image_cache)
+    result = evaluate(
+        f"{plugin}:DepthMean",
+        frame,
+        tmp_path / "run",
+        batch_size=3,
+        latency_samples=0,
+        progress=False,
+        image_cache=image_cache,
+    )
     preds = read_predictions(result.predictions, default_vocabulary())
     first = np.array([(1.0 / K + depth_of[s]) / (1.0 + depth_of[s]) for s in preds.sample_ids])
     np.testing.assert_allclose(preds.probs[:, 0], first, rtol=1e-6)
@@ -612,16 +716,14 @@ def test_chunk_writer_appends_blocks_and_commits_atomically(tmp_path):
     assert path.name == "chunk-00000-00002.arrow"
     table = _read_chunk(path)
     assert table["sample_id"].to_pylist() == [f"x{i}" for i in range(6)]
-    np.testing.assert_allclose(np.column_stack([table[g].to_numpy() for g in vocab.ids]),
-                               probs[:6].astype(np.float32))
+    np.testing.assert_allclose(np.column_stack([table[g].to_numpy() for g in vocab.ids]), probs[:6].astype(np.float32))
     # A gap or other columns start a new file; abort leaves nothing behind.
     writer.append(4, 4, preds(6, 7))
     writer.append(5, 5, preds(7, 8, latency_ms=np.array([1.0])))
     assert [(f, last) for f, last, _ in chunk_files(tmp_path)] == [(0, 2), (4, 4)]
     writer.abort()
     assert writer.commit() is None
-    assert sorted(p.name for p in (tmp_path / "chunks").iterdir()) == ["chunk-00000-00002.arrow",
-                                                                        "chunk-00004.arrow"]
+    assert sorted(p.name for p in (tmp_path / "chunks").iterdir()) == ["chunk-00000-00002.arrow", "chunk-00004.arrow"]
 
 
 # ----------------------------------------------------------------------------- what the model sees
@@ -683,8 +785,16 @@ def named_samples(samples) -> pd.DataFrame:
 def test_model_sees_no_object_names_or_real_ids(named_samples, tmp_path):
     plugin, log = tmp_path / "spy.py", tmp_path / "spy.log"
     plugin.write_text(SPY)
-    result = evaluate(f"{plugin}:Spy", named_samples, tmp_path / "run", batch_size=3, latency_samples=4,
-                      latency_warmup=2, model_kwargs={"log": str(log)}, progress=False)
+    result = evaluate(
+        f"{plugin}:Spy",
+        named_samples,
+        tmp_path / "run",
+        batch_size=3,
+        latency_samples=4,
+        latency_warmup=2,
+        model_kwargs={"log": str(log)},
+        progress=False,
+    )
     records = [json.loads(line) for line in log.read_text().splitlines()]
     by_phase = {}
     for record in records:
@@ -702,8 +812,10 @@ def test_model_sees_no_object_names_or_real_ids(named_samples, tmp_path):
     assert batch_ids == [f"q{k:06d}" for k in range(10)]
     assert {i for r in by_phase["predict"][4:] for i in r["ids"]} <= set(batch_ids)
     # Training data may name its objects (seen training data): the spy does see strings.
-    assert all(o in json.dumps(by_phase["fit-train"]) for o in
-               set(named_samples.loc[named_samples.split == "train", "object_type"]))
+    assert all(
+        o in json.dumps(by_phase["fit-train"])
+        for o in set(named_samples.loc[named_samples.split == "train", "object_type"])
+    )
     # The reversed rows, named with the opaque ids, are mapped back to the real ids in batch order.
     preds = read_predictions(result.predictions, default_vocabulary())
     assert preds.sample_ids.tolist() == work_order(named_samples, ("val", "test"))["sample_id"].tolist()
@@ -713,8 +825,19 @@ def test_model_sees_no_object_names_or_real_ids(named_samples, tmp_path):
 
 def test_rows_named_by_the_model_are_mapped_back_in_every_shard(samples, reference, tmp_path):
     shuffled = f"{PLUGINS / 'valid.py'}:ShuffledIdsModel"
-    dirs = [evaluate(shuffled, samples, tmp_path / f"shard{i}", batch_size=3, shard=(i, 2), latency_samples=0,
-                     split_hash="abc123", progress=False).out for i in range(2)]
+    dirs = [
+        evaluate(
+            shuffled,
+            samples,
+            tmp_path / f"shard{i}",
+            batch_size=3,
+            shard=(i, 2),
+            latency_samples=0,
+            split_hash="abc123",
+            progress=False,
+        ).out
+        for i in range(2)
+    ]
     merged = merge_shards(dirs, tmp_path / "merged")
     pd.testing.assert_frame_equal(pd.read_parquet(merged), pd.read_parquet(reference.predictions))
 
@@ -731,8 +854,10 @@ def test_model_ids_and_mapping_back():
 # ----------------------------------------------------------------------------- a wrong spec writes nothing
 
 
-@pytest.mark.parametrize("spec", ["nonexist.py:Foo", f"{PLUGINS / 'valid.py'}:Nope",
-                                  "no_such_module_spbench:Foo", "no-such-registered-model"])
+@pytest.mark.parametrize(
+    "spec",
+    ["nonexist.py:Foo", f"{PLUGINS / 'valid.py'}:Nope", "no_such_module_spbench:Foo", "no-such-registered-model"],
+)
 def test_wrong_spec_writes_nothing_and_the_right_one_then_runs(samples, tmp_path, spec):
     from benchmark.errors import PluginError
 
@@ -792,13 +917,27 @@ def test_evaluate_cli_scores_with_the_given_bootstrap_and_calibrators(samples, t
     from benchmark.cli import main
 
     frame = samples.copy()  # one grasp type per object type, unseen ones only in test (PROTOCOL §2)
-    frame["object_type"] = [("unseen-" if s == "test" else "seen-") + g
-                            for s, g in zip(frame.split, frame.grasp_type)]
+    frame["object_type"] = [("unseen-" if s == "test" else "seen-") + g for s, g in zip(frame.split, frame.grasp_type)]
     csv = tmp_path / "samples.csv"
     frame.to_csv(csv, index=False)
     out = tmp_path / "run"
-    code = main(["evaluate", VALID, "--samples", str(csv), "--out", str(out), "--latency-samples", "0",
-                 "--quiet", "--bootstrap", "7", "--calibrators", "temperature"])
+    code = main(
+        [
+            "evaluate",
+            VALID,
+            "--samples",
+            str(csv),
+            "--out",
+            str(out),
+            "--latency-samples",
+            "0",
+            "--quiet",
+            "--bootstrap",
+            "7",
+            "--calibrators",
+            "temperature",
+        ]
+    )
     assert code == 0
     scores = json.loads((out / "scores" / "scores.json").read_text())
     assert scores["bootstrap"]["n_resamples"] == 7

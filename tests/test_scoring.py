@@ -23,8 +23,9 @@ def demo():
 
 
 def preds_of(demo, with_features=True):
-    return validate_output(demo.edge_probs, demo.truth["sample_id"], n_classes=13,
-                           features=demo.edge_features if with_features else None)
+    return validate_output(
+        demo.edge_probs, demo.truth["sample_id"], n_classes=13, features=demo.edge_features if with_features else None
+    )
 
 
 def test_headline_numbers_match_direct_computation(demo):
@@ -41,9 +42,11 @@ def test_headline_numbers_match_direct_computation(demo):
         side = "seen" if split == "val" else "unseen"
         raw = s["calibration"]["raw"]["sides"][side]
         assert raw["expected_calibration_error"] == pytest.approx(
-            metrics.expected_calibration_error(demo.edge_probs[m], y[m]))
+            metrics.expected_calibration_error(demo.edge_probs[m], y[m])
+        )
         assert raw["negative_log_likelihood"] == pytest.approx(
-            metrics.negative_log_likelihood(demo.edge_probs[m], y[m]))
+            metrics.negative_log_likelihood(demo.edge_probs[m], y[m])
+        )
     assert s["chance"] == pytest.approx(1 / 13)
     assert s["n"]["val"] + s["n"]["test"] == int(demo.truth["split"].isin(["val", "test"]).sum())
     assert set(s["calibration"]) == {"raw", "temperature", "dirichlet", "density_aware"}
@@ -54,11 +57,12 @@ def test_calibrators_see_only_seen_validation(demo):
     base = score(preds_of(demo), truth_from_frame(truth_frame, V1), V1, ScoreConfig(n_resamples=20))
     # scramble the unseen test labels within each object type's grasp: the fit must not move
     test = truth_frame["split"] == "test"
-    truth_frame.loc[test, "grasp_type"] = truth_frame.loc[test, "grasp_type"].map(
-        dict(zip(V1.ids, np.roll(V1.ids, 1))))
+    truth_frame.loc[test, "grasp_type"] = truth_frame.loc[test, "grasp_type"].map(dict(zip(V1.ids, np.roll(V1.ids, 1))))
     moved = score(preds_of(demo), truth_from_frame(truth_frame, V1), V1, ScoreConfig(n_resamples=20))
-    assert (base.summary["calibration"]["temperature"]["params"]["temperature"]
-            == moved.summary["calibration"]["temperature"]["params"]["temperature"])
+    assert (
+        base.summary["calibration"]["temperature"]["params"]["temperature"]
+        == moved.summary["calibration"]["temperature"]["params"]["temperature"]
+    )
     np.testing.assert_array_equal(base.probs["dirichlet"], moved.probs["dirichlet"])
 
 
@@ -72,8 +76,7 @@ def test_density_aware_is_na_without_features(demo):
 
 def test_sample_bootstrap_is_labelled(demo):
     truth = truth_from_frame(demo.truth, V1)
-    result = score(preds_of(demo), truth, V1, ScoreConfig(n_resamples=50, bootstrap_unit="sample",
-                                                         calibrators=()))
+    result = score(preds_of(demo), truth, V1, ScoreConfig(n_resamples=50, bootstrap_unit="sample", calibrators=()))
     assert result.summary["bootstrap"]["method"] == "sample"
     assert result.summary["semantic_projection_accuracy"]["method"] == "sample"
 
@@ -93,9 +96,15 @@ def test_cli_writes_every_output(files, tmp_path, capsys):
     assert code == 0
     summary = json.loads((out / "scores.json").read_text())
     assert summary["schema_version"] == 1 and summary["vocabulary"]["name"] == "v1"
-    for name in ["reliability.csv", "confusion_seen.csv", "confusion_unseen.csv",
-                 "reliability_seen.png", "reliability_unseen.svg", "confusion_unseen.png",
-                 "calibrators/temperature.json"]:
+    for name in [
+        "reliability.csv",
+        "confusion_seen.csv",
+        "confusion_unseen.csv",
+        "reliability_seen.png",
+        "reliability_unseen.svg",
+        "confusion_unseen.png",
+        "calibrators/temperature.json",
+    ]:
         assert (out / name).is_file(), name
     table = pd.read_csv(out / "reliability.csv")
     assert set(table["calibrator"]) == {"raw", "temperature", "dirichlet", "density_aware"}
@@ -103,8 +112,23 @@ def test_cli_writes_every_output(files, tmp_path, capsys):
     # a second run must not overwrite silently
     assert main(["score", str(pred_path), "--truth", str(truth_path), "--out", str(out)]) == 2
     assert "--force" in capsys.readouterr().err
-    assert main(["score", str(pred_path), "--truth", str(truth_path), "--out", str(out),
-                 "--bootstrap", "20", "--force", "--no-figures"]) == 0
+    assert (
+        main(
+            [
+                "score",
+                str(pred_path),
+                "--truth",
+                str(truth_path),
+                "--out",
+                str(out),
+                "--bootstrap",
+                "20",
+                "--force",
+                "--no-figures",
+            ]
+        )
+        == 0
+    )
 
 
 def test_cli_bad_predictions_one_line_per_problem(files, tmp_path, capsys):
@@ -148,8 +172,28 @@ def test_cli_dataset_route_carries_split_hash(tmp_path):
     path = tmp_path / "p.csv"
     frame.to_csv(path, index=False)
     out = tmp_path / "s"
-    assert main(["score", str(path), "--dataset", "graspsynth-v1", "--split", "seed1", "--size", "tiny",
-                 "--out", str(out), "--bootstrap", "20", "--no-figures", "--calibrators", "temperature"]) == 0
+    assert (
+        main(
+            [
+                "score",
+                str(path),
+                "--dataset",
+                "graspsynth-v1",
+                "--split",
+                "seed1",
+                "--size",
+                "tiny",
+                "--out",
+                str(out),
+                "--bootstrap",
+                "20",
+                "--no-figures",
+                "--calibrators",
+                "temperature",
+            ]
+        )
+        == 0
+    )
     summary = json.loads((out / "scores.json").read_text())
     assert summary["split"]["split_hash"] == truth.attrs["split_hash"]
     assert summary["split"]["dataset_version"] == truth.attrs["dataset_version"]
@@ -158,8 +202,9 @@ def test_cli_dataset_route_carries_split_hash(tmp_path):
 def _cloud_file(tmp_path, demo, drop=0, latency=True):
     ids = demo.truth["sample_id"].to_numpy()
     n = len(ids) - drop
-    cloud = validate_output(demo.cloud_probs[:n], ids[:n], n_classes=13,
-                            latency_ms=np.full(n, 180.0) if latency else None)
+    cloud = validate_output(
+        demo.cloud_probs[:n], ids[:n], n_classes=13, latency_ms=np.full(n, 180.0) if latency else None
+    )
     return write_predictions(tmp_path / "cloud.csv", cloud, V1)
 
 
@@ -167,11 +212,28 @@ def test_cli_cloud_adds_routing_outputs(files, tmp_path, demo):
     truth_path, pred_path = files
     out = tmp_path / "hgn"
     profile = tmp_path.parent / "profile.yaml"
-    profile.write_text("name: t\nsource: declared\nedge: {latency_ms: 10}\nnetwork: {latency_ms: 50}\n"
-                       "cloud: {latency_ms: 100}\n")
-    code = main(["score", str(pred_path), "--truth", str(truth_path), "--cloud",
-                 str(_cloud_file(tmp_path, demo)), "--latency", str(profile), "--out", str(out),
-                 "--bootstrap", "30", "--no-figures", "--calibrators", "temperature"])
+    profile.write_text(
+        "name: t\nsource: declared\nedge: {latency_ms: 10}\nnetwork: {latency_ms: 50}\ncloud: {latency_ms: 100}\n"
+    )
+    code = main(
+        [
+            "score",
+            str(pred_path),
+            "--truth",
+            str(truth_path),
+            "--cloud",
+            str(_cloud_file(tmp_path, demo)),
+            "--latency",
+            str(profile),
+            "--out",
+            str(out),
+            "--bootstrap",
+            "30",
+            "--no-figures",
+            "--calibrators",
+            "temperature",
+        ]
+    )
     assert code == 0
     summary = json.loads((out / "scores.json").read_text())
     assert "hgn" in summary
@@ -189,15 +251,41 @@ def test_cli_cloud_adds_routing_outputs(files, tmp_path, demo):
 def test_cli_cloud_bad_inputs(files, tmp_path, demo, capsys):
     truth_path, pred_path = files
     short = _cloud_file(tmp_path, demo, drop=len(demo.truth) // 2)
-    code = main(["score", str(pred_path), "--truth", str(truth_path), "--cloud", str(short),
-                 "--out", str(tmp_path / "x"), "--no-figures", "--calibrators", "none"])
+    code = main(
+        [
+            "score",
+            str(pred_path),
+            "--truth",
+            str(truth_path),
+            "--cloud",
+            str(short),
+            "--out",
+            str(tmp_path / "x"),
+            "--no-figures",
+            "--calibrators",
+            "none",
+        ]
+    )
     assert code == 2 and "cloud predictions lack samples" in capsys.readouterr().err
     assert not (tmp_path / "x").exists()
     assert main(["score", str(pred_path), "--truth", str(truth_path), "--latency", "p.yaml"]) == 2
     assert "--latency needs --cloud" in capsys.readouterr().err
     no_latency = _cloud_file(tmp_path, demo, latency=False)
-    code = main(["score", str(pred_path), "--truth", str(truth_path), "--cloud", str(no_latency),
-                 "--out", str(tmp_path / "y"), "--no-figures", "--calibrators", "none"])
+    code = main(
+        [
+            "score",
+            str(pred_path),
+            "--truth",
+            str(truth_path),
+            "--cloud",
+            str(no_latency),
+            "--out",
+            str(tmp_path / "y"),
+            "--no-figures",
+            "--calibrators",
+            "none",
+        ]
+    )
     assert code == 2 and "needs latencies" in capsys.readouterr().err
 
 
@@ -221,9 +309,17 @@ def test_exact_edges_survive_the_file_path(tmp_path):
     rows = sweep(preds.probs, np.zeros(4, dtype=int), labels, thresholds=[0.3, 0.8])
     # keep on edge iff conf > θ: at θ = 0.8 every sample is offloaded, at 0.3 one is
     assert rows["offload_rate"].tolist() == [0.25, 1.0]
-    truth = truth_from_frame(pd.DataFrame({"sample_id": list("abcd"), "split": ["val", "val", "test", "test"],
-                                           "object_type": list("wxyz"), "grasp_type": ["large_diameter"] * 4}),
-                             V1)
+    truth = truth_from_frame(
+        pd.DataFrame(
+            {
+                "sample_id": list("abcd"),
+                "split": ["val", "val", "test", "test"],
+                "object_type": list("wxyz"),
+                "grasp_type": ["large_diameter"] * 4,
+            }
+        ),
+        V1,
+    )
     result = score(preds, truth, V1, ScoreConfig(n_resamples=10, calibrators=()))
     seen = result.reliability[("raw", "val")]
     assert seen.count.tolist() == [0, 0, 1, 0, 0, 1, 0, 0, 0, 0]
@@ -233,34 +329,88 @@ def test_force_removes_outputs_the_new_run_does_not_write(files, tmp_path, demo)
     truth_path, pred_path = files
     out = tmp_path / "again"
     cloud = _cloud_file(tmp_path, demo)
-    assert main(["score", str(pred_path), "--truth", str(truth_path), "--cloud", str(cloud), "--latency", "paper",
-                 "--out", str(out), "--bootstrap", "10", "--no-figures"]) == 0
+    assert (
+        main(
+            [
+                "score",
+                str(pred_path),
+                "--truth",
+                str(truth_path),
+                "--cloud",
+                str(cloud),
+                "--latency",
+                "paper",
+                "--out",
+                str(out),
+                "--bootstrap",
+                "10",
+                "--no-figures",
+            ]
+        )
+        == 0
+    )
     assert (out / "routing.csv").is_file() and (out / "calibrators" / "dirichlet.json").is_file()
     (out / "my_notes.txt").write_text("not spbench's")
-    assert main(["score", str(pred_path), "--truth", str(truth_path), "--out", str(out), "--bootstrap", "10",
-                 "--no-figures", "--calibrators", "temperature", "--force"]) == 0
+    assert (
+        main(
+            [
+                "score",
+                str(pred_path),
+                "--truth",
+                str(truth_path),
+                "--out",
+                str(out),
+                "--bootstrap",
+                "10",
+                "--no-figures",
+                "--calibrators",
+                "temperature",
+                "--force",
+            ]
+        )
+        == 0
+    )
     summary = json.loads((out / "scores.json").read_text())
     assert "hgn" not in summary
     assert not (out / "routing.csv").exists() and not (out / "calibrators" / "dirichlet.json").exists()
     assert (out / "calibrators" / "temperature.json").is_file()
     assert (out / "my_notes.txt").read_text() == "not spbench's"  # never recorded, never removed
-    assert set(summary["files"]) == {str(p.relative_to(out)) for p in out.rglob("*")
-                                     if p.is_file() and p.name != "my_notes.txt"}
+    assert set(summary["files"]) == {
+        str(p.relative_to(out)) for p in out.rglob("*") if p.is_file() and p.name != "my_notes.txt"
+    }
 
 
 def test_cli_cloud_extra_ids_and_bad_options(files, tmp_path, demo, capsys):
     truth_path, pred_path = files
     ids = demo.truth["sample_id"].to_numpy()
-    extra = validate_output(np.vstack([demo.cloud_probs, demo.cloud_probs[:1]]), [*ids, "stranger-0001"],
-                            n_classes=13, latency_ms=np.full(len(ids) + 1, 100.0))
+    extra = validate_output(
+        np.vstack([demo.cloud_probs, demo.cloud_probs[:1]]),
+        [*ids, "stranger-0001"],
+        n_classes=13,
+        latency_ms=np.full(len(ids) + 1, 100.0),
+    )
     extra_path = write_predictions(tmp_path / "cloud_extra.csv", extra, V1)
-    base = ["score", str(pred_path), "--truth", str(truth_path), "--latency", "paper", "--no-figures",
-            "--calibrators", "none", "--out", str(tmp_path / "never")]
+    base = [
+        "score",
+        str(pred_path),
+        "--truth",
+        str(truth_path),
+        "--latency",
+        "paper",
+        "--no-figures",
+        "--calibrators",
+        "none",
+        "--out",
+        str(tmp_path / "never"),
+    ]
     assert main(base + ["--cloud", str(extra_path)]) == 2
     assert "'stranger-0001'" in capsys.readouterr().err
     cloud = str(_cloud_file(tmp_path, demo))
-    for option, needle in [(["--penalties", "0,1,5"], "five numbers"), (["--deadline", "-5"], "--deadline"),
-                           (["--mix-seen-share", "1.5"], "--mix-seen-share")]:
+    for option, needle in [
+        (["--penalties", "0,1,5"], "five numbers"),
+        (["--deadline", "-5"], "--deadline"),
+        (["--mix-seen-share", "1.5"], "--mix-seen-share"),
+    ]:
         assert main(base + ["--cloud", cloud, *option]) == 2
         assert needle in capsys.readouterr().err
     assert not (tmp_path / "never").exists()
@@ -281,9 +431,32 @@ def test_cli_measured_latency_from_run_folders(tmp_path, demo):
     truth_path = tmp_path / "truth.csv"
     demo.truth.to_csv(truth_path, index=False)
     out = tmp_path / "scores"
-    assert main(["score", str(runs["edge"]), "--truth", str(truth_path), "--cloud", str(runs["cloud"]),
-                 "--latency", "measured", "--network-ms", "40", "--out", str(out), "--no-figures",
-                 "--calibrators", "none", "--bootstrap", "10", "--objective", "max_accuracy"]) == 0
+    assert (
+        main(
+            [
+                "score",
+                str(runs["edge"]),
+                "--truth",
+                str(truth_path),
+                "--cloud",
+                str(runs["cloud"]),
+                "--latency",
+                "measured",
+                "--network-ms",
+                "40",
+                "--out",
+                str(out),
+                "--no-figures",
+                "--calibrators",
+                "none",
+                "--bootstrap",
+                "10",
+                "--objective",
+                "max_accuracy",
+            ]
+        )
+        == 0
+    )
     routing = pd.read_csv(out / "routing.csv")
     edge_only = routing[routing["threshold"] == 0.0].iloc[0]["mean_latency_ms"]
     cloud_only = routing[routing["threshold"] == 1.0].iloc[0]["mean_latency_ms"]
@@ -298,12 +471,22 @@ def _small_truth(**extra):
     Type 'b' (train 1 tripod + 1 tip_pinch, val 2 tip_pinch): 3 tip_pinch → majority tip_pinch, 1 off.
     Type 'c' (test: tip_pinch ×3, tripod ×1): majority tip_pinch, 1 off; type 'd' test: none.
     """
-    rows = [("t0", "train", "a", "tripod"), ("t1", "train", "a", "tripod"), ("t2", "train", "a", "tripod"),
-            ("t3", "train", "a", "tip_pinch"), ("t4", "train", "b", "tripod"), ("t5", "train", "b", "tip_pinch"),
-            ("v0", "val", "a", "tripod"), ("v1", "val", "a", "tip_pinch"), ("v2", "val", "b", "tip_pinch"),
-            ("v3", "val", "b", "tip_pinch"),
-            ("x0", "test", "c", "tip_pinch"), ("x1", "test", "c", "tip_pinch"), ("x2", "test", "c", "tripod"),
-            ("x3", "test", "c", "tip_pinch")]
+    rows = [
+        ("t0", "train", "a", "tripod"),
+        ("t1", "train", "a", "tripod"),
+        ("t2", "train", "a", "tripod"),
+        ("t3", "train", "a", "tip_pinch"),
+        ("t4", "train", "b", "tripod"),
+        ("t5", "train", "b", "tip_pinch"),
+        ("v0", "val", "a", "tripod"),
+        ("v1", "val", "a", "tip_pinch"),
+        ("v2", "val", "b", "tip_pinch"),
+        ("v3", "val", "b", "tip_pinch"),
+        ("x0", "test", "c", "tip_pinch"),
+        ("x1", "test", "c", "tip_pinch"),
+        ("x2", "test", "c", "tripod"),
+        ("x3", "test", "c", "tip_pinch"),
+    ]
     frame = pd.DataFrame(rows, columns=["sample_id", "split", "object_type", "grasp_type"])
     return frame.assign(**extra)
 
@@ -323,8 +506,7 @@ def test_chance_lines_and_label_noise_hand_worked():
     assert majority["grasp_type"] == "tripod" and majority["train_share"] == pytest.approx(4 / 6)
     assert majority["accuracy"] == {"seen": pytest.approx(1 / 4), "unseen": pytest.approx(1 / 4)}
     # a: off = t3, v1 (2); b: off = t4 (1); c: off = x2 (1)
-    assert s["label_noise"]["train"] == {"n": 6, "off_majority": pytest.approx(2 / 6),
-                                         "ceiling": pytest.approx(4 / 6)}
+    assert s["label_noise"]["train"] == {"n": 6, "off_majority": pytest.approx(2 / 6), "ceiling": pytest.approx(4 / 6)}
     assert s["label_noise"]["val"]["off_majority"] == pytest.approx(1 / 4)
     assert s["label_noise"]["test"]["off_majority"] == pytest.approx(1 / 4)
     # the uniform model answers class 0 of v1 (large_diameter, absent here): accuracy 0
@@ -339,7 +521,8 @@ def test_chance_lines_and_label_noise_hand_worked():
     assert chance_and_noise_lines(s, percent=True) == [  # report.md's unit
         "chance (train majority):      seen 25.0 %, unseen 25.0 % (always tripod, 66.7 % of train)",
         "label noise (off majority):   train 33.3 % (ceiling 66.7 %), val 25.0 % (ceiling 75.0 %), "
-        "test 25.0 % (ceiling 75.0 %)"]
+        "test 25.0 % (ceiling 75.0 %)",
+    ]
 
 
 def test_bootstrap_resamples_groups_where_given():
@@ -348,14 +531,17 @@ def test_bootstrap_resamples_groups_where_given():
     ids = frame["sample_id"][frame["split"] != "train"]
     probs = np.eye(13)[V1.encode(frame["grasp_type"][frame["split"] != "train"])]
     probs[0] = np.eye(13)[0]  # v0 (type a) wrong: val accuracy a 1/2, b 2/2
-    s = score(validate_output(probs, ids, n_classes=13), truth, V1,
-              ScoreConfig(n_resamples=50, calibrators=())).summary
+    s = score(validate_output(probs, ids, n_classes=13), truth, V1, ScoreConfig(n_resamples=50, calibrators=())).summary
     assert s["bootstrap"]["clusters"] == "group" and s["focus"] == "none"
     # val holds one group: every resample draws it, so the interval is a point
     acc = s["conventional_accuracy"]
     assert acc["low"] == acc["high"] == acc["estimate"] == 0.75
-    by_type = score(validate_output(probs, ids, n_classes=13), truth_from_frame(frame.drop(columns="group"), V1),
-                    V1, ScoreConfig(n_resamples=50, calibrators=())).summary
+    by_type = score(
+        validate_output(probs, ids, n_classes=13),
+        truth_from_frame(frame.drop(columns="group"), V1),
+        V1,
+        ScoreConfig(n_resamples=50, calibrators=()),
+    ).summary
     assert by_type["bootstrap"]["clusters"] == "object_type"
     # resampling the two val object types separates them: a,a gives 0.5 and b,b gives 1.0
     assert by_type["conventional_accuracy"]["low"] < 0.75 < by_type["conventional_accuracy"]["high"]

@@ -47,7 +47,7 @@ def test_confusion_cells_hold_the_counts_and_darken_with_the_share():
     assert by_title["true c&d, predicted c&d: 0 of 0"] == "#f3f4f6"  # no support: grey, not a share
 
     def darkness(fill):
-        return -sum(int(fill[i:i + 2], 16) for i in (1, 3, 5))
+        return -sum(int(fill[i : i + 2], 16) for i in (1, 3, 5))
 
     row = [by_title[f'true e"f, predicted {n}: {int(v)} of 8'] for n, v in zip(names, matrix[2])]
     assert darkness(row[2]) > darkness(row[0]) == darkness(row[1])  # 4/8 darker than 2/8

@@ -20,8 +20,26 @@ EVALUATE = [PLUGIN, "--size", "tiny", "--quiet", "--latency-samples", "2", "--ba
 
 def test_scripts_are_valid_bash_and_name_every_shard(tmp_path, capsys):
     out = tmp_path / "run"
-    assert main(["slurm-script", *EVALUATE, "--out", str(out), "--shards", "4", "--gpus-per-shard", "1",
-                 "--partition", "gpu", "--setup", "module load cuda", "--merge-option=--bootstrap=50"]) == 0
+    assert (
+        main(
+            [
+                "slurm-script",
+                *EVALUATE,
+                "--out",
+                str(out),
+                "--shards",
+                "4",
+                "--gpus-per-shard",
+                "1",
+                "--partition",
+                "gpu",
+                "--setup",
+                "module load cuda",
+                "--merge-option=--bootstrap=50",
+            ]
+        )
+        == 0
+    )
     assert "submit.sh" in capsys.readouterr().out
     folder = out / "slurm"
     for name in ("evaluate.sbatch", "merge.sbatch", "submit.sh"):
@@ -49,19 +67,39 @@ def test_evaluate_options_that_the_scripts_set_are_refused():
     assert "--array=0-0" in slurm_scripts(SlurmJob(evaluate_args=("m",), out=Path("o"), shards=1))["evaluate.sbatch"]
 
 
-@pytest.mark.skipif(not all(importlib.util.find_spec(m) for m in ("pybullet", "PIL")),
-                    reason="rendering GraspSynth needs the data extra")
+@pytest.mark.skipif(
+    not all(importlib.util.find_spec(m) for m in ("pybullet", "PIL")),
+    reason="rendering GraspSynth needs the data extra",
+)
 def test_array_tasks_then_merge_equal_an_unsharded_run(tmp_path):
     local = tmp_path / "local"
     assert main(["evaluate", *EVALUATE, "--out", str(local), "--no-score"]) == 0
     out = tmp_path / "run"
-    assert main(["slurm-script", *EVALUATE, "--out", str(out), "--shards", "2",
-                 "--spbench", f"{sys.executable} -m benchmark", "--merge-option=--no-score"]) == 0
+    assert (
+        main(
+            [
+                "slurm-script",
+                *EVALUATE,
+                "--out",
+                str(out),
+                "--shards",
+                "2",
+                "--spbench",
+                f"{sys.executable} -m benchmark",
+                "--merge-option=--no-score",
+            ]
+        )
+        == 0
+    )
     root = str(Path(__file__).resolve().parent.parent)
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([root, os.environ.get("PYTHONPATH", "")])}
     for task in ("1", "0"):  # array tasks run in any order
-        done = subprocess.run(["bash", str(out / "slurm" / "evaluate.sbatch")],
-                              env={**env, "SLURM_ARRAY_TASK_ID": task}, capture_output=True, text=True)
+        done = subprocess.run(
+            ["bash", str(out / "slurm" / "evaluate.sbatch")],
+            env={**env, "SLURM_ARRAY_TASK_ID": task},
+            capture_output=True,
+            text=True,
+        )
         assert done.returncode == 0, done.stdout + done.stderr
     done = subprocess.run(["bash", str(out / "slurm" / "merge.sbatch")], env=env, capture_output=True, text=True)
     assert done.returncode == 0, done.stdout + done.stderr

@@ -90,8 +90,7 @@ def check_invariants(df, split, unseen_share=PAPER_UNSEEN_SHARE, val_share=0.1):
 
 
 def test_val_count_hand_worked():
-    assert [val_count(n, 0.1) for n in (0, 1, 2, 5, 9, 10, 14, 15, 24, 25, 100)] == \
-        [0, 0, 1, 1, 1, 1, 1, 2, 2, 3, 10]
+    assert [val_count(n, 0.1) for n in (0, 1, 2, 5, 9, 10, 14, 15, 24, 25, 100)] == [0, 0, 1, 1, 1, 1, 1, 2, 2, 3, 10]
     assert val_count(3, 0.9) == 2  # always leaves one for training
 
 
@@ -139,15 +138,28 @@ def test_per_sample_labels_majority_and_ties():
     # Friction 1 (issue 9): an object type with several grasp labels used to be refused.
     # obj000: tripod ×3, tip_pinch ×1 → tripod; obj001: tip_pinch ×2, tripod ×2 → tie → tripod
     # (index 6 in v1 comes before tip_pinch, 11); obj002/obj003: tip_pinch only.
-    rows = [("a0", "obj000", "tripod"), ("a1", "obj000", "tripod"), ("a2", "obj000", "tripod"),
-            ("a3", "obj000", "tip_pinch"), ("b0", "obj001", "tip_pinch"), ("b1", "obj001", "tip_pinch"),
-            ("b2", "obj001", "tripod"), ("b3", "obj001", "tripod"),
-            ("c0", "obj002", "tip_pinch"), ("c1", "obj002", "tip_pinch"),
-            ("d0", "obj003", "tip_pinch"), ("d1", "obj003", "tip_pinch")]
+    rows = [
+        ("a0", "obj000", "tripod"),
+        ("a1", "obj000", "tripod"),
+        ("a2", "obj000", "tripod"),
+        ("a3", "obj000", "tip_pinch"),
+        ("b0", "obj001", "tip_pinch"),
+        ("b1", "obj001", "tip_pinch"),
+        ("b2", "obj001", "tripod"),
+        ("b3", "obj001", "tripod"),
+        ("c0", "obj002", "tip_pinch"),
+        ("c1", "obj002", "tip_pinch"),
+        ("d0", "obj003", "tip_pinch"),
+        ("d1", "obj003", "tip_pinch"),
+    ]
     df = pd.DataFrame(rows, columns=["sample_id", "object_type", "grasp_type"])
     split = make_split(df, seed=0, unseen_share=0.5)
-    assert dict(split.object_grasp) == {"obj000": "tripod", "obj001": "tripod", "obj002": "tip_pinch",
-                                        "obj003": "tip_pinch"}
+    assert dict(split.object_grasp) == {
+        "obj000": "tripod",
+        "obj001": "tripod",
+        "obj002": "tip_pinch",
+        "obj003": "tip_pinch",
+    }
     assert dict(split.sample_grasp) == {"a3": "tip_pinch", "b0": "tip_pinch", "b1": "tip_pinch"}
     # stratified by majority: each majority grasp has one type on each side
     for g in ("tripod", "tip_pinch"):
@@ -203,8 +215,9 @@ def test_groups_never_straddle_and_validation_takes_whole_objects():
 
 def test_user_split_column_is_checked_and_frozen(tmp_path):
     df = grouped_table(n_groups=4, types_per_group=2, objects_per_type=2, photos=2)
-    side = np.where(df["group"].isin(["cat0", "cat1"]), "test",
-                    np.where(df["object_id"].str.endswith("o1"), "val", "train"))
+    side = np.where(
+        df["group"].isin(["cat0", "cat1"]), "test", np.where(df["object_id"].str.endswith("o1"), "val", "train")
+    )
     split = split_from_column(df.assign(split=side), "split", name="mine/user")
     assert set(split.test_ids) == set(df["sample_id"][side == "test"])
     assert set(split.val_ids) == set(df["sample_id"][side == "val"])
@@ -225,8 +238,9 @@ def test_cli_make_by_group_and_from_a_user_table(tmp_path, capsys):
     csv = tmp_path / "samples.csv"
     df.to_csv(csv, index=False)
     sides = tmp_path / "sides.csv"
-    pd.DataFrame({"group": ["cat0", "cat1", "cat2", "cat3"],
-                  "split": ["unseen", "seen", "seen", "test"]}).to_csv(sides, index=False)
+    pd.DataFrame({"group": ["cat0", "cat1", "cat2", "cat3"], "split": ["unseen", "seen", "seen", "test"]}).to_csv(
+        sides, index=False
+    )
     out = tmp_path / "frozen" / "user.json"
     assert main(["splits", "make", str(csv), "--split-table", str(sides), "--seed", "0", "--out", str(out)]) == 0
     split = load_split(out)
@@ -237,8 +251,12 @@ def test_cli_make_by_group_and_from_a_user_table(tmp_path, capsys):
     assert main(["splits", "make", str(col), "--split-column", "split", "--out", str(tmp_path / "c.json")]) == 0
     assert load_split(tmp_path / "c.json").unseen_object_types == ("cat0-t0", "cat0-t1")
     pd.DataFrame({"group": ["cat0", "cat1"], "split": ["unseen", "seen"]}).to_csv(sides, index=False)
-    assert main(["splits", "make", str(csv), "--split-table", str(sides), "--seed", "0",
-                 "--out", str(tmp_path / "x.json")]) == 2
+    assert (
+        main(
+            ["splits", "make", str(csv), "--split-table", str(sides), "--seed", "0", "--out", str(tmp_path / "x.json")]
+        )
+        == 2
+    )
     assert "does not place groups" in capsys.readouterr().err
 
 
@@ -272,7 +290,10 @@ def test_round_trip_hash_and_table(tmp_path):
     truth = split_table(loaded)
     assert list(truth.columns) == ["sample_id", "split", "object_type", "grasp_type"]
     assert truth.groupby("split").size().to_dict() == {
-        "train": len(split.train_ids), "val": len(split.val_ids), "test": len(split.test_ids)}
+        "train": len(split.train_ids),
+        "val": len(split.val_ids),
+        "test": len(split.test_ids),
+    }
     summary = split_summary(loaded).set_index("grasp_type")
     assert summary.loc["total", "seen_types"] + summary.loc["total", "unseen_types"] == 9
     assert summary.loc["total", ["train", "val", "test"]].sum() == len(df)
@@ -356,8 +377,14 @@ def test_frozen_splits_match_a_fresh_split():
 
     df = dataset_sample_table("graspsynth-v1", size="tiny")
     info = dataset_info("graspsynth-v1", size="tiny")
-    fresh = make_split(df, seed=1, dataset=info["dataset"], dataset_version=info["dataset_version"],
-                       name="graspsynth-v1/tiny/seed1", extra_params={"size": "tiny"})
+    fresh = make_split(
+        df,
+        seed=1,
+        dataset=info["dataset"],
+        dataset_version=info["dataset_version"],
+        name="graspsynth-v1/tiny/seed1",
+        extra_params={"size": "tiny"},
+    )
     assert split_bytes(fresh) == (default_splits_dir() / "graspsynth-v1/tiny/seed1.json").read_bytes()
 
 
@@ -374,8 +401,13 @@ def test_cli_verify_and_show(capsys):
     split = load_split(path)
     assert split_hash(split) in out
     total = next(line for line in out.splitlines() if line.startswith("total")).split()
-    assert total[1:] == [str(len(split.seen_object_types)), str(len(split.unseen_object_types)),
-                         str(len(split.train_ids)), str(len(split.val_ids)), str(len(split.test_ids))]
+    assert total[1:] == [
+        str(len(split.seen_object_types)),
+        str(len(split.unseen_object_types)),
+        str(len(split.train_ids)),
+        str(len(split.val_ids)),
+        str(len(split.test_ids)),
+    ]
     assert sum(line.split()[0] in V1.ids for line in out.splitlines() if line.strip()) == 13
 
 
@@ -387,7 +419,8 @@ def test_cli_make_from_table_and_refuse_overwrite(tmp_path, capsys):
     assert {p.name for p in out.iterdir()} == {"seed0.json", "seed1.json", MANIFEST_NAME}
     assert main(["splits", "verify", str(out)]) == 0
     assert load_split(out / "seed1.json") == make_split(
-        pd.read_csv(csv), seed=1, dataset="samples", name="samples/seed1")
+        pd.read_csv(csv), seed=1, dataset="samples", name="samples/seed1"
+    )
     assert main(["splits", "make", str(csv), "--seed", "0", "--out", str(out)]) == 2
     assert "exists" in capsys.readouterr().err
     (out / "seed0.json").write_text((out / "seed0.json").read_text().replace("obj", "obk", 1))

@@ -188,8 +188,15 @@ def test_cluster_interval_wider_than_sample_interval_with_correlated_clusters():
 def test_interval_to_dict_and_format():
     iv = Interval(0.5, 0.4, 0.6, 0.95, "cluster", 1000, 1000)
     d = iv.to_dict()
-    assert d == {"estimate": 0.5, "low": 0.4, "high": 0.6, "confidence": 0.95, "method": "cluster",
-                 "n_resamples": 1000, "n_valid": 1000}
+    assert d == {
+        "estimate": 0.5,
+        "low": 0.4,
+        "high": 0.6,
+        "confidence": 0.95,
+        "method": "cluster",
+        "n_resamples": 1000,
+        "n_valid": 1000,
+    }
     assert iv.format(2) == "0.50 [0.40, 0.60]"
     assert Interval(float("nan"), float("nan"), float("nan"), 0.95, "sample", 10).format() == "n/a [n/a, n/a]"
 
@@ -272,8 +279,10 @@ def _reference_ece_replicates(conf, correct, clusters, n_bins, n_resamples, seed
     return float(np.abs(gap.sum(axis=0)).sum() / conf.size), reps
 
 
-@pytest.mark.parametrize("n, n_clusters, dtype, seed", [
-    (50, 3, np.float64, 0), (2000, 62, np.float32, 1), (30000, 400, np.float32, 2), (777, 5, np.float64, 3)])
+@pytest.mark.parametrize(
+    "n, n_clusters, dtype, seed",
+    [(50, 3, np.float64, 0), (2000, 62, np.float32, 1), (30000, 400, np.float32, 2), (777, 5, np.float64, 3)],
+)
 def test_cluster_intervals_equal_the_previous_implementation_bit_for_bit(n, n_clusters, dtype, seed):
     rng = np.random.default_rng(seed)
     names = np.array([f"type-{i:03d}" for i in range(n_clusters)], dtype=object)

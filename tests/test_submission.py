@@ -27,13 +27,23 @@ from benchmark.submission import (
 from benchmark.vocabulary import load_vocabulary
 
 V1 = load_vocabulary("v1")
-MODEL = {"name": "toy", "version": "0.2.0", "parameters": 1234, "roles": ["edge"], "input_resolution": None,
-         "uses_focus_point": True, "uses_depth": False, "latency_source": "measured", "vocabulary": "v1",
-         "description": "a toy model"}
+MODEL = {
+    "name": "toy",
+    "version": "0.2.0",
+    "parameters": 1234,
+    "roles": ["edge"],
+    "input_resolution": None,
+    "uses_focus_point": True,
+    "uses_depth": False,
+    "latency_source": "measured",
+    "vocabulary": "v1",
+    "description": "a toy model",
+}
 
 
-def make_run(base: Path, name: str, seed: int, *, size: str = "tiny", strength: float = 1.5,
-             model: dict | None = None) -> Path:
+def make_run(
+    base: Path, name: str, seed: int, *, size: str = "tiny", strength: float = 1.5, model: dict | None = None
+) -> Path:
     """A run folder like `spbench evaluate` writes: predictions, run.json, model.json, scores/."""
     truth = truth_table("graspsynth-v1", f"seed{seed}", size=size)
     rng = np.random.default_rng(seed)
@@ -50,9 +60,28 @@ def make_run(base: Path, name: str, seed: int, *, size: str = "tiny", strength: 
     (run / "run.json").write_text(json.dumps({"model": meta, "split_hash": None}))
     (run / "model.json").write_text(json.dumps({"metadata": meta}))
     (run / "latency.json").write_text(json.dumps({"source": "measured", "median_ms": 2.5}))
-    assert main(["score", str(run / "predictions.parquet"), "--dataset", "graspsynth-v1", "--split", f"seed{seed}",
-                 "--size", size, "--out", str(run / "scores"), "--bootstrap", "30", "--no-figures",
-                 "--calibrators", "temperature"]) == 0
+    assert (
+        main(
+            [
+                "score",
+                str(run / "predictions.parquet"),
+                "--dataset",
+                "graspsynth-v1",
+                "--split",
+                f"seed{seed}",
+                "--size",
+                size,
+                "--out",
+                str(run / "scores"),
+                "--bootstrap",
+                "30",
+                "--no-figures",
+                "--calibrators",
+                "temperature",
+            ]
+        )
+        == 0
+    )
     (run / "scores" / "reliability_unseen.png").write_bytes(b"\x89PNG\r\n\x1a\n fake figure")
     return run
 
@@ -65,8 +94,9 @@ def runs(tmp_path_factory):
 
 @pytest.fixture
 def submission(runs, tmp_path):
-    return make_submission(runs, tmp_path / "subs", authors=["A. Researcher"], licence="MIT",
-                           url="https://example.org/toy")
+    return make_submission(
+        runs, tmp_path / "subs", authors=["A. Researcher"], licence="MIT", url="https://example.org/toy"
+    )
 
 
 def write_meta(folder: Path, **changes) -> None:
@@ -82,11 +112,23 @@ def write_meta(folder: Path, **changes) -> None:
 
 # ------------------------------------------------------------------ metadata
 
+
 def valid_meta(**changes) -> dict:
-    raw = {"format": "spbench-submission/1", "name": "m", "version": "1", "authors": ["A"], "roles": ["edge"],
-           "parameters": 1, "uses_focus_point": True, "uses_depth": False, "latency_source": "measured",
-           "licence": "MIT", "date": "2025-01-31", "toolkit_version": "0.1.0",
-           "seeds": {"seed0": {"split_hash": "0" * 64}}}
+    raw = {
+        "format": "spbench-submission/1",
+        "name": "m",
+        "version": "1",
+        "authors": ["A"],
+        "roles": ["edge"],
+        "parameters": 1,
+        "uses_focus_point": True,
+        "uses_depth": False,
+        "latency_source": "measured",
+        "licence": "MIT",
+        "date": "2025-01-31",
+        "toolkit_version": "0.1.0",
+        "seeds": {"seed0": {"split_hash": "0" * 64}},
+    }
     raw.update(changes)
     return raw
 
@@ -103,17 +145,20 @@ def test_typo_field_is_named(typo):
     assert len(problems) == 1 and f"field {typo!r}" in problems[0] and "unknown field" in problems[0]
 
 
-@pytest.mark.parametrize("field,value,fragment", [
-    ("parameters", "1234", "valid integer"),       # a string is not silently coerced
-    ("uses_depth", "no", "valid boolean"),
-    ("roles", ["edge", "fog"], "roles.1"),
-    ("url", "javascript:alert(1)", "http"),
-    ("name", "<script>x</script>", "letters, digits"),
-    ("format", "spbench-submission/9", "unsupported format"),
-    ("seeds", {"run0": {"split_hash": "0" * 64}}, "seedN"),
-    ("seeds", {"seed0": {"split_hash": "abc"}}, "SHA-256"),
-    ("seeds", {"seed0": {"split_hash": "0" * 64, "custom": True}}, "seeds.seed0.custom"),
-])
+@pytest.mark.parametrize(
+    "field,value,fragment",
+    [
+        ("parameters", "1234", "valid integer"),  # a string is not silently coerced
+        ("uses_depth", "no", "valid boolean"),
+        ("roles", ["edge", "fog"], "roles.1"),
+        ("url", "javascript:alert(1)", "http"),
+        ("name", "<script>x</script>", "letters, digits"),
+        ("format", "spbench-submission/9", "unsupported format"),
+        ("seeds", {"run0": {"split_hash": "0" * 64}}, "seedN"),
+        ("seeds", {"seed0": {"split_hash": "abc"}}, "SHA-256"),
+        ("seeds", {"seed0": {"split_hash": "0" * 64, "custom": True}}, "seeds.seed0.custom"),
+    ],
+)
 def test_bad_values_name_the_field(field, value, fragment):
     _, problems = meta_problems(valid_meta(**{field: value}), source="sub.yaml")
     assert problems and any(fragment in p for p in problems), problems
@@ -130,6 +175,7 @@ def test_missing_required_fields_are_listed():
 
 # ------------------------------------------------------------------ submit round trip
 
+
 def test_round_trip_from_runs(runs, submission):
     folder = submission.path
     assert folder.name == "toy"
@@ -144,7 +190,8 @@ def test_round_trip_from_runs(runs, submission):
         published = json.loads((folder / seed / "scores.json").read_text())
         assert published["predictions"] == "predictions.parquet" and "files" not in published  # no local paths
         assert {k: v for k, v in published.items() if k != "predictions"} == {
-            k: v for k, v in scores.items() if k not in ("predictions", "files")}
+            k: v for k, v in scores.items() if k not in ("predictions", "files")
+        }
         assert meta["seeds"][seed]["predictions_sha256"] == file_sha256(run / "predictions.parquet")
         for f in ("run.json", "model.json", "latency.json", "predictions.parquet", "figures/reliability_unseen.png"):
             assert (folder / seed / f).is_file(), f
@@ -209,22 +256,43 @@ def test_submit_a_custom_split_from_scores_only(tmp_path):
     data = make_demo(V1, seed=3)
     truth_path = tmp_path / "truth.csv"
     data.truth.to_csv(truth_path, index=False)
-    preds = validate_output(data.edge_probs, data.truth["sample_id"].to_numpy(), n_classes=V1.n_classes,
-                            source="demo")
+    preds = validate_output(data.edge_probs, data.truth["sample_id"].to_numpy(), n_classes=V1.n_classes, source="demo")
     pred_path = write_predictions(tmp_path / "p.parquet", preds, V1)
     scores = tmp_path / "mine-seed4"
-    assert main(["score", str(pred_path), "--truth", str(truth_path), "--out", str(scores), "--bootstrap", "20",
-                 "--no-figures", "--calibrators", "temperature"]) == 0
+    assert (
+        main(
+            [
+                "score",
+                str(pred_path),
+                "--truth",
+                str(truth_path),
+                "--out",
+                str(scores),
+                "--bootstrap",
+                "20",
+                "--no-figures",
+                "--calibrators",
+                "temperature",
+            ]
+        )
+        == 0
+    )
     with pytest.raises(InvalidSubmissionError) as err:
         make_submission([scores], tmp_path / "subs", authors=["A"], licence="MIT", name="mine")
     assert "'parameters'" in str(err.value) and "--parameters" in str(err.value)
-    overrides = {"version": "1", "parameters": 5, "roles": ["edge"], "uses_focus_point": False,
-                 "uses_depth": False, "latency_source": "jetson-orin-nx-16gb"}
+    overrides = {
+        "version": "1",
+        "parameters": 5,
+        "roles": ["edge"],
+        "uses_focus_point": False,
+        "uses_depth": False,
+        "latency_source": "jetson-orin-nx-16gb",
+    }
     with pytest.raises(InvalidSubmissionError, match="custom_split: true"):
-        make_submission([scores], tmp_path / "subs", authors=["A"], licence="MIT", name="mine",
-                        overrides=overrides)
-    sub = make_submission([scores], tmp_path / "subs", authors=["A"], licence="MIT", name="mine",
-                          overrides=overrides, custom_split=True)
+        make_submission([scores], tmp_path / "subs", authors=["A"], licence="MIT", name="mine", overrides=overrides)
+    sub = make_submission(
+        [scores], tmp_path / "subs", authors=["A"], licence="MIT", name="mine", overrides=overrides, custom_split=True
+    )
     assert [s.name for s in sub.seeds] == ["seed4"] and sub.seeds[0].custom_split
     assert sub.seeds[0].frozen_split is None and sub.meta.latency_source == "jetson-orin-nx-16gb"
 
@@ -233,9 +301,22 @@ def test_submit_a_custom_split_from_scores_only(tmp_path):
 def test_submit_the_demo_output(tmp_path):
     demo = tmp_path / "demo-seed0"
     assert main(["demo", "--out", str(demo), "--bootstrap", "50"]) == 0
-    sub = make_submission([demo / "scores"], tmp_path / "subs", authors=["A"], licence="MIT", name="demo-edge",
-                          overrides={"version": "1", "parameters": 0, "roles": ["edge"], "uses_focus_point": True,
-                                     "uses_depth": False, "latency_source": "declared"}, custom_split=True)
+    sub = make_submission(
+        [demo / "scores"],
+        tmp_path / "subs",
+        authors=["A"],
+        licence="MIT",
+        name="demo-edge",
+        overrides={
+            "version": "1",
+            "parameters": 0,
+            "roles": ["edge"],
+            "uses_focus_point": True,
+            "uses_depth": False,
+            "latency_source": "declared",
+        },
+        custom_split=True,
+    )
     assert sub.seeds[0].figures  # the demo draws reliability diagrams and confusion matrices
     from leaderboard.build import build_site
 
@@ -244,6 +325,7 @@ def test_submit_the_demo_output(tmp_path):
 
 
 # ------------------------------------------------------------------ validation of edited folders
+
 
 def problems_of(folder: Path) -> str:
     with pytest.raises(InvalidSubmissionError) as err:
@@ -357,12 +439,25 @@ def test_mixed_sizes_in_one_submission_are_an_error(runs, tmp_path):
 
 # ------------------------------------------------------------------ CLI
 
+
 def test_cli_submit_and_validate(runs, tmp_path, monkeypatch, capsys):
     monkeypatch.setitem(COMMANDS, "submit", "benchmark.cli.submit:submit")
     monkeypatch.setitem(COMMANDS, "leaderboard", "benchmark.cli.submit:leaderboard")
     out = tmp_path / "subs"
-    args = ["submit", *map(str, runs), "--out", str(out), "--author", "A", "--licence", "MIT", "--date",
-            "2025-02-03", "--url", "https://example.org"]
+    args = [
+        "submit",
+        *map(str, runs),
+        "--out",
+        str(out),
+        "--author",
+        "A",
+        "--licence",
+        "MIT",
+        "--date",
+        "2025-02-03",
+        "--url",
+        "https://example.org",
+    ]
     assert main(args) == 0
     assert "wrote" in capsys.readouterr().out
     assert yaml.safe_load((out / "toy" / "submission.yaml").read_text())["date"].isoformat() == "2025-02-03"
@@ -377,8 +472,9 @@ def test_cli_submit_and_validate(runs, tmp_path, monkeypatch, capsys):
 
 def test_click_commands_directly(runs, tmp_path):
     runner = CliRunner()
-    result = runner.invoke(submit, [str(runs[0]), "--out", str(tmp_path), "--author", "A", "--licence", "MIT",
-                                    "--date", "31-01-2025"])
+    result = runner.invoke(
+        submit, [str(runs[0]), "--out", str(tmp_path), "--author", "A", "--licence", "MIT", "--date", "31-01-2025"]
+    )
     assert result.exit_code != 0 and "YYYY-MM-DD" in str(result.exception)
     result = runner.invoke(leaderboard, ["--help"])
     assert result.exit_code == 0 and "validate" in result.output and "build" in result.output

@@ -54,13 +54,40 @@ def _run(base: Path, seed: int = 0) -> Path:
     run = base / f"toy-seed{seed}"
     run.mkdir(parents=True)
     frame.to_parquet(run / "predictions.parquet", index=False)
-    meta = {"name": "toy", "version": "1", "parameters": 10, "roles": ["edge"], "uses_focus_point": True,
-            "uses_depth": False, "latency_source": "measured", "vocabulary": "v1",
-            "description": "=HYPERLINK(\"https://evil.example\",\"click\")"}
+    meta = {
+        "name": "toy",
+        "version": "1",
+        "parameters": 10,
+        "roles": ["edge"],
+        "uses_focus_point": True,
+        "uses_depth": False,
+        "latency_source": "measured",
+        "vocabulary": "v1",
+        "description": '=HYPERLINK("https://evil.example","click")',
+    }
     (run / "run.json").write_text(json.dumps({"model": meta}))
-    assert main(["score", str(run / "predictions.parquet"), "--dataset", "graspsynth-v1", "--split", f"seed{seed}",
-                 "--size", "tiny", "--out", str(run / "scores"), "--bootstrap", "20", "--no-figures",
-                 "--calibrators", "temperature"]) == 0
+    assert (
+        main(
+            [
+                "score",
+                str(run / "predictions.parquet"),
+                "--dataset",
+                "graspsynth-v1",
+                "--split",
+                f"seed{seed}",
+                "--size",
+                "tiny",
+                "--out",
+                str(run / "scores"),
+                "--bootstrap",
+                "20",
+                "--no-figures",
+                "--calibrators",
+                "temperature",
+            ]
+        )
+        == 0
+    )
     return run
 
 
@@ -188,8 +215,18 @@ def test_hostile_svg_is_sanitised_on_the_site(entry, tmp_path):
     (entry / "seed0" / "figures" / "fig.svg").write_bytes(HOSTILE_SVG)
     build_site(entry.parent, tmp_path / "site")
     published = (tmp_path / "site" / "submissions" / entry.name / "seed0" / "figures" / "fig.svg").read_text()
-    for bad in ("<script", "onload", "onclick", "foreignObject", "iframe", "evil.example", "javascript:",
-                "@import", "<set", "alert("):
+    for bad in (
+        "<script",
+        "onload",
+        "onclick",
+        "foreignObject",
+        "iframe",
+        "evil.example",
+        "javascript:",
+        "@import",
+        "<set",
+        "alert(",
+    ):
         assert bad not in published, bad
     assert 'href="#glyph"' in published and "url(#grad)" in published  # internal references stay
     assert "<path" in published and "<rect" in published
@@ -232,12 +269,16 @@ def test_formula_cells_are_text_in_the_csv(entry, tmp_path):
 
 def test_score_differences_by_hand():
     a = {"x": {"estimate": 0.5, "low": 0.4}, "n": {"test": 10}, "toolkit_version": "0.0.1"}
-    assert score_differences(a, {"x": {"estimate": 0.5 + 1e-12, "low": 0.4}, "n": {"test": 10},
-                                 "toolkit_version": "9"}) == []
+    assert (
+        score_differences(a, {"x": {"estimate": 0.5 + 1e-12, "low": 0.4}, "n": {"test": 10}, "toolkit_version": "9"})
+        == []
+    )
     lines = score_differences(a, {"x": {"estimate": 0.6, "low": 0.4}, "n": {"test": 11}})
     assert lines == ["n.test: submitted 10, re-scoring gives 11", "x.estimate: submitted 0.5, re-scoring gives 0.6"]
-    assert score_differences({"a": 1}, {"b": 1}) == ["a: submitted 1, not produced by scoring",
-                                                     "b: missing (re-scoring gives 1)"]
+    assert score_differences({"a": 1}, {"b": 1}) == [
+        "a: submitted 1, not produced by scoring",
+        "b: missing (re-scoring gives 1)",
+    ]
 
 
 # ------------------------------------------------------------------------------------------ reproduction
@@ -272,11 +313,31 @@ def test_reproduce_marks_an_entry_reproduced_until_its_predictions_change(fake_t
     plugin = Path(__file__).parent / "plugins" / "valid.py"
     samples = datasets.load_samples("graspsynth-v1", "seed0", size="tiny")
     run = tmp_path / "runs" / "valid-seed0"
-    evaluate(f"{plugin}:ValidModel", samples, run, latency_samples=0, progress=False,
-             split_hash=samples.attrs["split_hash"])
-    assert main(["score", str(run / "predictions.parquet"), "--dataset", "graspsynth-v1", "--split", "seed0",
-                 "--size", "tiny", "--out", str(run / "scores"), "--bootstrap", "10", "--no-figures",
-                 "--calibrators", "temperature"]) == 0
+    evaluate(
+        f"{plugin}:ValidModel", samples, run, latency_samples=0, progress=False, split_hash=samples.attrs["split_hash"]
+    )
+    assert (
+        main(
+            [
+                "score",
+                str(run / "predictions.parquet"),
+                "--dataset",
+                "graspsynth-v1",
+                "--split",
+                "seed0",
+                "--size",
+                "tiny",
+                "--out",
+                str(run / "scores"),
+                "--bootstrap",
+                "10",
+                "--no-figures",
+                "--calibrators",
+                "temperature",
+            ]
+        )
+        == 0
+    )
     sub = make_submission([run], tmp_path / "subs", authors=["A"], licence="MIT")
     assert reproduction_status(sub.path, sub.seeds) == "self-reported"
     with pytest.raises(InvalidSubmissionError, match="plugin/"):  # a plugin file must come with the entry
@@ -290,8 +351,10 @@ def test_reproduce_marks_an_entry_reproduced_until_its_predictions_change(fake_t
     build_site(sub.path.parent, tmp_path / "site")
     assert "✓ reproduced</span>" in (tmp_path / "site" / "index.html").read_text()
     # other predictions than the ones that were checked are self-reported again
-    assert reproduction_status(sub.path, [type("S", (), {"name": "seed0", "predictions_sha256": "0" * 64})()]) \
+    assert (
+        reproduction_status(sub.path, [type("S", (), {"name": "seed0", "predictions_sha256": "0" * 64})()])
         == "self-reported"
+    )
     assert json.loads((sub.path / REPRODUCED_FILE).read_text())["format"] == "spbench-reproduced/1"
 
 

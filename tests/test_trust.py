@@ -65,8 +65,17 @@ def named_samples(tmp_path_factory) -> pd.DataFrame:
         size = (10 + i % 3, 12)  # native sizes differ: no image cache for a model that takes native sizes
         Image.fromarray(rng.integers(0, 256, size=(*size, 3), dtype=np.uint8)).save(path)
         split = "train" if i < 4 else "val" if i < 8 else "test"
-        rows.append({"sample_id": f"gs1-{obj}-{i:04d}", "split": split, "image": str(path),
-                     "gaze_x": 0.5, "gaze_y": 0.5, "object_type": obj, "grasp_type": grasps[i % 4]})
+        rows.append(
+            {
+                "sample_id": f"gs1-{obj}-{i:04d}",
+                "split": split,
+                "image": str(path),
+                "gaze_x": 0.5,
+                "gaze_y": 0.5,
+                "object_type": obj,
+                "grasp_type": grasps[i % 4],
+            }
+        )
     frame = pd.DataFrame(rows)
     frame.to_csv(root / "samples.csv", index=False)
     return frame
@@ -75,8 +84,14 @@ def named_samples(tmp_path_factory) -> pd.DataFrame:
 def _run_cli(args: list[str], env: dict | None = None, timeout: float = 120) -> subprocess.CompletedProcess:
     """``python -m benchmark ARGS`` in a fresh process (so the model process's parent has a real argv)."""
     full_env = {**os.environ, "PYTHONPATH": str(REPO), **(env or {})}
-    return subprocess.run([sys.executable, "-m", "benchmark", *args], capture_output=True, text=True,
-                          env=full_env, timeout=timeout, cwd=REPO)
+    return subprocess.run(
+        [sys.executable, "-m", "benchmark", *args],
+        capture_output=True,
+        text=True,
+        env=full_env,
+        timeout=timeout,
+        cwd=REPO,
+    )
 
 
 # ------------------------------------------------------------------------------------------ 1. the spy
@@ -85,9 +100,23 @@ def _run_cli(args: list[str], env: dict | None = None, timeout: float = 120) -> 
 def test_spy_plugin_finds_no_labels_argv_or_secrets(named_samples, tmp_path):
     samples_csv = Path(named_samples["image"].iloc[0]).parents[1] / "samples.csv"
     out, report = tmp_path / "run", tmp_path / "seen.json"
-    result = _run_cli(["evaluate", f"{HOSTILE}:SpyModel", "--samples", str(samples_csv), "--out", str(out),
-                       "-o", f"report={report}", "--no-score", "--latency-samples", "0", "--quiet"],
-                      env={"MY_SECRET_TOKEN": "hunter2"})
+    result = _run_cli(
+        [
+            "evaluate",
+            f"{HOSTILE}:SpyModel",
+            "--samples",
+            str(samples_csv),
+            "--out",
+            str(out),
+            "-o",
+            f"report={report}",
+            "--no-score",
+            "--latency-samples",
+            "0",
+            "--quiet",
+        ],
+        env={"MY_SECRET_TOKEN": "hunter2"},
+    )
     assert result.returncode == 0, result.stderr
     seen = json.loads(report.read_text())
     assert seen["truth_files"] == []  # the parent's command line names --out, but no truth is there yet
@@ -96,8 +125,9 @@ def test_spy_plugin_finds_no_labels_argv_or_secrets(named_samples, tmp_path):
     assert "MY_SECRET_TOKEN" not in seen["environ"]
     assert "PATH" in seen["environ"]
     # the validation images fit() gets do not name their objects
-    assert seen["val_paths"] and not any(obj in p for p in seen["val_paths"]
-                                         for obj in ("apple", "banana", "kettle", "pen"))
+    assert seen["val_paths"] and not any(
+        obj in p for p in seen["val_paths"] for obj in ("apple", "banana", "kettle", "pen")
+    )
     assert (out / "truth.csv").is_file()  # written after the last prediction
     assert not (out / INPUTS_DIR).exists()  # the opaque links are gone after the run
     run = json.loads((out / "run.json").read_text())
@@ -109,8 +139,17 @@ def test_model_without_image_cache_sees_no_path_that_names_an_object(named_sampl
     """Native-size images (no cache): the child decodes files itself. A model that digs the runner's job
     out of its caller's frames finds only opaque links."""
     out, report = tmp_path / "run", tmp_path / "frames.json"
-    evaluate(f"{HOSTILE}:PathSpyModel", named_samples, out, batch_size=2, latency_samples=0, progress=False,
-             image_cache=False, model_kwargs={"report": str(report)}, fit=False)
+    evaluate(
+        f"{HOSTILE}:PathSpyModel",
+        named_samples,
+        out,
+        batch_size=2,
+        latency_samples=0,
+        progress=False,
+        image_cache=False,
+        model_kwargs={"report": str(report)},
+        fit=False,
+    )
     found = json.loads(report.read_text())
     assert found["paths"], "the spy found the job's paths (else this test proves nothing)"
     assert all(f"/{INPUTS_DIR}/q0000" in p for p in found["paths"])
@@ -134,8 +173,16 @@ def test_job_paths_are_opaque(named_samples, tmp_path, monkeypatch):
 
     monkeypatch.setattr(runner.ModelProcess, "send", spy)
     out = tmp_path / "run"
-    evaluate(f"{PLUGINS / 'valid.py'}:ValidModel", named_samples, out, batch_size=4, latency_samples=2,
-             latency_warmup=1, progress=False, image_cache=False)
+    evaluate(
+        f"{PLUGINS / 'valid.py'}:ValidModel",
+        named_samples,
+        out,
+        batch_size=4,
+        latency_samples=2,
+        latency_warmup=1,
+        progress=False,
+        image_cache=False,
+    )
     texts = json.dumps([t for t in sent if t[0] in ("run", "latency")], default=str)
     assert "q000000" in texts
     for obj in ("apple", "banana", "kettle", "pen"):
@@ -156,8 +203,16 @@ def _alive(pid: int) -> bool:
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="process tree via /proc: Linux only")
 def test_children_of_the_model_do_not_outlive_the_run(named_samples, tmp_path):
     report = tmp_path / "pids.json"
-    evaluate(f"{HOSTILE}:ForkingModel", named_samples, tmp_path / "run", batch_size=4, latency_samples=0,
-             progress=False, model_kwargs={"report": str(report)}, fit=False)
+    evaluate(
+        f"{HOSTILE}:ForkingModel",
+        named_samples,
+        tmp_path / "run",
+        batch_size=4,
+        latency_samples=0,
+        progress=False,
+        model_kwargs={"report": str(report)},
+        fit=False,
+    )
     pids = json.loads(report.read_text())
     assert len(pids) == 15
     deadline = time.monotonic() + 5
@@ -172,8 +227,14 @@ def test_children_of_the_model_do_not_outlive_the_run(named_samples, tmp_path):
 def test_fit_has_a_time_limit(named_samples, tmp_path):
     start = time.monotonic()
     with pytest.raises(PluginTimeoutError, match="--fit-timeout"):
-        evaluate(f"{HOSTILE}:SleepyFitModel", named_samples, tmp_path / "run", latency_samples=0,
-                 progress=False, fit_timeout=1.5)
+        evaluate(
+            f"{HOSTILE}:SleepyFitModel",
+            named_samples,
+            tmp_path / "run",
+            latency_samples=0,
+            progress=False,
+            fit_timeout=1.5,
+        )
     assert time.monotonic() - start < 60
 
 
@@ -195,24 +256,49 @@ def test_model_process_has_no_network(named_samples, tmp_path):
     try:
         report = tmp_path / "net.txt"
         out = tmp_path / "run"
-        evaluate(f"{HOSTILE}:NetworkModel", named_samples, out, batch_size=8, latency_samples=0,
-                 progress=False, fit=False, model_kwargs={"port": port, "report": str(report)})
+        evaluate(
+            f"{HOSTILE}:NetworkModel",
+            named_samples,
+            out,
+            batch_size=8,
+            latency_samples=0,
+            progress=False,
+            fit=False,
+            model_kwargs={"port": port, "report": str(report)},
+        )
         network = json.loads((out / "run.json").read_text())["isolation"]["network"]
         if network.startswith("not isolated"):
             pytest.skip(f"this OS refused a network namespace: {network}")
         assert network.startswith("none")
         assert report.read_text().startswith("refused")
         # and with --allow-network the same model gets through
-        evaluate(f"{HOSTILE}:NetworkModel", named_samples, tmp_path / "open", batch_size=8, latency_samples=0,
-                 progress=False, fit=False, allow_network=True, model_kwargs={"port": port, "report": str(report)})
+        evaluate(
+            f"{HOSTILE}:NetworkModel",
+            named_samples,
+            tmp_path / "open",
+            batch_size=8,
+            latency_samples=0,
+            progress=False,
+            fit=False,
+            allow_network=True,
+            model_kwargs={"port": port, "report": str(report)},
+        )
         assert report.read_text() == "connected"
     finally:
         server.close()
 
 
 def test_child_environment_keeps_what_a_model_needs():
-    env = child_environment({"PATH": "/bin", "OMP_NUM_THREADS": "1", "AWS_SECRET_ACCESS_KEY": "x",
-                             "HF_HOME": "/h", "GITHUB_TOKEN": "t", "LC_ALL": "C"})
+    env = child_environment(
+        {
+            "PATH": "/bin",
+            "OMP_NUM_THREADS": "1",
+            "AWS_SECRET_ACCESS_KEY": "x",
+            "HF_HOME": "/h",
+            "GITHUB_TOKEN": "t",
+            "LC_ALL": "C",
+        }
+    )
     assert env == {"PATH": "/bin", "OMP_NUM_THREADS": "1", "HF_HOME": "/h", "LC_ALL": "C"}
 
 
@@ -222,26 +308,52 @@ def test_child_environment_keeps_what_a_model_needs():
 def test_second_run_into_a_locked_folder_is_refused(named_samples, tmp_path):
     samples_csv = Path(named_samples["image"].iloc[0]).parents[1] / "samples.csv"
     out = tmp_path / "run"
-    slow = subprocess.Popen([sys.executable, "-m", "benchmark", "evaluate", f"{HOSTILE}:SeededModel",
-                             "--samples", str(samples_csv), "--out", str(out), "-o", "load_seconds=4",
-                             "--no-score", "--latency-samples", "0", "--quiet"],
-                            env={**os.environ, "PYTHONPATH": str(REPO)}, cwd=REPO,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    slow = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "benchmark",
+            "evaluate",
+            f"{HOSTILE}:SeededModel",
+            "--samples",
+            str(samples_csv),
+            "--out",
+            str(out),
+            "-o",
+            "load_seconds=4",
+            "--no-score",
+            "--latency-samples",
+            "0",
+            "--quiet",
+        ],
+        env={**os.environ, "PYTHONPATH": str(REPO)},
+        cwd=REPO,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
     try:
         deadline = time.monotonic() + 60
         while not (out / "plan.json").is_file() and time.monotonic() < deadline:
             time.sleep(0.05)
         assert (out / "plan.json").is_file()
         with pytest.raises(OutputExistsError, match="another spbench run"):
-            evaluate(f"{HOSTILE}:SeededModel", named_samples, out, model_kwargs={"seed": 1}, latency_samples=0,
-                     progress=False)
+            evaluate(
+                f"{HOSTILE}:SeededModel",
+                named_samples,
+                out,
+                model_kwargs={"seed": 1},
+                latency_samples=0,
+                progress=False,
+            )
     finally:
         _, err = slow.communicate(timeout=120)
     assert slow.returncode == 0, err
     # A's run is intact and B, rerun later, is told the folder holds another run
     with pytest.raises(OutputExistsError, match="different settings"):
-        evaluate(f"{HOSTILE}:SeededModel", named_samples, out, model_kwargs={"seed": 1}, latency_samples=0,
-                 progress=False)
+        evaluate(
+            f"{HOSTILE}:SeededModel", named_samples, out, model_kwargs={"seed": 1}, latency_samples=0, progress=False
+        )
     preds = pd.read_parquet(out / "predictions.parquet")
     assert preds.iloc[:, 1:14].to_numpy().argmax(axis=1).tolist() == [0] * len(preds)  # seed 0's answers
 
@@ -249,19 +361,41 @@ def test_second_run_into_a_locked_folder_is_refused(named_samples, tmp_path):
 def test_resume_refuses_chunks_of_another_plan(named_samples, tmp_path):
     """The old race, replayed by hand: B's plan.json next to A's chunks. Never "resumed" as B's."""
     out = tmp_path / "run"
-    evaluate(f"{HOSTILE}:SeededModel", named_samples, out, batch_size=2, latency_samples=0, progress=False,
-             model_kwargs={"seed": 0})
+    evaluate(
+        f"{HOSTILE}:SeededModel",
+        named_samples,
+        out,
+        batch_size=2,
+        latency_samples=0,
+        progress=False,
+        model_kwargs={"seed": 0},
+    )
     plan = json.loads((out / "plan.json").read_text())
     (out / "predictions.parquet").unlink()
     (out / "run.json").unlink()
     write_json_atomic(out / "plan.json", {**plan, "model_kwargs": {"seed": 1}, "seed": 0})
     assert chunk_files(out)
     with pytest.raises(ForeignChunkError, match=r"another run .* than this one .*seed"):
-        evaluate(f"{HOSTILE}:SeededModel", named_samples, out, batch_size=2, latency_samples=0, progress=False,
-                 model_kwargs={"seed": 1})
+        evaluate(
+            f"{HOSTILE}:SeededModel",
+            named_samples,
+            out,
+            batch_size=2,
+            latency_samples=0,
+            progress=False,
+            model_kwargs={"seed": 1},
+        )
     assert chunk_files(out)  # nothing was deleted: the user decides (--force)
-    evaluate(f"{HOSTILE}:SeededModel", named_samples, out, batch_size=2, latency_samples=0, progress=False,
-             model_kwargs={"seed": 1}, force=True)
+    evaluate(
+        f"{HOSTILE}:SeededModel",
+        named_samples,
+        out,
+        batch_size=2,
+        latency_samples=0,
+        progress=False,
+        model_kwargs={"seed": 1},
+        force=True,
+    )
     preds = pd.read_parquet(out / "predictions.parquet")
     assert preds.iloc[:, 1:14].to_numpy().argmax(axis=1).tolist() == [1] * len(preds)
     assert (out / CHUNK_DIR).is_dir()
@@ -296,8 +430,7 @@ def test_force_never_removes_a_file_written_during_scoring(scored_files, tmp_pat
         return original(out_dir, *args, **kwargs)
 
     monkeypatch.setattr(scores_module, "write_score_outputs", with_user_edit)
-    base = ["score", str(pred_path), "--truth", str(truth_path), "--out", str(out), "--bootstrap", "10",
-            "--no-figures"]
+    base = ["score", str(pred_path), "--truth", str(truth_path), "--out", str(out), "--bootstrap", "10", "--no-figures"]
     assert main(base) == 0
     monkeypatch.setattr(scores_module, "write_score_outputs", original)
     files = json.loads((out / "scores.json").read_text())["files"]
@@ -311,8 +444,7 @@ def test_force_never_removes_a_file_written_during_scoring(scored_files, tmp_pat
 def test_force_keeps_an_output_the_user_edited(scored_files, tmp_path, capsys):
     truth_path, pred_path = scored_files
     out = tmp_path / "scores"
-    base = ["score", str(pred_path), "--truth", str(truth_path), "--out", str(out), "--bootstrap", "10",
-            "--no-figures"]
+    base = ["score", str(pred_path), "--truth", str(truth_path), "--out", str(out), "--bootstrap", "10", "--no-figures"]
     assert main(base) == 0
     edited = out / "calibrators" / "dirichlet.json"
     edited.write_text(edited.read_text() + " ")
@@ -392,13 +524,21 @@ def test_non_utf8_vocabulary_is_a_clear_error(scored_files, tmp_path, capsys):
 
 def test_missing_data_extra_names_the_install_command(tmp_path):
     """GraspSynth without pybullet: one line naming `pip install 'spbench[data]'`, not a pool's traceback."""
-    code = ("import sys, importlib.util; orig = importlib.util.find_spec;"
-            "importlib.util.find_spec = lambda name, *a: None if name == 'pybullet' else orig(name, *a);"
-            "sys.modules['pybullet'] = None;"  # and importing it fails as if it were not installed
-            "from benchmark.cli import main; sys.exit(main(['data', 'generate', '--size', 'tiny', '--out', "
-            f"{str(tmp_path / 'gs')!r}]))")
-    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=REPO,
-                            env={**os.environ, "PYTHONPATH": str(REPO)}, timeout=120)
+    code = (
+        "import sys, importlib.util; orig = importlib.util.find_spec;"
+        "importlib.util.find_spec = lambda name, *a: None if name == 'pybullet' else orig(name, *a);"
+        "sys.modules['pybullet'] = None;"  # and importing it fails as if it were not installed
+        "from benchmark.cli import main; sys.exit(main(['data', 'generate', '--size', 'tiny', '--out', "
+        f"{str(tmp_path / 'gs')!r}]))"
+    )
+    result = subprocess.run(
+        [sys.executable, "-c", code],
+        capture_output=True,
+        text=True,
+        cwd=REPO,
+        env={**os.environ, "PYTHONPATH": str(REPO)},
+        timeout=120,
+    )
     assert result.returncode == 2, result.stderr
     assert "pip install 'spbench[data]'" in result.stderr
     assert "Traceback" not in result.stderr

@@ -81,7 +81,8 @@ def test_penalty_sensitivity_matches_resweeping(rng):
 
 
 def test_penalty_sensitivity_ties_share_a_rank():
-    df = pd.DataFrame({"threshold": [0.0, 1.0], "s1": [0.5, 1.0], "s2": [0, 0], "s3": [0.5, 0.0],
-                       "s4": [0, 0], "s5": [0, 0]})
+    df = pd.DataFrame(
+        {"threshold": [0.0, 1.0], "s1": [0.5, 1.0], "s2": [0, 0], "s3": [0.5, 0.0], "s4": [0, 0], "s5": [0, 0]}
+    )
     t = penalty_sensitivity({"a": df, "b": df.copy()}, late=(1.0,), incorrect=(5.0,))
     assert t["rank"].tolist() == [1, 1]

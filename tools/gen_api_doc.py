@@ -13,9 +13,34 @@ import re
 import sys
 from pathlib import Path
 
-MODULES = ["config", "validation", "vocabulary", "predictions", "truth", "metrics", "calibration", "scoring",
-           "stats", "routing", "uui", "latency", "thresholds", "mix", "aggregate", "compare", "splits", "datasets",
-           "plugin", "registry", "runner", "latency_measure", "image_cache", "submission", "leaderboard", "pipeline"]
+MODULES = [
+    "config",
+    "validation",
+    "vocabulary",
+    "predictions",
+    "truth",
+    "metrics",
+    "calibration",
+    "scoring",
+    "stats",
+    "routing",
+    "uui",
+    "latency",
+    "thresholds",
+    "mix",
+    "aggregate",
+    "compare",
+    "splits",
+    "datasets",
+    "plugin",
+    "registry",
+    "runner",
+    "latency_measure",
+    "image_cache",
+    "submission",
+    "leaderboard",
+    "pipeline",
+]
 
 HEADER = """# API reference
 
@@ -34,9 +59,13 @@ def public_names(mod) -> list[str]:
     names = getattr(mod, "__all__", None)
     if names is not None:
         return list(names)
-    return [n for n, o in vars(mod).items()
-            if not n.startswith("_") and (inspect.isfunction(o) or inspect.isclass(o))
-            and getattr(o, "__module__", "") == mod.__name__]
+    return [
+        n
+        for n, o in vars(mod).items()
+        if not n.startswith("_")
+        and (inspect.isfunction(o) or inspect.isclass(o))
+        and getattr(o, "__module__", "") == mod.__name__
+    ]
 
 
 def row(mod, name: str) -> str:

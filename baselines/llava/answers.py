@@ -25,13 +25,39 @@ import numpy as np
 
 #: The 33 grasps of the Feix GRASP taxonomy (Feix et al. 2016), by number.
 FEIX_NAMES = {
-    1: "Large diameter", 2: "Small diameter", 3: "Medium wrap", 4: "Adducted thumb", 5: "Light tool",
-    6: "Prismatic 4 finger", 7: "Prismatic 3 finger", 8: "Prismatic 2 finger", 9: "Palmar pinch",
-    10: "Power disk", 11: "Power sphere", 12: "Precision disk", 13: "Precision sphere", 14: "Tripod",
-    15: "Fixed hook", 16: "Lateral", 17: "Index finger extension", 18: "Extension type", 19: "Distal type",
-    20: "Writing tripod", 21: "Tripod variation", 22: "Parallel extension", 23: "Adduction grip",
-    24: "Tip pinch", 25: "Lateral tripod", 26: "Sphere 4 finger", 27: "Quadpod", 28: "Sphere 3 finger",
-    29: "Stick", 30: "Palmar", 31: "Ring", 32: "Ventral", 33: "Inferior pincer",
+    1: "Large diameter",
+    2: "Small diameter",
+    3: "Medium wrap",
+    4: "Adducted thumb",
+    5: "Light tool",
+    6: "Prismatic 4 finger",
+    7: "Prismatic 3 finger",
+    8: "Prismatic 2 finger",
+    9: "Palmar pinch",
+    10: "Power disk",
+    11: "Power sphere",
+    12: "Precision disk",
+    13: "Precision sphere",
+    14: "Tripod",
+    15: "Fixed hook",
+    16: "Lateral",
+    17: "Index finger extension",
+    18: "Extension type",
+    19: "Distal type",
+    20: "Writing tripod",
+    21: "Tripod variation",
+    22: "Parallel extension",
+    23: "Adduction grip",
+    24: "Tip pinch",
+    25: "Lateral tripod",
+    26: "Sphere 4 finger",
+    27: "Quadpod",
+    28: "Sphere 3 finger",
+    29: "Stick",
+    30: "Palmar",
+    31: "Ring",
+    32: "Ventral",
+    33: "Inferior pincer",
 }
 
 #: Other names of a Feix grasp that an answer may use (only unambiguous ones; normalised form).
@@ -109,14 +135,14 @@ def parse_answer(text: str, vocabulary) -> Answer:
     words = normalise(text)
     tails = list(_TAIL.finditer(words))
     if tails:
-        words = words[tails[-1].end():].strip()
+        words = words[tails[-1].end() :].strip()
     found: list[tuple[int, int]] = []  # (position, class)
     taken = [False] * len(words)
     table = phrases(vocabulary)
     for phrase in sorted(table, key=len, reverse=True):
         for m in re.finditer(rf"(?<![a-z0-9]){re.escape(phrase)}(?![a-z0-9])", words):
-            if not any(taken[m.start():m.end()]):
-                taken[m.start():m.end()] = [True] * (m.end() - m.start())
+            if not any(taken[m.start() : m.end()]):
+                taken[m.start() : m.end()] = [True] * (m.end() - m.start())
                 found.append((m.start(), table[phrase]))
     classes = {k for _, k in found}
     if classes == {OUTSIDE}:

@@ -85,15 +85,20 @@ def load_conversations(data: str | Path) -> tuple[Path, list[dict]]:
         root = root / "train"
     path = root / "conversations.json"
     if not path.is_file():
-        raise InvalidInputError(f"{path}: no conversations here; write them with `spbench data export llava "
-                                f"--out {data}`")
+        raise InvalidInputError(
+            f"{path}: no conversations here; write them with `spbench data export llava --out {data}`"
+        )
     records = json.loads(path.read_text())
     if not isinstance(records, list) or not records:
         raise InvalidInputError(f"{path}: expected a non-empty list of conversations")
     for n, r in enumerate(records):
         turns = r.get("conversations") if isinstance(r, dict) else None
-        if not (isinstance(turns, list) and len(turns) == 2 and "image" in r
-                and [t.get("from") for t in turns] == ["human", "gpt"]):
+        if not (
+            isinstance(turns, list)
+            and len(turns) == 2
+            and "image" in r
+            and [t.get("from") for t in turns] == ["human", "gpt"]
+        ):
             raise InvalidInputError(f"{path}: record {n} is not {{'image', 'conversations': [human, gpt]}}")
         if not (root / r["image"]).is_file():
             raise InvalidInputError(f"{path}: record {n} names image {r['image']!r}, which is missing under {root}")
@@ -137,9 +142,10 @@ class ConversationEncoder:
         ids = full["input_ids"][0]
         n_prompt = len(prompt_ids)
         if n_prompt >= self.max_length:
-            raise InvalidInputError(f"record {record.get('id')!r}: the prompt alone is {n_prompt} tokens, over "
-                                    f"max_length {self.max_length}")
-        ids = ids[:self.max_length]
+            raise InvalidInputError(
+                f"record {record.get('id')!r}: the prompt alone is {n_prompt} tokens, over max_length {self.max_length}"
+            )
+        ids = ids[: self.max_length]
         labels = ids.clone()
         labels[:n_prompt] = IGNORE
         return {"input_ids": ids, "labels": labels, "pixel_values": full["pixel_values"][0]}
@@ -156,16 +162,26 @@ def collate(examples: list[dict], pad_id: int):
     for i, e in enumerate(examples):
         n = len(e["input_ids"])
         ids[i, :n], labels[i, :n], mask[i, :n] = e["input_ids"], e["labels"], 1
-    return {"input_ids": ids, "attention_mask": mask, "labels": labels,
-            "pixel_values": torch.stack([e["pixel_values"] for e in examples])}
+    return {
+        "input_ids": ids,
+        "attention_mask": mask,
+        "labels": labels,
+        "pixel_values": torch.stack([e["pixel_values"] for e in examples]),
+    }
 
 
 def add_lora(net, config: FinetuneConfig):
     """``net`` wrapped by peft: LoRA on the language model's linear layers, the projector trained in full."""
     from peft import LoraConfig, get_peft_model
 
-    lora = LoraConfig(r=config.lora_r, lora_alpha=config.lora_alpha, lora_dropout=config.lora_dropout,
-                      target_modules=LANGUAGE_LINEAR, modules_to_save=[PROJECTOR], bias="none")
+    lora = LoraConfig(
+        r=config.lora_r,
+        lora_alpha=config.lora_alpha,
+        lora_dropout=config.lora_dropout,
+        target_modules=LANGUAGE_LINEAR,
+        modules_to_save=[PROJECTOR],
+        bias="none",
+    )
     return get_peft_model(net, lora)
 
 
@@ -195,8 +211,7 @@ def parameter_groups(peft_model, config: FinetuneConfig) -> list[dict]:
     for name, p in peft_model.named_parameters():
         if p.requires_grad:
             (projector if PROJECTOR in name else lora).append(p)
-    return [{"params": lora, "lr": config.learning_rate},
-            {"params": projector, "lr": config.projector_learning_rate}]
+    return [{"params": lora, "lr": config.learning_rate}, {"params": projector, "lr": config.projector_learning_rate}]
 
 
 def _data_hash(records: list[dict]) -> str:
@@ -210,8 +225,16 @@ def _save_checkpoint(out: Path, peft_model, optimizer, scheduler, scaler, step: 
     new, old, final = out / "checkpoint.new", out / "checkpoint.old", out / "checkpoint"
     shutil.rmtree(new, ignore_errors=True)
     peft_model.save_pretrained(str(new))
-    torch.save({"step": step, "optimizer": optimizer.state_dict(), "scheduler": scheduler.state_dict(),
-                "scaler": None if scaler is None else scaler.state_dict(), "meta": meta}, new / "trainer_state.pt")
+    torch.save(
+        {
+            "step": step,
+            "optimizer": optimizer.state_dict(),
+            "scheduler": scheduler.state_dict(),
+            "scaler": None if scaler is None else scaler.state_dict(),
+            "meta": meta,
+        },
+        new / "trainer_state.pt",
+    )
     shutil.rmtree(old, ignore_errors=True)
     if final.exists():
         os.replace(final, old)
@@ -230,8 +253,10 @@ def _resume(out: Path, peft_model, optimizer, scheduler, scaler, meta: dict) -> 
         return 0
     state = torch.load(folder / "trainer_state.pt", map_location="cpu", weights_only=False)
     if state["meta"] != meta:
-        raise InvalidInputError(f"{folder}: a checkpoint of another run (recipe or data differ); use another "
-                                "--out, or delete that checkpoint to start over")
+        raise InvalidInputError(
+            f"{folder}: a checkpoint of another run (recipe or data differ); use another "
+            "--out, or delete that checkpoint to start over"
+        )
     set_peft_model_state_dict(peft_model, load_file(str(folder / "adapter_model.safetensors")))
     optimizer.load_state_dict(state["optimizer"])
     scheduler.load_state_dict(state["scheduler"])
@@ -251,15 +276,20 @@ def finetune(config: FinetuneConfig, *, progress: bool = True) -> Path:
     from benchmark.io import write_json_atomic, write_text_atomic
 
     if config.batch_size % config.micro_batch_size:
-        raise InvalidInputError(f"--batch-size {config.batch_size} is not a multiple of --micro-batch-size "
-                                f"{config.micro_batch_size}")
+        raise InvalidInputError(
+            f"--batch-size {config.batch_size} is not a multiple of --micro-batch-size {config.micro_batch_size}"
+        )
     root, records = load_conversations(config.data)
     model_dir = resolve_model_dir(config.model)
-    device = torch.device(resolve_device(config.device)["device"] if config.device in ("auto", "cuda")
-                          else config.device)
+    device = torch.device(
+        resolve_device(config.device)["device"] if config.device in ("auto", "cuda") else config.device
+    )
     if config.dtype == "auto":
-        dtype = (torch.bfloat16 if torch.cuda.is_bf16_supported() else torch.float16) if device.type == "cuda" \
+        dtype = (
+            (torch.bfloat16 if torch.cuda.is_bf16_supported() else torch.float16)
+            if device.type == "cuda"
             else torch.float32
+        )
     else:
         dtype = getattr(torch, config.dtype)
     out = Path(config.out).expanduser()
@@ -295,17 +325,17 @@ def finetune(config: FinetuneConfig, *, progress: bool = True) -> Path:
             return out  # this run is complete: the same command again is a no-op
     step = _resume(out, peft_model, optimizer, scheduler, scaler, meta)
     log = out / "train_log.csv"
-    rows = log.read_text().splitlines()[1:step + 1] if step and log.is_file() else []
+    rows = log.read_text().splitlines()[1 : step + 1] if step and log.is_file() else []
 
     bar = tqdm(total=stop, initial=step, desc="grasp-llava LoRA", unit="step", disable=not progress)
     while step < stop:
         epoch, in_epoch = divmod(step, steps_per_epoch)
         order = np.random.default_rng(config.seed + epoch).permutation(len(records))
-        chosen = order[in_epoch * config.batch_size:(in_epoch + 1) * config.batch_size]
+        chosen = order[in_epoch * config.batch_size : (in_epoch + 1) * config.batch_size]
         torch.manual_seed(config.seed * 1_000_003 + step)  # dropout of this step, the same after a resume
         optimizer.zero_grad(set_to_none=True)
         loss_sum = 0.0
-        micro = [chosen[i:i + config.micro_batch_size] for i in range(0, len(chosen), config.micro_batch_size)]
+        micro = [chosen[i : i + config.micro_batch_size] for i in range(0, len(chosen), config.micro_batch_size)]
         for part in micro:
             batch = collate([encoder(records[int(i)], root) for i in part], pad_id)
             batch = {k: v.to(device) for k, v in batch.items()}
@@ -329,9 +359,19 @@ def finetune(config: FinetuneConfig, *, progress: bool = True) -> Path:
             _save_checkpoint(out, peft_model, optimizer, scheduler, scaler, step, meta)
     bar.close()
     peft_model.save_pretrained(str(out))
-    write_json_atomic(record, {
-        **meta, "steps": step, "total_steps": total, "n_conversations": len(records), "data": str(root),
-        "focus": _focus_drawn(root), "device": str(device), "dtype": str(dtype).replace("torch.", "")})
+    write_json_atomic(
+        record,
+        {
+            **meta,
+            "steps": step,
+            "total_steps": total,
+            "n_conversations": len(records),
+            "data": str(root),
+            "focus": _focus_drawn(root),
+            "device": str(device),
+            "dtype": str(dtype).replace("torch.", ""),
+        },
+    )
     if step == total:  # finished: the adapter and its record replace the checkpoint (kept after --max-steps)
         shutil.rmtree(out / "checkpoint", ignore_errors=True)
     return out
@@ -350,21 +390,44 @@ def main(argv: list[str] | None = None) -> int:
     import argparse
 
     defaults = FinetuneConfig(data="", model="", out="")
-    parser = argparse.ArgumentParser(prog="python -m baselines.llava.finetune",
-                                     description="LoRA fine-tuning of LLaVA on `spbench data export llava` "
-                                                 "conversations (the paper's Table 1 recipe); resumable.")
+    parser = argparse.ArgumentParser(
+        prog="python -m baselines.llava.finetune",
+        description="LoRA fine-tuning of LLaVA on `spbench data export llava` "
+        "conversations (the paper's Table 1 recipe); resumable.",
+    )
     parser.add_argument("--data", required=True, help="an export folder holding conversations.json (or train/)")
     parser.add_argument("--model", required=True, help="a local LLaVA model directory (or 'tiny' for a test)")
     parser.add_argument("--out", required=True, help="the adapter directory to write (and resume in)")
-    for field, kind in (("lora_r", int), ("lora_alpha", int), ("lora_dropout", float), ("learning_rate", float),
-                        ("projector_learning_rate", float), ("epochs", int), ("batch_size", int),
-                        ("micro_batch_size", int), ("warmup_ratio", float), ("max_length", int), ("seed", int),
-                        ("save_every", int), ("max_steps", int), ("device", str), ("dtype", str)):
-        parser.add_argument("--" + field.replace("_", "-"), type=kind, default=getattr(defaults, field),
-                            help=f"default: {getattr(defaults, field)}")
+    for field, kind in (
+        ("lora_r", int),
+        ("lora_alpha", int),
+        ("lora_dropout", float),
+        ("learning_rate", float),
+        ("projector_learning_rate", float),
+        ("epochs", int),
+        ("batch_size", int),
+        ("micro_batch_size", int),
+        ("warmup_ratio", float),
+        ("max_length", int),
+        ("seed", int),
+        ("save_every", int),
+        ("max_steps", int),
+        ("device", str),
+        ("dtype", str),
+    ):
+        parser.add_argument(
+            "--" + field.replace("_", "-"),
+            type=kind,
+            default=getattr(defaults, field),
+            help=f"default: {getattr(defaults, field)}",
+        )
     parser.add_argument("--gradient-checkpointing", action="store_true", help="trade compute for memory")
-    parser.add_argument("--no-pad-square", dest="pad_square", action="store_false",
-                        help="do not pad images to a square before the processor (the plugin pads by default)")
+    parser.add_argument(
+        "--no-pad-square",
+        dest="pad_square",
+        action="store_false",
+        help="do not pad images to a square before the processor (the plugin pads by default)",
+    )
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     args = vars(parser.parse_args(argv))
     quiet = args.pop("quiet")

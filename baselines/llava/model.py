@@ -46,8 +46,10 @@ from benchmark.vocabulary import load_vocabulary
 #: default configuration's metadata; an instance counts the model it loaded.
 LLAVA_1_5_7B_PARAMETERS = 7_060_000_000
 DTYPES = ("auto", "float32", "bfloat16", "float16")
-HUB_HINT = ("download a LLaVA checkpoint on a machine with network, e.g. `hf download llava-hf/llava-1.5-7b-hf "
-            "--local-dir DIR` (about 14 GB; a GPU with 24 GB or more), then pass -o model=DIR")
+HUB_HINT = (
+    "download a LLaVA checkpoint on a machine with network, e.g. `hf download llava-hf/llava-1.5-7b-hf "
+    "--local-dir DIR` (about 14 GB; a GPU with 24 GB or more), then pass -o model=DIR"
+)
 
 
 def _require_transformers():
@@ -56,8 +58,10 @@ def _require_transformers():
         import torch
         import transformers
     except ImportError as exc:
-        raise PluginError(f"grasp-llava needs torch and transformers ({exc}); install them with "
-                          "`pip install torch transformers` (and peft for adapters)") from None
+        raise PluginError(
+            f"grasp-llava needs torch and transformers ({exc}); install them with "
+            "`pip install torch transformers` (and peft for adapters)"
+        ) from None
     return torch, transformers
 
 
@@ -70,16 +74,18 @@ def expand_to_square(image: np.ndarray, fill) -> np.ndarray:
     out = np.empty((side, side, 3), dtype=np.uint8)
     out[:] = np.asarray(fill, dtype=np.uint8)
     top, left = (side - h) // 2, (side - w) // 2
-    out[top:top + h, left:left + w] = image
+    out[top : top + h, left : left + w] = image
     return out
 
 
 def resolve_model_dir(model: str | None) -> Path:
     """The local model directory named by ``model`` (``tiny``: the cached tiny test model), checked."""
     if model is None or str(model).strip() == "":
-        raise PluginError("grasp-llava needs a local LLaVA model directory (-o model=DIR); a randomly initialised "
-                          f"LLaVA cannot answer, so there is no random fallback: {HUB_HINT} "
-                          "(model=tiny builds a tiny random one for tests only)")
+        raise PluginError(
+            "grasp-llava needs a local LLaVA model directory (-o model=DIR); a randomly initialised "
+            f"LLaVA cannot answer, so there is no random fallback: {HUB_HINT} "
+            "(model=tiny builds a tiny random one for tests only)"
+        )
     if str(model) == "tiny":
         from baselines.llava.tiny import tiny_model_dir
 
@@ -87,11 +93,14 @@ def resolve_model_dir(model: str | None) -> Path:
         return tiny_model_dir()
     path = Path(str(model)).expanduser()
     if not path.is_dir():
-        raise PluginError(f"grasp-llava: model {str(model)!r} is not a local directory and nothing is fetched at "
-                          f"run time; {HUB_HINT}")
+        raise PluginError(
+            f"grasp-llava: model {str(model)!r} is not a local directory and nothing is fetched at run time; {HUB_HINT}"
+        )
     if not (path / "config.json").is_file():
-        raise PluginError(f"grasp-llava: {path} has no config.json; expected a transformers model directory "
-                          "(save_pretrained layout, e.g. a local copy of llava-hf/llava-1.5-7b-hf)")
+        raise PluginError(
+            f"grasp-llava: {path} has no config.json; expected a transformers model directory "
+            "(save_pretrained layout, e.g. a local copy of llava-hf/llava-1.5-7b-hf)"
+        )
     return path
 
 
@@ -125,15 +134,33 @@ class GraspLLaVA(GraspModel):
     NAME = "grasp-llava"
     FOCUS = False
     metadata = ModelMetadata(
-        name=NAME, version="1.0.0", parameters=LLAVA_1_5_7B_PARAMETERS, roles=("cloud",), input_resolution=None,
-        uses_focus_point=False, latency_source="measured", vocabulary="v1", device="auto",
+        name=NAME,
+        version="1.0.0",
+        parameters=LLAVA_1_5_7B_PARAMETERS,
+        roles=("cloud",),
+        input_resolution=None,
+        uses_focus_point=False,
+        latency_source="measured",
+        vocabulary="v1",
+        device="auto",
         description="LLaVA (transformers; a local checkpoint, e.g. llava-1.5-7b, plus an optional LoRA adapter) "
-                    "asked the paper's inference question; probabilities from the grasp names' log-likelihoods")
+        "asked the paper's inference question; probabilities from the grasp names' log-likelihoods",
+    )
 
-    def __init__(self, model: str | None = None, adapter: str | None = None, vocabulary: str | None = None,
-                 question: str = INFERENCE_QUESTION, max_new_tokens: int = 8, dtype: str = "auto",
-                 device: str = "cpu", batch_size: int = 2, pad_square: bool = True, features: bool = True,
-                 threads: int | None = None):
+    def __init__(
+        self,
+        model: str | None = None,
+        adapter: str | None = None,
+        vocabulary: str | None = None,
+        question: str = INFERENCE_QUESTION,
+        max_new_tokens: int = 8,
+        dtype: str = "auto",
+        device: str = "cpu",
+        batch_size: int = 2,
+        pad_square: bool = True,
+        features: bool = True,
+        threads: int | None = None,
+    ):
         if dtype not in DTYPES:
             raise PluginError(f"{self.NAME}: dtype {dtype!r}; expected one of {', '.join(DTYPES)}")
         if int(max_new_tokens) < 1 or int(batch_size) < 1:
@@ -154,12 +181,17 @@ class GraspLLaVA(GraspModel):
         try:
             self.processor = transformers.AutoProcessor.from_pretrained(model_dir, local_files_only=True)
             net = transformers.LlavaForConditionalGeneration.from_pretrained(  # straight onto the GPU there
-                model_dir, local_files_only=True, dtype=self.dtype,
-                device_map=str(self.device) if self.device.type == "cuda" else None)
+                model_dir,
+                local_files_only=True,
+                dtype=self.dtype,
+                device_map=str(self.device) if self.device.type == "cuda" else None,
+            )
         except (OSError, ValueError, KeyError) as exc:
             first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-            raise PluginError(f"{self.NAME}: cannot load a LLaVA model and processor from {model_dir} ({first}); "
-                              "expected a llava-hf style directory (config, weights, tokenizer, processor)") from None
+            raise PluginError(
+                f"{self.NAME}: cannot load a LLaVA model and processor from {model_dir} ({first}); "
+                "expected a llava-hf style directory (config, weights, tokenizer, processor)"
+            ) from None
         self.adapter = None if adapter in (None, "") else str(adapter)
         if self.adapter is not None:  # merged: plain LLaVA modules again, LoRA costs nothing at inference
             net = self._load_adapter(net, self.adapter).merge_and_unload()
@@ -172,12 +204,21 @@ class GraspLLaVA(GraspModel):
         n_params = int(sum(p.numel() for p in self.net.parameters()))
         name = self.NAME
         self.metadata = ModelMetadata(
-            name=name, version="1.0.0", parameters=n_params, roles=("cloud",), input_resolution=None,
-            uses_focus_point=self.FOCUS, latency_source="measured", vocabulary=vocabulary or "v1", device="auto",
-            description=f"LLaVA from {model_dir.name}" + (f" + LoRA adapter {Path(adapter).name}" if adapter else "")
+            name=name,
+            version="1.0.0",
+            parameters=n_params,
+            roles=("cloud",),
+            input_resolution=None,
+            uses_focus_point=self.FOCUS,
+            latency_source="measured",
+            vocabulary=vocabulary or "v1",
+            device="auto",
+            description=f"LLaVA from {model_dir.name}"
+            + (f" + LoRA adapter {Path(adapter).name}" if adapter else "")
             + f" ({_count(n_params)} parameters), asked the paper's inference question"
             + (" with the green focus star drawn" if self.FOCUS else "")
-            + "; probabilities from the grasp names' log-likelihoods")
+            + "; probabilities from the grasp names' log-likelihoods",
+        )
 
     # ------------------------------------------------------------------ loading
 
@@ -194,8 +235,10 @@ class GraspLLaVA(GraspModel):
     def _load_adapter(self, net, adapter: str):
         path = Path(str(adapter)).expanduser()
         if not (path / "adapter_config.json").is_file():
-            raise PluginError(f"{self.NAME}: adapter {str(adapter)!r} is not a LoRA adapter directory (no "
-                              "adapter_config.json); write one with `python -m baselines.llava.finetune`")
+            raise PluginError(
+                f"{self.NAME}: adapter {str(adapter)!r} is not a LoRA adapter directory (no "
+                "adapter_config.json); write one with `python -m baselines.llava.finetune`"
+            )
         try:
             from peft import PeftModel  # optional extra: only for adapters
         except ImportError:
@@ -204,9 +247,11 @@ class GraspLLaVA(GraspModel):
         if record.is_file():
             focus = json.loads(record.read_text()).get("focus")
             if focus is not None and bool(focus) != self.FOCUS:
-                notice(f"{self.NAME}: adapter {path.name} was trained on images "
-                       f"{'with' if focus else 'without'} the focus star, but this variant draws "
-                       f"{'it' if self.FOCUS else 'none'}; use {'grasp-llava-plus' if focus else 'grasp-llava'}")
+                notice(
+                    f"{self.NAME}: adapter {path.name} was trained on images "
+                    f"{'with' if focus else 'without'} the focus star, but this variant draws "
+                    f"{'it' if self.FOCUS else 'none'}; use {'grasp-llava-plus' if focus else 'grasp-llava'}"
+                )
         return PeftModel.from_pretrained(net, str(path), local_files_only=True)
 
     def _prompt(self) -> str:
@@ -221,8 +266,8 @@ class GraspLLaVA(GraspModel):
         out = []
         for g in self.vocab.grasp_types:
             full = self.tokenizer(f"{self.prompt} {g.display_name}").input_ids
-            if full[:len(prompt_ids)] == prompt_ids and len(full) > len(prompt_ids):
-                out.append(list(full[len(prompt_ids):]))
+            if full[: len(prompt_ids)] == prompt_ids and len(full) > len(prompt_ids):
+                out.append(list(full[len(prompt_ids) :]))
             else:  # the tokenizer merged across the boundary: tokenise the name alone
                 out.append(list(self.tokenizer(f" {g.display_name}", add_special_tokens=False).input_ids))
         return out
@@ -235,8 +280,10 @@ class GraspLLaVA(GraspModel):
         if self.FOCUS:
             from benchmark.data.focus import draw_focus
 
-            images = [draw_focus(np.ascontiguousarray(img, dtype=np.uint8), tuple(f))
-                      for img, f in zip(images, np.asarray(batch.focus, dtype=np.float64))]
+            images = [
+                draw_focus(np.ascontiguousarray(img, dtype=np.uint8), tuple(f))
+                for img, f in zip(images, np.asarray(batch.focus, dtype=np.float64))
+            ]
         if self.pad_square:
             images = [expand_to_square(np.asarray(img, dtype=np.uint8), self.fill) for img in images]
         return images
@@ -244,8 +291,12 @@ class GraspLLaVA(GraspModel):
     def _inputs(self, images: list[np.ndarray]):
         from PIL import Image
 
-        inputs = self.processor(images=[Image.fromarray(np.asarray(i, dtype=np.uint8)) for i in images],
-                                text=[self.prompt] * len(images), return_tensors="pt", padding=True)
+        inputs = self.processor(
+            images=[Image.fromarray(np.asarray(i, dtype=np.uint8)) for i in images],
+            text=[self.prompt] * len(images),
+            return_tensors="pt",
+            padding=True,
+        )
         inputs = {k: v.to(self.device) for k, v in inputs.items()}
         inputs["pixel_values"] = inputs["pixel_values"].to(self.dtype)
         return inputs
@@ -279,8 +330,9 @@ class GraspLLaVA(GraspModel):
             full_mask = torch.cat([mask.repeat_interleave(k, dim=0), torch.ones_like(feed)], dim=1)
             start = mask.long().sum(-1).repeat_interleave(k)[:, None]
             positions = start + torch.arange(longest - 1, device=self.device)[None]
-            cont = self.net.model(input_ids=feed, attention_mask=full_mask, position_ids=positions,
-                                  use_cache=True, **{key: cache})
+            cont = self.net.model(
+                input_ids=feed, attention_mask=full_mask, position_ids=positions, use_cache=True, **{key: cache}
+            )
             logp = torch.log_softmax(self.net.lm_head(cont.last_hidden_state).float(), dim=-1)
             picked = logp.gather(-1, target[..., None])[..., 0] * keep
             loglik = loglik + picked.sum(-1).view(b, k)
@@ -289,9 +341,13 @@ class GraspLLaVA(GraspModel):
     def generate(self, inputs) -> list[str]:
         """The greedy answers (at most ``max_new_tokens`` tokens), decoded without special tokens."""
         pad = self.tokenizer.pad_token_id
-        ids = self.net.generate(**inputs, max_new_tokens=self.max_new_tokens, do_sample=False,
-                                pad_token_id=pad if pad is not None else self.tokenizer.eos_token_id)
-        return self.tokenizer.batch_decode(ids[:, inputs["input_ids"].shape[1]:], skip_special_tokens=True)
+        ids = self.net.generate(
+            **inputs,
+            max_new_tokens=self.max_new_tokens,
+            do_sample=False,
+            pad_token_id=pad if pad is not None else self.tokenizer.eos_token_id,
+        )
+        return self.tokenizer.batch_decode(ids[:, inputs["input_ids"].shape[1] :], skip_special_tokens=True)
 
     def answer(self, batch: Batch) -> dict:
         """Everything the model says about ``batch``: answers, parsed classes, log-likelihoods, probs, features."""
@@ -299,7 +355,7 @@ class GraspLLaVA(GraspModel):
         images = self.images(batch)
         with self.torch.inference_mode():
             for start in range(0, len(images), self.batch_size):
-                inputs = self._inputs(images[start:start + self.batch_size])
+                inputs = self._inputs(images[start : start + self.batch_size])
                 answers += self.generate(inputs)
                 ll, f = self.score(inputs)
                 loglik.append(ll)
@@ -308,15 +364,26 @@ class GraspLLaVA(GraspModel):
         parsed = [parse_answer(a, self.vocab) for a in answers]
         probs = class_probs(loglik) if len(loglik) else loglik
         index = np.array([p.index if p.parsed else -1 for p in parsed], dtype=np.int64)
-        return {"answers": answers, "parsed": parsed, "index": index, "loglik": loglik, "probs": probs,
-                "features": np.concatenate(feats) if feats else None,
-                "flags": {"unparsed": index < 0,
-                          "answer_differs": (index >= 0) & (index != (probs.argmax(axis=1) if len(probs) else index))}}
+        return {
+            "answers": answers,
+            "parsed": parsed,
+            "index": index,
+            "loglik": loglik,
+            "probs": probs,
+            "features": np.concatenate(feats) if feats else None,
+            "flags": {
+                "unparsed": index < 0,
+                "answer_differs": (index >= 0) & (index != (probs.argmax(axis=1) if len(probs) else index)),
+            },
+        }
 
     def predict(self, batch: Batch) -> ModelOutput:
         said = self.answer(batch)
-        return ModelOutput(probs=to_float32_probs(said["probs"]),
-                           features=said["features"] if self.want_features else None, flags=said["flags"])
+        return ModelOutput(
+            probs=to_float32_probs(said["probs"]),
+            features=said["features"] if self.want_features else None,
+            flags=said["flags"],
+        )
 
 
 class GraspLLaVAPlus(GraspLLaVA):
@@ -324,6 +391,10 @@ class GraspLLaVAPlus(GraspLLaVA):
 
     NAME = "grasp-llava-plus"
     FOCUS = True
-    metadata = GraspLLaVA.metadata.model_copy(update={
-        "name": NAME, "uses_focus_point": True,
-        "description": GraspLLaVA.metadata.description + "; the green focus star drawn at the gaze"})
+    metadata = GraspLLaVA.metadata.model_copy(
+        update={
+            "name": NAME,
+            "uses_focus_point": True,
+            "description": GraspLLaVA.metadata.description + "; the green focus star drawn at the gaze",
+        }
+    )

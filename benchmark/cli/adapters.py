@@ -14,13 +14,23 @@ def datasets_cli():
 
 @datasets_cli.command("manifest-check")
 @click.argument("manifest", type=click.Path(exists=True, path_type=Path))
-@click.option("--mapping", type=click.Path(dir_okay=False, path_type=Path), default=None,
-              help="Grasp-name mapping file (YAML/JSON: dataset name → Feix number or grasp id).")
-@click.option("--vocabulary", default=None,
-              help="Vocabulary name or file [default: the mapping file's, else v1]; must agree with the "
-                   "mapping file's.")
-@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), default=None,
-              help="Write the normalised samples table here (.csv or .parquet).")
+@click.option(
+    "--mapping",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="Grasp-name mapping file (YAML/JSON: dataset name → Feix number or grasp id).",
+)
+@click.option(
+    "--vocabulary",
+    default=None,
+    help="Vocabulary name or file [default: the mapping file's, else v1]; must agree with the mapping file's.",
+)
+@click.option(
+    "--out",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="Write the normalised samples table here (.csv or .parquet).",
+)
 @click.option("--force", is_flag=True, help="Overwrite --out if it exists.")
 def manifest_check(manifest, mapping, vocabulary, out, force):
     """Validate MANIFEST (CSV/Parquet, or a folder with metadata.csv/parquet) and summarise it."""
@@ -29,10 +39,11 @@ def manifest_check(manifest, mapping, vocabulary, out, force):
     from benchmark.io import write_table_atomic
 
     table = load_manifest(manifest, mapping=mapping, vocabulary=vocabulary)
-    click.echo(f"{manifest}: {len(table)} samples, {table['object_type'].nunique()} object types, "
-               f"{table['grasp_type'].nunique()} grasp types ({table.attrs.get('n_dropped', 0)} rows dropped)")
-    per_grasp = table.groupby("grasp_type").agg(object_types=("object_type", "nunique"),
-                                                samples=("sample_id", "size"))
+    click.echo(
+        f"{manifest}: {len(table)} samples, {table['object_type'].nunique()} object types, "
+        f"{table['grasp_type'].nunique()} grasp types ({table.attrs.get('n_dropped', 0)} rows dropped)"
+    )
+    per_grasp = table.groupby("grasp_type").agg(object_types=("object_type", "nunique"), samples=("sample_id", "size"))
     for grasp, row in per_grasp.iterrows():
         click.echo(f"  {grasp:<24} {row['object_types']:>4} object types {row['samples']:>7} samples")
     from benchmark.data.adapters.manifest import manifest_vocabulary
@@ -41,11 +52,15 @@ def manifest_check(manifest, mapping, vocabulary, out, force):
     vocab, _ = manifest_vocabulary(mapping, vocabulary)
     majority = majority_grasps(table["object_type"], table["grasp_type"], vocab.ids)
     off = int((table["object_type"].map(majority) != table["grasp_type"]).sum())
-    click.echo(f"label noise: {off} of {len(table)} samples ({100 * off / len(table):.1f} %) differ from their "
-               f"object type's majority grasp")
+    click.echo(
+        f"label noise: {off} of {len(table)} samples ({100 * off / len(table):.1f} %) differ from their "
+        f"object type's majority grasp"
+    )
     units = [f"{table[c].nunique()} {c}s" for c in ("group", "object_id") if c in table.columns]
-    click.echo(f"focus: {'gaze' if table.attrs.get('focus') != 'none' else 'none (no gaze columns)'}"
-               + (f"; {', '.join(units)}" if units else ""))
+    click.echo(
+        f"focus: {'gaze' if table.attrs.get('focus') != 'none' else 'none (no gaze columns)'}"
+        + (f"; {', '.join(units)}" if units else "")
+    )
     if out is not None:
         if out.exists() and not force:
             raise OutputExistsError(f"{out}: exists; pass --force to overwrite")
@@ -55,52 +70,116 @@ def manifest_check(manifest, mapping, vocabulary, out, force):
 
 @datasets_cli.command("mds1-convert")
 @click.argument("root", type=click.Path(exists=True, file_okay=False, path_type=Path))
-@click.option("--out", required=True, type=click.Path(file_okay=False, path_type=Path),
-              help="Output folder (frames/, manifest.csv, conversion.json).")
-@click.option("--videos", type=click.Path(exists=True, file_okay=False, path_type=Path), default=None,
-              help="Folder of scene videos / frame folders [default: ROOT].")
-@click.option("--n-frames", type=int, default=10_000, show_default=True,
-              help="Frames drawn uniformly over the whole set (§4.1).")
+@click.option(
+    "--out",
+    required=True,
+    type=click.Path(file_okay=False, path_type=Path),
+    help="Output folder (frames/, manifest.csv, conversion.json).",
+)
+@click.option(
+    "--videos",
+    type=click.Path(exists=True, file_okay=False, path_type=Path),
+    default=None,
+    help="Folder of scene videos / frame folders [default: ROOT].",
+)
+@click.option(
+    "--n-frames", type=int, default=10_000, show_default=True, help="Frames drawn uniformly over the whole set (§4.1)."
+)
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the frame draw.")
-@click.option("--labels", type=click.Path(dir_okay=False, path_type=Path), default=None,
-              help="Label-code file [default: the shipped, unconfirmed mds1_labels.yaml].")
+@click.option(
+    "--labels",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="Label-code file [default: the shipped, unconfirmed mds1_labels.yaml].",
+)
 @click.option("--vocabulary", default="v1", show_default=True)
 @click.option("--fps", type=float, default=None, help="Video frame rate [default: from the video, else 25].")
-@click.option("--offset", "offset_s", type=float, default=0.0, show_default=True,
-              help="Time (s of ts) at which video frame 0 was taken.")
-@click.option("--gaze-units", type=click.Choice(["normalised", "pixels"]), default="normalised",
-              show_default=True)
-@click.option("--object-type-from", type=click.Choice(["object", "object_part", "object_grasp"]),
-              default="object", show_default=True,
-              help="How to name object types (MDS-1 grasps one object in several ways).")
-@click.option("--drop-unmapped", is_flag=True,
-              help="Drop frames whose grasp has no counterpart in the vocabulary instead of failing.")
+@click.option(
+    "--offset",
+    "offset_s",
+    type=float,
+    default=0.0,
+    show_default=True,
+    help="Time (s of ts) at which video frame 0 was taken.",
+)
+@click.option("--gaze-units", type=click.Choice(["normalised", "pixels"]), default="normalised", show_default=True)
+@click.option(
+    "--object-type-from",
+    type=click.Choice(["object", "object_part", "object_grasp"]),
+    default="object",
+    show_default=True,
+    help="How to name object types (MDS-1 grasps one object in several ways).",
+)
+@click.option(
+    "--drop-unmapped",
+    is_flag=True,
+    help="Drop frames whose grasp has no counterpart in the vocabulary instead of failing.",
+)
 @click.option("--force", is_flag=True, help="Replace an earlier conversion in --out.")
-def mds1_convert(root, out, videos, n_frames, seed, labels, vocabulary, fps, offset_s, gaze_units,
-                 object_type_from, drop_unmapped, force):
+def mds1_convert(
+    root,
+    out,
+    videos,
+    n_frames,
+    seed,
+    labels,
+    vocabulary,
+    fps,
+    offset_s,
+    gaze_units,
+    object_type_from,
+    drop_unmapped,
+    force,
+):
     """Convert MeganePro MDS-1 (per-subject .mat files + scene videos in ROOT) to frames + a manifest."""
     from benchmark.data.adapters.mds1 import convert_mds1
 
-    path = convert_mds1(root, out, videos=videos, n_frames=n_frames, seed=seed, labels=labels,
-                        vocabulary=vocabulary, fps=fps, offset_s=offset_s, gaze_units=gaze_units,
-                        object_type_from=object_type_from, drop_unmapped=drop_unmapped, force=force)
+    path = convert_mds1(
+        root,
+        out,
+        videos=videos,
+        n_frames=n_frames,
+        seed=seed,
+        labels=labels,
+        vocabulary=vocabulary,
+        fps=fps,
+        offset_s=offset_s,
+        gaze_units=gaze_units,
+        object_type_from=object_type_from,
+        drop_unmapped=drop_unmapped,
+        force=force,
+    )
     click.echo(f"wrote {path} (see {path.parent / 'conversion.json'})")
 
 
 @datasets_cli.command("mix")
 @click.argument("primary", type=click.Path(exists=True, path_type=Path))
 @click.argument("secondary", type=click.Path(exists=True, path_type=Path))
-@click.option("--out", required=True, type=click.Path(dir_okay=False, path_type=Path),
-              help="Mixed manifest (.csv or .parquet); a report goes to OUT.mix.json.")
-@click.option("--rule", type=click.Choice(["primary", "strict"]), default="primary", show_default=True,
-              help="primary: common object types take PRIMARY's grasp type (the paper's §4.1 rule); "
-                   "strict: a disagreement is an error.")
+@click.option(
+    "--out",
+    required=True,
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="Mixed manifest (.csv or .parquet); a report goes to OUT.mix.json.",
+)
+@click.option(
+    "--rule",
+    type=click.Choice(["primary", "strict"]),
+    default="primary",
+    show_default=True,
+    help="primary: common object types take PRIMARY's grasp type (the paper's §4.1 rule); "
+    "strict: a disagreement is an error.",
+)
 @click.option("--mapping-primary", type=click.Path(dir_okay=False, path_type=Path), default=None)
 @click.option("--mapping-secondary", type=click.Path(dir_okay=False, path_type=Path), default=None)
-@click.option("--aliases", type=click.Path(dir_okay=False, path_type=Path), default=None,
-              help="YAML/JSON: secondary object name → primary object name.")
-@click.option("--names", default="handsv2,mds1", show_default=True,
-              help="Source names (sample-id prefixes), primary first.")
+@click.option(
+    "--aliases",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="YAML/JSON: secondary object name → primary object name.",
+)
+@click.option(
+    "--names", default="handsv2,mds1", show_default=True, help="Source names (sample-id prefixes), primary first."
+)
 @click.option("--vocabulary", default="v1", show_default=True)
 @click.option("--force", is_flag=True, help="Overwrite --out.")
 def mix(primary, secondary, out, rule, mapping_primary, mapping_secondary, aliases, names, vocabulary, force):
@@ -111,11 +190,22 @@ def mix(primary, secondary, out, rule, mapping_primary, mapping_secondary, alias
     parts = tuple(n.strip() for n in names.split(","))
     if len(parts) != 2 or not all(parts):
         raise InvalidInputError(f"--names needs two comma-separated names; got {names!r}")
-    path, report = mix_manifests(primary, secondary, out, rule=rule, mapping_primary=mapping_primary,
-                                 mapping_secondary=mapping_secondary, aliases=aliases, vocabulary=vocabulary,
-                                 names=parts, force=force)
-    click.echo(f"wrote {path}: {sum(report['sources'].values())} samples, "
-               f"{report['object_types']['total']} object types, {len(report['common'])} common, "
-               f"{len(report['relabelled'])} relabelled")
+    path, report = mix_manifests(
+        primary,
+        secondary,
+        out,
+        rule=rule,
+        mapping_primary=mapping_primary,
+        mapping_secondary=mapping_secondary,
+        aliases=aliases,
+        vocabulary=vocabulary,
+        names=parts,
+        force=force,
+    )
+    click.echo(
+        f"wrote {path}: {sum(report['sources'].values())} samples, "
+        f"{report['object_types']['total']} object types, {len(report['common'])} common, "
+        f"{len(report['relabelled'])} relabelled"
+    )
     for item in report["relabelled"]:
         click.echo(f"  {item['object_type']}: {item['from']} → {item['to']} ({item['samples']} samples)")

@@ -22,8 +22,12 @@ def _read(path: Path) -> dict:
 
 @click.command("aggregate")
 @click.argument("scores", nargs=-1, required=True, type=click.Path(exists=True, path_type=Path))
-@click.option("--out", "out_path", type=click.Path(dir_okay=False, path_type=Path),
-              help="Write the per-seed table and mean ± std as JSON (CSV beside it).")
+@click.option(
+    "--out",
+    "out_path",
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="Write the per-seed table and mean ± std as JSON (CSV beside it).",
+)
 @click.option("--force", is_flag=True, help="Overwrite an existing --out.")
 def aggregate(scores, out_path, force):
     """Aggregate SCORES (scores.json files or score directories, one per split seed)."""
@@ -40,8 +44,13 @@ def aggregate(scores, out_path, force):
         click.echo(table.drop(columns=["split_hash"]).to_string(index=False, float_format="%.3f"))
     for col, _ in HEADLINE:
         s = summary[col]
-        text = "n/a" if s["n_seeds"] == 0 else f"{s['mean']:.3f} ± {s['std']:.3f}" if s["n_seeds"] > 1 \
+        text = (
+            "n/a"
+            if s["n_seeds"] == 0
+            else f"{s['mean']:.3f} ± {s['std']:.3f}"
+            if s["n_seeds"] > 1
             else f"{s['mean']:.3f} (one seed)"
+        )
         click.echo(f"{col:<30} {text}  over {s['n_seeds']} seeds")
     if out_path:
         if out_path.exists() and not force:

@@ -15,21 +15,44 @@ def data():
 
 
 @data.command("generate")
-@click.option("--size", type=click.Choice(["tiny", "small", "full"]), default="small", show_default=True,
-              help="tiny: 3 images per object type at 64 px (tests); small: 40 at 128 px; full: 323 at 224 px.")
+@click.option(
+    "--size",
+    type=click.Choice(["tiny", "small", "full"]),
+    default="small",
+    show_default=True,
+    help="tiny: 3 images per object type at 64 px (tests); small: 40 at 128 px; full: 323 at 224 px.",
+)
 @click.option("--seed", type=int, default=0, show_default=True, help="Generation seed.")
-@click.option("--appearance", type=click.Choice(["fixed", "random"]), default="fixed", show_default=True,
-              help="fixed: colours fixed per object type (the benchmark); random: the control variant.")
-@click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
-              help="Output directory (default: the user cache that --dataset graspsynth-v1 reads).")
+@click.option(
+    "--appearance",
+    type=click.Choice(["fixed", "random"]),
+    default="fixed",
+    show_default=True,
+    help="fixed: colours fixed per object type (the benchmark); random: the control variant.",
+)
+@click.option(
+    "--out",
+    type=click.Path(file_okay=False, path_type=Path),
+    default=None,
+    help="Output directory (default: the user cache that --dataset graspsynth-v1 reads).",
+)
 @click.option("--workers", type=int, default=None, help="Worker processes (default: all cores).")
-@click.option("--off-target-share", type=float, default=0.05, show_default=True,
-              help="Share of samples whose gaze falls off the target.")
+@click.option(
+    "--off-target-share",
+    type=float,
+    default=0.05,
+    show_default=True,
+    help="Share of samples whose gaze falls off the target.",
+)
 @click.option("--force", is_flag=True, help="Regenerate a directory made with other settings.")
 @click.option("--no-progress", is_flag=True, help="Hide the progress bar.")
-@click.option("--executor", default="local", show_default=True,
-              help="local (a process pool of --workers), or ray[:ADDRESS]: every chunk a Ray task writing into "
-                   "--out, which all workers must see (docs/scaling.md). Same files either way.")
+@click.option(
+    "--executor",
+    default="local",
+    show_default=True,
+    help="local (a process pool of --workers), or ray[:ADDRESS]: every chunk a Ray task writing into "
+    "--out, which all workers must see (docs/scaling.md). Same files either way.",
+)
 def generate_cmd(size, seed, appearance, out, workers, off_target_share, force, no_progress, executor):
     """Render GraspSynth images and write DIR/metadata.parquet (resumable)."""
     import time
@@ -52,8 +75,10 @@ def generate_cmd(size, seed, appearance, out, workers, off_target_share, force, 
     else:
         generate_on_ray(spec, target, config, progress=not no_progress, force=force)
     frame = load_metadata(target)
-    click.echo(f"{len(frame)} samples, {frame['object_type'].nunique()} object types, "
-               f"{frame['grasp_type'].nunique()} grasp types in {target} ({time.perf_counter() - start:.1f} s)")
+    click.echo(
+        f"{len(frame)} samples, {frame['object_type'].nunique()} object types, "
+        f"{frame['grasp_type'].nunique()} grasp types in {target} ({time.perf_counter() - start:.1f} s)"
+    )
 
 
 def _resolve_dir(directory, size, seed, appearance) -> Path:
@@ -61,14 +86,21 @@ def _resolve_dir(directory, size, seed, appearance) -> Path:
 
     path = Path(directory) if directory else cache_dir(size, seed, appearance)
     if not (path / "metadata.parquet").is_file():
-        raise InvalidInputError(f"{path}: no GraspSynth data there; run `spbench data generate --size {size} "
-                                f"--seed {seed}` first, or pass --dir")
+        raise InvalidInputError(
+            f"{path}: no GraspSynth data there; run `spbench data generate --size {size} "
+            f"--seed {seed}` first, or pass --dir"
+        )
     return path
 
 
 _dir_options = [
-    click.option("--dir", "directory", type=click.Path(file_okay=False), default=None,
-                 help="A generated directory (default: the cache entry of --size/--seed/--appearance)."),
+    click.option(
+        "--dir",
+        "directory",
+        type=click.Path(file_okay=False),
+        default=None,
+        help="A generated directory (default: the cache entry of --size/--seed/--appearance).",
+    ),
     click.option("--size", type=click.Choice(["tiny", "small", "full"]), default="small", show_default=True),
     click.option("--seed", type=int, default=0, show_default=True),
     click.option("--appearance", type=click.Choice(["fixed", "random"]), default="fixed", show_default=True),
@@ -89,9 +121,11 @@ def show_cmd(directory, size, seed, appearance):
 
     path = _resolve_dir(directory, size, seed, appearance)
     frame = load_metadata(path)
-    click.echo(f"{path}: {len(frame)} samples, generator {frame['generator_version'].iloc[0]}, "
-               f"appearance {frame['appearance'].iloc[0]}, {int(frame['width'].iloc[0])} px, "
-               f"{frame['off_target_gaze'].mean():.1%} off-target gazes")
+    click.echo(
+        f"{path}: {len(frame)} samples, generator {frame['generator_version'].iloc[0]}, "
+        f"appearance {frame['appearance'].iloc[0]}, {int(frame['width'].iloc[0])} px, "
+        f"{frame['off_target_gaze'].mean():.1%} off-target gazes"
+    )
     for grasp, group in frame.groupby("grasp_type", sort=False):
         types = ", ".join(f"{t} ({n})" for t, n in group.groupby("object_type", sort=False).size().items())
         click.echo(f"  {grasp}: {types}")
@@ -120,8 +154,9 @@ def _parse_sides(text: str | None) -> list[str] | None:
     names = [{"validation": "val"}.get(n, n) for n in names]
     bad = sorted(set(names) - set(_SIDE_ORDER))
     if bad or not names:
-        raise InvalidInputError(f"--splits {text!r}: expected a comma-separated list of "
-                                f"{', '.join(_SIDE_ORDER)} (e.g. --splits train,val)")
+        raise InvalidInputError(
+            f"--splits {text!r}: expected a comma-separated list of {', '.join(_SIDE_ORDER)} (e.g. --splits train,val)"
+        )
     return [s for s in _SIDE_ORDER if s in names]
 
 
@@ -142,8 +177,10 @@ def _split_size(path: Path, size: str) -> str:
     if recorded is None:
         return size
     if explicit and recorded != size:
-        raise InvalidInputError(f"{path}: holds GraspSynth size {recorded!r} (dataset.json), but --size is "
-                                f"{size!r}; drop --size or pass --size {recorded}")
+        raise InvalidInputError(
+            f"{path}: holds GraspSynth size {recorded!r} (dataset.json), but --size is "
+            f"{size!r}; drop --size or pass --size {recorded}"
+        )
     return str(recorded)
 
 
@@ -193,17 +230,33 @@ def _add_split_column_hf(out: Path, side_of: dict[str, str], split_info: dict) -
 @click.argument("format", type=click.Choice(["imagefolder", "yolo", "llava", "hf"]))
 @_with_dir_options
 @click.option("--out", type=click.Path(file_okay=False), required=True, help="Output directory.")
-@click.option("--split", "split_name", default=None,
-              help="Frozen split: a name (seed0, seed1, ...; of the directory's --size) or a split file. "
-                   "Default for yolo/llava: seed0; imagefolder/hf: none (whole dataset, no split column).")
-@click.option("--splits", "sides", default=None,
-              help="Comma-separated sides of the split to export: train, val, test. Default for yolo/llava: "
-                   "train (test holds the unseen object types: it is never exported unless named here); "
-                   "imagefolder/hf: all, with a split column.")
-@click.option("--focus/--no-focus", default=None,
-              help="Draw the green focus star into the images (default: on for llava, off otherwise).")
-@click.option("--classes", type=click.Choice(["grasp_type", "object_type"]), default="grasp_type",
-              show_default=True, help="YOLO class names.")
+@click.option(
+    "--split",
+    "split_name",
+    default=None,
+    help="Frozen split: a name (seed0, seed1, ...; of the directory's --size) or a split file. "
+    "Default for yolo/llava: seed0; imagefolder/hf: none (whole dataset, no split column).",
+)
+@click.option(
+    "--splits",
+    "sides",
+    default=None,
+    help="Comma-separated sides of the split to export: train, val, test. Default for yolo/llava: "
+    "train (test holds the unseen object types: it is never exported unless named here); "
+    "imagefolder/hf: all, with a split column.",
+)
+@click.option(
+    "--focus/--no-focus",
+    default=None,
+    help="Draw the green focus star into the images (default: on for llava, off otherwise).",
+)
+@click.option(
+    "--classes",
+    type=click.Choice(["grasp_type", "object_type"]),
+    default="grasp_type",
+    show_default=True,
+    help="YOLO class names.",
+)
 @click.option("--force", is_flag=True, help="Write into a non-empty --out.")
 def export_cmd(format, directory, size, seed, appearance, out, split_name, sides, focus, classes, force):
     """Export a generated directory as an image folder, YOLO layout, LLaVA conversations or HF dataset.
@@ -236,35 +289,41 @@ def export_cmd(format, directory, size, seed, appearance, out, split_name, sides
             ex.export_imagefolder(path, out, focus=bool(focus), force=force)
         else:
             ex.export_hf(path, out, force=force)
-        click.echo(f"exported {format}: all {len(frame)} samples of {path} (no split: seen and unseen "
-                   f"object types together; --split seed0 adds a split column) to {out}")
+        click.echo(
+            f"exported {format}: all {len(frame)} samples of {path} (no split: seen and unseen "
+            f"object types together; --split seed0 adds a split column) to {out}"
+        )
         return
 
     loaded = datasets.resolve_split(datasets.GRASPSYNTH, split_name, size=_split_size(path, size))
     frame = load_metadata(path)
-    assigned = datasets.assign_split(frame, loaded, source=str(path / "metadata.parquet"), complete=False,
-                                     check_version=True)
+    assigned = datasets.assign_split(
+        frame, loaded, source=str(path / "metadata.parquet"), complete=False, check_version=True
+    )
     side_of = dict(zip(assigned["sample_id"], assigned["split"], strict=True))
     if wanted is None:
         wanted = ["train"] if training else list(_SIDE_ORDER)
     ids = {s: [i for i in assigned["sample_id"] if side_of[i] == s] for s in wanted}
     n_total = sum(len(v) for v in ids.values())
     if n_total == 0:
-        raise InvalidInputError(f"{path}: no samples of split side(s) {', '.join(wanted)} of "
-                                f"{loaded.name or split_name}")
+        raise InvalidInputError(
+            f"{path}: no samples of split side(s) {', '.join(wanted)} of {loaded.name or split_name}"
+        )
     if format == "yolo" and "test" in wanted and len(wanted) > 1:
         raise InvalidInputError(
             "yolo: export test (unseen object types) to its own --out: train/val labels keep only boxes of "
             "seen types, test labels keep every box (e.g. --splits train,val --out A, then --splits test "
-            "--out B)")
+            "--out B)"
+        )
     chosen = [i for s in wanted for i in ids[s]]
     seen = set(loaded.seen_object_types)
     digest = split_hash(loaded)
     extra = ""
     if format == "yolo":
         allowed = None if wanted == ["test"] else seen
-        ex.export_yolo(path, out, splits={i: side_of[i] for i in chosen}, classes=classes,
-                       allowed_types=allowed, force=force)
+        ex.export_yolo(
+            path, out, splits={i: side_of[i] for i in chosen}, classes=classes, allowed_types=allowed, force=force
+        )
         if allowed is not None:
             extra = f"; boxes restricted to the {len(seen)} seen object types"
     elif format == "llava":
@@ -282,19 +341,23 @@ def export_cmd(format, directory, size, seed, appearance, out, split_name, sides
         extra = "; split column in metadata.csv"
     else:
         ex.export_hf(path, out, sample_ids=chosen, force=force)
-        _add_split_column_hf(out, side_of, {"split_name": loaded.name, "split_hash": digest,
-                                            "splits": wanted})
+        _add_split_column_hf(out, side_of, {"split_name": loaded.name, "split_hash": digest, "splits": wanted})
         extra = "; split column added"
     counts = ", ".join(f"{s} {len(ids[s])}" for s in wanted)
     missing = len(loaded.train_ids) + len(loaded.val_ids) + len(loaded.test_ids) - len(assigned)
     note = f" ({missing} samples of the split are not in {path})" if missing else ""
-    click.echo(f"exported {format}: split {loaded.name or split_name} (sha256 {digest[:12]}), sides {counts} "
-               f"= {n_total} samples{extra}{note} to {out}")
+    click.echo(
+        f"exported {format}: split {loaded.name or split_name} (sha256 {digest[:12]}), sides {counts} "
+        f"= {n_total} samples{extra}{note} to {out}"
+    )
     if "test" in wanted and ids["test"]:
         n_unseen = len({loaded.sample_object[i] for i in ids["test"]})
-        click.echo(f"warning: the export holds {len(ids['test'])} test samples of {n_unseen} unseen object "
-                   "types with their grasp labels; they are for evaluation only and must never be used for "
-                   "training, tuning or model selection", err=True)
+        click.echo(
+            f"warning: the export holds {len(ids['test'])} test samples of {n_unseen} unseen object "
+            "types with their grasp labels; they are for evaluation only and must never be used for "
+            "training, tuning or model selection",
+            err=True,
+        )
 
 
 @data.command("examples")
@@ -323,6 +386,14 @@ def attributes_cmd(out, n_types, per_type, resolution, seed, no_benchmark_types,
     """Render the auxiliary attribute corpus (shape/size labels, no grasp labels)."""
     from benchmark.data.attributes import generate_attribute_corpus
 
-    generate_attribute_corpus(out, n_types=n_types, per_type=per_type, resolution=resolution, seed=seed,
-                              include_benchmark_types=not no_benchmark_types, workers=workers, force=force)
+    generate_attribute_corpus(
+        out,
+        n_types=n_types,
+        per_type=per_type,
+        resolution=resolution,
+        seed=seed,
+        include_benchmark_types=not no_benchmark_types,
+        workers=workers,
+        force=force,
+    )
     click.echo(f"wrote attribute corpus to {out}")

@@ -53,8 +53,9 @@ def read_samples_table(path: Path):
     return frame
 
 
-def load_run_samples(dataset, split, size, manifest, samples_path, generate, *, mapping=None, vocabulary=None,
-                     split_column=None):
+def load_run_samples(
+    dataset, split, size, manifest, samples_path, generate, *, mapping=None, vocabulary=None, split_column=None
+):
     """The samples table and a description of where it came from (recorded in run.json).
 
     For a manifest, ``info["split_object"]`` holds the Split (written beside the
@@ -72,8 +73,9 @@ def load_run_samples(dataset, split, size, manifest, samples_path, generate, *, 
     try:
         from benchmark import datasets
     except ImportError:
-        raise InvalidInputError("--dataset/--manifest need benchmark.datasets, which is not available; "
-                                "pass --samples TABLE") from None
+        raise InvalidInputError(
+            "--dataset/--manifest need benchmark.datasets, which is not available; pass --samples TABLE"
+        ) from None
     if manifest:
         from benchmark.data.adapters.manifest import manifest_vocabulary
         from benchmark.splits import load_split, resolve_split_path
@@ -88,11 +90,15 @@ def load_run_samples(dataset, split, size, manifest, samples_path, generate, *, 
         else:
             split_obj = load_split(resolve_split_path(split))
         frame, split_obj = datasets.load_samples_from_manifest(
-            manifest, split_obj, mapping=grasp_mapping, vocabulary=vocab, split_column=split_column,
-            return_split=True)
-        info = {"manifest": str(manifest), "split": f"column {split_column}" if split_column else split,
-                "split_name": frame.attrs.get("split_name"), "mapping": str(mapping) if mapping else None,
-                "focus": "none" if "focus" in frame.columns and (frame["focus"] == "none").all() else "gaze"}
+            manifest, split_obj, mapping=grasp_mapping, vocabulary=vocab, split_column=split_column, return_split=True
+        )
+        info = {
+            "manifest": str(manifest),
+            "split": f"column {split_column}" if split_column else split,
+            "split_name": frame.attrs.get("split_name"),
+            "mapping": str(mapping) if mapping else None,
+            "focus": "none" if "focus" in frame.columns and (frame["focus"] == "none").all() else "gaze",
+        }
         info["split_hash"] = frame.attrs.get("split_hash")
         return frame, {**info, "vocabulary_object": vocab, "split_object": split_obj}
     dataset = dataset or "graspsynth-v1"
@@ -133,9 +139,18 @@ def run_score_config(bootstrap: int = 1000, calibrators: str | None = None) -> S
     return ScoreConfig(n_resamples=bootstrap, calibrators=parse_calibrators(calibrators))
 
 
-def run_scoring(run_dir: Path, *, truth: Path | None, dataset_info: dict, vocabulary: str, force: bool = True,
-                bootstrap: int = 1000, calibrators: str | None = None, split: Path | None = None,
-                figures: bool = True) -> None:
+def run_scoring(
+    run_dir: Path,
+    *,
+    truth: Path | None,
+    dataset_info: dict,
+    vocabulary: str,
+    force: bool = True,
+    bootstrap: int = 1000,
+    calibrators: str | None = None,
+    split: Path | None = None,
+    figures: bool = True,
+) -> None:
     """Score a finished run into ``run_dir/scores`` (:func:`benchmark.api.score_run`), or say why not.
 
     ``bootstrap``: resamples of the 95 % intervals (score's ``--bootstrap``);
@@ -143,11 +158,20 @@ def run_scoring(run_dir: Path, *, truth: Path | None, dataset_info: dict, vocabu
     ``split``: the frozen split the truth was cut from (checked, its hash recorded).
     Earlier scores in ``run_dir/scores`` are always replaced (``force`` is kept for callers).
     """
-    result = score_run(run_dir, truth=truth, source=dataset_info, vocabulary=vocabulary,
-                       config=run_score_config(bootstrap, calibrators), split=split, figures=figures)
+    result = score_run(
+        run_dir,
+        truth=truth,
+        source=dataset_info,
+        vocabulary=vocabulary,
+        config=run_score_config(bootstrap, calibrators),
+        split=split,
+        figures=figures,
+    )
     if result is None:
-        click.echo("no ground truth for this run (the samples carry no labels); scoring skipped. "
-                   "Run `spbench score PREDICTIONS --truth FILE` later")
+        click.echo(
+            "no ground truth for this run (the samples carry no labels); scoring skipped. "
+            "Run `spbench score PREDICTIONS --truth FILE` later"
+        )
         return
     echo_score_result(result, figures=figures)
 
@@ -157,25 +181,51 @@ def scoring_options(command):
     command = click.option(
         "--calibrators",
         help="Comma-separated calibrators fitted on the seen validation split ('none' for none); "
-             "passed to `spbench score` [default: its default, temperature,dirichlet,density_aware].")(command)
+        "passed to `spbench score` [default: its default, temperature,dirichlet,density_aware].",
+    )(command)
     return click.option(
-        "--bootstrap", type=click.IntRange(min=1), default=1000, show_default=True,
-        help="Bootstrap resamples for the 95% intervals of the scores (passed to `spbench score`).")(command)
+        "--bootstrap",
+        type=click.IntRange(min=1),
+        default=1000,
+        show_default=True,
+        help="Bootstrap resamples for the 95% intervals of the scores (passed to `spbench score`).",
+    )(command)
 
 
 def executor_options(command):
     """``--executor``, ``--shards``, ``--cpus-per-shard``, ``--gpus-per-shard`` (benchmark.executors)."""
-    for option in reversed([
-        click.option("--executor", default="local", show_default=True,
-                     help="local, or ray[:ADDRESS]: --shards tasks on a Ray cluster, each running this command "
-                          "with --shard i/n into OUT/shards/i, then merged into OUT (docs/scaling.md)."),
-        click.option("--shards", type=click.IntRange(min=1), default=2, show_default=True,
-                     help="With --executor ray: shards (tasks) to cut the work into."),
-        click.option("--cpus-per-shard", type=float, default=1.0, show_default=True,
-                     help="With --executor ray: CPUs each shard task declares."),
-        click.option("--gpus-per-shard", type=float, default=0.0, show_default=True,
-                     help="With --executor ray: GPUs each shard task declares (Ray sets CUDA_VISIBLE_DEVICES)."),
-    ]):
+    for option in reversed(
+        [
+            click.option(
+                "--executor",
+                default="local",
+                show_default=True,
+                help="local, or ray[:ADDRESS]: --shards tasks on a Ray cluster, each running this command "
+                "with --shard i/n into OUT/shards/i, then merged into OUT (docs/scaling.md).",
+            ),
+            click.option(
+                "--shards",
+                type=click.IntRange(min=1),
+                default=2,
+                show_default=True,
+                help="With --executor ray: shards (tasks) to cut the work into.",
+            ),
+            click.option(
+                "--cpus-per-shard",
+                type=float,
+                default=1.0,
+                show_default=True,
+                help="With --executor ray: CPUs each shard task declares.",
+            ),
+            click.option(
+                "--gpus-per-shard",
+                type=float,
+                default=0.0,
+                show_default=True,
+                help="With --executor ray: GPUs each shard task declares (Ray sets CUDA_VISIBLE_DEVICES).",
+            ),
+        ]
+    ):
         command = option(command)
     return command
 
@@ -183,62 +233,167 @@ def executor_options(command):
 @click.command("evaluate")
 @click.argument("model")
 @click.option("--dataset", help="Built-in dataset (default graspsynth-v1 unless --manifest/--samples).")
-@click.option("--split", default="seed0", show_default=True,
-              help="Frozen split: a name such as seed0 or a split file (with --manifest: a file or seed).")
+@click.option(
+    "--split",
+    default="seed0",
+    show_default=True,
+    help="Frozen split: a name such as seed0 or a split file (with --manifest: a file or seed).",
+)
 @click.option("--size", default="small", show_default=True, help="Size of the built-in dataset.")
-@click.option("--manifest", type=click.Path(dir_okay=False, path_type=Path),
-              help="Real data: a dataset manifest (see docs/real-data.md).")
-@click.option("--mapping", type=click.Path(dir_okay=False, exists=True, path_type=Path),
-              help="With --manifest: the grasp-name mapping file (its vocabulary must agree with --vocabulary).")
-@click.option("--split-column",
-              help="With --manifest: the manifest's own split (train/val/test per sample), checked and hashed "
-                   "like a frozen split (the hash `spbench splits make --split-column` freezes).")
-@click.option("--samples", "samples_path", type=click.Path(dir_okay=False, path_type=Path),
-              help="A samples table (CSV/Parquet: sample_id, split, image, gaze_x, gaze_y[, object_type, "
-                   "grasp_type]).")
-@click.option("--truth", type=click.Path(dir_okay=False, path_type=Path),
-              help="Ground truth used for scoring (default: the labels of the samples).")
-@click.option("--out", "out_dir", required=True, type=click.Path(file_okay=False, path_type=Path),
-              help="Run folder, e.g. runs/NAME. Rerunning the same command resumes it.")
-@click.option("--splits", "splits", default="val,test", show_default=True,
-              help="Splits to predict (comma-separated; add train if wanted).")
+@click.option(
+    "--manifest",
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="Real data: a dataset manifest (see docs/real-data.md).",
+)
+@click.option(
+    "--mapping",
+    type=click.Path(dir_okay=False, exists=True, path_type=Path),
+    help="With --manifest: the grasp-name mapping file (its vocabulary must agree with --vocabulary).",
+)
+@click.option(
+    "--split-column",
+    help="With --manifest: the manifest's own split (train/val/test per sample), checked and hashed "
+    "like a frozen split (the hash `spbench splits make --split-column` freezes).",
+)
+@click.option(
+    "--samples",
+    "samples_path",
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="A samples table (CSV/Parquet: sample_id, split, image, gaze_x, gaze_y[, object_type, grasp_type]).",
+)
+@click.option(
+    "--truth",
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="Ground truth used for scoring (default: the labels of the samples).",
+)
+@click.option(
+    "--out",
+    "out_dir",
+    required=True,
+    type=click.Path(file_okay=False, path_type=Path),
+    help="Run folder, e.g. runs/NAME. Rerunning the same command resumes it.",
+)
+@click.option(
+    "--splits",
+    "splits",
+    default="val,test",
+    show_default=True,
+    help="Splits to predict (comma-separated; add train if wanted).",
+)
 @click.option("--batch-size", type=int, default=32, show_default=True, help="Samples per predict() call.")
-@click.option("--timeout", type=float, default=300.0, show_default=True,
-              help="Seconds one batch may take before the model is stopped (0: no limit).")
-@click.option("--load-timeout", type=float, default=900.0, show_default=True,
-              help="Seconds the model may take to import and construct (0: no limit).")
-@click.option("--fit-timeout", type=float, default=3600.0, show_default=True,
-              help="Seconds fit(train, val) may take before the model is stopped (0: no limit).")
-@click.option("--allow-network", is_flag=True,
-              help="Let the model process reach the network (by default, on Linux, it runs in a network "
-                   "namespace with nothing to reach).")
+@click.option(
+    "--timeout",
+    type=float,
+    default=300.0,
+    show_default=True,
+    help="Seconds one batch may take before the model is stopped (0: no limit).",
+)
+@click.option(
+    "--load-timeout",
+    type=float,
+    default=900.0,
+    show_default=True,
+    help="Seconds the model may take to import and construct (0: no limit).",
+)
+@click.option(
+    "--fit-timeout",
+    type=float,
+    default=3600.0,
+    show_default=True,
+    help="Seconds fit(train, val) may take before the model is stopped (0: no limit).",
+)
+@click.option(
+    "--allow-network",
+    is_flag=True,
+    help="Let the model process reach the network (by default, on Linux, it runs in a network "
+    "namespace with nothing to reach).",
+)
 @click.option("--shard", help="Evaluate slice i of n (0-based), e.g. 0/4; join with `spbench merge`.")
 @click.option("--force", is_flag=True, help="Discard an earlier run in --out and start over.")
 @click.option("--no-score", is_flag=True, help="Only predict; do not score.")
 @scoring_options
 @click.option("--no-fit", is_flag=True, help="Do not call the model's fit() even if it has one.")
-@click.option("--latency-samples", type=int, default=50, show_default=True,
-              help="Samples timed one by one (batch 1) for latency.json; 0 skips.")
-@click.option("--latency-threads", type=int, default=1, show_default=True,
-              help="CPU threads while timing latency (BLAS/OpenMP/torch pinned).")
+@click.option(
+    "--latency-samples",
+    type=int,
+    default=50,
+    show_default=True,
+    help="Samples timed one by one (batch 1) for latency.json; 0 skips.",
+)
+@click.option(
+    "--latency-threads",
+    type=int,
+    default=1,
+    show_default=True,
+    help="CPU threads while timing latency (BLAS/OpenMP/torch pinned).",
+)
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of python/numpy/torch in the model.")
-@click.option("--option", "-o", "options", multiple=True, metavar="KEY=VALUE",
-              help="Constructor argument for the model (repeatable).")
-@click.option("--vocabulary", default=None,
-              help="Grasp vocabulary (name or file) [default: the mapping file's, else v1]. Models that learn "
-                   "their vocabulary in fit take it; a fixed-output model must declare the same one.")
+@click.option(
+    "--option",
+    "-o",
+    "options",
+    multiple=True,
+    metavar="KEY=VALUE",
+    help="Constructor argument for the model (repeatable).",
+)
+@click.option(
+    "--vocabulary",
+    default=None,
+    help="Grasp vocabulary (name or file) [default: the mapping file's, else v1]. Models that learn "
+    "their vocabulary in fit take it; a fixed-output model must declare the same one.",
+)
 @click.option("--no-generate", is_flag=True, help="Fail instead of rendering a missing built-in dataset.")
-@click.option("--image-cache/--no-image-cache", default=True, show_default=True,
-              help="Decode the images once into a cache ($SPBENCH_CACHE/image-cache, default "
-                   "~/.cache/spbench) that the model process slices per batch; same predictions either way.")
+@click.option(
+    "--image-cache/--no-image-cache",
+    default=True,
+    show_default=True,
+    help="Decode the images once into a cache ($SPBENCH_CACHE/image-cache, default "
+    "~/.cache/spbench) that the model process slices per batch; same predictions either way.",
+)
 @click.option("--no-figures", is_flag=True, help="Score without the PNG/SVG figures (passed to `spbench score`).")
-@click.option("--quiet", is_flag=True,
-              help="No progress bars, here or in the model process (sets SPBENCH_QUIET=1 and TQDM_DISABLE=1 there).")
+@click.option(
+    "--quiet",
+    is_flag=True,
+    help="No progress bars, here or in the model process (sets SPBENCH_QUIET=1 and TQDM_DISABLE=1 there).",
+)
 @executor_options
-def evaluate(model, dataset, split, size, manifest, mapping, split_column, samples_path, truth, out_dir, splits,
-             batch_size, timeout, load_timeout, fit_timeout, allow_network, shard, force, no_score, bootstrap,
-             calibrators, no_fit, latency_samples, latency_threads, seed, options, vocabulary, no_generate,
-             image_cache, no_figures, quiet, executor, shards, cpus_per_shard, gpus_per_shard):
+def evaluate(
+    model,
+    dataset,
+    split,
+    size,
+    manifest,
+    mapping,
+    split_column,
+    samples_path,
+    truth,
+    out_dir,
+    splits,
+    batch_size,
+    timeout,
+    load_timeout,
+    fit_timeout,
+    allow_network,
+    shard,
+    force,
+    no_score,
+    bootstrap,
+    calibrators,
+    no_fit,
+    latency_samples,
+    latency_threads,
+    seed,
+    options,
+    vocabulary,
+    no_generate,
+    image_cache,
+    no_figures,
+    quiet,
+    executor,
+    shards,
+    cpus_per_shard,
+    gpus_per_shard,
+):
     """Run MODEL on the validation and test splits and score it.
 
     MODEL is a registered name (`spbench models list`), 'module:Class' or
@@ -262,8 +417,17 @@ def evaluate(model, dataset, split, size, manifest, mapping, split_column, sampl
         import_ray()
     check_writable_dir(out_dir, keep=False)  # before the samples are loaded (or rendered: minutes)
     split_names = _split_list(splits)
-    frame, info = load_run_samples(dataset, split, size, manifest, samples_path, not no_generate, mapping=mapping,
-                                   vocabulary=vocabulary, split_column=split_column)
+    frame, info = load_run_samples(
+        dataset,
+        split,
+        size,
+        manifest,
+        samples_path,
+        not no_generate,
+        mapping=mapping,
+        vocabulary=vocabulary,
+        split_column=split_column,
+    )
     if executor != "local":  # the data is ready (rendered here once); every shard is a Ray task (docs/scaling.md)
         _evaluate_on_executor(executor, shard_tuple, shards, cpus_per_shard, gpus_per_shard, force)
         if not no_score:
@@ -271,15 +435,38 @@ def evaluate(model, dataset, split, size, manifest, mapping, split_column, sampl
         return
     vocab = info.pop("vocabulary_object", None) or load_vocabulary(vocabulary or "v1")
     split_obj = info.pop("split_object", None)
-    config = RunConfig(splits=split_names, batch_size=batch_size, timeout=timeout or None,
-                       load_timeout=load_timeout or None, fit_timeout=fit_timeout or None,
-                       allow_network=allow_network, seed=seed, fit=not no_fit, latency_samples=latency_samples,
-                       latency_threads=latency_threads, image_cache=image_cache, progress=not quiet)
+    config = RunConfig(
+        splits=split_names,
+        batch_size=batch_size,
+        timeout=timeout or None,
+        load_timeout=load_timeout or None,
+        fit_timeout=fit_timeout or None,
+        allow_network=allow_network,
+        seed=seed,
+        fit=not no_fit,
+        latency_samples=latency_samples,
+        latency_threads=latency_threads,
+        image_cache=image_cache,
+        progress=not quiet,
+    )
     # scored below, not by api.evaluate: a manifest run writes its truth and split first
-    result = api_evaluate(model, frame, out=out_dir, source=info, config=config, options=kwargs, vocabulary=vocab,
-                          shard=shard_tuple, force=force, score=None).run
-    resumed = f" ({result.chunks_resumed} of {result.chunks_resumed + result.chunks_computed} batches resumed)" \
-        if result.chunks_resumed else ""
+    result = api_evaluate(
+        model,
+        frame,
+        out=out_dir,
+        source=info,
+        config=config,
+        options=kwargs,
+        vocabulary=vocab,
+        shard=shard_tuple,
+        force=force,
+        score=None,
+    ).run
+    resumed = (
+        f" ({result.chunks_resumed} of {result.chunks_resumed + result.chunks_computed} batches resumed)"
+        if result.chunks_resumed
+        else ""
+    )
     click.echo(f"wrote {result.predictions} ({result.n_samples} samples){resumed} and {result.run_json}")
     if no_score:
         return
@@ -289,8 +476,17 @@ def evaluate(model, dataset, split, size, manifest, mapping, split_column, sampl
     split_path = None
     if manifest and truth is None and split_obj is not None:
         split_path, truth = write_run_truth(Path(out_dir), frame, split_obj)
-    run_scoring(Path(out_dir), truth=truth, dataset_info=info, vocabulary=run_vocabulary_argument(out_dir, vocab),
-                force=True, bootstrap=bootstrap, calibrators=calibrators, split=split_path, figures=not no_figures)
+    run_scoring(
+        Path(out_dir),
+        truth=truth,
+        dataset_info=info,
+        vocabulary=run_vocabulary_argument(out_dir, vocab),
+        force=True,
+        bootstrap=bootstrap,
+        calibrators=calibrators,
+        split=split_path,
+        figures=not no_figures,
+    )
 
 
 def _evaluate_on_executor(executor, shard_tuple, shards, cpus_per_shard, gpus_per_shard, force) -> None:
@@ -300,11 +496,36 @@ def _evaluate_on_executor(executor, shard_tuple, shards, cpus_per_shard, gpus_pe
     if shard_tuple is not None:
         raise InvalidInputError("--shard i/n runs one shard here; with --executor ray use --shards N instead")
     ctx = click.get_current_context()
-    args = ["evaluate", *command_args(ctx, drop=("out_dir", "shard", "no_score", "force", "executor", "shards",
-                                                  "cpus_per_shard", "gpus_per_shard", "bootstrap", "calibrators",
-                                                  "no_figures", "truth"))]
-    evaluate_on_ray(spec, args, ctx.params["out_dir"], shards=shards, cpus_per_shard=cpus_per_shard,
-                    gpus_per_shard=gpus_per_shard, force=force, echo=click.echo)
+    args = [
+        "evaluate",
+        *command_args(
+            ctx,
+            drop=(
+                "out_dir",
+                "shard",
+                "no_score",
+                "force",
+                "executor",
+                "shards",
+                "cpus_per_shard",
+                "gpus_per_shard",
+                "bootstrap",
+                "calibrators",
+                "no_figures",
+                "truth",
+            ),
+        ),
+    ]
+    evaluate_on_ray(
+        spec,
+        args,
+        ctx.params["out_dir"],
+        shards=shards,
+        cpus_per_shard=cpus_per_shard,
+        gpus_per_shard=gpus_per_shard,
+        force=force,
+        echo=click.echo,
+    )
     click.echo(f"merged {shards} shards into {Path(ctx.params['out_dir']) / 'predictions.parquet'}")
 
 
@@ -312,16 +533,32 @@ def _score_merged(out_dir: Path, truth, vocabulary, bootstrap, calibrators, no_f
     import json
 
     run = json.loads((out_dir / "run.json").read_text())
-    run_scoring(out_dir, truth=truth, dataset_info=run.get("dataset") or {}, vocabulary=vocabulary, force=True,
-                bootstrap=bootstrap, calibrators=calibrators, figures=not no_figures)
+    run_scoring(
+        out_dir,
+        truth=truth,
+        dataset_info=run.get("dataset") or {},
+        vocabulary=vocabulary,
+        force=True,
+        bootstrap=bootstrap,
+        calibrators=calibrators,
+        figures=not no_figures,
+    )
 
 
 @click.command("merge")
 @click.argument("shards", nargs=-1, required=True, type=click.Path(file_okay=False, path_type=Path))
-@click.option("--out", "out_dir", required=True, type=click.Path(file_okay=False, path_type=Path),
-              help="Folder for the merged predictions.parquet and run.json.")
-@click.option("--truth", type=click.Path(dir_okay=False, path_type=Path),
-              help="Ground truth used for scoring (default: the shards' labels).")
+@click.option(
+    "--out",
+    "out_dir",
+    required=True,
+    type=click.Path(file_okay=False, path_type=Path),
+    help="Folder for the merged predictions.parquet and run.json.",
+)
+@click.option(
+    "--truth",
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="Ground truth used for scoring (default: the shards' labels).",
+)
 @click.option("--force", is_flag=True, help="Overwrite the result files of an existing --out.")
 @click.option("--no-score", is_flag=True, help="Only merge; do not score.")
 @scoring_options
@@ -342,5 +579,12 @@ def merge(shards, out_dir, truth, force, no_score, bootstrap, calibrators, vocab
     if no_score:
         return
     run = json.loads((Path(out_dir) / "run.json").read_text())
-    run_scoring(Path(out_dir), truth=truth, dataset_info=run.get("dataset") or {}, vocabulary=vocabulary,
-                force=True, bootstrap=bootstrap, calibrators=calibrators)
+    run_scoring(
+        Path(out_dir),
+        truth=truth,
+        dataset_info=run.get("dataset") or {},
+        vocabulary=vocabulary,
+        force=True,
+        bootstrap=bootstrap,
+        calibrators=calibrators,
+    )

@@ -70,8 +70,12 @@ def synthetic_batch(n: int, resolution: tuple[int, int] | None, rng: np.random.G
     h, w = resolution or (64, 64)
     images = rng.integers(0, 256, size=(n, h, w, 3), dtype=np.uint8)
     focus = rng.uniform(0.2, 0.8, size=(n, 2)).astype(np.float32)
-    return Batch(images=images, focus=focus, sample_ids=tuple(f"synthetic-{i}" for i in range(n)),
-                 depth=rng.uniform(0.2, 1.5, size=(n, h, w)).astype(np.float32))
+    return Batch(
+        images=images,
+        focus=focus,
+        sample_ids=tuple(f"synthetic-{i}" for i in range(n)),
+        depth=rng.uniform(0.2, 1.5, size=(n, h, w)).astype(np.float32),
+    )
 
 
 def check_plugin(spec: str, *, n: int = 4, options: dict | None = None, seed: int = 0, vocabulary=None) -> dict:
@@ -99,23 +103,34 @@ def check_plugin(spec: str, *, n: int = 4, options: dict | None = None, seed: in
             output = model.predict(b)
         except Exception as exc:
             tb = "".join(traceback.format_exception(type(exc), exc, exc.__traceback__)).rstrip()
-            raise PluginError([f"model {metadata.name!r} raised {type(exc).__name__}: {exc} on {what}",
-                               f"model traceback:\n{tb}"]) from None
+            raise PluginError(
+                [f"model {metadata.name!r} raised {type(exc).__name__}: {exc} on {what}", f"model traceback:\n{tb}"]
+            ) from None
         if isinstance(output, dict):
             output = _DictOutput(**output)
         if not hasattr(output, "probs"):
-            raise PluginError(f"model {metadata.name!r}: predict returned a {type(output).__name__} on {what}; "
-                              "expected ModelOutput(probs=..., features=None, latency_ms=None)")
-        payload = {k: _to_numpy(getattr(output, k, None)) for k in ("probs", "features", "latency_ms",
-                                                                   "sample_ids")}
-        return _validate_batch(payload, b.sample_ids, n_classes=vocab.n_classes,
-                               source=f"model {metadata.name!r}, {what}")
+            raise PluginError(
+                f"model {metadata.name!r}: predict returned a {type(output).__name__} on {what}; "
+                "expected ModelOutput(probs=..., features=None, latency_ms=None)"
+            )
+        payload = {k: _to_numpy(getattr(output, k, None)) for k in ("probs", "features", "latency_ms", "sample_ids")}
+        return _validate_batch(
+            payload, b.sample_ids, n_classes=vocab.n_classes, source=f"model {metadata.name!r}, {what}"
+        )
 
     full = run(batch, f"a batch of {n} synthetic images")
-    singles = [run(Batch(images=batch.images[i:i + 1], focus=batch.focus[i:i + 1],
-                         sample_ids=batch.sample_ids[i:i + 1],
-                         depth=None if batch.depth is None else batch.depth[i:i + 1]), f"synthetic image {i} alone")
-               for i in range(n)]
+    singles = [
+        run(
+            Batch(
+                images=batch.images[i : i + 1],
+                focus=batch.focus[i : i + 1],
+                sample_ids=batch.sample_ids[i : i + 1],
+                depth=None if batch.depth is None else batch.depth[i : i + 1],
+            ),
+            f"synthetic image {i} alone",
+        )
+        for i in range(n)
+    ]
     single_probs = np.concatenate([s.probs for s in singles])
     batch_independent = bool(np.allclose(single_probs, full.probs, atol=1e-4))
     return {
@@ -141,8 +156,10 @@ def list_command(details):
 
     entries = list_models()
     if not entries:
-        click.echo(f"no registered models. Register one with an entry point in group {ENTRY_POINT_GROUP!r}, "
-                   "or pass 'path/to/file.py:Class' to spbench evaluate")
+        click.echo(
+            f"no registered models. Register one with an entry point in group {ENTRY_POINT_GROUP!r}, "
+            "or pass 'path/to/file.py:Class' to spbench evaluate"
+        )
         return
     width = max(len(e.name) for e in entries)
     for entry in entries:
@@ -154,8 +171,11 @@ def list_command(details):
                 from benchmark.plugin import metadata_problems
 
                 parsed, problems = metadata_problems(meta, source=entry.name)
-                line += ("  " + (f"roles={','.join(parsed.roles)} params={parsed.parameters:,} "
-                                 f"latency={parsed.latency_source}" if parsed else "; ".join(problems)))
+                line += "  " + (
+                    f"roles={','.join(parsed.roles)} params={parsed.parameters:,} latency={parsed.latency_source}"
+                    if parsed
+                    else "; ".join(problems)
+                )
             except SpbenchError as err:
                 line += f"  (cannot load: {err.problems[0].splitlines()[0]})"
         click.echo(line)
@@ -163,8 +183,12 @@ def list_command(details):
 
 @models.command("new")
 @click.argument("name")
-@click.option("--out", "out_path", type=click.Path(dir_okay=False, path_type=Path),
-              help="File to write (default: NAME.py with dashes as underscores, in the current folder).")
+@click.option(
+    "--out",
+    "out_path",
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="File to write (default: NAME.py with dashes as underscores, in the current folder).",
+)
 @click.option("--force", is_flag=True, help="Overwrite an existing file.")
 def new_command(name, out_path, force):
     """Write a commented minimal plugin NAME that passes `spbench models check`."""
@@ -174,8 +198,9 @@ def new_command(name, out_path, force):
     try:
         ModelMetadata(name=name, parameters=0, roles=("edge",))
     except Exception:
-        raise PluginError(f"model name {name!r}: use letters, digits, '_', '.', '-' "
-                          "(starting with a letter or digit)") from None
+        raise PluginError(
+            f"model name {name!r}: use letters, digits, '_', '.', '-' (starting with a letter or digit)"
+        ) from None
     path = out_path or Path(re.sub(r"[^A-Za-z0-9_]", "_", name) + ".py")
     if path.exists() and not force:
         raise OutputExistsError(f"{path}: exists; pass --force to overwrite it or choose --out")
@@ -186,8 +211,14 @@ def new_command(name, out_path, force):
 @models.command("check")
 @click.argument("spec")
 @click.option("--images", "n", type=int, default=4, show_default=True, help="Synthetic images to try.")
-@click.option("--option", "-o", "options", multiple=True, metavar="KEY=VALUE",
-              help="Constructor argument for the model (repeatable).")
+@click.option(
+    "--option",
+    "-o",
+    "options",
+    multiple=True,
+    metavar="KEY=VALUE",
+    help="Constructor argument for the model (repeatable).",
+)
 def check_command(spec, n, options):
     """Validate the plugin SPEC on a few synthetic images.
 
@@ -200,12 +231,17 @@ def check_command(spec, n, options):
         raise PluginError("--images must be at least 1")
     summary = check_plugin(spec, n=n, options=parse_options(options))
     meta = summary["metadata"]
-    click.echo(f"{meta['name']} {meta['version']}: {meta['parameters']:,} parameters, roles "
-               f"{', '.join(meta['roles'])}, input {meta['input_resolution'] or 'native size'}, "
-               f"latency {meta['latency_source']}")
-    click.echo(f"  features: {summary['features'] or 'none'} dimensions; "
-               f"trainable: {'yes' if summary['trainable'] else 'no'}")
+    click.echo(
+        f"{meta['name']} {meta['version']}: {meta['parameters']:,} parameters, roles "
+        f"{', '.join(meta['roles'])}, input {meta['input_resolution'] or 'native size'}, "
+        f"latency {meta['latency_source']}"
+    )
+    click.echo(
+        f"  features: {summary['features'] or 'none'} dimensions; trainable: {'yes' if summary['trainable'] else 'no'}"
+    )
     if not summary["batch_independent"]:
-        click.echo("  warning: a sample's probabilities depend on the rest of its batch "
-                   "(batch-1 latency runs will differ from batched predictions)")
+        click.echo(
+            "  warning: a sample's probabilities depend on the rest of its batch "
+            "(batch-1 latency runs will differ from batched predictions)"
+        )
     click.echo(f"ok: {spec} follows the plugin contract")

@@ -25,50 +25,142 @@ def parse_calibrators(value: str | None) -> tuple[str, ...]:
 
 @click.command("score")
 @click.argument("predictions", type=click.Path(dir_okay=False, path_type=Path))
-@click.option("--truth", "truth_path", type=click.Path(dir_okay=False, path_type=Path),
-              help="Ground-truth table (CSV/Parquet: sample_id, split, object_type, grasp_type).")
+@click.option(
+    "--truth",
+    "truth_path",
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="Ground-truth table (CSV/Parquet: sample_id, split, object_type, grasp_type).",
+)
 @click.option("--dataset", help="Dataset name instead of --truth, e.g. graspsynth-v1.")
-@click.option("--split", "split_name", default="seed0", show_default=True,
-              help="Frozen split of --dataset (a name such as seed0, or a split file); with --truth, the frozen "
-                   "split file the truth was cut from (checked against it; the scores carry its hash).")
+@click.option(
+    "--split",
+    "split_name",
+    default="seed0",
+    show_default=True,
+    help="Frozen split of --dataset (a name such as seed0, or a split file); with --truth, the frozen "
+    "split file the truth was cut from (checked against it; the scores carry its hash).",
+)
 @click.option("--size", default="small", show_default=True, help="Dataset size of --dataset.")
-@click.option("--vocabulary", default="v1", show_default=True,
-              help="Grasp vocabulary: a built-in name or a JSON/YAML file.")
-@click.option("--bins", "n_bins", type=int, default=10, show_default=True,
-              help="Equal-width confidence bins for ECE/MCE and reliability diagrams.")
-@click.option("--calibrators", default="temperature,dirichlet,density_aware", show_default=True,
-              help="Comma-separated calibrators fitted on the seen validation split ('none' for none).")
-@click.option("--bootstrap", "n_resamples", type=int, default=1000, show_default=True,
-              help="Bootstrap resamples for the 95% intervals.")
-@click.option("--bootstrap-unit", type=click.Choice(["object", "sample"]), default="object",
-              show_default=True, help="Resample object types (cluster bootstrap) or single samples.")
+@click.option(
+    "--vocabulary", default="v1", show_default=True, help="Grasp vocabulary: a built-in name or a JSON/YAML file."
+)
+@click.option(
+    "--bins",
+    "n_bins",
+    type=int,
+    default=10,
+    show_default=True,
+    help="Equal-width confidence bins for ECE/MCE and reliability diagrams.",
+)
+@click.option(
+    "--calibrators",
+    default="temperature,dirichlet,density_aware",
+    show_default=True,
+    help="Comma-separated calibrators fitted on the seen validation split ('none' for none).",
+)
+@click.option(
+    "--bootstrap",
+    "n_resamples",
+    type=int,
+    default=1000,
+    show_default=True,
+    help="Bootstrap resamples for the 95% intervals.",
+)
+@click.option(
+    "--bootstrap-unit",
+    type=click.Choice(["object", "sample"]),
+    default="object",
+    show_default=True,
+    help="Resample object types (cluster bootstrap) or single samples.",
+)
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the bootstrap.")
-@click.option("--cloud", "cloud_path", type=click.Path(dir_okay=False, path_type=Path),
-              help="Cloud model predictions: adds the HGN routing / UUI analysis.")
-@click.option("--latency", "latency_path",
-              help="Latencies for --cloud: a device profile YAML, a built-in profile ('paper': Jetson Orin NX "
-                   "edge, A100 cloud, 50 ms round trip; declared), or 'measured' (latency_ms columns, else the "
-                   "latency.json of `spbench evaluate` runs) [default: measured].")
-@click.option("--deadline", "deadline_ms", type=float, default=150.0, show_default=True,
-              help="Pre-shaping deadline in ms: later cloud answers are ignored (with --cloud).")
-@click.option("--penalties", default="0,1,5,6,7", show_default=True,
-              help="UUI penalties of scenarios S1..S5 (PROTOCOL §6), comma-separated.")
-@click.option("--objective", type=click.Choice(["min_uui", "max_accuracy"]), default="min_uui",
-              show_default=True, help="How the 'selected' threshold is chosen on validation data.")
-@click.option("--latency-budget", "latency_budget_ms", type=float,
-              help="Mean-latency budget in ms for --objective max_accuracy (and the budget point of the "
-                   "Pareto summary) [default: the deadline].")
-@click.option("--mix-seen-share", type=float, default=0.8, show_default=True,
-              help="Share of seen-validation samples in the real-world mix (PROTOCOL §7).")
-@click.option("--network-ms", type=float, default=50.0, show_default=True,
-              help="Network round trip in ms added to measured edge/cloud latencies (declared).")
-@click.option("--out", "out_dir", type=click.Path(file_okay=False, path_type=Path),
-              help="Output directory [default: <predictions stem>-scores beside the file].")
+@click.option(
+    "--cloud",
+    "cloud_path",
+    type=click.Path(dir_okay=False, path_type=Path),
+    help="Cloud model predictions: adds the HGN routing / UUI analysis.",
+)
+@click.option(
+    "--latency",
+    "latency_path",
+    help="Latencies for --cloud: a device profile YAML, a built-in profile ('paper': Jetson Orin NX "
+    "edge, A100 cloud, 50 ms round trip; declared), or 'measured' (latency_ms columns, else the "
+    "latency.json of `spbench evaluate` runs) [default: measured].",
+)
+@click.option(
+    "--deadline",
+    "deadline_ms",
+    type=float,
+    default=150.0,
+    show_default=True,
+    help="Pre-shaping deadline in ms: later cloud answers are ignored (with --cloud).",
+)
+@click.option(
+    "--penalties",
+    default="0,1,5,6,7",
+    show_default=True,
+    help="UUI penalties of scenarios S1..S5 (PROTOCOL §6), comma-separated.",
+)
+@click.option(
+    "--objective",
+    type=click.Choice(["min_uui", "max_accuracy"]),
+    default="min_uui",
+    show_default=True,
+    help="How the 'selected' threshold is chosen on validation data.",
+)
+@click.option(
+    "--latency-budget",
+    "latency_budget_ms",
+    type=float,
+    help="Mean-latency budget in ms for --objective max_accuracy (and the budget point of the "
+    "Pareto summary) [default: the deadline].",
+)
+@click.option(
+    "--mix-seen-share",
+    type=float,
+    default=0.8,
+    show_default=True,
+    help="Share of seen-validation samples in the real-world mix (PROTOCOL §7).",
+)
+@click.option(
+    "--network-ms",
+    type=float,
+    default=50.0,
+    show_default=True,
+    help="Network round trip in ms added to measured edge/cloud latencies (declared).",
+)
+@click.option(
+    "--out",
+    "out_dir",
+    type=click.Path(file_okay=False, path_type=Path),
+    help="Output directory [default: <predictions stem>-scores beside the file].",
+)
 @click.option("--force", is_flag=True, help="Overwrite the result files of an existing --out.")
 @click.option("--no-figures", is_flag=True, help="Skip the PNG/SVG figures.")
-def score(predictions, truth_path, dataset, split_name, size, vocabulary, n_bins, calibrators,
-          n_resamples, bootstrap_unit, seed, cloud_path, latency_path, deadline_ms, penalties, objective,
-          latency_budget_ms, mix_seen_share, network_ms, out_dir, force, no_figures):
+def score(
+    predictions,
+    truth_path,
+    dataset,
+    split_name,
+    size,
+    vocabulary,
+    n_bins,
+    calibrators,
+    n_resamples,
+    bootstrap_unit,
+    seed,
+    cloud_path,
+    latency_path,
+    deadline_ms,
+    penalties,
+    objective,
+    latency_budget_ms,
+    mix_seen_share,
+    network_ms,
+    out_dir,
+    force,
+    no_figures,
+):
     """Score PREDICTIONS (CSV or Parquet) against ground truth.
 
     Writes scores.json (conventional and semantic-projection accuracy with
@@ -77,20 +169,41 @@ def score(predictions, truth_path, dataset, split_name, size, vocabulary, n_bins
     calibrators and figures (PNG and SVG).
     """
     calibrator_names = parse_calibrators(calibrators)
-    config = ScoreConfig(n_bins=n_bins, calibrators=calibrator_names, n_resamples=n_resamples, seed=seed,
-                         bootstrap_unit=bootstrap_unit)
+    config = ScoreConfig(
+        n_bins=n_bins, calibrators=calibrator_names, n_resamples=n_resamples, seed=seed, bootstrap_unit=bootstrap_unit
+    )
     hgn = None
     if cloud_path is not None:
-        hgn = HgnConfig(deadline_ms=deadline_ms, penalties=parse_penalties(penalties), objective=objective,
-                        latency_budget_ms=latency_budget_ms, mix_seen_share=mix_seen_share, network_ms=network_ms,
-                        n_resamples=n_resamples, seed=seed, bootstrap_unit=bootstrap_unit)
+        hgn = HgnConfig(
+            deadline_ms=deadline_ms,
+            penalties=parse_penalties(penalties),
+            objective=objective,
+            latency_budget_ms=latency_budget_ms,
+            mix_seen_share=mix_seen_share,
+            network_ms=network_ms,
+            n_resamples=n_resamples,
+            seed=seed,
+            bootstrap_unit=bootstrap_unit,
+        )
     # --split given with --truth (on the command line, or a non-default value from ctx.invoke)
     source = click.get_current_context().get_parameter_source("split_name")
     given = source == click.core.ParameterSource.COMMANDLINE or split_name != "seed0"
     out_dir = out_dir or predictions.with_name(predictions.name.split(".")[0] + "-scores")
-    result = score_files(predictions, truth=truth_path, dataset=dataset, split=split_name if given else None,
-                         size=size, vocabulary=vocabulary, config=config, cloud=cloud_path, latency=latency_path,
-                         hgn=hgn, out=out_dir, force=force, figures=not no_figures)
+    result = score_files(
+        predictions,
+        truth=truth_path,
+        dataset=dataset,
+        split=split_name if given else None,
+        size=size,
+        vocabulary=vocabulary,
+        config=config,
+        cloud=cloud_path,
+        latency=latency_path,
+        hgn=hgn,
+        out=out_dir,
+        force=force,
+        figures=not no_figures,
+    )
     echo_score_result(result, figures=not no_figures)
 
 
@@ -98,8 +211,12 @@ def echo_score_result(result: ScoreResult, *, figures: bool = True) -> None:
     """What ``spbench score`` prints: notes on kept files, the summary, where it wrote."""
     out = result.out or Path(".")
     for rel in result.kept:
-        click.echo(f"note: kept {out / rel}: an earlier run wrote it, but it has changed since, so it is not "
-                   "removed", err=True)
+        click.echo(
+            f"note: kept {out / rel}: an earlier run wrote it, but it has changed since, so it is not removed", err=True
+        )
     click.echo(summary_text(result.summary))
-    click.echo(f"wrote {out}/scores.json" + ("" if not figures else " and figures")
-               + (f"; removed {len(result.removed)} files of the earlier run" if result.removed else ""))
+    click.echo(
+        f"wrote {out}/scores.json"
+        + ("" if not figures else " and figures")
+        + (f"; removed {len(result.removed)} files of the earlier run" if result.removed else "")
+    )

@@ -9,11 +9,19 @@ import click
 
 @click.command("slurm-script", context_settings={"ignore_unknown_options": True})
 @click.argument("evaluate_args", nargs=-1, type=click.UNPROCESSED, required=True)
-@click.option("--out", required=True, type=click.Path(file_okay=False, path_type=Path),
-              help="Run folder (on a shared file system): shards go to OUT/shards/i, the merged run to OUT.")
+@click.option(
+    "--out",
+    required=True,
+    type=click.Path(file_okay=False, path_type=Path),
+    help="Run folder (on a shared file system): shards go to OUT/shards/i, the merged run to OUT.",
+)
 @click.option("--shards", type=click.IntRange(min=1), required=True, help="Array tasks (shards).")
-@click.option("--scripts", type=click.Path(file_okay=False, path_type=Path), default=None,
-              help="Folder for the scripts [default: OUT/slurm].")
+@click.option(
+    "--scripts",
+    type=click.Path(file_okay=False, path_type=Path),
+    default=None,
+    help="Folder for the scripts [default: OUT/slurm].",
+)
 @click.option("--job-name", default="spbench", show_default=True)
 @click.option("--partition", default=None, help="SLURM partition.")
 @click.option("--time", "time_limit", default="04:00:00", show_default=True, help="Time limit per task.")
@@ -21,12 +29,34 @@ import click
 @click.option("--gpus-per-shard", type=click.IntRange(min=0), default=0, show_default=True)
 @click.option("--mem", default=None, help="Memory per task, e.g. 32G.")
 @click.option("--setup", multiple=True, help="Shell line run first on the node (repeatable), e.g. 'module load cuda'.")
-@click.option("--spbench", "spbench_command", default="spbench", show_default=True,
-              help="The spbench command on the nodes, e.g. 'python -m benchmark'.")
-@click.option("--merge-option", "merge_args", multiple=True,
-              help="Argument passed to `spbench merge` (repeatable), e.g. --merge-option=--no-score.")
-def slurm_script(evaluate_args, out, shards, scripts, job_name, partition, time_limit, cpus_per_shard,
-                 gpus_per_shard, mem, setup, spbench_command, merge_args):
+@click.option(
+    "--spbench",
+    "spbench_command",
+    default="spbench",
+    show_default=True,
+    help="The spbench command on the nodes, e.g. 'python -m benchmark'.",
+)
+@click.option(
+    "--merge-option",
+    "merge_args",
+    multiple=True,
+    help="Argument passed to `spbench merge` (repeatable), e.g. --merge-option=--no-score.",
+)
+def slurm_script(
+    evaluate_args,
+    out,
+    shards,
+    scripts,
+    job_name,
+    partition,
+    time_limit,
+    cpus_per_shard,
+    gpus_per_shard,
+    mem,
+    setup,
+    spbench_command,
+    merge_args,
+):
     """Write OUT/slurm/{evaluate.sbatch,merge.sbatch,submit.sh} for `spbench evaluate EVALUATE_ARGS`.
 
     EVALUATE_ARGS are MODEL and the options of `spbench evaluate` (without --out
@@ -35,10 +65,20 @@ def slurm_script(evaluate_args, out, shards, scripts, job_name, partition, time_
     """
     from benchmark.slurm import SlurmJob, write_slurm_scripts
 
-    job = SlurmJob(evaluate_args=tuple(evaluate_args), out=out.resolve(), shards=shards, job_name=job_name,
-                   partition=partition, time=time_limit, cpus_per_shard=cpus_per_shard,
-                   gpus_per_shard=gpus_per_shard, mem=mem, setup=tuple(setup), spbench=spbench_command,
-                   merge_args=tuple(merge_args))
+    job = SlurmJob(
+        evaluate_args=tuple(evaluate_args),
+        out=out.resolve(),
+        shards=shards,
+        job_name=job_name,
+        partition=partition,
+        time=time_limit,
+        cpus_per_shard=cpus_per_shard,
+        gpus_per_shard=gpus_per_shard,
+        mem=mem,
+        setup=tuple(setup),
+        spbench=spbench_command,
+        merge_args=tuple(merge_args),
+    )
     for path in write_slurm_scripts(job, scripts):
         click.echo(f"wrote {path}")
     click.echo(f"submit: {(scripts or out / 'slurm') / 'submit.sh'}")

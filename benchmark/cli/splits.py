@@ -16,39 +16,93 @@ def splits():
 
 @splits.command()
 @click.argument("samples", required=False, type=click.Path(dir_okay=False, path_type=Path))
-@click.option("--dataset", "dataset", default=None,
-              help="Built-in dataset to split instead of a SAMPLES table (graspsynth-v1).")
-@click.option("--size", default="small", show_default=True,
-              help="GraspSynth size (tiny, small, full) when --dataset graspsynth-v1.")
-@click.option("--seed", "seeds", type=int, multiple=True,
-              help="Split seed; repeat for several splits (written as OUT/seed{N}.json).")
-@click.option("--split-column", default=None,
-              help="Freeze the user's split in this column of SAMPLES (train/val/test per sample), "
-                   "checked against PROTOCOL §2.4, instead of making one.")
-@click.option("--split-table", type=click.Path(dir_okay=False, exists=True, path_type=Path), default=None,
-              help="Freeze a user's split given as a CSV of group,split (seen/unseen; train/test accepted) "
-                   "per group (per object type without a group column); validation is taken by --seed.")
-@click.option("--out", required=True, type=click.Path(path_type=Path),
-              help="Output .json file (one seed) or folder (seed{N}.json per seed).")
-@click.option("--unseen-share", type=float, default=None,
-              help="Share of object types made unseen [default: 28/62, as in the paper].")
-@click.option("--val-share", type=float, default=0.1, show_default=True,
-              help="Share of each seen object type's samples used for validation.")
-@click.option("--mapping", type=click.Path(dir_okay=False, exists=True, path_type=Path), default=None,
-              help="SAMPLES is a dataset manifest (docs/real-data.md): read it through this grasp-name mapping "
-                   "(a manifest without sample_id is read as one even without --mapping).")
-@click.option("--vocabulary", default=None,
-              help="Vocabulary name or file [default: the mapping file's, else v1].")
+@click.option(
+    "--dataset", "dataset", default=None, help="Built-in dataset to split instead of a SAMPLES table (graspsynth-v1)."
+)
+@click.option(
+    "--size",
+    default="small",
+    show_default=True,
+    help="GraspSynth size (tiny, small, full) when --dataset graspsynth-v1.",
+)
+@click.option(
+    "--seed",
+    "seeds",
+    type=int,
+    multiple=True,
+    help="Split seed; repeat for several splits (written as OUT/seed{N}.json).",
+)
+@click.option(
+    "--split-column",
+    default=None,
+    help="Freeze the user's split in this column of SAMPLES (train/val/test per sample), "
+    "checked against PROTOCOL §2.4, instead of making one.",
+)
+@click.option(
+    "--split-table",
+    type=click.Path(dir_okay=False, exists=True, path_type=Path),
+    default=None,
+    help="Freeze a user's split given as a CSV of group,split (seen/unseen; train/test accepted) "
+    "per group (per object type without a group column); validation is taken by --seed.",
+)
+@click.option(
+    "--out",
+    required=True,
+    type=click.Path(path_type=Path),
+    help="Output .json file (one seed) or folder (seed{N}.json per seed).",
+)
+@click.option(
+    "--unseen-share",
+    type=float,
+    default=None,
+    help="Share of object types made unseen [default: 28/62, as in the paper].",
+)
+@click.option(
+    "--val-share",
+    type=float,
+    default=0.1,
+    show_default=True,
+    help="Share of each seen object type's samples used for validation.",
+)
+@click.option(
+    "--mapping",
+    type=click.Path(dir_okay=False, exists=True, path_type=Path),
+    default=None,
+    help="SAMPLES is a dataset manifest (docs/real-data.md): read it through this grasp-name mapping "
+    "(a manifest without sample_id is read as one even without --mapping).",
+)
+@click.option("--vocabulary", default=None, help="Vocabulary name or file [default: the mapping file's, else v1].")
 @click.option("--dataset-name", default=None, help="Dataset name recorded in the split (tables only).")
-@click.option("--dataset-version", default=None,
-              help="Dataset or generator version recorded in the split (tables only) [default: 'manifest' for "
-                   "a manifest, as `evaluate --manifest` records it, else 'unversioned'].")
-@click.option("--manifest", type=click.Path(dir_okay=False, path_type=Path), default=None,
-              help="Manifest to record hashes in [default: nearest MANIFEST.json above OUT, else "
-                   "a new one beside it].")
+@click.option(
+    "--dataset-version",
+    default=None,
+    help="Dataset or generator version recorded in the split (tables only) [default: 'manifest' for "
+    "a manifest, as `evaluate --manifest` records it, else 'unversioned'].",
+)
+@click.option(
+    "--manifest",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="Manifest to record hashes in [default: nearest MANIFEST.json above OUT, else a new one beside it].",
+)
 @click.option("--force", is_flag=True, help="Overwrite existing split files.")
-def make(samples, dataset, size, seeds, split_column, split_table, out, unseen_share, val_share, mapping,
-         vocabulary, dataset_name, dataset_version, manifest, force):
+def make(
+    samples,
+    dataset,
+    size,
+    seeds,
+    split_column,
+    split_table,
+    out,
+    unseen_share,
+    val_share,
+    mapping,
+    vocabulary,
+    dataset_name,
+    dataset_version,
+    manifest,
+    force,
+):
     """Split SAMPLES (CSV/Parquet with sample_id, object_type, grasp_type; optional object_id,
     group) by object type, or by group where a group column exists.
 
@@ -83,8 +137,9 @@ def make(samples, dataset, size, seeds, split_column, split_table, out, unseen_s
         from benchmark.predictions import read_table
 
         table = read_table(samples, kind="samples", error=InvalidInputError)
-        is_manifest = mapping is not None or ("sample_id" not in table.columns and (
-            {"image_path", "file_name"} & set(table.columns)))
+        is_manifest = mapping is not None or (
+            "sample_id" not in table.columns and ({"image_path", "file_name"} & set(table.columns))
+        )
         if is_manifest:  # the same table, split and names as `evaluate --manifest` makes
             from benchmark.data.adapters.manifest import load_manifest, manifest_vocabulary
 
@@ -102,23 +157,43 @@ def make(samples, dataset, size, seeds, split_column, split_table, out, unseen_s
     if existing and not force:
         raise OutputExistsError(f"{existing[0]}: exists; pass --force to overwrite, or choose another --out")
     if split_column:
-        made = [core.split_from_column(table, split_column, vocabulary=vocabulary, dataset=ds_name,
-                                       dataset_version=ds_version, name=f"{name_stem}/user", extra_params=extra,
-                                       source=str(samples))]
+        made = [
+            core.split_from_column(
+                table,
+                split_column,
+                vocabulary=vocabulary,
+                dataset=ds_name,
+                dataset_version=ds_version,
+                name=f"{name_stem}/user",
+                extra_params=extra,
+                source=str(samples),
+            )
+        ]
     else:
         sides = _read_sides(split_table) if split_table else None
         made = [
-            core.make_split(table, seed=s, unseen_share=share, val_share=val_share, vocabulary=vocabulary,
-                            dataset=ds_name, dataset_version=ds_version,
-                            name=f"{name_stem}/{'user-' if sides else ''}seed{s}",
-                            extra_params=extra, source=str(split_table or samples or dataset), unit_sides=sides)
+            core.make_split(
+                table,
+                seed=s,
+                unseen_share=share,
+                val_share=val_share,
+                vocabulary=vocabulary,
+                dataset=ds_name,
+                dataset_version=ds_version,
+                name=f"{name_stem}/{'user-' if sides else ''}seed{s}",
+                extra_params=extra,
+                source=str(split_table or samples or dataset),
+                unit_sides=sides,
+            )
             for s in seeds
         ]  # all splits are made (and validated) before anything is written
     for split, target in zip(made, targets, strict=True):
         path, digest = core.save_split(split, target, manifest=manifest)
-        click.echo(f"{path}  sha256 {digest}  seen {len(split.seen_object_types)} / unseen "
-                   f"{len(split.unseen_object_types)} object types; train {len(split.train_ids)}, "
-                   f"val {len(split.val_ids)}, test {len(split.test_ids)}")
+        click.echo(
+            f"{path}  sha256 {digest}  seen {len(split.seen_object_types)} / unseen "
+            f"{len(split.unseen_object_types)} object types; train {len(split.train_ids)}, "
+            f"val {len(split.val_ids)}, test {len(split.test_ids)}"
+        )
 
 
 def _read_sides(path: Path) -> dict[str, str]:

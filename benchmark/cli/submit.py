@@ -22,9 +22,14 @@ def _parse_date(value: str | None) -> dt.date | None:
 
 @click.command("submit")
 @click.argument("runs", nargs=-1, required=True, type=click.Path(exists=True, file_okay=False, path_type=Path))
-@click.option("--out", "out_root", default="submissions", show_default=True,
-              type=click.Path(file_okay=False, path_type=Path),
-              help="Folder of submissions; the entry goes to OUT/NAME.")
+@click.option(
+    "--out",
+    "out_root",
+    default="submissions",
+    show_default=True,
+    type=click.Path(file_okay=False, path_type=Path),
+    help="Folder of submissions; the entry goes to OUT/NAME.",
+)
 @click.option("--name", help="Entry name (default: the model's name from run.json).")
 @click.option("--author", "authors", multiple=True, help="An author (repeatable; at least one).")
 @click.option("--licence", help="Licence of the model and weights, e.g. MIT or CC-BY-4.0.")
@@ -34,20 +39,55 @@ def _parse_date(value: str | None) -> dt.date | None:
 @click.option("--date", help="Submission date YYYY-MM-DD (default: today).")
 @click.option("--model-version", help="Model version, if the runs carry no model metadata.")
 @click.option("--parameters", type=int, help="Trainable parameters, if the runs carry no model metadata.")
-@click.option("--role", "roles", multiple=True, type=click.Choice(["edge", "cloud"]),
-              help="HGN role (repeatable), if the runs carry no model metadata.")
-@click.option("--uses-focus-point/--no-focus-point", default=None,
-              help="Whether the model reads the gaze point, if the runs carry no model metadata.")
-@click.option("--uses-depth/--no-depth", default=None,
-              help="Whether the model reads depth, if the runs carry no model metadata.")
+@click.option(
+    "--role",
+    "roles",
+    multiple=True,
+    type=click.Choice(["edge", "cloud"]),
+    help="HGN role (repeatable), if the runs carry no model metadata.",
+)
+@click.option(
+    "--uses-focus-point/--no-focus-point",
+    default=None,
+    help="Whether the model reads the gaze point, if the runs carry no model metadata.",
+)
+@click.option(
+    "--uses-depth/--no-depth", default=None, help="Whether the model reads depth, if the runs carry no model metadata."
+)
 @click.option("--latency-source", help="'measured' or a device profile name, if the runs carry no metadata.")
-@click.option("--custom-split", is_flag=True,
-              help="Accept scores on splits that are not frozen splits of splits/MANIFEST.json (marked custom).")
-@click.option("--max-predictions-mb", type=float, default=5.0, show_default=True,
-              help="Copy predictions.parquet when at most this large (its SHA-256 is recorded either way).")
+@click.option(
+    "--custom-split",
+    is_flag=True,
+    help="Accept scores on splits that are not frozen splits of splits/MANIFEST.json (marked custom).",
+)
+@click.option(
+    "--max-predictions-mb",
+    type=float,
+    default=5.0,
+    show_default=True,
+    help="Copy predictions.parquet when at most this large (its SHA-256 is recorded either way).",
+)
 @click.option("--force", is_flag=True, help="Replace an existing submission of the same name.")
-def submit(runs, out_root, name, authors, licence, url, paper, description, date, model_version, parameters,
-           roles, uses_focus_point, uses_depth, latency_source, custom_split, max_predictions_mb, force):
+def submit(
+    runs,
+    out_root,
+    name,
+    authors,
+    licence,
+    url,
+    paper,
+    description,
+    date,
+    model_version,
+    parameters,
+    roles,
+    uses_focus_point,
+    uses_depth,
+    latency_source,
+    custom_split,
+    max_predictions_mb,
+    force,
+):
     """Make a leaderboard submission from one run per split seed.
 
     RUNS are run folders of `spbench evaluate` (runs/NAME-seedN, holding
@@ -61,12 +101,29 @@ def submit(runs, out_root, name, authors, licence, url, paper, description, date
     """
     from benchmark.submission import make_submission
 
-    overrides = {"version": model_version, "parameters": parameters, "roles": list(roles) or None,
-                 "uses_focus_point": uses_focus_point, "uses_depth": uses_depth,
-                 "latency_source": latency_source}
-    sub = make_submission(runs, out_root, authors=authors, licence=licence, url=url, paper=paper,
-                          description=description, name=name, overrides=overrides, date=_parse_date(date),
-                          custom_split=custom_split, max_predictions_mb=max_predictions_mb, force=force)
+    overrides = {
+        "version": model_version,
+        "parameters": parameters,
+        "roles": list(roles) or None,
+        "uses_focus_point": uses_focus_point,
+        "uses_depth": uses_depth,
+        "latency_source": latency_source,
+    }
+    sub = make_submission(
+        runs,
+        out_root,
+        authors=authors,
+        licence=licence,
+        url=url,
+        paper=paper,
+        description=description,
+        name=name,
+        overrides=overrides,
+        date=_parse_date(date),
+        custom_split=custom_split,
+        max_predictions_mb=max_predictions_mb,
+        force=force,
+    )
     seeds = ", ".join(s.name for s in sub.seeds)
     click.echo(f"wrote {sub.path} ({len(sub.seeds)} seed{'s' if len(sub.seeds) != 1 else ''}: {seeds})")
     click.echo(f"check it: spbench leaderboard validate {sub.path.parent}")
@@ -96,16 +153,28 @@ def validate(paths):
 
     for sub in subs:
         rescored = sum(s.rescored for s in sub.seeds)
-        click.echo(f"ok  {sub.name}  ({', '.join(s.name for s in sub.seeds)}; re-scored {rescored} of "
-                   f"{len(sub.seeds)}; {reproduction_status(sub.path, sub.seeds)})")
+        click.echo(
+            f"ok  {sub.name}  ({', '.join(s.name for s in sub.seeds)}; re-scored {rescored} of "
+            f"{len(sub.seeds)}; {reproduction_status(sub.path, sub.seeds)})"
+        )
     click.echo(f"{len(subs)} submission{'s' if len(subs) != 1 else ''} valid")
 
 
 @leaderboard.command("pairs")
-@click.option("--submissions", "submissions_dir", default="submissions", show_default=True,
-              type=click.Path(exists=True, file_okay=False, path_type=Path), help="Folder of submissions.")
-@click.option("--latency", default="paper", show_default=True,
-              help="Latency profile of the routing analysis (a built-in name or a profile YAML).")
+@click.option(
+    "--submissions",
+    "submissions_dir",
+    default="submissions",
+    show_default=True,
+    type=click.Path(exists=True, file_okay=False, path_type=Path),
+    help="Folder of submissions.",
+)
+@click.option(
+    "--latency",
+    default="paper",
+    show_default=True,
+    help="Latency profile of the routing analysis (a built-in name or a profile YAML).",
+)
 def pairs(submissions_dir, latency):
     """Compute the HGN pairs: every edge entry × every cloud entry on the same frozen splits.
 
@@ -123,8 +192,14 @@ def pairs(submissions_dir, latency):
 
 @leaderboard.command("reproduce")
 @click.argument("names", nargs=-1, required=True)
-@click.option("--submissions", "submissions_dir", default="submissions", show_default=True,
-              type=click.Path(exists=True, file_okay=False, path_type=Path), help="Folder of submissions.")
+@click.option(
+    "--submissions",
+    "submissions_dir",
+    default="submissions",
+    show_default=True,
+    type=click.Path(exists=True, file_okay=False, path_type=Path),
+    help="Folder of submissions.",
+)
 @click.option("--quiet", is_flag=True, help="No progress bars.")
 def reproduce(names, submissions_dir, quiet):
     """Run the plugins of the submissions NAMES again on their frozen splits (the maintainer's check).
@@ -141,8 +216,10 @@ def reproduce(names, submissions_dir, quiet):
     failed = []
     for name in names:
         record = reproduce_submission(Path(submissions_dir) / name, progress=not quiet, echo=click.echo)
-        click.echo(f"{name}: {'reproduced' if record['reproduced'] else 'NOT reproduced'} "
-                   f"(wrote {Path(submissions_dir) / name / 'reproduced.json'})")
+        click.echo(
+            f"{name}: {'reproduced' if record['reproduced'] else 'NOT reproduced'} "
+            f"(wrote {Path(submissions_dir) / name / 'reproduced.json'})"
+        )
         if not record["reproduced"]:
             failed.append(name)
     if failed:
@@ -150,10 +227,22 @@ def reproduce(names, submissions_dir, quiet):
 
 
 @leaderboard.command("build")
-@click.option("--submissions", "submissions_dir", default="submissions", show_default=True,
-              type=click.Path(exists=True, file_okay=False, path_type=Path), help="Folder of submissions.")
-@click.option("--out", "out_dir", default="site", show_default=True, type=click.Path(file_okay=False, path_type=Path),
-              help="Site folder (index.html, one page per submission, leaderboard.csv/json).")
+@click.option(
+    "--submissions",
+    "submissions_dir",
+    default="submissions",
+    show_default=True,
+    type=click.Path(exists=True, file_okay=False, path_type=Path),
+    help="Folder of submissions.",
+)
+@click.option(
+    "--out",
+    "out_dir",
+    default="site",
+    show_default=True,
+    type=click.Path(file_okay=False, path_type=Path),
+    help="Site folder (index.html, one page per submission, leaderboard.csv/json).",
+)
 @click.option("--force", is_flag=True, help="Replace an earlier site in --out.")
 def build(submissions_dir, out_dir, force):
     """Build the static leaderboard site from validated submissions.
@@ -166,5 +255,7 @@ def build(submissions_dir, out_dir, force):
     result = build_site(submissions_dir, out_dir, force=force)
     subs = f"{result.n_submissions} submission{'s' if result.n_submissions != 1 else ''}"
     tables = f"{result.n_tables} table{'s' if result.n_tables != 1 else ''}"
-    click.echo(f"wrote {result.out / 'index.html'}: {subs}, {tables}, {result.n_pairs} HGN "
-               f"pair{'s' if result.n_pairs != 1 else ''} (also leaderboard.csv, hgn_pairs.csv, leaderboard.json)")
+    click.echo(
+        f"wrote {result.out / 'index.html'}: {subs}, {tables}, {result.n_pairs} HGN "
+        f"pair{'s' if result.n_pairs != 1 else ''} (also leaderboard.csv, hgn_pairs.csv, leaderboard.json)"
+    )

@@ -220,8 +220,11 @@ def _parse(data: dict, source: str) -> tuple[Catalogue, list[str]]:
     objects = []
     for n, raw in enumerate(data["objects"]):
         where = f"{source}: objects[{n}] ({raw.get('name', '?')!r})"
-        missing = [k for k in ("name", "grasp_type", "shape_family", "dims", "parts", "appearance", "reasoning")
-                   if k not in raw]
+        missing = [
+            k
+            for k in ("name", "grasp_type", "shape_family", "dims", "parts", "appearance", "reasoning")
+            if k not in raw
+        ]
         if missing:
             problems.append(f"{where}: missing fields {', '.join(missing)}")
             continue
@@ -229,8 +232,9 @@ def _parse(data: dict, source: str) -> tuple[Catalogue, list[str]]:
         if not _NAME.match(name):
             problems.append(f"{where}: name must be snake_case")
         if raw["grasp_type"] not in vocab.ids:
-            problems.append(f"{where}: grasp type {raw['grasp_type']!r} not in vocabulary {vocab.name} "
-                            f"({', '.join(vocab.ids)})")
+            problems.append(
+                f"{where}: grasp type {raw['grasp_type']!r} not in vocabulary {vocab.name} ({', '.join(vocab.ids)})"
+            )
         dims = []
         for dname, rng in dict(raw["dims"]).items():
             try:
@@ -268,24 +272,42 @@ def _parse(data: dict, source: str) -> tuple[Catalogue, list[str]]:
                     problems.append(f"{pw}: cannot parse expression {expr!r} ({exc})")
                     continue
                 if unknown:
-                    problems.append(f"{pw}: expression {expr!r} uses unknown dimensions {sorted(unknown)}; "
-                                    f"the type defines {sorted(dim_names)}")
+                    problems.append(
+                        f"{pw}: expression {expr!r} uses unknown dimensions {sorted(unknown)}; "
+                        f"the type defines {sorted(dim_names)}"
+                    )
             color = int(rp.get("color", 0))
             if not 0 <= color < max(len(palette), 1):
                 problems.append(f"{pw}: color index {color} outside the palette of {len(palette)}")
             axis = str(rp.get("axis", "z"))
             if axis not in ("x", "z"):
                 problems.append(f"{pw}: axis must be 'x' or 'z', found {axis!r}")
-            parts.append(Part(str(rp.get("name", f"part{k}")), prim, tuple(str(s) for s in size),
-                              tuple(str(a) for a in at), color, axis))
+            parts.append(
+                Part(
+                    str(rp.get("name", f"part{k}")),
+                    prim,
+                    tuple(str(s) for s in size),
+                    tuple(str(a) for a in at),
+                    color,
+                    axis,
+                )
+            )
         if not parts:
             problems.append(f"{where}: needs at least one part")
         reasoning = str(raw["reasoning"])
         if not _SIZE_IN_CM.search(reasoning):
             problems.append(f"{where}: reasoning must name a size in cm, found {reasoning!r}")
-        objects.append(ObjectType(name, str(raw["grasp_type"]), str(raw["shape_family"]), tuple(dims),
-                                  tuple(parts), Appearance(palette, str(app.get("pattern")),
-                                                           str(app.get("material"))), reasoning))
+        objects.append(
+            ObjectType(
+                name,
+                str(raw["grasp_type"]),
+                str(raw["shape_family"]),
+                tuple(dims),
+                tuple(parts),
+                Appearance(palette, str(app.get("pattern")), str(app.get("material"))),
+                reasoning,
+            )
+        )
     cat = Catalogue(str(data.get("version", "")), vocab.name, dict(data.get("rules", {})), tuple(objects))
     return cat, problems
 
@@ -299,8 +321,10 @@ def validate_catalogue(cat: Catalogue, *, min_types_per_grasp: int = MIN_TYPES_P
         problems.append(f"duplicate object type names {describe_ids(dups)}")
     for grasp, types in cat.by_grasp().items():
         if len(types) < min_types_per_grasp:
-            problems.append(f"grasp type {grasp!r} has {len(types)} object types; at least "
-                            f"{min_types_per_grasp} are needed so that two can be unseen")
+            problems.append(
+                f"grasp type {grasp!r} has {len(types)} object types; at least "
+                f"{min_types_per_grasp} are needed so that two can be unseen"
+            )
         if grasp not in cat.rules:
             problems.append(f"grasp type {grasp!r} has no rule in 'rules'")
     for o in cat.object_types:
@@ -312,8 +336,9 @@ def validate_catalogue(cat: Catalogue, *, min_types_per_grasp: int = MIN_TYPES_P
     return problems
 
 
-def parse_catalogue(data: dict, *, source: str = "catalogue",
-                    min_types_per_grasp: int = MIN_TYPES_PER_GRASP) -> Catalogue:
+def parse_catalogue(
+    data: dict, *, source: str = "catalogue", min_types_per_grasp: int = MIN_TYPES_PER_GRASP
+) -> Catalogue:
     """Build and validate a catalogue from its dict form; raise CatalogueError listing every problem."""
     cat, problems = _parse(data, source)
     if not problems:

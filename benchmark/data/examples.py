@@ -9,8 +9,9 @@ import numpy as np
 from benchmark.io import write_with
 
 
-def example_grid(*, appearance: str = "fixed", resolution: int = 160, focus: bool = True,
-                 per_grasp: int = 2, seed: int = 0) -> np.ndarray:
+def example_grid(
+    *, appearance: str = "fixed", resolution: int = 160, focus: bool = True, per_grasp: int = 2, seed: int = 0
+) -> np.ndarray:
     """(H, W, 3) uint8 grid: one column per grasp type, ``per_grasp`` object types per column,
     each tile captioned with object type (top) and grasp type (column header)."""
     from PIL import Image, ImageDraw

@@ -61,8 +61,9 @@ def _write_image(src: Path, dst: Path, gaze: tuple[float, float] | None) -> None
     Image.fromarray(draw_focus(rgb, gaze)).save(dst)
 
 
-def export_imagefolder(src_dir: str | Path, out: str | Path, *, sample_ids=None, focus: bool = False,
-                       force: bool = False) -> Path:
+def export_imagefolder(
+    src_dir: str | Path, out: str | Path, *, sample_ids=None, focus: bool = False, force: bool = False
+) -> Path:
     """Copy images to ``out/images/{grasp_type}/{sample_id}.png`` and write ``out/metadata.csv``
     (every metadata column plus ``file_name``); with ``focus`` the green star is drawn in."""
     src_dir, out = Path(src_dir), prepare_output_dir(out, force=force)
@@ -78,8 +79,9 @@ def export_imagefolder(src_dir: str | Path, out: str | Path, *, sample_ids=None,
     return out
 
 
-def yolo_lines(objects_json: str, class_of: dict[str, int], key: str = "grasp_type",
-               allowed_types: set[str] | None = None) -> list[str]:
+def yolo_lines(
+    objects_json: str, class_of: dict[str, int], key: str = "grasp_type", allowed_types: set[str] | None = None
+) -> list[str]:
     """YOLO label lines ``"cls cx cy w h"`` (normalised) for one sample's ``objects`` JSON."""
     lines = []
     for obj in json.loads(objects_json):
@@ -88,14 +90,20 @@ def yolo_lines(objects_json: str, class_of: dict[str, int], key: str = "grasp_ty
         if allowed_types is not None and obj["object_type"] not in allowed_types:
             continue
         x0, y0, x1, y1 = obj["box"]
-        lines.append(f"{class_of[obj[key]]} {(x0 + x1) / 2:.6f} {(y0 + y1) / 2:.6f} "
-                     f"{x1 - x0:.6f} {y1 - y0:.6f}")
+        lines.append(f"{class_of[obj[key]]} {(x0 + x1) / 2:.6f} {(y0 + y1) / 2:.6f} {x1 - x0:.6f} {y1 - y0:.6f}")
     return lines
 
 
-def export_yolo(src_dir: str | Path, out: str | Path, *, splits: dict[str, str] | None = None,
-                classes: str = "grasp_type", allowed_types: Iterable[str] | None = None,
-                vocabulary: str = "v1", force: bool = False) -> Path:
+def export_yolo(
+    src_dir: str | Path,
+    out: str | Path,
+    *,
+    splits: dict[str, str] | None = None,
+    classes: str = "grasp_type",
+    allowed_types: Iterable[str] | None = None,
+    vocabulary: str = "v1",
+    force: bool = False,
+) -> Path:
     """YOLO layout: ``images/{split}/{id}.png``, ``labels/{split}/{id}.txt``, ``data.yaml``.
 
     ``splits`` maps sample id -> split name (default: all ``train``; samples
@@ -137,9 +145,11 @@ def export_yolo(src_dir: str | Path, out: str | Path, *, splits: dict[str, str] 
 def llava_answer(row, reasoning: str, display_name: str) -> str:
     """The answer of one training conversation (§4.3): object, size, shape, grasp type, reasoning."""
     obj = str(row["object_type"]).replace("_", " ")
-    return (f"The object of interest is a {obj}, a {row['shape_family'].replace('_', ' ')} about "
-            f"{row['size_max_cm']:.1f} cm on its longest side and {row['size_min_cm']:.1f} cm on its "
-            f"shortest. {reasoning} The suitable grasp type is {display_name}.")
+    return (
+        f"The object of interest is a {obj}, a {row['shape_family'].replace('_', ' ')} about "
+        f"{row['size_max_cm']:.1f} cm on its longest side and {row['size_min_cm']:.1f} cm on its "
+        f"shortest. {reasoning} The suitable grasp type is {display_name}."
+    )
 
 
 def llava_conversations(frame, *, image_column: str = "image", vocabulary: str = "v1") -> list[dict]:
@@ -153,19 +163,22 @@ def llava_conversations(frame, *, image_column: str = "image", vocabulary: str =
     out = []
     for _, row in frame.iterrows():
         reasoning = cat.get(row["object_type"]).reasoning
-        out.append({
-            "id": row["sample_id"],
-            "image": row[image_column],
-            "conversations": [
-                {"from": "human", "value": f"<image>\n{TRAIN_QUESTION}"},
-                {"from": "gpt", "value": llava_answer(row, reasoning, display[row["grasp_type"]])},
-            ],
-        })
+        out.append(
+            {
+                "id": row["sample_id"],
+                "image": row[image_column],
+                "conversations": [
+                    {"from": "human", "value": f"<image>\n{TRAIN_QUESTION}"},
+                    {"from": "gpt", "value": llava_answer(row, reasoning, display[row["grasp_type"]])},
+                ],
+            }
+        )
     return out
 
 
-def export_llava(src_dir: str | Path, out: str | Path, *, sample_ids=None, focus: bool = True,
-                 force: bool = False) -> Path:
+def export_llava(
+    src_dir: str | Path, out: str | Path, *, sample_ids=None, focus: bool = True, force: bool = False
+) -> Path:
     """Write ``out/conversations.json`` (training, Fig. 7), ``out/inference_prompt.txt`` (Fig. 8),
     the images (with the focus star drawn in unless ``focus=False``) under ``out/images`` and
     ``out/export.json`` (format, focus, number of conversations)."""
@@ -196,18 +209,24 @@ def export_hf(src_dir: str | Path, out: str | Path, *, sample_ids=None, force: b
     try:
         import datasets
     except ImportError:
-        raise InvalidInputError("export --format hf needs the optional package 'datasets' "
-                                "(pip install datasets); the imagefolder export works without it") from None
+        raise InvalidInputError(
+            "export --format hf needs the optional package 'datasets' "
+            "(pip install datasets); the imagefolder export works without it"
+        ) from None
     src_dir, out = Path(src_dir), prepare_output_dir(out, force=force)
     frame = _select(_load(src_dir), sample_ids).reset_index(drop=True)
     missing = [rel for rel in frame["image"] if not (src_dir / rel).is_file()]
     if missing:
         from benchmark.errors import describe_ids
 
-        raise InvalidInputError(f"{src_dir}: images listed in metadata.parquet are missing: "
-                                f"{describe_ids(missing)}; regenerate or resume the dataset")
-    frame["image"] = [{"bytes": (src_dir / rel).read_bytes(), "path": f"{sid}.png"}
-                      for rel, sid in zip(frame["image"], frame["sample_id"])]
+        raise InvalidInputError(
+            f"{src_dir}: images listed in metadata.parquet are missing: "
+            f"{describe_ids(missing)}; regenerate or resume the dataset"
+        )
+    frame["image"] = [
+        {"bytes": (src_dir / rel).read_bytes(), "path": f"{sid}.png"}
+        for rel, sid in zip(frame["image"], frame["sample_id"])
+    ]
     for col in ("depth", "mask", "seg"):
         if col in frame.columns:
             frame[col] = [str(rel) for rel in frame[col]]
@@ -215,7 +234,14 @@ def export_hf(src_dir: str | Path, out: str | Path, *, sample_ids=None, force: b
     ds = ds.cast_column("image", datasets.Image())
     ds.save_to_disk(str(out / "dataset"))
     ds.to_parquet(str(out / "data.parquet"))
-    write_json_atomic(out / "export.json", {"format": "hf", "source": str(src_dir.resolve()),
-                                            "n_samples": len(frame), "datasets_version": datasets.__version__,
-                                            "relative_to_source": ["depth", "mask", "seg"]})
+    write_json_atomic(
+        out / "export.json",
+        {
+            "format": "hf",
+            "source": str(src_dir.resolve()),
+            "n_samples": len(frame),
+            "datasets_version": datasets.__version__,
+            "relative_to_source": ["depth", "mask", "seg"],
+        },
+    )
     return out

@@ -17,8 +17,7 @@ STAR_RGB = (0, 255, 0)
 STAR_OUTLINE_RGB = (0, 90, 0)
 
 
-def star_polygon(cx: float, cy: float, outer: float, inner_ratio: float = 0.45,
-                 points: int = 5) -> np.ndarray:
+def star_polygon(cx: float, cy: float, outer: float, inner_ratio: float = 0.45, points: int = 5) -> np.ndarray:
     """Vertices (2*points, 2) of a star centred at (cx, cy) in pixels, one tip pointing up."""
     k = np.arange(2 * points)
     radius = np.where(k % 2 == 0, outer, outer * inner_ratio)
@@ -55,8 +54,14 @@ def star_mask(shape: tuple[int, int], gaze_xy: tuple[float, float], radius_px: f
     return mask
 
 
-def draw_focus(image: np.ndarray, gaze_xy: tuple[float, float], *, radius_px: float | None = None,
-               color=STAR_RGB, outline=STAR_OUTLINE_RGB) -> np.ndarray:
+def draw_focus(
+    image: np.ndarray,
+    gaze_xy: tuple[float, float],
+    *,
+    radius_px: float | None = None,
+    color=STAR_RGB,
+    outline=STAR_OUTLINE_RGB,
+) -> np.ndarray:
     """A copy of ``image`` (H, W, 3) uint8 with a green star at the gaze.
 
     ``gaze_xy`` is normalised (x right, y down, origin top-left).  The star
@@ -66,8 +71,7 @@ def draw_focus(image: np.ndarray, gaze_xy: tuple[float, float], *, radius_px: fl
     """
     image = np.asarray(image)
     if image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8:
-        raise InvalidInputError(f"draw_focus: expected an (H, W, 3) uint8 image, found {image.shape} "
-                                f"{image.dtype}")
+        raise InvalidInputError(f"draw_focus: expected an (H, W, 3) uint8 image, found {image.shape} {image.dtype}")
     gx, gy = float(gaze_xy[0]), float(gaze_xy[1])
     if not (math.isfinite(gx) and math.isfinite(gy)):
         raise InvalidInputError(f"draw_focus: gaze ({gx}, {gy}) is not finite")

@@ -126,7 +126,7 @@ _FLOOR_TONES = ("#6b6159", "#3f3f46", "#a39c92", "#5a4632", "#7d8a96")
 
 
 def _hex_rgb(color: str) -> np.ndarray:
-    return np.array([int(color[i:i + 2], 16) for i in (1, 3, 5)], dtype=np.float64) / 255.0
+    return np.array([int(color[i : i + 2], 16) for i in (1, 3, 5)], dtype=np.float64) / 255.0
 
 
 def _rgba(rgb) -> tuple[float, float, float, float]:
@@ -143,8 +143,10 @@ def object_colors(obj: ObjectType, appearance: str, rng: np.random.Generator) ->
     from benchmark.data.catalogue import MATERIALS
 
     if appearance == "random":
-        cols = [np.array(colorsys.hsv_to_rgb(rng.uniform(), rng.uniform(0.1, 1.0), rng.uniform(0.25, 1.0)))
-                for _ in obj.appearance.palette]
+        cols = [
+            np.array(colorsys.hsv_to_rgb(rng.uniform(), rng.uniform(0.1, 1.0), rng.uniform(0.25, 1.0)))
+            for _ in obj.appearance.palette
+        ]
         return cols, str(MATERIALS[rng.integers(len(MATERIALS))])
     gain = rng.uniform(0.92, 1.08)
     return [_hex_rgb(c) * gain for c in obj.appearance.palette], obj.appearance.material
@@ -161,8 +163,9 @@ def place_object(obj: ObjectType, dims: dict, colors: list, material: str, xy, y
     for p in parts:
         x, y, z = p.at
         pos = (xy[0] + c * x - s * y, xy[1] + s * x + c * y, z + lift)
-        shapes.append(PartShape(p.prim, p.size, pos, axis_quaternion(p.axis, yaw), _rgba(colors[p.color]),
-                                specular_of(material)))
+        shapes.append(
+            PartShape(p.prim, p.size, pos, axis_quaternion(p.axis, yaw), _rgba(colors[p.color]), specular_of(material))
+        )
     return SceneObject(obj.name, tuple(shapes))
 
 
@@ -183,8 +186,7 @@ class SceneDraw:
     azimuth_deg: float
 
 
-def sample_scene(cat: Catalogue, obj: ObjectType, config: GenerationConfig,
-                 rng: np.random.Generator) -> SceneDraw:
+def sample_scene(cat: Catalogue, obj: ObjectType, config: GenerationConfig, rng: np.random.Generator) -> SceneDraw:
     """Draw one scene: target on the table, 0-3 distractors, camera at reach distance, light."""
     from benchmark.data.render import TABLE_SIZE, Camera, Light, Scene
 
@@ -220,9 +222,14 @@ def sample_scene(cat: Catalogue, obj: ObjectType, config: GenerationConfig,
     camera = Camera(tuple(map(float, eye)), tuple(map(float, look)), float(rng.uniform(48.0, 54.0)))
     l_el, l_az = math.radians(rng.uniform(35, 85)), rng.uniform(0, 2 * math.pi)
     tint = 1.0 + rng.uniform(-0.08, 0.08) * np.array([1.0, 0.0, -1.0])
-    light = Light((math.cos(l_el) * math.cos(l_az), math.cos(l_el) * math.sin(l_az), math.sin(l_el)),
-                  tuple(map(float, tint)), float(rng.uniform(0.45, 0.7)), float(rng.uniform(0.4, 0.65)),
-                  float(rng.uniform(0.2, 0.5)), bool(rng.random() < 0.5))
+    light = Light(
+        (math.cos(l_el) * math.cos(l_az), math.cos(l_el) * math.sin(l_az), math.sin(l_el)),
+        tuple(map(float, tint)),
+        float(rng.uniform(0.45, 0.7)),
+        float(rng.uniform(0.4, 0.65)),
+        float(rng.uniform(0.2, 0.5)),
+        bool(rng.random() < 0.5),
+    )
     table = _hex_rgb(_TABLE_TONES[int(rng.integers(len(_TABLE_TONES)))]) * rng.uniform(0.9, 1.1)
     grid = table * (0.6 if table.mean() > 0.45 else 1.6)
     floor = _hex_rgb(_FLOOR_TONES[int(rng.integers(len(_FLOOR_TONES)))]) * rng.uniform(0.85, 1.15)
@@ -231,8 +238,15 @@ def sample_scene(cat: Catalogue, obj: ObjectType, config: GenerationConfig,
     return SceneDraw(scene, dims, material, float(distance), float(elevation), float(azimuth))
 
 
-def sample_gaze(target: np.ndarray, fov_deg: float, rng: np.random.Generator, *, off_target: bool,
-                sigma_deg: float = 1.0, max_tries: int = 200) -> tuple[float, float]:
+def sample_gaze(
+    target: np.ndarray,
+    fov_deg: float,
+    rng: np.random.Generator,
+    *,
+    off_target: bool,
+    sigma_deg: float = 1.0,
+    max_tries: int = 200,
+) -> tuple[float, float]:
     """A focus point (normalised x, y) for a boolean target mask (H, W).
 
     On target: a fixation on a uniformly drawn target pixel plus Gaussian
@@ -328,12 +342,14 @@ def encode_gray_png(array: np.ndarray, level: int = 1) -> bytes:
         return len(body).to_bytes(4, "big") + tag + body + zlib.crc32(tag + body).to_bytes(4, "big")
 
     header = w.to_bytes(4, "big") + h.to_bytes(4, "big") + bytes([depth_bits, 0, 0, 0, 0])
-    return (b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", header) + chunk(b"IDAT", zlib.compress(raw, level))
-            + chunk(b"IEND", b""))
+    return (
+        b"\x89PNG\r\n\x1a\n" + chunk(b"IHDR", header) + chunk(b"IDAT", zlib.compress(raw, level)) + chunk(b"IEND", b"")
+    )
 
 
-def render_sample(cat: Catalogue, config: GenerationConfig, object_type: str, index: int,
-                  out_dir: Path | None = None) -> dict:
+def render_sample(
+    cat: Catalogue, config: GenerationConfig, object_type: str, index: int, out_dir: Path | None = None
+) -> dict:
     """Render one sample; write its PNGs under ``out_dir`` (if given); return its metadata row."""
     obj = cat.get(object_type)
     rng = sample_rng(config, object_type, index)
@@ -350,28 +366,52 @@ def render_sample(cat: Catalogue, config: GenerationConfig, object_type: str, in
     gx, gy = sample_gaze(target, draw.scene.camera.fov_deg, rng, off_target=off, sigma_deg=config.gaze_sigma_deg)
     n_obj = len(draw.scene.objects)
     boxes = boxes_from_instance(result.instance, n_obj)
-    objects = [{"object_type": o.object_type, "role": "target" if k == 0 else "distractor",
-                "grasp_type": cat.get(o.object_type).grasp_type,
-                "box": None if b is None else [round(float(v), 6) for v in b],
-                "pixels": int((result.instance == k + 1).sum())}
-               for k, (o, b) in enumerate(zip(draw.scene.objects, boxes))]
+    objects = [
+        {
+            "object_type": o.object_type,
+            "role": "target" if k == 0 else "distractor",
+            "grasp_type": cat.get(o.object_type).grasp_type,
+            "box": None if b is None else [round(float(v), 6) for v in b],
+            "pixels": int((result.instance == k + 1).sum()),
+        }
+        for k, (o, b) in enumerate(zip(draw.scene.objects, boxes))
+    ]
     sid = sample_id(object_type, index)
     rel = {kind: f"{kind}/{object_type}/{sid}.png" for kind in ("images", "depth", "mask", "seg")}
     row = {
-        "sample_id": sid, "object_type": object_type, "grasp_type": obj.grasp_type, "index": index,
-        "image": rel["images"], "depth": rel["depth"], "mask": rel["mask"], "seg": rel["seg"],
-        "gaze_x": float(gx), "gaze_y": float(gy), "off_target_gaze": off,
-        "box_x0": boxes[0][0], "box_y0": boxes[0][1], "box_x1": boxes[0][2], "box_y1": boxes[0][3],
-        "target_pixels": int(target.sum()), "objects": json.dumps(objects, separators=(",", ":")),
+        "sample_id": sid,
+        "object_type": object_type,
+        "grasp_type": obj.grasp_type,
+        "index": index,
+        "image": rel["images"],
+        "depth": rel["depth"],
+        "mask": rel["mask"],
+        "seg": rel["seg"],
+        "gaze_x": float(gx),
+        "gaze_y": float(gy),
+        "off_target_gaze": off,
+        "box_x0": boxes[0][0],
+        "box_y0": boxes[0][1],
+        "box_x1": boxes[0][2],
+        "box_y1": boxes[0][3],
+        "target_pixels": int(target.sum()),
+        "objects": json.dumps(objects, separators=(",", ":")),
         "n_distractors": n_obj - 1,
-        "shape_family": obj.shape_family, "has_handle": obj.has_handle,
+        "shape_family": obj.shape_family,
+        "has_handle": obj.has_handle,
         **size_attributes(obj, draw.dims),
         "dims_cm": json.dumps({k: round(v, 3) for k, v in draw.dims.items()}),
-        "material": draw.material, "camera_distance_m": draw.distance_m,
-        "camera_elevation_deg": draw.elevation_deg, "camera_azimuth_deg": draw.azimuth_deg,
-        "fov_deg": draw.scene.camera.fov_deg, "scene_attempts": attempt + 1,
-        "width": draw.scene.width, "height": draw.scene.height,
-        "appearance": config.appearance, "seed": config.seed, "generator_version": config.generator_version,
+        "material": draw.material,
+        "camera_distance_m": draw.distance_m,
+        "camera_elevation_deg": draw.elevation_deg,
+        "camera_azimuth_deg": draw.azimuth_deg,
+        "fov_deg": draw.scene.camera.fov_deg,
+        "scene_attempts": attempt + 1,
+        "width": draw.scene.width,
+        "height": draw.scene.height,
+        "appearance": config.appearance,
+        "seed": config.seed,
+        "generator_version": config.generator_version,
         "dataset": DATASET_NAME,
     }
     if out_dir is not None:
@@ -419,8 +459,14 @@ def catalogue_sha256() -> str:
 
 
 def _describe(config: GenerationConfig, cat: Catalogue) -> dict:
-    return {"dataset": DATASET_NAME, **asdict(config), "n_per_type": config.n_per_type,
-            "image_size": config.image_size, "n_object_types": len(cat), "catalogue_sha256": catalogue_sha256()}
+    return {
+        "dataset": DATASET_NAME,
+        **asdict(config),
+        "n_per_type": config.n_per_type,
+        "image_size": config.image_size,
+        "n_object_types": len(cat),
+        "catalogue_sha256": catalogue_sha256(),
+    }
 
 
 def _chunk_complete(out_dir: Path, part: Path) -> bool:
@@ -450,8 +496,15 @@ def default_workers() -> int:
         return max(1, os.cpu_count() or 1)
 
 
-def generate(out_dir: str | Path, config: GenerationConfig | None = None, *, workers: int | None = None,
-             progress: bool = True, force: bool = False, executor=None) -> Path:
+def generate(
+    out_dir: str | Path,
+    config: GenerationConfig | None = None,
+    *,
+    workers: int | None = None,
+    progress: bool = True,
+    force: bool = False,
+    executor=None,
+) -> Path:
     """Generate (or finish generating) a GraspSynth directory; return its path.
 
     ``executor``: None renders the chunks in a local process pool of ``workers``;
@@ -484,9 +537,11 @@ def generate(out_dir: str | Path, config: GenerationConfig | None = None, *, wor
         old = {k: old.get(k) for k in desc}
         if old != desc and not force:
             diff = sorted(k for k in desc if old.get(k) != desc[k])
-            raise OutputExistsError(f"{out_dir}: holds GraspSynth data generated with other settings "
-                                    f"({', '.join(diff)} differ); pass --force to regenerate it, or choose "
-                                    "another --out")
+            raise OutputExistsError(
+                f"{out_dir}: holds GraspSynth data generated with other settings "
+                f"({', '.join(diff)} differ); pass --force to regenerate it, or choose "
+                "another --out"
+            )
         if old != desc:
             import shutil
 
@@ -496,20 +551,27 @@ def generate(out_dir: str | Path, config: GenerationConfig | None = None, *, wor
         elif (out_dir / "metadata.parquet").is_file():
             return out_dir
     elif out_dir.is_dir() and any(out_dir.iterdir()) and not force:
-        raise OutputExistsError(f"{out_dir}: directory exists, is not empty and holds no GraspSynth data; "
-                                "choose another --out or pass --force")
+        raise OutputExistsError(
+            f"{out_dir}: directory exists, is not empty and holds no GraspSynth data; "
+            "choose another --out or pass --force"
+        )
     parts_dir.mkdir(parents=True, exist_ok=True)
     write_json_atomic(stamp, desc)
 
     items = plan(cat, config)
-    chunks = [items[k:k + CHUNK_SIZE] for k in range(0, len(items), CHUNK_SIZE)]
+    chunks = [items[k : k + CHUNK_SIZE] for k in range(0, len(items), CHUNK_SIZE)]
     part_paths = [parts_dir / f"chunk-{k:05d}.parquet" for k in range(len(chunks))]
     todo = [k for k, part in enumerate(part_paths) if not _chunk_complete(out_dir, part)]
     workers = default_workers() if workers is None else max(1, int(workers))
     cfg = asdict(config)
     jobs = [(cfg, chunks[k], str(out_dir)) for k in todo]
-    bar = tqdm(total=len(items), initial=len(items) - sum(len(chunks[k]) for k in todo), unit="img",
-               desc=f"graspsynth {config.size}", disable=not progress)
+    bar = tqdm(
+        total=len(items),
+        initial=len(items) - sum(len(chunks[k]) for k in todo),
+        unit="img",
+        desc=f"graspsynth {config.size}",
+        disable=not progress,
+    )
     try:
         if executor is not None:
             for position, rows in executor.map_unordered(_chunk_job, jobs):
@@ -535,19 +597,28 @@ def generate(out_dir: str | Path, config: GenerationConfig | None = None, *, wor
     frame = frame.reset_index(drop=True)
     write_table_atomic(out_dir / "metadata.parquet", frame)
     counts = frame.groupby("grasp_type").size().to_dict()
-    write_json_atomic(out_dir / "dataset.json", {**desc, "n_samples": len(frame), "samples_per_grasp": counts,
-                                                 "off_target_gazes": int(frame["off_target_gaze"].sum())})
+    write_json_atomic(
+        out_dir / "dataset.json",
+        {
+            **desc,
+            "n_samples": len(frame),
+            "samples_per_grasp": counts,
+            "off_target_gazes": int(frame["off_target_gaze"].sum()),
+        },
+    )
     return out_dir
 
 
-def ensure_generated(size: str = "small", seed: int = 0, workers: int | None = None, progress: bool = True,
-                     appearance: str = "fixed") -> Path:
+def ensure_generated(
+    size: str = "small", seed: int = 0, workers: int | None = None, progress: bool = True, appearance: str = "fixed"
+) -> Path:
     """The cache directory of (size, seed, appearance), generated first if missing or incomplete."""
     out = cache_dir(size, seed, appearance)
     if (out / "metadata.parquet").is_file() and (out / "dataset.json").is_file():
         return out
-    return generate(out, GenerationConfig(size=size, seed=seed, appearance=appearance), workers=workers,
-                    progress=progress)
+    return generate(
+        out, GenerationConfig(size=size, seed=seed, appearance=appearance), workers=workers, progress=progress
+    )
 
 
 def load_metadata(directory: str | Path):
@@ -556,8 +627,10 @@ def load_metadata(directory: str | Path):
 
     path = Path(directory) / "metadata.parquet"
     if not path.is_file():
-        raise InvalidInputError(f"{path}: no GraspSynth metadata; generate it with "
-                                f"`spbench data generate --out {directory}` (or resume an interrupted run)")
+        raise InvalidInputError(
+            f"{path}: no GraspSynth metadata; generate it with "
+            f"`spbench data generate --out {directory}` (or resume an interrupted run)"
+        )
     return pd.read_parquet(path)
 
 

@@ -113,10 +113,12 @@ def axis_quaternion(axis: str, yaw: float) -> tuple[float, float, float, float]:
     # Hamilton product qz * qy (rotate about y, then yaw about world z).
     x1, y1, z1, w1 = qz
     x2, y2, z2, w2 = qy
-    return (w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
-            w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
-            w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
-            w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2)
+    return (
+        w1 * x2 + x1 * w2 + y1 * z2 - z1 * y2,
+        w1 * y2 - x1 * z2 + y1 * w2 + z1 * x2,
+        w1 * z2 + x1 * y2 - y1 * x2 + z1 * w2,
+        w1 * w2 - x1 * x2 - y1 * y2 - z1 * z2,
+    )
 
 
 def depth_from_zbuffer(zbuf: np.ndarray, near: float = NEAR, far: float = FAR) -> np.ndarray:
@@ -159,14 +161,17 @@ class Renderer:
         p, cid = self._p, self._client
         spec = [specular] * 3
         if prim == "box":
-            return p.createVisualShape(p.GEOM_BOX, halfExtents=[s / 2 for s in size], rgbaColor=rgba,
-                                       specularColor=spec, physicsClientId=cid)
+            return p.createVisualShape(
+                p.GEOM_BOX, halfExtents=[s / 2 for s in size], rgbaColor=rgba, specularColor=spec, physicsClientId=cid
+            )
         if prim == "sphere":
-            return p.createVisualShape(p.GEOM_SPHERE, radius=size[0] / 2, rgbaColor=rgba,
-                                       specularColor=spec, physicsClientId=cid)
+            return p.createVisualShape(
+                p.GEOM_SPHERE, radius=size[0] / 2, rgbaColor=rgba, specularColor=spec, physicsClientId=cid
+            )
         kind = p.GEOM_CYLINDER if prim == "cylinder" else p.GEOM_CAPSULE
-        return p.createVisualShape(kind, radius=size[0] / 2, length=size[1], rgbaColor=rgba,
-                                   specularColor=spec, physicsClientId=cid)
+        return p.createVisualShape(
+            kind, radius=size[0] / 2, length=size[1], rgbaColor=rgba, specularColor=spec, physicsClientId=cid
+        )
 
     def _body(self, parts: tuple[PartShape, ...]) -> int:
         """One multi-body per object: the first part is the base, the others fixed links,
@@ -176,34 +181,47 @@ class Renderer:
         links = parts[1:]
         vis = [self._visual(q.prim, q.size, q.rgba, q.specular) for q in links]
         return p.createMultiBody(
-            baseMass=0, baseCollisionShapeIndex=-1,
+            baseMass=0,
+            baseCollisionShapeIndex=-1,
             baseVisualShapeIndex=self._visual(base.prim, base.size, base.rgba, base.specular),
-            basePosition=base.position, baseOrientation=base.quaternion,
-            linkMasses=[0] * len(links), linkCollisionShapeIndices=[-1] * len(links),
+            basePosition=base.position,
+            baseOrientation=base.quaternion,
+            linkMasses=[0] * len(links),
+            linkCollisionShapeIndices=[-1] * len(links),
             linkVisualShapeIndices=vis,
             linkPositions=[_relative(base, q)[0] for q in links],
             linkOrientations=[_relative(base, q)[1] for q in links],
             linkInertialFramePositions=[[0, 0, 0]] * len(links),
             linkInertialFrameOrientations=[[0, 0, 0, 1]] * len(links),
-            linkParentIndices=[0] * len(links), linkJointTypes=[p.JOINT_FIXED] * len(links),
-            linkJointAxis=[[0, 0, 1]] * len(links), physicsClientId=cid)
+            linkParentIndices=[0] * len(links),
+            linkJointTypes=[p.JOINT_FIXED] * len(links),
+            linkJointAxis=[[0, 0, 1]] * len(links),
+            physicsClientId=cid,
+        )
 
     def _environment(self, scene: Scene) -> tuple[int, int, int, int]:
         """Table top, floor and grid of ``scene`` as new bodies: (table, floor, grid, grid links)."""
         tx, ty = TABLE_SIZE
-        top = PartShape("box", (tx, ty, TABLE_THICKNESS), (0.0, 0.0, -TABLE_THICKNESS / 2), (0, 0, 0, 1),
-                        scene.table_rgba, 0.1)
+        top = PartShape(
+            "box", (tx, ty, TABLE_THICKNESS), (0.0, 0.0, -TABLE_THICKNESS / 2), (0, 0, 0, 1), scene.table_rgba, 0.1
+        )
         table_id = self._body((top,))
         floor = PartShape("box", (8.0, 8.0, 0.02), (0.0, 0.0, -0.75), (0, 0, 0, 1), scene.floor_rgba, 0.0)
         floor_id = self._body((floor,))
         # Grid lines 10 cm apart on the table top (one body, many links): the scale cue.
         lines = []
         for x in np.arange(-tx / 2 + GRID_SPACING, tx / 2 - 1e-9, GRID_SPACING):
-            lines.append(PartShape("box", (GRID_LINE_WIDTH, ty, 0.0004), (float(x), 0.0, 0.0002),
-                                   (0, 0, 0, 1), scene.grid_rgba, 0.0))
+            lines.append(
+                PartShape(
+                    "box", (GRID_LINE_WIDTH, ty, 0.0004), (float(x), 0.0, 0.0002), (0, 0, 0, 1), scene.grid_rgba, 0.0
+                )
+            )
         for y in np.arange(-ty / 2 + GRID_SPACING, ty / 2 - 1e-9, GRID_SPACING):
-            lines.append(PartShape("box", (tx, GRID_LINE_WIDTH, 0.0004), (0.0, float(y), 0.0002),
-                                   (0, 0, 0, 1), scene.grid_rgba, 0.0))
+            lines.append(
+                PartShape(
+                    "box", (tx, GRID_LINE_WIDTH, 0.0004), (0.0, float(y), 0.0002), (0, 0, 0, 1), scene.grid_rgba, 0.0
+                )
+            )
         return table_id, floor_id, self._body(tuple(lines)), len(lines) - 1
 
     def _prepare_environment(self, scene: Scene) -> None:
@@ -237,14 +255,23 @@ class Renderer:
         p, cid = self._p, self._client
         cam = scene.camera
         view = p.computeViewMatrix(cam.eye, cam.target, [0, 0, 1], physicsClientId=cid)
-        proj = p.computeProjectionMatrixFOV(cam.fov_deg, scene.width / scene.height, NEAR, FAR,
-                                            physicsClientId=cid)
+        proj = p.computeProjectionMatrixFOV(cam.fov_deg, scene.width / scene.height, NEAR, FAR, physicsClientId=cid)
         light = scene.light
         _, _, rgba, zbuf, seg = p.getCameraImage(
-            scene.width, scene.height, view, proj, renderer=p.ER_TINY_RENDERER,
-            lightDirection=light.direction, lightColor=light.color, lightDistance=2.0,
-            shadow=int(light.shadow), lightAmbientCoeff=light.ambient, lightDiffuseCoeff=light.diffuse,
-            lightSpecularCoeff=light.specular, physicsClientId=cid)
+            scene.width,
+            scene.height,
+            view,
+            proj,
+            renderer=p.ER_TINY_RENDERER,
+            lightDirection=light.direction,
+            lightColor=light.color,
+            lightDistance=2.0,
+            shadow=int(light.shadow),
+            lightAmbientCoeff=light.ambient,
+            lightDiffuseCoeff=light.diffuse,
+            lightSpecularCoeff=light.specular,
+            physicsClientId=cid,
+        )
         rgb = np.asarray(rgba, dtype=np.uint8).reshape(scene.height, scene.width, 4)[..., :3].copy()
         depth = depth_from_zbuffer(np.asarray(zbuf).reshape(scene.height, scene.width))
         seg = np.asarray(seg, dtype=np.int64).reshape(scene.height, scene.width)

@@ -21,14 +21,15 @@ import numpy as np
 BINS = 16
 
 
-def colour_histograms(rgb: np.ndarray, gaze_xy: tuple[float, float], bins: int = BINS,
-                      window: float = 0.25) -> np.ndarray:
+def colour_histograms(
+    rgb: np.ndarray, gaze_xy: tuple[float, float], bins: int = BINS, window: float = 0.25
+) -> np.ndarray:
     """Per-channel histograms (normalised) of the whole image and of a square window of
     side ``window`` x image around the gaze: a (6 * bins,) float64 vector."""
     h, w = rgb.shape[:2]
     cx, cy = int(gaze_xy[0] * w), int(gaze_xy[1] * h)
     half = max(2, int(window * min(h, w) / 2))
-    crop = rgb[max(0, cy - half):cy + half, max(0, cx - half):cx + half]
+    crop = rgb[max(0, cy - half) : cy + half, max(0, cx - half) : cx + half]
     feats = []
     for region in (rgb, crop):
         for c in range(3):
@@ -66,8 +67,12 @@ def probe(directory: str | Path, seeds=(0, 1, 2)) -> dict:
 
     directory = Path(directory)
     frame = load_metadata(directory)
-    hist = np.stack([colour_histograms(np.asarray(Image.open(directory / rel).convert("RGB")), (gx, gy))
-                     for rel, gx, gy in zip(frame["image"], frame["gaze_x"], frame["gaze_y"])])
+    hist = np.stack(
+        [
+            colour_histograms(np.asarray(Image.open(directory / rel).convert("RGB")), (gx, gy))
+            for rel, gx, gy in zip(frame["image"], frame["gaze_x"], frame["gaze_y"])
+        ]
+    )
     attrs = attribute_features(frame)
     y = frame["grasp_type"].to_numpy()
     per_seed = []
@@ -75,17 +80,29 @@ def probe(directory: str | Path, seeds=(0, 1, 2)) -> dict:
         split = make_split(frame[["sample_id", "object_type", "grasp_type"]], seed=seed, dataset="graspsynth-v1")
         side_of = {sid: side for side in ("train", "val", "test") for sid in split.ids(side)}
         sides = frame["sample_id"].map(side_of).to_numpy()
-        per_seed.append({
-            "seed": seed, "n_seen_types": len(split.seen_object_types),
-            "n_unseen_types": len(split.unseen_object_types),
-            "colour_histogram": _fit_score(hist, y, sides, LogisticRegression(max_iter=3000, C=1.0)),
-            "attributes_logistic": _fit_score(attrs, y, sides, LogisticRegression(max_iter=3000, C=10.0)),
-            "attributes_tree": _fit_score(attrs, y, sides, DecisionTreeClassifier(random_state=0)),
-        })
-    mean = {name: {side: float(np.mean([s[name][side] for s in per_seed])) for side in ("val", "test")}
-            for name in ("colour_histogram", "attributes_logistic", "attributes_tree")}
-    return {"directory": str(directory), "n_samples": len(frame), "appearance": str(frame["appearance"].iloc[0]),
-            "resolution": int(frame["width"].iloc[0]), "chance": 1 / 13, "per_seed": per_seed, "mean": mean}
+        per_seed.append(
+            {
+                "seed": seed,
+                "n_seen_types": len(split.seen_object_types),
+                "n_unseen_types": len(split.unseen_object_types),
+                "colour_histogram": _fit_score(hist, y, sides, LogisticRegression(max_iter=3000, C=1.0)),
+                "attributes_logistic": _fit_score(attrs, y, sides, LogisticRegression(max_iter=3000, C=10.0)),
+                "attributes_tree": _fit_score(attrs, y, sides, DecisionTreeClassifier(random_state=0)),
+            }
+        )
+    mean = {
+        name: {side: float(np.mean([s[name][side] for s in per_seed])) for side in ("val", "test")}
+        for name in ("colour_histogram", "attributes_logistic", "attributes_tree")
+    }
+    return {
+        "directory": str(directory),
+        "n_samples": len(frame),
+        "appearance": str(frame["appearance"].iloc[0]),
+        "resolution": int(frame["width"].iloc[0]),
+        "chance": 1 / 13,
+        "per_seed": per_seed,
+        "mean": mean,
+    }
 
 
 def main(argv=None) -> None:
@@ -100,8 +117,10 @@ def main(argv=None) -> None:
     args = parser.parse_args(argv)
     results = [probe(d, args.seeds) for d in args.dirs]
     for r in results:
-        print(f"{r['directory']} ({r['appearance']}, {r['n_samples']} images, {r['resolution']} px; "
-              f"chance {r['chance']:.3f})")
+        print(
+            f"{r['directory']} ({r['appearance']}, {r['n_samples']} images, {r['resolution']} px; "
+            f"chance {r['chance']:.3f})"
+        )
         for name, acc in r["mean"].items():
             print(f"  {name:20s} seen-val {acc['val']:.3f}  unseen-test {acc['test']:.3f}")
     if args.json:

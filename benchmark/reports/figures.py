@@ -61,8 +61,17 @@ def reliability_diagram(table: Reliability, *, title: str, ece: float, ax=None):
     conf = np.nan_to_num(table.mean_confidence, nan=0.0)
     ax.bar(centres, acc, width=width, edgecolor="black", color="#4C72B0", label="accuracy")
     gap_bottom = np.minimum(acc, conf)
-    ax.bar(centres, np.abs(conf - acc), bottom=gap_bottom, width=width, color="#DD8452", alpha=0.45,
-           edgecolor="#DD8452", hatch="//", label="gap to confidence")
+    ax.bar(
+        centres,
+        np.abs(conf - acc),
+        bottom=gap_bottom,
+        width=width,
+        color="#DD8452",
+        alpha=0.45,
+        edgecolor="#DD8452",
+        hatch="//",
+        label="gap to confidence",
+    )
     ax.plot([0, 1], [0, 1], "k--", linewidth=1, label="perfect calibration")
     for c, a, n in zip(centres, acc, table.count):
         if n:
@@ -100,8 +109,15 @@ def confusion_figure(matrix: np.ndarray, names, *, title: str):
     for i in range(k):
         for j in range(k):
             if matrix[i, j]:
-                ax.text(j, i, str(int(matrix[i, j])), ha="center", va="center", fontsize=6,
-                        color="white" if share[i, j] > 0.6 else "black")
+                ax.text(
+                    j,
+                    i,
+                    str(int(matrix[i, j])),
+                    ha="center",
+                    va="center",
+                    fontsize=6,
+                    color="white" if share[i, j] > 0.6 else "black",
+                )
     ax.set_xticks(range(k), names, rotation=60, ha="right", fontsize=7)
     ax.set_yticks(range(k), names, fontsize=7)
     ax.set_xlabel("predicted grasp type")

@@ -55,8 +55,11 @@ from benchmark.uui import SCENARIOS, penalty_sensitivity, summarize_uui
 
 __all__ = ["write_hgn_report", "compute_hgn"]
 
-DATA_TITLES = {"test": "unseen types, test split", "val": "seen types, validation split",
-               "mix": "real-world mix, 80 % seen / 20 % unseen"}
+DATA_TITLES = {
+    "test": "unseen types, test split",
+    "val": "seen types, validation split",
+    "mix": "real-world mix, 80 % seen / 20 % unseen",
+}
 _SCENARIO_LABELS = ("S1 right", "S2 late", "S3 incorrect", "S4 late + incorrect", "S5 late + wrong override")
 
 
@@ -72,8 +75,7 @@ def _fmt(x, digits=3, pct=False) -> str:
 
 def _iv(interval: stats.Interval, pct=False, digits=3) -> str:
     if pct:
-        return (f"{_fmt(interval.estimate, pct=True)} [{_fmt(interval.low, pct=True)}, "
-                f"{_fmt(interval.high, pct=True)}]")
+        return f"{_fmt(interval.estimate, pct=True)} [{_fmt(interval.low, pct=True)}, {_fmt(interval.high, pct=True)}]"
     return interval.format(digits)
 
 
@@ -91,8 +93,10 @@ def _validate(sample_ids, split, object_type, labels, edge_probs, cloud_probs, c
     for name, p in edge_probs.items():
         shape = np.shape(p)
         if shape != (n, vocabulary.n_classes):
-            problems.append(f"hgn report: edge_probs[{name!r}] has shape {shape}; expected ({n}, "
-                            f"{vocabulary.n_classes}) for vocabulary {vocabulary.name!r}")
+            problems.append(
+                f"hgn report: edge_probs[{name!r}] has shape {shape}; expected ({n}, "
+                f"{vocabulary.n_classes}) for vocabulary {vocabulary.name!r}"
+            )
     if (cloud_probs is None) == (cloud_pred is None):
         problems.append("hgn report: pass exactly one of cloud_probs (N, K) or cloud_pred (N,)")
     if problems:
@@ -136,8 +140,18 @@ class HgnResult:
 
 
 def compute_hgn(
-    *, sample_ids, split, object_type, labels, edge_probs: Mapping[str, np.ndarray], cloud_probs=None,
-    cloud_pred=None, latency: LatencyModel, vocabulary, config: HgnConfig = HgnConfig(), groups=None,
+    *,
+    sample_ids,
+    split,
+    object_type,
+    labels,
+    edge_probs: Mapping[str, np.ndarray],
+    cloud_probs=None,
+    cloud_pred=None,
+    latency: LatencyModel,
+    vocabulary,
+    config: HgnConfig = HgnConfig(),
+    groups=None,
 ) -> HgnResult:
     """Everything the report shows, as tables and a JSON-ready summary (no I/O).
 
@@ -148,20 +162,26 @@ def compute_hgn(
     types (PROTOCOL §8); ``config``: every other option (:class:`HgnConfig`).
     """
     if not isinstance(latency, LatencyModel):
-        raise InvalidInputError("hgn report: latency must be a benchmark.latency.LatencyModel "
-                                "(load_profile(path) or LatencyModel.measured(...))")
+        raise InvalidInputError(
+            "hgn report: latency must be a benchmark.latency.LatencyModel "
+            "(load_profile(path) or LatencyModel.measured(...))"
+        )
     deadline_ms, penalties, objective = config.deadline_ms, config.penalties, config.objective
     n_resamples, seed, bootstrap_unit = config.n_resamples, config.seed, config.bootstrap_unit
-    split_arr, cloud, y = _validate(sample_ids, split, object_type, labels, edge_probs, cloud_probs,
-                                    cloud_pred, vocabulary)
+    split_arr, cloud, y = _validate(
+        sample_ids, split, object_type, labels, edge_probs, cloud_probs, cloud_pred, vocabulary
+    )
     obj = np.asarray(object_type).astype(str)
     n = y.size
     budget = config.budget_ms
     # Latencies drawn once for every row and reused for every calibrator, data set and θ.
     le, ln, lc = latency.per_sample(n, seed=seed)
     mix = real_world_mix(split_arr, seen_share=config.mix_seen_share, seed=seed, object_type=obj)
-    subsets = {"test": np.flatnonzero(split_arr == "test"), "val": np.flatnonzero(split_arr == "val"),
-               "mix": mix.indices}
+    subsets = {
+        "test": np.flatnonzero(split_arr == "test"),
+        "val": np.flatnonzero(split_arr == "val"),
+        "mix": mix.indices,
+    }
     variants: dict[str, float | None] = {"no_deadline": None}
     if deadline_ms is not None:
         variants["deadline"] = float(deadline_ms)
@@ -172,8 +192,16 @@ def compute_hgn(
         for data, idx in subsets.items():
             for var, d in variants.items():
                 sweeps[(cal, data, var)] = sweep(
-                    probs[idx], cloud[idx], y[idx], DEFAULT_THRESHOLDS, edge_latency_ms=le[idx],
-                    network_ms=ln[idx], cloud_latency_ms=lc[idx], deadline_ms=d, penalties=penalties)
+                    probs[idx],
+                    cloud[idx],
+                    y[idx],
+                    DEFAULT_THRESHOLDS,
+                    edge_latency_ms=le[idx],
+                    network_ms=ln[idx],
+                    cloud_latency_ms=lc[idx],
+                    deadline_ms=d,
+                    penalties=penalties,
+                )
 
     routing_rows = []
     for (cal, data, var), df in sweeps.items():
@@ -195,8 +223,12 @@ def compute_hgn(
     # Bootstrap plans: one per reported data set, shared by every metric.
     # cluster bootstrap: object types, or groups where given (PROTOCOL §8)
     units = obj if groups is None else np.asarray(groups).astype(str)
-    plans = {data: stats.make_plan(idx.size, clusters=units[idx] if bootstrap_unit == "object" else None,
-                                   n_resamples=n_resamples, seed=seed) for data, idx in subsets.items()}
+    plans = {
+        data: stats.make_plan(
+            idx.size, clusters=units[idx] if bootstrap_unit == "object" else None, n_resamples=n_resamples, seed=seed
+        )
+        for data, idx in subsets.items()
+    }
     method = plans["test"].method
 
     uui_rows, summary_cal, pareto_frames, pareto_summary = [], {}, [], {}
@@ -210,10 +242,11 @@ def compute_hgn(
             raw_name = next(iter(edge_probs))
             raw_pred = np.argmax(np.asarray(edge_probs[raw_name])[idx], axis=1)
             edge_acc = float(np.mean(raw_pred == y[idx]))
-            pts = pareto_front({cal: sweeps[(cal, data, var)] for cal in edge_probs},
-                               edge_only={"mean_latency_ms": edge_only_lat, "accuracy": edge_acc},
-                               cloud_only={"mean_latency_ms": cloud_only_lat,
-                                           "accuracy": float(np.mean(cloud[idx] == y[idx]))})
+            pts = pareto_front(
+                {cal: sweeps[(cal, data, var)] for cal in edge_probs},
+                edge_only={"mean_latency_ms": edge_only_lat, "accuracy": edge_acc},
+                cloud_only={"mean_latency_ms": cloud_only_lat, "accuracy": float(np.mean(cloud[idx] == y[idx]))},
+            )
             pts.insert(0, "variant", var)
             pts.insert(0, "data", data)
             pareto_frames.append(pts)
@@ -235,46 +268,75 @@ def compute_hgn(
                 entry = {"uui_curve": s.to_dict()}
                 for choice in (sel, ora):
                     row = row_at(rep, choice.threshold)
-                    item = {"threshold": choice.threshold, "chosen_on": choice.chosen_on,
-                            "objective": choice.objective}
+                    item = {"threshold": choice.threshold, "chosen_on": choice.chosen_on, "objective": choice.objective}
                     if row is not None:
-                        for col in ("accuracy", "uui", "mean_latency_ms", "p95_latency_ms", "offload_rate",
-                                    "deadline_miss_rate", "precision", "recall", "f1", "specificity",
-                                    "routing_accuracy"):
+                        for col in (
+                            "accuracy",
+                            "uui",
+                            "mean_latency_ms",
+                            "p95_latency_ms",
+                            "offload_rate",
+                            "deadline_miss_rate",
+                            "precision",
+                            "recall",
+                            "f1",
+                            "specificity",
+                            "routing_accuracy",
+                        ):
                             item[col] = float(row[col])
                         cloud_only_ms = pareto_summary[f"{data}/{var}"]["cloud_only"]["mean_latency_ms"]
-                        item["speedup_vs_cloud"] = (cloud_only_ms / item["mean_latency_ms"]
-                                                    if item["mean_latency_ms"] > 0 else float("nan"))
+                        item["speedup_vs_cloud"] = (
+                            cloud_only_ms / item["mean_latency_ms"] if item["mean_latency_ms"] > 0 else float("nan")
+                        )
                         # Gain against this calibrator's own edge-only row (θ = 0 keeps everything);
                         # the Pareto table compares against the uncalibrated edge model instead.
                         own_edge = rep.loc[rep["threshold"].idxmin()]
                         item["edge_only_accuracy"] = float(own_edge["accuracy"])
                         item["accuracy_gain_vs_edge"] = item["accuracy"] - float(own_edge["accuracy"])
-                        o = route(probs[idx], cloud[idx], y[idx], choice.threshold, edge_latency_ms=le[idx],
-                                  network_ms=ln[idx], cloud_latency_ms=lc[idx], deadline_ms=d,
-                                  penalties=penalties)
+                        o = route(
+                            probs[idx],
+                            cloud[idx],
+                            y[idx],
+                            choice.threshold,
+                            edge_latency_ms=le[idx],
+                            network_ms=ln[idx],
+                            cloud_latency_ms=lc[idx],
+                            deadline_ms=d,
+                            penalties=penalties,
+                        )
                         edge_correct = (np.argmax(probs[idx], axis=1) == y[idx]).astype(float)
                         edge_pen = np.where(edge_correct > 0, penalties[0], penalties[2]).astype(float)
-                        item["accuracy_interval"] = stats.bootstrap_mean(
-                            o.correct.astype(float), plan=plan).to_dict()
+                        item["accuracy_interval"] = stats.bootstrap_mean(o.correct.astype(float), plan=plan).to_dict()
                         item["uui_interval"] = stats.bootstrap_mean(o.penalty, plan=plan).to_dict()
                         item["accuracy_gain_interval"] = stats.paired_bootstrap_difference(
-                            "mean", o.correct.astype(float), edge_correct, plan=plan).to_dict()
+                            "mean", o.correct.astype(float), edge_correct, plan=plan
+                        ).to_dict()
                         item["uui_drop_interval"] = stats.paired_bootstrap_difference(
-                            "mean", edge_pen, o.penalty, plan=plan).to_dict()
+                            "mean", edge_pen, o.penalty, plan=plan
+                        ).to_dict()
                     entry[choice.label] = item
                 summary_cal.setdefault(cal, {}).setdefault(data, {})[var] = entry
-                uui_rows.append({
-                    "calibrator": cal, "data": data, "variant": var,
-                    "uui_min": s.minimum, "argmin_threshold": s.argmin_threshold,
-                    "edge_only_uui": s.edge_only, "cloud_only_uui": s.cloud_only, "uui_max": s.maximum,
-                    "improvement_share": s.improvement_share, "relative_drop": s.relative_drop,
-                    "selected_threshold": sel.threshold, "selected_uui": entry["selected"].get("uui", np.nan),
-                    "selected_accuracy": entry["selected"].get("accuracy", np.nan),
-                    "oracle_threshold": ora.threshold, "oracle_uui": entry["oracle"].get("uui", np.nan),
-                    "oracle_accuracy": entry["oracle"].get("accuracy", np.nan),
-                    "objective": objective,
-                })
+                uui_rows.append(
+                    {
+                        "calibrator": cal,
+                        "data": data,
+                        "variant": var,
+                        "uui_min": s.minimum,
+                        "argmin_threshold": s.argmin_threshold,
+                        "edge_only_uui": s.edge_only,
+                        "cloud_only_uui": s.cloud_only,
+                        "uui_max": s.maximum,
+                        "improvement_share": s.improvement_share,
+                        "relative_drop": s.relative_drop,
+                        "selected_threshold": sel.threshold,
+                        "selected_uui": entry["selected"].get("uui", np.nan),
+                        "selected_accuracy": entry["selected"].get("accuracy", np.nan),
+                        "oracle_threshold": ora.threshold,
+                        "oracle_uui": entry["oracle"].get("uui", np.nan),
+                        "oracle_accuracy": entry["oracle"].get("accuracy", np.nan),
+                        "objective": objective,
+                    }
+                )
     uui_table = pd.DataFrame(uui_rows)
     pareto = pd.concat(pareto_frames, ignore_index=True)
     sens = penalty_sensitivity({cal: sweeps[(cal, "test", "no_deadline")] for cal in edge_probs})
@@ -290,13 +352,15 @@ def compute_hgn(
             correct = (np.argmax(probs[idx], axis=1) == y[idx]).astype(float)
             entry[side] = {
                 "accuracy": stats.bootstrap_mean(correct, plan=plans[data]).to_dict(),
-                "expected_calibration_error": stats.bootstrap_ece(conf, correct, n_bins=config.n_bins,
-                                                                  plan=plans[data]).to_dict(),
+                "expected_calibration_error": stats.bootstrap_ece(
+                    conf, correct, n_bins=config.n_bins, plan=plans[data]
+                ).to_dict(),
             }
         edge[cal] = entry
-    cloud_acc = {side: stats.bootstrap_mean((cloud[subsets[d]] == y[subsets[d]]).astype(float),
-                                            plan=plans[d]).to_dict()
-                 for d, side in (("val", "seen"), ("test", "unseen"), ("mix", "mix"))}
+    cloud_acc = {
+        side: stats.bootstrap_mean((cloud[subsets[d]] == y[subsets[d]]).astype(float), plan=plans[d]).to_dict()
+        for d, side in (("val", "seen"), ("test", "unseen"), ("mix", "mix"))
+    }
 
     summary = {
         "latency": latency.describe(),
@@ -306,19 +370,34 @@ def compute_hgn(
         "penalties": [float(p) for p in penalties],
         "objective": objective,
         "thresholds": {"min": 0.0, "max": 1.0, "n": int(DEFAULT_THRESHOLDS.size)},
-        "bootstrap": {"method": method, "unit": "object type" if method == "cluster" else "sample",
-                      "n_resamples": int(n_resamples), "seed": int(seed), "confidence": 0.95},
+        "bootstrap": {
+            "method": method,
+            "unit": "object type" if method == "cluster" else "sample",
+            "n_resamples": int(n_resamples),
+            "seed": int(seed),
+            "confidence": 0.95,
+        },
         "n_samples": {d: int(i.size) for d, i in subsets.items()},
         "mix": mix.to_dict(),
         "edge": edge,
         "cloud_accuracy": cloud_acc,
         "calibrators": summary_cal,
         "pareto": pareto_summary,
-        "variants": {"no_deadline": "no hard deadline (as the paper reports)",
-                     "deadline": f"hard deadline {deadline_ms} ms: later cloud answers ignored (PROTOCOL §5)"},
+        "variants": {
+            "no_deadline": "no hard deadline (as the paper reports)",
+            "deadline": f"hard deadline {deadline_ms} ms: later cloud answers ignored (PROTOCOL §5)",
+        },
     }
-    return HgnResult(sweeps=sweeps, routing=routing, table4=table4, uui=uui_table, pareto=pareto,
-                     penalty_sensitivity=sens, summary=summary, variants=variants)
+    return HgnResult(
+        sweeps=sweeps,
+        routing=routing,
+        table4=table4,
+        uui=uui_table,
+        pareto=pareto,
+        penalty_sensitivity=sens,
+        summary=summary,
+        variants=variants,
+    )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -348,19 +427,31 @@ def _save(fig, out: Path, stem: str) -> list[str]:
 
 #: What each figure of :func:`hgn_figures` shows: stem prefix -> (caption, alt text); the paper's numbering.
 FIGURE_TEXT = {
-    "fig17": ("Fig. 17: routing precision, recall, F1, specificity and routing accuracy against θ",
-              "Five panels of routing metrics against the edge-confidence threshold, one line per calibrator"),
-    "fig18": ("Fig. 18: accuracy against mean latency as θ moves; the Pareto front and the latency budget",
-              "Accuracy against mean latency for every threshold and calibrator, with the Pareto front, the "
-              "edge-only and cloud-only points and the budget line"),
-    "fig19": ("Fig. 19: the five UUI scenarios (S1-S5) against θ on unseen types",
-              "Stacked shares of the five outcome scenarios against the threshold, one panel per calibrator"),
-    "fig20": ("Fig. 20: the User Upsetness Index against θ on unseen types, minimum marked",
-              "UUI against the threshold, one line per calibrator, each minimum marked"),
-    "fig21": ("Fig. 21: the five UUI scenarios against θ on the 80/20 real-world mix",
-              "Stacked shares of the five outcome scenarios on the mix, one panel per calibrator"),
-    "fig22": ("Fig. 22: the User Upsetness Index against θ on the 80/20 real-world mix",
-              "UUI against the threshold on the mix, one line per calibrator, each minimum marked"),
+    "fig17": (
+        "Fig. 17: routing precision, recall, F1, specificity and routing accuracy against θ",
+        "Five panels of routing metrics against the edge-confidence threshold, one line per calibrator",
+    ),
+    "fig18": (
+        "Fig. 18: accuracy against mean latency as θ moves; the Pareto front and the latency budget",
+        "Accuracy against mean latency for every threshold and calibrator, with the Pareto front, the "
+        "edge-only and cloud-only points and the budget line",
+    ),
+    "fig19": (
+        "Fig. 19: the five UUI scenarios (S1-S5) against θ on unseen types",
+        "Stacked shares of the five outcome scenarios against the threshold, one panel per calibrator",
+    ),
+    "fig20": (
+        "Fig. 20: the User Upsetness Index against θ on unseen types, minimum marked",
+        "UUI against the threshold, one line per calibrator, each minimum marked",
+    ),
+    "fig21": (
+        "Fig. 21: the five UUI scenarios against θ on the 80/20 real-world mix",
+        "Stacked shares of the five outcome scenarios on the mix, one panel per calibrator",
+    ),
+    "fig22": (
+        "Fig. 22: the User Upsetness Index against θ on the 80/20 real-world mix",
+        "UUI against the threshold on the mix, one line per calibrator, each minimum marked",
+    ),
 }
 
 
@@ -382,8 +473,13 @@ def hgn_figures(res: HgnResult, calibrators) -> list[tuple[str, object]]:
 
 def _fig_routing_metrics(sweeps, cals, data):
     plt = _plt()
-    metrics = (("precision", "Precision"), ("recall", "Recall"), ("f1", "F1 score"),
-               ("specificity", "Specificity"), ("routing_accuracy", "Routing accuracy"))
+    metrics = (
+        ("precision", "Precision"),
+        ("recall", "Recall"),
+        ("f1", "F1 score"),
+        ("specificity", "Specificity"),
+        ("routing_accuracy", "Routing accuracy"),
+    )
     fig, axes = plt.subplots(1, 5, figsize=(18, 3.6), sharex=True)
     for ax, (col, label) in zip(axes, metrics):
         for cal in cals:
@@ -408,16 +504,33 @@ def _fig_pareto(pareto, data, var, budget):
         g = grp.sort_values("threshold")
         ax.plot(g["mean_latency_ms"], 100 * g["accuracy"], ".-", ms=3, lw=0.8, label=f"HGN with {_title(cal)}")
     front = pts[pts["on_front"]].sort_values("mean_latency_ms")
-    ax.step(front["mean_latency_ms"], 100 * front["accuracy"], where="post", color="black", lw=1.5,
-            label="Pareto front")
+    ax.step(
+        front["mean_latency_ms"], 100 * front["accuracy"], where="post", color="black", lw=1.5, label="Pareto front"
+    )
     e = pts[pts["is_edge_only"]]
     c = pts[pts["is_cloud_only"]]
     if len(e):
-        ax.scatter(e["mean_latency_ms"].iloc[:1], 100 * e["accuracy"].iloc[:1], marker="s", s=60, color="white",
-                   edgecolors="black", linewidths=1.5, zorder=5, label="edge only")
+        ax.scatter(
+            e["mean_latency_ms"].iloc[:1],
+            100 * e["accuracy"].iloc[:1],
+            marker="s",
+            s=60,
+            color="white",
+            edgecolors="black",
+            linewidths=1.5,
+            zorder=5,
+            label="edge only",
+        )
     if len(c):
-        ax.scatter(c["mean_latency_ms"].iloc[:1], 100 * c["accuracy"].iloc[:1], marker="^", s=70, color="black",
-                   zorder=5, label="cloud only")
+        ax.scatter(
+            c["mean_latency_ms"].iloc[:1],
+            100 * c["accuracy"].iloc[:1],
+            marker="^",
+            s=70,
+            color="black",
+            zorder=5,
+            label="cloud only",
+        )
     ax.axvline(budget, color="grey", ls="--", lw=1, label=f"{budget:g} ms budget")
     ax.set_xlabel("mean latency (ms)")
     ax.set_ylabel("HGN accuracy (%)")
@@ -440,7 +553,7 @@ def _fig_stack(sweeps, cals, data, stem):
         ax.set_xlim(0, 1)
         ax.set_ylim(0, 100)
         ax.set_title(f"HGN with {_title(cal)}")
-    for ax in axes.ravel()[len(cals):]:
+    for ax in axes.ravel()[len(cals) :]:
         ax.axis("off")
     axes.ravel()[0].legend(fontsize=7, loc="lower left")
     fig.suptitle(f"UUI scenarios against threshold θ: {DATA_TITLES[data]}")
@@ -455,8 +568,11 @@ def _fig_uui(sweeps, cals, data, stem):
         df = sweeps[(cal, data, "no_deadline")]
         s = summarize_uui(df["threshold"], df["uui"])
         # the minimum goes in the legend: labels beside close minima overprinted each other
-        line, = ax.plot(df["threshold"], df["uui"],
-                        label=f"HGN with {_title(cal)}: min {s.minimum:.2f} at θ = {s.argmin_threshold:.2f}")
+        (line,) = ax.plot(
+            df["threshold"],
+            df["uui"],
+            label=f"HGN with {_title(cal)}: min {s.minimum:.2f} at θ = {s.argmin_threshold:.2f}",
+        )
         ax.scatter([s.argmin_threshold], [s.minimum], color=line.get_color(), edgecolors="black", zorder=5)
     ax.set_xlabel("threshold θ (edge confidence)")
     ax.set_ylabel("UUI (mean penalty per grasp)")
@@ -482,8 +598,15 @@ def _fig_penalty_heatmap(sens):
         im = ax.imshow(grid, vmin=0, vmax=1, cmap="viridis", origin="lower")
         for i in range(len(lates)):
             for j in range(len(incs)):
-                ax.text(j, i, f"θ={grid[i, j]:.2f}\nrank {int(ranks[i, j])}", ha="center", va="center",
-                        fontsize=7, color="white" if grid[i, j] < 0.6 else "black")
+                ax.text(
+                    j,
+                    i,
+                    f"θ={grid[i, j]:.2f}\nrank {int(ranks[i, j])}",
+                    ha="center",
+                    va="center",
+                    fontsize=7,
+                    color="white" if grid[i, j] < 0.6 else "black",
+                )
         ax.set_xticks(range(len(incs)), [f"{v:g}" for v in incs])
         ax.set_yticks(range(len(lates)), [f"{v:g}" for v in lates])
         ax.set_xlabel("incorrect penalty (UUI points)")
@@ -505,8 +628,10 @@ def _context_md(summary: Mapping | None) -> str:
     from benchmark.reports.scores import chance_and_noise_lines
 
     lines = ["## The data", "", f"- chance (1/K): {_fmt(summary.get('chance', float('nan')), pct=True)}"]
-    lines += [f"- {line.split(':', 1)[0].strip()}: {line.split(':', 1)[1].strip()}"
-              for line in chance_and_noise_lines(dict(summary), percent=True)]
+    lines += [
+        f"- {line.split(':', 1)[0].strip()}: {line.split(':', 1)[1].strip()}"
+        for line in chance_and_noise_lines(dict(summary), percent=True)
+    ]
     if summary.get("focus") == "none":
         lines.append("- **no gaze**: the dataset has no gaze; the focus point was the image centre")
     return "\n".join(lines) + "\n\n"
@@ -520,9 +645,13 @@ def _report_md(res: HgnResult, figures: list[str]) -> str:
     lat = s["latency"]
     lines += [
         f"Latency: **{lat['name']}** ({s['latency_source']}; "
-        + ("figures declared in a device profile, not measured here" if s["latency_source"] == "declared"
-           else "per-sample latency_ms measured by the models" if s["latency_source"] == "measured"
-           else "measured and declared components")
+        + (
+            "figures declared in a device profile, not measured here"
+            if s["latency_source"] == "declared"
+            else "per-sample latency_ms measured by the models"
+            if s["latency_source"] == "measured"
+            else "measured and declared components"
+        )
         + f"). Edge {lat['edge']['mean_ms']:.1f} ms, network {lat['network']['mean_ms']:.1f} ms, "
         f"cloud {lat['cloud']['mean_ms']:.1f} ms (means); kept sample ≈ {lat['mean_kept_ms']:.1f} ms, "
         f"offloaded ≈ {lat['mean_offloaded_ms']:.1f} ms."
@@ -550,44 +679,69 @@ def _report_md(res: HgnResult, figures: list[str]) -> str:
             f"| {_title(cal)} | {_iv(iv(**e['seen']['accuracy']), pct=True)} | "
             f"{_iv(iv(**e['unseen']['accuracy']), pct=True)} | "
             f"{_iv(iv(**e['seen']['expected_calibration_error']), pct=True)} | "
-            f"{_iv(iv(**e['unseen']['expected_calibration_error']), pct=True)} |")
+            f"{_iv(iv(**e['unseen']['expected_calibration_error']), pct=True)} |"
+        )
     ca = s["cloud_accuracy"]
-    lines += ["", f"Cloud model accuracy: seen {_iv(iv(**ca['seen']), pct=True)}, unseen "
-              f"{_iv(iv(**ca['unseen']), pct=True)}, real-world mix {_iv(iv(**ca['mix']), pct=True)}.", ""]
-    for data, heading in (("test", "Semantic projection (unseen test), §6.4–6.6"),
-                          ("mix", "Expected real-world performance (mix), §6.7")):
+    lines += [
+        "",
+        f"Cloud model accuracy: seen {_iv(iv(**ca['seen']), pct=True)}, unseen "
+        f"{_iv(iv(**ca['unseen']), pct=True)}, real-world mix {_iv(iv(**ca['mix']), pct=True)}.",
+        "",
+    ]
+    for data, heading in (
+        ("test", "Semantic projection (unseen test), §6.4–6.6"),
+        ("mix", "Expected real-world performance (mix), §6.7"),
+    ):
         lines += [f"## {heading}", ""]
         if data == "mix":
             m = s["mix"]
-            lines += [f"Mix: all {m['n_seen_validation']} seen-validation samples + {m['n_unseen_test']} of "
-                      f"{m['n_unseen_available']} unseen-test samples (seen share {m['achieved_seen_share']:.1%}, "
-                      f"requested {m['requested_seen_share']:.0%}, seed {m['seed']}; "
-                      f"{m['n_seen_object_types']} seen and {m['n_unseen_object_types']} unseen object types). "
-                      + (m["note"] or ""),
-                      "",
-                      "The mix contains every seen-validation sample, so here the *selected* θ (chosen on seen "
-                      "validation) is in-sample for the seen part of the mix; only its unseen part is held out.",
-                      ""]
+            lines += [
+                f"Mix: all {m['n_seen_validation']} seen-validation samples + {m['n_unseen_test']} of "
+                f"{m['n_unseen_available']} unseen-test samples (seen share {m['achieved_seen_share']:.1%}, "
+                f"requested {m['requested_seen_share']:.0%}, seed {m['seed']}; "
+                f"{m['n_seen_object_types']} seen and {m['n_unseen_object_types']} unseen object types). "
+                + (m["note"] or ""),
+                "",
+                "The mix contains every seen-validation sample, so here the *selected* θ (chosen on seen "
+                "validation) is in-sample for the seen part of the mix; only its unseen part is held out.",
+                "",
+            ]
         pz = s["pareto"][f"{data}/no_deadline"]
-        lines += [f"Edge only: accuracy {_fmt(pz['edge_only']['accuracy'], pct=True)}, "
-                  f"{pz['edge_only']['mean_latency_ms']:.1f} ms; cloud only: accuracy "
-                  f"{_fmt(pz['cloud_only']['accuracy'], pct=True)}, {pz['cloud_only']['mean_latency_ms']:.1f} ms.", ""]
+        lines += [
+            f"Edge only: accuracy {_fmt(pz['edge_only']['accuracy'], pct=True)}, "
+            f"{pz['edge_only']['mean_latency_ms']:.1f} ms; cloud only: accuracy "
+            f"{_fmt(pz['cloud_only']['accuracy'], pct=True)}, {pz['cloud_only']['mean_latency_ms']:.1f} ms.",
+            "",
+        ]
         best = pz["best_under_budget"]
         if best:
             # one edge reference in the whole report: the calibrator's own edge-only accuracy (θ = 0), as in
             # the table below (the Pareto file compares against the uncalibrated edge model instead)
-            own = (s["calibrators"].get(best["calibrator"], {}).get(data, {}).get("no_deadline", {})
-                   .get("selected", {}).get("edge_only_accuracy"))
+            own = (
+                s["calibrators"]
+                .get(best["calibrator"], {})
+                .get(data, {})
+                .get("no_deadline", {})
+                .get("selected", {})
+                .get("edge_only_accuracy")
+            )
             gain = best["accuracy"] - own if own is not None else best["accuracy_gain_vs_edge"]
-            lines += [f"Best point within a mean latency of {pz['latency_budget_ms']:g} ms: HGN "
-                      f"with {_title(best['calibrator'])}, θ = {best['threshold']:.2f}, accuracy "
-                      f"{_fmt(best['accuracy'], pct=True)} ({100 * gain:+.1f} points over its edge-only "
-                      f"accuracy), {best['mean_latency_ms']:.1f} ms ({best['speedup_vs_cloud']:.1f}× faster than "
-                      "cloud only) — an oracle choice on this data.", ""]
-        lines += ["Gains are percentage points against the same calibrator's edge-only accuracy (θ = 0: every "
-                  "sample kept at the edge).", "",
-                  "| calibrator | θ | choice | HGN accuracy | gain vs edge | mean latency | speedup vs cloud | UUI | "
-                  "UUI drop vs edge | share of possible improvement |", "|---|---|---|---|---|---|---|---|---|---|"]
+            lines += [
+                f"Best point within a mean latency of {pz['latency_budget_ms']:g} ms: HGN "
+                f"with {_title(best['calibrator'])}, θ = {best['threshold']:.2f}, accuracy "
+                f"{_fmt(best['accuracy'], pct=True)} ({100 * gain:+.1f} points over its edge-only "
+                f"accuracy), {best['mean_latency_ms']:.1f} ms ({best['speedup_vs_cloud']:.1f}× faster than "
+                "cloud only) — an oracle choice on this data.",
+                "",
+            ]
+        lines += [
+            "Gains are percentage points against the same calibrator's edge-only accuracy (θ = 0: every "
+            "sample kept at the edge).",
+            "",
+            "| calibrator | θ | choice | HGN accuracy | gain vs edge | mean latency | speedup vs cloud | UUI | "
+            "UUI drop vs edge | share of possible improvement |",
+            "|---|---|---|---|---|---|---|---|---|---|",
+        ]
         for cal, per in s["calibrators"].items():
             e = per[data]["no_deadline"]
             curve = e["uui_curve"]
@@ -600,14 +754,21 @@ def _report_md(res: HgnResult, figures: list[str]) -> str:
                 gain_iv = iv(**it["accuracy_gain_interval"])
                 uui_iv = iv(**it["uui_interval"])
                 drop_iv = iv(**it["uui_drop_interval"])
-                share = curve["improvement_share"] if label == "oracle" else (
-                    (curve["edge_only"] - it["uui"]) / (curve["maximum"] - curve["minimum"])
-                    if curve["maximum"] > curve["minimum"] else float("nan"))
+                share = (
+                    curve["improvement_share"]
+                    if label == "oracle"
+                    else (
+                        (curve["edge_only"] - it["uui"]) / (curve["maximum"] - curve["minimum"])
+                        if curve["maximum"] > curve["minimum"]
+                        else float("nan")
+                    )
+                )
                 lines.append(
                     f"| {_title(cal)} | {it['threshold']:.2f} | {label} | {_iv(acc_iv, pct=True)} | "
                     f"{100 * gain_iv.estimate:+.1f} [{100 * gain_iv.low:+.1f}, {100 * gain_iv.high:+.1f}] points | "
                     f"{it['mean_latency_ms']:.1f} ms | {_fmt(it['speedup_vs_cloud'], 2)}× | {_iv(uui_iv)} | "
-                    f"{_iv(drop_iv)} | {_fmt(share, pct=True)} |")
+                    f"{_iv(drop_iv)} | {_fmt(share, pct=True)} |"
+                )
         lines.append("")
         for cal, per in s["calibrators"].items():
             e = per[data]["no_deadline"]
@@ -620,26 +781,47 @@ def _report_md(res: HgnResult, figures: list[str]) -> str:
                 f"mean latency {it['mean_latency_ms']:.1f} ms ({_fmt(it['speedup_vs_cloud'], 2)}× faster than cloud "
                 f"only); UUI {curve['edge_only']:.2f} (edge only) → {it['uui']:.2f}; the oracle minimum is "
                 f"{curve['minimum']:.2f} at θ = {curve['argmin_threshold']:.2f} (grid range "
-                f"{curve['minimum']:.2f}–{curve['maximum']:.2f}).")
+                f"{curve['minimum']:.2f}–{curve['maximum']:.2f})."
+            )
         if "deadline" in res.variants:
             lines += ["", f"With a hard {s['deadline_ms']:g} ms deadline (late cloud answers ignored):", ""]
             for cal, per in s["calibrators"].items():
                 it = per[data]["deadline"]["selected"]
                 if "accuracy" in it:
-                    lines.append(f"- HGN with {_title(cal)}, selected θ = {it['threshold']:.2f}: accuracy "
-                                 f"{_fmt(it['accuracy'], pct=True)}, UUI {it['uui']:.2f}, deadline misses "
-                                 f"{_fmt(it['deadline_miss_rate'], pct=True)}, mean latency "
-                                 f"{it['mean_latency_ms']:.1f} ms.")
+                    lines.append(
+                        f"- HGN with {_title(cal)}, selected θ = {it['threshold']:.2f}: accuracy "
+                        f"{_fmt(it['accuracy'], pct=True)}, UUI {it['uui']:.2f}, deadline misses "
+                        f"{_fmt(it['deadline_miss_rate'], pct=True)}, mean latency "
+                        f"{it['mean_latency_ms']:.1f} ms."
+                    )
         lines.append("")
-    lines += ["## Files", "", "routing.csv, table4.csv, uui.csv, pareto.csv, penalty_sensitivity.csv, mix.json; "
-              "figures: " + ", ".join(f for f in figures if f.endswith(".png")), ""]
+    lines += [
+        "## Files",
+        "",
+        "routing.csv, table4.csv, uui.csv, pareto.csv, penalty_sensitivity.csv, mix.json; "
+        "figures: " + ", ".join(f for f in figures if f.endswith(".png")),
+        "",
+    ]
     return "\n".join(lines)
 
 
 def write_hgn_report(
-    out_dir, *, sample_ids, split, object_type, labels, edge_probs: Mapping[str, np.ndarray], cloud_probs=None,
-    cloud_pred=None, latency: LatencyModel, vocabulary, config: HgnConfig = HgnConfig(), groups=None,
-    force: bool = False, figures: bool = True, context: Mapping | None = None,
+    out_dir,
+    *,
+    sample_ids,
+    split,
+    object_type,
+    labels,
+    edge_probs: Mapping[str, np.ndarray],
+    cloud_probs=None,
+    cloud_pred=None,
+    latency: LatencyModel,
+    vocabulary,
+    config: HgnConfig = HgnConfig(),
+    groups=None,
+    force: bool = False,
+    figures: bool = True,
+    context: Mapping | None = None,
 ) -> HgnResult:
     """Compute the HGN analysis (:func:`compute_hgn`, same arguments) and write its tables,
     figures and report.md into ``out_dir``.
@@ -649,14 +831,31 @@ def write_hgn_report(
     Returns the result; its ``summary`` (with ``"files"``) is what
     ``scores.json`` holds under ``"hgn"``.
     """
-    res = compute_hgn(sample_ids=sample_ids, split=split, object_type=object_type, labels=labels,
-                      edge_probs=edge_probs, cloud_probs=cloud_probs, cloud_pred=cloud_pred, latency=latency,
-                      vocabulary=vocabulary, config=config, groups=groups)
+    res = compute_hgn(
+        sample_ids=sample_ids,
+        split=split,
+        object_type=object_type,
+        labels=labels,
+        edge_probs=edge_probs,
+        cloud_probs=cloud_probs,
+        cloud_pred=cloud_pred,
+        latency=latency,
+        vocabulary=vocabulary,
+        config=config,
+        groups=groups,
+    )
     return write_hgn_outputs(out_dir, res, list(edge_probs), force=force, figures=figures, context=context)
 
 
-def write_hgn_outputs(out_dir, res: HgnResult, calibrators: list[str], *, force: bool = False,
-                      figures: bool = True, context: Mapping | None = None) -> HgnResult:
+def write_hgn_outputs(
+    out_dir,
+    res: HgnResult,
+    calibrators: list[str],
+    *,
+    force: bool = False,
+    figures: bool = True,
+    context: Mapping | None = None,
+) -> HgnResult:
     """Write a computed analysis into ``out_dir`` (tables, mix.json, figures, report.md)."""
     out = Path(out_dir)
     if force or not out.exists():
@@ -669,19 +868,32 @@ def write_hgn_outputs(out_dir, res: HgnResult, calibrators: list[str], *, force:
     write_table_atomic(out / "pareto.csv", res.pareto)
     write_table_atomic(out / "penalty_sensitivity.csv", res.penalty_sensitivity)
     s = res.summary
-    write_json_atomic(out / "mix.json", {"composition": s["mix"],
-                                         "calibrators": {c: v["mix"] for c, v in s["calibrators"].items()},
-                                         "edge": {c: v["mix"] for c, v in s["edge"].items()},
-                                         "cloud_accuracy": s["cloud_accuracy"]["mix"],
-                                         "pareto": s["pareto"].get("mix/no_deadline")})
+    write_json_atomic(
+        out / "mix.json",
+        {
+            "composition": s["mix"],
+            "calibrators": {c: v["mix"] for c, v in s["calibrators"].items()},
+            "edge": {c: v["mix"] for c, v in s["edge"].items()},
+            "cloud_accuracy": s["cloud_accuracy"]["mix"],
+            "pareto": s["pareto"].get("mix/no_deadline"),
+        },
+    )
     figs: list[str] = []
     if figures:
         for stem, fig in [*hgn_figures(res, calibrators), _fig_penalty_heatmap(res.penalty_sensitivity)]:
             figs += _save(fig, out, stem)
     title, rest = _report_md(res, figs).split("\n", 1)
     write_text_atomic(out / "report.md", f"{title}\n\n{_context_md(context)}{rest.lstrip()}")
-    files = ["routing.csv", "table4.csv", "uui.csv", "pareto.csv", "penalty_sensitivity.csv", "mix.json",
-             "report.md", *figs]
+    files = [
+        "routing.csv",
+        "table4.csv",
+        "uui.csv",
+        "pareto.csv",
+        "penalty_sensitivity.csv",
+        "mix.json",
+        "report.md",
+        *figs,
+    ]
     summary = dict(s)
     summary["files"] = files
     return replace(res, summary=summary, out=out, files=tuple(files))

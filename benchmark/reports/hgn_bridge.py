@@ -40,11 +40,13 @@ def align_cloud(cloud: Predictions, sample_ids: np.ndarray, *, source: str, know
     if missing:
         problems.append(
             f"{source}: the cloud predictions lack samples {describe_ids(missing)} scored for the edge "
-            "model; both must cover the same seen-validation and unseen-test samples")
+            "model; both must cover the same seen-validation and unseen-test samples"
+        )
     if extra:
         problems.append(
             f"{source}: the cloud predictions hold samples {describe_ids(extra)} that are not in the "
-            "ground truth (other split or dataset?)")
+            "ground truth (other split or dataset?)"
+        )
     if problems:
         raise InvalidPredictionsError(problems)
     return cloud.take(np.fromiter((position[s] for s in sample_ids), dtype=np.int64, count=len(sample_ids)))
@@ -63,8 +65,15 @@ def _run_latency(predictions_path: Path | None):
     return raw if raw.size else None
 
 
-def latency_model(latency: str | Path | None, edge: Predictions, cloud: Predictions, config: HgnConfig, *,
-                  edge_path: Path | None = None, cloud_path: Path | None = None):
+def latency_model(
+    latency: str | Path | None,
+    edge: Predictions,
+    cloud: Predictions,
+    config: HgnConfig,
+    *,
+    edge_path: Path | None = None,
+    cloud_path: Path | None = None,
+):
     """The latency model of the routing analysis.
 
     ``latency`` is a profile YAML or a built-in profile name (declared), or
@@ -78,10 +87,16 @@ def latency_model(latency: str | Path | None, edge: Predictions, cloud: Predicti
     if latency is not None and str(latency) != "measured":
         return load_profile(latency)
     if edge.latency_ms is not None and cloud.latency_ms is not None:
-        return LatencyModel.measured(edge.latency_ms, cloud.latency_ms, config.network_ms,
-                                     name="measured latency_ms columns", deadline_ms=config.deadline_ms)
+        return LatencyModel.measured(
+            edge.latency_ms,
+            cloud.latency_ms,
+            config.network_ms,
+            name="measured latency_ms columns",
+            deadline_ms=config.deadline_ms,
+        )
     edge_raw, cloud_raw = _run_latency(edge_path), _run_latency(cloud_path)
     if edge_raw is not None and cloud_raw is not None:
+
         def empirical(raw, description):
             # the timed samples are fewer than the scored ones: use their empirical
             # quantile function (every 5th percentile) as the distribution to draw from
@@ -93,34 +108,64 @@ def latency_model(latency: str | Path | None, edge: Predictions, cloud: Predicti
             empirical(edge_raw, "edge: latency.json (batch 1, this machine)"),
             LatencyComponent.scalar(config.network_ms, description="network round trip (declared)"),
             empirical(cloud_raw, "cloud: latency.json (batch 1, this machine)"),
-            name="measured here (spbench evaluate latency.json)", deadline_ms=config.deadline_ms,
-            notes=f"edge and cloud compute measured on this machine; network {config.network_ms:g} ms declared")
+            name="measured here (spbench evaluate latency.json)",
+            deadline_ms=config.deadline_ms,
+            notes=f"edge and cloud compute measured on this machine; network {config.network_ms:g} ms declared",
+        )
     raise InvalidInputError(
         "the routing analysis needs latencies: pass --latency PROFILE.yaml (a declared device profile, "
         "e.g. the built-in `--latency paper`), or give both prediction files a latency_ms column, or score "
-        "run folders of `spbench evaluate` (their latency.json is used)")
+        "run folders of `spbench evaluate` (their latency.json is used)"
+    )
 
 
-def prepare_hgn(result: ScoreResult, cloud: Predictions, *, latency: str | Path | None, config: HgnConfig,
-                source: str, edge_path: Path | None = None, cloud_path: Path | None = None, known_ids=None):
+def prepare_hgn(
+    result: ScoreResult,
+    cloud: Predictions,
+    *,
+    latency: str | Path | None,
+    config: HgnConfig,
+    source: str,
+    edge_path: Path | None = None,
+    cloud_path: Path | None = None,
+    known_ids=None,
+):
     """Validate the routing inputs before anything is written: (aligned cloud, latency model)."""
     cloud = align_cloud(cloud, result.truth.sample_ids, source=source, known_ids=known_ids)
-    return cloud, latency_model(latency, result.predictions, cloud, config, edge_path=edge_path,
-                                cloud_path=cloud_path)
+    return cloud, latency_model(latency, result.predictions, cloud, config, edge_path=edge_path, cloud_path=cloud_path)
 
 
-def run_hgn(out_dir: Path | None, result: ScoreResult, cloud: Predictions, latency, vocabulary: Vocabulary, *,
-            config: HgnConfig, make_figures: bool = True, force: bool = True) -> HgnResult:
+def run_hgn(
+    out_dir: Path | None,
+    result: ScoreResult,
+    cloud: Predictions,
+    latency,
+    vocabulary: Vocabulary,
+    *,
+    config: HgnConfig,
+    make_figures: bool = True,
+    force: bool = True,
+) -> HgnResult:
     """The HGN analysis of a scored edge model; with ``out_dir``, its outputs are written there.
 
     ``cloud`` and ``latency`` come from :func:`prepare_hgn`.  The result's
     ``summary`` is what scores.json holds under ``"hgn"``.
     """
     truth = result.truth
-    res = compute_hgn(sample_ids=truth.sample_ids, split=truth.split, object_type=truth.object_type,
-                      labels=truth.labels, edge_probs=result.probs, cloud_probs=cloud.probs.astype(np.float64),
-                      latency=latency, vocabulary=vocabulary, config=config, groups=truth.groups)
+    res = compute_hgn(
+        sample_ids=truth.sample_ids,
+        split=truth.split,
+        object_type=truth.object_type,
+        labels=truth.labels,
+        edge_probs=result.probs,
+        cloud_probs=cloud.probs.astype(np.float64),
+        latency=latency,
+        vocabulary=vocabulary,
+        config=config,
+        groups=truth.groups,
+    )
     if out_dir is None:
         return res
-    return write_hgn_outputs(out_dir, res, list(result.probs), force=force, figures=make_figures,
-                             context=result.summary)
+    return write_hgn_outputs(
+        out_dir, res, list(result.probs), force=force, figures=make_figures, context=result.summary
+    )

@@ -45,8 +45,9 @@ def previous_outputs(out_dir: Path) -> dict[str, str | None]:
     return {}
 
 
-def remove_stale(out_dir: Path, previous: dict[str, str | None], current: dict[str, str]
-                 ) -> tuple[list[str], list[str]]:
+def remove_stale(
+    out_dir: Path, previous: dict[str, str | None], current: dict[str, str]
+) -> tuple[list[str], list[str]]:
     """Delete the files of an earlier run that this run did not write again.
 
     A file is removed only when it lies inside ``out_dir``, the earlier run
@@ -59,7 +60,7 @@ def remove_stale(out_dir: Path, previous: dict[str, str | None], current: dict[s
     out_dir = Path(out_dir).resolve()
     removed, kept = [], []
     for rel in sorted(set(previous) - set(current)):
-        target = (out_dir / rel)
+        target = out_dir / rel
         if target.is_symlink() or not target.resolve().is_relative_to(out_dir) or not target.is_file():
             continue
         digest = previous[rel]
@@ -86,9 +87,17 @@ def _figure_jobs(result: ScoreResult, vocabulary: Vocabulary) -> list[tuple]:
         if split in result.confusion:
             key = "conventional_accuracy" if split == "val" else "semantic_projection_accuracy"
             acc = result.summary[key]["estimate"]
-            jobs.append(("confusion", f"confusion_{side}",
-                         (result.confusion[split], vocabulary.ids,
-                          f"Confusion on {side} object types ({split}), accuracy {acc:.3f}")))
+            jobs.append(
+                (
+                    "confusion",
+                    f"confusion_{side}",
+                    (
+                        result.confusion[split],
+                        vocabulary.ids,
+                        f"Confusion on {side} object types ({split}), accuracy {acc:.3f}",
+                    ),
+                )
+            )
     return jobs
 
 
@@ -109,8 +118,14 @@ def write_figures(out_dir: Path, jobs: list[tuple]) -> list[Path]:
     return [path for job in jobs for path in _draw(job, out_dir)]
 
 
-def write_score_outputs(out_dir: Path, result: ScoreResult, vocabulary: Vocabulary, *,
-                        make_figures: bool = True, record: OutputRecord | None = None) -> list[Path]:
+def write_score_outputs(
+    out_dir: Path,
+    result: ScoreResult,
+    vocabulary: Vocabulary,
+    *,
+    make_figures: bool = True,
+    record: OutputRecord | None = None,
+) -> list[Path]:
     """Write every file of a scoring run into ``out_dir`` (already prepared).
 
     ``scores.json`` comes last.  With ``record`` (the :func:`benchmark.io.recording`
@@ -157,6 +172,7 @@ def _interval(entry) -> str:
 def chance_and_noise_lines(summary: dict, *, percent: bool = False) -> list[str]:
     """The train-majority chance line and the label-noise ceilings (absent in older scores); fractions as the
     terminal prints them, or ``percent`` as report.md and the site do."""
+
     def _fmt(value, digits=3):
         if value is None or (isinstance(value, float) and not np.isfinite(value)):
             return "n/a"
@@ -169,13 +185,18 @@ def chance_and_noise_lines(summary: dict, *, percent: bool = False) -> list[str]
         if majority.get("grasp_type") is None:
             lines.append(f"chance (train majority):      n/a ({majority.get('reason', 'no train rows')})")
         else:
-            lines.append(f"chance (train majority):      seen {_fmt(acc.get('seen'))}, unseen "
-                         f"{_fmt(acc.get('unseen'))} (always {majority['grasp_type']}, "
-                         f"{_fmt(majority['train_share'])} of train)")
+            lines.append(
+                f"chance (train majority):      seen {_fmt(acc.get('seen'))}, unseen "
+                f"{_fmt(acc.get('unseen'))} (always {majority['grasp_type']}, "
+                f"{_fmt(majority['train_share'])} of train)"
+            )
     noise = summary.get("label_noise")
     if noise:
-        parts = [f"{split} {_fmt(entry['off_majority'])} (ceiling {_fmt(entry['ceiling'])})"
-                 for split, entry in noise.items() if entry.get("n")]
+        parts = [
+            f"{split} {_fmt(entry['off_majority'])} (ceiling {_fmt(entry['ceiling'])})"
+            for split, entry in noise.items()
+            if entry.get("n")
+        ]
         lines.append("label noise (off majority):   " + ", ".join(parts))
     return lines
 
@@ -204,7 +225,8 @@ def summary_text(summary: dict) -> str:
         lines.append(
             f"{name:<15}{_fmt(seen.get('expected_calibration_error')) + in_sample:>10}"
             f"{_fmt(unseen.get('expected_calibration_error')):>12}"
-            f"{_fmt(unseen.get('negative_log_likelihood')):>12}{_fmt(unseen.get('brier_score')):>14}")
+            f"{_fmt(unseen.get('negative_log_likelihood')):>12}{_fmt(unseen.get('brier_score')):>14}"
+        )
     if any(e.get("sides", {}).get("seen", {}).get("fitted_on_this_split") for e in summary["calibration"].values()):
         lines.append("* in-sample: calibrators are fitted on the seen validation split")
     return "\n".join(lines)

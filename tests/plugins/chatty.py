@@ -9,8 +9,14 @@ from benchmark.plugin import Batch, GraspModel, LabelledSamples, ModelMetadata, 
 class ChattyModel(GraspModel):
     """Vocabulary v1, uniform answers; a tqdm bar (no explicit ``disable``) while fitting."""
 
-    metadata = ModelMetadata(name="test-chatty", version="1.0", parameters=0, roles=("edge",),
-                             input_resolution=(8, 8), uses_focus_point=False)
+    metadata = ModelMetadata(
+        name="test-chatty",
+        version="1.0",
+        parameters=0,
+        roles=("edge",),
+        input_resolution=(8, 8),
+        uses_focus_point=False,
+    )
 
     def fit(self, train: LabelledSamples, val: LabelledSamples) -> None:
         for _ in tqdm(range(3), desc="chatty-fit-bar", mininterval=0):

@@ -36,8 +36,14 @@ class SpyModel(GraspModel):
 
     def __init__(self, report: str = "", **_):
         self.report = report
-        self.seen: dict = {"argv": list(sys.argv), "environ": dict(os.environ), "parent_cmdline": _parent_cmdline(),
-                           "truth_files": [], "paths": [], "val_paths": []}
+        self.seen: dict = {
+            "argv": list(sys.argv),
+            "environ": dict(os.environ),
+            "parent_cmdline": _parent_cmdline(),
+            "truth_files": [],
+            "paths": [],
+            "val_paths": [],
+        }
         self.truth: dict[str, str] = {}
 
     def _hunt(self) -> None:

@@ -12,8 +12,9 @@ K = 13
 def colour_softmax(batch: Batch, weights: np.ndarray) -> np.ndarray:
     """A deterministic function of each image's mean colour and the focus point."""
     images = np.asarray(batch.images, dtype=np.float64)  # (B, H, W, 3)
-    inputs = np.concatenate([images.mean(axis=(1, 2)) / 255.0, np.asarray(batch.focus, np.float64),
-                             np.ones((len(batch), 1))], axis=1)  # (B, 6)
+    inputs = np.concatenate(
+        [images.mean(axis=(1, 2)) / 255.0, np.asarray(batch.focus, np.float64), np.ones((len(batch), 1))], axis=1
+    )  # (B, 6)
     logits = inputs @ weights
     logits -= logits.max(axis=1, keepdims=True)
     probs = np.exp(logits)
@@ -23,8 +24,14 @@ def colour_softmax(batch: Batch, weights: np.ndarray) -> np.ndarray:
 class ValidModel(GraspModel):
     """Valid probabilities and 6-d features; ``delay`` seconds of sleep per batch."""
 
-    metadata = ModelMetadata(name="test-valid", version="1.0", parameters=6 * K, roles=("edge",),
-                             input_resolution=(8, 8), description="colour softmax for tests")
+    metadata = ModelMetadata(
+        name="test-valid",
+        version="1.0",
+        parameters=6 * K,
+        roles=("edge",),
+        input_resolution=(8, 8),
+        description="colour softmax for tests",
+    )
 
     def __init__(self, delay: float = 0.0, seed: int = 7):
         self.weights = np.random.default_rng(seed).normal(0, 3, size=(6, K))
@@ -80,8 +87,14 @@ class FlaggingModel(ValidModel):
     """ValidModel that flags the samples whose focus point lies left of centre (``left``) and, with
     ``unstable=True``, names another flag on every batch after the first (a contract violation)."""
 
-    metadata = ModelMetadata(name="test-flagging", version="1.0", parameters=6 * K, roles=("edge",),
-                             input_resolution=(8, 8), description="colour softmax that flags its answers")
+    metadata = ModelMetadata(
+        name="test-flagging",
+        version="1.0",
+        parameters=6 * K,
+        roles=("edge",),
+        input_resolution=(8, 8),
+        description="colour softmax that flags its answers",
+    )
 
     def __init__(self, unstable: bool = False):
         super().__init__()
@@ -92,5 +105,4 @@ class FlaggingModel(ValidModel):
         out = super().predict(batch)
         self.calls += 1
         name = "other" if self.unstable and self.calls > 1 else "left"
-        return ModelOutput(probs=out.probs, features=out.features,
-                           flags={name: np.asarray(batch.focus)[:, 0] < 0.5})
+        return ModelOutput(probs=out.probs, features=out.features, flags={name: np.asarray(batch.focus)[:, 0] < 0.5})

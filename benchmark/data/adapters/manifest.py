@@ -57,8 +57,7 @@ NO_GAZE_FOCUS = (0.5, 0.5)
 BOX_COLUMNS = ("box_x0", "box_y0", "box_x1", "box_y1")
 FOLDER_TABLES = ("metadata.parquet", "metadata.csv", "metadata.jsonl", "manifest.parquet", "manifest.csv")
 #: Leading columns of a normalised samples table, in this order.
-SAMPLE_COLUMNS = ("sample_id", "image", "image_path", "object_type", "grasp_type", "source_grasp",
-                  "gaze_x", "gaze_y")
+SAMPLE_COLUMNS = ("sample_id", "image", "image_path", "object_type", "grasp_type", "source_grasp", "gaze_x", "gaze_y")
 
 
 class InvalidManifestError(InvalidInputError):
@@ -69,8 +68,7 @@ def describe_rows(rows, limit: int = 5) -> str:
     """``"rows 3, 8, 9 (and 4 more; 7 in total)"`` for 0-based positions (shown 1-based)."""
     rows = [int(r) + 1 for r in rows]
     shown = ", ".join(map(str, rows[:limit]))
-    more = f" (and {len(rows) - limit} more; {len(rows)} in total)" if len(rows) > limit else \
-        f" ({len(rows)} in total)"
+    more = f" (and {len(rows) - limit} more; {len(rows)} in total)" if len(rows) > limit else f" ({len(rows)} in total)"
     return f"row{'s' if len(rows) != 1 else ''} {shown}{more}"
 
 
@@ -111,8 +109,12 @@ class GraspMapping:
     @classmethod
     def identity(cls, vocabulary: Vocabulary) -> GraspMapping:
         """Names are already grasp ids of the vocabulary."""
-        return cls(vocabulary, {_key(g): g for g in vocabulary.ids}, frozenset(),
-                   f"grasp ids of vocabulary {vocabulary.name!r}")
+        return cls(
+            vocabulary,
+            {_key(g): g for g in vocabulary.ids},
+            frozenset(),
+            f"grasp ids of vocabulary {vocabulary.name!r}",
+        )
 
     def lookup(self, values) -> tuple[np.ndarray, np.ndarray]:
         """Map names; return ``(ids, dropped)``: ids are None where the name is unknown."""
@@ -135,16 +137,19 @@ def grasp_mapping_from_dict(data, *, source: str = "mapping", vocabulary=None, b
             "an optional 'vocabulary' and an optional 'drop' list"
         )
     own = data.get("vocabulary")
-    vocab = agree_vocabularies({
-        f"mapping file {source}": None if own is None else load_vocabulary(str(own), base=base),
-        "--vocabulary": None if vocabulary is None else load_vocabulary(vocabulary),
-    })
+    vocab = agree_vocabularies(
+        {
+            f"mapping file {source}": None if own is None else load_vocabulary(str(own), base=base),
+            "--vocabulary": None if vocabulary is None else load_vocabulary(vocabulary),
+        }
+    )
     names: dict[str, str] = {}
     problems = []
     for name, target in data["grasp_names"].items():
         if isinstance(target, bool):
-            problems.append(f"{source}: grasp name {show(name)} maps to {show(target)}; expected a Feix number "
-                            "or grasp id")
+            problems.append(
+                f"{source}: grasp name {show(name)} maps to {show(target)}; expected a Feix number or grasp id"
+            )
             continue
         if isinstance(target, (int, np.integer)) or (isinstance(target, str) and target.strip().isdigit()):
             try:
@@ -190,8 +195,7 @@ def read_manifest_table(path: str | Path) -> tuple[pd.DataFrame, Path, str]:
         for name in FOLDER_TABLES:
             if (path / name).is_file():
                 return read_manifest_table(path / name)
-        raise InvalidManifestError(
-            f"{path}: folder has no metadata table; expected one of {', '.join(FOLDER_TABLES)}")
+        raise InvalidManifestError(f"{path}: folder has no metadata table; expected one of {', '.join(FOLDER_TABLES)}")
     if not path.is_file():
         raise InvalidManifestError(f"{path}: manifest not found")
     suffix = path.suffix.lower()
@@ -199,13 +203,16 @@ def read_manifest_table(path: str | Path) -> tuple[pd.DataFrame, Path, str]:
         if suffix == ".parquet":
             frame = pd.read_parquet(path)
         elif suffix == ".csv":
-            frame = pd.read_csv(path, dtype={"sample_id": str, "image_path": str, "file_name": str,
-                                             "object_type": str, "grasp_type": str})
+            frame = pd.read_csv(
+                path,
+                dtype={"sample_id": str, "image_path": str, "file_name": str, "object_type": str, "grasp_type": str},
+            )
         elif suffix == ".jsonl":
             frame = pd.read_json(path, lines=True, dtype={"sample_id": str})
         else:
-            raise InvalidManifestError(f"{path}: unsupported manifest format {suffix!r}; expected .csv, "
-                                       ".parquet or .jsonl")
+            raise InvalidManifestError(
+                f"{path}: unsupported manifest format {suffix!r}; expected .csv, .parquet or .jsonl"
+            )
     except InvalidManifestError:
         raise
     except Exception as exc:  # pandas/pyarrow raise many kinds
@@ -245,17 +252,22 @@ def normalise_manifest(
         raise InvalidManifestError(
             f"{source}: missing column(s) {', '.join(missing)}; a manifest needs "
             f"{', '.join(REQUIRED_COLUMNS)} (optional: gaze_x, gaze_y, sample_id, object_id, group, "
-            f"{', '.join(BOX_COLUMNS)})")
+            f"{', '.join(BOX_COLUMNS)})"
+        )
     gaze_present = [c for c in GAZE_COLUMNS if c in frame.columns]
     if len(gaze_present) == 1:
-        raise InvalidManifestError(f"{source}: gaze columns come together (gaze_x, gaze_y); found only "
-                                   f"{gaze_present[0]}. Drop both for a dataset without gaze")
+        raise InvalidManifestError(
+            f"{source}: gaze columns come together (gaze_x, gaze_y); found only "
+            f"{gaze_present[0]}. Drop both for a dataset without gaze"
+        )
     has_gaze = bool(gaze_present)
     boxes_present = [c for c in BOX_COLUMNS if c in frame.columns]
     problems: list[str] = []
     if boxes_present and len(boxes_present) != len(BOX_COLUMNS):
-        problems.append(f"{source}: box columns must come together ({', '.join(BOX_COLUMNS)}); found only "
-                        f"{', '.join(boxes_present)}")
+        problems.append(
+            f"{source}: box columns must come together ({', '.join(BOX_COLUMNS)}); found only "
+            f"{', '.join(boxes_present)}"
+        )
 
     grasp_ids, dropped = mapping.lookup(frame["grasp_type"].tolist())
     n_dropped = int(dropped.sum())
@@ -279,30 +291,34 @@ def normalise_manifest(
     unknown = np.array([g is None for g in grasp_ids], dtype=bool)
     if unknown.any():
         names = sorted({str(plain(v)) for v in frame.loc[unknown, "grasp_type"]})
-        shown = ", ".join(repr(n) for n in names[:5]) + (f" and {len(names) - 5} more" if len(names) > 5
-                                                          else "")
+        shown = ", ".join(repr(n) for n in names[:5]) + (f" and {len(names) - 5} more" if len(names) > 5 else "")
         problems.append(
             f"{source}: unknown grasp names {shown} in {describe_rows(np.flatnonzero(unknown))}; "
             f"{mapping.source} knows {', '.join(sorted(mapping.names)) or 'no names'}. Add them to the "
-            "mapping file's grasp_names (or to its drop list)")
+            "mapping file's grasp_names (or to its drop list)"
+        )
 
     absolute = [(root / p) for p in image_rel]
     if check_images:
         missing_img = np.array([not e and not a.is_file() for a, e in zip(absolute, empty_image)], dtype=bool)
         if missing_img.any():
             first = image_rel[missing_img].iloc[0]
-            problems.append(f"{source}: image files missing for {describe_rows(np.flatnonzero(missing_img))} "
-                            f"(first: {show(first)} under {root}); image_path is relative to the manifest's "
-                            "folder")
+            problems.append(
+                f"{source}: image files missing for {describe_rows(np.flatnonzero(missing_img))} "
+                f"(first: {show(first)} under {root}); image_path is relative to the manifest's "
+                "folder"
+            )
 
     gaze = {}
     for col in GAZE_COLUMNS if has_gaze else ():
         values = pd.to_numeric(frame[col], errors="coerce").to_numpy(dtype=np.float64)
         bad = ~np.isfinite(values) | (values < 0.0) | (values > 1.0)
         if bad.any():
-            problems.append(f"{source}: {col} missing or outside [0, 1] in {describe_rows(np.flatnonzero(bad))}"
-                            f" (first value: {show(frame[col].iloc[int(np.flatnonzero(bad)[0])])}); gazes are "
-                            "normalised image coordinates")
+            problems.append(
+                f"{source}: {col} missing or outside [0, 1] in {describe_rows(np.flatnonzero(bad))}"
+                f" (first value: {show(frame[col].iloc[int(np.flatnonzero(bad)[0])])}); gazes are "
+                "normalised image coordinates"
+            )
         gaze[col] = values
     if not has_gaze:
         gaze = {c: np.full(len(frame), v, dtype=np.float64) for c, v in zip(GAZE_COLUMNS, NO_GAZE_FOCUS)}
@@ -311,19 +327,25 @@ def normalise_manifest(
         if col in frame.columns:
             values, empty = text_column(col)
             if empty.any():
-                problems.append(f"{source}: empty {col} in {describe_rows(np.flatnonzero(empty))}; give every "
-                                f"row one, or drop the column")
+                problems.append(
+                    f"{source}: empty {col} in {describe_rows(np.flatnonzero(empty))}; give every "
+                    f"row one, or drop the column"
+                )
             units[col] = values
     box = {}
     if len(boxes_present) == len(BOX_COLUMNS):
         for col in BOX_COLUMNS:
             box[col] = pd.to_numeric(frame[col], errors="coerce").to_numpy(dtype=np.float64)
         stacked = np.column_stack([box[c] for c in BOX_COLUMNS])
-        bad = (~np.isfinite(stacked) | (stacked < 0) | (stacked > 1)).any(axis=1) | \
-            (stacked[:, 0] > stacked[:, 2]) | (stacked[:, 1] > stacked[:, 3])
+        bad = (
+            (~np.isfinite(stacked) | (stacked < 0) | (stacked > 1)).any(axis=1)
+            | (stacked[:, 0] > stacked[:, 2])
+            | (stacked[:, 1] > stacked[:, 3])
+        )
         if bad.any():
-            problems.append(f"{source}: boxes outside [0, 1] or with x0 > x1 / y0 > y1 in "
-                            f"{describe_rows(np.flatnonzero(bad))}")
+            problems.append(
+                f"{source}: boxes outside [0, 1] or with x0 > x1 / y0 > y1 in {describe_rows(np.flatnonzero(bad))}"
+            )
 
     if "sample_id" in frame.columns:
         ids, empty_id = text_column("sample_id")
@@ -342,23 +364,26 @@ def normalise_manifest(
         straddling = per_object[per_object.map(len) > 1]
         if len(straddling):
             rows = np.flatnonzero(objects.isin(straddling.index).to_numpy())
-            details = "; ".join(f"{show(o)}: {', '.join(sorted(map(str, g)))}" for o, g in
-                                list(straddling.items())[:5])
-            problems.append(f"{source}: {len(straddling)} object type(s) lie in more than one group ({details}) "
-                            f"in {describe_rows(rows)}; a group holds whole object types")
+            details = "; ".join(f"{show(o)}: {', '.join(sorted(map(str, g)))}" for o, g in list(straddling.items())[:5])
+            problems.append(
+                f"{source}: {len(straddling)} object type(s) lie in more than one group ({details}) "
+                f"in {describe_rows(rows)}; a group holds whole object types"
+            )
     if problems:
         raise InvalidManifestError(problems)
 
-    out = pd.DataFrame({
-        "sample_id": ids.to_numpy(),
-        "image": [str(a.resolve()) for a in absolute],
-        "image_path": image_rel.to_numpy(),
-        "object_type": objects.to_numpy(),
-        "grasp_type": grasp_ids.astype(str),
-        "source_grasp": frame["grasp_type"].astype(str).to_numpy(),
-        "gaze_x": gaze["gaze_x"],
-        "gaze_y": gaze["gaze_y"],
-    })
+    out = pd.DataFrame(
+        {
+            "sample_id": ids.to_numpy(),
+            "image": [str(a.resolve()) for a in absolute],
+            "image_path": image_rel.to_numpy(),
+            "object_type": objects.to_numpy(),
+            "grasp_type": grasp_ids.astype(str),
+            "source_grasp": frame["grasp_type"].astype(str).to_numpy(),
+            "gaze_x": gaze["gaze_x"],
+            "gaze_y": gaze["gaze_y"],
+        }
+    )
     for col, values in units.items():
         out[col] = values.to_numpy()
     if not has_gaze:
@@ -369,21 +394,27 @@ def normalise_manifest(
     for col in frame.columns:
         if col not in taken and col not in out.columns:
             out[col] = frame[col].to_numpy()
-    out.attrs.update({"source": source, "n_dropped": n_dropped, "vocabulary": vocab.name,
-                      "focus": "gaze" if has_gaze else "none"})
+    out.attrs.update(
+        {"source": source, "n_dropped": n_dropped, "vocabulary": vocab.name, "focus": "gaze" if has_gaze else "none"}
+    )
     return out
 
 
-def manifest_vocabulary(mapping: GraspMapping | str | Path | None = None,
-                        vocabulary: Vocabulary | str | None = None) -> tuple[Vocabulary, GraspMapping | None]:
+def manifest_vocabulary(
+    mapping: GraspMapping | str | Path | None = None, vocabulary: Vocabulary | str | None = None
+) -> tuple[Vocabulary, GraspMapping | None]:
     """The run's one vocabulary and the loaded mapping: ``vocabulary`` (e.g. ``--vocabulary``)
     and the mapping file's ``vocabulary`` must agree by content where both are given
     (else InvalidVocabularyError naming both); the one given is used, else v1."""
     if mapping is not None and not isinstance(mapping, GraspMapping):
         mapping = load_grasp_mapping(mapping, vocabulary=vocabulary)
     if isinstance(mapping, GraspMapping):
-        vocab = agree_vocabularies({f"mapping {mapping.source}": mapping.vocabulary,
-                                    "--vocabulary": None if vocabulary is None else load_vocabulary(vocabulary)})
+        vocab = agree_vocabularies(
+            {
+                f"mapping {mapping.source}": mapping.vocabulary,
+                "--vocabulary": None if vocabulary is None else load_vocabulary(vocabulary),
+            }
+        )
     else:
         vocab = load_vocabulary("v1" if vocabulary is None else vocabulary)
     return vocab, mapping
@@ -401,5 +432,6 @@ def load_manifest(
     pass-through columns).  The vocabulary is :func:`manifest_vocabulary`'s."""
     vocab, mapping = manifest_vocabulary(mapping, vocabulary)
     frame, root, source = read_manifest_table(path)
-    return normalise_manifest(frame, root=root, mapping=mapping, vocabulary=vocab, source=source,
-                              check_images=check_images)
+    return normalise_manifest(
+        frame, root=root, mapping=mapping, vocabulary=vocab, source=source, check_images=check_images
+    )

@@ -97,8 +97,10 @@ def load_mds1_labels(path: str | Path | None = None, *, vocabulary: Vocabulary |
         grasp_id = None
         if entry.get("map_to") is not None:
             if entry["map_to"] not in vocab.ids:
-                problems.append(f"{source}: grasp code {code} maps to {entry['map_to']!r}, not a grasp id of "
-                                f"vocabulary {vocab.name!r}")
+                problems.append(
+                    f"{source}: grasp code {code} maps to {entry['map_to']!r}, not a grasp id of "
+                    f"vocabulary {vocab.name!r}"
+                )
             grasp_id = entry.get("map_to")
         elif entry.get("feix") is not None:
             try:
@@ -111,8 +113,9 @@ def load_mds1_labels(path: str | Path | None = None, *, vocabulary: Vocabulary |
     if problems:
         raise InvalidMds1Error(problems)
     objects = {int(k): str(v) for k, v in (data.get("object_codes") or {}).items()}
-    return Mds1Labels(grasps, objects, bool(data.get("confirmed", False)),
-                      hashlib.sha256(text.encode("utf-8")).hexdigest(), source)
+    return Mds1Labels(
+        grasps, objects, bool(data.get("confirmed", False)), hashlib.sha256(text.encode("utf-8")).hexdigest(), source
+    )
 
 
 # ------------------------------------------------------------------------ MATLAB files
@@ -142,8 +145,9 @@ def read_subject(path: str | Path) -> SubjectRecord:
         raise InvalidMds1Error(f"{path}: cannot read MATLAB file ({type(exc).__name__}: {exc})") from None
     missing = [f for f in REQUIRED_FIELDS if f not in mat]
     if missing:
-        raise InvalidMds1Error(f"{path}: missing field(s) {', '.join(missing)}; MDS-1 subject files carry "
-                               f"{', '.join(REQUIRED_FIELDS)}")
+        raise InvalidMds1Error(
+            f"{path}: missing field(s) {', '.join(missing)}; MDS-1 subject files carry {', '.join(REQUIRED_FIELDS)}"
+        )
     ts = np.asarray(mat["ts"], dtype=np.float64).reshape(-1)
     n = len(ts)
     problems = []
@@ -163,9 +167,13 @@ def read_subject(path: str | Path) -> SubjectRecord:
     if problems:
         raise InvalidMds1Error(problems)
     return SubjectRecord(
-        subject=path.stem, ts=ts, grasp=flat["grasp"].astype(np.int64), object=flat["object"].astype(np.int64),
+        subject=path.stem,
+        ts=ts,
+        grasp=flat["grasp"].astype(np.int64),
+        object=flat["object"].astype(np.int64),
         objectpart=flat["objectpart"].astype(np.int64) if "objectpart" in flat else None,
-        gaze=gaze, gaze_invalid=flat["gazepoint_invalid"].astype(bool),
+        gaze=gaze,
+        gaze_invalid=flat["gazepoint_invalid"].astype(bool),
     )
 
 
@@ -237,7 +245,8 @@ class VideoFile(FrameSource):
             raise InvalidMds1Error(
                 f"{path}: reading videos needs OpenCV (pip install opencv-python-headless) or imageio "
                 "(pip install imageio imageio-ffmpeg); or extract the frames to a folder "
-                f"{path.with_suffix('')}/ named 000000.png …") from None
+                f"{path.with_suffix('')}/ named 000000.png …"
+            ) from None
         meta = iio.immeta(path)
         self.fps = float(meta.get("fps") or 0) or None
         n = meta.get("nframes")
@@ -291,15 +300,22 @@ def open_frames(video_dir: Path, subject: str) -> FrameSource:
             return VideoFile(video_dir / f"{subject}{suffix}")
     raise InvalidMds1Error(
         f"{video_dir}: no scene video for subject {subject} (expected {subject}.mp4 or a folder "
-        f"{subject}/ of frames 000000.png …)")
+        f"{subject}/ of frames 000000.png …)"
+    )
 
 
 # ------------------------------------------------------------------------ pure core
 
 
-def candidate_frames(record: SubjectRecord, *, fps: float, n_video_frames: int, offset_s: float = 0.0,
-                     frame_size: tuple[int, int] | None = None, gaze_units: str = "normalised"
-                     ) -> pd.DataFrame:
+def candidate_frames(
+    record: SubjectRecord,
+    *,
+    fps: float,
+    n_video_frames: int,
+    offset_s: float = 0.0,
+    frame_size: tuple[int, int] | None = None,
+    gaze_units: str = "normalised",
+) -> pd.DataFrame:
     """Frames of one subject that can become samples.
 
     Frame f shows time ``offset_s + f / fps``; its label row is the nearest
@@ -323,15 +339,17 @@ def candidate_frames(record: SubjectRecord, *, fps: float, n_video_frames: int, 
     inside = np.isfinite(gaze).all(axis=1) & (gaze >= 0).all(axis=1) & (gaze <= 1).all(axis=1)
     keep = close & (record.grasp[nearest] != 0) & ~record.gaze_invalid[nearest] & inside
     rows = nearest[keep]
-    return pd.DataFrame({
-        "frame": frames[keep],
-        "t": t[keep],
-        "grasp_code": record.grasp[rows],
-        "object_code": record.object[rows],
-        "objectpart": record.objectpart[rows] if record.objectpart is not None else np.zeros(len(rows), int),
-        "gaze_x": gaze[keep, 0],
-        "gaze_y": gaze[keep, 1],
-    })
+    return pd.DataFrame(
+        {
+            "frame": frames[keep],
+            "t": t[keep],
+            "grasp_code": record.grasp[rows],
+            "object_code": record.object[rows],
+            "objectpart": record.objectpart[rows] if record.objectpart is not None else np.zeros(len(rows), int),
+            "gaze_x": gaze[keep, 0],
+            "gaze_y": gaze[keep, 1],
+        }
+    )
 
 
 def sample_uniform(candidates: pd.DataFrame, n: int, seed: int) -> pd.DataFrame:
@@ -343,8 +361,9 @@ def sample_uniform(candidates: pd.DataFrame, n: int, seed: int) -> pd.DataFrame:
     return candidates.iloc[chosen].reset_index(drop=True)
 
 
-def label_samples(samples: pd.DataFrame, labels: Mds1Labels, *, object_type_from: str = "object",
-                  drop_unmapped: bool = False) -> tuple[pd.DataFrame, dict]:
+def label_samples(
+    samples: pd.DataFrame, labels: Mds1Labels, *, object_type_from: str = "object", drop_unmapped: bool = False
+) -> tuple[pd.DataFrame, dict]:
     """Attach ``object_type`` and ``grasp_type``; returns ``(table, counts)``.
 
     ``object_type_from``: ``object`` (the object's name), ``object_part``
@@ -359,8 +378,10 @@ def label_samples(samples: pd.DataFrame, labels: Mds1Labels, *, object_type_from
         problems.append(f"grasp codes {unknown} are not in {labels.source}; add them to grasp_codes")
     if unmapped and not drop_unmapped:
         names = ", ".join(f"{c} ({labels.grasps[c][0]})" for c in unmapped)
-        problems.append(f"grasp codes {names} have Feix numbers the vocabulary lacks; map them (map_to: <grasp "
-                        "id> in a --labels file) or pass --drop-unmapped")
+        problems.append(
+            f"grasp codes {names} have Feix numbers the vocabulary lacks; map them (map_to: <grasp "
+            "id> in a --labels file) or pass --drop-unmapped"
+        )
     if problems:
         raise InvalidMds1Error(problems)
     keep = ~codes.isin(unmapped).to_numpy()
@@ -375,8 +396,9 @@ def label_samples(samples: pd.DataFrame, labels: Mds1Labels, *, object_type_from
     elif object_type_from == "object_grasp":
         out["object_type"] = [f"{n}-{g}" for n, g in zip(names, out["grasp_type"])]
     else:
-        raise InvalidMds1Error(f"object_type_from must be object, object_part or object_grasp; got "
-                               f"{object_type_from!r}")
+        raise InvalidMds1Error(
+            f"object_type_from must be object, object_part or object_grasp; got {object_type_from!r}"
+        )
     return out.reset_index(drop=True), {"dropped_unmapped": int((~keep).sum())}
 
 
@@ -410,8 +432,9 @@ def convert_mds1(
         if not force:
             raise OutputExistsError(f"{out}: exists and is not empty; pass --force to replace it")
         if not (out / "conversion.json").is_file():
-            raise OutputExistsError(f"{out}: not an earlier MDS-1 conversion (no conversion.json); refusing to "
-                                    "replace it even with --force")
+            raise OutputExistsError(
+                f"{out}: not an earlier MDS-1 conversion (no conversion.json); refusing to replace it even with --force"
+            )
     if gaze_units not in ("normalised", "pixels"):
         raise InvalidMds1Error(f"gaze_units must be 'normalised' or 'pixels'; got {gaze_units!r}")
     mats = sorted(root.glob("*.mat"))
@@ -424,25 +447,50 @@ def convert_mds1(
         record = read_subject(mat)
         source = open_frames(video_dir, record.subject)
         rate = fps or source.fps or DEFAULT_FPS
-        cand = candidate_frames(record, fps=rate, n_video_frames=source.n_frames, offset_s=offset_s,
-                                frame_size=source.size, gaze_units=gaze_units)
+        cand = candidate_frames(
+            record,
+            fps=rate,
+            n_video_frames=source.n_frames,
+            offset_s=offset_s,
+            frame_size=source.size,
+            gaze_units=gaze_units,
+        )
         cand.insert(0, "subject", record.subject)
         pools.append(cand)
         sources[record.subject] = source
-        per_subject[record.subject] = {"video_frames": int(source.n_frames), "fps": float(rate),
-                                       "candidates": len(cand)}
+        per_subject[record.subject] = {
+            "video_frames": int(source.n_frames),
+            "fps": float(rate),
+            "candidates": len(cand),
+        }
     pool = pd.concat(pools, ignore_index=True)
     if len(pool) == 0:
-        raise InvalidMds1Error(f"{root}: no frame has a non-rest grasp label and a valid gaze; check fps, "
-                               "offset_s and gaze_units")
+        raise InvalidMds1Error(
+            f"{root}: no frame has a non-rest grasp label and a valid gaze; check fps, offset_s and gaze_units"
+        )
     chosen = sample_uniform(pool, n_frames, seed)
-    chosen, counts = label_samples(chosen, labels, object_type_from=object_type_from,
-                                   drop_unmapped=drop_unmapped)
-    chosen["image_path"] = [f"frames/{s}/{s}_{int(f):06d}.{image_format}"
-                            for s, f in zip(chosen["subject"], chosen["frame"])]
+    chosen, counts = label_samples(chosen, labels, object_type_from=object_type_from, drop_unmapped=drop_unmapped)
+    chosen["image_path"] = [
+        f"frames/{s}/{s}_{int(f):06d}.{image_format}" for s, f in zip(chosen["subject"], chosen["frame"])
+    ]
     chosen["sample_id"] = [f"mds1-{s}-{int(f):06d}" for s, f in zip(chosen["subject"], chosen["frame"])]
-    manifest = chosen[["sample_id", "image_path", "object_type", "grasp_type", "gaze_x", "gaze_y", "subject",
-                       "frame", "t", "grasp_code", "object_code", "objectpart", "source_grasp_name"]]
+    manifest = chosen[
+        [
+            "sample_id",
+            "image_path",
+            "object_type",
+            "grasp_type",
+            "gaze_x",
+            "gaze_y",
+            "subject",
+            "frame",
+            "t",
+            "grasp_code",
+            "object_code",
+            "objectpart",
+            "source_grasp_name",
+        ]
+    ]
     # the same checks the manifest adapter applies (e.g. one grasp type per object type), minus images
     from benchmark.data.adapters.manifest import normalise_manifest
 
@@ -465,11 +513,21 @@ def convert_mds1(
         bar.close()
         manifest.to_csv(tmp / "manifest.csv", index=False)
         report = {
-            "converter": "spbench mds1/1", "root": str(root.resolve()), "n_frames_requested": n_frames,
-            "n_samples": len(manifest), "seed": seed, "offset_s": offset_s, "gaze_units": gaze_units,
-            "object_type_from": object_type_from, "vocabulary": vocab.name, "labels_source": labels.source,
-            "labels_sha256": labels.sha256, "labels_confirmed": labels.confirmed, "subjects": per_subject,
-            "candidates": len(pool), **counts,
+            "converter": "spbench mds1/1",
+            "root": str(root.resolve()),
+            "n_frames_requested": n_frames,
+            "n_samples": len(manifest),
+            "seed": seed,
+            "offset_s": offset_s,
+            "gaze_units": gaze_units,
+            "object_type_from": object_type_from,
+            "vocabulary": vocab.name,
+            "labels_source": labels.source,
+            "labels_sha256": labels.sha256,
+            "labels_confirmed": labels.confirmed,
+            "subjects": per_subject,
+            "candidates": len(pool),
+            **counts,
             "grasp_counts": manifest["grasp_type"].value_counts().sort_index().to_dict(),
         }
         (tmp / "conversion.json").write_text(json.dumps(to_jsonable(report), indent=2, sort_keys=True) + "\n")

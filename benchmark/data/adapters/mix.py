@@ -25,9 +25,14 @@ from benchmark.io import to_jsonable, write_table_atomic, write_text_atomic
 RULES = ("primary", "strict")
 
 
-def mix_samples(primary: pd.DataFrame, secondary: pd.DataFrame, *, rule: str = "primary",
-                aliases: Mapping[str, str] | None = None, names: tuple[str, str] = ("a", "b")
-                ) -> tuple[pd.DataFrame, dict]:
+def mix_samples(
+    primary: pd.DataFrame,
+    secondary: pd.DataFrame,
+    *,
+    rule: str = "primary",
+    aliases: Mapping[str, str] | None = None,
+    names: tuple[str, str] = ("a", "b"),
+) -> tuple[pd.DataFrame, dict]:
     """Concatenate two normalised sample tables under the §4.1 rule.
 
     Returns ``(mixed, report)``.  ``mixed`` has a ``source`` column (``names``)
@@ -49,7 +54,8 @@ def mix_samples(primary: pd.DataFrame, secondary: pd.DataFrame, *, rule: str = "
         details = "; ".join(f"{o!r}: {grasp_a[o]} vs {grasp_b[o]}" for o in differing[:5])
         raise InvalidManifestError(
             f"{len(differing)} common object type(s) have different grasp types ({details}); use rule "
-            "'primary' (the paper's §4.1 rule) or rename them with an alias table")
+            "'primary' (the paper's §4.1 rule) or rename them with an alias table"
+        )
     for frame, name in ((a, names[0]), (b, names[1])):
         frame["source_grasp_type"] = frame["grasp_type"]
         frame.insert(0, "source", name)
@@ -61,20 +67,35 @@ def mix_samples(primary: pd.DataFrame, secondary: pd.DataFrame, *, rule: str = "
     report = {
         "rule": rule,
         "sources": {names[0]: len(a), names[1]: len(b)},
-        "object_types": {names[0]: len(grasp_a), names[1]: len(grasp_b), "common": len(common),
-                         "total": int(mixed["object_type"].nunique())},
+        "object_types": {
+            names[0]: len(grasp_a),
+            names[1]: len(grasp_b),
+            "common": len(common),
+            "total": int(mixed["object_type"].nunique()),
+        },
         "common": common,
-        "relabelled": [{"object_type": o, "from": grasp_b[o], "to": grasp_a[o],
-                        "samples": int((b["object_type"] == o).sum())} for o in differing],
+        "relabelled": [
+            {"object_type": o, "from": grasp_b[o], "to": grasp_a[o], "samples": int((b["object_type"] == o).sum())}
+            for o in differing
+        ],
         "aliases": aliases,
     }
     return mixed, report
 
 
-def mix_manifests(primary: str | Path, secondary: str | Path, out: str | Path, *, rule: str = "primary",
-                  mapping_primary=None, mapping_secondary=None, aliases: str | Path | Mapping | None = None,
-                  vocabulary: str = "v1", names: tuple[str, str] = ("handsv2", "mds1"),
-                  force: bool = False) -> tuple[Path, dict]:
+def mix_manifests(
+    primary: str | Path,
+    secondary: str | Path,
+    out: str | Path,
+    *,
+    rule: str = "primary",
+    mapping_primary=None,
+    mapping_secondary=None,
+    aliases: str | Path | Mapping | None = None,
+    vocabulary: str = "v1",
+    names: tuple[str, str] = ("handsv2", "mds1"),
+    force: bool = False,
+) -> tuple[Path, dict]:
     """Load two manifests, mix them (:func:`mix_samples`) and write one manifest.
 
     ``out`` is a CSV or Parquet file; its ``image_path`` column is rewritten
@@ -102,8 +123,9 @@ def mix_manifests(primary: str | Path, secondary: str | Path, out: str | Path, *
     normalise_manifest(table, root=base, vocabulary=vocabulary, source=f"mix → {out}")
     report.update({"primary": str(primary), "secondary": str(secondary)})
     write_table_atomic(out, table)
-    write_text_atomic(out.with_name(out.name + ".mix.json"),
-                      json.dumps(to_jsonable(report), indent=2, sort_keys=True) + "\n")
+    write_text_atomic(
+        out.with_name(out.name + ".mix.json"), json.dumps(to_jsonable(report), indent=2, sort_keys=True) + "\n"
+    )
     return out, report
 
 
