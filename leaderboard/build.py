@@ -365,6 +365,7 @@ def write_pair_pages(site: Path, loaded_pairs, submissions, *, toolkit_version: 
     from benchmark.io import write_text_atomic
     from benchmark.pairs import pair_figures
     from benchmark.reports.hgn import FIGURE_TEXT
+    from leaderboard import plots
 
     script, script_hash = _script()
     written = []
@@ -375,7 +376,7 @@ def write_pair_pages(site: Path, loaded_pairs, submissions, *, toolkit_version: 
             caption, alt = FIGURE_TEXT.get(stem.split("_", 1)[0], (stem, stem))
             if stem.endswith("_mix") and stem.startswith("fig18"):
                 caption, alt = (caption.replace("as θ moves", "as θ moves, on the 80/20 mix"), alt + " (80/20 mix)")
-            write_text_atomic(folder / f"{stem}.svg", _figure_svg(fig))
+            write_text_atomic(folder / f"{stem}.svg", plots.figure_svg(fig))
             items.append(
                 {
                     "href": f"{quote(pair.name, safe='')}/{stem}.svg",
@@ -403,17 +404,6 @@ def write_pair_pages(site: Path, loaded_pairs, submissions, *, toolkit_version: 
         write_text_atomic(site / "pairs" / f"{pair.name}.html", html)
         written.append(f"pairs/{pair.name}.html")
     return written
-
-
-def _figure_svg(fig) -> str:
-    import io
-
-    from benchmark.reports.figures import pyplot as _pyplot
-
-    buffer = io.StringIO()
-    fig.savefig(buffer, format="svg")
-    _pyplot().close(fig)
-    return buffer.getvalue()
 
 
 def write_site(site: Path, submissions, tables, *, toolkit_version: str, pairs=(), ends=None, loaded_pairs=()) -> None:

@@ -24,7 +24,8 @@ LABELLED = 8
 PALETTE = ("#1f5fbf", "#c2410c", "#15803d", "#7e22ce", "#b91c1c", "#0e7490", "#a16207", "#4d7c0f")
 
 
-def _svg(fig) -> str:
+def figure_svg(fig) -> str:
+    """A matplotlib figure as SVG text (the figure is closed)."""
     buffer = io.StringIO()
     fig.savefig(buffer, format="svg")
     _pyplot().close(fig)
@@ -78,7 +79,7 @@ def sp_vs_conventional(table, *, majority: float | None = None) -> str:
     ax.set_title("Seen vs unseen accuracy (95 % intervals)", fontsize=11)
     ax.grid(alpha=0.25)
     ax.legend(fontsize=8, loc="upper left", frameon=False)
-    return _svg(fig)
+    return figure_svg(fig)
 
 
 def accuracy_latency(pair_rows: list[dict], ends: dict) -> str:
@@ -131,7 +132,7 @@ def accuracy_latency(pair_rows: list[dict], ends: dict) -> str:
     ax.set_title("HGN routing: accuracy against latency", fontsize=11)
     ax.grid(alpha=0.25, which="both")
     ax.legend(fontsize=7, loc="best", frameon=False)
-    return _svg(fig)
+    return figure_svg(fig)
 
 
 # ------------------------------------------------------------------ model-page figures, drawn as SVG text
