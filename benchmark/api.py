@@ -295,17 +295,26 @@ def quiet_model_process(quiet: bool) -> Iterator[None]:
 
 
 def load_dataset_samples(
-    dataset: str = DEFAULT_DATASET, split: str = DEFAULT_SPLIT, size: str = "small", *, generate: bool = True
+    dataset: str = DEFAULT_DATASET,
+    split: str = DEFAULT_SPLIT,
+    size: str = "small",
+    *,
+    generate: bool = True,
+    appearance: str = "fixed",
 ) -> tuple[pd.DataFrame, dict[str, Any]]:
-    """The samples table of a built-in dataset's frozen split and its provenance record."""
+    """The samples table of a built-in dataset's frozen split and its provenance record
+    (``appearance="random"``: GraspSynth's control variant, recorded in the record)."""
     try:  # local: the dataset glue (and its renderer) is optional in a minimal install
         from benchmark import datasets
     except ImportError:
         raise InvalidInputError(
             "--dataset/--manifest need benchmark.datasets, which is not available; pass --samples TABLE"
         ) from None
-    frame = datasets.load_samples(dataset, split, size, generate=generate)
-    return frame, {"dataset": dataset, "split": split, "size": size, "split_hash": frame.attrs.get("split_hash")}
+    frame = datasets.load_samples(dataset, split, size, generate=generate, appearance=appearance)
+    info = {"dataset": dataset, "split": split, "size": size, "split_hash": frame.attrs.get("split_hash")}
+    if appearance != "fixed":  # recorded only for the control, so fixed runs keep their fingerprints
+        info["appearance"] = appearance
+    return frame, info
 
 
 def evaluate(
@@ -326,6 +335,7 @@ def evaluate(
     truth: PathLike | None = None,
     figures: bool = True,
     generate: bool = True,
+    appearance: str = "fixed",
 ) -> Run:
     """Run the model plugin ``model`` and, unless ``score`` is None, score the run.
 
@@ -333,13 +343,16 @@ def evaluate(
     ``options``: its constructor arguments.  The samples: a ``samples`` table
     (``source``: its provenance for run.json), else ``dataset``'s frozen
     ``split`` of ``size`` (default GraspSynth v1, rendered if missing unless
-    ``generate`` is False).  Writes the run folder ``out`` (resumed when run
-    again; ``force`` starts over) and, when scored, ``out/scores``.  A shard
+    ``generate`` is False; ``appearance="random"``: the control variant).
+    Writes the run folder ``out`` (resumed when run again; ``force`` starts
+    over) and, when scored, ``out/scores``.  A shard
     run (``shard=(i, n)``) is not scored.
     """
     vocab = _vocabulary(vocabulary)
     if samples is None:
-        samples, info = load_dataset_samples(dataset or DEFAULT_DATASET, split, size, generate=generate)
+        samples, info = load_dataset_samples(
+            dataset or DEFAULT_DATASET, split, size, generate=generate, appearance=appearance
+        )
     elif dataset is not None:
         raise InvalidInputError("pass either samples or a dataset, not both")
     else:
@@ -428,4 +441,4 @@ def build_leaderboard(
     a folder an earlier build made); nothing is written if any submission is
     invalid.
     """
-    return build_site(submissions, out, force=config.force, splits_dir=config.splits_dir)
+    return build_site(submissions, out, force=config.force, splits_dir=config.splits_dir, jobs=config.jobs)

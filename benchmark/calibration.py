@@ -38,7 +38,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
-from scipy.linalg import cholesky, solve_triangular
+from scipy.linalg import cho_factor, cho_solve, cholesky, solve_triangular
 from scipy.optimize import minimize, minimize_scalar
 from threadpoolctl import threadpool_limits
 
@@ -449,6 +449,16 @@ CV_MAX_SAMPLES = 5000
 #: this many of its rows (an estimate of the same matrix: same minimum, ~4x
 #: cheaper preconditioner).
 CV_HESSIAN_ROWS = 1024
+#: Held-out NLLs of the (λ, μ) search closer than this (relative) to the lowest are ties, broken
+#: towards the stronger regularisation; far below any difference that matters (nats per sample),
+#: far above the search fits' tolerance-level noise from machine to machine.
+CV_TIE_RTOL = 1e-6
+
+
+def first_near_minimum(values: np.ndarray, rtol: float = CV_TIE_RTOL) -> int:
+    """Index of the first value within ``rtol`` (relative, at least absolute) of the minimum."""
+    lowest = float(np.min(values))
+    return int(np.flatnonzero(values <= lowest + rtol * max(abs(lowest), 1.0))[0])
 
 
 def _stratified_subsample(labels: np.ndarray, size: int, rng: np.random.Generator) -> np.ndarray:
@@ -584,7 +594,36 @@ class _DirichletProblem:
             method="L-BFGS-B",
             options={"maxiter": max_iter, "maxfun": 2 * max_iter, "ftol": ftol, "gtol": gtol},
         )
-        return solve_triangular(chol.T, res.x, lower=False), bool(res.success)
+        theta = solve_triangular(chol.T, res.x, lower=False)
+        if tight and not self.blocked:
+            theta = self._polish(theta, penalty)
+        return theta, bool(res.success)
+
+    def _polish(self, theta: np.ndarray, penalty: np.ndarray, steps: int = 4) -> np.ndarray:
+        """A few Newton steps with the exact Hessian after L-BFGS.  L-BFGS stops at its
+        tolerances, and where it stops depends on the last bits of the BLAS in use (another
+        CPU, another result in the 7th digit: re-scoring a submission on another machine then
+        disagreed); Newton's quadratic convergence takes the same convex minimum to rounding
+        level, so the fit no longer depends on the machine.  A step that does not lower the
+        objective is refused (the L-BFGS solution is kept)."""
+        loss, grad = self.objective(theta, penalty)
+        for _ in range(steps):
+            if not np.all(np.isfinite(grad)) or float(np.max(np.abs(grad))) < 1e-15:
+                break
+            hess = self._data_hessian(theta) + np.diag(penalty)
+            hess[np.diag_indices_from(hess)] += 1e-12 * max(float(np.mean(np.diag(hess))), 1e-12)
+            try:
+                step = cho_solve(cho_factor(hess, lower=True), grad)
+            except np.linalg.LinAlgError:
+                break
+            candidate = theta - step
+            new_loss, new_grad = self.objective(candidate, penalty)
+            if not (np.isfinite(new_loss) and new_loss <= loss + 1e-15 * abs(loss)):
+                break
+            if float(np.max(np.abs(new_grad))) >= float(np.max(np.abs(grad))):
+                break
+            theta, loss, grad = candidate, new_loss, new_grad
+        return theta
 
 
 def _fit_dirichlet_present(
@@ -805,7 +844,10 @@ class DirichletCalibration(Calibrator):
                 held_out[g] -= np.log(np.maximum(q[np.arange(q.shape[0]), y[test]], PROB_FLOOR)).sum()
         held_out /= n
         self.cv_results_ = [{"lambda": lam, "mu": mu, "nll": float(v)} for (lam, mu), v in zip(grid, held_out)]
-        best = int(np.argmin(held_out))  # first minimum = strongest regularisation on ties
+        # First value within CV_TIE_RTOL of the minimum = strongest regularisation on ties: exact
+        # ties (e.g. a constant model, where every grid point gives log K) must not be broken by the
+        # rounding of one CPU's BLAS, or another machine selects another (λ, μ).
+        best = first_near_minimum(held_out)
         return grid[best]
 
     def fit(self, probs, labels, features=None) -> DirichletCalibration:
@@ -885,6 +927,44 @@ def _knn_scores(reference: np.ndarray, queries: np.ndarray | None, k: int) -> np
     nn = NearestNeighbors(n_neighbors=k).fit(reference)
     dist, _ = nn.kneighbors(queries, n_neighbors=k)
     return dist[:, -1]
+
+
+def _polish_bounded(fun, theta: np.ndarray, bounds, args: tuple, steps: int = 4) -> np.ndarray:
+    """Newton steps on the free coordinates after bounded L-BFGS (Hessian by central
+    differences of the analytic gradient; a few parameters only).  Like
+    :meth:`_DirichletProblem._polish`: the same minimum to rounding level whatever CPU's BLAS
+    ran the search.  A coordinate at a bound with the gradient pushing outwards stays there; a
+    step that does not lower both the objective and the free gradient is refused."""
+    lo = np.array([b[0] for b in bounds], dtype=np.float64)
+    hi = np.array([b[1] for b in bounds], dtype=np.float64)
+    theta = np.clip(np.asarray(theta, dtype=np.float64), lo, hi)
+    loss, grad = fun(theta, *args)
+    for _ in range(steps):
+        free = np.flatnonzero(~(((theta <= lo) & (grad > 0)) | ((theta >= hi) & (grad < 0))))
+        if free.size == 0 or not np.all(np.isfinite(grad)) or float(np.max(np.abs(grad[free]))) < 1e-15:
+            break
+        hess = np.empty((free.size, free.size))
+        for col, i in enumerate(free):
+            eps = 1e-6 * max(1.0, abs(float(theta[i])))
+            up, down = theta.copy(), theta.copy()
+            up[i] += eps
+            down[i] -= eps
+            hess[:, col] = (fun(up, *args)[1][free] - fun(down, *args)[1][free]) / (2.0 * eps)
+        hess = 0.5 * (hess + hess.T)
+        try:
+            step = np.linalg.solve(hess, grad[free])
+        except np.linalg.LinAlgError:
+            break
+        candidate = theta.copy()
+        candidate[free] -= step
+        candidate = np.clip(candidate, lo, hi)
+        new_loss, new_grad = fun(candidate, *args)
+        if not (np.isfinite(new_loss) and new_loss <= loss + 1e-15 * abs(loss)):
+            break
+        if float(np.max(np.abs(new_grad[free]))) >= float(np.max(np.abs(grad[free]))):
+            break
+        theta, loss, grad = candidate, new_loss, new_grad
+    return theta
 
 
 def _dac_objective(theta, logp, labels, scores, t_floor):
@@ -1050,7 +1130,8 @@ class DensityAwareCalibration(Calibrator):
             bounds=bounds,
             options={"maxiter": self.max_iter, "ftol": 1e-15, "gtol": 1e-10},
         )
-        theta = res.x
+        theta = _polish_bounded(_dac_objective, res.x, bounds, (logp, y, scores, self.t_floor))
+        res.fun = _dac_objective(theta, logp, y, scores, self.t_floor)[0]
         start_loss = _dac_objective(theta0, logp, y, scores, self.t_floor)[0]
         if not float(res.fun) <= start_loss:  # never worse than the TS start
             theta = theta0

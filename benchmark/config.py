@@ -141,3 +141,5 @@ class LeaderboardConfig:
 
     force: bool = False
     splits_dir: Path | None = None
+    #: processes that re-score the entries (None: $SPBENCH_JOBS, else the CPUs available)
+    jobs: int | None = None

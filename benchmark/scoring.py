@@ -58,6 +58,11 @@ class ScoreResult:
     kept: tuple[str, ...] = ()
 
 
+#: Calibrated probabilities this close (relative) to their row's maximum count as tied with it
+#: (:func:`snap_top_ties`): rounding-level differences, far below any that a model means.
+TOP_TIE_RTOL = 1e-12
+
+
 def _calibrate(name: str, predictions: Predictions, truth: GroundTruth, val: np.ndarray):
     """Fit calibrator ``name`` on the seen validation rows; return (fitted, probs) or (None, reason)."""
     from benchmark.calibration import CALIBRATORS
@@ -82,7 +87,25 @@ def _calibrate(name: str, predictions: Predictions, truth: GroundTruth, val: np.
         calibrated[val] = on_val
     except SpbenchError as err:
         return None, str(err)
-    return calibrator, np.asarray(calibrated, dtype=np.float64)
+    snap_top_ties(calibrated)
+    return calibrator, calibrated
+
+
+def snap_top_ties(probs: np.ndarray, rtol: float = TOP_TIE_RTOL) -> np.ndarray:
+    """In place: in each row, probabilities within ``rtol`` (relative) of the row's maximum are
+    set to that maximum.  Classes that tie exactly in exact arithmetic (a constant model's
+    calibrated outputs, classes with equal counts) then stay tied whatever CPU's BLAS rounded
+    the calibrator's fit, so the argmax (lowest index on ties, PROTOCOL §3) and every score are
+    the same on every machine.  The row maximum (the confidence) is not changed."""
+    top = probs.max(axis=1, keepdims=True)
+    near = probs >= top * (1.0 - rtol)
+    near &= probs != top
+    if near.any():
+        rows = np.flatnonzero(near.any(axis=1))
+        block = probs[rows]
+        block[near[rows]] = np.broadcast_to(top[rows], block.shape)[near[rows]]
+        probs[rows] = block
+    return probs
 
 
 def majority_class_chance(truth: GroundTruth, vocabulary: Vocabulary) -> dict:

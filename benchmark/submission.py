@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import datetime as _dt
 import json
+import os
 import re
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -37,7 +38,7 @@ from typing import Literal
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, StrictBool, StrictInt, ValidationError, field_validator
 
-from benchmark.errors import InvalidSubmissionError
+from benchmark.errors import InvalidInputError, InvalidSubmissionError
 from benchmark.io import file_sha256  # noqa: F401 (re-exported)
 from benchmark.plugin import check_entry_name
 
@@ -571,17 +572,61 @@ def submission_folders(root: str | Path) -> list[Path]:
     return sorted(p for p in root.iterdir() if p.is_dir() and not p.name.startswith((".", "_")))
 
 
-def load_submissions(paths: list[str | Path] | str | Path, *, splits_dir: str | Path | None = None) -> list[Submission]:
+def default_jobs() -> int:
+    """Worker processes for re-scoring: ``SPBENCH_JOBS``, else the CPUs this process may use."""
+    value = os.environ.get("SPBENCH_JOBS")
+    if value:
+        try:
+            return max(1, int(value))
+        except ValueError:
+            raise InvalidInputError(f"SPBENCH_JOBS={value!r}: expected a whole number of processes") from None
+    return max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1))
+
+
+def _rescore_tasks(folders: list[Path], frozen: dict[str, str]) -> list[tuple[Path, dict, str]]:
+    """What validation will re-score, read without trusting anything (a folder with a link or a
+    special file is skipped; its validation reports it): every seed's predictions and scores.json
+    on a frozen split."""
+    from benchmark.verify import tree_problems
+
+    tasks = []
+    hashes = set(frozen.values())
+    for folder in folders:
+        if not folder.is_dir() or folder.is_symlink() or tree_problems(folder):
+            continue
+        for seed_dir in sorted(p for p in folder.iterdir() if p.is_dir() and _SEED_PATTERN.match(p.name)):
+            pred, scores_path = seed_dir / PREDICTIONS_FILE, seed_dir / SCORES_FILE
+            if not (pred.is_file() and scores_path.is_file()):
+                continue
+            try:
+                scores = json.loads(scores_path.read_text(encoding="utf-8"))
+                vocab = scores["vocabulary"]["name"]
+            except (OSError, UnicodeDecodeError, ValueError, KeyError, TypeError):
+                continue
+            if isinstance(scores, dict) and isinstance(vocab, str) and scores_split_hash(scores) in hashes:
+                tasks.append((pred, scores, vocab))
+    return tasks
+
+
+def load_submissions(
+    paths: list[str | Path] | str | Path, *, splits_dir: str | Path | None = None, jobs: int | None = None
+) -> list[Submission]:
     """Load a folder of submissions (or a list of submission folders) and validate all of them.
 
     Every problem of every submission is reported in one InvalidSubmissionError;
-    two submissions with the same name are an error.
+    two submissions with the same name are an error.  Frozen-split entries are
+    re-scored on ``jobs`` processes (default :func:`default_jobs`) before the
+    validation, which then compares; re-scores are cached across runs
+    (:func:`benchmark.verify.rescore_cache_dir`).
     """
+    from benchmark.verify import prefetch_rescores
+
     if isinstance(paths, (str, Path)):
         folders = submission_folders(paths)
     else:
         folders = [Path(p) for p in paths]
     frozen = frozen_split_hashes(splits_dir)
+    prefetch_rescores(_rescore_tasks(folders, frozen), default_jobs() if jobs is None else int(jobs))
     problems: list[str] = []
     loaded: list[Submission] = []
     for folder in folders:

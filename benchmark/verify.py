@@ -242,6 +242,109 @@ def rescore_result(predictions_path: Path, scores: dict, vocabulary):
 #: Re-scored results of this process: (predictions SHA-256, scores options and split) -> ScoreResult.
 _RESCORED: dict[tuple, object] = {}
 
+#: Format of the files of the persistent re-score cache (bump when ScoreResult's layout changes).
+RESCORE_CACHE_FORMAT = "spbench.rescore-cache/1"
+_CODE_DIGEST: list[str] = []
+
+
+def rescore_cache_dir() -> Path | None:
+    """``$SPBENCH_CACHE/rescore`` (default ``~/.cache/spbench/rescore``), or None when
+    ``SPBENCH_RESCORE_CACHE`` is ``0`` / ``false`` / ``off`` (every entry re-scored from scratch)."""
+    if os.environ.get("SPBENCH_RESCORE_CACHE", "1").strip().lower() in ("0", "false", "no", "off"):
+        return None
+    env = os.environ.get("SPBENCH_CACHE")
+    return (Path(env).expanduser() if env else Path.home() / ".cache" / "spbench") / "rescore"
+
+
+def code_digest() -> str:
+    """SHA-256 of every ``.py`` file of the installed ``benchmark`` package (path and bytes) and of the
+    versions of Python and the numeric libraries: a cached re-score is used only by the same code."""
+    if not _CODE_DIGEST:
+        import hashlib
+        import platform
+
+        import pandas
+        import scipy
+        import sklearn
+
+        import benchmark
+
+        root = Path(benchmark.__file__).resolve().parent
+        h = hashlib.sha256()
+        for lib in (platform.python_version(), np.__version__, scipy.__version__, sklearn.__version__):
+            h.update(lib.encode() + b"\0")
+        h.update(pandas.__version__.encode() + b"\0")
+        for path in sorted(root.rglob("*.py")):
+            h.update(str(path.relative_to(root)).encode() + b"\0" + path.read_bytes() + b"\0")
+        _CODE_DIGEST.append(h.hexdigest())
+    return _CODE_DIGEST[0]
+
+
+def _rescore_key(digest: str, scores: dict, vocabulary: str) -> tuple:
+    import json
+
+    options = {k: scores.get(k) for k in ("bootstrap", "n_bins", "split", "vocabulary")}
+    options["calibrators"] = list(scores.get("calibration") or {})
+    return (digest, json.dumps(options, sort_keys=True, default=str), vocabulary)
+
+
+def _truth_hash(scores: dict, vocabulary) -> str:
+    from benchmark.truth import load_truth
+
+    split = scores.get("split") or {}
+    key = (split.get("dataset"), split.get("split"), split.get("size"), vocabulary.name, tuple(vocabulary.ids))
+    if key not in _TRUTHS:
+        _TRUTHS[key] = load_truth(None, split.get("dataset"), split.get("split"), split.get("size"), vocabulary)
+    return str(_TRUTHS[key][0].hash)
+
+
+def _cache_file(key: tuple, scores: dict, vocabulary) -> Path | None:
+    """The persistent cache's file of one re-score: named by a SHA-256 over the cache format, the
+    code digest, the predictions' SHA-256, the scoring options and the truth's content hash."""
+    import hashlib
+    import json
+
+    folder = rescore_cache_dir()
+    if folder is None:
+        return None
+    record = [RESCORE_CACHE_FORMAT, code_digest(), *key, _truth_hash(scores, vocabulary)]
+    name = hashlib.sha256(json.dumps(record).encode()).hexdigest()
+    return folder / name[:2] / f"{name}.pkl"
+
+
+def _read_cached(path: Path | None):
+    """A ScoreResult from the persistent cache, or None (missing, unreadable or not a ScoreResult:
+    then it is computed again and the file replaced)."""
+    import pickle
+
+    from benchmark.scoring import ScoreResult
+
+    if path is None or not path.is_file():
+        return None
+    try:
+        with path.open("rb") as fh:
+            # The cache is this user's own folder (made 0700), written only by this function's
+            # counterpart below from results computed here; submissions never write to it.
+            value = pickle.load(fh)
+    except Exception:  # noqa: BLE001 - any damage means "not cached"
+        return None
+    return value if isinstance(value, ScoreResult) else None
+
+
+def _write_cached(path: Path | None, result) -> None:
+    import pickle
+
+    from benchmark.io import write_bytes_atomic
+
+    if path is None:
+        return
+    try:
+        path.parent.parent.mkdir(parents=True, exist_ok=True, mode=0o700)  # this user's only
+        path.parent.mkdir(exist_ok=True, mode=0o700)
+        write_bytes_atomic(path, pickle.dumps(result, protocol=pickle.HIGHEST_PROTOCOL))
+    except OSError:  # a read-only or full cache only costs time
+        pass
+
 
 def rescored_result(predictions_sha256: str):
     """The :class:`~benchmark.scoring.ScoreResult` this process re-scored from predictions with that SHA-256
@@ -253,10 +356,10 @@ def rescored_result(predictions_sha256: str):
 
 
 def cached_rescore(predictions_path: Path, predictions_sha256: str | None, scores: dict, vocabulary: str) -> dict:
-    """:func:`rescore`, computed once per process for the same predictions bytes and scoring options
-    (``spbench submit`` validates, then the main job's build validates the same entries again)."""
+    """:func:`rescore`, computed once for the same predictions bytes, scoring options, truth and code:
+    once per process, and across processes through the persistent cache (:func:`rescore_cache_dir`;
+    a rebuild re-scores only new or changed entries)."""
     import copy
-    import json
 
     from benchmark.io import file_sha256
     from benchmark.vocabulary import load_vocabulary
@@ -266,12 +369,66 @@ def cached_rescore(predictions_path: Path, predictions_sha256: str | None, score
         raise InvalidSubmissionError(
             f"{predictions_path}: SHA-256 {digest[:12]}… is not the recorded {predictions_sha256[:12]}…"
         )
-    options = {k: scores.get(k) for k in ("bootstrap", "n_bins", "split", "vocabulary")}
-    options["calibrators"] = list(scores.get("calibration") or {})
-    key = (digest, json.dumps(options, sort_keys=True, default=str), vocabulary)
+    key = _rescore_key(digest, scores, vocabulary)
     if key not in _RESCORED:
-        _RESCORED[key] = rescore_result(predictions_path, scores, load_vocabulary(vocabulary))
+        vocab = load_vocabulary(vocabulary)
+        path = _cache_file(key, scores, vocab)
+        result = _read_cached(path)
+        if result is None:
+            result = rescore_result(predictions_path, scores, vocab)
+            _write_cached(path, result)
+        _RESCORED[key] = result
     return copy.deepcopy(_RESCORED[key].summary)
+
+
+def _rescore_task(predictions_path: str, scores: dict, vocabulary: str):
+    """One re-score in a worker process of :func:`prefetch_rescores` (None where it fails: the
+    caller's own validation then reports why)."""
+    try:
+        from benchmark.vocabulary import load_vocabulary
+
+        return rescore_result(Path(predictions_path), scores, load_vocabulary(vocabulary))
+    except Exception:  # noqa: BLE001 - reported by the sequential pass that follows
+        return None
+
+
+def prefetch_rescores(tasks: list[tuple[Path, dict, str]], jobs: int) -> int:
+    """Re-score ``(predictions path, scores.json dict, vocabulary name)`` tasks on ``jobs`` processes
+    ahead of the (sequential) validation, which then finds them in this process's cache.  Tasks
+    already re-scored here or in the persistent cache are skipped.  Returns the number computed."""
+    from concurrent.futures import ProcessPoolExecutor
+    from multiprocessing import get_context
+
+    from benchmark.io import file_sha256
+    from benchmark.vocabulary import load_vocabulary
+
+    todo = []
+    for pred_path, scores, vocabulary in tasks:
+        try:
+            key = _rescore_key(file_sha256(pred_path), scores, vocabulary)
+            if key in _RESCORED:
+                continue
+            path = _cache_file(key, scores, load_vocabulary(vocabulary))
+        except (OSError, SpbenchError):
+            continue  # the validation pass reports it
+        cached = _read_cached(path)
+        if cached is not None:
+            _RESCORED[key] = cached
+        else:
+            todo.append((key, path, pred_path, scores, vocabulary))
+    if jobs <= 1 or len(todo) < 2:
+        return 0  # nothing to gain from workers: the validation pass computes them
+    # spawn, not fork: the parent may hold BLAS or torch threads, which a fork can deadlock
+    with ProcessPoolExecutor(max_workers=min(jobs, len(todo)), mp_context=get_context("spawn")) as pool:
+        futures = [pool.submit(_rescore_task, str(t[2]), t[3], t[4]) for t in todo]
+        computed = 0
+        for (key, path, *_), future in zip(todo, futures):
+            result = future.result()
+            if result is not None:
+                _RESCORED[key] = result
+                _write_cached(path, result)
+                computed += 1
+    return computed
 
 
 def _leaves(value, path: str = "") -> Iterator[tuple[str, object]]:

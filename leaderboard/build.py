@@ -456,7 +456,12 @@ def write_site(site: Path, submissions, tables, *, toolkit_version: str, pairs=(
 
 
 def build_site(
-    submissions_dir: str | Path, out: str | Path, *, force: bool = False, splits_dir: str | Path | None = None
+    submissions_dir: str | Path,
+    out: str | Path,
+    *,
+    force: bool = False,
+    splits_dir: str | Path | None = None,
+    jobs: int | None = None,
 ) -> BuildResult:
     """Validate the submissions under ``submissions_dir`` and build the site into ``out``.
 
@@ -470,7 +475,7 @@ def build_site(
 
     out = Path(out)
     _check_out(out, force)
-    submissions = load_submissions(submissions_dir, splits_dir=splits_dir)
+    submissions = load_submissions(submissions_dir, splits_dir=splits_dir, jobs=jobs)
     from benchmark.paired import sp_replicates
     from benchmark.pairs import load_pairs, pair_ends, pair_rows
 

@@ -1,19 +1,21 @@
 """Leaderboard build time against the number of entries (issue 10).
 
-    python perf/bench_build.py                          # 10 and 100 entries
+    python perf/bench_build.py                          # 10 and 100 entries, default scoring options
     python perf/bench_build.py --entries 10 100 1000    # also 1000 (setup scores every entry: ~1 s each)
-    python perf/bench_build.py --calibrators temperature,dirichlet --bootstrap 1000   # the defaults' cost
+    python perf/bench_build.py --calibrators temperature --bootstrap 200   # a cheaper scoring
 
 Each entry is one seed on GraspSynth ``small`` seed0 (1 256 val + test rows,
 published predictions, the frozen split): synthetic probabilities that differ
 per entry, scored once by ``benchmark.scoring.score`` when the entries are
 made (setup, not timed), then ``spbench leaderboard build`` in a fresh process
 re-scores every entry from its predictions, draws its figures and renders the
-pages.  Printed per size: wall time of the whole build, time per entry, and
-the share of the build spent re-scoring (measured in the same process with a
-profile hook: ``benchmark.verify.rescore_result`` and the model figures), so
-the growth can be read as linear or not.  Timings are of this machine, in one
-run, side by side.
+pages.  Each size is built twice, side by side: with an empty re-score cache
+(``cold``: every entry re-scored, on ``--jobs`` processes) and again with the
+cache the first build left (``warm``: what a rebuild after adding an entry
+costs).  Printed per build: wall time, time per entry, and the phases
+(validation with re-scoring, model figures, pair pages, measured in the build
+process with profile hooks), so the growth can be read as linear or not.
+Timings are of this machine, in one run, side by side.
 """
 
 from __future__ import annotations
@@ -97,27 +99,29 @@ def timed(module, name, key):
         finally:
             spent[key] += time.perf_counter() - start
     setattr(module, name, wrapper)
-timed(verify, "rescore_result", "rescore")
+import benchmark.submission as submission
+timed(submission, "load_submissions", "rescore")
 timed(build, "write_model_figures", "model_figures")
 timed(build, "write_pair_pages", "pair_pages")
 start = time.perf_counter()
-result = build.build_site({subs!r}, {out!r})
+result = build.build_site({subs!r}, {out!r}, jobs={jobs!r}, force=True)
 spent["total"] = time.perf_counter() - start
 spent["pairs"] = result.n_pairs
 print(json.dumps(spent))
 """
 
 
-def build_once(subs: Path, out: Path) -> dict:
-    """Build the site in a fresh process; its phase times (seconds) and the wall time of the process."""
-    code = PROFILED_BUILD.format(root=str(ROOT), subs=str(subs), out=str(out))
+def build_once(subs: Path, out: Path, cache: Path, jobs: int | None) -> dict:
+    """Build the site in a fresh process with ``SPBENCH_CACHE=cache``; its phase times (seconds)
+    and the wall time of the process."""
+    code = PROFILED_BUILD.format(root=str(ROOT), subs=str(subs), out=str(out), jobs=jobs)
     start = time.perf_counter()
     done = subprocess.run(
         [sys.executable, "-c", code],
         capture_output=True,
         text=True,
         check=False,
-        env={**os.environ, "TQDM_DISABLE": "1"},
+        env={**os.environ, "TQDM_DISABLE": "1", "SPBENCH_CACHE": str(cache), "SPBENCH_RESCORE_CACHE": "1"},
     )
     wall = time.perf_counter() - start
     if done.returncode != 0:
@@ -131,9 +135,12 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--entries", type=int, nargs="+", default=[10, 100])
     parser.add_argument(
-        "--calibrators", default="temperature", help="calibrators each entry was scored with (re-scoring repeats them)"
+        "--calibrators",
+        default="temperature,dirichlet,density_aware",
+        help="calibrators each entry was scored with (re-scoring repeats them; default: spbench score's)",
     )
-    parser.add_argument("--bootstrap", type=int, default=200, help="bootstrap resamples of each entry's scores")
+    parser.add_argument("--bootstrap", type=int, default=1000, help="bootstrap resamples of each entry's scores")
+    parser.add_argument("--jobs", type=int, default=None, help="re-scoring processes (default: the CPUs)")
     args = parser.parse_args()
     calibrators = tuple(c for c in args.calibrators.split(",") if c)
     rows = []
@@ -143,24 +150,35 @@ def main() -> None:
             t0 = time.perf_counter()
             subs = make_entries(root, n, calibrators=calibrators, bootstrap=args.bootstrap)
             setup = time.perf_counter() - t0
-            phases = build_once(subs, root / "site")
-            rows.append((n, setup, phases))
-            print(f"n={n}: setup {setup:.1f} s, build {phases['total']:.1f} s", file=sys.stderr)
+            cache = root / "cache"  # the datasets' cache is not needed: entries carry their predictions
+            for state in ("cold", "warm"):
+                phases = build_once(subs, root / "site", cache, args.jobs)
+                rows.append((n, state, phases))
+                print(f"n={n} {state}: setup {setup:.1f} s, build {phases['total']:.1f} s", file=sys.stderr)
     print(
         f"\nleaderboard build, GraspSynth small seed0 entries (calibrators: {','.join(calibrators) or 'none'}, "
-        f"{args.bootstrap} resamples), {os.cpu_count()} CPUs\n"
+        f"{args.bootstrap} resamples), {os.cpu_count()} CPUs, re-scoring jobs {args.jobs or 'default'}, "
+        f"load average {os.getloadavg()[0]:.1f}\n"
     )
-    print("| entries | HGN pairs | build s | per entry s | re-scoring s | model figures s | pair pages s | rest s |")
-    print("|---|---|---|---|---|---|---|---|")
-    for n, _, p in rows:
+    print(
+        "| entries | re-score cache | HGN pairs | build s | per entry s | validate + re-score s "
+        "| model figures s | pair pages s | rest s |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|")
+    for n, state, p in rows:
         rest = p["total"] - p["rescore"] - p["model_figures"] - p["pair_pages"]
         print(
-            f"| {n} | {p['pairs']} | {p['total']:.1f} | {p['total'] / n:.3f} | {p['rescore']:.1f} | "
+            f"| {n} | {state} | {p['pairs']} | {p['total']:.1f} | {p['total'] / n:.3f} | {p['rescore']:.1f} | "
             f"{p['model_figures']:.1f} | {p['pair_pages']:.1f} | {rest:.1f} |"
         )
-    if len(rows) > 1:
-        (n0, _, a), (n1, _, b) = rows[0], rows[-1]
-        print(f"\ngrowth {n0} -> {n1} entries: x{b['total'] / a['total']:.1f} build time for x{n1 / n0:.0f} entries")
+    for state in ("cold", "warm"):
+        same = [(n, p) for n, s, p in rows if s == state]
+        if len(same) > 1:
+            (n0, a), (n1, b) = same[0], same[-1]
+            print(
+                f"growth {n0} -> {n1} entries ({state}): x{b['total'] / a['total']:.1f} build time "
+                f"for x{n1 / n0:.0f} entries"
+            )
 
 
 if __name__ == "__main__":

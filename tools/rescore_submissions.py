@@ -5,9 +5,11 @@ it and `spbench leaderboard validate` refuses them.  This script re-scores
 every frozen-split seed under ``submissions/`` with the options its scores.json
 records, checks that every field the file already has is unchanged (the same
 tolerance as validation), and only then writes the re-scored document, with
-the new fields.  A changed number stops it without writing anything.
+the new fields.  A changed number stops it without writing anything, unless
+``--allow-changes`` (after a scoring fix that moves numbers, recorded in
+CHANGELOG): then every change is printed and the files are rewritten.
 
-    python tools/rescore_submissions.py [SUBMISSIONS_DIR]
+    python tools/rescore_submissions.py [SUBMISSIONS_DIR] [--allow-changes]
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ from benchmark.verify import RESCORE_IGNORED, rescore, score_differences
 from benchmark.vocabulary import load_vocabulary
 
 
-def main(root: Path) -> int:
+def main(root: Path, allow_changes: bool = False) -> int:
     planned, problems = [], []
     for folder in submission_folders(root):
         for seed_dir in sorted(folder.glob("seed*")):
@@ -32,15 +34,19 @@ def main(root: Path) -> int:
             problems += [f"{seed_dir}: {d}" for d in changed]
             kept = {k: scores[k] for k in RESCORE_IGNORED if k in scores and k != "files"}
             planned.append((seed_dir / SCORES_FILE, {**recomputed, **kept}))
-    if problems:
+    if problems and allow_changes:
+        print("\n".join(problems))
+        print(f"--allow-changes: {len(problems)} changed fields written")
+    elif problems:
         print("\n".join(problems), file=sys.stderr)
         print("refused: re-scoring changes numbers the files hold; nothing written", file=sys.stderr)
         return 1
     for path, document in planned:
         write_json_atomic(path, document)
-    print(f"rewrote {len(planned)} scores.json files (no number changed)")
+    print(f"rewrote {len(planned)} scores.json files" + ("" if problems else " (no number changed)"))
     return 0
 
 
 if __name__ == "__main__":
-    sys.exit(main(Path(sys.argv[1] if len(sys.argv) > 1 else "submissions")))
+    argv = [a for a in sys.argv[1:] if a != "--allow-changes"]
+    sys.exit(main(Path(argv[0] if argv else "submissions"), allow_changes="--allow-changes" in sys.argv[1:]))

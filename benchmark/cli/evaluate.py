@@ -54,7 +54,17 @@ def read_samples_table(path: Path):
 
 
 def load_run_samples(
-    dataset, split, size, manifest, samples_path, generate, *, mapping=None, vocabulary=None, split_column=None
+    dataset,
+    split,
+    size,
+    manifest,
+    samples_path,
+    generate,
+    *,
+    mapping=None,
+    vocabulary=None,
+    split_column=None,
+    appearance="fixed",
 ):
     """The samples table and a description of where it came from (recorded in run.json).
 
@@ -67,6 +77,8 @@ def load_run_samples(
         raise InvalidInputError("pass one of --dataset, --manifest or --samples")
     if (mapping or split_column) and not manifest:
         raise InvalidInputError("--mapping and --split-column go with --manifest")
+    if appearance != "fixed" and (manifest or samples_path):
+        raise InvalidInputError("--appearance goes with a built-in dataset, not with --manifest or --samples")
     if samples_path:
         frame = read_samples_table(samples_path)
         return frame, {"samples": str(samples_path)}
@@ -102,8 +114,10 @@ def load_run_samples(
         info["split_hash"] = frame.attrs.get("split_hash")
         return frame, {**info, "vocabulary_object": vocab, "split_object": split_obj}
     dataset = dataset or "graspsynth-v1"
-    frame = datasets.load_samples(dataset, split, size, generate=generate)
+    frame = datasets.load_samples(dataset, split, size, generate=generate, appearance=appearance)
     info = {"dataset": dataset, "split": split, "size": size}
+    if appearance != "fixed":  # recorded only for the control, so fixed runs keep their fingerprints
+        info["appearance"] = appearance
     info["split_hash"] = frame.attrs.get("split_hash")
     return frame, info
 
@@ -241,6 +255,13 @@ def executor_options(command):
 )
 @click.option("--size", default="small", show_default=True, help="Size of the built-in dataset.")
 @click.option(
+    "--appearance",
+    type=click.Choice(["fixed", "random"]),
+    default="fixed",
+    show_default=True,
+    help="GraspSynth variant: random redraws every colour (the control; docs/dataset.md). Same split.",
+)
+@click.option(
     "--manifest",
     type=click.Path(dir_okay=False, path_type=Path),
     help="Real data: a dataset manifest (see docs/real-data.md).",
@@ -362,6 +383,7 @@ def evaluate(
     dataset,
     split,
     size,
+    appearance,
     manifest,
     mapping,
     split_column,
@@ -427,6 +449,7 @@ def evaluate(
         mapping=mapping,
         vocabulary=vocabulary,
         split_column=split_column,
+        appearance=appearance,
     )
     if executor != "local":  # the data is ready (rendered here once); every shard is a Ray task (docs/scaling.md)
         _evaluate_on_executor(executor, shard_tuple, shards, cpus_per_shard, gpus_per_shard, force)

@@ -136,7 +136,14 @@ def leaderboard():
 
 @leaderboard.command("validate")
 @click.argument("paths", nargs=-1, type=click.Path(exists=True, file_okay=False, path_type=Path))
-def validate(paths):
+@click.option(
+    "--jobs",
+    type=click.IntRange(min=1),
+    default=None,
+    help="Processes that re-score entries [default: $SPBENCH_JOBS, else the CPUs available]. "
+    "Re-scores are cached in $SPBENCH_CACHE/rescore (SPBENCH_RESCORE_CACHE=0 turns it off).",
+)
+def validate(paths, jobs):
     """Check submissions: PATHS are submission folders or folders of them (default: submissions/).
 
     Every problem of every submission is listed (file and field); exit code 2
@@ -148,7 +155,7 @@ def validate(paths):
     folders = []
     for p in paths:
         folders += [p] if (p / SUBMISSION_FILE).is_file() else submission_folders(p)
-    subs = load_submissions(folders)
+    subs = load_submissions(folders, jobs=jobs)
     from benchmark.verify import reproduction_status
 
     for sub in subs:
@@ -244,7 +251,14 @@ def reproduce(names, submissions_dir, quiet):
     help="Site folder (index.html, one page per submission, leaderboard.csv/json).",
 )
 @click.option("--force", is_flag=True, help="Replace an earlier site in --out.")
-def build(submissions_dir, out_dir, force):
+@click.option(
+    "--jobs",
+    type=click.IntRange(min=1),
+    default=None,
+    help="Processes that re-score entries [default: $SPBENCH_JOBS, else the CPUs available]. "
+    "Re-scores are cached in $SPBENCH_CACHE/rescore (SPBENCH_RESCORE_CACHE=0 turns it off).",
+)
+def build(submissions_dir, out_dir, force, jobs):
     """Build the static leaderboard site from validated submissions.
 
     The site is written to a temporary folder and renamed onto --out, so a
@@ -252,7 +266,7 @@ def build(submissions_dir, out_dir, force):
     """
     from leaderboard.build import build_site
 
-    result = build_site(submissions_dir, out_dir, force=force)
+    result = build_site(submissions_dir, out_dir, force=force, jobs=jobs)
     subs = f"{result.n_submissions} submission{'s' if result.n_submissions != 1 else ''}"
     tables = f"{result.n_tables} table{'s' if result.n_tables != 1 else ''}"
     click.echo(
