@@ -44,24 +44,70 @@ class Pair:
     latency: dict
     path: Path
     split_hashes: tuple[str, ...] = field(default_factory=tuple)
+    #: entries whose submission.yaml declares this pair (from the submissions, not from pair.json)
+    declared_by: tuple[str, ...] = ()
+    #: the calibrators they name (None: every one)
+    declared_calibrators: tuple[str | None, ...] = ()
 
     @property
     def name(self) -> str:
         return f"{self.edge}+{self.cloud}"
 
 
+def _pairable(sub) -> bool:
+    return bool(sub.seeds) and all(s.predictions_included and s.frozen_split for s in sub.seeds)
+
+
+def _hashes(sub) -> tuple:
+    return tuple(s.split_hash for s in sorted(sub.seeds, key=lambda s: s.index))
+
+
+def declared_pairs(submissions) -> dict[str, dict]:
+    """pair name -> {"edge", "cloud", "declared_by": [entry names], "calibrators": [names or None]} of
+    the pairs the submissions declare (``hgn_pairs:`` in submission.yaml).  A declaration naming an
+    entry that is not among ``submissions``, or one on other splits or without published
+    predictions, is an InvalidSubmissionError (nothing could be computed for it)."""
+    by_name = {s.name: s for s in submissions}
+    out: dict[str, dict] = {}
+    problems = []
+    for sub in submissions:
+        for item in getattr(sub.meta, "hgn_pairs", ()) or ():
+            edge, cloud = (sub.name, item.cloud) if item.cloud is not None else (item.edge, sub.name)
+            other = cloud if item.cloud is not None else edge
+            where = f"{sub.path}/submission.yaml: hgn_pairs"
+            if other == sub.name:
+                problems.append(f"{where}: pairs the entry with itself")
+                continue
+            if other not in by_name:
+                problems.append(f"{where}: names {other!r}, which is not a submission here")
+                continue
+            pair_subs = (by_name[edge], by_name[cloud])
+            if not all(_pairable(p) for p in pair_subs):
+                problems.append(f"{where}: {edge}+{cloud} needs published predictions on frozen splits in both")
+                continue
+            if _hashes(pair_subs[0]) != _hashes(pair_subs[1]):
+                problems.append(f"{where}: {edge} and {cloud} were scored on other splits")
+                continue
+            record = out.setdefault(f"{edge}+{cloud}", {"edge": edge, "cloud": cloud, "declared_by": [], "calibrators": []})
+            record["declared_by"].append(sub.name)
+            record["calibrators"].append(item.calibrator)
+    if problems:
+        raise InvalidSubmissionError(problems)
+    return out
+
+
 def candidate_pairs(submissions) -> list[tuple]:
-    """(edge, cloud) submissions with the same frozen split hashes and published predictions."""
-
-    def ok(sub):
-        return sub.seeds and all(s.predictions_included and s.frozen_split for s in sub.seeds)
-
-    def hashes(sub):
-        return tuple(s.split_hash for s in sorted(sub.seeds, key=lambda s: s.index))
-
-    edges = [s for s in submissions if "edge" in s.meta.roles and ok(s)]
-    clouds = [s for s in submissions if "cloud" in s.meta.roles and ok(s)]
-    return [(e, c) for e in edges for c in clouds if e.name != c.name and hashes(e) == hashes(c)]
+    """(edge, cloud) submissions with the same frozen split hashes and published predictions: every
+    edge entry x every cloud entry, and the pairs the entries declare (:func:`declared_pairs`)."""
+    edges = [s for s in submissions if "edge" in s.meta.roles and _pairable(s)]
+    clouds = [s for s in submissions if "cloud" in s.meta.roles and _pairable(s)]
+    pairs = [(e, c) for e in edges for c in clouds if e.name != c.name and _hashes(e) == _hashes(c)]
+    by_name = {s.name: s for s in submissions}
+    known = {(e.name, c.name) for e, c in pairs}
+    for record in declared_pairs(submissions).values():
+        if (record["edge"], record["cloud"]) not in known:
+            pairs.append((by_name[record["edge"]], by_name[record["cloud"]]))
+    return pairs
 
 
 def _interval(item: dict, key: str) -> dict | None:
@@ -189,10 +235,18 @@ def load_pairs(root: str | Path, submissions) -> list[Pair]:
     entry that is not there, is an error (recompute with ``spbench leaderboard pairs``).
     """
     folder = Path(root) / PAIRS_DIR
-    if not folder.is_dir():
+    declared = declared_pairs(submissions)
+    if not folder.is_dir() and not declared:
         return []
     by_name = {s.name: s for s in submissions}
     pairs, problems = [], []
+    found = {p.parent.name for p in folder.glob(f"*/{PAIR_FILE}")} if folder.is_dir() else set()
+    problems += [
+        f"{folder}: no {name}/{PAIR_FILE} for the pair {', '.join(d['declared_by'])} declares; "
+        "compute it with `spbench leaderboard pairs`"
+        for name, d in sorted(declared.items())
+        if name not in found
+    ]
     for path in sorted(folder.glob(f"*/{PAIR_FILE}")):
         if path.is_symlink():
             problems.append(f"{path}: is a symlink; pair files are plain files")
@@ -226,6 +280,8 @@ def load_pairs(root: str | Path, submissions) -> list[Pair]:
                 latency=data.get("latency") or {},
                 path=path.parent,
                 split_hashes=tuple(seeds[k].get("split_hash") for k in sorted(seeds)),
+                declared_by=tuple((declared.get(path.parent.name) or {}).get("declared_by", ())),
+                declared_calibrators=tuple((declared.get(path.parent.name) or {}).get("calibrators", ())),
             )
         )
     if problems:
@@ -248,11 +304,13 @@ def pair_rows(pairs: list[Pair]) -> list[dict]:
         calibrators = [c for c in seeds[0] if not c.startswith("_") and c != "split_hash"]
         for cal in calibrators:
             items = [s[cal] for s in seeds]
+            chosen = pair.declared_by and (None in pair.declared_calibrators or cal in pair.declared_calibrators)
             row = {
                 "pair": pair.name,
                 "edge": pair.edge,
                 "cloud": pair.cloud,
                 "calibrator": cal,
+                "declared_by": " ".join(pair.declared_by) if chosen else "",
                 "n_seeds": len(items),
                 "split_hashes": pair.split_hashes,
             }

@@ -79,6 +79,31 @@ class SeedRecord(BaseModel):
         return value
 
 
+class DeclaredPair(BaseModel):
+    """An HGN pair a submission declares as its own system (``hgn_pairs:`` in submission.yaml):
+    the other entry (``cloud:`` for an edge entry, ``edge:`` for a cloud entry; exactly one) and,
+    optionally, the calibrator its authors stand behind.  The pair is computed from both entries'
+    published predictions like every other pair, whatever roles the two declare, and the site
+    marks it "declared" (its calibrator row first)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    cloud: str | None = Field(default=None, description="the cloud entry this (edge) entry pairs with")
+    edge: str | None = Field(default=None, description="the edge entry this (cloud) entry pairs with")
+    calibrator: Literal["raw", "temperature", "dirichlet", "density_aware"] | None = Field(
+        default=None, description="the calibrator of the declared system (absent: every one scored)"
+    )
+
+    @field_validator("cloud", "edge")
+    @classmethod
+    def _check_other(cls, value):
+        return None if value is None else check_entry_name(value)
+
+    def model_post_init(self, _context) -> None:
+        if (self.cloud is None) == (self.edge is None):
+            raise ValueError("name exactly one of 'cloud' (this entry is the edge) or 'edge' (this entry is the cloud)")
+
+
 class SubmissionMeta(BaseModel):
     """The metadata of a leaderboard entry (``submission.yaml``).
 
@@ -114,6 +139,9 @@ class SubmissionMeta(BaseModel):
     toolkit_version: str = Field(min_length=1, description="spbench version that made the submission")
     vocabulary: str = Field(default="v1", description="grasp vocabulary of the scores")
     seeds: dict[str, SeedRecord] = Field(min_length=1, description="seed folder -> its record")
+    hgn_pairs: tuple[DeclaredPair, ...] = Field(
+        default=(), description="HGN pairs this entry declares as its own system (see DeclaredPair)"
+    )
 
     @field_validator("name")
     @classmethod
@@ -238,6 +266,8 @@ def meta_to_yaml(meta: SubmissionMeta) -> str:
     data["date"] = meta.date  # YAML writes a date unquoted (YYYY-MM-DD)
     # leave out defaults: no custom_split: false, no predictions_sha256: null
     data["seeds"] = {k: {kk: vv for kk, vv in v.items() if vv not in (None, False)} for k, v in data["seeds"].items()}
+    if not data.get("hgn_pairs"):
+        data.pop("hgn_pairs", None)
     header = (
         "# spbench leaderboard submission (see submissions/README.md).\n"
         "# Unknown fields are errors; check with `spbench leaderboard validate`.\n"

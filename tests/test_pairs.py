@@ -176,3 +176,60 @@ def test_overview_plots_are_clean_svg_with_alt_text(subs, tmp_path):
         assert text.lstrip().startswith("<?xml") and "<svg" in text and "<script" not in text
         assert f'src="figures/{figure.name}"' in html
     assert html.count('alt="') >= 2 and html.count("<figcaption>") >= 2
+
+
+def _declare(folder: Path, declaration) -> None:
+    meta = yaml.safe_load((folder / "submission.yaml").read_text())
+    meta["hgn_pairs"] = declaration
+    (folder / "submission.yaml").write_text(yaml.safe_dump(meta, sort_keys=False))
+
+
+def test_a_submission_declares_its_own_pair(subs, tmp_path):
+    """Two edge entries: no automatic pair; edgy declares edgy+edgy2 (edgy2 acting as its cloud)
+    with temperature scaling, so exactly that pair is computed, marked and shown on the site."""
+    import shutil
+
+    from leaderboard.build import build_site
+
+    copy = tmp_path / "subs"
+    shutil.copytree(subs, copy)
+    shutil.rmtree(copy / PAIRS_DIR, ignore_errors=True)
+    shutil.rmtree(copy / "cloudy")
+    make_submission([_run(tmp_path / "runs", "edgy2", "edge", 2.5)], copy, authors=["B"], licence="MIT")
+    assert candidate_pairs(load_submissions(copy)) == []
+    _declare(copy / "edgy", [{"cloud": "edgy2", "calibrator": "temperature"}])
+    loaded = load_submissions(copy)
+    assert [(e.name, c.name) for e, c in candidate_pairs(loaded)] == [("edgy", "edgy2")]
+    with pytest.raises(InvalidSubmissionError, match="declares; compute it"):
+        load_pairs(copy, loaded)  # declared but not computed yet
+    compute_pairs(loaded, copy, echo=lambda *_: None)
+    (pair,) = load_pairs(copy, loaded)
+    assert pair.declared_by == ("edgy",) and pair.declared_calibrators == ("temperature",)
+    marks = {r["calibrator"]: r["declared_by"] for r in pair_rows([pair])}
+    assert marks == {"raw": "", "temperature": "edgy"}
+    build_site(copy, tmp_path / "site")
+    html = (tmp_path / "site" / "index.html").read_text()
+    assert html.count('class="badge declared" title=') == 1
+    assert "as its own HGN system (calibrator: temperature)" in (tmp_path / "site" / "pairs" / "edgy+edgy2.html").read_text()
+    frame = pd.read_csv(tmp_path / "site" / "hgn_pairs.csv").fillna("")
+    assert dict(zip(frame["calibrator"], frame["declared_by"])) == {"raw": "", "temperature": "edgy"}
+
+
+@pytest.mark.parametrize(
+    "declaration,problem",
+    [
+        ([{"cloud": "nobody"}], "names 'nobody', which is not a submission here"),
+        ([{"cloud": "edgy"}], "pairs the entry with itself"),
+        ([{"cloud": "cloudy", "edge": "cloudy"}], "exactly one of"),
+        ([{"cloud": "cloudy", "calibrator": "platt"}], "calibrator"),
+        ([{"cloud": "cloudy", "latency": "fast"}], "latency"),
+    ],
+)
+def test_a_bad_pair_declaration_is_refused(subs, tmp_path, declaration, problem):
+    import shutil
+
+    copy = tmp_path / "subs"
+    shutil.copytree(subs, copy)
+    _declare(copy / "edgy", declaration)
+    with pytest.raises(InvalidSubmissionError, match=problem):
+        candidate_pairs(load_submissions(copy))
