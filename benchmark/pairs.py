@@ -88,7 +88,9 @@ def declared_pairs(submissions) -> dict[str, dict]:
             if _hashes(pair_subs[0]) != _hashes(pair_subs[1]):
                 problems.append(f"{where}: {edge} and {cloud} were scored on other splits")
                 continue
-            record = out.setdefault(f"{edge}+{cloud}", {"edge": edge, "cloud": cloud, "declared_by": [], "calibrators": []})
+            record = out.setdefault(
+                f"{edge}+{cloud}", {"edge": edge, "cloud": cloud, "declared_by": [], "calibrators": []}
+            )
             record["declared_by"].append(sub.name)
             record["calibrators"].append(item.calibrator)
     if problems:

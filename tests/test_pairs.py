@@ -210,7 +210,10 @@ def test_a_submission_declares_its_own_pair(subs, tmp_path):
     build_site(copy, tmp_path / "site")
     html = (tmp_path / "site" / "index.html").read_text()
     assert html.count('class="badge declared" title=') == 1
-    assert "as its own HGN system (calibrator: temperature)" in (tmp_path / "site" / "pairs" / "edgy+edgy2.html").read_text()
+    assert (
+        "as its own HGN system (calibrator: temperature)"
+        in (tmp_path / "site" / "pairs" / "edgy+edgy2.html").read_text()
+    )
     frame = pd.read_csv(tmp_path / "site" / "hgn_pairs.csv").fillna("")
     assert dict(zip(frame["calibrator"], frame["declared_by"])) == {"raw": "", "temperature": "edgy"}
 
