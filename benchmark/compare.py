@@ -14,7 +14,8 @@ from benchmark.errors import InvalidPredictionsError
 from benchmark.predictions import Predictions
 from benchmark.truth import GroundTruth, align
 
-SIDES = {"val": "conventional_accuracy", "test": "semantic_projection_accuracy"}
+#: The scores.json accuracy field of each scored split.
+ACCURACY_OF_SPLIT = {"val": "conventional_accuracy", "test": "semantic_projection_accuracy"}
 
 
 def compare(
@@ -33,7 +34,7 @@ def compare(
     if not np.array_equal(ta.sample_ids, tb.sample_ids):  # align orders both by the truth table
         raise InvalidPredictionsError("the two prediction files do not cover the same samples")
     out = {"bootstrap": {"unit": bootstrap_unit, "n_resamples": n_resamples, "seed": seed}, "models": list(names)}
-    for split, key in SIDES.items():
+    for split, key in ACCURACY_OF_SPLIT.items():
         m = ta.mask(split)
         if not m.any():
             continue

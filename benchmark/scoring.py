@@ -26,8 +26,9 @@ from benchmark.vocabulary import Vocabulary
 if TYPE_CHECKING:  # annotation only: the HGN report sits downstream of scoring
     from benchmark.reports.hgn import HgnResult
 
-#: Sides of the protocol: seen validation (conventional) and unseen test (semantic projection).
-SIDES = {"val": "seen", "test": "unseen"}
+#: The protocol's side of each scored split: seen validation (conventional) and unseen test
+#: (semantic projection); "side" always means seen / unseen.
+SIDE_OF_SPLIT = {"val": "seen", "test": "unseen"}
 
 
 @dataclass
@@ -124,7 +125,7 @@ def majority_class_chance(truth: GroundTruth, vocabulary: Vocabulary) -> dict:
     counts = np.bincount(train, minlength=vocabulary.n_classes)
     top = int(np.argmax(counts))  # argmax takes the lowest index on ties
     accuracy = {}
-    for split, side in SIDES.items():
+    for split, side in SIDE_OF_SPLIT.items():
         labels = truth.labels[truth.mask(split)]
         accuracy[side] = float(np.mean(labels == top)) if len(labels) else None
     return {"grasp_type": vocabulary.ids[top], "train_share": float(counts[top] / len(train)), "accuracy": accuracy}
@@ -198,7 +199,7 @@ def score(
     preds, truth = align(predictions, truth, required_splits=("val", "test"), source=source)
     labels = truth.labels
     k = vocabulary.n_classes
-    masks = {split: truth.mask(split) for split in SIDES}
+    masks = {split: truth.mask(split) for split in SIDE_OF_SPLIT}
     # cluster bootstrap: object types by default, groups where the truth has them (PROTOCOL §8);
     # coded as integers once (sorting 10^6 strings per use was slow)
     cluster_name = (
@@ -226,7 +227,7 @@ def score(
 
     headline = {}
     per_side: dict[str, dict] = {}
-    for split, side in SIDES.items():
+    for split, side in SIDE_OF_SPLIT.items():
         m = masks[split]
         n = int(m.sum())
         if n == 0:
@@ -252,7 +253,7 @@ def score(
             conf, ok = metrics.confidence_and_correct(side_probs, labels[m])
             ok = ok.astype(np.float64)
             entry["expected_calibration_error_interval"] = stats.bootstrap_ece(
-                conf, ok, n_bins=config.n_bins, plan=plan, level=config.confidence
+                conf, ok, n_bins=config.n_bins, plan=plan, confidence=config.confidence
             ).to_dict()
             entry["fitted_on_this_split"] = name != "raw" and split == "val"
             calibration.setdefault(name, {"available": True}).setdefault("sides", {})[side] = entry
@@ -267,7 +268,7 @@ def score(
         "n": {
             "val": int(masks["val"].sum()),
             "test": int(masks["test"].sum()),
-            "object_types": {s: per_side[sp].get("n_object_types", 0) for sp, s in SIDES.items()},
+            "object_types": {s: per_side[sp].get("n_object_types", 0) for sp, s in SIDE_OF_SPLIT.items()},
         },
         "chance": metrics.chance_level(k),
         "chance_lines": {"uniform": metrics.chance_level(k), "majority_class": majority_chance},
@@ -284,16 +285,16 @@ def score(
         },
         "n_bins": config.n_bins,
         "calibration": {name: calibration[name] for name in ["raw", *config.calibrators]},
-        "per_class_recall": {SIDES[s]: per_side[s].get("per_class_recall", {}) for s in SIDES},
+        "per_class_recall": {SIDE_OF_SPLIT[s]: per_side[s].get("per_class_recall", {}) for s in SIDE_OF_SPLIT},
     }
     if preds.flags:  # the model's own per-sample flags (ModelOutput.flags), counted per side; never scored
         result.summary["model_flags"] = {
             name: {
-                SIDES[s]: {
+                SIDE_OF_SPLIT[s]: {
                     "count": int(values[masks[s]].sum()),
                     "share": float(values[masks[s]].mean()) if masks[s].any() else None,
                 }
-                for s in SIDES
+                for s in SIDE_OF_SPLIT
             }
             for name, values in sorted(preds.flags.items())
         }

@@ -48,7 +48,8 @@ from benchmark.vocabulary import Vocabulary, load_vocabulary
 SPLIT_FORMAT = "spbench-split/1"
 MANIFEST_FORMAT = "spbench-split-manifest/1"
 MANIFEST_NAME = "MANIFEST.json"
-SIDES = ("train", "val", "test")
+#: The three parts of a split (a sample's ``split`` value).
+SPLIT_NAMES = ("train", "val", "test")
 
 #: The paper's proportion: 28 of 62 object types unseen (§4.2).
 PAPER_UNSEEN_SHARE = 28 / 62
@@ -97,8 +98,8 @@ class Split:
 
     def ids(self, side: str) -> tuple[str, ...]:
         """Sample ids of ``side`` ('train', 'val' or 'test')."""
-        if side not in SIDES:
-            raise InvalidInputError(f"unknown split side {side!r}; expected one of {', '.join(SIDES)}")
+        if side not in SPLIT_NAMES:
+            raise InvalidInputError(f"unknown split side {side!r}; expected one of {', '.join(SPLIT_NAMES)}")
         return {"train": self.train_ids, "val": self.val_ids, "test": self.test_ids}[side]
 
     @property
@@ -112,7 +113,7 @@ class Split:
     def side_of(self) -> dict[str, str]:
         """Sample id → side."""
         out = {}
-        for side in SIDES:
+        for side in SPLIT_NAMES:
             out.update(dict.fromkeys(self.ids(side), side))
         return out
 
@@ -471,11 +472,11 @@ def split_from_column(
     side = samples.set_index(samples["sample_id"].astype(str))[column]
     side = table["sample_id"].map(side).astype(str).str.strip().str.lower()
     problems = []
-    bad = ~side.isin(SIDES)
+    bad = ~side.isin(SPLIT_NAMES)
     if bad.any():
         problems.append(
             f"{source}: column {column!r} of samples {describe_ids(table['sample_id'][bad].tolist())} "
-            f"holds {sorted(set(side[bad]))[:5]}; expected one of {', '.join(SIDES)}"
+            f"holds {sorted(set(side[bad]))[:5]}; expected one of {', '.join(SPLIT_NAMES)}"
         )
     unit = _unit_column(table)
     is_test = side == "test"
@@ -520,7 +521,7 @@ def split_table(split: Split) -> pd.DataFrame:
     sample of the split, plus ``group`` where the split has groups; ordered train, val,
     test and by id within each."""
     rows = []
-    for side in SIDES:
+    for side in SPLIT_NAMES:
         for sid in split.ids(side):
             rows.append((sid, side, split.sample_object[sid], split.grasp_of(sid)))
     frame = pd.DataFrame(rows, columns=["sample_id", "split", "object_type", "grasp_type"])
@@ -566,7 +567,7 @@ def split_to_dict(split: Split) -> dict:
     """The JSON form of a split (see the module docstring)."""
     seen = set(split.seen_object_types)
     samples: dict[str, dict[str, list[str]]] = {}
-    for side in SIDES:
+    for side in SPLIT_NAMES:
         grouped: dict[str, list[str]] = {}
         for sid in split.ids(side):
             grouped.setdefault(split.sample_object[sid], []).append(sid)
@@ -623,7 +624,7 @@ def split_from_dict(data: dict, *, source: str = "split") -> Split:
         problems.append(f"{source}: object types with a side other than seen/unseen: {describe_ids(odd)}")
     sample_object: dict[str, str] = {}
     ids_by_side: dict[str, list[str]] = {}
-    for side in SIDES:
+    for side in SPLIT_NAMES:
         ids_by_side[side] = []
         for obj, ids in data["samples"].get(side, {}).items():
             if obj not in objects:

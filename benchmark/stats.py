@@ -364,31 +364,32 @@ def _ece_bins(confidence: np.ndarray, n_bins: int) -> np.ndarray:
 
 
 def bootstrap_ece(
-    confidence: ArrayLike,
+    scores: ArrayLike,
     correct: ArrayLike,
     *,
     n_bins: int = 10,
     clusters: ArrayLike | None = None,
     n_resamples: int = 1000,
     seed: int = 0,
-    level: float = 0.95,
+    confidence: float = 0.95,
     plan: BootstrapPlan | None = None,
 ) -> Interval:
     """Interval of the expected calibration error (equal-width bins, PROTOCOL §4).
 
     ECE = Σ_b |Σ_{i∈b} correct_i − Σ_{i∈b} conf_i| / n, so every resample's ECE
-    follows from per-cluster, per-bin sums (vectorised).  ``level`` is the
-    interval's confidence level (``confidence`` is the per-sample input).
+    follows from per-cluster, per-bin sums (vectorised).  ``scores`` are the
+    per-sample confidence scores S(x) (Eq. 1); ``confidence`` is the interval's
+    level, as everywhere in this module.
     """
-    raw_conf = np.asarray(confidence)
+    raw_conf = np.asarray(scores)
     if not np.issubdtype(raw_conf.dtype, np.floating):
         raw_conf = raw_conf.astype(np.float64)
     conf = raw_conf.astype(np.float64)
     corr = np.asarray(correct, dtype=np.float64)
     if conf.shape != corr.shape or conf.ndim != 1:
-        raise InvalidInputError("bootstrap_ece: confidence and correct must be equal-length 1-D arrays")
+        raise InvalidInputError("bootstrap_ece: scores and correct must be equal-length 1-D arrays")
     if conf.size and (np.nanmin(conf) < 0 or np.nanmax(conf) > 1):
-        raise InvalidInputError("bootstrap_ece: confidences must lie in [0, 1]")
+        raise InvalidInputError("bootstrap_ece: confidence scores must lie in [0, 1]")
     plan = _resolve_plan(conf.size, clusters, n_resamples, seed, plan)
     bins = _ece_bins(raw_conf, n_bins)  # edges compared in the confidences' own float type
     if plan.method == "sample":
@@ -403,7 +404,7 @@ def bootstrap_ece(
             sums = np.bincount(key, weights=diff[block].ravel(), minlength=rows * n_bins).reshape(rows, n_bins)
             reps[start : start + rows] = np.abs(sums).sum(axis=1) / conf.size
         est = float(np.abs(np.bincount(bins, weights=diff, minlength=n_bins)).sum() / conf.size)
-        return percentile_interval(est, reps, confidence=level, method=plan.method)
+        return percentile_interval(est, reps, confidence=confidence, method=plan.method)
     # Per-cluster, per-bin sums of the signed gaps (correct − confidence), and
     # per-cluster counts, in one (C, n_bins + 1) matrix.  Each cell adds its
     # samples in sample order, so the sums equal those of the (N, n_bins)
@@ -421,7 +422,7 @@ def bootstrap_ece(
         if conf.size
         else float("nan")
     )
-    return percentile_interval(est, reps, confidence=level, method=plan.method)
+    return percentile_interval(est, reps, confidence=confidence, method=plan.method)
 
 
 def _loop_replicates(statistic: Callable[..., Any], arrays: Sequence[np.ndarray], plan: BootstrapPlan) -> np.ndarray:

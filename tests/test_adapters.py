@@ -24,7 +24,7 @@ from benchmark.data.adapters.mds1 import (
     read_subject,
     sample_uniform,
 )
-from benchmark.data.adapters.mix import mix_manifests, mix_samples
+from benchmark.data.adapters.combine import mix_manifests, mix_samples
 from benchmark.errors import InvalidInputError, OutputExistsError
 from benchmark.splits import make_split
 

@@ -184,7 +184,7 @@ def mds1_convert(
 @click.option("--force", is_flag=True, help="Overwrite --out.")
 def mix(primary, secondary, out, rule, mapping_primary, mapping_secondary, aliases, names, vocabulary, force):
     """Mix two manifests (PRIMARY = HANDSv2 in the paper, SECONDARY = MDS-1)."""
-    from benchmark.data.adapters.mix import mix_manifests
+    from benchmark.data.adapters.combine import mix_manifests
     from benchmark.errors import InvalidInputError
 
     parts = tuple(n.strip() for n in names.split(","))

@@ -9,7 +9,7 @@ import numpy as np
 
 from benchmark.io import OutputRecord, write_json_atomic, write_table_atomic
 from benchmark.reports import figures
-from benchmark.scoring import SIDES, ScoreResult
+from benchmark.scoring import SIDE_OF_SPLIT, ScoreResult
 from benchmark.vocabulary import Vocabulary
 
 
@@ -20,7 +20,7 @@ def reliability_frame(result: ScoreResult):
     parts = []
     for (name, split), table in result.reliability.items():
         frame = table.to_frame()
-        frame.insert(0, "side", SIDES[split])
+        frame.insert(0, "side", SIDE_OF_SPLIT[split])
         frame.insert(0, "calibrator", name)
         parts.append(frame)
     return pd.concat(parts, ignore_index=True)
@@ -76,7 +76,7 @@ def _figure_jobs(result: ScoreResult, vocabulary: Vocabulary) -> list[tuple]:
     """The figures of a scoring run as (kind, stem, arguments) with small inputs only."""
     calibration = result.summary["calibration"]
     jobs = []
-    for split, side in SIDES.items():
+    for split, side in SIDE_OF_SPLIT.items():
         tables = {}
         for name in result.probs:
             if (name, split) in result.reliability:
@@ -140,7 +140,7 @@ def write_score_outputs(
     for split, matrix in result.confusion.items():
         frame = pd.DataFrame(matrix, index=vocabulary.ids, columns=vocabulary.ids)
         frame.insert(0, "true_grasp_type", vocabulary.ids)
-        written.append(write_table_atomic(out_dir / f"confusion_{SIDES[split]}.csv", frame))
+        written.append(write_table_atomic(out_dir / f"confusion_{SIDE_OF_SPLIT[split]}.csv", frame))
     for name, fitted in result.fitted.items():
         if hasattr(fitted, "save"):
             target = out_dir / "calibrators" / f"{name}.json"

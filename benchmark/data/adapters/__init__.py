@@ -11,7 +11,7 @@ boundary so a bad row is reported, never guessed.
   file from the dataset's grasp names to Feix numbers.  HANDSv2 comes in this way.
 - :mod:`~benchmark.data.adapters.mds1`: MeganePro MDS-1 (per-subject MATLAB
   files plus scene-camera videos) → sampled frames and a manifest.
-- :mod:`~benchmark.data.adapters.mix`: the paper's §4.1 mix of two manifests.
+- :mod:`~benchmark.data.adapters.combine`: the paper's §4.1 mix of two manifests.
 """
 
 from benchmark.data.adapters.manifest import (
