@@ -10,6 +10,7 @@ import pytest
 from PIL import Image
 
 from benchmark import cli
+from benchmark.data.adapters.combine import mix_manifests, mix_samples
 from benchmark.data.adapters.manifest import (
     InvalidManifestError,
     describe_rows,
@@ -24,7 +25,6 @@ from benchmark.data.adapters.mds1 import (
     read_subject,
     sample_uniform,
 )
-from benchmark.data.adapters.combine import mix_manifests, mix_samples
 from benchmark.errors import InvalidInputError, OutputExistsError
 from benchmark.splits import make_split
 
