@@ -39,6 +39,7 @@ from pathlib import Path
 
 import numpy as np
 from scipy.linalg import cho_factor, cho_solve, cholesky, solve_triangular
+from scipy.linalg.lapack import dtrtrs
 from scipy.optimize import minimize, minimize_scalar
 from threadpoolctl import threadpool_limits
 
@@ -580,11 +581,15 @@ class _DirichletProblem:
         prec = (self._data_hessian(start) if hessian is None else hessian) + np.diag(penalty)
         # The softmax shift is a null direction when μ = 0: a tiny ridge keeps P positive definite.
         prec[np.diag_indices_from(prec)] += 1e-8 * max(float(np.mean(np.diag(prec))), 1e-12)
-        chol = cholesky(prec, lower=True)
+        # check_finite=False: the same LAPACK calls without scipy's per-call input scan (a third of
+        # the (λ, μ) search's time on a 13-class set); the matrices are finite by construction
+        chol = cholesky(prec, lower=True, check_finite=False)
 
         def fun(phi):
-            loss, grad = self.objective(solve_triangular(chol.T, phi, lower=False), penalty)
-            return loss, solve_triangular(chol, grad, lower=True)
+            # LAPACK's trtrs directly: what solve_triangular(chol.T, ...) / (chol, ...) call, bit for bit,
+            # without scipy's per-call wrapping (the search makes ~2 000 of these calls)
+            loss, grad = self.objective(dtrtrs(chol, phi, lower=1, trans=1)[0], penalty)
+            return loss, dtrtrs(chol, grad, lower=1)[0]
 
         ftol, gtol = (1e-15, 1e-10) if tight else (1e-11, 1e-7)
         res = minimize(
@@ -594,7 +599,7 @@ class _DirichletProblem:
             method="L-BFGS-B",
             options={"maxiter": max_iter, "maxfun": 2 * max_iter, "ftol": ftol, "gtol": gtol},
         )
-        theta = solve_triangular(chol.T, res.x, lower=False)
+        theta = solve_triangular(chol.T, res.x, lower=False, check_finite=False)
         if tight and not self.blocked:
             theta = self._polish(theta, penalty)
         return theta, bool(res.success)
