@@ -354,7 +354,7 @@ def embed_files(
     split seeds embeds only the images it has not seen.  Only ``fit`` uses it;
     ``predict`` always computes (latency figures stay honest).
     """
-    from benchmark.runner import load_images
+    from benchmark.image_cache import load_images
 
     paths = [str(p) for p in paths]
     focus = np.asarray(focus, dtype=np.float64).reshape(len(paths), 2)

@@ -3,7 +3,7 @@
 The detector's classes are the run's grasp types: every box of a seen object
 type in a training image is labelled with its object's grasp type (the runner
 hands them over as ``train.extra["yolo_labels"]``, seen types only, see
-:func:`benchmark.runner.train_yolo_labels`).  At prediction the gaze picks the
+:func:`benchmark.run.train_yolo_labels`).  At prediction the gaze picks the
 box (:func:`select_target`): the box that contains the focus point (the
 smallest one when boxes are nested), else the nearest box.  Its per-class
 scores, normalised to sum to 1, are the probabilities.  Without any box the
@@ -623,7 +623,7 @@ class GraspYolo(GraspModel):
             data_yaml = self._write_dataset(train, labels, work)
         val_images = None
         if len(val):
-            from benchmark.runner import load_images
+            from benchmark.image_cache import load_images
 
             val_images = (load_images(val.image_paths, None), np.asarray(val.focus), np.asarray(val.labels))
         bar = tqdm(

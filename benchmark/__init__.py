@@ -12,7 +12,7 @@ Submodules, in the order the data flows:
 - ``benchmark.vocabulary``   grasp vocabularies (``load_vocabulary("v1")``)
 - ``benchmark.datasets``, ``benchmark.data``  GraspSynth and real-data adapters
 - ``benchmark.splits``       frozen splits
-- ``benchmark.plugin``, ``benchmark.registry``, ``benchmark.runner``  model plugins and running them
+- ``benchmark.plugin``, ``benchmark.registry``, ``benchmark.run``  model plugins and running them
 - ``benchmark.predictions``, ``benchmark.truth``  the predictions and ground-truth tables (PROTOCOL §3)
 - ``benchmark.validation``   the probability and label checks every module uses
 - ``benchmark.metrics``, ``benchmark.calibration``, ``benchmark.stats``  the numbers of PROTOCOL §4, §8

@@ -35,8 +35,8 @@ from benchmark.predictions import Predictions, read_predictions
 from benchmark.reports.hgn import HgnResult
 from benchmark.reports.hgn_bridge import align_cloud, prepare_hgn, run_hgn
 from benchmark.reports.scores import previous_outputs, remove_stale, write_score_outputs
-from benchmark.runner import RunResult
-from benchmark.runner import evaluate as run_model
+from benchmark.run import RunResult
+from benchmark.run import evaluate as run_model
 from benchmark.scoring import ScoreResult, score
 from benchmark.truth import GroundTruth, load_truth
 from benchmark.vocabulary import Vocabulary, load_vocabulary

@@ -53,6 +53,14 @@ class PluginError(SpbenchError):
     """A model plugin could not be loaded, or failed while predicting."""
 
 
+class PluginTimeoutError(PluginError):
+    """The model did not answer a batch within the per-batch timeout."""
+
+
+class PluginCrashError(PluginError):
+    """The model raised, or its process died, while predicting."""
+
+
 class OutputExistsError(SpbenchError):
     """An output file or directory exists and ``force`` was not given."""
 

@@ -13,7 +13,7 @@ executor writes, byte for byte:
   in a child process (the runner's model-process isolation, chunk files and
   resume are untouched), with the resources ``--cpus-per-shard`` and
   ``--gpus-per-shard``; the driver then joins the shards with
-  :func:`benchmark.runner.merge_shards` into ``OUT`` and scores it.
+  :func:`benchmark.run.merge_shards` into ``OUT`` and scores it.
 - **pipeline**: the model × seed runs are tasks that depend on the data task;
   the HGN scoring tasks depend on their two runs; the submissions and the site
   are made on the driver after every task finished.
@@ -256,7 +256,7 @@ def evaluate_on_ray(
     ``force`` discards earlier shard runs; otherwise a rerun resumes every shard
     from its chunk files.  Returns the shard folders.
     """
-    from benchmark.runner import merge_shards
+    from benchmark.run import merge_shards
 
     if shards < 1:
         raise InvalidInputError(f"--shards {shards}: expected at least 1")

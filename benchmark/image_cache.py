@@ -61,6 +61,41 @@ def decode_image(path: str, resolution: tuple[int, int] | None) -> np.ndarray:
         return np.asarray(img, dtype=np.uint8)
 
 
+# One decoder for both paths (per batch and into the image cache), so the pixels are identical.
+_load_image = decode_image
+
+
+def load_images(paths: Sequence[str], resolution: tuple[int, int] | None = None, *, pool=None):
+    """Decode RGB images to uint8 (H, W, 3); resized to ``resolution`` = (height, width) if given.
+
+    ``pool`` (a ``concurrent.futures`` executor) decodes in parallel (Pillow releases
+    the GIL while decoding).  Returns one (B, H, W, 3) array when all share a size, else a list.
+    """
+    if pool is not None and len(paths) > 1:
+        arrays = list(pool.map(_load_image, paths, [resolution] * len(paths)))
+    else:
+        arrays = [_load_image(path, resolution) for path in paths]
+    if arrays and all(a.shape == arrays[0].shape for a in arrays):
+        return np.stack(arrays)
+    return arrays
+
+
+def load_depths(paths: Sequence[str]):
+    """Depth maps in metres: ``.npy`` as stored, 16-bit PNG read as millimetres."""
+    from PIL import Image  # Pillow is an optional extra (spbench[data]): imported when used
+
+    arrays = []
+    for path in paths:
+        if str(path).endswith(".npy"):
+            arrays.append(np.load(path, allow_pickle=False).astype(np.float32))
+        else:
+            with Image.open(path) as img:
+                arrays.append(np.asarray(img, dtype=np.float32) / 1000.0)
+    if arrays and all(a.shape == arrays[0].shape for a in arrays):
+        return np.stack(arrays)
+    return arrays
+
+
 def cache_root() -> Path:
     """``$SPBENCH_CACHE/image-cache``, default ``~/.cache/spbench/image-cache``."""
     base = os.environ.get("SPBENCH_CACHE") or Path.home() / ".cache" / "spbench"

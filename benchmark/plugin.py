@@ -26,6 +26,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from benchmark.errors import PluginError
+from benchmark.image_cache import load_images
 
 Role = Literal["edge", "cloud"]
 
@@ -217,8 +218,6 @@ class LabelledSamples:
 
     def batches(self, batch_size: int = 32) -> Iterator[tuple[Batch, np.ndarray]]:
         """Yield ``(Batch, labels)`` pairs in order, loading images on the way."""
-        from benchmark.runner import load_images  # the runner owns image decoding
-
         for start in range(0, len(self), batch_size):
             stop = min(start + batch_size, len(self))
             images = load_images(self.image_paths[start:stop], self.input_resolution)

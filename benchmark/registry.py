@@ -218,3 +218,28 @@ def load_model(spec: str, **kwargs) -> Any:
         model = obj
     check_model(model, source=f"model {spec!r}")
     return model
+
+
+def _normalise_spec(spec: str) -> str:
+    """Make a file spec absolute (the child may run elsewhere, and resume compares it)."""
+    if is_file_spec(spec):
+        left, attr = _split_spec(spec)
+        return f"{Path(left).resolve()}:{attr}"
+    return spec
+
+
+def check_spec(spec: str) -> None:
+    """Raise PluginError unless ``spec`` resolves: a known name, an importable module or
+    an existing Python file that imports, and the attribute it names.
+
+    Runs in this process before anything is written (the model is not constructed:
+    that happens in the child).  A plugin *file* imported here is dropped from
+    ``sys.modules`` again, so an edited file is read afresh by the next check.
+    """
+    before = set(sys.modules)
+    try:
+        load_object(spec)
+    finally:
+        for module in set(sys.modules) - before:
+            if module.startswith("spbench_plugin_"):
+                sys.modules.pop(module, None)

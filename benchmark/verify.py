@@ -504,7 +504,7 @@ def reproduce_submission(
 
     from benchmark import __version__, datasets
     from benchmark.io import file_sha256, write_json_atomic
-    from benchmark.runner import environment_info, evaluate
+    from benchmark.run import environment_info, evaluate
     from benchmark.submission import PREDICTIONS_FILE, load_submission
     from benchmark.vocabulary import load_vocabulary
 

@@ -39,8 +39,8 @@ def main() -> None:
 
     from baselines.grasp_yolo import GraspYolo, GraspYoloPlus
     from benchmark.datasets import load_samples
+    from benchmark.image_cache import load_images
     from benchmark.plugin import Batch
-    from benchmark.runner import load_images
 
     samples = load_samples(size=args.size)
     test = samples[samples["split"] == "test"].head(max(args.samples + args.warmup, args.batch * 4))

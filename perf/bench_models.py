@@ -5,7 +5,7 @@ For each registered bundled model (``spbench models list``), in this process:
 1. build it with its defaults plus the short-training options below (``FAST``: one epoch, so
    that the whole table takes minutes; latency and parameter counts do not depend on how long
    a model trained), and ``fit`` it on GraspSynth ``--size`` (default ``tiny``) split seed0,
-   with exactly what the runner gives ``fit`` (:func:`benchmark.runner.fit_data`);
+   with exactly what the runner gives ``fit`` (:func:`benchmark.run.fit_data`);
 2. read the parameter counts from its metadata (``total_parameters``, else ``parameters``,
    and ``parameters`` = trainable);
 3. time ``predict`` on that split's test images, decoded beforehand (the runner's image
@@ -76,9 +76,11 @@ def _time_calls(call, starts, size: int) -> list[float]:
 
 
 def measure(name: str, samples, args) -> dict:
+    from benchmark.image_cache import load_images
     from benchmark.plugin import Batch, check_model
     from benchmark.registry import load_model
-    from benchmark.runner import _labelled, fit_data, load_images
+    from benchmark.run import fit_data
+    from benchmark.run.child import _labelled
     from benchmark.vocabulary import load_vocabulary
 
     vocab = load_vocabulary("v1")

@@ -67,7 +67,7 @@ def _samples(tmp_path, rng, n_per_class, *, tag, size=32, classes=(0, 1, 2, 3), 
 
 
 def _batch(samples: LabelledSamples, resolution=None) -> Batch:
-    from benchmark.runner import load_images
+    from benchmark.image_cache import load_images
 
     return Batch(
         images=load_images(samples.image_paths, resolution), focus=samples.focus, sample_ids=samples.sample_ids
@@ -470,7 +470,8 @@ def test_attribute_bottleneck_renders_a_tiny_real_corpus_into_the_cache(random_w
 @pytest.mark.parametrize("name", ["colour-histogram", "efficientnet-lite0-probe", "attribute-bottleneck"])
 def test_fit_reads_only_the_images_it_is_given(name, request, tmp_path, rng, monkeypatch):
     """fit opens the train images (and, for the bottleneck, the corpus), nothing else; val is unused."""
-    import benchmark.runner as runner
+    import benchmark.image_cache
+    import benchmark.plugin
     from benchmark.registry import load_model
 
     options = {}
@@ -483,8 +484,16 @@ def test_fit_reads_only_the_images_it_is_given(name, request, tmp_path, rng, mon
     train = _samples(tmp_path, rng, 3, tag="train")
     val = _samples(tmp_path, rng, 2, tag="val")
     opened = []
-    real = runner.load_images
-    monkeypatch.setattr(runner, "load_images", lambda paths, *a, **k: (opened.extend(paths), real(paths, *a, **k))[1])
+    real = benchmark.image_cache.load_images
+
+    def spy(paths, *a, **k):
+        opened.extend(paths)
+        return real(paths, *a, **k)
+
+    # where it is looked up: LabelledSamples.batches (benchmark.plugin's import) and the baselines'
+    # function-local `from benchmark.image_cache import load_images`
+    monkeypatch.setattr(benchmark.plugin, "load_images", spy)
+    monkeypatch.setattr(benchmark.image_cache, "load_images", spy)
     model = load_model(name, **options)
     model.fit(train, val)
     allowed = set(train.image_paths) | {str(p) for p in (tmp_path / "corpus" / "images").glob("*.png")}

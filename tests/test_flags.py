@@ -16,7 +16,7 @@ from benchmark.predictions import (
     validate_output,
     write_predictions,
 )
-from benchmark.runner import evaluate, merge_shards
+from benchmark.run import evaluate, merge_shards
 from benchmark.vocabulary import default_vocabulary
 
 PLUGINS = Path(__file__).parent / "plugins"

@@ -86,7 +86,7 @@ def test_letterbox_pads_the_short_side_and_maps_the_gaze():
 
 
 def test_runner_gives_seen_type_boxes_to_train_only():
-    from benchmark.runner import fit_data
+    from benchmark.run import fit_data
     from benchmark.vocabulary import default_vocabulary
 
     vocab = default_vocabulary()
@@ -132,7 +132,8 @@ def offline_ultralytics():
 def tiny(offline_ultralytics):
     """GraspSynth tiny (seed0 split) as the runner hands it to fit, plus its predicted samples."""
     from benchmark.datasets import load_samples
-    from benchmark.runner import _labelled, fit_data
+    from benchmark.run import fit_data
+    from benchmark.run.child import _labelled
     from benchmark.vocabulary import default_vocabulary
 
     samples = load_samples(size="tiny")
@@ -142,7 +143,7 @@ def tiny(offline_ultralytics):
 
 
 def _images(test):
-    from benchmark.runner import load_images
+    from benchmark.image_cache import load_images
 
     return load_images(test["image"].tolist(), None), test[["gaze_x", "gaze_y"]].to_numpy(np.float32)
 

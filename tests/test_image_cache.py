@@ -164,7 +164,7 @@ def _samples(root: Path) -> pd.DataFrame:
 
 
 def test_runner_predictions_are_identical_with_and_without_the_cache(tmp_path):
-    from benchmark.runner import evaluate
+    from benchmark.run import evaluate
     from benchmark.vocabulary import default_vocabulary
 
     samples = _samples(tmp_path)

@@ -79,7 +79,7 @@ def _samples(tmp_path, rng, n_per_class, *, tag, size=32, extra=None) -> Labelle
 
 
 def _batch(samples: LabelledSamples) -> Batch:
-    from benchmark.runner import load_images
+    from benchmark.image_cache import load_images
 
     return Batch(images=load_images(samples.image_paths), focus=samples.focus, sample_ids=samples.sample_ids)
 

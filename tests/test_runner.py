@@ -21,19 +21,18 @@ from benchmark.errors import (
     InvalidInputError,
     InvalidPredictionsError,
     OutputExistsError,
+    PluginCrashError,
+    PluginTimeoutError,
 )
+from benchmark.image_cache import load_images
 from benchmark.latency_measure import LatencyResult, measure_latency, pick_latency_samples, pinned_threads
 from benchmark.plugin import Batch
 from benchmark.predictions import read_predictions
-from benchmark.runner import (
-    PluginCrashError,
-    PluginTimeoutError,
-    _validate_batch,
+from benchmark.run import (
     chunk_bounds,
     chunk_files,
     evaluate,
     ids_hash,
-    load_images,
     merge_shards,
     parse_shard,
     samples_problems,
@@ -41,6 +40,7 @@ from benchmark.runner import (
     validate_block,
     work_order,
 )
+from benchmark.run.validate import _validate_batch
 from benchmark.vocabulary import default_vocabulary
 
 PLUGINS = Path(__file__).parent / "plugins"
@@ -471,7 +471,8 @@ def test_sharded_runs_merge_to_the_unsharded_table(samples, reference, tmp_path)
 
 def test_damaged_chunks_are_recomputed(tmp_path):
     from benchmark.predictions import validate_output
-    from benchmark.runner import _chunk_path, finished_chunks, read_chunks, write_chunk
+    from benchmark.run import finished_chunks, read_chunks, write_chunk
+    from benchmark.run.chunks import _chunk_path
 
     vocab = default_vocabulary()
     chunks = chunk_bounds(5, 2)
@@ -587,7 +588,8 @@ def test_validate_block_requires_the_same_outputs_in_every_batch():
 
 def test_chunk_files_of_several_batches_resume_and_read_back(tmp_path):
     from benchmark.predictions import validate_output
-    from benchmark.runner import _chunk_path, finished_chunks, read_chunks, write_chunk
+    from benchmark.run import finished_chunks, read_chunks, write_chunk
+    from benchmark.run.chunks import _chunk_path
 
     vocab = default_vocabulary()
     chunks = chunk_bounds(11, 2)  # 6 batches
@@ -699,7 +701,8 @@ def test_depth_maps_reach_a_depth_model(samples, tmp_path, image_cache):
 
 def test_chunk_writer_appends_blocks_and_commits_atomically(tmp_path):
     from benchmark.predictions import validate_output
-    from benchmark.runner import ChunkWriter, _read_chunk
+    from benchmark.run import ChunkWriter
+    from benchmark.run.chunks import _read_chunk
 
     vocab = default_vocabulary()
     (tmp_path / "chunks").mkdir()
@@ -843,7 +846,7 @@ def test_rows_named_by_the_model_are_mapped_back_in_every_shard(samples, referen
 
 
 def test_model_ids_and_mapping_back():
-    from benchmark.runner import model_ids, to_real_ids
+    from benchmark.run import model_ids, to_real_ids
 
     assert model_ids(3, offset=998) == ["q000998", "q000999", "q001000"]
     real_of = dict(zip(model_ids(3), ["gs1-apple-0001", "gs1-mug-0002", "x"]))

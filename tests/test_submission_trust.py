@@ -307,7 +307,7 @@ def fake_tiny(tmp_path, monkeypatch):
 
 def test_reproduce_marks_an_entry_reproduced_until_its_predictions_change(fake_tiny, tmp_path, capsys):
     from benchmark import datasets
-    from benchmark.runner import evaluate
+    from benchmark.run import evaluate
     from benchmark.verify import REPRODUCED_FILE, reproduction_status
 
     plugin = Path(__file__).parent / "plugins" / "valid.py"

@@ -23,13 +23,12 @@ import pandas as pd
 import pytest
 
 from benchmark.cli import main
-from benchmark.errors import OutputExistsError
+from benchmark.errors import OutputExistsError, PluginTimeoutError
 from benchmark.io import write_json_atomic
-from benchmark.runner import (
+from benchmark.run import (
     CHUNK_DIR,
     INPUTS_DIR,
     ForeignChunkError,
-    PluginTimeoutError,
     child_environment,
     chunk_files,
     evaluate,
@@ -162,16 +161,16 @@ def test_model_without_image_cache_sees_no_path_that_names_an_object(named_sampl
 
 def test_job_paths_are_opaque(named_samples, tmp_path, monkeypatch):
     """What the model process is sent for a run without the cache: paths under opaque names only."""
-    import benchmark.runner as runner
+    from benchmark.run.process import ModelProcess
 
     sent = []
-    original = runner.ModelProcess.send
+    original = ModelProcess.send
 
     def spy(self, *task):
         sent.append(task)
         return original(self, *task)
 
-    monkeypatch.setattr(runner.ModelProcess, "send", spy)
+    monkeypatch.setattr(ModelProcess, "send", spy)
     out = tmp_path / "run"
     evaluate(
         f"{PLUGINS / 'valid.py'}:ValidModel",

@@ -34,7 +34,7 @@ MODULES = [
     "datasets",
     "plugin",
     "registry",
-    "runner",
+    "run",
     "latency_measure",
     "image_cache",
     "submission",

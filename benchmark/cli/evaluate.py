@@ -427,7 +427,7 @@ def evaluate(
     """
     from benchmark.api import evaluate as api_evaluate
     from benchmark.io import check_writable_dir
-    from benchmark.runner import parse_shard
+    from benchmark.run import parse_shard
     from benchmark.vocabulary import load_vocabulary
 
     shard_tuple = parse_shard(shard)
@@ -594,7 +594,7 @@ def merge(shards, out_dir, truth, force, no_score, bootstrap, calibrators, vocab
     """
     import json
 
-    from benchmark.runner import merge_shards
+    from benchmark.run import merge_shards
     from benchmark.vocabulary import load_vocabulary
 
     path = merge_shards(shards, out_dir, vocabulary=load_vocabulary(vocabulary), force=force)

@@ -85,7 +85,8 @@ def check_plugin(spec: str, *, n: int = 4, options: dict | None = None, seed: in
     """
     from benchmark.plugin import LEARNED_VOCABULARY, Batch, check_model
     from benchmark.registry import load_model
-    from benchmark.runner import _DictOutput, _to_numpy, _validate_batch
+    from benchmark.run.child import _DictOutput, _to_numpy
+    from benchmark.run.validate import _validate_batch
     from benchmark.vocabulary import default_vocabulary, load_vocabulary
 
     model = load_model(spec, **(options or {}))

@@ -1,0 +1,313 @@
+"""The model process: what runs in the child that :class:`benchmark.run.process.ModelProcess` starts.
+
+Started with multiprocessing ``spawn``, it isolates itself (process group,
+subreaper, no network: :func:`_isolate_child`), loads the plugin from its spec
+and answers the parent's tasks (:func:`_child_main`): open the image cache,
+``run`` a list of batches (:func:`_child_run`, one ``result`` message per
+batch, which is also the heartbeat of the per-batch timeout), ``fit``, and the
+latency measurement.
+"""
+
+from __future__ import annotations
+
+import os
+import random
+import sys
+import time
+import traceback
+from contextlib import suppress
+from dataclasses import dataclass
+
+import numpy as np
+
+from benchmark.errors import SpbenchError
+from benchmark.image_cache import load_depths, load_images
+from benchmark.plugin import Batch, LabelledSamples, check_model, is_trainable
+from benchmark.registry import load_model, load_object
+
+#: Without the image cache: batches the model process decodes ahead (in a loader thread)
+#: of the one the model predicts.
+PREFETCH = 3
+#: Threads decoding images in the model process (overlapping with predict).
+DECODE_THREADS = min(4, os.cpu_count() or 1)
+
+
+def _to_numpy(value):
+    """numpy view of an array-like (torch tensors included, without importing torch); a dict (the
+    flags) maps each value."""
+    if value is None:
+        return None
+    if isinstance(value, dict):
+        return {k: _to_numpy(v) for k, v in value.items()}
+    if hasattr(value, "detach"):
+        value = value.detach().cpu().numpy()
+    return np.asarray(value)
+
+
+def _die_with_parent() -> None:
+    """Linux: have the kernel kill this child when the parent dies (e.g. ``kill -9``)."""
+    if not sys.platform.startswith("linux"):
+        return
+    try:
+        import ctypes
+        import signal
+
+        libc = ctypes.CDLL("libc.so.6", use_errno=True)
+        libc.prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+    except Exception:  # best effort: EOF on the task pipe also stops the child
+        pass
+
+
+def _seed_everything(seed: int) -> None:
+    random.seed(seed)
+    np.random.seed(seed % 2**32)
+    torch = sys.modules.get("torch")
+    if torch is not None:
+        torch.manual_seed(seed)
+
+
+def _format_exc() -> str:
+    return traceback.format_exc().rstrip()
+
+
+def _isolate_child(network: bool) -> dict:
+    """What the model process does to itself before the plugin is imported; returns what run.json records.
+
+    - its own process group, and on Linux a *child subreaper*: every process the
+      model starts, even one that double-forks or calls ``setsid``, stays its
+      descendant, so the parent can find and kill them all at the end
+      (:meth:`ModelProcess.kill_descendants`);
+    - without ``network``, on Linux, a new network namespace (only a loopback
+      device that is down: nothing can be reached), through a user namespace where
+      the process is not root.  Where the OS refuses, the reason is recorded.
+    """
+    info: dict = {"process_group": False, "subreaper": False, "network": "not isolated"}
+    with suppress(OSError):
+        os.setpgid(0, 0)
+        info["process_group"] = True
+    if not sys.platform.startswith("linux"):
+        info["network"] = "not isolated: no network namespaces on this OS"
+        return info
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL("libc.so.6", use_errno=True)
+        if libc.prctl(36, 1, 0, 0, 0) == 0:  # PR_SET_CHILD_SUBREAPER
+            info["subreaper"] = True
+        if network:
+            info["network"] = "allowed (--allow-network)"
+            return info
+        clone_newnet, clone_newuser = 0x40000000, 0x10000000
+        if libc.unshare(clone_newnet) == 0:
+            info["network"] = "none (network namespace)"
+        elif libc.unshare(clone_newuser | clone_newnet) == 0:
+            info["network"] = "none (user and network namespace)"
+        else:
+            info["network"] = f"not isolated: unshare failed ({os.strerror(ctypes.get_errno())})"
+    except OSError as exc:
+        info["network"] = f"not isolated: {exc}"
+    return info
+
+
+def _child_main(spec: str, model_kwargs: dict, seed: int, tasks, results, network: bool = False) -> None:
+    """Entry point of the model process: isolate, load, then answer tasks until told to stop."""
+    _die_with_parent()
+    isolation = _isolate_child(network)
+    _seed_everything(seed)
+    try:
+        from benchmark.devices import constructor_kwargs, declared_preference, resolve_device
+
+        target = load_object(spec)
+        device = resolve_device(declared_preference(target))  # cpu unless the model asks for cuda/auto
+        model = load_model(spec, **constructor_kwargs(target, model_kwargs, device))
+        metadata = check_model(model, source=f"model {spec!r}")
+        _seed_everything(seed)  # the model may have imported torch
+    except SpbenchError as err:
+        results.send(("load_error", err.problems, type(err).__name__))
+        return
+    except BaseException:
+        results.send(("load_error", [f"loading model {spec!r} failed:\n{_format_exc()}"], "PluginError"))
+        return
+    resolution = metadata.input_resolution
+    results.send(
+        (
+            "ready",
+            metadata.model_dump(mode="json"),
+            {**_child_environment(), "device": device, "isolation": isolation},
+            is_trainable(model),
+        )
+    )
+
+    cached = None  # the image cache's copy-on-write memmap once the parent names it
+    while True:
+        try:
+            task = tasks.recv()
+        except (EOFError, OSError):
+            return
+        kind = task[0]
+        if kind == "stop":
+            return
+        if kind == "cache":
+            try:
+                # Copy-on-write: batches are writable views (a model may modify its input)
+                # and nothing reaches the file.
+                cached = np.load(task[1], mmap_mode="c", allow_pickle=False)
+                if tuple(cached.shape) != tuple(task[2]):
+                    raise ValueError(f"shape {cached.shape}, expected {tuple(task[2])}")
+                results.send(("cache_ready", True, ""))
+            except BaseException:
+                cached = None
+                results.send(("cache_ready", False, _format_exc()))
+        elif kind == "run":
+            _child_run(model, task[1], resolution, cached if task[1]["cached"] else None, results)
+        elif kind == "fit":
+            _, train, val = task
+            try:
+                start = time.perf_counter()
+                model.fit(_labelled(train, resolution), _labelled(val, resolution))
+                results.send(("fit_done", time.perf_counter() - start))
+            except BaseException:
+                results.send(("error", -1, _format_exc()))
+        elif kind == "latency":
+            _, rows, warmup, threads = task
+            try:
+                from benchmark.latency_measure import measure_latency
+
+                batches = [
+                    Batch(
+                        images=load_images([p], resolution),
+                        focus=np.asarray([f], np.float32),
+                        sample_ids=(i,),
+                        depth=None if d is None else load_depths([d]),
+                    )
+                    for i, p, f, d in rows
+                ]
+                from benchmark.devices import synchronizer
+
+                result, applied = measure_latency(
+                    model, batches, warmup=warmup, threads=threads, synchronize=synchronizer(device)
+                )
+                results.send(("latency_done", {**result.to_dict(), "device": device}, applied))
+            except BaseException:
+                results.send(("error", -2, _format_exc()))
+
+
+def _child_run(model, job: dict, resolution, cached, results) -> None:
+    """Predict the batches of one ``run`` task in order, sending one ``result`` message per batch.
+
+    The per-batch message is also the heartbeat the parent's per-batch timeout
+    waits for.  With the image cache (``cached``) a batch's images are a view of
+    the memmap, made here in no time; otherwise a loader thread decodes up to
+    :data:`PREFETCH` batches ahead while the model predicts.  The first failing
+    batch ends the run with an ``input_error`` or ``error`` message.
+    """
+    ids, focus, paths, depth_paths = job["ids"], job["focus"], job["paths"], job["depth"]
+    decoders = None
+    if cached is not None:
+        cached = np.asarray(cached)  # a plain ndarray view of the memmap: slicing it costs less
+
+    def prepare(a: int, b: int):
+        start = time.perf_counter()
+        depth = load_depths(depth_paths[a:b]) if depth_paths is not None else None
+        if cached is not None:
+            images = cached[a:b]
+        else:
+            images = load_images(paths[a:b], resolution, pool=decoders)
+        return Batch(
+            images=images, focus=focus[a:b], sample_ids=tuple(ids[a:b]), depth=depth
+        ), time.perf_counter() - start
+
+    todo = job["todo"]
+    cpu_start = time.process_time()
+    loader = None
+    if cached is None or depth_paths is not None:
+        from concurrent.futures import ThreadPoolExecutor
+
+        decoders = ThreadPoolExecutor(max_workers=DECODE_THREADS, thread_name_prefix="spbench-decode")
+        loader = ThreadPoolExecutor(max_workers=1, thread_name_prefix="spbench-load")
+        window = [loader.submit(prepare, a, b) for _, a, b in todo[:PREFETCH]]
+    try:
+        for position, (k, a, b) in enumerate(todo):
+            try:
+                if loader is None:
+                    batch, load_s = prepare(a, b)
+                else:
+                    batch, load_s = window[position].result()
+                    window[position] = None
+                    if position + PREFETCH < len(todo):
+                        _, a2, b2 = todo[position + PREFETCH]
+                        window.append(loader.submit(prepare, a2, b2))
+            except BaseException:
+                results.send(("input_error", k, _format_exc()))
+                return
+            try:
+                start, start_cpu = time.perf_counter(), time.process_time()
+                output = model.predict(batch)
+                predict_s, predict_cpu = time.perf_counter() - start, time.process_time() - start_cpu
+                if isinstance(output, dict):
+                    output = _DictOutput(**output)
+                if not hasattr(output, "probs"):
+                    raise TypeError(
+                        f"predict returned a {type(output).__name__}; expected "
+                        "ModelOutput(probs=..., features=None, latency_ms=None)"
+                    )
+                payload = {
+                    key: _to_numpy(getattr(output, key, None))
+                    for key in ("probs", "features", "latency_ms", "sample_ids", "flags")
+                }
+            except BaseException:
+                results.send(("error", k, _format_exc()))
+                return
+            del batch, output  # the model's arrays are not kept alive across batches
+            results.send(
+                (
+                    "result",
+                    k,
+                    payload,
+                    predict_s,
+                    load_s,
+                    predict_cpu,
+                    time.process_time() - cpu_start,
+                    time.perf_counter(),
+                )
+            )
+    finally:
+        for pool in (loader, decoders):
+            if pool is not None:
+                pool.shutdown(wait=False, cancel_futures=True)
+
+
+@dataclass(frozen=True)
+class _DictOutput:
+    probs: object
+    features: object = None
+    latency_ms: object = None
+    sample_ids: object = None
+    flags: object = None
+
+
+def _labelled(data: dict, resolution):
+    return LabelledSamples(
+        sample_ids=tuple(data["sample_ids"]),
+        image_paths=tuple(data["image_paths"]),
+        focus=np.asarray(data["focus"], np.float32),
+        labels=np.asarray(data["labels"], np.int64),
+        grasp_types=tuple(data["grasp_types"]),
+        object_types=tuple(data["object_types"]),
+        input_resolution=resolution,
+        extra=dict(data.get("extra") or {}),
+    )
+
+
+def _child_environment() -> dict:
+    """What only the model process knows: accelerators of the libraries the model imported."""
+    info: dict = {"torch": None, "gpus": []}
+    torch = sys.modules.get("torch")
+    if torch is not None:
+        info["torch"] = getattr(torch, "__version__", "?")
+        try:
+            if torch.cuda.is_available():
+                info["gpus"] = [torch.cuda.get_device_name(i) for i in range(torch.cuda.device_count())]
+        except Exception:
+            pass
+    return info

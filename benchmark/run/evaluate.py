@@ -1,0 +1,414 @@
+""":func:`evaluate`: one model on a samples table, from the plan to ``predictions.parquet`` and run.json.
+
+It checks the inputs and the spec, locks the output folder, fixes the plan
+(:mod:`benchmark.run.plan`), prepares or resumes the folder
+(:mod:`benchmark.run.chunks`), runs the phases in the model process
+(:mod:`benchmark.run.batches`), then assembles the final table from the chunk
+files and writes ``truth.csv`` and ``run.json`` (:mod:`benchmark.run.provenance`).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from benchmark.errors import InvalidInputError, OutputExistsError, PluginError
+from benchmark.plugin import vocabulary_problem
+from benchmark.predictions import write_predictions
+from benchmark.registry import _normalise_spec, check_spec
+from benchmark.run.batches import (
+    DEFAULT_FIT_TIMEOUT,
+    _attach_image_cache,
+    _run_batches,
+    _run_fit,
+    _run_latency,
+    focus_of,
+)
+from benchmark.run.chunks import (
+    CHUNK_DIR,
+    LOCK_FILE,
+    PREDICTIONS_FILE,
+    _prepare,
+    chunk_files,
+    finished_chunks,
+    lock_output,
+    read_chunks,
+)
+from benchmark.run.inputs import OpaqueInputs
+from benchmark.run.plan import (
+    PLAN_VERSION,
+    _read_json,
+    chunk_bounds,
+    ids_hash,
+    model_ids,
+    plan_fingerprint,
+    samples_problems,
+    shard_bounds,
+    work_order,
+)
+from benchmark.run.process import DEFAULT_LOAD_TIMEOUT, ModelProcess
+from benchmark.run.provenance import environment_info, git_commit
+
+
+@dataclass(frozen=True)
+class RunResult:
+    """Where a finished run's files are and what it did."""
+
+    out: Path
+    predictions: Path
+    run_json: Path
+    n_samples: int
+    chunks_resumed: int
+    chunks_computed: int
+    wall_time_s: float
+    predict_time_s: float
+    latency: Path | None = None
+    truth: Path | None = None
+
+
+def evaluate(
+    spec: str,
+    samples,
+    out: str | Path,
+    *,
+    vocabulary=None,
+    splits: Sequence[str] = ("val", "test"),
+    batch_size: int = 32,
+    timeout: float | None = 300.0,
+    load_timeout: float | None = DEFAULT_LOAD_TIMEOUT,
+    fit_timeout: float | None = DEFAULT_FIT_TIMEOUT,
+    allow_network: bool = False,
+    shard: tuple[int, int] | None = None,
+    force: bool = False,
+    model_kwargs: dict | None = None,
+    seed: int = 0,
+    fit: bool = True,
+    latency_samples: int = 50,
+    latency_warmup: int = 5,
+    latency_threads: int = 1,
+    split_hash: str | None = None,
+    dataset: dict | None = None,
+    progress: bool = True,
+    check_files: bool = True,
+    image_cache: bool = True,
+    image_cache_root: str | Path | None = None,
+) -> RunResult:
+    """Run the model ``spec`` on ``splits`` of ``samples`` and write its predictions under ``out``.
+
+    ``timeout`` is seconds per batch, ``load_timeout`` for importing and
+    constructing the model, ``fit_timeout`` for ``fit(train, val)`` (None: no
+    limit).  The run holds a lock on ``out`` (a second run into the same folder
+    is refused) and every chunk file records the plan's fingerprint (resume
+    refuses chunks of another plan).  The model process gets no labels: the
+    truth table is written only after the last prediction, image files reach
+    it under opaque names, and it runs without the parent's argv, with a reduced
+    environment and (on Linux, unless ``allow_network``) without network; what
+    was in force is recorded in run.json under ``isolation``.  ``latency_samples`` = 0
+    skips the latency measurement.  ``image_cache`` decodes the images once into
+    a cache (:mod:`benchmark.image_cache`, under ``image_cache_root`` or
+    ``$SPBENCH_CACHE``) that the model process slices per batch; the predictions
+    are identical either way.  Raises PluginError subclasses when the model
+    fails (finished chunks are kept; the same call resumes), InvalidPredictionsError
+    when it breaks the output contract, InvalidInputError for a bad samples table.
+    """
+    from benchmark.vocabulary import default_vocabulary
+
+    started = time.perf_counter()
+    started_at = time.strftime("%Y-%m-%dT%H:%M:%S%z")
+    vocab = vocabulary or default_vocabulary()
+    out = Path(out)
+    splits = tuple(dict.fromkeys(splits))
+    if batch_size < 1:
+        raise InvalidInputError(f"--batch-size {batch_size}: expected a positive integer")
+    problems = samples_problems(samples, splits, check_files=check_files)
+    if problems:
+        raise InvalidInputError(problems)
+    spec = _normalise_spec(spec)
+    check_spec(spec)  # a typo in the spec must not leave a plan.json behind
+    model_kwargs = dict(model_kwargs or {})
+    from benchmark.io import check_writable_dir
+
+    check_writable_dir(out)
+    with lock_output(out):
+        return _evaluate_locked(
+            spec,
+            samples,
+            out,
+            vocab=vocab,
+            splits=splits,
+            batch_size=batch_size,
+            timeout=timeout,
+            load_timeout=load_timeout,
+            fit_timeout=fit_timeout,
+            allow_network=allow_network,
+            shard=shard,
+            force=force,
+            model_kwargs=model_kwargs,
+            seed=seed,
+            fit=fit,
+            latency_samples=latency_samples,
+            latency_warmup=latency_warmup,
+            latency_threads=latency_threads,
+            split_hash=split_hash,
+            dataset=dataset,
+            progress=progress,
+            image_cache=image_cache,
+            image_cache_root=image_cache_root,
+            started=started,
+            started_at=started_at,
+        )
+
+
+def _evaluate_locked(
+    spec,
+    samples,
+    out: Path,
+    *,
+    vocab,
+    splits,
+    batch_size,
+    timeout,
+    load_timeout,
+    fit_timeout,
+    allow_network,
+    shard,
+    force,
+    model_kwargs,
+    seed,
+    fit,
+    latency_samples,
+    latency_warmup,
+    latency_threads,
+    split_hash,
+    dataset,
+    progress,
+    image_cache,
+    image_cache_root,
+    started,
+    started_at,
+) -> RunResult:
+    """:func:`evaluate` once the output folder is locked."""
+    from tqdm import tqdm
+
+    import benchmark
+    from benchmark.io import write_json_atomic, write_table_atomic
+
+    full = work_order(samples, splits)
+    start, stop = shard_bounds(len(full), shard)
+    work = full.iloc[start:stop].reset_index(drop=True)
+    ids = work["sample_id"].astype(str).tolist()
+    facing = model_ids(len(ids), offset=start)  # what the model sees instead of ids
+    chunks = chunk_bounds(len(ids), batch_size)
+    plan = {
+        "plan_version": PLAN_VERSION,
+        "spec": spec,
+        "model_kwargs": model_kwargs,
+        "vocabulary": vocab.name,
+        "splits": list(splits),
+        "batch_size": batch_size,
+        "shard": list(shard) if shard else None,
+        "seed": seed,
+        "fit": fit,
+        "split_hash": split_hash,
+        "n_samples": len(ids),
+        "sample_ids_hash": ids_hash(ids),
+        "all_sample_ids_hash": ids_hash(full["sample_id"].astype(str)),
+        "toolkit_version": benchmark.__version__,
+    }
+    if shard is not None:
+        # Lets `merge` name every missing or doubled sample.
+        plan["all_sample_ids"] = full["sample_id"].astype(str).tolist()
+    resumed = _prepare(out, plan, force=force)
+    fingerprint = plan_fingerprint(plan)
+
+    done = finished_chunks(out, chunks, ids, plan=plan)
+    todo = [k for k in range(len(chunks)) if k not in done]
+    latency_path = out / "latency.json"
+    need_latency = latency_samples > 0 and not latency_path.is_file()
+
+    # The truth table is written only after the last prediction (below): never while a model runs.
+    (out / "truth.csv").unlink(missing_ok=True)
+    inputs = OpaqueInputs(out)
+    inputs.clear()  # links of a run that was killed
+
+    use_depth_col = "depth" in work.columns
+    predict_time = load_time = fit_time = batch_phase = 0.0
+    batch_cpu: dict = {}
+    # Versions, machine and git state (subprocesses) are gathered while the model runs.
+    from concurrent.futures import ThreadPoolExecutor
+
+    background = ThreadPoolExecutor(max_workers=1, thread_name_prefix="spbench-env")
+    spec_path = spec.rsplit(":", 1)[0]
+    env_future = background.submit(
+        lambda: (
+            environment_info(),
+            {
+                "toolkit": git_commit(Path(__file__).parent),
+                "plugin": git_commit(spec_path) if Path(spec_path).exists() else None,
+                "cwd": git_commit(Path.cwd()),
+            },
+        )
+    )
+    background.shutdown(wait=False)
+    cache_info: dict = {"used": False, "reason": "disabled" if not image_cache else "no batches to compute"}
+    metadata: dict = {}
+    child_env: dict = {}
+    proc = None
+    try:
+        if todo or need_latency:
+            proc = ModelProcess(spec, model_kwargs, seed=seed, load_timeout=load_timeout, network=allow_network)
+            metadata, child_env = proc.metadata, proc.environment
+            # Kept for run.json even if the process is killed before run.json is written.
+            write_json_atomic(out / "model.json", {"metadata": metadata, "environment": child_env})
+            name = metadata.get("name", spec)
+            problem = vocabulary_problem(metadata.get("vocabulary"), vocab, model=name, fits=fit and proc.trainable)
+            if problem:
+                raise PluginError(problem)
+            if metadata.get("uses_depth") and not use_depth_col:
+                raise PluginError(f"model {name!r} declares uses_depth but the samples have no 'depth' column")
+            if fit and proc.trainable:
+                fit_time = _run_fit(proc, samples, vocab, name, timeout=fit_timeout, inputs=inputs)
+            if todo and image_cache:
+                cache_info = _attach_image_cache(
+                    proc,
+                    work,
+                    metadata.get("input_resolution"),
+                    root=image_cache_root,
+                    progress=progress,
+                    timeout=timeout,
+                    inputs=inputs,
+                )
+            phase_start = time.perf_counter()
+            predict_time, load_time, batch_cpu = _run_batches(
+                proc,
+                work,
+                chunks,
+                todo,
+                out,
+                vocab=vocab,
+                name=name,
+                timeout=timeout,
+                use_depth=bool(metadata.get("uses_depth")) and use_depth_col,
+                progress=progress,
+                done_count=sum(chunks[k][1] - chunks[k][0] for k in done),
+                tqdm=tqdm,
+                cached=bool(cache_info.get("used")),
+                ids=ids,
+                facing_ids=facing,
+                fingerprint=fingerprint,
+                inputs=inputs,
+            )
+            batch_phase = time.perf_counter() - phase_start
+            if need_latency:
+                _run_latency(
+                    proc,
+                    work,
+                    latency_path,
+                    name=name,
+                    timeout=timeout,
+                    n=latency_samples,
+                    warmup=latency_warmup,
+                    threads=latency_threads,
+                    use_depth=bool(metadata.get("uses_depth")) and use_depth_col,
+                    facing_ids=facing,
+                    inputs=inputs,
+                )
+    finally:
+        if proc is not None:
+            proc.close()
+        inputs.clear()
+
+    # Assemble the final table from the chunks, in plan order.
+    predictions = read_chunks(out, len(chunks), vocab)
+    if predictions.sample_ids.tolist() != ids:
+        raise OutputExistsError(f"{out / CHUNK_DIR}: the chunks hold other samples than the plan; pass --force")
+    predictions_path = write_predictions(out / PREDICTIONS_FILE, predictions, vocab)
+    truth_path = None
+    if "grasp_type" in work.columns and "object_type" in work.columns:
+        truth_path = write_table_atomic(out / "truth.csv", work[["sample_id", "split", "object_type", "grasp_type"]])
+
+    env_info, git_info = env_future.result()
+    wall = time.perf_counter() - started
+    old_run = _read_json(out / "run.json")
+    if not metadata:
+        saved = _read_json(out / "model.json")
+        metadata = saved.get("metadata") or old_run.get("model", {})
+        child_env = saved.get("environment") or child_env
+    run = {
+        "model": metadata,
+        "spec": spec,
+        "model_kwargs": model_kwargs,
+        "vocabulary": vocab.name,
+        "dataset": dataset or {},
+        "focus": focus_of(work),
+        "split_hash": split_hash,
+        "splits": list(splits),
+        "n_samples": len(ids),
+        "n_samples_per_split": {s: int((work["split"] == s).sum()) for s in splits},
+        "shard": {"index": shard[0], "count": shard[1], "start": start, "stop": stop} if shard else None,
+        "batch_size": batch_size,
+        "timeout_s": timeout,
+        "seeds": {
+            "seed": seed,
+            "python_random": seed,
+            "numpy_global": seed % 2**32,
+            "torch": seed if child_env.get("torch") else None,
+        },
+        "fit": fit,
+        "latency": {
+            "file": "latency.json" if latency_path.is_file() else None,
+            "source": metadata.get("latency_source", "measured"),
+            "samples": latency_samples,
+            "warmup": latency_warmup,
+            "threads": latency_threads,
+        },
+        "started_at": old_run.get("started_at", started_at) if resumed else started_at,
+        "finished_at": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        "wall_time_s": wall,
+        "total_wall_time_s": wall + (old_run.get("total_wall_time_s", 0.0) if resumed else 0.0),
+        "predict_time_s": predict_time,
+        # first batch sent -> last chunk written; minus predict_time_s = the runner's own cost
+        "batch_phase_s": batch_phase,
+        # preparing the batches' images in the child (cache slice or decoding), overlapped with predict
+        "image_load_time_s": load_time,
+        # CPU seconds of the batch phase: the runner's loop, the model process, inside predict (_run_batches)
+        "batch_phase_cpu": batch_cpu,
+        "image_cache": cache_info,
+        "isolation": {
+            **child_env.get("isolation", {}),
+            **inputs.info(),
+            "truth": "written after the last prediction",
+            "lock": LOCK_FILE,
+            "plan_fingerprint": fingerprint,
+            "load_timeout_s": load_timeout,
+            "fit_timeout_s": fit_timeout,
+            "batch_timeout_s": timeout,
+        },
+        "fit_time_s": fit_time,
+        # how many samples raised each of the model's own flags (ModelOutput.flags), e.g. {"no_box": 3}
+        "flags": predictions.flag_counts(),
+        "resumed": resumed,
+        # counted in batches; a chunk file holds one or more consecutive batches
+        "chunks": len(chunks),
+        "chunks_resumed": len(done),
+        "chunks_computed": len(todo),
+        "chunk_files": len(chunk_files(out)),
+        "environment": {**env_info, "model_process": child_env},
+        "git": git_info,
+        "files": {"predictions": PREDICTIONS_FILE, "truth": "truth.csv" if truth_path else None},
+    }
+    run_path = write_json_atomic(out / "run.json", run)
+    return RunResult(
+        out=out,
+        predictions=predictions_path,
+        run_json=run_path,
+        n_samples=len(ids),
+        chunks_resumed=len(done),
+        chunks_computed=len(todo),
+        wall_time_s=wall,
+        predict_time_s=predict_time,
+        latency=latency_path if latency_path.is_file() else None,
+        truth=truth_path,
+    )
