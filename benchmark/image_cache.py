@@ -21,8 +21,9 @@ folder or pass ``--no-image-cache``).
 A build writes the array to a temporary file through a thread pool (Pillow
 releases the GIL while decoding), fsyncs it, renames it and then replaces
 ``index.json`` atomically: a killed build leaves either the old cache or none.
-Decoding is :func:`decode_image`, the same function the runner uses without
-a cache, so the pixels are identical.
+Decoding is :func:`decode_image`, the same function :func:`load_images` uses
+(the runner without a cache, ``LabelledSamples.batches``, the baselines), so the
+pixels are identical.  :func:`load_depths` reads depth maps.
 """
 
 from __future__ import annotations
