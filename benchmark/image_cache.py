@@ -21,8 +21,9 @@ folder or pass ``--no-image-cache``).
 A build writes the array to a temporary file through a thread pool (Pillow
 releases the GIL while decoding), fsyncs it, renames it and then replaces
 ``index.json`` atomically: a killed build leaves either the old cache or none.
-Decoding is :func:`decode_image`, the same function the runner uses without
-a cache, so the pixels are identical.
+Decoding is :func:`decode_image`, the same function :func:`load_images` uses
+(the runner without a cache, ``LabelledSamples.batches``, the baselines), so the
+pixels are identical.  :func:`load_depths` reads depth maps.
 """
 
 from __future__ import annotations
@@ -59,6 +60,41 @@ def decode_image(path: str, resolution: tuple[int, int] | None) -> np.ndarray:
         if resolution is not None and img.size != (resolution[1], resolution[0]):
             img = img.resize((resolution[1], resolution[0]), Image.BILINEAR)
         return np.asarray(img, dtype=np.uint8)
+
+
+# One decoder for both paths (per batch and into the image cache), so the pixels are identical.
+_load_image = decode_image
+
+
+def load_images(paths: Sequence[str], resolution: tuple[int, int] | None = None, *, pool=None):
+    """Decode RGB images to uint8 (H, W, 3); resized to ``resolution`` = (height, width) if given.
+
+    ``pool`` (a ``concurrent.futures`` executor) decodes in parallel (Pillow releases
+    the GIL while decoding).  Returns one (B, H, W, 3) array when all share a size, else a list.
+    """
+    if pool is not None and len(paths) > 1:
+        arrays = list(pool.map(_load_image, paths, [resolution] * len(paths)))
+    else:
+        arrays = [_load_image(path, resolution) for path in paths]
+    if arrays and all(a.shape == arrays[0].shape for a in arrays):
+        return np.stack(arrays)
+    return arrays
+
+
+def load_depths(paths: Sequence[str]):
+    """Depth maps in metres: ``.npy`` as stored, 16-bit PNG read as millimetres."""
+    from PIL import Image  # Pillow is an optional extra (spbench[data]): imported when used
+
+    arrays = []
+    for path in paths:
+        if str(path).endswith(".npy"):
+            arrays.append(np.load(path, allow_pickle=False).astype(np.float32))
+        else:
+            with Image.open(path) as img:
+                arrays.append(np.asarray(img, dtype=np.float32) / 1000.0)
+    if arrays and all(a.shape == arrays[0].shape for a in arrays):
+        return np.stack(arrays)
+    return arrays
 
 
 def cache_root() -> Path:
