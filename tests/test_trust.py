@@ -33,6 +33,7 @@ from benchmark.run import (
     chunk_files,
     evaluate,
 )
+from benchmark.run.process import CHILD_MALLOC_DEFAULTS
 
 PLUGINS = Path(__file__).parent / "plugins"
 HOSTILE = PLUGINS / "hostile.py"
@@ -123,6 +124,7 @@ def test_spy_plugin_finds_no_labels_argv_or_secrets(named_samples, tmp_path):
     assert seen["argv"] == ["spbench-model"] or str(out) not in " ".join(seen["argv"])
     assert "MY_SECRET_TOKEN" not in seen["environ"]
     assert "PATH" in seen["environ"]
+    assert set(CHILD_MALLOC_DEFAULTS) <= set(seen["environ"])  # the model process starts with them
     # the validation images fit() gets do not name their objects
     assert seen["val_paths"] and not any(
         obj in p for p in seen["val_paths"] for obj in ("apple", "banana", "kettle", "pen")
@@ -298,7 +300,13 @@ def test_child_environment_keeps_what_a_model_needs():
             "LC_ALL": "C",
         }
     )
-    assert env == {"PATH": "/bin", "OMP_NUM_THREADS": "1", "HF_HOME": "/h", "LC_ALL": "C"}
+    assert env == {"PATH": "/bin", "OMP_NUM_THREADS": "1", "HF_HOME": "/h", "LC_ALL": "C", **CHILD_MALLOC_DEFAULTS}
+
+
+def test_the_users_own_malloc_settings_replace_the_defaults():
+    assert child_environment({"PATH": "/bin", "MALLOC_ARENA_MAX": "2"}) == {"PATH": "/bin", "MALLOC_ARENA_MAX": "2"}
+    tunables = "glibc.malloc.trim_threshold=0"
+    assert child_environment({"GLIBC_TUNABLES": tunables}) == {"GLIBC_TUNABLES": tunables}
 
 
 # ------------------------------------------------------------------------------------------ 4. two runs

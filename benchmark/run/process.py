@@ -65,6 +65,8 @@ CHILD_ENV_KEEP = (
     "YOLO_",
     "ULTRALYTICS_",
     "SPBENCH_",
+    "MALLOC_",
+    "GLIBC_TUNABLES",
     "TQDM_",
     "COVERAGE_",
     "COV_CORE_",
@@ -96,12 +98,31 @@ def _main_module_hidden():
             del main.__spec__
 
 
+#: glibc malloc settings the model process starts with unless the user set their own.  By default
+#: glibc serves every large block (a batch of images, a layer's activations) with its own mmap and
+#: gives it back with munmap when freed, so every batch touches fresh pages: the EfficientNet probe's
+#: evaluation made 13 million page faults and spent 31 of its 85 CPU seconds in the kernel.  Large
+#: blocks from the heap, kept after free, are reused instead: 0.5 million faults, 2.6 s of system
+#: time, 54 -> 28 s wall, byte-identical predictions (docs/performance.md, "The main job").
+#: (A 32 MiB threshold, glibc's dynamic ceiling, is not enough: a batch of 32 images at 224 px has
+#: 50 MB activations; with it the same run still made 8.9 million faults, 17 s of system time.)
+CHILD_MALLOC_DEFAULTS = {
+    "MALLOC_MMAP_THRESHOLD_": str(1024 * 1024 * 1024),
+    "MALLOC_TRIM_THRESHOLD_": str(4 * 1024 * 1024 * 1024),
+    "MALLOC_TOP_PAD_": str(256 * 1024 * 1024),
+}
+
+
 def child_environment(environ: dict | None = None) -> dict:
-    """The parent's environment less what the model process does not need (:data:`CHILD_ENV_KEEP`)."""
+    """The parent's environment less what the model process does not need (:data:`CHILD_ENV_KEEP`),
+    plus :data:`CHILD_MALLOC_DEFAULTS` where the parent sets none of the ``MALLOC_`` variables."""
     environ = dict(os.environ if environ is None else environ)
     names = tuple(k for k in CHILD_ENV_KEEP if not k.endswith("_"))
     prefixes = tuple(k for k in CHILD_ENV_KEEP if k.endswith("_"))
-    return {k: v for k, v in environ.items() if k in names or k.startswith(prefixes)}
+    kept = {k: v for k, v in environ.items() if k in names or k.startswith(prefixes)}
+    if not any(k.startswith("MALLOC_") for k in kept) and "GLIBC_TUNABLES" not in environ:
+        kept.update(CHILD_MALLOC_DEFAULTS)
+    return kept
 
 
 @contextmanager
@@ -118,9 +139,12 @@ def _parent_hidden():
         sys.argv = ["spbench-model"]
         for key in set(saved_env) - set(kept):
             del os.environ[key]
+        os.environ.update({k: v for k, v in kept.items() if k not in saved_env})  # the malloc defaults
         yield {"argv": "withheld", "environment_variables": f"{len(kept)} of {len(saved_env)} passed"}
     finally:
         sys.argv = saved_argv
+        for key in set(os.environ) - set(saved_env):
+            del os.environ[key]
         for key, value in saved_env.items():
             if os.environ.get(key) != value:
                 os.environ[key] = value
