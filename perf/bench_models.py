@@ -16,7 +16,9 @@ For each registered bundled model (``spbench models list``), in this process:
    - batch ``--batch`` at 1 thread and at ``--threads`` threads: median time per sample over
      the batches.
 
-Threads: torch's intra-op threads and, through threadpoolctl, BLAS / OpenMP.  grasp-llava runs
+Threads: torch's intra-op threads and, through threadpoolctl, BLAS / OpenMP.  glibc's malloc is
+tuned as in the runner's model process (:mod:`benchmark.memory`; ``SPBENCH_MALLOC=default`` keeps
+glibc's defaults, to see what they cost).  grasp-llava runs
 the tiny random LLaVA (``model=tiny``: a few hundred thousand parameters), so its row is the
 plugin's fixed cost, not a 7 B model's (``perf/bench_llava.py`` for a real checkpoint).  The load
 average (1 min) is printed before every model: on a shared machine the times are indicative.
@@ -146,7 +148,11 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
 
     from benchmark.datasets import load_samples
+    from benchmark.memory import tune_malloc
     from benchmark.registry import list_models
+
+    # as the runner's model process runs them (benchmark.memory): glibc keeps large blocks
+    print(f"malloc tuned: {tune_malloc()}", flush=True)
 
     samples = load_samples(size=args.size)  # renders the dataset into the shared cache if needed
     names = args.models.split(",") if args.models else [e.name for e in list_models() if e.source == "bundled"]

@@ -18,6 +18,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from benchmark.errors import PluginCrashError, PluginError, PluginTimeoutError
+from benchmark.memory import MALLOC_DEFAULTS, user_chose
 from benchmark.run.child import _child_main
 
 #: Seconds the model may take to import and construct unless told otherwise (``--load-timeout``).
@@ -98,19 +99,12 @@ def _main_module_hidden():
             del main.__spec__
 
 
-#: glibc malloc settings the model process starts with unless the user set their own.  By default
-#: glibc serves every large block (a batch of images, a layer's activations) with its own mmap and
-#: gives it back with munmap when freed, so every batch touches fresh pages: the EfficientNet probe's
-#: evaluation made 13 million page faults and spent 31 of its 85 CPU seconds in the kernel.  Large
-#: blocks from the heap, kept after free, are reused instead: 0.5 million faults, 2.6 s of system
-#: time, 54 -> 28 s wall, byte-identical predictions (docs/performance.md, "The main job").
-#: (A 32 MiB threshold, glibc's dynamic ceiling, is not enough: a batch of 32 images at 224 px has
-#: 50 MB activations; with it the same run still made 8.9 million faults, 17 s of system time.)
-CHILD_MALLOC_DEFAULTS = {
-    "MALLOC_MMAP_THRESHOLD_": str(1024 * 1024 * 1024),
-    "MALLOC_TRIM_THRESHOLD_": str(4 * 1024 * 1024 * 1024),
-    "MALLOC_TOP_PAD_": str(256 * 1024 * 1024),
-}
+#: glibc malloc settings the model process starts with unless the user set their own
+#: (:mod:`benchmark.memory`): the EfficientNet probe's evaluation made 13 million page faults and
+#: spent 31 of its 85 CPU seconds in the kernel with glibc's defaults; with large blocks kept,
+#: 0.5 million, 2.6 s, 54 -> 27 s wall, byte-identical predictions.  (A 32 MiB mmap threshold,
+#: glibc's dynamic ceiling, is not enough: 32 images at 224 px make 50 MB activations.)
+CHILD_MALLOC_DEFAULTS = MALLOC_DEFAULTS
 
 
 def child_environment(environ: dict | None = None) -> dict:
@@ -120,7 +114,7 @@ def child_environment(environ: dict | None = None) -> dict:
     names = tuple(k for k in CHILD_ENV_KEEP if not k.endswith("_"))
     prefixes = tuple(k for k in CHILD_ENV_KEEP if k.endswith("_"))
     kept = {k: v for k, v in environ.items() if k in names or k.startswith(prefixes)}
-    if not any(k.startswith("MALLOC_") for k in kept) and "GLIBC_TUNABLES" not in environ:
+    if not user_chose(environ):
         kept.update(CHILD_MALLOC_DEFAULTS)
     return kept
 
