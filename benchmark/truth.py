@@ -79,6 +79,18 @@ def truth_hash(frame, *, unique_ids: bool | None = None) -> str:
     return digest.hexdigest()
 
 
+def _shared_strings(values: np.ndarray) -> np.ndarray:
+    """The same object array of strings, each distinct value one shared ``str`` object: a column of
+    a few distinct values (split, object type) then costs a pointer a row, not a string a row
+    (10⁶ rows: about 8 MB instead of 60-70 MB per column, the peak of `spbench score` at 10⁶)."""
+    import pandas as pd  # as in align(): this module imports pandas where it uses it
+
+    codes, uniques = pd.factorize(values)
+    if (codes < 0).any():  # a missing value (NaN): leave the column as it is
+        return values
+    return np.asarray(uniques, dtype=object)[codes]
+
+
 def truth_from_frame(frame, vocabulary: Vocabulary, *, source: str = "truth") -> GroundTruth:
     """Validate a ground-truth DataFrame and encode its grasp labels."""
     missing = [c for c in TRUTH_COLUMNS if c not in frame.columns]
@@ -101,7 +113,7 @@ def truth_from_frame(frame, vocabulary: Vocabulary, *, source: str = "truth") ->
     duplicates = duplicate_values(ids)
     if len(duplicates):
         problems.append(f"{source}: duplicate sample ids {describe_ids(duplicates)}")
-    split = frame["split"].astype(str).str.strip().str.lower().to_numpy()
+    split = _shared_strings(frame["split"].astype(str).str.strip().str.lower().to_numpy())
     bad_split = ~np.isin(split, SPLITS)
     if bad_split.any():
         problems.append(
@@ -115,10 +127,10 @@ def truth_from_frame(frame, vocabulary: Vocabulary, *, source: str = "truth") ->
             f"{source}: unknown grasp types {describe_ids(unknown)}; vocabulary "
             f"{vocabulary.name!r} expects {', '.join(vocabulary.ids)}"
         )
-    objects = frame["object_type"].astype(str).to_numpy()
+    objects = _shared_strings(frame["object_type"].astype(str).to_numpy())
     groups = None
     if "group" in frame.columns:
-        groups = frame["group"].astype(str).to_numpy()
+        groups = _shared_strings(frame["group"].astype(str).to_numpy())
         empty = frame["group"].isna().to_numpy() | (np.char.strip(groups.astype(str)) == "")
         if empty.any():
             problems.append(f"{source}: samples {describe_ids(ids[empty])} have an empty group")
