@@ -285,3 +285,27 @@ def prepare_output_dir(path: str | Path, *, force: bool = False, ignore: tuple[s
             "its result files, or choose another --out"
         )
     return check_writable_dir(path)
+
+
+def swap_directory(new: Path, target: Path) -> None:
+    """Move the finished folder ``new`` onto ``target`` (two renames on one file system).
+
+    An existing ``target`` is renamed aside first and deleted only after
+    ``new`` is in place; if the second rename fails, the old folder is put back.
+    """
+    import shutil
+
+    new, target = Path(new), Path(target)
+    old = None
+    if target.exists():
+        old = Path(tempfile.mkdtemp(prefix=f".{target.name}.old-", dir=target.parent))
+        old.rmdir()
+        os.replace(target, old)
+    try:
+        os.replace(new, target)
+    except BaseException:
+        if old is not None:
+            os.replace(old, target)
+        raise
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)

@@ -47,8 +47,7 @@ def _test_truth(seed):
 
 
 def _correct(submission, seed, ids, labels, vocab) -> np.ndarray:
-    from benchmark.predictions import read_predictions
-    from benchmark.submission import PREDICTIONS_FILE
+    from benchmark.predictions import PREDICTIONS_FILE, read_predictions
     from benchmark.verify import rescored_result
 
     result = rescored_result(seed.predictions_sha256) if seed.predictions_sha256 else None

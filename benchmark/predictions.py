@@ -37,6 +37,9 @@ from benchmark.errors import InvalidPredictionsError, describe_ids
 from benchmark.validation import ROW_SUM_TOLERANCE, probability_problems  # noqa: F401 (re-exported)
 from benchmark.vocabulary import Vocabulary
 
+#: The predictions table's file name in a run folder and in a submission's seed folder.
+PREDICTIONS_FILE = "predictions.parquet"
+
 #: Row-sum tolerance of PROTOCOL §3.
 SUM_TOLERANCE = ROW_SUM_TOLERANCE  # one tolerance: benchmark.validation
 

@@ -39,14 +39,14 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field, StrictBool, StrictInt, ValidationError, field_validator
 
 from benchmark.errors import InvalidInputError, InvalidSubmissionError
-from benchmark.io import file_sha256  # noqa: F401 (re-exported)
+from benchmark.io import file_sha256, swap_directory  # noqa: F401 (re-exported)
 from benchmark.plugin import check_entry_name
+from benchmark.predictions import PREDICTIONS_FILE  # noqa: F401 (re-exported: the one name of the file)
 
 #: The ``format`` value of a submission.yaml this toolkit reads and writes.
 SUBMISSION_FORMAT = "spbench-submission/1"
 SUBMISSION_FILE = "submission.yaml"
 SCORES_FILE = "scores.json"
-PREDICTIONS_FILE = "predictions.parquet"
 FIGURES_DIR = "figures"
 FIGURE_SUFFIXES = (".png", ".svg")
 #: Optional per-seed files copied from a run folder.
@@ -775,32 +775,6 @@ def _merged_model(runs: Sequence[RunInput]) -> dict:
                 )
             merged[key] = value
     return merged
-
-
-def swap_directory(new: Path, target: Path) -> None:
-    """Move the finished folder ``new`` onto ``target`` (two renames on one file system).
-
-    An existing ``target`` is renamed aside first and deleted only after
-    ``new`` is in place; if the second rename fails, the old folder is put back.
-    """
-    import os
-    import shutil
-    import tempfile
-
-    new, target = Path(new), Path(target)
-    old = None
-    if target.exists():
-        old = Path(tempfile.mkdtemp(prefix=f".{target.name}.old-", dir=target.parent))
-        old.rmdir()
-        os.replace(target, old)
-    try:
-        os.replace(new, target)
-    except BaseException:
-        if old is not None:
-            os.replace(old, target)
-        raise
-    if old is not None:
-        shutil.rmtree(old, ignore_errors=True)
 
 
 def make_submission(

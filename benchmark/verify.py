@@ -504,8 +504,9 @@ def reproduce_submission(
 
     from benchmark import __version__, datasets
     from benchmark.io import file_sha256, write_json_atomic
+    from benchmark.predictions import PREDICTIONS_FILE
     from benchmark.run import environment_info, evaluate
-    from benchmark.submission import PREDICTIONS_FILE, load_submission
+    from benchmark.submission import load_submission
     from benchmark.vocabulary import load_vocabulary
 
     folder = Path(folder)

@@ -470,8 +470,9 @@ def build_site(
     every problem of every submission before writing anything.
     """
     from benchmark import __version__
+    from benchmark.io import swap_directory
     from benchmark.leaderboard import build_tables
-    from benchmark.submission import load_submissions, swap_directory
+    from benchmark.submission import load_submissions
 
     out = Path(out)
     _check_out(out, force)

@@ -21,12 +21,11 @@ from pathlib import Path
 import numpy as np
 
 from benchmark.errors import InvalidPredictionsError, OutputExistsError
-from benchmark.predictions import FLAG_PREFIX, Predictions, validate_output
+from benchmark.predictions import FLAG_PREFIX, PREDICTIONS_FILE, Predictions, validate_output
 from benchmark.run.inputs import INPUTS_DIR
 from benchmark.run.plan import _describe_plan, _read_json, _short, plan_fingerprint
 
 CHUNK_DIR = "chunks"
-PREDICTIONS_FILE = "predictions.parquet"
 #: Files a run writes in its output directory (``force`` removes exactly these).
 RUN_FILES = ("plan.json", "model.json", PREDICTIONS_FILE, "truth.csv", "latency.json", "run.json")
 #: The lock a run holds on its output directory for its whole lifetime (fcntl, see :func:`lock_output`).

@@ -10,8 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from benchmark.errors import InvalidInputError, describe_ids
-from benchmark.predictions import Predictions, read_predictions, write_predictions
-from benchmark.run.chunks import PREDICTIONS_FILE
+from benchmark.predictions import PREDICTIONS_FILE, Predictions, read_predictions, write_predictions
 from benchmark.run.plan import _read_json, _short
 
 
