@@ -134,15 +134,19 @@ def leaderboard():
     """Validate submissions and build the static leaderboard site."""
 
 
-@leaderboard.command("validate")
-@click.argument("paths", nargs=-1, type=click.Path(exists=True, file_okay=False, path_type=Path))
-@click.option(
+#: --jobs of validate and build (re-scoring processes).
+_JOBS = click.option(
     "--jobs",
     type=click.IntRange(min=1),
     default=None,
     help="Processes that re-score entries [default: $SPBENCH_JOBS, else the CPUs available]. "
     "Re-scores are cached in $SPBENCH_CACHE/rescore (SPBENCH_RESCORE_CACHE=0 turns it off).",
 )
+
+
+@leaderboard.command("validate")
+@click.argument("paths", nargs=-1, type=click.Path(exists=True, file_okay=False, path_type=Path))
+@_JOBS
 def validate(paths, jobs):
     """Check submissions: PATHS are submission folders or folders of them (default: submissions/).
 
@@ -251,13 +255,7 @@ def reproduce(names, submissions_dir, quiet):
     help="Site folder (index.html, one page per submission, leaderboard.csv/json).",
 )
 @click.option("--force", is_flag=True, help="Replace an earlier site in --out.")
-@click.option(
-    "--jobs",
-    type=click.IntRange(min=1),
-    default=None,
-    help="Processes that re-score entries [default: $SPBENCH_JOBS, else the CPUs available]. "
-    "Re-scores are cached in $SPBENCH_CACHE/rescore (SPBENCH_RESCORE_CACHE=0 turns it off).",
-)
+@_JOBS
 def build(submissions_dir, out_dir, force, jobs):
     """Build the static leaderboard site from validated submissions.
 
