@@ -17,8 +17,8 @@ Submodules, in the order the data flows:
 - ``benchmark.validation``   the probability and label checks every module uses
 - ``benchmark.metrics``, ``benchmark.calibration``, ``benchmark.stats``  the numbers of PROTOCOL §4, §8
 - ``benchmark.scoring``      one model's scores (scores.json)
-- ``benchmark.routing``, ``benchmark.uui``, ``benchmark.thresholds``, ``benchmark.latency``,
-  ``benchmark.mix``, ``benchmark.reports.hgn``  the HGN routing analysis (PROTOCOL §5-§7)
+- ``benchmark.hgn`` (routing, uui, thresholds, latency, mix, analysis) and ``benchmark.reports.hgn``
+  (figures, markdown)  the HGN routing analysis (PROTOCOL §5-§7)
 - ``benchmark.submission``, ``benchmark.leaderboard``  submissions and ranking (``leaderboard/`` renders the site)
 - ``benchmark.cli``          the ``spbench`` command, a thin shell over :mod:`benchmark.api`
 """

@@ -15,8 +15,8 @@ from pathlib import Path
 from typing import ClassVar
 
 from benchmark.errors import InvalidInputError
-from benchmark.thresholds import OBJECTIVES
-from benchmark.uui import DEFAULT_PENALTIES, check_penalties
+from benchmark.hgn.thresholds import OBJECTIVES
+from benchmark.hgn.uui import DEFAULT_PENALTIES, check_penalties
 
 __all__ = ["BOOTSTRAP_UNITS", "DEFAULT_CALIBRATORS", "HgnConfig", "LeaderboardConfig", "RunConfig", "ScoreConfig"]
 

@@ -160,8 +160,8 @@ def analyse_seed(edge_sub, edge_seed, cloud_sub, cloud_seed, *, latency: str = D
     """The whole HGN analysis of one seed of a pair (a :class:`~benchmark.reports.hgn.HgnResult`) and the
     calibrators it covers."""
     from benchmark.config import HgnConfig
+    from benchmark.hgn.analysis import prepare_hgn, run_hgn
     from benchmark.predictions import PREDICTIONS_FILE, read_predictions
-    from benchmark.reports.hgn_bridge import prepare_hgn, run_hgn
     from benchmark.scoring import score
     from benchmark.truth import load_truth
     from benchmark.verify import config_of

@@ -1,4 +1,4 @@
-"""Routing sweep: vectorised (benchmark.routing.sweep) vs a plain per-threshold loop.
+"""Routing sweep: vectorised (benchmark.hgn.routing.sweep) vs a plain per-threshold loop.
 
     python perf/bench_routing.py [--n 1000000] [--k 13]
 
@@ -17,9 +17,9 @@ import time
 
 import numpy as np
 
-from benchmark.latency import effective_latency
-from benchmark.routing import DEFAULT_THRESHOLDS, check_routing_inputs, sweep, sweep_loop
-from benchmark.uui import assign_scenarios
+from benchmark.hgn.latency import effective_latency
+from benchmark.hgn.routing import DEFAULT_THRESHOLDS, check_routing_inputs, sweep, sweep_loop
+from benchmark.hgn.uui import assign_scenarios
 
 
 def plain_loop(probs, cloud, labels, le, ln, lc, deadline, thresholds):

@@ -8,9 +8,9 @@ import pytest
 
 from benchmark.config import HgnConfig
 from benchmark.errors import InvalidInputError, OutputExistsError
-from benchmark.latency import LatencyModel
+from benchmark.hgn.latency import LatencyModel
+from benchmark.hgn.routing import sweep
 from benchmark.reports.hgn import compute_hgn, write_hgn_report
-from benchmark.routing import sweep
 from benchmark.vocabulary import load_vocabulary
 
 VOCAB = load_vocabulary("v1")

@@ -292,8 +292,8 @@ def test_cli_cloud_bad_inputs(files, tmp_path, demo, capsys):
 def test_exact_edges_survive_the_file_path(tmp_path):
     """Confidences written as 0.3 / 0.6 / 0.7 / 0.8 in a CSV land in the bins and
     routing decisions of those exact values after reading (stored float32)."""
+    from benchmark.hgn.routing import sweep
     from benchmark.predictions import read_predictions
-    from benchmark.routing import sweep
 
     conf = np.array([0.3, 0.6, 0.7, 0.8])
     probs = np.repeat(((1 - conf) / 12)[:, None], 13, axis=1)

@@ -8,7 +8,7 @@ import click
 
 from benchmark.api import score_files
 from benchmark.config import DEFAULT_CALIBRATORS, HgnConfig, ScoreConfig
-from benchmark.reports.hgn_bridge import parse_penalties
+from benchmark.hgn.analysis import parse_penalties
 from benchmark.reports.scores import summary_text
 from benchmark.scoring import ScoreResult
 from benchmark.truth import load_truth  # noqa: F401 (its old home: re-exported)

@@ -2,7 +2,7 @@
 
 :func:`compute_hgn` computes the analysis (an :class:`HgnResult`; options in
 :class:`benchmark.config.HgnConfig`) with the pure functions of
-benchmark.routing / uui / thresholds / mix / stats; :func:`write_hgn_outputs`
+benchmark.hgn.routing / uui / thresholds / mix / stats; :func:`write_hgn_outputs`
 writes it and :func:`write_hgn_report` does both (``benchmark.api.score_files``
 with a cloud model, i.e. ``spbench score --cloud CLOUD --latency PROFILE``,
 and ``benchmark.api.analyse_hgn`` call them).  Written atomically:
@@ -37,11 +37,9 @@ import pandas as pd
 from benchmark import stats
 from benchmark.config import HgnConfig
 from benchmark.errors import InvalidInputError
-from benchmark.io import prepare_output_dir, write_json_atomic, write_table_atomic, write_text_atomic
-from benchmark.latency import LatencyModel, effective_latency
-from benchmark.mix import real_world_mix
-from benchmark.reports.figures import CALIBRATOR_TITLES
-from benchmark.routing import (
+from benchmark.hgn.latency import LatencyModel, effective_latency
+from benchmark.hgn.mix import real_world_mix
+from benchmark.hgn.routing import (
     DEFAULT_THRESHOLDS,
     best_under_budget,
     check_routing_inputs,
@@ -50,8 +48,10 @@ from benchmark.routing import (
     summarize_sweeps,
     sweep,
 )
-from benchmark.thresholds import row_at, selected_and_oracle
-from benchmark.uui import SCENARIOS, penalty_sensitivity, summarize_uui
+from benchmark.hgn.thresholds import row_at, selected_and_oracle
+from benchmark.hgn.uui import SCENARIOS, penalty_sensitivity, summarize_uui
+from benchmark.io import prepare_output_dir, write_json_atomic, write_table_atomic, write_text_atomic
+from benchmark.reports.figures import CALIBRATOR_TITLES
 
 __all__ = ["write_hgn_report", "compute_hgn"]
 
@@ -157,13 +157,13 @@ def compute_hgn(
 
     ``split``: 'val' / 'test' per row; ``edge_probs``: calibrator name -> (N, K)
     probabilities of the same rows; ``cloud_probs`` (N, K) or ``cloud_pred``
-    (N,); ``latency``: a :class:`~benchmark.latency.LatencyModel`; ``groups``:
+    (N,); ``latency``: a :class:`~benchmark.hgn.latency.LatencyModel`; ``groups``:
     (N,) group per row, resampled by the cluster bootstrap instead of object
     types (PROTOCOL §8); ``config``: every other option (:class:`HgnConfig`).
     """
     if not isinstance(latency, LatencyModel):
         raise InvalidInputError(
-            "hgn report: latency must be a benchmark.latency.LatencyModel "
+            "hgn report: latency must be a benchmark.hgn.latency.LatencyModel "
             "(load_profile(path) or LatencyModel.measured(...))"
         )
     deadline_ms, penalties, objective = config.deadline_ms, config.penalties, config.objective

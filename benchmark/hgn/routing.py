@@ -1,0 +1,569 @@
+"""HGN edge/cloud routing: threshold sweep, Tables 2–4, Pareto front (PROTOCOL §5).
+
+For a threshold θ the controller **keeps the edge prediction iff conf > θ**
+(conf = max edge probability), else it offloads to the cloud, whose answer
+overrides the edge prediction.  Ideal selection (Table 2): E when the edge is
+right or both are wrong, C when only the cloud is right.  Positive class =
+keep on edge (Table 3): TP kept & ideal E, FP kept & ideal C, FN offloaded &
+ideal E, TN offloaded & ideal C.  The cells describe the controller's
+*decision*; a deadline changes what the user gets (accuracy, latency, UUI),
+not the decision.
+
+The sweep is vectorised.  Each sample is offloaded for every θ_j ≥ conf_i,
+i.e. from grid position b_i = searchsorted(θ_sorted, conf_i, "left") on.  Every
+per-θ count is "its value if kept, summed over all samples" plus the
+cumulative sum over grid positions of per-position sums of
+(value if offloaded − value if kept): one ``searchsorted``, one ``bincount``
+and one ``cumsum`` for all thresholds, with no pass per threshold.  The p95
+latency is an order statistic of a multiset that changes with θ; it is found
+for all thresholds at once by block counting over the globally sorted
+latencies (see :func:`_quantile_per_threshold`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from benchmark.errors import InvalidInputError, InvalidPredictionsError, SplitMismatchError, describe_ids
+from benchmark.hgn.latency import LatencyModel, as_latency_array, effective_latency
+from benchmark.hgn.uui import DEFAULT_PENALTIES, SCENARIOS, assign_scenarios, check_penalties
+from benchmark.validation import class_predictions as _as_predictions
+
+__all__ = [
+    "DEFAULT_THRESHOLDS",
+    "SWEEP_COLUMNS",
+    "RoutingInputs",
+    "check_routing_inputs",
+    "check_thresholds",
+    "align_by_sample_id",
+    "route",
+    "RoutingOutcome",
+    "sweep",
+    "sweep_loop",
+    "summarize_sweeps",
+    "pareto_front",
+    "best_under_budget",
+]
+
+DEFAULT_THRESHOLDS = np.round(np.linspace(0.0, 1.0, 101), 2)
+
+SWEEP_COLUMNS = (
+    "threshold",
+    "tp",
+    "fp",
+    "fn",
+    "tn",
+    "precision",
+    "recall",
+    "f1",
+    "specificity",
+    "routing_accuracy",
+    "accuracy",
+    "offload_rate",
+    "mean_latency_ms",
+    "p95_latency_ms",
+    "deadline_miss_rate",
+    "uui",
+    "s1",
+    "s2",
+    "s3",
+    "s4",
+    "s5",
+)
+
+TABLE4_COLUMNS = (
+    "precision",
+    "recall",
+    "f1",
+    "specificity",
+    "routing_accuracy",
+    "accuracy",
+    "offload_rate",
+    "mean_latency_ms",
+    "uui",
+)
+
+
+# ---------------------------------------------------------------------------------------------
+# Validation at the boundary
+# ---------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class RoutingInputs:
+    """Validated routing inputs: edge prediction and confidence, cloud
+    prediction and labels, each (N,)."""
+
+    edge_pred: np.ndarray
+    confidence: np.ndarray
+    cloud_pred: np.ndarray
+    labels: np.ndarray
+    n_classes: int
+    #: float type of the edge probabilities; thresholds are compared in it
+    dtype: np.dtype = np.dtype(np.float64)
+
+    def comparable(self, thresholds: np.ndarray) -> np.ndarray:
+        """θ rounded to the probabilities' float type (as float64), so that a
+        confidence stored as float32 0.8 equals θ = 0.8 and is offloaded."""
+        return np.asarray(thresholds, dtype=np.float64).astype(self.dtype).astype(np.float64)
+
+    @property
+    def n(self) -> int:
+        return int(self.labels.size)
+
+
+def check_routing_inputs(edge_probs, cloud_pred, labels) -> RoutingInputs:
+    """Check shapes and ranges; ``cloud_pred`` may be (N,) class indices or (N, K) probabilities."""
+    probs = np.asarray(edge_probs)
+    if not np.issubdtype(probs.dtype, np.floating):
+        probs = probs.astype(np.float64)
+    if probs.ndim != 2 or probs.shape[1] < 1:
+        raise InvalidPredictionsError(f"edge_probs: expected an (N, K) array, found shape {probs.shape}")
+    n, k = probs.shape
+    # Two reductions catch NaN (propagates through min/max), Inf and out-of-range values;
+    # the per-row search for the message runs only on failure.
+    lo, hi = (float(probs.min()), float(probs.max())) if probs.size else (0.0, 0.0)
+    if not (np.isfinite(lo) and np.isfinite(hi)):
+        rows = np.flatnonzero(~np.all(np.isfinite(probs), axis=1))
+        raise InvalidPredictionsError(f"edge_probs: NaN or Inf at rows {rows[:5].tolist()} ({rows.size} in total)")
+    if lo < 0 or hi > 1 + 1e-6:
+        rows = np.flatnonzero(np.any((probs < 0) | (probs > 1 + 1e-6), axis=1))
+        raise InvalidPredictionsError(
+            f"edge_probs: probabilities outside [0, 1] at rows {rows[:5].tolist()} ({rows.size} in total)"
+        )
+    y = np.asarray(labels)
+    if y.shape != (n,):
+        raise InvalidInputError(f"labels: expected {n} labels (one per edge row), found shape {y.shape}")
+    y = _as_predictions(y, k, "labels", n)
+    c = _as_predictions(cloud_pred, k, "cloud predictions", n)
+    edge_pred = np.argmax(probs, axis=1)  # lowest index on ties (PROTOCOL §3)
+    confidence = probs[np.arange(n), edge_pred].astype(np.float64)
+    return RoutingInputs(
+        edge_pred=edge_pred.astype(np.int64),
+        confidence=np.minimum(confidence, 1.0),
+        cloud_pred=c,
+        labels=y,
+        n_classes=k,
+        dtype=probs.dtype,
+    )
+
+
+def check_thresholds(thresholds) -> np.ndarray:
+    """Thresholds as float64 (G,), each in [0, 1]; the default grid 0.00…1.00 when None."""
+    if thresholds is None:
+        return DEFAULT_THRESHOLDS.copy()
+    t = np.atleast_1d(np.asarray(thresholds, dtype=np.float64))
+    if t.ndim != 1 or t.size == 0:
+        raise InvalidInputError(f"thresholds: expected a non-empty 1-D list of numbers, found shape {t.shape}")
+    bad = t[~np.isfinite(t) | (t < 0) | (t > 1)]
+    if bad.size:
+        raise InvalidInputError(
+            f"thresholds: every θ must lie in [0, 1] (keep on edge iff conf > θ); found {bad[:5].tolist()}"
+        )
+    return t
+
+
+def align_by_sample_id(reference_ids, other_ids, values, *, name: str = "cloud predictions"):
+    """Reorder ``values`` (rows keyed by ``other_ids``) into the order of
+    ``reference_ids``; every reference id must be present exactly once and no
+    other id may appear."""
+    ref = np.asarray(reference_ids).astype(str)
+    oth = np.asarray(other_ids).astype(str)
+    vals = np.asarray(values)
+    if vals.shape[0] != oth.size:
+        raise InvalidInputError(f"{name}: {oth.size} sample ids but {vals.shape[0]} rows")
+    uniq, counts = np.unique(oth, return_counts=True)
+    dup = uniq[counts > 1]
+    if dup.size:
+        raise InvalidPredictionsError(f"{name}: duplicate sample ids {describe_ids(dup.tolist())}")
+    missing = np.setdiff1d(ref, oth)
+    extra = np.setdiff1d(oth, ref)
+    problems = []
+    if missing.size:
+        problems.append(f"{name}: no rows for sample ids {describe_ids(missing.tolist())} of the edge predictions")
+    if extra.size:
+        problems.append(
+            f"{name}: rows for sample ids {describe_ids(extra.tolist())} that are not in the edge predictions; "
+            "score both models on the same split"
+        )
+    if problems:
+        raise SplitMismatchError(problems)
+    pos = {s: i for i, s in enumerate(oth)}
+    order = np.fromiter((pos[s] for s in ref), dtype=np.int64, count=ref.size)
+    return vals[order]
+
+
+def _latency_arrays(n, edge_latency_ms, cloud_latency_ms, network_ms, latency, latency_seed):
+    if latency is not None:
+        if not isinstance(latency, LatencyModel):
+            raise InvalidInputError("latency: expected a benchmark.hgn.latency.LatencyModel")
+        return latency.per_sample(n, seed=latency_seed)
+    return (
+        as_latency_array(edge_latency_ms, n, name="edge_latency_ms"),
+        as_latency_array(network_ms, n, name="network_ms"),
+        as_latency_array(cloud_latency_ms, n, name="cloud_latency_ms"),
+    )
+
+
+# ---------------------------------------------------------------------------------------------
+# One threshold, per sample
+# ---------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class RoutingOutcome:
+    """What the controller did for every sample at one θ (all (N,))."""
+
+    threshold: float
+    offloaded: np.ndarray
+    late: np.ndarray
+    final_pred: np.ndarray
+    correct: np.ndarray
+    latency_ms: np.ndarray
+    scenario: np.ndarray
+    penalty: np.ndarray
+    ideal_edge: np.ndarray
+
+
+def route(
+    edge_probs,
+    cloud_pred,
+    labels,
+    threshold: float,
+    *,
+    edge_latency_ms=0.0,
+    cloud_latency_ms=0.0,
+    network_ms=0.0,
+    deadline_ms=None,
+    penalties=DEFAULT_PENALTIES,
+    latency: LatencyModel | None = None,
+    latency_seed: int = 0,
+) -> RoutingOutcome:
+    """Route every sample at one threshold (the plain, per-sample definition)."""
+    inp = check_routing_inputs(edge_probs, cloud_pred, labels)
+    (thr,) = check_thresholds([threshold])
+    pen = check_penalties(penalties)
+    le, ln, lc = _latency_arrays(inp.n, edge_latency_ms, cloud_latency_ms, network_ms, latency, latency_seed)
+    kept_ms, off_ms, late_if_off = effective_latency(le, ln, lc, deadline_ms)
+    offloaded = inp.confidence <= inp.comparable(thr)
+    late = offloaded & late_if_off
+    use_cloud = offloaded & ~late
+    final = np.where(use_cloud, inp.cloud_pred, inp.edge_pred)
+    scen = assign_scenarios(inp.edge_pred, inp.cloud_pred, inp.labels, offloaded, late)
+    e_ok = inp.edge_pred == inp.labels
+    c_ok = inp.cloud_pred == inp.labels
+    return RoutingOutcome(
+        threshold=float(thr),
+        offloaded=offloaded,
+        late=late,
+        final_pred=final,
+        correct=final == inp.labels,
+        latency_ms=np.where(offloaded, off_ms, kept_ms),
+        scenario=scen,
+        penalty=pen[scen - 1],
+        ideal_edge=e_ok | ~c_ok,
+    )
+
+
+# ---------------------------------------------------------------------------------------------
+# The sweep
+# ---------------------------------------------------------------------------------------------
+def _ratio(num, den):
+    num = np.asarray(num, dtype=np.float64)
+    den = np.asarray(den, dtype=np.float64)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(den > 0, num / np.where(den > 0, den, 1.0), np.nan)
+
+
+def _metrics_frame(thr, tp, fp, fn, tn, correct, lat_sum, p95, late, scen_counts, n, pen) -> pd.DataFrame:
+    precision = _ratio(tp, tp + fp)
+    recall = _ratio(tp, tp + fn)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        # Harmonic mean of P and R: NaN where either is undefined, 0 where both are 0.
+        f1 = np.where(precision + recall > 0, 2 * precision * recall / (precision + recall), 0.0)
+    f1 = np.where(np.isnan(precision) | np.isnan(recall), np.nan, f1)
+    shares = scen_counts / n
+    frame = pd.DataFrame(
+        {
+            "threshold": thr,
+            "tp": tp.astype(np.int64),
+            "fp": fp.astype(np.int64),
+            "fn": fn.astype(np.int64),
+            "tn": tn.astype(np.int64),
+            "precision": precision,
+            "recall": recall,
+            "f1": f1,
+            "specificity": _ratio(tn, tn + fp),
+            "routing_accuracy": (tp + tn) / n,
+            "accuracy": correct / n,
+            "offload_rate": (fn + tn) / n,
+            "mean_latency_ms": lat_sum / n,
+            "p95_latency_ms": p95,
+            "deadline_miss_rate": late / n,
+            "uui": shares @ pen,
+        }
+    )
+    for j, s in enumerate(SCENARIOS):
+        frame[s] = shares[:, j]
+    return frame
+
+
+def _quantile_per_threshold(kept_ms, off_ms, pos, n_thr, q) -> np.ndarray:
+    """``np.quantile(latency_j, q)`` (linear interpolation) for every grid
+    position j, where sample i costs ``kept_ms[i]`` for j < pos[i] and
+    ``off_ms[i]`` for j ≥ pos[i], with no pass over the samples per threshold.
+
+    All 2N candidate values are sorted once; each is *active* on a contiguous
+    range of grid positions.  Per block of the sorted values a difference
+    array over positions gives the active counts C[j, block]; the block that
+    holds the wanted order statistic is found from cumulative counts, and the
+    exact element inside it from an active mask over that block only.
+    """
+    n = kept_ms.size
+    values = np.concatenate([kept_ms, off_ms])
+    start = np.concatenate([np.zeros(n, dtype=np.int64), pos])
+    end = np.concatenate([pos, np.full(n, n_thr, dtype=np.int64)])
+    live = start < end  # values never active (kept value of a sample offloaded everywhere, ...)
+    values, start, end = values[live], start[live], end[live]
+    order = np.argsort(values)  # ties between equal values are interchangeable: no stable sort needed
+    values, start, end = values[order], start[order], end[order]
+    m = values.size
+    bs = max(64, int(np.sqrt(m)))
+    n_blocks = (m + bs - 1) // bs
+    block = np.arange(m) // bs
+    diff = np.bincount(start * n_blocks + block, minlength=(n_thr + 1) * n_blocks)
+    diff = diff - np.bincount(end * n_blocks + block, minlength=(n_thr + 1) * n_blocks)
+    counts = np.cumsum(diff.reshape(n_thr + 1, n_blocks)[:n_thr], axis=0)  # (G, B) active per block
+    cum = np.cumsum(counts, axis=1)
+    h = (n - 1) * q
+    lo = int(np.floor(h))
+    ks = (lo, min(lo + 1, n - 1))
+    jj = np.arange(n_thr)
+    stats = []
+    for k in ks:  # two order statistics, each for every threshold at once
+        blk = np.argmax(cum > k, axis=1)  # first block whose cumulative count passes k
+        before = np.where(blk > 0, cum[jj, blk - 1], 0)
+        rank = k - before
+        idx = blk[:, None] * bs + np.arange(bs)[None, :]
+        valid = idx < m
+        idx = np.minimum(idx, m - 1)
+        active = valid & (start[idx] <= jj[:, None]) & (jj[:, None] < end[idx])
+        c = np.cumsum(active, axis=1)
+        inner = np.argmax(c > rank[:, None], axis=1)
+        stats.append(values[idx[jj, inner]])
+    v_lo, v_hi = stats
+    return v_lo + (h - lo) * (v_hi - v_lo)
+
+
+def sweep(
+    edge_probs,
+    cloud_pred,
+    labels,
+    thresholds=None,
+    *,
+    edge_latency_ms=0.0,
+    cloud_latency_ms=0.0,
+    network_ms=0.0,
+    deadline_ms: float | None = None,
+    penalties=DEFAULT_PENALTIES,
+    latency: LatencyModel | None = None,
+    latency_seed: int = 0,
+    p95: bool = True,
+) -> pd.DataFrame:
+    """One row per threshold with the columns of :data:`SWEEP_COLUMNS`.
+
+    ``edge_probs`` (N, K) (raw or calibrated); ``cloud_pred`` (N,) class
+    indices or (N, K) probabilities; ``labels`` (N,).  Latencies are
+    milliseconds, scalars or (N,) arrays, or a ``latency`` model (drawn once
+    with ``latency_seed``).  A cloud answer later than ``deadline_ms`` is
+    ignored and the edge prediction stands.  Undefined ratios are NaN.
+    """
+    inp = check_routing_inputs(edge_probs, cloud_pred, labels)
+    thr = check_thresholds(thresholds)
+    pen = check_penalties(penalties)
+    n = inp.n
+    if n == 0:
+        raise InvalidInputError("sweep: needs at least one sample")
+    le, ln, lc = _latency_arrays(n, edge_latency_ms, cloud_latency_ms, network_ms, latency, latency_seed)
+    kept_ms, off_ms, late_off = effective_latency(le, ln, lc, deadline_ms)
+
+    e_ok = inp.edge_pred == inp.labels
+    c_ok = inp.cloud_pred == inp.labels
+    ideal_c = ~e_ok & c_ok
+    scen_kept = assign_scenarios(inp.edge_pred, inp.cloud_pred, inp.labels, np.zeros(n, bool))
+    scen_off = assign_scenarios(inp.edge_pred, inp.cloud_pred, inp.labels, np.ones(n, bool), late_off)
+    correct_off = np.where(late_off, e_ok, c_ok)
+
+    order = np.argsort(thr, kind="stable")
+    t_sorted = thr[order]
+    g = thr.size
+    # offloaded for sorted θ index ≥ pos; θ compared in the probabilities' float type
+    pos = np.searchsorted(inp.comparable(t_sorted), inp.confidence, side="left")
+
+    def accumulate(if_kept: np.ndarray, if_off: np.ndarray) -> np.ndarray:
+        # total if everything were kept + cumulative per-position change from offloading
+        change = np.bincount(pos, weights=if_off - if_kept, minlength=g + 1)[:g]
+        return if_kept.sum() + np.cumsum(change)
+
+    n_off = np.cumsum(np.bincount(pos, minlength=g + 1)[:g])
+    correct = accumulate(e_ok.astype(np.float64), correct_off.astype(np.float64))
+    lat_sum = accumulate(kept_ms, off_ms)
+    late = np.cumsum(np.bincount(pos, weights=late_off.astype(np.float64), minlength=g + 1)[:g])
+    # Scenario counts: S(kept) everywhere, then per position move offloaded samples from
+    # their kept scenario to their offloaded one (one 2-D bincount).
+    base = np.bincount(scen_kept - 1, minlength=5).astype(np.float64)
+    moved = (
+        np.bincount(pos * 5 + (scen_off - 1), minlength=(g + 1) * 5)
+        - np.bincount(pos * 5 + (scen_kept - 1), minlength=(g + 1) * 5)
+    ).reshape(g + 1, 5)[:g]
+    scen_counts = base + np.cumsum(moved, axis=0)
+
+    # Table 3: ideal C among the offloaded samples gives TN; the rest follow.
+    n_ideal_c = ideal_c.sum()
+    n_off_ideal_c = np.cumsum(np.bincount(pos, weights=ideal_c.astype(np.float64), minlength=g + 1)[:g])
+    tn = n_off_ideal_c
+    fn = n_off - tn
+    fp = n_ideal_c - tn
+    tp = (n - n_off) - fp
+    if p95:
+        p95_sorted = _quantile_per_threshold(kept_ms, off_ms, pos, g, 0.95)
+    else:
+        p95_sorted = np.full(g, np.nan)
+    frame = _metrics_frame(
+        t_sorted,
+        tp,
+        fp,
+        fn,
+        tn,
+        correct,
+        lat_sum,
+        p95_sorted,
+        late,
+        scen_counts,
+        n,
+        pen,
+    )
+    # back to the caller's threshold order
+    inv = np.empty_like(order)
+    inv[order] = np.arange(g)
+    return frame.iloc[inv].reset_index(drop=True)
+
+
+def sweep_loop(edge_probs, cloud_pred, labels, thresholds=None, **kw) -> pd.DataFrame:
+    """Reference implementation: one :func:`route` pass per threshold (for
+    tests and the performance comparison; use :func:`sweep`)."""
+    thr = check_thresholds(thresholds)
+    inp = check_routing_inputs(edge_probs, cloud_pred, labels)
+    pen = check_penalties(kw.get("penalties", DEFAULT_PENALTIES))
+    n = inp.n
+    rows = []
+    for t in thr:
+        o = route(edge_probs, cloud_pred, labels, float(t), **kw)
+        kept = ~o.offloaded
+        tp = np.sum(kept & o.ideal_edge)
+        fp = np.sum(kept & ~o.ideal_edge)
+        fn = np.sum(o.offloaded & o.ideal_edge)
+        tn = np.sum(o.offloaded & ~o.ideal_edge)
+        counts = np.array([np.sum(o.scenario == s) for s in range(1, 6)], dtype=float)
+        rows.append(
+            (
+                t,
+                tp,
+                fp,
+                fn,
+                tn,
+                o.correct.sum(),
+                o.latency_ms.sum(),
+                float(np.quantile(o.latency_ms, 0.95)),
+                o.late.sum(),
+                counts,
+            )
+        )
+    cols = list(zip(*rows))
+    return _metrics_frame(np.array(cols[0]), *(np.array(c, dtype=float) for c in cols[1:9]), np.array(cols[9]), n, pen)
+
+
+# ---------------------------------------------------------------------------------------------
+# Table 4, Pareto front
+# ---------------------------------------------------------------------------------------------
+def summarize_sweeps(sweeps: Mapping[str, pd.DataFrame]) -> pd.DataFrame:
+    """Table 4: each metric averaged over the threshold grid, per calibrator.
+
+    Thresholds where a ratio is undefined (e.g. precision when nothing is
+    kept) are left out of its average; ``n_thresholds`` is the grid size.
+    """
+    rows = []
+    for name, df in sweeps.items():
+        row = {"calibrator": name, "n_thresholds": int(len(df))}
+        for col in TABLE4_COLUMNS:
+            vals = df[col].to_numpy(dtype=np.float64)
+            row[col] = float(np.nanmean(vals)) if np.any(np.isfinite(vals)) else float("nan")
+        row["n_thresholds_precision_defined"] = int(np.isfinite(df["precision"]).sum())
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def pareto_front(
+    sweeps: Mapping[str, pd.DataFrame],
+    *,
+    edge_only: Mapping | None = None,
+    cloud_only: Mapping | None = None,
+) -> pd.DataFrame:
+    """All (calibrator, θ) points with ``on_front`` marking the accuracy–latency
+    Pareto front (no other point has lower-or-equal mean latency and
+    higher-or-equal accuracy with one strictly better).
+
+    ``edge_only`` / ``cloud_only``: ``{"mean_latency_ms": .., "accuracy": ..}``
+    of the baselines; by default the first calibrator's lowest-θ row (keeps
+    everything) and highest-θ row (offloads everything).  Adds
+    ``speedup_vs_cloud`` (cloud-only mean latency / point mean latency) and
+    ``accuracy_gain_vs_edge`` (accuracy − edge-only accuracy).
+    """
+    frames = []
+    for name, df in sweeps.items():
+        f = df[["threshold", "mean_latency_ms", "accuracy", "uui", "offload_rate"]].copy()
+        f.insert(0, "calibrator", name)
+        frames.append(f)
+    if not frames:
+        raise InvalidInputError("pareto_front: no sweeps given")
+    pts = pd.concat(frames, ignore_index=True)
+    first = next(iter(sweeps.values()))
+    lo_row = first.loc[first["threshold"].idxmin()]
+    hi_row = first.loc[first["threshold"].idxmax()]
+    edge_only = edge_only or {"mean_latency_ms": lo_row["mean_latency_ms"], "accuracy": lo_row["accuracy"]}
+    cloud_only = cloud_only or {"mean_latency_ms": hi_row["mean_latency_ms"], "accuracy": hi_row["accuracy"]}
+    lat = pts["mean_latency_ms"].to_numpy(dtype=np.float64)
+    acc = pts["accuracy"].to_numpy(dtype=np.float64)
+    # Sort by latency; a point is on the front if it has the best accuracy of its
+    # latency and beats every point of strictly lower latency.
+    order = np.lexsort((-acc, lat))
+    lat_s, acc_s = lat[order], acc[order]
+    uniq, first_idx = np.unique(lat_s, return_index=True)
+    group = np.searchsorted(uniq, lat_s)
+    gmax = np.maximum.reduceat(acc_s, first_idx)
+    prev_best = np.concatenate([[-np.inf], np.maximum.accumulate(gmax)[:-1]])
+    on_sorted = (acc_s == gmax[group]) & (acc_s > prev_best[group])
+    on = np.empty_like(on_sorted)
+    on[order] = on_sorted
+    pts["on_front"] = on
+    pts["speedup_vs_cloud"] = _ratio(np.full(lat.size, cloud_only["mean_latency_ms"]), lat)
+    pts["accuracy_gain_vs_edge"] = acc - float(edge_only["accuracy"])
+    pts["is_edge_only"] = (
+        np.isclose(lat, edge_only["mean_latency_ms"])
+        & np.isclose(acc, edge_only["accuracy"])
+        & (pts["offload_rate"].to_numpy() == 0)
+    )
+    pts["is_cloud_only"] = pts["offload_rate"].to_numpy() == 1
+    return pts
+
+
+def best_under_budget(points: pd.DataFrame, budget_ms: float) -> dict | None:
+    """The (calibrator, θ) point of highest accuracy whose mean latency is at
+    most ``budget_ms`` (ties: lower latency, then lower θ); None if none fits."""
+    if not np.isfinite(budget_ms) or budget_ms < 0:
+        raise InvalidInputError(f"latency budget must be a non-negative number of ms, found {budget_ms}")
+    ok = points[points["mean_latency_ms"] <= budget_ms]
+    if ok.empty:
+        return None
+    best = ok.sort_values(["accuracy", "mean_latency_ms", "threshold"], ascending=[False, True, True]).iloc[0]
+    return {k: (v.item() if hasattr(v, "item") else v) for k, v in best.to_dict().items()}
