@@ -217,6 +217,18 @@ def rescore(predictions_path: Path, scores: dict, vocabulary) -> dict:
 _TRUTHS: dict[tuple, tuple] = {}
 
 
+def _frozen_truth(scores: dict, vocabulary) -> tuple:
+    """(GroundTruth, split info) of the frozen split a scores.json names, read from ``splits/`` and
+    verified once per process (a build re-scores many entries on one split)."""
+    from benchmark.truth import load_truth
+
+    split = scores.get("split") or {}
+    key = (split.get("dataset"), split.get("split"), split.get("size"), vocabulary.name, tuple(vocabulary.ids))
+    if key not in _TRUTHS:
+        _TRUTHS[key] = load_truth(None, split.get("dataset"), split.get("split"), split.get("size"), vocabulary)
+    return _TRUTHS[key]
+
+
 def rescore_result(predictions_path: Path, scores: dict, vocabulary):
     """Recompute a frozen-split entry's scores.json from its predictions and the frozen split.
 
@@ -225,13 +237,8 @@ def rescore_result(predictions_path: Path, scores: dict, vocabulary):
     """
     from benchmark.predictions import read_predictions
     from benchmark.scoring import score
-    from benchmark.truth import load_truth
 
-    split = scores.get("split") or {}
-    key = (split.get("dataset"), split.get("split"), split.get("size"), vocabulary.name, tuple(vocabulary.ids))
-    if key not in _TRUTHS:  # read and verified once per process: a build re-scores many entries on one split
-        _TRUTHS[key] = load_truth(None, split.get("dataset"), split.get("split"), split.get("size"), vocabulary)
-    truth, info = _TRUTHS[key]
+    truth, info = _frozen_truth(scores, vocabulary)
     info = dict(info) if info is not None else info
     preds = read_predictions(predictions_path, vocabulary)
     result = score(preds, truth, vocabulary, config_of(scores), source=str(predictions_path))
@@ -289,13 +296,7 @@ def _rescore_key(digest: str, scores: dict, vocabulary: str) -> tuple:
 
 
 def _truth_hash(scores: dict, vocabulary) -> str:
-    from benchmark.truth import load_truth
-
-    split = scores.get("split") or {}
-    key = (split.get("dataset"), split.get("split"), split.get("size"), vocabulary.name, tuple(vocabulary.ids))
-    if key not in _TRUTHS:
-        _TRUTHS[key] = load_truth(None, split.get("dataset"), split.get("split"), split.get("size"), vocabulary)
-    return str(_TRUTHS[key][0].hash)
+    return str(_frozen_truth(scores, vocabulary)[0].hash)
 
 
 def _cache_file(key: tuple, scores: dict, vocabulary) -> Path | None:
