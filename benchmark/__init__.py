@@ -31,6 +31,10 @@ from typing import TYPE_CHECKING, Any
 #: The one version source: pyproject.toml reads it (``[tool.hatch.version]``).
 __version__ = "0.1.0"
 
+#: The distribution this package belongs to: :mod:`spbench` checks it, so another distribution's
+#: top-level ``benchmark`` package (the name is generic) is reported instead of half working.
+__distribution__ = "spbench"
+
 #: Version of the scores.json schema written by ``spbench score``.
 SCORES_SCHEMA_VERSION = 1
 

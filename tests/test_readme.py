@@ -65,9 +65,11 @@ def test_split_files_ship_with_the_wheel(tmp_path):
     assert splits and {f"benchmark/_frozen_splits/{p}" for p in splits} <= names
     metadata = next(n for n in names if n.endswith(".dist-info/METADATA"))
     assert f"Version: {benchmark.__version__}\n" in (tmp_path / "site" / metadata).read_text()
+    assert "spbench/__init__.py" in names  # the distinctive import name ships beside the source packages
     code = (
-        "import benchmark.splits as s; d = s.default_splits_dir(); "
-        "print(d); print(s.verify_split_file(s.resolve_split_path('graspsynth-v1/tiny/seed0')))"
+        "import spbench, benchmark.splits as s; d = s.default_splits_dir(); "
+        "print(d); print(s.verify_split_file(s.resolve_split_path('graspsynth-v1/tiny/seed0'))); "
+        "print(spbench.__file__)"
     )
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "SPBENCH_SPLITS_DIR")}
     env["PYTHONPATH"] = str(tmp_path / "site")
@@ -76,6 +78,7 @@ def test_split_files_ship_with_the_wheel(tmp_path):
     ).stdout.split()
     assert out[0] == str((tmp_path / "site" / "benchmark" / "_frozen_splits").resolve())
     assert len(out[1]) == 64  # the SHA-256 the manifest holds for it
+    assert out[2] == str(tmp_path / "site" / "spbench" / "__init__.py")
 
 
 def test_python_api_example_runs(tmp_path, monkeypatch, capsys):
