@@ -8,6 +8,8 @@ vocabularies are never mixed, and the same split may appear only once.
 
 from __future__ import annotations
 
+from typing import Any, cast
+
 import numpy as np
 
 from benchmark.errors import SplitMismatchError
@@ -24,12 +26,12 @@ HEADLINE = (
 
 
 def _get(summary: dict, path) -> float:
-    node = summary
+    node: object = summary
     for key in path:
         if not isinstance(node, dict) or key not in node:
             return float("nan")
         node = node[key]
-    return float("nan") if node is None else float(node)
+    return float("nan") if node is None else float(cast(float, node))  # a number at every headline path
 
 
 def _group_key(summary: dict) -> tuple:
@@ -58,15 +60,15 @@ def aggregate_scores(summaries: list[dict], names: list[str]) -> tuple[list[dict
             )
         )
     hashes = [(s.get("split") or {}).get("split_hash") or s.get("truth_hash") for s in summaries]
-    seen: dict[str, str] = {}
+    seen: dict[str | None, str] = {}
     for name, h in zip(names, hashes):
         if h in seen:
             raise SplitMismatchError(
-                f"{name} and {seen[h]} were scored on the same split (hash {h[:12]}…); "
+                f"{name} and {seen[h]} were scored on the same split (hash {str(h)[:12]}…); "
                 "aggregate one score per split seed"
             )
         seen[h] = name
-    rows = []
+    rows: list[dict[str, Any]] = []
     for name, s, h in zip(names, summaries, hashes):
         row = {
             "score": name,

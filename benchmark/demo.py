@@ -15,6 +15,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 
 from benchmark.io import prepare_output_dir, write_table_atomic, write_text_atomic
 from benchmark.predictions import validate_output, write_predictions
@@ -26,7 +27,7 @@ class DemoData:
     """Truth table (DataFrame), edge and cloud probability matrices aligned with it,
     edge features (N, D) and per-sample edge latencies in ms."""
 
-    truth: object
+    truth: pd.DataFrame
     edge_probs: np.ndarray
     cloud_probs: np.ndarray
     edge_features: np.ndarray
@@ -55,7 +56,6 @@ def make_demo(
     feature_dim: int = 16,
 ) -> DemoData:
     """Generate the demo tables; deterministic in ``seed``."""
-    import pandas as pd
 
     rng = np.random.default_rng(seed)
     k = vocabulary.n_classes
@@ -63,10 +63,10 @@ def make_demo(
     for g, grasp in enumerate(vocabulary.ids):
         n_unseen = max(1, round(types_per_grasp * 0.45))
         for t in range(types_per_grasp):
-            unseen = t < n_unseen
+            type_unseen = t < n_unseen
             obj = f"{grasp}_object_{t}"
             for i in range(samples_per_type):
-                rows.append((f"demo-{obj}-{i:03d}", obj, grasp, g, unseen))
+                rows.append((f"demo-{obj}-{i:03d}", obj, grasp, g, type_unseen))
     ids, objects, grasps, labels, unseen = map(np.array, zip(*rows))
     split = np.where(unseen, "test", "train")
     seen_idx = np.flatnonzero(~unseen)

@@ -55,10 +55,10 @@ def decode_image(path: str, resolution: tuple[int, int] | None) -> np.ndarray:
     """One image as uint8 (H, W, 3) RGB, bilinearly resized to ``resolution`` = (height, width) if given."""
     from PIL import Image
 
-    with Image.open(path) as img:
-        img = img.convert("RGB")
+    with Image.open(path) as opened:
+        img = opened.convert("RGB")
         if resolution is not None and img.size != (resolution[1], resolution[0]):
-            img = img.resize((resolution[1], resolution[0]), Image.BILINEAR)
+            img = img.resize((resolution[1], resolution[0]), Image.Resampling.BILINEAR)
         return np.asarray(img, dtype=np.uint8)
 
 

@@ -92,11 +92,12 @@ def pinned_threads(threads: int):
 
     Yields a dict describing what was pinned (for ``latency.json``).
     """
-    applied = {"threads": threads, "env": {}, "threadpoolctl": None, "torch": None}
+    env: dict[str, str] = {}
+    applied: dict[str, object] = {"threads": threads, "env": env, "threadpoolctl": None, "torch": None}
     old_env = {k: os.environ.get(k) for k in _THREAD_ENV}
     for key in _THREAD_ENV:
         os.environ[key] = str(threads)
-        applied["env"][key] = str(threads)
+        env[key] = str(threads)
     torch = sys.modules.get("torch")
     old_torch = None
     if torch is not None and hasattr(torch, "set_num_threads"):
@@ -116,7 +117,7 @@ def pinned_threads(threads: int):
     finally:
         if limiter is not None:
             limiter.restore_original_limits()
-        if old_torch is not None:
+        if torch is not None and old_torch is not None:
             torch.set_num_threads(old_torch)
         for key, value in old_env.items():
             if value is None:

@@ -74,7 +74,7 @@ def sp_replicates(members: Sequence[tuple], *, n_resamples: int = N_RESAMPLES, s
     for _sub, seeds in members:
         if len(seeds) != n_seeds or any(not s.predictions_included or s.frozen_split is None for s in seeds):
             return None
-    total = None
+    total: np.ndarray | None = None
     for k in range(n_seeds):
         ids, labels, clusters, vocab = _test_truth(members[0][1][k])
         plan = stats.make_plan(len(ids), clusters=clusters, n_resamples=n_resamples, seed=seed)
@@ -82,4 +82,4 @@ def sp_replicates(members: Sequence[tuple], *, n_resamples: int = N_RESAMPLES, s
         counts = plan.resample_sums(np.ones(len(ids)))
         acc = plan.resample_sums(correct) / counts[:, None]
         total = acc if total is None else total + acc
-    return total / n_seeds
+    return None if total is None else total / n_seeds

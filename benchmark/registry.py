@@ -183,7 +183,10 @@ def resolve_target(spec: str) -> str:
 def load_object(spec: str) -> Any:
     """Import what ``spec`` points to (a class, factory or instance), without instantiating it."""
     target = resolve_target(spec)
-    left, attr = _split_spec(target)
+    parts = _split_spec(target)
+    if parts is None:  # a registry entry whose target is a bare name
+        raise PluginError(f"model {spec!r}: its registered target {target!r} is not 'module:Attr' or 'file.py:Attr'")
+    left, attr = parts
     module = _import_file(Path(left), spec) if is_file_spec(target) else _import_module(left, spec)
     if not hasattr(module, attr):
         candidates = [
@@ -222,8 +225,9 @@ def load_model(spec: str, **kwargs) -> Any:
 
 def _normalise_spec(spec: str) -> str:
     """Make a file spec absolute (the child may run elsewhere, and resume compares it)."""
-    if is_file_spec(spec):
-        left, attr = _split_spec(spec)
+    parts = _split_spec(spec)
+    if parts is not None and is_file_spec(spec):
+        left, attr = parts
         return f"{Path(left).resolve()}:{attr}"
     return spec
 

@@ -85,7 +85,7 @@ def main(argv=None) -> int:
 
         if (err.name or "").split(".")[0] not in EXTRA_OF_MODULE:
             raise
-        click.echo(f"error: {missing_extra_message(err.name, 'this command')}", err=True)
+        click.echo(f"error: {missing_extra_message(err.name or '', 'this command')}", err=True)
         return 2
     return 0
 

@@ -263,6 +263,7 @@ def _run_batches(
     signature: list = []  # of the first batch's output
     writer = ChunkWriter(out, vocab, fingerprint)
     in_chunk, started = 0, 0.0  # batches since the last commit, and when the first of them arrived
+    drained = 0  # bytes read since the last sleep
 
     def validate_pending() -> None:
         """Validate the pending batches, append them to the open chunk file; on an error commit the rest."""
@@ -323,7 +324,6 @@ def _run_batches(
         (out / CHUNK_DIR).mkdir(parents=True, exist_ok=True)
         proc.send("run", job)
     last = time.perf_counter()  # the previous message's arrival: the per-batch timeout counts from it
-    drained = 0  # bytes read since the last sleep
     received, first_sent, per_batch, previous = 0, None, 0.0, -1
     try:
         for k in todo:

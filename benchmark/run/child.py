@@ -15,6 +15,7 @@ import random
 import sys
 import time
 import traceback
+from concurrent.futures import Future, ThreadPoolExecutor
 from contextlib import suppress
 from dataclasses import dataclass
 
@@ -221,18 +222,18 @@ def _child_run(model, job: dict, resolution, cached, results) -> None:
     cpu_start = time.process_time()
     loader = None
     if cached is None or depth_paths is not None:
-        from concurrent.futures import ThreadPoolExecutor
-
         decoders = ThreadPoolExecutor(max_workers=DECODE_THREADS, thread_name_prefix="spbench-decode")
         loader = ThreadPoolExecutor(max_workers=1, thread_name_prefix="spbench-load")
-        window = [loader.submit(prepare, a, b) for _, a, b in todo[:PREFETCH]]
+        window: list[Future[tuple[Batch, float]] | None] = [loader.submit(prepare, a, b) for _, a, b in todo[:PREFETCH]]
     try:
         for position, (k, a, b) in enumerate(todo):
             try:
                 if loader is None:
                     batch, load_s = prepare(a, b)
                 else:
-                    batch, load_s = window[position].result()
+                    pending = window[position]
+                    assert pending is not None  # each future is taken once, in order
+                    batch, load_s = pending.result()
                     window[position] = None
                     if position + PREFETCH < len(todo):
                         _, a2, b2 = todo[position + PREFETCH]

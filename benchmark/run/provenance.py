@@ -44,6 +44,7 @@ def _cpu_info() -> dict:
                 break
     except OSError:
         pass
+    usable: int | None
     try:
         usable = len(os.sched_getaffinity(0))
     except AttributeError:

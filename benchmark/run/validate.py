@@ -152,7 +152,7 @@ def validate_block(
             return preds, len(block), None
         except InvalidPredictionsError:
             pass  # find the batch, below
-    parts = []
+    parts: list[Predictions] = []
     for k, payload in block:
         a, b = chunks[k]
         source = describe(k)
