@@ -7,6 +7,7 @@ sample or field, what was expected, what was found and how to fix it.
 
 from __future__ import annotations
 
+import importlib.util
 from collections.abc import Iterable, Sequence
 
 
@@ -106,8 +107,6 @@ def missing_extra_message(module: str, purpose: str = "this command") -> str:
 
 def require_modules(modules: Sequence[str], purpose: str) -> None:
     """Raise :class:`MissingExtraError` (before any work) if one of ``modules`` cannot be imported."""
-    import importlib.util
-
     for module in modules:
         if importlib.util.find_spec(module) is None:
             raise MissingExtraError(missing_extra_message(module, purpose))

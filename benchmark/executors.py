@@ -37,7 +37,11 @@ from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+import click
+
+from benchmark.data.graspsynth import ensure_generated, generate
 from benchmark.errors import InvalidInputError, PluginError
+from benchmark.run import merge_shards
 
 #: Ray retries a task whose worker died this many times (application errors are not retried).
 MAX_RETRIES = 3
@@ -77,7 +81,7 @@ def import_ray():
     ~80 MB) and importing it costs seconds, which every local command would pay.
     """
     try:
-        import ray  # optional extra spbench[ray]
+        import ray  # lazy: the ray extra (spbench[ray]); only --executor ray needs it
     except ImportError:
         raise InvalidInputError(f"--executor ray needs Ray, which is not installed: {INSTALL_HINT}") from None
     return ray
@@ -160,8 +164,6 @@ class RayChunkMap:
 
 def generate_on_ray(spec: ExecutorSpec, out_dir, config, *, progress: bool = True, force: bool = False) -> Path:
     """:func:`~benchmark.data.graspsynth.generate` with every chunk a Ray task."""
-    from benchmark.data.graspsynth import generate
-
     with ray_session(spec) as ray:
         return generate(out_dir, config, progress=progress, force=force, executor=RayChunkMap(ray))
 
@@ -173,7 +175,7 @@ def _die_with_parent() -> None:
     """In the command's process: SIGKILL when the Ray worker that started it dies, so that a
     killed worker leaves no run holding its folder's lock while Ray retries the task."""
     if sys.platform.startswith("linux"):
-        import ctypes
+        import ctypes  # lazy: a Python built without _ctypes runs everything else
 
         with contextlib.suppress(OSError, AttributeError):
             ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
@@ -202,8 +204,6 @@ def run_command(args: Sequence[str], cwd: str, *_after) -> str:
 
 def command_args(ctx, drop: Iterable[str]) -> list[str]:
     """The command line that reproduces click context ``ctx`` (non-default values only), less ``drop``."""
-    import click
-
     drop, args = set(drop), []
     for param in ctx.command.params:
         if param.name in drop:
@@ -256,8 +256,6 @@ def evaluate_on_ray(
     ``force`` discards earlier shard runs; otherwise a rerun resumes every shard
     from its chunk files.  Returns the shard folders.
     """
-    from benchmark.run import merge_shards
-
     if shards < 1:
         raise InvalidInputError(f"--shards {shards}: expected at least 1")
     out = Path(out).resolve()
@@ -284,8 +282,6 @@ def evaluate_on_ray(
 
 
 def _ensure_data(size: str, seed: int) -> str:
-    from benchmark.data.graspsynth import ensure_generated
-
     return str(ensure_generated(size, seed=seed, progress=False))
 
 

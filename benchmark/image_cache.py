@@ -31,14 +31,18 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import time
 import uuid
 from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from tqdm import tqdm
 
 from benchmark.errors import InvalidInputError
+from benchmark.io import write_json_atomic
 
 #: Bump when the layout or the decoding changes: older caches are then ignored.
 CACHE_VERSION = 1
@@ -53,7 +57,7 @@ class ImageCacheUnavailable(Exception):
 
 def decode_image(path: str, resolution: tuple[int, int] | None) -> np.ndarray:
     """One image as uint8 (H, W, 3) RGB, bilinearly resized to ``resolution`` = (height, width) if given."""
-    from PIL import Image
+    from PIL import Image  # lazy: Pillow comes with the data / models extras; scoring never decodes images
 
     with Image.open(path) as opened:
         img = opened.convert("RGB")
@@ -83,7 +87,7 @@ def load_images(paths: Sequence[str], resolution: tuple[int, int] | None = None,
 
 def load_depths(paths: Sequence[str]):
     """Depth maps in metres: ``.npy`` as stored, 16-bit PNG read as millimetres."""
-    from PIL import Image  # Pillow is an optional extra (spbench[data]): imported when used
+    from PIL import Image  # lazy: Pillow comes with the data / models extras; scoring never decodes images
 
     arrays = []
     for path in paths:
@@ -225,12 +229,6 @@ def build_cache(
     images differ in size, InvalidInputError naming the sample when an image
     cannot be read.
     """
-    import time
-    from concurrent.futures import ThreadPoolExecutor
-
-    from tqdm import tqdm
-
-    from benchmark.io import write_json_atomic
 
     start = time.perf_counter()
     paths = [str(p) for p in paths]

@@ -12,14 +12,16 @@ import hashlib
 import json
 import math
 import os
+import shutil
 import tempfile
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
+import yaml
 
-from benchmark.errors import OutputExistsError
+from benchmark.errors import InvalidInputError, OutputExistsError
 
 
 def current_umask() -> int:
@@ -224,8 +226,6 @@ def read_mapping_file(path: str | Path, *, error: type, kind: str):
         raise error(f"{path}: cannot read {kind} file ({exc.strerror or exc})") from None
     try:
         if path.suffix.lower() in (".yaml", ".yml"):
-            import yaml
-
             return yaml.safe_load(text)
         return json.loads(text)
     except Exception as exc:  # noqa: BLE001 -- parse errors of either format
@@ -239,8 +239,6 @@ def check_writable_dir(path: str | Path, *, option: str = "--out", keep: bool = 
     reported at once, not after minutes of scoring.  With ``keep=False`` the
     folders it had to create are removed again (the check leaves no trace).
     """
-    from benchmark.errors import InvalidInputError
-
     path = Path(path)
     missing = []
     for parent in (path, *path.parents):
@@ -293,8 +291,6 @@ def swap_directory(new: Path, target: Path) -> None:
     An existing ``target`` is renamed aside first and deleted only after
     ``new`` is in place; if the second rename fails, the old folder is put back.
     """
-    import shutil
-
     new, target = Path(new), Path(target)
     old = None
     if target.exists():

@@ -22,6 +22,7 @@ instead; the routing report says which one it used.
 
 from __future__ import annotations
 
+import json
 import os
 import sys
 import time
@@ -31,6 +32,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from threadpoolctl import threadpool_info, threadpool_limits
 
 #: Threads used while timing unless told otherwise (see the module docstring).
 DEFAULT_THREADS = 1
@@ -104,19 +106,12 @@ def pinned_threads(threads: int):
         old_torch = torch.get_num_threads()
         torch.set_num_threads(threads)
         applied["torch"] = threads
-    limiter = None
-    try:
-        from threadpoolctl import threadpool_info, threadpool_limits
-
-        limiter = threadpool_limits(limits=threads)
-        applied["threadpoolctl"] = sorted({str(p.get("internal_api", "?")) for p in threadpool_info()})
-    except ImportError:
-        applied["threadpoolctl"] = "not installed"
+    limiter = threadpool_limits(limits=threads)  # threadpoolctl is a core dependency
+    applied["threadpoolctl"] = sorted({str(p.get("internal_api", "?")) for p in threadpool_info()})
     try:
         yield applied
     finally:
-        if limiter is not None:
-            limiter.restore_original_limits()
+        limiter.restore_original_limits()
         if torch is not None and old_torch is not None:
             torch.set_num_threads(old_torch)
         for key, value in old_env.items():
@@ -186,8 +181,6 @@ def pick_latency_samples(n_available: int, n: int) -> np.ndarray:
 
 def read_latency(path: str | Path) -> dict:
     """Read a ``latency.json`` written by the runner (raw values as a float64 array)."""
-    import json
-
     data = json.loads(Path(path).read_text())
     data["raw_ms"] = np.asarray(data.get("raw_ms", []), dtype=np.float64)
     return data

@@ -47,7 +47,7 @@ def tune_malloc() -> bool:
     if not sys.platform.startswith("linux") or user_chose():
         return False
     try:
-        import ctypes  # only here: the CLI must start on platforms without a C library to load
+        import ctypes  # lazy: a Python built without _ctypes runs everything else
 
         libc = ctypes.CDLL("libc.so.6")
         return all(libc.mallopt(param, value) == 1 for param, value in _MALLOPT)

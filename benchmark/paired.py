@@ -19,6 +19,10 @@ from collections.abc import Sequence
 import numpy as np
 
 from benchmark import metrics, stats
+from benchmark.datasets import truth_table
+from benchmark.predictions import PREDICTIONS_FILE, read_predictions
+from benchmark.verify import rescored_result
+from benchmark.vocabulary import load_vocabulary
 
 #: Resamples and seed of the paired bootstrap (the protocol's defaults).
 N_RESAMPLES, SEED = 1000, 0
@@ -29,9 +33,6 @@ _TRUTH: dict[str, tuple] = {}
 def _test_truth(seed):
     """(sample ids, labels, clusters) of the unseen test split of a frozen-split seed, cached by split hash."""
     if seed.split_hash not in _TRUTH:
-        from benchmark.datasets import truth_table
-        from benchmark.vocabulary import load_vocabulary
-
         split = seed.split
         frame = truth_table(split["dataset"], split["split"], size=split["size"])
         test = frame[frame["split"] == "test"].sort_values("sample_id", kind="stable")
@@ -47,9 +48,6 @@ def _test_truth(seed):
 
 
 def _correct(submission, seed, ids, labels, vocab) -> np.ndarray:
-    from benchmark.predictions import PREDICTIONS_FILE, read_predictions
-    from benchmark.verify import rescored_result
-
     result = rescored_result(seed.predictions_sha256) if seed.predictions_sha256 else None
     # the predictions this process re-scored from the same bytes (validation re-scores every entry first)
     preds = (

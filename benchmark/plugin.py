@@ -25,8 +25,9 @@ from typing import Any, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
-from benchmark.errors import PluginError
+from benchmark.errors import InvalidVocabularyError, PluginError
 from benchmark.image_cache import load_images
+from benchmark.vocabulary import describe_vocabulary, load_vocabulary, same_vocabulary
 
 Role = Literal["edge", "cloud"]
 
@@ -250,9 +251,6 @@ def vocabulary_problem(declared: str | None, vocabulary, *, model: str, fits: bo
     Names and files are compared by content (ids and Feix numbers in order), never
     a path against a name.  ``learned`` is fine when ``fit`` is called (``fits``).
     """
-    from benchmark.errors import InvalidVocabularyError
-    from benchmark.vocabulary import describe_vocabulary, load_vocabulary, same_vocabulary
-
     declared = declared or "v1"
     if declared == LEARNED_VOCABULARY:
         if fits:

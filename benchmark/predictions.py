@@ -32,8 +32,11 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
+import pyarrow as pa
 
 from benchmark.errors import InvalidPredictionsError, describe_ids
+from benchmark.io import atomic_path, write_table_atomic
 from benchmark.validation import ROW_SUM_TOLERANCE, probability_problems  # noqa: F401 (re-exported)
 from benchmark.vocabulary import Vocabulary
 
@@ -140,8 +143,6 @@ def duplicate_values(values) -> np.ndarray:
     """The values that occur more than once, sorted and each listed once (what
     ``np.unique(values, return_counts=True)`` finds with a count above 1), by
     one hash pass instead of sorting all N strings."""
-    import pandas as pd
-
     values = np.asarray(values)
     if len(pd.unique(values)) == len(values):  # the usual case: all distinct
         return values[:0]
@@ -231,15 +232,11 @@ def release_table_memory() -> None:
     freed blocks for reuse: after a 10^6-row table is read and dropped that is
     0.1-0.15 GB the scorer's peak would carry on top of everything after it.
     """
-    import pyarrow as pa
-
     pa.default_memory_pool().release_unused()
 
 
 def read_table(path: str | Path, *, kind: str, error=InvalidPredictionsError):
     """Read a CSV or Parquet file into a DataFrame, with a clear error if unreadable."""
-    import pandas as pd
-
     path = Path(path)
     if not path.is_file():
         raise error(f"{path}: {kind} file not found")
@@ -282,8 +279,6 @@ def predictions_from_frame(frame, vocabulary: Vocabulary, *, source: str = "pred
         raise InvalidPredictionsError(
             f"{source}: the table has a header but no rows; expected one row per predicted sample"
         )
-    import pandas as pd
-
     probs_frame = frame[list(vocabulary.ids)]
     ids = frame["sample_id"].astype(str).to_numpy()
     problems = []
@@ -333,8 +328,6 @@ def predictions_from_frame(frame, vocabulary: Vocabulary, *, source: str = "pred
 
 def _as_flag_values(values) -> np.ndarray:
     """A flag column as numbers or booleans (CSV cells 'True'/'False' read as text are mapped)."""
-    import pandas as pd
-
     if pd.api.types.is_bool_dtype(values) or pd.api.types.is_numeric_dtype(values):
         return values.to_numpy()
     words = {"true": 1, "false": 0, "1": 1, "0": 0}
@@ -361,8 +354,6 @@ def read_predictions(path: str | Path, vocabulary: Vocabulary) -> Predictions:
 
 def predictions_to_frame(predictions: Predictions, vocabulary: Vocabulary, *, with_features: bool = True):
     """The DataFrame form of ``predictions`` (features as a list column if present)."""
-    import pandas as pd
-
     frame = pd.DataFrame({"sample_id": predictions.sample_ids})
     for k, grasp in enumerate(vocabulary.ids):
         frame[grasp] = predictions.probs[:, k].astype(np.float32)
@@ -377,8 +368,6 @@ def predictions_to_frame(predictions: Predictions, vocabulary: Vocabulary, *, wi
 
 def write_predictions(path: str | Path, predictions: Predictions, vocabulary: Vocabulary) -> Path:
     """Write ``predictions`` atomically as Parquet (features inline) or CSV (features sidecar)."""
-    from benchmark.io import atomic_path, write_table_atomic
-
     path = Path(path)
     is_parquet = path.suffix.lower() == ".parquet"
     frame = predictions_to_frame(predictions, vocabulary, with_features=is_parquet)

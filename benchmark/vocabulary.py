@@ -20,8 +20,10 @@ from importlib import resources
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 
 from benchmark.errors import InvalidVocabularyError, describe_ids
+from benchmark.io import read_mapping_file
 
 _ID_PATTERN = re.compile(r"^[a-z][a-z0-9_]*$")
 
@@ -95,8 +97,6 @@ class Vocabulary:
 
     def encode(self, grasp_ids, *, source: str = "input") -> np.ndarray:
         """Map grasp ids to integer labels (N,) int64, reporting every unknown name."""
-        import pandas as pd
-
         lookup = {g: i for i, g in enumerate(self.ids)}
         arr = np.asarray(grasp_ids)
         if arr.ndim == 1 and arr.dtype.kind in "UO":
@@ -171,8 +171,6 @@ def load_vocabulary(name_or_path: str | Path | Vocabulary = "v1", *, base: str |
         return name_or_path
     if isinstance(name_or_path, str) and name_or_path in BUILTIN_VOCABULARIES:
         return _builtin(name_or_path)
-    from benchmark.io import read_mapping_file
-
     path = Path(name_or_path)
     if not path.is_file() and base is not None and not path.is_absolute() and (Path(base) / path).is_file():
         path = Path(base) / path

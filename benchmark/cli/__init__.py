@@ -14,7 +14,7 @@ import sys
 import click
 
 from benchmark import __version__
-from benchmark.errors import SpbenchError
+from benchmark.errors import EXTRA_OF_MODULE, SpbenchError, missing_extra_message
 
 #: command name -> "module:attribute" (imported lazily).
 COMMANDS: dict[str, str] = {
@@ -81,8 +81,6 @@ def main(argv=None) -> int:
     except click.exceptions.Exit as err:
         return err.exit_code
     except ModuleNotFoundError as err:
-        from benchmark.errors import EXTRA_OF_MODULE, missing_extra_message
-
         if (err.name or "").split(".")[0] not in EXTRA_OF_MODULE:
             raise
         click.echo(f"error: {missing_extra_message(err.name or '', 'this command')}", err=True)

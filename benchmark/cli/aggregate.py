@@ -6,8 +6,11 @@ import json
 from pathlib import Path
 
 import click
+import pandas as pd
 
-from benchmark.errors import InvalidInputError
+from benchmark.aggregate import HEADLINE, aggregate_scores
+from benchmark.errors import InvalidInputError, OutputExistsError
+from benchmark.io import write_json_atomic, write_table_atomic
 
 
 def _read(path: Path) -> dict:
@@ -31,12 +34,6 @@ def _read(path: Path) -> dict:
 @click.option("--force", is_flag=True, help="Overwrite an existing --out.")
 def aggregate(scores, out_path, force):
     """Aggregate SCORES (scores.json files or score directories, one per split seed)."""
-    import pandas as pd
-
-    from benchmark.aggregate import HEADLINE, aggregate_scores
-    from benchmark.errors import OutputExistsError
-    from benchmark.io import write_json_atomic, write_table_atomic
-
     names = [str(p) for p in scores]
     rows, summary = aggregate_scores([_read(p) for p in scores], names)
     table = pd.DataFrame(rows)

@@ -6,6 +6,13 @@ from pathlib import Path
 
 import click
 
+from benchmark.compare import compare as run_compare
+from benchmark.errors import OutputExistsError
+from benchmark.io import write_json_atomic
+from benchmark.predictions import read_predictions
+from benchmark.truth import load_truth
+from benchmark.vocabulary import load_vocabulary
+
 
 @click.command("compare")
 @click.argument("predictions_a", type=click.Path(dir_okay=False, path_type=Path))
@@ -53,13 +60,6 @@ def compare(
     A − B computed on the same resamples; an interval that excludes 0 is a
     difference the split supports.
     """
-    from benchmark.compare import compare as run_compare
-    from benchmark.errors import OutputExistsError
-    from benchmark.io import write_json_atomic
-    from benchmark.predictions import read_predictions
-    from benchmark.truth import load_truth
-    from benchmark.vocabulary import load_vocabulary
-
     vocab = load_vocabulary(vocabulary)
     truth, _ = load_truth(truth_path, dataset, split_name, size, vocab)
     a, b = read_predictions(predictions_a, vocab), read_predictions(predictions_b, vocab)

@@ -9,7 +9,14 @@ from pathlib import Path
 import click
 import numpy as np
 
+from benchmark.cli.evaluate import parse_options
 from benchmark.errors import OutputExistsError, PluginError, SpbenchError
+from benchmark.io import write_text_atomic
+from benchmark.plugin import LEARNED_VOCABULARY, Batch, ModelMetadata, check_model, metadata_problems
+from benchmark.registry import ENTRY_POINT_GROUP, list_models, load_model, load_object
+from benchmark.run.child import _DictOutput, _to_numpy
+from benchmark.run.validate import _validate_batch
+from benchmark.vocabulary import default_vocabulary, load_vocabulary
 
 #: The minimal plugin written by ``spbench models new`` (also the example in docs/plugins.md).
 TEMPLATE = '''\
@@ -65,8 +72,6 @@ def render_template(name: str, file: str) -> str:
 
 def synthetic_batch(n: int, resolution: tuple[int, int] | None, rng: np.random.Generator):
     """``n`` random RGB images (64×64 unless the model declares a resolution) and focus points."""
-    from benchmark.plugin import Batch
-
     h, w = resolution or (64, 64)
     images = rng.integers(0, 256, size=(n, h, w, 3), dtype=np.uint8)
     focus = rng.uniform(0.2, 0.8, size=(n, 2)).astype(np.float32)
@@ -83,12 +88,6 @@ def check_plugin(spec: str, *, n: int = 4, options: dict | None = None, seed: in
 
     Returns a summary dict; raises PluginError / InvalidPredictionsError on failure.
     """
-    from benchmark.plugin import LEARNED_VOCABULARY, Batch, check_model
-    from benchmark.registry import load_model
-    from benchmark.run.child import _DictOutput, _to_numpy
-    from benchmark.run.validate import _validate_batch
-    from benchmark.vocabulary import default_vocabulary, load_vocabulary
-
     model = load_model(spec, **(options or {}))
     metadata = check_model(model, source=f"model {spec!r}")
     # a model that learns its vocabulary in fit answers v1's K until then
@@ -153,8 +152,6 @@ def models():
 @click.option("--details", is_flag=True, help="Also load each model and show its metadata.")
 def list_command(details):
     """Bundled and installed models (entry-point group spbench.models)."""
-    from benchmark.registry import ENTRY_POINT_GROUP, list_models, load_object
-
     entries = list_models()
     if not entries:
         click.echo(
@@ -169,8 +166,6 @@ def list_command(details):
             try:
                 obj = load_object(entry.name)
                 meta = getattr(obj, "metadata", None)
-                from benchmark.plugin import metadata_problems
-
                 parsed, problems = metadata_problems(meta, source=entry.name)
                 line += "  " + (
                     f"roles={','.join(parsed.roles)} params={parsed.parameters:,} latency={parsed.latency_source}"
@@ -193,9 +188,6 @@ def list_command(details):
 @click.option("--force", is_flag=True, help="Overwrite an existing file.")
 def new_command(name, out_path, force):
     """Write a commented minimal plugin NAME that passes `spbench models check`."""
-    from benchmark.io import write_text_atomic
-    from benchmark.plugin import ModelMetadata
-
     try:
         ModelMetadata(name=name, parameters=0, roles=("edge",))
     except Exception:
@@ -226,8 +218,6 @@ def check_command(spec, n, options):
     Loads it, checks its metadata, runs predict() on one batch and on each
     image alone, and validates every output (PROTOCOL §3).
     """
-    from benchmark.cli.evaluate import parse_options
-
     if n < 1:
         raise PluginError("--images must be at least 1")
     summary = check_plugin(spec, n=n, options=parse_options(options))

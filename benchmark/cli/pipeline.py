@@ -6,6 +6,9 @@ from pathlib import Path
 
 import click
 
+from benchmark.errors import InvalidInputError
+from benchmark.pipeline import SUITES, PipelineConfig, run_pipeline, summary_lines
+
 
 def _csv(value: str) -> tuple[str, ...]:
     return tuple(v.strip() for v in value.split(",") if v.strip())
@@ -79,9 +82,6 @@ def pipeline(out, size, seeds, suite, models, edge, cloud, latency, n_resamples,
     Finished steps are kept, so an interrupted job continues where it stopped.
     Models whose packages are missing are skipped with the install command.
     """
-    from benchmark.errors import InvalidInputError
-    from benchmark.pipeline import SUITES, PipelineConfig, run_pipeline, summary_lines
-
     try:
         seed_list = tuple(int(s) for s in _csv(seeds))
     except ValueError:

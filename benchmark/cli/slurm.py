@@ -6,6 +6,8 @@ from pathlib import Path
 
 import click
 
+from benchmark.slurm import SlurmJob, write_slurm_scripts
+
 
 @click.command("slurm-script", context_settings={"ignore_unknown_options": True})
 @click.argument("evaluate_args", nargs=-1, type=click.UNPROCESSED, required=True)
@@ -63,8 +65,6 @@ def slurm_script(
     and --shard). Array task i runs `spbench evaluate … --shard i/N --out OUT/shards/i`;
     the merge job runs after all of them succeeded. Submit with `OUT/slurm/submit.sh`.
     """
-    from benchmark.slurm import SlurmJob, write_slurm_scripts
-
     job = SlurmJob(
         evaluate_args=tuple(evaluate_args),
         out=out.resolve(),

@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from benchmark.data.export import yolo_lines
 from benchmark.errors import (
     InvalidInputError,
     PluginCrashError,
@@ -27,6 +28,8 @@ from benchmark.errors import (
     describe_ids,
 )
 from benchmark.image_cache import ImageCacheUnavailable, ensure_cache
+from benchmark.io import write_json_atomic
+from benchmark.latency_measure import pick_latency_samples
 from benchmark.run.chunks import CHUNK_DIR, ChunkWriter
 from benchmark.run.inputs import OpaqueInputs
 from benchmark.run.plan import model_ids, to_real_ids
@@ -91,8 +94,6 @@ def train_yolo_labels(rows, vocab) -> list[list[str]]:
     """Per training row, the YOLO label lines ``"k cx cy w h"`` (normalised; k = the vocabulary
     index of the object's grasp type) of its objects of seen types (those of ``rows``), from the
     ``objects`` column: boxes of other types are dropped, so no unseen type's label reaches fit."""
-    from benchmark.data.export import yolo_lines
-
     seen = set(rows["object_type"].astype(str))
     class_of = {g: k for k, g in enumerate(vocab.ids)}
     return [yolo_lines(o, class_of, allowed_types=seen) if isinstance(o, str) else [] for o in rows["objects"]]
@@ -406,9 +407,6 @@ def _run_latency(
 
     The model sees the opaque ids ``facing_ids`` (default :func:`model_ids` from 0), as in the batches.
     """
-    from benchmark.io import write_json_atomic
-    from benchmark.latency_measure import pick_latency_samples
-
     facing = model_ids(len(work)) if facing_ids is None else list(facing_ids)
     picks = pick_latency_samples(len(work), n)
     real_of = {facing[i]: str(work["sample_id"].iloc[i]) for i in picks}

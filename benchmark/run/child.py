@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import os
 import random
+import signal
 import sys
 import time
 import traceback
@@ -21,8 +22,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from benchmark.devices import constructor_kwargs, declared_preference, resolve_device, synchronizer
 from benchmark.errors import SpbenchError
 from benchmark.image_cache import load_depths, load_images
+from benchmark.latency_measure import measure_latency
 from benchmark.plugin import Batch, LabelledSamples, check_model, is_trainable
 from benchmark.registry import load_model, load_object
 
@@ -50,8 +53,7 @@ def _die_with_parent() -> None:
     if not sys.platform.startswith("linux"):
         return
     try:
-        import ctypes
-        import signal
+        import ctypes  # lazy: a Python built without _ctypes runs everything else
 
         libc = ctypes.CDLL("libc.so.6", use_errno=True)
         libc.prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
@@ -90,7 +92,7 @@ def _isolate_child(network: bool) -> dict:
         info["network"] = "not isolated: no network namespaces on this OS"
         return info
     try:
-        import ctypes
+        import ctypes  # lazy: a Python built without _ctypes runs everything else
 
         libc = ctypes.CDLL("libc.so.6", use_errno=True)
         if libc.prctl(36, 1, 0, 0, 0) == 0:  # PR_SET_CHILD_SUBREAPER
@@ -116,8 +118,6 @@ def _child_main(spec: str, model_kwargs: dict, seed: int, tasks, results, networ
     isolation = _isolate_child(network)
     _seed_everything(seed)
     try:
-        from benchmark.devices import constructor_kwargs, declared_preference, resolve_device
-
         target = load_object(spec)
         device = resolve_device(declared_preference(target))  # cpu unless the model asks for cuda/auto
         model = load_model(spec, **constructor_kwargs(target, model_kwargs, device))
@@ -172,8 +172,6 @@ def _child_main(spec: str, model_kwargs: dict, seed: int, tasks, results, networ
         elif kind == "latency":
             _, rows, warmup, threads = task
             try:
-                from benchmark.latency_measure import measure_latency
-
                 batches = [
                     Batch(
                         images=load_images([p], resolution),
@@ -183,8 +181,6 @@ def _child_main(spec: str, model_kwargs: dict, seed: int, tasks, results, networ
                     )
                     for i, p, f, d in rows
                 ]
-                from benchmark.devices import synchronizer
-
                 result, applied = measure_latency(
                     model, batches, warmup=warmup, threads=threads, synchronize=synchronizer(device)
                 )

@@ -19,8 +19,10 @@ from contextlib import contextmanager, suppress
 from pathlib import Path
 
 import numpy as np
+import pyarrow as pa
 
 from benchmark.errors import InvalidPredictionsError, OutputExistsError
+from benchmark.io import prepare_output_dir, write_json_atomic
 from benchmark.predictions import FLAG_PREFIX, PREDICTIONS_FILE, Predictions, validate_output
 from benchmark.run.inputs import INPUTS_DIR
 from benchmark.run.plan import _describe_plan, _read_json, _short, plan_fingerprint
@@ -40,7 +42,7 @@ def lock_output(out: Path):
     out.mkdir(parents=True, exist_ok=True)
     path = out / LOCK_FILE
     try:
-        import fcntl
+        import fcntl  # lazy: POSIX only (the ImportError below is the other platforms)
     except ImportError:  # not POSIX: no lock, as before
         yield
         return
@@ -92,8 +94,6 @@ def chunk_files(out: Path) -> list[tuple[int, int, Path]]:
 
 def _chunk_table(predictions, vocabulary, fingerprint: str | None = None):
     """Validated predictions as an Arrow table with the predictions-table columns (and the plan's fingerprint)."""
-    import pyarrow as pa
-
     columns = {"sample_id": pa.array(predictions.sample_ids.astype(str))}
     probs = np.asarray(predictions.probs, dtype=np.float32)
     for k, grasp in enumerate(vocabulary.ids):
@@ -134,8 +134,6 @@ class ChunkWriter:
 
     def append(self, first: int, last: int, predictions) -> None:
         """Add batches ``first..last`` (right after those already in the file) to the open file."""
-        import pyarrow as pa
-
         table = _chunk_table(predictions, self.vocabulary, self.fingerprint)
         if self._writer is not None and (first != self.last + 1 or not table.schema.equals(self._schema)):
             self.commit()
@@ -172,8 +170,6 @@ class ChunkWriter:
 
 def write_chunk(path: Path, predictions, vocabulary, fingerprint: str | None = None) -> Path:
     """Write validated predictions as one Arrow IPC chunk file at once (temp file + rename)."""
-    import pyarrow as pa
-
     table = _chunk_table(predictions, vocabulary, fingerprint)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
@@ -188,8 +184,6 @@ def write_chunk(path: Path, predictions, vocabulary, fingerprint: str | None = N
 
 
 def _read_chunk(path: Path):
-    import pyarrow as pa
-
     with pa.memory_map(str(path)) as source:
         return pa.ipc.open_file(source).read_all()
 
@@ -239,8 +233,6 @@ def finished_chunks(
 
 def read_chunks(out: Path, n_chunks: int, vocabulary):
     """The chunk files of a run's ``n_chunks`` batches, concatenated in order and validated as one table."""
-    import pyarrow as pa
-
     source = str(out / CHUNK_DIR)
     files = [(first, last, path) for first, last, path in chunk_files(out) if first < n_chunks]
     covered = [k for first, last, _ in files for k in range(first, last + 1)]
@@ -307,8 +299,6 @@ def _prepare(out: Path, plan: dict, *, force: bool) -> bool:
         for tmp in (out / CHUNK_DIR).glob(".chunk-*"):
             tmp.unlink(missing_ok=True)
         return True
-    from benchmark.io import prepare_output_dir, write_json_atomic
-
     prepare_output_dir(out, force=force, ignore=(LOCK_FILE, INPUTS_DIR))
     write_json_atomic(plan_path, plan)
     return False

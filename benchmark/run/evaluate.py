@@ -11,10 +11,15 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
+from tqdm import tqdm
+
+import benchmark
 from benchmark.errors import InvalidInputError, OutputExistsError, PluginError
+from benchmark.io import check_writable_dir, write_json_atomic, write_table_atomic
 from benchmark.plugin import vocabulary_problem
 from benchmark.predictions import write_predictions
 from benchmark.registry import _normalise_spec, check_spec
@@ -50,6 +55,7 @@ from benchmark.run.plan import (
 )
 from benchmark.run.process import DEFAULT_LOAD_TIMEOUT, ModelProcess
 from benchmark.run.provenance import environment_info, git_commit
+from benchmark.vocabulary import default_vocabulary
 
 
 @dataclass(frozen=True)
@@ -113,8 +119,6 @@ def evaluate(
     fails (finished chunks are kept; the same call resumes), InvalidPredictionsError
     when it breaks the output contract, InvalidInputError for a bad samples table.
     """
-    from benchmark.vocabulary import default_vocabulary
-
     started = time.perf_counter()
     started_at = time.strftime("%Y-%m-%dT%H:%M:%S%z")
     vocab = vocabulary or default_vocabulary()
@@ -128,8 +132,6 @@ def evaluate(
     spec = _normalise_spec(spec)
     check_spec(spec)  # a typo in the spec must not leave a plan.json behind
     model_kwargs = dict(model_kwargs or {})
-    from benchmark.io import check_writable_dir
-
     check_writable_dir(out)
     with lock_output(out):
         return _evaluate_locked(
@@ -190,11 +192,6 @@ def _evaluate_locked(
     started_at,
 ) -> RunResult:
     """:func:`evaluate` once the output folder is locked."""
-    from tqdm import tqdm
-
-    import benchmark
-    from benchmark.io import write_json_atomic, write_table_atomic
-
     full = work_order(samples, splits)
     start, stop = shard_bounds(len(full), shard)
     work = full.iloc[start:stop].reset_index(drop=True)
@@ -237,8 +234,6 @@ def _evaluate_locked(
     predict_time = load_time = fit_time = batch_phase = 0.0
     batch_cpu: dict = {}
     # Versions, machine and git state (subprocesses) are gathered while the model runs.
-    from concurrent.futures import ThreadPoolExecutor
-
     background = ThreadPoolExecutor(max_workers=1, thread_name_prefix="spbench-env")
     spec_path = spec.rsplit(":", 1)[0]
     env_future = background.submit(

@@ -8,10 +8,13 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 
 from benchmark.errors import InvalidInputError, describe_ids
+from benchmark.io import prepare_output_dir, write_json_atomic, write_table_atomic
 from benchmark.predictions import PREDICTIONS_FILE, Predictions, read_predictions, write_predictions
 from benchmark.run.plan import _read_json, _short
+from benchmark.vocabulary import load_vocabulary
 
 
 def _merged_flags(parts) -> dict | None:
@@ -29,9 +32,6 @@ def merge_shards(shard_dirs: Sequence[str | Path], out: str | Path, *, vocabular
     that every shard 0..n-1 is present once and that every sample appears
     exactly once.  Returns the merged predictions path.
     """
-    from benchmark.io import prepare_output_dir, write_json_atomic
-    from benchmark.vocabulary import load_vocabulary
-
     dirs = [Path(d) for d in shard_dirs]
     if not dirs:
         raise InvalidInputError("merge: no shard directories given")
@@ -118,10 +118,6 @@ def merge_shards(shard_dirs: Sequence[str | Path], out: str | Path, *, vocabular
     path = write_predictions(out / PREDICTIONS_FILE, merged, vocab)
     truths = [d / "truth.csv" for d in (dirs[i] for i in order) if (d / "truth.csv").is_file()]
     if len(truths) == len(dirs):
-        import pandas as pd
-
-        from benchmark.io import write_table_atomic
-
         truth = pd.concat([pd.read_csv(t, dtype={"sample_id": str}) for t in truths], ignore_index=True)
         write_table_atomic(out / "truth.csv", truth.set_index("sample_id").loc[expected].reset_index())
     first = dirs[order[0]]

@@ -18,6 +18,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 
 from benchmark.errors import InvalidInputError, describe_ids
 
@@ -87,8 +88,6 @@ def ids_hash(ids: Sequence[str]) -> str:
 
 def work_order(samples, splits: Sequence[str]):
     """Rows of ``splits``, in :data:`SPLIT_ORDER` and then by sample id: independent of row order."""
-    import pandas as pd
-
     wanted = [s for s in SPLIT_ORDER if s in set(splits)]
     parts = [samples[samples["split"] == s].sort_values("sample_id", kind="stable") for s in wanted]
     return pd.concat(parts, ignore_index=True) if parts else samples.iloc[:0]

@@ -10,7 +10,9 @@ every process it started (:func:`descendants`).  The child's side is
 
 from __future__ import annotations
 
+import multiprocessing as mp
 import os
+import signal
 import sys
 import time
 from contextlib import contextmanager, suppress
@@ -192,8 +194,6 @@ class ModelProcess:
     pipe_bytes: int = 1 << 16  # capacity of the results pipe
 
     def __post_init__(self) -> None:
-        import multiprocessing as mp
-
         ctx = mp.get_context("spawn")
         task_recv, self._tasks = ctx.Pipe(duplex=False)
         self._results, result_send = ctx.Pipe(duplex=False)
@@ -253,8 +253,6 @@ class ModelProcess:
 
     def kill_descendants(self) -> int:
         """SIGKILL every process the model started (they are all its descendants: it is a subreaper)."""
-        import signal
-
         pid, killed = self._process.pid, 0
         if pid is None:
             return 0
@@ -292,7 +290,7 @@ class ModelProcess:
 def _widen_pipe(fd: int) -> int:
     """Ask Linux for a 1 MiB pipe buffer (the default 64 KiB holds ~9 batch outputs); its size in bytes."""
     try:
-        import fcntl
+        import fcntl  # lazy: POSIX only (Linux pipe sizes)
 
         set_size, get_size = getattr(fcntl, "F_SETPIPE_SZ", 1031), getattr(fcntl, "F_GETPIPE_SZ", 1032)
         try:

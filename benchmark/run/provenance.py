@@ -7,12 +7,13 @@ import platform
 import shutil
 import subprocess
 import sys
+from importlib import metadata
 from pathlib import Path
+
+import benchmark
 
 
 def _package_versions() -> dict:
-    from importlib import metadata
-
     names = (
         "numpy",
         "scipy",
@@ -88,8 +89,6 @@ def git_commit(path: str | Path) -> dict | None:
 
 def environment_info() -> dict:
     """Python, platform, package versions, CPU and GPU of this machine (for run.json)."""
-    import benchmark
-
     return {
         "toolkit_version": benchmark.__version__,
         "python": sys.version.split()[0],
