@@ -18,6 +18,7 @@ from scipy.optimize import minimize
 from threadpoolctl import threadpool_limits
 
 from benchmark import calibration as cal
+from benchmark.calibration import dirichlet
 
 
 def softmax(z):
@@ -74,7 +75,7 @@ def main():
         print(f"  {name:36s} fit {t_fit * 1e3:9.1f} ms   transform {t_tr * 1e3:7.2f} ms")
 
     x = np.log(np.maximum(probs, cal.PROB_FLOOR))
-    problem = cal._DirichletProblem(x, labels, args.k)
+    problem = dirichlet._DirichletProblem(x, labels, args.k)
     print("DC single fit (λ, μ): preconditioned vs raw L-BFGS, 1 BLAS thread")
     with threadpool_limits(limits=1, user_api="blas"):
         for lam, mu in [(1e4, 1.0), (1.0, 1e-2), (0.0, 0.0)]:
@@ -89,12 +90,12 @@ def main():
 
     def default_threads():
         # fit() limits BLAS itself; lift the limit inside to measure the default pool.
-        orig = cal.threadpool_limits
-        cal.threadpool_limits = lambda **kw: threadpool_limits(limits=None)
+        orig = dirichlet.threadpool_limits
+        dirichlet.threadpool_limits = lambda **kw: threadpool_limits(limits=None)
         try:
             return cal.DirichletCalibration().fit(probs, labels)
         finally:
-            cal.threadpool_limits = orig
+            dirichlet.threadpool_limits = orig
 
     t_many, _ = best_of(default_threads, args.repeats)
     print(

@@ -18,8 +18,14 @@ from benchmark.calibration import (
     DirichletCalibration,
     NotFittedError,
     TemperatureScaling,
+    base,
     calibrator_from_dict,
+    density_aware,
+    dirichlet,
     load_calibrator,
+    numerics,
+    selection,
+    temperature,
 )
 from benchmark.errors import InvalidInputError, SpbenchError
 from benchmark.metrics import expected_calibration_error, negative_log_likelihood
@@ -192,7 +198,7 @@ def test_dc_strong_regularisation_keeps_accuracy():
 def test_dc_gradient_matches_finite_differences():
     rng = np.random.default_rng(2)
     probs, labels = make_class_biased(rng, 200, k=4)
-    problem = cal._DirichletProblem(np.log(probs), labels, 4)
+    problem = dirichlet._DirichletProblem(np.log(probs), labels, 4)
     penalty = problem._penalty(0.3, 0.2)
     theta = problem.theta_identity + 0.1 * rng.normal(size=problem.theta_identity.size)
     err = check_grad(
@@ -203,7 +209,7 @@ def test_dc_gradient_matches_finite_differences():
 
 def test_dc_odir_penalty_by_hand():
     # K = 3: λ/(K(K−1)) Σ_{i≠j} w_ij² + μ/K Σ b_j², diagonal free.
-    problem = cal._DirichletProblem(np.zeros((1, 3)), np.array([0]), 3)
+    problem = dirichlet._DirichletProblem(np.zeros((1, 3)), np.array([0]), 3)
     w = np.array([[5.0, 1.0, 2.0], [0.0, 7.0, 3.0], [1.0, 1.0, 9.0]])
     b = np.array([1.0, 2.0, 2.0])
     theta = np.hstack([w, b[:, None]]).ravel()
@@ -245,7 +251,7 @@ def test_dc_tiny_fitting_sets_fall_back():
 
 def test_stratified_folds_balance_classes():
     labels = np.repeat(np.arange(3), [10, 7, 3])
-    folds = cal._stratified_folds(labels, 5, np.random.default_rng(0))
+    folds = selection._stratified_folds(labels, 5, np.random.default_rng(0))
     for c in range(3):
         counts = np.bincount(folds[labels == c], minlength=5)
         assert counts.max() - counts.min() <= 1
@@ -281,14 +287,14 @@ def test_dac_needs_features():
 
 def test_knn_scores_leave_one_out_against_brute_force():
     rng = np.random.default_rng(9)
-    ref = cal._l2_normalise(rng.normal(size=(40, 5)))
-    queries = cal._l2_normalise(rng.normal(size=(7, 5)))
+    ref = numerics._l2_normalise(rng.normal(size=(40, 5)))
+    queries = numerics._l2_normalise(rng.normal(size=(7, 5)))
     k = 4
     dist = np.sqrt(((ref[:, None, :] - ref[None, :, :]) ** 2).sum(-1))
     np.fill_diagonal(dist, np.inf)  # a point is not its own neighbour
-    np.testing.assert_allclose(cal._knn_scores(ref, None, k), np.sort(dist, axis=1)[:, k - 1], atol=1e-12)
+    np.testing.assert_allclose(density_aware._knn_scores(ref, None, k), np.sort(dist, axis=1)[:, k - 1], atol=1e-12)
     dq = np.sqrt(((queries[:, None, :] - ref[None, :, :]) ** 2).sum(-1))
-    np.testing.assert_allclose(cal._knn_scores(ref, queries, k), np.sort(dq, axis=1)[:, k - 1], atol=1e-12)
+    np.testing.assert_allclose(density_aware._knn_scores(ref, queries, k), np.sort(dq, axis=1)[:, k - 1], atol=1e-12)
 
 
 def test_dac_gradient_matches_finite_differences():
@@ -298,8 +304,8 @@ def test_dac_gradient_matches_finite_differences():
     scores = rng.random((100, 2))
     theta = np.array([1.3, 0.4, 0.7])
     err = check_grad(
-        lambda t: cal._dac_objective(t, logp, labels, scores, 1e-2)[0],
-        lambda t: cal._dac_objective(t, logp, labels, scores, 1e-2)[1],
+        lambda t: density_aware._dac_objective(t, logp, labels, scores, 1e-2)[0],
+        lambda t: density_aware._dac_objective(t, logp, labels, scores, 1e-2)[1],
         theta,
         epsilon=1e-7,
     )
@@ -362,9 +368,61 @@ def test_json_round_trip_gives_identical_transforms(tmp_path):
         f = feats_new if c.needs_features else None
         np.testing.assert_array_equal(loaded.transform(probs_new, f), c.transform(probs_new, f))
         data = json.loads(path.read_text())
-        assert data["schema"] == cal.CALIBRATOR_SCHEMA and data["calibrator"] == c.name
+        assert data["format"] == cal.CALIBRATOR_FORMAT == "spbench-calibrator/1" and "schema" not in data
+        assert data["calibrator"] == c.name
         assert type(c).from_dict(data).to_dict() == c.to_dict()
     assert fitted[1].absent_classes_ == [4] and load_calibrator(tmp_path / "cal1.json").absent_classes_ == [4]
+
+
+def _as_written_before_the_rename(data):
+    """A calibrator dict as files written before spbench-calibrator/1 held it: the id
+    under "schema", "spbench.calibrator/1" (a DAC's base calibrator too)."""
+    old = {("schema" if key == "format" else key): value for key, value in data.items()}
+    old["schema"] = "spbench.calibrator/1"
+    if isinstance(old.get("state"), dict) and isinstance(old["state"].get("base"), dict):
+        old["state"] = old["state"] | {"base": _as_written_before_the_rename(old["state"]["base"])}
+    return old
+
+
+def test_files_written_before_the_format_rename_still_load(tmp_path):
+    fitted = _fitted_all()
+    rng = np.random.default_rng(23)
+    probs_new, _, feats_new, _ = make_density_set(rng, 30)
+    for i, c in enumerate(fitted):
+        old = _as_written_before_the_rename(c.to_dict())
+        assert "format" not in old and old["schema"] == cal.CALIBRATOR_SCHEMA == "spbench.calibrator/1"
+        path = tmp_path / f"old{i}.json"
+        path.write_text(json.dumps(old))
+        loaded = load_calibrator(path)
+        f = feats_new if c.needs_features else None
+        np.testing.assert_array_equal(loaded.transform(probs_new, f), c.transform(probs_new, f))
+        # saved again, it is written in the new format
+        assert loaded.to_dict() == c.to_dict() and loaded.to_dict()["format"] == "spbench-calibrator/1"
+
+
+@pytest.mark.parametrize(
+    ("key", "value"),
+    [("format", "spbench-calibrator/2"), ("format", "spbench.calibrator/0"), ("schema", "spbench.calibrator/2")],
+)
+def test_an_unknown_calibrator_format_is_refused_with_the_expected_ids(tmp_path, key, value):
+    path = tmp_path / "future.json"
+    path.write_text(json.dumps({key: value, "calibrator": "temperature", "params": {}}))
+    with pytest.raises(InvalidInputError) as info:
+        load_calibrator(path)
+    message = str(info.value)
+    assert message.startswith(f"{path}: unknown calibrator {key} {value!r}")
+    assert "\"format\": 'spbench-calibrator/1'" in message and "\"schema\": 'spbench.calibrator/1'" in message
+
+
+def test_a_calibrator_name_registered_twice_is_refused():
+    class Twin(TemperatureScaling):
+        name = "temperature"
+
+    with pytest.raises(ValueError, match="'temperature' is empty or taken by"):
+        base.register_calibrator(Twin)
+    assert CALIBRATORS["temperature"] is TemperatureScaling
+    base.register_calibrator(TemperatureScaling)  # the same class again: a no-op
+    assert list(CALIBRATORS) == ["temperature", "dirichlet", "density_aware"]
 
 
 def test_unfitted_calibrators_refuse_transform_and_save(tmp_path):
@@ -387,7 +445,7 @@ def test_load_errors_name_the_file(tmp_path):
     with pytest.raises(InvalidInputError, match="bad.json"):
         load_calibrator(bad)
     other = tmp_path / "other.json"
-    other.write_text(json.dumps({"schema": cal.CALIBRATOR_SCHEMA, "calibrator": "isotonic", "params": {}}))
+    other.write_text(json.dumps({"format": cal.CALIBRATOR_FORMAT, "calibrator": "isotonic", "params": {}}))
     with pytest.raises(InvalidInputError, match="unknown calibrator 'isotonic'"):
         load_calibrator(other)
     broken = tmp_path / "broken.json"
@@ -534,7 +592,7 @@ def test_nll_rows_flat_indexing_matches_two_array_indexing():
     z = rng.normal(size=(500, 7)) * 5
     z[::4, 3] = z[::4, 1]  # ties at the maximum
     y = rng.integers(0, 7, 500)
-    nll, q = cal._nll_rows(z, y)
+    nll, q = numerics._nll_rows(z, y)
     rows = np.arange(500)
     top = z.argmax(axis=1)
     m = z[rows, top]
@@ -544,7 +602,7 @@ def test_nll_rows_flat_indexing_matches_two_array_indexing():
     e[rows, top] = 1.0
     assert np.array_equal(nll, (m - z[rows, y]) + np.log1p(rest))
     assert np.array_equal(q, e / (1.0 + rest)[:, None])
-    assert np.array_equal(cal._nll_rows(np.asfortranarray(z), y, with_probs=False)[0], nll)
+    assert np.array_equal(numerics._nll_rows(np.asfortranarray(z), y, with_probs=False)[0], nll)
 
 
 @pytest.mark.parametrize("t0, scale", [(2.5, 1.5), (0.3, 2.0), (6.0, 0.5)])
@@ -552,7 +610,7 @@ def test_ts_newton_search_finds_the_grid_and_brent_optimum(monkeypatch, t0, scal
     rng = np.random.default_rng(int(t0 * 10))
     probs, labels = make_tempered(rng, 4000, 6, t0, scale)
     exact = TemperatureScaling().fit(probs, labels)
-    monkeypatch.setattr(cal, "TS_NEWTON_MIN_ROWS", 1000)
+    monkeypatch.setattr(temperature, "TS_NEWTON_MIN_ROWS", 1000)
     newton = TemperatureScaling().fit(probs, labels)
     # Brent stops at ~1e-8 relative in log T; Newton at 1e-11 in 1/T
     assert abs(newton.temperature_ - exact.temperature_) < 1e-6 * exact.temperature_
@@ -560,12 +618,12 @@ def test_ts_newton_search_finds_the_grid_and_brent_optimum(monkeypatch, t0, scal
     # and it is the minimum: a fine grid around it finds nothing lower
     logp = np.log(probs)
     grid = newton.temperature_ * (1 + np.linspace(-1e-3, 1e-3, 41))
-    values = [np.mean(cal._nll_rows(logp / t, labels)[0]) for t in grid]
+    values = [np.mean(numerics._nll_rows(logp / t, labels)[0]) for t in grid]
     assert min(values) >= newton.nll_ - 1e-12
 
 
 def test_ts_newton_search_stops_at_the_bounds(monkeypatch):
-    monkeypatch.setattr(cal, "TS_NEWTON_MIN_ROWS", 10)
+    monkeypatch.setattr(temperature, "TS_NEWTON_MIN_ROWS", 10)
     rng = np.random.default_rng(3)
     probs = softmax(rng.normal(size=(200, 4)) * 3)
     labels = probs.argmax(axis=1)  # always right: the NLL falls as T -> 0
@@ -580,21 +638,21 @@ def test_ts_newton_search_stops_at_the_bounds(monkeypatch):
 def test_stratified_subsample_keeps_every_class_in_proportion():
     rng = np.random.default_rng(4)
     labels = np.concatenate([np.zeros(9000, int), np.ones(990, int), np.full(10, 2)])
-    sub = cal._stratified_subsample(labels, 1000, np.random.default_rng(0))
+    sub = selection._stratified_subsample(labels, 1000, np.random.default_rng(0))
     counts = np.bincount(labels[sub], minlength=3)
     assert counts.tolist() == [900, 99, 1]
     assert np.all(np.diff(sub) > 0)
-    again = cal._stratified_subsample(labels, 1000, np.random.default_rng(0))
+    again = selection._stratified_subsample(labels, 1000, np.random.default_rng(0))
     assert np.array_equal(sub, again)
     del rng
 
 
 def test_blocked_dirichlet_objective_equals_the_plain_one(monkeypatch):
-    monkeypatch.setattr(cal, "_ROW_BLOCK", 128)
+    monkeypatch.setattr(dirichlet, "_ROW_BLOCK", 128)
     rng = np.random.default_rng(9)
     probs, labels = make_class_biased(rng, 1000, k=5)
-    plain = cal._DirichletProblem(np.log(probs), labels, 5)
-    blocked = cal._DirichletProblem(np.log(probs), labels, 5, blocked=True)
+    plain = dirichlet._DirichletProblem(np.log(probs), labels, 5)
+    blocked = dirichlet._DirichletProblem(np.log(probs), labels, 5, blocked=True)
     penalty = plain._penalty(10.0, 1.0)
     theta = plain.theta_identity + 0.05 * rng.normal(size=plain.theta_identity.size)
     (la, ga), (lb, gb) = plain.objective(theta, penalty), blocked.objective(theta, penalty)
@@ -606,17 +664,17 @@ def test_dc_large_fitting_set_searches_a_subsample_and_refits_on_all_rows(monkey
     probs, labels = make_class_biased(rng, 6000)
     fit, test = slice(0, 4000), slice(4000, None)
     full = DirichletCalibration().fit(probs[fit], labels[fit])  # CV on all 4000 rows (unchanged path)
-    monkeypatch.setattr(cal, "CV_MAX_SAMPLES", 1000)
-    monkeypatch.setattr(cal, "_ROW_BLOCK", 512)
+    monkeypatch.setattr(dirichlet, "CV_MAX_SAMPLES", 1000)
+    monkeypatch.setattr(dirichlet, "_ROW_BLOCK", 512)
     large = DirichletCalibration().fit(probs[fit], labels[fit])
     assert 1000 <= large.cv_samples_ <= 1000 + large.n_classes_ and full.cv_samples_ == 4000
     assert large.lambda_ in large.lambdas and large.mu_ in large.mus and large.converged_
     # the refit is the full-data optimum at the selected (λ, μ): same as the plain fit from the identity
     x = np.log(probs[fit])
-    w, b, _, _ = cal._fit_dirichlet_present(
+    w, b, _, _ = dirichlet._fit_dirichlet_present(
         x, labels[fit], large.n_classes_, large.lambda_, large.mu_, tight=True, max_iter=2000
     )
-    reference = cal._dirichlet_apply(probs[test], w, b, np.array([], dtype=np.int64))
+    reference = dirichlet._dirichlet_apply(probs[test], w, b, np.array([], dtype=np.int64))
     assert np.abs(large.transform(probs[test]) - reference).max() < 1e-6
     # and the subsample's choice costs (almost) nothing on held-out data
     nll = {
@@ -628,7 +686,7 @@ def test_dc_large_fitting_set_searches_a_subsample_and_refits_on_all_rows(monkey
 
 
 def test_dc_large_path_with_an_absent_class(monkeypatch):
-    monkeypatch.setattr(cal, "CV_MAX_SAMPLES", 500)
+    monkeypatch.setattr(dirichlet, "CV_MAX_SAMPLES", 500)
     rng = np.random.default_rng(13)
     probs, labels = make_class_biased(rng, 3000, k=6)
     keep = labels != 2
@@ -644,6 +702,6 @@ def test_transforms_by_row_blocks_equal_one_piece(monkeypatch):
     ts = TemperatureScaling().fit(probs, labels)
     dc = DirichletCalibration(reg_lambda=1.0, reg_mu=1.0).fit(probs, labels)
     whole = ts.transform(probs), dc.transform(probs)
-    monkeypatch.setattr(cal, "TRANSFORM_BLOCK", 100)
+    monkeypatch.setattr(numerics, "TRANSFORM_BLOCK", 100)
     assert np.array_equal(ts.transform(probs), whole[0])  # element-wise and row-wise: bit for bit
     assert np.abs(dc.transform(probs) - whole[1]).max() < 1e-14  # a matrix product per block

@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 
 from benchmark import calibration as cal
+from benchmark.calibration import density_aware, dirichlet, numerics
 from benchmark.scoring import snap_top_ties
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -29,7 +30,7 @@ def _problem(seed: int = 0, n: int = 300, k: int = 6):
     labels = rng.integers(0, k, n)
     logits = rng.normal(size=(n, k)) + 2.0 * np.eye(k)[labels]
     probs = np.exp(logits) / np.exp(logits).sum(axis=1, keepdims=True)
-    return cal._DirichletProblem(np.log(probs), labels, k)
+    return dirichlet._DirichletProblem(np.log(probs), labels, k)
 
 
 @pytest.mark.parametrize("lam,mu", [(1e-2, 1e-2), (1.0, 1.0), (1e3, 1e2)])
@@ -82,9 +83,9 @@ def test_dac_fit_is_a_stationary_point_to_rounding_level():
     feats = rng.normal(size=(n, 8)) + labels[:, None] * 0.1
     fitted = cal.DensityAwareCalibration().fit(probs, labels, feats)
     theta = np.concatenate([[fitted.intercept_], fitted.weights_])
-    logp = cal._log_probs(probs)
+    logp = numerics._log_probs(probs)
     scores = fitted._scores(None, None)
-    _, grad = cal._dac_objective(theta, logp, labels, scores, fitted.t_floor)
+    _, grad = density_aware._dac_objective(theta, logp, labels, scores, fitted.t_floor)
     free = theta[1:] > 0  # weights at their lower bound 0 may keep a positive gradient
     assert abs(grad[0]) < 1e-12
     assert np.all(np.abs(grad[1:][free]) < 1e-12)
