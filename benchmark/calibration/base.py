@@ -11,12 +11,16 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import TypeVar
+from typing import Any, Self, TypeVar
 
-import numpy as np
+from numpy.typing import ArrayLike
 
+from benchmark.calibration.numerics import FloatArray
 from benchmark.errors import InvalidInputError
 from benchmark.io import write_json_atomic
+
+#: A JSON object as :func:`json.loads` returns it (its values' types are whatever the file holds).
+JsonDict = dict[str, Any]
 
 #: Identifier of the JSON layout written by :meth:`Calibrator.save`, under the key ``"format"``
 #: (the ``spbench-<kind>/<n>`` style of every other spbench file).
@@ -49,17 +53,19 @@ class Calibrator:
     n_classes_: int | None = None
 
     # -- interface
-    def fit(self, probs, labels, features=None):  # pragma: no cover - abstract
+    def fit(
+        self, probs: ArrayLike, labels: ArrayLike, features: ArrayLike | None = None
+    ) -> Self:  # pragma: no cover - abstract
         raise NotImplementedError
 
-    def transform(self, probs, features=None) -> np.ndarray:  # pragma: no cover - abstract
+    def transform(self, probs: ArrayLike, features: ArrayLike | None = None) -> FloatArray:  # pragma: no cover
         raise NotImplementedError
 
-    def fit_transform(self, probs, labels, features=None) -> np.ndarray:
+    def fit_transform(self, probs: ArrayLike, labels: ArrayLike, features: ArrayLike | None = None) -> FloatArray:
         """``fit`` then ``transform`` the same data."""
         return self.fit(probs, labels, features).transform(probs, features)
 
-    def get_params(self) -> dict:
+    def get_params(self) -> JsonDict:
         """Constructor arguments as a JSON-able dict (``type(self)(**params)``)."""
         raise NotImplementedError  # pragma: no cover
 
@@ -68,7 +74,7 @@ class Calibrator:
         return self.n_classes_ is not None
 
     # -- serialisation
-    def to_dict(self) -> dict:
+    def to_dict(self) -> JsonDict:
         """JSON-able description: format id, calibrator name, params and fitted state
         (``None`` when not fitted)."""
         return {
@@ -79,7 +85,7 @@ class Calibrator:
         }
 
     @classmethod
-    def from_dict(cls, data: dict, *, source: str = "calibrator dict") -> Calibrator:
+    def from_dict(cls, data: JsonDict, *, source: str = "calibrator dict") -> Self:
         """Rebuild a calibrator written by :meth:`to_dict` (must be of this class)."""
         cal = calibrator_from_dict(data, source=source)
         if not isinstance(cal, cls):
@@ -92,10 +98,10 @@ class Calibrator:
         return write_json_atomic(path, self.to_dict())
 
     # -- helpers for subclasses
-    def _state(self) -> dict:  # pragma: no cover - abstract
+    def _state(self) -> JsonDict:  # pragma: no cover - abstract
         raise NotImplementedError
 
-    def _load_state(self, state: dict) -> None:  # pragma: no cover - abstract
+    def _load_state(self, state: JsonDict) -> None:  # pragma: no cover - abstract
         raise NotImplementedError
 
     def _require_fitted(self, action: str = "transform") -> None:
@@ -113,6 +119,7 @@ class Calibrator:
 # --------------------------------------------------------------------------- registry and loading
 
 C = TypeVar("C", bound=Calibrator)
+T = TypeVar("T")
 
 #: Protocol name → calibrator class.  Filled by :func:`register_calibrator` as the package
 #: imports its modules (``temperature``, ``dirichlet``, ``density_aware``, in that order): importing
@@ -129,7 +136,14 @@ def register_calibrator(cls: type[C]) -> type[C]:
     return cls
 
 
-def calibrator_from_dict(data: dict, *, source: str = "calibrator dict") -> Calibrator:
+def _fitted(value: T | None) -> T:
+    """A fitted attribute narrowed from ``T | None``: for use after :meth:`Calibrator._require_fitted`."""
+    if value is None:
+        raise NotFittedError("calibrator: a fitted attribute is unset; call fit(probs_val, labels_val) first")
+    return value
+
+
+def calibrator_from_dict(data: JsonDict, *, source: str = "calibrator dict") -> Calibrator:
     """Rebuild any calibrator from :meth:`Calibrator.to_dict` output (fitted or not)."""
     if not isinstance(data, dict):
         raise InvalidInputError(f"{source}: expected a JSON object, found {type(data).__name__}")

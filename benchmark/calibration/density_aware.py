@@ -6,8 +6,10 @@ steps (:func:`_polish_bounded`)."""
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy.optimize import minimize
 from threadpoolctl import threadpool_limits
 
@@ -15,10 +17,14 @@ from benchmark.calibration.base import (
     CALIBRATORS,
     CalibrationNeedsFeaturesError,
     Calibrator,
+    JsonDict,
+    _fitted,
     calibrator_from_dict,
     register_calibrator,
 )
 from benchmark.calibration.numerics import (
+    FloatArray,
+    IntArray,
     _as_float32_values,
     _float_list,
     _l2_normalise,
@@ -33,7 +39,7 @@ from benchmark.errors import InvalidInputError
 from benchmark.validation import check_features, check_labels, check_probs
 
 
-def _knn_scores(reference: np.ndarray, queries: np.ndarray | None, k: int) -> np.ndarray:
+def _knn_scores(reference: FloatArray, queries: FloatArray | None, k: int) -> FloatArray:
     """Distance (Euclidean, on L2-normalised vectors, so in [0, 2]) from each
     query to its k-th nearest reference vector.  ``queries=None`` scores the
     reference set itself leaving each point out (a point is not its own
@@ -42,10 +48,17 @@ def _knn_scores(reference: np.ndarray, queries: np.ndarray | None, k: int) -> np
 
     nn = NearestNeighbors(n_neighbors=k).fit(reference)
     dist, _ = nn.kneighbors(queries, n_neighbors=k)
-    return dist[:, -1]
+    kth: FloatArray = dist[:, -1]
+    return kth
 
 
-def _polish_bounded(fun, theta: np.ndarray, bounds, args: tuple, steps: int = 4) -> np.ndarray:
+#: An objective for :func:`_polish_bounded`: ``fun(theta, *args) -> (loss, gradient)``.
+_Objective = Callable[..., tuple[float, FloatArray]]
+
+
+def _polish_bounded(
+    fun: _Objective, theta: FloatArray, bounds: Sequence[tuple[float, float]], args: tuple[object, ...], steps: int = 4
+) -> FloatArray:
     """Newton steps on the free coordinates after bounded L-BFGS (Hessian by central
     differences of the analytic gradient; a few parameters only).  Like
     :meth:`_DirichletProblem._polish`: the same minimum to rounding level whatever CPU's BLAS
@@ -83,7 +96,9 @@ def _polish_bounded(fun, theta: np.ndarray, bounds, args: tuple, steps: int = 4)
     return theta
 
 
-def _dac_objective(theta, logp, labels, scores, t_floor):
+def _dac_objective(
+    theta: FloatArray, logp: FloatArray, labels: IntArray, scores: FloatArray, t_floor: float
+) -> tuple[float, FloatArray]:
     """Mean NLL of ``softmax(logp / T)`` with ``T = max(w0 + scores @ w, t_floor)``
     and its analytic gradient in ``theta = (w0, w)``."""
     n = logp.shape[0]
@@ -168,16 +183,16 @@ class DensityAwareCalibration(Calibrator):
         self.t_floor = float(t_floor)
         self.max_iter = int(max_iter)
         self.intercept_: float | None = None
-        self.weights_: np.ndarray | None = None
+        self.weights_: FloatArray | None = None
         self.n_neighbors_: int | None = None
         self.n_features_: int | None = None
         self.base_: Calibrator | None = None
         self.nll_: float | None = None
-        self._ref_features: np.ndarray | None = None
-        self._ref_logits: np.ndarray | None = None
+        self._ref_features: FloatArray | None = None
+        self._ref_logits: FloatArray | None = None
         self.n_classes_ = None
 
-    def get_params(self) -> dict:
+    def get_params(self) -> JsonDict:
         base = None
         if self.base is not None:
             base = {"calibrator": self.base.name, "params": self.base.get_params()}
@@ -189,33 +204,35 @@ class DensityAwareCalibration(Calibrator):
             "max_iter": self.max_iter,
         }
 
-    def _needs(self, features, action: str):
+    def _needs(self, features: ArrayLike | None, action: str) -> ArrayLike:
+        """``features``, or :class:`CalibrationNeedsFeaturesError` when there are none."""
         if features is None:
             raise CalibrationNeedsFeaturesError(
                 f"density_aware calibration needs features: {action} was called without them. "
                 "The model must return `features` (a Parquet list column or an .npy beside the "
                 "predictions, in row order); otherwise density_aware is reported as n/a"
             )
+        return features
 
     @staticmethod
-    def _centred(logp: np.ndarray) -> np.ndarray:
+    def _centred(logp: FloatArray) -> FloatArray:
         return _l2_normalise(logp - logp.mean(axis=1, keepdims=True))
 
-    def _scores(self, feats: np.ndarray | None, logp: np.ndarray | None) -> np.ndarray:
+    def _scores(self, feats: FloatArray | None, logp: FloatArray | None) -> FloatArray:
         """(N, m) density scores; ``None`` inputs = leave-one-out on the fitting set."""
-        k = self.n_neighbors_
-        cols = [_knn_scores(self._ref_features, None if feats is None else _l2_normalise(feats), k)]
+        k = _fitted(self.n_neighbors_)
+        cols = [_knn_scores(_fitted(self._ref_features), None if feats is None else _l2_normalise(feats), k)]
         if self.use_logits:
-            cols.append(_knn_scores(self._ref_logits, None if logp is None else self._centred(logp), k))
+            cols.append(_knn_scores(_fitted(self._ref_logits), None if logp is None else self._centred(logp), k))
         return np.stack(cols, axis=1)
 
-    def fit(self, probs, labels, features=None) -> DensityAwareCalibration:
+    def fit(self, probs: ArrayLike, labels: ArrayLike, features: ArrayLike | None = None) -> DensityAwareCalibration:
         """Fit on ``probs`` (N, K), ``labels`` (N,) and the model's ``features`` (N, D)."""
-        self._needs(features, "fit")
+        feats = self._needs(features, "fit")
         p = check_probs(probs, name="probs (fit)")
         n, k = p.shape
         y = check_labels(labels, n, k)
-        f = check_features(features, n, name="features (fit)")
+        f = check_features(feats, n, name="features (fit)")
         if n < 2:
             raise InvalidInputError(
                 f"density_aware calibration needs at least 2 fitting samples (k-nearest neighbours "
@@ -225,7 +242,7 @@ class DensityAwareCalibration(Calibrator):
             self._fit(p, y, f)
         return self
 
-    def _fit(self, p: np.ndarray, y: np.ndarray, f: np.ndarray) -> None:
+    def _fit(self, p: FloatArray, y: IntArray, f: FloatArray) -> None:
         n, k = p.shape
         logp = _log_probs(p)
         # The reference set is stored in the JSON as float32; use the same
@@ -263,10 +280,11 @@ class DensityAwareCalibration(Calibrator):
         else:
             self.base_ = None
 
-    def _temperatures(self, scores: np.ndarray) -> np.ndarray:
-        return np.maximum(self.intercept_ + scores @ self.weights_, self.t_floor)
+    def _temperatures(self, scores: FloatArray) -> FloatArray:
+        temperatures: FloatArray = np.maximum(_fitted(self.intercept_) + scores @ _fitted(self.weights_), self.t_floor)
+        return temperatures
 
-    def fit_transform(self, probs, labels, features=None) -> np.ndarray:
+    def fit_transform(self, probs: ArrayLike, labels: ArrayLike, features: ArrayLike | None = None) -> FloatArray:
         """Fit, then calibrate the fitting rows with leave-one-out densities.
 
         A fitting sample is its own nearest neighbour under :meth:`transform`;
@@ -278,38 +296,38 @@ class DensityAwareCalibration(Calibrator):
         scaled = _softmax_rows(logp / self._temperatures(self._scores(None, None))[:, None])
         return scaled if self.base_ is None else self.base_.transform(scaled)
 
-    def temperatures(self, probs, features=None) -> np.ndarray:
+    def temperatures(self, probs: ArrayLike, features: ArrayLike | None = None) -> FloatArray:
         """Sample-wise density temperature ``T(x)`` (N,), before the base calibrator."""
         self._require_fitted()
-        self._needs(features, "temperatures")
+        feats = self._needs(features, "temperatures")
         p = check_probs(probs, n_classes=self.n_classes_)
-        f = check_features(features, p.shape[0], n_dims=self.n_features_)
+        f = check_features(feats, p.shape[0], n_dims=self.n_features_)
         return self._temperatures(self._scores(f, _log_probs(p)))
 
-    def transform(self, probs, features=None) -> np.ndarray:
+    def transform(self, probs: ArrayLike, features: ArrayLike | None = None) -> FloatArray:
         """Calibrated float64 ``(N, K)`` probabilities: ``base(softmax(log p / T(x)))``."""
         self._require_fitted()
-        self._needs(features, "transform")
+        feats = self._needs(features, "transform")
         p = check_probs(probs, n_classes=self.n_classes_)
-        f = check_features(features, p.shape[0], n_dims=self.n_features_)
+        f = check_features(feats, p.shape[0], n_dims=self.n_features_)
         logp = _log_probs(p)
         scaled = _softmax_rows(logp / self._temperatures(self._scores(f, logp))[:, None])
         return scaled if self.base_ is None else self.base_.transform(scaled)
 
-    def _state(self) -> dict:
+    def _state(self) -> JsonDict:
         return {
             "intercept": self.intercept_,
-            "weights": _float_list(self.weights_),
+            "weights": _float_list(_fitted(self.weights_)),
             "n_neighbors": self.n_neighbors_,
             "n_features": self.n_features_,
             "n_classes": self.n_classes_,
             "nll": self.nll_,
-            "reference_features": _pack_float32(self._ref_features),
-            "reference_logits": _pack_float32(self._ref_logits) if self.use_logits else None,
+            "reference_features": _pack_float32(_fitted(self._ref_features)),
+            "reference_logits": _pack_float32(_fitted(self._ref_logits)) if self.use_logits else None,
             "base": None if self.base_ is None else self.base_.to_dict(),
         }
 
-    def _load_state(self, state: dict) -> None:
+    def _load_state(self, state: JsonDict) -> None:
         self.intercept_ = float(state["intercept"])
         self.weights_ = np.asarray(state["weights"], dtype=np.float64)
         self.n_neighbors_ = int(state["n_neighbors"])

@@ -11,17 +11,21 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import TypedDict
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy.linalg import cho_factor, cho_solve, cholesky, solve_triangular
 from scipy.linalg.lapack import dtrtrs
 from scipy.optimize import minimize
 from threadpoolctl import threadpool_limits
 
-from benchmark.calibration.base import Calibrator, register_calibrator
+from benchmark.calibration.base import Calibrator, JsonDict, _fitted, register_calibrator
 from benchmark.calibration.numerics import (
     _ROW_BLOCK,
     PROB_FLOOR,
+    FloatArray,
+    IntArray,
     _by_row_blocks,
     _f64,
     _float_list,
@@ -69,7 +73,7 @@ class _DirichletProblem:
     """
 
     def __init__(
-        self, x: np.ndarray, labels: np.ndarray, k: int, *, blocked: bool = False, hessian_rows: int | None = None
+        self, x: FloatArray, labels: IntArray, k: int, *, blocked: bool = False, hessian_rows: int | None = None
     ):
         n = x.shape[0]
         self.k = k
@@ -91,17 +95,17 @@ class _DirichletProblem:
         self.kind = kind.ravel()
         self.theta_identity = np.hstack([np.eye(k), np.zeros((k, 1))]).ravel()
 
-    def split(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def split(self, theta: FloatArray) -> tuple[FloatArray, FloatArray]:
         """(W, b) for the parameter vector ``theta``."""
         big = theta.reshape(self.k, self.k + 1)
         return big[:, :-1].copy(), big[:, -1].copy()
 
-    def _penalty(self, lam: float, mu: float) -> np.ndarray:
+    def _penalty(self, lam: float, mu: float) -> FloatArray:
         # ODIR as ½ θᵀ diag(r) θ.
         k = self.k
         return np.select([self.kind == 1.0, self.kind == 2.0], [2.0 * lam / (k * (k - 1)), 2.0 * mu / k], 0.0)
 
-    def _block_sums(self, theta: np.ndarray, start: int, stop: int) -> tuple[float, np.ndarray]:
+    def _block_sums(self, theta: FloatArray, start: int, stop: int) -> tuple[float, FloatArray]:
         """Summed NLL and gradient of the rows ``start:stop``."""
         design = self.design[start:stop]
         labels = self.labels[start:stop]
@@ -110,7 +114,7 @@ class _DirichletProblem:
         q.reshape(-1)[np.arange(q.shape[0], dtype=np.intp) * self.k + labels] -= 1.0
         return float(nll.sum()), q.T @ design
 
-    def objective(self, theta: np.ndarray, penalty: np.ndarray) -> tuple[float, np.ndarray]:
+    def objective(self, theta: FloatArray, penalty: FloatArray) -> tuple[float, FloatArray]:
         """Mean NLL (nats) + ODIR and its analytic gradient in ``theta``."""
         if self.blocked:
             n = self.design.shape[0]
@@ -125,7 +129,7 @@ class _DirichletProblem:
         grad = (g.T @ self.design).ravel()
         return loss + 0.5 * float(theta @ (penalty * theta)), grad + penalty * theta
 
-    def _data_hessian(self, theta: np.ndarray) -> np.ndarray:
+    def _data_hessian(self, theta: FloatArray) -> FloatArray:
         """Exact Hessian of the mean NLL in ``theta``, accumulated over blocks of
         4096 rows: ``Σ_n (diag q_n − q_n q_nᵀ) ⊗ x̃_n x̃_nᵀ / N``."""
         k, c = self.k, self.k + 1
@@ -137,18 +141,19 @@ class _DirichletProblem:
             xb = design[s : s + 4096]
             a = (q[:, :, None] * np.eye(k)[None] - q[:, :, None] * q[:, None, :]).reshape(-1, k * k)
             h += a.T @ (xb[:, :, None] * xb[:, None, :]).reshape(-1, c * c)
-        return (h / z.shape[0]).reshape(k, k, c, c).transpose(0, 2, 1, 3).reshape(k * c, k * c)
+        hessian: FloatArray = (h / z.shape[0]).reshape(k, k, c, c).transpose(0, 2, 1, 3).reshape(k * c, k * c)
+        return hessian
 
     def fit(
         self,
         lam: float,
         mu: float,
-        theta0: np.ndarray | None = None,
+        theta0: FloatArray | None = None,
         *,
         tight: bool = True,
         max_iter: int = 2000,
-        hessian: np.ndarray | None = None,
-    ) -> tuple[np.ndarray, bool]:
+        hessian: FloatArray | None = None,
+    ) -> tuple[FloatArray, bool]:
         """Minimise from ``theta0`` (default: the identity map); returns (theta, converged).
 
         ``hessian``: the data Hessian to precondition with (default: the exact
@@ -164,7 +169,7 @@ class _DirichletProblem:
         # the (λ, μ) search's time on a 13-class set); the matrices are finite by construction
         chol = cholesky(prec, lower=True, check_finite=False)
 
-        def fun(phi):
+        def fun(phi: FloatArray) -> tuple[float, FloatArray]:
             # LAPACK's trtrs directly: what solve_triangular(chol.T, ...) / (chol, ...) call, bit for bit,
             # without scipy's per-call wrapping (the search makes ~2 000 of these calls)
             loss, grad = self.objective(dtrtrs(chol, phi, lower=1, trans=1)[0], penalty)
@@ -183,7 +188,7 @@ class _DirichletProblem:
             theta = self._polish(theta, penalty)
         return theta, bool(res.success)
 
-    def _polish(self, theta: np.ndarray, penalty: np.ndarray, steps: int = 4) -> np.ndarray:
+    def _polish(self, theta: FloatArray, penalty: FloatArray, steps: int = 4) -> FloatArray:
         """A few Newton steps with the exact Hessian after L-BFGS.  L-BFGS stops at its
         tolerances, and where it stops depends on the last bits of the BLAS in use (another
         CPU, another result in the 7th digit: re-scoring a submission on another machine then
@@ -210,18 +215,25 @@ class _DirichletProblem:
         return theta
 
 
+class _WarmStart(TypedDict, total=False):
+    """What :func:`_fit_dirichlet_present` keeps between the fits of one fold's (λ, μ) grid."""
+
+    problem: _DirichletProblem
+    theta: FloatArray
+
+
 def _fit_dirichlet_present(
-    x: np.ndarray,
-    labels: np.ndarray,
+    x: FloatArray,
+    labels: IntArray,
     k: int,
     lam: float,
     mu: float,
     *,
     tight: bool,
     max_iter: int,
-    warm: dict | None = None,
+    warm: _WarmStart | None = None,
     hessian_rows: int | None = None,
-):
+) -> tuple[FloatArray, FloatArray, IntArray, bool]:
     """Fit Dirichlet calibration on the classes present in ``labels``.
 
     Returns full-size ``(W, b, absent, converged)``: the present block of W is
@@ -255,8 +267,8 @@ def _fit_dirichlet_present(
 
 
 def _fit_dirichlet_large(
-    x: np.ndarray, labels: np.ndarray, k: int, lam: float, mu: float, sub: np.ndarray, *, max_iter: int
-):
+    x: FloatArray, labels: IntArray, k: int, lam: float, mu: float, sub: IntArray, *, max_iter: int
+) -> tuple[FloatArray, FloatArray, IntArray, bool]:
     """:func:`_fit_dirichlet_present` on all rows of a large fitting set, started
     from the fit on the subsample ``sub`` (which holds every present class) and
     preconditioned with the subsample's Hessian there: the same convex
@@ -281,7 +293,7 @@ def _fit_dirichlet_large(
     return w, b, absent, converged
 
 
-def _dirichlet_apply(probs: np.ndarray, w: np.ndarray, b: np.ndarray, absent: np.ndarray) -> np.ndarray:
+def _dirichlet_apply(probs: FloatArray, w: FloatArray, b: FloatArray, absent: IntArray) -> FloatArray:
     """Calibrated probabilities: ``softmax(W log p + b)``; with absent classes,
     each absent class keeps its raw probability and the present classes share
     the rest by the softmax over the present rows."""
@@ -360,17 +372,17 @@ class DirichletCalibration(Calibrator):
         self.n_folds = int(n_folds)
         self.seed = int(seed)
         self.max_iter = int(max_iter)
-        self.weights_: np.ndarray | None = None
-        self.bias_: np.ndarray | None = None
+        self.weights_: FloatArray | None = None
+        self.bias_: FloatArray | None = None
         self.lambda_: float | None = None
         self.mu_: float | None = None
-        self.cv_results_: list[dict] = []
+        self.cv_results_: list[JsonDict] = []
         self.absent_classes_: list[int] = []
         self.converged_: bool | None = None
         self.cv_samples_: int | None = None
         self.n_classes_ = None
 
-    def get_params(self) -> dict:
+    def get_params(self) -> JsonDict:
         return {
             "reg_lambda": self.reg_lambda,
             "reg_mu": self.reg_mu,
@@ -388,7 +400,7 @@ class DirichletCalibration(Calibrator):
         return [(lam, mu) for lam in lams for mu in mus]
 
     def _select(
-        self, p: np.ndarray, x: np.ndarray, y: np.ndarray, k: int, *, hessian_rows: int | None = None
+        self, p: FloatArray, x: FloatArray, y: IntArray, k: int, *, hessian_rows: int | None = None
     ) -> tuple[float, float]:
         grid = self._grid()
         self.cv_results_ = []
@@ -403,7 +415,7 @@ class DirichletCalibration(Calibrator):
         held_out = np.zeros(len(grid))
         for f in range(n_folds):
             train, test = folds != f, folds == f
-            warm: dict = {}
+            warm: _WarmStart = {}
             for g, (lam, mu) in enumerate(grid):
                 w, b, absent, _ = _fit_dirichlet_present(
                     x[train],
@@ -426,7 +438,7 @@ class DirichletCalibration(Calibrator):
         best = first_near_minimum(held_out)
         return grid[best]
 
-    def fit(self, probs, labels, features=None) -> DirichletCalibration:
+    def fit(self, probs: ArrayLike, labels: ArrayLike, features: ArrayLike | None = None) -> DirichletCalibration:
         """Fit on ``probs`` (N, K) and ``labels`` (N,); ``features`` is ignored."""
         p = check_probs(probs, name="probs (fit)")
         k = p.shape[1]
@@ -452,18 +464,19 @@ class DirichletCalibration(Calibrator):
         self.n_classes_ = k
         return self
 
-    def transform(self, probs, features=None) -> np.ndarray:
+    def transform(self, probs: ArrayLike, features: ArrayLike | None = None) -> FloatArray:
         """Calibrated float64 ``(N, K)`` probabilities ``softmax(W log p + b)``
         (absent classes: see the class docstring)."""
         self._require_fitted()
         p = check_probs(probs, n_classes=self.n_classes_, keep_dtype=True)
         absent = np.asarray(self.absent_classes_, dtype=np.int64)
-        return _by_row_blocks(lambda block: _dirichlet_apply(_f64(block), self.weights_, self.bias_, absent), p)
+        w, b = _fitted(self.weights_), _fitted(self.bias_)
+        return _by_row_blocks(lambda block: _dirichlet_apply(_f64(block), w, b, absent), p)
 
-    def _state(self) -> dict:
+    def _state(self) -> JsonDict:
         return {
-            "weights": _float_list(self.weights_),
-            "bias": _float_list(self.bias_),
+            "weights": _float_list(_fitted(self.weights_)),
+            "bias": _float_list(_fitted(self.bias_)),
             "lambda": self.lambda_,
             "mu": self.mu_,
             "cv_results": self.cv_results_,
@@ -472,7 +485,7 @@ class DirichletCalibration(Calibrator):
             "n_classes": self.n_classes_,
         }
 
-    def _load_state(self, state: dict) -> None:
+    def _load_state(self, state: JsonDict) -> None:
         k = int(state["n_classes"])
         w = np.asarray(state["weights"], dtype=np.float64)
         b = np.asarray(state["bias"], dtype=np.float64)

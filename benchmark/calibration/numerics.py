@@ -9,22 +9,39 @@ from __future__ import annotations
 
 import base64
 import math
+from collections.abc import Callable
+from typing import Literal, overload
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 from threadpoolctl import threadpool_limits
 
 from benchmark.parallel import map_blocks
+
+#: float64 arrays: probabilities, log-probabilities, logits, features, fitted parameters.
+FloatArray = NDArray[np.float64]
+#: integer arrays: labels, class and row indices.
+IntArray = NDArray[np.int64]
 
 #: Probabilities are clipped to this before ``log`` so that p = 0 stays finite.
 PROB_FLOOR = 1e-12
 
 
-def _log_probs(probs: np.ndarray) -> np.ndarray:
+def _log_probs(probs: FloatArray) -> FloatArray:
     """log of probabilities, with p = 0 clipped to :data:`PROB_FLOOR` (finite logs)."""
-    return np.log(np.maximum(probs, PROB_FLOOR))
+    logp: FloatArray = np.log(np.maximum(probs, PROB_FLOOR))
+    return logp
 
 
-def _nll_rows(z: np.ndarray, labels: np.ndarray, *, with_probs: bool = True):
+@overload
+def _nll_rows(
+    z: FloatArray, labels: IntArray, *, with_probs: Literal[True] = True
+) -> tuple[FloatArray, FloatArray]: ...
+@overload
+def _nll_rows(z: FloatArray, labels: IntArray, *, with_probs: Literal[False]) -> tuple[FloatArray, None]: ...
+
+
+def _nll_rows(z: FloatArray, labels: IntArray, *, with_probs: bool = True) -> tuple[FloatArray, FloatArray | None]:
     """Per-row NLL (nats) of ``softmax(z)`` at ``labels``, and ``softmax(z)``
     (``None`` when ``with_probs`` is False).
 
@@ -60,11 +77,11 @@ def _nll_rows(z: np.ndarray, labels: np.ndarray, *, with_probs: bool = True):
 TRANSFORM_BLOCK = 65536
 
 
-def _f64(block: np.ndarray) -> np.ndarray:
+def _f64(block: NDArray[np.floating]) -> FloatArray:
     return block.astype(np.float64, copy=False)
 
 
-def _by_row_blocks(fn, p: np.ndarray) -> np.ndarray:
+def _by_row_blocks(fn: Callable[[NDArray[np.floating]], FloatArray], p: NDArray[np.floating]) -> FloatArray:
     """``fn(p)`` for a row-wise ``fn`` returning (rows, K) float64, computed over
     blocks of :data:`TRANSFORM_BLOCK` rows into one preallocated array."""
     n = p.shape[0]
@@ -80,33 +97,37 @@ def _by_row_blocks(fn, p: np.ndarray) -> np.ndarray:
     return out
 
 
-def _softmax_rows(z: np.ndarray) -> np.ndarray:
+def _softmax_rows(z: FloatArray) -> FloatArray:
     e = np.exp(z - z.max(axis=1, keepdims=True))
-    return e / e.sum(axis=1, keepdims=True)
+    probs: FloatArray = e / e.sum(axis=1, keepdims=True)
+    return probs
 
 
-def _l2_normalise(x: np.ndarray) -> np.ndarray:
+def _l2_normalise(x: FloatArray) -> FloatArray:
     # The epsilon keeps an all-zero vector at zero instead of NaN.
-    return x / (np.linalg.norm(x, axis=1, keepdims=True) + 1e-12)
+    unit: FloatArray = x / (np.linalg.norm(x, axis=1, keepdims=True) + 1e-12)
+    return unit
 
 
-def _float_list(arr) -> list:
-    return np.asarray(arr, dtype=np.float64).tolist()
+def _float_list(arr: ArrayLike) -> list[object]:
+    """Nested lists of Python floats (JSON-able), of any shape."""
+    values: list[object] = np.asarray(arr, dtype=np.float64).tolist()
+    return values
 
 
-def _as_float32_values(arr: np.ndarray) -> np.ndarray:
+def _as_float32_values(arr: FloatArray) -> FloatArray:
     """float64 array holding float32-representable values (what is stored)."""
     return np.asarray(arr, dtype=np.float32).astype(np.float64)
 
 
-def _pack_float32(arr: np.ndarray) -> dict:
+def _pack_float32(arr: FloatArray) -> dict[str, object]:
     """A matrix as little-endian float32 bytes in base64: ~4x smaller JSON than
     decimal lists, and exact for values from :func:`_as_float32_values`."""
     data = np.ascontiguousarray(arr, dtype="<f4")
     return {"dtype": "float32", "shape": list(data.shape), "base64": base64.b64encode(data.tobytes()).decode("ascii")}
 
 
-def _unpack_float32(obj: dict) -> np.ndarray:
+def _unpack_float32(obj: object) -> FloatArray:
     if not isinstance(obj, dict) or obj.get("dtype") != "float32":
         raise ValueError("expected {'dtype': 'float32', 'shape': [...], 'base64': ...}")
     shape = tuple(int(v) for v in obj["shape"])

@@ -6,19 +6,21 @@ from __future__ import annotations
 
 import numpy as np
 
+from benchmark.calibration.numerics import FloatArray, IntArray
+
 #: Held-out NLLs of the (λ, μ) search closer than this (relative) to the lowest are ties, broken
 #: towards the stronger regularisation; far below any difference that matters (nats per sample),
 #: far above the search fits' tolerance-level noise from machine to machine.
 CV_TIE_RTOL = 1e-6
 
 
-def first_near_minimum(values: np.ndarray, rtol: float = CV_TIE_RTOL) -> int:
+def first_near_minimum(values: FloatArray, rtol: float = CV_TIE_RTOL) -> int:
     """Index of the first value within ``rtol`` (relative, at least absolute) of the minimum."""
     lowest = float(np.min(values))
     return int(np.flatnonzero(values <= lowest + rtol * max(abs(lowest), 1.0))[0])
 
 
-def _stratified_subsample(labels: np.ndarray, size: int, rng: np.random.Generator) -> np.ndarray:
+def _stratified_subsample(labels: IntArray, size: int, rng: np.random.Generator) -> IntArray:
     """Sorted row indices of a random subsample of about ``size`` rows with every
     class represented in proportion (``ceil``, so each present class keeps at
     least one row)."""
@@ -31,7 +33,7 @@ def _stratified_subsample(labels: np.ndarray, size: int, rng: np.random.Generato
     return np.sort(picked)
 
 
-def _stratified_folds(labels: np.ndarray, n_folds: int, rng: np.random.Generator) -> np.ndarray:
+def _stratified_folds(labels: IntArray, n_folds: int, rng: np.random.Generator) -> IntArray:
     """Fold index per sample: each class dealt round-robin over the folds, in a
     random order (a class with fewer members than folds misses some folds)."""
     order = np.lexsort((rng.permutation(labels.shape[0]), labels))

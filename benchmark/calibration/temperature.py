@@ -6,10 +6,20 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy.optimize import minimize_scalar
 
-from benchmark.calibration.base import Calibrator, register_calibrator
-from benchmark.calibration.numerics import _ROW_BLOCK, _by_row_blocks, _f64, _log_probs, _nll_rows, _softmax_rows
+from benchmark.calibration.base import Calibrator, JsonDict, _fitted, register_calibrator
+from benchmark.calibration.numerics import (
+    _ROW_BLOCK,
+    FloatArray,
+    IntArray,
+    _by_row_blocks,
+    _f64,
+    _log_probs,
+    _nll_rows,
+    _softmax_rows,
+)
 from benchmark.errors import InvalidInputError
 from benchmark.validation import check_labels, check_probs
 
@@ -23,7 +33,7 @@ TS_NEWTON_MIN_ROWS = 20_000
 
 
 def _fit_temperature(
-    logp: np.ndarray, labels: np.ndarray, t_min: float, t_max: float, n_grid: int = 61
+    logp: FloatArray, labels: IntArray, t_min: float, t_max: float, n_grid: int = 61
 ) -> tuple[float, float]:
     """Temperature minimising the mean NLL of ``softmax(logp / T)``, and that NLL.
 
@@ -55,7 +65,7 @@ def _fit_temperature(
 
 
 def _fit_temperature_newton(
-    logp: np.ndarray, labels: np.ndarray, t_min: float, t_max: float, max_iter: int = 100
+    logp: FloatArray, labels: IntArray, t_min: float, t_max: float, max_iter: int = 100
 ) -> float:
     """The NLL-minimising temperature by Newton steps in ``u = 1/T``.
 
@@ -140,10 +150,10 @@ class TemperatureScaling(Calibrator):
         self.at_bound_: bool | None = None
         self.n_classes_ = None
 
-    def get_params(self) -> dict:
+    def get_params(self) -> JsonDict:
         return {"t_min": self.t_min, "t_max": self.t_max}
 
-    def fit(self, probs, labels, features=None) -> TemperatureScaling:
+    def fit(self, probs: ArrayLike, labels: ArrayLike, features: ArrayLike | None = None) -> TemperatureScaling:
         """Fit ``T`` on ``probs`` (N, K) and ``labels`` (N,); ``features`` is ignored."""
         p = check_probs(probs, name="probs (fit)")
         y = check_labels(labels, p.shape[0], p.shape[1])
@@ -154,13 +164,14 @@ class TemperatureScaling(Calibrator):
         self.n_classes_ = p.shape[1]
         return self
 
-    def transform(self, probs, features=None) -> np.ndarray:
+    def transform(self, probs: ArrayLike, features: ArrayLike | None = None) -> FloatArray:
         """Calibrated float64 ``(N, K)`` probabilities ``softmax(log p / T)``."""
         self._require_fitted()
         p = check_probs(probs, n_classes=self.n_classes_, keep_dtype=True)
-        return _by_row_blocks(lambda block: _softmax_rows(_log_probs(_f64(block)) / self.temperature_), p)
+        t = _fitted(self.temperature_)
+        return _by_row_blocks(lambda block: _softmax_rows(_log_probs(_f64(block)) / t), p)
 
-    def _state(self) -> dict:
+    def _state(self) -> JsonDict:
         return {
             "temperature": self.temperature_,
             "nll": self.nll_,
@@ -168,7 +179,7 @@ class TemperatureScaling(Calibrator):
             "n_classes": self.n_classes_,
         }
 
-    def _load_state(self, state: dict) -> None:
+    def _load_state(self, state: JsonDict) -> None:
         self.temperature_ = float(state["temperature"])
         if not (self.temperature_ > 0 and math.isfinite(self.temperature_)):
             raise ValueError(f"temperature must be a positive finite number, found {self.temperature_}")
