@@ -167,7 +167,7 @@ class Reliability:
 
     def to_frame(self) -> pd.DataFrame:
         """A pandas DataFrame with one row per bin (1-based ``bin``)."""
-        import pandas as pd
+        import pandas as pd  # lazy: pandas takes about a second to import; scoring arrays does not need it
 
         return pd.DataFrame(
             {

@@ -1,5 +1,14 @@
 """Bootstrap confidence intervals (PROTOCOL §8).
 
+Why one module of ~535 lines: it holds one concept, resampling with a shared
+:class:`BootstrapPlan`.  The plan (``make_plan``, ``cluster_codes``, the draw
+counts ``W``) and every statistic computed over it (``bootstrap_ratio``,
+``bootstrap_mean``, ``bootstrap_ece``, ``bootstrap_interval``,
+``paired_bootstrap_difference``) work on the same private layout of per-cluster
+sums and block sizes; split apart, those internals would become an interface
+between modules that nobody else needs.  Split it when a second family of
+resampling (e.g. a permutation test) arrives.
+
 Images of one object type are not independent (same object, near-duplicate
 views), so the default resampling unit is the **object type**: a cluster
 bootstrap draws object types with replacement and keeps all of their samples.
@@ -35,6 +44,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from benchmark.errors import InvalidInputError
+from benchmark.metrics import bin_index
 
 __all__ = [
     "Interval",
@@ -205,7 +215,7 @@ def cluster_codes(labels: ArrayLike) -> np.ndarray:
     comparisons being the slow part at 10^6 samples; the codes are the same."""
     labels = np.asarray(labels)
     if labels.dtype.kind in "UO" and labels.size:
-        import pandas as pd
+        import pandas as pd  # lazy: pandas takes about a second to import; only string labels need it
 
         codes, uniques = pd.factorize(labels)
         if (codes >= 0).all() and all(type(u) is str for u in uniques):
@@ -358,8 +368,6 @@ def bootstrap_mean(
 def _ece_bins(confidence: np.ndarray, n_bins: int) -> np.ndarray:
     # Bin b (1-based) is ((b-1)/K_b, b/K_b]; confidence 0 falls in bin 1 (PROTOCOL §4).
     # benchmark.metrics.bin_index corrects ceil() at exact edges (0.3 · 10 > 3 in floats).
-    from benchmark.metrics import bin_index
-
     return bin_index(confidence, n_bins)
 
 
