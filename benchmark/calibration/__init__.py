@@ -22,8 +22,9 @@ Inputs: ``probs`` is ``(N, K)`` with non-negative finite rows summing to
 returned as float64 probabilities (the caller stores float32).  Zero
 probabilities are clipped to ``1e-12`` before taking logs.
 
-Each fitted calibrator round-trips through JSON (``"format": "spbench-calibrator/1"``): ``cal.save(path)`` (atomic,
-via :mod:`benchmark.io`) and :func:`load_calibrator` (any of the three);
+Each fitted calibrator round-trips through JSON (``"format":
+"spbench-calibrator/1"``): ``cal.save(path)`` (atomic, via :mod:`benchmark.io`)
+and :func:`load_calibrator` (any of the three);
 ``to_dict()`` / :func:`calibrator_from_dict` are the in-memory forms.
 :data:`CALIBRATORS` maps the protocol names ``temperature``, ``dirichlet``,
 ``density_aware`` to the classes.
@@ -33,10 +34,11 @@ protocol, the registry, save / load), :mod:`~benchmark.calibration.numerics`,
 :mod:`~benchmark.calibration.temperature`, :mod:`~benchmark.calibration.dirichlet`,
 :mod:`~benchmark.calibration.selection` (the (λ, μ) cross-validation's folds
 and tie rule) and :mod:`~benchmark.calibration.density_aware`.  This was one
-module, ``benchmark/calibration.py``; every name it exported is still
-importable from here.  A test that monkeypatches a constant (``CV_MAX_SAMPLES``,
-``TS_NEWTON_MIN_ROWS``, ``TRANSFORM_BLOCK``, ...) must patch the submodule that
-uses it: the names here are re-exported copies.
+module, ``benchmark/calibration.py``; every public name it had is still
+importable from here (the private ``_helpers`` live in their submodules).
+A test that monkeypatches a constant (``CV_MAX_SAMPLES``, ``TS_NEWTON_MIN_ROWS``,
+``TRANSFORM_BLOCK``, ...) must patch the submodule that uses it: the names here
+are re-exported copies.
 """
 
 from __future__ import annotations
