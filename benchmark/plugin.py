@@ -308,4 +308,5 @@ def check_model(obj: Any, *, source: str = "model") -> ModelMetadata:
         problems.append(f"{source}: 'fit' of {type(obj).__name__} is not callable")
     if problems:
         raise PluginError(problems)
+    assert metadata is not None  # no problems: it validated
     return metadata

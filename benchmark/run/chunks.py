@@ -78,7 +78,7 @@ def _chunk_path(out: Path, first: int, last: int | None = None) -> Path:
 
 def chunk_files(out: Path) -> list[tuple[int, int, Path]]:
     """(first batch, last batch, path) of the chunk files in ``out``, by first batch; other names ignored."""
-    found = []
+    found: list[tuple[int, int, Path]] = []
     folder = out / CHUNK_DIR
     if not folder.is_dir():
         return found
@@ -130,25 +130,32 @@ class ChunkWriter:
         self.out, self.vocabulary, self.fingerprint = out, vocabulary, fingerprint
         self.first: int | None = None
         self.last: int | None = None
-        self._tmp = self._sink = self._writer = None
+        self._tmp: Path | None = None
+        self._sink: pa.OSFile | None = None
+        self._writer: pa.ipc.RecordBatchFileWriter | None = None
+        self._schema: pa.Schema | None = None
 
     def append(self, first: int, last: int, predictions) -> None:
         """Add batches ``first..last`` (right after those already in the file) to the open file."""
         table = _chunk_table(predictions, self.vocabulary, self.fingerprint)
-        if self._writer is not None and (first != self.last + 1 or not table.schema.equals(self._schema)):
+        if self._writer is not None and (
+            self.last is None or first != self.last + 1 or not table.schema.equals(self._schema)
+        ):
             self.commit()
         if self._writer is None:
             self._tmp = self.out / CHUNK_DIR / f".chunk-{first:05d}.{os.getpid()}.tmp"
             self._sink = pa.OSFile(str(self._tmp), "wb")
             self._writer = pa.ipc.new_file(self._sink, table.schema)
             self._schema, self.first = table.schema, first
-        self._writer.write_table(table)
+        writer = self._writer
+        writer.write_table(table)
         self.last = last
 
     def commit(self) -> Path | None:
         """Close the file and give it its final name; None if nothing was appended."""
         if self._writer is None:
             return None
+        assert self._sink is not None and self._tmp is not None and self.first is not None and self.last is not None
         self._writer.close()
         self._sink.close()
         path = _chunk_path(self.out, self.first, self.last)
@@ -160,8 +167,9 @@ class ChunkWriter:
     def abort(self) -> None:
         """Drop the open file (after an error in writing it)."""
         for closable in (self._writer, self._sink):
-            with suppress(Exception):
-                closable.close()
+            if closable is not None:
+                with suppress(Exception):
+                    closable.close()
         if self._tmp is not None:
             self._tmp.unlink(missing_ok=True)
         self._tmp = self._sink = self._writer = None
@@ -211,7 +219,7 @@ def finished_chunks(
                 table = _read_chunk(path)
             except Exception:  # truncated or corrupt: recompute it
                 table = None
-            if table is not None and expected is not None:
+            if table is not None and plan is not None and expected is not None:
                 found = (table.schema.metadata or {}).get(CHUNK_PLAN_KEY, b"").decode() or None
                 if found != expected:
                     raise ForeignChunkError(
