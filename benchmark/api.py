@@ -310,11 +310,11 @@ def load_dataset_samples(
         raise InvalidInputError(
             "--dataset/--manifest need benchmark.datasets, which is not available; pass --samples TABLE"
         ) from None
-    frame = datasets.load_samples(dataset, split, size, generate=generate, appearance=appearance)
-    info = {"dataset": dataset, "split": split, "size": size, "split_hash": frame.attrs.get("split_hash")}
+    loaded = datasets.load_split_samples(dataset, split, size, generate=generate, appearance=appearance)
+    info = {"dataset": dataset, "split": split, "size": size, "split_hash": loaded.provenance.hash}
     if appearance != "fixed":  # recorded only for the control, so fixed runs keep their fingerprints
         info["appearance"] = appearance
-    return frame, info
+    return loaded.samples, info
 
 
 def evaluate(

@@ -7,14 +7,20 @@ rendering; only :func:`load_samples` needs the images (and generates them on
 request).  Real datasets come in through a manifest
 (:func:`load_samples_from_manifest`).
 
-Every table returned here carries the split's SHA-256 in
-``frame.attrs["split_hash"]`` (and its name in ``attrs["split_name"]``); scores
-computed on different hashes are never mixed (PROTOCOL §2).
+Where a table came from travels beside it, not inside it: :func:`load_split_truth`,
+:func:`load_split_samples` and :func:`load_manifest_split` return a
+:class:`LoadedSplit`, the table plus its :class:`SplitProvenance` (split name,
+SHA-256, dataset, dataset version).  A frame's ``attrs`` dict is not used: pandas
+drops it without a word on a concat, a merge or some indexing.  Scores computed
+on different hashes are never mixed (PROTOCOL §2).  :func:`truth_table`,
+:func:`load_samples` and :func:`load_samples_from_manifest` keep returning the
+plain table.
 """
 
 from __future__ import annotations
 
 import re
+from dataclasses import dataclass
 from pathlib import Path
 
 import pandas as pd
@@ -30,12 +36,17 @@ TRUTH_COLUMNS = ("sample_id", "split", "object_type", "grasp_type")
 __all__ = [
     "DATASETS",
     "GRASPSYNTH",
+    "LoadedSplit",
+    "SplitProvenance",
     "assign_split",
     "dataset_info",
     "dataset_sample_table",
     "graspsynth_sample_id",
+    "load_manifest_split",
     "load_samples",
     "load_samples_from_manifest",
+    "load_split_samples",
+    "load_split_truth",
     "resolve_split",
     "split_hash",
     "truth_table",
@@ -201,23 +212,55 @@ def assign_split(
     return out
 
 
-def _attach(frame: pd.DataFrame, split: Split) -> pd.DataFrame:
-    frame.attrs.update(
-        {
-            "split_hash": split_hash(split),
-            "split_name": split.name,
-            "dataset": split.dataset,
-            "dataset_version": split.dataset_version,
-        }
-    )
-    return frame
+@dataclass(frozen=True)
+class SplitProvenance:
+    """Which frozen split a table was cut by: recorded in run.json and scores.json.
+
+    ``hash`` is the split's SHA-256 (:func:`benchmark.splits.split_hash`); ``name``
+    is the split's own name (e.g. ``graspsynth-v1/small/seed0``), None when unnamed.
+    """
+
+    name: str | None
+    hash: str
+    dataset: str
+    dataset_version: str
+
+    @classmethod
+    def of(cls, split: Split) -> SplitProvenance:
+        """The provenance of a frozen split."""
+        return cls(
+            name=split.name, hash=split_hash(split), dataset=split.dataset, dataset_version=split.dataset_version
+        )
+
+
+@dataclass(frozen=True)
+class LoadedSplit:
+    """A samples (or ground-truth) table, the split it was joined with and that split's provenance."""
+
+    samples: pd.DataFrame
+    split: Split
+    provenance: SplitProvenance
+
+
+def _loaded(frame: pd.DataFrame, split: Split) -> LoadedSplit:
+    return LoadedSplit(samples=frame, split=split, provenance=SplitProvenance.of(split))
+
+
+def load_split_truth(
+    dataset: str = GRASPSYNTH, split: str | Path | Split = "seed0", size: str = "small"
+) -> LoadedSplit:
+    """Ground truth ``sample_id, split, object_type, grasp_type`` of a dataset and split
+    (what ``spbench score --dataset D --split S`` scores against) with its provenance;
+    needs no images."""
+    loaded = resolve_split(dataset, split, size=size)
+    return _loaded(split_table(loaded), loaded)
 
 
 def truth_table(dataset: str = GRASPSYNTH, split: str | Path | Split = "seed0", size: str = "small") -> pd.DataFrame:
     """Ground truth ``sample_id, split, object_type, grasp_type`` of a dataset and split
-    (what ``spbench score --dataset D --split S`` scores against); needs no images."""
-    loaded = resolve_split(dataset, split, size=size)
-    return _attach(split_table(loaded), loaded)
+    (what ``spbench score --dataset D --split S`` scores against); needs no images.
+    :func:`load_split_truth` returns it with its provenance."""
+    return load_split_truth(dataset, split, size).samples
 
 
 def _join(samples: pd.DataFrame, split: Split, *, source: str, check_version: bool = False) -> pd.DataFrame:
@@ -227,7 +270,7 @@ def _join(samples: pd.DataFrame, split: Split, *, source: str, check_version: bo
     merged = merged.sort_values(["split", "sample_id"], key=lambda s: s.map(order) if s.name == "split" else s)
     lead = ["sample_id", "split", "image", "gaze_x", "gaze_y", "object_type", "grasp_type"]
     cols = [c for c in lead if c in merged.columns] + [c for c in merged.columns if c not in lead]
-    return _attach(merged[cols].reset_index(drop=True), split)
+    return merged[cols].reset_index(drop=True)
 
 
 def load_samples(
@@ -239,7 +282,21 @@ def load_samples(
     seed: int = 0,
     appearance: str = "fixed",
 ) -> pd.DataFrame:
-    """Samples of a built-in dataset joined with a frozen split.
+    """Samples of a built-in dataset joined with a frozen split (the table of
+    :func:`load_split_samples`, which returns it with its provenance)."""
+    return load_split_samples(dataset, split, size, generate=generate, seed=seed, appearance=appearance).samples
+
+
+def load_split_samples(
+    dataset: str = GRASPSYNTH,
+    split: str | Path | Split = "seed0",
+    size: str = "small",
+    *,
+    generate: bool = True,
+    seed: int = 0,
+    appearance: str = "fixed",
+) -> LoadedSplit:
+    """Samples of a built-in dataset joined with a frozen split, with the split's provenance.
 
     Columns ``sample_id, split, image`` (absolute path), ``gaze_x, gaze_y,
     object_type, grasp_type``, then the rest of the generator's metadata.
@@ -262,7 +319,7 @@ def load_samples(
     meta = graspsynth.load_metadata(folder)
     meta = meta.copy()
     meta["image"] = [str((folder / p).resolve()) if not Path(p).is_absolute() else str(p) for p in meta["image"]]
-    return _join(meta, loaded, source=str(folder), check_version=True)
+    return _loaded(_join(meta, loaded, source=str(folder), check_version=True), loaded)
 
 
 def load_samples_from_manifest(
@@ -277,7 +334,35 @@ def load_samples_from_manifest(
     split_column: str | None = None,
     return_split: bool = False,
 ) -> pd.DataFrame | tuple[pd.DataFrame, Split]:
-    """Samples of a real dataset (a manifest, see docs/real-data.md) joined with a split.
+    """Samples of a real dataset (a manifest, see docs/real-data.md) joined with a split:
+    the table of :func:`load_manifest_split` (which takes the same arguments and returns
+    it with its split and provenance); ``return_split``: return ``(samples, split)``."""
+    loaded = load_manifest_split(
+        manifest_path,
+        split_path_or_seed,
+        mapping=mapping,
+        vocabulary=vocabulary,
+        unseen_share=unseen_share,
+        val_share=val_share,
+        check_images=check_images,
+        split_column=split_column,
+    )
+    return (loaded.samples, loaded.split) if return_split else loaded.samples
+
+
+def load_manifest_split(
+    manifest_path: str | Path,
+    split_path_or_seed: str | Path | int | Split | None = 0,
+    *,
+    mapping=None,
+    vocabulary=None,
+    unseen_share: float | None = None,
+    val_share: float = 0.1,
+    check_images: bool = True,
+    split_column: str | None = None,
+) -> LoadedSplit:
+    """Samples of a real dataset (a manifest, see docs/real-data.md) joined with a split,
+    with the split and its provenance.
 
     ``split_path_or_seed`` is a frozen split file (verified against its
     manifest) or an integer seed: then the split is made in memory from the
@@ -286,7 +371,6 @@ def load_samples_from_manifest(
     sample) is the split, checked like a frozen one (:func:`benchmark.splits.split_from_column`);
     its hash is the hash ``spbench splits make --split-column`` would freeze.
     ``vocabulary`` must agree with the mapping file's (None: the mapping's, else v1).
-    ``return_split``: return ``(samples, split)``.
     """
     from benchmark.data.adapters.manifest import load_manifest, manifest_vocabulary
     from benchmark.splits import PAPER_UNSEEN_SHARE, split_from_column
@@ -325,5 +409,4 @@ def load_samples_from_manifest(
             f"split {split.name or split_path_or_seed!s} is for vocabulary "
             f"{split.vocabulary!r}; this run uses {vocab.name!r}"
         )
-    joined = _join(samples, split, source=str(manifest_path))
-    return (joined, split) if return_split else joined
+    return _loaded(_join(samples, split, source=str(manifest_path)), split)

@@ -241,16 +241,16 @@ def load_truth(truth_path, dataset, split, size, vocabulary, *, truth_split: boo
         from benchmark import datasets
     except ImportError:
         raise InvalidInputError("--dataset needs benchmark.datasets, which is not available") from None
-    frame = datasets.truth_table(dataset, split, size=size)
+    loaded = datasets.load_split_truth(dataset, split, size=size)
     info = {
         "dataset": dataset,
         "split": split,
         "size": size,
-        "split_name": frame.attrs.get("split_name"),
-        "split_hash": frame.attrs.get("split_hash"),
-        "dataset_version": frame.attrs.get("dataset_version"),
+        "split_name": loaded.provenance.name,
+        "split_hash": loaded.provenance.hash,
+        "dataset_version": loaded.provenance.dataset_version,
     }
-    return truth_from_frame(frame, vocabulary, source=f"{dataset}/{size}/{split}"), info
+    return truth_from_frame(loaded.samples, vocabulary, source=f"{dataset}/{size}/{split}"), info
 
 
 def _truth_with_split(truth_path, split, vocabulary):

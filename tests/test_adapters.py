@@ -16,6 +16,7 @@ from benchmark.data.adapters.manifest import (
     describe_rows,
     load_grasp_mapping,
     load_manifest,
+    load_manifest_table,
 )
 from benchmark.data.adapters.mds1 import (
     InvalidMds1Error,
@@ -99,8 +100,10 @@ def test_manifest_round_trip(tmp_path, fmt):
     else:
         target = tmp_path
         frame.rename(columns={"image_path": "file_name"}).to_csv(tmp_path / "metadata.csv", index=False)
-    out = load_manifest(target, mapping=tmp_path / "map.yaml")
-    assert out.attrs["n_dropped"] == 1 and len(out) == 12
+    checked = load_manifest_table(target, mapping=tmp_path / "map.yaml")
+    out = checked.samples
+    assert checked.n_dropped == 1 and len(out) == 12
+    pd.testing.assert_frame_equal(out, load_manifest(target, mapping=tmp_path / "map.yaml"))
     expected = {"ball": "power_sphere", "bottle": "large_diameter", "pen": "writing_tripod", "card": "lateral_pinch"}
     assert (out["grasp_type"] == out["object_type"].map(expected)).all()
     assert list(out.columns[:8]) == [
@@ -253,14 +256,15 @@ def test_manifest_per_sample_labels_and_units(tmp_path, adapt_cli, capsys):
     frame["object_id"] = [f"{o}-{i % 2}" for i, o in enumerate(frame["object_type"])]
     frame["group"] = frame["object_type"].map({"ball": "round", "bottle": "round", "pen": "flat", "card": "flat"})
     frame.to_csv(tmp_path / "m.csv", index=False)
-    out = load_manifest(tmp_path / "m.csv", mapping=tmp_path / "map.yaml")
+    checked = load_manifest_table(tmp_path / "m.csv", mapping=tmp_path / "map.yaml")
+    out = checked.samples
     assert out.loc[out["object_type"] == "ball", "grasp_type"].tolist() == [
         "lateral_pinch",
         "lateral_pinch",
         "power_sphere",
     ]
     assert out["group"].tolist() == frame["group"].tolist() and out["object_id"].tolist() == frame["object_id"].tolist()
-    assert out.attrs["focus"] == "gaze" and "focus" not in out.columns
+    assert checked.focus == "gaze" and "focus" not in out.columns
     assert adapt_cli(["adapt", "manifest-check", str(tmp_path / "m.csv"), "--mapping", str(tmp_path / "map.yaml")]) == 0
     text = capsys.readouterr().out
     # ball: lateral_pinch ×2, power_sphere ×1 → its one power_sphere photo is off the majority: 1 of 12
@@ -271,8 +275,9 @@ def test_manifest_without_gaze_is_marked_focus_none(tmp_path):
     # Friction 5 (issue 9): gaze was mandatory.
     frame = toy_manifest(tmp_path, n=8).drop(columns=["gaze_x", "gaze_y"])
     frame.to_csv(tmp_path / "m.csv", index=False)
-    out = load_manifest(tmp_path / "m.csv", mapping=tmp_path / "map.yaml")
-    assert out.attrs["focus"] == "none" and (out["focus"] == "none").all()
+    checked = load_manifest_table(tmp_path / "m.csv", mapping=tmp_path / "map.yaml")
+    out = checked.samples
+    assert checked.focus == "none" and (out["focus"] == "none").all()
     assert (out["gaze_x"] == 0.5).all() and (out["gaze_y"] == 0.5).all()
 
 
@@ -288,8 +293,9 @@ def test_mapping_vocabulary_is_the_run_vocabulary(tmp_path):
         "name: two\ngrasp_types:\n  - {id: palmar_pinch, feix: 9}\n  - {id: lateral, feix: 16}\n"
     )
     (tmp_path / "g.yaml").write_text("vocabulary: vocab/two.yaml\ngrasp_names:\n  Palmar Pinch: 9\n  Side: 16\n")
-    out = load_manifest(tmp_path / "m.csv", mapping=tmp_path / "g.yaml")  # relative to the mapping file
-    assert out.attrs["vocabulary"] == "two" and set(out["grasp_type"]) == {"palmar_pinch", "lateral"}
+    checked = load_manifest_table(tmp_path / "m.csv", mapping=tmp_path / "g.yaml")  # relative to the mapping file
+    out = checked.samples
+    assert checked.vocabulary == "two" and set(out["grasp_type"]) == {"palmar_pinch", "lateral"}
     # the same vocabulary by path: agrees (content, not name vs path)
     load_manifest(tmp_path / "m.csv", mapping=tmp_path / "g.yaml", vocabulary=str(tmp_path / "vocab" / "two.yaml"))
     with pytest.raises(InvalidVocabularyError) as err:

@@ -30,12 +30,14 @@ def test_sample_table_matches_catalogue_and_sizes():
 
 
 def test_truth_table_from_frozen_split():
-    truth = datasets.truth_table("graspsynth-v1", "seed1", size="tiny")
+    loaded = datasets.load_split_truth("graspsynth-v1", "seed1", size="tiny")
+    truth = loaded.samples
+    pd.testing.assert_frame_equal(truth, datasets.truth_table("graspsynth-v1", "seed1", size="tiny"))
     split = load_split("graspsynth-v1/tiny/seed1")
     assert list(truth.columns) == ["sample_id", "split", "object_type", "grasp_type"]
     digest = read_manifest(default_splits_dir() / "MANIFEST.json")["graspsynth-v1/tiny/seed1.json"]
     assert (
-        truth.attrs["split_hash"]
+        loaded.provenance.hash
         == digest
         == hashlib.sha256((default_splits_dir() / "graspsynth-v1/tiny/seed1.json").read_bytes()).hexdigest()
     )
@@ -137,7 +139,9 @@ def test_load_samples_joins_split(tmp_path, monkeypatch):
 
     folder = fake_generated(tmp_path)
     monkeypatch.setattr(graspsynth, "ensure_generated", lambda size, seed=0, appearance="fixed": folder)
-    samples = datasets.load_samples("graspsynth-v1", "seed0", size="tiny")
+    loaded = datasets.load_split_samples("graspsynth-v1", "seed0", size="tiny")
+    samples = loaded.samples
+    pd.testing.assert_frame_equal(samples, datasets.load_samples("graspsynth-v1", "seed0", size="tiny"))
     assert list(samples.columns[:7]) == ["sample_id", "split", "image", "gaze_x", "gaze_y", "object_type", "grasp_type"]
     assert "depth" in samples.columns
     truth = datasets.truth_table("graspsynth-v1", "seed0", size="tiny")
@@ -145,7 +149,7 @@ def test_load_samples_joins_split(tmp_path, monkeypatch):
     assert len(merged) == len(truth) == len(samples)
     assert (merged["split"] == merged["split_t"]).all()
     assert samples["image"].map(lambda p: p.startswith(str(folder.resolve()))).all()
-    assert samples.attrs["split_hash"] == truth.attrs["split_hash"]
+    assert loaded.provenance == datasets.load_split_truth("graspsynth-v1", "seed0", size="tiny").provenance
     assert samples["split"].iloc[0] == "train" and samples["split"].iloc[-1] == "test"
 
 
@@ -181,7 +185,8 @@ def test_load_samples_from_manifest(tmp_path):
             Image.new("RGB", (4, 4)).save(tmp_path / rel)
             rows.append({"image_path": rel, "object_type": f"o{j}", "grasp_type": g, "gaze_x": 0.2, "gaze_y": 0.3})
     pd.DataFrame(rows).to_csv(tmp_path / "m.csv", index=False)
-    samples = datasets.load_samples_from_manifest(tmp_path / "m.csv", 0)
+    loaded = datasets.load_manifest_split(tmp_path / "m.csv", 0)
+    samples = loaded.samples
     assert set(samples.loc[samples["split"] == "test", "object_type"]) <= {"o0", "o1", "o2", "o3"}
     assert samples.loc[samples["object_type"] == "o4", "split"].isin(["train", "val"]).all()
     # a frozen split of the same manifest gives the same table and hash
@@ -191,8 +196,9 @@ def test_load_samples_from_manifest(tmp_path):
         load_manifest(tmp_path / "m.csv"), seed=0, dataset="m", dataset_version="manifest", name="m/seed0"
     )
     path, digest = save_split(split, tmp_path / "splits" / "seed0.json")
-    frozen = datasets.load_samples_from_manifest(tmp_path / "m.csv", path)
-    assert frozen.attrs["split_hash"] == digest == samples.attrs["split_hash"]
+    frozen, frozen_split = datasets.load_samples_from_manifest(tmp_path / "m.csv", path, return_split=True)
+    assert datasets.split_hash(frozen_split) == digest == loaded.provenance.hash
+    assert loaded.provenance.name == "m/seed0" and loaded.provenance.dataset_version == "manifest"
     pd.testing.assert_frame_equal(frozen, samples)
 
 

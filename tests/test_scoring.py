@@ -163,9 +163,10 @@ def test_cli_needs_truth(files, capsys):
 
 
 def test_cli_dataset_route_carries_split_hash(tmp_path):
-    from benchmark.datasets import truth_table
+    from benchmark.datasets import load_split_truth
 
-    truth = truth_table("graspsynth-v1", "seed1", size="tiny")
+    loaded = load_split_truth("graspsynth-v1", "seed1", size="tiny")
+    truth = loaded.samples
     rng = np.random.default_rng(0)
     frame = pd.DataFrame(rng.dirichlet(np.ones(13), size=len(truth)), columns=list(V1.ids))
     frame.insert(0, "sample_id", truth["sample_id"].to_numpy())
@@ -195,8 +196,8 @@ def test_cli_dataset_route_carries_split_hash(tmp_path):
         == 0
     )
     summary = json.loads((out / "scores.json").read_text())
-    assert summary["split"]["split_hash"] == truth.attrs["split_hash"]
-    assert summary["split"]["dataset_version"] == truth.attrs["dataset_version"]
+    assert summary["split"]["split_hash"] == loaded.provenance.hash
+    assert summary["split"]["dataset_version"] == loaded.provenance.dataset_version
 
 
 def _cloud_file(tmp_path, demo, drop=0, latency=True):

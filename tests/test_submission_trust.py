@@ -311,11 +311,10 @@ def test_reproduce_marks_an_entry_reproduced_until_its_predictions_change(fake_t
     from benchmark.verify import REPRODUCED_FILE, reproduction_status
 
     plugin = Path(__file__).parent / "plugins" / "valid.py"
-    samples = datasets.load_samples("graspsynth-v1", "seed0", size="tiny")
+    loaded = datasets.load_split_samples("graspsynth-v1", "seed0", size="tiny")
+    samples = loaded.samples
     run = tmp_path / "runs" / "valid-seed0"
-    evaluate(
-        f"{plugin}:ValidModel", samples, run, latency_samples=0, progress=False, split_hash=samples.attrs["split_hash"]
-    )
+    evaluate(f"{plugin}:ValidModel", samples, run, latency_samples=0, progress=False, split_hash=loaded.provenance.hash)
     assert (
         main(
             [

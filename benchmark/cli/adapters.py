@@ -34,14 +34,15 @@ def datasets_cli():
 @click.option("--force", is_flag=True, help="Overwrite --out if it exists.")
 def manifest_check(manifest, mapping, vocabulary, out, force):
     """Validate MANIFEST (CSV/Parquet, or a folder with metadata.csv/parquet) and summarise it."""
-    from benchmark.data.adapters.manifest import load_manifest
+    from benchmark.data.adapters.manifest import load_manifest_table
     from benchmark.errors import OutputExistsError
     from benchmark.io import write_table_atomic
 
-    table = load_manifest(manifest, mapping=mapping, vocabulary=vocabulary)
+    checked = load_manifest_table(manifest, mapping=mapping, vocabulary=vocabulary)
+    table = checked.samples
     click.echo(
         f"{manifest}: {len(table)} samples, {table['object_type'].nunique()} object types, "
-        f"{table['grasp_type'].nunique()} grasp types ({table.attrs.get('n_dropped', 0)} rows dropped)"
+        f"{table['grasp_type'].nunique()} grasp types ({checked.n_dropped} rows dropped)"
     )
     per_grasp = table.groupby("grasp_type").agg(object_types=("object_type", "nunique"), samples=("sample_id", "size"))
     for grasp, row in per_grasp.iterrows():
@@ -58,7 +59,7 @@ def manifest_check(manifest, mapping, vocabulary, out, force):
     )
     units = [f"{table[c].nunique()} {c}s" for c in ("group", "object_id") if c in table.columns]
     click.echo(
-        f"focus: {'gaze' if table.attrs.get('focus') != 'none' else 'none (no gaze columns)'}"
+        f"focus: {'gaze' if checked.focus != 'none' else 'none (no gaze columns)'}"
         + (f"; {', '.join(units)}" if units else "")
     )
     if out is not None:

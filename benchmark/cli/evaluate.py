@@ -101,25 +101,26 @@ def load_run_samples(
             split_obj = int(split)
         else:
             split_obj = load_split(resolve_split_path(split))
-        frame, split_obj = datasets.load_samples_from_manifest(
-            manifest, split_obj, mapping=grasp_mapping, vocabulary=vocab, split_column=split_column, return_split=True
+        loaded = datasets.load_manifest_split(
+            manifest, split_obj, mapping=grasp_mapping, vocabulary=vocab, split_column=split_column
         )
+        frame = loaded.samples
         info = {
             "manifest": str(manifest),
             "split": f"column {split_column}" if split_column else split,
-            "split_name": frame.attrs.get("split_name"),
+            "split_name": loaded.provenance.name,
             "mapping": str(mapping) if mapping else None,
             "focus": "none" if "focus" in frame.columns and (frame["focus"] == "none").all() else "gaze",
         }
-        info["split_hash"] = frame.attrs.get("split_hash")
-        return frame, {**info, "vocabulary_object": vocab, "split_object": split_obj}
+        info["split_hash"] = loaded.provenance.hash
+        return frame, {**info, "vocabulary_object": vocab, "split_object": loaded.split}
     dataset = dataset or "graspsynth-v1"
-    frame = datasets.load_samples(dataset, split, size, generate=generate, appearance=appearance)
+    loaded = datasets.load_split_samples(dataset, split, size, generate=generate, appearance=appearance)
     info = {"dataset": dataset, "split": split, "size": size}
     if appearance != "fixed":  # recorded only for the control, so fixed runs keep their fingerprints
         info["appearance"] = appearance
-    info["split_hash"] = frame.attrs.get("split_hash")
-    return frame, info
+    info["split_hash"] = loaded.provenance.hash
+    return loaded.samples, info
 
 
 def write_run_truth(run_dir: Path, frame, split) -> tuple[Path, Path]:

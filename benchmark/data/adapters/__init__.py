@@ -17,15 +17,21 @@ boundary so a bad row is reported, never guessed.
 from benchmark.data.adapters.manifest import (
     GraspMapping,
     InvalidManifestError,
+    ManifestTable,
     load_grasp_mapping,
     load_manifest,
+    load_manifest_table,
     normalise_manifest,
+    normalise_manifest_table,
 )
 
 __all__ = [
     "GraspMapping",
     "InvalidManifestError",
+    "ManifestTable",
     "load_grasp_mapping",
     "load_manifest",
+    "load_manifest_table",
     "normalise_manifest",
+    "normalise_manifest_table",
 ]

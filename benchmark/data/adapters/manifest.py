@@ -220,6 +220,19 @@ def read_manifest_table(path: str | Path) -> tuple[pd.DataFrame, Path, str]:
     return frame, path.parent, str(path)
 
 
+@dataclass(frozen=True)
+class ManifestTable:
+    """A normalised samples table and what normalising it found: ``n_dropped`` rows the
+    mapping dropped, the ``vocabulary`` name, ``focus`` (``"gaze"``, or ``"none"`` for a
+    manifest without gaze columns) and the ``source`` it was read from."""
+
+    samples: pd.DataFrame
+    source: str
+    n_dropped: int
+    vocabulary: str
+    focus: str
+
+
 def normalise_manifest(
     frame: pd.DataFrame,
     *,
@@ -229,16 +242,32 @@ def normalise_manifest(
     source: str = "manifest",
     check_images: bool = True,
 ) -> pd.DataFrame:
-    """Validate a manifest table and return the normalised samples table.
+    """Validate a manifest table and return the normalised samples table (the table of
+    :func:`normalise_manifest_table`, which returns it with its drop count and focus)."""
+    return normalise_manifest_table(
+        frame, root=root, mapping=mapping, vocabulary=vocabulary, source=source, check_images=check_images
+    ).samples
 
-    Rows whose grasp name the mapping drops are left out (their count is in
-    ``result.attrs["n_dropped"]``).  Every other problem is collected and raised
+
+def normalise_manifest_table(
+    frame: pd.DataFrame,
+    *,
+    root: str | Path,
+    mapping: GraspMapping | None = None,
+    vocabulary: Vocabulary | str = "v1",
+    source: str = "manifest",
+    check_images: bool = True,
+) -> ManifestTable:
+    """Validate a manifest table and return the normalised samples table with what was found.
+
+    Rows whose grasp name the mapping drops are left out (their count is
+    ``result.n_dropped``).  Every other problem is collected and raised
     as one InvalidManifestError: missing columns, missing image files, unknown
     grasp names, gazes or boxes outside [0, 1], duplicate sample ids, empty
     object ids or groups, and object types in more than one group.  Labels
     belong to samples: an object type may carry several grasp types.
 
-    Without gaze columns the table is marked ``attrs["focus"] = "none"``, gets
+    Without gaze columns the result's ``focus`` is ``"none"``, and the table gets
     a ``focus`` column ``"none"`` and the image centre as its focus point.
     """
     root = Path(root)
@@ -394,10 +423,9 @@ def normalise_manifest(
     for col in frame.columns:
         if col not in taken and col not in out.columns:
             out[col] = frame[col].to_numpy()
-    out.attrs.update(
-        {"source": source, "n_dropped": n_dropped, "vocabulary": vocab.name, "focus": "gaze" if has_gaze else "none"}
+    return ManifestTable(
+        samples=out, source=source, n_dropped=n_dropped, vocabulary=vocab.name, focus="gaze" if has_gaze else "none"
     )
-    return out
 
 
 def manifest_vocabulary(
@@ -429,9 +457,21 @@ def load_manifest(
 ) -> pd.DataFrame:
     """Read and validate a manifest (file or folder); return the normalised samples table
     (columns :data:`SAMPLE_COLUMNS`, then optional object_id, group, focus, boxes and
-    pass-through columns).  The vocabulary is :func:`manifest_vocabulary`'s."""
+    pass-through columns).  The vocabulary is :func:`manifest_vocabulary`'s.
+    :func:`load_manifest_table` returns it with its drop count and focus."""
+    return load_manifest_table(path, mapping=mapping, vocabulary=vocabulary, check_images=check_images).samples
+
+
+def load_manifest_table(
+    path: str | Path,
+    *,
+    mapping: GraspMapping | str | Path | None = None,
+    vocabulary: Vocabulary | str | None = None,
+    check_images: bool = True,
+) -> ManifestTable:
+    """:func:`load_manifest`'s table with its drop count, vocabulary and focus."""
     vocab, mapping = manifest_vocabulary(mapping, vocabulary)
     frame, root, source = read_manifest_table(path)
-    return normalise_manifest(
+    return normalise_manifest_table(
         frame, root=root, mapping=mapping, vocabulary=vocab, source=source, check_images=check_images
     )
