@@ -12,6 +12,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from benchmark.data.shortcuts import channel_histograms
 from benchmark.errors import InvalidInputError
 from benchmark.plugin import LEARNED_VOCABULARY
 from benchmark.vocabulary import load_vocabulary
@@ -58,20 +59,17 @@ def focus_histograms(images, focus: np.ndarray, *, bins: int = 16, share: float 
     """Per-channel colour histograms of the window around each gaze: (B, 3 * bins) float64.
 
     Each channel's histogram sums to 1 over the window's pixels inside the image
-    (padding is not counted).  Bin of a value v: ``v * bins // 256``.
+    (padding is not counted).  Bin of a value v: ``v * bins // 256``.  The featuriser is
+    :func:`benchmark.data.shortcuts.channel_histograms`, the shortcut audit's.
     """
     imgs = as_image_list(images)
     focus = np.asarray(focus, dtype=np.float64)
     out = np.zeros((len(imgs), 3 * bins), dtype=np.float64)
-    offsets = np.arange(3) * bins
     for i, img in enumerate(imgs):
         h, w = img.shape[:2]
         top, left, side = focus_window((h, w), focus[i], share)
-        crop = img[max(0, top) : min(h, top + side), max(0, left) : min(w, left + side)].reshape(-1, 3)
-        if len(crop) == 0:  # gaze outside the image: an empty window, no colour information
-            continue
-        codes = (crop.astype(np.int64) * bins) // 256 + offsets
-        out[i] = np.bincount(codes.ravel(), minlength=3 * bins) / len(crop)
+        # an empty window (gaze outside the image) gives zeros: no colour information
+        out[i] = channel_histograms(img[max(0, top) : min(h, top + side), max(0, left) : min(w, left + side)], bins)
     return out
 
 

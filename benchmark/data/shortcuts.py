@@ -21,21 +21,33 @@ import numpy as np
 BINS = 16
 
 
+def channel_histograms(region: np.ndarray, bins: int = BINS) -> np.ndarray:
+    """Per-channel colour histograms of an (..., 3) RGB uint8 region: a (3 * bins,) float64
+    vector, red then green then blue, each channel's summing to 1 over the region's pixels
+    (all zeros for an empty region).  Bin of a value v: ``v * bins // 256``.
+
+    The one colour-histogram featuriser: the shortcut audit (:func:`colour_histograms`)
+    and the colour-histogram baseline (``baselines.common.focus_histograms``) both call it;
+    they differ only in which region they pass.
+    """
+    pixels = np.asarray(region).reshape(-1, 3)
+    if len(pixels) == 0:  # a window outside the image: no colour information
+        return np.zeros(3 * bins, dtype=np.float64)
+    codes = (pixels.astype(np.int64) * bins) // 256 + np.arange(3) * bins
+    return np.bincount(codes.ravel(), minlength=3 * bins) / len(pixels)
+
+
 def colour_histograms(
     rgb: np.ndarray, gaze_xy: tuple[float, float], bins: int = BINS, window: float = 0.25
 ) -> np.ndarray:
-    """Per-channel histograms (normalised) of the whole image and of a square window of
-    side ``window`` x image around the gaze: a (6 * bins,) float64 vector."""
+    """Per-channel histograms (normalised, :func:`channel_histograms`) of the whole image and
+    of a square window of side ``2 * max(2, int(window * min(H, W) / 2))`` pixels from the gaze
+    pixel minus half that side: a (6 * bins,) float64 vector."""
     h, w = rgb.shape[:2]
     cx, cy = int(gaze_xy[0] * w), int(gaze_xy[1] * h)
     half = max(2, int(window * min(h, w) / 2))
     crop = rgb[max(0, cy - half) : cy + half, max(0, cx - half) : cx + half]
-    feats = []
-    for region in (rgb, crop):
-        for c in range(3):
-            counts = np.bincount((region[..., c].ravel().astype(np.int64) * bins) // 256, minlength=bins)
-            feats.append(counts / max(1, counts.sum()))
-    return np.concatenate(feats).astype(np.float64)
+    return np.concatenate([channel_histograms(rgb, bins), channel_histograms(crop, bins)])
 
 
 def attribute_features(frame) -> np.ndarray:
