@@ -402,6 +402,10 @@ def load_manifest_split(
             name=f"{stem}/seed{int(split_path_or_seed)}",
             source=str(manifest_path),
         )
+    elif split_path_or_seed is None:
+        raise InvalidInputError(
+            f"{manifest_path}: no split given; pass a frozen split file, an integer seed or split_column"
+        )
     else:
         split = load_split(split_path_or_seed)
     if split.vocabulary != vocab.name:

@@ -16,16 +16,17 @@ Layout of a generated directory::
     DIR/seg/{type}/{id}.png      instance map (0 table/background, 1 target, 2.. distractors)
     DIR/.parts/                  per-chunk partial metadata (resume state)
 
+The pure scene sampling lives in :mod:`benchmark.data.scenes` (re-exported
+here: ``benchmark.data.graspsynth.sample_scene`` keeps working).
+
 Coordinates: gaze and boxes are normalised to [0, 1] with the origin at the
 top-left image corner, x to the right, y down.
 """
 
 from __future__ import annotations
 
-import colorsys
 import hashlib
 import json
-import math
 import os
 import zlib
 from dataclasses import asdict, dataclass, replace
@@ -34,7 +35,15 @@ from pathlib import Path
 import numpy as np
 
 from benchmark.data import DATASET_NAME
-from benchmark.data.catalogue import Catalogue, ObjectType, load_catalogue, part_extents, size_attributes
+from benchmark.data.catalogue import Catalogue, load_catalogue, size_attributes
+from benchmark.data.scenes import (  # noqa: F401 (SceneDraw, object_colors, place_object: re-exported, their old home)
+    SceneDraw,
+    boxes_from_instance,
+    object_colors,
+    place_object,
+    sample_gaze,
+    sample_scene,
+)
 from benchmark.errors import InvalidInputError, OutputExistsError
 
 GENERATOR_VERSION = "graspsynth-1.0"
@@ -120,171 +129,6 @@ def cache_dir(size: str = "small", seed: int = 0, appearance: str = "fixed") -> 
     return cache_root() / DATASET_NAME / f"{size}-seed{seed}{suffix}"
 
 
-# --------------------------------------------------------------------------- scene sampling (pure)
-_TABLE_TONES = ("#c8a27a", "#8b5a3c", "#e9e4da", "#9ea3a8", "#5d7f63", "#d9cbb0", "#4a4e57", "#b7c4cf")
-_FLOOR_TONES = ("#6b6159", "#3f3f46", "#a39c92", "#5a4632", "#7d8a96")
-
-
-def _hex_rgb(color: str) -> np.ndarray:
-    return np.array([int(color[i : i + 2], 16) for i in (1, 3, 5)], dtype=np.float64) / 255.0
-
-
-def _rgba(rgb) -> tuple[float, float, float, float]:
-    r, g, b = np.clip(rgb, 0.0, 1.0)
-    return (float(r), float(g), float(b), 1.0)
-
-
-def object_colors(obj: ObjectType, appearance: str, rng: np.random.Generator) -> tuple[list, str]:
-    """Part colours (RGB in [0, 1]) and material of one instance.
-
-    ``fixed``: the catalogue palette with a small brightness jitter;
-    ``random``: every palette entry and the material redrawn.
-    """
-    from benchmark.data.catalogue import MATERIALS
-
-    if appearance == "random":
-        cols = [
-            np.array(colorsys.hsv_to_rgb(rng.uniform(), rng.uniform(0.1, 1.0), rng.uniform(0.25, 1.0)))
-            for _ in obj.appearance.palette
-        ]
-        return cols, str(MATERIALS[rng.integers(len(MATERIALS))])
-    gain = rng.uniform(0.92, 1.08)
-    return [_hex_rgb(c) * gain for c in obj.appearance.palette], obj.appearance.material
-
-
-def place_object(obj: ObjectType, dims: dict, colors: list, material: str, xy, yaw: float):
-    """World-space parts of one object standing on the table at ``xy`` (m) turned by ``yaw`` (rad)."""
-    from benchmark.data.render import PartShape, SceneObject, axis_quaternion, specular_of
-
-    parts = obj.resolve(dims)
-    lift = -min(0.0, float(part_extents(parts)[0, 2]))  # never below the table top
-    c, s = math.cos(yaw), math.sin(yaw)
-    shapes = []
-    for p in parts:
-        x, y, z = p.at
-        pos = (xy[0] + c * x - s * y, xy[1] + s * x + c * y, z + lift)
-        shapes.append(
-            PartShape(p.prim, p.size, pos, axis_quaternion(p.axis, yaw), _rgba(colors[p.color]), specular_of(material))
-        )
-    return SceneObject(obj.name, tuple(shapes))
-
-
-def _footprint(obj: ObjectType, dims: dict) -> float:
-    box = part_extents(obj.resolve(dims))
-    return float(np.hypot(*(np.abs(box[:, :2]).max(axis=0))))
-
-
-@dataclass(frozen=True)
-class SceneDraw:
-    """A sampled scene plus the draws that become metadata."""
-
-    scene: object  # benchmark.data.render.Scene
-    dims: dict
-    material: str
-    distance_m: float
-    elevation_deg: float
-    azimuth_deg: float
-
-
-def sample_scene(cat: Catalogue, obj: ObjectType, config: GenerationConfig, rng: np.random.Generator) -> SceneDraw:
-    """Draw one scene: target on the table, 0-3 distractors, camera at reach distance, light."""
-    from benchmark.data.render import TABLE_SIZE, Camera, Light, Scene
-
-    dims = obj.sample_dims(rng)
-    colors, material = object_colors(obj, config.appearance, rng)
-    txy = (rng.uniform(-0.15, 0.15), rng.uniform(-0.10, 0.10))
-    objects = [place_object(obj, dims, colors, material, txy, rng.uniform(0, 2 * math.pi))]
-    placed = [(txy, _footprint(obj, dims))]
-    others = [o for o in cat.object_types if o.name != obj.name]
-    for _ in range(int(rng.integers(0, 4))):
-        d_obj = others[int(rng.integers(len(others)))]
-        d_dims = d_obj.sample_dims(rng)
-        d_colors, d_mat = object_colors(d_obj, config.appearance, rng)
-        radius = _footprint(d_obj, d_dims)
-        yaw = rng.uniform(0, 2 * math.pi)
-        for _attempt in range(12):
-            ang, dist = rng.uniform(0, 2 * math.pi), rng.uniform(0.06, 0.30)
-            xy = (txy[0] + dist * math.cos(ang), txy[1] + dist * math.sin(ang))
-            inside = abs(xy[0]) < TABLE_SIZE[0] / 2 - 0.05 and abs(xy[1]) < TABLE_SIZE[1] / 2 - 0.05
-            free = all(math.dist(xy, q) > r + radius + 0.01 for q, r in placed)
-            if inside and free:
-                objects.append(place_object(d_obj, d_dims, d_colors, d_mat, xy, yaw))
-                placed.append((xy, radius))
-                break
-    # Egocentric camera: the user sits on the -y side and looks down at the target.
-    height = float(part_extents(obj.resolve(dims))[1, 2])
-    distance = rng.uniform(0.30, 0.60)
-    elevation = rng.uniform(40.0, 75.0)
-    azimuth = -90.0 + rng.uniform(-35.0, 35.0)
-    look = np.array([txy[0], txy[1], height / 2]) + np.append(rng.normal(0, 0.015, 2), 0.0)
-    el, az = math.radians(elevation), math.radians(azimuth)
-    eye = look + distance * np.array([math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)])
-    camera = Camera(tuple(map(float, eye)), tuple(map(float, look)), float(rng.uniform(48.0, 54.0)))
-    l_el, l_az = math.radians(rng.uniform(35, 85)), rng.uniform(0, 2 * math.pi)
-    tint = 1.0 + rng.uniform(-0.08, 0.08) * np.array([1.0, 0.0, -1.0])
-    light = Light(
-        (math.cos(l_el) * math.cos(l_az), math.cos(l_el) * math.sin(l_az), math.sin(l_el)),
-        tuple(map(float, tint)),
-        float(rng.uniform(0.45, 0.7)),
-        float(rng.uniform(0.4, 0.65)),
-        float(rng.uniform(0.2, 0.5)),
-        bool(rng.random() < 0.5),
-    )
-    table = _hex_rgb(_TABLE_TONES[int(rng.integers(len(_TABLE_TONES)))]) * rng.uniform(0.9, 1.1)
-    grid = table * (0.6 if table.mean() > 0.45 else 1.6)
-    floor = _hex_rgb(_FLOOR_TONES[int(rng.integers(len(_FLOOR_TONES)))]) * rng.uniform(0.85, 1.15)
-    size = config.image_size
-    scene = Scene(tuple(objects), camera, light, _rgba(table), _rgba(grid), _rgba(floor), size, size)
-    return SceneDraw(scene, dims, material, float(distance), float(elevation), float(azimuth))
-
-
-def sample_gaze(
-    target: np.ndarray,
-    fov_deg: float,
-    rng: np.random.Generator,
-    *,
-    off_target: bool,
-    sigma_deg: float = 1.0,
-    max_tries: int = 200,
-) -> tuple[float, float]:
-    """A focus point (normalised x, y) for a boolean target mask (H, W).
-
-    On target: a fixation on a uniformly drawn target pixel plus Gaussian
-    eye-tracker error of ``sigma_deg`` visual angle, redrawn until it lands on
-    the target (the error model conditional on the user looking at it).
-    Off target: a uniform point of the image outside the target mask.
-    """
-    h, w = target.shape
-    px_per_deg = h / fov_deg
-    if off_target:
-        for _ in range(max_tries):
-            x, y = rng.uniform(0, w), rng.uniform(0, h)
-            if not target[int(y), int(x)]:
-                return x / w, y / h
-        return rng.uniform(), rng.uniform()  # the target fills the whole image
-    rows, cols = np.nonzero(target)
-    k = int(rng.integers(len(rows)))
-    fx, fy = cols[k] + rng.uniform(), rows[k] + rng.uniform()
-    for _ in range(max_tries):
-        x, y = fx + rng.normal(0, sigma_deg * px_per_deg), fy + rng.normal(0, sigma_deg * px_per_deg)
-        if 0 <= x < w and 0 <= y < h and target[int(y), int(x)]:
-            return x / w, y / h
-    return fx / w, fy / h
-
-
-def boxes_from_instance(instance: np.ndarray, n_objects: int) -> list[tuple | None]:
-    """Normalised boxes (x0, y0, x1, y1) of instances 1..n (None if not visible)."""
-    h, w = instance.shape
-    out = []
-    for k in range(1, n_objects + 1):
-        rows, cols = np.nonzero(instance == k)
-        if len(rows) == 0:
-            out.append(None)
-        else:
-            out.append((cols.min() / w, rows.min() / h, (cols.max() + 1) / w, (rows.max() + 1) / h))
-    return out
-
-
 # --------------------------------------------------------------------------- one sample (I/O)
 _RENDERER = None
 
@@ -366,6 +210,9 @@ def render_sample(
     gx, gy = sample_gaze(target, draw.scene.camera.fov_deg, rng, off_target=off, sigma_deg=config.gaze_sigma_deg)
     n_obj = len(draw.scene.objects)
     boxes = boxes_from_instance(result.instance, n_obj)
+    target_box = boxes[0]
+    if target_box is None:  # pragma: no cover - the loop above keeps only scenes with the target visible
+        raise RuntimeError(f"{object_type} #{index}: target has no box")
     objects = [
         {
             "object_type": o.object_type,
@@ -390,10 +237,10 @@ def render_sample(
         "gaze_x": float(gx),
         "gaze_y": float(gy),
         "off_target_gaze": off,
-        "box_x0": boxes[0][0],
-        "box_y0": boxes[0][1],
-        "box_x1": boxes[0][2],
-        "box_y1": boxes[0][3],
+        "box_x0": target_box[0],
+        "box_y0": target_box[1],
+        "box_x1": target_box[2],
+        "box_y1": target_box[3],
         "target_pixels": int(target.sum()),
         "objects": json.dumps(objects, separators=(",", ":")),
         "n_distractors": n_obj - 1,

@@ -290,7 +290,7 @@ def make_split(
             units = by_grasp[grasp]
             order = type_rng.permutation(len(units))
             unseen_units.update(units[i] for i in order[: counts[grasp]])
-        params = {"unseen_share": float(unseen_share), "val_share": float(val_share)}
+        params: dict[str, object] = {"unseen_share": float(unseen_share), "val_share": float(val_share)}
     else:
         unseen_units = _user_unseen_units(unit_sides, set(unit_grasp), unit=unit, source=source)
         params = {"val_share": float(val_share), "assigned_by": "user"}
@@ -399,7 +399,7 @@ def split_from_column(
         problems.append(f"{source}: a split needs seen (train/val) and unseen (test) samples")
     if problems:
         raise InvalidInputError(problems)
-    params = {"assigned_by": "user", "column": str(column)}
+    params: dict[str, object] = {"assigned_by": "user", "column": str(column)}
     if unit == "group":
         params["unit"] = "group"
     params.update(dict(extra_params or {}))
