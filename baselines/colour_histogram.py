@@ -21,6 +21,7 @@ from baselines.common import (
     to_float32_probs,
     uniform_probs,
 )
+from benchmark.errors import PluginError
 from benchmark.plugin import Batch, GraspModel, LabelledSamples, ModelMetadata, ModelOutput
 
 RESOLUTION = (64, 64)
@@ -55,8 +56,6 @@ class ColourHistogramModel(GraspModel):
         self, bins: int = 16, window: float = 0.25, C: float = 1.0, seed: int = 0, vocabulary: str | None = None
     ):
         if not 2 <= int(bins) <= 256 or not 0.0 < float(window) <= 1.0 or not float(C) > 0:
-            from benchmark.errors import PluginError
-
             raise PluginError(
                 f"colour-histogram: bins={bins} (expected 2..256), window={window} "
                 f"(expected a share in (0, 1]), C={C} (expected > 0)"
@@ -89,6 +88,7 @@ class ColourHistogramModel(GraspModel):
 
     def fit(self, train: LabelledSamples, val: LabelledSamples) -> None:
         """Fit on ``train`` only (``val`` is not needed: no model selection)."""
+        # lazy: `spbench models list` imports this module for its metadata; scikit-learn only to fit
         from sklearn.linear_model import LogisticRegression
         from sklearn.pipeline import make_pipeline
         from sklearn.preprocessing import StandardScaler

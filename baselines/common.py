@@ -13,7 +13,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from benchmark.data.shortcuts import channel_histograms
-from benchmark.errors import InvalidInputError
+from benchmark.errors import InvalidInputError, PluginError
 from benchmark.plugin import LEARNED_VOCABULARY
 from benchmark.vocabulary import load_vocabulary
 
@@ -97,8 +97,6 @@ def uniform_probs(n: int, n_classes: int) -> np.ndarray:
 
 def check_fit_inputs(train, *, model: str) -> None:
     """Refuse an empty training set with a message naming the model."""
-    from benchmark.errors import PluginError
-
     if len(train) == 0:
         raise PluginError(f"{model}: fit received no training samples; the split's train side is empty")
 

@@ -25,8 +25,20 @@ from pathlib import Path
 
 import pandas as pd
 
+from benchmark.data import graspsynth
+from benchmark.data.adapters.manifest import load_manifest, manifest_vocabulary
+from benchmark.data.catalogue import load_catalogue
 from benchmark.errors import InvalidInputError, SplitMismatchError, describe_ids
-from benchmark.splits import Split, load_split, make_split, resolve_split_path, split_hash, split_table
+from benchmark.splits import (
+    PAPER_UNSEEN_SHARE,
+    Split,
+    load_split,
+    make_split,
+    resolve_split_path,
+    split_from_column,
+    split_hash,
+    split_table,
+)
 
 GRASPSYNTH = "graspsynth-v1"
 DATASETS = (GRASPSYNTH,)
@@ -68,16 +80,12 @@ def _check_size(size: str) -> None:
 
 def graspsynth_sample_id(object_type: str, index: int) -> str:
     """The GraspSynth v1 sample id of image ``index`` (0-based, per object type)."""
-    from benchmark.data import graspsynth
-
     return graspsynth.sample_id(object_type, index)
 
 
 def graspsynth_images_per_type(size: str) -> int:
     """Images per object type of a GraspSynth size, as the generator defines it."""
     _check_size(size)
-    from benchmark.data import graspsynth
-
     return int(graspsynth.SIZES[size].per_type)
 
 
@@ -85,8 +93,6 @@ def dataset_info(dataset: str = GRASPSYNTH, *, size: str = "small") -> dict:
     """Name and generator version recorded in the dataset's splits."""
     _check_dataset(dataset)
     _check_size(size)
-    from benchmark.data import graspsynth
-
     return {"dataset": dataset, "dataset_version": str(graspsynth.GENERATOR_VERSION), "size": size}
 
 
@@ -94,8 +100,6 @@ def dataset_sample_table(dataset: str = GRASPSYNTH, *, size: str = "small") -> p
     """``sample_id, object_type, grasp_type`` of every sample of a built-in dataset size,
     computed from the catalogue and the per-type image count (no rendering)."""
     _check_dataset(dataset)
-    from benchmark.data.catalogue import load_catalogue
-
     n = graspsynth_images_per_type(size)
     rows = [
         (graspsynth_sample_id(obj.name, i), obj.name, obj.grasp_type)
@@ -146,8 +150,6 @@ def resolve_split(dataset: str, split: str | Path | Split, *, size: str = "small
             f"--size {split_size} or a split of size {size}"
         )
     if dataset == GRASPSYNTH:
-        from benchmark.data import graspsynth
-
         current = str(graspsynth.GENERATOR_VERSION)
         if loaded.dataset_version != current:
             shown_size = split_size or size
@@ -305,8 +307,6 @@ def load_split_samples(
     (``"random"`` is the control); the split depends on neither.
     """
     loaded = resolve_split(dataset, split, size=size)
-    from benchmark.data import graspsynth
-
     if generate:
         folder = Path(graspsynth.ensure_generated(size, seed=seed, appearance=appearance))
     else:
@@ -372,9 +372,6 @@ def load_manifest_split(
     its hash is the hash ``spbench splits make --split-column`` would freeze.
     ``vocabulary`` must agree with the mapping file's (None: the mapping's, else v1).
     """
-    from benchmark.data.adapters.manifest import load_manifest, manifest_vocabulary
-    from benchmark.splits import PAPER_UNSEEN_SHARE, split_from_column
-
     vocab, mapping = manifest_vocabulary(mapping, vocabulary)
     samples = load_manifest(manifest_path, mapping=mapping, vocabulary=vocab, check_images=check_images)
     stem = Path(manifest_path).stem

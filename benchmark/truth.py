@@ -16,6 +16,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 
 from benchmark.errors import (
     InvalidInputError,
@@ -83,7 +84,6 @@ def _shared_strings(values: np.ndarray) -> np.ndarray:
     """The same object array of strings, each distinct value one shared ``str`` object: a column of
     a few distinct values (split, object type) then costs a pointer a row, not a string a row
     (10⁶ rows: about 8 MB instead of 60-70 MB per column, the peak of `spbench score` at 10⁶)."""
-    import pandas as pd  # as in align(): this module imports pandas where it uses it
 
     codes, uniques = pd.factorize(values)
     if (codes < 0).any():  # a missing value (NaN): leave the column as it is
@@ -174,7 +174,6 @@ def align(
     an error, so a file scored against the wrong split is caught).  Returns
     both restricted to the rows of ``required_splits``, in truth order.
     """
-    import pandas as pd
 
     pred_ids = predictions.sample_ids
     # Index lookups (hash tables) instead of Python dicts: ids are unique on both sides.

@@ -6,6 +6,12 @@ from pathlib import Path
 
 import click
 
+from benchmark.data.adapters.combine import mix_manifests
+from benchmark.data.adapters.manifest import load_manifest_table, manifest_vocabulary
+from benchmark.errors import InvalidInputError, OutputExistsError
+from benchmark.io import write_table_atomic
+from benchmark.splits import majority_grasps
+
 
 @click.group("adapt")
 def datasets_cli():
@@ -34,10 +40,6 @@ def datasets_cli():
 @click.option("--force", is_flag=True, help="Overwrite --out if it exists.")
 def manifest_check(manifest, mapping, vocabulary, out, force):
     """Validate MANIFEST (CSV/Parquet, or a folder with metadata.csv/parquet) and summarise it."""
-    from benchmark.data.adapters.manifest import load_manifest_table
-    from benchmark.errors import OutputExistsError
-    from benchmark.io import write_table_atomic
-
     checked = load_manifest_table(manifest, mapping=mapping, vocabulary=vocabulary)
     table = checked.samples
     click.echo(
@@ -47,9 +49,6 @@ def manifest_check(manifest, mapping, vocabulary, out, force):
     per_grasp = table.groupby("grasp_type").agg(object_types=("object_type", "nunique"), samples=("sample_id", "size"))
     for grasp, row in per_grasp.iterrows():
         click.echo(f"  {grasp:<24} {row['object_types']:>4} object types {row['samples']:>7} samples")
-    from benchmark.data.adapters.manifest import manifest_vocabulary
-    from benchmark.splits import majority_grasps
-
     vocab, _ = manifest_vocabulary(mapping, vocabulary)
     majority = majority_grasps(table["object_type"], table["grasp_type"], vocab.ids)
     off = int((table["object_type"].map(majority) != table["grasp_type"]).sum())
@@ -185,9 +184,6 @@ def mds1_convert(
 @click.option("--force", is_flag=True, help="Overwrite --out.")
 def mix(primary, secondary, out, rule, mapping_primary, mapping_secondary, aliases, names, vocabulary, force):
     """Mix two manifests (PRIMARY = HANDSv2 in the paper, SECONDARY = MDS-1)."""
-    from benchmark.data.adapters.combine import mix_manifests
-    from benchmark.errors import InvalidInputError
-
     parts = tuple(n.strip() for n in names.split(","))
     if len(parts) != 2 or not all(parts):
         raise InvalidInputError(f"--names needs two comma-separated names; got {names!r}")

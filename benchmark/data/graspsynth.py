@@ -26,16 +26,23 @@ top-left image corner, x to the right, y down.
 from __future__ import annotations
 
 import hashlib
+import io
 import json
+import multiprocessing as mp
 import os
+import shutil
 import zlib
 from dataclasses import asdict, dataclass, replace
+from importlib import resources
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
+from tqdm import tqdm
 
 from benchmark.data import DATASET_NAME
 from benchmark.data.catalogue import Catalogue, load_catalogue, size_attributes
+from benchmark.data.render import Renderer
 from benchmark.data.scenes import (  # noqa: F401 (SceneDraw, object_colors, place_object: re-exported, their old home)
     SceneDraw,
     boxes_from_instance,
@@ -44,7 +51,8 @@ from benchmark.data.scenes import (  # noqa: F401 (SceneDraw, object_colors, pla
     sample_gaze,
     sample_scene,
 )
-from benchmark.errors import InvalidInputError, OutputExistsError
+from benchmark.errors import InvalidInputError, OutputExistsError, require_modules
+from benchmark.io import write_json_atomic, write_table_atomic
 
 GENERATOR_VERSION = "graspsynth-1.0"
 APPEARANCES = ("fixed", "random")
@@ -136,8 +144,6 @@ _RENDERER = None
 def _renderer():
     global _RENDERER
     if _RENDERER is None:
-        from benchmark.data.render import Renderer
-
         _RENDERER = Renderer()
     return _RENDERER
 
@@ -156,8 +162,6 @@ def _png(path: Path, array: np.ndarray, mode: str | None = None) -> str:
     ``image_sha256`` column) match data generated before the auxiliary images
     got the faster encoder below.
     """
-    import io
-
     from PIL import Image
 
     buf = io.BytesIO()
@@ -300,8 +304,6 @@ def _chunk_job(args) -> list[dict]:
 
 
 def catalogue_sha256() -> str:
-    from importlib import resources
-
     return hashlib.sha256(resources.files("benchmark.data").joinpath("catalogue.yaml").read_bytes()).hexdigest()
 
 
@@ -318,8 +320,6 @@ def _describe(config: GenerationConfig, cat: Catalogue) -> dict:
 
 def _chunk_complete(out_dir: Path, part: Path) -> bool:
     """A chunk is done when its partial metadata exists and every image hash matches."""
-    import pandas as pd
-
     if not part.is_file():
         return False
     try:
@@ -364,12 +364,6 @@ def generate(
     done.  A directory generated with another configuration is refused unless
     ``force`` (which starts it afresh).
     """
-    import pandas as pd
-    from tqdm import tqdm
-
-    from benchmark.errors import require_modules
-    from benchmark.io import write_json_atomic, write_table_atomic
-
     require_modules(("pybullet", "PIL"), "rendering GraspSynth")  # before a pool of workers fails on it
     config = config or GenerationConfig()
     cat = load_catalogue()
@@ -390,8 +384,6 @@ def generate(
                 "another --out"
             )
         if old != desc:
-            import shutil
-
             shutil.rmtree(parts_dir, ignore_errors=True)
             (out_dir / "metadata.parquet").unlink(missing_ok=True)
             (out_dir / "dataset.json").unlink(missing_ok=True)
@@ -430,8 +422,6 @@ def generate(
                 write_table_atomic(part_paths[k], pd.DataFrame(rows))
                 bar.update(len(rows))
         else:
-            import multiprocessing as mp
-
             with mp.get_context("spawn").Pool(min(workers, len(jobs))) as pool:
                 for k, rows in zip(todo, pool.imap(_chunk_job, jobs)):
                     write_table_atomic(part_paths[k], pd.DataFrame(rows))
@@ -470,8 +460,6 @@ def ensure_generated(
 
 def load_metadata(directory: str | Path):
     """The metadata table of a generated GraspSynth directory (pandas DataFrame)."""
-    import pandas as pd
-
     path = Path(directory) / "metadata.parquet"
     if not path.is_file():
         raise InvalidInputError(

@@ -14,9 +14,15 @@ Run: ``python -m benchmark.data.shortcuts DIR [DIR ...] --seeds 0 1 2``.
 
 from __future__ import annotations
 
+import argparse
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
+
+from benchmark.data.graspsynth import load_metadata
+from benchmark.io import to_jsonable, write_json_atomic
+from benchmark.splits import make_split
 
 BINS = 16
 
@@ -52,14 +58,13 @@ def colour_histograms(
 
 def attribute_features(frame) -> np.ndarray:
     """One-hot shape family, has-handle and log extents (cm): (N, F) float64."""
-    import pandas as pd
-
     onehot = pd.get_dummies(frame["shape_family"]).to_numpy(dtype=np.float64)
     sizes = np.log(frame[["size_max_cm", "size_mid_cm", "size_min_cm"]].to_numpy(dtype=np.float64))
     return np.column_stack([onehot, frame["has_handle"].to_numpy(dtype=np.float64), sizes])
 
 
 def _fit_score(x, y, sides, model) -> dict[str, float]:
+    # lazy: baselines.common imports this module for channel_histograms; only the audit fits
     from sklearn.pipeline import make_pipeline
     from sklearn.preprocessing import StandardScaler
 
@@ -70,12 +75,10 @@ def _fit_score(x, y, sides, model) -> dict[str, float]:
 def probe(directory: str | Path, seeds=(0, 1, 2)) -> dict:
     """Seen-validation and unseen-test accuracy of both probes on one generated directory,
     per split seed and averaged."""
+    # lazy: Pillow is the data extra; scikit-learn only for the audit (see _fit_score)
     from PIL import Image
     from sklearn.linear_model import LogisticRegression
     from sklearn.tree import DecisionTreeClassifier
-
-    from benchmark.data.graspsynth import load_metadata
-    from benchmark.splits import make_split
 
     directory = Path(directory)
     frame = load_metadata(directory)
@@ -118,10 +121,6 @@ def probe(directory: str | Path, seeds=(0, 1, 2)) -> dict:
 
 
 def main(argv=None) -> None:
-    import argparse
-
-    from benchmark.io import to_jsonable
-
     parser = argparse.ArgumentParser(description="Colour-histogram and attribute probes on GraspSynth.")
     parser.add_argument("dirs", nargs="+")
     parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
@@ -136,8 +135,6 @@ def main(argv=None) -> None:
         for name, acc in r["mean"].items():
             print(f"  {name:20s} seen-val {acc['val']:.3f}  unseen-test {acc['test']:.3f}")
     if args.json:
-        from benchmark.io import write_json_atomic
-
         write_json_atomic(args.json, to_jsonable(results))
 
 

@@ -46,6 +46,7 @@ import numpy as np
 import pandas as pd
 
 from benchmark.errors import InvalidInputError, InvalidVocabularyError
+from benchmark.io import read_mapping_file
 from benchmark.vocabulary import Vocabulary, agree_vocabularies, load_vocabulary
 
 REQUIRED_COLUMNS = ("image_path", "object_type", "grasp_type")
@@ -181,8 +182,6 @@ def grasp_mapping_from_dict(data, *, source: str = "mapping", vocabulary=None, b
 
 def load_grasp_mapping(path: str | Path, *, vocabulary=None) -> GraspMapping:
     """Read a grasp-name mapping file (YAML or JSON)."""
-    from benchmark.io import read_mapping_file
-
     path = Path(path)
     data = read_mapping_file(path, error=InvalidManifestError, kind="grasp mapping")
     return grasp_mapping_from_dict(data, source=str(path), vocabulary=vocabulary, base=path.parent)
