@@ -2,11 +2,25 @@
 
 from __future__ import annotations
 
+import csv
+import io
+import json
+import shutil
+import time
 from pathlib import Path
 
 import click
 
-from benchmark.errors import InvalidInputError
+from benchmark import datasets
+from benchmark.data import export as ex
+from benchmark.data.attributes import generate_attribute_corpus
+from benchmark.data.catalogue import load_catalogue
+from benchmark.data.examples import write_example_grid
+from benchmark.data.graspsynth import GenerationConfig, cache_dir, generate, load_metadata
+from benchmark.errors import InvalidInputError, require_modules
+from benchmark.executors import generate_on_ray, parse_executor
+from benchmark.io import atomic_path, check_writable_dir, prepare_output_dir, write_json_atomic, write_text_atomic
+from benchmark.splits import split_hash
 
 
 @click.group("data")
@@ -55,20 +69,11 @@ def data():
 )
 def generate_cmd(size, seed, appearance, out, workers, off_target_share, force, no_progress, executor):
     """Render GraspSynth images and write DIR/metadata.parquet (resumable)."""
-    import time
-
-    from benchmark.data.graspsynth import GenerationConfig, cache_dir, generate, load_metadata
-
     config = GenerationConfig(size=size, seed=seed, appearance=appearance, off_target_share=off_target_share)
     target = out if out is not None else cache_dir(size, seed, appearance)
     start = time.perf_counter()
-    from benchmark.errors import require_modules
-    from benchmark.io import check_writable_dir
-
     require_modules(("pybullet", "PIL"), "rendering GraspSynth")
     check_writable_dir(Path(target))
-    from benchmark.executors import generate_on_ray, parse_executor
-
     spec = parse_executor(executor)
     if spec.is_local:
         generate(target, config, workers=workers, progress=not no_progress, force=force)
@@ -82,8 +87,6 @@ def generate_cmd(size, seed, appearance, out, workers, off_target_share, force, 
 
 
 def _resolve_dir(directory, size, seed, appearance) -> Path:
-    from benchmark.data.graspsynth import cache_dir
-
     path = Path(directory) if directory else cache_dir(size, seed, appearance)
     if not (path / "metadata.parquet").is_file():
         raise InvalidInputError(
@@ -117,8 +120,6 @@ def _with_dir_options(fn):
 @_with_dir_options
 def show_cmd(directory, size, seed, appearance):
     """Summarise a generated directory: samples per grasp type and object type."""
-    from benchmark.data.graspsynth import load_metadata
-
     path = _resolve_dir(directory, size, seed, appearance)
     frame = load_metadata(path)
     click.echo(
@@ -134,8 +135,6 @@ def show_cmd(directory, size, seed, appearance):
 @data.command("catalogue")
 def catalogue_cmd():
     """List the object catalogue: grasp type, object types and the geometric rule."""
-    from benchmark.data.catalogue import load_catalogue
-
     cat = load_catalogue()
     for grasp, names in cat.by_grasp().items():
         click.echo(f"{grasp} ({len(names)}): {', '.join(names)}")
@@ -163,8 +162,6 @@ def _parse_sides(text: str | None) -> list[str] | None:
 def _split_size(path: Path, size: str) -> str:
     """The GraspSynth size whose frozen splits fit the directory: its dataset.json's size,
     unless --size was given explicitly (then both must agree)."""
-    import json
-
     stamp = path / "dataset.json"
     recorded = None
     if stamp.is_file():
@@ -186,11 +183,6 @@ def _split_size(path: Path, size: str) -> str:
 
 def _add_split_column_csv(table: Path, side_of: dict[str, str]) -> None:
     """Append a ``split`` column to an exported CSV without re-parsing its other cells."""
-    import csv
-    import io
-
-    from benchmark.io import write_text_atomic
-
     with open(table, newline="", encoding="utf-8") as fh:
         rows = list(csv.reader(fh))
     head = rows[0]
@@ -205,12 +197,7 @@ def _add_split_column_csv(table: Path, side_of: dict[str, str]) -> None:
 
 def _add_split_column_hf(out: Path, side_of: dict[str, str], split_info: dict) -> None:
     """Add a ``split`` column to both copies of an HF export (``dataset/`` and ``data.parquet``)."""
-    import json
-    import shutil
-
-    import datasets as hf
-
-    from benchmark.io import atomic_path, write_json_atomic
+    import datasets as hf  # lazy: the hf extra (Hugging Face datasets)
 
     ds = hf.load_from_disk(str(out / "dataset"))
     ds = ds.add_column("split", [side_of[s] for s in ds["sample_id"]])
@@ -269,12 +256,6 @@ def export_cmd(format, directory, size, seed, appearance, out, split_name, sides
     evaluation only, with a warning.  Image-folder and HF exports hold every
     sample; `--split` adds a split column.
     """
-    from benchmark import datasets
-    from benchmark.data import export as ex
-    from benchmark.data.graspsynth import load_metadata
-    from benchmark.io import prepare_output_dir
-    from benchmark.splits import split_hash
-
     path = _resolve_dir(directory, size, seed, appearance)
     out = Path(out)
     wanted = _parse_sides(sides)
@@ -367,8 +348,6 @@ def export_cmd(format, directory, size, seed, appearance, out, split_name, sides
 @click.option("--focus/--no-focus", default=True, show_default=True, help="Draw the focus star.")
 def examples_cmd(out, appearance, resolution, focus):
     """Render one example per grasp type (two rows) into a grid PNG (for the dataset card)."""
-    from benchmark.data.examples import write_example_grid
-
     write_example_grid(out, appearance=appearance, resolution=resolution, focus=focus)
     click.echo(f"wrote {out}")
 
@@ -384,8 +363,6 @@ def examples_cmd(out, appearance, resolution, focus):
 @click.option("--force", is_flag=True)
 def attributes_cmd(out, n_types, per_type, resolution, seed, no_benchmark_types, workers, force):
     """Render the auxiliary attribute corpus (shape/size labels, no grasp labels)."""
-    from benchmark.data.attributes import generate_attribute_corpus
-
     generate_attribute_corpus(
         out,
         n_types=n_types,

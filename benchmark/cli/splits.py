@@ -6,7 +6,11 @@ from pathlib import Path
 
 import click
 
-from benchmark.errors import OutputExistsError, SplitMismatchError
+from benchmark import datasets
+from benchmark import splits as core
+from benchmark.data.adapters.manifest import load_manifest, manifest_vocabulary
+from benchmark.errors import InvalidInputError, OutputExistsError, SplitMismatchError
+from benchmark.predictions import read_table
 
 
 @click.group()
@@ -110,9 +114,6 @@ def make(
     Example: `spbench splits make samples.csv --seed 0 --seed 1 --out mysplits/`;
     a split of your own: `spbench splits make samples.csv --split-column split --out mine.json`.
     """
-    from benchmark import splits as core
-    from benchmark.errors import InvalidInputError
-
     if (samples is None) == (dataset is None):
         raise InvalidInputError("give either a SAMPLES table or --dataset, not both and not neither")
     if split_column and split_table:
@@ -127,22 +128,16 @@ def make(
         raise InvalidInputError("pass --seed N (repeatable), or --split-column to freeze your own split")
     share = core.PAPER_UNSEEN_SHARE if unseen_share is None else unseen_share
     if dataset is not None:
-        from benchmark import datasets
-
         table = datasets.dataset_sample_table(dataset, size=size)
         info = datasets.dataset_info(dataset, size=size)
         name_stem = f"{dataset}/{size}"
         ds_name, ds_version, extra = info["dataset"], info["dataset_version"], {"size": size}
     else:
-        from benchmark.predictions import read_table
-
         table = read_table(samples, kind="samples", error=InvalidInputError)
         is_manifest = mapping is not None or (
             "sample_id" not in table.columns and ({"image_path", "file_name"} & set(table.columns))
         )
         if is_manifest:  # the same table, split and names as `evaluate --manifest` makes
-            from benchmark.data.adapters.manifest import load_manifest, manifest_vocabulary
-
             vocab, grasp_mapping = manifest_vocabulary(mapping, vocabulary)
             table = load_manifest(samples, mapping=grasp_mapping, vocabulary=vocab)
             vocabulary = vocab
@@ -198,9 +193,6 @@ def make(
 
 def _read_sides(path: Path) -> dict[str, str]:
     """A ``group,split`` table (CSV/Parquet; the first column may also be ``object_type``) as a dict."""
-    from benchmark.errors import InvalidInputError
-    from benchmark.predictions import read_table
-
     frame = read_table(path, kind="split table", error=InvalidInputError)
     key = next((c for c in ("group", "object_type") if c in frame.columns), None)
     if key is None or "split" not in frame.columns:
@@ -215,8 +207,6 @@ def _read_sides(path: Path) -> dict[str, str]:
 @click.argument("folder", required=False, type=click.Path(file_okay=False, path_type=Path))
 def verify(folder):
     """Check every split file in FOLDER (default: the repository's splits/) against its MANIFEST.json."""
-    from benchmark import splits as core
-
     root = folder or core.default_splits_dir()
     ok, problems = core.verify_manifest(root)
     for key, digest in ok.items():
@@ -231,8 +221,6 @@ def verify(folder):
 @click.option("--objects", is_flag=True, help="Also list the seen and unseen object types.")
 def show(split, objects):
     """Summarise SPLIT (a file, or a name like graspsynth-v1/small/seed0) after verifying its hash."""
-    from benchmark import splits as core
-
     loaded = core.load_split(split)
     click.echo(f"split      {loaded.name or split}")
     click.echo(f"dataset    {loaded.dataset} ({loaded.dataset_version})")
