@@ -14,40 +14,57 @@ Run: ``python -m benchmark.data.shortcuts DIR [DIR ...] --seeds 0 1 2``.
 
 from __future__ import annotations
 
+import argparse
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
+
+from benchmark.data.graspsynth import load_metadata
+from benchmark.io import to_jsonable, write_json_atomic
+from benchmark.splits import make_split
 
 BINS = 16
+
+
+def channel_histograms(region: np.ndarray, bins: int = BINS) -> np.ndarray:
+    """Per-channel colour histograms of an (..., 3) RGB uint8 region: a (3 * bins,) float64
+    vector, red then green then blue, each channel's summing to 1 over the region's pixels
+    (all zeros for an empty region).  Bin of a value v: ``v * bins // 256``.
+
+    The one colour-histogram featuriser: the shortcut audit (:func:`colour_histograms`)
+    and the colour-histogram baseline (``baselines.common.focus_histograms``) both call it;
+    they differ only in which region they pass.
+    """
+    pixels = np.asarray(region).reshape(-1, 3)
+    if len(pixels) == 0:  # a window outside the image: no colour information
+        return np.zeros(3 * bins, dtype=np.float64)
+    codes = (pixels.astype(np.int64) * bins) // 256 + np.arange(3) * bins
+    return np.bincount(codes.ravel(), minlength=3 * bins) / len(pixels)
 
 
 def colour_histograms(
     rgb: np.ndarray, gaze_xy: tuple[float, float], bins: int = BINS, window: float = 0.25
 ) -> np.ndarray:
-    """Per-channel histograms (normalised) of the whole image and of a square window of
-    side ``window`` x image around the gaze: a (6 * bins,) float64 vector."""
+    """Per-channel histograms (normalised, :func:`channel_histograms`) of the whole image and
+    of a square window of side ``2 * max(2, int(window * min(H, W) / 2))`` pixels from the gaze
+    pixel minus half that side: a (6 * bins,) float64 vector."""
     h, w = rgb.shape[:2]
     cx, cy = int(gaze_xy[0] * w), int(gaze_xy[1] * h)
     half = max(2, int(window * min(h, w) / 2))
     crop = rgb[max(0, cy - half) : cy + half, max(0, cx - half) : cx + half]
-    feats = []
-    for region in (rgb, crop):
-        for c in range(3):
-            counts = np.bincount((region[..., c].ravel().astype(np.int64) * bins) // 256, minlength=bins)
-            feats.append(counts / max(1, counts.sum()))
-    return np.concatenate(feats).astype(np.float64)
+    return np.concatenate([channel_histograms(rgb, bins), channel_histograms(crop, bins)])
 
 
 def attribute_features(frame) -> np.ndarray:
     """One-hot shape family, has-handle and log extents (cm): (N, F) float64."""
-    import pandas as pd
-
     onehot = pd.get_dummies(frame["shape_family"]).to_numpy(dtype=np.float64)
     sizes = np.log(frame[["size_max_cm", "size_mid_cm", "size_min_cm"]].to_numpy(dtype=np.float64))
     return np.column_stack([onehot, frame["has_handle"].to_numpy(dtype=np.float64), sizes])
 
 
 def _fit_score(x, y, sides, model) -> dict[str, float]:
+    # lazy: baselines.common imports this module for channel_histograms; only the audit fits
     from sklearn.pipeline import make_pipeline
     from sklearn.preprocessing import StandardScaler
 
@@ -58,12 +75,10 @@ def _fit_score(x, y, sides, model) -> dict[str, float]:
 def probe(directory: str | Path, seeds=(0, 1, 2)) -> dict:
     """Seen-validation and unseen-test accuracy of both probes on one generated directory,
     per split seed and averaged."""
+    # lazy: Pillow is the data extra; scikit-learn only for the audit (see _fit_score)
     from PIL import Image
     from sklearn.linear_model import LogisticRegression
     from sklearn.tree import DecisionTreeClassifier
-
-    from benchmark.data.graspsynth import load_metadata
-    from benchmark.splits import make_split
 
     directory = Path(directory)
     frame = load_metadata(directory)
@@ -106,10 +121,6 @@ def probe(directory: str | Path, seeds=(0, 1, 2)) -> dict:
 
 
 def main(argv=None) -> None:
-    import argparse
-
-    from benchmark.io import to_jsonable
-
     parser = argparse.ArgumentParser(description="Colour-histogram and attribute probes on GraspSynth.")
     parser.add_argument("dirs", nargs="+")
     parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
@@ -124,8 +135,6 @@ def main(argv=None) -> None:
         for name, acc in r["mean"].items():
             print(f"  {name:20s} seen-val {acc['val']:.3f}  unseen-test {acc['test']:.3f}")
     if args.json:
-        from benchmark.io import write_json_atomic
-
         write_json_atomic(args.json, to_jsonable(results))
 
 
