@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from benchmark import datasets
 from benchmark.config import HgnConfig, LeaderboardConfig, RunConfig, ScoreConfig
 from benchmark.errors import InvalidInputError
 from benchmark.hgn.analysis import align_cloud, prepare_hgn, run_hgn
@@ -304,12 +305,6 @@ def load_dataset_samples(
 ) -> tuple[pd.DataFrame, dict[str, Any]]:
     """The samples table of a built-in dataset's frozen split and its provenance record
     (``appearance="random"``: GraspSynth's control variant, recorded in the record)."""
-    try:  # local: the dataset glue (and its renderer) is optional in a minimal install
-        from benchmark import datasets
-    except ImportError:
-        raise InvalidInputError(
-            "--dataset/--manifest need benchmark.datasets, which is not available; pass --samples TABLE"
-        ) from None
     loaded = datasets.load_split_samples(dataset, split, size, generate=generate, appearance=appearance)
     info = {"dataset": dataset, "split": split, "size": size, "split_hash": loaded.provenance.hash}
     if appearance != "fixed":  # recorded only for the control, so fixed runs keep their fingerprints

@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from benchmark import datasets
 from benchmark.errors import (
     InvalidInputError,
     InvalidPredictionsError,
@@ -236,10 +237,6 @@ def load_truth(truth_path, dataset, split, size, vocabulary, *, truth_split: boo
             "no ground truth: pass --truth FILE (columns sample_id, split, object_type, grasp_type) "
             "or --dataset graspsynth-v1 --split seed0"
         )
-    try:  # local: the dataset glue (and its renderer) is optional in a minimal install
-        from benchmark import datasets
-    except ImportError:
-        raise InvalidInputError("--dataset needs benchmark.datasets, which is not available") from None
     loaded = datasets.load_split_truth(dataset, split, size=size)
     info = {
         "dataset": dataset,

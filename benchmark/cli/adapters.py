@@ -8,6 +8,7 @@ import click
 
 from benchmark.data.adapters.combine import mix_manifests
 from benchmark.data.adapters.manifest import load_manifest_table, manifest_vocabulary
+from benchmark.data.adapters.mds1 import convert_mds1
 from benchmark.errors import InvalidInputError, OutputExistsError
 from benchmark.io import write_table_atomic
 from benchmark.splits import majority_grasps
@@ -132,8 +133,6 @@ def mds1_convert(
     force,
 ):
     """Convert MeganePro MDS-1 (per-subject .mat files + scene videos in ROOT) to frames + a manifest."""
-    from benchmark.data.adapters.mds1 import convert_mds1
-
     path = convert_mds1(
         root,
         out,

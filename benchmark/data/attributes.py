@@ -12,11 +12,15 @@ data for every split: no grasp label of an unseen type can leak through it.
 from __future__ import annotations
 
 import json
+import multiprocessing as mp
 import zlib
+from collections.abc import Iterator
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
+from tqdm import tqdm
 
 from benchmark.data.catalogue import (
     MATERIALS,
@@ -28,6 +32,8 @@ from benchmark.data.catalogue import (
     load_catalogue,
     size_attributes,
 )
+from benchmark.data.graspsynth import GenerationConfig, _png, _renderer, default_workers, sample_gaze, sample_scene
+from benchmark.io import prepare_output_dir, write_json_atomic, write_table_atomic
 
 CORPUS_VERSION = "graspsynth-attributes-1.0"
 
@@ -91,11 +97,11 @@ def auxiliary_types(n_types: int = 150, seed: int = 0) -> tuple[ObjectType, ...]
     for k in range(n_types):
         fam = families[k % len(families)]
         ranges, parts = _TEMPLATES[fam]
-        dims = []
+        drawn: list[tuple[str, float, float]] = []
         for name, (lo, hi) in ranges.items():
             centre = float(np.exp(rng.uniform(np.log(lo), np.log(hi))))
-            dims.append((name, round(centre * 0.88, 3), round(centre * 1.12, 3)))
-        dims = tuple(dims)
+            drawn.append((name, round(centre * 0.88, 3), round(centre * 1.12, 3)))
+        dims = tuple(drawn)
         if fam in ("rod", "bladed_tool"):  # keep rods and tools longer than thick
             d = {n: (a, b) for n, a, b in dims}
             if fam == "rod" and d["diameter"][1] * 2.5 > d["length"][0]:
@@ -121,8 +127,6 @@ def corpus_types(n_types: int = 150, seed: int = 0, include_benchmark_types: boo
 
 def _corpus_job(args) -> list[dict]:
     n_types, seed, include, per_type, resolution, names, out_dir = args
-    from benchmark.data.graspsynth import GenerationConfig, _png, _renderer, sample_gaze, sample_scene
-
     cat = corpus_types(n_types, seed, include)
     config = GenerationConfig(size="small", seed=seed, resolution=resolution, off_target_share=0.0)
     rows = []
@@ -172,12 +176,6 @@ def generate_attribute_corpus(
     force: bool = False,
 ) -> Path:
     """Render the corpus into ``out`` (``metadata.parquet`` + ``images/``); deterministic in ``seed``."""
-    import pandas as pd
-    from tqdm import tqdm
-
-    from benchmark.data.graspsynth import default_workers
-    from benchmark.io import prepare_output_dir, write_json_atomic, write_table_atomic
-
     out = prepare_output_dir(out, force=force)
     cat = corpus_types(n_types, seed, include_benchmark_types)
     names = list(cat.names)
@@ -186,11 +184,10 @@ def generate_attribute_corpus(
     workers = workers or default_workers()
     rows = []
     with tqdm(total=len(names) * per_type, unit="img", desc="attribute corpus", disable=not progress) as bar:
+        results: Iterator[list[dict]]
         if workers == 1:
             results = map(_corpus_job, jobs)
         else:
-            import multiprocessing as mp
-
             pool = mp.get_context("spawn").Pool(workers)
             results = pool.imap(_corpus_job, jobs)
         for r in results:

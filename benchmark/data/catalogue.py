@@ -18,8 +18,10 @@ from dataclasses import dataclass
 from functools import cache
 from importlib import resources
 from pathlib import Path
+from typing import cast
 
 import numpy as np
+import yaml
 
 from benchmark.errors import InvalidInputError, describe_ids
 from benchmark.vocabulary import load_vocabulary
@@ -66,12 +68,13 @@ def _names(node: ast.AST) -> set[str]:
 
 def _eval(node: ast.AST, env: dict[str, float]) -> float:
     if isinstance(node, ast.Constant):
-        return float(node.value)
+        return float(node.value)  # type: ignore[arg-type]  # _parse admits numeric constants only
     if isinstance(node, ast.Name):
         return float(env[node.id])
     if isinstance(node, ast.UnaryOp):
         value = _eval(node.operand, env)
         return -value if isinstance(node.op, ast.USub) else value
+    assert isinstance(node, ast.BinOp)  # _parse admits nothing else
     return _BINOPS[type(node.op)](_eval(node.left, env), _eval(node.right, env))
 
 
@@ -148,7 +151,8 @@ class ObjectType:
         out = []
         for p in self.parts:
             size = tuple(evaluate_expression(s, dims) / 100.0 for s in p.size)
-            at = tuple(evaluate_expression(a, dims) / 100.0 for a in p.at)
+            ax, ay, az = (evaluate_expression(a, dims) / 100.0 for a in p.at)  # a point: always 3
+            at = (ax, ay, az)
             out.append(ResolvedPart(p.name, p.prim, size, at, p.color, p.axis))
         return tuple(out)
 
@@ -287,7 +291,7 @@ def _parse(data: dict, source: str) -> tuple[Catalogue, list[str]]:
                     str(rp.get("name", f"part{k}")),
                     prim,
                     tuple(str(s) for s in size),
-                    tuple(str(a) for a in at),
+                    cast(tuple[str, str, str], tuple(str(a) for a in at)),  # 3 long, or a problem above
                     color,
                     axis,
                 )
@@ -350,8 +354,6 @@ def parse_catalogue(
 
 @cache
 def _builtin() -> Catalogue:
-    import yaml
-
     text = resources.files("benchmark.data").joinpath("catalogue.yaml").read_text()
     return parse_catalogue(yaml.safe_load(text), source="benchmark/data/catalogue.yaml")
 
@@ -360,8 +362,6 @@ def load_catalogue(path: str | Path | None = None) -> Catalogue:
     """The built-in GraspSynth v1 catalogue, or a catalogue YAML file at ``path``."""
     if path is None:
         return _builtin()
-    import yaml
-
     path = Path(path)
     if not path.is_file():
         raise CatalogueError(f"{path}: catalogue file not found")

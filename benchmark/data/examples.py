@@ -6,6 +6,9 @@ from pathlib import Path
 
 import numpy as np
 
+from benchmark.data.catalogue import load_catalogue
+from benchmark.data.focus import draw_focus
+from benchmark.data.graspsynth import GenerationConfig, _renderer, sample_gaze, sample_rng, sample_scene
 from benchmark.io import write_with
 
 
@@ -14,11 +17,7 @@ def example_grid(
 ) -> np.ndarray:
     """(H, W, 3) uint8 grid: one column per grasp type, ``per_grasp`` object types per column,
     each tile captioned with object type (top) and grasp type (column header)."""
-    from PIL import Image, ImageDraw
-
-    from benchmark.data.catalogue import load_catalogue
-    from benchmark.data.focus import draw_focus
-    from benchmark.data.graspsynth import GenerationConfig, _renderer, sample_gaze, sample_rng, sample_scene
+    from PIL import Image, ImageDraw  # lazy: Pillow comes with the data / models extras
 
     cat = load_catalogue()
     config = GenerationConfig(size="small", seed=seed, appearance=appearance, resolution=resolution)
@@ -55,7 +54,7 @@ def example_grid(
 
 def write_example_grid(out: str | Path, **kwargs) -> Path:
     """Render :func:`example_grid` and write it as PNG atomically."""
-    from PIL import Image
+    from PIL import Image  # lazy: Pillow comes with the data / models extras
 
     grid = example_grid(**kwargs)
     return write_with(out, lambda tmp: Image.fromarray(grid).save(tmp, format="PNG"))

@@ -22,9 +22,14 @@ from collections.abc import Iterable
 from pathlib import Path
 
 import numpy as np
+import yaml
 
-from benchmark.errors import InvalidInputError
+from benchmark.data.catalogue import load_catalogue
+from benchmark.data.focus import draw_focus
+from benchmark.data.graspsynth import load_metadata
+from benchmark.errors import InvalidInputError, describe_ids
 from benchmark.io import prepare_output_dir, write_json_atomic, write_table_atomic, write_text_atomic
+from benchmark.vocabulary import load_vocabulary
 
 TRAIN_QUESTION = "What is the suitable grasp type to grasp the object of interest?"
 INFERENCE_QUESTION = "In one word, tell me the suitable grasp type to grasp the object of interest"
@@ -36,15 +41,11 @@ def _select(frame, sample_ids: Iterable[str] | None):
     wanted = list(sample_ids)
     missing = sorted(set(wanted) - set(frame["sample_id"]))
     if missing:
-        from benchmark.errors import describe_ids
-
         raise InvalidInputError(f"export: sample ids not in the dataset: {describe_ids(missing)}")
     return frame[frame["sample_id"].isin(set(wanted))]
 
 
 def _load(src_dir: Path):
-    from benchmark.data.graspsynth import load_metadata
-
     return load_metadata(src_dir)
 
 
@@ -53,9 +54,7 @@ def _write_image(src: Path, dst: Path, gaze: tuple[float, float] | None) -> None
     if gaze is None:
         shutil.copyfile(src, dst)
         return
-    from PIL import Image
-
-    from benchmark.data.focus import draw_focus
+    from PIL import Image  # lazy: Pillow comes with the data / models extras
 
     rgb = np.asarray(Image.open(src).convert("RGB"))
     Image.fromarray(draw_focus(rgb, gaze)).save(dst)
@@ -110,8 +109,6 @@ def export_yolo(
     not in the mapping are left out).  ``classes`` is ``grasp_type`` (the
     vocabulary's order) or ``object_type`` (catalogue order).
     """
-    import yaml
-
     if classes not in ("grasp_type", "object_type"):
         raise InvalidInputError(f"export_yolo: classes {classes!r}; expected 'grasp_type' or 'object_type'")
     src_dir, out = Path(src_dir), prepare_output_dir(out, force=force)
@@ -119,12 +116,8 @@ def export_yolo(
     if splits is not None:
         frame = _select(frame, splits.keys())
     if classes == "grasp_type":
-        from benchmark.vocabulary import load_vocabulary
-
         names = list(load_vocabulary(vocabulary).ids)
     else:
-        from benchmark.data.catalogue import load_catalogue
-
         names = list(load_catalogue().names)
     class_of = {n: k for k, n in enumerate(names)}
     allowed = None if allowed_types is None else set(allowed_types)
@@ -154,9 +147,6 @@ def llava_answer(row, reasoning: str, display_name: str) -> str:
 
 def llava_conversations(frame, *, image_column: str = "image", vocabulary: str = "v1") -> list[dict]:
     """LLaVA-format records ``{"id", "image", "conversations": [human, gpt]}`` for a metadata table."""
-    from benchmark.data.catalogue import load_catalogue
-    from benchmark.vocabulary import load_vocabulary
-
     cat = load_catalogue()
     vocab = load_vocabulary(vocabulary)
     display = {g.id: g.display_name for g in vocab.grasp_types}
@@ -207,7 +197,7 @@ def export_hf(src_dir: str | Path, out: str | Path, *, sample_ids=None, force: b
     metadata column is kept as it is.
     """
     try:
-        import datasets
+        import datasets  # lazy: the hf extra (spbench[hf])
     except ImportError:
         raise InvalidInputError(
             "export --format hf needs the optional package 'datasets' "
@@ -217,8 +207,6 @@ def export_hf(src_dir: str | Path, out: str | Path, *, sample_ids=None, force: b
     frame = _select(_load(src_dir), sample_ids).reset_index(drop=True)
     missing = [rel for rel in frame["image"] if not (src_dir / rel).is_file()]
     if missing:
-        from benchmark.errors import describe_ids
-
         raise InvalidInputError(
             f"{src_dir}: images listed in metadata.parquet are missing: "
             f"{describe_ids(missing)}; regenerate or resume the dataset"

@@ -162,7 +162,7 @@ def _png(path: Path, array: np.ndarray, mode: str | None = None) -> str:
     ``image_sha256`` column) match data generated before the auxiliary images
     got the faster encoder below.
     """
-    from PIL import Image
+    from PIL import Image  # lazy: Pillow comes with the data / models extras
 
     buf = io.BytesIO()
     Image.fromarray(array, mode=mode).save(buf, format="PNG", compress_level=4)

@@ -137,7 +137,7 @@ class Renderer:
     """
 
     def __init__(self, reuse: bool = True, reset_every: int = 256) -> None:
-        import pybullet as p
+        import pybullet as p  # lazy: the data extra (spbench[data]); scoring and real data never render
 
         self._p = p
         self._client = p.connect(p.DIRECT)
@@ -283,7 +283,7 @@ class Renderer:
 
 def _relative(base: PartShape, part: PartShape):
     """Pose of ``part`` in the frame of ``base`` (both given in world coordinates)."""
-    import pybullet as p
+    import pybullet as p  # lazy: the data extra (spbench[data]); scoring and real data never render
 
     inv_pos, inv_orn = p.invertTransform(base.position, base.quaternion)
     return p.multiplyTransforms(inv_pos, inv_orn, part.position, part.quaternion)

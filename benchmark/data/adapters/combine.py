@@ -18,8 +18,10 @@ from collections.abc import Mapping
 from pathlib import Path
 
 import pandas as pd
+import yaml
 
 from benchmark.data.adapters.manifest import InvalidManifestError, load_manifest, normalise_manifest
+from benchmark.errors import OutputExistsError
 from benchmark.io import to_jsonable, write_table_atomic, write_text_atomic
 
 RULES = ("primary", "strict")
@@ -105,8 +107,6 @@ def mix_manifests(
     """
     out = Path(out)
     if out.exists() and not force:
-        from benchmark.errors import OutputExistsError
-
         raise OutputExistsError(f"{out}: exists; pass --force to overwrite")
     if names[0] == names[1]:
         raise InvalidManifestError(f"the two sources need different names; got {names[0]!r} twice")
@@ -133,8 +133,6 @@ def _read_aliases(path: Path) -> dict[str, str]:
     """An alias file: YAML/JSON mapping secondary object name → primary object name."""
     if not path.is_file():
         raise InvalidManifestError(f"{path}: alias file not found")
-    import yaml
-
     try:
         data = yaml.safe_load(path.read_text(encoding="utf-8"))
     except yaml.YAMLError as exc:

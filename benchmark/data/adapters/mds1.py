@@ -25,31 +25,34 @@ from __future__ import annotations
 
 import hashlib
 import json
-import math
 import os
 import shutil
 import tempfile
-from collections.abc import Iterator, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
+import yaml
+from scipy.io import loadmat
+from tqdm import tqdm
 
-from benchmark.data.adapters.manifest import InvalidManifestError, load_manifest
+from benchmark.data.adapters.manifest import load_manifest, normalise_manifest
+from benchmark.data.adapters.mds1_frames import FRAME_SUFFIXES as FRAME_SUFFIXES  # re-exported: defined here before
+from benchmark.data.adapters.mds1_frames import VIDEO_SUFFIXES as VIDEO_SUFFIXES
+from benchmark.data.adapters.mds1_frames import FrameFolder as FrameFolder
+from benchmark.data.adapters.mds1_frames import FrameSource as FrameSource
+from benchmark.data.adapters.mds1_frames import InvalidMds1Error as InvalidMds1Error
+from benchmark.data.adapters.mds1_frames import VideoFile as VideoFile
+from benchmark.data.adapters.mds1_frames import open_frames as open_frames
 from benchmark.errors import InvalidVocabularyError, OutputExistsError
 from benchmark.io import to_jsonable
 from benchmark.vocabulary import Vocabulary, load_vocabulary
 
 REQUIRED_FIELDS = ("ts", "grasp", "object", "gazepoint", "gazepoint_invalid")
-VIDEO_SUFFIXES = (".mp4", ".avi", ".mov", ".mkv")
-FRAME_SUFFIXES = (".png", ".jpg", ".jpeg")
 DEFAULT_FPS = 25.0  # Tobii Pro Glasses 2 scene camera; override with fps=
-
-
-class InvalidMds1Error(InvalidManifestError):
-    """An MDS-1 folder, MATLAB file or label file is not as expected."""
 
 
 # ----------------------------------------------------------------------------- labels
@@ -71,8 +74,6 @@ class Mds1Labels:
 
 def load_mds1_labels(path: str | Path | None = None, *, vocabulary: Vocabulary | str = "v1") -> Mds1Labels:
     """Read a label file (default: the shipped, unconfirmed ``mds1_labels.yaml``)."""
-    import yaml
-
     vocab = vocabulary if isinstance(vocabulary, Vocabulary) else load_vocabulary(vocabulary)
     if path is None:
         text = resources.files("benchmark.data.adapters").joinpath("mds1_labels.yaml").read_text()
@@ -136,8 +137,6 @@ class SubjectRecord:
 
 def read_subject(path: str | Path) -> SubjectRecord:
     """Read one subject's MATLAB file, checking fields and shapes."""
-    from scipy.io import loadmat
-
     path = Path(path)
     try:
         mat = loadmat(path, variable_names=[*REQUIRED_FIELDS, "objectpart"])
@@ -174,133 +173,6 @@ def read_subject(path: str | Path) -> SubjectRecord:
         objectpart=flat["objectpart"].astype(np.int64) if "objectpart" in flat else None,
         gaze=gaze,
         gaze_invalid=flat["gazepoint_invalid"].astype(bool),
-    )
-
-
-# ---------------------------------------------------------------------------- frames
-
-
-class FrameSource:
-    """Random access to a subject's scene-camera frames (RGB uint8 arrays)."""
-
-    fps: float | None
-    n_frames: int
-    size: tuple[int, int]  # (width, height)
-
-    def read(self, indices) -> Iterator[tuple[int, np.ndarray]]:
-        raise NotImplementedError
-
-
-class FrameFolder(FrameSource):
-    """Extracted frames ``{index:06d}.png|.jpg`` in one folder."""
-
-    def __init__(self, folder: Path):
-        self.folder = folder
-        self.files = {}
-        for p in folder.iterdir():
-            if p.suffix.lower() in FRAME_SUFFIXES and p.stem.isdigit():
-                self.files[int(p.stem)] = p
-        if not self.files:
-            raise InvalidMds1Error(f"{folder}: no frames named like 000000.png")
-        self.n_frames = max(self.files) + 1
-        self.fps = None
-        from PIL import Image
-
-        with Image.open(self.files[min(self.files)]) as im:
-            self.size = im.size
-
-    def read(self, indices):
-        from PIL import Image
-
-        for i in indices:
-            path = self.files.get(int(i))
-            if path is None:
-                raise InvalidMds1Error(f"{self.folder}: frame {int(i):06d} is missing")
-            with Image.open(path) as im:
-                yield int(i), np.asarray(im.convert("RGB"))
-
-
-class VideoFile(FrameSource):
-    """A video read with OpenCV (preferred) or imageio, whichever is installed."""
-
-    def __init__(self, path: Path):
-        self.path = path
-        try:
-            import cv2
-        except ImportError:
-            cv2 = None
-        if cv2 is not None:
-            cap = cv2.VideoCapture(str(path))
-            if not cap.isOpened():
-                raise InvalidMds1Error(f"{path}: OpenCV cannot open the video")
-            self.fps = float(cap.get(cv2.CAP_PROP_FPS)) or None
-            self.n_frames = int(cap.get(cv2.CAP_PROP_FRAME_COUNT))
-            self.size = (int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)), int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT)))
-            cap.release()
-            self._backend = "cv2"
-            return
-        try:
-            import imageio.v3 as iio
-        except ImportError:
-            raise InvalidMds1Error(
-                f"{path}: reading videos needs OpenCV (pip install opencv-python-headless) or imageio "
-                "(pip install imageio imageio-ffmpeg); or extract the frames to a folder "
-                f"{path.with_suffix('')}/ named 000000.png …"
-            ) from None
-        meta = iio.immeta(path)
-        self.fps = float(meta.get("fps") or 0) or None
-        n = meta.get("nframes")
-        if not isinstance(n, (int, float)) or not math.isfinite(n):
-            n = round(float(meta.get("duration") or 0) * (self.fps or 0))
-        self.n_frames = int(n)
-        width, height = meta.get("size") or (0, 0)
-        self.size = (int(width), int(height))
-        self._backend = "imageio"
-
-    def read(self, indices):
-        if self._backend == "imageio":
-            # stream once through the video: memory stays at one frame, whatever its length
-            import imageio.v3 as iio
-
-            wanted = sorted({int(j) for j in indices})
-            if not wanted:
-                return
-            pos = 0
-            for i, frame in enumerate(iio.imiter(self.path)):
-                if i == wanted[pos]:
-                    yield i, np.asarray(frame)[..., :3]
-                    pos += 1
-                    if pos == len(wanted):
-                        return
-            raise InvalidMds1Error(f"{self.path}: video ended before frame {wanted[pos]}")
-        import cv2
-
-        cap = cv2.VideoCapture(str(self.path))
-        try:
-            current = -1
-            for i in sorted(int(j) for j in indices):
-                if i != current + 1:
-                    cap.set(cv2.CAP_PROP_POS_FRAMES, i)
-                ok, frame = cap.read()
-                if not ok:
-                    raise InvalidMds1Error(f"{self.path}: cannot read frame {i}")
-                current = i
-                yield i, frame[..., ::-1].copy()  # BGR → RGB
-        finally:
-            cap.release()
-
-
-def open_frames(video_dir: Path, subject: str) -> FrameSource:
-    """The subject's video file or extracted-frames folder."""
-    folder = video_dir / subject
-    if folder.is_dir():
-        return FrameFolder(folder)
-    for suffix in VIDEO_SUFFIXES:
-        if (video_dir / f"{subject}{suffix}").is_file():
-            return VideoFile(video_dir / f"{subject}{suffix}")
-    raise InvalidMds1Error(
-        f"{video_dir}: no scene video for subject {subject} (expected {subject}.mp4 or a folder "
-        f"{subject}/ of frames 000000.png …)"
     )
 
 
@@ -377,9 +249,9 @@ def label_samples(
     if unknown:
         problems.append(f"grasp codes {unknown} are not in {labels.source}; add them to grasp_codes")
     if unmapped and not drop_unmapped:
-        names = ", ".join(f"{c} ({labels.grasps[c][0]})" for c in unmapped)
+        listed = ", ".join(f"{c} ({labels.grasps[c][0]})" for c in unmapped)
         problems.append(
-            f"grasp codes {names} have Feix numbers the vocabulary lacks; map them (map_to: <grasp "
+            f"grasp codes {listed} have Feix numbers the vocabulary lacks; map them (map_to: <grasp "
             "id> in a --labels file) or pass --drop-unmapped"
         )
     if problems:
@@ -492,16 +364,13 @@ def convert_mds1(
         ]
     ]
     # the same checks the manifest adapter applies (e.g. one grasp type per object type), minus images
-    from benchmark.data.adapters.manifest import normalise_manifest
-
     normalise_manifest(manifest, root=out, vocabulary=vocab, source="MDS-1 conversion", check_images=False)
 
     # 2. write into a temporary sibling folder, then rename onto out
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
     try:
-        from PIL import Image
-        from tqdm import tqdm
+        from PIL import Image  # lazy: Pillow comes with the data / models extras
 
         bar = tqdm(total=len(manifest), desc="MDS-1 frames", unit="frame", disable=not progress)
         for subject, group in manifest.groupby("subject", sort=True):
