@@ -31,9 +31,9 @@ from benchmark.config import HgnConfig, LeaderboardConfig, RunConfig, ScoreConfi
 from benchmark.errors import InvalidInputError
 from benchmark.hgn.analysis import align_cloud, prepare_hgn, run_hgn
 from benchmark.hgn.latency import LatencyModel
+from benchmark.hgn.result import HgnResult
 from benchmark.io import prepare_output_dir, recording
 from benchmark.predictions import Predictions, read_predictions
-from benchmark.reports.hgn import HgnResult
 from benchmark.reports.scores import previous_outputs, remove_stale, write_score_outputs
 from benchmark.run import RunResult
 from benchmark.run import evaluate as run_model

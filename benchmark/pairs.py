@@ -184,7 +184,7 @@ def analyse_seed(edge_sub, edge_seed, cloud_sub, cloud_seed, *, latency: str = D
 def pair_figures(pair: Pair, submissions) -> list[tuple[str, object]]:
     """The paper's Figs. 17-22 of ``pair`` on its first seed, recomputed from the published predictions:
     (stem, matplotlib Figure) pairs (:func:`benchmark.reports.hgn.hgn_figures`)."""
-    from benchmark.reports.hgn import hgn_figures
+    from benchmark.reports.hgn_figures import hgn_figures
 
     by_name = {s.name: s for s in submissions}
     edge, cloud = by_name[pair.edge], by_name[pair.cloud]

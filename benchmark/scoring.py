@@ -23,8 +23,8 @@ from benchmark.predictions import Predictions
 from benchmark.truth import GroundTruth, align
 from benchmark.vocabulary import Vocabulary
 
-if TYPE_CHECKING:  # annotation only: the HGN report sits downstream of scoring
-    from benchmark.reports.hgn import HgnResult
+if TYPE_CHECKING:  # annotation only: the HGN analysis sits downstream of scoring
+    from benchmark.hgn.result import HgnResult
 
 #: The protocol's side of each scored split: seen validation (conventional) and unseen test
 #: (semantic projection); "side" always means seen / unseen.

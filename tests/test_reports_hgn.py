@@ -1,4 +1,4 @@
-"""Tests for benchmark.reports.hgn (the HGN report writer)."""
+"""Tests for the HGN analysis (benchmark.hgn.result) and its report writer (benchmark.reports.hgn)."""
 
 import json
 
@@ -9,8 +9,9 @@ import pytest
 from benchmark.config import HgnConfig
 from benchmark.errors import InvalidInputError, OutputExistsError
 from benchmark.hgn.latency import LatencyModel
+from benchmark.hgn.result import compute_hgn
 from benchmark.hgn.routing import sweep
-from benchmark.reports.hgn import compute_hgn, write_hgn_report
+from benchmark.reports.hgn import write_hgn_report
 from benchmark.vocabulary import load_vocabulary
 
 VOCAB = load_vocabulary("v1")
@@ -132,7 +133,7 @@ def test_bad_inputs():
         compute_hgn(**{**d, "edge_probs": {"raw": d["edge_probs"]["raw"][:, :5]}}, latency=LAT, vocabulary=VOCAB)
     bad = d["labels"].copy()
     bad[4] = K
-    with pytest.raises(InvalidInputError, match="outside the vocabulary"):
+    with pytest.raises(InvalidInputError, match="class indices outside"):
         compute_hgn(**{**d, "labels": bad}, latency=LAT, vocabulary=VOCAB)
     with pytest.raises(InvalidInputError, match="split values"):
         compute_hgn(**{**d, "split": np.where(d["split"] == "val", "valid", "test")}, latency=LAT, vocabulary=VOCAB)
@@ -171,7 +172,7 @@ def test_figures_are_legible_and_keep_their_own_colours():
     parentheses in titles, the edge-only marker in a calibrator's colour."""
     import matplotlib.colors as mcolors
 
-    from benchmark.reports.hgn import FIGURE_TEXT, hgn_figures
+    from benchmark.reports.hgn_figures import FIGURE_TEXT, hgn_figures
 
     d = _data(2)
     res = compute_hgn(**d, latency=LAT, vocabulary=VOCAB, config=HgnConfig(n_resamples=20))

@@ -1,6 +1,7 @@
 """Glue between a scored edge model and the HGN analysis: align the cloud model's
 predictions with the scored rows, build the latency model, call
-``benchmark.reports.hgn.compute_hgn`` / ``write_hgn_report``.  The options are
+:func:`benchmark.hgn.result.compute_hgn` (and, with an output folder,
+:func:`benchmark.reports.hgn.write_hgn_outputs`).  The options are
 a :class:`benchmark.config.HgnConfig`."""
 
 from __future__ import annotations
@@ -11,8 +12,11 @@ import numpy as np
 
 from benchmark.config import HgnConfig
 from benchmark.errors import InvalidInputError, InvalidPredictionsError, describe_ids
+from benchmark.hgn.latency import LatencyComponent, LatencyModel, load_profile
+from benchmark.hgn.result import HgnResult, compute_hgn
+from benchmark.latency_measure import read_latency
 from benchmark.predictions import Predictions
-from benchmark.reports.hgn import HgnResult, compute_hgn, write_hgn_outputs
+from benchmark.reports.hgn import write_hgn_outputs
 from benchmark.scoring import ScoreResult
 from benchmark.vocabulary import Vocabulary
 
@@ -59,8 +63,6 @@ def _run_latency(predictions_path: Path | None):
     candidate = Path(predictions_path).parent / "latency.json"
     if not candidate.is_file():
         return None
-    from benchmark.latency_measure import read_latency
-
     raw = read_latency(candidate)["raw_ms"]
     return raw if raw.size else None
 
@@ -82,8 +84,6 @@ def latency_model(
     wrote beside each (batch-1 timings on this machine), with the network
     round trip declared as ``config.network_ms``.
     """
-    from benchmark.hgn.latency import LatencyComponent, LatencyModel, load_profile
-
     if latency is not None and str(latency) != "measured":
         return load_profile(latency)
     if edge.latency_ms is not None and cloud.latency_ms is not None:

@@ -1,4 +1,4 @@
-"""HGN edge/cloud routing: threshold sweep, Tables 2–4, Pareto front (PROTOCOL §5).
+"""HGN edge/cloud routing: one threshold per sample and the vectorised θ sweep, Tables 2–3 (PROTOCOL §5).
 
 For a threshold θ the controller **keeps the edge prediction iff conf > θ**
 (conf = max edge probability), else it offloads to the cloud, whose answer
@@ -18,24 +18,35 @@ and one ``cumsum`` for all thresholds, with no pass per threshold.  The p95
 latency is an order statistic of a multiset that changes with θ; it is found
 for all thresholds at once by block counting over the globally sorted
 latencies (see :func:`_quantile_per_threshold`).
+
+The checks of the inputs are in :mod:`benchmark.hgn.inputs`, Table 4 and the Pareto
+front in :mod:`benchmark.hgn.pareto` (split out in issue 12); their names stay
+importable from here.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
 
-from benchmark.errors import InvalidInputError, InvalidPredictionsError, SplitMismatchError, describe_ids
+from benchmark.errors import InvalidInputError
+from benchmark.hgn.inputs import (
+    DEFAULT_THRESHOLDS,
+    RoutingInputs,
+    align_by_sample_id,
+    check_routing_inputs,
+    check_thresholds,
+)
 from benchmark.hgn.latency import LatencyModel, as_latency_array, effective_latency
+from benchmark.hgn.pareto import TABLE4_COLUMNS, best_under_budget, nan_ratio, pareto_front, summarize_sweeps
 from benchmark.hgn.uui import DEFAULT_PENALTIES, SCENARIOS, assign_scenarios, check_penalties
-from benchmark.validation import class_predictions as _as_predictions
 
 __all__ = [
     "DEFAULT_THRESHOLDS",
     "SWEEP_COLUMNS",
+    "TABLE4_COLUMNS",
     "RoutingInputs",
     "check_routing_inputs",
     "check_thresholds",
@@ -48,8 +59,6 @@ __all__ = [
     "pareto_front",
     "best_under_budget",
 ]
-
-DEFAULT_THRESHOLDS = np.round(np.linspace(0.0, 1.0, 101), 2)
 
 SWEEP_COLUMNS = (
     "threshold",
@@ -74,125 +83,6 @@ SWEEP_COLUMNS = (
     "s4",
     "s5",
 )
-
-TABLE4_COLUMNS = (
-    "precision",
-    "recall",
-    "f1",
-    "specificity",
-    "routing_accuracy",
-    "accuracy",
-    "offload_rate",
-    "mean_latency_ms",
-    "uui",
-)
-
-
-# ---------------------------------------------------------------------------------------------
-# Validation at the boundary
-# ---------------------------------------------------------------------------------------------
-@dataclass(frozen=True)
-class RoutingInputs:
-    """Validated routing inputs: edge prediction and confidence, cloud
-    prediction and labels, each (N,)."""
-
-    edge_pred: np.ndarray
-    confidence: np.ndarray
-    cloud_pred: np.ndarray
-    labels: np.ndarray
-    n_classes: int
-    #: float type of the edge probabilities; thresholds are compared in it
-    dtype: np.dtype = np.dtype(np.float64)
-
-    def comparable(self, thresholds: np.ndarray) -> np.ndarray:
-        """θ rounded to the probabilities' float type (as float64), so that a
-        confidence stored as float32 0.8 equals θ = 0.8 and is offloaded."""
-        return np.asarray(thresholds, dtype=np.float64).astype(self.dtype).astype(np.float64)
-
-    @property
-    def n(self) -> int:
-        return int(self.labels.size)
-
-
-def check_routing_inputs(edge_probs, cloud_pred, labels) -> RoutingInputs:
-    """Check shapes and ranges; ``cloud_pred`` may be (N,) class indices or (N, K) probabilities."""
-    probs = np.asarray(edge_probs)
-    if not np.issubdtype(probs.dtype, np.floating):
-        probs = probs.astype(np.float64)
-    if probs.ndim != 2 or probs.shape[1] < 1:
-        raise InvalidPredictionsError(f"edge_probs: expected an (N, K) array, found shape {probs.shape}")
-    n, k = probs.shape
-    # Two reductions catch NaN (propagates through min/max), Inf and out-of-range values;
-    # the per-row search for the message runs only on failure.
-    lo, hi = (float(probs.min()), float(probs.max())) if probs.size else (0.0, 0.0)
-    if not (np.isfinite(lo) and np.isfinite(hi)):
-        rows = np.flatnonzero(~np.all(np.isfinite(probs), axis=1))
-        raise InvalidPredictionsError(f"edge_probs: NaN or Inf at rows {rows[:5].tolist()} ({rows.size} in total)")
-    if lo < 0 or hi > 1 + 1e-6:
-        rows = np.flatnonzero(np.any((probs < 0) | (probs > 1 + 1e-6), axis=1))
-        raise InvalidPredictionsError(
-            f"edge_probs: probabilities outside [0, 1] at rows {rows[:5].tolist()} ({rows.size} in total)"
-        )
-    y = np.asarray(labels)
-    if y.shape != (n,):
-        raise InvalidInputError(f"labels: expected {n} labels (one per edge row), found shape {y.shape}")
-    y = _as_predictions(y, k, "labels", n)
-    c = _as_predictions(cloud_pred, k, "cloud predictions", n)
-    edge_pred = np.argmax(probs, axis=1)  # lowest index on ties (PROTOCOL §3)
-    confidence = probs[np.arange(n), edge_pred].astype(np.float64)
-    return RoutingInputs(
-        edge_pred=edge_pred.astype(np.int64),
-        confidence=np.minimum(confidence, 1.0),
-        cloud_pred=c,
-        labels=y,
-        n_classes=k,
-        dtype=probs.dtype,
-    )
-
-
-def check_thresholds(thresholds) -> np.ndarray:
-    """Thresholds as float64 (G,), each in [0, 1]; the default grid 0.00…1.00 when None."""
-    if thresholds is None:
-        return DEFAULT_THRESHOLDS.copy()
-    t = np.atleast_1d(np.asarray(thresholds, dtype=np.float64))
-    if t.ndim != 1 or t.size == 0:
-        raise InvalidInputError(f"thresholds: expected a non-empty 1-D list of numbers, found shape {t.shape}")
-    bad = t[~np.isfinite(t) | (t < 0) | (t > 1)]
-    if bad.size:
-        raise InvalidInputError(
-            f"thresholds: every θ must lie in [0, 1] (keep on edge iff conf > θ); found {bad[:5].tolist()}"
-        )
-    return t
-
-
-def align_by_sample_id(reference_ids, other_ids, values, *, name: str = "cloud predictions"):
-    """Reorder ``values`` (rows keyed by ``other_ids``) into the order of
-    ``reference_ids``; every reference id must be present exactly once and no
-    other id may appear."""
-    ref = np.asarray(reference_ids).astype(str)
-    oth = np.asarray(other_ids).astype(str)
-    vals = np.asarray(values)
-    if vals.shape[0] != oth.size:
-        raise InvalidInputError(f"{name}: {oth.size} sample ids but {vals.shape[0]} rows")
-    uniq, counts = np.unique(oth, return_counts=True)
-    dup = uniq[counts > 1]
-    if dup.size:
-        raise InvalidPredictionsError(f"{name}: duplicate sample ids {describe_ids(dup.tolist())}")
-    missing = np.setdiff1d(ref, oth)
-    extra = np.setdiff1d(oth, ref)
-    problems = []
-    if missing.size:
-        problems.append(f"{name}: no rows for sample ids {describe_ids(missing.tolist())} of the edge predictions")
-    if extra.size:
-        problems.append(
-            f"{name}: rows for sample ids {describe_ids(extra.tolist())} that are not in the edge predictions; "
-            "score both models on the same split"
-        )
-    if problems:
-        raise SplitMismatchError(problems)
-    pos = {s: i for i, s in enumerate(oth)}
-    order = np.fromiter((pos[s] for s in ref), dtype=np.int64, count=ref.size)
-    return vals[order]
 
 
 def _latency_arrays(n, edge_latency_ms, cloud_latency_ms, network_ms, latency, latency_seed):
@@ -268,16 +158,9 @@ def route(
 # ---------------------------------------------------------------------------------------------
 # The sweep
 # ---------------------------------------------------------------------------------------------
-def _ratio(num, den):
-    num = np.asarray(num, dtype=np.float64)
-    den = np.asarray(den, dtype=np.float64)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        return np.where(den > 0, num / np.where(den > 0, den, 1.0), np.nan)
-
-
 def _metrics_frame(thr, tp, fp, fn, tn, correct, lat_sum, p95, late, scen_counts, n, pen) -> pd.DataFrame:
-    precision = _ratio(tp, tp + fp)
-    recall = _ratio(tp, tp + fn)
+    precision = nan_ratio(tp, tp + fp)
+    recall = nan_ratio(tp, tp + fn)
     with np.errstate(invalid="ignore", divide="ignore"):
         # Harmonic mean of P and R: NaN where either is undefined, 0 where both are 0.
         f1 = np.where(precision + recall > 0, 2 * precision * recall / (precision + recall), 0.0)
@@ -293,7 +176,7 @@ def _metrics_frame(thr, tp, fp, fn, tn, correct, lat_sum, p95, late, scen_counts
             "precision": precision,
             "recall": recall,
             "f1": f1,
-            "specificity": _ratio(tn, tn + fp),
+            "specificity": nan_ratio(tn, tn + fp),
             "routing_accuracy": (tp + tn) / n,
             "accuracy": correct / n,
             "offload_rate": (fn + tn) / n,
@@ -481,89 +364,3 @@ def sweep_loop(edge_probs, cloud_pred, labels, thresholds=None, **kw) -> pd.Data
         )
     cols = list(zip(*rows))
     return _metrics_frame(np.array(cols[0]), *(np.array(c, dtype=float) for c in cols[1:9]), np.array(cols[9]), n, pen)
-
-
-# ---------------------------------------------------------------------------------------------
-# Table 4, Pareto front
-# ---------------------------------------------------------------------------------------------
-def summarize_sweeps(sweeps: Mapping[str, pd.DataFrame]) -> pd.DataFrame:
-    """Table 4: each metric averaged over the threshold grid, per calibrator.
-
-    Thresholds where a ratio is undefined (e.g. precision when nothing is
-    kept) are left out of its average; ``n_thresholds`` is the grid size.
-    """
-    rows = []
-    for name, df in sweeps.items():
-        row = {"calibrator": name, "n_thresholds": int(len(df))}
-        for col in TABLE4_COLUMNS:
-            vals = df[col].to_numpy(dtype=np.float64)
-            row[col] = float(np.nanmean(vals)) if np.any(np.isfinite(vals)) else float("nan")
-        row["n_thresholds_precision_defined"] = int(np.isfinite(df["precision"]).sum())
-        rows.append(row)
-    return pd.DataFrame(rows)
-
-
-def pareto_front(
-    sweeps: Mapping[str, pd.DataFrame],
-    *,
-    edge_only: Mapping | None = None,
-    cloud_only: Mapping | None = None,
-) -> pd.DataFrame:
-    """All (calibrator, θ) points with ``on_front`` marking the accuracy–latency
-    Pareto front (no other point has lower-or-equal mean latency and
-    higher-or-equal accuracy with one strictly better).
-
-    ``edge_only`` / ``cloud_only``: ``{"mean_latency_ms": .., "accuracy": ..}``
-    of the baselines; by default the first calibrator's lowest-θ row (keeps
-    everything) and highest-θ row (offloads everything).  Adds
-    ``speedup_vs_cloud`` (cloud-only mean latency / point mean latency) and
-    ``accuracy_gain_vs_edge`` (accuracy − edge-only accuracy).
-    """
-    frames = []
-    for name, df in sweeps.items():
-        f = df[["threshold", "mean_latency_ms", "accuracy", "uui", "offload_rate"]].copy()
-        f.insert(0, "calibrator", name)
-        frames.append(f)
-    if not frames:
-        raise InvalidInputError("pareto_front: no sweeps given")
-    pts = pd.concat(frames, ignore_index=True)
-    first = next(iter(sweeps.values()))
-    lo_row = first.loc[first["threshold"].idxmin()]
-    hi_row = first.loc[first["threshold"].idxmax()]
-    edge_only = edge_only or {"mean_latency_ms": lo_row["mean_latency_ms"], "accuracy": lo_row["accuracy"]}
-    cloud_only = cloud_only or {"mean_latency_ms": hi_row["mean_latency_ms"], "accuracy": hi_row["accuracy"]}
-    lat = pts["mean_latency_ms"].to_numpy(dtype=np.float64)
-    acc = pts["accuracy"].to_numpy(dtype=np.float64)
-    # Sort by latency; a point is on the front if it has the best accuracy of its
-    # latency and beats every point of strictly lower latency.
-    order = np.lexsort((-acc, lat))
-    lat_s, acc_s = lat[order], acc[order]
-    uniq, first_idx = np.unique(lat_s, return_index=True)
-    group = np.searchsorted(uniq, lat_s)
-    gmax = np.maximum.reduceat(acc_s, first_idx)
-    prev_best = np.concatenate([[-np.inf], np.maximum.accumulate(gmax)[:-1]])
-    on_sorted = (acc_s == gmax[group]) & (acc_s > prev_best[group])
-    on = np.empty_like(on_sorted)
-    on[order] = on_sorted
-    pts["on_front"] = on
-    pts["speedup_vs_cloud"] = _ratio(np.full(lat.size, cloud_only["mean_latency_ms"]), lat)
-    pts["accuracy_gain_vs_edge"] = acc - float(edge_only["accuracy"])
-    pts["is_edge_only"] = (
-        np.isclose(lat, edge_only["mean_latency_ms"])
-        & np.isclose(acc, edge_only["accuracy"])
-        & (pts["offload_rate"].to_numpy() == 0)
-    )
-    pts["is_cloud_only"] = pts["offload_rate"].to_numpy() == 1
-    return pts
-
-
-def best_under_budget(points: pd.DataFrame, budget_ms: float) -> dict | None:
-    """The (calibrator, θ) point of highest accuracy whose mean latency is at
-    most ``budget_ms`` (ties: lower latency, then lower θ); None if none fits."""
-    if not np.isfinite(budget_ms) or budget_ms < 0:
-        raise InvalidInputError(f"latency budget must be a non-negative number of ms, found {budget_ms}")
-    ok = points[points["mean_latency_ms"] <= budget_ms]
-    if ok.empty:
-        return None
-    best = ok.sort_values(["accuracy", "mean_latency_ms", "threshold"], ascending=[False, True, True]).iloc[0]
-    return {k: (v.item() if hasattr(v, "item") else v) for k, v in best.to_dict().items()}

@@ -1,0 +1,78 @@
+"""benchmark.hgn.result is the home of the HGN analysis; the reports only draw and write what it computed."""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+import benchmark.hgn.routing as routing
+import benchmark.reports.hgn as report
+from benchmark.config import HgnConfig
+from benchmark.errors import InvalidInputError
+from benchmark.hgn import inputs, pareto, result
+from benchmark.reports import hgn_figures
+from tests.test_reports_hgn import LAT, VOCAB, _data
+
+
+def test_the_old_names_stay_importable_from_the_report_module():
+    assert report.compute_hgn is result.compute_hgn
+    assert report.HgnResult is result.HgnResult
+    assert report.hgn_figures is hgn_figures.hgn_figures
+    assert report.FIGURE_TEXT is hgn_figures.FIGURE_TEXT
+
+
+@pytest.mark.parametrize(
+    "name,home",
+    [
+        ("check_routing_inputs", inputs),
+        ("check_thresholds", inputs),
+        ("align_by_sample_id", inputs),
+        ("RoutingInputs", inputs),
+        ("DEFAULT_THRESHOLDS", inputs),
+        ("summarize_sweeps", pareto),
+        ("pareto_front", pareto),
+        ("best_under_budget", pareto),
+        ("TABLE4_COLUMNS", pareto),
+    ],
+)
+def test_routing_reexports_what_moved_out_of_it(name, home):
+    assert getattr(routing, name) is getattr(home, name)
+    assert name in routing.__all__
+
+
+def test_edge_probabilities_are_checked_by_the_one_probability_check():
+    d = _data(1)
+    raw = d["edge_probs"]["raw"].copy()
+    raw[7] *= 1.5  # a row summing to 1.5: PROTOCOL §3 rejects it, nothing is renormalised
+    with pytest.raises(InvalidInputError, match=r"edge_probs\['raw'\].*do not sum to 1"):
+        result.compute_hgn(**{**d, "edge_probs": {"raw": raw}}, latency=LAT, vocabulary=VOCAB)
+
+
+def test_the_uui_figures_read_the_minimum_from_the_result():
+    import matplotlib.pyplot as plt
+
+    d = _data(2)
+    res = result.compute_hgn(**d, latency=LAT, vocabulary=VOCAB, config=HgnConfig(n_resamples=20))
+    summary = copy.deepcopy(res.summary)
+    summary["calibrators"]["raw"]["test"]["no_deadline"]["uui_curve"]["minimum"] = 9.87
+    figures = dict(hgn_figures.hgn_figures(replace(res, summary=summary), d["edge_probs"]))
+    labels = [t.get_text() for t in figures["fig20_uui_test"].axes[0].get_legend().get_texts()]
+    assert any("min 9.87" in label for label in labels), labels
+    for fig in figures.values():
+        plt.close(fig)
+
+
+def test_the_summary_uui_curve_is_the_summary_of_the_sweep():
+    from benchmark.hgn.uui import summarize_uui
+
+    d = _data(2)
+    res = result.compute_hgn(**d, latency=LAT, vocabulary=VOCAB, config=HgnConfig(n_resamples=20))
+    for (cal, data, var), df in res.sweeps.items():
+        if data == "val":
+            continue
+        curve = res.summary["calibrators"][cal][data][var]["uui_curve"]
+        np.testing.assert_equal(curve, summarize_uui(df["threshold"], df["uui"]).to_dict())  # NaN == NaN here
+        assert np.isfinite(curve["minimum"])
