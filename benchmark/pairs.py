@@ -24,7 +24,16 @@ from pathlib import Path
 
 import numpy as np
 
+from benchmark.config import HgnConfig
 from benchmark.errors import InvalidSubmissionError
+from benchmark.hgn.analysis import prepare_hgn, run_hgn
+from benchmark.io import write_json_atomic
+from benchmark.predictions import PREDICTIONS_FILE, read_predictions
+from benchmark.reports.hgn_figures import hgn_figures
+from benchmark.scoring import score
+from benchmark.truth import load_truth
+from benchmark.verify import config_of
+from benchmark.vocabulary import load_vocabulary
 
 PAIRS_DIR = ".hgn-pairs"
 PAIR_FILE = "pair.json"
@@ -159,14 +168,6 @@ def compute_seed(edge_sub, edge_seed, cloud_sub, cloud_seed, *, latency: str = D
 def analyse_seed(edge_sub, edge_seed, cloud_sub, cloud_seed, *, latency: str = DEFAULT_LATENCY):
     """The whole HGN analysis of one seed of a pair (a :class:`~benchmark.reports.hgn.HgnResult`) and the
     calibrators it covers."""
-    from benchmark.config import HgnConfig
-    from benchmark.hgn.analysis import prepare_hgn, run_hgn
-    from benchmark.predictions import PREDICTIONS_FILE, read_predictions
-    from benchmark.scoring import score
-    from benchmark.truth import load_truth
-    from benchmark.verify import config_of
-    from benchmark.vocabulary import load_vocabulary
-
     vocab = load_vocabulary(edge_seed.scores["vocabulary"]["name"])
     split = edge_seed.split
     truth, _ = load_truth(None, split["dataset"], split["split"], split["size"], vocab)
@@ -184,8 +185,6 @@ def analyse_seed(edge_sub, edge_seed, cloud_sub, cloud_seed, *, latency: str = D
 def pair_figures(pair: Pair, submissions) -> list[tuple[str, object]]:
     """The paper's Figs. 17-22 of ``pair`` on its first seed, recomputed from the published predictions:
     (stem, matplotlib Figure) pairs (:func:`benchmark.reports.hgn.hgn_figures`)."""
-    from benchmark.reports.hgn_figures import hgn_figures
-
     by_name = {s.name: s for s in submissions}
     edge, cloud = by_name[pair.edge], by_name[pair.cloud]
     seed = min(edge.seeds, key=lambda s: s.index)
@@ -196,8 +195,6 @@ def pair_figures(pair: Pair, submissions) -> list[tuple[str, object]]:
 
 def compute_pairs(submissions, root: str | Path, *, latency: str = DEFAULT_LATENCY, echo=print) -> list[Path]:
     """Compute every candidate pair of ``submissions`` into ``root/.hgn-pairs`` (replacing what is there)."""
-    from benchmark.io import write_json_atomic
-
     root = Path(root) / PAIRS_DIR
     written = []
     for edge, cloud in candidate_pairs(submissions):

@@ -364,7 +364,7 @@ def write_pair_pages(site: Path, loaded_pairs, submissions, *, toolkit_version: 
     """pairs/<edge>+<cloud>.html per pair, with the paper's Figs. 17-22 recomputed (first seed) as SVG."""
     from benchmark.io import write_text_atomic
     from benchmark.pairs import pair_figures
-    from benchmark.reports.hgn import FIGURE_TEXT
+    from benchmark.reports.hgn_figures import FIGURE_TEXT
     from leaderboard import plots
 
     script, script_hash = _script()

@@ -34,8 +34,10 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TypeVar
 
 import numpy as np
+import yaml
 
 from benchmark.errors import InvalidInputError
 
@@ -49,6 +51,7 @@ __all__ = [
 ]
 
 _KINDS = ("scalar", "samples", "lognormal", "percentiles")
+_T = TypeVar("_T")
 
 
 def as_latency_array(value, n: int, *, name: str) -> np.ndarray:
@@ -66,6 +69,15 @@ def as_latency_array(value, n: int, *, name: str) -> np.ndarray:
             f"{bad[:5].tolist()} ({bad.size} in total) hold {arr[bad[:5]].tolist()}"
         )
     return arr
+
+
+def _given(value: _T | None, component: LatencyComponent) -> _T:
+    """A field its kind requires (``__post_init__`` checked it); never None here."""
+    if value is None:
+        raise InvalidInputError(
+            f"latency component {component.description or component.kind!r}: a field of its kind is missing"
+        )
+    return value
 
 
 @dataclass(frozen=True)
@@ -154,29 +166,31 @@ class LatencyComponent:
     def mean(self) -> float:
         """Expected latency in ms (for percentiles: the mean of the piecewise-linear quantile function)."""
         if self.kind == "scalar":
-            return float(self.value)
+            return float(_given(self.value, self))
         if self.kind == "samples":
-            return float(np.mean(self.samples))
+            return float(np.mean(_given(self.samples, self)))
         if self.kind == "lognormal":
-            return float(self.mean_ms)
+            return float(_given(self.mean_ms, self))
         u = np.linspace(0, 1, 10001)
         return float(np.mean(self._quantile(u)))
 
     def _quantile(self, u: np.ndarray) -> np.ndarray:
-        qs = np.array([p for p, _ in self.percentiles], dtype=float) / 100.0
-        vs = np.array([v for _, v in self.percentiles], dtype=float)
+        points = _given(self.percentiles, self)
+        qs = np.array([p for p, _ in points], dtype=np.float64) / 100.0
+        vs = np.array([v for _, v in points], dtype=np.float64)
         return np.interp(u, qs, vs)  # clamped outside the declared range
 
     def sample(self, n: int, rng: np.random.Generator) -> np.ndarray:
         """``n`` per-sample latencies (ms, float64).  Measured samples must have
         exactly ``n`` values (they are aligned with the rows)."""
         if self.kind == "scalar":
-            return np.full(n, float(self.value))
+            return np.full(n, float(_given(self.value, self)))
         if self.kind == "samples":
             return as_latency_array(self.samples, n, name=self.description or "measured latency")
         if self.kind == "lognormal":
-            sigma2 = np.log1p((self.std_ms / self.mean_ms) ** 2)
-            mu = np.log(self.mean_ms) - sigma2 / 2.0
+            mean_ms, std_ms = _given(self.mean_ms, self), _given(self.std_ms, self)
+            sigma2 = np.log1p((std_ms / mean_ms) ** 2)
+            mu = np.log(mean_ms) - sigma2 / 2.0
             return rng.lognormal(mu, np.sqrt(sigma2), size=n)
         return self._quantile(rng.random(n))
 
@@ -188,9 +202,9 @@ class LatencyComponent:
         if self.kind == "lognormal":
             d["std_ms"] = self.std_ms
         if self.kind == "percentiles":
-            d["percentiles"] = {f"{q:g}": v for q, v in self.percentiles}
+            d["percentiles"] = {f"{q:g}": v for q, v in _given(self.percentiles, self)}
         if self.kind == "samples":
-            d["n"] = int(np.size(self.samples))
+            d["n"] = int(np.size(_given(self.samples, self)))
         return d
 
 
@@ -356,8 +370,6 @@ def load_profile(path: str | Path) -> LatencyModel:
 
     The I/O shell around :func:`profile_from_dict`.
     """
-    import yaml
-
     if str(path) in BUILTIN_PROFILES:
         path = builtin_profile_path(str(path))
     path = Path(path)

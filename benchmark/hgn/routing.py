@@ -363,4 +363,5 @@ def sweep_loop(edge_probs, cloud_pred, labels, thresholds=None, **kw) -> pd.Data
             )
         )
     cols = list(zip(*rows))
-    return _metrics_frame(np.array(cols[0]), *(np.array(c, dtype=float) for c in cols[1:9]), np.array(cols[9]), n, pen)
+    tp_, fp_, fn_, tn_, correct, lat_sum, p95, late = (np.array(c, dtype=float) for c in cols[1:9])
+    return _metrics_frame(np.array(cols[0]), tp_, fp_, fn_, tn_, correct, lat_sum, p95, late, np.array(cols[9]), n, pen)

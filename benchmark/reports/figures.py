@@ -23,10 +23,10 @@ CALIBRATOR_TITLES = {
 
 def pyplot():
     """matplotlib.pyplot with the Agg backend (imported on first use)."""
-    import matplotlib
+    import matplotlib  # lazy: the figures extra; scoring must not need it
 
     matplotlib.use("Agg", force=True)
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # lazy: after the backend is chosen
 
     return plt
 

@@ -44,7 +44,11 @@ def save_hgn_figure(fig: Any, out: Path, stem: str) -> list[str]:
     names = []
     for fmt in ("png", "svg"):
         target = out / f"{stem}.{fmt}"
-        write_with(target, lambda tmp, fmt=fmt: fig.savefig(tmp, format=fmt, dpi=130, bbox_inches="tight"))
+
+        def save(tmp: Path, fmt: str = fmt) -> None:
+            fig.savefig(tmp, format=fmt, dpi=130, bbox_inches="tight")
+
+        write_with(target, save)
         names.append(target.name)
     plt.close(fig)
     return names
