@@ -44,7 +44,11 @@ def save_figure(fig, stem: str | Path, formats=("png", "svg")) -> list[Path]:
     paths = []
     for fmt in formats:
         target = Path(f"{stem}.{fmt}")
-        paths.append(write_with(target, lambda tmp, fmt=fmt: fig.savefig(tmp, format=fmt, dpi=150)))
+
+        def save(tmp: Path, fmt: str = fmt) -> None:
+            fig.savefig(tmp, format=fmt, dpi=150)
+
+        paths.append(write_with(target, save))
     plt.close(fig)
     return paths
 
