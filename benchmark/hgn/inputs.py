@@ -1,5 +1,7 @@
-"""The HGN routing inputs, checked at the boundary (PROTOCOL §3, §5): edge probabilities,
-cloud predictions, labels, the θ grid, and the alignment of two prediction tables by sample id.
+"""The HGN routing inputs, checked at the boundary (PROTOCOL §3, §5).
+
+Edge probabilities, cloud predictions, labels, the θ grid, and the alignment of two
+prediction tables by sample id.
 
 Split from :mod:`benchmark.hgn.routing` (issue 12), which re-exports every name here.
 The label / class-prediction check itself is :func:`benchmark.validation.class_predictions`.

@@ -1,5 +1,6 @@
-"""Table 4 (routing metrics averaged over the θ grid), the accuracy–latency Pareto front and the
-best point under a latency budget (PROTOCOL §5, paper Table 4 and Fig. 18).
+"""Table 4, the accuracy–latency Pareto front and the best point under a latency budget (PROTOCOL §5).
+
+Table 4 averages the routing metrics over the θ grid; the front is paper Fig. 18's.
 
 Split from :mod:`benchmark.hgn.routing` (issue 12), which re-exports every name here.
 """
