@@ -2,7 +2,7 @@
 
 Every module that takes these arrays imports its check from here
 (``benchmark.calibration``, ``benchmark.metrics``, ``benchmark.predictions``,
-``benchmark.hgn.routing``; their old names stay as aliases).  Two styles, as their
+``benchmark.hgn.inputs``; their old names stay as aliases).  Two styles, as their
 callers need them: ``check_*`` raise :class:`~benchmark.errors.InvalidInputError`
 on the first problem and return the array in canonical dtype;
 :func:`probability_problems` lists every problem of a predictions table
