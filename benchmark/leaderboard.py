@@ -44,6 +44,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from benchmark.scores_document import path_resolves
 from benchmark.stats import aggregate_seeds
 from benchmark.verify import reproduction_status
 
@@ -121,6 +122,10 @@ METRICS: tuple[MetricSpec, ...] = (
     ),
 )
 METRIC_BY_KEY = {m.key: m for m in METRICS}
+#: A misspelt path would read NaN for every entry, silently: check each against the scores.json contract.
+_UNKNOWN_PATHS = [p for m in METRICS for p in (m.path, m.interval_path) if p and not path_resolves(p)]
+if _UNKNOWN_PATHS:
+    raise ImportError(f"benchmark.leaderboard.METRICS: not fields of a ScoresDocument: {_UNKNOWN_PATHS}")
 
 
 @dataclass(frozen=True)

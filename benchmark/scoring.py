@@ -20,6 +20,7 @@ from benchmark import SCORES_SCHEMA_VERSION, __version__, metrics, stats
 from benchmark.config import DEFAULT_CALIBRATORS, ScoreConfig  # noqa: F401 (re-exported: their old home)
 from benchmark.errors import InvalidInputError, SpbenchError
 from benchmark.predictions import Predictions
+from benchmark.scores_document import ScoresDocument
 from benchmark.truth import GroundTruth, align
 from benchmark.vocabulary import Vocabulary
 
@@ -33,7 +34,10 @@ SIDE_OF_SPLIT = {"val": "seen", "test": "unseen"}
 
 @dataclass
 class ScoreResult:
-    """Everything the reports need: the JSON summary and the arrays behind it."""
+    """Everything the reports need: the JSON summary and the arrays behind it.
+
+    ``summary`` is the scores.json as a mapping (built from a :class:`ScoresDocument`; callers add
+    ``split``, ``predictions`` and ``hgn`` to it); :attr:`document` validates it into the typed form."""
 
     summary: dict
     truth: GroundTruth
@@ -57,6 +61,11 @@ class ScoreResult:
     out: Path | None = None
     removed: tuple[str, ...] = ()
     kept: tuple[str, ...] = ()
+
+    @property
+    def document(self) -> ScoresDocument:
+        """The summary as a validated :class:`ScoresDocument` (what scores.json is written from)."""
+        return ScoresDocument.model_validate(self.summary)
 
 
 #: Calibrated probabilities this close (relative) to their row's maximum count as tied with it
@@ -260,7 +269,7 @@ def score(
             result.reliability[(name, split)] = table
 
     calibration.setdefault("raw", {}).update({"available": True})
-    result.summary = {
+    summary = {
         "schema_version": SCORES_SCHEMA_VERSION,
         "toolkit_version": __version__,
         "vocabulary": {"name": vocabulary.name, "grasp_types": list(vocabulary.ids)},
@@ -288,7 +297,7 @@ def score(
         "per_class_recall": {SIDE_OF_SPLIT[s]: per_side[s].get("per_class_recall", {}) for s in SIDE_OF_SPLIT},
     }
     if preds.flags:  # the model's own per-sample flags (ModelOutput.flags), counted per side; never scored
-        result.summary["model_flags"] = {
+        summary["model_flags"] = {
             name: {
                 SIDE_OF_SPLIT[s]: {
                     "count": int(values[masks[s]].sum()),
@@ -298,6 +307,7 @@ def score(
             }
             for name, values in sorted(preds.flags.items())
         }
+    result.summary = ScoresDocument.model_validate(summary).to_dict()
     return result
 
 

@@ -42,6 +42,7 @@ from benchmark.errors import InvalidInputError, InvalidSubmissionError
 from benchmark.io import file_sha256, swap_directory  # noqa: F401 (re-exported)
 from benchmark.plugin import check_entry_name
 from benchmark.predictions import PREDICTIONS_FILE  # noqa: F401 (re-exported: the one name of the file)
+from benchmark.scores_document import SUPPORTED_SCORES_SCHEMAS, scores_problems  # noqa: F401 (re-exported)
 
 #: The ``format`` value of a submission.yaml this toolkit reads and writes.
 SUBMISSION_FORMAT = "spbench-submission/1"
@@ -51,8 +52,6 @@ FIGURES_DIR = "figures"
 FIGURE_SUFFIXES = (".png", ".svg")
 #: Optional per-seed files copied from a run folder.
 RUN_RECORD_FILES = ("run.json", "model.json", "latency.json")
-#: scores.json schema versions this toolkit can put on a leaderboard.
-SUPPORTED_SCORES_SCHEMAS = (1,)
 
 _SEED_PATTERN = re.compile(r"^seed(\d+)$")
 _SHA256_PATTERN = re.compile(r"^[0-9a-f]{64}$")
@@ -324,37 +323,8 @@ def scores_split_hash(scores: dict) -> str | None:
 
 
 def _scores_problems(scores: object, source: str) -> list[str]:
-    if not isinstance(scores, dict):
-        return [f"{source}: expected a JSON object (the output of `spbench score`)"]
-    problems = []
-    version = scores.get("schema_version")
-    if version not in SUPPORTED_SCORES_SCHEMAS:
-        problems.append(
-            f"{source}: field 'schema_version' is {version!r}; this toolkit reads "
-            f"{', '.join(map(str, SUPPORTED_SCORES_SCHEMAS))}. Rescore with this spbench version"
-        )
-    if not scores.get("toolkit_version"):
-        problems.append(f"{source}: field 'toolkit_version' is missing; rescore with `spbench score`")
-    vocab = scores.get("vocabulary")
-    if not (isinstance(vocab, dict) and vocab.get("name") and isinstance(vocab.get("grasp_types"), list)):
-        problems.append(f"{source}: field 'vocabulary' must hold 'name' and 'grasp_types'")
-    for key in ("semantic_projection_accuracy", "conventional_accuracy"):
-        entry = scores.get(key)
-        if not (isinstance(entry, dict) and "estimate" in entry):
-            problems.append(
-                f"{source}: field {key!r} is missing; the run needs seen-validation and unseen-test samples"
-            )
-            continue
-        for part in ("estimate", "low", "high"):
-            value = entry.get(part)
-            if part == "estimate" or value is not None:
-                if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 <= value <= 1:
-                    problems.append(f"{source}: field '{key}.{part}' is {value!r}; expected a number in [0, 1]")
-    if not isinstance(scores.get("chance"), (int, float)):
-        problems.append(f"{source}: field 'chance' is missing")
-    if not scores_split_hash(scores):
-        problems.append(f"{source}: neither 'split.split_hash' nor 'truth_hash' is recorded")
-    return problems
+    """A scores.json read through :class:`~benchmark.scores_document.ScoresDocument`: one line per problem."""
+    return scores_problems(scores, source)
 
 
 def _seed_problems(

@@ -153,7 +153,8 @@ def write_score_outputs(
     if record is not None:
         # scores.json itself is always rewritten; it cannot hold its own hash
         result.summary["files"] = {**dict(sorted(record.files.items())), "scores.json": None}
-    written.append(write_json_atomic(out_dir / "scores.json", result.summary))
+    # written from the validated document: its fields, in the contract's order (benchmark.scores_document)
+    written.append(write_json_atomic(out_dir / "scores.json", result.document.to_dict()))
     return written
 
 
