@@ -31,7 +31,9 @@ from typing import TYPE_CHECKING, Any
 #: The one version source: pyproject.toml reads it (``[tool.hatch.version]``).
 __version__ = "0.1.0"
 
-#: Version of the scores.json schema written by ``spbench score``.
+#: Version of the scores.json contract written by ``spbench score``: the ``<n>`` of its
+#: ``"format": "spbench-scores/<n>"`` (``benchmark.scores_document.SCORES_FORMAT``); before that key
+#: existed, scores.json said ``"schema_version": 1``, which is still read.
 SCORES_SCHEMA_VERSION = 1
 
 __all__ = [

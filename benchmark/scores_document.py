@@ -24,8 +24,16 @@ from typing import Any
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 from pydantic_core import PydanticCustomError
 
-#: ``schema_version`` values of scores.json this toolkit reads.
-SUPPORTED_SCORES_SCHEMAS = (1,)
+from benchmark import SCORES_SCHEMA_VERSION
+
+#: The ``format`` of the scores.json this toolkit writes (``spbench-<kind>/<n>``, like every spbench file).
+SCORES_FORMAT = f"spbench-scores/{SCORES_SCHEMA_VERSION}"
+#: ``format`` values of scores.json this toolkit reads.
+SUPPORTED_SCORES_FORMATS = (SCORES_FORMAT,)
+#: Legacy ``schema_version`` values (scores.json before the ``format`` key) and the format each one is.
+LEGACY_SCHEMA_VERSIONS = {1: SCORES_FORMAT}
+#: Kept for old imports: the legacy ``schema_version`` values this toolkit reads.
+SUPPORTED_SCORES_SCHEMAS = tuple(LEGACY_SCHEMA_VERSIONS)
 
 #: A JSON number as written: an int stays an int and a float a float (same bytes when re-written).
 Number = int | float
@@ -149,7 +157,10 @@ class ScoresDocument(BaseModel):
 
     model_config = ConfigDict(strict=True, extra="forbid")
 
-    schema_version: int
+    #: ``spbench-scores/<n>``; a legacy document's ``schema_version: 1`` is read as spbench-scores/1
+    format: str | None = None
+    #: legacy (before ``format``): accepted on input only when it names a known version, never written
+    schema_version: int | None = Field(default=None, exclude=True)
     toolkit_version: str = Field(min_length=1)
     vocabulary: VocabularyRef
     truth_hash: str | None = None
@@ -174,19 +185,52 @@ class ScoresDocument(BaseModel):
     #: the files the run wrote: name -> SHA-256 (None for scores.json itself; a list of names in old runs)
     files: dict[str, str | None] | list[str] | None = None
 
+    @model_validator(mode="before")
+    @classmethod
+    def _legacy_schema_version(cls, data: Any) -> Any:
+        """A legacy document (``schema_version`` of a known version, no ``format``) is read as its format."""
+        if isinstance(data, dict) and "format" not in data and data.get("schema_version") in LEGACY_SCHEMA_VERSIONS:
+            version = data["schema_version"]
+            data = {
+                "format": LEGACY_SCHEMA_VERSIONS[version],
+                **{k: v for k, v in data.items() if k != "schema_version"},
+            }
+        return data
+
+    @field_validator("format")
+    @classmethod
+    def _supported_format(cls, value: str | None) -> str | None:
+        if value is not None and value not in SUPPORTED_SCORES_FORMATS:
+            raise PydanticCustomError(
+                "scores_format",
+                "is {value}; this toolkit reads {supported}. Rescore with this spbench version",
+                {"value": repr(value), "supported": ", ".join(SUPPORTED_SCORES_FORMATS)},
+            )
+        return value
+
     @field_validator("schema_version")
     @classmethod
-    def _supported(cls, value: int) -> int:
-        if value not in SUPPORTED_SCORES_SCHEMAS:
+    def _supported_schema(cls, value: int | None) -> int | None:
+        # reached only when the before-validator did not migrate it: unknown, or next to a 'format'
+        if value is not None:
             raise PydanticCustomError(
-                "scores_schema",
-                "is {value}; this toolkit reads {supported}. Rescore with this spbench version",
-                {"value": repr(value), "supported": ", ".join(map(str, SUPPORTED_SCORES_SCHEMAS))},
+                "scores_format",
+                "is {value}; this toolkit reads format {supported} (legacy: schema_version {legacy}). "
+                "Rescore with this spbench version",
+                {
+                    "value": repr(value),
+                    "supported": ", ".join(SUPPORTED_SCORES_FORMATS),
+                    "legacy": ", ".join(map(str, LEGACY_SCHEMA_VERSIONS)),
+                },
             )
         return value
 
     @model_validator(mode="after")
-    def _has_split_hash(self) -> ScoresDocument:
+    def _has_format_and_split_hash(self) -> ScoresDocument:
+        if self.format is None:
+            raise PydanticCustomError(
+                "no_format", "field 'format' is missing; expected {supported}", {"supported": SCORES_FORMAT}
+            )
         if not (self.split_hash or self.truth_hash):
             raise PydanticCustomError("no_split_hash", "neither 'split.split_hash' nor 'truth_hash' is recorded")
         return self
@@ -218,7 +262,7 @@ def _problem(error: Any, source: str) -> str:
         return f"{source}: field {loc!r} is missing{_MISSING_HINTS.get(loc, '')}"
     if kind == "extra_forbidden":
         return f"{source}: field {loc!r} is not a scores.json field (a typo, or a newer toolkit's file?)"
-    if kind in ("fraction", "scores_schema"):
+    if kind in ("fraction", "scores_format"):
         return f"{source}: field {loc!r} {error['msg']}"
     return f"{source}: field {loc!r} is {error.get('input')!r}; {error['msg'][:1].lower()}{error['msg'][1:]}"
 

@@ -16,11 +16,11 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from benchmark import SCORES_SCHEMA_VERSION, __version__, metrics, stats
+from benchmark import __version__, metrics, stats
 from benchmark.config import DEFAULT_CALIBRATORS, ScoreConfig  # noqa: F401 (re-exported: their old home)
 from benchmark.errors import InvalidInputError, SpbenchError
 from benchmark.predictions import Predictions
-from benchmark.scores_document import ScoresDocument
+from benchmark.scores_document import SCORES_FORMAT, ScoresDocument
 from benchmark.truth import GroundTruth, align
 from benchmark.vocabulary import Vocabulary
 
@@ -270,7 +270,7 @@ def score(
 
     calibration.setdefault("raw", {}).update({"available": True})
     summary = {
-        "schema_version": SCORES_SCHEMA_VERSION,
+        "format": SCORES_FORMAT,
         "toolkit_version": __version__,
         "vocabulary": {"name": vocabulary.name, "grasp_types": list(vocabulary.ids)},
         "truth_hash": truth.hash,

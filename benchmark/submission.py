@@ -42,7 +42,7 @@ from benchmark.errors import InvalidInputError, InvalidSubmissionError
 from benchmark.io import file_sha256, swap_directory  # noqa: F401 (re-exported)
 from benchmark.plugin import check_entry_name
 from benchmark.predictions import PREDICTIONS_FILE  # noqa: F401 (re-exported: the one name of the file)
-from benchmark.scores_document import SUPPORTED_SCORES_SCHEMAS, scores_problems  # noqa: F401 (re-exported)
+from benchmark.scores_document import SUPPORTED_SCORES_SCHEMAS, read_scores, scores_problems  # noqa: F401 (re-exported)
 
 #: The ``format`` value of a submission.yaml this toolkit reads and writes.
 SUBMISSION_FORMAT = "spbench-submission/1"
@@ -341,9 +341,10 @@ def _seed_problems(
         scores = json.loads(scores_path.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
         return None, [f"{where}: not valid JSON ({exc})"]
-    problems = _scores_problems(scores, where)
-    if problems:
+    document, problems = read_scores(scores, where)
+    if document is None:
         return None, problems
+    scores = document.to_dict()  # a legacy document (schema_version) reads as its format from here on
 
     split_hash = scores_split_hash(scores)
     split = scores.get("split") or {}

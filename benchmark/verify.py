@@ -250,7 +250,7 @@ def rescore_result(predictions_path: Path, scores: dict, vocabulary):
 _RESCORED: dict[tuple, object] = {}
 
 #: Format of the files of the persistent re-score cache (bump when ScoreResult's layout changes).
-RESCORE_CACHE_FORMAT = "spbench.rescore-cache/1"
+RESCORE_CACHE_FORMAT = "spbench-rescore-cache/1"
 _CODE_DIGEST: list[str] = []
 
 

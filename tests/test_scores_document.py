@@ -81,3 +81,25 @@ def test_a_document_needs_a_split_hash(result):
     data = json.loads(json.dumps(to_jsonable(result.summary)))
     data["truth_hash"] = None
     assert scores_problems(data, "s.json") == ["s.json: neither 'split.split_hash' nor 'truth_hash' is recorded"]
+
+
+def test_scores_say_their_format_and_a_legacy_schema_version_is_read(result):
+    assert next(iter(result.summary.items())) == ("format", "spbench-scores/1")
+    legacy = {"schema_version": 1, **{k: v for k, v in result.summary.items() if k != "format"}}
+    doc, problems = read_scores(legacy, "old.json")
+    assert problems == [] and doc.format == "spbench-scores/1" and doc.schema_version is None
+    assert doc.to_dict() == result.summary  # migrated: written back as the current format, first key
+
+
+def test_an_unknown_format_or_schema_version_is_refused(result):
+    newer = {**result.summary, "format": "spbench-scores/9"}
+    assert scores_problems(newer, "s.json") == [
+        "s.json: field 'format' is 'spbench-scores/9'; this toolkit reads spbench-scores/1. "
+        "Rescore with this spbench version"
+    ]
+    legacy = {"schema_version": 2, **{k: v for k, v in result.summary.items() if k != "format"}}
+    assert "s.json: field 'schema_version' is 2; this toolkit reads format spbench-scores/1" in "\n".join(
+        scores_problems(legacy, "s.json")
+    )
+    bare = {k: v for k, v in result.summary.items() if k != "format"}
+    assert scores_problems(bare, "s.json") == ["s.json: field 'format' is missing; expected spbench-scores/1"]

@@ -95,7 +95,11 @@ def test_cli_writes_every_output(files, tmp_path, capsys):
     code = main(["score", str(pred_path), "--truth", str(truth_path), "--out", str(out), "--bootstrap", "50"])
     assert code == 0
     summary = json.loads((out / "scores.json").read_text())
-    assert summary["schema_version"] == 1 and summary["vocabulary"]["name"] == "v1"
+    assert (
+        summary["format"] == "spbench-scores/1"
+        and "schema_version" not in summary
+        and summary["vocabulary"]["name"] == "v1"
+    )
     for name in [
         "reliability.csv",
         "confusion_seen.csv",
