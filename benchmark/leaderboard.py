@@ -377,11 +377,11 @@ def _entry(submission, seeds) -> Entry:
     return Entry(
         name=meta.name,
         version=meta.version,
-        roles=tuple(meta.roles),
-        parameters=meta.parameters,
-        uses_focus_point=meta.uses_focus_point,
-        uses_depth=meta.uses_depth,
-        latency_source=meta.latency_source,
+        roles=tuple(meta.model.roles),
+        parameters=meta.model.parameters,
+        uses_focus_point=meta.model.uses_focus_point,
+        uses_depth=meta.model.uses_depth,
+        latency_source=meta.model.latency_source,
         seeds=tuple(s.name for s in seeds),
         values=values,
         best_calibrator=best,
@@ -391,9 +391,9 @@ def _entry(submission, seeds) -> Entry:
         rescored=all(s.rescored for s in seeds),
         bundled="spbench baselines" in meta.authors,
         reproduction=reproduction_status(submission.path, seeds),
-        total_parameters=meta.total_parameters,
-        backbone=meta.backbone,
-        pretraining=meta.pretraining,
+        total_parameters=meta.model.total_parameters,
+        backbone=meta.model.backbone,
+        pretraining=meta.model.pretraining,
         no_gaze=any(s.scores.get("focus") == "none" for s in seeds),
     )
 
@@ -657,7 +657,7 @@ def leaderboard_document(tables: Sequence[Table], submissions, *, toolkit_versio
         }
 
     return {
-        "format": "spbench-leaderboard/1",
+        "format": "spbench-leaderboard/2",  # /2: a submission's metadata nests its model: block (submission/2)
         "toolkit_version": toolkit_version,
         "built_on": _dt.date.today().isoformat(),
         "ranking_rule": RANKING_RULE,

@@ -101,8 +101,8 @@ def declared_pairs(submissions) -> dict[str, dict]:
 def candidate_pairs(submissions) -> list[tuple]:
     """(edge, cloud) submissions with the same frozen split hashes and published predictions: every
     edge entry x every cloud entry, and the pairs the entries declare (:func:`declared_pairs`)."""
-    edges = [s for s in submissions if "edge" in s.meta.roles and _pairable(s)]
-    clouds = [s for s in submissions if "cloud" in s.meta.roles and _pairable(s)]
+    edges = [s for s in submissions if "edge" in s.meta.model.roles and _pairable(s)]
+    clouds = [s for s in submissions if "cloud" in s.meta.model.roles and _pairable(s)]
     pairs = [(e, c) for e in edges for c in clouds if e.name != c.name and _hashes(e) == _hashes(c)]
     by_name = {s.name: s for s in submissions}
     known = {(e.name, c.name) for e, c in pairs}

@@ -47,20 +47,18 @@ def check_entry_name(value: str) -> str:
     return value
 
 
-class ModelMetadata(BaseModel):
-    """What a model declares about itself.  Unknown fields are errors (a typo is
-    not silently dropped).
+class ModelDeclaration(BaseModel):
+    """What a model declares about its size, backbone, HGN roles and inputs: the part of its
+    metadata that a leaderboard entry shows.  Defined once here: :class:`ModelMetadata` (a
+    plugin's whole metadata) extends it and ``benchmark.submission.SubmissionMeta.model``
+    (the ``model:`` block of submission.yaml) holds it.  Unknown fields are errors.
 
-    ``input_resolution`` is (height, width) in pixels: when set, the runner
-    resizes every image to it, so ``Batch.images`` is one (B, H, W, 3) array.
-    ``latency_source`` is ``"measured"`` (the runner times the model here) or
-    the name of a declared device profile (e.g. ``"jetson-orin-nx-16gb"``).
+    ``latency_source`` is ``"measured"`` (the runner times the model here) or the name of a
+    declared device profile (e.g. ``"jetson-orin-nx-16gb"``).
     """
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
-    name: str = Field(description="short unique name, e.g. 'grasp-clip'")
-    version: str = Field(default="0.1.0", description="the model's own version")
     parameters: int = Field(ge=0, description="number of trainable parameters")
     total_parameters: int | None = Field(
         default=None, ge=0, description="all parameters, frozen backbone included (None: the same as parameters)"
@@ -70,12 +68,44 @@ class ModelMetadata(BaseModel):
         default=None, description="data the backbone was pretrained on, e.g. 'ImageNet-1k'; 'none' = from scratch"
     )
     roles: tuple[Role, ...] = Field(description="roles it can play in HGN: edge, cloud or both")
-    input_resolution: tuple[int, int] | None = Field(
-        default=None, description="(height, width) in pixels the runner resizes images to; None = native"
-    )
     uses_focus_point: bool = Field(default=True, description="whether predict() reads Batch.focus")
     uses_depth: bool = Field(default=False, description="whether predict() needs Batch.depth")
     latency_source: str = Field(default=MEASURED, description="'measured', or the name of a declared device profile")
+
+    @field_validator("roles")
+    @classmethod
+    def _check_roles(cls, value: tuple[str, ...]) -> tuple[str, ...]:
+        if not value:
+            raise ValueError("needs at least one of 'edge', 'cloud'")
+        if len(set(value)) != len(value):
+            raise ValueError(f"repeats a role: {list(value)}")
+        return tuple(sorted(value))
+
+    @field_validator("latency_source")
+    @classmethod
+    def _check_latency_source(cls, value: str) -> str:
+        if not value.strip():
+            raise ValueError("must be 'measured' or a device profile name")
+        return value
+
+
+class ModelMetadata(ModelDeclaration):
+    """What a model declares about itself: :class:`ModelDeclaration` (size, backbone, roles,
+    inputs, latency source) plus its name, version, resolution, vocabulary and device.
+    Unknown fields are errors (a typo is not silently dropped).
+
+    ``input_resolution`` is (height, width) in pixels: when set, the runner
+    resizes every image to it, so ``Batch.images`` is one (B, H, W, 3) array.
+    (Field order: the declaration's fields come first, so ``model.json`` lists them first.)
+    """
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    name: str = Field(description="short unique name, e.g. 'grasp-clip'")
+    version: str = Field(default="0.1.0", description="the model's own version")
+    input_resolution: tuple[int, int] | None = Field(
+        default=None, description="(height, width) in pixels the runner resizes images to; None = native"
+    )
     vocabulary: str = Field(
         default="v1",
         description="grasp vocabulary of the probability columns (a name or "
@@ -93,27 +123,11 @@ class ModelMetadata(BaseModel):
     def _check_name(cls, value: str) -> str:
         return check_entry_name(value)
 
-    @field_validator("roles")
-    @classmethod
-    def _check_roles(cls, value: tuple[str, ...]) -> tuple[str, ...]:
-        if not value:
-            raise ValueError("needs at least one of 'edge', 'cloud'")
-        if len(set(value)) != len(value):
-            raise ValueError(f"repeats a role: {list(value)}")
-        return tuple(sorted(value))
-
     @field_validator("input_resolution")
     @classmethod
     def _check_resolution(cls, value):
         if value is not None and min(value) < 1:
             raise ValueError(f"must be positive (height, width); found {value}")
-        return value
-
-    @field_validator("latency_source")
-    @classmethod
-    def _check_latency_source(cls, value: str) -> str:
-        if not value.strip():
-            raise ValueError("must be 'measured' or a device profile name")
         return value
 
 

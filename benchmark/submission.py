@@ -36,16 +36,18 @@ from pathlib import Path
 from typing import Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, StrictBool, StrictInt, ValidationError, field_validator
+from pydantic import BaseModel, ConfigDict, Field, StrictBool, ValidationError, field_validator, model_validator
 
 from benchmark.errors import InvalidInputError, InvalidSubmissionError
 from benchmark.io import file_sha256, swap_directory  # noqa: F401 (re-exported)
-from benchmark.plugin import check_entry_name
+from benchmark.plugin import ModelDeclaration, check_entry_name
 from benchmark.predictions import PREDICTIONS_FILE  # noqa: F401 (re-exported: the one name of the file)
 from benchmark.scores_document import SUPPORTED_SCORES_SCHEMAS, read_scores, scores_problems  # noqa: F401 (re-exported)
 
-#: The ``format`` value of a submission.yaml this toolkit reads and writes.
-SUBMISSION_FORMAT = "spbench-submission/1"
+#: The ``format`` of the submission.yaml this toolkit writes (the model's fields in a ``model:`` block).
+SUBMISSION_FORMAT = "spbench-submission/2"
+#: The flat format before it, still read (migrated on load: :func:`migrate_submission_v1`).
+SUBMISSION_FORMAT_V1 = "spbench-submission/1"
 SUBMISSION_FILE = "submission.yaml"
 SCORES_FILE = "scores.json"
 FIGURES_DIR = "figures"
@@ -103,44 +105,85 @@ class DeclaredPair(BaseModel):
             raise ValueError("name exactly one of 'cloud' (this entry is the edge) or 'edge' (this entry is the cloud)")
 
 
+class SubmittedModel(ModelDeclaration):
+    """The ``model:`` block of submission.yaml: the model's :class:`~benchmark.plugin.ModelDeclaration`,
+    read strictly (a YAML string is not a number, ``no`` in quotes is not a boolean) and with
+    ``uses_focus_point``, ``uses_depth`` and ``latency_source`` stated, not defaulted."""
+
+    model_config = ConfigDict(strict=True, extra="forbid", frozen=True)
+
+    @field_validator("roles", mode="before")
+    @classmethod
+    def _roles_as_tuple(cls, value: object) -> object:
+        return tuple(value) if isinstance(value, list) else value  # YAML has lists, not tuples
+
+    @model_validator(mode="after")
+    def _stated(self) -> SubmittedModel:
+        missing = [f for f in STATED_MODEL_FIELDS if f not in self.model_fields_set]
+        if missing:
+            raise ValueError(
+                f"must state {', '.join(map(repr, missing))}: a submission declares them (they have no default here)"
+            )
+        return self
+
+
+#: Fields of the ``model:`` block that a submission states even where the plugin's metadata has a default.
+STATED_MODEL_FIELDS = ("uses_focus_point", "uses_depth", "latency_source")
+#: The fields of the ``model:`` block (spbench-submission/1 had them at the top level).
+MODEL_BLOCK_FIELDS = tuple(ModelDeclaration.model_fields)
+
+
+def migrate_submission_v1(raw: dict) -> dict:
+    """A flat ``spbench-submission/1`` mapping as ``spbench-submission/2``: the model's declared
+    fields move into ``model:`` (values unchanged, the other fields in their order)."""
+    if raw.get("format") != SUBMISSION_FORMAT_V1:
+        return raw
+    model = {k: raw[k] for k in MODEL_BLOCK_FIELDS if k in raw}
+    out: dict = {}
+    for key, value in raw.items():
+        if key == "format":
+            out[key] = SUBMISSION_FORMAT
+        elif key in model:
+            out.setdefault("model", model)
+        else:
+            out[key] = value
+    return out
+
+
 class SubmissionMeta(BaseModel):
     """The metadata of a leaderboard entry (``submission.yaml``).
 
     Unknown fields are errors, so a typo (``autors:``) is reported instead of
-    being silently dropped.  ``roles``, ``parameters``, ``uses_focus_point``,
-    ``uses_depth`` and ``latency_source`` mirror the model's
-    :class:`benchmark.plugin.ModelMetadata`.
+    being silently dropped.  ``model`` holds what the model declares about itself
+    (:class:`benchmark.plugin.ModelDeclaration`: roles, parameters, backbone, inputs,
+    latency source).  A flat ``spbench-submission/1`` mapping is migrated on input
+    (:func:`migrate_submission_v1`), so ``SubmissionMeta(**old_fields)`` still works.
     """
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
-    format: Literal["spbench-submission/1"] = Field(description="schema version of this file")
+    format: Literal["spbench-submission/2"] = Field(description="schema version of this file")
     name: str = Field(description="unique entry name (letters, digits, '_', '.', '-')")
     version: str = Field(min_length=1, description="the model's own version")
     authors: tuple[str, ...] = Field(min_length=1, description="who made the model")
     url: str | None = Field(default=None, description="code or project page (http/https)")
     paper: str | None = Field(default=None, description="paper link (http/https) or citation")
     description: str = Field(default="", description="one or two sentences")
-    roles: tuple[Literal["edge", "cloud"], ...] = Field(min_length=1, description="HGN roles")
-    parameters: StrictInt = Field(ge=0, description="number of trainable parameters")
-    total_parameters: StrictInt | None = Field(
-        default=None, ge=0, description="all parameters, frozen backbone included (absent: the same as parameters)"
-    )
-    backbone: str | None = Field(default=None, description="the feature extractor, e.g. 'timm tf_efficientnet_lite0'")
-    pretraining: str | None = Field(
-        default=None, description="data the backbone was pretrained on, e.g. 'ImageNet-1k'; 'none' = from scratch"
-    )
-    uses_focus_point: StrictBool = Field(description="whether the model reads the gaze point")
-    uses_depth: StrictBool = Field(description="whether the model reads depth (not part of the protocol's input)")
-    latency_source: str = Field(min_length=1, description="'measured' or a declared device profile name")
+    model: SubmittedModel = Field(description="what the model declares about itself (ModelDeclaration)")
     licence: str = Field(min_length=1, description="licence of the model/weights, e.g. MIT")
     date: _dt.date = Field(description="submission date (YYYY-MM-DD)")
     toolkit_version: str = Field(min_length=1, description="spbench version that made the submission")
+    #: the scores' vocabulary, by name (a model may declare 'learned'; its entry names what it was scored on)
     vocabulary: str = Field(default="v1", description="grasp vocabulary of the scores")
     seeds: dict[str, SeedRecord] = Field(min_length=1, description="seed folder -> its record")
     hgn_pairs: tuple[DeclaredPair, ...] = Field(
         default=(), description="HGN pairs this entry declares as its own system (see DeclaredPair)"
     )
+
+    @model_validator(mode="before")
+    @classmethod
+    def _migrate_v1(cls, data: object) -> object:
+        return migrate_submission_v1(data) if isinstance(data, dict) else data
 
     @field_validator("name")
     @classmethod
@@ -161,13 +204,6 @@ class SubmissionMeta(BaseModel):
         if value is not None and not re.match(r"^https?://[^\s]+$", value):
             raise ValueError(f"must be an http:// or https:// link; found {value!r}")
         return value
-
-    @field_validator("roles")
-    @classmethod
-    def _check_roles(cls, value):
-        if len(set(value)) != len(value):
-            raise ValueError(f"repeats a role: {list(value)}")
-        return tuple(sorted(value))
 
     @field_validator("seeds")
     @classmethod
@@ -259,9 +295,7 @@ def read_yaml_strict(path: Path) -> object:
 
 def meta_to_yaml(meta: SubmissionMeta) -> str:
     """The canonical YAML text of ``meta`` (field order as declared, dates as YYYY-MM-DD)."""
-    data = meta.model_dump(mode="json", exclude_none=True)
-    data["roles"] = list(meta.roles)
-    data["authors"] = list(meta.authors)
+    data = meta.model_dump(mode="json", exclude_none=True)  # tuples as lists (roles, authors)
     data["date"] = meta.date  # YAML writes a date unquoted (YYYY-MM-DD)
     # leave out defaults: no custom_split: false, no predictions_sha256: null
     data["seeds"] = {k: {kk: vv for kk, vv in v.items() if vv not in (None, False)} for k, v in data["seeds"].items()}
@@ -287,14 +321,19 @@ def meta_problems(raw: object, *, source: str) -> tuple[SubmissionMeta | None, l
         for e in err.errors():
             where = ".".join(str(p) for p in e["loc"]) or "submission"
             if e["type"] == "extra_forbidden":
-                known = ", ".join(SubmissionMeta.model_fields if len(e["loc"]) == 1 else SeedRecord.model_fields)
+                fields = {"model": SubmittedModel.model_fields, "hgn_pairs": DeclaredPair.model_fields}
+                known = ", ".join(
+                    SubmissionMeta.model_fields
+                    if len(e["loc"]) == 1
+                    else fields.get(str(e["loc"][0]), SeedRecord.model_fields)
+                )
                 msg = f"unknown field (typo?); known fields: {known}"
             elif e["type"] == "missing":
                 msg = "required field is missing"
             elif e["type"] == "literal_error" and e["loc"] == ("format",):
                 msg = (
                     f"unsupported format {e.get('input')!r}; this toolkit reads {SUBMISSION_FORMAT!r} "
-                    "(upgrade spbench, or rewrite the file with `spbench submit`)"
+                    f"and {SUBMISSION_FORMAT_V1!r} (upgrade spbench, or rewrite the file with `spbench submit`)"
                 )
             else:
                 msg = e["msg"]
@@ -823,20 +862,7 @@ def make_submission(
         "url": url,
         "paper": paper,
         "description": description if description is not None else model.get("description", ""),
-        **{
-            k: model[k]
-            for k in (
-                "roles",
-                "parameters",
-                "total_parameters",
-                "backbone",
-                "pretraining",
-                "uses_focus_point",
-                "uses_depth",
-                "latency_source",
-            )
-            if k in model
-        },
+        "model": {k: model[k] for k in MODEL_BLOCK_FIELDS if k in model and model[k] is not None},
         "licence": licence,
         "date": date or _dt.date.today(),
         "toolkit_version": __version__,
@@ -860,7 +886,10 @@ def make_submission(
             "url": "--url",
         }
         raise InvalidSubmissionError(
-            [p + next((f" (pass {opt})" for f, opt in hints.items() if f"'{f}'" in p), "") for p in problems]
+            [
+                p + next((f" (pass {opt})" for f, opt in hints.items() if f"'{f}'" in p or f".{f}'" in p), "")
+                for p in problems
+            ]
         )
 
     out_root = Path(out_root)

@@ -381,7 +381,7 @@ def test_build_site(submissions, tmp_path):
     assert sorted(frame["name"]) == ["small-one", "strong", "weak"]
     assert frame.groupby("table")["size"].nunique().max() == 1
     doc = json.loads((out / "leaderboard.json").read_text())
-    assert doc["format"] == "spbench-leaderboard/1" and len(doc["tables"]) == 2
+    assert doc["format"] == "spbench-leaderboard/2" and len(doc["tables"]) == 2
     assert "paired bootstrap" in doc["ranking_rule"]
     tiny = next(t for t in doc["tables"] if t["size"] == "tiny")
     assert [e["name"] for e in tiny["entries"]] == ["strong", "weak"]
@@ -460,7 +460,7 @@ def test_committed_baseline_submissions_are_valid_and_build(tmp_path):
     # honest metadata: trainable and total parameters, pretraining for the filter, the source of a baseline
     import yaml
 
-    probe = yaml.safe_load((root / "efficientnet-lite0-probe" / "submission.yaml").read_text())
+    probe = yaml.safe_load((root / "efficientnet-lite0-probe" / "submission.yaml").read_text())["model"]
     assert probe["total_parameters"] > 100 * probe["parameters"]  # a frozen backbone under a small head
     assert f'title="{probe["parameters"]} trainable of {probe["total_parameters"]}' in html
     assert 'data-pretraining="pretrained"' in html and 'data-pretraining="scratch"' in html
@@ -481,7 +481,7 @@ def test_committed_metadata_matches_the_bundled_models():
 
     root = Path(__file__).resolve().parents[1] / "submissions"
     for name in ("uniform", "colour-histogram", "efficientnet-lite0-probe", "attribute-bottleneck"):
-        meta = yaml.safe_load((root / name / "submission.yaml").read_text())
+        meta = yaml.safe_load((root / name / "submission.yaml").read_text())["model"]
         model = (
             load_model(name).metadata if name in ("uniform", "colour-histogram", "efficientnet-lite0-probe") else None
         )

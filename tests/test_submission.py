@@ -23,6 +23,7 @@ from benchmark.submission import (
     load_submissions,
     make_submission,
     meta_problems,
+    meta_to_yaml,
 )
 from benchmark.vocabulary import load_vocabulary
 
@@ -135,7 +136,7 @@ def valid_meta(**changes) -> dict:
 
 def test_valid_metadata_parses():
     meta = SubmissionMeta(**valid_meta(roles=["edge", "cloud"]))
-    assert meta.roles == ("cloud", "edge")
+    assert meta.model.roles == ("cloud", "edge") and meta.format == "spbench-submission/2"
     assert meta.date.isoformat() == "2025-01-31"
 
 
@@ -165,6 +166,39 @@ def test_bad_values_name_the_field(field, value, fragment):
     assert all(p.startswith("sub.yaml: field ") for p in problems)
 
 
+def valid_meta_v2(**model_changes) -> dict:
+    flat = valid_meta()
+    model = {k: flat.pop(k) for k in ("roles", "parameters", "uses_focus_point", "uses_depth", "latency_source")}
+    model.update(model_changes)
+    return {**flat, "format": "spbench-submission/2", "model": model}
+
+
+def test_v1_flat_metadata_reads_as_v2_with_a_model_block():
+    old, problems = meta_problems(valid_meta(backbone="timm x"), source="s")
+    new, problems2 = meta_problems(valid_meta_v2(backbone="timm x"), source="s")
+    assert problems == problems2 == [] and old == new
+    assert new.model.backbone == "timm x" and new.model.parameters == 1 and new.vocabulary == "v1"
+    text = meta_to_yaml(old)
+    assert "format: spbench-submission/2\n" in text and "\nmodel:\n  parameters: 1\n" in text
+    assert meta_problems(yaml.safe_load(text), source="s") == (old, [])
+
+
+@pytest.mark.parametrize("typo", ["backbon", "use_depth"])
+def test_typo_inside_the_model_block_is_named(typo):
+    _, problems = meta_problems(valid_meta_v2(**{typo: "x"}), source="sub.yaml")
+    assert len(problems) == 1 and f"field 'model.{typo}'" in problems[0] and "unknown field" in problems[0]
+    assert "known fields: parameters, total_parameters" in problems[0]
+
+
+def test_the_model_block_is_strict_and_states_its_inputs():
+    _, problems = meta_problems(valid_meta_v2(parameters="12"), source="s")
+    assert problems == ["s: field 'model.parameters': Input should be a valid integer"]
+    raw = valid_meta_v2()
+    del raw["model"]["uses_depth"]
+    _, problems = meta_problems(raw, source="s")
+    assert len(problems) == 1 and "field 'model'" in problems[0] and "must state 'uses_depth'" in problems[0]
+
+
 def test_missing_required_fields_are_listed():
     raw = valid_meta()
     for key in ("licence", "authors", "toolkit_version"):
@@ -180,7 +214,12 @@ def test_round_trip_from_runs(runs, submission):
     folder = submission.path
     assert folder.name == "toy"
     meta = yaml.safe_load((folder / "submission.yaml").read_text())
-    assert meta["name"] == "toy" and meta["parameters"] == 1234 and meta["toolkit_version"] == __version__
+    assert (
+        meta["name"] == "toy"
+        and meta["model"]["parameters"] == 1234
+        and meta["format"] == "spbench-submission/2"
+        and meta["toolkit_version"] == __version__
+    )
     assert meta["description"] == "a toy model"
     frozen = frozen_split_hashes()
     for seed, run in zip(("seed0", "seed1"), runs):
@@ -279,7 +318,7 @@ def test_submit_a_custom_split_from_scores_only(tmp_path):
     )
     with pytest.raises(InvalidSubmissionError) as err:
         make_submission([scores], tmp_path / "subs", authors=["A"], licence="MIT", name="mine")
-    assert "'parameters'" in str(err.value) and "--parameters" in str(err.value)
+    assert "'model.parameters'" in str(err.value) and "--parameters" in str(err.value)
     overrides = {
         "version": "1",
         "parameters": 5,
@@ -294,7 +333,7 @@ def test_submit_a_custom_split_from_scores_only(tmp_path):
         [scores], tmp_path / "subs", authors=["A"], licence="MIT", name="mine", overrides=overrides, custom_split=True
     )
     assert [s.name for s in sub.seeds] == ["seed4"] and sub.seeds[0].custom_split
-    assert sub.seeds[0].frozen_split is None and sub.meta.latency_source == "jetson-orin-nx-16gb"
+    assert sub.seeds[0].frozen_split is None and sub.meta.model.latency_source == "jetson-orin-nx-16gb"
 
 
 @pytest.mark.slow
@@ -342,8 +381,8 @@ def test_typo_in_yaml_is_an_error_naming_file_and_field(submission):
 
 def test_repeated_yaml_key_is_an_error(submission):
     path = submission.path / "submission.yaml"
-    path.write_text(path.read_text() + "parameters: 5\n")
-    assert "repeated key 'parameters'" in problems_of(submission.path)
+    path.write_text(path.read_text() + "licence: MIT\n")
+    assert "repeated key 'licence'" in problems_of(submission.path)
 
 
 def set_split_hash(root: Path, seed: str, digest: str, *, custom: bool | None = None) -> None:

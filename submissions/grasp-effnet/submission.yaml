@@ -1,17 +1,18 @@
 # spbench leaderboard submission (see submissions/README.md).
 # Unknown fields are errors; check with `spbench leaderboard validate`.
-format: spbench-submission/1
+format: spbench-submission/2
 name: grasp-effnet
 version: 1.0.0
 authors:
 - spbench baselines
 description: Bundled baseline grasp-effnet (spbench pipeline --suite paper)
-roles:
-- edge
-parameters: 3702285
-uses_focus_point: false
-uses_depth: false
-latency_source: measured
+model:
+  parameters: 3702285
+  roles:
+  - edge
+  uses_focus_point: false
+  uses_depth: false
+  latency_source: measured
 licence: MIT
 date: 2026-12-17
 toolkit_version: 0.1.0

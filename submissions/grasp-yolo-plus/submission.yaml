@@ -1,20 +1,21 @@
 # spbench leaderboard submission (see submissions/README.md).
 # Unknown fields are errors; check with `spbench leaderboard validate`.
-format: spbench-submission/1
+format: spbench-submission/2
 name: grasp-yolo-plus
 version: 1.0.0
 authors:
 - spbench baselines
 description: Bundled baseline grasp-yolo-plus (spbench pipeline --suite paper)
-roles:
-- edge
-parameters: 3013367
-total_parameters: 3013383
-backbone: ultralytics yolov8n
-pretraining: none
-uses_focus_point: true
-uses_depth: false
-latency_source: measured
+model:
+  parameters: 3013367
+  total_parameters: 3013383
+  backbone: ultralytics yolov8n
+  pretraining: none
+  roles:
+  - edge
+  uses_focus_point: true
+  uses_depth: false
+  latency_source: measured
 licence: MIT
 date: 2026-12-17
 toolkit_version: 0.1.0

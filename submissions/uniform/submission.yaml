@@ -1,19 +1,20 @@
 # spbench leaderboard submission (see submissions/README.md).
 # Unknown fields are errors; check with `spbench leaderboard validate`.
-format: spbench-submission/1
+format: spbench-submission/2
 name: uniform
 version: 1.0.0
 authors:
 - spbench baselines
 description: Bundled baseline uniform (spbench main job)
-roles:
-- edge
-parameters: 0
-total_parameters: 0
-pretraining: none
-uses_focus_point: false
-uses_depth: false
-latency_source: measured
+model:
+  parameters: 0
+  total_parameters: 0
+  pretraining: none
+  roles:
+  - edge
+  uses_focus_point: false
+  uses_depth: false
+  latency_source: measured
 licence: MIT
 date: 2026-12-17
 toolkit_version: 0.1.0
