@@ -33,6 +33,11 @@ Rules (PROTOCOL §2, §8):
   point input) are marked.
 
 Accuracies and ECE are fractions here; the site shows them in percent.
+
+Why one module of ~690 lines: every function here is one step of the same pure pipeline
+(scores.json → per-seed values → entries → tables → ranks → leaderboard.json), and the rules
+above are stated once for all of them; the natural split (metric specs and values;
+ranking; tables and the document) is left for a change that can move their tests with them.
 """
 
 from __future__ import annotations
@@ -303,7 +308,8 @@ def seed_values(scores: dict) -> dict[str, Value]:
         if name == "raw" or not isinstance(entry, dict) or not entry.get("available"):
             continue
         ece = _num(_get(entry, ("sides", "unseen", "expected_calibration_error")))
-        interval = _get(entry, ("sides", "unseen", "expected_calibration_error_interval")) or {}
+        found = _get(entry, ("sides", "unseen", "expected_calibration_error_interval"))
+        interval = found if isinstance(found, dict) else {}
         out[f"calibrator:{name}"] = Value(estimate=ece, low=_num(interval.get("low")), high=_num(interval.get("high")))
     return out
 
@@ -400,6 +406,8 @@ def _entry(submission, seeds) -> Entry:
 
 def _ranked(entries: list[Entry], chance: float, replicates=None) -> tuple[Entry, ...]:
     sp = [e.values[RANK_METRIC] for e in entries]
+    ranks: list[int] | list[int | None]
+    leaders: list[Value] | list[None]
     if replicates is not None:
         ranks, _ = paired_ranks(replicates)
         leaders = leader_differences(replicates, [v.estimate for v in sp])

@@ -201,7 +201,8 @@ def compute_pairs(submissions, root: str | Path, *, latency: str = DEFAULT_LATEN
     root = Path(root) / PAIRS_DIR
     written = []
     for edge, cloud in candidate_pairs(submissions):
-        seeds, hashes = {}, {"edge": {}, "cloud": {}}
+        seeds: dict = {}
+        hashes: dict[str, dict[str, str | None]] = {"edge": {}, "cloud": {}}
         latency_info = {}
         cloud_seeds = {s.name: s for s in cloud.seeds}
         for seed in sorted(edge.seeds, key=lambda s: s.index):

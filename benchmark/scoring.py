@@ -218,7 +218,9 @@ def score(
     clusters = (
         None
         if cluster_name is None
-        else (stats.cluster_codes(truth.groups) if cluster_name == "group" else object_codes)
+        else (
+            stats.cluster_codes(truth.groups) if cluster_name == "group" and truth.groups is not None else object_codes
+        )
     )
 
     result = ScoreResult(summary={}, truth=truth, predictions=preds, vocabulary=vocabulary, truth_ids=truth_ids)

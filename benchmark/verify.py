@@ -19,6 +19,13 @@ A submission is data, never files to follow or numbers to believe:
   predictions are compared with the submitted ones; the result is recorded in
   ``reproduced.json`` and the site marks the entry "reproduced" (else
   "self-reported").
+
+Why one module of ~600 lines: it is the leaderboard's one list of "checked, not trusted"
+rules, read as a whole by a maintainer reviewing what an entry can and cannot smuggle in;
+the re-scoring part (``rescore`` … ``score_differences``, with its per-process and on-disk
+caches) is the largest and the natural first split (``benchmark/verify/rescore.py``), left
+for a change that can also move the tests that monkeypatch ``verify._RESCORED`` and
+``verify.rescore_result``.
 """
 
 from __future__ import annotations
@@ -30,6 +37,7 @@ import re
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 from xml.etree import ElementTree
 
 import numpy as np
@@ -247,7 +255,7 @@ def rescore_result(predictions_path: Path, scores: dict, vocabulary):
 
 
 #: Re-scored results of this process: (predictions SHA-256, scores options and split) -> ScoreResult.
-_RESCORED: dict[tuple, object] = {}
+_RESCORED: dict[tuple, Any] = {}
 
 #: Format of the files of the persistent re-score cache (bump when ScoreResult's layout changes).
 RESCORE_CACHE_FORMAT = "spbench-rescore-cache/1"
@@ -481,7 +489,9 @@ def _plugin_spec(spec: str, folder: Path) -> str:
 
     if not is_file_spec(spec):
         return spec
-    left, attr = _split_spec(spec)
+    split = _split_spec(spec)
+    assert split is not None  # a file spec is "path.py:Attr"
+    left, attr = split
     local = folder / "plugin" / Path(left).name
     if not local.is_file():
         raise InvalidSubmissionError(

@@ -75,7 +75,7 @@ def remove_stale(
 def _figure_jobs(result: ScoreResult, vocabulary: Vocabulary) -> list[tuple]:
     """The figures of a scoring run as (kind, stem, arguments) with small inputs only."""
     calibration = result.summary["calibration"]
-    jobs = []
+    jobs: list[tuple] = []
     for split, side in SIDE_OF_SPLIT.items():
         tables = {}
         for name in result.probs:
