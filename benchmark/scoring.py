@@ -10,6 +10,7 @@ Brier and NLL before and after calibration on each side separately.  The CLI
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -21,6 +22,7 @@ from benchmark.config import DEFAULT_CALIBRATORS, ScoreConfig  # noqa: F401 (re-
 from benchmark.errors import InvalidInputError, SpbenchError
 from benchmark.predictions import Predictions
 from benchmark.scores_document import SCORES_FORMAT, ScoresDocument
+from benchmark.splits import majority_grasps
 from benchmark.truth import GroundTruth, align
 from benchmark.vocabulary import Vocabulary
 
@@ -75,7 +77,7 @@ TOP_TIE_RTOL = 1e-12
 
 def _calibrate(name: str, predictions: Predictions, truth: GroundTruth, val: np.ndarray):
     """Fit calibrator ``name`` on the seen validation rows; return (fitted, probs) or (None, reason)."""
-    from benchmark.calibration import CALIBRATORS
+    from benchmark.calibration import CALIBRATORS  # lazy: scipy.optimize; `spbench --help` imports scoring
 
     if name not in CALIBRATORS:
         raise InvalidInputError(f"unknown calibrator {name!r}; available: {', '.join(CALIBRATORS)}")
@@ -150,8 +152,6 @@ def label_noise_by_split(truth: GroundTruth, vocabulary: Vocabulary) -> dict:
     grasp (over all rows of the type in the ground truth; ties: lowest index) and the
     ceiling ``1 - share`` that this puts on the accuracy of any model that sees only the
     object (PROTOCOL v1.1 §2.5)."""
-    import copy
-
     key = (truth.hash, tuple(vocabulary.ids), len(truth.labels))
     if truth.hash and key in _NOISE:
         return copy.deepcopy(_NOISE[key])
@@ -162,8 +162,6 @@ def label_noise_by_split(truth: GroundTruth, vocabulary: Vocabulary) -> dict:
 
 
 def _label_noise(truth: GroundTruth, vocabulary: Vocabulary) -> dict:
-    from benchmark.splits import majority_grasps
-
     grasps = np.asarray(vocabulary.decode(truth.labels), dtype=object)
     majority = majority_grasps(truth.object_type, grasps, vocabulary.ids)
     off = np.fromiter(

@@ -30,19 +30,35 @@ for a change that can also move the tests that monkeypatch ``verify._RESCORED`` 
 
 from __future__ import annotations
 
+import copy
 import datetime as _dt
+import hashlib
+import json
 import math
 import os
+import pickle
+import platform
 import re
 import tempfile
 from collections.abc import Iterator
+from concurrent.futures import ProcessPoolExecutor
+from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 from xml.etree import ElementTree
 
 import numpy as np
+import pandas as pd
 
+import benchmark
+from benchmark import __version__
 from benchmark.errors import InvalidSubmissionError, SpbenchError
+from benchmark.io import file_sha256, to_jsonable, write_bytes_atomic, write_json_atomic
+from benchmark.predictions import PREDICTIONS_FILE, read_predictions
+from benchmark.registry import _split_spec, is_file_spec
+from benchmark.scoring import ScoreConfig, ScoreResult, score
+from benchmark.truth import load_truth
+from benchmark.vocabulary import load_vocabulary
 
 #: scores.json fields that describe where and with what a file was made, not what it measures.
 RESCORE_IGNORED = ("toolkit_version", "predictions", "files")
@@ -185,8 +201,6 @@ def csv_safe(value):
 
 def csv_safe_frame(frame):
     """A copy of ``frame`` with :func:`csv_safe` applied to its text (object) columns."""
-    import pandas as pd
-
     frame = frame.copy()
     for column in frame.columns:
         if frame[column].dtype == object or pd.api.types.is_string_dtype(frame[column].dtype):
@@ -199,8 +213,6 @@ def csv_safe_frame(frame):
 
 def config_of(scores: dict):
     """The :class:`~benchmark.scoring.ScoreConfig` a scores.json was computed with (from what it records)."""
-    from benchmark.scoring import ScoreConfig
-
     boot = scores.get("bootstrap") or {}
     calibrators = tuple(k for k in (scores.get("calibration") or {}) if k != "raw")
     try:
@@ -228,8 +240,6 @@ _TRUTHS: dict[tuple, tuple] = {}
 def _frozen_truth(scores: dict, vocabulary) -> tuple:
     """(GroundTruth, split info) of the frozen split a scores.json names, read from ``splits/`` and
     verified once per process (a build re-scores many entries on one split)."""
-    from benchmark.truth import load_truth
-
     split = scores.get("split") or {}
     key = (split.get("dataset"), split.get("split"), split.get("size"), vocabulary.name, tuple(vocabulary.ids))
     if key not in _TRUTHS:
@@ -243,9 +253,6 @@ def rescore_result(predictions_path: Path, scores: dict, vocabulary):
     The truth comes from the split file (checked against the manifest), never
     from the submission; the scoring options are those the scores.json records.
     """
-    from benchmark.predictions import read_predictions
-    from benchmark.scoring import score
-
     truth, info = _frozen_truth(scores, vocabulary)
     info = dict(info) if info is not None else info
     preds = read_predictions(predictions_path, vocabulary)
@@ -275,20 +282,14 @@ def code_digest() -> str:
     """SHA-256 of every ``.py`` file of the installed ``benchmark`` package (path and bytes) and of the
     versions of Python and the numeric libraries: a cached re-score is used only by the same code."""
     if not _CODE_DIGEST:
-        import hashlib
-        import platform
-
-        import pandas
-        import scipy
-        import sklearn
-
-        import benchmark
+        import scipy  # lazy: only the on-disk re-score cache names these versions
+        import sklearn  # lazy: (as scipy)
 
         root = Path(benchmark.__file__).resolve().parent
         h = hashlib.sha256()
         for lib in (platform.python_version(), np.__version__, scipy.__version__, sklearn.__version__):
             h.update(lib.encode() + b"\0")
-        h.update(pandas.__version__.encode() + b"\0")
+        h.update(pd.__version__.encode() + b"\0")
         for path in sorted(root.rglob("*.py")):
             h.update(str(path.relative_to(root)).encode() + b"\0" + path.read_bytes() + b"\0")
         _CODE_DIGEST.append(h.hexdigest())
@@ -296,8 +297,6 @@ def code_digest() -> str:
 
 
 def _rescore_key(digest: str, scores: dict, vocabulary: str) -> tuple:
-    import json
-
     options = {k: scores.get(k) for k in ("bootstrap", "n_bins", "split", "vocabulary")}
     options["calibrators"] = list(scores.get("calibration") or {})
     return (digest, json.dumps(options, sort_keys=True, default=str), vocabulary)
@@ -310,9 +309,6 @@ def _truth_hash(scores: dict, vocabulary) -> str:
 def _cache_file(key: tuple, scores: dict, vocabulary) -> Path | None:
     """The persistent cache's file of one re-score: named by a SHA-256 over the cache format, the
     code digest, the predictions' SHA-256, the scoring options and the truth's content hash."""
-    import hashlib
-    import json
-
     folder = rescore_cache_dir()
     if folder is None:
         return None
@@ -324,10 +320,6 @@ def _cache_file(key: tuple, scores: dict, vocabulary) -> Path | None:
 def _read_cached(path: Path | None):
     """A ScoreResult from the persistent cache, or None (missing, unreadable or not a ScoreResult:
     then it is computed again and the file replaced)."""
-    import pickle
-
-    from benchmark.scoring import ScoreResult
-
     if path is None or not path.is_file():
         return None
     try:
@@ -341,10 +333,6 @@ def _read_cached(path: Path | None):
 
 
 def _write_cached(path: Path | None, result) -> None:
-    import pickle
-
-    from benchmark.io import write_bytes_atomic
-
     if path is None:
         return
     try:
@@ -368,11 +356,6 @@ def cached_rescore(predictions_path: Path, predictions_sha256: str | None, score
     """:func:`rescore`, computed once for the same predictions bytes, scoring options, truth and code:
     once per process, and across processes through the persistent cache (:func:`rescore_cache_dir`;
     a rebuild re-scores only new or changed entries)."""
-    import copy
-
-    from benchmark.io import file_sha256
-    from benchmark.vocabulary import load_vocabulary
-
     digest = file_sha256(predictions_path)
     if predictions_sha256 is not None and digest != predictions_sha256:
         raise InvalidSubmissionError(
@@ -394,8 +377,6 @@ def _rescore_task(predictions_path: str, scores: dict, vocabulary: str):
     """One re-score in a worker process of :func:`prefetch_rescores` (None where it fails: the
     caller's own validation then reports why)."""
     try:
-        from benchmark.vocabulary import load_vocabulary
-
         return rescore_result(Path(predictions_path), scores, load_vocabulary(vocabulary))
     except Exception:  # noqa: BLE001 - reported by the sequential pass that follows
         return None
@@ -405,12 +386,6 @@ def prefetch_rescores(tasks: list[tuple[Path, dict, str]], jobs: int) -> int:
     """Re-score ``(predictions path, scores.json dict, vocabulary name)`` tasks on ``jobs`` processes
     ahead of the (sequential) validation, which then finds them in this process's cache.  Tasks
     already re-scored here or in the persistent cache are skipped.  Returns the number computed."""
-    from concurrent.futures import ProcessPoolExecutor
-    from multiprocessing import get_context
-
-    from benchmark.io import file_sha256
-    from benchmark.vocabulary import load_vocabulary
-
     todo = []
     for pred_path, scores, vocabulary in tasks:
         try:
@@ -463,8 +438,6 @@ def _same(a, b) -> bool:
 
 def score_differences(submitted: dict, recomputed: dict, *, limit: int = 8) -> list[str]:
     """Fields where a submitted scores.json differs from the recomputed one (missing and extra ones too)."""
-    from benchmark.io import to_jsonable
-
     mine = {k: v for k, v in _leaves(to_jsonable(submitted)) if k.split(".")[0].split("[")[0] not in RESCORE_IGNORED}
     truth = {k: v for k, v in _leaves(to_jsonable(recomputed)) if k.split(".")[0].split("[")[0] not in RESCORE_IGNORED}
     lines = []
@@ -485,8 +458,6 @@ def score_differences(submitted: dict, recomputed: dict, *, limit: int = 8) -> l
 
 def _plugin_spec(spec: str, folder: Path) -> str:
     """A run's model spec, with a plugin file looked up in the submission's ``plugin/`` folder."""
-    from benchmark.registry import _split_spec, is_file_spec
-
     if not is_file_spec(spec):
         return spec
     split = _split_spec(spec)
@@ -511,14 +482,9 @@ def reproduce_submission(
     :data:`REPRODUCE_ATOL`, the predictions' SHA-256 that was checked, and where
     and with what it ran.
     """
-    import pandas as pd
-
-    from benchmark import __version__, datasets
-    from benchmark.io import file_sha256, write_json_atomic
-    from benchmark.predictions import PREDICTIONS_FILE
-    from benchmark.run import environment_info, evaluate
-    from benchmark.submission import load_submission
-    from benchmark.vocabulary import load_vocabulary
+    from benchmark import datasets  # lazy: the dataset glue (and its renderer) is optional in a minimal install
+    from benchmark.run import environment_info, evaluate  # lazy: the runner, needed only to reproduce
+    from benchmark.submission import load_submission  # lazy: a cycle (benchmark.submission_checks imports verify)
 
     folder = Path(folder)
     submission = load_submission(folder)
@@ -587,8 +553,6 @@ def reproduce_submission(
 def reproduction_status(folder: Path, seeds) -> str:
     """ "reproduced" when ``reproduced.json`` says so for exactly these seeds' current predictions, else
     "self-reported"."""
-    import json
-
     path = Path(folder) / REPRODUCED_FILE
     if not path.is_file() or path.is_symlink():
         return "self-reported"

@@ -3,11 +3,13 @@ reliability.csv, confusion tables, calibrators, figures) and a terminal summary.
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 
-from benchmark.io import OutputRecord, write_json_atomic, write_table_atomic
+from benchmark.io import OutputRecord, file_sha256, write_json_atomic, write_table_atomic
 from benchmark.reports import figures
 from benchmark.scoring import SIDE_OF_SPLIT, ScoreResult
 from benchmark.vocabulary import Vocabulary
@@ -15,8 +17,6 @@ from benchmark.vocabulary import Vocabulary
 
 def reliability_frame(result: ScoreResult):
     """All reliability tables in one long table: calibrator, side, bin, lower, upper, ..."""
-    import pandas as pd
-
     parts = []
     for (name, split), table in result.reliability.items():
         frame = table.to_frame()
@@ -32,8 +32,6 @@ def previous_outputs(out_dir: Path) -> dict[str, str | None]:
     Records of older versions list names only (value None): such files cannot be
     told from a person's edits, so they are never removed.
     """
-    import json
-
     try:
         files = json.loads((Path(out_dir) / "scores.json").read_text(encoding="utf-8")).get("files", {})
     except (OSError, ValueError, AttributeError):
@@ -55,8 +53,6 @@ def remove_stale(
     a person edited since is kept, whatever its modification time).  Returns
     (removed, kept because changed).
     """
-    from benchmark.io import file_sha256
-
     out_dir = Path(out_dir).resolve()
     removed, kept = [], []
     for rel in sorted(set(previous) - set(current)):
@@ -133,8 +129,6 @@ def write_score_outputs(
     (the HGN report's too) with its SHA-256, so a later ``--force`` run can
     remove exactly those it does not write again.
     """
-    import pandas as pd
-
     out_dir = Path(out_dir)
     written = [write_table_atomic(out_dir / "reliability.csv", reliability_frame(result))]
     for split, matrix in result.confusion.items():
