@@ -24,7 +24,14 @@ from pathlib import Path
 
 import numpy as np
 
+from benchmark.config import HgnConfig
 from benchmark.errors import InvalidSubmissionError
+from benchmark.io import write_json_atomic
+from benchmark.predictions import PREDICTIONS_FILE, read_predictions
+from benchmark.scoring import score
+from benchmark.truth import load_truth
+from benchmark.verify import config_of
+from benchmark.vocabulary import load_vocabulary
 
 PAIRS_DIR = ".hgn-pairs"
 PAIR_FILE = "pair.json"
@@ -159,13 +166,7 @@ def compute_seed(edge_sub, edge_seed, cloud_sub, cloud_seed, *, latency: str = D
 def analyse_seed(edge_sub, edge_seed, cloud_sub, cloud_seed, *, latency: str = DEFAULT_LATENCY):
     """The whole HGN analysis of one seed of a pair (a :class:`~benchmark.reports.hgn.HgnResult`) and the
     calibrators it covers."""
-    from benchmark.config import HgnConfig
     from benchmark.hgn.analysis import prepare_hgn, run_hgn
-    from benchmark.predictions import PREDICTIONS_FILE, read_predictions
-    from benchmark.scoring import score
-    from benchmark.truth import load_truth
-    from benchmark.verify import config_of
-    from benchmark.vocabulary import load_vocabulary
 
     vocab = load_vocabulary(edge_seed.scores["vocabulary"]["name"])
     split = edge_seed.split
@@ -196,8 +197,6 @@ def pair_figures(pair: Pair, submissions) -> list[tuple[str, object]]:
 
 def compute_pairs(submissions, root: str | Path, *, latency: str = DEFAULT_LATENCY, echo=print) -> list[Path]:
     """Compute every candidate pair of ``submissions`` into ``root/.hgn-pairs`` (replacing what is there)."""
-    from benchmark.io import write_json_atomic
-
     root = Path(root) / PAIRS_DIR
     written = []
     for edge, cloud in candidate_pairs(submissions):

@@ -22,6 +22,7 @@ their stylesheet and their images: no external resources at all.
 from __future__ import annotations
 
 import base64
+import datetime as dt
 import functools
 import hashlib
 import json
@@ -32,7 +33,29 @@ from dataclasses import dataclass
 from pathlib import Path
 from urllib.parse import quote
 
+import pandas as pd
+from jinja2 import Environment, FileSystemLoader, StrictUndefined
+
+from baselines import REGISTRY
+from benchmark import __version__
 from benchmark.errors import OutputExistsError
+from benchmark.io import swap_directory, write_bytes_atomic, write_json_atomic, write_table_atomic, write_text_atomic
+from benchmark.leaderboard import (
+    RANKING_RULE,
+    build_tables,
+    leaderboard_document,
+    mean_values,
+    pretraining_kind,
+    seed_table,
+    table_records,
+)
+from benchmark.paired import sp_replicates
+from benchmark.pairs import load_pairs, pair_ends, pair_figures, pair_rows
+from benchmark.reports.hgn import FIGURE_TEXT
+from benchmark.submission import SCORES_FILE, load_submissions
+from benchmark.verify import csv_safe_frame, reproduction_status, rescored_result, sanitize_svg
+from benchmark.vocabulary import load_vocabulary
+from leaderboard import plots
 
 HERE = Path(__file__).resolve().parent
 TEMPLATES = HERE / "templates"
@@ -105,10 +128,6 @@ def std(value, digits: int = 1) -> str:
 def _environment():
     """The Jinja environment, made once per process: it caches compiled templates (compiling them again for
     every page was most of a 100-entry build)."""
-    import datetime as dt
-
-    from jinja2 import Environment, FileSystemLoader, StrictUndefined
-
     env = Environment(
         loader=FileSystemLoader(str(TEMPLATES)),
         autoescape=True,
@@ -117,7 +136,6 @@ def _environment():
         lstrip_blocks=True,
         keep_trailing_newline=True,
     )
-    from benchmark.leaderboard import pretraining_kind
 
     env.filters.update(pretraining_kind=pretraining_kind)
     env.filters.update(
@@ -147,8 +165,6 @@ def _script() -> tuple[str, str]:
 
 def _pair_frame(pairs):
     """hgn_pairs.csv: one row per (pair, calibrator), intervals as _low/_high columns, fractions."""
-    import pandas as pd
-
     records = []
     for row in pairs:
         flat = {k: v for k, v in row.items() if not isinstance(v, (dict, tuple))}
@@ -162,8 +178,6 @@ def _pair_frame(pairs):
 
 def render_index(tables, submissions, *, toolkit_version: str, pairs=(), figures=None) -> str:
     """The HTML of index.html."""
-    from benchmark.leaderboard import RANKING_RULE
-
     script, script_hash = _script()
     main = [t for t in tables if t.kind == "main"]
     per_seed = [t for t in tables if t.kind == "seed"]
@@ -187,8 +201,6 @@ def render_index(tables, submissions, *, toolkit_version: str, pairs=(), figures
 
 def bundled_source(meta) -> dict | None:
     """Where a bundled baseline's code lives ({"module": "baselines/uniform.py"}), or None for other entries."""
-    from baselines import REGISTRY
-
     target = REGISTRY.get(meta.name)
     if target is None or "spbench baselines" not in meta.authors:
         return None
@@ -197,8 +209,6 @@ def bundled_source(meta) -> dict | None:
 
 def render_submission(submission, tables, *, toolkit_version: str, generated=None) -> str:
     """The HTML of one submission's page."""
-    from benchmark.leaderboard import mean_values, seed_table
-
     rows = seed_table(submission)
     mean = mean_values([r["values"] for r in rows])
     calibrators = sorted({k.split(":", 1)[1] for r in rows for k in r["values"] if k.startswith("calibrator:")})
@@ -209,7 +219,6 @@ def render_submission(submission, tables, *, toolkit_version: str, generated=Non
     }
     records = {s.name: list(s.files) for s in submission.seeds}
     script, script_hash = _script()
-    from benchmark.verify import reproduction_status
 
     status = reproduction_status(submission.path, submission.seeds)
     reproduction = (
@@ -274,9 +283,6 @@ def _majority_rate(table, submissions) -> float | None:
 
 def write_figures(site: Path, submissions, tables, pairs, ends) -> dict:
     """The overview SVGs: table id -> file name of its SP-vs-conventional plot, "hgn" -> the HGN plane."""
-    from benchmark.io import write_text_atomic
-    from leaderboard import plots
-
     names = {}
     for table in tables:
         if table.kind != "main" or not table.entries:
@@ -293,11 +299,6 @@ def write_figures(site: Path, submissions, tables, pairs, ends) -> dict:
 def write_model_figures(site: Path, submission) -> dict:
     """Per re-scored seed: reliability diagrams (seen, unseen; raw and the best calibrator) and the unseen
     confusion matrix, drawn from the re-scored result. seed name -> [(file, caption, alt)]."""
-    from benchmark.io import write_text_atomic
-    from benchmark.verify import rescored_result
-    from benchmark.vocabulary import load_vocabulary
-    from leaderboard import plots
-
     out: dict = {}
     for seed in submission.seeds:
         result = rescored_result(seed.predictions_sha256) if seed.rescored else None
@@ -362,11 +363,6 @@ def pair_seed_rows(pair) -> list[dict]:
 
 def write_pair_pages(site: Path, loaded_pairs, submissions, *, toolkit_version: str) -> list[str]:
     """pairs/<edge>+<cloud>.html per pair, with the paper's Figs. 17-22 recomputed (first seed) as SVG."""
-    from benchmark.io import write_text_atomic
-    from benchmark.pairs import pair_figures
-    from benchmark.reports.hgn import FIGURE_TEXT
-    from leaderboard import plots
-
     script, script_hash = _script()
     written = []
     for pair in loaded_pairs:
@@ -408,13 +404,6 @@ def write_pair_pages(site: Path, loaded_pairs, submissions, *, toolkit_version: 
 
 def write_site(site: Path, submissions, tables, *, toolkit_version: str, pairs=(), ends=None, loaded_pairs=()) -> None:
     """Write every file of the site into the (new, empty) folder ``site``."""
-    import pandas as pd
-
-    from benchmark.io import write_bytes_atomic, write_json_atomic, write_table_atomic, write_text_atomic
-    from benchmark.leaderboard import leaderboard_document, table_records
-    from benchmark.submission import SCORES_FILE
-    from benchmark.verify import csv_safe_frame, sanitize_svg
-
     site.mkdir(parents=True)
     write_text_atomic(site / "static" / "style.css", (STATIC / "style.css").read_text(encoding="utf-8"))
     figures = write_figures(site, submissions, tables, pairs, ends or {})
@@ -469,16 +458,9 @@ def build_site(
     only a folder an earlier build made.  Raises InvalidSubmissionError listing
     every problem of every submission before writing anything.
     """
-    from benchmark import __version__
-    from benchmark.io import swap_directory
-    from benchmark.leaderboard import build_tables
-    from benchmark.submission import load_submissions
-
     out = Path(out)
     _check_out(out, force)
     submissions = load_submissions(submissions_dir, splits_dir=splits_dir, jobs=jobs)
-    from benchmark.paired import sp_replicates
-    from benchmark.pairs import load_pairs, pair_ends, pair_rows
 
     tables = build_tables(submissions, paired=sp_replicates)
     loaded_pairs = load_pairs(submissions_dir, submissions)

@@ -15,7 +15,11 @@ from __future__ import annotations
 
 import io
 import math
+from html import escape
 
+import numpy as np
+
+from benchmark.reports.figures import CALIBRATOR_TITLES
 from benchmark.reports.figures import pyplot as _pyplot
 
 #: How many entries (the best ranked) the SP-vs-conventional plot names in its legend; the rest are grey.
@@ -122,7 +126,7 @@ def accuracy_latency(pair_rows: list[dict], ends: dict) -> str:
     ax.scatter([], [], color="#555", marker="<", label="edge only")
     ax.scatter([], [], color="#555", marker=">", label="cloud only")
     ax.set_xscale("log")
-    from matplotlib.ticker import FuncFormatter, LogLocator
+    from matplotlib.ticker import FuncFormatter, LogLocator  # lazy: matplotlib, the figures extra
 
     ax.xaxis.set_major_locator(LogLocator(base=10, subs=(1.0, 2.0, 5.0)))
     ax.xaxis.set_minor_locator(LogLocator(base=10, subs=()))
@@ -140,8 +144,6 @@ def accuracy_latency(pair_rows: list[dict], ends: dict) -> str:
 
 
 def _esc(text) -> str:
-    from html import escape
-
     return escape(str(text), quote=True)
 
 
@@ -159,8 +161,6 @@ def reliability_svg(tables: dict, *, side: str) -> str:
     """Reliability diagrams (paper Fig. 16), one panel per calibrator: accuracy per confidence bin as bars,
     the gap to the bin's mean confidence hatched, the diagonal, each bin's sample count above its bar.
     ``tables``: calibrator -> (:class:`benchmark.metrics.Reliability`, ECE)."""
-    from benchmark.reports.figures import CALIBRATOR_TITLES
-
     size, left, top, gap = 260.0, 52.0, 44.0, 76.0
     width = left + len(tables) * (size + gap) + 10
     height = top + size + 58
@@ -252,8 +252,6 @@ def _blue(share: float) -> str:
 
 def confusion_svg(matrix, names, *, title: str) -> str:
     """Row-normalised confusion matrix (rows: true grasp type, columns: predicted), counts in the cells."""
-    import numpy as np
-
     matrix = np.asarray(matrix)
     k = len(names)
     cell, left, top = 30.0, 150.0, 40.0

@@ -99,7 +99,7 @@ def submit(
     Example: spbench submit runs/my-model-seed0 runs/my-model-seed1 runs/my-model-seed2
     --author "A. Researcher" --licence MIT --url https://github.com/me/my-model
     """
-    from benchmark.submission import make_submission
+    from benchmark.submission import make_submission  # lazy: `spbench --help` stays cheap
 
     overrides = {
         "version": model_version,
@@ -153,6 +153,7 @@ def validate(paths, jobs):
     Every problem of every submission is listed (file and field); exit code 2
     if there is any.
     """
+    # lazy: `spbench --help` stays cheap
     from benchmark.submission import SUBMISSION_FILE, load_submissions, submission_folders
 
     paths = paths or (Path("submissions"),)
@@ -160,7 +161,7 @@ def validate(paths, jobs):
     for p in paths:
         folders += [p] if (p / SUBMISSION_FILE).is_file() else submission_folders(p)
     subs = load_submissions(folders, jobs=jobs)
-    from benchmark.verify import reproduction_status
+    from benchmark.verify import reproduction_status  # lazy: `spbench --help` stays cheap
 
     for sub in subs:
         rescored = sum(s.rescored for s in sub.seeds)
@@ -194,8 +195,8 @@ def pairs(submissions_dir, latency):
     build turns into the HGN table. A pair whose entries' predictions change
     later is refused by the build until it is recomputed.
     """
-    from benchmark.pairs import compute_pairs
-    from benchmark.submission import load_submissions
+    from benchmark.pairs import compute_pairs  # lazy: `spbench --help` stays cheap
+    from benchmark.submission import load_submissions  # lazy: `spbench --help` stays cheap
 
     written = compute_pairs(load_submissions(submissions_dir), submissions_dir, latency=latency, echo=click.echo)
     click.echo(f"wrote {len(written)} pair{'s' if len(written) != 1 else ''} under {submissions_dir}/.hgn-pairs")
@@ -222,7 +223,7 @@ def reproduce(names, submissions_dir, quiet):
     predictions stay those that were checked (else "self-reported").
     Renders GraspSynth if it is not cached; needs the plugin's extras.
     """
-    from benchmark.verify import reproduce_submission
+    from benchmark.verify import reproduce_submission  # lazy: `spbench --help` stays cheap
 
     failed = []
     for name in names:
@@ -262,7 +263,7 @@ def build(submissions_dir, out_dir, force, jobs):
     The site is written to a temporary folder and renamed onto --out, so a
     failed build leaves an earlier site untouched.
     """
-    from leaderboard.build import build_site
+    from leaderboard.build import build_site  # lazy: `spbench --help` stays cheap
 
     result = build_site(submissions_dir, out_dir, force=force, jobs=jobs)
     subs = f"{result.n_submissions} submission{'s' if result.n_submissions != 1 else ''}"
