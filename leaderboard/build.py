@@ -38,6 +38,7 @@ from jinja2 import Environment, FileSystemLoader, StrictUndefined
 
 from baselines import REGISTRY
 from benchmark import __version__
+from benchmark import submission as submission_module
 from benchmark.errors import OutputExistsError
 from benchmark.io import swap_directory, write_bytes_atomic, write_json_atomic, write_table_atomic, write_text_atomic
 from benchmark.leaderboard import (
@@ -52,7 +53,7 @@ from benchmark.leaderboard import (
 from benchmark.paired import sp_replicates
 from benchmark.pairs import load_pairs, pair_ends, pair_figures, pair_rows
 from benchmark.reports.hgn import FIGURE_TEXT
-from benchmark.submission import SCORES_FILE, load_submissions
+from benchmark.submission import SCORES_FILE
 from benchmark.verify import csv_safe_frame, reproduction_status, rescored_result, sanitize_svg
 from benchmark.vocabulary import load_vocabulary
 from leaderboard import plots
@@ -460,7 +461,8 @@ def build_site(
     """
     out = Path(out)
     _check_out(out, force)
-    submissions = load_submissions(submissions_dir, splits_dir=splits_dir, jobs=jobs)
+    # through the module: perf/bench_build.py times the re-scoring by wrapping benchmark.submission.load_submissions
+    submissions = submission_module.load_submissions(submissions_dir, splits_dir=splits_dir, jobs=jobs)
 
     tables = build_tables(submissions, paired=sp_replicates)
     loaded_pairs = load_pairs(submissions_dir, submissions)
