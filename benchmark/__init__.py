@@ -35,7 +35,9 @@ __version__ = "0.1.0"
 #: top-level ``benchmark`` package (the name is generic) is reported instead of half working.
 __distribution__ = "spbench"
 
-#: Version of the scores.json schema written by ``spbench score``.
+#: Version of the scores.json contract written by ``spbench score``: the ``<n>`` of its
+#: ``"format": "spbench-scores/<n>"`` (``benchmark.scores_document.SCORES_FORMAT``); before that key
+#: existed, scores.json said ``"schema_version": 1``, which is still read.
 SCORES_SCHEMA_VERSION = 1
 
 __all__ = [

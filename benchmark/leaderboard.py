@@ -33,6 +33,11 @@ Rules (PROTOCOL §2, §8):
   point input) are marked.
 
 Accuracies and ECE are fractions here; the site shows them in percent.
+
+Why one module of ~690 lines: every function here is one step of the same pure pipeline
+(scores.json → per-seed values → entries → tables → ranks → leaderboard.json), and the rules
+above are stated once for all of them; the natural split (metric specs and values;
+ranking; tables and the document) is left for a change that can move their tests with them.
 """
 
 from __future__ import annotations
@@ -44,6 +49,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from benchmark.scores_document import path_resolves
 from benchmark.stats import aggregate_seeds
 from benchmark.verify import reproduction_status
 
@@ -121,6 +127,10 @@ METRICS: tuple[MetricSpec, ...] = (
     ),
 )
 METRIC_BY_KEY = {m.key: m for m in METRICS}
+#: A misspelt path would read NaN for every entry, silently: check each against the scores.json contract.
+_UNKNOWN_PATHS = [p for m in METRICS for p in (m.path, m.interval_path) if p and not path_resolves(p)]
+if _UNKNOWN_PATHS:
+    raise ImportError(f"benchmark.leaderboard.METRICS: not fields of a ScoresDocument: {_UNKNOWN_PATHS}")
 
 
 @dataclass(frozen=True)
@@ -298,7 +308,8 @@ def seed_values(scores: dict) -> dict[str, Value]:
         if name == "raw" or not isinstance(entry, dict) or not entry.get("available"):
             continue
         ece = _num(_get(entry, ("sides", "unseen", "expected_calibration_error")))
-        interval = _get(entry, ("sides", "unseen", "expected_calibration_error_interval")) or {}
+        found = _get(entry, ("sides", "unseen", "expected_calibration_error_interval"))
+        interval = found if isinstance(found, dict) else {}
         out[f"calibrator:{name}"] = Value(estimate=ece, low=_num(interval.get("low")), high=_num(interval.get("high")))
     return out
 
@@ -372,11 +383,11 @@ def _entry(submission, seeds) -> Entry:
     return Entry(
         name=meta.name,
         version=meta.version,
-        roles=tuple(meta.roles),
-        parameters=meta.parameters,
-        uses_focus_point=meta.uses_focus_point,
-        uses_depth=meta.uses_depth,
-        latency_source=meta.latency_source,
+        roles=tuple(meta.model.roles),
+        parameters=meta.model.parameters,
+        uses_focus_point=meta.model.uses_focus_point,
+        uses_depth=meta.model.uses_depth,
+        latency_source=meta.model.latency_source,
         seeds=tuple(s.name for s in seeds),
         values=values,
         best_calibrator=best,
@@ -386,15 +397,17 @@ def _entry(submission, seeds) -> Entry:
         rescored=all(s.rescored for s in seeds),
         bundled="spbench baselines" in meta.authors,
         reproduction=reproduction_status(submission.path, seeds),
-        total_parameters=meta.total_parameters,
-        backbone=meta.backbone,
-        pretraining=meta.pretraining,
+        total_parameters=meta.model.total_parameters,
+        backbone=meta.model.backbone,
+        pretraining=meta.model.pretraining,
         no_gaze=any(s.scores.get("focus") == "none" for s in seeds),
     )
 
 
 def _ranked(entries: list[Entry], chance: float, replicates=None) -> tuple[Entry, ...]:
     sp = [e.values[RANK_METRIC] for e in entries]
+    ranks: list[int] | list[int | None]
+    leaders: list[Value] | list[None]
     if replicates is not None:
         ranks, _ = paired_ranks(replicates)
         leaders = leader_differences(replicates, [v.estimate for v in sp])
@@ -652,7 +665,7 @@ def leaderboard_document(tables: Sequence[Table], submissions, *, toolkit_versio
         }
 
     return {
-        "format": "spbench-leaderboard/1",
+        "format": "spbench-leaderboard/2",  # /2: a submission's metadata nests its model: block (submission/2)
         "toolkit_version": toolkit_version,
         "built_on": _dt.date.today().isoformat(),
         "ranking_rule": RANKING_RULE,

@@ -10,16 +10,19 @@ Brier and NLL before and after calibration on each side separately.  The CLI
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
 
-from benchmark import SCORES_SCHEMA_VERSION, __version__, metrics, stats
+from benchmark import __version__, metrics, stats
 from benchmark.config import DEFAULT_CALIBRATORS, ScoreConfig  # noqa: F401 (re-exported: their old home)
 from benchmark.errors import InvalidInputError, SpbenchError
 from benchmark.predictions import Predictions
+from benchmark.scores_document import SCORES_FORMAT, ScoresDocument
+from benchmark.splits import majority_grasps
 from benchmark.truth import GroundTruth, align
 from benchmark.vocabulary import Vocabulary
 
@@ -33,7 +36,10 @@ SIDE_OF_SPLIT = {"val": "seen", "test": "unseen"}
 
 @dataclass
 class ScoreResult:
-    """Everything the reports need: the JSON summary and the arrays behind it."""
+    """Everything the reports need: the JSON summary and the arrays behind it.
+
+    ``summary`` is the scores.json as a mapping (built from a :class:`ScoresDocument`; callers add
+    ``split``, ``predictions`` and ``hgn`` to it); :attr:`document` validates it into the typed form."""
 
     summary: dict
     truth: GroundTruth
@@ -58,6 +64,11 @@ class ScoreResult:
     removed: tuple[str, ...] = ()
     kept: tuple[str, ...] = ()
 
+    @property
+    def document(self) -> ScoresDocument:
+        """The summary as a validated :class:`ScoresDocument` (what scores.json is written from)."""
+        return ScoresDocument.model_validate(self.summary)
+
 
 #: Calibrated probabilities this close (relative) to their row's maximum count as tied with it
 #: (:func:`snap_top_ties`): rounding-level differences, far below any that a model means.
@@ -66,7 +77,7 @@ TOP_TIE_RTOL = 1e-12
 
 def _calibrate(name: str, predictions: Predictions, truth: GroundTruth, val: np.ndarray):
     """Fit calibrator ``name`` on the seen validation rows; return (fitted, probs) or (None, reason)."""
-    from benchmark.calibration import CALIBRATORS
+    from benchmark.calibration import CALIBRATORS  # lazy: scipy.optimize; `spbench --help` imports scoring
 
     if name not in CALIBRATORS:
         raise InvalidInputError(f"unknown calibrator {name!r}; available: {', '.join(CALIBRATORS)}")
@@ -141,8 +152,6 @@ def label_noise_by_split(truth: GroundTruth, vocabulary: Vocabulary) -> dict:
     grasp (over all rows of the type in the ground truth; ties: lowest index) and the
     ceiling ``1 - share`` that this puts on the accuracy of any model that sees only the
     object (PROTOCOL v1.1 §2.5)."""
-    import copy
-
     key = (truth.hash, tuple(vocabulary.ids), len(truth.labels))
     if truth.hash and key in _NOISE:
         return copy.deepcopy(_NOISE[key])
@@ -153,8 +162,6 @@ def label_noise_by_split(truth: GroundTruth, vocabulary: Vocabulary) -> dict:
 
 
 def _label_noise(truth: GroundTruth, vocabulary: Vocabulary) -> dict:
-    from benchmark.splits import majority_grasps
-
     grasps = np.asarray(vocabulary.decode(truth.labels), dtype=object)
     majority = majority_grasps(truth.object_type, grasps, vocabulary.ids)
     off = np.fromiter(
@@ -209,7 +216,9 @@ def score(
     clusters = (
         None
         if cluster_name is None
-        else (stats.cluster_codes(truth.groups) if cluster_name == "group" else object_codes)
+        else (
+            stats.cluster_codes(truth.groups) if cluster_name == "group" and truth.groups is not None else object_codes
+        )
     )
 
     result = ScoreResult(summary={}, truth=truth, predictions=preds, vocabulary=vocabulary, truth_ids=truth_ids)
@@ -260,8 +269,8 @@ def score(
             result.reliability[(name, split)] = table
 
     calibration.setdefault("raw", {}).update({"available": True})
-    result.summary = {
-        "schema_version": SCORES_SCHEMA_VERSION,
+    summary = {
+        "format": SCORES_FORMAT,
         "toolkit_version": __version__,
         "vocabulary": {"name": vocabulary.name, "grasp_types": list(vocabulary.ids)},
         "truth_hash": truth.hash,
@@ -288,7 +297,7 @@ def score(
         "per_class_recall": {SIDE_OF_SPLIT[s]: per_side[s].get("per_class_recall", {}) for s in SIDE_OF_SPLIT},
     }
     if preds.flags:  # the model's own per-sample flags (ModelOutput.flags), counted per side; never scored
-        result.summary["model_flags"] = {
+        summary["model_flags"] = {
             name: {
                 SIDE_OF_SPLIT[s]: {
                     "count": int(values[masks[s]].sum()),
@@ -298,6 +307,7 @@ def score(
             }
             for name, values in sorted(preds.flags.items())
         }
+    result.summary = ScoresDocument.model_validate(summary).to_dict()
     return result
 
 

@@ -19,22 +19,42 @@ A submission is data, never files to follow or numbers to believe:
   predictions are compared with the submitted ones; the result is recorded in
   ``reproduced.json`` and the site marks the entry "reproduced" (else
   "self-reported").
+
+Why one module of ~600 lines: it is the leaderboard's one list of "checked, not trusted"
+rules, read as a whole by a maintainer reviewing what an entry can and cannot smuggle in;
+the re-scoring part (``rescore`` … ``score_differences``, with its per-process and on-disk
+caches) is the largest and the natural first split (``benchmark/verify/rescore.py``), left
+for a change that can also move the tests that monkeypatch ``verify._RESCORED`` and
+``verify.rescore_result``.
 """
 
 from __future__ import annotations
 
-import datetime as _dt
+import copy
+import hashlib
+import json
 import math
 import os
+import pickle
+import platform
 import re
-import tempfile
 from collections.abc import Iterator
+from concurrent.futures import ProcessPoolExecutor
+from multiprocessing import get_context
 from pathlib import Path
+from typing import Any
 from xml.etree import ElementTree
 
 import numpy as np
+import pandas as pd
 
+import benchmark
 from benchmark.errors import InvalidSubmissionError, SpbenchError
+from benchmark.io import file_sha256, to_jsonable, write_bytes_atomic
+from benchmark.predictions import read_predictions
+from benchmark.scoring import ScoreConfig, ScoreResult, score
+from benchmark.truth import load_truth
+from benchmark.vocabulary import load_vocabulary
 
 #: scores.json fields that describe where and with what a file was made, not what it measures.
 RESCORE_IGNORED = ("toolkit_version", "predictions", "files")
@@ -177,8 +197,6 @@ def csv_safe(value):
 
 def csv_safe_frame(frame):
     """A copy of ``frame`` with :func:`csv_safe` applied to its text (object) columns."""
-    import pandas as pd
-
     frame = frame.copy()
     for column in frame.columns:
         if frame[column].dtype == object or pd.api.types.is_string_dtype(frame[column].dtype):
@@ -191,8 +209,6 @@ def csv_safe_frame(frame):
 
 def config_of(scores: dict):
     """The :class:`~benchmark.scoring.ScoreConfig` a scores.json was computed with (from what it records)."""
-    from benchmark.scoring import ScoreConfig
-
     boot = scores.get("bootstrap") or {}
     calibrators = tuple(k for k in (scores.get("calibration") or {}) if k != "raw")
     try:
@@ -220,8 +236,6 @@ _TRUTHS: dict[tuple, tuple] = {}
 def _frozen_truth(scores: dict, vocabulary) -> tuple:
     """(GroundTruth, split info) of the frozen split a scores.json names, read from ``splits/`` and
     verified once per process (a build re-scores many entries on one split)."""
-    from benchmark.truth import load_truth
-
     split = scores.get("split") or {}
     key = (split.get("dataset"), split.get("split"), split.get("size"), vocabulary.name, tuple(vocabulary.ids))
     if key not in _TRUTHS:
@@ -235,9 +249,6 @@ def rescore_result(predictions_path: Path, scores: dict, vocabulary):
     The truth comes from the split file (checked against the manifest), never
     from the submission; the scoring options are those the scores.json records.
     """
-    from benchmark.predictions import read_predictions
-    from benchmark.scoring import score
-
     truth, info = _frozen_truth(scores, vocabulary)
     info = dict(info) if info is not None else info
     preds = read_predictions(predictions_path, vocabulary)
@@ -247,10 +258,10 @@ def rescore_result(predictions_path: Path, scores: dict, vocabulary):
 
 
 #: Re-scored results of this process: (predictions SHA-256, scores options and split) -> ScoreResult.
-_RESCORED: dict[tuple, object] = {}
+_RESCORED: dict[tuple, Any] = {}
 
 #: Format of the files of the persistent re-score cache (bump when ScoreResult's layout changes).
-RESCORE_CACHE_FORMAT = "spbench.rescore-cache/1"
+RESCORE_CACHE_FORMAT = "spbench-rescore-cache/1"
 _CODE_DIGEST: list[str] = []
 
 
@@ -267,20 +278,14 @@ def code_digest() -> str:
     """SHA-256 of every ``.py`` file of the installed ``benchmark`` package (path and bytes) and of the
     versions of Python and the numeric libraries: a cached re-score is used only by the same code."""
     if not _CODE_DIGEST:
-        import hashlib
-        import platform
-
-        import pandas
-        import scipy
-        import sklearn
-
-        import benchmark
+        import scipy  # lazy: only the on-disk re-score cache names these versions
+        import sklearn  # lazy: (as scipy)
 
         root = Path(benchmark.__file__).resolve().parent
         h = hashlib.sha256()
         for lib in (platform.python_version(), np.__version__, scipy.__version__, sklearn.__version__):
             h.update(lib.encode() + b"\0")
-        h.update(pandas.__version__.encode() + b"\0")
+        h.update(pd.__version__.encode() + b"\0")
         for path in sorted(root.rglob("*.py")):
             h.update(str(path.relative_to(root)).encode() + b"\0" + path.read_bytes() + b"\0")
         _CODE_DIGEST.append(h.hexdigest())
@@ -288,8 +293,6 @@ def code_digest() -> str:
 
 
 def _rescore_key(digest: str, scores: dict, vocabulary: str) -> tuple:
-    import json
-
     options = {k: scores.get(k) for k in ("bootstrap", "n_bins", "split", "vocabulary")}
     options["calibrators"] = list(scores.get("calibration") or {})
     return (digest, json.dumps(options, sort_keys=True, default=str), vocabulary)
@@ -302,9 +305,6 @@ def _truth_hash(scores: dict, vocabulary) -> str:
 def _cache_file(key: tuple, scores: dict, vocabulary) -> Path | None:
     """The persistent cache's file of one re-score: named by a SHA-256 over the cache format, the
     code digest, the predictions' SHA-256, the scoring options and the truth's content hash."""
-    import hashlib
-    import json
-
     folder = rescore_cache_dir()
     if folder is None:
         return None
@@ -316,10 +316,6 @@ def _cache_file(key: tuple, scores: dict, vocabulary) -> Path | None:
 def _read_cached(path: Path | None):
     """A ScoreResult from the persistent cache, or None (missing, unreadable or not a ScoreResult:
     then it is computed again and the file replaced)."""
-    import pickle
-
-    from benchmark.scoring import ScoreResult
-
     if path is None or not path.is_file():
         return None
     try:
@@ -333,10 +329,6 @@ def _read_cached(path: Path | None):
 
 
 def _write_cached(path: Path | None, result) -> None:
-    import pickle
-
-    from benchmark.io import write_bytes_atomic
-
     if path is None:
         return
     try:
@@ -360,11 +352,6 @@ def cached_rescore(predictions_path: Path, predictions_sha256: str | None, score
     """:func:`rescore`, computed once for the same predictions bytes, scoring options, truth and code:
     once per process, and across processes through the persistent cache (:func:`rescore_cache_dir`;
     a rebuild re-scores only new or changed entries)."""
-    import copy
-
-    from benchmark.io import file_sha256
-    from benchmark.vocabulary import load_vocabulary
-
     digest = file_sha256(predictions_path)
     if predictions_sha256 is not None and digest != predictions_sha256:
         raise InvalidSubmissionError(
@@ -386,8 +373,6 @@ def _rescore_task(predictions_path: str, scores: dict, vocabulary: str):
     """One re-score in a worker process of :func:`prefetch_rescores` (None where it fails: the
     caller's own validation then reports why)."""
     try:
-        from benchmark.vocabulary import load_vocabulary
-
         return rescore_result(Path(predictions_path), scores, load_vocabulary(vocabulary))
     except Exception:  # noqa: BLE001 - reported by the sequential pass that follows
         return None
@@ -397,12 +382,6 @@ def prefetch_rescores(tasks: list[tuple[Path, dict, str]], jobs: int) -> int:
     """Re-score ``(predictions path, scores.json dict, vocabulary name)`` tasks on ``jobs`` processes
     ahead of the (sequential) validation, which then finds them in this process's cache.  Tasks
     already re-scored here or in the persistent cache are skipped.  Returns the number computed."""
-    from concurrent.futures import ProcessPoolExecutor
-    from multiprocessing import get_context
-
-    from benchmark.io import file_sha256
-    from benchmark.vocabulary import load_vocabulary
-
     todo = []
     for pred_path, scores, vocabulary in tasks:
         try:
@@ -455,8 +434,6 @@ def _same(a, b) -> bool:
 
 def score_differences(submitted: dict, recomputed: dict, *, limit: int = 8) -> list[str]:
     """Fields where a submitted scores.json differs from the recomputed one (missing and extra ones too)."""
-    from benchmark.io import to_jsonable
-
     mine = {k: v for k, v in _leaves(to_jsonable(submitted)) if k.split(".")[0].split("[")[0] not in RESCORE_IGNORED}
     truth = {k: v for k, v in _leaves(to_jsonable(recomputed)) if k.split(".")[0].split("[")[0] not in RESCORE_IGNORED}
     lines = []
@@ -475,110 +452,9 @@ def score_differences(submitted: dict, recomputed: dict, *, limit: int = 8) -> l
 # ----------------------------------------------------------------------------- reproduction
 
 
-def _plugin_spec(spec: str, folder: Path) -> str:
-    """A run's model spec, with a plugin file looked up in the submission's ``plugin/`` folder."""
-    from benchmark.registry import _split_spec, is_file_spec
-
-    if not is_file_spec(spec):
-        return spec
-    left, attr = _split_spec(spec)
-    local = folder / "plugin" / Path(left).name
-    if not local.is_file():
-        raise InvalidSubmissionError(
-            f"{folder}: the run used the plugin file {left}; put it in {folder / 'plugin'}/ to reproduce it"
-        )
-    return f"{local}:{attr}"
-
-
-def reproduce_submission(
-    folder: str | Path, *, work: str | Path | None = None, progress: bool = True, echo=print
-) -> dict:
-    """Run a submission's plugin again on its frozen splits and compare with the submitted predictions.
-
-    Needs each seed's ``run.json`` (spec, options, seed, batch size, splits).
-    Writes ``FOLDER/reproduced.json`` (atomically) and returns it: per seed the
-    largest absolute difference in probability and whether it is within
-    :data:`REPRODUCE_ATOL`, the predictions' SHA-256 that was checked, and where
-    and with what it ran.
-    """
-    import pandas as pd
-
-    from benchmark import __version__, datasets
-    from benchmark.io import file_sha256, write_json_atomic
-    from benchmark.predictions import PREDICTIONS_FILE
-    from benchmark.run import environment_info, evaluate
-    from benchmark.submission import load_submission
-    from benchmark.vocabulary import load_vocabulary
-
-    folder = Path(folder)
-    submission = load_submission(folder)
-    vocab = load_vocabulary(submission.meta.vocabulary)
-    seeds: dict = {}
-    with tempfile.TemporaryDirectory(prefix="spbench-reproduce-", dir=work) as tmp:
-        for seed in submission.seeds:
-            run = seed.records.get("run.json")
-            if not run or not run.get("spec"):
-                raise InvalidSubmissionError(
-                    f"{folder / seed.name}: no run.json with the model spec; only an "
-                    "entry made from `spbench evaluate` runs can be reproduced"
-                )
-            if not seed.predictions_included or seed.frozen_split is None:
-                raise InvalidSubmissionError(
-                    f"{folder / seed.name}: a frozen-split seed with its predictions is needed to reproduce it"
-                )
-            split = seed.split
-            spec = _plugin_spec(str(run["spec"]), folder)
-            echo(f"reproducing {submission.name} {seed.name}: {spec} on {split.get('split_name')}")
-            samples = datasets.load_samples(split["dataset"], split["split"], size=split["size"])
-            out = Path(tmp) / seed.name
-            evaluate(
-                spec,
-                samples,
-                out,
-                vocabulary=vocab,
-                splits=tuple(run.get("splits") or ("val", "test")),
-                batch_size=int(run.get("batch_size", 32)),
-                model_kwargs=dict(run.get("model_kwargs") or {}),
-                seed=int((run.get("seeds") or {}).get("seed", 0)),
-                fit=bool(run.get("fit", True)),
-                latency_samples=0,
-                split_hash=seed.split_hash,
-                progress=progress,
-            )
-            mine = pd.read_parquet(folder / seed.name / PREDICTIONS_FILE)
-            again = pd.read_parquet(out / PREDICTIONS_FILE)
-            same_ids = mine["sample_id"].astype(str).tolist() == again["sample_id"].astype(str).tolist()
-            diff = float("inf")
-            if same_ids:
-                a = mine[list(vocab.ids)].to_numpy(np.float64)
-                b = again[list(vocab.ids)].to_numpy(np.float64)
-                diff = float(np.max(np.abs(a - b))) if len(a) else 0.0
-            seeds[seed.name] = {
-                "predictions_sha256": file_sha256(folder / seed.name / PREDICTIONS_FILE),
-                "same_sample_ids": same_ids,
-                "max_abs_difference": diff,
-                "reproduced": bool(same_ids and diff <= REPRODUCE_ATOL),
-            }
-            echo(f"  max |difference| {diff:.3g}: {'reproduced' if seeds[seed.name]['reproduced'] else 'DIFFERS'}")
-    record = {
-        "format": "spbench-reproduced/1",
-        "name": submission.name,
-        "reproduced": all(s["reproduced"] for s in seeds.values()),
-        "tolerance": REPRODUCE_ATOL,
-        "date": _dt.date.today().isoformat(),
-        "toolkit_version": __version__,
-        "machine": {k: environment_info()[k] for k in ("python", "platform", "cpu")},
-        "seeds": seeds,
-    }
-    write_json_atomic(folder / REPRODUCED_FILE, record)  # an infinite difference (other ids) is stored as null
-    return record
-
-
 def reproduction_status(folder: Path, seeds) -> str:
     """ "reproduced" when ``reproduced.json`` says so for exactly these seeds' current predictions, else
     "self-reported"."""
-    import json
-
     path = Path(folder) / REPRODUCED_FILE
     if not path.is_file() or path.is_symlink():
         return "self-reported"
@@ -592,3 +468,13 @@ def reproduction_status(folder: Path, seeds) -> str:
         if not entry.get("reproduced") or entry.get("predictions_sha256") != seed.predictions_sha256:
             return "self-reported"
     return "reproduced" if seeds and record.get("reproduced") is True else "self-reported"
+
+
+def __getattr__(name: str):
+    # PEP 562: `reproduce_submission` moved to benchmark.reproduce (it loads submissions, which import this
+    # module); the old name still works for user code without an import cycle at load time.
+    if name == "reproduce_submission":
+        from benchmark.reproduce import reproduce_submission  # lazy: the cycle above
+
+        return reproduce_submission
+    raise AttributeError(f"module 'benchmark.verify' has no attribute {name!r}")

@@ -358,6 +358,6 @@ def test_reproduce_marks_an_entry_reproduced_until_its_predictions_change(fake_t
 
 
 def main_reproduce(folder: Path) -> dict:
-    from benchmark.verify import reproduce_submission
+    from benchmark.reproduce import reproduce_submission
 
     return reproduce_submission(folder, progress=False, echo=lambda *_: None)

@@ -1,0 +1,116 @@
+"""Reproduce a submission: run its plugin again on its frozen splits and compare with its predictions.
+
+``spbench leaderboard reproduce NAME`` (a maintainer's check, minutes per seed) writes
+``NAME/reproduced.json``; :func:`benchmark.verify.reproduction_status` reads it for the site. This sits
+above :mod:`benchmark.submission` and :mod:`benchmark.verify` (it loads a submission, then uses the runner),
+so neither of them imports it.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from benchmark import __version__, datasets
+from benchmark.errors import InvalidSubmissionError
+from benchmark.io import file_sha256, write_json_atomic
+from benchmark.predictions import PREDICTIONS_FILE
+from benchmark.registry import _split_spec, is_file_spec
+from benchmark.run import environment_info, evaluate
+from benchmark.submission import load_submission
+from benchmark.verify import REPRODUCE_ATOL, REPRODUCED_FILE
+from benchmark.vocabulary import load_vocabulary
+
+
+def _plugin_spec(spec: str, folder: Path) -> str:
+    """A run's model spec, with a plugin file looked up in the submission's ``plugin/`` folder."""
+    if not is_file_spec(spec):
+        return spec
+    split = _split_spec(spec)
+    assert split is not None  # a file spec is "path.py:Attr"
+    left, attr = split
+    local = folder / "plugin" / Path(left).name
+    if not local.is_file():
+        raise InvalidSubmissionError(
+            f"{folder}: the run used the plugin file {left}; put it in {folder / 'plugin'}/ to reproduce it"
+        )
+    return f"{local}:{attr}"
+
+
+def reproduce_submission(
+    folder: str | Path, *, work: str | Path | None = None, progress: bool = True, echo=print
+) -> dict:
+    """Run a submission's plugin again on its frozen splits and compare with the submitted predictions.
+
+    Needs each seed's ``run.json`` (spec, options, seed, batch size, splits).
+    Writes ``FOLDER/reproduced.json`` (atomically) and returns it: per seed the
+    largest absolute difference in probability and whether it is within
+    :data:`REPRODUCE_ATOL`, the predictions' SHA-256 that was checked, and where
+    and with what it ran.
+    """
+    folder = Path(folder)
+    submission = load_submission(folder)
+    vocab = load_vocabulary(submission.meta.vocabulary)
+    seeds: dict = {}
+    with tempfile.TemporaryDirectory(prefix="spbench-reproduce-", dir=work) as tmp:
+        for seed in submission.seeds:
+            run = seed.records.get("run.json")
+            if not run or not run.get("spec"):
+                raise InvalidSubmissionError(
+                    f"{folder / seed.name}: no run.json with the model spec; only an "
+                    "entry made from `spbench evaluate` runs can be reproduced"
+                )
+            if not seed.predictions_included or seed.frozen_split is None:
+                raise InvalidSubmissionError(
+                    f"{folder / seed.name}: a frozen-split seed with its predictions is needed to reproduce it"
+                )
+            split = seed.split
+            spec = _plugin_spec(str(run["spec"]), folder)
+            echo(f"reproducing {submission.name} {seed.name}: {spec} on {split.get('split_name')}")
+            samples = datasets.load_samples(split["dataset"], split["split"], size=split["size"])
+            out = Path(tmp) / seed.name
+            evaluate(
+                spec,
+                samples,
+                out,
+                vocabulary=vocab,
+                splits=tuple(run.get("splits") or ("val", "test")),
+                batch_size=int(run.get("batch_size", 32)),
+                model_kwargs=dict(run.get("model_kwargs") or {}),
+                seed=int((run.get("seeds") or {}).get("seed", 0)),
+                fit=bool(run.get("fit", True)),
+                latency_samples=0,
+                split_hash=seed.split_hash,
+                progress=progress,
+            )
+            mine = pd.read_parquet(folder / seed.name / PREDICTIONS_FILE)
+            again = pd.read_parquet(out / PREDICTIONS_FILE)
+            same_ids = mine["sample_id"].astype(str).tolist() == again["sample_id"].astype(str).tolist()
+            diff = float("inf")
+            if same_ids:
+                a = mine[list(vocab.ids)].to_numpy(np.float64)
+                b = again[list(vocab.ids)].to_numpy(np.float64)
+                diff = float(np.max(np.abs(a - b))) if len(a) else 0.0
+            seeds[seed.name] = {
+                "predictions_sha256": file_sha256(folder / seed.name / PREDICTIONS_FILE),
+                "same_sample_ids": same_ids,
+                "max_abs_difference": diff,
+                "reproduced": bool(same_ids and diff <= REPRODUCE_ATOL),
+            }
+            echo(f"  max |difference| {diff:.3g}: {'reproduced' if seeds[seed.name]['reproduced'] else 'DIFFERS'}")
+    record = {
+        "format": "spbench-reproduced/1",
+        "name": submission.name,
+        "reproduced": all(s["reproduced"] for s in seeds.values()),
+        "tolerance": REPRODUCE_ATOL,
+        "date": _dt.date.today().isoformat(),
+        "toolkit_version": __version__,
+        "machine": {k: environment_info()[k] for k in ("python", "platform", "cpu")},
+        "seeds": seeds,
+    }
+    write_json_atomic(folder / REPRODUCED_FILE, record)  # an infinite difference (other ids) is stored as null
+    return record
