@@ -62,6 +62,7 @@ def test_pipeline_bad_seeds(capsys):
 def test_suite_picks_the_models_and_the_pair(monkeypatch, tmp_path):
     """--suite paper runs the paper's models with grasp-effnet-plus + attribute-bottleneck as the HGN pair;
     explicit --models / --edge still win; the default suite is the main job's."""
+    import benchmark.cli.pipeline as pipeline_command
     import benchmark.pipeline as pipeline_module
     from baselines import REGISTRY
     from benchmark.cli import main
@@ -72,7 +73,8 @@ def test_suite_picks_the_models_and_the_pair(monkeypatch, tmp_path):
         seen.append(config)
         return pipeline_module.PipelineResult(out=config.out)
 
-    monkeypatch.setattr(pipeline_module, "run_pipeline", fake_run)
+    # patch where the command looks it up (it imports the name); a real run here would train the paper's models
+    monkeypatch.setattr(pipeline_command, "run_pipeline", fake_run)
     assert main(["pipeline", "--out", str(tmp_path / "a"), "--suite", "paper"]) == 0
     assert (
         main(["pipeline", "--out", str(tmp_path / "b"), "--suite", "paper", "--models", "uniform", "--edge", "uniform"])

@@ -483,10 +483,11 @@ def test_files_get_the_umask_modes(tmp_path):
 
 
 def test_out_under_a_file_or_unwritable_is_one_line_before_scoring(scored_files, tmp_path, capsys, monkeypatch):
-    import benchmark.scoring as scoring
+    import benchmark.api as api
 
     truth_path, pred_path = scored_files
-    monkeypatch.setattr(scoring, "score", lambda *a, **k: pytest.fail("scored before checking --out"))
+    # patched where `spbench score` reaches it: benchmark.api imports the name
+    monkeypatch.setattr(api, "score", lambda *a, **k: pytest.fail("scored before checking --out"))
     blocker = tmp_path / "a-file"
     blocker.write_text("")
     for out in (blocker / "scores", Path("/proc/spbench-cannot-write-here")):

@@ -370,6 +370,9 @@ def load_profile(path: str | Path) -> LatencyModel:
 
     The I/O shell around :func:`profile_from_dict`.
     """
+    # a built-in profile is named by its name, not its install path (which is machine-specific and would leak
+    # into every pair.json and scores.json made with it)
+    source_name = f"built-in profile {str(path)!r}" if str(path) in BUILTIN_PROFILES else str(path)
     if str(path) in BUILTIN_PROFILES:
         path = builtin_profile_path(str(path))
     path = Path(path)
@@ -382,4 +385,4 @@ def load_profile(path: str | Path) -> LatencyModel:
         data = yaml.safe_load(path.read_text(encoding="utf-8"))
     except yaml.YAMLError as exc:
         raise InvalidInputError(f"{path}: cannot parse latency profile ({exc})") from None
-    return profile_from_dict(data, source_name=str(path))
+    return profile_from_dict(data, source_name=source_name)
