@@ -56,7 +56,8 @@ def test_the_plugin_interface_imports_neither_the_run_package_nor_the_runner():
 
 def test_nothing_in_the_repository_imports_the_shim():
     pattern = re.compile(r"benchmark\.runner\b|from benchmark import runner")
-    allowed = {REPO / "benchmark" / "runner.py", Path(__file__).resolve()}
+    # test_layers names the shim in its tier table (as text; it imports nothing)
+    allowed = {REPO / "benchmark" / "runner.py", Path(__file__).resolve(), REPO / "tests" / "test_layers.py"}
     users = [
         str(path.relative_to(REPO))
         for folder in ("benchmark", "baselines", "leaderboard", "tests", "perf", "tools")
