@@ -236,3 +236,25 @@ def test_a_bad_pair_declaration_is_refused(subs, tmp_path, declaration, problem)
     _declare(copy / "edgy", declaration)
     with pytest.raises(InvalidSubmissionError, match=problem):
         candidate_pairs(load_submissions(copy))
+
+
+def test_committed_pair_files_name_no_path_of_the_machine_that_made_them():
+    """A built-in latency profile is recorded by name (its install path differs per machine and leaked into
+    every pair.json); a committed pair file holds no absolute path."""
+    import re
+
+    root = Path(__file__).resolve().parents[1] / "submissions" / ".hgn-pairs"
+    files = sorted(root.glob("*/pair.json"))
+    assert files
+    for path in files:
+        text = path.read_text(encoding="utf-8")
+        assert not re.search(r'"/(?:[^"/\s]+/)+', text), f"{path}: an absolute path"
+        assert "built-in profile 'paper'" in text
+
+
+def test_a_builtin_profile_is_named_not_located():
+    from benchmark.hgn.latency import load_profile
+
+    model = load_profile("paper")
+    descriptions = [model.edge.description, model.network.description, model.cloud.description]
+    assert all(d.startswith("built-in profile 'paper': ") for d in descriptions), descriptions
