@@ -34,10 +34,9 @@ Rules (PROTOCOL §2, §8):
 
 Accuracies and ECE are fractions here; the site shows them in percent.
 
-Why one module of ~690 lines: every function here is one step of the same pure pipeline
-(scores.json → per-seed values → entries → tables → ranks → leaderboard.json), and the rules
-above are stated once for all of them; the natural split (metric specs and values;
-ranking; tables and the document) is left for a change that can move their tests with them.
+The rules are stated here once for the three modules that apply them: :mod:`benchmark.leaderboard_values`
+(where each number lives in scores.json, a seed's and the seeds' values), :mod:`benchmark.ranking` (the
+ranking rules) and this module (entries, tables, leaderboard.json), which re-exports the other two.
 """
 
 from __future__ import annotations
@@ -49,107 +48,52 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from benchmark.scores_document import path_resolves
-from benchmark.stats import aggregate_seeds
+from benchmark.leaderboard_values import (  # re-exported: defined here before
+    METRIC_BY_KEY,
+    METRICS,
+    MetricSpec,
+    Value,
+    _get,
+    _num,
+    best_calibrator,
+    mean_values,
+    seed_values,
+)
+from benchmark.ranking import (  # re-exported: defined here before
+    RANK_INTERVALS,
+    RANK_METRIC,
+    RANK_PAIRED,
+    RANKING_RULE,
+    leader_differences,
+    paired_ranks,
+    rank_with_ties,
+)
 from benchmark.verify import reproduction_status
 
-#: The metric the ranking uses.
-RANK_METRIC = "semantic_projection_accuracy"
-
-#: One sentence describing the ranking rule (shown on the site and in leaderboard.json).
-RANKING_RULE = (
-    "Rank = 1 + the number of entries that are better with confidence: A is above B only when the paired "
-    "bootstrap 95 % interval of A − B in semantic-projection accuracy (the same resampled object types for "
-    "both, per split seed, then averaged over the seeds) lies above 0; entries not separated so share a rank. "
-    "A table whose entries lack published predictions falls back to disjoint unpaired intervals (labelled)."
-)
-#: How a table was ranked (shown with the table).
-RANK_PAIRED = "paired bootstrap"
-RANK_INTERVALS = "disjoint intervals (no published predictions)"
-
-
-@dataclass(frozen=True)
-class MetricSpec:
-    """One leaderboard column: where it lives in scores.json and which way is better."""
-
-    key: str
-    label: str
-    path: tuple[str, ...]  # to the point estimate
-    interval_path: tuple[str, ...] | None  # to a {estimate, low, high} dict, if any
-    higher_is_better: bool
-
-
-METRICS: tuple[MetricSpec, ...] = (
-    MetricSpec(
-        "semantic_projection_accuracy",
-        "SP accuracy (unseen)",
-        ("semantic_projection_accuracy", "estimate"),
-        ("semantic_projection_accuracy",),
-        True,
-    ),
-    MetricSpec(
-        "conventional_accuracy",
-        "conventional accuracy (seen)",
-        ("conventional_accuracy", "estimate"),
-        ("conventional_accuracy",),
-        True,
-    ),
-    MetricSpec(
-        "ece_seen_raw",
-        "ECE seen (raw)",
-        ("calibration", "raw", "sides", "seen", "expected_calibration_error"),
-        ("calibration", "raw", "sides", "seen", "expected_calibration_error_interval"),
-        False,
-    ),
-    MetricSpec(
-        "ece_unseen_raw",
-        "ECE unseen (raw)",
-        ("calibration", "raw", "sides", "unseen", "expected_calibration_error"),
-        ("calibration", "raw", "sides", "unseen", "expected_calibration_error_interval"),
-        False,
-    ),
-    MetricSpec(
-        "ece_unseen_temperature",
-        "ECE unseen (temperature)",
-        ("calibration", "temperature", "sides", "unseen", "expected_calibration_error"),
-        ("calibration", "temperature", "sides", "unseen", "expected_calibration_error_interval"),
-        False,
-    ),
-    MetricSpec(
-        "nll_unseen_raw",
-        "NLL unseen (raw)",
-        ("calibration", "raw", "sides", "unseen", "negative_log_likelihood"),
-        None,
-        False,
-    ),
-    MetricSpec(
-        "brier_unseen_raw", "Brier unseen (raw)", ("calibration", "raw", "sides", "unseen", "brier_score"), None, False
-    ),
-)
-METRIC_BY_KEY = {m.key: m for m in METRICS}
-#: A misspelt path would read NaN for every entry, silently: check each against the scores.json contract.
-_UNKNOWN_PATHS = [p for m in METRICS for p in (m.path, m.interval_path) if p and not path_resolves(p)]
-if _UNKNOWN_PATHS:
-    raise ImportError(f"benchmark.leaderboard.METRICS: not fields of a ScoresDocument: {_UNKNOWN_PATHS}")
-
-
-@dataclass(frozen=True)
-class Value:
-    """A number over one or more seeds: mean, std (ddof=1; NaN for one seed) and
-    the mean of the per-seed interval bounds (NaN when no interval)."""
-
-    estimate: float
-    std: float = float("nan")
-    low: float = float("nan")
-    high: float = float("nan")
-    n_seeds: int = 1
-
-    @property
-    def has_interval(self) -> bool:
-        return math.isfinite(self.low) and math.isfinite(self.high)
-
-    def to_dict(self) -> dict:
-        return {"estimate": self.estimate, "std": self.std, "low": self.low, "high": self.high, "n_seeds": self.n_seeds}
+#: The public names, those of the split modules included (documented here, as before the split).
+__all__ = [
+    "METRICS",
+    "METRIC_BY_KEY",
+    "RANKING_RULE",
+    "RANK_INTERVALS",
+    "RANK_METRIC",
+    "RANK_PAIRED",
+    "MetricSpec",
+    "Value",
+    "Entry",
+    "Table",
+    "rank_with_ties",
+    "paired_ranks",
+    "leader_differences",
+    "seed_values",
+    "mean_values",
+    "best_calibrator",
+    "pretraining_kind",
+    "build_tables",
+    "seed_table",
+    "table_records",
+    "leaderboard_document",
+]
 
 
 @dataclass(frozen=True)
@@ -217,136 +161,6 @@ class Table:
 
 
 # ------------------------------------------------------------------ ranking
-
-
-def rank_with_ties(lows: Sequence[float], highs: Sequence[float], *, higher_is_better: bool = True) -> list[int | None]:
-    """Rank = 1 + the number of entries whose interval lies entirely on the better side.
-
-    For higher-is-better metrics entry j beats entry i iff ``low_j > high_i``
-    (disjoint intervals); overlapping intervals, touching ones included, tie.
-    An entry without a finite interval gets ``None`` and beats no one.
-    """
-    lo = np.asarray(lows, dtype=np.float64)
-    hi = np.asarray(highs, dtype=np.float64)
-    if lo.shape != hi.shape or lo.ndim != 1:
-        raise ValueError(f"lows and highs must be two 1-D arrays of one length; got {lo.shape} and {hi.shape}")
-    ok = np.isfinite(lo) & np.isfinite(hi)
-    if higher_is_better:
-        beats = lo[:, None] > hi[None, :]  # beats[j, i]: j entirely above i
-    else:
-        beats = hi[:, None] < lo[None, :]
-    beats &= ok[:, None] & ok[None, :]
-    counts = beats.sum(axis=0)
-    return [int(1 + c) if good else None for c, good in zip(counts, ok)]
-
-
-def paired_ranks(replicates, *, confidence: float = 0.95) -> tuple[list[int], np.ndarray]:
-    """Ranks from paired replicates ``(R, E)``: entry a beats b iff the interval of a − b lies above 0.
-
-    Returns the ranks (1 + number of entries that beat it) and the boolean
-    ``beats[a, b]`` matrix.  The interval is the percentile interval of the
-    replicate differences (the method of :func:`benchmark.stats.percentile_interval`).
-    """
-    reps = np.asarray(replicates, dtype=np.float64)
-    if reps.ndim != 2:
-        raise ValueError(f"replicates must be (resamples, entries); got shape {reps.shape}")
-    n = reps.shape[1]
-    alpha = (1.0 - confidence) / 2.0
-    beats = np.zeros((n, n), dtype=bool)
-    # np.quantile equals np.nanquantile (both 'linear') when nothing is NaN, and is ~20x faster
-    quantile = np.quantile if np.isfinite(reps).all() else np.nanquantile
-    for a in range(n):  # one row at a time: (R, E) memory whatever the number of entries
-        diff = reps[:, [a]] - reps
-        low = quantile(diff, alpha, axis=0)
-        beats[a] = low > 0
-    beats[np.arange(n), np.arange(n)] = False
-    return [int(1 + c) for c in beats.sum(axis=0)], beats
-
-
-def leader_differences(replicates, estimates, *, confidence: float = 0.95) -> list[Value]:
-    """Per entry, the paired interval of (entry − leader); the leader has the highest estimate."""
-    reps = np.asarray(replicates, dtype=np.float64)
-    est = np.asarray(estimates, dtype=np.float64)
-    leader = int(np.nanargmax(est))
-    alpha = (1.0 - confidence) / 2.0
-    diff = reps - reps[:, [leader]]
-    lows, highs = np.nanquantile(diff, alpha, axis=0), np.nanquantile(diff, 1 - alpha, axis=0)
-    return [
-        Value(estimate=float(est[e] - est[leader]), low=float(lows[e]), high=float(highs[e])) for e in range(len(est))
-    ]
-
-
-# ------------------------------------------------------------------ values
-
-
-def _get(node, path) -> object:
-    for key in path:
-        if not isinstance(node, dict) or key not in node:
-            return None
-        node = node[key]
-    return node
-
-
-def _num(value) -> float:
-    return float(value) if isinstance(value, (int, float)) and not isinstance(value, bool) else float("nan")
-
-
-def seed_values(scores: dict) -> dict[str, Value]:
-    """The leaderboard numbers of one scores.json (one seed): metric key -> Value."""
-    out = {}
-    for spec in METRICS:
-        estimate = _num(_get(scores, spec.path))
-        low = high = float("nan")
-        if spec.interval_path is not None:
-            interval = _get(scores, spec.interval_path)
-            if isinstance(interval, dict):
-                low, high = _num(interval.get("low")), _num(interval.get("high"))
-        out[spec.key] = Value(estimate=estimate, low=low, high=high)
-    conv, sp = out["conventional_accuracy"].estimate, out["semantic_projection_accuracy"].estimate
-    out["gap"] = Value(estimate=conv - sp)  # percentage points of accuracy lost on unseen types
-    for name, entry in (scores.get("calibration") or {}).items():
-        if name == "raw" or not isinstance(entry, dict) or not entry.get("available"):
-            continue
-        ece = _num(_get(entry, ("sides", "unseen", "expected_calibration_error")))
-        found = _get(entry, ("sides", "unseen", "expected_calibration_error_interval"))
-        interval = found if isinstance(found, dict) else {}
-        out[f"calibrator:{name}"] = Value(estimate=ece, low=_num(interval.get("low")), high=_num(interval.get("high")))
-    return out
-
-
-def mean_values(per_seed: Sequence[dict[str, Value]]) -> dict[str, Value]:
-    """Mean ± std over seeds of every key present in all seeds; interval = mean of the bounds."""
-    if not per_seed:
-        return {}
-    keys = [k for k in per_seed[0] if all(k in v for v in per_seed)]
-    out = {}
-    for key in keys:
-        est = [v[key].estimate for v in per_seed]
-        mean, std = aggregate_seeds(est)
-        lows = np.array([v[key].low for v in per_seed], dtype=np.float64)
-        highs = np.array([v[key].high for v in per_seed], dtype=np.float64)
-        bounded = bool(np.isfinite(lows).all() and np.isfinite(highs).all())
-        out[key] = Value(
-            estimate=mean,
-            std=std,
-            low=float(lows.mean()) if bounded else float("nan"),
-            high=float(highs.mean()) if bounded else float("nan"),
-            n_seeds=int(np.isfinite(est).sum()),
-        )
-    return out
-
-
-def best_calibrator(values: dict[str, Value]) -> tuple[str | None, Value | None]:
-    """The calibrator (not raw) with the lowest unseen ECE; (None, None) when there is none."""
-    options = [
-        (v.estimate, k.split(":", 1)[1], v)
-        for k, v in values.items()
-        if k.startswith("calibrator:") and math.isfinite(v.estimate)
-    ]
-    if not options:
-        return None, None
-    _, name, value = min(options, key=lambda t: (t[0], t[1]))
-    return name, value
 
 
 def _latency_hardware(seeds) -> str:

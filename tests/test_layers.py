@@ -82,6 +82,8 @@ TIERS: dict[str, int] = {
     "benchmark.pairs": 7,
     "benchmark.paired": 7,
     "benchmark.leaderboard": 7,
+    "benchmark.leaderboard_values": 7,
+    "benchmark.ranking": 7,
     "leaderboard": 7,
     # 8: the library API and the jobs built on it
     "benchmark.api": 8,
