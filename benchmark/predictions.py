@@ -27,15 +27,17 @@ arrays returned here.
 from __future__ import annotations
 
 import re
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
 import pyarrow as pa
+from numpy.typing import ArrayLike, NDArray
 
-from benchmark.errors import InvalidPredictionsError, describe_ids
+from benchmark.errors import InvalidPredictionsError, SpbenchError, describe_ids
 from benchmark.io import atomic_path, write_table_atomic
 from benchmark.validation import ROW_SUM_TOLERANCE, probability_problems  # noqa: F401 (re-exported)
 from benchmark.vocabulary import Vocabulary
@@ -53,6 +55,10 @@ OPTIONAL_COLUMNS = ("latency_ms", "features")
 FLAG_PREFIX = "flag_"
 _FLAG_NAME = re.compile(r"^[a-z][a-z0-9_]{0,39}$")
 
+#: One batch a plugin returned, as benchmark.run passes it around: ``probs``, ``features``,
+#: ``latency_ms`` (arrays or None) and ``flags`` (name -> (n,) array, or None).
+Payload = dict[str, Any]
+
 
 @dataclass(frozen=True)
 class Predictions:
@@ -63,26 +69,28 @@ class Predictions:
     flag name (``no_box``) to an (N,) bool array, or is None.
     """
 
-    sample_ids: np.ndarray
-    probs: np.ndarray
-    latency_ms: np.ndarray | None = None
-    features: np.ndarray | None = None
-    flags: Mapping[str, np.ndarray] | None = None
+    sample_ids: NDArray[np.str_]
+    probs: NDArray[np.float32]
+    latency_ms: NDArray[np.float64] | None = None
+    features: NDArray[np.float32] | None = None
+    flags: Mapping[str, NDArray[np.bool_]] | None = None
 
     def __len__(self) -> int:
         return len(self.sample_ids)
 
     @property
-    def predicted(self) -> np.ndarray:
+    def predicted(self) -> NDArray[np.intp]:
         """Argmax class per row, lowest index on ties (numpy's argmax rule)."""
-        return np.argmax(self.probs, axis=1)
+        predicted: NDArray[np.intp] = np.argmax(self.probs, axis=1)
+        return predicted
 
     @property
-    def confidence(self) -> np.ndarray:
+    def confidence(self) -> NDArray[np.float64]:
         """S(x) = max probability (Eq. 1), float64."""
-        return self.probs.max(axis=1).astype(np.float64)
+        confidence: NDArray[np.float64] = self.probs.max(axis=1).astype(np.float64)
+        return confidence
 
-    def take(self, index: np.ndarray) -> Predictions:
+    def take(self, index: NDArray[np.integer[Any]]) -> Predictions:
         """Rows ``index`` (integer positions), in that order."""
         return Predictions(
             sample_ids=self.sample_ids[index],
@@ -97,7 +105,7 @@ class Predictions:
         return {name: int(values.sum()) for name, values in sorted((self.flags or {}).items())}
 
 
-def concat_flags(parts) -> dict[str, np.ndarray] | None:
+def concat_flags(parts: Sequence[Predictions | Payload]) -> dict[str, NDArray[Any]] | None:
     """The flags of consecutive :class:`Predictions` (or payload dicts) joined row-wise."""
     values = [p.get("flags") if isinstance(p, dict) else p.flags for p in parts]
     first = values[0] if values else None
@@ -107,13 +115,16 @@ def concat_flags(parts) -> dict[str, np.ndarray] | None:
     return {name: np.concatenate([np.asarray((v or {}).get(name, ())) for v in values]) for name in first}
 
 
-def flag_problems(flags, n: int, ids: np.ndarray, *, source: str) -> tuple[list[str], dict | None]:
+def flag_problems(
+    flags: object, n: int, ids: NDArray[np.str_], *, source: str
+) -> tuple[list[str], dict[str, NDArray[np.bool_]] | None]:
     """Check ``flags`` (name -> (n,) booleans or 0/1) and return (problems, flags as bool arrays)."""
     if flags is None:
         return [], None
     if not isinstance(flags, Mapping):
         return [f"{source}: flags is a {type(flags).__name__}; expected a dict of flag name -> (N,) booleans"], None
-    problems, clean = [], {}
+    problems: list[str] = []
+    clean: dict[str, NDArray[np.bool_]] = {}
     for name, values in flags.items():
         if not isinstance(name, str) or not _FLAG_NAME.match(name):
             problems.append(
@@ -139,21 +150,21 @@ def flag_problems(flags, n: int, ids: np.ndarray, *, source: str) -> tuple[list[
     return problems, dict(sorted(clean.items()))
 
 
-def duplicate_values(values) -> np.ndarray:
+def duplicate_values(values: ArrayLike) -> NDArray[Any]:
     """The values that occur more than once, sorted and each listed once (what
     ``np.unique(values, return_counts=True)`` finds with a count above 1), by
     one hash pass instead of sorting all N strings."""
-    values = np.asarray(values)
-    if len(pd.unique(values)) == len(values):  # the usual case: all distinct
-        return values[:0]
-    repeated = pd.Series(values, copy=False).duplicated(keep=False).to_numpy()
-    return np.unique(values[repeated])
+    array = np.asarray(values)
+    if len(pd.unique(array)) == len(array):  # the usual case: all distinct
+        return array[:0]
+    repeated = pd.Series(array, copy=False).duplicated(keep=False).to_numpy()
+    return np.unique(array[repeated])
 
 
-def id_problems(sample_ids, *, source: str = "predictions") -> list[str]:
+def id_problems(sample_ids: ArrayLike, *, source: str = "predictions") -> list[str]:
     """Problems with the sample ids themselves: empty, missing or duplicated."""
     ids = np.asarray(sample_ids).astype(str)
-    problems = []
+    problems: list[str] = []
     if len(ids) == 0:
         return [f"{source}: no rows; expected one row per sample"]
     empty = (ids == "") | (ids == "nan") | (ids == "None")
@@ -166,13 +177,13 @@ def id_problems(sample_ids, *, source: str = "predictions") -> list[str]:
 
 
 def validate_output(
-    probs,
-    sample_ids,
+    probs: ArrayLike,
+    sample_ids: ArrayLike,
     *,
     n_classes: int,
-    features=None,
-    latency_ms=None,
-    flags=None,
+    features: ArrayLike | None = None,
+    latency_ms: ArrayLike | None = None,
+    flags: object = None,
     source: str = "predictions",
 ) -> Predictions:
     """Validate raw model output and return it as :class:`Predictions`.
@@ -235,7 +246,7 @@ def release_table_memory() -> None:
     pa.default_memory_pool().release_unused()
 
 
-def read_table(path: str | Path, *, kind: str, error=InvalidPredictionsError):
+def read_table(path: str | Path, *, kind: str, error: type[SpbenchError] = InvalidPredictionsError) -> pd.DataFrame:
     """Read a CSV or Parquet file into a DataFrame, with a clear error if unreadable."""
     path = Path(path)
     if not path.is_file():
@@ -251,10 +262,12 @@ def read_table(path: str | Path, *, kind: str, error=InvalidPredictionsError):
     raise error(f"{path}: unsupported {kind} format {suffix!r}; expected .csv or .parquet")
 
 
-def predictions_from_frame(frame, vocabulary: Vocabulary, *, source: str = "predictions", features=None) -> Predictions:
+def predictions_from_frame(
+    frame: pd.DataFrame, vocabulary: Vocabulary, *, source: str = "predictions", features: ArrayLike | None = None
+) -> Predictions:
     """Validate a predictions DataFrame (columns as in the module docstring)."""
     columns = [str(c) for c in frame.columns]
-    problems = []
+    problems: list[str] = []
     if "sample_id" not in columns:
         problems.append(f"{source}: missing column 'sample_id'")
     missing = [g for g in vocabulary.ids if g not in columns]
@@ -303,7 +316,7 @@ def predictions_from_frame(frame, vocabulary: Vocabulary, *, source: str = "pred
                 f"{source}: the 'features' column must hold one fixed-length float list per row"
             ) from None
     latency = frame["latency_ms"].to_numpy(dtype=np.float64) if "latency_ms" in columns else None
-    flags = None
+    flags: dict[str, NDArray[Any]] | None = None
     if flag_columns:
         flags = {}
         for column in flag_columns:
@@ -326,10 +339,11 @@ def predictions_from_frame(frame, vocabulary: Vocabulary, *, source: str = "pred
     )
 
 
-def _as_flag_values(values) -> np.ndarray:
+def _as_flag_values(values: pd.Series) -> NDArray[Any]:
     """A flag column as numbers or booleans (CSV cells 'True'/'False' read as text are mapped)."""
     if pd.api.types.is_bool_dtype(values) or pd.api.types.is_numeric_dtype(values):
-        return values.to_numpy()
+        numbers: NDArray[Any] = values.to_numpy()
+        return numbers
     words = {"true": 1, "false": 0, "1": 1, "0": 0}
     return np.array([words.get(str(v).strip().lower(), -1) for v in values])
 
@@ -352,7 +366,9 @@ def read_predictions(path: str | Path, vocabulary: Vocabulary) -> Predictions:
         release_table_memory()
 
 
-def predictions_to_frame(predictions: Predictions, vocabulary: Vocabulary, *, with_features: bool = True):
+def predictions_to_frame(
+    predictions: Predictions, vocabulary: Vocabulary, *, with_features: bool = True
+) -> pd.DataFrame:
     """The DataFrame form of ``predictions`` (features as a list column if present)."""
     frame = pd.DataFrame({"sample_id": predictions.sample_ids})
     for k, grasp in enumerate(vocabulary.ids):

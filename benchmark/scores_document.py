@@ -270,7 +270,7 @@ def _problem(error: Any, source: str) -> str:
 def _concise(errors: list[Any]) -> list[Any]:
     """Drop the alternatives pydantic reports for a union (``int``, ``float``, ``None``, ...) when one
     location failed against each branch: the first branch's message stands for them all."""
-    out: dict[tuple, Any] = {}
+    out: dict[tuple[object, ...], Any] = {}
     for error in errors:
         loc = tuple(p for p in error["loc"] if not (isinstance(p, str) and p in _UNION_BRANCHES))
         if loc not in out:

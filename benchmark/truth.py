@@ -12,11 +12,14 @@ and the scorer are the only places that join predictions with it.
 from __future__ import annotations
 
 import hashlib
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
+from numpy.typing import NDArray
 
 from benchmark import datasets
 from benchmark.errors import (
@@ -33,30 +36,35 @@ from benchmark.vocabulary import Vocabulary
 TRUTH_COLUMNS = ("sample_id", "split", "object_type", "grasp_type")
 SPLITS = ("train", "val", "test")
 
+#: Where the ground truth came from, as scores.json's ``split`` field records it: ``dataset``,
+#: ``split``, ``split_name``, ``split_hash``, ``dataset_version`` (and ``size`` for a dataset).
+SplitInfo = dict[str, Any]
+
 
 @dataclass(frozen=True)
 class GroundTruth:
     """Validated ground truth: aligned (N,) arrays, ``labels`` as int64 class indices."""
 
-    sample_ids: np.ndarray
-    split: np.ndarray
-    object_type: np.ndarray
-    labels: np.ndarray
+    sample_ids: NDArray[np.str_]
+    split: NDArray[np.object_]
+    object_type: NDArray[np.object_]
+    labels: NDArray[np.int64]
     hash: str
     #: (N,) group of each sample, or None without a ``group`` column
-    groups: np.ndarray | None = None
+    groups: NDArray[np.object_] | None = None
     #: "gaze", or "none" for a dataset without gaze (the focus was the image centre)
     focus: str = "gaze"
 
     def __len__(self) -> int:
         return len(self.sample_ids)
 
-    def mask(self, split: str) -> np.ndarray:
+    def mask(self, split: str) -> NDArray[np.bool_]:
         """Boolean mask of rows in ``split``."""
-        return self.split == split
+        mask: NDArray[np.bool_] = self.split == split
+        return mask
 
 
-def truth_hash(frame, *, unique_ids: bool | None = None) -> str:
+def truth_hash(frame: pd.DataFrame, *, unique_ids: bool | None = None) -> str:
     """SHA-256 of the truth table's content, independent of row order and file format.
 
     The digest covers the rows as ``"\t"``-joined strings, one ``"\n"``-ended
@@ -81,7 +89,7 @@ def truth_hash(frame, *, unique_ids: bool | None = None) -> str:
     return digest.hexdigest()
 
 
-def _shared_strings(values: np.ndarray) -> np.ndarray:
+def _shared_strings(values: NDArray[Any]) -> NDArray[Any]:
     """The same object array of strings, each distinct value one shared ``str`` object: a column of
     a few distinct values (split, object type) then costs a pointer a row, not a string a row
     (10⁶ rows: about 8 MB instead of 60-70 MB per column, the peak of `spbench score` at 10⁶)."""
@@ -89,17 +97,18 @@ def _shared_strings(values: np.ndarray) -> np.ndarray:
     codes, uniques = pd.factorize(values)
     if (codes < 0).any():  # a missing value (NaN): leave the column as it is
         return values
-    return np.asarray(uniques, dtype=object)[codes]
+    shared: NDArray[np.object_] = np.asarray(uniques, dtype=object)[codes]
+    return shared
 
 
-def truth_from_frame(frame, vocabulary: Vocabulary, *, source: str = "truth") -> GroundTruth:
+def truth_from_frame(frame: pd.DataFrame, vocabulary: Vocabulary, *, source: str = "truth") -> GroundTruth:
     """Validate a ground-truth DataFrame and encode its grasp labels."""
     missing = [c for c in TRUTH_COLUMNS if c not in frame.columns]
     if missing:
         raise InvalidTruthError(f"{source}: missing columns {', '.join(missing)}; expected {', '.join(TRUTH_COLUMNS)}")
     if len(frame) == 0:
         raise InvalidTruthError(f"{source}: the table has a header but no rows; expected one row per sample")
-    problems = []
+    problems: list[str] = []
     for column in ("sample_id", "object_type"):
         blank = frame[column].isna().to_numpy() | (frame[column].astype(str).str.strip() == "").to_numpy()
         if blank.any():
@@ -166,7 +175,11 @@ def read_truth(path: str | Path, vocabulary: Vocabulary) -> GroundTruth:
 
 
 def align(
-    predictions: Predictions, truth: GroundTruth, *, required_splits=("val", "test"), source: str = "predictions"
+    predictions: Predictions,
+    truth: GroundTruth,
+    *,
+    required_splits: Sequence[str] = ("val", "test"),
+    source: str = "predictions",
 ) -> tuple[Predictions, GroundTruth]:
     """Join predictions to truth by sample id.
 
@@ -185,7 +198,7 @@ def align(
     rows = np.flatnonzero(needed)
     order = pred_index.get_indexer(truth.sample_ids[rows])
     missing = truth.sample_ids[rows][order < 0].tolist()
-    problems = []
+    problems: list[str] = []
     if missing:
         problems.append(
             f"{source}: missing predictions for samples {describe_ids(missing)} of splits "
@@ -220,7 +233,15 @@ def align(
     return predictions.take(order), sub_truth
 
 
-def load_truth(truth_path, dataset, split, size, vocabulary, *, truth_split: bool = False):
+def load_truth(
+    truth_path: str | Path | None,
+    dataset: str | None,
+    split: str | Path,
+    size: str,
+    vocabulary: Vocabulary,
+    *,
+    truth_split: bool = False,
+) -> tuple[GroundTruth, SplitInfo | None]:
     """Ground truth from a file, or from a dataset plus a frozen split; returns (truth, split_info).
 
     ``truth_split``: with a truth file, ``split`` is the frozen split file it was cut
@@ -249,7 +270,9 @@ def load_truth(truth_path, dataset, split, size, vocabulary, *, truth_split: boo
     return truth_from_frame(loaded.samples, vocabulary, source=f"{dataset}/{size}/{split}"), info
 
 
-def _truth_with_split(truth_path, split, vocabulary):
+def _truth_with_split(
+    truth_path: str | Path, split: str | Path, vocabulary: Vocabulary
+) -> tuple[GroundTruth, SplitInfo]:
     path = resolve_split_path(split)
     loaded = load_split(path)
     frame = read_table(truth_path, kind="ground-truth", error=InvalidInputError)

@@ -239,7 +239,14 @@ def _frozen_truth(scores: dict, vocabulary) -> tuple:
     split = scores.get("split") or {}
     key = (split.get("dataset"), split.get("split"), split.get("size"), vocabulary.name, tuple(vocabulary.ids))
     if key not in _TRUTHS:
-        _TRUTHS[key] = load_truth(None, split.get("dataset"), split.get("split"), split.get("size"), vocabulary)
+        # a scores.json that names a dataset names its split and size too (load_truth writes all three)
+        _TRUTHS[key] = load_truth(
+            None,
+            split.get("dataset"),
+            split.get("split"),  # type: ignore[arg-type]
+            split.get("size"),  # type: ignore[arg-type]
+            vocabulary,
+        )
     return _TRUTHS[key]
 
 
