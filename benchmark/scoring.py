@@ -13,12 +13,14 @@ from __future__ import annotations
 import copy
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from benchmark import __version__, metrics, stats
-from benchmark.config import DEFAULT_CALIBRATORS, ScoreConfig  # noqa: F401 (re-exported: their old home)
+from benchmark.config import DEFAULT_CALIBRATORS as DEFAULT_CALIBRATORS  # re-exported: their old home
+from benchmark.config import ScoreConfig as ScoreConfig
 from benchmark.errors import InvalidInputError, SpbenchError
 from benchmark.predictions import Predictions
 from benchmark.scores_document import SCORES_FORMAT, ScoresDocument
@@ -27,7 +29,11 @@ from benchmark.truth import GroundTruth, align
 from benchmark.vocabulary import Vocabulary
 
 if TYPE_CHECKING:  # annotation only: the HGN analysis sits downstream of scoring
+    from benchmark.calibration.base import Calibrator  # annotation only: calibration is imported lazily
     from benchmark.hgn.result import HgnResult
+
+#: A scores.json object (or part of one) as a mapping: what ScoresDocument validates.
+JsonDict = dict[str, Any]
 
 #: The protocol's side of each scored split: seen validation (conventional) and unseen test
 #: (semantic projection); "side" always means seen / unseen.
@@ -41,21 +47,21 @@ class ScoreResult:
     ``summary`` is the scores.json as a mapping (built from a :class:`ScoresDocument`; callers add
     ``split``, ``predictions`` and ``hgn`` to it); :attr:`document` validates it into the typed form."""
 
-    summary: dict
+    summary: JsonDict
     truth: GroundTruth
     predictions: Predictions
     #: calibrator name ('raw' first) -> (N, K) probabilities on the aligned rows
-    probs: dict[str, np.ndarray] = field(default_factory=dict)
+    probs: dict[str, NDArray[np.floating[Any]]] = field(default_factory=dict)
     #: (calibrator, split) -> metrics.Reliability
     reliability: dict[tuple[str, str], metrics.Reliability] = field(default_factory=dict)
     #: split -> (K, K) confusion matrix of the raw predictions
-    confusion: dict[str, np.ndarray] = field(default_factory=dict)
+    confusion: dict[str, NDArray[np.int64]] = field(default_factory=dict)
     #: calibrator name -> fitted calibrator object (for saving)
-    fitted: dict[str, object] = field(default_factory=dict)
+    fitted: dict[str, Calibrator] = field(default_factory=dict)
     #: the vocabulary scored against
     vocabulary: Vocabulary | None = None
     #: sample ids of the whole ground-truth table (train included), before alignment
-    truth_ids: np.ndarray | None = None
+    truth_ids: NDArray[np.str_] | None = None
     #: the HGN routing analysis, where a cloud model was given (benchmark.api.score_files)
     hgn: HgnResult | None = None
     #: where the outputs were written (None: nothing was), and the files of an earlier run there
@@ -75,7 +81,9 @@ class ScoreResult:
 TOP_TIE_RTOL = 1e-12
 
 
-def _calibrate(name: str, predictions: Predictions, truth: GroundTruth, val: np.ndarray):
+def _calibrate(
+    name: str, predictions: Predictions, truth: GroundTruth, val: NDArray[np.bool_]
+) -> tuple[Calibrator, NDArray[np.float64]] | tuple[None, str]:
     """Fit calibrator ``name`` on the seen validation rows; return (fitted, probs) or (None, reason)."""
     from benchmark.calibration import CALIBRATORS  # lazy: scipy.optimize; `spbench --help` imports scoring
 
@@ -103,7 +111,7 @@ def _calibrate(name: str, predictions: Predictions, truth: GroundTruth, val: np.
     return calibrator, calibrated
 
 
-def snap_top_ties(probs: np.ndarray, rtol: float = TOP_TIE_RTOL) -> np.ndarray:
+def snap_top_ties(probs: NDArray[np.floating[Any]], rtol: float = TOP_TIE_RTOL) -> NDArray[np.floating[Any]]:
     """In place: in each row, probabilities within ``rtol`` (relative) of the row's maximum are
     set to that maximum.  Classes that tie exactly in exact arithmetic (a constant model's
     calibrated outputs, classes with equal counts) then stay tied whatever CPU's BLAS rounded
@@ -120,7 +128,7 @@ def snap_top_ties(probs: np.ndarray, rtol: float = TOP_TIE_RTOL) -> np.ndarray:
     return probs
 
 
-def majority_class_chance(truth: GroundTruth, vocabulary: Vocabulary) -> dict:
+def majority_class_chance(truth: GroundTruth, vocabulary: Vocabulary) -> JsonDict:
     """The second chance line (PROTOCOL v1.1 §2.5): always answer the train split's most
     frequent grasp type (ties: lowest index).  ``train_share`` is its share of the train
     split; ``accuracy`` its accuracy on the seen (val) and unseen (test) sides.  Without
@@ -135,7 +143,7 @@ def majority_class_chance(truth: GroundTruth, vocabulary: Vocabulary) -> dict:
         }
     counts = np.bincount(train, minlength=vocabulary.n_classes)
     top = int(np.argmax(counts))  # argmax takes the lowest index on ties
-    accuracy = {}
+    accuracy: dict[str, float | None] = {}
     for split, side in SIDE_OF_SPLIT.items():
         labels = truth.labels[truth.mask(split)]
         accuracy[side] = float(np.mean(labels == top)) if len(labels) else None
@@ -144,10 +152,10 @@ def majority_class_chance(truth: GroundTruth, vocabulary: Vocabulary) -> dict:
 
 #: label_noise_by_split per (truth hash, vocabulary): a function of the truth alone, asked once per entry when
 #: a leaderboard build re-scores many entries on one split.
-_NOISE: dict[tuple, dict] = {}
+_NOISE: dict[tuple[str, tuple[str, ...], int], JsonDict] = {}
 
 
-def label_noise_by_split(truth: GroundTruth, vocabulary: Vocabulary) -> dict:
+def label_noise_by_split(truth: GroundTruth, vocabulary: Vocabulary) -> JsonDict:
     """Per split: samples, the share whose label differs from their object type's majority
     grasp (over all rows of the type in the ground truth; ties: lowest index) and the
     ceiling ``1 - share`` that this puts on the accuracy of any model that sees only the
@@ -161,13 +169,13 @@ def label_noise_by_split(truth: GroundTruth, vocabulary: Vocabulary) -> dict:
     return result
 
 
-def _label_noise(truth: GroundTruth, vocabulary: Vocabulary) -> dict:
+def _label_noise(truth: GroundTruth, vocabulary: Vocabulary) -> JsonDict:
     grasps = np.asarray(vocabulary.decode(truth.labels), dtype=object)
     majority = majority_grasps(truth.object_type, grasps, vocabulary.ids)
     off = np.fromiter(
         (majority[o] != g for o, g in zip(truth.object_type, grasps, strict=True)), dtype=bool, count=len(grasps)
     )
-    out = {}
+    out: JsonDict = {}
     for split in ("train", "val", "test"):
         m = truth.mask(split)
         n = int(m.sum())
@@ -176,11 +184,13 @@ def _label_noise(truth: GroundTruth, vocabulary: Vocabulary) -> dict:
     return out
 
 
-def _side_metrics(probs, labels, n_bins) -> tuple[dict, metrics.Reliability]:
+def _side_metrics(
+    probs: NDArray[np.floating[Any]], labels: NDArray[np.int64], n_bins: int
+) -> tuple[JsonDict, metrics.Reliability]:
     """The ``calibration_summary`` numbers plus accuracy, and the reliability
     table (computed once: the MCE is its largest gap)."""
     table = metrics.reliability(probs, labels, n_bins)
-    out = {
+    out: JsonDict = {
         "expected_calibration_error": metrics.expected_calibration_error(probs, labels, n_bins),
         "maximum_calibration_error": float(np.nanmax(table.gap)),
         "brier_score": metrics.brier_score(probs, labels),
@@ -224,18 +234,19 @@ def score(
     result = ScoreResult(summary={}, truth=truth, predictions=preds, vocabulary=vocabulary, truth_ids=truth_ids)
     # kept float32 as read: bin edges and θ are compared in the probabilities' own type
     result.probs["raw"] = preds.probs
-    calibration: dict[str, dict] = {}
+    calibration: dict[str, JsonDict] = {}
     for name in config.calibrators:
         fitted, calibrated = _calibrate(name, preds, truth, masks["val"])
         if fitted is None:
             calibration[name] = {"available": False, "reason": calibrated}
             continue
+        assert not isinstance(calibrated, str)  # a fitted calibrator comes with its probabilities
         result.fitted[name] = fitted
         result.probs[name] = calibrated
         calibration[name] = {"available": True, "params": _params(fitted)}
 
-    headline = {}
-    per_side: dict[str, dict] = {}
+    headline: JsonDict = {}
+    per_side: dict[str, JsonDict] = {}
     for split, side in SIDE_OF_SPLIT.items():
         m = masks[split]
         n = int(m.sum())
@@ -269,7 +280,7 @@ def score(
             result.reliability[(name, split)] = table
 
     calibration.setdefault("raw", {}).update({"available": True})
-    summary = {
+    summary: JsonDict = {
         "format": SCORES_FORMAT,
         "toolkit_version": __version__,
         "vocabulary": {"name": vocabulary.name, "grasp_types": list(vocabulary.ids)},
@@ -311,9 +322,9 @@ def score(
     return result
 
 
-def _params(fitted) -> dict:
+def _params(fitted: Calibrator) -> JsonDict:
     """The fitted parameters worth showing in scores.json (small ones only)."""
-    out = {}
+    out: JsonDict = {}
     for attr in ("temperature_", "lambda_", "mu_", "n_neighbors_", "intercept_", "weights_", "absent_classes_"):
         value = getattr(fitted, attr, None)
         if value is None or (attr == "weights_" and np.size(value) > 16):
