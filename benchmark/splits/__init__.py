@@ -31,11 +31,11 @@ manifest, loading and verifying).  Every name stays importable from
 
 from __future__ import annotations
 
+from benchmark.io import file_sha256 as file_sha256  # re-exported: its old home
 from benchmark.splits.files import (
     MANIFEST_FORMAT,
     MANIFEST_NAME,
     default_splits_dir,
-    file_sha256,  # noqa: F401 (re-exported: its old home)
     find_manifest,
     load_split,
     read_manifest,

@@ -9,10 +9,11 @@ unseen object types (or groups) and the validation samples from a seed, and
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping, Sequence
 
 import numpy as np
 import pandas as pd
+from numpy.typing import ArrayLike
 
 from benchmark.errors import InvalidInputError, describe_ids
 from benchmark.splits.model import SPLIT_NAMES, Split, _freeze
@@ -76,7 +77,7 @@ def check_samples(samples: pd.DataFrame, *, source: str = "samples") -> pd.DataF
     return table.sort_values("sample_id", kind="stable").reset_index(drop=True)
 
 
-def majority_grasps(keys, grasp_types, order) -> dict[str, str]:
+def majority_grasps(keys: Iterable[object], grasp_types: Iterable[object], order: Sequence[str]) -> dict[str, str]:
     """Key (object type or group) → its majority grasp type: the most frequent label among
     its samples, ties broken by the lowest index in ``order`` (the vocabulary's ids)."""
     rank = {g: i for i, g in enumerate(order)}
@@ -87,7 +88,7 @@ def majority_grasps(keys, grasp_types, order) -> dict[str, str]:
     return {key: min(per, key=lambda g: (-per[g], rank.get(g, len(rank)), g)) for key, per in sorted(counts.items())}
 
 
-def label_noise(object_types, grasp_types, order) -> float:
+def label_noise(object_types: ArrayLike, grasp_types: ArrayLike, order: Sequence[str]) -> float:
     """Share of samples whose label differs from their object type's majority grasp
     (the ceiling label noise puts on accuracy is 1 minus it); NaN for no samples."""
     objects = np.asarray(object_types, dtype=str)
@@ -142,7 +143,7 @@ def val_count(n: int, val_share: float) -> int:
     return min(max(_round_half_up(val_share * n), 1), n - 1)
 
 
-def _check_shares(seed, unseen_share, val_share) -> int:
+def _check_shares(seed: object, unseen_share: float, val_share: float) -> int:
     if not 0.0 < unseen_share < 1.0:
         raise InvalidInputError(f"unseen_share must lie in (0, 1); got {unseen_share!r}")
     if not 0.0 <= val_share < 1.0:
@@ -201,10 +202,10 @@ def _build_split(
     vocab: Vocabulary,
     *,
     unseen_types: set[str],
-    train,
-    val,
+    train: list[str],
+    val: list[str],
     seed: int,
-    params: dict,
+    params: dict[str, object],
     dataset: str,
     dataset_version: str,
     name: str,

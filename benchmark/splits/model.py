@@ -13,6 +13,7 @@ import json
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
+from typing import Any, TypeVar
 
 import pandas as pd
 
@@ -24,7 +25,11 @@ SPLIT_FORMAT = "spbench-split/1"
 SPLIT_NAMES = ("train", "val", "test")
 
 
-def _freeze(mapping: Mapping) -> Mapping:
+_K = TypeVar("_K")
+_V = TypeVar("_V")
+
+
+def _freeze(mapping: Mapping[_K, _V]) -> Mapping[_K, _V]:
     return MappingProxyType(dict(mapping))
 
 
@@ -77,7 +82,7 @@ class Split:
             out.update(dict.fromkeys(self.ids(side), side))
         return out
 
-    def __eq__(self, other) -> bool:
+    def __eq__(self, other: object) -> bool:
         if not isinstance(other, Split):
             return NotImplemented
         return split_bytes(self) == split_bytes(other)
@@ -133,7 +138,7 @@ def split_summary(split: Split) -> pd.DataFrame:
 # --------------------------------------------------------------- serialisation
 
 
-def split_to_dict(split: Split) -> dict:
+def split_to_dict(split: Split) -> dict[str, Any]:
     """The JSON form of a split (see the module docstring)."""
     seen = set(split.seen_object_types)
     samples: dict[str, dict[str, list[str]]] = {}
@@ -175,9 +180,9 @@ def split_hash(split: Split) -> str:
     return hashlib.sha256(split_bytes(split)).hexdigest()
 
 
-def split_from_dict(data: dict, *, source: str = "split") -> Split:
+def split_from_dict(data: dict[str, Any], *, source: str = "split") -> Split:
     """Rebuild a Split from its JSON form, checking its internal consistency."""
-    problems = []
+    problems: list[str] = []
     if not isinstance(data, dict) or data.get("format") != SPLIT_FORMAT:
         raise InvalidInputError(f'{source}: not a split file (expected "format": {SPLIT_FORMAT!r})')
     for key in ("dataset", "dataset_version", "vocabulary", "seed", "params", "object_types", "samples"):
@@ -216,7 +221,7 @@ def split_from_dict(data: dict, *, source: str = "split") -> Split:
     if groups and set(groups) != set(objects):
         problems.append(f"{source}: groups must name every object type once")
     if groups:
-        sides_of_group: dict[str, set] = {}
+        sides_of_group: dict[str, set[str | None]] = {}
         for obj, g in groups.items():
             sides_of_group.setdefault(g, set()).add(objects[obj].get("side"))
         both = sorted(g for g, v in sides_of_group.items() if len(v) > 1)
