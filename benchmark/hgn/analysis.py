@@ -6,9 +6,11 @@ a :class:`benchmark.config.HgnConfig`."""
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from pathlib import Path
 
 import numpy as np
+from numpy.typing import NDArray
 
 from benchmark.config import HgnConfig
 from benchmark.errors import InvalidInputError, InvalidPredictionsError, describe_ids
@@ -32,7 +34,9 @@ def parse_penalties(text: str) -> tuple[float, ...]:
     return values
 
 
-def align_cloud(cloud: Predictions, sample_ids: np.ndarray, *, source: str, known_ids=None) -> Predictions:
+def align_cloud(
+    cloud: Predictions, sample_ids: NDArray[np.str_], *, source: str, known_ids: Iterable[str] | None = None
+) -> Predictions:
     """Rows of ``cloud`` in the order of ``sample_ids``; every one must be present, and
     no cloud row may name a sample outside ``known_ids`` (the whole truth table;
     default ``sample_ids``), as for the edge predictions."""
@@ -40,7 +44,7 @@ def align_cloud(cloud: Predictions, sample_ids: np.ndarray, *, source: str, know
     missing = [sid for sid in sample_ids if sid not in position]
     known = set(sample_ids if known_ids is None else known_ids)
     extra = [sid for sid in cloud.sample_ids if sid not in known]
-    problems = []
+    problems: list[str] = []
     if missing:
         problems.append(
             f"{source}: the cloud predictions lack samples {describe_ids(missing)} scored for the edge "
@@ -56,14 +60,14 @@ def align_cloud(cloud: Predictions, sample_ids: np.ndarray, *, source: str, know
     return cloud.take(np.fromiter((position[s] for s in sample_ids), dtype=np.int64, count=len(sample_ids)))
 
 
-def _run_latency(predictions_path: Path | None):
+def _run_latency(predictions_path: Path | None) -> NDArray[np.float64] | None:
     """The batch-1 latencies ``spbench evaluate`` measured beside a predictions file, or None."""
     if predictions_path is None:
         return None
     candidate = Path(predictions_path).parent / "latency.json"
     if not candidate.is_file():
         return None
-    raw = read_latency(candidate)["raw_ms"]
+    raw: NDArray[np.float64] = read_latency(candidate)["raw_ms"]
     return raw if raw.size else None
 
 
@@ -75,7 +79,7 @@ def latency_model(
     *,
     edge_path: Path | None = None,
     cloud_path: Path | None = None,
-):
+) -> LatencyModel:
     """The latency model of the routing analysis.
 
     ``latency`` is a profile YAML or a built-in profile name (declared), or
@@ -97,7 +101,7 @@ def latency_model(
     edge_raw, cloud_raw = _run_latency(edge_path), _run_latency(cloud_path)
     if edge_raw is not None and cloud_raw is not None:
 
-        def empirical(raw, description):
+        def empirical(raw: NDArray[np.float64], description: str) -> LatencyComponent:
             # the timed samples are fewer than the scored ones: use their empirical
             # quantile function (every 5th percentile) as the distribution to draw from
             qs = np.arange(0, 101, 5, dtype=np.float64)
@@ -128,8 +132,8 @@ def prepare_hgn(
     source: str,
     edge_path: Path | None = None,
     cloud_path: Path | None = None,
-    known_ids=None,
-):
+    known_ids: Iterable[str] | None = None,
+) -> tuple[Predictions, LatencyModel]:
     """Validate the routing inputs before anything is written: (aligned cloud, latency model)."""
     cloud = align_cloud(cloud, result.truth.sample_ids, source=source, known_ids=known_ids)
     return cloud, latency_model(latency, result.predictions, cloud, config, edge_path=edge_path, cloud_path=cloud_path)
@@ -139,7 +143,7 @@ def run_hgn(
     out_dir: Path | None,
     result: ScoreResult,
     cloud: Predictions,
-    latency,
+    latency: LatencyModel,
     vocabulary: Vocabulary,
     *,
     config: HgnConfig,

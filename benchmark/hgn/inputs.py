@@ -10,8 +10,10 @@ The label / class-prediction check itself is :func:`benchmark.validation.class_p
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from benchmark.errors import InvalidInputError, InvalidPredictionsError, SplitMismatchError, describe_ids
 from benchmark.validation import class_predictions as _as_predictions
@@ -29,15 +31,15 @@ class RoutingInputs:
     """Validated routing inputs: edge prediction and confidence, cloud
     prediction and labels, each (N,)."""
 
-    edge_pred: np.ndarray
-    confidence: np.ndarray
-    cloud_pred: np.ndarray
-    labels: np.ndarray
+    edge_pred: NDArray[np.int64]
+    confidence: NDArray[np.float64]
+    cloud_pred: NDArray[np.int64]
+    labels: NDArray[np.int64]
     n_classes: int
     #: float type of the edge probabilities; thresholds are compared in it
     dtype: np.dtype = np.dtype(np.float64)
 
-    def comparable(self, thresholds: np.ndarray) -> np.ndarray:
+    def comparable(self, thresholds: ArrayLike) -> NDArray[np.float64]:
         """θ rounded to the probabilities' float type (as float64), so that a
         confidence stored as float32 0.8 equals θ = 0.8 and is offloaded."""
         return np.asarray(thresholds, dtype=np.float64).astype(self.dtype).astype(np.float64)
@@ -47,7 +49,7 @@ class RoutingInputs:
         return int(self.labels.size)
 
 
-def check_routing_inputs(edge_probs, cloud_pred, labels) -> RoutingInputs:
+def check_routing_inputs(edge_probs: ArrayLike, cloud_pred: ArrayLike, labels: ArrayLike) -> RoutingInputs:
     """Check shapes and ranges; ``cloud_pred`` may be (N,) class indices or (N, K) probabilities."""
     probs = np.asarray(edge_probs)
     if not np.issubdtype(probs.dtype, np.floating):
@@ -83,7 +85,7 @@ def check_routing_inputs(edge_probs, cloud_pred, labels) -> RoutingInputs:
     )
 
 
-def check_thresholds(thresholds) -> np.ndarray:
+def check_thresholds(thresholds: ArrayLike | None) -> NDArray[np.float64]:
     """Thresholds as float64 (G,), each in [0, 1]; the default grid 0.00…1.00 when None."""
     if thresholds is None:
         return DEFAULT_THRESHOLDS.copy()
@@ -98,7 +100,9 @@ def check_thresholds(thresholds) -> np.ndarray:
     return t
 
 
-def align_by_sample_id(reference_ids, other_ids, values, *, name: str = "cloud predictions"):
+def align_by_sample_id(
+    reference_ids: ArrayLike, other_ids: ArrayLike, values: ArrayLike, *, name: str = "cloud predictions"
+) -> NDArray[Any]:
     """Reorder ``values`` (rows keyed by ``other_ids``) into the order of
     ``reference_ids``; every reference id must be present exactly once and no
     other id may appear."""
@@ -113,7 +117,7 @@ def align_by_sample_id(reference_ids, other_ids, values, *, name: str = "cloud p
         raise InvalidPredictionsError(f"{name}: duplicate sample ids {describe_ids(dup.tolist())}")
     missing = np.setdiff1d(ref, oth)
     extra = np.setdiff1d(oth, ref)
-    problems = []
+    problems: list[str] = []
     if missing.size:
         problems.append(f"{name}: no rows for sample ids {describe_ids(missing.tolist())} of the edge predictions")
     if extra.size:

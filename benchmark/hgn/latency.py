@@ -34,10 +34,11 @@ from __future__ import annotations
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TypeVar
+from typing import Any, TypedDict, TypeVar, Unpack, cast
 
 import numpy as np
 import yaml
+from numpy.typing import ArrayLike, NDArray
 
 from benchmark.errors import InvalidInputError
 
@@ -54,9 +55,9 @@ _KINDS = ("scalar", "samples", "lognormal", "percentiles")
 _T = TypeVar("_T")
 
 
-def as_latency_array(value, n: int, *, name: str) -> np.ndarray:
+def as_latency_array(value: ArrayLike | None, n: int, *, name: str) -> NDArray[np.float64]:
     """A scalar or (n,) array of milliseconds as a float64 (n,) array, checked
-    to be finite and non-negative."""
+    to be finite and non-negative (None reads as NaN, so it is reported as not finite)."""
     arr = np.asarray(value, dtype=np.float64)
     if arr.ndim == 0:
         arr = np.full(n, float(arr))
@@ -87,7 +88,7 @@ class LatencyComponent:
 
     kind: str
     value: float | None = None
-    samples: np.ndarray | None = field(default=None, repr=False)
+    samples: NDArray[np.float64] | None = field(default=None, repr=False)
     mean_ms: float | None = None
     std_ms: float | None = None
     percentiles: tuple[tuple[float, float], ...] | None = None
@@ -128,11 +129,11 @@ class LatencyComponent:
         return cls("scalar", value=float(ms), source=source, description=description)
 
     @classmethod
-    def measured(cls, samples, *, description: str = "") -> LatencyComponent:
+    def measured(cls, samples: ArrayLike, *, description: str = "") -> LatencyComponent:
         return cls("samples", samples=np.asarray(samples, dtype=np.float64), source="measured", description=description)
 
     @classmethod
-    def from_spec(cls, spec, *, source: str = "declared", description: str = "") -> LatencyComponent:
+    def from_spec(cls, spec: object, *, source: str = "declared", description: str = "") -> LatencyComponent:
         """Build from a profile entry: a number, ``{mean, std}``, ``{percentiles: {q: ms}}``,
         or a list of numbers (samples)."""
         if isinstance(spec, bool):
@@ -174,13 +175,14 @@ class LatencyComponent:
         u = np.linspace(0, 1, 10001)
         return float(np.mean(self._quantile(u)))
 
-    def _quantile(self, u: np.ndarray) -> np.ndarray:
+    def _quantile(self, u: NDArray[np.float64]) -> NDArray[np.float64]:
         points = _given(self.percentiles, self)
         qs = np.array([p for p, _ in points], dtype=np.float64) / 100.0
         vs = np.array([v for _, v in points], dtype=np.float64)
-        return np.interp(u, qs, vs)  # clamped outside the declared range
+        quantiles: NDArray[np.float64] = np.interp(u, qs, vs)  # clamped outside the declared range
+        return quantiles
 
-    def sample(self, n: int, rng: np.random.Generator) -> np.ndarray:
+    def sample(self, n: int, rng: np.random.Generator) -> NDArray[np.float64]:
         """``n`` per-sample latencies (ms, float64).  Measured samples must have
         exactly ``n`` values (they are aligned with the rows)."""
         if self.kind == "scalar":
@@ -194,9 +196,9 @@ class LatencyComponent:
             return rng.lognormal(mu, np.sqrt(sigma2), size=n)
         return self._quantile(rng.random(n))
 
-    def describe(self) -> dict:
+    def describe(self) -> dict[str, Any]:
         """JSON-ready description (for reports)."""
-        d: dict = {"kind": self.kind, "source": self.source, "mean_ms": self.mean()}
+        d: dict[str, Any] = {"kind": self.kind, "source": self.source, "mean_ms": self.mean()}
         if self.description:
             d["description"] = self.description
         if self.kind == "lognormal":
@@ -206,6 +208,16 @@ class LatencyComponent:
         if self.kind == "samples":
             d["n"] = int(np.size(_given(self.samples, self)))
         return d
+
+
+class _ModelOptions(TypedDict, total=False):
+    """The optional fields of :class:`LatencyModel`, as :meth:`LatencyModel.constant` passes them on."""
+
+    name: str
+    deadline_ms: float | None
+    notes: str
+    edge_device: str
+    cloud_device: str
 
 
 @dataclass(frozen=True)
@@ -232,7 +244,7 @@ class LatencyModel:
         return sources.pop() if len(sources) == 1 else "mixed"
 
     @classmethod
-    def constant(cls, edge_ms: float, network_ms: float, cloud_ms: float, **kw) -> LatencyModel:
+    def constant(cls, edge_ms: float, network_ms: float, cloud_ms: float, **kw: Unpack[_ModelOptions]) -> LatencyModel:
         """Scalars for every component (declared)."""
         return cls(
             LatencyComponent.scalar(edge_ms, description="edge"),
@@ -244,9 +256,9 @@ class LatencyModel:
     @classmethod
     def measured(
         cls,
-        edge_latency_ms,
-        cloud_latency_ms,
-        network_ms=0.0,
+        edge_latency_ms: ArrayLike,
+        cloud_latency_ms: ArrayLike,
+        network_ms: ArrayLike = 0.0,
         *,
         name: str = "measured",
         deadline_ms: float | None = None,
@@ -254,7 +266,7 @@ class LatencyModel:
         """From per-sample ``latency_ms`` columns of the edge and cloud predictions.
         ``network_ms`` is a scalar (declared) or per-sample array (measured)."""
         net = (
-            LatencyComponent.scalar(network_ms, description="network")
+            LatencyComponent.scalar(cast(float, network_ms), description="network")  # a scalar: ndim 0
             if np.ndim(network_ms) == 0
             else LatencyComponent.measured(network_ms, description="network")
         )
@@ -266,12 +278,12 @@ class LatencyModel:
             deadline_ms=deadline_ms,
         )
 
-    def per_sample(self, n: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def per_sample(self, n: int, seed: int = 0) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
         """``(edge_ms, network_ms, cloud_ms)``, each (n,) float64, drawn once with ``seed``."""
         rng = np.random.default_rng(seed)
         return self.edge.sample(n, rng), self.network.sample(n, rng), self.cloud.sample(n, rng)
 
-    def describe(self) -> dict:
+    def describe(self) -> dict[str, Any]:
         """JSON-ready description of the profile (for reports)."""
         return {
             "name": self.name,
@@ -289,8 +301,8 @@ class LatencyModel:
 
 
 def effective_latency(
-    edge_ms: np.ndarray, network_ms: np.ndarray, cloud_ms: np.ndarray, deadline_ms: float | None
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    edge_ms: ArrayLike, network_ms: ArrayLike, cloud_ms: ArrayLike, deadline_ms: float | None
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]]:
     """Per-sample latency if kept, if offloaded, and whether an offloaded
     sample's cloud answer would miss the deadline.
 
@@ -311,7 +323,7 @@ def effective_latency(
     return kept, offl, late
 
 
-def profile_from_dict(data: Mapping, *, source_name: str = "profile") -> LatencyModel:
+def profile_from_dict(data: object, *, source_name: str = "profile") -> LatencyModel:
     """Build a :class:`LatencyModel` from a parsed profile (see the module docstring)."""
     if not isinstance(data, Mapping):
         raise InvalidInputError(f"{source_name}: expected a mapping with edge, network and cloud entries")
@@ -322,8 +334,8 @@ def profile_from_dict(data: Mapping, *, source_name: str = "profile") -> Latency
     source = str(data.get("source", "declared"))
     if source not in ("declared", "measured"):
         raise InvalidInputError(f"{source_name}: source must be 'declared' or 'measured', found {source!r}")
-    comps = {}
-    devices = {}
+    comps: dict[str, LatencyComponent] = {}
+    devices: dict[str, str] = {}
     for part in ("edge", "network", "cloud"):
         entry = data.get(part)
         if entry is None:

@@ -11,6 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from benchmark.errors import InvalidInputError
 
@@ -23,7 +24,7 @@ class MixComposition:
     and how it was made.  ``achieved_seen_share`` differs from the requested
     share only when there were too few unseen-test samples (then all are used)."""
 
-    indices: np.ndarray = field(repr=False)
+    indices: NDArray[np.int64] = field(repr=False)
     n_seen_validation: int
     n_unseen_test: int
     n_unseen_available: int
@@ -38,7 +39,7 @@ class MixComposition:
     def n(self) -> int:
         return int(self.indices.size)
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, int | float | str | None]:
         """JSON-ready composition (without the row indices)."""
         return {
             "n_samples": self.n,
@@ -55,7 +56,13 @@ class MixComposition:
 
 
 def real_world_mix(
-    split, *, seen_share: float = 0.8, seed: int = 0, object_type=None, validation: str = "val", test: str = "test"
+    split: ArrayLike,
+    *,
+    seen_share: float = 0.8,
+    seed: int = 0,
+    object_type: ArrayLike | None = None,
+    validation: str = "val",
+    test: str = "test",
 ) -> MixComposition:
     """Build the mix from a per-row ``split`` array (``"val"`` / ``"test"``; other
     values are ignored).  ``seen_share`` is the share of seen-validation samples

@@ -8,9 +8,11 @@ Split from :mod:`benchmark.hgn.routing` (issue 12), which re-exports every name 
 from __future__ import annotations
 
 from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 import pandas as pd
+from numpy.typing import ArrayLike, NDArray
 
 from benchmark.errors import InvalidInputError
 
@@ -29,12 +31,15 @@ TABLE4_COLUMNS = (
 )
 
 
-def nan_ratio(num, den):
+def nan_ratio(num: ArrayLike, den: ArrayLike) -> NDArray[np.float64]:
     """num / den elementwise (float64); NaN where den is 0: an undefined ratio is NaN, never 0."""
-    num = np.asarray(num, dtype=np.float64)
-    den = np.asarray(den, dtype=np.float64)
+    numerator = np.asarray(num, dtype=np.float64)
+    denominator = np.asarray(den, dtype=np.float64)
     with np.errstate(divide="ignore", invalid="ignore"):
-        return np.where(den > 0, num / np.where(den > 0, den, 1.0), np.nan)
+        ratio: NDArray[np.float64] = np.where(
+            denominator > 0, numerator / np.where(denominator > 0, denominator, 1.0), np.nan
+        )
+        return ratio
 
 
 def summarize_sweeps(sweeps: Mapping[str, pd.DataFrame]) -> pd.DataFrame:
@@ -57,8 +62,8 @@ def summarize_sweeps(sweeps: Mapping[str, pd.DataFrame]) -> pd.DataFrame:
 def pareto_front(
     sweeps: Mapping[str, pd.DataFrame],
     *,
-    edge_only: Mapping | None = None,
-    cloud_only: Mapping | None = None,
+    edge_only: Mapping[str, float] | None = None,
+    cloud_only: Mapping[str, float] | None = None,
 ) -> pd.DataFrame:
     """All (calibrator, θ) points with ``on_front`` marking the accuracy–latency
     Pareto front (no other point has lower-or-equal mean latency and
@@ -108,7 +113,7 @@ def pareto_front(
     return pts
 
 
-def best_under_budget(points: pd.DataFrame, budget_ms: float) -> dict | None:
+def best_under_budget(points: pd.DataFrame, budget_ms: float) -> dict[str, Any] | None:
     """The (calibrator, θ) point of highest accuracy whose mean latency is at
     most ``budget_ms`` (ties: lower latency, then lower θ); None if none fits."""
     if not np.isfinite(budget_ms) or budget_ms < 0:

@@ -138,7 +138,9 @@ def _validate(
     )
 
 
-def _routing_table(sweeps: Mapping[tuple[str, str, str], pd.DataFrame], variants: Mapping[str, float | None]):
+def _routing_table(
+    sweeps: Mapping[tuple[str, str, str], pd.DataFrame], variants: Mapping[str, float | None]
+) -> pd.DataFrame:
     """routing.csv: every sweep, keyed by calibrator, data, variant and its deadline."""
     routing_rows = []
     for (cal, data, var), df in sweeps.items():

@@ -27,9 +27,11 @@ importable from here.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any, TypedDict, Unpack
 
 import numpy as np
 import pandas as pd
+from numpy.typing import ArrayLike, NDArray
 
 from benchmark.errors import InvalidInputError
 from benchmark.hgn.inputs import (
@@ -85,7 +87,14 @@ SWEEP_COLUMNS = (
 )
 
 
-def _latency_arrays(n, edge_latency_ms, cloud_latency_ms, network_ms, latency, latency_seed):
+def _latency_arrays(
+    n: int,
+    edge_latency_ms: ArrayLike,
+    cloud_latency_ms: ArrayLike,
+    network_ms: ArrayLike,
+    latency: LatencyModel | None,
+    latency_seed: int,
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     if latency is not None:
         if not isinstance(latency, LatencyModel):
             raise InvalidInputError("latency: expected a benchmark.hgn.latency.LatencyModel")
@@ -105,27 +114,39 @@ class RoutingOutcome:
     """What the controller did for every sample at one θ (all (N,))."""
 
     threshold: float
-    offloaded: np.ndarray
-    late: np.ndarray
-    final_pred: np.ndarray
-    correct: np.ndarray
-    latency_ms: np.ndarray
-    scenario: np.ndarray
-    penalty: np.ndarray
-    ideal_edge: np.ndarray
+    offloaded: NDArray[np.bool_]
+    late: NDArray[np.bool_]
+    final_pred: NDArray[np.int64]
+    correct: NDArray[np.bool_]
+    latency_ms: NDArray[np.float64]
+    scenario: NDArray[np.int8]
+    penalty: NDArray[np.float64]
+    ideal_edge: NDArray[np.bool_]
+
+
+class _RouteOptions(TypedDict, total=False):
+    """The keyword options of :func:`route`, as :func:`sweep_loop` passes them on."""
+
+    edge_latency_ms: ArrayLike
+    cloud_latency_ms: ArrayLike
+    network_ms: ArrayLike
+    deadline_ms: float | None
+    penalties: ArrayLike
+    latency: LatencyModel | None
+    latency_seed: int
 
 
 def route(
-    edge_probs,
-    cloud_pred,
-    labels,
+    edge_probs: ArrayLike,
+    cloud_pred: ArrayLike,
+    labels: ArrayLike,
     threshold: float,
     *,
-    edge_latency_ms=0.0,
-    cloud_latency_ms=0.0,
-    network_ms=0.0,
-    deadline_ms=None,
-    penalties=DEFAULT_PENALTIES,
+    edge_latency_ms: ArrayLike = 0.0,
+    cloud_latency_ms: ArrayLike = 0.0,
+    network_ms: ArrayLike = 0.0,
+    deadline_ms: float | None = None,
+    penalties: ArrayLike = DEFAULT_PENALTIES,
     latency: LatencyModel | None = None,
     latency_seed: int = 0,
 ) -> RoutingOutcome:
@@ -158,7 +179,24 @@ def route(
 # ---------------------------------------------------------------------------------------------
 # The sweep
 # ---------------------------------------------------------------------------------------------
-def _metrics_frame(thr, tp, fp, fn, tn, correct, lat_sum, p95, late, scen_counts, n, pen) -> pd.DataFrame:
+#: Per-threshold counts (float64 at run time; numpy's stubs type a weighted bincount's cumsum as integer).
+_Counts = NDArray[np.floating[Any]] | NDArray[np.integer[Any]]
+
+
+def _metrics_frame(
+    thr: NDArray[np.float64],
+    tp: _Counts,
+    fp: _Counts,
+    fn: _Counts,
+    tn: _Counts,
+    correct: _Counts,
+    lat_sum: NDArray[np.float64],
+    p95: NDArray[np.float64],
+    late: _Counts,
+    scen_counts: _Counts,
+    n: int,
+    pen: NDArray[np.float64],
+) -> pd.DataFrame:
     precision = nan_ratio(tp, tp + fp)
     recall = nan_ratio(tp, tp + fn)
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -191,7 +229,9 @@ def _metrics_frame(thr, tp, fp, fn, tn, correct, lat_sum, p95, late, scen_counts
     return frame
 
 
-def _quantile_per_threshold(kept_ms, off_ms, pos, n_thr, q) -> np.ndarray:
+def _quantile_per_threshold(
+    kept_ms: NDArray[np.float64], off_ms: NDArray[np.float64], pos: NDArray[np.intp], n_thr: int, q: float
+) -> NDArray[np.float64]:
     """``np.quantile(latency_j, q)`` (linear interpolation) for every grid
     position j, where sample i costs ``kept_ms[i]`` for j < pos[i] and
     ``off_ms[i]`` for j ≥ pos[i], with no pass over the samples per threshold.
@@ -222,7 +262,7 @@ def _quantile_per_threshold(kept_ms, off_ms, pos, n_thr, q) -> np.ndarray:
     lo = int(np.floor(h))
     ks = (lo, min(lo + 1, n - 1))
     jj = np.arange(n_thr)
-    stats = []
+    stats: list[NDArray[np.float64]] = []
     for k in ks:  # two order statistics, each for every threshold at once
         blk = np.argmax(cum > k, axis=1)  # first block whose cumulative count passes k
         before = np.where(blk > 0, cum[jj, blk - 1], 0)
@@ -235,20 +275,21 @@ def _quantile_per_threshold(kept_ms, off_ms, pos, n_thr, q) -> np.ndarray:
         inner = np.argmax(c > rank[:, None], axis=1)
         stats.append(values[idx[jj, inner]])
     v_lo, v_hi = stats
-    return v_lo + (h - lo) * (v_hi - v_lo)
+    quantiles: NDArray[np.float64] = v_lo + (h - lo) * (v_hi - v_lo)
+    return quantiles
 
 
 def sweep(
-    edge_probs,
-    cloud_pred,
-    labels,
-    thresholds=None,
+    edge_probs: ArrayLike,
+    cloud_pred: ArrayLike,
+    labels: ArrayLike,
+    thresholds: ArrayLike | None = None,
     *,
-    edge_latency_ms=0.0,
-    cloud_latency_ms=0.0,
-    network_ms=0.0,
+    edge_latency_ms: ArrayLike = 0.0,
+    cloud_latency_ms: ArrayLike = 0.0,
+    network_ms: ArrayLike = 0.0,
     deadline_ms: float | None = None,
-    penalties=DEFAULT_PENALTIES,
+    penalties: ArrayLike = DEFAULT_PENALTIES,
     latency: LatencyModel | None = None,
     latency_seed: int = 0,
     p95: bool = True,
@@ -283,10 +324,11 @@ def sweep(
     # offloaded for sorted θ index ≥ pos; θ compared in the probabilities' float type
     pos = np.searchsorted(inp.comparable(t_sorted), inp.confidence, side="left")
 
-    def accumulate(if_kept: np.ndarray, if_off: np.ndarray) -> np.ndarray:
+    def accumulate(if_kept: NDArray[np.float64], if_off: NDArray[np.float64]) -> NDArray[np.float64]:
         # total if everything were kept + cumulative per-position change from offloading
         change = np.bincount(pos, weights=if_off - if_kept, minlength=g + 1)[:g]
-        return if_kept.sum() + np.cumsum(change)
+        total: NDArray[np.float64] = if_kept.sum() + np.cumsum(change)
+        return total
 
     n_off = np.cumsum(np.bincount(pos, minlength=g + 1)[:g])
     correct = accumulate(e_ok.astype(np.float64), correct_off.astype(np.float64))
@@ -332,14 +374,20 @@ def sweep(
     return frame.iloc[inv].reset_index(drop=True)
 
 
-def sweep_loop(edge_probs, cloud_pred, labels, thresholds=None, **kw) -> pd.DataFrame:
+def sweep_loop(
+    edge_probs: ArrayLike,
+    cloud_pred: ArrayLike,
+    labels: ArrayLike,
+    thresholds: ArrayLike | None = None,
+    **kw: Unpack[_RouteOptions],
+) -> pd.DataFrame:
     """Reference implementation: one :func:`route` pass per threshold (for
     tests and the performance comparison; use :func:`sweep`)."""
     thr = check_thresholds(thresholds)
     inp = check_routing_inputs(edge_probs, cloud_pred, labels)
     pen = check_penalties(kw.get("penalties", DEFAULT_PENALTIES))
     n = inp.n
-    rows = []
+    rows: list[tuple[object, ...]] = []
     for t in thr:
         o = route(edge_probs, cloud_pred, labels, float(t), **kw)
         kept = ~o.offloaded

@@ -39,11 +39,11 @@ class ThresholdChoice:
     chosen_on: str
     latency_budget_ms: float | None = None
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, str | float | None]:
         return dict(self.__dict__)
 
 
-def _check_objective(objective: str, latency_budget_ms) -> None:
+def _check_objective(objective: str, latency_budget_ms: float | None) -> None:
     if objective not in OBJECTIVES:
         raise InvalidInputError(f"threshold objective: expected one of {OBJECTIVES}, found {objective!r}")
     if objective == "max_accuracy":

@@ -25,6 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
+from numpy.typing import ArrayLike, NDArray
 
 from benchmark.errors import InvalidInputError
 
@@ -44,7 +45,7 @@ SCENARIOS = ("s1", "s2", "s3", "s4", "s5")
 DEFAULT_PENALTIES = (0.0, 1.0, 5.0, 6.0, 7.0)
 
 
-def check_penalties(penalties) -> np.ndarray:
+def check_penalties(penalties: ArrayLike) -> NDArray[np.float64]:
     """Five finite penalties (S1..S5) as float64 (5,)."""
     p = np.asarray(penalties, dtype=np.float64)
     if p.shape != (5,) or not np.all(np.isfinite(p)):
@@ -60,7 +61,9 @@ def penalties_from(late: float, incorrect: float, override: float = 1.0) -> tupl
     return (0.0, float(late), float(incorrect), float(incorrect + late), float(incorrect + late + override))
 
 
-def assign_scenarios(edge_pred, cloud_pred, labels, offloaded, late=None) -> np.ndarray:
+def assign_scenarios(
+    edge_pred: ArrayLike, cloud_pred: ArrayLike, labels: ArrayLike, offloaded: ArrayLike, late: ArrayLike | None = None
+) -> NDArray[np.int8]:
     """Scenario number 1..5 of every sample (int8 (N,)).
 
     ``offloaded``: the controller sent the sample to the cloud (conf ≤ θ);
@@ -83,9 +86,10 @@ def assign_scenarios(edge_pred, cloud_pred, labels, offloaded, late=None) -> np.
     return out.astype(np.int8)
 
 
-def uui_curve(shares: np.ndarray, penalties=DEFAULT_PENALTIES) -> np.ndarray:
+def uui_curve(shares: ArrayLike, penalties: ArrayLike = DEFAULT_PENALTIES) -> NDArray[np.float64]:
     """UUI per row of scenario ``shares`` ((G, 5) → (G,))."""
-    return np.asarray(shares, dtype=np.float64) @ check_penalties(penalties)
+    curve: NDArray[np.float64] = np.asarray(shares, dtype=np.float64) @ check_penalties(penalties)
+    return curve
 
 
 @dataclass(frozen=True)
@@ -104,11 +108,13 @@ class UUISummary:
     improvement_share: float
     relative_drop: float
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, float]:
         return {k: float(v) for k, v in self.__dict__.items()}
 
 
-def summarize_uui(thresholds, uui, *, edge_only: float | None = None, cloud_only: float | None = None) -> UUISummary:
+def summarize_uui(
+    thresholds: ArrayLike, uui: ArrayLike, *, edge_only: float | None = None, cloud_only: float | None = None
+) -> UUISummary:
     """Summarise a UUI curve.  Without ``edge_only`` / ``cloud_only`` the values
     at the lowest and highest θ of the grid are taken (θ = 0 keeps every sample,
     θ = 1 offloads every one)."""
