@@ -30,17 +30,18 @@ import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pandas as pd
-import pyarrow as pa
 from numpy.typing import ArrayLike, NDArray
 
 from benchmark.errors import InvalidPredictionsError, SpbenchError, describe_ids
 from benchmark.io import atomic_path, write_table_atomic
 from benchmark.validation import ROW_SUM_TOLERANCE, probability_problems  # noqa: F401 (re-exported)
 from benchmark.vocabulary import Vocabulary
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 #: The predictions table's file name in a run folder and in a submission's seed folder.
 PREDICTIONS_FILE = "predictions.parquet"
@@ -154,6 +155,8 @@ def duplicate_values(values: ArrayLike) -> NDArray[Any]:
     """The values that occur more than once, sorted and each listed once (what
     ``np.unique(values, return_counts=True)`` finds with a count above 1), by
     one hash pass instead of sorting all N strings."""
+    import pandas as pd  # lazy: not in the model process (~0.5 s)
+
     array = np.asarray(values)
     if len(pd.unique(array)) == len(array):  # the usual case: all distinct
         return array[:0]
@@ -243,11 +246,15 @@ def release_table_memory() -> None:
     freed blocks for reuse: after a 10^6-row table is read and dropped that is
     0.1-0.15 GB the scorer's peak would carry on top of everything after it.
     """
+    import pyarrow as pa  # lazy: not in the model process (~0.5 s)
+
     pa.default_memory_pool().release_unused()
 
 
 def read_table(path: str | Path, *, kind: str, error: type[SpbenchError] = InvalidPredictionsError) -> pd.DataFrame:
     """Read a CSV or Parquet file into a DataFrame, with a clear error if unreadable."""
+    import pandas as pd  # lazy: not in the model process (~0.5 s)
+
     path = Path(path)
     if not path.is_file():
         raise error(f"{path}: {kind} file not found")
@@ -266,6 +273,8 @@ def predictions_from_frame(
     frame: pd.DataFrame, vocabulary: Vocabulary, *, source: str = "predictions", features: ArrayLike | None = None
 ) -> Predictions:
     """Validate a predictions DataFrame (columns as in the module docstring)."""
+    import pandas as pd  # lazy: not in the model process (~0.5 s)
+
     columns = [str(c) for c in frame.columns]
     problems: list[str] = []
     if "sample_id" not in columns:
@@ -341,6 +350,8 @@ def predictions_from_frame(
 
 def _as_flag_values(values: pd.Series) -> NDArray[Any]:
     """A flag column as numbers or booleans (CSV cells 'True'/'False' read as text are mapped)."""
+    import pandas as pd  # lazy: not in the model process (~0.5 s)
+
     if pd.api.types.is_bool_dtype(values) or pd.api.types.is_numeric_dtype(values):
         numbers: NDArray[Any] = values.to_numpy()
         return numbers
@@ -370,6 +381,8 @@ def predictions_to_frame(
     predictions: Predictions, vocabulary: Vocabulary, *, with_features: bool = True
 ) -> pd.DataFrame:
     """The DataFrame form of ``predictions`` (features as a list column if present)."""
+    import pandas as pd  # lazy: not in the model process (~0.5 s)
+
     frame = pd.DataFrame({"sample_id": predictions.sample_ids})
     for k, grasp in enumerate(vocabulary.ids):
         frame[grasp] = predictions.probs[:, k].astype(np.float32)

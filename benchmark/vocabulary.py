@@ -18,12 +18,15 @@ from dataclasses import dataclass
 from functools import cache
 from importlib import resources
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
 
 from benchmark.errors import InvalidVocabularyError, describe_ids
 from benchmark.io import read_mapping_file
+
+if TYPE_CHECKING:
+    pass
 
 _ID_PATTERN = re.compile(r"^[a-z][a-z0-9_]*$")
 
@@ -97,6 +100,8 @@ class Vocabulary:
 
     def encode(self, grasp_ids, *, source: str = "input") -> np.ndarray:
         """Map grasp ids to integer labels (N,) int64, reporting every unknown name."""
+        import pandas as pd  # lazy: not in the model process (~0.5 s)
+
         lookup = {g: i for i, g in enumerate(self.ids)}
         arr = np.asarray(grasp_ids)
         if arr.ndim == 1 and arr.dtype.kind in "UO":

@@ -15,10 +15,10 @@ import time
 from collections.abc import Sequence
 from contextlib import suppress
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from benchmark.data.export import yolo_lines
 from benchmark.errors import (
     InvalidInputError,
     PluginCrashError,
@@ -36,6 +36,9 @@ from benchmark.run.plan import model_ids, to_real_ids
 from benchmark.run.process import ModelProcess
 from benchmark.run.provenance import _cpu_info
 from benchmark.run.validate import _signature, validate_block
+
+if TYPE_CHECKING:
+    pass
 
 #: Validated batches are written as one chunk file once they cover about this many seconds
 #: of the model's work (a ``kill -9`` loses at most that), ...
@@ -94,6 +97,8 @@ def train_yolo_labels(rows, vocab) -> list[list[str]]:
     """Per training row, the YOLO label lines ``"k cx cy w h"`` (normalised; k = the vocabulary
     index of the object's grasp type) of its objects of seen types (those of ``rows``), from the
     ``objects`` column: boxes of other types are dropped, so no unseen type's label reaches fit."""
+    from benchmark.data.export import yolo_lines  # lazy: not in the model process (export loads pandas)
+
     seen = set(rows["object_type"].astype(str))
     class_of = {g: k for k, g in enumerate(vocab.ids)}
     return [yolo_lines(o, class_of, allowed_types=seen) if isinstance(o, str) else [] for o in rows["objects"]]

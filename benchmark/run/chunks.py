@@ -17,15 +17,18 @@ import shutil
 from collections.abc import Sequence
 from contextlib import contextmanager, suppress
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pyarrow as pa
 
 from benchmark.errors import InvalidPredictionsError, OutputExistsError
 from benchmark.io import prepare_output_dir, write_json_atomic
 from benchmark.predictions import FLAG_PREFIX, PREDICTIONS_FILE, Predictions, validate_output
 from benchmark.run.inputs import INPUTS_DIR
 from benchmark.run.plan import _describe_plan, _read_json, _short, plan_fingerprint
+
+if TYPE_CHECKING:
+    import pyarrow as pa
 
 CHUNK_DIR = "chunks"
 #: Files a run writes in its output directory (``force`` removes exactly these).
@@ -94,6 +97,8 @@ def chunk_files(out: Path) -> list[tuple[int, int, Path]]:
 
 def _chunk_table(predictions, vocabulary, fingerprint: str | None = None):
     """Validated predictions as an Arrow table with the predictions-table columns (and the plan's fingerprint)."""
+    import pyarrow as pa  # lazy: not in the model process (~0.5 s)
+
     columns = {"sample_id": pa.array(predictions.sample_ids.astype(str))}
     probs = np.asarray(predictions.probs, dtype=np.float32)
     for k, grasp in enumerate(vocabulary.ids):
@@ -137,6 +142,8 @@ class ChunkWriter:
 
     def append(self, first: int, last: int, predictions) -> None:
         """Add batches ``first..last`` (right after those already in the file) to the open file."""
+        import pyarrow as pa  # lazy: not in the model process (~0.5 s)
+
         table = _chunk_table(predictions, self.vocabulary, self.fingerprint)
         if self._writer is not None and (
             self.last is None or first != self.last + 1 or not table.schema.equals(self._schema)
@@ -178,6 +185,8 @@ class ChunkWriter:
 
 def write_chunk(path: Path, predictions, vocabulary, fingerprint: str | None = None) -> Path:
     """Write validated predictions as one Arrow IPC chunk file at once (temp file + rename)."""
+    import pyarrow as pa  # lazy: not in the model process (~0.5 s)
+
     table = _chunk_table(predictions, vocabulary, fingerprint)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
@@ -192,6 +201,8 @@ def write_chunk(path: Path, predictions, vocabulary, fingerprint: str | None = N
 
 
 def _read_chunk(path: Path):
+    import pyarrow as pa  # lazy: not in the model process (~0.5 s)
+
     with pa.memory_map(str(path)) as source:
         return pa.ipc.open_file(source).read_all()
 
@@ -241,6 +252,8 @@ def finished_chunks(
 
 def read_chunks(out: Path, n_chunks: int, vocabulary):
     """The chunk files of a run's ``n_chunks`` batches, concatenated in order and validated as one table."""
+    import pyarrow as pa  # lazy: not in the model process (~0.5 s)
+
     source = str(out / CHUNK_DIR)
     files = [(first, last, path) for first, last, path in chunk_files(out) if first < n_chunks]
     covered = [k for first, last, _ in files for k in range(first, last + 1)]

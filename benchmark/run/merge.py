@@ -6,15 +6,18 @@ import json
 import shutil
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
 
 from benchmark.errors import InvalidInputError, describe_ids
 from benchmark.io import prepare_output_dir, write_json_atomic, write_table_atomic
 from benchmark.predictions import PREDICTIONS_FILE, Predictions, read_predictions, write_predictions
 from benchmark.run.plan import _read_json, _short
 from benchmark.vocabulary import load_vocabulary
+
+if TYPE_CHECKING:
+    pass
 
 
 def _merged_flags(parts) -> dict | None:
@@ -32,6 +35,8 @@ def merge_shards(shard_dirs: Sequence[str | Path], out: str | Path, *, vocabular
     that every shard 0..n-1 is present once and that every sample appears
     exactly once.  Returns the merged predictions path.
     """
+    import pandas as pd  # lazy: not in the model process (~0.5 s)
+
     dirs = [Path(d) for d in shard_dirs]
     if not dirs:
         raise InvalidInputError("merge: no shard directories given")

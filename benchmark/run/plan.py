@@ -16,11 +16,14 @@ import json
 import os
 from collections.abc import Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
-import pandas as pd
 
 from benchmark.errors import InvalidInputError, describe_ids
+
+if TYPE_CHECKING:
+    pass
 
 #: Canonical order of splits in the work list.
 SPLIT_ORDER = ("val", "test", "train")
@@ -88,6 +91,8 @@ def ids_hash(ids: Sequence[str]) -> str:
 
 def work_order(samples, splits: Sequence[str]):
     """Rows of ``splits``, in :data:`SPLIT_ORDER` and then by sample id: independent of row order."""
+    import pandas as pd  # lazy: not in the model process (~0.5 s)
+
     wanted = [s for s in SPLIT_ORDER if s in set(splits)]
     parts = [samples[samples["split"] == s].sort_values("sample_id", kind="stable") for s in wanted]
     return pd.concat(parts, ignore_index=True) if parts else samples.iloc[:0]
