@@ -12,7 +12,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from benchmark.data.shortcuts import channel_histograms
+from benchmark.data.histograms import channel_histograms
 from benchmark.errors import InvalidInputError, PluginError
 from benchmark.plugin import LEARNED_VOCABULARY
 from benchmark.vocabulary import load_vocabulary
@@ -60,7 +60,7 @@ def focus_histograms(images, focus: np.ndarray, *, bins: int = 16, share: float 
 
     Each channel's histogram sums to 1 over the window's pixels inside the image
     (padding is not counted).  Bin of a value v: ``v * bins // 256``.  The featuriser is
-    :func:`benchmark.data.shortcuts.channel_histograms`, the shortcut audit's.
+    :func:`benchmark.data.histograms.channel_histograms`, the shortcut audit's.
     """
     imgs = as_image_list(images)
     focus = np.asarray(focus, dtype=np.float64)

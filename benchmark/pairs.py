@@ -165,16 +165,19 @@ def compute_seed(edge_sub, edge_seed, cloud_sub, cloud_seed, *, latency: str = D
     return {"headline": headline(res.summary), "latency": res.summary["latency"]}
 
 
-def analyse_seed(edge_sub, edge_seed, cloud_sub, cloud_seed, *, latency: str = DEFAULT_LATENCY):
+def analyse_seed(edge_sub, edge_seed, cloud_sub, cloud_seed, *, latency: str = DEFAULT_LATENCY, scored=None):
     """The whole HGN analysis of one seed of a pair (a :class:`~benchmark.reports.hgn.HgnResult`) and the
-    calibrators it covers."""
+    calibrators it covers.  ``scored``: the edge seed's :class:`~benchmark.scoring.ScoreResult` when the
+    caller has it (validation re-scored it from the same predictions, truth and options), else computed."""
     vocab = load_vocabulary(edge_seed.scores["vocabulary"]["name"])
     split = edge_seed.split
     truth, _ = load_truth(None, split["dataset"], split["split"], split["size"], vocab)
-    edge = read_predictions(edge_sub.path / edge_seed.name / PREDICTIONS_FILE, vocab)
     cloud = read_predictions(cloud_sub.path / cloud_seed.name / PREDICTIONS_FILE, vocab)
     config = config_of(edge_seed.scores)
-    result = score(edge, truth, vocab, config)
+    if scored is None:
+        edge = read_predictions(edge_sub.path / edge_seed.name / PREDICTIONS_FILE, vocab)
+        scored = score(edge, truth, vocab, config)
+    result = scored
     hgn = HgnConfig(n_resamples=config.n_resamples, seed=config.seed, bootstrap_unit=config.bootstrap_unit)
     cloud, model = prepare_hgn(
         result, cloud, latency=latency, config=hgn, source=cloud_sub.name, known_ids=truth.sample_ids
@@ -182,14 +185,22 @@ def analyse_seed(edge_sub, edge_seed, cloud_sub, cloud_seed, *, latency: str = D
     return run_hgn(None, result, cloud, model, vocab, config=hgn), list(result.probs)
 
 
-def pair_figures(pair: Pair, submissions) -> list[tuple[str, object]]:
-    """The paper's Figs. 17-22 of ``pair`` on its first seed, recomputed from the published predictions:
-    (stem, matplotlib Figure) pairs (:func:`benchmark.reports.hgn.hgn_figures`)."""
+def figure_seed(pair: Pair, submissions):
+    """The edge entry's seed whose HGN analysis a pair page draws: its first."""
+    edge = {s.name: s for s in submissions}[pair.edge]
+    return min(edge.seeds, key=lambda s: s.index)
+
+
+def pair_figures(pair: Pair, submissions, *, scored=None) -> list[tuple[str, object]]:
+    """The paper's Figs. 17-22 of ``pair`` on its first seed (:func:`figure_seed`), recomputed from the
+    published predictions: (stem, matplotlib Figure) pairs (:func:`benchmark.reports.hgn.hgn_figures`).
+    ``scored``: that seed's re-scored result, if the caller has it (see :func:`analyse_seed`)."""
     by_name = {s.name: s for s in submissions}
     edge, cloud = by_name[pair.edge], by_name[pair.cloud]
-    seed = min(edge.seeds, key=lambda s: s.index)
+    seed = figure_seed(pair, submissions)
     other = {s.name: s for s in cloud.seeds}[seed.name]
-    res, cals = analyse_seed(edge, seed, cloud, other, latency=pair.latency.get("name") or DEFAULT_LATENCY)
+    latency = pair.latency.get("name") or DEFAULT_LATENCY
+    res, cals = analyse_seed(edge, seed, cloud, other, latency=latency, scored=scored)
     return hgn_figures(res, cals)
 
 

@@ -1,17 +1,21 @@
-"""Row-block parallelism for the large-N loops of the metrics and calibrators.
+"""Parallel loops: row blocks on threads, whole tasks on processes.
 
-numpy releases the GIL inside its kernels (argmax, take, searchsorted,
-ufuncs), so per-row work over blocks of rows runs on a few threads at once.
-Callers only ever combine the blocks' results in block order (or write them
-into disjoint slices of one output array), so a result never depends on the
-number of threads.
+- :func:`map_blocks`, :func:`run_all`: the large-N loops of the metrics and
+  calibrators.  numpy releases the GIL inside its kernels (argmax, take,
+  searchsorted, ufuncs), so per-row work over blocks of rows runs on a few
+  threads at once.  Callers only ever combine the blocks' results in block
+  order (or write them into disjoint slices of one output array), so a result
+  never depends on the number of threads.
+- :func:`process_map`: independent tasks that hold the GIL (re-scoring whole
+  submissions, drawing a site's figures with matplotlib) on worker processes.
 """
 
 from __future__ import annotations
 
 import os
 from collections.abc import Callable, Iterable
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
+from multiprocessing import get_context
 
 #: At most this many worker threads (the scoring machine has 2 cores).
 MAX_THREADS = 4
@@ -54,3 +58,19 @@ def run_all(tasks: Iterable[Callable[[], object]]) -> list:
     if len(tasks) < 2 or n_threads() < 2:
         return [t() for t in tasks]
     return [f.result() for f in [_pool().submit(t) for t in tasks]]
+
+
+def process_map(fn: Callable[..., object], items: Iterable[tuple], jobs: int) -> list:
+    """``[fn(*args) for args in items]``, on up to ``jobs`` worker processes when there are two
+    tasks or more (in this process otherwise); results in the order of ``items``.
+
+    ``fn`` must be a module-level function and its arguments picklable.  Workers are
+    spawned, not forked: the parent may hold BLAS or torch threads, which a fork can
+    deadlock.  Each worker imports ``fn``'s module first (about a second for the
+    site's), so it pays for tasks of a second or more.
+    """
+    work = list(items)
+    if jobs <= 1 or len(work) < 2:
+        return [fn(*args) for args in work]
+    with ProcessPoolExecutor(max_workers=min(jobs, len(work)), mp_context=get_context("spawn")) as pool:
+        return [f.result() for f in [pool.submit(fn, *args) for args in work]]

@@ -39,8 +39,6 @@ import pickle
 import platform
 import re
 from collections.abc import Iterator
-from concurrent.futures import ProcessPoolExecutor
-from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 from xml.etree import ElementTree
@@ -51,6 +49,7 @@ import pandas as pd
 import benchmark
 from benchmark.errors import InvalidSubmissionError, SpbenchError
 from benchmark.io import file_sha256, to_jsonable, write_bytes_atomic
+from benchmark.parallel import process_map
 from benchmark.predictions import read_predictions
 from benchmark.scoring import ScoreConfig, ScoreResult, score
 from benchmark.truth import load_truth
@@ -355,6 +354,12 @@ def rescored_result(predictions_sha256: str):
     return None
 
 
+def rescored_for(predictions_sha256: str, scores: dict, vocabulary: str):
+    """The :class:`~benchmark.scoring.ScoreResult` this process re-scored from exactly these predictions,
+    scoring options (those ``scores`` records) and vocabulary name, or None."""
+    return _RESCORED.get(_rescore_key(predictions_sha256, scores, vocabulary))
+
+
 def cached_rescore(predictions_path: Path, predictions_sha256: str | None, scores: dict, vocabulary: str) -> dict:
     """:func:`rescore`, computed once for the same predictions bytes, scoring options, truth and code:
     once per process, and across processes through the persistent cache (:func:`rescore_cache_dir`;
@@ -405,16 +410,13 @@ def prefetch_rescores(tasks: list[tuple[Path, dict, str]], jobs: int) -> int:
             todo.append((key, path, pred_path, scores, vocabulary))
     if jobs <= 1 or len(todo) < 2:
         return 0  # nothing to gain from workers: the validation pass computes them
-    # spawn, not fork: the parent may hold BLAS or torch threads, which a fork can deadlock
-    with ProcessPoolExecutor(max_workers=min(jobs, len(todo)), mp_context=get_context("spawn")) as pool:
-        futures = [pool.submit(_rescore_task, str(t[2]), t[3], t[4]) for t in todo]
-        computed = 0
-        for (key, path, *_), future in zip(todo, futures):
-            result = future.result()
-            if result is not None:
-                _RESCORED[key] = result
-                _write_cached(path, result)
-                computed += 1
+    results = process_map(_rescore_task, [(str(t[2]), t[3], t[4]) for t in todo], jobs)
+    computed = 0
+    for (key, path, *_), result in zip(todo, results):
+        if result is not None:
+            _RESCORED[key] = result
+            _write_cached(path, result)
+            computed += 1
     return computed
 
 

@@ -51,10 +51,11 @@ from benchmark.leaderboard import (
     table_records,
 )
 from benchmark.paired import sp_replicates
-from benchmark.pairs import load_pairs, pair_ends, pair_figures, pair_rows
+from benchmark.pairs import figure_seed, load_pairs, pair_ends, pair_figures, pair_rows
+from benchmark.parallel import process_map
 from benchmark.reports.hgn_figures import FIGURE_TEXT
-from benchmark.submission import SCORES_FILE
-from benchmark.verify import csv_safe_frame, reproduction_status, rescored_result, sanitize_svg
+from benchmark.submission import SCORES_FILE, default_jobs
+from benchmark.verify import csv_safe_frame, reproduction_status, rescored_for, rescored_result, sanitize_svg
 from benchmark.vocabulary import load_vocabulary
 from leaderboard import plots
 
@@ -362,18 +363,34 @@ def pair_seed_rows(pair) -> list[dict]:
     return rows
 
 
-def write_pair_pages(site: Path, loaded_pairs, submissions, *, toolkit_version: str) -> list[str]:
-    """pairs/<edge>+<cloud>.html per pair, with the paper's Figs. 17-22 recomputed (first seed) as SVG."""
+def pair_svgs(pair, edge, cloud, scored=None) -> list[tuple[str, str]]:
+    """The figures of one pair page (:func:`benchmark.pairs.pair_figures`) as (stem, SVG text):
+    a few seconds of analysis and drawing per pair, which :func:`write_pair_pages` runs on
+    worker processes (so it takes and returns only picklable values)."""
+    return [(stem, plots.figure_svg(fig)) for stem, fig in pair_figures(pair, [edge, cloud], scored=scored)]
+
+
+def write_pair_pages(site: Path, loaded_pairs, submissions, *, toolkit_version: str, jobs: int = 1) -> list[str]:
+    """pairs/<edge>+<cloud>.html per pair, with the paper's Figs. 17-22 recomputed (first seed) as SVG,
+    the pairs' figures drawn on up to ``jobs`` processes."""
     script, script_hash = _script()
+    by_name = {s.name: s for s in submissions}
+    tasks = []
+    for p in loaded_pairs:
+        # the figures' seed as validation re-scored it (None where it was not: then the worker scores it)
+        seed = figure_seed(p, submissions)
+        scored = rescored_for(seed.predictions_sha256, seed.scores, seed.scores["vocabulary"]["name"])
+        tasks.append((p, by_name[p.edge], by_name[p.cloud], scored))
+    drawn = process_map(pair_svgs, tasks, jobs)
     written = []
-    for pair in loaded_pairs:
+    for pair, svgs in zip(loaded_pairs, drawn):
         folder = site / "pairs" / pair.name
         items = []
-        for stem, fig in pair_figures(pair, submissions):
+        for stem, svg in svgs:
             caption, alt = FIGURE_TEXT.get(stem.split("_", 1)[0], (stem, stem))
             if stem.endswith("_mix") and stem.startswith("fig18"):
                 caption, alt = (caption.replace("as θ moves", "as θ moves, on the 80/20 mix"), alt + " (80/20 mix)")
-            write_text_atomic(folder / f"{stem}.svg", plots.figure_svg(fig))
+            write_text_atomic(folder / f"{stem}.svg", svg)
             items.append(
                 {
                     "href": f"{quote(pair.name, safe='')}/{stem}.svg",
@@ -403,8 +420,11 @@ def write_pair_pages(site: Path, loaded_pairs, submissions, *, toolkit_version: 
     return written
 
 
-def write_site(site: Path, submissions, tables, *, toolkit_version: str, pairs=(), ends=None, loaded_pairs=()) -> None:
-    """Write every file of the site into the (new, empty) folder ``site``."""
+def write_site(
+    site: Path, submissions, tables, *, toolkit_version: str, pairs=(), ends=None, loaded_pairs=(), jobs: int = 1
+) -> None:
+    """Write every file of the site into the (new, empty) folder ``site`` (the pair pages' figures
+    drawn on up to ``jobs`` processes)."""
     site.mkdir(parents=True)
     write_text_atomic(site / "static" / "style.css", (STATIC / "style.css").read_text(encoding="utf-8"))
     figures = write_figures(site, submissions, tables, pairs, ends or {})
@@ -413,7 +433,7 @@ def write_site(site: Path, submissions, tables, *, toolkit_version: str, pairs=(
         render_index(tables, submissions, toolkit_version=toolkit_version, pairs=pairs, figures=figures),
     )
     write_table_atomic(site / "hgn_pairs.csv", csv_safe_frame(_pair_frame(pairs)))
-    write_pair_pages(site, loaded_pairs, submissions, toolkit_version=toolkit_version)
+    write_pair_pages(site, loaded_pairs, submissions, toolkit_version=toolkit_version, jobs=jobs)
     for sub in submissions:
         page = site / "submissions" / f"{sub.name}.html"
         generated = write_model_figures(site, sub)
@@ -462,6 +482,7 @@ def build_site(
     out = Path(out)
     _check_out(out, force)
     # through the module: perf/bench_build.py times the re-scoring by wrapping benchmark.submission.load_submissions
+    jobs = default_jobs() if jobs is None else int(jobs)
     submissions = submission_module.load_submissions(submissions_dir, splits_dir=splits_dir, jobs=jobs)
 
     tables = build_tables(submissions, paired=sp_replicates)
@@ -473,7 +494,14 @@ def build_site(
     try:
         site = work / "site"
         write_site(
-            site, submissions, tables, toolkit_version=__version__, pairs=pairs, ends=ends, loaded_pairs=loaded_pairs
+            site,
+            submissions,
+            tables,
+            toolkit_version=__version__,
+            pairs=pairs,
+            ends=ends,
+            loaded_pairs=loaded_pairs,
+            jobs=jobs,
         )
         swap_directory(site, out)
     finally:

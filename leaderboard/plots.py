@@ -29,10 +29,14 @@ PALETTE = ("#1f5fbf", "#c2410c", "#15803d", "#7e22ce", "#b91c1c", "#0e7490", "#a
 
 
 def figure_svg(fig) -> str:
-    """A matplotlib figure as SVG text (the figure is closed)."""
+    """A matplotlib figure as SVG text (the figure is closed).  Deterministic: no date, and the
+    element ids hashed with a fixed salt (matplotlib's default salt is a random UUID), so the same
+    figure gives the same bytes in any process and the site can be compared file by file."""
+    plt = _pyplot()
     buffer = io.StringIO()
-    fig.savefig(buffer, format="svg")
-    _pyplot().close(fig)
+    with plt.rc_context({"svg.hashsalt": "spbench-site"}):
+        fig.savefig(buffer, format="svg", metadata={"Date": None})
+    plt.close(fig)
     return buffer.getvalue()
 
 

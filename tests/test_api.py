@@ -73,6 +73,21 @@ def test_import_benchmark_stays_light():
     assert out.strip() == "[]"
 
 
+def test_the_model_process_imports_no_table_or_plotting_library():
+    """Every evaluation starts a model process that imports ``benchmark.run.child`` and the plugin's
+    module; pandas, pyarrow, scikit-learn and matplotlib there cost each run ~0.5 s and are never used."""
+    from baselines import REGISTRY
+
+    modules = sorted({target.split(":")[0] for target in REGISTRY.values()})
+    code = (
+        "import importlib, sys; import benchmark.run.child\n"
+        f"for name in {modules!r}: importlib.import_module(name)\n"
+        "print(sorted(m for m in ('pandas', 'pyarrow', 'sklearn', 'matplotlib') if m in sys.modules))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert len(modules) > 5 and out.strip() == "[]"
+
+
 def test_score_files_without_out_writes_nothing_and_matches_the_command(inputs, tmp_path):
     before = sorted(p.name for p in inputs["folder"].iterdir())
     result = sp.score_files(

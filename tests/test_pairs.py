@@ -160,6 +160,27 @@ def test_site_shows_the_hgn_table(subs, tmp_path):
     assert set(frame["calibrator"]) == {"raw", "temperature"} and set(frame["pair"]) == {"edgy+cloudy"}
 
 
+def test_pair_pages_draw_the_same_bytes_on_workers_from_the_rescored_result(subs, tmp_path):
+    """write_pair_pages hands each pair, with the seed validation re-scored, to a worker process; the
+    figures are the bytes an in-process analysis from scratch draws (SVG with no date, fixed ids)."""
+    from benchmark.pairs import figure_seed
+    from benchmark.parallel import process_map
+    from benchmark.verify import rescored_for
+    from leaderboard.build import pair_svgs
+
+    loaded = load_submissions(subs)
+    compute_pairs(loaded, subs, echo=lambda *_: None)
+    (pair,) = load_pairs(subs, loaded)
+    by_name = {s.name: s for s in loaded}
+    seed = figure_seed(pair, loaded)
+    scored = rescored_for(seed.predictions_sha256, seed.scores, "v1")
+    assert scored is not None  # validation re-scored the frozen-split entry in this process
+    fresh = pair_svgs(pair, by_name["edgy"], by_name["cloudy"])
+    drawn = process_map(pair_svgs, [(pair, by_name["edgy"], by_name["cloudy"], scored)] * 2, 2)
+    assert len(fresh) >= 5 and drawn == [fresh, fresh]
+    assert all("<dc:date>" not in svg for _, svg in fresh)
+
+
 def test_overview_plots_are_clean_svg_with_alt_text(subs, tmp_path):
     from leaderboard.build import build_site
 

@@ -37,7 +37,7 @@ import numpy as np
 
 from baselines.common import as_image_list, notice, to_float32_probs
 from baselines.llava.answers import class_probs, parse_answer
-from benchmark.data.export import INFERENCE_QUESTION
+from benchmark.data.prompts import INFERENCE_QUESTION
 from benchmark.errors import PluginError
 from benchmark.plugin import Batch, GraspModel, ModelMetadata, ModelOutput
 from benchmark.vocabulary import load_vocabulary

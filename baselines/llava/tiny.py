@@ -41,7 +41,7 @@ PATCH_SIZE = 8
 def _corpus() -> list[str]:
     """Text the tokenizer is trained on: the questions, the chat roles, grasp names and digits."""
     from baselines.llava.answers import FEIX_NAMES
-    from benchmark.data.export import INFERENCE_QUESTION, TRAIN_QUESTION
+    from benchmark.data.prompts import INFERENCE_QUESTION, TRAIN_QUESTION
     from benchmark.vocabulary import default_vocabulary
 
     names = [g.display_name for g in default_vocabulary().grasp_types] + list(FEIX_NAMES.values())

@@ -27,12 +27,10 @@ import yaml
 from benchmark.data.catalogue import load_catalogue
 from benchmark.data.focus import draw_focus
 from benchmark.data.graspsynth import load_metadata
+from benchmark.data.prompts import INFERENCE_QUESTION, TRAIN_QUESTION
 from benchmark.errors import InvalidInputError, describe_ids
 from benchmark.io import prepare_output_dir, write_json_atomic, write_table_atomic, write_text_atomic
 from benchmark.vocabulary import load_vocabulary
-
-TRAIN_QUESTION = "What is the suitable grasp type to grasp the object of interest?"
-INFERENCE_QUESTION = "In one word, tell me the suitable grasp type to grasp the object of interest"
 
 
 def _select(frame, sample_ids: Iterable[str] | None):

@@ -21,26 +21,9 @@ import numpy as np
 import pandas as pd
 
 from benchmark.data.graspsynth import load_metadata
+from benchmark.data.histograms import BINS, channel_histograms
 from benchmark.io import to_jsonable, write_json_atomic
 from benchmark.splits import make_split
-
-BINS = 16
-
-
-def channel_histograms(region: np.ndarray, bins: int = BINS) -> np.ndarray:
-    """Per-channel colour histograms of an (..., 3) RGB uint8 region: a (3 * bins,) float64
-    vector, red then green then blue, each channel's summing to 1 over the region's pixels
-    (all zeros for an empty region).  Bin of a value v: ``v * bins // 256``.
-
-    The one colour-histogram featuriser: the shortcut audit (:func:`colour_histograms`)
-    and the colour-histogram baseline (``baselines.common.focus_histograms``) both call it;
-    they differ only in which region they pass.
-    """
-    pixels = np.asarray(region).reshape(-1, 3)
-    if len(pixels) == 0:  # a window outside the image: no colour information
-        return np.zeros(3 * bins, dtype=np.float64)
-    codes = (pixels.astype(np.int64) * bins) // 256 + np.arange(3) * bins
-    return np.bincount(codes.ravel(), minlength=3 * bins) / len(pixels)
 
 
 def colour_histograms(
