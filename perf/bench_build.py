@@ -16,6 +16,13 @@ costs).  Printed per build: wall time, time per entry, and the phases
 (validation with re-scoring, model figures, pair pages, measured in the build
 process with profile hooks), so the growth can be read as linear or not.
 Timings are of this machine, in one run, side by side.
+
+    python perf/bench_build.py --committed              # the repository's submissions/, --jobs 1 against all CPUs
+
+``--committed`` builds the committed entries instead (12 entries, 36 seeds,
+11 HGN pairs whose pages redo each pair's analysis and draw 7 figures), each
+time with an empty re-score cache: once on one process and once on ``--jobs``
+(default: every CPU), and prints the two side by side with their ratio.
 """
 
 from __future__ import annotations
@@ -131,6 +138,34 @@ def build_once(subs: Path, out: Path, cache: Path, jobs: int | None) -> dict:
     return phases
 
 
+def committed(jobs: int) -> None:
+    """The committed submissions, built cold on one process and on ``jobs``, side by side."""
+    rows = []
+    with tempfile.TemporaryDirectory(prefix="spbench-bench-build-") as tmp:
+        for n_jobs in (1, jobs):
+            cache = Path(tmp) / f"cache-{n_jobs}"  # empty: every seed re-scored, every pair page drawn
+            phases = build_once(ROOT / "submissions", Path(tmp) / f"site-{n_jobs}", cache, n_jobs)
+            rows.append((n_jobs, phases))
+            print(f"jobs={n_jobs}: build {phases['total']:.1f} s", file=sys.stderr)
+    print(
+        f"\nleaderboard build of the committed submissions, cold re-score cache, {os.cpu_count()} CPUs, "
+        f"load average {os.getloadavg()[0]:.1f}\n"
+    )
+    print("| jobs | HGN pairs | build s | validate + re-score s | model figures s | pair pages s | rest s |")
+    print("|---|---|---|---|---|---|---|")
+    for n_jobs, p in rows:
+        rest = p["total"] - p["rescore"] - p["model_figures"] - p["pair_pages"]
+        print(
+            f"| {n_jobs} | {p['pairs']} | {p['total']:.1f} | {p['rescore']:.1f} | {p['model_figures']:.1f} | "
+            f"{p['pair_pages']:.1f} | {rest:.1f} |"
+        )
+    (_, one), (_, many) = rows
+    print(
+        f"jobs {jobs} against 1: build x{one['total'] / many['total']:.2f} faster, "
+        f"re-scoring x{one['rescore'] / many['rescore']:.2f}, pair pages x{one['pair_pages'] / many['pair_pages']:.2f}"
+    )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--entries", type=int, nargs="+", default=[10, 100])
@@ -141,7 +176,13 @@ def main() -> None:
     )
     parser.add_argument("--bootstrap", type=int, default=1000, help="bootstrap resamples of each entry's scores")
     parser.add_argument("--jobs", type=int, default=None, help="re-scoring processes (default: the CPUs)")
+    parser.add_argument(
+        "--committed", action="store_true", help="build the repository's submissions/ on 1 and on --jobs processes"
+    )
     args = parser.parse_args()
+    if args.committed:
+        committed(args.jobs or len(os.sched_getaffinity(0)))
+        return
     calibrators = tuple(c for c in args.calibrators.split(",") if c)
     rows = []
     with tempfile.TemporaryDirectory(prefix="spbench-bench-build-") as tmp:

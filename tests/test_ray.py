@@ -243,9 +243,9 @@ def test_killed_worker_is_retried_and_the_result_is_identical(ray_cluster, local
         "-o",
         "delay=0.4",
     ]  # about 15 batches of 0.4 s per shard: time to kill it half-way
-    # the delay is a constructor option: the local run of the same plan is made here too
-    reference = tmp_path / "local"
-    _evaluate(reference, "-o", "delay=0.4")
+    # ValidModel's delay only sleeps (its outputs do not depend on it), so the reference is the
+    # module's uninterrupted local run of the same data and batches, made without the sleeps
+    reference = local_run
     errors = []
 
     def run():
