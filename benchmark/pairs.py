@@ -19,8 +19,10 @@ selected θ) and the mix accuracy at the selected θ, each with its interval.
 from __future__ import annotations
 
 import json
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -126,7 +128,7 @@ def _interval(item: dict, key: str) -> dict | None:
     return {k: value.get(k) for k in ("estimate", "low", "high")} if isinstance(value, dict) else None
 
 
-def headline(summary: dict) -> dict:
+def headline(summary: Mapping[str, Any]) -> dict:
     """calibrator -> the pair's leaderboard numbers, from one seed's HGN summary."""
     out = {}
     pareto = (summary.get("pareto") or {}).get("test/no_deadline") or {}

@@ -76,3 +76,39 @@ def test_the_summary_uui_curve_is_the_summary_of_the_sweep():
         curve = res.summary["calibrators"][cal][data][var]["uui_curve"]
         np.testing.assert_equal(curve, summarize_uui(df["threshold"], df["uui"]).to_dict())  # NaN == NaN here
         assert np.isfinite(curve["minimum"])
+
+
+def test_the_summary_has_exactly_the_keys_its_typed_shape_declares():
+    """benchmark.hgn.summary is the shape of scores.json's "hgn": every key compute_hgn writes is declared
+    there and every required one is written, at each typed level (mypy checks the code; this, the data)."""
+    from benchmark.hgn import summary as shape
+
+    def keys_match(value: dict, typed) -> None:
+        assert typed.__required_keys__ <= set(value) <= typed.__required_keys__ | typed.__optional_keys__, (
+            typed.__name__,
+            sorted(set(value) ^ typed.__required_keys__),
+        )
+
+    d = _data(3)
+    # the second: no θ meets a budget of 0 ms, so the selected θ has only the short form of a choice
+    configs = (HgnConfig(n_resamples=20), HgnConfig(n_resamples=20, objective="max_accuracy", latency_budget_ms=0.0))
+    forms = set()
+    for config in configs:
+        s = result.compute_hgn(**d, latency=LAT, vocabulary=VOCAB, config=config).summary
+        keys_match(s, shape.HgnSummary)
+        for per_data in s["calibrators"].values():
+            for per_variant in per_data.values():
+                for entry in per_variant.values():
+                    keys_match(entry, shape.VariantEntry)
+                    for choice in (entry["selected"], entry["oracle"]):
+                        keys_match(choice, shape.ChoiceEntry)
+                        forms.add(len(choice))
+        for front in s["pareto"].values():
+            keys_match(front, shape.ParetoSummary)
+            keys_match(front["edge_only"], shape.EndPoint)
+            keys_match(front["cloud_only"], shape.EndPoint)
+        for sides in s["edge"].values():
+            for side in sides.values():
+                keys_match(side, shape.EdgeSide)
+    every = len(shape.ChoiceEntry.__required_keys__ | shape.ChoiceEntry.__optional_keys__)
+    assert forms == {3, every}  # both forms met: θ off the grid, and the whole sweep row at θ

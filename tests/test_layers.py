@@ -42,6 +42,7 @@ TIERS: dict[str, int] = {
     "benchmark.hgn.routing": 1,
     "benchmark.hgn.inputs": 1,
     "benchmark.hgn.pareto": 1,
+    "benchmark.hgn.summary": 1,
     # 2: every option's default
     "benchmark.config": 2,
     # 3: samples, splits, the predictions and truth tables

@@ -11,6 +11,8 @@
 - :mod:`~benchmark.hgn.mix`: the real-world 80/20 mix (PROTOCOL §7);
 - :mod:`~benchmark.hgn.result`: the whole analysis of one edge / cloud pair with
   :class:`~benchmark.config.HgnConfig` (``compute_hgn`` → ``HgnResult``);
+- :mod:`~benchmark.hgn.summary`: the typed shape of its JSON summary (``HgnSummary``, what
+  ``scores.json`` holds under ``"hgn"``);
 - :mod:`~benchmark.hgn.analysis`: its glue to a scored edge model (``prepare_hgn``, ``run_hgn``).
 
 The reports (:mod:`benchmark.reports.hgn`, :mod:`benchmark.reports.hgn_figures`) draw the

@@ -30,27 +30,13 @@ from benchmark.hgn.latency import LatencyModel, effective_latency
 from benchmark.hgn.mix import real_world_mix
 from benchmark.hgn.pareto import best_under_budget, pareto_front, summarize_sweeps
 from benchmark.hgn.routing import DEFAULT_THRESHOLDS, route, sweep
+from benchmark.hgn.summary import ChoiceEntry, EdgeSide, HgnSummary, ParetoSummary, VariantEntry
 from benchmark.hgn.thresholds import ThresholdChoice, row_at, selected_and_oracle
 from benchmark.hgn.uui import penalty_sensitivity, summarize_uui
 from benchmark.validation import check_labels, check_probs, class_predictions
 from benchmark.vocabulary import Vocabulary
 
 __all__ = ["HgnResult", "compute_hgn"]
-
-#: The sweep columns copied into a selected / oracle choice of the summary.
-_CHOICE_COLUMNS = (
-    "accuracy",
-    "uui",
-    "mean_latency_ms",
-    "p95_latency_ms",
-    "offload_rate",
-    "deadline_miss_rate",
-    "precision",
-    "recall",
-    "f1",
-    "specificity",
-    "routing_accuracy",
-)
 
 
 @dataclass(frozen=True)
@@ -71,7 +57,7 @@ class HgnResult:
     uui: pd.DataFrame
     pareto: pd.DataFrame
     penalty_sensitivity: pd.DataFrame
-    summary: dict[str, Any]
+    summary: HgnSummary
     variants: dict[str, float | None]
     out: Path | None = None
     files: tuple[str, ...] = ()
@@ -169,32 +155,46 @@ def _choice(
     cloud_only_ms: float,
     outcome: dict[str, np.ndarray] | None,
     plan: stats.BootstrapPlan,
-) -> dict[str, Any]:
+) -> ChoiceEntry:
     """One selected / oracle entry of the summary: the sweep row at its θ, speed-up, gain and intervals.
 
     ``outcome``: the per-sample ``correct`` / ``penalty`` at θ and the edge-only ``edge_correct`` /
     ``edge_penalty`` (None when θ is not on the grid, e.g. no θ meets the latency budget)."""
     row = row_at(rep, choice.threshold)
-    item: dict[str, Any] = {"threshold": choice.threshold, "chosen_on": choice.chosen_on, "objective": choice.objective}
+    item: ChoiceEntry = {"threshold": choice.threshold, "chosen_on": choice.chosen_on, "objective": choice.objective}
     if row is None or outcome is None:
         return item
-    for col in _CHOICE_COLUMNS:
-        item[col] = float(row[col])
-    item["speedup_vs_cloud"] = cloud_only_ms / item["mean_latency_ms"] if item["mean_latency_ms"] > 0 else float("nan")
+    mean_ms = float(row["mean_latency_ms"])
     # Gain against this calibrator's own edge-only row (θ = 0 keeps everything);
     # the Pareto table compares against the uncalibrated edge model instead.
     own_edge = rep.loc[rep["threshold"].idxmin()]
-    item["edge_only_accuracy"] = float(own_edge["accuracy"])
-    item["accuracy_gain_vs_edge"] = item["accuracy"] - float(own_edge["accuracy"])
     correct, penalty = outcome["correct"], outcome["penalty"]
-    item["accuracy_interval"] = stats.bootstrap_mean(correct, plan=plan).to_dict()
-    item["uui_interval"] = stats.bootstrap_mean(penalty, plan=plan).to_dict()
-    item["accuracy_gain_interval"] = stats.paired_bootstrap_difference(
-        "mean", correct, outcome["edge_correct"], plan=plan
-    ).to_dict()
-    item["uui_drop_interval"] = stats.paired_bootstrap_difference(
-        "mean", outcome["edge_penalty"], penalty, plan=plan
-    ).to_dict()
+    item.update(
+        {
+            "accuracy": float(row["accuracy"]),
+            "uui": float(row["uui"]),
+            "mean_latency_ms": mean_ms,
+            "p95_latency_ms": float(row["p95_latency_ms"]),
+            "offload_rate": float(row["offload_rate"]),
+            "deadline_miss_rate": float(row["deadline_miss_rate"]),
+            "precision": float(row["precision"]),
+            "recall": float(row["recall"]),
+            "f1": float(row["f1"]),
+            "specificity": float(row["specificity"]),
+            "routing_accuracy": float(row["routing_accuracy"]),
+            "speedup_vs_cloud": cloud_only_ms / mean_ms if mean_ms > 0 else float("nan"),
+            "edge_only_accuracy": float(own_edge["accuracy"]),
+            "accuracy_gain_vs_edge": float(row["accuracy"]) - float(own_edge["accuracy"]),
+            "accuracy_interval": stats.bootstrap_mean(correct, plan=plan).to_dict(),
+            "uui_interval": stats.bootstrap_mean(penalty, plan=plan).to_dict(),
+            "accuracy_gain_interval": stats.paired_bootstrap_difference(
+                "mean", correct, outcome["edge_correct"], plan=plan
+            ).to_dict(),
+            "uui_drop_interval": stats.paired_bootstrap_difference(
+                "mean", outcome["edge_penalty"], penalty, plan=plan
+            ).to_dict(),
+        }
+    )
     return item
 
 
@@ -273,9 +273,9 @@ def compute_hgn(
     method = plans["test"].method
 
     uui_rows: list[dict[str, Any]] = []
-    summary_cal: dict[str, dict[str, dict[str, Any]]] = {}
+    summary_cal: dict[str, dict[str, dict[str, VariantEntry]]] = {}
     pareto_frames: list[pd.DataFrame] = []
-    pareto_summary: dict[str, dict[str, Any]] = {}
+    pareto_summary: dict[str, ParetoSummary] = {}
     for data in ("test", "mix"):
         idx = subsets[data]
         plan = plans[data]
@@ -308,7 +308,7 @@ def compute_hgn(
                 val = sweeps[(cal, "val", var)]
                 s = summarize_uui(rep["threshold"], rep["uui"])
                 sel, ora = selected_and_oracle(val, rep, objective=objective, latency_budget_ms=budget)
-                entry: dict[str, Any] = {"uui_curve": s.to_dict()}
+                chosen: dict[str, ChoiceEntry] = {}
                 for choice in (sel, ora):
                     outcome = None
                     if row_at(rep, choice.threshold) is not None:
@@ -331,7 +331,12 @@ def compute_hgn(
                             "edge_penalty": np.where(edge_correct > 0, penalties[0], penalties[2]).astype(float),
                         }
                     cloud_only_ms = pareto_summary[f"{data}/{var}"]["cloud_only"]["mean_latency_ms"]
-                    entry[choice.label] = _choice(choice, rep, cloud_only_ms, outcome, plan)
+                    chosen[choice.label] = _choice(choice, rep, cloud_only_ms, outcome, plan)
+                entry: VariantEntry = {
+                    "uui_curve": s.to_dict(),
+                    "selected": chosen["selected"],
+                    "oracle": chosen["oracle"],
+                }
                 summary_cal.setdefault(cal, {}).setdefault(data, {})[var] = entry
                 uui_rows.append(
                     {
@@ -355,7 +360,7 @@ def compute_hgn(
                     }
                 )
 
-    summary = {
+    summary: HgnSummary = {
         "latency": latency.describe(),
         "latency_source": latency.source,
         "deadline_ms": deadline_ms,
@@ -402,12 +407,12 @@ def _edge_summary(
     subsets: Mapping[str, np.ndarray],
     plans: Mapping[str, stats.BootstrapPlan],
     n_bins: int,
-) -> dict[str, dict[str, dict[str, Any]]]:
+) -> dict[str, dict[str, EdgeSide]]:
     """Edge-only accuracy and calibration error per calibrator, seen and unseen separately."""
-    edge = {}
+    edge: dict[str, dict[str, EdgeSide]] = {}
     for cal, probs in edge_probs.items():
         probs = np.asarray(probs)  # own float type: ECE bin edges are compared in it
-        entry = {}
+        entry: dict[str, EdgeSide] = {}
         for data, side in (("val", "seen"), ("test", "unseen"), ("mix", "mix")):
             idx = subsets[data]
             conf = probs[idx].max(axis=1)

@@ -122,12 +122,12 @@ def _report_md(res: HgnResult, figures: list[str]) -> str:
         "| calibrator | accuracy seen (val) | accuracy unseen (test) | ECE seen | ECE unseen |",
         "|---|---|---|---|---|",
     ]
-    for cal, e in s["edge"].items():
+    for cal, sides in s["edge"].items():
         lines.append(
-            f"| {_title(cal)} | {_iv(iv(**e['seen']['accuracy']), pct=True)} | "
-            f"{_iv(iv(**e['unseen']['accuracy']), pct=True)} | "
-            f"{_iv(iv(**e['seen']['expected_calibration_error']), pct=True)} | "
-            f"{_iv(iv(**e['unseen']['expected_calibration_error']), pct=True)} |"
+            f"| {_title(cal)} | {_iv(iv(**sides['seen']['accuracy']), pct=True)} | "
+            f"{_iv(iv(**sides['unseen']['accuracy']), pct=True)} | "
+            f"{_iv(iv(**sides['seen']['expected_calibration_error']), pct=True)} | "
+            f"{_iv(iv(**sides['unseen']['expected_calibration_error']), pct=True)} |"
         )
     ca = s["cloud_accuracy"]
     lines += [
@@ -148,7 +148,7 @@ def _report_md(res: HgnResult, figures: list[str]) -> str:
                 f"{m['n_unseen_available']} unseen-test samples (seen share {m['achieved_seen_share']:.1%}, "
                 f"requested {m['requested_seen_share']:.0%}, seed {m['seed']}; "
                 f"{m['n_seen_object_types']} seen and {m['n_unseen_object_types']} unseen object types). "
-                + (m["note"] or ""),
+                + str(m["note"] or ""),
                 "",
                 "The mix contains every seen-validation sample, so here the *selected* θ (chosen on seen "
                 "validation) is in-sample for the seen part of the mix; only its unseen part is held out.",
@@ -165,14 +165,8 @@ def _report_md(res: HgnResult, figures: list[str]) -> str:
         if best:
             # one edge reference in the whole report: the calibrator's own edge-only accuracy (θ = 0), as in
             # the table below (the Pareto file compares against the uncalibrated edge model instead)
-            own = (
-                s["calibrators"]
-                .get(best["calibrator"], {})
-                .get(data, {})
-                .get("no_deadline", {})
-                .get("selected", {})
-                .get("edge_only_accuracy")
-            )
+            own_entry = s["calibrators"].get(best["calibrator"], {}).get(data, {}).get("no_deadline")
+            own = own_entry["selected"].get("edge_only_accuracy") if own_entry is not None else None
             gain = best["accuracy"] - own if own is not None else best["accuracy_gain_vs_edge"]
             lines += [
                 f"Best point within a mean latency of {pz['latency_budget_ms']:g} ms: HGN "
@@ -322,6 +316,6 @@ def write_hgn_outputs(
         "report.md",
         *figs,
     ]
-    summary = dict(s)
+    summary = s.copy()
     summary["files"] = files
     return replace(res, summary=summary, out=out, files=tuple(files))
