@@ -160,11 +160,10 @@ def test_site_shows_the_hgn_table(subs, tmp_path):
     assert set(frame["calibrator"]) == {"raw", "temperature"} and set(frame["pair"]) == {"edgy+cloudy"}
 
 
-def test_pair_pages_draw_the_same_bytes_on_workers_from_the_rescored_result(subs, tmp_path):
-    """write_pair_pages hands each pair, with the seed validation re-scored, to a worker process; the
-    figures are the bytes an in-process analysis from scratch draws (SVG with no date, fixed ids)."""
+def test_pair_pages_draw_the_same_bytes_from_the_rescored_result(subs):
+    """write_pair_pages starts each pair's analysis from the seed validation re-scored: the figures are the
+    bytes an analysis from scratch draws."""
     from benchmark.pairs import figure_seed
-    from benchmark.parallel import process_map
     from benchmark.verify import rescored_for
     from leaderboard.build import pair_svgs
 
@@ -176,9 +175,33 @@ def test_pair_pages_draw_the_same_bytes_on_workers_from_the_rescored_result(subs
     scored = rescored_for(seed.predictions_sha256, seed.scores, "v1")
     assert scored is not None  # validation re-scored the frozen-split entry in this process
     fresh = pair_svgs(pair, by_name["edgy"], by_name["cloudy"])
-    drawn = process_map(pair_svgs, [(pair, by_name["edgy"], by_name["cloudy"], scored)] * 2, 2)
-    assert len(fresh) >= 5 and drawn == [fresh, fresh]
-    assert all("<dc:date>" not in svg for _, svg in fresh)
+    assert len(fresh) >= 5 and pair_svgs(pair, by_name["edgy"], by_name["cloudy"], scored) == fresh
+
+
+FIGURE = """
+import sys
+from leaderboard import plots
+plt = plots._pyplot()
+fig, ax = plt.subplots(figsize=(3, 2))
+ax.plot([0, 1, 2], [2, 0, 1], label="a line")
+ax.fill_between([0, 1, 2], [0, 0, 0], [1, 2, 1], alpha=0.3)
+ax.set_title("one figure")
+ax.legend()
+sys.stdout.write(plots.figure_svg(fig))
+"""
+
+
+def test_site_svgs_are_the_same_bytes_in_any_process():
+    """The pair pages are drawn on worker processes: an SVG carries no date and no per-process random ids
+    (matplotlib salts them with a random UUID by default), so a figure's bytes do not depend on where it
+    was drawn and two builds compare file by file."""
+    import subprocess
+    import sys
+
+    namespace: dict = {}
+    exec(FIGURE.replace("sys.stdout.write(", "svg = ("), namespace)  # noqa: S102 - the fixed figure above
+    other = subprocess.run([sys.executable, "-c", FIGURE], capture_output=True, text=True, check=True).stdout
+    assert other == namespace["svg"] and "clip-path" in other and "<dc:date>" not in other
 
 
 def test_overview_plots_are_clean_svg_with_alt_text(subs, tmp_path):
