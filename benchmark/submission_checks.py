@@ -361,7 +361,7 @@ def _rescore_tasks(folders: list[Path], frozen: dict[str, str]) -> list[tuple[Pa
     special file is skipped; its validation reports it): every seed's predictions and scores.json
     on a frozen split."""
     tasks = []
-    hashes = set(frozen.values())
+    hashes = set(frozen)  # the frozen splits' SHA-256s (the keys; the values are their manifest names)
     for folder in folders:
         if not folder.is_dir() or folder.is_symlink() or tree_problems(folder):
             continue

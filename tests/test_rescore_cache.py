@@ -86,8 +86,20 @@ def test_a_damaged_cache_file_is_computed_again(subs, monkeypatch):
 
 
 def test_parallel_prefetch_gives_the_sequential_result(subs, monkeypatch):
+    import benchmark.submission_checks as checks
+
+    computed = []
+    prefetch = checks.prefetch_rescores
+
+    def counted(tasks, jobs):
+        computed.append(prefetch(tasks, jobs))
+        return computed[-1]
+
+    monkeypatch.setattr(checks, "prefetch_rescores", counted)
     monkeypatch.setenv("SPBENCH_RESCORE_CACHE", "0")
     sequential = _summaries(load_submissions(subs, jobs=1))
     monkeypatch.setattr(verify, "_RESCORED", {})
     assert _summaries(load_submissions(subs, jobs=2)) == sequential
+    # one process: the validation pass scores them; two: every seed of both entries on the workers
+    assert computed == [0, 3 * len(ENTRIES)]
     assert not (subs.parent / "cache" / "rescore").exists()  # the cache was off
