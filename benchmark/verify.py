@@ -346,18 +346,19 @@ def _write_cached(path: Path | None, result) -> None:
 
 
 def rescored_result(predictions_sha256: str):
-    """The :class:`~benchmark.scoring.ScoreResult` this process re-scored from predictions with that SHA-256
-    (the site draws its figures from it), or None."""
+    """A :class:`~benchmark.scoring.ScoreResult` this process re-scored from predictions with that SHA-256,
+    whatever its scoring options, or None: for what depends on the predictions only (their table). What
+    depends on the scores too takes :func:`rescored_for`."""
     for key, result in _RESCORED.items():
         if key[0] == predictions_sha256:
             return result
     return None
 
 
-def rescored_for(predictions_sha256: str, scores: dict, vocabulary: str):
-    """The :class:`~benchmark.scoring.ScoreResult` this process re-scored from exactly these predictions,
-    scoring options (those ``scores`` records) and vocabulary name, or None."""
-    return _RESCORED.get(_rescore_key(predictions_sha256, scores, vocabulary))
+def rescored_for(predictions_sha256: str, scores: dict):
+    """The :class:`~benchmark.scoring.ScoreResult` this process re-scored from exactly these predictions with
+    the scoring options and vocabulary ``scores`` records (the site's figures are drawn from it), or None."""
+    return _RESCORED.get(_rescore_key(predictions_sha256, scores, scores["vocabulary"]["name"]))
 
 
 def cached_rescore(predictions_path: Path, predictions_sha256: str | None, scores: dict, vocabulary: str) -> dict:

@@ -55,7 +55,7 @@ from benchmark.pairs import figure_seed, load_pairs, pair_ends, pair_figures, pa
 from benchmark.parallel import process_map
 from benchmark.reports.hgn_figures import FIGURE_TEXT
 from benchmark.submission import SCORES_FILE, default_jobs
-from benchmark.verify import csv_safe_frame, reproduction_status, rescored_for, rescored_result, sanitize_svg
+from benchmark.verify import csv_safe_frame, reproduction_status, rescored_for, sanitize_svg
 from benchmark.vocabulary import load_vocabulary
 from leaderboard import plots
 
@@ -303,7 +303,7 @@ def write_model_figures(site: Path, submission) -> dict:
     confusion matrix, drawn from the re-scored result. seed name -> [(file, caption, alt)]."""
     out: dict = {}
     for seed in submission.seeds:
-        result = rescored_result(seed.predictions_sha256) if seed.rescored else None
+        result = rescored_for(seed.predictions_sha256, seed.scores) if seed.rescored else None
         if result is None:
             continue
         vocab = load_vocabulary(seed.scores["vocabulary"]["name"])
@@ -379,7 +379,7 @@ def write_pair_pages(site: Path, loaded_pairs, submissions, *, toolkit_version: 
     for p in loaded_pairs:
         # the figures' seed as validation re-scored it (None where it was not: then the worker scores it)
         seed = figure_seed(p, submissions)
-        scored = rescored_for(seed.predictions_sha256, seed.scores, seed.scores["vocabulary"]["name"])
+        scored = rescored_for(seed.predictions_sha256, seed.scores)
         tasks.append((p, by_name[p.edge], by_name[p.cloud], scored))
     drawn = process_map(pair_svgs, tasks, jobs)
     written = []

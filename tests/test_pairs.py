@@ -172,7 +172,7 @@ def test_pair_pages_draw_the_same_bytes_from_the_rescored_result(subs):
     (pair,) = load_pairs(subs, loaded)
     by_name = {s.name: s for s in loaded}
     seed = figure_seed(pair, loaded)
-    scored = rescored_for(seed.predictions_sha256, seed.scores, "v1")
+    scored = rescored_for(seed.predictions_sha256, seed.scores)
     assert scored is not None  # validation re-scored the frozen-split entry in this process
     fresh = pair_svgs(pair, by_name["edgy"], by_name["cloudy"])
     assert len(fresh) >= 5 and pair_svgs(pair, by_name["edgy"], by_name["cloudy"], scored) == fresh
