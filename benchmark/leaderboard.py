@@ -68,6 +68,7 @@ from benchmark.ranking import (  # re-exported: defined here before
     paired_ranks,
     rank_with_ties,
 )
+from benchmark.ledger import BUNDLED_ENTRIES, read_ledger
 from benchmark.verify import reproduction_status
 
 #: The public names, those of the split modules included (documented here, as before the split).
@@ -131,7 +132,7 @@ class Entry:
     leader_difference: Value | None = None
     #: where the latency was measured: CPU (or GPU) model and threads, from latency.json
     latency_hardware: str = ""
-    #: a baseline bundled with spbench (authors "spbench baselines"), else a submitted entry
+    #: a baseline bundled with spbench (:data:`benchmark.ledger.BUNDLED_ENTRIES`, never ``authors``)
     bundled: bool = False
 
     @property
@@ -190,7 +191,7 @@ def pretraining_kind(pretraining: str | None) -> str:
     return "scratch" if pretraining.strip().lower() in ("none", "scratch", "from scratch") else "pretrained"
 
 
-def _entry(submission, seeds) -> Entry:
+def _entry(submission, seeds, ledger=None) -> Entry:
     meta = submission.meta
     values = mean_values([seed_values(s.scores) for s in seeds])
     best, best_value = best_calibrator(values)
@@ -209,8 +210,8 @@ def _entry(submission, seeds) -> Entry:
         latency_median_ms=_latency_median(seeds),
         latency_hardware=_latency_hardware(seeds),
         rescored=all(s.rescored for s in seeds),
-        bundled="spbench baselines" in meta.authors,
-        reproduction=reproduction_status(submission.path, seeds),
+        bundled=meta.name in BUNDLED_ENTRIES,
+        reproduction=reproduction_status(submission.path, seeds, ledger),
         total_parameters=meta.model.total_parameters,
         backbone=meta.model.backbone,
         pretraining=meta.model.pretraining,
@@ -273,7 +274,7 @@ def _title(context, seeds, hashes, custom, kind) -> str:
     return f"{where} · {what}{vocab_part}"
 
 
-def build_tables(submissions, *, paired=None) -> list[Table]:
+def build_tables(submissions, *, paired=None, ledger=None) -> list[Table]:
     """Main tables (one per identical set of splits) then per-seed tables (one per split hash).
 
     ``submissions`` are :class:`benchmark.submission.Submission` objects (or
@@ -281,8 +282,11 @@ def build_tables(submissions, *, paired=None) -> list[Table]:
     repeat a one-seed main table exactly is left out.  ``paired``: a function
     of a table's ``[(submission, seeds), ...]`` returning its ``(R, E)``
     paired SP replicates or None (:func:`benchmark.paired.sp_replicates`);
-    without it, or where it returns None, ranks use disjoint intervals.
+    without it, or where it returns None, ranks use disjoint intervals.  ``ledger``: the reproduction
+    ledger's entries or path (:mod:`benchmark.ledger`; default its default file).
     """
+    if not isinstance(ledger, dict):
+        ledger = read_ledger(ledger)
     main_groups: dict[tuple, list] = {}
     seed_groups: dict[tuple, list] = {}
     for sub in submissions:
@@ -301,7 +305,7 @@ def build_tables(submissions, *, paired=None) -> list[Table]:
         chance = _num(seeds[0].scores.get("chance"))
         custom = any(s.custom_split for s in seeds)
         replicates = paired(members) if paired is not None else None
-        entries = _ranked([_entry(sub, ss) for sub, ss in members], chance, replicates)
+        entries = _ranked([_entry(sub, ss, ledger) for sub, ss in members], chance, replicates)
         seed_names = tuple(s.name for s in seeds)
         table_id = _slug(
             kind,
@@ -414,7 +418,7 @@ def table_records(tables: Sequence[Table]) -> list[dict]:
                 "uses_focus_point": e.uses_focus_point,
                 "uses_depth": e.uses_depth,
                 "latency_source": e.latency_source,
-                "latency_median_ms": _clean(e.latency_median_ms),
+                "declared_latency_median_ms": _clean(e.latency_median_ms),
                 "focus": "no gaze" if e.no_gaze else "gaze",
                 "n_seeds": len(e.seeds),
                 "above_chance": e.above_chance,
@@ -464,7 +468,7 @@ def leaderboard_document(tables: Sequence[Table], submissions, *, toolkit_versio
             "uses_focus_point": e.uses_focus_point,
             "uses_depth": e.uses_depth,
             "latency_source": e.latency_source,
-            "latency_median_ms": e.latency_median_ms,
+            "declared_latency_median_ms": e.latency_median_ms,
             "seeds": list(e.seeds),
             "above_chance": e.above_chance,
             "best_calibrator": e.best_calibrator,

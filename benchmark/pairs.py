@@ -206,6 +206,38 @@ def pair_figures(pair: Pair, submissions, *, scored=None) -> list[tuple[str, obj
     return hgn_figures(res, cals)
 
 
+def analyse_pair(edge_sub, cloud_sub, *, latency: str = DEFAULT_LATENCY, scored=None, declared=None):
+    """Every seed of the pair ``edge_sub`` + ``cloud_sub`` analysed from the published predictions and the
+    frozen splits: (a :class:`Pair` whose numbers are all recomputed here, the first seed's
+    (HgnResult, calibrators) for its figures).  ``scored``: seed name -> that edge seed's re-scored
+    :class:`~benchmark.scoring.ScoreResult` where the caller has it; ``declared``: the
+    :func:`declared_pairs` record of this pair, if any."""
+    seeds: dict = {}
+    latency_info: dict = {}
+    first = None
+    cloud_seeds = {s.name: s for s in cloud_sub.seeds}
+    for seed in sorted(edge_sub.seeds, key=lambda s: s.index):
+        res, cals = analyse_seed(
+            edge_sub, seed, cloud_sub, cloud_seeds[seed.name], latency=latency, scored=(scored or {}).get(seed.name)
+        )
+        seeds[seed.name] = {"split_hash": seed.split_hash, **headline(res.summary)}
+        latency_info = res.summary["latency"]
+        if first is None:
+            first = (res, cals)
+    declared = declared or {}
+    pair = Pair(
+        edge=edge_sub.name,
+        cloud=cloud_sub.name,
+        seeds=seeds,
+        latency=latency_info,
+        path=Path(edge_sub.path).parent / PAIRS_DIR / f"{edge_sub.name}+{cloud_sub.name}",
+        split_hashes=tuple(seeds[k].get("split_hash") for k in sorted(seeds)),
+        declared_by=tuple(declared.get("declared_by", ())),
+        declared_calibrators=tuple(declared.get("calibrators", ())),
+    )
+    return pair, first
+
+
 def compute_pairs(submissions, root: str | Path, *, latency: str = DEFAULT_LATENCY, echo=print) -> list[Path]:
     """Compute every candidate pair of ``submissions`` into ``root/.hgn-pairs`` (replacing what is there)."""
     root = Path(root) / PAIRS_DIR

@@ -14,8 +14,11 @@ from __future__ import annotations
 
 import os
 from collections.abc import Callable, Iterable
-from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor, as_completed
+from concurrent.futures.process import BrokenProcessPool
 from multiprocessing import get_context
+
+from benchmark.errors import SpbenchError
 
 #: At most this many worker threads (the scoring machine has 2 cores).
 MAX_THREADS = 4
@@ -60,17 +63,49 @@ def run_all(tasks: Iterable[Callable[[], object]]) -> list:
     return [f.result() for f in [_pool().submit(t) for t in tasks]]
 
 
-def process_map(fn: Callable[..., object], items: Iterable[tuple], jobs: int) -> list:
+class WorkerCrashed(SpbenchError):
+    """A worker process of :func:`process_map` died (a signal, the memory limit, an illegal
+    instruction under a forced ``OPENBLAS_CORETYPE``) before returning its task."""
+
+
+def process_map(
+    fn: Callable[..., object],
+    items: Iterable[tuple],
+    jobs: int,
+    *,
+    progress: Callable[[int, int], None] | None = None,
+) -> list:
     """``[fn(*args) for args in items]``, on up to ``jobs`` worker processes when there are two
     tasks or more (in this process otherwise); results in the order of ``items``.
+    ``progress(done, total)`` is called after each task.
 
     ``fn`` must be a module-level function and its arguments picklable.  Workers are
     spawned, not forked: the parent may hold BLAS or torch threads, which a fork can
     deadlock.  Each worker imports ``fn``'s module first (about a second for the
-    site's), so it pays for tasks of a second or more.
+    site's), so it pays for tasks of a second or more.  A worker that dies raises
+    :class:`WorkerCrashed` (one line, not a pool traceback).
     """
     work = list(items)
-    if jobs <= 1 or len(work) < 2:
-        return [fn(*args) for args in work]
-    with ProcessPoolExecutor(max_workers=min(jobs, len(work)), mp_context=get_context("spawn")) as pool:
-        return [f.result() for f in [pool.submit(fn, *args) for args in work]]
+    total = len(work)
+    if jobs <= 1 or total < 2:
+        out = []
+        for done, args in enumerate(work, 1):
+            out.append(fn(*args))
+            if progress is not None:
+                progress(done, total)
+        return out
+    results: list = [None] * total
+    try:
+        with ProcessPoolExecutor(max_workers=min(jobs, total), mp_context=get_context("spawn")) as pool:
+            futures = {pool.submit(fn, *args): k for k, args in enumerate(work)}
+            for done, future in enumerate(as_completed(futures), 1):
+                results[futures[future]] = future.result()
+                if progress is not None:
+                    progress(done, total)
+    except BrokenProcessPool:
+        raise WorkerCrashed(
+            f"a worker process of {fn.__name__} died before finishing its task (killed by a signal, out of "
+            "memory, or an instruction this CPU lacks, e.g. a forced OPENBLAS_CORETYPE); run again with "
+            "--jobs 1 to see the error in this process"
+        ) from None
+    return results

@@ -1,7 +1,8 @@
 """Reproduce a submission: run its plugin again on its frozen splits and compare with its predictions.
 
-``spbench leaderboard reproduce NAME`` (a maintainer's check, minutes per seed) writes
-``NAME/reproduced.json``; :func:`benchmark.verify.reproduction_status` reads it for the site. This sits
+``spbench leaderboard reproduce NAME`` (a maintainer's check, minutes per seed) records the outcome in
+the maintainer's ledger (:mod:`benchmark.ledger`, outside every submission folder), keyed by the entry's
+content hash; :func:`benchmark.verify.reproduction_status` reads it for the site. This sits
 above :mod:`benchmark.submission` and :mod:`benchmark.verify` (it loads a submission, then uses the runner),
 so neither of them imports it.
 """
@@ -17,12 +18,13 @@ import pandas as pd
 
 from benchmark import __version__, datasets
 from benchmark.errors import InvalidSubmissionError
-from benchmark.io import file_sha256, write_json_atomic
+from benchmark.io import file_sha256
 from benchmark.predictions import PREDICTIONS_FILE
 from benchmark.registry import _split_spec, is_file_spec
 from benchmark.run import environment_info, evaluate
 from benchmark.submission import load_submission
-from benchmark.verify import REPRODUCE_ATOL, REPRODUCED_FILE
+from benchmark.ledger import record_reproduction
+from benchmark.verify import REPRODUCE_ATOL
 from benchmark.vocabulary import load_vocabulary
 
 
@@ -42,12 +44,18 @@ def _plugin_spec(spec: str, folder: Path) -> str:
 
 
 def reproduce_submission(
-    folder: str | Path, *, work: str | Path | None = None, progress: bool = True, echo=print
+    folder: str | Path,
+    *,
+    work: str | Path | None = None,
+    progress: bool = True,
+    echo=print,
+    ledger: str | Path | None = None,
 ) -> dict:
     """Run a submission's plugin again on its frozen splits and compare with the submitted predictions.
 
     Needs each seed's ``run.json`` (spec, options, seed, batch size, splits).
-    Writes ``FOLDER/reproduced.json`` (atomically) and returns it: per seed the
+    Adds a record to the ledger (``ledger``, default :data:`benchmark.ledger.DEFAULT_LEDGER`;
+    atomically, under the entry's content hash) and returns it: per seed the
     largest absolute difference in probability and whether it is within
     :data:`REPRODUCE_ATOL`, the predictions' SHA-256 that was checked, and where
     and with what it ran.
@@ -103,7 +111,7 @@ def reproduce_submission(
             }
             echo(f"  max |difference| {diff:.3g}: {'reproduced' if seeds[seed.name]['reproduced'] else 'DIFFERS'}")
     record = {
-        "format": "spbench-reproduced/1",
+        "format": "spbench-reproduction/1",
         "name": submission.name,
         "reproduced": all(s["reproduced"] for s in seeds.values()),
         "tolerance": REPRODUCE_ATOL,
@@ -112,5 +120,6 @@ def reproduce_submission(
         "machine": {k: environment_info()[k] for k in ("python", "platform", "cpu")},
         "seeds": seeds,
     }
-    write_json_atomic(folder / REPRODUCED_FILE, record)  # an infinite difference (other ids) is stored as null
-    return record
+    # an infinite difference (other ids) is stored as null
+    path, key = record_reproduction(folder, record, None if ledger is None else Path(ledger))
+    return {**record, "ledger": str(path), "content_sha256": key}

@@ -35,12 +35,13 @@ from benchmark.io import file_sha256, swap_directory  # noqa: F401 (re-exported)
 from benchmark.predictions import PREDICTIONS_FILE  # noqa: F401 (re-exported: the one name of the file)
 from benchmark.scores_document import SUPPORTED_SCORES_SCHEMAS, read_scores, scores_problems  # noqa: F401
 from benchmark.submission_checks import (  # noqa: F401 (re-exported)
-    FIGURE_SUFFIXES,
     FIGURES_DIR,
     RUN_RECORD_FILES,
     SCORES_FILE,
+    Refused,
     SeedScores,
     Submission,
+    check_submissions,
     default_jobs,
     frozen_split_hashes,
     load_submission,
@@ -91,6 +92,8 @@ __all__ = [
     "submission_folders",
     "default_jobs",
     "load_submissions",
+    "check_submissions",
+    "Refused",
     "RunInput",
     "read_run_input",
     "seed_name_of",

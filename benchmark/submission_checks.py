@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import os
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -26,21 +27,26 @@ from benchmark.submission_meta import (
     meta_problems,
     read_yaml_strict,
 )
+from benchmark.tolerance import leaves, problems as tolerance_problems, within_note
 from benchmark.verify import (
+    PROTOCOL_CONFIDENCE,
     cached_rescore,
-    png_problem,
     prefetch_rescores,
-    sanitize_svg,
-    score_differences,
+    score_comparison,
     tree_problems,
 )
 from benchmark.vocabulary import BUILTIN_VOCABULARIES, load_vocabulary
 
 SCORES_FILE = "scores.json"
+#: A seed's figures folder: never read (the site draws every figure itself from the re-scored results).
 FIGURES_DIR = "figures"
-FIGURE_SUFFIXES = (".png", ".svg")
 #: Optional per-seed files copied from a run folder.
 RUN_RECORD_FILES = ("run.json", "model.json", "latency.json")
+#: Largest scores.json and record file read (the committed ones are under 10 kB).
+MAX_RECORD_BYTES = 1024 * 1024
+#: File name endings an entry name may not have: its page is ``<name>.html`` beside its folder ``<name>/``,
+#: so ``x`` and ``x.html`` would be one file.
+RESERVED_NAME_SUFFIXES = (".html", ".htm", ".json", ".csv", ".svg", ".png", ".css", ".js", ".txt")
 
 
 @dataclass(frozen=True)
@@ -62,6 +68,8 @@ class SeedScores:
     predictions_included: bool = False
     #: True when ``scores`` were recomputed here from the predictions and the frozen split
     rescored: bool = False
+    #: what validation noticed without refusing (numerical differences within tolerance, ignored files)
+    notes: tuple[str, ...] = ()
 
     @property
     def split(self) -> dict:
@@ -113,6 +121,8 @@ def _seed_problems(
     where = f"{scores_path}"
     if not scores_path.is_file():
         return None, [f"{seed_dir}: no {SCORES_FILE}; every seed folder needs the scores of `spbench score`"]
+    if scores_path.stat().st_size > MAX_RECORD_BYTES:
+        return None, [f"{where}: {scores_path.stat().st_size} bytes; a scores.json holds at most {MAX_RECORD_BYTES}"]
     try:
         scores = json.loads(scores_path.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
@@ -168,28 +178,19 @@ def _seed_problems(
             f"{vocabulary!r} (order or names); rescore with this spbench version"
         )
 
-    figures = []
-    fig_dir = seed_dir / FIGURES_DIR
-    if fig_dir.is_dir():
-        figures = sorted(
-            p.relative_to(folder).as_posix()
-            for p in fig_dir.rglob("*")
-            if p.is_file() and p.suffix.lower() in FIGURE_SUFFIXES
+    problems += _interval_problems(scores, where)
+    notes = []
+    if (seed_dir / FIGURES_DIR).is_dir():
+        notes.append(
+            f"{seed_dir / FIGURES_DIR}: ignored; the site draws every figure itself from the re-scored results"
         )
-        for rel in figures:
-            path = folder / rel
-            if path.suffix.lower() == ".png":
-                problem = png_problem(path)
-                if problem:
-                    problems.append(problem)
-            else:
-                try:
-                    sanitize_svg(path.read_bytes(), source=str(path))
-                except InvalidSubmissionError as err:
-                    problems += err.problems
     files = tuple(f for f in RUN_RECORD_FILES if (seed_dir / f).is_file())
     records = {}
     for f in files:
+        size = (seed_dir / f).stat().st_size
+        if size > MAX_RECORD_BYTES:
+            problems.append(f"{seed_dir / f}: {size} bytes; a record file holds at most {MAX_RECORD_BYTES}")
+            continue
         try:
             records[f] = json.loads((seed_dir / f).read_text(encoding="utf-8"))
         except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
@@ -222,13 +223,16 @@ def _seed_problems(
             recomputed = cached_rescore(pred_path, record.predictions_sha256, scores, vocab["name"])
         except SpbenchError as err:
             return None, [f"{pred_path}: cannot be re-scored: {p}" for p in err.problems]
-        differences = score_differences(scores, recomputed)
+        comparison = score_comparison(scores, recomputed)
+        differences = tolerance_problems(comparison)
         if differences:
             return None, [
-                f"{where}: differs from re-scoring {PREDICTIONS_FILE} on frozen split {frozen_key} "
-                f"(the file was edited, or made from other predictions): {d}"
+                f"{where}: differs from re-scoring {PREDICTIONS_FILE} on frozen split {frozen_key}: {d}"
                 for d in differences
             ]
+        note = within_note(comparison)
+        if note:
+            notes.append(f"{where}: {note}")
         scores = {**recomputed, **{k: scores[k] for k in ("predictions",) if k in scores}}
         rescored = True
     return SeedScores(
@@ -238,13 +242,44 @@ def _seed_problems(
         split_hash=split_hash,
         custom_split=record.custom_split,
         frozen_split=frozen_key,
-        figures=tuple(figures),
         files=files,
         records=records,
         predictions_sha256=record.predictions_sha256,
         predictions_included=included,
         rescored=rescored,
+        notes=tuple(notes),
     ), []
+
+
+def _interval_problems(scores: dict, where: str) -> list[str]:
+    """Every interval level in a scores.json must be the protocol's (95 %): the site labels them so."""
+    found = sorted(
+        {
+            repr(value)
+            for path, value in leaves(scores)
+            if path.rsplit(".", 1)[-1] == "confidence" and value != PROTOCOL_CONFIDENCE
+        }
+    )
+    if not found:
+        return []
+    return [
+        f"{where}: interval level {', '.join(found)}; the protocol fixes {PROTOCOL_CONFIDENCE:g} "
+        "(95 % intervals, PROTOCOL §8): score again without changing the confidence"
+    ]
+
+
+def name_problems(name: str, where: str) -> list[str]:
+    """An entry name that would collide with another entry's files or URLs on the site."""
+    lowered = name.lower()
+    out = []
+    if lowered.endswith(RESERVED_NAME_SUFFIXES):
+        out.append(
+            f"{where}: field 'name' {name!r} ends in a file extension; the site writes <name>.html beside <name>/, "
+            "so pick a name without it"
+        )
+    if name.endswith((".", "-", "_")) or ".." in name:
+        out.append(f"{where}: field 'name' {name!r} ends in '.', '-' or '_' or holds '..'; not a portable file name")
+    return out
 
 
 def _dataset_key(seed: SeedScores) -> tuple:
@@ -291,6 +326,7 @@ def submission_problems(
     meta, problems = meta_problems(raw, source=str(meta_path))
     if meta is None:
         return None, problems
+    problems += name_problems(meta.name, str(meta_path))
     if folder.name != meta.name:
         problems.append(
             f"{meta_path}: field 'name' is {meta.name!r} but the folder is {folder.name!r}; rename one of them"
@@ -379,35 +415,80 @@ def _rescore_tasks(folders: list[Path], frozen: dict[str, str]) -> list[tuple[Pa
     return tasks
 
 
-def load_submissions(
-    paths: list[str | Path] | str | Path, *, splits_dir: str | Path | None = None, jobs: int | None = None
-) -> list[Submission]:
-    """Load a folder of submissions (or a list of submission folders) and validate all of them.
+@dataclass(frozen=True)
+class Refused:
+    """A submission folder validation refused, with every problem found."""
 
-    Every problem of every submission is reported in one InvalidSubmissionError;
-    two submissions with the same name are an error.  Frozen-split entries are
-    re-scored on ``jobs`` processes (default :func:`default_jobs`) before the
-    validation, which then compares; re-scores are cached across runs
-    (:func:`benchmark.verify.rescore_cache_dir`).
+    path: Path
+    problems: tuple[str, ...]
+
+
+#: ``progress(done, total, what)``: called as re-scoring ("re-scoring") and validation ("validating") advance.
+Progress = Callable[[int, int, str], None]
+
+
+def check_submissions(
+    paths: list[str | Path] | str | Path,
+    *,
+    splits_dir: str | Path | None = None,
+    jobs: int | None = None,
+    progress: Progress | None = None,
+) -> tuple[list[Submission], list[Refused]]:
+    """Validate a folder of submissions (or a list of submission folders): (valid ones, refused ones).
+
+    Frozen-split entries are re-scored on ``jobs`` processes (default :func:`default_jobs`)
+    before the validation, which then compares; re-scores are cached across runs
+    (:func:`benchmark.verify.rescore_cache_dir`).  Two entries whose names collide (letter
+    case aside) are both refused.
     """
     if isinstance(paths, (str, Path)):
         folders = submission_folders(paths)
     else:
         folders = [Path(p) for p in paths]
     frozen = frozen_split_hashes(splits_dir)
-    prefetch_rescores(_rescore_tasks(folders, frozen), default_jobs() if jobs is None else int(jobs))
-    problems: list[str] = []
+    tasks = _rescore_tasks(folders, frozen)
+    prefetch_rescores(
+        tasks,
+        default_jobs() if jobs is None else int(jobs),
+        progress=None if progress is None else (lambda done, total: progress(done, total, "re-scoring")),
+    )
+    refused: list[Refused] = []
     loaded: list[Submission] = []
-    for folder in folders:
+    for done, folder in enumerate(folders, 1):
         sub, sub_problems = submission_problems(folder, frozen=frozen)
-        problems += sub_problems
-        if sub is not None:
+        if sub_problems or sub is None:
+            refused.append(Refused(folder, tuple(sub_problems)))
+        else:
             loaded.append(sub)
-    names: dict[str, Path] = {}
+        if progress is not None:
+            progress(done, len(folders), "validating")
+    names: dict[str, Submission] = {}
+    clashes: dict[str, list[Submission]] = {}
     for sub in loaded:
-        if sub.name in names:
-            problems.append(f"{sub.path}: name {sub.name!r} is already used by {names[sub.name]}")
-        names.setdefault(sub.name, sub.path)
-    if problems:
-        raise InvalidSubmissionError(problems)
+        key = sub.name.casefold()  # one file on a case-insensitive file system (macOS, Windows)
+        if key in names:
+            clashes.setdefault(key, [names[key]]).append(sub)
+        names.setdefault(key, sub)
+    for group in clashes.values():
+        for sub in group:
+            others = ", ".join(str(o.path) for o in group if o is not sub)
+            refused.append(
+                Refused(sub.path, (f"{sub.path}: name {sub.name!r} is also used (letter case aside) by {others}",))
+            )
+    bad = {r.path for r in refused}
+    return [s for s in loaded if s.path not in bad], sorted(refused, key=lambda r: str(r.path))
+
+
+def load_submissions(
+    paths: list[str | Path] | str | Path,
+    *,
+    splits_dir: str | Path | None = None,
+    jobs: int | None = None,
+    progress: Progress | None = None,
+) -> list[Submission]:
+    """Load and validate submissions (:func:`check_submissions`); every problem of every refused one is
+    reported in one InvalidSubmissionError."""
+    loaded, refused = check_submissions(paths, splits_dir=splits_dir, jobs=jobs, progress=progress)
+    if refused:
+        raise InvalidSubmissionError([p for r in refused for p in r.problems])
     return loaded

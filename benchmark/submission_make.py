@@ -21,8 +21,6 @@ from benchmark.errors import InvalidSubmissionError, OutputExistsError
 from benchmark.io import file_sha256, swap_directory, write_json_atomic, write_text_atomic
 from benchmark.predictions import PREDICTIONS_FILE
 from benchmark.submission_checks import (
-    FIGURE_SUFFIXES,
-    FIGURES_DIR,
     RUN_RECORD_FILES,
     SCORES_FILE,
     Submission,
@@ -264,10 +262,7 @@ def make_submission(
             published = {k: v for k, v in run.scores.items() if k != "files"}
             published["predictions"] = PREDICTIONS_FILE
             write_json_atomic(seed_dir / SCORES_FILE, published)
-            for fig in sorted(run.scores_dir.iterdir()):
-                if fig.is_file() and fig.suffix.lower() in FIGURE_SUFFIXES:
-                    (seed_dir / FIGURES_DIR).mkdir(exist_ok=True)
-                    shutil.copyfile(fig, seed_dir / FIGURES_DIR / fig.name)
+            # figures are not copied: the site draws every figure itself from the re-scored results
             if run.run_dir is not None:
                 for f in RUN_RECORD_FILES:
                     if (run.run_dir / f).is_file():
@@ -282,5 +277,4 @@ def make_submission(
         swap_directory(folder, target)
     finally:
         shutil.rmtree(work, ignore_errors=True)
-    # figure paths are relative to the submission folder, so only the path changes
     return Submission(path=target, meta=submission.meta, seeds=submission.seeds)

@@ -1,4 +1,4 @@
-"""What the leaderboard checks instead of trusting: re-scoring, clean figures, safe cells, reproduction.
+"""What the leaderboard checks instead of trusting: the folder, safe cells, re-scoring, reproduction.
 
 A submission is data, never files to follow or numbers to believe:
 
@@ -7,25 +7,17 @@ A submission is data, never files to follow or numbers to believe:
 - :func:`rescore` / :func:`score_differences`: the scores of a frozen-split
   entry are recomputed from its ``predictions.parquet`` and the frozen split
   (the truth hash and ``n`` too) with the options its ``scores.json``
-  records, and any difference refuses the entry; the site shows the
-  recomputed numbers;
-- :func:`png_problem`, :func:`sanitize_svg`: figures are PNG files (checked by
-  signature) or SVG passed through a sanitiser that drops scripts, event
-  attributes, foreign objects and external references;
+  records; each field is compared with the tolerance of its kind
+  (:mod:`benchmark.tolerance`), a difference beyond it refuses the entry, and
+  the site shows the recomputed numbers;
 - :func:`csv_safe`: text cells that a spreadsheet would run as a formula
   (``= + - @``, tab, carriage return) are written as text;
-- :func:`reproduce_submission`: the maintainer's check of an entry whose
-  plugin is available: the plugin is run again on the frozen splits and its
-  predictions are compared with the submitted ones; the result is recorded in
-  ``reproduced.json`` and the site marks the entry "reproduced" (else
-  "self-reported").
+- :func:`reproduction_status`: the "reproduced" tier, read from the maintainer's
+  ledger (:mod:`benchmark.ledger`), never from a submission folder.
 
-Why one module of ~600 lines: it is the leaderboard's one list of "checked, not trusted"
-rules, read as a whole by a maintainer reviewing what an entry can and cannot smuggle in;
-the re-scoring part (``rescore`` … ``score_differences``, with its per-process and on-disk
-caches) is the largest and the natural first split (``benchmark/verify/rescore.py``), left
-for a change that can also move the tests that monkeypatch ``verify._RESCORED`` and
-``verify.rescore_result``.
+Submitted figures are not read at all: the site draws every figure itself from
+the re-scored results.  The re-scores are cached per process and on disk
+(:mod:`benchmark.rescore_cache`: data only, checked on read).
 """
 
 from __future__ import annotations
@@ -33,38 +25,33 @@ from __future__ import annotations
 import copy
 import hashlib
 import json
-import math
 import os
-import pickle
 import platform
-import re
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
-from xml.etree import ElementTree
 
 import numpy as np
 import pandas as pd
 
 import benchmark
+from benchmark import ledger as ledgers
+from benchmark import rescore_cache
 from benchmark.errors import InvalidSubmissionError, SpbenchError
-from benchmark.io import file_sha256, to_jsonable, write_bytes_atomic
-from benchmark.parallel import process_map
+from benchmark.io import file_sha256
+from benchmark.parallel import WorkerCrashed, process_map
 from benchmark.predictions import read_predictions
-from benchmark.scoring import ScoreConfig, ScoreResult, score
+from benchmark.scoring import ScoreConfig, score
+from benchmark.tolerance import IGNORED_FIELDS, FieldDifference, compare_scores, problems
 from benchmark.truth import load_truth
 from benchmark.vocabulary import load_vocabulary
 
 #: scores.json fields that describe where and with what a file was made, not what it measures.
-RESCORE_IGNORED = ("toolkit_version", "predictions", "files")
-#: Two numbers agree when |a - b| <= ATOL + RTOL * |b| (re-scoring on another machine may differ in the
-#: last bits of an iterative fit; an edited number differs by far more).
-ATOL, RTOL = 1e-9, 1e-7
+RESCORE_IGNORED = IGNORED_FIELDS
 #: Largest difference between submitted and reproduced probabilities that still counts as reproduced
 #: (predictions are stored as float32).
 REPRODUCE_ATOL = 1e-5
-REPRODUCED_FILE = "reproduced.json"
-PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+#: The interval level of every headline number (PROTOCOL §8): a scores.json with another is refused.
+PROTOCOL_CONFIDENCE = 0.95
 
 
 # ----------------------------------------------------------------------------- the folder itself
@@ -87,98 +74,6 @@ def tree_problems(folder: Path) -> list[str]:
             elif not (path.is_dir() or path.is_file()):
                 problems.append(f"{path}: is not a regular file (a device, FIFO or socket)")
     return problems
-
-
-# ----------------------------------------------------------------------------- figures
-
-
-def png_problem(path: Path) -> str | None:
-    """None if ``path`` starts with the PNG signature, else the problem."""
-    with open(path, "rb") as fh:
-        head = fh.read(len(PNG_SIGNATURE))
-    if head != PNG_SIGNATURE:
-        return f"{path}: not a PNG file (its first bytes are not the PNG signature)"
-    return None
-
-
-_SVG_NS = "http://www.w3.org/2000/svg"
-_XLINK = "{http://www.w3.org/1999/xlink}href"
-#: Elements dropped with everything inside them.
-_DROPPED = {
-    "script",
-    "foreignobject",
-    "iframe",
-    "object",
-    "embed",
-    "audio",
-    "video",
-    "handler",
-    "listener",
-    "set",
-    "animate",
-    "animatemotion",
-    "animatetransform",
-    "discard",
-}
-_SAFE_DATA = re.compile(r"^data:image/(png|jpeg|gif);base64,[A-Za-z0-9+/=\s]*$")
-_URL = re.compile(r"url\(\s*(['\"]?)(?!#)[^)]*\1\s*\)", re.IGNORECASE)
-
-
-def _local(tag: str) -> str:
-    return tag.rsplit("}", 1)[-1].lower()
-
-
-def _clean_style(text: str) -> str:
-    text = re.sub(r"@import[^;]*;?", "", text, flags=re.IGNORECASE)
-    text = re.sub(r"expression\s*\(", "(", text, flags=re.IGNORECASE)
-    return _URL.sub("none", text)
-
-
-def _safe_link(value: str) -> bool:
-    value = value.strip()
-    return value.startswith("#") or bool(_SAFE_DATA.match(value))
-
-
-def sanitize_svg(data: bytes, *, source: str = "figure") -> bytes:
-    """An SVG with scripts, event attributes (``on*``), foreign objects, animations and every external
-    reference (links, ``url(...)`` to other documents, ``@import``) removed; what matplotlib draws stays.
-
-    Raises :class:`InvalidSubmissionError` for a file that is not an SVG document.  Entity declarations
-    are refused outright (no entity expansion).
-    """
-    if b"<!ENTITY" in data or b"<!entity" in data:
-        raise InvalidSubmissionError(f"{source}: SVG declares XML entities; export the figure again without them")
-    try:
-        root = ElementTree.fromstring(data)
-    except ElementTree.ParseError as exc:
-        raise InvalidSubmissionError(f"{source}: not a well-formed SVG ({exc})") from None
-    if _local(root.tag) != "svg":
-        raise InvalidSubmissionError(f"{source}: the root element is <{_local(root.tag)}>, not <svg>")
-
-    def clean(element) -> None:
-        for child in list(element):
-            if not isinstance(child.tag, str) or _local(child.tag) in _DROPPED:
-                element.remove(child)
-                continue
-            clean(child)
-        for key in list(element.attrib):
-            name = _local(key)
-            value = element.attrib[key]
-            if name.startswith("on") or (name == "href" and not _safe_link(value)):
-                del element.attrib[key]
-            elif name == "style" or "url(" in value.lower():
-                element.attrib[key] = _clean_style(value)
-        if _local(element.tag) == "style" and element.text:
-            element.text = _clean_style(element.text)
-        if _local(element.tag) == "a":  # a link is a way out of the page: keep its content, drop the link
-            for key in list(element.attrib):
-                if _local(key) in ("href", "target"):
-                    del element.attrib[key]
-
-    clean(root)
-    ElementTree.register_namespace("", _SVG_NS)
-    ElementTree.register_namespace("xlink", "http://www.w3.org/1999/xlink")
-    return ElementTree.tostring(root, encoding="utf-8", xml_declaration=True)
 
 
 # ----------------------------------------------------------------------------- CSV cells
@@ -217,7 +112,7 @@ def config_of(scores: dict):
             n_resamples=int(boot.get("n_resamples", 1000)),
             seed=int(boot.get("seed", 0)),
             bootstrap_unit=str(boot.get("unit", "object")),
-            confidence=float(boot.get("confidence", 0.95)),
+            confidence=float(boot.get("confidence", PROTOCOL_CONFIDENCE)),
         )
     except (TypeError, ValueError, SpbenchError) as exc:
         raise InvalidSubmissionError(f"scores.json: its 'bootstrap' or 'n_bins' fields are not valid ({exc})") from None
@@ -249,6 +144,11 @@ def _frozen_truth(scores: dict, vocabulary) -> tuple:
     return _TRUTHS[key]
 
 
+def _read_bounded(predictions_path: Path, truth, vocabulary):
+    """The predictions file, read only after its footer shows at most the frozen split's rows."""
+    return read_predictions(predictions_path, vocabulary, max_rows=len(truth.sample_ids))
+
+
 def rescore_result(predictions_path: Path, scores: dict, vocabulary):
     """Recompute a frozen-split entry's scores.json from its predictions and the frozen split.
 
@@ -257,7 +157,7 @@ def rescore_result(predictions_path: Path, scores: dict, vocabulary):
     """
     truth, info = _frozen_truth(scores, vocabulary)
     info = dict(info) if info is not None else info
-    preds = read_predictions(predictions_path, vocabulary)
+    preds = _read_bounded(predictions_path, truth, vocabulary)
     result = score(preds, truth, vocabulary, config_of(scores), source=str(predictions_path))
     result.summary["split"] = info
     return result
@@ -265,19 +165,12 @@ def rescore_result(predictions_path: Path, scores: dict, vocabulary):
 
 #: Re-scored results of this process: (predictions SHA-256, scores options and split) -> ScoreResult.
 _RESCORED: dict[tuple, Any] = {}
-
-#: Format of the files of the persistent re-score cache (bump when ScoreResult's layout changes).
-RESCORE_CACHE_FORMAT = "spbench-rescore-cache/1"
 _CODE_DIGEST: list[str] = []
 
 
 def rescore_cache_dir() -> Path | None:
-    """``$SPBENCH_CACHE/rescore`` (default ``~/.cache/spbench/rescore``), or None when
-    ``SPBENCH_RESCORE_CACHE`` is ``0`` / ``false`` / ``off`` (every entry re-scored from scratch)."""
-    if os.environ.get("SPBENCH_RESCORE_CACHE", "1").strip().lower() in ("0", "false", "no", "off"):
-        return None
-    env = os.environ.get("SPBENCH_CACHE")
-    return (Path(env).expanduser() if env else Path.home() / ".cache" / "spbench") / "rescore"
+    """Where re-scores persist across runs (:func:`benchmark.rescore_cache.cache_dir`)."""
+    return rescore_cache.cache_dir()
 
 
 def code_digest() -> str:
@@ -304,45 +197,21 @@ def _rescore_key(digest: str, scores: dict, vocabulary: str) -> tuple:
     return (digest, json.dumps(options, sort_keys=True, default=str), vocabulary)
 
 
-def _truth_hash(scores: dict, vocabulary) -> str:
-    return str(_frozen_truth(scores, vocabulary)[0].hash)
+def _cache_record(key: tuple, scores: dict, vocabulary) -> list[str]:
+    """What a persistent cache entry is for: the code digest, the key and the truth's content hash."""
+    return [code_digest(), *key, str(_frozen_truth(scores, vocabulary)[0].hash)]
 
 
-def _cache_file(key: tuple, scores: dict, vocabulary) -> Path | None:
-    """The persistent cache's file of one re-score: named by a SHA-256 over the cache format, the
-    code digest, the predictions' SHA-256, the scoring options and the truth's content hash."""
-    folder = rescore_cache_dir()
-    if folder is None:
-        return None
-    record = [RESCORE_CACHE_FORMAT, code_digest(), *key, _truth_hash(scores, vocabulary)]
-    name = hashlib.sha256(json.dumps(record).encode()).hexdigest()
-    return folder / name[:2] / f"{name}.pkl"
-
-
-def _read_cached(path: Path | None):
-    """A ScoreResult from the persistent cache, or None (missing, unreadable or not a ScoreResult:
-    then it is computed again and the file replaced)."""
+def _from_cache(key: tuple, predictions_path: Path, scores: dict, vocabulary):
+    """(cached ScoreResult or None, its file, its record): the persistent cache's entry, checked against
+    the predictions and the frozen split (:func:`benchmark.rescore_cache.read`)."""
+    record = _cache_record(key, scores, vocabulary)
+    path = rescore_cache.cache_file(record)
     if path is None or not path.is_file():
-        return None
-    try:
-        with path.open("rb") as fh:
-            # The cache is this user's own folder (made 0700), written only by this function's
-            # counterpart below from results computed here; submissions never write to it.
-            value = pickle.load(fh)
-    except Exception:  # noqa: BLE001 - any damage means "not cached"
-        return None
-    return value if isinstance(value, ScoreResult) else None
-
-
-def _write_cached(path: Path | None, result) -> None:
-    if path is None:
-        return
-    try:
-        path.parent.parent.mkdir(parents=True, exist_ok=True, mode=0o700)  # this user's only
-        path.parent.mkdir(exist_ok=True, mode=0o700)
-        write_bytes_atomic(path, pickle.dumps(result, protocol=pickle.HIGHEST_PROTOCOL))
-    except OSError:  # a read-only or full cache only costs time
-        pass
+        return None, path, record
+    truth, _ = _frozen_truth(scores, vocabulary)
+    preds = _read_bounded(predictions_path, truth, vocabulary)
+    return rescore_cache.read(path, record, preds, truth, vocabulary), path, record
 
 
 def rescored_result(predictions_sha256: str):
@@ -373,11 +242,10 @@ def cached_rescore(predictions_path: Path, predictions_sha256: str | None, score
     key = _rescore_key(digest, scores, vocabulary)
     if key not in _RESCORED:
         vocab = load_vocabulary(vocabulary)
-        path = _cache_file(key, scores, vocab)
-        result = _read_cached(path)
+        result, path, record = _from_cache(key, predictions_path, scores, vocab)
         if result is None:
             result = rescore_result(predictions_path, scores, vocab)
-            _write_cached(path, result)
+            rescore_cache.write(path, record, result)
         _RESCORED[key] = result
     return copy.deepcopy(_RESCORED[key].summary)
 
@@ -391,100 +259,59 @@ def _rescore_task(predictions_path: str, scores: dict, vocabulary: str):
         return None
 
 
-def prefetch_rescores(tasks: list[tuple[Path, dict, str]], jobs: int) -> int:
+def prefetch_rescores(tasks: list[tuple[Path, dict, str]], jobs: int, *, progress=None) -> int:
     """Re-score ``(predictions path, scores.json dict, vocabulary name)`` tasks on ``jobs`` processes
     ahead of the (sequential) validation, which then finds them in this process's cache.  Tasks
-    already re-scored here or in the persistent cache are skipped.  Returns the number computed."""
+    already re-scored here or in the persistent cache are skipped.  ``progress(done, total)`` after
+    each computed task.  Returns the number computed."""
     todo = []
     for pred_path, scores, vocabulary in tasks:
         try:
             key = _rescore_key(file_sha256(pred_path), scores, vocabulary)
             if key in _RESCORED:
                 continue
-            path = _cache_file(key, scores, load_vocabulary(vocabulary))
+            cached, path, record = _from_cache(key, pred_path, scores, load_vocabulary(vocabulary))
         except (OSError, SpbenchError):
             continue  # the validation pass reports it
-        cached = _read_cached(path)
         if cached is not None:
             _RESCORED[key] = cached
         else:
-            todo.append((key, path, pred_path, scores, vocabulary))
+            todo.append((key, path, record, pred_path, scores, vocabulary))
     if jobs <= 1 or len(todo) < 2:
         return 0  # nothing to gain from workers: the validation pass computes them
-    results = process_map(_rescore_task, [(str(t[2]), t[3], t[4]) for t in todo], jobs)
+    try:
+        results = process_map(_rescore_task, [(str(t[3]), t[4], t[5]) for t in todo], jobs, progress=progress)
+    except WorkerCrashed as crash:
+        # the sequential validation pass computes them in this process instead, where an error is reported
+        import warnings  # lazy: only this fallback warns
+
+        warnings.warn(f"{crash}; re-scoring in this process instead", RuntimeWarning, stacklevel=2)
+        return 0
     computed = 0
-    for (key, path, *_), result in zip(todo, results):
+    for (key, path, record, *_), result in zip(todo, results):
         if result is not None:
             _RESCORED[key] = result
-            _write_cached(path, result)
+            rescore_cache.write(path, record, result)
             computed += 1
     return computed
 
 
-def _leaves(value, path: str = "") -> Iterator[tuple[str, object]]:
-    if isinstance(value, dict):
-        for key, item in value.items():
-            yield from _leaves(item, f"{path}.{key}" if path else str(key))
-    elif isinstance(value, list):
-        for k, item in enumerate(value):
-            yield from _leaves(item, f"{path}[{k}]")
-    else:
-        yield path, value
-
-
-def _same(a, b) -> bool:
-    if isinstance(a, bool) or isinstance(b, bool):
-        return a is b
-    if isinstance(a, (int, float)) and isinstance(b, (int, float)):
-        if not (math.isfinite(a) and math.isfinite(b)):
-            return (math.isnan(a) and math.isnan(b)) or a == b
-        return abs(a - b) <= ATOL + RTOL * abs(b)
-    return a == b
+def score_comparison(submitted: dict, recomputed: dict) -> list[FieldDifference]:
+    """Every field where a submitted scores.json differs from the re-scored one, each judged by the
+    tolerance of its kind (:func:`benchmark.tolerance.compare_scores`)."""
+    return compare_scores(submitted, recomputed)
 
 
 def score_differences(submitted: dict, recomputed: dict, *, limit: int = 8) -> list[str]:
-    """Fields where a submitted scores.json differs from the recomputed one (missing and extra ones too)."""
-    mine = {k: v for k, v in _leaves(to_jsonable(submitted)) if k.split(".")[0].split("[")[0] not in RESCORE_IGNORED}
-    truth = {k: v for k, v in _leaves(to_jsonable(recomputed)) if k.split(".")[0].split("[")[0] not in RESCORE_IGNORED}
-    lines = []
-    for key in sorted(set(mine) | set(truth)):
-        if key not in truth:
-            lines.append(f"{key}: submitted {mine[key]!r}, not produced by scoring")
-        elif key not in mine:
-            lines.append(f"{key}: missing (re-scoring gives {truth[key]!r})")
-        elif not _same(mine[key], truth[key]):
-            lines.append(f"{key}: submitted {mine[key]!r}, re-scoring gives {truth[key]!r}")
-    if len(lines) > limit:
-        lines = [*lines[:limit], f"... and {len(lines) - limit} more fields"]
-    return lines
+    """The fields where a submitted scores.json differs from the recomputed one beyond tolerance
+    (missing and extra ones too), one line each."""
+    return problems(compare_scores(submitted, recomputed), limit=limit)
 
 
 # ----------------------------------------------------------------------------- reproduction
 
 
-def reproduction_status(folder: Path, seeds) -> str:
-    """ "reproduced" when ``reproduced.json`` says so for exactly these seeds' current predictions, else
-    "self-reported"."""
-    path = Path(folder) / REPRODUCED_FILE
-    if not path.is_file() or path.is_symlink():
-        return "self-reported"
-    try:
-        record = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, ValueError):
-        return "self-reported"
-    checked = record.get("seeds") or {}
-    for seed in seeds:
-        entry = checked.get(seed.name) or {}
-        if not entry.get("reproduced") or entry.get("predictions_sha256") != seed.predictions_sha256:
-            return "self-reported"
-    return "reproduced" if seeds and record.get("reproduced") is True else "self-reported"
-
-
-def __getattr__(name: str):
-    # PEP 562: `reproduce_submission` moved to benchmark.reproduce (it loads submissions, which import this
-    # module); the old name still works for user code without an import cycle at load time.
-    if name == "reproduce_submission":
-        from benchmark.reproduce import reproduce_submission  # lazy: the cycle above
-
-        return reproduce_submission
-    raise AttributeError(f"module 'benchmark.verify' has no attribute {name!r}")
+def reproduction_status(folder: Path, seeds, ledger=None) -> str:
+    """ "reproduced" when the maintainer's ledger (:mod:`benchmark.ledger`) holds a passing record for
+    exactly this submission's content, else "self-reported".  Nothing in the folder can grant it."""
+    return ledgers.status(Path(folder), seeds, ledger)

@@ -39,8 +39,9 @@ from jinja2 import Environment, FileSystemLoader, StrictUndefined
 from baselines import REGISTRY
 from benchmark import __version__
 from benchmark import submission as submission_module
-from benchmark.errors import OutputExistsError
-from benchmark.io import swap_directory, write_bytes_atomic, write_json_atomic, write_table_atomic, write_text_atomic
+from benchmark import ledger as ledgers
+from benchmark.errors import InvalidSubmissionError, OutputExistsError
+from benchmark.io import swap_directory, write_json_atomic, write_table_atomic, write_text_atomic
 from benchmark.leaderboard import (
     RANKING_RULE,
     build_tables,
@@ -51,11 +52,11 @@ from benchmark.leaderboard import (
     table_records,
 )
 from benchmark.paired import sp_replicates
-from benchmark.pairs import figure_seed, load_pairs, pair_ends, pair_figures, pair_rows
+from benchmark.pairs import analyse_pair, candidate_pairs, declared_pairs, pair_ends, pair_rows
 from benchmark.parallel import process_map
-from benchmark.reports.hgn_figures import FIGURE_TEXT
+from benchmark.reports.hgn_figures import FIGURE_TEXT, hgn_figures
 from benchmark.submission import SCORES_FILE, default_jobs
-from benchmark.verify import csv_safe_frame, reproduction_status, rescored_for, sanitize_svg
+from benchmark.verify import csv_safe_frame, reproduction_status, rescored_for
 from benchmark.vocabulary import load_vocabulary
 from leaderboard import plots
 
@@ -74,6 +75,8 @@ class BuildResult:
     n_submissions: int
     n_tables: int
     n_pairs: int = 0
+    #: entries left out (``exclude_invalid``), by folder name
+    refused: tuple[str, ...] = ()
 
 
 # ------------------------------------------------------------------ formatting (template filters)
@@ -178,7 +181,7 @@ def _pair_frame(pairs):
     return pd.DataFrame.from_records(records) if records else pd.DataFrame(columns=["pair", "calibrator"])
 
 
-def render_index(tables, submissions, *, toolkit_version: str, pairs=(), figures=None) -> str:
+def render_index(tables, submissions, *, toolkit_version: str, pairs=(), figures=None, refused=()) -> str:
     """The HTML of index.html."""
     script, script_hash = _script()
     main = [t for t in tables if t.kind == "main"]
@@ -193,6 +196,7 @@ def render_index(tables, submissions, *, toolkit_version: str, pairs=(), figures
             ranking_rule=RANKING_RULE,
             pairs=list(pairs),
             figures=figures or {},
+            refused=list(refused),
             toolkit_version=toolkit_version,
             script=script,
             script_hash=script_hash,
@@ -202,27 +206,24 @@ def render_index(tables, submissions, *, toolkit_version: str, pairs=(), figures
 
 
 def bundled_source(meta) -> dict | None:
-    """Where a bundled baseline's code lives ({"module": "baselines/uniform.py"}), or None for other entries."""
+    """Where a bundled baseline's code lives ({"module": "baselines/uniform.py"}), or None for other entries.
+    Bundled is the toolkit's own list (:data:`benchmark.ledger.BUNDLED_ENTRIES`), never what ``authors`` says."""
     target = REGISTRY.get(meta.name)
-    if target is None or "spbench baselines" not in meta.authors:
+    if target is None or meta.name not in ledgers.BUNDLED_ENTRIES:
         return None
     return {"module": target.split(":", 1)[0].replace(".", "/") + ".py"}
 
 
-def render_submission(submission, tables, *, toolkit_version: str, generated=None) -> str:
+def render_submission(submission, tables, *, toolkit_version: str, generated=None, ledger=None) -> str:
     """The HTML of one submission's page."""
     rows = seed_table(submission)
     mean = mean_values([r["values"] for r in rows])
     calibrators = sorted({k.split(":", 1)[1] for r in rows for k in r["values"] if k.startswith("calibrator:")})
     placements = [(t, e) for t in tables for e in t.entries if e.name == submission.name]
-    figures = {
-        s.name: {"png": [f for f in s.figures if f.lower().endswith(".png")], "all": list(s.figures)}
-        for s in submission.seeds
-    }
     records = {s.name: list(s.files) for s in submission.seeds}
     script, script_hash = _script()
 
-    status = reproduction_status(submission.path, submission.seeds)
+    status = reproduction_status(submission.path, submission.seeds, {} if ledger is None else ledger)
     reproduction = (
         "reproduced by the maintainer (the plugin was run again on the frozen splits)"
         if status == "reproduced"
@@ -241,7 +242,6 @@ def render_submission(submission, tables, *, toolkit_version: str, generated=Non
             mean=mean,
             calibrators=calibrators,
             placements=placements,
-            figures=figures,
             records=records,
             toolkit_version=toolkit_version,
             script=script,
@@ -363,27 +363,31 @@ def pair_seed_rows(pair) -> list[dict]:
     return rows
 
 
-def pair_svgs(pair, edge, cloud, scored=None) -> list[tuple[str, str]]:
-    """The figures of one pair page (:func:`benchmark.pairs.pair_figures`) as (stem, SVG text):
-    a few seconds of analysis and drawing per pair, which :func:`write_pair_pages` runs on
-    worker processes (so it takes and returns only picklable values)."""
-    return [(stem, plots.figure_svg(fig)) for stem, fig in pair_figures(pair, [edge, cloud], scored=scored)]
+def pair_page_task(edge, cloud, scored=None, declared=None):
+    """One HGN pair recomputed for the site, on a worker process of :func:`site_pairs`: every seed's
+    numbers from the two entries' published predictions and the frozen splits
+    (:func:`benchmark.pairs.analyse_pair`; nothing is read from a pair.json), and the pair page's
+    figures (the paper's Figs. 17-22 on the first seed) as (stem, SVG text)."""
+    pair, (res, cals) = analyse_pair(edge, cloud, scored=scored, declared=declared)
+    return pair, [(stem, plots.figure_svg(fig)) for stem, fig in hgn_figures(res, cals)]
 
 
-def write_pair_pages(site: Path, loaded_pairs, submissions, *, toolkit_version: str, jobs: int = 1) -> list[str]:
-    """pairs/<edge>+<cloud>.html per pair, with the paper's Figs. 17-22 recomputed (first seed) as SVG,
-    the pairs' figures drawn on up to ``jobs`` processes."""
-    script, script_hash = _script()
-    by_name = {s.name: s for s in submissions}
+def site_pairs(submissions, *, jobs: int = 1, progress=None) -> list[tuple]:
+    """(Pair, figures) of every HGN pair of ``submissions`` (:func:`benchmark.pairs.candidate_pairs`),
+    recomputed on up to ``jobs`` processes, each seed starting from the result validation re-scored."""
+    declared = declared_pairs(submissions)
     tasks = []
-    for p in loaded_pairs:
-        # the figures' seed as validation re-scored it (None where it was not: then the worker scores it)
-        seed = figure_seed(p, submissions)
-        scored = rescored_for(seed.predictions_sha256, seed.scores)
-        tasks.append((p, by_name[p.edge], by_name[p.cloud], scored))
-    drawn = process_map(pair_svgs, tasks, jobs)
+    for edge, cloud in candidate_pairs(submissions):
+        scored = {s.name: rescored_for(s.predictions_sha256, s.scores) for s in edge.seeds if s.rescored}
+        tasks.append((edge, cloud, scored, declared.get(f"{edge.name}+{cloud.name}")))
+    return process_map(pair_page_task, tasks, jobs, progress=progress)
+
+
+def write_pair_pages(site: Path, drawn, *, toolkit_version: str) -> list[str]:
+    """pairs/<edge>+<cloud>.html per recomputed pair of :func:`site_pairs`, with its figures as SVG."""
+    script, script_hash = _script()
     written = []
-    for pair, svgs in zip(loaded_pairs, drawn):
+    for pair, svgs in drawn:
         folder = site / "pairs" / pair.name
         items = []
         for stem, svg in svgs:
@@ -421,36 +425,44 @@ def write_pair_pages(site: Path, loaded_pairs, submissions, *, toolkit_version: 
 
 
 def write_site(
-    site: Path, submissions, tables, *, toolkit_version: str, pairs=(), ends=None, loaded_pairs=(), jobs: int = 1
+    site: Path,
+    submissions,
+    tables,
+    *,
+    toolkit_version: str,
+    pairs=(),
+    ends=None,
+    drawn_pairs=(),
+    ledger=None,
+    refused=(),
 ) -> None:
-    """Write every file of the site into the (new, empty) folder ``site`` (the pair pages' figures
-    drawn on up to ``jobs`` processes)."""
+    """Write every file of the site into the (new, empty) folder ``site``: ``drawn_pairs`` from
+    :func:`site_pairs`, ``ledger`` the reproduction ledger's entries, ``refused`` the entries left out."""
     site.mkdir(parents=True)
     write_text_atomic(site / "static" / "style.css", (STATIC / "style.css").read_text(encoding="utf-8"))
     figures = write_figures(site, submissions, tables, pairs, ends or {})
     write_text_atomic(
         site / "index.html",
-        render_index(tables, submissions, toolkit_version=toolkit_version, pairs=pairs, figures=figures),
+        render_index(
+            tables, submissions, toolkit_version=toolkit_version, pairs=pairs, figures=figures, refused=refused
+        ),
     )
     write_table_atomic(site / "hgn_pairs.csv", csv_safe_frame(_pair_frame(pairs)))
-    write_pair_pages(site, loaded_pairs, submissions, toolkit_version=toolkit_version, jobs=jobs)
+    write_pair_pages(site, drawn_pairs, toolkit_version=toolkit_version)
     for sub in submissions:
         page = site / "submissions" / f"{sub.name}.html"
         generated = write_model_figures(site, sub)
-        write_text_atomic(page, render_submission(sub, tables, toolkit_version=toolkit_version, generated=generated))
+        write_text_atomic(
+            page,
+            render_submission(sub, tables, toolkit_version=toolkit_version, generated=generated, ledger=ledger),
+        )
         for seed in sub.seeds:
-            for rel in (*seed.figures, *(f"{seed.name}/{f}" for f in (*seed.files, SCORES_FILE))):
-                target = site / "submissions" / sub.name / rel
-                target.parent.mkdir(parents=True, exist_ok=True)
-                source = sub.path / rel
-                if source.is_symlink() or not source.is_file():  # validated, but never follow one
-                    raise OutputExistsError(f"{source}: not a regular file; the submission changed during the build")
-                if source.suffix.lower() == ".svg":  # scripts, handlers and external references dropped
-                    write_bytes_atomic(target, sanitize_svg(source.read_bytes(), source=str(source)))
-                elif rel.endswith(f"/{SCORES_FILE}") and seed.rescored:
-                    write_json_atomic(target, seed.scores)  # the re-scored numbers, which the pages show
-                else:
-                    shutil.copyfile(source, target)
+            # nothing is copied byte for byte: the scores as re-scored (or as declared, for a custom split)
+            # and the run records as parsed and bounded by validation, written again as JSON
+            folder = site / "submissions" / sub.name / seed.name
+            write_json_atomic(folder / SCORES_FILE, seed.scores)
+            for name, record in seed.records.items():
+                write_json_atomic(folder / name, record)
     columns = None
     records = table_records(tables)
     frame = (
@@ -472,21 +484,39 @@ def build_site(
     force: bool = False,
     splits_dir: str | Path | None = None,
     jobs: int | None = None,
+    exclude_invalid: bool = False,
+    ledger: str | Path | None = None,
+    progress=None,
 ) -> BuildResult:
     """Validate the submissions under ``submissions_dir`` and build the site into ``out``.
 
-    Refuses a non-empty ``out`` without ``force``, and with ``force`` replaces
-    only a folder an earlier build made.  Raises InvalidSubmissionError listing
-    every problem of every submission before writing anything.
+    Refuses a non-empty ``out`` without ``force``, and with ``force`` replaces only a folder an
+    earlier build made.  Raises InvalidSubmissionError listing every problem of every submission
+    before writing anything; with ``exclude_invalid`` the refused entries are left out instead and
+    listed, with their problems, on the index.  ``ledger``: the reproduction ledger (default
+    :data:`benchmark.ledger.DEFAULT_LEDGER`).  ``progress(done, total, what)`` as work advances.
     """
     out = Path(out)
     _check_out(out, force)
-    # through the module: perf/bench_build.py times the re-scoring by wrapping benchmark.submission.load_submissions
+    # through the module: perf/bench_build.py times the re-scoring by wrapping benchmark.submission.check_submissions
     jobs = default_jobs() if jobs is None else int(jobs)
-    submissions = submission_module.load_submissions(submissions_dir, splits_dir=splits_dir, jobs=jobs)
-
-    tables = build_tables(submissions, paired=sp_replicates)
-    loaded_pairs = load_pairs(submissions_dir, submissions)
+    submissions, refused = submission_module.check_submissions(
+        submissions_dir, splits_dir=splits_dir, jobs=jobs, progress=progress
+    )
+    if refused and not exclude_invalid:
+        raise InvalidSubmissionError(
+            [p for r in refused for p in r.problems]
+            + [f"{len(refused)} of {len(refused) + len(submissions)} entries refused; fix them, or build the "
+               "others with --exclude-invalid (the site then lists the refused ones)"]
+        )
+    entries = ledgers.read_ledger(ledger)
+    tables = build_tables(submissions, paired=sp_replicates, ledger=entries)
+    drawn = site_pairs(
+        submissions,
+        jobs=jobs,
+        progress=None if progress is None else (lambda done, total: progress(done, total, "HGN pairs")),
+    )
+    loaded_pairs = [pair for pair, _ in drawn]
     pairs = pair_rows(loaded_pairs)
     ends = pair_ends(loaded_pairs)
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -500,12 +530,17 @@ def build_site(
             toolkit_version=__version__,
             pairs=pairs,
             ends=ends,
-            loaded_pairs=loaded_pairs,
-            jobs=jobs,
+            drawn_pairs=drawn,
+            ledger=entries,
+            refused=[{"name": r.path.name, "problems": list(r.problems)} for r in refused],
         )
         swap_directory(site, out)
     finally:
         shutil.rmtree(work, ignore_errors=True)
     return BuildResult(
-        out=out, n_submissions=len(submissions), n_tables=len(tables), n_pairs=len({r["pair"] for r in pairs})
+        out=out,
+        n_submissions=len(submissions),
+        n_tables=len(tables),
+        n_pairs=len({r["pair"] for r in pairs}),
+        refused=tuple(r.path.name for r in refused),
     )

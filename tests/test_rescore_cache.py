@@ -43,7 +43,7 @@ def _summaries(submissions) -> dict:
 
 def test_a_second_process_reuses_the_cache_and_gets_the_same_scores(subs, monkeypatch):
     first = _summaries(load_submissions(subs, jobs=1))
-    files = sorted((subs.parent / "cache" / "rescore").rglob("*.pkl"))
+    files = sorted((subs.parent / "cache" / "rescore").rglob("*.npz"))
     assert len(files) == 6  # 2 entries x 3 seeds
     assert oct((subs.parent / "cache" / "rescore").stat().st_mode & 0o777) == "0o700"
     monkeypatch.setattr(verify, "_RESCORED", {})  # as a fresh process
@@ -79,7 +79,7 @@ def test_a_tampered_scores_file_is_refused_with_a_warm_cache(subs, monkeypatch):
 
 def test_a_damaged_cache_file_is_computed_again(subs, monkeypatch):
     first = _summaries(load_submissions(subs, jobs=1))
-    for f in (subs.parent / "cache" / "rescore").rglob("*.pkl"):
+    for f in (subs.parent / "cache" / "rescore").rglob("*.npz"):
         f.write_bytes(b"not a pickle")
     monkeypatch.setattr(verify, "_RESCORED", {})
     assert _summaries(load_submissions(subs, jobs=1)) == first
@@ -91,8 +91,8 @@ def test_parallel_prefetch_gives_the_sequential_result(subs, monkeypatch):
     computed = []
     prefetch = checks.prefetch_rescores
 
-    def counted(tasks, jobs):
-        computed.append(prefetch(tasks, jobs))
+    def counted(tasks, jobs, progress=None):
+        computed.append(prefetch(tasks, jobs, progress=progress))
         return computed[-1]
 
     monkeypatch.setattr(checks, "prefetch_rescores", counted)

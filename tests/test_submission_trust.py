@@ -2,7 +2,7 @@
 
 Each hostile submission below passed `leaderboard validate` before (and was
 published by `build`); each is now refused, or cleaned where cleaning is the
-rule (SVG figures, CSV cells).
+rule (CSV cells).  Submitted figures are never published (tests/test_verification.py).
 """
 
 from __future__ import annotations
@@ -21,26 +21,11 @@ from benchmark.datasets import truth_table
 from benchmark.errors import InvalidSubmissionError
 from benchmark.io import file_sha256
 from benchmark.submission import load_submission, make_submission
-from benchmark.verify import csv_safe, sanitize_svg, score_differences
+from benchmark.verify import csv_safe, score_differences
 from benchmark.vocabulary import load_vocabulary
 from leaderboard.build import build_site
 
 V1 = load_vocabulary("v1")
-
-HOSTILE_SVG = b"""<?xml version="1.0"?>
-<svg xmlns="http://www.w3.org/2000/svg" xmlns:xlink="http://www.w3.org/1999/xlink" width="10" height="10"
-     onload="alert(1)">
-  <script>alert(2)</script>
-  <style>@import url(https://evil.example/x.css); .a { fill: url(https://evil.example/p.svg#g) }</style>
-  <foreignObject><body xmlns="http://www.w3.org/1999/xhtml"><iframe src="https://evil.example"/></body></foreignObject>
-  <a xlink:href="javascript:alert(3)"><rect width="5" height="5" onclick="alert(4)"/></a>
-  <image xlink:href="https://evil.example/track.png" width="1" height="1"/>
-  <use xlink:href="#glyph"/>
-  <set attributeName="onmouseover" to="alert(5)"/>
-  <path id="glyph" d="M0 0L1 1" style="stroke: url(#grad); fill: url('https://evil.example/f')"/>
-</svg>
-"""
-
 
 def _run(base: Path, seed: int = 0) -> Path:
     truth = truth_table("graspsynth-v1", f"seed{seed}", size="tiny")
@@ -210,53 +195,6 @@ def test_frozen_split_entry_without_predictions_is_refused(entry):
     assert "includes its predictions so that the leaderboard can re-score it" in _problems(entry)
 
 
-def test_hostile_svg_is_sanitised_on_the_site(entry, tmp_path):
-    (entry / "seed0" / "figures").mkdir(exist_ok=True)
-    (entry / "seed0" / "figures" / "fig.svg").write_bytes(HOSTILE_SVG)
-    build_site(entry.parent, tmp_path / "site")
-    published = (tmp_path / "site" / "submissions" / entry.name / "seed0" / "figures" / "fig.svg").read_text()
-    for bad in (
-        "<script",
-        "onload",
-        "onclick",
-        "foreignObject",
-        "iframe",
-        "evil.example",
-        "javascript:",
-        "@import",
-        "<set",
-        "alert(",
-    ):
-        assert bad not in published, bad
-    assert 'href="#glyph"' in published and "url(#grad)" in published  # internal references stay
-    assert "<path" in published and "<rect" in published
-
-
-def test_sanitize_svg_refuses_entities_and_non_svg():
-    with pytest.raises(InvalidSubmissionError, match="entities"):
-        sanitize_svg(b'<!DOCTYPE svg [<!ENTITY a "aaaa">]><svg xmlns="http://www.w3.org/2000/svg">&a;</svg>')
-    with pytest.raises(InvalidSubmissionError, match="not <svg>"):
-        sanitize_svg(b"<html/>")
-    with pytest.raises(InvalidSubmissionError, match="well-formed"):
-        sanitize_svg(b"<svg")
-
-
-def test_matplotlib_svg_survives_sanitising(tmp_path):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots()
-    ax.plot([0, 1], [1, 0])
-    ax.set_title("reliability")
-    fig.savefig(tmp_path / "f.svg", format="svg")
-    plt.close(fig)
-    raw = (tmp_path / "f.svg").read_bytes()
-    clean = sanitize_svg(raw)
-    assert clean.count(b"<path") == raw.count(b"<path") and clean.count(b"<use") == raw.count(b"<use")
-
-
 def test_formula_cells_are_text_in_the_csv(entry, tmp_path):
     meta = yaml.safe_load((entry / "submission.yaml").read_text())
     meta["version"] = "=cmd|' /C calc'!A0"
@@ -274,7 +212,12 @@ def test_score_differences_by_hand():
         == []
     )
     lines = score_differences(a, {"x": {"estimate": 0.6, "low": 0.4}, "n": {"test": 11}})
-    assert lines == ["n.test: submitted 10, re-scoring gives 11", "x.estimate: submitted 0.5, re-scoring gives 0.6"]
+    assert lines == [
+        "n.test: submitted 10, re-scoring gives 11: differs by 1 (exact: must be equal): the file was edited, "
+        "or made from other predictions",
+        "x.estimate: submitted 0.5, re-scoring gives 0.6: differs by 0.1 (reduction: |a - b| <= 1e-12 + 1e-09·|b|)"
+        ": the file was edited, or made from other predictions",
+    ]
     assert score_differences({"a": 1}, {"b": 1}) == [
         "a: submitted 1, not produced by scoring",
         "b: missing (re-scoring gives 1)",
@@ -308,7 +251,8 @@ def fake_tiny(tmp_path, monkeypatch):
 def test_reproduce_marks_an_entry_reproduced_until_its_predictions_change(fake_tiny, tmp_path, capsys):
     from benchmark import datasets
     from benchmark.run import evaluate
-    from benchmark.verify import REPRODUCED_FILE, reproduction_status
+    from benchmark.ledger import read_ledger
+    from benchmark.verify import reproduction_status
 
     plugin = Path(__file__).parent / "plugins" / "valid.py"
     loaded = datasets.load_split_samples("graspsynth-v1", "seed0", size="tiny")
@@ -338,26 +282,29 @@ def test_reproduce_marks_an_entry_reproduced_until_its_predictions_change(fake_t
         == 0
     )
     sub = make_submission([run], tmp_path / "subs", authors=["A"], licence="MIT")
-    assert reproduction_status(sub.path, sub.seeds) == "self-reported"
+    ledger = tmp_path / "leaderboard" / "reproductions.json"
+    assert reproduction_status(sub.path, sub.seeds, ledger) == "self-reported"
     with pytest.raises(InvalidSubmissionError, match="plugin/"):  # a plugin file must come with the entry
-        main_reproduce(sub.path)
+        main_reproduce(sub.path, ledger)
     (sub.path / "plugin").mkdir()
     shutil.copy(plugin, sub.path / "plugin" / "valid.py")
-    record = main_reproduce(sub.path)
+    record = main_reproduce(sub.path, ledger)
     assert record["reproduced"] and record["seeds"]["seed0"]["max_abs_difference"] == 0.0
     loaded = load_submission(sub.path)
-    assert reproduction_status(sub.path, loaded.seeds) == "reproduced"
-    build_site(sub.path.parent, tmp_path / "site")
+    assert reproduction_status(sub.path, loaded.seeds, ledger) == "reproduced"
+    assert reproduction_status(sub.path, loaded.seeds) == "self-reported"  # not in the toolkit's own ledger
+    build_site(sub.path.parent, tmp_path / "site", ledger=ledger)
     assert "✓ reproduced</span>" in (tmp_path / "site" / "index.html").read_text()
     # other predictions than the ones that were checked are self-reported again
     assert (
         reproduction_status(sub.path, [type("S", (), {"name": "seed0", "predictions_sha256": "0" * 64})()])
         == "self-reported"
     )
-    assert json.loads((sub.path / REPRODUCED_FILE).read_text())["format"] == "spbench-reproduced/1"
+    (entry,) = read_ledger(ledger).values()
+    assert entry["format"] == "spbench-reproduction/1" and not (sub.path / "reproduced.json").exists()
 
 
-def main_reproduce(folder: Path) -> dict:
+def main_reproduce(folder: Path, ledger: Path) -> dict:
     from benchmark.reproduce import reproduce_submission
 
-    return reproduce_submission(folder, progress=False, echo=lambda *_: None)
+    return reproduce_submission(folder, progress=False, echo=lambda *_: None, ledger=ledger)

@@ -60,12 +60,21 @@ def _fit_temperature(
         if res.success and res.fun <= values[best]
         else (float(grid[best]), float(values[best]))
     )
-    # exp(log t_max) may round just above t_max.
-    return min(max(math.exp(log_t), t_min), t_max), value
+    # Brent compares NLL values, which pin a minimum down only to ~sqrt(eps) ~ 1e-8: where it stops
+    # moves with the last bits of the inputs (another CPU's BLAS upstream).  Newton on the NLL's
+    # derivative from there finds the root of f'(1/T) to rounding level, the same on every machine.
+    # It is kept only where it is no worse than Brent (an optimum on a bound stays Brent's).
+    t = min(max(math.exp(log_t), t_min), t_max)  # exp(log t_max) may round just above t_max
+    if t_min < t < t_max:
+        polished = _fit_temperature_newton(logp, labels, math.exp(lo), math.exp(hi), start=t)
+        polished_value = nll(math.log(polished))
+        if polished_value <= value + 1e-12 * abs(value):
+            return polished, polished_value
+    return t, value
 
 
 def _fit_temperature_newton(
-    logp: FloatArray, labels: IntArray, t_min: float, t_max: float, max_iter: int = 100
+    logp: FloatArray, labels: IntArray, t_min: float, t_max: float, max_iter: int = 100, start: float | None = None
 ) -> float:
     """The NLL-minimising temperature by Newton steps in ``u = 1/T``.
 
@@ -73,7 +82,8 @@ def _fit_temperature_newton(
     and ``f''(u) = mean(Var_q[x])`` (``q = softmax(u·x)``), so one pass over
     the rows gives both.  A bracket on the sign of ``f'`` guards every step;
     a step that leaves it is replaced by the bracket's geometric midpoint.
-    Stops when a step moves ``u`` by less than 1e-11 relative.
+    Stops when a step moves ``u`` by less than 1e-11 relative.  ``start``: the first temperature
+    tried (default 1, clipped to the range).
     """
     logp = np.ascontiguousarray(logp)
     n, k = logp.shape
@@ -102,7 +112,7 @@ def _fit_temperature_newton(
         return t_max  # the NLL rises from the smallest u on: the optimum is the largest T
     if derivatives(hi)[0] <= 0.0:
         return t_min
-    u = min(max(1.0, lo), hi)
+    u = min(max(1.0 if start is None else 1.0 / start, lo), hi)
     for _ in range(max_iter):
         grad, curv = derivatives(u)
         if grad > 0.0:

@@ -4,11 +4,12 @@
 from __future__ import annotations
 
 import datetime as dt
+import sys
 from pathlib import Path
 
 import click
 
-from benchmark.errors import InvalidInputError
+from benchmark.errors import InvalidInputError, InvalidSubmissionError
 
 
 def _parse_date(value: str | None) -> dt.date | None:
@@ -144,32 +145,85 @@ _JOBS = click.option(
 )
 
 
+_QUIET = click.option("--quiet", is_flag=True, help="No progress bars.")
+_LEDGER = click.option(
+    "--ledger",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="The maintainer's reproduction ledger [default: leaderboard/reproductions.json of the toolkit].",
+)
+
+
+class _Progress:
+    """``progress(done, total, what)`` for the library, shown as one tqdm bar per stage on stderr
+    (elapsed time and time left)."""
+
+    def __init__(self, enabled: bool):
+        self.enabled = enabled
+        self.bars: dict = {}
+
+    def __call__(self, done: int, total: int, what: str) -> None:
+        if not self.enabled:
+            return
+        from tqdm import tqdm  # lazy: only a progress bar needs it
+
+        bar = self.bars.get(what)
+        if bar is None:
+            bar = self.bars[what] = tqdm(total=total, desc=what, unit="task", leave=False, file=sys.stderr)
+        bar.update(done - bar.n)
+        if done >= total:
+            bar.close()
+
+    def close(self) -> None:
+        for bar in self.bars.values():
+            bar.close()
+
+
 @leaderboard.command("validate")
 @click.argument("paths", nargs=-1, type=click.Path(exists=True, file_okay=False, path_type=Path))
 @_JOBS
-def validate(paths, jobs):
+@_LEDGER
+@_QUIET
+@click.option("--verbose", is_flag=True, help="Also list each number that differs within tolerance.")
+def validate(paths, jobs, ledger, quiet, verbose):
     """Check submissions: PATHS are submission folders or folders of them (default: submissions/).
 
-    Every problem of every submission is listed (file and field); exit code 2
-    if there is any.
+    Every frozen-split entry is re-scored from its predictions and each field
+    compared with its tolerance (docs/leaderboard.md): a numerical difference
+    within tolerance is a note, a larger one a problem.  Every problem of
+    every submission is listed (file and field); exit code 2 if there is any.
     """
     # lazy: `spbench --help` stays cheap
-    from benchmark.submission import SUBMISSION_FILE, load_submissions, submission_folders
+    from benchmark.ledger import read_ledger
+    from benchmark.submission import SUBMISSION_FILE, check_submissions, submission_folders
+    from benchmark.verify import reproduction_status
 
     paths = paths or (Path("submissions"),)
     folders = []
     for p in paths:
         folders += [p] if (p / SUBMISSION_FILE).is_file() else submission_folders(p)
-    subs = load_submissions(folders, jobs=jobs)
-    from benchmark.verify import reproduction_status  # lazy: `spbench --help` stays cheap
-
+    progress = _Progress(not quiet)
+    try:
+        subs, refused = check_submissions(folders, jobs=jobs, progress=progress)
+    finally:
+        progress.close()
+    entries = read_ledger(ledger)
     for sub in subs:
         rescored = sum(s.rescored for s in sub.seeds)
+        notes = [n for s in sub.seeds for n in s.notes]
         click.echo(
             f"ok  {sub.name}  ({', '.join(s.name for s in sub.seeds)}; re-scored {rescored} of "
-            f"{len(sub.seeds)}; {reproduction_status(sub.path, sub.seeds)})"
+            f"{len(sub.seeds)}; {reproduction_status(sub.path, sub.seeds, entries)})"
         )
+        for note in notes if verbose else notes[:1]:
+            click.echo(f"    note: {note}")
+        if len(notes) > 1 and not verbose:
+            click.echo(f"    ({len(notes) - 1} more note{'s' if len(notes) > 2 else ''}; --verbose lists them)")
+    for r in refused:
+        click.echo(f"REFUSED  {r.path}", err=True)
     click.echo(f"{len(subs)} submission{'s' if len(subs) != 1 else ''} valid")
+    if refused:
+        raise InvalidSubmissionError([p for r in refused for p in r.problems])
 
 
 @leaderboard.command("pairs")
@@ -212,25 +266,30 @@ def pairs(submissions_dir, latency):
     type=click.Path(exists=True, file_okay=False, path_type=Path),
     help="Folder of submissions.",
 )
-@click.option("--quiet", is_flag=True, help="No progress bars.")
-def reproduce(names, submissions_dir, quiet):
+@_LEDGER
+@_QUIET
+def reproduce(names, submissions_dir, ledger, quiet):
     """Run the plugins of the submissions NAMES again on their frozen splits (the maintainer's check).
 
     Each seed's run.json names the model spec, options and seed. The new
     predictions are compared with the submitted ones (largest absolute
     difference in probability at most 1e-5); the result is written to
-    NAME/reproduced.json, and the site marks the entry "reproduced" while its
-    predictions stay those that were checked (else "self-reported").
+    ledger, and the site marks the entry "reproduced" while its
+    predictions stay those that were checked (else "self-reported"). The record
+    goes to the maintainer's ledger (--ledger), keyed by the entry's content
+    hash; nothing in a submission folder can grant the tier.
     Renders GraspSynth if it is not cached; needs the plugin's extras.
     """
     from benchmark.reproduce import reproduce_submission  # lazy: `spbench --help` stays cheap
 
     failed = []
     for name in names:
-        record = reproduce_submission(Path(submissions_dir) / name, progress=not quiet, echo=click.echo)
+        record = reproduce_submission(
+            Path(submissions_dir) / name, progress=not quiet, echo=click.echo, ledger=ledger
+        )
         click.echo(
             f"{name}: {'reproduced' if record['reproduced'] else 'NOT reproduced'} "
-            f"(wrote {Path(submissions_dir) / name / 'reproduced.json'})"
+            f"(recorded in {record['ledger']} under {record['content_sha256'][:12]}…)"
         )
         if not record["reproduced"]:
             failed.append(name)
@@ -256,16 +315,40 @@ def reproduce(names, submissions_dir, quiet):
     help="Site folder (index.html, one page per submission, leaderboard.csv/json).",
 )
 @click.option("--force", is_flag=True, help="Replace an earlier site in --out.")
+@click.option(
+    "--exclude-invalid",
+    is_flag=True,
+    help="Build the site without the entries that fail validation, and list them with their problems "
+    "on the index (default: refuse to build, naming every problem).",
+)
 @_JOBS
-def build(submissions_dir, out_dir, force, jobs):
+@_LEDGER
+@_QUIET
+def build(submissions_dir, out_dir, force, exclude_invalid, jobs, ledger, quiet):
     """Build the static leaderboard site from validated submissions.
 
+    Every number shown is recomputed from the entries' predictions and the
+    frozen splits, or labelled as the submitter's declaration (latency).
     The site is written to a temporary folder and renamed onto --out, so a
     failed build leaves an earlier site untouched.
     """
     from leaderboard.build import build_site  # lazy: `spbench --help` stays cheap
 
-    result = build_site(submissions_dir, out_dir, force=force, jobs=jobs)
+    progress = _Progress(not quiet)
+    try:
+        result = build_site(
+            submissions_dir,
+            out_dir,
+            force=force,
+            jobs=jobs,
+            exclude_invalid=exclude_invalid,
+            ledger=ledger,
+            progress=progress,
+        )
+    finally:
+        progress.close()
+    for name in result.refused:
+        click.echo(f"left out (invalid): {name}; the index lists its problems", err=True)
     subs = f"{result.n_submissions} submission{'s' if result.n_submissions != 1 else ''}"
     tables = f"{result.n_tables} table{'s' if result.n_tables != 1 else ''}"
     click.echo(
