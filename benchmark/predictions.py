@@ -22,6 +22,16 @@ Probabilities must be finite, non-negative and sum to 1 within 1e-4 per
 row.  Nothing is silently renormalised: a bad row is an error that names the
 sample.  Columns are matched by name; the vocabulary fixes their order in the
 arrays returned here.
+
+Reading a file is bounded (issue 20).  :func:`read_predictions` takes ``max_rows``
+(the frozen split's rows when validating a submission; :data:`MAX_ROWS` when not
+given) and, before it decodes any data, checks the file's size
+(:data:`MAX_FILE_BYTES`, and the row budget below), a Parquet file's footer (rows,
+columns, the declared uncompressed size and the value count of every column against
+:data:`BYTES_PER_ROW` a row) and a features sidecar's ``.npy`` header.  Text columns
+are read dictionary-encoded and their decoded size checked before they are expanded;
+a CSV is read for at most ``max_rows + 1`` rows.  A file of a few kilobytes that
+would decode to millions of rows is refused from its footer, in milliseconds.
 """
 
 from __future__ import annotations
@@ -55,6 +65,35 @@ OPTIONAL_COLUMNS = ("latency_ms", "features")
 #: Prefix of the optional per-sample flag columns (``flag_no_box``).
 FLAG_PREFIX = "flag_"
 _FLAG_NAME = re.compile(r"^[a-z][a-z0-9_]{0,39}$")
+
+#: Rows a predictions file may hold when the caller names no ``max_rows``: 13x the largest
+#: frozen-split evaluation the project runs (380 000 rows, docs/scaling.md), so reading is always bounded.
+MAX_ROWS = 5_000_000
+
+#: The longest features vector a predictions file may carry per sample (list column or sidecar).
+MAX_FEATURES = 8192
+
+#: Columns allowed beyond ``sample_id`` and the K probability columns (latency_ms, features, flag_*).
+MAX_EXTRA_COLUMNS = 64
+
+#: Bytes one row may take, declared (a Parquet footer's uncompressed sizes) or decoded: a features
+#: vector of MAX_FEATURES float64 values plus 8 KiB for the sample id, probabilities, latency and flags.
+BYTES_PER_ROW = 8 * MAX_FEATURES + 8192
+
+#: Bytes allowed on top of the per-row budget: the footer, dictionary pages, page headers.
+TABLE_OVERHEAD_BYTES = 1 << 20
+
+#: The most bytes any predictions table may take, declared or decoded, whatever its rows (8 GiB).
+MAX_TABLE_BYTES = 8 << 30
+
+#: The largest predictions file (or features sidecar) read at all (2 GiB on disk).
+MAX_FILE_BYTES = 2 << 30
+
+#: The largest Parquet footer parsed (an honest file's is a few kB).
+MAX_FOOTER_BYTES = 16 << 20
+
+# Bytes a value of each Parquet physical type decodes to (BYTE_ARRAY: its offset; the text is checked when read).
+_VALUE_BYTES = {"BOOLEAN": 1, "INT32": 4, "FLOAT": 4, "INT64": 8, "DOUBLE": 8, "INT96": 12, "BYTE_ARRAY": 8}
 
 #: One batch a plugin returned, as benchmark.run passes it around: ``probs``, ``features``,
 #: ``latency_ms`` (arrays or None) and ``flags`` (name -> (n,) array, or None).
@@ -269,13 +308,8 @@ def read_table(path: str | Path, *, kind: str, error: type[SpbenchError] = Inval
     raise error(f"{path}: unsupported {kind} format {suffix!r}; expected .csv or .parquet")
 
 
-def predictions_from_frame(
-    frame: pd.DataFrame, vocabulary: Vocabulary, *, source: str = "predictions", features: ArrayLike | None = None
-) -> Predictions:
-    """Validate a predictions DataFrame (columns as in the module docstring)."""
-    import pandas as pd  # lazy: not in the model process (~0.5 s)
-
-    columns = [str(c) for c in frame.columns]
+def _column_problems(columns: Sequence[str], vocabulary: Vocabulary, *, source: str) -> tuple[list[str], list[str]]:
+    """Problems with a predictions table's column names, and its flag columns (module docstring)."""
     problems: list[str] = []
     if "sample_id" not in columns:
         problems.append(f"{source}: missing column 'sample_id'")
@@ -295,6 +329,17 @@ def predictions_from_frame(
             + ", ".join(OPTIONAL_COLUMNS)
             + f" and {FLAG_PREFIX}<name> columns"
         )
+    return problems, flag_columns
+
+
+def predictions_from_frame(
+    frame: pd.DataFrame, vocabulary: Vocabulary, *, source: str = "predictions", features: ArrayLike | None = None
+) -> Predictions:
+    """Validate a predictions DataFrame (columns as in the module docstring)."""
+    import pandas as pd  # lazy: not in the model process (~0.5 s)
+
+    columns = [str(c) for c in frame.columns]
+    problems, flag_columns = _column_problems(columns, vocabulary, source=source)
     if problems:
         raise InvalidPredictionsError(problems)
     if len(frame) == 0:
@@ -318,6 +363,14 @@ def predictions_from_frame(
     if "features" in columns:
         if features is not None:
             raise InvalidPredictionsError(f"{source}: features given both as a column and as a .npy file")
+        lengths = np.array([len(v) if isinstance(v, list | tuple | np.ndarray) else 0 for v in frame["features"]])
+        too_long = lengths > MAX_FEATURES
+        if too_long.any():
+            raise InvalidPredictionsError(
+                f"{source}: the features of samples {describe_ids(ids[too_long])} hold up to "
+                f"{int(lengths.max())} values; at most {MAX_FEATURES} (MAX_FEATURES) are allowed: "
+                "write a shorter embedding, or leave the features out"
+            )
         try:
             features = np.stack([np.asarray(v, dtype=np.float64) for v in frame["features"]])
         except ValueError:
@@ -359,18 +412,290 @@ def _as_flag_values(values: pd.Series) -> NDArray[Any]:
     return np.array([words.get(str(v).strip().lower(), -1) for v in values])
 
 
-def read_predictions(path: str | Path, vocabulary: Vocabulary) -> Predictions:
-    """Read and validate a predictions file (CSV or Parquet, plus optional features sidecar)."""
+def _row_budget_bytes(rows: int) -> int:
+    """The bytes a predictions table of ``rows`` rows may take, declared or decoded (module constants)."""
+    return min(max(rows, 1) * BYTES_PER_ROW + TABLE_OVERHEAD_BYTES, MAX_TABLE_BYTES)
+
+
+def _budget_text(rows: int) -> str:
+    """How :func:`_row_budget_bytes` arrived at its figure, for error messages."""
+    if _row_budget_bytes(rows) == MAX_TABLE_BYTES:
+        return "MAX_TABLE_BYTES, the cap on any predictions table"
+    return f"{BYTES_PER_ROW} bytes a row (BYTES_PER_ROW) for {rows} rows, plus {TABLE_OVERHEAD_BYTES}"
+
+
+def _row_limit(max_rows: int | None) -> tuple[int, str]:
+    """The rows a file may hold, and why (for messages)."""
+    if max_rows is None:
+        return MAX_ROWS, "MAX_ROWS, the cap on any predictions file"
+    if isinstance(max_rows, bool) or not isinstance(max_rows, int | np.integer) or max_rows < 0:
+        raise ValueError(f"max_rows must be a non-negative integer or None, not {max_rows!r}")
+    return int(max_rows), "the number of samples it is scored on"
+
+
+def _check_file_size(path: Path, limit: int, *, source: str) -> None:
+    """Refuse a file larger than MAX_FILE_BYTES or than ``limit`` rows can take."""
+    size = path.stat().st_size
+    cap = min(MAX_FILE_BYTES, _row_budget_bytes(limit))
+    if size > cap:
+        why = "MAX_FILE_BYTES, the cap on any file read" if cap == MAX_FILE_BYTES else _budget_text(limit)
+        raise InvalidPredictionsError(
+            f"{source}: the file is {size} bytes; at most {cap} are allowed ({why}); "
+            "write one row per sample of the split, features as float32 vectors of at most "
+            f"{MAX_FEATURES} values"
+        )
+
+
+def _too_many_rows(rows: int | str, limit: int, why: str, *, source: str) -> InvalidPredictionsError:
+    return InvalidPredictionsError(
+        f"{source}: holds {rows} rows; at most {limit} are allowed ({why}); "
+        "write one row per sample of the split and nothing else"
+    )
+
+
+def _check_column_count(columns: Sequence[str], vocabulary: Vocabulary, *, source: str) -> None:
+    most = 1 + vocabulary.n_classes + MAX_EXTRA_COLUMNS
+    if len(columns) > most:
+        raise InvalidPredictionsError(
+            f"{source}: holds {len(columns)} columns; at most {most} are allowed (sample_id, the "
+            f"{vocabulary.n_classes} probability columns of vocabulary {vocabulary.name!r} and "
+            f"{MAX_EXTRA_COLUMNS} more (MAX_EXTRA_COLUMNS): latency_ms, features and {FLAG_PREFIX}<name>); "
+            "drop the other columns"
+        )
+
+
+def _parquet_footer_bytes(path: Path) -> int | None:
+    """The length a Parquet file's last 8 bytes declare for its footer (None: not a plain Parquet file)."""
+    with path.open("rb") as handle:
+        handle.seek(0, 2)
+        if handle.tell() < 12:
+            return None
+        handle.seek(-8, 2)
+        tail = handle.read(8)
+    return int.from_bytes(tail[:4], "little") if tail[4:] == b"PAR1" else None
+
+
+def _pandas_index_columns(schema: Any) -> set[str]:
+    """The columns pandas' metadata names as the index (``pd.read_parquet`` makes them the index)."""
+    try:
+        metadata = schema.pandas_metadata
+    except Exception:  # malformed JSON: reading the table reports it
+        return set()
+    if not isinstance(metadata, dict):
+        return set()
+    return {c for c in metadata.get("index_columns", []) if isinstance(c, str)}
+
+
+def _is_text(data_type: Any) -> bool:
+    import pyarrow as pa  # lazy: not in the model process (~0.5 s)
+
+    if pa.types.is_dictionary(data_type):
+        return _is_text(data_type.value_type)
+    return bool(
+        pa.types.is_string(data_type)
+        or pa.types.is_large_string(data_type)
+        or pa.types.is_binary(data_type)
+        or pa.types.is_large_binary(data_type)
+        or str(data_type) in ("string_view", "binary_view")  # pyarrow >= 16 has is_string_view
+    )
+
+
+def _holds_text(data_type: Any) -> bool:
+    """Whether a (nested) Arrow type holds text anywhere."""
+    if _is_text(data_type):
+        return True
+    return any(_holds_text(data_type.field(i).type) for i in range(data_type.num_fields))
+
+
+def _read_parquet_bounded(path: Path, vocabulary: Vocabulary, limit: int, why: str, *, source: str) -> pd.DataFrame:
+    """``pd.read_parquet(path)``, after the footer shows that the data fits ``limit`` rows."""
+    import pyarrow as pa  # lazy: not in the model process (~0.5 s)
+    import pyarrow.compute as pc
+    import pyarrow.parquet as pq
+
+    footer = _parquet_footer_bytes(path)
+    if footer is not None and footer > MAX_FOOTER_BYTES:
+        raise InvalidPredictionsError(
+            f"{source}: its Parquet footer is {footer} bytes; at most {MAX_FOOTER_BYTES} are allowed "
+            "(MAX_FOOTER_BYTES); write the table in few row groups (pandas' to_parquet writes one)"
+        )
+    meta = pq.read_metadata(path)
+    schema = meta.schema.to_arrow_schema()
+    groups = [meta.row_group(i) for i in range(meta.num_row_groups)]
+    rows = max(meta.num_rows, sum(group.num_rows for group in groups))
+    if rows > limit:
+        raise _too_many_rows(rows, limit, why, source=source)
+    index_columns = _pandas_index_columns(schema)
+    columns = [name for name in schema.names if name not in index_columns]
+    _check_column_count(columns, vocabulary, source=source)
+    problems, _ = _column_problems(columns, vocabulary, source=source)
+    nested_text = [f.name for f in schema if pa.types.is_nested(f.type) and _holds_text(f.type)]
+    if nested_text:
+        problems.append(
+            f"{source}: columns {', '.join(map(repr, nested_text))} hold text inside lists or structs; "
+            "expected features as a list of floats"
+        )
+    if problems:
+        raise InvalidPredictionsError(problems)
+    budget = _row_budget_bytes(rows)
+    declared = decoded = listed = 0
+    leaves = [meta.schema.column(j) for j in range(meta.num_columns)]
+    for group in groups:
+        chunks = [group.column(j) for j in range(group.num_columns)]
+        declared += max(group.total_byte_size, sum(chunk.total_uncompressed_size for chunk in chunks))
+        for leaf, chunk in zip(leaves, chunks):
+            fixed = leaf.physical_type == "FIXED_LEN_BYTE_ARRAY"
+            width = leaf.length if fixed else _VALUE_BYTES.get(leaf.physical_type, 8)
+            decoded += chunk.num_values * max(width or 0, 1)
+            if leaf.max_repetition_level > 0:
+                listed += chunk.num_values
+    if listed > max(rows, 1) * MAX_FEATURES:
+        nested = [f.name for f in schema if pa.types.is_nested(f.type)]
+        problems.append(
+            f"{source}: its list columns ({', '.join(nested)}) hold {listed} values for {rows} rows, more than "
+            f"{MAX_FEATURES} a row (MAX_FEATURES); write at most {MAX_FEATURES} feature values per sample"
+        )
+    if declared > budget:
+        problems.append(
+            f"{source}: its footer declares {declared} bytes of uncompressed data for {rows} rows; at most "
+            f"{budget} are allowed ({_budget_text(rows)}); write one row per sample and features of at most "
+            f"{MAX_FEATURES} values"
+        )
+    elif decoded > budget:
+        problems.append(
+            f"{source}: its values would decode to {decoded} bytes for {rows} rows; at most {budget} are "
+            f"allowed ({_budget_text(rows)}); write one row per sample and features of at most {MAX_FEATURES} values"
+        )
+    if problems:
+        raise InvalidPredictionsError(problems)
+    # text is read dictionary-encoded, so that its decoded size is known before it is expanded
+    text = [f.name for f in schema if _is_text(f.type)]
+    table = pq.read_table(path, use_pandas_metadata=True, read_dictionary=text or None)
+    text_bytes = 0
+    for name in text:
+        for array in table.column(name).chunks:
+            if pa.types.is_dictionary(array.type):
+                lengths = pc.take(pc.binary_length(array.dictionary), array.indices)
+            else:
+                lengths = pc.binary_length(array)
+            text_bytes += int(pc.sum(lengths).as_py() or 0)
+    if decoded + text_bytes > budget:
+        raise InvalidPredictionsError(
+            f"{source}: its text columns ({', '.join(text)}) hold {text_bytes} bytes once decoded, for {rows} "
+            f"rows; at most {max(budget - decoded, 0)} are allowed ({_budget_text(rows)}, less the other "
+            "columns); write short sample ids"
+        )
+    for i, field in enumerate(table.schema):
+        stored = schema.field(field.name).type if field.name in schema.names else field.type
+        if pa.types.is_dictionary(field.type) and not pa.types.is_dictionary(stored):
+            table = table.set_column(i, field.with_type(stored), table.column(i).cast(stored))
+    frame: pd.DataFrame = table.to_pandas()
+    del table
+    return frame
+
+
+def _read_csv_bounded(path: Path, vocabulary: Vocabulary, limit: int, why: str, *, source: str) -> pd.DataFrame:
+    """``pd.read_csv`` of a predictions CSV, at most ``limit + 1`` rows of it."""
+    import pandas as pd  # lazy: not in the model process (~0.5 s)
+
+    header = pd.read_csv(path, nrows=0)
+    columns = [str(c) for c in header.columns]
+    _check_column_count(columns, vocabulary, source=source)
+    problems, _ = _column_problems(columns, vocabulary, source=source)
+    if problems:
+        raise InvalidPredictionsError(problems)
+    frame = pd.read_csv(path, dtype={"sample_id": str}, keep_default_na=True, nrows=limit + 1)
+    if len(frame) > limit:
+        raise _too_many_rows(f"more than {limit}", limit, why, source=source)
+    return frame
+
+
+def read_predictions_table(path: str | Path, vocabulary: Vocabulary, *, max_rows: int | None = None) -> pd.DataFrame:
+    """A predictions file (CSV or Parquet) as a DataFrame, read within bounds (module docstring).
+
+    ``max_rows``: the most rows the file may hold (the frozen split's rows); None: :data:`MAX_ROWS`.
+    Raises :class:`InvalidPredictionsError` before decoding a file that exceeds them.
+    """
     path = Path(path)
-    frame = read_table(path, kind="predictions")
+    limit, why = _row_limit(max_rows)
+    if not path.is_file():
+        raise InvalidPredictionsError(f"{path}: predictions file not found")
+    suffix = path.suffix.lower()
+    if suffix not in (".parquet", ".csv", ".txt"):
+        raise InvalidPredictionsError(f"{path}: unsupported predictions format {suffix!r}; expected .csv or .parquet")
+    source = str(path)
+    try:
+        _check_file_size(path, limit, source=source)
+        if suffix == ".parquet":
+            return _read_parquet_bounded(path, vocabulary, limit, why, source=source)
+        return _read_csv_bounded(path, vocabulary, limit, why, source=source)
+    except InvalidPredictionsError:
+        raise
+    except Exception as exc:  # pandas/pyarrow raise many kinds
+        raise InvalidPredictionsError(f"{path}: cannot read predictions table ({type(exc).__name__}: {exc})") from None
+
+
+def _npy_shape(path: Path) -> tuple[int, ...] | None:
+    """The shape an ``.npy`` header declares (None: a format version not read here; np.load checks it)."""
+    from numpy.lib import format as npy
+
+    with path.open("rb") as handle:
+        version = npy.read_magic(handle)
+        if version == (1, 0):
+            shape, _, _ = npy.read_array_header_1_0(handle)
+        elif version == (2, 0):
+            shape, _, _ = npy.read_array_header_2_0(handle)
+        else:
+            return None
+    return tuple(int(n) for n in shape)
+
+
+def _features_shape_problem(shape: tuple[int, ...], limit: int, *, source: str) -> str | None:
+    if len(shape) == 2 and shape[1] > MAX_FEATURES:
+        return (
+            f"{source}: features of {shape[1]} values a sample; at most {MAX_FEATURES} (MAX_FEATURES) are "
+            "allowed: write a shorter embedding, or leave the features out"
+        )
+    if len(shape) >= 1 and shape[0] > limit:
+        return f"{source}: features for {shape[0]} samples; at most {limit} are allowed, one row per sample"
+    return None
+
+
+def _read_features_sidecar(sidecar: Path, *, predictions: Path, max_rows: int | None = None) -> NDArray[Any]:
+    """The features ``.npy`` beside a predictions file, its header checked against the bounds first."""
+    limit, _ = _row_limit(max_rows)
+    source = f"{sidecar} (features of {predictions})"
+    try:
+        _check_file_size(sidecar, limit, source=source)
+        shape = _npy_shape(sidecar)
+        problem = None if shape is None else _features_shape_problem(shape, limit, source=source)
+        if problem:
+            raise InvalidPredictionsError(problem)
+        features: NDArray[Any] = np.load(sidecar, allow_pickle=False)
+    except InvalidPredictionsError:
+        raise
+    except Exception as exc:
+        raise InvalidPredictionsError(f"{sidecar}: cannot read features ({exc})") from None
+    problem = _features_shape_problem(tuple(features.shape), limit, source=source)
+    if problem:
+        raise InvalidPredictionsError(problem)
+    return features
+
+
+def read_predictions(path: str | Path, vocabulary: Vocabulary, *, max_rows: int | None = None) -> Predictions:
+    """Read and validate a predictions file (CSV or Parquet, plus optional features sidecar).
+
+    ``max_rows`` is the most rows the file may hold: ``benchmark.verify`` passes the frozen
+    split's rows; None means :data:`MAX_ROWS`.  The file's size, a Parquet footer and a
+    sidecar's header are checked against it before any data is decoded (module docstring).
+    """
+    path = Path(path)
+    frame = read_predictions_table(path, vocabulary, max_rows=max_rows)
     features = None
     sidecar = features_sidecar(path)
-    if sidecar.is_file():
-        try:
-            features = np.load(sidecar, allow_pickle=False)
-        except Exception as exc:
-            raise InvalidPredictionsError(f"{sidecar}: cannot read features ({exc})") from None
     try:
+        if sidecar.is_file():
+            features = _read_features_sidecar(sidecar, predictions=path, max_rows=max_rows)
         return predictions_from_frame(frame, vocabulary, source=str(path), features=features)
     finally:
         del frame
