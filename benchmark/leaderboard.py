@@ -59,6 +59,7 @@ from benchmark.leaderboard_values import (  # re-exported: defined here before
     mean_values,
     seed_values,
 )
+from benchmark.ledger import BUNDLED_ENTRIES, read_ledger
 from benchmark.ranking import (  # re-exported: defined here before
     RANK_INTERVALS,
     RANK_METRIC,
@@ -68,7 +69,6 @@ from benchmark.ranking import (  # re-exported: defined here before
     paired_ranks,
     rank_with_ties,
 )
-from benchmark.ledger import BUNDLED_ENTRIES, read_ledger
 from benchmark.verify import reproduction_status
 
 #: The public names, those of the split modules included (documented here, as before the split).

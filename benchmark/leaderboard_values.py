@@ -13,6 +13,7 @@ import numpy as np
 
 from benchmark.scores_document import path_resolves
 from benchmark.stats import aggregate_seeds
+from benchmark.tolerance import FITTED
 
 
 @dataclass(frozen=True)
@@ -157,13 +158,29 @@ def mean_values(per_seed: Sequence[dict[str, Value]]) -> dict[str, Value]:
 
 
 def best_calibrator(values: dict[str, Value]) -> tuple[str | None, Value | None]:
-    """The calibrator (not raw) with the lowest unseen ECE; (None, None) when there is none."""
-    options = [
-        (v.estimate, k.split(":", 1)[1], v)
-        for k, v in values.items()
-        if k.startswith("calibrator:") and math.isfinite(v.estimate)
-    ]
-    if not options:
-        return None, None
-    _, name, value = min(options, key=lambda t: (t[0], t[1]))
-    return name, value
+    """The calibrator (not raw) with the lowest unseen ECE; (None, None) when there is none.
+    Calibrators within the fitted tolerance of the lowest tie (:func:`pick_lowest`)."""
+    options = {
+        k.split(":", 1)[1]: v for k, v in values.items() if k.startswith("calibrator:") and math.isfinite(v.estimate)
+    }
+    name = pick_lowest({k: v.estimate for k, v in options.items()})
+    return (name, options[name]) if name is not None else (None, None)
+
+
+#: Which calibrator a tie goes to: the simplest first (one parameter, then a matrix, then features).
+CALIBRATOR_ORDER = ("temperature", "dirichlet", "density_aware")
+
+
+def pick_lowest(values: dict[str, float]) -> str | None:
+    """The calibrator with the lowest value, where values within the fitted tolerance
+    (:data:`benchmark.tolerance.FITTED`) of the lowest count as tied and the tie goes to the first in
+    :data:`CALIBRATOR_ORDER` (then by name): a rounding-level difference between two calibrators that
+    fit the same optimum (density-aware with zero weights is temperature scaling) never flips the
+    label from one machine to another."""
+    finite = {k: v for k, v in values.items() if math.isfinite(v)}
+    if not finite:
+        return None
+    low = min(finite.values())
+    tied = [k for k, v in finite.items() if FITTED.allows(v, low)]
+    order = {name: k for k, name in enumerate(CALIBRATOR_ORDER)}
+    return min(tied, key=lambda k: (order.get(k, len(order)), k))

@@ -55,7 +55,8 @@ def content_hash(folder: Path) -> str:
     ``plugin/`` (relative path and bytes' SHA-256): what a reproduction checked."""
     folder = Path(folder)
     parts: list[list[str]] = [["name", folder.name]]
-    for seed in sorted(p for p in folder.iterdir() if p.is_dir() and p.name.startswith("seed")):
+    seeds = folder.iterdir() if folder.is_dir() else ()
+    for seed in sorted(p for p in seeds if p.is_dir() and p.name.startswith("seed")):
         for name in _HASHED_SEED_FILES:
             path = seed / name
             if path.is_file() and not path.is_symlink():

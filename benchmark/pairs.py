@@ -31,7 +31,6 @@ from benchmark.errors import InvalidSubmissionError
 from benchmark.hgn.analysis import prepare_hgn, run_hgn
 from benchmark.io import write_json_atomic
 from benchmark.predictions import PREDICTIONS_FILE, read_predictions
-from benchmark.reports.hgn_figures import hgn_figures
 from benchmark.scoring import score
 from benchmark.truth import load_truth
 from benchmark.verify import config_of
@@ -161,12 +160,6 @@ def headline(summary: Mapping[str, Any]) -> dict:
     return out
 
 
-def compute_seed(edge_sub, edge_seed, cloud_sub, cloud_seed, *, latency: str = DEFAULT_LATENCY) -> dict:
-    """The HGN headline of one seed of a pair, from the two predictions files and the frozen split."""
-    res, _ = analyse_seed(edge_sub, edge_seed, cloud_sub, cloud_seed, latency=latency)
-    return {"headline": headline(res.summary), "latency": res.summary["latency"]}
-
-
 def analyse_seed(edge_sub, edge_seed, cloud_sub, cloud_seed, *, latency: str = DEFAULT_LATENCY, scored=None):
     """The whole HGN analysis of one seed of a pair (a :class:`~benchmark.reports.hgn.HgnResult`) and the
     calibrators it covers.  ``scored``: the edge seed's :class:`~benchmark.scoring.ScoreResult` when the
@@ -185,25 +178,6 @@ def analyse_seed(edge_sub, edge_seed, cloud_sub, cloud_seed, *, latency: str = D
         result, cloud, latency=latency, config=hgn, source=cloud_sub.name, known_ids=truth.sample_ids
     )
     return run_hgn(None, result, cloud, model, vocab, config=hgn), list(result.probs)
-
-
-def figure_seed(pair: Pair, submissions):
-    """The edge entry's seed whose HGN analysis a pair page draws: its first."""
-    edge = {s.name: s for s in submissions}[pair.edge]
-    return min(edge.seeds, key=lambda s: s.index)
-
-
-def pair_figures(pair: Pair, submissions, *, scored=None) -> list[tuple[str, object]]:
-    """The paper's Figs. 17-22 of ``pair`` on its first seed (:func:`figure_seed`), recomputed from the
-    published predictions: (stem, matplotlib Figure) pairs (:func:`benchmark.reports.hgn.hgn_figures`).
-    ``scored``: that seed's re-scored result, if the caller has it (see :func:`analyse_seed`)."""
-    by_name = {s.name: s for s in submissions}
-    edge, cloud = by_name[pair.edge], by_name[pair.cloud]
-    seed = figure_seed(pair, submissions)
-    other = {s.name: s for s in cloud.seeds}[seed.name]
-    latency = pair.latency.get("name") or DEFAULT_LATENCY
-    res, cals = analyse_seed(edge, seed, cloud, other, latency=latency, scored=scored)
-    return hgn_figures(res, cals)
 
 
 def analyse_pair(edge_sub, cloud_sub, *, latency: str = DEFAULT_LATENCY, scored=None, declared=None):
@@ -243,18 +217,14 @@ def compute_pairs(submissions, root: str | Path, *, latency: str = DEFAULT_LATEN
     root = Path(root) / PAIRS_DIR
     written = []
     for edge, cloud in candidate_pairs(submissions):
-        seeds: dict = {}
-        hashes: dict[str, dict[str, str | None]] = {"edge": {}, "cloud": {}}
-        latency_info = {}
+        echo(f"HGN pair {edge.name} + {cloud.name}: {', '.join(s.name for s in edge.seeds)}")
+        pair, _ = analyse_pair(edge, cloud, latency=latency)
+        seeds, latency_info = pair.seeds, pair.latency
         cloud_seeds = {s.name: s for s in cloud.seeds}
-        for seed in sorted(edge.seeds, key=lambda s: s.index):
-            echo(f"HGN pair {edge.name} + {cloud.name}: {seed.name}")
-            other = cloud_seeds[seed.name]
-            out = compute_seed(edge, seed, cloud, other, latency=latency)
-            seeds[seed.name] = {"split_hash": seed.split_hash, **out["headline"]}
-            latency_info = out["latency"]
-            hashes["edge"][seed.name] = seed.predictions_sha256
-            hashes["cloud"][seed.name] = other.predictions_sha256
+        hashes: dict[str, dict[str, str | None]] = {
+            "edge": {s.name: s.predictions_sha256 for s in edge.seeds},
+            "cloud": {s.name: cloud_seeds[s.name].predictions_sha256 for s in edge.seeds},
+        }
         target = root / f"{edge.name}+{cloud.name}" / PAIR_FILE
         write_json_atomic(
             target,

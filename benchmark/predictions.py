@@ -637,7 +637,7 @@ def read_predictions_table(path: str | Path, vocabulary: Vocabulary, *, max_rows
 
 def _npy_shape(path: Path) -> tuple[int, ...] | None:
     """The shape an ``.npy`` header declares (None: a format version not read here; np.load checks it)."""
-    from numpy.lib import format as npy
+    from numpy.lib import format as npy  # lazy: only a features .npy beside the table needs its header
 
     with path.open("rb") as handle:
         version = npy.read_magic(handle)

@@ -19,11 +19,11 @@ import pandas as pd
 from benchmark import __version__, datasets
 from benchmark.errors import InvalidSubmissionError
 from benchmark.io import file_sha256
+from benchmark.ledger import record_reproduction
 from benchmark.predictions import PREDICTIONS_FILE
 from benchmark.registry import _split_spec, is_file_spec
 from benchmark.run import environment_info, evaluate
 from benchmark.submission import load_submission
-from benchmark.ledger import record_reproduction
 from benchmark.verify import REPRODUCE_ATOL
 from benchmark.vocabulary import load_vocabulary
 

@@ -101,7 +101,7 @@ def write(path: Path | None, record: list[str], result: ScoreResult) -> None:
     header["sha256"] = _digest(header, arrays)
     buffer = io.BytesIO()
     header_bytes = np.frombuffer(json.dumps(header, allow_nan=True).encode(), dtype=np.uint8)
-    np.savez(buffer, **{_HEADER: header_bytes}, **arrays)
+    np.savez(buffer, allow_pickle=False, **{_HEADER: header_bytes, **arrays})
     try:
         path.parent.parent.mkdir(parents=True, exist_ok=True, mode=0o700)  # this user's only
         path.parent.mkdir(exist_ok=True, mode=0o700)
@@ -162,9 +162,7 @@ def _rebuild(
     truth_ids = truth.sample_ids
     preds, aligned = align(predictions, truth, required_splits=("val", "test"))
     summary = header["summary"]
-    result = ScoreResult(
-        summary=summary, truth=aligned, predictions=preds, vocabulary=vocabulary, truth_ids=truth_ids
-    )
+    result = ScoreResult(summary=summary, truth=aligned, predictions=preds, vocabulary=vocabulary, truth_ids=truth_ids)
     result.probs["raw"] = preds.probs
     for name in header["probs"]:
         if name != "raw":
@@ -193,7 +191,8 @@ def _rebuild(
         if not mask.any():
             continue
         matrix = metrics.confusion_matrix(aligned.labels[mask], predicted[mask], vocabulary.n_classes)
-        if not np.array_equal(matrix, result.confusion.get(split)):
+        cached = result.confusion.get(split)
+        if cached is None or not np.array_equal(matrix, cached):
             raise ValueError(f"the confusion matrix of {split} is not that of the predictions")
         accuracy = float(np.mean(predicted[mask] == aligned.labels[mask]))
         if summary[side_key]["estimate"] != accuracy:

@@ -27,7 +27,8 @@ from benchmark.submission_meta import (
     meta_problems,
     read_yaml_strict,
 )
-from benchmark.tolerance import leaves, problems as tolerance_problems, within_note
+from benchmark.tolerance import leaves, within_note
+from benchmark.tolerance import problems as tolerance_problems
 from benchmark.verify import (
     PROTOCOL_CONFIDENCE,
     cached_rescore,
@@ -60,7 +61,6 @@ class SeedScores:
     custom_split: bool
     #: the manifest key of a frozen split ("graspsynth-v1/small/seed0"), None for a custom split
     frozen_split: str | None
-    figures: tuple[str, ...] = ()  # paths relative to the submission folder
     files: tuple[str, ...] = ()  # the optional record files present (run.json, ...)
     #: parsed optional record files: "run.json" -> dict, ...
     records: dict = field(default_factory=dict)

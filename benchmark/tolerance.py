@@ -140,9 +140,7 @@ class FieldDifference:
         if self.extra:
             return f"{self.path}: submitted {self.submitted!r}, not produced by scoring"
         if self.within:
-            return (
-                f"{self.path}: numerical difference {self.size:.2g} within tolerance ({self.tolerance.describe()})"
-            )
+            return f"{self.path}: numerical difference {self.size:.2g} within tolerance ({self.tolerance.describe()})"
         by = f": differs by {self.size:.3g}" if math.isfinite(self.size) else ""
         return (
             f"{self.path}: submitted {self.submitted!r}, re-scoring gives {self.recomputed!r}{by} "

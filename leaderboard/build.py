@@ -38,8 +38,8 @@ from jinja2 import Environment, FileSystemLoader, StrictUndefined
 
 from baselines import REGISTRY
 from benchmark import __version__
-from benchmark import submission as submission_module
 from benchmark import ledger as ledgers
+from benchmark import submission as submission_module
 from benchmark.errors import InvalidSubmissionError, OutputExistsError
 from benchmark.io import swap_directory, write_json_atomic, write_table_atomic, write_text_atomic
 from benchmark.leaderboard import (
@@ -51,6 +51,7 @@ from benchmark.leaderboard import (
     seed_table,
     table_records,
 )
+from benchmark.leaderboard_values import pick_lowest
 from benchmark.paired import sp_replicates
 from benchmark.pairs import analyse_pair, candidate_pairs, declared_pairs, pair_ends, pair_rows
 from benchmark.parallel import process_map
@@ -308,12 +309,13 @@ def write_model_figures(site: Path, submission) -> dict:
             continue
         vocab = load_vocabulary(seed.scores["vocabulary"]["name"])
         calibration = result.summary["calibration"]
-        options = [
-            (calibration[c]["sides"]["unseen"]["expected_calibration_error"], c)
-            for c in calibration
-            if c != "raw" and calibration[c].get("available")
-        ]
-        best = min(options)[1] if options else None
+        best = pick_lowest(
+            {
+                c: calibration[c]["sides"]["unseen"]["expected_calibration_error"]
+                for c in calibration
+                if c != "raw" and calibration[c].get("available")
+            }
+        )
         shown = ["raw"] + ([best] if best else [])
         items = []
         sides = (("test", "unseen", "unseen types (test)"), ("val", "seen", "seen types (validation)"))
@@ -506,8 +508,10 @@ def build_site(
     if refused and not exclude_invalid:
         raise InvalidSubmissionError(
             [p for r in refused for p in r.problems]
-            + [f"{len(refused)} of {len(refused) + len(submissions)} entries refused; fix them, or build the "
-               "others with --exclude-invalid (the site then lists the refused ones)"]
+            + [
+                f"{len(refused)} of {len(refused) + len(submissions)} entries refused; fix them, or build the "
+                "others with --exclude-invalid (the site then lists the refused ones)"
+            ]
         )
     entries = ledgers.read_ledger(ledger)
     tables = build_tables(submissions, paired=sp_replicates, ledger=entries)

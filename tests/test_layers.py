@@ -43,6 +43,7 @@ TIERS: dict[str, int] = {
     "benchmark.hgn.inputs": 1,
     "benchmark.hgn.pareto": 1,
     "benchmark.hgn.summary": 1,
+    "benchmark.tolerance": 1,
     # 2: every option's default
     "benchmark.config": 2,
     # 3: samples, splits, the predictions and truth tables
@@ -75,6 +76,8 @@ TIERS: dict[str, int] = {
     "benchmark.reports.hgn_figures": 6,
     # 7: submissions, their checks, the leaderboard and its site
     "benchmark.verify": 7,
+    "benchmark.rescore_cache": 7,
+    "benchmark.ledger": 7,
     "benchmark.submission": 7,
     "benchmark.submission_meta": 7,
     "benchmark.submission_checks": 7,

@@ -372,11 +372,10 @@ def test_build_site(submissions, tmp_path):
         assert f'href="submissions/{name}.html"' in index
         assert (out / "submissions" / f"{name}.html").is_file()
         assert (out / "submissions" / name / "seed0" / "scores.json").is_file()
-        assert (out / "submissions" / name / "seed0" / "figures" / "reliability_unseen.png").is_file()
+        assert not (out / "submissions" / name / "seed0" / "figures").exists()  # submitted figures: never published
     page = (out / "submissions" / "strong.html").read_text()
     assert "alert(3)" in page and "<script>alert(3)" not in page and "<script>alert('x')" not in page
     assert "javascript:" not in page.replace("&#39;javascript:", "")  # the citation is text, not a link
-    assert 'src="strong/seed0/figures/reliability_unseen.png"' in page
     frame = pd.read_csv(out / "leaderboard.csv")
     assert sorted(frame["name"]) == ["small-one", "strong", "weak"]
     assert frame.groupby("table")["size"].nunique().max() == 1

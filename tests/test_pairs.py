@@ -13,7 +13,7 @@ import yaml
 from benchmark.cli import main
 from benchmark.datasets import truth_table
 from benchmark.errors import InvalidSubmissionError
-from benchmark.io import file_sha256
+from benchmark.io import file_sha256, to_jsonable
 from benchmark.pairs import PAIRS_DIR, candidate_pairs, compute_pairs, load_pairs, pair_rows
 from benchmark.submission import load_submissions, make_submission
 from benchmark.vocabulary import load_vocabulary
@@ -161,21 +161,27 @@ def test_site_shows_the_hgn_table(subs, tmp_path):
 
 
 def test_pair_pages_draw_the_same_bytes_from_the_rescored_result(subs):
-    """write_pair_pages starts each pair's analysis from the seed validation re-scored: the figures are the
-    bytes an analysis from scratch draws."""
-    from benchmark.pairs import figure_seed
+    """The site's pair task starts each seed's analysis from the result validation re-scored: its numbers and
+    figures are those an analysis from scratch gives, and its numbers those `leaderboard pairs` writes."""
     from benchmark.verify import rescored_for
-    from leaderboard.build import pair_svgs
+    from leaderboard.build import pair_page_task
 
     loaded = load_submissions(subs)
     compute_pairs(loaded, subs, echo=lambda *_: None)
-    (pair,) = load_pairs(subs, loaded)
+    (written,) = load_pairs(subs, loaded)
     by_name = {s.name: s for s in loaded}
-    seed = figure_seed(pair, loaded)
-    scored = rescored_for(seed.predictions_sha256, seed.scores)
-    assert scored is not None  # validation re-scored the frozen-split entry in this process
-    fresh = pair_svgs(pair, by_name["edgy"], by_name["cloudy"])
-    assert len(fresh) >= 5 and pair_svgs(pair, by_name["edgy"], by_name["cloudy"], scored) == fresh
+    edge = by_name["edgy"]
+    scored = {s.name: rescored_for(s.predictions_sha256, s.scores) for s in edge.seeds}
+    assert all(v is not None for v in scored.values())  # validation re-scored the frozen-split entry here
+    fresh_pair, fresh = pair_page_task(edge, by_name["cloudy"])
+    again_pair, again = pair_page_task(edge, by_name["cloudy"], scored)
+    assert len(fresh) >= 5 and again == fresh
+    assert json.dumps(to_jsonable(again_pair.seeds), sort_keys=True) == json.dumps(
+        to_jsonable(fresh_pair.seeds), sort_keys=True
+    )
+    assert json.dumps(to_jsonable(again_pair.seeds), sort_keys=True) == json.dumps(
+        to_jsonable(written.seeds), sort_keys=True
+    )
 
 
 FIGURE = """

@@ -232,11 +232,11 @@ def test_round_trip_from_runs(runs, submission):
             k: v for k, v in scores.items() if k not in ("predictions", "files")
         }
         assert meta["seeds"][seed]["predictions_sha256"] == file_sha256(run / "predictions.parquet")
-        for f in ("run.json", "model.json", "latency.json", "predictions.parquet", "figures/reliability_unseen.png"):
+        for f in ("run.json", "model.json", "latency.json", "predictions.parquet"):
             assert (folder / seed / f).is_file(), f
+        assert not (folder / seed / "figures").exists()  # the site draws its own figures
     again = load_submission(folder)
     assert [s.name for s in again.seeds] == ["seed0", "seed1"]
-    assert again.seeds[0].figures == ("seed0/figures/reliability_unseen.png",)
     assert again.seeds[0].records["latency.json"]["median_ms"] == 2.5
 
 
@@ -340,7 +340,7 @@ def test_submit_a_custom_split_from_scores_only(tmp_path):
 def test_submit_the_demo_output(tmp_path):
     demo = tmp_path / "demo-seed0"
     assert main(["demo", "--out", str(demo), "--bootstrap", "50"]) == 0
-    sub = make_submission(
+    make_submission(
         [demo / "scores"],
         tmp_path / "subs",
         authors=["A"],
@@ -356,7 +356,6 @@ def test_submit_the_demo_output(tmp_path):
         },
         custom_split=True,
     )
-    assert sub.seeds[0].figures  # the demo draws reliability diagrams and confusion matrices
     from leaderboard.build import build_site
 
     result = build_site(tmp_path / "subs", tmp_path / "site")

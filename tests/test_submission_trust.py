@@ -27,6 +27,7 @@ from leaderboard.build import build_site
 
 V1 = load_vocabulary("v1")
 
+
 def _run(base: Path, seed: int = 0) -> Path:
     truth = truth_table("graspsynth-v1", f"seed{seed}", size="tiny")
     rng = np.random.default_rng(seed)
@@ -250,8 +251,8 @@ def fake_tiny(tmp_path, monkeypatch):
 
 def test_reproduce_marks_an_entry_reproduced_until_its_predictions_change(fake_tiny, tmp_path, capsys):
     from benchmark import datasets
-    from benchmark.run import evaluate
     from benchmark.ledger import read_ledger
+    from benchmark.run import evaluate
     from benchmark.verify import reproduction_status
 
     plugin = Path(__file__).parent / "plugins" / "valid.py"

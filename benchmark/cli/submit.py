@@ -284,9 +284,7 @@ def reproduce(names, submissions_dir, ledger, quiet):
 
     failed = []
     for name in names:
-        record = reproduce_submission(
-            Path(submissions_dir) / name, progress=not quiet, echo=click.echo, ledger=ledger
-        )
+        record = reproduce_submission(Path(submissions_dir) / name, progress=not quiet, echo=click.echo, ledger=ledger)
         click.echo(
             f"{name}: {'reproduced' if record['reproduced'] else 'NOT reproduced'} "
             f"(recorded in {record['ledger']} under {record['content_sha256'][:12]}…)"
