@@ -340,7 +340,8 @@ def evaluate(
     ``split`` of ``size`` (default GraspSynth v1, rendered if missing unless
     ``generate`` is False; ``appearance="random"``: the control variant).
     Writes the run folder ``out`` (resumed when run again; ``force`` starts
-    over) and, when scored, ``out/scores``.  A shard
+    over, removing only the files spbench listed in ``out/.spbench-files.json``:
+    ``Run.run.kept`` and ``force_note`` name the others) and, when scored, ``out/scores``.  A shard
     run (``shard=(i, n)``) is not scored.
     """
     vocab = _vocabulary(vocabulary)

@@ -88,12 +88,14 @@ def recording(root: str | Path) -> Iterator[OutputRecord]:
 
 
 @contextmanager
-def atomic_path(target: str | Path, suffix: str | None = None) -> Iterator[Path]:
+def atomic_path(target: str | Path, suffix: str | None = None, *, fsync: bool = True) -> Iterator[Path]:
     """Yield a temporary path beside ``target``; rename it onto ``target`` on success.
 
     On any exception the temporary file is removed and ``target`` is untouched.
     The file gets the umask's mode (:func:`file_mode`) and, inside
-    :func:`recording`, is recorded with its SHA-256.
+    :func:`recording`, is recorded with its SHA-256.  ``fsync=False`` skips the
+    flush to disk (still atomic for a process that is killed, not after a power
+    loss): for small files rewritten often, such as a run's list of its files.
     """
     target = Path(target)
     target.parent.mkdir(parents=True, exist_ok=True)
@@ -108,7 +110,8 @@ def atomic_path(target: str | Path, suffix: str | None = None) -> Iterator[Path]
             if digest is not None:
                 for block in iter(lambda: fh.read(1 << 20), b""):
                     digest.update(block)
-            os.fsync(fh.fileno())
+            if fsync:
+                os.fsync(fh.fileno())
         os.chmod(tmp_path, file_mode())
         os.replace(tmp_path, target)
         if record is not None and digest is not None:
@@ -125,9 +128,9 @@ def make_temp_dir(parent: str | Path, prefix: str) -> Path:
     return path
 
 
-def write_text_atomic(target: str | Path, text: str) -> Path:
-    """Write ``text`` (UTF-8) to ``target`` atomically."""
-    with atomic_path(target) as tmp:
+def write_text_atomic(target: str | Path, text: str, *, fsync: bool = True) -> Path:
+    """Write ``text`` (UTF-8) to ``target`` atomically (``fsync``: see :func:`atomic_path`)."""
+    with atomic_path(target, fsync=fsync) as tmp:
         tmp.write_text(text, encoding="utf-8")
     return Path(target)
 
@@ -175,10 +178,10 @@ def to_jsonable(obj):
     return obj
 
 
-def write_json_atomic(target: str | Path, data, *, indent: int = 2) -> Path:
-    """Write ``data`` as JSON (NaN → null) to ``target`` atomically."""
+def write_json_atomic(target: str | Path, data, *, indent: int = 2, fsync: bool = True) -> Path:
+    """Write ``data`` as JSON (NaN → null) to ``target`` atomically (``fsync``: see :func:`atomic_path`)."""
     text = json.dumps(to_jsonable(data), indent=indent, default=_json_default, allow_nan=False)
-    return write_text_atomic(target, text + "\n")
+    return write_text_atomic(target, text + "\n", fsync=fsync)
 
 
 def write_table_atomic(target: str | Path, frame) -> Path:

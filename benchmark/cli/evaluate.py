@@ -28,6 +28,7 @@ from benchmark.errors import InvalidInputError
 from benchmark.executors import command_args, evaluate_on_ray, import_ray, parse_executor
 from benchmark.io import check_writable_dir
 from benchmark.run import merge_shards, parse_shard
+from benchmark.run.files import RunFiles
 from benchmark.vocabulary import load_vocabulary
 
 
@@ -171,7 +172,11 @@ def executor_options(command):
     "namespace with nothing to reach).",
 )
 @click.option("--shard", help="Evaluate slice i of n (0-based), e.g. 0/4; join with `spbench merge`.")
-@click.option("--force", is_flag=True, help="Discard an earlier run in --out and start over.")
+@click.option(
+    "--force",
+    is_flag=True,
+    help="Discard an earlier run in --out and start over (removes only the files spbench wrote there).",
+)
 @click.option("--no-score", is_flag=True, help="Only predict; do not score.")
 @scoring_options
 @click.option("--no-fit", is_flag=True, help="Do not call the model's fit() even if it has one.")
@@ -319,6 +324,8 @@ def evaluate(
         force=force,
         score=None,
     ).run
+    if result.force_note:
+        click.echo(f"note: {result.force_note}", err=True)
     resumed = (
         f" ({result.chunks_resumed} of {result.chunks_resumed + result.chunks_computed} batches resumed)"
         if result.chunks_resumed
@@ -333,11 +340,14 @@ def evaluate(
     split_path = None
     if manifest and truth is None and split_obj is not None:
         split_path, truth = write_run_truth(Path(out_dir), frame, split_obj)
+    vocabulary_argument = run_vocabulary_argument(out_dir, vocab)
+    if vocabulary_argument == str(Path(out_dir) / "vocabulary.json"):  # written into the run folder
+        RunFiles(out_dir).add(["vocabulary.json"])
     run_scoring(
         Path(out_dir),
         truth=truth,
         dataset_info=info,
-        vocabulary=run_vocabulary_argument(out_dir, vocab),
+        vocabulary=vocabulary_argument,
         force=True,
         bootstrap=bootstrap,
         calibrators=calibrators,

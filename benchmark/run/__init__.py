@@ -22,7 +22,9 @@ What it guarantees:
   loses no finished batch (they are written before the error is raised); a
   ``kill -9`` of the runner loses at most the last ~:data:`FLUSH_SECONDS`.
   The same call continues with the batches no chunk file holds; the final
-  table equals an uninterrupted run's.  ``force=True`` starts over.
+  table equals an uninterrupted run's.  ``force=True`` starts over: it removes
+  only the files spbench listed in ``OUT/.spbench-files.json`` (each before it
+  was written, :mod:`benchmark.run.files`), never a person's file or through a link.
 - **Sharding.**  ``shard=(i, n)`` evaluates the i-th of n contiguous slices
   (0-based) of the deterministic work order; :func:`merge_shards` joins them
   and checks that every sample appears exactly once.
@@ -47,6 +49,7 @@ Modules, by concern (this package re-exports their public names):
 - :mod:`benchmark.run.process`     the parent's handle on it (:class:`ModelProcess`: environment, timeouts, killing)
 - :mod:`benchmark.run.inputs`      the model's input files under opaque names (:class:`OpaqueInputs`)
 - :mod:`benchmark.run.chunks`      the output folder: lock, plan file, chunk files, reading them back
+- :mod:`benchmark.run.files`       the list of the files a run wrote, and the ``force`` that removes only those
 - :mod:`benchmark.run.validate`    checking batch outputs (:func:`validate_block`)
 - :mod:`benchmark.run.batches`     the phases in the model process: fit, image cache, batches, latency
 - :mod:`benchmark.run.provenance`  versions, machine and git commits for run.json

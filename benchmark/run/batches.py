@@ -10,7 +10,6 @@ child predicts, this side validates and writes chunk files every
 from __future__ import annotations
 
 import math
-import os
 import time
 from collections.abc import Sequence
 from contextlib import suppress
@@ -31,6 +30,7 @@ from benchmark.image_cache import ImageCacheUnavailable, ensure_cache
 from benchmark.io import write_json_atomic
 from benchmark.latency_measure import pick_latency_samples
 from benchmark.run.chunks import CHUNK_DIR, ChunkWriter
+from benchmark.run.files import RunFiles
 from benchmark.run.inputs import OpaqueInputs
 from benchmark.run.plan import model_ids, to_real_ids
 from benchmark.run.process import ModelProcess
@@ -162,11 +162,7 @@ def _attach_image_cache(proc, work, resolution, *, root, progress, timeout, inpu
     array_path, visible = str(cache.array_path), True
     if inputs is not None:
         try:
-            inputs.root.mkdir(parents=True, exist_ok=True)
-            link = inputs.root / "images.npy"
-            link.unlink(missing_ok=True)
-            os.link(cache.array_path, link)
-            array_path, visible = str(link), False
+            array_path, visible = str(inputs.link(cache.array_path, "images.npy")), False
         except OSError:
             pass
     proc.send("cache", array_path, cache.images.shape)
@@ -198,6 +194,7 @@ def _run_batches(
     facing_ids: list[str] | None = None,
     fingerprint: str | None = None,
     inputs: OpaqueInputs | None = None,
+    files: RunFiles | None = None,
 ) -> tuple[float, float, dict]:
     """Have the child predict the batches ``todo``; validate them and write them as chunk files.
 
@@ -227,7 +224,8 @@ def _run_batches(
     of ``work`` as strings, if the caller has them already.  ``facing_ids``: the
     opaque ids the model sees instead (default :func:`model_ids` from 0); ids a
     model returns in ``ModelOutput.sample_ids`` are mapped back before validation,
-    so chunks, errors and the table hold real ids.
+    so chunks, errors and the table hold real ids.  ``files``: the run's list of
+    its files, where each chunk file is named before it is written.
     """
     all_ids = work["sample_id"].astype(str).tolist() if ids is None else ids
     facing = model_ids(len(all_ids)) if facing_ids is None else list(facing_ids)
@@ -267,7 +265,7 @@ def _run_batches(
 
     pending: list[tuple[int, dict]] = []  # received, not yet validated
     signature: list = []  # of the first batch's output
-    writer = ChunkWriter(out, vocab, fingerprint)
+    writer = ChunkWriter(out, vocab, fingerprint, files)
     in_chunk, started = 0, 0.0  # batches since the last commit, and when the first of them arrived
     drained = 0  # bytes read since the last sleep
 
@@ -416,17 +414,15 @@ def _run_latency(
     picks = pick_latency_samples(len(work), n)
     real_of = {facing[i]: str(work["sample_id"].iloc[i]) for i in picks}
 
-    def opened(source: str, name: str) -> str:
-        return source if inputs is None else inputs.path(source, name)
+    def opened(column: str, suffix: str = "") -> list[str]:
+        sources = [str(work[column].iloc[i]) for i in picks]
+        return sources if inputs is None else inputs.paths(sources, [facing[i] + suffix for i in picks])
 
+    images = opened("image")
+    depths: Sequence[str | None] = opened("depth", "-depth") if use_depth else [None] * len(picks)
     rows = [
-        (
-            facing[i],
-            opened(str(work["image"].iloc[i]), facing[i]),
-            [float(work["gaze_x"].iloc[i]), float(work["gaze_y"].iloc[i])],
-            opened(str(work["depth"].iloc[i]), f"{facing[i]}-depth") if use_depth else None,
-        )
-        for i in picks
+        (facing[i], image, [float(work["gaze_x"].iloc[i]), float(work["gaze_y"].iloc[i])], depth)
+        for i, image, depth in zip(picks, images, depths)
     ]
     proc.send("latency", rows, warmup, threads)
     limit = None if timeout is None else timeout * (len(rows) + warmup)

@@ -6,14 +6,15 @@ Predictions are written as atomic Arrow IPC chunk files
 :func:`finished_chunks` keeps the intact ones of this plan (and refuses another
 plan's, :class:`ForeignChunkError`), and :func:`read_chunks` joins them into
 the validated table.  :func:`lock_output` holds ``OUT/.spbench.lock`` for the
-whole run; :func:`_prepare` creates the folder for a plan or resumes it.
+whole run; :func:`_prepare` creates the folder for a plan or resumes it.  Every
+file is listed in ``OUT/.spbench-files.json`` before it is made
+(:mod:`benchmark.run.files`), and ``force`` removes only the listed files.
 """
 
 from __future__ import annotations
 
 import os
 import platform
-import shutil
 from collections.abc import Sequence
 from contextlib import contextmanager, suppress
 from pathlib import Path
@@ -24,17 +25,22 @@ import numpy as np
 from benchmark.errors import InvalidPredictionsError, OutputExistsError
 from benchmark.io import prepare_output_dir, write_json_atomic
 from benchmark.predictions import FLAG_PREFIX, PREDICTIONS_FILE, Predictions, validate_output
-from benchmark.run.inputs import INPUTS_DIR
+from benchmark.run.files import (
+    CHUNK_DIR,
+    FILES_LIST,
+    INPUTS_DIR,
+    LOCK_FILE,
+    RUN_FILES,
+    Cleared,
+    RunFiles,
+    clear_run,
+    well_known_files,
+)
 from benchmark.run.plan import _describe_plan, _read_json, _short, plan_fingerprint
 
 if TYPE_CHECKING:
     import pyarrow as pa
 
-CHUNK_DIR = "chunks"
-#: Files a run writes in its output directory (``force`` removes exactly these).
-RUN_FILES = ("plan.json", "model.json", PREDICTIONS_FILE, "truth.csv", "latency.json", "run.json")
-#: The lock a run holds on its output directory for its whole lifetime (fcntl, see :func:`lock_output`).
-LOCK_FILE = ".spbench.lock"
 #: Arrow schema metadata key of a chunk file: the fingerprint of the plan that wrote it.
 CHUNK_PLAN_KEY = b"spbench_plan"
 
@@ -128,11 +134,14 @@ class ChunkWriter:
     chunk under a final name (temp files are removed on resume), and after a
     power loss a damaged chunk is detected and recomputed (see
     :func:`finished_chunks`).  The final table is written once, with fsync, by
-    ``write_predictions``.
+    ``write_predictions``.  Both names are listed in the run's ``files``
+    (:class:`~benchmark.run.files.RunFiles`) before they exist: the temporary
+    file's (one per process) when it is first opened, each chunk's before its rename.
     """
 
-    def __init__(self, out: Path, vocabulary, fingerprint: str | None = None) -> None:
+    def __init__(self, out: Path, vocabulary, fingerprint: str | None = None, files: RunFiles | None = None) -> None:
         self.out, self.vocabulary, self.fingerprint = out, vocabulary, fingerprint
+        self.files = files if files is not None else RunFiles(out)
         self.first: int | None = None
         self.last: int | None = None
         self._tmp: Path | None = None
@@ -150,7 +159,8 @@ class ChunkWriter:
         ):
             self.commit()
         if self._writer is None:
-            self._tmp = self.out / CHUNK_DIR / f".chunk-{first:05d}.{os.getpid()}.tmp"
+            self._tmp = self.out / CHUNK_DIR / f".chunk-writing.{os.getpid()}.tmp"
+            self.files.add_paths([self._tmp])
             self._sink = pa.OSFile(str(self._tmp), "wb")
             self._writer = pa.ipc.new_file(self._sink, table.schema)
             self._schema, self.first = table.schema, first
@@ -166,6 +176,7 @@ class ChunkWriter:
         self._writer.close()
         self._sink.close()
         path = _chunk_path(self.out, self.first, self.last)
+        self.files.add_paths([path])
         os.replace(self._tmp, path)
         self._tmp = self._sink = self._writer = None
         self.first = self.last = None
@@ -183,13 +194,18 @@ class ChunkWriter:
         self.first = self.last = None
 
 
-def write_chunk(path: Path, predictions, vocabulary, fingerprint: str | None = None) -> Path:
-    """Write validated predictions as one Arrow IPC chunk file at once (temp file + rename)."""
+def write_chunk(
+    path: Path, predictions, vocabulary, fingerprint: str | None = None, files: RunFiles | None = None
+) -> Path:
+    """Write validated predictions as one Arrow IPC chunk file at once (temp file + rename);
+    with ``files`` (the run's list), both names are listed first."""
     import pyarrow as pa  # lazy: not in the model process (~0.5 s)
 
     table = _chunk_table(predictions, vocabulary, fingerprint)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    if files is not None:
+        files.add_paths([tmp, path])
     try:
         with pa.OSFile(str(tmp), "wb") as sink, pa.ipc.new_file(sink, table.schema) as writer:
             writer.write_table(table)
@@ -294,35 +310,38 @@ def read_chunks(out: Path, n_chunks: int, vocabulary):
     )
 
 
-def _prepare(out: Path, plan: dict, *, force: bool) -> bool:
-    """Create ``out`` for ``plan``; return True if an earlier run of the same plan is resumed."""
+def _prepare(out: Path, plan: dict, *, force: bool, files: RunFiles | None = None) -> tuple[bool, Cleared | None]:
+    """Create ``out`` for ``plan``: (True if an earlier run of the same plan is resumed, what ``force`` kept).
+
+    ``force`` removes only the files spbench listed in ``files`` (without a
+    list: its well-known names, see :func:`~benchmark.run.files.clear_run`).
+    """
+    files = files if files is not None else RunFiles(out)
     plan_path = out / "plan.json"
-    if force and out.is_dir():
-        for name in RUN_FILES:
-            (out / name).unlink(missing_ok=True)
-        shutil.rmtree(out / CHUNK_DIR, ignore_errors=True)
+    cleared = clear_run(out, files) if force and out.is_dir() else None
     if plan_path.is_file():
+        if not files.found:  # a folder of an older spbench, resumed: its well-known files are spbench's
+            files.add(well_known_files(out))
         old = _read_json(plan_path)
         differ = [k for k in sorted(set(old) | set(plan)) if old.get(k) != plan.get(k)]
         if differ and not _produced_anything(out):
             # That run never finished a batch (its model failed to load, say): nothing to keep.
-            for name in RUN_FILES:
-                (out / name).unlink(missing_ok=True)
-            shutil.rmtree(out / CHUNK_DIR, ignore_errors=True)
-            return _prepare(out, plan, force=False)
+            clear_run(out, files)
+            return _prepare(out, plan, force=False, files=files)[0], cleared
         if differ:
             details = "; ".join(f"{k}: was {_short(old.get(k))}, now {_short(plan.get(k))}" for k in differ[:4])
             raise OutputExistsError(
                 f"{out}: holds an unfinished or finished run with different settings ({details}); rerun with "
                 "the same settings to resume, pass --force to start over, or choose another --out"
             )
+        files.add(RUN_FILES)
         # Temporary files of a chunk that was being written when the process died.
-        for tmp in (out / CHUNK_DIR).glob(".chunk-*"):
-            tmp.unlink(missing_ok=True)
-        return True
-    prepare_output_dir(out, force=force, ignore=(LOCK_FILE, INPUTS_DIR))
+        files.remove([n for n in files.files if n.startswith(f"{CHUNK_DIR}/.chunk-")])
+        return True, cleared
+    prepare_output_dir(out, force=force, ignore=(LOCK_FILE, INPUTS_DIR, FILES_LIST))
+    files.add(RUN_FILES)  # before any of them is written
     write_json_atomic(plan_path, plan)
-    return False
+    return False, cleared
 
 
 def _produced_anything(out: Path) -> bool:

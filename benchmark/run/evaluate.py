@@ -2,7 +2,8 @@
 
 It checks the inputs and the spec, locks the output folder, fixes the plan
 (:mod:`benchmark.run.plan`), prepares or resumes the folder
-(:mod:`benchmark.run.chunks`), runs the phases in the model process
+(:mod:`benchmark.run.chunks`; every file it writes is listed first, see
+:mod:`benchmark.run.files`), runs the phases in the model process
 (:mod:`benchmark.run.batches`), then assembles the final table from the chunk
 files and writes ``truth.csv`` and ``run.json`` (:mod:`benchmark.run.provenance`).
 """
@@ -41,6 +42,7 @@ from benchmark.run.chunks import (
     lock_output,
     read_chunks,
 )
+from benchmark.run.files import RunFiles
 from benchmark.run.inputs import OpaqueInputs
 from benchmark.run.plan import (
     PLAN_VERSION,
@@ -72,6 +74,10 @@ class RunResult:
     predict_time_s: float
     latency: Path | None = None
     truth: Path | None = None
+    #: with ``force``: the files in the folder that spbench did not write, so it kept them
+    kept: tuple[str, ...] = ()
+    #: with ``force``: the one line that says what was kept (None: nothing to say)
+    force_note: str | None = None
 
 
 def evaluate(
@@ -112,8 +118,11 @@ def evaluate(
     it under opaque names, and it runs without the parent's argv, with a reduced
     environment and (on Linux, unless ``allow_network``) without network; what
     was in force is recorded in run.json under ``isolation``.  ``latency_samples`` = 0
-    skips the latency measurement.  ``image_cache`` decodes the images once into
-    a cache (:mod:`benchmark.image_cache`, under ``image_cache_root`` or
+    skips the latency measurement.  ``force`` starts over: it removes only the
+    files an earlier run listed in ``OUT/.spbench-files.json`` (a person's
+    files stay; :attr:`RunResult.kept` and ``force_note`` name them).
+    ``image_cache`` decodes the images once into a cache
+    (:mod:`benchmark.image_cache`, under ``image_cache_root`` or
     ``$SPBENCH_CACHE``) that the model process slices per batch; the predictions
     are identical either way.  Raises PluginError subclasses when the model
     fails (finished chunks are kept; the same call resumes), InvalidPredictionsError
@@ -217,7 +226,8 @@ def _evaluate_locked(
     if shard is not None:
         # Lets `merge` name every missing or doubled sample.
         plan["all_sample_ids"] = full["sample_id"].astype(str).tolist()
-    resumed = _prepare(out, plan, force=force)
+    files = RunFiles(out)
+    resumed, cleared = _prepare(out, plan, force=force, files=files)
     fingerprint = plan_fingerprint(plan)
 
     done = finished_chunks(out, chunks, ids, plan=plan)
@@ -227,7 +237,7 @@ def _evaluate_locked(
 
     # The truth table is written only after the last prediction (below): never while a model runs.
     (out / "truth.csv").unlink(missing_ok=True)
-    inputs = OpaqueInputs(out)
+    inputs = OpaqueInputs(out, files)
     inputs.clear()  # links of a run that was killed
 
     use_depth_col = "depth" in work.columns
@@ -294,6 +304,7 @@ def _evaluate_locked(
                 facing_ids=facing,
                 fingerprint=fingerprint,
                 inputs=inputs,
+                files=files,
             )
             batch_phase = time.perf_counter() - phase_start
             if need_latency:
@@ -395,6 +406,7 @@ def _evaluate_locked(
         "files": {"predictions": PREDICTIONS_FILE, "truth": "truth.csv" if truth_path else None},
     }
     run_path = write_json_atomic(out / "run.json", run)
+    files.prune()  # names of temporary files since renamed, of files this run did not need
     return RunResult(
         out=out,
         predictions=predictions_path,
@@ -406,4 +418,6 @@ def _evaluate_locked(
         predict_time_s=predict_time,
         latency=latency_path if latency_path.is_file() else None,
         truth=truth_path,
+        kept=cleared.kept if cleared is not None else (),
+        force_note=cleared.note if cleared is not None else None,
     )

@@ -13,6 +13,7 @@ import numpy as np
 from benchmark.errors import InvalidInputError, describe_ids
 from benchmark.io import prepare_output_dir, write_json_atomic, write_table_atomic
 from benchmark.predictions import PREDICTIONS_FILE, Predictions, read_predictions, write_predictions
+from benchmark.run.files import RunFiles
 from benchmark.run.plan import _read_json, _short
 from benchmark.vocabulary import load_vocabulary
 
@@ -120,12 +121,16 @@ def merge_shards(shard_dirs: Sequence[str | Path], out: str | Path, *, vocabular
         flags={k: v[index] for k, v in flags.items()} if (flags := _merged_flags(parts)) else None,
     )
     out = prepare_output_dir(out, force=force)
-    path = write_predictions(out / PREDICTIONS_FILE, merged, vocab)
     truths = [d / "truth.csv" for d in (dirs[i] for i in order) if (d / "truth.csv").is_file()]
+    first = dirs[order[0]]
+    written = [PREDICTIONS_FILE, "run.json"]
+    written += ["truth.csv"] if len(truths) == len(dirs) else []
+    written += ["latency.json"] if (first / "latency.json").is_file() else []
+    RunFiles(out).add(written)  # listed before they are written (OUT/.spbench-files.json)
+    path = write_predictions(out / PREDICTIONS_FILE, merged, vocab)
     if len(truths) == len(dirs):
         truth = pd.concat([pd.read_csv(t, dtype={"sample_id": str}) for t in truths], ignore_index=True)
         write_table_atomic(out / "truth.csv", truth.set_index("sample_id").loc[expected].reset_index())
-    first = dirs[order[0]]
     if (first / "latency.json").is_file():
         shutil.copyfile(first / "latency.json", out / "latency.json")
     run = dict(runs[order[0]])
