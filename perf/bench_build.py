@@ -107,9 +107,9 @@ def timed(module, name, key):
             spent[key] += time.perf_counter() - start
     setattr(module, name, wrapper)
 import benchmark.submission as submission
-timed(submission, "load_submissions", "rescore")
+timed(submission, "check_submissions", "rescore")
 timed(build, "write_model_figures", "model_figures")
-timed(build, "write_pair_pages", "pair_pages")
+timed(build, "site_pairs", "pair_pages")
 start = time.perf_counter()
 result = build.build_site({subs!r}, {out!r}, jobs={jobs!r}, force=True)
 spent["total"] = time.perf_counter() - start
