@@ -479,6 +479,15 @@ def write_site(
     write_text_atomic(site / SITE_MARKER, json.dumps({"format": SITE_FORMAT}) + "\n")
 
 
+def _site_path(problem: str, submissions_dir: str | Path) -> str:
+    """A validation problem as the published index shows it: paths relative to the submissions folder (the
+    maintainer's own paths are not published)."""
+    root = Path(submissions_dir)
+    for prefix in sorted({str(root.resolve()), str(root.absolute()), str(root)}, key=len, reverse=True):
+        problem = problem.replace(prefix.rstrip("/") + "/", "")
+    return problem
+
+
 def build_site(
     submissions_dir: str | Path,
     out: str | Path,
@@ -536,7 +545,9 @@ def build_site(
             ends=ends,
             drawn_pairs=drawn,
             ledger=entries,
-            refused=[{"name": r.path.name, "problems": list(r.problems)} for r in refused],
+            refused=[
+                {"name": r.path.name, "problems": [_site_path(p, submissions_dir) for p in r.problems]} for r in refused
+            ],
         )
         swap_directory(site, out)
     finally:

@@ -405,7 +405,8 @@ def test_one_bad_entry_is_named_and_can_be_left_out(tmp_path, capsys):
     )
     assert code == 0
     index = (tmp_path / "site" / "index.html").read_text()
-    assert "Entries left out" in index and "colour-histogram" in index and "submitted 0.95" in index
+    assert "Entries left out" in index and "colour-histogram/seed1/scores.json" in index and "submitted 0.95" in index
+    assert str(tmp_path) not in index  # the maintainer's paths are not published
     frame = pd.read_csv(tmp_path / "site" / "leaderboard.csv")
     assert set(frame["name"]) == {"uniform"}
     assert "left out (invalid): colour-histogram" in capsys.readouterr().err
