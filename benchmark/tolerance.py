@@ -90,7 +90,7 @@ FIELD_RULES: tuple[tuple[re.Pattern[str], Tolerance], ...] = tuple(
 
 def tolerance_for(path: str, value: object = None) -> Tolerance:
     """The :class:`Tolerance` of the scores.json field at ``path`` (whole numbers are always exact)."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or isinstance(value, int):
+    if not isinstance(value, float):  # text, booleans and whole numbers
         return EXACT
     for pattern, tolerance in FIELD_RULES:
         if pattern.search(path):
@@ -166,8 +166,9 @@ def compare_scores(submitted: Mapping[str, object], recomputed: Mapping[str, obj
             continue
         a, b = mine[key], truth[key]
         if _number(a) and _number(b):
-            tolerance = tolerance_for(key, b if isinstance(b, float) or not isinstance(a, float) else a)
             fa, fb = float(a), float(b)  # type: ignore[arg-type]
+            # two whole numbers are counts (exact); a float on either side takes the field's rule
+            tolerance = tolerance_for(key, fb if isinstance(a, float) or isinstance(b, float) else int(fb))
             if fa == fb or (math.isnan(fa) and math.isnan(fb)):
                 continue
             out.append(FieldDifference(key, a, b, tolerance, within=tolerance.allows(fa, fb)))
