@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import contextlib
 import os
-import shutil
 import signal
 import subprocess
 import sys
@@ -42,6 +41,7 @@ import click
 from benchmark.data.graspsynth import ensure_generated, generate
 from benchmark.errors import InvalidInputError, PluginError
 from benchmark.run import merge_shards
+from benchmark.run.files import RunFiles, clear_run
 
 #: Ray retries a task whose worker died this many times (application errors are not retried).
 MAX_RETRIES = 3
@@ -260,8 +260,12 @@ def evaluate_on_ray(
         raise InvalidInputError(f"--shards {shards}: expected at least 1")
     out = Path(out).resolve()
     root = out / "shards"
-    if force and root.exists():
-        shutil.rmtree(root)
+    if force and root.is_dir() and not root.is_symlink():
+        # each shard is a run folder: remove what spbench wrote there (its list of files), keep the rest
+        for shard in sorted(p for p in root.iterdir() if p.is_dir() and not p.is_symlink()):
+            note = clear_run(shard, RunFiles(shard)).note
+            if note:
+                echo(f"note: {shard.name}: {note}")
     dirs = [root / str(i) for i in range(shards)]
     with ray_session(spec) as ray:
         note = resource_note(ray.cluster_resources(), cpus=cpus_per_shard, gpus=gpus_per_shard)
@@ -269,7 +273,10 @@ def evaluate_on_ray(
             echo(note)
         task = ray.remote(run_command).options(**_options(num_cpus=cpus_per_shard, num_gpus=gpus_per_shard or None))
         refs = [
-            task.remote([*args, "--shard", f"{i}/{shards}", "--out", str(d), "--no-score"], os.getcwd())
+            task.remote(
+                [*args, "--shard", f"{i}/{shards}", "--out", str(d), "--no-score", *(["--force"] if force else [])],
+                os.getcwd(),
+            )
             for i, d in enumerate(dirs)
         ]
         for k, _ in _as_completed(ray, refs):

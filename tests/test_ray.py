@@ -202,6 +202,15 @@ def test_evaluation_in_two_shards_on_ray_is_byte_identical(ray_cluster, local_ru
     again = [json.loads((out / "shards" / str(i) / "run.json").read_text()) for i in (0, 1)]
     assert all(r["chunks_computed"] == 0 and r["chunks_resumed"] > 0 for r in again)
     assert (out / "predictions.parquet").read_bytes() == (local_run / "predictions.parquet").read_bytes()
+    # --force discards the shard runs, but only what spbench wrote there: a user's file stays
+    (out / "shards" / "0" / "chunks" / "my-notes.txt").write_text("mine")
+    (out / "shards" / "my-plan.txt").write_text("mine too")
+    _evaluate(out, "--executor", "ray", "--shards", "2", "--force")
+    fresh = [json.loads((out / "shards" / str(i) / "run.json").read_text()) for i in (0, 1)]
+    assert all(r["chunks_resumed"] == 0 and r["chunks_computed"] > 0 for r in fresh)
+    assert (out / "shards" / "0" / "chunks" / "my-notes.txt").read_text() == "mine"
+    assert (out / "shards" / "my-plan.txt").read_text() == "mine too"
+    assert (out / "predictions.parquet").read_bytes() == (local_run / "predictions.parquet").read_bytes()
 
 
 def _command_pid(marker: str) -> int | None:
