@@ -100,6 +100,9 @@ def test_every_nav_page_is_built(site):
         assert "<h1" in built.read_text(encoding="utf-8"), f"{built.relative_to(site)} has no title"
     api = (site / "reference" / "api.html").read_text(encoding="utf-8")
     assert 'id="benchmark.api.score_files"' in api, "mkdocstrings rendered no API entries"
+    # tools/griffe_rst.py turned the docstrings' Sphinx roles into links / code and >>> into a code block
+    assert ":func:" not in api and 'href="#benchmark.api.score_files"' in api
+    assert '<span class="gp">&gt;&gt;&gt; </span>' in api
 
 
 def test_search_index_exists(site):
