@@ -66,6 +66,7 @@ nav:
   - Leaderboard: leaderboard.md
   - Scaling: scaling.md
   - Performance: performance.md
+  - Licences: licences.md
   - API reference:
       - Overview: reference/index.md
       - API summary: api.md
