@@ -55,7 +55,7 @@ from benchmark.leaderboard_values import pick_lowest
 from benchmark.paired import sp_replicates
 from benchmark.pairs import analyse_pair, candidate_pairs, declared_pairs, pair_ends, pair_rows
 from benchmark.parallel import process_map
-from benchmark.reports.hgn_figures import FIGURE_TEXT, hgn_figures
+from benchmark.reports.hgn_figures import FIGURE_TEXT
 from benchmark.submission import SCORES_FILE, default_jobs
 from benchmark.verify import csv_safe_frame, reproduction_status, rescored_for
 from benchmark.vocabulary import load_vocabulary
@@ -371,7 +371,7 @@ def pair_page_task(edge, cloud, scored=None, declared=None):
     (:func:`benchmark.pairs.analyse_pair`; nothing is read from a pair.json), and the pair page's
     figures (the paper's Figs. 17-22 on the first seed) as (stem, SVG text)."""
     pair, (res, cals) = analyse_pair(edge, cloud, scored=scored, declared=declared)
-    return pair, [(stem, plots.figure_svg(fig)) for stem, fig in hgn_figures(res, cals)]
+    return pair, plots.pair_svgs(res, cals)
 
 
 def site_pairs(submissions, *, jobs: int = 1, progress=None) -> list[tuple]:
