@@ -8,6 +8,9 @@ authors:
 description: Bundled baseline grasp-clip-plus (spbench pipeline --suite paper)
 model:
   parameters: 2106765
+  total_parameters: 2106765
+  backbone: open_clip ViT-S-16 vision tower, 4 layers × 192, 64 px, + the paper head (trained end to end)
+  pretraining: none
   roles:
   - edge
   uses_focus_point: true

@@ -8,6 +8,9 @@ authors:
 description: Bundled baseline grasp-vit (spbench pipeline --suite paper)
 model:
   parameters: 1983693
+  total_parameters: 1983693
+  backbone: timm vit_tiny_patch16_224 with depth 4, 64 px, + the paper head (trained end to end)
+  pretraining: none
   roles:
   - edge
   uses_focus_point: false
