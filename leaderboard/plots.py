@@ -22,11 +22,6 @@ import numpy as np
 from benchmark.reports.figures import CALIBRATOR_TITLES
 from benchmark.reports.figures import pyplot as _pyplot
 
-#: How many entries (the best ranked) the SP-vs-conventional plot names in its legend; the rest are grey.
-LABELLED = 8
-
-PALETTE = ("#1f5fbf", "#c2410c", "#15803d", "#7e22ce", "#b91c1c", "#0e7490", "#a16207", "#4d7c0f")
-
 
 def figure_svg(fig) -> str:
     """A matplotlib figure as SVG text (the figure is closed).  Deterministic: no date, and the
@@ -44,103 +39,319 @@ def _finite(x) -> bool:
     return isinstance(x, (int, float)) and math.isfinite(x)
 
 
-def sp_vs_conventional(table, *, majority: float | None = None) -> str:
-    """SP (y) against conventional (x) accuracy of a table's entries, in percent."""
-    plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(6.4, 5.0), layout="constrained")
-    ax.plot([0, 100], [0, 100], color="#9aa5b1", lw=1, ls="--", label="no loss on unseen types")
-    chance = 100 * table.chance
-    ax.axhline(chance, color="#b45309", lw=1, ls=":", label=f"chance 1/K = {chance:.1f} %")
-    ax.axvline(chance, color="#b45309", lw=1, ls=":")
-    if majority is not None and _finite(majority):
-        ax.axhline(100 * majority, color="#6b7280", lw=1, ls="-.", label=f"train majority class {100 * majority:.1f} %")
-    others = []
-    for k, e in enumerate(table.entries):
-        sp, conv = e.values["semantic_projection_accuracy"], e.values["conventional_accuracy"]
-        if not (_finite(sp.estimate) and _finite(conv.estimate)):
-            continue
-        if k >= LABELLED:  # beyond the first (best-ranked) few: grey points, no legend line each
-            others.append((100 * conv.estimate, 100 * sp.estimate))
-            continue
-        colour = PALETTE[k % len(PALETTE)]
-        yerr = [[100 * (sp.estimate - sp.low)], [100 * (sp.high - sp.estimate)]] if sp.has_interval else None
-        xerr = [[100 * (conv.estimate - conv.low)], [100 * (conv.high - conv.estimate)]] if conv.has_interval else None
-        ax.errorbar(
-            100 * conv.estimate,
-            100 * sp.estimate,
-            xerr=xerr,
-            yerr=yerr,
-            fmt="o",
-            color=colour,
-            ms=6,
-            capsize=3,
-            lw=1.2,
-            label=e.name,
+def _spread(targets: list[float], gap: float, lo: float, hi: float) -> list[float]:
+    """Positions as close as they can be (least squares) to ``targets`` (ascending) with at least ``gap``
+    between neighbours, within [lo, hi]: isotonic regression (pool adjacent violators) of the targets less
+    k * gap, clipped to the bounds."""
+    n = len(targets)
+    shifted = [t - k * gap for k, t in enumerate(targets)]
+    blocks: list[list[float]] = []  # [mean, count]
+    for v in shifted:
+        blocks.append([v, 1])
+        while len(blocks) > 1 and blocks[-2][0] > blocks[-1][0]:
+            (m2, c2), (m1, c1) = blocks.pop(), blocks.pop()
+            blocks.append([(m1 * c1 + m2 * c2) / (c1 + c2), c1 + c2])
+    z = [m for m, c in blocks for _ in range(int(c))]
+    top, bottom = lo, max(lo, hi - (n - 1) * gap)
+    return [min(max(v, top), bottom) + k * gap for k, v in enumerate(z)]
+
+
+def place_labels(anchors, texts, bounds, *, size: float = 11.0) -> list[tuple[float, float, str]]:
+    """Direct labels beside points, nudged apart: ``anchors`` the points (px), ``texts`` their labels,
+    ``bounds`` (x0, y0, x1, y1) the box the labels stay in.  Each label starts to the right of its point
+    (to the left where it would leave the box); labels whose horizontal extents overlap (transitively) form
+    a column, spread vertically as little as they can so that none overlaps another (:func:`_spread`).
+    (x, baseline y, anchor: "start" or "end") each; deterministic (plain arithmetic in a fixed order)."""
+    x0, y0, x1, y1 = bounds
+    h = size + 3
+    boxes = []
+    for k, ((px, py), text) in enumerate(zip(anchors, texts)):
+        w = text_width(text, size)
+        left = px + 7 + w > x1
+        bx = max(px - 7 - w if left else px + 7, x0)
+        boxes.append({"k": k, "x": bx, "w": w, "left": left, "target": py - h / 2})
+    groups: list[list[dict]] = [[b] for b in boxes]  # merged only where two labels collide
+    for _ in range(len(boxes)):
+        for group in groups:
+            group.sort(key=lambda b: (b["target"], b["k"]))
+            for b, y in zip(group, _spread([b["target"] for b in group], h, y0, y1 - h)):
+                b["y"] = y
+        hit = next(
+            (
+                (g, o)
+                for g, group in enumerate(groups)
+                for o in range(g + 1, len(groups))
+                for a in group
+                for b in groups[o]
+                if a["x"] < b["x"] + b["w"] and b["x"] < a["x"] + a["w"] and abs(a["y"] - b["y"]) < h - 1e-9
+            ),
+            None,
         )
-    if others:
-        xs, ys = zip(*others)
-        ax.scatter(xs, ys, s=12, color="#9ca3af", zorder=1, label=f"{len(others)} more entries (see the table)")
-    ax.set_xlim(0, 100)
-    ax.set_ylim(0, 100)
-    ax.set_xlabel("conventional accuracy, seen types (%)")
-    ax.set_ylabel("SP accuracy, unseen types (%)")
-    ax.set_title("Seen vs unseen accuracy (95 % intervals)", fontsize=11)
-    ax.grid(alpha=0.25)
-    ax.legend(fontsize=8, loc="upper left", frameon=False)
-    return figure_svg(fig)
+        if hit is None:
+            break
+        g, o = hit
+        groups[g] += groups.pop(o)
+    return [
+        (b["x"] + (b["w"] if b["left"] else 0), b["y"] + h - 4, "end" if b["left"] else "start")
+        for b in sorted(boxes, key=lambda b: b["k"])
+    ]
+
+
+def _labels_svg(anchors, texts, placed, *, size: float = 11.0, colours=None) -> list[str]:
+    """The labels of :func:`place_labels`, each with a thin leader line to its point when it was moved away."""
+    out = []
+    for k, ((px, py), text, (lx, ly, anchor)) in enumerate(zip(anchors, texts, placed)):
+        cy = ly - size / 2 + 2
+        colour = (colours or {}).get(k, "#6b7280")
+        if abs(cy - py) > 6:
+            ex = lx - 2 if anchor == "start" else lx + 2
+            out.append(
+                f'<line x1="{_f(px)}" y1="{_f(py)}" x2="{_f(ex)}" y2="{_f(cy)}" stroke="{colour}" stroke-width="1"/>'
+            )
+        out.append(
+            f'<text x="{_f(lx)}" y="{_f(ly)}" font-size="{size:g}" text-anchor="{anchor}" fill="#111111" '
+            f'class="label">{_esc(text)}</text>'
+        )
+    return out
+
+
+XML_HEAD = '<?xml version="1.0" encoding="utf-8" standalone="no"?>\n'
+
+
+def _range(values, *, step: float = 10.0, lo: float = 0.0, hi: float = 100.0) -> tuple[float, float]:
+    vals = [v for v in values if _finite(v)]
+    if not vals:
+        return lo, hi
+    a, b = math.floor(min(vals) / step) * step, math.ceil(max(vals) / step) * step
+    return max(a, lo), min(b if b > a else a + step, hi)
+
+
+def sp_vs_conventional(table, *, majority: float | None = None) -> str:
+    """SP (y) against conventional (x) accuracy of a table's entries, in percent, 95 % intervals as error
+    bars, every entry named beside its point (labels nudged apart, a leader line where one moved), the
+    diagonal (no loss on unseen types) and the chance lines; drawn for :data:`INDEX_PX` px."""
+    chance = 100 * table.chance
+    points = []
+    for e in table.entries:
+        sp, conv = e.values["semantic_projection_accuracy"], e.values["conventional_accuracy"]
+        if _finite(sp.estimate) and _finite(conv.estimate):
+            points.append((e.name, conv, sp))
+    spread = [chance] + ([100 * majority] if majority is not None and _finite(majority) else [])
+    for _, conv, sp in points:
+        for v in (conv, sp):
+            spread += [100 * v.estimate] + ([100 * v.low, 100 * v.high] if v.has_interval else [])
+    lo, hi = _range(spread)
+    width, height, left, right, top = INDEX_PX, 500.0, 56.0, 16.0, 34.0
+    items = [
+        ("dash", "#9aa5b1", "no loss on unseen types (diagonal)"),
+        ("dash", "#b45309", f"chance 1/K = {chance:.1f} %"),
+    ]
+    if majority is not None and _finite(majority):
+        items.append(("dash", "#6b7280", f"train majority class {100 * majority:.1f} %"))
+    legend_h = _legend_height(items, width - 20)
+    h = height - top - 44 - legend_h - 4
+    p = _Panel(left, top, width - left - right, h, (lo, hi), (lo, hi))
+    body = [
+        f'<text x="{_f(width / 2)}" y="20" font-size="13" text-anchor="middle">'
+        "Seen vs unseen accuracy (95 % intervals)</text>"
+    ]
+    ticks = _nice_ticks(lo, hi, most=6)
+    body += p.frame(
+        xticks=ticks,
+        yticks=ticks,
+        xlabel="conventional accuracy, seen types (%)",
+        ylabel="SP accuracy, unseen types (%)",
+    )
+    body.append(
+        f'<line id="diagonal" x1="{_f(p.x(lo))}" y1="{_f(p.y(lo))}" x2="{_f(p.x(hi))}" y2="{_f(p.y(hi))}" '
+        'stroke="#9aa5b1" stroke-dasharray="5 3"/>'
+    )
+    if lo <= chance <= hi:
+        body.append(
+            f'<line id="chance" x1="{_f(p.x(lo))}" x2="{_f(p.x(hi))}" y1="{_f(p.y(chance))}" y2="{_f(p.y(chance))}" '
+            f'stroke="#b45309" stroke-dasharray="2 3"/><line x1="{_f(p.x(chance))}" x2="{_f(p.x(chance))}" '
+            f'y1="{_f(p.y(lo))}" y2="{_f(p.y(hi))}" stroke="#b45309" stroke-dasharray="2 3"/>'
+        )
+    if majority is not None and _finite(majority) and lo <= 100 * majority <= hi:
+        m = p.y(100 * majority)
+        body.append(
+            f'<line id="majority" x1="{_f(p.x(lo))}" x2="{_f(p.x(hi))}" y1="{_f(m)}" y2="{_f(m)}" stroke="#6b7280" '
+            'stroke-dasharray="6 2 1 2"/>'
+        )
+    anchors, names = [], []
+    for name, conv, sp in points:
+        cx, cy = p.x(100 * conv.estimate), p.y(100 * sp.estimate)
+        bars = []
+        if conv.has_interval:
+            bars.append((p.x(100 * conv.low), cy, p.x(100 * conv.high), cy))
+        if sp.has_interval:
+            bars.append((cx, p.y(100 * sp.low), cx, p.y(100 * sp.high)))
+        for a, b, c, d in bars:
+            body.append(
+                f'<line x1="{_f(a)}" y1="{_f(b)}" x2="{_f(c)}" y2="{_f(d)}" stroke="#56B4E9" stroke-width="1.2"/>'
+            )
+        body.append(
+            _marker(
+                "circle",
+                cx,
+                cy,
+                "#0072B2",
+                size=4.0,
+                title=f"{name}: SP {100 * sp.estimate:.1f} %, conventional {100 * conv.estimate:.1f} %",
+            )
+        )
+        anchors.append((cx, cy))
+        names.append(name)
+    placed = place_labels(anchors, names, (p.x0 + 2, p.y0 + 2, p.x0 + p.w - 2, p.y0 + p.h - 2))
+    body += _labels_svg(anchors, names, placed)
+    legend, _ = _legend(items, 10, top + h + 40, width - 20)
+    return XML_HEAD + _svg_doc(width, height, body + legend, "SP against conventional accuracy of every entry")
+
+
+#: Colour-blind-safe colours of the HGN pairs (Paul Tol's "muted" scheme); beyond its 9 colours, a pair
+#: takes the next marker shape with the colours again, so no two pairs share (colour, shape).
+PAIR_COLOURS = ("#332288", "#88CCEE", "#44AA99", "#117733", "#999933", "#DDCC77", "#CC6677", "#882255", "#AA4499")
+PAIR_MARKERS = ("circle", "square", "triangle", "diamond")
+
+
+def pair_style(k: int) -> tuple[str, str]:
+    """(colour, marker shape) of the k-th pair of the HGN plot."""
+    return PAIR_COLOURS[k % len(PAIR_COLOURS)], PAIR_MARKERS[(k // len(PAIR_COLOURS)) % len(PAIR_MARKERS)]
+
+
+def _front(points: list[tuple[float, float]]) -> list[tuple[float, float]]:
+    """The (latency, accuracy) points no other point beats (as fast and as accurate, better in one), by latency."""
+    keep = [(m, a) for m, a in points if not any(b >= a and n <= m and (b > a or n < m) for n, b in points)]
+    return sorted(set(keep))
 
 
 def accuracy_latency(pair_rows: list[dict], ends: dict) -> str:
-    """Accuracy on unseen types (y) against mean latency (x, log) of every HGN (pair, calibrator) point.
+    """Accuracy on unseen types (y) against mean latency (x, log) of the HGN pairs at their selected θ: one
+    colour (and, past the palette, shape) per pair, its chosen calibrator (``row["chosen"]``) large and named
+    beside it, the other calibrators small; the Pareto front of the pairs (``row["pareto"]`` where the rows
+    carry it, else the front of the chosen points) as a step line (id ``pareto-front``); the entries'
+    edge-only and cloud-only points in grey; drawn for :data:`INDEX_PX` px, every key outside the axes.
 
     ``ends``: pair name -> {"edge_only": (ms, acc), "cloud_only": (ms, acc)} (means over seeds).
     """
-    plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(6.4, 4.6), layout="constrained")
-    markers = {"raw": "o", "temperature": "s", "dirichlet": "^", "density_aware": "D"}
+    rows = [r for r in pair_rows if _finite(r["mean_latency_ms"]) and _finite(r["selected_accuracy"]["estimate"])]
     pairs = sorted({r["pair"] for r in pair_rows})
-    for k, pair in enumerate(pairs):
-        colour = PALETTE[k % len(PALETTE)]
-        rows = [r for r in pair_rows if r["pair"] == pair]
-        end = ends.get(pair) or {}
-        xs, ys = [], []
-        if end.get("edge_only"):
-            xs.append(end["edge_only"][0])
-            ys.append(100 * end["edge_only"][1])
-        for r in sorted(rows, key=lambda r: r["mean_latency_ms"]):
-            if _finite(r["mean_latency_ms"]) and _finite(r["selected_accuracy"]["estimate"]):
-                ax.scatter(
-                    r["mean_latency_ms"],
-                    100 * r["selected_accuracy"]["estimate"],
-                    color=colour,
-                    marker=markers.get(r["calibrator"], "o"),
-                    s=36,
-                    zorder=3,
-                )
-        if end.get("cloud_only"):
-            xs.append(end["cloud_only"][0])
-            ys.append(100 * end["cloud_only"][1])
-        if len(xs) == 2:
-            ax.plot(xs, ys, color=colour, lw=1, ls="--", alpha=0.7)
-            ax.scatter(xs[:1], ys[:1], color=colour, marker="<", s=50, zorder=3)
-            ax.scatter(xs[1:], ys[1:], color=colour, marker=">", s=50, zorder=3)
-        ax.plot([], [], color=colour, lw=2, label=pair)
-    for name, marker in markers.items():
-        ax.scatter([], [], color="#555", marker=marker, label=f"θ selected, {name}")
-    ax.scatter([], [], color="#555", marker="<", label="edge only")
-    ax.scatter([], [], color="#555", marker=">", label="cloud only")
-    ax.set_xscale("log")
-    from matplotlib.ticker import FuncFormatter, LogLocator  # lazy: matplotlib, the figures extra
+    by_pair = {name: [r for r in rows if r["pair"] == name] for name in pairs}
+    lead = {}
+    for name, items in by_pair.items():
+        if items:
+            chosen = [r for r in items if r.get("chosen")]
+            lead[name] = chosen[0] if chosen else max(items, key=lambda r: r["selected_accuracy"]["estimate"])
+    clouds = sorted({(r.get("cloud") or r["pair"].split("+", 1)[-1]) for r in pair_rows})
+    one_cloud = len(clouds) == 1
 
-    ax.xaxis.set_major_locator(LogLocator(base=10, subs=(1.0, 2.0, 5.0)))
-    ax.xaxis.set_minor_locator(LogLocator(base=10, subs=()))
-    ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _pos: f"{v:g}"))
-    ax.set_xlabel("mean latency per sample (ms, declared devices; log scale)")
-    ax.set_ylabel("accuracy on unseen types (%)")
-    ax.set_title("HGN routing: accuracy against latency", fontsize=11)
-    ax.grid(alpha=0.25, which="both")
-    ax.legend(fontsize=7, loc="best", frameon=False)
-    return figure_svg(fig)
+    def short(name):
+        row = by_pair[name][0] if by_pair.get(name) else None
+        return (row.get("edge") or name.split("+", 1)[0]) if one_cloud and row else name.replace("+", " + ")
+
+    end_points: dict = {}
+    for name in pairs:
+        for kind, entry in (("edge_only", name.split("+", 1)[0]), ("cloud_only", name.split("+", 1)[-1])):
+            point = (ends.get(name) or {}).get(kind)
+            if point and _finite(point[0]) and _finite(point[1]):
+                end_points.setdefault((kind, entry), point)
+    xs = [r["mean_latency_ms"] for r in rows] + [pt[0] for pt in end_points.values()]
+    ys = [100 * r["selected_accuracy"]["estimate"] for r in rows] + [100 * pt[1] for pt in end_points.values()]
+    xs = [x for x in xs if x > 0]
+    xlim = (10 ** math.floor(math.log10(min(xs))), 10 ** math.ceil(math.log10(max(xs)))) if xs else (1.0, 1000.0)
+    if xs and math.log10(xlim[1] / xlim[0]) > 1.5:  # trim empty decades' ends to the 1-2-5 steps
+        xlim = (
+            max(v for v in (xlim[0], 2 * xlim[0], 5 * xlim[0]) if v <= min(xs)),
+            min(v for v in (xlim[1] / 5, xlim[1] / 2, xlim[1]) if v >= max(xs)),
+        )
+    ylim = _range(ys, step=5.0)
+    width, height, left, right, top = INDEX_PX, 460.0, 56.0, 16.0, 34.0
+    title = "HGN routing: accuracy against latency" + (f" (cloud: {clouds[0]})" if one_cloud else "")
+    items = [
+        ("circle", "#374151", "a pair, its chosen calibrator at the selected θ (small: the other calibrators)"),
+        ("line", "#111111", "Pareto front of the pairs"),
+        ("square", "#9ca3af", "edge only"),
+        ("triangle", "#9ca3af", "cloud only"),
+    ]
+    legend_h = _legend_height(items, width - 20)
+    h = height - top - 44 - legend_h - 4
+    p = _Panel(left, top, width - left - right, h, xlim, ylim, xlog=True)
+    body = [f'<text x="{_f(width / 2)}" y="20" font-size="13" text-anchor="middle">{_esc(title)}</text>']
+    body += p.frame(
+        xticks=_log_ticks(*xlim),
+        yticks=_nice_ticks(*ylim, most=6),
+        xlabel="mean latency per sample (ms, declared devices; log scale)",
+        ylabel="accuracy on unseen types (%)",
+    )
+    for (kind, entry), (ms, acc) in sorted(end_points.items()):
+        body.append(
+            _marker(
+                "square" if kind == "edge_only" else "triangle",
+                p.x(ms),
+                p.y(100 * acc),
+                "#9ca3af",
+                size=4.0,
+                fill="#ffffff" if kind == "edge_only" else None,
+                gid=f"{kind.replace('_', '-')}-{entry}",
+                title=f"{entry} {kind.replace('_', ' ')}: {100 * acc:.1f} % at {ms:.1f} ms",
+            )
+        )
+    if any("pareto" in r for r in rows):
+        front = sorted(
+            (r["mean_latency_ms"], 100 * r["selected_accuracy"]["estimate"]) for r in rows if r.get("pareto")
+        )
+    else:
+        front = _front([(r["mean_latency_ms"], 100 * r["selected_accuracy"]["estimate"]) for r in lead.values()])
+    fx, fy = [], []
+    for a, b in front:
+        if fx:
+            fx.append(a)
+            fy.append(fy[-1])
+        fx.append(a)
+        fy.append(b)
+    if fx:
+        body.append(p.line(fx, fy, "#111111", width=1.6, gid="pareto-front"))
+    anchors, names, colours = [], [], {}
+    for k, name in enumerate(pairs):
+        colour, shape = pair_style(k)
+        body.append(f'<g id="pair-{_esc(name)}" data-colour="{colour}" data-marker="{shape}">')
+        for r in sorted(by_pair[name], key=lambda r: r["calibrator"]):
+            if r is lead.get(name):
+                continue
+            body.append(
+                _marker(
+                    shape,
+                    p.x(r["mean_latency_ms"]),
+                    p.y(100 * r["selected_accuracy"]["estimate"]),
+                    colour,
+                    size=2.6,
+                    fill="#ffffff",
+                    title=f"{name}, {r['calibrator']}: {100 * r['selected_accuracy']['estimate']:.1f} % at "
+                    f"{r['mean_latency_ms']:.1f} ms",
+                )
+            )
+        r = lead.get(name)
+        if r is not None:
+            cx, cy = p.x(r["mean_latency_ms"]), p.y(100 * r["selected_accuracy"]["estimate"])
+            body.append(
+                _marker(
+                    shape,
+                    cx,
+                    cy,
+                    colour,
+                    size=5.0,
+                    title=f"{name}, {r['calibrator']} (chosen): {100 * r['selected_accuracy']['estimate']:.1f} % "
+                    f"at {r['mean_latency_ms']:.1f} ms",
+                )
+            )
+            colours[len(anchors)] = colour
+            anchors.append((cx, cy))
+            names.append(short(name))
+        body.append("</g>")
+    placed = place_labels(anchors, names, (p.x0 + 2, p.y0 + 2, p.x0 + p.w - 2, p.y0 + p.h - 2))
+    body += _labels_svg(anchors, names, placed, colours=colours)
+    legend, _ = _legend(items, 10, top + h + 40, width - 20)
+    return XML_HEAD + _svg_doc(width, height, body + legend, title)
 
 
 # ------------------------------------------------------------------ model-page figures, drawn as SVG text
@@ -162,40 +373,38 @@ def _svg_doc(width: float, height: float, body: list[str], label: str) -> str:
 
 
 def reliability_svg(tables: dict, *, side: str) -> str:
-    """Reliability diagrams (paper Fig. 16), one panel per calibrator: accuracy per confidence bin as bars,
-    the gap to the bin's mean confidence hatched, the diagonal, each bin's sample count above its bar.
+    """Reliability diagrams (paper Fig. 16), one panel per calibrator, one above the other (drawn for
+    :data:`NARROW_PX` px, the model page's figure width): accuracy per confidence bin as bars, the gap
+    to the bin's mean confidence hatched, the diagonal, each bin's sample count above its bar; the
+    panel's title, ECE and the key beside it, outside the axes.
     ``tables``: calibrator -> (:class:`benchmark.metrics.Reliability`, ECE)."""
-    size, left, top, gap = 260.0, 52.0, 44.0, 76.0
-    width = left + len(tables) * (size + gap) + 10
-    height = top + size + 58
+    size, left, top, row = 260.0, 52.0, 14.0, 318.0
+    width = float(NARROW_PX)
+    height = top + len(tables) * row + 4
+    side_x = left + size + 16
     body = [
         '<defs><pattern id="hatch" width="5" height="5" patternUnits="userSpaceOnUse" '
         'patternTransform="rotate(45)"><line x1="0" y1="0" x2="0" y2="5" stroke="#dd8452" stroke-width="2"/>'
         "</pattern></defs>"
     ]
     for k, (name, (table, ece)) in enumerate(tables.items()):
-        x0 = left + k * (size + gap)
+        x0, y0 = left, top + k * row
 
         def x(v, x0=x0):
             return x0 + size * float(v)
 
-        def y(v):
-            return top + size * (1 - float(v))
+        def y(v, y0=y0):
+            return y0 + size * (1 - float(v))
 
         title = f"{CALIBRATOR_TITLES.get(name, name)} ({side})"
         ece_text = f"{100 * ece:.1f} %" if _finite(ece) else "n/a"
-        body.append(
-            f'<text x="{x0 + size / 2:.1f}" y="{top - 24:.1f}" font-size="12" text-anchor="middle">{_esc(title)}</text>'
-        )
-        body.append(
-            f'<text x="{x0 + size / 2:.1f}" y="{top - 9:.1f}" font-size="11" text-anchor="middle" '
-            f'fill="#444">ECE = {ece_text}</text>'
-        )
+        body.append(f'<text x="{side_x:.1f}" y="{y0 + 14:.1f}" font-size="12" font-weight="bold">{_esc(title)}</text>')
+        body.append(f'<text x="{side_x:.1f}" y="{y0 + 32:.1f}" font-size="11" fill="#374151">ECE = {ece_text}</text>')
         for t in (0, 0.25, 0.5, 0.75, 1):
             body.append(f'<line x1="{x0:.1f}" x2="{x0 + size:.1f}" y1="{y(t):.1f}" y2="{y(t):.1f}" stroke="#e5e7eb"/>')
-            body.append(f'<text x="{x0 - 5:.1f}" y="{y(t) + 4:.1f}" font-size="10" text-anchor="end">{t:g}</text>')
+            body.append(f'<text x="{x0 - 5:.1f}" y="{y(t) + 4:.1f}" font-size="11" text-anchor="end">{t:g}</text>')
             body.append(
-                f'<text x="{x(t):.1f}" y="{top + size + 15:.1f}" font-size="10" text-anchor="middle">{t:g}</text>'
+                f'<text x="{x(t):.1f}" y="{y0 + size + 15:.1f}" font-size="11" text-anchor="middle">{t:g}</text>'
             )
         for lo, hi, n, conf, acc in zip(table.lower, table.upper, table.count, table.mean_confidence, table.accuracy):
             if not n:
@@ -214,36 +423,43 @@ def reliability_svg(tables: dict, *, side: str) -> str:
                     f'height="{size * (high - low):.1f}" fill="url(#hatch)" fill-opacity="0.8" '
                     'stroke="#dd8452" stroke-width="0.6"/>'
                 )
-            body.append(
-                f'<text x="{bx + bw / 2:.1f}" y="{max(y(max(acc, conf)) - 3, top + 8):.1f}" font-size="8" '
-                f'text-anchor="middle" fill="#374151">{int(n)}</text>'
-            )
+            label, cx, cy = str(int(n)), bx + bw / 2, max(y(max(acc, conf)) - 3, y0 + 10)
+            if text_width(label, 11) > bw + 2:  # wider than its bar: upright, reading upwards
+                body.append(
+                    f'<text transform="translate({cx + 4:.1f} {cy:.1f}) rotate(-90)" font-size="11" '
+                    f'fill="#374151">{label}</text>'
+                )
+            else:
+                body.append(
+                    f'<text x="{cx:.1f}" y="{cy:.1f}" font-size="11" text-anchor="middle" fill="#374151">{label}</text>'
+                )
         body.append(
             f'<line x1="{x(0):.1f}" y1="{y(0):.1f}" x2="{x(1):.1f}" y2="{y(1):.1f}" stroke="#111" '
             'stroke-dasharray="5 3"/>'
         )
         body.append(
-            f'<rect x="{x0:.1f}" y="{top:.1f}" width="{size:.1f}" height="{size:.1f}" fill="none" stroke="#111"/>'
+            f'<rect x="{x0:.1f}" y="{y0:.1f}" width="{size:.1f}" height="{size:.1f}" fill="none" stroke="#111"/>'
         )
         body.append(
-            f'<text x="{x0 + size / 2:.1f}" y="{top + size + 32:.1f}" font-size="11" '
+            f'<text x="{x0 + size / 2:.1f}" y="{y0 + size + 31:.1f}" font-size="11" '
             'text-anchor="middle">confidence S(x) (max probability)</text>'
         )
         body.append(
-            f'<text transform="translate({x0 - 36:.1f} {top + size / 2:.1f}) rotate(-90)" font-size="11" '
+            f'<text transform="translate({x0 - 36:.1f} {y0 + size / 2:.1f}) rotate(-90)" font-size="11" '
             'text-anchor="middle">accuracy (fraction correct)</text>'
         )
-    ly = top + size + 48
+    ky = top + 58
     body.append(
-        f'<rect x="{left:.1f}" y="{ly - 9:.1f}" width="12" height="9" fill="#4c72b0"/>'
-        f'<text x="{left + 16:.1f}" y="{ly:.1f}" font-size="10">accuracy per bin (count above)</text>'
-        f'<rect x="{left + 190:.1f}" y="{ly - 9:.1f}" width="12" height="9" fill="url(#hatch)" '
-        f'stroke="#dd8452"/><text x="{left + 206:.1f}" y="{ly:.1f}" font-size="10">gap to confidence'
-        f'</text><line x1="{left + 320:.1f}" x2="{left + 340:.1f}" y1="{ly - 4:.1f}" y2="{ly - 4:.1f}" '
-        f'stroke="#111" stroke-dasharray="5 3"/><text x="{left + 344:.1f}" y="{ly:.1f}" font-size="10">'
+        f'<rect x="{side_x:.1f}" y="{ky - 9:.1f}" width="12" height="9" fill="#4c72b0"/>'
+        f'<text x="{side_x + 16:.1f}" y="{ky:.1f}" font-size="11">accuracy per bin</text>'
+        f'<text x="{side_x + 16:.1f}" y="{ky + 14:.1f}" font-size="11">(its count above)</text>'
+        f'<rect x="{side_x:.1f}" y="{ky + 28 - 9:.1f}" width="12" height="9" fill="url(#hatch)" '
+        f'stroke="#dd8452"/><text x="{side_x + 16:.1f}" y="{ky + 28:.1f}" font-size="11">gap to confidence</text>'
+        f'<line x1="{side_x:.1f}" x2="{side_x + 12:.1f}" y1="{ky + 52:.1f}" y2="{ky + 52:.1f}" stroke="#111" '
+        f'stroke-dasharray="4 2"/><text x="{side_x + 16:.1f}" y="{ky + 56:.1f}" font-size="11">'
         "perfect calibration</text>"
     )
-    return _svg_doc(width, height + 6, body, f"Reliability diagrams on {side} types")
+    return _svg_doc(width, height, body, f"Reliability diagrams on {side} types")
 
 
 def _blue(share: float) -> str:
@@ -258,10 +474,12 @@ def confusion_svg(matrix, names, *, title: str) -> str:
     """Row-normalised confusion matrix (rows: true grasp type, columns: predicted), counts in the cells."""
     matrix = np.asarray(matrix)
     k = len(names)
-    cell, left, top = 30.0, 150.0, 40.0
+    left, top = 28.0 + max([text_width(n, 11) for n in names] + [40.0]), 40.0
+    cell = max(min(30.0, (NARROW_PX - left - 12) / max(k, 1)), 12.0)
     support = matrix.sum(axis=1)
     size = k * cell
-    width, height = left + size + 20, top + size + 150
+    width = max(float(NARROW_PX), left + size + 12)
+    height = top + size + 12 + max([text_width(n, 11) for n in names] + [40.0]) * 0.87 + 30
     body = [f'<text x="{left + size / 2:.1f}" y="20" font-size="12" text-anchor="middle">{_esc(title)}</text>']
     for i in range(k):
         for j in range(k):
@@ -275,20 +493,20 @@ def confusion_svg(matrix, names, *, title: str) -> str:
             if matrix[i, j]:
                 colour = "#ffffff" if share > 0.6 else "#111111"
                 body.append(
-                    f'<text x="{x + cell / 2:.1f}" y="{y + cell / 2 + 3.5:.1f}" font-size="9" '
+                    f'<text x="{x + cell / 2:.1f}" y="{y + cell / 2 + 4:.1f}" font-size="11" '
                     f'text-anchor="middle" fill="{colour}">{int(matrix[i, j])}</text>'
                 )
         body.append(
-            f'<text x="{left - 6:.1f}" y="{top + i * cell + cell / 2 + 4:.1f}" font-size="10" '
+            f'<text x="{left - 6:.1f}" y="{top + i * cell + cell / 2 + 4:.1f}" font-size="11" '
             f'text-anchor="end">{_esc(names[i])}</text>'
         )
         cx = left + i * cell + cell / 2
         body.append(
-            f'<text transform="translate({cx + 3:.1f} {top + size + 8:.1f}) rotate(-60)" font-size="10" '
+            f'<text transform="translate({cx + 3:.1f} {top + size + 8:.1f}) rotate(-60)" font-size="11" '
             f'text-anchor="end">{_esc(names[i])}</text>'
         )
     body.append(
-        f'<text x="{left + size / 2:.1f}" y="{height - 6:.1f}" font-size="11" text-anchor="middle">'
+        f'<text x="{width / 2:.1f}" y="{height - 6:.1f}" font-size="11" text-anchor="middle">'
         "predicted grasp type (cells: counts; colour: share of the true class)</text>"
     )
     body.append(
