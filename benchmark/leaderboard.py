@@ -485,7 +485,8 @@ def leaderboard_document(tables: Sequence[Table], submissions, *, toolkit_versio
     return {
         "format": "spbench-leaderboard/2",  # /2: a submission's metadata nests its model: block (submission/2)
         "toolkit_version": toolkit_version,
-        "built_on": _dt.date.today().isoformat(),
+        # the newest submission's date, never today's: the same submissions give the same bytes
+        "built_on": max((s.meta.date for s in submissions), default=_dt.date.min).isoformat() if submissions else None,
         "ranking_rule": RANKING_RULE,
         "rank_metric": RANK_METRIC,
         "tables": [

@@ -127,8 +127,35 @@ def _interval(item: dict, key: str) -> dict | None:
     return {k: value.get(k) for k in ("estimate", "low", "high")} if isinstance(value, dict) else None
 
 
-def headline(summary: Mapping[str, Any]) -> dict:
-    """calibrator -> the pair's leaderboard numbers, from one seed's HGN summary."""
+#: The mean-latency budgets (ms) of the site's "best accuracy within B ms" columns.
+LATENCY_BUDGETS_MS = (50, 150)
+
+
+def _sweep_numbers(sweeps, cal: str, selected_threshold) -> dict:
+    """From one calibrator's θ sweeps: the best unseen-test accuracy any θ reaches within each budget of
+    :data:`LATENCY_BUDGETS_MS` (mean latency, no deadline; a choice in hindsight, like the Pareto front),
+    and the seen-validation UUI at the selected θ (what the site's calibrator choice reads)."""
+    out: dict = {}
+    test = sweeps.get((cal, "test", "no_deadline"))
+    if test is not None and len(test):
+        lat = np.asarray(test["mean_latency_ms"], dtype=np.float64)
+        acc = np.asarray(test["accuracy"], dtype=np.float64)
+        for budget in LATENCY_BUDGETS_MS:
+            ok = np.isfinite(lat) & np.isfinite(acc) & (lat <= budget)
+            out[f"best_within_{budget}ms"] = float(acc[ok].max()) if ok.any() else None
+    val = sweeps.get((cal, "val", "no_deadline"))
+    if val is not None and len(val) and isinstance(selected_threshold, (int, float)):
+        at = val[np.isclose(np.asarray(val["threshold"], dtype=np.float64), float(selected_threshold))]
+        uui = float(at["uui"].iloc[0]) if len(at) else float("nan")
+        out["uui_val_selected"] = uui if np.isfinite(uui) else None
+    return out
+
+
+def headline(summary: Mapping[str, Any], sweeps: Mapping | None = None) -> dict:
+    """calibrator -> the pair's leaderboard numbers, from one seed's HGN summary.  ``sweeps``: the
+    analysis's θ sweeps (:attr:`~benchmark.hgn.result.HgnResult.sweeps`), where the caller has them, add
+    the best accuracy within each latency budget and the validation UUI at the selected θ
+    (:func:`_sweep_numbers`)."""
     out = {}
     pareto = (summary.get("pareto") or {}).get("test/no_deadline") or {}
     best = pareto.get("best_under_budget") or {}
@@ -151,6 +178,8 @@ def headline(summary: Mapping[str, Any]) -> dict:
             "mix_accuracy": _interval(mix.get("selected") or {}, "accuracy_interval"),
             "accuracy_at_budget": best.get("accuracy") if cal == best.get("calibrator") else None,
         }
+        if sweeps is not None:
+            out[cal].update(_sweep_numbers(sweeps, cal, sel.get("threshold")))
     out["_pair"] = {
         "latency_budget_ms": pareto.get("latency_budget_ms"),
         "best_under_budget": best,
@@ -194,7 +223,7 @@ def analyse_pair(edge_sub, cloud_sub, *, latency: str = DEFAULT_LATENCY, scored=
         res, cals = analyse_seed(
             edge_sub, seed, cloud_sub, cloud_seeds[seed.name], latency=latency, scored=(scored or {}).get(seed.name)
         )
-        seeds[seed.name] = {"split_hash": seed.split_hash, **headline(res.summary)}
+        seeds[seed.name] = {"split_hash": seed.split_hash, **headline(res.summary, res.sweeps)}
         latency_info = res.summary["latency"]
         if first is None:
             first = (res, cals)
@@ -308,8 +337,61 @@ def _mean(values) -> float:
     return float(np.mean(vals)) if len(vals) == len(list(values)) and vals else float("nan")
 
 
+#: Offload rates at the selected θ beyond which a pair is degenerate: it is cloud-only (≥ the first) or
+#: edge-only (≤ the second) in disguise, not a trade-off.
+DEGENERATE_OFFLOAD = (0.95, 0.05)
+
+
+def degenerate_kind(offload_rate) -> str:
+    """ "cloud-only" or "edge-only" for a degenerate offload rate (:data:`DEGENERATE_OFFLOAD`), else ""."""
+    if not isinstance(offload_rate, (int, float)) or not np.isfinite(offload_rate):
+        return ""
+    if offload_rate >= DEGENERATE_OFFLOAD[0]:
+        return "cloud-only"
+    if offload_rate <= DEGENERATE_OFFLOAD[1]:
+        return "edge-only"
+    return ""
+
+
+def _choose_calibrators(rows: list[dict]) -> None:
+    """Mark each pair's chosen calibrator (``chosen``): the lowest UUI at the selected θ on *seen validation*
+    (the data θ itself is chosen on; mean over seeds), else, for a pair without the validation numbers
+    (an older pair.json), on unseen test; ties within the fitted tolerance go to the simpler calibrator
+    (:func:`benchmark.leaderboard_values.pick_lowest`)."""
+    from benchmark.leaderboard_values import pick_lowest
+
+    by_pair: dict[str, list[dict]] = {}
+    for row in rows:
+        by_pair.setdefault(row["pair"], []).append(row)
+    for items in by_pair.values():
+        values = {r["calibrator"]: r.get("uui_val_selected", float("nan")) for r in items}
+        if not any(np.isfinite(v) for v in values.values()):
+            values = {r["calibrator"]: r["uui_selected"]["estimate"] for r in items}
+        best = pick_lowest(values)
+        for r in items:
+            r["chosen"] = r["calibrator"] == best
+
+
+def _mark_pareto(rows: list[dict]) -> None:
+    """``pareto``: a chosen row on the accuracy-latency front of all pairs' chosen rows (selected-θ accuracy
+    on unseen types against mean latency; no other chosen row as accurate and as fast, and better in one)."""
+    points = [
+        (r, r["selected_accuracy"]["estimate"], r["mean_latency_ms"])
+        for r in rows
+        if r.get("chosen") and np.isfinite(r["selected_accuracy"]["estimate"]) and np.isfinite(r["mean_latency_ms"])
+    ]
+    for r in rows:
+        r["pareto"] = False
+    for r, acc, ms in points:
+        r["pareto"] = not any(a >= acc and m <= ms and (a > acc or m < ms) for other, a, m in points if other is not r)
+
+
 def pair_rows(pairs: list[Pair]) -> list[dict]:
-    """One row per (pair, calibrator): every metric as the mean over the pair's seeds (intervals: mean bounds)."""
+    """One row per (pair, calibrator): every metric as the mean over the pair's seeds (intervals: mean bounds).
+    Each row also says whether it is its pair's ``chosen`` calibrator (:func:`_choose_calibrators`), on the
+    pairs' Pareto front (``pareto``, :func:`_mark_pareto`), ``degenerate`` (:func:`degenerate_kind`), and the
+    best accuracy within each latency budget (``best_within_50ms``, ``best_within_150ms``; NaN where the
+    pair was loaded without its θ sweeps)."""
     rows = []
     for pair in pairs:
         seeds = list(pair.seeds.values())
@@ -336,12 +418,17 @@ def pair_rows(pairs: list[Pair]) -> list[dict]:
                 "speedup_vs_cloud",
                 "offload_rate",
                 "uui_min",
+                "uui_val_selected",
+                *(f"best_within_{b}ms" for b in LATENCY_BUDGETS_MS),
             ):
                 row[key] = _mean([i.get(key) for i in items])
             for key in ("selected_accuracy", "oracle_accuracy", "uui_selected", "mix_accuracy"):
                 parts = [i.get(key) or {} for i in items]
                 row[key] = {k: _mean([p.get(k) for p in parts]) for k in ("estimate", "low", "high")}
+            row["degenerate"] = degenerate_kind(row["offload_rate"])
             rows.append(row)
+    _choose_calibrators(rows)
+    _mark_pareto(rows)
     return rows
 
 

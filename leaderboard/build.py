@@ -22,7 +22,6 @@ their stylesheet and their images: no external resources at all.
 from __future__ import annotations
 
 import base64
-import datetime as dt
 import functools
 import hashlib
 import json
@@ -154,9 +153,37 @@ def _environment():
         std=std,
         urlpart=lambda s: quote(str(s), safe=""),
     )
-    env.globals["built_on"] = dt.date.today().isoformat()
     env.globals["site_format"] = SITE_FORMAT
+    env.globals["repository"] = _repository_links()
     return env
+
+
+def data_date(submissions) -> str | None:
+    """The site's date: the newest ``date`` of its submissions (YYYY-MM-DD), None without any.  Never
+    today's date, so the same submissions give the same bytes."""
+    dates = [s.meta.date for s in submissions]
+    return max(dates).isoformat() if dates else None
+
+
+#: Repository files the header links to, copied into the site (site path -> path in the repository).
+REPOSITORY_FILES = {
+    "docs/protocol.md": "docs/protocol.md",
+    "docs/leaderboard.md": "docs/leaderboard.md",
+    "docs/submitting.md": "submissions/README.md",
+    "docs/CITATION.cff": "CITATION.cff",
+}
+
+
+def _repository_root() -> Path:
+    return HERE.parent
+
+
+@functools.lru_cache(maxsize=1)
+def _repository_links() -> dict:
+    """Site path -> True for each of :data:`REPOSITORY_FILES` that this checkout has (an installed toolkit
+    without its repository has none: the header then names them as text)."""
+    root = _repository_root()
+    return {site: (root / repo).is_file() for site, repo in REPOSITORY_FILES.items()}
 
 
 def _script() -> tuple[str, str]:
@@ -167,6 +194,106 @@ def _script() -> tuple[str, str]:
 
 
 # ------------------------------------------------------------------ rendering (pure: strings out)
+
+
+#: The largest predictions.parquet the site copies for download (bytes); a larger one gets a note instead.
+MAX_PREDICTIONS_COPY = 16 * 1024 * 1024
+
+
+def _facets(submissions) -> dict:
+    """entry name -> what the index's filters and search read (the data-* attributes of its rows)."""
+    out = {}
+    for sub in submissions:
+        model = sub.meta.model
+        out[sub.name] = {
+            "role": " ".join(model.roles),
+            "focus": "yes" if model.uses_focus_point else "no",
+            "depth": "yes" if model.uses_depth else "no",
+            "pretraining": pretraining_kind(model.pretraining),
+            "source": "bundled" if sub.name in ledgers.BUNDLED_ENTRIES else "submitted",
+            "search": " ".join(x for x in (sub.name, model.backbone or "") if x).lower(),
+        }
+    return out
+
+
+def _joined(*values: str) -> str:
+    return " ".join(sorted({w for v in values for w in v.split()}))
+
+
+def hgn_groups(rows, ends=None, facets=None) -> list[dict]:
+    """The index's HGN table: one group per pair, {"lead": its chosen row (see
+    :func:`benchmark.pairs.pair_rows`), "others": the other calibrators' rows, "refs": its edge-only and
+    cloud-only reference points, "facets": the filter attributes (each the union of the two entries')}.
+    Real trade-offs first, by selected accuracy (best first); degenerate pairs after them."""
+    by_pair: dict[str, list[dict]] = {}
+    for row in rows:
+        by_pair.setdefault(row["pair"], []).append(row)
+    facets = facets or {}
+    groups = []
+    for name, items in by_pair.items():
+        lead = next((r for r in items if r.get("chosen")), items[0])
+        refs = []
+        for kind, entry in (("edge_only", lead["edge"]), ("cloud_only", lead["cloud"])):
+            point = (ends or {}).get(name, {}).get(kind)
+            if not point:
+                continue
+            ms, acc = point
+            refs.append(
+                {
+                    "kind": kind.replace("_", "-"),
+                    "entry": entry,
+                    "mean_latency_ms": ms,
+                    "accuracy": acc,
+                    "offload_rate": 0.0 if kind == "edge_only" else 1.0,
+                    "best_within_50ms": acc if ms <= 50 else float("nan"),
+                    "best_within_150ms": acc if ms <= 150 else float("nan"),
+                }
+            )
+        a, b = facets.get(lead["edge"], {}), facets.get(lead["cloud"], {})
+        keys = ("role", "focus", "depth", "pretraining", "source", "search")
+        groups.append(
+            {
+                "name": name,
+                "lead": lead,
+                "others": [r for r in items if r is not lead],
+                "refs": refs,
+                "facets": {
+                    k: (a.get(k, "") + " " + b.get(k, "")).strip()
+                    if k == "search"
+                    else _joined(a.get(k, ""), b.get(k, ""))
+                    for k in keys
+                },
+            }
+        )
+    acc = lambda g: g["lead"]["selected_accuracy"]["estimate"]  # noqa: E731
+    groups.sort(key=lambda g: (bool(g["lead"].get("degenerate")), -(acc(g) if _finite(acc(g)) else -1.0)))
+    return groups
+
+
+def rank_notes(table) -> dict:
+    """What the index says about a table's ties: {"tied": entry name -> the names sharing its rank,
+    "inversion": (higher-ranked name, its SP, lower-ranked name, its SP) where an entry with the lower
+    SP estimate ranks above one with a higher estimate (paired ties), else None}."""
+    by_rank: dict = {}
+    for e in table.entries:
+        if e.rank is not None:
+            by_rank.setdefault(e.rank, []).append(e.name)
+    tied = {n: [m for m in names if m != n] for names in by_rank.values() if len(names) > 1 for n in names}
+    inversion = None
+
+    def sp(e):
+        v = e.values.get("semantic_projection_accuracy")
+        return v.estimate if v is not None and _finite(v.estimate) else None
+
+    ranked = [e for e in table.entries if e.rank is not None and sp(e) is not None]
+    for a in ranked:
+        for b in ranked:
+            if a.rank < b.rank and sp(a) < sp(b):
+                inversion = (a.name, sp(a), b.name, sp(b))
+                break
+        if inversion:
+            break
+    return {"tied": tied, "inversion": inversion}
 
 
 def _pair_frame(pairs):
@@ -182,11 +309,13 @@ def _pair_frame(pairs):
     return pd.DataFrame.from_records(records) if records else pd.DataFrame(columns=["pair", "calibrator"])
 
 
-def render_index(tables, submissions, *, toolkit_version: str, pairs=(), figures=None, refused=()) -> str:
-    """The HTML of index.html."""
+def render_index(tables, submissions, *, toolkit_version: str, pairs=(), figures=None, refused=(), ends=None) -> str:
+    """The HTML of index.html: ``pairs`` the rows of :func:`benchmark.pairs.pair_rows`, ``ends`` their
+    :func:`benchmark.pairs.pair_ends` (the edge-only / cloud-only reference rows)."""
     script, script_hash = _script()
     main = [t for t in tables if t.kind == "main"]
     per_seed = [t for t in tables if t.kind == "seed"]
+    pairs = list(pairs)
     return (
         _environment()
         .get_template("index.html.j2")
@@ -195,7 +324,10 @@ def render_index(tables, submissions, *, toolkit_version: str, pairs=(), figures
             seed_tables=per_seed,
             n_submissions=len(submissions),
             ranking_rule=RANKING_RULE,
-            pairs=list(pairs),
+            rank_notes={t.id: rank_notes(t) for t in tables},
+            data_date=data_date(submissions),
+            pairs=pairs,
+            hgn=hgn_groups(pairs, ends, _facets(submissions)),
             figures=figures or {},
             refused=list(refused),
             toolkit_version=toolkit_version,
@@ -215,8 +347,20 @@ def bundled_source(meta) -> dict | None:
     return {"module": target.split(":", 1)[0].replace(".", "/") + ".py"}
 
 
-def render_submission(submission, tables, *, toolkit_version: str, generated=None, ledger=None) -> str:
-    """The HTML of one submission's page."""
+def render_submission(
+    submission,
+    tables,
+    *,
+    toolkit_version: str,
+    generated=None,
+    ledger=None,
+    downloads=None,
+    pair_pages=(),
+    site_date=None,
+) -> str:
+    """The HTML of one submission's page: ``downloads`` seed name -> :func:`copy_predictions`'s record,
+    ``pair_pages`` the names of the HGN pairs this entry is in that have a page, ``site_date`` the site's
+    :func:`data_date` (default: this submission's date)."""
     rows = seed_table(submission)
     mean = mean_values([r["values"] for r in rows])
     calibrators = sorted({k.split(":", 1)[1] for r in rows for k in r["values"] if k.startswith("calibrator:")})
@@ -236,6 +380,10 @@ def render_submission(submission, tables, *, toolkit_version: str, generated=Non
         .render(
             bundled_source=bundled_source(submission.meta),
             reproduction=reproduction,
+            downloads=downloads or {},
+            pair_pages=list(pair_pages),
+            commands={s.name: _run_command(s) for s in submission.seeds},
+            data_date=site_date or submission.meta.date.isoformat(),
             generated=generated or {},
             sub=submission,
             meta=submission.meta,
@@ -252,7 +400,56 @@ def render_submission(submission, tables, *, toolkit_version: str, generated=Non
     )
 
 
+def _run_command(seed) -> str | None:
+    """The command a seed's run.json records having run it (its ``command`` field), if it has one."""
+    command = (seed.records.get("run.json") or {}).get("command")
+    if isinstance(command, list) and all(isinstance(c, str) for c in command):
+        command = " ".join(command)
+    return command if isinstance(command, str) and command.strip() else None
+
+
 # ------------------------------------------------------------------ the I/O shell
+
+
+def copy_predictions(site: Path, submission) -> dict:
+    """Copy each seed's predictions.parquet into the site for download, where it is a regular file (no
+    symlink) of at most :data:`MAX_PREDICTIONS_COPY` bytes whose SHA-256 is the one validation checked.
+    seed name -> {"href": path relative to the site's submissions/ folder, "bytes": n} or {"note": why not}."""
+    from benchmark.predictions import PREDICTIONS_FILE
+
+    out = {}
+    for seed in submission.seeds:
+        source = Path(submission.path) / seed.name / PREDICTIONS_FILE
+        if not seed.predictions_included or not seed.predictions_sha256:
+            continue
+        if source.is_symlink() or not source.is_file():
+            out[seed.name] = {"note": "not copied: not a regular file"}
+            continue
+        size = source.stat().st_size
+        if size > MAX_PREDICTIONS_COPY:
+            bound = MAX_PREDICTIONS_COPY // 2**20
+            out[seed.name] = {"note": f"not copied: {size / 2**20:.1f} MiB, over the site's {bound} MiB bound"}
+            continue
+        digest = hashlib.sha256()
+        with source.open("rb") as handle:
+            for chunk in iter(lambda: handle.read(1 << 20), b""):
+                digest.update(chunk)
+        if digest.hexdigest() != seed.predictions_sha256:
+            out[seed.name] = {"note": "not copied: the file changed since validation"}
+            continue
+        target = site / "submissions" / submission.name / seed.name / PREDICTIONS_FILE
+        target.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(source, target)
+        out[seed.name] = {"href": f"{submission.name}/{seed.name}/{PREDICTIONS_FILE}", "bytes": size}
+    return out
+
+
+def write_repository_files(site: Path) -> None:
+    """The repository documents the header links to (:data:`REPOSITORY_FILES`), copied as they are."""
+    root = _repository_root()
+    for site_path, repo_path in REPOSITORY_FILES.items():
+        if (root / repo_path).is_file():
+            write_text_atomic(site / site_path, (root / repo_path).read_text(encoding="utf-8"))
 
 
 def _check_out(out: Path, force: bool) -> None:
@@ -385,8 +582,9 @@ def site_pairs(submissions, *, jobs: int = 1, progress=None) -> list[tuple]:
     return process_map(pair_page_task, tasks, jobs, progress=progress)
 
 
-def write_pair_pages(site: Path, drawn, *, toolkit_version: str) -> list[str]:
-    """pairs/<edge>+<cloud>.html per recomputed pair of :func:`site_pairs`, with its figures as SVG."""
+def write_pair_pages(site: Path, drawn, *, toolkit_version: str, site_date=None) -> list[str]:
+    """pairs/<edge>+<cloud>.html per recomputed pair of :func:`site_pairs`, with its figures as SVG;
+    ``site_date``: the footer's date (:func:`data_date`)."""
     script, script_hash = _script()
     written = []
     for pair, svgs in drawn:
@@ -415,6 +613,7 @@ def write_pair_pages(site: Path, drawn, *, toolkit_version: str) -> list[str]:
                 seeds=seeds,
                 figures=items,
                 figure_seed=min(pair.seeds, key=lambda n: (len(n), n)) if pair.seeds else "",
+                data_date=site_date,
                 toolkit_version=toolkit_version,
                 script=script,
                 script_hash=script_hash,
@@ -442,21 +641,41 @@ def write_site(
     :func:`site_pairs`, ``ledger`` the reproduction ledger's entries, ``refused`` the entries left out."""
     site.mkdir(parents=True)
     write_text_atomic(site / "static" / "style.css", (STATIC / "style.css").read_text(encoding="utf-8"))
+    write_repository_files(site)
     figures = write_figures(site, submissions, tables, pairs, ends or {})
     write_text_atomic(
         site / "index.html",
         render_index(
-            tables, submissions, toolkit_version=toolkit_version, pairs=pairs, figures=figures, refused=refused
+            tables,
+            submissions,
+            toolkit_version=toolkit_version,
+            pairs=pairs,
+            figures=figures,
+            refused=refused,
+            ends=ends,
         ),
     )
     write_table_atomic(site / "hgn_pairs.csv", csv_safe_frame(_pair_frame(pairs)))
-    write_pair_pages(site, drawn_pairs, toolkit_version=toolkit_version)
+    site_date = data_date(submissions)
+    written_pairs = write_pair_pages(site, drawn_pairs, toolkit_version=toolkit_version, site_date=site_date)
+    paged = {pair.name: pair for pair, _ in drawn_pairs}
     for sub in submissions:
         page = site / "submissions" / f"{sub.name}.html"
         generated = write_model_figures(site, sub)
+        downloads = copy_predictions(site, sub)
+        mine = sorted(n for n, pair in paged.items() if sub.name in (pair.edge, pair.cloud))
         write_text_atomic(
             page,
-            render_submission(sub, tables, toolkit_version=toolkit_version, generated=generated, ledger=ledger),
+            render_submission(
+                sub,
+                tables,
+                toolkit_version=toolkit_version,
+                generated=generated,
+                ledger=ledger,
+                downloads=downloads,
+                pair_pages=mine if written_pairs else (),
+                site_date=site_date,
+            ),
         )
         for seed in sub.seeds:
             # nothing is copied byte for byte: the scores as re-scored (or as declared, for a custom split)
