@@ -46,7 +46,8 @@ def save_hgn_figure(fig: Any, out: Path, stem: str) -> list[str]:
         target = out / f"{stem}.{fmt}"
 
         def save(tmp: Path, fmt: str = fmt) -> None:
-            fig.savefig(tmp, format=fmt, dpi=130, bbox_inches="tight")
+            with plt.rc_context({"svg.fonttype": "none"}):  # SVG text as text: smaller, searchable
+                fig.savefig(tmp, format=fmt, dpi=130, bbox_inches="tight")
 
         write_with(target, save)
         names.append(target.name)
@@ -60,9 +61,11 @@ FIGURE_TEXT = {
         "Five panels of routing metrics against the edge-confidence threshold, one line per calibrator",
     ),
     "fig18": (
-        "Fig. 18: accuracy against mean latency as θ moves; the Pareto front and the latency budget",
+        "Fig. 18: accuracy against mean latency as θ moves; the Pareto front, the latency budget and each "
+        "calibrator's selected θ (dot) and oracle θ (ring)",
         "Accuracy against mean latency for every threshold and calibrator, with the Pareto front, the "
-        "edge-only and cloud-only points and the budget line",
+        "edge-only and cloud-only points, the budget line, and each calibrator's selected and oracle threshold "
+        "marked",
     ),
     "fig19": (
         "Fig. 19: the five UUI scenarios (S1-S5) against θ on unseen types",
@@ -91,12 +94,12 @@ def hgn_figures(res: HgnResult, calibrators) -> list[tuple[str, object]]:
     curves = res.summary["calibrators"]  # calibrator -> data -> variant -> {"uui_curve": ..., ...}
     return [
         _fig_routing_metrics(sweeps, cals, "test"),
-        _fig_pareto(res.pareto, "test", "no_deadline", budget),
+        _fig_pareto(res.pareto, "test", "no_deadline", budget, curves),
         _fig_stack(sweeps, cals, "test", "fig19_scenarios_test"),
         _fig_uui(sweeps, curves, cals, "test", "fig20_uui_test"),
         _fig_stack(sweeps, cals, "mix", "fig21_scenarios_mix"),
         _fig_uui(sweeps, curves, cals, "mix", "fig22_uui_mix"),
-        _fig_pareto(res.pareto, "mix", "no_deadline", budget),
+        _fig_pareto(res.pareto, "mix", "no_deadline", budget, curves),
     ]
 
 
@@ -125,17 +128,40 @@ def _fig_routing_metrics(sweeps, cals, data):
     return f"fig17_routing_metrics_{data}", fig
 
 
-def _fig_pareto(pareto, data, var, budget):
+def _fig_pareto(pareto, data, var, budget, curves=None):
+    """Fig. 18: one line per calibrator as θ moves, the Pareto front (gid ``pareto-front``), the edge-only
+    and cloud-only points, the budget, and each calibrator's selected θ (a filled dot, gid
+    ``theta-selected-<calibrator>``) and oracle θ (a ring, ``theta-oracle-<calibrator>``), read from the
+    result's summary (``curves``: calibrator -> data -> variant -> {"selected", "oracle"}); the key below
+    the axes, never over the data."""
     plt = pyplot()
     pts = pareto[(pareto["data"] == data) & (pareto["variant"] == var)]
     fig, ax = plt.subplots(figsize=(6.4, 4.6))
     for cal, grp in pts.groupby("calibrator", sort=False):
         g = grp.sort_values("threshold")
-        ax.plot(g["mean_latency_ms"], 100 * g["accuracy"], ".-", ms=3, lw=0.8, label=f"HGN with {_title(cal)}")
+        (line,) = ax.plot(g["mean_latency_ms"], 100 * g["accuracy"], "-", lw=1.0, label=f"HGN with {_title(cal)}")
+        choice = ((curves or {}).get(cal) or {}).get(data, {}).get(var, {})
+        for kind, face in (("selected", line.get_color()), ("oracle", "none")):
+            point = choice.get(kind) or {}
+            if np.isfinite(point.get("mean_latency_ms", np.nan)) and np.isfinite(point.get("accuracy", np.nan)):
+                (mark,) = ax.plot(
+                    [point["mean_latency_ms"]],
+                    [100 * point["accuracy"]],
+                    ls="none",
+                    marker="o",
+                    ms=6 if kind == "selected" else 9,
+                    mfc=face,
+                    mec=line.get_color() if kind == "oracle" else "black",
+                    mew=1.3,
+                    zorder=6,
+                    label=f"{_title(cal)}: {kind} θ = {point['threshold']:.2f}",
+                )
+                mark.set_gid(f"theta-{kind}-{cal}")
     front = pts[pts["on_front"]].sort_values("mean_latency_ms")
-    ax.step(
+    (step,) = ax.step(
         front["mean_latency_ms"], 100 * front["accuracy"], where="post", color="black", lw=1.5, label="Pareto front"
     )
+    step.set_gid("pareto-front")
     e = pts[pts["is_edge_only"]]
     c = pts[pts["is_cloud_only"]]
     if len(e):
@@ -165,7 +191,7 @@ def _fig_pareto(pareto, data, var, budget):
     ax.set_ylabel("HGN accuracy (%)")
     ax.set_title(f"Accuracy against latency: {DATA_TITLES[data]}")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=7)
+    ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=2, frameon=False)
     return f"fig18_pareto_{data}", fig
 
 
