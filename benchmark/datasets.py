@@ -25,7 +25,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from benchmark.data import graspsynth
+from benchmark.data import graspsynth, hf_dataset
 from benchmark.data.adapters.manifest import load_manifest, manifest_vocabulary
 from benchmark.data.catalogue import load_catalogue
 from benchmark.errors import InvalidInputError, SplitMismatchError, describe_ids
@@ -53,7 +53,9 @@ __all__ = [
     "assign_split",
     "dataset_info",
     "dataset_sample_table",
+    "frozen_split_names",
     "graspsynth_sample_id",
+    "load_hf_split_samples",
     "load_manifest_split",
     "load_samples",
     "load_samples_from_manifest",
@@ -318,8 +320,88 @@ def load_split_samples(
             )
     meta = graspsynth.load_metadata(folder)
     meta = meta.copy()
-    meta["image"] = [str((folder / p).resolve()) if not Path(p).is_absolute() else str(p) for p in meta["image"]]
+    for col in ("image", *(c for c in ("depth", "mask", "seg") if c in meta.columns)):  # paths a model may open
+        meta[col] = [str((folder / p).resolve()) if not Path(p).is_absolute() else str(p) for p in meta[col]]
     return _loaded(_join(meta, loaded, source=str(folder), check_version=True), loaded)
+
+
+def frozen_split_names(dataset: str = GRASPSYNTH, *, size: str = "small") -> list[str]:
+    """The names of the frozen splits of a built-in dataset size (``["seed0", "seed1", ...]``,
+    by seed), the files ``splits/{dataset}/{size}/seed{N}.json``."""
+    _check_dataset(dataset)
+    _check_size(size)
+    try:
+        folder = resolve_split_path(f"{dataset}/{size}/seed0").parent
+    except SplitMismatchError:
+        return []
+    seeds = sorted(int(m.group(1)) for p in folder.glob("seed*.json") if (m := _SEED_NAME.match(p.stem)))
+    return [f"seed{n}" for n in seeds]
+
+
+def load_hf_split_samples(
+    source,
+    split: str = "seed0",
+    *,
+    size: str | None = None,
+    files_root: str | Path | None = None,
+) -> LoadedSplit:
+    """Samples of GraspSynth read back from a Hugging Face export, joined with the frozen split,
+    with its provenance: the table :func:`load_split_samples` gives, for ``spbench evaluate
+    --hf-dataset DIR``.
+
+    ``source`` is a folder written by ``spbench data export hf`` (``split`` names its config,
+    ``seed0``, ...; ``size`` is read from its card and, when given, must agree) or one of its
+    config folders, or a loaded ``datasets.DatasetDict`` (then ``size`` is required).  Checked:
+    the card's split hash is the frozen split's; the DatasetDict's train/val/test hold exactly
+    the split's samples on the split's sides, with its object and grasp types and generator
+    version.  The image columns become files under ``files_root`` (default
+    ``$SPBENCH_CACHE/hf-files``, content-addressed: written once) and their paths.  Gaze is
+    float32 in the export, as in every model's ``Batch.focus``.
+    """
+    recorded_hash = None
+    if isinstance(source, (str, Path)):
+        root = Path(source)
+        if (root / "dataset_dict.json").is_file() and not (root / hf_dataset.CARD_NAME).is_file():
+            if split not in ("seed0", root.name):
+                raise InvalidInputError(f"{root}: a config folder of {root.parent}; it holds {root.name}, not {split}")
+            root, split = root.parent, root.name
+        record = hf_dataset.read_export_record(root)
+        configs = record["configs"]
+        if split not in configs:
+            raise InvalidInputError(
+                f"{root}: no split {split!r} in this export; it holds {', '.join(configs)} (pass --split NAME)"
+            )
+        if record.get("dataset") != GRASPSYNTH:
+            raise SplitMismatchError(f"{root}: an export of dataset {record.get('dataset')!r}, not {GRASPSYNTH!r}")
+        recorded_size = str(record.get("size"))
+        if size is not None and size != recorded_size:
+            raise SplitMismatchError(
+                f"{root}: holds GraspSynth size {recorded_size!r} (its card), not {size!r}; drop --size or pass "
+                f"--size {recorded_size}"
+            )
+        size = recorded_size
+        recorded_hash = configs[split].get("split_sha256")
+        dataset_dict = hf_dataset.load_export_config(root, split)
+        where = str(root / split)
+    else:
+        if size is None:
+            raise InvalidInputError("load_hf_split_samples: pass size= (tiny, small, full) with a DatasetDict")
+        dataset_dict, where = source, f"DatasetDict ({split})"
+    frozen = resolve_split(GRASPSYNTH, split, size=size)
+    if recorded_hash is not None and recorded_hash != split_hash(frozen):
+        raise SplitMismatchError(
+            f"{where}: exported from split {split} with SHA-256 {str(recorded_hash)[:12]}…, but this spbench's "
+            f"frozen {split} of size {size} has {split_hash(frozen)[:12]}…; re-export it with this spbench"
+        )
+    samples = hf_dataset.dataset_dict_samples(dataset_dict, files_root=files_root)
+    absent = [side for side in hf_dataset.SIDES if side not in set(samples["split"])]
+    if absent:
+        raise InvalidInputError(
+            f"{where}: holds no {', '.join(absent)} split; the benchmark's samples are train, val and test "
+            "(export them all: no --splits)"
+        )
+    hf_dataset.check_sides(samples, frozen, source=where)
+    return _loaded(_join(samples.drop(columns="split"), frozen, source=where, check_version=True), frozen)
 
 
 def load_samples_from_manifest(

@@ -211,8 +211,12 @@ def test_imagefolder_whole_with_split_column(src, split, tmp_path, capsys):
     pd.testing.assert_frame_equal(meta.drop(columns="split"), plain)
 
 
-def test_hf_with_split_column(src, split, tmp_path, capsys):
+def test_hf_with_split_is_one_datasetdict_of_the_sides(src, split, tmp_path, capsys):
+    """`--split seed0 --splits train,val`: OUT/seed0 is a DatasetDict of those two sides (the
+    split's own ids, Image features), the card records the split's hash, no temporary folder stays."""
     hf = pytest.importorskip("datasets")
+    from benchmark.data.hf_dataset import read_export_record
+
     out = tmp_path / "hf"
     assert (
         main(
@@ -221,15 +225,16 @@ def test_hf_with_split_column(src, split, tmp_path, capsys):
         == 0
     )
     assert "warning" not in capsys.readouterr().err
-    side_of = split.side_of()
-    expected = sorted(split.train_ids + split.val_ids)
-    for ds in (hf.load_from_disk(str(out / "dataset")), hf.Dataset.from_parquet(str(out / "data.parquet"))):
-        assert sorted(ds["sample_id"]) == expected
-        assert ds["split"] == [side_of[s] for s in ds["sample_id"]]
-        assert isinstance(ds.features["image"], hf.Image)
-    meta = json.loads((out / "export.json").read_text())
-    assert meta["split_hash"] == split_hash(split) and meta["splits"] == ["train", "val"]
-    assert not list(out.glob(".*"))
+    loaded = hf.load_from_disk(str(out / "seed0"))
+    assert list(loaded) == ["train", "val"]
+    for side in ("train", "val"):
+        assert list(loaded[side]["sample_id"]) == sorted(split.ids(side))
+        assert isinstance(loaded[side].features["image"], hf.Image)
+    record = read_export_record(out)
+    assert list(record["configs"]) == ["seed0"]
+    assert record["configs"]["seed0"]["split_sha256"] == split_hash(split)
+    assert record["configs"]["seed0"]["num_examples"] == {"train": len(split.train_ids), "val": len(split.val_ids)}
+    assert not list(out.glob(".*")) and sorted(p.name for p in tmp_path.iterdir()) == ["hf"]
 
 
 def test_bad_split_options(src, tmp_path, capsys):

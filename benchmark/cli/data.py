@@ -5,7 +5,6 @@ from __future__ import annotations
 import csv
 import io
 import json
-import shutil
 import time
 from pathlib import Path
 
@@ -13,13 +12,14 @@ import click
 
 from benchmark import datasets
 from benchmark.data import export as ex
+from benchmark.data import hf_dataset
 from benchmark.data.attributes import generate_attribute_corpus
 from benchmark.data.catalogue import load_catalogue
 from benchmark.data.examples import write_example_grid
 from benchmark.data.graspsynth import GenerationConfig, cache_dir, generate, load_metadata
 from benchmark.errors import InvalidInputError, require_modules
 from benchmark.executors import generate_on_ray, parse_executor
-from benchmark.io import atomic_path, check_writable_dir, prepare_output_dir, write_json_atomic, write_text_atomic
+from benchmark.io import check_writable_dir, prepare_output_dir, write_text_atomic
 from benchmark.splits import split_hash
 
 
@@ -195,22 +195,35 @@ def _add_split_column_csv(table: Path, side_of: dict[str, str]) -> None:
     write_text_atomic(table, buf.getvalue())
 
 
-def _add_split_column_hf(out: Path, side_of: dict[str, str], split_info: dict) -> None:
-    """Add a ``split`` column to both copies of an HF export (``dataset/`` and ``data.parquet``)."""
-    import datasets as hf  # lazy: the hf extra (Hugging Face datasets)
-
-    ds = hf.load_from_disk(str(out / "dataset"))
-    ds = ds.add_column("split", [side_of[s] for s in ds["sample_id"]])
-    fresh = out / ".dataset.split.tmp"
-    shutil.rmtree(fresh, ignore_errors=True)
-    ds.save_to_disk(str(fresh))
-    with atomic_path(out / "data.parquet") as tmp:
-        ds.to_parquet(str(tmp))
-    del ds
-    shutil.rmtree(out / "dataset")
-    fresh.rename(out / "dataset")
-    meta = json.loads((out / "export.json").read_text(encoding="utf-8"))
-    write_json_atomic(out / "export.json", {**meta, **split_info})
+def _export_hf(path: Path, out: Path, size: str, split_name: str | None, wanted, focus, force: bool) -> None:
+    """``export hf``: one DatasetDict per frozen split (all seeds of the size, or --split) and the card."""
+    if focus is not None:
+        raise InvalidInputError(
+            "--focus/--no-focus: the hf export holds the images as rendered (a model that wants the "
+            "focus star draws it; e.g. the -plus models)"
+        )
+    size = _split_size(path, size)
+    names = [split_name] if split_name is not None else datasets.frozen_split_names(datasets.GRASPSYNTH, size=size)
+    if not names:
+        raise InvalidInputError(f"no frozen splits of GraspSynth size {size!r}; pass --split FILE")
+    loaded = [datasets.resolve_split(datasets.GRASPSYNTH, n, size=size) for n in names]
+    sides = wanted or list(_SIDE_ORDER)
+    ex.export_hf_dataset(path, out, loaded, sides=sides, force=force)
+    record = hf_dataset.read_export_record(out)
+    parts = []
+    for name, config in record["configs"].items():
+        counts = ", ".join(f"{side} {n}" for side, n in config["num_examples"].items())
+        parts.append(f"{name} (sha256 {config['split_sha256'][:12]}; {counts})")
+    click.echo(
+        f"exported hf: a DatasetDict per frozen split, {'; '.join(parts)}, to {out} "
+        f"(dataset card {out / hf_dataset.CARD_NAME}; load with datasets.load_from_disk('{out / names[0]}'))"
+    )
+    if "test" in sides:
+        click.echo(
+            "warning: the export's test splits hold the unseen object types with their grasp labels; they are "
+            "for evaluation only and must never be used for training, tuning or model selection",
+            err=True,
+        )
 
 
 @data.command("export")
@@ -222,7 +235,8 @@ def _add_split_column_hf(out: Path, side_of: dict[str, str], split_info: dict) -
     "split_name",
     default=None,
     help="Frozen split: a name (seed0, seed1, ...; of the directory's --size) or a split file. "
-    "Default for yolo/llava: seed0; imagefolder/hf: none (whole dataset, no split column).",
+    "Default for yolo/llava: seed0; hf: every frozen split of the size (one DatasetDict each); "
+    "imagefolder: none (whole dataset, no split column).",
 )
 @click.option(
     "--splits",
@@ -230,7 +244,7 @@ def _add_split_column_hf(out: Path, side_of: dict[str, str], split_info: dict) -
     default=None,
     help="Comma-separated sides of the split to export: train, val, test. Default for yolo/llava: "
     "train (test holds the unseen object types: it is never exported unless named here); "
-    "imagefolder/hf: all, with a split column.",
+    "imagefolder: all, with a split column; hf (with --split): the DatasetDict's splits, default all.",
 )
 @click.option(
     "--focus/--no-focus",
@@ -253,23 +267,28 @@ def export_cmd(format, directory, size, seed, appearance, out, split_name, sides
     object types, so no grasp label of an unseen type leaks into training.
     `--splits train,val` adds validation (YOLO's val folder; LLaVA writes one
     subfolder per side); `--splits test` exports the unseen types, for
-    evaluation only, with a warning.  Image-folder and HF exports hold every
-    sample; `--split` adds a split column.
+    evaluation only, with a warning.  Image-folder exports hold every
+    sample; `--split` adds a split column.  The HF export is a Hugging Face
+    dataset: one DatasetDict (train, val, test) per frozen split seed under
+    OUT/seedN, image, depth, mask and seg as Image features, grasp_type a
+    ClassLabel, and a dataset card OUT/README.md (docs/dataset.md).
     """
     path = _resolve_dir(directory, size, seed, appearance)
     out = Path(out)
     wanted = _parse_sides(sides)
+    if format == "hf":
+        if wanted is not None and split_name is None:
+            raise InvalidInputError("--splits needs --split (a frozen split such as seed0) for hf exports")
+        _export_hf(path, out, size, split_name, wanted, focus, force)
+        return
     training = format in _TRAINING_FORMATS
     if split_name is None and (training or wanted is not None):
         if not training:
             raise InvalidInputError(f"--splits needs --split (a frozen split such as seed0) for {format} exports")
         split_name = "seed0"
-    if split_name is None:  # whole image-folder / HF export, as it always was
+    if split_name is None:  # whole image-folder export, as it always was
         frame = load_metadata(path)
-        if format == "imagefolder":
-            ex.export_imagefolder(path, out, focus=bool(focus), force=force)
-        else:
-            ex.export_hf(path, out, force=force)
+        ex.export_imagefolder(path, out, focus=bool(focus), force=force)
         click.echo(
             f"exported {format}: all {len(frame)} samples of {path} (no split: seen and unseen "
             f"object types together; --split seed0 adds a split column) to {out}"
@@ -316,14 +335,10 @@ def export_cmd(format, directory, size, seed, appearance, out, split_name, sides
             for s in wanted:
                 ex.export_llava(path, out / s, sample_ids=ids[s], focus=use_focus, force=force)
             extra = f"; one folder per side ({', '.join(f'{out / s}' for s in wanted)})"
-    elif format == "imagefolder":
+    else:
         ex.export_imagefolder(path, out, sample_ids=chosen, focus=bool(focus), force=force)
         _add_split_column_csv(out / "metadata.csv", side_of)
         extra = "; split column in metadata.csv"
-    else:
-        ex.export_hf(path, out, sample_ids=chosen, force=force)
-        _add_split_column_hf(out, side_of, {"split_name": loaded.name, "split_hash": digest, "splits": wanted})
-        extra = "; split column added"
     counts = ", ".join(f"{s} {len(ids[s])}" for s in wanted)
     missing = len(loaded.train_ids) + len(loaded.val_ids) + len(loaded.test_ids) - len(assigned)
     note = f" ({missing} samples of the split are not in {path})" if missing else ""

@@ -24,6 +24,7 @@ from benchmark.cli.run_inputs import (  # noqa: F401 (read_samples_table, run_sc
     write_run_truth,
 )
 from benchmark.config import RunConfig
+from benchmark.data.hf_dataset import config_name
 from benchmark.errors import InvalidInputError
 from benchmark.executors import command_args, evaluate_on_ray, import_ray, parse_executor
 from benchmark.io import check_writable_dir
@@ -123,6 +124,13 @@ def executor_options(command):
     "samples_path",
     type=click.Path(dir_okay=False, path_type=Path),
     help="A samples table (CSV/Parquet: sample_id, split, image, gaze_x, gaze_y[, object_type, grasp_type]).",
+)
+@click.option(
+    "--hf-dataset",
+    "hf_dataset",
+    type=click.Path(file_okay=False, path_type=Path),
+    help="GraspSynth read back from `spbench data export hf` (a folder; --split picks its seedN): "
+    "checked against the frozen split, scored like --dataset graspsynth-v1 (docs/dataset.md).",
 )
 @click.option(
     "--truth",
@@ -234,6 +242,7 @@ def evaluate(
     mapping,
     split_column,
     samples_path,
+    hf_dataset,
     truth,
     out_dir,
     splits,
@@ -278,18 +287,23 @@ def evaluate(
         import_ray()
     check_writable_dir(out_dir, keep=False)  # before the samples are loaded (or rendered: minutes)
     split_names = _split_list(splits)
-    frame, info = load_run_samples(
-        dataset,
-        split,
-        size,
-        manifest,
-        samples_path,
-        not no_generate,
-        mapping=mapping,
-        vocabulary=vocabulary,
-        split_column=split_column,
-        appearance=appearance,
-    )
+    if hf_dataset is not None:
+        frame, info = load_hf_run_samples(
+            hf_dataset, split, dataset=dataset, size=size, appearance=appearance, others=(manifest, samples_path)
+        )
+    else:
+        frame, info = load_run_samples(
+            dataset,
+            split,
+            size,
+            manifest,
+            samples_path,
+            not no_generate,
+            mapping=mapping,
+            vocabulary=vocabulary,
+            split_column=split_column,
+            appearance=appearance,
+        )
     if executor != "local":  # the data is ready (rendered here once); every shard is a Ray task (docs/scaling.md)
         _evaluate_on_executor(executor, shard_tuple, shards, cpus_per_shard, gpus_per_shard, force)
         if not no_score:
@@ -354,6 +368,43 @@ def evaluate(
         split=split_path,
         figures=not no_figures,
     )
+
+
+def load_hf_run_samples(path: Path, split: str, *, dataset, size, appearance, others=()) -> tuple:
+    """``--hf-dataset DIR``: the samples read back from an HF export and the record for run.json.
+
+    The record is the embedded route's (``dataset``, ``split``, ``size``, ``appearance`` for
+    the control variant, ``split_hash``) plus ``hf_dataset``: the scores come from the same
+    frozen split's truth, so they are byte-identical to ``--dataset graspsynth-v1``'s.
+    ``--size`` and ``--appearance``, when given, must agree with the export.
+    """
+    from benchmark import datasets  # lazy: the dataset glue, as in load_run_samples
+
+    ctx = click.get_current_context(silent=True)
+
+    def given(name: str) -> bool:
+        if ctx is None:
+            return False
+        return ctx.get_parameter_source(name) not in (click.core.ParameterSource.DEFAULT, None)
+
+    if dataset or any(o is not None for o in others):
+        raise InvalidInputError("pass one of --dataset, --manifest, --samples or --hf-dataset")
+    if ctx is not None and (ctx.params.get("mapping") or ctx.params.get("split_column")):
+        raise InvalidInputError("--mapping and --split-column go with --manifest, not --hf-dataset")
+    loaded = datasets.load_hf_split_samples(path, split, size=size if given("size") else None)
+    frame = loaded.samples
+    kinds = sorted({str(a) for a in frame["appearance"]}) if "appearance" in frame.columns else ["fixed"]
+    if len(kinds) != 1:
+        raise InvalidInputError(f"{path}: samples of several appearances ({', '.join(kinds)})")
+    if given("appearance") and appearance != kinds[0]:
+        raise InvalidInputError(f"--appearance {appearance}: {path} holds the {kinds[0]!r} variant; drop --appearance")
+    name = config_name(loaded.split)  # the config read (DIR may be a config folder itself)
+    info = {"dataset": datasets.GRASPSYNTH, "split": name, "size": loaded.split.params.get("size") or size}
+    if kinds[0] != "fixed":  # as load_run_samples records it
+        info["appearance"] = kinds[0]
+    info["split_hash"] = loaded.provenance.hash
+    info["hf_dataset"] = str(path)
+    return frame, info
 
 
 def _evaluate_on_executor(executor, shard_tuple, shards, cpus_per_shard, gpus_per_shard, force) -> None:

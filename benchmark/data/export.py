@@ -5,8 +5,12 @@
 - :func:`export_yolo`: YOLO detection layout (``images/``, ``labels/``, ``data.yaml``).
 - :func:`export_llava`: the paper's training conversations (§4.3, Fig. 7):
   one question, one answer naming object, size, shape, grasp type and reasoning.
-- :func:`export_hf`: a ``datasets.Dataset`` with an Image feature
-  (``save_to_disk`` and Parquet); needs the optional ``datasets`` package.
+- :func:`export_hf_dataset`: GraspSynth as a Hugging Face dataset, one
+  ``datasets.DatasetDict`` (train/val/test) per frozen split with Image and
+  ClassLabel features and a dataset card (``spbench data export hf``; the
+  format is :mod:`benchmark.data.hf_dataset`); needs the optional ``datasets`` package.
+- :func:`export_hf`: the older flat table, one ``datasets.Dataset`` with an Image
+  feature and depth/mask paths (``save_to_disk`` and Parquet), kept for scripts.
 
 Leakage guard: YOLO and LLaVA exports take ``sample_ids`` (for example the
 train split) and ``allowed_types`` (seen object types); boxes of other types
@@ -18,18 +22,21 @@ from __future__ import annotations
 
 import json
 import shutil
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 
 import numpy as np
 import yaml
 
+from benchmark.data import hf_dataset
 from benchmark.data.catalogue import load_catalogue
 from benchmark.data.focus import draw_focus
 from benchmark.data.graspsynth import load_metadata
 from benchmark.data.prompts import INFERENCE_QUESTION, TRAIN_QUESTION
+from benchmark.datasets import assign_split
 from benchmark.errors import InvalidInputError, describe_ids
 from benchmark.io import prepare_output_dir, write_json_atomic, write_table_atomic, write_text_atomic
+from benchmark.splits import Split
 from benchmark.vocabulary import load_vocabulary
 
 
@@ -184,9 +191,39 @@ def export_llava(
     return out
 
 
+def export_hf_dataset(
+    src_dir: str | Path,
+    out: str | Path,
+    splits: Sequence[Split],
+    *,
+    sides: Sequence[str] = hf_dataset.SIDES,
+    force: bool = False,
+) -> Path:
+    """GraspSynth as a Hugging Face dataset (what ``spbench data export hf`` writes): for every
+    frozen split a ``datasets.DatasetDict`` of ``sides`` (default train, val, test) saved with
+    ``save_to_disk`` under ``out/{name}`` (``seed0``, ...), and the dataset card ``out/README.md``;
+    returns ``out``.  Layout, features and card: :mod:`benchmark.data.hf_dataset`.
+
+    ``src_dir`` must hold every sample of each split with the split's object and grasp types
+    and generator version.  Written atomically (a temporary folder renamed onto ``out``); a
+    non-empty ``out`` is replaced only with ``force``, and only if it is an earlier export.
+    """
+    src_dir = Path(src_dir)
+    hf_dataset.import_datasets("export --format hf")  # before the images are read
+    hf_dataset.check_export_target(Path(out), force)
+    frame = _load(src_dir).reset_index(drop=True)
+    frame["sample_id"] = frame["sample_id"].astype(str)
+    hf_dataset.check_files(frame, src_dir)
+    assigned = [
+        (split, assign_split(frame, split, source=str(src_dir), complete=True, check_version=True)) for split in splits
+    ]
+    return hf_dataset.write_hf_export(src_dir, out, frame, assigned, sides=sides, force=force)
+
+
 def export_hf(src_dir: str | Path, out: str | Path, *, sample_ids=None, force: bool = False) -> Path:
-    """A Hugging Face ``datasets.Dataset`` saved with ``save_to_disk`` under ``out/dataset`` and
-    as ``out/data.parquet``; returns ``out``.
+    """The older flat export: one Hugging Face ``datasets.Dataset`` saved with ``save_to_disk``
+    under ``out/dataset`` and as ``out/data.parquet``; returns ``out``.
+    ``spbench data export hf`` writes :func:`export_hf_dataset` instead.
 
     ``image`` is an ``Image`` feature whose PNG bytes are embedded (path
     ``{sample_id}.png``), so both copies stand alone without ``src_dir``.
