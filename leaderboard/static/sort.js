@@ -59,8 +59,8 @@
     var count = form.querySelector(".filter-count");
     var params = new URLSearchParams(window.location.search);
     Array.prototype.forEach.call(selects, function (sel) {
-      var want = params.get(sel.getAttribute("data-filter"));
-      if (want !== null && sel.querySelector("option[value='" + want.replace(/[^a-z-]/g, "") + "']")) { sel.value = want; }
+      var want = (params.get(sel.getAttribute("data-filter")) || "").replace(/[^a-z-]/g, "");
+      if (want && sel.querySelector("option[value='" + want + "']")) { sel.value = want; }
     });
     if (search && params.get("q")) { search.value = params.get("q"); }
     if (toggle && params.get("all") === "1") { toggle.checked = true; }
