@@ -528,6 +528,9 @@ def test_anything_validate_accepts_build_builds(tmp_path_factory, name, descript
     _edit_yaml(target / "submission.yaml", edit)
     _edit_json(target / "seed0" / "scores.json", lambda d: d["bootstrap"].update(confidence=confidence))
     valid, refused = check_submissions(root, jobs=1)
+    if target.name.startswith((".", "_")):  # a hidden folder is not a submission (submission_folders)
+        assert (valid, refused) == ([], [])
+        return
     if refused:
         assert all(r.problems for r in refused)
         return
