@@ -30,6 +30,7 @@ from benchmark.config import HgnConfig
 from benchmark.errors import InvalidSubmissionError
 from benchmark.hgn.analysis import prepare_hgn, run_hgn
 from benchmark.io import write_json_atomic
+from benchmark.leaderboard_values import pick_lowest
 from benchmark.predictions import PREDICTIONS_FILE, read_predictions
 from benchmark.scoring import score
 from benchmark.truth import load_truth
@@ -358,8 +359,6 @@ def _choose_calibrators(rows: list[dict]) -> None:
     (the data θ itself is chosen on; mean over seeds), else, for a pair without the validation numbers
     (an older pair.json), on unseen test; ties within the fitted tolerance go to the simpler calibrator
     (:func:`benchmark.leaderboard_values.pick_lowest`)."""
-    from benchmark.leaderboard_values import pick_lowest
-
     by_pair: dict[str, list[dict]] = {}
     for row in rows:
         by_pair.setdefault(row["pair"], []).append(row)
