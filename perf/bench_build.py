@@ -19,6 +19,17 @@ Timings are of this machine, in one run, side by side.
 
     python perf/bench_build.py --committed              # the repository's submissions/, --jobs 1 against all CPUs
 
+    python perf/bench_build.py --pairs 40 80             # HGN pairs: N synthetic pairs, cold and warm
+
+``--pairs N ...`` times the build against the number of HGN pairs (issue 24).  The committed entries
+are copied under new names (hard links, only ``submission.yaml``'s name rewritten): ``--clouds`` copies
+(default 10) of the committed cloud entry and N / clouds copies of the committed edge entries, taken in
+turn, so that edge x cloud gives N pairs (100 edge x 10 cloud is the issue's 1 000).  Each size is
+built ``cold`` (``SPBENCH_RESCORE_CACHE=0``: every entry re-scored, every pair analysed and drawn) and
+``warm`` (the re-score cache of an earlier build of the same entries), on ``--jobs`` processes (default:
+every CPU); printed per build: seconds, seconds per pair, the pair pages' seconds and seconds per pair,
+and the line through the two sizes extrapolated to 1 000 pairs.
+
 ``--committed`` builds the committed entries instead (12 entries, 36 seeds,
 11 HGN pairs whose pages redo each pair's analysis and draw 7 figures), each
 time with an empty re-score cache: once on one process and once on ``--jobs``
@@ -118,18 +129,18 @@ print(json.dumps(spent))
 """
 
 
-def build_once(subs: Path, out: Path, cache: Path, jobs: int | None) -> dict:
-    """Build the site in a fresh process with ``SPBENCH_CACHE=cache``; its phase times (seconds)
-    and the wall time of the process."""
+def build_once(subs: Path, out: Path, cache: Path, jobs: int | None, *, rescore_cache: bool = True) -> dict:
+    """Build the site in a fresh process with ``SPBENCH_CACHE=cache`` (and the re-score cache on or off);
+    its phase times (seconds) and the wall time of the process."""
     code = PROFILED_BUILD.format(root=str(ROOT), subs=str(subs), out=str(out), jobs=jobs)
     start = time.perf_counter()
-    done = subprocess.run(
-        [sys.executable, "-c", code],
-        capture_output=True,
-        text=True,
-        check=False,
-        env={**os.environ, "TQDM_DISABLE": "1", "SPBENCH_CACHE": str(cache), "SPBENCH_RESCORE_CACHE": "1"},
-    )
+    env = {
+        **os.environ,
+        "TQDM_DISABLE": "1",
+        "SPBENCH_CACHE": str(cache),
+        "SPBENCH_RESCORE_CACHE": "1" if rescore_cache else "0",
+    }
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False, env=env)
     wall = time.perf_counter() - start
     if done.returncode != 0:
         raise SystemExit(done.stderr[-3000:])
@@ -166,6 +177,81 @@ def committed(jobs: int) -> None:
     )
 
 
+def make_pairs(root: Path, n: int, *, clouds: int) -> tuple[Path, int]:
+    """Copies of the committed entries under ``root/subs`` whose edge x cloud pairs number ``n`` (rounded up
+    to a whole number of edges per cloud): (the folder, the number of pairs).  Hard links, so no data is
+    copied; each copy's ``submission.yaml`` names it."""
+    import re
+    import shutil
+
+    import yaml
+
+    source = ROOT / "submissions"
+    roles = {}
+    for folder in sorted(p for p in source.iterdir() if (p / "submission.yaml").is_file()):
+        meta = yaml.safe_load((folder / "submission.yaml").read_text(encoding="utf-8"))
+        roles[folder.name] = set(meta["model"]["roles"])
+    edges = [name for name, r in roles.items() if "edge" in r and "cloud" not in r]
+    cloud_sources = [name for name, r in roles.items() if "cloud" in r and "edge" not in r]
+    n_clouds = max(1, min(clouds, n))
+    n_edges = -(-n // n_clouds)
+    subs = root / "subs"
+    subs.mkdir(parents=True)
+    copies = [(edges[i % len(edges)], f"{edges[i % len(edges)]}-e{i:03d}") for i in range(n_edges)]
+    copies += [
+        (cloud_sources[j % len(cloud_sources)], f"{cloud_sources[j % len(cloud_sources)]}-c{j:02d}")
+        for j in range(n_clouds)
+    ]
+    for name, new in copies:
+        shutil.copytree(source / name, subs / new, copy_function=os.link)
+        meta = subs / new / "submission.yaml"
+        text = meta.read_text(encoding="utf-8")
+        meta.unlink()  # a hard link: write a new file, not through the link into the repository's
+        meta.write_text(re.sub(r"^name: .*$", f"name: {new}", text, count=1, flags=re.M), encoding="utf-8")
+    return subs, n_edges * n_clouds
+
+
+def pairs_mode(sizes: list[int], *, clouds: int, jobs: int | None) -> None:
+    """Build time against the number of HGN pairs, cold and warm (see the module's docstring)."""
+    rows = []
+    with tempfile.TemporaryDirectory(prefix="spbench-bench-pairs-") as tmp:
+        for n in sizes:
+            root = Path(tmp) / f"p{n}"
+            subs, n_pairs = make_pairs(root, n, clouds=clouds)
+            cache = root / "cache"
+            for state in ("cold", "warm"):
+                if state == "warm":  # fill the re-score cache first (not timed): a rebuild's state
+                    build_once(subs, root / "site", cache, jobs, rescore_cache=True)
+                phases = build_once(subs, root / "site", cache, jobs, rescore_cache=state == "warm")
+                rows.append((n_pairs, state, phases))
+                print(f"pairs={n_pairs} {state}: build {phases['total']:.1f} s", file=sys.stderr)
+    n_jobs = jobs or len(os.sched_getaffinity(0))
+    print(
+        f"\nleaderboard build against HGN pairs (copies of the committed entries, {clouds} cloud copies), "
+        f"{os.cpu_count()} CPUs, jobs {n_jobs}, load average {os.getloadavg()[0]:.1f}\n"
+    )
+    print(
+        "| pairs | state | entries | build s | per pair s | validate + re-score s | pair pages s "
+        "| pair pages per pair s |"
+    )
+    print("|---|---|---|---|---|---|---|---|")
+    for n, state, p in rows:
+        entries = -(-n // min(clouds, n)) + min(clouds, n)
+        print(
+            f"| {n} | {state} | {entries} | {p['total']:.1f} | {p['total'] / n:.3f} | {p['rescore']:.1f} | "
+            f"{p['pair_pages']:.1f} | {p['pair_pages'] / n:.3f} |"
+        )
+    for state in ("cold", "warm"):
+        same = [(n, p["total"]) for n, s, p in rows if s == state]
+        if len(same) > 1:
+            (n0, t0), (n1, t1) = same[0], same[-1]
+            slope = (t1 - t0) / (n1 - n0)
+            print(
+                f"{state}: {n0} -> {n1} pairs x{t1 / t0:.2f} build time for x{n1 / n0:.1f} pairs; "
+                f"{slope:.3f} s per added pair; 1 000 pairs extrapolated: {t0 + slope * (1000 - n0):.0f} s"
+            )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--entries", type=int, nargs="+", default=[10, 100])
@@ -179,7 +265,12 @@ def main() -> None:
     parser.add_argument(
         "--committed", action="store_true", help="build the repository's submissions/ on 1 and on --jobs processes"
     )
+    parser.add_argument("--pairs", type=int, nargs="+", default=None, help="time N synthetic HGN pairs instead")
+    parser.add_argument("--clouds", type=int, default=10, help="cloud entries of --pairs (edges: N / clouds)")
     args = parser.parse_args()
+    if args.pairs:
+        pairs_mode(args.pairs, clouds=args.clouds, jobs=args.jobs)
+        return
     if args.committed:
         committed(args.jobs or len(os.sched_getaffinity(0)))
         return
