@@ -2,6 +2,7 @@
 
 The library API (``import benchmark as sp``; :mod:`benchmark.api`):
 ``sp.score_files``, ``sp.evaluate``, ``sp.analyse_hgn``, ``sp.build_leaderboard``,
+``sp.compare_files``, the pandas readers ``sp.load_run`` and ``sp.load_leaderboard``,
 their configs (``sp.ScoreConfig``, ``sp.RunConfig``, ``sp.HgnConfig``,
 ``sp.LeaderboardConfig``: every default in :mod:`benchmark.config`) and results.
 ``import benchmark`` itself stays cheap and never imports torch: the API names
@@ -44,16 +45,21 @@ __all__ = [
     "SCORES_SCHEMA_VERSION",
     "__version__",
     # benchmark.api, loaded on first use
+    "Comparison",
     "HgnConfig",
     "HgnResult",
     "LeaderboardConfig",
     "Run",
     "RunConfig",
+    "RunFolder",
     "ScoreConfig",
     "ScoreResult",
     "analyse_hgn",
     "build_leaderboard",
+    "compare_files",
     "evaluate",
+    "load_leaderboard",
+    "load_run",
     "score_files",
     "score_run",
 ]
@@ -63,16 +69,21 @@ _API = frozenset(__all__) - {"SCORES_SCHEMA_VERSION", "__version__"}
 
 if TYPE_CHECKING:
     from benchmark.api import (
+        Comparison,
         HgnConfig,
         HgnResult,
         LeaderboardConfig,
         Run,
         RunConfig,
+        RunFolder,
         ScoreConfig,
         ScoreResult,
         analyse_hgn,
         build_leaderboard,
+        compare_files,
         evaluate,
+        load_leaderboard,
+        load_run,
         score_files,
         score_run,
     )

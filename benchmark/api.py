@@ -7,17 +7,30 @@
 - :func:`score_files`  score a predictions file (optionally with a cloud model: the HGN analysis);
 - :func:`evaluate`     run a model plugin on a dataset's frozen split (or a samples table), then score it;
 - :func:`analyse_hgn`  the HGN routing / UUI analysis of a scored edge model and a cloud model;
-- :func:`build_leaderboard`  the static site from a folder of submissions.
+- :func:`build_leaderboard`  the static site from a folder of submissions;
+- :func:`compare_files`  the paired comparison of two models' predictions on the same samples;
+- :func:`load_run`, :func:`load_leaderboard`  a run folder and a built site read back (pandas), as
+  :meth:`ScoreResult.to_frame` gives scores.
 
 Every option has its default in :mod:`benchmark.config`.  Functions write
 files only where asked (``out=``; :func:`evaluate` always needs its run
-folder).  The CLI, :mod:`benchmark.pipeline` and ``spbench demo`` are thin
+folder) and replace earlier results only with ``overwrite=True`` (``force``
+is its deprecated old name).  The CLI, :mod:`benchmark.pipeline` and ``spbench demo`` are thin
 shells over these functions; none of them calls another command.
+
+Safe in scripts and notebooks: the processes spbench starts (the model
+process, GraspSynth's rendering pool, the re-scoring workers) never import
+the caller's ``__main__`` again (:mod:`benchmark.spawn`), so a script needs no
+``if __name__ == "__main__":`` guard; and errors raised inside these functions
+name their keywords (``overwrite=True``, ``out``), not the command's flags
+(:mod:`benchmark.wording`).
 """
 
 from __future__ import annotations
 
+import json
 import os
+import warnings
 from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -27,33 +40,40 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from benchmark import datasets
+from benchmark import datasets, metrics
+from benchmark.compare import compare as compare_predictions
 from benchmark.config import HgnConfig, LeaderboardConfig, RunConfig, ScoreConfig
 from benchmark.errors import InvalidInputError
 from benchmark.hgn.analysis import align_cloud, prepare_hgn, run_hgn
 from benchmark.hgn.latency import LatencyModel
 from benchmark.hgn.result import HgnResult
 from benchmark.io import prepare_output_dir, recording
-from benchmark.predictions import Predictions, read_predictions
+from benchmark.predictions import PREDICTIONS_FILE, Predictions, read_predictions
 from benchmark.reports.scores import previous_outputs, remove_stale, write_score_outputs
 from benchmark.run import RunResult
 from benchmark.run import evaluate as run_model
-from benchmark.scoring import ScoreResult, score
+from benchmark.scoring import ScoreResult, score, scores_frame
 from benchmark.truth import GroundTruth, load_truth
 from benchmark.vocabulary import Vocabulary, load_vocabulary
+from benchmark.wording import option, python_wording
 from leaderboard.build import BuildResult, build_site
 
 __all__ = [
+    "Comparison",
     "HgnConfig",
     "HgnResult",
     "LeaderboardConfig",
     "Run",
     "RunConfig",
+    "RunFolder",
     "ScoreConfig",
     "ScoreResult",
     "analyse_hgn",
     "build_leaderboard",
+    "compare_files",
     "evaluate",
+    "load_leaderboard",
+    "load_run",
     "score_files",
     "score_run",
 ]
@@ -71,6 +91,15 @@ def _vocabulary(vocabulary: VocabularyLike) -> Vocabulary:
     return vocabulary if isinstance(vocabulary, Vocabulary) else load_vocabulary(vocabulary)
 
 
+def _overwrite(overwrite: bool, force: bool | None, function: str) -> bool:
+    """``overwrite``, or the deprecated ``force`` where a caller still passes it (with a DeprecationWarning)."""
+    if force is None:
+        return overwrite
+    # stacklevel: this helper, the API function, its python_wording wrapper, then the caller's line
+    warnings.warn(f"{function}(force=...) is deprecated; use overwrite=...", DeprecationWarning, stacklevel=4)
+    return overwrite or force
+
+
 def _hgn_config(hgn: HgnConfig | None, config: ScoreConfig) -> HgnConfig:
     """The HGN options: as given, else the defaults with the scoring run's bootstrap."""
     if hgn is not None:
@@ -79,6 +108,7 @@ def _hgn_config(hgn: HgnConfig | None, config: ScoreConfig) -> HgnConfig:
 
 
 # ------------------------------------------------------------------------------------------ scoring
+@python_wording
 def score_files(
     predictions: PathLike,
     *,
@@ -92,8 +122,9 @@ def score_files(
     latency: PathLike | LatencyModel | None = None,
     hgn: HgnConfig | None = None,
     out: PathLike | None = None,
-    force: bool = False,
+    overwrite: bool = False,
     figures: bool = True,
+    force: bool | None = None,
 ) -> ScoreResult:
     """Score a predictions file (CSV/Parquet) against ground truth; what ``spbench score`` does.
 
@@ -104,13 +135,14 @@ def score_files(
     profile name, a :class:`LatencyModel`, or None / ``"measured"``;
     ``hgn``: its options, default: :class:`HgnConfig` with ``config``'s
     bootstrap).  With ``out``, scores.json, tables, calibrators, figures and
-    (with ``cloud``) the HGN report are written there (``force``: replace an
-    earlier run's files); without, nothing is written.  Every input is
-    validated before anything is written.
+    (with ``cloud``) the HGN report are written there (``overwrite``: replace an
+    earlier run's files; ``force``: its deprecated old name); without, nothing is written.
+    Every input is validated before anything is written.
     """
+    overwrite = _overwrite(overwrite, force, "score_files")
     vocab = _vocabulary(vocabulary)
     if latency is not None and cloud is None:
-        raise InvalidInputError("--latency needs --cloud CLOUD_PREDICTIONS")
+        raise InvalidInputError(f"{option('latency')} needs {option('cloud')}")
     truth_table, split_info = load_truth(
         truth, dataset, split if split is not None else DEFAULT_SPLIT, size, vocab, truth_split=split is not None
     )
@@ -121,7 +153,7 @@ def score_files(
             predictions, preds, truth_table, split_info, cloud, cloud_preds, vocab, config, latency, hgn, None, figures
         )
     created = not Path(out).exists()
-    out_dir = prepare_output_dir(out, force=force)  # checked before minutes of scoring, not after
+    out_dir = prepare_output_dir(out, force=overwrite)  # checked before minutes of scoring, not after
     try:
         return _score(
             predictions,
@@ -216,6 +248,7 @@ def _hgn_inputs(
     return aligned, model
 
 
+@python_wording
 def score_run(
     run_dir: PathLike,
     *,
@@ -247,7 +280,7 @@ def score_run(
             vocabulary=vocabulary,
             config=config,
             out=out,
-            force=True,
+            overwrite=True,
             figures=figures,
         )
     if truth_path.is_file():
@@ -258,7 +291,7 @@ def score_run(
             vocabulary=vocabulary,
             config=config,
             out=out,
-            force=True,
+            overwrite=True,
             figures=figures,
         )
     return None
@@ -295,6 +328,7 @@ def quiet_model_process(quiet: bool) -> Iterator[None]:
                 os.environ[key] = value
 
 
+@python_wording
 def load_dataset_samples(
     dataset: str = DEFAULT_DATASET,
     split: str = DEFAULT_SPLIT,
@@ -312,6 +346,7 @@ def load_dataset_samples(
     return loaded.samples, info
 
 
+@python_wording
 def evaluate(
     model: str,
     samples: pd.DataFrame | None = None,
@@ -325,12 +360,13 @@ def evaluate(
     options: Mapping[str, Any] | None = None,
     vocabulary: VocabularyLike = "v1",
     shard: tuple[int, int] | None = None,
-    force: bool = False,
+    overwrite: bool = False,
     score: ScoreConfig | None = ScoreConfig(),
     truth: PathLike | None = None,
     figures: bool = True,
     generate: bool = True,
     appearance: str = "fixed",
+    force: bool | None = None,
 ) -> Run:
     """Run the model plugin ``model`` and, unless ``score`` is None, score the run.
 
@@ -339,11 +375,13 @@ def evaluate(
     (``source``: its provenance for run.json), else ``dataset``'s frozen
     ``split`` of ``size`` (default GraspSynth v1, rendered if missing unless
     ``generate`` is False; ``appearance="random"``: the control variant).
-    Writes the run folder ``out`` (resumed when run again; ``force`` starts
+    Writes the run folder ``out`` (resumed when run again; ``overwrite=True`` starts
     over, removing only the files spbench listed in ``out/.spbench-files.json``:
-    ``Run.run.kept`` and ``force_note`` name the others) and, when scored, ``out/scores``.  A shard
-    run (``shard=(i, n)``) is not scored.
+    ``Run.run.kept`` and ``force_note`` name the others; ``force``: the deprecated old name of
+    ``overwrite``) and, when scored, ``out/scores``.  A shard run (``shard=(i, n)``) is not scored.
+    :func:`load_run` reads the folder back.
     """
+    overwrite = _overwrite(overwrite, force, "evaluate")
     vocab = _vocabulary(vocabulary)
     if samples is None:
         samples, info = load_dataset_samples(
@@ -366,7 +404,7 @@ def evaluate(
             fit_timeout=config.fit_timeout,
             allow_network=config.allow_network,
             shard=shard,
-            force=force,
+            force=overwrite,
             model_kwargs=dict(options or {}),
             seed=config.seed,
             fit=config.fit,
@@ -384,6 +422,7 @@ def evaluate(
 
 
 # ------------------------------------------------------------------------------------------------ HGN
+@python_wording
 def analyse_hgn(
     edge: ScoreResult,
     cloud: Predictions | PathLike,
@@ -391,8 +430,9 @@ def analyse_hgn(
     config: HgnConfig = HgnConfig(),
     *,
     out: PathLike | None = None,
-    force: bool = False,
+    overwrite: bool = False,
     figures: bool = True,
+    force: bool | None = None,
 ) -> HgnResult:
     """The HGN routing / UUI analysis (PROTOCOL §5-§7) of a scored edge model and a cloud model.
 
@@ -401,9 +441,10 @@ def analyse_hgn(
     the same scored samples; ``latency``: a :class:`LatencyModel`, a profile
     YAML or built-in profile name, or None / ``"measured"`` (latency columns,
     else the runs' latency.json).  With ``out``, routing.csv, uui.csv,
-    pareto.csv, figures and report.md are written there (``force``: over an
-    earlier analysis).
+    pareto.csv, figures and report.md are written there (``overwrite``: over an
+    earlier analysis; ``force``: its deprecated old name).
     """
+    overwrite = _overwrite(overwrite, force, "analyse_hgn")
     vocab = edge.vocabulary
     if vocab is None:
         raise InvalidInputError("analyse_hgn: the edge scores carry no vocabulary; score them with score_files")
@@ -424,17 +465,232 @@ def analyse_hgn(
     )
     if out is None:
         return run_hgn(None, edge, *inputs, vocab, config=config)
-    return run_hgn(Path(out), edge, *inputs, vocab, config=config, make_figures=figures, force=force)
+    return run_hgn(Path(out), edge, *inputs, vocab, config=config, make_figures=figures, force=overwrite)
 
 
 # ---------------------------------------------------------------------------------------- leaderboard
+@python_wording
 def build_leaderboard(
     submissions: PathLike, out: PathLike, config: LeaderboardConfig = LeaderboardConfig()
 ) -> BuildResult:
     """Validate the submissions under ``submissions`` and build the static site into ``out``.
 
-    Refuses a non-empty ``out`` unless ``config.force`` (which replaces only
+    Refuses a non-empty ``out`` unless ``config.overwrite`` (which replaces only
     a folder an earlier build made); nothing is written if any submission is
-    invalid.
+    invalid, unless ``config.exclude_invalid`` (the refused entries are then listed
+    on the index).  :func:`load_leaderboard` reads the site's table back.
     """
-    return build_site(submissions, out, force=config.force, splits_dir=config.splits_dir, jobs=config.jobs)
+    return build_site(
+        submissions,
+        out,
+        force=config.overwrite,
+        splits_dir=config.splits_dir,
+        jobs=config.jobs,
+        exclude_invalid=config.exclude_invalid,
+    )
+
+
+#: The columns of :func:`load_leaderboard` whose empty cells are missing integers, not floats.
+_INTEGER_COLUMNS = ("rank", "parameters", "total_parameters", "n_seeds")
+
+
+@python_wording
+def load_leaderboard(site: PathLike) -> pd.DataFrame:
+    """The table of a built site (:func:`build_leaderboard`, ``spbench leaderboard build``) as a DataFrame.
+
+    ``site``: the site folder (or its ``leaderboard.csv``).  The rows are the site's own,
+    exactly as its index page shows them: one per (table, entry), in the site's order, with
+    its ``rank`` (the paired-bootstrap ranks of PROTOCOL §8 where every entry published its
+    predictions, ``rank_rule`` says which rule ranked each table), ``difference_to_leader``
+    with its interval, the accuracies, ECEs and latencies as fractions and milliseconds.
+    Columns: those of leaderboard.csv (:func:`benchmark.leaderboard.table_records`).  The
+    headline table is ``frame[frame["kind"] == "main"]``, one table: ``frame[frame["table"] == id]``.
+    """
+    path = Path(site)
+    csv = path / "leaderboard.csv" if path.is_dir() else path
+    if not csv.is_file():
+        raise InvalidInputError(
+            f"{path}: not a built leaderboard site (no leaderboard.csv); build one with "
+            "sp.build_leaderboard(submissions, out)"
+        )
+    frame = pd.read_csv(csv, dtype={"seeds": str, "split_hashes": str})
+    for column in _INTEGER_COLUMNS:
+        if column in frame.columns:
+            frame[column] = frame[column].astype("Int64")
+    return frame
+
+
+@dataclass(frozen=True)
+class RunFolder:
+    """A run folder of :func:`evaluate` (``spbench evaluate --out DIR``) read back by :func:`load_run`."""
+
+    #: the folder
+    out: Path
+    #: predictions.parquet as written: ``sample_id``, one probability column per grasp type of the
+    #: vocabulary (its order), and ``latency_ms``, ``features`` or ``flag_*`` columns where the model gave them
+    predictions: pd.DataFrame
+    #: run.json: the model's metadata, the dataset and split, settings, timings, isolation, environment
+    metadata: Mapping[str, Any]
+    #: the grasp vocabulary the run was scored with
+    vocabulary: Vocabulary
+    #: truth.csv (``sample_id, split, object_type, grasp_type``) where the run wrote one, else None
+    truth: pd.DataFrame | None = None
+    #: scores/scores.json where the run was scored, else None
+    scores: Mapping[str, Any] | None = None
+    #: latency.json (the batch-1 latency measurement) where it was measured, else None
+    latency: Mapping[str, Any] | None = None
+
+    @property
+    def model(self) -> str:
+        """The model's name (run.json ``model.name``), else its plugin spec."""
+        model = self.metadata.get("model") or {}
+        return str(model.get("name") or self.metadata.get("spec", ""))
+
+    def scores_frame(self) -> pd.DataFrame:
+        """The run's scores, one row per (calibrator, side): :meth:`ScoreResult.to_frame`'s columns."""
+        if self.scores is None:
+            raise InvalidInputError(
+                f"{self.out}: the run was not scored (no scores/scores.json); score it with sp.score_run(out)"
+            )
+        return scores_frame(self.scores)
+
+    def to_frame(self) -> pd.DataFrame:
+        """One row per sample: the predictions, the truth's ``split, object_type, grasp_type`` where known,
+        ``predicted`` (the grasp type of the highest probability; ties: the first, PROTOCOL §3),
+        ``confidence`` (that probability) and ``correct`` (None without truth)."""
+        frame = self.predictions.copy()
+        probs = frame[list(self.vocabulary.ids)].to_numpy(dtype=np.float64)
+        predicted = metrics.predict(probs)
+        frame["predicted"] = np.asarray(self.vocabulary.ids, dtype=object)[predicted]
+        frame["confidence"] = probs[np.arange(len(probs)), predicted] if len(probs) else np.zeros(0)
+        if self.truth is None:
+            frame["correct"] = None
+            return frame
+        truth = self.truth[["sample_id", "split", "object_type", "grasp_type"]].astype({"sample_id": str})
+        frame = frame.merge(truth, on="sample_id", how="left", validate="one_to_one")
+        frame["correct"] = (frame["predicted"] == frame["grasp_type"]).where(frame["grasp_type"].notna())
+        return frame
+
+
+def _json_file(path: Path) -> dict[str, Any] | None:
+    if not path.is_file():
+        return None
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        raise InvalidInputError(f"{path}: cannot read it as JSON ({exc})") from None
+    if not isinstance(data, dict):
+        raise InvalidInputError(f"{path}: expected a JSON object")
+    return data
+
+
+@python_wording
+def load_run(path: PathLike) -> RunFolder:
+    """Read back the run folder ``path`` that :func:`evaluate` wrote: predictions, run.json, and the
+    truth, scores and latency where present (:class:`RunFolder`; ``.to_frame()`` per sample,
+    ``.scores_frame()`` per calibrator and side)."""
+    out = Path(path)
+    run_json = _json_file(out / "run.json")
+    if run_json is None:
+        raise InvalidInputError(
+            f"{out}: not a run folder of sp.evaluate / spbench evaluate (no run.json)"
+            + ("" if out.is_dir() else "; the folder does not exist")
+        )
+    predictions_path = out / PREDICTIONS_FILE
+    if not predictions_path.is_file():
+        raise InvalidInputError(
+            f"{out}: the run did not finish (no {PREDICTIONS_FILE}); call evaluate again with the same "
+            "arguments to resume it"
+        )
+    vocabulary_file = out / "vocabulary.json"
+    vocab = load_vocabulary(vocabulary_file if vocabulary_file.is_file() else str(run_json.get("vocabulary", "v1")))
+    predictions = pd.read_parquet(predictions_path)
+    predictions["sample_id"] = predictions["sample_id"].astype(str)
+    truth_path = out / "truth.csv"
+    truth = pd.read_csv(truth_path, dtype={"sample_id": str}) if truth_path.is_file() else None
+    return RunFolder(
+        out=out,
+        predictions=predictions,
+        metadata=run_json,
+        vocabulary=vocab,
+        truth=truth,
+        scores=_json_file(out / "scores" / "scores.json"),
+        latency=_json_file(out / "latency.json"),
+    )
+
+
+# ---------------------------------------------------------------------------------------- comparison
+@dataclass(frozen=True)
+class Comparison:
+    """The paired comparison of two models on the same samples (:func:`compare_files`, ``spbench compare``)."""
+
+    #: what ``spbench compare --out FILE`` writes: the bootstrap, the models' names, and per scored
+    #: split's accuracy both models' intervals and the paired interval of A − B
+    summary: Mapping[str, Any]
+    #: the two models' names, A first
+    names: tuple[str, str]
+
+    def to_frame(self) -> pd.DataFrame:
+        """One row per accuracy (``conventional_accuracy``, seen; ``semantic_projection_accuracy``, unseen):
+        columns ``metric``, ``side``, ``a``, ``a_low``, ``a_high``, ``b``, ``b_low``, ``b_high``,
+        ``difference`` (A − B), ``difference_low``, ``difference_high`` (the paired bootstrap interval)
+        and ``verdict`` (``"A better"`` / ``"B better"`` where the interval excludes 0, else
+        ``"no clear difference"``)."""
+        rows = []
+        for metric, side in (("conventional_accuracy", "seen"), ("semantic_projection_accuracy", "unseen")):
+            entry = self.summary.get(metric)
+            if not entry:
+                continue
+            a, b, d = entry[self.names[0]], entry[self.names[1]], entry["difference"]
+            verdict = "A better" if d["low"] > 0 else "B better" if d["high"] < 0 else "no clear difference"
+            rows.append(
+                {
+                    "metric": metric,
+                    "side": side,
+                    **{f"a{s}": a[k] for s, k in (("", "estimate"), ("_low", "low"), ("_high", "high"))},
+                    **{f"b{s}": b[k] for s, k in (("", "estimate"), ("_low", "low"), ("_high", "high"))},
+                    **{f"difference{s}": d[k] for s, k in (("", "estimate"), ("_low", "low"), ("_high", "high"))},
+                    "verdict": verdict,
+                }
+            )
+        return pd.DataFrame.from_records(rows)
+
+
+@python_wording
+def compare_files(
+    a: PathLike,
+    b: PathLike,
+    *,
+    truth: PathLike | None = None,
+    dataset: str | None = None,
+    split: str = DEFAULT_SPLIT,
+    size: str = "small",
+    vocabulary: VocabularyLike = "v1",
+    config: ScoreConfig = ScoreConfig(),
+    names: tuple[str, str] | None = None,
+) -> Comparison:
+    """Compare model A with model B on the same samples (PROTOCOL §8); what ``spbench compare`` does.
+
+    ``a``, ``b``: predictions files, or run folders of :func:`evaluate` (their
+    predictions.parquet).  Ground truth: a ``truth`` table, or a ``dataset`` with its frozen
+    ``split`` and ``size``.  Both models are resampled with the same draws (``config``'s
+    ``n_resamples``, ``seed`` and ``bootstrap_unit``), so the interval of A − B accounts for
+    their being scored on identical images.  ``names``: the models' names in the result
+    (default: the paths).  Writes nothing.
+    """
+    vocab = _vocabulary(vocabulary)
+    paths = [Path(p) / PREDICTIONS_FILE if Path(p).is_dir() else Path(p) for p in (a, b)]
+    truth_table, _ = load_truth(truth, dataset, split, size, vocab)
+    shown = names if names is not None else (str(a), str(b))
+    if shown[0] == shown[1]:
+        raise InvalidInputError(f"names: the two models need different names; got {shown[0]!r} twice")
+    summary = compare_predictions(
+        read_predictions(paths[0], vocab),
+        read_predictions(paths[1], vocab),
+        truth_table,
+        n_resamples=config.n_resamples,
+        seed=config.seed,
+        bootstrap_unit=config.bootstrap_unit,
+        names=shown,
+    )
+    return Comparison(summary=summary, names=(shown[0], shown[1]))

@@ -10,6 +10,7 @@ itself on construction, so a bad value fails before any work starts.
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import ClassVar
@@ -137,9 +138,21 @@ class RunConfig:
 
 @dataclass(frozen=True)
 class LeaderboardConfig:
-    """How the static site is built: replace an earlier site (``force``), where the frozen splits are."""
+    """How the static site is built: replace an earlier site (``overwrite``), where the frozen splits are,
+    whether invalid entries are left out (``exclude_invalid``, listed on the index) instead of refused.
 
-    force: bool = False
+    ``force``: the old name of ``overwrite``, deprecated (a DeprecationWarning; still honoured)."""
+
+    overwrite: bool = False
     splits_dir: Path | None = None
     #: processes that re-score the entries (None: $SPBENCH_JOBS, else the CPUs available)
     jobs: int | None = None
+    exclude_invalid: bool = False
+    force: bool | None = None
+
+    def __post_init__(self) -> None:
+        if self.force is not None:
+            warnings.warn(
+                "LeaderboardConfig(force=...) is deprecated; use overwrite=...", DeprecationWarning, stacklevel=3
+            )
+            object.__setattr__(self, "overwrite", self.overwrite or self.force)

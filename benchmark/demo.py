@@ -11,6 +11,7 @@ cloud model is slower and more accurate on unseen types.
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -20,6 +21,7 @@ import pandas as pd
 from benchmark.io import prepare_output_dir, write_table_atomic, write_text_atomic
 from benchmark.predictions import validate_output, write_predictions
 from benchmark.vocabulary import Vocabulary, load_vocabulary
+from benchmark.wording import python_wording
 
 
 @dataclass(frozen=True)
@@ -121,14 +123,24 @@ class DemoInputs:
     profile: Path
 
 
+@python_wording
 def write_demo_inputs(
-    out: str | Path, *, seed: int = 0, force: bool = False, vocabulary: Vocabulary | None = None
+    out: str | Path,
+    *,
+    seed: int = 0,
+    overwrite: bool = False,
+    vocabulary: Vocabulary | None = None,
+    force: bool | None = None,
 ) -> DemoInputs:
     """Write the demo's truth.csv, edge_predictions.parquet (with features and latencies),
     cloud_predictions.csv and profile.yaml under ``out/inputs``; ``out`` must be new or
-    empty unless ``force``."""
+    empty unless ``overwrite`` (``force``: its deprecated old name)."""
+    if force is not None:
+        # stacklevel: here, the python_wording wrapper, then the caller's line
+        warnings.warn("write_demo_inputs(force=...) is deprecated; use overwrite=...", DeprecationWarning, stacklevel=3)
+        overwrite = overwrite or force
     vocab = vocabulary or load_vocabulary("v1")
-    root = prepare_output_dir(out, force=force)
+    root = prepare_output_dir(out, force=overwrite)
     data = make_demo(vocab, seed=seed)
     inputs = root / "inputs"
     truth_path = write_table_atomic(inputs / "truth.csv", data.truth)

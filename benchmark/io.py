@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from benchmark import wording
 from benchmark.errors import InvalidInputError, OutputExistsError
 
 
@@ -235,14 +236,16 @@ def read_mapping_file(path: str | Path, *, error: type, kind: str):
         raise error(f"{path}: cannot parse {kind} ({exc})") from None
 
 
-def check_writable_dir(path: str | Path, *, option: str = "--out", keep: bool = True) -> Path:
+def check_writable_dir(path: str | Path, *, option: str | None = None, keep: bool = True) -> Path:
     """Prove a file can be written in folder ``path`` (created if needed); one-line error otherwise.
 
     Called before any work, so that a read-only or impossible output folder is
     reported at once, not after minutes of scoring.  With ``keep=False`` the
-    folders it had to create are removed again (the check leaves no trace).
+    folders it had to create are removed again (the check leaves no trace).  ``option``: how the
+    messages name the folder (default: ``--out``, or ``out`` inside the library API: :mod:`benchmark.wording`).
     """
     path = Path(path)
+    option = wording.option("out") if option is None else option
     missing = []
     for parent in (path, *path.parents):
         if parent.exists() and not parent.is_dir():
@@ -279,11 +282,11 @@ def prepare_output_dir(path: str | Path, *, force: bool = False, ignore: tuple[s
     """
     path = Path(path)
     if path.exists() and not path.is_dir():
-        raise OutputExistsError(f"{path}: exists and is not a directory; choose another --out")
+        raise OutputExistsError(f"{path}: exists and is not a directory; choose another {wording.option('out')}")
     if path.is_dir() and any(p.name not in ignore for p in path.iterdir()) and not force:
         raise OutputExistsError(
-            f"{path}: output directory exists and is not empty; pass --force to overwrite "
-            "its result files, or choose another --out"
+            f"{path}: output directory exists and is not empty; pass {wording.option('force')} to overwrite "
+            f"its result files, or choose another {wording.option('out')}"
         )
     return check_writable_dir(path)
 

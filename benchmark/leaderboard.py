@@ -60,10 +60,12 @@ from benchmark.leaderboard_values import (  # re-exported: defined here before
     seed_values,
 )
 from benchmark.ledger import BUNDLED_ENTRIES, read_ledger
+from benchmark.paired import sp_replicates
 from benchmark.ranking import (  # re-exported: defined here before
     RANK_INTERVALS,
     RANK_METRIC,
     RANK_PAIRED,
+    RANK_UNPAIRED,
     RANKING_RULE,
     leader_differences,
     paired_ranks,
@@ -79,6 +81,7 @@ __all__ = [
     "RANK_INTERVALS",
     "RANK_METRIC",
     "RANK_PAIRED",
+    "RANK_UNPAIRED",
     "MetricSpec",
     "Value",
     "Entry",
@@ -274,16 +277,20 @@ def _title(context, seeds, hashes, custom, kind) -> str:
     return f"{where} · {what}{vocab_part}"
 
 
-def build_tables(submissions, *, paired=None, ledger=None) -> list[Table]:
+def build_tables(submissions, *, paired=sp_replicates, ledger=None) -> list[Table]:
     """Main tables (one per identical set of splits) then per-seed tables (one per split hash).
 
+    The one ranking path: the site (:func:`leaderboard.build.build_site`), leaderboard.json and
+    ``build_tables(load_submissions(...))`` in Python all rank here, with the same default.
     ``submissions`` are :class:`benchmark.submission.Submission` objects (or
     anything with ``.meta`` and ``.seeds``).  A per-seed table that would
     repeat a one-seed main table exactly is left out.  ``paired``: a function
     of a table's ``[(submission, seeds), ...]`` returning its ``(R, E)``
-    paired SP replicates or None (:func:`benchmark.paired.sp_replicates`);
-    without it, or where it returns None, ranks use disjoint intervals.  ``ledger``: the reproduction
-    ledger's entries or path (:mod:`benchmark.ledger`; default its default file).
+    paired SP replicates or None; default :func:`benchmark.paired.sp_replicates`, the
+    site's paired bootstrap (PROTOCOL §8).  Where it returns None (an entry without published
+    predictions, or on a custom split) ranks use disjoint intervals, labelled :data:`RANK_INTERVALS`;
+    ``paired=None`` asks for disjoint intervals everywhere (:data:`RANK_UNPAIRED`).  ``ledger``: the
+    reproduction ledger's entries or path (:mod:`benchmark.ledger`; default its default file).
     """
     if not isinstance(ledger, dict):
         ledger = read_ledger(ledger)
@@ -330,7 +337,7 @@ def build_tables(submissions, *, paired=None, ledger=None) -> list[Table]:
             custom=custom,
             chance=chance,
             entries=entries,
-            rank_rule=RANK_PAIRED if replicates is not None else RANK_INTERVALS,
+            rank_rule=RANK_PAIRED if replicates is not None else (RANK_UNPAIRED if paired is None else RANK_INTERVALS),
         )
 
     def order(item):

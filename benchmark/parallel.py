@@ -16,9 +16,9 @@ import os
 from collections.abc import Callable, Iterable
 from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
-from multiprocessing import get_context
 
 from benchmark.errors import SpbenchError
+from benchmark.spawn import spawn_context
 
 #: At most this many worker threads (the scoring machine has 2 cores).
 MAX_THREADS = 4
@@ -79,9 +79,11 @@ def process_map(
     tasks or more (in this process otherwise); results in the order of ``items``.
     ``progress(done, total)`` is called after each task.
 
-    ``fn`` must be a module-level function and its arguments picklable.  Workers are
-    spawned, not forked: the parent may hold BLAS or torch threads, which a fork can
-    deadlock.  Each worker imports ``fn``'s module first (about a second for the
+    ``fn`` must be a module-level function of an importable module (not ``__main__``) and its
+    arguments picklable.  Workers are spawned, not forked: the parent may hold BLAS or torch
+    threads, which a fork can deadlock; and they never import the caller's ``__main__``
+    (:func:`benchmark.spawn.spawn_context`), so a script without a main guard and a notebook
+    can call this.  Each worker imports ``fn``'s module first (about a second for the
     site's), so it pays for tasks of a second or more.  A worker that dies raises
     :class:`WorkerCrashed` (one line, not a pool traceback).
     """
@@ -96,7 +98,7 @@ def process_map(
         return out
     results: list = [None] * total
     try:
-        with ProcessPoolExecutor(max_workers=min(jobs, total), mp_context=get_context("spawn")) as pool:
+        with ProcessPoolExecutor(max_workers=min(jobs, total), mp_context=spawn_context()) as pool:
             futures = {pool.submit(fn, *args): k for k, args in enumerate(work)}
             for done, future in enumerate(as_completed(futures), 1):
                 results[futures[future]] = future.result()

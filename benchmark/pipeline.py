@@ -128,7 +128,7 @@ def _evaluate(config: PipelineConfig, model: str, seed: int, run: Path) -> None:
         split=f"seed{seed}",
         size=config.size,
         config=RunConfig(batch_size=config.batch_size, progress=False),
-        force=True,
+        overwrite=True,
         score=ScoreConfig(),
     )
 
@@ -148,7 +148,7 @@ def _hgn(config: PipelineConfig, runs_dir: Path, seed: int, target: Path) -> Non
         latency=config.latency,
         hgn=HgnConfig(n_resamples=config.n_resamples),
         out=target,
-        force=True,
+        overwrite=True,
     )
 
 
@@ -325,7 +325,7 @@ def _submit_and_build(config: PipelineConfig, result: PipelineResult, start: flo
 
     echo("[5/5] leaderboard")
     site = out / "site"
-    build_leaderboard(subs_dir, site, LeaderboardConfig(force=True))
+    build_leaderboard(subs_dir, site, LeaderboardConfig(overwrite=True))
     result.site = site
     result.timings_s["total"] = time.perf_counter() - start
 

@@ -24,6 +24,8 @@ RANKING_RULE = (
 #: How a table was ranked (shown with the table).
 RANK_PAIRED = "paired bootstrap"
 RANK_INTERVALS = "disjoint intervals (no published predictions)"
+#: A table its caller chose not to rank by the paired bootstrap (``build_tables(..., paired=None)``).
+RANK_UNPAIRED = "disjoint intervals (paired ranking not requested)"
 
 
 def rank_with_ties(lows: Sequence[float], highs: Sequence[float], *, higher_is_better: bool = True) -> list[int | None]:

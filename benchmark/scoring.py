@@ -11,11 +11,14 @@ Brier and NLL before and after calibration on each side separately.  The CLI
 from __future__ import annotations
 
 import copy
+import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+import pandas as pd
 from numpy.typing import NDArray
 
 from benchmark import __version__, metrics, stats
@@ -74,6 +77,86 @@ class ScoreResult:
     def document(self) -> ScoresDocument:
         """The summary as a validated :class:`ScoresDocument` (what scores.json is written from)."""
         return ScoresDocument.model_validate(self.summary)
+
+    def to_frame(self) -> pd.DataFrame:
+        """The scores as a pandas DataFrame: one row per (calibrator, side); see :func:`scores_frame`."""
+        return scores_frame(self.summary)
+
+
+#: The headline accuracies (raw predictions, PROTOCOL §1) repeated on every row of :func:`scores_frame`.
+HEADLINE_ACCURACIES = ("conventional_accuracy", "semantic_projection_accuracy")
+#: The calibration metrics of each (calibrator, side) in scores.json, in the columns' order.
+SIDE_METRICS = (
+    "accuracy",
+    "expected_calibration_error",
+    "maximum_calibration_error",
+    "brier_score",
+    "negative_log_likelihood",
+)
+
+
+def scores_frame(summary: Mapping[str, Any]) -> pd.DataFrame:
+    """A scores.json (or :attr:`ScoreResult.summary`) as one row per (calibrator, side), fractions as stored.
+
+    Columns: ``calibrator`` (``raw`` first, then as scored), ``side`` (``seen`` / ``unseen``), ``split``
+    (``val`` / ``test``), ``n`` (samples of the split), ``available`` (False: the calibrator could not be
+    fitted; ``reason`` says why and its metrics are NaN), ``fitted_on_this_split`` (True for a calibrator's
+    own fitting split, the seen validation side), ``accuracy`` (of the calibrated argmax),
+    ``expected_calibration_error`` with ``expected_calibration_error_low`` / ``_high`` (its bootstrap
+    interval), ``maximum_calibration_error``, ``brier_score``, ``negative_log_likelihood``; then on every
+    row the headline accuracies of the raw predictions with their intervals: ``conventional_accuracy``
+    (seen validation split), ``semantic_projection_accuracy`` (unseen test split), each with ``_low`` and
+    ``_high``.
+    """
+    calibration = summary.get("calibration") or {}
+    n = summary.get("n") or {}
+    headline: dict[str, float] = {}
+    for key in HEADLINE_ACCURACIES:
+        interval = summary.get(key) or {}
+        for suffix, field_name in (("", "estimate"), ("_low", "low"), ("_high", "high")):
+            value = interval.get(field_name)
+            headline[key + suffix] = math.nan if value is None else float(value)
+    rows: list[dict[str, Any]] = []
+    for name, entry in calibration.items():
+        sides = entry.get("sides") or {}
+        for split, side in SIDE_OF_SPLIT.items():
+            metrics_of_side = sides.get(side) or {}
+            ece = metrics_of_side.get("expected_calibration_error_interval") or {}
+            row: dict[str, Any] = {
+                "calibrator": name,
+                "side": side,
+                "split": split,
+                "n": n.get(split),
+                "available": bool(entry.get("available", True)) and bool(metrics_of_side),
+                "reason": entry.get("reason"),
+                "fitted_on_this_split": bool(metrics_of_side.get("fitted_on_this_split", False)),
+            }
+            for key in SIDE_METRICS:
+                value = metrics_of_side.get(key)
+                row[key] = math.nan if value is None else float(value)
+                if key == "expected_calibration_error":
+                    for suffix in ("low", "high"):
+                        bound = ece.get(suffix)
+                        row[f"{key}_{suffix}"] = math.nan if bound is None else float(bound)
+            rows.append({**row, **headline})
+    columns = [
+        "calibrator",
+        "side",
+        "split",
+        "n",
+        "available",
+        "reason",
+        "fitted_on_this_split",
+        "accuracy",
+        "expected_calibration_error",
+        "expected_calibration_error_low",
+        "expected_calibration_error_high",
+        *SIDE_METRICS[2:],
+        *headline,
+    ]
+    frame = pd.DataFrame.from_records(rows, columns=columns)
+    frame["n"] = frame["n"].astype("Int64")
+    return frame
 
 
 #: Calibrated probabilities this close (relative) to their row's maximum count as tied with it

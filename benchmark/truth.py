@@ -32,6 +32,7 @@ from benchmark.errors import (
 from benchmark.predictions import Predictions, duplicate_values, read_table, release_table_memory
 from benchmark.splits import load_split, resolve_split_path, split_hash, split_table
 from benchmark.vocabulary import Vocabulary
+from benchmark.wording import option
 
 TRUTH_COLUMNS = ("sample_id", "split", "object_type", "grasp_type")
 SPLITS = ("train", "val", "test")
@@ -248,15 +249,15 @@ def load_truth(
     from; it is verified, compared with the truth row by row, and its hash recorded.
     """
     if truth_path and dataset:
-        raise InvalidInputError("pass either --truth FILE or --dataset NAME --split SPLIT, not both")
+        raise InvalidInputError(f"pass either {option('truth')} or {option('dataset')}, not both")
     if truth_path and truth_split:
         return _truth_with_split(truth_path, split, vocabulary)
     if truth_path:
         return read_truth(truth_path, vocabulary), None
     if not dataset:
         raise InvalidInputError(
-            "no ground truth: pass --truth FILE (columns sample_id, split, object_type, grasp_type) "
-            "or --dataset graspsynth-v1 --split seed0"
+            f"no ground truth: pass {option('truth')} (columns sample_id, split, object_type, grasp_type) "
+            f"or {option('dataset_example')}"
         )
     loaded = datasets.load_split_truth(dataset, split, size=size)
     info = {

@@ -51,13 +51,13 @@ from benchmark.leaderboard import (
     table_records,
 )
 from benchmark.leaderboard_values import pick_lowest
-from benchmark.paired import sp_replicates
 from benchmark.pairs import analyse_pair, candidate_pairs, declared_pairs, pair_ends, pair_rows
 from benchmark.parallel import process_map
 from benchmark.reports.hgn_figures import FIGURE_TEXT
 from benchmark.submission import SCORES_FILE, default_jobs
 from benchmark.verify import csv_safe_frame, reproduction_status, rescored_for
 from benchmark.vocabulary import load_vocabulary
+from benchmark.wording import option
 from leaderboard import plots
 
 HERE = Path(__file__).resolve().parent
@@ -454,16 +454,17 @@ def write_repository_files(site: Path) -> None:
 
 def _check_out(out: Path, force: bool) -> None:
     if out.exists() and not out.is_dir():
-        raise OutputExistsError(f"{out}: exists and is not a directory; choose another --out")
+        raise OutputExistsError(f"{out}: exists and is not a directory; choose another {option('out')}")
     if out.is_dir() and any(out.iterdir()):
         if not force:
             raise OutputExistsError(
-                f"{out}: exists and is not empty; pass --force to replace an earlier site, or choose another --out"
+                f"{out}: exists and is not empty; pass {option('force')} to replace an earlier site, or choose "
+                f"another {option('out')}"
             )
         if not (out / SITE_MARKER).is_file():
             raise OutputExistsError(
                 f"{out}: not empty and not a leaderboard site (no {SITE_MARKER}); refusing "
-                "to replace it even with --force. Choose another --out"
+                f"to replace it even with {option('force')}. Choose another {option('out')}"
             )
 
 
@@ -738,11 +739,11 @@ def build_site(
             [p for r in refused for p in r.problems]
             + [
                 f"{len(refused)} of {len(refused) + len(submissions)} entries refused; fix them, or build the "
-                "others with --exclude-invalid (the site then lists the refused ones)"
+                f"others with {option('exclude_invalid')} (the site then lists the refused ones)"
             ]
         )
     entries = ledgers.read_ledger(ledger)
-    tables = build_tables(submissions, paired=sp_replicates, ledger=entries)
+    tables = build_tables(submissions, ledger=entries)  # ranked as in Python: build_tables' paired default
     drawn = site_pairs(
         submissions,
         jobs=jobs,

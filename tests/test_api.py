@@ -138,7 +138,7 @@ def test_score_files_with_out_writes_the_outputs(inputs, tmp_path):
     with pytest.raises(OutputExistsError):
         sp.score_files(inputs["edge"], truth=inputs["truth"], config=CONFIG, out=out, figures=False)
     # a bad input is reported before anything is written, and leaves no empty folder behind
-    with pytest.raises(InvalidInputError, match="--latency needs --cloud"):
+    with pytest.raises(InvalidInputError, match=r"latency needs cloud \(the cloud model's predictions\)"):
         sp.score_files(inputs["edge"], truth=inputs["truth"], latency="paper", out=tmp_path / "never")
     assert not (tmp_path / "never").exists()
 

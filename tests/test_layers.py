@@ -26,6 +26,8 @@ TIERS: dict[str, int] = {
     "benchmark.errors": 0,
     "benchmark.io": 0,
     "benchmark.parallel": 0,
+    "benchmark.spawn": 0,
+    "benchmark.wording": 0,
     "benchmark.memory": 0,
     "benchmark.devices": 0,
     "benchmark.validation": 0,

@@ -12,7 +12,7 @@ import pytest
 from benchmark import stats
 from benchmark.cli import main
 from benchmark.datasets import truth_table
-from benchmark.leaderboard import RANK_INTERVALS, RANK_PAIRED, build_tables, leader_differences, paired_ranks
+from benchmark.leaderboard import RANK_PAIRED, RANK_UNPAIRED, build_tables, leader_differences, paired_ranks
 from benchmark.paired import sp_replicates
 from benchmark.submission import load_submissions, make_submission
 from benchmark.vocabulary import load_vocabulary
@@ -122,8 +122,12 @@ def test_replicates_equal_a_plain_loop_over_the_same_draws(subs):
 def test_table_is_ranked_by_paired_bootstrap_with_differences_to_the_leader(subs):
     loaded = load_submissions(subs)
     paired = build_tables(loaded, paired=sp_replicates)[0]
-    unpaired = build_tables(loaded)[0]
-    assert paired.rank_rule == RANK_PAIRED and unpaired.rank_rule == RANK_INTERVALS
+    unpaired = build_tables(loaded, paired=None)[0]
+    default = build_tables(loaded)[0]  # the paired bootstrap is the default: the site's ranking
+    assert default.rank_rule == RANK_PAIRED and [(e.name, e.rank) for e in default.entries] == [
+        (e.name, e.rank) for e in paired.entries
+    ]
+    assert paired.rank_rule == RANK_PAIRED and unpaired.rank_rule == RANK_UNPAIRED
     ranks = {e.name: e.rank for e in paired.entries}
     assert ranks["perfect"] == 1 and ranks["almost"] == 2 and ranks["worse"] == 3
     lead = {e.name: e.leader_difference for e in paired.entries}

@@ -15,6 +15,7 @@ import click
 
 from benchmark import __version__
 from benchmark.errors import EXTRA_OF_MODULE, SpbenchError, missing_extra_message
+from benchmark.wording import speaking
 
 #: command name -> "module:attribute" (imported lazily).
 COMMANDS: dict[str, str] = {
@@ -56,12 +57,15 @@ class LazyGroup(click.Group):
 
 @click.group(cls=LazyGroup, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="spbench")
-def cli():
+@click.pass_context
+def cli(ctx):
     """spbench: score grasp-type predictions for semantic projection.
 
     Typical use: `spbench score PREDICTIONS --truth TRUTH --out DIR`.
     Run `spbench COMMAND --help` for each command's options.
     """
+    # errors name this command's flags (--force, --out), also those raised inside the library API it calls
+    ctx.with_resource(speaking("cli"))
 
 
 def main(argv=None) -> int:

@@ -37,7 +37,7 @@ def demo(out_dir, seed, n_resamples, force):
     The example is synthetic (benchmark.demo): it shows every output of
     `spbench score` and says nothing about real models.
     """
-    inputs = write_demo_inputs(out_dir, seed=seed, force=force)
+    inputs = write_demo_inputs(out_dir, seed=seed, overwrite=force)
     click.echo(
         f"wrote synthetic inputs to {inputs.folder}/ (truth.csv, edge_predictions.parquet, cloud_predictions.csv)"
     )
@@ -48,6 +48,6 @@ def demo(out_dir, seed, n_resamples, force):
         cloud=inputs.cloud,
         latency=inputs.profile,
         out=Path(out_dir) / "scores",
-        force=True,
+        overwrite=True,
     )
     echo_score_result(result)

@@ -201,7 +201,7 @@ def score(
         latency=latency_path,
         hgn=hgn,
         out=out_dir,
-        force=force,
+        overwrite=force,
         figures=not no_figures,
     )
     echo_score_result(result, figures=not no_figures)

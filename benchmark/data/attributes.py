@@ -12,7 +12,6 @@ data for every split: no grasp label of an unseen type can leak through it.
 from __future__ import annotations
 
 import json
-import multiprocessing as mp
 import zlib
 from collections.abc import Iterator
 from dataclasses import replace
@@ -34,6 +33,7 @@ from benchmark.data.catalogue import (
 )
 from benchmark.data.graspsynth import GenerationConfig, _png, _renderer, default_workers, sample_gaze, sample_scene
 from benchmark.io import prepare_output_dir, write_json_atomic, write_table_atomic
+from benchmark.spawn import spawn_context  # spawned without re-importing the caller's __main__
 
 CORPUS_VERSION = "graspsynth-attributes-1.0"
 
@@ -188,7 +188,7 @@ def generate_attribute_corpus(
         if workers == 1:
             results = map(_corpus_job, jobs)
         else:
-            pool = mp.get_context("spawn").Pool(workers)
+            pool = spawn_context().Pool(workers)
             results = pool.imap(_corpus_job, jobs)
         for r in results:
             rows += r

@@ -28,7 +28,6 @@ from __future__ import annotations
 import hashlib
 import io
 import json
-import multiprocessing as mp
 import os
 import shutil
 import zlib
@@ -53,6 +52,7 @@ from benchmark.data.scenes import (  # noqa: F401 (SceneDraw, object_colors, pla
 )
 from benchmark.errors import InvalidInputError, OutputExistsError, require_modules
 from benchmark.io import write_json_atomic, write_table_atomic
+from benchmark.spawn import spawn_context  # spawned without re-importing the caller's __main__
 
 GENERATOR_VERSION = "graspsynth-1.0"
 APPEARANCES = ("fixed", "random")
@@ -422,7 +422,7 @@ def generate(
                 write_table_atomic(part_paths[k], pd.DataFrame(rows))
                 bar.update(len(rows))
         else:
-            with mp.get_context("spawn").Pool(min(workers, len(jobs))) as pool:
+            with spawn_context().Pool(min(workers, len(jobs))) as pool:
                 for k, rows in zip(todo, pool.imap(_chunk_job, jobs)):
                     write_table_atomic(part_paths[k], pd.DataFrame(rows))
                     bar.update(len(rows))

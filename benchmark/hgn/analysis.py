@@ -21,6 +21,7 @@ from benchmark.predictions import Predictions
 from benchmark.reports.hgn import write_hgn_outputs
 from benchmark.scoring import ScoreResult
 from benchmark.vocabulary import Vocabulary
+from benchmark.wording import option
 
 
 def parse_penalties(text: str) -> tuple[float, ...]:
@@ -117,9 +118,9 @@ def latency_model(
             notes=f"edge and cloud compute measured on this machine; network {config.network_ms:g} ms declared",
         )
     raise InvalidInputError(
-        "the routing analysis needs latencies: pass --latency PROFILE.yaml (a declared device profile, "
-        "e.g. the built-in `--latency paper`), or give both prediction files a latency_ms column, or score "
-        "run folders of `spbench evaluate` (their latency.json is used)"
+        f"the routing analysis needs latencies: pass {option('latency_profile')} (a declared device profile, "
+        f"e.g. the built-in `{option('latency_paper')}`), or give both prediction files a latency_ms column, or "
+        "score run folders of `spbench evaluate` (their latency.json is used)"
     )
 
 

@@ -4,6 +4,7 @@ atomically, with the matplotlib Agg backend (no display needed)."""
 
 from __future__ import annotations
 
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -22,10 +23,15 @@ CALIBRATOR_TITLES = {
 
 
 def pyplot():
-    """matplotlib.pyplot with the Agg backend (imported on first use)."""
+    """matplotlib.pyplot with the Agg backend (imported on first use), or the caller's own backend
+    where the caller already imported pyplot."""
     import matplotlib  # lazy: the figures extra; scoring must not need it
 
-    matplotlib.use("Agg", force=True)
+    if "matplotlib.pyplot" not in sys.modules:
+        # nobody chose a backend: draw off-screen.  A caller already using pyplot (a notebook's inline
+        # backend, a script's windows) keeps theirs: switching would close their open figures and stop a
+        # notebook from showing its plots; the files are saved the same with any backend.
+        matplotlib.use("Agg", force=True)
     import matplotlib.pyplot as plt  # lazy: after the backend is chosen
 
     return plt

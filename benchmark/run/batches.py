@@ -22,7 +22,6 @@ from benchmark.errors import (
     InvalidInputError,
     PluginCrashError,
     PluginError,
-    PluginTimeoutError,
     SpbenchError,
     describe_ids,
 )
@@ -36,6 +35,7 @@ from benchmark.run.plan import model_ids, to_real_ids
 from benchmark.run.process import ModelProcess
 from benchmark.run.provenance import _cpu_info
 from benchmark.run.validate import _signature, validate_block
+from benchmark.wording import option
 
 if TYPE_CHECKING:
     pass
@@ -70,7 +70,7 @@ def fit_data(samples, vocab, name: str, inputs: OpaqueInputs | None = None) -> t
         if "grasp_type" not in rows.columns or "object_type" not in rows.columns:
             raise PluginError(
                 f"model {name!r} wants training (fit) but the samples carry no labels; "
-                "pass --no-fit or provide grasp_type and object_type"
+                f"pass {option('no_fit')} or provide grasp_type and object_type"
             )
         n = len(rows)
         opaque = [f"v{k:06d}" for k in range(n)]
@@ -124,15 +124,10 @@ def _run_fit(
     if not train["sample_ids"]:
         raise PluginError(
             f"model {name!r} wants training (fit) but the samples have no train split; "
-            "pass --no-fit or use a split with training samples"
+            f"pass {option('no_fit')} or use a split with training samples"
         )
     proc.send("fit", train, val)
-    try:
-        message = proc.receive(timeout, doing="training (fit)")
-    except PluginTimeoutError as err:
-        raise PluginTimeoutError(
-            [*err.problems[:-1], err.problems[-1].replace("raise --timeout", "raise --fit-timeout")]
-        ) from None
+    message = proc.receive(timeout, doing="training (fit)", limit="fit_timeout")
     if message[0] == "error":
         raise PluginCrashError([f"model {name!r} raised in fit(train, val)", f"model traceback:\n{message[2]}"])
     return float(message[1])

@@ -37,6 +37,7 @@ from benchmark.run.files import (
     well_known_files,
 )
 from benchmark.run.plan import _describe_plan, _read_json, _short, plan_fingerprint
+from benchmark.wording import option
 
 if TYPE_CHECKING:
     import pyarrow as pa
@@ -64,7 +65,7 @@ def lock_output(out: Path):
             holder = handle.read().strip() or "another process"
             raise OutputExistsError(
                 f"{out}: another spbench run ({holder}) is writing to this folder; wait for "
-                "it to finish, or choose another --out"
+                f"it to finish, or choose another {option('out')}"
             ) from None
         handle.seek(0)
         handle.truncate()
@@ -252,7 +253,7 @@ def finished_chunks(
                     raise ForeignChunkError(
                         f"{path}: written by another run (plan {str(found)[:12] if found else 'unrecorded'}…) "
                         f"than this one (plan {expected[:12]}…: {_describe_plan(plan)}); its predictions are "
-                        "not this run's. Pass --force to start over, or choose another --out"
+                        f"not this run's. Pass {option('force')} to start over, or choose another {option('out')}"
                     )
             ok = (
                 table is not None
@@ -276,7 +277,7 @@ def read_chunks(out: Path, n_chunks: int, vocabulary):
     if covered != list(range(n_chunks)):
         raise InvalidPredictionsError(
             f"{source}: the chunk files do not hold batches 0..{n_chunks - 1} "
-            "exactly once; rerun the same command to recompute, or pass --force"
+            f"exactly once; rerun the same command to recompute, or pass {option('force')}"
         )
     tables = [_read_chunk(path) for _, _, path in files]
     if not tables:
@@ -284,10 +285,12 @@ def read_chunks(out: Path, n_chunks: int, vocabulary):
     try:
         table = pa.concat_tables(tables)
     except pa.ArrowInvalid as exc:
-        raise InvalidPredictionsError(f"{source}: chunks have different columns ({exc}); pass --force") from None
+        raise InvalidPredictionsError(
+            f"{source}: chunks have different columns ({exc}); pass {option('force')}"
+        ) from None
     missing = [c for c in ("sample_id", *vocabulary.ids) if c not in table.column_names]
     if missing:
-        raise InvalidPredictionsError(f"{source}: chunks lack columns {', '.join(missing)}; pass --force")
+        raise InvalidPredictionsError(f"{source}: chunks lack columns {', '.join(missing)}; pass {option('force')}")
     probs = np.column_stack([table[g].to_numpy() for g in vocabulary.ids])
     features = None
     if "features" in table.column_names:
@@ -332,7 +335,7 @@ def _prepare(out: Path, plan: dict, *, force: bool, files: RunFiles | None = Non
             details = "; ".join(f"{k}: was {_short(old.get(k))}, now {_short(plan.get(k))}" for k in differ[:4])
             raise OutputExistsError(
                 f"{out}: holds an unfinished or finished run with different settings ({details}); rerun with "
-                "the same settings to resume, pass --force to start over, or choose another --out"
+                f"the same settings to resume, pass {option('force')} to start over, or choose another {option('out')}"
             )
         files.add(RUN_FILES)
         # Temporary files of a chunk that was being written when the process died.

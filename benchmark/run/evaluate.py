@@ -58,6 +58,7 @@ from benchmark.run.plan import (
 from benchmark.run.process import DEFAULT_LOAD_TIMEOUT, ModelProcess
 from benchmark.run.provenance import environment_info, git_commit
 from benchmark.vocabulary import default_vocabulary
+from benchmark.wording import option
 
 
 @dataclass(frozen=True)
@@ -134,7 +135,7 @@ def evaluate(
     out = Path(out)
     splits = tuple(dict.fromkeys(splits))
     if batch_size < 1:
-        raise InvalidInputError(f"--batch-size {batch_size}: expected a positive integer")
+        raise InvalidInputError(f"{option('batch_size')} {batch_size}: expected a positive integer")
     problems = samples_problems(samples, splits, check_files=check_files)
     if problems:
         raise InvalidInputError(problems)
@@ -329,7 +330,9 @@ def _evaluate_locked(
     # Assemble the final table from the chunks, in plan order.
     predictions = read_chunks(out, len(chunks), vocab)
     if predictions.sample_ids.tolist() != ids:
-        raise OutputExistsError(f"{out / CHUNK_DIR}: the chunks hold other samples than the plan; pass --force")
+        raise OutputExistsError(
+            f"{out / CHUNK_DIR}: the chunks hold other samples than the plan; pass {option('force')}"
+        )
     predictions_path = write_predictions(out / PREDICTIONS_FILE, predictions, vocab)
     truth_path = None
     if "grasp_type" in work.columns and "object_type" in work.columns:

@@ -10,7 +10,6 @@ every process it started (:func:`descendants`).  The child's side is
 
 from __future__ import annotations
 
-import multiprocessing as mp
 import os
 import signal
 import sys
@@ -22,6 +21,8 @@ from pathlib import Path
 from benchmark.errors import PluginCrashError, PluginError, PluginTimeoutError
 from benchmark.memory import MALLOC_DEFAULTS, user_chose
 from benchmark.run.child import _child_main
+from benchmark.spawn import spawn_context
+from benchmark.wording import option
 
 #: Seconds the model may take to import and construct unless told otherwise (``--load-timeout``).
 DEFAULT_LOAD_TIMEOUT = 900.0
@@ -74,31 +75,6 @@ CHILD_ENV_KEEP = (
     "COVERAGE_",
     "COV_CORE_",
 )
-
-
-@contextmanager
-def _main_module_hidden():
-    """Stop ``spawn`` from re-importing the caller's ``__main__`` in the child.
-
-    The child needs nothing from it (the model is loaded from its spec), and a
-    script without an ``if __name__ == "__main__"`` guard, ``python -c`` or
-    stdin would otherwise be run again or fail to import.
-    """
-    main = sys.modules.get("__main__")
-    if main is None:
-        yield
-        return
-    saved = {k: getattr(main, k) for k in ("__file__", "__spec__") if hasattr(main, k)}
-    try:
-        if "__file__" in saved:
-            del main.__file__
-        main.__spec__ = None
-        yield
-    finally:
-        for key, value in saved.items():
-            setattr(main, key, value)
-        if "__spec__" not in saved:
-            del main.__spec__
 
 
 #: glibc malloc settings the model process starts with unless the user set their own
@@ -178,7 +154,8 @@ def descendants(pid: int) -> list[int]:
 class ModelProcess:
     """Handle on the child process running a model (see :func:`_child_main`).
 
-    The child is started without the parent's argv and with a reduced
+    The child is spawned without importing the caller's ``__main__``
+    (:func:`benchmark.spawn.spawn_context`), without the parent's argv and with a reduced
     environment (:func:`_parent_hidden`), isolates itself (:func:`_isolate_child`)
     and, with everything it started, is killed at the end (:meth:`close`).
     """
@@ -194,7 +171,9 @@ class ModelProcess:
     pipe_bytes: int = 1 << 16  # capacity of the results pipe
 
     def __post_init__(self) -> None:
-        ctx = mp.get_context("spawn")
+        # spawned, never forked, and without re-importing the caller's __main__ (a script without a main guard,
+        # a notebook): benchmark.spawn says why and how
+        ctx = spawn_context()
         task_recv, self._tasks = ctx.Pipe(duplex=False)
         self._results, result_send = ctx.Pipe(duplex=False)
         self._process = ctx.Process(
@@ -203,12 +182,12 @@ class ModelProcess:
             args=(self.spec, self.model_kwargs, self.seed, task_recv, result_send, self.network),
             daemon=True,
         )
-        with _main_module_hidden(), _parent_hidden() as hidden:
+        with _parent_hidden() as hidden:
             self._process.start()
         task_recv.close()
         result_send.close()
         self.pipe_bytes = _widen_pipe(self._results.fileno())
-        message = self.receive(self.load_timeout, doing=f"loading model {self.spec!r}")
+        message = self.receive(self.load_timeout, doing=f"loading model {self.spec!r}", limit="load_timeout")
         if message[0] == "load_error":
             self.close()
             raise PluginError(message[1])
@@ -228,18 +207,19 @@ class ModelProcess:
         except OSError:
             return True  # receive() reports the death
 
-    def timed_out(self, timeout: float | None, *, doing: str) -> PluginTimeoutError:
-        """Stop the child and describe why: it did not answer within ``timeout`` seconds."""
+    def timed_out(self, timeout: float | None, *, doing: str, limit: str = "timeout") -> PluginTimeoutError:
+        """Stop the child and describe why: it did not answer within ``timeout`` seconds (the option
+        that sets it: ``limit``, a :data:`benchmark.wording.OPTIONS` name)."""
         self.kill()
         return PluginTimeoutError(
             f"model {self.spec!r} did not finish {doing} within {timeout:g} s; "
-            "it was stopped (raise --timeout if it is just slow)"
+            f"it was stopped (raise {option(limit)} if it is just slow)"
         )
 
-    def receive(self, timeout: float | None, *, doing: str):
+    def receive(self, timeout: float | None, *, doing: str, limit: str = "timeout"):
         """The next message from the child; PluginTimeoutError / PluginCrashError otherwise."""
         if not self.poll(timeout):
-            raise self.timed_out(timeout, doing=doing)
+            raise self.timed_out(timeout, doing=doing, limit=limit)
         try:
             return self._results.recv()
         except (EOFError, OSError):
