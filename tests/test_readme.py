@@ -29,9 +29,9 @@ def test_predictions_example_is_valid():
 
 def test_ci_runs_the_readme_test_command():
     ci = (README.parent / ".ci" / "run").read_text()
-    readme_cmd = "python -m pip install -e '.[dev,data,models,ray]' && python -m pytest"
+    readme_cmd = "python -m pip install -e '.[dev,data,models,ray,hf,docs,notebook]' && python -m pytest"
     assert readme_cmd in README.read_text()
-    assert "-e '.[dev,data,models,ray]'" in ci and "python -m pytest" in ci
+    assert "-e '.[dev,data,models,ray,hf,docs,notebook]'" in ci and "python -m pytest" in ci
     # lint and type check come first (a failure stops the script: set -e)
     assert ci.index("\npython -m ruff check") < ci.index("\npython -m mypy") < ci.index("\npython -m pytest\n")
 
@@ -86,9 +86,15 @@ def test_python_api_example_runs(tmp_path, monkeypatch, capsys):
     section = README.read_text().split("## Python API", 1)[1]
     block = re.search(r"```python\n(.*?)```", section, re.S).group(1)
     monkeypatch.chdir(tmp_path)
-    exec(compile(block, "README.md (Python API)", "exec"), {})
-    sp_accuracy, threshold = capsys.readouterr().out.split()
+    names: dict = {}
+    exec(compile(block, "README.md (Python API)", "exec"), names)
+    printed = capsys.readouterr().out.splitlines()
+    sp_accuracy = names["result"].summary["semantic_projection_accuracy"]["estimate"]
+    threshold = names["hgn"].summary["calibrators"]["temperature"]["test"]["no_deadline"]["selected"]["threshold"]
+    assert printed[0] == str(sp_accuracy) and str(threshold) in printed
     assert 0.0 <= float(sp_accuracy) <= 1.0 and 0.0 <= float(threshold) <= 1.0
+    assert list(names["result"].to_frame()["calibrator"].unique()) == ["raw", "temperature"]
+    assert (tmp_path / "runs" / "uniform-tiny" / "predictions.parquet").is_file()
     written = json.loads((tmp_path / "spbench-demo" / "scores" / "scores.json").read_text())
     assert written["semantic_projection_accuracy"]["estimate"] == float(sp_accuracy)
     assert "hgn" in written and (tmp_path / "spbench-demo" / "scores" / "routing.csv").is_file()

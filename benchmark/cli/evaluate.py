@@ -335,7 +335,7 @@ def evaluate(
         options=kwargs,
         vocabulary=vocab,
         shard=shard_tuple,
-        force=force,
+        overwrite=force,
         score=None,
     ).run
     if result.force_note:
