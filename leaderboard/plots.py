@@ -814,6 +814,17 @@ def pareto_svg(pareto, summary, cals, data: str, *, data_title: str, variant: st
         fx.append(a)
         fy.append(b)
     body.append(p.line(fx, fy, "#111111", width=2.0, gid="pareto-front"))
+    # the end points first, the θ marks over them (a selected θ often sits on an end)
+    for flag, kind, gid in (("is_edge_only", "square", "edge-only"), ("is_cloud_only", "triangle", "cloud-only")):
+        e = pts[pts[flag].astype(bool)]
+        if len(e):
+            x, y = float(e["mean_latency_ms"].iloc[0]), 100 * float(e["accuracy"].iloc[0])
+            if _finite(x) and _finite(y):
+                body.append(
+                    _marker(
+                        kind, p.x(x), p.y(y), "#111111", size=5.5, fill="#ffffff" if kind == "square" else None, gid=gid
+                    )
+                )
     for cal in cals:
         colour = _calibrator_colour(cals, cal)
         choice = curves.get(cal, {}).get(data, {}).get(variant, {})
@@ -832,16 +843,6 @@ def pareto_svg(pareto, summary, cals, data: str, *, data_title: str, variant: st
                         gid=f"theta-{kind}-{cal}",
                         title=f"{CALIBRATOR_TITLES.get(cal, cal)}: {kind} θ = "
                         f"{point.get('threshold', float('nan')):.2f}, {100 * y:.1f} % at {x:.1f} ms",
-                    )
-                )
-    for flag, kind, gid in (("is_edge_only", "square", "edge-only"), ("is_cloud_only", "triangle", "cloud-only")):
-        e = pts[pts[flag].astype(bool)]
-        if len(e):
-            x, y = float(e["mean_latency_ms"].iloc[0]), 100 * float(e["accuracy"].iloc[0])
-            if _finite(x) and _finite(y):
-                body.append(
-                    _marker(
-                        kind, p.x(x), p.y(y), "#111111", size=5.5, fill="#ffffff" if kind == "square" else None, gid=gid
                     )
                 )
     legend, _ = _legend(items, 10, legend_y, width - 20)
