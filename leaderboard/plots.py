@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import io
 import math
+import re
 from html import escape
 
 import numpy as np
@@ -24,15 +25,20 @@ from benchmark.reports.figures import pyplot as _pyplot
 
 
 def figure_svg(fig) -> str:
-    """A matplotlib figure as SVG text (the figure is closed).  Deterministic: no date, and the
+    """A matplotlib figure as SVG (the figure is closed): text as ``<text>``, width and height in px (the
+    figure's size in inches x 72, the size it is drawn for).  Deterministic: no date, and the
     element ids hashed with a fixed salt (matplotlib's default salt is a random UUID), so the same
     figure gives the same bytes in any process and the site can be compared file by file."""
     plt = _pyplot()
     buffer = io.StringIO()
-    with plt.rc_context({"svg.hashsalt": "spbench-site"}):
-        fig.savefig(buffer, format="svg", metadata={"Date": None})
+    # text as <text> (not glyph paths); at 72 dpi 1 pt of the figure is 1 px of its declared width
+    with plt.rc_context({"svg.hashsalt": "spbench-site", "svg.fonttype": "none"}):
+        fig.savefig(buffer, format="svg", metadata={"Date": None}, dpi=72)
     plt.close(fig)
-    return buffer.getvalue()
+    head, _, rest = buffer.getvalue().partition("<svg ")
+    opening, _, body = rest.partition(">")
+    opening = re.sub(r'(width|height)="([0-9.]+)pt"', r'\1="\2"', opening)
+    return f"{head}<svg {opening}>{body}"
 
 
 def _finite(x) -> bool:
