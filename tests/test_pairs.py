@@ -264,7 +264,7 @@ def test_a_submission_declares_its_own_pair(subs, tmp_path):
         "as its own HGN system (calibrator: temperature)"
         in (tmp_path / "site" / "pairs" / "edgy+edgy2.html").read_text()
     )
-    frame = pd.read_csv(tmp_path / "site" / "hgn_pairs.csv").fillna("")
+    frame = pd.read_csv(tmp_path / "site" / "hgn_pairs.csv", keep_default_na=False)  # an empty cell is ""
     assert dict(zip(frame["calibrator"], frame["declared_by"])) == {"raw": "", "temperature": "edgy"}
 
 
