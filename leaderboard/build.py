@@ -36,11 +36,11 @@ import pandas as pd
 from jinja2 import Environment, FileSystemLoader, StrictUndefined
 
 from baselines import REGISTRY
-from benchmark import __version__
+from benchmark import __version__, pair_cache
 from benchmark import ledger as ledgers
 from benchmark import submission as submission_module
 from benchmark.errors import InvalidSubmissionError, OutputExistsError
-from benchmark.io import swap_directory, write_json_atomic, write_table_atomic, write_text_atomic
+from benchmark.io import file_sha256, swap_directory, write_json_atomic, write_table_atomic, write_text_atomic
 from benchmark.leaderboard import (
     RANKING_RULE,
     build_tables,
@@ -55,7 +55,7 @@ from benchmark.pairs import analyse_pair, candidate_pairs, declared_pairs, pair_
 from benchmark.parallel import process_map
 from benchmark.reports.hgn_figures import FIGURE_TEXT
 from benchmark.submission import SCORES_FILE, default_jobs
-from benchmark.verify import csv_safe_frame, reproduction_status, rescored_for
+from benchmark.verify import code_digest, csv_safe_frame, reproduction_status, rescored_for
 from benchmark.vocabulary import load_vocabulary
 from benchmark.wording import option
 from leaderboard import plots
@@ -572,15 +572,50 @@ def pair_page_task(edge, cloud, scored=None, declared=None):
     return pair, plots.pair_svgs(res, cals)
 
 
+@functools.cache
+def pair_code_digest() -> str:
+    """What a cached pair was computed with: :func:`benchmark.verify.code_digest` (the ``benchmark``
+    package, Python and the numeric libraries) and every ``.py`` file of this package (the figures)."""
+    h = hashlib.sha256(code_digest().encode() + b"\0")
+    root = Path(__file__).resolve().parent
+    for path in sorted(root.rglob("*.py")):
+        h.update(str(path.relative_to(root)).encode() + b"\0" + path.read_bytes() + b"\0")
+    return h.hexdigest()
+
+
 def site_pairs(submissions, *, jobs: int = 1, progress=None) -> list[tuple]:
-    """(Pair, figures) of every HGN pair of ``submissions`` (:func:`benchmark.pairs.candidate_pairs`),
-    recomputed on up to ``jobs`` processes, each seed starting from the result validation re-scored."""
+    """(Pair, figures) of every HGN pair of ``submissions`` (:func:`benchmark.pairs.candidate_pairs`):
+    from the pair cache (:mod:`benchmark.pair_cache`) where it holds the pair for the same predictions,
+    splits, options and code, else recomputed on up to ``jobs`` processes, each seed starting from the
+    result validation re-scored, and written to the cache.  A cold and a warm build give the same pairs."""
     declared = declared_pairs(submissions)
-    tasks = []
+    hashes: dict[Path, str] = {}
+
+    def sha256(path: Path) -> str:  # each predictions file hashed once, as it is now
+        if path not in hashes:
+            hashes[path] = file_sha256(path)
+        return hashes[path]
+
+    caching = pair_cache.cache_dir() is not None
+    found: list = []
+    tasks, todo = [], []
     for edge, cloud in candidate_pairs(submissions):
-        scored = {s.name: rescored_for(s.predictions_sha256, s.scores) for s in edge.seeds if s.rescored}
-        tasks.append((edge, cloud, scored, declared.get(f"{edge.name}+{cloud.name}")))
-    return process_map(pair_page_task, tasks, jobs, progress=progress)
+        record = declared.get(f"{edge.name}+{cloud.name}")
+        key = pair_cache.pair_key(edge, cloud, code=pair_code_digest(), sha256=sha256) if caching else None
+        path = pair_cache.cache_file(edge.name, cloud.name) if caching else None
+        data = pair_cache.read(path, key) if key is not None else None
+        found.append((data, edge, record))
+        if data is None:
+            scored = {s.name: rescored_for(s.predictions_sha256, s.scores) for s in edge.seeds if s.rescored}
+            tasks.append((edge, cloud, scored, record))
+            todo.append((len(found) - 1, key, path))
+    computed = process_map(pair_page_task, tasks, jobs, progress=progress) if tasks else []
+    for (at, key, path), (pair, figures) in zip(todo, computed, strict=True):
+        data = pair_cache.content(pair, figures)
+        if key is not None:
+            pair_cache.write(path, key, data)
+        found[at] = (data, *found[at][1:])
+    return [pair_cache.pair_of(data, edge, record) for data, edge, record in found]
 
 
 def write_pair_pages(site: Path, drawn, *, toolkit_version: str, site_date=None) -> list[str]:

@@ -79,6 +79,7 @@ TIERS: dict[str, int] = {
     # 7: submissions, their checks, the leaderboard and its site
     "benchmark.verify": 7,
     "benchmark.rescore_cache": 7,
+    "benchmark.pair_cache": 7,
     "benchmark.ledger": 7,
     "benchmark.submission": 7,
     "benchmark.submission_meta": 7,
