@@ -162,6 +162,24 @@ class AttributeHeads:
         return np.column_stack([a["family"], a["handle"], a["log_size"], inter])
 
 
+def training_budget(corpus_params, C_attr: float, alpha_size: float, C_grasp: float, view: str, image_size: int) -> str:
+    """``ModelMetadata.training_budget`` of a configuration: ``corpus_params`` (types, per type, resolution, seed,
+    benchmark types included) of the rendered corpus, None for a corpus folder given as ``corpus=``.  The
+    default's fit took 32-362 s on 2 shared cores (the first one rendered the corpus)."""
+    if corpus_params is None:
+        corpus = "the given attribute corpus"
+    else:
+        types, per_type, _, _, include = corpus_params
+        kinds = f"{types} procedural{' + the benchmark' if include else ''} types"
+        corpus = f"the attribute corpus ({kinds}, {per_type} renders each)"
+    default = (view, image_size) == ("crop", 224) and corpus_params == (150, 8, 128, 0, True)
+    return (
+        f"fitted: attribute heads (logistic C {C_attr:g}, ridge alpha {alpha_size:g}) on {corpus}, no grasp "
+        f"labels, then logistic regression (C {C_grasp:g}) on the seen train split; frozen {image_size}-px "
+        f"{view}-view embeddings{'; 0.5-6 min on 2 CPU cores' if default else ''}"
+    )
+
+
 class AttributeBottleneck(GraspModel):
     """Frozen backbone -> attribute heads (trained on the attribute corpus) -> grasp type.
 
@@ -188,6 +206,7 @@ class AttributeBottleneck(GraspModel):
         total_parameters=3_371_008 + 15853,
         backbone="timm tf_efficientnet_lite0 (frozen)",
         pretraining=f"ImageNet-1k ({PACKAGE})",
+        training_budget=training_budget((150, 8, 128, 0, True), 0.01, 3000.0, 1.0, "crop", 224),
         uses_focus_point=True,
         latency_source="measured",
         vocabulary="learned",
@@ -248,6 +267,14 @@ class AttributeBottleneck(GraspModel):
             total_parameters=self.embedder.n_parameters + self._n_trainable(),
             backbone=f"timm {arch} (frozen)",
             pretraining=pretraining_of(self.embedder.info),
+            training_budget=training_budget(
+                None if corpus is not None else self.corpus_params,
+                self.C_attr,
+                self.alpha_size,
+                self.C_grasp,
+                view,
+                int(image_size),
+            ),
             input_resolution=None,
             uses_focus_point=True,
             latency_source="measured",

@@ -27,6 +27,14 @@ from benchmark.plugin import Batch, GraspModel, LabelledSamples, ModelMetadata, 
 RESOLUTION = (64, 64)
 
 
+def training_budget(bins: int, C: float) -> str:
+    """``ModelMetadata.training_budget`` of a configuration (the default's fit took 3-8 s on 2 shared cores)."""
+    return (
+        f"fitted: standardised logistic regression (C {C:g}) on {bins}-bin RGB histograms of the seen train "
+        "split's focus windows; seconds on 2 CPU cores"
+    )
+
+
 class ColourHistogramModel(GraspModel):
     """Focus-window colour histograms -> logistic regression.
 
@@ -44,6 +52,7 @@ class ColourHistogramModel(GraspModel):
         parameters=(3 * 16 + 1) * 13,
         backbone="colour histograms of the focus crop (no network)",
         pretraining="none",
+        training_budget=training_budget(16, 1.0),
         roles=("edge",),
         input_resolution=RESOLUTION,
         uses_focus_point=True,
@@ -70,6 +79,7 @@ class ColourHistogramModel(GraspModel):
             parameters=(3 * self.bins + 1) * self.n_classes,
             backbone="colour histograms of the focus crop (no network)",
             pretraining="none",
+            training_budget=training_budget(self.bins, self.C),
             roles=("edge",),
             input_resolution=RESOLUTION,
             uses_focus_point=True,

@@ -24,6 +24,16 @@ from baselines.common import (
 from benchmark.plugin import Batch, GraspModel, LabelledSamples, ModelMetadata, ModelOutput
 
 
+def training_budget(C: float, view: str, image_size: int) -> str:
+    """``ModelMetadata.training_budget`` of a configuration (the default's fit: 41-174 s on 2 shared cores,
+    mostly embedding the train split; the embeddings are cached across runs)."""
+    cost = "; 1-3 min on 2 CPU cores, mostly embedding" if (view, image_size) == ("crop", 224) else ""
+    return (
+        f"fitted: standardised logistic regression (C {C:g}) on frozen {image_size}-px {view}-view embeddings "
+        f"of the seen train split (no backbone training){cost}"
+    )
+
+
 class EfficientNetProbe(GraspModel):
     """Linear probe on a frozen timm backbone.
 
@@ -49,6 +59,7 @@ class EfficientNetProbe(GraspModel):
         total_parameters=3_371_008 + (1280 + 1) * 13,
         backbone="timm tf_efficientnet_lite0 (frozen)",
         pretraining=f"ImageNet-1k ({PACKAGE})",
+        training_budget=training_budget(0.5, "crop", 224),
         uses_focus_point=True,
         latency_source="measured",
         vocabulary="learned",
@@ -90,6 +101,7 @@ class EfficientNetProbe(GraspModel):
             total_parameters=self.embedder.n_parameters + (d + 1) * self.n_classes,
             backbone=f"timm {arch} (frozen)",
             pretraining=pretraining_of(self.embedder.info),
+            training_budget=training_budget(self.C, view, int(image_size)),
             input_resolution=None,
             uses_focus_point=True,
             latency_source="measured",

@@ -200,6 +200,28 @@ def _resolve_device(device: str) -> str:
     return "cpu"
 
 
+def _lr(value: float) -> str:
+    """1e-3, not 0.001."""
+    mantissa, exponent = f"{float(value):e}".split("e")
+    return f"{mantissa.rstrip('0').rstrip('.')}e{int(exponent)}"
+
+
+def training_budget(budget: str, epochs: int, batch: int, imgsz: int | None, lr0: float, weights=None) -> str:
+    """``ModelMetadata.training_budget`` of a configuration (ultralytics' trainer, Adam with cosine decay, the
+    best validation epoch kept); the cpu budget's defaults took 125-515 s per split seed on 2 loaded cores."""
+    plan = BUDGETS[budget]
+    start = "fine-tuned from the given weights: " if weights is not None else ""
+    text = (
+        f"{start}{epochs} epochs, batch {batch}, Adam lr0 {_lr(lr0)} with cosine decay, "
+        f"{f'{imgsz} px' if imgsz else 'native px'}, mosaic {'on' if plan['mosaic'] else 'off'}"
+    )
+    if budget == "paper":
+        return text + "; paper budget, meant for a GPU"
+    if (epochs, batch, imgsz, lr0) == (plan["epochs"], plan["batch"], plan["imgsz"], 1e-3):
+        return text + "; cpu budget: 2-9 min per split seed on 2 CPU cores"
+    return text
+
+
 # --------------------------------------------------------------------------- the model
 class GraspYolo(GraspModel):
     """YOLOv8 detector with grasp types as classes; the gaze picks the box.
@@ -222,6 +244,7 @@ class GraspYolo(GraspModel):
         total_parameters=3013383,
         backbone="ultralytics yolov8n",
         pretraining="none",
+        training_budget=training_budget("cpu", 6, 16, 64, 1e-3),
         roles=("edge",),
         input_resolution=None,
         uses_focus_point=True,
@@ -341,6 +364,9 @@ class GraspYolo(GraspModel):
             total_parameters=total,
             backbone=f"ultralytics {arch}" if self.weights is None else f"ultralytics YOLO ({arch})",
             pretraining="none" if own else f"unknown (local weights {arch})",
+            training_budget=training_budget(
+                self.budget, self.epochs, self.batch, self.imgsz, self.lr0, None if own else self.weights
+            ),
             roles=("edge",),
             input_resolution=None,
             uses_focus_point=True,

@@ -85,6 +85,36 @@ def read_checkpoint(path) -> dict:
     return ckpt
 
 
+def _lr(value: float) -> str:
+    """1e-3, not 0.001 (how the paper and the docs write learning rates)."""
+    mantissa, exponent = f"{float(value):e}".split("e")
+    return f"{mantissa.rstrip('0').rstrip('.')}e{int(exponent)}"
+
+
+#: The cost of the cpu budget's defaults per model, measured (docs/baselines.md, "Budgets": CPU seconds of
+#: one training per split seed at one thread; the committed runs' wall fit times were 95-598 s under load).
+CPU_COST = {"grasp-vit": "~1.5", "grasp-clip": "~1.5", "grasp-effnet": "~2"}
+
+
+def training_budget(name: str, options: dict, defaults: dict, *, checkpoint=None) -> str:
+    """``ModelMetadata.training_budget`` of a paper baseline with resolved ``options`` and its budget's
+    ``defaults`` (the recipe of :mod:`baselines.training`: Adam, cosine decay over all steps, label smoothing,
+    the best validation epoch kept)."""
+    if checkpoint is not None:
+        return f"none here: fit loads the trained checkpoint {Path(str(checkpoint)).name}"
+    o = {**RECIPE_DEFAULTS, **defaults, **{k: v for k, v in options.items() if v is not None}}
+    text = (
+        f"{o['epochs']} epochs, batch {o['batch_size']}, Adam {_lr(o['lr'])} with cosine decay, label smoothing "
+        f"{float(o['label_smoothing']):g}, {o['image_size']} px"
+    )
+    family = name.removesuffix("-plus")
+    if o.get("budget", "cpu") == "paper":
+        return text + "; paper budget, meant for a GPU"
+    if family in CPU_COST and all(o.get(k) == defaults.get(k) for k in ("epochs", "batch_size", "lr", "image_size")):
+        return text + f"; cpu budget, on a CPU at 1 thread: {CPU_COST[family]} CPU min per split seed"
+    return text
+
+
 class PaperModel(GraspModel):
     """Backbone + paper head, trained with the paper's recipe.  Subclasses build the backbone.
 
@@ -173,7 +203,8 @@ class PaperModel(GraspModel):
 
         total, trainable = parameter_counts(self.net)
         self.parameter_counts = {"total": total, "trainable": trainable}
-        self.metadata = self._metadata(total, trainable)
+        budget_text = training_budget(self.NAME, self.options, self.DEFAULTS[budget], checkpoint=checkpoint)
+        self.metadata = self._metadata(total, trainable).model_copy(update={"training_budget": budget_text})
 
     # ----------------------------------------------------------------- subclasses
 
@@ -452,6 +483,7 @@ class GraspViT(PaperModel):
         name=NAME,
         version="1.0.0",
         parameters=1_983_693,
+        training_budget=training_budget(NAME, {"budget": "cpu"}, DEFAULTS["cpu"]),
         roles=("edge",),
         uses_focus_point=False,
         latency_source="measured",
@@ -526,6 +558,7 @@ class GraspViTPlus(GraspViT):
         name=NAME,
         version="1.0.0",
         parameters=GraspViT.metadata.parameters,
+        training_budget=GraspViT.metadata.training_budget,
         roles=("edge",),
         uses_focus_point=True,
         latency_source="measured",
@@ -569,6 +602,7 @@ class GraspCLIP(PaperModel):
         name=NAME,
         version="1.0.0",
         parameters=2_106_765,
+        training_budget=training_budget(NAME, {"budget": "cpu"}, DEFAULTS["cpu"]),
         roles=("edge",),
         uses_focus_point=False,
         latency_source="measured",
@@ -667,6 +701,7 @@ class GraspCLIPPlus(GraspCLIP):
         name=NAME,
         version="1.0.0",
         parameters=GraspCLIP.metadata.parameters,
+        training_budget=GraspCLIP.metadata.training_budget,
         roles=("edge",),
         uses_focus_point=True,
         latency_source="measured",
@@ -697,6 +732,7 @@ class GraspEffNet(PaperModel):
         name=NAME,
         version="1.0.0",
         parameters=3_702_285,
+        training_budget=training_budget(NAME, {"budget": "cpu"}, DEFAULTS["cpu"]),
         roles=("edge",),
         uses_focus_point=False,
         latency_source="measured",
@@ -733,6 +769,7 @@ class GraspEffNetPlus(GraspEffNet):
         name=NAME,
         version="1.0.0",
         parameters=GraspEffNet.metadata.parameters,
+        training_budget=GraspEffNet.metadata.training_budget,
         roles=("edge",),
         uses_focus_point=True,
         latency_source="measured",

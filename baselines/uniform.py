@@ -29,6 +29,7 @@ class UniformModel(GraspModel):
         parameters=0,
         total_parameters=0,
         pretraining="none",
+        training_budget="none (no training)",
         roles=("edge",),
         input_resolution=(16, 16),
         uses_focus_point=False,

@@ -487,6 +487,7 @@ def build_leaderboard(
         splits_dir=config.splits_dir,
         jobs=config.jobs,
         exclude_invalid=config.exclude_invalid,
+        repository_url=config.repository_url,
     )
 
 

@@ -139,7 +139,8 @@ class RunConfig:
 @dataclass(frozen=True)
 class LeaderboardConfig:
     """How the static site is built: replace an earlier site (``overwrite``), where the frozen splits are,
-    whether invalid entries are left out (``exclude_invalid``, listed on the index) instead of refused.
+    whether invalid entries are left out (``exclude_invalid``, listed on the index) instead of refused,
+    and the source repository the pages link to (``repository_url``).
 
     ``force``: the old name of ``overwrite``, deprecated (a DeprecationWarning; still honoured)."""
 
@@ -149,6 +150,9 @@ class LeaderboardConfig:
     jobs: int | None = None
     exclude_invalid: bool = False
     force: bool | None = None
+    #: the source repository (http/https) the pages link to: a header link, and a bundled baseline's
+    #: source as ``repository_url/blob/HEAD/<module>`` (None: no link, the module named as text)
+    repository_url: str | None = None
 
     def __post_init__(self) -> None:
         if self.force is not None:

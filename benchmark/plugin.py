@@ -49,7 +49,7 @@ def check_entry_name(value: str) -> str:
 
 
 class ModelDeclaration(BaseModel):
-    """What a model declares about its size, backbone, HGN roles and inputs: the part of its
+    """What a model declares about its size, backbone, training budget, HGN roles and inputs: the part of its
     metadata that a leaderboard entry shows.  Defined once here: :class:`ModelMetadata` (a
     plugin's whole metadata) extends it and ``benchmark.submission.SubmissionMeta.model``
     (the ``model:`` block of submission.yaml) holds it.  Unknown fields are errors.
@@ -68,6 +68,13 @@ class ModelDeclaration(BaseModel):
     pretraining: str | None = Field(
         default=None, description="data the backbone was pretrained on, e.g. 'ImageNet-1k'; 'none' = from scratch"
     )
+    training_budget: str | None = Field(
+        default=None,
+        max_length=400,
+        description="what training cost, in one line: epochs, batch size, optimiser and learning rate, image "
+        "size, where it ran, e.g. '400 epochs, batch 64, AdamW 1e-3, 224 px, ~30 min on one GPU'; "
+        "'none (no training)' for a model without fit, 'fitted: ...' for a probe on frozen features",
+    )
     roles: tuple[Role, ...] = Field(description="roles it can play in HGN: edge, cloud or both")
     uses_focus_point: bool = Field(default=True, description="whether predict() reads Batch.focus")
     uses_depth: bool = Field(default=False, description="whether predict() needs Batch.depth")
@@ -81,6 +88,13 @@ class ModelDeclaration(BaseModel):
         if len(set(value)) != len(value):
             raise ValueError(f"repeats a role: {list(value)}")
         return tuple(sorted(value))
+
+    @field_validator("training_budget")
+    @classmethod
+    def _check_training_budget(cls, value: str | None) -> str | None:
+        if value is not None and (not value.strip() or "\n" in value):
+            raise ValueError("must be one non-empty line (e.g. 'none (no training)' for a model without fit)")
+        return value
 
     @field_validator("latency_source")
     @classmethod

@@ -47,6 +47,7 @@ _MODEL_FIELDS = (
     "total_parameters",
     "backbone",
     "pretraining",
+    "training_budget",
     "roles",
     "uses_focus_point",
     "uses_depth",

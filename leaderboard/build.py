@@ -26,6 +26,7 @@ import functools
 import hashlib
 import json
 import math
+import re
 import shutil
 import tempfile
 from dataclasses import dataclass
@@ -39,7 +40,7 @@ from baselines import REGISTRY
 from benchmark import __version__, pair_cache
 from benchmark import ledger as ledgers
 from benchmark import submission as submission_module
-from benchmark.errors import InvalidSubmissionError, OutputExistsError
+from benchmark.errors import InvalidInputError, InvalidSubmissionError, OutputExistsError
 from benchmark.io import file_sha256, swap_directory, write_json_atomic, write_table_atomic, write_text_atomic
 from benchmark.leaderboard import (
     RANKING_RULE,
@@ -57,7 +58,7 @@ from benchmark.reports.hgn_figures import FIGURE_TEXT
 from benchmark.submission import SCORES_FILE, default_jobs
 from benchmark.verify import code_digest, csv_safe_frame, reproduction_status, rescored_for
 from benchmark.vocabulary import load_vocabulary
-from benchmark.wording import option
+from benchmark.wording import audience, option
 from leaderboard import plots
 
 HERE = Path(__file__).resolve().parent
@@ -309,9 +310,20 @@ def _pair_frame(pairs):
     return pd.DataFrame.from_records(records) if records else pd.DataFrame(columns=["pair", "calibrator"])
 
 
-def render_index(tables, submissions, *, toolkit_version: str, pairs=(), figures=None, refused=(), ends=None) -> str:
+def render_index(
+    tables,
+    submissions,
+    *,
+    toolkit_version: str,
+    pairs=(),
+    figures=None,
+    refused=(),
+    ends=None,
+    repository_url: str | None = None,
+) -> str:
     """The HTML of index.html: ``pairs`` the rows of :func:`benchmark.pairs.pair_rows`, ``ends`` their
-    :func:`benchmark.pairs.pair_ends` (the edge-only / cloud-only reference rows)."""
+    :func:`benchmark.pairs.pair_ends` (the edge-only / cloud-only reference rows); ``repository_url``
+    (:func:`check_repository_url`) adds a "repository" link to the header."""
     script, script_hash = _script()
     main = [t for t in tables if t.kind == "main"]
     per_seed = [t for t in tables if t.kind == "seed"]
@@ -334,17 +346,33 @@ def render_index(tables, submissions, *, toolkit_version: str, pairs=(), figures
             script=script,
             script_hash=script_hash,
             root="",
+            repository_url=repository_url,
         )
     )
 
 
-def bundled_source(meta) -> dict | None:
-    """Where a bundled baseline's code lives ({"module": "baselines/uniform.py"}), or None for other entries.
-    Bundled is the toolkit's own list (:data:`benchmark.ledger.BUNDLED_ENTRIES`), never what ``authors`` says."""
+def check_repository_url(url: str | None) -> str | None:
+    """``url`` without a trailing ``/`` if it is an http(s) link (the source repository the header links to),
+    None for None; anything else is an InvalidInputError naming the option."""
+    if url is None:
+        return None
+    if not isinstance(url, str) or not re.fullmatch(r"https?://[^\s/?#]+(/[^\s?#]*)?", url.strip()):
+        name = "--repository-url" if audience() == "cli" else "repository_url"
+        raise InvalidInputError(
+            f"{name} {url!r}: not an http:// or https:// link to a repository (e.g. https://github.com/OWNER/spbench)"
+        )
+    return url.strip().rstrip("/")
+
+
+def bundled_source(meta, repository_url: str | None = None) -> dict | None:
+    """Where a bundled baseline's code lives ({"module": "baselines/uniform.py", "href": None}), or None for
+    other entries; ``href`` is ``repository_url/blob/HEAD/<module>`` when a repository URL is given.  Bundled
+    is the toolkit's own list (:data:`benchmark.ledger.BUNDLED_ENTRIES`), never what ``authors`` says."""
     target = REGISTRY.get(meta.name)
     if target is None or meta.name not in ledgers.BUNDLED_ENTRIES:
         return None
-    return {"module": target.split(":", 1)[0].replace(".", "/") + ".py"}
+    module = target.split(":", 1)[0].replace(".", "/") + ".py"
+    return {"module": module, "href": f"{repository_url}/blob/HEAD/{module}" if repository_url else None}
 
 
 def render_submission(
@@ -357,10 +385,12 @@ def render_submission(
     downloads=None,
     pair_pages=(),
     site_date=None,
+    repository_url: str | None = None,
 ) -> str:
     """The HTML of one submission's page: ``downloads`` seed name -> :func:`copy_predictions`'s record,
     ``pair_pages`` the names of the HGN pairs this entry is in that have a page, ``site_date`` the site's
-    :func:`data_date` (default: this submission's date)."""
+    :func:`data_date` (default: this submission's date), ``repository_url`` the source repository (a header
+    link, and a bundled baseline's source links to its module there)."""
     rows = seed_table(submission)
     mean = mean_values([r["values"] for r in rows])
     calibrators = sorted({k.split(":", 1)[1] for r in rows for k in r["values"] if k.startswith("calibrator:")})
@@ -370,15 +400,16 @@ def render_submission(
 
     status = reproduction_status(submission.path, submission.seeds, {} if ledger is None else ledger)
     reproduction = (
-        "reproduced by the maintainer (the plugin was run again on the frozen splits)"
+        "yes, by the maintainer (the plugin was run again on the frozen splits and gave these predictions)"
         if status == "reproduced"
-        else "self-reported (the plugin was not run again)"
+        else "no: self-reported (the plugin was not run again)"
     )
     return (
         _environment()
         .get_template("submission.html.j2")
         .render(
-            bundled_source=bundled_source(submission.meta),
+            bundled_source=bundled_source(submission.meta, repository_url),
+            repository_url=repository_url,
             reproduction=reproduction,
             downloads=downloads or {},
             pair_pages=list(pair_pages),
@@ -618,9 +649,11 @@ def site_pairs(submissions, *, jobs: int = 1, progress=None) -> list[tuple]:
     return [pair_cache.pair_of(data, edge, record) for data, edge, record in found]
 
 
-def write_pair_pages(site: Path, drawn, *, toolkit_version: str, site_date=None) -> list[str]:
+def write_pair_pages(
+    site: Path, drawn, *, toolkit_version: str, site_date=None, repository_url: str | None = None
+) -> list[str]:
     """pairs/<edge>+<cloud>.html per recomputed pair of :func:`site_pairs`, with its figures as SVG;
-    ``site_date``: the footer's date (:func:`data_date`)."""
+    ``site_date``: the footer's date (:func:`data_date`); ``repository_url``: the header's repository link."""
     script, script_hash = _script()
     written = []
     for pair, svgs in drawn:
@@ -654,6 +687,7 @@ def write_pair_pages(site: Path, drawn, *, toolkit_version: str, site_date=None)
                 script=script,
                 script_hash=script_hash,
                 root="../",
+                repository_url=repository_url,
             )
         )
         write_text_atomic(site / "pairs" / f"{pair.name}.html", html)
@@ -672,9 +706,12 @@ def write_site(
     drawn_pairs=(),
     ledger=None,
     refused=(),
+    repository_url: str | None = None,
 ) -> None:
     """Write every file of the site into the (new, empty) folder ``site``: ``drawn_pairs`` from
-    :func:`site_pairs`, ``ledger`` the reproduction ledger's entries, ``refused`` the entries left out."""
+    :func:`site_pairs`, ``ledger`` the reproduction ledger's entries, ``refused`` the entries left out,
+    ``repository_url`` the source repository the pages link to (:func:`check_repository_url`; None: no link)."""
+    repository_url = check_repository_url(repository_url)
     site.mkdir(parents=True)
     write_text_atomic(site / "static" / "style.css", (STATIC / "style.css").read_text(encoding="utf-8"))
     write_repository_files(site)
@@ -689,11 +726,14 @@ def write_site(
             figures=figures,
             refused=refused,
             ends=ends,
+            repository_url=repository_url,
         ),
     )
     write_table_atomic(site / "hgn_pairs.csv", csv_safe_frame(_pair_frame(pairs)))
     site_date = data_date(submissions)
-    written_pairs = write_pair_pages(site, drawn_pairs, toolkit_version=toolkit_version, site_date=site_date)
+    written_pairs = write_pair_pages(
+        site, drawn_pairs, toolkit_version=toolkit_version, site_date=site_date, repository_url=repository_url
+    )
     paged = {pair.name: pair for pair, _ in drawn_pairs}
     for sub in submissions:
         page = site / "submissions" / f"{sub.name}.html"
@@ -711,6 +751,7 @@ def write_site(
                 downloads=downloads,
                 pair_pages=mine if written_pairs else (),
                 site_date=site_date,
+                repository_url=repository_url,
             ),
         )
         for seed in sub.seeds:
@@ -753,6 +794,7 @@ def build_site(
     exclude_invalid: bool = False,
     ledger: str | Path | None = None,
     progress=None,
+    repository_url: str | None = None,
 ) -> BuildResult:
     """Validate the submissions under ``submissions_dir`` and build the site into ``out``.
 
@@ -761,7 +803,11 @@ def build_site(
     before writing anything; with ``exclude_invalid`` the refused entries are left out instead and
     listed, with their problems, on the index.  ``ledger``: the reproduction ledger (default
     :data:`benchmark.ledger.DEFAULT_LEDGER`).  ``progress(done, total, what)`` as work advances.
+    ``repository_url``: the source repository (http or https; checked before anything is read): a
+    "repository" link in every page's header, and a bundled baseline's source links to
+    ``repository_url/blob/HEAD/<module>``; without it the pages name the module as text.
     """
+    repository_url = check_repository_url(repository_url)
     out = Path(out)
     _check_out(out, force)
     # through the module: perf/bench_build.py times the re-scoring by wrapping benchmark.submission.check_submissions
@@ -803,6 +849,7 @@ def build_site(
             refused=[
                 {"name": r.path.name, "problems": [_site_path(p, submissions_dir) for p in r.problems]} for r in refused
             ],
+            repository_url=repository_url,
         )
         swap_directory(site, out)
     finally:

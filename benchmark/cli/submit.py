@@ -319,10 +319,19 @@ def reproduce(names, submissions_dir, ledger, quiet):
     help="Build the site without the entries that fail validation, and list them with their problems "
     "on the index (default: refuse to build, naming every problem).",
 )
+@click.option(
+    "--repository-url",
+    "repository_url",
+    default=None,
+    metavar="URL",
+    help="The source repository (http or https), e.g. https://github.com/OWNER/spbench: a 'repository' link "
+    "in every page's header, and a bundled baseline's source links to URL/blob/HEAD/<module> (default: no "
+    "link; the module is named as text).",
+)
 @_JOBS
 @_LEDGER
 @_QUIET
-def build(submissions_dir, out_dir, force, exclude_invalid, jobs, ledger, quiet):
+def build(submissions_dir, out_dir, force, exclude_invalid, repository_url, jobs, ledger, quiet):
     """Build the static leaderboard site from validated submissions.
 
     Every number shown is recomputed from the entries' predictions and the
@@ -342,6 +351,7 @@ def build(submissions_dir, out_dir, force, exclude_invalid, jobs, ledger, quiet)
             exclude_invalid=exclude_invalid,
             ledger=ledger,
             progress=progress,
+            repository_url=repository_url,
         )
     finally:
         progress.close()

@@ -11,6 +11,8 @@ model:
   total_parameters: 637
   backbone: colour histograms of the focus crop (no network)
   pretraining: none
+  training_budget: 'fitted: standardised logistic regression (C 1) on 16-bin RGB histograms of the seen
+    train split''s focus windows; seconds on 2 CPU cores'
   roles:
   - edge
   uses_focus_point: true

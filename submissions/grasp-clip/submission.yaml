@@ -11,6 +11,8 @@ model:
   total_parameters: 2106765
   backbone: open_clip ViT-S-16 vision tower, 4 layers × 192, 64 px, + the paper head (trained end to end)
   pretraining: none
+  training_budget: '20 epochs, batch 64, Adam 1e-3 with cosine decay, label smoothing 0.1, 64 px; cpu
+    budget, on a CPU at 1 thread: ~1.5 CPU min per split seed'
   roles:
   - edge
   uses_focus_point: false

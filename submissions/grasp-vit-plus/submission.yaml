@@ -11,6 +11,8 @@ model:
   total_parameters: 1983693
   backbone: timm vit_tiny_patch16_224 with depth 4, 64 px, + the paper head (trained end to end)
   pretraining: none
+  training_budget: '20 epochs, batch 64, Adam 1e-3 with cosine decay, label smoothing 0.1, 64 px; cpu
+    budget, on a CPU at 1 thread: ~1.5 CPU min per split seed'
   roles:
   - edge
   uses_focus_point: true

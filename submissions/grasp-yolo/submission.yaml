@@ -11,6 +11,8 @@ model:
   total_parameters: 3013383
   backbone: ultralytics yolov8n
   pretraining: none
+  training_budget: '6 epochs, batch 16, Adam lr0 1e-3 with cosine decay, 64 px, mosaic off; cpu budget:
+    2-9 min per split seed on 2 CPU cores'
   roles:
   - edge
   uses_focus_point: true

@@ -10,6 +10,7 @@ model:
   parameters: 0
   total_parameters: 0
   pretraining: none
+  training_budget: none (no training)
   roles:
   - edge
   uses_focus_point: false
