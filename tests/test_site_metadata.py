@@ -199,3 +199,25 @@ def test_the_api_names_the_keyword(tmp_path):
     with pytest.raises(InvalidInputError, match=r"^repository_url 'ftp://x'"):
         spbench.build_leaderboard(COMMITTED, tmp_path / "site", spbench.LeaderboardConfig(repository_url="ftp://x"))
     assert not (tmp_path / "site").exists()
+
+
+def test_trained_baselines_describe_their_budget_options():
+    """The declared budget follows the options: another budget, other epochs, a checkpoint that is only loaded."""
+    from baselines import grasp_yolo, paper_models
+
+    vit = paper_models.GraspViT.DEFAULTS
+    assert paper_models.training_budget("grasp-vit", {"budget": "cpu"}, vit["cpu"]) == (
+        "20 epochs, batch 64, Adam 1e-3 with cosine decay, label smoothing 0.1, 64 px; "
+        "cpu budget, on a CPU at 1 thread: ~1.5 CPU min per split seed"
+    )
+    paper = paper_models.training_budget("grasp-vit-plus", {"budget": "paper"}, vit["paper"])
+    assert paper.startswith("400 epochs, batch 64, Adam 1e-4") and paper.endswith("paper budget, meant for a GPU")
+    assert "CPU min" not in paper_models.training_budget("grasp-vit", {"budget": "cpu", "epochs": 5}, vit["cpu"])
+    loaded = paper_models.training_budget("grasp-vit", {}, vit["cpu"], checkpoint="/x/ckpt.pt")
+    assert loaded == "none here: fit loads the trained checkpoint ckpt.pt"
+    assert grasp_yolo.training_budget("cpu", 12, 16, 64, 1e-3) == (
+        "12 epochs, batch 16, Adam lr0 1e-3 with cosine decay, 64 px, mosaic off"
+    )
+    assert grasp_yolo.training_budget("paper", 400, 64, None, 1e-3).endswith(
+        "native px, mosaic on; paper budget, meant for a GPU"
+    )
