@@ -105,7 +105,7 @@ class ModelDeclaration(BaseModel):
 
 
 class ModelMetadata(ModelDeclaration):
-    """What a model declares about itself: :class:`ModelDeclaration` (size, backbone, roles,
+    """What a model declares about itself: :class:`ModelDeclaration` (size, backbone, training budget, roles,
     inputs, latency source) plus its name, version, resolution, vocabulary and device.
     Unknown fields are errors (a typo is not silently dropped).
 
