@@ -26,8 +26,9 @@ are copied under new names (hard links, only ``submission.yaml``'s name rewritte
 (default 10) of the committed cloud entry and N / clouds copies of the committed edge entries, taken in
 turn, so that edge x cloud gives N pairs (100 edge x 10 cloud is the issue's 1 000).  Each size is
 built ``cold`` (``SPBENCH_RESCORE_CACHE=0``: every entry re-scored, every pair analysed and drawn) and
-``warm`` (the re-score cache of an earlier build of the same entries), on ``--jobs`` processes (default:
-every CPU); printed per build: seconds, seconds per pair, the pair pages' seconds and seconds per pair,
+``warm`` (the re-score and pair caches of an earlier build of the same entries), on ``--jobs`` processes
+(default: every CPU); printed per build: seconds, seconds per pair, the pairs' seconds (``site_pairs``:
+cache look-ups, analyses, figures) and seconds per pair, the pair pages' writing (``write_pair_pages``),
 and the line through the two sizes extrapolated to 1 000 pairs.
 
 ``--committed`` builds the committed entries instead (12 entries, 36 seeds,
@@ -107,7 +108,7 @@ import sys, time, json
 sys.path.insert(0, {root!r})
 import benchmark.verify as verify
 import leaderboard.build as build
-spent = {{"rescore": 0.0, "model_figures": 0.0, "pair_pages": 0.0}}
+spent = {{"rescore": 0.0, "model_figures": 0.0, "pair_pages": 0.0, "pair_writes": 0.0}}
 def timed(module, name, key):
     original = getattr(module, name)
     def wrapper(*args, **kwargs):
@@ -121,6 +122,7 @@ import benchmark.submission as submission
 timed(submission, "check_submissions", "rescore")
 timed(build, "write_model_figures", "model_figures")
 timed(build, "site_pairs", "pair_pages")
+timed(build, "write_pair_pages", "pair_writes")
 start = time.perf_counter()
 result = build.build_site({subs!r}, {out!r}, jobs={jobs!r}, force=True)
 spent["total"] = time.perf_counter() - start
@@ -231,15 +233,15 @@ def pairs_mode(sizes: list[int], *, clouds: int, jobs: int | None) -> None:
         f"{os.cpu_count()} CPUs, jobs {n_jobs}, load average {os.getloadavg()[0]:.1f}\n"
     )
     print(
-        "| pairs | state | entries | build s | per pair s | validate + re-score s | pair pages s "
-        "| pair pages per pair s |"
+        "| pairs | state | entries | build s | per pair s | validate + re-score s | pairs s "
+        "| pairs per pair s | pair pages written s |"
     )
-    print("|---|---|---|---|---|---|---|---|")
+    print("|---|---|---|---|---|---|---|---|---|")
     for n, state, p in rows:
         entries = -(-n // min(clouds, n)) + min(clouds, n)
         print(
             f"| {n} | {state} | {entries} | {p['total']:.1f} | {p['total'] / n:.3f} | {p['rescore']:.1f} | "
-            f"{p['pair_pages']:.1f} | {p['pair_pages'] / n:.3f} |"
+            f"{p['pair_pages']:.1f} | {p['pair_pages'] / n:.3f} | {p['pair_writes']:.1f} |"
         )
     for state in ("cold", "warm"):
         same = [(n, p["total"]) for n, s, p in rows if s == state]
