@@ -10,9 +10,6 @@ family on the same machine, which reproduces the failure without a second machin
 
 from __future__ import annotations
 
-import os
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -107,17 +104,5 @@ def test_snap_top_ties_breaks_rounding_level_ties_towards_the_lowest_index():
     assert np.array_equal(out[1:], before[1:])
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("core", ["Haswell", "Sandybridge"])
-def test_committed_submissions_validate_under_another_blas_kernel(core):
-    """The committed entries re-score within validation's tolerance under another OpenBLAS kernel
-    family (as on another CPU).  Without the fixes above this failed for several entries."""
-    env = {**os.environ, "OPENBLAS_CORETYPE": core, "SPBENCH_RESCORE_CACHE": "0", "SPBENCH_JOBS": "2"}
-    proc = subprocess.run(
-        [sys.executable, "-m", "benchmark", "leaderboard", "validate", str(ROOT / "submissions")],
-        capture_output=True,
-        text=True,
-        env=env,
-        timeout=600,
-    )
-    assert proc.returncode == 0, proc.stderr[-3000:]
+# The committed entries under every OpenBLAS kernel family, validated and built with the cache off:
+# tests/test_verification.py::test_the_committed_leaderboard_validates_and_builds_under_every_kernel (slow).
