@@ -106,3 +106,26 @@ def test_snap_top_ties_breaks_rounding_level_ties_towards_the_lowest_index():
 
 # The committed entries under every OpenBLAS kernel family, validated and built with the cache off:
 # tests/test_verification.py::test_the_committed_leaderboard_validates_and_builds_under_every_kernel (slow).
+
+
+def test_temperature_fit_does_not_move_with_rounding_level_input_changes():
+    """Brent compares NLL values, which pin a minimum down only to ~sqrt(eps): a 1e-13 change of the inputs
+    (another CPU's BLAS upstream) moved the fitted temperature by ~1e-8.  The Newton polish on the NLL's
+    derivative lands on its root to rounding level (issue 20: the drift that refused grasp-yolo/seed1)."""
+    from benchmark.calibration.temperature import _fit_temperature
+
+    rng = np.random.default_rng(4)
+    n, k = 136, 13
+    labels = rng.integers(0, k, n)
+    logits = rng.normal(size=(n, k)) + 1.5 * np.eye(k)[labels]
+    logp = logits - np.log(np.exp(logits).sum(axis=1, keepdims=True))
+    t, _ = _fit_temperature(logp, labels, 1e-2, 1e2)
+    nudged, _ = _fit_temperature(logp * (1 + 1e-13), labels, 1e-2, 1e2)
+    assert abs(t - nudged) < 1e-11 * t
+    # and it is a stationary point: the NLL's derivative in u = 1/T vanishes to rounding level
+    u = 1.0 / t
+    z = logp * u
+    q = np.exp(z - z.max(axis=1, keepdims=True))
+    q /= q.sum(axis=1, keepdims=True)
+    derivative = np.mean((q * logp).sum(axis=1) - logp[np.arange(n), labels])
+    assert abs(derivative) < 1e-10  # Brent alone: 4.9e-9 here
