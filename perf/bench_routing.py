@@ -17,8 +17,8 @@ import time
 
 import numpy as np
 
-from benchmark.hgn.latency import effective_latency
 from benchmark.hgn.inputs import DEFAULT_THRESHOLDS, check_routing_inputs
+from benchmark.hgn.latency import effective_latency
 from benchmark.hgn.routing import sweep, sweep_loop
 from benchmark.hgn.uui import assign_scenarios
 

@@ -43,9 +43,9 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
 
 # numpy is imported after the pinning above, so its BLAS pool starts with one thread.
-import numpy as np
+import numpy as np  # noqa: E402 (after the thread pinning above)
 
-from benchmark.plugin import Batch, GraspModel, ModelMetadata, ModelOutput
+from benchmark.plugin import Batch, GraspModel, ModelMetadata, ModelOutput  # noqa: E402
 
 K = 13
 
