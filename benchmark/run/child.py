@@ -28,6 +28,7 @@ from benchmark.image_cache import load_depths, load_images
 from benchmark.latency_measure import measure_latency
 from benchmark.plugin import Batch, LabelledSamples, check_model, is_trainable
 from benchmark.registry import load_model, load_object
+from benchmark.run import wire
 
 #: Without the image cache: batches the model process decodes ahead (in a loader thread)
 #: of the one the model predicts.
@@ -112,8 +113,19 @@ def _isolate_child(network: bool) -> dict:
     return info
 
 
+class _Frames:
+    """The results connection, sending every message as a :mod:`benchmark.run.wire` frame (never pickle)."""
+
+    def __init__(self, connection) -> None:
+        self._connection = connection
+
+    def send(self, message: tuple) -> None:
+        self._connection.send_bytes(wire.encode(message))
+
+
 def _child_main(spec: str, model_kwargs: dict, seed: int, tasks, results, network: bool = False) -> None:
     """Entry point of the model process: isolate, load, then answer tasks until told to stop."""
+    results = _Frames(results)
     _die_with_parent()
     isolation = _isolate_child(network)
     _seed_everything(seed)

@@ -20,6 +20,7 @@ from pathlib import Path
 
 from benchmark.errors import PluginCrashError, PluginError, PluginTimeoutError
 from benchmark.memory import MALLOC_DEFAULTS, user_chose
+from benchmark.run import wire
 from benchmark.run.child import _child_main
 from benchmark.spawn import spawn_context
 from benchmark.wording import option
@@ -221,8 +222,19 @@ class ModelProcess:
         if not self.poll(timeout):
             raise self.timed_out(timeout, doing=doing, limit=limit)
         try:
-            return self._results.recv()
-        except (EOFError, OSError):
+            # a frame of JSON and numpy arrays (benchmark.run.wire), never unpickled: the model process runs plugin code
+            return wire.decode(self._results.recv_bytes(wire.MAX_MESSAGE_BYTES))
+        except wire.MalformedMessage:
+            self.kill()
+            raise
+        except (EOFError, OSError) as exc:
+            if isinstance(exc, OSError) and "bad message length" in str(exc):  # recv_bytes: a frame over its limit
+                self.kill()
+                raise wire.MalformedMessage(
+                    f"the model process of {self.spec!r} sent a message of more than {wire.MAX_MESSAGE_BYTES} "
+                    f"bytes while {doing}; it was stopped (its outputs are too large: features of at most 8 192 "
+                    "values per sample)"
+                ) from None
             self._process.join(5)
             code = self._process.exitcode
             how = f"exit code {code}" if code is None or code >= 0 else f"signal {-code}"
