@@ -22,6 +22,7 @@ import numpy as np
 
 from benchmark.reports.figures import CALIBRATOR_TITLES
 from benchmark.reports.figures import pyplot as _pyplot
+from benchmark.reports.hgn_figures import ROUTING_METRICS
 
 
 def figure_svg(fig) -> str:
@@ -712,13 +713,7 @@ def _theta_axis() -> tuple[tuple[float, float], list[float]]:
 
 def routing_metrics_svg(sweeps, cals, data: str, *, data_title: str) -> str:
     """Fig. 17: precision, recall, F1, specificity and routing accuracy against θ, one line per calibrator."""
-    metrics = (
-        ("precision", "Precision"),
-        ("recall", "Recall"),
-        ("f1", "F1 score"),
-        ("specificity", "Specificity"),
-        ("routing_accuracy", "Routing accuracy"),
-    )
+    metrics = ROUTING_METRICS
     width, left, right, gap, top, h = WIDE_PX, 48.0, 10.0, 26.0, 58.0, 170.0
     pw = (width - left - right - gap * (len(metrics) - 1)) / len(metrics)
     items = [("line", _calibrator_colour(cals, c), f"HGN with {CALIBRATOR_TITLES.get(c, c)}") for c in cals]

@@ -103,15 +103,19 @@ def hgn_figures(res: HgnResult, calibrators) -> list[tuple[str, object]]:
     ]
 
 
+#: Fig. 17's panels: (column of the routing sweep, title), for the report's figure and the site's.
+ROUTING_METRICS = (
+    ("precision", "Precision"),
+    ("recall", "Recall"),
+    ("f1", "F1 score"),
+    ("specificity", "Specificity"),
+    ("routing_accuracy", "Routing accuracy"),
+)
+
+
 def _fig_routing_metrics(sweeps, cals, data):
     plt = pyplot()
-    metrics = (
-        ("precision", "Precision"),
-        ("recall", "Recall"),
-        ("f1", "F1 score"),
-        ("specificity", "Specificity"),
-        ("routing_accuracy", "Routing accuracy"),
-    )
+    metrics = ROUTING_METRICS
     fig, axes = plt.subplots(1, 5, figsize=(18, 3.6), sharex=True)
     for ax, (col, label) in zip(axes, metrics):
         for cal in cals:
