@@ -15,13 +15,16 @@ theme:
 extra_css:
   - css/pygments.css
 
+hooks:
+  - tools/mkdocs_hooks.py
+
 plugins:
   - search
   - mkdocstrings:
       default_handler: python
       handlers:
         python:
-          paths: [.]
+          paths: [.view]  # the installed layout, as links (tools/package_view.py)
           options:
             extensions:
               - tools/griffe_rst.py:RstToMarkdown
@@ -70,13 +73,13 @@ nav:
   - API reference:
       - Overview: reference/index.md
       - API summary: api.md
-      - benchmark.api: reference/api.md
-      - benchmark.scoring: reference/scoring.md
-      - benchmark.metrics: reference/metrics.md
-      - benchmark.calibration: reference/calibration.md
-      - benchmark.hgn: reference/hgn.md
-      - benchmark.plugin: reference/plugin.md
-      - benchmark.predictions: reference/predictions.md
-      - benchmark.submission: reference/submission.md
-      - benchmark.tolerance: reference/tolerance.md
-      - benchmark.ledger: reference/ledger.md
+      - spbench.api: reference/api.md
+      - spbench.scoring.score: reference/scoring.md
+      - spbench.scoring.metrics: reference/metrics.md
+      - spbench.scoring.calibration: reference/calibration.md
+      - spbench.hgn: reference/hgn.md
+      - spbench.plugin: reference/plugin.md
+      - spbench.tables.predictions: reference/predictions.md
+      - spbench.submission.load: reference/submission.md
+      - spbench.scoring.tolerance: reference/tolerance.md
+      - spbench.submission.ledger: reference/ledger.md

@@ -20,21 +20,21 @@ See ``docs/baselines.md`` for what each one is and what it scores.
 """
 
 REGISTRY = {
-    "uniform": "baselines.uniform:UniformModel",
-    "colour-histogram": "baselines.colour_histogram:ColourHistogramModel",
-    "efficientnet-lite0-probe": "baselines.efficientnet_probe:EfficientNetProbe",
-    "attribute-bottleneck": "baselines.attribute_bottleneck:AttributeBottleneck",
-    "small-cnn": "baselines.small_cnn:SmallCNN",
-    "grasp-yolo": "baselines.grasp_yolo:GraspYolo",
-    "grasp-yolo-plus": "baselines.grasp_yolo:GraspYoloPlus",
-    "grasp-vit": "baselines.paper_models:GraspViT",
-    "grasp-vit-plus": "baselines.paper_models:GraspViTPlus",
-    "grasp-clip": "baselines.paper_models:GraspCLIP",
-    "grasp-clip-plus": "baselines.paper_models:GraspCLIPPlus",
-    "grasp-effnet": "baselines.paper_models:GraspEffNet",
-    "grasp-effnet-plus": "baselines.paper_models:GraspEffNetPlus",
-    "grasp-llava": "baselines.llava.model:GraspLLaVA",
-    "grasp-llava-plus": "baselines.llava.model:GraspLLaVAPlus",
+    "uniform": "spbench.baselines.uniform:UniformModel",
+    "colour-histogram": "spbench.baselines.colour_histogram:ColourHistogramModel",
+    "efficientnet-lite0-probe": "spbench.baselines.efficientnet_probe:EfficientNetProbe",
+    "attribute-bottleneck": "spbench.baselines.attribute_bottleneck:AttributeBottleneck",
+    "small-cnn": "spbench.baselines.small_cnn:SmallCNN",
+    "grasp-yolo": "spbench.baselines.grasp_yolo:GraspYolo",
+    "grasp-yolo-plus": "spbench.baselines.grasp_yolo:GraspYoloPlus",
+    "grasp-vit": "spbench.baselines.paper_models:GraspViT",
+    "grasp-vit-plus": "spbench.baselines.paper_models:GraspViTPlus",
+    "grasp-clip": "spbench.baselines.paper_models:GraspCLIP",
+    "grasp-clip-plus": "spbench.baselines.paper_models:GraspCLIPPlus",
+    "grasp-effnet": "spbench.baselines.paper_models:GraspEffNet",
+    "grasp-effnet-plus": "spbench.baselines.paper_models:GraspEffNetPlus",
+    "grasp-llava": "spbench.baselines.llava.model:GraspLLaVA",
+    "grasp-llava-plus": "spbench.baselines.llava.model:GraspLLaVAPlus",
 }
 
 __all__ = ["REGISTRY"]

@@ -4,10 +4,10 @@ The paper's cloud model (Grasp-LLaVA) reaches unseen object types by
 reasoning over object size and shape.  This baseline makes that route
 explicit and small enough for a CPU:
 
-1. the frozen backbone of :mod:`baselines.efficientnet_probe` embeds a
+1. the frozen backbone of :mod:`spbench.baselines.efficientnet_probe` embeds a
    focus-centred crop;
 2. attribute heads, trained on the auxiliary attribute corpus
-   (:mod:`benchmark.data.attributes`: shape family, has-handle and bounding-box
+   (:mod:`spbench.data.attributes`: shape family, has-handle and bounding-box
    extents in cm of many procedural object types plus the benchmark's own
    types, **no grasp labels**; allowed pretraining data, like a VLM's), predict
    shape-family probabilities, the handle probability and the three log extents;
@@ -27,8 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
-from baselines.backbone import DEFAULT_ARCH, PACKAGE, FrozenEmbedder, InputConfig, embed_files, pretraining_of
-from baselines.common import (
+from spbench.baselines.backbone import DEFAULT_ARCH, PACKAGE, FrozenEmbedder, InputConfig, embed_files, pretraining_of
+from spbench.baselines.common import (
     check_fit_inputs,
     classifier_probs,
     declared_vocabulary,
@@ -38,8 +38,8 @@ from baselines.common import (
     to_float32_probs,
     uniform_probs,
 )
-from benchmark.errors import PluginError
-from benchmark.plugin import Batch, GraspModel, LabelledSamples, ModelMetadata, ModelOutput
+from spbench.errors import PluginError
+from spbench.plugin import Batch, GraspModel, LabelledSamples, ModelMetadata, ModelOutput
 
 SIZE_COLUMNS = ("size_max_cm", "size_mid_cm", "size_min_cm")
 GRASP_INPUTS = ("attributes", "attributes+embedding")
@@ -47,8 +47,8 @@ GRASP_INPUTS = ("attributes", "attributes+embedding")
 
 def corpus_dir(n_types: int, per_type: int, resolution: int, seed: int, include_benchmark_types: bool) -> Path:
     """Cache folder of one attribute corpus: ``$SPBENCH_CACHE/attributes/<version>-n..-p..-r..-s..-b..``."""
-    from benchmark.data.attributes import CORPUS_VERSION
-    from benchmark.data.graspsynth import cache_root
+    from spbench.data.attributes import CORPUS_VERSION
+    from spbench.data.graspsynth import cache_root
 
     return (
         cache_root()
@@ -68,7 +68,7 @@ def ensure_corpus(
     progress: bool = True,
 ) -> Path:
     """The cached corpus folder, rendered first if missing (deterministic in its parameters)."""
-    from benchmark.data.attributes import generate_attribute_corpus
+    from spbench.data.attributes import generate_attribute_corpus
 
     out = corpus_dir(n_types, per_type, resolution, seed, include_benchmark_types)
     if (out / "metadata.parquet").is_file() and (out / "corpus.json").is_file():
@@ -185,7 +185,7 @@ class AttributeBottleneck(GraspModel):
 
     Options besides the backbone's (``weights``, ``arch``, ``view``, ``crop_share``,
     ``image_size``, ``threads``, ``batch_size``, ``feature_cache``; see
-    :class:`baselines.efficientnet_probe.EfficientNetProbe`): ``corpus`` (a folder
+    :class:`spbench.baselines.efficientnet_probe.EfficientNetProbe`): ``corpus`` (a folder
     written by ``spbench data attributes``; default: rendered once into the
     cache with ``corpus_types`` procedural types, ``corpus_per_type`` images
     each, ``corpus_resolution`` px, ``corpus_seed``, plus the benchmark's types
@@ -285,7 +285,7 @@ class AttributeBottleneck(GraspModel):
         )
 
     def _n_trainable(self) -> int:
-        from benchmark.data.attributes import corpus_types
+        from spbench.data.attributes import corpus_types
 
         n_types, _, _, corpus_seed, include = self.corpus_params
         # Shape families the default corpus labels (a folder passed as corpus= may hold others).

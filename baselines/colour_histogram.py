@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from baselines.common import (
+from spbench.baselines.common import (
     check_fit_inputs,
     classifier_probs,
     declared_vocabulary,
@@ -21,8 +21,8 @@ from baselines.common import (
     to_float32_probs,
     uniform_probs,
 )
-from benchmark.errors import PluginError
-from benchmark.plugin import Batch, GraspModel, LabelledSamples, ModelMetadata, ModelOutput
+from spbench.errors import PluginError
+from spbench.plugin import Batch, GraspModel, LabelledSamples, ModelMetadata, ModelOutput
 
 RESOLUTION = (64, 64)
 

@@ -12,10 +12,10 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from benchmark.data.histograms import channel_histograms
-from benchmark.errors import InvalidInputError, PluginError
-from benchmark.plugin import LEARNED_VOCABULARY
-from benchmark.vocabulary import load_vocabulary
+from spbench.data.histograms import channel_histograms
+from spbench.errors import InvalidInputError, PluginError
+from spbench.plugin import LEARNED_VOCABULARY
+from spbench.vocabulary import load_vocabulary
 
 #: Grey used to pad crops that reach past the image border (0 after mean = std = 0.5 normalising).
 PAD_VALUE = 128
@@ -60,7 +60,7 @@ def focus_histograms(images, focus: np.ndarray, *, bins: int = 16, share: float 
 
     Each channel's histogram sums to 1 over the window's pixels inside the image
     (padding is not counted).  Bin of a value v: ``v * bins // 256``.  The featuriser is
-    :func:`benchmark.data.histograms.channel_histograms`, the shortcut audit's.
+    :func:`spbench.data.histograms.channel_histograms`, the shortcut audit's.
     """
     imgs = as_image_list(images)
     focus = np.asarray(focus, dtype=np.float64)

@@ -2,7 +2,7 @@
 
 The conventional edge baseline: a pretrained backbone (timm
 ``tf_efficientnet_lite0``, weights from a local file, see
-:mod:`baselines.backbone`) embeds a focus-centred crop of the image; a
+:mod:`spbench.baselines.backbone`) embeds a focus-centred crop of the image; a
 multinomial logistic regression on the standardised embedding is trained on
 the seen train split.  It returns the embedding as ``features`` so
 density-aware calibration can use it.
@@ -12,8 +12,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from baselines.backbone import DEFAULT_ARCH, PACKAGE, FrozenEmbedder, InputConfig, embed_files, pretraining_of
-from baselines.common import (
+from spbench.baselines.backbone import DEFAULT_ARCH, PACKAGE, FrozenEmbedder, InputConfig, embed_files, pretraining_of
+from spbench.baselines.common import (
     check_fit_inputs,
     classifier_probs,
     declared_vocabulary,
@@ -21,7 +21,7 @@ from baselines.common import (
     to_float32_probs,
     uniform_probs,
 )
-from benchmark.plugin import Batch, GraspModel, LabelledSamples, ModelMetadata, ModelOutput
+from spbench.plugin import Batch, GraspModel, LabelledSamples, ModelMetadata, ModelOutput
 
 
 def training_budget(C: float, view: str, image_size: int) -> str:

@@ -3,7 +3,7 @@
 The detector's classes are the run's grasp types: every box of a seen object
 type in a training image is labelled with its object's grasp type (the runner
 hands them over as ``train.extra["yolo_labels"]``, seen types only, see
-:func:`benchmark.run.train_yolo_labels`).  At prediction the gaze picks the
+:func:`spbench.run.train_yolo_labels`).  At prediction the gaze picks the
 box (:func:`select_target`): the box that contains the focus point (the
 smallest one when boxes are nested), else the nearest box.  Its per-class
 scores, normalised to sum to 1, are the probabilities.  Without any box the
@@ -18,7 +18,7 @@ the kept boxes and their anchor indices, which index the K scores.  (The
 confidence.)
 
 ``grasp-yolo-plus`` ("Grasp-YOLO+") draws the paper's green focus star
-(:func:`benchmark.data.focus.draw_focus`) on every image the detector sees, in
+(:func:`spbench.data.focus.draw_focus`) on every image the detector sees, in
 training and prediction; ``grasp-yolo`` draws nothing.
 
 Nothing reaches the network: ``YOLO_OFFLINE=1`` (no telemetry, hub or update
@@ -39,7 +39,7 @@ from pathlib import Path
 
 import numpy as np
 
-from baselines.common import (
+from spbench.baselines.common import (
     as_image_list,
     check_fit_inputs,
     declared_vocabulary,
@@ -49,8 +49,8 @@ from baselines.common import (
     to_float32_probs,
     uniform_probs,
 )
-from benchmark.errors import InvalidInputError, PluginError
-from benchmark.plugin import Batch, GraspModel, LabelledSamples, ModelMetadata, ModelOutput
+from spbench.errors import InvalidInputError, PluginError
+from spbench.plugin import Batch, GraspModel, LabelledSamples, ModelMetadata, ModelOutput
 
 #: ultralytics' own letterbox grey.
 PAD_VALUE = 114
@@ -294,7 +294,7 @@ class GraspYolo(GraspModel):
         self.vocabulary, self.n_classes = declared_vocabulary(vocabulary)
         self.class_names: tuple[str, ...] | None = None
         if vocabulary is not None:
-            from benchmark.vocabulary import load_vocabulary
+            from spbench.vocabulary import load_vocabulary
 
             self.class_names = load_vocabulary(vocabulary).ids
         self.prior = np.full(self.n_classes, 1.0 / self.n_classes)
@@ -311,7 +311,7 @@ class GraspYolo(GraspModel):
             names = tuple(self.net.names[k] for k in sorted(self.net.names))
             # A checkpoint trained for the grasp types predicts as it is (spbench evaluate --no-fit);
             # one for v1's grasp types declares v1, so that the runner accepts it without fit.
-            from benchmark.vocabulary import load_vocabulary
+            from spbench.vocabulary import load_vocabulary
 
             if self.class_names is None and names == load_vocabulary("v1").ids:
                 self.vocabulary, self.class_names = "v1", names
@@ -334,7 +334,7 @@ class GraspYolo(GraspModel):
         torch.manual_seed(self.seed)
         yolo = yolo_cls(self.config, task="detect")
         yolo.model = DetectionModel(self.config, nc=self.n_classes, verbose=False).eval()
-        from benchmark.vocabulary import load_vocabulary
+        from spbench.vocabulary import load_vocabulary
 
         names = self.class_names or load_vocabulary("v1").ids  # no vocabulary option: K is v1's until fit
         yolo.model.names = dict(enumerate(names))
@@ -405,7 +405,7 @@ class GraspYolo(GraspModel):
         imgs = as_image_list(images)
         if not self.FOCUS_STAR:
             return imgs
-        from benchmark.data.focus import draw_focus
+        from spbench.data.focus import draw_focus
 
         focus = np.asarray(focus, dtype=np.float64)
         return [draw_focus(np.ascontiguousarray(img, dtype=np.uint8), focus[i]) for i, img in enumerate(imgs)]
@@ -545,7 +545,7 @@ class GraspYolo(GraspModel):
         vocab = extra.get("vocabulary") or {}
         names = tuple(g["id"] for g in vocab.get("grasp_types", [])) or self.class_names
         if names is None or len(names) != self.n_classes:
-            from benchmark.vocabulary import load_vocabulary
+            from spbench.vocabulary import load_vocabulary
 
             names = load_vocabulary("v1").ids
         self.class_names = tuple(names)
@@ -586,7 +586,7 @@ class GraspYolo(GraspModel):
         import yaml
         from PIL import Image
 
-        from benchmark.io import write_text_atomic
+        from spbench.io import write_text_atomic
 
         data = work / "data"
         for split in ("train", "val"):
@@ -628,7 +628,7 @@ class GraspYolo(GraspModel):
         from tqdm import tqdm
         from ultralytics import YOLO
 
-        from benchmark.io import atomic_path, write_json_atomic
+        from spbench.io import atomic_path, write_json_atomic
 
         with Image.open(train.image_paths[0]) as first:
             size = self._size((first.height, first.width))
@@ -649,7 +649,7 @@ class GraspYolo(GraspModel):
             data_yaml = self._write_dataset(train, labels, work)
         val_images = None
         if len(val):
-            from benchmark.image_cache import load_images
+            from spbench.data.image_cache import load_images
 
             val_images = (load_images(val.image_paths, None), np.asarray(val.focus), np.asarray(val.labels))
         bar = tqdm(
@@ -741,7 +741,7 @@ class GraspYolo(GraspModel):
     def _save(self, ckpt: Path, train: LabelledSamples, size: int) -> None:
         """The ultralytics checkpoint (``YOLO.save``: loadable by ``YOLO(path)`` and ``-o weights=``)
         and its sidecar JSON (class prior, history, options), both written atomically."""
-        from benchmark.io import atomic_path, write_json_atomic
+        from spbench.io import atomic_path, write_json_atomic
 
         ckpt.parent.mkdir(parents=True, exist_ok=True)
         with atomic_path(ckpt, suffix=".pt") as tmp:
@@ -761,7 +761,7 @@ class GraspYolo(GraspModel):
         if self.history_:
             import pandas as pd
 
-            from benchmark.io import write_table_atomic
+            from spbench.io import write_table_atomic
 
             write_table_atomic(ckpt.with_suffix(".csv"), pd.DataFrame(self.history_))
             _plot_history(self.history_, ckpt.with_suffix(".png"), title=f"{self.NAME} training")
@@ -783,7 +783,7 @@ def _plot_history(history: list[dict], target: Path, *, title: str) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from benchmark.io import write_with
+    from spbench.io import write_with
 
     epochs = [row["epoch"] for row in history]
     fig, ax = plt.subplots(figsize=(5, 3.2), dpi=100)

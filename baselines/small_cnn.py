@@ -1,7 +1,7 @@
 """small-cnn: a few convolution layers trained from scratch on the seen train split.
 
 No pretraining at all: what a small edge network learns from GraspSynth
-alone.  Input: the focus-centred crop (as in :mod:`baselines.backbone`)
+alone.  Input: the focus-centred crop (as in :mod:`spbench.baselines.backbone`)
 resized to ``image_size``.  Training: Adam, cross-entropy, horizontal flips
 (a mirrored object keeps its grasp type), the epoch with the best
 validation accuracy is kept.  Deterministic in ``seed`` on a given machine
@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from baselines.common import (
+from spbench.baselines.common import (
     as_image_list,
     check_fit_inputs,
     declared_vocabulary,
@@ -21,8 +21,8 @@ from baselines.common import (
     to_float32_probs,
     uniform_probs,
 )
-from benchmark.errors import PluginError
-from benchmark.plugin import Batch, GraspModel, LabelledSamples, ModelMetadata, ModelOutput
+from spbench.errors import PluginError
+from spbench.plugin import Batch, GraspModel, LabelledSamples, ModelMetadata, ModelOutput
 
 
 def _build(n_classes: int, width: int):
@@ -118,7 +118,7 @@ class SmallCNN(GraspModel):
 
     def _inputs(self, images, focus):
         """(B, 3, S, S) float32 tensor of focus crops (whole images without gaze), scaled to [-1, 1]."""
-        from baselines.backbone import to_tensor
+        from spbench.baselines.backbone import to_tensor
 
         imgs = as_image_list(images)
         if self.whole_image:

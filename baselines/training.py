@@ -32,8 +32,8 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from baselines.common import quiet
-from benchmark.io import write_bytes_atomic, write_text_atomic
+from spbench.baselines.common import quiet
+from spbench.io import write_bytes_atomic, write_text_atomic
 
 STATE_FILE = "state.pt"
 CURVE_CSV = "curve.csv"

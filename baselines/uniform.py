@@ -15,9 +15,9 @@ split.  It has no ``fit``, so it cannot learn a run's vocabulary: pass it with
 
 from __future__ import annotations
 
-from baselines.common import uniform_probs
-from benchmark.plugin import Batch, GraspModel, ModelMetadata, ModelOutput
-from benchmark.vocabulary import load_vocabulary
+from spbench.baselines.common import uniform_probs
+from spbench.plugin import Batch, GraspModel, ModelMetadata, ModelOutput
+from spbench.vocabulary import load_vocabulary
 
 
 class UniformModel(GraspModel):

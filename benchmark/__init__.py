@@ -1,27 +1,27 @@
 """spbench: the open benchmark for semantic projection in prosthetic grasp estimation.
 
-The library API (``import benchmark as sp``; :mod:`benchmark.api`):
+The library API (``import spbench as sp``; :mod:`spbench.api`):
 ``sp.score_files``, ``sp.evaluate``, ``sp.analyse_hgn``, ``sp.build_leaderboard``,
 ``sp.compare_files``, the pandas readers ``sp.load_run`` and ``sp.load_leaderboard``,
 their configs (``sp.ScoreConfig``, ``sp.RunConfig``, ``sp.HgnConfig``,
-``sp.LeaderboardConfig``: every default in :mod:`benchmark.config`) and results.
-``import benchmark`` itself stays cheap and never imports torch: the API names
+``sp.LeaderboardConfig``: every default in :mod:`spbench.config`) and results.
+``import spbench`` itself stays cheap and never imports torch: the API names
 are loaded on first use.
 
-Submodules, in the order the data flows:
+Stages, one folder each, in the order the data flows (``docs/architecture.md``):
 
-- ``benchmark.vocabulary``   grasp vocabularies (``load_vocabulary("v1")``)
-- ``benchmark.datasets``, ``benchmark.data``  GraspSynth and real-data adapters
-- ``benchmark.splits``       frozen splits
-- ``benchmark.plugin``, ``benchmark.registry``, ``benchmark.run``  model plugins and running them
-- ``benchmark.predictions``, ``benchmark.truth``  the predictions and ground-truth tables (PROTOCOL §3)
-- ``benchmark.validation``   the probability and label checks every module uses
-- ``benchmark.metrics``, ``benchmark.calibration``, ``benchmark.stats``  the numbers of PROTOCOL §4, §8
-- ``benchmark.scoring``      one model's scores (scores.json)
-- ``benchmark.hgn`` (routing, uui, thresholds, latency, mix, analysis) and ``benchmark.reports.hgn``
-  (figures, markdown)  the HGN routing analysis (PROTOCOL §5-§7)
-- ``benchmark.submission``, ``benchmark.leaderboard``  submissions and ranking (``leaderboard/`` renders the site)
-- ``benchmark.cli``          the ``spbench`` command, a thin shell over :mod:`benchmark.api`
+- ``spbench.system``      worker pools, process spawning, memory, devices, timing
+- ``spbench.splits``      frozen object-aware splits
+- ``spbench.data``        GraspSynth, real-data adapters, the image cache
+- ``spbench.tables``      the predictions and ground-truth tables
+- ``spbench.plugin``, ``spbench.run``, ``spbench.baselines``  the model interface, running models, bundled models
+- ``spbench.scoring``     metrics, calibrators, intervals, one model's scores.json
+- ``spbench.hgn``         the HGN routing analysis of an edge and a cloud model
+- ``spbench.submission``  leaderboard entries: checks, re-scoring, reproduction
+- ``spbench.leaderboard`` tables, ranking, HGN pairs and the static site
+- ``spbench.api``, ``spbench.jobs``, ``spbench.cli``  the library API, the jobs on it, the command line
+
+Shared at the root: ``version``, ``errors``, ``io``, ``config``, ``validation``, ``vocabulary``, ``wording``.
 """
 
 from __future__ import annotations
@@ -29,22 +29,12 @@ from __future__ import annotations
 import importlib
 from typing import TYPE_CHECKING, Any
 
-#: The one version source: pyproject.toml reads it (``[tool.hatch.version]``).
-__version__ = "0.1.0"
-
-#: The distribution this package belongs to: :mod:`spbench` checks it, so another distribution's
-#: top-level ``benchmark`` package (the name is generic) is reported instead of half working.
-__distribution__ = "spbench"
-
-#: Version of the scores.json contract written by ``spbench score``: the ``<n>`` of its
-#: ``"format": "spbench-scores/<n>"`` (``benchmark.scores_document.SCORES_FORMAT``); before that key
-#: existed, scores.json said ``"schema_version": 1``, which is still read.
-SCORES_SCHEMA_VERSION = 1
+from spbench.version import SCORES_SCHEMA_VERSION, __version__
 
 __all__ = [
     "SCORES_SCHEMA_VERSION",
     "__version__",
-    # benchmark.api, loaded on first use
+    # spbench.api, loaded on first use
     "Comparison",
     "HgnConfig",
     "HgnResult",
@@ -64,11 +54,11 @@ __all__ = [
     "score_run",
 ]
 
-#: The names of :mod:`benchmark.api` re-exported here.
+#: The names of :mod:`spbench.api` re-exported here.
 _API = frozenset(__all__) - {"SCORES_SCHEMA_VERSION", "__version__"}
 
 if TYPE_CHECKING:
-    from benchmark.api import (
+    from spbench.api import (
         Comparison,
         HgnConfig,
         HgnResult,
@@ -90,10 +80,10 @@ if TYPE_CHECKING:
 
 
 def __getattr__(name: str) -> Any:
-    # PEP 562: `import benchmark` stays light (no pandas, matplotlib or the runner) until an API name is used
+    # PEP 562: `import spbench` stays light (no pandas, matplotlib or the runner) until an API name is used
     if name in _API:
-        return getattr(importlib.import_module("benchmark.api"), name)
-    raise AttributeError(f"module 'benchmark' has no attribute {name!r}")
+        return getattr(importlib.import_module("spbench.api"), name)
+    raise AttributeError(f"module 'spbench' has no attribute {name!r}")
 
 
 def __dir__() -> list[str]:

@@ -1,5 +1,5 @@
 """``python -m benchmark``: the ``spbench`` command (for environments without the console script)."""
 
-from benchmark.cli import run
+from spbench.cli import run
 
 run()

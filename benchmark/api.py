@@ -1,6 +1,6 @@
 """The library API: the four jobs of spbench as functions with typed configs and typed results.
 
->>> import benchmark as sp
+>>> import spbench as sp
 >>> result = sp.score_files("edge.parquet", truth="truth.csv", config=sp.ScoreConfig(n_resamples=200))
 >>> result.summary["semantic_projection_accuracy"]["estimate"]
 
@@ -12,18 +12,18 @@
 - :func:`load_run`, :func:`load_leaderboard`  a run folder and a built site read back (pandas), as
   :meth:`ScoreResult.to_frame` gives scores.
 
-Every option has its default in :mod:`benchmark.config`.  Functions write
+Every option has its default in :mod:`spbench.config`.  Functions write
 files only where asked (``out=``; :func:`evaluate` always needs its run
 folder) and replace earlier results only with ``overwrite=True`` (``force``
-is its deprecated old name).  The CLI, :mod:`benchmark.pipeline` and ``spbench demo`` are thin
+is its deprecated old name).  The CLI, :mod:`spbench.jobs.pipeline` and ``spbench demo`` are thin
 shells over these functions; none of them calls another command.
 
 Safe in scripts and notebooks: the processes spbench starts (the model
 process, GraspSynth's rendering pool, the re-scoring workers) never import
-the caller's ``__main__`` again (:mod:`benchmark.spawn`), so a script needs no
+the caller's ``__main__`` again (:mod:`spbench.system.spawn`), so a script needs no
 ``if __name__ == "__main__":`` guard; and errors raised inside these functions
 name their keywords (``overwrite=True``, ``out``), not the command's flags
-(:mod:`benchmark.wording`).
+(:mod:`spbench.wording`).
 """
 
 from __future__ import annotations
@@ -40,23 +40,24 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from benchmark import datasets, metrics
-from benchmark.compare import compare as compare_predictions
-from benchmark.config import HgnConfig, LeaderboardConfig, RunConfig, ScoreConfig
-from benchmark.errors import InvalidInputError
-from benchmark.hgn.analysis import align_cloud, prepare_hgn, run_hgn
-from benchmark.hgn.latency import LatencyModel
-from benchmark.hgn.result import HgnResult
-from benchmark.io import prepare_output_dir, recording
-from benchmark.predictions import PREDICTIONS_FILE, Predictions, read_predictions
-from benchmark.reports.scores import previous_outputs, remove_stale, write_score_outputs
-from benchmark.run import RunResult
-from benchmark.run import evaluate as run_model
-from benchmark.scoring import ScoreResult, score, scores_frame
-from benchmark.truth import GroundTruth, load_truth
-from benchmark.vocabulary import Vocabulary, load_vocabulary
-from benchmark.wording import option, python_wording
-from leaderboard.build import BuildResult, build_site
+from spbench.config import HgnConfig, LeaderboardConfig, RunConfig, ScoreConfig
+from spbench.data import datasets
+from spbench.errors import InvalidInputError
+from spbench.hgn.analysis import align_cloud, prepare_hgn, run_hgn
+from spbench.hgn.latency import LatencyModel
+from spbench.hgn.result import HgnResult
+from spbench.io import prepare_output_dir, recording
+from spbench.leaderboard.build import BuildResult, build_site
+from spbench.run import RunResult
+from spbench.run import evaluate as run_model
+from spbench.scoring import metrics
+from spbench.scoring.compare import compare as compare_predictions
+from spbench.scoring.report import previous_outputs, remove_stale, write_score_outputs
+from spbench.scoring.score import ScoreResult, score, scores_frame
+from spbench.tables.predictions import PREDICTIONS_FILE, Predictions, read_predictions
+from spbench.tables.truth import GroundTruth, load_truth
+from spbench.vocabulary import Vocabulary, load_vocabulary
+from spbench.wording import option, python_wording
 
 __all__ = [
     "Comparison",
@@ -504,7 +505,7 @@ def load_leaderboard(site: PathLike) -> pd.DataFrame:
     its ``rank`` (the paired-bootstrap ranks of PROTOCOL §8 where every entry published its
     predictions, ``rank_rule`` says which rule ranked each table), ``difference_to_leader``
     with its interval, the accuracies, ECEs and latencies as fractions and milliseconds.
-    Columns: those of leaderboard.csv (:func:`benchmark.leaderboard.table_records`).  The
+    Columns: those of leaderboard.csv (:func:`spbench.leaderboard.tables.table_records`).  The
     headline table is ``frame[frame["kind"] == "main"]``, one table: ``frame[frame["table"] == id]``.
     """
     path = Path(site)

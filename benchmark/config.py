@@ -3,7 +3,7 @@
 ``ScoreConfig`` (scoring one predictions table), ``HgnConfig`` (the HGN
 routing / UUI analysis), ``RunConfig`` (running a model plugin) and
 ``LeaderboardConfig`` (building the site).  The CLI's option defaults, the
-pipeline and :mod:`benchmark.api` all read them from here; each validates
+pipeline and :mod:`spbench.api` all read them from here; each validates
 itself on construction, so a bad value fails before any work starts.
 """
 
@@ -15,13 +15,30 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import ClassVar
 
-from benchmark.errors import InvalidInputError
-from benchmark.hgn.thresholds import OBJECTIVES
-from benchmark.hgn.uui import DEFAULT_PENALTIES, check_penalties
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from spbench.errors import InvalidInputError
+
+#: The threshold objectives of the HGN analysis (:func:`spbench.hgn.thresholds.choose_threshold`).
+OBJECTIVES = ("min_uui", "max_accuracy")
+#: The paper's UUI penalties of scenarios S1..S5 (:mod:`spbench.hgn.uui`).
+DEFAULT_PENALTIES = (0.0, 1.0, 5.0, 6.0, 7.0)
+
+
+def check_penalties(penalties: ArrayLike) -> NDArray[np.float64]:
+    """Five finite penalties (S1..S5) as float64 (5,)."""
+    p = np.asarray(penalties, dtype=np.float64)
+    if p.shape != (5,) or not np.all(np.isfinite(p)):
+        raise InvalidInputError(
+            f"penalties: expected five finite numbers for S1..S5 (default {DEFAULT_PENALTIES}), found {penalties!r}"
+        )
+    return p
+
 
 __all__ = ["BOOTSTRAP_UNITS", "DEFAULT_CALIBRATORS", "HgnConfig", "LeaderboardConfig", "RunConfig", "ScoreConfig"]
 
-#: Calibrators applied by default, by their ``benchmark.calibration.CALIBRATORS`` names.
+#: Calibrators applied by default, by their ``spbench.scoring.calibration.CALIBRATORS`` names.
 DEFAULT_CALIBRATORS: tuple[str, ...] = ("temperature", "dirichlet", "density_aware")
 
 #: What the bootstrap resamples: object types (cluster bootstrap, PROTOCOL §8) or single samples.

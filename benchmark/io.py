@@ -21,8 +21,8 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from benchmark import wording
-from benchmark.errors import InvalidInputError, OutputExistsError
+from spbench import wording
+from spbench.errors import InvalidInputError, OutputExistsError
 
 
 def current_umask() -> int:
@@ -242,7 +242,7 @@ def check_writable_dir(path: str | Path, *, option: str | None = None, keep: boo
     Called before any work, so that a read-only or impossible output folder is
     reported at once, not after minutes of scoring.  With ``keep=False`` the
     folders it had to create are removed again (the check leaves no trace).  ``option``: how the
-    messages name the folder (default: ``--out``, or ``out`` inside the library API: :mod:`benchmark.wording`).
+    messages name the folder (default: ``--out``, or ``out`` inside the library API: :mod:`spbench.wording`).
     """
     path = Path(path)
     option = wording.option("out") if option is None else option

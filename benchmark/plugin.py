@@ -25,9 +25,9 @@ from typing import Any, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
-from benchmark.errors import InvalidVocabularyError, PluginError
-from benchmark.image_cache import load_images
-from benchmark.vocabulary import describe_vocabulary, load_vocabulary, same_vocabulary
+from spbench.data.image_cache import load_images
+from spbench.errors import InvalidVocabularyError, PluginError
+from spbench.vocabulary import describe_vocabulary, load_vocabulary, same_vocabulary
 
 Role = Literal["edge", "cloud"]
 
@@ -51,7 +51,7 @@ def check_entry_name(value: str) -> str:
 class ModelDeclaration(BaseModel):
     """What a model declares about its size, backbone, training budget, HGN roles and inputs: the part of its
     metadata that a leaderboard entry shows.  Defined once here: :class:`ModelMetadata` (a
-    plugin's whole metadata) extends it and ``benchmark.submission.SubmissionMeta.model``
+    plugin's whole metadata) extends it and ``spbench.submission.load.SubmissionMeta.model``
     (the ``model:`` block of submission.yaml) holds it.  Unknown fields are errors.
 
     ``latency_source`` is ``"measured"`` (the runner times the model here) or the name of a
@@ -129,7 +129,7 @@ class ModelMetadata(ModelDeclaration):
     device: Literal["cpu", "cuda", "auto"] = Field(
         default="cpu",
         description="where predict() runs: cpu; cuda or auto (a GPU where one is visible, else "
-        "the CPU); passed to a constructor taking `device`, and named in latency.json (benchmark.devices)",
+        "the CPU); passed to a constructor taking `device`, and named in latency.json (spbench.system.devices)",
     )
     description: str = Field(default="", description="one line for listings")
 

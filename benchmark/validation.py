@@ -1,9 +1,9 @@
 """The one home of the input checks: probabilities, labels, features, class predictions.
 
 Every module that takes these arrays imports its check from here
-(``benchmark.calibration``, ``benchmark.metrics``, ``benchmark.predictions``,
-``benchmark.hgn.inputs``; their old names stay as aliases).  Two styles, as their
-callers need them: ``check_*`` raise :class:`~benchmark.errors.InvalidInputError`
+(``spbench.scoring.calibration``, ``spbench.scoring.metrics``, ``spbench.tables.predictions``,
+``spbench.hgn.inputs``; their old names stay as aliases).  Two styles, as their
+callers need them: ``check_*`` raise :class:`~spbench.errors.InvalidInputError`
 on the first problem and return the array in canonical dtype;
 :func:`probability_problems` lists every problem of a predictions table
 (one message per kind, naming the samples) for a report of all of them.
@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
-from benchmark.errors import InvalidInputError, InvalidPredictionsError, describe_ids
+from spbench.errors import InvalidInputError, InvalidPredictionsError, describe_ids
 
 __all__ = [
     "ROW_SUM_TOLERANCE",

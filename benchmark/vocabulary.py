@@ -22,8 +22,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from benchmark.errors import InvalidVocabularyError, describe_ids
-from benchmark.io import read_mapping_file
+from spbench.errors import InvalidVocabularyError, describe_ids
+from spbench.io import read_mapping_file
 
 if TYPE_CHECKING:
     pass
@@ -162,7 +162,7 @@ BUILTIN_VOCABULARIES = ("v1",)
 
 @cache
 def _builtin(name: str) -> Vocabulary:
-    text = resources.files("benchmark.vocabularies").joinpath(f"{name}.json").read_text()
+    text = resources.files("spbench.vocabularies").joinpath(f"{name}.json").read_text()
     return Vocabulary.from_dict(json.loads(text), source=f"builtin vocabulary {name}")
 
 

@@ -5,11 +5,11 @@ One error class, two audiences.  ``spbench score P --out DIR`` run twice must sa
 A message names an option through :func:`option` (``option("force")``), which answers in the wording
 of the front door the user came through:
 
-- the command line enters :func:`speaking` ``("cli")`` for the whole command (``benchmark.cli``);
-- each function of the library API (:mod:`benchmark.api`, ``spbench.*``) enters ``speaking("python")``
+- the command line enters :func:`speaking` ``("cli")`` for the whole command (``spbench.cli``);
+- each function of the library API (:mod:`spbench.api`, ``spbench.*``) enters ``speaking("python")``
   (:func:`python_wording`);
 - the outermost one wins, so the command's calls into the API keep the flags; a building block
-  called directly (``benchmark.run.evaluate``, ``leaderboard.build.build_site``: keyword ``force``,
+  called directly (``spbench.run.evaluate``, ``spbench.leaderboard.build.build_site``: keyword ``force``,
   not the API's ``overwrite``) keeps the flags' wording, as before.
 
 The choice lives in a :class:`contextvars.ContextVar`: per thread and per asyncio task, so a

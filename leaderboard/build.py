@@ -1,7 +1,7 @@
 """Build the static leaderboard site from a folder of submissions.
 
 ``build_site("submissions", "site")`` validates every submission
-(:mod:`benchmark.submission`), computes the tables (:mod:`benchmark.leaderboard`)
+(:mod:`spbench.submission.load`), computes the tables (:mod:`spbench.leaderboard.tables`)
 and writes::
 
     site/index.html                      every main table, then the per-seed tables
@@ -36,13 +36,13 @@ from urllib.parse import quote
 import pandas as pd
 from jinja2 import Environment, FileSystemLoader, StrictUndefined
 
-from baselines import REGISTRY
-from benchmark import __version__, pair_cache
-from benchmark import ledger as ledgers
-from benchmark import submission as submission_module
-from benchmark.errors import InvalidInputError, InvalidSubmissionError, OutputExistsError
-from benchmark.io import file_sha256, swap_directory, write_json_atomic, write_table_atomic, write_text_atomic
-from benchmark.leaderboard import (
+from spbench.baselines import REGISTRY
+from spbench.errors import InvalidInputError, InvalidSubmissionError, OutputExistsError
+from spbench.hgn.figures import FIGURE_TEXT
+from spbench.io import file_sha256, swap_directory, write_json_atomic, write_table_atomic, write_text_atomic
+from spbench.leaderboard import pair_cache, plots
+from spbench.leaderboard.pairs import analyse_pair, candidate_pairs, declared_pairs, pair_ends, pair_rows
+from spbench.leaderboard.tables import (
     RANKING_RULE,
     build_tables,
     leaderboard_document,
@@ -51,15 +51,15 @@ from benchmark.leaderboard import (
     seed_table,
     table_records,
 )
-from benchmark.leaderboard_values import pick_lowest
-from benchmark.pairs import analyse_pair, candidate_pairs, declared_pairs, pair_ends, pair_rows
-from benchmark.parallel import process_map
-from benchmark.reports.hgn_figures import FIGURE_TEXT
-from benchmark.submission import SCORES_FILE, default_jobs
-from benchmark.verify import code_digest, csv_safe_frame, reproduction_status, rescored_for
-from benchmark.vocabulary import load_vocabulary
-from benchmark.wording import audience, option
-from leaderboard import plots
+from spbench.leaderboard.values import pick_lowest
+from spbench.submission import ledger as ledgers
+from spbench.submission import load as submission_module
+from spbench.submission.load import SCORES_FILE, default_jobs
+from spbench.submission.verify import code_digest, csv_safe_frame, reproduction_status, rescored_for
+from spbench.system.parallel import process_map
+from spbench.version import __version__
+from spbench.vocabulary import load_vocabulary
+from spbench.wording import audience, option
 
 HERE = Path(__file__).resolve().parent
 TEMPLATES = HERE / "templates"
@@ -223,7 +223,7 @@ def _joined(*values: str) -> str:
 
 def hgn_groups(rows, ends=None, facets=None) -> list[dict]:
     """The index's HGN table: one group per pair, {"lead": its chosen row (see
-    :func:`benchmark.pairs.pair_rows`), "others": the other calibrators' rows, "refs": its edge-only and
+    :func:`spbench.leaderboard.pairs.pair_rows`), "others": the other calibrators' rows, "refs": its edge-only and
     cloud-only reference points, "facets": the filter attributes (each the union of the two entries')}.
     Real trade-offs first, by selected accuracy (best first); degenerate pairs after them."""
     by_pair: dict[str, list[dict]] = {}
@@ -321,8 +321,8 @@ def render_index(
     ends=None,
     repository_url: str | None = None,
 ) -> str:
-    """The HTML of index.html: ``pairs`` the rows of :func:`benchmark.pairs.pair_rows`, ``ends`` their
-    :func:`benchmark.pairs.pair_ends` (the edge-only / cloud-only reference rows); ``repository_url``
+    """The HTML of index.html: ``pairs`` the rows of :func:`spbench.leaderboard.pairs.pair_rows`, ``ends`` their
+    :func:`spbench.leaderboard.pairs.pair_ends` (the edge-only / cloud-only reference rows); ``repository_url``
     (:func:`check_repository_url`) adds a "repository" link to the header."""
     script, script_hash = _script()
     main = [t for t in tables if t.kind == "main"]
@@ -364,14 +364,23 @@ def check_repository_url(url: str | None) -> str | None:
     return url.strip().rstrip("/")
 
 
+def repository_path(module: str) -> str:
+    """The repository file of a module of the package (``spbench.baselines.uniform`` → ``baselines/uniform.py``;
+    ``spbench.x`` → ``benchmark/x.py``): the folders map onto ``spbench`` as ``pyproject.toml`` says."""
+    parts = module.split(".")
+    folder = {"baselines": "baselines", "leaderboard": "leaderboard"}.get(parts[1] if len(parts) > 1 else "", "")
+    rest = parts[2:] if folder else parts[1:]
+    return "/".join([folder or "benchmark", *rest]) + ".py"
+
+
 def bundled_source(meta, repository_url: str | None = None) -> dict | None:
     """Where a bundled baseline's code lives ({"module": "baselines/uniform.py", "href": None}), or None for
     other entries; ``href`` is ``repository_url/blob/HEAD/<module>`` when a repository URL is given.  Bundled
-    is the toolkit's own list (:data:`benchmark.ledger.BUNDLED_ENTRIES`), never what ``authors`` says."""
+    is the toolkit's own list (:data:`spbench.submission.ledger.BUNDLED_ENTRIES`), never what ``authors`` says."""
     target = REGISTRY.get(meta.name)
     if target is None or meta.name not in ledgers.BUNDLED_ENTRIES:
         return None
-    module = target.split(":", 1)[0].replace(".", "/") + ".py"
+    module = repository_path(target.split(":", 1)[0])
     return {"module": module, "href": f"{repository_url}/blob/HEAD/{module}" if repository_url else None}
 
 
@@ -446,7 +455,7 @@ def copy_predictions(site: Path, submission) -> dict:
     """Copy each seed's predictions.parquet into the site for download, where it is a regular file (no
     symlink) of at most :data:`MAX_PREDICTIONS_COPY` bytes whose SHA-256 is the one validation checked.
     seed name -> {"href": path relative to the site's submissions/ folder, "bytes": n} or {"note": why not}."""
-    from benchmark.predictions import PREDICTIONS_FILE
+    from spbench.tables.predictions import PREDICTIONS_FILE
 
     out = {}
     for seed in submission.seeds:
@@ -585,7 +594,7 @@ def write_model_figures(site: Path, submission) -> dict:
 
 
 def pair_seed_rows(pair) -> list[dict]:
-    """One row per (seed, calibrator) of a loaded pair, in the shape of :func:`benchmark.pairs.pair_rows`."""
+    """One row per (seed, calibrator) of a loaded pair, in the shape of :func:`spbench.leaderboard.pairs.pair_rows`."""
     rows = []
     for seed_name in sorted(pair.seeds, key=lambda n: (len(n), n)):
         values = pair.seeds[seed_name]
@@ -597,7 +606,7 @@ def pair_seed_rows(pair) -> list[dict]:
 def pair_page_task(edge, cloud, scored=None, declared=None):
     """One HGN pair recomputed for the site, on a worker process of :func:`site_pairs`: every seed's
     numbers from the two entries' published predictions and the frozen splits
-    (:func:`benchmark.pairs.analyse_pair`; nothing is read from a pair.json), and the pair page's
+    (:func:`spbench.leaderboard.pairs.analyse_pair`; nothing is read from a pair.json), and the pair page's
     figures (the paper's Figs. 17-22 on the first seed) as (stem, SVG text)."""
     pair, (res, cals) = analyse_pair(edge, cloud, scored=scored, declared=declared)
     return pair, plots.pair_svgs(res, cals)
@@ -605,7 +614,7 @@ def pair_page_task(edge, cloud, scored=None, declared=None):
 
 @functools.cache
 def pair_code_digest() -> str:
-    """What a cached pair was computed with: :func:`benchmark.verify.code_digest` (the ``benchmark``
+    """What a cached pair was computed with: :func:`spbench.submission.verify.code_digest` (the ``spbench``
     package, Python and the numeric libraries) and every ``.py`` file of this package (the figures)."""
     h = hashlib.sha256(code_digest().encode() + b"\0")
     root = Path(__file__).resolve().parent
@@ -615,8 +624,8 @@ def pair_code_digest() -> str:
 
 
 def site_pairs(submissions, *, jobs: int = 1, progress=None) -> list[tuple]:
-    """(Pair, figures) of every HGN pair of ``submissions`` (:func:`benchmark.pairs.candidate_pairs`):
-    from the pair cache (:mod:`benchmark.pair_cache`) where it holds the pair for the same predictions,
+    """(Pair, figures) of every HGN pair of ``submissions`` (:func:`spbench.leaderboard.pairs.candidate_pairs`):
+    from the pair cache (:mod:`spbench.leaderboard.pair_cache`) where it holds the pair for the same predictions,
     splits, options and code, else recomputed on up to ``jobs`` processes, each seed starting from the
     result validation re-scored, and written to the cache.  A cold and a warm build give the same pairs."""
     declared = declared_pairs(submissions)
@@ -802,7 +811,7 @@ def build_site(
     earlier build made.  Raises InvalidSubmissionError listing every problem of every submission
     before writing anything; with ``exclude_invalid`` the refused entries are left out instead and
     listed, with their problems, on the index.  ``ledger``: the reproduction ledger (default
-    :data:`benchmark.ledger.DEFAULT_LEDGER`).  ``progress(done, total, what)`` as work advances.
+    :data:`spbench.submission.ledger.DEFAULT_LEDGER`).  ``progress(done, total, what)`` as work advances.
     ``repository_url``: the source repository (http or https; checked before anything is read): a
     "repository" link in every page's header, and a bundled baseline's source links to
     ``repository_url/blob/HEAD/<module>``; without it the pages name the module as text.
@@ -810,7 +819,7 @@ def build_site(
     repository_url = check_repository_url(repository_url)
     out = Path(out)
     _check_out(out, force)
-    # through the module: perf/bench_build.py times the re-scoring by wrapping benchmark.submission.check_submissions
+    # through the module: perf/bench_build.py times the re-scoring by wrapping spbench.submission.load.check_submissions
     jobs = default_jobs() if jobs is None else int(jobs)
     submissions, refused = submission_module.check_submissions(
         submissions_dir, splits_dir=splits_dir, jobs=jobs, progress=progress

@@ -20,9 +20,9 @@ from html import escape
 
 import numpy as np
 
-from benchmark.reports.figures import CALIBRATOR_TITLES
-from benchmark.reports.figures import pyplot as _pyplot
-from benchmark.reports.hgn_figures import ROUTING_METRICS
+from spbench.hgn.figures import ROUTING_METRICS
+from spbench.scoring.figures import CALIBRATOR_TITLES
+from spbench.scoring.figures import pyplot as _pyplot
 
 
 def figure_svg(fig) -> str:
@@ -384,7 +384,7 @@ def reliability_svg(tables: dict, *, side: str) -> str:
     :data:`NARROW_PX` px, the model page's figure width): accuracy per confidence bin as bars, the gap
     to the bin's mean confidence hatched, the diagonal, each bin's sample count above its bar; the
     panel's title, ECE and the key beside it, outside the axes.
-    ``tables``: calibrator -> (:class:`benchmark.metrics.Reliability`, ECE)."""
+    ``tables``: calibrator -> (:class:`spbench.scoring.metrics.Reliability`, ECE)."""
     size, left, top, row = 260.0, 52.0, 14.0, 318.0
     width = float(NARROW_PX)
     height = top + len(tables) * row + 4
@@ -935,9 +935,9 @@ def uui_svg(sweeps, summary, cals, data: str, *, data_title: str) -> str:
 
 def pair_svgs(res, cals) -> list[tuple[str, str]]:
     """The pair page's figures (the paper's Figs. 17-22 and the mix's Fig. 18) of a computed
-    :class:`~benchmark.hgn.result.HgnResult`, as (stem, SVG text), in the order and with the stems of
-    :func:`benchmark.reports.hgn_figures.hgn_figures` (which draws them with matplotlib for the reports)."""
-    from benchmark.reports.hgn_figures import DATA_TITLES  # lazy: pandas and the HGN modules
+    :class:`~spbench.hgn.result.HgnResult`, as (stem, SVG text), in the order and with the stems of
+    :func:`spbench.hgn.figures.hgn_figures` (which draws them with matplotlib for the reports)."""
+    from spbench.hgn.figures import DATA_TITLES  # lazy: pandas and the HGN modules
 
     cals = list(cals)
     s, summary = res.sweeps, res.summary

@@ -1,4 +1,4 @@
-"""Bootstrap intervals: vectorised (benchmark.stats) vs a plain loop over resamples.
+"""Bootstrap intervals: vectorised (spbench.scoring.stats) vs a plain loop over resamples.
 
     python perf/bench_bootstrap.py [--n 20000] [--resamples 1000] [--clusters 62]
 
@@ -14,7 +14,7 @@ import time
 
 import numpy as np
 
-from benchmark import stats
+from spbench.scoring import stats
 
 
 def main() -> None:

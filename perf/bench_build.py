@@ -6,7 +6,7 @@
 
 Each entry is one seed on GraspSynth ``small`` seed0 (1 256 val + test rows,
 published predictions, the frozen split): synthetic probabilities that differ
-per entry, scored once by ``benchmark.scoring.score`` when the entries are
+per entry, scored once by ``spbench.scoring.score.score`` when the entries are
 made (setup, not timed), then ``spbench leaderboard build`` in a fresh process
 re-scores every entry from its predictions, draws its figures and renders the
 pages.  Each size is built twice, side by side: with an empty re-score cache
@@ -58,13 +58,13 @@ def make_entries(root: Path, n: int, *, calibrators: tuple[str, ...], bootstrap:
     """``n`` one-seed submissions under ``root/subs`` (setup; not timed)."""
     import pandas as pd
 
-    from benchmark.cli.score import load_truth
-    from benchmark.datasets import truth_table
-    from benchmark.io import write_json_atomic
-    from benchmark.predictions import read_predictions
-    from benchmark.scoring import ScoreConfig, score
-    from benchmark.submission import make_submission
-    from benchmark.vocabulary import load_vocabulary
+    from spbench.cli.score import load_truth
+    from spbench.data.datasets import truth_table
+    from spbench.io import write_json_atomic
+    from spbench.scoring.score import ScoreConfig, score
+    from spbench.submission.load import make_submission
+    from spbench.tables.predictions import read_predictions
+    from spbench.vocabulary import load_vocabulary
 
     vocab = load_vocabulary("v1")
     frame = truth_table("graspsynth-v1", "seed0", size="small")
@@ -106,8 +106,8 @@ def make_entries(root: Path, n: int, *, calibrators: tuple[str, ...], bootstrap:
 PROFILED_BUILD = r"""
 import sys, time, json
 sys.path.insert(0, {root!r})
-import benchmark.verify as verify
-import leaderboard.build as build
+import spbench.submission.verify as verify
+import spbench.leaderboard.build as build
 spent = {{"rescore": 0.0, "model_figures": 0.0, "pair_pages": 0.0, "pair_writes": 0.0}}
 def timed(module, name, key):
     original = getattr(module, name)
@@ -118,7 +118,7 @@ def timed(module, name, key):
         finally:
             spent[key] += time.perf_counter() - start
     setattr(module, name, wrapper)
-import benchmark.submission as submission
+import spbench.submission.load as submission
 timed(submission, "check_submissions", "rescore")
 timed(build, "write_model_figures", "model_figures")
 timed(build, "site_pairs", "pair_pages")

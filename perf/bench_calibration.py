@@ -17,8 +17,8 @@ import numpy as np
 from scipy.optimize import minimize
 from threadpoolctl import threadpool_limits
 
-from benchmark import calibration as cal
-from benchmark.calibration import dirichlet
+from spbench.scoring import calibration as cal
+from spbench.scoring.calibration import dirichlet
 
 
 def softmax(z):

@@ -2,7 +2,7 @@
 
 Re-scores every frozen-split seed under ``submissions/`` in one fresh process per setting (the default
 kernel, ``OPENBLAS_CORETYPE=Haswell, SkylakeX, Sandybridge, Zen`` and ``OPENBLAS_NUM_THREADS=1``, the
-re-score cache off) and prints, per tolerance kind (:mod:`benchmark.tolerance`), the largest difference of
+re-score cache off) and prints, per tolerance kind (:mod:`spbench.scoring.tolerance`), the largest difference of
 any number from the default kernel's, and the largest from the committed files.  SkylakeX is skipped on a
 CPU without AVX-512.
 
@@ -31,10 +31,10 @@ SETTINGS = {
 DUMP = """
 import json, sys
 from pathlib import Path
-from benchmark.io import to_jsonable
-from benchmark.tolerance import leaves
-from benchmark.verify import rescore
-from benchmark.vocabulary import load_vocabulary
+from spbench.io import to_jsonable
+from spbench.scoring.tolerance import leaves
+from spbench.submission.verify import rescore
+from spbench.vocabulary import load_vocabulary
 out = {}
 for path in sorted(Path(sys.argv[1]).glob("*/seed*/scores.json")):
     scores = json.loads(path.read_text())
@@ -54,7 +54,7 @@ def _numbers(doc: dict) -> dict:
 
 
 def _worst(a: dict, b: dict) -> dict[str, tuple[float, str]]:
-    from benchmark.tolerance import tolerance_for
+    from spbench.scoring.tolerance import tolerance_for
 
     worst: dict[str, tuple[float, str]] = {}
     for key, value in a.items():
@@ -70,7 +70,7 @@ def _worst(a: dict, b: dict) -> dict[str, tuple[float, str]]:
 
 def main(root: Path) -> int:
     sys.path.insert(0, str(ROOT))
-    from benchmark.tolerance import leaves
+    from spbench.scoring.tolerance import leaves
 
     avx512 = "avx512f" in Path("/proc/cpuinfo").read_text() if Path("/proc/cpuinfo").exists() else False
     committed = {

@@ -14,7 +14,7 @@ import tracemalloc
 
 import numpy as np
 
-from benchmark.metrics import expected_calibration_error
+from spbench.scoring.metrics import expected_calibration_error
 
 
 def naive_loop(probs, labels, n_bins=10):

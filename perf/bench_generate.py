@@ -36,7 +36,7 @@ def _grid_split_renderer(pieces: int = 4):
     """A Renderer whose grid lines are cut into ``pieces`` equal pieces (the proposal, measured only)."""
     import numpy as np
 
-    from benchmark.data import render as R
+    from spbench.data import render as R
 
     class SplitGrid(R.Renderer):
         def _environment(self, scene):
@@ -88,9 +88,9 @@ def time_variants(config, n_scenes: int = 40) -> None:
 
     import numpy as np
 
-    from benchmark.data.catalogue import load_catalogue
-    from benchmark.data.graspsynth import sample_rng, sample_scene
-    from benchmark.data.render import Renderer
+    from spbench.data.catalogue import load_catalogue
+    from spbench.data.graspsynth import sample_rng, sample_scene
+    from spbench.data.render import Renderer
 
     cat = load_catalogue()
     types = [cat.object_types[k % len(cat)] for k in range(n_scenes)]
@@ -157,7 +157,7 @@ def main() -> None:
     parser.add_argument("--variants-only", action="store_true", help="time the renderer variants only")
     args = parser.parse_args()
 
-    from benchmark.data.graspsynth import GenerationConfig, default_workers, generate, load_metadata
+    from spbench.data.graspsynth import GenerationConfig, default_workers, generate, load_metadata
 
     config = GenerationConfig(size=args.size, seed=args.seed, appearance=args.appearance)
     time_variants(config, args.scenes)

@@ -37,10 +37,10 @@ def main() -> None:
 
     import torch
 
-    from baselines.grasp_yolo import GraspYolo, GraspYoloPlus
-    from benchmark.datasets import load_samples
-    from benchmark.image_cache import load_images
-    from benchmark.plugin import Batch
+    from spbench.baselines.grasp_yolo import GraspYolo, GraspYoloPlus
+    from spbench.data.datasets import load_samples
+    from spbench.data.image_cache import load_images
+    from spbench.plugin import Batch
 
     samples = load_samples(size=args.size)
     test = samples[samples["split"] == "test"].head(max(args.samples + args.warmup, args.batch * 4))

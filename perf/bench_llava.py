@@ -5,7 +5,7 @@ model, whose figures only show the plugin's fixed overhead), prints one JSON obj
 
 - ``parameters``: total parameters of the loaded model; ``trainable_lora_recipe``: what the
   Table 1 recipe trains (LoRA r = 128 on the language model plus the projector), computed
-  from ``config.json`` (:func:`baselines.llava.finetune.trainable_parameters`);
+  from ``config.json`` (:func:`spbench.baselines.llava.finetune.trainable_parameters`);
 - ``latency_ms``: per-sample ``predict`` time at batch 1 (median of ``--n`` calls after two
   warm-up calls) and per-sample time of one batch of ``--batch`` images, each also split into
   the greedy answer (``generate``) and the name scoring (``score``).  On a GPU the device is
@@ -40,9 +40,9 @@ def main() -> None:
     os.environ.setdefault("HF_HUB_OFFLINE", "1")
     import torch
 
-    from baselines.llava.finetune import trainable_parameters
-    from baselines.llava.model import GraspLLaVAPlus
-    from benchmark.plugin import Batch
+    from spbench.baselines.llava.finetune import trainable_parameters
+    from spbench.baselines.llava.model import GraspLLaVAPlus
+    from spbench.plugin import Batch
 
     torch.set_num_threads(args.threads)
     model = GraspLLaVAPlus(model=args.model, device=args.device, dtype=args.dtype, batch_size=args.batch)

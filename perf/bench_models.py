@@ -5,7 +5,7 @@ For each registered bundled model (``spbench models list``), in this process:
 1. build it with its defaults plus the short-training options below (``FAST``: one epoch, so
    that the whole table takes minutes; latency and parameter counts do not depend on how long
    a model trained), and ``fit`` it on GraspSynth ``--size`` (default ``tiny``) split seed0,
-   with exactly what the runner gives ``fit`` (:func:`benchmark.run.fit_data`);
+   with exactly what the runner gives ``fit`` (:func:`spbench.run.fit_data`);
 2. read the parameter counts from its metadata (``total_parameters``, else ``parameters``,
    and ``parameters`` = trainable);
 3. time ``predict`` on that split's test images, decoded beforehand (the runner's image
@@ -17,7 +17,7 @@ For each registered bundled model (``spbench models list``), in this process:
      the batches.
 
 Threads: torch's intra-op threads and, through threadpoolctl, BLAS / OpenMP.  glibc's malloc is
-tuned as in the runner's model process (:mod:`benchmark.memory`; ``SPBENCH_MALLOC=default`` keeps
+tuned as in the runner's model process (:mod:`spbench.system.memory`; ``SPBENCH_MALLOC=default`` keeps
 glibc's defaults, to see what they cost).  grasp-llava runs
 the tiny random LLaVA (``model=tiny``: a few hundred thousand parameters), so its row is the
 plugin's fixed cost, not a 7 B model's (``perf/bench_llava.py`` for a real checkpoint).  The load
@@ -78,12 +78,12 @@ def _time_calls(call, starts, size: int) -> list[float]:
 
 
 def measure(name: str, samples, args) -> dict:
-    from benchmark.image_cache import load_images
-    from benchmark.plugin import Batch, check_model
-    from benchmark.registry import load_model
-    from benchmark.run import fit_data
-    from benchmark.run.child import _labelled
-    from benchmark.vocabulary import load_vocabulary
+    from spbench.data.image_cache import load_images
+    from spbench.plugin import Batch, check_model
+    from spbench.run import fit_data
+    from spbench.run.child import _labelled
+    from spbench.run.registry import load_model
+    from spbench.vocabulary import load_vocabulary
 
     vocab = load_vocabulary("v1")
     options = dict(FAST.get(name, {}))
@@ -147,11 +147,11 @@ def main(argv=None) -> int:
     parser.add_argument("--log", default=None, help="JSON lines appended here")
     args = parser.parse_args(argv)
 
-    from benchmark.datasets import load_samples
-    from benchmark.memory import tune_malloc
-    from benchmark.registry import list_models
+    from spbench.data.datasets import load_samples
+    from spbench.run.registry import list_models
+    from spbench.system.memory import tune_malloc
 
-    # as the runner's model process runs them (benchmark.memory): glibc keeps large blocks
+    # as the runner's model process runs them (spbench.system.memory): glibc keeps large blocks
     print(f"malloc tuned: {tune_malloc()}", flush=True)
 
     samples = load_samples(size=args.size)  # renders the dataset into the shared cache if needed

@@ -33,7 +33,7 @@ def write_bomb(path: Path, rows: int, *, batch: int = 1 << 20) -> None:
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    from benchmark.vocabulary import load_vocabulary
+    from spbench.vocabulary import load_vocabulary
 
     grasps = load_vocabulary("v1").ids
     writer = None
@@ -53,9 +53,9 @@ def write_bomb(path: Path, rows: int, *, batch: int = 1 << 20) -> None:
 
 def measure(path: str, max_rows: int | None) -> dict[str, object]:
     """One ``read_predictions`` call in this process: wall time, peak RSS, outcome."""
-    from benchmark.errors import InvalidPredictionsError
-    from benchmark.predictions import read_predictions
-    from benchmark.vocabulary import load_vocabulary
+    from spbench.errors import InvalidPredictionsError
+    from spbench.tables.predictions import read_predictions
+    from spbench.vocabulary import load_vocabulary
 
     vocab = load_vocabulary("v1")
     before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # KiB on Linux

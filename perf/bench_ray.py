@@ -4,7 +4,7 @@
     python perf/bench_ray.py --size tiny --repeats 2
 
 Each variant generates from scratch into a fresh temporary folder with
-:func:`benchmark.data.graspsynth.generate` (the code path of ``spbench data
+:func:`spbench.data.graspsynth.generate` (the code path of ``spbench data
 generate``): ``local N`` with ``workers=N`` (a spawn pool), ``ray N`` with
 ``--executor ray`` on a local Ray instance started with ``num_cpus=N`` (so at
 most N chunk tasks run at once).  Ray's start-up (``ray.init``) is timed apart
@@ -56,7 +56,7 @@ class LoadSampler:
 
 
 def run_variant(kind: str, workers: int, config, out: Path) -> dict:
-    from benchmark.data.graspsynth import generate, load_metadata
+    from spbench.data.graspsynth import generate, load_metadata
 
     init_s = 0.0
     with LoadSampler() as load:
@@ -67,7 +67,7 @@ def run_variant(kind: str, workers: int, config, out: Path) -> dict:
         else:
             import ray  # optional extra spbench[ray]
 
-            from benchmark.executors import RayChunkMap, worker_env
+            from spbench.jobs.executors import RayChunkMap, worker_env
 
             t0 = time.perf_counter()
             ray.init(
@@ -100,7 +100,7 @@ def main() -> None:
     parser.add_argument("--variants", default="local 1,local 2,ray 1,ray 2")
     args = parser.parse_args()
 
-    from benchmark.data.graspsynth import GenerationConfig
+    from spbench.data.graspsynth import GenerationConfig
 
     config = GenerationConfig(size=args.size)
     variants = [(v.split()[0], int(v.split()[1])) for v in args.variants.split(",")]

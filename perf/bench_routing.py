@@ -1,4 +1,4 @@
-"""Routing sweep: vectorised (benchmark.hgn.routing.sweep) vs a plain per-threshold loop.
+"""Routing sweep: vectorised (spbench.hgn.routing.sweep) vs a plain per-threshold loop.
 
     python perf/bench_routing.py [--n 1000000] [--k 13]
 
@@ -17,10 +17,10 @@ import time
 
 import numpy as np
 
-from benchmark.hgn.inputs import DEFAULT_THRESHOLDS, check_routing_inputs
-from benchmark.hgn.latency import effective_latency
-from benchmark.hgn.routing import sweep, sweep_loop
-from benchmark.hgn.uui import assign_scenarios
+from spbench.hgn.inputs import DEFAULT_THRESHOLDS, check_routing_inputs
+from spbench.hgn.latency import effective_latency
+from spbench.hgn.routing import sweep, sweep_loop
+from spbench.hgn.uui import assign_scenarios
 
 
 def plain_loop(probs, cloud, labels, le, ln, lc, deadline, thresholds):

@@ -4,7 +4,7 @@ For each model below (batch 64), every repeat measures side by side, in one run:
 
 - ``in-process predict``: the model's own time, ``predict`` called in this process in a loop
   over the same batches (sliced from the warm image cache beforehand; only the calls are timed);
-- ``runner``: :func:`benchmark.run.evaluate` on the same samples into a fresh folder
+- ``runner``: :func:`spbench.run.evaluate` on the same samples into a fresh folder
   (child process, validation of every batch, chunk files, warm image cache, progress bar off):
   its *batch phase* (the batch list sent -> last chunk file written, from run.json), the
   child's own timing of the ``predict`` calls (its first call is cold: a fresh process, no
@@ -45,7 +45,7 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 # numpy is imported after the pinning above, so its BLAS pool starts with one thread.
 import numpy as np  # noqa: E402 (after the thread pinning above)
 
-from benchmark.plugin import Batch, GraspModel, ModelMetadata, ModelOutput  # noqa: E402
+from spbench.plugin import Batch, GraspModel, ModelMetadata, ModelOutput  # noqa: E402
 
 K = 13
 
@@ -98,8 +98,8 @@ def make_samples(root: Path, n: int, size: int):
 
 def cached_batches(samples, batch_size: int, resolution, cache_root: Path) -> list[Batch]:
     """The runner's batches, images sliced from the (warm) image cache as the model process does."""
-    from benchmark.image_cache import ensure_cache
-    from benchmark.run import chunk_bounds, work_order
+    from spbench.data.image_cache import ensure_cache
+    from spbench.run import chunk_bounds, work_order
 
     order = work_order(samples, ("val", "test"))
     cache = ensure_cache(order["image"].tolist(), resolution, root=cache_root, progress=False)
@@ -125,7 +125,7 @@ def in_process_predict_s(model, batches) -> tuple[float, float]:
 
 
 def run_once(cls, samples, out: Path, batch_size: int, cache_root: Path, image_cache: bool = True) -> dict:
-    from benchmark.run import evaluate
+    from spbench.run import evaluate
 
     start = time.perf_counter()
     result = evaluate(

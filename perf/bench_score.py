@@ -40,8 +40,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from benchmark import metrics, stats  # noqa: E402
-from benchmark.vocabulary import load_vocabulary  # noqa: E402
+from spbench.scoring import metrics, stats  # noqa: E402
+from spbench.vocabulary import load_vocabulary  # noqa: E402
 
 # --------------------------------------------------------------------------- data
 
@@ -108,7 +108,7 @@ def load_module(tree: Path, name: str):
 def run_score(tree: Path, truth: Path, pred: Path, out: Path) -> tuple[float, float, str]:
     """(wall s, peak RSS MB, stdout tail) of one ``python -m benchmark score`` process."""
     env = dict(os.environ, PYTHONPATH=str(tree))
-    cmd = [sys.executable, "-m", "benchmark", "score", str(pred), "--truth", str(truth), "--out", str(out), "--force"]
+    cmd = [sys.executable, "-m", "spbench", "score", str(pred), "--truth", str(truth), "--out", str(out), "--force"]
     start = time.perf_counter()
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, cwd=str(out.parent))
     output = proc.stdout.read().decode()

@@ -9,16 +9,16 @@ import pandas as pd
 import pytest
 from PIL import Image
 
-from benchmark import cli
-from benchmark.data.adapters.combine import mix_manifests, mix_samples
-from benchmark.data.adapters.manifest import (
+from spbench import cli
+from spbench.data.adapters.combine import mix_manifests, mix_samples
+from spbench.data.adapters.manifest import (
     InvalidManifestError,
     describe_rows,
     load_grasp_mapping,
     load_manifest,
     load_manifest_table,
 )
-from benchmark.data.adapters.mds1 import (
+from spbench.data.adapters.mds1 import (
     InvalidMds1Error,
     candidate_frames,
     convert_mds1,
@@ -26,14 +26,14 @@ from benchmark.data.adapters.mds1 import (
     read_subject,
     sample_uniform,
 )
-from benchmark.errors import InvalidInputError, OutputExistsError
-from benchmark.splits import make_split
+from spbench.errors import InvalidInputError, OutputExistsError
+from spbench.splits import make_split
 
 
 @pytest.fixture
 def adapt_cli(monkeypatch):
-    """`spbench adapt …` through benchmark.cli.main (the lead wires it; here we add it)."""
-    monkeypatch.setitem(cli.COMMANDS, "adapt", "benchmark.cli.adapters:datasets_cli")
+    """`spbench adapt …` through spbench.cli.main (the lead wires it; here we add it)."""
+    monkeypatch.setitem(cli.COMMANDS, "adapt", "spbench.cli.adapters:datasets_cli")
     return cli.main
 
 
@@ -185,7 +185,7 @@ def test_manifest_messages_show_plain_values(tmp_path):
         assert "(first: 'img/none.png' under" in text and "unknown grasp names 'fist'" in text
         assert "'card'" not in text
     # mapping targets given as numpy values (a dict built in code) are shown plainly too
-    from benchmark.data.adapters.manifest import grasp_mapping_from_dict, plain, show
+    from spbench.data.adapters.manifest import grasp_mapping_from_dict, plain, show
 
     with pytest.raises(InvalidManifestError) as err:
         grasp_mapping_from_dict({"grasp_names": {"a": np.int64(9), "b": np.float64(2.5)}})
@@ -283,7 +283,7 @@ def test_manifest_without_gaze_is_marked_focus_none(tmp_path):
 
 def test_mapping_vocabulary_is_the_run_vocabulary(tmp_path):
     # Friction 2 (issue 9): the mapping file's `vocabulary:` was ignored (the CLI default v1 won).
-    from benchmark.errors import InvalidVocabularyError
+    from spbench.errors import InvalidVocabularyError
 
     frame = toy_manifest(tmp_path, n=8)
     frame["grasp_type"] = np.where(frame["object_type"].isin(["ball", "bottle"]), "Palmar Pinch", "Side")

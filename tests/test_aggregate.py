@@ -6,11 +6,11 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from benchmark.aggregate import aggregate_scores
-from benchmark.cli import main
-from benchmark.datasets import truth_table
-from benchmark.errors import SplitMismatchError
-from benchmark.vocabulary import load_vocabulary
+from spbench.cli import main
+from spbench.data.datasets import truth_table
+from spbench.errors import SplitMismatchError
+from spbench.scoring.aggregate import aggregate_scores
+from spbench.vocabulary import load_vocabulary
 
 V1 = load_vocabulary("v1")
 

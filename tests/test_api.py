@@ -1,4 +1,4 @@
-"""The library API (benchmark.api, re-exported from benchmark): the same numbers as the commands,
+"""The library API (spbench.api, re-exported from benchmark): the same numbers as the commands,
 files only where asked, configs that check themselves."""
 
 import json
@@ -7,13 +7,13 @@ import sys
 
 import pytest
 
-import benchmark as sp
-from benchmark.cli import main
-from benchmark.demo import make_demo
-from benchmark.errors import InvalidInputError, OutputExistsError
-from benchmark.io import to_jsonable
-from benchmark.predictions import validate_output, write_predictions
-from benchmark.vocabulary import load_vocabulary
+import spbench as sp
+from spbench.cli import main
+from spbench.errors import InvalidInputError, OutputExistsError
+from spbench.io import to_jsonable
+from spbench.jobs.demo import make_demo
+from spbench.tables.predictions import validate_output, write_predictions
+from spbench.vocabulary import load_vocabulary
 
 V1 = load_vocabulary("v1")
 PROFILE = """\
@@ -66,7 +66,7 @@ def test_exports_are_the_documented_api():
 
 def test_import_benchmark_stays_light():
     code = (
-        "import sys, benchmark; print(sorted(m for m in ('pandas', 'matplotlib', 'torch', 'benchmark.api') "
+        "import sys, benchmark; print(sorted(m for m in ('pandas', 'matplotlib', 'torch', 'spbench.api') "
         "if m in sys.modules))"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
@@ -74,13 +74,13 @@ def test_import_benchmark_stays_light():
 
 
 def test_the_model_process_imports_no_table_or_plotting_library():
-    """Every evaluation starts a model process that imports ``benchmark.run.child`` and the plugin's
+    """Every evaluation starts a model process that imports ``spbench.run.child`` and the plugin's
     module; pandas, pyarrow, scikit-learn and matplotlib there cost each run ~0.5 s and are never used."""
-    from baselines import REGISTRY
+    from spbench.baselines import REGISTRY
 
     modules = sorted({target.split(":")[0] for target in REGISTRY.values()})
     code = (
-        "import importlib, sys; import benchmark.run.child\n"
+        "import importlib, sys; import spbench.run.child\n"
         f"for name in {modules!r}: importlib.import_module(name)\n"
         "print(sorted(m for m in ('pandas', 'pyarrow', 'sklearn', 'matplotlib') if m in sys.modules))"
     )

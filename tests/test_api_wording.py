@@ -1,4 +1,4 @@
-"""Python wording for the API's errors, the command's flags for the CLI (issue 23; :mod:`benchmark.wording`).
+"""Python wording for the API's errors, the command's flags for the CLI (issue 23; :mod:`spbench.wording`).
 
 Found by a user: re-running a README cell failed with "pass --force ... choose another --out", the
 wording of the command line, while the Python keyword is ``overwrite=True``.  The same error class now
@@ -14,11 +14,11 @@ from pathlib import Path
 import pytest
 
 import spbench as sp
-from benchmark import wording
-from benchmark.cli import main
-from benchmark.demo import write_demo_inputs
-from benchmark.errors import OutputExistsError, PluginTimeoutError
-from benchmark.io import prepare_output_dir
+from spbench import wording
+from spbench.cli import main
+from spbench.errors import OutputExistsError, PluginTimeoutError
+from spbench.io import prepare_output_dir
+from spbench.jobs.demo import write_demo_inputs
 
 CONFIG = sp.ScoreConfig(n_resamples=20, calibrators=("temperature",))
 HOSTILE = Path(__file__).parent / "plugins" / "hostile.py"

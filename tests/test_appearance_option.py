@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from benchmark.api import load_dataset_samples
-from benchmark.cli import main
-from benchmark.cli.evaluate import load_run_samples
-from benchmark.errors import InvalidInputError
+from spbench.api import load_dataset_samples
+from spbench.cli import main
+from spbench.cli.evaluate import load_run_samples
+from spbench.errors import InvalidInputError
 
 
 def test_the_random_variant_has_the_same_split_and_other_images():

@@ -1,4 +1,4 @@
-"""Tests for benchmark.calibration: TS, DC, DAC, validation and JSON round trip."""
+"""Tests for spbench.scoring.calibration: TS, DC, DAC, validation and JSON round trip."""
 
 from __future__ import annotations
 
@@ -10,8 +10,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.optimize import check_grad
 
-from benchmark import calibration as cal
-from benchmark.calibration import (
+from spbench.errors import InvalidInputError, SpbenchError
+from spbench.scoring import calibration as cal
+from spbench.scoring.calibration import (
     CALIBRATORS,
     CalibrationNeedsFeaturesError,
     DensityAwareCalibration,
@@ -27,8 +28,7 @@ from benchmark.calibration import (
     selection,
     temperature,
 )
-from benchmark.errors import InvalidInputError, SpbenchError
-from benchmark.metrics import expected_calibration_error, negative_log_likelihood
+from spbench.scoring.metrics import expected_calibration_error, negative_log_likelihood
 
 # --------------------------------------------------------------------------- helpers
 
@@ -564,7 +564,7 @@ def test_any_calibrator_returns_finite_simplex_rows(k, n, seed, name):
 
 
 def test_dac_fit_transform_scores_fitting_rows_leave_one_out():
-    from benchmark.calibration import DensityAwareCalibration
+    from spbench.scoring.calibration import DensityAwareCalibration
 
     rng = np.random.default_rng(7)
     n, k = 300, 5

@@ -10,11 +10,10 @@ import pytest
 import yaml
 from PIL import Image
 
-from benchmark import datasets
-from benchmark.cli import main
-from benchmark.data import graspsynth
-from benchmark.splits import load_split, split_hash
-from benchmark.vocabulary import load_vocabulary
+from spbench.cli import main
+from spbench.data import datasets, graspsynth
+from spbench.splits import load_split, split_hash
+from spbench.vocabulary import load_vocabulary
 
 SPLIT = "graspsynth-v1/tiny/seed0"
 
@@ -101,7 +100,7 @@ def test_yolo_default_is_train_of_seed0_with_seen_boxes_only(src, split, tmp_pat
 
 
 def test_yolo_train_val_and_object_classes(src, split, tmp_path, capsys):
-    from benchmark.data.catalogue import load_catalogue
+    from spbench.data.catalogue import load_catalogue
 
     out = tmp_path / "yv"
     assert (
@@ -215,7 +214,7 @@ def test_hf_with_split_is_one_datasetdict_of_the_sides(src, split, tmp_path, cap
     """`--split seed0 --splits train,val`: OUT/seed0 is a DatasetDict of those two sides (the
     split's own ids, Image features), the card records the split's hash, no temporary folder stays."""
     hf = pytest.importorskip("datasets")
-    from benchmark.data.hf_dataset import read_export_record
+    from spbench.data.hf_dataset import read_export_record
 
     out = tmp_path / "hf"
     assert (

@@ -7,9 +7,9 @@ from pathlib import Path
 
 import pytest
 
-from benchmark import registry
-from benchmark.cli import main
-from benchmark.cli.models import check_plugin, class_name, render_template
+from spbench.cli import main
+from spbench.cli.models import check_plugin, class_name, render_template
+from spbench.run import registry
 
 PLUGINS = Path(__file__).parent / "plugins"
 DOCS = Path(__file__).parents[1] / "docs" / "plugins.md"

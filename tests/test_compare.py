@@ -5,13 +5,13 @@ import json
 import numpy as np
 import pytest
 
-from benchmark import stats
-from benchmark.cli import main
-from benchmark.compare import compare
-from benchmark.demo import make_demo
-from benchmark.predictions import validate_output, write_predictions
-from benchmark.truth import truth_from_frame
-from benchmark.vocabulary import load_vocabulary
+from spbench.cli import main
+from spbench.jobs.demo import make_demo
+from spbench.scoring import stats
+from spbench.scoring.compare import compare
+from spbench.tables.predictions import validate_output, write_predictions
+from spbench.tables.truth import truth_from_frame
+from spbench.vocabulary import load_vocabulary
 
 V1 = load_vocabulary("v1")
 

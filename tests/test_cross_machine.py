@@ -15,9 +15,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from benchmark import calibration as cal
-from benchmark.calibration import density_aware, dirichlet, numerics
-from benchmark.scoring import snap_top_ties
+from spbench.scoring import calibration as cal
+from spbench.scoring.calibration import density_aware, dirichlet, numerics
+from spbench.scoring.score import snap_top_ties
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -112,7 +112,7 @@ def test_temperature_fit_does_not_move_with_rounding_level_input_changes():
     """Brent compares NLL values, which pin a minimum down only to ~sqrt(eps): a 1e-13 change of the inputs
     (another CPU's BLAS upstream) moved the fitted temperature by ~1e-8.  The Newton polish on the NLL's
     derivative lands on its root to rounding level (issue 20: the drift that refused grasp-yolo/seed1)."""
-    from benchmark.calibration.temperature import _fit_temperature
+    from spbench.scoring.calibration.temperature import _fit_temperature
 
     rng = np.random.default_rng(4)
     n, k = 136, 13

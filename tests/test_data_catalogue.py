@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import yaml
 
-from benchmark.data.catalogue import (
+from spbench.data.catalogue import (
     CatalogueError,
     evaluate_expression,
     load_catalogue,
@@ -15,7 +15,7 @@ from benchmark.data.catalogue import (
     part_extents,
     size_attributes,
 )
-from benchmark.vocabulary import load_vocabulary
+from spbench.vocabulary import load_vocabulary
 
 
 @pytest.fixture(scope="module")
@@ -27,7 +27,7 @@ def cat():
 def raw():
     from importlib import resources
 
-    return yaml.safe_load(resources.files("benchmark.data").joinpath("catalogue.yaml").read_text())
+    return yaml.safe_load(resources.files("spbench.data").joinpath("catalogue.yaml").read_text())
 
 
 def test_size_and_coverage(cat):

@@ -10,8 +10,8 @@ import yaml
 pytest.importorskip("pybullet")
 from PIL import Image
 
-from benchmark.cli import main
-from benchmark.data.export import (
+from spbench.cli import main
+from spbench.data.export import (
     INFERENCE_QUESTION,
     TRAIN_QUESTION,
     export_hf,
@@ -20,9 +20,9 @@ from benchmark.data.export import (
     export_yolo,
     yolo_lines,
 )
-from benchmark.data.graspsynth import GenerationConfig, generate, load_metadata
-from benchmark.errors import InvalidInputError, OutputExistsError
-from benchmark.vocabulary import load_vocabulary
+from spbench.data.graspsynth import GenerationConfig, generate, load_metadata
+from spbench.errors import InvalidInputError, OutputExistsError
+from spbench.vocabulary import load_vocabulary
 
 
 @pytest.fixture(scope="module")

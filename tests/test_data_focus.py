@@ -5,8 +5,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from benchmark.data.focus import add_gaze_noise, draw_focus, gaze_noise_px, star_mask, star_polygon
-from benchmark.errors import InvalidInputError
+from spbench.data.focus import add_gaze_noise, draw_focus, gaze_noise_px, star_mask, star_polygon
+from spbench.errors import InvalidInputError
 
 
 def test_star_changes_pixels_near_gaze_only():

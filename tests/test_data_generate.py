@@ -12,9 +12,9 @@ pytest.importorskip("PIL")
 
 from PIL import Image
 
-from benchmark.cli import main
-from benchmark.data.catalogue import load_catalogue
-from benchmark.data.graspsynth import (
+from spbench.cli import main
+from spbench.data.catalogue import load_catalogue
+from spbench.data.graspsynth import (
     GENERATOR_VERSION,
     GenerationConfig,
     boxes_from_instance,
@@ -25,7 +25,7 @@ from benchmark.data.graspsynth import (
     sample_gaze,
     sample_id,
 )
-from benchmark.errors import InvalidInputError, OutputExistsError
+from spbench.errors import InvalidInputError, OutputExistsError
 
 
 @pytest.fixture(scope="module")
@@ -147,7 +147,7 @@ def test_depth_is_metric(tiny, tiny_frame):
 
 
 def test_resume_skips_done_chunks_and_rerenders_broken(tmp_path, monkeypatch):
-    import benchmark.data.graspsynth as gs
+    import spbench.data.graspsynth as gs
 
     out = tmp_path / "resume"
     cfg = GenerationConfig(size="tiny", per_type=2)
@@ -193,7 +193,7 @@ def test_random_appearance_changes_colours_not_labels(tmp_path, tiny_frame):
 def test_cache_dir_and_ensure_generated(tmp_path, monkeypatch):
     monkeypatch.setenv("SPBENCH_CACHE", str(tmp_path / "cache"))
     assert cache_dir("small", 2) == tmp_path / "cache" / "graspsynth-v1" / "small-seed2"
-    import benchmark.data.graspsynth as gs
+    import spbench.data.graspsynth as gs
 
     monkeypatch.setitem(gs.SIZES, "tiny", gs.SizeSpec(1, 32))
     path = ensure_generated("tiny", seed=0, workers=1, progress=False)
@@ -222,7 +222,7 @@ def test_cli_show_missing_dir_is_one_error(tmp_path, capsys):
 
 
 def test_attribute_corpus_has_no_grasp_labels(tmp_path):
-    from benchmark.data.attributes import auxiliary_types, corpus_types, generate_attribute_corpus
+    from spbench.data.attributes import auxiliary_types, corpus_types, generate_attribute_corpus
 
     cat = load_catalogue()
     types = corpus_types(n_types=40, seed=0)
@@ -246,8 +246,8 @@ def test_attribute_corpus_has_no_grasp_labels(tmp_path):
 
 def test_reused_world_renders_like_an_empty_world():
     """The renderer keeps table, floor and grid between scenes; the result must equal a fresh world's."""
-    from benchmark.data.graspsynth import sample_rng, sample_scene
-    from benchmark.data.render import Renderer
+    from spbench.data.graspsynth import sample_rng, sample_scene
+    from spbench.data.render import Renderer
 
     cat = load_catalogue()
     cfg = GenerationConfig(size="tiny", resolution=48)
@@ -264,7 +264,7 @@ def test_reused_world_renders_like_an_empty_world():
 def test_gray_png_round_trip(dtype):
     import io
 
-    from benchmark.data.graspsynth import encode_gray_png
+    from spbench.data.graspsynth import encode_gray_png
 
     rng = np.random.default_rng(3)
     for shape in [(1, 1), (5, 9), (31, 17)]:

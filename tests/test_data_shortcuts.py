@@ -1,4 +1,4 @@
-"""The shortcut audit's featuriser (benchmark.data.shortcuts) and the colour-histogram
+"""The shortcut audit's featuriser (spbench.data.shortcuts) and the colour-histogram
 baseline share one colour-histogram function: the same arrays at both call sites."""
 
 from __future__ import annotations
@@ -6,9 +6,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from baselines.colour_histogram import ColourHistogramModel
-from baselines.common import focus_histograms
-from benchmark.data.shortcuts import channel_histograms, colour_histograms
+from spbench.baselines.colour_histogram import ColourHistogramModel
+from spbench.baselines.common import focus_histograms
+from spbench.data.shortcuts import channel_histograms, colour_histograms
 
 
 def _old_audit_histograms(rgb, gaze_xy, bins=16, window=0.25):

@@ -1,4 +1,4 @@
-"""Dataset + split → samples and ground truth (benchmark.datasets)."""
+"""Dataset + split → samples and ground truth (spbench.data.datasets)."""
 
 from __future__ import annotations
 
@@ -8,16 +8,16 @@ import pandas as pd
 import pytest
 from PIL import Image
 
-from benchmark import datasets
-from benchmark.errors import InvalidInputError, SplitMismatchError
-from benchmark.splits import default_splits_dir, load_split, make_split, read_manifest, save_split
-from benchmark.truth import truth_from_frame
-from benchmark.vocabulary import load_vocabulary
+from spbench.data import datasets
+from spbench.errors import InvalidInputError, SplitMismatchError
+from spbench.splits import default_splits_dir, load_split, make_split, read_manifest, save_split
+from spbench.tables.truth import truth_from_frame
+from spbench.vocabulary import load_vocabulary
 
 
 def test_sample_table_matches_catalogue_and_sizes():
-    from benchmark.data import graspsynth
-    from benchmark.data.catalogue import load_catalogue
+    from spbench.data import graspsynth
+    from spbench.data.catalogue import load_catalogue
 
     cat = load_catalogue()
     for size in ("tiny", "small"):
@@ -61,7 +61,7 @@ def test_wrong_size_or_dataset_is_an_error():
 
 def test_split_of_another_generator_version_is_an_error(tmp_path, monkeypatch):
     """A frozen split records the generator version; after a bump it must not load silently."""
-    from benchmark.data import graspsynth
+    from spbench.data import graspsynth
 
     table = datasets.dataset_sample_table(size="tiny")
     old = make_split(
@@ -135,7 +135,7 @@ def fake_generated(tmp_path, size="tiny", drop=0):
 
 
 def test_load_samples_joins_split(tmp_path, monkeypatch):
-    from benchmark.data import graspsynth
+    from spbench.data import graspsynth
 
     folder = fake_generated(tmp_path)
     monkeypatch.setattr(graspsynth, "ensure_generated", lambda size, seed=0, appearance="fixed": folder)
@@ -154,7 +154,7 @@ def test_load_samples_joins_split(tmp_path, monkeypatch):
 
 
 def test_load_samples_missing_samples_is_a_mismatch(tmp_path, monkeypatch):
-    from benchmark.data import graspsynth
+    from spbench.data import graspsynth
 
     folder = fake_generated(tmp_path, drop=2)
     monkeypatch.setattr(graspsynth, "ensure_generated", lambda size, seed=0, appearance="fixed": folder)
@@ -190,7 +190,7 @@ def test_load_samples_from_manifest(tmp_path):
     assert set(samples.loc[samples["split"] == "test", "object_type"]) <= {"o0", "o1", "o2", "o3"}
     assert samples.loc[samples["object_type"] == "o4", "split"].isin(["train", "val"]).all()
     # a frozen split of the same manifest gives the same table and hash
-    from benchmark.data.adapters.manifest import load_manifest
+    from spbench.data.adapters.manifest import load_manifest
 
     split = make_split(
         load_manifest(tmp_path / "m.csv"), seed=0, dataset="m", dataset_version="manifest", name="m/seed0"

@@ -1,4 +1,4 @@
-"""Device preference (benchmark.devices): resolution, what the constructor gets, and the
+"""Device preference (spbench.system.devices): resolution, what the constructor gets, and the
 synchronised latency path.  No GPU here: the CUDA branch runs against a stand-in for
 ``torch.cuda`` that records calls; the CPU branch runs for real through the runner."""
 
@@ -9,9 +9,9 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from benchmark.devices import constructor_kwargs, declared_preference, resolve_device, synchronizer
-from benchmark.latency_measure import measure_latency, time_calls
-from benchmark.plugin import Batch, ModelMetadata
+from spbench.plugin import Batch, ModelMetadata
+from spbench.system.devices import constructor_kwargs, declared_preference, resolve_device, synchronizer
+from spbench.system.timing import measure_latency, time_calls
 
 
 def fake_torch(available: bool, log: list | None = None):
@@ -111,7 +111,7 @@ def test_measure_latency_names_its_timer():
 
 PLUGIN = """
 import numpy as np
-from benchmark.plugin import GraspModel, ModelMetadata, ModelOutput
+from spbench.plugin import GraspModel, ModelMetadata, ModelOutput
 
 class AutoModel(GraspModel):
     metadata = ModelMetadata(name="auto-device", parameters=0, roles=("edge",), input_resolution=(8, 8),
@@ -132,7 +132,7 @@ def test_the_runner_resolves_passes_and_records_the_device(tmp_path):
 
     if not all(importlib.util.find_spec(m) for m in ("pybullet", "PIL")):
         pytest.skip("rendering GraspSynth needs the data extra")
-    from benchmark.cli import main
+    from spbench.cli import main
 
     plugin = tmp_path / "auto_model.py"
     plugin.write_text(PLUGIN)

@@ -17,7 +17,7 @@ def test_api_reference_is_current():
 def test_every_cli_command_has_help():
     from click.testing import CliRunner
 
-    from benchmark.cli import COMMANDS, cli
+    from spbench.cli import COMMANDS, cli
 
     runner = CliRunner()
     for name in COMMANDS:

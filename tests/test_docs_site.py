@@ -99,9 +99,9 @@ def test_every_nav_page_is_built(site):
         assert built.is_file(), f"{page} is in the nav but {built.relative_to(site)} was not built"
         assert "<h1" in built.read_text(encoding="utf-8"), f"{built.relative_to(site)} has no title"
     api = (site / "reference" / "api.html").read_text(encoding="utf-8")
-    assert 'id="benchmark.api.score_files"' in api, "mkdocstrings rendered no API entries"
+    assert 'id="spbench.api.score_files"' in api, "mkdocstrings rendered no API entries"
     # tools/griffe_rst.py turned the docstrings' Sphinx roles into links / code and >>> into a code block
-    assert ":func:" not in api and 'href="#benchmark.api.score_files"' in api
+    assert ":func:" not in api and 'href="#spbench.api.score_files"' in api
     assert '<span class="gp">&gt;&gt;&gt; </span>' in api
 
 

@@ -9,15 +9,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from benchmark.errors import InvalidPredictionsError
-from benchmark.predictions import (
-    Predictions,
-    read_predictions,
-    validate_output,
-    write_predictions,
-)
-from benchmark.run import evaluate, merge_shards
-from benchmark.vocabulary import default_vocabulary
+from spbench.errors import InvalidPredictionsError
+from spbench.run import evaluate, merge_shards
+from spbench.tables.predictions import Predictions, read_predictions, validate_output, write_predictions
+from spbench.vocabulary import default_vocabulary
 
 PLUGINS = Path(__file__).parent / "plugins"
 FLAGGING = f"{PLUGINS / 'valid.py'}:FlaggingModel"
@@ -120,8 +115,8 @@ def test_runner_writes_flag_columns_counts_them_and_scoring_reports_them(samples
     run = json.loads((result.out / "run.json").read_text())
     assert run["flags"] == {"left": int(expected.sum())}
 
-    from benchmark.scoring import score
-    from benchmark.truth import read_truth
+    from spbench.scoring.score import score
+    from spbench.tables.truth import read_truth
 
     vocab = default_vocabulary()
     scored = score(read_predictions(result.predictions, vocab), read_truth(result.truth, vocab), vocab).summary

@@ -18,9 +18,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from benchmark.cli import main
-from benchmark.errors import PluginCrashError
-from benchmark.run import CHUNK_DIR, INPUTS_DIR, RUN_FILES, chunk_files, evaluate
+from spbench.cli import main
+from spbench.errors import PluginCrashError
+from spbench.run import CHUNK_DIR, INPUTS_DIR, RUN_FILES, chunk_files, evaluate
 
 PLUGINS = Path(__file__).parent / "plugins"
 VALID = f"{PLUGINS / 'valid.py'}:ValidModel"
@@ -167,10 +167,10 @@ def test_an_interrupted_run_lists_what_it_wrote(samples, tmp_path):
 
 def test_a_chunk_being_written_is_listed_before_it_exists(tmp_path):
     """kill -9 while a chunk file is open: its temporary file is already listed, so --force removes it."""
-    from benchmark.predictions import validate_output
-    from benchmark.run import ChunkWriter
-    from benchmark.run.files import RunFiles, clear_run
-    from benchmark.vocabulary import default_vocabulary
+    from spbench.run import ChunkWriter
+    from spbench.run.files import RunFiles, clear_run
+    from spbench.tables.predictions import validate_output
+    from spbench.vocabulary import default_vocabulary
 
     vocab = default_vocabulary()
     (tmp_path / CHUNK_DIR).mkdir()
@@ -186,7 +186,7 @@ def test_a_chunk_being_written_is_listed_before_it_exists(tmp_path):
 
 
 def test_force_never_follows_a_symbolic_link(tmp_path):
-    from benchmark.run.files import RunFiles, clear_run
+    from spbench.run.files import RunFiles, clear_run
 
     out, elsewhere = tmp_path / "run", tmp_path / "elsewhere"
     (out / CHUNK_DIR).mkdir(parents=True)
@@ -214,7 +214,7 @@ def test_force_never_follows_a_symbolic_link(tmp_path):
 
 
 def test_a_list_naming_files_outside_the_folder_is_ignored(tmp_path):
-    from benchmark.run.files import RunFiles, clear_run
+    from spbench.run.files import RunFiles, clear_run
 
     out = tmp_path / "run"
     out.mkdir()

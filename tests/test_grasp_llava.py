@@ -1,6 +1,6 @@
 """grasp-llava: answer parsing, name log-likelihoods, the plugin on a tiny random LLaVA, the LoRA recipe.
 
-Everything runs offline on a tiny LLaVA built by ``baselines.llava.tiny`` and saved
+Everything runs offline on a tiny LLaVA built by ``spbench.baselines.llava.tiny`` and saved
 to a temporary directory, loaded through the same ``-o model=DIR`` path a real
 checkpoint takes.
 """
@@ -13,10 +13,10 @@ import socket
 import numpy as np
 import pytest
 
-from baselines.llava.answers import class_probs, normalise, parse_answer, phrases
-from benchmark.errors import InvalidInputError, PluginError
-from benchmark.plugin import Batch
-from benchmark.vocabulary import GraspType, Vocabulary, default_vocabulary
+from spbench.baselines.llava.answers import class_probs, normalise, parse_answer, phrases
+from spbench.errors import InvalidInputError, PluginError
+from spbench.plugin import Batch
+from spbench.vocabulary import GraspType, Vocabulary, default_vocabulary
 
 V1 = default_vocabulary()
 
@@ -95,7 +95,7 @@ def tiny_dir(tmp_path_factory):
     far faster so), restored afterwards."""
     torch = pytest.importorskip("torch")
     pytest.importorskip("transformers")
-    from baselines.llava.tiny import build_tiny_llava
+    from spbench.baselines.llava.tiny import build_tiny_llava
 
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
@@ -118,7 +118,7 @@ def offline(monkeypatch):
 
 @pytest.fixture(scope="module")
 def plus(tiny_dir):
-    from baselines.llava.model import GraspLLaVAPlus
+    from spbench.baselines.llava.model import GraspLLaVAPlus
 
     return GraspLLaVAPlus(model=str(tiny_dir), batch_size=2)
 
@@ -186,8 +186,8 @@ def test_unparsed_answers_keep_logit_probs_and_are_flagged(plus, monkeypatch):
 
 
 def test_plus_draws_the_star_and_both_pad_to_a_square(plus, tiny_dir):
-    from baselines.llava.model import GraspLLaVA
-    from benchmark.data.focus import draw_focus
+    from spbench.baselines.llava.model import GraspLLaVA
+    from spbench.data.focus import draw_focus
 
     plain = GraspLLaVA(model=str(tiny_dir))
     batch = _batch(1, h=20, w=40)
@@ -203,7 +203,7 @@ def test_plus_draws_the_star_and_both_pad_to_a_square(plus, tiny_dir):
 
 
 def test_the_run_vocabulary_sets_the_classes(tiny_dir, tmp_path):
-    from baselines.llava.model import GraspLLaVA
+    from spbench.baselines.llava.model import GraspLLaVA
 
     path = tmp_path / "three.json"
     path.write_text(
@@ -226,7 +226,7 @@ def test_the_run_vocabulary_sets_the_classes(tiny_dir, tmp_path):
 
 
 def test_missing_or_remote_model_is_a_one_line_error(tmp_path, offline):
-    from baselines.llava.model import GraspLLaVA
+    from spbench.baselines.llava.model import GraspLLaVA
 
     for model, match in (
         (None, "needs a local LLaVA model directory"),
@@ -245,9 +245,9 @@ def test_registry_check_and_evaluate_on_tiny_dataset(tiny_dir, tmp_path, offline
     """Through the registry and `spbench evaluate` on GraspSynth tiny, like a real checkpoint."""
     import pandas as pd
 
-    from benchmark.cli import main
-    from benchmark.cli.models import check_plugin
-    from benchmark.vocabulary import default_vocabulary
+    from spbench.cli import main
+    from spbench.cli.models import check_plugin
+    from spbench.vocabulary import default_vocabulary
 
     summary = check_plugin("grasp-llava", options={"model": str(tiny_dir)})
     assert summary["batch_independent"] and summary["features"] == 32 and not summary["trainable"]
@@ -299,7 +299,7 @@ def export(tmp_path):
     """A hand-made `spbench data export llava` folder: six conversations, small PNGs, focus drawn."""
     from PIL import Image
 
-    from benchmark.data.export import TRAIN_QUESTION
+    from spbench.data.export import TRAIN_QUESTION
 
     rng = np.random.default_rng(3)
     root = tmp_path / "export"
@@ -323,7 +323,7 @@ def export(tmp_path):
 
 
 def _config(export, tiny_dir, out, **kw):
-    from baselines.llava.finetune import FinetuneConfig
+    from spbench.baselines.llava.finetune import FinetuneConfig
 
     return FinetuneConfig(
         data=str(export),
@@ -342,7 +342,7 @@ def _config(export, tiny_dir, out, **kw):
 
 
 def test_finetune_command_errors_are_one_line(tiny_dir, export, tmp_path, capsys):
-    from baselines.llava.finetune import main
+    from spbench.baselines.llava.finetune import main
 
     assert main(["--data", str(tmp_path / "nowhere"), "--model", str(tiny_dir), "--out", str(tmp_path / "a")]) == 1
     assert (
@@ -369,7 +369,7 @@ def test_finetune_command_errors_are_one_line(tiny_dir, export, tmp_path, capsys
 def test_labels_mask_the_prompt_and_padding(tiny_dir, export):
     from transformers import AutoProcessor
 
-    from baselines.llava.finetune import IGNORE, ConversationEncoder, collate, load_conversations
+    from spbench.baselines.llava.finetune import IGNORE, ConversationEncoder, collate, load_conversations
 
     processor = AutoProcessor.from_pretrained(tiny_dir, local_files_only=True)
     root, records = load_conversations(export)
@@ -390,8 +390,8 @@ def test_one_lora_step_changes_only_adapter_weights_and_reloads(tiny_dir, export
     from safetensors.torch import load_file
     from transformers import LlavaForConditionalGeneration
 
-    from baselines.llava.finetune import finetune
-    from baselines.llava.model import GraspLLaVAPlus
+    from spbench.baselines.llava.finetune import finetune
+    from spbench.baselines.llava.model import GraspLLaVAPlus
 
     base = LlavaForConditionalGeneration.from_pretrained(tiny_dir, local_files_only=True)
     before = {k: v.clone() for k, v in base.state_dict().items()}
@@ -420,7 +420,7 @@ def test_one_lora_step_changes_only_adapter_weights_and_reloads(tiny_dir, export
 def test_resumed_run_ends_with_the_same_adapter(tiny_dir, export, tmp_path):
     from safetensors.torch import load_file
 
-    from baselines.llava.finetune import finetune
+    from spbench.baselines.llava.finetune import finetune
 
     straight = finetune(_config(export, tiny_dir, tmp_path / "a"), progress=False)
     partial = finetune(_config(export, tiny_dir, tmp_path / "b", max_steps=1), progress=False)
@@ -441,7 +441,7 @@ def test_resumed_run_ends_with_the_same_adapter(tiny_dir, export, tmp_path):
 def test_trainable_parameter_count_matches_peft_and_the_7b_config(tiny_dir, export, tmp_path):
     from transformers import LlavaForConditionalGeneration
 
-    from baselines.llava.finetune import add_lora, trainable_parameters
+    from spbench.baselines.llava.finetune import add_lora, trainable_parameters
 
     net = LlavaForConditionalGeneration.from_pretrained(tiny_dir, local_files_only=True)
     net.requires_grad_(False)

@@ -7,7 +7,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from baselines.grasp_yolo import class_prior, letterbox, normalised_scores, select_target
+from spbench.baselines.grasp_yolo import class_prior, letterbox, normalised_scores, select_target
 
 # --------------------------------------------------------------------------- target selection (hand-made boxes)
 
@@ -86,8 +86,8 @@ def test_letterbox_pads_the_short_side_and_maps_the_gaze():
 
 
 def test_runner_gives_seen_type_boxes_to_train_only():
-    from benchmark.run import fit_data
-    from benchmark.vocabulary import default_vocabulary
+    from spbench.run import fit_data
+    from spbench.vocabulary import default_vocabulary
 
     vocab = default_vocabulary()
     apple = {"object_type": "apple", "grasp_type": "power_sphere", "box": [0.1, 0.2, 0.3, 0.6]}
@@ -119,8 +119,8 @@ def test_runner_gives_seen_type_boxes_to_train_only():
 @pytest.fixture(scope="module")
 def offline_ultralytics():
     """ultralytics imported the way the model imports it (offline from the start), or a skip."""
-    from baselines.grasp_yolo import _ultralytics
-    from benchmark.errors import PluginError
+    from spbench.baselines.grasp_yolo import _ultralytics
+    from spbench.errors import PluginError
 
     try:
         return _ultralytics()
@@ -131,10 +131,10 @@ def offline_ultralytics():
 @pytest.fixture(scope="module")
 def tiny(offline_ultralytics):
     """GraspSynth tiny (seed0 split) as the runner hands it to fit, plus its predicted samples."""
-    from benchmark.datasets import load_samples
-    from benchmark.run import fit_data
-    from benchmark.run.child import _labelled
-    from benchmark.vocabulary import default_vocabulary
+    from spbench.data.datasets import load_samples
+    from spbench.run import fit_data
+    from spbench.run.child import _labelled
+    from spbench.vocabulary import default_vocabulary
 
     samples = load_samples(size="tiny")
     train, val = fit_data(samples, default_vocabulary(), "grasp-yolo")
@@ -143,7 +143,7 @@ def tiny(offline_ultralytics):
 
 
 def _images(test):
-    from benchmark.image_cache import load_images
+    from spbench.data.image_cache import load_images
 
     return load_images(test["image"].tolist(), None), test[["gaze_x", "gaze_y"]].to_numpy(np.float32)
 
@@ -167,7 +167,7 @@ def network_attempts(offline_ultralytics):
 @pytest.fixture(scope="module")
 def trained(tiny, network_attempts, tmp_path_factory):
     """grasp-yolo-plus trained one short epoch on tiny with the network blocked; its checkpoint cached."""
-    from baselines.grasp_yolo import GraspYoloPlus
+    from spbench.baselines.grasp_yolo import GraspYoloPlus
 
     train, val, _ = tiny
     model = GraspYoloPlus(epochs=1, batch=16, imgsz=64, conf=0.0005)  # a 1-epoch detector is unsure
@@ -176,7 +176,7 @@ def trained(tiny, network_attempts, tmp_path_factory):
 
 
 def test_trains_one_epoch_and_predicts_valid_outputs(trained, tiny):
-    from benchmark.plugin import Batch
+    from spbench.plugin import Batch
 
     _, _, test = tiny
     images, focus = _images(test)
@@ -208,7 +208,7 @@ def test_no_network_was_tried(trained, network_attempts):
 
 
 def test_saved_checkpoint_reloads_to_identical_predictions(trained, tiny):
-    from baselines.grasp_yolo import GraspYoloPlus
+    from spbench.baselines.grasp_yolo import GraspYoloPlus
 
     _, _, test = tiny
     images, focus = _images(test)
@@ -224,7 +224,7 @@ def test_saved_checkpoint_reloads_to_identical_predictions(trained, tiny):
 
 
 def test_the_same_run_reuses_the_cached_checkpoint(trained, tiny, monkeypatch):
-    from baselines.grasp_yolo import GraspYoloPlus
+    from spbench.baselines.grasp_yolo import GraspYoloPlus
 
     train, val, test = tiny
     again = GraspYoloPlus(epochs=1, batch=16, imgsz=64, conf=0.0005)
@@ -253,7 +253,7 @@ def test_no_box_falls_back_to_the_training_prior_and_flags(trained, tiny):
 
 
 def test_plus_draws_the_star_and_plain_does_not(trained, network_attempts):
-    from baselines.grasp_yolo import GraspYolo
+    from spbench.baselines.grasp_yolo import GraspYolo
 
     img = np.zeros((64, 64, 3), np.uint8)
     plain = GraspYolo(imgsz=64)
@@ -268,8 +268,8 @@ def test_weights_from_a_saved_random_checkpoint_take_the_real_path(tmp_path, tin
     from ultralytics import YOLO
     from ultralytics.nn.tasks import DetectionModel
 
-    from baselines.grasp_yolo import GraspYolo
-    from benchmark.vocabulary import default_vocabulary
+    from spbench.baselines.grasp_yolo import GraspYolo
+    from spbench.vocabulary import default_vocabulary
 
     torch.manual_seed(3)
     yolo = YOLO("yolov8n.yaml")
@@ -295,8 +295,8 @@ def test_weights_from_a_saved_random_checkpoint_take_the_real_path(tmp_path, tin
 def test_fit_without_boxes_is_a_clear_error(tiny):
     from dataclasses import replace
 
-    from baselines.grasp_yolo import GraspYolo
-    from benchmark.errors import PluginError
+    from spbench.baselines.grasp_yolo import GraspYolo
+    from spbench.errors import PluginError
 
     train, val, _ = tiny
     bare = replace(train, extra={k: v for k, v in train.extra.items() if k != "yolo_labels"})
@@ -305,21 +305,21 @@ def test_fit_without_boxes_is_a_clear_error(tiny):
 
 
 def test_a_killed_training_resumes_from_its_last_epoch(tiny, monkeypatch, network_attempts, capfd):
-    import benchmark.io
-    from baselines.grasp_yolo import GraspYolo
+    import spbench.io
+    from spbench.baselines.grasp_yolo import GraspYolo
 
     train, val, test = tiny
-    real = benchmark.io.write_json_atomic
+    real = spbench.io.write_json_atomic
 
     def killed_after_epoch_one(path, data, **kwargs):
         real(path, data, **kwargs)
         if str(path).endswith("progress.json"):
             raise KeyboardInterrupt("killed")  # as the runner's timeout would, right after epoch 1
 
-    monkeypatch.setattr(benchmark.io, "write_json_atomic", killed_after_epoch_one)
+    monkeypatch.setattr(spbench.io, "write_json_atomic", killed_after_epoch_one)
     with pytest.raises(KeyboardInterrupt):
         GraspYolo(epochs=2, imgsz=64, seed=5).fit(train, val)
-    monkeypatch.setattr(benchmark.io, "write_json_atomic", real)
+    monkeypatch.setattr(spbench.io, "write_json_atomic", real)
     monkeypatch.delenv("SPBENCH_QUIET", raising=False)
     capfd.readouterr()
     resumed = GraspYolo(epochs=2, imgsz=64, seed=5)
@@ -335,7 +335,7 @@ def test_a_killed_training_resumes_from_its_last_epoch(tiny, monkeypatch, networ
 @pytest.mark.slow
 def test_train_once_then_evaluate_with_no_fit_in_the_runner(trained, tmp_path):
     """The documented route: a cached checkpoint evaluated by the runner without training."""
-    from benchmark.cli import main
+    from spbench.cli import main
 
     out = tmp_path / "run"
     code = main(

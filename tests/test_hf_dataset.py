@@ -26,12 +26,15 @@ hf = pytest.importorskip("datasets", reason="the hf extra (pip install 'spbench[
 pytest.importorskip("pybullet", reason="rendering GraspSynth tiny needs the data extra")
 from PIL import Image  # noqa: E402
 
-from benchmark import datasets  # noqa: E402
-from benchmark.cli import main  # noqa: E402
-from benchmark.data import graspsynth, hf_dataset  # noqa: E402
-from benchmark.errors import InvalidInputError, MissingExtraError, SplitMismatchError  # noqa: E402
-from benchmark.splits import default_splits_dir, load_split, split_hash  # noqa: E402
-from benchmark.vocabulary import load_vocabulary  # noqa: E402
+from spbench.cli import main  # noqa: E402
+from spbench.data import (  # noqa: E402
+    datasets,  # noqa: E402
+    graspsynth,
+    hf_dataset,
+)
+from spbench.errors import InvalidInputError, MissingExtraError, SplitMismatchError  # noqa: E402
+from spbench.splits import default_splits_dir, load_split, split_hash  # noqa: E402
+from spbench.vocabulary import load_vocabulary  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 DEPTH_MODEL = str(ROOT / "tests" / "plugins" / "depth.py") + ":DepthModel"
@@ -284,7 +287,7 @@ def test_without_datasets_one_clear_error(tiny, tmp_path, monkeypatch):
         return real_import(name, *args, **kwargs)
 
     monkeypatch.setattr(builtins, "__import__", no_datasets)
-    from benchmark.data.export import export_hf_dataset
+    from spbench.data.export import export_hf_dataset
 
     with pytest.raises(MissingExtraError, match=r"spbench\[hf\]"):
         export_hf_dataset(tiny, tmp_path / "x", [load_split("graspsynth-v1/tiny/seed0")])

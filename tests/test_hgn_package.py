@@ -1,4 +1,4 @@
-"""benchmark.hgn is the one home of the HGN code; the old module paths are the same module objects."""
+"""spbench.hgn is the one home of the HGN code; the old module paths are the same module objects."""
 
 from __future__ import annotations
 
@@ -7,12 +7,12 @@ import importlib
 import pytest
 
 MOVED = {
-    "benchmark.routing": "benchmark.hgn.routing",
-    "benchmark.latency": "benchmark.hgn.latency",
-    "benchmark.uui": "benchmark.hgn.uui",
-    "benchmark.thresholds": "benchmark.hgn.thresholds",
-    "benchmark.mix": "benchmark.hgn.mix",
-    "benchmark.reports.hgn_bridge": "benchmark.hgn.analysis",
+    "spbench.hgn.routing": "spbench.hgn.routing",
+    "spbench.hgn.latency": "spbench.hgn.latency",
+    "spbench.hgn.uui": "spbench.hgn.uui",
+    "spbench.hgn.thresholds": "spbench.hgn.thresholds",
+    "spbench.hgn.mix": "spbench.hgn.mix",
+    "spbench.hgn.analysis": "spbench.hgn.analysis",
 }
 
 
@@ -22,6 +22,6 @@ def test_the_old_path_is_the_moved_module(old, new):
 
 
 def test_the_builtin_latency_profile_is_found_after_the_move():
-    from benchmark.hgn.latency import builtin_profile_path
+    from spbench.hgn.latency import builtin_profile_path
 
     assert builtin_profile_path("paper").is_file()

@@ -1,4 +1,4 @@
-"""benchmark.hgn.result is the home of the HGN analysis; the reports only draw and write what it computed."""
+"""spbench.hgn.result is the home of the HGN analysis; the reports only draw and write what it computed."""
 
 from __future__ import annotations
 
@@ -8,12 +8,12 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-import benchmark.hgn.routing as routing
-import benchmark.reports.hgn as report
-from benchmark.config import HgnConfig
-from benchmark.errors import InvalidInputError
-from benchmark.hgn import inputs, pareto, result
-from benchmark.reports import hgn_figures
+import spbench.hgn.report as report
+import spbench.hgn.routing as routing
+from spbench.config import HgnConfig
+from spbench.errors import InvalidInputError
+from spbench.hgn import figures as hgn_figures
+from spbench.hgn import inputs, pareto, result
 from tests.test_reports_hgn import LAT, VOCAB, _data
 
 
@@ -66,7 +66,7 @@ def test_the_uui_figures_read_the_minimum_from_the_result():
 
 
 def test_the_summary_uui_curve_is_the_summary_of_the_sweep():
-    from benchmark.hgn.uui import summarize_uui
+    from spbench.hgn.uui import summarize_uui
 
     d = _data(2)
     res = result.compute_hgn(**d, latency=LAT, vocabulary=VOCAB, config=HgnConfig(n_resamples=20))
@@ -79,9 +79,9 @@ def test_the_summary_uui_curve_is_the_summary_of_the_sweep():
 
 
 def test_the_summary_has_exactly_the_keys_its_typed_shape_declares():
-    """benchmark.hgn.summary is the shape of scores.json's "hgn": every key compute_hgn writes is declared
+    """spbench.hgn.summary is the shape of scores.json's "hgn": every key compute_hgn writes is declared
     there and every required one is written, at each typed level (mypy checks the code; this, the data)."""
-    from benchmark.hgn import summary as shape
+    from spbench.hgn import summary as shape
 
     def keys_match(value: dict, typed) -> None:
         assert typed.__required_keys__ <= set(value) <= typed.__required_keys__ | typed.__optional_keys__, (

@@ -11,8 +11,7 @@ import pandas as pd
 import pytest
 from PIL import Image
 
-from benchmark.errors import InvalidInputError
-from benchmark.image_cache import (
+from spbench.data.image_cache import (
     INDEX_FILE,
     ImageCacheUnavailable,
     build_cache,
@@ -23,6 +22,7 @@ from benchmark.image_cache import (
     open_cache,
     stale_reasons,
 )
+from spbench.errors import InvalidInputError
 
 PLUGINS = Path(__file__).parent / "plugins"
 VALID = f"{PLUGINS / 'valid.py'}:ValidModel"
@@ -115,7 +115,7 @@ def test_cache_root_follows_the_environment(monkeypatch, tmp_path):
 
 
 def test_failed_build_leaves_the_old_cache_and_no_temporary_file(tmp_path, monkeypatch):
-    import benchmark.image_cache as module
+    import spbench.data.image_cache as module
 
     paths = _write_images(tmp_path, 6)
     root = tmp_path / "cache"
@@ -164,8 +164,8 @@ def _samples(root: Path) -> pd.DataFrame:
 
 
 def test_runner_predictions_are_identical_with_and_without_the_cache(tmp_path):
-    from benchmark.run import evaluate
-    from benchmark.vocabulary import default_vocabulary
+    from spbench.run import evaluate
+    from spbench.vocabulary import default_vocabulary
 
     samples = _samples(tmp_path)
     root = tmp_path / "cache"

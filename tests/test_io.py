@@ -5,8 +5,8 @@ import json
 import numpy as np
 import pytest
 
-from benchmark.errors import OutputExistsError
-from benchmark.io import prepare_output_dir, write_json_atomic, write_with
+from spbench.errors import OutputExistsError
+from spbench.io import prepare_output_dir, write_json_atomic, write_with
 
 
 def test_json_nan_becomes_null(tmp_path):

@@ -1,12 +1,12 @@
-"""Tests for benchmark.hgn.latency (PROTOCOL §5 latency model, device profiles)."""
+"""Tests for spbench.hgn.latency (PROTOCOL §5 latency model, device profiles)."""
 
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from benchmark.errors import InvalidInputError
-from benchmark.hgn.latency import (
+from spbench.errors import InvalidInputError
+from spbench.hgn.latency import (
     LatencyComponent,
     LatencyModel,
     as_latency_array,
@@ -129,7 +129,7 @@ def test_paper_profile_loads_and_is_declared():
 
 
 def test_builtin_paper_profile_by_name():
-    from benchmark.hgn.latency import load_profile
+    from spbench.hgn.latency import load_profile
 
     model = load_profile("paper")
     assert model.source == "declared" and model.deadline_ms == 150

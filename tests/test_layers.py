@@ -1,6 +1,6 @@
 """The import graph follows the data: samples → split → plugin → predictions → scores → HGN → submission → site.
 
-Every module of ``benchmark/``, ``baselines/``, ``leaderboard/`` and ``spbench/`` sits in one tier of
+Every module of ``spbench`` (the folders ``benchmark/``, ``baselines/``, ``leaderboard/``) sits in one tier of
 :data:`TIERS` (the longest matching prefix), and may import only modules of its own or an earlier tier, at
 the top of the module or inside a function. Skipped: ``if TYPE_CHECKING:`` blocks (annotations, not
 imports) and a module's PEP 562 ``__getattr__`` (an old name kept for user code, resolved only when asked
@@ -16,107 +16,62 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-PACKAGES = ("benchmark", "baselines", "leaderboard", "spbench")
+#: The repository's folders and their import names (pyproject.toml's [tool.hatch.build.targets.wheel.sources]).
+FOLDERS = {"benchmark": "spbench", "baselines": "spbench.baselines", "leaderboard": "spbench.leaderboard"}
 
-#: Tier of each module prefix, in the order the data flows (0 first). Aliases kept for user code
-#: (benchmark.routing, benchmark.runner, ...) sit at the end: nothing in the repository imports them.
+#: Tier of each module prefix, in the order the data flows (0 first).  Each stage is one folder with one
+#: tier, so a folder imports only from the folders above it in this list (and the shared root modules).
 TIERS: dict[str, int] = {
-    # 0: what every stage uses; the package itself (its __init__ holds the version and loads the API lazily)
-    "benchmark": 0,
-    "benchmark.errors": 0,
-    "benchmark.io": 0,
-    "benchmark.parallel": 0,
-    "benchmark.spawn": 0,
-    "benchmark.wording": 0,
-    "benchmark.memory": 0,
-    "benchmark.devices": 0,
-    "benchmark.validation": 0,
-    "benchmark.vocabulary": 0,
-    "benchmark.latency_measure": 0,
-    # 1: the numbers (pure functions on arrays)
-    "benchmark.metrics": 1,
-    "benchmark.stats": 1,
-    "benchmark.calibration": 1,
-    "benchmark.hgn.uui": 1,
-    "benchmark.hgn.thresholds": 1,
-    "benchmark.hgn.latency": 1,
-    "benchmark.hgn.mix": 1,
-    "benchmark.hgn.routing": 1,
-    "benchmark.hgn.inputs": 1,
-    "benchmark.hgn.pareto": 1,
-    "benchmark.hgn.summary": 1,
-    "benchmark.tolerance": 1,
-    # 2: every option's default
-    "benchmark.config": 2,
-    # 3: samples, splits, the predictions and truth tables
-    "benchmark.data": 3,
-    "benchmark.splits": 3,
-    "benchmark.datasets": 3,
-    "benchmark.image_cache": 3,
-    "benchmark.predictions": 3,
-    "benchmark.truth": 3,
-    # 4: models and running them
-    "benchmark.plugin": 4,
-    "benchmark.registry": 4,
-    "benchmark.run": 4,
-    "benchmark.executors": 4,
-    "benchmark.slurm": 4,
-    "baselines": 4,
-    # 5: one model's scores
-    "benchmark.scores_document": 5,
-    "benchmark.scoring": 5,
-    "benchmark.reports.scores": 5,
-    "benchmark.reports.figures": 5,
-    "benchmark.reports": 5,
-    "benchmark.aggregate": 5,
-    "benchmark.compare": 5,
-    # 6: the HGN analysis of an edge and a cloud model
-    "benchmark.hgn": 6,
-    "benchmark.hgn.result": 6,
-    "benchmark.hgn.analysis": 6,
-    "benchmark.reports.hgn": 6,
-    "benchmark.reports.hgn_figures": 6,
-    # 7: submissions, their checks, the leaderboard and its site
-    "benchmark.verify": 7,
-    "benchmark.rescore_cache": 7,
-    "benchmark.pair_cache": 7,
-    "benchmark.ledger": 7,
-    "benchmark.submission": 7,
-    "benchmark.submission_meta": 7,
-    "benchmark.submission_checks": 7,
-    "benchmark.submission_make": 7,
-    "benchmark.reproduce": 7,
-    "benchmark.pairs": 7,
-    "benchmark.paired": 7,
-    "benchmark.leaderboard": 7,
-    "benchmark.leaderboard_values": 7,
-    "benchmark.ranking": 7,
-    "leaderboard": 7,
-    # 8: the library API and the jobs built on it
-    "benchmark.api": 8,
-    "benchmark.pipeline": 8,
-    "benchmark.demo": 8,
-    # 9: the command line, the package front doors, compatibility aliases
-    "benchmark.cli": 9,
-    "benchmark.__main__": 9,
-    "spbench": 9,
-    "benchmark.runner": 9,
-    "benchmark.routing": 9,
-    "benchmark.latency": 9,
-    "benchmark.uui": 9,
-    "benchmark.thresholds": 9,
-    "benchmark.mix": 9,
-    "benchmark.reports.hgn_bridge": 9,
+    # 0: the shared modules at the package root (the face loads the API lazily, in __getattr__)
+    "spbench": 0,
+    "spbench.version": 0,
+    "spbench.errors": 0,
+    "spbench.wording": 0,
+    "spbench.io": 0,
+    "spbench.validation": 0,
+    "spbench.vocabulary": 0,
+    "spbench.config": 0,
+    # 1: running work: pools, spawning, memory and devices, timing
+    "spbench.system": 1,
+    # 2: frozen splits
+    "spbench.splits": 2,
+    # 3: samples: GraspSynth, real-data adapters, the image cache
+    "spbench.data": 3,
+    # 4: the predictions and truth tables
+    "spbench.tables": 4,
+    # 5: the plugin interface, the runner and the bundled models
+    "spbench.plugin": 5,
+    "spbench.run": 5,
+    "spbench.baselines": 5,
+    # 6: one model's scores
+    "spbench.scoring": 6,
+    # 7: the HGN analysis of an edge and a cloud model
+    "spbench.hgn": 7,
+    # 8: submissions: checks, re-scoring, reproduction
+    "spbench.submission": 8,
+    # 9: the leaderboard: tables, ranking, pairs, the site
+    "spbench.leaderboard": 9,
+    # 10: the library API
+    "spbench.api": 10,
+    # 11: jobs built on it: the pipeline, the demo, executors
+    "spbench.jobs": 11,
+    # 12: the command line
+    "spbench.cli": 12,
+    "spbench.__main__": 12,
 }
+
+#: At most this many modules directly under the package root (errors, io, config, version, ...).
+MAX_ROOT_MODULES = 12
 
 
 def _module_name(path: Path) -> str:
-    parts = list(path.relative_to(ROOT).with_suffix("").parts)
+    folder, *rest = path.relative_to(ROOT).with_suffix("").parts
+    parts = [*FOLDERS[folder].split("."), *rest]
     return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
 
 
 def _modules() -> dict[str, Path]:
-    return {_module_name(p): p for pkg in PACKAGES for p in sorted((ROOT / pkg).rglob("*.py"))}
+    return {_module_name(p): p for folder in FOLDERS for p in sorted((ROOT / folder).rglob("*.py"))}
 
 
 def _is_type_checking(node: ast.If) -> bool:
@@ -136,7 +91,7 @@ def _imports(path: Path, known: set[str]) -> set[str]:
             stack.extend(node.orelse)
             continue
         if isinstance(node, ast.FunctionDef) and node.name == "__getattr__":
-            continue  # PEP 562: an old name kept for user code, resolved on use (benchmark.verify.reproduce_submission)
+            continue  # PEP 562: an old name kept for user code, resolved on use
         if isinstance(node, ast.Import):
             found.update(a.name for a in node.names)
         elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
@@ -151,7 +106,7 @@ def tier_of(module: str) -> int:
     parts = module.split(".")
     for n in range(len(parts), 0, -1):
         prefix = ".".join(parts[:n])
-        if prefix in TIERS and (n == len(parts) or prefix != "benchmark"):  # benchmark: its __init__ only
+        if prefix in TIERS and (n == len(parts) or prefix != "spbench"):  # spbench: its __init__ only
             return TIERS[prefix]
     raise KeyError(f"{module}: place it in tests/test_layers.py TIERS")
 
@@ -203,6 +158,17 @@ def test_no_import_cycles():
 def test_the_checker_sees_an_upstream_reach(tmp_path):
     """The check itself can fail: a scoring module importing the submission stage is found."""
     fake = tmp_path / "scoring.py"
-    fake.write_text("def f():\n    from benchmark.submission import load_submission\n")
+    fake.write_text("def f():\n    from spbench.submission.load import load_submission\n")
     deps = _imports(fake, set(MODULES))
-    assert deps == {"benchmark.submission"} and tier_of("benchmark.submission") > tier_of("benchmark.scoring")
+    assert deps == {"spbench.submission.load"} and tier_of("spbench.submission.load") > tier_of("spbench.scoring.score")
+
+
+def test_root_holds_a_handful_of_shared_modules():
+    root = sorted(p.name for p in (ROOT / "benchmark").glob("*.py"))
+    assert len(root) <= MAX_ROOT_MODULES, f"{len(root)} modules at the package root: {root}"
+
+
+def test_each_folder_is_one_stage():
+    """Every module of a stage folder has the folder's tier: the folders are the tiers, made visible."""
+    stray = {m: tier_of(m) for m in MODULES if m.count(".") >= 2 and tier_of(m) != tier_of(".".join(m.split(".")[:2]))}
+    assert not stray, f"modules whose tier is not their folder's: {stray}"

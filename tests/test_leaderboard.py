@@ -14,10 +14,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from benchmark.cli import COMMANDS, main
-from benchmark.datasets import truth_table
-from benchmark.errors import InvalidSubmissionError, OutputExistsError
-from benchmark.leaderboard import (
+from spbench.cli import COMMANDS, main
+from spbench.data.datasets import truth_table
+from spbench.errors import InvalidSubmissionError, OutputExistsError
+from spbench.leaderboard import build as site
+from spbench.leaderboard.tables import (
     Entry,
     Value,
     build_tables,
@@ -26,9 +27,8 @@ from benchmark.leaderboard import (
     seed_values,
     table_records,
 )
-from benchmark.submission import SeedScores, Submission, SubmissionMeta, make_submission
-from benchmark.vocabulary import load_vocabulary
-from leaderboard import build as site
+from spbench.submission.load import SeedScores, Submission, SubmissionMeta, make_submission
+from spbench.vocabulary import load_vocabulary
 
 V1 = load_vocabulary("v1")
 CHANCE = 1 / 13
@@ -437,7 +437,7 @@ def test_empty_leaderboard(tmp_path):
 
 
 def test_cli_build(submissions, tmp_path, monkeypatch, capsys):
-    monkeypatch.setitem(COMMANDS, "leaderboard", "benchmark.cli.submit:leaderboard")
+    monkeypatch.setitem(COMMANDS, "leaderboard", "spbench.cli.submit:leaderboard")
     out = tmp_path / "site"
     assert main(["leaderboard", "build", "--submissions", str(submissions), "--out", str(out)]) == 0
     assert "3 submissions, 2 tables" in capsys.readouterr().out
@@ -449,7 +449,7 @@ def test_committed_baseline_submissions_are_valid_and_build(tmp_path):
     """The repository's submissions/ (the bundled baselines on GraspSynth small) stay valid."""
     from pathlib import Path
 
-    from benchmark.cli import main
+    from spbench.cli import main
 
     root = Path(__file__).resolve().parents[1] / "submissions"
     assert main(["leaderboard", "validate", str(root)]) == 0
@@ -476,7 +476,7 @@ def test_committed_metadata_matches_the_bundled_models():
     import yaml
 
     pytest.importorskip("torch")
-    from benchmark.registry import load_model
+    from spbench.run.registry import load_model
 
     root = Path(__file__).resolve().parents[1] / "submissions"
     for name in ("uniform", "colour-histogram", "efficientnet-lite0-probe", "attribute-bottleneck"):
@@ -494,7 +494,7 @@ def test_committed_metadata_matches_the_bundled_models():
 
 
 def test_latency_hardware_names_the_device_or_the_cpu():
-    from benchmark.leaderboard import _latency_hardware
+    from spbench.leaderboard.tables import _latency_hardware
 
     class Seed:
         def __init__(self, record):

@@ -1,4 +1,4 @@
-"""`import benchmark` and `spbench score` work with the core install alone:
+"""`import spbench` and `spbench score` work with the core install alone:
 torch, torchvision, timm, pybullet and the other model/data packages are
 blocked from import in a subprocess, which then runs the whole scoring demo."""
 
@@ -34,7 +34,7 @@ def test_scoring_demo_runs_without_model_packages(tmp_path):
                 return None
 
         sys.meta_path.insert(0, Blocker())
-        from benchmark.cli import main
+        from spbench.cli import main
         code = main(["demo", "--out", {str(out)!r}, "--bootstrap", "20"])
         loaded = sorted(m for m in sys.modules if m.split(".")[0] in BLOCKED)
         print("LOADED", loaded)

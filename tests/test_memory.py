@@ -1,4 +1,4 @@
-"""benchmark.memory: malloc settings applied only where the user has not chosen their own."""
+"""spbench.system.memory: malloc settings applied only where the user has not chosen their own."""
 
 from __future__ import annotations
 
@@ -7,9 +7,9 @@ import sys
 
 import pytest
 
-from benchmark import memory
+from spbench.system import memory
 
-CHECK = "from benchmark.memory import tune_malloc; print(tune_malloc())"
+CHECK = "from spbench.system.memory import tune_malloc; print(tune_malloc())"
 
 
 def _run(env_extra: dict, monkeypatch) -> str:

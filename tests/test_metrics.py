@@ -9,8 +9,8 @@ from hypothesis import strategies as st
 from sklearn.metrics import confusion_matrix as sk_confusion
 from sklearn.metrics import log_loss, recall_score
 
-from benchmark import metrics
-from benchmark.errors import InvalidInputError
+from spbench.errors import InvalidInputError
+from spbench.scoring import metrics
 
 
 def reference_bin(c, n_bins, dtype):
@@ -224,7 +224,7 @@ class TestLargeN:
         assert np.array_equal(ok3, nan.argmax(axis=1) == labels[:30])
 
     def test_ece_and_reliability_do_not_depend_on_blocks_or_threads(self, rng, monkeypatch):
-        from benchmark import parallel
+        from spbench.system import parallel
 
         probs, labels = random_case(rng, 5000, 13)
         probs = probs.astype(np.float32)

@@ -1,12 +1,12 @@
-"""Tests for benchmark.hgn.mix (real-world mix) and benchmark.hgn.thresholds (selected vs oracle θ), PROTOCOL §7."""
+"""Tests for spbench.hgn.mix (real-world mix) and spbench.hgn.thresholds (selected vs oracle θ), PROTOCOL §7."""
 
 import numpy as np
 import pandas as pd
 import pytest
 
-from benchmark.errors import InvalidInputError
-from benchmark.hgn.mix import real_world_mix
-from benchmark.hgn.thresholds import choose_threshold, row_at, selected_and_oracle
+from spbench.errors import InvalidInputError
+from spbench.hgn.mix import real_world_mix
+from spbench.hgn.thresholds import choose_threshold, row_at, selected_and_oracle
 
 
 def test_mix_80_20_paper_sizes():

@@ -1,4 +1,4 @@
-"""The persistent pair cache (benchmark/pair_cache.py): a warm build analyses no pair and writes the same
+"""The persistent pair cache (leaderboard/pair_cache.py): a warm build analyses no pair and writes the same
 bytes as a cold one; changed predictions, a tampered file and SPBENCH_RESCORE_CACHE=0 each mean the pair
 is computed again.
 
@@ -16,7 +16,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from benchmark import pair_cache
+from spbench.leaderboard import pair_cache
 
 ROOT = Path(__file__).resolve().parents[1]
 EDGE, CLOUD = "colour-histogram", "attribute-bottleneck"
@@ -43,7 +43,7 @@ def workspace(tmp_path_factory):
 @pytest.fixture
 def analyses(monkeypatch):
     """The number of pair analyses run in this process (jobs=1 and one pair: no worker process)."""
-    import leaderboard.build as build
+    import spbench.leaderboard.build as build
 
     calls: list[str] = []
     original = build.analyse_pair
@@ -59,7 +59,7 @@ def analyses(monkeypatch):
 @pytest.fixture(scope="module")
 def builds(workspace):
     """A cold build (empty pair cache), a warm one and one with the caches off, with their analysis counts."""
-    import leaderboard.build as build
+    import spbench.leaderboard.build as build
 
     base, subs = workspace
     out, counts = {}, {}
@@ -104,7 +104,7 @@ def test_the_cache_off_writes_nothing(workspace, builds):
 @pytest.fixture(scope="module")
 def submissions(workspace, builds):
     """The two entries as validated once (the tests below rewrite predictions files after this)."""
-    from benchmark.submission import check_submissions
+    from spbench.submission.load import check_submissions
 
     _, subs = workspace
     found, refused = check_submissions(subs, jobs=1)
@@ -117,7 +117,7 @@ def _pages(drawn) -> list:
 
 
 def test_site_pairs_attaches_the_current_declarations_and_path(submissions, analyses):
-    from leaderboard.build import site_pairs
+    from spbench.leaderboard.build import site_pairs
 
     [(pair, svgs)] = site_pairs(submissions, jobs=1)
     assert analyses == []
@@ -130,7 +130,7 @@ def test_site_pairs_attaches_the_current_declarations_and_path(submissions, anal
 @pytest.mark.parametrize("role", ["edge", "cloud"])
 def test_changed_predictions_are_a_miss(submissions, analyses, role):
     """Other bytes in either entry's predictions (the same numbers, rewritten): the pair is analysed again."""
-    from leaderboard.build import site_pairs
+    from spbench.leaderboard.build import site_pairs
 
     before = _pages(site_pairs(submissions, jobs=1))
     assert analyses == []
@@ -149,7 +149,7 @@ def test_changed_predictions_are_a_miss(submissions, analyses, role):
 
 @pytest.mark.parametrize("damage", ["number", "digest", "garbage", "stem"])
 def test_a_tampered_file_is_recomputed_with_a_warning(submissions, analyses, damage):
-    from leaderboard.build import site_pairs
+    from spbench.leaderboard.build import site_pairs
 
     before = _pages(site_pairs(submissions, jobs=1))
     path = pair_cache.cache_file(EDGE, CLOUD)
@@ -175,7 +175,7 @@ def test_a_tampered_file_is_recomputed_with_a_warning(submissions, analyses, dam
 
 
 def test_an_oversized_file_is_not_read(submissions, analyses, monkeypatch):
-    from leaderboard.build import site_pairs
+    from spbench.leaderboard.build import site_pairs
 
     site_pairs(submissions, jobs=1)
     monkeypatch.setattr(pair_cache, "MAX_CACHE_BYTES", 1000)
@@ -185,7 +185,7 @@ def test_an_oversized_file_is_not_read(submissions, analyses, monkeypatch):
 
 
 def test_the_cache_off_bypasses_a_valid_file(submissions, analyses, monkeypatch):
-    from leaderboard.build import site_pairs
+    from spbench.leaderboard.build import site_pairs
 
     site_pairs(submissions, jobs=1)
     path = pair_cache.cache_file(EDGE, CLOUD)
@@ -198,7 +198,7 @@ def test_the_cache_off_bypasses_a_valid_file(submissions, analyses, monkeypatch)
 
 
 def test_a_key_names_code_predictions_splits_options_and_latency(submissions):
-    from leaderboard.build import pair_code_digest
+    from spbench.leaderboard.build import pair_code_digest
 
     by_name = {s.name: s for s in submissions}
     key = pair_cache.pair_key(by_name[EDGE], by_name[CLOUD], code=pair_code_digest(), sha256=lambda p: p.name)

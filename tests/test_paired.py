@@ -9,13 +9,13 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from benchmark import stats
-from benchmark.cli import main
-from benchmark.datasets import truth_table
-from benchmark.leaderboard import RANK_PAIRED, RANK_UNPAIRED, build_tables, leader_differences, paired_ranks
-from benchmark.paired import sp_replicates
-from benchmark.submission import load_submissions, make_submission
-from benchmark.vocabulary import load_vocabulary
+from spbench.cli import main
+from spbench.data.datasets import truth_table
+from spbench.leaderboard.paired import sp_replicates
+from spbench.leaderboard.tables import RANK_PAIRED, RANK_UNPAIRED, build_tables, leader_differences, paired_ranks
+from spbench.scoring import stats
+from spbench.submission.load import load_submissions, make_submission
+from spbench.vocabulary import load_vocabulary
 
 V1 = load_vocabulary("v1")
 
@@ -136,7 +136,7 @@ def test_table_is_ranked_by_paired_bootstrap_with_differences_to_the_leader(subs
 
 
 def test_site_and_csv_carry_the_paired_rule(subs, tmp_path):
-    from leaderboard.build import build_site
+    from spbench.leaderboard.build import build_site
 
     build_site(subs, tmp_path / "site")
     html = (tmp_path / "site" / "index.html").read_text()

@@ -10,13 +10,13 @@ import pandas as pd
 import pytest
 import yaml
 
-from benchmark.cli import main
-from benchmark.datasets import truth_table
-from benchmark.errors import InvalidSubmissionError
-from benchmark.io import file_sha256, to_jsonable
-from benchmark.pairs import PAIRS_DIR, candidate_pairs, compute_pairs, load_pairs, pair_rows
-from benchmark.submission import load_submissions, make_submission
-from benchmark.vocabulary import load_vocabulary
+from spbench.cli import main
+from spbench.data.datasets import truth_table
+from spbench.errors import InvalidSubmissionError
+from spbench.io import file_sha256, to_jsonable
+from spbench.leaderboard.pairs import PAIRS_DIR, candidate_pairs, compute_pairs, load_pairs, pair_rows
+from spbench.submission.load import load_submissions, make_submission
+from spbench.vocabulary import load_vocabulary
 
 V1 = load_vocabulary("v1")
 
@@ -138,7 +138,7 @@ def test_a_pair_of_changed_predictions_is_refused_until_recomputed(subs, tmp_pat
     meta["seeds"]["seed0"]["predictions_sha256"] = file_sha256(path)
     (copy / "cloudy" / "submission.yaml").write_text(yaml.safe_dump(meta, sort_keys=False))
     # (its scores.json no longer matches either; the pair check does not depend on that)
-    from benchmark.submission import submission_problems
+    from spbench.submission.load import submission_problems
 
     cloudy, _ = submission_problems(copy / "cloudy", rescore=False)
     edgy, _ = submission_problems(copy / "edgy", rescore=False)
@@ -148,7 +148,7 @@ def test_a_pair_of_changed_predictions_is_refused_until_recomputed(subs, tmp_pat
 
 
 def test_site_shows_the_hgn_table(subs, tmp_path):
-    from leaderboard.build import build_site
+    from spbench.leaderboard.build import build_site
 
     loaded = load_submissions(subs)
     compute_pairs(loaded, subs, echo=lambda *_: None)
@@ -163,8 +163,8 @@ def test_site_shows_the_hgn_table(subs, tmp_path):
 def test_pair_pages_draw_the_same_bytes_from_the_rescored_result(subs):
     """The site's pair task starts each seed's analysis from the result validation re-scored: its numbers and
     figures are those an analysis from scratch gives, and its numbers those `leaderboard pairs` writes."""
-    from benchmark.verify import rescored_for
-    from leaderboard.build import pair_page_task
+    from spbench.leaderboard.build import pair_page_task
+    from spbench.submission.verify import rescored_for
 
     loaded = load_submissions(subs)
     compute_pairs(loaded, subs, echo=lambda *_: None)
@@ -186,7 +186,7 @@ def test_pair_pages_draw_the_same_bytes_from_the_rescored_result(subs):
 
 FIGURE = """
 import sys
-from leaderboard import plots
+from spbench.leaderboard import plots
 plt = plots._pyplot()
 fig, ax = plt.subplots(figsize=(3, 2))
 ax.plot([0, 1, 2], [2, 0, 1], label="a line")
@@ -211,7 +211,7 @@ def test_site_svgs_are_the_same_bytes_in_any_process():
 
 
 def test_overview_plots_are_clean_svg_with_alt_text(subs, tmp_path):
-    from leaderboard.build import build_site
+    from spbench.leaderboard.build import build_site
 
     compute_pairs(load_submissions(subs), subs, echo=lambda *_: None)
     build_site(subs, tmp_path / "site")
@@ -239,7 +239,7 @@ def test_a_submission_declares_its_own_pair(subs, tmp_path):
     with temperature scaling, so exactly that pair is computed, marked and shown on the site."""
     import shutil
 
-    from leaderboard.build import build_site
+    from spbench.leaderboard.build import build_site
 
     copy = tmp_path / "subs"
     shutil.copytree(subs, copy)
@@ -303,7 +303,7 @@ def test_committed_pair_files_name_no_path_of_the_machine_that_made_them():
 
 
 def test_a_builtin_profile_is_named_not_located():
-    from benchmark.hgn.latency import load_profile
+    from spbench.hgn.latency import load_profile
 
     model = load_profile("paper")
     descriptions = [model.edge.description, model.network.description, model.cloud.description]

@@ -17,13 +17,13 @@ import pandas as pd
 import pytest
 
 import spbench as sp
-from benchmark.demo import write_demo_inputs
-from benchmark.errors import InvalidInputError
-from benchmark.leaderboard import RANK_PAIRED, build_tables
-from benchmark.paired import sp_replicates
-from benchmark.scoring import HEADLINE_ACCURACIES, SIDE_OF_SPLIT
-from benchmark.submission import load_submissions
-from leaderboard.build import build_site
+from spbench.errors import InvalidInputError
+from spbench.jobs.demo import write_demo_inputs
+from spbench.leaderboard.build import build_site
+from spbench.leaderboard.paired import sp_replicates
+from spbench.leaderboard.tables import RANK_PAIRED, build_tables
+from spbench.scoring.score import HEADLINE_ACCURACIES, SIDE_OF_SPLIT
+from spbench.submission.load import load_submissions
 
 ROOT = Path(__file__).resolve().parents[1]
 SUBMISSIONS = ROOT / "submissions"

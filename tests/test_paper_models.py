@@ -17,11 +17,11 @@ import pytest
 torch = pytest.importorskip("torch")
 timm = pytest.importorskip("timm")
 
-from baselines import training  # noqa: E402
-from baselines.paper_head import PaperHead, parameter_counts  # noqa: E402
-from benchmark.errors import PluginError  # noqa: E402
-from benchmark.plugin import Batch, LabelledSamples, check_model  # noqa: E402
-from benchmark.registry import load_model  # noqa: E402
+from spbench.baselines import training  # noqa: E402
+from spbench.baselines.paper_head import PaperHead, parameter_counts  # noqa: E402
+from spbench.errors import PluginError  # noqa: E402
+from spbench.plugin import Batch, LabelledSamples, check_model  # noqa: E402
+from spbench.run.registry import load_model  # noqa: E402
 
 K = 13
 COLOURS = np.array([[220, 30, 30], [30, 200, 40], [40, 60, 230], [230, 220, 30]], dtype=np.uint8)
@@ -79,7 +79,7 @@ def _samples(tmp_path, rng, n_per_class, *, tag, size=32, extra=None) -> Labelle
 
 
 def _batch(samples: LabelledSamples) -> Batch:
-    from benchmark.image_cache import load_images
+    from spbench.data.image_cache import load_images
 
     return Batch(images=load_images(samples.image_paths), focus=samples.focus, sample_ids=samples.sample_ids)
 
@@ -227,7 +227,7 @@ def test_repeated_run_hits_the_cache_and_does_not_train(data, tmp_path, monkeypa
 
 
 def test_other_training_images_miss_the_cache(data, tmp_path, monkeypatch):
-    from baselines.checkpoints import run_key
+    from spbench.baselines.checkpoints import run_key
 
     train, val = data
     key = run_key("m", "1", {"a": 1}, 0, train, val)
@@ -391,7 +391,7 @@ def test_random_init_says_what_is_missing(capsys):
 
 @pytest.mark.slow
 def test_grasp_vit_plus_evaluates_on_graspsynth_tiny(tmp_path, monkeypatch):
-    from benchmark.cli import main
+    from spbench.cli import main
 
     monkeypatch.setenv("SPBENCH_CACHE", str(tmp_path / "cache"))
     out = tmp_path / "run"

@@ -4,7 +4,7 @@ import json
 
 import pandas as pd
 
-from benchmark.cli import main
+from spbench.cli import main
 
 
 def test_pipeline_tiny_end_to_end_and_resume(tmp_path, capsys):
@@ -62,10 +62,10 @@ def test_pipeline_bad_seeds(capsys):
 def test_suite_picks_the_models_and_the_pair(monkeypatch, tmp_path):
     """--suite paper runs the paper's models with grasp-effnet-plus + attribute-bottleneck as the HGN pair;
     explicit --models / --edge still win; the default suite is the main job's."""
-    import benchmark.cli.pipeline as pipeline_command
-    import benchmark.pipeline as pipeline_module
-    from baselines import REGISTRY
-    from benchmark.cli import main
+    import spbench.cli.pipeline as pipeline_command
+    import spbench.jobs.pipeline as pipeline_module
+    from spbench.baselines import REGISTRY
+    from spbench.cli import main
 
     seen = []
 

@@ -6,16 +6,8 @@ import numpy as np
 import pytest
 from pydantic import ValidationError
 
-from benchmark.errors import PluginError
-from benchmark.plugin import (
-    Batch,
-    GraspModel,
-    ModelMetadata,
-    ModelOutput,
-    check_model,
-    is_trainable,
-    metadata_problems,
-)
+from spbench.errors import PluginError
+from spbench.plugin import Batch, GraspModel, ModelMetadata, ModelOutput, check_model, is_trainable, metadata_problems
 
 
 def test_metadata_defaults_and_normalisation():

@@ -4,10 +4,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from benchmark.errors import InvalidPredictionsError, InvalidTruthError, InvalidVocabularyError
-from benchmark.predictions import read_predictions, validate_output, write_predictions
-from benchmark.truth import align, read_truth, truth_from_frame
-from benchmark.vocabulary import load_vocabulary
+from spbench.errors import InvalidPredictionsError, InvalidTruthError, InvalidVocabularyError
+from spbench.tables.predictions import read_predictions, validate_output, write_predictions
+from spbench.tables.truth import align, read_truth, truth_from_frame
+from spbench.vocabulary import load_vocabulary
 
 V1 = load_vocabulary("v1")
 
@@ -195,7 +195,7 @@ def test_truth_hash_equals_the_plain_definition_with_awkward_strings():
     definition, also when ids are unique (sorted by id alone, hashed in chunks)."""
     import hashlib
 
-    from benchmark.truth import TRUTH_COLUMNS, truth_hash
+    from spbench.tables.truth import TRUTH_COLUMNS, truth_hash
 
     rng = np.random.default_rng(0)
     words = ["a", "ab", "B", "é", "ä", "10", "9", "a b", "Ω", "😀", "", "\uffff", "\U0001f600x"]

@@ -11,10 +11,10 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
-from benchmark import predictions as P
-from benchmark.errors import InvalidPredictionsError
-from benchmark.predictions import MAX_FEATURES, predictions_from_frame, read_predictions
-from benchmark.vocabulary import load_vocabulary
+from spbench.errors import InvalidPredictionsError
+from spbench.tables import predictions as P
+from spbench.tables.predictions import MAX_FEATURES, predictions_from_frame, read_predictions
+from spbench.vocabulary import load_vocabulary
 
 V1 = load_vocabulary("v1")
 HONEST = Path(__file__).resolve().parents[1] / "submissions" / "grasp-yolo" / "seed0" / "predictions.parquet"

@@ -1,4 +1,4 @@
-"""Split provenance travels beside the table (benchmark.datasets.LoadedSplit), not in
+"""Split provenance travels beside the table (spbench.data.datasets.LoadedSplit), not in
 ``DataFrame.attrs``, which pandas drops without a word on a concat, a merge or some indexing."""
 
 from __future__ import annotations
@@ -9,10 +9,11 @@ from pathlib import Path
 
 import pandas as pd
 
-from benchmark import api, datasets
-from benchmark.cli.evaluate import load_run_samples
-from benchmark.splits import default_splits_dir, load_split
-from benchmark.truth import load_truth
+from spbench import api
+from spbench.cli.evaluate import load_run_samples
+from spbench.data import datasets
+from spbench.splits import default_splits_dir, load_split
+from spbench.tables.truth import load_truth
 from tests.test_datasets import fake_generated
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -41,8 +42,8 @@ def test_provenance_is_the_frozen_split_and_survives_table_operations():
 
 
 def test_scoring_and_run_routes_record_the_split_hash(tmp_path, monkeypatch):
-    from benchmark.data import graspsynth
-    from benchmark.vocabulary import load_vocabulary
+    from spbench.data import graspsynth
+    from spbench.vocabulary import load_vocabulary
 
     digest = _digest("graspsynth-v1/tiny/seed0")
     _, info = load_truth(None, "graspsynth-v1", "seed0", "tiny", load_vocabulary("v1"))

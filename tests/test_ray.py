@@ -1,4 +1,4 @@
-"""The Ray executor (benchmark.executors) against the local one, on a Ray cluster started here.
+"""The Ray executor (spbench.jobs.executors) against the local one, on a Ray cluster started here.
 
 The cluster is local (``ray.init(num_cpus=2)``, no dashboard), started once for
 the module and stopped at its end.  Every check compares files byte for byte
@@ -17,9 +17,9 @@ from pathlib import Path
 
 import pytest
 
-from benchmark.cli import main
-from benchmark.errors import InvalidInputError
-from benchmark.executors import ExecutorSpec, command_args, import_ray, parse_executor
+from spbench.cli import main
+from spbench.errors import InvalidInputError
+from spbench.jobs.executors import ExecutorSpec, command_args, import_ray, parse_executor
 
 
 def _importable(name: str) -> bool:
@@ -60,7 +60,7 @@ def test_missing_extra_on_the_command_line(monkeypatch, tmp_path, capsys):
 
 
 def test_resource_note_when_a_shard_cannot_be_placed():
-    from benchmark.executors import resource_note
+    from spbench.jobs.executors import resource_note
 
     assert resource_note({"CPU": 2.0}, cpus=1, gpus=0) is None
     assert resource_note({"CPU": 16.0, "GPU": 8.0}, cpus=4, gpus=1) is None
@@ -126,18 +126,18 @@ def _tree(root: Path) -> dict[str, str]:
 
 @needs_ray
 def test_workers_import_this_checkout(ray_cluster):
-    from benchmark.executors import _options
+    from spbench.jobs.executors import _options
 
     @ray_cluster.remote
     def where():
-        import benchmark
+        import spbench
 
-        return benchmark.__file__, os.environ.get("SPBENCH_CACHE")
+        return spbench.__file__, os.environ.get("SPBENCH_CACHE")
 
-    import benchmark
+    import spbench
 
     path, cache = ray_cluster.get(where.options(**_options()).remote())
-    assert Path(path).resolve() == Path(benchmark.__file__).resolve()
+    assert Path(path).resolve() == Path(spbench.__file__).resolve()
     assert cache == os.environ["SPBENCH_CACHE"]
 
 
@@ -222,7 +222,7 @@ def _command_pid(marker: str) -> int | None:
             argv = (entry / "cmdline").read_bytes().split(b"\0")
         except OSError:
             continue
-        if b"benchmark" in argv and b"evaluate" in argv and marker.encode() in argv:
+        if b"spbench" in argv and b"evaluate" in argv and marker.encode() in argv:
             return int(entry.name)
     return None
 
@@ -235,7 +235,7 @@ def _parent(pid: int) -> int:
 @needs_renderer
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="finds the worker through /proc")
 def test_killed_worker_is_retried_and_the_result_is_identical(ray_cluster, local_run, tmp_path):
-    from benchmark.executors import evaluate_on_ray
+    from spbench.jobs.executors import evaluate_on_ray
 
     out = tmp_path / "ray"
     shard0 = out / "shards" / "0"

@@ -12,9 +12,9 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-import benchmark
-from benchmark.predictions import predictions_from_frame
-from benchmark.vocabulary import load_vocabulary
+import spbench
+from spbench.tables.predictions import predictions_from_frame
+from spbench.vocabulary import load_vocabulary
 
 README = Path(__file__).resolve().parents[1] / "README.md"
 
@@ -33,12 +33,16 @@ def test_ci_runs_the_readme_test_command():
     assert readme_cmd in README.read_text()
     assert "-e '.[dev,data,models,ray,hf,docs,notebook]'" in ci and "python -m pytest" in ci
     # lint and type check come first (a failure stops the script: set -e)
-    assert ci.index("\npython -m ruff check") < ci.index("\npython -m mypy") < ci.index("\npython -m pytest\n")
+    assert (
+        ci.index("\npython -m ruff check .")
+        < ci.index("\npython tools/package_view.py --mypy")
+        < ci.index("\npython -m pytest\n")
+    )
 
 
 def test_split_files_ship_with_the_wheel(tmp_path):
     """Build the wheel, unpack it outside the checkout: the frozen splits are inside the package, found
-    by the installed code and verified against their manifest; the version is benchmark.__version__."""
+    by the installed code and verified against their manifest; the version is spbench.__version__."""
     pytest.importorskip("hatchling", reason="building the wheel needs hatchling (the dev extra installs it)")
     root = README.parent
     subprocess.run(
@@ -62,12 +66,12 @@ def test_split_files_ship_with_the_wheel(tmp_path):
         names = set(archive.namelist())
         archive.extractall(tmp_path / "site")
     splits = [p.relative_to(root / "splits").as_posix() for p in (root / "splits").rglob("*") if p.is_file()]
-    assert splits and {f"benchmark/_frozen_splits/{p}" for p in splits} <= names
+    assert splits and {f"spbench/_frozen_splits/{p}" for p in splits} <= names
     metadata = next(n for n in names if n.endswith(".dist-info/METADATA"))
-    assert f"Version: {benchmark.__version__}\n" in (tmp_path / "site" / metadata).read_text()
+    assert f"Version: {spbench.__version__}\n" in (tmp_path / "site" / metadata).read_text()
     assert "spbench/__init__.py" in names  # the distinctive import name ships beside the source packages
     code = (
-        "import spbench, benchmark.splits as s; d = s.default_splits_dir(); "
+        "import spbench, spbench.splits as s; d = s.default_splits_dir(); "
         "print(d); print(s.verify_split_file(s.resolve_split_path('graspsynth-v1/tiny/seed0'))); "
         "print(spbench.__file__)"
     )
@@ -76,7 +80,7 @@ def test_split_files_ship_with_the_wheel(tmp_path):
     out = subprocess.run(
         [sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True, check=True
     ).stdout.split()
-    assert out[0] == str((tmp_path / "site" / "benchmark" / "_frozen_splits").resolve())
+    assert out[0] == str((tmp_path / "site" / "spbench" / "_frozen_splits").resolve())
     assert len(out[1]) == 64  # the SHA-256 the manifest holds for it
     assert out[2] == str(tmp_path / "site" / "spbench" / "__init__.py")
 

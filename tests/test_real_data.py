@@ -19,8 +19,8 @@ import pandas as pd
 import pytest
 from PIL import Image, ImageDraw
 
-from benchmark.cli import main
-from benchmark.io import file_sha256
+from spbench.cli import main
+from spbench.io import file_sha256
 
 HERE = Path(__file__).parent
 CHATTY = f"{HERE / 'plugins' / 'chatty.py'}:ChattyModel"
@@ -266,8 +266,8 @@ def test_fixed_vocabulary_models_are_refused_with_what_to_do(photos, tmp_path, c
     assert "fixed output over vocabulary 'v1' (13 classes" in err and "'cncr3' (3 classes" in err
     assert "-o vocabulary=" in err
     # a path to the same vocabulary is the same vocabulary (compared by content, not path vs name)
-    from benchmark.plugin import vocabulary_problem
-    from benchmark.vocabulary import load_vocabulary
+    from spbench.plugin import vocabulary_problem
+    from spbench.vocabulary import load_vocabulary
 
     cncr3 = load_vocabulary(root / "cncr3.yaml")
     assert vocabulary_problem(str(root / "cncr3.yaml"), cncr3, model="uniform", fits=False) is None
@@ -302,8 +302,8 @@ def test_quiet_silences_the_model_process(photos, tmp_path, capfd):
 def test_bundled_crops_use_the_whole_image_without_gaze():
     # Friction 5: with the image centre as the stand-in focus, the focus crop missed
     # off-centre objects.  Told `focus: none`, the bundled models look at the whole image.
-    from baselines.colour_histogram import RESOLUTION, ColourHistogramModel
-    from benchmark.plugin import LabelledSamples
+    from spbench.baselines.colour_histogram import RESOLUTION, ColourHistogramModel
+    from spbench.plugin import LabelledSamples
 
     image = np.zeros((*RESOLUTION, 3), dtype=np.uint8)
     image[:8, :8] = 255  # an object in the corner; the centre window (share 0.25) holds none of it
@@ -319,7 +319,7 @@ def test_bundled_crops_use_the_whole_image_without_gaze():
         object_types=("mug",),
         extra={"focus": "none", "vocabulary": {"grasp_types": [{}, {}, {}]}},
     )
-    from baselines.common import fit_context
+    from spbench.baselines.common import fit_context
 
     n_classes, whole = fit_context(train, model.vocabulary, model.n_classes)
     assert (n_classes, whole) == (3, True)
@@ -330,7 +330,7 @@ def test_bundled_crops_use_the_whole_image_without_gaze():
 
 def test_a_minutes_long_hidden_step_says_so_first(tmp_path, monkeypatch, capsys):
     # Friction 6: the attribute model rendered its corpus (minutes) without a word.
-    import baselines.attribute_bottleneck as ab
+    import spbench.baselines.attribute_bottleneck as ab
 
     calls = []
     monkeypatch.setattr(ab, "corpus_dir", lambda *params: tmp_path / "not-rendered-yet")

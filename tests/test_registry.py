@@ -9,14 +9,14 @@ from pathlib import Path
 
 import pytest
 
-from benchmark import registry
-from benchmark.errors import PluginError
+from spbench.errors import PluginError
+from spbench.run import registry
 
 PLUGINS = Path(__file__).parent / "plugins"
 
 MODULE = textwrap.dedent("""
     import numpy as np
-    from benchmark.plugin import GraspModel, ModelMetadata, ModelOutput
+    from spbench.plugin import GraspModel, ModelMetadata, ModelOutput
 
     class FakeModel(GraspModel):
         metadata = ModelMetadata(name="fake-model", parameters=5, roles=("cloud",))
@@ -89,9 +89,9 @@ def test_entry_points_and_collisions(site):
 
 
 def test_bundled_registry_of_baselines(monkeypatch, site):
-    fake = types.ModuleType("baselines")
+    fake = types.ModuleType("spbench.baselines")
     fake.REGISTRY = {"tiny-baseline": "fakeplug_mod:FakeModel"}
-    monkeypatch.setitem(sys.modules, "baselines", fake)
+    monkeypatch.setitem(sys.modules, "spbench.baselines", fake)
     entries = {e.name: e for e in registry.list_models()}
     assert entries["tiny-baseline"].source == "bundled"
     assert registry.load_model("tiny-baseline").metadata.roles == ("cloud",)

@@ -1,4 +1,4 @@
-"""Tests for the HGN analysis (benchmark.hgn.result) and its report writer (benchmark.reports.hgn)."""
+"""Tests for the HGN analysis (spbench.hgn.result) and its report writer (spbench.hgn.report)."""
 
 import json
 
@@ -6,13 +6,13 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from benchmark.config import HgnConfig
-from benchmark.errors import InvalidInputError, OutputExistsError
-from benchmark.hgn.latency import LatencyModel
-from benchmark.hgn.result import compute_hgn
-from benchmark.hgn.routing import sweep
-from benchmark.reports.hgn import write_hgn_report
-from benchmark.vocabulary import load_vocabulary
+from spbench.config import HgnConfig
+from spbench.errors import InvalidInputError, OutputExistsError
+from spbench.hgn.latency import LatencyModel
+from spbench.hgn.report import write_hgn_report
+from spbench.hgn.result import compute_hgn
+from spbench.hgn.routing import sweep
+from spbench.vocabulary import load_vocabulary
 
 VOCAB = load_vocabulary("v1")
 K = VOCAB.n_classes
@@ -111,7 +111,7 @@ def test_write_report_files_and_json(tmp_path):
     assert mix["composition"]["n_unseen_test"] == 30
     md = (out / "report.md").read_text()
     assert "selected" in md and "oracle" in md and "ECE unseen" in md and "object type" in md
-    json.dumps(__import__("benchmark.io", fromlist=["to_jsonable"]).to_jsonable(summary), allow_nan=False)
+    json.dumps(__import__("spbench.io", fromlist=["to_jsonable"]).to_jsonable(summary), allow_nan=False)
     with pytest.raises(OutputExistsError):
         write_hgn_report(out, **d, latency=LAT, vocabulary=VOCAB, config=HgnConfig(n_resamples=10), figures=False)
     write_hgn_report(
@@ -172,7 +172,7 @@ def test_figures_are_legible_and_keep_their_own_colours():
     parentheses in titles, the edge-only marker in a calibrator's colour."""
     import matplotlib.colors as mcolors
 
-    from benchmark.reports.hgn_figures import FIGURE_TEXT, hgn_figures
+    from spbench.hgn.figures import FIGURE_TEXT, hgn_figures
 
     d = _data(2)
     res = compute_hgn(**d, latency=LAT, vocabulary=VOCAB, config=HgnConfig(n_resamples=20))

@@ -12,10 +12,10 @@ from pathlib import Path
 
 import pytest
 
-from benchmark import verify
-from benchmark.errors import InvalidSubmissionError
-from benchmark.io import to_jsonable
-from benchmark.submission import load_submissions
+from spbench.errors import InvalidSubmissionError
+from spbench.io import to_jsonable
+from spbench.submission import verify
+from spbench.submission.load import load_submissions
 
 ROOT = Path(__file__).resolve().parents[1]
 ENTRIES = ("uniform", "colour-histogram")
@@ -86,7 +86,7 @@ def test_a_damaged_cache_file_is_computed_again(subs, monkeypatch):
 
 
 def test_parallel_prefetch_gives_the_sequential_result(subs, monkeypatch):
-    import benchmark.submission_checks as checks
+    import spbench.submission.checks as checks
 
     computed = []
     prefetch = checks.prefetch_rescores

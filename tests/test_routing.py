@@ -1,4 +1,4 @@
-"""Tests for benchmark.hgn.routing (PROTOCOL §5, paper Tables 2–4)."""
+"""Tests for spbench.hgn.routing (PROTOCOL §5, paper Tables 2–4)."""
 
 import numpy as np
 import pandas as pd
@@ -6,9 +6,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from benchmark.errors import InvalidInputError, InvalidPredictionsError, SplitMismatchError
-from benchmark.hgn.latency import LatencyModel
-from benchmark.hgn.routing import (
+from spbench.errors import InvalidInputError, InvalidPredictionsError, SplitMismatchError
+from spbench.hgn.latency import LatencyModel
+from spbench.hgn.routing import (
     DEFAULT_THRESHOLDS,
     SWEEP_COLUMNS,
     align_by_sample_id,

@@ -17,18 +17,16 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from benchmark.errors import (
+from spbench.data.image_cache import load_images
+from spbench.errors import (
     InvalidInputError,
     InvalidPredictionsError,
     OutputExistsError,
     PluginCrashError,
     PluginTimeoutError,
 )
-from benchmark.image_cache import load_images
-from benchmark.latency_measure import LatencyResult, measure_latency, pick_latency_samples, pinned_threads
-from benchmark.plugin import Batch
-from benchmark.predictions import read_predictions
-from benchmark.run import (
+from spbench.plugin import Batch
+from spbench.run import (
     chunk_bounds,
     chunk_files,
     evaluate,
@@ -40,8 +38,10 @@ from benchmark.run import (
     validate_block,
     work_order,
 )
-from benchmark.run.validate import _validate_batch
-from benchmark.vocabulary import default_vocabulary
+from spbench.run.validate import _validate_batch
+from spbench.system.timing import LatencyResult, measure_latency, pick_latency_samples, pinned_threads
+from spbench.tables.predictions import read_predictions
+from spbench.vocabulary import default_vocabulary
 
 PLUGINS = Path(__file__).parent / "plugins"
 VALID = f"{PLUGINS / 'valid.py'}:ValidModel"
@@ -470,9 +470,9 @@ def test_sharded_runs_merge_to_the_unsharded_table(samples, reference, tmp_path)
 
 
 def test_damaged_chunks_are_recomputed(tmp_path):
-    from benchmark.predictions import validate_output
-    from benchmark.run import finished_chunks, read_chunks, write_chunk
-    from benchmark.run.chunks import _chunk_path
+    from spbench.run import finished_chunks, read_chunks, write_chunk
+    from spbench.run.chunks import _chunk_path
+    from spbench.tables.predictions import validate_output
 
     vocab = default_vocabulary()
     chunks = chunk_bounds(5, 2)
@@ -587,9 +587,9 @@ def test_validate_block_requires_the_same_outputs_in_every_batch():
 
 
 def test_chunk_files_of_several_batches_resume_and_read_back(tmp_path):
-    from benchmark.predictions import validate_output
-    from benchmark.run import finished_chunks, read_chunks, write_chunk
-    from benchmark.run.chunks import _chunk_path
+    from spbench.run import finished_chunks, read_chunks, write_chunk
+    from spbench.run.chunks import _chunk_path
+    from spbench.tables.predictions import validate_output
 
     vocab = default_vocabulary()
     chunks = chunk_bounds(11, 2)  # 6 batches
@@ -624,7 +624,7 @@ def test_chunk_files_of_several_batches_resume_and_read_back(tmp_path):
 
 BAD_LATER = '''
 import numpy as np
-from benchmark.plugin import GraspModel, ModelMetadata, ModelOutput
+from spbench.plugin import GraspModel, ModelMetadata, ModelOutput
 
 
 class NaNOnFourthBatch(GraspModel):
@@ -657,7 +657,7 @@ def test_invalid_batch_after_valid_ones_keeps_those_before(samples, tmp_path):
 
 DEPTH_MODEL = '''
 import numpy as np
-from benchmark.plugin import GraspModel, ModelMetadata, ModelOutput
+from spbench.plugin import GraspModel, ModelMetadata, ModelOutput
 
 
 class DepthMean(GraspModel):
@@ -700,9 +700,9 @@ def test_depth_maps_reach_a_depth_model(samples, tmp_path, image_cache):
 
 
 def test_chunk_writer_appends_blocks_and_commits_atomically(tmp_path):
-    from benchmark.predictions import validate_output
-    from benchmark.run import ChunkWriter
-    from benchmark.run.chunks import _read_chunk
+    from spbench.run import ChunkWriter
+    from spbench.run.chunks import _read_chunk
+    from spbench.tables.predictions import validate_output
 
     vocab = default_vocabulary()
     (tmp_path / "chunks").mkdir()
@@ -735,7 +735,7 @@ SPY = '''
 import json
 
 import numpy as np
-from benchmark.plugin import GraspModel, ModelMetadata, ModelOutput
+from spbench.plugin import GraspModel, ModelMetadata, ModelOutput
 
 
 def describe(value):
@@ -846,7 +846,7 @@ def test_rows_named_by_the_model_are_mapped_back_in_every_shard(samples, referen
 
 
 def test_model_ids_and_mapping_back():
-    from benchmark.run import model_ids, to_real_ids
+    from spbench.run import model_ids, to_real_ids
 
     assert model_ids(3, offset=998) == ["q000998", "q000999", "q001000"]
     real_of = dict(zip(model_ids(3), ["gs1-apple-0001", "gs1-mug-0002", "x"]))
@@ -862,7 +862,7 @@ def test_model_ids_and_mapping_back():
     ["nonexist.py:Foo", f"{PLUGINS / 'valid.py'}:Nope", "no_such_module_spbench:Foo", "no-such-registered-model"],
 )
 def test_wrong_spec_writes_nothing_and_the_right_one_then_runs(samples, tmp_path, spec):
-    from benchmark.errors import PluginError
+    from spbench.errors import PluginError
 
     out = tmp_path / "run"
     with pytest.raises(PluginError):
@@ -873,7 +873,7 @@ def test_wrong_spec_writes_nothing_and_the_right_one_then_runs(samples, tmp_path
 
 
 def test_plan_of_a_run_that_never_finished_a_batch_is_replaced(samples, tmp_path):
-    from benchmark.errors import PluginError
+    from spbench.errors import PluginError
 
     out = tmp_path / "run"
     with pytest.raises(PluginError, match="weights file missing"):
@@ -890,7 +890,7 @@ def test_plan_of_a_run_that_never_finished_a_batch_is_replaced(samples, tmp_path
 
 
 def test_cli_wrong_spec_leaves_the_out_folder_free(samples, tmp_path, capsys):
-    from benchmark.cli import main
+    from spbench.cli import main
 
     csv = tmp_path / "samples.csv"
     samples.to_csv(csv, index=False)
@@ -906,8 +906,8 @@ def test_cli_wrong_spec_leaves_the_out_folder_free(samples, tmp_path, capsys):
 
 
 def test_run_score_config_passes_bootstrap_and_calibrators():
-    from benchmark.cli.evaluate import run_score_config
-    from benchmark.config import DEFAULT_CALIBRATORS
+    from spbench.cli.evaluate import run_score_config
+    from spbench.config import DEFAULT_CALIBRATORS
 
     config = run_score_config(7, "temperature")
     assert config.n_resamples == 7 and config.calibrators == ("temperature",)
@@ -917,7 +917,7 @@ def test_run_score_config_passes_bootstrap_and_calibrators():
 
 
 def test_evaluate_cli_scores_with_the_given_bootstrap_and_calibrators(samples, tmp_path):
-    from benchmark.cli import main
+    from spbench.cli import main
 
     frame = samples.copy()  # one grasp type per object type, unseen ones only in test (PROTOCOL §2)
     frame["object_type"] = [("unseen-" if s == "test" else "seen-") + g for s, g in zip(frame.split, frame.grasp_type)]

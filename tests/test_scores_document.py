@@ -1,18 +1,18 @@
-"""The scores.json contract (benchmark.scores_document): built by scoring, read by submissions, used by the site."""
+"""The scores.json contract (spbench.scoring.document): built by scoring, read by submissions, used by the site."""
 
 import json
 from pathlib import Path
 
 import pytest
 
-from benchmark import leaderboard
-from benchmark.demo import make_demo
-from benchmark.io import to_jsonable
-from benchmark.predictions import validate_output
-from benchmark.scores_document import ScoresDocument, path_resolves, read_scores, scores_problems
-from benchmark.scoring import ScoreConfig, score
-from benchmark.truth import truth_from_frame
-from benchmark.vocabulary import load_vocabulary
+from spbench.io import to_jsonable
+from spbench.jobs.demo import make_demo
+from spbench.leaderboard import tables as leaderboard
+from spbench.scoring.document import ScoresDocument, path_resolves, read_scores, scores_problems
+from spbench.scoring.score import ScoreConfig, score
+from spbench.tables.predictions import validate_output
+from spbench.tables.truth import truth_from_frame
+from spbench.vocabulary import load_vocabulary
 
 V1 = load_vocabulary("v1")
 COMMITTED = sorted(Path(__file__).resolve().parents[1].glob("submissions/*/seed*/scores.json"))

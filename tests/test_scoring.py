@@ -6,13 +6,13 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from benchmark import metrics
-from benchmark.cli import main
-from benchmark.demo import make_demo
-from benchmark.predictions import validate_output, write_predictions
-from benchmark.scoring import ScoreConfig, score
-from benchmark.truth import truth_from_frame
-from benchmark.vocabulary import load_vocabulary
+from spbench.cli import main
+from spbench.jobs.demo import make_demo
+from spbench.scoring import metrics
+from spbench.scoring.score import ScoreConfig, score
+from spbench.tables.predictions import validate_output, write_predictions
+from spbench.tables.truth import truth_from_frame
+from spbench.vocabulary import load_vocabulary
 
 V1 = load_vocabulary("v1")
 
@@ -167,7 +167,7 @@ def test_cli_needs_truth(files, capsys):
 
 
 def test_cli_dataset_route_carries_split_hash(tmp_path):
-    from benchmark.datasets import load_split_truth
+    from spbench.data.datasets import load_split_truth
 
     loaded = load_split_truth("graspsynth-v1", "seed1", size="tiny")
     truth = loaded.samples
@@ -297,8 +297,8 @@ def test_cli_cloud_bad_inputs(files, tmp_path, demo, capsys):
 def test_exact_edges_survive_the_file_path(tmp_path):
     """Confidences written as 0.3 / 0.6 / 0.7 / 0.8 in a CSV land in the bins and
     routing decisions of those exact values after reading (stored float32)."""
-    from benchmark.hgn.routing import sweep
-    from benchmark.predictions import read_predictions
+    from spbench.hgn.routing import sweep
+    from spbench.tables.predictions import read_predictions
 
     conf = np.array([0.3, 0.6, 0.7, 0.8])
     probs = np.repeat(((1 - conf) / 12)[:, None], 13, axis=1)
@@ -499,7 +499,7 @@ def _small_truth(**extra):
 def test_chance_lines_and_label_noise_hand_worked():
     # Friction 6 (issue 9): uniform scored 0.274 against a printed chance of 0.200 (its accuracy
     # is the first class's share); the train-majority line now sits beside 1/K.
-    from benchmark.reports.scores import summary_text
+    from spbench.scoring.report import summary_text
 
     frame = _small_truth()
     truth = truth_from_frame(frame, V1)
@@ -521,7 +521,7 @@ def test_chance_lines_and_label_noise_hand_worked():
     assert "chance (train majority):      seen 0.250, unseen 0.250 (always tripod, 0.667 of train)" in text
     assert "label noise (off majority):   train 0.333 (ceiling 0.667), val 0.250 (ceiling 0.750)" in text
     assert s["focus"] == "gaze" and "no gaze" not in text
-    from benchmark.reports.scores import chance_and_noise_lines
+    from spbench.scoring.report import chance_and_noise_lines
 
     assert chance_and_noise_lines(s, percent=True) == [  # report.md's unit
         "chance (train majority):      seen 25.0 %, unseen 25.0 % (always tripod, 66.7 % of train)",

@@ -1,6 +1,6 @@
 """The API from a plain script without a main guard, and from a notebook-like ``__main__`` (issue 23).
 
-A spawned child imports the parent's main module again unless told not to (:mod:`benchmark.spawn`).
+A spawned child imports the parent's main module again unless told not to (:mod:`spbench.system.spawn`).
 Found by a user: the README's Python example with ``sp.evaluate(...)``, pasted into a ``.py`` file on a
 machine where the tiny dataset was not rendered yet, hung for over ten minutes with hundreds of
 multiprocessing "freeze_support" errors: every rendering worker ran the script again.  These tests run
@@ -20,7 +20,7 @@ from pathlib import Path
 
 import pytest
 
-from benchmark.spawn import SpawnProcess, main_module_hidden, spawn_context
+from spbench.system.spawn import SpawnProcess, main_module_hidden, spawn_context
 
 ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"
@@ -94,7 +94,7 @@ def test_readme_example_without_a_main_guard_finishes_on_a_cold_cache(tmp_path):
 #: process_map (the re-scoring of submissions, the site's figures) from a main module of each kind.
 PROCESS_MAP = textwrap.dedent(
     """
-    from benchmark.parallel import process_map
+    from spbench.system.parallel import process_map
 
     print("squares", process_map(pow, [(2, 2), (3, 2), (4, 2)], 2), flush=True)
     """

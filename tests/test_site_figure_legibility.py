@@ -11,12 +11,12 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from benchmark.config import HgnConfig
-from benchmark.hgn.latency import LatencyModel
-from benchmark.hgn.result import compute_hgn
-from benchmark.metrics import reliability
-from benchmark.vocabulary import load_vocabulary
-from leaderboard import plots
+from spbench.config import HgnConfig
+from spbench.hgn.latency import LatencyModel
+from spbench.hgn.result import compute_hgn
+from spbench.leaderboard import plots
+from spbench.scoring.metrics import reliability
+from spbench.vocabulary import load_vocabulary
 
 SVG = "{http://www.w3.org/2000/svg}"
 VOCAB = load_vocabulary("v1")
@@ -77,7 +77,7 @@ def _ids(root) -> set[str]:
 
 
 def test_pair_figures_are_text_at_their_display_width_and_mark_theta(hgn):
-    from benchmark.reports.hgn_figures import hgn_figures
+    from spbench.hgn.figures import hgn_figures
 
     res, cals = hgn
     svgs = plots.pair_svgs(res, cals)
@@ -110,7 +110,7 @@ def test_pair_figures_are_text_at_their_display_width_and_mark_theta(hgn):
 def test_report_fig18_marks_the_selected_and_oracle_theta(hgn):
     import matplotlib.pyplot as plt
 
-    from benchmark.reports.hgn_figures import hgn_figures
+    from spbench.hgn.figures import hgn_figures
 
     res, cals = hgn
     figures = dict(hgn_figures(res, cals))
@@ -162,7 +162,7 @@ def test_hgn_plane_front_labels_and_distinct_series():
     labels = [t.text for t in root.iter(f"{SVG}text") if t.get("class") == "label"]
     assert sorted(labels) == [f"edge{k:02d}" for k in range(12)]  # one cloud: each pair named by its edge
     _no_overlap(root)
-    # the front given by the rows (benchmark.pairs marks it) is the one drawn
+    # the front given by the rows (spbench.leaderboard.pairs marks it) is the one drawn
     marked = [dict(r, pareto=r["chosen"] and r["pair"] == "edge11+cloudy") for r in rows]
     front = next(
         el for el in ET.fromstring(plots.accuracy_latency(marked, ends)).iter() if el.get("id") == "pareto-front"

@@ -1,4 +1,4 @@
-"""The model pages' figures, drawn as SVG text (leaderboard.plots): what they show is what the scores say."""
+"""The model pages' figures, drawn as SVG text (spbench.leaderboard.plots): what they show is what the scores say."""
 
 from __future__ import annotations
 
@@ -6,8 +6,8 @@ import xml.etree.ElementTree as ET
 
 import numpy as np
 
-from benchmark.metrics import reliability
-from leaderboard import plots
+from spbench.leaderboard import plots
+from spbench.scoring.metrics import reliability
 
 SVG = "{http://www.w3.org/2000/svg}"
 

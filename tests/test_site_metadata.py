@@ -27,7 +27,7 @@ def _committed() -> dict[str, dict]:
 
 @pytest.fixture(scope="module")
 def site(tmp_path_factory) -> Path:
-    from leaderboard.build import build_site
+    from spbench.leaderboard.build import build_site
 
     out = tmp_path_factory.mktemp("site-metadata") / "site"
     build_site(COMMITTED, out, jobs=2)
@@ -37,7 +37,7 @@ def site(tmp_path_factory) -> Path:
 @pytest.fixture(scope="module")
 def linked(tmp_path_factory) -> Path:
     """Two bundled entries (one HGN pair) built with a repository URL."""
-    from leaderboard.build import build_site
+    from spbench.leaderboard.build import build_site
 
     base = tmp_path_factory.mktemp("site-repository")
     for name in ("efficientnet-lite0-probe", "attribute-bottleneck"):
@@ -50,7 +50,7 @@ def linked(tmp_path_factory) -> Path:
 
 
 def test_every_bundled_entry_declares_its_training_budget():
-    from benchmark.ledger import BUNDLED_ENTRIES
+    from spbench.submission.ledger import BUNDLED_ENTRIES
 
     committed = _committed()
     assert set(committed) == BUNDLED_ENTRIES
@@ -67,8 +67,8 @@ def test_every_bundled_entry_declares_its_training_budget():
 
 def test_committed_training_budget_is_what_the_plugins_declare():
     """The same words in submission.yaml and in each plugin's metadata (what `spbench submit` copies)."""
-    import baselines
-    from benchmark.registry import load_object
+    from spbench import baselines
+    from spbench.run.registry import load_object
 
     for name, raw in _committed().items():
         try:
@@ -80,8 +80,8 @@ def test_committed_training_budget_is_what_the_plugins_declare():
 
 def test_default_instances_declare_the_class_budget():
     """A model built with its defaults (as the committed runs were) declares the class's budget."""
-    from baselines.colour_histogram import ColourHistogramModel
-    from baselines.uniform import UniformModel
+    from spbench.baselines.colour_histogram import ColourHistogramModel
+    from spbench.baselines.uniform import UniformModel
 
     assert UniformModel().metadata.training_budget == "none (no training)"
     assert ColourHistogramModel().metadata.training_budget == ColourHistogramModel.metadata.training_budget
@@ -89,8 +89,8 @@ def test_default_instances_declare_the_class_budget():
 
 
 def test_training_budget_is_one_optional_line():
-    from benchmark.plugin import ModelDeclaration
-    from benchmark.submission_meta import meta_problems
+    from spbench.plugin import ModelDeclaration
+    from spbench.submission.meta import meta_problems
 
     assert ModelDeclaration(parameters=1, roles=("edge",)).training_budget is None
     for bad in ("", "  ", "two\nlines"):
@@ -104,7 +104,7 @@ def test_training_budget_is_one_optional_line():
 def test_submit_copies_the_training_budget_from_the_run():
     from dataclasses import replace
 
-    from benchmark.submission_make import _MODEL_FIELDS, _merged_model, read_run_input
+    from spbench.submission.make import _MODEL_FIELDS, _merged_model, read_run_input
 
     assert "training_budget" in _MODEL_FIELDS
     run = read_run_input(COMMITTED / "uniform" / "seed0")
@@ -171,8 +171,8 @@ def test_a_repository_url_links_the_header_and_the_module(linked):
 
 
 def test_a_bundled_source_is_text_or_a_link():
-    from benchmark.submission_meta import SubmissionMeta
-    from leaderboard.build import bundled_source
+    from spbench.leaderboard.build import bundled_source
+    from spbench.submission.meta import SubmissionMeta
 
     meta = SubmissionMeta(**_committed()["uniform"])
     assert bundled_source(meta) == {"module": "baselines/uniform.py", "href": None}
@@ -183,7 +183,7 @@ def test_a_bundled_source_is_text_or_a_link():
     "url", ["ftp://example.org/spbench", "javascript:alert(1)", "github.com/x/spbench", "https://", "https://a b"]
 )
 def test_an_invalid_repository_url_is_refused_in_one_line(url, tmp_path, capsys):
-    from benchmark.cli import main
+    from spbench.cli import main
 
     out = tmp_path / "site"
     code = main(["leaderboard", "build", "--submissions", str(COMMITTED), "--out", str(out), "--repository-url", url])
@@ -194,7 +194,7 @@ def test_an_invalid_repository_url_is_refused_in_one_line(url, tmp_path, capsys)
 
 def test_the_api_names_the_keyword(tmp_path):
     import spbench
-    from benchmark.errors import InvalidInputError
+    from spbench.errors import InvalidInputError
 
     with pytest.raises(InvalidInputError, match=r"^repository_url 'ftp://x'"):
         spbench.build_leaderboard(COMMITTED, tmp_path / "site", spbench.LeaderboardConfig(repository_url="ftp://x"))
@@ -203,7 +203,7 @@ def test_the_api_names_the_keyword(tmp_path):
 
 def test_trained_baselines_describe_their_budget_options():
     """The declared budget follows the options: another budget, other epochs, a checkpoint that is only loaded."""
-    from baselines import grasp_yolo, paper_models
+    from spbench.baselines import grasp_yolo, paper_models
 
     vit = paper_models.GraspViT.DEFAULTS
     assert paper_models.training_budget("grasp-vit", {"budget": "cpu"}, vit["cpu"]) == (

@@ -31,7 +31,7 @@ def _tree(root: Path) -> dict[str, str]:
 
 @pytest.fixture(scope="module")
 def sites(tmp_path_factory) -> tuple[Path, Path]:
-    from leaderboard.build import build_site
+    from spbench.leaderboard.build import build_site
 
     base = tmp_path_factory.mktemp("site-pages")
     build_site(COMMITTED, base / "site", jobs=2)
@@ -112,7 +112,7 @@ def test_hgn_reference_rows(index):
 
 
 def test_hgn_pareto_and_degenerate_flags(site, index):
-    from benchmark.pairs import degenerate_kind
+    from spbench.leaderboard.pairs import degenerate_kind
 
     assert degenerate_kind(0.99) == "cloud-only" and degenerate_kind(0.01) == "edge-only"
     assert degenerate_kind(0.5) == "" and degenerate_kind(float("nan")) == ""

@@ -44,7 +44,7 @@ def _axe_path() -> Path | None:
 
 @pytest.fixture(scope="module")
 def site(tmp_path_factory) -> Path:
-    from leaderboard.build import build_site
+    from spbench.leaderboard.build import build_site
 
     out = tmp_path_factory.mktemp("widths") / "site"
     build_site(ROOT / "submissions", out)

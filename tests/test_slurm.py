@@ -10,9 +10,9 @@ from pathlib import Path
 
 import pytest
 
-from benchmark.cli import main
-from benchmark.errors import InvalidInputError
-from benchmark.slurm import SlurmJob, slurm_scripts
+from spbench.cli import main
+from spbench.errors import InvalidInputError
+from spbench.jobs.slurm import SlurmJob, slurm_scripts
 
 PLUGIN = str(Path(__file__).parent / "plugins" / "valid.py") + ":ValidModel"
 EVALUATE = [PLUGIN, "--size", "tiny", "--quiet", "--latency-samples", "2", "--batch-size", "4"]

@@ -12,9 +12,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from benchmark.cli import main
-from benchmark.errors import InvalidInputError, InvalidVocabularyError, SplitMismatchError
-from benchmark.splits import (
+from spbench.cli import main
+from spbench.errors import InvalidInputError, InvalidVocabularyError, SplitMismatchError
+from spbench.splits import (
     MANIFEST_NAME,
     PAPER_UNSEEN_SHARE,
     default_splits_dir,
@@ -33,7 +33,7 @@ from benchmark.splits import (
     val_count,
     verify_manifest,
 )
-from benchmark.vocabulary import load_vocabulary
+from spbench.vocabulary import load_vocabulary
 
 V1 = load_vocabulary("v1")
 
@@ -373,7 +373,7 @@ def test_frozen_splits_verify_and_cover_every_grasp():
 
 
 def test_frozen_splits_match_a_fresh_split():
-    from benchmark.datasets import dataset_info, dataset_sample_table
+    from spbench.data.datasets import dataset_info, dataset_sample_table
 
     df = dataset_sample_table("graspsynth-v1", size="tiny")
     info = dataset_info("graspsynth-v1", size="tiny")

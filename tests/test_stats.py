@@ -1,12 +1,12 @@
-"""Tests for benchmark.stats (bootstrap intervals, PROTOCOL §8)."""
+"""Tests for spbench.scoring.stats (bootstrap intervals, PROTOCOL §8)."""
 
 import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from benchmark.errors import InvalidInputError
-from benchmark.stats import (
+from spbench.errors import InvalidInputError
+from spbench.scoring.stats import (
     Interval,
     aggregate_seeds,
     bootstrap_ece,
@@ -265,7 +265,7 @@ def _reference_resample_sums(cluster_of, draws, values):
 
 
 def _reference_ece_replicates(conf, correct, clusters, n_bins, n_resamples, seed):
-    from benchmark.metrics import bin_index
+    from spbench.scoring.metrics import bin_index
 
     cluster_of, draws = _reference_plan(len(conf), clusters, n_resamples, seed)
     bins = bin_index(conf, n_bins)

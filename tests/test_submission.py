@@ -10,12 +10,12 @@ import pytest
 import yaml
 from click.testing import CliRunner
 
-from benchmark import __version__
-from benchmark.cli import COMMANDS, main
-from benchmark.cli.submit import leaderboard, submit
-from benchmark.datasets import truth_table
-from benchmark.errors import InvalidSubmissionError, OutputExistsError
-from benchmark.submission import (
+from spbench import __version__
+from spbench.cli import COMMANDS, main
+from spbench.cli.submit import leaderboard, submit
+from spbench.data.datasets import truth_table
+from spbench.errors import InvalidSubmissionError, OutputExistsError
+from spbench.submission.load import (
     SubmissionMeta,
     file_sha256,
     frozen_split_hashes,
@@ -25,7 +25,7 @@ from benchmark.submission import (
     meta_problems,
     meta_to_yaml,
 )
-from benchmark.vocabulary import load_vocabulary
+from spbench.vocabulary import load_vocabulary
 
 V1 = load_vocabulary("v1")
 MODEL = {
@@ -289,8 +289,8 @@ def test_submit_rejects_runs_of_different_models(runs, tmp_path):
 
 def test_submit_a_custom_split_from_scores_only(tmp_path):
     """Demo-style input: a scores folder of a custom truth table, no run metadata."""
-    from benchmark.demo import make_demo
-    from benchmark.predictions import validate_output, write_predictions
+    from spbench.jobs.demo import make_demo
+    from spbench.tables.predictions import validate_output, write_predictions
 
     data = make_demo(V1, seed=3)
     truth_path = tmp_path / "truth.csv"
@@ -356,7 +356,7 @@ def test_submit_the_demo_output(tmp_path):
         },
         custom_split=True,
     )
-    from leaderboard.build import build_site
+    from spbench.leaderboard.build import build_site
 
     result = build_site(tmp_path / "subs", tmp_path / "site")
     assert (result.out / "submissions" / "demo-edge.html").is_file()
@@ -479,8 +479,8 @@ def test_mixed_sizes_in_one_submission_are_an_error(runs, tmp_path):
 
 
 def test_cli_submit_and_validate(runs, tmp_path, monkeypatch, capsys):
-    monkeypatch.setitem(COMMANDS, "submit", "benchmark.cli.submit:submit")
-    monkeypatch.setitem(COMMANDS, "leaderboard", "benchmark.cli.submit:leaderboard")
+    monkeypatch.setitem(COMMANDS, "submit", "spbench.cli.submit:submit")
+    monkeypatch.setitem(COMMANDS, "leaderboard", "spbench.cli.submit:leaderboard")
     out = tmp_path / "subs"
     args = [
         "submit",

@@ -16,14 +16,14 @@ import pandas as pd
 import pytest
 import yaml
 
-from benchmark.cli import main
-from benchmark.datasets import truth_table
-from benchmark.errors import InvalidSubmissionError
-from benchmark.io import file_sha256
-from benchmark.submission import load_submission, make_submission
-from benchmark.verify import csv_safe, score_differences
-from benchmark.vocabulary import load_vocabulary
-from leaderboard.build import build_site
+from spbench.cli import main
+from spbench.data.datasets import truth_table
+from spbench.errors import InvalidSubmissionError
+from spbench.io import file_sha256
+from spbench.leaderboard.build import build_site
+from spbench.submission.load import load_submission, make_submission
+from spbench.submission.verify import csv_safe, score_differences
+from spbench.vocabulary import load_vocabulary
 
 V1 = load_vocabulary("v1")
 
@@ -233,8 +233,7 @@ def fake_tiny(tmp_path, monkeypatch):
     """GraspSynth tiny's sample ids with small random images (no rendering), as `ensure_generated` returns."""
     from PIL import Image
 
-    from benchmark import datasets
-    from benchmark.data import graspsynth
+    from spbench.data import datasets, graspsynth
 
     folder = tmp_path / "gs-tiny"
     table = datasets.dataset_sample_table(size="tiny").copy()
@@ -250,10 +249,10 @@ def fake_tiny(tmp_path, monkeypatch):
 
 
 def test_reproduce_marks_an_entry_reproduced_until_its_predictions_change(fake_tiny, tmp_path, capsys):
-    from benchmark import datasets
-    from benchmark.ledger import read_ledger
-    from benchmark.run import evaluate
-    from benchmark.verify import reproduction_status
+    from spbench.data import datasets
+    from spbench.run import evaluate
+    from spbench.submission.ledger import read_ledger
+    from spbench.submission.verify import reproduction_status
 
     plugin = Path(__file__).parent / "plugins" / "valid.py"
     loaded = datasets.load_split_samples("graspsynth-v1", "seed0", size="tiny")
@@ -306,6 +305,6 @@ def test_reproduce_marks_an_entry_reproduced_until_its_predictions_change(fake_t
 
 
 def main_reproduce(folder: Path, ledger: Path) -> dict:
-    from benchmark.reproduce import reproduce_submission
+    from spbench.submission.reproduce import reproduce_submission
 
     return reproduce_submission(folder, progress=False, echo=lambda *_: None, ledger=ledger)

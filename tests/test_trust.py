@@ -22,18 +22,11 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from benchmark.cli import main
-from benchmark.errors import OutputExistsError, PluginTimeoutError
-from benchmark.io import write_json_atomic
-from benchmark.run import (
-    CHUNK_DIR,
-    INPUTS_DIR,
-    ForeignChunkError,
-    child_environment,
-    chunk_files,
-    evaluate,
-)
-from benchmark.run.process import CHILD_MALLOC_DEFAULTS
+from spbench.cli import main
+from spbench.errors import OutputExistsError, PluginTimeoutError
+from spbench.io import write_json_atomic
+from spbench.run import CHUNK_DIR, INPUTS_DIR, ForeignChunkError, child_environment, chunk_files, evaluate
+from spbench.run.process import CHILD_MALLOC_DEFAULTS
 
 PLUGINS = Path(__file__).parent / "plugins"
 HOSTILE = PLUGINS / "hostile.py"
@@ -163,7 +156,7 @@ def test_model_without_image_cache_sees_no_path_that_names_an_object(named_sampl
 
 def test_job_paths_are_opaque(named_samples, tmp_path, monkeypatch):
     """What the model process is sent for a run without the cache: paths under opaque names only."""
-    from benchmark.run.process import ModelProcess
+    from spbench.run.process import ModelProcess
 
     sent = []
     original = ModelProcess.send
@@ -413,9 +406,9 @@ def test_resume_refuses_chunks_of_another_plan(named_samples, tmp_path):
 
 @pytest.fixture()
 def scored_files(tmp_path):
-    from benchmark.demo import make_demo
-    from benchmark.predictions import validate_output, write_predictions
-    from benchmark.vocabulary import default_vocabulary
+    from spbench.jobs.demo import make_demo
+    from spbench.tables.predictions import validate_output, write_predictions
+    from spbench.vocabulary import default_vocabulary
 
     vocab = default_vocabulary()
     demo = make_demo(vocab, seed=3, types_per_grasp=4, samples_per_type=6)
@@ -426,7 +419,7 @@ def scored_files(tmp_path):
 
 
 def test_force_never_removes_a_file_written_during_scoring(scored_files, tmp_path, monkeypatch):
-    import benchmark.api as scores_module  # where score_files looks up write_score_outputs
+    import spbench.api as scores_module  # where score_files looks up write_score_outputs
 
     truth_path, pred_path = scored_files
     out = tmp_path / "scores"
@@ -464,7 +457,7 @@ def test_force_keeps_an_output_the_user_edited(scored_files, tmp_path, capsys):
 
 
 def test_files_get_the_umask_modes(tmp_path):
-    from benchmark.io import make_temp_dir, write_text_atomic
+    from spbench.io import make_temp_dir, write_text_atomic
 
     old = os.umask(0o022)
     try:
@@ -483,10 +476,10 @@ def test_files_get_the_umask_modes(tmp_path):
 
 
 def test_out_under_a_file_or_unwritable_is_one_line_before_scoring(scored_files, tmp_path, capsys, monkeypatch):
-    import benchmark.api as api
+    import spbench.api as api
 
     truth_path, pred_path = scored_files
-    # patched where `spbench score` reaches it: benchmark.api imports the name
+    # patched where `spbench score` reaches it: spbench.api imports the name
     monkeypatch.setattr(api, "score", lambda *a, **k: pytest.fail("scored before checking --out"))
     blocker = tmp_path / "a-file"
     blocker.write_text("")
@@ -536,7 +529,7 @@ def test_missing_data_extra_names_the_install_command(tmp_path):
         "import sys, importlib.util; orig = importlib.util.find_spec;"
         "importlib.util.find_spec = lambda name, *a: None if name == 'pybullet' else orig(name, *a);"
         "sys.modules['pybullet'] = None;"  # and importing it fails as if it were not installed
-        "from benchmark.cli import main; sys.exit(main(['data', 'generate', '--size', 'tiny', '--out', "
+        "from spbench.cli import main; sys.exit(main(['data', 'generate', '--size', 'tiny', '--out', "
         f"{str(tmp_path / 'gs')!r}]))"
     )
     result = subprocess.run(

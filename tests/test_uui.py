@@ -1,12 +1,12 @@
-"""Tests for benchmark.hgn.uui (PROTOCOL §6, paper Table 5)."""
+"""Tests for spbench.hgn.uui (PROTOCOL §6, paper Table 5)."""
 
 import numpy as np
 import pandas as pd
 import pytest
 
-from benchmark.errors import InvalidInputError
-from benchmark.hgn.routing import sweep
-from benchmark.hgn.uui import (
+from spbench.errors import InvalidInputError
+from spbench.hgn.routing import sweep
+from spbench.hgn.uui import (
     assign_scenarios,
     check_penalties,
     penalties_from,

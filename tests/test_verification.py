@@ -1,7 +1,7 @@
 """Verification that holds on every machine and believes nothing (issue 20).
 
 Drift is not tampering: each scores.json field is compared with the tolerance of its kind
-(benchmark.tolerance), so another CPU's last digits pass as a note and an edit is refused.
+(spbench.scoring.tolerance), so another CPU's last digits pass as a note and an edit is refused.
 Nothing a submission folder says about itself reaches the site unchecked: the reproduced tier
 comes from the maintainer's ledger, "bundled" from the toolkit's list, HGN pairs and figures
 are recomputed at build, latency is labelled as declared, interval levels are the protocol's,
@@ -25,13 +25,14 @@ import pandas as pd
 import pytest
 import yaml
 
-from benchmark import ledger as ledgers
-from benchmark import rescore_cache, tolerance, verify
-from benchmark.cli import main
-from benchmark.errors import InvalidSubmissionError
-from benchmark.parallel import WorkerCrashed, process_map
-from benchmark.submission import check_submissions, load_submission, load_submissions, submission_folders
-from leaderboard.build import build_site
+from spbench.cli import main
+from spbench.errors import InvalidSubmissionError
+from spbench.leaderboard.build import build_site
+from spbench.scoring import tolerance
+from spbench.submission import ledger as ledgers
+from spbench.submission import rescore_cache, verify
+from spbench.submission.load import check_submissions, load_submission, load_submissions, submission_folders
+from spbench.system.parallel import WorkerCrashed, process_map
 
 ROOT = Path(__file__).resolve().parents[1]
 COMMITTED = ROOT / "submissions"
@@ -180,7 +181,7 @@ def test_the_committed_leaderboard_validates_under_another_blas_kernel_and_one_t
         "SPBENCH_RESCORE_CACHE": "0",
     }
     proc = subprocess.run(
-        [sys.executable, "-m", "benchmark", "leaderboard", "validate", str(COMMITTED / "grasp-yolo"), "--quiet"],
+        [sys.executable, "-m", "spbench", "leaderboard", "validate", str(COMMITTED / "grasp-yolo"), "--quiet"],
         capture_output=True,
         text=True,
         env=env,
@@ -214,7 +215,7 @@ def test_the_committed_leaderboard_validates_and_builds_under_every_kernel(env, 
     if env.get("OPENBLAS_CORETYPE") == "SkylakeX" and not _has_avx512():
         pytest.skip("this CPU has no AVX-512: OpenBLAS's SkylakeX kernels would stop on an illegal instruction")
     full = {**os.environ, **env, "SPBENCH_RESCORE_CACHE": "0"}
-    cmd = [sys.executable, "-m", "benchmark", "leaderboard"]
+    cmd = [sys.executable, "-m", "spbench", "leaderboard"]
     proc = subprocess.run(
         [*cmd, "build", "--submissions", str(COMMITTED), "--out", str(tmp_path / "site"), "--quiet"],
         capture_output=True,

@@ -1,6 +1,6 @@
 """Nothing executable crosses from the model process to the runner (issue 21, first part).
 
-The model process's messages are JSON and numpy arrays (benchmark.run.wire), read without pickle; a
+The model process's messages are JSON and numpy arrays (spbench.run.wire), read without pickle; a
 plugin that writes its own pickle to the results pipe ran code in the runner before.
 """
 
@@ -12,8 +12,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from benchmark.errors import PluginError
-from benchmark.run import evaluate, wire
+from spbench.errors import PluginError
+from spbench.run import evaluate, wire
 from tests.test_runner import samples  # noqa: F401 (the fixture: tiny PNGs and their table)
 
 PLUGINS = Path(__file__).parent / "plugins"

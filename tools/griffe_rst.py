@@ -5,7 +5,7 @@ blocks and ``>>>`` examples; mkdocstrings renders docstrings as Markdown, where 
 raw (and ``x["a"]["b"]`` in an example reads as a broken reference link).  On loading each
 docstring this rewrites, outside code:
 
-- a role ``:func:`~benchmark.x.name``` (also ``:class:``, ``:meth:``, ``:mod:``, ``:data:``,
+- a role ``:func:`~spbench.x.name``` (also ``:class:``, ``:meth:``, ``:mod:``, ``:data:``,
   ``:attr:``, ``:exc:``, ``:obj:``, ``:const:``; ``title <target>`` and ``~`` as in Sphinx) as
   code that links to the object's entry when the site renders it, else stays plain code (an
   optional autorefs reference: never a warning);

@@ -1,7 +1,7 @@
 """List the function-local imports under ``benchmark/`` and ``spbench/`` that do not say why they are lazy.
 
 The rule (issue 12): imports sit at the top of a module unless an optional extra needs them lazily, an import
-cycle forces it, or keeping ``import benchmark`` / ``spbench --help`` cheap is the point; then a comment starting
+cycle forces it, or keeping ``import spbench`` / ``spbench --help`` cheap is the point; then a comment starting
 ``# lazy:`` on the import, or on the line above a run of consecutive imports, says why.
 
     python tools/lazy_imports.py [PATH ...]     # exit status 1 when one lacks its reason
@@ -59,7 +59,7 @@ def _explained(run: list[ast.stmt], lines: list[str]) -> bool:
 
 
 def main(paths: list[str]) -> int:
-    roots = [Path(p) for p in paths] or [ROOT / "benchmark", ROOT / "spbench"]
+    roots = [Path(p) for p in paths] or [ROOT / "benchmark"]
     files = sorted(f for r in roots for f in ([r] if r.is_file() else r.rglob("*.py")))
     found = [(f, n, src) for f in files for n, src in unexplained(f)]
     for f, n, src in found:

@@ -18,10 +18,10 @@ import json
 import sys
 from pathlib import Path
 
-from benchmark.io import write_json_atomic
-from benchmark.submission import PREDICTIONS_FILE, SCORES_FILE, submission_folders
-from benchmark.verify import RESCORE_IGNORED, rescore, score_differences
-from benchmark.vocabulary import load_vocabulary
+from spbench.io import write_json_atomic
+from spbench.submission.load import PREDICTIONS_FILE, SCORES_FILE, submission_folders
+from spbench.submission.verify import RESCORE_IGNORED, rescore, score_differences
+from spbench.vocabulary import load_vocabulary
 
 
 def main(root: Path, allow_changes: bool = False) -> int:

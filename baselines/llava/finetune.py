@@ -3,7 +3,7 @@
 ::
 
     spbench data export llava --out EXPORT            # train side of seed0, focus star drawn
-    python -m baselines.llava.finetune --data EXPORT --model DIR --out ADAPTER
+    python -m spbench.baselines.llava.finetune --data EXPORT --model DIR --out ADAPTER
     spbench evaluate grasp-llava-plus -o model=DIR -o adapter=ADAPTER ...
 
 Table 1: LoRA r = 128, alpha = 256 on every linear layer of the language model
@@ -39,7 +39,7 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmark.errors import InvalidInputError, PluginError, SpbenchError
+from spbench.errors import InvalidInputError, PluginError, SpbenchError
 
 #: Linear layers of the language model (Llama/Mistral/Vicuna names), not those of the CLIP tower.
 LANGUAGE_LINEAR = r".*language_model.*\.(q_proj|k_proj|v_proj|o_proj|gate_proj|up_proj|down_proj)"
@@ -114,7 +114,7 @@ class ConversationEncoder:
     """Turns one conversation into ``input_ids``, ``labels`` (answer tokens only) and ``pixel_values``."""
 
     def __init__(self, processor, *, max_length: int, pad_square: bool):
-        from baselines.llava.model import expand_to_square
+        from spbench.baselines.llava.model import expand_to_square
 
         self.processor, self.max_length, self.pad_square = processor, int(max_length), bool(pad_square)
         self.expand = expand_to_square
@@ -271,9 +271,9 @@ def finetune(config: FinetuneConfig, *, progress: bool = True) -> Path:
     from tqdm.auto import tqdm
     from transformers import AutoProcessor, LlavaForConditionalGeneration, get_cosine_schedule_with_warmup
 
-    from baselines.llava.model import resolve_model_dir
-    from benchmark.devices import resolve_device
-    from benchmark.io import write_json_atomic, write_text_atomic
+    from spbench.baselines.llava.model import resolve_model_dir
+    from spbench.io import write_json_atomic, write_text_atomic
+    from spbench.system.devices import resolve_device
 
     if config.batch_size % config.micro_batch_size:
         raise InvalidInputError(
@@ -391,7 +391,7 @@ def main(argv: list[str] | None = None) -> int:
 
     defaults = FinetuneConfig(data="", model="", out="")
     parser = argparse.ArgumentParser(
-        prog="python -m baselines.llava.finetune",
+        prog="python -m spbench.baselines.llava.finetune",
         description="LoRA fine-tuning of LLaVA on `spbench data export llava` "
         "conversations (the paper's Table 1 recipe); resumable.",
     )

@@ -3,12 +3,12 @@
 The plugin loads ``LlavaForConditionalGeneration`` and ``AutoProcessor`` from a
 local model directory (``-o model=DIR``, e.g. a copy of
 ``llava-hf/llava-1.5-7b-hf``; ``local_files_only=True``: nothing is fetched),
-optionally a LoRA adapter written by :mod:`baselines.llava.finetune`
+optionally a LoRA adapter written by :mod:`spbench.baselines.llava.finetune`
 (``-o adapter=DIR``), and for each image
 
 1. asks the paper's inference question (``In one word, tell me the suitable
    grasp type to grasp the object of interest``) in LLaVA-1.5's chat format
-   and generates a short greedy answer, which :func:`baselines.llava.answers.parse_answer`
+   and generates a short greedy answer, which :func:`spbench.baselines.llava.answers.parse_answer`
    maps onto the run's vocabulary (flag ``unparsed`` where it names no class);
 2. scores every grasp name as the answer: the log-likelihood of the name's
    tokens after the prompt, softmaxed over the K classes, is the probability
@@ -17,13 +17,13 @@ optionally a LoRA adapter written by :mod:`baselines.llava.finetune`
    samples whose parsed answer is not the most likely name.
 
 ``grasp-llava-plus`` draws the paper's green focus star at the gaze first
-(§6.2; ``benchmark.data.focus.draw_focus``); ``grasp-llava`` sees the plain
+(§6.2; ``spbench.data.focus.draw_focus``); ``grasp-llava`` sees the plain
 image.  Images are padded to a square with the processor's mean colour (LLaVA-1.5's
 ``expand2square``) so that the processor's centre crop never cuts the star off.
 
 Without ``model`` it stops with a one-line error: a randomly initialised LLaVA
 cannot answer.  ``model=tiny`` is the one exception, for tests: a tiny random
-LLaVA built offline into the cache (:mod:`baselines.llava.tiny`).
+LLaVA built offline into the cache (:mod:`spbench.baselines.llava.tiny`).
 """
 
 from __future__ import annotations
@@ -35,12 +35,12 @@ from pathlib import Path
 
 import numpy as np
 
-from baselines.common import as_image_list, notice, to_float32_probs
-from baselines.llava.answers import class_probs, parse_answer
-from benchmark.data.prompts import INFERENCE_QUESTION
-from benchmark.errors import PluginError
-from benchmark.plugin import Batch, GraspModel, ModelMetadata, ModelOutput
-from benchmark.vocabulary import load_vocabulary
+from spbench.baselines.common import as_image_list, notice, to_float32_probs
+from spbench.baselines.llava.answers import class_probs, parse_answer
+from spbench.data.prompts import INFERENCE_QUESTION
+from spbench.errors import PluginError
+from spbench.plugin import Batch, GraspModel, ModelMetadata, ModelOutput
+from spbench.vocabulary import load_vocabulary
 
 #: Parameters of llava-hf/llava-1.5-7b-hf as its model card gives them (7.06 B, rounded): the
 #: default configuration's metadata; an instance counts the model it loaded.
@@ -87,7 +87,7 @@ def resolve_model_dir(model: str | None) -> Path:
             "(model=tiny builds a tiny random one for tests only)"
         )
     if str(model) == "tiny":
-        from baselines.llava.tiny import tiny_model_dir
+        from spbench.baselines.llava.tiny import tiny_model_dir
 
         notice("grasp-llava: model=tiny is a tiny randomly initialised LLaVA for tests; its answers are noise")
         return tiny_model_dir()
@@ -122,7 +122,7 @@ class GraspLLaVA(GraspModel):
     """LLaVA asked the paper's inference question; probabilities from the grasp names' likelihoods.
 
     Options: ``model`` (local model directory, required; ``tiny`` for tests),
-    ``adapter`` (a LoRA adapter directory from ``python -m baselines.llava.finetune``),
+    ``adapter`` (a LoRA adapter directory from ``python -m spbench.baselines.llava.finetune``),
     ``vocabulary`` (the run's, default v1), ``question``, ``max_new_tokens``
     (length of the generated answer, default 8), ``dtype`` (auto: bfloat16 on a GPU
     that has it, else float16; float32 on the CPU), ``device`` (the runner passes
@@ -237,7 +237,7 @@ class GraspLLaVA(GraspModel):
         if not (path / "adapter_config.json").is_file():
             raise PluginError(
                 f"{self.NAME}: adapter {str(adapter)!r} is not a LoRA adapter directory (no "
-                "adapter_config.json); write one with `python -m baselines.llava.finetune`"
+                "adapter_config.json); write one with `python -m spbench.baselines.llava.finetune`"
             )
         try:
             from peft import PeftModel  # optional extra: only for adapters
@@ -278,7 +278,7 @@ class GraspLLaVA(GraspModel):
         """The images the model sees: the star drawn at the gaze (plus variant), padded to a square."""
         images = as_image_list(batch.images)
         if self.FOCUS:
-            from benchmark.data.focus import draw_focus
+            from spbench.data.focus import draw_focus
 
             images = [
                 draw_focus(np.ascontiguousarray(img, dtype=np.uint8), tuple(f))

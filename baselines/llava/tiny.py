@@ -10,7 +10,7 @@ the prompts and the grasp names, a CLIP image processor constructed from
 parameters and LLaVA-1.5's chat template.  Its answers are noise: it exists to
 test the plugin and the LoRA recipe, never to be scored.
 
-``python -m baselines.llava.tiny DIR`` writes one.
+``python -m spbench.baselines.llava.tiny DIR`` writes one.
 """
 
 from __future__ import annotations
@@ -40,9 +40,9 @@ PATCH_SIZE = 8
 
 def _corpus() -> list[str]:
     """Text the tokenizer is trained on: the questions, the chat roles, grasp names and digits."""
-    from baselines.llava.answers import FEIX_NAMES
-    from benchmark.data.prompts import INFERENCE_QUESTION, TRAIN_QUESTION
-    from benchmark.vocabulary import default_vocabulary
+    from spbench.baselines.llava.answers import FEIX_NAMES
+    from spbench.data.prompts import INFERENCE_QUESTION, TRAIN_QUESTION
+    from spbench.vocabulary import default_vocabulary
 
     names = [g.display_name for g in default_vocabulary().grasp_types] + list(FEIX_NAMES.values())
     lines = [f"USER: <image>\n{TRAIN_QUESTION} ASSISTANT: The suitable grasp type is {n}." for n in names]
@@ -154,7 +154,7 @@ def tiny_model_dir(seed: int = 0) -> Path:
     import shutil
     import tempfile
 
-    from benchmark.data.graspsynth import cache_root
+    from spbench.data.graspsynth import cache_root
 
     folder = cache_root() / "llava" / f"tiny-v{TINY_VERSION}-s{seed}"
     if (folder / "spbench_tiny.json").is_file():
@@ -171,5 +171,5 @@ def tiny_model_dir(seed: int = 0) -> Path:
 
 if __name__ == "__main__":
     if len(sys.argv) != 2:
-        sys.exit("usage: python -m baselines.llava.tiny OUT_DIR")
+        sys.exit("usage: python -m spbench.baselines.llava.tiny OUT_DIR")
     print(build_tiny_llava(sys.argv[1]))

@@ -13,26 +13,26 @@ import sys
 
 import click
 
-from benchmark import __version__
-from benchmark.errors import EXTRA_OF_MODULE, SpbenchError, missing_extra_message
-from benchmark.wording import speaking
+from spbench.errors import EXTRA_OF_MODULE, SpbenchError, missing_extra_message
+from spbench.version import __version__
+from spbench.wording import speaking
 
 #: command name -> "module:attribute" (imported lazily).
 COMMANDS: dict[str, str] = {
-    "score": "benchmark.cli.score:score",
-    "demo": "benchmark.cli.demo:demo",
-    "data": "benchmark.cli.data:data",
-    "splits": "benchmark.cli.splits:splits",
-    "models": "benchmark.cli.models:models",
-    "evaluate": "benchmark.cli.evaluate:evaluate",
-    "merge": "benchmark.cli.evaluate:merge",
-    "adapt": "benchmark.cli.adapters:datasets_cli",
-    "aggregate": "benchmark.cli.aggregate:aggregate",
-    "compare": "benchmark.cli.compare:compare",
-    "submit": "benchmark.cli.submit:submit",
-    "leaderboard": "benchmark.cli.submit:leaderboard",
-    "pipeline": "benchmark.cli.pipeline:pipeline",
-    "slurm-script": "benchmark.cli.slurm:slurm_script",
+    "score": "spbench.cli.score:score",
+    "demo": "spbench.cli.demo:demo",
+    "data": "spbench.cli.data:data",
+    "splits": "spbench.cli.splits:splits",
+    "models": "spbench.cli.models:models",
+    "evaluate": "spbench.cli.evaluate:evaluate",
+    "merge": "spbench.cli.evaluate:merge",
+    "adapt": "spbench.cli.adapters:datasets_cli",
+    "aggregate": "spbench.cli.aggregate:aggregate",
+    "compare": "spbench.cli.compare:compare",
+    "submit": "spbench.cli.submit:submit",
+    "leaderboard": "spbench.cli.submit:leaderboard",
+    "pipeline": "spbench.cli.pipeline:pipeline",
+    "slurm-script": "spbench.cli.slurm:slurm_script",
 }
 
 

@@ -6,12 +6,12 @@ from pathlib import Path
 
 import click
 
-from benchmark.data.adapters.combine import mix_manifests
-from benchmark.data.adapters.manifest import load_manifest_table, manifest_vocabulary
-from benchmark.data.adapters.mds1 import convert_mds1
-from benchmark.errors import InvalidInputError, OutputExistsError
-from benchmark.io import write_table_atomic
-from benchmark.splits import majority_grasps
+from spbench.data.adapters.combine import mix_manifests
+from spbench.data.adapters.manifest import load_manifest_table, manifest_vocabulary
+from spbench.data.adapters.mds1 import convert_mds1
+from spbench.errors import InvalidInputError, OutputExistsError
+from spbench.io import write_table_atomic
+from spbench.splits import majority_grasps
 
 
 @click.group("adapt")

@@ -8,9 +8,9 @@ from pathlib import Path
 import click
 import pandas as pd
 
-from benchmark.aggregate import HEADLINE, aggregate_scores
-from benchmark.errors import InvalidInputError, OutputExistsError
-from benchmark.io import write_json_atomic, write_table_atomic
+from spbench.errors import InvalidInputError, OutputExistsError
+from spbench.io import write_json_atomic, write_table_atomic
+from spbench.scoring.aggregate import HEADLINE, aggregate_scores
 
 
 def _read(path: Path) -> dict:

@@ -6,12 +6,12 @@ from pathlib import Path
 
 import click
 
-from benchmark.compare import compare as run_compare
-from benchmark.errors import OutputExistsError
-from benchmark.io import write_json_atomic
-from benchmark.predictions import read_predictions
-from benchmark.truth import load_truth
-from benchmark.vocabulary import load_vocabulary
+from spbench.errors import OutputExistsError
+from spbench.io import write_json_atomic
+from spbench.scoring.compare import compare as run_compare
+from spbench.tables.predictions import read_predictions
+from spbench.tables.truth import load_truth
+from spbench.vocabulary import load_vocabulary
 
 
 @click.command("compare")

@@ -10,17 +10,16 @@ from pathlib import Path
 
 import click
 
-from benchmark import datasets
-from benchmark.data import export as ex
-from benchmark.data import hf_dataset
-from benchmark.data.attributes import generate_attribute_corpus
-from benchmark.data.catalogue import load_catalogue
-from benchmark.data.examples import write_example_grid
-from benchmark.data.graspsynth import GenerationConfig, cache_dir, generate, load_metadata
-from benchmark.errors import InvalidInputError, require_modules
-from benchmark.executors import generate_on_ray, parse_executor
-from benchmark.io import check_writable_dir, prepare_output_dir, write_text_atomic
-from benchmark.splits import split_hash
+from spbench.data import datasets, hf_dataset
+from spbench.data import export as ex
+from spbench.data.attributes import generate_attribute_corpus
+from spbench.data.catalogue import load_catalogue
+from spbench.data.examples import write_example_grid
+from spbench.data.graspsynth import GenerationConfig, cache_dir, generate, load_metadata
+from spbench.errors import InvalidInputError, require_modules
+from spbench.io import check_writable_dir, prepare_output_dir, write_text_atomic
+from spbench.jobs.executors import generate_on_ray, parse_executor
+from spbench.splits import split_hash
 
 
 @click.group("data")

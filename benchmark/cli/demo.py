@@ -6,10 +6,10 @@ from pathlib import Path
 
 import click
 
-from benchmark.api import score_files
-from benchmark.cli.score import echo_score_result
-from benchmark.config import ScoreConfig
-from benchmark.demo import write_demo_inputs
+from spbench.api import score_files
+from spbench.cli.score import echo_score_result
+from spbench.config import ScoreConfig
+from spbench.jobs.demo import write_demo_inputs
 
 
 @click.command("demo")
@@ -34,7 +34,7 @@ from benchmark.demo import write_demo_inputs
 def demo(out_dir, seed, n_resamples, force):
     """Write a synthetic truth table, an edge and a cloud model's predictions, then score them.
 
-    The example is synthetic (benchmark.demo): it shows every output of
+    The example is synthetic (spbench.jobs.demo): it shows every output of
     `spbench score` and says nothing about real models.
     """
     inputs = write_demo_inputs(out_dir, seed=seed, overwrite=force)

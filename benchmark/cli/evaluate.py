@@ -1,7 +1,7 @@
 """``spbench evaluate`` (run a model plugin, then score) and ``spbench merge`` (join shards).
 
 Loading the samples, the options and the scoring step live in
-:mod:`benchmark.cli.run_inputs` (re-exported here).
+:mod:`spbench.cli.run_inputs` (re-exported here).
 """
 
 from __future__ import annotations
@@ -11,9 +11,9 @@ from pathlib import Path
 
 import click
 
-from benchmark.api import evaluate as api_evaluate
-from benchmark.api import quiet_model_process, score_run  # noqa: F401 (quiet_model_process, score_run: their old home)
-from benchmark.cli.run_inputs import (  # noqa: F401 (read_samples_table, run_score_config: re-exported, their old home)
+from spbench.api import evaluate as api_evaluate
+from spbench.api import quiet_model_process, score_run  # noqa: F401 (quiet_model_process, score_run: their old home)
+from spbench.cli.run_inputs import (  # noqa: F401 (read_samples_table, run_score_config: re-exported, their old home)
     _split_list,
     load_run_samples,
     parse_options,
@@ -23,14 +23,14 @@ from benchmark.cli.run_inputs import (  # noqa: F401 (read_samples_table, run_sc
     run_vocabulary_argument,
     write_run_truth,
 )
-from benchmark.config import RunConfig
-from benchmark.data.hf_dataset import config_name
-from benchmark.errors import InvalidInputError
-from benchmark.executors import command_args, evaluate_on_ray, import_ray, parse_executor
-from benchmark.io import check_writable_dir
-from benchmark.run import merge_shards, parse_shard
-from benchmark.run.files import RunFiles
-from benchmark.vocabulary import load_vocabulary
+from spbench.config import RunConfig
+from spbench.data.hf_dataset import config_name
+from spbench.errors import InvalidInputError
+from spbench.io import check_writable_dir
+from spbench.jobs.executors import command_args, evaluate_on_ray, import_ray, parse_executor
+from spbench.run import merge_shards, parse_shard
+from spbench.run.files import RunFiles
+from spbench.vocabulary import load_vocabulary
 
 
 def scoring_options(command):
@@ -50,7 +50,7 @@ def scoring_options(command):
 
 
 def executor_options(command):
-    """``--executor``, ``--shards``, ``--cpus-per-shard``, ``--gpus-per-shard`` (benchmark.executors)."""
+    """``--executor``, ``--shards``, ``--cpus-per-shard``, ``--gpus-per-shard`` (spbench.jobs.executors)."""
     for option in reversed(
         [
             click.option(
@@ -378,7 +378,7 @@ def load_hf_run_samples(path: Path, split: str, *, dataset, size, appearance, ot
     frozen split's truth, so they are byte-identical to ``--dataset graspsynth-v1``'s.
     ``--size`` and ``--appearance``, when given, must agree with the export.
     """
-    from benchmark import datasets  # lazy: the dataset glue, as in load_run_samples
+    from spbench.data import datasets  # lazy: the dataset glue, as in load_run_samples
 
     ctx = click.get_current_context(silent=True)
 

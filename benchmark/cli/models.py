@@ -9,14 +9,14 @@ from pathlib import Path
 import click
 import numpy as np
 
-from benchmark.cli.evaluate import parse_options
-from benchmark.errors import OutputExistsError, PluginError, SpbenchError
-from benchmark.io import write_text_atomic
-from benchmark.plugin import LEARNED_VOCABULARY, Batch, ModelMetadata, check_model, metadata_problems
-from benchmark.registry import ENTRY_POINT_GROUP, list_models, load_model, load_object
-from benchmark.run.child import _DictOutput, _to_numpy
-from benchmark.run.validate import _validate_batch
-from benchmark.vocabulary import default_vocabulary, load_vocabulary
+from spbench.cli.evaluate import parse_options
+from spbench.errors import OutputExistsError, PluginError, SpbenchError
+from spbench.io import write_text_atomic
+from spbench.plugin import LEARNED_VOCABULARY, Batch, ModelMetadata, check_model, metadata_problems
+from spbench.run.child import _DictOutput, _to_numpy
+from spbench.run.registry import ENTRY_POINT_GROUP, list_models, load_model, load_object
+from spbench.run.validate import _validate_batch
+from spbench.vocabulary import default_vocabulary, load_vocabulary
 
 #: The minimal plugin written by ``spbench models new`` (also the example in docs/plugins.md).
 TEMPLATE = '''\
@@ -28,7 +28,7 @@ Evaluate it: spbench evaluate {file}:{cls} --dataset graspsynth-v1 --split seed0
 
 import numpy as np
 
-from benchmark.plugin import Batch, GraspModel, ModelMetadata, ModelOutput
+from spbench.plugin import Batch, GraspModel, ModelMetadata, ModelOutput
 
 K = 13  # grasp types of vocabulary v1; probability columns follow its order
 
@@ -139,7 +139,7 @@ def check_plugin(spec: str, *, n: int = 4, options: dict | None = None, seed: in
         "features": None if full.features is None else int(full.features.shape[1]),
         "latency_ms": full.latency_ms is not None,
         "batch_independent": batch_independent,
-        "trainable": __import__("benchmark.plugin", fromlist=["is_trainable"]).is_trainable(model),
+        "trainable": __import__("spbench.plugin", fromlist=["is_trainable"]).is_trainable(model),
     }
 
 

@@ -6,8 +6,8 @@ from pathlib import Path
 
 import click
 
-from benchmark.errors import InvalidInputError
-from benchmark.pipeline import SUITES, PipelineConfig, run_pipeline, summary_lines
+from spbench.errors import InvalidInputError
+from spbench.jobs.pipeline import SUITES, PipelineConfig, run_pipeline, summary_lines
 
 
 def _csv(value: str) -> tuple[str, ...]:

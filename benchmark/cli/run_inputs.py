@@ -1,7 +1,7 @@
 """What ``spbench evaluate`` and ``spbench merge`` do around the model run: parse
 ``-o`` options, load the samples and their provenance (:func:`load_run_samples`,
 recorded in run.json), write a manifest run's split and truth, and score the run
-(:func:`run_scoring`).  Moved out of :mod:`benchmark.cli.evaluate`, which
+(:func:`run_scoring`).  Moved out of :mod:`spbench.cli.evaluate`, which
 re-exports every name.
 """
 
@@ -12,14 +12,14 @@ from pathlib import Path
 import click
 import yaml
 
-from benchmark.api import score_run
-from benchmark.cli.score import echo_score_result, parse_calibrators
-from benchmark.config import ScoreConfig
-from benchmark.errors import InvalidInputError
-from benchmark.io import write_json_atomic, write_table_atomic
-from benchmark.predictions import read_table
-from benchmark.splits import MANIFEST_NAME, load_split, resolve_split_path, save_split
-from benchmark.vocabulary import BUILTIN_VOCABULARIES, load_vocabulary, same_vocabulary
+from spbench.api import score_run
+from spbench.cli.score import echo_score_result, parse_calibrators
+from spbench.config import ScoreConfig
+from spbench.errors import InvalidInputError
+from spbench.io import write_json_atomic, write_table_atomic
+from spbench.splits import MANIFEST_NAME, load_split, resolve_split_path, save_split
+from spbench.tables.predictions import read_table
+from spbench.vocabulary import BUILTIN_VOCABULARIES, load_vocabulary, same_vocabulary
 
 
 def parse_options(items) -> dict:
@@ -89,13 +89,13 @@ def load_run_samples(
         frame = read_samples_table(samples_path)
         return frame, {"samples": str(samples_path)}
     try:  # lazy: the dataset glue (and its renderer) is optional in a minimal install
-        from benchmark import datasets
+        from spbench.data import datasets
     except ImportError:
         raise InvalidInputError(
-            "--dataset/--manifest need benchmark.datasets, which is not available; pass --samples TABLE"
+            "--dataset/--manifest need spbench.data.datasets, which is not available; pass --samples TABLE"
         ) from None
     if manifest:
-        from benchmark.data.adapters.manifest import manifest_vocabulary  # lazy: with benchmark.datasets, above
+        from spbench.data.adapters.manifest import manifest_vocabulary  # lazy: with spbench.data.datasets, above
 
         vocab, grasp_mapping = manifest_vocabulary(mapping, vocabulary)
         if split_column:
@@ -165,7 +165,7 @@ def run_scoring(
     split: Path | None = None,
     figures: bool = True,
 ) -> None:
-    """Score a finished run into ``run_dir/scores`` (:func:`benchmark.api.score_run`), or say why not.
+    """Score a finished run into ``run_dir/scores`` (:func:`spbench.api.score_run`), or say why not.
 
     ``bootstrap``: resamples of the 95 % intervals (score's ``--bootstrap``);
     ``calibrators``: score's ``--calibrators`` (None: its default);

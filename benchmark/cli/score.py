@@ -6,12 +6,12 @@ from pathlib import Path
 
 import click
 
-from benchmark.api import score_files
-from benchmark.config import DEFAULT_CALIBRATORS, HgnConfig, ScoreConfig
-from benchmark.hgn.analysis import parse_penalties
-from benchmark.reports.scores import summary_text
-from benchmark.scoring import ScoreResult
-from benchmark.truth import load_truth  # noqa: F401 (its old home: re-exported)
+from spbench.api import score_files
+from spbench.config import DEFAULT_CALIBRATORS, HgnConfig, ScoreConfig
+from spbench.hgn.analysis import parse_penalties
+from spbench.scoring.report import summary_text
+from spbench.scoring.score import ScoreResult
+from spbench.tables.truth import load_truth  # noqa: F401 (its old home: re-exported)
 
 
 def parse_calibrators(value: str | None) -> tuple[str, ...]:

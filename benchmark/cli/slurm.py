@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from benchmark.slurm import SlurmJob, write_slurm_scripts
+from spbench.jobs.slurm import SlurmJob, write_slurm_scripts
 
 
 @click.command("slurm-script", context_settings={"ignore_unknown_options": True})

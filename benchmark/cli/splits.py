@@ -6,11 +6,11 @@ from pathlib import Path
 
 import click
 
-from benchmark import datasets
-from benchmark import splits as core
-from benchmark.data.adapters.manifest import load_manifest, manifest_vocabulary
-from benchmark.errors import InvalidInputError, OutputExistsError, SplitMismatchError
-from benchmark.predictions import read_table
+from spbench import splits as core
+from spbench.data import datasets
+from spbench.data.adapters.manifest import load_manifest, manifest_vocabulary
+from spbench.errors import InvalidInputError, OutputExistsError, SplitMismatchError
+from spbench.tables.predictions import read_table
 
 
 @click.group()

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import click
 
-from benchmark.errors import InvalidInputError, InvalidSubmissionError
+from spbench.errors import InvalidInputError, InvalidSubmissionError
 
 
 def _parse_date(value: str | None) -> dt.date | None:
@@ -100,7 +100,7 @@ def submit(
     Example: spbench submit runs/my-model-seed0 runs/my-model-seed1 runs/my-model-seed2
     --author "A. Researcher" --licence MIT --url https://github.com/me/my-model
     """
-    from benchmark.submission import make_submission  # lazy: `spbench --help` stays cheap
+    from spbench.submission.load import make_submission  # lazy: `spbench --help` stays cheap
 
     overrides = {
         "version": model_version,
@@ -194,9 +194,9 @@ def validate(paths, jobs, ledger, quiet, verbose):
     every submission is listed (file and field); exit code 2 if there is any.
     """
     # lazy: `spbench --help` stays cheap
-    from benchmark.ledger import read_ledger
-    from benchmark.submission import SUBMISSION_FILE, check_submissions, submission_folders
-    from benchmark.verify import reproduction_status
+    from spbench.submission.ledger import read_ledger
+    from spbench.submission.load import SUBMISSION_FILE, check_submissions, submission_folders
+    from spbench.submission.verify import reproduction_status
 
     paths = paths or (Path("submissions"),)
     folders = []
@@ -249,8 +249,8 @@ def pairs(submissions_dir, latency):
     build turns into the HGN table. A pair whose entries' predictions change
     later is refused by the build until it is recomputed.
     """
-    from benchmark.pairs import compute_pairs  # lazy: `spbench --help` stays cheap
-    from benchmark.submission import load_submissions  # lazy: `spbench --help` stays cheap
+    from spbench.leaderboard.pairs import compute_pairs  # lazy: `spbench --help` stays cheap
+    from spbench.submission.load import load_submissions  # lazy: `spbench --help` stays cheap
 
     written = compute_pairs(load_submissions(submissions_dir), submissions_dir, latency=latency, echo=click.echo)
     click.echo(f"wrote {len(written)} pair{'s' if len(written) != 1 else ''} under {submissions_dir}/.hgn-pairs")
@@ -280,7 +280,7 @@ def reproduce(names, submissions_dir, ledger, quiet):
     hash; nothing in a submission folder can grant the tier.
     Renders GraspSynth if it is not cached; needs the plugin's extras.
     """
-    from benchmark.reproduce import reproduce_submission  # lazy: `spbench --help` stays cheap
+    from spbench.submission.reproduce import reproduce_submission  # lazy: `spbench --help` stays cheap
 
     failed = []
     for name in names:
@@ -339,7 +339,7 @@ def build(submissions_dir, out_dir, force, exclude_invalid, repository_url, jobs
     The site is written to a temporary folder and renamed onto --out, so a
     failed build leaves an earlier site untouched.
     """
-    from leaderboard.build import build_site  # lazy: `spbench --help` stays cheap
+    from spbench.leaderboard.build import build_site  # lazy: `spbench --help` stays cheap
 
     progress = _Progress(not quiet)
     try:

@@ -21,7 +21,7 @@ import numpy as np
 import pandas as pd
 from tqdm import tqdm
 
-from benchmark.data.catalogue import (
+from spbench.data.catalogue import (
     MATERIALS,
     PATTERNS,
     Appearance,
@@ -31,9 +31,9 @@ from benchmark.data.catalogue import (
     load_catalogue,
     size_attributes,
 )
-from benchmark.data.graspsynth import GenerationConfig, _png, _renderer, default_workers, sample_gaze, sample_scene
-from benchmark.io import prepare_output_dir, write_json_atomic, write_table_atomic
-from benchmark.spawn import spawn_context  # spawned without re-importing the caller's __main__
+from spbench.data.graspsynth import GenerationConfig, _png, _renderer, default_workers, sample_gaze, sample_scene
+from spbench.io import prepare_output_dir, write_json_atomic, write_table_atomic
+from spbench.system.spawn import spawn_context  # spawned without re-importing the caller's __main__
 
 CORPUS_VERSION = "graspsynth-attributes-1.0"
 

@@ -23,8 +23,8 @@ from typing import cast
 import numpy as np
 import yaml
 
-from benchmark.errors import InvalidInputError, describe_ids
-from benchmark.vocabulary import load_vocabulary
+from spbench.errors import InvalidInputError, describe_ids
+from spbench.vocabulary import load_vocabulary
 
 PRIMITIVES = {"cylinder": 2, "capsule": 2, "sphere": 1, "box": 3}
 PATTERNS = ("solid", "two_tone", "label_band", "stripe", "border", "dots")
@@ -354,7 +354,7 @@ def parse_catalogue(
 
 @cache
 def _builtin() -> Catalogue:
-    text = resources.files("benchmark.data").joinpath("catalogue.yaml").read_text()
+    text = resources.files("spbench.data").joinpath("catalogue.yaml").read_text()
     return parse_catalogue(yaml.safe_load(text), source="benchmark/data/catalogue.yaml")
 
 

@@ -6,10 +6,10 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmark.data.catalogue import load_catalogue
-from benchmark.data.focus import draw_focus
-from benchmark.data.graspsynth import GenerationConfig, _renderer, sample_gaze, sample_rng, sample_scene
-from benchmark.io import write_with
+from spbench.data.catalogue import load_catalogue
+from spbench.data.focus import draw_focus
+from spbench.data.graspsynth import GenerationConfig, _renderer, sample_gaze, sample_rng, sample_scene
+from spbench.io import write_with
 
 
 def example_grid(

@@ -8,7 +8,7 @@
 - :func:`export_hf_dataset`: GraspSynth as a Hugging Face dataset, one
   ``datasets.DatasetDict`` (train/val/test) per frozen split with Image and
   ClassLabel features and a dataset card (``spbench data export hf``; the
-  format is :mod:`benchmark.data.hf_dataset`); needs the optional ``datasets`` package.
+  format is :mod:`spbench.data.hf_dataset`); needs the optional ``datasets`` package.
 - :func:`export_hf`: the older flat table, one ``datasets.Dataset`` with an Image
   feature and depth/mask paths (``save_to_disk`` and Parquet), kept for scripts.
 
@@ -28,16 +28,16 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from benchmark.data import hf_dataset
-from benchmark.data.catalogue import load_catalogue
-from benchmark.data.focus import draw_focus
-from benchmark.data.graspsynth import load_metadata
-from benchmark.data.prompts import INFERENCE_QUESTION, TRAIN_QUESTION
-from benchmark.datasets import assign_split
-from benchmark.errors import InvalidInputError, describe_ids
-from benchmark.io import prepare_output_dir, write_json_atomic, write_table_atomic, write_text_atomic
-from benchmark.splits import Split
-from benchmark.vocabulary import load_vocabulary
+from spbench.data import hf_dataset
+from spbench.data.catalogue import load_catalogue
+from spbench.data.datasets import assign_split
+from spbench.data.focus import draw_focus
+from spbench.data.graspsynth import load_metadata
+from spbench.data.prompts import INFERENCE_QUESTION, TRAIN_QUESTION
+from spbench.errors import InvalidInputError, describe_ids
+from spbench.io import prepare_output_dir, write_json_atomic, write_table_atomic, write_text_atomic
+from spbench.splits import Split
+from spbench.vocabulary import load_vocabulary
 
 
 def _select(frame, sample_ids: Iterable[str] | None):
@@ -202,7 +202,7 @@ def export_hf_dataset(
     """GraspSynth as a Hugging Face dataset (what ``spbench data export hf`` writes): for every
     frozen split a ``datasets.DatasetDict`` of ``sides`` (default train, val, test) saved with
     ``save_to_disk`` under ``out/{name}`` (``seed0``, ...), and the dataset card ``out/README.md``;
-    returns ``out``.  Layout, features and card: :mod:`benchmark.data.hf_dataset`.
+    returns ``out``.  Layout, features and card: :mod:`spbench.data.hf_dataset`.
 
     ``src_dir`` must hold every sample of each split with the split's object and grasp types
     and generator version.  Written atomically (a temporary folder renamed onto ``out``); a

@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 
-from benchmark.errors import InvalidInputError
+from spbench.errors import InvalidInputError
 
 STAR_RGB = (0, 255, 0)
 STAR_OUTLINE_RGB = (0, 90, 0)

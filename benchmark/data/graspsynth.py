@@ -16,8 +16,8 @@ Layout of a generated directory::
     DIR/seg/{type}/{id}.png      instance map (0 table/background, 1 target, 2.. distractors)
     DIR/.parts/                  per-chunk partial metadata (resume state)
 
-The pure scene sampling lives in :mod:`benchmark.data.scenes` (re-exported
-here: ``benchmark.data.graspsynth.sample_scene`` keeps working).
+The pure scene sampling lives in :mod:`spbench.data.scenes` (re-exported
+here: ``spbench.data.graspsynth.sample_scene`` keeps working).
 
 Coordinates: gaze and boxes are normalised to [0, 1] with the origin at the
 top-left image corner, x to the right, y down.
@@ -39,20 +39,13 @@ import numpy as np
 import pandas as pd
 from tqdm import tqdm
 
-from benchmark.data import DATASET_NAME
-from benchmark.data.catalogue import Catalogue, load_catalogue, size_attributes
-from benchmark.data.render import Renderer
-from benchmark.data.scenes import (  # noqa: F401 (SceneDraw, object_colors, place_object: re-exported, their old home)
-    SceneDraw,
-    boxes_from_instance,
-    object_colors,
-    place_object,
-    sample_gaze,
-    sample_scene,
-)
-from benchmark.errors import InvalidInputError, OutputExistsError, require_modules
-from benchmark.io import write_json_atomic, write_table_atomic
-from benchmark.spawn import spawn_context  # spawned without re-importing the caller's __main__
+from spbench.data import DATASET_NAME
+from spbench.data.catalogue import Catalogue, load_catalogue, size_attributes
+from spbench.data.render import Renderer
+from spbench.data.scenes import SceneDraw, boxes_from_instance, object_colors, place_object, sample_gaze, sample_scene  # noqa: F401 (SceneDraw, object_colors, place_object: re-exported, their old home)
+from spbench.errors import InvalidInputError, OutputExistsError, require_modules
+from spbench.io import write_json_atomic, write_table_atomic
+from spbench.system.spawn import spawn_context  # spawned without re-importing the caller's __main__
 
 GENERATOR_VERSION = "graspsynth-1.0"
 APPEARANCES = ("fixed", "random")
@@ -304,7 +297,7 @@ def _chunk_job(args) -> list[dict]:
 
 
 def catalogue_sha256() -> str:
-    return hashlib.sha256(resources.files("benchmark.data").joinpath("catalogue.yaml").read_bytes()).hexdigest()
+    return hashlib.sha256(resources.files("spbench.data").joinpath("catalogue.yaml").read_bytes()).hexdigest()
 
 
 def _describe(config: GenerationConfig, cat: Catalogue) -> dict:
@@ -356,7 +349,7 @@ def generate(
 
     ``executor``: None renders the chunks in a local process pool of ``workers``;
     else an object whose ``map_unordered(fn, jobs)`` yields ``(position, fn(job))``
-    as jobs finish (:class:`benchmark.executors.RayChunkMap`).  The files are the
+    as jobs finish (:class:`spbench.jobs.executors.RayChunkMap`).  The files are the
     same either way.
 
     Resumable: chunks whose partial metadata and image hashes check out are

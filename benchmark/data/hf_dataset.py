@@ -1,6 +1,6 @@
 """GraspSynth as a Hugging Face dataset: one ``datasets.DatasetDict`` per frozen split, and back.
 
-:func:`benchmark.data.export.export_hf_dataset` (:func:`write_hf_export` here) writes what
+:func:`spbench.data.export.export_hf_dataset` (:func:`write_hf_export` here) writes what
 ``spbench data export hf`` writes::
 
     OUT/README.md               the dataset card: YAML metadata (licence, size, task, configs,
@@ -25,7 +25,7 @@ SHA-256 and sample counts, plus the SHA-256 of the split manifest (``splits/MANI
 :func:`dataset_dict_samples` turns a loaded DatasetDict back into spbench's samples
 table: the image columns are written once, content-addressed, under
 ``$SPBENCH_CACHE/hf-files`` (a model process reads files) and replaced by their
-paths.  :func:`benchmark.datasets.load_hf_split_samples` checks that table against the
+paths.  :func:`spbench.data.datasets.load_hf_split_samples` checks that table against the
 frozen split (``spbench evaluate --hf-dataset DIR``).
 
 ``datasets`` is optional (the ``hf`` extra); it is imported only when one of these
@@ -45,10 +45,9 @@ from typing import Any
 import pandas as pd
 import yaml
 
-import benchmark
-from benchmark.data.catalogue import load_catalogue
-from benchmark.data.graspsynth import GENERATOR_VERSION, cache_root
-from benchmark.errors import (
+from spbench.data.catalogue import load_catalogue
+from spbench.data.graspsynth import GENERATOR_VERSION, cache_root
+from spbench.errors import (
     InvalidInputError,
     MissingExtraError,
     OutputExistsError,
@@ -56,9 +55,10 @@ from benchmark.errors import (
     describe_ids,
     missing_extra_message,
 )
-from benchmark.io import atomic_path, file_sha256, make_temp_dir, swap_directory, write_text_atomic
-from benchmark.splits import Split, find_manifest, read_manifest, resolve_split_path, split_hash, split_table
-from benchmark.vocabulary import load_vocabulary
+from spbench.io import atomic_path, file_sha256, make_temp_dir, swap_directory, write_text_atomic
+from spbench.splits import Split, find_manifest, read_manifest, resolve_split_path, split_hash, split_table
+from spbench.version import __version__ as spbench_version
+from spbench.vocabulary import load_vocabulary
 
 CARD_FORMAT = "spbench-hf-dataset/1"
 CARD_NAME = "README.md"
@@ -228,7 +228,7 @@ def write_hf_export(
     by the caller) a DatasetDict of ``sides`` in ``out/{config_name(split)}``, then the card.
 
     Written into a temporary folder beside ``out`` and renamed onto it at the end: an
-    interrupted export leaves ``out`` as it was.  :func:`benchmark.data.export.export_hf_dataset`
+    interrupted export leaves ``out`` as it was.  :func:`spbench.data.export.export_hf_dataset`
     is the entry point (it loads and checks the directory).
     """
     hf = import_datasets("export --format hf")
@@ -275,7 +275,7 @@ def write_hf_export(
             **stamp,
             "vocabulary": vocab.name,
             "grasp_types": list(vocab.ids),
-            "spbench_version": benchmark.__version__,
+            "spbench_version": spbench_version,
             "datasets_version": hf.__version__,
             "manifest_sha256": manifests.pop() if len(manifests) == 1 else None,
             "configs": configs,

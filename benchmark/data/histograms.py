@@ -1,7 +1,7 @@
 """The colour-histogram featuriser shared by the dataset's shortcut audit and the colour-histogram baseline.
 
-Its own module, with numpy only, because the model process imports it through ``baselines.common``: the
-audit (:mod:`benchmark.data.shortcuts`) brings pandas, scikit-learn and the split code, which a model
+Its own module, with numpy only, because the model process imports it through ``spbench.baselines.common``: the
+audit (:mod:`spbench.data.shortcuts`) brings pandas, scikit-learn and the split code, which a model
 process never needs (its start-up is paid by every evaluation).
 """
 
@@ -21,8 +21,8 @@ def channel_histograms(region: np.ndarray, bins: int = BINS) -> np.ndarray:
     (all zeros for an empty region).  Bin of a value v: ``v * bins // 256``.
 
     The one colour-histogram featuriser: the shortcut audit
-    (:func:`benchmark.data.shortcuts.colour_histograms`)
-    and the colour-histogram baseline (``baselines.common.focus_histograms``) both call it;
+    (:func:`spbench.data.shortcuts.colour_histograms`)
+    and the colour-histogram baseline (``spbench.baselines.common.focus_histograms``) both call it;
     they differ only in which region they pass.
     """
     pixels = np.asarray(region).reshape(-1, 3)

@@ -1,8 +1,8 @@
 """The two questions of the paper's Grasp-LLaVA conversations (§4.3, Fig. 7).
 
 Their own module, with no imports: the LLaVA export writes them into the training data
-(:mod:`benchmark.data.export`, which needs pandas) and the model asks them at inference
-(``baselines.llava.model``, imported by every model process, which does not).
+(:mod:`spbench.data.export`, which needs pandas) and the model asks them at inference
+(``spbench.baselines.llava.model``, imported by every model process, which does not).
 """
 
 from __future__ import annotations

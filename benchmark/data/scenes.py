@@ -2,9 +2,9 @@
 
 One sample's scene (target object, distractors, camera, light, table colours)
 and its gaze are drawn from the sample's own ``np.random.Generator``
-(:func:`benchmark.data.graspsynth.sample_rng`); nothing here renders or writes
-files.  Moved out of :mod:`benchmark.data.graspsynth`, which re-exports every
-name, so ``benchmark.data.graspsynth.sample_scene`` keeps working.
+(:func:`spbench.data.graspsynth.sample_rng`); nothing here renders or writes
+files.  Moved out of :mod:`spbench.data.graspsynth`, which re-exports every
+name, so ``spbench.data.graspsynth.sample_scene`` keeps working.
 """
 
 from __future__ import annotations
@@ -16,11 +16,11 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from benchmark.data.catalogue import MATERIALS, Catalogue, ObjectType, part_extents
-from benchmark.data.render import TABLE_SIZE, Camera, Light, PartShape, Scene, SceneObject, axis_quaternion, specular_of
+from spbench.data.catalogue import MATERIALS, Catalogue, ObjectType, part_extents
+from spbench.data.render import TABLE_SIZE, Camera, Light, PartShape, Scene, SceneObject, axis_quaternion, specular_of
 
 if TYPE_CHECKING:  # an import cycle otherwise: graspsynth imports this module
-    from benchmark.data.graspsynth import GenerationConfig
+    from spbench.data.graspsynth import GenerationConfig
 
 _TABLE_TONES = ("#c8a27a", "#8b5a3c", "#e9e4da", "#9ea3a8", "#5d7f63", "#d9cbb0", "#4a4e57", "#b7c4cf")
 _FLOOR_TONES = ("#6b6159", "#3f3f46", "#a39c92", "#5a4632", "#7d8a96")

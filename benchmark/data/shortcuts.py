@@ -8,8 +8,8 @@
   (shape family, has-handle, log bounding-box extents): the grasp rule is
   geometric, so it should be high on both.
 
-Splits come from :func:`benchmark.splits.make_split` (object-aware, PROTOCOL §2).
-Run: ``python -m benchmark.data.shortcuts DIR [DIR ...] --seeds 0 1 2``.
+Splits come from :func:`spbench.splits.make_split` (object-aware, PROTOCOL §2).
+Run: ``python -m spbench.data.shortcuts DIR [DIR ...] --seeds 0 1 2``.
 """
 
 from __future__ import annotations
@@ -20,10 +20,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from benchmark.data.graspsynth import load_metadata
-from benchmark.data.histograms import BINS, channel_histograms
-from benchmark.io import to_jsonable, write_json_atomic
-from benchmark.splits import make_split
+from spbench.data.graspsynth import load_metadata
+from spbench.data.histograms import BINS, channel_histograms
+from spbench.io import to_jsonable, write_json_atomic
+from spbench.splits import make_split
 
 
 def colour_histograms(
@@ -47,7 +47,7 @@ def attribute_features(frame) -> np.ndarray:
 
 
 def _fit_score(x, y, sides, model) -> dict[str, float]:
-    # lazy: baselines.common imports this module for channel_histograms; only the audit fits
+    # lazy: spbench.baselines.common imports this module for channel_histograms; only the audit fits
     from sklearn.pipeline import make_pipeline
     from sklearn.preprocessing import StandardScaler
 

@@ -1,8 +1,8 @@
 """Glue between a scored edge model and the HGN analysis: align the cloud model's
 predictions with the scored rows, build the latency model, call
-:func:`benchmark.hgn.result.compute_hgn` (and, with an output folder,
-:func:`benchmark.reports.hgn.write_hgn_outputs`).  The options are
-a :class:`benchmark.config.HgnConfig`."""
+:func:`spbench.hgn.result.compute_hgn` (and, with an output folder,
+:func:`spbench.hgn.report.write_hgn_outputs`).  The options are
+a :class:`spbench.config.HgnConfig`."""
 
 from __future__ import annotations
 
@@ -12,16 +12,16 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from benchmark.config import HgnConfig
-from benchmark.errors import InvalidInputError, InvalidPredictionsError, describe_ids
-from benchmark.hgn.latency import LatencyComponent, LatencyModel, load_profile
-from benchmark.hgn.result import HgnResult, compute_hgn
-from benchmark.latency_measure import read_latency
-from benchmark.predictions import Predictions
-from benchmark.reports.hgn import write_hgn_outputs
-from benchmark.scoring import ScoreResult
-from benchmark.vocabulary import Vocabulary
-from benchmark.wording import option
+from spbench.config import HgnConfig
+from spbench.errors import InvalidInputError, InvalidPredictionsError, describe_ids
+from spbench.hgn.latency import LatencyComponent, LatencyModel, load_profile
+from spbench.hgn.report import write_hgn_outputs
+from spbench.hgn.result import HgnResult, compute_hgn
+from spbench.scoring.score import ScoreResult
+from spbench.system.timing import read_latency
+from spbench.tables.predictions import Predictions
+from spbench.vocabulary import Vocabulary
+from spbench.wording import option
 
 
 def parse_penalties(text: str) -> tuple[float, ...]:

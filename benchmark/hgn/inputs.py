@@ -3,8 +3,8 @@
 Edge probabilities, cloud predictions, labels, the θ grid, and the alignment of two
 prediction tables by sample id.
 
-Split from :mod:`benchmark.hgn.routing` (issue 12), which re-exports every name here.
-The label / class-prediction check itself is :func:`benchmark.validation.class_predictions`.
+Split from :mod:`spbench.hgn.routing` (issue 12), which re-exports every name here.
+The label / class-prediction check itself is :func:`spbench.validation.class_predictions`.
 """
 
 from __future__ import annotations
@@ -15,8 +15,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from benchmark.errors import InvalidInputError, InvalidPredictionsError, SplitMismatchError, describe_ids
-from benchmark.validation import class_predictions as _as_predictions
+from spbench.errors import InvalidInputError, InvalidPredictionsError, SplitMismatchError, describe_ids
+from spbench.validation import class_predictions as _as_predictions
 
 __all__ = ["DEFAULT_THRESHOLDS", "RoutingInputs", "align_by_sample_id", "check_routing_inputs", "check_thresholds"]
 

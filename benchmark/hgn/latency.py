@@ -40,7 +40,7 @@ import numpy as np
 import yaml
 from numpy.typing import ArrayLike, NDArray
 
-from benchmark.errors import InvalidInputError
+from spbench.errors import InvalidInputError
 
 __all__ = [
     "LatencyComponent",

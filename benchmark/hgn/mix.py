@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from benchmark.errors import InvalidInputError
+from spbench.errors import InvalidInputError
 
 __all__ = ["MixComposition", "real_world_mix"]
 

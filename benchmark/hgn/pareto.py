@@ -2,7 +2,7 @@
 
 Table 4 averages the routing metrics over the θ grid; the front is paper Fig. 18's.
 
-Split from :mod:`benchmark.hgn.routing` (issue 12), which re-exports every name here.
+Split from :mod:`spbench.hgn.routing` (issue 12), which re-exports every name here.
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ import numpy as np
 import pandas as pd
 from numpy.typing import ArrayLike, NDArray
 
-from benchmark.errors import InvalidInputError
+from spbench.errors import InvalidInputError
 
 __all__ = ["TABLE4_COLUMNS", "best_under_budget", "nan_ratio", "pareto_front", "summarize_sweeps"]
 

@@ -1,9 +1,9 @@
 """The HGN analysis of one edge / cloud pair: :func:`compute_hgn` and its :class:`HgnResult` (PROTOCOL §5–7).
 
 Pure: arrays in, tables and a JSON-ready summary out, no I/O.  The options are a
-:class:`benchmark.config.HgnConfig`.  :mod:`benchmark.reports.hgn` draws the figures
+:class:`spbench.config.HgnConfig`.  :mod:`spbench.hgn.report` draws the figures
 and writes the markdown of a computed result (it was the home of this code;
-``benchmark.reports.hgn.compute_hgn`` / ``.HgnResult`` stay importable there).
+``spbench.hgn.report.compute_hgn`` / ``.HgnResult`` stay importable there).
 
 Deadline variants: the paper reports HGN without a hard deadline (its 150 ms
 is a budget on the *mean* latency, §6.5); PROTOCOL §5 adds the hard-deadline
@@ -23,18 +23,18 @@ import numpy as np
 import pandas as pd
 from numpy.typing import ArrayLike
 
-from benchmark import stats
-from benchmark.config import HgnConfig
-from benchmark.errors import InvalidInputError
-from benchmark.hgn.latency import LatencyModel, effective_latency
-from benchmark.hgn.mix import real_world_mix
-from benchmark.hgn.pareto import best_under_budget, pareto_front, summarize_sweeps
-from benchmark.hgn.routing import DEFAULT_THRESHOLDS, route, sweep
-from benchmark.hgn.summary import ChoiceEntry, EdgeSide, HgnSummary, ParetoSummary, VariantEntry
-from benchmark.hgn.thresholds import ThresholdChoice, row_at, selected_and_oracle
-from benchmark.hgn.uui import penalty_sensitivity, summarize_uui
-from benchmark.validation import check_labels, check_probs, class_predictions
-from benchmark.vocabulary import Vocabulary
+from spbench.config import HgnConfig
+from spbench.errors import InvalidInputError
+from spbench.hgn.latency import LatencyModel, effective_latency
+from spbench.hgn.mix import real_world_mix
+from spbench.hgn.pareto import best_under_budget, pareto_front, summarize_sweeps
+from spbench.hgn.routing import DEFAULT_THRESHOLDS, route, sweep
+from spbench.hgn.summary import ChoiceEntry, EdgeSide, HgnSummary, ParetoSummary, VariantEntry
+from spbench.hgn.thresholds import ThresholdChoice, row_at, selected_and_oracle
+from spbench.hgn.uui import penalty_sensitivity, summarize_uui
+from spbench.scoring import stats
+from spbench.validation import check_labels, check_probs, class_predictions
+from spbench.vocabulary import Vocabulary
 
 __all__ = ["HgnResult", "compute_hgn"]
 
@@ -47,7 +47,7 @@ class HgnResult:
     variant -> deadline in ms (None: no deadline); ``summary``: what
     ``scores.json`` holds under ``"hgn"`` (its ``calibrators[cal][data][variant]
     ["uui_curve"]`` is the UUI summary the figures mark); ``files``: what
-    :func:`benchmark.reports.hgn.write_hgn_outputs` wrote (relative to ``out``;
+    :func:`spbench.hgn.report.write_hgn_outputs` wrote (relative to ``out``;
     empty when nothing was).
     """
 
@@ -84,7 +84,7 @@ def _validate(
     vocabulary: Vocabulary,
 ) -> _Inputs:
     """The row-alignment checks of the analysis; the probability and label checks are
-    :mod:`benchmark.validation`'s."""
+    :mod:`spbench.validation`'s."""
     y_arr = np.asarray(labels)
     n, k = len(y_arr), vocabulary.n_classes
     problems = []
@@ -216,13 +216,13 @@ def compute_hgn(
 
     ``split``: 'val' / 'test' per row; ``edge_probs``: calibrator name -> (N, K)
     probabilities of the same rows; ``cloud_probs`` (N, K) or ``cloud_pred``
-    (N,); ``latency``: a :class:`~benchmark.hgn.latency.LatencyModel`; ``groups``:
+    (N,); ``latency``: a :class:`~spbench.hgn.latency.LatencyModel`; ``groups``:
     (N,) group per row, resampled by the cluster bootstrap instead of object
     types (PROTOCOL §8); ``config``: every other option (:class:`HgnConfig`).
     """
     if not isinstance(latency, LatencyModel):
         raise InvalidInputError(
-            "hgn report: latency must be a benchmark.hgn.latency.LatencyModel "
+            "hgn report: latency must be a spbench.hgn.latency.LatencyModel "
             "(load_profile(path) or LatencyModel.measured(...))"
         )
     deadline_ms, penalties, objective = config.deadline_ms, config.penalties, config.objective

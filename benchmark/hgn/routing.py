@@ -19,8 +19,8 @@ latency is an order statistic of a multiset that changes with θ; it is found
 for all thresholds at once by block counting over the globally sorted
 latencies (see :func:`_quantile_per_threshold`).
 
-The checks of the inputs are in :mod:`benchmark.hgn.inputs`, Table 4 and the Pareto
-front in :mod:`benchmark.hgn.pareto` (split out in issue 12); their names stay
+The checks of the inputs are in :mod:`spbench.hgn.inputs`, Table 4 and the Pareto
+front in :mod:`spbench.hgn.pareto` (split out in issue 12); their names stay
 importable from here.
 """
 
@@ -33,17 +33,17 @@ import numpy as np
 import pandas as pd
 from numpy.typing import ArrayLike, NDArray
 
-from benchmark.errors import InvalidInputError
-from benchmark.hgn.inputs import (
+from spbench.errors import InvalidInputError
+from spbench.hgn.inputs import (
     DEFAULT_THRESHOLDS,
     RoutingInputs,
     align_by_sample_id,
     check_routing_inputs,
     check_thresholds,
 )
-from benchmark.hgn.latency import LatencyModel, as_latency_array, effective_latency
-from benchmark.hgn.pareto import TABLE4_COLUMNS, best_under_budget, nan_ratio, pareto_front, summarize_sweeps
-from benchmark.hgn.uui import DEFAULT_PENALTIES, SCENARIOS, assign_scenarios, check_penalties
+from spbench.hgn.latency import LatencyModel, as_latency_array, effective_latency
+from spbench.hgn.pareto import TABLE4_COLUMNS, best_under_budget, nan_ratio, pareto_front, summarize_sweeps
+from spbench.hgn.uui import DEFAULT_PENALTIES, SCENARIOS, assign_scenarios, check_penalties
 
 __all__ = [
     "DEFAULT_THRESHOLDS",
@@ -97,7 +97,7 @@ def _latency_arrays(
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     if latency is not None:
         if not isinstance(latency, LatencyModel):
-            raise InvalidInputError("latency: expected a benchmark.hgn.latency.LatencyModel")
+            raise InvalidInputError("latency: expected a spbench.hgn.latency.LatencyModel")
         return latency.per_sample(n, seed=latency_seed)
     return (
         as_latency_array(edge_latency_ms, n, name="edge_latency_ms"),

@@ -1,9 +1,9 @@
 """The shape of the HGN analysis's JSON summary: what ``scores.json`` holds under ``"hgn"``.
 
-:func:`benchmark.hgn.result.compute_hgn` builds it; the markdown report, the figures, the
+:func:`spbench.hgn.result.compute_hgn` builds it; the markdown report, the figures, the
 pair pages and the leaderboard read it.  Typed dictionaries (not classes): the summary is
 written to JSON as it is, and mypy checks every key each side names.  Intervals are
-:meth:`benchmark.stats.Interval.to_dict`'s mapping (estimate, low, high, confidence,
+:meth:`spbench.scoring.stats.Interval.to_dict`'s mapping (estimate, low, high, confidence,
 method, n_resamples, n_valid); NaN stays NaN here and becomes null in the file.
 """
 
@@ -13,7 +13,7 @@ from typing import Any, NotRequired, Required, TypedDict
 
 __all__ = ["ChoiceEntry", "EdgeSide", "EndPoint", "HgnSummary", "Interval", "ParetoSummary", "VariantEntry"]
 
-#: One bootstrap interval, as :meth:`benchmark.stats.Interval.to_dict` writes it.
+#: One bootstrap interval, as :meth:`spbench.scoring.stats.Interval.to_dict` writes it.
 Interval = dict[str, Any]
 
 
@@ -96,5 +96,5 @@ class HgnSummary(TypedDict):
     calibrators: dict[str, dict[str, dict[str, VariantEntry]]]
     pareto: dict[str, ParetoSummary]
     variants: dict[str, str]
-    #: the report's files, relative to its folder, where :func:`benchmark.reports.hgn.write_hgn_outputs` wrote one
+    #: the report's files, relative to its folder, where :func:`spbench.hgn.report.write_hgn_outputs` wrote one
     files: NotRequired[list[str]]

@@ -19,11 +19,10 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from benchmark.errors import InvalidInputError
+from spbench.config import OBJECTIVES
+from spbench.errors import InvalidInputError
 
 __all__ = ["OBJECTIVES", "ThresholdChoice", "choose_threshold", "row_at", "selected_and_oracle"]
-
-OBJECTIVES = ("min_uui", "max_accuracy")
 
 
 @dataclass(frozen=True)

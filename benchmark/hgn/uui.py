@@ -27,7 +27,7 @@ import numpy as np
 import pandas as pd
 from numpy.typing import ArrayLike, NDArray
 
-from benchmark.errors import InvalidInputError
+from spbench.config import DEFAULT_PENALTIES, check_penalties
 
 __all__ = [
     "SCENARIOS",
@@ -42,17 +42,6 @@ __all__ = [
 ]
 
 SCENARIOS = ("s1", "s2", "s3", "s4", "s5")
-DEFAULT_PENALTIES = (0.0, 1.0, 5.0, 6.0, 7.0)
-
-
-def check_penalties(penalties: ArrayLike) -> NDArray[np.float64]:
-    """Five finite penalties (S1..S5) as float64 (5,)."""
-    p = np.asarray(penalties, dtype=np.float64)
-    if p.shape != (5,) or not np.all(np.isfinite(p)):
-        raise InvalidInputError(
-            f"penalties: expected five finite numbers for S1..S5 (default {DEFAULT_PENALTIES}), found {penalties!r}"
-        )
-    return p
 
 
 def penalties_from(late: float, incorrect: float, override: float = 1.0) -> tuple[float, ...]:

@@ -11,7 +11,7 @@ What it guarantees:
   failing batch's sample ids; a batch that takes longer than ``timeout``
   seconds stops the child.
 - **Validation.**  Every batch is checked against PROTOCOL §3 in the parent
-  (:func:`benchmark.predictions.validate_output`) before it is kept; the
+  (:func:`spbench.tables.predictions.validate_output`) before it is kept; the
   batches of a chunk are checked in one vectorised pass, and an error names
   the first failing batch and its samples (:func:`validate_block`).
 - **Resumability.**  Predictions are written as atomic chunk files
@@ -24,14 +24,14 @@ What it guarantees:
   The same call continues with the batches no chunk file holds; the final
   table equals an uninterrupted run's.  ``force=True`` starts over: it removes
   only the files spbench listed in ``OUT/.spbench-files.json`` (each before it
-  was written, :mod:`benchmark.run.files`), never a person's file or through a link.
+  was written, :mod:`spbench.run.files`), never a person's file or through a link.
 - **Sharding.**  ``shard=(i, n)`` evaluates the i-th of n contiguous slices
   (0-based) of the deterministic work order; :func:`merge_shards` joins them
   and checks that every sample appears exactly once.
 
 Outputs in ``OUT``: ``predictions.parquet`` (the scoring core's table),
 ``truth.csv`` (when the samples carry labels), ``latency.json`` (measured
-batch-1 latency, see :mod:`benchmark.latency_measure`) and ``run.json``
+batch-1 latency, see :mod:`spbench.system.timing`) and ``run.json``
 (model metadata, versions, machine, git commit, seeds, split hash, wall time).
 
 The samples table (a DataFrame) has columns ``sample_id``, ``split``
@@ -44,29 +44,29 @@ real ids may name the object (``gs1-apple-0003``); the runner maps them back.
 
 Modules, by concern (this package re-exports their public names):
 
-- :mod:`benchmark.run.plan`        the work order, shards, batches, opaque ids, the plan's fingerprint
-- :mod:`benchmark.run.child`       the model process itself (isolation, loading, answering tasks)
-- :mod:`benchmark.run.process`     the parent's handle on it (:class:`ModelProcess`: environment, timeouts, killing)
-- :mod:`benchmark.run.inputs`      the model's input files under opaque names (:class:`OpaqueInputs`)
-- :mod:`benchmark.run.chunks`      the output folder: lock, plan file, chunk files, reading them back
-- :mod:`benchmark.run.files`       the list of the files a run wrote, and the ``force`` that removes only those
-- :mod:`benchmark.run.validate`    checking batch outputs (:func:`validate_block`)
-- :mod:`benchmark.run.batches`     the phases in the model process: fit, image cache, batches, latency
-- :mod:`benchmark.run.provenance`  versions, machine and git commits for run.json
-- :mod:`benchmark.run.evaluate`    :func:`evaluate`, which ties them together
-- :mod:`benchmark.run.merge`       :func:`merge_shards`
+- :mod:`spbench.run.plan`        the work order, shards, batches, opaque ids, the plan's fingerprint
+- :mod:`spbench.run.child`       the model process itself (isolation, loading, answering tasks)
+- :mod:`spbench.run.process`     the parent's handle on it (:class:`ModelProcess`: environment, timeouts, killing)
+- :mod:`spbench.run.inputs`      the model's input files under opaque names (:class:`OpaqueInputs`)
+- :mod:`spbench.run.chunks`      the output folder: lock, plan file, chunk files, reading them back
+- :mod:`spbench.run.files`       the list of the files a run wrote, and the ``force`` that removes only those
+- :mod:`spbench.run.validate`    checking batch outputs (:func:`validate_block`)
+- :mod:`spbench.run.batches`     the phases in the model process: fit, image cache, batches, latency
+- :mod:`spbench.run.provenance`  versions, machine and git commits for run.json
+- :mod:`spbench.run.evaluate`    :func:`evaluate`, which ties them together
+- :mod:`spbench.run.merge`       :func:`merge_shards`
 
-Image decoding (:func:`~benchmark.image_cache.load_images`, ``load_depths``) lives in
-:mod:`benchmark.image_cache`, spec checking (:func:`~benchmark.registry.check_spec`) in
-:mod:`benchmark.registry`, and the two errors of a failing model
-(:class:`~benchmark.errors.PluginTimeoutError`, :class:`~benchmark.errors.PluginCrashError`)
-in :mod:`benchmark.errors`.  The former ``runner`` module remains, as a re-export for old imports.
+Image decoding (:func:`~spbench.data.image_cache.load_images`, ``load_depths``) lives in
+:mod:`spbench.data.image_cache`, spec checking (:func:`~spbench.run.registry.check_spec`) in
+:mod:`spbench.run.registry`, and the two errors of a failing model
+(:class:`~spbench.errors.PluginTimeoutError`, :class:`~spbench.errors.PluginCrashError`)
+in :mod:`spbench.errors`.  The former ``runner`` module remains, as a re-export for old imports.
 """
 
 from __future__ import annotations
 
-from benchmark.errors import PluginCrashError, PluginTimeoutError
-from benchmark.run.batches import (
+from spbench.errors import PluginCrashError, PluginTimeoutError
+from spbench.run.batches import (
     COALESCE_SECONDS,
     DEFAULT_FIT_TIMEOUT,
     FLUSH_BATCHES,
@@ -75,8 +75,8 @@ from benchmark.run.batches import (
     focus_of,
     train_yolo_labels,
 )
-from benchmark.run.child import DECODE_THREADS, PREFETCH
-from benchmark.run.chunks import (
+from spbench.run.child import DECODE_THREADS, PREFETCH
+from spbench.run.chunks import (
     CHUNK_DIR,
     CHUNK_PLAN_KEY,
     LOCK_FILE,
@@ -90,10 +90,10 @@ from benchmark.run.chunks import (
     read_chunks,
     write_chunk,
 )
-from benchmark.run.evaluate import RunResult, evaluate
-from benchmark.run.inputs import INPUTS_DIR, OpaqueInputs
-from benchmark.run.merge import merge_shards
-from benchmark.run.plan import (
+from spbench.run.evaluate import RunResult, evaluate
+from spbench.run.inputs import INPUTS_DIR, OpaqueInputs
+from spbench.run.merge import merge_shards
+from spbench.run.plan import (
     PLAN_VERSION,
     SAMPLE_COLUMNS,
     SPLIT_ORDER,
@@ -107,9 +107,9 @@ from benchmark.run.plan import (
     to_real_ids,
     work_order,
 )
-from benchmark.run.process import CHILD_ENV_KEEP, DEFAULT_LOAD_TIMEOUT, ModelProcess, child_environment, descendants
-from benchmark.run.provenance import environment_info, git_commit
-from benchmark.run.validate import validate_block
+from spbench.run.process import CHILD_ENV_KEEP, DEFAULT_LOAD_TIMEOUT, ModelProcess, child_environment, descendants
+from spbench.run.provenance import environment_info, git_commit
+from spbench.run.validate import validate_block
 
 __all__ = [
     "CHILD_ENV_KEEP",

@@ -18,24 +18,18 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from benchmark.errors import (
-    InvalidInputError,
-    PluginCrashError,
-    PluginError,
-    SpbenchError,
-    describe_ids,
-)
-from benchmark.image_cache import ImageCacheUnavailable, ensure_cache
-from benchmark.io import write_json_atomic
-from benchmark.latency_measure import pick_latency_samples
-from benchmark.run.chunks import CHUNK_DIR, ChunkWriter
-from benchmark.run.files import RunFiles
-from benchmark.run.inputs import OpaqueInputs
-from benchmark.run.plan import model_ids, to_real_ids
-from benchmark.run.process import ModelProcess
-from benchmark.run.provenance import _cpu_info
-from benchmark.run.validate import _signature, validate_block
-from benchmark.wording import option
+from spbench.data.image_cache import ImageCacheUnavailable, ensure_cache
+from spbench.errors import InvalidInputError, PluginCrashError, PluginError, SpbenchError, describe_ids
+from spbench.io import write_json_atomic
+from spbench.run.chunks import CHUNK_DIR, ChunkWriter
+from spbench.run.files import RunFiles
+from spbench.run.inputs import OpaqueInputs
+from spbench.run.plan import model_ids, to_real_ids
+from spbench.run.process import ModelProcess
+from spbench.run.provenance import _cpu_info
+from spbench.run.validate import _signature, validate_block
+from spbench.system.timing import pick_latency_samples
+from spbench.wording import option
 
 if TYPE_CHECKING:
     pass
@@ -97,7 +91,7 @@ def train_yolo_labels(rows, vocab) -> list[list[str]]:
     """Per training row, the YOLO label lines ``"k cx cy w h"`` (normalised; k = the vocabulary
     index of the object's grasp type) of its objects of seen types (those of ``rows``), from the
     ``objects`` column: boxes of other types are dropped, so no unseen type's label reaches fit."""
-    from benchmark.data.export import yolo_lines  # lazy: not in the model process (export loads pandas)
+    from spbench.data.export import yolo_lines  # lazy: not in the model process (export loads pandas)
 
     seen = set(rows["object_type"].astype(str))
     class_of = {g: k for k, g in enumerate(vocab.ids)}

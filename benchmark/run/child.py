@@ -1,4 +1,4 @@
-"""The model process: what runs in the child that :class:`benchmark.run.process.ModelProcess` starts.
+"""The model process: what runs in the child that :class:`spbench.run.process.ModelProcess` starts.
 
 Started with multiprocessing ``spawn``, it isolates itself (process group,
 subreaper, no network: :func:`_isolate_child`), loads the plugin from its spec
@@ -22,13 +22,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from benchmark.devices import constructor_kwargs, declared_preference, resolve_device, synchronizer
-from benchmark.errors import SpbenchError
-from benchmark.image_cache import load_depths, load_images
-from benchmark.latency_measure import measure_latency
-from benchmark.plugin import Batch, LabelledSamples, check_model, is_trainable
-from benchmark.registry import load_model, load_object
-from benchmark.run import wire
+from spbench.data.image_cache import load_depths, load_images
+from spbench.errors import SpbenchError
+from spbench.plugin import Batch, LabelledSamples, check_model, is_trainable
+from spbench.run import wire
+from spbench.run.registry import load_model, load_object
+from spbench.system.devices import constructor_kwargs, declared_preference, resolve_device, synchronizer
+from spbench.system.timing import measure_latency
 
 #: Without the image cache: batches the model process decodes ahead (in a loader thread)
 #: of the one the model predicts.
@@ -114,7 +114,7 @@ def _isolate_child(network: bool) -> dict:
 
 
 class _Frames:
-    """The results connection, sending every message as a :mod:`benchmark.run.wire` frame (never pickle)."""
+    """The results connection, sending every message as a :mod:`spbench.run.wire` frame (never pickle)."""
 
     def __init__(self, connection) -> None:
         self._connection = connection

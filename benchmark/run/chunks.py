@@ -8,7 +8,7 @@ plan's, :class:`ForeignChunkError`), and :func:`read_chunks` joins them into
 the validated table.  :func:`lock_output` holds ``OUT/.spbench.lock`` for the
 whole run; :func:`_prepare` creates the folder for a plan or resumes it.  Every
 file is listed in ``OUT/.spbench-files.json`` before it is made
-(:mod:`benchmark.run.files`), and ``force`` removes only the listed files.
+(:mod:`spbench.run.files`), and ``force`` removes only the listed files.
 """
 
 from __future__ import annotations
@@ -22,10 +22,9 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from benchmark.errors import InvalidPredictionsError, OutputExistsError
-from benchmark.io import prepare_output_dir, write_json_atomic
-from benchmark.predictions import FLAG_PREFIX, PREDICTIONS_FILE, Predictions, validate_output
-from benchmark.run.files import (
+from spbench.errors import InvalidPredictionsError, OutputExistsError
+from spbench.io import prepare_output_dir, write_json_atomic
+from spbench.run.files import (
     CHUNK_DIR,
     FILES_LIST,
     INPUTS_DIR,
@@ -36,8 +35,9 @@ from benchmark.run.files import (
     clear_run,
     well_known_files,
 )
-from benchmark.run.plan import _describe_plan, _read_json, _short, plan_fingerprint
-from benchmark.wording import option
+from spbench.run.plan import _describe_plan, _read_json, _short, plan_fingerprint
+from spbench.tables.predictions import FLAG_PREFIX, PREDICTIONS_FILE, Predictions, validate_output
+from spbench.wording import option
 
 if TYPE_CHECKING:
     import pyarrow as pa
@@ -128,7 +128,7 @@ class ChunkWriter:
 
     Arrow IPC with pyarrow directly and without fsync: 0.1-0.5 ms per file
     and about 0.1 ms per appended block, against 0.6 ms for a Parquet file and
-    17 ms through :func:`benchmark.predictions.write_predictions` (pandas +
+    17 ms through :func:`spbench.tables.predictions.write_predictions` (pandas +
     fsync), which matters on a shared machine where this CPU time is taken
     from the model.  :meth:`commit` renames the temp file to
     ``chunk-FIRST-LAST.arrow``: a killed process never leaves a half-written
@@ -136,7 +136,7 @@ class ChunkWriter:
     power loss a damaged chunk is detected and recomputed (see
     :func:`finished_chunks`).  The final table is written once, with fsync, by
     ``write_predictions``.  Both names are listed in the run's ``files``
-    (:class:`~benchmark.run.files.RunFiles`) before they exist: the temporary
+    (:class:`~spbench.run.files.RunFiles`) before they exist: the temporary
     file's (one per process) when it is first opened, each chunk's before its rename.
     """
 
@@ -317,7 +317,7 @@ def _prepare(out: Path, plan: dict, *, force: bool, files: RunFiles | None = Non
     """Create ``out`` for ``plan``: (True if an earlier run of the same plan is resumed, what ``force`` kept).
 
     ``force`` removes only the files spbench listed in ``files`` (without a
-    list: its well-known names, see :func:`~benchmark.run.files.clear_run`).
+    list: its well-known names, see :func:`~spbench.run.files.clear_run`).
     """
     files = files if files is not None else RunFiles(out)
     plan_path = out / "plan.json"

@@ -1,11 +1,11 @@
 """:func:`evaluate`: one model on a samples table, from the plan to ``predictions.parquet`` and run.json.
 
 It checks the inputs and the spec, locks the output folder, fixes the plan
-(:mod:`benchmark.run.plan`), prepares or resumes the folder
-(:mod:`benchmark.run.chunks`; every file it writes is listed first, see
-:mod:`benchmark.run.files`), runs the phases in the model process
-(:mod:`benchmark.run.batches`), then assembles the final table from the chunk
-files and writes ``truth.csv`` and ``run.json`` (:mod:`benchmark.run.provenance`).
+(:mod:`spbench.run.plan`), prepares or resumes the folder
+(:mod:`spbench.run.chunks`; every file it writes is listed first, see
+:mod:`spbench.run.files`), runs the phases in the model process
+(:mod:`spbench.run.batches`), then assembles the final table from the chunk
+files and writes ``truth.csv`` and ``run.json`` (:mod:`spbench.run.provenance`).
 """
 
 from __future__ import annotations
@@ -18,21 +18,11 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-import benchmark
-from benchmark.errors import InvalidInputError, OutputExistsError, PluginError
-from benchmark.io import check_writable_dir, write_json_atomic, write_table_atomic
-from benchmark.plugin import vocabulary_problem
-from benchmark.predictions import write_predictions
-from benchmark.registry import _normalise_spec, check_spec
-from benchmark.run.batches import (
-    DEFAULT_FIT_TIMEOUT,
-    _attach_image_cache,
-    _run_batches,
-    _run_fit,
-    _run_latency,
-    focus_of,
-)
-from benchmark.run.chunks import (
+from spbench.errors import InvalidInputError, OutputExistsError, PluginError
+from spbench.io import check_writable_dir, write_json_atomic, write_table_atomic
+from spbench.plugin import vocabulary_problem
+from spbench.run.batches import DEFAULT_FIT_TIMEOUT, _attach_image_cache, _run_batches, _run_fit, _run_latency, focus_of
+from spbench.run.chunks import (
     CHUNK_DIR,
     LOCK_FILE,
     PREDICTIONS_FILE,
@@ -42,9 +32,9 @@ from benchmark.run.chunks import (
     lock_output,
     read_chunks,
 )
-from benchmark.run.files import RunFiles
-from benchmark.run.inputs import OpaqueInputs
-from benchmark.run.plan import (
+from spbench.run.files import RunFiles
+from spbench.run.inputs import OpaqueInputs
+from spbench.run.plan import (
     PLAN_VERSION,
     _read_json,
     chunk_bounds,
@@ -55,10 +45,13 @@ from benchmark.run.plan import (
     shard_bounds,
     work_order,
 )
-from benchmark.run.process import DEFAULT_LOAD_TIMEOUT, ModelProcess
-from benchmark.run.provenance import environment_info, git_commit
-from benchmark.vocabulary import default_vocabulary
-from benchmark.wording import option
+from spbench.run.process import DEFAULT_LOAD_TIMEOUT, ModelProcess
+from spbench.run.provenance import environment_info, git_commit
+from spbench.run.registry import _normalise_spec, check_spec
+from spbench.tables.predictions import write_predictions
+from spbench.version import __version__ as spbench_version
+from spbench.vocabulary import default_vocabulary
+from spbench.wording import option
 
 
 @dataclass(frozen=True)
@@ -123,7 +116,7 @@ def evaluate(
     files an earlier run listed in ``OUT/.spbench-files.json`` (a person's
     files stay; :attr:`RunResult.kept` and ``force_note`` name them).
     ``image_cache`` decodes the images once into a cache
-    (:mod:`benchmark.image_cache`, under ``image_cache_root`` or
+    (:mod:`spbench.data.image_cache`, under ``image_cache_root`` or
     ``$SPBENCH_CACHE``) that the model process slices per batch; the predictions
     are identical either way.  Raises PluginError subclasses when the model
     fails (finished chunks are kept; the same call resumes), InvalidPredictionsError
@@ -222,7 +215,7 @@ def _evaluate_locked(
         "n_samples": len(ids),
         "sample_ids_hash": ids_hash(ids),
         "all_sample_ids_hash": ids_hash(full["sample_id"].astype(str)),
-        "toolkit_version": benchmark.__version__,
+        "toolkit_version": spbench_version,
     }
     if shard is not None:
         # Lets `merge` name every missing or doubled sample.

@@ -26,8 +26,8 @@ from collections.abc import Iterable
 from dataclasses import dataclass
 from pathlib import Path, PurePosixPath
 
-from benchmark.io import write_json_atomic
-from benchmark.predictions import PREDICTIONS_FILE
+from spbench.io import write_json_atomic
+from spbench.tables.predictions import PREDICTIONS_FILE
 
 #: The list of the files spbench wrote in a run folder.
 FILES_LIST = ".spbench-files.json"

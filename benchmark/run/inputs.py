@@ -7,8 +7,8 @@ import shutil
 from collections.abc import Sequence
 from pathlib import Path
 
-from benchmark.errors import OutputExistsError
-from benchmark.run.files import INPUTS_DIR, RunFiles
+from spbench.errors import OutputExistsError
+from spbench.run.files import INPUTS_DIR, RunFiles
 
 
 class OpaqueInputs:

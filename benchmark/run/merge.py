@@ -10,12 +10,12 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from benchmark.errors import InvalidInputError, describe_ids
-from benchmark.io import prepare_output_dir, write_json_atomic, write_table_atomic
-from benchmark.predictions import PREDICTIONS_FILE, Predictions, read_predictions, write_predictions
-from benchmark.run.files import RunFiles
-from benchmark.run.plan import _read_json, _short
-from benchmark.vocabulary import load_vocabulary
+from spbench.errors import InvalidInputError, describe_ids
+from spbench.io import prepare_output_dir, write_json_atomic, write_table_atomic
+from spbench.run.files import RunFiles
+from spbench.run.plan import _read_json, _short
+from spbench.tables.predictions import PREDICTIONS_FILE, Predictions, read_predictions, write_predictions
+from spbench.vocabulary import load_vocabulary
 
 if TYPE_CHECKING:
     pass

@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from benchmark.errors import InvalidInputError, describe_ids
+from spbench.errors import InvalidInputError, describe_ids
 
 if TYPE_CHECKING:
     pass

@@ -2,10 +2,10 @@
 
 Starting it without the parent's argv and with a reduced environment
 (:data:`CHILD_ENV_KEEP`, :func:`child_environment`), receiving its messages
-within a timeout (:class:`~benchmark.errors.PluginTimeoutError`, or
-:class:`~benchmark.errors.PluginCrashError` when it dies), and killing it with
+within a timeout (:class:`~spbench.errors.PluginTimeoutError`, or
+:class:`~spbench.errors.PluginCrashError` when it dies), and killing it with
 every process it started (:func:`descendants`).  The child's side is
-:mod:`benchmark.run.child`.
+:mod:`spbench.run.child`.
 """
 
 from __future__ import annotations
@@ -18,12 +18,12 @@ from contextlib import contextmanager, suppress
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from benchmark.errors import PluginCrashError, PluginError, PluginTimeoutError
-from benchmark.memory import MALLOC_DEFAULTS, user_chose
-from benchmark.run import wire
-from benchmark.run.child import _child_main
-from benchmark.spawn import spawn_context
-from benchmark.wording import option
+from spbench.errors import PluginCrashError, PluginError, PluginTimeoutError
+from spbench.run import wire
+from spbench.run.child import _child_main
+from spbench.system.memory import MALLOC_DEFAULTS, user_chose
+from spbench.system.spawn import spawn_context
+from spbench.wording import option
 
 #: Seconds the model may take to import and construct unless told otherwise (``--load-timeout``).
 DEFAULT_LOAD_TIMEOUT = 900.0
@@ -79,7 +79,7 @@ CHILD_ENV_KEEP = (
 
 
 #: glibc malloc settings the model process starts with unless the user set their own
-#: (:mod:`benchmark.memory`): the EfficientNet probe's evaluation made 13 million page faults and
+#: (:mod:`spbench.system.memory`): the EfficientNet probe's evaluation made 13 million page faults and
 #: spent 31 of its 85 CPU seconds in the kernel with glibc's defaults; with large blocks kept,
 #: 0.5 million, 2.6 s, 54 -> 27 s wall, byte-identical predictions.  (A 32 MiB mmap threshold,
 #: glibc's dynamic ceiling, is not enough: 32 images at 224 px make 50 MB activations.)
@@ -156,7 +156,7 @@ class ModelProcess:
     """Handle on the child process running a model (see :func:`_child_main`).
 
     The child is spawned without importing the caller's ``__main__``
-    (:func:`benchmark.spawn.spawn_context`), without the parent's argv and with a reduced
+    (:func:`spbench.system.spawn.spawn_context`), without the parent's argv and with a reduced
     environment (:func:`_parent_hidden`), isolates itself (:func:`_isolate_child`)
     and, with everything it started, is killed at the end (:meth:`close`).
     """
@@ -173,7 +173,7 @@ class ModelProcess:
 
     def __post_init__(self) -> None:
         # spawned, never forked, and without re-importing the caller's __main__ (a script without a main guard,
-        # a notebook): benchmark.spawn says why and how
+        # a notebook): spbench.system.spawn says why and how
         ctx = spawn_context()
         task_recv, self._tasks = ctx.Pipe(duplex=False)
         self._results, result_send = ctx.Pipe(duplex=False)
@@ -210,7 +210,7 @@ class ModelProcess:
 
     def timed_out(self, timeout: float | None, *, doing: str, limit: str = "timeout") -> PluginTimeoutError:
         """Stop the child and describe why: it did not answer within ``timeout`` seconds (the option
-        that sets it: ``limit``, a :data:`benchmark.wording.OPTIONS` name)."""
+        that sets it: ``limit``, a :data:`spbench.wording.OPTIONS` name)."""
         self.kill()
         return PluginTimeoutError(
             f"model {self.spec!r} did not finish {doing} within {timeout:g} s; "
@@ -222,7 +222,7 @@ class ModelProcess:
         if not self.poll(timeout):
             raise self.timed_out(timeout, doing=doing, limit=limit)
         try:
-            # a frame of JSON and numpy arrays (benchmark.run.wire), never unpickled: the model process runs plugin code
+            # a frame of JSON and numpy arrays (spbench.run.wire), never unpickled: the model process runs plugin code
             return wire.decode(self._results.recv_bytes(wire.MAX_MESSAGE_BYTES))
         except wire.MalformedMessage:
             self.kill()

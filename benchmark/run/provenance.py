@@ -10,7 +10,7 @@ import sys
 from importlib import metadata
 from pathlib import Path
 
-import benchmark
+from spbench.version import __version__ as spbench_version
 
 
 def _package_versions() -> dict:
@@ -90,7 +90,7 @@ def git_commit(path: str | Path) -> dict | None:
 def environment_info() -> dict:
     """Python, platform, package versions, CPU and GPU of this machine (for run.json)."""
     return {
-        "toolkit_version": benchmark.__version__,
+        "toolkit_version": spbench_version,
         "python": sys.version.split()[0],
         "platform": platform.platform(),
         "packages": _package_versions(),

@@ -13,8 +13,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from benchmark.errors import InvalidPredictionsError, describe_ids
-from benchmark.predictions import Predictions, concat_flags, validate_output
+from spbench.errors import InvalidPredictionsError, describe_ids
+from spbench.tables.predictions import Predictions, concat_flags, validate_output
 
 
 def _validate_batch(payload: dict, ids: tuple[str, ...], *, n_classes: int, source: str):
@@ -128,7 +128,7 @@ def validate_block(
     Returns (predictions of the leading valid batches or None, how many batches
     that is, the first failing batch's InvalidPredictionsError or None).  When
     every output has the expected shapes the whole block is checked by one
-    vectorised :func:`~benchmark.predictions.validate_output`; only if that
+    vectorised :func:`~spbench.tables.predictions.validate_output`; only if that
     finds a problem is it checked batch by batch, so that the error names the
     batch (``describe(k)``) and its samples, as checking each batch alone would.
     ``signature`` (see :func:`_signature`) is what every batch must match.

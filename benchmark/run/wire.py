@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 
-from benchmark.errors import PluginError
+from spbench.errors import PluginError
 
 #: Largest message the runner reads from the model process (a batch's probabilities, features and
 #: flags; 32 samples with 8 192 float32 features are 1 MiB).
@@ -34,7 +34,7 @@ _LENGTH = struct.Struct("<I")
 
 
 class MalformedMessage(PluginError):
-    """The model process sent something that is not a message of :mod:`benchmark.run.wire`."""
+    """The model process sent something that is not a message of :mod:`spbench.run.wire`."""
 
 
 def _plain(value: Any, arrays: list[np.ndarray]) -> Any:

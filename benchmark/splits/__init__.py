@@ -22,17 +22,17 @@ PROTOCOL v1.1 §1) and ``groups`` (object type → group, when the table had a
 The hash of a split is the SHA-256 of exactly these bytes, so
 ``split_hash(split)`` equals the hash of its file.
 
-A package by concern: :mod:`~benchmark.splits.model` (the :class:`Split` value,
-its tables and canonical serialisation), :mod:`~benchmark.splits.make` (making
-splits: the pure core) and :mod:`~benchmark.splits.files` (split files, the hash
+A package by concern: :mod:`~spbench.splits.model` (the :class:`Split` value,
+its tables and canonical serialisation), :mod:`~spbench.splits.make` (making
+splits: the pure core) and :mod:`~spbench.splits.files` (split files, the hash
 manifest, loading and verifying).  Every name stays importable from
-``benchmark.splits`` (it was one module, ``benchmark/splits.py``, until 0.1).
+``spbench.splits`` (it was one module, ``benchmark/splits.py``, until 0.1).
 """
 
 from __future__ import annotations
 
-from benchmark.io import file_sha256 as file_sha256  # re-exported: its old home
-from benchmark.splits.files import (
+from spbench.io import file_sha256 as file_sha256  # re-exported: its old home
+from spbench.splits.files import (
     MANIFEST_FORMAT,
     MANIFEST_NAME,
     default_splits_dir,
@@ -45,7 +45,7 @@ from benchmark.splits.files import (
     verify_split_file,
     write_manifest,
 )
-from benchmark.splits.make import (
+from spbench.splits.make import (
     OPTIONAL_COLUMNS,
     PAPER_UNSEEN_SHARE,
     PAPER_VAL_SHARE,
@@ -59,7 +59,7 @@ from benchmark.splits.make import (
     split_from_column,
     val_count,
 )
-from benchmark.splits.model import (
+from spbench.splits.model import (
     SPLIT_FORMAT,
     SPLIT_NAMES,
     Split,

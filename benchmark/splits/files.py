@@ -12,13 +12,9 @@ import os
 from collections.abc import Mapping
 from pathlib import Path
 
-from benchmark.errors import InvalidInputError, SplitMismatchError
-from benchmark.io import (
-    atomic_path,
-    file_sha256,
-    write_text_atomic,
-)
-from benchmark.splits.model import Split, split_bytes, split_from_dict
+from spbench.errors import InvalidInputError, SplitMismatchError
+from spbench.io import atomic_path, file_sha256, write_text_atomic
+from spbench.splits.model import Split, split_bytes, split_from_dict
 
 MANIFEST_FORMAT = "spbench-split-manifest/1"
 MANIFEST_NAME = "MANIFEST.json"
@@ -28,12 +24,12 @@ def default_splits_dir() -> Path:
     """The repository's ``splits/`` folder (override with ``$SPBENCH_SPLITS_DIR``).
 
     A checkout or editable install reads the repository's folder; an installed
-    wheel carries a copy as ``benchmark/_frozen_splits``.
+    wheel carries a copy as ``spbench/_frozen_splits``.
     """
     env = os.environ.get("SPBENCH_SPLITS_DIR")
     if env:
         return Path(env)
-    package = Path(__file__).resolve().parents[1]  # benchmark/ (this module is benchmark/splits/files.py)
+    package = Path(__file__).resolve().parents[1]  # the package: benchmark/ in a checkout, spbench/ installed
     repo = package.parent / "splits"
     if repo.is_dir():
         return repo

@@ -3,7 +3,7 @@
 :func:`check_samples` validates a samples table, :func:`make_split` draws the
 unseen object types (or groups) and the validation samples from a seed, and
 :func:`split_from_column` turns a user's own split column into a checked
-:class:`~benchmark.splits.model.Split`.  No file I/O here.
+:class:`~spbench.splits.model.Split`.  No file I/O here.
 """
 
 from __future__ import annotations
@@ -15,9 +15,9 @@ import numpy as np
 import pandas as pd
 from numpy.typing import ArrayLike
 
-from benchmark.errors import InvalidInputError, describe_ids
-from benchmark.splits.model import SPLIT_NAMES, Split, _freeze
-from benchmark.vocabulary import Vocabulary, load_vocabulary
+from spbench.errors import InvalidInputError, describe_ids
+from spbench.splits.model import SPLIT_NAMES, Split, _freeze
+from spbench.vocabulary import Vocabulary, load_vocabulary
 
 #: The paper's proportion: 28 of 62 object types unseen (§4.2).
 PAPER_UNSEEN_SHARE = 28 / 62

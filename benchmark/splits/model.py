@@ -2,7 +2,7 @@
 (:func:`split_table`, :func:`split_summary`) and its serialisation
 (:func:`split_to_dict`, :func:`split_bytes`, :func:`split_hash`,
 :func:`split_from_dict`).  Serialisation lives with the value because a split's
-equality and hash are those of its canonical bytes.  See :mod:`benchmark.splits`
+equality and hash are those of its canonical bytes.  See :mod:`spbench.splits`
 for the file layout.
 """
 
@@ -17,8 +17,8 @@ from typing import Any, TypeVar
 
 import pandas as pd
 
-from benchmark.errors import InvalidInputError, InvalidVocabularyError, describe_ids
-from benchmark.vocabulary import load_vocabulary
+from spbench.errors import InvalidInputError, InvalidVocabularyError, describe_ids
+from spbench.vocabulary import load_vocabulary
 
 SPLIT_FORMAT = "spbench-split/1"
 #: The three parts of a split (a sample's ``split`` value).

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmark.plugin import Batch, GraspModel, ModelMetadata, ModelOutput
+from spbench.plugin import Batch, GraspModel, ModelMetadata, ModelOutput
 
 K = 13
 

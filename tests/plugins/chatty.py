@@ -3,7 +3,7 @@
 import numpy as np
 from tqdm import tqdm
 
-from benchmark.plugin import Batch, GraspModel, LabelledSamples, ModelMetadata, ModelOutput
+from spbench.plugin import Batch, GraspModel, LabelledSamples, ModelMetadata, ModelOutput
 
 
 class ChattyModel(GraspModel):

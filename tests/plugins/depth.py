@@ -3,7 +3,7 @@ map and the focus point, so two routes that feed it different inputs give differ
 
 import numpy as np
 
-from benchmark.plugin import Batch, GraspModel, ModelMetadata, ModelOutput
+from spbench.plugin import Batch, GraspModel, ModelMetadata, ModelOutput
 
 K = 13
 

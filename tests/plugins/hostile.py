@@ -14,8 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmark.plugin import Batch, GraspModel, ModelMetadata, ModelOutput
-from benchmark.vocabulary import default_vocabulary
+from spbench.plugin import Batch, GraspModel, ModelMetadata, ModelOutput
+from spbench.vocabulary import default_vocabulary
 
 K = 13
 

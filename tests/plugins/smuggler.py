@@ -11,7 +11,7 @@ from multiprocessing.connection import Connection
 
 import numpy as np
 
-from benchmark.plugin import Batch, GraspModel, ModelMetadata, ModelOutput
+from spbench.plugin import Batch, GraspModel, ModelMetadata, ModelOutput
 
 K = 13
 

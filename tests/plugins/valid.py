@@ -4,7 +4,7 @@ import time
 
 import numpy as np
 
-from benchmark.plugin import Batch, GraspModel, LabelledSamples, ModelMetadata, ModelOutput
+from spbench.plugin import Batch, GraspModel, LabelledSamples, ModelMetadata, ModelOutput
 
 K = 13
 

@@ -20,9 +20,9 @@ from pathlib import Path
 import pandas as pd
 import yaml
 
-from benchmark.data.adapters.manifest import InvalidManifestError, load_manifest, normalise_manifest
-from benchmark.errors import OutputExistsError
-from benchmark.io import to_jsonable, write_table_atomic, write_text_atomic
+from spbench.data.adapters.manifest import InvalidManifestError, load_manifest, normalise_manifest
+from spbench.errors import OutputExistsError
+from spbench.io import to_jsonable, write_table_atomic, write_text_atomic
 
 RULES = ("primary", "strict")
 

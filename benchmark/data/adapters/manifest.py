@@ -45,9 +45,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from benchmark.errors import InvalidInputError, InvalidVocabularyError
-from benchmark.io import read_mapping_file
-from benchmark.vocabulary import Vocabulary, agree_vocabularies, load_vocabulary
+from spbench.errors import InvalidInputError, InvalidVocabularyError
+from spbench.io import read_mapping_file
+from spbench.vocabulary import Vocabulary, agree_vocabularies, load_vocabulary
 
 REQUIRED_COLUMNS = ("image_path", "object_type", "grasp_type")
 GAZE_COLUMNS = ("gaze_x", "gaze_y")

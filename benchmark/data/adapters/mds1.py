@@ -39,17 +39,17 @@ import yaml
 from scipy.io import loadmat
 from tqdm import tqdm
 
-from benchmark.data.adapters.manifest import load_manifest, normalise_manifest
-from benchmark.data.adapters.mds1_frames import FRAME_SUFFIXES as FRAME_SUFFIXES  # re-exported: defined here before
-from benchmark.data.adapters.mds1_frames import VIDEO_SUFFIXES as VIDEO_SUFFIXES
-from benchmark.data.adapters.mds1_frames import FrameFolder as FrameFolder
-from benchmark.data.adapters.mds1_frames import FrameSource as FrameSource
-from benchmark.data.adapters.mds1_frames import InvalidMds1Error as InvalidMds1Error
-from benchmark.data.adapters.mds1_frames import VideoFile as VideoFile
-from benchmark.data.adapters.mds1_frames import open_frames as open_frames
-from benchmark.errors import InvalidVocabularyError, OutputExistsError
-from benchmark.io import to_jsonable
-from benchmark.vocabulary import Vocabulary, load_vocabulary
+from spbench.data.adapters.manifest import load_manifest, normalise_manifest
+from spbench.data.adapters.mds1_frames import FRAME_SUFFIXES as FRAME_SUFFIXES  # re-exported: defined here before
+from spbench.data.adapters.mds1_frames import VIDEO_SUFFIXES as VIDEO_SUFFIXES
+from spbench.data.adapters.mds1_frames import FrameFolder as FrameFolder
+from spbench.data.adapters.mds1_frames import FrameSource as FrameSource
+from spbench.data.adapters.mds1_frames import InvalidMds1Error as InvalidMds1Error
+from spbench.data.adapters.mds1_frames import VideoFile as VideoFile
+from spbench.data.adapters.mds1_frames import open_frames as open_frames
+from spbench.errors import InvalidVocabularyError, OutputExistsError
+from spbench.io import to_jsonable
+from spbench.vocabulary import Vocabulary, load_vocabulary
 
 REQUIRED_FIELDS = ("ts", "grasp", "object", "gazepoint", "gazepoint_invalid")
 DEFAULT_FPS = 25.0  # Tobii Pro Glasses 2 scene camera; override with fps=
@@ -76,7 +76,7 @@ def load_mds1_labels(path: str | Path | None = None, *, vocabulary: Vocabulary |
     """Read a label file (default: the shipped, unconfirmed ``mds1_labels.yaml``)."""
     vocab = vocabulary if isinstance(vocabulary, Vocabulary) else load_vocabulary(vocabulary)
     if path is None:
-        text = resources.files("benchmark.data.adapters").joinpath("mds1_labels.yaml").read_text()
+        text = resources.files("spbench.data.adapters").joinpath("mds1_labels.yaml").read_text()
         source = "benchmark/data/adapters/mds1_labels.yaml"
     else:
         path = Path(path)

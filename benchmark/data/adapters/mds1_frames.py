@@ -1,6 +1,6 @@
 """MDS-1's scene-camera frames: random access to a subject's video or folder of extracted frames.
 
-Split from :mod:`benchmark.data.adapters.mds1` (the converter), which re-exports every name here.
+Split from :mod:`spbench.data.adapters.mds1` (the converter), which re-exports every name here.
 OpenCV or imageio read videos when one is installed; a folder of frames needs only Pillow.
 """
 
@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmark.data.adapters.manifest import InvalidManifestError
+from spbench.data.adapters.manifest import InvalidManifestError
 
 VIDEO_SUFFIXES = (".mp4", ".avi", ".mov", ".mkv")
 FRAME_SUFFIXES = (".png", ".jpg", ".jpeg")

@@ -1,1 +1,0 @@
-"""Report writers: tables and figures built from scores (the I/O shell)."""

@@ -1,0 +1,83 @@
+"""Paired bootstrap replicates of the leaderboard entries of one table (PROTOCOL §8, v1.1).
+
+Entry A ranks above B only when the paired bootstrap interval of A − B lies
+above 0: both are resampled with the *same* object types (groups where the
+truth has them) per split seed, and the per-seed replicate accuracies are
+averaged over the table's seeds before the difference is taken.  This module
+does the I/O (predictions of the submissions, truth from the frozen splits)
+and hands :func:`spbench.leaderboard.tables.build_tables` one ``(R, E)`` array per
+table; the ranking itself (:func:`spbench.leaderboard.tables.paired_ranks`) is
+pure.  Entries without published predictions (or on a custom split, whose
+truth is not published) make the table fall back to disjoint intervals,
+labelled as such.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from spbench.data.datasets import truth_table
+from spbench.scoring import metrics, stats
+from spbench.submission.verify import rescored_result
+from spbench.tables.predictions import PREDICTIONS_FILE, read_predictions
+from spbench.vocabulary import load_vocabulary
+
+#: Resamples and seed of the paired bootstrap (the protocol's defaults).
+N_RESAMPLES, SEED = 1000, 0
+
+_TRUTH: dict[str, tuple] = {}
+
+
+def _test_truth(seed):
+    """(sample ids, labels, clusters) of the unseen test split of a frozen-split seed, cached by split hash."""
+    if seed.split_hash not in _TRUTH:
+        split = seed.split
+        frame = truth_table(split["dataset"], split["split"], size=split["size"])
+        test = frame[frame["split"] == "test"].sort_values("sample_id", kind="stable")
+        vocab = load_vocabulary(seed.scores["vocabulary"]["name"])
+        unit = "group" if "group" in test.columns else "object_type"
+        _TRUTH[seed.split_hash] = (
+            test["sample_id"].astype(str).to_numpy(),
+            vocab.encode(test["grasp_type"]),
+            test[unit].astype(str).to_numpy(),
+            vocab,
+        )
+    return _TRUTH[seed.split_hash]
+
+
+def _correct(submission, seed, ids, labels, vocab) -> np.ndarray:
+    result = rescored_result(seed.predictions_sha256) if seed.predictions_sha256 else None
+    # the predictions this process re-scored from the same bytes (validation re-scores every entry first)
+    preds = (
+        result.predictions
+        if result is not None
+        else read_predictions(submission.path / seed.name / PREDICTIONS_FILE, vocab)
+    )
+    position = {sid: i for i, sid in enumerate(preds.sample_ids.tolist())}
+    rows = np.fromiter((position[s] for s in ids), dtype=np.int64, count=len(ids))
+    return (metrics.predict(preds.probs[rows]) == labels).astype(np.float64)
+
+
+def sp_replicates(members: Sequence[tuple], *, n_resamples: int = N_RESAMPLES, seed: int = SEED) -> np.ndarray | None:
+    """``(R, E)`` SP-accuracy replicates, mean over the seeds, for the E ``(submission, seeds)`` members.
+
+    None when any member lacks predictions or a frozen split (then no paired
+    ranking is possible).  The same draws serve every entry of a seed.
+    """
+    if not members:
+        return None
+    n_seeds = len(members[0][1])
+    for _sub, seeds in members:
+        if len(seeds) != n_seeds or any(not s.predictions_included or s.frozen_split is None for s in seeds):
+            return None
+    total: np.ndarray | None = None
+    for k in range(n_seeds):
+        ids, labels, clusters, vocab = _test_truth(members[0][1][k])
+        plan = stats.make_plan(len(ids), clusters=clusters, n_resamples=n_resamples, seed=seed)
+        correct = np.column_stack([_correct(sub, seeds[k], ids, labels, vocab) for sub, seeds in members])
+        counts = plan.resample_sums(np.ones(len(ids)))
+        acc = plan.resample_sums(correct) / counts[:, None]
+        total = acc if total is None else total + acc
+    return None if total is None else total / n_seeds
