@@ -16,7 +16,9 @@ grasp_type      the sample's grasp label (an object type may carry several):
 gaze_x, gaze_y  optional focus point, normalised to [0, 1] (x right, y down);
                 without them the manifest is marked ``focus: none`` and the
                 focus is the image centre (PROTOCOL v1.1)
-sample_id       optional; default: image_path without its suffix
+sample_id       optional; default: image_path relative to the manifest's folder,
+                without its suffix (without a sample_id column, a path outside
+                that folder is refused: the id would publish it)
 object_id       optional: the physical object shown (validation takes whole objects)
 group           optional: a unit that never straddles seen and unseen (a category)
 box_x0 … box_y1 optional target box, normalised (x0, y0, x1, y1)
@@ -38,6 +40,7 @@ per kind of problem, listing the first offending rows and their count.
 
 from __future__ import annotations
 
+import os
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -92,6 +95,25 @@ def show(value) -> str:
     """``repr`` of :func:`plain`: strings quoted, numbers plain, missing as ``missing``."""
     value = plain(value)
     return "missing" if value is None else repr(value)
+
+
+def relative_to_folder(image_path: str, root: Path) -> str | None:
+    """``image_path`` relative to ``root`` (POSIX form), or None where it lies outside it.
+
+    An absolute path inside ``root`` becomes relative; a relative path stays as it is
+    unless it climbs out of ``root`` (``../…``).  Sample ids derived from paths use this
+    form, so a private absolute path never becomes an id (issue 25).
+    """
+    path = Path(image_path)
+    if path.is_absolute():
+        for base, target in ((root, path), (root.resolve(), path.resolve())):
+            if target.is_relative_to(base):
+                return target.relative_to(base).as_posix()
+        return None
+    normal = os.path.normpath(path.as_posix())
+    if normal == ".." or normal.startswith("../") or normal.startswith(".." + os.sep):
+        return None
+    return path.as_posix()
 
 
 def _key(name) -> str:
@@ -327,6 +349,7 @@ def normalise_manifest_table(
         )
 
     absolute = [(root / p) for p in image_rel]
+    inside_rel = [relative_to_folder(p, root) for p in image_rel]
     if check_images:
         missing_img = np.array([not e and not a.is_file() for a, e in zip(absolute, empty_image)], dtype=bool)
         if missing_img.any():
@@ -380,7 +403,19 @@ def normalise_manifest_table(
         if empty_id.any():
             problems.append(f"{source}: empty sample_id in {describe_rows(np.flatnonzero(empty_id))}")
     else:
-        ids = image_rel.map(lambda p: Path(p).with_suffix("").as_posix())
+        outside = np.array([not e and inside is None for inside, e in zip(inside_rel, empty_image)], dtype=bool)
+        if outside.any():
+            first = image_rel[outside].iloc[0]
+            problems.append(
+                f"{source}: image_path lies outside the manifest's folder in {describe_rows(np.flatnonzero(outside))} "
+                f"(first: {show(first)}, folder {root}); a sample id derived from it would publish that path in "
+                "predictions, splits and submissions. Move the manifest to a folder above the images, or add a "
+                "sample_id column"
+            )
+        ids = pd.Series(
+            [Path(r if r is not None else p).with_suffix("").as_posix() for r, p in zip(inside_rel, image_rel)],
+            index=image_rel.index,
+        )
     dup = ids.duplicated(keep=False).to_numpy()
     if dup.any():
         hint = "" if "sample_id" in frame.columns else " (several rows share an image: add a sample_id column)"
@@ -404,7 +439,7 @@ def normalise_manifest_table(
         {
             "sample_id": ids.to_numpy(),
             "image": [str(a.resolve()) for a in absolute],
-            "image_path": image_rel.to_numpy(),
+            "image_path": [r if r is not None else p for r, p in zip(inside_rel, image_rel)],
             "object_type": objects.to_numpy(),
             "grasp_type": grasp_ids.astype(str),
             "source_grasp": frame["grasp_type"].astype(str).to_numpy(),
