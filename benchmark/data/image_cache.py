@@ -18,6 +18,14 @@ whose index does not match the files on disk now is *stale* and is rebuilt;
 an edit that keeps both a file's size and its mtime is not noticed (delete the
 folder or pass ``--no-image-cache``).
 
+The cache is bounded: after each build the least recently used caches (by the
+mtime of their ``index.json``, set whenever a cache is opened or built) are
+removed until the whole cache is at most :func:`cache_max_bytes`
+(``$SPBENCH_CACHE_MAX_GB``, default :data:`DEFAULT_CACHE_MAX_GB` GB; ``none``
+for no limit).  The cache just built is always kept, and so is a folder whose
+build another process is still writing.  Removing a cache another run still
+maps is safe: its pages stay until that run closes them (unlink, not truncate).
+
 A build writes the array to a temporary file through a thread pool (Pillow
 releases the GIL while decoding), fsyncs it, renames it and then replaces
 ``index.json`` atomically: a killed build leaves either the old cache or none.
@@ -31,6 +39,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import shutil
 import time
 import uuid
 from collections.abc import Sequence
@@ -47,6 +56,12 @@ from spbench.io import write_json_atomic
 #: Bump when the layout or the decoding changes: older caches are then ignored.
 CACHE_VERSION = 1
 INDEX_FILE = "index.json"
+#: ``max_bytes`` default: read :func:`cache_max_bytes` when the build ends.
+_FROM_ENVIRONMENT = object()
+#: The size limit without ``$SPBENCH_CACHE_MAX_GB``, in GB (10**9 bytes).
+DEFAULT_CACHE_MAX_GB = 4.0
+#: A temporary array younger than this (seconds) is a build in progress: never evicted.
+BUILD_GRACE_S = 3600.0
 #: Threads decoding images while a cache is built.
 BUILD_THREADS = min(8, os.cpu_count() or 1)
 
@@ -105,6 +120,103 @@ def cache_root() -> Path:
     """``$SPBENCH_CACHE/image-cache``, default ``~/.cache/spbench/image-cache``."""
     base = os.environ.get("SPBENCH_CACHE") or Path.home() / ".cache" / "spbench"
     return Path(base) / "image-cache"
+
+
+def cache_max_bytes() -> int | None:
+    """The image cache's size limit in bytes: ``$SPBENCH_CACHE_MAX_GB`` GB (a positive
+    number; ``none`` for no limit), default :data:`DEFAULT_CACHE_MAX_GB`."""
+    raw = os.environ.get("SPBENCH_CACHE_MAX_GB", "").strip()
+    if not raw:
+        return int(DEFAULT_CACHE_MAX_GB * 1e9)
+    if raw.lower() in ("none", "unlimited"):
+        return None
+    try:
+        value = float(raw)
+    except ValueError:
+        value = float("nan")
+    if not (np.isfinite(value) and value > 0):
+        raise InvalidInputError(
+            f"SPBENCH_CACHE_MAX_GB={raw!r}: expected a positive number of GB (e.g. 4 or 0.5) or 'none' for "
+            f"no limit; unset it for the default {DEFAULT_CACHE_MAX_GB:g} GB"
+        )
+    return int(value * 1e9)
+
+
+def _now() -> float:
+    """Seconds since the epoch (a seam for tests of the eviction order)."""
+    return time.time()
+
+
+def _mark_used(folder: Path) -> None:
+    """Set the mtime of ``folder/index.json`` (its contents unchanged): the cache's last use."""
+    now = _now()
+    try:
+        os.utime(folder / INDEX_FILE, (now, now))
+    except OSError:  # no index yet, or a read-only cache: it is only never ranked as recent
+        pass
+
+
+def _folder_bytes(folder: Path) -> int:
+    total = 0
+    for entry in folder.iterdir():
+        try:
+            total += entry.stat().st_size if entry.is_file() else 0
+        except OSError:  # removed meanwhile
+            pass
+    return total
+
+
+def _last_used(folder: Path) -> float:
+    for path in (folder / INDEX_FILE, folder):
+        try:
+            return path.stat().st_mtime
+        except OSError:
+            continue
+    return 0.0
+
+
+def _building(folder: Path) -> bool:
+    """A temporary array written recently: another process is building this cache."""
+    for entry in folder.glob(".*.tmp"):
+        try:
+            if time.time() - entry.stat().st_mtime < BUILD_GRACE_S:
+                return True
+        except OSError:
+            pass
+    return False
+
+
+def cache_size(root: str | Path | None = None) -> int:
+    """Bytes held by every cache under ``root`` (default :func:`cache_root`)."""
+    root = Path(root or cache_root())
+    if not root.is_dir():
+        return 0
+    return sum(_folder_bytes(f) for f in root.iterdir() if f.is_dir())
+
+
+def evict_caches(max_bytes: int | None, *, root: str | Path | None = None, keep: Sequence[Path] = ()) -> list[Path]:
+    """Remove least recently used caches under ``root`` until they hold at most ``max_bytes``.
+
+    ``keep`` folders and builds in progress are never removed (so the total can stay
+    above the limit when they alone exceed it).  Returns the removed folders.
+    """
+    root = Path(root or cache_root())
+    if max_bytes is None or not root.is_dir():
+        return []
+    kept = {Path(k).resolve() for k in keep}
+    folders = [f for f in root.iterdir() if f.is_dir()]
+    sizes = {f: _folder_bytes(f) for f in folders}
+    total = sum(sizes.values())
+    removed = []
+    for folder in sorted(folders, key=_last_used):
+        if total <= max_bytes:
+            break
+        if folder.resolve() in kept or _building(folder):
+            continue
+        shutil.rmtree(folder, ignore_errors=True)  # another process may be removing it too
+        total -= sizes[folder]
+        removed.append(folder)
+    return removed
 
 
 def cache_key(paths: Sequence[str], resolution: tuple[int, int] | None) -> str:
@@ -208,6 +320,7 @@ def open_cache(
         return None
     if images.dtype != np.uint8 or images.ndim != 4 or images.shape[0] != len(paths) or images.shape[3] != 3:
         return None
+    _mark_used(folder)
     return ImageCache(
         folder=folder, array_path=array_path, images=images, paths=tuple(map(str, paths)), resolution=resolution
     )
@@ -222,8 +335,12 @@ def build_cache(
     threads: int | None = None,
     progress: bool = True,
     fingerprints: np.ndarray | None = None,
+    max_bytes: int | None | object = _FROM_ENVIRONMENT,
 ) -> ImageCache:
     """Decode every image of ``paths`` into a new cache (replacing a stale one) and open it.
+
+    Afterwards least recently used caches are evicted down to ``max_bytes``
+    (default :func:`cache_max_bytes`; None: no limit), this one kept.
 
     Raises :class:`ImageCacheUnavailable` when ``resolution`` is None and the
     images differ in size, InvalidInputError naming the sample when an image
@@ -231,6 +348,7 @@ def build_cache(
     """
 
     start = time.perf_counter()
+    limit = cache_max_bytes() if max_bytes is _FROM_ENVIRONMENT else max_bytes
     paths = [str(p) for p in paths]
     ids = [str(s) for s in sample_ids] if sample_ids is not None else [str(i) for i in range(len(paths))]
     if not paths:
@@ -305,6 +423,8 @@ def build_cache(
         # A stale array; a process still mapping it keeps its pages (unlink, not truncate).
         (folder / os.path.basename(old)).unlink(missing_ok=True)
     images = np.load(folder / name, mmap_mode="r", allow_pickle=False)
+    _mark_used(folder)
+    evict_caches(limit if isinstance(limit, int) else None, root=root, keep=[folder])
     return ImageCache(
         folder=folder,
         array_path=folder / name,
@@ -324,8 +444,10 @@ def ensure_cache(
     root: str | Path | None = None,
     threads: int | None = None,
     progress: bool = True,
+    max_bytes: int | None | object = _FROM_ENVIRONMENT,
 ) -> ImageCache:
-    """The fresh cache of ``paths`` at ``resolution``: opened if there is one, built otherwise."""
+    """The fresh cache of ``paths`` at ``resolution``: opened if there is one, built otherwise
+    (then older caches are evicted down to ``max_bytes``, see :func:`build_cache`)."""
     fingerprints = file_fingerprints(paths)
     cache = open_cache(paths, resolution, root=root, fingerprints=fingerprints)
     if cache is not None:
@@ -338,4 +460,5 @@ def ensure_cache(
         threads=threads,
         progress=progress,
         fingerprints=fingerprints,
+        max_bytes=max_bytes,
     )

@@ -16,8 +16,12 @@ Units: metres and degrees.  The table top is the plane z = 0.
 
 from __future__ import annotations
 
+import ctypes
 import math
+import os
+import sys
 from dataclasses import dataclass
+from functools import cache
 from typing import Self
 
 import numpy as np
@@ -127,6 +131,49 @@ def depth_from_zbuffer(zbuf: np.ndarray, near: float = NEAR, far: float = FAR) -
     return (far * near / (far - (far - near) * zbuf)).astype(np.float32)
 
 
+def _flush_c_stdio() -> None:
+    """Flush C's stdio buffers, so nothing printed from C while muted appears later."""
+    try:
+        ctypes.CDLL(None).fflush(None)
+    except (OSError, AttributeError, TypeError):  # no C library handle here (Windows): nothing to flush
+        pass
+
+
+@cache
+def pybullet_module():
+    """``import pybullet``, without its ``pybullet build time: …`` banner.
+
+    pybullet prints the banner from C at import (on stderr, file descriptor 2),
+    so ``--quiet`` runs would carry it; the import runs with file descriptors 1
+    and 2 pointed at the null device, C's buffers flushed before they are
+    restored.  A failed import still raises its ImportError.  Lazy: the data
+    extra (spbench[data]); scoring and real data never render.
+    """
+    for stream in (sys.stdout, sys.stderr):
+        stream.flush()
+    _flush_c_stdio()
+    saved = {}
+    try:
+        for fd in (1, 2):
+            try:
+                saved[fd] = os.dup(fd)
+            except OSError:  # no such descriptor (a detached process): nothing is printed there anyway
+                pass
+        with open(os.devnull, "w") as null:
+            for fd in saved:
+                os.dup2(null.fileno(), fd)
+            try:
+                import pybullet  # lazy: the data extra (spbench[data]); scoring and real data never render
+            finally:
+                _flush_c_stdio()
+                for fd, copy in saved.items():
+                    os.dup2(copy, fd)
+    finally:
+        for copy in saved.values():
+            os.close(copy)
+    return pybullet
+
+
 class Renderer:
     """One pybullet DIRECT client; not shareable between processes.
 
@@ -137,8 +184,7 @@ class Renderer:
     """
 
     def __init__(self, reuse: bool = True, reset_every: int = 256) -> None:
-        import pybullet as p  # lazy: the data extra (spbench[data]); scoring and real data never render
-
+        p = pybullet_module()
         self._p = p
         self._client = p.connect(p.DIRECT)
         self._reuse = reuse
@@ -283,8 +329,7 @@ class Renderer:
 
 def _relative(base: PartShape, part: PartShape):
     """Pose of ``part`` in the frame of ``base`` (both given in world coordinates)."""
-    import pybullet as p  # lazy: the data extra (spbench[data]); scoring and real data never render
-
+    p = pybullet_module()
     inv_pos, inv_orn = p.invertTransform(base.position, base.quaternion)
     return p.multiplyTransforms(inv_pos, inv_orn, part.position, part.quaternion)
 
