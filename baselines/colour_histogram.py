@@ -27,11 +27,40 @@ from spbench.plugin import Batch, GraspModel, LabelledSamples, ModelMetadata, Mo
 RESOLUTION = (64, 64)
 
 
-def training_budget(bins: int, C: float) -> str:
-    """``ModelMetadata.training_budget`` of a configuration (the default's fit took 3-8 s on 2 shared cores)."""
+#: The views the model can take: the focus window, or (a dataset without gaze) the whole image.
+VIEWS = {
+    None: "the focus window (the whole image for a dataset without gaze)",
+    False: "the focus window",
+    True: "the whole image",
+}
+
+
+def training_budget(bins: int, C: float, whole_image: bool | None = None) -> str:
+    """``ModelMetadata.training_budget`` of a configuration (the default's fit took 3-8 s on 2 shared cores);
+    ``whole_image`` is the view fit used (None: not fitted yet, both named)."""
     return (
-        f"fitted: standardised logistic regression (C {C:g}) on {bins}-bin RGB histograms of the seen train "
-        "split's focus windows; seconds on 2 CPU cores"
+        f"fitted: standardised logistic regression (C {C:g}) on {bins}-bin RGB histograms of "
+        f"{VIEWS[whole_image]} of the seen train split; seconds on 2 CPU cores"
+    )
+
+
+def declaration(bins: int, C: float, n_classes: int, vocabulary: str, whole_image: bool | None = None):
+    """The model's metadata; ``whole_image`` is the view ``fit`` chose (None before ``fit``: both named),
+    so the backbone and description say what the model really looked at."""
+    return ModelMetadata(
+        name="colour-histogram",
+        version="1.0.0",
+        parameters=(3 * bins + 1) * n_classes,
+        backbone=f"colour histograms of {VIEWS[whole_image]} (no network)",
+        pretraining="none",
+        training_budget=training_budget(bins, C, whole_image),
+        roles=("edge",),
+        input_resolution=RESOLUTION,
+        uses_focus_point=whole_image is not True,
+        latency_source="measured",
+        vocabulary=vocabulary,
+        description=f"{bins}-bin RGB histograms of {VIEWS[whole_image]} + logistic regression "
+        "(the appearance shortcut)",
     )
 
 
@@ -46,20 +75,7 @@ class ColourHistogramModel(GraspModel):
 
     #: Metadata of the default configuration (``spbench models list --details`` reads it without
     #: constructing the model); each instance sets its own.
-    metadata = ModelMetadata(
-        name="colour-histogram",
-        version="1.0.0",
-        parameters=(3 * 16 + 1) * 13,
-        backbone="colour histograms of the focus crop (no network)",
-        pretraining="none",
-        training_budget=training_budget(16, 1.0),
-        roles=("edge",),
-        input_resolution=RESOLUTION,
-        uses_focus_point=True,
-        latency_source="measured",
-        vocabulary="learned",
-        description="16-bin RGB histograms of the focus window + logistic regression (the appearance shortcut)",
-    )
+    metadata = declaration(16, 1.0, 13, "learned")
 
     def __init__(
         self, bins: int = 16, window: float = 0.25, C: float = 1.0, seed: int = 0, vocabulary: str | None = None
@@ -73,21 +89,7 @@ class ColourHistogramModel(GraspModel):
         self.vocabulary, self.n_classes = declared_vocabulary(vocabulary)
         self.whole_image = False
         self.classifier = None
-        self.metadata = ModelMetadata(
-            name="colour-histogram",
-            version="1.0.0",
-            parameters=(3 * self.bins + 1) * self.n_classes,
-            backbone="colour histograms of the focus crop (no network)",
-            pretraining="none",
-            training_budget=training_budget(self.bins, self.C),
-            roles=("edge",),
-            input_resolution=RESOLUTION,
-            uses_focus_point=True,
-            latency_source="measured",
-            vocabulary=self.vocabulary,
-            description=f"{self.bins}-bin RGB histograms of the focus window + logistic regression "
-            "(the appearance shortcut)",
-        )
+        self.metadata = declaration(self.bins, self.C, self.n_classes, self.vocabulary)
 
     def features(self, images, focus) -> np.ndarray:
         """(B, 3 * bins) float64 histograms of the focus windows (of the whole image for a
@@ -105,6 +107,7 @@ class ColourHistogramModel(GraspModel):
 
         check_fit_inputs(train, model="colour-histogram")
         self.n_classes, self.whole_image = fit_context(train, self.vocabulary, self.n_classes)
+        self.metadata = declaration(self.bins, self.C, self.n_classes, self.vocabulary, self.whole_image)
         xs, ys = [], []
         for batch, labels in train.batches(256):
             xs.append(self.features(batch.images, batch.focus))

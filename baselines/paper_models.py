@@ -29,6 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
+from spbench.baselines.backbone import PACKAGE
 from spbench.baselines.common import (
     as_image_list,
     check_fit_inputs,
@@ -252,6 +253,8 @@ class PaperModel(GraspModel):
             latency_source="measured",
             vocabulary=self.vocabulary,
             device="auto",
+            backbone=info.get("declared_backbone"),
+            pretraining=info.get("declared_pretraining"),
             description=f"{self.DISPLAY}: {self.LIBRARY} {info['backbone']} ({info['pretraining']}) + paper head "
             f"{self.feature_dim}->256->K; {view}; {self.image_size} px; {total} parameters, "
             f"{trainable} trainable",
@@ -732,6 +735,8 @@ class GraspEffNet(PaperModel):
         name=NAME,
         version="1.0.0",
         parameters=3_702_285,
+        backbone="timm tf_efficientnet_lite0, 64 px, + the paper head (fine-tuned end to end)",
+        pretraining=f"ImageNet-1k ({PACKAGE})",
         training_budget=training_budget(NAME, {"budget": "cpu"}, DEFAULTS["cpu"]),
         roles=("edge",),
         uses_focus_point=False,
@@ -746,7 +751,7 @@ class GraspEffNet(PaperModel):
         super().__init__(arch=arch, **options)
 
     def build_backbone(self, load_weights: bool):
-        from spbench.baselines.backbone import NORM_MEAN, NORM_STD, load_backbone
+        from spbench.baselines.backbone import NORM_MEAN, NORM_STD, load_backbone, pretraining_of
 
         o = self.options
         weights = o.get("weights") if load_weights else "random"
@@ -755,9 +760,19 @@ class GraspEffNet(PaperModel):
         for p in model.parameters():
             p.requires_grad_(True)
         pretraining = {"random": "random init"}.get(str(info["weights"]), f"ImageNet weights {info['weights']}")
-        if not load_weights:
+        declared = pretraining_of(info)
+        if not load_weights:  # a checkpoint of this model: the pretraining of the weights its training started from
             pretraining = "weights from the checkpoint"
-        described = {"backbone": str(o["arch"]), "pretraining": pretraining}
+            started = (self.checkpoint_data or {}).get("options", {}).get("weights")
+            declared = pretraining_of({"weights": f"package:{PACKAGE}" if started in (None, "package") else started})
+        tuned = "fine-tuned" if declared != "none" else "trained"
+        described = {
+            "backbone": str(o["arch"]),
+            "pretraining": pretraining,
+            # ModelDeclaration.backbone/pretraining (submission.yaml, the site's pretraining filter)
+            "declared_backbone": f"timm {o['arch']}, {self.image_size} px, + the paper head ({tuned} end to end)",
+            "declared_pretraining": declared,
+        }
         return model, int(model.num_features), (NORM_MEAN,) * 3, (NORM_STD,) * 3, described
 
 
@@ -769,6 +784,8 @@ class GraspEffNetPlus(GraspEffNet):
         name=NAME,
         version="1.0.0",
         parameters=GraspEffNet.metadata.parameters,
+        backbone=GraspEffNet.metadata.backbone,
+        pretraining=GraspEffNet.metadata.pretraining,
         training_budget=GraspEffNet.metadata.training_budget,
         roles=("edge",),
         uses_focus_point=True,

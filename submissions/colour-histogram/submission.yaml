@@ -9,10 +9,10 @@ description: Bundled baseline colour-histogram (spbench main job)
 model:
   parameters: 637
   total_parameters: 637
-  backbone: colour histograms of the focus crop (no network)
+  backbone: colour histograms of the focus window (the whole image for a dataset without gaze) (no network)
   pretraining: none
-  training_budget: 'fitted: standardised logistic regression (C 1) on 16-bin RGB histograms of the seen
-    train split''s focus windows; seconds on 2 CPU cores'
+  training_budget: 'fitted: standardised logistic regression (C 1) on 16-bin RGB histograms of the focus
+    window (the whole image for a dataset without gaze) of the seen train split; seconds on 2 CPU cores'
   roles:
   - edge
   uses_focus_point: true
