@@ -17,12 +17,16 @@ import tempfile
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import yaml
 
 from spbench import wording
 from spbench.errors import InvalidInputError, OutputExistsError
+
+if TYPE_CHECKING:
+    import pandas as pd  # only for the annotation: pandas is imported by whoever passes a frame
 
 
 def current_umask() -> int:
@@ -143,7 +147,7 @@ def write_bytes_atomic(target: str | Path, data: bytes) -> Path:
     return Path(target)
 
 
-def _json_default(obj):
+def _json_default(obj: object) -> object:
     if isinstance(obj, np.integer):
         return int(obj)
     if isinstance(obj, np.floating):
@@ -155,8 +159,9 @@ def _json_default(obj):
     raise TypeError(f"cannot serialise {type(obj).__name__} to JSON")
 
 
-def to_jsonable(obj):
-    """Recursively convert numpy scalars/arrays and replace NaN/Inf by None.
+def to_jsonable(obj: object) -> Any:
+    """Recursively convert numpy scalars/arrays and replace NaN/Inf by None (the result is JSON-shaped:
+    dicts, lists, str, int, float, bool and None, typed ``Any`` so callers index it freely).
 
     JSON has no NaN; an undefined ratio is stored as ``null`` and shown as
     "n/a" by the reports.
@@ -179,13 +184,13 @@ def to_jsonable(obj):
     return obj
 
 
-def write_json_atomic(target: str | Path, data, *, indent: int = 2, fsync: bool = True) -> Path:
+def write_json_atomic(target: str | Path, data: object, *, indent: int = 2, fsync: bool = True) -> Path:
     """Write ``data`` as JSON (NaN → null) to ``target`` atomically (``fsync``: see :func:`atomic_path`)."""
     text = json.dumps(to_jsonable(data), indent=indent, default=_json_default, allow_nan=False)
     return write_text_atomic(target, text + "\n", fsync=fsync)
 
 
-def write_table_atomic(target: str | Path, frame) -> Path:
+def write_table_atomic(target: str | Path, frame: pd.DataFrame) -> Path:
     """Write a pandas DataFrame as CSV or Parquet (by suffix) atomically."""
     target = Path(target)
     with atomic_path(target) as tmp:
@@ -214,9 +219,10 @@ def file_sha256(path: str | Path) -> str:
     return digest.hexdigest()
 
 
-def read_mapping_file(path: str | Path, *, error: type, kind: str):
+def read_mapping_file(path: str | Path, *, error: type[Exception], kind: str) -> Any:
     """Parse a small JSON or YAML file (by suffix); ``error`` is raised, naming the
-    file and ``kind``, when it is missing or does not parse."""
+    file and ``kind``, when it is missing or does not parse.  The parsed document is returned as is
+    (``Any``: JSON or YAML of any shape; the caller checks it is the mapping it expects)."""
     path = Path(path)
     if not path.is_file():
         raise error(f"{path}: {kind} file not found")

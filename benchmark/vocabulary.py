@@ -14,19 +14,17 @@ from __future__ import annotations
 
 import json
 import re
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from functools import cache
 from importlib import resources
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import NDArray
 
 from spbench.errors import InvalidVocabularyError, describe_ids
 from spbench.io import read_mapping_file
-
-if TYPE_CHECKING:
-    pass
 
 _ID_PATTERN = re.compile(r"^[a-z][a-z0-9_]*$")
 
@@ -98,7 +96,7 @@ class Vocabulary:
                 f"unknown grasp type {grasp_id!r}; vocabulary {self.name!r} has {', '.join(self.ids)}"
             ) from None
 
-    def encode(self, grasp_ids, *, source: str = "input") -> np.ndarray:
+    def encode(self, grasp_ids: Iterable[object], *, source: str = "input") -> NDArray[np.int64]:
         """Map grasp ids to integer labels (N,) int64, reporting every unknown name."""
         import pandas as pd  # lazy: not in the model process (~0.5 s)
 
@@ -122,7 +120,7 @@ class Vocabulary:
             )
         return np.fromiter((lookup[g] for g in values), dtype=np.int64, count=len(values))
 
-    def decode(self, labels) -> list[str]:
+    def decode(self, labels: Iterable[int | np.integer]) -> list[str]:
         """Map integer labels back to grasp ids."""
         return [self.ids[int(i)] for i in labels]
 
@@ -133,7 +131,7 @@ class Vocabulary:
                 return g
         raise InvalidVocabularyError(f"vocabulary {self.name!r} has no grasp type with Feix number {feix}")
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, object]:
         """JSON-ready form (the same layout as the vocabulary files)."""
         return {
             "name": self.name,
@@ -142,7 +140,7 @@ class Vocabulary:
         }
 
     @classmethod
-    def from_dict(cls, data: dict, *, source: str = "vocabulary") -> Vocabulary:
+    def from_dict(cls, data: object, *, source: str = "vocabulary") -> Vocabulary:
         """Build a vocabulary from its dict form, with messages naming ``source``."""
         if not isinstance(data, dict) or "grasp_types" not in data or "name" not in data:
             raise InvalidVocabularyError(
@@ -200,7 +198,7 @@ def describe_vocabulary(vocab: Vocabulary) -> str:
     return f"{vocab.name!r} ({vocab.n_classes} classes: {shown})"
 
 
-def agree_vocabularies(named: dict, *, default: str | Vocabulary = "v1") -> Vocabulary:
+def agree_vocabularies(named: Mapping[str, Vocabulary | None], *, default: str | Vocabulary = "v1") -> Vocabulary:
     """The one vocabulary of a run, from the places that may name one.
 
     ``named`` maps where a vocabulary came from (``"--vocabulary"``, ``"mapping file

@@ -8,6 +8,7 @@ vocabularies are never mixed, and the same split may appear only once.
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from typing import Any, cast
 
 import numpy as np
@@ -25,7 +26,7 @@ HEADLINE = (
 )
 
 
-def _get(summary: dict, path) -> float:
+def _get(summary: Mapping[str, Any], path: Sequence[str]) -> float:
     node: object = summary
     for key in path:
         if not isinstance(node, dict) or key not in node:
@@ -34,7 +35,7 @@ def _get(summary: dict, path) -> float:
     return float("nan") if node is None else float(cast(float, node))  # a number at every headline path
 
 
-def _group_key(summary: dict) -> tuple:
+def _group_key(summary: Mapping[str, Any]) -> tuple[object, ...]:
     split = summary.get("split") or {}
     return (
         split.get("dataset"),
@@ -44,7 +45,9 @@ def _group_key(summary: dict) -> tuple:
     )
 
 
-def aggregate_scores(summaries: list[dict], names: list[str]) -> tuple[list[dict], dict]:
+def aggregate_scores(
+    summaries: Sequence[Mapping[str, Any]], names: Sequence[str]
+) -> tuple[list[dict[str, Any]], dict[str, dict[str, float | int]]]:
     """Rows per seed and the mean ± std of each headline number.
 
     Raises :class:`SplitMismatchError` when the scores come from different
@@ -77,7 +80,7 @@ def aggregate_scores(summaries: list[dict], names: list[str]) -> tuple[list[dict
         }
         row.update({col: _get(s, path) for col, path in HEADLINE})
         rows.append(row)
-    summary = {}
+    summary: dict[str, dict[str, float | int]] = {}
     for col, _ in HEADLINE:
         mean, std = aggregate_seeds([r[col] for r in rows])
         summary[col] = {"mean": mean, "std": std, "n_seeds": int(np.isfinite([r[col] for r in rows]).sum())}

@@ -7,6 +7,8 @@ the two being evaluated on identical images.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 
 from spbench.errors import InvalidPredictionsError
@@ -26,8 +28,8 @@ def compare(
     n_resamples: int = 1000,
     seed: int = 0,
     bootstrap_unit: str = "object",
-    names=("A", "B"),
-) -> dict:
+    names: tuple[str, str] = ("A", "B"),
+) -> dict[str, Any]:
     """Accuracy of A and B and the paired interval of A − B on the seen and unseen sides."""
     pa, ta = align(a, truth, source=names[0])
     pb, tb = align(b, truth, source=names[1])

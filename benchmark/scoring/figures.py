@@ -5,12 +5,19 @@ atomically, with the matplotlib Agg backend (no display needed)."""
 from __future__ import annotations
 
 import sys
+from collections.abc import Sequence
 from pathlib import Path
+from types import ModuleType
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 
 from spbench.io import write_with
 from spbench.scoring.metrics import Reliability
+
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
 
 #: Titles of the calibrators in figures and reports (one spelling everywhere): the CLI's name
 #: (``--calibrators``) first, then the paper's abbreviation, which the reports otherwise never define.
@@ -22,7 +29,7 @@ CALIBRATOR_TITLES = {
 }
 
 
-def pyplot():
+def pyplot() -> ModuleType:
     """matplotlib.pyplot with the Agg backend (imported on first use), or the caller's own backend
     where the caller already imported pyplot."""
     import matplotlib  # lazy: the figures extra; scoring must not need it
@@ -37,7 +44,7 @@ def pyplot():
     return plt
 
 
-def save_figure(fig, stem: str | Path, formats=("png", "svg")) -> list[Path]:
+def save_figure(fig: Figure, stem: str | Path, formats: Sequence[str] = ("png", "svg")) -> list[Path]:
     """Save ``fig`` as ``stem.png`` and ``stem.svg`` atomically, then close it.
 
     The figures here are laid out with ``tight_layout`` when built, so they are
@@ -59,10 +66,11 @@ def save_figure(fig, stem: str | Path, formats=("png", "svg")) -> list[Path]:
     return paths
 
 
-def reliability_diagram(table: Reliability, *, title: str, ece: float, ax=None):
-    """Bars of accuracy per confidence bin against the diagonal, with bin counts."""
+def reliability_diagram(table: Reliability, *, title: str, ece: float, ax: Axes | None = None) -> Figure | None:
+    """Bars of accuracy per confidence bin against the diagonal, with bin counts; the new figure, or None
+    when drawn on the caller's ``ax``."""
     plt = pyplot()
-    fig = None
+    fig: Figure | None = None
     if ax is None:
         fig, ax = plt.subplots(figsize=(4.2, 4.2))
     width = table.upper - table.lower
@@ -96,7 +104,7 @@ def reliability_diagram(table: Reliability, *, title: str, ece: float, ax=None):
     return fig
 
 
-def reliability_grid(tables: dict[str, tuple[Reliability, float]], *, side: str):
+def reliability_grid(tables: dict[str, tuple[Reliability, float]], *, side: str) -> Figure:
     """One panel per calibrator ('raw' first), as the paper's Fig. 16."""
     plt = pyplot()
     n = len(tables)
@@ -104,10 +112,10 @@ def reliability_grid(tables: dict[str, tuple[Reliability, float]], *, side: str)
     for ax, (name, (table, ece)) in zip(axes[0], tables.items()):
         reliability_diagram(table, title=f"{CALIBRATOR_TITLES.get(name, name)} ({side})", ece=ece, ax=ax)
     fig.tight_layout()
-    return fig
+    return cast("Figure", fig)  # pyplot() is a module: its functions are untyped here
 
 
-def confusion_figure(matrix: np.ndarray, names, *, title: str):
+def confusion_figure(matrix: np.ndarray, names: Sequence[str], *, title: str) -> Figure:
     """Row-normalised confusion matrix (true class rows, predicted columns) with counts."""
     plt = pyplot()
     k = len(names)
@@ -135,4 +143,4 @@ def confusion_figure(matrix: np.ndarray, names, *, title: str):
     ax.set_title(title, fontsize=9)
     fig.colorbar(image, ax=ax, fraction=0.046, label="share of true class")
     fig.tight_layout()
-    return fig
+    return cast("Figure", fig)  # pyplot() is a module: its functions are untyped here

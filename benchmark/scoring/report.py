@@ -4,18 +4,21 @@ reliability.csv, confusion tables, calibrators, figures) and a terminal summary.
 from __future__ import annotations
 
 import json
+from collections.abc import Mapping
 from pathlib import Path
+from typing import Any, Literal
 
 import numpy as np
 import pandas as pd
 
 from spbench.io import OutputRecord, file_sha256, write_json_atomic, write_table_atomic
 from spbench.scoring import figures
+from spbench.scoring.metrics import Reliability
 from spbench.scoring.score import SIDE_OF_SPLIT, ScoreResult
 from spbench.vocabulary import Vocabulary
 
 
-def reliability_frame(result: ScoreResult):
+def reliability_frame(result: ScoreResult) -> pd.DataFrame:
     """All reliability tables in one long table: calibrator, side, bin, lower, upper, ..."""
     parts = []
     for (name, split), table in result.reliability.items():
@@ -68,12 +71,19 @@ def remove_stale(
     return removed, kept
 
 
-def _figure_jobs(result: ScoreResult, vocabulary: Vocabulary) -> list[tuple]:
+#: One figure to draw: ("reliability", stem, (tables, side)) or ("confusion", stem, (matrix, names, title)).
+FigureJob = (
+    tuple[Literal["reliability"], str, tuple[dict[str, tuple[Reliability, float]], str]]
+    | tuple[Literal["confusion"], str, tuple[np.ndarray, tuple[str, ...], str]]
+)
+
+
+def _figure_jobs(result: ScoreResult, vocabulary: Vocabulary) -> list[FigureJob]:
     """The figures of a scoring run as (kind, stem, arguments) with small inputs only."""
     calibration = result.summary["calibration"]
-    jobs: list[tuple] = []
+    jobs: list[FigureJob] = []
     for split, side in SIDE_OF_SPLIT.items():
-        tables = {}
+        tables: dict[str, tuple[Reliability, float]] = {}
         for name in result.probs:
             if (name, split) in result.reliability:
                 ece = calibration[name]["sides"][side]["expected_calibration_error"]
@@ -97,18 +107,17 @@ def _figure_jobs(result: ScoreResult, vocabulary: Vocabulary) -> list[tuple]:
     return jobs
 
 
-def _draw(job: tuple, out_dir: Path) -> list[Path]:
-    kind, stem, args = job
-    if kind == "reliability":
-        tables, side = args
+def _draw(job: FigureJob, out_dir: Path) -> list[Path]:
+    if job[0] == "reliability":
+        tables, side = job[2]
         fig = figures.reliability_grid(tables, side=side)
     else:
-        matrix, names, title = args
+        matrix, names, title = job[2]
         fig = figures.confusion_figure(matrix, names, title=title)
-    return figures.save_figure(fig, out_dir / stem)
+    return figures.save_figure(fig, out_dir / job[1])
 
 
-def write_figures(out_dir: Path, jobs: list[tuple]) -> list[Path]:
+def write_figures(out_dir: Path, jobs: list[FigureJob]) -> list[Path]:
     """Draw and save the figures, one after the other.  (Forked workers were
     tried: on the shared 2-core machine they were 10-40 % slower than this.)"""
     return [path for job in jobs for path in _draw(job, out_dir)]
@@ -152,23 +161,23 @@ def write_score_outputs(
     return written
 
 
-def _fmt(value, digits=3) -> str:
+def _fmt(value: float | None, digits: int = 3) -> str:
     if value is None or (isinstance(value, float) and not np.isfinite(value)):
         return "n/a"
     return f"{value:.{digits}f}"
 
 
-def _interval(entry) -> str:
+def _interval(entry: Mapping[str, float | None] | None) -> str:
     if not entry:
         return "n/a"
     return f"{_fmt(entry['estimate'])} [{_fmt(entry['low'])}, {_fmt(entry['high'])}]"
 
 
-def chance_and_noise_lines(summary: dict, *, percent: bool = False) -> list[str]:
+def chance_and_noise_lines(summary: Mapping[str, Any], *, percent: bool = False) -> list[str]:
     """The train-majority chance line and the label-noise ceilings (absent in older scores); fractions as the
     terminal prints them, or ``percent`` as report.md and the site do."""
 
-    def _fmt(value, digits=3):
+    def _fmt(value: float | None, digits: int = 3) -> str:
         if value is None or (isinstance(value, float) and not np.isfinite(value)):
             return "n/a"
         return f"{100 * value:.1f} %" if percent else f"{value:.{digits}f}"
@@ -196,7 +205,7 @@ def chance_and_noise_lines(summary: dict, *, percent: bool = False) -> list[str]
     return lines
 
 
-def summary_text(summary: dict) -> str:
+def summary_text(summary: Mapping[str, Any]) -> str:
     """A short human-readable block for the terminal."""
     boot = summary["bootstrap"]
     lines = [
