@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import multiprocessing
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -47,6 +48,13 @@ PLUGINS = Path(__file__).parent / "plugins"
 VALID = f"{PLUGINS / 'valid.py'}:ValidModel"
 BROKEN = f"{PLUGINS / 'broken.py'}"
 K = 13
+
+
+@pytest.fixture(autouse=True)
+def reports_allowed(tmp_path, monkeypatch):
+    """The test plugins here write what they saw into the test's folder: the sandbox shares it (recorded in
+    run.json).  The hostile tests (tests/test_hostile_plugins.py) share nothing."""
+    monkeypatch.setenv("SPBENCH_SANDBOX_SHARE", str(tmp_path))
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -316,9 +324,9 @@ def test_rerun_resumes_and_other_settings_need_force(samples, reference, tmp_pat
     [
         ("NaNModel", r"'s0[3-9]'.*contain NaN"),
         ("WrongShapeModel", r"shape \(3, 12\); expected \(N, 13\)"),
-        ("BadSumModel", r"samples 's03', 's04', 's05'.*do not sum to 1"),
-        ("MissingSamplesModel", r"no output for samples 's05'"),
-        ("DroppedRowModel", r"2 probability rows for the 3 samples 's03', 's04', 's05'"),
+        ("BadSumModel", r"samples 's\d\d', 's\d\d', 's\d\d'.*do not sum to 1"),  # in the run's secret order
+        ("MissingSamplesModel", r"no output for samples 's\d\d'"),
+        ("DroppedRowModel", r"2 probability rows for the 3 samples 's\d\d', 's\d\d', 's\d\d'"),
     ],
 )
 def test_contract_violations_name_the_samples(samples, tmp_path, cls, pattern):
@@ -335,7 +343,7 @@ def test_exception_on_third_batch_keeps_two_chunks(samples, tmp_path):
         )
     text = str(info.value)
     assert "raised ValueError: exploded on purpose in the third batch on batch 2 of 4" in text
-    assert "'s09', 's10', 's11'" in text  # the failing batch's samples
+    assert re.search(r"batch 2 of 4 \(samples 's\d\d', 's\d\d', 's\d\d'", text)  # the failing batch's samples
     assert "in _forward" in text and "broken.py" in text  # the model's own traceback
     assert batches_written(tmp_path / "run") == [0, 1]
     assert not multiprocessing.active_children()
@@ -647,7 +655,7 @@ class NaNOnFourthBatch(GraspModel):
 def test_invalid_batch_after_valid_ones_keeps_those_before(samples, tmp_path):
     plugin = tmp_path / "nan_later.py"
     plugin.write_text(BAD_LATER)
-    with pytest.raises(InvalidPredictionsError, match=r"batch 3 of 5 \(samples 's09', 's10'.*'s10'.*NaN"):
+    with pytest.raises(InvalidPredictionsError, match=r"batch 3 of 5 \(samples 's\d\d', 's\d\d'.*NaN"):
         evaluate(
             f"{plugin}:NaNOnFourthBatch", samples, tmp_path / "run", batch_size=2, latency_samples=0, progress=False
         )
@@ -812,7 +820,7 @@ def test_model_sees_no_object_names_or_real_ids(named_samples, tmp_path):
     assert not [s for s in real_ids if s in seen_by_model]
     # Ids are opaque, unique per sample, and the same sample has the same id in the latency phase.
     batch_ids = [i for r in by_phase["predict"][:4] for i in r["ids"]]
-    assert batch_ids == [f"q{k:06d}" for k in range(10)]
+    assert len(set(batch_ids)) == 10 and all(re.fullmatch(r"q[0-9a-f]{16}", i) for i in batch_ids)  # drawn per run
     assert {i for r in by_phase["predict"][4:] for i in r["ids"]} <= set(batch_ids)
     # Training data may name its objects (seen training data): the spy does see strings.
     assert all(

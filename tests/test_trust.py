@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import socket
 import stat
 import subprocess
@@ -27,10 +28,18 @@ from spbench.errors import OutputExistsError, PluginTimeoutError
 from spbench.io import write_json_atomic
 from spbench.run import CHUNK_DIR, INPUTS_DIR, ForeignChunkError, child_environment, chunk_files, evaluate
 from spbench.run.process import CHILD_MALLOC_DEFAULTS
+from spbench.run.sandbox import INPUTS_MOUNT
 
 PLUGINS = Path(__file__).parent / "plugins"
 HOSTILE = PLUGINS / "hostile.py"
 REPO = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(autouse=True)
+def reports_allowed(tmp_path, monkeypatch):
+    """The spies here write what they saw into the test's folder: the sandbox shares it (recorded in
+    run.json).  tests/test_hostile_plugins.py shares nothing."""
+    monkeypatch.setenv("SPBENCH_SANDBOX_SHARE", str(tmp_path))
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -113,7 +122,11 @@ def test_spy_plugin_finds_no_labels_argv_or_secrets(named_samples, tmp_path):
     assert result.returncode == 0, result.stderr
     seen = json.loads(report.read_text())
     assert seen["truth_files"] == []  # the parent's command line names --out, but no truth is there yet
-    assert str(out) in " ".join(seen["parent_cmdline"])  # (the spy really looked where the answers were)
+    run = json.loads((out / "run.json").read_text())
+    if run["sandbox"]["kind"] == "bubblewrap":  # its own pid namespace: no parent to read
+        assert str(out) not in " ".join(seen["parent_cmdline"])
+    else:
+        assert str(out) in " ".join(seen["parent_cmdline"])  # (the spy really looked where the answers were)
     assert seen["argv"] == ["spbench-model"] or str(out) not in " ".join(seen["argv"])
     assert "MY_SECRET_TOKEN" not in seen["environ"]
     assert "PATH" in seen["environ"]
@@ -146,7 +159,7 @@ def test_model_without_image_cache_sees_no_path_that_names_an_object(named_sampl
     )
     found = json.loads(report.read_text())
     assert found["paths"], "the spy found the job's paths (else this test proves nothing)"
-    assert all(f"/{INPUTS_DIR}/q0000" in p for p in found["paths"])
+    assert all(re.search(rf"(/{INPUTS_DIR}|{INPUTS_MOUNT})/q[0-9a-f]{{16}}", p) for p in found["paths"])
     for obj in ("apple", "banana", "kettle", "pen"):
         assert not any(obj in p for p in found["paths"])
     run = json.loads((out / "run.json").read_text())
@@ -178,7 +191,7 @@ def test_job_paths_are_opaque(named_samples, tmp_path, monkeypatch):
         image_cache=False,
     )
     texts = json.dumps([t for t in sent if t[0] in ("run", "latency")], default=str)
-    assert "q000000" in texts
+    assert re.search(r"q[0-9a-f]{16}", texts)
     for obj in ("apple", "banana", "kettle", "pen"):
         assert obj not in texts
 
@@ -194,9 +207,22 @@ def _alive(pid: int) -> bool:
     return state not in ("Z", "X")
 
 
+def sleepers(seconds: str) -> list[int]:
+    """Pids of the machine's ``sleep SECONDS`` processes (seen from here: also those in a sandbox)."""
+    found = []
+    for entry in os.listdir("/proc"):
+        if entry.isdigit() and _alive(int(entry)):
+            try:
+                if Path(f"/proc/{entry}/cmdline").read_bytes().split(b"\0")[:2] == [b"sleep", seconds.encode()]:
+                    found.append(int(entry))
+            except OSError:
+                pass
+    return found
+
+
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="process tree via /proc: Linux only")
 def test_children_of_the_model_do_not_outlive_the_run(named_samples, tmp_path):
-    report = tmp_path / "pids.json"
+    report, seconds = tmp_path / "pids.json", f"{600 + os.getpid() % 1000 / 1000:.3f}"
     evaluate(
         f"{HOSTILE}:ForkingModel",
         named_samples,
@@ -204,15 +230,15 @@ def test_children_of_the_model_do_not_outlive_the_run(named_samples, tmp_path):
         batch_size=4,
         latency_samples=0,
         progress=False,
-        model_kwargs={"report": str(report)},
+        model_kwargs={"report": str(report), "seconds": seconds},
         fit=False,
     )
     pids = json.loads(report.read_text())
     assert len(pids) == 15
     deadline = time.monotonic() + 5
-    while any(_alive(p) for p in pids) and time.monotonic() < deadline:
+    while sleepers(seconds) and time.monotonic() < deadline:
         time.sleep(0.05)
-    assert [p for p in pids if _alive(p)] == []
+    assert sleepers(seconds) == []
 
 
 # ------------------------------------------------------------------------------------------ 3. time limits

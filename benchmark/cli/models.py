@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import re
-import traceback
 from pathlib import Path
 
 import click
@@ -12,11 +11,15 @@ import numpy as np
 from spbench.cli.evaluate import parse_options
 from spbench.errors import OutputExistsError, PluginError, SpbenchError
 from spbench.io import write_text_atomic
-from spbench.plugin import LEARNED_VOCABULARY, Batch, ModelMetadata, check_model, metadata_problems
-from spbench.run.child import _DictOutput, _to_numpy
-from spbench.run.registry import ENTRY_POINT_GROUP, list_models, load_model, load_object
+from spbench.plugin import LEARNED_VOCABULARY, ModelMetadata
+from spbench.run.child import synthetic_batch  # noqa: F401 (its old home; tests import it from here)
+from spbench.run.process import DEFAULT_LOAD_TIMEOUT, ModelProcess, describe_model
+from spbench.run.registry import ENTRY_POINT_GROUP, _normalise_spec, check_spec, list_models
 from spbench.run.validate import _validate_batch
 from spbench.vocabulary import default_vocabulary, load_vocabulary
+
+#: Seconds the synthetic predictions of ``spbench models check`` may take.
+DEFAULT_CHECK_TIMEOUT = 300.0
 
 #: The minimal plugin written by ``spbench models new`` (also the example in docs/plugins.md).
 TEMPLATE = '''\
@@ -70,67 +73,36 @@ def render_template(name: str, file: str) -> str:
     return TEMPLATE.format(name=name, file=file, cls=class_name(name))
 
 
-def synthetic_batch(n: int, resolution: tuple[int, int] | None, rng: np.random.Generator):
-    """``n`` random RGB images (64×64 unless the model declares a resolution) and focus points."""
-    h, w = resolution or (64, 64)
-    images = rng.integers(0, 256, size=(n, h, w, 3), dtype=np.uint8)
-    focus = rng.uniform(0.2, 0.8, size=(n, 2)).astype(np.float32)
-    return Batch(
-        images=images,
-        focus=focus,
-        sample_ids=tuple(f"synthetic-{i}" for i in range(n)),
-        depth=rng.uniform(0.2, 1.5, size=(n, h, w)).astype(np.float32),
-    )
-
-
 def check_plugin(spec: str, *, n: int = 4, options: dict | None = None, seed: int = 0, vocabulary=None) -> dict:
-    """Load ``spec``, run it on ``n`` synthetic images (as one batch and one by one), validate.
+    """Load ``spec`` in a model process (its sandbox where the machine has one; never in this process), run
+    it on ``n`` synthetic images there (as one batch and one by one) and validate the outputs here.
 
     Returns a summary dict; raises PluginError / InvalidPredictionsError on failure.
     """
-    model = load_model(spec, **(options or {}))
-    metadata = check_model(model, source=f"model {spec!r}")
+    check_spec(spec)
+    proc = ModelProcess(_normalise_spec(spec), dict(options or {}), seed=seed, load_timeout=DEFAULT_LOAD_TIMEOUT)
+    try:
+        metadata = ModelMetadata.model_validate(proc.metadata)
+        proc.send("check", n, seed)
+        message = proc.receive(DEFAULT_CHECK_TIMEOUT, doing="predicting synthetic images")
+    finally:
+        proc.close()
+    if message[0] == "error":
+        raise PluginError([f"model {metadata.name!r} failed on synthetic images", f"model traceback:\n{message[2]}"])
+    _, full_payload, single_payloads, ids, trainable = message
     # a model that learns its vocabulary in fit answers v1's K until then
     declared = metadata.vocabulary if metadata.vocabulary != LEARNED_VOCABULARY else None
     vocab = vocabulary or (load_vocabulary(declared) if declared else default_vocabulary())
-    rng = np.random.default_rng(seed)
-    batch = synthetic_batch(n, metadata.input_resolution, rng)
-    if not metadata.uses_depth:
-        batch = Batch(images=batch.images, focus=batch.focus, sample_ids=batch.sample_ids)
 
-    def run(b, what):
-        try:
-            output = model.predict(b)
-        except Exception as exc:
-            tb = "".join(traceback.format_exception(type(exc), exc, exc.__traceback__)).rstrip()
-            raise PluginError(
-                [f"model {metadata.name!r} raised {type(exc).__name__}: {exc} on {what}", f"model traceback:\n{tb}"]
-            ) from None
-        if isinstance(output, dict):
-            output = _DictOutput(**output)
-        if not hasattr(output, "probs"):
-            raise PluginError(
-                f"model {metadata.name!r}: predict returned a {type(output).__name__} on {what}; "
-                "expected ModelOutput(probs=..., features=None, latency_ms=None)"
-            )
-        payload = {k: _to_numpy(getattr(output, k, None)) for k in ("probs", "features", "latency_ms", "sample_ids")}
-        return _validate_batch(
-            payload, b.sample_ids, n_classes=vocab.n_classes, source=f"model {metadata.name!r}, {what}"
-        )
+    def validated(payload: dict, sample_ids, what: str):
+        if "error" in payload:
+            trace = [f"model traceback:\n{payload['traceback']}"] if payload.get("traceback") else []
+            raise PluginError([payload["error"], *trace])
+        source = f"model {metadata.name!r}, {what}"
+        return _validate_batch(payload, tuple(sample_ids), n_classes=vocab.n_classes, source=source)
 
-    full = run(batch, f"a batch of {n} synthetic images")
-    singles = [
-        run(
-            Batch(
-                images=batch.images[i : i + 1],
-                focus=batch.focus[i : i + 1],
-                sample_ids=batch.sample_ids[i : i + 1],
-                depth=None if batch.depth is None else batch.depth[i : i + 1],
-            ),
-            f"synthetic image {i} alone",
-        )
-        for i in range(n)
-    ]
+    full = validated(full_payload, ids, f"a batch of {n} synthetic images")
+    singles = [validated(p, ids[i : i + 1], f"synthetic image {i} alone") for i, p in enumerate(single_payloads)]
     single_probs = np.concatenate([s.probs for s in singles])
     batch_independent = bool(np.allclose(single_probs, full.probs, atol=1e-4))
     return {
@@ -139,7 +111,8 @@ def check_plugin(spec: str, *, n: int = 4, options: dict | None = None, seed: in
         "features": None if full.features is None else int(full.features.shape[1]),
         "latency_ms": full.latency_ms is not None,
         "batch_independent": batch_independent,
-        "trainable": __import__("spbench.plugin", fromlist=["is_trainable"]).is_trainable(model),
+        "trainable": bool(trainable),
+        "sandbox": proc.sandbox,
     }
 
 
@@ -164,12 +137,10 @@ def list_command(details):
         line = f"{entry.name:<{width}}  {entry.source:<12}  {entry.target}"
         if details:
             try:
-                obj = load_object(entry.name)
-                meta = getattr(obj, "metadata", None)
-                parsed, problems = metadata_problems(meta, source=entry.name)
+                meta, problems = describe_model(entry.target)  # imported in a model process, never here
                 line += "  " + (
-                    f"roles={','.join(parsed.roles)} params={parsed.parameters:,} latency={parsed.latency_source}"
-                    if parsed
+                    f"roles={','.join(meta['roles'])} params={meta['parameters']:,} latency={meta['latency_source']}"
+                    if meta
                     else "; ".join(problems)
                 )
             except SpbenchError as err:

@@ -24,7 +24,7 @@ from spbench.io import write_json_atomic
 from spbench.run.chunks import CHUNK_DIR, ChunkWriter
 from spbench.run.files import RunFiles
 from spbench.run.inputs import OpaqueInputs
-from spbench.run.plan import model_ids, to_real_ids
+from spbench.run.plan import draw_secret, model_ids, secret_ids, secret_order, to_real_ids
 from spbench.run.process import ModelProcess
 from spbench.run.provenance import _cpu_info
 from spbench.run.validate import _signature, validate_block
@@ -46,14 +46,19 @@ COALESCE_SECONDS = 0.05
 DEFAULT_FIT_TIMEOUT = 3600.0
 
 
-def fit_data(samples, vocab, name: str, inputs: OpaqueInputs | None = None) -> tuple[dict, dict]:
+def fit_data(
+    samples, vocab, name: str, inputs: OpaqueInputs | None = None, secret: bytes | None = None
+) -> tuple[dict, dict]:
     """What ``fit(train, val)`` receives (as the dicts the child turns into LabelledSamples).
 
     ``train`` is seen training data: real ids, labels, grasp and object types.
     ``val`` keeps images, focus and labels (for model selection) but not what
     could name its objects or join it to the predicted batches: its ids are
-    opaque (``v000000``, ..., unlike the ``q...`` ids of the batches) and its
-    object types are withheld (empty strings).  With ``inputs``, the val
+    opaque and drawn from the run's ``secret`` (``v`` + 16 hex digits,
+    :func:`~spbench.run.plan.secret_ids`, unrelated to the ``q...`` ids of the
+    batches), its rows come in the secret's order, not by sample id, and its
+    object types are withheld (empty strings).  ``train`` keeps its fixed
+    order (by sample id), so a model's training does not depend on the secret.  With ``inputs``, the val
     images are given under their opaque ids' names, since their paths name the
     objects.  Where the samples have an ``objects`` column (GraspSynth), ``train``'s
     extra also holds ``yolo_labels`` (:func:`train_yolo_labels`; never for ``val``).
@@ -61,16 +66,21 @@ def fit_data(samples, vocab, name: str, inputs: OpaqueInputs | None = None) -> t
 
     def part(split: str, hide: bool) -> dict:
         rows = samples[samples["split"] == split].sort_values("sample_id", kind="stable")
+        if hide:  # the val rows in the secret's order: the order of the shipped split files says nothing
+            key = secret if secret is not None else draw_secret()
+            rows = rows.iloc[secret_order(key, rows["sample_id"].astype(str).tolist(), "val")]
         if "grasp_type" not in rows.columns or "object_type" not in rows.columns:
             raise PluginError(
                 f"model {name!r} wants training (fit) but the samples carry no labels; "
                 f"pass {option('no_fit')} or provide grasp_type and object_type"
             )
         n = len(rows)
-        opaque = [f"v{k:06d}" for k in range(n)]
+        opaque = secret_ids(secret if secret is not None else draw_secret(), rows["sample_id"].astype(str), "v")
         paths = rows["image"].astype(str).tolist()
-        if hide and inputs is not None:
-            paths = inputs.paths(paths, opaque)
+        if inputs is not None:  # copies in the model's inputs folder: the sandbox shows nothing else
+            key = secret if secret is not None else draw_secret()
+            names = opaque if hide else secret_ids(key, rows["sample_id"].astype(str), "t")
+            paths = inputs.paths(paths, names)
         data = {
             "sample_ids": opaque if hide else rows["sample_id"].astype(str).tolist(),
             "image_paths": paths,
@@ -113,8 +123,9 @@ def _run_fit(
     *,
     timeout: float | None = DEFAULT_FIT_TIMEOUT,
     inputs: OpaqueInputs | None = None,
+    secret: bytes | None = None,
 ) -> float:
-    train, val = fit_data(samples, vocab, name, inputs)
+    train, val = fit_data(samples, vocab, name, inputs, secret)
     if not train["sample_ids"]:
         raise PluginError(
             f"model {name!r} wants training (fit) but the samples have no train split; "
@@ -127,11 +138,16 @@ def _run_fit(
     return float(message[1])
 
 
-def _attach_image_cache(proc, work, resolution, *, root, progress, timeout, inputs: OpaqueInputs | None = None) -> dict:
-    """Open (or build) the decoded-image cache of ``work`` and hand it to the child; what run.json records.
+def _attach_image_cache(
+    proc, work, resolution, *, root, progress, timeout, inputs: OpaqueInputs | None = None, order=None
+) -> dict:
+    """Open (or build) the decoded-image cache of ``work`` and give the child a fresh copy of its rows in
+    the run's ``order`` (row p = work row ``order[p]``); what run.json records.
 
-    Falls back to decoding per batch (``used: False`` with the reason) when the
-    images cannot share one array or the cache cannot be written or opened.
+    The cache itself (its ``index.json`` lists the sample ids beside the array) never reaches the model:
+    it gets a copy of the pixels alone, in the inputs folder, so a model that writes into its input
+    changes nothing another run reads.  Falls back to decoding per batch (``used: False`` with the
+    reason) when the images cannot share one array or the cache cannot be written or opened.
     """
     resolution = None if resolution is None else (int(resolution[0]), int(resolution[1]))
     try:
@@ -146,22 +162,21 @@ def _attach_image_cache(proc, work, resolution, *, root, progress, timeout, inpu
         return {"used": False, "reason": f"the images differ in size and the model takes native sizes ({exc})"}
     except OSError as exc:
         return {"used": False, "reason": f"cannot write the image cache ({exc})"}
-    # The cache's index.json lists the sample ids beside the array: the model gets a hard link of the
-    # array alone (same file system), else the cache path itself (recorded as such in run.json).
-    array_path, visible = str(cache.array_path), True
-    if inputs is not None:
-        try:
-            array_path, visible = str(inputs.link(cache.array_path, "images.npy")), False
-        except OSError:
-            pass
-    proc.send("cache", array_path, cache.images.shape)
+    order = np.arange(len(work)) if order is None else np.asarray(order)
+    if inputs is None:
+        raise ValueError("the image cache reaches the model only as a copy in its inputs folder")
+    try:
+        array_path = inputs.copy_rows(np.asarray(cache.images), order)
+    except OSError as exc:
+        return {"used": False, "reason": f"cannot copy the images for the model ({exc})"}
+    proc.send("cache", array_path, (len(order), *cache.images.shape[1:]))
     message = proc.receive(timeout, doing="opening the image cache")
     if not message[1]:
         return {
             "used": False,
             "reason": "the model process cannot open the image cache: " + message[2].strip().splitlines()[-1],
         }
-    return {**cache.info(), "model_sees": "the cache folder" if visible else "a private link to the array"}
+    return {**cache.info(), "model_sees": "a fresh copy of the pixels, in the run's order"}
 
 
 def _run_batches(
@@ -238,6 +253,7 @@ def _run_batches(
             depth = [None] * len(all_ids)
             for i, path in zip(needed, linked):
                 depth[i] = path
+    max_features = getattr(getattr(proc, "limits", None), "features_per_sample", None)
     job = {
         "todo": [(k, *chunks[k]) for k in todo],
         "ids": facing,
@@ -338,7 +354,19 @@ def _run_batches(
                     [f"model {name!r} raised {last_line} on {where}", f"model traceback:\n{message[2]}", kept]
                 )
             _, index, payload, predict_s, load_s, predict_cpu, child_cpu, sent_at = message
-            assert index == k, (index, k)
+            if index != k:
+                raise PluginCrashError(f"model {name!r}: the model process answered batch {index} for batch {k}")
+            features = payload.get("features")
+            if max_features and isinstance(features, np.ndarray) and features.ndim == 2:
+                if features.shape[1] > max_features:
+                    flush()
+                    raise PluginError(
+                        [
+                            f"{describe(k)}: features of {features.shape[1]} values per sample; at most "
+                            f"{max_features} (raise it with --limit features=N)",
+                            kept,
+                        ]
+                    )
             if payload.get("sample_ids") is not None:  # the model named its rows: with the ids it saw
                 if not real_of:
                     real_of.update(zip(facing, all_ids))

@@ -1,11 +1,16 @@
 """The model process: what runs in the child that :class:`spbench.run.process.ModelProcess` starts.
 
-Started with multiprocessing ``spawn``, it isolates itself (process group,
-subreaper, no network: :func:`_isolate_child`), loads the plugin from its spec
-and answers the parent's tasks (:func:`_child_main`): open the image cache,
-``run`` a list of batches (:func:`_child_run`, one ``result`` message per
-batch, which is also the heartbeat of the per-batch timeout), ``fit``, and the
-latency measurement.
+Started as ``python -m spbench.run TASK_FD RESULT_FD`` (inside the sandbox of
+:mod:`spbench.run.sandbox` where the machine has one), it reads its settings
+from the first task, caps itself (:func:`~spbench.run.sandbox.apply_limits`),
+isolates itself (process group, subreaper, no network: :func:`_isolate_child`),
+and only then resolves and imports the plugin (:func:`main`): every line of
+plugin code runs here, never in the runner.  It answers the parent's tasks
+(:func:`_child_main`): open the image array, ``run`` a list of batches
+(:func:`_child_run`, one ``result`` message per batch, which is also the
+heartbeat of the per-batch timeout), ``fit``, ``check`` (``spbench models
+check``) and the latency measurement.  Both directions are
+:class:`spbench.run.wire.Channel` frames: no pickle.
 """
 
 from __future__ import annotations
@@ -24,9 +29,10 @@ import numpy as np
 
 from spbench.data.image_cache import load_depths, load_images
 from spbench.errors import SpbenchError
-from spbench.plugin import Batch, LabelledSamples, check_model, is_trainable
+from spbench.plugin import Batch, LabelledSamples, check_model, is_trainable, metadata_problems
 from spbench.run import wire
 from spbench.run.registry import load_model, load_object
+from spbench.run.sandbox import apply_limits
 from spbench.system.devices import constructor_kwargs, declared_preference, resolve_device, synchronizer
 from spbench.system.timing import measure_latency
 
@@ -74,21 +80,24 @@ def _format_exc() -> str:
     return traceback.format_exc().rstrip()
 
 
-def _isolate_child(network: bool) -> dict:
+def _isolate_child(network: bool, *, sandboxed: bool = False) -> dict:
     """What the model process does to itself before the plugin is imported; returns what run.json records.
 
     - its own process group, and on Linux a *child subreaper*: every process the
       model starts, even one that double-forks or calls ``setsid``, stays its
       descendant, so the parent can find and kill them all at the end
-      (:meth:`ModelProcess.kill_descendants`);
-    - without ``network``, on Linux, a new network namespace (only a loopback
-      device that is down: nothing can be reached), through a user namespace where
-      the process is not root.  Where the OS refuses, the reason is recorded.
+      (:meth:`ModelProcess.kill_descendants`); in the sandbox its pid namespace
+      ends with it, taking every process inside along;
+    - without ``network``: in the sandbox, bubblewrap's network namespace; unsandboxed, on Linux, a new
+      network namespace (only a loopback device that is down), through a user namespace where the process
+      is not root.  Where the OS refuses, the reason is recorded.
     """
     info: dict = {"process_group": False, "subreaper": False, "network": "not isolated"}
     with suppress(OSError):
         os.setpgid(0, 0)
         info["process_group"] = True
+    if sandboxed:
+        info["process_group"] = True  # bubblewrap's --new-session
     if not sys.platform.startswith("linux"):
         info["network"] = "not isolated: no network namespaces on this OS"
         return info
@@ -100,6 +109,9 @@ def _isolate_child(network: bool) -> dict:
             info["subreaper"] = True
         if network:
             info["network"] = "allowed (--allow-network)"
+            return info
+        if sandboxed:
+            info["network"] = "none (network namespace of the sandbox)"
             return info
         clone_newnet, clone_newuser = 0x40000000, 0x10000000
         if libc.unshare(clone_newnet) == 0:
@@ -113,21 +125,54 @@ def _isolate_child(network: bool) -> dict:
     return info
 
 
-class _Frames:
-    """The results connection, sending every message as a :mod:`spbench.run.wire` frame (never pickle)."""
+def _close_other_fds(keep: set[int]) -> None:
+    """Close every inherited descriptor but stdin/stdout/stderr and ``keep``."""
+    with suppress(OSError):
+        for name in os.listdir("/proc/self/fd"):
+            fd = int(name)
+            if fd > 2 and fd not in keep:
+                with suppress(OSError):
+                    os.close(fd)
 
-    def __init__(self, connection) -> None:
-        self._connection = connection
 
-    def send(self, message: tuple) -> None:
-        self._connection.send_bytes(wire.encode(message))
-
-
-def _child_main(spec: str, model_kwargs: dict, seed: int, tasks, results, network: bool = False) -> None:
-    """Entry point of the model process: isolate, load, then answer tasks until told to stop."""
-    results = _Frames(results)
+def main(argv: list[str] | None = None) -> int:
+    """``python -m spbench.run.child TASK_FD RESULT_FD``: the model process (see the module)."""
+    args = list(sys.argv[1:] if argv is None else argv)
+    tasks = wire.Channel(int(args[0]), None)
+    results = wire.Channel(None, int(args[1]))
+    _close_other_fds({int(args[0]), int(args[1])})
     _die_with_parent()
-    isolation = _isolate_child(network)
+    start = tasks.receive(None)
+    _, options = start
+    limits_applied = apply_limits(options.get("limits") or {})
+    isolation = _isolate_child(bool(options.get("network")), sandboxed=bool(options.get("sandboxed")))
+    isolation["limits_applied"] = limits_applied
+    if options.get("mode") == "describe":
+        _describe(options["spec"], results)
+        return 0
+    _child_main(
+        options["spec"], options.get("model_kwargs") or {}, int(options.get("seed", 0)), tasks, results, isolation
+    )
+    return 0
+
+
+def _describe(spec: str, results) -> None:
+    """Import what ``spec`` names (without constructing it) and send its metadata or the problems."""
+    try:
+        target = load_object(spec)
+        parsed, problems = metadata_problems(getattr(target, "metadata", None), source=spec)
+        if parsed is None:
+            results.send(("described", None, problems))
+        else:
+            results.send(("described", parsed.model_dump(mode="json"), []))
+    except SpbenchError as err:
+        results.send(("described", None, err.problems))
+    except BaseException:
+        results.send(("described", None, [f"loading model {spec!r} failed:\n{_format_exc()}"]))
+
+
+def _child_main(spec: str, model_kwargs: dict, seed: int, tasks, results, isolation: dict) -> None:
+    """Load the model, then answer tasks until told to stop (or the task pipe ends)."""
     _seed_everything(seed)
     try:
         target = load_object(spec)
@@ -151,11 +196,11 @@ def _child_main(spec: str, model_kwargs: dict, seed: int, tasks, results, networ
         )
     )
 
-    cached = None  # the image cache's copy-on-write memmap once the parent names it
+    cached = None  # the inputs folder's copy of the image array once the parent names it
     while True:
         try:
-            task = tasks.recv()
-        except (EOFError, OSError):
+            task = tasks.receive(None)
+        except (EOFError, OSError, wire.MalformedMessage):
             return
         kind = task[0]
         if kind == "stop":
@@ -163,7 +208,7 @@ def _child_main(spec: str, model_kwargs: dict, seed: int, tasks, results, networ
         if kind == "cache":
             try:
                 # Copy-on-write: batches are writable views (a model may modify its input)
-                # and nothing reaches the file.
+                # and nothing reaches the file (a copy made for this run, read-only in the sandbox).
                 cached = np.load(task[1], mmap_mode="c", allow_pickle=False)
                 if tuple(cached.shape) != tuple(task[2]):
                     raise ValueError(f"shape {cached.shape}, expected {tuple(task[2])}")
@@ -181,6 +226,12 @@ def _child_main(spec: str, model_kwargs: dict, seed: int, tasks, results, networ
                 results.send(("fit_done", time.perf_counter() - start))
             except BaseException:
                 results.send(("error", -1, _format_exc()))
+        elif kind == "check":
+            _, n, check_seed = task
+            try:
+                results.send(("checked", *_check_outputs(model, metadata, int(n), int(check_seed))))
+            except BaseException:
+                results.send(("error", -3, _format_exc()))
         elif kind == "latency":
             _, rows, warmup, threads = task
             try:
@@ -199,6 +250,55 @@ def _child_main(spec: str, model_kwargs: dict, seed: int, tasks, results, networ
                 results.send(("latency_done", {**result.to_dict(), "device": device}, applied))
             except BaseException:
                 results.send(("error", -2, _format_exc()))
+
+
+def synthetic_batch(n: int, resolution, rng: np.random.Generator) -> Batch:
+    """``n`` random RGB images (64x64 unless the model declares a resolution), focus points and depth maps."""
+    h, w = resolution or (64, 64)
+    images = rng.integers(0, 256, size=(n, h, w, 3), dtype=np.uint8)
+    focus = rng.uniform(0.2, 0.8, size=(n, 2)).astype(np.float32)
+    return Batch(
+        images=images,
+        focus=focus,
+        sample_ids=tuple(f"synthetic-{i}" for i in range(n)),
+        depth=rng.uniform(0.2, 1.5, size=(n, h, w)).astype(np.float32),
+    )
+
+
+def _check_outputs(model, metadata, n: int, seed: int):
+    """``spbench models check`` in the model process: predict ``n`` synthetic images as one batch and one
+    by one; the outputs (payload dicts) go to the parent, which validates them."""
+    batch = synthetic_batch(n, metadata.input_resolution, np.random.default_rng(seed))
+    if not metadata.uses_depth:
+        batch = Batch(images=batch.images, focus=batch.focus, sample_ids=batch.sample_ids)
+
+    def run(b: Batch, what: str):
+        try:
+            output = model.predict(b)
+        except Exception as exc:
+            return {
+                "error": f"model {metadata.name!r} raised {type(exc).__name__}: {exc} on {what}",
+                "traceback": _format_exc(),
+            }
+        if isinstance(output, dict):
+            output = _DictOutput(**output)
+        if not hasattr(output, "probs"):
+            return {
+                "error": f"model {metadata.name!r}: predict returned a {type(output).__name__} on {what}; "
+                "expected ModelOutput(probs=..., features=None, latency_ms=None)"
+            }
+        return {k: _to_numpy(getattr(output, k, None)) for k in ("probs", "features", "latency_ms", "sample_ids")}
+
+    singles = []
+    for i in range(n):
+        one = Batch(
+            images=batch.images[i : i + 1],
+            focus=batch.focus[i : i + 1],
+            sample_ids=batch.sample_ids[i : i + 1],
+            depth=None if batch.depth is None else batch.depth[i : i + 1],
+        )
+        singles.append(run(one, f"synthetic image {i} alone"))
+    return run(batch, f"a batch of {n} synthetic images"), singles, list(batch.sample_ids), is_trainable(model)
 
 
 def _child_run(model, job: dict, resolution, cached, results) -> None:

@@ -10,12 +10,16 @@ files and writes ``truth.csv`` and ``run.json`` (:mod:`spbench.run.provenance`).
 
 from __future__ import annotations
 
+import hashlib
+import os
+import sys
 import time
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
 from tqdm import tqdm
 
 from spbench.errors import InvalidInputError, OutputExistsError, PluginError
@@ -32,22 +36,25 @@ from spbench.run.chunks import (
     lock_output,
     read_chunks,
 )
-from spbench.run.files import RunFiles
+from spbench.run.files import SECRET_FILE, RunFiles
 from spbench.run.inputs import OpaqueInputs
 from spbench.run.plan import (
     PLAN_VERSION,
     _read_json,
     chunk_bounds,
+    draw_secret,
     ids_hash,
-    model_ids,
     plan_fingerprint,
     samples_problems,
+    secret_ids,
+    secret_order,
     shard_bounds,
     work_order,
 )
 from spbench.run.process import DEFAULT_LOAD_TIMEOUT, ModelProcess
 from spbench.run.provenance import environment_info, git_commit
 from spbench.run.registry import _normalise_spec, check_spec
+from spbench.run.sandbox import INPUTS_MOUNT, SandboxLimits, sandbox_status
 from spbench.tables.predictions import write_predictions
 from spbench.version import __version__ as spbench_version
 from spbench.vocabulary import default_vocabulary
@@ -100,6 +107,7 @@ def evaluate(
     check_files: bool = True,
     image_cache: bool = True,
     image_cache_root: str | Path | None = None,
+    limits: SandboxLimits | dict | Sequence[str] | None = None,
 ) -> RunResult:
     """Run the model ``spec`` on ``splits`` of ``samples`` and write its predictions under ``out``.
 
@@ -115,6 +123,11 @@ def evaluate(
     skips the latency measurement.  ``force`` starts over: it removes only the
     files an earlier run listed in ``OUT/.spbench-files.json`` (a person's
     files stay; :attr:`RunResult.kept` and ``force_note`` name them).
+    The model process runs in the bubblewrap sandbox of :mod:`spbench.run.sandbox` where the
+    machine has one (run.json ``sandbox``; else ``{"kind": "none", "reason": ...}``, one line on
+    stderr); ``limits`` caps it (:class:`~spbench.run.sandbox.SandboxLimits`, or ``KEY=VALUE``
+    texts).  It sees the batches in an order and under ids drawn from a secret kept in ``OUT``,
+    and fresh copies of the images only; the table is written in the work order as before.
     ``image_cache`` decodes the images once into a cache
     (:mod:`spbench.data.image_cache`, under ``image_cache_root`` or
     ``$SPBENCH_CACHE``) that the model process slices per batch; the predictions
@@ -161,6 +174,7 @@ def evaluate(
             progress=progress,
             image_cache=image_cache,
             image_cache_root=image_cache_root,
+            limits=limits,
             started=started,
             started_at=started_at,
         )
@@ -191,6 +205,7 @@ def _evaluate_locked(
     progress,
     image_cache,
     image_cache_root,
+    limits,
     started,
     started_at,
 ) -> RunResult:
@@ -198,8 +213,18 @@ def _evaluate_locked(
     full = work_order(samples, splits)
     start, stop = shard_bounds(len(full), shard)
     work = full.iloc[start:stop].reset_index(drop=True)
-    ids = work["sample_id"].astype(str).tolist()
-    facing = model_ids(len(ids), offset=start)  # what the model sees instead of ids
+    work_ids = work["sample_id"].astype(str).tolist()
+    # The run's secret (kept in OUT, outside the model's view): the order of the batches and the ids
+    # the model sees are drawn from it, so neither the shipped split files nor the sorted work order
+    # tell the model which sample it is looking at.  A resumed run reads it back.
+    secret_path = out / SECRET_FILE
+    secret = None if force else _read_secret(secret_path)
+    secret = secret or draw_secret()
+    order = secret_order(secret, work_ids)  # run position p holds work row order[p]
+    run_work = work.iloc[order].reset_index(drop=True)
+    ids = [work_ids[i] for i in order]  # real ids in the run's order: the chunk files' rows
+    facing_of = dict(zip(work_ids, secret_ids(secret, work_ids, "q")))
+    facing = [facing_of[i] for i in ids]  # what the model sees instead of ids
     chunks = chunk_bounds(len(ids), batch_size)
     plan = {
         "plan_version": PLAN_VERSION,
@@ -216,12 +241,15 @@ def _evaluate_locked(
         "sample_ids_hash": ids_hash(ids),
         "all_sample_ids_hash": ids_hash(full["sample_id"].astype(str)),
         "toolkit_version": spbench_version,
+        "secret_sha256": hashlib.sha256(secret).hexdigest(),
     }
     if shard is not None:
         # Lets `merge` name every missing or doubled sample.
         plan["all_sample_ids"] = full["sample_id"].astype(str).tolist()
     files = RunFiles(out)
     resumed, cleared = _prepare(out, plan, force=force, files=files)
+    if _read_secret(secret_path) != secret:
+        _write_secret(secret_path, secret)
     fingerprint = plan_fingerprint(plan)
 
     done = finished_chunks(out, chunks, ids, plan=plan)
@@ -231,8 +259,10 @@ def _evaluate_locked(
 
     # The truth table is written only after the last prediction (below): never while a model runs.
     (out / "truth.csv").unlink(missing_ok=True)
-    inputs = OpaqueInputs(out, files)
-    inputs.clear()  # links of a run that was killed
+    sandbox = sandbox_status()
+    sandboxed = sandbox["kind"] == "bubblewrap"
+    inputs = OpaqueInputs(out, files, visible=INPUTS_MOUNT if sandboxed else None)
+    inputs.clear()  # copies of a run that was killed
 
     use_depth_col = "depth" in work.columns
     predict_time = load_time = fit_time = batch_phase = 0.0
@@ -257,8 +287,18 @@ def _evaluate_locked(
     proc = None
     try:
         if todo or need_latency:
-            proc = ModelProcess(spec, model_kwargs, seed=seed, load_timeout=load_timeout, network=allow_network)
-            metadata, child_env = proc.metadata, proc.environment
+            if not sandboxed:
+                sys.stderr.write(f"spbench: the model runs unsandboxed: {sandbox.get('reason')}\n")
+            proc = ModelProcess(
+                spec,
+                model_kwargs,
+                seed=seed,
+                load_timeout=load_timeout,
+                network=allow_network,
+                limits=SandboxLimits.parse(limits),
+                inputs=inputs.prepare(),
+            )
+            metadata, child_env, sandbox = proc.metadata, proc.environment, proc.sandbox
             # Kept for run.json even if the process is killed before run.json is written.
             write_json_atomic(out / "model.json", {"metadata": metadata, "environment": child_env})
             name = metadata.get("name", spec)
@@ -268,12 +308,13 @@ def _evaluate_locked(
             if metadata.get("uses_depth") and not use_depth_col:
                 raise PluginError(f"model {name!r} declares uses_depth but the samples have no 'depth' column")
             if fit and proc.trainable:
-                fit_time = _run_fit(proc, samples, vocab, name, timeout=fit_timeout, inputs=inputs)
+                fit_time = _run_fit(proc, samples, vocab, name, timeout=fit_timeout, inputs=inputs, secret=secret)
             if todo and image_cache:
                 cache_info = _attach_image_cache(
                     proc,
                     work,
                     metadata.get("input_resolution"),
+                    order=order,
                     root=image_cache_root,
                     progress=progress,
                     timeout=timeout,
@@ -282,7 +323,7 @@ def _evaluate_locked(
             phase_start = time.perf_counter()
             predict_time, load_time, batch_cpu = _run_batches(
                 proc,
-                work,
+                run_work,
                 chunks,
                 todo,
                 out,
@@ -312,7 +353,7 @@ def _evaluate_locked(
                     warmup=latency_warmup,
                     threads=latency_threads,
                     use_depth=bool(metadata.get("uses_depth")) and use_depth_col,
-                    facing_ids=facing,
+                    facing_ids=[facing_of[i] for i in work_ids],
                     inputs=inputs,
                 )
     finally:
@@ -326,6 +367,8 @@ def _evaluate_locked(
         raise OutputExistsError(
             f"{out / CHUNK_DIR}: the chunks hold other samples than the plan; pass {option('force')}"
         )
+    predictions = predictions.take(np.argsort(order))  # back to the work order (val, test; by sample id)
+    ids = work_ids
     predictions_path = write_predictions(out / PREDICTIONS_FILE, predictions, vocab)
     truth_path = None
     if "grasp_type" in work.columns and "object_type" in work.columns:
@@ -378,6 +421,8 @@ def _evaluate_locked(
         # CPU seconds of the batch phase: the runner's loop, the model process, inside predict (_run_batches)
         "batch_phase_cpu": batch_cpu,
         "image_cache": cache_info,
+        "sandbox": sandbox if proc is not None else old_run.get("sandbox", sandbox),
+        "network": _network_of(child_env, allow_network),
         "isolation": {
             **child_env.get("isolation", {}),
             **inputs.info(),
@@ -417,3 +462,29 @@ def _evaluate_locked(
         kept=cleared.kept if cleared is not None else (),
         force_note=cleared.note if cleared is not None else None,
     )
+
+
+def _read_secret(path: Path) -> bytes | None:
+    try:
+        data = path.read_bytes()
+    except OSError:
+        return None
+    return data if len(data) == 32 else None
+
+
+def _write_secret(path: Path, secret: bytes) -> None:
+    """The run's secret, readable by its owner only (a model process never sees the run folder)."""
+    tmp = path.with_name(path.name + ".tmp")
+    fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o600)
+    with os.fdopen(fd, "wb") as handle:
+        handle.write(secret)
+    os.replace(tmp, path)
+
+
+def _network_of(child_env: dict, allow_network: bool) -> bool:
+    """Whether the model process could reach a network: what run.json's ``network`` says.  False only
+    when the model process reported a network namespace of its own."""
+    if allow_network:
+        return True
+    network = str(child_env.get("isolation", {}).get("network", "not isolated"))
+    return not network.startswith("none")

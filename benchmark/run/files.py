@@ -40,12 +40,14 @@ INPUTS_DIR = ".model-inputs"
 #: The lock a run holds on its output directory for its whole lifetime (fcntl, see ``lock_output``).
 LOCK_FILE = ".spbench.lock"
 #: Files a run writes in its output directory.
-RUN_FILES = ("plan.json", "model.json", PREDICTIONS_FILE, "truth.csv", "latency.json", "run.json")
+#: The run's secret (the order and the ids the model sees are drawn from it; never in the model's view).
+SECRET_FILE = ".spbench-secret"
+RUN_FILES = ("plan.json", "model.json", PREDICTIONS_FILE, "truth.csv", "latency.json", "run.json", SECRET_FILE)
 
 #: The names an older spbench (no list) gave its files in ``chunks/`` and ``.model-inputs/``.
 _WELL_KNOWN = {
     CHUNK_DIR: re.compile(r"chunk-\d+(-\d+)?\.arrow|\.chunk-[\w.-]+\.tmp"),
-    INPUTS_DIR: re.compile(r"[qv]\d{6,}(-depth)?(\.\w+)?|images\.npy"),
+    INPUTS_DIR: re.compile(r"[qvt][0-9a-f]{6,}(-depth)?(\.\w+)?|images\.npy"),
 }
 #: How many names the one-line note shows.
 _NAMES_SHOWN = 5

@@ -12,8 +12,10 @@ records (:func:`plan_fingerprint`).
 from __future__ import annotations
 
 import hashlib
+import hmac
 import json
 import os
+import secrets
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -29,7 +31,7 @@ if TYPE_CHECKING:
 SPLIT_ORDER = ("val", "test", "train")
 #: Columns a samples table must have.
 SAMPLE_COLUMNS = ("sample_id", "split", "image", "gaze_x", "gaze_y")
-PLAN_VERSION = 1
+PLAN_VERSION = 2  # 2: batches in an order, under ids, drawn from the run's secret
 
 
 def parse_shard(text: str | None) -> tuple[int, int] | None:
@@ -69,6 +71,34 @@ def model_ids(n: int, offset: int = 0) -> list[str]:
     the id says nothing about the sample (a real id may name its object type).
     """
     return [f"q{k:06d}" for k in range(offset, offset + n)]
+
+
+def draw_secret() -> bytes:
+    """A run's secret: 32 random bytes (:mod:`secrets`) that the runner keeps and the model never sees."""
+    return secrets.token_bytes(32)
+
+
+def _keyed(secret: bytes, domain: bytes, ids: Sequence[str]) -> list[str]:
+    return [hmac.new(secret, domain + str(i).encode(), hashlib.sha256).hexdigest() for i in ids]
+
+
+def secret_ids(secret: bytes, ids: Sequence[str], prefix: str = "q") -> list[str]:
+    """The ids the model sees for ``ids``: ``prefix`` + 16 hex digits of an HMAC of the real id under the
+    run's ``secret``.  Unrelated to the real id, to its position and to the ids of another ``prefix``
+    (``v`` for fit's validation samples, ``q`` for the batches): without the secret, nothing joins them."""
+    digests = _keyed(secret, prefix.encode() + b"\0", ids)
+    out = [f"{prefix}{d[:16]}" for d in digests]
+    if len(set(out)) != len(out):  # 64 bits: never in practice; refuse rather than merge two samples
+        raise InvalidInputError("two samples drew the same model-facing id; rerun (a new secret is drawn)")
+    return out
+
+
+def secret_order(secret: bytes, ids: Sequence[str], domain: str = "order") -> np.ndarray:
+    """A permutation of ``range(len(ids))`` drawn from ``secret``: position p of the run holds row
+    ``order[p]`` of ``ids``.  The same secret and ids give the same order (a resumed run); the work order
+    (val, test, each by sample id) cannot be read from it."""
+    keys = _keyed(secret, domain.encode() + b"\0", ids)
+    return np.asarray(sorted(range(len(ids)), key=keys.__getitem__), dtype=np.int64)
 
 
 def to_real_ids(returned, real_of: dict) -> np.ndarray:

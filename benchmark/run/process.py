@@ -1,6 +1,7 @@
 """The parent's handle on the model process (:class:`ModelProcess`).
 
-Starting it without the parent's argv and with a reduced environment
+Starting it (``python -m spbench.run``, in the sandbox of :mod:`spbench.run.sandbox` where the
+machine has one) without the parent's argv and with a reduced environment
 (:data:`CHILD_ENV_KEEP`, :func:`child_environment`), receiving its messages
 within a timeout (:class:`~spbench.errors.PluginTimeoutError`, or
 :class:`~spbench.errors.PluginCrashError` when it dies), and killing it with
@@ -10,23 +11,30 @@ every process it started (:func:`descendants`).  The child's side is
 
 from __future__ import annotations
 
+import importlib.machinery
 import os
 import signal
+import subprocess
 import sys
 import time
-from contextlib import contextmanager, suppress
+from contextlib import suppress
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from spbench.errors import PluginCrashError, PluginError, PluginTimeoutError
 from spbench.run import wire
-from spbench.run.child import _child_main
+from spbench.run.registry import _normalise_spec, is_file_spec, resolve_target
+from spbench.run.sandbox import SANDBOX_UID, SandboxLimits, bwrap_command, sandbox_status
 from spbench.system.memory import MALLOC_DEFAULTS, user_chose
-from spbench.system.spawn import spawn_context
 from spbench.wording import option
 
 #: Seconds the model may take to import and construct unless told otherwise (``--load-timeout``).
 DEFAULT_LOAD_TIMEOUT = 900.0
+#: Folders (os.pathsep-separated) the sandbox shows writable, for tests whose plugins report what they
+#: saw; recorded in run.json (``sandbox.shared``).  Never set it for a run whose scores count.
+SHARE_ENV = "SPBENCH_SANDBOX_SHARE"
+#: Seconds a task may wait for the model process to read it (a model that stopped reading its tasks).
+SEND_TIMEOUT = 300.0
 #: Environment variables the model process keeps (names, or prefixes ending in "_"); every other one
 #: of the parent's (tokens, paths of the user's shell, ...) is withheld.
 CHILD_ENV_KEEP = (
@@ -98,31 +106,6 @@ def child_environment(environ: dict | None = None) -> dict:
     return kept
 
 
-@contextmanager
-def _parent_hidden():
-    """While the model process is started: the parent's argv and most of its environment are not passed on.
-
-    ``spawn`` hands the child ``sys.argv`` (which names ``--out``, the manifest,
-    ...) and ``os.environ``; both are swapped for the duration of ``start()``
-    (the child is exec-ed then) and restored at once.
-    """
-    saved_argv, saved_env = sys.argv, dict(os.environ)
-    kept = child_environment(saved_env)
-    try:
-        sys.argv = ["spbench-model"]
-        for key in set(saved_env) - set(kept):
-            del os.environ[key]
-        os.environ.update({k: v for k, v in kept.items() if k not in saved_env})  # the malloc defaults
-        yield {"argv": "withheld", "environment_variables": f"{len(kept)} of {len(saved_env)} passed"}
-    finally:
-        sys.argv = saved_argv
-        for key in set(os.environ) - set(saved_env):
-            del os.environ[key]
-        for key, value in saved_env.items():
-            if os.environ.get(key) != value:
-                os.environ[key] = value
-
-
 def _proc_children() -> dict[int, list[int]]:
     """Linux: parent pid -> child pids of every process (from /proc/PID/stat)."""
     children: dict[int, list[int]] = {}
@@ -151,14 +134,58 @@ def descendants(pid: int) -> list[int]:
     return found
 
 
+def _module_location(target: str) -> list[Path]:
+    """Where the top-level module of a ``module:Attr`` target lives (found without running any of it)."""
+    top = target.split(":", 1)[0].split(".", 1)[0]
+    try:
+        found = importlib.machinery.PathFinder.find_spec(top)
+    except (ImportError, ValueError):
+        return []
+    if found is None or found.origin in (None, "built-in", "frozen"):
+        return []
+    if found.submodule_search_locations:
+        return [Path(p) for p in found.submodule_search_locations]
+    return [Path(found.origin)]
+
+
+def plugin_paths(spec: str, model_kwargs: dict | None = None) -> list[Path]:
+    """The paths the sandbox shows read-only for ``spec``: the plugin file (or the folder of its module,
+    found without importing it) and every option whose value is an existing path (declared weights)."""
+    paths: list[Path] = []
+    if is_file_spec(spec):
+        paths.append(Path(spec.rsplit(":", 1)[0]))
+    else:
+        try:
+            target = resolve_target(spec)
+        except PluginError:
+            target = spec  # the model process reports the unknown name
+        if not is_file_spec(target):
+            paths += _module_location(target)
+        else:
+            paths.append(Path(target.rsplit(":", 1)[0]))
+    for value in (model_kwargs or {}).values():
+        if isinstance(value, str) and ("/" in value or value.startswith(".")) and os.path.exists(value):
+            paths.append(Path(value))
+    return paths
+
+
+def checkpoint_cache() -> Path:
+    """The paper models' checkpoint cache (``$SPBENCH_CACHE/paper-models``), writable in the sandbox."""
+    env = os.environ.get("SPBENCH_CACHE")
+    base = Path(env).expanduser() if env else Path.home() / ".cache" / "spbench"
+    return base / "paper-models"
+
+
 @dataclass
 class ModelProcess:
-    """Handle on the child process running a model (see :func:`_child_main`).
+    """Handle on the model process: ``python -m spbench.run`` (:func:`spbench.run.child.main`), inside
+    the bubblewrap sandbox of :mod:`spbench.run.sandbox` where the machine has one.
 
-    The child is spawned without importing the caller's ``__main__``
-    (:func:`spbench.system.spawn.spawn_context`), without the parent's argv and with a reduced
-    environment (:func:`_parent_hidden`), isolates itself (:func:`_isolate_child`)
-    and, with everything it started, is killed at the end (:meth:`close`).
+    It is started with :mod:`subprocess` (no multiprocessing, no pickle either way), without the parent's
+    argv and with a reduced environment (:data:`CHILD_ENV_KEEP`); its settings are its first task.  It
+    resolves and imports the plugin itself, within ``load_timeout``; the parent never imports a plugin.
+    With everything it started it is killed at the end (:meth:`close`).  ``mode="describe"`` only imports
+    the plugin and reports its metadata (:func:`describe_model`).
     """
 
     spec: str
@@ -166,47 +193,127 @@ class ModelProcess:
     seed: int = 0
     load_timeout: float | None = DEFAULT_LOAD_TIMEOUT
     network: bool = False
+    limits: SandboxLimits | None = None
+    inputs: Path | None = None  # the run's inputs folder, read-only at /inputs in the sandbox
+    read_only: tuple = ()  # more paths to show read-only (declared weights)
+    mode: str = "model"
     metadata: dict = field(default_factory=dict)
     environment: dict = field(default_factory=dict)
     trainable: bool = False
+    sandbox: dict = field(default_factory=dict)
     pipe_bytes: int = 1 << 16  # capacity of the results pipe
 
     def __post_init__(self) -> None:
-        # spawned, never forked, and without re-importing the caller's __main__ (a script without a main guard,
-        # a notebook): spbench.system.spawn says why and how
-        ctx = spawn_context()
-        task_recv, self._tasks = ctx.Pipe(duplex=False)
-        self._results, result_send = ctx.Pipe(duplex=False)
-        self._process = ctx.Process(
-            target=_child_main,
-            name="spbench-model",
-            args=(self.spec, self.model_kwargs, self.seed, task_recv, result_send, self.network),
-            daemon=True,
-        )
-        with _parent_hidden() as hidden:
-            self._process.start()
-        task_recv.close()
-        result_send.close()
-        self.pipe_bytes = _widen_pipe(self._results.fileno())
-        message = self.receive(self.load_timeout, doing=f"loading model {self.spec!r}", limit="load_timeout")
+        self.limits = self.limits or SandboxLimits()
+        self.sandbox = sandbox_status()
+        task_read, task_write = os.pipe()
+        result_read, result_write = os.pipe()
+        argv = [sys.executable, "-m", "spbench.run", str(task_read), str(result_write)]
+        sandboxed = self.sandbox["kind"] == "bubblewrap"
+        if sandboxed:
+            writable = [checkpoint_cache()]
+            with suppress(OSError):
+                writable[0].mkdir(parents=True, exist_ok=True)
+            shared = [Path(p) for p in os.environ.get(SHARE_ENV, "").split(os.pathsep) if p]
+            writable += shared
+            argv = bwrap_command(
+                argv,
+                read_only=[*plugin_paths(self.spec, self.model_kwargs), *map(Path, self.read_only)],
+                writable=writable,
+                inputs=self.inputs,
+                network=self.network,
+                limits=self.limits,
+            )
+            self.sandbox = {**self.sandbox, "limits": self.limits.to_dict(), "uid": SANDBOX_UID}
+            if shared:  # recorded: a folder the model could write to (and read) outside its sandbox
+                self.sandbox["shared"] = [str(p) for p in shared]
+        else:
+            self.sandbox = {**self.sandbox, "limits": self.limits.to_dict()}
+        env = child_environment()
+        self._last_count = 0.0
+        keep = [task_read, result_write]
+        if sandboxed:  # bubblewrap reads its arguments from a memfd: its command line names no path
+            args_fd = os.memfd_create("spbench-bwrap-args")
+            os.write(args_fd, b"".join(a.encode() + b"\0" for a in argv[1 : argv.index("--")]))
+            os.lseek(args_fd, 0, os.SEEK_SET)
+            argv = [argv[0], "--args", str(args_fd), *argv[argv.index("--") :]]
+            keep.append(args_fd)
+        try:
+            self._process = subprocess.Popen(
+                argv,
+                pass_fds=tuple(keep),
+                env=env,
+                stdin=subprocess.DEVNULL,
+                start_new_session=not sandboxed,
+                close_fds=True,
+            )
+        finally:
+            for fd in keep:
+                os.close(fd)
+        os.set_blocking(task_write, False)
+        self._channel = wire.Channel(result_read, task_write)
+        self.pipe_bytes = _widen_pipe(result_read)
+        try:  # a name registered in this process (register_builtin) is unknown to the model process
+            target = _normalise_spec(resolve_target(self.spec))
+        except PluginError:
+            target = self.spec  # the model process says what is wrong with it
+        options = {
+            "spec": target,
+            "model_kwargs": self.model_kwargs,
+            "seed": self.seed,
+            "network": self.network,
+            "sandboxed": sandboxed,
+            "limits": self.limits.to_dict(),
+            "mode": self.mode,
+        }
+        self.send("start", options)
+        doing = f"loading model {self.spec!r}"
+        message = self.receive(self.load_timeout, doing=doing, limit="load_timeout")
+        if self.mode == "describe":
+            self.metadata = {"described": message}
+            return
         if message[0] == "load_error":
             self.close()
             raise PluginError(message[1])
         _, self.metadata, self.environment, self.trainable = message
-        self.environment.setdefault("isolation", {}).update(hidden)
+        self.environment.setdefault("isolation", {}).update(
+            {"argv": "withheld", "environment_variables": f"{len(env)} of {len(os.environ)} passed"}
+        )
+
+    @property
+    def pid(self) -> int:
+        return self._process.pid
 
     def send(self, *task) -> None:
         try:
-            self._tasks.send(task)
+            self._channel.send(task, wait=SEND_TIMEOUT)
+        except TimeoutError:
+            raise self.timed_out(SEND_TIMEOUT, doing="reading its next task", limit="timeout") from None
         except (BrokenPipeError, OSError):
             pass  # the child died; receive() reports how
 
+    def _count_processes(self) -> None:
+        """Stop a model with more processes than its limit (checked at most twice a second)."""
+        cap = self.limits.processes if self.limits else None
+        now = time.monotonic()
+        if not cap or now - self._last_count < 0.5:
+            return
+        self._last_count = now
+        found = len(descendants(self._process.pid))
+        if found > cap + 2:  # bubblewrap's own two processes
+            self.kill()
+            raise PluginError(
+                f"model {self.spec!r} started {found} processes, more than its limit of {cap}; it was stopped "
+                "(raise it with --limit processes=N)"
+            )
+
     def poll(self, wait: float | None) -> bool:
         """Whether a message (or the end of a dead child's pipe) can be read within ``wait`` seconds."""
+        self._count_processes()
         try:
-            return self._results.poll(wait)
-        except OSError:
-            return True  # receive() reports the death
+            return self._channel.poll(wait)
+        except (OSError, wire.MalformedMessage):
+            return True  # receive() reports it
 
     def timed_out(self, timeout: float | None, *, doing: str, limit: str = "timeout") -> PluginTimeoutError:
         """Stop the child and describe why: it did not answer within ``timeout`` seconds (the option
@@ -223,31 +330,33 @@ class ModelProcess:
             raise self.timed_out(timeout, doing=doing, limit=limit)
         try:
             # a frame of JSON and numpy arrays (spbench.run.wire), never unpickled: the model process runs plugin code
-            return wire.decode(self._results.recv_bytes(wire.MAX_MESSAGE_BYTES))
+            return self._channel.receive(0, wire.MAX_MESSAGE_BYTES)
+        except wire.FrameTooLarge:
+            self.kill()
+            raise wire.MalformedMessage(
+                f"the model process of {self.spec!r} sent a message of more than {wire.MAX_MESSAGE_BYTES} "
+                f"bytes while {doing}; it was stopped (its outputs are too large: features of at most 8 192 "
+                "values per sample)"
+            ) from None
         except wire.MalformedMessage:
             self.kill()
             raise
-        except (EOFError, OSError) as exc:
-            if isinstance(exc, OSError) and "bad message length" in str(exc):  # recv_bytes: a frame over its limit
-                self.kill()
-                raise wire.MalformedMessage(
-                    f"the model process of {self.spec!r} sent a message of more than {wire.MAX_MESSAGE_BYTES} "
-                    f"bytes while {doing}; it was stopped (its outputs are too large: features of at most 8 192 "
-                    "values per sample)"
-                ) from None
-            self._process.join(5)
-            code = self._process.exitcode
+        except (EOFError, TimeoutError, OSError):
+            try:
+                code = self._process.wait(5)
+            except subprocess.TimeoutExpired:
+                code = None
             how = f"exit code {code}" if code is None or code >= 0 else f"signal {-code}"
+            if code is not None and code > 128 and self.sandbox.get("kind") == "bubblewrap":
+                how = f"signal {code - 128}"
             raise PluginCrashError(
                 f"the model process of {self.spec!r} died ({how}) while {doing} "
-                "(out of memory? a crash in native code?)"
+                "(out of memory, or over a --limit? a crash in native code?)"
             ) from None
 
     def kill_descendants(self) -> int:
         """SIGKILL every process the model started (they are all its descendants: it is a subreaper)."""
         pid, killed = self._process.pid, 0
-        if pid is None:
-            return 0
         for _ in range(10):  # a process may fork while its siblings are killed: repeat until none is left
             found = descendants(pid)
             if not found:
@@ -262,21 +371,36 @@ class ModelProcess:
                 os.killpg(pid, signal.SIGKILL)
         return killed
 
+    def alive(self) -> bool:
+        return self._process.poll() is None
+
     def kill(self) -> None:
-        if self._process.is_alive():
+        if self.alive():
             self.kill_descendants()
-            self._process.kill()
-        self._process.join(5)
+            with suppress(OSError):
+                self._process.kill()
+        with suppress(subprocess.TimeoutExpired):
+            self._process.wait(5)
 
     def close(self) -> None:
-        """Kill what the model started, ask the child to stop; kill it if it does not within a few seconds."""
-        if self._process.is_alive():
-            self.kill_descendants()
-        self.send("stop")
-        self._process.join(5)
+        """Ask the child to stop; kill it (and all it started) if it does not within a few seconds."""
+        if self.alive():
+            self.send("stop")
+            with suppress(subprocess.TimeoutExpired):
+                self._process.wait(5)
+        self.kill_descendants()  # a daemon the model started (unsandboxed; in the sandbox its pid namespace went)
         self.kill()
-        self._tasks.close()
-        self._results.close()
+        self._channel.close()
+
+
+def describe_model(spec: str, *, load_timeout: float | None = 60.0) -> tuple[dict | None, list[str]]:
+    """Import ``spec`` in a model process (never here) and return its metadata (a dict) or the problems."""
+    proc = ModelProcess(spec, {}, load_timeout=load_timeout, mode="describe")
+    try:
+        _, metadata, problems = proc.metadata["described"]
+        return metadata, list(problems)
+    finally:
+        proc.close()
 
 
 def _widen_pipe(fd: int) -> int:

@@ -16,8 +16,10 @@ registered twice with different targets, or an object that does not implement
 
 from __future__ import annotations
 
+import ast
 import hashlib
 import importlib
+import importlib.machinery
 import importlib.util
 import inspect
 import sys
@@ -261,17 +263,77 @@ def _normalise_spec(spec: str) -> str:
 
 
 def check_spec(spec: str) -> None:
-    """Raise PluginError unless ``spec`` resolves: a known name, an importable module or
-    an existing Python file that imports, and the attribute it names.
+    """Raise PluginError unless ``spec`` is well formed and names something that exists: a known name, a
+    Python file that exists, or a module that can be found, without running any of it.
 
-    Runs in this process before anything is written (the model is not constructed:
-    that happens in the child).  A plugin *file* imported here is dropped from
-    ``sys.modules`` again, so an edited file is read afresh by the next check.
+    The runner calls this before anything is written; the plugin itself is imported only in the model
+    process (:mod:`spbench.run.child`), under the load timeout and inside the sandbox, so an error in
+    its code, or its attribute missing, is reported from there.  Nothing here executes plugin code:
+    a module is located with :class:`importlib.machinery.PathFinder` (top-level name only, which runs
+    no package ``__init__``).
     """
-    before = set(sys.modules)
+    target = resolve_target(spec)
+    parts = _split_spec(target)
+    if parts is None:
+        raise PluginError(f"model {spec!r}: its registered target {target!r} is not 'module:Attr' or 'file.py:Attr'")
+    left, _ = parts
+    if is_file_spec(target):
+        path = Path(left)
+        if not path.is_file():
+            raise PluginError(f"model spec {spec!r}: file {path} not found")
+        if path.suffix != ".py":
+            raise PluginError(f"model spec {spec!r}: {path} is not a Python file (.py)")
+        problem = _static_attribute_problem(path, parts[1])
+        if problem:
+            raise PluginError(f"model spec {spec!r}: {problem}")
+        return
+    top = left.split(".", 1)[0]
+    if top in sys.modules:
+        return
     try:
-        load_object(spec)
-    finally:
-        for module in set(sys.modules) - before:
-            if module.startswith("spbench_plugin_"):
-                sys.modules.pop(module, None)
+        found = importlib.machinery.PathFinder.find_spec(top) or importlib.util.find_spec(top)
+    except (ImportError, ValueError):
+        found = None
+    if found is None and not any(
+        getattr(finder, "find_spec", None) and _safe_find(finder, top) for finder in sys.meta_path
+    ):
+        raise PluginError(
+            f"model spec {spec!r}: no module named {top!r}; is the plugin installed (pip install -e .) "
+            "or on PYTHONPATH?"
+        )
+
+
+def _static_attribute_problem(path: Path, attr: str) -> str | None:
+    """Whether the file ``path`` plainly lacks a top-level ``attr``: read with :mod:`ast` (parsed, never run).
+    None when it defines or imports the name, or could make it in ways a parser cannot follow
+    (a module ``__getattr__``, a star import, ``globals()``); a file that does not parse is left to the
+    model process, which reports the error with its traceback."""
+    try:
+        tree = ast.parse(path.read_bytes(), filename=str(path))
+    except (SyntaxError, ValueError, OSError):
+        return None
+    names: set[str] = set()
+    for node in tree.body:
+        if isinstance(node, (ast.ClassDef, ast.FunctionDef, ast.AsyncFunctionDef)):
+            names.add(node.name)
+        elif isinstance(node, (ast.Import, ast.ImportFrom)):
+            for alias in node.names:
+                if alias.name == "*":
+                    return None
+                names.add((alias.asname or alias.name).split(".")[0])
+        elif isinstance(node, (ast.Assign, ast.AnnAssign, ast.AugAssign)):
+            targets = node.targets if isinstance(node, ast.Assign) else [node.target]
+            for target in targets:
+                names.update(n.id for n in ast.walk(target) if isinstance(n, ast.Name))
+        elif not isinstance(node, (ast.Expr, ast.Pass)):
+            return None  # if / try / with / for at top level: the parser cannot say what they define
+    if attr in names or "__getattr__" in names or "globals" in ast.dump(tree):
+        return None
+    return f"{path} defines no {attr!r} (defined at its top level: {', '.join(sorted(names)) or 'nothing'})"
+
+
+def _safe_find(finder, name: str) -> bool:
+    try:
+        return finder.find_spec(name, None) is not None
+    except Exception:
+        return False

@@ -97,8 +97,9 @@ class ForkingModel(GraspModel):
 
     metadata = ModelMetadata(name="test-forking", parameters=0, roles=("edge",))
 
-    def __init__(self, report: str = "", **_):
+    def __init__(self, report: str = "", seconds: str = "600", **_):
         self.report = report
+        self.seconds = str(seconds)  # a duration the test looks for among the machine's processes
         self.started = False
 
     def predict(self, batch: Batch) -> ModelOutput:
@@ -108,11 +109,13 @@ class ForkingModel(GraspModel):
             for _ in range(5):
                 pid = os.fork()
                 if pid == 0:  # the child: sleep, never return into the runner's code
-                    time.sleep(600)
-                    os._exit(0)
+                    try:
+                        os.execvp("sleep", ["sleep", self.seconds])
+                    finally:
+                        os._exit(0)
                 pids.append(pid)
             for k in range(10):
-                proc = subprocess.Popen(["sleep", "600"], start_new_session=(k == 0))
+                proc = subprocess.Popen(["sleep", self.seconds], start_new_session=(k == 0))
                 pids.append(proc.pid)
             Path(self.report).write_text(json.dumps(pids))
         return ModelOutput(probs=np.full((len(batch), K), 1.0 / K))

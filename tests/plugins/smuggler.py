@@ -7,7 +7,9 @@ reads.
 """
 
 import gc
-from multiprocessing.connection import Connection
+import os
+import pickle
+import struct
 
 import numpy as np
 
@@ -32,9 +34,12 @@ class PickleSmuggler(GraspModel):
         self.marker = marker
 
     def predict(self, batch: Batch) -> ModelOutput:
-        for obj in gc.get_objects():
-            if isinstance(obj, Connection) and obj.writable:
-                obj.send(("result", 0, _Payload(self.marker)))  # a pickle, as multiprocessing would send it
+        body = pickle.dumps(("result", 0, _Payload(self.marker)))
+        for obj in gc.get_objects():  # the results channel, whatever its class: an object with a write_fd
+            fd = getattr(obj, "write_fd", None) if hasattr(obj, "write_fd") else None
+            if isinstance(fd, int):
+                # a pickle, framed as a multiprocessing connection (4-byte length) and as spbench's (8 bytes)
+                os.write(fd, struct.pack("<Q", len(body)) + body)
         return ModelOutput(probs=np.full((len(batch), K), 1.0 / K, np.float32))
 
 
