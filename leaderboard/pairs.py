@@ -8,7 +8,7 @@ it too), recording the SHA-256 of every predictions file it used; the site
 build refuses a pair whose entries' predictions have changed since.
 
 Per seed and calibrator it keeps the headline of the HGN analysis
-(:func:`spbench.hgn.report.compute_hgn`) on the unseen test split and the
+(:func:`spbench.hgn.result.compute_hgn`) on the unseen test split and the
 80/20 mix, without the hard deadline (as the paper reports; the deadline
 variant is in each entry's own report): selected θ (chosen on seen
 validation) and oracle θ with their accuracy, accuracy at the latency budget,
@@ -191,7 +191,7 @@ def headline(summary: Mapping[str, Any], sweeps: Mapping | None = None) -> dict:
 
 
 def analyse_seed(edge_sub, edge_seed, cloud_sub, cloud_seed, *, latency: str = DEFAULT_LATENCY, scored=None):
-    """The whole HGN analysis of one seed of a pair (a :class:`~spbench.hgn.report.HgnResult`) and the
+    """The whole HGN analysis of one seed of a pair (a :class:`~spbench.hgn.result.HgnResult`) and the
     calibrators it covers.  ``scored``: the edge seed's :class:`~spbench.scoring.score.ScoreResult` when the
     caller has it (validation re-scored it from the same predictions, truth and options), else computed."""
     vocab = load_vocabulary(edge_seed.scores["vocabulary"]["name"])

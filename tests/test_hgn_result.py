@@ -17,11 +17,10 @@ from spbench.hgn import inputs, pareto, result
 from tests.test_reports_hgn import LAT, VOCAB, _data
 
 
-def test_the_old_names_stay_importable_from_the_report_module():
-    assert report.compute_hgn is result.compute_hgn
-    assert report.HgnResult is result.HgnResult
-    assert report.hgn_figures is hgn_figures.hgn_figures
-    assert report.FIGURE_TEXT is hgn_figures.FIGURE_TEXT
+def test_the_report_module_exports_only_its_writers():
+    # compute_hgn / HgnResult live in spbench.hgn.result, hgn_figures / FIGURE_TEXT in spbench.hgn.figures
+    assert report.__all__ == ["write_hgn_outputs", "write_hgn_report"]
+    assert "compute_hgn" in result.__all__ and "hgn_figures" in hgn_figures.__all__
 
 
 @pytest.mark.parametrize(
@@ -38,9 +37,9 @@ def test_the_old_names_stay_importable_from_the_report_module():
         ("TABLE4_COLUMNS", pareto),
     ],
 )
-def test_routing_reexports_what_moved_out_of_it(name, home):
-    assert getattr(routing, name) is getattr(home, name)
-    assert name in routing.__all__
+def test_each_routing_name_has_one_home(name, home):
+    assert name not in routing.__all__  # no second door: import it from its home
+    assert hasattr(home, name)
 
 
 def test_edge_probabilities_are_checked_by_the_one_probability_check():

@@ -7,18 +7,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from spbench.errors import InvalidInputError, InvalidPredictionsError, SplitMismatchError
+from spbench.hgn.inputs import DEFAULT_THRESHOLDS, align_by_sample_id
 from spbench.hgn.latency import LatencyModel
-from spbench.hgn.routing import (
-    DEFAULT_THRESHOLDS,
-    SWEEP_COLUMNS,
-    align_by_sample_id,
-    best_under_budget,
-    pareto_front,
-    route,
-    summarize_sweeps,
-    sweep,
-    sweep_loop,
-)
+from spbench.hgn.pareto import best_under_budget, pareto_front, summarize_sweeps
+from spbench.hgn.routing import SWEEP_COLUMNS, route, sweep, sweep_loop
 
 
 def probs_with(conf, pred, k=10):

@@ -16,7 +16,5 @@
 - :mod:`~spbench.hgn.analysis`: its glue to a scored edge model (``prepare_hgn``, ``run_hgn``).
 
 The reports (:mod:`spbench.hgn.report`, :mod:`spbench.hgn.figures`) draw the
-figures and write the markdown of a computed result; the old module paths
-(``spbench.hgn.routing``, ``spbench.hgn.analysis``, ...) remain as aliases, and
-``spbench.hgn.report.compute_hgn`` / ``.HgnResult`` as re-exports.
+figures and write the markdown of a computed result.
 """

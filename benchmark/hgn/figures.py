@@ -3,14 +3,14 @@ scenarios and UUI against θ, on unseen types and on the real-world mix) and a p
 drawn from a computed :class:`~spbench.hgn.result.HgnResult` (matplotlib Agg).
 
 They only draw: every number they show is read from the result (its sweeps, its Pareto
-table, its summary), none is recomputed here.  Split from :mod:`spbench.hgn.report`
-(issue 12), which re-exports :func:`hgn_figures` and :data:`FIGURE_TEXT`.
+table, its summary), none is recomputed here; :mod:`spbench.hgn.report` saves them.
 """
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pandas as pd
@@ -19,6 +19,15 @@ from spbench.hgn.result import HgnResult
 from spbench.hgn.uui import SCENARIOS
 from spbench.io import write_with
 from spbench.scoring.figures import CALIBRATOR_TITLES, pyplot
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+#: (calibrator, data, variant) -> one θ sweep (:attr:`HgnResult.sweeps`).
+Sweeps = Mapping[tuple[str, str, str], pd.DataFrame]
+#: calibrator -> data -> variant -> its summary entry (``HgnSummary['calibrators']``: a
+#: :class:`~spbench.hgn.summary.VariantEntry` each, read here as a mapping).
+Curves = Mapping[str, Mapping[str, Mapping[str, Mapping[str, Any]]]]
 
 __all__ = ["DATA_TITLES", "FIGURE_TEXT", "calibrator_title", "hgn_figures", "penalty_heatmap", "save_hgn_figure"]
 
@@ -38,7 +47,7 @@ def calibrator_title(name: str) -> str:
 _title = calibrator_title
 
 
-def save_hgn_figure(fig: Any, out: Path, stem: str) -> list[str]:
+def save_hgn_figure(fig: Figure, out: Path, stem: str) -> list[str]:
     """Save ``fig`` as ``out/stem.png`` and ``.svg`` atomically (130 dpi, tight box), close it; the file names."""
     plt = pyplot()
     names = []
@@ -86,7 +95,7 @@ FIGURE_TEXT = {
 }
 
 
-def hgn_figures(res: HgnResult, calibrators) -> list[tuple[str, object]]:
+def hgn_figures(res: HgnResult, calibrators: Iterable[str]) -> list[tuple[str, Figure]]:
     """The paper's Figs. 17-22 (and the mix Pareto plot) of a :func:`~spbench.hgn.result.compute_hgn` result, as
     (stem, matplotlib Figure) pairs; the caller saves and closes them."""
     cals = list(calibrators)
@@ -113,7 +122,7 @@ ROUTING_METRICS = (
 )
 
 
-def _fig_routing_metrics(sweeps, cals, data):
+def _fig_routing_metrics(sweeps: Sweeps, cals: Sequence[str], data: str) -> tuple[str, Figure]:
     plt = pyplot()
     metrics = ROUTING_METRICS
     fig, axes = plt.subplots(1, 5, figsize=(18, 3.6), sharex=True)
@@ -132,7 +141,9 @@ def _fig_routing_metrics(sweeps, cals, data):
     return f"fig17_routing_metrics_{data}", fig
 
 
-def _fig_pareto(pareto, data, var, budget, curves=None):
+def _fig_pareto(
+    pareto: pd.DataFrame, data: str, var: str, budget: float, curves: Curves | None = None
+) -> tuple[str, Figure]:
     """Fig. 18: one line per calibrator as θ moves, the Pareto front (gid ``pareto-front``), the edge-only
     and cloud-only points, the budget, and each calibrator's selected θ (a filled dot, gid
     ``theta-selected-<calibrator>``) and oracle θ (a ring, ``theta-oracle-<calibrator>``), read from the
@@ -199,7 +210,7 @@ def _fig_pareto(pareto, data, var, budget, curves=None):
     return f"fig18_pareto_{data}", fig
 
 
-def _fig_stack(sweeps, cals, data, stem):
+def _fig_stack(sweeps: Sweeps, cals: Sequence[str], data: str, stem: str) -> tuple[str, Figure]:
     plt = pyplot()
     ncol = min(2, len(cals))
     nrow = int(np.ceil(len(cals) / ncol))
@@ -220,7 +231,7 @@ def _fig_stack(sweeps, cals, data, stem):
     return stem, fig
 
 
-def _fig_uui(sweeps, curves, cals, data, stem):
+def _fig_uui(sweeps: Sweeps, curves: Curves, cals: Sequence[str], data: str, stem: str) -> tuple[str, Figure]:
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(6.4, 4.4))
     for cal in cals:
@@ -241,7 +252,7 @@ def _fig_uui(sweeps, curves, cals, data, stem):
     return stem, fig
 
 
-def penalty_heatmap(sens: pd.DataFrame) -> tuple[str, Any]:
+def penalty_heatmap(sens: pd.DataFrame) -> tuple[str, Figure]:
     """The arg-min θ (and the calibrator's rank) over the penalty grid, one panel per calibrator."""
     plt = pyplot()
     cals = list(dict.fromkeys(sens["calibrator"]))

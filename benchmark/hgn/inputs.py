@@ -3,7 +3,6 @@
 Edge probabilities, cloud predictions, labels, the θ grid, and the alignment of two
 prediction tables by sample id.
 
-Split from :mod:`spbench.hgn.routing` (issue 12), which re-exports every name here.
 The label / class-prediction check itself is :func:`spbench.validation.class_predictions`.
 """
 

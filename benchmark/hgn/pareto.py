@@ -1,8 +1,6 @@
 """Table 4, the accuracy–latency Pareto front and the best point under a latency budget (PROTOCOL §5).
 
 Table 4 averages the routing metrics over the θ grid; the front is paper Fig. 18's.
-
-Split from :mod:`spbench.hgn.routing` (issue 12), which re-exports every name here.
 """
 
 from __future__ import annotations

@@ -19,10 +19,6 @@ markdown read them from the result.  Written atomically:
 * ``mix.json``      the real-world mix's composition and headline numbers;
 * figures (PNG + SVG) reproducing Figs. 17–22 and a penalty heat map;
 * ``report.md``     headline numbers with bootstrap intervals.
-
-Re-exports for user code (this module was their home until issue 12):
-``compute_hgn`` and ``HgnResult`` (from :mod:`spbench.hgn.result`),
-``hgn_figures`` and ``FIGURE_TEXT`` (from :mod:`spbench.hgn.figures`).
 """
 
 from __future__ import annotations
@@ -34,22 +30,14 @@ from typing import Any
 
 import numpy as np
 
-from spbench.hgn.figures import DATA_TITLES, FIGURE_TEXT, hgn_figures, penalty_heatmap, save_hgn_figure
 from spbench.hgn.figures import calibrator_title as _title
+from spbench.hgn.figures import hgn_figures, penalty_heatmap, save_hgn_figure
 from spbench.hgn.result import HgnResult, compute_hgn
 from spbench.io import prepare_output_dir, write_json_atomic, write_table_atomic, write_text_atomic
 from spbench.scoring import stats
 from spbench.scoring.report import chance_and_noise_lines
 
-__all__ = [
-    "DATA_TITLES",
-    "FIGURE_TEXT",
-    "HgnResult",
-    "compute_hgn",
-    "hgn_figures",
-    "write_hgn_outputs",
-    "write_hgn_report",
-]
+__all__ = ["write_hgn_outputs", "write_hgn_report"]
 
 
 def _fmt(x: float | None, digits: int = 3, pct: bool = False) -> str:
@@ -64,7 +52,7 @@ def _iv(interval: stats.Interval, pct: bool = False, digits: int = 3) -> str:
     return interval.format(digits)
 
 
-def _context_md(summary: Mapping | None) -> str:
+def _context_md(summary: Mapping[str, Any] | None) -> str:
     """The data's own limits, stated before the routing numbers: the two chance lines, the
     label-noise ceiling per split, and whether the data had gaze."""
     if not summary:
@@ -264,13 +252,13 @@ def write_hgn_report(
 
 
 def write_hgn_outputs(
-    out_dir,
+    out_dir: str | Path,
     res: HgnResult,
     calibrators: list[str],
     *,
     force: bool = False,
     figures: bool = True,
-    context: Mapping | None = None,
+    context: Mapping[str, Any] | None = None,
 ) -> HgnResult:
     """Write a computed analysis into ``out_dir`` (tables, mix.json, figures, report.md)."""
     out = Path(out_dir)

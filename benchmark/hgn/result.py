@@ -2,8 +2,7 @@
 
 Pure: arrays in, tables and a JSON-ready summary out, no I/O.  The options are a
 :class:`spbench.config.HgnConfig`.  :mod:`spbench.hgn.report` draws the figures
-and writes the markdown of a computed result (it was the home of this code;
-``spbench.hgn.report.compute_hgn`` / ``.HgnResult`` stay importable there).
+and writes the markdown of a computed result.
 
 Deadline variants: the paper reports HGN without a hard deadline (its 150 ms
 is a budget on the *mean* latency, §6.5); PROTOCOL §5 adds the hard-deadline
@@ -25,10 +24,11 @@ from numpy.typing import ArrayLike
 
 from spbench.config import HgnConfig
 from spbench.errors import InvalidInputError
+from spbench.hgn.inputs import DEFAULT_THRESHOLDS
 from spbench.hgn.latency import LatencyModel, effective_latency
 from spbench.hgn.mix import real_world_mix
 from spbench.hgn.pareto import best_under_budget, pareto_front, summarize_sweeps
-from spbench.hgn.routing import DEFAULT_THRESHOLDS, route, sweep
+from spbench.hgn.routing import route, sweep
 from spbench.hgn.summary import ChoiceEntry, EdgeSide, HgnSummary, ParetoSummary, VariantEntry
 from spbench.hgn.thresholds import ThresholdChoice, row_at, selected_and_oracle
 from spbench.hgn.uui import penalty_sensitivity, summarize_uui

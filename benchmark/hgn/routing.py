@@ -20,8 +20,7 @@ for all thresholds at once by block counting over the globally sorted
 latencies (see :func:`_quantile_per_threshold`).
 
 The checks of the inputs are in :mod:`spbench.hgn.inputs`, Table 4 and the Pareto
-front in :mod:`spbench.hgn.pareto` (split out in issue 12); their names stay
-importable from here.
+front in :mod:`spbench.hgn.pareto`.
 """
 
 from __future__ import annotations
@@ -34,33 +33,12 @@ import pandas as pd
 from numpy.typing import ArrayLike, NDArray
 
 from spbench.errors import InvalidInputError
-from spbench.hgn.inputs import (
-    DEFAULT_THRESHOLDS,
-    RoutingInputs,
-    align_by_sample_id,
-    check_routing_inputs,
-    check_thresholds,
-)
+from spbench.hgn.inputs import check_routing_inputs, check_thresholds
 from spbench.hgn.latency import LatencyModel, as_latency_array, effective_latency
-from spbench.hgn.pareto import TABLE4_COLUMNS, best_under_budget, nan_ratio, pareto_front, summarize_sweeps
+from spbench.hgn.pareto import nan_ratio
 from spbench.hgn.uui import DEFAULT_PENALTIES, SCENARIOS, assign_scenarios, check_penalties
 
-__all__ = [
-    "DEFAULT_THRESHOLDS",
-    "SWEEP_COLUMNS",
-    "TABLE4_COLUMNS",
-    "RoutingInputs",
-    "check_routing_inputs",
-    "check_thresholds",
-    "align_by_sample_id",
-    "route",
-    "RoutingOutcome",
-    "sweep",
-    "sweep_loop",
-    "summarize_sweeps",
-    "pareto_front",
-    "best_under_budget",
-]
+__all__ = ["SWEEP_COLUMNS", "RoutingOutcome", "route", "sweep", "sweep_loop"]
 
 SWEEP_COLUMNS = (
     "threshold",
