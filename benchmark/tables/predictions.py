@@ -47,7 +47,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from spbench.errors import InvalidPredictionsError, SpbenchError, describe_ids
 from spbench.io import atomic_path, write_table_atomic
-from spbench.validation import ROW_SUM_TOLERANCE, probability_problems  # noqa: F401 (re-exported)
+from spbench.validation import probability_problems
 from spbench.vocabulary import Vocabulary
 
 if TYPE_CHECKING:
@@ -55,9 +55,6 @@ if TYPE_CHECKING:
 
 #: The predictions table's file name in a run folder and in a submission's seed folder.
 PREDICTIONS_FILE = "predictions.parquet"
-
-#: Row-sum tolerance of PROTOCOL §3.
-SUM_TOLERANCE = ROW_SUM_TOLERANCE  # one tolerance: spbench.validation
 
 #: Optional columns a predictions table may carry besides the probabilities.
 OPTIONAL_COLUMNS = ("latency_ms", "features")
