@@ -55,6 +55,7 @@ from spbench.leaderboard.values import pick_lowest
 from spbench.submission import ledger as ledgers
 from spbench.submission import load as submission_module
 from spbench.submission.load import SCORES_FILE, default_jobs
+from spbench.submission.sealed import sealed_flag
 from spbench.submission.verify import code_digest, csv_safe_frame, reproduction_status, rescored_for
 from spbench.system.parallel import process_map
 from spbench.version import __version__
@@ -320,10 +321,12 @@ def render_index(
     refused=(),
     ends=None,
     repository_url: str | None = None,
+    sealed=None,
 ) -> str:
     """The HTML of index.html: ``pairs`` the rows of :func:`spbench.leaderboard.pairs.pair_rows`, ``ends`` their
     :func:`spbench.leaderboard.pairs.pair_ends` (the edge-only / cloud-only reference rows); ``repository_url``
-    (:func:`check_repository_url`) adds a "repository" link to the header."""
+    (:func:`check_repository_url`) adds a "repository" link to the header; ``sealed`` entry name ->
+    :func:`sealed_view` (the sealed SP beside the frozen SP, and the flag)."""
     script, script_hash = _script()
     main = [t for t in tables if t.kind == "main"]
     per_seed = [t for t in tables if t.kind == "seed"]
@@ -347,8 +350,19 @@ def render_index(
             script_hash=script_hash,
             root="",
             repository_url=repository_url,
+            sealed=sealed or {},
         )
     )
+
+
+def sealed_view(submission, ledger) -> dict | None:
+    """What the site shows of an entry's sealed tier: the ledger's sealed record for its current content
+    (:func:`spbench.submission.ledger.sealed_result`) with ``flagged`` recomputed from its paired interval
+    (:func:`spbench.submission.sealed.sealed_flag`); None without one."""
+    result = ledgers.sealed_result(submission.path, submission.seeds, {} if ledger is None else ledger)
+    if result is None:
+        return None
+    return {**result, "flagged": sealed_flag(result), "seeds": dict(result.get("seeds") or {})}
 
 
 def check_repository_url(url: str | None) -> str | None:
@@ -420,6 +434,7 @@ def render_submission(
             bundled_source=bundled_source(submission.meta, repository_url),
             repository_url=repository_url,
             reproduction=reproduction,
+            sealed=sealed_view(submission, ledger),
             downloads=downloads or {},
             pair_pages=list(pair_pages),
             commands={s.name: _run_command(s) for s in submission.seeds},
@@ -736,6 +751,7 @@ def write_site(
             refused=refused,
             ends=ends,
             repository_url=repository_url,
+            sealed={sub.name: view for sub in submissions if (view := sealed_view(sub, ledger)) is not None},
         ),
     )
     write_table_atomic(site / "hgn_pairs.csv", csv_safe_frame(_pair_frame(pairs)))

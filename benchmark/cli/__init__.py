@@ -31,6 +31,7 @@ COMMANDS: dict[str, str] = {
     "compare": "spbench.cli.compare:compare",
     "submit": "spbench.cli.submit:submit",
     "leaderboard": "spbench.cli.submit:leaderboard",
+    "seal": "spbench.cli.seal:seal",
     "pipeline": "spbench.cli.pipeline:pipeline",
     "slurm-script": "spbench.cli.slurm:slurm_script",
 }

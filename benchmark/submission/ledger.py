@@ -7,6 +7,11 @@ submission folder.  Each record is keyed by the entry's *content hash*
 (:func:`content_hash`): the SHA-256 over what reproduction checked (each seed's predictions
 and run record, and the plugin files the entry ships).  An entry whose content changed since
 is "self-reported" again; a ``reproduced.json`` inside a submission folder is ignored.
+
+A record says whether the reproduction ran sandboxed (``"sandboxed"``); one that did not grants no tier.
+(Records made before the sandbox existed carry no such key; they are the maintainers' runs of the bundled
+baselines.)  A record made with ``--sealed`` holds the sealed tier's numbers under ``"sealed"``
+(:func:`sealed_result`).
 """
 
 from __future__ import annotations
@@ -100,23 +105,54 @@ def record_reproduction(folder: Path, record: dict[str, Any], path: Path | None 
     path = DEFAULT_LEDGER if path is None else Path(path)
     entries = read_ledger(path)
     key = content_hash(folder)
+    old = entries.get(key)
+    if "sealed" not in record and isinstance(old, dict) and isinstance(old.get("sealed"), dict):
+        record = {**record, "sealed": old["sealed"]}  # a reproduction without --sealed keeps the sealed result
     entries[key] = {**record, "content_sha256": key}
     ordered = dict(sorted(entries.items(), key=lambda kv: (str(kv[1].get("name")), str(kv[1].get("date")), kv[0])))
     write_json_atomic(path, {"format": LEDGER_FORMAT, "entries": ordered})
     return path, key
 
 
-def status(folder: Path, seeds: Iterable[Any], ledger: Path | dict[str, Any] | None = None) -> str:
-    """ "reproduced" when the ledger holds a passing record for this content, naming exactly these seeds
-    with their current predictions, else "self-reported"."""
+def _record(folder: Path, seeds: list, ledger: Path | dict[str, Any] | None) -> dict | None:
+    """The ledger's record for this content whose seeds are exactly these seeds' current predictions."""
     entries = ledger if isinstance(ledger, dict) else read_ledger(ledger)
-    seeds = list(seeds)
     record = entries.get(content_hash(folder)) if seeds and entries else None
-    if not isinstance(record, dict) or record.get("reproduced") is not True:
-        return "self-reported"
+    if not isinstance(record, dict):
+        return None
     checked = record.get("seeds") or {}
     for seed in seeds:
         entry = checked.get(seed.name) or {}
-        if not entry.get("reproduced") or entry.get("predictions_sha256") != seed.predictions_sha256:
-            return "self-reported"
+        if entry.get("predictions_sha256") != seed.predictions_sha256:
+            return None
+    return record
+
+
+def status(folder: Path, seeds: Iterable[Any], ledger: Path | dict[str, Any] | None = None) -> str:
+    """ "reproduced" when the ledger holds a passing, sandboxed record for this content, naming exactly these
+    seeds with their current predictions, else "self-reported"."""
+    seeds = list(seeds)
+    record = _record(folder, seeds, ledger)
+    if record is None or record.get("reproduced") is not True or record.get("sandboxed") is False:
+        return "self-reported"
+    checked = record.get("seeds") or {}
+    if not all((checked.get(seed.name) or {}).get("reproduced") for seed in seeds):
+        return "self-reported"
     return "reproduced"
+
+
+def sealed_result(folder: Path, seeds: Iterable[Any], ledger: Path | dict[str, Any] | None = None) -> dict | None:
+    """The sealed tier's numbers of this content's record (``record["sealed"]``: ``frozen_sp``, ``sealed_sp``,
+    ``difference``, ``flag``, per seed under ``seeds``), with the record's ``sandboxed`` and ``reproduced``;
+    None when the ledger has no sealed record for exactly these seeds' current predictions."""
+    seeds = list(seeds)
+    entries = ledger if isinstance(ledger, dict) else read_ledger(ledger)
+    record = _record(folder, seeds, entries)
+    sealed = record.get("sealed") if record is not None else None
+    if record is None or not isinstance(sealed, dict):
+        return None
+    return {
+        **sealed,
+        "sandboxed": record.get("sandboxed") is not False,
+        "reproduced": status(folder, seeds, entries) == "reproduced",
+    }

@@ -5,11 +5,21 @@ the maintainer's ledger (:mod:`spbench.submission.ledger`, outside every submiss
 content hash; :func:`spbench.submission.verify.reproduction_status` reads it for the site. This sits
 above :mod:`spbench.submission.load` and :mod:`spbench.submission.verify` (it loads a submission, then uses the runner),
 so neither of them imports it.
+
+Only a run whose model process was sandboxed can grant the reproduced tier: each run's ``run.json``
+says under ``sandbox.kind`` what held the model (a missing key or ``"none"``: unsandboxed), and an
+unsandboxed reproduction is recorded as not reproduced, with the reason.
+
+With ``sealed`` (``--sealed``) each seed is also run on its sealed draw (:mod:`spbench.submission.sealed`):
+the frozen split's unseen types rendered afresh from the maintainer's seal (:mod:`spbench.submission.seal`),
+plus any private object types; the record then holds the sealed SP beside the frozen SP and their paired
+difference, and the site flags an entry whose frozen score exceeds its sealed score by more than that interval.
 """
 
 from __future__ import annotations
 
 import datetime as _dt
+import json
 import tempfile
 from pathlib import Path
 
@@ -21,10 +31,20 @@ from spbench.errors import InvalidSubmissionError
 from spbench.io import file_sha256
 from spbench.run import environment_info, evaluate
 from spbench.run.registry import _split_spec, is_file_spec
+from spbench.scoring import metrics
 from spbench.submission.ledger import record_reproduction
 from spbench.submission.load import load_submission
+from spbench.submission.seal import Seal, load_seal
+from spbench.submission.sealed import (
+    PrivateTypes,
+    combine_seeds,
+    load_private_types,
+    paired_gap,
+    render_sealed,
+    sealed_samples,
+)
 from spbench.submission.verify import REPRODUCE_ATOL
-from spbench.tables.predictions import PREDICTIONS_FILE
+from spbench.tables.predictions import PREDICTIONS_FILE, read_predictions
 from spbench.version import __version__
 from spbench.vocabulary import load_vocabulary
 
@@ -44,6 +64,101 @@ def _plugin_spec(spec: str, folder: Path) -> str:
     return f"{local}:{attr}"
 
 
+def sandbox_of(run_json: Path) -> dict:
+    """What held a run's model process, from its ``run.json``: ``{"kind": ..., ...}``; a missing or malformed
+    ``sandbox`` key is ``{"kind": "none"}`` (unsandboxed)."""
+    try:
+        run = json.loads(Path(run_json).read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, ValueError):
+        run = {}
+    box = run.get("sandbox") if isinstance(run, dict) else None
+    if not isinstance(box, dict) or not isinstance(box.get("kind"), str) or not box["kind"]:
+        return {"kind": "none"}
+    return dict(box)
+
+
+#: The ``sandbox.kind`` values of run.json that count as sandboxed (what :mod:`spbench.run.sandbox` builds);
+#: ``"none"``, a missing key or anything else is unsandboxed.
+SANDBOX_KINDS = frozenset({"bubblewrap"})
+
+
+def is_sandboxed(box: dict) -> bool:
+    """True when a run's :func:`sandbox_of` names a sandbox of :data:`SANDBOX_KINDS`."""
+    return box.get("kind") in SANDBOX_KINDS
+
+
+def unsandboxed_reason(boxes: dict[str, dict]) -> str:
+    """Why an unsandboxed reproduction grants no tier (one line naming the seeds)."""
+    bad = {name: box for name, box in boxes.items() if not is_sandboxed(box)}
+    why = sorted({str(box.get("reason")) for box in bad.values() if box.get("reason")})
+    kinds = ", ".join(sorted({repr(box.get("kind", "none")) for box in bad.values()}))
+    because = "; ".join(why)
+    return (
+        f"not sandboxed ({', '.join(bad)}: run.json sandbox kind {kinds}{'; ' + because if because else ''}): "
+        "the reproduced tier needs the model process inside the sandbox (docs/plugins.md); reproduce it on a "
+        "machine where the sandbox can be built"
+    )
+
+
+def _evaluate_run(spec: str, samples, out: Path, run: dict, vocab, *, splits, progress, **extra) -> None:
+    evaluate(
+        spec,
+        samples,
+        out,
+        vocabulary=vocab,
+        splits=splits,
+        batch_size=int(run.get("batch_size", 32)),
+        model_kwargs=dict(run.get("model_kwargs") or {}),
+        seed=int((run.get("seeds") or {}).get("seed", 0)),
+        fit=bool(run.get("fit", True)),
+        latency_samples=0,
+        progress=progress,
+        **extra,
+    )
+
+
+def _correct(predictions: Path, ids, labels, vocab) -> np.ndarray:
+    """1.0 where the predictions file's argmax for ``ids`` equals ``labels``, else 0.0."""
+    preds = read_predictions(predictions, vocab)
+    position = {sid: i for i, sid in enumerate(preds.sample_ids.tolist())}
+    missing = [s for s in ids if s not in position]
+    if missing:
+        raise InvalidSubmissionError(f"{predictions}: no prediction for {len(missing)} test samples ({missing[0]}, …)")
+    rows = np.fromiter((position[s] for s in ids), dtype=np.int64, count=len(ids))
+    return (metrics.predict(preds.probs[rows]) == labels).astype(np.float64)
+
+
+def _sealed_seed(
+    seal: Seal, private: PrivateTypes, folder: Path, seed, spec: str, run: dict, frozen, vocab, tmp: Path, progress
+) -> dict:
+    """One seed on its sealed draw: the gap between its frozen and sealed SP (:func:`paired_gap`) and what held it."""
+    split = seed.split
+    frozen_split = datasets.resolve_split(split["dataset"], split["split"], size=split["size"])
+    draw = render_sealed(seal, frozen_split, split["size"], tmp / f"{seed.name}-sealed-draw", private=private)
+    out = tmp / f"{seed.name}-sealed"
+    _evaluate_run(
+        spec,
+        sealed_samples(frozen, draw),
+        out,
+        run,
+        vocab,
+        splits=("test",),
+        progress=progress,
+        image_cache_root=tmp / "sealed-image-cache",  # never the shared cache
+    )
+    test = draw.samples
+    sealed_correct = _correct(
+        out / PREDICTIONS_FILE, test["sample_id"].tolist(), vocab.encode(test["grasp_type"]), vocab
+    )
+    truth = datasets.truth_table(split["dataset"], split["split"], size=split["size"])
+    truth = truth[truth["split"] == "test"]
+    frozen_correct = _correct(
+        folder / seed.name / PREDICTIONS_FILE, truth["sample_id"].tolist(), vocab.encode(truth["grasp_type"]), vocab
+    )
+    gap = paired_gap(frozen_correct, truth["object_type"], sealed_correct, test["object_type"])
+    return {**gap, "sandbox": sandbox_of(out / "run.json")["kind"], "per_type": draw.per_type}
+
+
 def reproduce_submission(
     folder: str | Path,
     *,
@@ -51,6 +166,9 @@ def reproduce_submission(
     progress: bool = True,
     echo=print,
     ledger: str | Path | None = None,
+    sealed: bool = False,
+    seal: str | Path | None = None,
+    private_catalogue: str | Path | None = None,
 ) -> dict:
     """Run a submission's plugin again on its frozen splits and compare with the submitted predictions.
 
@@ -58,13 +176,25 @@ def reproduce_submission(
     Adds a record to the ledger (``ledger``, default :data:`spbench.submission.ledger.DEFAULT_LEDGER`;
     atomically, under the entry's content hash) and returns it: per seed the
     largest absolute difference in probability and whether it is within
-    :data:`REPRODUCE_ATOL`, the predictions' SHA-256 that was checked, and where
-    and with what it ran.
+    :data:`REPRODUCE_ATOL`, the predictions' SHA-256 that was checked, what held
+    the model process (``sandbox``), and where and with what it ran.  A seed is
+    reproduced only when its predictions match *and* it ran sandboxed; otherwise
+    the record says why under ``reason``.
+
+    ``sealed``: also run each seed on its sealed draw (the seal at ``seal``, default
+    :func:`spbench.submission.seal.default_seal_path`; private object types from the catalogue file
+    ``private_catalogue``) and record the sealed SP, the frozen SP and their paired difference under
+    ``sealed`` (:func:`spbench.submission.sealed.combine_seeds`).
     """
     folder = Path(folder)
     submission = load_submission(folder)
     vocab = load_vocabulary(submission.meta.vocabulary)
+    # read before anything runs: a missing seal or a broken private catalogue fails at once
+    the_seal = load_seal(seal) if sealed else None
+    private = load_private_types(private_catalogue) if sealed else None
     seeds: dict = {}
+    boxes: dict = {}
+    gaps: dict = {}
     with tempfile.TemporaryDirectory(prefix="spbench-reproduce-", dir=work) as tmp:
         for seed in submission.seeds:
             run = seed.records.get("run.json")
@@ -82,20 +212,17 @@ def reproduce_submission(
             echo(f"reproducing {submission.name} {seed.name}: {spec} on {split.get('split_name')}")
             samples = datasets.load_samples(split["dataset"], split["split"], size=split["size"])
             out = Path(tmp) / seed.name
-            evaluate(
+            _evaluate_run(
                 spec,
                 samples,
                 out,
-                vocabulary=vocab,
+                run,
+                vocab,
                 splits=tuple(run.get("splits") or ("val", "test")),
-                batch_size=int(run.get("batch_size", 32)),
-                model_kwargs=dict(run.get("model_kwargs") or {}),
-                seed=int((run.get("seeds") or {}).get("seed", 0)),
-                fit=bool(run.get("fit", True)),
-                latency_samples=0,
-                split_hash=seed.split_hash,
                 progress=progress,
+                split_hash=seed.split_hash,
             )
+            boxes[seed.name] = sandbox_of(out / "run.json")
             mine = pd.read_parquet(folder / seed.name / PREDICTIONS_FILE)
             again = pd.read_parquet(out / PREDICTIONS_FILE)
             same_ids = mine["sample_id"].astype(str).tolist() == again["sample_id"].astype(str).tolist()
@@ -104,23 +231,55 @@ def reproduce_submission(
                 a = mine[list(vocab.ids)].to_numpy(np.float64)
                 b = again[list(vocab.ids)].to_numpy(np.float64)
                 diff = float(np.max(np.abs(a - b))) if len(a) else 0.0
+            matches = bool(same_ids and diff <= REPRODUCE_ATOL)
+            sandboxed = is_sandboxed(boxes[seed.name])
             seeds[seed.name] = {
                 "predictions_sha256": file_sha256(folder / seed.name / PREDICTIONS_FILE),
                 "same_sample_ids": same_ids,
                 "max_abs_difference": diff,
-                "reproduced": bool(same_ids and diff <= REPRODUCE_ATOL),
+                "sandbox": boxes[seed.name]["kind"],
+                "reproduced": matches and sandboxed,
             }
-            echo(f"  max |difference| {diff:.3g}: {'reproduced' if seeds[seed.name]['reproduced'] else 'DIFFERS'}")
+            verdict = "same predictions" if matches else "DIFFERS"
+            echo(f"  max |difference| {diff:.3g}: {verdict}{'' if sandboxed else ' (NOT sandboxed)'}")
+            if the_seal is not None and private is not None:
+                echo(f"  sealed draw of {seed.name} (seal {the_seal.seal_id})")
+                gaps[seed.name] = _sealed_seed(
+                    the_seal, private, folder, seed, spec, run, samples, vocab, Path(tmp), progress
+                )
+                g = gaps[seed.name]
+                echo(
+                    f"  SP frozen {g['frozen_sp']['estimate']:.3f}, sealed {g['sealed_sp']['estimate']:.3f}; "
+                    f"frozen − sealed {g['difference']['estimate']:+.3f} "
+                    f"[{g['difference']['low']:+.3f}, {g['difference']['high']:+.3f}]"
+                )
+    sandboxed = all(is_sandboxed(box) for box in boxes.values())
     record = {
         "format": "spbench-reproduction/1",
         "name": submission.name,
         "reproduced": all(s["reproduced"] for s in seeds.values()),
+        "sandboxed": sandboxed,
         "tolerance": REPRODUCE_ATOL,
         "date": _dt.date.today().isoformat(),
         "toolkit_version": __version__,
         "machine": {k: environment_info()[k] for k in ("python", "platform", "cpu")},
         "seeds": seeds,
     }
+    if not sandboxed:
+        record["reason"] = unsandboxed_reason(boxes)
+        echo(f"  {submission.name}: {record['reason']}")
+    if the_seal is not None and private is not None:
+        combined = combine_seeds(list(gaps.values()))
+        record["sealed"] = {
+            "seal_id": the_seal.seal_id,
+            "per_type": next(iter(gaps.values()))["per_type"],
+            "private_object_types": list(private.names),
+            "private_catalogue_sha256": private.sha256,
+            **combined,
+            "seeds": {name: {k: v for k, v in g.items() if k != "replicates"} for name, g in gaps.items()},
+        }
+        if combined["flag"]:
+            echo(f"  {submission.name}: frozen SP exceeds sealed SP beyond the paired interval: {combined['flag']}")
     # an infinite difference (other ids) is stored as null
     path, key = record_reproduction(folder, record, None if ledger is None else Path(ledger))
     return {**record, "ledger": str(path), "content_sha256": key}
