@@ -268,7 +268,27 @@ def pairs(submissions_dir, latency):
 )
 @_LEDGER
 @_QUIET
-def reproduce(names, submissions_dir, ledger, quiet):
+@click.option(
+    "--sealed",
+    is_flag=True,
+    help="Also run each seed on its sealed draw: the unseen test scenes rendered afresh from your seal "
+    '(`spbench seal`), scored for SP beside the frozen SP (docs/leaderboard.md, "Sealed tier").',
+)
+@click.option(
+    "--seal",
+    "seal_path",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="The seal [default: $SPBENCH_SEAL, else ~/.config/spbench/seal.json].",
+)
+@click.option(
+    "--private-catalogue",
+    type=click.Path(exists=True, dir_okay=False, path_type=Path),
+    default=None,
+    help="With --sealed: a catalogue file of your own object types (the format of "
+    "benchmark/data/catalogue.yaml), added to the sealed draw (docs/dataset.md).",
+)
+def reproduce(names, submissions_dir, ledger, quiet, sealed, seal_path, private_catalogue):
     """Run the plugins of the submissions NAMES again on their frozen splits (the maintainer's check).
 
     Each seed's run.json names the model spec, options and seed. The new
@@ -277,16 +297,32 @@ def reproduce(names, submissions_dir, ledger, quiet):
     ledger, and the site marks the entry "reproduced" while its
     predictions stay those that were checked (else "self-reported"). The record
     goes to the maintainer's ledger (--ledger), keyed by the entry's content
-    hash; nothing in a submission folder can grant the tier.
+    hash; nothing in a submission folder can grant the tier. A run whose
+    model process was not sandboxed (run.json) grants no tier; the line says why.
+    With --sealed each seed also runs on the frozen split's unseen types rendered
+    from your seal (and --private-catalogue types): the ledger records sealed
+    SP beside frozen SP, and the site flags a frozen score above the sealed one
+    by more than their paired interval (memorised or leaked).
     Renders GraspSynth if it is not cached; needs the plugin's extras.
     """
     from spbench.submission.reproduce import reproduce_submission  # lazy: `spbench --help` stays cheap
 
+    if not sealed and (seal_path is not None or private_catalogue is not None):
+        raise InvalidInputError("--seal and --private-catalogue belong to a sealed run: add --sealed")
     failed = []
     for name in names:
-        record = reproduce_submission(Path(submissions_dir) / name, progress=not quiet, echo=click.echo, ledger=ledger)
+        record = reproduce_submission(
+            Path(submissions_dir) / name,
+            progress=not quiet,
+            echo=click.echo,
+            ledger=ledger,
+            sealed=sealed,
+            seal=seal_path,
+            private_catalogue=private_catalogue,
+        )
+        why = "" if record["reproduced"] else f": {record.get('reason') or 'other predictions'}"
         click.echo(
-            f"{name}: {'reproduced' if record['reproduced'] else 'NOT reproduced'} "
+            f"{name}: {'reproduced' if record['reproduced'] else 'NOT reproduced'}{why} "
             f"(recorded in {record['ledger']} under {record['content_sha256'][:12]}…)"
         )
         if not record["reproduced"]:
