@@ -59,16 +59,18 @@ def make_entries(root: Path, n: int, *, calibrators: tuple[str, ...], bootstrap:
     import pandas as pd
 
     from spbench.cli.score import load_truth
+    from spbench.config import ScoreConfig
     from spbench.data.datasets import truth_table
     from spbench.io import write_json_atomic
-    from spbench.scoring.score import ScoreConfig, score
+    from spbench.scoring.score import score
+    from spbench.splits import SCORED_SPLITS
     from spbench.submission.load import make_submission
     from spbench.tables.predictions import read_predictions
     from spbench.vocabulary import load_vocabulary
 
     vocab = load_vocabulary("v1")
     frame = truth_table("graspsynth-v1", "seed0", size="small")
-    truth_rows = frame[frame["split"].isin(["val", "test"])]
+    truth_rows = frame[frame["split"].isin(SCORED_SPLITS)]
     labels = vocab.encode(truth_rows["grasp_type"])
     truth, split_info = load_truth(None, "graspsynth-v1", "seed0", "small", vocab)  # what `spbench score` reads
     config = ScoreConfig(calibrators=calibrators, n_resamples=bootstrap)

@@ -46,6 +46,7 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 import numpy as np  # noqa: E402 (after the thread pinning above)
 
 from spbench.plugin import Batch, GraspModel, ModelMetadata, ModelOutput  # noqa: E402
+from spbench.splits import SCORED_SPLITS  # noqa: E402
 
 K = 13
 
@@ -101,7 +102,7 @@ def cached_batches(samples, batch_size: int, resolution, cache_root: Path) -> li
     from spbench.data.image_cache import ensure_cache
     from spbench.run import chunk_bounds, work_order
 
-    order = work_order(samples, ("val", "test"))
+    order = work_order(samples, SCORED_SPLITS)
     cache = ensure_cache(order["image"].tolist(), resolution, root=cache_root, progress=False)
     assert not cache.built, "the cache should be warm here"
     ids = order["sample_id"].to_numpy()

@@ -5,11 +5,12 @@ from pathlib import Path
 
 import pytest
 
+from spbench.config import ScoreConfig
 from spbench.io import to_jsonable
 from spbench.jobs.demo import make_demo
 from spbench.leaderboard import tables as leaderboard
 from spbench.scoring.document import ScoresDocument, path_resolves, read_scores, scores_problems
-from spbench.scoring.score import ScoreConfig, score
+from spbench.scoring.score import score
 from spbench.tables.predictions import validate_output
 from spbench.tables.truth import truth_from_frame
 from spbench.vocabulary import load_vocabulary

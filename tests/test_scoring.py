@@ -7,9 +7,10 @@ import pandas as pd
 import pytest
 
 from spbench.cli import main
+from spbench.config import ScoreConfig
 from spbench.jobs.demo import make_demo
 from spbench.scoring import metrics
-from spbench.scoring.score import ScoreConfig, score
+from spbench.scoring.score import score
 from spbench.tables.predictions import validate_output, write_predictions
 from spbench.tables.truth import truth_from_frame
 from spbench.vocabulary import load_vocabulary

@@ -31,6 +31,7 @@ from spbench.data.catalogue import load_catalogue
 from spbench.errors import InvalidInputError, SplitMismatchError, describe_ids
 from spbench.splits import (
     PAPER_UNSEEN_SHARE,
+    SPLIT_NAMES,
     Split,
     load_split,
     make_split,
@@ -394,7 +395,7 @@ def load_hf_split_samples(
             f"frozen {split} of size {size} has {split_hash(frozen)[:12]}…; re-export it with this spbench"
         )
     samples = hf_dataset.dataset_dict_samples(dataset_dict, files_root=files_root)
-    absent = [side for side in hf_dataset.SIDES if side not in set(samples["split"])]
+    absent = [side for side in SPLIT_NAMES if side not in set(samples["split"])]
     if absent:
         raise InvalidInputError(
             f"{where}: holds no {', '.join(absent)} split; the benchmark's samples are train, val and test "

@@ -36,7 +36,7 @@ from spbench.data.graspsynth import load_metadata
 from spbench.data.prompts import INFERENCE_QUESTION, TRAIN_QUESTION
 from spbench.errors import InvalidInputError, describe_ids
 from spbench.io import prepare_output_dir, write_json_atomic, write_table_atomic, write_text_atomic
-from spbench.splits import Split
+from spbench.splits import SPLIT_NAMES, Split
 from spbench.vocabulary import load_vocabulary
 
 
@@ -196,7 +196,7 @@ def export_hf_dataset(
     out: str | Path,
     splits: Sequence[Split],
     *,
-    sides: Sequence[str] = hf_dataset.SIDES,
+    sides: Sequence[str] = SPLIT_NAMES,
     force: bool = False,
 ) -> Path:
     """GraspSynth as a Hugging Face dataset (what ``spbench data export hf`` writes): for every

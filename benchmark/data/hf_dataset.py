@@ -56,7 +56,7 @@ from spbench.errors import (
     missing_extra_message,
 )
 from spbench.io import atomic_path, file_sha256, make_temp_dir, swap_directory, write_text_atomic
-from spbench.splits import Split, find_manifest, read_manifest, resolve_split_path, split_hash, split_table
+from spbench.splits import SPLIT_NAMES, Split, find_manifest, read_manifest, resolve_split_path, split_hash, split_table
 from spbench.version import __version__ as spbench_version
 from spbench.vocabulary import load_vocabulary
 
@@ -64,7 +64,6 @@ CARD_FORMAT = "spbench-hf-dataset/1"
 CARD_NAME = "README.md"
 #: The card's licence: GraspSynth is rendered by spbench's MIT-licensed code from its own catalogue.
 DATA_LICENSE = "mit"
-SIDES = ("train", "val", "test")
 #: Columns stored as ``datasets.Image`` (paths in ``metadata.parquet``, bytes in the export).
 IMAGE_COLUMNS = ("image", "depth", "mask", "seg")
 #: Hub side names read as spbench's.
@@ -220,7 +219,7 @@ def write_hf_export(
     frame: pd.DataFrame,
     assigned: Sequence[tuple[Split, pd.DataFrame]],
     *,
-    sides: Sequence[str] = SIDES,
+    sides: Sequence[str] = SPLIT_NAMES,
     force: bool = False,
 ) -> Path:
     """Write the export of ``frame`` (a generated directory's metadata) under ``out``: for every
@@ -239,10 +238,12 @@ def write_hf_export(
     names = [config_name(s) for s in splits]
     if len(set(names)) != len(names):
         raise InvalidInputError(f"export_hf_dataset: two splits share a folder name: {', '.join(names)}")
-    bad = [s for s in sides if s not in SIDES]
+    bad = [s for s in sides if s not in SPLIT_NAMES]
     if bad or not sides:
-        raise InvalidInputError(f"export_hf_dataset: sides {list(sides)!r}; expected a subset of {', '.join(SIDES)}")
-    sides = [s for s in SIDES if s in sides]
+        raise InvalidInputError(
+            f"export_hf_dataset: sides {list(sides)!r}; expected a subset of {', '.join(SPLIT_NAMES)}"
+        )
+    sides = [s for s in SPLIT_NAMES if s in sides]
     vocabularies = sorted({s.vocabulary for s in splits})
     if len(vocabularies) != 1:
         raise InvalidInputError(f"export_hf_dataset: the splits use several vocabularies: {', '.join(vocabularies)}")
@@ -355,7 +356,7 @@ def dataset_card(record: Mapping[str, Any], feature_list: list, split_bytes: Map
     front = yaml.safe_dump(meta, sort_keys=False, allow_unicode=True, width=100)
     rows = "\n".join(
         f"| `{name}` | `{c['split_name'] or '-'}` | "
-        + " | ".join(str(c["num_examples"].get(side, "-")) for side in SIDES)
+        + " | ".join(str(c["num_examples"].get(side, "-")) for side in SPLIT_NAMES)
         + f" | {c['seen_object_types']} / {c['unseen_object_types']} | `{c['split_sha256'][:16]}…` |"
         for name, c in configs.items()
     )
@@ -544,8 +545,8 @@ def dataset_dict_samples(dataset_dict, *, files_root: str | Path | None = None) 
     frames = []
     for key in dataset_dict:
         side = _SIDE_ALIASES.get(key, key)
-        if side not in SIDES:
-            raise InvalidInputError(f"HF dataset: split {key!r}; expected {', '.join(SIDES)}")
+        if side not in SPLIT_NAMES:
+            raise InvalidInputError(f"HF dataset: split {key!r}; expected {', '.join(SPLIT_NAMES)}")
         ds = dataset_dict[key]
         table = ds.with_format("arrow")[:]
         images = [c for c in ds.column_names if isinstance(ds.features[c], hf.Image)]

@@ -23,7 +23,7 @@ import pandas as pd
 from spbench.data.graspsynth import load_metadata
 from spbench.data.histograms import BINS, channel_histograms
 from spbench.io import to_jsonable, write_json_atomic
-from spbench.splits import make_split
+from spbench.splits import SCORED_SPLITS, SPLIT_NAMES, make_split
 
 
 def colour_histograms(
@@ -52,7 +52,7 @@ def _fit_score(x, y, sides, model) -> dict[str, float]:
     from sklearn.preprocessing import StandardScaler
 
     clf = make_pipeline(StandardScaler(), model).fit(x[sides == "train"], y[sides == "train"])
-    return {side: float((clf.predict(x[sides == side]) == y[sides == side]).mean()) for side in ("val", "test")}
+    return {side: float((clf.predict(x[sides == side]) == y[sides == side]).mean()) for side in SCORED_SPLITS}
 
 
 def probe(directory: str | Path, seeds=(0, 1, 2)) -> dict:
@@ -76,7 +76,7 @@ def probe(directory: str | Path, seeds=(0, 1, 2)) -> dict:
     per_seed = []
     for seed in seeds:
         split = make_split(frame[["sample_id", "object_type", "grasp_type"]], seed=seed, dataset="graspsynth-v1")
-        side_of = {sid: side for side in ("train", "val", "test") for sid in split.ids(side)}
+        side_of = {sid: side for side in SPLIT_NAMES for sid in split.ids(side)}
         sides = frame["sample_id"].map(side_of).to_numpy()
         per_seed.append(
             {
@@ -89,7 +89,7 @@ def probe(directory: str | Path, seeds=(0, 1, 2)) -> dict:
             }
         )
     mean = {
-        name: {side: float(np.mean([s[name][side] for s in per_seed])) for side in ("val", "test")}
+        name: {side: float(np.mean([s[name][side] for s in per_seed])) for side in SCORED_SPLITS}
         for name in ("colour_histogram", "attributes_logistic", "attributes_tree")
     }
     return {

@@ -21,12 +21,11 @@ import numpy as np
 import pandas as pd
 from numpy.typing import NDArray
 
-from spbench.config import DEFAULT_CALIBRATORS as DEFAULT_CALIBRATORS  # re-exported: their old home
-from spbench.config import ScoreConfig as ScoreConfig
+from spbench.config import ScoreConfig
 from spbench.errors import InvalidInputError, SpbenchError
 from spbench.scoring import metrics, stats
 from spbench.scoring.document import SCORES_FORMAT, ScoresDocument
-from spbench.splits import majority_grasps
+from spbench.splits import SCORED_SPLITS, SPLIT_NAMES, majority_grasps
 from spbench.tables.predictions import Predictions
 from spbench.tables.truth import GroundTruth, align
 from spbench.version import __version__
@@ -260,7 +259,7 @@ def _label_noise(truth: GroundTruth, vocabulary: Vocabulary) -> JsonDict:
         (majority[o] != g for o, g in zip(truth.object_type, grasps, strict=True)), dtype=bool, count=len(grasps)
     )
     out: JsonDict = {}
-    for split in ("train", "val", "test"):
+    for split in SPLIT_NAMES:
         m = truth.mask(split)
         n = int(m.sum())
         share = float(off[m].mean()) if n else None
@@ -297,7 +296,7 @@ def score(
     majority_chance = majority_class_chance(truth, vocabulary)  # before align drops the train rows
     noise = label_noise_by_split(truth, vocabulary)
     truth_ids = truth.sample_ids
-    preds, truth = align(predictions, truth, required_splits=("val", "test"), source=source)
+    preds, truth = align(predictions, truth, required_splits=SCORED_SPLITS, source=source)
     labels = truth.labels
     k = vocabulary.n_classes
     masks = {split: truth.mask(split) for split in SIDE_OF_SPLIT}

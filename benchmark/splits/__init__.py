@@ -25,13 +25,11 @@ The hash of a split is the SHA-256 of exactly these bytes, so
 A package by concern: :mod:`~spbench.splits.model` (the :class:`Split` value,
 its tables and canonical serialisation), :mod:`~spbench.splits.make` (making
 splits: the pure core) and :mod:`~spbench.splits.files` (split files, the hash
-manifest, loading and verifying).  Every name stays importable from
-``spbench.splits`` (it was one module, ``benchmark/splits.py``, until 0.1).
+manifest, loading and verifying); the names other stages use are exported here.
 """
 
 from __future__ import annotations
 
-from spbench.io import file_sha256 as file_sha256  # re-exported: its old home
 from spbench.splits.files import (
     MANIFEST_FORMAT,
     MANIFEST_NAME,
@@ -60,6 +58,7 @@ from spbench.splits.make import (
     val_count,
 )
 from spbench.splits.model import (
+    SCORED_SPLITS,
     SPLIT_FORMAT,
     SPLIT_NAMES,
     Split,
@@ -96,6 +95,7 @@ __all__ = [
     "load_split",
     "verify_manifest",
     "SPLIT_FORMAT",
+    "SCORED_SPLITS",
     "SPLIT_NAMES",
     "MANIFEST_FORMAT",
     "MANIFEST_NAME",

@@ -23,6 +23,8 @@ from spbench.vocabulary import load_vocabulary
 SPLIT_FORMAT = "spbench-split/1"
 #: The three parts of a split (a sample's ``split`` value).
 SPLIT_NAMES = ("train", "val", "test")
+#: The parts that are scored: the seen validation split and the unseen test split (train only fits).
+SCORED_SPLITS = ("val", "test")
 
 
 _K = TypeVar("_K")

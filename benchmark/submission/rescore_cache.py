@@ -35,6 +35,7 @@ from numpy.typing import NDArray
 from spbench.io import to_jsonable, write_bytes_atomic
 from spbench.scoring import metrics
 from spbench.scoring.score import SIDE_OF_SPLIT, ScoreResult
+from spbench.splits import SCORED_SPLITS
 from spbench.tables.predictions import Predictions
 from spbench.tables.truth import GroundTruth, align
 from spbench.vocabulary import Vocabulary
@@ -160,7 +161,7 @@ def _rebuild(
     vocabulary: Vocabulary,
 ) -> ScoreResult:
     truth_ids = truth.sample_ids
-    preds, aligned = align(predictions, truth, required_splits=("val", "test"))
+    preds, aligned = align(predictions, truth, required_splits=SCORED_SPLITS)
     summary = header["summary"]
     result = ScoreResult(summary=summary, truth=aligned, predictions=preds, vocabulary=vocabulary, truth_ids=truth_ids)
     result.probs["raw"] = preds.probs

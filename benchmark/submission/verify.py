@@ -33,9 +33,10 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from spbench.config import ScoreConfig
 from spbench.errors import InvalidSubmissionError, SpbenchError
 from spbench.io import file_sha256
-from spbench.scoring.score import ScoreConfig, score
+from spbench.scoring.score import score
 from spbench.scoring.tolerance import IGNORED_FIELDS, FieldDifference, compare_scores, problems
 from spbench.submission import ledger as ledgers
 from spbench.submission import rescore_cache
@@ -101,7 +102,7 @@ def csv_safe_frame(frame):
 
 
 def config_of(scores: dict):
-    """The :class:`~spbench.scoring.score.ScoreConfig` a scores.json was computed with (from what it records)."""
+    """The :class:`~spbench.config.ScoreConfig` a scores.json was computed with (from what it records)."""
     boot = scores.get("bootstrap") or {}
     calibrators = tuple(k for k in (scores.get("calibration") or {}) if k != "raw")
     try:

@@ -29,13 +29,12 @@ from spbench.errors import (
     SplitMismatchError,
     describe_ids,
 )
-from spbench.splits import load_split, resolve_split_path, split_hash, split_table
+from spbench.splits import SCORED_SPLITS, SPLIT_NAMES, load_split, resolve_split_path, split_hash, split_table
 from spbench.tables.predictions import Predictions, duplicate_values, read_table, release_table_memory
 from spbench.vocabulary import Vocabulary
 from spbench.wording import option
 
 TRUTH_COLUMNS = ("sample_id", "split", "object_type", "grasp_type")
-SPLITS = ("train", "val", "test")
 
 #: Where the ground truth came from, as scores.json's ``split`` field records it: ``dataset``,
 #: ``split``, ``split_name``, ``split_hash``, ``dataset_version`` (and ``size`` for a dataset).
@@ -125,11 +124,11 @@ def truth_from_frame(frame: pd.DataFrame, vocabulary: Vocabulary, *, source: str
     if len(duplicates):
         problems.append(f"{source}: duplicate sample ids {describe_ids(duplicates)}")
     split = _shared_strings(frame["split"].astype(str).str.strip().str.lower().to_numpy())
-    bad_split = ~np.isin(split, SPLITS)
+    bad_split = ~np.isin(split, SPLIT_NAMES)
     if bad_split.any():
         problems.append(
             f"{source}: samples {describe_ids(ids[bad_split])} have split values "
-            f"{sorted(set(split[bad_split]))[:5]}; expected one of {', '.join(SPLITS)}"
+            f"{sorted(set(split[bad_split]))[:5]}; expected one of {', '.join(SPLIT_NAMES)}"
         )
     grasp = frame["grasp_type"].astype(str).to_numpy()
     unknown = sorted(set(grasp) - set(vocabulary.ids))
@@ -179,7 +178,7 @@ def align(
     predictions: Predictions,
     truth: GroundTruth,
     *,
-    required_splits: Sequence[str] = ("val", "test"),
+    required_splits: Sequence[str] = SCORED_SPLITS,
     source: str = "predictions",
 ) -> tuple[Predictions, GroundTruth]:
     """Join predictions to truth by sample id.
