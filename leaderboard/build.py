@@ -422,11 +422,15 @@ def render_submission(
     script, script_hash = _script()
 
     status = reproduction_status(submission.path, submission.seeds, {} if ledger is None else ledger)
-    reproduction = (
-        "yes, by the maintainer (the plugin was run again on the frozen splits and gave these predictions)"
-        if status == "reproduced"
-        else "no: self-reported (the plugin was not run again)"
-    )
+    record = ledgers.record_for(submission.path, list(submission.seeds), {} if ledger is None else ledger)
+    if status == "reproduced":
+        reproduction = (
+            "yes, by the maintainer (the plugin was run again on the frozen splits and gave these predictions)"
+        )
+    elif record is not None and record.get("sandboxed") is False:
+        reproduction = "no: self-reported (the maintainer's run again was not sandboxed, so it grants no tier)"
+    else:
+        reproduction = "no: self-reported (the plugin was not run again)"
     return (
         _environment()
         .get_template("submission.html.j2")
@@ -740,6 +744,7 @@ def write_site(
     write_text_atomic(site / "static" / "style.css", (STATIC / "style.css").read_text(encoding="utf-8"))
     write_repository_files(site)
     figures = write_figures(site, submissions, tables, pairs, ends or {})
+    sealed = {sub.name: view for sub in submissions if (view := sealed_view(sub, ledger)) is not None}
     write_text_atomic(
         site / "index.html",
         render_index(
@@ -751,7 +756,7 @@ def write_site(
             refused=refused,
             ends=ends,
             repository_url=repository_url,
-            sealed={sub.name: view for sub in submissions if (view := sealed_view(sub, ledger)) is not None},
+            sealed=sealed,
         ),
     )
     write_table_atomic(site / "hgn_pairs.csv", csv_safe_frame(_pair_frame(pairs)))
@@ -794,9 +799,10 @@ def write_site(
         else pd.DataFrame(columns=["table", "rank", "name"])
     )
     write_table_atomic(site / "leaderboard.csv", csv_safe_frame(frame))
-    write_json_atomic(
-        site / "leaderboard.json", leaderboard_document(tables, submissions, toolkit_version=toolkit_version)
-    )
+    document = leaderboard_document(tables, submissions, toolkit_version=toolkit_version)
+    if sealed:  # the sealed tier's numbers, from the maintainer's ledger (docs/leaderboard.md, "Sealed tier")
+        document = {**document, "sealed": sealed}
+    write_json_atomic(site / "leaderboard.json", document)
     write_text_atomic(site / SITE_MARKER, json.dumps({"format": SITE_FORMAT}) + "\n")
 
 

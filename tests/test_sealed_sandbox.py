@@ -67,6 +67,8 @@ def test_an_unsandboxed_reproduction_grants_no_tier_and_says_why(entry, tmp_path
     assert reproduction_status(entry, sub.seeds, ledger) == "self-reported"
     build_site(entry.parent, tmp_path / "site", ledger=ledger)
     assert "✓ reproduced" not in (tmp_path / "site" / "index.html").read_text()
+    page = (tmp_path / "site" / "submissions" / f"{entry.name}.html").read_text()
+    assert "run again was not sandboxed, so it grants no tier" in page
 
 
 def test_a_run_json_without_the_sandbox_key_counts_as_unsandboxed(entry, tmp_path, monkeypatch, capsys):

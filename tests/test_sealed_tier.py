@@ -260,11 +260,14 @@ def test_the_regenerating_spy_shows_the_gap_and_the_site_flags_it(reproduced, en
     assert "⚠ memorised or leaked" in rows["spy"] and "sealed-sp flagged" in rows["spy"]
     for honest in ("uniform", "colour-histogram"):
         assert "memorised or leaked" not in rows[honest] and 'class="sealed-sp"' in rows[honest]
+    document = json.loads((tmp_path / "site" / "leaderboard.json").read_text())
+    assert document["sealed"]["spy"]["flagged"] is True and document["sealed"]["uniform"]["flagged"] is False
     page = (tmp_path / "site" / "submissions" / "spy.html").read_text()
     assert "<strong>sealed</strong>: SP" in page and "⚠ memorised or leaked" in page
     # without the sealed record the page says "not run"
     build_site(entries, tmp_path / "plain", ledger=tmp_path / "empty.json")
     assert "memorised or leaked" not in (tmp_path / "plain" / "index.html").read_text()
+    assert "sealed" not in json.loads((tmp_path / "plain" / "leaderboard.json").read_text())
     assert "<strong>sealed</strong>: not run" in (tmp_path / "plain" / "submissions" / "spy.html").read_text()
 
 

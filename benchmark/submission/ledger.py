@@ -114,7 +114,7 @@ def record_reproduction(folder: Path, record: dict[str, Any], path: Path | None 
     return path, key
 
 
-def _record(folder: Path, seeds: list, ledger: Path | dict[str, Any] | None) -> dict | None:
+def record_for(folder: Path, seeds: list, ledger: Path | dict[str, Any] | None = None) -> dict | None:
     """The ledger's record for this content whose seeds are exactly these seeds' current predictions."""
     entries = ledger if isinstance(ledger, dict) else read_ledger(ledger)
     record = entries.get(content_hash(folder)) if seeds and entries else None
@@ -132,7 +132,7 @@ def status(folder: Path, seeds: Iterable[Any], ledger: Path | dict[str, Any] | N
     """ "reproduced" when the ledger holds a passing, sandboxed record for this content, naming exactly these
     seeds with their current predictions, else "self-reported"."""
     seeds = list(seeds)
-    record = _record(folder, seeds, ledger)
+    record = record_for(folder, seeds, ledger)
     if record is None or record.get("reproduced") is not True or record.get("sandboxed") is False:
         return "self-reported"
     checked = record.get("seeds") or {}
@@ -147,7 +147,7 @@ def sealed_result(folder: Path, seeds: Iterable[Any], ledger: Path | dict[str, A
     None when the ledger has no sealed record for exactly these seeds' current predictions."""
     seeds = list(seeds)
     entries = ledger if isinstance(ledger, dict) else read_ledger(ledger)
-    record = _record(folder, seeds, entries)
+    record = record_for(folder, seeds, entries)
     sealed = record.get("sealed") if record is not None else None
     if record is None or not isinstance(sealed, dict):
         return None

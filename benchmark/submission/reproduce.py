@@ -30,6 +30,7 @@ from spbench.data import datasets
 from spbench.errors import InvalidSubmissionError
 from spbench.io import file_sha256
 from spbench.run import environment_info, evaluate
+from spbench.run import sandbox as run_sandbox
 from spbench.run.registry import _split_spec, is_file_spec
 from spbench.scoring import metrics
 from spbench.submission.ledger import record_reproduction
@@ -73,30 +74,23 @@ def sandbox_of(run_json: Path) -> dict:
         run = {}
     box = run.get("sandbox") if isinstance(run, dict) else None
     if not isinstance(box, dict) or not isinstance(box.get("kind"), str) or not box["kind"]:
-        return {"kind": "none"}
+        return {"kind": "none", "reason": "its run.json records no sandbox"}
     return dict(box)
 
 
-#: The ``sandbox.kind`` values of run.json that count as sandboxed (what :mod:`spbench.run.sandbox` builds);
-#: ``"none"``, a missing key or anything else is unsandboxed.
-SANDBOX_KINDS = frozenset({"bubblewrap"})
-
-
 def is_sandboxed(box: dict) -> bool:
-    """True when a run's :func:`sandbox_of` names a sandbox of :data:`SANDBOX_KINDS`."""
-    return box.get("kind") in SANDBOX_KINDS
+    """True when a run's :func:`sandbox_of` records the sandbox (:func:`spbench.run.sandbox.sandboxed`)."""
+    return run_sandbox.sandboxed({"sandbox": box})
 
 
 def unsandboxed_reason(boxes: dict[str, dict]) -> str:
-    """Why an unsandboxed reproduction grants no tier (one line naming the seeds)."""
-    bad = {name: box for name, box in boxes.items() if not is_sandboxed(box)}
-    why = sorted({str(box.get("reason")) for box in bad.values() if box.get("reason")})
-    kinds = ", ".join(sorted({repr(box.get("kind", "none")) for box in bad.values()}))
-    because = "; ".join(why)
+    """Why an unsandboxed reproduction grants no tier: one line naming the seeds and what their run.json says."""
+    why = sorted(
+        {run_sandbox.unsandboxed_reason({"sandbox": box}) or "" for box in boxes.values() if not is_sandboxed(box)}
+    )
+    bad = [name for name, box in boxes.items() if not is_sandboxed(box)]
     return (
-        f"not sandboxed ({', '.join(bad)}: run.json sandbox kind {kinds}{'; ' + because if because else ''}): "
-        "the reproduced tier needs the model process inside the sandbox (docs/plugins.md); reproduce it on a "
-        "machine where the sandbox can be built"
+        f"not sandboxed ({', '.join(bad)}: {'; '.join(why)}): the reproduced tier needs the sandbox (docs/plugins.md)"
     )
 
 
