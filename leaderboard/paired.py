@@ -24,8 +24,8 @@ from spbench.submission.verify import rescored_result
 from spbench.tables.predictions import PREDICTIONS_FILE, read_predictions
 from spbench.vocabulary import load_vocabulary
 
-#: Resamples and seed of the paired bootstrap (the protocol's defaults).
-N_RESAMPLES, SEED = 1000, 0
+#: Seed of the paired bootstrap (the protocol's default; its resamples: stats.DEFAULT_N_RESAMPLES).
+SEED = 0
 
 _TRUTH: dict[str, tuple] = {}
 
@@ -60,7 +60,9 @@ def _correct(submission, seed, ids, labels, vocab) -> np.ndarray:
     return (metrics.predict(preds.probs[rows]) == labels).astype(np.float64)
 
 
-def sp_replicates(members: Sequence[tuple], *, n_resamples: int = N_RESAMPLES, seed: int = SEED) -> np.ndarray | None:
+def sp_replicates(
+    members: Sequence[tuple], *, n_resamples: int = stats.DEFAULT_N_RESAMPLES, seed: int = SEED
+) -> np.ndarray | None:
     """``(R, E)`` SP-accuracy replicates, mean over the seeds, for the E ``(submission, seeds)`` members.
 
     None when any member lacks predictions or a frozen split (then no paired

@@ -20,7 +20,7 @@ from spbench.scoring import stats
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--n", type=int, default=20_000)
-    ap.add_argument("--resamples", type=int, default=1000)
+    ap.add_argument("--resamples", type=int, default=stats.DEFAULT_N_RESAMPLES)
     ap.add_argument("--clusters", type=int, default=62)
     args = ap.parse_args()
     rng = np.random.default_rng(0)

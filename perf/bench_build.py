@@ -257,6 +257,8 @@ def pairs_mode(sizes: list[int], *, clouds: int, jobs: int | None) -> None:
 
 
 def main() -> None:
+    from spbench.scoring.stats import DEFAULT_N_RESAMPLES
+
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--entries", type=int, nargs="+", default=[10, 100])
     parser.add_argument(
@@ -264,7 +266,9 @@ def main() -> None:
         default="temperature,dirichlet,density_aware",
         help="calibrators each entry was scored with (re-scoring repeats them; default: spbench score's)",
     )
-    parser.add_argument("--bootstrap", type=int, default=1000, help="bootstrap resamples of each entry's scores")
+    parser.add_argument(
+        "--bootstrap", type=int, default=DEFAULT_N_RESAMPLES, help="bootstrap resamples of each entry's scores"
+    )
     parser.add_argument("--jobs", type=int, default=None, help="re-scoring processes (default: the CPUs)")
     parser.add_argument(
         "--committed", action="store_true", help="build the repository's submissions/ on 1 and on --jobs processes"

@@ -25,7 +25,7 @@ def compare(
     b: Predictions,
     truth: GroundTruth,
     *,
-    n_resamples: int = 1000,
+    n_resamples: int = stats.DEFAULT_N_RESAMPLES,
     seed: int = 0,
     bootstrap_unit: str = "object",
     names: tuple[str, str] = ("A", "B"),

@@ -47,6 +47,7 @@ from spbench.errors import InvalidInputError
 from spbench.scoring.metrics import bin_index
 
 __all__ = [
+    "DEFAULT_N_RESAMPLES",
     "Interval",
     "BootstrapPlan",
     "make_plan",
@@ -60,6 +61,10 @@ __all__ = [
     "percentile_interval",
     "aggregate_seeds",
 ]
+
+#: Bootstrap resamples unless a caller asks for others (docs/protocol.md §8): the one place the number
+#: is written; scores.json records the number each run used.
+DEFAULT_N_RESAMPLES = 1000
 
 # Block size for the resample × cluster weight matrix: keeps memory to a few
 # tens of MB even for sample-level resampling of 10^5 samples.
@@ -230,7 +235,7 @@ def make_plan(
     n_samples: int,
     *,
     clusters: ArrayLike | None = None,
-    n_resamples: int = 1000,
+    n_resamples: int = DEFAULT_N_RESAMPLES,
     seed: int = 0,
 ) -> BootstrapPlan:
     """Draw the resamples once.
@@ -264,7 +269,7 @@ def bootstrap_indices(
     n_samples: int,
     *,
     clusters: ArrayLike | None = None,
-    n_resamples: int = 1000,
+    n_resamples: int = DEFAULT_N_RESAMPLES,
     seed: int = 0,
 ) -> list[np.ndarray] | np.ndarray:
     """Sample indices of every resample: ``(R, N)`` array (sample-level) or a
@@ -316,7 +321,7 @@ def bootstrap_ratio(
     denominator: ArrayLike,
     *,
     clusters: ArrayLike | None = None,
-    n_resamples: int = 1000,
+    n_resamples: int = DEFAULT_N_RESAMPLES,
     seed: int = 0,
     confidence: float = 0.95,
     plan: BootstrapPlan | None = None,
@@ -345,7 +350,7 @@ def bootstrap_mean(
     values: ArrayLike,
     *,
     clusters: ArrayLike | None = None,
-    n_resamples: int = 1000,
+    n_resamples: int = DEFAULT_N_RESAMPLES,
     seed: int = 0,
     confidence: float = 0.95,
     plan: BootstrapPlan | None = None,
@@ -377,7 +382,7 @@ def bootstrap_ece(
     *,
     n_bins: int = 10,
     clusters: ArrayLike | None = None,
-    n_resamples: int = 1000,
+    n_resamples: int = DEFAULT_N_RESAMPLES,
     seed: int = 0,
     confidence: float = 0.95,
     plan: BootstrapPlan | None = None,
@@ -444,7 +449,7 @@ def bootstrap_interval(
     statistic: Callable[..., Any] | str,
     *arrays: ArrayLike,
     clusters: ArrayLike | None = None,
-    n_resamples: int = 1000,
+    n_resamples: int = DEFAULT_N_RESAMPLES,
     seed: int = 0,
     confidence: float = 0.95,
     plan: BootstrapPlan | None = None,
@@ -482,7 +487,7 @@ def paired_bootstrap_difference(
     arrays_b: Sequence[Any] | np.ndarray,
     *,
     clusters: ArrayLike | None = None,
-    n_resamples: int = 1000,
+    n_resamples: int = DEFAULT_N_RESAMPLES,
     seed: int = 0,
     confidence: float = 0.95,
     plan: BootstrapPlan | None = None,

@@ -36,6 +36,7 @@ import pandas as pd
 from spbench.config import ScoreConfig
 from spbench.errors import InvalidSubmissionError, SpbenchError
 from spbench.io import file_sha256
+from spbench.scoring import stats
 from spbench.scoring.score import score
 from spbench.scoring.tolerance import IGNORED_FIELDS, FieldDifference, compare_scores, problems
 from spbench.submission import ledger as ledgers
@@ -109,7 +110,7 @@ def config_of(scores: dict):
         return ScoreConfig(
             n_bins=int(scores.get("n_bins", 10)),
             calibrators=calibrators,
-            n_resamples=int(boot.get("n_resamples", 1000)),
+            n_resamples=int(boot.get("n_resamples", stats.DEFAULT_N_RESAMPLES)),
             seed=int(boot.get("seed", 0)),
             bootstrap_unit=str(boot.get("unit", "object")),
             confidence=float(boot.get("confidence", PROTOCOL_CONFIDENCE)),
