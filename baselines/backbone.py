@@ -134,8 +134,11 @@ def _read_state_dict(path: Path) -> dict:
     return dict(state)
 
 
-def load_backbone(arch: str = DEFAULT_ARCH, weights: str | os.PathLike | None = None, *, seed: int = 0):
-    """The frozen timm model (eval mode, classifier removed) and a description of its weights.
+def load_backbone(
+    arch: str = DEFAULT_ARCH, weights: str | os.PathLike | None = None, *, seed: int = 0, keep_classifier: bool = False
+):
+    """The frozen timm model (eval mode, classifier removed unless ``keep_classifier``: then it
+    returns the ImageNet logits) and a description of its weights.
 
     Returns ``(model, info)`` with ``info = {"arch", "weights", "sha256", "mapping"}``.
     """
@@ -183,7 +186,8 @@ def load_backbone(arch: str = DEFAULT_ARCH, weights: str | os.PathLike | None = 
         info = {"weights": str(path), "path": str(path), "mapping": "by-name"}
     if state is not None:
         model.load_state_dict(state, strict=True)
-    model.reset_classifier(0)
+    if not keep_classifier:
+        model.reset_classifier(0)
     model.eval()
     for p in model.parameters():
         p.requires_grad_(False)
@@ -258,21 +262,26 @@ class FrozenEmbedder:
         seed: int = 0,
         threads: int | None = None,
         batch_size: int = 32,
+        logits: bool = False,
     ):
         torch = _require_torch()
         if threads is not None:
             torch.set_num_threads(int(threads))
         self.config = config or InputConfig()
-        self.model, self.info = load_backbone(arch, weights, seed=seed)
+        self.logits = bool(logits)  # the classifier's logits (ImageNet classes) instead of pooled features
+        self.model, self.info = load_backbone(arch, weights, seed=seed, keep_classifier=self.logits)
         self.batch_size = int(batch_size)
-        self.feature_dim = int(self.model.num_features) * len(self.config.views)
+        self.feature_dim = self._width() * len(self.config.views)
         self.n_parameters = int(sum(p.numel() for p in self.model.parameters()))
 
     def use_whole_image(self) -> None:
         """For a dataset without gaze: embed the whole image (one view) instead of a window
         around the centre or a star drawn there."""
         self.config = InputConfig("whole", self.config.crop_share, self.config.image_size)
-        self.feature_dim = int(self.model.num_features)
+        self.feature_dim = self._width()
+
+    def _width(self) -> int:
+        return int(self.model.num_classes if self.logits else self.model.num_features)
 
     def fingerprint(self) -> str:
         """Hash of everything that determines an embedding (for the feature cache)."""
@@ -290,6 +299,8 @@ class FrozenEmbedder:
             torch.__version__,
             "v1",
         ]
+        if self.logits:  # (only then: the fingerprints of pooled features stay as they were)
+            parts.append("logits")
         return hashlib.sha256("|".join(parts).encode()).hexdigest()[:16]
 
     def embed(self, images, focus) -> np.ndarray:
