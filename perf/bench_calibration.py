@@ -18,7 +18,7 @@ from scipy.optimize import minimize
 from threadpoolctl import threadpool_limits
 
 from spbench.scoring import calibration as cal
-from spbench.scoring.calibration import dirichlet
+from spbench.scoring.calibration import dirichlet, numerics
 
 
 def softmax(z):
@@ -74,7 +74,7 @@ def main():
         t_tr, _ = best_of(lambda c=c: c.transform(probs, feats), args.repeats)
         print(f"  {name:36s} fit {t_fit * 1e3:9.1f} ms   transform {t_tr * 1e3:7.2f} ms")
 
-    x = np.log(np.maximum(probs, cal.PROB_FLOOR))
+    x = np.log(np.maximum(probs, numerics.PROB_FLOOR))
     problem = dirichlet._DirichletProblem(x, labels, args.k)
     print("DC single fit (λ, μ): preconditioned vs raw L-BFGS, 1 BLAS thread")
     with threadpool_limits(limits=1, user_api="blas"):

@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 
 from spbench.scoring import calibration as cal
-from spbench.scoring.calibration import density_aware, dirichlet, numerics
+from spbench.scoring.calibration import density_aware, dirichlet, numerics, selection
 from spbench.scoring.score import snap_top_ties
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -67,8 +67,8 @@ def test_exact_ties_in_the_search_go_to_the_strongest_regularisation():
     nlls = [r["nll"] for r in fitted.cv_results_]
     assert max(nlls) - min(nlls) < 1e-9  # the case is a real tie
     # the rule itself: a rounding-level "minimum" later in the grid does not win; a real one does
-    assert cal.first_near_minimum(np.array([2.5 + 1e-15, 2.5, 3.0])) == 0
-    assert cal.first_near_minimum(np.array([2.5 + 1e-3, 2.5, 3.0])) == 1
+    assert selection.first_near_minimum(np.array([2.5 + 1e-15, 2.5, 3.0])) == 0
+    assert selection.first_near_minimum(np.array([2.5 + 1e-3, 2.5, 3.0])) == 1
 
 
 def test_dac_fit_is_a_stationary_point_to_rounding_level():

@@ -33,26 +33,18 @@ The package's modules, by concern: :mod:`~spbench.scoring.calibration.base` (the
 protocol, the registry, save / load), :mod:`~spbench.scoring.calibration.numerics`,
 :mod:`~spbench.scoring.calibration.temperature`, :mod:`~spbench.scoring.calibration.dirichlet`,
 :mod:`~spbench.scoring.calibration.selection` (the (λ, μ) cross-validation's folds
-and tie rule) and :mod:`~spbench.scoring.calibration.density_aware`.  This was one
-module, ``benchmark/calibration.py``; every public name it had is still
-importable from here (the private ``_helpers`` live in their submodules).
-A test that monkeypatches a constant (``CV_MAX_SAMPLES``, ``TS_NEWTON_MIN_ROWS``,
-``TRANSFORM_BLOCK``, ...) must patch the submodule that uses it: the names here
-are re-exported copies.
+and tie rule) and :mod:`~spbench.scoring.calibration.density_aware`.  The package
+exports the calibrators and the registry; a tuning constant (``CV_MAX_SAMPLES``,
+``TS_NEWTON_MIN_ROWS``, ``TRANSFORM_BLOCK``, ...) is read from, and patched in, its own submodule.
 """
 
 from __future__ import annotations
 
 # Each module registers its calibrator as it is imported: the three imports below, kept in
 # this order (``isort: split``), give CALIBRATORS its order (temperature, dirichlet, density_aware).
-from spbench.scoring.calibration.temperature import TS_NEWTON_MIN_ROWS as TS_NEWTON_MIN_ROWS
 from spbench.scoring.calibration.temperature import TemperatureScaling
 
 # isort: split
-from spbench.scoring.calibration.dirichlet import CV_HESSIAN_ROWS as CV_HESSIAN_ROWS
-from spbench.scoring.calibration.dirichlet import CV_MAX_SAMPLES as CV_MAX_SAMPLES
-from spbench.scoring.calibration.dirichlet import DEFAULT_LAMBDAS as DEFAULT_LAMBDAS
-from spbench.scoring.calibration.dirichlet import DEFAULT_MUS as DEFAULT_MUS
 from spbench.scoring.calibration.dirichlet import DirichletCalibration
 
 # isort: split
@@ -69,12 +61,6 @@ from spbench.scoring.calibration.base import (
     calibrator_from_dict,
     load_calibrator,
 )
-from spbench.scoring.calibration.numerics import PROB_FLOOR as PROB_FLOOR
-from spbench.scoring.calibration.numerics import TRANSFORM_BLOCK as TRANSFORM_BLOCK
-from spbench.scoring.calibration.selection import CV_TIE_RTOL as CV_TIE_RTOL
-from spbench.scoring.calibration.selection import first_near_minimum as first_near_minimum
-from spbench.validation import ROW_SUM_TOLERANCE as ROW_SUM_TOLERANCE
-from spbench.validation import check_features, check_labels, check_probs
 
 __all__ = [
     "CALIBRATORS",
@@ -87,8 +73,5 @@ __all__ = [
     "NotFittedError",
     "TemperatureScaling",
     "calibrator_from_dict",
-    "check_features",
-    "check_labels",
-    "check_probs",
     "load_calibrator",
 ]
