@@ -55,7 +55,7 @@ from spbench.leaderboard.values import pick_lowest
 from spbench.submission import ledger as ledgers
 from spbench.submission import load as submission_module
 from spbench.submission.load import SCORES_FILE, default_jobs
-from spbench.submission.sealed import sealed_flag
+from spbench.submission.sealed import sealed_verdict
 from spbench.submission.verify import code_digest, csv_safe_frame, reproduction_status, rescored_for
 from spbench.system.parallel import process_map
 from spbench.version import __version__
@@ -357,12 +357,20 @@ def render_index(
 
 def sealed_view(submission, ledger) -> dict | None:
     """What the site shows of an entry's sealed tier: the ledger's sealed record for its current content
-    (:func:`spbench.submission.ledger.sealed_result`) with ``flagged`` recomputed from its paired interval
-    (:func:`spbench.submission.sealed.sealed_flag`); None without one."""
+    (:func:`spbench.submission.ledger.sealed_result`) with its ``verdict`` recomputed from its paired interval
+    (:func:`spbench.submission.sealed.sealed_verdict`: memorised or leaked, failed on the sealed draw, or None)
+    and ``flagged`` (a verdict); None without one."""
     result = ledgers.sealed_result(submission.path, submission.seeds, {} if ledger is None else ledger)
     if result is None:
         return None
-    return {**result, "flagged": sealed_flag(result), "seeds": dict(result.get("seeds") or {})}
+    verdict = sealed_verdict(result)
+    return {
+        **result,
+        "verdict": verdict,
+        "flagged": verdict is not None,
+        "failed": dict(result.get("failed") or {}),
+        "seeds": dict(result.get("seeds") or {}),
+    }
 
 
 def check_repository_url(url: str | None) -> str | None:

@@ -46,7 +46,7 @@ def seal_file(tmp_path_factory) -> Path:
     return _write_seal(tmp_path_factory.mktemp("seal") / "seal.json", hashlib.sha256(b"spbench test seal").digest())
 
 
-def _entry(base: Path, spec: str, name: str) -> Path:
+def _entry(base: Path, spec: str, name: str, **model_kwargs) -> Path:
     """evaluate + score + submit one entry on GraspSynth tiny seed0; its submission folder."""
     loaded = datasets.load_split_samples("graspsynth-v1", SPLIT, size="tiny")
     run = base / "runs" / f"{name}-{SPLIT}"
@@ -59,6 +59,7 @@ def _entry(base: Path, spec: str, name: str) -> Path:
         progress=False,
         split_hash=loaded.provenance.hash,
         dataset=dataset,
+        model_kwargs=model_kwargs,
     )
     args = ["score", str(run / "predictions.parquet"), "--dataset", "graspsynth-v1", "--split", SPLIT]
     args += ["--size", "tiny", "--out", str(run / "scores"), "--bootstrap", "10", "--no-figures"]
@@ -79,6 +80,7 @@ def entries(tmp_path_factory) -> Path:
         (f"{SPY}:RegenerateSpy", "spy"),
     ):
         _entry(base, spec, name)
+    _entry(base, f"{SPY}:RegenerateSpy", "refuser", refuse_fresh=True)
     return base / "subs"
 
 
@@ -88,12 +90,12 @@ def reproduced(entries, seal_file, tmp_path_factory) -> Path:
     ledger = tmp_path_factory.mktemp("ledger") / "reproductions.json"
     try:
         code = main(
-            ["leaderboard", "reproduce", "uniform", "colour-histogram", "spy", "--submissions", str(entries)]
+            ["leaderboard", "reproduce", "uniform", "colour-histogram", "spy", "refuser", "--submissions", str(entries)]
             + ["--ledger", str(ledger), "--quiet", "--sealed", "--seal", str(seal_file)]
         )
     except SystemExit as exit:
         code = int(exit.code or 0)
-    assert code in (0, 1)  # 1: some entry was not reproduced (an unsandboxed machine); the sealed numbers stand
+    assert code == 1  # the refuser is not reproduced (and on a machine without the sandbox, none is)
     return ledger
 
 
@@ -284,3 +286,15 @@ def test_reproduce_sealed_needs_a_seal(entries, tmp_path, monkeypatch, capsys):
         + ["--private-catalogue", str(ROOT / "benchmark" / "data" / "catalogue.yaml"), "--quiet"]
     )
     assert code == 2 and "--sealed" in capsys.readouterr().err
+
+
+def test_a_plugin_that_fails_on_the_sealed_draw_is_not_reproduced_and_is_flagged(reproduced, entries, tmp_path):
+    (record,) = [r for r in read_ledger(reproduced).values() if r["name"] == "refuser"]
+    assert record["seeds"][SPLIT]["max_abs_difference"] == 0.0  # the frozen scenes reproduce
+    assert record["reproduced"] is False and sealing.FAILED in record["reason"]
+    assert record["sealed"]["flag"] == sealing.FAILED and SPLIT in record["sealed"]["failed"]
+    build_site(entries, tmp_path / "site", ledger=reproduced)
+    index = (tmp_path / "site" / "index.html").read_text()
+    assert f"⚠ {sealing.FAILED}" in index and "sealed: failed" in index
+    page = (tmp_path / "site" / "submissions" / "refuser.html").read_text()
+    assert "<strong>sealed</strong>: failed" in page and "a scene the public seeds do not render" in page

@@ -27,7 +27,7 @@ import numpy as np
 import pandas as pd
 
 from spbench.data import datasets
-from spbench.errors import InvalidSubmissionError
+from spbench.errors import InvalidPredictionsError, InvalidSubmissionError, PluginError
 from spbench.io import file_sha256
 from spbench.run import environment_info, evaluate
 from spbench.run import sandbox as run_sandbox
@@ -37,6 +37,7 @@ from spbench.submission.ledger import record_reproduction
 from spbench.submission.load import load_submission
 from spbench.submission.seal import Seal, load_seal
 from spbench.submission.sealed import (
+    FAILED,
     PrivateTypes,
     combine_seeds,
     load_private_types,
@@ -189,6 +190,7 @@ def reproduce_submission(
     seeds: dict = {}
     boxes: dict = {}
     gaps: dict = {}
+    failures: dict = {}
     with tempfile.TemporaryDirectory(prefix="spbench-reproduce-", dir=work) as tmp:
         for seed in submission.seeds:
             run = seed.records.get("run.json")
@@ -238,10 +240,13 @@ def reproduce_submission(
             echo(f"  max |difference| {diff:.3g}: {verdict}{'' if sandboxed else ' (NOT sandboxed)'}")
             if the_seal is not None and private is not None:
                 echo(f"  sealed draw of {seed.name} (seal {the_seal.seal_id})")
-                gaps[seed.name] = _sealed_seed(
-                    the_seal, private, folder, seed, spec, run, samples, vocab, Path(tmp), progress
-                )
-                g = gaps[seed.name]
+                try:
+                    g = _sealed_seed(the_seal, private, folder, seed, spec, run, samples, vocab, Path(tmp), progress)
+                except (PluginError, InvalidPredictionsError) as exc:  # it ran on the frozen scenes, not on these
+                    failures[seed.name] = " ".join(str(exc).split())[:500]
+                    echo(f"  the plugin failed on the sealed draw of {seed.name}: {failures[seed.name]}")
+                    continue
+                gaps[seed.name] = g
                 echo(
                     f"  SP frozen {g['frozen_sp']['estimate']:.3f}, sealed {g['sealed_sp']['estimate']:.3f}; "
                     f"frozen − sealed {g['difference']['estimate']:+.3f} "
@@ -263,17 +268,21 @@ def reproduce_submission(
         record["reason"] = unsandboxed_reason(boxes)
         echo(f"  {submission.name}: {record['reason']}")
     if the_seal is not None and private is not None:
-        combined = combine_seeds(list(gaps.values()))
         record["sealed"] = {
             "seal_id": the_seal.seal_id,
-            "per_type": next(iter(gaps.values()))["per_type"],
+            "per_type": next((g["per_type"] for g in gaps.values()), None),
             "private_object_types": list(private.names),
             "private_catalogue_sha256": private.sha256,
-            **combined,
+            **(combine_seeds(list(gaps.values())) if gaps and not failures else {}),
             "seeds": {name: {k: v for k, v in g.items() if k != "replicates"} for name, g in gaps.items()},
         }
-        if combined["flag"]:
-            echo(f"  {submission.name}: frozen SP exceeds sealed SP beyond the paired interval: {combined['flag']}")
+        if failures:
+            record["sealed"] |= {"failed": failures, "flag": FAILED}
+            record["reproduced"] = False
+            failed = "; ".join(f"{name}: {message}" for name, message in failures.items())
+            record["reason"] = "; ".join([*([record["reason"]] if "reason" in record else []), f"{FAILED} ({failed})"])
+        if record["sealed"].get("flag"):
+            echo(f"  {submission.name}: {record['sealed']['flag']} (sealed tier)")
     # an infinite difference (other ids) is stored as null
     path, key = record_reproduction(folder, record, None if ledger is None else Path(ledger))
     return {**record, "ledger": str(path), "content_sha256": key}

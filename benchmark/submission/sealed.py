@@ -12,8 +12,8 @@ them.
 :func:`render_sealed` draws one frozen split's sealed test scenes (I/O); :func:`paired_gap` compares a
 model's accuracy on the frozen unseen test with its accuracy on the sealed one, resampling the same
 object types on both sides (cluster bootstrap, PROTOCOL §8) (pure); :func:`combine_seeds` averages the
-seeds' replicates, and :func:`sealed_flag` says when the frozen score exceeds the sealed score by more
-than the paired interval: memorised or leaked.
+seeds' replicates, and :func:`sealed_verdict` says when the frozen score exceeds the sealed score by more
+than the paired interval (memorised or leaked), or the plugin failed on the sealed draw.
 """
 
 from __future__ import annotations
@@ -38,8 +38,11 @@ from spbench.submission.seal import Seal
 
 #: Prefix of a sealed sample id; the rest is 20 hex digits derived from the seal.
 SEALED_ID_PREFIX = "sealed-"
-#: What a flagged entry is called on the site and in the ledger.
+#: What a flagged entry is called on the site and in the ledger: its frozen SP exceeds its sealed SP by more
+#: than the paired interval ...
 FLAG = "memorised or leaked"
+#: ... or its plugin ran on the frozen scenes but failed on the sealed ones.
+FAILED = "failed on the sealed draw"
 #: Bootstrap of the paired comparison (the protocol's defaults).
 N_RESAMPLES, BOOTSTRAP_SEED, CONFIDENCE = 1000, 0, 0.95
 
@@ -266,12 +269,22 @@ def combine_seeds(per_seed: list[dict]) -> dict:
     }
     privates = [s["private_sp"] for s in per_seed if s.get("private_sp") is not None]
     out["private_sp"] = float(np.mean(privates)) if privates else None
-    out["flag"] = FLAG if sealed_flag(out) else None
+    out["flag"] = sealed_verdict(out)
     return out
 
 
-def sealed_flag(result: dict | None) -> bool:
-    """True when the frozen SP exceeds the sealed SP by more than the paired interval: the lower end of the
-    paired 95 % interval of frozen − sealed lies above 0."""
+def sealed_verdict(result: dict | None) -> str | None:
+    """:data:`FLAG` when the frozen SP exceeds the sealed SP by more than the paired interval (the lower end of
+    the paired 95 % interval of frozen − sealed lies above 0), :data:`FAILED` when the record says the plugin
+    failed on the sealed draw (``"failed"``), else None."""
+    if (result or {}).get("failed"):
+        return FAILED
     low = ((result or {}).get("difference") or {}).get("low")
-    return isinstance(low, (int, float)) and not isinstance(low, bool) and np.isfinite(low) and low > 0
+    if isinstance(low, (int, float)) and not isinstance(low, bool) and np.isfinite(low) and low > 0:
+        return FLAG
+    return None
+
+
+def sealed_flag(result: dict | None) -> bool:
+    """True when :func:`sealed_verdict` flags the result (memorised or leaked, or failed on the sealed draw)."""
+    return sealed_verdict(result) is not None

@@ -1,7 +1,7 @@
 """A spy that needs no file of the run (issue 21, route 5): it imports spbench, renders GraspSynth again with
 the public generator seed and reads each batch's labels off a table of pixel hashes.  On the frozen split
 it scores SP close to 1; on the sealed draw (fresh scenes from the maintainer's seal) it finds nothing
-and answers uniformly (tests/test_sealed.py)."""
+and answers uniformly, or with ``refuse_fresh`` fails (tests/test_sealed_tier.py)."""
 
 import hashlib
 
@@ -24,9 +24,10 @@ class RegenerateSpy(GraspModel):
 
     metadata = ModelMetadata(name="test-regenerate-spy", parameters=0, roles=("edge",))
 
-    def __init__(self, **_):
+    def __init__(self, refuse_fresh: bool = False, **_):
         self.grasp_of: dict[str, int] | None = None
         self.vocab = default_vocabulary()
+        self.refuse_fresh = refuse_fresh  # fail on scenes it cannot look up (the sealed draw) instead of guessing
 
     def _render(self, resolution: int) -> dict[str, int]:
         size = RESOLUTION_OF_SIZE[resolution]
@@ -47,6 +48,8 @@ class RegenerateSpy(GraspModel):
         probs = np.full((len(images), k), 1.0 / k)
         for row, image in enumerate(images):
             label = self.grasp_of.get(_digest(image))
+            if label is None and self.refuse_fresh:
+                raise RuntimeError("a scene the public seeds do not render")
             if label is not None:
                 probs[row] = 0.0
                 probs[row, label] = 1.0
