@@ -22,6 +22,7 @@ import datetime as _dt
 import json
 import tempfile
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -253,7 +254,7 @@ def reproduce_submission(
                     f"[{g['difference']['low']:+.3f}, {g['difference']['high']:+.3f}]"
                 )
     sandboxed = all(is_sandboxed(box) for box in boxes.values())
-    record = {
+    record: dict[str, Any] = {
         "format": "spbench-reproduction/1",
         "name": submission.name,
         "reproduced": all(s["reproduced"] for s in seeds.values()),
