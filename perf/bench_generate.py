@@ -89,8 +89,9 @@ def time_variants(config, n_scenes: int = 40) -> None:
     import numpy as np
 
     from spbench.data.catalogue import load_catalogue
-    from spbench.data.graspsynth import sample_rng, sample_scene
+    from spbench.data.graspsynth import sample_rng
     from spbench.data.render import Renderer
+    from spbench.data.scenes import sample_scene
 
     cat = load_catalogue()
     types = [cat.object_types[k % len(cat)] for k in range(n_scenes)]

@@ -19,13 +19,13 @@ from spbench.data.adapters.manifest import (
     load_manifest_table,
 )
 from spbench.data.adapters.mds1 import (
-    InvalidMds1Error,
     candidate_frames,
     convert_mds1,
     load_mds1_labels,
     read_subject,
     sample_uniform,
 )
+from spbench.data.adapters.mds1_frames import InvalidMds1Error
 from spbench.errors import InvalidInputError, OutputExistsError
 from spbench.splits import make_split
 

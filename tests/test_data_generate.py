@@ -17,14 +17,13 @@ from spbench.data.catalogue import load_catalogue
 from spbench.data.graspsynth import (
     GENERATOR_VERSION,
     GenerationConfig,
-    boxes_from_instance,
     cache_dir,
     ensure_generated,
     generate,
     load_metadata,
-    sample_gaze,
     sample_id,
 )
+from spbench.data.scenes import boxes_from_instance, sample_gaze
 from spbench.errors import InvalidInputError, OutputExistsError
 
 
@@ -246,8 +245,9 @@ def test_attribute_corpus_has_no_grasp_labels(tmp_path):
 
 def test_reused_world_renders_like_an_empty_world():
     """The renderer keeps table, floor and grid between scenes; the result must equal a fresh world's."""
-    from spbench.data.graspsynth import sample_rng, sample_scene
+    from spbench.data.graspsynth import sample_rng
     from spbench.data.render import Renderer
+    from spbench.data.scenes import sample_scene
 
     cat = load_catalogue()
     cfg = GenerationConfig(size="tiny", resolution=48)

@@ -31,7 +31,8 @@ from spbench.data.catalogue import (
     load_catalogue,
     size_attributes,
 )
-from spbench.data.graspsynth import GenerationConfig, _png, _renderer, default_workers, sample_gaze, sample_scene
+from spbench.data.graspsynth import GenerationConfig, _png, _renderer, default_workers
+from spbench.data.scenes import sample_gaze, sample_scene
 from spbench.io import prepare_output_dir, write_json_atomic, write_table_atomic
 from spbench.system.spawn import spawn_context  # spawned without re-importing the caller's __main__
 

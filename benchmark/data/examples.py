@@ -8,7 +8,8 @@ import numpy as np
 
 from spbench.data.catalogue import load_catalogue
 from spbench.data.focus import draw_focus
-from spbench.data.graspsynth import GenerationConfig, _renderer, sample_gaze, sample_rng, sample_scene
+from spbench.data.graspsynth import GenerationConfig, _renderer, sample_rng
+from spbench.data.scenes import sample_gaze, sample_scene
 from spbench.io import write_with
 
 

@@ -16,8 +16,8 @@ Layout of a generated directory::
     DIR/seg/{type}/{id}.png      instance map (0 table/background, 1 target, 2.. distractors)
     DIR/.parts/                  per-chunk partial metadata (resume state)
 
-The pure scene sampling lives in :mod:`spbench.data.scenes` (re-exported
-here: ``spbench.data.graspsynth.sample_scene`` keeps working).
+The pure scene sampling lives in :mod:`spbench.data.scenes`; this module is the shell
+around it (the configuration, seeds, rendering, files and the cache).
 
 Coordinates: gaze and boxes are normalised to [0, 1] with the origin at the
 top-left image corner, x to the right, y down.
@@ -42,7 +42,7 @@ from tqdm import tqdm
 from spbench.data import DATASET_NAME
 from spbench.data.catalogue import Catalogue, load_catalogue, size_attributes
 from spbench.data.render import Renderer
-from spbench.data.scenes import SceneDraw, boxes_from_instance, object_colors, place_object, sample_gaze, sample_scene  # noqa: F401 (SceneDraw, object_colors, place_object: re-exported, their old home)
+from spbench.data.scenes import boxes_from_instance, sample_gaze, sample_scene
 from spbench.errors import InvalidInputError, OutputExistsError, require_modules
 from spbench.io import write_json_atomic, write_table_atomic
 from spbench.system.spawn import spawn_context  # spawned without re-importing the caller's __main__

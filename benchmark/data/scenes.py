@@ -3,8 +3,7 @@
 One sample's scene (target object, distractors, camera, light, table colours)
 and its gaze are drawn from the sample's own ``np.random.Generator``
 (:func:`spbench.data.graspsynth.sample_rng`); nothing here renders or writes
-files.  Moved out of :mod:`spbench.data.graspsynth`, which re-exports every
-name, so ``spbench.data.graspsynth.sample_scene`` keeps working.
+files.  :mod:`spbench.data.graspsynth` (the generator's shell) calls it.
 """
 
 from __future__ import annotations
@@ -12,15 +11,25 @@ from __future__ import annotations
 import colorsys
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 import numpy as np
 
 from spbench.data.catalogue import MATERIALS, Catalogue, ObjectType, part_extents
 from spbench.data.render import TABLE_SIZE, Camera, Light, PartShape, Scene, SceneObject, axis_quaternion, specular_of
 
-if TYPE_CHECKING:  # an import cycle otherwise: graspsynth imports this module
-    from spbench.data.graspsynth import GenerationConfig
+
+class SceneOptions(Protocol):
+    """What a scene needs of the generation's options: a
+    :class:`spbench.data.graspsynth.GenerationConfig` is one (the generator imports this module, so this
+    module names only the two fields it reads)."""
+
+    @property
+    def appearance(self) -> str: ...
+
+    @property
+    def image_size(self) -> int: ...
+
 
 _TABLE_TONES = ("#c8a27a", "#8b5a3c", "#e9e4da", "#9ea3a8", "#5d7f63", "#d9cbb0", "#4a4e57", "#b7c4cf")
 _FLOOR_TONES = ("#6b6159", "#3f3f46", "#a39c92", "#5a4632", "#7d8a96")
@@ -89,7 +98,7 @@ class SceneDraw:
     azimuth_deg: float
 
 
-def sample_scene(cat: Catalogue, obj: ObjectType, config: GenerationConfig, rng: np.random.Generator) -> SceneDraw:
+def sample_scene(cat: Catalogue, obj: ObjectType, config: SceneOptions, rng: np.random.Generator) -> SceneDraw:
     """Draw one scene: target on the table, 0-3 distractors, camera at reach distance, light."""
     dims = obj.sample_dims(rng)
     colors, material = object_colors(obj, config.appearance, rng)

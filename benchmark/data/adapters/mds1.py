@@ -40,13 +40,7 @@ from scipy.io import loadmat
 from tqdm import tqdm
 
 from spbench.data.adapters.manifest import load_manifest, normalise_manifest
-from spbench.data.adapters.mds1_frames import FRAME_SUFFIXES as FRAME_SUFFIXES  # re-exported: defined here before
-from spbench.data.adapters.mds1_frames import VIDEO_SUFFIXES as VIDEO_SUFFIXES
-from spbench.data.adapters.mds1_frames import FrameFolder as FrameFolder
-from spbench.data.adapters.mds1_frames import FrameSource as FrameSource
-from spbench.data.adapters.mds1_frames import InvalidMds1Error as InvalidMds1Error
-from spbench.data.adapters.mds1_frames import VideoFile as VideoFile
-from spbench.data.adapters.mds1_frames import open_frames as open_frames
+from spbench.data.adapters.mds1_frames import InvalidMds1Error, open_frames
 from spbench.errors import InvalidVocabularyError, OutputExistsError
 from spbench.io import to_jsonable
 from spbench.vocabulary import Vocabulary, load_vocabulary

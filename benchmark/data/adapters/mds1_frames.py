@@ -1,6 +1,6 @@
 """MDS-1's scene-camera frames: random access to a subject's video or folder of extracted frames.
 
-Split from :mod:`spbench.data.adapters.mds1` (the converter), which re-exports every name here.
+The converter, :mod:`spbench.data.adapters.mds1`, reads frames through :func:`open_frames`.
 OpenCV or imageio read videos when one is installed; a folder of frames needs only Pillow.
 """
 
