@@ -109,6 +109,7 @@ from spbench.run.plan import (
 )
 from spbench.run.process import CHILD_ENV_KEEP, DEFAULT_LOAD_TIMEOUT, ModelProcess, child_environment, descendants
 from spbench.run.provenance import environment_info, git_commit
+from spbench.run.sandbox import SandboxLimits, sandbox_status, sandboxed, unsandboxed_reason
 from spbench.run.validate import validate_block
 
 __all__ = [
@@ -134,6 +135,7 @@ __all__ = [
     "PluginTimeoutError",
     "RUN_FILES",
     "RunResult",
+    "SandboxLimits",
     "SAMPLE_COLUMNS",
     "SPLIT_ORDER",
     "child_environment",
@@ -154,9 +156,12 @@ __all__ = [
     "plan_fingerprint",
     "read_chunks",
     "samples_problems",
+    "sandbox_status",
+    "sandboxed",
     "shard_bounds",
     "to_real_ids",
     "train_yolo_labels",
+    "unsandboxed_reason",
     "validate_block",
     "work_order",
     "write_chunk",

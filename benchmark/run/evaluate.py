@@ -16,12 +16,14 @@ import sys
 import time
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
+from contextlib import suppress
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
 
+from spbench.data.image_cache import cache_root
 from spbench.errors import InvalidInputError, OutputExistsError, PluginError
 from spbench.io import check_writable_dir, write_json_atomic, write_table_atomic
 from spbench.plugin import vocabulary_problem
@@ -297,6 +299,7 @@ def _evaluate_locked(
                 network=allow_network,
                 limits=SandboxLimits.parse(limits),
                 inputs=inputs.prepare(),
+                protected=_protected_places(out, work, image_cache_root),
             )
             metadata, child_env, sandbox = proc.metadata, proc.environment, proc.sandbox
             # Kept for run.json even if the process is killed before run.json is written.
@@ -479,6 +482,20 @@ def _write_secret(path: Path, secret: bytes) -> None:
     with os.fdopen(fd, "wb") as handle:
         handle.write(secret)
     os.replace(tmp, path)
+
+
+def _protected_places(out: Path, work, image_cache_root) -> tuple[Path, ...]:
+    """What no model option may show the model: the run folder, the image cache, the datasets and every
+    other folder of spbench's cache but the paper models' checkpoints, and the images' common folder."""
+    places = [Path(out), cache_root() if image_cache_root is None else Path(image_cache_root)]
+    spbench_cache = cache_root().parent
+    with suppress(OSError):
+        places += [p for p in spbench_cache.iterdir() if p.name != "paper-models"]
+    images = work["image"].astype(str).tolist() if "image" in work.columns else []
+    if images:
+        with suppress(ValueError):
+            places.append(Path(os.path.commonpath([os.path.abspath(p) for p in images])))
+    return tuple(places)
 
 
 def _network_of(child_env: dict, allow_network: bool) -> bool:

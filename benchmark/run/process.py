@@ -148,9 +148,56 @@ def _module_location(target: str) -> list[Path]:
     return [Path(found.origin)]
 
 
-def plugin_paths(spec: str, model_kwargs: dict | None = None) -> list[Path]:
+#: Files that make a folder a run folder, a dataset or a parent of one: never shown to a model.
+_RUN_MARKERS = ("truth.csv", "predictions.parquet", "run.json", "plan.json", "index.json", "samples.csv")
+
+
+def _holds_answers(folder: Path, depth: int = 3) -> bool:
+    """Whether ``folder`` (up to ``depth`` levels down, at most a few thousand entries) holds a run folder,
+    a truth table or an image cache's index; an unreadable or huge folder counts as holding one."""
+    seen = 0
+    stack = [(folder, 0)]
+    while stack:
+        current, level = stack.pop()
+        try:
+            entries = list(os.scandir(current))
+        except OSError:
+            return True
+        for entry in entries:
+            seen += 1
+            if seen > 5000 or entry.name in _RUN_MARKERS:
+                return True
+            if level < depth and entry.is_dir(follow_symlinks=False):
+                stack.append((Path(entry.path), level + 1))
+    return False
+
+
+def option_path_problem(path: Path, protected=()) -> str | None:
+    """Why the option path ``path`` may not be shown to the model (None: it may, read-only).
+
+    An option naming a file or folder (a weights file, a model folder) is shown to the model, but never
+    one that is, holds or lies in a protected place (the run folder, the image and dataset caches, the
+    samples' image folders), the file system root or a home folder, nor a folder that holds a run or a
+    truth table: a submission's options cannot open the answers."""
+    resolved = path.resolve()
+    homes = {Path.home().resolve(), Path("/").resolve(), Path("/tmp").resolve()}
+    if resolved in homes:
+        return f"{path}: a model option may not name {resolved} (it would show the model everything under it)"
+    for place in protected:
+        place = Path(place).resolve()
+        if resolved == place or place in resolved.parents or resolved in place.parents:
+            return f"{path}: a model option may not name a path that is in or holds {place}"
+    if resolved.is_dir() and _holds_answers(resolved):
+        return f"{path}: the folder holds a run, a truth table or a cache index; name the weights themselves"
+    if resolved.is_file() and resolved.name in _RUN_MARKERS:
+        return f"{path}: a model option may not name a run's or a dataset's {resolved.name}"
+    return None
+
+
+def plugin_paths(spec: str, model_kwargs: dict | None = None, protected=()) -> list[Path]:
     """The paths the sandbox shows read-only for ``spec``: the plugin file (or the folder of its module,
-    found without importing it) and every option whose value is an existing path (declared weights)."""
+    found without importing it) and every option whose value is an existing path (declared weights),
+    unless :func:`option_path_problem` refuses it (a PluginError naming the option)."""
     paths: list[Path] = []
     if is_file_spec(spec):
         paths.append(Path(spec.rsplit(":", 1)[0]))
@@ -163,8 +210,11 @@ def plugin_paths(spec: str, model_kwargs: dict | None = None) -> list[Path]:
             paths += _module_location(target)
         else:
             paths.append(Path(target.rsplit(":", 1)[0]))
-    for value in (model_kwargs or {}).values():
+    for key, value in (model_kwargs or {}).items():
         if isinstance(value, str) and ("/" in value or value.startswith(".")) and os.path.exists(value):
+            problem = option_path_problem(Path(value), protected)
+            if problem:
+                raise PluginError(f"model option {key}={value!r}: {problem}")
             paths.append(Path(value))
     return paths
 
@@ -196,6 +246,7 @@ class ModelProcess:
     limits: SandboxLimits | None = None
     inputs: Path | None = None  # the run's inputs folder, read-only at /inputs in the sandbox
     read_only: tuple = ()  # more paths to show read-only (declared weights)
+    protected: tuple = ()  # paths no option may show (the run folder, the caches, the images' folders)
     mode: str = "model"
     metadata: dict = field(default_factory=dict)
     environment: dict = field(default_factory=dict)
@@ -216,15 +267,21 @@ class ModelProcess:
                 writable[0].mkdir(parents=True, exist_ok=True)
             shared = [Path(p) for p in os.environ.get(SHARE_ENV, "").split(os.pathsep) if p]
             writable += shared
+            shown = [*plugin_paths(self.spec, self.model_kwargs, self.protected), *map(Path, self.read_only)]
             argv = bwrap_command(
                 argv,
-                read_only=[*plugin_paths(self.spec, self.model_kwargs), *map(Path, self.read_only)],
+                read_only=shown,
                 writable=writable,
                 inputs=self.inputs,
                 network=self.network,
                 limits=self.limits,
             )
-            self.sandbox = {**self.sandbox, "limits": self.limits.to_dict(), "uid": SANDBOX_UID}
+            self.sandbox = {
+                **self.sandbox,
+                "limits": self.limits.to_dict(),
+                "uid": SANDBOX_UID,
+                "read_only": sorted({str(p.resolve()) for p in shown}),
+            }
             if shared:  # recorded: a folder the model could write to (and read) outside its sandbox
                 self.sandbox["shared"] = [str(p) for p in shared]
         else:
