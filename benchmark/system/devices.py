@@ -15,8 +15,10 @@ import importlib
 import inspect
 import platform
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from pathlib import Path
+from types import ModuleType
+from typing import Any
 
 PREFERENCES = ("cpu", "cuda", "auto")
 
@@ -32,7 +34,7 @@ def cpu_name() -> str:
     return platform.processor() or platform.machine() or "unknown CPU"
 
 
-def _torch(torch_module=None):
+def _torch(torch_module: ModuleType | None = None) -> ModuleType | None:
     if torch_module is not None:
         return torch_module
     if "torch" in sys.modules:
@@ -43,7 +45,7 @@ def _torch(torch_module=None):
         return None
 
 
-def resolve_device(preference: str = "cpu", *, torch_module=None) -> dict:
+def resolve_device(preference: str = "cpu", *, torch_module: ModuleType | None = None) -> dict[str, str]:
     """``{"requested", "type" ("cpu"/"cuda"), "device" ("cpu"/"cuda:0"), "name"[, "note"]}``."""
     if preference not in PREFERENCES:
         raise ValueError(f"device preference {preference!r}: expected one of {', '.join(PREFERENCES)}")
@@ -54,7 +56,7 @@ def resolve_device(preference: str = "cpu", *, torch_module=None) -> dict:
         available = torch is not None and bool(torch.cuda.is_available())
     except Exception:  # a broken CUDA install reports itself as no CUDA
         available = False
-    if available:
+    if available and torch is not None:
         index = int(torch.cuda.current_device())
         return {
             "requested": preference,
@@ -72,18 +74,18 @@ def resolve_device(preference: str = "cpu", *, torch_module=None) -> dict:
     }
 
 
-def declared_preference(obj) -> str:
+def declared_preference(obj: object) -> str:
     """The ``device`` a model class, factory or instance declares in its metadata (default cpu)."""
     metadata = getattr(obj, "metadata", None)
     value = metadata.get("device") if isinstance(metadata, dict) else getattr(metadata, "device", None)
-    return value or "cpu"
+    return str(value or "cpu")
 
 
-def constructor_kwargs(obj, kwargs: dict, device: dict) -> dict:
+def constructor_kwargs(obj: object, kwargs: dict[str, Any], device: Mapping[str, str]) -> dict[str, Any]:
     """``kwargs`` plus ``device=<resolved>`` when ``obj``'s constructor takes ``device`` and the
     user gave none; unchanged for a CPU preference (nothing to pass)."""
     instantiated = inspect.isclass(obj) or (callable(obj) and not hasattr(obj, "predict"))  # as load_model
-    if device["requested"] == "cpu" or "device" in kwargs or not instantiated:
+    if device["requested"] == "cpu" or "device" in kwargs or not instantiated or not callable(obj):
         return kwargs
     try:
         parameters = inspect.signature(obj).parameters
@@ -92,10 +94,12 @@ def constructor_kwargs(obj, kwargs: dict, device: dict) -> dict:
     return {**kwargs, "device": device["device"]} if "device" in parameters else kwargs
 
 
-def synchronizer(device: dict, *, torch_module=None) -> Callable[[], None] | None:
+def synchronizer(device: Mapping[str, str], *, torch_module: ModuleType | None = None) -> Callable[[], None] | None:
     """A call that waits for the device's queued work (``torch.cuda.synchronize``), or None on the CPU."""
     if device["type"] != "cuda":
         return None
     torch = _torch(torch_module)
+    if torch is None:  # a cuda device was resolved, so torch imported; checked for the type's sake
+        return None
     name = device["device"]
     return lambda: torch.cuda.synchronize(name)

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import os
 import sys
+from collections.abc import Mapping
 
 #: Environment form, for a process about to start (parsed by glibc as size_t).
 MALLOC_DEFAULTS = {
@@ -32,7 +33,7 @@ _M_TRIM_THRESHOLD, _M_TOP_PAD, _M_MMAP_THRESHOLD = -1, -2, -3
 _MALLOPT = ((_M_MMAP_THRESHOLD, 1 << 30), (_M_TRIM_THRESHOLD, (1 << 31) - 1), (_M_TOP_PAD, 256 << 20))
 
 
-def user_chose(environ=None) -> bool:
+def user_chose(environ: Mapping[str, str] | None = None) -> bool:
     """Whether the environment already says how malloc should behave (then nothing is changed)."""
     environ = os.environ if environ is None else environ
     return (

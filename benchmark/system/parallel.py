@@ -16,6 +16,7 @@ import os
 from collections.abc import Callable, Iterable
 from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
+from typing import Any, TypeVar
 
 from spbench.errors import SpbenchError
 from spbench.system.spawn import spawn_context
@@ -24,6 +25,7 @@ from spbench.system.spawn import spawn_context
 MAX_THREADS = 4
 
 _POOL: ThreadPoolExecutor | None = None
+_T = TypeVar("_T")
 
 
 def n_threads() -> int:
@@ -39,7 +41,7 @@ def _pool() -> ThreadPoolExecutor:
     return _POOL
 
 
-def map_blocks(fn: Callable[[int, int], object], n_rows: int, block: int) -> list:
+def map_blocks(fn: Callable[[int, int], _T], n_rows: int, block: int) -> list[_T]:
     """``[fn(start, stop) for each block of rows]`` in block order, on the thread
     pool when there is more than one block and more than one thread."""
     bounds = [(s, min(s + block, n_rows)) for s in range(0, n_rows, block)]
@@ -55,12 +57,12 @@ def split_rows(n_rows: int, min_rows: int) -> int:
     return max(min_rows, -(-n_rows // threads))
 
 
-def run_all(tasks: Iterable[Callable[[], object]]) -> list:
+def run_all(tasks: Iterable[Callable[[], _T]]) -> list[_T]:
     """Run independent no-argument callables on the pool; results in order."""
-    tasks = list(tasks)
-    if len(tasks) < 2 or n_threads() < 2:
-        return [t() for t in tasks]
-    return [f.result() for f in [_pool().submit(t) for t in tasks]]
+    todo = list(tasks)
+    if len(todo) < 2 or n_threads() < 2:
+        return [t() for t in todo]
+    return [f.result() for f in [_pool().submit(t) for t in todo]]
 
 
 class WorkerCrashed(SpbenchError):
@@ -69,12 +71,12 @@ class WorkerCrashed(SpbenchError):
 
 
 def process_map(
-    fn: Callable[..., object],
-    items: Iterable[tuple],
+    fn: Callable[..., _T],
+    items: Iterable[tuple[Any, ...]],
     jobs: int,
     *,
     progress: Callable[[int, int], None] | None = None,
-) -> list:
+) -> list[_T]:
     """``[fn(*args) for args in items]``, on up to ``jobs`` worker processes when there are two
     tasks or more (in this process otherwise); results in the order of ``items``.
     ``progress(done, total)`` is called after each task.
@@ -90,13 +92,13 @@ def process_map(
     work = list(items)
     total = len(work)
     if jobs <= 1 or total < 2:
-        out = []
+        out: list[_T] = []
         for done, args in enumerate(work, 1):
             out.append(fn(*args))
             if progress is not None:
                 progress(done, total)
         return out
-    results: list = [None] * total
+    results: dict[int, _T] = {}
     try:
         with ProcessPoolExecutor(max_workers=min(jobs, total), mp_context=spawn_context()) as pool:
             futures = {pool.submit(fn, *args): k for k, args in enumerate(work)}
@@ -110,4 +112,4 @@ def process_map(
             "memory, or an instruction this CPU lacks, e.g. a forced OPENBLAS_CORETYPE); run again with "
             "--jobs 1 to see the error in this process"
         ) from None
-    return results
+    return [results[k] for k in range(total)]

@@ -26,13 +26,19 @@ import json
 import os
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import numpy as np
 from threadpoolctl import threadpool_info, threadpool_limits
+
+_In = TypeVar("_In")
+
+if TYPE_CHECKING:  # annotations only: the plugin interface is a later stage
+    from spbench.plugin import Batch, GraspModel
 
 #: Threads used while timing unless told otherwise (see the module docstring).
 DEFAULT_THREADS = 1
@@ -67,7 +73,7 @@ class LatencyResult:
     def mean_ms(self) -> float:
         return float(np.mean(self.raw_ms)) if len(self.raw_ms) else float("nan")
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         """JSON-ready form stored in ``latency.json``."""
         return {
             "source": "measured",
@@ -89,7 +95,7 @@ class LatencyResult:
 
 
 @contextmanager
-def pinned_threads(threads: int):
+def pinned_threads(threads: int) -> Iterator[dict[str, object]]:
     """Limit BLAS/OpenMP/torch thread pools to ``threads`` inside the block; restore afterwards.
 
     Yields a dict describing what was pinned (for ``latency.json``).
@@ -122,8 +128,8 @@ def pinned_threads(threads: int):
 
 
 def time_calls(
-    call: Callable[[object], object],
-    inputs: Sequence[object],
+    call: Callable[[_In], object],
+    inputs: Sequence[_In],
     *,
     warmup: int,
     synchronize: Callable[[], None] | None = None,
@@ -148,13 +154,13 @@ def time_calls(
 
 
 def measure_latency(
-    model,
-    batches: Sequence,
+    model: GraspModel,
+    batches: Sequence[Batch],
     *,
     warmup: int = DEFAULT_WARMUP,
     threads: int = DEFAULT_THREADS,
     synchronize: Callable[[], None] | None = None,
-) -> tuple[LatencyResult, dict]:
+) -> tuple[LatencyResult, dict[str, object]]:
     """Time ``model.predict`` on each single-sample :class:`~spbench.plugin.Batch` in ``batches``.
 
     ``synchronize``: see :func:`time_calls` (None on the CPU).
@@ -179,8 +185,8 @@ def pick_latency_samples(n_available: int, n: int) -> np.ndarray:
     return np.unique(np.linspace(0, n_available - 1, n).round().astype(np.int64))
 
 
-def read_latency(path: str | Path) -> dict:
+def read_latency(path: str | Path) -> dict[str, Any]:
     """Read a ``latency.json`` written by the runner (raw values as a float64 array)."""
-    data = json.loads(Path(path).read_text())
+    data: dict[str, Any] = json.loads(Path(path).read_text())
     data["raw_ms"] = np.asarray(data.get("raw_ms", []), dtype=np.float64)
     return data
