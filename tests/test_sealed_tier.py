@@ -17,6 +17,7 @@ import stat
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from spbench.cli import main
@@ -167,6 +168,11 @@ def test_the_sealed_draw_is_the_unseen_types_only_and_matches_no_public_scene(se
     public_hashes = {hashlib.sha256(Path(p).read_bytes()).hexdigest() for p in public["image"]}
     sealed_hashes = {hashlib.sha256(Path(p).read_bytes()).hexdigest() for p in test["image"]}
     assert len(sealed_hashes) == len(test) and not sealed_hashes & public_hashes
+    # the model trains on exactly the frozen split's seen samples (every column), and is tested on the draw
+    both = sealing.sealed_samples(public, draw)
+    seen = public[public["split"] != "test"].reset_index(drop=True)
+    pd.testing.assert_frame_equal(both.iloc[: len(seen)][list(public.columns)], seen, check_dtype=False)
+    assert both.iloc[len(seen) :]["sample_id"].tolist() == test["sample_id"].tolist()
     # the same seal draws the same scenes; another seal others
     again = sealing.render_sealed(seal, split, "tiny", tmp_path / "again").samples
     assert again["sample_id"].tolist() == test["sample_id"].tolist()
@@ -228,9 +234,30 @@ def test_paired_gap_by_hand_and_against_a_plain_loop():
     np.testing.assert_allclose(out["replicates"][:, 2], loop)
     assert out["sealed_sp"]["estimate"] == pytest.approx(sc[shared].mean())
     assert out["private_sp"] == pytest.approx(sc[~shared].mean())
-    combined = sealing.combine_seeds([out, out])
-    assert combined["difference"]["estimate"] == pytest.approx(out["difference"]["estimate"])
-    assert combined["difference"]["low"] == pytest.approx(out["difference"]["low"])
+    # one seed, or the same seed twice, gives that seed's own interval
+    for seeds in ([out], [out, out]):
+        combined = sealing.combine_seeds(seeds, n_resamples=200, seed=5)
+        for key in ("frozen_sp", "sealed_sp", "difference"):
+            for part in ("estimate", "low", "high"):
+                assert combined[key][part] == pytest.approx(out[key][part]), (key, part)
+    # seeds sharing types are resampled with the same draw of each type (a plain loop over the union)
+    other_types = np.repeat(np.array(list("defghijk")), 3)
+    fo, so = rng.integers(0, 2, 24).astype(float), rng.integers(0, 2, 16).astype(float)
+    second = sealing.paired_gap(fo, other_types, so, np.repeat(np.array(list("defghijk")), 2), n_resamples=50)
+    combined = sealing.combine_seeds([out, second], n_resamples=300, seed=2)
+    union = np.array(list("abcdefghijk"))
+    draws = stats.make_plan(len(union), n_resamples=300, seed=2).draws
+    loop = []
+    for draw in draws:
+        diffs = []
+        for fcs, fts, scs, sts in ((fc, frozen_types, sc[shared], sealed_types[shared]), (fo, other_types, so, None)):
+            sts = np.repeat(np.array(list("defghijk")), 2) if sts is None else sts
+            f = np.concatenate([fcs[fts == union[c]] for c in draw])
+            s = np.concatenate([scs[sts == union[c]] for c in draw])
+            diffs.append(f.mean() - s.mean())
+        loop.append(np.mean(diffs))
+    expected = np.quantile(loop, [0.025, 0.975])
+    assert [combined["difference"]["low"], combined["difference"]["high"]] == pytest.approx(expected)
 
 
 # ------------------------------------------------------------------------------------------ reproduce --sealed

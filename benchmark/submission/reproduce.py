@@ -275,7 +275,9 @@ def reproduce_submission(
             "private_object_types": list(private.names),
             "private_catalogue_sha256": private.sha256,
             **(combine_seeds(list(gaps.values())) if gaps and not failures else {}),
-            "seeds": {name: {k: v for k, v in g.items() if k != "replicates"} for name, g in gaps.items()},
+            "seeds": {
+                name: {k: v for k, v in g.items() if k not in ("replicates", "type_sums")} for name, g in gaps.items()
+            },
         }
         if failures:
             record["sealed"] |= {"failed": failures, "flag": FAILED}

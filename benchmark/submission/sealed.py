@@ -33,7 +33,7 @@ from spbench.data import graspsynth
 from spbench.data.catalogue import Catalogue, CatalogueError, load_catalogue, parse_catalogue
 from spbench.errors import InvalidInputError
 from spbench.scoring import stats
-from spbench.splits import Split, split_hash
+from spbench.splits import Split
 from spbench.submission.seal import Seal
 
 #: Prefix of a sealed sample id; the rest is 20 hex digits derived from the seal.
@@ -100,8 +100,10 @@ def load_private_types(path: str | Path | None) -> PrivateTypes:
 
 
 def draw_label(split: Split, size: str) -> str:
-    """What a sealed draw is derived from besides the seal: the frozen split (name and hash) and the size."""
-    return f"{split.dataset}/{size}/{split.name}/{split_hash(split)}"
+    """What a sealed draw is derived from besides the seal: the dataset, its version and the size, not the split
+    seed.  So an object type's sealed scenes are the same in every split where it is unseen, as its frozen
+    scenes are (one public generator seed), and the comparison pools seeds alike on both sides."""
+    return f"{split.dataset}/{split.dataset_version}/{size}"
 
 
 def generation_seed(seal: Seal, label: str) -> int:
@@ -193,12 +195,12 @@ def render_sealed(
 
 
 def sealed_samples(frozen: pd.DataFrame, draw: SealedDraw) -> pd.DataFrame:
-    """What the model runs on: the frozen split's seen train and validation samples (public: it trains on
-    them) and the sealed test scenes in place of the frozen test."""
+    """What the model runs on: the frozen split's seen train and validation samples, every column kept (it
+    trains on them exactly as in the frozen run, e.g. with GraspSynth's ``objects`` boxes), and the sealed
+    test scenes in place of the frozen test (their other columns empty)."""
     seen = frozen[frozen["split"].isin(["train", "val"])]
-    columns = [c for c in SAMPLE_COLUMNS if c in seen.columns or c in draw.samples.columns]
     test = draw.samples if "depth" in seen.columns else draw.samples.drop(columns="depth")
-    return pd.concat([seen[[c for c in columns if c in seen.columns]], test], ignore_index=True)
+    return pd.concat([seen, test], ignore_index=True)
 
 
 # ------------------------------------------------------------------------------------------- the comparison
@@ -206,6 +208,34 @@ def sealed_samples(frozen: pd.DataFrame, draw: SealedDraw) -> pd.DataFrame:
 
 def _interval(estimate: float, replicates: np.ndarray) -> dict:
     return stats.percentile_interval(estimate, replicates, confidence=CONFIDENCE, method="cluster").to_dict()
+
+
+def _per_type(frozen_correct, frozen_types, sealed_correct, sealed_types) -> tuple[np.ndarray, np.ndarray]:
+    """(sorted shared types (T,), per-type sums (T, 4): frozen correct, frozen n, sealed correct, sealed n)."""
+    types = np.unique(frozen_types)
+    shared = np.isin(sealed_types, types)
+    if not np.isin(types, sealed_types).all():
+        raise InvalidInputError("paired_gap: the sealed draw lacks some of the frozen split's unseen types")
+    f_at, s_at = np.searchsorted(types, frozen_types), np.searchsorted(types, sealed_types[shared])
+    sums = np.zeros((len(types), 4))
+    for column, at, weights in ((0, f_at, frozen_correct), (2, s_at, sealed_correct[shared])):
+        sums[:, column] = np.bincount(at, weights=weights, minlength=len(types))
+        sums[:, column + 1] = np.bincount(at, minlength=len(types))
+    return types, sums
+
+
+def _resampled(weights: np.ndarray, sums: np.ndarray) -> np.ndarray:
+    """(R, 3) frozen, sealed and frozen − sealed accuracy per resample, from type weights (R, T) and sums (T, 4)."""
+    totals = weights @ sums
+    with np.errstate(invalid="ignore", divide="ignore"):  # a resample that drew none of a seed's types: NaN
+        frozen, sealed = totals[:, 0] / totals[:, 1], totals[:, 2] / totals[:, 3]
+    return np.column_stack([frozen, sealed, frozen - sealed])
+
+
+def _weights(n_types: int, n_resamples: int, seed: int) -> np.ndarray:
+    """(R, T) times each of T types is drawn in each resample (T draws with replacement, PROTOCOL §8)."""
+    plan = stats.make_plan(n_types, n_resamples=n_resamples, seed=seed)
+    return np.concatenate([w for _start, w in plan.weight_blocks()])
 
 
 def paired_gap(
@@ -224,45 +254,47 @@ def paired_gap(
     resample draws object types with replacement and takes all their frozen *and* sealed samples, so the
     difference frozen − sealed has a paired interval.  Returns ``{"frozen_sp", "sealed_sp", "difference"}``
     (intervals as :meth:`spbench.scoring.stats.Interval.to_dict`), ``"private_sp"`` (accuracy on the
-    private types alone, None without any), ``"n_frozen"``, ``"n_sealed"``, ``"object_types"``, and
-    ``"replicates"``: the (R, 3) frozen, sealed, difference replicates, for :func:`combine_seeds`.
+    private types alone, None without any), ``"n_frozen"``, ``"n_sealed"``, ``"object_types"``,
+    ``"replicates"`` (the (R, 3) frozen, sealed, difference replicates) and ``"type_sums"`` (types and their
+    sums, for :func:`combine_seeds`).
     """
     fc, ft = np.asarray(frozen_correct, np.float64), np.asarray(frozen_types).astype(str)
     sc, st = np.asarray(sealed_correct, np.float64), np.asarray(sealed_types).astype(str)
     if fc.shape != ft.shape or sc.shape != st.shape or not len(fc):
         raise InvalidInputError("paired_gap: one object type per sample, and at least one frozen sample")
-    shared = np.isin(st, np.unique(ft))
-    if not np.isin(np.unique(ft), st).all():
-        raise InvalidInputError("paired_gap: the sealed draw lacks some of the frozen split's unseen types")
-    types = np.concatenate([ft, st[shared]])
-    is_frozen = np.concatenate([np.ones(len(ft)), np.zeros(int(shared.sum()))])
-    correct = np.concatenate([fc, sc[shared]])
-    values = np.column_stack([correct * is_frozen, is_frozen, correct * (1 - is_frozen), 1 - is_frozen])
-    plan = stats.make_plan(len(types), clusters=types, n_resamples=n_resamples, seed=seed)
-    sums = plan.resample_sums(values)
-    frozen_r, sealed_r = sums[:, 0] / sums[:, 1], sums[:, 2] / sums[:, 3]
-    replicates = np.column_stack([frozen_r, sealed_r, frozen_r - sealed_r])
-    frozen_sp, sealed_sp = float(fc.mean()), float(sc[shared].mean())
-    private = sc[~shared]
+    types, sums = _per_type(fc, ft, sc, st)
+    replicates = _resampled(_weights(len(types), n_resamples, seed), sums)
+    frozen_sp, sealed_sp = float(sums[:, 0].sum() / sums[:, 1].sum()), float(sums[:, 2].sum() / sums[:, 3].sum())
+    private = sc[~np.isin(st, types)]
     return {
-        "frozen_sp": _interval(frozen_sp, frozen_r),
-        "sealed_sp": _interval(sealed_sp, sealed_r),
+        "frozen_sp": _interval(frozen_sp, replicates[:, 0]),
+        "sealed_sp": _interval(sealed_sp, replicates[:, 1]),
         "difference": _interval(frozen_sp - sealed_sp, replicates[:, 2]),
         "private_sp": float(private.mean()) if len(private) else None,
         "n_frozen": int(len(fc)),
         "n_sealed": int(len(sc)),
-        "object_types": int(len(np.unique(ft))),
+        "object_types": int(len(types)),
         "replicates": replicates,
+        "type_sums": (types, sums),
     }
 
 
-def combine_seeds(per_seed: list[dict]) -> dict:
-    """The mean over seeds of :func:`paired_gap` results: estimates averaged, and intervals from the
-    replicates averaged over the seeds first (the same resample index on every seed, as the leaderboard's
-    paired ranking does), then :func:`sealed_flag`'s verdict under ``"flag"``."""
+def combine_seeds(per_seed: list[dict], *, n_resamples: int = N_RESAMPLES, seed: int = BOOTSTRAP_SEED) -> dict:
+    """The mean over seeds of :func:`paired_gap` results, with :func:`sealed_verdict`'s verdict under ``"flag"``.
+
+    An object type unseen in several splits has the same frozen scenes in each (and the same sealed ones, see
+    :func:`draw_label`), so the seeds are not independent: each resample draws every type of the seeds' union
+    once, with replacement, and uses the *same* draw in every seed holding it; the per-seed accuracies of a
+    resample are averaged over the seeds, then the percentile interval taken.  One seed gives its own
+    :func:`paired_gap` intervals.
+    """
     if not per_seed:
         raise InvalidInputError("combine_seeds: no seeds")
-    reps = np.mean([s["replicates"] for s in per_seed], axis=0)
+    union = np.unique(np.concatenate([s["type_sums"][0] for s in per_seed]))
+    weights = _weights(len(union), n_resamples, seed)
+    reps = np.mean(
+        [_resampled(weights[:, np.searchsorted(union, s["type_sums"][0])], s["type_sums"][1]) for s in per_seed], axis=0
+    )
     out: dict[str, Any] = {
         key: _interval(float(np.mean([s[key]["estimate"] for s in per_seed])), reps[:, k])
         for k, key in enumerate(("frozen_sp", "sealed_sp", "difference"))
