@@ -16,6 +16,7 @@ import zlib
 from collections.abc import Iterator
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -39,7 +40,7 @@ from spbench.system.spawn import spawn_context  # spawned without re-importing t
 CORPUS_VERSION = "graspsynth-attributes-1.0"
 
 # Templates: shape family -> (dimension ranges in cm over the whole corpus, parts).
-_TEMPLATES: dict[str, tuple[dict, list[Part]]] = {
+_TEMPLATES: dict[str, tuple[dict[str, tuple[float, float]], list[Part]]] = {
     "cylinder": (
         {"diameter": (0.8, 14.0), "height": (1.0, 30.0)},
         [Part("body", "cylinder", ("diameter", "height"), ("0", "0", "height/2"), 0)],
@@ -126,7 +127,12 @@ def corpus_types(n_types: int = 150, seed: int = 0, include_benchmark_types: boo
     return Catalogue(CORPUS_VERSION, "v1", {}, tuple(types))
 
 
-def _corpus_job(args) -> list[dict]:
+#: One worker's share of the corpus: (n_types, seed, include_benchmark_types, per_type, resolution,
+#: object type names, output folder).
+_CorpusJob = tuple[int, int, bool, int, int, list[str], str]
+
+
+def _corpus_job(args: _CorpusJob) -> list[dict[str, Any]]:
     n_types, seed, include, per_type, resolution, names, out_dir = args
     cat = corpus_types(n_types, seed, include)
     config = GenerationConfig(size="small", seed=seed, resolution=resolution, off_target_share=0.0)
@@ -185,7 +191,7 @@ def generate_attribute_corpus(
     workers = workers or default_workers()
     rows = []
     with tqdm(total=len(names) * per_type, unit="img", desc="attribute corpus", disable=not progress) as bar:
-        results: Iterator[list[dict]]
+        results: Iterator[list[dict[str, Any]]]
         if workers == 1:
             results = map(_corpus_job, jobs)
         else:

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 from functools import cache
 from importlib import resources
 from pathlib import Path
-from typing import cast
+from typing import Any, cast
 
 import numpy as np
 import yaml
@@ -75,7 +75,7 @@ def _eval(node: ast.AST, env: dict[str, float]) -> float:
         value = _eval(node.operand, env)
         return -value if isinstance(node.op, ast.USub) else value
     assert isinstance(node, ast.BinOp)  # _parse admits nothing else
-    return _BINOPS[type(node.op)](_eval(node.left, env), _eval(node.right, env))
+    return float(_BINOPS[type(node.op)](_eval(node.left, env), _eval(node.right, env)))
 
 
 def evaluate_expression(text: str | float, dims: dict[str, float]) -> float:
@@ -163,7 +163,7 @@ class Catalogue:
 
     version: str
     vocabulary: str
-    rules: dict
+    rules: dict[str, Any]
     object_types: tuple[ObjectType, ...]
 
     @property
@@ -216,7 +216,7 @@ def size_attributes(obj: ObjectType, dims: dict[str, float]) -> dict[str, float]
 
 
 # --------------------------------------------------------------------------- loading
-def _parse(data: dict, source: str) -> tuple[Catalogue, list[str]]:
+def _parse(data: dict[str, Any], source: str) -> tuple[Catalogue, list[str]]:
     problems: list[str] = []
     if not isinstance(data, dict) or "objects" not in data:
         raise CatalogueError(f"{source}: expected a mapping with 'version', 'vocabulary', 'rules', 'objects'")
@@ -341,7 +341,7 @@ def validate_catalogue(cat: Catalogue, *, min_types_per_grasp: int = MIN_TYPES_P
 
 
 def parse_catalogue(
-    data: dict, *, source: str = "catalogue", min_types_per_grasp: int = MIN_TYPES_PER_GRASP
+    data: dict[str, Any], *, source: str = "catalogue", min_types_per_grasp: int = MIN_TYPES_PER_GRASP
 ) -> Catalogue:
     """Build and validate a catalogue from its dict form; raise CatalogueError listing every problem."""
     cat, problems = _parse(data, source)

@@ -22,11 +22,12 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import pandas as pd
 
 from spbench.data import graspsynth, hf_dataset
-from spbench.data.adapters.manifest import load_manifest, manifest_vocabulary
+from spbench.data.adapters.manifest import GraspMapping, load_manifest, manifest_vocabulary
 from spbench.data.catalogue import load_catalogue
 from spbench.errors import InvalidInputError, SplitMismatchError, describe_ids
 from spbench.splits import (
@@ -40,6 +41,10 @@ from spbench.splits import (
     split_hash,
     split_table,
 )
+from spbench.vocabulary import Vocabulary
+
+if TYPE_CHECKING:
+    from datasets import DatasetDict  # the data extra's Hugging Face datasets
 
 GRASPSYNTH = "graspsynth-v1"
 DATASETS = (GRASPSYNTH,)
@@ -92,7 +97,7 @@ def graspsynth_images_per_type(size: str) -> int:
     return int(graspsynth.SIZES[size].per_type)
 
 
-def dataset_info(dataset: str = GRASPSYNTH, *, size: str = "small") -> dict:
+def dataset_info(dataset: str = GRASPSYNTH, *, size: str = "small") -> dict[str, str]:
     """Name and generator version recorded in the dataset's splits."""
     _check_dataset(dataset)
     _check_size(size)
@@ -340,7 +345,7 @@ def frozen_split_names(dataset: str = GRASPSYNTH, *, size: str = "small") -> lis
 
 
 def load_hf_split_samples(
-    source,
+    source: str | Path | DatasetDict,
     split: str = "seed0",
     *,
     size: str | None = None,
@@ -409,8 +414,8 @@ def load_samples_from_manifest(
     manifest_path: str | Path,
     split_path_or_seed: str | Path | int | Split | None = 0,
     *,
-    mapping=None,
-    vocabulary=None,
+    mapping: GraspMapping | str | Path | None = None,
+    vocabulary: Vocabulary | str | None = None,
     unseen_share: float | None = None,
     val_share: float = 0.1,
     check_images: bool = True,
@@ -437,8 +442,8 @@ def load_manifest_split(
     manifest_path: str | Path,
     split_path_or_seed: str | Path | int | Split | None = 0,
     *,
-    mapping=None,
-    vocabulary=None,
+    mapping: GraspMapping | str | Path | None = None,
+    vocabulary: Vocabulary | str | None = None,
     unseen_share: float | None = None,
     val_share: float = 0.1,
     check_images: bool = True,

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -53,8 +54,8 @@ def example_grid(
     return np.concatenate([np.concatenate(b, axis=1) for b in bands], axis=0)
 
 
-def write_example_grid(out: str | Path, **kwargs) -> Path:
-    """Render :func:`example_grid` and write it as PNG atomically."""
+def write_example_grid(out: str | Path, **kwargs: Any) -> Path:
+    """Render :func:`example_grid` (``kwargs``: its options) and write it as PNG atomically."""
     from PIL import Image  # lazy: Pillow comes with the data / models extras
 
     grid = example_grid(**kwargs)

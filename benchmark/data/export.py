@@ -22,8 +22,9 @@ from __future__ import annotations
 
 import json
 import shutil
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import yaml
@@ -39,8 +40,11 @@ from spbench.io import prepare_output_dir, write_json_atomic, write_table_atomic
 from spbench.splits import SPLIT_NAMES, Split
 from spbench.vocabulary import load_vocabulary
 
+if TYPE_CHECKING:
+    import pandas as pd
 
-def _select(frame, sample_ids: Iterable[str] | None):
+
+def _select(frame: pd.DataFrame, sample_ids: Iterable[str] | None) -> pd.DataFrame:
     if sample_ids is None:
         return frame
     wanted = list(sample_ids)
@@ -50,7 +54,7 @@ def _select(frame, sample_ids: Iterable[str] | None):
     return frame[frame["sample_id"].isin(set(wanted))]
 
 
-def _load(src_dir: Path):
+def _load(src_dir: Path) -> pd.DataFrame:
     return load_metadata(src_dir)
 
 
@@ -66,7 +70,12 @@ def _write_image(src: Path, dst: Path, gaze: tuple[float, float] | None) -> None
 
 
 def export_imagefolder(
-    src_dir: str | Path, out: str | Path, *, sample_ids=None, focus: bool = False, force: bool = False
+    src_dir: str | Path,
+    out: str | Path,
+    *,
+    sample_ids: Iterable[str] | None = None,
+    focus: bool = False,
+    force: bool = False,
 ) -> Path:
     """Copy images to ``out/images/{grasp_type}/{sample_id}.png`` and write ``out/metadata.csv``
     (every metadata column plus ``file_name``); with ``focus`` the green star is drawn in."""
@@ -140,7 +149,7 @@ def export_yolo(
     return out
 
 
-def llava_answer(row, reasoning: str, display_name: str) -> str:
+def llava_answer(row: Mapping[str, Any], reasoning: str, display_name: str) -> str:
     """The answer of one training conversation (§4.3): object, size, shape, grasp type, reasoning."""
     obj = str(row["object_type"]).replace("_", " ")
     return (
@@ -150,12 +159,14 @@ def llava_answer(row, reasoning: str, display_name: str) -> str:
     )
 
 
-def llava_conversations(frame, *, image_column: str = "image", vocabulary: str = "v1") -> list[dict]:
+def llava_conversations(
+    frame: pd.DataFrame, *, image_column: str = "image", vocabulary: str = "v1"
+) -> list[dict[str, Any]]:
     """LLaVA-format records ``{"id", "image", "conversations": [human, gpt]}`` for a metadata table."""
     cat = load_catalogue()
     vocab = load_vocabulary(vocabulary)
     display = {g.id: g.display_name for g in vocab.grasp_types}
-    out = []
+    out: list[dict[str, Any]] = []
     for _, row in frame.iterrows():
         reasoning = cat.get(row["object_type"]).reasoning
         out.append(
@@ -172,7 +183,12 @@ def llava_conversations(frame, *, image_column: str = "image", vocabulary: str =
 
 
 def export_llava(
-    src_dir: str | Path, out: str | Path, *, sample_ids=None, focus: bool = True, force: bool = False
+    src_dir: str | Path,
+    out: str | Path,
+    *,
+    sample_ids: Iterable[str] | None = None,
+    focus: bool = True,
+    force: bool = False,
 ) -> Path:
     """Write ``out/conversations.json`` (training, Fig. 7), ``out/inference_prompt.txt`` (Fig. 8),
     the images (with the focus star drawn in unless ``focus=False``) under ``out/images`` and
@@ -220,7 +236,9 @@ def export_hf_dataset(
     return hf_dataset.write_hf_export(src_dir, out, frame, assigned, sides=sides, force=force)
 
 
-def export_hf(src_dir: str | Path, out: str | Path, *, sample_ids=None, force: bool = False) -> Path:
+def export_hf(
+    src_dir: str | Path, out: str | Path, *, sample_ids: Iterable[str] | None = None, force: bool = False
+) -> Path:
     """The older flat export: one Hugging Face ``datasets.Dataset`` saved with ``save_to_disk``
     under ``out/dataset`` and as ``out/data.parquet``; returns ``out``.
     ``spbench data export hf`` writes :func:`export_hf_dataset` instead.

@@ -59,8 +59,8 @@ def draw_focus(
     gaze_xy: tuple[float, float],
     *,
     radius_px: float | None = None,
-    color=STAR_RGB,
-    outline=STAR_OUTLINE_RGB,
+    color: tuple[int, int, int] = STAR_RGB,
+    outline: tuple[int, int, int] = STAR_OUTLINE_RGB,
 ) -> np.ndarray:
     """A copy of ``image`` (H, W, 3) uint8 with a green star at the gaze.
 

@@ -31,9 +31,11 @@ import json
 import os
 import shutil
 import zlib
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import asdict, dataclass, replace
 from importlib import resources
 from pathlib import Path
+from typing import Any, Protocol
 
 import numpy as np
 import pandas as pd
@@ -41,8 +43,8 @@ from tqdm import tqdm
 
 from spbench.data import DATASET_NAME
 from spbench.data.catalogue import Catalogue, load_catalogue, size_attributes
-from spbench.data.render import Renderer
-from spbench.data.scenes import boxes_from_instance, sample_gaze, sample_scene
+from spbench.data.render import Renderer, RenderResult
+from spbench.data.scenes import SceneDraw, boxes_from_instance, sample_gaze, sample_scene
 from spbench.errors import InvalidInputError, OutputExistsError, require_modules
 from spbench.io import write_json_atomic, write_table_atomic
 from spbench.system.spawn import spawn_context  # spawned without re-importing the caller's __main__
@@ -131,10 +133,10 @@ def cache_dir(size: str = "small", seed: int = 0, appearance: str = "fixed") -> 
 
 
 # --------------------------------------------------------------------------- one sample (I/O)
-_RENDERER = None
+_RENDERER: Renderer | None = None
 
 
-def _renderer():
+def _renderer() -> Renderer:
     global _RENDERER
     if _RENDERER is None:
         _RENDERER = Renderer()
@@ -190,7 +192,7 @@ def encode_gray_png(array: np.ndarray, level: int = 1) -> bytes:
 
 def render_sample(
     cat: Catalogue, config: GenerationConfig, object_type: str, index: int, out_dir: Path | None = None
-) -> dict:
+) -> dict[str, Any]:
     """Render one sample; write its PNGs under ``out_dir`` (if given); return its metadata row."""
     obj = cat.get(object_type)
     rng = sample_rng(config, object_type, index)
@@ -267,8 +269,10 @@ def render_sample(
     return row
 
 
-def render_arrays(object_type: str, index: int, config: GenerationConfig | None = None):
-    """(row, RenderResult) of one sample without writing files (for examples and tests)."""
+def render_arrays(
+    object_type: str, index: int, config: GenerationConfig | None = None
+) -> tuple[SceneDraw, RenderResult]:
+    """(scene draw, render result) of one sample without writing files (for examples and tests)."""
     cat = load_catalogue()
     config = config or GenerationConfig(size="tiny")
     obj = cat.get(object_type)
@@ -284,12 +288,19 @@ def render_arrays(object_type: str, index: int, config: GenerationConfig | None 
 CHUNK_SIZE = 48
 
 
+class ChunkExecutor(Protocol):
+    """Runs the chunk jobs elsewhere (:class:`spbench.jobs.executors.RayChunkMap`): each job's
+    (position in ``jobs``, its metadata rows), in the order they finish."""
+
+    def map_unordered(self, fn: Callable[[Any], Any], jobs: Sequence[Any]) -> Iterator[tuple[int, Any]]: ...
+
+
 def plan(cat: Catalogue, config: GenerationConfig) -> list[tuple[str, int]]:
     """All (object_type, index) pairs in generation order (index-major, so chunks mix types)."""
     return [(o.name, i) for i in range(config.n_per_type) for o in cat.object_types]
 
 
-def _chunk_job(args) -> list[dict]:
+def _chunk_job(args: tuple[dict[str, Any], list[tuple[str, int]], str]) -> list[dict[str, Any]]:
     config_dict, items, out_dir = args
     config = GenerationConfig(**config_dict)
     cat = load_catalogue()
@@ -300,7 +311,7 @@ def catalogue_sha256() -> str:
     return hashlib.sha256(resources.files("spbench.data").joinpath("catalogue.yaml").read_bytes()).hexdigest()
 
 
-def _describe(config: GenerationConfig, cat: Catalogue) -> dict:
+def _describe(config: GenerationConfig, cat: Catalogue) -> dict[str, Any]:
     return {
         "dataset": DATASET_NAME,
         **asdict(config),
@@ -343,7 +354,7 @@ def generate(
     workers: int | None = None,
     progress: bool = True,
     force: bool = False,
-    executor=None,
+    executor: ChunkExecutor | None = None,
 ) -> Path:
     """Generate (or finish generating) a GraspSynth directory; return its path.
 
@@ -451,7 +462,7 @@ def ensure_generated(
     )
 
 
-def load_metadata(directory: str | Path):
+def load_metadata(directory: str | Path) -> pd.DataFrame:
     """The metadata table of a generated GraspSynth directory (pandas DataFrame)."""
     path = Path(directory) / "metadata.parquet"
     if not path.is_file():
@@ -462,6 +473,6 @@ def load_metadata(directory: str | Path):
     return pd.read_parquet(path)
 
 
-def with_overrides(config: GenerationConfig, **changes) -> GenerationConfig:
+def with_overrides(config: GenerationConfig, **changes: Any) -> GenerationConfig:
     """A copy of ``config`` with ``changes`` (None values ignored)."""
     return replace(config, **{k: v for k, v in changes.items() if v is not None})

@@ -40,7 +40,8 @@ import shutil
 from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from pathlib import Path
-from typing import Any
+from types import ModuleType
+from typing import TYPE_CHECKING, Any
 
 import pandas as pd
 import yaml
@@ -59,6 +60,9 @@ from spbench.io import atomic_path, file_sha256, make_temp_dir, swap_directory, 
 from spbench.splits import SPLIT_NAMES, Split, find_manifest, read_manifest, resolve_split_path, split_hash, split_table
 from spbench.version import __version__ as spbench_version
 from spbench.vocabulary import load_vocabulary
+
+if TYPE_CHECKING:
+    from datasets import DatasetDict, Features  # the hf extra (untyped: Any to mypy)
 
 CARD_FORMAT = "spbench-hf-dataset/1"
 CARD_NAME = "README.md"
@@ -91,7 +95,7 @@ __all__ = [
 ]
 
 
-def import_datasets(purpose: str):
+def import_datasets(purpose: str) -> Any:  # datasets ships no type information
     """The ``datasets`` module, or a MissingExtraError naming the ``hf`` extra."""
     try:
         import datasets  # lazy: the hf extra (spbench[hf]); the rest of spbench never needs it
@@ -101,7 +105,7 @@ def import_datasets(purpose: str):
 
 
 @contextmanager
-def _quiet(hf) -> Iterator[None]:
+def _quiet(hf: ModuleType) -> Iterator[None]:
     """No ``datasets`` progress bars (save_to_disk, load_from_disk) inside; restored after."""
     enabled = hf.utils.is_progress_bar_enabled()
     if enabled:
@@ -150,7 +154,7 @@ def split_provenance(split: Split) -> dict[str, Any]:
     return record
 
 
-def hf_features(frame: pd.DataFrame, grasp_names: Sequence[str]):
+def hf_features(frame: pd.DataFrame, grasp_names: Sequence[str]) -> Features:
     """The ``datasets.Features`` of an export of ``frame`` (metadata columns, in export order)."""
     hf = import_datasets("the Hugging Face dataset")
     out = {}
@@ -172,8 +176,8 @@ def hf_features(frame: pd.DataFrame, grasp_names: Sequence[str]):
     return hf.Features(out)
 
 
-def _columns(rows: pd.DataFrame, src_dir: Path) -> dict[str, list]:
-    data: dict[str, list] = {}
+def _columns(rows: pd.DataFrame, src_dir: Path) -> dict[str, list[Any]]:
+    data: dict[str, list[Any]] = {}
     for col in rows.columns:
         if col in IMAGE_COLUMNS:  # the PNG bytes as the generator wrote them: lossless, re-encoded never
             data[col] = [{"bytes": (src_dir / rel).read_bytes(), "path": str(rel)} for rel in rows[col]]
@@ -316,7 +320,9 @@ def _generator_stamp(src_dir: Path, frame: pd.DataFrame) -> dict[str, Any]:
 
 
 # ------------------------------------------------------------------------------------ the card
-def dataset_card(record: Mapping[str, Any], feature_list: list, split_bytes: Mapping[str, Mapping[str, int]]) -> str:
+def dataset_card(
+    record: Mapping[str, Any], feature_list: list[dict[str, Any]], split_bytes: Mapping[str, Mapping[str, int]]
+) -> str:
     """The dataset card (README.md): Hub YAML metadata (with the ``spbench`` ``record``), then prose.
 
     ``feature_list`` is ``Features._to_yaml_list()``; ``split_bytes`` the Arrow bytes of every
@@ -484,7 +490,7 @@ def read_export_record(root: str | Path) -> dict[str, Any]:
     return record
 
 
-def load_export_config(root: str | Path, name: str):
+def load_export_config(root: str | Path, name: str) -> DatasetDict:
     """One config of an export as a DatasetDict: ``load_from_disk(root/name)`` where that folder
     was saved with ``save_to_disk`` (what the export writes), else ``load_dataset(root, name)``
     through the card's ``configs`` (a copy downloaded from the Hub after ``push_to_hub``, in
@@ -534,7 +540,7 @@ def _materialise(raw: Sequence[Mapping[str, Any] | None], column: str, root: Pat
     return paths
 
 
-def dataset_dict_samples(dataset_dict, *, files_root: str | Path | None = None) -> pd.DataFrame:
+def dataset_dict_samples(dataset_dict: DatasetDict, *, files_root: str | Path | None = None) -> pd.DataFrame:
     """spbench's samples table of a DatasetDict (train/val/test; ``validation`` read as val):
     a ``split`` column from the keys, ``grasp_type`` as names (ClassLabel decoded), float32
     columns as float64 (exactly), every Image column written as files under ``files_root``

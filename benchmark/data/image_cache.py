@@ -42,10 +42,11 @@ import os
 import shutil
 import time
 import uuid
-from collections.abc import Sequence
-from concurrent.futures import ThreadPoolExecutor
+from collections.abc import Mapping, Sequence
+from concurrent.futures import Executor, ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from tqdm import tqdm
@@ -85,7 +86,9 @@ def decode_image(path: str, resolution: tuple[int, int] | None) -> np.ndarray:
 _load_image = decode_image
 
 
-def load_images(paths: Sequence[str], resolution: tuple[int, int] | None = None, *, pool=None):
+def load_images(
+    paths: Sequence[str], resolution: tuple[int, int] | None = None, *, pool: Executor | None = None
+) -> np.ndarray | list[np.ndarray]:
     """Decode RGB images to uint8 (H, W, 3); resized to ``resolution`` = (height, width) if given.
 
     ``pool`` (a ``concurrent.futures`` executor) decodes in parallel (Pillow releases
@@ -100,7 +103,7 @@ def load_images(paths: Sequence[str], resolution: tuple[int, int] | None = None,
     return arrays
 
 
-def load_depths(paths: Sequence[str]):
+def load_depths(paths: Sequence[str]) -> np.ndarray | list[np.ndarray]:
     """Depth maps in metres: ``.npy`` as stored, 16-bit PNG read as millimetres."""
     from PIL import Image  # lazy: Pillow comes with the data / models extras; scoring never decodes images
 
@@ -227,7 +230,7 @@ def cache_key(paths: Sequence[str], resolution: tuple[int, int] | None) -> str:
     return digest.hexdigest()[:24]
 
 
-def _resolution_text(resolution) -> str:
+def _resolution_text(resolution: Sequence[int] | None) -> str:
     return "native" if resolution is None else f"{int(resolution[0])}x{int(resolution[1])}"
 
 
@@ -264,7 +267,7 @@ class ImageCache:
     def __len__(self) -> int:
         return len(self.paths)
 
-    def info(self) -> dict:
+    def info(self) -> dict[str, Any]:
         """What run.json records about the cache."""
         return {
             "used": True,
@@ -276,7 +279,9 @@ class ImageCache:
         }
 
 
-def stale_reasons(index: dict, paths: Sequence[str], resolution, fingerprints: np.ndarray) -> list[str]:
+def stale_reasons(
+    index: Mapping[str, Any], paths: Sequence[str], resolution: Sequence[int] | None, fingerprints: np.ndarray
+) -> list[str]:
     """Why ``index`` does not describe these files (empty when the cache is fresh).  Pure."""
     reasons = []
     if index.get("version") != CACHE_VERSION:
@@ -440,7 +445,7 @@ def ensure_cache(
     paths: Sequence[str],
     resolution: tuple[int, int] | None,
     *,
-    sample_ids=None,
+    sample_ids: Sequence[str] | None = None,
     root: str | Path | None = None,
     threads: int | None = None,
     progress: bool = True,

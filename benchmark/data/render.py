@@ -22,7 +22,7 @@ import os
 import sys
 from dataclasses import dataclass
 from functools import cache
-from typing import Self
+from typing import Any, Self
 
 import numpy as np
 
@@ -128,7 +128,8 @@ def axis_quaternion(axis: str, yaw: float) -> tuple[float, float, float, float]:
 def depth_from_zbuffer(zbuf: np.ndarray, near: float = NEAR, far: float = FAR) -> np.ndarray:
     """Metric depth (m) from OpenGL's non-linear z-buffer in [0, 1]."""
     zbuf = np.asarray(zbuf, dtype=np.float64)
-    return (far * near / (far - (far - near) * zbuf)).astype(np.float32)
+    depth: np.ndarray = (far * near / (far - (far - near) * zbuf)).astype(np.float32)
+    return depth
 
 
 def _flush_c_stdio() -> None:
@@ -140,7 +141,7 @@ def _flush_c_stdio() -> None:
 
 
 @cache
-def pybullet_module():
+def pybullet_module() -> Any:  # pybullet ships no type information
     """``import pybullet``, without its ``pybullet build time: …`` banner.
 
     pybullet prints the banner from C at import (on stderr, file descriptor 2),
@@ -199,24 +200,36 @@ class Renderer:
     def __enter__(self) -> Self:
         return self
 
-    def __exit__(self, *exc) -> None:
+    def __exit__(self, *exc: object) -> None:
         self.close()
 
     # ------------------------------------------------------------------ shapes
-    def _visual(self, prim: str, size, rgba, specular) -> int:
+    def _visual(
+        self, prim: str, size: tuple[float, ...], rgba: tuple[float, float, float, float], specular: float
+    ) -> int:
         p, cid = self._p, self._client
         spec = [specular] * 3
         if prim == "box":
-            return p.createVisualShape(
-                p.GEOM_BOX, halfExtents=[s / 2 for s in size], rgbaColor=rgba, specularColor=spec, physicsClientId=cid
+            return int(
+                p.createVisualShape(
+                    p.GEOM_BOX,
+                    halfExtents=[s / 2 for s in size],
+                    rgbaColor=rgba,
+                    specularColor=spec,
+                    physicsClientId=cid,
+                )
             )
         if prim == "sphere":
-            return p.createVisualShape(
-                p.GEOM_SPHERE, radius=size[0] / 2, rgbaColor=rgba, specularColor=spec, physicsClientId=cid
+            return int(
+                p.createVisualShape(
+                    p.GEOM_SPHERE, radius=size[0] / 2, rgbaColor=rgba, specularColor=spec, physicsClientId=cid
+                )
             )
         kind = p.GEOM_CYLINDER if prim == "cylinder" else p.GEOM_CAPSULE
-        return p.createVisualShape(
-            kind, radius=size[0] / 2, length=size[1], rgbaColor=rgba, specularColor=spec, physicsClientId=cid
+        return int(
+            p.createVisualShape(
+                kind, radius=size[0] / 2, length=size[1], rgbaColor=rgba, specularColor=spec, physicsClientId=cid
+            )
         )
 
     def _body(self, parts: tuple[PartShape, ...]) -> int:
@@ -226,23 +239,25 @@ class Renderer:
         base = parts[0]
         links = parts[1:]
         vis = [self._visual(q.prim, q.size, q.rgba, q.specular) for q in links]
-        return p.createMultiBody(
-            baseMass=0,
-            baseCollisionShapeIndex=-1,
-            baseVisualShapeIndex=self._visual(base.prim, base.size, base.rgba, base.specular),
-            basePosition=base.position,
-            baseOrientation=base.quaternion,
-            linkMasses=[0] * len(links),
-            linkCollisionShapeIndices=[-1] * len(links),
-            linkVisualShapeIndices=vis,
-            linkPositions=[_relative(base, q)[0] for q in links],
-            linkOrientations=[_relative(base, q)[1] for q in links],
-            linkInertialFramePositions=[[0, 0, 0]] * len(links),
-            linkInertialFrameOrientations=[[0, 0, 0, 1]] * len(links),
-            linkParentIndices=[0] * len(links),
-            linkJointTypes=[p.JOINT_FIXED] * len(links),
-            linkJointAxis=[[0, 0, 1]] * len(links),
-            physicsClientId=cid,
+        return int(
+            p.createMultiBody(
+                baseMass=0,
+                baseCollisionShapeIndex=-1,
+                baseVisualShapeIndex=self._visual(base.prim, base.size, base.rgba, base.specular),
+                basePosition=base.position,
+                baseOrientation=base.quaternion,
+                linkMasses=[0] * len(links),
+                linkCollisionShapeIndices=[-1] * len(links),
+                linkVisualShapeIndices=vis,
+                linkPositions=[_relative(base, q)[0] for q in links],
+                linkOrientations=[_relative(base, q)[1] for q in links],
+                linkInertialFramePositions=[[0, 0, 0]] * len(links),
+                linkInertialFrameOrientations=[[0, 0, 0, 1]] * len(links),
+                linkParentIndices=[0] * len(links),
+                linkJointTypes=[p.JOINT_FIXED] * len(links),
+                linkJointAxis=[[0, 0, 1]] * len(links),
+                physicsClientId=cid,
+            )
         )
 
     def _environment(self, scene: Scene) -> tuple[int, int, int, int]:
@@ -327,11 +342,17 @@ class Renderer:
         return RenderResult(rgb, depth, instance)
 
 
-def _relative(base: PartShape, part: PartShape):
+def _relative(base: PartShape, part: PartShape) -> tuple[tuple[float, float, float], tuple[float, float, float, float]]:
     """Pose of ``part`` in the frame of ``base`` (both given in world coordinates)."""
     p = pybullet_module()
     inv_pos, inv_orn = p.invertTransform(base.position, base.quaternion)
-    return p.multiplyTransforms(inv_pos, inv_orn, part.position, part.quaternion)
+    position, orientation = p.multiplyTransforms(inv_pos, inv_orn, part.position, part.quaternion)
+    return (float(position[0]), float(position[1]), float(position[2])), (
+        float(orientation[0]),
+        float(orientation[1]),
+        float(orientation[2]),
+        float(orientation[3]),
+    )
 
 
 def specular_of(material: str) -> float:

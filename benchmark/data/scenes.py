@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import colorsys
 import math
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -39,18 +40,18 @@ def _hex_rgb(color: str) -> np.ndarray:
     return np.array([int(color[i : i + 2], 16) for i in (1, 3, 5)], dtype=np.float64) / 255.0
 
 
-def _vec3(values) -> tuple[float, float, float]:
+def _vec3(values: Iterable[float]) -> tuple[float, float, float]:
     """Three numbers as a tuple of Python floats (a point, a direction or an RGB tint)."""
     x, y, z = map(float, values)
     return (x, y, z)
 
 
-def _rgba(rgb) -> tuple[float, float, float, float]:
+def _rgba(rgb: np.ndarray) -> tuple[float, float, float, float]:
     r, g, b = np.clip(rgb, 0.0, 1.0)
     return (float(r), float(g), float(b), 1.0)
 
 
-def object_colors(obj: ObjectType, appearance: str, rng: np.random.Generator) -> tuple[list, str]:
+def object_colors(obj: ObjectType, appearance: str, rng: np.random.Generator) -> tuple[list[np.ndarray], str]:
     """Part colours (RGB in [0, 1]) and material of one instance.
 
     ``fixed``: the catalogue palette with a small brightness jitter;
@@ -66,7 +67,14 @@ def object_colors(obj: ObjectType, appearance: str, rng: np.random.Generator) ->
     return [_hex_rgb(c) * gain for c in obj.appearance.palette], obj.appearance.material
 
 
-def place_object(obj: ObjectType, dims: dict, colors: list, material: str, xy, yaw: float):
+def place_object(
+    obj: ObjectType,
+    dims: dict[str, float],
+    colors: Sequence[np.ndarray],
+    material: str,
+    xy: Sequence[float],
+    yaw: float,
+) -> SceneObject:
     """World-space parts of one object standing on the table at ``xy`` (m) turned by ``yaw`` (rad)."""
     parts = obj.resolve(dims)
     lift = -min(0.0, float(part_extents(parts)[0, 2]))  # never below the table top
@@ -81,7 +89,7 @@ def place_object(obj: ObjectType, dims: dict, colors: list, material: str, xy, y
     return SceneObject(obj.name, tuple(shapes))
 
 
-def _footprint(obj: ObjectType, dims: dict) -> float:
+def _footprint(obj: ObjectType, dims: dict[str, float]) -> float:
     box = part_extents(obj.resolve(dims))
     return float(np.hypot(*(np.abs(box[:, :2]).max(axis=0))))
 
@@ -91,7 +99,7 @@ class SceneDraw:
     """A sampled scene plus the draws that become metadata."""
 
     scene: Scene
-    dims: dict
+    dims: dict[str, float]
     material: str
     distance_m: float
     elevation_deg: float

@@ -15,7 +15,9 @@ Run: ``python -m spbench.data.shortcuts DIR [DIR ...] --seeds 0 1 2``.
 from __future__ import annotations
 
 import argparse
+from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -39,14 +41,14 @@ def colour_histograms(
     return np.concatenate([channel_histograms(rgb, bins), channel_histograms(crop, bins)])
 
 
-def attribute_features(frame) -> np.ndarray:
+def attribute_features(frame: pd.DataFrame) -> np.ndarray:
     """One-hot shape family, has-handle and log extents (cm): (N, F) float64."""
     onehot = pd.get_dummies(frame["shape_family"]).to_numpy(dtype=np.float64)
     sizes = np.log(frame[["size_max_cm", "size_mid_cm", "size_min_cm"]].to_numpy(dtype=np.float64))
     return np.column_stack([onehot, frame["has_handle"].to_numpy(dtype=np.float64), sizes])
 
 
-def _fit_score(x, y, sides, model) -> dict[str, float]:
+def _fit_score(x: np.ndarray, y: np.ndarray, sides: np.ndarray, model: Any) -> dict[str, float]:
     # lazy: spbench.baselines.common imports this module for channel_histograms; only the audit fits
     from sklearn.pipeline import make_pipeline
     from sklearn.preprocessing import StandardScaler
@@ -55,7 +57,7 @@ def _fit_score(x, y, sides, model) -> dict[str, float]:
     return {side: float((clf.predict(x[sides == side]) == y[sides == side]).mean()) for side in SCORED_SPLITS}
 
 
-def probe(directory: str | Path, seeds=(0, 1, 2)) -> dict:
+def probe(directory: str | Path, seeds: Sequence[int] = (0, 1, 2)) -> dict[str, Any]:
     """Seen-validation and unseen-test accuracy of both probes on one generated directory,
     per split seed and averaged."""
     # lazy: Pillow is the data extra; scikit-learn only for the audit (see _fit_score)
@@ -73,7 +75,7 @@ def probe(directory: str | Path, seeds=(0, 1, 2)) -> dict:
     )
     attrs = attribute_features(frame)
     y = frame["grasp_type"].to_numpy()
-    per_seed = []
+    per_seed: list[dict[str, Any]] = []
     for seed in seeds:
         split = make_split(frame[["sample_id", "object_type", "grasp_type"]], seed=seed, dataset="graspsynth-v1")
         side_of = {sid: side for side in SPLIT_NAMES for sid in split.ids(side)}
@@ -103,7 +105,7 @@ def probe(directory: str | Path, seeds=(0, 1, 2)) -> dict:
     }
 
 
-def main(argv=None) -> None:
+def main(argv: Sequence[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description="Colour-histogram and attribute probes on GraspSynth.")
     parser.add_argument("dirs", nargs="+")
     parser.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])

@@ -16,11 +16,12 @@ import json
 import os
 from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 import pandas as pd
 import yaml
 
-from spbench.data.adapters.manifest import InvalidManifestError, load_manifest, normalise_manifest
+from spbench.data.adapters.manifest import GraspMapping, InvalidManifestError, load_manifest, normalise_manifest
 from spbench.errors import OutputExistsError
 from spbench.io import to_jsonable, write_table_atomic, write_text_atomic
 
@@ -34,7 +35,7 @@ def mix_samples(
     rule: str = "primary",
     aliases: Mapping[str, str] | None = None,
     names: tuple[str, str] = ("a", "b"),
-) -> tuple[pd.DataFrame, dict]:
+) -> tuple[pd.DataFrame, dict[str, Any]]:
     """Concatenate two normalised sample tables under the §4.1 rule.
 
     Returns ``(mixed, report)``.  ``mixed`` has a ``source`` column (``names``)
@@ -91,13 +92,13 @@ def mix_manifests(
     out: str | Path,
     *,
     rule: str = "primary",
-    mapping_primary=None,
-    mapping_secondary=None,
-    aliases: str | Path | Mapping | None = None,
+    mapping_primary: GraspMapping | str | Path | None = None,
+    mapping_secondary: GraspMapping | str | Path | None = None,
+    aliases: str | Path | Mapping[str, str] | None = None,
     vocabulary: str = "v1",
     names: tuple[str, str] = ("handsv2", "mds1"),
     force: bool = False,
-) -> tuple[Path, dict]:
+) -> tuple[Path, dict[str, Any]]:
     """Load two manifests, mix them (:func:`mix_samples`) and write one manifest.
 
     ``out`` is a CSV or Parquet file; its ``image_path`` column is rewritten

@@ -41,7 +41,7 @@ per kind of problem, listing the first offending rows and their count.
 from __future__ import annotations
 
 import os
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -68,15 +68,16 @@ class InvalidManifestError(InvalidInputError):
     """A dataset manifest or grasp-name mapping file is malformed."""
 
 
-def describe_rows(rows, limit: int = 5) -> str:
+def describe_rows(rows: Iterable[int | np.integer], limit: int = 5) -> str:
     """``"rows 3, 8, 9 (and 4 more; 7 in total)"`` for 0-based positions (shown 1-based)."""
-    rows = [int(r) + 1 for r in rows]
-    shown = ", ".join(map(str, rows[:limit]))
-    more = f" (and {len(rows) - limit} more; {len(rows)} in total)" if len(rows) > limit else f" ({len(rows)} in total)"
-    return f"row{'s' if len(rows) != 1 else ''} {shown}{more}"
+    lines = [int(r) + 1 for r in rows]
+    shown = ", ".join(map(str, lines[:limit]))
+    n = len(lines)
+    more = f" (and {n - limit} more; {n} in total)" if n > limit else f" ({n} in total)"
+    return f"row{'s' if n != 1 else ''} {shown}{more}"
 
 
-def plain(value):
+def plain(value: object) -> bool | int | float | str | None:
     """A cell value as plain Python for messages: numpy scalars become int/float/str/bool
     (so a message shows ``1.5``, never ``np.float64(1.5)``); missing values become None."""
     if isinstance(value, np.generic):
@@ -91,10 +92,10 @@ def plain(value):
     return str(value)
 
 
-def show(value) -> str:
+def show(value: object) -> str:
     """``repr`` of :func:`plain`: strings quoted, numbers plain, missing as ``missing``."""
-    value = plain(value)
-    return "missing" if value is None else repr(value)
+    cell = plain(value)
+    return "missing" if cell is None else repr(cell)
 
 
 def relative_to_folder(image_path: str, root: Path) -> str | None:
@@ -116,7 +117,7 @@ def relative_to_folder(image_path: str, root: Path) -> str | None:
     return path.as_posix()
 
 
-def _key(name) -> str:
+def _key(name: object) -> str:
     return " ".join(str(name).split()).casefold()
 
 
@@ -139,7 +140,7 @@ class GraspMapping:
             f"grasp ids of vocabulary {vocabulary.name!r}",
         )
 
-    def lookup(self, values) -> tuple[np.ndarray, np.ndarray]:
+    def lookup(self, values: Iterable[object]) -> tuple[np.ndarray, np.ndarray]:
         """Map names; return ``(ids, dropped)``: ids are None where the name is unknown."""
         keys = [_key(v) for v in values]
         dropped = np.fromiter((k in self.drop for k in keys), dtype=bool, count=len(keys))
@@ -147,7 +148,13 @@ class GraspMapping:
         return ids, dropped
 
 
-def grasp_mapping_from_dict(data, *, source: str = "mapping", vocabulary=None, base=None) -> GraspMapping:
+def grasp_mapping_from_dict(
+    data: object,
+    *,
+    source: str = "mapping",
+    vocabulary: str | Path | Vocabulary | None = None,
+    base: str | Path | None = None,
+) -> GraspMapping:
     """Build a GraspMapping from the mapping file's dict form (see module docstring).
 
     The file's ``vocabulary`` (a name, or a file relative to ``base``) and
@@ -202,7 +209,7 @@ def grasp_mapping_from_dict(data, *, source: str = "mapping", vocabulary=None, b
     return GraspMapping(vocab, names, frozenset(map(_key, drop)), source)
 
 
-def load_grasp_mapping(path: str | Path, *, vocabulary=None) -> GraspMapping:
+def load_grasp_mapping(path: str | Path, *, vocabulary: str | Path | Vocabulary | None = None) -> GraspMapping:
     """Read a grasp-name mapping file (YAML or JSON)."""
     path = Path(path)
     data = read_mapping_file(path, error=InvalidManifestError, kind="grasp mapping")
@@ -326,7 +333,7 @@ def normalise_manifest_table(
     if len(frame) == 0:
         raise InvalidManifestError(f"{source}: no samples left (after dropping {n_dropped} rows)")
 
-    def text_column(col):
+    def text_column(col: str) -> tuple[pd.Series, np.ndarray]:
         values = frame[col]
         empty = values.isna().to_numpy() | (values.astype(str).str.strip() == "").to_numpy()
         return values.astype(str).str.strip(), empty

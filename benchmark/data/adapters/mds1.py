@@ -32,6 +32,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -229,7 +230,7 @@ def sample_uniform(candidates: pd.DataFrame, n: int, seed: int) -> pd.DataFrame:
 
 def label_samples(
     samples: pd.DataFrame, labels: Mds1Labels, *, object_type_from: str = "object", drop_unmapped: bool = False
-) -> tuple[pd.DataFrame, dict]:
+) -> tuple[pd.DataFrame, dict[str, Any]]:
     """Attach ``object_type`` and ``grasp_type``; returns ``(table, counts)``.
 
     ``object_type_from``: ``object`` (the object's name), ``object_part``

@@ -7,7 +7,7 @@ OpenCV or imageio read videos when one is installed; a folder of frames needs on
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 
 import numpy as np
@@ -29,7 +29,7 @@ class FrameSource:
     n_frames: int
     size: tuple[int, int]  # (width, height)
 
-    def read(self, indices) -> Iterator[tuple[int, np.ndarray]]:
+    def read(self, indices: Iterable[int]) -> Iterator[tuple[int, np.ndarray]]:
         raise NotImplementedError
 
 
@@ -51,7 +51,7 @@ class FrameFolder(FrameSource):
         with Image.open(self.files[min(self.files)]) as im:
             self.size = im.size
 
-    def read(self, indices):
+    def read(self, indices: Iterable[int]) -> Iterator[tuple[int, np.ndarray]]:
         from PIL import Image  # lazy: Pillow comes with the data / models extras
 
         for i in indices:
@@ -99,7 +99,7 @@ class VideoFile(FrameSource):
         self.size = (int(width), int(height))
         self._backend = "imageio"
 
-    def read(self, indices):
+    def read(self, indices: Iterable[int]) -> Iterator[tuple[int, np.ndarray]]:
         if self._backend == "imageio":
             # stream once through the video: memory stays at one frame, whatever its length
             import imageio.v3 as iio  # lazy: the video extra (spbench[video])
