@@ -173,6 +173,13 @@ def test_the_sealed_draw_is_the_unseen_types_only_and_matches_no_public_scene(se
     seen = public[public["split"] != "test"].reset_index(drop=True)
     pd.testing.assert_frame_equal(both.iloc[: len(seen)][list(public.columns)], seen, check_dtype=False)
     assert both.iloc[len(seen) :]["sample_id"].tolist() == test["sample_id"].tolist()
+    # a draw for several splits renders their union once; each split gets its own part, the same scenes
+    splits = [datasets.resolve_split("graspsynth-v1", f"seed{k}", size="tiny") for k in range(3)]
+    union = sealing.render_sealed(seal, splits, "tiny", tmp_path / "union")
+    assert set(union.samples["object_type"]) == {t for s in splits for t in s.unseen_object_types}
+    part = union.for_split(split).samples
+    assert part["sample_id"].tolist() == test["sample_id"].tolist()
+    assert [Path(p).read_bytes() for p in part["image"]] == [Path(p).read_bytes() for p in test["image"]]
     # the same seal draws the same scenes; another seal others
     again = sealing.render_sealed(seal, split, "tiny", tmp_path / "again").samples
     assert again["sample_id"].tolist() == test["sample_id"].tolist()

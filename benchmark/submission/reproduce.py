@@ -40,6 +40,7 @@ from spbench.submission.seal import Seal, load_seal
 from spbench.submission.sealed import (
     FAILED,
     PrivateTypes,
+    SealedDraw,
     combine_seeds,
     load_private_types,
     paired_gap,
@@ -124,13 +125,29 @@ def _correct(predictions: Path, ids, labels, vocab) -> np.ndarray:
     return (metrics.predict(preds.probs[rows]) == labels).astype(np.float64)
 
 
+def _frozen_split(seed):
+    split = seed.split
+    return datasets.resolve_split(split["dataset"], split["split"], size=split["size"])
+
+
+def _sealed_draws(seal: Seal, private: PrivateTypes, seeds, tmp: Path) -> dict[str, SealedDraw]:
+    """Seed name -> its sealed draw; each (dataset, size)'s union of unseen types rendered once."""
+    groups: dict[tuple, list] = {}
+    for seed in seeds:
+        groups.setdefault((seed.split["dataset"], seed.split["size"]), []).append(seed)
+    draws: dict[str, SealedDraw] = {}
+    for k, ((_dataset, size), members) in enumerate(groups.items()):
+        splits = [_frozen_split(seed) for seed in members]
+        draw = render_sealed(seal, splits, size, tmp / f"sealed-draw-{k}", private=private)
+        draws |= {seed.name: draw.for_split(split) for seed, split in zip(members, splits)}
+    return draws
+
+
 def _sealed_seed(
-    seal: Seal, private: PrivateTypes, folder: Path, seed, spec: str, run: dict, frozen, vocab, tmp: Path, progress
+    folder: Path, seed, draw: SealedDraw, spec: str, run: dict, frozen, vocab, tmp: Path, progress
 ) -> dict:
     """One seed on its sealed draw: the gap between its frozen and sealed SP (:func:`paired_gap`) and what held it."""
     split = seed.split
-    frozen_split = datasets.resolve_split(split["dataset"], split["split"], size=split["size"])
-    draw = render_sealed(seal, frozen_split, split["size"], tmp / f"{seed.name}-sealed-draw", private=private)
     out = tmp / f"{seed.name}-sealed"
     _evaluate_run(
         spec,
@@ -192,6 +209,7 @@ def reproduce_submission(
     boxes: dict = {}
     gaps: dict = {}
     failures: dict = {}
+    draws: dict[str, SealedDraw] | None = None
     with tempfile.TemporaryDirectory(prefix="spbench-reproduce-", dir=work) as tmp:
         for seed in submission.seeds:
             run = seed.records.get("run.json")
@@ -240,9 +258,11 @@ def reproduce_submission(
             verdict = "same predictions" if matches else "DIFFERS"
             echo(f"  max |difference| {diff:.3g}: {verdict}{'' if sandboxed else ' (NOT sandboxed)'}")
             if the_seal is not None and private is not None:
-                echo(f"  sealed draw of {seed.name} (seal {the_seal.seal_id})")
+                if draws is None:
+                    echo(f"  rendering the sealed test scenes (seal {the_seal.seal_id})")
+                    draws = _sealed_draws(the_seal, private, submission.seeds, Path(tmp))
                 try:
-                    g = _sealed_seed(the_seal, private, folder, seed, spec, run, samples, vocab, Path(tmp), progress)
+                    g = _sealed_seed(folder, seed, draws[seed.name], spec, run, samples, vocab, Path(tmp), progress)
                 except (PluginError, InvalidPredictionsError) as exc:  # it ran on the frozen scenes, not on these
                     failures[seed.name] = " ".join(str(exc).split())[:500]
                     echo(f"  the plugin failed on the sealed draw of {seed.name}: {failures[seed.name]}")

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import hashlib
 import shutil
+from collections.abc import Sequence
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -128,13 +129,25 @@ class SealedDraw:
     per_type: int
     label: str
 
+    def for_split(self, split: Split) -> SealedDraw:
+        """The part of a draw made for several splits (:func:`render_sealed` with a list) that ``split`` tests:
+        its unseen types and the private ones."""
+        types = tuple(split.unseen_object_types)
+        missing = sorted(set(types) - set(self.object_types))
+        if missing:
+            raise InvalidInputError(f"split {split.name}: the sealed draw lacks its unseen types {', '.join(missing)}")
+        keep = self.samples["object_type"].isin([*types, *self.private_types])
+        return SealedDraw(
+            self.samples[keep].reset_index(drop=True), types, self.private_types, self.per_type, self.label
+        )
+
 
 SAMPLE_COLUMNS = ("sample_id", "split", "image", "depth", "gaze_x", "gaze_y", "object_type", "grasp_type")
 
 
 def render_sealed(
     seal: Seal,
-    split: Split,
+    split: Split | Sequence[Split],
     size: str,
     out: str | Path,
     *,
@@ -145,20 +158,25 @@ def render_sealed(
     """Render the sealed test scenes of ``split`` into the (new or empty) folder ``out``.
 
     The types are the split's unseen object types, then ``private``'s; ``per_type`` images each (default: the
-    size's, as in the frozen split).  Files are ``out/images/<id>.png`` and ``out/depth/<id>.png``; the
-    generator's own layout (object type in the path) is rendered in a staging folder and removed.
-    ``progress(done, total)`` after each image.
+    size's, as in the frozen split).  A list of splits (of one dataset) renders the union of their unseen
+    types once; :meth:`SealedDraw.for_split` then gives each split its part.  Files are
+    ``out/images/<id>.png`` and ``out/depth/<id>.png``; the generator's own layout (object type in the path)
+    is rendered in a staging folder and removed.  ``progress(done, total)`` after each image.
     """
     out = Path(out)
     if out.exists() and any(out.iterdir()):
         raise InvalidInputError(f"{out}: not empty; a sealed draw is rendered into a new folder")
     private = private or PrivateTypes(load_catalogue())
-    label = draw_label(split, size)
+    splits = [split] if isinstance(split, Split) else list(split)
+    labels = {draw_label(s, size) for s in splits}
+    if len(labels) != 1:
+        raise InvalidInputError(f"render_sealed: splits of one dataset and version, not {', '.join(sorted(labels))}")
+    (label,) = labels
     config = graspsynth.GenerationConfig(size=size, seed=generation_seed(seal, label), per_type=per_type)
-    types = tuple(split.unseen_object_types)
+    types = tuple(dict.fromkeys(t for s in splits for t in s.unseen_object_types))
     missing = [t for t in types if t not in private.catalogue.names]
     if missing:
-        raise InvalidInputError(f"split {split.name}: unseen types {', '.join(missing)} are not in the catalogue")
+        raise InvalidInputError(f"unseen types {', '.join(missing)} of the splits are not in the catalogue")
     every = types + tuple(t for t in private.names if t not in types)
     staging = out / ".staging"
     (out / "images").mkdir(parents=True, exist_ok=True)
