@@ -4,4 +4,5 @@ import sys
 
 from spbench.run.child import main
 
-sys.exit(main())
+if __name__ == "__main__":  # (imported, e.g. by a walk over the package's modules: nothing happens)
+    sys.exit(main())

@@ -10,7 +10,6 @@ files and writes ``truth.csv`` and ``run.json`` (:mod:`spbench.run.provenance`).
 
 from __future__ import annotations
 
-import hashlib
 import os
 import sys
 import time
@@ -240,11 +239,12 @@ def _evaluate_locked(
         "fit": fit,
         "split_hash": split_hash,
         "n_samples": len(ids),
-        "sample_ids_hash": ids_hash(ids),
+        "sample_ids_hash": ids_hash(work_ids),  # the work order, as the final table
         "all_sample_ids_hash": ids_hash(full["sample_id"].astype(str)),
         "toolkit_version": spbench_version,
-        "secret_sha256": hashlib.sha256(secret).hexdigest(),
     }
+    # (The secret stays out of the plan: a chunk file of another secret holds other samples in its rows,
+    # which finished_chunks sees and recomputes; --force draws a new secret for the same plan.)
     if shard is not None:
         # Lets `merge` name every missing or doubled sample.
         plan["all_sample_ids"] = full["sample_id"].astype(str).tolist()
