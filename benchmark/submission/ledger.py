@@ -35,6 +35,7 @@ BUNDLED_ENTRIES = frozenset(
         "colour-histogram",
         "efficientnet-lite0-probe",
         "attribute-bottleneck",
+        "label-semantics",
         "grasp-yolo",
         "grasp-yolo-plus",
         "grasp-vit",
