@@ -55,7 +55,7 @@ from spbench.run.plan import (
 from spbench.run.process import DEFAULT_LOAD_TIMEOUT, ModelProcess
 from spbench.run.provenance import environment_info, git_commit
 from spbench.run.registry import _normalise_spec, check_spec
-from spbench.run.sandbox import INPUTS_MOUNT, SandboxLimits, sandbox_status
+from spbench.run.sandbox import INPUTS_MOUNT, SandboxLimits, limits_from_environment, sandbox_status
 from spbench.tables.predictions import write_predictions
 from spbench.version import __version__ as spbench_version
 from spbench.vocabulary import default_vocabulary
@@ -127,7 +127,7 @@ def evaluate(
     The model process runs in the bubblewrap sandbox of :mod:`spbench.run.sandbox` where the
     machine has one (run.json ``sandbox``; else ``{"kind": "none", "reason": ...}``, one line on
     stderr); ``limits`` caps it (:class:`~spbench.run.sandbox.SandboxLimits`, or ``KEY=VALUE``
-    texts).  It sees the batches in an order and under ids drawn from a secret kept in ``OUT``,
+    texts; None: ``$SPBENCH_LIMITS``, e.g. ``memory=8G,processes=64``, else the defaults).  It sees the batches in an order and under ids drawn from a secret kept in ``OUT``,
     and fresh copies of the images only; the table is written in the work order as before.
     ``image_cache`` decodes the images once into a cache
     (:mod:`spbench.data.image_cache`, under ``image_cache_root`` or
@@ -297,7 +297,7 @@ def _evaluate_locked(
                 seed=seed,
                 load_timeout=load_timeout,
                 network=allow_network,
-                limits=SandboxLimits.parse(limits),
+                limits=SandboxLimits.parse(limits if limits is not None else limits_from_environment()),
                 inputs=inputs.prepare(),
                 protected=_protected_places(out, work, image_cache_root),
             )

@@ -105,6 +105,15 @@ class SandboxLimits:
         return cls(**values)
 
 
+#: ``KEY=VALUE,KEY=VALUE`` limits for every run (as ``evaluate(limits=...)``), e.g. ``memory=8G,processes=64``.
+LIMITS_ENV = "SPBENCH_LIMITS"
+
+
+def limits_from_environment() -> list[str]:
+    """The ``KEY=VALUE`` items of ``$SPBENCH_LIMITS`` (none: the defaults)."""
+    return [item.strip() for item in os.environ.get(LIMITS_ENV, "").split(",") if item.strip()]
+
+
 def _size(text: str, item) -> int:
     units = {"K": 1 << 10, "M": 1 << 20, "G": 1 << 30, "T": 1 << 40}
     scale = units.get(text[-1:].upper(), 1)
