@@ -127,8 +127,9 @@ def evaluate(
     The model process runs in the bubblewrap sandbox of :mod:`spbench.run.sandbox` where the
     machine has one (run.json ``sandbox``; else ``{"kind": "none", "reason": ...}``, one line on
     stderr); ``limits`` caps it (:class:`~spbench.run.sandbox.SandboxLimits`, or ``KEY=VALUE``
-    texts; None: ``$SPBENCH_LIMITS``, e.g. ``memory=8G,processes=64``, else the defaults).  It sees the batches in an order and under ids drawn from a secret kept in ``OUT``,
-    and fresh copies of the images only; the table is written in the work order as before.
+    texts; None: ``$SPBENCH_LIMITS``, e.g. ``memory=8G,processes=64``, else the defaults).  It
+    sees the batches in an order and under ids drawn from a secret kept in ``OUT``, and fresh
+    copies of the images only; the table is written in the work order as before.
     ``image_cache`` decodes the images once into a cache
     (:mod:`spbench.data.image_cache`, under ``image_cache_root`` or
     ``$SPBENCH_CACHE``) that the model process slices per batch; the predictions
