@@ -80,6 +80,6 @@ nav:
       - spbench.hgn: reference/hgn.md
       - spbench.plugin: reference/plugin.md
       - spbench.tables.predictions: reference/predictions.md
-      - spbench.submission.load: reference/submission.md
+      - spbench.submission: reference/submission.md
       - spbench.scoring.tolerance: reference/tolerance.md
       - spbench.submission.ledger: reference/ledger.md

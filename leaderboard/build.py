@@ -1,7 +1,7 @@
 """Build the static leaderboard site from a folder of submissions.
 
 ``build_site("submissions", "site")`` validates every submission
-(:mod:`spbench.submission.load`), computes the tables (:mod:`spbench.leaderboard.tables`)
+(:mod:`spbench.submission.checks`), computes the tables (:mod:`spbench.leaderboard.tables`)
 and writes::
 
     site/index.html                      every main table, then the per-seed tables
@@ -52,9 +52,9 @@ from spbench.leaderboard.tables import (
     table_records,
 )
 from spbench.leaderboard.values import pick_lowest
+from spbench.submission import checks as submission_checks
 from spbench.submission import ledger as ledgers
-from spbench.submission import load as submission_module
-from spbench.submission.load import SCORES_FILE, default_jobs
+from spbench.submission.checks import SCORES_FILE, default_jobs
 from spbench.submission.sealed import sealed_verdict
 from spbench.submission.verify import code_digest, csv_safe_frame, reproduction_status, rescored_for
 from spbench.system.parallel import process_map
@@ -849,9 +849,9 @@ def build_site(
     repository_url = check_repository_url(repository_url)
     out = Path(out)
     _check_out(out, force)
-    # through the module: perf/bench_build.py times the re-scoring by wrapping spbench.submission.load.check_submissions
+    # through the module: perf/bench_build.py times the re-scoring by wrapping checks.check_submissions
     jobs = default_jobs() if jobs is None else int(jobs)
-    submissions, refused = submission_module.check_submissions(
+    submissions, refused = submission_checks.check_submissions(
         submissions_dir, splits_dir=splits_dir, jobs=jobs, progress=progress
     )
     if refused and not exclude_invalid:

@@ -282,7 +282,7 @@ def build_tables(submissions, *, paired=sp_replicates, ledger=None) -> list[Tabl
 
     The one ranking path: the site (:func:`spbench.leaderboard.build.build_site`), leaderboard.json and
     ``build_tables(load_submissions(...))`` in Python all rank here, with the same default.
-    ``submissions`` are :class:`spbench.submission.load.Submission` objects (or
+    ``submissions`` are :class:`spbench.submission.checks.Submission` objects (or
     anything with ``.meta`` and ``.seeds``).  A per-seed table that would
     repeat a one-seed main table exactly is left out.  ``paired``: a function
     of a table's ``[(submission, seeds), ...]`` returning its ``(R, E)``

@@ -64,7 +64,7 @@ def make_entries(root: Path, n: int, *, calibrators: tuple[str, ...], bootstrap:
     from spbench.io import write_json_atomic
     from spbench.scoring.score import score
     from spbench.splits import SCORED_SPLITS
-    from spbench.submission.load import make_submission
+    from spbench.submission.make import make_submission
     from spbench.tables.predictions import read_predictions
     from spbench.vocabulary import load_vocabulary
 
@@ -120,7 +120,7 @@ def timed(module, name, key):
         finally:
             spent[key] += time.perf_counter() - start
     setattr(module, name, wrapper)
-import spbench.submission.load as submission
+import spbench.submission.checks as submission
 timed(submission, "check_submissions", "rescore")
 timed(build, "write_model_figures", "model_figures")
 timed(build, "site_pairs", "pair_pages")

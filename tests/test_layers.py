@@ -158,9 +158,9 @@ def test_no_import_cycles():
 def test_the_checker_sees_an_upstream_reach(tmp_path):
     """The check itself can fail: a scoring module importing the submission stage is found."""
     fake = tmp_path / "scoring.py"
-    fake.write_text("def f():\n    from spbench.submission.load import load_submission\n")
+    fake.write_text("def f():\n    from spbench.submission.checks import load_submission\n")
     deps = _imports(fake, set(MODULES))
-    assert deps == {"spbench.submission.load"} and tier_of("spbench.submission.load") > tier_of("spbench.scoring.score")
+    assert deps == {"spbench.submission.checks"} and tier_of("spbench.submission.checks") > tier_of("spbench.scoring.score")
 
 
 def test_root_holds_a_handful_of_shared_modules():

@@ -27,7 +27,9 @@ from spbench.leaderboard.tables import (
     seed_values,
     table_records,
 )
-from spbench.submission.load import SeedScores, Submission, SubmissionMeta, make_submission
+from spbench.submission.checks import SeedScores, Submission
+from spbench.submission.make import make_submission
+from spbench.submission.meta import SubmissionMeta
 from spbench.vocabulary import load_vocabulary
 
 V1 = load_vocabulary("v1")

@@ -104,7 +104,7 @@ def test_the_cache_off_writes_nothing(workspace, builds):
 @pytest.fixture(scope="module")
 def submissions(workspace, builds):
     """The two entries as validated once (the tests below rewrite predictions files after this)."""
-    from spbench.submission.load import check_submissions
+    from spbench.submission.checks import check_submissions
 
     _, subs = workspace
     found, refused = check_submissions(subs, jobs=1)

@@ -14,7 +14,8 @@ from spbench.data.datasets import truth_table
 from spbench.leaderboard.paired import sp_replicates
 from spbench.leaderboard.tables import RANK_PAIRED, RANK_UNPAIRED, build_tables, leader_differences, paired_ranks
 from spbench.scoring import stats
-from spbench.submission.load import load_submissions, make_submission
+from spbench.submission.checks import load_submissions
+from spbench.submission.make import make_submission
 from spbench.vocabulary import load_vocabulary
 
 V1 = load_vocabulary("v1")

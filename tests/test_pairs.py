@@ -15,7 +15,8 @@ from spbench.data.datasets import truth_table
 from spbench.errors import InvalidSubmissionError
 from spbench.io import file_sha256, to_jsonable
 from spbench.leaderboard.pairs import PAIRS_DIR, candidate_pairs, compute_pairs, load_pairs, pair_rows
-from spbench.submission.load import load_submissions, make_submission
+from spbench.submission.checks import load_submissions
+from spbench.submission.make import make_submission
 from spbench.vocabulary import load_vocabulary
 
 V1 = load_vocabulary("v1")
@@ -138,7 +139,7 @@ def test_a_pair_of_changed_predictions_is_refused_until_recomputed(subs, tmp_pat
     meta["seeds"]["seed0"]["predictions_sha256"] = file_sha256(path)
     (copy / "cloudy" / "submission.yaml").write_text(yaml.safe_dump(meta, sort_keys=False))
     # (its scores.json no longer matches either; the pair check does not depend on that)
-    from spbench.submission.load import submission_problems
+    from spbench.submission.checks import submission_problems
 
     cloudy, _ = submission_problems(copy / "cloudy", rescore=False)
     edgy, _ = submission_problems(copy / "edgy", rescore=False)

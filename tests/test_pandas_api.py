@@ -23,7 +23,7 @@ from spbench.leaderboard.build import build_site
 from spbench.leaderboard.paired import sp_replicates
 from spbench.leaderboard.tables import RANK_PAIRED, build_tables
 from spbench.scoring.score import HEADLINE_ACCURACIES, SIDE_OF_SPLIT
-from spbench.submission.load import load_submissions
+from spbench.submission.checks import load_submissions
 
 ROOT = Path(__file__).resolve().parents[1]
 SUBMISSIONS = ROOT / "submissions"

@@ -15,7 +15,7 @@ import pytest
 from spbench.errors import InvalidSubmissionError
 from spbench.io import to_jsonable
 from spbench.submission import verify
-from spbench.submission.load import load_submissions
+from spbench.submission.checks import load_submissions
 
 ROOT = Path(__file__).resolve().parents[1]
 ENTRIES = ("uniform", "colour-histogram")

@@ -31,7 +31,7 @@ FLAGS = [
 @pytest.fixture(scope="module")
 def site(tmp_path_factory) -> Path:
     from spbench.leaderboard.build import build_site
-    from spbench.submission.load import make_submission
+    from spbench.submission.make import make_submission
     from tests.test_paired import _run  # three entries on GraspSynth tiny with published predictions
 
     base = tmp_path_factory.mktemp("browser")
@@ -139,7 +139,8 @@ def test_filters_narrow_every_table_and_work_by_keyboard(site, browser):
 def pair_site(tmp_path_factory) -> Path:
     from spbench.leaderboard.build import build_site
     from spbench.leaderboard.pairs import compute_pairs
-    from spbench.submission.load import load_submissions, make_submission
+    from spbench.submission.checks import load_submissions
+    from spbench.submission.make import make_submission
     from tests.test_pairs import _run  # an edge and a cloud entry on GraspSynth tiny
 
     base = tmp_path_factory.mktemp("browser-pairs")

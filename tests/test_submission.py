@@ -15,16 +15,10 @@ from spbench.cli import COMMANDS, main
 from spbench.cli.submit import leaderboard, submit
 from spbench.data.datasets import truth_table
 from spbench.errors import InvalidSubmissionError, OutputExistsError
-from spbench.submission.load import (
-    SubmissionMeta,
-    file_sha256,
-    frozen_split_hashes,
-    load_submission,
-    load_submissions,
-    make_submission,
-    meta_problems,
-    meta_to_yaml,
-)
+from spbench.io import file_sha256
+from spbench.submission.checks import frozen_split_hashes, load_submission, load_submissions
+from spbench.submission.make import make_submission
+from spbench.submission.meta import SubmissionMeta, meta_problems, meta_to_yaml
 from spbench.vocabulary import load_vocabulary
 
 V1 = load_vocabulary("v1")

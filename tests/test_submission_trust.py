@@ -21,7 +21,8 @@ from spbench.data.datasets import truth_table
 from spbench.errors import InvalidSubmissionError
 from spbench.io import file_sha256
 from spbench.leaderboard.build import build_site
-from spbench.submission.load import load_submission, make_submission
+from spbench.submission.checks import load_submission
+from spbench.submission.make import make_submission
 from spbench.submission.verify import csv_safe, score_differences
 from spbench.vocabulary import load_vocabulary
 

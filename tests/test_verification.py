@@ -31,7 +31,7 @@ from spbench.leaderboard.build import build_site
 from spbench.scoring import tolerance
 from spbench.submission import ledger as ledgers
 from spbench.submission import rescore_cache, verify
-from spbench.submission.load import check_submissions, load_submission, load_submissions, submission_folders
+from spbench.submission.checks import check_submissions, load_submission, load_submissions, submission_folders
 from spbench.system.parallel import WorkerCrashed, process_map
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -19,8 +19,9 @@ import sys
 from pathlib import Path
 
 from spbench.io import write_json_atomic
-from spbench.submission.load import PREDICTIONS_FILE, SCORES_FILE, submission_folders
+from spbench.submission.checks import SCORES_FILE, submission_folders
 from spbench.submission.verify import RESCORE_IGNORED, rescore, score_differences
+from spbench.tables.predictions import PREDICTIONS_FILE
 from spbench.vocabulary import load_vocabulary
 
 

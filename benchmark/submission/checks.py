@@ -2,8 +2,7 @@
 
 Every problem of a folder (metadata, scores, splits, seeds, figures, predictions) is
 collected into one :class:`~spbench.errors.InvalidSubmissionError` naming the file and
-the field.  Re-exported by :mod:`spbench.submission.load` (see its docstring for the folder
-layout and the checks).
+the field.  The folder layout and the checks: :mod:`spbench.submission`.
 """
 
 from __future__ import annotations

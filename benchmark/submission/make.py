@@ -2,7 +2,7 @@
 
 :func:`make_submission` fills submission.yaml from the runs' declared model metadata,
 copies the scores, figures, records and (small) predictions, validates the folder and only
-then swaps it in.  Re-exported by :mod:`spbench.submission.load`.
+then swaps it in.
 """
 
 from __future__ import annotations

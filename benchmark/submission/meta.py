@@ -5,7 +5,7 @@ on load), its :class:`SeedRecord` and :class:`DeclaredPair` parts and the ``mode
 (:class:`SubmittedModel`, the model's :class:`spbench.plugin.ModelDeclaration`);
 :func:`read_yaml_strict` (repeated keys are errors), :func:`meta_to_yaml` (the canonical
 text) and :func:`meta_problems` (one message per bad field).  Pure: no folder is read here
-except the YAML file itself.  Re-exported by :mod:`spbench.submission.load`.
+except the YAML file itself.
 """
 
 from __future__ import annotations

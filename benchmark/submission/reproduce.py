@@ -3,8 +3,8 @@
 ``spbench leaderboard reproduce NAME`` (a maintainer's check, minutes per seed) records the outcome in
 the maintainer's ledger (:mod:`spbench.submission.ledger`, outside every submission folder), keyed by the entry's
 content hash; :func:`spbench.submission.verify.reproduction_status` reads it for the site. This sits
-above :mod:`spbench.submission.load` and :mod:`spbench.submission.verify` (it loads a submission, then uses the runner),
-so neither of them imports it.
+above :mod:`spbench.submission.checks` and :mod:`spbench.submission.verify` (it loads a submission, then
+uses the runner), so neither of them imports it.
 
 Only a run whose model process was sandboxed can grant the reproduced tier: each run's ``run.json``
 says under ``sandbox.kind`` what held the model (a missing key or ``"none"``: unsandboxed), and an
@@ -34,8 +34,8 @@ from spbench.run import environment_info, evaluate
 from spbench.run import sandbox as run_sandbox
 from spbench.run.registry import _split_spec, is_file_spec
 from spbench.scoring import metrics
+from spbench.submission.checks import load_submission
 from spbench.submission.ledger import record_reproduction
-from spbench.submission.load import load_submission
 from spbench.submission.seal import Seal, load_seal
 from spbench.submission.sealed import (
     FAILED,
