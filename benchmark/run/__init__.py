@@ -2,14 +2,16 @@
 
 What it guarantees:
 
-- **Isolation.**  The model runs in a child process (multiprocessing
-  ``spawn``) that loads the plugin from its spec.  It receives the list of
-  batches to compute in one message and makes them itself (slices of the
-  decoded-image cache, or decoded files); each batch's output streams back as
-  one small message, which is also the heartbeat of the per-batch timeout.  An
-  exception in the model comes back with the model's own traceback and the
-  failing batch's sample ids; a batch that takes longer than ``timeout``
-  seconds stops the child.
+- **Isolation.**  The model runs in a child process (``python -m spbench.run``,
+  started with :mod:`subprocess` inside the bubblewrap sandbox of
+  :mod:`spbench.run.sandbox` where the machine has one; run.json ``sandbox``)
+  that alone resolves, imports and runs the plugin.  It receives the list of
+  batches to compute in one message and makes them itself (slices of a fresh
+  copy of the decoded images, or copied files); each batch's output streams
+  back as one small frame of JSON and arrays (:mod:`spbench.run.wire`), which
+  is also the heartbeat of the per-batch timeout.  An exception in the model
+  comes back with the model's own traceback and the failing batch's sample
+  ids; a batch that takes longer than ``timeout`` seconds stops the child.
 - **Validation.**  Every batch is checked against PROTOCOL §3 in the parent
   (:func:`spbench.tables.predictions.validate_output`) before it is kept; the
   batches of a chunk are checked in one vectorised pass, and an error names
@@ -39,14 +41,17 @@ The samples table (a DataFrame) has columns ``sample_id``, ``split``
 ``gaze_y`` (normalised, in [0, 1]), optionally ``depth`` (``.npy`` in metres
 or a 16-bit PNG in millimetres), ``object_type`` and ``grasp_type``.  Only
 pixels and gaze reach the model (PROTOCOL §3): the sample ids it sees are
-opaque (``q000012`` = row 12 of the work order, see :func:`model_ids`), because
-real ids may name the object (``gs1-apple-0003``); the runner maps them back.
+opaque and the batches come in an order, both drawn from a secret the runner
+keeps (:func:`~spbench.run.plan.secret_ids`, :func:`~spbench.run.plan.secret_order`),
+because real ids may name the object (``gs1-apple-0003``) and the sorted work
+order is public; the runner maps them back and writes the table in the work order.
 
 Modules, by concern (this package re-exports their public names):
 
 - :mod:`spbench.run.plan`        the work order, shards, batches, opaque ids, the plan's fingerprint
 - :mod:`spbench.run.child`       the model process itself (isolation, loading, answering tasks)
 - :mod:`spbench.run.process`     the parent's handle on it (:class:`ModelProcess`: environment, timeouts, killing)
+- :mod:`spbench.run.sandbox`     the bubblewrap sandbox around it and its limits (:class:`SandboxLimits`)
 - :mod:`spbench.run.inputs`      the model's input files under opaque names (:class:`OpaqueInputs`)
 - :mod:`spbench.run.chunks`      the output folder: lock, plan file, chunk files, reading them back
 - :mod:`spbench.run.files`       the list of the files a run wrote, and the ``force`` that removes only those

@@ -1,10 +1,10 @@
 """Child processes that never run the caller's main module again: :func:`spawn_context`.
 
-spbench starts processes in three places: the model process of the runner (:mod:`spbench.run.process`),
-the rendering pools of GraspSynth and of the attribute corpus (:mod:`spbench.data.graspsynth`,
-:mod:`spbench.data.attributes`) and :func:`spbench.system.parallel.process_map` (re-scoring submissions,
-drawing a site's figures).  All of them *spawn* a fresh interpreter: a fork could deadlock on the BLAS,
-torch or tqdm threads the parent may hold.
+spbench starts processes in a few places: the rendering pools of GraspSynth and of the attribute corpus
+(:mod:`spbench.data.graspsynth`, :mod:`spbench.data.attributes`) and
+:func:`spbench.system.parallel.process_map` (re-scoring submissions, drawing a site's figures). All of
+them *spawn* a fresh interpreter: a fork could deadlock on the BLAS, torch or tqdm threads the parent
+may hold.
 
 **The trap.**  Before it runs its target, a spawned child imports the parent's main module again (as
 ``__mp_main__``), so that functions defined there can be unpickled: the parent records
@@ -17,24 +17,25 @@ bootstrapping phase and died with multiprocessing's "freeze_support" error; the 
 dead worker, for ever (issue 23).  The multiprocessing documentation asks for the main guard
 ("Safe importing of main module"); a library called from scripts and notebooks cannot rely on it.
 
-**What this module does.**  No child of spbench needs the caller's main module: every target is a
-function of an importable module (``spbench.run.child._child_main``,
-``spbench.data.graspsynth._chunk_job``, the tasks given to ``process_map``, which must be module-level
-functions of an importable module for that reason).  :class:`SpawnProcess` therefore hides
-``__main__.__spec__`` and ``__main__.__file__`` while it is started (:func:`main_module_hidden`; under a
-lock, restored as soon as ``start()`` returns, exceptions included).  The child is then told of no main
-module at all: the case multiprocessing handles for the interactive interpreter, ``python -c``, a
-script on stdin and Jupyter kernels, whose ``__main__`` has neither attribute.  The pools get it
-through their documented ``context`` / ``mp_context`` arguments: :func:`spawn_context` is the
-``spawn`` context with this Process class, so every worker a ``Pool`` or ``ProcessPoolExecutor`` starts,
-replacements included, is started this way.
+**What this module does.** No child of spbench needs the caller's main module: every target is a
+function of an importable module (``spbench.data.graspsynth._chunk_job``, the tasks given to
+``process_map``, which must be module-level functions of an importable module for that reason).
+:class:`SpawnProcess` therefore hides ``__main__.__spec__`` and ``__main__.__file__`` while it is
+started (:func:`main_module_hidden`; under a lock, restored as soon as ``start()`` returns, exceptions
+included). The child is then told of no main module at all: the case multiprocessing handles for the
+interactive interpreter, ``python -c``, a script on stdin and Jupyter kernels, whose ``__main__`` has
+neither attribute. The pools get it through their documented ``context`` / ``mp_context`` arguments:
+:func:`spawn_context` is the ``spawn`` context with this Process class, so every worker a ``Pool`` or
+``ProcessPoolExecutor`` starts, replacements included, is started this way.
 
 Not chosen: the ``forkserver`` method (its children run the same ``prepare()`` and import the main
 module too; its server is process-wide state shared with the caller's own pools);
 ``multiprocessing.freeze_support()`` (it only concerns frozen Windows executables);
 ``subprocess`` running ``python -m ...`` for the pools (``Pool`` and ``ProcessPoolExecutor`` need a
-multiprocessing context).  The model process keeps its multiprocessing pipes and is started by the same
-class.  ``tests/test_script_safety.py`` runs the README's example from a script without a main guard
+multiprocessing context).  The runner's model process is not started here: it runs plugin code, so it
+is ``python -m spbench.run`` started with :mod:`subprocess` (inside a sandbox, with JSON-and-array
+frames on its pipes and no pickle either way; :mod:`spbench.run.process`), and it imports no main
+module either.  ``tests/test_script_safety.py`` runs the README's example from a script without a main guard
 on a cold cache, so a change of this behaviour in a future Python is seen at once.
 """
 
