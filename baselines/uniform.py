@@ -1,7 +1,7 @@
-"""uniform: the chance reference (PROTOCOL §1), probability 1/K for every grasp type.
+"""uniform: the chance reference (docs/protocol.md §1), probability 1/K for every grasp type.
 
 Tie-broken to the first class: every row is a K-way tie, and the prediction
-is the argmax with the lowest index on ties (PROTOCOL §3), so its accuracy is
+is the argmax with the lowest index on ties (docs/protocol.md §3), so its accuracy is
 the share of the vocabulary's *first* grasp type in a split, not 1/K.  On an
 unbalanced split that can read as better than chance (0.274 against 1/K =
 0.200 on one real set); compare it with the second chance line every report

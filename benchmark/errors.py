@@ -34,7 +34,7 @@ class InvalidVocabularyError(SpbenchError):
 
 
 class InvalidPredictionsError(SpbenchError):
-    """A predictions table breaks the plugin contract (PROTOCOL §3)."""
+    """A predictions table breaks the plugin contract (docs/protocol.md §3)."""
 
 
 class InvalidTruthError(SpbenchError):

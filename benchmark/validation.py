@@ -26,7 +26,7 @@ __all__ = [
     "probability_problems",
 ]
 
-#: Tolerance on probability row sums (PROTOCOL §3): |sum - 1| <= 1e-4.
+#: Tolerance on probability row sums (docs/protocol.md §3): |sum - 1| <= 1e-4.
 ROW_SUM_TOLERANCE = 1e-4
 #: Rows checked per block (float64 of one block at a time, not of the whole matrix).
 CHECK_BLOCK = 65536
@@ -35,7 +35,7 @@ CHECK_BLOCK = 65536
 def check_probs(
     probs: ArrayLike, *, name: str = "probs", n_classes: int | None = None, keep_dtype: bool = False
 ) -> np.ndarray:
-    """Return ``probs`` as a float64 ``(N, K)`` array after the PROTOCOL §3 checks.
+    """Return ``probs`` as a float64 ``(N, K)`` array after the docs/protocol.md §3 checks.
 
     Rejects a wrong shape, NaN/Inf, negative values and rows not summing to
     1 ± 1e-4; nothing is renormalised.  ``n_classes`` (if given) is the K the
@@ -232,7 +232,7 @@ def class_predictions(values: ArrayLike, n_classes: int, name: str, n: int) -> n
             )
         if not np.all(np.isfinite(arr)):
             raise InvalidPredictionsError(f"{name}: probabilities contain NaN or Inf")
-        return np.asarray(np.argmax(arr, axis=1), dtype=np.int64)  # lowest index on ties (PROTOCOL §3)
+        return np.asarray(np.argmax(arr, axis=1), dtype=np.int64)  # lowest index on ties (docs/protocol.md §3)
     if arr.shape != (n,):
         raise InvalidInputError(
             f"{name}: expected {n} predictions (one per sample, same order as the edge rows), found shape {arr.shape}"

@@ -1,4 +1,4 @@
-"""Paired bootstrap replicates of the leaderboard entries of one table (PROTOCOL §8, v1.1).
+"""Paired bootstrap replicates of the leaderboard entries of one table (docs/protocol.md §8, v1.1).
 
 Entry A ranks above B only when the paired bootstrap interval of A − B lies
 above 0: both are resampled with the *same* object types (groups where the

@@ -1,6 +1,6 @@
 """HGN pairs on the leaderboard: every edge entry × every cloud entry on the same frozen splits.
 
-A pair is an (edge, cloud, calibrator) routing system (PROTOCOL §5–7). Its
+A pair is an (edge, cloud, calibrator) routing system (docs/protocol.md §5–7). Its
 numbers are computed from the two entries' *published* predictions and the
 frozen split, so anyone can recompute them: ``spbench leaderboard pairs``
 writes ``SUBMISSIONS/.hgn-pairs/<edge>+<cloud>/pair.json`` (the main job does

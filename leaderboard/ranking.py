@@ -1,4 +1,4 @@
-"""The ranking rules of a leaderboard table (PROTOCOL §8): paired ranks from bootstrap replicates, the
+"""The ranking rules of a leaderboard table (docs/protocol.md §8): paired ranks from bootstrap replicates, the
 disjoint-interval fallback, each entry's paired difference to the leader.  Pure: no I/O.  Split from
 :mod:`spbench.leaderboard.tables`, which re-exports every name here.
 """

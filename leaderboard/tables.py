@@ -1,6 +1,6 @@
 """Leaderboard tables from validated submissions (pure: no I/O).
 
-Rules (PROTOCOL §2, §8):
+Rules (docs/protocol.md §2, §8):
 
 - **Never mix splits.**  A *main* table holds the entries scored on exactly
   the same set of split hashes (same dataset, size, dataset version,
@@ -13,7 +13,7 @@ Rules (PROTOCOL §2, §8):
   interval).  Averaging the bounds ignores that seeds are independent, so it
   is wider than an interval of the mean would be: a conservative choice that
   shows more ties, never fewer.
-- **Paired ranks** (PROTOCOL §8, v1.1).  Where every entry of a table has
+- **Paired ranks** (docs/protocol.md §8, v1.1).  Where every entry of a table has
   published predictions on frozen splits, entry A ranks above B only when the
   paired bootstrap interval of A − B (same resampled object types for both,
   per split seed, then averaged over the seeds; :mod:`spbench.leaderboard.paired`) lies
@@ -287,7 +287,7 @@ def build_tables(submissions, *, paired=sp_replicates, ledger=None) -> list[Tabl
     repeat a one-seed main table exactly is left out.  ``paired``: a function
     of a table's ``[(submission, seeds), ...]`` returning its ``(R, E)``
     paired SP replicates or None; default :func:`spbench.leaderboard.paired.sp_replicates`, the
-    site's paired bootstrap (PROTOCOL §8).  Where it returns None (an entry without published
+    site's paired bootstrap (docs/protocol.md §8).  Where it returns None (an entry without published
     predictions, or on a custom split) ranks use disjoint intervals, labelled :data:`RANK_INTERVALS`;
     ``paired=None`` asks for disjoint intervals everywhere (:data:`RANK_UNPAIRED`).  ``ledger``: the
     reproduction ledger's entries or path (:mod:`spbench.submission.ledger`; default its default file).

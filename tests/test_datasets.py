@@ -166,7 +166,7 @@ def test_load_samples_missing_samples_is_a_mismatch(tmp_path, monkeypatch):
 
 
 def test_graspsynth_promises_one_grasp_per_type_as_a_dataset_property(monkeypatch):
-    # PROTOCOL v1.1: labels belong to samples; GraspSynth's one grasp per type is checked here.
+    # docs/protocol.md v1.1: labels belong to samples; GraspSynth's one grasp per type is checked here.
     for size in datasets.GRASPSYNTH_SIZES:
         table = datasets.dataset_sample_table(size=size)
         assert (table.groupby("object_type")["grasp_type"].nunique() == 1).all()

@@ -45,7 +45,7 @@ def test_each_routing_name_has_one_home(name, home):
 def test_edge_probabilities_are_checked_by_the_one_probability_check():
     d = _data(1)
     raw = d["edge_probs"]["raw"].copy()
-    raw[7] *= 1.5  # a row summing to 1.5: PROTOCOL §3 rejects it, nothing is renormalised
+    raw[7] *= 1.5  # a row summing to 1.5: docs/protocol.md §3 rejects it, nothing is renormalised
     with pytest.raises(InvalidInputError, match=r"edge_probs\['raw'\].*do not sum to 1"):
         result.compute_hgn(**{**d, "edge_probs": {"raw": raw}}, latency=LAT, vocabulary=VOCAB)
 

@@ -1,4 +1,4 @@
-"""Tests for spbench.hgn.latency (PROTOCOL §5 latency model, device profiles)."""
+"""Tests for spbench.hgn.latency (docs/protocol.md §5 latency model, device profiles)."""
 
 from pathlib import Path
 

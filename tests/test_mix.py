@@ -1,4 +1,4 @@
-"""Tests for spbench.hgn.mix (real-world mix) and spbench.hgn.thresholds (selected vs oracle θ), PROTOCOL §7."""
+"""Tests for spbench.hgn.mix (real-world mix) and spbench.hgn.thresholds (selected vs oracle θ), docs/protocol.md §7."""
 
 import numpy as np
 import pandas as pd

@@ -1,4 +1,4 @@
-"""Paired ranks (PROTOCOL §8, v1.1): A above B only when the paired bootstrap interval of A − B lies above 0."""
+"""Paired ranks (docs/protocol.md §8, v1.1): A above B only when the paired bootstrap interval of A − B lies above 0."""
 
 from __future__ import annotations
 

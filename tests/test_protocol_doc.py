@@ -1,4 +1,4 @@
-"""docs/protocol.md is the normative protocol: every "PROTOCOL §n" the repository cites resolves to it.
+"""docs/protocol.md is the normative protocol: every section the repository cites resolves to it.
 
 The references are collected from the code and the documentation (``.py`` and ``.md`` files) with
 :data:`REFERENCE`; a reference resolves when docs/protocol.md has a heading with that section number
@@ -23,16 +23,32 @@ SCANNED_FILES = ("README.md",)
 SUFFIXES = (".py", ".md")
 
 _NUM = r"\d+(?:\.\d+)?"
-#: The word PROTOCOL, then "§3", "v1.1 §2.5", "§1, §4 and §8", "§5-§7", "§5–7" or "§8, v1.1"; the words may
+#: The page (``docs/protocol.md``, or the older bare word PROTOCOL), then "§3", "v1.1 §2.5",
+#: "§1, §4 and §8", "§5-§7", "§5–7" or "§8, v1.1"; the words may
 #: be split over lines (a comment's "#" included).
 REFERENCE = re.compile(
-    rf"PROTOCOL(?:[\s#]+v(?P<version>\d+(?:\.\d+)+))?[\s#]+§\s*(?P<first>{_NUM})"
+    rf"(?P<cite>PROTOCOL|docs/protocol\.md)(?:[\s#]+v(?P<version>\d+(?:\.\d+)+))?[\s#]+§\s*(?P<first>{_NUM})"
     rf"(?P<rest>(?:\s*(?:[-–]\s*§?|(?:,|&|\band\b|\bor\b)\s*§)\s*{_NUM})*)"
     rf"(?:,?\s+v(?P<after>\d+(?:\.\d+)+))?"
 )
 _MORE = re.compile(rf"(?P<sep>[-–]|,|&|and|or)\s*§?\s*(?P<num>{_NUM})")
-#: A version cited without a section: "PROTOCOL v1.1".
-VERSION_MENTION = re.compile(r"PROTOCOL[\s#]+v(\d+(?:\.\d+)+)")
+#: A version cited without a section: "docs/protocol.md v1.1".
+VERSION_MENTION = re.compile(r"(?:PROTOCOL|docs/protocol\.md)[\s#]+v(\d+(?:\.\d+)+)")
+#: Files that still cite the bare word (a file not in the repository): shrinking, never growing.
+BARE_CITATIONS_LEFT = {
+    "README.md",  # the lead's
+    "docs/api.md",  # generated from the docstrings below
+    "benchmark/api.py",
+    "benchmark/cli/models.py",
+    "benchmark/cli/score.py",
+    "benchmark/cli/splits.py",
+    "benchmark/config.py",
+    "benchmark/plugin.py",
+    "benchmark/run/__init__.py",
+    "benchmark/run/validate.py",
+    "benchmark/submission/sealed.py",
+    "tests/test_runner.py",
+}
 #: A numbered heading of docs/protocol.md: "## 4. Calibration", "### 2.5 Label noise and chance lines".
 SECTION_HEADING = re.compile(rf"^#{{2,3}}\s+(?P<num>{_NUM})\.?\s+\S", re.MULTILINE)
 #: A path from the repository root that the page names in backticks.
@@ -153,6 +169,7 @@ def page() -> str:
 
 # --- the reference collector itself ---------------------------------------------------------------------------
 _P = "PROTOCOL"  # never written next to "§" in this file, so its own examples are not collected as references
+_D = "docs/protocol.md"  # the same for the form the code now cites
 
 
 @pytest.mark.parametrize(
@@ -169,6 +186,10 @@ _P = "PROTOCOL"  # never written next to "§" in this file, so its own examples 
         (f"(paper §6.4–6.6) and {_P} §1, §4; paper §5.2", ["1", "4"], None),
         (f"some grasp types have few unseen types ({_P}\n  §2's label noise)", ["2"], None),
         (f"# checked against {_P}\n# §2.4, instead", ["2.4"], None),
+        (f"({_D} §3)", ["3"], None),
+        (f"{_D} v1.1 §2.5).", ["2.5"], "1.1"),
+        (f"{_D} §5-§7", ["5", "6", "7"], None),
+        (f"# checked against {_D}\n# §2.4, instead", ["2.4"], None),
     ],
 )
 def test_the_collector_reads_every_form_of_reference(text, sections, version):
@@ -192,6 +213,20 @@ def test_every_protocol_reference_resolves_to_a_section(page):
     # the issue counted 78 citing comments; far fewer means the collector stopped finding them
     assert len(refs) >= 50, f"only {len(refs)} PROTOCOL references found: is the collector broken?"
     check_references(refs, protocol_sections(page))
+
+
+def bare_citations(refs: list[Reference]) -> set[str]:
+    """The files whose references cite the bare word PROTOCOL (a file the repository does not have)."""
+    return {r.where.rsplit(":", 1)[0] for r in refs if r.text.startswith("PROTOCOL")}
+
+
+def test_references_name_the_file_they_cite():
+    refs = find_references(f"see {_P} §4 and {_D} §5", "fake.py")
+    assert bare_citations(refs) == {"fake.py"}  # the check can fail
+    left = bare_citations(repository_references()) - {"tests/test_protocol_doc.py"}
+    assert left <= BARE_CITATIONS_LEFT, (
+        f"cite docs/protocol.md, not PROTOCOL: {sorted(left - BARE_CITATIONS_LEFT)} (write 'docs/protocol.md §n')"
+    )
 
 
 def test_the_sections_keep_the_protocols_numbering(page):

@@ -1,4 +1,4 @@
-"""Tests for spbench.hgn.routing (PROTOCOL §5, paper Tables 2–4)."""
+"""Tests for spbench.hgn.routing (docs/protocol.md §5, paper Tables 2–4)."""
 
 import numpy as np
 import pandas as pd

@@ -1,4 +1,4 @@
-"""The object-aware splitter (PROTOCOL §2), split files and the hash manifest."""
+"""The object-aware splitter (docs/protocol.md §2), split files and the hash manifest."""
 
 from __future__ import annotations
 
@@ -52,7 +52,7 @@ def table(types_per_grasp, samples_per_type):
 
 
 def check_invariants(df, split, unseen_share=PAPER_UNSEEN_SHARE, val_share=0.1):
-    """Every PROTOCOL §2 invariant, checked with plain loops over the input table."""
+    """Every docs/protocol.md §2 invariant, checked with plain loops over the input table."""
     grasp_of = dict(zip(df["object_type"], df["grasp_type"]))
     types_of = {}
     for obj, g in grasp_of.items():

@@ -1,4 +1,4 @@
-"""Tests for spbench.scoring.stats (bootstrap intervals, PROTOCOL §8)."""
+"""Tests for spbench.scoring.stats (bootstrap intervals, docs/protocol.md §8)."""
 
 import numpy as np
 import pytest

@@ -1,4 +1,4 @@
-"""Tests for spbench.hgn.uui (PROTOCOL §6, paper Table 5)."""
+"""Tests for spbench.hgn.uui (docs/protocol.md §6, paper Table 5)."""
 
 import numpy as np
 import pandas as pd

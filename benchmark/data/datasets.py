@@ -12,7 +12,7 @@ Where a table came from travels beside it, not inside it: :func:`load_split_trut
 :class:`LoadedSplit`, the table plus its :class:`SplitProvenance` (split name,
 SHA-256, dataset, dataset version).  A frame's ``attrs`` dict is not used: pandas
 drops it without a word on a concat, a merge or some indexing.  Scores computed
-on different hashes are never mixed (PROTOCOL §2).  :func:`truth_table`,
+on different hashes are never mixed (docs/protocol.md §2).  :func:`truth_table`,
 :func:`load_samples` and :func:`load_samples_from_manifest` keep returning the
 plain table.
 """
@@ -122,7 +122,7 @@ def dataset_sample_table(dataset: str = GRASPSYNTH, *, size: str = "small") -> p
 def check_one_grasp_per_type(table: pd.DataFrame, *, source: str) -> None:
     """GraspSynth promises one grasp type per object type.  That is a property of this
     dataset (checked here), not a rule of the protocol, where labels belong to samples
-    (PROTOCOL v1.1 §1)."""
+    (docs/protocol.md v1.1 §1)."""
     per_type = table.groupby("object_type")["grasp_type"].nunique()
     several = sorted(per_type[per_type > 1].index)
     if several:

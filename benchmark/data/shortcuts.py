@@ -8,7 +8,7 @@
   (shape family, has-handle, log bounding-box extents): the grasp rule is
   geometric, so it should be high on both.
 
-Splits come from :func:`spbench.splits.make_split` (object-aware, PROTOCOL §2).
+Splits come from :func:`spbench.splits.make_split` (object-aware, docs/protocol.md §2).
 Run: ``python -m spbench.data.shortcuts DIR [DIR ...] --seeds 0 1 2``.
 """
 

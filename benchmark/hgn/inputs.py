@@ -1,4 +1,4 @@
-"""The HGN routing inputs, checked at the boundary (PROTOCOL §3, §5).
+"""The HGN routing inputs, checked at the boundary (docs/protocol.md §3, §5).
 
 Edge probabilities, cloud predictions, labels, the θ grid, and the alignment of two
 prediction tables by sample id.
@@ -72,7 +72,7 @@ def check_routing_inputs(edge_probs: ArrayLike, cloud_pred: ArrayLike, labels: A
         raise InvalidInputError(f"labels: expected {n} labels (one per edge row), found shape {y.shape}")
     y = _as_predictions(y, k, "labels", n)
     c = _as_predictions(cloud_pred, k, "cloud predictions", n)
-    edge_pred = np.argmax(probs, axis=1)  # lowest index on ties (PROTOCOL §3)
+    edge_pred = np.argmax(probs, axis=1)  # lowest index on ties (docs/protocol.md §3)
     confidence = probs[np.arange(n), edge_pred].astype(np.float64)
     return RoutingInputs(
         edge_pred=edge_pred.astype(np.int64),

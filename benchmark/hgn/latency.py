@@ -1,4 +1,4 @@
-"""Latency model of the HGN edge/cloud controller (PROTOCOL §5).
+"""Latency model of the HGN edge/cloud controller (docs/protocol.md §5).
 
 A kept sample costs ``L_E`` (edge compute); an offloaded one costs
 ``L_E + L_net + L_C`` (edge compute, network round trip, cloud compute), all

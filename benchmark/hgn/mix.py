@@ -1,4 +1,4 @@
-"""The real-world mix (PROTOCOL §7, paper §6.7).
+"""The real-world mix (docs/protocol.md §7, paper §6.7).
 
 All seen-validation samples plus unseen-test samples in a given proportion
 (paper: 80 / 20, i.e. 2000 validation and 500 test images), the test samples

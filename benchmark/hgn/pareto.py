@@ -1,4 +1,4 @@
-"""Table 4, the accuracy–latency Pareto front and the best point under a latency budget (PROTOCOL §5).
+"""Table 4, the accuracy–latency Pareto front and the best point under a latency budget (docs/protocol.md §5).
 
 Table 4 averages the routing metrics over the θ grid; the front is paper Fig. 18's.
 """

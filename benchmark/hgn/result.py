@@ -1,11 +1,11 @@
-"""The HGN analysis of one edge / cloud pair: :func:`compute_hgn` and its :class:`HgnResult` (PROTOCOL §5–7).
+"""The HGN analysis of one edge / cloud pair: :func:`compute_hgn` and its :class:`HgnResult` (docs/protocol.md §5–7).
 
 Pure: arrays in, tables and a JSON-ready summary out, no I/O.  The options are a
 :class:`spbench.config.HgnConfig`.  :mod:`spbench.hgn.report` draws the figures
 and writes the markdown of a computed result.
 
 Deadline variants: the paper reports HGN without a hard deadline (its 150 ms
-is a budget on the *mean* latency, §6.5); PROTOCOL §5 adds the hard-deadline
+is a budget on the *mean* latency, §6.5); docs/protocol.md §5 adds the hard-deadline
 rule (a cloud answer later than D is ignored).  Both are computed:
 ``variant = "no_deadline"`` (as in the paper; figures and headline) and
 ``variant = "deadline"`` (hard deadline ``deadline_ms``).
@@ -218,7 +218,7 @@ def compute_hgn(
     probabilities of the same rows; ``cloud_probs`` (N, K) or ``cloud_pred``
     (N,); ``latency``: a :class:`~spbench.hgn.latency.LatencyModel`; ``groups``:
     (N,) group per row, resampled by the cluster bootstrap instead of object
-    types (PROTOCOL §8); ``config``: every other option (:class:`HgnConfig`).
+    types (docs/protocol.md §8); ``config``: every other option (:class:`HgnConfig`).
     """
     if not isinstance(latency, LatencyModel):
         raise InvalidInputError(
@@ -262,7 +262,7 @@ def compute_hgn(
                 )
 
     # Bootstrap plans: one per reported data set, shared by every metric.
-    # cluster bootstrap: object types, or groups where given (PROTOCOL §8)
+    # cluster bootstrap: object types, or groups where given (docs/protocol.md §8)
     units = obj if groups is None else np.asarray(groups).astype(str)
     plans = {
         data: stats.make_plan(
@@ -386,7 +386,7 @@ def compute_hgn(
         "pareto": pareto_summary,
         "variants": {
             "no_deadline": "no hard deadline (as the paper reports)",
-            "deadline": f"hard deadline {deadline_ms} ms: later cloud answers ignored (PROTOCOL §5)",
+            "deadline": f"hard deadline {deadline_ms} ms: later cloud answers ignored (docs/protocol.md §5)",
         },
     }
     return HgnResult(

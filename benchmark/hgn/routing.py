@@ -1,4 +1,4 @@
-"""HGN edge/cloud routing: one threshold per sample and the vectorised θ sweep, Tables 2–3 (PROTOCOL §5).
+"""HGN edge/cloud routing: one threshold per sample and the vectorised θ sweep, Tables 2–3 (docs/protocol.md §5).
 
 For a threshold θ the controller **keeps the edge prediction iff conf > θ**
 (conf = max edge probability), else it offloads to the cloud, whose answer

@@ -1,4 +1,4 @@
-"""Threshold choice: *selected* on validation data vs *oracle* on the reported data (PROTOCOL §7).
+"""Threshold choice: *selected* on validation data vs *oracle* on the reported data (docs/protocol.md §7).
 
 The paper picks θ on the same data it reports (here: ``oracle``).  The
 benchmark also reports ``selected``: θ chosen on validation data and then

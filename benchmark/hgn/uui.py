@@ -1,4 +1,4 @@
-"""User Upsetness Index (PROTOCOL §6, paper §6.6, Table 5).
+"""User Upsetness Index (docs/protocol.md §6, paper §6.6, Table 5).
 
 Per sample, with y the label and ŷ_E, ŷ_C the edge and cloud predictions:
 
@@ -10,7 +10,7 @@ S4     ŷ_E ≠ y, offloaded, ŷ_C ≠ y, ŷ_C ≠ ŷ_E  (late, incorrect)   6
 S5     ŷ_E = y, offloaded, ŷ_C ≠ y      (late, incorrect override) 7
 =====  ==========================================================  =======
 
-The paper's Table 5 writes "conf > θ" for S2; PROTOCOL §6 reads it as
+The paper's Table 5 writes "conf > θ" for S2; docs/protocol.md §6 reads it as
 offloaded.  A cloud answer that misses the deadline is ignored: the user got
 the edge prediction, so the sample counts as kept (S1 or S3).
 

@@ -1,4 +1,4 @@
-"""Aggregate one model's scores over frozen split seeds (PROTOCOL §8).
+"""Aggregate one model's scores over frozen split seeds (docs/protocol.md §8).
 
 Unseen-type accuracy moves with the choice of unseen types, so a model is
 reported per split seed and as mean ± std over the seeds.  Each seed's score

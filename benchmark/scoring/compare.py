@@ -1,4 +1,4 @@
-"""Paired comparison of two models scored on the same samples (PROTOCOL §8).
+"""Paired comparison of two models scored on the same samples (docs/protocol.md §8).
 
 Both models' per-sample correctness is resampled with the *same* draws
 (object types by default), so the interval of the difference accounts for

@@ -89,7 +89,7 @@ class Counts(_Part):
 
 
 class MajorityChance(_Part):
-    """The train-majority chance line (PROTOCOL v1.1 §2.5); every number None without train rows."""
+    """The train-majority chance line (docs/protocol.md v1.1 §2.5); every number None without train rows."""
 
     grasp_type: str | None
     train_share: Number | None
@@ -113,7 +113,7 @@ class LabelNoise(_Part):
 
 
 class BootstrapOptions(_Part):
-    """How the intervals were resampled (PROTOCOL §8)."""
+    """How the intervals were resampled (docs/protocol.md §8)."""
 
     unit: str
     method: str

@@ -1,11 +1,11 @@
-"""Classification and calibration metrics (PROTOCOL §1, §4; paper §5.2, Eq. 1–4).
+"""Classification and calibration metrics (docs/protocol.md §1, §4; paper §5.2, Eq. 1–4).
 
 Pure functions over numpy arrays.  ``probs`` is (N, K) with rows summing to 1,
 ``labels`` is (N,) int in ``0..K-1``.  Predictions are the argmax of ``probs``
 (lowest index on ties) and the confidence S(x) is the row maximum (Eq. 1).
 Accumulation is float64.  A ratio with an empty denominator is NaN.
 
-Calibration bins follow PROTOCOL §4: bin b (1-based) is the half-open interval
+Calibration bins follow docs/protocol.md §4: bin b (1-based) is the half-open interval
 ((b−1)/B, b/B]; confidence 0 falls in bin 1.  Edges are the exact fractions
 b/B compared in the confidence's own floating-point type, never a
 ``linspace`` grid, so a confidence of exactly 0.3 lies in (0.2, 0.3].

@@ -1,4 +1,4 @@
-"""Per-model scores: the numbers of PROTOCOL §1, §4 and §8 from one predictions table.
+"""Per-model scores: the numbers of docs/protocol.md §1, §4 and §8 from one predictions table.
 
 ``score(predictions, truth, vocabulary)`` is pure: it aligns predictions with
 the ground truth, computes conventional accuracy (seen validation split) and
@@ -83,7 +83,7 @@ class ScoreResult:
         return scores_frame(self.summary)
 
 
-#: The headline accuracies (raw predictions, PROTOCOL §1) repeated on every row of :func:`scores_frame`.
+#: The headline accuracies (raw predictions, docs/protocol.md §1) repeated on every row of :func:`scores_frame`.
 HEADLINE_ACCURACIES = ("conventional_accuracy", "semantic_projection_accuracy")
 #: The calibration metrics of each (calibrator, side) in scores.json, in the columns' order.
 SIDE_METRICS = (
@@ -174,7 +174,7 @@ def _calibrate(
         raise InvalidInputError(f"unknown calibrator {name!r}; available: {', '.join(CALIBRATORS)}")
     cls = CALIBRATORS[name]
     if getattr(cls, "needs_features", False) and predictions.features is None:
-        return None, "needs features: the predictions carry no 'features' (PROTOCOL §4)"
+        return None, "needs features: the predictions carry no 'features' (docs/protocol.md §4)"
     if not val.any():
         return None, "no seen validation samples to fit on"
     feats = predictions.features
@@ -198,7 +198,7 @@ def snap_top_ties(probs: NDArray[np.floating[Any]], rtol: float = TOP_TIE_RTOL) 
     """In place: in each row, probabilities within ``rtol`` (relative) of the row's maximum are
     set to that maximum.  Classes that tie exactly in exact arithmetic (a constant model's
     calibrated outputs, classes with equal counts) then stay tied whatever CPU's BLAS rounded
-    the calibrator's fit, so the argmax (lowest index on ties, PROTOCOL §3) and every score are
+    the calibrator's fit, so the argmax (lowest index on ties, docs/protocol.md §3) and every score are
     the same on every machine.  The row maximum (the confidence) is not changed."""
     top = probs.max(axis=1, keepdims=True)
     near = probs >= top * (1.0 - rtol)
@@ -212,7 +212,7 @@ def snap_top_ties(probs: NDArray[np.floating[Any]], rtol: float = TOP_TIE_RTOL) 
 
 
 def majority_class_chance(truth: GroundTruth, vocabulary: Vocabulary) -> JsonDict:
-    """The second chance line (PROTOCOL v1.1 §2.5): always answer the train split's most
+    """The second chance line (docs/protocol.md v1.1 §2.5): always answer the train split's most
     frequent grasp type (ties: lowest index).  ``train_share`` is its share of the train
     split; ``accuracy`` its accuracy on the seen (val) and unseen (test) sides.  Without
     train rows in the ground truth every number is None."""
@@ -242,7 +242,7 @@ def label_noise_by_split(truth: GroundTruth, vocabulary: Vocabulary) -> JsonDict
     """Per split: samples, the share whose label differs from their object type's majority
     grasp (over all rows of the type in the ground truth; ties: lowest index) and the
     ceiling ``1 - share`` that this puts on the accuracy of any model that sees only the
-    object (PROTOCOL v1.1 §2.5)."""
+    object (docs/protocol.md v1.1 §2.5)."""
     key = (truth.hash, tuple(vocabulary.ids), len(truth.labels))
     if truth.hash and key in _NOISE:
         return copy.deepcopy(_NOISE[key])
@@ -291,7 +291,7 @@ def score(
     *,
     source: str = "predictions",
 ) -> ScoreResult:
-    """Score one model's predictions against ground truth (PROTOCOL §1, §4, §8)."""
+    """Score one model's predictions against ground truth (docs/protocol.md §1, §4, §8)."""
     config = config or ScoreConfig()
     majority_chance = majority_class_chance(truth, vocabulary)  # before align drops the train rows
     noise = label_noise_by_split(truth, vocabulary)
@@ -300,7 +300,7 @@ def score(
     labels = truth.labels
     k = vocabulary.n_classes
     masks = {split: truth.mask(split) for split in SIDE_OF_SPLIT}
-    # cluster bootstrap: object types by default, groups where the truth has them (PROTOCOL §8);
+    # cluster bootstrap: object types by default, groups where the truth has them (docs/protocol.md §8);
     # coded as integers once (sorting 10^6 strings per use was slow)
     cluster_name = (
         None if config.bootstrap_unit != "object" else ("group" if truth.groups is not None else "object_type")

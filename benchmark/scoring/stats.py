@@ -1,4 +1,4 @@
-"""Bootstrap confidence intervals (PROTOCOL §8).
+"""Bootstrap confidence intervals (docs/protocol.md §8).
 
 Why one module of ~535 lines: it holds one concept, resampling with a shared
 :class:`BootstrapPlan`.  The plan (``make_plan``, ``cluster_codes``, the draw
@@ -371,7 +371,7 @@ def bootstrap_mean(
 
 
 def _ece_bins(confidence: np.ndarray, n_bins: int) -> np.ndarray:
-    # Bin b (1-based) is ((b-1)/K_b, b/K_b]; confidence 0 falls in bin 1 (PROTOCOL §4).
+    # Bin b (1-based) is ((b-1)/K_b, b/K_b]; confidence 0 falls in bin 1 (docs/protocol.md §4).
     # spbench.scoring.metrics.bin_index corrects ceil() at exact edges (0.3 · 10 > 3 in floats).
     return bin_index(confidence, n_bins)
 
@@ -387,7 +387,7 @@ def bootstrap_ece(
     confidence: float = 0.95,
     plan: BootstrapPlan | None = None,
 ) -> Interval:
-    """Interval of the expected calibration error (equal-width bins, PROTOCOL §4).
+    """Interval of the expected calibration error (equal-width bins, docs/protocol.md §4).
 
     ECE = Σ_b |Σ_{i∈b} correct_i − Σ_{i∈b} conf_i| / n, so every resample's ECE
     follows from per-cluster, per-bin sums (vectorised).  ``scores`` are the

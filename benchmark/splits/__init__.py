@@ -1,4 +1,4 @@
-"""The object-aware splitter (PROTOCOL §2) and frozen split files.
+"""The object-aware splitter (docs/protocol.md §2) and frozen split files.
 
 Object types, not samples, are split: seen object types give the train and
 validation samples, unseen object types only the test samples.  The core
@@ -16,7 +16,7 @@ File layout (``format: spbench-split/1``), keys sorted, one id per line::
 Optional keys, written only when they carry something (so splits without
 them keep their bytes and hashes): ``sample_grasp`` (sample id → grasp type,
 for the samples whose label differs from their object type's majority grasp,
-PROTOCOL v1.1 §1) and ``groups`` (object type → group, when the table had a
+docs/protocol.md v1.1 §1) and ``groups`` (object type → group, when the table had a
 ``group`` column).
 
 The hash of a split is the SHA-256 of exactly these bytes, so

@@ -1,4 +1,4 @@
-"""Making object-aware splits (PROTOCOL §2): the pure core.
+"""Making object-aware splits (docs/protocol.md §2): the pure core.
 
 :func:`check_samples` validates a samples table, :func:`make_split` draws the
 unseen object types (or groups) and the validation samples from a seed, and
@@ -25,7 +25,7 @@ PAPER_UNSEEN_SHARE = 28 / 62
 PAPER_VAL_SHARE = 0.1
 
 REQUIRED_COLUMNS = ("sample_id", "object_type", "grasp_type")
-#: Optional columns the splitter reads (PROTOCOL v1.1 §1): the physical object and the unit
+#: Optional columns the splitter reads (docs/protocol.md v1.1 §1): the physical object and the unit
 #: that must not straddle seen and unseen.
 OPTIONAL_COLUMNS = ("object_id", "group")
 #: How a user-given split may name the sides of a group (``group,split`` table).
@@ -39,7 +39,7 @@ def check_samples(samples: pd.DataFrame, *, source: str = "samples") -> pd.DataF
 
     Raises InvalidInputError listing every problem: missing columns, empty or
     missing values, duplicate sample ids, an object type in two groups.  An
-    object type may carry several grasp labels (PROTOCOL v1.1 §1).
+    object type may carry several grasp labels (docs/protocol.md v1.1 §1).
     """
     missing = [c for c in REQUIRED_COLUMNS if c not in samples.columns]
     if missing:
@@ -161,7 +161,7 @@ def _unit_column(table: pd.DataFrame) -> str:
 def _validation(
     table: pd.DataFrame, seen: list[str], val_share: float, rng: np.random.Generator
 ) -> tuple[list[str], list[str]]:
-    """Train and validation ids of the seen object types (PROTOCOL §2.3).
+    """Train and validation ids of the seen object types (docs/protocol.md §2.3).
 
     Per object type, about ``val_share`` of its samples go to validation
     (:func:`val_count`).  With an ``object_id`` column whole physical objects
@@ -254,7 +254,7 @@ def make_split(
     unit_sides: Mapping[str, str] | None = None,
 ) -> Split:
     """Split ``samples`` (``sample_id, object_type, grasp_type``, optional ``object_id``,
-    ``group``) by object type (PROTOCOL §2).
+    ``group``) by object type (docs/protocol.md §2).
 
     1. Units (groups where a ``group`` column exists, else object types) are
        grouped by their majority grasp type (ties: lowest vocabulary index).

@@ -263,7 +263,7 @@ def _interval_problems(scores: dict, where: str) -> list[str]:
         return []
     return [
         f"{where}: interval level {', '.join(found)}; the protocol fixes {PROTOCOL_CONFIDENCE:g} "
-        "(95 % intervals, PROTOCOL §8): score again without changing the confidence"
+        "(95 % intervals, docs/protocol.md §8): score again without changing the confidence"
     ]
 
 

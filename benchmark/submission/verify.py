@@ -51,7 +51,7 @@ RESCORE_IGNORED = IGNORED_FIELDS
 #: Largest difference between submitted and reproduced probabilities that still counts as reproduced
 #: (predictions are stored as float32).
 REPRODUCE_ATOL = 1e-5
-#: The interval level of every headline number (PROTOCOL §8): a scores.json with another is refused.
+#: The interval level of every headline number (docs/protocol.md §8): a scores.json with another is refused.
 PROTOCOL_CONFIDENCE = 0.95
 
 

@@ -1,4 +1,4 @@
-"""Measured per-sample latency of a model on this machine (PROTOCOL §5).
+"""Measured per-sample latency of a model on this machine (docs/protocol.md §5).
 
 A prosthesis classifies one camera frame at a time, so latency is timed at
 batch size 1: ``warmup`` untimed calls (caches, lazy initialisation, JIT),

@@ -1,4 +1,4 @@
-"""The predictions table and its validation (PROTOCOL §3).
+"""The predictions table and its validation (docs/protocol.md §3).
 
 A predictions table has one row per sample:
 

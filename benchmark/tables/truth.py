@@ -3,9 +3,9 @@
 A ground-truth table has one row per sample: ``sample_id``, ``split``
 (``train`` / ``val`` / ``test``), ``object_type`` and ``grasp_type`` (a grasp
 id of the vocabulary; labels belong to samples, so an object type may carry
-several, PROTOCOL v1.1 §1).  ``val`` holds seen object types, ``test`` unseen
+several, docs/protocol.md v1.1 §1).  ``val`` holds seen object types, ``test`` unseen
 ones.  Optional columns: ``group`` (the bootstrap's unit where given,
-PROTOCOL §8) and ``focus`` (``none`` for a dataset without gaze).  The runner
+docs/protocol.md §8) and ``focus`` (``none`` for a dataset without gaze).  The runner
 and the scorer are the only places that join predictions with it.
 """
 

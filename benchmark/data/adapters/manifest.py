@@ -15,7 +15,7 @@ grasp_type      the sample's grasp label (an object type may carry several):
                 file (without one: a grasp id of the vocabulary)
 gaze_x, gaze_y  optional focus point, normalised to [0, 1] (x right, y down);
                 without them the manifest is marked ``focus: none`` and the
-                focus is the image centre (PROTOCOL v1.1)
+                focus is the image centre (docs/protocol.md v1.1)
 sample_id       optional; default: image_path relative to the manifest's folder,
                 without its suffix (without a sample_id column, a path outside
                 that folder is refused: the id would publish it)
@@ -54,7 +54,7 @@ from spbench.vocabulary import Vocabulary, agree_vocabularies, load_vocabulary
 
 REQUIRED_COLUMNS = ("image_path", "object_type", "grasp_type")
 GAZE_COLUMNS = ("gaze_x", "gaze_y")
-#: Optional columns with a meaning (PROTOCOL v1.1 §1): physical object and group.
+#: Optional columns with a meaning (docs/protocol.md v1.1 §1): physical object and group.
 UNIT_COLUMNS = ("object_id", "group")
 #: The focus point a manifest without gaze gets: the image centre (documented fallback).
 NO_GAZE_FOCUS = (0.5, 0.5)

@@ -1,4 +1,4 @@
-"""Post-hoc calibrators, fitted on the seen validation split (PROTOCOL §4).
+"""Post-hoc calibrators, fitted on the seen validation split (docs/protocol.md §4).
 
 Three calibrators with the scikit-learn shape::
 
