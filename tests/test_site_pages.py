@@ -21,6 +21,20 @@ ROOT = Path(__file__).resolve().parents[1]
 COMMITTED = ROOT / "submissions"
 
 
+def _n_pairs() -> int:
+    """Edge entries × cloud entries among the committed submissions (a pair per edge-cloud combination)."""
+    import yaml
+
+    roles = [
+        yaml.safe_load(p.read_text(encoding="utf-8"))["model"]["roles"] for p in COMMITTED.glob("*/submission.yaml")
+    ]
+    return sum("edge" in r for r in roles) * sum("cloud" in r for r in roles)
+
+
+#: 11 edge entries × 2 cloud entries (attribute-bottleneck, label-semantics)
+N_PAIRS = _n_pairs()
+
+
 def _tree(root: Path) -> dict[str, str]:
     return {
         str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest()
@@ -68,7 +82,7 @@ def test_hgn_table_has_one_row_per_pair_by_default(site, index):
     lead = _rows(tbody, "pair-row")
     every = list(csv.DictReader((site / "hgn_pairs.csv").open(encoding="utf-8")))
     pairs = sorted({r["pair"] for r in every})
-    assert len(lead) == len(pairs) == 11
+    assert len(lead) == len(pairs) == N_PAIRS == 22
     names = [re.search(r'data-pair="([^"]+)"', r).group(1) for r in lead]
     assert sorted(names) == pairs  # each pair once
     # the other calibrators follow their pair, hidden by CSS until the toggle is on (no script needed)
@@ -82,7 +96,7 @@ def test_hgn_table_has_one_row_per_pair_by_default(site, index):
 
 def test_hgn_chosen_calibrator_and_csv_columns(site, index):
     rows = list(csv.DictReader((site / "hgn_pairs.csv").open(encoding="utf-8")))
-    assert len(rows) > 11 * 3  # every (pair, calibrator) row stays in the CSV
+    assert len(rows) > N_PAIRS * 3  # every (pair, calibrator) row stays in the CSV
     for column in ("chosen", "pareto", "degenerate", "best_within_50ms", "best_within_150ms"):
         assert column in rows[0], column
     by_pair: dict[str, list[dict]] = {}
@@ -104,9 +118,9 @@ def test_hgn_chosen_calibrator_and_csv_columns(site, index):
 def test_hgn_reference_rows(index):
     tbody = _hgn_tbody(index)
     refs = _rows(tbody, "reference-row")
-    assert len(refs) == 2 * 11
-    assert sum('<span class="badge reference">edge-only</span>' in r for r in refs) == 11
-    assert sum('<span class="badge reference">cloud-only</span>' in r for r in refs) == 11
+    assert len(refs) == 2 * N_PAIRS
+    assert sum('<span class="badge reference">edge-only</span>' in r for r in refs) == N_PAIRS
+    assert sum('<span class="badge reference">cloud-only</span>' in r for r in refs) == N_PAIRS
     # a reference row follows its pair and carries its accuracy and latency
     assert all(re.search(r'data-value="0\.\d+"', r) for r in refs)
 
