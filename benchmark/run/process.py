@@ -219,6 +219,21 @@ def plugin_paths(spec: str, model_kwargs: dict | None = None, protected=()) -> l
     return paths
 
 
+#: Environment variables naming weight caches (torch hub, Hugging Face) the sandbox shows read-only.
+WEIGHT_CACHE_ENV = ("TORCH_HOME", "HF_HOME", "HF_HUB_CACHE", "HUGGINGFACE_HUB_CACHE", "TRANSFORMERS_CACHE")
+
+
+def weight_caches(protected=()) -> list[Path]:
+    """The folders of :data:`WEIGHT_CACHE_ENV` that are set and exist (and that no rule of
+    :func:`option_path_problem` refuses): pretrained weights, read-only; ``~/.cache`` itself is not shown."""
+    found = []
+    for name in WEIGHT_CACHE_ENV:
+        value = os.environ.get(name)
+        if value and os.path.isdir(value) and option_path_problem(Path(value), protected) is None:
+            found.append(Path(value))
+    return found
+
+
 def checkpoint_cache() -> Path:
     """The paper models' checkpoint cache (``$SPBENCH_CACHE/paper-models``), writable in the sandbox."""
     env = os.environ.get("SPBENCH_CACHE")
@@ -268,6 +283,7 @@ class ModelProcess:
             shared = [Path(p) for p in os.environ.get(SHARE_ENV, "").split(os.pathsep) if p]
             writable += shared
             shown = [*plugin_paths(self.spec, self.model_kwargs, self.protected), *map(Path, self.read_only)]
+            shown += weight_caches(self.protected)
             argv = bwrap_command(
                 argv,
                 read_only=shown,

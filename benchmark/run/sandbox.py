@@ -63,7 +63,7 @@ class SandboxLimits:
     """
 
     memory_bytes: int | None = None
-    processes: int | None = 512
+    processes: int | None = 2048
     cpu_seconds: int | None = 7 * 24 * 3600
     file_bytes: int | None = 4 * _GIB
     features_per_sample: int | None = 16384
