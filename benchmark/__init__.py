@@ -1,10 +1,14 @@
 """spbench: the open benchmark for semantic projection in prosthetic grasp estimation.
 
-The library API (``import spbench as sp``; :mod:`spbench.api`):
-``sp.score_files``, ``sp.evaluate``, ``sp.analyse_hgn``, ``sp.build_leaderboard``,
-``sp.compare_files``, the pandas readers ``sp.load_run`` and ``sp.load_leaderboard``,
-their configs (``sp.ScoreConfig``, ``sp.RunConfig``, ``sp.HgnConfig``,
+The library API (``import spbench as sp``; :mod:`spbench.api`), one function per command:
+``sp.score_files``, ``sp.evaluate``, ``sp.merge_runs``, ``sp.analyse_hgn``, ``sp.compare_files``,
+``sp.aggregate``, ``sp.make_submission``, ``sp.validate_submissions``, ``sp.compute_hgn_pairs``,
+``sp.build_leaderboard``, the pandas readers ``sp.load_run`` and ``sp.load_leaderboard``,
+their configs (``sp.ScoreConfig``, ``sp.RunConfig``, ``sp.DataConfig``, ``sp.HgnConfig``,
 ``sp.LeaderboardConfig``: every default in :mod:`spbench.config`) and results.
+``spbench.__all__``, the plugin interface (:mod:`spbench.plugin`), the metrics
+(:mod:`spbench.scoring.metrics`), the calibrators (:mod:`spbench.scoring.calibration`) and the
+file formats are the public surface (``docs/api.md``); every other module is internal.
 ``import spbench`` itself stays cheap and never imports torch: the API names
 are loaded on first use.
 
@@ -35,23 +39,32 @@ __all__ = [
     "SCORES_SCHEMA_VERSION",
     "__version__",
     # spbench.api, loaded on first use
+    "Aggregate",
     "Comparison",
+    "DataConfig",
     "HgnConfig",
     "HgnResult",
     "LeaderboardConfig",
+    "MergedRun",
     "Run",
     "RunConfig",
     "RunFolder",
     "ScoreConfig",
     "ScoreResult",
+    "Validation",
+    "aggregate",
     "analyse_hgn",
     "build_leaderboard",
     "compare_files",
+    "compute_hgn_pairs",
     "evaluate",
     "load_leaderboard",
     "load_run",
+    "make_submission",
+    "merge_runs",
     "score_files",
     "score_run",
+    "validate_submissions",
 ]
 
 #: The names of :mod:`spbench.api` re-exported here.
@@ -59,23 +72,32 @@ _API = frozenset(__all__) - {"SCORES_SCHEMA_VERSION", "__version__"}
 
 if TYPE_CHECKING:
     from spbench.api import (
+        Aggregate,
         Comparison,
+        DataConfig,
         HgnConfig,
         HgnResult,
         LeaderboardConfig,
+        MergedRun,
         Run,
         RunConfig,
         RunFolder,
         ScoreConfig,
         ScoreResult,
+        Validation,
+        aggregate,
         analyse_hgn,
         build_leaderboard,
         compare_files,
+        compute_hgn_pairs,
         evaluate,
         load_leaderboard,
         load_run,
+        make_submission,
+        merge_runs,
         score_files,
         score_run,
+        validate_submissions,
     )
 
 

@@ -28,10 +28,11 @@ name their keywords (``overwrite=True``, ``out``), not the command's flags
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import warnings
-from collections.abc import Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -40,52 +41,88 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from spbench.config import HgnConfig, LeaderboardConfig, RunConfig, ScoreConfig
+from spbench.config import (
+    DEFAULT_DATASET,
+    DEFAULT_SITE,
+    DEFAULT_SIZE,
+    DEFAULT_SPLIT,
+    DEFAULT_SUBMISSIONS,
+    DEFAULT_VOCABULARY,
+    DataConfig,
+    HgnConfig,
+    LeaderboardConfig,
+    RunConfig,
+    ScoreConfig,
+)
 from spbench.data import datasets
-from spbench.errors import InvalidInputError
+from spbench.errors import InvalidInputError, OutputExistsError
 from spbench.hgn.analysis import align_cloud, prepare_hgn, run_hgn
+from spbench.hgn.analysis import parse_penalties as parse_penalties
 from spbench.hgn.latency import LatencyModel
 from spbench.hgn.result import HgnResult
-from spbench.io import prepare_output_dir, recording
+from spbench.io import prepare_output_dir, recording, write_json_atomic, write_table_atomic
 from spbench.leaderboard.build import BuildResult, build_site
-from spbench.run import RunResult
+from spbench.leaderboard.pairs import DEFAULT_LATENCY as DEFAULT_PAIRS_LATENCY
+from spbench.leaderboard.pairs import compute_pairs
+from spbench.run import RunResult as RunResult
 from spbench.run import evaluate as run_model
+from spbench.run import merge_shards
+from spbench.run import parse_shard as parse_shard
+from spbench.run.files import RunFiles
 from spbench.scoring import metrics
+from spbench.scoring.aggregate import HEADLINE as HEADLINE
+from spbench.scoring.aggregate import aggregate_scores
 from spbench.scoring.compare import compare as compare_predictions
 from spbench.scoring.report import previous_outputs, remove_stale, write_score_outputs
+from spbench.scoring.report import summary_text as summary_text
 from spbench.scoring.score import ScoreResult, score, scores_frame
+from spbench.submission import ledger as ledgers
+from spbench.submission.checks import Progress, Refused, Submission, check_submissions, load_submissions
+from spbench.submission.checks import submission_folders as _submission_folders
+from spbench.submission.make import DEFAULT_MAX_PREDICTIONS_MB
+from spbench.submission.make import make_submission as _make_submission
+from spbench.submission.meta import SUBMISSION_FILE
 from spbench.tables.predictions import PREDICTIONS_FILE, Predictions, read_predictions
+from spbench.tables.samples import RunSamples, load_samples, run_vocabulary_argument, write_run_truth
 from spbench.tables.truth import GroundTruth, load_truth
 from spbench.vocabulary import Vocabulary, load_vocabulary
 from spbench.wording import option, python_wording
 
 __all__ = [
+    "Aggregate",
     "Comparison",
+    "DataConfig",
     "HgnConfig",
     "HgnResult",
     "LeaderboardConfig",
+    "MergedRun",
     "Run",
     "RunConfig",
     "RunFolder",
     "ScoreConfig",
     "ScoreResult",
+    "Validation",
+    "aggregate",
     "analyse_hgn",
     "build_leaderboard",
     "compare_files",
+    "compute_hgn_pairs",
     "evaluate",
     "load_leaderboard",
     "load_run",
+    "make_submission",
+    "merge_runs",
     "score_files",
     "score_run",
+    "validate_submissions",
+    "score_merged_run",
 ]
+# Also imported from here by the command line (``X as X`` above; not in __all__): summary_text (the terminal
+# summary of scores), parse_penalties (--penalties), parse_shard (--shard i/n), HEADLINE (aggregate's numbers),
+# RunResult (what the runner did).
 
 PathLike = str | Path
 VocabularyLike = str | Path | Vocabulary
-
-#: The dataset ``evaluate`` uses when given neither samples nor a dataset.
-DEFAULT_DATASET = "graspsynth-v1"
-#: The frozen split used with a dataset when none is named.
-DEFAULT_SPLIT = "seed0"
 
 
 def _vocabulary(vocabulary: VocabularyLike) -> Vocabulary:
@@ -116,8 +153,8 @@ def score_files(
     truth: PathLike | None = None,
     dataset: str | None = None,
     split: str | None = None,
-    size: str = "small",
-    vocabulary: VocabularyLike = "v1",
+    size: str = DEFAULT_SIZE,
+    vocabulary: VocabularyLike = DEFAULT_VOCABULARY,
     config: ScoreConfig = ScoreConfig(),
     cloud: PathLike | None = None,
     latency: PathLike | LatencyModel | None = None,
@@ -255,7 +292,7 @@ def score_run(
     *,
     truth: PathLike | None = None,
     source: Mapping[str, Any] | None = None,
-    vocabulary: VocabularyLike = "v1",
+    vocabulary: VocabularyLike = DEFAULT_VOCABULARY,
     config: ScoreConfig = ScoreConfig(),
     split: PathLike | None = None,
     figures: bool = True,
@@ -333,7 +370,7 @@ def quiet_model_process(quiet: bool) -> Iterator[None]:
 def load_dataset_samples(
     dataset: str = DEFAULT_DATASET,
     split: str = DEFAULT_SPLIT,
-    size: str = "small",
+    size: str = DEFAULT_SIZE,
     *,
     generate: bool = True,
     appearance: str = "fixed",
@@ -353,13 +390,14 @@ def evaluate(
     samples: pd.DataFrame | None = None,
     *,
     out: PathLike,
+    data: DataConfig | None = None,
     dataset: str | None = None,
     split: str = DEFAULT_SPLIT,
-    size: str = "small",
+    size: str = DEFAULT_SIZE,
     source: Mapping[str, Any] | None = None,
     config: RunConfig = RunConfig(),
     options: Mapping[str, Any] | None = None,
-    vocabulary: VocabularyLike = "v1",
+    vocabulary: VocabularyLike | None = None,
     shard: tuple[int, int] | None = None,
     overwrite: bool = False,
     score: ScoreConfig | None = ScoreConfig(),
@@ -367,59 +405,131 @@ def evaluate(
     figures: bool = True,
     generate: bool = True,
     appearance: str = "fixed",
+    on_predicted: Callable[[RunResult], None] | None = None,
     force: bool | None = None,
 ) -> Run:
     """Run the model plugin ``model`` and, unless ``score`` is None, score the run.
 
     ``model``: a registered name, ``"module:Class"`` or ``"path/file.py:Class"``;
     ``options``: its constructor arguments.  The samples: a ``samples`` table
-    (``source``: its provenance for run.json), else ``dataset``'s frozen
-    ``split`` of ``size`` (default GraspSynth v1, rendered if missing unless
-    ``generate`` is False; ``appearance="random"``: the control variant).
+    (``source``: its provenance for run.json), else ``data`` (a :class:`DataConfig`: a built-in
+    dataset, a real-data manifest with its mapping and split, a samples file or an HF export;
+    what ``spbench evaluate`` passes), else ``dataset``'s frozen ``split`` of ``size`` (default
+    GraspSynth v1, rendered if missing unless ``generate`` is False; ``appearance="random"``: the
+    control variant).  ``vocabulary``: the run's (None: a manifest mapping file's, else v1).
     Writes the run folder ``out`` (resumed when run again; ``overwrite=True`` starts
     over, removing only the files spbench listed in ``out/.spbench-files.json``:
     ``Run.run.kept`` and ``force_note`` name the others; ``force``: the deprecated old name of
-    ``overwrite``) and, when scored, ``out/scores``.  A shard run (``shard=(i, n)``) is not scored.
-    :func:`load_run` reads the folder back.
+    ``overwrite``) and, when scored, ``out/scores`` (a manifest run also writes its split and
+    truth under ``out/split``; a vocabulary that is not built in goes to ``out/vocabulary.json``).
+    A shard run (``shard=(i, n)``) is not scored; a run whose samples carry no labels and
+    that has no ``truth`` neither (``Run.scores`` None).  ``on_predicted(run_result)`` is called
+    between the model run and the scoring.  :func:`load_run` reads the folder back.
     """
     overwrite = _overwrite(overwrite, force, "evaluate")
-    vocab = _vocabulary(vocabulary)
-    if samples is None:
-        samples, info = load_dataset_samples(
+    if samples is not None:
+        if dataset is not None or data is not None:
+            raise InvalidInputError("pass either samples or a dataset, not both")
+        loaded = RunSamples(samples, dict(source or {}))
+    elif data is not None:
+        if dataset is not None:
+            raise InvalidInputError("pass either data or a dataset, not both")
+        loaded = load_samples(data, vocabulary)
+    else:
+        frame, info = load_dataset_samples(
             dataset or DEFAULT_DATASET, split, size, generate=generate, appearance=appearance
         )
-    elif dataset is not None:
-        raise InvalidInputError("pass either samples or a dataset, not both")
-    else:
-        info = dict(source or {})
+        loaded = RunSamples(frame, info)
+    vocab = loaded.vocabulary or _vocabulary(vocabulary if vocabulary is not None else DEFAULT_VOCABULARY)
+    info = loaded.source
     with quiet_model_process(not config.progress):
         result = run_model(
             model,
-            samples,
+            loaded.samples,
             out,
             vocabulary=vocab,
-            splits=config.splits,
-            batch_size=config.batch_size,
-            timeout=config.timeout,
-            load_timeout=config.load_timeout,
-            fit_timeout=config.fit_timeout,
-            allow_network=config.allow_network,
             shard=shard,
             force=overwrite,
             model_kwargs=dict(options or {}),
-            seed=config.seed,
-            fit=config.fit,
-            latency_samples=config.latency_samples,
-            latency_threads=config.latency_threads,
             split_hash=info.get("split_hash"),
             dataset=info,
-            progress=config.progress,
-            image_cache=config.image_cache,
+            **dataclasses.asdict(config),  # RunConfig's fields are the runner's keywords
         )
+    if on_predicted is not None:
+        on_predicted(result)
     scores = None
     if score is not None and shard is None:
-        scores = score_run(out, truth=truth, source=info, vocabulary=vocab, config=score, figures=figures)
+        scores = _score_new_run(Path(out), loaded, vocab, truth, score, figures)
     return Run(out=Path(out), run=result, scores=scores, source=info)
+
+
+def _score_new_run(
+    out: Path, loaded: RunSamples, vocab: Vocabulary, truth: PathLike | None, config: ScoreConfig, figures: bool
+) -> ScoreResult | None:
+    """Score a run :func:`evaluate` just made: a manifest run's split and truth are written first."""
+    split_path = None
+    if truth is None and loaded.split is not None:
+        split_path, truth = write_run_truth(out, loaded.samples, loaded.split)
+    vocabulary = run_vocabulary_argument(out, vocab)
+    if vocabulary == str(out / "vocabulary.json"):  # written into the run folder
+        RunFiles(out).add(["vocabulary.json"])
+    return score_run(
+        out, truth=truth, source=loaded.source, vocabulary=vocabulary, config=config, split=split_path, figures=figures
+    )
+
+
+@dataclass(frozen=True)
+class MergedRun:
+    """Shard runs joined into one run folder (:func:`merge_runs`, ``spbench merge``)."""
+
+    out: Path
+    #: the merged predictions.parquet
+    predictions: Path
+    #: the scores (None: not asked for, or no ground truth)
+    scores: ScoreResult | None
+
+
+@python_wording
+def merge_runs(
+    shards: Sequence[PathLike],
+    out: PathLike,
+    *,
+    vocabulary: VocabularyLike = DEFAULT_VOCABULARY,
+    overwrite: bool = False,
+    score: ScoreConfig | None = ScoreConfig(),
+    truth: PathLike | None = None,
+    figures: bool = True,
+    on_merged: Callable[[Path], None] | None = None,
+) -> MergedRun:
+    """Join the shard runs ``shards`` (``evaluate(shard=(i, n))``) into the run folder ``out`` and,
+    unless ``score`` is None, score it (``truth``, else the dataset named in the shards' run.json,
+    else the merged truth.csv).  Checks that every shard 0..n-1 is present once, that they come from
+    the same model and split, and that every sample appears exactly once.  ``on_merged(predictions)``
+    is called between the merge and the scoring."""
+    vocab = _vocabulary(vocabulary)
+    path = merge_shards([Path(p) for p in shards], out, vocabulary=vocab, force=overwrite)
+    if on_merged is not None:
+        on_merged(path)
+    scores = None
+    if score is not None:
+        scores = score_merged_run(out, score, truth=truth, vocabulary=vocabulary, figures=figures)
+    return MergedRun(out=Path(out), predictions=path, scores=scores)
+
+
+@python_wording
+def score_merged_run(
+    out: PathLike,
+    config: ScoreConfig = ScoreConfig(),
+    *,
+    truth: PathLike | None = None,
+    vocabulary: VocabularyLike = DEFAULT_VOCABULARY,
+    figures: bool = True,
+) -> ScoreResult | None:
+    """Score a run folder that merged shards, with the dataset record of its run.json."""
+    run = json.loads((Path(out) / "run.json").read_text())
+    return score_run(
+        out, truth=truth, source=run.get("dataset") or {}, vocabulary=vocabulary, config=config, figures=figures
+    )
 
 
 # ------------------------------------------------------------------------------------------------ HGN
@@ -435,7 +545,7 @@ def analyse_hgn(
     figures: bool = True,
     force: bool | None = None,
 ) -> HgnResult:
-    """The HGN routing / UUI analysis (PROTOCOL §5-§7) of a scored edge model and a cloud model.
+    """The HGN routing / UUI analysis (docs/protocol.md §5-§7) of a scored edge model and a cloud model.
 
     ``edge``: a :func:`score_files` result (its calibrated probabilities are
     routed); ``cloud``: the cloud model's predictions (or their file), covering
@@ -472,14 +582,19 @@ def analyse_hgn(
 # ---------------------------------------------------------------------------------------- leaderboard
 @python_wording
 def build_leaderboard(
-    submissions: PathLike, out: PathLike, config: LeaderboardConfig = LeaderboardConfig()
+    submissions: PathLike = DEFAULT_SUBMISSIONS,
+    out: PathLike = DEFAULT_SITE,
+    config: LeaderboardConfig = LeaderboardConfig(),
+    *,
+    progress: Progress | None = None,
 ) -> BuildResult:
     """Validate the submissions under ``submissions`` and build the static site into ``out``.
 
     Refuses a non-empty ``out`` unless ``config.overwrite`` (which replaces only
     a folder an earlier build made); nothing is written if any submission is
     invalid, unless ``config.exclude_invalid`` (the refused entries are then listed
-    on the index).  :func:`load_leaderboard` reads the site's table back.
+    on the index).  ``progress(done, total, what)`` as work advances.
+    :func:`load_leaderboard` reads the site's table back.
     """
     return build_site(
         submissions,
@@ -488,8 +603,105 @@ def build_leaderboard(
         splits_dir=config.splits_dir,
         jobs=config.jobs,
         exclude_invalid=config.exclude_invalid,
+        ledger=config.ledger,
+        progress=progress,
         repository_url=config.repository_url,
     )
+
+
+@python_wording
+def make_submission(
+    runs: Sequence[PathLike],
+    out_root: PathLike = DEFAULT_SUBMISSIONS,
+    *,
+    authors: Sequence[str],
+    licence: str | None,
+    url: str | None = None,
+    paper: str | None = None,
+    description: str | None = None,
+    name: str | None = None,
+    overrides: Mapping[str, Any] | None = None,
+    date: Any = None,
+    custom_split: bool = False,
+    max_predictions_mb: float = DEFAULT_MAX_PREDICTIONS_MB,
+    overwrite: bool = False,
+) -> Submission:
+    """Make the leaderboard entry ``out_root/NAME`` from one run (or scores folder) per split seed;
+    what ``spbench submit`` does.
+
+    ``runs``: run folders of :func:`evaluate` (scores/scores.json, run.json, model.json) or scores
+    folders of :func:`score_files`; ``overrides``: model metadata (version, parameters, roles,
+    uses_focus_point, uses_depth, latency_source) where the runs carry none; ``date``: a
+    ``datetime.date`` (None: today); predictions up to ``max_predictions_mb`` are copied (their
+    SHA-256 is recorded either way).  Validated before anything is replaced (``overwrite``).
+    """
+    return _make_submission(
+        [Path(r) for r in runs],
+        out_root,
+        authors=authors,
+        licence=licence,
+        url=url,
+        paper=paper,
+        description=description,
+        name=name,
+        overrides=dict(overrides) if overrides is not None else None,
+        date=date,
+        custom_split=custom_split,
+        max_predictions_mb=max_predictions_mb,
+        force=overwrite,
+    )
+
+
+@dataclass(frozen=True)
+class Validation:
+    """Submissions checked by :func:`validate_submissions` (``spbench leaderboard validate``)."""
+
+    #: the valid ones, in order
+    valid: tuple[Submission, ...]
+    #: the refused ones, each with every problem found
+    refused: tuple[Refused, ...]
+    #: entry name -> "reproduced" or "self-reported" (the maintainer's ledger)
+    status: Mapping[str, str]
+
+    @property
+    def problems(self) -> list[str]:
+        """Every problem of every refused submission."""
+        return [p for r in self.refused for p in r.problems]
+
+
+@python_wording
+def validate_submissions(
+    paths: Sequence[PathLike] = (),
+    *,
+    jobs: int | None = None,
+    ledger: PathLike | None = None,
+    progress: Progress | None = None,
+) -> Validation:
+    """Check submissions: ``paths`` are submission folders or folders of them (none:
+    ``submissions/``).  Every frozen-split entry is re-scored from its predictions and each field
+    compared with its tolerance (docs/leaderboard.md); ``jobs`` processes re-score (None:
+    $SPBENCH_JOBS, else the CPUs).  Raises nothing for an invalid entry: it is in ``refused``."""
+    folders: list[str | Path] = []
+    for p in [Path(p) for p in paths] or [DEFAULT_SUBMISSIONS]:
+        folders += [p] if (p / SUBMISSION_FILE).is_file() else _submission_folders(p)
+    subs, refused = check_submissions(folders, jobs=jobs, progress=progress)
+    entries = ledgers.read_ledger(None if ledger is None else Path(ledger))
+    status = {sub.name: ledgers.status(sub.path, sub.seeds, entries) for sub in subs}
+    return Validation(valid=tuple(subs), refused=tuple(refused), status=status)
+
+
+@python_wording
+def compute_hgn_pairs(
+    submissions: PathLike = DEFAULT_SUBMISSIONS,
+    *,
+    latency: str = DEFAULT_PAIRS_LATENCY,
+    echo: Callable[[str], None] = print,
+) -> list[Path]:
+    """The HGN pairs of the submissions under ``submissions``: every edge entry × every cloud entry on
+    the same frozen splits, from their published predictions (no model is run), written to
+    ``submissions/.hgn-pairs/EDGE+CLOUD/pair.json``; ``latency``: the profile of the routing analysis.
+    Returns the files written."""
+    return compute_pairs(load_submissions(submissions), submissions, latency=latency, echo=echo)
 
 
 #: The columns of :func:`load_leaderboard` whose empty cells are missing integers, not floats.
@@ -502,7 +714,7 @@ def load_leaderboard(site: PathLike) -> pd.DataFrame:
 
     ``site``: the site folder (or its ``leaderboard.csv``).  The rows are the site's own,
     exactly as its index page shows them: one per (table, entry), in the site's order, with
-    its ``rank`` (the paired-bootstrap ranks of PROTOCOL §8 where every entry published its
+    its ``rank`` (the paired-bootstrap ranks of docs/protocol.md §8 where every entry published its
     predictions, ``rank_rule`` says which rule ranked each table), ``difference_to_leader``
     with its interval, the accuracies, ECEs and latencies as fractions and milliseconds.
     Columns: those of leaderboard.csv (:func:`spbench.leaderboard.tables.table_records`).  The
@@ -558,7 +770,7 @@ class RunFolder:
 
     def to_frame(self) -> pd.DataFrame:
         """One row per sample: the predictions, the truth's ``split, object_type, grasp_type`` where known,
-        ``predicted`` (the grasp type of the highest probability; ties: the first, PROTOCOL §3),
+        ``predicted`` (the grasp type of the highest probability; ties: the first, docs/protocol.md §3),
         ``confidence`` (that probability) and ``correct`` (None without truth)."""
         frame = self.predictions.copy()
         probs = frame[list(self.vocabulary.ids)].to_numpy(dtype=np.float64)
@@ -605,7 +817,8 @@ def load_run(path: PathLike) -> RunFolder:
             "arguments to resume it"
         )
     vocabulary_file = out / "vocabulary.json"
-    vocab = load_vocabulary(vocabulary_file if vocabulary_file.is_file() else str(run_json.get("vocabulary", "v1")))
+    recorded = str(run_json.get("vocabulary", DEFAULT_VOCABULARY))
+    vocab = load_vocabulary(vocabulary_file if vocabulary_file.is_file() else recorded)
     predictions = pd.read_parquet(predictions_path)
     predictions["sample_id"] = predictions["sample_id"].astype(str)
     truth_path = out / "truth.csv"
@@ -666,19 +879,22 @@ def compare_files(
     truth: PathLike | None = None,
     dataset: str | None = None,
     split: str = DEFAULT_SPLIT,
-    size: str = "small",
-    vocabulary: VocabularyLike = "v1",
+    size: str = DEFAULT_SIZE,
+    vocabulary: VocabularyLike = DEFAULT_VOCABULARY,
     config: ScoreConfig = ScoreConfig(),
     names: tuple[str, str] | None = None,
+    out: PathLike | None = None,
+    overwrite: bool = False,
 ) -> Comparison:
-    """Compare model A with model B on the same samples (PROTOCOL §8); what ``spbench compare`` does.
+    """Compare model A with model B on the same samples (docs/protocol.md §8); what ``spbench compare`` does.
 
     ``a``, ``b``: predictions files, or run folders of :func:`evaluate` (their
     predictions.parquet).  Ground truth: a ``truth`` table, or a ``dataset`` with its frozen
     ``split`` and ``size``.  Both models are resampled with the same draws (``config``'s
     ``n_resamples``, ``seed`` and ``bootstrap_unit``), so the interval of A − B accounts for
     their being scored on identical images.  ``names``: the models' names in the result
-    (default: the paths).  Writes nothing.
+    (default: the paths).  With ``out``, the summary is written there as JSON (``overwrite``: over
+    an existing file); else nothing is written.
     """
     vocab = _vocabulary(vocabulary)
     paths = [Path(p) / PREDICTIONS_FILE if Path(p).is_dir() else Path(p) for p in (a, b)]
@@ -686,13 +902,64 @@ def compare_files(
     shown = names if names is not None else (str(a), str(b))
     if shown[0] == shown[1]:
         raise InvalidInputError(f"names: the two models need different names; got {shown[0]!r} twice")
+    preds_a, preds_b = read_predictions(paths[0], vocab), read_predictions(paths[1], vocab)
+    if out is not None and Path(out).exists() and not overwrite:
+        raise OutputExistsError(f"{out}: exists; pass {option('force')} to overwrite")
     summary = compare_predictions(
-        read_predictions(paths[0], vocab),
-        read_predictions(paths[1], vocab),
+        preds_a,
+        preds_b,
         truth_table,
         n_resamples=config.n_resamples,
         seed=config.seed,
         bootstrap_unit=config.bootstrap_unit,
         names=shown,
     )
+    if out is not None:
+        write_json_atomic(Path(out), summary)
     return Comparison(summary=summary, names=(shown[0], shown[1]))
+
+
+# --------------------------------------------------------------------------------------- aggregation
+@dataclass(frozen=True)
+class Aggregate:
+    """One model's scores over split seeds (:func:`aggregate`, ``spbench aggregate``)."""
+
+    #: one row per seed: its name, split hash and headline numbers
+    rows: tuple[Mapping[str, Any], ...]
+    #: per headline number: mean, std and n_seeds
+    summary: Mapping[str, Mapping[str, Any]]
+
+    def to_frame(self) -> pd.DataFrame:
+        """The per-seed rows as a DataFrame (what ``--out`` writes as CSV)."""
+        return pd.DataFrame([dict(r) for r in self.rows])
+
+
+def _read_scores(path: Path) -> dict[str, Any]:
+    target = path / "scores.json" if path.is_dir() else path
+    if not target.is_file():
+        raise InvalidInputError(f"{path}: no scores.json (run `spbench score` first)")
+    try:
+        data: dict[str, Any] = json.loads(target.read_text())
+    except json.JSONDecodeError as exc:
+        raise InvalidInputError(f"{target}: not valid JSON ({exc})") from None
+    return data
+
+
+@python_wording
+def aggregate(scores: Sequence[PathLike], *, out: PathLike | None = None, overwrite: bool = False) -> Aggregate:
+    """One model's ``scores`` (scores.json files or score folders, one per split seed) as mean ± std.
+
+    Refuses scores of different datasets, sizes or vocabularies, and a split that occurs twice.
+    With ``out``, the mean ± std and the per-seed rows are written there as JSON and the rows
+    as CSV beside it (``overwrite``: over an existing file).
+    """
+    paths = [Path(p) for p in scores]
+    rows, summary = aggregate_scores([_read_scores(p) for p in paths], [str(p) for p in paths])
+    result = Aggregate(rows=tuple(rows), summary=summary)
+    if out is not None:
+        out = Path(out)
+        if out.exists() and not overwrite:
+            raise OutputExistsError(f"{out}: exists; pass {option('force')} to overwrite")
+        write_table_atomic(out.with_suffix(".csv"), result.to_frame())
+        write_json_atomic(out, {"seeds": rows, "mean_std": summary})
+    return result

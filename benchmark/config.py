@@ -19,6 +19,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from spbench.errors import InvalidInputError
+from spbench.wording import audience
 
 #: The threshold objectives of the HGN analysis (:func:`spbench.hgn.thresholds.choose_threshold`).
 OBJECTIVES = ("min_uui", "max_accuracy")
@@ -36,12 +37,39 @@ def check_penalties(penalties: ArrayLike) -> NDArray[np.float64]:
     return p
 
 
-__all__ = ["BOOTSTRAP_UNITS", "DEFAULT_CALIBRATORS", "HgnConfig", "LeaderboardConfig", "RunConfig", "ScoreConfig"]
+__all__ = [
+    "BOOTSTRAP_UNITS",
+    "DEFAULT_CALIBRATORS",
+    "DEFAULT_DATASET",
+    "DEFAULT_SITE",
+    "DEFAULT_SIZE",
+    "DEFAULT_SPLIT",
+    "DEFAULT_SUBMISSIONS",
+    "DEFAULT_VOCABULARY",
+    "DataConfig",
+    "HgnConfig",
+    "LeaderboardConfig",
+    "RunConfig",
+    "ScoreConfig",
+    "ShardConfig",
+]
+
+#: The dataset used when neither samples nor a dataset is named.
+DEFAULT_DATASET = "graspsynth-v1"
+#: The frozen split of a dataset when none is named.
+DEFAULT_SPLIT = "seed0"
+#: The GraspSynth size when none is named.
+DEFAULT_SIZE = "small"
+#: The grasp vocabulary when none is named.
+DEFAULT_VOCABULARY = "v1"
+#: The folder of leaderboard submissions, and the site built from them, when none is named.
+DEFAULT_SUBMISSIONS = Path("submissions")
+DEFAULT_SITE = Path("site")
 
 #: Calibrators applied by default, by their ``spbench.scoring.calibration.CALIBRATORS`` names.
 DEFAULT_CALIBRATORS: tuple[str, ...] = ("temperature", "dirichlet", "density_aware")
 
-#: What the bootstrap resamples: object types (cluster bootstrap, PROTOCOL §8) or single samples.
+#: What the bootstrap resamples: object types (cluster bootstrap, docs/protocol.md §8) or single samples.
 BOOTSTRAP_UNITS: tuple[str, ...] = ("object", "sample")
 
 
@@ -62,7 +90,7 @@ class ScoreConfig:
     calibrators: tuple[str, ...] = DEFAULT_CALIBRATORS
     n_resamples: int = 1000
     seed: int = 0
-    bootstrap_unit: str = "object"  # "object" (cluster bootstrap, PROTOCOL §8) or "sample"
+    bootstrap_unit: str = "object"  # "object" (cluster bootstrap, docs/protocol.md §8) or "sample"
     confidence: float = 0.95
 
     def __post_init__(self) -> None:
@@ -73,7 +101,7 @@ class ScoreConfig:
 
 @dataclass(frozen=True)
 class HgnConfig:
-    """Options of the HGN routing / UUI analysis (PROTOCOL §5-§7), in milliseconds where timed.
+    """Options of the HGN routing / UUI analysis (docs/protocol.md §5-§7), in milliseconds where timed.
 
     ``deadline_ms``: pre-shaping deadline (None: only the no-deadline variant);
     ``penalties``: UUI penalties of S1..S5; ``objective``: how the selected θ
@@ -130,7 +158,7 @@ class RunConfig:
     """How a model plugin is run (``spbench evaluate``); timeouts in seconds, None for no limit."""
 
     splits: tuple[str, ...] = ("val", "test")
-    batch_size: int = 32
+    batch_size: int = 32  # samples per predict() call
     timeout: float | None = 300.0
     load_timeout: float | None = 900.0
     fit_timeout: float | None = 3600.0
@@ -170,6 +198,8 @@ class LeaderboardConfig:
     #: the source repository (http/https) the pages link to: a header link, and a bundled baseline's
     #: source as ``repository_url/blob/HEAD/<module>`` (None: no link, the module named as text)
     repository_url: str | None = None
+    #: the maintainer's reproduction ledger (None: leaderboard/reproductions.json of the toolkit)
+    ledger: Path | None = None
 
     def __post_init__(self) -> None:
         if self.force is not None:
@@ -177,3 +207,67 @@ class LeaderboardConfig:
                 "LeaderboardConfig(force=...) is deprecated; use overwrite=...", DeprecationWarning, stacklevel=3
             )
             object.__setattr__(self, "overwrite", self.overwrite or self.force)
+
+
+#: The sides of a frozen split, in their canonical order.
+SPLIT_SIDES = ("train", "val", "test")
+
+
+@dataclass(frozen=True)
+class DataConfig:
+    """Where the samples of a run come from (``spbench evaluate``'s data options): one of a built-in
+    ``dataset`` (default GraspSynth v1) with its frozen ``split``, a real-data ``manifest`` (with its
+    grasp-name ``mapping`` and the frozen ``split`` as a file or seed, or the manifest's own
+    ``split_column``), a ``samples`` table, or an ``hf_dataset`` export of GraspSynth.
+
+    ``size`` / ``appearance``: GraspSynth's (with ``hf_dataset``, None: the export's; a value given is
+    checked against it); ``generate``: render a missing built-in dataset.
+    """
+
+    dataset: str | None = None
+    split: str = DEFAULT_SPLIT
+    size: str | None = DEFAULT_SIZE
+    appearance: str | None = "fixed"
+    manifest: Path | None = None
+    mapping: Path | None = None
+    split_column: str | None = None
+    samples: Path | None = None
+    hf_dataset: Path | None = None
+    generate: bool = True
+
+    def __post_init__(self) -> None:
+        given = [n for n, v in (("manifest", self.manifest), ("samples", self.samples)) if v]
+        if self.hf_dataset is not None and (self.dataset or given):
+            raise InvalidInputError(
+                f"pass one of {_opt('dataset')}, {_opt('manifest')}, {_opt('samples')} or {_opt('hf_dataset')}"
+            )
+        if self.hf_dataset is not None and (self.mapping or self.split_column):
+            raise InvalidInputError(
+                f"{_opt('mapping')} and {_opt('split_column')} go with {_opt('manifest')}, not {_opt('hf_dataset')}"
+            )
+        if len(given) > 1 or (given and self.dataset):
+            raise InvalidInputError(f"pass one of {_opt('dataset')}, {_opt('manifest')} or {_opt('samples')}")
+        if (self.mapping or self.split_column) and not self.manifest:
+            raise InvalidInputError(f"{_opt('mapping')} and {_opt('split_column')} go with {_opt('manifest')}")
+        if (self.appearance or "fixed") != "fixed" and given:
+            raise InvalidInputError(
+                f"{_opt('appearance')} goes with a built-in dataset, not with {_opt('manifest')} or {_opt('samples')}"
+            )
+
+
+def _opt(name: str) -> str:
+    """``--split-column`` in a command, ``DataConfig(split_column=...)`` in an API call (:mod:`spbench.wording`)."""
+    return f"DataConfig({name}=...)" if audience() == "python" else "--" + name.replace("_", "-")
+
+
+@dataclass(frozen=True)
+class ShardConfig:
+    """How ``spbench evaluate --executor ray`` cuts a run into Ray tasks (docs/scaling.md)."""
+
+    #: local, or ray[:ADDRESS]
+    executor: str = "local"
+    #: shards (tasks) to cut the work into
+    shards: int = 2
+    #: CPUs and GPUs each shard task declares
+    cpus_per_shard: float = 1.0
+    gpus_per_shard: float = 0.0

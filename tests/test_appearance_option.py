@@ -8,8 +8,9 @@ from PIL import Image
 
 from spbench.api import load_dataset_samples
 from spbench.cli import main
-from spbench.cli.evaluate import load_run_samples
+from spbench.config import DataConfig
 from spbench.errors import InvalidInputError
+from spbench.tables.samples import load_samples
 
 
 def test_the_random_variant_has_the_same_split_and_other_images():
@@ -27,12 +28,13 @@ def test_the_random_variant_has_the_same_split_and_other_images():
 
 
 def test_the_cli_records_it_and_refuses_it_beside_a_samples_table(tmp_path):
-    frame, info = load_run_samples("graspsynth-v1", "seed0", "tiny", None, None, True, appearance="random")
+    loaded = load_samples(DataConfig(dataset="graspsynth-v1", split="seed0", size="tiny", appearance="random"))
+    frame, info = loaded.samples, loaded.source
     assert info["appearance"] == "random" and len(frame)
     table = tmp_path / "samples.csv"
     frame.head(3).to_csv(table, index=False)
     with pytest.raises(InvalidInputError, match="--appearance goes with a built-in dataset"):
-        load_run_samples(None, "seed0", "tiny", None, table, True, appearance="random")
+        load_samples(DataConfig(samples=table, appearance="random"))
     assert (
         main(["evaluate", "uniform", "--samples", str(table), "--appearance", "random", "--out", str(tmp_path / "r")])
         == 2

@@ -38,11 +38,7 @@ VERSION_MENTION = re.compile(r"(?:PROTOCOL|docs/protocol\.md)[\s#]+v(\d+(?:\.\d+
 BARE_CITATIONS_LEFT = {
     "README.md",  # the lead's
     "docs/api.md",  # generated from the docstrings below
-    "benchmark/api.py",
     "benchmark/cli/models.py",
-    "benchmark/cli/score.py",
-    "benchmark/cli/splits.py",
-    "benchmark/config.py",
     "benchmark/plugin.py",
     "benchmark/run/__init__.py",
     "benchmark/run/validate.py",

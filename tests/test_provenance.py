@@ -10,9 +10,10 @@ from pathlib import Path
 import pandas as pd
 
 from spbench import api
-from spbench.cli.evaluate import load_run_samples
+from spbench.config import DataConfig
 from spbench.data import datasets
 from spbench.splits import default_splits_dir, load_split
+from spbench.tables.samples import load_samples
 from spbench.tables.truth import load_truth
 from tests.test_datasets import fake_generated
 
@@ -52,7 +53,7 @@ def test_scoring_and_run_routes_record_the_split_hash(tmp_path, monkeypatch):
     monkeypatch.setattr(graspsynth, "ensure_generated", lambda size, seed=0, appearance="fixed": folder)
     _, record = api.load_dataset_samples("graspsynth-v1", "seed0", "tiny")
     assert record == {"dataset": "graspsynth-v1", "split": "seed0", "size": "tiny", "split_hash": digest}
-    _, record = load_run_samples("graspsynth-v1", "seed0", "tiny", None, None, True)
+    record = load_samples(DataConfig(dataset="graspsynth-v1", split="seed0", size="tiny")).source
     assert list(record) == ["dataset", "split", "size", "split_hash"] and record["split_hash"] == digest
 
 

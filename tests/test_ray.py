@@ -18,8 +18,9 @@ from pathlib import Path
 import pytest
 
 from spbench.cli import main
+from spbench.cli.evaluate import command_args
 from spbench.errors import InvalidInputError
-from spbench.jobs.executors import ExecutorSpec, command_args, import_ray, parse_executor
+from spbench.jobs.executors import ExecutorSpec, import_ray, parse_executor
 
 
 def _importable(name: str) -> bool:

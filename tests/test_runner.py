@@ -914,7 +914,7 @@ def test_cli_wrong_spec_leaves_the_out_folder_free(samples, tmp_path, capsys):
 
 
 def test_run_score_config_passes_bootstrap_and_calibrators():
-    from spbench.cli.evaluate import run_score_config
+    from spbench.cli.evaluate import score_config as run_score_config  # --bootstrap / --calibrators parsed
     from spbench.config import DEFAULT_CALIBRATORS
 
     config = run_score_config(7, "temperature")

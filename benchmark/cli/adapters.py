@@ -6,6 +6,7 @@ from pathlib import Path
 
 import click
 
+from spbench.cli.options import from_config
 from spbench.data.adapters.combine import mix_manifests
 from spbench.data.adapters.manifest import load_manifest_table, manifest_vocabulary
 from spbench.data.adapters.mds1 import convert_mds1
@@ -83,32 +84,30 @@ def manifest_check(manifest, mapping, vocabulary, out, force):
     default=None,
     help="Folder of scene videos / frame folders [default: ROOT].",
 )
-@click.option(
-    "--n-frames", type=int, default=10_000, show_default=True, help="Frames drawn uniformly over the whole set (§4.1)."
-)
-@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the frame draw.")
+@from_config(convert_mds1, "n_frames", "--n-frames", type=int, help="Frames drawn uniformly over the whole set (§4.1).")
+@from_config(convert_mds1, "seed", "--seed", type=int, help="Seed of the frame draw.")
 @click.option(
     "--labels",
     type=click.Path(dir_okay=False, path_type=Path),
     default=None,
     help="Label-code file [default: the shipped, unconfirmed mds1_labels.yaml].",
 )
-@click.option("--vocabulary", default="v1", show_default=True)
+@from_config(convert_mds1, "vocabulary", "--vocabulary")
 @click.option("--fps", type=float, default=None, help="Video frame rate [default: from the video, else 25].")
-@click.option(
+@from_config(
+    convert_mds1,
+    "offset_s",
     "--offset",
     "offset_s",
     type=float,
-    default=0.0,
-    show_default=True,
     help="Time (s of ts) at which video frame 0 was taken.",
 )
-@click.option("--gaze-units", type=click.Choice(["normalised", "pixels"]), default="normalised", show_default=True)
-@click.option(
+@from_config(convert_mds1, "gaze_units", "--gaze-units", type=click.Choice(["normalised", "pixels"]))
+@from_config(
+    convert_mds1,
+    "object_type_from",
     "--object-type-from",
     type=click.Choice(["object", "object_part", "object_grasp"]),
-    default="object",
-    show_default=True,
     help="How to name object types (MDS-1 grasps one object in several ways).",
 )
 @click.option(
@@ -160,11 +159,11 @@ def mds1_convert(
     type=click.Path(dir_okay=False, path_type=Path),
     help="Mixed manifest (.csv or .parquet); a report goes to OUT.mix.json.",
 )
-@click.option(
+@from_config(
+    mix_manifests,
+    "rule",
     "--rule",
     type=click.Choice(["primary", "strict"]),
-    default="primary",
-    show_default=True,
     help="primary: common object types take PRIMARY's grasp type (the paper's §4.1 rule); "
     "strict: a disagreement is an error.",
 )
@@ -176,10 +175,8 @@ def mds1_convert(
     default=None,
     help="YAML/JSON: secondary object name → primary object name.",
 )
-@click.option(
-    "--names", default="handsv2,mds1", show_default=True, help="Source names (sample-id prefixes), primary first."
-)
-@click.option("--vocabulary", default="v1", show_default=True)
+@from_config(mix_manifests, "names", "--names", help="Source names (sample-id prefixes), primary first.")
+@from_config(mix_manifests, "vocabulary", "--vocabulary")
 @click.option("--force", is_flag=True, help="Overwrite --out.")
 def mix(primary, secondary, out, rule, mapping_primary, mapping_secondary, aliases, names, vocabulary, force):
     """Mix two manifests (PRIMARY = HANDSv2 in the paper, SECONDARY = MDS-1)."""

@@ -2,25 +2,13 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import click
 import pandas as pd
 
-from spbench.errors import InvalidInputError, OutputExistsError
-from spbench.io import write_json_atomic, write_table_atomic
-from spbench.scoring.aggregate import HEADLINE, aggregate_scores
-
-
-def _read(path: Path) -> dict:
-    target = path / "scores.json" if path.is_dir() else path
-    if not target.is_file():
-        raise InvalidInputError(f"{path}: no scores.json (run `spbench score` first)")
-    try:
-        return json.loads(target.read_text())
-    except json.JSONDecodeError as exc:
-        raise InvalidInputError(f"{target}: not valid JSON ({exc})") from None
+from spbench.api import HEADLINE
+from spbench.api import aggregate as api_aggregate
 
 
 @click.command("aggregate")
@@ -34,11 +22,10 @@ def _read(path: Path) -> dict:
 @click.option("--force", is_flag=True, help="Overwrite an existing --out.")
 def aggregate(scores, out_path, force):
     """Aggregate SCORES (scores.json files or score directories, one per split seed)."""
-    names = [str(p) for p in scores]
-    rows, summary = aggregate_scores([_read(p) for p in scores], names)
-    table = pd.DataFrame(rows)
+    result = api_aggregate(scores, out=out_path, overwrite=force)
+    summary = result.summary
     with pd.option_context("display.width", 160, "display.max_columns", 20):
-        click.echo(table.drop(columns=["split_hash"]).to_string(index=False, float_format="%.3f"))
+        click.echo(result.to_frame().drop(columns=["split_hash"]).to_string(index=False, float_format="%.3f"))
     for col, _ in HEADLINE:
         s = summary[col]
         text = (
@@ -49,8 +36,3 @@ def aggregate(scores, out_path, force):
             else f"{s['mean']:.3f} (one seed)"
         )
         click.echo(f"{col:<30} {text}  over {s['n_seeds']} seeds")
-    if out_path:
-        if out_path.exists() and not force:
-            raise OutputExistsError(f"{out_path}: exists; pass --force to overwrite")
-        write_table_atomic(out_path.with_suffix(".csv"), table)
-        write_json_atomic(out_path, {"seeds": rows, "mean_std": summary})

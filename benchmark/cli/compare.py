@@ -6,12 +6,9 @@ from pathlib import Path
 
 import click
 
-from spbench.errors import OutputExistsError
-from spbench.io import write_json_atomic
-from spbench.scoring.compare import compare as run_compare
-from spbench.tables.predictions import read_predictions
-from spbench.tables.truth import load_truth
-from spbench.vocabulary import load_vocabulary
+from spbench.api import compare_files
+from spbench.cli.options import from_config
+from spbench.config import BOOTSTRAP_UNITS, ScoreConfig
 
 
 @click.command("compare")
@@ -24,18 +21,18 @@ from spbench.vocabulary import load_vocabulary
     help="Ground-truth table (or --dataset/--split).",
 )
 @click.option("--dataset", help="Dataset name instead of --truth, e.g. graspsynth-v1.")
-@click.option("--split", "split_name", default="seed0", show_default=True, help="Frozen split of --dataset.")
-@click.option("--size", default="small", show_default=True, help="Dataset size of --dataset.")
-@click.option("--vocabulary", default="v1", show_default=True, help="Grasp vocabulary: name or file.")
-@click.option("--bootstrap", "n_resamples", type=int, default=1000, show_default=True, help="Resamples.")
-@click.option(
+@from_config(compare_files, "split", "--split", "split_name", help="Frozen split of --dataset.")
+@from_config(compare_files, "size", "--size", help="Dataset size of --dataset.")
+@from_config(compare_files, "vocabulary", "--vocabulary", help="Grasp vocabulary: name or file.")
+@from_config(ScoreConfig, "n_resamples", "--bootstrap", "n_resamples", type=int, help="Resamples.")
+@from_config(
+    ScoreConfig,
+    "bootstrap_unit",
     "--bootstrap-unit",
-    type=click.Choice(["object", "sample"]),
-    default="object",
-    show_default=True,
+    type=click.Choice(BOOTSTRAP_UNITS),
     help="Resample object types (cluster bootstrap) or samples.",
 )
-@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the bootstrap.")
+@from_config(ScoreConfig, "seed", "--seed", type=int, help="Seed of the bootstrap.")
 @click.option(
     "--out", "out_path", type=click.Path(dir_okay=False, path_type=Path), help="Also write the comparison as JSON."
 )
@@ -60,13 +57,19 @@ def compare(
     A − B computed on the same resamples; an interval that excludes 0 is a
     difference the split supports.
     """
-    vocab = load_vocabulary(vocabulary)
-    truth, _ = load_truth(truth_path, dataset, split_name, size, vocab)
-    a, b = read_predictions(predictions_a, vocab), read_predictions(predictions_b, vocab)
-    if out_path and out_path.exists() and not force:
-        raise OutputExistsError(f"{out_path}: exists; pass --force to overwrite")
-    names = (str(predictions_a), str(predictions_b))
-    result = run_compare(a, b, truth, n_resamples=n_resamples, seed=seed, bootstrap_unit=bootstrap_unit, names=names)
+    comparison = compare_files(
+        predictions_a,
+        predictions_b,
+        truth=truth_path,
+        dataset=dataset,
+        split=split_name,
+        size=size,
+        vocabulary=vocabulary,
+        config=ScoreConfig(n_resamples=n_resamples, seed=seed, bootstrap_unit=bootstrap_unit),
+        out=out_path,
+        overwrite=force,
+    )
+    result, names = comparison.summary, comparison.names
     for key, label in (
         ("conventional_accuracy", "conventional (seen)"),
         ("semantic_projection_accuracy", "SP (unseen)"),
@@ -81,5 +84,3 @@ def compare(
             f"A−B {d['estimate']:+.3f} [{d['low']:+.3f}, {d['high']:+.3f}]  ({verdict})"
         )
     click.echo(f"95% intervals: paired {result['bootstrap']['unit']}-level bootstrap, {n_resamples} resamples")
-    if out_path:
-        write_json_atomic(out_path, result)

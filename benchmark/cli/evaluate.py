@@ -1,36 +1,66 @@
 """``spbench evaluate`` (run a model plugin, then score) and ``spbench merge`` (join shards).
 
-Loading the samples, the options and the scoring step live in
-:mod:`spbench.cli.run_inputs` (re-exported here).
+Parsing and printing only: the samples, the run and its scores are :func:`spbench.api.evaluate`'s
+(with a :class:`~spbench.config.DataConfig`), the merge :func:`spbench.api.merge_runs`', a Ray run
+:func:`spbench.jobs.sharded.evaluate_on_executor`'s.
 """
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import click
+import yaml
 
+from spbench.api import RunResult, ScoreResult, merge_runs, parse_shard
 from spbench.api import evaluate as api_evaluate
-from spbench.api import quiet_model_process, score_run  # noqa: F401 (quiet_model_process, score_run: their old home)
-from spbench.cli.run_inputs import (  # noqa: F401 (read_samples_table, run_score_config: re-exported, their old home)
-    _split_list,
-    load_run_samples,
-    parse_options,
-    read_samples_table,
-    run_score_config,
-    run_scoring,
-    run_vocabulary_argument,
-    write_run_truth,
-)
-from spbench.config import RunConfig
-from spbench.data.hf_dataset import config_name
+from spbench.cli.options import from_config
+from spbench.cli.score import echo_score_result, parse_calibrators
+from spbench.config import SPLIT_SIDES, DataConfig, RunConfig, ScoreConfig, ShardConfig
 from spbench.errors import InvalidInputError
 from spbench.io import check_writable_dir
-from spbench.jobs.executors import command_args, evaluate_on_ray, import_ray, parse_executor
-from spbench.run import merge_shards, parse_shard
-from spbench.run.files import RunFiles
-from spbench.vocabulary import load_vocabulary
+from spbench.jobs.executors import import_ray, parse_executor
+from spbench.jobs.sharded import evaluate_on_executor
+
+
+def parse_options(items) -> dict:
+    """``("lr=0.1", "name=abc")`` -> ``{"lr": 0.1, "name": "abc"}`` (values parsed as YAML scalars)."""
+    options = {}
+    for item in items or ():
+        if "=" not in item:
+            raise InvalidInputError(f"--option {item!r}: expected KEY=VALUE")
+        key, value = item.split("=", 1)
+        if not key.isidentifier():
+            raise InvalidInputError(f"--option {item!r}: {key!r} is not a valid argument name")
+        try:
+            options[key] = yaml.safe_load(value) if value else ""
+        except yaml.YAMLError:
+            options[key] = value
+    return options
+
+
+def _split_list(value: str) -> tuple[str, ...]:
+    splits = tuple(v.strip() for v in value.split(",") if v.strip())
+    unknown = [s for s in splits if s not in SPLIT_SIDES]
+    if not splits or unknown:
+        raise InvalidInputError(f"--splits {value!r}: expected a comma-separated subset of val,test,train")
+    return splits
+
+
+def score_config(bootstrap: int, calibrators: str | None) -> ScoreConfig:
+    """The scoring options of a run: ``--bootstrap`` and ``--calibrators`` (None: the default set)."""
+    return ScoreConfig(n_resamples=bootstrap, calibrators=parse_calibrators(calibrators))
+
+
+def echo_run_scores(scores: ScoreResult | None, *, figures: bool = True) -> None:
+    """What evaluate and merge print about a run's scores (or why there are none)."""
+    if scores is None:
+        click.echo(
+            "no ground truth for this run (the samples carry no labels); scoring skipped. "
+            "Run `spbench score PREDICTIONS --truth FILE` later"
+        )
+        return
+    echo_score_result(scores, figures=figures)
 
 
 def scoring_options(command):
@@ -40,45 +70,45 @@ def scoring_options(command):
         help="Comma-separated calibrators fitted on the seen validation split ('none' for none); "
         "passed to `spbench score` [default: its default, temperature,dirichlet,density_aware].",
     )(command)
-    return click.option(
+    return from_config(
+        ScoreConfig,
+        "n_resamples",
         "--bootstrap",
         type=click.IntRange(min=1),
-        default=1000,
-        show_default=True,
         help="Bootstrap resamples for the 95% intervals of the scores (passed to `spbench score`).",
     )(command)
 
 
 def executor_options(command):
-    """``--executor``, ``--shards``, ``--cpus-per-shard``, ``--gpus-per-shard`` (spbench.jobs.executors)."""
+    """``--executor``, ``--shards``, ``--cpus-per-shard``, ``--gpus-per-shard`` (``ShardConfig``)."""
     for option in reversed(
         [
-            click.option(
+            from_config(
+                ShardConfig,
+                "executor",
                 "--executor",
-                default="local",
-                show_default=True,
                 help="local, or ray[:ADDRESS]: --shards tasks on a Ray cluster, each running this command "
                 "with --shard i/n into OUT/shards/i, then merged into OUT (docs/scaling.md).",
             ),
-            click.option(
+            from_config(
+                ShardConfig,
+                "shards",
                 "--shards",
                 type=click.IntRange(min=1),
-                default=2,
-                show_default=True,
                 help="With --executor ray: shards (tasks) to cut the work into.",
             ),
-            click.option(
+            from_config(
+                ShardConfig,
+                "cpus_per_shard",
                 "--cpus-per-shard",
                 type=float,
-                default=1.0,
-                show_default=True,
                 help="With --executor ray: CPUs each shard task declares.",
             ),
-            click.option(
+            from_config(
+                ShardConfig,
+                "gpus_per_shard",
                 "--gpus-per-shard",
                 type=float,
-                default=0.0,
-                show_default=True,
                 help="With --executor ray: GPUs each shard task declares (Ray sets CUDA_VISIBLE_DEVICES).",
             ),
         ]
@@ -90,18 +120,18 @@ def executor_options(command):
 @click.command("evaluate")
 @click.argument("model")
 @click.option("--dataset", help="Built-in dataset (default graspsynth-v1 unless --manifest/--samples).")
-@click.option(
+@from_config(
+    DataConfig,
+    "split",
     "--split",
-    default="seed0",
-    show_default=True,
     help="Frozen split: a name such as seed0 or a split file (with --manifest: a file or seed).",
 )
-@click.option("--size", default="small", show_default=True, help="Size of the built-in dataset.")
-@click.option(
+@from_config(DataConfig, "size", "--size", help="Size of the built-in dataset.")
+@from_config(
+    DataConfig,
+    "appearance",
     "--appearance",
     type=click.Choice(["fixed", "random"]),
-    default="fixed",
-    show_default=True,
     help="GraspSynth variant: random redraws every colour (the control; docs/dataset.md). Same split.",
 )
 @click.option(
@@ -144,33 +174,33 @@ def executor_options(command):
     type=click.Path(file_okay=False, path_type=Path),
     help="Run folder, e.g. runs/NAME. Rerunning the same command resumes it.",
 )
-@click.option(
+@from_config(
+    RunConfig,
+    "splits",
     "--splits",
     "splits",
-    default="val,test",
-    show_default=True,
     help="Splits to predict (comma-separated; add train if wanted).",
 )
-@click.option("--batch-size", type=int, default=32, show_default=True, help="Samples per predict() call.")
-@click.option(
+@from_config(RunConfig, "batch_size", "--batch-size", type=int, help="Samples per predict() call.")
+@from_config(
+    RunConfig,
+    "timeout",
     "--timeout",
     type=float,
-    default=300.0,
-    show_default=True,
     help="Seconds one batch may take before the model is stopped (0: no limit).",
 )
-@click.option(
+@from_config(
+    RunConfig,
+    "load_timeout",
     "--load-timeout",
     type=float,
-    default=900.0,
-    show_default=True,
     help="Seconds the model may take to import and construct (0: no limit).",
 )
-@click.option(
+@from_config(
+    RunConfig,
+    "fit_timeout",
     "--fit-timeout",
     type=float,
-    default=3600.0,
-    show_default=True,
     help="Seconds fit(train, val) may take before the model is stopped (0: no limit).",
 )
 @click.option(
@@ -188,21 +218,21 @@ def executor_options(command):
 @click.option("--no-score", is_flag=True, help="Only predict; do not score.")
 @scoring_options
 @click.option("--no-fit", is_flag=True, help="Do not call the model's fit() even if it has one.")
-@click.option(
+@from_config(
+    RunConfig,
+    "latency_samples",
     "--latency-samples",
     type=int,
-    default=50,
-    show_default=True,
     help="Samples timed one by one (batch 1) for latency.json; 0 skips.",
 )
-@click.option(
+@from_config(
+    RunConfig,
+    "latency_threads",
     "--latency-threads",
     type=int,
-    default=1,
-    show_default=True,
     help="CPU threads while timing latency (BLAS/OpenMP/torch pinned).",
 )
-@click.option("--seed", type=int, default=0, show_default=True, help="Seed of python/numpy/torch in the model.")
+@from_config(RunConfig, "seed", "--seed", type=int, help="Seed of python/numpy/torch in the model.")
 @click.option(
     "--option",
     "-o",
@@ -218,9 +248,10 @@ def executor_options(command):
     "their vocabulary in fit take it; a fixed-output model must declare the same one.",
 )
 @click.option("--no-generate", is_flag=True, help="Fail instead of rendering a missing built-in dataset.")
-@click.option(
+@from_config(
+    RunConfig,
+    "image_cache",
     "--image-cache/--no-image-cache",
-    default=True,
     show_default=True,
     help="Decode the images once into a cache ($SPBENCH_CACHE/image-cache, default "
     "~/.cache/spbench) that the model process slices per batch; same predictions either way.",
@@ -287,30 +318,39 @@ def evaluate(
         import_ray()
     check_writable_dir(out_dir, keep=False)  # before the samples are loaded (or rendered: minutes)
     split_names = _split_list(splits)
-    if hf_dataset is not None:
-        frame, info = load_hf_run_samples(
-            hf_dataset, split, dataset=dataset, size=size, appearance=appearance, others=(manifest, samples_path)
-        )
-    else:
-        frame, info = load_run_samples(
-            dataset,
-            split,
-            size,
-            manifest,
-            samples_path,
-            not no_generate,
-            mapping=mapping,
+    given = _given_options(click.get_current_context())
+    data = DataConfig(
+        dataset=dataset,
+        split=split,
+        # an HF export has its own size and appearance: --size / --appearance are checked only when given
+        size=size if hf_dataset is None or "size" in given else None,
+        appearance=appearance if hf_dataset is None or "appearance" in given else None,
+        manifest=manifest,
+        mapping=mapping,
+        split_column=split_column,
+        samples=samples_path,
+        hf_dataset=hf_dataset,
+        generate=not no_generate,
+    )
+    scoring = None if no_score else score_config(bootstrap, calibrators)
+    if executor != "local":  # every shard is a Ray task (docs/scaling.md); the data is rendered here once
+        ctx = click.get_current_context()
+        scores = evaluate_on_executor(
+            ShardConfig(executor, shards, cpus_per_shard, gpus_per_shard),
+            data,
+            ["evaluate", *command_args(ctx, drop=_NOT_PASSED_TO_SHARDS)],
+            out_dir,
+            shard=shard_tuple,
+            overwrite=force,
+            score=scoring,
+            truth=truth,
             vocabulary=vocabulary,
-            split_column=split_column,
-            appearance=appearance,
+            figures=not no_figures,
+            echo=click.echo,
         )
-    if executor != "local":  # the data is ready (rendered here once); every shard is a Ray task (docs/scaling.md)
-        _evaluate_on_executor(executor, shard_tuple, shards, cpus_per_shard, gpus_per_shard, force)
-        if not no_score:
-            _score_merged(Path(out_dir), truth, vocabulary or "v1", bootstrap, calibrators, no_figures)
+        if scoring is not None:
+            echo_run_scores(scores, figures=not no_figures)
         return
-    vocab = info.pop("vocabulary_object", None) or load_vocabulary(vocabulary or "v1")
-    split_obj = info.pop("split_object", None)
     config = RunConfig(
         splits=split_names,
         batch_size=batch_size,
@@ -325,19 +365,37 @@ def evaluate(
         image_cache=image_cache,
         progress=not quiet,
     )
-    # scored below, not by api.evaluate: a manifest run writes its truth and split first
-    result = api_evaluate(
+    run = api_evaluate(
         model,
-        frame,
         out=out_dir,
-        source=info,
+        data=data,
         config=config,
         options=kwargs,
-        vocabulary=vocab,
+        vocabulary=vocabulary,
         shard=shard_tuple,
         overwrite=force,
-        score=None,
-    ).run
+        score=scoring,
+        truth=truth,
+        figures=not no_figures,
+        on_predicted=_echo_run,
+    )
+    if no_score:
+        return
+    if shard_tuple is not None:
+        click.echo("shard run: score after `spbench merge` joins all shards")
+        return
+    echo_run_scores(run.scores, figures=not no_figures)
+
+
+def _given_options(ctx: click.Context) -> set[str]:
+    """The parameters given on the command line (or by ctx.invoke), not left at their default."""
+    return {
+        name for name in ctx.params if ctx.get_parameter_source(name) not in (click.core.ParameterSource.DEFAULT, None)
+    }
+
+
+def _echo_run(result: RunResult) -> None:
+    """What evaluate prints once the model ran (before the scores)."""
     if result.force_note:
         click.echo(f"note: {result.force_note}", err=True)
     resumed = (
@@ -346,119 +404,49 @@ def evaluate(
         else ""
     )
     click.echo(f"wrote {result.predictions} ({result.n_samples} samples){resumed} and {result.run_json}")
-    if no_score:
-        return
-    if shard_tuple is not None:
-        click.echo("shard run: score after `spbench merge` joins all shards")
-        return
-    split_path = None
-    if manifest and truth is None and split_obj is not None:
-        split_path, truth = write_run_truth(Path(out_dir), frame, split_obj)
-    vocabulary_argument = run_vocabulary_argument(out_dir, vocab)
-    if vocabulary_argument == str(Path(out_dir) / "vocabulary.json"):  # written into the run folder
-        RunFiles(out_dir).add(["vocabulary.json"])
-    run_scoring(
-        Path(out_dir),
-        truth=truth,
-        dataset_info=info,
-        vocabulary=vocabulary_argument,
-        force=True,
-        bootstrap=bootstrap,
-        calibrators=calibrators,
-        split=split_path,
-        figures=not no_figures,
-    )
 
 
-def load_hf_run_samples(path: Path, split: str, *, dataset, size, appearance, others=()) -> tuple:
-    """``--hf-dataset DIR``: the samples read back from an HF export and the record for run.json.
-
-    The record is the embedded route's (``dataset``, ``split``, ``size``, ``appearance`` for
-    the control variant, ``split_hash``) plus ``hf_dataset``: the scores come from the same
-    frozen split's truth, so they are byte-identical to ``--dataset graspsynth-v1``'s.
-    ``--size`` and ``--appearance``, when given, must agree with the export.
-    """
-    from spbench.data import datasets  # lazy: the dataset glue, as in load_run_samples
-
-    ctx = click.get_current_context(silent=True)
-
-    def given(name: str) -> bool:
-        if ctx is None:
-            return False
-        return ctx.get_parameter_source(name) not in (click.core.ParameterSource.DEFAULT, None)
-
-    if dataset or any(o is not None for o in others):
-        raise InvalidInputError("pass one of --dataset, --manifest, --samples or --hf-dataset")
-    if ctx is not None and (ctx.params.get("mapping") or ctx.params.get("split_column")):
-        raise InvalidInputError("--mapping and --split-column go with --manifest, not --hf-dataset")
-    loaded = datasets.load_hf_split_samples(path, split, size=size if given("size") else None)
-    frame = loaded.samples
-    kinds = sorted({str(a) for a in frame["appearance"]}) if "appearance" in frame.columns else ["fixed"]
-    if len(kinds) != 1:
-        raise InvalidInputError(f"{path}: samples of several appearances ({', '.join(kinds)})")
-    if given("appearance") and appearance != kinds[0]:
-        raise InvalidInputError(f"--appearance {appearance}: {path} holds the {kinds[0]!r} variant; drop --appearance")
-    name = config_name(loaded.split)  # the config read (DIR may be a config folder itself)
-    info = {"dataset": datasets.GRASPSYNTH, "split": name, "size": loaded.split.params.get("size") or size}
-    if kinds[0] != "fixed":  # as load_run_samples records it
-        info["appearance"] = kinds[0]
-    info["split_hash"] = loaded.provenance.hash
-    info["hf_dataset"] = str(path)
-    return frame, info
+#: evaluate's options that the shard tasks of --executor ray do not get (each shard has its own
+#: --out and --shard; the driver merges, then scores).
+_NOT_PASSED_TO_SHARDS = (
+    "out_dir",
+    "shard",
+    "no_score",
+    "force",
+    "executor",
+    "shards",
+    "cpus_per_shard",
+    "gpus_per_shard",
+    "bootstrap",
+    "calibrators",
+    "no_figures",
+    "truth",
+)
 
 
-def _evaluate_on_executor(executor, shard_tuple, shards, cpus_per_shard, gpus_per_shard, force) -> None:
-
-    spec = parse_executor(executor)
-    if shard_tuple is not None:
-        raise InvalidInputError("--shard i/n runs one shard here; with --executor ray use --shards N instead")
-    ctx = click.get_current_context()
-    args = [
-        "evaluate",
-        *command_args(
-            ctx,
-            drop=(
-                "out_dir",
-                "shard",
-                "no_score",
-                "force",
-                "executor",
-                "shards",
-                "cpus_per_shard",
-                "gpus_per_shard",
-                "bootstrap",
-                "calibrators",
-                "no_figures",
-                "truth",
-            ),
-        ),
-    ]
-    evaluate_on_ray(
-        spec,
-        args,
-        ctx.params["out_dir"],
-        shards=shards,
-        cpus_per_shard=cpus_per_shard,
-        gpus_per_shard=gpus_per_shard,
-        force=force,
-        echo=click.echo,
-    )
-    click.echo(f"merged {shards} shards into {Path(ctx.params['out_dir']) / 'predictions.parquet'}")
-
-
-def _score_merged(out_dir: Path, truth, vocabulary, bootstrap, calibrators, no_figures) -> None:
-
-    run = json.loads((out_dir / "run.json").read_text())
-    run_scoring(
-        out_dir,
-        truth=truth,
-        dataset_info=run.get("dataset") or {},
-        vocabulary=vocabulary,
-        force=True,
-        bootstrap=bootstrap,
-        calibrators=calibrators,
-        figures=not no_figures,
-    )
+def command_args(ctx: click.Context, drop) -> list[str]:
+    """The command line that reproduces click context ``ctx`` (non-default values only), less ``drop``."""
+    drop, args = set(drop), []
+    for param in ctx.command.params:
+        if param.name in drop:
+            continue
+        value = ctx.params.get(param.name)
+        if isinstance(param, click.Argument):
+            args += [str(v) for v in value or ()] if param.multiple or param.nargs != 1 else [str(value)]
+            continue
+        if value == param.default or (param.multiple and not value) or value is None:
+            continue
+        if isinstance(param, click.Option) and param.is_flag and param.secondary_opts:
+            args.append(param.opts[0] if value else param.secondary_opts[0])
+        elif isinstance(param, click.Option) and param.is_flag:
+            if value:
+                args.append(param.opts[0])
+        elif param.multiple:
+            for item in value:
+                args += [param.opts[0], str(item)]
+        else:
+            args += [param.opts[0], str(value)]
+    return args
 
 
 @click.command("merge")
@@ -478,25 +466,21 @@ def _score_merged(out_dir: Path, truth, vocabulary, bootstrap, calibrators, no_f
 @click.option("--force", is_flag=True, help="Overwrite the result files of an existing --out.")
 @click.option("--no-score", is_flag=True, help="Only merge; do not score.")
 @scoring_options
-@click.option("--vocabulary", default="v1", show_default=True, help="Grasp vocabulary (name or file).")
+@from_config(merge_runs, "vocabulary", "--vocabulary", help="Grasp vocabulary (name or file).")
 def merge(shards, out_dir, truth, force, no_score, bootstrap, calibrators, vocabulary):
     """Join the shard runs SHARDS (from `evaluate --shard i/n`) into one run.
 
     Checks that every shard 0..n-1 is present once, that they come from the
     same model and split, and that every sample appears exactly once.
     """
-
-    path = merge_shards(shards, out_dir, vocabulary=load_vocabulary(vocabulary), force=force)
-    click.echo(f"merged {len(shards)} shards into {path}")
-    if no_score:
-        return
-    run = json.loads((Path(out_dir) / "run.json").read_text())
-    run_scoring(
-        Path(out_dir),
-        truth=truth,
-        dataset_info=run.get("dataset") or {},
+    merged = merge_runs(
+        shards,
+        out_dir,
         vocabulary=vocabulary,
-        force=True,
-        bootstrap=bootstrap,
-        calibrators=calibrators,
+        overwrite=force,
+        score=None if no_score else score_config(bootstrap, calibrators),
+        truth=truth,
+        on_merged=lambda path: click.echo(f"merged {len(shards)} shards into {path}"),
     )
+    if not no_score:
+        echo_run_scores(merged.scores)

@@ -6,8 +6,9 @@ from pathlib import Path
 
 import click
 
+from spbench.cli.options import from_config
 from spbench.errors import InvalidInputError
-from spbench.jobs.pipeline import SUITES, PipelineConfig, run_pipeline, summary_lines
+from spbench.jobs.pipeline import SUITES, PipelineConfig, run_pipeline, suite_models, summary_lines
 
 
 def _csv(value: str) -> tuple[str, ...]:
@@ -15,25 +16,25 @@ def _csv(value: str) -> tuple[str, ...]:
 
 
 @click.command("pipeline")
-@click.option(
+@from_config(
+    PipelineConfig,
+    "out",
     "--out",
     type=click.Path(file_okay=False, path_type=Path),
-    default=Path("spbench-out"),
-    show_default=True,
     help="Folder for runs, HGN reports, submissions and the site.",
 )
-@click.option(
+@from_config(
+    PipelineConfig,
+    "size",
     "--size",
-    default="small",
-    show_default=True,
     help="GraspSynth size: tiny (seconds), small (minutes), full (the paper's ~20 000 images).",
 )
-@click.option("--seeds", default="0,1,2", show_default=True, help="Frozen split seeds to evaluate.")
-@click.option(
+@from_config(PipelineConfig, "seeds", "--seeds", help="Frozen split seeds to evaluate.")
+@from_config(
+    suite_models,
+    "suite",
     "--suite",
-    type=click.Choice(["default", "paper"]),
-    default="default",
-    show_default=True,
+    type=click.Choice(list(SUITES)),
     help="default: the fast baselines (uniform, colour-histogram, efficientnet-lite0-probe, "
     "attribute-bottleneck; the main job's budget). paper: the paper's edge models, plain and "
     "'-plus' (grasp-yolo, grasp-vit, grasp-clip, grasp-effnet; ~30 min of training on 2 cores) "
@@ -50,26 +51,26 @@ def _csv(value: str) -> tuple[str, ...]:
     help="HGN edge model; default: the suite's (efficientnet-lite0-probe, grasp-effnet-plus for paper).",
 )
 @click.option("--cloud", default=None, help="HGN cloud model; default: attribute-bottleneck.")
-@click.option(
+@from_config(
+    PipelineConfig,
+    "latency",
     "--latency",
-    default="paper",
-    show_default=True,
     help="Latency profile for the routing analysis: a YAML file or a built-in name (paper).",
 )
-@click.option(
+@from_config(
+    PipelineConfig,
+    "n_resamples",
     "--bootstrap",
     "n_resamples",
     type=int,
-    default=1000,
-    show_default=True,
     help="Bootstrap resamples of the HGN intervals.",
 )
-@click.option("--batch-size", type=int, default=32, show_default=True, help="Samples per predict() call.")
+@from_config(PipelineConfig, "batch_size", "--batch-size", type=int, help="Samples per predict() call.")
 @click.option("--force", is_flag=True, help="Redo every step instead of keeping finished ones.")
-@click.option(
+@from_config(
+    PipelineConfig,
+    "executor",
     "--executor",
-    default="local",
-    show_default=True,
     help="local, or ray[:ADDRESS]: data, each model × seed run and each HGN scoring as Ray tasks "
     "(in that order of dependency); submissions and the site are built here (docs/scaling.md).",
 )
@@ -86,12 +87,12 @@ def pipeline(out, size, seeds, suite, models, edge, cloud, latency, n_resamples,
         seed_list = tuple(int(s) for s in _csv(seeds))
     except ValueError:
         raise InvalidInputError(f"--seeds {seeds!r}: expected integers such as 0,1,2") from None
-    suite_models, suite_edge, suite_cloud = SUITES[suite]
+    models_of_suite, suite_edge, suite_cloud = suite_models(suite)
     config = PipelineConfig(
         out=out,
         size=size,
         seeds=seed_list,
-        models=_csv(models) if models is not None else suite_models,
+        models=_csv(models) if models is not None else models_of_suite,
         edge=edge or suite_edge,
         cloud=cloud or suite_cloud,
         latency=latency,

@@ -6,12 +6,17 @@ from pathlib import Path
 
 import click
 
-from spbench.api import score_files
-from spbench.config import DEFAULT_CALIBRATORS, HgnConfig, ScoreConfig
-from spbench.hgn.analysis import parse_penalties
-from spbench.scoring.report import summary_text
-from spbench.scoring.score import ScoreResult
-from spbench.tables.truth import load_truth  # noqa: F401 (its old home: re-exported)
+from spbench.api import ScoreResult, parse_penalties, score_files, summary_text
+from spbench.cli.options import from_config
+from spbench.config import (
+    BOOTSTRAP_UNITS,
+    DEFAULT_CALIBRATORS,
+    DEFAULT_SPLIT,
+    OBJECTIVES,
+    DataConfig,
+    HgnConfig,
+    ScoreConfig,
+)
 
 
 def parse_calibrators(value: str | None) -> tuple[str, ...]:
@@ -32,48 +37,46 @@ def parse_calibrators(value: str | None) -> tuple[str, ...]:
     help="Ground-truth table (CSV/Parquet: sample_id, split, object_type, grasp_type).",
 )
 @click.option("--dataset", help="Dataset name instead of --truth, e.g. graspsynth-v1.")
-@click.option(
+@from_config(
+    DataConfig,
+    "split",
     "--split",
     "split_name",
-    default="seed0",
-    show_default=True,
     help="Frozen split of --dataset (a name such as seed0, or a split file); with --truth, the frozen "
     "split file the truth was cut from (checked against it; the scores carry its hash).",
 )
-@click.option("--size", default="small", show_default=True, help="Dataset size of --dataset.")
-@click.option(
-    "--vocabulary", default="v1", show_default=True, help="Grasp vocabulary: a built-in name or a JSON/YAML file."
-)
-@click.option(
+@from_config(score_files, "size", "--size", help="Dataset size of --dataset.")
+@from_config(score_files, "vocabulary", "--vocabulary", help="Grasp vocabulary: a built-in name or a JSON/YAML file.")
+@from_config(
+    ScoreConfig,
+    "n_bins",
     "--bins",
     "n_bins",
     type=int,
-    default=10,
-    show_default=True,
     help="Equal-width confidence bins for ECE/MCE and reliability diagrams.",
 )
-@click.option(
+@from_config(
+    ScoreConfig,
+    "calibrators",
     "--calibrators",
-    default="temperature,dirichlet,density_aware",
-    show_default=True,
     help="Comma-separated calibrators fitted on the seen validation split ('none' for none).",
 )
-@click.option(
+@from_config(
+    ScoreConfig,
+    "n_resamples",
     "--bootstrap",
     "n_resamples",
     type=int,
-    default=1000,
-    show_default=True,
     help="Bootstrap resamples for the 95% intervals.",
 )
-@click.option(
+@from_config(
+    ScoreConfig,
+    "bootstrap_unit",
     "--bootstrap-unit",
-    type=click.Choice(["object", "sample"]),
-    default="object",
-    show_default=True,
+    type=click.Choice(BOOTSTRAP_UNITS),
     help="Resample object types (cluster bootstrap) or single samples.",
 )
-@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the bootstrap.")
+@from_config(ScoreConfig, "seed", "--seed", type=int, help="Seed of the bootstrap.")
 @click.option(
     "--cloud",
     "cloud_path",
@@ -87,25 +90,25 @@ def parse_calibrators(value: str | None) -> tuple[str, ...]:
     "edge, A100 cloud, 50 ms round trip; declared), or 'measured' (latency_ms columns, else the "
     "latency.json of `spbench evaluate` runs) [default: measured].",
 )
-@click.option(
+@from_config(
+    HgnConfig,
+    "deadline_ms",
     "--deadline",
     "deadline_ms",
     type=float,
-    default=150.0,
-    show_default=True,
     help="Pre-shaping deadline in ms: later cloud answers are ignored (with --cloud).",
 )
-@click.option(
+@from_config(
+    HgnConfig,
+    "penalties",
     "--penalties",
-    default="0,1,5,6,7",
-    show_default=True,
-    help="UUI penalties of scenarios S1..S5 (PROTOCOL §6), comma-separated.",
+    help="UUI penalties of scenarios S1..S5 (docs/protocol.md §6), comma-separated.",
 )
-@click.option(
+@from_config(
+    HgnConfig,
+    "objective",
     "--objective",
-    type=click.Choice(["min_uui", "max_accuracy"]),
-    default="min_uui",
-    show_default=True,
+    type=click.Choice(OBJECTIVES),
     help="How the 'selected' threshold is chosen on validation data.",
 )
 @click.option(
@@ -115,18 +118,18 @@ def parse_calibrators(value: str | None) -> tuple[str, ...]:
     help="Mean-latency budget in ms for --objective max_accuracy (and the budget point of the "
     "Pareto summary) [default: the deadline].",
 )
-@click.option(
+@from_config(
+    HgnConfig,
+    "mix_seen_share",
     "--mix-seen-share",
     type=float,
-    default=0.8,
-    show_default=True,
-    help="Share of seen-validation samples in the real-world mix (PROTOCOL §7).",
+    help="Share of seen-validation samples in the real-world mix (docs/protocol.md §7).",
 )
-@click.option(
+@from_config(
+    HgnConfig,
+    "network_ms",
     "--network-ms",
     type=float,
-    default=50.0,
-    show_default=True,
     help="Network round trip in ms added to measured edge/cloud latencies (declared).",
 )
 @click.option(
@@ -187,7 +190,7 @@ def score(
         )
     # --split given with --truth (on the command line, or a non-default value from ctx.invoke)
     source = click.get_current_context().get_parameter_source("split_name")
-    given = source == click.core.ParameterSource.COMMANDLINE or split_name != "seed0"
+    given = source == click.core.ParameterSource.COMMANDLINE or split_name != DEFAULT_SPLIT
     out_dir = out_dir or predictions.with_name(predictions.name.split(".")[0] + "-scores")
     result = score_files(
         predictions,

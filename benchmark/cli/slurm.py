@@ -6,6 +6,7 @@ from pathlib import Path
 
 import click
 
+from spbench.cli.options import from_config
 from spbench.jobs.slurm import SlurmJob, write_slurm_scripts
 
 
@@ -24,18 +25,18 @@ from spbench.jobs.slurm import SlurmJob, write_slurm_scripts
     default=None,
     help="Folder for the scripts [default: OUT/slurm].",
 )
-@click.option("--job-name", default="spbench", show_default=True)
+@from_config(SlurmJob, "job_name", "--job-name")
 @click.option("--partition", default=None, help="SLURM partition.")
-@click.option("--time", "time_limit", default="04:00:00", show_default=True, help="Time limit per task.")
-@click.option("--cpus-per-shard", type=click.IntRange(min=1), default=4, show_default=True)
-@click.option("--gpus-per-shard", type=click.IntRange(min=0), default=0, show_default=True)
+@from_config(SlurmJob, "time", "--time", "time_limit", help="Time limit per task.")
+@from_config(SlurmJob, "cpus_per_shard", "--cpus-per-shard", type=click.IntRange(min=1))
+@from_config(SlurmJob, "gpus_per_shard", "--gpus-per-shard", type=click.IntRange(min=0))
 @click.option("--mem", default=None, help="Memory per task, e.g. 32G.")
 @click.option("--setup", multiple=True, help="Shell line run first on the node (repeatable), e.g. 'module load cuda'.")
-@click.option(
+@from_config(
+    SlurmJob,
+    "spbench",
     "--spbench",
     "spbench_command",
-    default="spbench",
-    show_default=True,
     help="The spbench command on the nodes, e.g. 'python -m benchmark'.",
 )
 @click.option(

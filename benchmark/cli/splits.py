@@ -1,4 +1,4 @@
-"""``spbench splits make | verify | show``: object-aware splits (PROTOCOL §2)."""
+"""``spbench splits make | verify | show``: object-aware splits (docs/protocol.md §2)."""
 
 from __future__ import annotations
 
@@ -7,15 +7,14 @@ from pathlib import Path
 import click
 
 from spbench import splits as core
-from spbench.data import datasets
-from spbench.data.adapters.manifest import load_manifest, manifest_vocabulary
-from spbench.errors import InvalidInputError, OutputExistsError, SplitMismatchError
-from spbench.tables.predictions import read_table
+from spbench.cli.options import from_config
+from spbench.errors import SplitMismatchError
+from spbench.jobs.splits import SplitFilesConfig, make_split_files
 
 
 @click.group()
 def splits():
-    """Make, verify and inspect frozen object-aware splits (PROTOCOL §2)."""
+    """Make, verify and inspect frozen object-aware splits (docs/protocol.md §2)."""
 
 
 @splits.command()
@@ -23,10 +22,10 @@ def splits():
 @click.option(
     "--dataset", "dataset", default=None, help="Built-in dataset to split instead of a SAMPLES table (graspsynth-v1)."
 )
-@click.option(
+@from_config(
+    SplitFilesConfig,
+    "size",
     "--size",
-    default="small",
-    show_default=True,
     help="GraspSynth size (tiny, small, full) when --dataset graspsynth-v1.",
 )
 @click.option(
@@ -40,7 +39,7 @@ def splits():
     "--split-column",
     default=None,
     help="Freeze the user's split in this column of SAMPLES (train/val/test per sample), "
-    "checked against PROTOCOL §2.4, instead of making one.",
+    "checked against docs/protocol.md §2.4, instead of making one.",
 )
 @click.option(
     "--split-table",
@@ -61,11 +60,11 @@ def splits():
     default=None,
     help="Share of object types made unseen [default: 28/62, as in the paper].",
 )
-@click.option(
+@from_config(
+    SplitFilesConfig,
+    "val_share",
     "--val-share",
     type=float,
-    default=0.1,
-    show_default=True,
     help="Share of each seen object type's samples used for validation.",
 )
 @click.option(
@@ -114,93 +113,30 @@ def make(
     Example: `spbench splits make samples.csv --seed 0 --seed 1 --out mysplits/`;
     a split of your own: `spbench splits make samples.csv --split-column split --out mine.json`.
     """
-    if (samples is None) == (dataset is None):
-        raise InvalidInputError("give either a SAMPLES table or --dataset, not both and not neither")
-    if split_column and split_table:
-        raise InvalidInputError("give --split-column or --split-table, not both")
-    if (split_column or split_table) and samples is None:
-        raise InvalidInputError("--split-column and --split-table freeze a split of a SAMPLES table")
-    if split_column:
-        seeds = seeds or (0,)
-        if len(seeds) != 1:
-            raise InvalidInputError("--split-column freezes one split; pass no --seed (or one)")
-    if not seeds:
-        raise InvalidInputError("pass --seed N (repeatable), or --split-column to freeze your own split")
-    share = core.PAPER_UNSEEN_SHARE if unseen_share is None else unseen_share
-    if dataset is not None:
-        table = datasets.dataset_sample_table(dataset, size=size)
-        info = datasets.dataset_info(dataset, size=size)
-        name_stem = f"{dataset}/{size}"
-        ds_name, ds_version, extra = info["dataset"], info["dataset_version"], {"size": size}
-    else:
-        table = read_table(samples, kind="samples", error=InvalidInputError)
-        is_manifest = mapping is not None or (
-            "sample_id" not in table.columns and ({"image_path", "file_name"} & set(table.columns))
-        )
-        if is_manifest:  # the same table, split and names as `evaluate --manifest` makes
-            vocab, grasp_mapping = manifest_vocabulary(mapping, vocabulary)
-            table = load_manifest(samples, mapping=grasp_mapping, vocabulary=vocab)
-            vocabulary = vocab
-        name_stem = dataset_name or samples.stem
-        ds_name, extra = dataset_name or samples.stem, {}
-        ds_version = dataset_version or ("manifest" if is_manifest else "unversioned")
-    vocabulary = vocabulary or "v1"
-
-    single_file = len(seeds) == 1 and out.suffix.lower() == ".json"
-    targets = [out] if single_file else [out / f"seed{s}.json" for s in seeds]
-    existing = [t for t in targets if t.exists()]
-    if existing and not force:
-        raise OutputExistsError(f"{existing[0]}: exists; pass --force to overwrite, or choose another --out")
-    if split_column:
-        made = [
-            core.split_from_column(
-                table,
-                split_column,
-                vocabulary=vocabulary,
-                dataset=ds_name,
-                dataset_version=ds_version,
-                name=f"{name_stem}/user",
-                extra_params=extra,
-                source=str(samples),
-            )
-        ]
-    else:
-        sides = _read_sides(split_table) if split_table else None
-        made = [
-            core.make_split(
-                table,
-                seed=s,
-                unseen_share=share,
-                val_share=val_share,
-                vocabulary=vocabulary,
-                dataset=ds_name,
-                dataset_version=ds_version,
-                name=f"{name_stem}/{'user-' if sides else ''}seed{s}",
-                extra_params=extra,
-                source=str(split_table or samples or dataset),
-                unit_sides=sides,
-            )
-            for s in seeds
-        ]  # all splits are made (and validated) before anything is written
-    for split, target in zip(made, targets, strict=True):
-        path, digest = core.save_split(split, target, manifest=manifest)
+    config = SplitFilesConfig(
+        out=out,
+        samples=samples,
+        dataset=dataset,
+        size=size,
+        seeds=tuple(seeds),
+        split_column=split_column,
+        split_table=split_table,
+        unseen_share=unseen_share,
+        val_share=val_share,
+        mapping=mapping,
+        vocabulary=vocabulary,
+        dataset_name=dataset_name,
+        dataset_version=dataset_version,
+        manifest=manifest,
+        force=force,
+    )
+    for made in make_split_files(config):
+        split = made.split
         click.echo(
-            f"{path}  sha256 {digest}  seen {len(split.seen_object_types)} / unseen "
+            f"{made.path}  sha256 {made.sha256}  seen {len(split.seen_object_types)} / unseen "
             f"{len(split.unseen_object_types)} object types; train {len(split.train_ids)}, "
             f"val {len(split.val_ids)}, test {len(split.test_ids)}"
         )
-
-
-def _read_sides(path: Path) -> dict[str, str]:
-    """A ``group,split`` table (CSV/Parquet; the first column may also be ``object_type``) as a dict."""
-    frame = read_table(path, kind="split table", error=InvalidInputError)
-    key = next((c for c in ("group", "object_type") if c in frame.columns), None)
-    if key is None or "split" not in frame.columns:
-        raise InvalidInputError(f"{path}: expected columns group,split (or object_type,split)")
-    dup = frame[key][frame[key].duplicated()].astype(str).tolist()
-    if dup:
-        raise InvalidInputError(f"{path}: {key}s listed twice: {', '.join(sorted(set(dup))[:5])}")
-    return dict(zip(frame[key].astype(str), frame["split"].astype(str), strict=True))
 
 
 @splits.command()

@@ -9,6 +9,9 @@ from pathlib import Path
 
 import click
 
+from spbench import api as _api
+from spbench.cli.options import from_config
+from spbench.config import LeaderboardConfig
 from spbench.errors import InvalidInputError, InvalidSubmissionError
 
 
@@ -23,11 +26,11 @@ def _parse_date(value: str | None) -> dt.date | None:
 
 @click.command("submit")
 @click.argument("runs", nargs=-1, required=True, type=click.Path(exists=True, file_okay=False, path_type=Path))
-@click.option(
+@from_config(
+    _api.make_submission,
+    "out_root",
     "--out",
     "out_root",
-    default="submissions",
-    show_default=True,
     type=click.Path(file_okay=False, path_type=Path),
     help="Folder of submissions; the entry goes to OUT/NAME.",
 )
@@ -61,11 +64,11 @@ def _parse_date(value: str | None) -> dt.date | None:
     is_flag=True,
     help="Accept scores on splits that are not frozen splits of splits/MANIFEST.json (marked custom).",
 )
-@click.option(
+@from_config(
+    _api.make_submission,
+    "max_predictions_mb",
     "--max-predictions-mb",
     type=float,
-    default=5.0,
-    show_default=True,
     help="Copy predictions.parquet when at most this large (its SHA-256 is recorded either way).",
 )
 @click.option("--force", is_flag=True, help="Replace an existing submission of the same name.")
@@ -100,8 +103,6 @@ def submit(
     Example: spbench submit runs/my-model-seed0 runs/my-model-seed1 runs/my-model-seed2
     --author "A. Researcher" --licence MIT --url https://github.com/me/my-model
     """
-    from spbench.submission.load import make_submission  # lazy: `spbench --help` stays cheap
-
     overrides = {
         "version": model_version,
         "parameters": parameters,
@@ -110,7 +111,7 @@ def submit(
         "uses_depth": uses_depth,
         "latency_source": latency_source,
     }
-    sub = make_submission(
+    sub = _api.make_submission(
         runs,
         out_root,
         authors=authors,
@@ -123,7 +124,7 @@ def submit(
         date=_parse_date(date),
         custom_split=custom_split,
         max_predictions_mb=max_predictions_mb,
-        force=force,
+        overwrite=force,
     )
     seeds = ", ".join(s.name for s in sub.seeds)
     click.echo(f"wrote {sub.path} ({len(sub.seeds)} seed{'s' if len(sub.seeds) != 1 else ''}: {seeds})")
@@ -193,27 +194,18 @@ def validate(paths, jobs, ledger, quiet, verbose):
     within tolerance is a note, a larger one a problem.  Every problem of
     every submission is listed (file and field); exit code 2 if there is any.
     """
-    # lazy: `spbench --help` stays cheap
-    from spbench.submission.ledger import read_ledger
-    from spbench.submission.load import SUBMISSION_FILE, check_submissions, submission_folders
-    from spbench.submission.verify import reproduction_status
-
-    paths = paths or (Path("submissions"),)
-    folders = []
-    for p in paths:
-        folders += [p] if (p / SUBMISSION_FILE).is_file() else submission_folders(p)
     progress = _Progress(not quiet)
     try:
-        subs, refused = check_submissions(folders, jobs=jobs, progress=progress)
+        checked = _api.validate_submissions(paths, jobs=jobs, ledger=ledger, progress=progress)
     finally:
         progress.close()
-    entries = read_ledger(ledger)
+    subs, refused = checked.valid, checked.refused
     for sub in subs:
         rescored = sum(s.rescored for s in sub.seeds)
         notes = [n for s in sub.seeds for n in s.notes]
         click.echo(
             f"ok  {sub.name}  ({', '.join(s.name for s in sub.seeds)}; re-scored {rescored} of "
-            f"{len(sub.seeds)}; {reproduction_status(sub.path, sub.seeds, entries)})"
+            f"{len(sub.seeds)}; {checked.status[sub.name]})"
         )
         for note in notes if verbose else notes[:1]:
             click.echo(f"    note: {note}")
@@ -223,22 +215,22 @@ def validate(paths, jobs, ledger, quiet, verbose):
         click.echo(f"REFUSED  {r.path}", err=True)
     click.echo(f"{len(subs)} submission{'s' if len(subs) != 1 else ''} valid")
     if refused:
-        raise InvalidSubmissionError([p for r in refused for p in r.problems])
+        raise InvalidSubmissionError(checked.problems)
 
 
 @leaderboard.command("pairs")
-@click.option(
+@from_config(
+    _api.compute_hgn_pairs,
+    "submissions",
     "--submissions",
     "submissions_dir",
-    default="submissions",
-    show_default=True,
     type=click.Path(exists=True, file_okay=False, path_type=Path),
     help="Folder of submissions.",
 )
-@click.option(
+@from_config(
+    _api.compute_hgn_pairs,
+    "latency",
     "--latency",
-    default="paper",
-    show_default=True,
     help="Latency profile of the routing analysis (a built-in name or a profile YAML).",
 )
 def pairs(submissions_dir, latency):
@@ -249,10 +241,7 @@ def pairs(submissions_dir, latency):
     build turns into the HGN table. A pair whose entries' predictions change
     later is refused by the build until it is recomputed.
     """
-    from spbench.leaderboard.pairs import compute_pairs  # lazy: `spbench --help` stays cheap
-    from spbench.submission.load import load_submissions  # lazy: `spbench --help` stays cheap
-
-    written = compute_pairs(load_submissions(submissions_dir), submissions_dir, latency=latency, echo=click.echo)
+    written = _api.compute_hgn_pairs(submissions_dir, latency=latency, echo=click.echo)
     click.echo(f"wrote {len(written)} pair{'s' if len(written) != 1 else ''} under {submissions_dir}/.hgn-pairs")
 
 
@@ -332,19 +321,19 @@ def reproduce(names, submissions_dir, ledger, quiet, sealed, seal_path, private_
 
 
 @leaderboard.command("build")
-@click.option(
+@from_config(
+    _api.build_leaderboard,
+    "submissions",
     "--submissions",
     "submissions_dir",
-    default="submissions",
-    show_default=True,
     type=click.Path(exists=True, file_okay=False, path_type=Path),
     help="Folder of submissions.",
 )
-@click.option(
+@from_config(
+    _api.build_leaderboard,
+    "out",
     "--out",
     "out_dir",
-    default="site",
-    show_default=True,
     type=click.Path(file_okay=False, path_type=Path),
     help="Site folder (index.html, one page per submission, leaderboard.csv/json).",
 )
@@ -375,20 +364,12 @@ def build(submissions_dir, out_dir, force, exclude_invalid, repository_url, jobs
     The site is written to a temporary folder and renamed onto --out, so a
     failed build leaves an earlier site untouched.
     """
-    from spbench.leaderboard.build import build_site  # lazy: `spbench --help` stays cheap
-
+    config = LeaderboardConfig(
+        overwrite=force, jobs=jobs, exclude_invalid=exclude_invalid, repository_url=repository_url, ledger=ledger
+    )
     progress = _Progress(not quiet)
     try:
-        result = build_site(
-            submissions_dir,
-            out_dir,
-            force=force,
-            jobs=jobs,
-            exclude_invalid=exclude_invalid,
-            ledger=ledger,
-            progress=progress,
-            repository_url=repository_url,
-        )
+        result = _api.build_leaderboard(submissions_dir, out_dir, config, progress=progress)
     finally:
         progress.close()
     for name in result.refused:

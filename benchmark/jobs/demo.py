@@ -18,6 +18,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from spbench.api import ScoreResult, score_files
+from spbench.config import ScoreConfig
 from spbench.io import prepare_output_dir, write_table_atomic, write_text_atomic
 from spbench.tables.predictions import validate_output, write_predictions
 from spbench.vocabulary import Vocabulary, load_vocabulary
@@ -158,3 +160,31 @@ def write_demo_inputs(
     cloud_path = write_predictions(inputs / "cloud_predictions.csv", cloud, vocab)
     profile = write_text_atomic(inputs / "profile.yaml", PROFILE)
     return DemoInputs(inputs, truth_path, edge_path, cloud_path, profile)
+
+
+#: Where ``spbench demo`` writes when no folder is named.
+DEFAULT_DEMO_OUT = Path("spbench-demo")
+
+
+@python_wording
+def run_demo(
+    out: str | Path = DEFAULT_DEMO_OUT,
+    *,
+    seed: int = 0,
+    config: ScoreConfig = ScoreConfig(),
+    overwrite: bool = False,
+) -> tuple[DemoInputs, ScoreResult]:
+    """What ``spbench demo`` does: :func:`write_demo_inputs` into ``out/inputs``, then score the edge
+    model with the cloud model (the HGN analysis, the demo's latency profile) into ``out/scores``
+    with :func:`spbench.api.score_files`."""
+    inputs = write_demo_inputs(out, seed=seed, overwrite=overwrite)
+    result = score_files(
+        inputs.edge,
+        truth=inputs.truth,
+        config=config,
+        cloud=inputs.cloud,
+        latency=inputs.profile,
+        out=Path(out) / "scores",
+        overwrite=True,
+    )
+    return inputs, result

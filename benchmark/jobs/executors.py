@@ -32,11 +32,9 @@ import os
 import signal
 import subprocess
 import sys
-from collections.abc import Callable, Iterable, Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-
-import click
 
 from spbench.data.graspsynth import ensure_generated, generate
 from spbench.errors import InvalidInputError, PluginError
@@ -198,31 +196,6 @@ def run_command(args: Sequence[str], cwd: str, *_after) -> str:
         tail = "\n".join(proc.stdout.strip().splitlines()[-15:])
         raise PluginError(f"`spbench {' '.join(args[:2])} …` failed on a Ray worker (exit {proc.returncode}):\n{tail}")
     return proc.stdout
-
-
-def command_args(ctx, drop: Iterable[str]) -> list[str]:
-    """The command line that reproduces click context ``ctx`` (non-default values only), less ``drop``."""
-    drop, args = set(drop), []
-    for param in ctx.command.params:
-        if param.name in drop:
-            continue
-        value = ctx.params.get(param.name)
-        if isinstance(param, click.Argument):
-            args += [str(v) for v in value] if param.multiple or param.nargs != 1 else [str(value)]
-            continue
-        if value == param.default or (param.multiple and not value) or value is None:
-            continue
-        if param.is_flag and param.secondary_opts:
-            args.append(param.opts[0] if value else param.secondary_opts[0])
-        elif param.is_flag:
-            if value:
-                args.append(param.opts[0])
-        elif param.multiple:
-            for item in value:
-                args += [param.opts[0], str(item)]
-        else:
-            args += [param.opts[0], str(value)]
-    return args
 
 
 def resource_note(available: dict, *, cpus: float, gpus: float) -> str | None:
