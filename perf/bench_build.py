@@ -58,7 +58,6 @@ def make_entries(root: Path, n: int, *, calibrators: tuple[str, ...], bootstrap:
     """``n`` one-seed submissions under ``root/subs`` (setup; not timed)."""
     import pandas as pd
 
-    from spbench.cli.score import load_truth
     from spbench.config import ScoreConfig
     from spbench.data.datasets import truth_table
     from spbench.io import write_json_atomic
@@ -66,6 +65,7 @@ def make_entries(root: Path, n: int, *, calibrators: tuple[str, ...], bootstrap:
     from spbench.splits import SCORED_SPLITS
     from spbench.submission.make import make_submission
     from spbench.tables.predictions import read_predictions
+    from spbench.tables.truth import load_truth
     from spbench.vocabulary import load_vocabulary
 
     vocab = load_vocabulary("v1")
