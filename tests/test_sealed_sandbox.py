@@ -17,8 +17,8 @@ from spbench.data import datasets
 from spbench.leaderboard.build import build_site
 from spbench.run import evaluate
 from spbench.submission import reproduce as reproduce_module
+from spbench.submission.checks import load_submission
 from spbench.submission.ledger import read_ledger
-from spbench.submission.load import load_submission
 from spbench.submission.make import make_submission
 from spbench.submission.verify import reproduction_status
 
@@ -103,3 +103,14 @@ def test_a_sandboxed_reproduction_grants_the_tier(entry, tmp_path, monkeypatch, 
     (record,) = read_ledger(tmp_path / "ledger.json").values()
     assert code == 0 and record["reproduced"] is True and record["sandboxed"] is True and "reason" not in record
     assert reproduction_status(entry, load_submission(entry).seeds, tmp_path / "ledger.json") == "reproduced"
+
+
+def test_a_ledger_record_that_does_not_say_it_was_sandboxed_grants_no_tier(entry, tmp_path):
+    from spbench.submission import ledger as ledgers
+
+    seeds = load_submission(entry).seeds
+    checked = {s.name: {"reproduced": True, "predictions_sha256": s.predictions_sha256} for s in seeds}
+    ledgers.record_reproduction(entry, {"reproduced": True, "seeds": checked}, tmp_path / "old.json")  # pre-sandbox
+    assert reproduction_status(entry, seeds, tmp_path / "old.json") == "self-reported"
+    ledgers.record_reproduction(entry, {"reproduced": True, "sandboxed": True, "seeds": checked}, tmp_path / "new.json")
+    assert reproduction_status(entry, seeds, tmp_path / "new.json") == "reproduced"

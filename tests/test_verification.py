@@ -247,7 +247,8 @@ def test_a_reproduced_json_in_the_submission_folder_grants_nothing(tmp_path):
     build_site(root, tmp_path / "site", ledger=empty)
     assert "✓ reproduced" not in (tmp_path / "site" / "index.html").read_text()
     # a forged ledger entry for other content is not this entry's
-    ledgers.record_reproduction(tmp_path / "subs" / "uniform", {"reproduced": True, "seeds": forged["seeds"]}, empty)
+    record = {"reproduced": True, "sandboxed": True, "seeds": forged["seeds"]}
+    ledgers.record_reproduction(tmp_path / "subs" / "uniform", record, empty)
     assert verify.reproduction_status(folder, sub.seeds, empty) == "reproduced"
     frame = pd.read_parquet(folder / "seed0" / "predictions.parquet")
     frame.to_parquet(folder / "seed0" / "predictions.parquet", index=False, compression="gzip")  # other bytes

@@ -8,10 +8,9 @@ submission folder.  Each record is keyed by the entry's *content hash*
 and run record, and the plugin files the entry ships).  An entry whose content changed since
 is "self-reported" again; a ``reproduced.json`` inside a submission folder is ignored.
 
-A record says whether the reproduction ran sandboxed (``"sandboxed"``); one that did not grants no tier.
-(Records made before the sandbox existed carry no such key; they are the maintainers' runs of the bundled
-baselines.)  A record made with ``--sealed`` holds the sealed tier's numbers under ``"sealed"``
-(:func:`sealed_result`).
+A record says whether the reproduction ran sandboxed (``"sandboxed"``); one that did not, or that does not
+say (made before the sandbox existed), grants no tier.  A record made with ``--sealed`` holds the sealed
+tier's numbers under ``"sealed"`` (:func:`sealed_result`).
 """
 
 from __future__ import annotations
@@ -130,11 +129,11 @@ def record_for(folder: Path, seeds: list, ledger: Path | dict[str, Any] | None =
 
 
 def status(folder: Path, seeds: Iterable[Any], ledger: Path | dict[str, Any] | None = None) -> str:
-    """ "reproduced" when the ledger holds a passing, sandboxed record for this content, naming exactly these
-    seeds with their current predictions, else "self-reported"."""
+    """ "reproduced" when the ledger holds a passing record of a sandboxed run (``"sandboxed": true``) for this
+    content, naming exactly these seeds with their current predictions, else "self-reported"."""
     seeds = list(seeds)
     record = record_for(folder, seeds, ledger)
-    if record is None or record.get("reproduced") is not True or record.get("sandboxed") is False:
+    if record is None or record.get("reproduced") is not True or record.get("sandboxed") is not True:
         return "self-reported"
     checked = record.get("seeds") or {}
     if not all((checked.get(seed.name) or {}).get("reproduced") for seed in seeds):
@@ -154,6 +153,6 @@ def sealed_result(folder: Path, seeds: Iterable[Any], ledger: Path | dict[str, A
         return None
     return {
         **sealed,
-        "sandboxed": record.get("sandboxed") is not False,
+        "sandboxed": record.get("sandboxed") is True,
         "reproduced": status(folder, seeds, entries) == "reproduced",
     }
