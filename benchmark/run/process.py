@@ -458,10 +458,12 @@ class ModelProcess:
     def close(self) -> None:
         """Ask the child to stop; kill it (and all it started) if it does not within a few seconds."""
         if self.alive():
+            # While the model process lives, what it started is its descendant (it is a subreaper); once it
+            # exits they are orphans of init.  (In the sandbox its pid namespace takes them along anyway.)
+            self.kill_descendants()
             self.send("stop")
             with suppress(subprocess.TimeoutExpired):
                 self._process.wait(5)
-        self.kill_descendants()  # a daemon the model started (unsandboxed; in the sandbox its pid namespace went)
         self.kill()
         self._channel.close()
 
