@@ -42,16 +42,9 @@ from spbench.hgn.figures import FIGURE_TEXT
 from spbench.io import file_sha256, swap_directory, write_json_atomic, write_table_atomic, write_text_atomic
 from spbench.leaderboard import pair_cache, plots
 from spbench.leaderboard.pairs import analyse_pair, candidate_pairs, declared_pairs, pair_ends, pair_rows
-from spbench.leaderboard.tables import (
-    RANKING_RULE,
-    build_tables,
-    leaderboard_document,
-    mean_values,
-    pretraining_kind,
-    seed_table,
-    table_records,
-)
-from spbench.leaderboard.values import pick_lowest
+from spbench.leaderboard.ranking import RANKING_RULE
+from spbench.leaderboard.tables import build_tables, leaderboard_document, pretraining_kind, seed_table, table_records
+from spbench.leaderboard.values import mean_values, pick_lowest
 from spbench.submission import checks as submission_checks
 from spbench.submission import ledger as ledgers
 from spbench.submission.checks import SCORES_FILE, default_jobs

@@ -6,7 +6,7 @@ truth has them) per split seed, and the per-seed replicate accuracies are
 averaged over the table's seeds before the difference is taken.  This module
 does the I/O (predictions of the submissions, truth from the frozen splits)
 and hands :func:`spbench.leaderboard.tables.build_tables` one ``(R, E)`` array per
-table; the ranking itself (:func:`spbench.leaderboard.tables.paired_ranks`) is
+table; the ranking itself (:func:`spbench.leaderboard.ranking.paired_ranks`) is
 pure.  Entries without published predictions (or on a custom split, whose
 truth is not published) make the table fall back to disjoint intervals,
 labelled as such.

@@ -1,6 +1,6 @@
 """The ranking rules of a leaderboard table (docs/protocol.md §8): paired ranks from bootstrap replicates, the
-disjoint-interval fallback, each entry's paired difference to the leader.  Pure: no I/O.  Split from
-:mod:`spbench.leaderboard.tables`, which re-exports every name here.
+disjoint-interval fallback, each entry's paired difference to the leader.  Pure: no I/O.
+:mod:`spbench.leaderboard.tables` applies them to its tables.
 """
 
 from __future__ import annotations

@@ -36,7 +36,7 @@ Accuracies and ECE are fractions here; the site shows them in percent.
 
 The rules are stated here once for the three modules that apply them: :mod:`spbench.leaderboard.values`
 (where each number lives in scores.json, a seed's and the seeds' values), :mod:`spbench.leaderboard.ranking` (the
-ranking rules) and this module (entries, tables, leaderboard.json), which re-exports the other two.
+ranking rules) and this module (entries, tables, leaderboard.json), which applies the other two.
 """
 
 from __future__ import annotations
@@ -60,9 +60,6 @@ from spbench.leaderboard.ranking import (
     rank_with_ties,
 )
 from spbench.leaderboard.values import (
-    METRIC_BY_KEY,
-    METRICS,
-    MetricSpec,
     Value,
     _get,
     _num,
@@ -73,25 +70,10 @@ from spbench.leaderboard.values import (
 from spbench.submission.ledger import BUNDLED_ENTRIES, read_ledger
 from spbench.submission.verify import reproduction_status
 
-#: The public names, those of the split modules included (documented here, as before the split).
+#: The public names (the numbers are spbench.leaderboard.values', the ranking rules spbench.leaderboard.ranking's).
 __all__ = [
-    "METRICS",
-    "METRIC_BY_KEY",
-    "RANKING_RULE",
-    "RANK_INTERVALS",
-    "RANK_METRIC",
-    "RANK_PAIRED",
-    "RANK_UNPAIRED",
-    "MetricSpec",
-    "Value",
     "Entry",
     "Table",
-    "rank_with_ties",
-    "paired_ranks",
-    "leader_differences",
-    "seed_values",
-    "mean_values",
-    "best_calibrator",
     "pretraining_kind",
     "build_tables",
     "seed_table",

@@ -1,6 +1,6 @@
 """The numbers a leaderboard shows: where each lives in scores.json (:data:`METRICS`) and a seed's or
-the seeds' :class:`Value` (mean, std, mean interval bounds).  Pure: no I/O.  Split from
-:mod:`spbench.leaderboard.tables`, which re-exports every name here.
+the seeds' :class:`Value` (mean, std, mean interval bounds).  Pure: no I/O.
+:mod:`spbench.leaderboard.tables` builds the tables from them.
 """
 
 from __future__ import annotations

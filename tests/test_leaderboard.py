@@ -18,15 +18,9 @@ from spbench.cli import COMMANDS, main
 from spbench.data.datasets import truth_table
 from spbench.errors import InvalidSubmissionError, OutputExistsError
 from spbench.leaderboard import build as site
-from spbench.leaderboard.tables import (
-    Entry,
-    Value,
-    build_tables,
-    mean_values,
-    rank_with_ties,
-    seed_values,
-    table_records,
-)
+from spbench.leaderboard.ranking import rank_with_ties
+from spbench.leaderboard.tables import Entry, build_tables, table_records
+from spbench.leaderboard.values import Value, mean_values, seed_values
 from spbench.submission.checks import SeedScores, Submission
 from spbench.submission.make import make_submission
 from spbench.submission.meta import SubmissionMeta

@@ -12,7 +12,8 @@ import pytest
 from spbench.cli import main
 from spbench.data.datasets import truth_table
 from spbench.leaderboard.paired import sp_replicates
-from spbench.leaderboard.tables import RANK_PAIRED, RANK_UNPAIRED, build_tables, leader_differences, paired_ranks
+from spbench.leaderboard.ranking import RANK_PAIRED, RANK_UNPAIRED, leader_differences, paired_ranks
+from spbench.leaderboard.tables import build_tables
 from spbench.scoring import stats
 from spbench.submission.checks import load_submissions
 from spbench.submission.make import make_submission

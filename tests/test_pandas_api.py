@@ -21,7 +21,8 @@ from spbench.errors import InvalidInputError
 from spbench.jobs.demo import write_demo_inputs
 from spbench.leaderboard.build import build_site
 from spbench.leaderboard.paired import sp_replicates
-from spbench.leaderboard.tables import RANK_PAIRED, build_tables
+from spbench.leaderboard.ranking import RANK_PAIRED
+from spbench.leaderboard.tables import build_tables
 from spbench.scoring.score import HEADLINE_ACCURACIES, SIDE_OF_SPLIT
 from spbench.submission.checks import load_submissions
 

@@ -44,6 +44,9 @@ BARE_CITATIONS_LEFT = {
     "benchmark/run/validate.py",
     "benchmark/submission/sealed.py",
     "tests/test_runner.py",
+    # output text recorded in scores.json (committed submissions re-score to it byte for byte)
+    "benchmark/scoring/score.py",
+    "benchmark/hgn/result.py",
 }
 #: A numbered heading of docs/protocol.md: "## 4. Calibration", "### 2.5 Label noise and chance lines".
 SECTION_HEADING = re.compile(rf"^#{{2,3}}\s+(?P<num>{_NUM})\.?\s+\S", re.MULTILINE)

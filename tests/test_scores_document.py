@@ -8,7 +8,7 @@ import pytest
 from spbench.config import ScoreConfig
 from spbench.io import to_jsonable
 from spbench.jobs.demo import make_demo
-from spbench.leaderboard import tables as leaderboard
+from spbench.leaderboard import values as leaderboard
 from spbench.scoring.document import ScoresDocument, path_resolves, read_scores, scores_problems
 from spbench.scoring.score import score
 from spbench.tables.predictions import validate_output

@@ -384,9 +384,10 @@ def compute_hgn(
         },
         "calibrators": summary_cal,
         "pareto": pareto_summary,
+        # recorded in scores.json: the wording stays as the committed outputs have it
         "variants": {
             "no_deadline": "no hard deadline (as the paper reports)",
-            "deadline": f"hard deadline {deadline_ms} ms: later cloud answers ignored (docs/protocol.md §5)",
+            "deadline": f"hard deadline {deadline_ms} ms: later cloud answers ignored (PROTOCOL §5)",
         },
     }
     return HgnResult(

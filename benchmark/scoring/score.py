@@ -174,7 +174,8 @@ def _calibrate(
         raise InvalidInputError(f"unknown calibrator {name!r}; available: {', '.join(CALIBRATORS)}")
     cls = CALIBRATORS[name]
     if getattr(cls, "needs_features", False) and predictions.features is None:
-        return None, "needs features: the predictions carry no 'features' (docs/protocol.md §4)"
+        # recorded in scores.json (committed submissions re-score to these exact bytes): the old wording stays
+        return None, "needs features: the predictions carry no 'features' (PROTOCOL §4)"
     if not val.any():
         return None, "no seen validation samples to fit on"
     feats = predictions.features
