@@ -8,11 +8,9 @@ import click
 
 from spbench.cli.options import from_config
 from spbench.data.adapters.combine import mix_manifests
-from spbench.data.adapters.manifest import load_manifest_table, manifest_vocabulary
 from spbench.data.adapters.mds1 import convert_mds1
-from spbench.errors import InvalidInputError, OutputExistsError
-from spbench.io import write_table_atomic
-from spbench.splits import majority_grasps
+from spbench.errors import InvalidInputError
+from spbench.jobs.data import check_manifest
 
 
 @click.group("adapt")
@@ -42,31 +40,24 @@ def datasets_cli():
 @click.option("--force", is_flag=True, help="Overwrite --out if it exists.")
 def manifest_check(manifest, mapping, vocabulary, out, force):
     """Validate MANIFEST (CSV/Parquet, or a folder with metadata.csv/parquet) and summarise it."""
-    checked = load_manifest_table(manifest, mapping=mapping, vocabulary=vocabulary)
+    checked = check_manifest(manifest, mapping=mapping, vocabulary=vocabulary, out=out, overwrite=force)
     table = checked.samples
     click.echo(
         f"{manifest}: {len(table)} samples, {table['object_type'].nunique()} object types, "
         f"{table['grasp_type'].nunique()} grasp types ({checked.n_dropped} rows dropped)"
     )
-    per_grasp = table.groupby("grasp_type").agg(object_types=("object_type", "nunique"), samples=("sample_id", "size"))
-    for grasp, row in per_grasp.iterrows():
+    for grasp, row in checked.per_grasp.iterrows():
         click.echo(f"  {grasp:<24} {row['object_types']:>4} object types {row['samples']:>7} samples")
-    vocab, _ = manifest_vocabulary(mapping, vocabulary)
-    majority = majority_grasps(table["object_type"], table["grasp_type"], vocab.ids)
-    off = int((table["object_type"].map(majority) != table["grasp_type"]).sum())
+    off = checked.n_off_majority
     click.echo(
         f"label noise: {off} of {len(table)} samples ({100 * off / len(table):.1f} %) differ from their "
         f"object type's majority grasp"
     )
-    units = [f"{table[c].nunique()} {c}s" for c in ("group", "object_id") if c in table.columns]
     click.echo(
         f"focus: {'gaze' if checked.focus != 'none' else 'none (no gaze columns)'}"
-        + (f"; {', '.join(units)}" if units else "")
+        + (f"; {', '.join(checked.units)}" if checked.units else "")
     )
     if out is not None:
-        if out.exists() and not force:
-            raise OutputExistsError(f"{out}: exists; pass --force to overwrite")
-        write_table_atomic(out, table)
         click.echo(f"wrote {out}")
 
 

@@ -1,6 +1,8 @@
-"""``spbench data generate | export``: render GraspSynth, and export it cut by a frozen split.
+"""``spbench data generate | export`` and ``spbench adapt manifest-check``: render GraspSynth, export it
+cut by a frozen split, check a real dataset's manifest.
 
-:func:`generate_dataset` renders (or resumes) a GraspSynth folder here or on Ray.
+:func:`generate_dataset` renders (or resumes) a GraspSynth folder here or on Ray;
+:func:`check_manifest` validates a manifest and measures its label noise.
 :func:`export_dataset` takes an :class:`ExportConfig` and writes an image folder, a YOLO layout,
 LLaVA conversations or a Hugging Face dataset (:mod:`spbench.data.export`).  YOLO and LLaVA
 exports are training data: by default they hold only the train side of a frozen split (seed0),
@@ -24,17 +26,20 @@ import pandas as pd
 
 from spbench.data import datasets, hf_dataset
 from spbench.data import export as ex
+from spbench.data.adapters.manifest import load_manifest_table, manifest_vocabulary
 from spbench.data.graspsynth import GenerationConfig, cache_dir, generate, load_metadata
-from spbench.errors import InvalidInputError, require_modules
-from spbench.io import check_writable_dir, prepare_output_dir, write_text_atomic
+from spbench.errors import InvalidInputError, OutputExistsError, require_modules
+from spbench.io import check_writable_dir, prepare_output_dir, write_table_atomic, write_text_atomic
 from spbench.jobs.executors import generate_on_ray, parse_executor
-from spbench.splits import split_hash
+from spbench.splits import majority_grasps, split_hash
 
 __all__ = [
     "EXPORT_FORMATS",
     "ExportConfig",
     "ExportResult",
     "Generated",
+    "ManifestCheck",
+    "check_manifest",
     "export_dataset",
     "generate_dataset",
     "generated_dir",
@@ -313,3 +318,47 @@ def export_dataset(config: ExportConfig) -> ExportResult:
             "types with their grasp labels; " + _TEST_WARNING
         )
     return ExportResult(out, summary, warning)
+
+
+@dataclass(frozen=True)
+class ManifestCheck:
+    """A manifest :func:`check_manifest` validated: the normalised samples and what to say about them."""
+
+    samples: pd.DataFrame
+    #: rows the manifest dropped (unmapped grasps, missing files: see its loader)
+    n_dropped: int
+    #: "gaze", or "none" when the manifest has no gaze columns
+    focus: str
+    #: samples whose grasp type differs from their object type's majority grasp
+    n_off_majority: int
+    #: per grasp type: object types and samples
+    per_grasp: pd.DataFrame
+    #: "N groups", "N object_ids": the units the manifest names
+    units: tuple[str, ...]
+
+
+def check_manifest(
+    manifest: str | Path,
+    *,
+    mapping: str | Path | None = None,
+    vocabulary: str | None = None,
+    out: str | Path | None = None,
+    overwrite: bool = False,
+) -> ManifestCheck:
+    """Validate ``manifest`` (CSV/Parquet, or a folder with metadata.csv/parquet) through its grasp-name
+    ``mapping`` and ``vocabulary`` (None: the mapping file's, else v1; both must agree), and summarise it:
+    samples per grasp type, label noise, focus, units.  With ``out``, the normalised samples table is
+    written there (``overwrite``: over an existing file)."""
+    checked = load_manifest_table(manifest, mapping=mapping, vocabulary=vocabulary)
+    table = checked.samples
+    per_grasp = table.groupby("grasp_type").agg(object_types=("object_type", "nunique"), samples=("sample_id", "size"))
+    vocab, _ = manifest_vocabulary(mapping, vocabulary)
+    majority = majority_grasps(table["object_type"], table["grasp_type"], vocab.ids)
+    off = int((table["object_type"].map(majority) != table["grasp_type"]).sum())
+    units = tuple(f"{table[c].nunique()} {c}s" for c in ("group", "object_id") if c in table.columns)
+    if out is not None:
+        out = Path(out)
+        if out.exists() and not overwrite:
+            raise OutputExistsError(f"{out}: exists; pass --force to overwrite")
+        write_table_atomic(out, table)
+    return ManifestCheck(table, checked.n_dropped, checked.focus, off, per_grasp, units)
