@@ -59,6 +59,7 @@ validation:
 
 nav:
   - Home: index.md
+  - Architecture: architecture.md
   - Protocol: protocol.md
   - Dataset: dataset.md
   - Splits: splits.md
