@@ -12,6 +12,7 @@ import os
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from spbench.errors import InvalidInputError, InvalidSubmissionError, SpbenchError
 from spbench.io import file_sha256
@@ -55,14 +56,14 @@ class SeedScores:
 
     name: str  # "seed0"
     index: int  # 0
-    scores: dict  # the parsed scores.json
+    scores: dict[str, Any]  # the parsed scores.json
     split_hash: str
     custom_split: bool
     #: the manifest key of a frozen split ("graspsynth-v1/small/seed0"), None for a custom split
     frozen_split: str | None
     files: tuple[str, ...] = ()  # the optional record files present (run.json, ...)
-    #: parsed optional record files: "run.json" -> dict, ...
-    records: dict = field(default_factory=dict)
+    #: parsed optional record files: "run.json" -> dict[str, Any], ...
+    records: dict[str, Any] = field(default_factory=dict)
     predictions_sha256: str | None = None
     predictions_included: bool = False
     #: True when ``scores`` were recomputed here from the predictions and the frozen split
@@ -71,7 +72,7 @@ class SeedScores:
     notes: tuple[str, ...] = ()
 
     @property
-    def split(self) -> dict:
+    def split(self) -> dict[str, Any]:
         """The scores' split description (empty for a custom truth table)."""
         return self.scores.get("split") or {}
 
@@ -101,7 +102,7 @@ def frozen_split_hashes(splits_dir: str | Path | None = None) -> dict[str, str]:
     return {digest: key.removesuffix(".json") for key, digest in read_manifest(manifest).items()}
 
 
-def scores_split_hash(scores: dict) -> str | None:
+def scores_split_hash(scores: dict[str, Any]) -> str | None:
     """The split hash a scores.json was computed on: the frozen split's, else the truth table's."""
     split = scores.get("split") or {}
     return split.get("split_hash") or scores.get("truth_hash")
@@ -250,7 +251,7 @@ def _seed_problems(
     ), []
 
 
-def _interval_problems(scores: dict, where: str) -> list[str]:
+def _interval_problems(scores: dict[str, Any], where: str) -> list[str]:
     """Every interval level in a scores.json must be the protocol's (95 %): the site labels them so."""
     found = sorted(
         {
@@ -281,7 +282,7 @@ def name_problems(name: str, where: str) -> list[str]:
     return out
 
 
-def _dataset_key(seed: SeedScores) -> tuple:
+def _dataset_key(seed: SeedScores) -> tuple[Any, ...]:
     split = seed.split
     return (
         split.get("dataset"),
@@ -352,6 +353,14 @@ def submission_problems(
                 f"({seed.split_hash[:12]}…); a submission holds one score per split seed"
             )
         by_hash.setdefault(seed.split_hash, seed.name)
+    designs = {name: r.split_design for name, r in meta.seeds.items() if r.custom_split}
+    if len(set(designs.values())) > 1:
+        problems.append(
+            f"{meta_path}: the custom splits of the seeds have different designs ("
+            + "; ".join(f"{n}: {d.describe() if d else 'no split_design'}" for n, d in sorted(designs.items()))
+            + "); the seeds of one entry are seeds of one split design (one manifest, one unseen share or one "
+            "split column): make one submission per design"
+        )
     keys = {_dataset_key(s) for s in seeds}
     if len(keys) > 1:
         problems.append(

@@ -15,6 +15,7 @@ import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from spbench.errors import InvalidSubmissionError, OutputExistsError
 from spbench.io import file_sha256, swap_directory, write_json_atomic, write_text_atomic
@@ -27,7 +28,14 @@ from spbench.submission.checks import (
     scores_split_hash,
     submission_problems,
 )
-from spbench.submission.meta import MODEL_BLOCK_FIELDS, SUBMISSION_FILE, SUBMISSION_FORMAT, meta_problems, meta_to_yaml
+from spbench.submission.meta import (
+    MODEL_BLOCK_FIELDS,
+    SUBMISSION_FILE,
+    SUBMISSION_FORMAT,
+    SplitDesign,
+    meta_problems,
+    meta_to_yaml,
+)
 from spbench.tables.predictions import PREDICTIONS_FILE
 from spbench.version import __version__
 
@@ -60,11 +68,11 @@ class RunInput:
     source: Path
     scores_dir: Path
     run_dir: Path | None
-    scores: dict
-    model: dict  # the model's declared metadata from run.json / model.json ({} if none)
+    scores: dict[str, Any]
+    model: dict[str, Any]  # the model's declared metadata from run.json / model.json ({} if none)
 
 
-def _read_json_file(path: Path) -> dict:
+def _read_json_file(path: Path) -> dict[str, Any]:
     try:
         data = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
@@ -92,7 +100,7 @@ def read_run_input(path: str | Path) -> RunInput:
     problems = _scores_problems(scores, str(scores_dir / SCORES_FILE))
     if problems:
         raise InvalidSubmissionError(problems)
-    model: dict = {}
+    model: dict[str, Any] = {}
     if run_dir is not None:
         if (run_dir / "run.json").is_file():
             model = dict(_read_json_file(run_dir / "run.json").get("model") or {})
@@ -118,8 +126,48 @@ def seed_name_of(run: RunInput, frozen: dict[str, str]) -> str:
     )
 
 
-def _merged_model(runs: Sequence[RunInput]) -> dict:
-    merged: dict = {}
+def split_design_of(run: RunInput) -> dict[str, Any] | None:
+    """The design of the custom split a run was scored on (:class:`~spbench.submission.meta.SplitDesign`
+    fields), from the run's ``split/split.json`` and its manifest; None when the run folder holds no split."""
+    if run.run_dir is None or not (run.run_dir / "split" / "split.json").is_file():
+        return None
+    split = _read_json_file(run.run_dir / "split" / "split.json")
+    raw_params = split.get("params")
+    params: dict[str, Any] = raw_params if isinstance(raw_params, dict) else {}
+    dataset: dict[str, Any] = {}
+    if (run.run_dir / "run.json").is_file():
+        dataset = _read_json_file(run.run_dir / "run.json").get("dataset") or {}
+    manifest = dataset.get("manifest") if isinstance(dataset, dict) else None
+    user = params.get("assigned_by") == "user"
+    design = {
+        "manifest_sha256": file_sha256(manifest) if isinstance(manifest, str) and Path(manifest).is_file() else None,
+        "assigned_by": "user" if user else "splitter",
+        "unseen_share": None if user else params.get("unseen_share"),
+        "val_share": params.get("val_share"),
+        "unit": params.get("unit"),
+        "column": params.get("column") if user else None,
+    }
+    return {k: v for k, v in design.items() if v is not None}
+
+
+def _design_problems(seeds: dict[str, RunInput], designs: dict[str, dict | None]) -> list[str]:
+    """Seeds of one entry must be seeds of one split design: the same manifest, the same way of choosing
+    the unseen side (splitter with one unseen share, or the same split column)."""
+    if len({json.dumps(d, sort_keys=True) for d in designs.values()}) <= 1:
+        return []
+    lines = "; ".join(
+        f"{seed} ({seeds[seed].source}): {SplitDesign(**d).describe() if d else 'no split design recorded'}"
+        for seed, d in sorted(designs.items())
+    )
+    return [
+        f"the runs were scored on custom splits of different designs ({lines}); the seeds of one entry are "
+        "seeds of one design (one manifest, one unseen share or one split column): submit each design "
+        "as its own entry (--name)"
+    ]
+
+
+def _merged_model(runs: Sequence[RunInput]) -> dict[str, Any]:
+    merged: dict[str, Any] = {}
     for run in runs:
         for key in _MODEL_FIELDS:
             if key not in run.model:
@@ -145,7 +193,7 @@ def make_submission(
     paper: str | None = None,
     description: str | None = None,
     name: str | None = None,
-    overrides: dict | None = None,
+    overrides: dict[str, Any] | None = None,
     date: _dt.date | None = None,
     custom_split: bool = False,
     max_predictions_mb: float = DEFAULT_MAX_PREDICTIONS_MB,
@@ -184,15 +232,27 @@ def make_submission(
         if seed in seeds:
             problems.append(f"{run.source} and {seeds[seed].source} are both {seed}; give one run per split seed")
         seeds[seed] = run
+    custom = {seed: run for seed, run in seeds.items() if scores_split_hash(run.scores) not in frozen}
+    if custom and not custom_split:
+        problems.append(
+            "not scored on a frozen split of splits/MANIFEST.json: "
+            + ", ".join(f"{run.source} ({(scores_split_hash(run.scores) or '?')[:12]}…)" for run in custom.values())
+            + "; pass --custom-split to submit them as an entry on your own split (marked 'custom split' "
+            "on the site), or score on a frozen split (--dataset … --split seedN)"
+        )
+    designs = {seed: split_design_of(run) for seed, run in custom.items()}
+    problems += _design_problems(custom, designs)
     if problems:
         raise InvalidSubmissionError(problems)
 
     seed_records = {}
     for seed, run in seeds.items():
         pred = run.run_dir / PREDICTIONS_FILE if run.run_dir is not None else None
-        record: dict[str, str | bool | None] = {"split_hash": scores_split_hash(run.scores)}
-        if custom_split and scores_split_hash(run.scores) not in frozen:
+        record: dict[str, str | bool | dict[str, Any] | None] = {"split_hash": scores_split_hash(run.scores)}
+        if seed in custom:
             record["custom_split"] = True
+            if designs[seed]:
+                record["split_design"] = designs[seed]
         if pred is not None and pred.is_file():
             record["predictions_sha256"] = file_sha256(pred)
         seed_records[seed] = record

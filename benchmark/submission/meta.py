@@ -13,7 +13,7 @@ from __future__ import annotations
 import datetime as _dt
 import re
 from pathlib import Path
-from typing import Literal
+from typing import Any, Literal
 
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, StrictBool, ValidationError, field_validator, model_validator
@@ -31,6 +31,33 @@ _SEED_PATTERN = re.compile(r"^seed(\d+)$")
 _SHA256_PATTERN = re.compile(r"^[0-9a-f]{64}$")
 
 
+class SplitDesign(BaseModel):
+    """How a custom split was made (``seeds.seedN.split_design`` in submission.yaml, written by ``spbench
+    submit``): seeds of one entry are seeds of one design, so their mean is a mean over split seeds."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    manifest_sha256: str | None = Field(default=None, description="SHA-256 of the manifest the split was made from")
+    assigned_by: Literal["splitter", "user"] = Field(
+        description="'splitter': drawn by `spbench splits make`; 'user': the manifest's own split column"
+    )
+    unseen_share: float | None = Field(default=None, description="share of units held out unseen (splitter)")
+    val_share: float | None = Field(default=None, description="share of seen units in validation")
+    unit: str | None = Field(default=None, description="what is held out whole: 'group' or object types (None)")
+    column: str | None = Field(default=None, description="the manifest's split column (user)")
+
+    def describe(self) -> str:
+        """One line: "manifest 1a2b3c4d5e6f…, splitter, unseen share 0.452, unit group"."""
+        parts = [f"manifest {self.manifest_sha256[:12]}…" if self.manifest_sha256 else "manifest unknown"]
+        if self.assigned_by == "user":
+            parts.append(f"the manifest's column {self.column!r}" if self.column else "a user split")
+        else:
+            parts.append("splitter" + (f", unseen share {self.unseen_share:.3f}" if self.unseen_share else ""))
+        if self.unit:
+            parts.append(f"unit {self.unit}")
+        return ", ".join(parts)
+
+
 class SeedRecord(BaseModel):
     """What submission.yaml says about one seed folder."""
 
@@ -42,6 +69,11 @@ class SeedRecord(BaseModel):
     )
     predictions_sha256: str | None = Field(
         default=None, description="SHA-256 of the run's predictions.parquet (included or not)"
+    )
+    split_design: SplitDesign | None = Field(
+        default=None,
+        description="a custom split's design (manifest and how its unseen side was chosen); every seed of one "
+        "entry has the same",
     )
 
     @field_validator("split_hash", "predictions_sha256")
@@ -105,13 +137,13 @@ STATED_MODEL_FIELDS = ("uses_focus_point", "uses_depth", "latency_source")
 MODEL_BLOCK_FIELDS = tuple(ModelDeclaration.model_fields)
 
 
-def migrate_submission_v1(raw: dict) -> dict:
+def migrate_submission_v1(raw: dict[str, Any]) -> dict[str, Any]:
     """A flat ``spbench-submission/1`` mapping as ``spbench-submission/2``: the model's declared
     fields move into ``model:`` (values unchanged, the other fields in their order)."""
     if raw.get("format") != SUBMISSION_FORMAT_V1:
         return raw
     model = {k: raw[k] for k in MODEL_BLOCK_FIELDS if k in raw}
-    out: dict = {}
+    out: dict[str, Any] = {}
     for key, value in raw.items():
         if key == "format":
             out[key] = SUBMISSION_FORMAT

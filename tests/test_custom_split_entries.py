@@ -1,0 +1,86 @@
+"""Your own split on the leaderboard (issue 25, point 4): ``spbench submit`` names ``--custom-split``,
+seeds of one entry share one split design, and ``leaderboard pairs`` says why a pair was not formed.
+
+The photo folder is :func:`tests.test_real_data.make_photo_folder`'s; each run is a bundled baseline
+evaluated on a split of it (the manifest's own column, or the splitter's seed 1).
+"""
+
+from __future__ import annotations
+
+import pytest
+import yaml
+from test_real_data import make_photo_folder
+
+from spbench.cli import main
+
+QUICK = ["--bootstrap", "20", "--calibrators", "temperature", "--latency-samples", "0", "--no-figures", "--quiet"]
+
+
+@pytest.fixture(scope="module")
+def photo_runs(tmp_path_factory):
+    """colour-histogram on the column split (seed0) and on splitter seed 1; uniform on the column split."""
+    root = tmp_path_factory.mktemp("own-split")
+    labels = make_photo_folder(root / "photos")
+    data = ["--manifest", str(labels), "--mapping", str(root / "photos" / "grasps.yaml")]
+    vocab = ["--vocabulary", str(root / "photos" / "cncr3.yaml")]
+    runs = {
+        "column": (["colour-histogram", *data, *vocab, "--split-column", "split"], "ch-seed0"),
+        "splitter": (["colour-histogram", *data, *vocab, "--split", "1"], "ch-seed1"),
+        "uniform": (
+            ["uniform", *data, "-o", f"vocabulary={root / 'photos' / 'cncr3.yaml'}", "--split-column", "split"],
+            "uniform-seed0",
+        ),
+    }
+    out = {}
+    for key, (args, folder) in runs.items():
+        assert main(["evaluate", *args, *QUICK, "--out", str(root / "runs" / folder)]) == 0, key
+        out[key] = root / "runs" / folder
+    out["root"] = root
+    return out
+
+
+def _submit(runs, out, *extra):
+    return main(["submit", *map(str, runs), "--out", str(out), "--author", "A. Tester", "--licence", "MIT", *extra])
+
+
+def test_submit_on_an_own_split_names_the_flag(photo_runs, capsys):
+    # before: the refusal came from validating a temporary folder (".NAME.new-…/NAME/submission.yaml")
+    # and asked to edit that file by hand
+    subs = photo_runs["root"] / "subs-flag"
+    assert _submit([photo_runs["column"]], subs, "--name", "ch") == 2
+    err = capsys.readouterr().err
+    assert "--custom-split" in err and ".new-" not in err
+    assert str(photo_runs["column"]) in err
+    assert not (subs / "ch").exists()
+
+
+def test_seeds_of_two_split_designs_are_refused_with_both(photo_runs, capsys):
+    # before: a column split and a splitter split were accepted as seed0 and seed1 of one entry
+    subs = photo_runs["root"] / "subs-designs"
+    code = _submit([photo_runs["column"], photo_runs["splitter"]], subs, "--name", "ch", "--custom-split")
+    assert code == 2
+    err = capsys.readouterr().err
+    assert "different designs" in err
+    assert "column 'split'" in err and "unseen share 0.452" in err
+    assert not (subs / "ch").exists()
+
+
+def test_one_design_is_recorded_and_a_hand_edited_mix_is_refused(photo_runs, capsys):
+    subs = photo_runs["root"] / "subs-one"
+    assert _submit([photo_runs["splitter"]], subs, "--name", "ch", "--custom-split") == 0
+    meta = yaml.safe_load((subs / "ch" / "submission.yaml").read_text())
+    design = meta["seeds"]["seed1"]["split_design"]
+    assert design["assigned_by"] == "splitter" and design["unseen_share"] == pytest.approx(14 / 31)
+    assert design["unit"] == "group" and len(design["manifest_sha256"]) == 64
+    assert main(["leaderboard", "validate", str(subs)]) == 0
+    capsys.readouterr()
+    # a second seed of another design, added by hand, does not validate either
+    other = photo_runs["root"] / "subs-other"
+    assert _submit([photo_runs["column"]], other, "--name", "ch", "--custom-split") == 0
+    import shutil
+
+    shutil.copytree(other / "ch" / "seed0", subs / "ch" / "seed0")
+    meta["seeds"]["seed0"] = yaml.safe_load((other / "ch" / "submission.yaml").read_text())["seeds"]["seed0"]
+    (subs / "ch" / "submission.yaml").write_text(yaml.safe_dump(meta, sort_keys=False))
+    assert main(["leaderboard", "validate", str(subs)]) != 0
+    assert "different designs" in capsys.readouterr().err
