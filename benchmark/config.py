@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 import warnings
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import ClassVar
 
@@ -113,12 +113,26 @@ class HgnConfig:
     ``n_bins``: ECE bins of the edge-only calibration error.
     """
 
-    deadline_ms: float | None = 150.0
-    penalties: tuple[float, ...] = DEFAULT_PENALTIES
-    objective: str = "min_uui"
+    deadline_ms: float | None = field(
+        default=150.0,
+        metadata={"help": "Pre-shaping deadline in ms: later cloud answers are ignored (with --cloud)."},
+    )
+    penalties: tuple[float, ...] = field(
+        default=DEFAULT_PENALTIES,
+        metadata={"help": "UUI penalties of scenarios S1..S5 (docs/protocol.md §6), comma-separated."},
+    )
+    objective: str = field(
+        default="min_uui", metadata={"help": "How the 'selected' threshold is chosen on validation data."}
+    )
     latency_budget_ms: float | None = None
-    mix_seen_share: float = 0.8
-    network_ms: float = 50.0
+    mix_seen_share: float = field(
+        default=0.8,
+        metadata={"help": "Share of seen-validation samples in the real-world mix (docs/protocol.md §7)."},
+    )
+    network_ms: float = field(
+        default=50.0,
+        metadata={"help": "Network round trip in ms added to measured edge/cloud latencies (declared)."},
+    )
     n_resamples: int = 1000
     seed: int = 0
     bootstrap_unit: str = "object"
@@ -157,17 +171,36 @@ class HgnConfig:
 class RunConfig:
     """How a model plugin is run (``spbench evaluate``); timeouts in seconds, None for no limit."""
 
-    splits: tuple[str, ...] = ("val", "test")
-    batch_size: int = 32  # samples per predict() call
-    timeout: float | None = 300.0
-    load_timeout: float | None = 900.0
-    fit_timeout: float | None = 3600.0
+    splits: tuple[str, ...] = field(
+        default=("val", "test"), metadata={"help": "Splits to predict (comma-separated; add train if wanted)."}
+    )
+    batch_size: int = field(default=32, metadata={"help": "Samples per predict() call."})
+    timeout: float | None = field(
+        default=300.0, metadata={"help": "Seconds one batch may take before the model is stopped (0: no limit)."}
+    )
+    load_timeout: float | None = field(
+        default=900.0, metadata={"help": "Seconds the model may take to import and construct (0: no limit)."}
+    )
+    fit_timeout: float | None = field(
+        default=3600.0,
+        metadata={"help": "Seconds fit(train, val) may take before the model is stopped (0: no limit)."},
+    )
     allow_network: bool = False
-    seed: int = 0
+    seed: int = field(default=0, metadata={"help": "Seed of python/numpy/torch in the model."})
     fit: bool = True
-    latency_samples: int = 50
-    latency_threads: int = 1
-    image_cache: bool = True
+    latency_samples: int = field(
+        default=50, metadata={"help": "Samples timed one by one (batch 1) for latency.json; 0 skips."}
+    )
+    latency_threads: int = field(
+        default=1, metadata={"help": "CPU threads while timing latency (BLAS/OpenMP/torch pinned)."}
+    )
+    image_cache: bool = field(
+        default=True,
+        metadata={
+            "help": "Decode the images once into a cache ($SPBENCH_CACHE/image-cache, default "
+            "~/.cache/spbench) that the model process slices per batch; same predictions either way."
+        },
+    )
     #: progress bars here and in the model process (False also silences the model's libraries)
     progress: bool = True
 
@@ -264,10 +297,16 @@ def _opt(name: str) -> str:
 class ShardConfig:
     """How ``spbench evaluate --executor ray`` cuts a run into Ray tasks (docs/scaling.md)."""
 
-    #: local, or ray[:ADDRESS]
-    executor: str = "local"
-    #: shards (tasks) to cut the work into
-    shards: int = 2
-    #: CPUs and GPUs each shard task declares
-    cpus_per_shard: float = 1.0
-    gpus_per_shard: float = 0.0
+    executor: str = field(
+        default="local",
+        metadata={
+            "help": "local, or ray[:ADDRESS]: --shards tasks on a Ray cluster, each running this command "
+            "with --shard i/n into OUT/shards/i, then merged into OUT (docs/scaling.md)."
+        },
+    )
+    shards: int = field(default=2, metadata={"help": "With --executor ray: shards (tasks) to cut the work into."})
+    cpus_per_shard: float = field(default=1.0, metadata={"help": "With --executor ray: CPUs each shard task declares."})
+    gpus_per_shard: float = field(
+        default=0.0,
+        metadata={"help": "With --executor ray: GPUs each shard task declares (Ray sets CUDA_VISIBLE_DEVICES)."},
+    )

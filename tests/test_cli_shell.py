@@ -137,6 +137,21 @@ def test_the_option_defaults_follow_their_field():
     assert as_option_text((0.0, 1.0, 5.0)) == "0,1,5"
 
 
+def test_help_a_field_declares_is_the_options_help_and_written_once():
+    from spbench.cli.options import config_help, from_config
+    from spbench.config import RunConfig
+
+    declared = 0
+    for path, param in _options():
+        source = getattr(param, CONFIG_FIELD, None)
+        if source is not None and config_help(*source):
+            declared += 1
+            assert param.help == config_help(*source), f"spbench {' '.join(path)} {param.opts[0]}"
+    assert declared >= 10  # RunConfig's, HgnConfig's and ShardConfig's fields document themselves
+    with pytest.raises(TypeError, match="declares its help"):
+        from_config(RunConfig, "batch_size", "--batch-size", help="Samples per call.")
+
+
 def _literal_defaults(path: Path) -> list[str]:
     """``default=<literal or expression>`` (other than None / False, or a name) in a call of ``path``."""
     hits = []

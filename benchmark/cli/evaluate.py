@@ -87,29 +87,24 @@ def executor_options(command):
                 ShardConfig,
                 "executor",
                 "--executor",
-                help="local, or ray[:ADDRESS]: --shards tasks on a Ray cluster, each running this command "
-                "with --shard i/n into OUT/shards/i, then merged into OUT (docs/scaling.md).",
             ),
             from_config(
                 ShardConfig,
                 "shards",
                 "--shards",
                 type=click.IntRange(min=1),
-                help="With --executor ray: shards (tasks) to cut the work into.",
             ),
             from_config(
                 ShardConfig,
                 "cpus_per_shard",
                 "--cpus-per-shard",
                 type=float,
-                help="With --executor ray: CPUs each shard task declares.",
             ),
             from_config(
                 ShardConfig,
                 "gpus_per_shard",
                 "--gpus-per-shard",
                 type=float,
-                help="With --executor ray: GPUs each shard task declares (Ray sets CUDA_VISIBLE_DEVICES).",
             ),
         ]
     ):
@@ -179,29 +174,25 @@ def executor_options(command):
     "splits",
     "--splits",
     "splits",
-    help="Splits to predict (comma-separated; add train if wanted).",
 )
-@from_config(RunConfig, "batch_size", "--batch-size", type=int, help="Samples per predict() call.")
+@from_config(RunConfig, "batch_size", "--batch-size", type=int)
 @from_config(
     RunConfig,
     "timeout",
     "--timeout",
     type=float,
-    help="Seconds one batch may take before the model is stopped (0: no limit).",
 )
 @from_config(
     RunConfig,
     "load_timeout",
     "--load-timeout",
     type=float,
-    help="Seconds the model may take to import and construct (0: no limit).",
 )
 @from_config(
     RunConfig,
     "fit_timeout",
     "--fit-timeout",
     type=float,
-    help="Seconds fit(train, val) may take before the model is stopped (0: no limit).",
 )
 @click.option(
     "--allow-network",
@@ -223,16 +214,14 @@ def executor_options(command):
     "latency_samples",
     "--latency-samples",
     type=int,
-    help="Samples timed one by one (batch 1) for latency.json; 0 skips.",
 )
 @from_config(
     RunConfig,
     "latency_threads",
     "--latency-threads",
     type=int,
-    help="CPU threads while timing latency (BLAS/OpenMP/torch pinned).",
 )
-@from_config(RunConfig, "seed", "--seed", type=int, help="Seed of python/numpy/torch in the model.")
+@from_config(RunConfig, "seed", "--seed", type=int)
 @click.option(
     "--option",
     "-o",
@@ -253,8 +242,6 @@ def executor_options(command):
     "image_cache",
     "--image-cache/--no-image-cache",
     show_default=True,
-    help="Decode the images once into a cache ($SPBENCH_CACHE/image-cache, default "
-    "~/.cache/spbench) that the model process slices per batch; same predictions either way.",
 )
 @click.option("--no-figures", is_flag=True, help="Score without the PNG/SVG figures (passed to `spbench score`).")
 @click.option(

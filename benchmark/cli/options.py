@@ -64,12 +64,15 @@ def from_config(
     """``click.option(*param_decls, default=<owner's default of name>, show_default=True, **attrs)``.
 
     ``show``: how the default is written on the command line (default: tuples as comma-separated text).
-    ``help`` defaults to the field's ``metadata["help"]``.
+    ``help`` is the field's ``metadata["help"]`` where it declares one (then passing ``help`` too is an error).
     """
     default = show(config_default(owner, name))
     attrs.setdefault("show_default", default is not None and default is not False)
-    if "help" not in attrs and config_help(owner, name):
-        attrs["help"] = config_help(owner, name)
+    declared = config_help(owner, name)
+    if declared and "help" in attrs:
+        raise TypeError(f"{getattr(owner, '__name__', owner)}.{name} declares its help; do not write it again")
+    if declared:
+        attrs["help"] = declared
     if isinstance(default, Path):
         attrs.setdefault("type", click.Path(path_type=Path))
     decorator = click.option(*param_decls, default=default, **attrs)

@@ -96,20 +96,17 @@ def parse_calibrators(value: str | None) -> tuple[str, ...]:
     "--deadline",
     "deadline_ms",
     type=float,
-    help="Pre-shaping deadline in ms: later cloud answers are ignored (with --cloud).",
 )
 @from_config(
     HgnConfig,
     "penalties",
     "--penalties",
-    help="UUI penalties of scenarios S1..S5 (docs/protocol.md §6), comma-separated.",
 )
 @from_config(
     HgnConfig,
     "objective",
     "--objective",
     type=click.Choice(OBJECTIVES),
-    help="How the 'selected' threshold is chosen on validation data.",
 )
 @click.option(
     "--latency-budget",
@@ -123,14 +120,12 @@ def parse_calibrators(value: str | None) -> tuple[str, ...]:
     "mix_seen_share",
     "--mix-seen-share",
     type=float,
-    help="Share of seen-validation samples in the real-world mix (docs/protocol.md §7).",
 )
 @from_config(
     HgnConfig,
     "network_ms",
     "--network-ms",
     type=float,
-    help="Network round trip in ms added to measured edge/cloud latencies (declared).",
 )
 @click.option(
     "--out",

@@ -1,5 +1,6 @@
-"""``spbench data generate | export`` and ``spbench adapt manifest-check``: render GraspSynth, export it
-cut by a frozen split, check a real dataset's manifest.
+"""The data jobs: render GraspSynth, export it cut by a frozen split, check a real dataset's manifest.
+
+What ``spbench data generate``, ``spbench data export`` and ``spbench adapt manifest-check`` do.
 
 :func:`generate_dataset` renders (or resumes) a GraspSynth folder here or on Ray;
 :func:`check_manifest` validates a manifest and measures its label noise.
