@@ -347,9 +347,11 @@ def _evaluate_locked(
             )
             batch_phase = time.perf_counter() - phase_start
             if need_latency:
+                # In the run's secret order: which samples are timed, and in what order, says nothing
+                # about the work order (the split files list it), so nothing joins a timed image to a label.
                 _run_latency(
                     proc,
-                    work,
+                    run_work,
                     latency_path,
                     name=name,
                     timeout=timeout,
@@ -357,7 +359,7 @@ def _evaluate_locked(
                     warmup=latency_warmup,
                     threads=latency_threads,
                     use_depth=bool(metadata.get("uses_depth")) and use_depth_col,
-                    facing_ids=[facing_of[i] for i in work_ids],
+                    facing_ids=facing,
                     inputs=inputs,
                 )
     finally:
