@@ -502,9 +502,10 @@ def _protected_places(out: Path, work, image_cache_root) -> tuple[Path, ...]:
 
 
 def _network_of(child_env: dict, allow_network: bool) -> bool:
-    """Whether the model process could reach a network: what run.json's ``network`` says.  False only
-    when the model process reported a network namespace of its own."""
+    """Whether the model process could reach a network: what run.json's ``network`` says.  False only where
+    it could not get back either: in the sandbox's namespaces, or in a network namespace entered through a
+    user namespace.  A network namespace entered as root alone is no barrier (root can ``setns`` back)."""
     if allow_network:
         return True
     network = str(child_env.get("isolation", {}).get("network", "not isolated"))
-    return not network.startswith("none")
+    return not network.startswith(("none (network namespace of the sandbox)", "none (user and network namespace)"))
