@@ -32,6 +32,7 @@ import sys
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
+import spbench
 from spbench.errors import InvalidInputError
 
 #: The environment variable that switches the sandbox off (``none``) or insists on it (``bubblewrap``).
@@ -255,8 +256,6 @@ def _base_args(*, network: bool) -> list[str]:
 def _python_binds() -> list[str]:
     """Read-only binds of the Python environment: prefixes, the interpreter, the import path's folders
     under them, and spbench's own source folders (not the checkout: no splits, runs or submissions)."""
-    import spbench
-
     places: list[Path] = [
         Path(sys.prefix),
         Path(sys.base_prefix),
