@@ -27,6 +27,7 @@ import hashlib
 import json
 import os
 import platform
+from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
 
@@ -37,14 +38,14 @@ from spbench.config import ScoreConfig
 from spbench.errors import InvalidSubmissionError, SpbenchError
 from spbench.io import file_sha256
 from spbench.scoring import stats
-from spbench.scoring.score import score
+from spbench.scoring.score import ScoreResult, score
 from spbench.scoring.tolerance import IGNORED_FIELDS, FieldDifference, compare_scores, problems
 from spbench.submission import ledger as ledgers
 from spbench.submission import rescore_cache
 from spbench.system.parallel import WorkerCrashed, process_map
-from spbench.tables.predictions import read_predictions
-from spbench.tables.truth import load_truth
-from spbench.vocabulary import load_vocabulary
+from spbench.tables.predictions import Predictions, read_predictions
+from spbench.tables.truth import GroundTruth, SplitInfo, load_truth
+from spbench.vocabulary import Vocabulary, load_vocabulary
 
 #: scores.json fields that describe where and with what a file was made, not what it measures.
 RESCORE_IGNORED = IGNORED_FIELDS
@@ -83,14 +84,14 @@ def tree_problems(folder: Path) -> list[str]:
 _FORMULA_START = ("=", "+", "-", "@", "\t", "\r")
 
 
-def csv_safe(value):
+def csv_safe(value: object) -> object:
     """A text cell that a spreadsheet would take for a formula, prefixed with ``'``; anything else unchanged."""
     if isinstance(value, str) and value.startswith(_FORMULA_START):
         return "'" + value
     return value
 
 
-def csv_safe_frame(frame):
+def csv_safe_frame(frame: pd.DataFrame) -> pd.DataFrame:
     """A copy of ``frame`` with :func:`csv_safe` applied to its text (object) columns."""
     frame = frame.copy()
     for column in frame.columns:
@@ -102,7 +103,7 @@ def csv_safe_frame(frame):
 # ----------------------------------------------------------------------------- re-scoring
 
 
-def config_of(scores: dict):
+def config_of(scores: dict[str, Any]) -> ScoreConfig:
     """The :class:`~spbench.config.ScoreConfig` a scores.json was computed with (from what it records)."""
     boot = scores.get("bootstrap") or {}
     calibrators = tuple(k for k in (scores.get("calibration") or {}) if k != "raw")
@@ -119,16 +120,16 @@ def config_of(scores: dict):
         raise InvalidSubmissionError(f"scores.json: its 'bootstrap' or 'n_bins' fields are not valid ({exc})") from None
 
 
-def rescore(predictions_path: Path, scores: dict, vocabulary) -> dict:
+def rescore(predictions_path: Path, scores: dict[str, Any], vocabulary: Vocabulary) -> dict[str, Any]:
     """See :func:`rescore_result`; the summary only."""
     return rescore_result(predictions_path, scores, vocabulary).summary
 
 
 #: Frozen-split truths read by this process: (dataset, split, size, vocabulary) -> (GroundTruth, split info).
-_TRUTHS: dict[tuple, tuple] = {}
+_TRUTHS: dict[tuple[Any, ...], tuple[GroundTruth, SplitInfo | None]] = {}
 
 
-def _frozen_truth(scores: dict, vocabulary) -> tuple:
+def _frozen_truth(scores: dict[str, Any], vocabulary: Vocabulary) -> tuple[GroundTruth, SplitInfo | None]:
     """(GroundTruth, split info) of the frozen split a scores.json names, read from ``splits/`` and
     verified once per process (a build re-scores many entries on one split)."""
     split = scores.get("split") or {}
@@ -145,12 +146,12 @@ def _frozen_truth(scores: dict, vocabulary) -> tuple:
     return _TRUTHS[key]
 
 
-def _read_bounded(predictions_path: Path, truth, vocabulary):
+def _read_bounded(predictions_path: Path, truth: GroundTruth, vocabulary: Vocabulary) -> Predictions:
     """The predictions file, read only after its footer shows at most the frozen split's rows."""
     return read_predictions(predictions_path, vocabulary, max_rows=len(truth.sample_ids))
 
 
-def rescore_result(predictions_path: Path, scores: dict, vocabulary):
+def rescore_result(predictions_path: Path, scores: dict[str, Any], vocabulary: Vocabulary) -> ScoreResult:
     """Recompute a frozen-split entry's scores.json from its predictions and the frozen split.
 
     The truth comes from the split file (checked against the manifest), never
@@ -165,7 +166,7 @@ def rescore_result(predictions_path: Path, scores: dict, vocabulary):
 
 
 #: Re-scored results of this process: (predictions SHA-256, scores options and split) -> ScoreResult.
-_RESCORED: dict[tuple, Any] = {}
+_RESCORED: dict[tuple[Any, ...], ScoreResult] = {}
 _CODE_DIGEST: list[str] = []
 
 
@@ -192,18 +193,20 @@ def code_digest() -> str:
     return _CODE_DIGEST[0]
 
 
-def _rescore_key(digest: str, scores: dict, vocabulary: str) -> tuple:
+def _rescore_key(digest: str, scores: dict[str, Any], vocabulary: str) -> tuple[Any, ...]:
     options = {k: scores.get(k) for k in ("bootstrap", "n_bins", "split", "vocabulary")}
     options["calibrators"] = list(scores.get("calibration") or {})
     return (digest, json.dumps(options, sort_keys=True, default=str), vocabulary)
 
 
-def _cache_record(key: tuple, scores: dict, vocabulary) -> list[str]:
+def _cache_record(key: tuple[Any, ...], scores: dict[str, Any], vocabulary: Vocabulary) -> list[str]:
     """What a persistent cache entry is for: the code digest, the key and the truth's content hash."""
     return [code_digest(), *key, str(_frozen_truth(scores, vocabulary)[0].hash)]
 
 
-def _from_cache(key: tuple, predictions_path: Path, scores: dict, vocabulary):
+def _from_cache(
+    key: tuple[Any, ...], predictions_path: Path, scores: dict[str, Any], vocabulary: Vocabulary
+) -> tuple[ScoreResult | None, Path | None, list[str]]:
     """(cached ScoreResult or None, its file, its record): the persistent cache's entry, checked against
     the predictions and the frozen split (:func:`spbench.submission.rescore_cache.read`)."""
     record = _cache_record(key, scores, vocabulary)
@@ -215,7 +218,7 @@ def _from_cache(key: tuple, predictions_path: Path, scores: dict, vocabulary):
     return rescore_cache.read(path, record, preds, truth, vocabulary), path, record
 
 
-def rescored_result(predictions_sha256: str):
+def rescored_result(predictions_sha256: str) -> ScoreResult | None:
     """A :class:`~spbench.scoring.score.ScoreResult` this process re-scored from predictions with that SHA-256,
     whatever its scoring options, or None: for what depends on the predictions only (their table). What
     depends on the scores too takes :func:`rescored_for`."""
@@ -225,13 +228,15 @@ def rescored_result(predictions_sha256: str):
     return None
 
 
-def rescored_for(predictions_sha256: str, scores: dict):
+def rescored_for(predictions_sha256: str, scores: dict[str, Any]) -> ScoreResult | None:
     """The :class:`~spbench.scoring.score.ScoreResult` this process re-scored from exactly these predictions with
     the scoring options and vocabulary ``scores`` records (the site's figures are drawn from it), or None."""
     return _RESCORED.get(_rescore_key(predictions_sha256, scores, scores["vocabulary"]["name"]))
 
 
-def cached_rescore(predictions_path: Path, predictions_sha256: str | None, scores: dict, vocabulary: str) -> dict:
+def cached_rescore(
+    predictions_path: Path, predictions_sha256: str | None, scores: dict[str, Any], vocabulary: str
+) -> dict[str, Any]:
     """:func:`rescore`, computed once for the same predictions bytes, scoring options, truth and code:
     once per process, and across processes through the persistent cache (:func:`rescore_cache_dir`;
     a rebuild re-scores only new or changed entries)."""
@@ -251,7 +256,7 @@ def cached_rescore(predictions_path: Path, predictions_sha256: str | None, score
     return copy.deepcopy(_RESCORED[key].summary)
 
 
-def _rescore_task(predictions_path: str, scores: dict, vocabulary: str):
+def _rescore_task(predictions_path: str, scores: dict[str, Any], vocabulary: str) -> ScoreResult | None:
     """One re-score in a worker process of :func:`prefetch_rescores` (None where it fails: the
     caller's own validation then reports why)."""
     try:
@@ -260,7 +265,9 @@ def _rescore_task(predictions_path: str, scores: dict, vocabulary: str):
         return None
 
 
-def prefetch_rescores(tasks: list[tuple[Path, dict, str]], jobs: int, *, progress=None) -> int:
+def prefetch_rescores(
+    tasks: list[tuple[Path, dict[str, Any], str]], jobs: int, *, progress: Callable[[int, int], None] | None = None
+) -> int:
     """Re-score ``(predictions path, scores.json dict, vocabulary name)`` tasks on ``jobs`` processes
     ahead of the (sequential) validation, which then finds them in this process's cache.  Tasks
     already re-scored here or in the persistent cache are skipped.  ``progress(done, total)`` after
@@ -297,13 +304,13 @@ def prefetch_rescores(tasks: list[tuple[Path, dict, str]], jobs: int, *, progres
     return computed
 
 
-def score_comparison(submitted: dict, recomputed: dict) -> list[FieldDifference]:
+def score_comparison(submitted: dict[str, Any], recomputed: dict[str, Any]) -> list[FieldDifference]:
     """Every field where a submitted scores.json differs from the re-scored one, each judged by the
     tolerance of its kind (:func:`spbench.scoring.tolerance.compare_scores`)."""
     return compare_scores(submitted, recomputed)
 
 
-def score_differences(submitted: dict, recomputed: dict, *, limit: int = 8) -> list[str]:
+def score_differences(submitted: dict[str, Any], recomputed: dict[str, Any], *, limit: int = 8) -> list[str]:
     """The fields where a submitted scores.json differs from the recomputed one beyond tolerance
     (missing and extra ones too), one line each."""
     return problems(compare_scores(submitted, recomputed), limit=limit)
@@ -312,7 +319,7 @@ def score_differences(submitted: dict, recomputed: dict, *, limit: int = 8) -> l
 # ----------------------------------------------------------------------------- reproduction
 
 
-def reproduction_status(folder: Path, seeds, ledger=None) -> str:
+def reproduction_status(folder: Path, seeds: Iterable[Any], ledger: Path | dict[str, Any] | None = None) -> str:
     """ "reproduced" when the maintainer's ledger (:mod:`spbench.submission.ledger`) holds a passing record for
     exactly this submission's content, else "self-reported".  Nothing in the folder can grant it."""
     return ledgers.status(Path(folder), seeds, ledger)
