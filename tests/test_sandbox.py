@@ -87,3 +87,12 @@ def test_the_latency_phase_times_samples_in_the_secret_order(samples, tmp_path, 
     ordered = work_order(samples, ("val", "test"))["sample_id"].tolist()
     assert sorted(timed) == sorted(ordered)  # all 10 samples are timed (50 asked for) ...
     assert timed != ordered, "the latency phase ran in the work order (the split files' order)"  # 1 in 10!
+
+
+def test_without_bwrap_on_the_path_the_sandbox_is_missing_and_says_why(tmp_path, monkeypatch):
+    from spbench.run.sandbox import sandbox_status
+
+    monkeypatch.setenv("PATH", str(tmp_path))  # an empty folder: no bwrap
+    monkeypatch.delenv("SPBENCH_SANDBOX", raising=False)
+    status = sandbox_status()
+    assert status["kind"] == "none" and "bubblewrap (bwrap) is not installed" in status["reason"]
