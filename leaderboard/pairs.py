@@ -123,6 +123,47 @@ def candidate_pairs(submissions) -> list[tuple]:
     return pairs
 
 
+def _unpairable_reason(sub) -> str | None:
+    """Why ``sub`` cannot be one end of a pair, or None."""
+    if not sub.seeds:
+        return f"{sub.name} has no seeds"
+    custom = [s.name for s in sub.seeds if not s.frozen_split]
+    if custom:
+        return (
+            f"{sub.name} is on a custom split ({', '.join(custom)}): a pair is computed from a frozen split's "
+            "published truth, which a custom split does not have"
+        )
+    missing = [s.name for s in sub.seeds if not s.predictions_included]
+    if missing:
+        return f"{sub.name} does not include its predictions ({', '.join(missing)})"
+    return None
+
+
+def unformed_pairs(submissions) -> list[str]:
+    """One line per edge entry × cloud entry that :func:`candidate_pairs` does not pair, saying why; a line
+    too when no entry declares the edge or the cloud role.  Empty when every such pair is formed."""
+    edges = [s for s in submissions if "edge" in s.meta.model.roles]
+    clouds = [s for s in submissions if "cloud" in s.meta.model.roles]
+    lines = [
+        f"no entry declares the role {role!r} (model.roles in submission.yaml), so no pair has {article} {role} side"
+        for role, article, found in (("edge", "an", edges), ("cloud", "a", clouds))
+        if not found
+    ]
+    for edge in edges:
+        for cloud in clouds:
+            if edge.name == cloud.name:
+                continue
+            why = _unpairable_reason(edge) or _unpairable_reason(cloud)
+            if why is None and _hashes(edge) != _hashes(cloud):
+                why = (
+                    f"they were scored on other splits ({edge.name}: {', '.join(h[:12] + '…' for h in _hashes(edge))};"
+                    f" {cloud.name}: {', '.join(h[:12] + '…' for h in _hashes(cloud))})"
+                )
+            if why is not None:
+                lines.append(f"no HGN pair {edge.name}+{cloud.name}: {why}")
+    return lines
+
+
 def _interval(item: dict, key: str) -> dict | None:
     value = item.get(key)
     return {k: value.get(k) for k in ("estimate", "low", "high")} if isinstance(value, dict) else None
@@ -246,6 +287,8 @@ def compute_pairs(submissions, root: str | Path, *, latency: str = DEFAULT_LATEN
     """Compute every candidate pair of ``submissions`` into ``root/.hgn-pairs`` (replacing what is there)."""
     root = Path(root) / PAIRS_DIR
     written = []
+    for line in unformed_pairs(submissions):
+        echo(line)
     for edge, cloud in candidate_pairs(submissions):
         echo(f"HGN pair {edge.name} + {cloud.name}: {', '.join(s.name for s in edge.seeds)}")
         pair, _ = analyse_pair(edge, cloud, latency=latency)

@@ -136,14 +136,21 @@ def _range(values, *, step: float = 10.0, lo: float = 0.0, hi: float = 100.0) ->
 def sp_vs_conventional(table, *, majority: float | None = None) -> str:
     """SP (y) against conventional (x) accuracy of a table's entries, in percent, 95 % intervals as error
     bars, every entry named beside its point (labels nudged apart, a leader line where one moved), the
-    diagonal (no loss on unseen types) and the chance lines; drawn for :data:`INDEX_PX` px."""
+    diagonal (no loss on unseen types), the chance lines (1/K and the train majority class; ``majority``,
+    else the table's) and, where the labels are noisy, the label-noise ceiling on unseen types (the
+    table's ``noise_ceiling``); drawn for :data:`INDEX_PX` px."""
     chance = 100 * table.chance
+    if majority is None:
+        majority = getattr(table, "majority", None)
+    ceiling = getattr(table, "noise_ceiling", None)
+    ceiling = 100 * ceiling if ceiling is not None and _finite(ceiling) and ceiling < 1 else None
     points = []
     for e in table.entries:
         sp, conv = e.values["semantic_projection_accuracy"], e.values["conventional_accuracy"]
         if _finite(sp.estimate) and _finite(conv.estimate):
             points.append((e.name, conv, sp))
     spread = [chance] + ([100 * majority] if majority is not None and _finite(majority) else [])
+    spread += [ceiling] if ceiling is not None else []
     for _, conv, sp in points:
         for v in (conv, sp):
             spread += [100 * v.estimate] + ([100 * v.low, 100 * v.high] if v.has_interval else [])
@@ -155,6 +162,8 @@ def sp_vs_conventional(table, *, majority: float | None = None) -> str:
     ]
     if majority is not None and _finite(majority):
         items.append(("dash", "#6b7280", f"train majority class {100 * majority:.1f} %"))
+    if ceiling is not None:
+        items.append(("dash", "#7c3aed", f"label-noise ceiling (unseen) {ceiling:.1f} %"))
     legend_h = _legend_height(items, width - 20)
     h = height - top - 44 - legend_h - 4
     p = _Panel(left, top, width - left - right, h, (lo, hi), (lo, hi))
@@ -184,6 +193,12 @@ def sp_vs_conventional(table, *, majority: float | None = None) -> str:
         body.append(
             f'<line id="majority" x1="{_f(p.x(lo))}" x2="{_f(p.x(hi))}" y1="{_f(m)}" y2="{_f(m)}" stroke="#6b7280" '
             'stroke-dasharray="6 2 1 2"/>'
+        )
+    if ceiling is not None and lo <= ceiling <= hi:
+        c = p.y(ceiling)
+        body.append(
+            f'<line id="noise-ceiling" x1="{_f(p.x(lo))}" x2="{_f(p.x(hi))}" y1="{_f(c)}" y2="{_f(c)}" '
+            'stroke="#7c3aed" stroke-dasharray="8 3"/>'
         )
     anchors, names = [], []
     for name, conv, sp in points:

@@ -28,7 +28,8 @@ Rules (docs/protocol.md §2, §8):
   estimate.  This is the rule of :func:`rank_with_ties`; it needs no chaining
   (ranks do not depend on which entries lie in between).
 - **Chance** (1/K) is part of every table, and an entry whose SP interval
-  reaches down to chance is flagged as not above chance.
+  reaches down to chance — the higher of 1/K and the train split's majority
+  class on unseen types (:func:`chance_lines`) — is flagged as not above chance.
 - Entries whose model reads depth (not part of the protocol's image + focus
   point input) are marked.
 
@@ -50,6 +51,7 @@ import numpy as np
 
 from spbench.leaderboard.paired import sp_replicates
 from spbench.leaderboard.ranking import (
+    RANK_CUSTOM,
     RANK_INTERVALS,
     RANK_METRIC,
     RANK_PAIRED,
@@ -144,6 +146,15 @@ class Table:
     chance: float
     entries: tuple[Entry, ...]
     rank_rule: str = RANK_INTERVALS
+    #: the train split's majority class's accuracy on unseen types (mean over the seeds), if recorded
+    majority: float | None = None
+    #: the label-noise ceiling on unseen types (1 − the test split's off-majority share; mean over the seeds)
+    noise_ceiling: float | None = None
+
+    @property
+    def chance_line(self) -> float:
+        """The higher of the two chance lines, 1/K and the train-majority class: what "≈ chance" means."""
+        return max(self.chance, self.majority) if self.majority is not None else self.chance
 
 
 # ------------------------------------------------------------------ ranking
@@ -201,6 +212,21 @@ def _entry(submission, seeds, ledger=None) -> Entry:
         backbone=meta.model.backbone,
         pretraining=meta.model.pretraining,
         no_gaze=any(s.scores.get("focus") == "none" for s in seeds),
+    )
+
+
+def _seeds_mean(seeds, path: tuple[str, ...]) -> float | None:
+    values = [_num(_get(s.scores, path)) for s in seeds]
+    return float(np.mean(values)) if values and all(math.isfinite(v) for v in values) else None
+
+
+def chance_lines(seeds) -> tuple[float, float | None, float | None]:
+    """(1/K, train-majority accuracy on unseen types, label-noise ceiling on unseen types) of a table's seeds
+    (means over the seeds; None where a seed does not record it)."""
+    return (
+        _num(seeds[0].scores.get("chance")),
+        _seeds_mean(seeds, ("chance_lines", "majority_class", "accuracy", "unseen")),
+        _seeds_mean(seeds, ("label_noise", "test", "ceiling")),
     )
 
 
@@ -291,10 +317,11 @@ def build_tables(submissions, *, paired=sp_replicates, ledger=None) -> list[Tabl
     def make(kind: str, key, members) -> Table:
         context, hashes = key
         seeds = members[0][1]
-        chance = _num(seeds[0].scores.get("chance"))
+        chance, majority, ceiling = chance_lines(seeds)
         custom = any(s.custom_split for s in seeds)
         replicates = paired(members) if paired is not None else None
-        entries = _ranked([_entry(sub, ss, ledger) for sub, ss in members], chance, replicates)
+        line = max(chance, majority) if majority is not None else chance
+        entries = _ranked([_entry(sub, ss, ledger) for sub, ss in members], line, replicates)
         seed_names = tuple(s.name for s in seeds)
         table_id = _slug(
             kind,
@@ -318,8 +345,12 @@ def build_tables(submissions, *, paired=sp_replicates, ledger=None) -> list[Tabl
             frozen_splits=tuple(s.frozen_split for s in seeds),
             custom=custom,
             chance=chance,
+            majority=majority,
+            noise_ceiling=ceiling,
             entries=entries,
-            rank_rule=RANK_PAIRED if replicates is not None else (RANK_UNPAIRED if paired is None else RANK_INTERVALS),
+            rank_rule=RANK_PAIRED
+            if replicates is not None
+            else (RANK_UNPAIRED if paired is None else (RANK_CUSTOM if custom else RANK_INTERVALS)),
         )
 
     def order(item):
@@ -493,6 +524,9 @@ def leaderboard_document(tables: Sequence[Table], submissions, *, toolkit_versio
                 "frozen_splits": list(t.frozen_splits),
                 "custom_split": t.custom,
                 "chance": t.chance,
+                "majority_class": t.majority,
+                "chance_line": t.chance_line,
+                "noise_ceiling": t.noise_ceiling,
                 "rank_rule": t.rank_rule,
                 "entries": [entry_dict(e) for e in t.entries],
             }

@@ -84,3 +84,44 @@ def test_one_design_is_recorded_and_a_hand_edited_mix_is_refused(photo_runs, cap
     (subs / "ch" / "submission.yaml").write_text(yaml.safe_dump(meta, sort_keys=False))
     assert main(["leaderboard", "validate", str(subs)]) != 0
     assert "different designs" in capsys.readouterr().err
+
+
+def test_pairs_and_ranks_of_own_split_entries_say_why_not(photo_runs, capsys):
+    # before: `leaderboard pairs` wrote "0 pairs" without a reason, and the tables said
+    # "no published predictions" although every entry included them
+    from spbench.leaderboard.pairs import unformed_pairs
+    from spbench.leaderboard.tables import build_tables
+    from spbench.submission.checks import load_submissions
+
+    subs = photo_runs["root"] / "subs-pairs"
+    assert _submit([photo_runs["column"]], subs, "--name", "ch", "--custom-split") == 0
+    assert _submit([photo_runs["uniform"]], subs, "--name", "uni", "--custom-split") == 0
+    meta_path = subs / "ch" / "submission.yaml"
+    meta = yaml.safe_load(meta_path.read_text())
+    meta["model"]["roles"] = ["cloud"]  # an edge (uniform) and a cloud entry on one own split
+    meta_path.write_text(yaml.safe_dump(meta, sort_keys=False))
+    capsys.readouterr()
+    assert main(["leaderboard", "pairs", "--submissions", str(subs)]) == 0
+    out = capsys.readouterr().out
+    assert "no HGN pair uni+ch: uni is on a custom split (seed0)" in out and "wrote 0 pairs" in out
+    entries = load_submissions(subs)
+    assert unformed_pairs(entries) == [
+        "no HGN pair uni+ch: uni is on a custom split (seed0): a pair is computed from a frozen split's "
+        "published truth, which a custom split does not have"
+    ]
+    (table,) = [t for t in build_tables(entries) if t.kind == "main"]
+    assert "custom split" in table.rank_rule and "no published predictions" not in table.rank_rule
+    site = photo_runs["root"] / "site-pairs"
+    assert main(["leaderboard", "build", "--submissions", str(subs), "--out", str(site)]) == 0
+    assert "custom split: its truth is not published" in (site / "index.html").read_text()
+
+
+def test_no_role_and_other_splits_are_reasons_too(photo_runs):
+    from spbench.leaderboard.pairs import unformed_pairs
+    from spbench.submission.checks import load_submissions
+
+    subs = photo_runs["root"] / "subs-roles"
+    assert _submit([photo_runs["uniform"]], subs, "--name", "uni", "--custom-split") == 0
+    assert unformed_pairs(load_submissions(subs)) == [
+        "no entry declares the role 'cloud' (model.roles in submission.yaml), so no pair has a cloud side"
+    ]

@@ -256,7 +256,7 @@ def make_submission(
         if pred is not None and pred.is_file():
             record["predictions_sha256"] = file_sha256(pred)
         seed_records[seed] = record
-    raw = {
+    raw: dict[str, Any] = {
         "format": SUBMISSION_FORMAT,
         **{k: model[k] for k in ("name", "version") if k in model},
         "authors": list(authors),
