@@ -35,6 +35,7 @@ import numpy as np
 from spbench.io import write_text_atomic
 from spbench.leaderboard.pairs import DEFAULT_LATENCY, PAIRS_DIR, Pair
 from spbench.submission import rescore_cache
+from spbench.submission.checks import Submission
 from spbench.submission.verify import _rescore_key
 from spbench.tables.predictions import PREDICTIONS_FILE
 
@@ -63,7 +64,14 @@ def cache_file(edge: str, cloud: str) -> Path | None:
     return folder / f"{hashlib.sha256(json.dumps([CACHE_FORMAT, edge, cloud]).encode()).hexdigest()}.json"
 
 
-def pair_key(edge_sub, cloud_sub, *, code: str, sha256: Callable[[Path], str], latency: str = DEFAULT_LATENCY) -> dict:
+def pair_key(
+    edge_sub: Submission,
+    cloud_sub: Submission,
+    *,
+    code: str,
+    sha256: Callable[[Path], str],
+    latency: str = DEFAULT_LATENCY,
+) -> dict[str, Any]:
     """What the pair ``edge_sub`` + ``cloud_sub`` is computed from (JSON-able): ``code`` a digest of the
     code that analyses and draws it, ``sha256(path)`` the SHA-256 of a predictions file (as read now)."""
     cloud_seeds = {s.name: s for s in cloud_sub.seeds}
@@ -89,7 +97,8 @@ def pair_key(edge_sub, cloud_sub, *, code: str, sha256: Callable[[Path], str], l
         "cloud": cloud_sub.name,
         "seeds": seeds,
     }
-    return json.loads(json.dumps(_plain(key)))  # as a file holds it (lists, not tuples)
+    plain: dict[str, Any] = json.loads(json.dumps(_plain(key)))  # as a file holds it (lists, not tuples)
+    return plain
 
 
 def _plain(obj: Any) -> Any:
@@ -109,7 +118,7 @@ def _plain(obj: Any) -> Any:
     return obj
 
 
-def content(pair: Pair, figures: Figures) -> dict:
+def content(pair: Pair, figures: Figures) -> dict[str, Any]:
     """The cached part of a computed pair, as JSON reads it back (what a cold build uses too, so a cold
     and a warm build draw their pages from the same values)."""
     data = {
@@ -120,14 +129,15 @@ def content(pair: Pair, figures: Figures) -> dict:
         "split_hashes": list(pair.split_hashes),
         "figures": [[stem, svg] for stem, svg in figures],
     }
-    return json.loads(json.dumps(_plain(data), allow_nan=True))
+    plain: dict[str, Any] = json.loads(json.dumps(_plain(data), allow_nan=True))
+    return plain
 
 
-def _digest(key: dict, data: Any) -> str:
+def _digest(key: dict[str, Any], data: Any) -> str:
     return hashlib.sha256(json.dumps([key, data], sort_keys=True, allow_nan=True).encode()).hexdigest()
 
 
-def write(path: Path | None, key: dict, data: dict) -> None:
+def write(path: Path | None, key: dict[str, Any], data: dict[str, Any]) -> None:
     """Store ``data`` (from :func:`content`) for ``key`` under ``path`` (atomically; a read-only or full
     cache only costs time)."""
     if path is None:
@@ -145,7 +155,7 @@ def _miss(path: Path, why: str) -> None:
     warnings.warn(f"{path}: pair cache entry ignored ({why}); computing the pair again", RuntimeWarning, stacklevel=3)
 
 
-def _problem(key: dict, data: Any) -> str | None:
+def _problem(key: dict[str, Any], data: Any) -> str | None:
     """Why ``data`` is not the content of the pair ``key`` describes, or None."""
     if not isinstance(data, dict) or set(data) != {"edge", "cloud", "seeds", "latency", "split_hashes", "figures"}:
         return "not a pair's fields"
@@ -174,7 +184,7 @@ def _problem(key: dict, data: Any) -> str | None:
     return None
 
 
-def read(path: Path | None, key: dict) -> dict | None:
+def read(path: Path | None, key: dict[str, Any]) -> dict[str, Any] | None:
     """The cached content of the pair ``key`` describes, or None: no file, a file written for another key
     (stale: the pair is computed and written again), or a file that fails a check (then with a warning)."""
     if path is None or not path.is_file():
@@ -208,7 +218,7 @@ def read(path: Path | None, key: dict) -> dict | None:
     return data
 
 
-def pair_of(data: dict, edge_sub, declared: dict | None = None) -> tuple[Pair, Figures]:
+def pair_of(data: dict[str, Any], edge_sub: Submission, declared: dict[str, Any] | None = None) -> tuple[Pair, Figures]:
     """(Pair, figures) from cached ``data``, with the parts that come from the current submissions: the
     pair's folder beside ``edge_sub`` (as :func:`spbench.leaderboard.pairs.analyse_pair` names it) and the
     :func:`spbench.leaderboard.pairs.declared_pairs` record ``declared``."""

@@ -20,17 +20,20 @@ import numpy as np
 
 from spbench.data.datasets import truth_table
 from spbench.scoring import metrics, stats
+from spbench.submission.checks import SeedScores, Submission
 from spbench.submission.verify import rescored_result
 from spbench.tables.predictions import PREDICTIONS_FILE, read_predictions
-from spbench.vocabulary import load_vocabulary
+from spbench.vocabulary import Vocabulary, load_vocabulary
 
 #: Seed of the paired bootstrap (the protocol's default; its resamples: stats.DEFAULT_N_RESAMPLES).
 SEED = 0
 
-_TRUTH: dict[str, tuple] = {}
+#: split hash -> (sample ids, labels, clusters, vocabulary) of its unseen test split.
+_TestTruth = tuple[np.ndarray, np.ndarray, np.ndarray, Vocabulary]
+_TRUTH: dict[str, _TestTruth] = {}
 
 
-def _test_truth(seed):
+def _test_truth(seed: SeedScores) -> _TestTruth:
     """(sample ids, labels, clusters) of the unseen test split of a frozen-split seed, cached by split hash."""
     if seed.split_hash not in _TRUTH:
         split = seed.split
@@ -47,7 +50,9 @@ def _test_truth(seed):
     return _TRUTH[seed.split_hash]
 
 
-def _correct(submission, seed, ids, labels, vocab) -> np.ndarray:
+def _correct(
+    submission: Submission, seed: SeedScores, ids: np.ndarray, labels: np.ndarray, vocab: Vocabulary
+) -> np.ndarray:
     result = rescored_result(seed.predictions_sha256) if seed.predictions_sha256 else None
     # the predictions this process re-scored from the same bytes (validation re-scores every entry first)
     preds = (
@@ -57,11 +62,15 @@ def _correct(submission, seed, ids, labels, vocab) -> np.ndarray:
     )
     position = {sid: i for i, sid in enumerate(preds.sample_ids.tolist())}
     rows = np.fromiter((position[s] for s in ids), dtype=np.int64, count=len(ids))
-    return (metrics.predict(preds.probs[rows]) == labels).astype(np.float64)
+    correct: np.ndarray = (metrics.predict(preds.probs[rows]) == labels).astype(np.float64)
+    return correct
 
 
 def sp_replicates(
-    members: Sequence[tuple], *, n_resamples: int = stats.DEFAULT_N_RESAMPLES, seed: int = SEED
+    members: Sequence[tuple[Submission, Sequence[SeedScores]]],
+    *,
+    n_resamples: int = stats.DEFAULT_N_RESAMPLES,
+    seed: int = SEED,
 ) -> np.ndarray | None:
     """``(R, E)`` SP-accuracy replicates, mean over the seeds, for the E ``(submission, seeds)`` members.
 

@@ -6,8 +6,9 @@ the seeds' :class:`Value` (mean, std, mean interval bounds).  Pure: no I/O.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -96,11 +97,11 @@ class Value:
     def has_interval(self) -> bool:
         return math.isfinite(self.low) and math.isfinite(self.high)
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, float | int]:
         return {"estimate": self.estimate, "std": self.std, "low": self.low, "high": self.high, "n_seeds": self.n_seeds}
 
 
-def _get(node, path) -> object:
+def _get(node: object, path: Iterable[str]) -> object:
     for key in path:
         if not isinstance(node, dict) or key not in node:
             return None
@@ -108,11 +109,11 @@ def _get(node, path) -> object:
     return node
 
 
-def _num(value) -> float:
+def _num(value: object) -> float:
     return float(value) if isinstance(value, (int, float)) and not isinstance(value, bool) else float("nan")
 
 
-def seed_values(scores: dict) -> dict[str, Value]:
+def seed_values(scores: Mapping[str, Any]) -> dict[str, Value]:
     """The leaderboard numbers of one scores.json (one seed): metric key -> Value."""
     out = {}
     for spec in METRICS:
