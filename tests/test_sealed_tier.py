@@ -24,6 +24,7 @@ from spbench.cli import main
 from spbench.data import datasets, graspsynth
 from spbench.errors import InvalidInputError, OutputExistsError
 from spbench.leaderboard.build import build_site
+from spbench.run.sandbox import sandbox_status
 from spbench.submission import reproduce as reproduce_module
 from spbench.submission import seal as seals
 from spbench.submission import sealed as sealing
@@ -85,18 +86,34 @@ def entries(tmp_path_factory) -> Path:
     return base / "subs"
 
 
+def _has_sandbox() -> bool:
+    return sandbox_status()["kind"] == "bubblewrap"
+
+
 @pytest.fixture(scope="module")
 def reproduced(entries, seal_file, tmp_path_factory) -> Path:
-    """`spbench leaderboard reproduce uniform colour-histogram spy --sealed` into a fresh ledger."""
+    """`spbench leaderboard reproduce uniform colour-histogram spy refuser --sealed` into a fresh ledger.
+
+    Where this machine cannot build the sandbox, the command refuses --sealed (a test below checks it); the
+    numbers then come from the library with ``unsafe_unsandboxed_seal`` and this throwaway test seal, and
+    the records say they ran unsandboxed."""
     ledger = tmp_path_factory.mktemp("ledger") / "reproductions.json"
+    names = ["uniform", "colour-histogram", "spy", "refuser"]
+    if not _has_sandbox():
+        for name in names:
+            reproduce_module.reproduce_submission(
+                entries / name, progress=False, echo=lambda *_: None, ledger=ledger, sealed=True,
+                seal=seal_file, unsafe_unsandboxed_seal=True,
+            )  # fmt: skip
+        return ledger
     try:
         code = main(
-            ["leaderboard", "reproduce", "uniform", "colour-histogram", "spy", "refuser", "--submissions", str(entries)]
+            ["leaderboard", "reproduce", *names, "--submissions", str(entries)]
             + ["--ledger", str(ledger), "--quiet", "--sealed", "--seal", str(seal_file)]
         )
     except SystemExit as exit:
         code = int(exit.code or 0)
-    assert code == 1  # the refuser is not reproduced (and on a machine without the sandbox, none is)
+    assert code == 1  # the refuser is not reproduced
     return ledger
 
 
@@ -332,3 +349,12 @@ def test_a_plugin_that_fails_on_the_sealed_draw_is_not_reproduced_and_is_flagged
     assert f"⚠ {sealing.FAILED}" in index and "sealed: failed" in index
     page = (tmp_path / "site" / "submissions" / "refuser.html").read_text()
     assert "<strong>sealed</strong>: failed" in page and "a scene the public seeds do not render" in page
+
+
+def test_reproduce_sealed_refuses_to_run_unsandboxed(entries, seal_file, tmp_path, monkeypatch, capsys):
+    monkeypatch.setenv("SPBENCH_SANDBOX", "none")  # as on a machine that cannot build the sandbox
+    args = ["leaderboard", "reproduce", "spy", "--submissions", str(entries), "--ledger", str(tmp_path / "l.json")]
+    code = main([*args, "--quiet", "--sealed", "--seal", str(seal_file)])
+    err = capsys.readouterr().err
+    assert code == 2 and "needs the model process in the sandbox" in err and "SPBENCH_SANDBOX" in err
+    assert not (tmp_path / "l.json").exists()  # nothing ran, nothing recorded

@@ -28,7 +28,7 @@ import numpy as np
 import pandas as pd
 
 from spbench.data import datasets
-from spbench.errors import InvalidPredictionsError, InvalidSubmissionError, PluginError
+from spbench.errors import InvalidInputError, InvalidPredictionsError, InvalidSubmissionError, PluginError
 from spbench.io import file_sha256
 from spbench.run import environment_info, evaluate
 from spbench.run import sandbox as run_sandbox
@@ -95,6 +95,13 @@ def unsandboxed_reason(boxes: dict[str, dict]) -> str:
     return (
         f"not sandboxed ({', '.join(bad)}: {'; '.join(why)}): the reproduced tier needs the sandbox (docs/plugins.md)"
     )
+
+
+_SEAL_NEEDS_SANDBOX = (
+    "--sealed needs the model process in the sandbox, and this machine runs it unsandboxed ({why}): an "
+    "unsandboxed plugin could read your seal and send it away. Run the sealed reproduction where bubblewrap "
+    "works (docs/plugins.md); nothing of the sealed draw was rendered"
+)
 
 
 def _evaluate_run(spec: str, samples, out: Path, run: dict, vocab, *, splits, progress, **extra) -> None:
@@ -182,6 +189,7 @@ def reproduce_submission(
     sealed: bool = False,
     seal: str | Path | None = None,
     private_catalogue: str | Path | None = None,
+    unsafe_unsandboxed_seal: bool = False,
 ) -> dict:
     """Run a submission's plugin again on its frozen splits and compare with the submitted predictions.
 
@@ -197,7 +205,10 @@ def reproduce_submission(
     ``sealed``: also run each seed on its sealed draw (the seal at ``seal``, default
     :func:`spbench.submission.seal.default_seal_path`; private object types from the catalogue file
     ``private_catalogue``) and record the sealed SP, the frozen SP and their paired difference under
-    ``sealed`` (:func:`spbench.submission.sealed.combine_seeds`).
+    ``sealed`` (:func:`spbench.submission.sealed.combine_seeds`).  A sealed run needs the sandbox: an
+    unsandboxed plugin could read the seal file (and, with the network, send it away), so without it
+    nothing runs (InvalidInputError), and a seed whose reproduction ran unsandboxed stops the sealed part.
+    ``unsafe_unsandboxed_seal`` lifts that, for tests on a machine without the sandbox and a throwaway seal only.
     """
     folder = Path(folder)
     submission = load_submission(folder)
@@ -205,6 +216,10 @@ def reproduce_submission(
     # read before anything runs: a missing seal or a broken private catalogue fails at once
     the_seal = load_seal(seal) if sealed else None
     private = load_private_types(private_catalogue) if sealed else None
+    if sealed and not unsafe_unsandboxed_seal:
+        status = run_sandbox.sandbox_status()
+        if not is_sandboxed(status):
+            raise InvalidInputError(_SEAL_NEEDS_SANDBOX.format(why=status.get("reason", "no sandbox")))
     seeds: dict = {}
     boxes: dict = {}
     gaps: dict = {}
@@ -258,6 +273,8 @@ def reproduce_submission(
             verdict = "same predictions" if matches else "DIFFERS"
             echo(f"  max |difference| {diff:.3g}: {verdict}{'' if sandboxed else ' (NOT sandboxed)'}")
             if the_seal is not None and private is not None:
+                if not sandboxed and not unsafe_unsandboxed_seal:
+                    raise InvalidInputError(_SEAL_NEEDS_SANDBOX.format(why=boxes[seed.name].get("reason")))
                 if draws is None:
                     echo(f"  rendering the sealed test scenes (seal {the_seal.seal_id})")
                     draws = _sealed_draws(the_seal, private, submission.seeds, Path(tmp))

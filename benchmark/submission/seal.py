@@ -3,7 +3,7 @@
 ``spbench seal`` writes one (:func:`make_seal`) to ``$SPBENCH_SEAL``, else
 ``$XDG_CONFIG_HOME/spbench/seal.json`` (default ``~/.config/spbench/seal.json``): a JSON file
 readable by its owner only (mode 0600), never replaced without ``force``, and never inside the
-toolkit's folders or the data cache, where a plugin could find it.  ``spbench leaderboard reproduce
+toolkit's folders, the Python environment or a cache, where a plugin could find it.  ``spbench leaderboard reproduce
 --sealed`` reads it (:func:`load_seal`) and derives from it, with HMAC-SHA256 (:meth:`Seal.derive`),
 the generator seed and the sample ids of each sealed draw (:mod:`spbench.submission.sealed`).  The
 ledger records only the seal's id (:attr:`Seal.seal_id`, a hash that does not reveal the secret), so
@@ -19,11 +19,13 @@ import json
 import os
 import secrets
 import stat
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from spbench.data.graspsynth import cache_root
 from spbench.errors import InvalidInputError, OutputExistsError
+from spbench.run.process import WEIGHT_CACHE_ENV
 
 SEAL_FORMAT = "spbench-seal/1"
 SEAL_ENV = "SPBENCH_SEAL"
@@ -61,9 +63,12 @@ class Seal:
 
 def _public_roots() -> list[Path]:
     """Folders a plugin may read or that get published: the toolkit's own folders (the repository of an
-    editable install, site-packages of a wheel) and the data cache."""
+    editable install, site-packages of a wheel), the Python environment and the weight caches (the sandbox
+    shows them read-only), the user's cache folder and the data cache."""
     here = Path(__file__).resolve().parents[2]  # spbench/submission/seal.py -> the folder holding spbench/
-    return [here, cache_root().resolve()]
+    caches = [os.environ.get(name) for name in (*WEIGHT_CACHE_ENV, "XDG_CACHE_HOME")]
+    roots = [here, Path(sys.prefix), Path(sys.base_prefix), Path.home() / ".cache", cache_root()]
+    return [p.expanduser().resolve() for p in roots + [Path(c) for c in caches if c]]
 
 
 def _check_location(path: Path) -> None:
@@ -71,9 +76,9 @@ def _check_location(path: Path) -> None:
     for root in _public_roots():
         if resolved == root or root in resolved.parents:
             raise InvalidInputError(
-                f"{path}: inside {root} (the toolkit's folders or the data cache, which plugins and the published "
-                f"repository can read); keep the seal outside, e.g. in {Path.home() / '.config' / 'spbench'} "
-                f"(the default) or where ${SEAL_ENV} points"
+                f"{path}: inside {root} (the toolkit's folders, the Python environment or a cache, which plugins or "
+                "the published repository can read); keep the seal outside, e.g. in "
+                f"{Path.home() / '.config' / 'spbench'} (the default) or where ${SEAL_ENV} points"
             )
 
 
