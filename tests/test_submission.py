@@ -321,7 +321,7 @@ def test_submit_a_custom_split_from_scores_only(tmp_path):
         "uses_depth": False,
         "latency_source": "jetson-orin-nx-16gb",
     }
-    with pytest.raises(InvalidSubmissionError, match="custom_split: true"):
+    with pytest.raises(InvalidSubmissionError, match="pass --custom-split"):
         make_submission([scores], tmp_path / "subs", authors=["A"], licence="MIT", name="mine", overrides=overrides)
     sub = make_submission(
         [scores], tmp_path / "subs", authors=["A"], licence="MIT", name="mine", overrides=overrides, custom_split=True

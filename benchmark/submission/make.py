@@ -233,8 +233,10 @@ def make_submission(
             problems.append(f"{run.source} and {seeds[seed].source} are both {seed}; give one run per split seed")
         seeds[seed] = run
     custom = {seed: run for seed, run in seeds.items() if scores_split_hash(run.scores) not in frozen}
+    #: reported with the metadata's problems (both are what `spbench submit` needs to be told)
+    flag_problems = []
     if custom and not custom_split:
-        problems.append(
+        flag_problems.append(
             "not scored on a frozen split of splits/MANIFEST.json: "
             + ", ".join(f"{run.source} ({(scores_split_hash(run.scores) or '?')[:12]}…)" for run in custom.values())
             + "; pass --custom-split to submit them as an entry on your own split (marked 'custom split' "
@@ -291,7 +293,10 @@ def make_submission(
                 p + next((f" (pass {opt})" for f, opt in hints.items() if f"'{f}'" in p or f".{f}'" in p), "")
                 for p in problems
             ]
+            + flag_problems
         )
+    if flag_problems:
+        raise InvalidSubmissionError(flag_problems)
 
     out_root = Path(out_root)
     target = out_root / meta.name
