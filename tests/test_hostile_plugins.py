@@ -358,6 +358,7 @@ def test_a_model_cannot_sabotage_the_shared_image_cache(data, tmp_path, sandbox)
     [
         ("features", {}, r"features of 250000 values per sample; at most 16384"),
         ("processes", {"processes": 8}, r"more than its limit of 8"),
+        ("processes-in-fit", {"processes": 8}, r"more than its limit of 8"),
         ("memory", {"memory_bytes": 1 << 30}, r"Unable to allocate 3.00 GiB|MemoryError"),
         ("file", {"file_bytes": 1 << 20}, r"File too large"),
     ],
@@ -365,6 +366,9 @@ def test_a_model_cannot_sabotage_the_shared_image_cache(data, tmp_path, sandbox)
 def test_caps_refuse_a_model_that_asks_for_more(data, tmp_path, sandbox, what, limits, message):
     samples = data["samples"]
     small = samples[samples["split"].isin(["val", "test"])].head(8)
+    if what == "processes-in-fit":
+        small = samples.groupby("split").head(4)
+    start = time.monotonic()
     with pytest.raises(PluginError, match=message):
         evaluate(
             f"{SPIES}:Hog",
@@ -373,10 +377,11 @@ def test_caps_refuse_a_model_that_asks_for_more(data, tmp_path, sandbox, what, l
             splits=("val", "test") if (small["split"] == "test").any() else ("val",),
             latency_samples=0,
             progress=False,
-            fit=False,
+            fit=what == "processes-in-fit",
             model_kwargs={"what": what},
             limits=limits,
         )
+    assert time.monotonic() - start < 30  # (the fit that forks sleeps 60 s: it is watched while it runs)
 
 
 # ----------------------------------------------------------------------------------------- unsandboxed

@@ -381,12 +381,21 @@ class ModelProcess:
             )
 
     def poll(self, wait: float | None) -> bool:
-        """Whether a message (or the end of a dead child's pipe) can be read within ``wait`` seconds."""
-        self._count_processes()
-        try:
-            return self._channel.poll(wait)
-        except (OSError, wire.MalformedMessage):
-            return True  # receive() reports it
+        """Whether a message (or the end of a dead child's pipe) can be read within ``wait`` seconds.
+
+        Waits in slices of half a second, counting the model's processes between them
+        (:meth:`_count_processes`), so a long ``fit`` is watched too."""
+        deadline = None if wait is None else time.monotonic() + wait
+        while True:
+            self._count_processes()
+            left = None if deadline is None else max(deadline - time.monotonic(), 0.0)
+            try:
+                if self._channel.poll(0.5 if left is None else min(0.5, left)):
+                    return True
+            except (OSError, wire.MalformedMessage):
+                return True  # receive() reports it
+            if deadline is not None and time.monotonic() >= deadline:
+                return False
 
     def timed_out(self, timeout: float | None, *, doing: str, limit: str = "timeout") -> PluginTimeoutError:
         """Stop the child and describe why: it did not answer within ``timeout`` seconds (the option

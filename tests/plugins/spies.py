@@ -410,6 +410,14 @@ class Hog(GraspModel):
     def __init__(self, what: str = "memory", **_):
         self.what = what
 
+    def fit(self, train, val) -> None:
+        if self.what == "processes-in-fit":  # a long fit: the runner watches it too
+            for _ in range(40):
+                if os.fork() == 0:
+                    time.sleep(90)
+                    os._exit(0)
+            time.sleep(60)
+
     def predict(self, batch: Batch) -> ModelOutput:
         if self.what == "memory":
             hog = np.ones(3 << 30, np.uint8)  # 3 GiB, touched
