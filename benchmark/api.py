@@ -1,22 +1,27 @@
-"""The library API: the four jobs of spbench as functions with typed configs and typed results.
+"""The library API: what each spbench command does, as one function with a typed config and a typed result.
 
 >>> import spbench as sp
 >>> result = sp.score_files("edge.parquet", truth="truth.csv", config=sp.ScoreConfig(n_resamples=200))
 >>> result.summary["semantic_projection_accuracy"]["estimate"]
 
-- :func:`score_files`  score a predictions file (optionally with a cloud model: the HGN analysis);
-- :func:`evaluate`     run a model plugin on a dataset's frozen split (or a samples table), then score it;
+- :func:`score_files`  score a predictions file (optionally with a cloud model: the HGN analysis); ``spbench score``;
+- :func:`evaluate`     run a model plugin on a dataset's frozen split, a real-data manifest, a samples table
+  or an HF export (:class:`DataConfig`), then score it; ``spbench evaluate``;
+- :func:`merge_runs`   join shard runs into one run and score it; ``spbench merge``;
 - :func:`analyse_hgn`  the HGN routing / UUI analysis of a scored edge model and a cloud model;
-- :func:`build_leaderboard`  the static site from a folder of submissions;
-- :func:`compare_files`  the paired comparison of two models' predictions on the same samples;
+- :func:`compare_files`  the paired comparison of two models' predictions on the same samples; ``spbench compare``;
+- :func:`aggregate`    one model's scores over split seeds as mean ± std; ``spbench aggregate``;
+- :func:`make_submission`, :func:`validate_submissions`, :func:`compute_hgn_pairs`, :func:`build_leaderboard`
+  a leaderboard entry from runs, the checks of entries, the HGN pairs, the static site;
+  ``spbench submit``, ``spbench leaderboard validate | pairs | build``;
 - :func:`load_run`, :func:`load_leaderboard`  a run folder and a built site read back (pandas), as
   :meth:`ScoreResult.to_frame` gives scores.
 
 Every option has its default in :mod:`spbench.config`.  Functions write
 files only where asked (``out=``; :func:`evaluate` always needs its run
 folder) and replace earlier results only with ``overwrite=True`` (``force``
-is its deprecated old name).  The CLI, :mod:`spbench.jobs.pipeline` and ``spbench demo`` are thin
-shells over these functions; none of them calls another command.
+is its deprecated old name).  The CLI (which only parses and prints), :mod:`spbench.jobs.pipeline` and
+``spbench demo`` are thin shells over these functions; none of them calls another command.
 
 Safe in scripts and notebooks: the processes spbench starts (the model
 process, GraspSynth's rendering pool, the re-scoring workers) never import
