@@ -25,10 +25,15 @@ import fcntl
 import hashlib
 import json
 import os
+from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from spbench.plugin import LabelledSamples
 
 #: Options that never change the trained weights (left out of the key).
 NON_TRAINING_OPTIONS = frozenset({"threads", "device", "cache", "checkpoint", "save", "batch_size_predict"})
@@ -49,7 +54,7 @@ def _file_digest(path: str) -> str:
     return h.hexdigest()
 
 
-def data_digest(samples) -> str:
+def data_digest(samples: LabelledSamples) -> str:
     """SHA-256 over (image bytes digest, gaze, label) of every sample of a ``LabelledSamples``, in order."""
     h = hashlib.sha256()
     focus = np.asarray(samples.focus, dtype=np.float64).reshape(len(samples), 2)
@@ -59,7 +64,15 @@ def data_digest(samples) -> str:
     return h.hexdigest()
 
 
-def run_key(model: str, version: str, options: dict, seed: int, train, val, extra: dict | None = None) -> str:
+def run_key(
+    model: str,
+    version: str,
+    options: Mapping[str, Any],
+    seed: int,
+    train: LabelledSamples,
+    val: LabelledSamples,
+    extra: Mapping[str, Any] | None = None,
+) -> str:
     """The cache key (24 hex digits) of one training run; see the module docstring."""
     kept = {k: v for k, v in sorted(options.items()) if k not in NON_TRAINING_OPTIONS}
     record = {
@@ -80,7 +93,7 @@ def entry_dir(model: str, key: str, root: str | Path | None = None) -> Path:
 
 
 @contextmanager
-def locked(folder: Path):
+def locked(folder: Path) -> Iterator[None]:
     """Hold an exclusive lock on ``folder/.lock`` (blocks while another process trains this entry)."""
     folder.mkdir(parents=True, exist_ok=True)
     with open(folder / ".lock", "a+") as fh:

@@ -10,6 +10,8 @@ and fall towards chance on unseen types.  No torch.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
 from spbench.baselines.common import (
@@ -44,7 +46,7 @@ def training_budget(bins: int, C: float, whole_image: bool | None = None) -> str
     )
 
 
-def declaration(bins: int, C: float, n_classes: int, vocabulary: str, whole_image: bool | None = None):
+def declaration(bins: int, C: float, n_classes: int, vocabulary: str, whole_image: bool | None = None) -> ModelMetadata:
     """The model's metadata; ``whole_image`` is the view ``fit`` chose (None before ``fit``: both named),
     so the backbone and description say what the model really looked at."""
     return ModelMetadata(
@@ -91,7 +93,7 @@ class ColourHistogramModel(GraspModel):
         self.classifier = None
         self.metadata = declaration(self.bins, self.C, self.n_classes, self.vocabulary)
 
-    def features(self, images, focus) -> np.ndarray:
+    def features(self, images: np.ndarray | Sequence[np.ndarray], focus: np.ndarray) -> np.ndarray:
         """(B, 3 * bins) float64 histograms of the focus windows (of the whole image for a
         dataset without gaze: the images are square at RESOLUTION, so share 1 at the centre)."""
         if self.whole_image:

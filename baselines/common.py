@@ -9,19 +9,20 @@ from __future__ import annotations
 import os
 import sys
 from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
 from spbench.data.histograms import channel_histograms
 from spbench.errors import InvalidInputError, PluginError
-from spbench.plugin import LEARNED_VOCABULARY
+from spbench.plugin import LEARNED_VOCABULARY, LabelledSamples
 from spbench.vocabulary import load_vocabulary
 
 #: Grey used to pad crops that reach past the image border (0 after mean = std = 0.5 normalising).
 PAD_VALUE = 128
 
 
-def as_image_list(images) -> list[np.ndarray]:
+def as_image_list(images: np.ndarray | Sequence[np.ndarray]) -> list[np.ndarray]:
     """A batch's images as a list of (H, W, 3) uint8 arrays (a 4-D array or a list of 3-D ones)."""
     if isinstance(images, np.ndarray) and images.ndim == 4:
         return list(images)
@@ -55,7 +56,9 @@ def focus_crop(image: np.ndarray, gaze_xy: Sequence[float], share: float, pad_va
     return out
 
 
-def focus_histograms(images, focus: np.ndarray, *, bins: int = 16, share: float = 0.25) -> np.ndarray:
+def focus_histograms(
+    images: np.ndarray | Sequence[np.ndarray], focus: np.ndarray, *, bins: int = 16, share: float = 0.25
+) -> np.ndarray:
     """Per-channel colour histograms of the window around each gaze: (B, 3 * bins) float64.
 
     Each channel's histogram sums to 1 over the window's pixels inside the image
@@ -73,7 +76,7 @@ def focus_histograms(images, focus: np.ndarray, *, bins: int = 16, share: float 
     return out
 
 
-def classifier_probs(classifier, x: np.ndarray, n_classes: int) -> np.ndarray:
+def classifier_probs(classifier: Any, x: np.ndarray, n_classes: int) -> np.ndarray:  # scikit-learn: untyped
     """(N, n_classes) float64 probabilities of a fitted scikit-learn classifier whose
     ``classes_`` are class indices; classes it never saw get probability 0."""
     raw = classifier.predict_proba(x)
@@ -95,7 +98,7 @@ def uniform_probs(n: int, n_classes: int) -> np.ndarray:
     return np.full((n, n_classes), 1.0 / n_classes, dtype=np.float32)
 
 
-def check_fit_inputs(train, *, model: str) -> None:
+def check_fit_inputs(train: LabelledSamples, *, model: str) -> None:
     """Refuse an empty training set with a message naming the model."""
     if len(train) == 0:
         raise PluginError(f"{model}: fit received no training samples; the split's train side is empty")
@@ -110,7 +113,7 @@ def declared_vocabulary(vocabulary: str | None) -> tuple[str, int]:
     return str(vocabulary), load_vocabulary(vocabulary).n_classes
 
 
-def fit_context(train, declared: str, n_classes: int) -> tuple[int, bool]:
+def fit_context(train: LabelledSamples, declared: str, n_classes: int) -> tuple[int, bool]:
     """What ``fit`` learns from the runner (``train.extra``): the number of classes (the run's
     vocabulary when the model declares ``learned``, else ``n_classes``) and whether the samples
     have no gaze (``focus: none``: crop the whole image, not a window around the centre)."""

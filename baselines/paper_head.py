@@ -10,6 +10,7 @@ EfficientNet-Lite0's 1280-d pooled features.
 
 from __future__ import annotations
 
+import torch
 from torch import nn
 
 #: Width of the hidden layer (Fig. 10).
@@ -31,8 +32,9 @@ class PaperHead(nn.Module):
             nn.Linear(int(hidden), int(n_classes)),
         )
 
-    def forward(self, z):
-        return self.net(z)
+    def forward(self, z: torch.Tensor) -> torch.Tensor:
+        out: torch.Tensor = self.net(z)
+        return out
 
 
 class PaperClassifier(nn.Module):
@@ -47,14 +49,15 @@ class PaperClassifier(nn.Module):
         self.backbone = backbone
         self.head = PaperHead(in_features, n_classes, dropout=dropout)
 
-    def embed_and_classify(self, x):
+    def embed_and_classify(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         z = self.backbone(x)
         if isinstance(z, (tuple, list)):  # some towers return (pooled, tokens)
             z = z[0]
         z = z.float()
-        return z, self.head(z)
+        logits: torch.Tensor = self.head(z)
+        return z, logits
 
-    def forward(self, x):
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
         return self.embed_and_classify(x)[1]
 
 

@@ -10,6 +10,9 @@ and thread count.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, cast
+
 import numpy as np
 
 from spbench.baselines.common import (
@@ -24,11 +27,15 @@ from spbench.baselines.common import (
 from spbench.errors import PluginError
 from spbench.plugin import Batch, GraspModel, LabelledSamples, ModelMetadata, ModelOutput
 
-
-def _build(n_classes: int, width: int):
+if TYPE_CHECKING:  # torch is imported where a model trains or predicts (the models extra)
+    import torch
     from torch import nn
 
-    def block(c_in, c_out):
+
+def _build(n_classes: int, width: int) -> nn.Sequential:
+    from torch import nn
+
+    def block(c_in: int, c_out: int) -> list[nn.Module]:
         return [
             nn.Conv2d(c_in, c_out, 3, padding=1, bias=False),
             nn.BatchNorm2d(c_out),
@@ -116,17 +123,20 @@ class SmallCNN(GraspModel):
             description=f"4-block CNN ({n_params} parameters) trained from scratch on focus crops",
         )
 
-    def _inputs(self, images, focus):
+    def _inputs(self, images: np.ndarray | Sequence[np.ndarray], focus: np.ndarray) -> torch.Tensor:
         """(B, 3, S, S) float32 tensor of focus crops (whole images without gaze), scaled to [-1, 1]."""
         from spbench.baselines.backbone import to_tensor
 
         imgs = as_image_list(images)
         if self.whole_image:
-            return to_tensor(imgs, self.image_size)
-        focus = np.asarray(focus, dtype=np.float64)
-        return to_tensor([focus_crop(img, focus[i], self.crop_share) for i, img in enumerate(imgs)], self.image_size)
+            crops = imgs
+        else:
+            at = np.asarray(focus, dtype=np.float64)
+            crops = [focus_crop(img, at[i], self.crop_share) for i, img in enumerate(imgs)]
+        tensor: torch.Tensor = to_tensor(crops, self.image_size)
+        return tensor
 
-    def _load(self, samples: LabelledSamples):
+    def _load(self, samples: LabelledSamples) -> tuple[torch.Tensor, torch.Tensor]:
         import torch
 
         xs, ys = [], []
@@ -144,7 +154,8 @@ class SmallCNN(GraspModel):
         check_fit_inputs(train, model=self.NAME)
         self.n_classes, self.whole_image = fit_context(train, self.vocabulary, self.n_classes)
         torch.manual_seed(self.seed)
-        self.net = _build(self.n_classes, self.net[0].out_channels)
+        first = cast("nn.Conv2d", self.net[0])  # _build's first layer; Sequential indexing gives a Module
+        self.net = _build(self.n_classes, first.out_channels)
         x, y = self._load(train)
         xv, yv = self._load(val) if len(val) else (None, None)
         gen = torch.Generator().manual_seed(self.seed)
@@ -163,19 +174,20 @@ class SmallCNN(GraspModel):
                 xb = torch.where(flip[:, None, None, None], xb.flip(-1), xb)
                 loss = F.cross_entropy(self.net(xb), y[idx])
                 opt.zero_grad()
-                loss.backward()
+                loss.backward()  # type: ignore[no-untyped-call]  # torch leaves Tensor.backward unannotated
                 opt.step()
                 sched.step()
-            acc = self._accuracy(xv, yv) if xv is not None else float(epoch)
+            acc = self._accuracy(xv, yv) if xv is not None and yv is not None else float(epoch)
             self.history_.append(acc)
             if acc > best:  # strict: the earliest best epoch wins ties
                 best = acc
                 best_state = {k: v.detach().clone() for k, v in self.net.state_dict().items()}
+        assert best_state is not None  # the first epoch's accuracy (or its number) beats -1
         self.net.load_state_dict(best_state)
         self.net.eval()
         self.fitted = True
 
-    def _accuracy(self, x, y) -> float:
+    def _accuracy(self, x: torch.Tensor, y: torch.Tensor) -> float:
         import torch
 
         self.net.eval()

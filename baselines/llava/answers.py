@@ -23,6 +23,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from spbench.vocabulary import Vocabulary
+
 #: The 33 grasps of the Feix GRASP taxonomy (Feix et al. 2016), by number.
 FEIX_NAMES = {
     1: "Large diameter",
@@ -105,7 +107,7 @@ class Answer:
 OUTSIDE = -1
 
 
-def phrases(vocabulary) -> dict[str, int]:
+def phrases(vocabulary: Vocabulary) -> dict[str, int]:
     """Normalised phrase -> class index (ids, display names, Feix names, synonyms), or :data:`OUTSIDE`.
 
     Names of Feix grasps the vocabulary lacks map to OUTSIDE (multi-word ones and ``quadpod``
@@ -129,7 +131,7 @@ def phrases(vocabulary) -> dict[str, int]:
     return {p: next(iter(ks)) for p, ks in claims.items() if len(ks) == 1}
 
 
-def parse_answer(text: str, vocabulary) -> Answer:
+def parse_answer(text: str, vocabulary: Vocabulary) -> Answer:
     """The class an answer names (see the module docstring), or ``Answer(None, how)`` with how
     ``none`` (no grasp named), ``ambiguous`` (two) or ``outside`` (a Feix grasp the vocabulary lacks)."""
     words = normalise(text)
@@ -173,4 +175,5 @@ def class_probs(log_likelihood: np.ndarray) -> np.ndarray:
     z = np.asarray(log_likelihood, dtype=np.float64)
     z = z - z.max(axis=1, keepdims=True)
     e = np.exp(z)
-    return e / e.sum(axis=1, keepdims=True)
+    probs: np.ndarray = e / e.sum(axis=1, keepdims=True)
+    return probs
