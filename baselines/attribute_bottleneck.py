@@ -258,7 +258,8 @@ class AttributeBottleneck(GraspModel):
             threads=threads,
             batch_size=batch_size,
         )
-        self.heads = self.classifier = None
+        self.heads: AttributeHeads | None = None
+        self.classifier = None
         self.metadata = ModelMetadata(
             name=self.NAME,
             version="1.0.0",
@@ -308,6 +309,7 @@ class AttributeBottleneck(GraspModel):
         return ensure_corpus(*self.corpus_params, progress=not quiet())
 
     def _grasp_input(self, z: np.ndarray) -> np.ndarray:
+        assert self.heads is not None, f"{self.NAME}: predict before fit"  # fit sets the heads
         a = self.heads.transform(z)
         return np.column_stack([a, z]) if self.grasp_input == "attributes+embedding" else a
 

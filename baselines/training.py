@@ -255,6 +255,7 @@ def train_classifier(
         if after_epoch is not None:
             after_epoch(epoch + 1)
     bar.close()
+    assert best_state is not None, "no epoch ran and no checkpoint held a best state"  # epochs >= 1
     model.load_state_dict(best_state)
     model.eval()
     return TrainResult(state_dict=best_state, history=history, best_epoch=best_epoch, resumed_from=start_epoch)

@@ -36,6 +36,7 @@ import shutil
 import sys
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -207,7 +208,8 @@ def trainable_parameters(model_config: dict, r: int = 128) -> dict:
 
 def parameter_groups(peft_model, config: FinetuneConfig) -> list[dict]:
     """LoRA matrices at ``learning_rate``, the projector's trainable copy at ``projector_learning_rate``."""
-    lora, projector = [], []
+    lora: list[Any] = []  # torch parameters (peft's model is untyped)
+    projector: list[Any] = []
     for name, p in peft_model.named_parameters():
         if p.requires_grad:
             (projector if PROJECTOR in name else lora).append(p)

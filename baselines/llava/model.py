@@ -360,15 +360,15 @@ class GraspLLaVA(GraspModel):
                 ll, f = self.score(inputs)
                 loglik.append(ll)
                 feats.append(f)
-        loglik = np.concatenate(loglik) if loglik else np.zeros((0, self.vocab.n_classes))
+        scores = np.concatenate(loglik) if loglik else np.zeros((0, self.vocab.n_classes))
         parsed = [parse_answer(a, self.vocab) for a in answers]
-        probs = class_probs(loglik) if len(loglik) else loglik
+        probs = class_probs(scores) if len(scores) else scores
         index = np.array([p.index if p.parsed else -1 for p in parsed], dtype=np.int64)
         return {
             "answers": answers,
             "parsed": parsed,
             "index": index,
-            "loglik": loglik,
+            "loglik": scores,
             "probs": probs,
             "features": np.concatenate(feats) if feats else None,
             "flags": {

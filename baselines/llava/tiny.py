@@ -121,7 +121,7 @@ def build_tiny_llava(out: str | Path, *, seed: int = 0, hidden: int = 32, layers
     config = LlavaConfig(
         vision_config=vision,
         text_config=text,
-        image_token_id=image_token_id,
+        image_token_id=image_token_id,  # type: ignore[call-arg]  # accepted (the config sets image_token_index too)
         vision_feature_layer=-2,
         vision_feature_select_strategy="default",
     )
