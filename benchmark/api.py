@@ -630,6 +630,7 @@ def make_submission(
     custom_split: bool = False,
     max_predictions_mb: float = DEFAULT_MAX_PREDICTIONS_MB,
     overwrite: bool = False,
+    publish_truth: bool = False,
 ) -> Submission:
     """Make the leaderboard entry ``out_root/NAME`` from one run (or scores folder) per split seed;
     what ``spbench submit`` does.
@@ -639,6 +640,7 @@ def make_submission(
     uses_focus_point, uses_depth, latency_source) where the runs carry none; ``date``: a
     ``datetime.date`` (None: today); predictions up to ``max_predictions_mb`` are copied (their
     SHA-256 is recorded either way).  Validated before anything is replaced (``overwrite``).
+    ``publish_truth`` (with ``custom_split``): publish each run's split truth, for paired ranks and HGN pairs.
     """
     return _make_submission(
         [Path(r) for r in runs],
@@ -652,6 +654,7 @@ def make_submission(
         overrides=dict(overrides) if overrides is not None else None,
         date=date,
         custom_split=custom_split,
+        publish_truth=publish_truth,
         max_predictions_mb=max_predictions_mb,
         force=overwrite,
     )

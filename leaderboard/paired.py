@@ -7,9 +7,9 @@ averaged over the table's seeds before the difference is taken.  This module
 does the I/O (predictions of the submissions, truth from the frozen splits)
 and hands :func:`spbench.leaderboard.tables.build_tables` one ``(R, E)`` array per
 table; the ranking itself (:func:`spbench.leaderboard.ranking.paired_ranks`) is
-pure.  Entries without published predictions (or on a custom split, whose
-truth is not published) make the table fall back to disjoint intervals,
-labelled as such.
+pure.  Entries without published predictions (or on a custom split whose
+truth is not published: ``spbench submit --publish-truth``) make the table fall back to disjoint
+intervals, labelled as such.
 """
 
 from __future__ import annotations
@@ -20,9 +20,10 @@ import numpy as np
 
 from spbench.data.datasets import truth_table
 from spbench.scoring import metrics, stats
-from spbench.submission.checks import SeedScores, Submission
+from spbench.submission.checks import SeedScores, Submission, seed_vocabulary
 from spbench.submission.verify import rescored_result
 from spbench.tables.predictions import PREDICTIONS_FILE, read_predictions
+from spbench.tables.truth import read_truth
 from spbench.vocabulary import Vocabulary, load_vocabulary
 
 #: Seed of the paired bootstrap (the protocol's default; its resamples: stats.DEFAULT_N_RESAMPLES).
@@ -34,7 +35,25 @@ _TRUTH: dict[str, _TestTruth] = {}
 
 
 def _test_truth(seed: SeedScores) -> _TestTruth:
-    """(sample ids, labels, clusters) of the unseen test split of a frozen-split seed, cached by split hash."""
+    """(sample ids, labels, clusters) of the unseen test split of a frozen-split seed, or of a custom split
+    whose truth the submission publishes (checked on loading against its scores), cached by split hash."""
+    if seed.frozen_split is None and seed.truth_file is not None:
+        key = f"{seed.split_hash}/{seed.scores.get('truth_hash')}"  # a custom split: keyed by its truth too
+        if key in _TRUTH:
+            return _TRUTH[key]
+        custom_vocab = seed_vocabulary(seed.scores, seed.records)
+        assert custom_vocab is not None  # validation refused a published truth it could not read
+        truth = read_truth(seed.truth_file, custom_vocab)
+        test = truth.mask("test")
+        order = np.argsort(truth.sample_ids[test], kind="stable")
+        clusters = truth.groups if truth.groups is not None else truth.object_type
+        _TRUTH[key] = (
+            truth.sample_ids[test][order].astype(str),
+            truth.labels[test][order],
+            np.asarray(clusters[test][order]).astype(str),
+            custom_vocab,
+        )
+        return _TRUTH[key]
     if seed.split_hash not in _TRUTH:
         split = seed.split
         frame = truth_table(split["dataset"], split["split"], size=split["size"])
@@ -48,6 +67,11 @@ def _test_truth(seed: SeedScores) -> _TestTruth:
             vocab,
         )
     return _TRUTH[seed.split_hash]
+
+
+def _has_truth(seed: SeedScores) -> bool:
+    """A frozen split's truth is public; a custom split's only where the submission publishes it."""
+    return seed.frozen_split is not None or seed.truth_file is not None
 
 
 def _correct(
@@ -81,7 +105,14 @@ def sp_replicates(
         return None
     n_seeds = len(members[0][1])
     for _sub, seeds in members:
-        if len(seeds) != n_seeds or any(not s.predictions_included or s.frozen_split is None for s in seeds):
+        if len(seeds) != n_seeds or any(not s.predictions_included or not _has_truth(s) for s in seeds):
+            return None
+    # a custom split's entries are paired on one published truth: the one every member was scored on
+    for k in range(n_seeds):
+        first = members[0][1][k]
+        if first.frozen_split is None and any(
+            s[k].scores.get("truth_hash") != first.scores.get("truth_hash") for _sub, s in members
+        ):
             return None
     total: np.ndarray | None = None
     for k in range(n_seeds):

@@ -32,9 +32,10 @@ from spbench.hgn.analysis import prepare_hgn, run_hgn
 from spbench.io import write_json_atomic
 from spbench.leaderboard.values import pick_lowest
 from spbench.scoring.score import score
+from spbench.submission.checks import seed_vocabulary
 from spbench.submission.verify import config_of
 from spbench.tables.predictions import PREDICTIONS_FILE, read_predictions
-from spbench.tables.truth import load_truth
+from spbench.tables.truth import load_truth, read_truth
 from spbench.vocabulary import load_vocabulary
 
 PAIRS_DIR = ".hgn-pairs"
@@ -66,11 +67,15 @@ class Pair:
 
 
 def _pairable(sub) -> bool:
-    return bool(sub.seeds) and all(s.predictions_included and s.frozen_split for s in sub.seeds)
+    return bool(sub.seeds) and all(s.predictions_included and (s.frozen_split or s.truth_file) for s in sub.seeds)
 
 
 def _hashes(sub) -> tuple:
-    return tuple(s.split_hash for s in sorted(sub.seeds, key=lambda s: s.index))
+    """The splits of an entry's seeds; for a custom split also the truth it was scored on (published with it)."""
+    return tuple(
+        s.split_hash if s.frozen_split else f"{s.split_hash}/{s.scores.get('truth_hash')}"
+        for s in sorted(sub.seeds, key=lambda s: s.index)
+    )
 
 
 def declared_pairs(submissions) -> dict[str, dict]:
@@ -127,11 +132,11 @@ def _unpairable_reason(sub) -> str | None:
     """Why ``sub`` cannot be one end of a pair, or None."""
     if not sub.seeds:
         return f"{sub.name} has no seeds"
-    custom = [s.name for s in sub.seeds if not s.frozen_split]
+    custom = [s.name for s in sub.seeds if not s.frozen_split and s.truth_file is None]
     if custom:
         return (
-            f"{sub.name} is on a custom split ({', '.join(custom)}): a pair is computed from a frozen split's "
-            "published truth, which a custom split does not have"
+            f"{sub.name} is on a custom split ({', '.join(custom)}) without its truth: a pair is computed from "
+            "the published truth (submit with --custom-split --publish-truth)"
         )
     missing = [s.name for s in sub.seeds if not s.predictions_included]
     if missing:
@@ -235,9 +240,15 @@ def analyse_seed(edge_sub, edge_seed, cloud_sub, cloud_seed, *, latency: str = D
     """The whole HGN analysis of one seed of a pair (a :class:`~spbench.hgn.result.HgnResult`) and the
     calibrators it covers.  ``scored``: the edge seed's :class:`~spbench.scoring.score.ScoreResult` when the
     caller has it (validation re-scored it from the same predictions, truth and options), else computed."""
-    vocab = load_vocabulary(edge_seed.scores["vocabulary"]["name"])
     split = edge_seed.split
-    truth, _ = load_truth(None, split["dataset"], split["split"], split["size"], vocab)
+    if edge_seed.frozen_split is None and edge_seed.truth_file is not None:  # a custom split's published truth
+        custom_vocab = seed_vocabulary(edge_seed.scores, edge_seed.records)
+        assert custom_vocab is not None  # validation refused a published truth it could not read
+        vocab = custom_vocab
+        truth = read_truth(edge_seed.truth_file, vocab)
+    else:
+        vocab = load_vocabulary(edge_seed.scores["vocabulary"]["name"])
+        truth, _ = load_truth(None, split["dataset"], split["split"], split["size"], vocab)
     cloud = read_predictions(cloud_sub.path / cloud_seed.name / PREDICTIONS_FILE, vocab)
     config = config_of(edge_seed.scores)
     if scored is None:

@@ -25,7 +25,10 @@ RANKING_RULE = (
 RANK_PAIRED = "paired bootstrap"
 RANK_INTERVALS = "disjoint intervals (no published predictions)"
 #: A table of entries on a custom split: its truth is not published, so no paired bootstrap is possible.
-RANK_CUSTOM = "disjoint intervals (custom split: its truth is not published, so the entries cannot be paired)"
+RANK_CUSTOM = (
+    "disjoint intervals (custom split: its truth is not published, so the entries cannot be paired; "
+    "`spbench submit --custom-split --publish-truth` publishes it)"
+)
 #: A table its caller chose not to rank by the paired bootstrap (``build_tables(..., paired=None)``).
 RANK_UNPAIRED = "disjoint intervals (paired ranking not requested)"
 

@@ -103,11 +103,11 @@ def test_pairs_and_ranks_of_own_split_entries_say_why_not(photo_runs, capsys):
     capsys.readouterr()
     assert main(["leaderboard", "pairs", "--submissions", str(subs)]) == 0
     out = capsys.readouterr().out
-    assert "no HGN pair uni+ch: uni is on a custom split (seed0)" in out and "wrote 0 pairs" in out
+    assert "no HGN pair uni+ch: uni is on a custom split (seed0) without its truth" in out and "wrote 0 pairs" in out
     entries = load_submissions(subs)
     assert unformed_pairs(entries) == [
-        "no HGN pair uni+ch: uni is on a custom split (seed0): a pair is computed from a frozen split's "
-        "published truth, which a custom split does not have"
+        "no HGN pair uni+ch: uni is on a custom split (seed0) without its truth: a pair is computed from "
+        "the published truth (submit with --custom-split --publish-truth)"
     ]
     (table,) = [t for t in build_tables(entries) if t.kind == "main"]
     assert "custom split" in table.rank_rule and "no published predictions" not in table.rank_rule
@@ -125,3 +125,66 @@ def test_no_role_and_other_splits_are_reasons_too(photo_runs):
     assert unformed_pairs(load_submissions(subs)) == [
         "no entry declares the role 'cloud' (model.roles in submission.yaml), so no pair has a cloud side"
     ]
+
+
+def _own_split_pair(photo_runs, name, *extra):
+    """uni (edge) and ch (made a cloud entry by hand) on the manifest's own split column."""
+    subs = photo_runs["root"] / name
+    assert _submit([photo_runs["column"]], subs, "--name", "ch", "--custom-split", *extra) == 0
+    assert _submit([photo_runs["uniform"]], subs, "--name", "uni", "--custom-split", *extra) == 0
+    meta_path = subs / "ch" / "submission.yaml"
+    meta = yaml.safe_load(meta_path.read_text())
+    meta["model"]["roles"] = ["cloud"]
+    meta_path.write_text(yaml.safe_dump(meta, sort_keys=False))
+    return subs
+
+
+def test_published_truth_gives_paired_ranks_and_an_hgn_pair(photo_runs, capsys):
+    # before: no way to publish a custom split's truth; ranks fell back to disjoint intervals, no pairs
+    from spbench.io import file_sha256
+    from spbench.leaderboard.tables import build_tables
+    from spbench.submission.checks import load_submissions
+
+    subs = _own_split_pair(photo_runs, "subs-truth", "--publish-truth")
+    published = subs / "uni" / "seed0" / "truth.csv"
+    assert file_sha256(published) == file_sha256(photo_runs["uniform"] / "split" / "truth.csv")
+    meta = yaml.safe_load((subs / "uni" / "submission.yaml").read_text())
+    assert meta["seeds"]["seed0"]["truth_sha256"] == file_sha256(published)
+    entries = load_submissions(subs)
+    (table,) = [t for t in build_tables(entries) if t.kind == "main"]
+    assert table.rank_rule == "paired bootstrap"
+    capsys.readouterr()
+    assert main(["leaderboard", "pairs", "--submissions", str(subs)]) == 0
+    out = capsys.readouterr().out
+    assert "wrote 1 pair " in out and "no HGN pair" not in out
+    site = photo_runs["root"] / "site-truth"
+    assert main(["leaderboard", "build", "--submissions", str(subs), "--out", str(site)]) == 0
+    assert "1 HGN pair " in capsys.readouterr().out
+    assert (site / "hgn_pairs.csv").read_text().count("uni+ch") >= 1
+
+
+def test_a_published_truth_that_is_not_the_scored_one_is_refused(photo_runs, capsys):
+    # the attacker's edit: another label in the published truth (and its SHA-256 recorded to match)
+    from spbench.io import file_sha256
+
+    subs = _own_split_pair(photo_runs, "subs-tampered", "--publish-truth")
+    truth = subs / "uni" / "seed0" / "truth.csv"
+    lines = truth.read_text().splitlines()
+    row = next(i for i, line in enumerate(lines) if ",test," in line and ",power," in line)
+    lines[row] = lines[row].replace(",power,", ",lateral,")
+    truth.write_text("\n".join(lines) + "\n")
+    capsys.readouterr()
+    assert main(["leaderboard", "validate", str(subs)]) != 0
+    assert "truth_sha256" in capsys.readouterr().err  # the recorded SHA-256 no longer matches
+    meta_path = subs / "uni" / "submission.yaml"
+    meta = yaml.safe_load(meta_path.read_text())
+    meta["seeds"]["seed0"]["truth_sha256"] = file_sha256(truth)
+    meta_path.write_text(yaml.safe_dump(meta, sort_keys=False))
+    assert main(["leaderboard", "validate", str(subs)]) != 0
+    assert "not the truth scores.json was computed on" in capsys.readouterr().err
+
+
+def test_publish_truth_needs_a_custom_split_run(photo_runs, capsys):
+    subs = photo_runs["root"] / "subs-no-custom"
+    assert _submit([photo_runs["column"]], subs, "--name", "ch", "--publish-truth") == 2
+    assert "--custom-split" in capsys.readouterr().err

@@ -64,6 +64,12 @@ def _parse_date(value: str | None) -> dt.date | None:
     is_flag=True,
     help="Accept scores on splits that are not frozen splits of splits/MANIFEST.json (marked custom).",
 )
+@click.option(
+    "--publish-truth",
+    is_flag=True,
+    help="With --custom-split: publish each run's split/truth.csv, so the site ranks the entry by the paired "
+    "bootstrap and pairs it for HGN (without it: disjoint intervals, no pairs).",
+)
 @from_config(
     _api.make_submission,
     "max_predictions_mb",
@@ -89,6 +95,7 @@ def submit(
     uses_depth,
     latency_source,
     custom_split,
+    publish_truth,
     max_predictions_mb,
     force,
 ):
@@ -123,6 +130,7 @@ def submit(
         overrides=overrides,
         date=_parse_date(date),
         custom_split=custom_split,
+        publish_truth=publish_truth,
         max_predictions_mb=max_predictions_mb,
         overwrite=force,
     )

@@ -36,13 +36,18 @@ from spbench.submission.verify import (
     tree_problems,
 )
 from spbench.tables.predictions import PREDICTIONS_FILE
-from spbench.vocabulary import BUILTIN_VOCABULARIES, load_vocabulary
+from spbench.tables.truth import read_truth
+from spbench.vocabulary import BUILTIN_VOCABULARIES, Vocabulary, load_vocabulary
 
 SCORES_FILE = "scores.json"
 #: A seed's figures folder: never read (the site draws every figure itself from the re-scored results).
 FIGURES_DIR = "figures"
 #: Optional per-seed files copied from a run folder.
-RUN_RECORD_FILES = ("run.json", "model.json", "latency.json")
+RUN_RECORD_FILES = ("run.json", "model.json", "latency.json", "vocabulary.json")
+#: A custom split's published truth (the run's split/truth.csv; ``spbench submit --publish-truth``).
+TRUTH_FILE = "truth.csv"
+#: Largest published truth.csv read.
+MAX_TRUTH_BYTES = 64 * 1024 * 1024
 #: Largest scores.json and record file read (the committed ones are under 10 kB).
 MAX_RECORD_BYTES = 1024 * 1024
 #: File name endings an entry name may not have: its page is ``<name>.html`` beside its folder ``<name>/``,
@@ -70,6 +75,8 @@ class SeedScores:
     rescored: bool = False
     #: what validation noticed without refusing (numerical differences within tolerance, ignored files)
     notes: tuple[str, ...] = ()
+    #: a custom split's published truth (checked against the scores' truth hash), else None
+    truth_file: Path | None = None
 
     @property
     def split(self) -> dict[str, Any]:
@@ -210,6 +217,8 @@ def _seed_problems(
                 f"'seeds.{name}.predictions_sha256' {record.predictions_sha256[:12]}…; "
                 "the file changed after submitting"
             )
+    truth_file, truth_problems = _truth_problems(folder, name, record, scores, records, frozen_key)
+    problems += truth_problems
     if problems:
         return None, problems
     rescored = False
@@ -248,7 +257,55 @@ def _seed_problems(
         predictions_included=included,
         rescored=rescored,
         notes=tuple(notes),
+        truth_file=truth_file,
     ), []
+
+
+def seed_vocabulary(scores: dict[str, Any], records: dict[str, Any]) -> Vocabulary | None:
+    """The vocabulary a seed was scored in: a built-in one by name, else the seed's vocabulary.json (the
+    run's, copied by ``spbench submit``) when its grasp ids are the scores'; None when neither is there."""
+    vocab = scores["vocabulary"]
+    if vocab["name"] in BUILTIN_VOCABULARIES:
+        return load_vocabulary(vocab["name"])
+    try:
+        found = Vocabulary.from_dict(records.get("vocabulary.json"), source="vocabulary.json")
+    except (SpbenchError, ValueError, TypeError, KeyError, AttributeError):
+        return None
+    return found if tuple(found.ids) == tuple(vocab["grasp_types"]) else None
+
+
+def _truth_problems(
+    folder: Path, name: str, record: SeedRecord, scores: dict[str, Any], records: dict[str, Any], frozen_key: str | None
+) -> tuple[Path | None, list[str]]:
+    """A published truth.csv: only on a custom split, its SHA-256 the one submission.yaml records, and the
+    very truth the scores were computed on (the same truth hash)."""
+    path = folder / name / TRUTH_FILE
+    where = f"{folder / SUBMISSION_FILE}: field 'seeds.{name}.truth_sha256'"
+    if not path.is_file():
+        return None, [f"{where} is set but {path} is missing; submit again"] if record.truth_sha256 else []
+    if frozen_key is not None:
+        return None, [f"{path}: the truth of the frozen split {frozen_key} is public already; remove the file"]
+    if path.stat().st_size > MAX_TRUTH_BYTES:
+        return None, [f"{path}: {path.stat().st_size} bytes; a published truth holds at most {MAX_TRUTH_BYTES}"]
+    digest = file_sha256(path)
+    if record.truth_sha256 != digest:
+        return None, [f"{where} is {record.truth_sha256!r} but {path} has SHA-256 {digest}; submit again"]
+    vocab = seed_vocabulary(scores, records)
+    if vocab is None:
+        return None, [
+            f"{path}: cannot be read without its vocabulary {scores['vocabulary']['name']!r}: include the run's "
+            "vocabulary.json in the seed folder (`spbench submit` copies it)"
+        ]
+    try:
+        truth = read_truth(path, vocab)
+    except SpbenchError as err:
+        return None, [f"{path}: {p}" for p in err.problems]
+    if truth.hash != scores.get("truth_hash"):
+        return None, [
+            f"{path}: not the truth {SCORES_FILE} was computed on (truth hash {truth.hash[:12]}…, the scores "
+            f"say {str(scores.get('truth_hash'))[:12]}…); publish the run's split/truth.csv"
+        ]
+    return path, []
 
 
 def _interval_problems(scores: dict[str, Any], where: str) -> list[str]:

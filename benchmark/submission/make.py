@@ -22,6 +22,7 @@ from spbench.io import file_sha256, swap_directory, write_json_atomic, write_tex
 from spbench.submission.checks import (
     RUN_RECORD_FILES,
     SCORES_FILE,
+    TRUTH_FILE,
     Submission,
     _scores_problems,
     frozen_split_hashes,
@@ -150,6 +151,12 @@ def split_design_of(run: RunInput) -> dict[str, Any] | None:
     return {k: v for k, v in design.items() if v is not None}
 
 
+def _run_truth(run: RunInput) -> Path | None:
+    """The truth of the split a run was scored on (``RUN/split/truth.csv``, what ``evaluate`` scored), if kept."""
+    path = run.run_dir / "split" / TRUTH_FILE if run.run_dir is not None else None
+    return path if path is not None and path.is_file() else None
+
+
 def _design_problems(seeds: dict[str, RunInput], designs: dict[str, dict | None]) -> list[str]:
     """Seeds of one entry must be seeds of one split design: the same manifest, the same way of choosing
     the unseen side (splitter with one unseen share, or the same split column)."""
@@ -196,6 +203,7 @@ def make_submission(
     overrides: dict[str, Any] | None = None,
     date: _dt.date | None = None,
     custom_split: bool = False,
+    publish_truth: bool = False,
     max_predictions_mb: float = DEFAULT_MAX_PREDICTIONS_MB,
     force: bool = False,
     splits_dir: str | Path | None = None,
@@ -206,7 +214,10 @@ def make_submission(
     ``overrides`` fill fields a scores-only input lacks and may not contradict
     the run's record (only ``name`` may be changed).  The folder is built in a
     temporary sibling and validated before it replaces anything; an existing
-    submission is replaced only with ``force``.
+    submission is replaced only with ``force``.  ``custom_split``: accept runs on splits that are not
+    frozen (their seeds must share one split design); ``publish_truth``: copy each such run's
+    ``split/truth.csv`` into its seed folder, so the site can rank the entry by the paired bootstrap and
+    pair it for HGN.
     """
     if not inputs:
         raise InvalidSubmissionError("no runs given: pass one or more run folders (runs/NAME-seedN)")
@@ -244,6 +255,15 @@ def make_submission(
         )
     designs = {seed: split_design_of(run) for seed, run in custom.items()}
     problems += _design_problems(custom, designs)
+    truths = {seed: _run_truth(run) for seed, run in custom.items()} if publish_truth else {}
+    problems += [
+        f"{custom[seed].source}: no split/truth.csv to publish (--publish-truth needs the run folder of "
+        "`spbench evaluate`, which keeps the split's truth there)"
+        for seed, truth in truths.items()
+        if truth is None
+    ]
+    if publish_truth and not custom:
+        problems.append("--publish-truth: every run is on a frozen split, whose truth is public already; leave it out")
     if problems:
         raise InvalidSubmissionError(problems)
 
@@ -255,6 +275,9 @@ def make_submission(
             record["custom_split"] = True
             if designs[seed]:
                 record["split_design"] = designs[seed]
+            truth = truths.get(seed)
+            if truth is not None:
+                record["truth_sha256"] = file_sha256(truth)
         if pred is not None and pred.is_file():
             record["predictions_sha256"] = file_sha256(pred)
         seed_records[seed] = record
@@ -330,6 +353,9 @@ def make_submission(
                 pred = run.run_dir / PREDICTIONS_FILE
                 if pred.is_file() and pred.stat().st_size <= max_predictions_mb * 2**20:
                     shutil.copyfile(pred, seed_dir / PREDICTIONS_FILE)
+            truth = truths.get(seed)
+            if truth is not None:
+                shutil.copyfile(truth, seed_dir / TRUTH_FILE)
         write_text_atomic(folder / SUBMISSION_FILE, meta_to_yaml(meta))
         submission, problems = submission_problems(folder, frozen=frozen)
         if problems or submission is None:

@@ -70,13 +70,18 @@ class SeedRecord(BaseModel):
     predictions_sha256: str | None = Field(
         default=None, description="SHA-256 of the run's predictions.parquet (included or not)"
     )
+    truth_sha256: str | None = Field(
+        default=None,
+        description="SHA-256 of the custom split's published truth.csv (`spbench submit --publish-truth`): with "
+        "it the entry is ranked by the paired bootstrap and paired for HGN",
+    )
     split_design: SplitDesign | None = Field(
         default=None,
         description="a custom split's design (manifest and how its unseen side was chosen); every seed of one "
         "entry has the same",
     )
 
-    @field_validator("split_hash", "predictions_sha256")
+    @field_validator("split_hash", "predictions_sha256", "truth_sha256")
     @classmethod
     def _check_sha(cls, value):
         if value is not None and not _SHA256_PATTERN.match(value):
