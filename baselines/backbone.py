@@ -121,7 +121,7 @@ def _read_state_dict(path: Path) -> dict:
         if path.suffix == ".safetensors":
             from safetensors.torch import load_file
 
-            state = load_file(str(path))
+            state: object = load_file(str(path))
         else:
             state = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # noqa: BLE001 (any reader failure becomes one clear message)
@@ -156,7 +156,7 @@ def load_backbone(
             raise PluginError(f"the package weights are for {DEFAULT_ARCH}, not {arch!r}; pass weights=PATH")
         path = package_weights_path()
         state = map_state_dict_in_order(_read_state_dict(path), target, source_name=str(path))
-        info = {"weights": f"package:{PACKAGE}", "path": str(path), "mapping": "in-order"}
+        info: dict[str, object] = {"weights": f"package:{PACKAGE}", "path": str(path), "mapping": "in-order"}
     elif str(weights) == "random":
         state, path = None, None
         info = {"weights": "random", "path": None, "mapping": None, "seed": seed}
@@ -187,7 +187,7 @@ def load_backbone(
     if state is not None:
         model.load_state_dict(state, strict=True)
     if not keep_classifier:
-        model.reset_classifier(0)
+        model.reset_classifier(0)  # type: ignore[operator]  # timm's models have it; typed as nn.Module
     model.eval()
     for p in model.parameters():
         p.requires_grad_(False)
@@ -375,7 +375,7 @@ def embed_files(
         folder = (feature_cache_root() if cache is True else Path(cache)) / embedder.fingerprint()
         folder.mkdir(parents=True, exist_ok=True)
     todo = []
-    keys = [None] * len(paths)
+    keys: list[str | None] = [None] * len(paths)
     for i, p in enumerate(paths):
         if folder is not None:
             keys[i] = _image_key(p, focus[i], resolution)
