@@ -36,6 +36,7 @@ import json
 import os
 import shutil
 from pathlib import Path
+from typing import TypedDict
 
 import numpy as np
 
@@ -56,11 +57,23 @@ from spbench.plugin import Batch, GraspModel, LabelledSamples, ModelMetadata, Mo
 PAD_VALUE = 114
 #: The architecture built when no weights are given (a yaml shipped inside ultralytics: nothing is downloaded).
 DEFAULT_CONFIG = "yolov8n.yaml"
+
+
 #: ``-o budget=...``: ``cpu`` trains in minutes on 2 cores; ``paper`` is §6.1's budget (400 epochs,
 #: batch 64, images at their native resolution), for a GPU.
 #: ``mosaic`` (ultralytics' 4-image mosaic, closed for the last 10 epochs) only pays off over long runs;
 #: ``warmup_epochs`` is shortened so that a short run is not mostly warm-up.
-BUDGETS = {
+class Budget(TypedDict):
+    """One training budget of the trainer (its defaults; options override epochs, batch and imgsz)."""
+
+    epochs: int
+    batch: int
+    imgsz: int | None
+    mosaic: float
+    warmup_epochs: float
+
+
+BUDGETS: dict[str, Budget] = {
     "cpu": {"epochs": 6, "batch": 16, "imgsz": 64, "mosaic": 0.0, "warmup_epochs": 1.0},
     "paper": {"epochs": 400, "batch": 64, "imgsz": None, "mosaic": 1.0, "warmup_epochs": 3.0},
 }
@@ -169,13 +182,14 @@ def _offline_trainer(amp_ok: bool):
     import ultralytics.data.utils as data_utils
     import ultralytics.engine.trainer as trainer_mod
 
-    saved = data_utils.check_font, trainer_mod.check_amp
-    data_utils.check_font = lambda *args, **kwargs: None
-    trainer_mod.check_amp = lambda model: amp_ok
+    # the modules import these names without re-exporting them; the trainer reads the module attributes
+    saved = data_utils.check_font, trainer_mod.check_amp  # type: ignore[attr-defined]
+    data_utils.check_font = lambda *args, **kwargs: None  # type: ignore[attr-defined]
+    trainer_mod.check_amp = lambda model: amp_ok  # type: ignore[attr-defined]
     try:
         yield
     finally:
-        data_utils.check_font, trainer_mod.check_amp = saved
+        data_utils.check_font, trainer_mod.check_amp = saved  # type: ignore[attr-defined]
 
 
 def _trained_from_scratch(path: Path) -> bool:
@@ -283,7 +297,8 @@ class GraspYolo(GraspModel):
         self.budget = budget
         self.epochs = int(epochs if epochs is not None else plan["epochs"])
         self.batch = int(batch if batch is not None else plan["batch"])
-        self.imgsz = None if imgsz is None and plan["imgsz"] is None else int(imgsz or plan["imgsz"])
+        size = imgsz or plan["imgsz"]
+        self.imgsz = None if size is None else int(size)
         self.imgsz_given = imgsz is not None
         self.lr0, self.conf, self.iou, self.max_det = float(lr0), float(conf), float(iou), int(max_det)
         self.seed, self.cache = int(seed), bool(cache) and str(cache).lower() not in ("0", "false", "no")
@@ -318,7 +333,7 @@ class GraspYolo(GraspModel):
             if self.class_names is not None and names == tuple(self.class_names):
                 self._adopt(Path(self.weights), names)
         else:
-            from ultralytics import YOLO
+            from ultralytics.models import YOLO
 
             notice(
                 f"{self.NAME}: no weights given (-o weights=PATH.pt); building {self.config} from random initialisation"
@@ -377,10 +392,10 @@ class GraspYolo(GraspModel):
         )
 
     def _load_yolo(self, path: str | Path):
-        from ultralytics import YOLO
+        from ultralytics.models import YOLO
 
         yolo = YOLO(str(path), task="detect")
-        yolo.model.float().eval().to(self.device)
+        yolo.model.float().eval().to(self.device)  # type: ignore[union-attr]  # a loaded YOLO holds its nn.Module
         return yolo
 
     def _adopt(self, path: Path, names: tuple[str, ...]) -> None:
@@ -429,7 +444,7 @@ class GraspYolo(GraspModel):
         try:
             from ultralytics.utils.nms import non_max_suppression
         except ImportError:  # older ultralytics releases kept it in ops
-            from ultralytics.utils.ops import non_max_suppression
+            from ultralytics.utils.ops import non_max_suppression  # type: ignore[attr-defined,no-redef]
 
         net = self.net if net is None else net
         imgs = self._view(images, focus)
@@ -610,7 +625,7 @@ class GraspYolo(GraspModel):
             "train": "images/train",
             "val": "images/val",
             "nc": self.n_classes,
-            "names": dict(enumerate(self.class_names)),
+            "names": dict(enumerate(self.class_names)),  # type: ignore[arg-type]  # fit sets them first
         }
         write_text_atomic(data / "data.yaml", yaml.safe_dump(spec, sort_keys=False))
         return data / "data.yaml"
@@ -626,7 +641,7 @@ class GraspYolo(GraspModel):
         import torch
         from PIL import Image
         from tqdm import tqdm
-        from ultralytics import YOLO
+        from ultralytics.models import YOLO
 
         from spbench.io import atomic_path, write_json_atomic
 
@@ -728,7 +743,7 @@ class GraspYolo(GraspModel):
                         verbose=False,
                         **args,
                     )
-                last = Path(yolo.trainer.last)
+                last = Path(yolo.trainer.last)  # type: ignore[attr-defined]  # train() made the trainer
         finally:
             bar.close()
         self.yolo = YOLO(str(last), task="detect")
@@ -750,7 +765,7 @@ class GraspYolo(GraspModel):
             ckpt.with_suffix(".json"),
             {
                 "model": self.NAME,
-                "classes": list(self.class_names),
+                "classes": list(self.class_names),  # type: ignore[arg-type]  # fit sets them first
                 "prior": self.prior.tolist(),
                 "imgsz": size,
                 "options": self._options(),
