@@ -89,6 +89,8 @@ def pair_key(
                 "options": _rescore_key("", seed.scores, str((seed.scores.get("vocabulary") or {}).get("name")))[1:],
             }
         )
+        if seed.truth_file is not None:  # a custom split's published truth (frozen splits: their split hash)
+            seeds[-1]["truth_sha256"] = sha256(seed.truth_file)
     key = {
         "format": CACHE_FORMAT,
         "code": code,
