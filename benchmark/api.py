@@ -73,6 +73,7 @@ from spbench.run import RunResult as RunResult
 from spbench.run import evaluate as run_model
 from spbench.run import merge_shards
 from spbench.run import parse_shard as parse_shard
+from spbench.run.check import DEFAULT_CHECK_IMAGES
 from spbench.run.files import RunFiles
 from spbench.scoring import metrics
 from spbench.scoring.aggregate import HEADLINE as HEADLINE
@@ -88,8 +89,10 @@ from spbench.submission.make import DEFAULT_MAX_PREDICTIONS_MB
 from spbench.submission.make import make_submission as _make_submission
 from spbench.submission.meta import SUBMISSION_FILE
 from spbench.tables.predictions import PREDICTIONS_FILE, Predictions, read_predictions
+from spbench.tables.run_folder import is_run_folder as is_run_folder
+from spbench.tables.run_folder import run_scoring_inputs
 from spbench.tables.samples import RunSamples, load_samples, run_vocabulary_argument, write_run_truth
-from spbench.tables.truth import GroundTruth, load_truth
+from spbench.tables.truth import GroundTruth, load_truth, truth_caveats
 from spbench.vocabulary import Vocabulary, load_vocabulary
 from spbench.wording import option, python_wording
 
@@ -119,8 +122,14 @@ __all__ = [
     "merge_runs",
     "score_files",
     "score_run",
+    "score_run_folder",
     "validate_submissions",
     "score_merged_run",
+    "check_model",
+    "list_models",
+    "new_plugin",
+    "make_seal",
+    "reproduce_submission",
 ]
 # Also imported from here by the command line (``X as X`` above; not in __all__): summary_text (the terminal
 # summary of scores), parse_penalties (--penalties), parse_shard (--shard i/n), HEADLINE (aggregate's numbers),
@@ -189,16 +198,19 @@ def score_files(
     truth_table, split_info = load_truth(
         truth, dataset, split if split is not None else DEFAULT_SPLIT, size, vocab, truth_split=split is not None
     )
+    caveats = tuple(truth_caveats(truth_table, split_info)) if truth is not None else ()
     preds = read_predictions(predictions, vocab)
     cloud_preds = read_predictions(cloud, vocab) if cloud is not None else None
     if out is None:
-        return _score(
+        result = _score(
             predictions, preds, truth_table, split_info, cloud, cloud_preds, vocab, config, latency, hgn, None, figures
         )
+        result.caveats = caveats
+        return result
     created = not Path(out).exists()
     out_dir = prepare_output_dir(out, force=overwrite)  # checked before minutes of scoring, not after
     try:
-        return _score(
+        result = _score(
             predictions,
             preds,
             truth_table,
@@ -212,6 +224,8 @@ def score_files(
             out_dir,
             figures,
         )
+        result.caveats = caveats
+        return result
     except BaseException:
         if created and out_dir.is_dir() and not any(out_dir.iterdir()):
             out_dir.rmdir()  # nothing was written: leave no empty folder behind
@@ -338,6 +352,54 @@ def score_run(
             figures=figures,
         )
     return None
+
+
+@python_wording
+def score_run_folder(
+    run_dir: PathLike,
+    *,
+    cloud: PathLike | None = None,
+    config: ScoreConfig | None = None,
+    latency: PathLike | LatencyModel | None = None,
+    hgn: HgnConfig | None = None,
+    out: PathLike | None = None,
+    overwrite: bool = False,
+    figures: bool = True,
+) -> ScoreResult:
+    """Score the run folder ``run_dir`` of :func:`evaluate` again, the way evaluate scored it; ``spbench score RUN``.
+
+    The run carries its ground truth (a manifest run's ``split/truth.csv`` with ``split/split.json``,
+    or the dataset and frozen split named in run.json), its vocabulary (``vocabulary.json``, else
+    run.json's name) and, where it was scored, the options it was scored with (``scores/scores.json``):
+    ``config`` None uses those (else :class:`ScoreConfig`'s defaults), so the scores.json written is
+    byte-identical to evaluate's.  ``cloud``: a cloud model's run folder (or predictions file) for the
+    HGN analysis, with the runs' measured latencies unless ``latency`` says otherwise.  ``out``:
+    default ``run_dir/scores`` (``overwrite=True`` to replace the scores there).
+    """
+    inputs = run_scoring_inputs(run_dir)
+    effective = config or inputs.config or ScoreConfig()
+    if hgn is not None and config is None:  # the HGN bootstrap follows the run's recorded one
+        hgn = dataclasses.replace(
+            hgn, n_resamples=effective.n_resamples, seed=effective.seed, bootstrap_unit=effective.bootstrap_unit
+        )
+    cloud_predictions: PathLike | None = cloud
+    if cloud is not None and Path(cloud).is_dir():
+        cloud_predictions = run_scoring_inputs(cloud).predictions
+    return score_files(
+        inputs.predictions,
+        truth=inputs.truth,
+        dataset=inputs.dataset,
+        split=inputs.split,
+        size=inputs.size or DEFAULT_SIZE,
+        vocabulary=inputs.vocabulary,
+        config=effective,
+        cloud=cloud_predictions,
+        latency=latency,
+        hgn=hgn,
+        out=Path(run_dir) / "scores" if out is None else out,
+        overwrite=overwrite,
+        figures=figures,
+    )
 
 
 # ---------------------------------------------------------------------------------------- evaluation
@@ -971,3 +1033,85 @@ def aggregate(scores: Sequence[PathLike], *, out: PathLike | None = None, overwr
         write_table_atomic(out.with_suffix(".csv"), result.to_frame())
         write_json_atomic(out, {"seeds": rows, "mean_std": summary})
     return result
+
+
+# --- models: listing, writing and checking plugins (their code runs only in a model process) ---------------
+
+#: The entry-point group installed model plugins register under.
+MODEL_ENTRY_POINT_GROUP = "spbench.models"
+
+
+def list_models(*, details: bool = False) -> list[Any]:
+    """Every registered model (:class:`spbench.run.check.ModelListing`); with ``details`` each is imported in a
+    model process for its metadata (``spbench models list [--details]``)."""
+    from spbench.run.check import list_registered  # lazy: listing names imports no model process code
+
+    return list_registered(details)
+
+
+def plugin_class_name(name: str) -> str:
+    """The class name ``spbench models new NAME`` gives its plugin (``my-model`` → ``MyModel``)."""
+    from spbench.run.template import class_name  # lazy: (as list_models)
+
+    return class_name(name)
+
+
+def new_plugin(name: str, path: PathLike | None = None, *, overwrite: bool = False) -> Path:
+    """Write the commented minimal plugin ``name`` (``spbench models new``) and return its path."""
+    from spbench.run.template import write_plugin  # lazy: (as list_models)
+
+    return write_plugin(name, None if path is None else Path(path), overwrite=overwrite)
+
+
+def check_model(
+    spec: str, *, n: int = DEFAULT_CHECK_IMAGES, options: Mapping[str, Any] | None = None, seed: int = 0
+) -> dict[str, Any]:
+    """Load the plugin ``spec`` in a model process (its sandbox where the machine has one), run it on ``n``
+    synthetic images there, as one batch and one by one, and validate every output here
+    (``spbench models check``).  Returns a summary; raises :class:`~spbench.errors.PluginError` or
+    :class:`~spbench.errors.InvalidPredictionsError` on a broken plugin."""
+    from spbench.run.check import check_model as _check  # lazy: (as list_models)
+
+    return _check(spec, n=n, options=dict(options or {}), seed=seed)
+
+
+# --- the maintainer's checks: reproduction and the sealed tier ----------------------------------------------
+
+
+def make_seal(path: PathLike | None = None, *, overwrite: bool = False) -> Any:
+    """Make the maintainer's seal, the secret the sealed test scenes are drawn from (``spbench seal``):
+    256 random bits in a file only its owner reads, never replaced unless ``overwrite``.  Returns the
+    :class:`spbench.submission.seal.Seal`."""
+    from spbench.submission.seal import make_seal as _make  # lazy: only the maintainer's command needs it
+
+    return _make(path, force=overwrite)
+
+
+def reproduce_submission(
+    name: str,
+    *,
+    submissions: PathLike = "submissions",
+    ledger: PathLike | None = None,
+    sealed: bool = False,
+    seal: PathLike | None = None,
+    private_catalogue: PathLike | None = None,
+    progress: bool = True,
+    echo: Callable[[str], None] = print,
+) -> dict[str, Any]:
+    """Run the plugin of submission ``name`` (the folder ``submissions/name``) again on its frozen splits (and,
+    with ``sealed``, on the sealed draw of its
+    unseen types) and record the result in the maintainer's ledger (``spbench leaderboard reproduce``).
+    Returns the ledger record (``reproduced``, ``reason``, ``content_sha256``, ``ledger``, per-seed numbers)."""
+    from spbench.submission.reproduce import reproduce_submission as _reproduce  # lazy: (as make_seal)
+
+    if not sealed and (seal is not None or private_catalogue is not None):
+        raise InvalidInputError("--seal and --private-catalogue belong to a sealed run: add --sealed")
+    return _reproduce(
+        Path(submissions) / name,
+        progress=progress,
+        echo=echo,
+        ledger=ledger,
+        sealed=sealed,
+        seal=seal,
+        private_catalogue=private_catalogue,
+    )

@@ -203,6 +203,14 @@ class RunConfig:
     )
     #: progress bars here and in the model process (False also silences the model's libraries)
     progress: bool = True
+    limits: tuple[str, ...] = field(
+        default=(),
+        metadata={
+            "help": "Cap on the model process, KEY=VALUE: memory=8G, processes=N, cpu=SECONDS, file=1G, "
+            "features=N (0: no cap); repeatable [default: $SPBENCH_LIMITS, else memory: the machine's, "
+            "processes 2048, cpu 7 days, file 4G, features 16384] (docs/plugins.md, threat model)."
+        },
+    )
 
     def __post_init__(self) -> None:
         unknown = [s for s in self.splits if s not in ("train", "val", "test")]

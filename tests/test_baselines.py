@@ -111,7 +111,7 @@ def test_registry_names_are_unique_targets_in_this_package():
 
 @pytest.mark.parametrize("name", sorted(REGISTRY))
 def test_every_registry_entry_loads_and_passes_the_plugin_check(name, request):
-    from spbench.cli.models import check_plugin
+    from spbench.api import check_model as check_plugin
     from spbench.run.registry import list_models
 
     options = {}

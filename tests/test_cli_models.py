@@ -7,9 +7,10 @@ from pathlib import Path
 
 import pytest
 
+from spbench.api import check_model as check_plugin
 from spbench.cli import main
-from spbench.cli.models import check_plugin, class_name, render_template
 from spbench.run import registry
+from spbench.run.template import class_name, render_template
 
 PLUGINS = Path(__file__).parent / "plugins"
 DOCS = Path(__file__).parents[1] / "docs" / "plugins.md"

@@ -32,18 +32,8 @@ CLI = ROOT / "benchmark" / "cli"
 STAGES = ("spbench.run", "spbench.scoring", "spbench.hgn", "spbench.submission", "spbench.leaderboard")
 
 #: (command module, stage module it still imports): work in progress elsewhere.
-PENDING_IMPORTS = {
-    # `spbench models check` moves into the model process (the sandbox work); it adds an API function
-    ("spbench.cli.models", "spbench.run.child"),
-    ("spbench.cli.models", "spbench.run.process"),
-    ("spbench.cli.models", "spbench.run.registry"),
-    ("spbench.cli.models", "spbench.run.validate"),
-    # `spbench leaderboard reproduce` and `spbench seal` (the sealed tier)
-    ("spbench.cli.submit", "spbench.submission.reproduce"),
-    ("spbench.cli.seal", "spbench.submission.seal"),
-}
-#: Commands whose option defaults are still written in the command: work in progress elsewhere.
-PENDING_DEFAULTS = {("models", "check", "--images"), ("leaderboard", "reproduce", "--submissions")}
+PENDING_IMPORTS: set[tuple[str, str]] = set()
+PENDING_DEFAULTS: set[tuple[str, str, str]] = set()
 
 
 def _commands():

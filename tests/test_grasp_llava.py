@@ -245,8 +245,8 @@ def test_registry_check_and_evaluate_on_tiny_dataset(tiny_dir, tmp_path, offline
     """Through the registry and `spbench evaluate` on GraspSynth tiny, like a real checkpoint."""
     import pandas as pd
 
+    from spbench.api import check_model as check_plugin
     from spbench.cli import main
-    from spbench.cli.models import check_plugin
     from spbench.vocabulary import default_vocabulary
 
     summary = check_plugin("grasp-llava", options={"model": str(tiny_dir)})

@@ -207,7 +207,7 @@ def test_route7_top_level_code_never_runs_in_the_runner(data, tmp_path, sandbox,
 
 
 def test_route7_models_check_predicts_in_the_model_process(tmp_path, monkeypatch, sandbox):
-    from spbench.cli.models import check_plugin
+    from spbench.api import check_model as check_plugin
 
     marker = Path(tempfile.gettempdir()) / f"spbench-spy-check-{os.getpid()}.json"
     marker.unlink(missing_ok=True)

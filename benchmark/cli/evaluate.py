@@ -222,6 +222,9 @@ def executor_options(command):
     type=int,
 )
 @from_config(RunConfig, "seed", "--seed", type=int)
+@from_config(
+    RunConfig, "limits", "--limit", "limits", show=tuple, multiple=True, metavar="KEY=VALUE", show_default=False
+)
 @click.option(
     "--option",
     "-o",
@@ -278,6 +281,7 @@ def evaluate(
     latency_samples,
     latency_threads,
     seed,
+    limits,
     options,
     vocabulary,
     no_generate,
@@ -351,6 +355,7 @@ def evaluate(
         latency_threads=latency_threads,
         image_cache=image_cache,
         progress=not quiet,
+        limits=tuple(limits),
     )
     run = api_evaluate(
         model,

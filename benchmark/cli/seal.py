@@ -25,7 +25,7 @@ def seal(path, force):
     tier"). Keep it outside the repository and back it up privately; an
     existing seal is never replaced without --force.
     """
-    from spbench.submission.seal import make_seal  # lazy: `spbench --help` stays cheap
+    from spbench import api  # lazy: `spbench --help` stays cheap
 
-    made = make_seal(path, force=force)
+    made = api.make_seal(path, overwrite=force)
     click.echo(f"wrote {made.path} (seal {made.seal_id}, mode 0600); keep it private and outside the repository")

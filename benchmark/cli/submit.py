@@ -255,11 +255,11 @@ def pairs(submissions_dir, latency):
 
 @leaderboard.command("reproduce")
 @click.argument("names", nargs=-1, required=True)
-@click.option(
+@from_config(
+    _api.reproduce_submission,
+    "submissions",
     "--submissions",
     "submissions_dir",
-    default="submissions",
-    show_default=True,
     type=click.Path(exists=True, file_okay=False, path_type=Path),
     help="Folder of submissions.",
 )
@@ -302,14 +302,11 @@ def reproduce(names, submissions_dir, ledger, quiet, sealed, seal_path, private_
     by more than their paired interval (memorised or leaked).
     Renders GraspSynth if it is not cached; needs the plugin's extras.
     """
-    from spbench.submission.reproduce import reproduce_submission  # lazy: `spbench --help` stays cheap
-
-    if not sealed and (seal_path is not None or private_catalogue is not None):
-        raise InvalidInputError("--seal and --private-catalogue belong to a sealed run: add --sealed")
     failed = []
     for name in names:
-        record = reproduce_submission(
-            Path(submissions_dir) / name,
+        record = _api.reproduce_submission(
+            name,
+            submissions=submissions_dir,
             progress=not quiet,
             echo=click.echo,
             ledger=ledger,

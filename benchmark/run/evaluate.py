@@ -298,7 +298,7 @@ def _evaluate_locked(
                 seed=seed,
                 load_timeout=load_timeout,
                 network=allow_network,
-                limits=SandboxLimits.parse(limits if limits is not None else limits_from_environment()),
+                limits=SandboxLimits.parse(limits if limits else limits_from_environment()),
                 inputs=inputs.prepare(),
                 protected=_protected_places(out, work, image_cache_root),
             )
