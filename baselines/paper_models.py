@@ -26,6 +26,7 @@ from __future__ import annotations
 import shutil
 import tempfile
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -182,7 +183,7 @@ class PaperModel(GraspModel):
         if self.checkpoint_data is not None:
             self._adopt_checkpoint_options(given, checkpoint)
         resolved = {**RECIPE_DEFAULTS, **self.DEFAULTS[budget]}
-        self.options = {k: (v if v is not None else resolved.get(k)) for k, v in given.items()}
+        self.options: dict[str, Any] = {k: (v if v is not None else resolved.get(k)) for k, v in given.items()}
         self.options.update({k: v for k, v in resolved.items() if k not in self.options})
         self.options.update(
             {
@@ -217,6 +218,7 @@ class PaperModel(GraspModel):
 
     def _adopt_checkpoint_options(self, given: dict, path) -> None:
         ckpt = self.checkpoint_data
+        assert ckpt is not None  # called only with a checkpoint
         if ckpt.get("model") != self.NAME:
             raise PluginError(
                 f"{path}: a checkpoint of {ckpt.get('model')!r}, not {self.NAME!r}; "
@@ -436,7 +438,8 @@ class PaperModel(GraspModel):
         self.net, _ = self._build_net(self.n_classes, load_weights=False)
         self.net.load_state_dict(ckpt["state_dict"])
         self.net.to(self.device).eval()
-        self.history_, self.best_epoch_ = ckpt.get("history"), ckpt.get("best_epoch")
+        # an older checkpoint may lack them (then None)
+        self.history_, self.best_epoch_ = ckpt.get("history"), ckpt.get("best_epoch")  # type: ignore[assignment]
         self.fitted = True
 
     # ----------------------------------------------------------------- predict
@@ -506,7 +509,7 @@ class GraspViT(PaperModel):
 
         o = self.options
         arch = str(o["arch"])
-        kwargs = {"img_size": self.image_size, "num_classes": 0}
+        kwargs: dict[str, Any] = {"img_size": self.image_size, "num_classes": 0}
         if o.get("depth"):
             kwargs["depth"] = int(o["depth"])
         if o.get("width"):
@@ -530,7 +533,14 @@ class GraspViT(PaperModel):
             )
         cfg = getattr(model, "pretrained_cfg", {}) or {}
         info = {"backbone": arch, "pretraining": f"weights {weights}" if weights else "random init"}
-        return model, int(model.num_features), cfg.get("mean", (0.5,) * 3), cfg.get("std", (0.5,) * 3), info
+        dim = int(model.num_features)  # type: ignore[arg-type]  # a timm model's feature width, an int
+        return (
+            model,
+            dim,
+            cfg.get("mean", (0.5,) * 3),
+            cfg.get("std", (0.5,) * 3),
+            info,
+        )
 
     @staticmethod
     def _check_timm_keys(arch, kwargs, path):
