@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from spbench.api import ScoreResult, parse_penalties, score_files, summary_text
+from spbench.api import ScoreResult, is_run_folder, parse_penalties, score_files, score_run_folder, summary_text
 from spbench.cli.options import from_config
 from spbench.config import (
     BOOTSTRAP_UNITS,
@@ -29,7 +29,7 @@ def parse_calibrators(value: str | None) -> tuple[str, ...]:
 
 
 @click.command("score")
-@click.argument("predictions", type=click.Path(dir_okay=False, path_type=Path))
+@click.argument("predictions", type=click.Path(path_type=Path))
 @click.option(
     "--truth",
     "truth_path",
@@ -42,8 +42,12 @@ def parse_calibrators(value: str | None) -> tuple[str, ...]:
     "split",
     "--split",
     "split_name",
-    help="Frozen split of --dataset (a name such as seed0, or a split file); with --truth, the frozen "
-    "split file the truth was cut from (checked against it; the scores carry its hash).",
+    show_default=False,
+    help="Frozen split of --dataset (a name such as seed0, or a split file; with --dataset, default "
+    f"{DEFAULT_SPLIT}); with "
+    "--truth, the frozen split file the truth was cut from (checked against it; the scores carry its hash) "
+    "(without it: no split hash, and score notes what the truth alone cannot tell); a run folder "
+    "brings its own.",
 )
 @from_config(score_files, "size", "--size", help="Dataset size of --dataset.")
 @from_config(score_files, "vocabulary", "--vocabulary", help="Grasp vocabulary: a built-in name or a JSON/YAML file.")
@@ -80,8 +84,8 @@ def parse_calibrators(value: str | None) -> tuple[str, ...]:
 @click.option(
     "--cloud",
     "cloud_path",
-    type=click.Path(dir_okay=False, path_type=Path),
-    help="Cloud model predictions: adds the HGN routing / UUI analysis.",
+    type=click.Path(path_type=Path),
+    help="Cloud model predictions, or its run folder: adds the HGN routing / UUI analysis.",
 )
 @click.option(
     "--latency",
@@ -131,7 +135,7 @@ def parse_calibrators(value: str | None) -> tuple[str, ...]:
     "--out",
     "out_dir",
     type=click.Path(file_okay=False, path_type=Path),
-    help="Output directory [default: <predictions stem>-scores beside the file].",
+    help="Output directory [default: <predictions stem>-scores beside the file; RUN/scores for a run folder].",
 )
 @click.option("--force", is_flag=True, help="Overwrite the result files of an existing --out.")
 @click.option("--no-figures", is_flag=True, help="Skip the PNG/SVG figures.")
@@ -159,7 +163,12 @@ def score(
     force,
     no_figures,
 ):
-    """Score PREDICTIONS (CSV or Parquet) against ground truth.
+    """Score PREDICTIONS (CSV or Parquet) against ground truth, or score a run folder again.
+
+    PREDICTIONS may be a run folder of `spbench evaluate --out RUN`: it is scored with its own
+    split, truth and vocabulary and, unless scoring options are given, the options it was scored
+    with, into RUN/scores (--force to replace them): the same scores.json as evaluate wrote.
+    `spbench score EDGE_RUN --cloud CLOUD_RUN` adds the HGN analysis of two runs.
 
     Writes scores.json (conventional and semantic-projection accuracy with
     bootstrap intervals, ECE/MCE/Brier/NLL raw and after each calibrator, on
@@ -183,8 +192,36 @@ def score(
             seed=seed,
             bootstrap_unit=bootstrap_unit,
         )
+    ctx = click.get_current_context()
+    if is_run_folder(predictions):
+        if truth_path is not None or dataset is not None:
+            raise click.UsageError(
+                f"{predictions} is a run folder: it brings its own ground truth; drop --truth/--dataset, "
+                "or pass its predictions.parquet instead"
+            )
+        scoring = ("n_bins", "calibrators", "n_resamples", "bootstrap_unit", "seed")
+        given_options = any(ctx.get_parameter_source(n) == click.core.ParameterSource.COMMANDLINE for n in scoring)
+        result = score_run_folder(
+            predictions,
+            cloud=cloud_path,
+            config=config if given_options else None,
+            latency=latency_path,
+            hgn=hgn,
+            out=out_dir,
+            overwrite=force,
+            figures=not no_figures,
+        )
+        echo_score_result(result, figures=not no_figures)
+        return
+    if predictions.is_dir():
+        raise click.BadParameter(
+            f"{predictions} is a folder without run.json: pass a predictions file, or a run folder of spbench evaluate",
+            param_hint="PREDICTIONS",
+        )
+    if cloud_path is not None and is_run_folder(cloud_path):
+        cloud_path = cloud_path / "predictions.parquet"
     # --split given with --truth (on the command line, or a non-default value from ctx.invoke)
-    source = click.get_current_context().get_parameter_source("split_name")
+    source = ctx.get_parameter_source("split_name")
     given = source == click.core.ParameterSource.COMMANDLINE or split_name != DEFAULT_SPLIT
     out_dir = out_dir or predictions.with_name(predictions.name.split(".")[0] + "-scores")
     result = score_files(
@@ -212,6 +249,8 @@ def echo_score_result(result: ScoreResult, *, figures: bool = True) -> None:
         click.echo(
             f"note: kept {out / rel}: an earlier run wrote it, but it has changed since, so it is not removed", err=True
         )
+    for caveat in result.caveats:
+        click.echo(f"note: not known from the truth table alone: {caveat}", err=True)
     click.echo(summary_text(result.summary))
     click.echo(
         f"wrote {out}/scores.json"

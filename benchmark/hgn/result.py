@@ -370,7 +370,8 @@ def compute_hgn(
         "thresholds": {"min": 0.0, "max": 1.0, "n": int(DEFAULT_THRESHOLDS.size)},
         "bootstrap": {
             "method": method,
-            "unit": "object type" if method == "cluster" else "sample",
+            # what the cluster bootstrap resamples: groups where the truth gives them, else object types
+            "unit": ("object type" if groups is None else "group") if method == "cluster" else "sample",
             "n_resamples": int(n_resamples),
             "seed": int(seed),
             "confidence": 0.95,

@@ -72,6 +72,9 @@ class ScoreResult:
     out: Path | None = None
     removed: tuple[str, ...] = ()
     kept: tuple[str, ...] = ()
+    #: what the ground truth could not tell (a truth table given without its split: no split hash,
+    #: no train-majority line, no groups), printed by ``spbench score``; not in scores.json
+    caveats: tuple[str, ...] = ()
 
     @property
     def document(self) -> ScoresDocument:

@@ -101,6 +101,36 @@ def _shared_strings(values: NDArray[Any]) -> NDArray[Any]:
     return shared
 
 
+def unknown_grasp_message(source: str, grasp: NDArray[Any], unknown: list[str], vocabulary: Vocabulary) -> str:
+    """The unknown grasp names of a truth table, with the rows they take, and where a vocabulary may be."""
+    rows = int(np.isin(grasp, unknown).sum())
+    hint = "pass --vocabulary FILE (the vocabulary the labels were written in)"
+    for folder in (Path(source).parent, Path(source).parent.parent):
+        if (folder / "vocabulary.json").is_file():  # a run folder's vocabulary, beside its truth
+            hint = f"pass --vocabulary {folder / 'vocabulary.json'} (the run's vocabulary)"
+            break
+    names = ", ".join(repr(str(u)) for u in unknown[:5]) + (
+        f" (and {len(unknown) - 5} more)" if len(unknown) > 5 else ""
+    )
+    return (
+        f"{source}: unknown grasp types {names} in {rows} {'row' if rows == 1 else 'rows'} of {len(grasp)}; "
+        f"vocabulary {vocabulary.name!r} expects {', '.join(vocabulary.ids)}; {hint}"
+    )
+
+
+def truth_caveats(truth: GroundTruth, split_info: SplitInfo | None) -> list[str]:
+    """What scoring a truth table cannot know, where it was given without its frozen split
+    (``split_info`` None): each missing piece, and what the scores do instead."""
+    if split_info:
+        return []
+    caveats = ["no split file: the scores carry no split hash (pass --split FILE, or score the run folder)"]
+    if not (truth.split == "train").any():
+        caveats.append("no train rows: no train-majority chance line, and no train label noise")
+    if truth.groups is None:
+        caveats.append("no group column: the bootstrap resamples object types, not groups")
+    return caveats
+
+
 def truth_from_frame(frame: pd.DataFrame, vocabulary: Vocabulary, *, source: str = "truth") -> GroundTruth:
     """Validate a ground-truth DataFrame and encode its grasp labels."""
     missing = [c for c in TRUTH_COLUMNS if c not in frame.columns]
@@ -133,10 +163,7 @@ def truth_from_frame(frame: pd.DataFrame, vocabulary: Vocabulary, *, source: str
     grasp = frame["grasp_type"].astype(str).to_numpy()
     unknown = sorted(set(grasp) - set(vocabulary.ids))
     if unknown:
-        problems.append(
-            f"{source}: unknown grasp types {describe_ids(unknown)}; vocabulary "
-            f"{vocabulary.name!r} expects {', '.join(vocabulary.ids)}"
-        )
+        problems.append(unknown_grasp_message(source, grasp, unknown, vocabulary))
     objects = _shared_strings(frame["object_type"].astype(str).to_numpy())
     groups = None
     if "group" in frame.columns:
