@@ -31,6 +31,7 @@ import shutil
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 from urllib.parse import quote
 
 import pandas as pd
@@ -224,7 +225,7 @@ def hgn_groups(rows, ends=None, facets=None) -> list[dict]:
     for row in rows:
         by_pair.setdefault(row["pair"], []).append(row)
     facets = facets or {}
-    groups = []
+    groups: list[dict[str, Any]] = []
     for name, items in by_pair.items():
         lead = next((r for r in items if r.get("chosen")), items[0])
         refs = []
@@ -855,7 +856,7 @@ def build_site(
                 f"others with {option('exclude_invalid')} (the site then lists the refused ones)"
             ]
         )
-    entries = ledgers.read_ledger(ledger)
+    entries = ledgers.read_ledger(None if ledger is None else Path(ledger))
     tables = build_tables(submissions, ledger=entries)  # ranked as in Python: build_tables' paired default
     drawn = site_pairs(
         submissions,
