@@ -24,9 +24,10 @@ import csv
 import io
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import torch
@@ -63,7 +64,7 @@ class Recipe:
         if not 0.0 <= self.label_smoothing < 1.0:
             raise ValueError(f"label_smoothing {self.label_smoothing}; expected 0 <= value < 1")
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         return asdict(self)
 
 
@@ -116,17 +117,25 @@ def augment(x: torch.Tensor, recipe: Recipe, gen: torch.Generator) -> torch.Tens
 class TrainResult:
     """What :func:`train_classifier` returns: the kept weights and the per-epoch curve."""
 
-    state_dict: dict
-    history: list[dict]
+    state_dict: dict[str, Any]
+    history: list[dict[str, Any]]
     best_epoch: int
     resumed_from: int  # epochs found finished in state.pt (0: a fresh start)
 
 
-def _to_cpu(state: dict) -> dict:
+def _to_cpu(state: Mapping[str, torch.Tensor]) -> dict[str, torch.Tensor]:
     return {k: v.detach().to("cpu", copy=True) for k, v in state.items()}
 
 
-def _accuracy(model, x_val, y_val, prepare, batch_size, device, amp) -> float:
+def _accuracy(
+    model: torch.nn.Module,
+    x_val: torch.Tensor,
+    y_val: torch.Tensor,
+    prepare: Callable[[torch.Tensor], torch.Tensor],
+    batch_size: int,
+    device: str,
+    amp: bool,
+) -> float:
     model.eval()
     correct = 0
     with torch.inference_mode():
@@ -138,7 +147,7 @@ def _accuracy(model, x_val, y_val, prepare, batch_size, device, amp) -> float:
     return correct / max(1, len(x_val))
 
 
-def autocast(device: str, amp: bool):
+def autocast(device: str, amp: bool) -> torch.autocast:
     """``torch.autocast`` in bfloat16 (float16 where bf16 is unsupported) on CUDA when ``amp``; else a no-op."""
     if amp and str(device).startswith("cuda"):
         dtype = torch.bfloat16 if torch.cuda.is_bf16_supported() else torch.float16
@@ -155,7 +164,7 @@ def train_classifier(
     *,
     recipe: Recipe,
     seed: int,
-    prepare: Callable,
+    prepare: Callable[[torch.Tensor], torch.Tensor],
     folder: Path,
     device: str = "cpu",
     amp: bool = True,
@@ -182,7 +191,7 @@ def train_classifier(
     )
     torch.manual_seed(seed)
     gen = torch.Generator().manual_seed(seed)
-    history: list[dict] = []
+    history: list[dict[str, Any]] = []
     best_acc, best_epoch, best_state = -1.0, -1, None
     start_epoch = 0
     state_path = folder / STATE_FILE
@@ -211,14 +220,18 @@ def train_classifier(
             with autocast(device, amp):
                 loss = F.cross_entropy(model(prepare(xb)).float(), yb, label_smoothing=recipe.label_smoothing)
             opt.zero_grad(set_to_none=True)
-            scaler.scale(loss).backward()
+            scaler.scale(loss).backward()  # type: ignore[no-untyped-call]  # torch leaves backward unannotated
             scaler.step(opt)
             scaler.update()
             sched.step()
             total += float(loss.detach()) * len(idx)
             seen += len(idx)
         has_val = x_val is not None and len(x_val) > 0
-        acc = _accuracy(model, x_val, y_val, prepare, recipe.batch_size, device, amp) if has_val else float("nan")
+        acc = (
+            _accuracy(model, x_val, y_val, prepare, recipe.batch_size, device, amp)
+            if has_val and x_val is not None and y_val is not None
+            else float("nan")
+        )
         row = {
             "epoch": epoch + 1,
             "train_loss": total / max(1, seen),
@@ -261,7 +274,7 @@ def train_classifier(
     return TrainResult(state_dict=best_state, history=history, best_epoch=best_epoch, resumed_from=start_epoch)
 
 
-def _save_state(path: Path, state: dict) -> None:
+def _save_state(path: Path, state: dict[str, Any]) -> None:
     buffer = io.BytesIO()
     torch.save(state, buffer)
     write_bytes_atomic(path, buffer.getvalue())
@@ -270,7 +283,7 @@ def _save_state(path: Path, state: dict) -> None:
 # --------------------------------------------------------------------------- curve
 
 
-def write_curve(folder: Path, history: list[dict]) -> None:
+def write_curve(folder: Path, history: list[dict[str, Any]]) -> None:
     """``curve.csv`` (one row per epoch) and ``curve.png`` (train loss and validation accuracy)."""
     fields = ["epoch", "train_loss", "val_accuracy", "lr", "seconds", "cpu_seconds"]
     text = io.StringIO()
