@@ -8,6 +8,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from spbench.leaderboard.values import Value
 
@@ -54,7 +55,7 @@ def rank_with_ties(lows: Sequence[float], highs: Sequence[float], *, higher_is_b
     return [int(1 + c) if good else None for c, good in zip(counts, ok)]
 
 
-def paired_ranks(replicates, *, confidence: float = 0.95) -> tuple[list[int], np.ndarray]:
+def paired_ranks(replicates: ArrayLike, *, confidence: float = 0.95) -> tuple[list[int], np.ndarray]:
     """Ranks from paired replicates ``(R, E)``: entry a beats b iff the interval of a − b lies above 0.
 
     Returns the ranks (1 + number of entries that beat it) and the boolean
@@ -77,7 +78,7 @@ def paired_ranks(replicates, *, confidence: float = 0.95) -> tuple[list[int], np
     return [int(1 + c) for c in beats.sum(axis=0)], beats
 
 
-def leader_differences(replicates, estimates, *, confidence: float = 0.95) -> list[Value]:
+def leader_differences(replicates: ArrayLike, estimates: ArrayLike, *, confidence: float = 0.95) -> list[Value]:
     """Per entry, the paired interval of (entry − leader); the leader has the highest estimate."""
     reps = np.asarray(replicates, dtype=np.float64)
     est = np.asarray(estimates, dtype=np.float64)

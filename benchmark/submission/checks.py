@@ -457,7 +457,7 @@ def default_jobs() -> int:
     return max(1, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1))
 
 
-def _rescore_tasks(folders: list[Path], frozen: dict[str, str]) -> list[tuple[Path, dict, str]]:
+def _rescore_tasks(folders: list[Path], frozen: dict[str, str]) -> list[tuple[Path, dict[str, Any], str]]:
     """What validation will re-score, read without trusting anything (a folder with a link or a
     special file is skipped; its validation reports it): every seed's predictions and scores.json
     on a frozen split."""

@@ -157,7 +157,7 @@ def _run_truth(run: RunInput) -> Path | None:
     return path if path is not None and path.is_file() else None
 
 
-def _design_problems(seeds: dict[str, RunInput], designs: dict[str, dict | None]) -> list[str]:
+def _design_problems(seeds: dict[str, RunInput], designs: dict[str, dict[str, Any] | None]) -> list[str]:
     """Seeds of one entry must be seeds of one split design: the same manifest, the same way of choosing
     the unseen side (splitter with one unseen share, or the same split column)."""
     if len({json.dumps(d, sort_keys=True) for d in designs.values()}) <= 1:

@@ -83,7 +83,7 @@ class SeedRecord(BaseModel):
 
     @field_validator("split_hash", "predictions_sha256", "truth_sha256")
     @classmethod
-    def _check_sha(cls, value):
+    def _check_sha(cls, value: str | None) -> str | None:
         if value is not None and not _SHA256_PATTERN.match(value):
             raise ValueError("must be 64 lower-case hex digits (a SHA-256)")
         return value
@@ -106,10 +106,10 @@ class DeclaredPair(BaseModel):
 
     @field_validator("cloud", "edge")
     @classmethod
-    def _check_other(cls, value):
+    def _check_other(cls, value: str | None) -> str | None:
         return None if value is None else check_entry_name(value)
 
-    def model_post_init(self, _context) -> None:
+    def model_post_init(self, _context: Any) -> None:
         if (self.cloud is None) == (self.edge is None):
             raise ValueError("name exactly one of 'cloud' (this entry is the edge) or 'edge' (this entry is the cloud)")
 
@@ -201,14 +201,14 @@ class SubmissionMeta(BaseModel):
 
     @field_validator("authors")
     @classmethod
-    def _check_authors(cls, value):
+    def _check_authors(cls, value: tuple[str, ...]) -> tuple[str, ...]:
         if any(not a.strip() for a in value):
             raise ValueError("an author is empty")
         return value
 
     @field_validator("url")
     @classmethod
-    def _check_url(cls, value):
+    def _check_url(cls, value: str | None) -> str | None:
         # Only web links: a "javascript:" or "file:" link would be rendered on the site.
         if value is not None and not re.match(r"^https?://[^\s]+$", value):
             raise ValueError(f"must be an http:// or https:// link; found {value!r}")
@@ -216,7 +216,7 @@ class SubmissionMeta(BaseModel):
 
     @field_validator("seeds")
     @classmethod
-    def _check_seed_names(cls, value):
+    def _check_seed_names(cls, value: dict[str, SeedRecord]) -> dict[str, SeedRecord]:
         bad = [k for k in value if not _SEED_PATTERN.match(k)]
         if bad:
             raise ValueError(f"seed folders must be named seedN (seed0, seed1, ...); found {bad}")
@@ -234,14 +234,15 @@ class _StrictLoader(yaml.SafeLoader):
     """A safe YAML loader that rejects repeated keys (YAML would keep the last silently)."""
 
 
-def _construct_mapping(loader, node, deep=False):
+def _construct_mapping(loader: yaml.SafeLoader, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
     keys = set()
     for key_node, _ in node.value:
         key = loader.construct_object(key_node, deep=deep)
         if key in keys:
             raise yaml.constructor.ConstructorError(None, None, f"repeated key {key!r}", key_node.start_mark)
         keys.add(key)
-    return yaml.SafeLoader.construct_mapping(loader, node, deep=deep)
+    mapping: dict[Any, Any] = yaml.SafeLoader.construct_mapping(loader, node, deep=deep)
+    return mapping
 
 
 _StrictLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping)
@@ -275,7 +276,7 @@ def meta_to_yaml(meta: SubmissionMeta) -> str:
         "# spbench leaderboard submission (see submissions/README.md).\n"
         "# Unknown fields are errors; check with `spbench leaderboard validate`.\n"
     )
-    return header + yaml.safe_dump(data, sort_keys=False, allow_unicode=True, width=100)
+    return header + str(yaml.safe_dump(data, sort_keys=False, allow_unicode=True, width=100))
 
 
 def meta_problems(raw: object, *, source: str) -> tuple[SubmissionMeta | None, list[str]]:
