@@ -44,8 +44,9 @@ from __future__ import annotations
 
 import datetime as _dt
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, replace
+from typing import Any
 
 import numpy as np
 
@@ -69,6 +70,7 @@ from spbench.leaderboard.values import (
     mean_values,
     seed_values,
 )
+from spbench.submission.checks import SeedScores, Submission
 from spbench.submission.ledger import BUNDLED_ENTRIES, read_ledger
 from spbench.submission.verify import reproduction_status
 
@@ -84,6 +86,12 @@ __all__ = [
 ]
 
 
+#: What separates tables: (dataset, size, dataset version, vocabulary name, its grasp types).
+_Context = tuple[Any, ...]
+#: One table member: a submission and the seeds it shows there.
+_Member = tuple[Submission, Sequence[SeedScores]]
+
+
 @dataclass(frozen=True)
 class Entry:
     """One row of a table: a submission's metadata and its numbers on the table's seeds."""
@@ -96,7 +104,7 @@ class Entry:
     uses_depth: bool
     latency_source: str
     seeds: tuple[str, ...]
-    values: dict = field(default_factory=dict)  # metric key -> Value
+    values: dict[str, Value] = field(default_factory=dict)  # metric key -> Value
     #: the calibrator with the lowest mean unseen ECE (an oracle choice: picked on unseen data)
     best_calibrator: str | None = None
     best_calibrator_ece_unseen: Value | None = None
@@ -160,7 +168,7 @@ class Table:
 # ------------------------------------------------------------------ ranking
 
 
-def _latency_hardware(seeds) -> str:
+def _latency_hardware(seeds: Sequence[SeedScores]) -> str:
     """ "CPU model, N thread(s)" from the seeds' latency.json (the first that names it), else ""."""
     for seed in seeds:
         record = seed.records.get("latency.json") or {}
@@ -174,7 +182,7 @@ def _latency_hardware(seeds) -> str:
     return ""
 
 
-def _latency_median(seeds) -> float:
+def _latency_median(seeds: Sequence[SeedScores]) -> float:
     values = [_num(_get(s.records.get("latency.json") or {}, ("median_ms",))) for s in seeds]
     values = [v for v in values if math.isfinite(v)]
     return float(np.mean(values)) if values else float("nan")
@@ -187,7 +195,7 @@ def pretraining_kind(pretraining: str | None) -> str:
     return "scratch" if pretraining.strip().lower() in ("none", "scratch", "from scratch") else "pretrained"
 
 
-def _entry(submission, seeds, ledger=None) -> Entry:
+def _entry(submission: Submission, seeds: Sequence[SeedScores], ledger: dict[str, Any] | None = None) -> Entry:
     meta = submission.meta
     values = mean_values([seed_values(s.scores) for s in seeds])
     best, best_value = best_calibrator(values)
@@ -215,12 +223,12 @@ def _entry(submission, seeds, ledger=None) -> Entry:
     )
 
 
-def _seeds_mean(seeds, path: tuple[str, ...]) -> float | None:
+def _seeds_mean(seeds: Sequence[SeedScores], path: tuple[str, ...]) -> float | None:
     values = [_num(_get(s.scores, path)) for s in seeds]
     return float(np.mean(values)) if values and all(math.isfinite(v) for v in values) else None
 
 
-def chance_lines(seeds) -> tuple[float, float | None, float | None]:
+def chance_lines(seeds: Sequence[SeedScores]) -> tuple[float, float | None, float | None]:
     """(1/K, train-majority accuracy on unseen types, label-noise ceiling on unseen types) of a table's seeds
     (means over the seeds; None where a seed does not record it)."""
     return (
@@ -230,7 +238,7 @@ def chance_lines(seeds) -> tuple[float, float | None, float | None]:
     )
 
 
-def _ranked(entries: list[Entry], chance: float, replicates=None) -> tuple[Entry, ...]:
+def _ranked(entries: list[Entry], chance: float, replicates: np.ndarray | None = None) -> tuple[Entry, ...]:
     sp = [e.values[RANK_METRIC] for e in entries]
     ranks: list[int] | list[int | None]
     leaders: list[Value] | list[None]
@@ -245,7 +253,7 @@ def _ranked(entries: list[Entry], chance: float, replicates=None) -> tuple[Entry
         above = None if not value.has_interval else bool(value.low > chance)
         out.append(replace(entry, rank=rank, above_chance=above, leader_difference=lead))
 
-    def order(e: Entry):
+    def order(e: Entry) -> tuple[bool, int, float, str]:
         est = e.values[RANK_METRIC].estimate
         return (e.rank is None, e.rank or 0, -(est if math.isfinite(est) else -math.inf), e.name)
 
@@ -255,12 +263,12 @@ def _ranked(entries: list[Entry], chance: float, replicates=None) -> tuple[Entry
 # ------------------------------------------------------------------ tables
 
 
-def _slug(*parts) -> str:
+def _slug(*parts: object) -> str:
     text = "-".join(str(p) for p in parts if p not in (None, ""))
     return "".join(c if c.isalnum() or c in "-_." else "-" for c in text).strip("-").lower()
 
 
-def _context(seed) -> tuple:
+def _context(seed: SeedScores) -> _Context:
     split = seed.split
     vocab = seed.scores["vocabulary"]
     return (
@@ -272,7 +280,7 @@ def _context(seed) -> tuple:
     )
 
 
-def _title(context, seeds, hashes, custom, kind) -> str:
+def _title(context: _Context, seeds: Sequence[str], hashes: tuple[str, ...], custom: bool, kind: str) -> str:
     dataset, size, _version, vocab, _ = context
     where = " · ".join(str(p) for p in (dataset, size) if p) or "custom ground truth"
     if custom:
@@ -285,7 +293,12 @@ def _title(context, seeds, hashes, custom, kind) -> str:
     return f"{where} · {what}{vocab_part}"
 
 
-def build_tables(submissions, *, paired=sp_replicates, ledger=None) -> list[Table]:
+def build_tables(
+    submissions: Sequence[Submission],
+    *,
+    paired: Callable[[Sequence[_Member]], np.ndarray | None] | None = sp_replicates,
+    ledger: dict[str, Any] | None = None,
+) -> list[Table]:
     """Main tables (one per identical set of splits) then per-seed tables (one per split hash).
 
     The one ranking path: the site (:func:`spbench.leaderboard.build.build_site`), leaderboard.json and
@@ -302,8 +315,8 @@ def build_tables(submissions, *, paired=sp_replicates, ledger=None) -> list[Tabl
     """
     if not isinstance(ledger, dict):
         ledger = read_ledger(ledger)
-    main_groups: dict[tuple, list] = {}
-    seed_groups: dict[tuple, list] = {}
+    main_groups: dict[tuple[_Context, tuple[str, ...]], list[_Member]] = {}
+    seed_groups: dict[tuple[_Context, tuple[str, ...]], list[_Member]] = {}
     for sub in submissions:
         seeds = sorted(sub.seeds, key=lambda s: s.index)
         if not seeds:
@@ -314,7 +327,7 @@ def build_tables(submissions, *, paired=sp_replicates, ledger=None) -> list[Tabl
         for seed in seeds:
             seed_groups.setdefault((context, (seed.split_hash,)), []).append((sub, [seed]))
 
-    def make(kind: str, key, members) -> Table:
+    def make(kind: str, key: tuple[_Context, tuple[str, ...]], members: list[_Member]) -> Table:
         context, hashes = key
         seeds = members[0][1]
         chance, majority, ceiling = chance_lines(seeds)
@@ -353,11 +366,11 @@ def build_tables(submissions, *, paired=sp_replicates, ledger=None) -> list[Tabl
             else (RANK_UNPAIRED if paired is None else (RANK_CUSTOM if custom else RANK_INTERVALS)),
         )
 
-    def order(item):
+    def order(item: tuple[tuple[_Context, tuple[str, ...]], list[_Member]]) -> tuple[Any, ...]:
         (context, hashes), members = item
         return (-len(members), -len(hashes), tuple(str(c) for c in context[:4]), hashes)
 
-    def seed_order(item):
+    def seed_order(item: tuple[tuple[_Context, tuple[str, ...]], list[_Member]]) -> tuple[Any, ...]:
         (context, _hashes), members = item
         return (tuple(str(c) for c in context[:4]), members[0][1][0].index, _hashes)
 
@@ -381,7 +394,7 @@ def _unique_ids(tables: list[Table]) -> list[Table]:
     return out
 
 
-def seed_table(submission) -> list[dict]:
+def seed_table(submission: Submission) -> list[dict[str, Any]]:
     """Per-seed rows of one submission (for its page): seed, split, hash and every Value."""
     rows = []
     for seed in sorted(submission.seeds, key=lambda s: s.index):
@@ -405,13 +418,13 @@ def seed_table(submission) -> list[dict]:
 # ------------------------------------------------------------------ flat exports
 
 
-def _clean(x):
+def _clean(x: object) -> object:
     if isinstance(x, float) and not math.isfinite(x):
         return None
     return x
 
 
-def table_records(tables: Sequence[Table]) -> list[dict]:
+def table_records(tables: Sequence[Table]) -> list[dict[str, Any]]:
     """One flat row per (table, entry): what leaderboard.csv holds (fractions, NaN as empty)."""
     rows = []
     for t in tables:
@@ -472,10 +485,12 @@ def table_records(tables: Sequence[Table]) -> list[dict]:
     return rows
 
 
-def leaderboard_document(tables: Sequence[Table], submissions, *, toolkit_version: str) -> dict:
+def leaderboard_document(
+    tables: Sequence[Table], submissions: Sequence[Submission], *, toolkit_version: str
+) -> dict[str, Any]:
     """The content of leaderboard.json: every table with its entries, and every submission's metadata."""
 
-    def entry_dict(e: Entry) -> dict:
+    def entry_dict(e: Entry) -> dict[str, Any]:
         return {
             "rank": e.rank,
             "name": e.name,
