@@ -27,7 +27,15 @@ from pathlib import Path
 
 import numpy as np
 
-from spbench.baselines.backbone import DEFAULT_ARCH, PACKAGE, FrozenEmbedder, InputConfig, embed_files, pretraining_of
+from spbench.baselines.backbone import (
+    BACKBONE_OPTIONS,
+    DEFAULT_ARCH,
+    PACKAGE,
+    FrozenEmbedder,
+    InputConfig,
+    embed_files,
+    pretraining_of,
+)
 from spbench.baselines.common import (
     check_fit_inputs,
     classifier_probs,
@@ -195,6 +203,20 @@ class AttributeBottleneck(GraspModel):
     """
 
     NAME = "attribute-bottleneck"
+    #: what each option means (``spbench models list --details``)
+    OPTIONS = {
+        **BACKBONE_OPTIONS,
+        "corpus": "a folder written by `spbench data attributes`; None: rendered once into the cache",
+        "corpus_types": "procedural object types of the rendered corpus",
+        "corpus_per_type": "images per corpus type",
+        "corpus_resolution": "corpus image side in pixels",
+        "corpus_seed": "seed of the rendered corpus",
+        "include_benchmark_types": "also render the benchmark's own object types into the corpus",
+        "grasp_input": "what the grasp head reads: 'attributes' or 'attributes+embedding'",
+        "C_attr": "inverse L2 strength of the attribute heads",
+        "alpha_size": "ridge strength of the size head",
+        "C_grasp": "inverse L2 strength of the grasp head",
+    }
     #: Metadata of the default configuration (``spbench models list --details`` reads it without
     #: constructing the model); each instance sets its own.
     metadata = ModelMetadata(
@@ -218,8 +240,8 @@ class AttributeBottleneck(GraspModel):
         self,
         weights: str | None = None,
         arch: str = DEFAULT_ARCH,
-        view: str = "crop",
-        crop_share: float = 0.5,
+        view: str | None = None,
+        crop_share: float | None = None,
         image_size: int = 224,
         corpus: str | None = None,
         corpus_types: int = 150,
@@ -250,10 +272,12 @@ class AttributeBottleneck(GraspModel):
         )
         self.grasp_input, self.seed, self.feature_cache = grasp_input, int(seed), feature_cache
         self.C_attr, self.alpha_size, self.C_grasp = float(C_attr), float(alpha_size), float(C_grasp)
+        inputs = InputConfig.from_options(view, crop_share, int(image_size))  # None: not given
+        view = inputs.view
         self.embedder = FrozenEmbedder(
             arch,
             weights,
-            InputConfig(view, float(crop_share), int(image_size)),
+            inputs,
             seed=self.seed,
             threads=threads,
             batch_size=batch_size,

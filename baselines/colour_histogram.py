@@ -20,6 +20,7 @@ from spbench.baselines.common import (
     declared_vocabulary,
     fit_context,
     focus_histograms,
+    refuse_without_gaze,
     to_float32_probs,
     uniform_probs,
 )
@@ -29,6 +30,8 @@ from spbench.plugin import Batch, GraspModel, LabelledSamples, ModelMetadata, Mo
 RESOLUTION = (64, 64)
 
 
+#: The side of the focus window, as a share of the shorter image side, unless ``window`` is given.
+WINDOW = 0.25
 #: The views the model can take: the focus window, or (a dataset without gaze) the whole image.
 VIEWS = {
     None: "the focus window (the whole image for a dataset without gaze)",
@@ -78,10 +81,22 @@ class ColourHistogramModel(GraspModel):
     #: Metadata of the default configuration (``spbench models list --details`` reads it without
     #: constructing the model); each instance sets its own.
     metadata = declaration(16, 1.0, 13, "learned")
+    #: what each option means (``spbench models list --details``)
+    OPTIONS = {
+        "bins": "histogram bins per RGB channel (2..256)",
+        "window": f"None: {WINDOW}; the focus window's side as a share of the shorter image side; refused "
+        "without gaze (the whole image is used)",
+        "C": "inverse L2 strength of the logistic regression",
+        "seed": "seed of the logistic regression",
+        "vocabulary": "None: learn the run's vocabulary in fit; or a vocabulary name or file",
+    }
 
     def __init__(
-        self, bins: int = 16, window: float = 0.25, C: float = 1.0, seed: int = 0, vocabulary: str | None = None
+        self, bins: int = 16, window: float | None = None, C: float = 1.0, seed: int = 0, vocabulary: str | None = None
     ):
+        # window None: not given (0.25); a given window is refused on samples without gaze (fit)
+        self.given = {} if window is None else {"window": float(window)}
+        window = WINDOW if window is None else window
         if not 2 <= int(bins) <= 256 or not 0.0 < float(window) <= 1.0 or not float(C) > 0:
             raise PluginError(
                 f"colour-histogram: bins={bins} (expected 2..256), window={window} "
@@ -109,6 +124,7 @@ class ColourHistogramModel(GraspModel):
 
         check_fit_inputs(train, model="colour-histogram")
         self.n_classes, self.whole_image = fit_context(train, self.vocabulary, self.n_classes)
+        refuse_without_gaze(self.whole_image, self.given, model="colour-histogram")
         self.metadata = declaration(self.bins, self.C, self.n_classes, self.vocabulary, self.whole_image)
         xs, ys = [], []
         for batch, labels in train.batches(256):

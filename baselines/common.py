@@ -129,6 +129,18 @@ def fit_context(train: LabelledSamples, declared: str, n_classes: int) -> tuple[
     return n_classes, extra.get("focus") == "none"
 
 
+def refuse_without_gaze(whole: bool, given: dict[str, Any], *, model: str) -> None:
+    """On samples without gaze (``whole``, from :func:`fit_context`), refuse the options the user
+    gave (``given``: name -> value, only those given) that apply only around a focus point: they would
+    be silently replaced by the whole image while run.json records them (issue 25, point 2)."""
+    if whole and given:
+        shown = " -o ".join(f"{k}={v:g}" if isinstance(v, float) else f"{k}={v}" for k, v in given.items())
+        raise PluginError(
+            f"{model}: -o {shown} cannot apply: the samples have no gaze (focus: none), so there is no "
+            "focus point to crop around; drop the option (without gaze the model uses the whole image)"
+        )
+
+
 def quiet() -> bool:
     """Whether the run asked for no progress output (``spbench evaluate --quiet`` sets
     ``SPBENCH_QUIET=1`` for the model process)."""

@@ -12,7 +12,15 @@ from __future__ import annotations
 
 import numpy as np
 
-from spbench.baselines.backbone import DEFAULT_ARCH, PACKAGE, FrozenEmbedder, InputConfig, embed_files, pretraining_of
+from spbench.baselines.backbone import (
+    BACKBONE_OPTIONS,
+    DEFAULT_ARCH,
+    PACKAGE,
+    FrozenEmbedder,
+    InputConfig,
+    embed_files,
+    pretraining_of,
+)
 from spbench.baselines.common import (
     check_fit_inputs,
     classifier_probs,
@@ -48,6 +56,8 @@ class EfficientNetProbe(GraspModel):
     """
 
     NAME = "efficientnet-lite0-probe"
+    #: what each option means (``spbench models list --details``)
+    OPTIONS = {**BACKBONE_OPTIONS, "C": "inverse L2 strength of the logistic regression"}
     #: Metadata of the default configuration (``spbench models list --details`` reads it without
     #: constructing the model); each instance sets its own.
     metadata = ModelMetadata(
@@ -71,8 +81,8 @@ class EfficientNetProbe(GraspModel):
         self,
         weights: str | None = None,
         arch: str = DEFAULT_ARCH,
-        view: str = "crop",
-        crop_share: float = 0.5,
+        view: str | None = None,
+        crop_share: float | None = None,
         image_size: int = 224,
         C: float = 0.5,
         seed: int = 0,
@@ -83,10 +93,12 @@ class EfficientNetProbe(GraspModel):
     ):
         self.vocabulary, self.n_classes = declared_vocabulary(vocabulary)
         self.C, self.seed, self.feature_cache = float(C), int(seed), feature_cache
+        inputs = InputConfig.from_options(view, crop_share, int(image_size))  # None: not given
+        view = inputs.view
         self.embedder = FrozenEmbedder(
             arch,
             weights,
-            InputConfig(view, float(crop_share), int(image_size)),
+            inputs,
             seed=self.seed,
             threads=threads,
             batch_size=batch_size,

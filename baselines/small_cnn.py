@@ -21,6 +21,7 @@ from spbench.baselines.common import (
     declared_vocabulary,
     fit_context,
     focus_crop,
+    refuse_without_gaze,
     to_float32_probs,
     uniform_probs,
 )
@@ -65,6 +66,20 @@ class SmallCNN(GraspModel):
     """
 
     NAME = "small-cnn"
+    #: what each option means (``spbench models list --details``)
+    OPTIONS = {
+        "image_size": "network input side in pixels",
+        "crop_share": "None: 0.5; the focus crop's side as a share of the shorter image side; refused without "
+        "gaze (the whole image is used)",
+        "width": "channels of the first block (then 2x, 4x, 4x)",
+        "epochs": "training epochs",
+        "lr": "learning rate (Adam)",
+        "batch_size": "training batch size",
+        "weight_decay": "weight decay",
+        "seed": "seed of torch's random numbers",
+        "threads": "torch.set_num_threads; None: leave the runner's setting",
+        "vocabulary": "None: learn the run's vocabulary in fit; or a vocabulary name or file",
+    }
     #: Metadata of the default configuration (``spbench models list --details`` reads it without
     #: constructing the model); each instance sets its own.
     metadata = ModelMetadata(
@@ -84,7 +99,7 @@ class SmallCNN(GraspModel):
     def __init__(
         self,
         image_size: int = 64,
-        crop_share: float = 0.5,
+        crop_share: float | None = None,
         width: int = 16,
         epochs: int = 15,
         lr: float = 2e-3,
@@ -102,7 +117,9 @@ class SmallCNN(GraspModel):
             torch.set_num_threads(int(threads))
         self.vocabulary, self.n_classes = declared_vocabulary(vocabulary)
         self.whole_image = False
-        self.image_size, self.crop_share = int(image_size), float(crop_share)
+        # crop_share None: not given (0.5); a given share is refused on samples without gaze (fit)
+        self.given = {} if crop_share is None else {"crop_share": float(crop_share)}
+        self.image_size, self.crop_share = int(image_size), 0.5 if crop_share is None else float(crop_share)
         self.epochs, self.lr, self.batch_size = int(epochs), float(lr), int(batch_size)
         self.weight_decay, self.seed = float(weight_decay), int(seed)
         torch.manual_seed(self.seed)
@@ -153,6 +170,7 @@ class SmallCNN(GraspModel):
 
         check_fit_inputs(train, model=self.NAME)
         self.n_classes, self.whole_image = fit_context(train, self.vocabulary, self.n_classes)
+        refuse_without_gaze(self.whole_image, self.given, model=self.NAME)
         torch.manual_seed(self.seed)
         first = cast("nn.Conv2d", self.net[0])  # _build's first layer; Sequential indexing gives a Module
         self.net = _build(self.n_classes, first.out_channels)

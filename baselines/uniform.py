@@ -37,6 +37,9 @@ class UniformModel(GraspModel):
         description="chance reference: probability 1/K for every grasp type (ties go to the first class)",
     )
 
+    #: what each option means (``spbench models list --details``)
+    OPTIONS = {"vocabulary": "the vocabulary whose K grasp types get 1/K each: a name or a file"}
+
     def __init__(self, vocabulary: str = "v1"):
         self.n_classes = load_vocabulary(vocabulary).n_classes
         if vocabulary != "v1":

@@ -18,9 +18,9 @@ may name the object, e.g. ``gs1-apple-0003``).
 from __future__ import annotations
 
 import re
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Any, ClassVar, Literal
 
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
@@ -261,9 +261,14 @@ class GraspModel:
 
     ``fit`` is optional; override it for models the runner should train on
     the seen train split (with the validation split for early stopping).
+    ``OPTIONS`` is optional too: the meaning of each constructor option (``-o NAME=VALUE``), one line
+    each, which ``spbench models list --details`` shows beside the type and default of the signature
+    (:func:`model_options`).
     """
 
     metadata: ModelMetadata
+    #: constructor option name -> what it means (one line); optional
+    OPTIONS: ClassVar[Mapping[str, str]] = {}
 
     def predict(self, batch: Batch) -> ModelOutput:
         """Return per-sample probabilities for ``batch`` (see :class:`ModelOutput`)."""
@@ -271,6 +276,51 @@ class GraspModel:
 
     def fit(self, train: LabelledSamples, val: LabelledSamples) -> None:
         """Train on ``train``; ``val`` is for model selection only.  Default: no training."""
+
+
+@dataclass(frozen=True)
+class ModelOption:
+    """One constructor option of a model plugin (``-o NAME=VALUE``): its type and default as the
+    constructor's signature declares them, and its meaning from the plugin's ``OPTIONS``."""
+
+    name: str
+    #: the annotation as written (``"str | None"``), else the default's type, else ``"any"``
+    type: str
+    #: ``repr`` of the default, or None for a required option
+    default: str | None
+    #: one line from ``OPTIONS`` ("" where the plugin does not say)
+    help: str = ""
+
+
+def model_options(target: Any) -> tuple[ModelOption, ...]:
+    """The options of the plugin class (or instance) ``target``: every named parameter of its
+    constructor, in order, with the meaning its ``OPTIONS`` mapping gives (``**kwargs`` is not listed;
+    a name in ``OPTIONS`` that the constructor does not take is listed last, its type and default unknown)."""
+    import inspect
+
+    cls = target if isinstance(target, type) else type(target)
+    declared = getattr(cls, "OPTIONS", None) or {}
+    try:
+        parameters = list(inspect.signature(cls).parameters.values())  # the constructor's, without self
+    except (TypeError, ValueError):
+        parameters = []
+    found = []
+    for p in parameters:
+        if p.kind in (p.VAR_POSITIONAL, p.VAR_KEYWORD):
+            continue
+        if p.annotation is not p.empty:
+            kind = (
+                p.annotation if isinstance(p.annotation, str) else getattr(p.annotation, "__name__", str(p.annotation))
+            )
+        elif p.default is not p.empty and p.default is not None:
+            kind = type(p.default).__name__
+        else:
+            kind = "any"
+        default = None if p.default is p.empty else repr(p.default)
+        found.append(ModelOption(p.name, str(kind), default, str(declared.get(p.name, ""))))
+    named = {o.name for o in found}
+    found += [ModelOption(str(n), "?", "?", str(h)) for n, h in declared.items() if n not in named]
+    return tuple(found)
 
 
 def vocabulary_problem(declared: str | None, vocabulary, *, model: str, fits: bool) -> str | None:

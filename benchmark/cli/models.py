@@ -20,7 +20,11 @@ def models():
 
 
 @models.command("list")
-@click.option("--details", is_flag=True, help="Also load each model and show its metadata.")
+@click.option(
+    "--details",
+    is_flag=True,
+    help="Also load each model (in a model process) and show its metadata and its options: type, default, meaning.",
+)
 def list_command(details):
     """Bundled and installed models (entry-point group spbench.models)."""
     entries = _api.list_models(details=details)
@@ -43,6 +47,10 @@ def list_command(details):
                 else "; ".join(entry.problems)
             )
         click.echo(line)
+        if details:
+            for o in entry.options:  # read in the model process, like the metadata
+                default = "required" if o.get("default") is None else f"default {o['default']}"
+                click.echo(f"    -o {o['name']}: {o['type']}, {default}" + (f"; {o['help']}" if o.get("help") else ""))
 
 
 @models.command("new")

@@ -13,7 +13,7 @@ import numpy as np
 
 from spbench.errors import PluginError, SpbenchError
 from spbench.plugin import LEARNED_VOCABULARY, ModelMetadata
-from spbench.run.process import DEFAULT_LOAD_TIMEOUT, ModelProcess, describe_model
+from spbench.run.process import DEFAULT_LOAD_TIMEOUT, ModelProcess, describe_model_options
 from spbench.run.registry import _normalise_spec, check_spec, list_models
 from spbench.run.validate import _validate_batch
 from spbench.vocabulary import Vocabulary, default_vocabulary, load_vocabulary
@@ -86,6 +86,8 @@ class ModelListing:
     problems: tuple[str, ...] = ()
     #: Why it could not be imported at all (the first line of the error), else None.
     load_error: str | None = None
+    #: (with details) the constructor options: dicts with name, type, default and help (:class:`ModelOption`)
+    options: tuple[dict[str, Any], ...] = ()
 
 
 def list_registered(details: bool = False) -> list[ModelListing]:
@@ -96,11 +98,12 @@ def list_registered(details: bool = False) -> list[ModelListing]:
         metadata: dict[str, Any] | None = None
         problems: tuple[str, ...] = ()
         load_error = None
+        options: tuple[dict[str, Any], ...] = ()
         if details:
             try:
-                meta, found = describe_model(entry.target)
-                metadata, problems = (meta or None), tuple(found)
+                meta, found, declared = describe_model_options(entry.target)
+                metadata, problems, options = (meta or None), tuple(found), tuple(declared)
             except SpbenchError as err:
                 load_error = err.problems[0].splitlines()[0]
-        listings.append(ModelListing(entry.name, entry.source, entry.target, metadata, problems, load_error))
+        listings.append(ModelListing(entry.name, entry.source, entry.target, metadata, problems, load_error, options))
     return listings

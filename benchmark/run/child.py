@@ -15,6 +15,7 @@ check``) and the latency measurement.  Both directions are
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import random
 import signal
@@ -29,7 +30,7 @@ import numpy as np
 
 from spbench.data.image_cache import load_depths, load_images
 from spbench.errors import SpbenchError
-from spbench.plugin import Batch, LabelledSamples, check_model, is_trainable, metadata_problems
+from spbench.plugin import Batch, LabelledSamples, check_model, is_trainable, metadata_problems, model_options
 from spbench.run import wire
 from spbench.run.registry import load_model, load_object
 from spbench.run.sandbox import apply_limits
@@ -161,10 +162,12 @@ def _describe(spec: str, results) -> None:
     try:
         target = load_object(spec)
         parsed, problems = metadata_problems(getattr(target, "metadata", None), source=spec)
+        # the options its constructor takes (read here, in the model process: it is the plugin's code)
+        options = [dataclasses.asdict(o) for o in model_options(target)]
         if parsed is None:
-            results.send(("described", None, problems))
+            results.send(("described", None, problems, options))
         else:
-            results.send(("described", parsed.model_dump(mode="json"), []))
+            results.send(("described", parsed.model_dump(mode="json"), [], options))
     except SpbenchError as err:
         results.send(("described", None, err.problems))
     except BaseException:

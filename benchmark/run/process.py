@@ -479,10 +479,20 @@ class ModelProcess:
 
 def describe_model(spec: str, *, load_timeout: float | None = 60.0) -> tuple[dict | None, list[str]]:
     """Import ``spec`` in a model process (never here) and return its metadata (a dict) or the problems."""
+    metadata, problems, _ = describe_model_options(spec, load_timeout=load_timeout)
+    return metadata, problems
+
+
+def describe_model_options(
+    spec: str, *, load_timeout: float | None = 60.0
+) -> tuple[dict | None, list[str], list[dict]]:
+    """:func:`describe_model` and the constructor options the plugin takes (dicts of
+    :class:`spbench.plugin.ModelOption`), all read in the model process."""
     proc = ModelProcess(spec, {}, load_timeout=load_timeout, mode="describe")
     try:
-        _, metadata, problems = proc.metadata["described"]
-        return metadata, list(problems)
+        _, metadata, problems, *rest = proc.metadata["described"]
+        options = rest[0] if rest and isinstance(rest[0], list) else []
+        return metadata, list(problems), [o for o in options if isinstance(o, dict)]
     finally:
         proc.close()
 
