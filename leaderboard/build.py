@@ -667,7 +667,7 @@ def site_pairs(submissions, *, jobs: int = 1, progress=None) -> list[tuple]:
         data = pair_cache.read(path, key) if key is not None else None
         found.append((data, edge, record))
         if data is None:
-            scored = {s.name: rescored_for(s.predictions_sha256, s.scores) for s in edge.seeds if s.rescored}
+            scored = {s.name: rescored_for(s.predictions_sha256 or "", s.scores) for s in edge.seeds if s.rescored}
             tasks.append((edge, cloud, scored, record))
             todo.append((len(found) - 1, key, path))
     computed = process_map(pair_page_task, tasks, jobs, progress=progress) if tasks else []

@@ -19,7 +19,7 @@ selected θ) and the mix accuracy at the selected θ, each with its interval.
 from __future__ import annotations
 
 import json
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -29,10 +29,11 @@ import numpy as np
 from spbench.config import HgnConfig
 from spbench.errors import InvalidSubmissionError
 from spbench.hgn.analysis import prepare_hgn, run_hgn
+from spbench.hgn.result import HgnResult
 from spbench.io import write_json_atomic
 from spbench.leaderboard.values import pick_lowest
-from spbench.scoring.score import score
-from spbench.submission.checks import seed_vocabulary
+from spbench.scoring.score import ScoreResult, score
+from spbench.submission.checks import SeedScores, Submission, seed_vocabulary
 from spbench.submission.verify import config_of
 from spbench.tables.predictions import PREDICTIONS_FILE, read_predictions
 from spbench.tables.truth import load_truth, read_truth
@@ -52,8 +53,8 @@ class Pair:
 
     edge: str
     cloud: str
-    seeds: dict
-    latency: dict
+    seeds: dict[str, dict[str, Any]]
+    latency: dict[str, Any]
     path: Path
     split_hashes: tuple[str, ...] = field(default_factory=tuple)
     #: entries whose submission.yaml declares this pair (from the submissions, not from pair.json)
@@ -66,11 +67,11 @@ class Pair:
         return f"{self.edge}+{self.cloud}"
 
 
-def _pairable(sub) -> bool:
+def _pairable(sub: Submission) -> bool:
     return bool(sub.seeds) and all(s.predictions_included and (s.frozen_split or s.truth_file) for s in sub.seeds)
 
 
-def _hashes(sub) -> tuple:
+def _hashes(sub: Submission) -> tuple[str, ...]:
     """The splits of an entry's seeds; for a custom split also the truth it was scored on (published with it)."""
     return tuple(
         s.split_hash if s.frozen_split else f"{s.split_hash}/{s.scores.get('truth_hash')}"
@@ -78,13 +79,13 @@ def _hashes(sub) -> tuple:
     )
 
 
-def declared_pairs(submissions) -> dict[str, dict]:
+def declared_pairs(submissions: Sequence[Submission]) -> dict[str, dict[str, Any]]:
     """pair name -> {"edge", "cloud", "declared_by": [entry names], "calibrators": [names or None]} of
     the pairs the submissions declare (``hgn_pairs:`` in submission.yaml).  A declaration naming an
     entry that is not among ``submissions``, or one on other splits or without published
     predictions, is an InvalidSubmissionError (nothing could be computed for it)."""
     by_name = {s.name: s for s in submissions}
-    out: dict[str, dict] = {}
+    out: dict[str, dict[str, Any]] = {}
     problems = []
     for sub in submissions:
         for item in getattr(sub.meta, "hgn_pairs", ()) or ():
@@ -114,7 +115,7 @@ def declared_pairs(submissions) -> dict[str, dict]:
     return out
 
 
-def candidate_pairs(submissions) -> list[tuple]:
+def candidate_pairs(submissions: Sequence[Submission]) -> list[tuple[Submission, Submission]]:
     """(edge, cloud) submissions with the same frozen split hashes and published predictions: every
     edge entry x every cloud entry, and the pairs the entries declare (:func:`declared_pairs`)."""
     edges = [s for s in submissions if "edge" in s.meta.model.roles and _pairable(s)]
@@ -128,7 +129,7 @@ def candidate_pairs(submissions) -> list[tuple]:
     return pairs
 
 
-def _unpairable_reason(sub) -> str | None:
+def _unpairable_reason(sub: Submission) -> str | None:
     """Why ``sub`` cannot be one end of a pair, or None."""
     if not sub.seeds:
         return f"{sub.name} has no seeds"
@@ -144,7 +145,7 @@ def _unpairable_reason(sub) -> str | None:
     return None
 
 
-def unformed_pairs(submissions) -> list[str]:
+def unformed_pairs(submissions: Sequence[Submission]) -> list[str]:
     """One line per edge entry × cloud entry that :func:`candidate_pairs` does not pair, saying why; a line
     too when no entry declares the edge or the cloud role.  Empty when every such pair is formed."""
     edges = [s for s in submissions if "edge" in s.meta.model.roles]
@@ -169,7 +170,7 @@ def unformed_pairs(submissions) -> list[str]:
     return lines
 
 
-def _interval(item: dict, key: str) -> dict | None:
+def _interval(item: Mapping[str, Any], key: str) -> dict[str, Any] | None:
     value = item.get(key)
     return {k: value.get(k) for k in ("estimate", "low", "high")} if isinstance(value, dict) else None
 
@@ -178,11 +179,11 @@ def _interval(item: dict, key: str) -> dict | None:
 LATENCY_BUDGETS_MS = (50, 150)
 
 
-def _sweep_numbers(sweeps, cal: str, selected_threshold) -> dict:
+def _sweep_numbers(sweeps: Mapping[tuple[str, str, str], Any], cal: str, selected_threshold: object) -> dict[str, Any]:
     """From one calibrator's θ sweeps: the best unseen-test accuracy any θ reaches within each budget of
     :data:`LATENCY_BUDGETS_MS` (mean latency, no deadline; a choice in hindsight, like the Pareto front),
     and the seen-validation UUI at the selected θ (what the site's calibrator choice reads)."""
-    out: dict = {}
+    out: dict[str, Any] = {}
     test = sweeps.get((cal, "test", "no_deadline"))
     if test is not None and len(test):
         lat = np.asarray(test["mean_latency_ms"], dtype=np.float64)
@@ -198,7 +199,7 @@ def _sweep_numbers(sweeps, cal: str, selected_threshold) -> dict:
     return out
 
 
-def headline(summary: Mapping[str, Any], sweeps: Mapping | None = None) -> dict:
+def headline(summary: Mapping[str, Any], sweeps: Mapping[tuple[str, str, str], Any] | None = None) -> dict[str, Any]:
     """calibrator -> the pair's leaderboard numbers, from one seed's HGN summary.  ``sweeps``: the
     analysis's θ sweeps (:attr:`~spbench.hgn.result.HgnResult.sweeps`), where the caller has them, add
     the best accuracy within each latency budget and the validation UUI at the selected θ
@@ -236,7 +237,15 @@ def headline(summary: Mapping[str, Any], sweeps: Mapping | None = None) -> dict:
     return out
 
 
-def analyse_seed(edge_sub, edge_seed, cloud_sub, cloud_seed, *, latency: str = DEFAULT_LATENCY, scored=None):
+def analyse_seed(
+    edge_sub: Submission,
+    edge_seed: SeedScores,
+    cloud_sub: Submission,
+    cloud_seed: SeedScores,
+    *,
+    latency: str = DEFAULT_LATENCY,
+    scored: ScoreResult | None = None,
+) -> tuple[HgnResult, list[str]]:
     """The whole HGN analysis of one seed of a pair (a :class:`~spbench.hgn.result.HgnResult`) and the
     calibrators it covers.  ``scored``: the edge seed's :class:`~spbench.scoring.score.ScoreResult` when the
     caller has it (validation re-scored it from the same predictions, truth and options), else computed."""
@@ -262,14 +271,21 @@ def analyse_seed(edge_sub, edge_seed, cloud_sub, cloud_seed, *, latency: str = D
     return run_hgn(None, result, cloud, model, vocab, config=hgn), list(result.probs)
 
 
-def analyse_pair(edge_sub, cloud_sub, *, latency: str = DEFAULT_LATENCY, scored=None, declared=None):
+def analyse_pair(
+    edge_sub: Submission,
+    cloud_sub: Submission,
+    *,
+    latency: str = DEFAULT_LATENCY,
+    scored: Mapping[str, ScoreResult | None] | None = None,
+    declared: Mapping[str, Any] | None = None,
+) -> tuple[Pair, tuple[HgnResult, list[str]] | None]:
     """Every seed of the pair ``edge_sub`` + ``cloud_sub`` analysed from the published predictions and the
     frozen splits: (a :class:`Pair` whose numbers are all recomputed here, the first seed's
     (HgnResult, calibrators) for its figures).  ``scored``: seed name -> that edge seed's re-scored
     :class:`~spbench.scoring.score.ScoreResult` where the caller has it; ``declared``: the
     :func:`declared_pairs` record of this pair, if any."""
-    seeds: dict = {}
-    latency_info: dict = {}
+    seeds: dict[str, dict[str, Any]] = {}
+    latency_info: dict[str, Any] = {}
     first = None
     cloud_seeds = {s.name: s for s in cloud_sub.seeds}
     for seed in sorted(edge_sub.seeds, key=lambda s: s.index):
@@ -287,14 +303,20 @@ def analyse_pair(edge_sub, cloud_sub, *, latency: str = DEFAULT_LATENCY, scored=
         seeds=seeds,
         latency=latency_info,
         path=Path(edge_sub.path).parent / PAIRS_DIR / f"{edge_sub.name}+{cloud_sub.name}",
-        split_hashes=tuple(seeds[k].get("split_hash") for k in sorted(seeds)),
+        split_hashes=tuple(seeds[k]["split_hash"] for k in sorted(seeds)),
         declared_by=tuple(declared.get("declared_by", ())),
         declared_calibrators=tuple(declared.get("calibrators", ())),
     )
     return pair, first
 
 
-def compute_pairs(submissions, root: str | Path, *, latency: str = DEFAULT_LATENCY, echo=print) -> list[Path]:
+def compute_pairs(
+    submissions: Sequence[Submission],
+    root: str | Path,
+    *,
+    latency: str = DEFAULT_LATENCY,
+    echo: Callable[[str], object] = print,
+) -> list[Path]:
     """Compute every candidate pair of ``submissions`` into ``root/.hgn-pairs`` (replacing what is there)."""
     root = Path(root) / PAIRS_DIR
     written = []
@@ -326,7 +348,7 @@ def compute_pairs(submissions, root: str | Path, *, latency: str = DEFAULT_LATEN
     return written
 
 
-def load_pairs(root: str | Path, submissions) -> list[Pair]:
+def load_pairs(root: str | Path, submissions: Sequence[Submission]) -> list[Pair]:
     """The pairs under ``root/.hgn-pairs`` whose entries are among ``submissions`` with unchanged predictions.
 
     A pair made from other predictions than the entries now hold, or naming an
@@ -359,7 +381,8 @@ def load_pairs(root: str | Path, submissions) -> list[Pair]:
             continue
         stale = []
         for role in ("edge", "cloud"):
-            sub = by_name.get(data.get(role))
+            name = data.get(role)
+            sub = by_name.get(name) if isinstance(name, str) else None
             if sub is None:
                 stale.append(f"{role} entry {data.get(role)!r} is not a submission here")
                 continue
@@ -387,7 +410,7 @@ def load_pairs(root: str | Path, submissions) -> list[Pair]:
     return pairs
 
 
-def _mean(values) -> float:
+def _mean(values: Sequence[object]) -> float:
     vals = [float(v) for v in values if isinstance(v, (int, float)) and np.isfinite(v)]
     return float(np.mean(vals)) if len(vals) == len(list(values)) and vals else float("nan")
 
@@ -397,7 +420,7 @@ def _mean(values) -> float:
 DEGENERATE_OFFLOAD = (0.95, 0.05)
 
 
-def degenerate_kind(offload_rate) -> str:
+def degenerate_kind(offload_rate: object) -> str:
     """ "cloud-only" or "edge-only" for a degenerate offload rate (:data:`DEGENERATE_OFFLOAD`), else ""."""
     if not isinstance(offload_rate, (int, float)) or not np.isfinite(offload_rate):
         return ""
@@ -408,12 +431,12 @@ def degenerate_kind(offload_rate) -> str:
     return ""
 
 
-def _choose_calibrators(rows: list[dict]) -> None:
+def _choose_calibrators(rows: list[dict[str, Any]]) -> None:
     """Mark each pair's chosen calibrator (``chosen``): the lowest UUI at the selected θ on *seen validation*
     (the data θ itself is chosen on; mean over seeds), else, for a pair without the validation numbers
     (an older pair.json), on unseen test; ties within the fitted tolerance go to the simpler calibrator
     (:func:`spbench.leaderboard.values.pick_lowest`)."""
-    by_pair: dict[str, list[dict]] = {}
+    by_pair: dict[str, list[dict[str, Any]]] = {}
     for row in rows:
         by_pair.setdefault(row["pair"], []).append(row)
     for items in by_pair.values():
@@ -425,7 +448,7 @@ def _choose_calibrators(rows: list[dict]) -> None:
             r["chosen"] = r["calibrator"] == best
 
 
-def _mark_pareto(rows: list[dict]) -> None:
+def _mark_pareto(rows: list[dict[str, Any]]) -> None:
     """``pareto``: a chosen row on the accuracy-latency front of all pairs' chosen rows (selected-θ accuracy
     on unseen types against mean latency; no other chosen row as accurate and as fast, and better in one)."""
     points = [
@@ -439,7 +462,7 @@ def _mark_pareto(rows: list[dict]) -> None:
         r["pareto"] = not any(a >= acc and m <= ms and (a > acc or m < ms) for other, a, m in points if other is not r)
 
 
-def pair_rows(pairs: list[Pair]) -> list[dict]:
+def pair_rows(pairs: list[Pair]) -> list[dict[str, Any]]:
     """One row per (pair, calibrator): every metric as the mean over the pair's seeds (intervals: mean bounds).
     Each row also says whether it is its pair's ``chosen`` calibrator (:func:`_choose_calibrators`), on the
     pairs' Pareto front (``pareto``, :func:`_mark_pareto`), ``degenerate`` (:func:`degenerate_kind`), and the
@@ -485,7 +508,7 @@ def pair_rows(pairs: list[Pair]) -> list[dict]:
     return rows
 
 
-def pair_ends(pairs: list[Pair]) -> dict:
+def pair_ends(pairs: list[Pair]) -> dict[str, Any]:
     """pair name -> {"edge_only": (ms, accuracy), "cloud_only": (ms, accuracy)}: means over the pair's seeds."""
     out = {}
     for pair in pairs:
