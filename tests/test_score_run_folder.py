@@ -142,3 +142,17 @@ def test_graspsynth_tiny_run_scores_the_same_again(tmp_path):
     # the run's recorded options are the default; options given on the command line win
     assert main(["score", str(run), "--no-figures", "--bootstrap", "30", "--out", str(tmp_path / "b30")]) == 0
     assert json.loads((tmp_path / "b30" / "scores.json").read_text())["bootstrap"]["n_resamples"] == 30
+
+
+def test_cli_evaluate_then_score_run_gives_identical_bytes(runs, tmp_path):
+    # the "Done when" of issue 25: `spbench evaluate` on the photo manifest, then `spbench score RUN`
+    photos = runs["root"] / "photos"
+    run = tmp_path / "cli-run"
+    args = ["--manifest", str(photos / "labels.csv"), "--mapping", str(photos / "grasps.yaml")]
+    args += ["--split-column", "split"]
+    quick = ["--bootstrap", "20", "--calibrators", "temperature", "--latency-samples", "0", "--no-figures", "--quiet"]
+    assert main(["evaluate", "colour-histogram", *args, *quick, "--out", str(run)]) == 0
+    assert main(["score", str(run), "--no-figures", "--out", str(tmp_path / "again")]) == 0
+    assert (tmp_path / "again" / "scores.json").read_bytes() == (run / "scores" / "scores.json").read_bytes()
+    # without --force the run's own scores are not replaced
+    assert main(["score", str(run), "--no-figures"]) != 0
