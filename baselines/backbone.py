@@ -237,6 +237,13 @@ class InputConfig:
             )
         return config
 
+    @property
+    def view_words(self) -> str:
+        """The view as a description names it: the default crop says that without gaze it is the whole image."""
+        if self.view == "crop" and "view" not in self.given:
+            return "crop view (the whole image on samples without gaze)"
+        return f"{self.view} view"
+
     def __post_init__(self) -> None:
         if self.view not in VIEWS:
             raise PluginError(f"view {self.view!r}; expected one of {', '.join(VIEWS)}")

@@ -119,7 +119,7 @@ class EfficientNetProbe(GraspModel):
             latency_source="measured",
             vocabulary=self.vocabulary,
             description=f"frozen {arch} ({self.embedder.n_parameters / 1e6:.2f} M parameters, "
-            f"{self.embedder.info['weights']}) on the {view} view + logistic regression; "
+            f"{self.embedder.info['weights']}) on the {inputs.view_words} + logistic regression; "
             "parameters counts the trained head",
         )
 

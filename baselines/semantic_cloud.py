@@ -383,7 +383,7 @@ class LabelSemantics(GraspModel):
             uses_focus_point=True,
             latency_source="measured",
             vocabulary=self.vocabulary,
-            description=f"ImageNet-label semantic vector (top {self.top_k}) of the {view} view (frozen "
+            description=f"ImageNet-label semantic vector (top {self.top_k}) of the {inputs.view_words} (frozen "
             f"{DEFAULT_ARCH} + class-name sentence embeddings) -> ridge map onto seen type names -> their grasp "
             "labels; parameters counts the map",
         )

@@ -101,3 +101,10 @@ def test_crop_share_cannot_apply_to_the_whole_view():
     with pytest.raises(SpbenchError, match="crop_share 0.6 cannot apply to view 'whole'"):
         InputConfig.from_options("whole", 0.6, 224)
     assert InputConfig.from_options(None, None, 224) == InputConfig()  # not given: the defaults
+
+
+def test_the_default_crop_says_it_is_the_whole_image_without_gaze():
+    from spbench.baselines.backbone import InputConfig
+
+    assert "whole image on samples without gaze" in InputConfig.from_options(None, None, 224).view_words
+    assert InputConfig.from_options("crop", None, 224).view_words == "crop view"  # given: refused without gaze
