@@ -31,7 +31,10 @@ from __future__ import annotations
 import inspect
 import json
 import os
+from collections.abc import Callable, Sequence
 from pathlib import Path
+from types import ModuleType
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -41,6 +44,9 @@ from spbench.data.prompts import INFERENCE_QUESTION
 from spbench.errors import PluginError
 from spbench.plugin import Batch, GraspModel, ModelMetadata, ModelOutput
 from spbench.vocabulary import load_vocabulary
+
+if TYPE_CHECKING:  # torch is imported when the model loads (the models extra)
+    import torch
 
 #: Parameters of llava-hf/llava-1.5-7b-hf as its model card gives them (7.06 B, rounded): the
 #: default configuration's metadata; an instance counts the model it loaded.
@@ -52,7 +58,7 @@ HUB_HINT = (
 )
 
 
-def _require_transformers():
+def _require_transformers() -> tuple[ModuleType, ModuleType]:
     os.environ.setdefault("HF_HUB_OFFLINE", "1")  # belt and braces: every load is local_files_only already
     try:
         import torch
@@ -65,7 +71,7 @@ def _require_transformers():
     return torch, transformers
 
 
-def expand_to_square(image: np.ndarray, fill) -> np.ndarray:
+def expand_to_square(image: np.ndarray, fill: Sequence[int]) -> np.ndarray:
     """``image`` (H, W, 3) uint8 centred on a square canvas of side max(H, W) filled with ``fill`` (RGB 0..255)."""
     h, w = image.shape[:2]
     if h == w:
@@ -108,12 +114,12 @@ def _count(n: int) -> str:
     return f"{n / 1e9:.2f} B" if n >= 1e9 else f"{n / 1e6:.2f} M"
 
 
-def _cache_keyword(forward) -> str:
+def _cache_keyword(forward: Callable[..., Any]) -> str:
     """The name under which this transformers version's forward takes the KV cache."""
     return "cache" if "cache" in inspect.signature(forward).parameters else "past_key_values"
 
 
-def _output_cache(output):
+def _output_cache(output: Any) -> Any:  # a transformers model output and its KV cache
     cache = getattr(output, "cache", None)
     return cache if cache is not None else output.past_key_values
 
@@ -222,17 +228,18 @@ class GraspLLaVA(GraspModel):
 
     # ------------------------------------------------------------------ loading
 
-    def _dtype(self, dtype: str):
-        torch = self.torch
+    def _dtype(self, dtype: str) -> torch.dtype:
+        th = self.torch  # the module, imported when the model loads
         if dtype == "auto":
-            if self.device.type != "cuda":
-                return torch.float32
-            return torch.bfloat16 if torch.cuda.is_bf16_supported() else torch.float16
+            dtype = (
+                "float32" if self.device.type != "cuda" else ("bfloat16" if th.cuda.is_bf16_supported() else "float16")
+            )
         if self.device.type == "cpu" and dtype == "float16":
             raise PluginError(f"{self.NAME}: dtype float16 on the CPU is not supported; use float32 or bfloat16")
-        return getattr(torch, dtype)
+        chosen: torch.dtype = getattr(th, dtype)
+        return chosen
 
-    def _load_adapter(self, net, adapter: str):
+    def _load_adapter(self, net: Any, adapter: str) -> Any:  # peft models are untyped
         path = Path(str(adapter)).expanduser()
         if not (path / "adapter_config.json").is_file():
             raise PluginError(
@@ -257,7 +264,7 @@ class GraspLLaVA(GraspModel):
     def _prompt(self) -> str:
         conversation = [{"role": "user", "content": [{"type": "image"}, {"type": "text", "text": self.question}]}]
         if getattr(self.processor, "chat_template", None):
-            return self.processor.apply_chat_template(conversation, add_generation_prompt=True)
+            return str(self.processor.apply_chat_template(conversation, add_generation_prompt=True))
         return f"USER: <image>\n{self.question} ASSISTANT:"  # LLaVA-1.5's format
 
     def _name_tokens(self) -> list[list[int]]:
@@ -288,7 +295,7 @@ class GraspLLaVA(GraspModel):
             images = [expand_to_square(np.asarray(img, dtype=np.uint8), self.fill) for img in images]
         return images
 
-    def _inputs(self, images: list[np.ndarray]):
+    def _inputs(self, images: list[np.ndarray]) -> dict[str, torch.Tensor]:
         from PIL import Image
 
         inputs = self.processor(
@@ -301,10 +308,10 @@ class GraspLLaVA(GraspModel):
         inputs["pixel_values"] = inputs["pixel_values"].to(self.dtype)
         return inputs
 
-    def _positions(self, mask):
+    def _positions(self, mask: torch.Tensor) -> torch.Tensor:
         return (mask.long().cumsum(-1) - 1).clamp(min=0)
 
-    def score(self, inputs) -> tuple[np.ndarray, np.ndarray]:
+    def score(self, inputs: dict[str, torch.Tensor]) -> tuple[np.ndarray, np.ndarray]:
         """(B, K) log-likelihoods of the grasp names after the prompt and (B, D) features."""
         torch = self.torch
         names = self.name_tokens
@@ -338,7 +345,7 @@ class GraspLLaVA(GraspModel):
             loglik = loglik + picked.sum(-1).view(b, k)
         return loglik.double().cpu().numpy(), last.float().cpu().numpy()
 
-    def generate(self, inputs) -> list[str]:
+    def generate(self, inputs: dict[str, torch.Tensor]) -> list[str]:
         """The greedy answers (at most ``max_new_tokens`` tokens), decoded without special tokens."""
         pad = self.tokenizer.pad_token_id
         ids = self.net.generate(
@@ -347,9 +354,9 @@ class GraspLLaVA(GraspModel):
             do_sample=False,
             pad_token_id=pad if pad is not None else self.tokenizer.eos_token_id,
         )
-        return self.tokenizer.batch_decode(ids[:, inputs["input_ids"].shape[1] :], skip_special_tokens=True)
+        return list(self.tokenizer.batch_decode(ids[:, inputs["input_ids"].shape[1] :], skip_special_tokens=True))
 
-    def answer(self, batch: Batch) -> dict:
+    def answer(self, batch: Batch) -> dict[str, Any]:
         """Everything the model says about ``batch``: answers, parsed classes, log-likelihoods, probs, features."""
         answers, loglik, feats = [], [], []
         images = self.images(batch)
