@@ -136,6 +136,29 @@ class PaperModel(GraspModel):
     DEFAULTS: dict = {}
     #: Architecture options (they decide the network's shape; a checkpoint records them).
     ARCH_OPTIONS: tuple = ()
+    #: what each option means (``spbench models list --details``); None: the budget's default
+    OPTIONS = {
+        "budget": "'cpu' (minutes on a CPU) or 'paper' (the paper's recipe, a GPU): the defaults below",
+        "weights": "pretrained backbone weights (a local file); None: the model's default (ImageNet for "
+        "Grasp-EffNet, random init otherwise)",
+        "image_size": "network input side in pixels; None: the budget's",
+        "epochs": "training epochs; None: the budget's",
+        "batch_size": "training batch size; None: the budget's",
+        "lr": "learning rate; None: the budget's",
+        "dropout": f"dropout of the paper head; None: {RECIPE_DEFAULTS['dropout']}",
+        "label_smoothing": f"label smoothing; None: {RECIPE_DEFAULTS['label_smoothing']}",
+        "hue": f"hue jitter of the augmentation; None: {RECIPE_DEFAULTS['hue']}",
+        "crop_min": f"smallest random-resized-crop share; None: {RECIPE_DEFAULTS['crop_min']}",
+        "weight_decay": f"weight decay; None: {RECIPE_DEFAULTS['weight_decay']}",
+        "seed": "seed of torch's random numbers",
+        "threads": "torch.set_num_threads; None: leave the runner's setting",
+        "device": "cpu, cuda or auto",
+        "amp": "mixed precision on a GPU",
+        "cache": "reuse a trained model across identical runs (True, False, or a folder)",
+        "checkpoint": "a trained model file to evaluate instead of training",
+        "save": "write the trained model file there",
+        "vocabulary": "None: learn the run's vocabulary in fit; or a vocabulary name or file",
+    }
 
     def __init__(
         self,
@@ -474,6 +497,12 @@ class GraspViT(PaperModel):
 
     NAME, DISPLAY, STAR, LIBRARY = "grasp-vit", "Grasp-ViT", False, "timm"
     ARCH_OPTIONS = ("arch", "depth", "width")
+    OPTIONS = {
+        **PaperModel.OPTIONS,
+        "arch": "a timm ViT name; None: the budget's (vit_tiny_patch16_224 on cpu, vit_base_patch16_224 for paper)",
+        "depth": "override the transformer's depth (None: the budget's; 0: as built)",
+        "width": "override the transformer's embedding width (None: the budget's; 0: as built)",
+    }
     DEFAULTS = {
         "cpu": {
             "image_size": 64,
@@ -599,6 +628,13 @@ class GraspCLIP(PaperModel):
 
     NAME, DISPLAY, STAR, LIBRARY = "grasp-clip", "Grasp-CLIP", False, "open_clip"
     ARCH_OPTIONS = ("model", "model_config", "vision_layers", "vision_width")
+    OPTIONS = {
+        **PaperModel.OPTIONS,
+        "model": "an open_clip config name; None: the budget's (ViT-S-16 on cpu, ViT-L-14 for paper)",
+        "model_config": "a JSON file registered with open_clip.add_model_config (configs open_clip lacks)",
+        "vision_layers": "override the vision tower's depth (None: the budget's)",
+        "vision_width": "override the vision tower's width (None: the budget's)",
+    }
     DEFAULTS = {
         "cpu": {
             "image_size": 64,
@@ -737,6 +773,7 @@ class GraspEffNet(PaperModel):
 
     NAME, DISPLAY, STAR, LIBRARY = "grasp-effnet", "Grasp-EffNet", False, "timm"
     ARCH_OPTIONS = ("arch",)
+    OPTIONS = {**PaperModel.OPTIONS, "arch": "the timm architecture; None: tf_efficientnet_lite0"}
     DEFAULTS = {
         "cpu": {"image_size": 64, "epochs": 6, "batch_size": 64, "lr": 1e-3, "arch": "tf_efficientnet_lite0"},
         "paper": {"image_size": 224, "epochs": 400, "batch_size": 64, "lr": 1e-4, "arch": "tf_efficientnet_lite0"},

@@ -292,26 +292,41 @@ class ModelOption:
     help: str = ""
 
 
-def model_options(target: Any) -> tuple[ModelOption, ...]:
-    """The options of the plugin class (or instance) ``target``: every named parameter of its
-    constructor, in order, with the meaning its ``OPTIONS`` mapping gives (``**kwargs`` is not listed;
-    a name in ``OPTIONS`` that the constructor does not take is listed last, its type and default unknown)."""
+def _constructor_parameters(cls: type) -> list[Any]:
+    """The named parameters of ``cls``'s constructor; where it takes ``**kwargs``, those of the
+    next constructor up the MRO too (the usual ``super().__init__(..., **kwargs)``), without repeats."""
     import inspect
 
+    found: list[Any] = []
+    for klass in cls.__mro__:
+        init = klass.__dict__.get("__init__")
+        if init is None:
+            continue
+        if klass is object:
+            break
+        try:
+            parameters = list(inspect.signature(init).parameters.values())[1:]  # without self
+        except (TypeError, ValueError):
+            break
+        names = {p.name for p in found}
+        found += [p for p in parameters if p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD) and p.name not in names]
+        if not any(p.kind == p.VAR_KEYWORD for p in parameters):
+            break
+    return found
+
+
+def model_options(target: Any) -> tuple[ModelOption, ...]:
+    """The options of the plugin class (or instance) ``target``: every named parameter of its
+    constructor, in order (where it takes ``**kwargs``, those of the base class's constructor it
+    forwards them to as well), with the meaning its ``OPTIONS`` mapping gives; a name in ``OPTIONS``
+    that no constructor names is listed last, its type and default unknown."""
     cls = target if isinstance(target, type) else type(target)
     declared = getattr(cls, "OPTIONS", None) or {}
-    try:
-        parameters = list(inspect.signature(cls).parameters.values())  # the constructor's, without self
-    except (TypeError, ValueError):
-        parameters = []
     found = []
-    for p in parameters:
-        if p.kind in (p.VAR_POSITIONAL, p.VAR_KEYWORD):
-            continue
+    for p in _constructor_parameters(cls):
         if p.annotation is not p.empty:
-            kind = (
-                p.annotation if isinstance(p.annotation, str) else getattr(p.annotation, "__name__", str(p.annotation))
-            )
+            annotation = p.annotation
+            kind = annotation if isinstance(annotation, str) else getattr(annotation, "__name__", str(annotation))
         elif p.default is not p.empty and p.default is not None:
             kind = type(p.default).__name__
         else:

@@ -25,6 +25,9 @@ DECLARED = {
     "colour-histogram": "spbench.baselines.colour_histogram:ColourHistogramModel",
     "small-cnn": "spbench.baselines.small_cnn:SmallCNN",
     "uniform": "spbench.baselines.uniform:UniformModel",
+    "grasp-vit": "spbench.baselines.paper_models:GraspViT",
+    "grasp-clip-plus": "spbench.baselines.paper_models:GraspCLIPPlus",
+    "grasp-effnet": "spbench.baselines.paper_models:GraspEffNet",
 }
 
 
@@ -57,7 +60,15 @@ def test_models_list_details_shows_every_option_with_type_default_and_meaning(ca
             blocks[current] = []
     for name, target in DECLARED.items():
         cls = load_object(target)
-        params = [p for p in list(inspect.signature(cls.__init__).parameters.values())[1:] if p.kind != p.VAR_KEYWORD]
+        params, seen = [], set()
+        for klass in cls.__mro__:  # **options are forwarded to the base class's constructor
+            if "__init__" not in klass.__dict__ or klass is object:
+                continue
+            own = list(inspect.signature(klass.__dict__["__init__"]).parameters.values())[1:]
+            params += [p for p in own if p.kind != p.VAR_KEYWORD and p.name not in seen]
+            seen |= {p.name for p in own}
+            if not any(p.kind == p.VAR_KEYWORD for p in own):
+                break
         lines = {line.split(":")[0][3:]: line for line in blocks[name]}
         assert list(lines) == [p.name for p in params], name
         for p in params:
