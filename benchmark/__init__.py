@@ -64,6 +64,7 @@ __all__ = [
     "merge_runs",
     "score_files",
     "score_run",
+    "score_run_folder",
     "validate_submissions",
 ]
 
@@ -97,6 +98,7 @@ if TYPE_CHECKING:
         merge_runs,
         score_files,
         score_run,
+        score_run_folder,
         validate_submissions,
     )
 

@@ -17,6 +17,7 @@ may name the object, e.g. ``gs1-apple-0003``).
 
 from __future__ import annotations
 
+import inspect
 import re
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -295,8 +296,6 @@ class ModelOption:
 def _constructor_parameters(cls: type) -> list[Any]:
     """The named parameters of ``cls``'s constructor; where it takes ``**kwargs``, those of the
     next constructor up the MRO too (the usual ``super().__init__(..., **kwargs)``), without repeats."""
-    import inspect
-
     found: list[Any] = []
     for klass in cls.__mro__:
         init = klass.__dict__.get("__init__")

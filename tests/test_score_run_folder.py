@@ -61,6 +61,9 @@ def test_score_run_folder_api(runs, tmp_path):
     result = api.score_run_folder(runs["edge"], config=config, out=tmp_path / "api", figures=False)
     assert (tmp_path / "api" / "scores.json").read_bytes() == (runs["edge"] / "scores" / "scores.json").read_bytes()
     assert result.summary["split"]["split_hash"]
+    import spbench as sp
+
+    assert sp.score_run_folder is api.score_run_folder  # the public face
 
 
 def test_hgn_on_two_runs_needs_only_cloud(runs, tmp_path):
