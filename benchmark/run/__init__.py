@@ -82,11 +82,7 @@ from spbench.run.batches import (
 )
 from spbench.run.child import DECODE_THREADS, PREFETCH
 from spbench.run.chunks import (
-    CHUNK_DIR,
     CHUNK_PLAN_KEY,
-    LOCK_FILE,
-    PREDICTIONS_FILE,
-    RUN_FILES,
     ChunkWriter,
     ForeignChunkError,
     chunk_files,
@@ -96,7 +92,8 @@ from spbench.run.chunks import (
     write_chunk,
 )
 from spbench.run.evaluate import RunResult, evaluate
-from spbench.run.inputs import INPUTS_DIR, OpaqueInputs
+from spbench.run.files import CHUNK_DIR, INPUTS_DIR, LOCK_FILE, RUN_FILES
+from spbench.run.inputs import OpaqueInputs
 from spbench.run.merge import merge_shards
 from spbench.run.plan import (
     PLAN_VERSION,
@@ -116,6 +113,7 @@ from spbench.run.process import CHILD_ENV_KEEP, DEFAULT_LOAD_TIMEOUT, ModelProce
 from spbench.run.provenance import environment_info, git_commit
 from spbench.run.sandbox import SandboxLimits, sandbox_status, sandboxed, unsandboxed_reason
 from spbench.run.validate import validate_block
+from spbench.tables.predictions import PREDICTIONS_FILE
 
 __all__ = [
     "CHILD_ENV_KEEP",

@@ -6,6 +6,7 @@ its sandbox where the machine has one); this process only validates the arrays t
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -16,6 +17,7 @@ from spbench.plugin import LEARNED_VOCABULARY, ModelMetadata
 from spbench.run.process import DEFAULT_LOAD_TIMEOUT, ModelProcess, describe_model_options
 from spbench.run.registry import _normalise_spec, check_spec, list_models
 from spbench.run.validate import _validate_batch
+from spbench.tables.predictions import Payload, Predictions
 from spbench.vocabulary import Vocabulary, default_vocabulary, load_vocabulary
 
 #: Seconds the synthetic predictions of ``spbench models check`` may take.
@@ -52,7 +54,7 @@ def check_model(
     declared = metadata.vocabulary if metadata.vocabulary != LEARNED_VOCABULARY else None
     vocab = vocabulary or (load_vocabulary(declared) if declared else default_vocabulary())
 
-    def validated(payload: dict, sample_ids, what: str):
+    def validated(payload: Payload, sample_ids: Sequence[str], what: str) -> Predictions:
         if "error" in payload:
             trace = [f"model traceback:\n{payload['traceback']}"] if payload.get("traceback") else []
             raise PluginError([payload["error"], *trace])

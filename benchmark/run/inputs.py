@@ -7,6 +7,7 @@ import shutil
 from collections.abc import Sequence
 from contextlib import suppress
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -93,7 +94,7 @@ class OpaqueInputs:
         del copy
         return str(self.visible / file)
 
-    def info(self) -> dict:
+    def info(self) -> dict[str, Any]:
         return {"image_paths": "opaque copies", "files_linked": 0, "files_copied": self.copied}
 
     def clear(self) -> None:

@@ -6,30 +6,34 @@ import json
 import shutil
 from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from spbench.errors import InvalidInputError, describe_ids
 from spbench.io import prepare_output_dir, write_json_atomic, write_table_atomic
 from spbench.run.files import RunFiles
 from spbench.run.plan import _read_json, _short
 from spbench.tables.predictions import PREDICTIONS_FILE, Predictions, read_predictions, write_predictions
-from spbench.vocabulary import load_vocabulary
+from spbench.vocabulary import Vocabulary, load_vocabulary
 
 if TYPE_CHECKING:
     pass
 
 
-def _merged_flags(parts) -> dict | None:
+def _merged_flags(parts: Sequence[Predictions]) -> dict[str, NDArray[Any]] | None:
     """The shards' flags joined in shard order; None unless every shard carries the same flag names."""
     names = {tuple(sorted(p.flags)) if p.flags else () for p in parts}
     if len(names) != 1 or names == {()}:
         return None
-    return {k: np.concatenate([p.flags[k] for p in parts]) for k in next(iter(names))}
+    # every part has flags here (one non-empty set of names)
+    return {k: np.concatenate([p.flags[k] for p in parts if p.flags is not None]) for k in next(iter(names))}
 
 
-def merge_shards(shard_dirs: Sequence[str | Path], out: str | Path, *, vocabulary=None, force: bool = False) -> Path:
+def merge_shards(
+    shard_dirs: Sequence[str | Path], out: str | Path, *, vocabulary: Vocabulary | None = None, force: bool = False
+) -> Path:
     """Join the predictions of shard runs into ``out/predictions.parquet``.
 
     Checks that the shards come from one plan (same model, split hash, samples),

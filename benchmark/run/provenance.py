@@ -9,11 +9,12 @@ import subprocess
 import sys
 from importlib import metadata
 from pathlib import Path
+from typing import Any
 
 from spbench.version import __version__ as spbench_version
 
 
-def _package_versions() -> dict:
+def _package_versions() -> dict[str, str]:
     names = (
         "numpy",
         "scipy",
@@ -27,7 +28,7 @@ def _package_versions() -> dict:
         "timm",
         "spbench",
     )
-    versions = {}
+    versions: dict[str, str] = {}
     for name in names:
         try:
             versions[name] = metadata.version(name)
@@ -36,7 +37,7 @@ def _package_versions() -> dict:
     return versions
 
 
-def _cpu_info() -> dict:
+def _cpu_info() -> dict[str, Any]:
     model = platform.processor() or ""
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():
@@ -63,7 +64,7 @@ def _gpu_info() -> list[str]:
         return []
 
 
-def git_commit(path: str | Path) -> dict | None:
+def git_commit(path: str | Path) -> dict[str, Any] | None:
     """``{"commit": sha, "dirty": bool}`` of the git work tree holding ``path``, or None."""
     path = Path(path)
     where = path if path.is_dir() else path.parent
@@ -87,7 +88,7 @@ def git_commit(path: str | Path) -> dict | None:
         return None
 
 
-def environment_info() -> dict:
+def environment_info() -> dict[str, Any]:
     """Python, platform, package versions, CPU and GPU of this machine (for run.json)."""
     return {
         "toolkit_version": spbench_version,

@@ -27,10 +27,14 @@ import traceback
 from dataclasses import dataclass
 from importlib import metadata as importlib_metadata
 from pathlib import Path
-from typing import Any
+from types import ModuleType
+from typing import TYPE_CHECKING, Any
 
 from spbench.errors import PluginError, SpbenchError
 from spbench.plugin import check_model
+
+if TYPE_CHECKING:
+    from _typeshed.importlib import MetaPathFinderProtocol
 
 ENTRY_POINT_GROUP = "spbench.models"
 
@@ -127,7 +131,7 @@ def _short_traceback(source: str, exc: BaseException) -> str:
     return f"{source}: import failed with {type(exc).__name__}: {exc}\n" + "".join(frames[-6:]).rstrip()
 
 
-def _import_file(path: Path, spec: str):
+def _import_file(path: Path, spec: str) -> ModuleType:
     if not path.is_file():
         raise PluginError(f"model spec {spec!r}: file {path} not found")
     resolved = path.resolve()
@@ -154,7 +158,7 @@ def _import_file(path: Path, spec: str):
     return module
 
 
-def _import_module(module_name: str, spec: str):
+def _import_module(module_name: str, spec: str) -> ModuleType:
     try:
         return importlib.import_module(module_name)
     except ModuleNotFoundError as exc:
@@ -229,7 +233,7 @@ def load_object(spec: str) -> Any:
     return getattr(module, attr)
 
 
-def load_model(spec: str, **kwargs) -> Any:
+def load_model(spec: str, **kwargs: Any) -> Any:
     """Load and instantiate the model ``spec`` names, passing ``kwargs`` to its constructor.
 
     Returns a model whose metadata validated (see :func:`spbench.plugin.check_model`).
@@ -332,7 +336,7 @@ def _static_attribute_problem(path: Path, attr: str) -> str | None:
     return f"{path} defines no {attr!r} (defined at its top level: {', '.join(sorted(names)) or 'nothing'})"
 
 
-def _safe_find(finder, name: str) -> bool:
+def _safe_find(finder: MetaPathFinderProtocol, name: str) -> bool:
     try:
         return finder.find_spec(name, None) is not None
     except Exception:

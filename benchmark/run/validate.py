@@ -9,15 +9,19 @@ first failing batch; every batch must match the first one's outputs
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from typing import Any
 
 import numpy as np
 
 from spbench.errors import InvalidPredictionsError, describe_ids
-from spbench.tables.predictions import Predictions, concat_flags, validate_output
+from spbench.tables.predictions import Payload, Predictions, concat_flags, validate_output
+
+#: (feature shape after N or None, whether latency_ms is given, flag names): see :func:`_signature`.
+Signature = tuple[tuple[int, ...] | None, bool, tuple[str, ...]]
 
 
-def _validate_batch(payload: dict, ids: tuple[str, ...], *, n_classes: int, source: str):
+def _validate_batch(payload: Payload, ids: tuple[str, ...], *, n_classes: int, source: str) -> Predictions:
     """Check one batch's output against the contract; rows reordered to ``ids`` if the model named them."""
     probs, features, latency = payload["probs"], payload["features"], payload["latency_ms"]
     flags = payload.get("flags")
@@ -27,7 +31,7 @@ def _validate_batch(payload: dict, ids: tuple[str, ...], *, n_classes: int, sour
         expected = set(ids)
         missing = [i for i in ids if i not in set(returned)]
         extra = sorted(set(returned) - expected)
-        problems = []
+        problems: list[str] = []
         if missing:
             problems.append(
                 f"{source}: no output for samples {describe_ids(missing)}; expected one row per sample of the batch"
@@ -72,7 +76,7 @@ def _validate_batch(payload: dict, ids: tuple[str, ...], *, n_classes: int, sour
     )
 
 
-def _signature(payload: dict) -> tuple:
+def _signature(payload: Payload) -> Signature:
     """(feature dimension or None, whether latency_ms is given, flag names): must stay the same over a run's
     batches."""
     features, flags = payload["features"], payload.get("flags")
@@ -83,7 +87,7 @@ def _signature(payload: dict) -> tuple:
     )
 
 
-def _is_plain(payload: dict, rows: int, n_classes: int, signature: tuple) -> bool:
+def _is_plain(payload: Payload, rows: int, n_classes: int, signature: Signature) -> bool:
     """True if a batch's output has the shapes of a valid one, so it can be checked together with others."""
     probs, features, latency = payload["probs"], payload["features"], payload["latency_ms"]
     return (
@@ -97,11 +101,11 @@ def _is_plain(payload: dict, rows: int, n_classes: int, signature: tuple) -> boo
     )
 
 
-def _concat_predictions(parts: list):
+def _concat_predictions(parts: list[Predictions]) -> Predictions:
     if len(parts) == 1:
         return parts[0]
 
-    def cat(name):
+    def cat(name: str) -> Any:  # a field of Predictions, by name
         values = [getattr(p, name) for p in parts]
         return None if values[0] is None else np.concatenate(values)
 
@@ -115,14 +119,14 @@ def _concat_predictions(parts: list):
 
 
 def validate_block(
-    block: list[tuple[int, dict]],
+    block: list[tuple[int, Payload]],
     chunks: list[tuple[int, int]],
     all_ids: Sequence[str],
     *,
     n_classes: int,
-    signature: tuple,
-    describe,
-) -> tuple[object | None, int, Exception | None]:
+    signature: Signature,
+    describe: Callable[[int], str],
+) -> tuple[Predictions | None, int, Exception | None]:
     """Validate the outputs of consecutive batches ``block`` = [(batch index, payload), ...] at once.
 
     Returns (predictions of the leading valid batches or None, how many batches
@@ -136,7 +140,7 @@ def validate_block(
     start, stop = chunks[block[0][0]][0], chunks[block[-1][0]][1]
     if all(_is_plain(p, chunks[k][1] - chunks[k][0], n_classes, signature) for k, p in block):
 
-        def cat(name):
+        def cat(name: str) -> Any:  # a payload entry, by name
             return None if block[0][1][name] is None else np.concatenate([p[name] for _, p in block])
 
         try:
@@ -174,7 +178,7 @@ def validate_block(
     return _concat_predictions(parts), len(parts), None
 
 
-def _describe_signature(signature: tuple) -> str:
+def _describe_signature(signature: Signature) -> str:
     features, latency, flags = signature
     shape = "features of shape (N, " + ", ".join(map(str, features)) + ")" if features else "no features"
     flagged = ("flags " + ", ".join(flags)) if flags else "no flags"

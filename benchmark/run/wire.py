@@ -159,7 +159,7 @@ class Channel:
     def _complete(self, limit: int) -> bool:
         if len(self._buffer) < _FRAME.size:
             return False
-        (size,) = _FRAME.unpack_from(self._buffer, 0)
+        size: int = _FRAME.unpack_from(self._buffer, 0)[0]
         if size > limit:
             raise FrameTooLarge(f"a message of the model process announces {size} bytes; at most {limit}")
         return len(self._buffer) >= _FRAME.size + size
