@@ -250,6 +250,26 @@ class GraspYolo(GraspModel):
 
     NAME = "grasp-yolo"
     FOCUS_STAR = False
+    #: what each option means (``spbench models list --details``)
+    OPTIONS = {
+        "config": "ultralytics model yaml",
+        "weights": "a local ultralytics .pt: fine-tuned by fit, or used as it is with --no-fit when its class "
+        "names are the run's grasp ids; None: trained from scratch",
+        "budget": "'cpu' (minutes on 2 cores) or 'paper' (the paper's 400 epochs, a GPU): the defaults of "
+        "epochs, batch and imgsz",
+        "epochs": "training epochs; None: the budget's",
+        "batch": "training batch size; None: the budget's",
+        "imgsz": "training and inference image side in pixels; None: the budget's",
+        "lr0": "initial learning rate",
+        "conf": "detection confidence threshold",
+        "iou": "IoU threshold of non-maximum suppression",
+        "max_det": "most detections per image",
+        "seed": "seed of the trainer",
+        "device": "cpu, cuda or auto",
+        "threads": "torch.set_num_threads; None: leave the runner's setting",
+        "cache": "reuse / store the trained checkpoint under $SPBENCH_CACHE/checkpoints",
+        "vocabulary": "None: learn the run's vocabulary in fit; or a vocabulary name or file",
+    }
     DESCRIPTION = "YOLOv8n detector, grasp types as classes; the gaze selects the box (Grasp-YOLO, §5.1.2)"
     metadata = ModelMetadata(
         name=NAME,

@@ -28,6 +28,8 @@ DECLARED = {
     "grasp-vit": "spbench.baselines.paper_models:GraspViT",
     "grasp-clip-plus": "spbench.baselines.paper_models:GraspCLIPPlus",
     "grasp-effnet": "spbench.baselines.paper_models:GraspEffNet",
+    "grasp-yolo": "spbench.baselines.grasp_yolo:GraspYolo",
+    "grasp-llava-plus": "spbench.baselines.llava.model:GraspLLaVAPlus",
 }
 
 

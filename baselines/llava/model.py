@@ -139,6 +139,20 @@ class GraspLLaVA(GraspModel):
 
     NAME = "grasp-llava"
     FOCUS = False
+    #: what each option means (``spbench models list --details``)
+    OPTIONS = {
+        "model": "local LLaVA model directory (required; 'tiny' for tests)",
+        "adapter": "a LoRA adapter directory from python -m spbench.baselines.llava.finetune",
+        "vocabulary": "the run's grasp vocabulary (a name or file)",
+        "question": "the inference question asked for each image (default: the paper's)",
+        "max_new_tokens": "length of the generated answer in tokens",
+        "dtype": "auto: bfloat16 on a GPU that has it, else float16; float32 on the CPU",
+        "device": "where the model runs (the runner passes the resolved one)",
+        "batch_size": "images per generate() call",
+        "pad_square": "pad each image to a square before the processor",
+        "features": "return the last hidden state at the answer position (for density-aware calibration)",
+        "threads": "CPU threads (torch.set_num_threads)",
+    }
     metadata = ModelMetadata(
         name=NAME,
         version="1.0.0",
