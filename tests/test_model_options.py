@@ -60,7 +60,11 @@ def test_models_list_details_shows_every_option_with_type_default_and_meaning(ca
         elif line and not line.startswith(" "):
             current = line.split()[0]
             blocks[current] = []
-    for name, target in DECLARED.items():
+    from spbench.run.registry import list_models
+
+    bundled = {e.name: e.target for e in list_models() if e.source == "bundled"}
+    assert set(DECLARED) <= set(bundled)
+    for name, target in bundled.items():  # every bundled model declares every option's meaning
         cls = load_object(target)
         params, seen = [], set()
         for klass in cls.__mro__:  # **options are forwarded to the base class's constructor
