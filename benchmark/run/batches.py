@@ -21,8 +21,8 @@ import numpy as np
 from spbench.data.image_cache import ImageCacheUnavailable, ensure_cache
 from spbench.errors import InvalidInputError, PluginCrashError, PluginError, SpbenchError, describe_ids
 from spbench.io import write_json_atomic
-from spbench.run.chunks import CHUNK_DIR, ChunkWriter
-from spbench.run.files import RunFiles
+from spbench.run.chunks import ChunkWriter
+from spbench.run.files import CHUNK_DIR, RunFiles
 from spbench.run.inputs import OpaqueInputs
 from spbench.run.plan import draw_secret, model_ids, secret_ids, secret_order, to_real_ids
 from spbench.run.process import ModelProcess
@@ -282,6 +282,7 @@ def _run_batches(
             pending, chunks, all_ids, n_classes=vocab.n_classes, signature=signature[0], describe=describe
         )
         if n_valid:
+            assert preds is not None  # validate_block gives predictions for n_valid > 0 batches
             writer.append(pending[0][0], pending[n_valid - 1][0], preds)
         pending.clear()
         if error is not None:

@@ -15,10 +15,10 @@ from __future__ import annotations
 
 import os
 import platform
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from contextlib import contextmanager, suppress
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -42,12 +42,14 @@ from spbench.wording import option
 if TYPE_CHECKING:
     import pyarrow as pa
 
+    from spbench.vocabulary import Vocabulary
+
 #: Arrow schema metadata key of a chunk file: the fingerprint of the plan that wrote it.
 CHUNK_PLAN_KEY = b"spbench_plan"
 
 
 @contextmanager
-def lock_output(out: Path):
+def lock_output(out: Path) -> Iterator[None]:
     """Hold an exclusive lock on ``out`` (``OUT/.spbench.lock``, fcntl) for the block; refuse if another run has it."""
     out.mkdir(parents=True, exist_ok=True)
     path = out / LOCK_FILE
@@ -102,7 +104,7 @@ def chunk_files(out: Path) -> list[tuple[int, int, Path]]:
     return sorted(found)
 
 
-def _chunk_table(predictions, vocabulary, fingerprint: str | None = None):
+def _chunk_table(predictions: Predictions, vocabulary: Vocabulary, fingerprint: str | None = None) -> pa.Table:
     """Validated predictions as an Arrow table with the predictions-table columns (and the plan's fingerprint)."""
     import pyarrow as pa  # lazy: not in the model process (~0.5 s)
 
@@ -140,7 +142,9 @@ class ChunkWriter:
     file's (one per process) when it is first opened, each chunk's before its rename.
     """
 
-    def __init__(self, out: Path, vocabulary, fingerprint: str | None = None, files: RunFiles | None = None) -> None:
+    def __init__(
+        self, out: Path, vocabulary: Vocabulary, fingerprint: str | None = None, files: RunFiles | None = None
+    ) -> None:
         self.out, self.vocabulary, self.fingerprint = out, vocabulary, fingerprint
         self.files = files if files is not None else RunFiles(out)
         self.first: int | None = None
@@ -150,7 +154,7 @@ class ChunkWriter:
         self._writer: pa.ipc.RecordBatchFileWriter | None = None
         self._schema: pa.Schema | None = None
 
-    def append(self, first: int, last: int, predictions) -> None:
+    def append(self, first: int, last: int, predictions: Predictions) -> None:
         """Add batches ``first..last`` (right after those already in the file) to the open file."""
         import pyarrow as pa  # lazy: not in the model process (~0.5 s)
 
@@ -196,7 +200,11 @@ class ChunkWriter:
 
 
 def write_chunk(
-    path: Path, predictions, vocabulary, fingerprint: str | None = None, files: RunFiles | None = None
+    path: Path,
+    predictions: Predictions,
+    vocabulary: Vocabulary,
+    fingerprint: str | None = None,
+    files: RunFiles | None = None,
 ) -> Path:
     """Write validated predictions as one Arrow IPC chunk file at once (temp file + rename);
     with ``files`` (the run's list), both names are listed first."""
@@ -217,7 +225,7 @@ def write_chunk(
     return path
 
 
-def _read_chunk(path: Path):
+def _read_chunk(path: Path) -> pa.Table:
     import pyarrow as pa  # lazy: not in the model process (~0.5 s)
 
     with pa.memory_map(str(path)) as source:
@@ -225,7 +233,7 @@ def _read_chunk(path: Path):
 
 
 def finished_chunks(
-    out: Path, chunks: list[tuple[int, int]], ids: Sequence[str] | None = None, *, plan: dict | None = None
+    out: Path, chunks: list[tuple[int, int]], ids: Sequence[str] | None = None, *, plan: dict[str, Any] | None = None
 ) -> set[int]:
     """Indices of the batches held by intact chunk files of this plan; other chunk files are removed.
 
@@ -267,7 +275,7 @@ def finished_chunks(
     return done
 
 
-def read_chunks(out: Path, n_chunks: int, vocabulary):
+def read_chunks(out: Path, n_chunks: int, vocabulary: Vocabulary) -> Predictions:
     """The chunk files of a run's ``n_chunks`` batches, concatenated in order and validated as one table."""
     import pyarrow as pa  # lazy: not in the model process (~0.5 s)
 
@@ -313,7 +321,9 @@ def read_chunks(out: Path, n_chunks: int, vocabulary):
     )
 
 
-def _prepare(out: Path, plan: dict, *, force: bool, files: RunFiles | None = None) -> tuple[bool, Cleared | None]:
+def _prepare(
+    out: Path, plan: dict[str, Any], *, force: bool, files: RunFiles | None = None
+) -> tuple[bool, Cleared | None]:
     """Create ``out`` for ``plan``: (True if an earlier run of the same plan is resumed, what ``force`` kept).
 
     ``force`` removes only the files spbench listed in ``files`` (without a

@@ -28,16 +28,13 @@ from spbench.io import check_writable_dir, write_json_atomic, write_table_atomic
 from spbench.plugin import vocabulary_problem
 from spbench.run.batches import DEFAULT_FIT_TIMEOUT, _attach_image_cache, _run_batches, _run_fit, _run_latency, focus_of
 from spbench.run.chunks import (
-    CHUNK_DIR,
-    LOCK_FILE,
-    PREDICTIONS_FILE,
     _prepare,
     chunk_files,
     finished_chunks,
     lock_output,
     read_chunks,
 )
-from spbench.run.files import SECRET_FILE, RunFiles
+from spbench.run.files import CHUNK_DIR, LOCK_FILE, SECRET_FILE, RunFiles
 from spbench.run.inputs import OpaqueInputs
 from spbench.run.plan import (
     PLAN_VERSION,
@@ -56,7 +53,7 @@ from spbench.run.process import DEFAULT_LOAD_TIMEOUT, ModelProcess
 from spbench.run.provenance import environment_info, git_commit
 from spbench.run.registry import _normalise_spec, check_spec
 from spbench.run.sandbox import INPUTS_MOUNT, SandboxLimits, limits_from_environment, sandbox_status
-from spbench.tables.predictions import write_predictions
+from spbench.tables.predictions import PREDICTIONS_FILE, write_predictions
 from spbench.version import __version__ as spbench_version
 from spbench.vocabulary import default_vocabulary
 from spbench.wording import option

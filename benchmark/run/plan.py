@@ -18,14 +18,14 @@ import os
 import secrets
 from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from spbench.errors import InvalidInputError, describe_ids
 
 if TYPE_CHECKING:
-    pass
+    import pandas as pd
 
 #: Canonical order of splits in the work list.
 SPLIT_ORDER = ("val", "test", "train")
@@ -101,7 +101,7 @@ def secret_order(secret: bytes, ids: Sequence[str], domain: str = "order") -> np
     return np.asarray(sorted(range(len(ids)), key=keys.__getitem__), dtype=np.int64)
 
 
-def to_real_ids(returned, real_of: dict) -> np.ndarray:
+def to_real_ids(returned: object, real_of: dict[str, str]) -> np.ndarray:
     """Map the ids a model returned (``ModelOutput.sample_ids``) back to real sample ids.
 
     An id the runner never gave out is kept as it is, so that validation
@@ -119,7 +119,7 @@ def ids_hash(ids: Sequence[str]) -> str:
     return digest.hexdigest()
 
 
-def work_order(samples, splits: Sequence[str]):
+def work_order(samples: pd.DataFrame, splits: Sequence[str]) -> pd.DataFrame:
     """Rows of ``splits``, in :data:`SPLIT_ORDER` and then by sample id: independent of row order."""
     import pandas as pd  # lazy: not in the model process (~0.5 s)
 
@@ -128,12 +128,14 @@ def work_order(samples, splits: Sequence[str]):
     return pd.concat(parts, ignore_index=True) if parts else samples.iloc[:0]
 
 
-def samples_problems(samples, splits: Sequence[str], *, source: str = "samples", check_files: bool = True) -> list[str]:
+def samples_problems(
+    samples: pd.DataFrame, splits: Sequence[str], *, source: str = "samples", check_files: bool = True
+) -> list[str]:
     """Problems with a samples table for evaluating ``splits`` (empty if fine)."""
     missing = [c for c in SAMPLE_COLUMNS if c not in samples.columns]
     if missing:
         return [f"{source}: missing columns {', '.join(missing)}; expected {', '.join(SAMPLE_COLUMNS)}"]
-    problems = []
+    problems: list[str] = []
     unknown = sorted(set(splits) - set(SPLIT_ORDER))
     if unknown:
         problems.append(f"{source}: unknown splits {', '.join(unknown)}; expected some of train, val, test")
@@ -167,23 +169,24 @@ def samples_problems(samples, splits: Sequence[str], *, source: str = "samples",
     return problems
 
 
-def plan_fingerprint(plan: dict) -> str:
+def plan_fingerprint(plan: dict[str, Any]) -> str:
     """SHA-256 of a plan (canonical JSON): what every chunk file of the run records."""
     return hashlib.sha256(json.dumps(plan, sort_keys=True, separators=(",", ":")).encode()).hexdigest()
 
 
-def _describe_plan(plan: dict) -> str:
+def _describe_plan(plan: dict[str, Any]) -> str:
     keys = ("spec", "model_kwargs", "seed", "split_hash", "toolkit_version")
     return ", ".join(f"{k} {_short(plan.get(k))}" for k in keys if k in plan)
 
 
-def _short(value) -> str:
+def _short(value: object) -> str:
     text = json.dumps(value)
     return text if len(text) <= 60 else text[:57] + "..."
 
 
-def _read_json(path: Path) -> dict:
+def _read_json(path: Path) -> dict[str, Any]:
     try:
-        return json.loads(path.read_text())
+        data: dict[str, Any] = json.loads(path.read_text())
+        return data
     except (OSError, ValueError):
         return {}

@@ -29,8 +29,10 @@ import os
 import shutil
 import subprocess
 import sys
+from collections.abc import Iterable, Sequence
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
+from typing import Any
 
 import spbench
 from spbench.errors import InvalidInputError
@@ -77,11 +79,11 @@ class SandboxLimits:
             if value is not None and (not isinstance(value, int) or value < 0):
                 raise InvalidInputError(f"sandbox limit {f.name}={value!r}: expected a whole number >= 0")
 
-    def to_dict(self) -> dict:
+    def to_dict(self) -> dict[str, Any]:
         return asdict(self)
 
     @classmethod
-    def parse(cls, items) -> SandboxLimits:
+    def parse(cls, items: SandboxLimits | dict[str, Any] | Iterable[object] | None) -> SandboxLimits:
         """From ``KEY=VALUE`` texts (``memory=8G``, ``processes=64``, ``cpu=3600``, ``file=1G``,
         ``features=8192``; 0 = no cap) or a dict of field names."""
         if isinstance(items, SandboxLimits):
@@ -95,7 +97,7 @@ class SandboxLimits:
             "file": "file_bytes",
             "features": "features_per_sample",
         }
-        values: dict = {}
+        values: dict[str, int] = {}
         for item in items or ():
             key, sep, text = str(item).partition("=")
             if not sep or key.strip() not in names:
@@ -115,7 +117,7 @@ def limits_from_environment() -> list[str]:
     return [item.strip() for item in os.environ.get(LIMITS_ENV, "").split(",") if item.strip()]
 
 
-def _size(text: str, item) -> int:
+def _size(text: str, item: object) -> int:
     units = {"K": 1 << 10, "M": 1 << 20, "G": 1 << 30, "T": 1 << 40}
     scale = units.get(text[-1:].upper(), 1)
     digits = text[:-1] if scale != 1 else text
@@ -128,7 +130,7 @@ def _size(text: str, item) -> int:
     return value
 
 
-def apply_limits(limits: dict) -> dict:
+def apply_limits(limits: dict[str, Any]) -> dict[str, int]:
     """In the model process, before any plugin code: set the rlimits of ``limits`` (soft = hard, so the
     plugin cannot raise them); what was set."""
     import resource  # lazy: POSIX only
@@ -177,7 +179,7 @@ def _probe(bwrap: str, path_env: str) -> tuple[str, str]:
     return "bubblewrap", version.replace("bubblewrap ", "") or "unknown"
 
 
-def sandbox_status() -> dict:
+def sandbox_status() -> dict[str, Any]:
     """What this machine gives the model process: ``{"kind": "bubblewrap", "version": ...}`` or
     ``{"kind": "none", "reason": ...}`` (``SPBENCH_SANDBOX=none`` gives the latter on purpose)."""
     if os.environ.get(SANDBOX_ENV, "").strip().lower() in ("none", "off", "0"):
@@ -191,14 +193,14 @@ def sandbox_status() -> dict:
     return {"kind": kind, "version": detail} if kind == "bubblewrap" else {"kind": kind, "reason": detail}
 
 
-def sandboxed(run: dict) -> bool:
+def sandboxed(run: dict[str, Any]) -> bool:
     """Whether a run.json (a dict) records a run whose model process was sandboxed; a reproducing
     leaderboard grants its reproduced tier only then."""
     sandbox = run.get("sandbox") if isinstance(run, dict) else None
     return isinstance(sandbox, dict) and sandbox.get("kind") == "bubblewrap"
 
 
-def unsandboxed_reason(run: dict) -> str | None:
+def unsandboxed_reason(run: dict[str, Any]) -> str | None:
     """None for a sandboxed run; else one line saying why the run does not count as reproduced."""
     if sandboxed(run):
         return None
@@ -279,7 +281,7 @@ def _python_binds() -> list[str]:
     return _binds(places)
 
 
-def _binds(paths, flag: str = "--ro-bind") -> list[str]:
+def _binds(paths: Iterable[str | Path], flag: str = "--ro-bind") -> list[str]:
     args: list[str] = []
     seen: set[str] = set()
     for path in paths:
@@ -304,8 +306,8 @@ def _gpu_binds() -> list[str]:
 def bwrap_command(
     argv: list[str],
     *,
-    read_only: list[Path] = (),  # type: ignore[assignment]
-    writable: list[Path] = (),  # type: ignore[assignment]
+    read_only: Sequence[Path] = (),
+    writable: Sequence[Path] = (),
     inputs: Path | None = None,
     network: bool = False,
     limits: SandboxLimits | None = None,
