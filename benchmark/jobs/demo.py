@@ -41,10 +41,13 @@ class DemoData:
 def _softmax(logits: np.ndarray) -> np.ndarray:
     z = logits - logits.max(axis=1, keepdims=True)
     e = np.exp(z)
-    return e / e.sum(axis=1, keepdims=True)
+    probs: np.ndarray = e / e.sum(axis=1, keepdims=True)
+    return probs
 
 
-def _model_probs(rng, labels, skill, temperature, k):
+def _model_probs(
+    rng: np.random.Generator, labels: np.ndarray, skill: np.ndarray, temperature: float, k: int
+) -> np.ndarray:
     """Logits with the true class boosted by ``skill`` (per sample), sharpened by 1/temperature."""
     logits = rng.normal(0.0, 1.0, size=(len(labels), k))
     logits[np.arange(len(labels)), labels] += skill

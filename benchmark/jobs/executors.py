@@ -35,8 +35,10 @@ import sys
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from types import ModuleType
+from typing import Any
 
-from spbench.data.graspsynth import ensure_generated, generate
+from spbench.data.graspsynth import GenerationConfig, ensure_generated, generate
 from spbench.errors import InvalidInputError, PluginError
 from spbench.run import merge_shards
 from spbench.run.files import RunFiles, clear_run
@@ -72,7 +74,7 @@ def parse_executor(text: str | None) -> ExecutorSpec:
     raise InvalidInputError(f"--executor {text!r}: expected local, ray or ray:ADDRESS (e.g. ray:auto)")
 
 
-def import_ray():
+def import_ray() -> ModuleType:
     """The ``ray`` module, or a one-line error naming the extra to install.
 
     Imported here and not at the top: Ray is an optional extra (``spbench[ray]``,
@@ -85,7 +87,7 @@ def import_ray():
     return ray
 
 
-def worker_env() -> dict:
+def worker_env() -> dict[str, str]:
     """Environment variables every task gets: the driver's ``PYTHONPATH`` (workers import the spbench
     installed in the same environment, an editable install included) and the data cache location."""
     env = {"PYTHONPATH": os.environ.get("PYTHONPATH", "")}
@@ -96,7 +98,7 @@ def worker_env() -> dict:
 
 
 @contextlib.contextmanager
-def ray_session(spec: ExecutorSpec):
+def ray_session(spec: ExecutorSpec) -> Iterator[ModuleType]:
     """Connect to (or start) the Ray cluster of ``spec``; disconnect at the end if we connected.
 
     A session already open in this process (``ray.init`` by the caller, a test) is used as it is.
@@ -112,7 +114,7 @@ def ray_session(spec: ExecutorSpec):
         ray.shutdown()
 
 
-def _options(**resources) -> dict:
+def _options(**resources: float | None) -> dict[str, Any]:
     return {
         "max_retries": MAX_RETRIES,
         "retry_exceptions": False,
@@ -121,7 +123,7 @@ def _options(**resources) -> dict:
     }
 
 
-def _as_completed(ray, refs: Sequence) -> Iterator[tuple[int, object]]:
+def _as_completed(ray: ModuleType, refs: Sequence[object]) -> Iterator[tuple[int, object]]:
     """``(position, result)`` of each task in ``refs`` as it finishes; task errors re-raised as one line."""
     position = {ref: k for k, ref in enumerate(refs)}
     pending = list(refs)
@@ -150,15 +152,22 @@ class RayChunkMap:
     """What :func:`spbench.data.graspsynth.generate` takes as ``executor``: runs ``fn(job)`` for
     every job as one Ray task (``cpus`` each) and yields ``(position, result)`` as they finish."""
 
-    def __init__(self, ray, cpus: float = 1):
+    def __init__(self, ray: ModuleType, cpus: float = 1) -> None:
         self.ray, self.cpus = ray, cpus
 
-    def map_unordered(self, fn: Callable, jobs: Sequence) -> Iterator[tuple[int, object]]:
+    def map_unordered(self, fn: Callable[[Any], object], jobs: Sequence[object]) -> Iterator[tuple[int, object]]:
         task = self.ray.remote(fn).options(**_options(num_cpus=self.cpus))
         return _as_completed(self.ray, [task.remote(job) for job in jobs])
 
 
-def generate_on_ray(spec: ExecutorSpec, out_dir, config, *, progress: bool = True, force: bool = False) -> Path:
+def generate_on_ray(
+    spec: ExecutorSpec,
+    out_dir: str | Path,
+    config: GenerationConfig | None,
+    *,
+    progress: bool = True,
+    force: bool = False,
+) -> Path:
     """:func:`~spbench.data.graspsynth.generate` with every chunk a Ray task."""
     with ray_session(spec) as ray:
         return generate(out_dir, config, progress=progress, force=force, executor=RayChunkMap(ray))
@@ -177,7 +186,7 @@ def _die_with_parent() -> None:
             ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
 
 
-def run_command(args: Sequence[str], cwd: str, *_after) -> str:
+def run_command(args: Sequence[str], cwd: str, *_after: object) -> str:
     """Run ``spbench ARGS`` (``python -m benchmark``) in ``cwd``; return its output.
 
     The body of every evaluation and pipeline task.  ``_after`` are the results of
@@ -198,7 +207,7 @@ def run_command(args: Sequence[str], cwd: str, *_after) -> str:
     return proc.stdout
 
 
-def resource_note(available: dict, *, cpus: float, gpus: float) -> str | None:
+def resource_note(available: dict[str, float], *, cpus: float, gpus: float) -> str | None:
     """A warning when no node of the cluster has what one shard declares (Ray then waits, e.g. for an
     autoscaler to add a GPU node, instead of failing)."""
     for name, need in (("CPU", cpus), ("GPU", gpus)):
@@ -288,4 +297,5 @@ def run_pipeline_tasks(
         names = [*refs, *score_refs]
         for k, _ in _as_completed(ray, [*refs.values(), *score_refs.values()]):
             echo(f"      {names[k]}: done")
-        return ray.get(data_ref)
+        data_dir: str = ray.get(data_ref)  # _ensure_data's result
+        return data_dir

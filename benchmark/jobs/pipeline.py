@@ -33,7 +33,7 @@ from spbench.config import HgnConfig, LeaderboardConfig, RunConfig, ScoreConfig
 from spbench.data.graspsynth import ensure_generated
 from spbench.errors import InvalidInputError, InvalidSubmissionError
 from spbench.io import check_writable_dir, write_json_atomic
-from spbench.jobs.executors import parse_executor, run_pipeline_tasks
+from spbench.jobs.executors import ExecutorSpec, parse_executor, run_pipeline_tasks
 from spbench.leaderboard.pairs import candidate_pairs, compute_pairs, load_pairs
 from spbench.submission.checks import load_submissions
 
@@ -161,7 +161,7 @@ def _hgn(config: PipelineConfig, runs_dir: Path, seed: int, target: Path) -> Non
     )
 
 
-def _evaluate_args(config: PipelineConfig, model: str, seed: int, run: Path) -> list:
+def _evaluate_args(config: PipelineConfig, model: str, seed: int, run: Path) -> list[str | int | Path]:
     return [
         model,
         "--dataset",
@@ -179,7 +179,7 @@ def _evaluate_args(config: PipelineConfig, model: str, seed: int, run: Path) -> 
     ]
 
 
-def _hgn_args(config: PipelineConfig, runs_dir: Path, seed: int, target: Path) -> list:
+def _hgn_args(config: PipelineConfig, runs_dir: Path, seed: int, target: Path) -> list[str | int | Path]:
     edge_run = runs_dir / f"{config.edge}-seed{seed}"
     cloud_run = runs_dir / f"{config.cloud}-seed{seed}"
     return [
@@ -261,7 +261,9 @@ def run_pipeline(config: PipelineConfig, *, echo: Callable[[str], None] = print)
     return _submit_and_build(config, result, start, echo)
 
 
-def _run_on_executor(config: PipelineConfig, executor, result: PipelineResult, echo) -> None:
+def _run_on_executor(
+    config: PipelineConfig, executor: ExecutorSpec, result: PipelineResult, echo: Callable[[str], None]
+) -> None:
     """Steps 1-3 as one Ray task graph (spbench.jobs.executors): data, then every model × seed run,
     then every HGN scoring once its two runs are done.  Finished steps are kept, as locally."""
     runs_dir = result.out / "runs"
@@ -300,7 +302,9 @@ def _run_on_executor(config: PipelineConfig, executor, result: PipelineResult, e
     echo(f"      data: {data_dir}")
 
 
-def _submit_and_build(config: PipelineConfig, result: PipelineResult, start: float, echo) -> PipelineResult:
+def _submit_and_build(
+    config: PipelineConfig, result: PipelineResult, start: float, echo: Callable[[str], None]
+) -> PipelineResult:
     """Steps 4 and 5 (here, after every run is scored): one submission per model, the site."""
     out, subs_dir = result.out, result.out / "submissions"
     echo("[4/5] submissions")
@@ -365,7 +369,7 @@ def summary_lines(result: PipelineResult) -> list[str]:
             conv.append(s["conventional_accuracy"]["estimate"])
             sp.append(s["semantic_projection_accuracy"]["estimate"])
 
-        def fmt(v):
+        def fmt(v: list[float]) -> str:
             return f"{np.mean(v):.3f} ± {np.std(v, ddof=1):.3f}" if len(v) > 1 else f"{v[0]:.3f}"
 
         lines.append(f"{model:<28}{fmt(conv):>22}{fmt(sp):>18}   {len(runs)}")
