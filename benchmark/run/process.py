@@ -17,9 +17,11 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Iterable, Mapping
 from contextlib import suppress
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from spbench.errors import PluginCrashError, PluginError, PluginTimeoutError
 from spbench.run import wire
@@ -94,7 +96,7 @@ CHILD_ENV_KEEP = (
 CHILD_MALLOC_DEFAULTS = MALLOC_DEFAULTS
 
 
-def child_environment(environ: dict | None = None) -> dict:
+def child_environment(environ: Mapping[str, str] | None = None) -> dict[str, str]:
     """The parent's environment less what the model process does not need (:data:`CHILD_ENV_KEEP`),
     plus :data:`CHILD_MALLOC_DEFAULTS` where the parent sets none of the ``MALLOC_`` variables."""
     environ = dict(os.environ if environ is None else environ)
@@ -172,7 +174,7 @@ def _holds_answers(folder: Path, depth: int = 3) -> bool:
     return False
 
 
-def option_path_problem(path: Path, protected=()) -> str | None:
+def option_path_problem(path: Path, protected: Iterable[str | Path] = ()) -> str | None:
     """Why the option path ``path`` may not be shown to the model (None: it may, read-only).
 
     An option naming a file or folder (a weights file, a model folder) is shown to the model, but never
@@ -194,7 +196,9 @@ def option_path_problem(path: Path, protected=()) -> str | None:
     return None
 
 
-def plugin_paths(spec: str, model_kwargs: dict | None = None, protected=()) -> list[Path]:
+def plugin_paths(
+    spec: str, model_kwargs: dict[str, Any] | None = None, protected: Iterable[str | Path] = ()
+) -> list[Path]:
     """The paths the sandbox shows read-only for ``spec``: the plugin file (or the folder of its module,
     found without importing it) and every option whose value is an existing path (declared weights),
     unless :func:`option_path_problem` refuses it (a PluginError naming the option)."""
@@ -223,7 +227,7 @@ def plugin_paths(spec: str, model_kwargs: dict | None = None, protected=()) -> l
 WEIGHT_CACHE_ENV = ("TORCH_HOME", "HF_HOME", "HF_HUB_CACHE", "HUGGINGFACE_HUB_CACHE", "TRANSFORMERS_CACHE")
 
 
-def weight_caches(protected=()) -> list[Path]:
+def weight_caches(protected: Iterable[str | Path] = ()) -> list[Path]:
     """The folders of :data:`WEIGHT_CACHE_ENV` that are set and exist (and that no rule of
     :func:`option_path_problem` refuses): pretrained weights, read-only; ``~/.cache`` itself is not shown."""
     found = []
@@ -254,19 +258,19 @@ class ModelProcess:
     """
 
     spec: str
-    model_kwargs: dict
+    model_kwargs: dict[str, Any]
     seed: int = 0
     load_timeout: float | None = DEFAULT_LOAD_TIMEOUT
     network: bool = False
     limits: SandboxLimits | None = None
     inputs: Path | None = None  # the run's inputs folder, read-only at /inputs in the sandbox
-    read_only: tuple = ()  # more paths to show read-only (declared weights)
-    protected: tuple = ()  # paths no option may show (the run folder, the caches, the images' folders)
+    read_only: tuple[str | Path, ...] = ()  # more paths to show read-only (declared weights)
+    protected: tuple[str | Path, ...] = ()  # paths no option may show (the run folder, the caches, the images' folders)
     mode: str = "model"
-    metadata: dict = field(default_factory=dict)
-    environment: dict = field(default_factory=dict)
+    metadata: dict[str, Any] = field(default_factory=dict)
+    environment: dict[str, Any] = field(default_factory=dict)
     trainable: bool = False
-    sandbox: dict = field(default_factory=dict)
+    sandbox: dict[str, Any] = field(default_factory=dict)
     pipe_bytes: int = 1 << 16  # capacity of the results pipe
 
     def __post_init__(self) -> None:
@@ -357,7 +361,7 @@ class ModelProcess:
     def pid(self) -> int:
         return self._process.pid
 
-    def send(self, *task) -> None:
+    def send(self, *task: object) -> None:
         try:
             self._channel.send(task, wait=SEND_TIMEOUT)
         except TimeoutError:
@@ -406,7 +410,7 @@ class ModelProcess:
             f"it was stopped (raise {option(limit)} if it is just slow)"
         )
 
-    def receive(self, timeout: float | None, *, doing: str, limit: str = "timeout"):
+    def receive(self, timeout: float | None, *, doing: str, limit: str = "timeout") -> tuple[Any, ...]:
         """The next message from the child; PluginTimeoutError / PluginCrashError otherwise."""
         if not self.poll(timeout):
             raise self.timed_out(timeout, doing=doing, limit=limit)
@@ -477,7 +481,7 @@ class ModelProcess:
         self._channel.close()
 
 
-def describe_model(spec: str, *, load_timeout: float | None = 60.0) -> tuple[dict | None, list[str]]:
+def describe_model(spec: str, *, load_timeout: float | None = 60.0) -> tuple[dict[str, Any] | None, list[str]]:
     """Import ``spec`` in a model process (never here) and return its metadata (a dict) or the problems."""
     metadata, problems, _ = describe_model_options(spec, load_timeout=load_timeout)
     return metadata, problems
@@ -485,7 +489,7 @@ def describe_model(spec: str, *, load_timeout: float | None = 60.0) -> tuple[dic
 
 def describe_model_options(
     spec: str, *, load_timeout: float | None = 60.0
-) -> tuple[dict | None, list[str], list[dict]]:
+) -> tuple[dict[str, Any] | None, list[str], list[dict[str, Any]]]:
     """:func:`describe_model` and the constructor options the plugin takes (dicts of
     :class:`spbench.plugin.ModelOption`), all read in the model process."""
     proc = ModelProcess(spec, {}, load_timeout=load_timeout, mode="describe")
