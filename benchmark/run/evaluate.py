@@ -18,6 +18,7 @@ from concurrent.futures import ThreadPoolExecutor
 from contextlib import suppress
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from tqdm import tqdm
@@ -58,6 +59,11 @@ from spbench.version import __version__ as spbench_version
 from spbench.vocabulary import default_vocabulary
 from spbench.wording import option
 
+if TYPE_CHECKING:
+    import pandas as pd
+
+    from spbench.vocabulary import Vocabulary
+
 
 @dataclass(frozen=True)
 class RunResult:
@@ -81,10 +87,10 @@ class RunResult:
 
 def evaluate(
     spec: str,
-    samples,
+    samples: pd.DataFrame,
     out: str | Path,
     *,
-    vocabulary=None,
+    vocabulary: Vocabulary | None = None,
     splits: Sequence[str] = ("val", "test"),
     batch_size: int = 32,
     timeout: float | None = 300.0,
@@ -93,19 +99,19 @@ def evaluate(
     allow_network: bool = False,
     shard: tuple[int, int] | None = None,
     force: bool = False,
-    model_kwargs: dict | None = None,
+    model_kwargs: dict[str, Any] | None = None,
     seed: int = 0,
     fit: bool = True,
     latency_samples: int = 50,
     latency_warmup: int = 5,
     latency_threads: int = 1,
     split_hash: str | None = None,
-    dataset: dict | None = None,
+    dataset: dict[str, Any] | None = None,
     progress: bool = True,
     check_files: bool = True,
     image_cache: bool = True,
     image_cache_root: str | Path | None = None,
-    limits: SandboxLimits | dict | Sequence[str] | None = None,
+    limits: SandboxLimits | dict[str, Any] | Sequence[str] | None = None,
 ) -> RunResult:
     """Run the model ``spec`` on ``splits`` of ``samples`` and write its predictions under ``out``.
 
@@ -180,33 +186,33 @@ def evaluate(
 
 
 def _evaluate_locked(
-    spec,
-    samples,
+    spec: str,
+    samples: pd.DataFrame,
     out: Path,
     *,
-    vocab,
-    splits,
-    batch_size,
-    timeout,
-    load_timeout,
-    fit_timeout,
-    allow_network,
-    shard,
-    force,
-    model_kwargs,
-    seed,
-    fit,
-    latency_samples,
-    latency_warmup,
-    latency_threads,
-    split_hash,
-    dataset,
-    progress,
-    image_cache,
-    image_cache_root,
-    limits,
-    started,
-    started_at,
+    vocab: Vocabulary,
+    splits: tuple[str, ...],
+    batch_size: int,
+    timeout: float | None,
+    load_timeout: float | None,
+    fit_timeout: float | None,
+    allow_network: bool,
+    shard: tuple[int, int] | None,
+    force: bool,
+    model_kwargs: dict[str, Any],
+    seed: int,
+    fit: bool,
+    latency_samples: int,
+    latency_warmup: int,
+    latency_threads: int,
+    split_hash: str | None,
+    dataset: dict[str, Any] | None,
+    progress: bool,
+    image_cache: bool,
+    image_cache_root: str | Path | None,
+    limits: SandboxLimits | dict[str, Any] | Sequence[str] | None,
+    started: float,
+    started_at: str,
 ) -> RunResult:
     """:func:`evaluate` once the output folder is locked."""
     full = work_order(samples, splits)
@@ -266,7 +272,7 @@ def _evaluate_locked(
 
     use_depth_col = "depth" in work.columns
     predict_time = load_time = fit_time = batch_phase = 0.0
-    batch_cpu: dict = {}
+    batch_cpu: dict[str, Any] = {}
     # Versions, machine and git state (subprocesses) are gathered while the model runs.
     background = ThreadPoolExecutor(max_workers=1, thread_name_prefix="spbench-env")
     spec_path = spec.rsplit(":", 1)[0]
@@ -281,9 +287,9 @@ def _evaluate_locked(
         )
     )
     background.shutdown(wait=False)
-    cache_info: dict = {"used": False, "reason": "disabled" if not image_cache else "no batches to compute"}
-    metadata: dict = {}
-    child_env: dict = {}
+    cache_info: dict[str, Any] = {"used": False, "reason": "disabled" if not image_cache else "no batches to compute"}
+    metadata: dict[str, Any] = {}
+    child_env: dict[str, Any] = {}
     proc = None
     try:
         if todo or need_latency:
@@ -484,7 +490,7 @@ def _write_secret(path: Path, secret: bytes) -> None:
     os.replace(tmp, path)
 
 
-def _protected_places(out: Path, work, image_cache_root) -> tuple[Path, ...]:
+def _protected_places(out: Path, work: pd.DataFrame, image_cache_root: str | Path | None) -> tuple[Path, ...]:
     """What no model option may show the model: the run folder, the image cache, the datasets and every
     other folder of spbench's cache but the paper models' checkpoints, and the images' common folder."""
     places = [Path(out), cache_root() if image_cache_root is None else Path(image_cache_root)]
@@ -498,7 +504,7 @@ def _protected_places(out: Path, work, image_cache_root) -> tuple[Path, ...]:
     return tuple(places)
 
 
-def _network_of(child_env: dict, allow_network: bool) -> bool:
+def _network_of(child_env: dict[str, Any], allow_network: bool) -> bool:
     """Whether the model process could reach a network: what run.json's ``network`` says.  False only where
     it could not get back either: in the sandbox's namespaces, or in a network namespace entered through a
     user namespace.  A network namespace entered as root alone is no barrier (root can ``setns`` back)."""
