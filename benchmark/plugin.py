@@ -28,7 +28,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from spbench.data.image_cache import load_images
 from spbench.errors import InvalidVocabularyError, PluginError
-from spbench.vocabulary import describe_vocabulary, load_vocabulary, same_vocabulary
+from spbench.vocabulary import Vocabulary, describe_vocabulary, load_vocabulary, same_vocabulary
 
 Role = Literal["edge", "cloud"]
 
@@ -141,7 +141,7 @@ class ModelMetadata(ModelDeclaration):
 
     @field_validator("input_resolution")
     @classmethod
-    def _check_resolution(cls, value):
+    def _check_resolution(cls, value: tuple[int, int] | None) -> tuple[int, int] | None:
         if value is not None and min(value) < 1:
             raise ValueError(f"must be positive (height, width); found {value}")
         return value
@@ -241,7 +241,7 @@ class LabelledSamples:
     grasp_types: tuple[str, ...]
     object_types: tuple[str, ...]
     input_resolution: tuple[int, int] | None = None
-    extra: dict = field(default_factory=dict)
+    extra: dict[str, Any] = field(default_factory=dict)
 
     def __len__(self) -> int:
         return len(self.sample_ids)
@@ -337,7 +337,7 @@ def model_options(target: Any) -> tuple[ModelOption, ...]:
     return tuple(found)
 
 
-def vocabulary_problem(declared: str | None, vocabulary, *, model: str, fits: bool) -> str | None:
+def vocabulary_problem(declared: str | None, vocabulary: Vocabulary, *, model: str, fits: bool) -> str | None:
     """Why a model's declared vocabulary cannot serve a run over ``vocabulary``, or None.
 
     Names and files are compared by content (ids and Feix numbers in order), never

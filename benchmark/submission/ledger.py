@@ -114,7 +114,7 @@ def record_reproduction(folder: Path, record: dict[str, Any], path: Path | None 
     return path, key
 
 
-def record_for(folder: Path, seeds: list, ledger: Path | dict[str, Any] | None = None) -> dict | None:
+def record_for(folder: Path, seeds: list[Any], ledger: Path | dict[str, Any] | None = None) -> dict[str, Any] | None:
     """The ledger's record for this content whose seeds are exactly these seeds' current predictions."""
     entries = ledger if isinstance(ledger, dict) else read_ledger(ledger)
     record = entries.get(content_hash(folder)) if seeds and entries else None
@@ -141,7 +141,9 @@ def status(folder: Path, seeds: Iterable[Any], ledger: Path | dict[str, Any] | N
     return "reproduced"
 
 
-def sealed_result(folder: Path, seeds: Iterable[Any], ledger: Path | dict[str, Any] | None = None) -> dict | None:
+def sealed_result(
+    folder: Path, seeds: Iterable[Any], ledger: Path | dict[str, Any] | None = None
+) -> dict[str, Any] | None:
     """The sealed tier's numbers of this content's record (``record["sealed"]``: ``frozen_sp``, ``sealed_sp``,
     ``difference``, ``flag``, per seed under ``seeds``), with the record's ``sandboxed`` and ``reproduced``;
     None when the ledger has no sealed record for exactly these seeds' current predictions."""

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import hashlib
 import shutil
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 import yaml
+from numpy.typing import ArrayLike
 
 from spbench.data import graspsynth
 from spbench.data.catalogue import Catalogue, CatalogueError, load_catalogue, parse_catalogue
@@ -153,7 +154,7 @@ def render_sealed(
     *,
     private: PrivateTypes | None = None,
     per_type: int | None = None,
-    progress=None,
+    progress: Callable[[int, int], object] | None = None,
 ) -> SealedDraw:
     """Render the sealed test scenes of ``split`` into the (new or empty) folder ``out``.
 
@@ -224,11 +225,13 @@ def sealed_samples(frozen: pd.DataFrame, draw: SealedDraw) -> pd.DataFrame:
 # ------------------------------------------------------------------------------------------- the comparison
 
 
-def _interval(estimate: float, replicates: np.ndarray) -> dict:
+def _interval(estimate: float, replicates: np.ndarray) -> dict[str, Any]:
     return stats.percentile_interval(estimate, replicates, confidence=CONFIDENCE, method="cluster").to_dict()
 
 
-def _per_type(frozen_correct, frozen_types, sealed_correct, sealed_types) -> tuple[np.ndarray, np.ndarray]:
+def _per_type(
+    frozen_correct: np.ndarray, frozen_types: np.ndarray, sealed_correct: np.ndarray, sealed_types: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """(sorted shared types (T,), per-type sums (T, 4): frozen correct, frozen n, sealed correct, sealed n)."""
     types = np.unique(frozen_types)
     shared = np.isin(sealed_types, types)
@@ -257,14 +260,14 @@ def _weights(n_types: int, n_resamples: int, seed: int) -> np.ndarray:
 
 
 def paired_gap(
-    frozen_correct,
-    frozen_types,
-    sealed_correct,
-    sealed_types,
+    frozen_correct: ArrayLike,
+    frozen_types: ArrayLike,
+    sealed_correct: ArrayLike,
+    sealed_types: ArrayLike,
     *,
     n_resamples: int = N_RESAMPLES,
     seed: int = BOOTSTRAP_SEED,
-) -> dict:
+) -> dict[str, Any]:
     """Frozen against sealed accuracy on the frozen split's unseen types, resampled in pairs.
 
     ``frozen_correct`` (N,) 0/1 per frozen test sample and ``frozen_types`` its object type; the same for the
@@ -297,7 +300,9 @@ def paired_gap(
     }
 
 
-def combine_seeds(per_seed: list[dict], *, n_resamples: int = N_RESAMPLES, seed: int = BOOTSTRAP_SEED) -> dict:
+def combine_seeds(
+    per_seed: list[dict[str, Any]], *, n_resamples: int = N_RESAMPLES, seed: int = BOOTSTRAP_SEED
+) -> dict[str, Any]:
     """The mean over seeds of :func:`paired_gap` results, with :func:`sealed_verdict`'s verdict under ``"flag"``.
 
     An object type unseen in several splits has the same frozen scenes in each (and the same sealed ones, see
@@ -323,7 +328,7 @@ def combine_seeds(per_seed: list[dict], *, n_resamples: int = N_RESAMPLES, seed:
     return out
 
 
-def sealed_verdict(result: dict | None) -> str | None:
+def sealed_verdict(result: dict[str, Any] | None) -> str | None:
     """:data:`FLAG` when the frozen SP exceeds the sealed SP by more than the paired interval (the lower end of
     the paired 95 % interval of frozen − sealed lies above 0), :data:`FAILED` when the record says the plugin
     failed on the sealed draw (``"failed"``), else None."""
@@ -335,6 +340,6 @@ def sealed_verdict(result: dict | None) -> str | None:
     return None
 
 
-def sealed_flag(result: dict | None) -> bool:
+def sealed_flag(result: dict[str, Any] | None) -> bool:
     """True when :func:`sealed_verdict` flags the result (memorised or leaked, or failed on the sealed draw)."""
     return sealed_verdict(result) is not None
