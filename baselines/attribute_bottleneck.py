@@ -24,8 +24,10 @@ from __future__ import annotations
 
 import multiprocessing
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from spbench.baselines.backbone import (
     BACKBONE_OPTIONS,
@@ -48,6 +50,9 @@ from spbench.baselines.common import (
 )
 from spbench.errors import PluginError
 from spbench.plugin import Batch, GraspModel, LabelledSamples, ModelMetadata, ModelOutput
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 SIZE_COLUMNS = ("size_max_cm", "size_mid_cm", "size_min_cm")
 GRASP_INPUTS = ("attributes", "attributes+embedding")
@@ -96,7 +101,7 @@ def ensure_corpus(
     )
 
 
-def load_corpus(folder: str | Path):
+def load_corpus(folder: str | Path) -> pd.DataFrame:
     """The corpus table with absolute image paths; refuses a table that carries grasp labels."""
     import pandas as pd
 
@@ -135,7 +140,7 @@ class AttributeHeads:
     def __init__(self, C: float = 0.01, alpha: float = 3000.0, seed: int = 0):
         self.C, self.alpha, self.seed = float(C), float(alpha), int(seed)
 
-    def fit(self, z: np.ndarray, families, has_handle, sizes_cm: np.ndarray) -> AttributeHeads:
+    def fit(self, z: np.ndarray, families: ArrayLike, has_handle: ArrayLike, sizes_cm: np.ndarray) -> AttributeHeads:
         from sklearn.linear_model import LogisticRegression, Ridge
         from sklearn.preprocessing import StandardScaler
 
@@ -154,7 +159,7 @@ class AttributeHeads:
         self.families_ = tuple(str(f) for f in self.family.classes_)
         return self
 
-    def predict_attributes(self, z: np.ndarray) -> dict:
+    def predict_attributes(self, z: np.ndarray) -> dict[str, np.ndarray]:
         """Family probabilities (N, F), handle probability (N,), log extents (N, 3)."""
         x = self.scaler.transform(z)
         handle = (
@@ -170,7 +175,14 @@ class AttributeHeads:
         return np.column_stack([a["family"], a["handle"], a["log_size"], inter])
 
 
-def training_budget(corpus_params, C_attr: float, alpha_size: float, C_grasp: float, view: str, image_size: int) -> str:
+def training_budget(
+    corpus_params: tuple[int, int, int, int, bool] | None,
+    C_attr: float,
+    alpha_size: float,
+    C_grasp: float,
+    view: str,
+    image_size: int,
+) -> str:
     """``ModelMetadata.training_budget`` of a configuration: ``corpus_params`` (types, per type, resolution, seed,
     benchmark types included) of the rendered corpus, None for a corpus folder given as ``corpus=``.  The
     default's fit took 32-362 s on 2 shared cores (the first one rendered the corpus)."""
