@@ -11,10 +11,10 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from contextlib import suppress
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -27,12 +27,14 @@ from spbench.run.inputs import OpaqueInputs
 from spbench.run.plan import draw_secret, model_ids, secret_ids, secret_order, to_real_ids
 from spbench.run.process import ModelProcess
 from spbench.run.provenance import _cpu_info
-from spbench.run.validate import _signature, validate_block
+from spbench.run.validate import Signature, _signature, validate_block
 from spbench.system.timing import pick_latency_samples
 from spbench.wording import option
 
 if TYPE_CHECKING:
-    pass
+    import pandas as pd
+
+    from spbench.vocabulary import Vocabulary
 
 #: Validated batches are written as one chunk file once they cover about this many seconds
 #: of the model's work (a ``kill -9`` loses at most that), ...
@@ -47,8 +49,12 @@ DEFAULT_FIT_TIMEOUT = 3600.0
 
 
 def fit_data(
-    samples, vocab, name: str, inputs: OpaqueInputs | None = None, secret: bytes | None = None
-) -> tuple[dict, dict]:
+    samples: pd.DataFrame,
+    vocab: Vocabulary,
+    name: str,
+    inputs: OpaqueInputs | None = None,
+    secret: bytes | None = None,
+) -> tuple[dict[str, Any], dict[str, Any]]:
     """What ``fit(train, val)`` receives (as the dicts the child turns into LabelledSamples).
 
     ``train`` is seen training data: real ids, labels, grasp and object types.
@@ -64,7 +70,7 @@ def fit_data(
     extra also holds ``yolo_labels`` (:func:`train_yolo_labels`; never for ``val``).
     """
 
-    def part(split: str, hide: bool) -> dict:
+    def part(split: str, hide: bool) -> dict[str, Any]:
         rows = samples[samples["split"] == split].sort_values("sample_id", kind="stable")
         if hide:  # the val rows in the secret's order: the order of the shipped split files says nothing
             key = secret if secret is not None else draw_secret()
@@ -97,7 +103,7 @@ def fit_data(
     return part("train", hide=False), part("val", hide=True)
 
 
-def train_yolo_labels(rows, vocab) -> list[list[str]]:
+def train_yolo_labels(rows: pd.DataFrame, vocab: Vocabulary) -> list[list[str]]:
     """Per training row, the YOLO label lines ``"k cx cy w h"`` (normalised; k = the vocabulary
     index of the object's grasp type) of its objects of seen types (those of ``rows``), from the
     ``objects`` column: boxes of other types are dropped, so no unseen type's label reaches fit."""
@@ -108,7 +114,7 @@ def train_yolo_labels(rows, vocab) -> list[list[str]]:
     return [yolo_lines(o, class_of, allowed_types=seen) if isinstance(o, str) else [] for o in rows["objects"]]
 
 
-def focus_of(samples) -> str:
+def focus_of(samples: pd.DataFrame) -> str:
     """``"none"`` for samples without gaze (a ``focus`` column of ``none``), else ``"gaze"``."""
     if "focus" in samples.columns and (samples["focus"].astype(str) == "none").all():
         return "none"
@@ -117,8 +123,8 @@ def focus_of(samples) -> str:
 
 def _run_fit(
     proc: ModelProcess,
-    samples,
-    vocab,
+    samples: pd.DataFrame,
+    vocab: Vocabulary,
     name: str,
     *,
     timeout: float | None = DEFAULT_FIT_TIMEOUT,
@@ -139,8 +145,16 @@ def _run_fit(
 
 
 def _attach_image_cache(
-    proc, work, resolution, *, root, progress, timeout, inputs: OpaqueInputs | None = None, order=None
-) -> dict:
+    proc: ModelProcess,
+    work: pd.DataFrame,
+    resolution: Sequence[int] | None,
+    *,
+    root: str | Path | None,
+    progress: bool,
+    timeout: float | None,
+    inputs: OpaqueInputs | None = None,
+    order: Sequence[int] | np.ndarray | None = None,
+) -> dict[str, Any]:
     """Open (or build) the decoded-image cache of ``work`` and give the child a fresh copy of its rows in
     the run's ``order`` (row p = work row ``order[p]``); what run.json records.
 
@@ -149,11 +163,11 @@ def _attach_image_cache(
     changes nothing another run reads.  Falls back to decoding per batch (``used: False`` with the
     reason) when the images cannot share one array or the cache cannot be written or opened.
     """
-    resolution = None if resolution is None else (int(resolution[0]), int(resolution[1]))
+    size = None if resolution is None else (int(resolution[0]), int(resolution[1]))
     try:
         cache = ensure_cache(
             work["image"].astype(str).tolist(),
-            resolution,
+            size,
             sample_ids=work["sample_id"].astype(str).tolist(),
             root=root,
             progress=progress,
@@ -180,26 +194,26 @@ def _attach_image_cache(
 
 
 def _run_batches(
-    proc,
-    work,
-    chunks,
-    todo,
-    out,
+    proc: ModelProcess,
+    work: pd.DataFrame,
+    chunks: list[tuple[int, int]],
+    todo: list[int],
+    out: Path,
     *,
-    vocab,
-    name,
-    timeout,
-    use_depth,
-    progress,
-    done_count,
-    tqdm,
+    vocab: Vocabulary,
+    name: str,
+    timeout: float | None,
+    use_depth: bool,
+    progress: bool,
+    done_count: int,
+    tqdm: Callable[..., Any],  # tqdm.tqdm (an untyped library)
     cached: bool = False,
     ids: list[str] | None = None,
     facing_ids: list[str] | None = None,
     fingerprint: str | None = None,
     inputs: OpaqueInputs | None = None,
     files: RunFiles | None = None,
-) -> tuple[float, float, dict]:
+) -> tuple[float, float, dict[str, Any]]:
     """Have the child predict the batches ``todo``; validate them and write them as chunk files.
 
     The child gets the whole list in one ``run`` task and makes the batches
@@ -268,8 +282,8 @@ def _run_batches(
         a, b = chunks[k]
         return f"model {name!r}, batch {k} of {len(chunks)} (samples {describe_ids(all_ids[a:b])})"
 
-    pending: list[tuple[int, dict]] = []  # received, not yet validated
-    signature: list = []  # of the first batch's output
+    pending: list[tuple[int, dict[str, Any]]] = []  # received, not yet validated
+    signature: list[Signature] = []  # of the first batch's output
     writer = ChunkWriter(out, vocab, fingerprint, files)
     in_chunk, started = 0, 0.0  # batches since the last commit, and when the first of them arrived
     drained = 0  # bytes read since the last sleep
@@ -411,16 +425,16 @@ def _run_batches(
 
 
 def _run_latency(
-    proc,
-    work,
+    proc: ModelProcess,
+    work: pd.DataFrame,
     path: Path,
     *,
-    name,
-    timeout,
-    n,
-    warmup,
-    threads,
-    use_depth,
+    name: str,
+    timeout: float | None,
+    n: int,
+    warmup: int,
+    threads: int,
+    use_depth: bool,
     facing_ids: Sequence[str] | None = None,
     inputs: OpaqueInputs | None = None,
 ) -> None:
