@@ -21,6 +21,7 @@ from __future__ import annotations
 import datetime as _dt
 import json
 import tempfile
+from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -34,7 +35,8 @@ from spbench.run import environment_info, evaluate
 from spbench.run import sandbox as run_sandbox
 from spbench.run.registry import _split_spec, is_file_spec
 from spbench.scoring import metrics
-from spbench.submission.checks import load_submission
+from spbench.splits import Split
+from spbench.submission.checks import SeedScores, load_submission
 from spbench.submission.ledger import record_reproduction
 from spbench.submission.seal import Seal, load_seal
 from spbench.submission.sealed import (
@@ -50,7 +52,7 @@ from spbench.submission.sealed import (
 from spbench.submission.verify import REPRODUCE_ATOL
 from spbench.tables.predictions import PREDICTIONS_FILE, read_predictions
 from spbench.version import __version__
-from spbench.vocabulary import load_vocabulary
+from spbench.vocabulary import Vocabulary, load_vocabulary
 
 
 def _plugin_spec(spec: str, folder: Path) -> str:
@@ -68,7 +70,7 @@ def _plugin_spec(spec: str, folder: Path) -> str:
     return f"{local}:{attr}"
 
 
-def sandbox_of(run_json: Path) -> dict:
+def sandbox_of(run_json: Path) -> dict[str, Any]:
     """What held a run's model process, from its ``run.json``: ``{"kind": ..., ...}``; a missing or malformed
     ``sandbox`` key is ``{"kind": "none"}`` (unsandboxed)."""
     try:
@@ -81,12 +83,12 @@ def sandbox_of(run_json: Path) -> dict:
     return dict(box)
 
 
-def is_sandboxed(box: dict) -> bool:
+def is_sandboxed(box: dict[str, Any]) -> bool:
     """True when a run's :func:`sandbox_of` records the sandbox (:func:`spbench.run.sandbox.sandboxed`)."""
     return run_sandbox.sandboxed({"sandbox": box})
 
 
-def unsandboxed_reason(boxes: dict[str, dict]) -> str:
+def unsandboxed_reason(boxes: dict[str, dict[str, Any]]) -> str:
     """Why an unsandboxed reproduction grants no tier: one line naming the seeds and what their run.json says."""
     why = sorted(
         {run_sandbox.unsandboxed_reason({"sandbox": box}) or "" for box in boxes.values() if not is_sandboxed(box)}
@@ -104,7 +106,17 @@ _SEAL_NEEDS_SANDBOX = (
 )
 
 
-def _evaluate_run(spec: str, samples, out: Path, run: dict, vocab, *, splits, progress, **extra) -> None:
+def _evaluate_run(
+    spec: str,
+    samples: pd.DataFrame,
+    out: Path,
+    run: dict[str, Any],
+    vocab: Vocabulary,
+    *,
+    splits: Sequence[str],
+    progress: bool,
+    **extra: Any,
+) -> None:
     evaluate(
         spec,
         samples,
@@ -121,7 +133,7 @@ def _evaluate_run(spec: str, samples, out: Path, run: dict, vocab, *, splits, pr
     )
 
 
-def _correct(predictions: Path, ids, labels, vocab) -> np.ndarray:
+def _correct(predictions: Path, ids: Sequence[str], labels: np.ndarray, vocab: Vocabulary) -> np.ndarray:
     """1.0 where the predictions file's argmax for ``ids`` equals ``labels``, else 0.0."""
     preds = read_predictions(predictions, vocab)
     position = {sid: i for i, sid in enumerate(preds.sample_ids.tolist())}
@@ -129,17 +141,18 @@ def _correct(predictions: Path, ids, labels, vocab) -> np.ndarray:
     if missing:
         raise InvalidSubmissionError(f"{predictions}: no prediction for {len(missing)} test samples ({missing[0]}, …)")
     rows = np.fromiter((position[s] for s in ids), dtype=np.int64, count=len(ids))
-    return (metrics.predict(preds.probs[rows]) == labels).astype(np.float64)
+    correct: np.ndarray = (metrics.predict(preds.probs[rows]) == labels).astype(np.float64)
+    return correct
 
 
-def _frozen_split(seed):
+def _frozen_split(seed: SeedScores) -> Split:
     split = seed.split
     return datasets.resolve_split(split["dataset"], split["split"], size=split["size"])
 
 
-def _sealed_draws(seal: Seal, private: PrivateTypes, seeds, tmp: Path) -> dict[str, SealedDraw]:
+def _sealed_draws(seal: Seal, private: PrivateTypes, seeds: Iterable[SeedScores], tmp: Path) -> dict[str, SealedDraw]:
     """Seed name -> its sealed draw; each (dataset, size)'s union of unseen types rendered once."""
-    groups: dict[tuple, list] = {}
+    groups: dict[tuple[str, str], list[SeedScores]] = {}
     for seed in seeds:
         groups.setdefault((seed.split["dataset"], seed.split["size"]), []).append(seed)
     draws: dict[str, SealedDraw] = {}
@@ -151,8 +164,16 @@ def _sealed_draws(seal: Seal, private: PrivateTypes, seeds, tmp: Path) -> dict[s
 
 
 def _sealed_seed(
-    folder: Path, seed, draw: SealedDraw, spec: str, run: dict, frozen, vocab, tmp: Path, progress
-) -> dict:
+    folder: Path,
+    seed: SeedScores,
+    draw: SealedDraw,
+    spec: str,
+    run: dict[str, Any],
+    frozen: pd.DataFrame,
+    vocab: Vocabulary,
+    tmp: Path,
+    progress: bool,
+) -> dict[str, Any]:
     """One seed on its sealed draw: the gap between its frozen and sealed SP (:func:`paired_gap`) and what held it."""
     split = seed.split
     out = tmp / f"{seed.name}-sealed"
@@ -184,13 +205,13 @@ def reproduce_submission(
     *,
     work: str | Path | None = None,
     progress: bool = True,
-    echo=print,
+    echo: Callable[[str], object] = print,
     ledger: str | Path | None = None,
     sealed: bool = False,
     seal: str | Path | None = None,
     private_catalogue: str | Path | None = None,
     unsafe_unsandboxed_seal: bool = False,
-) -> dict:
+) -> dict[str, Any]:
     """Run a submission's plugin again on its frozen splits and compare with the submitted predictions.
 
     Needs each seed's ``run.json`` (spec, options, seed, batch size, splits).
@@ -220,10 +241,10 @@ def reproduce_submission(
         status = run_sandbox.sandbox_status()
         if not is_sandboxed(status):
             raise InvalidInputError(_SEAL_NEEDS_SANDBOX.format(why=status.get("reason", "no sandbox")))
-    seeds: dict = {}
-    boxes: dict = {}
-    gaps: dict = {}
-    failures: dict = {}
+    seeds: dict[str, dict[str, Any]] = {}
+    boxes: dict[str, dict[str, Any]] = {}
+    gaps: dict[str, dict[str, Any]] = {}
+    failures: dict[str, str] = {}
     draws: dict[str, SealedDraw] | None = None
     with tempfile.TemporaryDirectory(prefix="spbench-reproduce-", dir=work) as tmp:
         for seed in submission.seeds:
