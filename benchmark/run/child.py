@@ -25,12 +25,22 @@ import traceback
 from concurrent.futures import Future, ThreadPoolExecutor
 from contextlib import suppress
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from spbench.data.image_cache import load_depths, load_images
 from spbench.errors import SpbenchError
-from spbench.plugin import Batch, LabelledSamples, check_model, is_trainable, metadata_problems, model_options
+from spbench.plugin import (
+    Batch,
+    GraspModel,
+    LabelledSamples,
+    ModelMetadata,
+    check_model,
+    is_trainable,
+    metadata_problems,
+    model_options,
+)
 from spbench.run import wire
 from spbench.run.registry import load_model, load_object
 from spbench.run.sandbox import apply_limits
@@ -44,7 +54,7 @@ PREFETCH = 3
 DECODE_THREADS = min(4, os.cpu_count() or 1)
 
 
-def _to_numpy(value):
+def _to_numpy(value: object) -> np.ndarray | dict[Any, Any] | None:
     """numpy view of an array-like (torch tensors included, without importing torch); a dict (the
     flags) maps each value."""
     if value is None:
@@ -81,7 +91,7 @@ def _format_exc() -> str:
     return traceback.format_exc().rstrip()
 
 
-def _isolate_child(network: bool, *, sandboxed: bool = False) -> dict:
+def _isolate_child(network: bool, *, sandboxed: bool = False) -> dict[str, Any]:
     """What the model process does to itself before the plugin is imported; returns what run.json records.
 
     - its own process group, and on Linux a *child subreaper*: every process the
@@ -93,7 +103,7 @@ def _isolate_child(network: bool, *, sandboxed: bool = False) -> dict:
       network namespace (only a loopback device that is down), through a user namespace where the process
       is not root.  Where the OS refuses, the reason is recorded.
     """
-    info: dict = {"process_group": False, "subreaper": False, "network": "not isolated"}
+    info: dict[str, Any] = {"process_group": False, "subreaper": False, "network": "not isolated"}
     with suppress(OSError):
         os.setpgid(0, 0)
         info["process_group"] = True
@@ -157,7 +167,7 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-def _describe(spec: str, results) -> None:
+def _describe(spec: str, results: wire.Channel) -> None:
     """Import what ``spec`` names (without constructing it) and send its metadata or the problems."""
     try:
         target = load_object(spec)
@@ -174,7 +184,14 @@ def _describe(spec: str, results) -> None:
         results.send(("described", None, [f"loading model {spec!r} failed:\n{_format_exc()}"]))
 
 
-def _child_main(spec: str, model_kwargs: dict, seed: int, tasks, results, isolation: dict) -> None:
+def _child_main(
+    spec: str,
+    model_kwargs: dict[str, Any],
+    seed: int,
+    tasks: wire.Channel,
+    results: wire.Channel,
+    isolation: dict[str, Any],
+) -> None:
     """Load the model, then answer tasks until told to stop (or the task pipe ends)."""
     _seed_everything(seed)
     try:
@@ -255,7 +272,7 @@ def _child_main(spec: str, model_kwargs: dict, seed: int, tasks, results, isolat
                 results.send(("error", -2, _format_exc()))
 
 
-def synthetic_batch(n: int, resolution, rng: np.random.Generator) -> Batch:
+def synthetic_batch(n: int, resolution: tuple[int, int] | None, rng: np.random.Generator) -> Batch:
     """``n`` random RGB images (64x64 unless the model declares a resolution), focus points and depth maps."""
     h, w = resolution or (64, 64)
     images = rng.integers(0, 256, size=(n, h, w, 3), dtype=np.uint8)
@@ -268,16 +285,18 @@ def synthetic_batch(n: int, resolution, rng: np.random.Generator) -> Batch:
     )
 
 
-def _check_outputs(model, metadata, n: int, seed: int):
+def _check_outputs(
+    model: GraspModel, metadata: ModelMetadata, n: int, seed: int
+) -> tuple[dict[str, Any], list[dict[str, Any]], list[str], bool]:
     """``spbench models check`` in the model process: predict ``n`` synthetic images as one batch and one
     by one; the outputs (payload dicts) go to the parent, which validates them."""
     batch = synthetic_batch(n, metadata.input_resolution, np.random.default_rng(seed))
     if not metadata.uses_depth:
         batch = Batch(images=batch.images, focus=batch.focus, sample_ids=batch.sample_ids)
 
-    def run(b: Batch, what: str):
+    def run(b: Batch, what: str) -> dict[str, Any]:
         try:
-            output = model.predict(b)
+            output: object = model.predict(b)  # a plugin's: checked below
         except Exception as exc:
             return {
                 "error": f"model {metadata.name!r} raised {type(exc).__name__}: {exc} on {what}",
@@ -304,7 +323,13 @@ def _check_outputs(model, metadata, n: int, seed: int):
     return run(batch, f"a batch of {n} synthetic images"), singles, list(batch.sample_ids), is_trainable(model)
 
 
-def _child_run(model, job: dict, resolution, cached, results) -> None:
+def _child_run(
+    model: GraspModel,
+    job: dict[str, Any],
+    resolution: tuple[int, int] | None,
+    cached: np.ndarray | None,
+    results: wire.Channel,
+) -> None:
     """Predict the batches of one ``run`` task in order, sending one ``result`` message per batch.
 
     The per-batch message is also the heartbeat the parent's per-batch timeout
@@ -318,9 +343,10 @@ def _child_run(model, job: dict, resolution, cached, results) -> None:
     if cached is not None:
         cached = np.asarray(cached)  # a plain ndarray view of the memmap: slicing it costs less
 
-    def prepare(a: int, b: int):
+    def prepare(a: int, b: int) -> tuple[Batch, float]:
         start = time.perf_counter()
         depth = load_depths(depth_paths[a:b]) if depth_paths is not None else None
+        images: np.ndarray | list[np.ndarray]
         if cached is not None:
             images = cached[a:b]
         else:
@@ -354,7 +380,7 @@ def _child_run(model, job: dict, resolution, cached, results) -> None:
                 return
             try:
                 start, start_cpu = time.perf_counter(), time.process_time()
-                output = model.predict(batch)
+                output: object = model.predict(batch)  # a plugin's: checked below
                 predict_s, predict_cpu = time.perf_counter() - start, time.process_time() - start_cpu
                 if isinstance(output, dict):
                     output = _DictOutput(**output)
@@ -398,7 +424,7 @@ class _DictOutput:
     flags: object = None
 
 
-def _labelled(data: dict, resolution):
+def _labelled(data: dict[str, Any], resolution: tuple[int, int] | None) -> LabelledSamples:
     return LabelledSamples(
         sample_ids=tuple(data["sample_ids"]),
         image_paths=tuple(data["image_paths"]),
@@ -411,9 +437,9 @@ def _labelled(data: dict, resolution):
     )
 
 
-def _child_environment() -> dict:
+def _child_environment() -> dict[str, Any]:
     """What only the model process knows: accelerators of the libraries the model imported."""
-    info: dict = {"torch": None, "gpus": []}
+    info: dict[str, Any] = {"torch": None, "gpus": []}
     torch = sys.modules.get("torch")
     if torch is not None:
         info["torch"] = getattr(torch, "__version__", "?")
