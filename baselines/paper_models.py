@@ -820,7 +820,8 @@ class GraspEffNet(PaperModel):
             "declared_backbone": f"timm {o['arch']}, {self.image_size} px, + the paper head ({tuned} end to end)",
             "declared_pretraining": declared,
         }
-        return model, int(model.num_features), (NORM_MEAN,) * 3, (NORM_STD,) * 3, described
+        # timm's models set num_features (an int); load_backbone's model is typed as nn.Module
+        return model, int(model.num_features), (NORM_MEAN,) * 3, (NORM_STD,) * 3, described  # type: ignore[arg-type]
 
 
 class GraspEffNetPlus(GraspEffNet):
