@@ -34,13 +34,20 @@ import math
 import os
 import shutil
 import sys
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from spbench.errors import InvalidInputError, PluginError, SpbenchError
+
+if TYPE_CHECKING:
+    import torch
+    from peft import PeftMixedModel, PeftModel
+    from torch import nn
+    from torch.optim.lr_scheduler import LRScheduler
 
 #: Linear layers of the language model (Llama/Mistral/Vicuna names), not those of the CLIP tower.
 LANGUAGE_LINEAR = r".*language_model.*\.(q_proj|k_proj|v_proj|o_proj|gate_proj|up_proj|down_proj)"
@@ -73,13 +80,13 @@ class FinetuneConfig:
     gradient_checkpointing: bool = False
     pad_square: bool = True
 
-    def recipe(self) -> dict:
+    def recipe(self) -> dict[str, object]:
         """What must match for a checkpoint to be resumed (everything but paths and the stop/save points)."""
         skip = {"data", "out", "save_every", "max_steps", "device"}  # the data enter by their hash
         return {k: v for k, v in asdict(self).items() if k not in skip}
 
 
-def load_conversations(data: str | Path) -> tuple[Path, list[dict]]:
+def load_conversations(data: str | Path) -> tuple[Path, list[dict[str, Any]]]:
     """The export folder holding ``conversations.json`` (``data`` or its ``train/``) and its records."""
     root = Path(data).expanduser()
     if not (root / "conversations.json").is_file() and (root / "train" / "conversations.json").is_file():
@@ -114,7 +121,8 @@ def split_question(human: str) -> str:
 class ConversationEncoder:
     """Turns one conversation into ``input_ids``, ``labels`` (answer tokens only) and ``pixel_values``."""
 
-    def __init__(self, processor, *, max_length: int, pad_square: bool):
+    # processor: a transformers processor (AutoProcessor picks its class at run time; untyped here)
+    def __init__(self, processor: Any, *, max_length: int, pad_square: bool) -> None:
         from spbench.baselines.llava.model import expand_to_square
 
         self.processor, self.max_length, self.pad_square = processor, int(max_length), bool(pad_square)
@@ -125,10 +133,11 @@ class ConversationEncoder:
     def prompt(self, question: str) -> str:
         conversation = [{"role": "user", "content": [{"type": "image"}, {"type": "text", "text": question}]}]
         if getattr(self.processor, "chat_template", None):
-            return self.processor.apply_chat_template(conversation, add_generation_prompt=True)
+            text: str = self.processor.apply_chat_template(conversation, add_generation_prompt=True)
+            return text
         return f"USER: <image>\n{question} ASSISTANT:"
 
-    def __call__(self, record: dict, root: Path) -> dict:
+    def __call__(self, record: dict[str, Any], root: Path) -> dict[str, torch.Tensor]:
         from PIL import Image
 
         image = np.asarray(Image.open(root / record["image"]).convert("RGB"))
@@ -152,7 +161,7 @@ class ConversationEncoder:
         return {"input_ids": ids, "labels": labels, "pixel_values": full["pixel_values"][0]}
 
 
-def collate(examples: list[dict], pad_id: int):
+def collate(examples: list[dict[str, torch.Tensor]], pad_id: int) -> dict[str, torch.Tensor]:
     """Right-padded batch: ``input_ids``, ``attention_mask``, ``labels`` (-100 on padding), ``pixel_values``."""
     import torch
 
@@ -171,7 +180,7 @@ def collate(examples: list[dict], pad_id: int):
     }
 
 
-def add_lora(net, config: FinetuneConfig):
+def add_lora(net: nn.Module, config: FinetuneConfig) -> PeftModel | PeftMixedModel:
     """``net`` wrapped by peft: LoRA on the language model's linear layers, the projector trained in full."""
     from peft import LoraConfig, get_peft_model
 
@@ -186,7 +195,7 @@ def add_lora(net, config: FinetuneConfig):
     return get_peft_model(net, lora)
 
 
-def trainable_parameters(model_config: dict, r: int = 128) -> dict:
+def trainable_parameters(model_config: Mapping[str, Any], r: int = 128) -> dict[str, int]:
     """Trainable parameters of the recipe from a LLaVA ``config.json`` dict (no weights needed).
 
     LoRA adds r x (in + out) per adapted linear layer: q, k, v, o, gate, up and down of every
@@ -206,7 +215,7 @@ def trainable_parameters(model_config: dict, r: int = 128) -> dict:
     return {"lora": lora, "projector": projector, "total": lora + projector}
 
 
-def parameter_groups(peft_model, config: FinetuneConfig) -> list[dict]:
+def parameter_groups(peft_model: nn.Module, config: FinetuneConfig) -> list[dict[str, Any]]:
     """LoRA matrices at ``learning_rate``, the projector's trainable copy at ``projector_learning_rate``."""
     lora: list[Any] = []  # torch parameters (peft's model is untyped)
     projector: list[Any] = []
@@ -216,11 +225,19 @@ def parameter_groups(peft_model, config: FinetuneConfig) -> list[dict]:
     return [{"params": lora, "lr": config.learning_rate}, {"params": projector, "lr": config.projector_learning_rate}]
 
 
-def _data_hash(records: list[dict]) -> str:
+def _data_hash(records: list[dict[str, Any]]) -> str:
     return hashlib.sha256(json.dumps(records, sort_keys=True).encode()).hexdigest()[:16]
 
 
-def _save_checkpoint(out: Path, peft_model, optimizer, scheduler, scaler, step: int, meta: dict) -> None:
+def _save_checkpoint(
+    out: Path,
+    peft_model: PeftModel | PeftMixedModel,
+    optimizer: torch.optim.Optimizer,
+    scheduler: LRScheduler,
+    scaler: torch.amp.GradScaler | None,
+    step: int,
+    meta: Mapping[str, object],
+) -> None:
     """Adapter + trainer state into ``out/checkpoint``, written beside it and swapped in."""
     import torch
 
@@ -244,7 +261,14 @@ def _save_checkpoint(out: Path, peft_model, optimizer, scheduler, scaler, step: 
     shutil.rmtree(old, ignore_errors=True)
 
 
-def _resume(out: Path, peft_model, optimizer, scheduler, scaler, meta: dict) -> int:
+def _resume(
+    out: Path,
+    peft_model: PeftModel | PeftMixedModel,
+    optimizer: torch.optim.Optimizer,
+    scheduler: LRScheduler,
+    scaler: torch.amp.GradScaler | None,
+    meta: Mapping[str, object],
+) -> int:
     """The step to continue from (0 without a checkpoint); refuses a checkpoint of another recipe."""
     import torch
     from peft import set_peft_model_state_dict
@@ -296,7 +320,8 @@ def finetune(config: FinetuneConfig, *, progress: bool = True) -> Path:
         dtype = getattr(torch, config.dtype)
     out = Path(config.out).expanduser()
     out.mkdir(parents=True, exist_ok=True)
-    processor = AutoProcessor.from_pretrained(model_dir, local_files_only=True)
+    # transformers' Auto* factories and these PreTrainedModel methods are unannotated
+    processor = AutoProcessor.from_pretrained(model_dir, local_files_only=True)  # type: ignore[no-untyped-call]
     net = LlavaForConditionalGeneration.from_pretrained(model_dir, local_files_only=True, dtype=dtype)
     net.requires_grad_(False)
     if config.gradient_checkpointing:
@@ -304,8 +329,8 @@ def finetune(config: FinetuneConfig, *, progress: bool = True) -> Path:
         if hasattr(net, "activation_checkpointing_enable"):  # transformers >= 5.x's name
             net.activation_checkpointing_enable(activation_checkpointing_kwargs=kwargs)
         else:
-            net.gradient_checkpointing_enable(gradient_checkpointing_kwargs=kwargs)
-        net.enable_input_require_grads()
+            net.gradient_checkpointing_enable(gradient_checkpointing_kwargs=kwargs)  # type: ignore[no-untyped-call]
+        net.enable_input_require_grads()  # type: ignore[no-untyped-call]
     torch.manual_seed(config.seed)  # LoRA A's random initialisation (a resume overwrites it with the checkpoint)
     peft_model = add_lora(net, config).to(device)
     peft_model.train()
