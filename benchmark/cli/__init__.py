@@ -10,6 +10,7 @@ from __future__ import annotations
 import importlib
 import importlib.util
 import sys
+from collections.abc import Sequence
 
 import click
 
@@ -40,7 +41,7 @@ COMMANDS: dict[str, str] = {
 class LazyGroup(click.Group):
     """A click group whose subcommands are imported on first use."""
 
-    def list_commands(self, ctx):
+    def list_commands(self, ctx: click.Context) -> list[str]:
         return sorted(name for name in COMMANDS if self._spec_available(name))
 
     @staticmethod
@@ -48,18 +49,19 @@ class LazyGroup(click.Group):
         module = COMMANDS[name].split(":")[0]
         return importlib.util.find_spec(module) is not None
 
-    def get_command(self, ctx, name):
+    def get_command(self, ctx: click.Context, name: str) -> click.Command | None:
         if name not in COMMANDS or not self._spec_available(name):
             return None
         module_name, attr = COMMANDS[name].split(":")
         module = importlib.import_module(module_name)
-        return getattr(module, attr)
+        command: click.Command = getattr(module, attr)
+        return command
 
 
 @click.group(cls=LazyGroup, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="spbench")
 @click.pass_context
-def cli(ctx):
+def cli(ctx: click.Context) -> None:
     """spbench: score grasp-type predictions for semantic projection.
 
     Typical use: `spbench score PREDICTIONS --truth TRUTH --out DIR`.
@@ -69,7 +71,7 @@ def cli(ctx):
     ctx.with_resource(speaking("cli"))
 
 
-def main(argv=None) -> int:
+def main(argv: Sequence[str] | None = None) -> int:
     """Entry point: user mistakes become one line per problem and exit code 2."""
     try:
         cli.main(args=argv, prog_name="spbench", standalone_mode=False)

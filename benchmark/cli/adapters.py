@@ -14,7 +14,7 @@ from spbench.jobs.data import check_manifest
 
 
 @click.group("adapt")
-def datasets_cli():
+def datasets_cli() -> None:
     """Check dataset manifests, convert MeganePro MDS-1, mix two datasets (docs/real-data.md)."""
 
 
@@ -38,7 +38,7 @@ def datasets_cli():
     help="Write the normalised samples table here (.csv or .parquet).",
 )
 @click.option("--force", is_flag=True, help="Overwrite --out if it exists.")
-def manifest_check(manifest, mapping, vocabulary, out, force):
+def manifest_check(manifest: Path, mapping: Path | None, vocabulary: str | None, out: Path | None, force: bool) -> None:
     """Validate MANIFEST (CSV/Parquet, or a folder with metadata.csv/parquet) and summarise it."""
     checked = check_manifest(manifest, mapping=mapping, vocabulary=vocabulary, out=out, overwrite=force)
     table = checked.samples
@@ -108,20 +108,20 @@ def manifest_check(manifest, mapping, vocabulary, out, force):
 )
 @click.option("--force", is_flag=True, help="Replace an earlier conversion in --out.")
 def mds1_convert(
-    root,
-    out,
-    videos,
-    n_frames,
-    seed,
-    labels,
-    vocabulary,
-    fps,
-    offset_s,
-    gaze_units,
-    object_type_from,
-    drop_unmapped,
-    force,
-):
+    root: Path,
+    out: Path,
+    videos: Path | None,
+    n_frames: int,
+    seed: int,
+    labels: Path | None,
+    vocabulary: str,
+    fps: float | None,
+    offset_s: float,
+    gaze_units: str,
+    object_type_from: str,
+    drop_unmapped: bool,
+    force: bool,
+) -> None:
     """Convert MeganePro MDS-1 (per-subject .mat files + scene videos in ROOT) to frames + a manifest."""
     path = convert_mds1(
         root,
@@ -169,7 +169,18 @@ def mds1_convert(
 @from_config(mix_manifests, "names", "--names", help="Source names (sample-id prefixes), primary first.")
 @from_config(mix_manifests, "vocabulary", "--vocabulary")
 @click.option("--force", is_flag=True, help="Overwrite --out.")
-def mix(primary, secondary, out, rule, mapping_primary, mapping_secondary, aliases, names, vocabulary, force):
+def mix(
+    primary: Path,
+    secondary: Path,
+    out: Path,
+    rule: str,
+    mapping_primary: Path | None,
+    mapping_secondary: Path | None,
+    aliases: Path | None,
+    names: str,
+    vocabulary: str,
+    force: bool,
+) -> None:
     """Mix two manifests (PRIMARY = HANDSv2 in the paper, SECONDARY = MDS-1)."""
     parts = tuple(n.strip() for n in names.split(","))
     if len(parts) != 2 or not all(parts):

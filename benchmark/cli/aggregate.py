@@ -20,7 +20,7 @@ from spbench.api import aggregate as api_aggregate
     help="Write the per-seed table and mean ± std as JSON (CSV beside it).",
 )
 @click.option("--force", is_flag=True, help="Overwrite an existing --out.")
-def aggregate(scores, out_path, force):
+def aggregate(scores: tuple[Path, ...], out_path: Path | None, force: bool) -> None:
     """Aggregate SCORES (scores.json files or score directories, one per split seed)."""
     result = api_aggregate(scores, out=out_path, overwrite=force)
     summary = result.summary

@@ -38,19 +38,19 @@ from spbench.config import BOOTSTRAP_UNITS, ScoreConfig
 )
 @click.option("--force", is_flag=True, help="Overwrite an existing --out.")
 def compare(
-    predictions_a,
-    predictions_b,
-    truth_path,
-    dataset,
-    split_name,
-    size,
-    vocabulary,
-    n_resamples,
-    bootstrap_unit,
-    seed,
-    out_path,
-    force,
-):
+    predictions_a: Path,
+    predictions_b: Path,
+    truth_path: Path | None,
+    dataset: str | None,
+    split_name: str,
+    size: str,
+    vocabulary: str,
+    n_resamples: int,
+    bootstrap_unit: str,
+    seed: int,
+    out_path: Path | None,
+    force: bool,
+) -> None:
     """Compare PREDICTIONS_A with PREDICTIONS_B on the same samples (paired bootstrap).
 
     Prints both models' conventional and SP accuracy and the 95 % interval of

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 import click
@@ -15,7 +16,7 @@ from spbench.jobs.data import EXPORT_FORMATS, ExportConfig, export_dataset, gene
 
 
 @click.group("data")
-def data():
+def data() -> None:
     """The embedded GraspSynth dataset: generate, show, export."""
 
 
@@ -58,7 +59,17 @@ def data():
     help="local (a process pool of --workers), or ray[:ADDRESS]: every chunk a Ray task writing into "
     "--out, which all workers must see (docs/scaling.md). Same files either way.",
 )
-def generate_cmd(size, seed, appearance, out, workers, off_target_share, force, no_progress, executor):
+def generate_cmd(
+    size: str,
+    seed: int,
+    appearance: str,
+    out: Path | None,
+    workers: int | None,
+    off_target_share: float,
+    force: bool,
+    no_progress: bool,
+    executor: str,
+) -> None:
     """Render GraspSynth images and write DIR/metadata.parquet (resumable)."""
     config = GenerationConfig(size=size, seed=seed, appearance=appearance, off_target_share=off_target_share)
     made = generate_dataset(config, out, workers=workers, progress=not no_progress, force=force, executor=executor)
@@ -83,7 +94,7 @@ _dir_options = [
 ]
 
 
-def _with_dir_options(fn):
+def _with_dir_options(fn: Callable[..., None]) -> Callable[..., None]:
     for opt in reversed(_dir_options):
         fn = opt(fn)
     return fn
@@ -91,7 +102,7 @@ def _with_dir_options(fn):
 
 @data.command("show")
 @_with_dir_options
-def show_cmd(directory, size, seed, appearance):
+def show_cmd(directory: str | None, size: str, seed: int, appearance: str) -> None:
     """Summarise a generated directory: samples per grasp type and object type."""
     path = generated_dir(directory, size, seed, appearance)
     frame = load_metadata(path)
@@ -106,7 +117,7 @@ def show_cmd(directory, size, seed, appearance):
 
 
 @data.command("catalogue")
-def catalogue_cmd():
+def catalogue_cmd() -> None:
     """List the object catalogue: grasp type, object types and the geometric rule."""
     cat = load_catalogue()
     for grasp, names in cat.by_grasp().items():
@@ -147,7 +158,19 @@ def catalogue_cmd():
     help="YOLO class names.",
 )
 @click.option("--force", is_flag=True, help="Write into a non-empty --out.")
-def export_cmd(format, directory, size, seed, appearance, out, split_name, sides, focus, classes, force):
+def export_cmd(
+    format: str,
+    directory: str | None,
+    size: str,
+    seed: int,
+    appearance: str,
+    out: str,
+    split_name: str | None,
+    sides: str | None,
+    focus: bool,
+    classes: str,
+    force: bool,
+) -> None:
     """Export a generated directory as an image folder, YOLO layout, LLaVA conversations or HF dataset.
 
     YOLO and LLaVA exports are training data: by default they hold only the
@@ -168,8 +191,8 @@ def export_cmd(format, directory, size, seed, appearance, out, split_name, sides
     result = export_dataset(
         ExportConfig(
             format=format,
-            out=out,
-            directory=directory,
+            out=Path(out),
+            directory=Path(directory) if directory else None,  # "" is no directory, as in generated_dir
             size=size,
             seed=seed,
             appearance=appearance,
@@ -191,7 +214,7 @@ def export_cmd(format, directory, size, seed, appearance, out, split_name, sides
 @from_config(example_grid, "appearance", "--appearance", type=click.Choice(APPEARANCES))
 @from_config(example_grid, "resolution", "--resolution", type=int)
 @from_config(example_grid, "focus", "--focus/--no-focus", show_default=True, help="Draw the focus star.")
-def examples_cmd(out, appearance, resolution, focus):
+def examples_cmd(out: str, appearance: str, resolution: int, focus: bool) -> None:
     """Render one example per grasp type (two rows) into a grid PNG (for the dataset card)."""
     write_example_grid(out, appearance=appearance, resolution=resolution, focus=focus)
     click.echo(f"wrote {out}")
@@ -206,7 +229,16 @@ def examples_cmd(out, appearance, resolution, focus):
 @click.option("--no-benchmark-types", is_flag=True, help="Leave the benchmark's own types out.")
 @click.option("--workers", type=int, default=None)
 @click.option("--force", is_flag=True)
-def attributes_cmd(out, n_types, per_type, resolution, seed, no_benchmark_types, workers, force):
+def attributes_cmd(
+    out: str,
+    n_types: int,
+    per_type: int,
+    resolution: int,
+    seed: int,
+    no_benchmark_types: bool,
+    workers: int | None,
+    force: bool,
+) -> None:
     """Render the auxiliary attribute corpus (shape/size labels, no grasp labels)."""
     generate_attribute_corpus(
         out,

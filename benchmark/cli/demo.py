@@ -31,7 +31,7 @@ from spbench.jobs.demo import run_demo
     help="Bootstrap resamples for the intervals.",
 )
 @click.option("--force", is_flag=True, help="Overwrite an existing --out.")
-def demo(out_dir, seed, n_resamples, force):
+def demo(out_dir: Path, seed: int, n_resamples: int, force: bool) -> None:
     """Write a synthetic truth table, an edge and a cloud model's predictions, then score them.
 
     The example is synthetic (spbench.jobs.demo): it shows every output of

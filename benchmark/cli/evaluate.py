@@ -7,7 +7,9 @@ Parsing and printing only: the samples, the run and its scores are :func:`spbenc
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterable
 from pathlib import Path
+from typing import Any
 
 import click
 import yaml
@@ -23,9 +25,9 @@ from spbench.jobs.executors import import_ray, parse_executor
 from spbench.jobs.sharded import evaluate_on_executor
 
 
-def parse_options(items) -> dict:
+def parse_options(items: Iterable[str] | None) -> dict[str, Any]:
     """``("lr=0.1", "name=abc")`` -> ``{"lr": 0.1, "name": "abc"}`` (values parsed as YAML scalars)."""
-    options = {}
+    options: dict[str, Any] = {}
     for item in items or ():
         if "=" not in item:
             raise InvalidInputError(f"--option {item!r}: expected KEY=VALUE")
@@ -63,23 +65,24 @@ def echo_run_scores(scores: ScoreResult | None, *, figures: bool = True) -> None
     echo_score_result(scores, figures=figures)
 
 
-def scoring_options(command):
+def scoring_options(command: Callable[..., None]) -> Callable[..., None]:
     """The options passed on to `spbench score` (shared by evaluate and merge)."""
     command = click.option(
         "--calibrators",
         help="Comma-separated calibrators fitted on the seen validation split ('none' for none); "
         "passed to `spbench score` [default: its default, temperature,dirichlet,density_aware].",
     )(command)
-    return from_config(
+    decorated: Callable[..., None] = from_config(
         ScoreConfig,
         "n_resamples",
         "--bootstrap",
         type=click.IntRange(min=1),
         help="Bootstrap resamples for the 95% intervals of the scores (passed to `spbench score`).",
     )(command)
+    return decorated
 
 
-def executor_options(command):
+def executor_options(command: Callable[..., None]) -> Callable[..., None]:
     """``--executor``, ``--shards``, ``--cpus-per-shard``, ``--gpus-per-shard`` (``ShardConfig``)."""
     for option in reversed(
         [
@@ -254,45 +257,45 @@ def executor_options(command):
 )
 @executor_options
 def evaluate(
-    model,
-    dataset,
-    split,
-    size,
-    appearance,
-    manifest,
-    mapping,
-    split_column,
-    samples_path,
-    hf_dataset,
-    truth,
-    out_dir,
-    splits,
-    batch_size,
-    timeout,
-    load_timeout,
-    fit_timeout,
-    allow_network,
-    shard,
-    force,
-    no_score,
-    bootstrap,
-    calibrators,
-    no_fit,
-    latency_samples,
-    latency_threads,
-    seed,
-    limits,
-    options,
-    vocabulary,
-    no_generate,
-    image_cache,
-    no_figures,
-    quiet,
-    executor,
-    shards,
-    cpus_per_shard,
-    gpus_per_shard,
-):
+    model: str,
+    dataset: str | None,
+    split: str,
+    size: str,
+    appearance: str,
+    manifest: Path | None,
+    mapping: Path | None,
+    split_column: str | None,
+    samples_path: Path | None,
+    hf_dataset: Path | None,
+    truth: Path | None,
+    out_dir: Path,
+    splits: str,
+    batch_size: int,
+    timeout: float,
+    load_timeout: float,
+    fit_timeout: float,
+    allow_network: bool,
+    shard: str | None,
+    force: bool,
+    no_score: bool,
+    bootstrap: int,
+    calibrators: str | None,
+    no_fit: bool,
+    latency_samples: int,
+    latency_threads: int,
+    seed: int,
+    limits: tuple[str, ...],
+    options: tuple[str, ...],
+    vocabulary: str | None,
+    no_generate: bool,
+    image_cache: bool,
+    no_figures: bool,
+    quiet: bool,
+    executor: str,
+    shards: int,
+    cpus_per_shard: float,
+    gpus_per_shard: float,
+) -> None:
     """Run MODEL on the validation and test splits and score it.
 
     MODEL is a registered name (`spbench models list`), 'module:Class' or
@@ -416,7 +419,7 @@ _NOT_PASSED_TO_SHARDS = (
 )
 
 
-def command_args(ctx: click.Context, drop) -> list[str]:
+def command_args(ctx: click.Context, drop: Iterable[str]) -> list[str]:
     """The command line that reproduces click context ``ctx`` (non-default values only), less ``drop``."""
     drop, args = set(drop), []
     for param in ctx.command.params:
@@ -459,7 +462,16 @@ def command_args(ctx: click.Context, drop) -> list[str]:
 @click.option("--no-score", is_flag=True, help="Only merge; do not score.")
 @scoring_options
 @from_config(merge_runs, "vocabulary", "--vocabulary", help="Grasp vocabulary (name or file).")
-def merge(shards, out_dir, truth, force, no_score, bootstrap, calibrators, vocabulary):
+def merge(
+    shards: tuple[Path, ...],
+    out_dir: Path,
+    truth: Path | None,
+    force: bool,
+    no_score: bool,
+    bootstrap: int,
+    calibrators: str | None,
+    vocabulary: str,
+) -> None:
     """Join the shard runs SHARDS (from `evaluate --shard i/n`) into one run.
 
     Checks that every shard 0..n-1 is present once, that they come from the

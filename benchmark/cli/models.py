@@ -15,7 +15,7 @@ ENTRY_POINT_GROUP = _api.MODEL_ENTRY_POINT_GROUP
 
 
 @click.group("models")
-def models():
+def models() -> None:
     """List, create and check model plugins."""
 
 
@@ -25,7 +25,7 @@ def models():
     is_flag=True,
     help="Also load each model (in a model process) and show its metadata and its options: type, default, meaning.",
 )
-def list_command(details):
+def list_command(details: bool) -> None:
     """Bundled and installed models (entry-point group spbench.models)."""
     entries = _api.list_models(details=details)
     if not entries:
@@ -62,7 +62,7 @@ def list_command(details):
     help="File to write (default: NAME.py with dashes as underscores, in the current folder).",
 )
 @click.option("--force", is_flag=True, help="Overwrite an existing file.")
-def new_command(name, out_path, force):
+def new_command(name: str, out_path: Path | None, force: bool) -> None:
     """Write a commented minimal plugin NAME that passes `spbench models check`."""
     path = _api.new_plugin(name, out_path, overwrite=force)
     click.echo(f"wrote {path}\ncheck it with: spbench models check {path}:{_api.plugin_class_name(name)}")
@@ -79,7 +79,7 @@ def new_command(name, out_path, force):
     metavar="KEY=VALUE",
     help="Constructor argument for the model (repeatable).",
 )
-def check_command(spec, n, options):
+def check_command(spec: str, n: int, options: tuple[str, ...]) -> None:
     """Validate the plugin SPEC on a few synthetic images.
 
     Loads it, checks its metadata, runs predict() on one batch and on each

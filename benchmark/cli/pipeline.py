@@ -74,7 +74,20 @@ def _csv(value: str) -> tuple[str, ...]:
     help="local, or ray[:ADDRESS]: data, each model × seed run and each HGN scoring as Ray tasks "
     "(in that order of dependency); submissions and the site are built here (docs/scaling.md).",
 )
-def pipeline(out, size, seeds, suite, models, edge, cloud, latency, n_resamples, batch_size, force, executor):
+def pipeline(
+    out: Path,
+    size: str,
+    seeds: str,
+    suite: str,
+    models: str | None,
+    edge: str | None,
+    cloud: str | None,
+    latency: str,
+    n_resamples: int,
+    batch_size: int,
+    force: bool,
+    executor: str,
+) -> None:
     """Run the main job on the embedded GraspSynth dataset.
 
     Renders (or reuses) the dataset, evaluates each baseline on every split

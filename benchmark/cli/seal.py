@@ -16,7 +16,7 @@ import click
     "toolkit's folders or the data cache.",
 )
 @click.option("--force", is_flag=True, help="Replace an existing seal with a new secret (sealed draws change).")
-def seal(path, force):
+def seal(path: Path | None, force: bool) -> None:
     """Make a seal: 256 random bits in a file only you can read (mode 0600).
 
     `spbench leaderboard reproduce NAME --sealed` renders each frozen split's

@@ -46,20 +46,20 @@ from spbench.jobs.slurm import SlurmJob, write_slurm_scripts
     help="Argument passed to `spbench merge` (repeatable), e.g. --merge-option=--no-score.",
 )
 def slurm_script(
-    evaluate_args,
-    out,
-    shards,
-    scripts,
-    job_name,
-    partition,
-    time_limit,
-    cpus_per_shard,
-    gpus_per_shard,
-    mem,
-    setup,
-    spbench_command,
-    merge_args,
-):
+    evaluate_args: tuple[str, ...],
+    out: Path,
+    shards: int,
+    scripts: Path | None,
+    job_name: str,
+    partition: str | None,
+    time_limit: str,
+    cpus_per_shard: int,
+    gpus_per_shard: int,
+    mem: str | None,
+    setup: tuple[str, ...],
+    spbench_command: str,
+    merge_args: tuple[str, ...],
+) -> None:
     """Write OUT/slurm/{evaluate.sbatch,merge.sbatch,submit.sh} for `spbench evaluate EVALUATE_ARGS`.
 
     EVALUATE_ARGS are MODEL and the options of `spbench evaluate` (without --out

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import click
 
@@ -11,9 +12,12 @@ from spbench.cli.options import from_config
 from spbench.errors import SplitMismatchError
 from spbench.jobs.splits import SplitFilesConfig, make_split_files
 
+if TYPE_CHECKING:
+    import pandas as pd
+
 
 @click.group()
-def splits():
+def splits() -> None:
     """Make, verify and inspect frozen object-aware splits (docs/protocol.md §2)."""
 
 
@@ -90,22 +94,22 @@ def splits():
 )
 @click.option("--force", is_flag=True, help="Overwrite existing split files.")
 def make(
-    samples,
-    dataset,
-    size,
-    seeds,
-    split_column,
-    split_table,
-    out,
-    unseen_share,
-    val_share,
-    mapping,
-    vocabulary,
-    dataset_name,
-    dataset_version,
-    manifest,
-    force,
-):
+    samples: Path | None,
+    dataset: str | None,
+    size: str,
+    seeds: tuple[int, ...],
+    split_column: str | None,
+    split_table: Path | None,
+    out: Path,
+    unseen_share: float | None,
+    val_share: float,
+    mapping: Path | None,
+    vocabulary: str | None,
+    dataset_name: str | None,
+    dataset_version: str | None,
+    manifest: Path | None,
+    force: bool,
+) -> None:
     """Split SAMPLES (CSV/Parquet with sample_id, object_type, grasp_type; optional object_id,
     group) by object type, or by group where a group column exists.
 
@@ -141,7 +145,7 @@ def make(
 
 @splits.command()
 @click.argument("folder", required=False, type=click.Path(file_okay=False, path_type=Path))
-def verify(folder):
+def verify(folder: Path | None) -> None:
     """Check every split file in FOLDER (default: the repository's splits/) against its MANIFEST.json."""
     root = folder or core.default_splits_dir()
     ok, problems = core.verify_manifest(root)
@@ -155,7 +159,7 @@ def verify(folder):
 @splits.command()
 @click.argument("split")
 @click.option("--objects", is_flag=True, help="Also list the seen and unseen object types.")
-def show(split, objects):
+def show(split: str, objects: bool) -> None:
     """Summarise SPLIT (a file, or a name like graspsynth-v1/small/seed0) after verifying its hash."""
     loaded = core.load_split(split)
     click.echo(f"split      {loaded.name or split}")
@@ -173,13 +177,13 @@ def show(split, objects):
                 click.echo(f"  {name:<28} {loaded.object_grasp[name]}")
 
 
-def _format_table(frame) -> str:
+def _format_table(frame: pd.DataFrame) -> str:
     """Plain fixed-width table; the last row (total) is set off by a rule."""
     headers = ["grasp type", "seen types", "unseen types", "train", "val", "test"]
     rows = [[str(v) for v in row] for row in frame.itertuples(index=False)]
     widths = [max(len(h), *(len(r[i]) for r in rows)) for i, h in enumerate(headers)]
 
-    def line(cells):
+    def line(cells: list[str]) -> str:
         return "  ".join(c.ljust(w) if i == 0 else c.rjust(w) for i, (c, w) in enumerate(zip(cells, widths)))
 
     rule = "  ".join("-" * w for w in widths)

@@ -6,6 +6,7 @@ from __future__ import annotations
 import datetime as dt
 import sys
 from pathlib import Path
+from typing import Any
 
 import click
 
@@ -79,26 +80,26 @@ def _parse_date(value: str | None) -> dt.date | None:
 )
 @click.option("--force", is_flag=True, help="Replace an existing submission of the same name.")
 def submit(
-    runs,
-    out_root,
-    name,
-    authors,
-    licence,
-    url,
-    paper,
-    description,
-    date,
-    model_version,
-    parameters,
-    roles,
-    uses_focus_point,
-    uses_depth,
-    latency_source,
-    custom_split,
-    publish_truth,
-    max_predictions_mb,
-    force,
-):
+    runs: tuple[Path, ...],
+    out_root: Path,
+    name: str | None,
+    authors: tuple[str, ...],
+    licence: str | None,
+    url: str | None,
+    paper: str | None,
+    description: str | None,
+    date: str | None,
+    model_version: str | None,
+    parameters: int | None,
+    roles: tuple[str, ...],
+    uses_focus_point: bool,
+    uses_depth: bool,
+    latency_source: str | None,
+    custom_split: bool,
+    publish_truth: bool,
+    max_predictions_mb: float,
+    force: bool,
+) -> None:
     """Make a leaderboard submission from one run per split seed.
 
     RUNS are run folders of `spbench evaluate` (runs/NAME-seedN, holding
@@ -140,7 +141,7 @@ def submit(
 
 
 @click.group("leaderboard")
-def leaderboard():
+def leaderboard() -> None:
     """Validate submissions and build the static leaderboard site."""
 
 
@@ -169,7 +170,7 @@ class _Progress:
 
     def __init__(self, enabled: bool):
         self.enabled = enabled
-        self.bars: dict = {}
+        self.bars: dict[str, Any] = {}  # what -> its tqdm bar (tqdm is untyped)
 
     def __call__(self, done: int, total: int, what: str) -> None:
         if not self.enabled:
@@ -194,7 +195,7 @@ class _Progress:
 @_LEDGER
 @_QUIET
 @click.option("--verbose", is_flag=True, help="Also list each number that differs within tolerance.")
-def validate(paths, jobs, ledger, quiet, verbose):
+def validate(paths: tuple[Path, ...], jobs: int | None, ledger: Path | None, quiet: bool, verbose: bool) -> None:
     """Check submissions: PATHS are submission folders or folders of them (default: submissions/).
 
     Every frozen-split entry is re-scored from its predictions and each field
@@ -241,7 +242,7 @@ def validate(paths, jobs, ledger, quiet, verbose):
     "--latency",
     help="Latency profile of the routing analysis (a built-in name or a profile YAML).",
 )
-def pairs(submissions_dir, latency):
+def pairs(submissions_dir: Path, latency: str) -> None:
     """Compute the HGN pairs: every edge entry × every cloud entry on the same frozen splits.
 
     From the entries' published predictions and the frozen splits (no model is
@@ -285,7 +286,15 @@ def pairs(submissions_dir, latency):
     help="With --sealed: a catalogue file of your own object types (the format of "
     "benchmark/data/catalogue.yaml), added to the sealed draw (docs/dataset.md).",
 )
-def reproduce(names, submissions_dir, ledger, quiet, sealed, seal_path, private_catalogue):
+def reproduce(
+    names: tuple[str, ...],
+    submissions_dir: Path,
+    ledger: Path | None,
+    quiet: bool,
+    sealed: bool,
+    seal_path: Path | None,
+    private_catalogue: Path | None,
+) -> None:
     """Run the plugins of the submissions NAMES again on their frozen splits (the maintainer's check).
 
     Each seed's run.json names the model spec, options and seed. The new
@@ -361,7 +370,16 @@ def reproduce(names, submissions_dir, ledger, quiet, sealed, seal_path, private_
 @_JOBS
 @_LEDGER
 @_QUIET
-def build(submissions_dir, out_dir, force, exclude_invalid, repository_url, jobs, ledger, quiet):
+def build(
+    submissions_dir: Path,
+    out_dir: Path,
+    force: bool,
+    exclude_invalid: bool,
+    repository_url: str | None,
+    jobs: int | None,
+    ledger: Path | None,
+    quiet: bool,
+) -> None:
     """Build the static leaderboard site from validated submissions.
 
     Every number shown is recomputed from the entries' predictions and the
