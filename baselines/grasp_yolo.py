@@ -35,10 +35,13 @@ import hashlib
 import json
 import os
 import shutil
+from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
-from typing import TypedDict
+from types import ModuleType
+from typing import TYPE_CHECKING, Any, TypedDict
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from spbench.baselines.common import (
     as_image_list,
@@ -52,6 +55,11 @@ from spbench.baselines.common import (
 )
 from spbench.errors import InvalidInputError, PluginError
 from spbench.plugin import Batch, GraspModel, LabelledSamples, ModelMetadata, ModelOutput
+
+if TYPE_CHECKING:
+    from torch import nn
+    from ultralytics.models import YOLO
+    from ultralytics.nn.tasks import DetectionModel
 
 #: ultralytics' own letterbox grey.
 PAD_VALUE = 114
@@ -82,7 +90,7 @@ RECIPE_VERSION = "1"
 
 
 # --------------------------------------------------------------------------- pure helpers
-def select_target(boxes: np.ndarray, point) -> int:
+def select_target(boxes: np.ndarray, point: Sequence[float] | np.ndarray) -> int:
     """Index of the box the gaze selects among (M, 4) ``x0, y0, x1, y1`` boxes, or -1 when M = 0.
 
     Boxes that contain ``point`` (x, y; edges included) win; among several the
@@ -105,7 +113,7 @@ def select_target(boxes: np.ndarray, point) -> int:
     return int(np.argmin(np.hypot(dx, dy)))
 
 
-def normalised_scores(scores) -> np.ndarray | None:
+def normalised_scores(scores: ArrayLike) -> np.ndarray | None:
     """(K,) float64 per-class scores divided by their sum (negative ones clipped to 0), or None
     when they sum to 0 (nothing to normalise)."""
     s = np.clip(np.asarray(scores, dtype=np.float64), 0.0, None)
@@ -113,11 +121,12 @@ def normalised_scores(scores) -> np.ndarray | None:
     return s / total if total > 0 else None
 
 
-def class_prior(labels, n_classes: int) -> np.ndarray:
+def class_prior(labels: ArrayLike, n_classes: int) -> np.ndarray:
     """(K,) float64 training class frequencies with add-one smoothing: ``(count + 1) / (N + K)``, so
     a grasp type absent from training keeps a small, non-zero probability."""
     counts = np.bincount(np.asarray(labels, dtype=np.int64), minlength=n_classes)[:n_classes]
-    return (counts + 1.0) / (counts.sum() + n_classes)
+    prior: NDArray[np.float64] = (counts + 1.0) / (counts.sum() + n_classes)  # (numpy's stubs: Any)
+    return prior
 
 
 def letterbox(image: np.ndarray, size: int) -> tuple[np.ndarray, float, tuple[int, int]]:
@@ -141,20 +150,20 @@ def checkpoint_root() -> Path:
     return Path(base) / "checkpoints"
 
 
-def checkpoint_key(parts: dict) -> str:
+def checkpoint_key(parts: Mapping[str, object]) -> str:
     """The first 16 hex digits of the SHA-256 of ``parts`` as canonical JSON."""
     text = json.dumps(parts, sort_keys=True, separators=(",", ":"), default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
-def _file_stamp(path: str) -> list:
+def _file_stamp(path: str) -> list[str | int]:
     """(path, size, mtime_ns) of a training image: a regenerated dataset invalidates the checkpoint."""
     st = os.stat(path)
     return [str(path), st.st_size, st.st_mtime_ns]
 
 
 # --------------------------------------------------------------------------- ultralytics, offline
-def _ultralytics():
+def _ultralytics() -> ModuleType:
     """Import ultralytics with everything that could reach the network switched off."""
     os.environ["YOLO_OFFLINE"] = "1"  # ONLINE = False: no telemetry (events), hub, update or font checks
     os.environ.setdefault("YOLO_VERBOSE", "False")  # our progress bar replaces its per-batch output
@@ -170,12 +179,12 @@ def _ultralytics():
         if k in settings
     }
     if any(settings.get(k) for k in off):
-        settings.update(off)
+        settings.update(off)  # type: ignore[no-untyped-call]  # ultralytics' SettingsManager.update is unannotated
     return ultralytics
 
 
 @contextlib.contextmanager
-def _offline_trainer(amp_ok: bool):
+def _offline_trainer(amp_ok: bool) -> Iterator[None]:
     """Replace the trainer's two downloading checks while training: the dataset check's font
     download (no plots are drawn) and the AMP check, which fetches ``yolo26n.pt`` to compare
     FP32 with FP16 (``amp_ok`` is the answer given instead: True on CUDA, False on the CPU)."""
@@ -220,7 +229,9 @@ def _lr(value: float) -> str:
     return f"{mantissa.rstrip('0').rstrip('.')}e{int(exponent)}"
 
 
-def training_budget(budget: str, epochs: int, batch: int, imgsz: int | None, lr0: float, weights=None) -> str:
+def training_budget(
+    budget: str, epochs: int, batch: int, imgsz: int | None, lr0: float, weights: str | None = None
+) -> str:
     """``ModelMetadata.training_budget`` of a configuration (ultralytics' trainer, Adam with cosine decay, the
     best validation epoch kept); the cpu budget's defaults took 125-515 s per split seed on 2 loaded cores."""
     plan = BUDGETS[budget]
@@ -305,7 +316,7 @@ class GraspYolo(GraspModel):
         threads: int | None = None,
         cache: bool = True,
         vocabulary: str | None = None,
-    ):
+    ) -> None:
         _ultralytics()
         import torch
 
@@ -335,7 +346,7 @@ class GraspYolo(GraspModel):
         self.prior = np.full(self.n_classes, 1.0 / self.n_classes)
         self.fitted = False
         self.checkpoint: Path | None = None
-        self.history_: list[dict] = []
+        self.history_: list[dict[str, Any]] = []
         if self.weights is not None:
             if not Path(self.weights).is_file():
                 raise InvalidInputError(
@@ -361,18 +372,19 @@ class GraspYolo(GraspModel):
             self.yolo = self._build(YOLO)
         self._set_metadata()
 
-    def _build(self, yolo_cls):
+    def _build(self, yolo_cls: type[YOLO]) -> YOLO:
         """A randomly initialised detector of ``config`` with the run's K classes (seeded)."""
         import torch
         from ultralytics.nn.tasks import DetectionModel
 
         torch.manual_seed(self.seed)
         yolo = yolo_cls(self.config, task="detect")
-        yolo.model = DetectionModel(self.config, nc=self.n_classes, verbose=False).eval()
+        # ultralytics' DetectionModel.__init__ is unannotated, and Model.model is typed str | None
+        yolo.model = DetectionModel(self.config, nc=self.n_classes, verbose=False).eval()  # type: ignore[no-untyped-call,assignment]
         from spbench.vocabulary import load_vocabulary
 
         names = self.class_names or load_vocabulary("v1").ids  # no vocabulary option: K is v1's until fit
-        yolo.model.names = dict(enumerate(names))
+        yolo.model.names = dict(enumerate(names))  # type: ignore[union-attr]  # (Model.model: str | None, as above)
         return yolo
 
     # ---------------------------------------------------------------- state
@@ -381,9 +393,10 @@ class GraspYolo(GraspModel):
         return self.NAME
 
     @property
-    def net(self):
+    def net(self) -> DetectionModel:
         """The ultralytics ``DetectionModel`` (a torch module)."""
-        return self.yolo.model
+        # ultralytics types Model.model as str | None (its first assignments); a built or loaded YOLO holds the module
+        return self.yolo.model  # type: ignore[return-value]
 
     def _set_metadata(self) -> None:
         """Metadata of this instance: trainable = all parameters but the DFL convolution's fixed
@@ -411,7 +424,7 @@ class GraspYolo(GraspModel):
             description=self.DESCRIPTION,
         )
 
-    def _load_yolo(self, path: str | Path):
+    def _load_yolo(self, path: str | Path) -> YOLO:
         from ultralytics.models import YOLO
 
         yolo = YOLO(str(path), task="detect")
@@ -435,7 +448,7 @@ class GraspYolo(GraspModel):
         self.fitted = True
 
     # ---------------------------------------------------------------- inputs
-    def _view(self, images, focus) -> list[np.ndarray]:
+    def _view(self, images: np.ndarray | Sequence[np.ndarray], focus: ArrayLike) -> list[np.ndarray]:
         """The images the detector sees: with the green star at the gaze for the plus variant."""
         imgs = as_image_list(images)
         if not self.FOCUS_STAR:
@@ -445,19 +458,23 @@ class GraspYolo(GraspModel):
         focus = np.asarray(focus, dtype=np.float64)
         return [draw_focus(np.ascontiguousarray(img, dtype=np.uint8), focus[i]) for i, img in enumerate(imgs)]
 
-    def _size(self, shape) -> int:
+    def _size(self, shape: Sequence[int]) -> int:
         """Detector input side: ``imgsz``, else the image's longer side rounded up to the stride (32)."""
         side = self.imgsz or max(shape[:2])
         return int(-(-side // 32) * 32)
 
     # ---------------------------------------------------------------- prediction
-    def predict_arrays(self, images, focus, net=None) -> tuple[np.ndarray, np.ndarray]:
+    def predict_arrays(
+        self, images: np.ndarray | Sequence[np.ndarray], focus: ArrayLike, net: nn.Module | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
         """(N, K) float32 probabilities and the (N,) bool ``no_box`` mask for RGB ``images`` and
         normalised ``focus`` (x, y); ``net`` defaults to the model's detector."""
         probs, no_box, _ = self._detect(images, focus, net)
         return probs, no_box
 
-    def _detect(self, images, focus, net=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _detect(
+        self, images: np.ndarray | Sequence[np.ndarray], focus: ArrayLike, net: nn.Module | None = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """:meth:`predict_arrays` plus the selected boxes' raw (N, K) float32 class scores (0 without a box)."""
         import torch
 
@@ -523,7 +540,7 @@ class GraspYolo(GraspModel):
         return ModelOutput(probs=probs, features=raw_scores, flags={"no_box": no_box})
 
     # ---------------------------------------------------------------- training
-    def _options(self) -> dict:
+    def _options(self) -> dict[str, object]:
         return {
             "config": self.config,
             "weights": _file_stamp(self.weights) if self.weights else None,
@@ -540,7 +557,7 @@ class GraspYolo(GraspModel):
             "max_det": self.max_det,
         }
 
-    def _key(self, train: LabelledSamples, labels: list) -> str:
+    def _key(self, train: LabelledSamples, labels: Sequence[Sequence[str]]) -> str:
         import ultralytics
 
         return checkpoint_key(
@@ -614,7 +631,7 @@ class GraspYolo(GraspModel):
                 self.checkpoint = None
         self._set_metadata()
 
-    def _write_dataset(self, train: LabelledSamples, labels: list, work: Path) -> Path:
+    def _write_dataset(self, train: LabelledSamples, labels: Sequence[Sequence[str]], work: Path) -> Path:
         """A YOLO dataset under ``work/data`` (images as the detector sees them, one label file per
         image; ``val`` is a copy of the first 8 training images, only for ultralytics' own final
         check) and its ``data.yaml``."""
@@ -650,7 +667,7 @@ class GraspYolo(GraspModel):
         write_text_atomic(data / "data.yaml", yaml.safe_dump(spec, sort_keys=False))
         return data / "data.yaml"
 
-    def _train(self, train: LabelledSamples, val: LabelledSamples, labels: list, work: Path) -> int:
+    def _train(self, train: LabelledSamples, val: LabelledSamples, labels: Sequence[Sequence[str]], work: Path) -> int:
         """Run ultralytics' trainer in ``work``; returns the detector input side used.
 
         After every epoch the validation history and the best epoch's weights are written to
@@ -670,8 +687,8 @@ class GraspYolo(GraspModel):
         progress_path, best_path = work / "progress.json", work / "best_state.pt"
         last = work / "train" / "weights" / "last.pt"
         progress = json.loads(progress_path.read_text()) if progress_path.is_file() else {"history": []}
-        history: list[dict] = progress["history"]
-        best = {
+        history: list[dict[str, Any]] = progress["history"]
+        best: dict[str, Any] = {
             "acc": max([r.get("val_accuracy", -1.0) for r in history], default=-1.0),
             "state": torch.load(best_path, weights_only=True) if best_path.is_file() else None,
         }
@@ -691,7 +708,8 @@ class GraspYolo(GraspModel):
             total=self.epochs, initial=len(history), desc=f"{self.NAME} fit", unit="epoch", disable=quiet(), leave=False
         )
 
-        def on_fit_epoch_end(trainer):
+        # trainer: ultralytics' BaseTrainer; its attributes (epoch, tloss, ema) are typed None until training sets them
+        def on_fit_epoch_end(trainer: Any) -> None:
             epoch = int(trainer.epoch) + 1
             if epoch > self.epochs or (history and history[-1]["epoch"] >= epoch):
                 return  # the trainer's final evaluation calls this once more
@@ -768,7 +786,7 @@ class GraspYolo(GraspModel):
             bar.close()
         self.yolo = YOLO(str(last), task="detect")
         if best["state"] is not None:
-            self.yolo.model.float().load_state_dict(best["state"])
+            self.net.float().load_state_dict(best["state"])  # self.net is self.yolo.model, typed
         self.history_ = list(history)
         self.prior = class_prior(train.labels, self.n_classes)
         return size
@@ -811,7 +829,7 @@ class GraspYoloPlus(GraspYolo):
     metadata = GraspYolo.metadata.model_copy(update={"name": NAME, "description": DESCRIPTION})
 
 
-def _plot_history(history: list[dict], target: Path, *, title: str) -> None:
+def _plot_history(history: list[dict[str, Any]], target: Path, *, title: str) -> None:
     """The training curve as a PNG: losses per epoch (left axis) and validation accuracy (right)."""
     import matplotlib
 
