@@ -29,9 +29,10 @@ import math
 import re
 import shutil
 import tempfile
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 from urllib.parse import quote
 
 import pandas as pd
@@ -42,13 +43,24 @@ from spbench.errors import InvalidInputError, InvalidSubmissionError, OutputExis
 from spbench.hgn.figures import FIGURE_TEXT
 from spbench.io import file_sha256, swap_directory, write_json_atomic, write_table_atomic, write_text_atomic
 from spbench.leaderboard import pair_cache, plots
-from spbench.leaderboard.pairs import analyse_pair, candidate_pairs, declared_pairs, pair_ends, pair_rows
+from spbench.leaderboard.pair_cache import Figures
+from spbench.leaderboard.pairs import Pair, analyse_pair, candidate_pairs, declared_pairs, pair_ends, pair_rows
 from spbench.leaderboard.ranking import RANKING_RULE
-from spbench.leaderboard.tables import build_tables, leaderboard_document, pretraining_kind, seed_table, table_records
-from spbench.leaderboard.values import mean_values, pick_lowest
+from spbench.leaderboard.tables import (
+    Entry,
+    Table,
+    build_tables,
+    leaderboard_document,
+    pretraining_kind,
+    seed_table,
+    table_records,
+)
+from spbench.leaderboard.values import Value, mean_values, pick_lowest
+from spbench.scoring.score import ScoreResult
 from spbench.submission import checks as submission_checks
 from spbench.submission import ledger as ledgers
-from spbench.submission.checks import SCORES_FILE, default_jobs
+from spbench.submission.checks import SCORES_FILE, SeedScores, Submission, default_jobs
+from spbench.submission.meta import SubmissionMeta
 from spbench.submission.sealed import sealed_verdict
 from spbench.submission.verify import code_digest, csv_safe_frame, reproduction_status, rescored_for
 from spbench.system.parallel import process_map
@@ -78,30 +90,30 @@ class BuildResult:
 # ------------------------------------------------------------------ formatting (template filters)
 
 
-def _finite(x) -> bool:
+def _finite(x: object) -> bool:
     return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
 
 
-def pct(x, digits: int = 1) -> str:
+def pct(x: Any, digits: int = 1) -> str:
     """A fraction shown in percent (``0.3625`` → ``"36.2"``); ``"n/a"`` when undefined."""
     return f"{100 * x:.{digits}f}" if _finite(x) else "n/a"
 
 
-def num(x, digits: int = 3) -> str:
+def num(x: Any, digits: int = 3) -> str:
     return f"{x:.{digits}f}" if _finite(x) else "n/a"
 
 
-def pp(x, digits: int = 1) -> str:
+def pp(x: Any, digits: int = 1) -> str:
     """A difference of fractions in signed percentage points (``-0.031`` → ``"−3.1"``)."""
     return f"{100 * x:+.{digits}f}".replace("-", "−") if _finite(x) else "n/a"
 
 
-def sort_value(x) -> str:
+def sort_value(x: Any) -> str:
     """The ``data-value`` of a sortable cell: the number, or empty when undefined (sorts last)."""
     return repr(float(x)) if _finite(x) else ""
 
 
-def params(n) -> str:
+def params(n: Any) -> str:
     """``1234567`` → ``"1.23 M"``."""
     if not _finite(n):
         return "n/a"
@@ -111,14 +123,14 @@ def params(n) -> str:
     return str(int(n))
 
 
-def interval(value, digits: int = 1) -> str:
+def interval(value: Value | None, digits: int = 1) -> str:
     """``"[33.4, 39.0]"`` in percent, or ``""`` without an interval."""
     if value is None or not value.has_interval:
         return ""
     return f"[{pct(value.low, digits)}, {pct(value.high, digits)}]"
 
 
-def std(value, digits: int = 1) -> str:
+def std(value: Value | None, digits: int = 1) -> str:
     """``"± 1.2"`` in percentage points, or ``""`` when there is no spread (one seed)."""
     if value is None or not _finite(value.std):
         return ""
@@ -126,7 +138,7 @@ def std(value, digits: int = 1) -> str:
 
 
 @functools.lru_cache(maxsize=1)
-def _environment():
+def _environment() -> Environment:
     """The Jinja environment, made once per process: it caches compiled templates (compiling them again for
     every page was most of a 100-entry build)."""
     env = Environment(
@@ -154,7 +166,7 @@ def _environment():
     return env
 
 
-def data_date(submissions) -> str | None:
+def data_date(submissions: Sequence[Submission]) -> str | None:
     """The site's date: the newest ``date`` of its submissions (YYYY-MM-DD), None without any.  Never
     today's date, so the same submissions give the same bytes."""
     dates = [s.meta.date for s in submissions]
@@ -175,7 +187,7 @@ def _repository_root() -> Path:
 
 
 @functools.lru_cache(maxsize=1)
-def _repository_links() -> dict:
+def _repository_links() -> dict[str, bool]:
     """Site path -> True for each of :data:`REPOSITORY_FILES` that this checkout has (an installed toolkit
     without its repository has none: the header then names them as text)."""
     root = _repository_root()
@@ -196,7 +208,7 @@ def _script() -> tuple[str, str]:
 MAX_PREDICTIONS_COPY = 16 * 1024 * 1024
 
 
-def _facets(submissions) -> dict:
+def _facets(submissions: Sequence[Submission]) -> dict[str, dict[str, str]]:
     """entry name -> what the index's filters and search read (the data-* attributes of its rows)."""
     out = {}
     for sub in submissions:
@@ -216,12 +228,16 @@ def _joined(*values: str) -> str:
     return " ".join(sorted({w for v in values for w in v.split()}))
 
 
-def hgn_groups(rows, ends=None, facets=None) -> list[dict]:
+def hgn_groups(
+    rows: Sequence[dict[str, Any]],
+    ends: dict[str, Any] | None = None,
+    facets: dict[str, dict[str, str]] | None = None,
+) -> list[dict[str, Any]]:
     """The index's HGN table: one group per pair, {"lead": its chosen row (see
     :func:`spbench.leaderboard.pairs.pair_rows`), "others": the other calibrators' rows, "refs": its edge-only and
     cloud-only reference points, "facets": the filter attributes (each the union of the two entries')}.
     Real trade-offs first, by selected accuracy (best first); degenerate pairs after them."""
-    by_pair: dict[str, list[dict]] = {}
+    by_pair: dict[str, list[dict[str, Any]]] = {}
     for row in rows:
         by_pair.setdefault(row["pair"], []).append(row)
     facets = facets or {}
@@ -266,25 +282,27 @@ def hgn_groups(rows, ends=None, facets=None) -> list[dict]:
     return groups
 
 
-def rank_notes(table) -> dict:
+def rank_notes(table: Table) -> dict[str, Any]:
     """What the index says about a table's ties: {"tied": entry name -> the names sharing its rank,
     "inversion": (higher-ranked name, its SP, lower-ranked name, its SP) where an entry with the lower
     SP estimate ranks above one with a higher estimate (paired ties), else None}."""
-    by_rank: dict = {}
+    by_rank: dict[int, list[str]] = {}
     for e in table.entries:
         if e.rank is not None:
             by_rank.setdefault(e.rank, []).append(e.name)
     tied = {n: [m for m in names if m != n] for names in by_rank.values() if len(names) > 1 for n in names}
     inversion = None
 
-    def sp(e):
+    def sp(e: Entry) -> float | None:
         v = e.values.get("semantic_projection_accuracy")
         return v.estimate if v is not None and _finite(v.estimate) else None
 
     ranked = [e for e in table.entries if e.rank is not None and sp(e) is not None]
     for a in ranked:
         for b in ranked:
-            if a.rank < b.rank and sp(a) < sp(b):
+            ra, rb, sa, sb = a.rank, b.rank, sp(a), sp(b)
+            assert ra is not None and rb is not None and sa is not None and sb is not None  # ranked's filter
+            if ra < rb and sa < sb:
                 inversion = (a.name, sp(a), b.name, sp(b))
                 break
         if inversion:
@@ -292,7 +310,7 @@ def rank_notes(table) -> dict:
     return {"tied": tied, "inversion": inversion}
 
 
-def _pair_frame(pairs):
+def _pair_frame(pairs: Iterable[dict[str, Any]]) -> pd.DataFrame:
     """hgn_pairs.csv: one row per (pair, calibrator), intervals as _low/_high columns, fractions."""
     records = []
     for row in pairs:
@@ -306,16 +324,16 @@ def _pair_frame(pairs):
 
 
 def render_index(
-    tables,
-    submissions,
+    tables: Sequence[Table],
+    submissions: Sequence[Submission],
     *,
     toolkit_version: str,
-    pairs=(),
-    figures=None,
-    refused=(),
-    ends=None,
+    pairs: Iterable[dict[str, Any]] = (),
+    figures: dict[str, str] | None = None,
+    refused: Iterable[dict[str, Any]] = (),
+    ends: dict[str, Any] | None = None,
     repository_url: str | None = None,
-    sealed=None,
+    sealed: Mapping[str, dict[str, Any] | None] | None = None,
 ) -> str:
     """The HTML of index.html: ``pairs`` the rows of :func:`spbench.leaderboard.pairs.pair_rows`, ``ends`` their
     :func:`spbench.leaderboard.pairs.pair_ends` (the edge-only / cloud-only reference rows); ``repository_url``
@@ -349,7 +367,7 @@ def render_index(
     )
 
 
-def sealed_view(submission, ledger) -> dict | None:
+def sealed_view(submission: Submission, ledger: dict[str, Any] | None) -> dict[str, Any] | None:
     """What the site shows of an entry's sealed tier: the ledger's sealed record for its current content
     (:func:`spbench.submission.ledger.sealed_result`) with its ``verdict`` recomputed from its paired interval
     (:func:`spbench.submission.sealed.sealed_verdict`: memorised or leaked, failed on the sealed draw, or None)
@@ -389,7 +407,7 @@ def repository_path(module: str) -> str:
     return "/".join([folder or "benchmark", *rest]) + ".py"
 
 
-def bundled_source(meta, repository_url: str | None = None) -> dict | None:
+def bundled_source(meta: SubmissionMeta, repository_url: str | None = None) -> dict[str, str | None] | None:
     """Where a bundled baseline's code lives ({"module": "baselines/uniform.py", "href": None}), or None for
     other entries; ``href`` is ``repository_url/blob/HEAD/<module>`` when a repository URL is given.  Bundled
     is the toolkit's own list (:data:`spbench.submission.ledger.BUNDLED_ENTRIES`), never what ``authors`` says."""
@@ -401,15 +419,15 @@ def bundled_source(meta, repository_url: str | None = None) -> dict | None:
 
 
 def render_submission(
-    submission,
-    tables,
+    submission: Submission,
+    tables: Sequence[Table],
     *,
     toolkit_version: str,
-    generated=None,
-    ledger=None,
-    downloads=None,
-    pair_pages=(),
-    site_date=None,
+    generated: dict[str, list[tuple[str, str, str]]] | None = None,
+    ledger: dict[str, Any] | None = None,
+    downloads: dict[str, dict[str, Any]] | None = None,
+    pair_pages: Iterable[str] = (),
+    site_date: str | None = None,
     repository_url: str | None = None,
 ) -> str:
     """The HTML of one submission's page: ``downloads`` seed name -> :func:`copy_predictions`'s record,
@@ -461,7 +479,7 @@ def render_submission(
     )
 
 
-def _run_command(seed) -> str | None:
+def _run_command(seed: SeedScores) -> str | None:
     """The command a seed's run.json records having run it (its ``command`` field), if it has one."""
     command = (seed.records.get("run.json") or {}).get("command")
     if isinstance(command, list) and all(isinstance(c, str) for c in command):
@@ -472,13 +490,13 @@ def _run_command(seed) -> str | None:
 # ------------------------------------------------------------------ the I/O shell
 
 
-def copy_predictions(site: Path, submission) -> dict:
+def copy_predictions(site: Path, submission: Submission) -> dict[str, dict[str, Any]]:
     """Copy each seed's predictions.parquet into the site for download, where it is a regular file (no
     symlink) of at most :data:`MAX_PREDICTIONS_COPY` bytes whose SHA-256 is the one validation checked.
     seed name -> {"href": path relative to the site's submissions/ folder, "bytes": n} or {"note": why not}."""
     from spbench.tables.predictions import PREDICTIONS_FILE
 
-    out = {}
+    out: dict[str, dict[str, Any]] = {}
     for seed in submission.seeds:
         source = Path(submission.path) / seed.name / PREDICTIONS_FILE
         if not seed.predictions_included or not seed.predictions_sha256:
@@ -529,7 +547,7 @@ def _check_out(out: Path, force: bool) -> None:
             )
 
 
-def _majority_rate(table, submissions) -> float | None:
+def _majority_rate(table: Table, submissions: Sequence[Submission]) -> float | None:
     """Mean over the table's seeds of the train-majority class's accuracy on unseen types, if recorded."""
     values = []
     for sub in submissions:
@@ -543,7 +561,13 @@ def _majority_rate(table, submissions) -> float | None:
     return sum(values) / len(values) if values else None
 
 
-def write_figures(site: Path, submissions, tables, pairs, ends) -> dict:
+def write_figures(
+    site: Path,
+    submissions: Sequence[Submission],
+    tables: Sequence[Table],
+    pairs: Sequence[dict[str, Any]],
+    ends: dict[str, Any],
+) -> dict[str, str]:
     """The overview SVGs: table id -> file name of its SP-vs-conventional plot, "hgn" -> the HGN plane."""
     names = {}
     for table in tables:
@@ -558,12 +582,13 @@ def write_figures(site: Path, submissions, tables, pairs, ends) -> dict:
     return names
 
 
-def write_model_figures(site: Path, submission) -> dict:
+def write_model_figures(site: Path, submission: Submission) -> dict[str, list[tuple[str, str, str]]]:
     """Per re-scored seed: reliability diagrams (seen, unseen; raw and the best calibrator) and the unseen
     confusion matrix, drawn from the re-scored result. seed name -> [(file, caption, alt)]."""
-    out: dict = {}
+    out: dict[str, list[tuple[str, str, str]]] = {}
     for seed in submission.seeds:
-        result = rescored_for(seed.predictions_sha256, seed.scores) if seed.rescored else None
+        # a re-scored seed has its predictions' hash (validation hashed them to re-score)
+        result = rescored_for(cast(str, seed.predictions_sha256), seed.scores) if seed.rescored else None
         if result is None:
             continue
         vocab = load_vocabulary(seed.scores["vocabulary"]["name"])
@@ -614,7 +639,7 @@ def write_model_figures(site: Path, submission) -> dict:
     return out
 
 
-def pair_seed_rows(pair) -> list[dict]:
+def pair_seed_rows(pair: Pair) -> list[dict[str, Any]]:
     """One row per (seed, calibrator) of a loaded pair, in the shape of :func:`spbench.leaderboard.pairs.pair_rows`."""
     rows = []
     for seed_name in sorted(pair.seeds, key=lambda n: (len(n), n)):
@@ -624,12 +649,19 @@ def pair_seed_rows(pair) -> list[dict]:
     return rows
 
 
-def pair_page_task(edge, cloud, scored=None, declared=None):
+def pair_page_task(
+    edge: Submission,
+    cloud: Submission,
+    scored: Mapping[str, ScoreResult | None] | None = None,
+    declared: Mapping[str, Any] | None = None,
+) -> tuple[Pair, Figures]:
     """One HGN pair recomputed for the site, on a worker process of :func:`site_pairs`: every seed's
     numbers from the two entries' published predictions and the frozen splits
     (:func:`spbench.leaderboard.pairs.analyse_pair`; nothing is read from a pair.json), and the pair page's
     figures (the paper's Figs. 17-22 on the first seed) as (stem, SVG text)."""
-    pair, (res, cals) = analyse_pair(edge, cloud, scored=scored, declared=declared)
+    pair, drawn = analyse_pair(edge, cloud, scored=scored, declared=declared)
+    assert drawn is not None, f"{edge.name}+{cloud.name}: no seed to draw the pair's figures from"
+    res, cals = drawn
     return pair, plots.pair_svgs(res, cals)
 
 
@@ -644,7 +676,9 @@ def pair_code_digest() -> str:
     return h.hexdigest()
 
 
-def site_pairs(submissions, *, jobs: int = 1, progress=None) -> list[tuple]:
+def site_pairs(
+    submissions: Sequence[Submission], *, jobs: int = 1, progress: Callable[[int, int], None] | None = None
+) -> list[tuple[Pair, Figures]]:
     """(Pair, figures) of every HGN pair of ``submissions`` (:func:`spbench.leaderboard.pairs.candidate_pairs`):
     from the pair cache (:mod:`spbench.leaderboard.pair_cache`) where it holds the pair for the same predictions,
     splits, options and code, else recomputed on up to ``jobs`` processes, each seed starting from the
@@ -658,7 +692,7 @@ def site_pairs(submissions, *, jobs: int = 1, progress=None) -> list[tuple]:
         return hashes[path]
 
     caching = pair_cache.cache_dir() is not None
-    found: list = []
+    found: list[tuple[dict[str, Any] | None, Submission, dict[str, Any] | None]] = []
     tasks, todo = [], []
     for edge, cloud in candidate_pairs(submissions):
         record = declared.get(f"{edge.name}+{cloud.name}")
@@ -676,11 +710,17 @@ def site_pairs(submissions, *, jobs: int = 1, progress=None) -> list[tuple]:
         if key is not None:
             pair_cache.write(path, key, data)
         found[at] = (data, *found[at][1:])
-    return [pair_cache.pair_of(data, edge, record) for data, edge, record in found]
+    # every None of found was computed above
+    return [pair_cache.pair_of(cast(dict[str, Any], data), edge, record) for data, edge, record in found]
 
 
 def write_pair_pages(
-    site: Path, drawn, *, toolkit_version: str, site_date=None, repository_url: str | None = None
+    site: Path,
+    drawn: Iterable[tuple[Pair, Figures]],
+    *,
+    toolkit_version: str,
+    site_date: str | None = None,
+    repository_url: str | None = None,
 ) -> list[str]:
     """pairs/<edge>+<cloud>.html per recomputed pair of :func:`site_pairs`, with its figures as SVG;
     ``site_date``: the footer's date (:func:`data_date`); ``repository_url``: the header's repository link."""
@@ -727,15 +767,15 @@ def write_pair_pages(
 
 def write_site(
     site: Path,
-    submissions,
-    tables,
+    submissions: Sequence[Submission],
+    tables: Sequence[Table],
     *,
     toolkit_version: str,
-    pairs=(),
-    ends=None,
-    drawn_pairs=(),
-    ledger=None,
-    refused=(),
+    pairs: Sequence[dict[str, Any]] = (),
+    ends: dict[str, Any] | None = None,
+    drawn_pairs: Iterable[tuple[Pair, Figures]] = (),
+    ledger: dict[str, Any] | None = None,
+    refused: Iterable[dict[str, Any]] = (),
     repository_url: str | None = None,
 ) -> None:
     """Write every file of the site into the (new, empty) folder ``site``: ``drawn_pairs`` from
@@ -826,7 +866,7 @@ def build_site(
     jobs: int | None = None,
     exclude_invalid: bool = False,
     ledger: str | Path | None = None,
-    progress=None,
+    progress: Callable[[int, int, str], None] | None = None,
     repository_url: str | None = None,
 ) -> BuildResult:
     """Validate the submissions under ``submissions_dir`` and build the site into ``out``.
