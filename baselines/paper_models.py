@@ -23,12 +23,16 @@ ViT-L/14) for a GPU.
 
 from __future__ import annotations
 
+import os
 import shutil
 import tempfile
+from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from types import ModuleType
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from spbench.baselines.backbone import PACKAGE
 from spbench.baselines.common import (
@@ -43,6 +47,17 @@ from spbench.baselines.common import (
 from spbench.errors import PluginError
 from spbench.plugin import Batch, GraspModel, LabelledSamples, ModelMetadata, ModelOutput
 
+if TYPE_CHECKING:
+    import torch
+    from torch import Tensor, nn
+
+    from spbench.baselines.paper_head import PaperClassifier
+    from spbench.baselines.training import Recipe
+
+#: What ``build_backbone`` returns: the module giving (B, D) embeddings, D, the input mean and std, and info
+#: (``backbone``, ``pretraining``, optionally ``declared_backbone`` / ``declared_pretraining``).
+BackboneParts = tuple["nn.Module", int, Sequence[float], Sequence[float], dict[str, Any]]
+
 CHECKPOINT_FORMAT = "spbench-paper-model/1"
 MODEL_FILE = "model.pt"
 BUDGETS = ("cpu", "paper")
@@ -50,7 +65,7 @@ BUDGETS = ("cpu", "paper")
 RECIPE_DEFAULTS = {"dropout": 0.2, "label_smoothing": 0.1, "hue": 0.05, "crop_min": 0.8, "weight_decay": 0.0}
 
 
-def _require_torch():
+def _require_torch() -> ModuleType:
     try:
         import torch
     except ImportError:
@@ -58,7 +73,7 @@ def _require_torch():
     return torch
 
 
-def local_file(weights, *, what: str) -> Path:
+def local_file(weights: str | os.PathLike[str], *, what: str) -> Path:
     """``weights`` as an existing local file, or a PluginError saying nothing is ever downloaded."""
     path = Path(str(weights)).expanduser()
     if not path.is_file():
@@ -69,7 +84,7 @@ def local_file(weights, *, what: str) -> Path:
     return path
 
 
-def read_checkpoint(path) -> dict:
+def read_checkpoint(path: str | os.PathLike[str]) -> dict[str, Any]:
     """A model file written by a paper baseline (``-o save=PATH`` or the cache's ``model.pt``)."""
     torch = _require_torch()
     path = Path(str(path)).expanduser()
@@ -98,7 +113,13 @@ def _lr(value: float) -> str:
 CPU_COST = {"grasp-vit": "~1.5", "grasp-clip": "~1.5", "grasp-effnet": "~2"}
 
 
-def training_budget(name: str, options: dict, defaults: dict, *, checkpoint=None) -> str:
+def training_budget(
+    name: str,
+    options: Mapping[str, Any],
+    defaults: Mapping[str, Any],
+    *,
+    checkpoint: str | os.PathLike[str] | None = None,
+) -> str:
     """``ModelMetadata.training_budget`` of a paper baseline with resolved ``options`` and its budget's
     ``defaults`` (the recipe of :mod:`spbench.baselines.training`: Adam, cosine decay over all steps, label smoothing,
     the best validation epoch kept)."""
@@ -133,9 +154,9 @@ class PaperModel(GraspModel):
     LIBRARY = ""
     VERSION = "1.0.0"
     #: Per budget: defaults of image_size, epochs, batch_size, lr and the architecture options.
-    DEFAULTS: dict = {}
+    DEFAULTS: dict[str, dict[str, Any]] = {}
     #: Architecture options (they decide the network's shape; a checkpoint records them).
-    ARCH_OPTIONS: tuple = ()
+    ARCH_OPTIONS: tuple[str, ...] = ()
     #: what each option means (``spbench models list --details``); None: the budget's default
     OPTIONS = {
         "budget": "'cpu' (minutes on a CPU) or 'paper' (the paper's recipe, a GPU): the defaults below",
@@ -178,12 +199,12 @@ class PaperModel(GraspModel):
         threads: int | None = None,
         device: str = "cpu",
         amp: bool = True,
-        cache=True,
+        cache: bool | str = True,
         checkpoint: str | None = None,
         save: str | None = None,
         vocabulary: str | None = None,
-        **arch,
-    ):
+        **arch: Any,
+    ) -> None:
         torch = _require_torch()
         if budget not in BUDGETS:
             raise PluginError(f"{self.NAME}: budget={budget!r}; expected one of {', '.join(BUDGETS)}")
@@ -233,13 +254,13 @@ class PaperModel(GraspModel):
 
     # ----------------------------------------------------------------- subclasses
 
-    def build_backbone(self, load_weights: bool):
+    def build_backbone(self, load_weights: bool) -> BackboneParts:
         """``(module returning (B, D), D, mean, std, info)``; ``info`` names the backbone and its weights."""
         raise NotImplementedError
 
     # ----------------------------------------------------------------- construction
 
-    def _adopt_checkpoint_options(self, given: dict, path) -> None:
+    def _adopt_checkpoint_options(self, given: dict[str, Any], path: str | None) -> None:
         ckpt = self.checkpoint_data
         assert ckpt is not None  # called only with a checkpoint
         if ckpt.get("model") != self.NAME:
@@ -256,7 +277,7 @@ class PaperModel(GraspModel):
                 )
             given[key] = stored
 
-    def _build_net(self, n_classes: int, *, load_weights: bool):
+    def _build_net(self, n_classes: int, *, load_weights: bool) -> tuple[PaperClassifier, dict[str, Any]]:
         from spbench.baselines.paper_head import PaperClassifier
 
         backbone, dim, mean, std, info = self.build_backbone(load_weights)
@@ -287,7 +308,7 @@ class PaperModel(GraspModel):
 
     # ----------------------------------------------------------------- inputs
 
-    def _views(self, images, focus) -> list[np.ndarray]:
+    def _views(self, images: np.ndarray | Sequence[np.ndarray], focus: ArrayLike) -> list[np.ndarray]:
         imgs = as_image_list(images)
         if not self.use_star:
             return imgs
@@ -299,19 +320,19 @@ class PaperModel(GraspModel):
             for i, img in enumerate(imgs)
         ]
 
-    def _uint8(self, images, focus):
+    def _uint8(self, images: np.ndarray | Sequence[np.ndarray], focus: ArrayLike) -> torch.Tensor:
         from spbench.baselines.training import stack_uint8
 
         return stack_uint8(self._views(images, focus), self.image_size)
 
-    def _prepare(self, x):
+    def _prepare(self, x: torch.Tensor) -> torch.Tensor:
         """[0, 1] (B, 3, S, S) -> the backbone's normalised input."""
         torch = _require_torch()
-        mean = torch.as_tensor(self.mean, dtype=x.dtype, device=x.device).view(1, 3, 1, 1)
-        std = torch.as_tensor(self.std, dtype=x.dtype, device=x.device).view(1, 3, 1, 1)
+        mean: Tensor = torch.as_tensor(self.mean, dtype=x.dtype, device=x.device).view(1, 3, 1, 1)
+        std: Tensor = torch.as_tensor(self.std, dtype=x.dtype, device=x.device).view(1, 3, 1, 1)
         return (x - mean) / std
 
-    def _load(self, samples: LabelledSamples):
+    def _load(self, samples: LabelledSamples) -> tuple[torch.Tensor, torch.Tensor] | tuple[None, None]:
         torch = _require_torch()
         xs, ys = [], []
         for batch, labels in samples.batches(256):
@@ -321,7 +342,7 @@ class PaperModel(GraspModel):
             return None, None
         return torch.cat(xs), torch.cat(ys)
 
-    def _recipe(self):
+    def _recipe(self) -> Recipe:
         from spbench.baselines.training import Recipe
 
         o = self.options
@@ -403,11 +424,12 @@ class PaperModel(GraspModel):
 
         return file_sha256(Path(str(weights)).expanduser())
 
-    def _train(self, train, val, folder: Path, grasp_types: list) -> None:
+    def _train(self, train: LabelledSamples, val: LabelledSamples, folder: Path, grasp_types: list[str]) -> None:
         torch = _require_torch()
         from spbench.baselines.training import train_classifier
 
         x, y = self._load(train)
+        assert x is not None and y is not None  # fit's check_fit_inputs refused an empty train split
         xv, yv = self._load(val) if len(val) else (None, None)
         result = train_classifier(
             self.net,
@@ -447,7 +469,7 @@ class PaperModel(GraspModel):
         write_json_atomic(folder / "info.json", {k: v for k, v in ckpt.items() if k != "state_dict"})
         self.fitted = True
 
-    def _load_checkpoint(self, ckpt: dict, grasp_types: list, *, source: str) -> None:
+    def _load_checkpoint(self, ckpt: dict[str, Any], grasp_types: list[str], *, source: str) -> None:
         if ckpt.get("model") != self.NAME:
             raise PluginError(f"{source}: a checkpoint of {ckpt.get('model')!r}, not {self.NAME!r}")
         if grasp_types and ckpt.get("grasp_types") and list(ckpt["grasp_types"]) != grasp_types:
@@ -528,12 +550,14 @@ class GraspViT(PaperModel):
         "192->256->K; whole image, no focus point; 64 px",
     )
 
-    def __init__(self, arch: str | None = None, depth: int | None = None, width: int | None = None, **options):
+    def __init__(
+        self, arch: str | None = None, depth: int | None = None, width: int | None = None, **options: Any
+    ) -> None:
         if arch is not None and arch != self.DEFAULTS.get(options.get("budget", "cpu"), {}).get("arch"):
             depth, width = depth or 0, width or 0  # another architecture: its own depth and width (0 = as built)
         super().__init__(arch=arch, depth=depth, width=width, **options)
 
-    def build_backbone(self, load_weights: bool):
+    def build_backbone(self, load_weights: bool) -> BackboneParts:
         import timm
 
         o = self.options
@@ -572,7 +596,7 @@ class GraspViT(PaperModel):
         )
 
     @staticmethod
-    def _check_timm_keys(arch, kwargs, path):
+    def _check_timm_keys(arch: str, kwargs: Mapping[str, Any], path: Path) -> None:
         """Refuse a file that is not a state dict of ``arch`` (timm would load a partial match silently)."""
         import timm
 
@@ -667,15 +691,15 @@ class GraspCLIP(PaperModel):
         model_config: str | None = None,
         vision_layers: int | None = None,
         vision_width: int | None = None,
-        **options,
-    ):
+        **options: Any,
+    ) -> None:
         if model is not None and model != self.DEFAULTS.get(options.get("budget", "cpu"), {}).get("model"):
             vision_layers, vision_width = vision_layers or 0, vision_width or 0  # another config: as it is (0)
         super().__init__(
             model=model, model_config=model_config, vision_layers=vision_layers, vision_width=vision_width, **options
         )
 
-    def build_backbone(self, load_weights: bool):
+    def build_backbone(self, load_weights: bool) -> BackboneParts:
         import open_clip
 
         o = self.options
@@ -794,10 +818,10 @@ class GraspEffNet(PaperModel):
         "1280->256->K, fine-tuned end to end; whole image, no focus point; 64 px",
     )
 
-    def __init__(self, arch: str | None = None, **options):
+    def __init__(self, arch: str | None = None, **options: Any) -> None:
         super().__init__(arch=arch, **options)
 
-    def build_backbone(self, load_weights: bool):
+    def build_backbone(self, load_weights: bool) -> BackboneParts:
         from spbench.baselines.backbone import NORM_MEAN, NORM_STD, load_backbone, pretraining_of
 
         o = self.options
