@@ -16,7 +16,9 @@ from __future__ import annotations
 import io
 import math
 import re
+from collections.abc import Iterable, Mapping, Sequence
 from html import escape
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
@@ -24,8 +26,17 @@ from spbench.hgn.figures import ROUTING_METRICS
 from spbench.scoring.figures import CALIBRATOR_TITLES
 from spbench.scoring.figures import pyplot as _pyplot
 
+if TYPE_CHECKING:
+    import pandas as pd
+    from matplotlib.figure import Figure
 
-def figure_svg(fig) -> str:
+    from spbench.hgn.result import HgnResult
+    from spbench.hgn.summary import HgnSummary
+    from spbench.leaderboard.tables import Table
+    from spbench.scoring.metrics import Reliability
+
+
+def figure_svg(fig: Figure) -> str:
     """A matplotlib figure as SVG (the figure is closed): text as ``<text>``, width and height in px (the
     figure's size in inches x 72, the size it is drawn for).  Deterministic: no date, and the
     element ids hashed with a fixed salt (matplotlib's default salt is a random UUID), so the same
@@ -42,7 +53,7 @@ def figure_svg(fig) -> str:
     return f"{head}<svg {opening}>{body}"
 
 
-def _finite(x) -> bool:
+def _finite(x: object) -> bool:
     return isinstance(x, (int, float)) and math.isfinite(x)
 
 
@@ -63,7 +74,13 @@ def _spread(targets: list[float], gap: float, lo: float, hi: float) -> list[floa
     return [min(max(v, top), bottom) + k * gap for k, v in enumerate(z)]
 
 
-def place_labels(anchors, texts, bounds, *, size: float = 11.0) -> list[tuple[float, float, str]]:
+def place_labels(
+    anchors: Sequence[tuple[float, float]],
+    texts: Sequence[str],
+    bounds: tuple[float, float, float, float],
+    *,
+    size: float = 11.0,
+) -> list[tuple[float, float, str]]:
     """Direct labels beside points, nudged apart: ``anchors`` the points (px), ``texts`` their labels,
     ``bounds`` (x0, y0, x1, y1) the box the labels stay in.  Each label starts to the right of its point
     (to the left where it would leave the box); labels whose horizontal extents overlap (transitively) form
@@ -77,7 +94,7 @@ def place_labels(anchors, texts, bounds, *, size: float = 11.0) -> list[tuple[fl
         left = px + 7 + w > x1
         bx = max(px - 7 - w if left else px + 7, x0)
         boxes.append({"k": k, "x": bx, "w": w, "left": left, "target": py - h / 2})
-    groups: list[list[dict]] = [[b] for b in boxes]  # merged only where two labels collide
+    groups: list[list[dict[str, Any]]] = [[b] for b in boxes]  # merged only where two labels collide
     for _ in range(len(boxes)):
         for group in groups:
             group.sort(key=lambda b: (b["target"], b["k"]))
@@ -104,7 +121,14 @@ def place_labels(anchors, texts, bounds, *, size: float = 11.0) -> list[tuple[fl
     ]
 
 
-def _labels_svg(anchors, texts, placed, *, size: float = 11.0, colours=None) -> list[str]:
+def _labels_svg(
+    anchors: Sequence[tuple[float, float]],
+    texts: Sequence[str],
+    placed: Sequence[tuple[float, float, str]],
+    *,
+    size: float = 11.0,
+    colours: Mapping[int, str] | None = None,
+) -> list[str]:
     """The labels of :func:`place_labels`, each with a thin leader line to its point when it was moved away."""
     out = []
     for k, ((px, py), text, (lx, ly, anchor)) in enumerate(zip(anchors, texts, placed)):
@@ -125,7 +149,7 @@ def _labels_svg(anchors, texts, placed, *, size: float = 11.0, colours=None) -> 
 XML_HEAD = '<?xml version="1.0" encoding="utf-8" standalone="no"?>\n'
 
 
-def _range(values, *, step: float = 10.0, lo: float = 0.0, hi: float = 100.0) -> tuple[float, float]:
+def _range(values: Iterable[float], *, step: float = 10.0, lo: float = 0.0, hi: float = 100.0) -> tuple[float, float]:
     vals = [v for v in values if _finite(v)]
     if not vals:
         return lo, hi
@@ -133,7 +157,7 @@ def _range(values, *, step: float = 10.0, lo: float = 0.0, hi: float = 100.0) ->
     return max(a, lo), min(b if b > a else a + step, hi)
 
 
-def sp_vs_conventional(table, *, majority: float | None = None) -> str:
+def sp_vs_conventional(table: Table, *, majority: float | None = None) -> str:
     """SP (y) against conventional (x) accuracy of a table's entries, in percent, 95 % intervals as error
     bars, every entry named beside its point (labels nudged apart, a leader line where one moved), the
     diagonal (no loss on unseen types), the chance lines (1/K and the train majority class; ``majority``,
@@ -247,7 +271,7 @@ def _front(points: list[tuple[float, float]]) -> list[tuple[float, float]]:
     return sorted(set(keep))
 
 
-def accuracy_latency(pair_rows: list[dict], ends: dict) -> str:
+def accuracy_latency(pair_rows: list[dict[str, Any]], ends: dict[str, Any]) -> str:
     """Accuracy on unseen types (y) against mean latency (x, log) of the HGN pairs at their selected θ: one
     colour (and, past the palette, shape) per pair, its chosen calibrator (``row["chosen"]``) large and named
     beside it, the other calibrators small; the Pareto front of the pairs (``row["pareto"]`` where the rows
@@ -259,19 +283,19 @@ def accuracy_latency(pair_rows: list[dict], ends: dict) -> str:
     rows = [r for r in pair_rows if _finite(r["mean_latency_ms"]) and _finite(r["selected_accuracy"]["estimate"])]
     pairs = sorted({r["pair"] for r in pair_rows})
     by_pair = {name: [r for r in rows if r["pair"] == name] for name in pairs}
-    lead = {}
-    for name, items in by_pair.items():
-        if items:
-            chosen = [r for r in items if r.get("chosen")]
-            lead[name] = chosen[0] if chosen else max(items, key=lambda r: r["selected_accuracy"]["estimate"])
+    lead: dict[str, dict[str, Any]] = {}
+    for name, pair_items in by_pair.items():
+        if pair_items:
+            chosen = [r for r in pair_items if r.get("chosen")]
+            lead[name] = chosen[0] if chosen else max(pair_items, key=lambda r: r["selected_accuracy"]["estimate"])
     clouds = sorted({(r.get("cloud") or r["pair"].split("+", 1)[-1]) for r in pair_rows})
     one_cloud = len(clouds) == 1
 
-    def short(name):
+    def short(name: str) -> str:
         row = by_pair[name][0] if by_pair.get(name) else None
         return (row.get("edge") or name.split("+", 1)[0]) if one_cloud and row else name.replace("+", " + ")
 
-    end_points: dict = {}
+    end_points: dict[tuple[str, str], Any] = {}
     for name in pairs:
         for kind, entry in (("edge_only", name.split("+", 1)[0]), ("cloud_only", name.split("+", 1)[-1])):
             point = (ends.get(name) or {}).get(kind)
@@ -324,7 +348,8 @@ def accuracy_latency(pair_rows: list[dict], ends: dict) -> str:
         )
     else:
         front = _front([(r["mean_latency_ms"], 100 * r["selected_accuracy"]["estimate"]) for r in lead.values()])
-    fx, fy = [], []
+    fx: list[float] = []
+    fy: list[float] = []
     for a, b in front:
         if fx:
             fx.append(a)
@@ -333,7 +358,10 @@ def accuracy_latency(pair_rows: list[dict], ends: dict) -> str:
         fy.append(b)
     if fx:
         body.append(p.line(fx, fy, "#111111", width=1.6, gid="pareto-front"))
-    anchors, names, colours = [], [], {}
+    anchors: list[tuple[float, float]] = []
+    names: list[str] = []
+    colours: dict[int, str] = {}
+    r: dict[str, Any] | None  # a pair's rows, then its lead row (or None)
     for k, name in enumerate(pairs):
         colour, shape = pair_style(k)
         body.append(f'<g id="pair-{_esc(name)}" data-colour="{colour}" data-marker="{shape}">')
@@ -380,7 +408,7 @@ def accuracy_latency(pair_rows: list[dict], ends: dict) -> str:
 # (matplotlib took ~1 s per figure: 3 figures per seed made it most of a build's time; these take ~1 ms)
 
 
-def _esc(text) -> str:
+def _esc(text: object) -> str:
     return escape(str(text), quote=True)
 
 
@@ -394,7 +422,7 @@ def _svg_doc(width: float, height: float, body: list[str], label: str) -> str:
     )
 
 
-def reliability_svg(tables: dict, *, side: str) -> str:
+def reliability_svg(tables: dict[str, tuple[Reliability, float]], *, side: str) -> str:
     """Reliability diagrams (paper Fig. 16), one panel per calibrator, one above the other (drawn for
     :data:`NARROW_PX` px, the model page's figure width): accuracy per confidence bin as bars, the gap
     to the bin's mean confidence hatched, the diagonal, each bin's sample count above its bar; the
@@ -412,10 +440,10 @@ def reliability_svg(tables: dict, *, side: str) -> str:
     for k, (name, (table, ece)) in enumerate(tables.items()):
         x0, y0 = left, top + k * row
 
-        def x(v, x0=x0):
+        def x(v: float, x0: float = x0) -> float:
             return x0 + size * float(v)
 
-        def y(v, y0=y0):
+        def y(v: float, y0: float = y0) -> float:
             return y0 + size * (1 - float(v))
 
         title = f"{CALIBRATOR_TITLES.get(name, name)} ({side})"
@@ -492,7 +520,7 @@ def _blue(share: float) -> str:
     return "#" + "".join(f"{round(a + (b - a) * share):02x}" for a, b in zip(lo, hi))
 
 
-def confusion_svg(matrix, names, *, title: str) -> str:
+def confusion_svg(matrix: Any, names: Sequence[str], *, title: str) -> str:
     """Row-normalised confusion matrix (rows: true grasp type, columns: predicted), counts in the cells."""
     matrix = np.asarray(matrix)
     k = len(names)
@@ -557,7 +585,7 @@ SCENARIO_LABELS = ("S1 right", "S2 late", "S3 incorrect", "S4 late + incorrect",
 SCENARIO_KEYS = ("s1", "s2", "s3", "s4", "s5")
 
 
-def _calibrator_colour(cals: list, cal: str) -> str:
+def _calibrator_colour(cals: list[str], cal: str) -> str:
     if cal in CALIBRATOR_COLOURS:
         return CALIBRATOR_COLOURS[cal]
     others = [c for c in cals if c not in CALIBRATOR_COLOURS]
@@ -601,21 +629,40 @@ def _num(v: float) -> str:
 class _Panel:
     """One plotting box of a chart: data -> px, and the SVG of its frame, ticks, grid and labels."""
 
-    def __init__(self, x0, y0, w, h, xlim, ylim, *, xlog=False):
+    def __init__(
+        self,
+        x0: float,
+        y0: float,
+        w: float,
+        h: float,
+        xlim: tuple[float, float],
+        ylim: tuple[float, float],
+        *,
+        xlog: bool = False,
+    ) -> None:
         self.x0, self.y0, self.w, self.h = x0, y0, w, h
         self.xlim, self.ylim, self.xlog = xlim, ylim, xlog
 
-    def x(self, v) -> float:
+    def x(self, v: float) -> float:
         lo, hi = self.xlim
         if self.xlog:
             v, lo, hi = math.log10(max(v, 1e-12)), math.log10(lo), math.log10(hi)
         return self.x0 + self.w * (v - lo) / (hi - lo)
 
-    def y(self, v) -> float:
+    def y(self, v: float) -> float:
         lo, hi = self.ylim
         return self.y0 + self.h * (1 - (v - lo) / (hi - lo))
 
-    def frame(self, *, xticks, yticks, xlabel=None, ylabel=None, title=None, yticklabels=True) -> list[str]:
+    def frame(
+        self,
+        *,
+        xticks: Sequence[float],
+        yticks: Sequence[float],
+        xlabel: str | None = None,
+        ylabel: str | None = None,
+        title: str | None = None,
+        yticklabels: bool = True,
+    ) -> list[str]:
         out = []
         bottom = self.y0 + self.h
         for t in yticks:
@@ -652,7 +699,7 @@ class _Panel:
             )
         return out
 
-    def path(self, xs, ys) -> str:
+    def path(self, xs: Sequence[float] | np.ndarray, ys: Sequence[float] | np.ndarray) -> str:
         """An SVG path through the finite points (a gap where a point is not finite)."""
         parts, pen = [], "M"
         for a, b in zip(xs, ys):
@@ -663,13 +710,32 @@ class _Panel:
             pen = "L"
         return "".join(parts)
 
-    def line(self, xs, ys, colour, *, width=1.6, dash=None, gid=None) -> str:
+    def line(
+        self,
+        xs: Sequence[float],
+        ys: Sequence[float],
+        colour: str,
+        *,
+        width: float = 1.6,
+        dash: str | None = None,
+        gid: str | None = None,
+    ) -> str:
         d = self.path(xs, ys)
         extra = (f' stroke-dasharray="{dash}"' if dash else "") + (f' id="{_esc(gid)}"' if gid else "")
         return f'<path d="{d}" fill="none" stroke="{colour}" stroke-width="{width}"{extra}/>'
 
 
-def _marker(kind: str, x: float, y: float, colour: str, *, size=5.0, fill=None, gid=None, title=None) -> str:
+def _marker(
+    kind: str,
+    x: float,
+    y: float,
+    colour: str,
+    *,
+    size: float = 5.0,
+    fill: str | None = None,
+    gid: str | None = None,
+    title: str | None = None,
+) -> str:
     fill = colour if fill is None else fill
     ident = f' id="{_esc(gid)}"' if gid else ""
     tip = f"<title>{_esc(title)}</title>" if title else ""
@@ -714,7 +780,7 @@ def _legend(items: list[tuple[str, str, str]], x0: float, y0: float, width: floa
     return out, y - y0 + 6
 
 
-def _legend_height(items, width: float) -> float:
+def _legend_height(items: list[tuple[str, str, str]], width: float) -> float:
     return _legend(items, 0, 0, width)[1]
 
 
@@ -726,7 +792,9 @@ def _theta_axis() -> tuple[tuple[float, float], list[float]]:
     return (0.0, 1.0), [0, 0.2, 0.4, 0.6, 0.8, 1.0]
 
 
-def routing_metrics_svg(sweeps, cals, data: str, *, data_title: str) -> str:
+def routing_metrics_svg(
+    sweeps: Mapping[tuple[str, str, str], pd.DataFrame], cals: list[str], data: str, *, data_title: str
+) -> str:
     """Fig. 17: precision, recall, F1, specificity and routing accuracy against θ, one line per calibrator."""
     metrics = ROUTING_METRICS
     width, left, right, gap, top, h = WIDE_PX, 48.0, 10.0, 26.0, 58.0, 170.0
@@ -760,7 +828,15 @@ def routing_metrics_svg(sweeps, cals, data: str, *, data_title: str) -> str:
     return _doc(width, height, body + legend, f"HGN routing metrics against θ: {data_title}")
 
 
-def pareto_svg(pareto, summary, cals, data: str, *, data_title: str, variant: str = "no_deadline") -> str:
+def pareto_svg(
+    pareto: pd.DataFrame,
+    summary: HgnSummary,
+    cals: list[str],
+    data: str,
+    *,
+    data_title: str,
+    variant: str = "no_deadline",
+) -> str:
     """Fig. 18: accuracy against mean latency as θ moves, one line per calibrator, the Pareto front (id
     ``pareto-front``), the edge-only and cloud-only points, the latency budget, and each calibrator's
     selected θ (filled circle, id ``theta-selected-<calibrator>``) and oracle θ (ring, ``theta-oracle-...``)."""
@@ -780,7 +856,7 @@ def pareto_svg(pareto, summary, cals, data: str, *, data_title: str, variant: st
     curves = summary["calibrators"]
     items = []
     for cal in cals:
-        choice = curves.get(cal, {}).get(data, {}).get(variant, {})
+        choice = cast(dict[str, Any], curves.get(cal, {}).get(data, {}).get(variant, {}))  # summary.py's shape
         sel, ora = (choice.get("selected") or {}).get("threshold"), (choice.get("oracle") or {}).get("threshold")
         words = []
         if _finite(sel):
@@ -822,7 +898,8 @@ def pareto_svg(pareto, summary, cals, data: str, *, data_title: str, variant: st
             )
         )
     front = pts[pts["on_front"].astype(bool)].sort_values("mean_latency_ms")
-    fx, fy = [], []
+    fx: list[float] = []
+    fy: list[float] = []
     for a, b in zip(front["mean_latency_ms"], 100 * front["accuracy"]):
         if fx:  # a step: right at the previous accuracy, then up
             fx.append(a)
@@ -843,10 +920,11 @@ def pareto_svg(pareto, summary, cals, data: str, *, data_title: str, variant: st
                 )
     for cal in cals:
         colour = _calibrator_colour(cals, cal)
-        choice = curves.get(cal, {}).get(data, {}).get(variant, {})
+        choice = cast(dict[str, Any], curves.get(cal, {}).get(data, {}).get(variant, {}))  # summary.py's shape
         for kind, fill in (("oracle", "#ffffff"), ("selected", None)):
             point = choice.get(kind) or {}
-            x, y = point.get("mean_latency_ms"), point.get("accuracy")
+            # either may be missing (None): _finite checks them before they are drawn
+            x, y = cast(float, point.get("mean_latency_ms")), cast(float, point.get("accuracy"))
             if _finite(x) and _finite(y):
                 body.append(
                     _marker(
@@ -865,7 +943,9 @@ def pareto_svg(pareto, summary, cals, data: str, *, data_title: str, variant: st
     return _doc(width, height, body + legend, f"Accuracy against latency: {data_title}")
 
 
-def scenarios_svg(sweeps, cals, data: str, *, data_title: str) -> str:
+def scenarios_svg(
+    sweeps: Mapping[tuple[str, str, str], pd.DataFrame], cals: list[str], data: str, *, data_title: str
+) -> str:
     """Figs. 19 and 21: stacked shares of the five UUI scenarios against θ, one panel per calibrator."""
     width, left, right, gap, top, h = WIDE_PX, 50.0, 12.0, 40.0, 56.0, 170.0
     ncol = min(2, len(cals)) or 1
@@ -902,7 +982,14 @@ def scenarios_svg(sweeps, cals, data: str, *, data_title: str) -> str:
     return _doc(width, height, body + legend, f"UUI scenarios against θ: {data_title}")
 
 
-def uui_svg(sweeps, summary, cals, data: str, *, data_title: str) -> str:
+def uui_svg(
+    sweeps: Mapping[tuple[str, str, str], pd.DataFrame],
+    summary: HgnSummary,
+    cals: list[str],
+    data: str,
+    *,
+    data_title: str,
+) -> str:
     """Figs. 20 and 22: the UUI against θ, one line per calibrator, each minimum marked (and in the legend)."""
     width, left, right, top, h = NARROW_PX, 58.0, 14.0, 34.0, 250.0
     curves = summary["calibrators"]
@@ -948,7 +1035,7 @@ def uui_svg(sweeps, summary, cals, data: str, *, data_title: str) -> str:
     return _doc(width, height, body + legend, f"User Upsetness Index against θ: {data_title}")
 
 
-def pair_svgs(res, cals) -> list[tuple[str, str]]:
+def pair_svgs(res: HgnResult, cals: Iterable[str]) -> list[tuple[str, str]]:
     """The pair page's figures (the paper's Figs. 17-22 and the mix's Fig. 18) of a computed
     :class:`~spbench.hgn.result.HgnResult`, as (stem, SVG text), in the order and with the stems of
     :func:`spbench.hgn.figures.hgn_figures` (which draws them with matplotlib for the reports)."""
