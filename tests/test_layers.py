@@ -160,7 +160,8 @@ def test_the_checker_sees_an_upstream_reach(tmp_path):
     fake = tmp_path / "scoring.py"
     fake.write_text("def f():\n    from spbench.submission.checks import load_submission\n")
     deps = _imports(fake, set(MODULES))
-    assert deps == {"spbench.submission.checks"} and tier_of("spbench.submission.checks") > tier_of("spbench.scoring.score")
+    assert deps == {"spbench.submission.checks"}
+    assert tier_of("spbench.submission.checks") > tier_of("spbench.scoring.score")
 
 
 def test_root_holds_a_handful_of_shared_modules():
