@@ -50,7 +50,7 @@ from spbench.run.plan import (
     shard_bounds,
     work_order,
 )
-from spbench.run.process import DEFAULT_LOAD_TIMEOUT, ModelProcess
+from spbench.run.process import DEFAULT_LOAD_TIMEOUT, MODEL_CACHES, ModelProcess
 from spbench.run.provenance import environment_info, git_commit
 from spbench.run.registry import _normalise_spec, check_spec
 from spbench.run.sandbox import INPUTS_MOUNT, SandboxLimits, limits_from_environment, sandbox_status
@@ -492,11 +492,12 @@ def _write_secret(path: Path, secret: bytes) -> None:
 
 def _protected_places(out: Path, work: pd.DataFrame, image_cache_root: str | Path | None) -> tuple[Path, ...]:
     """What no model option may show the model: the run folder, the image cache, the datasets and every
-    other folder of spbench's cache but the paper models' checkpoints, and the images' common folder."""
+    other folder of spbench's cache but the models' own caches (:data:`~spbench.run.process.MODEL_CACHES`:
+    checkpoints, rendered corpora, features), and the images' common folder."""
     places = [Path(out), cache_root() if image_cache_root is None else Path(image_cache_root)]
     spbench_cache = cache_root().parent
     with suppress(OSError):
-        places += [p for p in spbench_cache.iterdir() if p.name != "paper-models"]
+        places += [p for p in spbench_cache.iterdir() if p.name not in MODEL_CACHES]
     images = work["image"].astype(str).tolist() if "image" in work.columns else []
     if images:
         with suppress(ValueError):

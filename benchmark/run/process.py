@@ -238,11 +238,17 @@ def weight_caches(protected: Iterable[str | Path] = ()) -> list[Path]:
     return found
 
 
-def checkpoint_cache() -> Path:
-    """The paper models' checkpoint cache (``$SPBENCH_CACHE/paper-models``), writable in the sandbox."""
+#: The folders of spbench's cache that hold what models make for themselves, writable in the sandbox and kept
+#: across runs: the paper models' checkpoints, grasp-yolo's checkpoints, the attribute model's rendered corpus,
+#: the frozen backbones' feature cache.  Nothing of a dataset, a split or a run lives there.
+MODEL_CACHES = ("paper-models", "checkpoints", "attributes", "baseline-features")
+
+
+def model_caches() -> list[Path]:
+    """The :data:`MODEL_CACHES` folders under ``$SPBENCH_CACHE`` (default ``~/.cache/spbench``)."""
     env = os.environ.get("SPBENCH_CACHE")
     base = Path(env).expanduser() if env else Path.home() / ".cache" / "spbench"
-    return base / "paper-models"
+    return [base / name for name in MODEL_CACHES]
 
 
 @dataclass
@@ -281,9 +287,10 @@ class ModelProcess:
         argv = [sys.executable, "-m", "spbench.run", str(task_read), str(result_write)]
         sandboxed = self.sandbox["kind"] == "bubblewrap"
         if sandboxed:
-            writable = [checkpoint_cache()]
-            with suppress(OSError):
-                writable[0].mkdir(parents=True, exist_ok=True)
+            writable = model_caches()
+            for folder in writable:
+                with suppress(OSError):
+                    folder.mkdir(parents=True, exist_ok=True)
             shared = [Path(p) for p in os.environ.get(SHARE_ENV, "").split(os.pathsep) if p]
             writable += shared
             shown = [*plugin_paths(self.spec, self.model_kwargs, self.protected), *map(Path, self.read_only)]
