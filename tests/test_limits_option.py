@@ -10,22 +10,27 @@ import pytest
 from spbench.cli import main
 from spbench.config import RunConfig
 
+#: A quick run of `uniform` on GraspSynth tiny, unscored; each test adds its --limit options and --out.
+UNIFORM_TINY = [
+    "evaluate",
+    "uniform",
+    "--dataset",
+    "graspsynth-v1",
+    "--size",
+    "tiny",
+    "--split",
+    "seed0",
+    "--no-score",
+    "--quiet",
+]
+
 
 def test_limit_options_reach_the_run_record(tmp_path, monkeypatch):
     monkeypatch.delenv("SPBENCH_LIMITS", raising=False)
     out = tmp_path / "run"
     code = main(
         [
-            "evaluate",
-            "uniform",
-            "--dataset",
-            "graspsynth-v1",
-            "--size",
-            "tiny",
-            "--split",
-            "seed0",
-            "--no-score",
-            "--quiet",
+            *UNIFORM_TINY,
             "--limit",
             "processes=64",
             "--limit",
@@ -47,16 +52,7 @@ def test_limit_options_reach_the_run_record(tmp_path, monkeypatch):
 def test_a_bad_limit_is_refused_before_the_run(tmp_path):
     code = main(
         [
-            "evaluate",
-            "uniform",
-            "--dataset",
-            "graspsynth-v1",
-            "--size",
-            "tiny",
-            "--split",
-            "seed0",
-            "--no-score",
-            "--quiet",
+            *UNIFORM_TINY,
             "--limit",
             "memroy=8G",
             "--out",
