@@ -1,4 +1,4 @@
-"""``python -m benchmark``: the ``spbench`` command (for environments without the console script)."""
+"""``python -m spbench``: the ``spbench`` command (for environments without the console script)."""
 
 from spbench.cli import run
 

@@ -52,7 +52,7 @@ def main(argv=None) -> int:
             cmd = [
                 sys.executable,
                 "-m",
-                "benchmark",
+                "spbench",
                 "evaluate",
                 model,
                 "--dataset",

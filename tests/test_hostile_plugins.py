@@ -405,3 +405,17 @@ def _work_order_labels(samples) -> list[str]:
     rows = samples[samples["split"].isin(["val", "test"])]
     rows = rows.assign(first=(rows["split"] != "val")).sort_values(["first", "sample_id"])
     return rows["grasp_type"].astype(str).tolist()
+
+
+def test_the_model_cache_persists_with_spbench_cache_unset(data, tmp_path, sandbox, monkeypatch):
+    """Without $SPBENCH_CACHE the cache is ~/.cache/spbench: what a model writes to its own cache there
+    (a trained checkpoint) must land in the user's, not in the sandbox's throw-away home (HOME=/tmp)."""
+    home = tmp_path / "home"
+    home.mkdir()
+    monkeypatch.delenv("SPBENCH_CACHE", raising=False)
+    monkeypatch.setenv("HOME", str(home))
+    _, run = run_spy(f"{PLUGINS / 'valid.py'}:CacheWriter", data, tmp_path / "run", fit=True)
+    marker = home / ".cache" / "spbench" / "paper-models" / "test-cache-writer" / "marker.txt"
+    assert marker.is_file(), "the model's cache was written where the next run cannot find it"
+    assert int(marker.read_text()) > 0
+    recorded(run, sandbox)

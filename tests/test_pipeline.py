@@ -82,6 +82,7 @@ def test_suite_picks_the_models_and_the_pair(monkeypatch, tmp_path):
     )
     assert main(["pipeline", "--out", str(tmp_path / "c")]) == 0
     paper, custom, default = seen
+    assert (paper.suite, custom.suite, default.suite) == ("paper", None, "default")  # named in the descriptions
     assert paper.models == pipeline_module.PAPER_MODELS and (paper.edge, paper.cloud) == (
         "grasp-effnet-plus",
         "attribute-bottleneck",
@@ -95,3 +96,45 @@ def test_suite_picks_the_models_and_the_pair(monkeypatch, tmp_path):
     }
     assert custom.models == ("uniform",) and custom.edge == "uniform"
     assert default.models == pipeline_module.DEFAULT_MODELS and default.edge == "efficientnet-lite0-probe"
+
+
+def test_publish_replaces_only_this_jobs_entries(tmp_path, capsys):
+    """--publish DIR writes the job's entries into DIR (the documented way to re-make committed
+    entries): an entry of the job is replaced, any other entry there is left byte for byte."""
+    pub = tmp_path / "published"
+    common = ["--size", "tiny", "--seeds", "0", "--edge", "colour-histogram", "--cloud", "uniform"]
+    common += ["--bootstrap", "20", "--publish", str(pub)]
+    assert main(["pipeline", "--out", str(tmp_path / "a"), "--models", "uniform,colour-histogram", *common]) == 0
+    assert "publishing into" in capsys.readouterr().out
+    for name in ("uniform", "colour-histogram"):
+        meta = (pub / name / "submission.yaml").read_text()
+        assert f"name: {name}" in meta and "(spbench main job)" in meta
+    assert (pub / ".hgn-pairs" / "colour-histogram+uniform").is_dir()
+    kept = _snapshot(pub, ("colour-histogram",))
+    uniform_yaml = (pub / "uniform" / "submission.yaml").stat().st_mtime_ns
+
+    assert main(["pipeline", "--out", str(tmp_path / "b"), "--models", "uniform", *common]) == 0
+    text = capsys.readouterr().out
+    assert f"{pub / 'uniform'}: replaced" in text
+    assert _snapshot(pub, ("colour-histogram",)) == kept
+    assert (pub / "uniform" / "submission.yaml").stat().st_mtime_ns != uniform_yaml
+    record = json.loads((tmp_path / "b" / "pipeline.json").read_text())
+    assert record["config"]["publish"] == str(pub)
+
+
+def test_suite_is_named_in_the_descriptions(tmp_path):
+    from spbench.jobs.pipeline import PipelineConfig, run_pipeline
+
+    config = PipelineConfig(
+        out=tmp_path / "job",
+        size="tiny",
+        seeds=(0,),
+        models=("uniform",),
+        edge="uniform",
+        cloud="uniform",
+        n_resamples=20,
+        suite="paper",
+    )
+    run_pipeline(config, echo=lambda line: None)
+    meta = (tmp_path / "job" / "submissions" / "uniform" / "submission.yaml").read_text()
+    assert "(spbench pipeline --suite paper)" in meta

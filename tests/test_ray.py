@@ -215,7 +215,7 @@ def test_evaluation_in_two_shards_on_ray_is_byte_identical(ray_cluster, local_ru
 
 
 def _command_pid(marker: str) -> int | None:
-    """The pid of the `python -m benchmark evaluate` process whose command line names ``marker``."""
+    """The pid of the `python -m spbench evaluate` process whose command line names ``marker``."""
     for entry in Path("/proc").iterdir():
         if not entry.name.isdigit():
             continue

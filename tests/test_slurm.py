@@ -85,7 +85,7 @@ def test_array_tasks_then_merge_equal_an_unsharded_run(tmp_path):
                 "--shards",
                 "2",
                 "--spbench",
-                f"{sys.executable} -m benchmark",
+                f"{sys.executable} -m spbench",
                 "--merge-option=--no-score",
             ]
         )

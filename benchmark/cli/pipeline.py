@@ -37,7 +37,7 @@ def _csv(value: str) -> tuple[str, ...]:
     type=click.Choice(list(SUITES)),
     help="default: the fast baselines (uniform, colour-histogram, efficientnet-lite0-probe, "
     "attribute-bottleneck; the main job's budget). paper: the paper's edge models, plain and "
-    "'-plus' (grasp-yolo, grasp-vit, grasp-clip, grasp-effnet; ~30 min of training on 2 cores) "
+    "'-plus' (grasp-yolo, grasp-vit, grasp-clip, grasp-effnet; under 60 min on 2 cores, docs/performance.md) "
     "with attribute-bottleneck as the cloud.",
 )
 @click.option(
@@ -74,6 +74,15 @@ def _csv(value: str) -> tuple[str, ...]:
     help="local, or ray[:ADDRESS]: data, each model × seed run and each HGN scoring as Ray tasks "
     "(in that order of dependency); submissions and the site are built here (docs/scaling.md).",
 )
+@from_config(
+    PipelineConfig,
+    "publish",
+    "--publish",
+    type=click.Path(file_okay=False, path_type=Path),
+    help="Also write each model's submission into this folder (e.g. the repository's submissions/, to "
+    "re-make the committed entries): each replaces the entry of its name there after validation, other "
+    "entries are left alone, and the folder's HGN pairs are recomputed.",
+)
 def pipeline(
     out: Path,
     size: str,
@@ -87,6 +96,7 @@ def pipeline(
     batch_size: int,
     force: bool,
     executor: str,
+    publish: Path | None,
 ) -> None:
     """Run the main job on the embedded GraspSynth dataset.
 
@@ -113,6 +123,8 @@ def pipeline(
         batch_size=batch_size,
         force=force,
         executor=executor,
+        suite=suite if models is None else None,
+        publish=publish,
     )
     result = run_pipeline(config, echo=click.echo)
     click.echo("")

@@ -37,7 +37,7 @@ from spbench.jobs.slurm import SlurmJob, write_slurm_scripts
     "spbench",
     "--spbench",
     "spbench_command",
-    help="The spbench command on the nodes, e.g. 'python -m benchmark'.",
+    help="The spbench command on the nodes, e.g. 'python -m spbench'.",
 )
 @click.option(
     "--merge-option",

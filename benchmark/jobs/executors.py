@@ -187,7 +187,7 @@ def _die_with_parent() -> None:
 
 
 def run_command(args: Sequence[str], cwd: str, *_after: object) -> str:
-    """Run ``spbench ARGS`` (``python -m benchmark``) in ``cwd``; return its output.
+    """Run ``spbench ARGS`` (``python -m spbench``) in ``cwd``; return its output.
 
     The body of every evaluation and pipeline task.  ``_after`` are the results of
     the tasks this one waits for (Ray passes them once they are done).

@@ -13,7 +13,7 @@ This module is an orchestration shell over the library API
 :func:`~spbench.api.build_leaderboard`): the same functions the commands
 ``spbench evaluate``, ``score``, ``submit`` and ``leaderboard build`` call.
 Only the Ray executor still hands argument lists to worker processes (each
-runs ``python -m benchmark evaluate|score``), since a task runs in another
+runs ``python -m spbench evaluate|score``), since a task runs in another
 process on another machine.
 """
 
@@ -35,7 +35,7 @@ from spbench.errors import InvalidInputError, InvalidSubmissionError
 from spbench.io import check_writable_dir, write_json_atomic
 from spbench.jobs.executors import ExecutorSpec, parse_executor, run_pipeline_tasks
 from spbench.leaderboard.pairs import candidate_pairs, compute_pairs, load_pairs
-from spbench.submission.checks import load_submissions
+from spbench.submission.checks import Submission, load_submissions
 
 #: The default baselines, in leaderboard order, and what each one needs installed.
 DEFAULT_MODELS = ("uniform", "colour-histogram", "efficientnet-lite0-probe", "attribute-bottleneck")
@@ -99,6 +99,8 @@ class PipelineConfig:
     force: bool = False
     data_seed: int = 0
     executor: str = "local"  # or ray[:ADDRESS]: model × seed runs and HGN scorings as Ray tasks
+    suite: str | None = None  # the --suite the models came from (named in each submission's description)
+    publish: Path | None = None  # also write each model's submission here (e.g. the repository's submissions/)
 
     def __post_init__(self) -> None:
         if not self.seeds:
@@ -312,29 +314,12 @@ def _submit_and_build(
         if (subs_dir / model / "submission.yaml").is_file() and not config.force:
             echo(f"      {model}: kept")
             continue
-        make_submission(
-            runs,
-            subs_dir,
-            authors=("spbench baselines",),
-            licence="MIT",
-            url=None,
-            paper=None,
-            description=f"Bundled baseline {model} (spbench main job)",
-            name=model,
-            overrides=dict.fromkeys(_SUBMIT_OVERRIDES),
-            overwrite=True,
-        )
+        _submit(config, model, runs, subs_dir)
 
     published = load_submissions(subs_dir)
-    try:
-        fresh = len(load_pairs(subs_dir, published)) == len(candidate_pairs(published)) and not config.force
-    except InvalidSubmissionError:  # computed from other predictions: recompute
-        fresh = False
-    if fresh:
-        echo("      HGN pairs: kept")
-    else:
-        echo("      HGN pairs (every edge × cloud entry, from their predictions)")
-        compute_pairs(published, subs_dir, echo=lambda line: echo(f"      {line}"))
+    _update_pairs(subs_dir, published, force=config.force, echo=echo)
+    if config.publish is not None:
+        _publish(config, result, echo)
 
     echo("[5/5] leaderboard")
     site = out / "site"
@@ -357,6 +342,49 @@ def _submit_and_build(
         },
     )
     return result
+
+
+def _submit(config: PipelineConfig, model: str, runs: Sequence[Path], root: Path) -> None:
+    """The bundled-baseline entry ``root/model`` from the model's runs (validated before it replaces one)."""
+    job = "spbench main job" if config.suite in (None, "default") else f"spbench pipeline --suite {config.suite}"
+    make_submission(
+        runs,
+        root,
+        authors=("spbench baselines",),
+        licence="MIT",
+        url=None,
+        paper=None,
+        description=f"Bundled baseline {model} ({job})",
+        name=model,
+        overrides=dict.fromkeys(_SUBMIT_OVERRIDES),
+        overwrite=True,
+    )
+
+
+def _update_pairs(root: Path, published: Sequence[Submission], *, force: bool, echo: Callable[[str], None]) -> None:
+    """Recompute the HGN pairs of ``root`` unless every candidate pair is there and current."""
+    try:
+        fresh = len(load_pairs(root, published)) == len(candidate_pairs(published)) and not force
+    except InvalidSubmissionError:  # computed from other predictions: recompute
+        fresh = False
+    if fresh:
+        echo("      HGN pairs: kept")
+    else:
+        echo("      HGN pairs (every edge × cloud entry, from their predictions)")
+        compute_pairs(published, root, echo=lambda line: echo(f"      {line}"))
+
+
+def _publish(config: PipelineConfig, result: PipelineResult, echo: Callable[[str], None]) -> None:
+    """``--publish DIR``: this job's entries written into DIR too (each replaces the entry of its name
+    there, after validation; the others are left alone), then DIR's HGN pairs recomputed."""
+    assert config.publish is not None
+    root = Path(config.publish)
+    echo(f"      publishing into {root}")
+    for model, runs in result.runs.items():
+        before = root / model / "submission.yaml"
+        echo(f"      {root / model}: {'replaced' if before.is_file() else 'new'}")
+        _submit(config, model, runs, root)
+    _update_pairs(root, load_submissions(root), force=config.force, echo=echo)
 
 
 def summary_lines(result: PipelineResult) -> list[str]:

@@ -35,7 +35,7 @@ class SlurmJob:
     gpus_per_shard: int = 0
     mem: str | None = None
     setup: tuple[str, ...] = ()
-    spbench: str = "spbench"  # the command on the nodes, e.g. "python -m benchmark"
+    spbench: str = "spbench"  # the command on the nodes, e.g. "python -m spbench"
     merge_args: tuple[str, ...] = ()  # passed to spbench merge (--bootstrap, --calibrators, --no-score, …)
 
     def __post_init__(self) -> None:

@@ -244,11 +244,15 @@ def weight_caches(protected: Iterable[str | Path] = ()) -> list[Path]:
 MODEL_CACHES = ("paper-models", "checkpoints", "attributes", "baseline-features")
 
 
-def model_caches() -> list[Path]:
-    """The :data:`MODEL_CACHES` folders under ``$SPBENCH_CACHE`` (default ``~/.cache/spbench``)."""
+def cache_base() -> Path:
+    """``$SPBENCH_CACHE``, default ``~/.cache/spbench`` (of the parent: the sandbox's home is a throw-away /tmp)."""
     env = os.environ.get("SPBENCH_CACHE")
-    base = Path(env).expanduser() if env else Path.home() / ".cache" / "spbench"
-    return [base / name for name in MODEL_CACHES]
+    return Path(env).expanduser().absolute() if env else Path.home() / ".cache" / "spbench"
+
+
+def model_caches() -> list[Path]:
+    """The :data:`MODEL_CACHES` folders under :func:`cache_base`."""
+    return [cache_base() / name for name in MODEL_CACHES]
 
 
 @dataclass
@@ -314,6 +318,8 @@ class ModelProcess:
         else:
             self.sandbox = {**self.sandbox, "limits": self.limits.to_dict()}
         env = child_environment()
+        if sandboxed:  # the writable caches are bound at the parent's path; HOME=/tmp would put them elsewhere
+            env["SPBENCH_CACHE"] = str(cache_base())
         self._last_count = 0.0
         keep = [task_read, result_write]
         if sandboxed:  # bubblewrap reads its arguments from a memfd: its command line names no path

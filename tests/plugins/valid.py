@@ -106,3 +106,17 @@ class FlaggingModel(ValidModel):
         self.calls += 1
         name = "other" if self.unstable and self.calls > 1 else "left"
         return ModelOutput(probs=out.probs, features=out.features, flags={name: np.asarray(batch.focus)[:, 0] < 0.5})
+
+
+class CacheWriter(ValidModel):
+    """Writes a marker into spbench's model cache during fit, as the paper models write checkpoints
+    (``spbench.baselines.checkpoints.cache_root()``, resolved inside the model process)."""
+
+    metadata = ValidModel.metadata.model_copy(update={"name": "test-cache-writer"})
+
+    def fit(self, train: LabelledSamples, val: LabelledSamples) -> None:
+        from spbench.baselines.checkpoints import cache_root
+
+        folder = cache_root() / "test-cache-writer"
+        folder.mkdir(parents=True, exist_ok=True)
+        (folder / "marker.txt").write_text(str(len(train)))
