@@ -35,6 +35,7 @@ import hashlib
 import json
 import os
 import shutil
+import time
 from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 from types import ModuleType
@@ -82,9 +83,12 @@ class Budget(TypedDict):
 
 
 BUDGETS: dict[str, Budget] = {
-    "cpu": {"epochs": 6, "batch": 16, "imgsz": 64, "mosaic": 0.0, "warmup_epochs": 1.0},
+    "cpu": {"epochs": 10, "batch": 16, "imgsz": 128, "mosaic": 0.0, "warmup_epochs": 1.0},
     "paper": {"epochs": 400, "batch": 64, "imgsz": None, "mosaic": 1.0, "warmup_epochs": 3.0},
 }
+#: Wall minutes of one ``spbench evaluate`` run of the cpu budget per split seed on 2 CPU cores, measured in
+#: the paper suite's cold run (docs/performance.md, "The paper suite from a cold cache").
+CPU_COST = "~2"
 #: Bumped when training or prediction changes, so cached checkpoints of an older recipe are not reused.
 RECIPE_VERSION = "1"
 
@@ -233,7 +237,7 @@ def training_budget(
     budget: str, epochs: int, batch: int, imgsz: int | None, lr0: float, weights: str | None = None
 ) -> str:
     """``ModelMetadata.training_budget`` of a configuration (ultralytics' trainer, Adam with cosine decay, the
-    best validation epoch kept); the cpu budget's defaults took 125-515 s per split seed on 2 loaded cores."""
+    best validation epoch kept); the cpu budget's cost is :data:`CPU_COST`."""
     plan = BUDGETS[budget]
     start = "fine-tuned from the given weights: " if weights is not None else ""
     text = (
@@ -243,7 +247,7 @@ def training_budget(
     if budget == "paper":
         return text + "; paper budget, meant for a GPU"
     if (epochs, batch, imgsz, lr0) == (plan["epochs"], plan["batch"], plan["imgsz"], 1e-3):
-        return text + "; cpu budget: 2-9 min per split seed on 2 CPU cores"
+        return text + f"; cpu budget: {CPU_COST} min per split seed on 2 CPU cores"
     return text
 
 
@@ -289,7 +293,7 @@ class GraspYolo(GraspModel):
         total_parameters=3013383,
         backbone="ultralytics yolov8n",
         pretraining="none",
-        training_budget=training_budget("cpu", 6, 16, 64, 1e-3),
+        training_budget=training_budget("cpu", 10, 16, 128, 1e-3),
         roles=("edge",),
         input_resolution=None,
         uses_focus_point=True,
@@ -708,6 +712,8 @@ class GraspYolo(GraspModel):
             total=self.epochs, initial=len(history), desc=f"{self.NAME} fit", unit="epoch", disable=quiet(), leave=False
         )
 
+        clock = {"wall": time.perf_counter(), "cpu": time.process_time()}  # per-epoch seconds in the history
+
         # trainer: ultralytics' BaseTrainer; its attributes (epoch, tloss, ema) are typed None until training sets them
         def on_fit_epoch_end(trainer: Any) -> None:
             epoch = int(trainer.epoch) + 1
@@ -724,6 +730,9 @@ class GraspYolo(GraspModel):
                 probs, no_box = self.predict_arrays(val_images[0], val_images[1], net=net)
                 row["val_accuracy"] = float(np.mean(probs.argmax(1) == val_images[2]))
                 row["val_no_box_share"] = float(no_box.mean())
+            row["seconds"] = time.perf_counter() - clock["wall"]  # this epoch's training and validation
+            row["cpu_seconds"] = time.process_time() - clock["cpu"]
+            clock.update(wall=time.perf_counter(), cpu=time.process_time())
             if row.get("val_accuracy", float(epoch)) > best["acc"]:  # strict: the earliest best epoch wins ties
                 best["acc"] = row.get("val_accuracy", float(epoch))
                 best["state"] = (
@@ -737,7 +746,7 @@ class GraspYolo(GraspModel):
             history.append(row)
             write_json_atomic(progress_path, {"history": history})
             bar.update(1)
-            bar.set_postfix({k: f"{v:.3f}" for k, v in row.items() if k != "epoch"})
+            bar.set_postfix({k: f"{v:.3f}" for k, v in row.items() if k not in ("epoch", "seconds", "cpu_seconds")})
 
         cuda = self.device.startswith("cuda")
         try:

@@ -108,9 +108,10 @@ def _lr(value: float) -> str:
     return f"{mantissa.rstrip('0').rstrip('.')}e{int(exponent)}"
 
 
-#: The cost of the cpu budget's defaults per model, measured (docs/baselines.md, "Budgets": CPU seconds of
-#: one training per split seed at one thread; the committed runs' wall fit times were 95-598 s under load).
-CPU_COST = {"grasp-vit": "~1.5", "grasp-clip": "~1.5", "grasp-effnet": "~2"}
+#: The cost of the cpu budget's defaults per model: wall minutes of one ``spbench evaluate`` run (training,
+#: prediction, scoring) per split seed on 2 CPU cores, measured in the paper suite's cold run
+#: (docs/performance.md, "The paper suite from a cold cache"; the budgets' curves in docs/baselines.md).
+CPU_COST = {"grasp-vit": "~2", "grasp-clip": "~2", "grasp-effnet": "~2"}
 
 
 def training_budget(
@@ -134,7 +135,7 @@ def training_budget(
     if o.get("budget", "cpu") == "paper":
         return text + "; paper budget, meant for a GPU"
     if family in CPU_COST and all(o.get(k) == defaults.get(k) for k in ("epochs", "batch_size", "lr", "image_size")):
-        return text + f"; cpu budget, on a CPU at 1 thread: {CPU_COST[family]} CPU min per split seed"
+        return text + f"; cpu budget: {CPU_COST[family]} min per split seed on 2 CPU cores"
     return text
 
 
@@ -509,7 +510,7 @@ class PaperModel(GraspModel):
 class GraspViT(PaperModel):
     """Grasp-ViT: a timm Vision Transformer + the paper head; whole image, no focus point.
 
-    Architecture options: ``arch`` (a timm ViT name; CPU default ``vit_tiny_patch16_224`` at 64 px,
+    Architecture options: ``arch`` (a timm ViT name; CPU default ``vit_tiny_patch16_224`` at 128 px,
     paper ``vit_base_patch16_224`` at 224 px), ``depth`` and ``width`` (override the
     transformer's depth and embedding width, e.g. for tests).  ``weights=PATH``: a timm
     state dict of ``arch`` (a real ImageNet checkpoint, or one saved with
@@ -527,8 +528,8 @@ class GraspViT(PaperModel):
     }
     DEFAULTS = {
         "cpu": {
-            "image_size": 64,
-            "epochs": 20,
+            "image_size": 128,
+            "epochs": 16,
             "batch_size": 64,
             "lr": 1e-3,
             "arch": "vit_tiny_patch16_224",
@@ -539,7 +540,7 @@ class GraspViT(PaperModel):
     metadata = ModelMetadata(
         name=NAME,
         version="1.0.0",
-        parameters=1_983_693,
+        parameters=1_992_909,
         training_budget=training_budget(NAME, {"budget": "cpu"}, DEFAULTS["cpu"]),
         roles=("edge",),
         uses_focus_point=False,
@@ -547,7 +548,7 @@ class GraspViT(PaperModel):
         vocabulary="learned",
         device="auto",
         description="Grasp-ViT: timm vit_tiny_patch16_224, depth 4 (random init unless -o weights=PATH) + paper head "
-        "192->256->K; whole image, no focus point; 64 px",
+        "192->256->K; whole image, no focus point; 128 px",
     )
 
     def __init__(
@@ -631,7 +632,7 @@ class GraspViTPlus(GraspViT):
         vocabulary="learned",
         device="auto",
         description="Grasp-ViT+: timm vit_tiny_patch16_224, depth 4 (random init unless -o weights=PATH) + paper head "
-        "192->256->K; whole image with the green focus star; 64 px",
+        "192->256->K; whole image with the green focus star; 128 px",
     )
 
 
@@ -641,7 +642,7 @@ class GraspViTPlus(GraspViT):
 class GraspCLIP(PaperModel):
     """Grasp-CLIP: the open_clip vision tower (``open_clip.create_model(...).visual``) + the paper head.
 
-    Architecture options: ``model`` (an open_clip config name; CPU default ``ViT-S-16`` at 64 px,
+    Architecture options: ``model`` (an open_clip config name; CPU default ``ViT-S-16`` at 128 px,
     paper ``ViT-L-14`` at 224 px), ``model_config`` (a JSON file registered with
     ``open_clip.add_model_config``, for configs open_clip does not ship), ``vision_layers`` and
     ``vision_width`` (override the tower's depth and width).  ``weights=PATH``: a local open_clip
@@ -661,8 +662,8 @@ class GraspCLIP(PaperModel):
     }
     DEFAULTS = {
         "cpu": {
-            "image_size": 64,
-            "epochs": 20,
+            "image_size": 128,
+            "epochs": 16,
             "batch_size": 64,
             "lr": 1e-3,
             "model": "ViT-S-16",
@@ -674,7 +675,7 @@ class GraspCLIP(PaperModel):
     metadata = ModelMetadata(
         name=NAME,
         version="1.0.0",
-        parameters=2_106_765,
+        parameters=2_115_981,
         training_budget=training_budget(NAME, {"budget": "cpu"}, DEFAULTS["cpu"]),
         roles=("edge",),
         uses_focus_point=False,
@@ -682,7 +683,7 @@ class GraspCLIP(PaperModel):
         vocabulary="learned",
         device="auto",
         description="Grasp-CLIP: open_clip ViT-S-16 vision tower, 4 layers x 192 (random init unless "
-        "-o weights=PATH) + paper head 384->256->K; whole image, no focus point; 64 px",
+        "-o weights=PATH) + paper head 384->256->K; whole image, no focus point; 128 px",
     )
 
     def __init__(
@@ -781,7 +782,7 @@ class GraspCLIPPlus(GraspCLIP):
         vocabulary="learned",
         device="auto",
         description="Grasp-CLIP+: open_clip ViT-S-16 vision tower, 4 layers x 192 (random init unless "
-        "-o weights=PATH) + paper head 384->256->K; whole image with the green focus star; 64 px",
+        "-o weights=PATH) + paper head 384->256->K; whole image with the green focus star; 128 px",
     )
 
 
@@ -799,14 +800,14 @@ class GraspEffNet(PaperModel):
     ARCH_OPTIONS = ("arch",)
     OPTIONS = {**PaperModel.OPTIONS, "arch": "the timm architecture; None: tf_efficientnet_lite0"}
     DEFAULTS = {
-        "cpu": {"image_size": 64, "epochs": 6, "batch_size": 64, "lr": 1e-3, "arch": "tf_efficientnet_lite0"},
+        "cpu": {"image_size": 128, "epochs": 6, "batch_size": 64, "lr": 1e-3, "arch": "tf_efficientnet_lite0"},
         "paper": {"image_size": 224, "epochs": 400, "batch_size": 64, "lr": 1e-4, "arch": "tf_efficientnet_lite0"},
     }
     metadata = ModelMetadata(
         name=NAME,
         version="1.0.0",
         parameters=3_702_285,
-        backbone="timm tf_efficientnet_lite0, 64 px, + the paper head (fine-tuned end to end)",
+        backbone="timm tf_efficientnet_lite0, 128 px, + the paper head (fine-tuned end to end)",
         pretraining=f"ImageNet-1k ({PACKAGE})",
         training_budget=training_budget(NAME, {"budget": "cpu"}, DEFAULTS["cpu"]),
         roles=("edge",),
@@ -815,7 +816,7 @@ class GraspEffNet(PaperModel):
         vocabulary="learned",
         device="auto",
         description="Grasp-EffNet: timm tf_efficientnet_lite0 (ImageNet weights from a local package) + paper head "
-        "1280->256->K, fine-tuned end to end; whole image, no focus point; 64 px",
+        "1280->256->K, fine-tuned end to end; whole image, no focus point; 128 px",
     )
 
     def __init__(self, arch: str | None = None, **options: Any) -> None:
@@ -865,5 +866,5 @@ class GraspEffNetPlus(GraspEffNet):
         vocabulary="learned",
         device="auto",
         description="Grasp-EffNet+: timm tf_efficientnet_lite0 (ImageNet weights from a local package) + paper "
-        "head 1280->256->K, fine-tuned end to end; whole image with the green focus star; 64 px",
+        "head 1280->256->K, fine-tuned end to end; whole image with the green focus star; 128 px",
     )

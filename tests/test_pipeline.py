@@ -109,15 +109,22 @@ def test_publish_replaces_only_this_jobs_entries(tmp_path, capsys):
     for name in ("uniform", "colour-histogram"):
         meta = (pub / name / "submission.yaml").read_text()
         assert f"name: {name}" in meta and "(spbench main job)" in meta
-    assert (pub / ".hgn-pairs" / "colour-histogram+uniform").is_dir()
     kept = _snapshot(pub, ("colour-histogram",))
     uniform_yaml = (pub / "uniform" / "submission.yaml").stat().st_mtime_ns
 
+    # the same predictions again: the entry is kept as it is (its date and verification tiers stay)
+    assert main(["pipeline", "--out", str(tmp_path / "b"), "--models", "uniform", *common]) == 0
+    assert f"{pub / 'uniform'}: the same predictions, kept" in capsys.readouterr().out
+    assert (pub / "uniform" / "submission.yaml").stat().st_mtime_ns == uniform_yaml
+    # other predictions (a changed entry): replaced; the entry the job does not name is untouched
+    frame = pd.read_parquet(pub / "uniform" / "seed0" / "predictions.parquet")
+    frame.iloc[0:1].to_parquet(pub / "uniform" / "seed0" / "predictions.parquet")
     assert main(["pipeline", "--out", str(tmp_path / "b"), "--models", "uniform", *common]) == 0
     text = capsys.readouterr().out
     assert f"{pub / 'uniform'}: replaced" in text
     assert _snapshot(pub, ("colour-histogram",)) == kept
     assert (pub / "uniform" / "submission.yaml").stat().st_mtime_ns != uniform_yaml
+    assert len(pd.read_parquet(pub / "uniform" / "seed0" / "predictions.parquet")) == len(frame)
     record = json.loads((tmp_path / "b" / "pipeline.json").read_text())
     assert record["config"]["publish"] == str(pub)
 

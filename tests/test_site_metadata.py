@@ -207,14 +207,18 @@ def test_trained_baselines_describe_their_budget_options():
 
     vit = paper_models.GraspViT.DEFAULTS
     assert paper_models.training_budget("grasp-vit", {"budget": "cpu"}, vit["cpu"]) == (
-        "20 epochs, batch 64, Adam 1e-3 with cosine decay, label smoothing 0.1, 64 px; "
-        "cpu budget, on a CPU at 1 thread: ~1.5 CPU min per split seed"
+        "16 epochs, batch 64, Adam 1e-3 with cosine decay, label smoothing 0.1, 128 px; "
+        f"cpu budget: {paper_models.CPU_COST['grasp-vit']} min per split seed on 2 CPU cores"
     )
     paper = paper_models.training_budget("grasp-vit-plus", {"budget": "paper"}, vit["paper"])
     assert paper.startswith("400 epochs, batch 64, Adam 1e-4") and paper.endswith("paper budget, meant for a GPU")
     assert "CPU min" not in paper_models.training_budget("grasp-vit", {"budget": "cpu", "epochs": 5}, vit["cpu"])
     loaded = paper_models.training_budget("grasp-vit", {}, vit["cpu"], checkpoint="/x/ckpt.pt")
     assert loaded == "none here: fit loads the trained checkpoint ckpt.pt"
+    assert grasp_yolo.training_budget("cpu", 10, 16, 128, 1e-3) == (
+        "10 epochs, batch 16, Adam lr0 1e-3 with cosine decay, 128 px, mosaic off; "
+        f"cpu budget: {grasp_yolo.CPU_COST} min per split seed on 2 CPU cores"
+    )
     assert grasp_yolo.training_budget("cpu", 12, 16, 64, 1e-3) == (
         "12 epochs, batch 16, Adam lr0 1e-3 with cosine decay, 64 px, mosaic off"
     )

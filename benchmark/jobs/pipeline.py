@@ -381,10 +381,33 @@ def _publish(config: PipelineConfig, result: PipelineResult, echo: Callable[[str
     root = Path(config.publish)
     echo(f"      publishing into {root}")
     for model, runs in result.runs.items():
+        if _same_predictions(runs, config.seeds, root / model):
+            echo(f"      {root / model}: the same predictions, kept (its date and verification tiers stay)")
+            continue
         before = root / model / "submission.yaml"
         echo(f"      {root / model}: {'replaced' if before.is_file() else 'new'}")
         _submit(config, model, runs, root)
     _update_pairs(root, load_submissions(root), force=config.force, echo=echo)
+
+
+def _same_predictions(runs: Sequence[Path], seeds: Sequence[int], entry: Path) -> bool:
+    """Whether the entry folder holds exactly these runs' predictions (same seeds, rows and values)."""
+    import pandas as pd
+
+    from spbench.tables.predictions import PREDICTIONS_FILE
+
+    if not (entry / "submission.yaml").is_file() or len(runs) != len(seeds):
+        return False
+    have = sorted(p.name for p in entry.glob("seed*") if p.is_dir())
+    if have != sorted(f"seed{s}" for s in seeds):
+        return False
+    for run, seed in zip(runs, seeds, strict=True):
+        mine, theirs = run / PREDICTIONS_FILE, entry / f"seed{seed}" / PREDICTIONS_FILE
+        if not (mine.is_file() and theirs.is_file()):
+            return False
+        if not pd.read_parquet(mine).equals(pd.read_parquet(theirs)):
+            return False
+    return True
 
 
 def summary_lines(result: PipelineResult) -> list[str]:
