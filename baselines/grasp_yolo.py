@@ -83,12 +83,12 @@ class Budget(TypedDict):
 
 
 BUDGETS: dict[str, Budget] = {
-    "cpu": {"epochs": 10, "batch": 16, "imgsz": 128, "mosaic": 0.0, "warmup_epochs": 1.0},
+    "cpu": {"epochs": 14, "batch": 16, "imgsz": 128, "mosaic": 0.0, "warmup_epochs": 1.0},
     "paper": {"epochs": 400, "batch": 64, "imgsz": None, "mosaic": 1.0, "warmup_epochs": 3.0},
 }
 #: Wall minutes of one ``spbench evaluate`` run of the cpu budget per split seed on 2 CPU cores, measured in
 #: the paper suite's cold run (docs/performance.md, "The paper suite from a cold cache").
-CPU_COST = "~2"
+CPU_COST = "~3"
 #: Bumped when training or prediction changes, so cached checkpoints of an older recipe are not reused.
 RECIPE_VERSION = "1"
 
@@ -293,7 +293,7 @@ class GraspYolo(GraspModel):
         total_parameters=3013383,
         backbone="ultralytics yolov8n",
         pretraining="none",
-        training_budget=training_budget("cpu", 10, 16, 128, 1e-3),
+        training_budget=training_budget("cpu", 14, 16, 128, 1e-3),
         roles=("edge",),
         input_resolution=None,
         uses_focus_point=True,

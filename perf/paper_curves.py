@@ -37,7 +37,9 @@ def _info_file(where: str, cache: Path) -> Path:
         model = where.split(":", 1)[1]
         found = [*(cache / "paper-models" / model).glob("*/info.json"), *(cache / "checkpoints" / model).glob("*.json")]
         if not found:
-            raise SystemExit(f"no trained {model} in {cache} (paper-models/{model}/*/info.json, checkpoints/{model}/*.json)")
+            raise SystemExit(
+                f"no trained {model} in {cache} (paper-models/{model}/*/info.json, checkpoints/{model}/*.json)"
+            )
         return max(found, key=lambda p: p.stat().st_mtime)
     path = Path(where).expanduser()
     if path.is_dir():

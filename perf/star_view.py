@@ -67,7 +67,9 @@ def main(argv: list[str] | None = None) -> int:
             ax.set_yticks([])
             ax.set_title(f"{size} px input; star {widths[-1]:.0f} px", fontsize=8)
         native = images[0].shape[0]
-        print(f"{size} px input (rendered at {native} px): star {np.mean(widths):.1f} px across (mean of {len(widths)})")
+        print(
+            f"{size} px input (rendered at {native} px): star {np.mean(widths):.1f} px across (mean of {len(widths)})"
+        )
     fig.suptitle("what grasp-*-plus sees (GraspSynth small, test images, split seed0)", fontsize=9)
     fig.tight_layout()
     tmp = args.out.with_name(f".{args.out.name}.tmp")

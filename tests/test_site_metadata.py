@@ -207,7 +207,7 @@ def test_trained_baselines_describe_their_budget_options():
 
     vit = paper_models.GraspViT.DEFAULTS
     assert paper_models.training_budget("grasp-vit", {"budget": "cpu"}, vit["cpu"]) == (
-        "16 epochs, batch 64, Adam 1e-3 with cosine decay, label smoothing 0.1, 128 px; "
+        "14 epochs, batch 64, Adam 1e-3 with cosine decay, label smoothing 0.1, 128 px; "
         f"cpu budget: {paper_models.CPU_COST['grasp-vit']} min per split seed on 2 CPU cores"
     )
     paper = paper_models.training_budget("grasp-vit-plus", {"budget": "paper"}, vit["paper"])
@@ -215,8 +215,8 @@ def test_trained_baselines_describe_their_budget_options():
     assert "CPU min" not in paper_models.training_budget("grasp-vit", {"budget": "cpu", "epochs": 5}, vit["cpu"])
     loaded = paper_models.training_budget("grasp-vit", {}, vit["cpu"], checkpoint="/x/ckpt.pt")
     assert loaded == "none here: fit loads the trained checkpoint ckpt.pt"
-    assert grasp_yolo.training_budget("cpu", 10, 16, 128, 1e-3) == (
-        "10 epochs, batch 16, Adam lr0 1e-3 with cosine decay, 128 px, mosaic off; "
+    assert grasp_yolo.training_budget("cpu", 14, 16, 128, 1e-3) == (
+        "14 epochs, batch 16, Adam lr0 1e-3 with cosine decay, 128 px, mosaic off; "
         f"cpu budget: {grasp_yolo.CPU_COST} min per split seed on 2 CPU cores"
     )
     assert grasp_yolo.training_budget("cpu", 12, 16, 64, 1e-3) == (

@@ -41,7 +41,7 @@ from spbench.submission.checks import Submission, load_submissions
 DEFAULT_MODELS = ("uniform", "colour-histogram", "efficientnet-lite0-probe", "attribute-bottleneck")
 #: The paper's edge models (§4, Fig. 12: each plain and with the drawn focus star, "-plus"), trained from
 #: scratch here but grasp-effnet; attribute-bottleneck stays the cloud stand-in (a randomly initialised
-#: Grasp-LLaVA cannot answer: see docs/baselines.md).  Trains for ~30 minutes on 2 cores: not in the default.
+#: Grasp-LLaVA cannot answer: see docs/baselines.md).  Under an hour on 2 cores (docs/performance.md): not the default.
 PAPER_MODELS = (
     "grasp-yolo",
     "grasp-yolo-plus",
