@@ -529,7 +529,7 @@ class GraspViT(PaperModel):
     DEFAULTS = {
         "cpu": {
             "image_size": 128,
-            "epochs": 14,
+            "epochs": 20,
             "batch_size": 64,
             "lr": 1e-3,
             "arch": "vit_tiny_patch16_224",
@@ -663,7 +663,7 @@ class GraspCLIP(PaperModel):
     DEFAULTS = {
         "cpu": {
             "image_size": 128,
-            "epochs": 14,
+            "epochs": 20,
             "batch_size": 64,
             "lr": 1e-3,
             "model": "ViT-S-16",

@@ -24,7 +24,16 @@ import sys
 import time
 from pathlib import Path
 
-MODELS = ("grasp-effnet", "grasp-effnet-plus", "grasp-vit", "grasp-vit-plus", "grasp-clip", "grasp-clip-plus")
+MODELS = (
+    "grasp-effnet",
+    "grasp-effnet-plus",
+    "grasp-yolo",
+    "grasp-yolo-plus",
+    "grasp-vit",
+    "grasp-vit-plus",
+    "grasp-clip",
+    "grasp-clip-plus",
+)
 
 
 def _children_cpu() -> float:
@@ -45,7 +54,7 @@ def main(argv=None) -> int:
     env = dict(os.environ)
     if args.fresh_cache:
         env["SPBENCH_CACHE"] = str(Path(args.fresh_cache).resolve())
-    cache = Path(env.get("SPBENCH_CACHE") or Path.home() / ".cache" / "spbench") / "paper-models"
+    base = Path(env.get("SPBENCH_CACHE") or Path.home() / ".cache" / "spbench")
     for seed in args.seeds.split(","):
         for model in args.models.split(","):
             out = Path(args.out) / f"{model}-seed{seed}"
@@ -90,7 +99,9 @@ def main(argv=None) -> int:
                         "sp": scores["semantic_projection_accuracy"]["estimate"],
                     }
                 )
-                curves = sorted((cache / model).glob("*/curve.csv"), key=lambda p: p.stat().st_mtime)
+                found = [*(base / "paper-models" / model).glob("*/curve.csv")]
+                found += (base / "checkpoints" / model).glob("*.csv")
+                curves = sorted(found, key=lambda p: p.stat().st_mtime)  # grasp-yolo keeps <key>.csv
                 if curves:
                     with open(curves[-1]) as fh:
                         rows = list(csv.DictReader(fh))

@@ -116,8 +116,17 @@ def test_publish_replaces_only_this_jobs_entries(tmp_path, capsys):
     assert main(["pipeline", "--out", str(tmp_path / "b"), "--models", "uniform", *common]) == 0
     assert f"{pub / 'uniform'}: the same predictions, kept" in capsys.readouterr().out
     assert (pub / "uniform" / "submission.yaml").stat().st_mtime_ns == uniform_yaml
-    # other predictions (a changed entry): replaced; the entry the job does not name is untouched
+    # a run whose probabilities drifted far inside the reproduction tolerance (another BLAS): the same result
+    run_predictions = tmp_path / "b" / "runs" / "uniform-seed0" / "predictions.parquet"
+    original = run_predictions.read_bytes()
+    drift = pd.read_parquet(run_predictions)
+    drift[drift.columns[1]] += 1e-7
+    drift.to_parquet(run_predictions)
+    assert main(["pipeline", "--out", str(tmp_path / "b"), "--models", "uniform", *common]) == 0
+    assert f"{pub / 'uniform'}: the same predictions, kept" in capsys.readouterr().out
+    run_predictions.write_bytes(original)
     frame = pd.read_parquet(pub / "uniform" / "seed0" / "predictions.parquet")
+    # other predictions (a changed entry): replaced; the entry the job does not name is untouched
     frame.iloc[0:1].to_parquet(pub / "uniform" / "seed0" / "predictions.parquet")
     assert main(["pipeline", "--out", str(tmp_path / "b"), "--models", "uniform", *common]) == 0
     text = capsys.readouterr().out

@@ -207,7 +207,7 @@ def test_trained_baselines_describe_their_budget_options():
 
     vit = paper_models.GraspViT.DEFAULTS
     assert paper_models.training_budget("grasp-vit", {"budget": "cpu"}, vit["cpu"]) == (
-        "14 epochs, batch 64, Adam 1e-3 with cosine decay, label smoothing 0.1, 128 px; "
+        "20 epochs, batch 64, Adam 1e-3 with cosine decay, label smoothing 0.1, 128 px; "
         f"cpu budget: {paper_models.CPU_COST['grasp-vit']} min per split seed on 2 CPU cores"
     )
     paper = paper_models.training_budget("grasp-vit-plus", {"budget": "paper"}, vit["paper"])

@@ -391,9 +391,12 @@ def _publish(config: PipelineConfig, result: PipelineResult, echo: Callable[[str
 
 
 def _same_predictions(runs: Sequence[Path], seeds: Sequence[int], entry: Path) -> bool:
-    """Whether the entry folder holds exactly these runs' predictions (same seeds, rows and values)."""
+    """Whether the entry folder holds these runs' predictions: the same seeds, rows, ids and flags, and
+    every probability within the reproduction tolerance (``REPRODUCE_ATOL``: another machine's floating
+    point, or the same machine's BLAS, moves them by ~1e-7, which is the same result)."""
     import pandas as pd
 
+    from spbench.submission.verify import REPRODUCE_ATOL
     from spbench.tables.predictions import PREDICTIONS_FILE
 
     if not (entry / "submission.yaml").is_file() or len(runs) != len(seeds):
@@ -405,7 +408,14 @@ def _same_predictions(runs: Sequence[Path], seeds: Sequence[int], entry: Path) -
         mine, theirs = run / PREDICTIONS_FILE, entry / f"seed{seed}" / PREDICTIONS_FILE
         if not (mine.is_file() and theirs.is_file()):
             return False
-        if not pd.read_parquet(mine).equals(pd.read_parquet(theirs)):
+        a, b = pd.read_parquet(mine), pd.read_parquet(theirs)
+        if list(a.columns) != list(b.columns) or len(a) != len(b):
+            return False
+        floats = [c for c in a.columns if a[c].dtype.kind == "f" and b[c].dtype.kind == "f"]
+        others = [c for c in a.columns if c not in floats]
+        if not a[others].reset_index(drop=True).equals(b[others].reset_index(drop=True)):
+            return False
+        if floats and not np.allclose(a[floats].to_numpy(), b[floats].to_numpy(), rtol=0.0, atol=REPRODUCE_ATOL):
             return False
     return True
 

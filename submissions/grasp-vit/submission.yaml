@@ -7,28 +7,25 @@ authors:
 - spbench baselines
 description: Bundled baseline grasp-vit (spbench pipeline --suite paper)
 model:
-  parameters: 1983693
-  total_parameters: 1983693
-  backbone: timm vit_tiny_patch16_224 with depth 4, 64 px, + the paper head (trained end to end)
-  pretraining: none
-  training_budget: '20 epochs, batch 64, Adam 1e-3 with cosine decay, label smoothing 0.1, 64 px; cpu
-    budget, on a CPU at 1 thread: ~1.5 CPU min per split seed'
+  parameters: 1992909
+  training_budget: '20 epochs, batch 64, Adam 1e-3 with cosine decay, label smoothing 0.1, 128 px; cpu
+    budget: ~2 min per split seed on 2 CPU cores'
   roles:
   - edge
   uses_focus_point: false
   uses_depth: false
   latency_source: measured
 licence: MIT
-date: 2026-12-17
+date: 2026-12-24
 toolkit_version: 0.1.0
 vocabulary: v1
 seeds:
   seed0:
     split_hash: 0e6efdb206e6c8e149afbc856715e4a0eacf4cf9e312d146796f7afff968895e
-    predictions_sha256: be83fd79ef5a2056dc3cfd67fc3c027c7539eb0ceba123c9a631278984a9a08f
+    predictions_sha256: 49e8297f0b74a96d1e8979a27795005e32f83b0289dc3c0377811edd1bfe08f8
   seed1:
     split_hash: b857119a4e4647352104d68845c6b3280eb0214f10e98e9c3109deabf6caa110
-    predictions_sha256: f49d2812d3c9d586f292984f2fb6148c20adc1da216e170aca804114763fbef4
+    predictions_sha256: 157c15eedc64e663e705c036b27f10d39a2fb239388d8c30848d36e67e4622c2
   seed2:
     split_hash: 2fd34e62d23b8aa3702d8c2af318a43f5be21f8b7c39fc633d5acd1b2e33ac10
-    predictions_sha256: c843396bddc6e47b164b29965f938b0c865dc5033935d133abc821c87732b957
+    predictions_sha256: 2039174381956df4a27ffca0ab47991188a45491b20fe216bda25f8005109771
