@@ -96,3 +96,23 @@ def test_without_bwrap_on_the_path_the_sandbox_is_missing_and_says_why(tmp_path,
     monkeypatch.delenv("SPBENCH_SANDBOX", raising=False)
     status = sandbox_status()
     assert status["kind"] == "none" and "bubblewrap (bwrap) is not installed" in status["reason"]
+
+
+def test_a_model_drawing_a_figure_in_the_sandbox_gets_no_fontconfig_error():
+    """The paper models draw their training curve inside the sandbox; without /etc/fonts every run printed
+    "Fontconfig error: Cannot load default config file" on the user's terminal."""
+    import subprocess
+    import sys
+
+    from spbench.run.sandbox import sandbox_status
+
+    if sandbox_status()["kind"] != "bubblewrap":
+        pytest.skip("no bubblewrap sandbox on this machine")
+    draw = (
+        "import matplotlib; matplotlib.use('Agg'); import matplotlib.pyplot as plt; "
+        "fig = plt.figure(); fig.text(0.5, 0.5, 'epoch'); fig.savefig('/tmp/curve.png'); print('drawn')"
+    )
+    args = bwrap_command([sys.executable, "-c", draw], inputs=REPO / "benchmark")
+    done = subprocess.run(args, capture_output=True, text=True, timeout=120, env={"PATH": "/usr/bin:/bin"})
+    assert done.returncode == 0 and "drawn" in done.stdout, done.stderr[-2000:]
+    assert "Fontconfig error" not in done.stderr, done.stderr[-2000:]

@@ -247,7 +247,17 @@ def _base_args(*, network: bool) -> list[str]:
         args.insert(2, "--share-net")
     for folder in ("/usr", "/bin", "/lib", "/lib64", "/lib32", "/sbin"):
         args += ["--ro-bind-try", folder, folder]
-    for file in ("/etc/ld.so.cache", "/etc/ld.so.conf", "/etc/ld.so.conf.d", "/etc/alternatives", "/etc/localtime"):
+    # /etc/fonts: matplotlib's text in a model's own figures (a training curve) asks fontconfig, which
+    # prints "Fontconfig error: Cannot load default config file" on every run without it
+    etc = (
+        "/etc/ld.so.cache",
+        "/etc/ld.so.conf",
+        "/etc/ld.so.conf.d",
+        "/etc/alternatives",
+        "/etc/localtime",
+        "/etc/fonts",
+    )
+    for file in etc:
         args += ["--ro-bind-try", file, file]
     if network:
         for file in ("/etc/resolv.conf", "/etc/hosts", "/etc/ssl", "/etc/nsswitch.conf", "/etc/ca-certificates"):
