@@ -76,7 +76,7 @@ def write_csv(rows: list[dict[str, Any]], target: Path) -> None:
     os.replace(tmp, target)
 
 
-def draw(name: str, curves: dict[str, list[dict[str, Any]]], target: Path) -> None:
+def draw(name: str, curves: dict[str, list[dict[str, Any]]], target: Path, title: str) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -94,7 +94,7 @@ def draw(name: str, curves: dict[str, list[dict[str, Any]]], target: Path) -> No
     for ax in (by_epoch, by_time):
         ax.grid(alpha=0.3)
     by_time.legend(fontsize=7, loc="lower right")
-    fig.suptitle(f"{name}: validation curves on GraspSynth small, split seed0")
+    fig.suptitle(f"{name}: {title}")
     fig.tight_layout()
     tmp = target.with_name(f".{target.name}.tmp")
     fig.savefig(tmp, format="png", dpi=100)
@@ -108,6 +108,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--cache", default=None, help="spbench cache (default $SPBENCH_CACHE or ~/.cache/spbench)")
     ap.add_argument("--curve", action="append", default=[], metavar="LABEL=WHERE", help="a history to copy")
     ap.add_argument("--figure", action="append", default=[], metavar="NAME=LABEL,LABEL", help="curves drawn together")
+    ap.add_argument("--title", default="validation curves on GraspSynth small, split seed0", help="figure titles")
     args = ap.parse_args(argv)
     cache = _cache(args.cache)
     args.out.mkdir(parents=True, exist_ok=True)
@@ -129,7 +130,7 @@ def main(argv: list[str] | None = None) -> int:
         missing = [lab for lab in labels.split(",") if lab not in curves]
         if missing:
             raise SystemExit(f"--figure {name}: no --curve named {', '.join(missing)}")
-        draw(name, {lab: curves[lab] for lab in labels.split(",")}, args.out / f"{name}.png")
+        draw(name, {lab: curves[lab] for lab in labels.split(",")}, args.out / f"{name}.png", args.title)
         print(f"{args.out / name}.png")
     return 0
 
