@@ -300,6 +300,7 @@ class PaperModel(GraspModel):
             latency_source="measured",
             vocabulary=self.vocabulary,
             device="auto",
+            total_parameters=total,
             backbone=info.get("declared_backbone"),
             pretraining=info.get("declared_pretraining"),
             description=f"{self.DISPLAY}: {self.LIBRARY} {info['backbone']} ({info['pretraining']}) + paper head "
@@ -586,7 +587,16 @@ class GraspViT(PaperModel):
                 f"{self.NAME}: no -o weights=PATH (a timm {arch} checkpoint) given; starting from random initialisation"
             )
         cfg = getattr(model, "pretrained_cfg", {}) or {}
-        info = {"backbone": arch, "pretraining": f"weights {weights}" if weights else "random init"}
+        shape = "".join(
+            f" with {key} {o[key]}" if i == 0 else f", {key} {o[key]}"
+            for i, key in enumerate(k for k in ("depth", "width") if o.get(k))
+        )
+        info = {
+            "backbone": arch,
+            "pretraining": f"weights {weights}" if weights else "random init",
+            "declared_backbone": f"timm {arch}{shape}, {self.image_size} px, + the paper head (trained end to end)",
+            "declared_pretraining": f"local weights {Path(str(weights)).name}" if weights else "none",
+        }
         dim = int(model.num_features)  # type: ignore[arg-type]  # a timm model's feature width, an int
         return (
             model,
@@ -763,7 +773,15 @@ class GraspCLIP(PaperModel):
         visual = clip.visual
         mean = getattr(visual, "image_mean", None) or open_clip.OPENAI_DATASET_MEAN
         std = getattr(visual, "image_std", None) or open_clip.OPENAI_DATASET_STD
-        info = {"backbone": f"{name} vision tower", "pretraining": f"weights {weights}" if weights else "random init"}
+        layers, width = o.get("vision_layers"), o.get("vision_width")
+        tower = f", {layers} layers × {width}" if layers and width else f", {layers} layers" if layers else ""
+        info = {
+            "backbone": f"{name} vision tower",
+            "pretraining": f"weights {weights}" if weights else "random init",
+            "declared_backbone": f"open_clip {name} vision tower{tower}, {self.image_size} px, + the paper head "
+            "(trained end to end)",
+            "declared_pretraining": f"local weights {Path(str(weights)).name}" if weights else "none",
+        }
         return visual, int(visual.output_dim), tuple(mean), tuple(std), info
 
 

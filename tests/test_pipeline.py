@@ -122,9 +122,19 @@ def test_publish_replaces_only_this_jobs_entries(tmp_path, capsys):
     drift = pd.read_parquet(run_predictions)
     drift[drift.columns[1]] += 1e-7
     drift.to_parquet(run_predictions)
+    scores = run_predictions.parent / "scores"
+    rescore = ["score", str(run_predictions), "--dataset", "graspsynth-v1", "--split", "seed0", "--size", "tiny"]
+    assert main([*rescore, "--out", str(scores), "--force"]) == 0  # the run stays self-consistent
+    assert run_predictions.read_bytes() != original
     assert main(["pipeline", "--out", str(tmp_path / "b"), "--models", "uniform", *common]) == 0
     assert f"{pub / 'uniform'}: the same predictions, kept" in capsys.readouterr().out
-    run_predictions.write_bytes(original)
+    # the same predictions but another declaration (a plugin that now declares more): replaced
+    meta = pub / "uniform" / "submission.yaml"
+    meta.write_text(meta.read_text().replace("(spbench main job)", "(an older job)"))
+    assert main(["pipeline", "--out", str(tmp_path / "b"), "--models", "uniform", *common]) == 0
+    assert f"{pub / 'uniform'}: replaced" in capsys.readouterr().out
+    assert "(spbench main job)" in meta.read_text()
+    uniform_yaml = meta.stat().st_mtime_ns
     frame = pd.read_parquet(pub / "uniform" / "seed0" / "predictions.parquet")
     # other predictions (a changed entry): replaced; the entry the job does not name is untouched
     frame.iloc[0:1].to_parquet(pub / "uniform" / "seed0" / "predictions.parquet")

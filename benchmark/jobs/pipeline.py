@@ -21,12 +21,15 @@ from __future__ import annotations
 
 import importlib.util
 import json
+import tempfile
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
+import yaml
 
 from spbench.api import build_leaderboard, evaluate, make_submission, score_files
 from spbench.config import HgnConfig, LeaderboardConfig, RunConfig, ScoreConfig
@@ -36,6 +39,8 @@ from spbench.io import check_writable_dir, write_json_atomic
 from spbench.jobs.executors import ExecutorSpec, parse_executor, run_pipeline_tasks
 from spbench.leaderboard.pairs import candidate_pairs, compute_pairs, load_pairs
 from spbench.submission.checks import Submission, load_submissions
+from spbench.submission.verify import REPRODUCE_ATOL
+from spbench.tables.predictions import PREDICTIONS_FILE
 
 #: The default baselines, in leaderboard order, and what each one needs installed.
 DEFAULT_MODELS = ("uniform", "colour-histogram", "efficientnet-lite0-probe", "attribute-bottleneck")
@@ -381,7 +386,7 @@ def _publish(config: PipelineConfig, result: PipelineResult, echo: Callable[[str
     root = Path(config.publish)
     echo(f"      publishing into {root}")
     for model, runs in result.runs.items():
-        if _same_predictions(runs, config.seeds, root / model):
+        if _same_predictions(runs, config.seeds, root / model) and _same_declaration(config, model, runs, root):
             echo(f"      {root / model}: the same predictions, kept (its date and verification tiers stay)")
             continue
         before = root / model / "submission.yaml"
@@ -390,15 +395,20 @@ def _publish(config: PipelineConfig, result: PipelineResult, echo: Callable[[str
     _update_pairs(root, load_submissions(root), force=config.force, echo=echo)
 
 
+def _same_declaration(config: PipelineConfig, model: str, runs: Sequence[Path], root: Path) -> bool:
+    """Whether the entry ``root/model`` declares what these runs' entry would (its ``model`` block and
+    description): a plugin that now declares more (a backbone, a parameter count) replaces the entry."""
+    with tempfile.TemporaryDirectory(prefix="spbench-publish-") as tmp:
+        _submit(config, model, runs, Path(tmp))
+        fresh = yaml.safe_load((Path(tmp) / model / "submission.yaml").read_text())
+    there = yaml.safe_load((root / model / "submission.yaml").read_text())
+    return all(fresh.get(key) == there.get(key) for key in ("model", "description"))
+
+
 def _same_predictions(runs: Sequence[Path], seeds: Sequence[int], entry: Path) -> bool:
     """Whether the entry folder holds these runs' predictions: the same seeds, rows, ids and flags, and
     every probability within the reproduction tolerance (``REPRODUCE_ATOL``: another machine's floating
     point, or the same machine's BLAS, moves them by ~1e-7, which is the same result)."""
-    import pandas as pd
-
-    from spbench.submission.verify import REPRODUCE_ATOL
-    from spbench.tables.predictions import PREDICTIONS_FILE
-
     if not (entry / "submission.yaml").is_file() or len(runs) != len(seeds):
         return False
     have = sorted(p.name for p in entry.glob("seed*") if p.is_dir())
