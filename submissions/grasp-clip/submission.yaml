@@ -8,6 +8,9 @@ authors:
 description: Bundled baseline grasp-clip (spbench pipeline --suite paper)
 model:
   parameters: 2115981
+  total_parameters: 2115981
+  backbone: open_clip ViT-S-16 vision tower, 4 layers × 192, 128 px, + the paper head (trained end to end)
+  pretraining: none
   training_budget: '20 epochs, batch 64, Adam 1e-3 with cosine decay, label smoothing 0.1, 128 px; cpu
     budget: ~2 min per split seed on 2 CPU cores'
   roles:

@@ -8,6 +8,9 @@ authors:
 description: Bundled baseline grasp-vit (spbench pipeline --suite paper)
 model:
   parameters: 1992909
+  total_parameters: 1992909
+  backbone: timm vit_tiny_patch16_224 with depth 4, 128 px, + the paper head (trained end to end)
+  pretraining: none
   training_budget: '20 epochs, batch 64, Adam 1e-3 with cosine decay, label smoothing 0.1, 128 px; cpu
     budget: ~2 min per split seed on 2 CPU cores'
   roles:
