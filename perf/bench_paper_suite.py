@@ -24,16 +24,10 @@ import sys
 import time
 from pathlib import Path
 
-MODELS = (
-    "grasp-effnet",
-    "grasp-effnet-plus",
-    "grasp-yolo",
-    "grasp-yolo-plus",
-    "grasp-vit",
-    "grasp-vit-plus",
-    "grasp-clip",
-    "grasp-clip-plus",
-)
+from spbench.jobs.pipeline import PAPER_MODELS
+
+#: The paper suite's edge models (its cloud stand-in, attribute-bottleneck, trains nothing worth timing).
+MODELS = tuple(m for m in PAPER_MODELS if m.startswith("grasp-"))
 
 
 def _children_cpu() -> float:

@@ -18,17 +18,9 @@ from pathlib import Path
 
 import numpy as np
 
-MODELS = (
-    "grasp-effnet",
-    "grasp-effnet-plus",
-    "grasp-yolo",
-    "grasp-yolo-plus",
-    "grasp-vit",
-    "grasp-vit-plus",
-    "grasp-clip",
-    "grasp-clip-plus",
-    "attribute-bottleneck",
-)
+from spbench.jobs.pipeline import PAPER_MODELS
+
+MODELS = PAPER_MODELS  # the suite: every edge model plain and -plus, and the cloud stand-in
 
 
 def _interval(block: dict) -> str:
